@@ -1,0 +1,54 @@
+# Phoenix local-area navigation: top-level entry points.
+# Every target depends on `setup`, so a fresh machine needs no step first.
+
+VENV    := .venv
+PY      := $(VENV)/bin/python
+STAMP   := $(VENV)/.setup-done
+LIB     := bridge/lib/zmq4pl.so
+
+MISSION  ?= five_pose
+SCENARIO ?= paper_tank
+SEED     ?= 1
+MODE     ?= lockstep
+WARP     ?= 1
+
+export PYTHONPATH := $(CURDIR)
+export PHOENIX_ROOT := $(CURDIR)
+
+.PHONY: setup lib test test-prolog test-python mission console bench clean
+
+setup: $(STAMP) $(LIB)
+
+$(STAMP): tools/setup.sh requirements.txt
+	bash tools/setup.sh
+	touch $@
+
+# The SWI-Prolog foreign library on libzmq (bridge/c/zmq4pl.c).
+$(LIB): bridge/c/zmq4pl.c $(STAMP)
+	mkdir -p bridge/lib
+	cc -O2 -g -Wall -Wextra -fPIC -shared -o $@ bridge/c/zmq4pl.c \
+	  -I"$$(swipl --dump-runtime-variables | sed -n 's/^PLBASE="\(.*\)";/\1/p')/include" \
+	  $$(pkg-config --cflags --libs libzmq)
+
+lib: $(LIB)
+
+test: setup test-prolog test-python
+
+test-prolog: setup
+	swipl -q tests/prolog/run_all.pl
+
+test-python: setup
+	$(PY) -m pytest -q tests
+
+mission: setup
+	$(PY) -m tools.mission --mission $(MISSION) --scenario $(SCENARIO) \
+	  --seed $(SEED) --mode $(MODE) --warp $(WARP)
+
+console: setup
+	$(PY) -m tools.console --scenario $(SCENARIO) --seed $(SEED) --warp $(WARP)
+
+bench: setup
+	$(PY) -m tools.bench
+
+clean:
+	rm -rf bridge/lib runs .pytest_cache
