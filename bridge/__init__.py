@@ -1,0 +1,1 @@
+"""ZeroMQ bridge: the message schema and the Python service framework and client."""

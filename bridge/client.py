@@ -1,0 +1,127 @@
+"""Request/reply client after the zguide's Lazy Pirate.
+
+`Client.request` sends one message on a REQ socket, waits for the reply with a
+timeout, and on timeout closes the socket (linger 0), re-creates it, reconnects
+and resends, up to ``retries`` more times. Every request carries a fresh
+sequence number; a reply whose ``seq`` does not match is discarded (a stale
+answer to an earlier try). Replies are validated against the schema. An
+``error`` reply raises `BridgeRefused`.
+
+One client per thread: ZeroMQ sockets are not thread-safe.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+
+import zmq
+
+from .schema import SCHEMA, Schema, SchemaError, decode, encode
+
+
+class BridgeTimeout(TimeoutError):
+    """No valid reply after every try."""
+
+    def __init__(self, endpoint: str, tries: int, msg_type: str):
+        super().__init__(f"no reply from {endpoint} to {msg_type} after {tries} tries")
+        self.endpoint = endpoint
+        self.tries = tries
+
+
+class BridgeRefused(RuntimeError):
+    """The peer answered with an ``error`` reply."""
+
+    def __init__(self, reason: str, field: str):
+        super().__init__(f"refused: {reason}" + (f" (field '{field}')" if field else ""))
+        self.reason = reason
+        self.field = field
+
+
+class Client:
+    """A Lazy Pirate REQ client of one endpoint.
+
+    Parameters
+    ----------
+    endpoint : str
+        e.g. ``tcp://127.0.0.1:5555``.
+    timeout_s : float or None
+        Reply timeout per try, seconds; ``None`` waits for ever.
+    retries : int
+        Extra tries after the first (each on a fresh socket).
+    """
+
+    def __init__(self, endpoint: str, timeout_s: float | None = 2.5, retries: int = 3,
+                 schema: Schema = SCHEMA, context: zmq.Context | None = None):
+        self.endpoint = endpoint
+        self.timeout_s = timeout_s
+        self.retries = retries
+        self.schema = schema
+        self._own_ctx = context is None
+        self.ctx = context or zmq.Context()
+        self._seq = itertools.count(1)
+        self.sock = None
+        self._open()
+
+    def _open(self) -> None:
+        self.sock = self.ctx.socket(zmq.REQ)
+        self.sock.setsockopt(zmq.LINGER, 0)
+        self.sock.connect(self.endpoint)
+
+    def _reopen(self) -> None:
+        self.sock.close(linger=0)
+        self._open()
+
+    def request(self, msg_type: str, timeout_s: float | None | str = "default", **fields) -> dict:
+        """Send ``{type, seq, **fields}`` and return the validated reply.
+
+        Raises
+        ------
+        SchemaError
+            The request itself does not conform (nothing is sent).
+        BridgeTimeout
+            No reply after ``1 + retries`` tries.
+        BridgeRefused
+            The peer answered ``error``.
+        """
+        seq = next(self._seq)
+        msg = {"type": msg_type, "seq": seq}
+        msg.update(fields)
+        data = encode(msg, self.schema)
+        timeout = self.timeout_s if timeout_s == "default" else timeout_s
+        expected = self.schema.reply_type(msg_type)
+        tries = 1 + self.retries
+        for attempt in range(tries):
+            self.sock.send(data)
+            deadline = None if timeout is None else time.monotonic() + timeout
+            while True:
+                wait_ms = None if deadline is None else max(0, int((deadline - time.monotonic()) * 1000))
+                if not self.sock.poll(wait_ms, zmq.POLLIN):
+                    break               # timed out this try
+                raw = self.sock.recv()
+                try:
+                    reply = decode(raw, self.schema)
+                except SchemaError:
+                    break               # garbage from the peer: treat as no reply
+                if reply["seq"] != seq:
+                    continue            # stale (cannot happen on a fresh REQ, kept for safety)
+                if reply["type"] == "error":
+                    raise BridgeRefused(reply["reason"], reply["field"])
+                if expected is not None and reply["type"] != expected:
+                    raise BridgeRefused(f"reply type {reply['type']} does not answer {msg_type}", "type")
+                return reply
+            self._reopen()
+        raise BridgeTimeout(self.endpoint, tries, msg_type)
+
+    def close(self) -> None:
+        """Close the socket (linger 0) and, if owned, the context."""
+        if self.sock is not None and not self.sock.closed:
+            self.sock.close(linger=0)
+        if self._own_ctx:
+            self.ctx.term()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

@@ -1,0 +1,215 @@
+"""A small request/reply service framework on pyzmq.
+
+A `Service` binds one ROUTER socket (loopback, OS-chosen port by default),
+receives requests, validates them against ``bridge/schema.json``, dispatches
+them by message type to handlers, and sends the replies. A handler may defer
+its reply (return `DEFER`) and answer later with `Service.reply`; the tactical
+level uses this to hold the world's tick while the strategic level decides.
+
+Every malformed request (not JSON, unknown type, missing/extra field, wrong
+type, NaN/infinity, oversize) gets an ``error`` reply naming the problem and is
+counted in `Service.rejected`; the service goes on. A handler that raises gets
+an ``error`` reply too. Nothing received is evaluated.
+
+``ping`` and ``shutdown`` are answered by the framework itself. SIGTERM and
+SIGINT stop the loop cleanly; sockets close with linger 0.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import time
+import traceback
+from dataclasses import dataclass, field
+from typing import Callable
+
+import zmq
+
+from .schema import SCHEMA, Schema, SchemaError, decode, encode, error_reply
+
+#: Default bind address: loopback only, port chosen by the OS.
+DEFAULT_BIND = "tcp://127.0.0.1:*"
+
+#: Returned by a handler that will answer later with `Service.reply`.
+DEFER = object()
+
+
+@dataclass
+class Pending:
+    """A request whose reply is deferred: where to send it and what it answers."""
+
+    envelope: list
+    seq: int
+    request_type: str
+    received_at: float = field(default_factory=time.monotonic)
+
+
+class Service:
+    """One ROUTER socket, handlers by message type, deferred replies.
+
+    Parameters
+    ----------
+    name : str
+        Service name, answered in ``pong``.
+    bind : str
+        Endpoint to bind; ``tcp://127.0.0.1:*`` (default) lets the OS choose
+        the port; the chosen endpoint is `endpoint`. Binding beyond loopback
+        exposes the vehicle's control to the network: only on the user's
+        explicit request.
+    schema : Schema
+        The message schema (default: ``bridge/schema.json``).
+    log : callable, optional
+        ``log(str)`` for rejected requests and handler failures
+        (default: standard error).
+    """
+
+    def __init__(self, name: str, bind: str = DEFAULT_BIND, schema: Schema = SCHEMA,
+                 log: Callable[[str], None] | None = None, context: zmq.Context | None = None):
+        self.name = name
+        self.schema = schema
+        self._own_ctx = context is None
+        self.ctx = context or zmq.Context()
+        self.sock = self.ctx.socket(zmq.ROUTER)
+        self.sock.setsockopt(zmq.LINGER, 0)
+        self.sock.setsockopt(zmq.ROUTER_MANDATORY, 0)
+        self.sock.bind(bind)
+        self.endpoint = self.sock.getsockopt_string(zmq.LAST_ENDPOINT)
+        self.handlers: dict[str, Callable[[dict, Pending], object]] = {}
+        self.rejected = 0          # requests refused with an error reply
+        self.handled = 0           # requests answered normally
+        self.stopping = False
+        self.log = log or (lambda s: print(f"[{self.name}] {s}", file=sys.stderr, flush=True))
+        self.on("ping", lambda msg, p: {"type": "pong", "service": self.name, "pid": os.getpid()})
+        self.on("shutdown", self._on_shutdown)
+        self.on_shutdown: Callable[[], None] | None = None
+
+    # -- registration ---------------------------------------------------
+    def on(self, msg_type: str, handler: Callable[[dict, Pending], object]) -> None:
+        """Register ``handler(msg, pending) -> reply dict | DEFER`` for a type."""
+        self.schema.fields(msg_type)   # raises for a type the schema lacks
+        self.handlers[msg_type] = handler
+
+    def install_signal_handlers(self) -> None:
+        """SIGTERM and SIGINT make the loop stop at its next poll."""
+        def _stop(signum, frame):
+            self.stopping = True
+        signal.signal(signal.SIGTERM, _stop)
+        signal.signal(signal.SIGINT, _stop)
+
+    # -- replies --------------------------------------------------------
+    def reply(self, pending: Pending, reply: dict) -> None:
+        """Send the reply to a (possibly deferred) request.
+
+        The reply is validated against the schema; a reply that fails
+        validation is a bug of this service and is replaced by an ``error``.
+        """
+        reply = dict(reply)
+        reply["seq"] = pending.seq
+        expected = self.schema.reply_type(pending.request_type)
+        try:
+            if reply.get("type") not in (expected, "error"):
+                raise SchemaError(f"reply type {reply.get('type')!r} does not answer "
+                                  f"{pending.request_type}", "type")
+            data = encode(reply, self.schema)
+        except SchemaError as exc:
+            self.log(f"internal: invalid reply to {pending.request_type}: {exc}")
+            data = encode(error_reply(pending.seq, f"internal error: {exc.reason}", exc.field),
+                          self.schema)
+        try:
+            self.sock.send_multipart(pending.envelope + [data], zmq.NOBLOCK)
+        except zmq.ZMQError as exc:   # peer gone: nothing to do, it will retry
+            self.log(f"reply to {pending.request_type} not sent: {exc}")
+
+    def _refuse(self, envelope: list, seq: int, reason: str, field_name: str = "") -> None:
+        self.rejected += 1
+        self.log(f"refused: {reason}" + (f" (field {field_name})" if field_name else ""))
+        data = encode(error_reply(seq, reason, field_name), self.schema)
+        try:
+            self.sock.send_multipart(envelope + [data], zmq.NOBLOCK)
+        except zmq.ZMQError:
+            pass
+
+    # -- the loop -------------------------------------------------------
+    def handle_frames(self, frames: list) -> None:
+        """Validate and dispatch one received multipart message."""
+        if len(frames) < 2:
+            self.rejected += 1
+            return                      # no envelope: nowhere to reply
+        envelope, payload = frames[:-1], frames[-1]
+        try:
+            msg = decode(payload, self.schema)
+        except SchemaError as exc:
+            seq = _salvage_seq(payload)
+            self._refuse(envelope, seq, exc.reason, exc.field)
+            return
+        handler = self.handlers.get(msg["type"])
+        if handler is None:
+            self._refuse(envelope, msg["seq"], f"{self.name} does not handle {msg['type']}", "type")
+            return
+        pending = Pending(envelope, msg["seq"], msg["type"])
+        try:
+            result = handler(msg, pending)
+        except (SchemaError, ValueError, KeyError, TypeError) as exc:
+            self._refuse(envelope, msg["seq"], f"{msg['type']} refused: {exc}",
+                         getattr(exc, "field", ""))
+            return
+        except Exception as exc:  # noqa: BLE001 - the service must go on
+            self.log(f"handler for {msg['type']} failed:\n{traceback.format_exc()}")
+            self._refuse(envelope, msg["seq"], f"internal error: {type(exc).__name__}: {exc}")
+            return
+        self.handled += 1
+        if result is not DEFER:
+            self.reply(pending, result)
+
+    def poll(self, timeout_ms: int) -> int:
+        """Handle every request that arrives within ``timeout_ms``; return the count."""
+        n = 0
+        if self.sock.poll(timeout_ms, zmq.POLLIN):
+            while True:
+                try:
+                    frames = self.sock.recv_multipart(zmq.NOBLOCK, copy=True)
+                except zmq.Again:
+                    break
+                self.handle_frames(frames)
+                n += 1
+        return n
+
+    def run(self, idle: Callable[[], None] | None = None, poll_ms: int = 100) -> None:
+        """Serve until `stopping` is set (shutdown request or signal)."""
+        while not self.stopping:
+            self.poll(poll_ms)
+            if idle is not None and not self.stopping:
+                idle()
+        self.close()
+
+    def _on_shutdown(self, msg: dict, pending: Pending) -> dict:
+        self.stopping = True
+        if self.on_shutdown is not None:
+            self.on_shutdown()
+        return {"type": "ok"}
+
+    def close(self) -> None:
+        """Close the socket (linger 0) and, if owned, the context."""
+        if not self.sock.closed:
+            self.sock.close(linger=0)
+        if self._own_ctx:
+            self.ctx.term()
+
+    def announce(self) -> None:
+        """Print ``READY <endpoint>`` on stdout for the launcher."""
+        print(f"READY {self.endpoint}", flush=True)
+
+
+def _salvage_seq(payload: bytes) -> int:
+    """Best-effort seq of a refused request so that the client can match the error."""
+    import json
+    try:
+        obj = json.loads(payload.decode("utf-8"), parse_constant=lambda t: None)
+        seq = obj.get("seq") if isinstance(obj, dict) else None
+        if isinstance(seq, int) and not isinstance(seq, bool) and seq >= 0:
+            return seq
+    except Exception:  # noqa: BLE001 - garbage in, seq 0 out
+        pass
+    return 0

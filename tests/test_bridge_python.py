@@ -1,0 +1,203 @@
+"""Python side of the bridge: schema checks, a live service refusing every kind
+of malformed message and going on, and the Lazy Pirate client against an
+absent, slow and restarting peer."""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import time
+
+import pytest
+import zmq
+
+from bridge import schema
+from bridge.client import BridgeRefused, BridgeTimeout, Client
+from conftest import start_service, stop
+
+STATE_FIELDS = set(schema.SCHEMA.fields("state"))
+
+
+def raw_request(endpoint: str, payload: bytes, timeout_ms: int = 3000) -> dict:
+    """Send raw bytes on a fresh REQ socket and decode the JSON reply."""
+    ctx = zmq.Context()
+    s = ctx.socket(zmq.REQ)
+    s.setsockopt(zmq.LINGER, 0)
+    s.connect(endpoint)
+    try:
+        s.send(payload)
+        assert s.poll(timeout_ms), "service did not reply"
+        return json.loads(s.recv())
+    finally:
+        s.close()
+        ctx.term()
+
+
+# -- schema ----------------------------------------------------------------
+
+def test_every_type_has_fields_with_known_types_and_units_documented():
+    for name, spec in schema.SCHEMA.types.items():
+        assert "doc" in spec and "sender" in spec, name
+        for fname, f in spec["fields"].items():
+            assert f["type"] in {"float", "int", "bool", "string", "enum", "float_list"}
+            assert f.get("doc"), f"{name}.{fname} has no doc"
+            if f["type"] in ("float", "float_list"):
+                assert "unit" in f or "rad" in f["doc"] or name in ("start",), f"{name}.{fname}: no unit"
+
+
+def test_declared_replies_exist():
+    for name, spec in schema.SCHEMA.types.items():
+        if "reply" in spec:
+            assert spec["reply"] in schema.SCHEMA.types
+
+
+def good_state(seq=1):
+    return {"type": "state", "seq": seq, "t": 1.0, "action": "idle", "sonar_mode": "off",
+            "X_hat": 0.0, "Y_hat": 0.0, "psi": 0.0, "r": 0.0, "depth": 0.0,
+            "X_v": 0.0, "Y_v": 0.0, "last_fix_t": -1.0, "fixes": 0, "fault": ""}
+
+
+@pytest.mark.parametrize("mutate, field", [
+    (lambda m: m.pop("psi"), "psi"),
+    (lambda m: m.update(extra=1), "extra"),
+    (lambda m: m.update(psi="0.1"), "psi"),
+    (lambda m: m.update(psi=math.nan), "psi"),
+    (lambda m: m.update(psi=math.inf), "psi"),
+    (lambda m: m.update(fixes=1.5), "fixes"),
+    (lambda m: m.update(fixes=True), "fixes"),
+    (lambda m: m.update(type="nonsense"), "type"),
+    (lambda m: m.update(seq=-1), "seq"),
+    (lambda m: m.update(fault="x" * 1000), "fault"),
+])
+def test_validate_names_the_field(mutate, field):
+    m = good_state()
+    mutate(m)
+    with pytest.raises(schema.SchemaError) as ei:
+        schema.validate(m)
+    assert ei.value.field == field
+
+
+def test_decode_refuses_nan_literal_and_non_json_and_oversize():
+    with pytest.raises(schema.SchemaError, match="non-finite"):
+        schema.decode(json.dumps(good_state()).replace('"psi": 0.0', '"psi": NaN').encode())
+    with pytest.raises(schema.SchemaError, match="not JSON"):
+        schema.decode(b"{not json")
+    with pytest.raises(schema.SchemaError, match="exceeds"):
+        schema.decode(b" " * (schema.SCHEMA.max_message_bytes + 1))
+    with pytest.raises(schema.SchemaError, match="UTF-8"):
+        schema.decode(b"\xff\xfe")
+
+
+def test_encode_decode_round_trip_is_exact():
+    m = good_state()
+    m["psi"] = 0.1 + 0.2          # a float with a long repr
+    assert schema.decode(schema.encode(m)) == m
+
+
+# -- a live service ----------------------------------------------------------
+
+MALFORMED = [
+    (b"not json at all", "not JSON"),
+    (b"[1, 2, 3]", "not a JSON object"),
+    (json.dumps({"type": "warp_drive", "seq": 1}).encode(), "unknown message type"),
+    (json.dumps({"type": "ping"}).encode(), "seq"),
+    (json.dumps({"type": "ping", "seq": 2, "bogus": 1}).encode(), "unexpected field"),
+    (json.dumps({"type": "sensors", "seq": 3, "tick": 1, "t": 0.1, "psi": "north",
+                 "r": 0.0, "depth": 0.0}).encode(), "expected a number"),
+    (b'{"type": "sensors", "seq": 4, "tick": 1, "t": 0.1, "psi": NaN, "r": 0.0, "depth": 0.0}',
+     "non-finite"),
+    (b'{"type": "sensors", "seq": 5, "tick": 1, "t": 0.1, "psi": Infinity, "r": 0.0, "depth": 0.0}',
+     "non-finite"),
+    (json.dumps({"type": "ping", "seq": 6, "pad": "x" * 70000}).encode(), "exceeds"),
+    (json.dumps({"type": "sensors", "seq": 7, "tick": 1, "t": 0.1, "psi": 0.0, "r": 0.0,
+                 "depth": 0.0}).encode(), "does not handle"),
+]
+
+
+def test_live_service_refuses_each_malformed_message_and_goes_on(echo_service):
+    proc, ep = echo_service
+    for payload, expect in MALFORMED:
+        reply = raw_request(ep, payload)
+        assert reply["type"] == "error", payload[:60]
+        assert expect in reply["reason"], (expect, reply)
+        # and the service still answers a good request
+        with Client(ep, timeout_s=2.0, retries=0) as c:
+            assert c.request("ping")["type"] == "pong"
+    assert proc.poll() is None
+
+
+def test_error_reply_echoes_seq_of_a_parsable_request(echo_service):
+    _, ep = echo_service
+    reply = raw_request(ep, json.dumps({"type": "ping", "seq": 41, "bogus": 1}).encode())
+    assert reply["seq"] == 41 and reply["field"] == "bogus"
+
+
+def test_client_raises_refused_on_error_reply(echo_service):
+    _, ep = echo_service
+    with Client(ep, timeout_s=2.0, retries=0) as c:
+        with pytest.raises(BridgeRefused) as ei:
+            c.request("sensors", tick=0, t=0.0, psi=0.0, r=0.0, depth=0.0)
+        assert "does not handle" in ei.value.reason
+
+
+def test_client_refuses_to_send_an_invalid_request():
+    with Client("tcp://127.0.0.1:9", timeout_s=0.1, retries=0) as c:
+        with pytest.raises(schema.SchemaError):
+            c.request("sensors", tick=0, t=0.0, psi=math.nan, r=0.0, depth=0.0)
+
+
+def test_state_round_trip_has_every_field(echo_service):
+    _, ep = echo_service
+    with Client(ep) as c:
+        reply = c.request("state_query")
+    assert set(reply) - {"type", "seq"} == STATE_FIELDS
+
+
+# -- Lazy Pirate -------------------------------------------------------------
+
+def test_absent_peer_times_out_after_all_tries():
+    ctx = zmq.Context()
+    s = ctx.socket(zmq.ROUTER)
+    port = s.bind_to_random_port("tcp://127.0.0.1")
+    s.close(linger=0)          # the port is free now: nobody listens
+    ctx.term()
+    t0 = time.monotonic()
+    with Client(f"tcp://127.0.0.1:{port}", timeout_s=0.1, retries=2) as c:
+        with pytest.raises(BridgeTimeout) as ei:
+            c.request("ping")
+    assert ei.value.tries == 3
+    assert time.monotonic() - t0 >= 0.3
+
+
+def test_slow_peer_times_out_then_succeeds_with_longer_timeout():
+    proc, ep = start_service("bridge.echo_service", "--delay-s", "0.4")
+    try:
+        with Client(ep, timeout_s=0.1, retries=1) as c:
+            with pytest.raises(BridgeTimeout):
+                c.request("ping")
+        with Client(ep, timeout_s=2.0, retries=0) as c:
+            assert c.request("ping")["type"] == "pong"
+    finally:
+        stop(proc)
+
+
+def test_peer_restart_is_survived_by_retry():
+    proc, ep = start_service("bridge.echo_service")
+    c = Client(ep, timeout_s=0.3, retries=20)
+    try:
+        assert c.request("ping")["type"] == "pong"
+        stop(proc)
+        proc, ep2 = start_service("bridge.echo_service", "--bind", ep)
+        assert ep2 == ep
+        assert c.request("ping")["type"] == "pong"
+    finally:
+        c.close()
+        stop(proc)
+
+
+def test_service_exits_cleanly_on_sigterm_and_sigint():
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        proc, _ = start_service("bridge.echo_service")
+        proc.send_signal(sig)
+        assert proc.wait(5) == 0
