@@ -1,0 +1,1043 @@
+/*  zmq4pl.c -- a SWI-Prolog foreign library on libzmq.
+
+    Part of the Phoenix local-area navigation project (Marco & Healey,
+    AUV '96): the strategic level (SWI-Prolog) talks to the tactical level
+    (Python) over ZeroMQ through this library.  The Prolog interface is
+    bridge/prolog/zmq.pl, which documents every predicate; this file follows
+    the structure of SWI-Prolog's packages/clib (socket.c, memfile.c).
+
+    Design
+    ------
+    * Contexts and sockets are blobs (PL_blob_t) holding a pointer to a
+      C structure with a magic number.  Blob atoms are garbage collected.
+    * A socket registers its context's blob atom while it is open, so a
+      context is never released while a socket uses it.
+    * Release hooks (atom GC) never block: a socket is closed with linger 0
+      (zmq_close() itself never blocks); a context is terminated by a
+      detached helper thread, never by zmq_ctx_term() in the GC itself.
+    * Contexts are created with ZMQ_BLOCKY = 0, so every socket starts with
+      linger 0 and zmq_ctx_term() never waits for unsent messages.
+    * A socket records the Prolog thread that created it; using it from
+      another thread raises permission_error(use, zmq_socket, S) (libzmq
+      sockets are not thread-safe).  A closed socket raises
+      existence_error(zmq_socket, S).
+    * Every wait (send under back-pressure, receive, poll) polls in slices
+      of ZMQ4PL_SLICE_MS and calls PL_handle_signals() between slices, so
+      Ctrl-C and thread_signal/2 interrupt it.
+    * libzmq errors are raised as error(zmq_error(Name, Message), _) where
+      Name is the lower-case errno symbol (eagain, efsm, eterm, einval, ...)
+      and Message the zmq_strerror() text (a string).
+    * Frames: on receive, encoding `octet` gives each frame as a string
+      whose characters are its bytes (ISO Latin-1, so binary ROUTER
+      identities survive); encoding `utf8` decodes every frame as UTF-8 and
+      raises representation_error(utf8) if a frame is not valid UTF-8.  On
+      send a frame is text (string, atom, code or char list) sent as bytes
+      (every character must be < 256) or, wrapped as utf8(Text), encoded as
+      UTF-8; bytes(Text) forces the byte form.
+*/
+
+#include <SWI-Prolog.h>
+#include <SWI-Stream.h>
+#include <zmq.h>
+#include <errno.h>
+#include <pthread.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+/** Length in milliseconds of one wait slice: the longest time a blocked
+    send, receive or poll goes without checking for signals (Ctrl-C,
+    thread_signal/2).  Shorter slices react faster and cost more wake-ups. */
+#define ZMQ4PL_SLICE_MS 20
+
+/** Frames held on the C stack before a send or receive allocates. */
+#define ZMQ4PL_STATIC_FRAMES 8
+
+/** Largest value accepted for ZMQ_LAST_ENDPOINT read-back, bytes. */
+#define ZMQ4PL_ENDPOINT_MAX 1024
+
+#define CTX_MAGIC  0x7a637478		/* "zctx" */
+#define SOCK_MAGIC 0x7a736f63		/* "zsoc" */
+
+typedef struct zctx
+{ int		magic;			/* CTX_MAGIC */
+  void	       *handle;			/* libzmq context, NULL when closed */
+  int		nsockets;		/* open sockets (atomic) */
+  atom_t	symbol;			/* the blob atom */
+} zctx;
+
+typedef struct zsock
+{ int		magic;			/* SOCK_MAGIC */
+  void	       *handle;			/* libzmq socket, NULL when closed */
+  int		type;			/* ZMQ_REQ, ... */
+  int		owner;			/* PL_thread_self() of the creator */
+  zctx	       *ctx;			/* its context */
+  atom_t	ctx_symbol;		/* registered while open */
+  atom_t	symbol;			/* the blob atom */
+} zsock;
+
+
+		 /*******************************
+		 *	       ERRORS		*
+		 *******************************/
+
+static const char *
+errno_name(int e)
+{ switch(e)
+  { case EAGAIN:		return "eagain";
+    case EINTR:			return "eintr";
+    case EINVAL:		return "einval";
+    case EFAULT:		return "efault";
+    case ENOMEM:		return "enomem";
+    case ENODEV:		return "enodev";
+    case EMFILE:		return "emfile";
+    case ENOENT:		return "enoent";
+    case EACCES:		return "eacces";
+    case ETIMEDOUT:		return "etimedout";
+    case EPROTONOSUPPORT:	return "eprotonosupport";
+    case EADDRINUSE:		return "eaddrinuse";
+    case EADDRNOTAVAIL:		return "eaddrnotavail";
+    case ECONNREFUSED:		return "econnrefused";
+    case EHOSTUNREACH:		return "ehostunreach";
+    case ENOTSOCK:		return "enotsock";
+    case ENOTSUP:		return "enotsup";
+    case EMSGSIZE:		return "emsgsize";
+    case EFSM:			return "efsm";
+    case ENOCOMPATPROTO:	return "enocompatproto";
+    case ETERM:			return "eterm";
+    case EMTHREAD:		return "emthread";
+    default:			return "unknown";
+  }
+}
+
+/* Raise error(zmq_error(Name, Message), context(Pred/Arity, _)) for the
+   current zmq_errno().  Always returns FALSE. */
+static int
+zmq_raise(const char *pred, int arity)
+{ int e = zmq_errno();
+  term_t ex = PL_new_term_ref();
+
+  if ( !ex ||
+       !PL_unify_term(ex,
+		      PL_FUNCTOR_CHARS, "error", 2,
+		        PL_FUNCTOR_CHARS, "zmq_error", 2,
+		          PL_CHARS, errno_name(e),
+		          PL_STRING, zmq_strerror(e),
+		        PL_FUNCTOR_CHARS, "context", 2,
+		          PL_FUNCTOR_CHARS, "/", 2,
+		            PL_CHARS, pred,
+		            PL_INT, arity,
+		          PL_VARIABLE) )
+    return FALSE;
+  return PL_raise_exception(ex);
+}
+
+
+		 /*******************************
+		 *	   CONTEXT BLOB		*
+		 *******************************/
+
+static void *
+ctx_reaper(void *data)
+{ zctx *c = data;
+
+  if ( c->handle )
+    zmq_ctx_term(c->handle);
+  free(c);
+  return NULL;
+}
+
+static int
+release_ctx(atom_t a)
+{ zctx *c = *(zctx**)PL_blob_data(a, NULL, NULL);
+
+  c->magic = 0;
+  if ( c->handle )
+  { pthread_t tid;			/* never block atom GC */
+    pthread_attr_t attr;
+    int rc;
+
+    pthread_attr_init(&attr);
+    pthread_attr_setdetachstate(&attr, PTHREAD_CREATE_DETACHED);
+    rc = pthread_create(&tid, &attr, ctx_reaper, c);
+    pthread_attr_destroy(&attr);
+    if ( rc != 0 )
+      return TRUE;			/* cannot reap: leak, never block */
+  } else
+  { free(c);
+  }
+  return TRUE;
+}
+
+static int
+compare_ptr(atom_t a, atom_t b)
+{ void *pa = *(void**)PL_blob_data(a, NULL, NULL);
+  void *pb = *(void**)PL_blob_data(b, NULL, NULL);
+
+  return pa > pb ? 1 : pa < pb ? -1 : 0;
+}
+
+static int
+write_ctx(IOSTREAM *s, atom_t a, int flags)
+{ zctx *c = *(zctx**)PL_blob_data(a, NULL, NULL);
+  (void)flags;
+
+  Sfprintf(s, "<zmq_context>(%p)", c);
+  return TRUE;
+}
+
+static void
+acquire_ctx(atom_t a)
+{ zctx *c = *(zctx**)PL_blob_data(a, NULL, NULL);
+  c->symbol = a;
+}
+
+static PL_blob_t ctx_blob =
+{ PL_BLOB_MAGIC,
+  PL_BLOB_UNIQUE,
+  "zmq_context",
+  release_ctx,
+  compare_ptr,
+  write_ctx,
+  acquire_ctx,
+  NULL, NULL, 0,
+  {NULL}, 0, 0, NULL, 0
+};
+
+static int
+get_ctx(term_t t, zctx **cp)
+{ void *data;
+  PL_blob_t *type;
+
+  if ( PL_get_blob(t, &data, NULL, &type) && type == &ctx_blob )
+  { zctx *c = *(zctx**)data;
+
+    if ( c->magic != CTX_MAGIC )
+      return PL_existence_error("zmq_context", t);
+    if ( !c->handle )
+      return PL_existence_error("zmq_context", t);
+    *cp = c;
+    return TRUE;
+  }
+  return PL_type_error("zmq_context", t);
+}
+
+static foreign_t
+pl_context_new(term_t t)
+{ zctx *c = calloc(1, sizeof(*c));
+
+  if ( !c )
+    return PL_resource_error("memory");
+  if ( !(c->handle = zmq_ctx_new()) )
+  { free(c);
+    return zmq_raise("zmq_context_new", 1);
+  }
+  zmq_ctx_set(c->handle, ZMQ_BLOCKY, 0);	/* default linger 0 */
+  c->magic = CTX_MAGIC;
+  if ( PL_unify_blob(t, &c, sizeof(c), &ctx_blob) )
+    return TRUE;
+  zmq_ctx_term(c->handle);		/* no sockets: does not wait */
+  c->handle = NULL;
+  return FALSE;				/* the blob (if any) frees c */
+}
+
+static foreign_t
+pl_context_close(term_t t)
+{ void *data;
+  PL_blob_t *type;
+
+  if ( PL_get_blob(t, &data, NULL, &type) && type == &ctx_blob )
+  { zctx *c = *(zctx**)data;
+
+    if ( c->magic != CTX_MAGIC || !c->handle )
+      return TRUE;			/* closing twice is fine */
+    if ( __atomic_load_n(&c->nsockets, __ATOMIC_SEQ_CST) > 0 )
+      return PL_permission_error("close", "zmq_context", t);
+    if ( zmq_ctx_term(c->handle) != 0 )
+      return zmq_raise("zmq_context_close", 1);
+    c->handle = NULL;
+    return TRUE;
+  }
+  return PL_type_error("zmq_context", t);
+}
+
+
+		 /*******************************
+		 *	    SOCKET BLOB		*
+		 *******************************/
+
+/* Close the libzmq socket of s, never blocking.  Used by explicit close
+   (in the owner thread) and by the GC release hook (any thread, once the
+   blob is unreachable: the full barrier makes the migration safe). */
+static void
+close_socket(zsock *s)
+{ if ( s->handle )
+  { int linger = 0;
+
+    __sync_synchronize();
+    zmq_setsockopt(s->handle, ZMQ_LINGER, &linger, sizeof(linger));
+    zmq_close(s->handle);
+    s->handle = NULL;
+    __atomic_sub_fetch(&s->ctx->nsockets, 1, __ATOMIC_SEQ_CST);
+    if ( s->ctx_symbol )
+    { atom_t a = s->ctx_symbol;
+      s->ctx_symbol = 0;
+      PL_unregister_atom(a);
+    }
+  }
+}
+
+static int
+release_socket(atom_t a)
+{ zsock *s = *(zsock**)PL_blob_data(a, NULL, NULL);
+
+  close_socket(s);
+  s->magic = 0;
+  free(s);
+  return TRUE;
+}
+
+static int
+write_socket(IOSTREAM *s, atom_t a, int flags)
+{ zsock *z = *(zsock**)PL_blob_data(a, NULL, NULL);
+  (void)flags;
+
+  Sfprintf(s, "<zmq_socket>(%p)", z);
+  return TRUE;
+}
+
+static void
+acquire_socket(atom_t a)
+{ zsock *s = *(zsock**)PL_blob_data(a, NULL, NULL);
+  s->symbol = a;
+}
+
+static PL_blob_t socket_blob =
+{ PL_BLOB_MAGIC,
+  PL_BLOB_UNIQUE,
+  "zmq_socket",
+  release_socket,
+  compare_ptr,
+  write_socket,
+  acquire_socket,
+  NULL, NULL, 0,
+  {NULL}, 0, 0, NULL, 0
+};
+
+/* Get an open socket owned by the calling thread. */
+static int
+get_socket(term_t t, zsock **sp)
+{ void *data;
+  PL_blob_t *type;
+
+  if ( PL_get_blob(t, &data, NULL, &type) && type == &socket_blob )
+  { zsock *s = *(zsock**)data;
+
+    if ( s->magic != SOCK_MAGIC || !s->handle )
+      return PL_existence_error("zmq_socket", t);
+    if ( s->owner != PL_thread_self() )
+      return PL_permission_error("use", "zmq_socket", t);
+    *sp = s;
+    return TRUE;
+  }
+  return PL_type_error("zmq_socket", t);
+}
+
+typedef struct { const char *name; int value; } name_value;
+
+static const name_value socket_types[] =
+{ { "req",    ZMQ_REQ },
+  { "rep",    ZMQ_REP },
+  { "dealer", ZMQ_DEALER },
+  { "router", ZMQ_ROUTER },
+  { "pub",    ZMQ_PUB },
+  { "sub",    ZMQ_SUB },
+  { "xpub",   ZMQ_XPUB },
+  { "xsub",   ZMQ_XSUB },
+  { "push",   ZMQ_PUSH },
+  { "pull",   ZMQ_PULL },
+  { "pair",   ZMQ_PAIR },
+  { NULL, 0 }
+};
+
+static foreign_t
+pl_socket_new(term_t tctx, term_t ttype, term_t tsock)
+{ zctx *c = NULL;
+  char *tname;
+  const name_value *nv;
+  zsock *s;
+
+  if ( !get_ctx(tctx, &c) )
+    return FALSE;
+  if ( !PL_get_atom_chars(ttype, &tname) )
+    return PL_type_error("atom", ttype);
+  for(nv = socket_types; nv->name; nv++)
+  { if ( strcmp(nv->name, tname) == 0 )
+      break;
+  }
+  if ( !nv->name )
+    return PL_domain_error("zmq_socket_type", ttype);
+
+  if ( !(s = calloc(1, sizeof(*s))) )
+    return PL_resource_error("memory");
+  if ( !(s->handle = zmq_socket(c->handle, nv->value)) )
+  { free(s);
+    return zmq_raise("zmq_socket_new", 3);
+  }
+  s->magic = SOCK_MAGIC;
+  s->type = nv->value;
+  s->owner = PL_thread_self();
+  s->ctx = c;
+  s->ctx_symbol = c->symbol;
+  PL_register_atom(c->symbol);		/* context lives while we do */
+  __atomic_add_fetch(&c->nsockets, 1, __ATOMIC_SEQ_CST);
+
+  if ( PL_unify_blob(tsock, &s, sizeof(s), &socket_blob) )
+    return TRUE;
+  close_socket(s);			/* the blob (if any) frees s */
+  return FALSE;
+}
+
+static foreign_t
+pl_socket_close(term_t t)
+{ void *data;
+  PL_blob_t *type;
+
+  if ( PL_get_blob(t, &data, NULL, &type) && type == &socket_blob )
+  { zsock *s = *(zsock**)data;
+
+    if ( s->magic != SOCK_MAGIC || !s->handle )
+      return TRUE;			/* closing twice is fine */
+    if ( s->owner != PL_thread_self() )
+      return PL_permission_error("close", "zmq_socket", t);
+    close_socket(s);
+    return TRUE;
+  }
+  return PL_type_error("zmq_socket", t);
+}
+
+/* zmq_socket_open(+S): true if S is a socket that is not closed. */
+static foreign_t
+pl_socket_is_open(term_t t)
+{ void *data;
+  PL_blob_t *type;
+
+  if ( PL_get_blob(t, &data, NULL, &type) && type == &socket_blob )
+  { zsock *s = *(zsock**)data;
+    return s->magic == SOCK_MAGIC && s->handle != NULL;
+  }
+  return PL_type_error("zmq_socket", t);
+}
+
+
+		 /*******************************
+		 *	      OPTIONS		*
+		 *******************************/
+
+static const name_value int_options[] =
+{ { "linger",		   ZMQ_LINGER },
+  { "sndhwm",		   ZMQ_SNDHWM },
+  { "rcvhwm",		   ZMQ_RCVHWM },
+  { "immediate",	   ZMQ_IMMEDIATE },
+  { "req_relaxed",	   ZMQ_REQ_RELAXED },
+  { "req_correlate",	   ZMQ_REQ_CORRELATE },
+  { "router_mandatory",	   ZMQ_ROUTER_MANDATORY },
+  { "reconnect_ivl",	   ZMQ_RECONNECT_IVL },
+  { "reconnect_ivl_max",   ZMQ_RECONNECT_IVL_MAX },
+  { "sndbuf",		   ZMQ_SNDBUF },
+  { "rcvbuf",		   ZMQ_RCVBUF },
+  { "conflate",		   ZMQ_CONFLATE },
+  { "ipv6",		   ZMQ_IPV6 },
+  { "type",		   ZMQ_TYPE },		/* read only */
+  { "rcvmore",		   ZMQ_RCVMORE },	/* read only */
+  { NULL, 0 }
+};
+
+static const name_value bytes_options[] =
+{ { "subscribe",	   ZMQ_SUBSCRIBE },	/* write only */
+  { "unsubscribe",	   ZMQ_UNSUBSCRIBE },	/* write only */
+  { "routing_id",	   ZMQ_ROUTING_ID },
+  { "last_endpoint",	   ZMQ_LAST_ENDPOINT },	/* read only */
+  { NULL, 0 }
+};
+
+static const name_value *
+lookup(const name_value *table, const char *name)
+{ for(; table->name; table++)
+  { if ( strcmp(table->name, name) == 0 )
+      return table;
+  }
+  return NULL;
+}
+
+/* zmq_setsockopt(+Socket, +Option): Option is Name(Value). */
+static foreign_t
+pl_setsockopt(term_t tsock, term_t topt)
+{ zsock *s = NULL;
+  atom_t name;
+  size_t arity;
+  const name_value *nv;
+  term_t arg = PL_new_term_ref();
+
+  if ( !get_socket(tsock, &s) )
+    return FALSE;
+  if ( !PL_get_name_arity(topt, &name, &arity) || arity != 1 )
+    return PL_type_error("zmq_option", topt);
+  _PL_get_arg(1, topt, arg);
+
+  if ( (nv = lookup(int_options, PL_atom_chars(name))) )
+  { int v, rc;
+
+    if ( nv->value == ZMQ_TYPE || nv->value == ZMQ_RCVMORE )
+      return PL_permission_error("set", "zmq_option", topt);
+    if ( PL_is_atom(arg) )		/* true/false for boolean options */
+    { int b;
+      if ( !PL_get_bool_ex(arg, &b) )
+	return FALSE;
+      v = b;
+    } else if ( !PL_get_integer_ex(arg, &v) )
+      return FALSE;
+    rc = zmq_setsockopt(s->handle, nv->value, &v, sizeof(v));
+    return rc == 0 ? TRUE : zmq_raise("zmq_setsockopt", 2);
+  }
+  if ( (nv = lookup(bytes_options, PL_atom_chars(name))) )
+  { char *data;
+    size_t len;
+
+    if ( nv->value == ZMQ_LAST_ENDPOINT )
+      return PL_permission_error("set", "zmq_option", topt);
+    if ( !PL_get_nchars(arg, &len, &data,
+			CVT_ATOM|CVT_STRING|CVT_LIST|CVT_EXCEPTION|
+			REP_ISO_LATIN_1) )
+      return FALSE;
+    if ( zmq_setsockopt(s->handle, nv->value, data, len) != 0 )
+      return zmq_raise("zmq_setsockopt", 2);
+    return TRUE;
+  }
+  return PL_domain_error("zmq_option", topt);
+}
+
+/* zmq_getsockopt(+Socket, ?Option): Option is Name(Value). */
+static foreign_t
+pl_getsockopt(term_t tsock, term_t topt)
+{ zsock *s = NULL;
+  atom_t name;
+  size_t arity;
+  const name_value *nv;
+  term_t arg = PL_new_term_ref();
+
+  if ( !get_socket(tsock, &s) )
+    return FALSE;
+  if ( !PL_get_name_arity(topt, &name, &arity) || arity != 1 )
+    return PL_type_error("zmq_option", topt);
+  _PL_get_arg(1, topt, arg);
+
+  if ( (nv = lookup(int_options, PL_atom_chars(name))) )
+  { int v;
+    size_t len = sizeof(v);
+
+    if ( zmq_getsockopt(s->handle, nv->value, &v, &len) != 0 )
+      return zmq_raise("zmq_getsockopt", 2);
+    return PL_unify_integer(arg, v);
+  }
+  if ( (nv = lookup(bytes_options, PL_atom_chars(name))) )
+  { char buf[ZMQ4PL_ENDPOINT_MAX];
+    size_t len = sizeof(buf);
+
+    if ( nv->value == ZMQ_SUBSCRIBE || nv->value == ZMQ_UNSUBSCRIBE )
+      return PL_permission_error("get", "zmq_option", topt);
+    if ( zmq_getsockopt(s->handle, nv->value, buf, &len) != 0 )
+      return zmq_raise("zmq_getsockopt", 2);
+    if ( nv->value == ZMQ_LAST_ENDPOINT && len > 0 )
+      len--;				/* drop the terminating NUL */
+    return PL_unify_chars(arg, PL_STRING|REP_ISO_LATIN_1, len, buf);
+  }
+  return PL_domain_error("zmq_option", topt);
+}
+
+
+		 /*******************************
+		 *	  BIND / CONNECT	*
+		 *******************************/
+
+static int
+get_endpoint(term_t t, char **ep)
+{ return PL_get_chars(t, ep, CVT_ATOM|CVT_STRING|CVT_LIST|CVT_EXCEPTION|
+			     REP_UTF8|BUF_STACK);
+}
+
+/* zmq_bind(+Socket, +Endpoint, -Bound): Bound is the endpoint actually
+   bound (ZMQ_LAST_ENDPOINT), e.g. tcp://127.0.0.1:41234 for tcp://...:* */
+static foreign_t
+pl_bind(term_t tsock, term_t tep, term_t tbound)
+{ zsock *s = NULL;
+  char *ep;
+  char buf[ZMQ4PL_ENDPOINT_MAX];
+  size_t len = sizeof(buf);
+
+  if ( !get_socket(tsock, &s) || !get_endpoint(tep, &ep) )
+    return FALSE;
+  if ( zmq_bind(s->handle, ep) != 0 )
+    return zmq_raise("zmq_bind", 3);
+  if ( zmq_getsockopt(s->handle, ZMQ_LAST_ENDPOINT, buf, &len) != 0 )
+    return zmq_raise("zmq_bind", 3);
+  if ( len > 0 )
+    len--;
+  return PL_unify_chars(tbound, PL_STRING|REP_UTF8, len, buf);
+}
+
+static foreign_t
+pl_connect(term_t tsock, term_t tep)
+{ zsock *s = NULL;
+  char *ep;
+
+  if ( !get_socket(tsock, &s) || !get_endpoint(tep, &ep) )
+    return FALSE;
+  if ( zmq_connect(s->handle, ep) != 0 )
+    return zmq_raise("zmq_connect", 2);
+  return TRUE;
+}
+
+static foreign_t
+pl_disconnect(term_t tsock, term_t tep)
+{ zsock *s = NULL;
+  char *ep;
+
+  if ( !get_socket(tsock, &s) || !get_endpoint(tep, &ep) )
+    return FALSE;
+  if ( zmq_disconnect(s->handle, ep) != 0 )
+    return zmq_raise("zmq_disconnect", 2);
+  return TRUE;
+}
+
+
+		 /*******************************
+		 *	       WAITING		*
+		 *******************************/
+
+static int64_t
+now_ms(void)
+{ struct timespec ts;
+
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return (int64_t)ts.tv_sec*1000 + ts.tv_nsec/1000000;
+}
+
+/* Timeout: a non-negative integer (ms) or the atom `infinite` (-1). */
+static int
+get_timeout(term_t t, int64_t *ms)
+{ atom_t a;
+
+  if ( PL_get_atom(t, &a) )
+  { if ( strcmp(PL_atom_chars(a), "infinite") == 0 )
+    { *ms = -1;
+      return TRUE;
+    }
+    return PL_domain_error("zmq_timeout", t);
+  }
+  if ( !PL_get_int64_ex(t, ms) )
+    return FALSE;
+  if ( *ms < 0 )
+    return PL_domain_error("zmq_timeout", t);
+  return TRUE;
+}
+
+/* Poll items for up to timeout_ms (-1: forever) in slices, handling
+   signals between slices.  Returns the number of ready items (0 on
+   timeout) or -1 with a pending Prolog exception. */
+static int
+wait_items(zmq_pollitem_t *items, int n, int64_t timeout_ms,
+	   const char *pred, int arity)
+{ int64_t deadline = timeout_ms < 0 ? 0 : now_ms() + timeout_ms;
+
+  for(;;)
+  { long slice = ZMQ4PL_SLICE_MS;
+    int rc;
+
+    if ( timeout_ms >= 0 )
+    { int64_t left = deadline - now_ms();
+      if ( left < 0 )
+	left = 0;
+      if ( left < slice )
+	slice = (long)left;
+    }
+    rc = zmq_poll(items, n, slice);
+    if ( rc > 0 )
+      return rc;
+    if ( rc < 0 && zmq_errno() != EINTR )
+    { zmq_raise(pred, arity);
+      return -1;
+    }
+    if ( PL_handle_signals() < 0 )
+      return -1;
+    if ( timeout_ms >= 0 && now_ms() >= deadline )
+      return 0;
+  }
+}
+
+
+		 /*******************************
+		 *	       SENDING		*
+		 *******************************/
+
+/* Fill msg from one frame term: Text (bytes), bytes(Text) or utf8(Text). */
+static int
+frame_to_msg(term_t frame, zmq_msg_t *msg)
+{ term_t text = frame;
+  int rep = REP_ISO_LATIN_1;
+  atom_t name;
+  size_t arity, len;
+  char *data;
+
+  if ( PL_get_name_arity(frame, &name, &arity) && arity == 1 )
+  { const char *n = PL_atom_chars(name);
+
+    text = PL_new_term_ref();
+    _PL_get_arg(1, frame, text);
+    if ( strcmp(n, "utf8") == 0 )
+      rep = REP_UTF8;
+    else if ( strcmp(n, "bytes") != 0 )
+      return PL_type_error("zmq_frame", frame);
+  }
+  if ( !PL_get_nchars(text, &len, &data,
+		      CVT_ATOM|CVT_STRING|CVT_LIST|CVT_EXCEPTION|
+		      rep|BUF_DISCARDABLE) )
+    return FALSE;
+  if ( zmq_msg_init_size(msg, len) != 0 )
+    return zmq_raise("zmq_send_multipart", 3);
+  memcpy(zmq_msg_data(msg), data, len);
+  return TRUE;
+}
+
+/* zmq_send_multipart(+Socket, +Frames, +TimeoutMs) is semidet.
+   Fails if the message could not be queued within TimeoutMs. */
+static foreign_t
+pl_send_multipart(term_t tsock, term_t tframes, term_t ttimeout)
+{ zsock *s = NULL;
+  int64_t timeout = 0;
+  zmq_msg_t fixed[ZMQ4PL_STATIC_FRAMES];
+  zmq_msg_t *msgs = fixed;
+  size_t n = 0, cap = ZMQ4PL_STATIC_FRAMES, i;
+  term_t tail = PL_copy_term_ref(tframes);
+  term_t head = PL_new_term_ref();
+  int rc = FALSE;
+
+  if ( !get_socket(tsock, &s) || !get_timeout(ttimeout, &timeout) )
+    return FALSE;
+
+  while( PL_get_list(tail, head, tail) )	/* build every frame first */
+  { if ( n == cap )
+    { zmq_msg_t *m2 = malloc(2*cap*sizeof(*m2));
+      if ( !m2 )
+      { PL_resource_error("memory");
+	goto out;
+      }
+      memcpy(m2, msgs, n*sizeof(*m2));
+      if ( msgs != fixed )
+	free(msgs);
+      msgs = m2;
+      cap *= 2;
+    }
+    if ( !frame_to_msg(head, &msgs[n]) )
+      goto out;
+    n++;
+  }
+  if ( !PL_get_nil(tail) )
+  { PL_type_error("list", tframes);
+    goto out;
+  }
+  if ( n == 0 )
+  { PL_domain_error("non_empty_list", tframes);
+    goto out;
+  }
+
+  for(i = 0; i < n; i++)
+  { int flags = (i+1 < n ? ZMQ_SNDMORE : 0) | ZMQ_DONTWAIT;
+
+    for(;;)
+    { if ( zmq_msg_send(&msgs[i], s->handle, flags) >= 0 )
+	break;
+      if ( zmq_errno() == EAGAIN )
+      { zmq_pollitem_t item = { s->handle, 0, ZMQ_POLLOUT, 0 };
+	int ready = wait_items(&item, 1, timeout, "zmq_send_multipart", 3);
+
+	if ( ready < 0 )
+	  goto out;
+	if ( ready == 0 )
+	{ if ( i == 0 )
+	    goto out;			/* nothing sent: fail (timeout) */
+	  timeout = -1;			/* never leave a partial message */
+	}
+	continue;
+      }
+      if ( zmq_errno() == EINTR )
+      { if ( PL_handle_signals() < 0 )
+	  goto out;
+	continue;
+      }
+      zmq_raise("zmq_send_multipart", 3);
+      goto out;
+    }
+  }
+  rc = TRUE;
+
+out:
+  for(i = 0; i < n; i++)
+    zmq_msg_close(&msgs[i]);		/* no-op for sent messages */
+  if ( msgs != fixed )
+    free(msgs);
+  return rc;
+}
+
+
+		 /*******************************
+		 *	      RECEIVING		*
+		 *******************************/
+
+/* Strict UTF-8 check (no overlongs, no surrogates, <= U+10FFFF). */
+static int
+valid_utf8(const unsigned char *s, size_t len)
+{ size_t i = 0;
+
+  while( i < len )
+  { unsigned c = s[i];
+    size_t need;
+    unsigned cp, min;
+
+    if ( c < 0x80 ) { i++; continue; }
+    else if ( (c & 0xe0) == 0xc0 ) { need = 1; cp = c & 0x1f; min = 0x80; }
+    else if ( (c & 0xf0) == 0xe0 ) { need = 2; cp = c & 0x0f; min = 0x800; }
+    else if ( (c & 0xf8) == 0xf0 ) { need = 3; cp = c & 0x07; min = 0x10000; }
+    else return FALSE;
+    if ( len - i <= need )
+      return FALSE;
+    for(size_t k = 1; k <= need; k++)
+    { unsigned cc = s[i+k];
+      if ( (cc & 0xc0) != 0x80 )
+	return FALSE;
+      cp = (cp << 6) | (cc & 0x3f);
+    }
+    if ( cp < min || cp > 0x10ffff || (cp >= 0xd800 && cp <= 0xdfff) )
+      return FALSE;
+    i += need + 1;
+  }
+  return TRUE;
+}
+
+static int
+get_encoding(term_t t, int *utf8)
+{ char *s;
+
+  if ( !PL_get_atom_chars(t, &s) )
+    return PL_type_error("atom", t);
+  if ( strcmp(s, "octet") == 0 )
+    *utf8 = FALSE;
+  else if ( strcmp(s, "utf8") == 0 )
+    *utf8 = TRUE;
+  else
+    return PL_domain_error("zmq_encoding", t);
+  return TRUE;
+}
+
+/* zmq_recv_multipart(+Socket, -Frames, +TimeoutMs, +Encoding) is semidet.
+   Fails if no message arrives within TimeoutMs. */
+static foreign_t
+pl_recv_multipart(term_t tsock, term_t tframes, term_t ttimeout,
+		  term_t tenc)
+{ zsock *s = NULL;
+  int64_t timeout = 0;
+  int utf8 = FALSE;
+  zmq_msg_t fixed[ZMQ4PL_STATIC_FRAMES];
+  zmq_msg_t *msgs = fixed;
+  size_t n = 0, cap = ZMQ4PL_STATIC_FRAMES, i;
+  int rc = FALSE;
+
+  if ( !get_socket(tsock, &s) || !get_timeout(ttimeout, &timeout) ||
+       !get_encoding(tenc, &utf8) )
+    return FALSE;
+
+  for(;;)				/* wait for the first frame */
+  { zmq_msg_init(&msgs[0]);
+    if ( zmq_msg_recv(&msgs[0], s->handle, ZMQ_DONTWAIT) >= 0 )
+      break;
+    zmq_msg_close(&msgs[0]);
+    if ( zmq_errno() == EAGAIN )
+    { zmq_pollitem_t item = { s->handle, 0, ZMQ_POLLIN, 0 };
+      int ready = wait_items(&item, 1, timeout, "zmq_recv_multipart", 4);
+
+      if ( ready <= 0 )
+	return FALSE;			/* timeout (fail) or exception */
+      continue;
+    }
+    if ( zmq_errno() == EINTR )
+    { if ( PL_handle_signals() < 0 )
+	return FALSE;
+      continue;
+    }
+    return zmq_raise("zmq_recv_multipart", 4);
+  }
+  n = 1;
+
+  while( zmq_msg_more(&msgs[n-1]) )	/* the rest is already here */
+  { if ( n == cap )
+    { zmq_msg_t *m2 = malloc(2*cap*sizeof(*m2));
+      if ( !m2 )
+      { PL_resource_error("memory");
+	goto out;			/* remaining parts: next recv */
+      }
+      memcpy(m2, msgs, n*sizeof(*m2));
+      if ( msgs != fixed )
+	free(msgs);
+      msgs = m2;
+      cap *= 2;
+    }
+    zmq_msg_init(&msgs[n]);
+    if ( zmq_msg_recv(&msgs[n], s->handle, ZMQ_DONTWAIT) < 0 )
+    { zmq_msg_close(&msgs[n]);
+      zmq_raise("zmq_recv_multipart", 4);
+      goto out;
+    }
+    n++;
+  }
+
+  if ( utf8 )
+  { for(i = 0; i < n; i++)
+    { if ( !valid_utf8(zmq_msg_data(&msgs[i]), zmq_msg_size(&msgs[i])) )
+      { PL_representation_error("utf8");
+	goto out;
+      }
+    }
+  }
+
+  { term_t tail = PL_copy_term_ref(tframes);
+    term_t head = PL_new_term_ref();
+    int flags = PL_STRING | (utf8 ? REP_UTF8 : REP_ISO_LATIN_1);
+
+    for(i = 0; i < n; i++)
+    { if ( !PL_unify_list(tail, head, tail) ||
+	   !PL_unify_chars(head, flags, zmq_msg_size(&msgs[i]),
+			   zmq_msg_data(&msgs[i])) )
+	goto out;
+    }
+    rc = PL_unify_nil(tail);
+  }
+
+out:
+  for(i = 0; i < n; i++)
+    zmq_msg_close(&msgs[i]);
+  if ( msgs != fixed )
+    free(msgs);
+  return rc;
+}
+
+
+		 /*******************************
+		 *		POLL		*
+		 *******************************/
+
+/* zmq_poll_readable(+Sockets, +TimeoutMs, -Readable) is det.
+   Readable is the sublist of Sockets with a message waiting; [] if
+   none became readable within TimeoutMs. */
+static foreign_t
+pl_poll_readable(term_t tlist, term_t ttimeout, term_t tready)
+{ int64_t timeout;
+  zmq_pollitem_t fixed[ZMQ4PL_STATIC_FRAMES];
+  zmq_pollitem_t *items = fixed;
+  size_t n = 0, cap = ZMQ4PL_STATIC_FRAMES, i;
+  term_t tail = PL_copy_term_ref(tlist);
+  term_t head = PL_new_term_ref();
+  int rc = FALSE, ready;
+
+  if ( !get_timeout(ttimeout, &timeout) )
+    return FALSE;
+  while( PL_get_list(tail, head, tail) )
+  { zsock *s;
+
+    if ( !get_socket(head, &s) )
+      goto out;
+    if ( n == cap )
+    { zmq_pollitem_t *i2 = malloc(2*cap*sizeof(*i2));
+      if ( !i2 )
+      { PL_resource_error("memory");
+	goto out;
+      }
+      memcpy(i2, items, n*sizeof(*i2));
+      if ( items != fixed )
+	free(items);
+      items = i2;
+      cap *= 2;
+    }
+    items[n].socket = s->handle;
+    items[n].fd = 0;
+    items[n].events = ZMQ_POLLIN;
+    items[n].revents = 0;
+    n++;
+  }
+  if ( !PL_get_nil(tail) )
+  { PL_type_error("list", tlist);
+    goto out;
+  }
+
+  ready = wait_items(items, (int)n, timeout, "zmq_poll_readable", 3);
+  if ( ready < 0 )
+    goto out;
+
+  { term_t out = PL_copy_term_ref(tready);
+    term_t h = PL_new_term_ref();
+
+    tail = PL_copy_term_ref(tlist);
+    for(i = 0; i < n; i++)
+    { if ( !PL_get_list(tail, head, tail) )
+	goto out;
+      if ( ready > 0 && (items[i].revents & ZMQ_POLLIN) )
+      { if ( !PL_unify_list(out, h, out) || !PL_unify(h, head) )
+	  goto out;
+      }
+    }
+    rc = PL_unify_nil(out);
+  }
+
+out:
+  if ( items != fixed )
+    free(items);
+  return rc;
+}
+
+
+		 /*******************************
+		 *	      VERSION		*
+		 *******************************/
+
+static foreign_t
+pl_zmq_version(term_t major, term_t minor, term_t patch)
+{ int a, b, c;
+
+  zmq_version(&a, &b, &c);
+  return PL_unify_integer(major, a) &&
+	 PL_unify_integer(minor, b) &&
+	 PL_unify_integer(patch, c);
+}
+
+
+		 /*******************************
+		 *	      INSTALL		*
+		 *******************************/
+
+install_t
+install_zmq4pl(void)
+{ PL_register_foreign("zmq_context_new",     1, pl_context_new,     0);
+  PL_register_foreign("zmq_context_close",   1, pl_context_close,   0);
+  PL_register_foreign("zmq_socket_new",      3, pl_socket_new,      0);
+  PL_register_foreign("zmq_socket_close",    1, pl_socket_close,    0);
+  PL_register_foreign("zmq_socket_is_open",  1, pl_socket_is_open,  0);
+  PL_register_foreign("zmq_setsockopt",      2, pl_setsockopt,      0);
+  PL_register_foreign("zmq_getsockopt",      2, pl_getsockopt,      0);
+  PL_register_foreign("zmq_bind",            3, pl_bind,            0);
+  PL_register_foreign("zmq_connect",         2, pl_connect,         0);
+  PL_register_foreign("zmq_disconnect",      2, pl_disconnect,      0);
+  PL_register_foreign("zmq_send_multipart",  3, pl_send_multipart,  0);
+  PL_register_foreign("zmq_recv_multipart",  4, pl_recv_multipart,  0);
+  PL_register_foreign("zmq_poll_readable",   3, pl_poll_readable,   0);
+  PL_register_foreign("zmq_version",         3, pl_zmq_version,     0);
+}
