@@ -1,0 +1,182 @@
+"""Start the processes of one run, learn their endpoints, stop them all.
+
+`Launcher` starts each service in its own session (so a Ctrl-C at the
+terminal reaches only the launcher, which then stops the children in order),
+reads the ``READY <endpoint>`` line every service prints once bound, pings it
+until it answers, records the endpoints in ``endpoints.json`` and, on exit, on
+error and on SIGINT/SIGTERM, stops every process it started: ``shutdown``
+request first, then SIGTERM, then SIGKILL. Each child's standard error goes
+to ``<run_dir>/<name>.log``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import select
+import signal
+import subprocess
+import sys
+import time
+
+from .client import BridgeRefused, BridgeTimeout, Client
+
+#: Default wait for a service's READY line, s (Python start-up and imports).
+READY_TIMEOUT_S = 20.0
+#: Default grace period between shutdown request, SIGTERM and SIGKILL, s.
+STOP_GRACE_S = 2.0
+
+
+class LaunchError(RuntimeError):
+    """A service could not be started or did not answer."""
+
+
+class Launcher:
+    """The processes of one run.
+
+    Parameters
+    ----------
+    run_dir : str
+        The run folder (logs and ``endpoints.json`` go there).
+    env : dict, optional
+        Environment for the children (default: this process's, with the
+        repository on ``PYTHONPATH``).
+    """
+
+    def __init__(self, run_dir: str, env: dict | None = None):
+        self.run_dir = run_dir
+        self.root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+        if env is None:
+            env = dict(os.environ)
+            env["PYTHONPATH"] = self.root + os.pathsep + env.get("PYTHONPATH", "")
+        self.env = env
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.endpoints: dict[str, str] = {}
+        self._logs = {}
+
+    # -- starting ---------------------------------------------------------
+    def spawn(self, name: str, argv: list[str], stdout=subprocess.PIPE) -> subprocess.Popen:
+        """Start a child process in its own session, stderr to ``name.log``."""
+        log = open(os.path.join(self.run_dir, f"{name}.log"), "w", encoding="utf-8")
+        self._logs[name] = log
+        proc = subprocess.Popen(argv, stdout=stdout, stderr=log, stdin=subprocess.DEVNULL,
+                                cwd=self.root, env=self.env, start_new_session=True, text=True)
+        self.procs[name] = proc
+        return proc
+
+    def start_services(self, specs: dict[str, list[str]], timeout_s: float = READY_TIMEOUT_S) -> dict:
+        """Start several services at once and wait for each one's READY line.
+
+        Parameters
+        ----------
+        specs : dict
+            name -> argv (each prints ``READY <endpoint>`` when bound).
+
+        Returns
+        -------
+        dict
+            name -> endpoint.
+        """
+        for name, argv in specs.items():
+            self.spawn(name, argv)
+        deadline = time.monotonic() + timeout_s
+        waiting = {self.procs[n].stdout.fileno(): n for n in specs}
+        partial = {n: "" for n in specs}
+        while waiting:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise LaunchError(f"{', '.join(waiting.values())} did not report READY in {timeout_s} s")
+            ready, _, _ = select.select(list(waiting), [], [], min(left, 0.2))
+            for fd in ready:
+                name = waiting[fd]
+                chunk = os.read(fd, 4096).decode()
+                if not chunk:
+                    code = self.procs[name].wait()
+                    raise LaunchError(f"{name} exited with status {code} before READY; "
+                                      f"see {name}.log: {self.tail_log(name)}")
+                partial[name] += chunk
+                if "\n" in partial[name]:
+                    line = partial[name].split("\n", 1)[0]
+                    if not line.startswith("READY "):
+                        raise LaunchError(f"{name} printed {line!r} instead of READY")
+                    self.endpoints[name] = line.split()[1]
+                    del waiting[fd]
+        for name in specs:
+            self.ping(name)
+        self.write_endpoints()
+        return {n: self.endpoints[n] for n in specs}
+
+    def ping(self, name: str, timeout_s: float = 2.0, retries: int = 2) -> dict:
+        """Ping a started service; raise `LaunchError` if it does not answer."""
+        try:
+            with Client(self.endpoints[name], timeout_s=timeout_s, retries=retries) as c:
+                return c.request("ping")
+        except (BridgeTimeout, BridgeRefused) as exc:
+            raise LaunchError(f"{name} does not answer ping: {exc}") from None
+
+    def request(self, name: str, msg_type: str, timeout_s: float = 5.0, **fields) -> dict:
+        """One request to a started service."""
+        with Client(self.endpoints[name], timeout_s=timeout_s, retries=0) as c:
+            return c.request(msg_type, **fields)
+
+    def write_endpoints(self) -> None:
+        path = os.path.join(self.run_dir, "endpoints.json")
+        with open(path, "w", encoding="utf-8") as fh:
+            json.dump({"endpoints": self.endpoints,
+                       "pids": {n: p.pid for n, p in self.procs.items()}}, fh, indent=2)
+
+    def tail_log(self, name: str, lines: int = 5) -> str:
+        try:
+            with open(os.path.join(self.run_dir, f"{name}.log"), encoding="utf-8") as fh:
+                return " | ".join(fh.read().strip().splitlines()[-lines:])
+        except OSError:
+            return ""
+
+    # -- stopping ---------------------------------------------------------
+    def alive(self) -> dict[str, bool]:
+        return {n: p.poll() is None for n, p in self.procs.items()}
+
+    def stop_all(self, grace_s: float = STOP_GRACE_S) -> dict[str, int]:
+        """Stop every child: shutdown request, then SIGTERM, then SIGKILL.
+
+        Returns
+        -------
+        dict
+            name -> exit status.
+        """
+        for name, proc in self.procs.items():
+            if proc.poll() is None and name in self.endpoints:
+                try:
+                    with Client(self.endpoints[name], timeout_s=0.5, retries=0) as c:
+                        c.request("shutdown")
+                except (BridgeTimeout, BridgeRefused):
+                    pass
+        deadline = time.monotonic() + grace_s
+        for sig in (signal.SIGTERM, signal.SIGKILL):
+            for proc in self.procs.values():
+                while proc.poll() is None and time.monotonic() < deadline:
+                    time.sleep(0.01)
+            for proc in self.procs.values():
+                if proc.poll() is None:
+                    try:
+                        os.killpg(proc.pid, sig)
+                    except ProcessLookupError:
+                        pass
+            deadline = time.monotonic() + grace_s
+        codes = {}
+        for name, proc in self.procs.items():
+            codes[name] = proc.wait()
+            if proc.stdout:
+                proc.stdout.close()
+        for log in self._logs.values():
+            log.close()
+        return codes
+
+
+def install_stop_signals() -> None:
+    """Turn SIGTERM into KeyboardInterrupt so that ``finally`` blocks run."""
+    def _raise(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+    signal.signal(signal.SIGTERM, _raise)
+    if sys.platform != "win32":
+        signal.signal(signal.SIGHUP, _raise)

@@ -1,0 +1,204 @@
+"""The world as a service: ``python -m sim.service --scenario paper_tank --seed 1 --run-dir DIR``.
+
+The world stands where the vehicle's hardware would. It owns the tick: each
+tick k it sends the sonar pings of the last interval to the tactical level
+(``sonar`` -> ``head_command``), the gyro and depth readings to the execution
+level (``sensors`` -> ``actuators``), then integrates the plant over
+[t_k, t_k+1) with the voltages it got, and logs one ``telemetry.csv`` row
+(truth at t_k plus what the execution level reported) and one ``sonar.csv``
+row per ping, flushed every tick.
+
+lockstep: the next tick starts when both levels have answered (the tactical
+level may hold its answer while the strategic level decides).
+realtime: ticks are paced by the wall clock, ``dt / warp`` apart.
+
+Control requests (from the launcher): ``peers``, ``start``, ``status``,
+``ping``, ``shutdown``. The world stops ticking when a ``head_command``
+carries ``end``, at ``max_sim_time_s``, or when a level stops answering
+(``--peer-timeout-s``); then it sets every voltage to zero, flushes its logs
+and waits for ``shutdown``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+
+from bridge.client import BridgeRefused, BridgeTimeout, Client
+from bridge.runlog import CsvLog
+from bridge.service import DEFAULT_BIND, Service
+
+from .scenario import load_scenario
+from .world import World
+
+TELEMETRY_COLUMNS = [
+    "t", "phase", "X", "Y", "psi", "u", "v", "r", "depth",
+    "X_hat", "Y_hat", "u_hat", "v_hat",
+    "X_com", "Y_com", "psi_com",
+    "v_ls", "v_rs", "v_blr", "v_slr",
+    "surf_x", "surf_y", "surf_psi",
+    "v_vert", "mode", "fault",
+]
+SONAR_COLUMNS = ["t", "bearing", "range", "valid"]
+
+#: Default time to wait for a level's answer to one tick before declaring it dead, s.
+PEER_TIMEOUT_S = 5.0
+
+
+class SimService:
+    """Ticks a `World` against the tactical and execution services."""
+
+    def __init__(self, world: World, run_dir: str, bind: str = DEFAULT_BIND,
+                 peer_timeout_s: float = PEER_TIMEOUT_S, max_sim_time_s: float | None = None):
+        self.world = world
+        self.run_dir = run_dir
+        self.peer_timeout_s = peer_timeout_s
+        self.max_sim_time_s = max_sim_time_s
+        self.svc = Service("sim", bind=bind)
+        self.tactical: Client | None = None
+        self.execution: Client | None = None
+        self.running = False
+        self.ended = False
+        self.reason = ""
+        self.mode = "lockstep"
+        self.warp = 1.0
+        self.tick = 0
+        self.pings: list = []
+        self.telemetry = CsvLog(os.path.join(run_dir, "telemetry.csv"), TELEMETRY_COLUMNS)
+        self.sonar_log = CsvLog(os.path.join(run_dir, "sonar.csv"), SONAR_COLUMNS)
+        s = self.svc
+        s.on("peers", self.on_peers)
+        s.on("start", self.on_start)
+        s.on("status", self.on_status)
+        s.on_shutdown = self.finish
+
+    def on_peers(self, msg, pending):
+        for c in (self.tactical, self.execution):
+            if c is not None:
+                c.close()
+        self.tactical = Client(msg["tactical"], timeout_s=self.peer_timeout_s, retries=0)
+        self.execution = Client(msg["execution"], timeout_s=self.peer_timeout_s, retries=0)
+        return {"type": "ok"}
+
+    def on_start(self, msg, pending):
+        if self.tactical is None:
+            raise ValueError("no peers yet (send peers first)")
+        if msg["warp"] <= 0:
+            raise ValueError("warp must be positive")
+        self.mode = msg["mode"]
+        self.warp = msg["warp"]
+        self.max_sim_time_s = msg["max_sim_time_s"]
+        self.running = True
+        return {"type": "ok"}
+
+    def on_status(self, msg, pending):
+        return {"type": "sim_status", "t": self.world.t_s, "tick": self.tick,
+                "running": self.running, "ended": self.ended, "reason": self.reason}
+
+    # -- one tick -------------------------------------------------------
+    def step(self) -> None:
+        """Tick k: sonar -> tactical, sensors -> execution, integrate, log."""
+        w = self.world
+        t = w.t_s
+        pings = self.pings
+        head = self.tactical.request(
+            "sonar", tick=self.tick, t=t,
+            ping_t=[p[0] for p in pings], ping_bearing=[p[1] for p in pings],
+            ping_range=[p[2] for p in pings], ping_psi=[p[3] for p in pings])
+        w.set_head(head["mode"], head["center"], head["width"], head["step"])
+        sens = w.sensors()
+        act = self.execution.request("sensors", tick=self.tick, t=t, psi=sens["psi"],
+                                     r=sens["r"], depth=sens["depth"])
+        truth = w.truth()
+        row = dict(act)
+        row.update({k: truth[k] for k in ("X", "Y", "psi", "u", "v", "r", "depth")})
+        row["t"] = t
+        self.telemetry.write(row)
+        self.pings = w.step((act["v_ls"], act["v_rs"], act["v_blr"], act["v_slr"], act["v_vert"]))
+        for p in self.pings:
+            self.sonar_log.fh.write(f"{p[0]!r},{p[1]!r},{p[2]!r},{1 if p[2] > 0 else 0}\n")
+        self.sonar_log.fh.flush()
+        self.tick += 1
+        if head["end"]:
+            self.stop("mission ended")
+        elif self.max_sim_time_s is not None and w.t_s >= self.max_sim_time_s:
+            self.stop(f"max_sim_time_s {self.max_sim_time_s} reached")
+
+    def stop(self, reason: str) -> None:
+        self.running = False
+        self.ended = True
+        self.reason = reason
+        self.svc.log(f"stopped at t={self.world.t_s:.1f} s: {reason}")
+
+    def run(self) -> None:
+        next_wall = None
+        while not self.svc.stopping:
+            if not self.running:
+                self.svc.poll(50)
+                next_wall = None
+                continue
+            self.svc.poll(0)
+            if self.mode == "realtime":
+                now = time.monotonic()
+                if next_wall is None:
+                    next_wall = now
+                if now < next_wall:
+                    self.svc.poll(max(0, int((next_wall - now) * 1000)))
+                    continue
+                next_wall += self.world.dt_s / self.warp
+            try:
+                self.step()
+            except (BridgeTimeout, BridgeRefused) as exc:
+                self.stop(f"level stopped answering: {exc}")
+        self.finish()
+        self.svc.close()
+
+    def finish(self) -> None:
+        """Zero the thrusters in the world and flush every log."""
+        self.running = False
+        self.telemetry.close()
+        self.sonar_log.close()
+        for c in (self.tactical, self.execution):
+            if c is not None:
+                c.close()
+        self.tactical = self.execution = None
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--scenario", default="paper_tank", help="name in sim/scenarios or a path")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a scenario key (dotted), value in TOML syntax")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--run-dir", required=True)
+    ap.add_argument("--bind", default=DEFAULT_BIND, help="endpoint to bind (loopback by default)")
+    ap.add_argument("--peer-timeout-s", type=float, default=PEER_TIMEOUT_S)
+    args = ap.parse_args(argv)
+    overrides = parse_overrides(args.set)
+    scenario = load_scenario(args.scenario, overrides=overrides)
+    world = World(scenario, args.seed)
+    ss = SimService(world, args.run_dir, bind=args.bind, peer_timeout_s=args.peer_timeout_s)
+    ss.svc.install_signal_handlers()
+    ss.svc.announce()
+    ss.run()
+
+
+def parse_overrides(items) -> dict:
+    """``['sonar.range_noise_m=0.05', ...]`` -> dict, values parsed as TOML."""
+    import tomllib
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise SystemExit(f"--set {item!r}: expected KEY=VALUE")
+        try:
+            out[key.strip()] = tomllib.loads(f"v = {value}")["v"]
+        except tomllib.TOMLDecodeError:
+            out[key.strip()] = value
+    return out
+
+
+if __name__ == "__main__":
+    main()

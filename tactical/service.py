@@ -1,0 +1,167 @@
+"""The tactical level as a service: ``python -m tactical.service --mode lockstep``.
+
+Serves three peers on one ROUTER socket:
+
+- the world's ``sonar`` message each tick (answered by ``head_command``);
+- the strategic level's ``directive`` (answered by the next ``event``, held
+  until one happens);
+- ``state_query`` from the console or tests (answered at once).
+
+and is a client of the execution level (``nav`` -> ``estimate``, each tick).
+
+Lockstep (docs/INTERFACES.md): while the strategic level has an event it has
+not answered with its next directive, the reply to the world's tick is held,
+so the strategic level sees every event at the simulated time it happened.
+Before the strategic level's first directive the first tick is held too. In
+real time, events queue and ticks are never held.
+
+When no event has happened for ``--heartbeat-s`` seconds of wall time while a
+directive waits, a ``heartbeat`` event answers it, so a waiting strategic level
+can tell a live tactical level from a dead one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import time
+
+from bridge.client import Client
+from bridge.service import DEFAULT_BIND, DEFER, Service
+
+from .navigator import TacticalNavigator
+from .params import TacticalParams
+
+#: Default wall-clock heartbeat period towards a waiting strategic level, s.
+HEARTBEAT_S = 0.5
+#: Default timeout of one nav request to the execution level, s.
+EXECUTION_TIMEOUT_S = 2.0
+
+
+class TacticalService:
+    """Wires a `TacticalNavigator` to the bridge (see the module docstring)."""
+
+    def __init__(self, mode: str = "lockstep", bind: str = DEFAULT_BIND,
+                 heartbeat_s: float = HEARTBEAT_S, execution_timeout_s: float = EXECUTION_TIMEOUT_S,
+                 params: TacticalParams | None = None):
+        self.mode = mode
+        self.heartbeat_s = heartbeat_s
+        self.execution_timeout_s = execution_timeout_s
+        self.svc = Service("tactical", bind=bind)
+        self.nav = TacticalNavigator(params, log=self.svc.log)
+        self.execution: Client | None = None
+        self.events: collections.deque = collections.deque()
+        self.pending_directive = None      # Pending directive request, waiting for an event
+        self.awaiting_ack = True           # hold ticks until the strategic level's first directive
+        self.held_tick = None              # (Pending, head_command) held in lockstep
+        self.end = False
+        self.phase = ""
+        self.last_event_wall = time.monotonic()
+        self.last_event = None
+        s = self.svc
+        s.on("peers", self.on_peers)
+        s.on("sonar", self.on_sonar)
+        s.on("directive", self.on_directive)
+        s.on("state_query", self.on_state_query)
+        s.on_shutdown = self.close
+
+    # -- handlers -------------------------------------------------------
+    def on_peers(self, msg, pending):
+        if self.execution is not None:
+            self.execution.close()
+        self.execution = Client(msg["execution"], timeout_s=self.execution_timeout_s, retries=0)
+        return {"type": "ok"}
+
+    def on_sonar(self, msg, pending):
+        if self.execution is None:
+            raise ValueError("no execution peer yet (send peers first)")
+        nav_req = self.nav.on_sonar(msg)
+        nav_req["phase"] = self.phase
+        est = self.execution.request("nav", **nav_req)
+        head, events = self.nav.on_estimate(est)
+        head["type"] = "head_command"
+        self.events.extend(events)
+        self._deliver()
+        if self.mode == "lockstep" and self.awaiting_ack and not self.end:
+            self.held_tick = (pending, head)
+            return DEFER
+        head["end"] = self.end
+        return head
+
+    def on_directive(self, msg, pending):
+        if self.pending_directive is not None:
+            # a new directive supersedes one still waiting (the peer retried)
+            self.pending_directive = None
+        self.phase = msg["phase"]
+        self.nav.on_directive(msg)
+        self.awaiting_ack = False
+        if msg["action"] == "end":
+            self.end = True
+            self._release_tick()
+            return self._event("ended", "mission over")
+        self.pending_directive = pending
+        self._deliver()
+        self._release_tick()
+        return DEFER
+
+    def on_state_query(self, msg, pending):
+        st = self.nav.state()
+        st["type"] = "state"
+        return st
+
+    # -- event flow -----------------------------------------------------
+    def _event(self, kind: str, detail: str = "") -> dict:
+        ev = dict(self.last_event) if self.last_event else {
+            "t": 0.0, "X_v": 0.0, "Y_v": 0.0, "Xdot": 0.0, "Ydot": 0.0,
+            "psi": 0.0, "r": 0.0, "depth": 0.0}
+        ev.update(type="event", kind=kind, detail=detail)
+        return ev
+
+    def _deliver(self) -> None:
+        if self.pending_directive is not None and self.events:
+            ev = dict(self.events.popleft())
+            ev["type"] = "event"
+            self.last_event = {k: ev[k] for k in ("t", "X_v", "Y_v", "Xdot", "Ydot", "psi", "r", "depth")}
+            self.svc.reply(self.pending_directive, ev)
+            self.pending_directive = None
+            self.awaiting_ack = True
+            self.last_event_wall = time.monotonic()
+
+    def _release_tick(self) -> None:
+        if self.held_tick is not None and (not self.awaiting_ack or self.end):
+            pending, head = self.held_tick
+            self.held_tick = None
+            head["end"] = self.end
+            self.svc.reply(pending, head)
+
+    def idle(self) -> None:
+        """Heartbeat towards a waiting strategic level (wall clock)."""
+        if (self.pending_directive is not None and not self.events
+                and time.monotonic() - self.last_event_wall >= self.heartbeat_s):
+            self.events.append(self._event("heartbeat"))
+            self._deliver()
+
+    def close(self) -> None:
+        if self.execution is not None:
+            self.execution.close()
+            self.execution = None
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--bind", default=DEFAULT_BIND, help="endpoint to bind (loopback by default)")
+    ap.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep")
+    ap.add_argument("--heartbeat-s", type=float, default=HEARTBEAT_S,
+                    help="wall-clock heartbeat period towards a waiting strategic level, s")
+    args = ap.parse_args(argv)
+    ts = TacticalService(mode=args.mode, bind=args.bind, heartbeat_s=args.heartbeat_s)
+    ts.svc.install_signal_handlers()
+    ts.svc.announce()
+    try:
+        ts.svc.run(idle=ts.idle, poll_ms=20)
+    finally:
+        ts.close()
+
+
+if __name__ == "__main__":
+    main()

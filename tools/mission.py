@@ -1,0 +1,221 @@
+"""Run one mission end to end: ``make mission MISSION=five_pose``.
+
+1. Load and check the scenario (sim/scenarios) and the mission file
+   (missions/NAME.pl, validated by the strategic level itself with
+   ``--validate-only``): a bad one is refused here, before any service starts.
+2. Make the run folder ``runs/<mission>-<seed>-<time>/`` and ``runs/latest``.
+3. Start the execution, tactical and world services in parallel on
+   OS-chosen loopback endpoints (``endpoints.json``), tell the world and the
+   tactical level their peers, start the strategic level (SWI-Prolog) on the
+   mission, start the world's tick.
+4. Wait for the strategic level to end the mission (or a process to die, or
+   Ctrl-C), stop every process, write ``summary.json`` and the figures, print
+   a short summary. Exit status 0 only if the mission succeeded.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import json
+import os
+import subprocess
+import sys
+import time
+
+from bridge.launcher import LaunchError, Launcher, install_stop_signals
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+PY = sys.executable
+
+#: Strategic exit statuses (strategic/run.pl).
+EXIT_SUCCESS, EXIT_FAILURE, EXIT_INVALID, EXIT_TRANSPORT = 0, 1, 2, 3
+#: Default cap on simulated time, s (the mission budget normally ends first).
+MAX_SIM_TIME_S = 3000.0
+#: Default wall-clock cap on a whole run, s.
+MAX_WALL_TIME_S = 600.0
+
+
+class MissionRefused(ValueError):
+    """The mission or the scenario was refused before anything started."""
+
+
+def resolve_mission(name: str) -> str:
+    """``five_pose`` -> ``missions/five_pose.pl``; a path is taken as it is."""
+    path = name if (name.endswith(".pl") or os.sep in name) else os.path.join(ROOT, "missions", f"{name}.pl")
+    if not os.path.isfile(path):
+        raise MissionRefused(f"mission file not found: {path}")
+    return os.path.abspath(path)
+
+
+def tank_arg(scenario) -> str:
+    xmin, xmax, ymin, ymax = scenario.tank_bounds()
+    return f"{xmin},{xmax},{ymin},{ymax},{scenario.sonar_x_m()}"
+
+
+def strategic_argv(mission_path: str, tank: str, *extra: str) -> list[str]:
+    return ["swipl", os.path.join(ROOT, "strategic", "run.pl"),
+            "--mission", mission_path, "--tank", tank, *extra]
+
+
+def validate_mission(mission_path: str, tank: str) -> None:
+    """Run the strategic level's validator; raise `MissionRefused` with its messages."""
+    res = subprocess.run(strategic_argv(mission_path, tank, "--validate-only"),
+                         capture_output=True, text=True, cwd=ROOT, timeout=60)
+    if res.returncode != 0:
+        raise MissionRefused((res.stderr or res.stdout).strip() or
+                             f"mission validation failed with status {res.returncode}")
+
+
+def make_run_dir(runs_root: str, mission: str, seed: int) -> str:
+    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S-%f")
+    run_dir = os.path.join(runs_root, f"{mission}-{seed}-{stamp}")
+    os.makedirs(run_dir)
+    latest = os.path.join(runs_root, "latest")
+    try:
+        if os.path.islink(latest) or os.path.exists(latest):
+            os.remove(latest)
+        os.symlink(os.path.basename(run_dir), latest)
+    except OSError:
+        pass   # another run raced us to it; the run folder itself is what matters
+    return run_dir
+
+
+def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
+                mode: str = "lockstep", warp: float = 1.0, runs_root: str | None = None,
+                overrides: list[str] | None = None, max_sim_time_s: float = MAX_SIM_TIME_S,
+                max_wall_time_s: float = MAX_WALL_TIME_S, figures: bool = True,
+                quiet: bool = False) -> dict:
+    """Run one mission; return the summary dict (also written to summary.json).
+
+    Raises
+    ------
+    MissionRefused
+        The mission file or the scenario is invalid (nothing was started).
+    """
+    from sim.scenario import ScenarioError, load_scenario
+    from sim.service import parse_overrides
+
+    wall0 = time.monotonic()
+    overrides = list(overrides or [])
+    try:
+        scenario = load_scenario(scenario_name, overrides=parse_overrides(overrides))
+    except ScenarioError as exc:
+        raise MissionRefused(f"scenario {scenario_name}: {exc}") from None
+    mission_path = resolve_mission(mission)
+    mission_name = os.path.splitext(os.path.basename(mission_path))[0]
+    tank = tank_arg(scenario)
+    validate_mission(mission_path, tank)
+
+    runs_root = runs_root or os.path.join(ROOT, "runs")
+    os.makedirs(runs_root, exist_ok=True)
+    run_dir = make_run_dir(runs_root, mission_name, seed)
+    with open(os.path.join(run_dir, "scenario.json"), "w", encoding="utf-8") as fh:
+        json.dump({"name": scenario_name, "overrides": overrides, "resolved": scenario.to_dict()},
+                  fh, indent=2)
+
+    launcher = Launcher(run_dir)
+    outcome, cause = "failure", ""
+    strategic_status = None
+    t_started = None
+    sim_status = {}
+    try:
+        set_args = [a for o in overrides for a in ("--set", o)]
+        launcher.start_services({
+            "execution": [PY, "-m", "execution.service", "--run-dir", run_dir, "--mode", mode],
+            "tactical": [PY, "-m", "tactical.service", "--mode", mode],
+            "sim": [PY, "-m", "sim.service", "--scenario", scenario_name, "--seed", str(seed),
+                    "--run-dir", run_dir, *set_args],
+        })
+        peers = {"execution": launcher.endpoints["execution"], "tactical": launcher.endpoints["tactical"]}
+        launcher.request("sim", "peers", **peers)
+        launcher.request("tactical", "peers", **peers)
+        strat = launcher.spawn("strategic", strategic_argv(
+            mission_path, tank, "--tactical", launcher.endpoints["tactical"], "--run-dir", run_dir),
+            stdout=subprocess.DEVNULL)
+        launcher.write_endpoints()
+        launcher.request("sim", "start", mode=mode, warp=float(warp), max_sim_time_s=float(max_sim_time_s))
+        t_started = time.monotonic()
+        deadline = t_started + max_wall_time_s
+        while strat.poll() is None:
+            dead = [n for n, up in launcher.alive().items() if not up and n != "strategic"]
+            if dead:
+                cause = f"process died: {', '.join(dead)} ({launcher.tail_log(dead[0])})"
+                break
+            if time.monotonic() > deadline:
+                cause = f"wall-clock limit {max_wall_time_s} s reached"
+                break
+            time.sleep(0.005)
+        strategic_status = strat.poll()
+        t_done = time.monotonic()
+        if strategic_status == EXIT_SUCCESS:
+            outcome = "success"
+        elif not cause:
+            cause = {EXIT_FAILURE: "mission failed", EXIT_TRANSPORT: "strategic level lost the tactical level"
+                     }.get(strategic_status, f"strategic level exited with status {strategic_status}")
+        # the world stops ticking right after the end directive; wait for it
+        for _ in range(200):
+            try:
+                sim_status = launcher.request("sim", "status", timeout_s=1.0)
+            except Exception:  # noqa: BLE001 - the world may be gone already
+                break
+            if sim_status.get("ended") or not sim_status.get("running"):
+                break
+            time.sleep(0.005)
+    except KeyboardInterrupt:
+        cause = "interrupted by the user"
+        t_done = time.monotonic()
+    except LaunchError as exc:
+        cause = f"launch failed: {exc}"
+        t_done = time.monotonic()
+    finally:
+        codes = launcher.stop_all()
+    from tools.report import write_summary
+    summary = write_summary(
+        run_dir, mission=mission_name, scenario=scenario_name, seed=seed, mode=mode,
+        outcome=outcome, cause=cause, wall_time_s=time.monotonic() - wall0,
+        loop_wall_time_s=(t_done - t_started) if t_started else 0.0,
+        exit_codes=codes, figures=figures)
+    if not quiet:
+        print_summary(summary)
+    return summary
+
+
+def print_summary(s: dict) -> None:
+    print(f"mission {s['mission']} on {s['scenario']} (seed {s['seed']}, {s['mode']}): "
+          f"{s['outcome'].upper()}" + (f" - {s['cause']}" if s.get("cause") else ""))
+    print(f"  simulated {s['sim_time_s']:.1f} s in {s['wall_time_s']:.2f} s wall "
+          f"(real-time factor {s.get('rtf', 0):.0f}), {s['fix_count']} fixes, "
+          f"largest gap {s['max_fix_gap_s']:.1f} s")
+    for p in s["phases"]:
+        extra = ""
+        if p.get("final_error_m") is not None:
+            extra = f"  final error {100 * p['final_error_m']:.1f} cm, {p['final_error_rad']:.3f} rad"
+        print(f"  {p['name']:<12} {p['outcome']:<13} {p['t_start']:7.1f} -> {p['t_end']:7.1f} s{extra}")
+    print(f"  run folder: {s['run_dir']}")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--mission", default="five_pose", help="name in missions/ or a path to a .pl file")
+    ap.add_argument("--scenario", default="paper_tank", help="name in sim/scenarios/ or a path")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep")
+    ap.add_argument("--warp", type=float, default=1.0, help="realtime speed-up (simulated s per wall s)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a scenario key, e.g. sonar.range_noise_m=0.05")
+    ap.add_argument("--runs", default=None, help="runs folder (default: runs/)")
+    ap.add_argument("--no-figures", action="store_true", help="skip the matplotlib figures")
+    args = ap.parse_args(argv)
+    install_stop_signals()
+    try:
+        s = run_mission(args.mission, args.scenario, args.seed, args.mode, args.warp,
+                        runs_root=args.runs, overrides=args.set, figures=not args.no_figures)
+    except MissionRefused as exc:
+        print(f"mission refused, nothing started:\n{exc}", file=sys.stderr)
+        return 2
+    return 0 if s["outcome"] == "success" else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

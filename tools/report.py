@@ -1,0 +1,231 @@
+"""A run's ``summary.json`` and the paper's Figures 8-10, from the run folder's logs.
+
+Everything here is computed from the files the levels wrote as the run went
+(``telemetry.csv``, ``fixes.csv``, ``events.jsonl``), so it can be redone on a
+run folder at any time: ``python -m tools.report runs/latest``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import sys
+
+#: Telemetry columns that are not numbers.
+TEXT_COLUMNS = {"phase", "mode", "fault"}
+
+
+def read_csv(path: str) -> list[dict]:
+    """Rows of a run CSV with numbers converted; a torn last line is dropped."""
+    rows = []
+    if not os.path.exists(path):
+        return rows
+    with open(path, encoding="utf-8", newline="") as fh:
+        reader = csv.DictReader(fh)
+        for raw in reader:
+            if None in raw.values() or None in raw:
+                break                      # torn line (the writer died mid-row)
+            row = {}
+            try:
+                for k, v in raw.items():
+                    row[k] = v if k in TEXT_COLUMNS else float(v)
+            except ValueError:
+                break
+            rows.append(row)
+    return rows
+
+
+def read_events(path: str) -> list[dict]:
+    """Lines of ``events.jsonl``; a torn last line is dropped."""
+    out = []
+    if not os.path.exists(path):
+        return out
+    with open(path, encoding="utf-8") as fh:
+        for line in fh:
+            line = line.strip()
+            if not line:
+                continue
+            try:
+                out.append(json.loads(line))
+            except json.JSONDecodeError:
+                break
+    return out
+
+
+def wrap_pi(a: float) -> float:
+    """Angle wrapped to (-pi, pi]."""
+    a = math.fmod(a + math.pi, 2 * math.pi)
+    if a <= 0:
+        a += 2 * math.pi
+    return a - math.pi
+
+
+def event_name(e: dict) -> str:
+    return e.get("event") or e.get("kind") or ""
+
+
+def phases_from_events(events: list[dict], telemetry: list[dict]) -> list[dict]:
+    """One entry per phase visit: name, outcome, t_start, t_end, pose errors."""
+    phases = []
+    current = None
+    for e in events:
+        name = event_name(e)
+        if name == "phase_enter":
+            current = {"name": e.get("phase"), "outcome": "unfinished",
+                       "t_start": float(e.get("t", 0.0)), "t_end": None,
+                       "final_error_m": None, "final_error_rad": None}
+            phases.append(current)
+        elif name == "phase_exit" and current is not None:
+            current["outcome"] = e.get("outcome", "unknown")
+            current["t_end"] = float(e.get("t", current["t_start"]))
+            current = None
+    last_t = telemetry[-1]["t"] if telemetry else 0.0
+    for p in phases:
+        if p["t_end"] is None:
+            p["t_end"] = last_t
+        rows = [r for r in telemetry if r["phase"] == p["name"] and p["t_start"] <= r["t"] <= p["t_end"] + 1e-9]
+        if rows and rows[-1]["mode"] == "hold":
+            r = rows[-1]
+            p["final_error_m"] = math.hypot(r["X_com"] - r["X"], r["Y_com"] - r["Y"])
+            p["final_error_rad"] = abs(wrap_pi(r["psi_com"] - r["psi"]))
+            p["pose"] = [r["X_com"], r["Y_com"], r["psi_com"]]
+    return phases
+
+
+def fix_statistics(fixes: list[dict]) -> dict:
+    """Fix count, largest gap, and the model-versus-sonar differences per fix.
+
+    For each fix k: ``dX_m = X_hat_before - X_v`` (model minus sonar at T), and
+    over the interval since fix k-1 the displacement the model predicted,
+    ``X_hat_before(k) - X_v(k-1)``, against the one the sonar measured,
+    ``X_v(k) - X_v(k-1)`` (the paper's section 7 finding (a) compares these).
+    """
+    per_fix = []
+    gaps = []
+    prev = None
+    for f in fixes:
+        item = {"t_detect": f["t_detect"], "t_applied": f["t_applied"],
+                "dX_m": f["X_hat_before"] - f["X_v"], "dY_m": f["Y_hat_before"] - f["Y_v"]}
+        if prev is not None:
+            gaps.append(f["t_detect"] - prev["t_detect"])
+            item["model_disp_X_m"] = f["X_hat_before"] - prev["X_v"]
+            item["sonar_disp_X_m"] = f["X_v"] - prev["X_v"]
+            item["model_disp_Y_m"] = f["Y_hat_before"] - prev["Y_v"]
+            item["sonar_disp_Y_m"] = f["Y_v"] - prev["Y_v"]
+        per_fix.append(item)
+        prev = f
+    return {"fix_count": len(fixes), "max_fix_gap_s": max(gaps) if gaps else 0.0,
+            "fixes": per_fix}
+
+
+def write_summary(run_dir: str, *, mission: str, scenario: str, seed: int, mode: str,
+                  outcome: str, cause: str, wall_time_s: float, loop_wall_time_s: float,
+                  exit_codes: dict | None = None, figures: bool = True) -> dict:
+    """Compute and write ``summary.json`` (and the figures); return the summary."""
+    telemetry = read_csv(os.path.join(run_dir, "telemetry.csv"))
+    fixes = read_csv(os.path.join(run_dir, "fixes.csv"))
+    events = read_events(os.path.join(run_dir, "events.jsonl"))
+    sim_time_s = telemetry[-1]["t"] if telemetry else 0.0
+    stats = fix_statistics(fixes)
+    end = [e for e in events if event_name(e) == "mission_end"]
+    if end and not cause and outcome != "success":
+        cause = str(end[-1].get("cause", ""))
+    summary = {
+        "mission": mission, "scenario": scenario, "seed": seed, "mode": mode,
+        "outcome": outcome, "cause": cause,
+        "sim_time_s": sim_time_s, "wall_time_s": wall_time_s,
+        "loop_wall_time_s": loop_wall_time_s,
+        "rtf": sim_time_s / loop_wall_time_s if loop_wall_time_s > 0 else 0.0,
+        "phases": phases_from_events(events, telemetry),
+        "fix_count": stats["fix_count"], "max_fix_gap_s": stats["max_fix_gap_s"],
+        "fixes": stats["fixes"],
+        "exit_codes": exit_codes or {},
+        "run_dir": run_dir,
+    }
+    with open(os.path.join(run_dir, "summary.json"), "w", encoding="utf-8") as fh:
+        json.dump(summary, fh, indent=2)
+    if figures and telemetry:
+        draw_figures(run_dir, telemetry, fixes, summary)
+    return summary
+
+
+def draw_figures(run_dir: str, telemetry: list[dict], fixes: list[dict], summary: dict) -> None:
+    """The paper's Figures 8 (poses and path), 9 (X^, Y^ with fixes), 10 (screw voltage, X)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = [r["t"] for r in telemetry]
+    col = lambda k: [r[k] for r in telemetry]  # noqa: E731
+
+    fig, ax = plt.subplots(figsize=(6, 6))
+    ax.plot(col("Y"), col("X"), lw=1, label="path (truth)")
+    poses = [p["pose"] for p in summary["phases"] if p.get("pose")]
+    for i, (x, y, psi) in enumerate(poses, 1):
+        ax.plot(y, x, "k^", ms=8)
+        ax.annotate(f"{i}", (y, x), textcoords="offset points", xytext=(6, 6))
+        ax.arrow(y, x, 0.3 * math.sin(psi), 0.3 * math.cos(psi), head_width=0.06, color="k")
+    ax.plot(0, 0, "o", ms=14, mfc="none", mec="r", label="cylinder")
+    ax.set_xlabel("Y (m)")
+    ax.set_ylabel("X (m)")
+    ax.set_aspect("equal")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(f"Fig 8: commanded poses and path ({summary['mission']})")
+    fig.tight_layout()
+    fig.savefig(os.path.join(run_dir, "fig8_poses.png"), dpi=90)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    ax.plot(t, col("X_hat"), label="X^ (model)")
+    ax.plot(t, col("Y_hat"), label="Y^ (model)")
+    ax.plot(t, col("X"), ":", lw=0.8, label="X (truth)")
+    ax.plot(t, col("Y"), ":", lw=0.8, label="Y (truth)")
+    if fixes:
+        ax.plot([f["t_detect"] for f in fixes], [f["X_v"] for f in fixes], "o", mfc="none", label="X_v (sonar)")
+        ax.plot([f["t_detect"] for f in fixes], [f["Y_v"] for f in fixes], "*", label="Y_v (sonar)")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("position (m)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, ncol=3)
+    ax.set_title("Fig 9: position response")
+    fig.tight_layout()
+    fig.savefig(os.path.join(run_dir, "fig9_position.png"), dpi=90)
+    plt.close(fig)
+
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    a1.plot(t, col("v_ls"), label="v_ls = v_rs (V)")
+    a1.set_ylabel("screw voltage (V)")
+    a1.grid(True, alpha=0.3)
+    a2.plot(t, col("X_hat"), label="X^ (model)")
+    a2.plot(t, col("X"), ":", label="X (truth)")
+    if fixes:
+        a2.plot([f["t_detect"] for f in fixes], [f["X_v"] for f in fixes], "o", mfc="none", label="X_v (sonar)")
+    a2.set_xlabel("t (s)")
+    a2.set_ylabel("X (m)")
+    a2.grid(True, alpha=0.3)
+    a2.legend(fontsize=8)
+    a1.set_title("Fig 10: control voltage and longitudinal response")
+    fig.tight_layout()
+    fig.savefig(os.path.join(run_dir, "fig10_control.png"), dpi=90)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if len(argv) != 1:
+        print("usage: python -m tools.report RUN_DIR", file=sys.stderr)
+        return 2
+    run_dir = os.path.realpath(argv[0])
+    with open(os.path.join(run_dir, "summary.json"), encoding="utf-8") as fh:
+        old = json.load(fh)
+    keep = {k: old[k] for k in ("mission", "scenario", "seed", "mode", "outcome", "cause",
+                                "wall_time_s", "loop_wall_time_s")}
+    write_summary(run_dir, exit_codes=old.get("exit_codes"), **keep)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
