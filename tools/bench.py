@@ -1,0 +1,144 @@
+"""``make bench``: every benchmark in one run, side by side.
+
+Writes ``runs/bench/bench.json`` and prints a table. Keys:
+
+- ``bridge_rtt_us_prolog_python`` / ``bridge_rtt_us_python_python`` (median and
+  p99 of a small ``ping`` round trip to the same Python service, from SWI-Prolog
+  through the project's foreign library and from pyzmq), ``bridge_rtt_ratio``
+  (median Prolog / median Python); goal ratio <= 1.5, Prolog median < 100 us.
+- ``tick_us_sim``: the world's cost per 0.1 s tick, one ping included; goal < 100 us.
+- ``tick_us_execution``: predictor plus controller per tick; goal < 100 us.
+- ``ping_us_tactical``: sonar manager, segmentation and cylinder test per ping; goal < 50 us.
+- ``five_pose_sim_s``, ``five_pose_wall_s`` (the whole ``python -m tools.mission``
+  process), ``five_pose_rtf`` (simulated s over wall s of the tick loop, start-up
+  excluded); goals rtf >= 300, whole process < 5 s.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import statistics
+import subprocess
+import sys
+import time
+
+from tools.mission import PY, ROOT
+
+BENCH_DIR = os.path.join(ROOT, "runs", "bench")
+#: Round trips per bridge measurement.
+RTT_N = 5000
+
+
+def python_rtt(endpoint: str, n: int = RTT_N) -> dict:
+    from bridge.client import Client
+    with Client(endpoint, timeout_s=2.0, retries=0) as c:
+        for _ in range(200):
+            c.request("ping")
+        samples = []
+        for _ in range(n):
+            t0 = time.perf_counter_ns()
+            c.request("ping")
+            samples.append((time.perf_counter_ns() - t0) / 1000.0)
+    samples.sort()
+    return {"n": n, "median_us": statistics.median(samples), "p99_us": samples[int(0.99 * (n - 1))]}
+
+
+def prolog_rtt(endpoint: str, n: int = RTT_N) -> dict:
+    out = subprocess.run(["swipl", os.path.join(ROOT, "bridge", "prolog", "bench_rtt.pl"), endpoint, str(n)],
+                         capture_output=True, text=True, cwd=ROOT, timeout=300)
+    if out.returncode != 0:
+        raise RuntimeError(f"bench_rtt.pl failed: {out.stderr.strip()}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def bench_bridge(results: dict) -> None:
+    from bridge.testing import start_service, stop
+    proc, ep = start_service("bridge.echo_service")
+    try:
+        # interleave to share the machine's state fairly: py, pl, py, pl
+        py1, pl1 = python_rtt(ep), prolog_rtt(ep)
+        py2, pl2 = python_rtt(ep), prolog_rtt(ep)
+    finally:
+        stop(proc)
+    py = min((py1, py2), key=lambda r: r["median_us"])
+    pl = min((pl1, pl2), key=lambda r: r["median_us"])
+    results["bridge_rtt_us_python_python"] = py["median_us"]
+    results["bridge_rtt_us_python_python_p99"] = py["p99_us"]
+    results["bridge_rtt_us_prolog_python"] = pl["median_us"]
+    results["bridge_rtt_us_prolog_python_p99"] = pl["p99_us"]
+    results["bridge_rtt_ratio"] = pl["median_us"] / py["median_us"]
+
+
+def bench_levels(results: dict) -> None:
+    from execution.bench import bench_tick as exec_tick
+    from sim.bench import bench_tick as sim_tick
+    from tactical.bench import bench_ping
+    results["tick_us_sim"] = sim_tick(3000)
+    results["sim_rtf_alone"] = 0.1e6 / results["tick_us_sim"]
+    results["tick_us_execution"] = exec_tick(3000)
+    results["ping_us_tactical"] = bench_ping(3000)
+
+
+def bench_five_pose(results: dict) -> None:
+    runs = os.path.join(BENCH_DIR, "runs")
+    t0 = time.monotonic()
+    proc = subprocess.run([PY, "-m", "tools.mission", "--mission", "five_pose", "--runs", runs, "--no-figures"],
+                          capture_output=True, text=True, cwd=ROOT, timeout=900,
+                          env=dict(os.environ, PYTHONPATH=ROOT))
+    wall = time.monotonic() - t0
+    with open(os.path.join(runs, "latest", "summary.json"), encoding="utf-8") as fh:
+        s = json.load(fh)
+    results["five_pose_outcome"] = s["outcome"]
+    results["five_pose_exit_status"] = proc.returncode
+    results["five_pose_sim_s"] = s["sim_time_s"]
+    results["five_pose_wall_s"] = wall
+    results["five_pose_rtf"] = s["rtf"]
+
+
+GOALS = {
+    "bridge_rtt_us_prolog_python": ("<", 100.0),
+    "bridge_rtt_ratio": ("<=", 1.5),
+    "tick_us_sim": ("<", 100.0),
+    "tick_us_execution": ("<", 100.0),
+    "ping_us_tactical": ("<", 50.0),
+    "five_pose_rtf": (">=", 300.0),
+    "five_pose_wall_s": ("<", 5.0),
+}
+
+
+def main() -> int:
+    os.makedirs(BENCH_DIR, exist_ok=True)
+    results: dict = {"machine_cpus": os.cpu_count()}
+    errors = {}
+    for name, fn in (("bridge", bench_bridge), ("levels", bench_levels), ("five_pose", bench_five_pose)):
+        try:
+            fn(results)
+        except Exception as exc:  # noqa: BLE001 - report every benchmark that ran
+            errors[name] = f"{type(exc).__name__}: {exc}"
+    if errors:
+        results["errors"] = errors
+    with open(os.path.join(BENCH_DIR, "bench.json"), "w", encoding="utf-8") as fh:
+        json.dump(results, fh, indent=2)
+    lines = ["| key | value | goal | met |", "|---|---|---|---|"]
+    for k, v in results.items():
+        if k == "errors":
+            continue
+        goal = GOALS.get(k)
+        met = ""
+        if goal and isinstance(v, (int, float)):
+            op, g = goal
+            met = "yes" if {"<": v < g, "<=": v <= g, ">=": v >= g}[op] else "NO"
+        val = f"{v:.2f}" if isinstance(v, float) else str(v)
+        lines.append(f"| {k} | {val} | {' '.join(map(str, goal)) if goal else ''} | {met} |")
+    table = "\n".join(lines)
+    with open(os.path.join(BENCH_DIR, "bench.md"), "w", encoding="utf-8") as fh:
+        fh.write(table + "\n")
+    print(table)
+    for k, e in errors.items():
+        print(f"benchmark {k} failed: {e}", file=sys.stderr)
+    return 1 if errors else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
