@@ -1,0 +1,50 @@
+"""Pre-drawn blocks of random numbers, so the per-ping cost stays flat.
+
+numpy's per-call overhead (about a microsecond) dominates single draws; a
+block of ``block_size`` draws converted to a Python list costs a fraction of
+that per value.  Every block comes from the one Generator it was given, so a
+seeded stream is reproducible.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["NormalDraws", "UniformDraws", "DEFAULT_BLOCK"]
+
+#: Values drawn per refill.
+DEFAULT_BLOCK = 4096
+
+
+class NormalDraws:
+    """Standard-normal values from ``rng``, one at a time (:meth:`next`)."""
+
+    def __init__(self, rng: np.random.Generator, block_size: int = DEFAULT_BLOCK):
+        if block_size < 1:
+            raise ValueError(f"block_size must be >= 1, got {block_size}")
+        self._rng = rng
+        self._n = block_size
+        self._buf: list[float] = []
+        self._i = 0
+
+    def next(self) -> float:
+        """Next N(0, 1) value."""
+        if self._i >= len(self._buf):
+            self._buf = self._rng.standard_normal(self._n).tolist()
+            self._i = 0
+        x = self._buf[self._i]
+        self._i += 1
+        return x
+
+
+class UniformDraws(NormalDraws):
+    """Uniform [0, 1) values from ``rng``, one at a time (:meth:`next`)."""
+
+    def next(self) -> float:
+        """Next U[0, 1) value."""
+        if self._i >= len(self._buf):
+            self._buf = self._rng.random(self._n).tolist()
+            self._i = 0
+        x = self._buf[self._i]
+        self._i += 1
+        return x

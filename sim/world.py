@@ -1,0 +1,268 @@
+"""The simulated world: plant, tank, sonar, sensors, ticked at the control period.
+
+:class:`World` is the truth that hardware would be (ARCHITECTURE: the world
+process stands where the vehicle's hardware would).  sim/service.py wraps it.
+
+Time
+----
+Tick k covers [t_k, t_k + dt), t_k = k dt (``run.dt_s`` = 0.1 s).  ``step``
+holds the clipped voltages and the current over the tick and integrates the
+plant (sim/dynamics.py) with ``integrator.substeps`` RK4 steps.  Pings are
+made at t_j = j / ping_rate_hz (j = 0, 1, ...) whenever the head is not off.
+At the defaults (5 sub-steps of 0.02 s) the 5 and 10 Hz ping times fall on
+sub-step boundaries and the pose there is the integrated one; a ping inside a
+sub-step (20 Hz) uses the pose (X, Y, psi) linearly interpolated between the
+sub-step's ends (error of order h^2 |acceleration| / 8: micrometres).
+
+Randomness
+----------
+One ``numpy.random.default_rng(seed)``; its four spawned children feed the
+sonar noise, the gyro at ping times, the tick sensors and the current, so
+that e.g. calling :meth:`World.sensors` more or less often does not change
+the sonar's noise.  Same seed, same calls: identical outputs.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sim.current import CurrentModel
+from sim.dynamics import plant_constants, rhs
+from sim.integrator import rk4_step
+from sim.scenario import Scenario
+from sim.sensors import Sensors, wrap_pi
+from sim.sonar import SonarHead, SonarNoise, beam_range, ray_offsets
+from sim.thrusters import lag_coefficients
+
+__all__ = ["World", "WorldEnded"]
+
+#: Time tolerance when comparing ping times with sub-step ends, s.
+_T_EPS = 1e-9
+
+
+class WorldEnded(RuntimeError):
+    """step() was called at or after run.max_sim_time_s."""
+
+
+class World:
+    """The simulated tank, vehicle and sensors.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        A validated scenario (:func:`sim.scenario.load_scenario`).
+    seed : int
+        Seed of the one random generator.
+    """
+
+    def __init__(self, scenario: Scenario, seed: int):
+        if not isinstance(scenario, Scenario):
+            raise TypeError(f"scenario must be a sim.scenario.Scenario, got {type(scenario).__name__}")
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+        self.scenario = scenario
+        self.seed = int(seed)
+        rng = np.random.default_rng(self.seed)
+        rng_sonar, rng_ping_gyro, rng_sensors, rng_current = rng.spawn(4)
+        sc = scenario
+        self.dt_s: float = sc.run.dt_s
+        self.max_sim_time_s: float = sc.run.max_sim_time_s
+        self._n_sub = sc.integrator.substeps
+        self._h = self.dt_s / self._n_sub
+        self._vmax = sc.plant.v_max_V
+        self._lag = lag_coefficients(sc.thrusters)
+        self._k = plant_constants(sc.plant, self._lag)
+        self._ideal = tuple(a == 0.0 for a in self._lag)
+        st = sc.start
+        self._y: tuple = (st.u_m_per_s, st.v_m_per_s, st.r_rad_per_s, st.X_m, st.Y_m, st.psi_rad,
+                          st.w_m_per_s, st.depth_m, 0.0, 0.0, 0.0, 0.0, 0.0)
+        self._tick = 0
+        self._bounds = sc.tank.bounds
+        self._r_cyl = sc.tank.cylinder_radius_m
+        self._bottom = sc.tank.depth_m
+        so = sc.sonar
+        self._xs, self._ys = so.x_s_m, so.y_s_m
+        self._offsets = ray_offsets(so.beam_width_rad, so.n_rays)
+        self._max_range = so.max_range_m
+        self._ping_period = 1.0 / so.ping_rate_hz
+        self._ping_j = 0
+        self._fail_mode = so.fail_mode
+        self._fail_at = so.fail_at_s
+        self.head = SonarHead(so.min_step_rad, so.initial_bearing_rad)
+        self._noise = SonarNoise(so, rng_sonar)
+        self._ping_gyro = Sensors(sc.sensors, rng_ping_gyro)
+        self._sensors = Sensors(sc.sensors, rng_sensors)
+        self._sensor_cache: tuple[int, dict] | None = None
+        self._current = CurrentModel(sc.current, self.dt_s, rng_current)
+        self._applied: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0)
+
+    # ------------------------------------------------------------ queries
+    @property
+    def t_s(self) -> float:
+        """Current simulated time t_k = k dt, s."""
+        return self._tick * self.dt_s
+
+    @property
+    def tick(self) -> int:
+        """Ticks done so far."""
+        return self._tick
+
+    @property
+    def ended(self) -> bool:
+        """True once t_s has reached run.max_sim_time_s."""
+        return self.t_s >= self.max_sim_time_s - _T_EPS
+
+    @property
+    def applied_voltages(self) -> tuple[float, float, float, float, float]:
+        """The clipped voltages (v_ls, v_rs, v_blr, v_slr, v_vert) last applied, V."""
+        return self._applied
+
+    @property
+    def shaft_states(self) -> tuple[float, float, float, float, float]:
+        """Thruster shaft states Omega (ls, rs, blr, slr, vert), V (sim/thrusters.py)."""
+        return tuple(self._y[8:13])
+
+    def sensors(self) -> dict:
+        """Gyro heading psi (rad), yaw rate r (rad/s) and depth (m, down) at t_s.
+
+        The measurement is made once per tick; repeated calls in the same tick
+        return the same values.
+        """
+        if self._sensor_cache is not None and self._sensor_cache[0] == self._tick:
+            return dict(self._sensor_cache[1])
+        y = self._y
+        m = {"psi": self._sensors.heading(y[5]), "r": self._sensors.yaw_rate(y[2]),
+             "depth": self._sensors.depth(y[7])}
+        self._sensor_cache = (self._tick, m)
+        return dict(m)
+
+    def truth(self) -> dict:
+        """True state at t_s, nav frame (origin at the cylinder centre).
+
+        Returns
+        -------
+        dict
+            t (s), X, Y (m), psi (rad, wrapped to (-pi, pi]), u, v (m/s),
+            r (rad/s), depth (m, down), u_c, v_c (m/s: the current's
+            body-fixed components, eq 5).
+        """
+        u, v, r, X, Y, psi, _w, d = self._y[:8]
+        cX, cY = self._current.value
+        c, s = math.cos(psi), math.sin(psi)
+        return {"t": self.t_s, "X": X, "Y": Y, "psi": wrap_pi(psi), "u": u, "v": v, "r": r, "depth": d,
+                "u_c": c * cX + s * cY, "v_c": -s * cX + c * cY}
+
+    # ------------------------------------------------------------ commands
+    def set_head(self, mode: str, center_rad: float, width_rad: float, step_rad: float) -> None:
+        """Command the sonar head (sim/sonar.py: 'off', 'continuous', 'sector').
+
+        Raises
+        ------
+        ValueError
+            Bad mode, or a step that is not a positive multiple of 0.9 deg.
+        """
+        self.head.set(mode, center_rad, width_rad, step_rad)
+
+    def step(self, voltages) -> list[tuple[float, float, float, float]]:
+        """Apply voltages over [t, t + dt) and advance the world one tick.
+
+        Parameters
+        ----------
+        voltages : sequence of 5 floats
+            (v_ls, v_rs, v_blr, v_slr, v_vert), V; clipped at +-v_max.
+
+        Returns
+        -------
+        list of tuple
+            The pings made during [t, t + dt): (t_ping_s, bearing_rad in
+            (-pi, pi] body-relative, range_m (0 = no return), psi_meas_rad).
+
+        Raises
+        ------
+        ValueError
+            Not five finite numbers.
+        WorldEnded
+            t_s has reached run.max_sim_time_s.
+        """
+        if self.ended:
+            raise WorldEnded(f"simulated time {self.t_s:.3f} s reached run.max_sim_time_s={self.max_sim_time_s}")
+        try:
+            vs = tuple(voltages)
+        except TypeError:
+            raise ValueError("voltages must be a sequence of 5 numbers (v_ls, v_rs, v_blr, v_slr, v_vert)") from None
+        if len(vs) != 5:
+            raise ValueError(f"voltages must have 5 entries (v_ls, v_rs, v_blr, v_slr, v_vert), got {len(vs)}")
+        vmax = self._vmax
+        clipped = []
+        for name, x in zip(("v_ls", "v_rs", "v_blr", "v_slr", "v_vert"), vs):
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+                raise ValueError(f"{name} must be a finite number, got {x!r}")
+            x = float(x)
+            clipped.append(vmax if x > vmax else (-vmax if x < -vmax else x))
+        self._applied = tuple(clipped)
+        y = list(self._y)
+        for i, ideal in enumerate(self._ideal):  # lag off: Omega = V at once
+            if ideal:
+                y[8 + i] = clipped[i]
+        y = tuple(y)
+        cX, cY = self._current.value
+        cmd = (clipped[0] * abs(clipped[0]), clipped[1] * abs(clipped[1]), clipped[2] * abs(clipped[2]),
+               clipped[3] * abs(clipped[3]), clipped[4] * abs(clipped[4]), cX, cY)
+        h = self._h
+        t0 = self._tick * self.dt_s
+        t_end = t0 + self.dt_s - _T_EPS
+        pings: list = []
+        k = self._k
+        bottom = self._bottom
+        t_ping = self._ping_j * self._ping_period
+        for i in range(self._n_sub):
+            ti = t0 + i * h
+            y1 = rk4_step(rhs, y, h, k, cmd)
+            d = y1[7]
+            if d < 0.0 or d > bottom:  # surface and bottom: the vehicle stops there
+                lst = list(y1)
+                lst[7] = 0.0 if d < 0.0 else bottom
+                lst[6] = max(lst[6], 0.0) if d < 0.0 else min(lst[6], 0.0)
+                y1 = tuple(lst)
+            t_next = ti + h - _T_EPS
+            while t_ping < t_next and t_ping < t_end:
+                frac = (t_ping - ti) / h
+                if frac <= 1e-9:
+                    X, Y, psi = y[3], y[4], y[5]
+                else:
+                    X = y[3] + frac * (y1[3] - y[3])
+                    Y = y[4] + frac * (y1[4] - y[4])
+                    psi = y[5] + frac * (y1[5] - y[5])
+                p = self._ping(t_ping, X, Y, psi)
+                if p is not None:
+                    pings.append(p)
+                self._ping_j += 1
+                t_ping = self._ping_j * self._ping_period
+            y = y1
+        self._y = y
+        self._tick += 1
+        self._current.advance()
+        return pings
+
+    def _ping(self, t: float, X: float, Y: float, psi: float):
+        head = self.head
+        if head.mode == "off":
+            return None
+        failed = self._fail_mode != "none" and t >= self._fail_at - _T_EPS
+        if failed and self._fail_mode == "silent":
+            return None
+        bearing = head.bearing
+        if failed:
+            rng_m = 0.0 if self._fail_mode == "no_return" else self._noise.garbage()
+        else:
+            c = math.cos(psi)
+            s = math.sin(psi)
+            px = X + c * self._xs - s * self._ys   # head position, r_s of eq 19
+            py = Y + s * self._xs + c * self._ys
+            true_r = beam_range(px, py, psi + bearing, self._offsets, self._bounds, self._r_cyl, self._max_range)
+            rng_m = self._noise.apply(true_r)
+        psi_meas = self._ping_gyro.heading(psi)
+        head.advance()
+        return (t, bearing, rng_m, psi_meas)
