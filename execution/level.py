@@ -1,0 +1,271 @@
+"""The execution level: predictor, fix update, sliding-mode control, depth
+hold and watchdog, driven by the ``nav`` and ``sensors`` messages.
+
+Messages are dicts with the fields of bridge/schema.json ('nav', 'sensors'
+in; 'estimate', 'actuators' out); 'type' and 'seq' keys are ignored. The
+service (execution/service.py) validates against the schema and puts this
+class on the bus; this class checks again what it relies on and raises
+:class:`ExecutionInputError` (a ValueError) naming the field. Nothing
+received is evaluated.
+
+Per lockstep tick k: ``on_nav`` for tick k (maybe carrying a fix with
+T <= t_k) comes before ``on_sensors`` for tick k. ``on_sensors``:
+
+1. runs the watchdog (nav age, gyro, depth);
+2. predicts from t_{k-1} to t_k with the control applied over that interval
+   and the gyro (eqs 4, 5), applying pending fixes at their T;
+3. computes the control for [t_k, t_k+1) from the estimate and set-point:
+   sliding mode in X, Y, psi (eqs 8-18), depth hold on v_vert;
+4. returns the voltages and the estimate.
+
+Conventions:
+
+- mode 'off' or any fault: every voltage is 0 (the predictor keeps running
+  with a zero control, which is what the thrusters then do).
+- mode 'depth': only v_vert; the horizontal voltages and the reported
+  surfaces surf_x, surf_y, surf_psi are 0.
+- mode 'hold': pose and depth. Before the first fix the position is unknown:
+  the estimate is X_hat = Y_hat = 0 and (with ``hold_requires_fix``, the
+  default) the horizontal thrusters stay at 0 and the surfaces are reported
+  as 0 until a fix has come.
+- a fix with T later than the last sensors time is kept pending and applied
+  at T when the next sensors message brings the gyro reading that closes the
+  interval (the estimate replied to that nav does not include it yet).
+- a sensors message with the same t as the previous one (a retried request)
+  gets the previous reply again; an earlier t is refused.
+- before the first sensors message the estimate's t is the nav's t and
+  psi = r = depth = 0.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+from execution import allocation, depth as depth_mod, sliding_mode
+from execution.errors import ExecutionInputError
+from execution.params import ExecutionParams, load_params
+from execution.predictor import Predictor
+from execution.watchdog import Watchdog
+
+__all__ = ["ExecutionLevel", "MODES"]
+
+MODES = ("off", "depth", "hold")
+
+
+def _num(msg, key, finite=True):
+    try:
+        v = msg[key]
+    except KeyError:
+        raise ExecutionInputError("missing", key) from None
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ExecutionInputError(f"must be a number, got "
+                                  f"{type(v).__name__}", key)
+    v = float(v)
+    if finite and not math.isfinite(v):
+        raise ExecutionInputError("must be finite", key)
+    return v
+
+
+class ExecutionLevel:
+    """The execution level of the tri-level controller.
+
+    Parameters
+    ----------
+    params : ExecutionParams, optional
+        Default: :func:`execution.params.load_params()`.
+    fix_log : callable, optional
+        Called once per fix applied with a dict: t_detect, t_applied, X_v,
+        Y_v, X_hat_before, Y_hat_before (the estimate at t_detect just
+        before the fix; in ``apply_at_arrival`` mode the model's estimate
+        at t_detect, while the fix itself replaces the estimate at arrival).
+    clock : callable, optional
+        Wall clock in s (default ``time.monotonic``), used for the wall
+        watchdog stamps.
+    """
+
+    def __init__(self, params: ExecutionParams | None = None, fix_log=None,
+                 clock=time.monotonic):
+        if params is None:
+            params = load_params()
+        if not isinstance(params, ExecutionParams):
+            raise TypeError("params must be an ExecutionParams")
+        self.p = params
+        self.vp = params.vehicle
+        self.cp = params.control
+        self.fix_log = fix_log
+        self.clock = clock
+        self.predictor = Predictor(params)
+        self.depth_est = depth_mod.DepthEstimator(params)
+        self.watchdog = Watchdog(params)
+        self.mode = "off"
+        self.z_com = (0.0, 0.0, 0.0)
+        self.depth_com = 0.0
+        self.fault = ""
+        self._psi = 0.0
+        self._r = 0.0
+        self._depth = 0.0
+        self._gyro_ok = None          # last finite (psi, r)
+        self._ctrl = (0.0, 0.0, 0.0)  # control vector in force, V^2
+        self._v_vert = 0.0
+        self._last_reply = None
+        self._last_t = None
+
+    # -- messages -----------------------------------------------------------
+    def on_nav(self, msg):
+        """Take a ``nav`` message; return the ``estimate`` fields.
+
+        Raises
+        ------
+        ExecutionInputError
+            A field is missing or malformed (named in ``.field``).
+        """
+        if not isinstance(msg, dict):
+            raise ExecutionInputError("nav must be a dict")
+        mode = msg.get("mode")
+        if mode not in MODES:
+            raise ExecutionInputError(f"must be one of {', '.join(MODES)}, "
+                                      f"got {mode!r}", "mode")
+        t = _num(msg, "t")
+        z_com = (_num(msg, "X_com"), _num(msg, "Y_com"), _num(msg, "psi_com"))
+        d_com = _num(msg, "depth_com")
+        fix = msg.get("fix", False)
+        if not isinstance(fix, bool):
+            raise ExecutionInputError("must be true or false", "fix")
+        if fix:
+            T = _num(msg, "fix_t")
+            Xv = _num(msg, "fix_X")
+            Yv = _num(msg, "fix_Y")
+        self.mode = mode
+        self.z_com = z_com
+        self.depth_com = d_com
+        self.watchdog.on_nav(self._last_t, self.clock(), mode)
+        if fix:
+            rec = self.predictor.add_fix(T, Xv, Yv)
+            if rec is not None:
+                self._log(rec)
+        return self.estimate(t_default=t)
+
+    def on_sensors(self, msg):
+        """Take a ``sensors`` message; return the ``actuators`` fields.
+
+        psi, r and depth may be non-finite (a sensor fault: the thrusters
+        are cut and the prediction uses the last finite gyro reading).
+
+        Raises
+        ------
+        ExecutionInputError
+            A field is missing or malformed, or t is earlier than the
+            previous sensors time.
+        """
+        if not isinstance(msg, dict):
+            raise ExecutionInputError("sensors must be a dict")
+        t = _num(msg, "t")
+        psi = _num(msg, "psi", finite=False)
+        r = _num(msg, "r", finite=False)
+        dep = _num(msg, "depth", finite=False)
+        if self._last_t is not None:
+            if t == self._last_t and self._last_reply is not None:
+                return dict(self._last_reply)
+            if t < self._last_t:
+                raise ExecutionInputError(
+                    f"{t!r} is earlier than the previous sensors time "
+                    f"{self._last_t!r}", "t")
+        vp, cp = self.vp, self.cp
+        prev = self._ctrl
+        yaw_prev = vp.alpha_psi * (prev[1] - prev[2])
+        fault = self.watchdog.on_sensors(t, self.clock(), psi, r, dep,
+                                         yaw_prev)
+        gyro_ok = math.isfinite(psi) and math.isfinite(r)
+        if gyro_ok:
+            self._gyro_ok = (psi, r)
+        gp, gr = self._gyro_ok if self._gyro_ok is not None else (0.0, 0.0)
+        for rec in self.predictor.step(t, gp, gr):
+            self._log(rec)
+        if math.isfinite(dep):
+            d_hat, w_hat = self.depth_est.update(t, dep, self._v_vert)
+            self._depth = dep
+        else:
+            d_hat, w_hat = self.depth_est.d, self.depth_est.w
+        self._psi, self._r = gp, gr
+        self._last_t = t
+        self.fault = fault
+
+        X, Y, u, v = self.predictor.estimate()
+        ctrl = (0.0, 0.0, 0.0)
+        v_vert = 0.0
+        sig = (0.0, 0.0, 0.0)
+        mode = self.mode
+        if not fault and mode != "off":
+            v_vert, _ = depth_mod.depth_control(
+                vp, cp, self.depth_com, d_hat, w_hat, self.p.reaching)
+            if mode == "hold" and (self.predictor.fixes > 0
+                                   or not self.p.hold_requires_fix):
+                out = sliding_mode.control(vp, cp, self.z_com, (X, Y, gp),
+                                           (u, v, gr),
+                                           reaching=self.p.reaching)
+                ctrl, sig = out
+        volts = allocation.to_voltages(ctrl, vp.v_max)
+        applied = allocation.to_control(*volts)
+        self.predictor.set_control(*applied)
+        self._ctrl = applied
+        self._v_vert = v_vert
+        reply = {
+            "t": t,
+            "v_ls": volts[0], "v_rs": volts[1],
+            "v_blr": volts[2], "v_slr": volts[3], "v_vert": v_vert,
+            "X_hat": X, "Y_hat": Y, "u_hat": u, "v_hat": v,
+            "X_com": self.z_com[0], "Y_com": self.z_com[1],
+            "psi_com": self.z_com[2],
+            "surf_x": sig[0], "surf_y": sig[1], "surf_psi": sig[2],
+            "mode": mode, "fault": fault,
+        }
+        self._last_reply = reply
+        return dict(reply)
+
+    def check_watchdog(self, now_s):
+        """Wall-clock watchdog, for the service to call between messages.
+
+        Parameters
+        ----------
+        now_s : float
+            Wall time, s, on the level's ``clock``.
+
+        Returns
+        -------
+        str
+            The fault ('' when none). A sensors timeout (and in real time a
+            nav timeout) is kept as the level's fault until the next sensors
+            message; the service should then hold the thrusters at zero
+            (in this architecture the voltages travel only in replies to
+            sensors, so the next reply after a gap is the first to act).
+        """
+        wall = self.watchdog.check_wall(now_s)
+        return wall
+
+    # -- views ---------------------------------------------------------------
+    @property
+    def current_fault(self):
+        """The tick's fault and any wall-clock fault, '; '-joined."""
+        return "; ".join(f for f in (self.fault, self.watchdog.wall_fault)
+                         if f)
+
+    def estimate(self, t_default=0.0):
+        """The ``estimate`` message fields at the last sensors time."""
+        X, Y, u, v = self.predictor.estimate()
+        started = self._last_t is not None
+        return {
+            "t": self._last_t if started else t_default,
+            "X_hat": X, "Y_hat": Y, "u_hat": u, "v_hat": v,
+            "psi": self._psi if math.isfinite(self._psi) else 0.0,
+            "r": self._r if math.isfinite(self._r) else 0.0,
+            "depth": self._depth,
+            "fixes": self.predictor.fixes,
+            "fault": self.current_fault,
+        }
+
+    def _log(self, rec):
+        if self.fix_log is not None:
+            self.fix_log({k: rec[k] for k in
+                          ("t_detect", "t_applied", "X_v", "Y_v",
+                           "X_hat_before", "Y_hat_before")})

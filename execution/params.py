@@ -1,0 +1,419 @@
+"""Parameters of the execution level.
+
+The vehicle model and the controller gains have one source of truth,
+``config/vehicle.toml`` (Marco & Healey, Table 2, plus the documented
+assumptions). They are loaded here into frozen dataclasses; no number of
+that file is repeated in code. The execution level's own tunables (fix update
+mode, watchdog times, ...) live in :class:`ExecutionParams` with documented
+defaults.
+
+Use :func:`load_params` to get an :class:`ExecutionParams`; ``overrides``
+lets a campaign give the controller a model that differs from the truth
+(parameter errors) or change any tunable.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+__all__ = ["VehicleParams", "ControlParams", "ExecutionParams",
+           "ParamsError", "load_params", "default_config_path"]
+
+
+class ParamsError(ValueError):
+    """A parameter file or override is wrong; the message names the key.
+
+    Attributes
+    ----------
+    key : str
+        Dotted name of the offending key (e.g. ``'model.b_x'``).
+    """
+
+    def __init__(self, reason, key=""):
+        super().__init__(f"{key}: {reason}" if key else reason)
+        self.key = key
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """The controller's model of the NPS Phoenix (eqs 1-7, Table 2).
+
+    No defaults in code: the values come from ``config/vehicle.toml``
+    sections ``[model]``, ``[heave]`` and ``[thrusters]``.
+
+    Attributes
+    ----------
+    m : float
+        Vehicle mass, kg.
+    m_ax, m_ay : float
+        Surge and sway added mass, kg.
+    I_zz, I_azz : float
+        Yaw inertia and yaw added inertia, kg m^2.
+    b_x, b_y : float
+        Surge and sway square-law drag, kg/m.
+    b_psi : float
+        Yaw square-law drag, kg m^2.
+    alpha_x : float
+        Thrust per squared volt of one rear screw, N/V^2.
+    alpha_y : float
+        Thrust per squared volt of one lateral thruster, N/V^2.
+    l_lr : float
+        Lateral thruster arm, m (documentation; the model uses alpha_psi).
+    alpha_psi : float
+        Yaw moment per squared volt of one lateral thruster, N m/V^2.
+    M_z : float
+        Heave mass including added mass, kg (ASSUMED, [heave]).
+    b_z : float
+        Heave square-law drag, kg/m (ASSUMED).
+    alpha_z : float
+        Thrust per squared volt of one vertical thruster, N/V^2 (ASSUMED;
+        two vertical thrusters).
+    v_max : float
+        Voltage limit of every thruster, V.
+    """
+
+    m: float
+    m_ax: float
+    m_ay: float
+    I_zz: float
+    I_azz: float
+    b_x: float
+    b_y: float
+    b_psi: float
+    alpha_x: float
+    alpha_y: float
+    l_lr: float
+    alpha_psi: float
+    M_z: float
+    b_z: float
+    alpha_z: float
+    v_max: float
+
+    @property
+    def M_x(self) -> float:
+        """Surge mass m + m_ax, kg (eq 1)."""
+        return self.m + self.m_ax
+
+    @property
+    def M_y(self) -> float:
+        """Sway mass m + m_ay, kg (eq 2)."""
+        return self.m + self.m_ay
+
+    @property
+    def I_z(self) -> float:
+        """Yaw inertia I_zz + I_azz, kg m^2 (eq 3)."""
+        return self.I_zz + self.I_azz
+
+
+@dataclass(frozen=True)
+class ControlParams:
+    """Sliding-mode gains (Table 2) and the depth loop's (ASSUMED).
+
+    No defaults in code: the values come from ``config/vehicle.toml``
+    section ``[control]``.
+
+    Attributes
+    ----------
+    lambda_x, lambda_y, lambda_psi : float
+        Sliding surface slopes S2 = diag(lambda), rad/s (eq 10).
+    eta_x, eta_y : float
+        Reaching gains, m/s^2 (eq 13).
+    eta_psi : float
+        Reaching gain, rad/s^2.
+    phi_x, phi_y : float
+        Boundary layer widths, m/s.
+    phi_psi : float
+        Boundary layer width, rad/s.
+    lambda_z : float
+        Depth surface slope, rad/s.
+    eta_z : float
+        Depth reaching gain, m/s^2.
+    phi_z : float
+        Depth boundary layer, m/s.
+    dt : float
+        Control period, s (10 Hz).
+    """
+
+    lambda_x: float
+    lambda_y: float
+    lambda_psi: float
+    eta_x: float
+    eta_y: float
+    eta_psi: float
+    phi_x: float
+    phi_y: float
+    phi_psi: float
+    lambda_z: float
+    eta_z: float
+    phi_z: float
+    dt: float
+
+
+FIX_MODES = ("reset", "variance")
+REACHING = ("sat", "tanh")
+CLOCK_MODES = ("lockstep", "realtime")
+DEPTH_RATE_MODES = ("model", "filter")
+
+
+@dataclass(frozen=True)
+class ExecutionParams:
+    """Everything the execution level needs.
+
+    Attributes
+    ----------
+    vehicle : VehicleParams
+        The controller's model (from ``config/vehicle.toml``).
+    control : ControlParams
+        The gains (from ``config/vehicle.toml``).
+    fix_mode : str
+        ``'reset'`` (default, the paper's eq 24: K = 1, the estimate is reset
+        to the fix) or ``'variance'`` (eq 22 with K of eq 23 from a model
+        variance that grows between fixes).
+    sonar_var_m2 : float
+        Variance of a sonar fix sigma_s^2, m^2 (``'variance'`` mode only).
+        Default 0.0025 (5 cm standard deviation).
+    model_var_rate_m2_s : float
+        Growth rate of the model's position variance sigma_m^2 between
+        fixes, m^2/s (``'variance'`` mode only). Default 0.01.
+    model_var_initial_m2 : float
+        Model position variance before the first fix, m^2. Default inf
+        (so the first fix always gets K = 1).
+    reaching : str
+        Reaching function F_i of eq 13 with the boundary layer: ``'sat'``
+        (default, the paper's sat(sigma/phi)) or ``'tanh'`` (tanh(sigma/phi)).
+    apply_at_arrival : bool
+        False (default): a fix stamped at its detection time T is applied at
+        T and the estimate carried to now by replaying the stored per-tick
+        inputs. True: the paper's behaviour, the estimate is reset when the
+        fix arrives, whatever T.
+    history_s : float
+        Length of the per-tick history kept for replay, s. Default 30.0.
+        A fix older than this is applied at arrival and counted as stale.
+    predictor_substeps : int
+        RK4 steps per control tick in the predictor (eqs 4, 5). Default 1.
+    hold_requires_fix : bool
+        True (default): in mode 'hold' the horizontal thrusters stay at zero
+        until a first fix has come (before it the position is unknown and
+        the estimate is X = Y = 0 by convention).
+    sensors_timeout_s : float
+        Wall-clock time without a ``sensors`` message after which
+        :meth:`ExecutionLevel.check_watchdog` raises a fault, s. Default 0.5.
+    nav_timeout_s : float
+        Time without a ``nav`` message after which the thrusters are cut,
+        s. Measured in simulated time (sensors' t) in lockstep and on the
+        wall clock in real time. Default 1.0.
+    clock_mode : str
+        ``'lockstep'`` (default) or ``'realtime'``; selects the clock of the
+        nav timeout.
+    gyro_frozen_ticks : int
+        A gyro whose psi and r are bitwise identical over this many
+        consecutive ticks while a yaw moment is commanded is declared
+        frozen. Default 10 (1 s).
+    gyro_frozen_min_yaw_Nm : float
+        Smallest commanded yaw moment alpha_psi (u_blr - u_slr) that counts
+        as "yaw commanded" for the frozen-gyro test, N m. Default 0.5
+        (about 5 % of the 9.2 N m available at 24 V).
+    depth_rate : str
+        How the depth rate w is estimated from the depth sensor: ``'model'``
+        (default: an alpha-beta filter whose prediction integrates the heave
+        model with the commanded v_vert) or ``'filter'`` (alpha-beta filter
+        with a constant-rate prediction).
+    depth_alpha : float
+        Position gain of the depth alpha-beta filter, 1. Default 0.5.
+    depth_beta : float
+        Rate gain of the depth alpha-beta filter, 1 (the rate correction is
+        beta/dt times the residual). Default 0.15 (close to the critically
+        damped beta = alpha^2/(2 - alpha)).
+    """
+
+    vehicle: VehicleParams
+    control: ControlParams
+    fix_mode: str = "reset"
+    sonar_var_m2: float = 0.0025
+    model_var_rate_m2_s: float = 0.01
+    model_var_initial_m2: float = math.inf
+    reaching: str = "sat"
+    apply_at_arrival: bool = False
+    history_s: float = 30.0
+    predictor_substeps: int = 1
+    hold_requires_fix: bool = True
+    sensors_timeout_s: float = 0.5
+    nav_timeout_s: float = 1.0
+    clock_mode: str = "lockstep"
+    gyro_frozen_ticks: int = 10
+    gyro_frozen_min_yaw_Nm: float = 0.5
+    depth_rate: str = "model"
+    depth_alpha: float = 0.5
+    depth_beta: float = 0.15
+
+    def __post_init__(self):
+        _check_choice("execution.fix_mode", self.fix_mode, FIX_MODES)
+        _check_choice("execution.reaching", self.reaching, REACHING)
+        _check_choice("execution.clock_mode", self.clock_mode, CLOCK_MODES)
+        _check_choice("execution.depth_rate", self.depth_rate,
+                      DEPTH_RATE_MODES)
+        for name in ("sonar_var_m2", "model_var_rate_m2_s",
+                     "model_var_initial_m2"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or isinstance(v, bool) \
+                    or math.isnan(v) or v < 0:
+                raise ParamsError(f"must be a number >= 0, got {v!r}",
+                                  f"execution.{name}")
+        for name in ("history_s", "sensors_timeout_s", "nav_timeout_s"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or isinstance(v, bool) \
+                    or not math.isfinite(v) or v <= 0:
+                raise ParamsError(f"must be a finite number > 0, got {v!r}",
+                                  f"execution.{name}")
+        for name in ("predictor_substeps", "gyro_frozen_ticks"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+                raise ParamsError(f"must be an integer >= 1, got {v!r}",
+                                  f"execution.{name}")
+        for name in ("apply_at_arrival", "hold_requires_fix"):
+            if not isinstance(getattr(self, name), bool):
+                raise ParamsError("must be true or false",
+                                  f"execution.{name}")
+        if not 0.0 < self.depth_alpha <= 1.0:
+            raise ParamsError("must be in (0, 1]", "execution.depth_alpha")
+        if not 0.0 <= self.depth_beta < 4.0 - 2.0 * self.depth_alpha:
+            raise ParamsError("must be in [0, 4 - 2 alpha) for a stable "
+                              "filter", "execution.depth_beta")
+        if self.gyro_frozen_min_yaw_Nm < 0:
+            raise ParamsError("must be >= 0",
+                              "execution.gyro_frozen_min_yaw_Nm")
+
+
+def _check_choice(key, value, choices):
+    if value not in choices:
+        raise ParamsError(f"must be one of {', '.join(choices)}, got "
+                          f"{value!r}", key)
+
+
+# toml section -> dataclass for the vehicle; [sonar_mount] is not ours.
+_VEHICLE_SECTIONS = ("model", "heave", "thrusters")
+_CONTROL_SECTION = "control"
+
+
+def default_config_path() -> Path:
+    """Path of ``config/vehicle.toml`` (``$PHOENIX_ROOT`` or the repo)."""
+    root = os.environ.get("PHOENIX_ROOT")
+    base = Path(root) if root else Path(__file__).resolve().parent.parent
+    return base / "config" / "vehicle.toml"
+
+
+def _flatten_overrides(overrides):
+    """Turn ``{'model': {'b_x': 1}}`` and ``{'model.b_x': 1}`` into pairs."""
+    out = {}
+    if overrides is None:
+        return out
+    if not isinstance(overrides, dict):
+        raise ParamsError("overrides must be a dict")
+    for key, value in overrides.items():
+        if not isinstance(key, str):
+            raise ParamsError("override keys must be strings", str(key))
+        if isinstance(value, dict):
+            for sub, v in value.items():
+                out[(key, str(sub))] = v
+        elif "." in key:
+            sec, _, sub = key.partition(".")
+            out[(sec, sub)] = value
+        else:
+            raise ParamsError("expected 'section.key' or a section dict", key)
+    return out
+
+
+def _number(key, value):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ParamsError(f"must be a number, got {value!r}", key)
+    value = float(value)
+    if not math.isfinite(value):
+        raise ParamsError("must be finite", key)
+    return value
+
+
+def load_params(path=None, overrides=None) -> ExecutionParams:
+    """Load the execution level's parameters.
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        The vehicle file; default :func:`default_config_path`.
+    overrides : dict, optional
+        Changes applied after loading, either nested by section
+        (``{'model': {'b_x': 70.0}, 'execution': {'fix_mode': 'variance'}}``)
+        or dotted (``{'model.b_x': 70.0}``). Sections: ``model``, ``heave``,
+        ``thrusters`` (-> :class:`VehicleParams`), ``control``
+        (-> :class:`ControlParams`), ``execution`` (-> the other fields of
+        :class:`ExecutionParams`). Use it to give the controller a model
+        with parameter errors.
+
+    Returns
+    -------
+    ExecutionParams
+
+    Raises
+    ------
+    ParamsError
+        Unknown or missing key, non-numeric value (the message names it).
+    FileNotFoundError
+        No such file.
+    """
+    path = Path(path) if path is not None else default_config_path()
+    with open(path, "rb") as fh:
+        try:
+            doc = tomllib.load(fh)
+        except tomllib.TOMLDecodeError as exc:
+            raise ParamsError(f"{path}: {exc}") from exc
+    ov = _flatten_overrides(overrides)
+
+    vfields = {f.name for f in dataclasses.fields(VehicleParams)}
+    cfields = {f.name for f in dataclasses.fields(ControlParams)}
+    efields = {f.name for f in dataclasses.fields(ExecutionParams)} \
+        - {"vehicle", "control"}
+
+    vals_v, vals_c, vals_e = {}, {}, {}
+    for sec in _VEHICLE_SECTIONS + (_CONTROL_SECTION,):
+        table = doc.get(sec)
+        if not isinstance(table, dict):
+            raise ParamsError(f"{path}: missing section [{sec}]", sec)
+        target, allowed = ((vals_c, cfields) if sec == _CONTROL_SECTION
+                           else (vals_v, vfields))
+        for k, v in table.items():
+            if k not in allowed:
+                raise ParamsError(f"{path}: unknown key", f"{sec}.{k}")
+            target[k] = _number(f"{sec}.{k}", v)
+    for (sec, k), v in ov.items():
+        key = f"{sec}.{k}"
+        if sec in _VEHICLE_SECTIONS:
+            if k not in vfields:
+                raise ParamsError("unknown key", key)
+            vals_v[k] = _number(key, v)
+        elif sec == _CONTROL_SECTION:
+            if k not in cfields:
+                raise ParamsError("unknown key", key)
+            vals_c[k] = _number(key, v)
+        elif sec == "execution":
+            if k not in efields:
+                raise ParamsError("unknown key", key)
+            vals_e[k] = v
+        else:
+            raise ParamsError("unknown section", sec)
+    for name in vfields - vals_v.keys():
+        raise ParamsError(f"{path}: missing key", name)
+    for name in cfields - vals_c.keys():
+        raise ParamsError(f"{path}: missing key", f"control.{name}")
+    for name in ("M_z", "b_z", "alpha_z", "m", "I_zz", "I_azz",
+                 "alpha_x", "alpha_y", "alpha_psi", "v_max"):
+        if vals_v[name] <= 0:
+            raise ParamsError("must be > 0", name)
+    for name in cfields:
+        if vals_c[name] <= 0:
+            raise ParamsError("must be > 0", f"control.{name}")
+    return ExecutionParams(vehicle=VehicleParams(**vals_v),
+                           control=ControlParams(**vals_c), **vals_e)

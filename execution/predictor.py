@@ -1,0 +1,432 @@
+"""Model-based predictor (eqs 4, 5) with the sonar fix update (eqs 22-24).
+
+Between fixes the estimate (X, Y, u, v) is carried forward each 0.1 s tick
+by integrating eq 4 (surge and sway, with the commanded control vector held
+over the tick) and eq 5 (kinematics, current taken as zero), using the
+gyro's heading instead of the model's (paper section 5: the gyro is
+"synchronous and highly accurate"). Over a tick [t_a, t_b] the heading is
+taken as the linear interpolation of the gyro readings psi_a, psi_b (the
+shorter way round); eq 4 in surge and sway is uncoupled from r in this
+model, so r enters only through psi. Integration: classical RK4,
+``predictor_substeps`` steps per tick.
+
+Fix update (eq 22): X^(T) = (1 - K) X^-(T) + K X_v(T), same for Y, with
+
+- ``fix_mode='reset'``: K = 1, the paper's choice (eq 24, sigma_s = 0,
+  sigma_m = inf);
+- ``fix_mode='variance'``: K = s_m^2 / (s_m^2 + s_s^2) (eq 23), where the
+  model's position variance s_m^2 grows at ``model_var_rate_m2_s`` between
+  fixes (it starts at ``model_var_initial_m2``, inf by default, so the first
+  fix gets K = 1) and becomes (1 - K) s_m^2 after a fix; s_s^2 is
+  ``sonar_var_m2``. The variance is part of the state, so replay treats it
+  like the position.
+
+Delayed fixes: a fix is stamped with its detection time T, earlier than
+now. Unless ``apply_at_arrival`` is set, it is applied AT T: the stored
+state of the tick t_j <= T is integrated to T with that tick's inputs, the
+fix applied, and the estimate carried to now by replaying the stored
+per-tick inputs (control vector, gyro psi); the stored states are rewritten
+and fixes applied earlier inside the replayed span are re-applied at their
+own times, so the result is the same as if every fix had come on time.
+A fix stamped later than the last tick (T in (t_last, ...)) is kept
+pending and applied at T inside the next prediction step (when the gyro
+reading that ends the interval is known). A fix older than the history
+(``history_s``) is applied at arrival and counted in ``stale_fixes``.
+With ``apply_at_arrival`` (the paper's behaviour) every fix is applied to
+the current estimate when it arrives, whatever T.
+
+Plain floats and lists only: this runs every tick.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+
+from execution.sliding_mode import wrap_angle
+
+__all__ = ["Predictor", "advance", "fix_gain", "FixRecord"]
+
+# history record layout (a list, rewritten by replay)
+_T, _X, _Y, _U, _V, _P, _UX, _UBLR, _USLR, _PSI, _R = range(11)
+
+
+def advance(vp, X, Y, u, v, P, ux, ublr, uslr, t0, t1, ta, psia, kpsi,
+            var_rate, substeps):
+    """Integrate eqs 4 and 5 from t0 to t1 with the control held.
+
+    Parameters
+    ----------
+    vp : VehicleParams
+    X, Y : float
+        Position at t0, m.
+    u, v : float
+        Surge and sway rates at t0, m/s.
+    P : float
+        Model position variance at t0, m^2 (may be inf).
+    ux, ublr, uslr : float
+        Control vector held over the interval, V^2 (eq 6).
+    t0, t1 : float
+        Interval, s (t1 >= t0).
+    ta, psia, kpsi : float
+        Heading model psi(s) = psia + kpsi (s - ta): reference time (s),
+        heading (rad) and rate (rad/s) of the gyro interpolation.
+    var_rate : float
+        Growth of P, m^2/s.
+    substeps : int
+        RK4 steps.
+
+    Returns
+    -------
+    tuple of 5 floats
+        (X, Y, u, v, P) at t1.
+    """
+    span = t1 - t0
+    if span <= 0.0:
+        return X, Y, u, v, P
+    h = span / substeps
+    hh = 0.5 * h
+    h6 = h / 6.0
+    Mx, My = vp.M_x, vp.M_y
+    bx, by = vp.b_x, vp.b_y
+    tx = 2.0 * vp.alpha_x * ux           # eq 1 thrust, N
+    ty = vp.alpha_y * (ublr + uslr)      # eq 2 thrust, N
+    cos, sin = math.cos, math.sin
+    for i in range(substeps):
+        s0 = t0 + i * h
+        p1 = psia + kpsi * (s0 - ta)
+        p2 = p1 + kpsi * hh
+        p4 = p1 + kpsi * h
+        c1, s1 = cos(p1), sin(p1)
+        c2, s2 = cos(p2), sin(p2)
+        c4, s4 = cos(p4), sin(p4)
+        k1u = (tx - bx * u * abs(u)) / Mx
+        k1v = (ty - by * v * abs(v)) / My
+        k1X = c1 * u - s1 * v
+        k1Y = s1 * u + c1 * v
+        u2 = u + hh * k1u
+        v2 = v + hh * k1v
+        k2u = (tx - bx * u2 * abs(u2)) / Mx
+        k2v = (ty - by * v2 * abs(v2)) / My
+        k2X = c2 * u2 - s2 * v2
+        k2Y = s2 * u2 + c2 * v2
+        u3 = u + hh * k2u
+        v3 = v + hh * k2v
+        k3u = (tx - bx * u3 * abs(u3)) / Mx
+        k3v = (ty - by * v3 * abs(v3)) / My
+        k3X = c2 * u3 - s2 * v3
+        k3Y = s2 * u3 + c2 * v3
+        u4 = u + h * k3u
+        v4 = v + h * k3v
+        k4u = (tx - bx * u4 * abs(u4)) / Mx
+        k4v = (ty - by * v4 * abs(v4)) / My
+        k4X = c4 * u4 - s4 * v4
+        k4Y = s4 * u4 + c4 * v4
+        X += h6 * (k1X + 2.0 * (k2X + k3X) + k4X)
+        Y += h6 * (k1Y + 2.0 * (k2Y + k3Y) + k4Y)
+        u += h6 * (k1u + 2.0 * (k2u + k3u) + k4u)
+        v += h6 * (k1v + 2.0 * (k2v + k3v) + k4v)
+    if P != math.inf:
+        P += var_rate * span
+    return X, Y, u, v, P
+
+
+def fix_gain(P, sonar_var):
+    """K of eq 23 and the model variance after the fix.
+
+    Parameters
+    ----------
+    P : float
+        Model position variance s_m^2 before the fix, m^2 (inf allowed).
+    sonar_var : float
+        Sonar variance s_s^2, m^2.
+
+    Returns
+    -------
+    (K, P_after) : tuple of floats
+        K in [0, 1]; P_after = (1 - K) P (= s_s^2 when P is inf).
+    """
+    if P == math.inf:
+        return 1.0, sonar_var
+    total = P + sonar_var
+    if total <= 0.0:
+        return 1.0, 0.0
+    K = P / total
+    return K, P * sonar_var / total
+
+
+class FixRecord(dict):
+    """One applied fix, as passed to the level's ``fix_log``.
+
+    Keys: t_detect (T, s), t_applied (simulated time at which the corrected
+    estimate became current, s), X_v, Y_v (the fix, m), X_hat_before,
+    Y_hat_before (the model's estimate at T just before the fix, m).
+    """
+
+
+class Predictor:
+    """The execution level's position estimator (see the module doc).
+
+    Parameters
+    ----------
+    params : ExecutionParams
+
+    Attributes
+    ----------
+    fixes : int
+        Fixes applied so far (new fixes; re-applications during replay are
+        not counted).
+    stale_fixes : int
+        Fixes older than the history, applied at arrival.
+    """
+
+    def __init__(self, params):
+        self.vp = params.vehicle
+        self.p = params
+        self._reset_mode = params.fix_mode == "reset"
+        self._var_rate = (params.model_var_rate_m2_s
+                          if not self._reset_mode else 0.0)
+        self._sub = params.predictor_substeps
+        self._hist = []            # records, oldest first
+        self._applied = []         # (T_eff, X_v, Y_v), sorted by T_eff
+        self._pending = []         # (T, X_v, Y_v), sorted, T > t_last
+        self.fixes = 0
+        self.stale_fixes = 0
+        self._init = (0.0, 0.0, 0.0, 0.0, params.model_var_initial_m2)
+
+    # -- state -----------------------------------------------------------
+    @property
+    def started(self):
+        """True once the first gyro reading has set the time origin."""
+        return bool(self._hist)
+
+    @property
+    def t(self):
+        """Time of the estimate, s (nan before the first tick)."""
+        return self._hist[-1][_T] if self._hist else math.nan
+
+    def estimate(self):
+        """(X, Y, u, v) at :attr:`t`, m, m, m/s, m/s."""
+        if not self._hist:
+            return self._init[0], self._init[1], self._init[2], self._init[3]
+        rec = self._hist[-1]
+        return rec[_X], rec[_Y], rec[_U], rec[_V]
+
+    @property
+    def variance(self):
+        """Model position variance s_m^2 at :attr:`t`, m^2."""
+        return self._hist[-1][_P] if self._hist else self._init[4]
+
+    # -- per tick --------------------------------------------------------
+    def step(self, t, psi, r):
+        """Predict to t with the control held since the last tick.
+
+        Parameters
+        ----------
+        t : float
+            Time of the gyro reading, s (> the last tick's).
+        psi : float
+            Gyro heading at t, rad.
+        r : float
+            Gyro yaw rate at t, rad/s (stored for replay and telemetry).
+
+        Returns
+        -------
+        list of FixRecord
+            Pending fixes that this step applied.
+        """
+        done = []
+        if not self._hist:
+            X, Y, u, v, P = self._init
+            self._hist.append([t, X, Y, u, v, P, 0.0, 0.0, 0.0, psi, r])
+        else:
+            a = self._hist[-1]
+            if t <= a[_T]:
+                raise ValueError(f"t: {t!r} is not after the last tick "
+                                 f"{a[_T]!r}")
+            kpsi = wrap_angle(psi - a[_PSI]) / (t - a[_T])
+            state = (a[_X], a[_Y], a[_U], a[_V], a[_P])
+            t0 = a[_T]
+            while self._pending and self._pending[0][0] < t:
+                T, Xv, Yv = self._pending.pop(0)
+                state = self._adv(state, a, t0, T, kpsi)
+                rec = self._fix_at(state, T, Xv, Yv)
+                state = rec.pop("_state")
+                rec["t_applied"] = t
+                done.append(rec)
+                self._applied.append((T, Xv, Yv))
+                t0 = T
+            state = self._adv(state, a, t0, t, kpsi)
+            self._hist.append([t, *state, 0.0, 0.0, 0.0, psi, r])
+        # a fix stamped exactly at this tick
+        while self._pending and self._pending[0][0] <= t:
+            T, Xv, Yv = self._pending.pop(0)
+            done.append(self._fix_record_now(T, Xv, Yv, t))
+        self._trim()
+        return done
+
+    def set_control(self, ux, ublr, uslr):
+        """Store the control vector (V^2, eq 6) applied from the last tick
+        on; the next :meth:`step` integrates with it."""
+        rec = self._hist[-1]
+        rec[_UX] = ux
+        rec[_UBLR] = ublr
+        rec[_USLR] = uslr
+
+    # -- fixes -------------------------------------------------------------
+    def add_fix(self, T, Xv, Yv):
+        """Take a sonar fix X_v(T), Y_v(T) (eq 19) stamped at time T.
+
+        Parameters
+        ----------
+        T : float
+            Detection time, s.
+        Xv, Yv : float
+            Sonar-derived position, m.
+
+        Returns
+        -------
+        FixRecord or None
+            The applied fix, or None when it was kept pending (T after the
+            last tick; :meth:`step` applies it and returns its record).
+        """
+        if not self._hist:
+            # no time origin yet: take the fix as the initial position
+            self._init = (Xv, Yv, self._init[2], self._init[3],
+                          fix_gain(self._init[4], self.p.sonar_var_m2)[1])
+            self.fixes += 1
+            return FixRecord(t_detect=T, t_applied=T, X_v=Xv, Y_v=Yv,
+                             X_hat_before=0.0, Y_hat_before=0.0)
+        t_last = self._hist[-1][_T]
+        if self.p.apply_at_arrival:
+            before = self._state_at(T)
+            rec = self._fix_record_now(T, Xv, Yv, t_last, before=before)
+            return rec
+        if T > t_last:
+            bisect.insort(self._pending, (T, Xv, Yv))
+            return None
+        if T < self._hist[0][_T]:
+            self.stale_fixes += 1
+            return self._fix_record_now(T, Xv, Yv, t_last,
+                                        before=self.estimate()[:2])
+        return self._replay_fix(T, Xv, Yv, t_last)
+
+    # -- internals -----------------------------------------------------
+    def _adv(self, state, rec, t0, t1, kpsi):
+        return advance(self.vp, state[0], state[1], state[2], state[3],
+                       state[4], rec[_UX], rec[_UBLR], rec[_USLR], t0, t1,
+                       rec[_T], rec[_PSI], kpsi, self._var_rate, self._sub)
+
+    def _update(self, state, Xv, Yv):
+        """Eq 22 (eq 24 in reset mode) on a state tuple."""
+        X, Y, u, v, P = state
+        if self._reset_mode:
+            return (Xv, Yv, u, v, P)
+        K, P2 = fix_gain(P, self.p.sonar_var_m2)
+        return ((1.0 - K) * X + K * Xv, (1.0 - K) * Y + K * Yv, u, v, P2)
+
+    def _fix_at(self, state, T, Xv, Yv):
+        new = self._update(state, Xv, Yv)
+        self.fixes += 1
+        return FixRecord(t_detect=T, t_applied=T, X_v=Xv, Y_v=Yv,
+                         X_hat_before=state[0], Y_hat_before=state[1],
+                         _state=new)
+
+    def _fix_record_now(self, T, Xv, Yv, t_now, before=None):
+        """Apply a fix to the current (last) record."""
+        rec = self._hist[-1]
+        state = (rec[_X], rec[_Y], rec[_U], rec[_V], rec[_P])
+        new = self._update(state, Xv, Yv)
+        rec[_X], rec[_Y], rec[_U], rec[_V], rec[_P] = new
+        self.fixes += 1
+        self._applied.append((t_now, Xv, Yv))
+        b = before if before is not None else state[:2]
+        return FixRecord(t_detect=T, t_applied=t_now, X_v=Xv, Y_v=Yv,
+                         X_hat_before=b[0], Y_hat_before=b[1])
+
+    def _kpsi(self, j):
+        a = self._hist[j]
+        b = self._hist[j + 1]
+        return wrap_angle(b[_PSI] - a[_PSI]) / (b[_T] - a[_T])
+
+    def _index(self, T):
+        """j with t_j <= T (< t_{j+1} when j is not the last)."""
+        return bisect.bisect_right(self._hist, T, key=lambda r: r[_T]) - 1
+
+    def _state_at(self, T):
+        """The stored estimate carried to T (no change), X, Y in m."""
+        if T < self._hist[0][_T]:
+            return self.estimate()[:2]
+        j = self._index(T)
+        a = self._hist[j]
+        if j == len(self._hist) - 1:
+            return a[_X], a[_Y]
+        state = (a[_X], a[_Y], a[_U], a[_V], a[_P])
+        s = self._adv(state, a, a[_T], T, self._kpsi(j))
+        return s[0], s[1]
+
+    def _replay_fix(self, T, Xv, Yv, t_now):
+        hist = self._hist
+        j = self._index(T)
+        a = hist[j]
+        # earlier-applied fixes inside the replayed span (t_j, now]
+        k = bisect.bisect_right(self._applied, (a[_T], math.inf, math.inf))
+        redo = self._applied[k:]
+        del self._applied[k:]
+        events = sorted(redo + [(T, Xv, Yv, True)],
+                        key=lambda e: e[0])
+        out = None
+        state = (a[_X], a[_Y], a[_U], a[_V], a[_P])
+        ei = 0
+        # a fix exactly at t_j acts on the stored record j
+        while ei < len(events) and events[ei][0] <= a[_T]:
+            e = events[ei]
+            ei += 1
+            if len(e) == 4:
+                out = FixRecord(t_detect=T, t_applied=t_now, X_v=Xv, Y_v=Yv,
+                                X_hat_before=state[0],
+                                Y_hat_before=state[1])
+                self.fixes += 1
+            state = self._update(state, e[1], e[2])
+            self._applied.append(e[:3])
+        a[_X], a[_Y], a[_U], a[_V], a[_P] = state
+        for m in range(j, len(hist) - 1):
+            a = hist[m]
+            b = hist[m + 1]
+            kpsi = self._kpsi(m)
+            t0 = a[_T]
+            while ei < len(events) and events[ei][0] < b[_T]:
+                e = events[ei]
+                ei += 1
+                state = self._adv(state, a, t0, e[0], kpsi)
+                if len(e) == 4:
+                    out = FixRecord(t_detect=T, t_applied=t_now, X_v=Xv,
+                                    Y_v=Yv, X_hat_before=state[0],
+                                    Y_hat_before=state[1])
+                    self.fixes += 1
+                state = self._update(state, e[1], e[2])
+                self._applied.append(e[:3])
+                t0 = e[0]
+            state = self._adv(state, a, t0, b[_T], kpsi)
+            while ei < len(events) and events[ei][0] <= b[_T]:
+                e = events[ei]
+                ei += 1
+                if len(e) == 4:
+                    out = FixRecord(t_detect=T, t_applied=t_now, X_v=Xv,
+                                    Y_v=Yv, X_hat_before=state[0],
+                                    Y_hat_before=state[1])
+                    self.fixes += 1
+                state = self._update(state, e[1], e[2])
+                self._applied.append(e[:3])
+            b[_X], b[_Y], b[_U], b[_V], b[_P] = state
+        return out
+
+    def _trim(self):
+        hist = self._hist
+        t_min = hist[-1][_T] - self.p.history_s
+        if len(hist) > 8 and hist[len(hist) // 8][_T] < t_min:
+            k = bisect.bisect_left(hist, t_min, key=lambda r: r[_T])
+            del hist[:max(0, k - 1)]
+            t0 = hist[0][_T]
+            ka = bisect.bisect_left(self._applied, (t0,))
+            del self._applied[:ka]
