@@ -933,6 +933,28 @@ out:
 
 
 		 /*******************************
+		 *	       UTF-8		*
+		 *******************************/
+
+/* zmq_utf8_text(+Bytes, -Text) is det.
+   Decode the byte string Bytes (characters < 256, e.g. an octet frame) as
+   strict UTF-8; raise representation_error(utf8) if it is not UTF-8. */
+static foreign_t
+pl_utf8_text(term_t tbytes, term_t ttext)
+{ char *data;
+  size_t len;
+
+  if ( !PL_get_nchars(tbytes, &len, &data,
+		      CVT_ATOM|CVT_STRING|CVT_LIST|CVT_EXCEPTION|
+		      REP_ISO_LATIN_1|BUF_STACK) )
+    return FALSE;
+  if ( !valid_utf8((const unsigned char*)data, len) )
+    return PL_representation_error("utf8");
+  return PL_unify_chars(ttext, PL_STRING|REP_UTF8, len, data);
+}
+
+
+		 /*******************************
 		 *		POLL		*
 		 *******************************/
 
@@ -1040,4 +1062,5 @@ install_zmq4pl(void)
   PL_register_foreign("zmq_recv_multipart",  4, pl_recv_multipart,  0);
   PL_register_foreign("zmq_poll_readable",   3, pl_poll_readable,   0);
   PL_register_foreign("zmq_version",         3, pl_zmq_version,     0);
+  PL_register_foreign("zmq_utf8_text",       2, pl_utf8_text,       0);
 }

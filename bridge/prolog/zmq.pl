@@ -17,6 +17,7 @@
             zmq_recv_multipart/4,     % +Socket, -Frames, +TimeoutMs, +Options
             zmq_poll_readable/3,      % +Sockets, +TimeoutMs, -Readable
             zmq_with_socket/4,        % +Type, -Socket, +Options, :Goal
+            zmq_utf8_text/2,          % +Bytes, -Text (strict UTF-8 decoding)
             zmq_version/3             % -Major, -Minor, -Patch
           ]).
 :- use_module(library(error)).
@@ -137,6 +138,14 @@ Rules:
 %   Wait until at least one of Sockets has a message or TimeoutMs passed.
 %   Readable is the sublist of Sockets (same order) that can be read
 %   without waiting; [] on timeout.
+
+%!  zmq_utf8_text(+Bytes, -Text) is det.
+%
+%   Decode Bytes (text whose characters are bytes, e.g. an `octet` frame)
+%   as strict UTF-8 into the string Text.  Raises
+%   representation_error(utf8) if Bytes is not valid UTF-8 (overlong forms
+%   and surrogates included) and representation_error(encoding) if a
+%   character of Bytes is not a byte.
 
 %!  zmq_version(-Major, -Minor, -Patch) is det.
 %

@@ -1,0 +1,511 @@
+:- module(schema,
+          [ schema_check/1,           % +Dict
+            schema_encode/2,          % +Dict, -Bytes
+            schema_decode/2,          % +Bytes, -Dict
+            schema_type/1,            % ?Type
+            schema_reply_type/2,      % +RequestType, -ReplyType
+            schema_fields/2,          % +Type, -Fields (list of Name-Spec)
+            schema_limit/2            % ?Name, ?Value
+          ]).
+:- use_module(library(http/json)).
+:- use_module(library(error)).
+:- use_module(library(lists)).
+:- use_module(library(apply)).
+:- use_module(zmq, [zmq_utf8_text/2]).
+
+/** <module> The message schema, Prolog side
+
+Reads bridge/schema.json (the one declaration of every message that crosses
+a process boundary; bridge/schema.py reads the same file) once, when this
+module is loaded, and checks, encodes and decodes messages.
+
+A message is a dict `_{type: T, seq: N, ...fields}` with exactly the fields
+that T declares.  In Prolog form:
+
+  | schema type | Prolog value (decode gives)   | accepted on encode          |
+  |-------------|-------------------------------|-----------------------------|
+  | `type`      | atom                          | atom                        |
+  | `seq`       | integer >= 0                  | integer >= 0                |
+  | float       | float (finite)                | finite number (ints too)    |
+  | int         | integer                       | integer                     |
+  | bool        | `true` or `false`             | `true` or `false`           |
+  | string      | string                        | string or atom              |
+  | enum        | atom                          | atom or string              |
+  | float_list  | list of floats (finite)       | list of finite numbers      |
+
+Every violation throws error(bridge_error(Reason, Field), _): Reason is a
+string in words, Field the offending key as an atom ('' when the message as
+a whole is wrong).  Strings are at most `max_string` characters, lists at
+most `max_list` items, and an encoded message at most `max_message_bytes`
+bytes.  Decoding is json_read_dict/3 on the received bytes: nothing received
+is ever called.  The JSON reader of SWI-Prolog 9.0.4 is more lenient than
+Python's on number syntax (`01`, `1.` are read as numbers) and on raw
+control characters inside strings; everything else (NaN, Infinity, numbers
+out of range, trailing text, duplicate keys) is refused.
+*/
+
+:- dynamic
+    msg_type/2,                 % Type, ReplyType or none
+    type_fields/3,              % Type, [Name-Spec], NKeys (fields+2)
+    limit/2.                    % Name, Value
+
+schema_file(File) :-
+    prolog_load_context(directory, Dir),
+    directory_file_path(Dir, '../schema.json', File0),
+    absolute_file_name(File0, File).
+
+:- schema_file(File),
+   nb_setval(schema_file_at_load, File).
+
+%!  load_schema(+File) is det.
+%
+%   Read the schema file and replace the facts msg_type/2, type_fields/3
+%   and limit/2.  Called once when the module loads.
+
+load_schema(File) :-
+    setup_call_cleanup(open(File, read, In, [encoding(utf8)]),
+                       json_read_dict(In, Schema, [value_string_as(atom)]),
+                       close(In)),
+    retractall(msg_type(_, _)),
+    retractall(type_fields(_, _, _)),
+    retractall(limit(_, _)),
+    forall(member(L, [max_message_bytes, max_string, max_list]),
+           ( get_dict(L, Schema, V), integer(V), V > 0
+           ->  assertz(limit(L, V))
+           ;   domain_error(schema_limit, L)
+           )),
+    dict_pairs(Schema.types, _, Types),
+    forall(member(Type-Spec, Types), assert_type(Type, Spec)).
+
+assert_type(Type, Spec) :-
+    (   get_dict(reply, Spec, Reply) -> true ; Reply = none ),
+    dict_pairs(Spec.fields, _, FieldPairs),
+    maplist(field_spec(Type), FieldPairs, Fields),
+    length(Fields, N0),
+    N is N0 + 2,
+    assertz(msg_type(Type, Reply)),
+    assertz(type_fields(Type, Fields, N)).
+
+field_spec(Type, Name-FSpec, Name-Spec) :-
+    get_dict(type, FSpec, Kind),
+    (   Kind == enum
+    ->  get_dict(values, FSpec, Values),
+        Spec = enum(Values)
+    ;   memberchk(Kind, [float, int, bool, string, float_list])
+    ->  Spec = Kind
+    ;   domain_error(schema_field_type, Type/Name/Kind)
+    ).
+
+:- nb_getval(schema_file_at_load, File),
+   load_schema(File).
+
+
+                 /*******************************
+                 *           QUERIES            *
+                 *******************************/
+
+%!  schema_type(?Type) is nondet.
+%
+%   Type is a declared message type (an atom).
+
+schema_type(Type) :-
+    msg_type(Type, _).
+
+%!  schema_reply_type(+RequestType, -ReplyType) is semidet.
+%
+%   ReplyType is the declared reply of RequestType; fails if RequestType is
+%   not a request (declares no reply).
+
+schema_reply_type(Type, Reply) :-
+    msg_type(Type, Reply0),
+    Reply0 \== none,
+    Reply = Reply0.
+
+%!  schema_fields(+Type, -Fields) is semidet.
+%
+%   Fields is the list Name-Spec of the declared fields of Type (besides
+%   type and seq), Spec one of float, int, bool, string, float_list or
+%   enum(Values) with Values a list of atoms.
+
+schema_fields(Type, Fields) :-
+    type_fields(Type, Fields, _).
+
+%!  schema_limit(?Name, ?Value) is nondet.
+%
+%   The schema's limits: max_message_bytes (bytes), max_string
+%   (characters), max_list (items).
+
+schema_limit(Name, Value) :-
+    limit(Name, Value).
+
+
+                 /*******************************
+                 *            CHECK             *
+                 *******************************/
+
+bridge_error(Reason, Field) :-
+    throw(error(bridge_error(Reason, Field), _)).
+
+%!  schema_check(+Dict) is det.
+%
+%   Check the Prolog form of a message (the rules of the "accepted on
+%   encode" column above).  Throws error(bridge_error(Reason, Field), _).
+
+schema_check(Dict) :-
+    envelope(Dict, Fields, encode),
+    forall(member(Name-Spec, Fields),
+           ( get_dict(Name, Dict, V),
+             check_value(Spec, V, Name, encode, _)
+           )).
+
+% envelope(+Dict, -Fields, +Mode): type, seq, and exactly the declared keys.
+envelope(Dict, Fields, Mode) :-
+    (   is_dict(Dict)
+    ->  true
+    ;   bridge_error("message is not a JSON object", '')
+    ),
+    (   get_dict(type, Dict, T)
+    ->  true
+    ;   bridge_error("missing field type", type)
+    ),
+    (   type_name(Mode, T, Type),
+        type_fields(Type, Fields, NKeys)
+    ->  true
+    ;   format(string(R), "unknown message type ~q", [T]),
+        bridge_error(R, type)
+    ),
+    (   get_dict(seq, Dict, Seq)
+    ->  true
+    ;   bridge_error("missing field seq", seq)
+    ),
+    (   integer(Seq), Seq >= 0
+    ->  true
+    ;   bridge_error("seq is not a non-negative integer", seq)
+    ),
+    (   dict_pairs(Dict, _, Pairs),
+        length(Pairs, NKeys),
+        forall(member(Name-_, Fields), get_dict(Name, Dict, _))
+    ->  true
+    ;   forall(member(Name-_, Fields),
+               (   get_dict(Name, Dict, _)
+               ->  true
+               ;   format(string(R), "missing field ~w for ~w", [Name, Type]),
+                   bridge_error(R, Name)
+               )),
+        dict_pairs(Dict, _, Pairs1),
+        member(K-_, Pairs1),
+        K \== type, K \== seq,
+        \+ memberchk(K-_, Fields)
+    ->  format(string(R), "unexpected field ~w for ~w", [K, Type]),
+        bridge_error(R, K)
+    ).
+
+type_name(encode, T, T) :- atom(T).
+type_name(decode, T, Type) :- string(T), atom_string(Type, T).
+
+%!  check_value(+Spec, +Value, +Field, +Mode, -Normalised) is det.
+%
+%   Mode is encode (Prolog form) or decode (as json_read_dict/3 gives it).
+
+check_value(float, V, F, _, X) :-
+    !,
+    (   number(V)
+    ->  X is float(V),
+        finite(X, F)
+    ;   wrong_type("a number", V, F)
+    ).
+check_value(int, V, F, _, V) :-
+    !,
+    (   integer(V) -> true ; wrong_type("an integer", V, F) ).
+check_value(bool, V, F, _, V) :-
+    !,
+    (   ( V == true ; V == false ) -> true ; wrong_type("a boolean", V, F) ).
+check_value(string, V, F, Mode, S) :-
+    !,
+    (   string(V)
+    ->  S0 = V
+    ;   Mode == encode, atom(V)
+    ->  atom_string(V, S0)
+    ;   wrong_type("a string", V, F)
+    ),
+    (   Mode == decode
+    ->  join_surrogates(S0, S, F)
+    ;   S = S0
+    ),
+    string_length(S, Len),
+    limit(max_string, Max),
+    (   Len =< Max
+    ->  true
+    ;   format(string(R), "string longer than ~d characters", [Max]),
+        bridge_error(R, F)
+    ).
+check_value(enum(Values), V, F, Mode, A) :-
+    !,
+    (   Mode == encode, atom(V)
+    ->  A = V
+    ;   string(V)
+    ->  atom_string(A, V)
+    ;   A = '$not_an_enum'
+    ),
+    (   memberchk(A, Values)
+    ->  true
+    ;   format(string(R), "expected one of ~w, got ~q", [Values, V]),
+        bridge_error(R, F)
+    ).
+check_value(float_list, V, F, _, L) :-
+    !,
+    (   is_list(V)
+    ->  true
+    ;   wrong_type("a list of numbers", V, F)
+    ),
+    length(V, N),
+    limit(max_list, Max),
+    (   N =< Max
+    ->  true
+    ;   format(string(R), "list longer than ~d items", [Max]),
+        bridge_error(R, F)
+    ),
+    maplist(list_item(F), V, L).
+
+list_item(F, V, X) :-
+    (   number(V)
+    ->  X is float(V),
+        finite(X, F)
+    ;   format(string(R), "list item is not a number: ~q", [V]),
+        bridge_error(R, F)
+    ).
+
+finite(X, F) :-
+    float_class(X, C),
+    (   ( C == nan ; C == infinite )
+    ->  bridge_error("number is not finite", F)
+    ;   true
+    ).
+
+wrong_type(Expected, V, F) :-
+    value_kind(V, Kind),
+    format(string(R), "expected ~w, got ~w", [Expected, Kind]),
+    bridge_error(R, F).
+
+value_kind(V, Kind) :-
+    (   var(V) -> Kind = "an unbound variable"
+    ;   integer(V) -> Kind = "an integer"
+    ;   float(V) -> Kind = "a float"
+    ;   string(V) -> Kind = "a string"
+    ;   V == null -> Kind = "null"
+    ;   ( V == true ; V == false ) -> Kind = "a boolean"
+    ;   atom(V) -> Kind = "an atom"
+    ;   is_dict(V) -> Kind = "an object"
+    ;   is_list(V) -> Kind = "a list"
+    ;   Kind = "a compound term"
+    ).
+
+% SWI-Prolog 9.0.4's JSON reader leaves \uD83D\uDE00 as two surrogate
+% characters; join them into one code point, refuse lone surrogates.
+join_surrogates(S0, S, F) :-
+    string_codes(S0, Cs0),
+    (   has_surrogate(Cs0)
+    ->  (   join_codes(Cs0, Cs)
+        ->  string_codes(S, Cs)
+        ;   bridge_error("string holds a lone UTF-16 surrogate", F)
+        )
+    ;   S = S0
+    ).
+
+has_surrogate([C|T]) :-
+    (   C >= 0xD800, C =< 0xDFFF
+    ->  true
+    ;   has_surrogate(T)
+    ).
+
+join_codes([], []).
+join_codes([H,L|T0], [C|T]) :-
+    H >= 0xD800, H =< 0xDBFF,
+    !,
+    L >= 0xDC00, L =< 0xDFFF,
+    C is 0x10000 + ((H - 0xD800) << 10) + (L - 0xDC00),
+    join_codes(T0, T).
+join_codes([C|T0], [C|T]) :-
+    ( C < 0xD800 ; C > 0xDFFF ),
+    !,
+    join_codes(T0, T).
+
+
+                 /*******************************
+                 *            ENCODE            *
+                 *******************************/
+
+%!  schema_encode(+Dict, -Bytes) is det.
+%
+%   Check Dict (schema_check/1) and serialise it as compact JSON: type and
+%   seq first, then the fields in schema order.  Every non-ASCII character
+%   is written as a \uXXXX escape, so Bytes is an ASCII string whose
+%   characters are the bytes to send (send it as a frame directly).
+%   Throws error(bridge_error("message of N bytes exceeds M", ''), _) if
+%   the text is longer than max_message_bytes.
+
+schema_encode(Dict, Bytes) :-
+    envelope(Dict, Fields, encode),
+    get_dict(type, Dict, Type),
+    get_dict(seq, Dict, Seq),
+    foldl(encode_field(Dict), Fields, Pieces, ["}"]),
+    atomics_to_string(["{\"type\":\"", Type, "\",\"seq\":", Seq|Pieces], Bytes),
+    string_length(Bytes, Len),
+    limit(max_message_bytes, Max),
+    (   Len =< Max
+    ->  true
+    ;   format(string(R), "message of ~d bytes exceeds ~d", [Len, Max]),
+        bridge_error(R, '')
+    ).
+
+encode_field(Dict, Name-Spec, [",\"", Name, "\":"|P0], P) :-
+    get_dict(Name, Dict, V),
+    check_value(Spec, V, Name, encode, X),
+    json_value(Spec, X, P0, P).
+
+json_value(float, X, [X|P], P) :- !.
+json_value(int, X, [X|P], P) :- !.
+json_value(bool, X, [X|P], P) :- !.
+json_value(enum(_), X, ["\"", X, "\""|P], P) :- !.      % enum values: plain names
+json_value(string, S, ["\"", E, "\""|P], P) :- !,
+    json_escape(S, E).
+json_value(float_list, L, ["["|P0], P) :-
+    list_items(L, P0, ["]"|P]).
+
+list_items([], P, P).
+list_items([X|T], [X|P0], P) :-
+    list_items_rest(T, P0, P).
+
+list_items_rest([], P, P).
+list_items_rest([X|T], [",", X|P0], P) :-
+    list_items_rest(T, P0, P).
+
+%!  json_escape(+String, -Escaped) is det.
+%
+%   Escaped is String with `"`, `\`, control characters and every
+%   character outside printable ASCII written as JSON escapes (characters
+%   above U+FFFF as UTF-16 surrogate pairs).
+
+json_escape(S, E) :-
+    string_codes(S, Cs),
+    (   plain_ascii(Cs)
+    ->  E = S
+    ;   phrase(escape_codes(Cs), Es),
+        string_codes(E, Es)
+    ).
+
+plain_ascii([]).
+plain_ascii([C|T]) :-
+    C >= 0x20, C =< 0x7E, C =\= 0'", C =\= 0'\\,
+    plain_ascii(T).
+
+escape_codes([]) --> [].
+escape_codes([C|T]) --> escape_code(C), escape_codes(T).
+
+escape_code(0'") --> !, "\\\"".
+escape_code(0'\\) --> !, "\\\\".
+escape_code(0'\n) --> !, "\\n".
+escape_code(0'\t) --> !, "\\t".
+escape_code(0'\r) --> !, "\\r".
+escape_code(C) --> { C >= 0x20, C =< 0x7E }, !, [C].
+escape_code(C) --> { C > 0xFFFF }, !,
+    { H is 0xD800 + ((C - 0x10000) >> 10),
+      L is 0xDC00 + ((C - 0x10000) /\ 0x3FF) },
+    hex4(H), hex4(L).
+escape_code(C) --> hex4(C).
+
+hex4(C) -->
+    { format(codes(Hex), "\\u~|~`0t~16r~4+", [C]) },
+    Hex.
+
+
+                 /*******************************
+                 *            DECODE            *
+                 *******************************/
+
+%!  schema_decode(+Bytes, -Dict) is det.
+%
+%   Parse Bytes (text whose characters are the received bytes, as an
+%   `octet` frame gives them) as UTF-8 JSON and check it against the
+%   schema.  Dict has type and enum values as atoms, strings as strings,
+%   floats as floats (ints in float fields are converted), bools as
+%   true/false.  Throws error(bridge_error(Reason, Field), _) for an
+%   oversize message, bytes that are not UTF-8, text that is not one JSON
+%   object, and every schema violation.
+
+schema_decode(Bytes, Dict) :-
+    (   string(Bytes) -> true ; must_be(text, Bytes) ),
+    string_length(Bytes, Len),
+    limit(max_message_bytes, Max),
+    (   Len =< Max
+    ->  true
+    ;   format(string(R), "message of ~d bytes exceeds ~d", [Len, Max]),
+        bridge_error(R, '')
+    ),
+    catch(zmq_utf8_text(Bytes, Text), error(representation_error(_), _),
+          bridge_error("message is not UTF-8 text", '')),
+    parse_json(Text, Raw),
+    envelope(Raw, Fields, decode),
+    get_dict(type, Raw, TypeS),
+    atom_string(Type, TypeS),
+    get_dict(seq, Raw, Seq),
+    foldl(decode_field(Raw), Fields, Pairs, []),
+    dict_pairs(Dict, _, [type-Type, seq-Seq|Pairs]).
+
+decode_field(Raw, Name-Spec, [Name-X|T], T) :-
+    get_dict(Name, Raw, V),
+    check_value(Spec, V, Name, decode, X).
+
+parse_json(Text, Raw) :-
+    catch(setup_call_cleanup(
+              open_string(Text, In),
+              ( json_read_dict(In, Raw, [value_string_as(string)]),
+                only_blanks_left(In, Rest)
+              ),
+              close(In)),
+          E,
+          json_failure(E)),
+    (   Rest == []
+    ->  true
+    ;   bridge_error("message is not JSON: text after the object", '')
+    ).
+
+only_blanks_left(In, Rest) :-
+    read_pending_codes(In, Codes, []),
+    (   Codes == []
+    ->  Rest = []
+    ;   exclude(blank_code, Codes, Rest0),
+        (   Rest0 == []
+        ->  only_blanks_left(In, Rest)
+        ;   Rest = Rest0
+        )
+    ).
+
+blank_code(C) :- memberchk(C, [0'\s, 0'\t, 0'\n, 0'\r]).
+
+json_failure(error(bridge_error(R, F), C)) :-
+    !,
+    throw(error(bridge_error(R, F), C)).
+json_failure(error(duplicate_key(K), _)) :-
+    !,
+    format(string(R), "message is not JSON: duplicate key ~w", [K]),
+    bridge_error(R, K).
+json_failure(error(syntax_error(What), _)) :-
+    !,
+    format(string(R), "message is not JSON: ~w", [What]),
+    bridge_error(R, '').
+json_failure(E) :-
+    throw(E).
+
+
+                 /*******************************
+                 *           MESSAGES           *
+                 *******************************/
+
+:- multifile prolog:error_message//1.
+
+prolog:error_message(bridge_error(Reason, Field)) -->
+    (   { Field == '' }
+    ->  [ 'bridge message refused: ~w'-[Reason] ]
+    ;   [ 'bridge message refused: ~w (field ~w)'-[Reason, Field] ]
+    ).
