@@ -1,0 +1,393 @@
+"""Tactical navigator: the tactical level's per-tick logic, free of I/O.
+
+The service (``tactical/service.py``) calls, each lockstep tick
+(docs/INTERFACES.md):
+
+1. :meth:`TacticalNavigator.on_sonar` with the ``sonar`` message: every ping
+   goes through pass detection, segmentation (Figure 3), the cylinder test
+   (Figure 4) and, for a cylinder, the fix of eqs 19-20 at the central
+   ping's time T; returns the ``nav`` message for the execution level;
+2. :meth:`TacticalNavigator.on_estimate` with the ``estimate`` reply: the
+   sonar manager picks the head command (eq 21 from the estimate) and the
+   events for the strategic level are produced;
+3. :meth:`TacticalNavigator.on_directive` whenever a ``directive`` arrives.
+
+Messages are dicts with the fields of ``bridge/schema.json``; the keys
+``type`` and ``seq`` may be present and are ignored.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+from tactical.cylinder import classify
+from tactical.errors import TacticalInputError
+from tactical.params import TacticalParams
+from tactical.relpos import segment_centre, vehicle_position
+from tactical.segmentation import Segment, Segmenter
+from tactical.sonar_manager import SonarManager
+
+ACTIONS = ("idle", "dive", "sweep", "hold", "surface", "safe", "end")
+_SONAR_ACTIONS = ("sweep", "hold")
+_PI = math.pi
+_isfinite = math.isfinite
+
+
+def _num(msg: dict, key: str, what: str) -> float:
+    if key not in msg:
+        raise TacticalInputError(f"{what}: missing field '{key}'")
+    v = msg[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise TacticalInputError(f"{what}: field '{key}' must be a finite number, got {v!r}")
+    return float(v)
+
+
+class TacticalNavigator:
+    """The tactical level (sonar manager, segmentation, cylinder test, fixes,
+    events).
+
+    Parameters
+    ----------
+    params : TacticalParams, optional
+        Defaults to ``TacticalParams()``.
+    log : callable(str), optional
+        Receives one line per noteworthy thing (invalid pings, rejected
+        fixes, faults). None: silent.
+
+    Attributes
+    ----------
+    counters : dict
+        ``pings`` (valid pings processed), ``invalid_pings`` (dict reason ->
+        count), ``ignored_pings`` (valid pings while the sonar was off or the
+        head not yet at the fixed bearing), ``segments``, ``cylinders``,
+        ``fixes`` (sent to the execution level), ``rejected_fixes`` (failed
+        the fix gate), ``not_cylinder`` (dict Figure 4 reason -> count).
+    """
+
+    def __init__(self, params: TacticalParams | None = None,
+                 log: Callable[[str], None] | None = None) -> None:
+        self.p = params if params is not None else TacticalParams()
+        self._log = log
+        self.seg = Segmenter.from_params(self.p)
+        self.manager = SonarManager(self.p)
+        self.counters = {"pings": 0, "invalid_pings": {}, "ignored_pings": 0, "segments": 0,
+                         "cylinders": 0, "fixes": 0, "rejected_fixes": 0, "not_cylinder": {}}
+        # directive in force
+        self.action = "none"
+        self.X_com = 0.0
+        self.Y_com = 0.0
+        self.psi_com = 0.0
+        self.depth_com = 0.0
+        self.wake_at = -1.0
+        self._timer_done = True
+        self._depth_reached_sent = False
+        self._target_found_sent = False
+        self._surfaced_sent = False
+        # time and estimate
+        self.t = 0.0
+        self._last_ping_t = -math.inf
+        self._est = {"t": 0.0, "X_hat": 0.0, "Y_hat": 0.0, "u_hat": 0.0, "v_hat": 0.0,
+                     "psi": 0.0, "r": 0.0, "depth": 0.0, "fixes": 0, "fault": ""}
+        self._have_est = False
+        self._started = False
+        self._fault_seen = ""
+        self._sonar_fault = False
+        self._sonar_on_since = None
+        self._last_feasible_t = -math.inf
+        # fixes: (T_s, X_m, Y_m, psi_rad)
+        self._fixes: list = []
+        self._tick_fix = None
+        self._lost = False
+        self._tick_new_track = False
+
+    # ------------------------------------------------------------------
+    def _note(self, text: str) -> None:
+        if self._log is not None:
+            self._log(text)
+
+    def _invalid(self, reason: str, detail: str) -> None:
+        inv = self.counters["invalid_pings"]
+        n = inv.get(reason, 0) + 1
+        inv[reason] = n
+        if n == 1 or n % self.p.log_every == 0:
+            self._note(f"tactical: invalid ping ({reason}, {n} so far): {detail}")
+
+    @property
+    def sonar_on(self) -> bool:
+        """The directive in force needs the sonar (sweep or hold)."""
+        return self.action in _SONAR_ACTIONS
+
+    # ------------------------------------------------------------------
+    def on_directive(self, msg: dict) -> None:
+        """Take a ``directive``.
+
+        ``idle`` keeps the action and set-points in force; its ``wake_at``
+        sets a new timer only when >= 0 (a negative one leaves the timer
+        alone). Any other action replaces the set-points, and its
+        ``wake_at`` replaces the timer (negative: no timer). The
+        once-per-directive events (depth_reached, target_found, surfaced) are
+        re-armed by each non-idle directive.
+
+        Raises
+        ------
+        TacticalInputError
+            If ``action`` is unknown or a number field is missing or not
+            finite.
+        """
+        action = msg.get("action")
+        if action not in ACTIONS:
+            raise TacticalInputError(f"directive: field 'action' must be one of {ACTIONS}, got {action!r}")
+        wake = _num(msg, "wake_at", "directive")
+        if action == "idle":
+            if wake >= 0.0:
+                self.wake_at = wake
+                self._timer_done = False
+            return
+        vals = {k: _num(msg, k, "directive") for k in ("X_com", "Y_com", "psi_com", "depth_com")}
+        self.action = action
+        self.X_com = vals["X_com"]
+        self.Y_com = vals["Y_com"]
+        self.psi_com = vals["psi_com"]
+        self.depth_com = vals["depth_com"]
+        self.wake_at = wake
+        self._timer_done = wake < 0.0
+        self._depth_reached_sent = False
+        self._target_found_sent = False
+        self._surfaced_sent = False
+
+    # ------------------------------------------------------------------
+    def _mode(self) -> str:
+        a = self.action
+        if a in ("dive", "sweep", "surface"):
+            return "depth"
+        if a == "hold":
+            return "hold" if self._fixes else "depth"
+        return "off"
+
+    def _on_segment(self, seg: Segment) -> None:
+        c = self.counters
+        c["segments"] += 1
+        p = self.p
+        why = classify(seg, p.n_cyl_min, p.n_max, p.front_margin_m, p.centre_margin_m)
+        if why != "cylinder":
+            nc = c["not_cylinder"]
+            nc[why] = nc.get(why, 0) + 1
+            return
+        c["cylinders"] += 1
+        T, R, psi_s, psi = segment_centre(seg, p.bearing_from_edges)
+        X, Y = vehicle_position(R, psi_s, psi, p.x_s_m, p.y_s_m, p.r_cyl_m)
+        if math.isfinite(p.fix_gate_m) and self._fixes and self._have_est:
+            e = self._est
+            d = math.hypot(X - e["X_hat"], Y - e["Y_hat"])
+            if d > p.fix_gate_m:
+                c["rejected_fixes"] += 1
+                self._note(f"tactical: fix at T={T:.2f} s rejected, {d:.2f} m from the estimate")
+                return
+        self._tick_fix = (T, X, Y, psi)
+
+    def on_sonar(self, msg: dict) -> dict:
+        """Process the pings of one tick and make the ``nav`` message.
+
+        Parameters
+        ----------
+        msg : dict
+            Fields of schema ``sonar``: tick, t (s), ping_t (s),
+            ping_bearing (rad, (-pi, pi]), ping_range (m, 0 = no return),
+            ping_psi (rad); lists of equal length.
+
+        Returns
+        -------
+        dict
+            Fields of schema ``nav``: t, mode, X_com, Y_com, psi_com,
+            depth_com, fix, fix_t, fix_X, fix_Y (fix_* are 0 without a fix).
+
+        Raises
+        ------
+        TacticalInputError
+            Only if ``t`` or the ping lists themselves are missing or not
+            lists; single bad pings are counted and skipped.
+        """
+        t = _num(msg, "t", "sonar")
+        lists = []
+        for key in ("ping_t", "ping_bearing", "ping_range", "ping_psi"):
+            v = msg.get(key)
+            if not isinstance(v, (list, tuple)):
+                raise TacticalInputError(f"sonar: field '{key}' must be a list, got {type(v).__name__}")
+            lists.append(v)
+        pt, pb, pr, pp = lists
+        n = min(len(pt), len(pb), len(pr), len(pp))
+        m = max(len(pt), len(pb), len(pr), len(pp))
+        for _ in range(m - n):
+            self._invalid("length_mismatch", "ping lists of unequal length")
+        self.t = t
+        self._tick_fix = None
+        seg = self.seg
+        man = self.manager
+        c = self.counters
+        on = man.mode != "off"
+        init = man.mode == "init"
+        r_max = self.p.r_max_m
+        for i in range(n):
+            ti, bi, ri, psii = pt[i], pb[i], pr[i], pp[i]
+            try:
+                ok = _isfinite(ti) and _isfinite(bi) and _isfinite(ri) and _isfinite(psii)
+            except TypeError:
+                self._invalid("not_a_number", f"ping {i}: {ti!r}, {bi!r}, {ri!r}, {psii!r}")
+                continue
+            if not ok:
+                self._invalid("not_finite", f"ping {i}: t={ti!r} bearing={bi!r} range={ri!r} psi={psii!r}")
+                continue
+            if ri < 0.0:
+                self._invalid("negative_range", f"ping {i}: range {ri!r} m")
+                continue
+            if not -_PI < bi <= _PI:
+                self._invalid("bearing_out_of_range", f"ping {i}: bearing {bi!r} rad")
+                continue
+            if ti < self._last_ping_t:
+                self._invalid("time_backwards", f"ping {i}: t {ti!r} s after {self._last_ping_t!r} s")
+                continue
+            self._last_ping_t = ti
+            c["pings"] += 1
+            if not on or (init and not man.accepts_init_ping(bi)):
+                c["ignored_pings"] += 1
+                continue
+            if 0.0 < ri <= r_max:
+                self._last_feasible_t = ti
+            if man.pass_boundary(ti, bi):
+                closed = seg.end_pass()
+                if closed is not None:
+                    self._on_segment(closed)
+            closed = seg.add(ti, bi, ri, psii)
+            if closed is not None:
+                self._on_segment(closed)
+        fix = self._tick_fix
+        self._tick_new_track = False
+        if fix is not None:
+            self._fixes.append(fix)
+            if len(self._fixes) > 2:
+                del self._fixes[0]
+            c["fixes"] += 1
+            self._tick_new_track = man.on_fix(t)
+        mode = self._mode()
+        return {"t": t, "mode": mode, "X_com": self.X_com, "Y_com": self.Y_com,
+                "psi_com": self.psi_com,
+                "depth_com": 0.0 if self.action == "surface" else self.depth_com,
+                "fix": fix is not None,
+                "fix_t": fix[0] if fix else 0.0,
+                "fix_X": fix[1] if fix else 0.0,
+                "fix_Y": fix[2] if fix else 0.0}
+
+    # ------------------------------------------------------------------
+    def _event(self, kind: str, t: float, detail: str = "", psi: float | None = None) -> dict:
+        e = self._est
+        if self._fixes:
+            X, Y = self._fixes[-1][1], self._fixes[-1][2]
+        else:
+            X = Y = 0.0
+        Xdot = Ydot = 0.0
+        if len(self._fixes) == 2:
+            (t0, x0, y0, _), (t1, x1, y1, _) = self._fixes
+            if t1 > t0:
+                Xdot = (x1 - x0) / (t1 - t0)
+                Ydot = (y1 - y0) / (t1 - t0)
+        return {"kind": kind, "t": t, "X_v": X, "Y_v": Y, "Xdot": Xdot, "Ydot": Ydot,
+                "psi": e["psi"] if psi is None else psi, "r": e["r"], "depth": e["depth"],
+                "detail": detail}
+
+    def on_estimate(self, est: dict) -> tuple[dict, list]:
+        """Take the execution level's ``estimate``; choose the head command
+        and produce the events of this tick.
+
+        Parameters
+        ----------
+        est : dict
+            Fields of schema ``estimate``: t, X_hat, Y_hat (m), u_hat, v_hat
+            (m/s), psi (rad), r (rad/s), depth (m), fixes, fault.
+
+        Returns
+        -------
+        head_command : dict
+            Fields of schema ``head_command`` (end False).
+        events : list of dict
+            Fields of schema ``event``, in the order they happened.
+
+        Raises
+        ------
+        TacticalInputError
+            If a number field is missing or not finite.
+        """
+        e = {k: _num(est, k, "estimate") for k in ("t", "X_hat", "Y_hat", "psi", "r", "depth")}
+        fault = est.get("fault", "")
+        if not isinstance(fault, str):
+            raise TacticalInputError(f"estimate: field 'fault' must be a string, got {fault!r}")
+        e["fault"] = fault
+        self._est.update(e)
+        self._have_est = True
+        t = self.t
+        p = self.p
+        events = []
+        if not self._started:
+            self._started = True
+            events.append(self._event("started", t))
+        if fault and fault != self._fault_seen:
+            events.append(self._event("fault", t, fault))
+            self._note(f"tactical: execution fault '{fault}' at t={t:.2f} s")
+        self._fault_seen = fault
+        # sonar health
+        if self.sonar_on:
+            if self._sonar_on_since is None:
+                self._sonar_on_since = t
+            quiet_since = max(self._sonar_on_since, self._last_feasible_t)
+            if t - quiet_since > p.sonar_silence_s:
+                if not self._sonar_fault:
+                    self._sonar_fault = True
+                    detail = f"sonar: no feasible return for {t - quiet_since:.1f} s"
+                    events.append(self._event("fault", t, detail))
+                    self._note(f"tactical: {detail}")
+            else:
+                self._sonar_fault = False
+        else:
+            self._sonar_on_since = None
+            self._sonar_fault = False
+        if not self._timer_done and t >= self.wake_at:
+            self._timer_done = True
+            events.append(self._event("timer", t))
+        a = self.action
+        if a == "dive" and not self._depth_reached_sent and abs(e["depth"] - self.depth_com) < p.depth_tol_m:
+            self._depth_reached_sent = True
+            events.append(self._event("depth_reached", t))
+        if a == "surface" and not self._surfaced_sent and e["depth"] < p.surface_tol_m:
+            self._surfaced_sent = True
+            events.append(self._event("surfaced", t))
+        fix = self._tick_fix
+        if fix is not None and self._tick_new_track and self._lost:
+            self._lost = False
+            events.append(self._event("reacquired", fix[0], psi=fix[3]))
+        if a == "sweep" and not self._target_found_sent and self.manager.tracking:
+            self._target_found_sent = True
+            ft = fix[0] if fix is not None else t
+            events.append(self._event("target_found", ft))
+        if a == "hold" and fix is not None:
+            events.append(self._event("fix", fix[0], psi=fix[3]))
+        self._tick_fix = None
+        self._tick_new_track = False
+        lost = self.manager.update(t, self.sonar_on, self.seg.initialised, e["X_hat"], e["Y_hat"], e["psi"])
+        if lost:
+            self._lost = True
+            events.append(self._event("target_lost", t,
+                                      f"no fix for {p.reacquire_timeout_s:.1f} s in the sector sweep"))
+        return self.manager.head_command(), events
+
+    # ------------------------------------------------------------------
+    def state(self) -> dict:
+        """Latest vehicle state (fields of schema ``state``)."""
+        e = self._est
+        last = self._fixes[-1] if self._fixes else None
+        return {"t": self.t, "action": self.action, "sonar_mode": self.manager.mode,
+                "X_hat": e["X_hat"], "Y_hat": e["Y_hat"], "psi": e["psi"], "r": e["r"],
+                "depth": e["depth"],
+                "X_v": last[1] if last else 0.0, "Y_v": last[2] if last else 0.0,
+                "last_fix_t": last[0] if last else -1.0,
+                "fixes": self.counters["fixes"],
+                "fault": self._fault_seen or ("sonar" if self._sonar_fault else "")}

@@ -1,0 +1,253 @@
+"""Tunable parameters of the tactical level (sonar manager, segmentation,
+cylinder test, relative position, navigator).
+
+Every tunable lives here with its default, unit and source. The sonar head
+offset (x_s, y_s) is not duplicated: it is read from ``config/vehicle.toml``
+``[sonar_mount]`` (the one source shared with the simulation and the
+execution level).
+
+References are to Marco & Healey, "Local area navigation using sonar feature
+extraction and model based predictive control", AUV '96 ("the paper").
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+from tactical.errors import TacticalParamError
+
+#: Mechanical resolution of the Tritech ST1000 head stepper (paper, section 4).
+HEAD_RESOLUTION_RAD = math.radians(0.9)
+
+
+def vehicle_config_path() -> Path:
+    """Path of ``config/vehicle.toml``.
+
+    Returns
+    -------
+    pathlib.Path
+        ``$PHOENIX_ROOT/config/vehicle.toml`` when the environment variable
+        ``PHOENIX_ROOT`` is set, else the file next to this package.
+    """
+    root = os.environ.get("PHOENIX_ROOT")
+    base = Path(root) if root else Path(__file__).resolve().parent.parent
+    return base / "config" / "vehicle.toml"
+
+
+def load_sonar_mount(path: Path | str | None = None) -> tuple[float, float]:
+    """Read the sonar head position in body coordinates.
+
+    Parameters
+    ----------
+    path : path-like, optional
+        TOML file with a ``[sonar_mount]`` table holding ``x_s`` and ``y_s``
+        (m). Defaults to :func:`vehicle_config_path`.
+
+    Returns
+    -------
+    (x_s_m, y_s_m) : tuple of float
+        Sonar head position ahead of (x) and to starboard of (y) the centre
+        of mass, m (paper eq 19, ``r_s = h(psi) (x_s, y_s)``).
+
+    Raises
+    ------
+    TacticalParamError
+        If the file or the keys are missing or not finite numbers.
+    """
+    p = Path(path) if path is not None else vehicle_config_path()
+    try:
+        with open(p, "rb") as fh:
+            cfg = tomllib.load(fh)
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise TacticalParamError(f"cannot read sonar mount from {p}: {exc}") from exc
+    mount = cfg.get("sonar_mount")
+    if not isinstance(mount, dict):
+        raise TacticalParamError(f"{p}: missing table [sonar_mount]")
+    out = []
+    for key in ("x_s", "y_s"):
+        val = mount.get(key)
+        if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val):
+            raise TacticalParamError(f"{p}: [sonar_mount] {key} must be a finite number, got {val!r}")
+        out.append(float(val))
+    return out[0], out[1]
+
+
+def _x_s_default() -> float:
+    return load_sonar_mount()[0]
+
+
+def _y_s_default() -> float:
+    return load_sonar_mount()[1]
+
+
+@dataclass(frozen=True)
+class TacticalParams:
+    """Parameters of the tactical level. SI units, radians.
+
+    Attributes
+    ----------
+    dr_m : float
+        Half-width of the segmentation error band, m (Figure 3, ``+-dr``).
+        Default 0.25 m = r_cyl: the cylinder's visible face spans less than
+        r_cyl in range (centre to grazing edge), so it stays one segment;
+        far narrower than the gap between the cylinder and the wall behind it
+        (> 1 m at every Table 1 pose).
+    r_max_m : float
+        Maximum operating range, m (Figure 3): a range above it, or 0 (no
+        return), is infeasible and replaced by ``r_bar``. Default 8.5 m, the
+        diagonal of the 6 m x 6 m tank.
+    n_min : int
+        Returns that must agree with a candidate range ``r_new`` (after the
+        one that opened it) before a new segment is declared (Figure 3).
+        Default 3, the paper's clean-tank value.
+    n_init : int
+        Feasible pings at a fixed bearing averaged into the initial ``r_bar``
+        (Figure 3, "initialized by pinging at a fixed bearing"). Default 5.
+    init_bearing_rad : float
+        Body-relative bearing of the initial fixed-bearing pings, rad.
+        Default 0 (dead ahead).
+    n_max : int
+        Largest pixel count of a cylinder segment (Figure 4, paper: 10).
+    n_cyl_min : int
+        Smallest pixel count of a cylinder segment (Figure 4, "a sufficient
+        number of pixels"). Default 3: the least that has a centre and two
+        edges.
+    front_margin_m : float
+        Figure 4 "in front of the tank walls": the segment's central range
+        must be shorter than the mean range of each neighbouring segment (the
+        one before and the one after it in the scan, where they exist) by at
+        least this margin, m. Default 0.5 m (the wall behind the cylinder is
+        more than 1 m further at every Table 1 pose).
+    centre_margin_m : float
+        Figure 4 "central range closer than its edges": central range plus
+        this margin must be below both edge ranges, m. Default 0 (strictly
+        closer).
+    bearing_from_edges : bool
+        How the beam bearing psi_s(T) of eq 20 is taken from a cylinder
+        segment. True (default): the mean of the nav-frame beam directions
+        of the first and last pixels, referred to psi(T); this halves the
+        quantisation error of the head step compared with the central ping's
+        bearing alone. False: the central ping's bearing (the two middle
+        pings' mean for an even count).
+    r_cyl_m : float
+        Radius of the cylinder, m (mission knowledge; paper section 4: 0.5 m
+        diameter). Eq 20.
+    x_s_m, y_s_m : float
+        Sonar head position in body coordinates, m (eq 19). Default: read
+        from ``config/vehicle.toml`` ``[sonar_mount]``.
+    psi_sw_rad : float
+        Sector sweep width psi_sw, rad (section 5). Default 70 deg, the
+        paper's +-35 deg (Figure 2).
+    head_step_rad : float
+        Head step per ping, rad; a multiple of the ST1000's 0.9 deg. Default
+        1.8 deg (Figure 2).
+    recentre_tol_rad : float
+        The sector centre sent to the head is updated to the eq 21 bearing
+        only when they differ by more than this, rad, so the head is not
+        re-commanded for sub-step changes. Default 1.8 deg (one step).
+    reacquire_timeout_s : float
+        Sector sweep without a fix for this long -> ``target_lost`` event and
+        back to the continuous sweep, s (section 6, "within a specified
+        time"). Default 15 s (about four +-35 deg passes at 10 pings/s).
+    pass_gap_rad : float
+        A jump of the head bearing between consecutive pings larger than
+        this ends the sweep pass (the head was re-commanded), rad. Default
+        5 deg (under three 1.8 deg steps).
+    pass_gap_s : float
+        A gap in ping times longer than this ends the sweep pass (the sonar
+        was off), s. Default 0.5 s (five ping periods).
+    segment_store_max : int
+        Pixels stored per segment; a longer segment (a wall) is still
+        counted, only its pixels beyond this are not kept. Default 400
+        (one revolution at 0.9 deg).
+    fix_gate_m : float
+        A fix farther than this from the execution level's current estimate
+        is rejected (counted in ``rejected_fixes``), m. Default ``inf``: no
+        gate (the paper trusts every identified cylinder; with K = 1 a
+        rejected good fix would let the model drift further).
+    depth_tol_m : float
+        ``depth_reached`` when |depth - depth_com| is below this, m.
+        Default 0.05 m.
+    surface_tol_m : float
+        ``surfaced`` when depth is below this, m. Default 0.05 m.
+    sonar_silence_s : float
+        With the sonar on, no feasible return (or no valid ping) for this
+        long raises a ``fault`` event, s. Default 5 s.
+    log_every : int
+        Invalid pings of one reason are logged for the first one and then
+        every ``log_every``-th, to keep a noisy sensor from flooding the log.
+        Default 100.
+    """
+
+    dr_m: float = 0.25
+    r_max_m: float = 8.5
+    n_min: int = 3
+    n_init: int = 5
+    init_bearing_rad: float = 0.0
+    n_max: int = 10
+    n_cyl_min: int = 3
+    front_margin_m: float = 0.5
+    centre_margin_m: float = 0.0
+    bearing_from_edges: bool = True
+    r_cyl_m: float = 0.25
+    x_s_m: float = field(default_factory=_x_s_default)
+    y_s_m: float = field(default_factory=_y_s_default)
+    psi_sw_rad: float = math.radians(70.0)
+    head_step_rad: float = math.radians(1.8)
+    recentre_tol_rad: float = math.radians(1.8)
+    reacquire_timeout_s: float = 15.0
+    pass_gap_rad: float = math.radians(5.0)
+    pass_gap_s: float = 0.5
+    segment_store_max: int = 400
+    fix_gate_m: float = math.inf
+    depth_tol_m: float = 0.05
+    surface_tol_m: float = 0.05
+    sonar_silence_s: float = 5.0
+    log_every: int = 100
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            val = getattr(self, f.name)
+            if f.type in ("int",):
+                if isinstance(val, bool) or not isinstance(val, int):
+                    raise TacticalParamError(f"TacticalParams.{f.name} must be an int, got {val!r}")
+            elif f.type in ("bool",):
+                if not isinstance(val, bool):
+                    raise TacticalParamError(f"TacticalParams.{f.name} must be a bool, got {val!r}")
+            else:
+                if isinstance(val, bool) or not isinstance(val, (int, float)) or math.isnan(val):
+                    raise TacticalParamError(f"TacticalParams.{f.name} must be a number, got {val!r}")
+                if f.name != "fix_gate_m" and not math.isfinite(val):
+                    raise TacticalParamError(f"TacticalParams.{f.name} must be finite, got {val!r}")
+        positive = ("dr_m", "r_max_m", "r_cyl_m", "psi_sw_rad", "head_step_rad",
+                    "reacquire_timeout_s", "pass_gap_rad", "pass_gap_s", "fix_gate_m",
+                    "depth_tol_m", "surface_tol_m", "sonar_silence_s")
+        for name in positive:
+            if getattr(self, name) <= 0:
+                raise TacticalParamError(f"TacticalParams.{name} must be > 0, got {getattr(self, name)!r}")
+        for name in ("front_margin_m", "centre_margin_m", "recentre_tol_rad"):
+            if getattr(self, name) < 0:
+                raise TacticalParamError(f"TacticalParams.{name} must be >= 0, got {getattr(self, name)!r}")
+        for name in ("n_min", "n_init", "n_max", "n_cyl_min", "segment_store_max", "log_every"):
+            if getattr(self, name) < 1:
+                raise TacticalParamError(f"TacticalParams.{name} must be >= 1, got {getattr(self, name)!r}")
+        if self.n_cyl_min > self.n_max:
+            raise TacticalParamError(
+                f"TacticalParams.n_cyl_min ({self.n_cyl_min}) must not exceed n_max ({self.n_max})")
+        if self.segment_store_max <= self.n_max:
+            raise TacticalParamError(
+                f"TacticalParams.segment_store_max ({self.segment_store_max}) must exceed n_max ({self.n_max})")
+        if self.psi_sw_rad > 2 * math.pi:
+            raise TacticalParamError(f"TacticalParams.psi_sw_rad must be <= 2 pi, got {self.psi_sw_rad!r}")
+        if not -math.pi < self.init_bearing_rad <= math.pi:
+            raise TacticalParamError(
+                f"TacticalParams.init_bearing_rad must be in (-pi, pi], got {self.init_bearing_rad!r}")
+        steps = self.head_step_rad / HEAD_RESOLUTION_RAD
+        if abs(steps - round(steps)) > 1e-6:
+            raise TacticalParamError(
+                f"TacticalParams.head_step_rad must be a multiple of 0.9 deg, got "
+                f"{math.degrees(self.head_step_rad)!r} deg")

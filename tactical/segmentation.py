@@ -1,0 +1,298 @@
+"""Sonar segmentation, ping by ping: Marco & Healey, Figure 3 (section 4).
+
+The filter is initialised with an average range ``r_bar`` from pings at a
+fixed bearing. Then every return is
+
+1. tested for feasibility: a range of 0 (no return) or above ``r_max`` is
+   ignored and replaced by the current average ``r_bar``; the scan proceeds;
+2. if within ``+-dr`` of ``r_bar``, stored in the current segment and
+   averaged into ``r_bar`` (a cumulative mean over the segment);
+3. otherwise it opens a candidate with the secondary average ``r_new``;
+   a new segment is declared once the next ``n_min`` returns agree with
+   ``r_new`` (within ``+-dr``): the current average becomes ``r_new`` and the
+   old segment ends at ``i - n_min`` (just before the candidate's first
+   return), and is emitted. If fewer than ``n_min`` agree and a return falls
+   near the previous average, the candidate was a false alarm: its returns
+   are absorbed into the current segment and the scan goes on with ``r_bar``.
+
+A segment also closes at the end of a sweep pass (:meth:`Segmenter.end_pass`).
+
+Choices the paper leaves open (documented here, tested in
+``tests/test_tactical_segmentation.py``):
+
+- replaced (infeasible) returns are stored as pixels with range ``r_bar``
+  but do not change the average;
+- absorbed false-alarm returns are stored as pixels with their measured
+  range (so a cylinder's grazing edge keeps its longer range for Figure 4's
+  edge test) but do not change the average;
+- an infeasible return while a candidate is open is replaced by ``r_bar``
+  and so falls near the previous average: the candidate is a false alarm;
+- the pings at the fixed bearing only set ``r_bar``; they are not pixels;
+- a return that agrees with neither ``r_new`` nor ``r_bar`` (a "third
+  range", as on a wall seen at grazing incidence, whose range changes by more
+  than ``dr`` every step or two) means the scan has left the old segment: it
+  ends before the candidate, the candidate's few returns become a short
+  segment of their own (Figure 4 rejects it for its size) and the return
+  opens a new candidate. Absorbing them instead would glue a steep wall onto
+  the cylinder segment in front of it.
+"""
+
+from __future__ import annotations
+
+from tactical.params import TacticalParams
+
+#: A stored pixel: (t_s, bearing_rad, range_m, psi_rad) with the body-relative
+#: head bearing, the (possibly replaced) range and the gyro heading at the ping.
+Ping = tuple
+
+
+class Segment:
+    """A closed segment of contiguous sonar pixels.
+
+    Attributes
+    ----------
+    pings : list of (t_s, bearing_rad, range_m, psi_rad)
+        The pixels in scan order (at most ``segment_store_max`` are kept).
+    n : int
+        Pixel count (Figure 4's ``n``), including replaced and absorbed ones
+        and any beyond the stored maximum.
+    n_replaced : int
+        Pixels whose range was infeasible and replaced by ``r_bar``.
+    n_absorbed : int
+        False-alarm pixels absorbed into the segment.
+    r_mean_m : float
+        The running average ``r_bar`` of the segment when it closed, m.
+    prev_r_m : float or None
+        ``r_mean_m`` of the segment before this one in the same pass, m;
+        None at the start of a pass.
+    next_r_m : float or None
+        Average ``r_new`` of the segment that closed this one, m; None when
+        the segment closed at the end of a pass.
+    """
+
+    __slots__ = ("pings", "n", "n_replaced", "n_absorbed", "r_mean_m", "prev_r_m", "next_r_m")
+
+    def __init__(self) -> None:
+        self.pings: list = []
+        self.n = 0
+        self.n_replaced = 0
+        self.n_absorbed = 0
+        self.r_mean_m = 0.0
+        self.prev_r_m: float | None = None
+        self.next_r_m: float | None = None
+
+    @property
+    def ranges(self) -> list:
+        """Stored ranges in scan order, m."""
+        return [p[2] for p in self.pings]
+
+    def __repr__(self) -> str:
+        return (f"Segment(n={self.n}, r_mean_m={self.r_mean_m:.3f}, prev_r_m={self.prev_r_m}, "
+                f"next_r_m={self.next_r_m}, replaced={self.n_replaced}, absorbed={self.n_absorbed})")
+
+
+class Segmenter:
+    """Incremental Figure 3 segmentation.
+
+    Parameters
+    ----------
+    dr_m : float
+        Half-width of the agreement band, m.
+    r_max_m : float
+        Maximum feasible range, m.
+    n_min : int
+        Agreeing returns (after the opening one) that confirm a new segment.
+    n_init : int
+        Feasible fixed-bearing pings averaged into the initial ``r_bar``.
+    store_max : int
+        Pixels stored per segment (the count goes on beyond it).
+
+    Notes
+    -----
+    Cost per :meth:`add`: a handful of float comparisons and a list append.
+    """
+
+    __slots__ = ("dr", "r_max", "n_min", "n_init", "store_max", "_init_sum", "_init_n",
+                 "initialised", "r_bar", "_k", "_seg", "_cand", "_r_new", "_prev_r",
+                 "false_alarms", "replaced")
+
+    def __init__(self, dr_m: float, r_max_m: float, n_min: int, n_init: int,
+                 store_max: int = 400) -> None:
+        if not dr_m > 0 or not r_max_m > 0:
+            raise ValueError(f"Segmenter: dr_m and r_max_m must be > 0, got {dr_m!r}, {r_max_m!r}")
+        if n_min < 1 or n_init < 1 or store_max < 1:
+            raise ValueError(f"Segmenter: n_min, n_init, store_max must be >= 1, got "
+                             f"{n_min!r}, {n_init!r}, {store_max!r}")
+        self.dr = float(dr_m)
+        self.r_max = float(r_max_m)
+        self.n_min = int(n_min)
+        self.n_init = int(n_init)
+        self.store_max = int(store_max)
+        self.false_alarms = 0
+        self.replaced = 0
+        self.reset()
+
+    @classmethod
+    def from_params(cls, p: TacticalParams) -> "Segmenter":
+        """Build from :class:`~tactical.params.TacticalParams`."""
+        return cls(p.dr_m, p.r_max_m, p.n_min, p.n_init, p.segment_store_max)
+
+    def reset(self) -> None:
+        """Forget everything: the next pings re-initialise ``r_bar``."""
+        self._init_sum = 0.0
+        self._init_n = 0
+        self.initialised = False
+        self.r_bar = 0.0
+        self._k = 0
+        self._seg = Segment()
+        self._cand: list | None = None
+        self._r_new = 0.0
+        self._prev_r: float | None = None
+
+    def feasible(self, rng_m: float) -> bool:
+        """Figure 3 feasibility test: ``0 < range <= r_max``."""
+        return 0.0 < rng_m <= self.r_max
+
+    @property
+    def candidate_len(self) -> int:
+        """Returns in the open candidate (0 if none)."""
+        return len(self._cand) if self._cand is not None else 0
+
+    @property
+    def current_n(self) -> int:
+        """Pixels in the segment being built."""
+        return self._seg.n
+
+    def _store(self, ping: tuple) -> None:
+        seg = self._seg
+        if seg.n < self.store_max:
+            seg.pings.append(ping)
+        seg.n += 1
+
+    def _absorb_candidate(self) -> None:
+        """False alarm: the candidate's returns become pixels of the current
+        segment (measured ranges kept, average unchanged)."""
+        cand = self._cand
+        self._cand = None
+        if cand:
+            self.false_alarms += 1
+            for ping in cand:
+                self._store(ping)
+            self._seg.n_absorbed += len(cand)
+
+    def _close(self, next_r: float | None) -> Segment | None:
+        seg = self._seg
+        self._seg = Segment()
+        if seg.n == 0:
+            return None
+        seg.r_mean_m = self.r_bar
+        seg.prev_r_m = self._prev_r
+        seg.next_r_m = next_r
+        self._prev_r = self.r_bar
+        return seg
+
+    def add(self, t_s: float, bearing_rad: float, rng_m: float, psi_rad: float) -> Segment | None:
+        """Process one ping.
+
+        Parameters
+        ----------
+        t_s : float
+            Ping time, s.
+        bearing_rad : float
+            Body-relative head bearing, rad.
+        rng_m : float
+            Measured range, m (0 = no return).
+        psi_rad : float
+            Gyro heading at the ping, rad.
+
+        Returns
+        -------
+        Segment or None
+            The segment this ping closed (a new one was confirmed), if any.
+        """
+        ok = 0.0 < rng_m <= self.r_max
+        if not self.initialised:
+            if ok:
+                self._init_sum += rng_m
+                self._init_n += 1
+                if self._init_n >= self.n_init:
+                    self.r_bar = self._init_sum / self._init_n
+                    self._k = 1
+                    self.initialised = True
+            return None
+        dr = self.dr
+        if not ok:
+            # Figure 3: infeasible -> r_i = r_bar, the scan proceeds.
+            self.replaced += 1
+            rng_m = self.r_bar
+        ping = (t_s, bearing_rad, rng_m, psi_rad)
+        cand = self._cand
+        if cand is None:
+            if abs(rng_m - self.r_bar) <= dr:
+                self._store(ping)
+                if ok:
+                    self._k += 1
+                    self.r_bar += (rng_m - self.r_bar) / self._k
+                else:
+                    self._seg.n_replaced += 1
+                return None
+            self._cand = [ping]
+            self._r_new = rng_m
+            return None
+        if ok and abs(rng_m - self._r_new) <= dr:
+            cand.append(ping)
+            self._r_new += (rng_m - self._r_new) / len(cand)
+            if len(cand) > self.n_min:
+                # n_min returns agreed after the opener: new segment; the old
+                # one ends at i - n_min.
+                closed = self._close(self._r_new)
+                self._cand = None
+                seg = self._seg
+                seg.pings.extend(cand)
+                seg.n = len(cand)
+                self.r_bar = self._r_new
+                self._k = len(cand)
+                return closed
+            return None
+        if abs(rng_m - self.r_bar) <= dr:
+            # Inconsistent with r_new and near the previous average: a false
+            # alarm, absorbed; the scan goes on with r_bar.
+            self._absorb_candidate()
+            self._store(ping)
+            if ok:
+                self._k += 1
+                self.r_bar += (rng_m - self.r_bar) / self._k
+            else:
+                self._seg.n_replaced += 1
+            return None
+        # Near neither average (a third range): the scan has left the old
+        # segment, which ends before the candidate; the candidate's returns,
+        # too few to confirm, form a segment of their own (which Figure 4
+        # rejects for its size); this return opens a new candidate.
+        closed = self._close(self._r_new)
+        seg = self._seg
+        seg.pings.extend(cand)
+        seg.n = len(cand)
+        self.r_bar = self._r_new
+        self._k = len(cand)
+        self._cand = [ping]
+        self._r_new = rng_m
+        return closed
+
+    def end_pass(self) -> Segment | None:
+        """End of a sweep pass: an open candidate is absorbed (too few
+        returns to confirm it) and the current segment closes.
+
+        Returns
+        -------
+        Segment or None
+            The closed segment (``next_r_m`` None), or None if it was empty
+            or the filter is not initialised. The next pass starts with the
+            current ``r_bar`` and no previous neighbour.
+        """
+        if not self.initialised:
+            return None
+        self._absorb_candidate()
+        closed = self._close(None)
+        self._prev_r = None
+        return closed
