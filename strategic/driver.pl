@@ -1,0 +1,134 @@
+/*  The executive's transport: the loop that sends directives to the
+    tactical level, receives its events, steps the pure phase machine
+    (executive.pl) and writes events.jsonl.  This is the only part of the
+    strategic level that touches sockets and files.
+*/
+
+:- module(driver,
+          [ run_mission/5,              % +Mission, +Endpoint, +RunDir, +Options, -Outcome
+            driver_parameter/2,         % ?Name, ?Value
+            write_log_line/2            % +Stream, +Dict
+          ]).
+:- use_module(library(error)).
+:- use_module(library(option)).
+:- use_module(library(apply)).
+:- use_module(library(filesex)).
+:- use_module(library(http/json)).
+:- use_module(executive).
+:- use_module('../bridge/prolog/bridge_client').
+
+/** <module> Mission driver (transport and logging)
+
+The loop: send `directive` idle; then receive the next `event` (the reply
+to the directive), step the executive, append its log records to
+RunDir/events.jsonl (one JSON object a line, flushed per line), send the
+next directive; until the `ended` event.  The tactical level answers a
+directive at least every 0.5 s of wall time (a heartbeat event when
+nothing happened), so a reply that does not come within
+driver_parameter(event_timeout_s) means the tactical level is dead.
+*/
+
+%!  driver_parameter(?Name, ?Value) is nondet.
+%
+%     - event_timeout_s (5.0): wall seconds to wait for the reply to a
+%       directive before declaring the tactical level dead (it sends a
+%       heartbeat at least every 0.5 s).  No retries: a directive is
+%       never sent twice.
+
+driver_parameter(event_timeout_s, 5.0).
+
+%!  run_mission(+Mission, +Endpoint, +RunDir, +Options, -Outcome) is det.
+%
+%   Run the validated Mission against the tactical level at Endpoint,
+%   logging to RunDir/events.jsonl (created, appended to).  Outcome is
+%   `success`, failure(Cause) or transport_error(Message) (Cause, Message
+%   strings).  A transport error is logged as a `fault` record and a
+%   mission_end record before returning.  Options:
+%
+%     - timeout(Seconds): overrides event_timeout_s.
+%     - observer(:Goal): call(Goal, State) after every step (the console
+%       keeps its view of the mission this way).
+%     - stop_requested(:Goal): call(Goal) is tried after every event;
+%       when it succeeds while the mission runs the executive is stopped
+%       (executive:executive_stop/5, outcome abort).
+
+:- meta_predicate run_mission(+, +, +, :, -).
+
+run_mission(Mission, Endpoint, RunDir, Module:Options, Outcome) :-
+    must_be(dict, Mission),
+    must_be(atomic, Endpoint),
+    must_be(atomic, RunDir),
+    must_be(list, Options),
+    driver_parameter(event_timeout_s, T0),
+    option(timeout(Timeout), Options, T0),
+    must_be(positive_number, Timeout),
+    (   option(observer(Obs0), Options) -> Obs = Module:Obs0 ; Obs = none ),
+    (   option(stop_requested(St0), Options) -> Stop = Module:St0 ; Stop = fail ),
+    make_directory_path(RunDir),
+    directory_file_path(RunDir, 'events.jsonl', LogFile),
+    executive_init(Mission, S0),
+    setup_call_cleanup(
+        open(LogFile, append, Log, [encoding(utf8)]),
+        guarded_run(Mission, Endpoint, Timeout, Log, Obs, Stop, S0, Outcome),
+        close(Log)).
+
+guarded_run(Mission, Endpoint, Timeout, Log, Obs, Stop, S0, Outcome) :-
+    nb_setval(driver_last_state, S0),
+    catch(setup_call_cleanup(
+              bridge_open(Endpoint, C, [timeout(Timeout), retries(0)]),
+              ( executive_initial_directive(S0, D0),
+                loop(C, Log, Obs, Stop, S0, D0, S),
+                executive_outcome(S, Outcome)
+              ),
+              bridge_close(C)),
+          E,
+          transport_failure(E, Mission, Endpoint, Log, Outcome)).
+
+transport_failure(E, _Mission, Endpoint, Log, transport_error(Msg)) :-
+    transport_error(E), !,
+    error_text(E, Msg0),
+    format(string(Msg), "transport (~w): ~s", [Endpoint, Msg0]),
+    nb_getval(driver_last_state, S),
+    (   S.phase == none -> Phase = "" ; atom_string(S.phase, Phase) ),
+    write_log_line(Log, _{event: fault, t: S.t, phase: Phase, detail: Msg}),
+    write_log_line(Log, _{event: mission_end, t: S.t, outcome: failure, cause: Msg}).
+transport_failure(E, _, _, _, _) :-
+    throw(E).
+
+transport_error(error(bridge_timeout(_, _), _)).
+transport_error(error(bridge_refused(_, _), _)).
+transport_error(error(bridge_error(_, _), _)).
+
+%   error_text(+Error, -Text): the message of a bridge error as a string
+error_text(error(Formal, _), Text) :-
+    (   catch(phrase(prolog:error_message(Formal), Lines), _, fail)
+    ->  with_output_to(string(Text0),
+                       print_message_lines(current_output, '', Lines)),
+        split_string(Text0, "", " \n", [Text])
+    ;   format(string(Text), "~q", [Formal])
+    ).
+
+loop(C, Log, Obs, Stop, S0, D0, S) :-
+    bridge_request(C, D0, Ev),
+    executive_step(S0, Ev, S1, D1, Logs1),
+    (   executive_running(S1), call(Stop)
+    ->  executive_stop(S1, S1.t, S2, D2, Logs2)
+    ;   S2 = S1, D2 = D1, Logs2 = []
+    ),
+    nb_setval(driver_last_state, S2),
+    maplist(write_log_line(Log), Logs1),
+    maplist(write_log_line(Log), Logs2),
+    (   Obs == none -> true ; ignore(call(Obs, S2)) ),
+    (   executive_finished(S2)
+    ->  S = S2
+    ;   loop(C, Log, Obs, Stop, S2, D2, S)
+    ).
+
+%!  write_log_line(+Stream, +Dict) is det.
+%
+%   Write Dict as one line of JSON on Stream and flush it.
+
+write_log_line(Stream, Dict) :-
+    json_write_dict(Stream, Dict, [width(0)]),
+    nl(Stream),
+    flush_output(Stream).

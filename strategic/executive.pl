@@ -1,0 +1,482 @@
+/*  The executive: the mission's phase machine, as a pure step.
+
+    executive_step(+State0, +Event, -State, -Directive, -Logs) takes one
+    event dict from the tactical level and gives the next directive dict
+    and the log records of what happened.  It does no input/output: the
+    transport and the logging are the driver's (strategic/driver.pl), so
+    the whole machine is testable with synthetic event dicts.
+
+    Limits run on simulated time: the t of the events.
+*/
+
+:- module(executive,
+          [ executive_init/2,           % +Mission, -State
+            executive_step/5,           % +State0, +Event, -State, -Directive, -Logs
+            executive_stop/5,           % +State0, +T, -State, -Directive, -Logs
+            executive_initial_directive/2, % +State, -Directive
+            executive_finished/1,       % +State
+            executive_running/1,        % +State
+            executive_outcome/2,        % +State, -Outcome
+            executive_parameter/2,      % ?Name, ?Value
+            event_kind/1                % ?Kind
+          ]).
+:- use_module(library(error)).
+:- use_module(library(lists)).
+:- use_module(library(apply)).
+:- use_module(completion).
+:- use_module(mission).
+
+/** <module> Mission executive (phase machine)
+
+State is a dict exec{...} with these keys:
+
+  - mission: the validated mission (mission:validate_mission/3)
+  - stage: waiting (before the `started` event), phase (running a
+    phase), surfacing, safe (the failure safe state), ending (end
+    directive sent), done (the `ended` event arrived)
+  - phase: the current phase name (a terminal once the mission ended)
+  - entered: simulated time the phase was entered (s)
+  - t: simulated time of the last event (s); start_t: of `started`
+  - depth: depth in force (m, the last dive depth; 0.0 before any dive)
+  - setpoint: sp(X_com, Y_com, Psi_com) of the last hold (m, m, rad)
+  - dwell: consecutive fixes inside the eq 27 thresholds
+  - last_fix: the last fix event dict, or none
+  - sigma: eq 27 sigma{x,y,psi} at the last fix of this phase, or none
+  - best, progress_t: the best no_progress measure of this phase
+    (completion:progress_measure/3; `inf` before the first fix) and the
+    time it last improved
+  - stage_deadline: end of the surfacing or safe stage (s), or none
+  - history: the Phase-Outcome pairs so far, oldest first
+  - outcome: running, success or failure; cause: a string
+
+A Directive is a dict for the `directive` message with every field:
+_{type: directive, action: A, 'X_com': X, 'Y_com': Y, psi_com: Psi,
+depth_com: D, wake_at: W, phase: P} (floats; W = -1.0 when nothing is
+pending; P the phase name as a string, "" before the start), or
+the atom `none` once the mission is done (nothing more is sent).
+
+Logs is a list of dicts, each with key `event`: phase_enter (t, phase),
+phase_exit (t, phase, outcome, and for pose/station phases sigma and the
+sonar position X_v, Y_v of the last fix, `null` when none), fault (t,
+phase, detail), safe_state (t, stage: surface|safe|end), mission_end (t,
+outcome, cause).
+*/
+
+%!  executive_parameter(?Name, ?Value) is nondet.
+%
+%   Tunables of the executive:
+%
+%     - safe_dwell_s (1.0): simulated seconds the failure safe state holds
+%       every thruster off (directive safe) before the end directive.
+%     - progress_min_improvement (0.01): a fix improves the no_progress
+%       measure when it is below (1 - this) times the best so far.
+
+executive_parameter(safe_dwell_s, 1.0).
+executive_parameter(progress_min_improvement, 0.01).
+
+%!  event_kind(?Kind) is nondet.
+%
+%   The event kinds the tactical level sends (bridge/schema.json).
+
+event_kind(started).
+event_kind(depth_reached).
+event_kind(target_found).
+event_kind(fix).
+event_kind(target_lost).
+event_kind(reacquired).
+event_kind(timer).
+event_kind(fault).
+event_kind(surfaced).
+event_kind(ended).
+event_kind(heartbeat).
+
+%!  executive_init(+Mission, -State) is det.
+%
+%   State is the executive before the mission started (stage waiting).
+
+executive_init(Mission, State) :-
+    must_be(dict, Mission),
+    State = exec{mission: Mission, stage: waiting, phase: none,
+                 entered: 0.0, t: 0.0, start_t: 0.0, depth: 0.0,
+                 setpoint: sp(0.0, 0.0, 0.0), dwell: 0, last_fix: none,
+                 sigma: none, best: inf, progress_t: 0.0,
+                 stage_deadline: none, history: [], outcome: running,
+                 cause: "", surfaced: false}.
+
+%!  executive_initial_directive(+State, -Directive) is det.
+%
+%   The first directive the driver sends: idle, no timer.
+
+executive_initial_directive(State, D) :-
+    directive(State, idle, D).
+
+%!  executive_finished(+State) is semidet.
+%
+%   True once the `ended` event has been processed: nothing more to send.
+
+executive_finished(State) :-
+    State.stage == done.
+
+%!  executive_running(+State) is semidet.
+%
+%   True while the mission has not reached a terminal (stage waiting or
+%   phase): a stop request is then meaningful.
+
+executive_running(State) :-
+    memberchk(State.stage, [waiting, phase]).
+
+%!  executive_outcome(+State, -Outcome) is det.
+%
+%   Outcome is `running`, `success` or failure(Cause) (Cause a string).
+
+executive_outcome(State, Outcome) :-
+    (   State.outcome == failure
+    ->  Outcome = failure(State.cause)
+    ;   Outcome = State.outcome
+    ).
+
+%!  executive_step(+State0, +Event:dict, -State, -Directive, -Logs:list) is det.
+%
+%   Process one event from the tactical level.  Event must have kind (an
+%   event_kind/1) and t (s); a fix event also X_v, Y_v, Xdot, Ydot, psi,
+%   r.  Raises type_error or domain_error naming the bad field.
+
+executive_step(S0, Ev, S, D, Logs) :-
+    must_be(dict, Ev),
+    event_field(Ev, kind, K0),
+    event_field(Ev, t, T0),
+    (   atom(K0) -> K = K0
+    ;   string(K0) -> atom_string(K, K0)
+    ;   type_error(atom, kind=K0)
+    ),
+    (   event_kind(K) -> true ; domain_error(event_kind, K) ),
+    (   number(T0) -> T is float(T0) ; type_error(number, t=T0) ),
+    (   K == surfaced
+    ->  S1 = S0.put(_{t: T, surfaced: true})
+    ;   S1 = S0.put(t, T)
+    ),
+    step(S1.stage, K, Ev, S1, S, D, Logs).
+
+event_field(Ev, Key, V) :-
+    (   get_dict(Key, Ev, V) -> true ; existence_error(event_field, Key) ).
+
+%!  executive_stop(+State0, +T, -State, -Directive, -Logs) is det.
+%
+%   A stop request (from the console) at simulated time T (s): the
+%   current phase ends with outcome `abort` (routed as the mission says,
+%   or to the failure safe state when abort is not routed).  Before the
+%   start the mission goes straight to the failure safe state; once in a
+%   terminal stage nothing changes.
+
+executive_stop(S0, T0, S, D, Logs) :-
+    must_be(number, T0),
+    T is float(T0),
+    S1 = S0.put(t, T),
+    (   S1.stage == phase
+    ->  transition(S1, abort, S, D, Logs)
+    ;   S1.stage == waiting
+    ->  S2 = S1.put(_{history: [none-abort]}),
+        enter_terminal(S2, failure, "abort before start", S, D, Logs)
+    ;   S = S1,
+        idle(S, D),
+        Logs = []
+    ).
+
+                 /*******************************
+                 *             STAGES           *
+                 *******************************/
+
+%   step(+Stage, +Kind, +Event, +S0, -S, -D, -Logs)
+
+step(done, _, _, S, S, none, []) :- !.
+step(_, ended, _, S0, S, none, Logs) :-
+    S0.stage \== ending, !,
+    (   S0.outcome == success
+    ->  S1 = S0
+    ;   S1 = S0.put(_{outcome: failure,
+                      cause: "ended by the tactical level before the mission's end"})
+    ),
+    S = S1.put(stage, done),
+    mission_end_log(S, L),
+    Logs = [L].
+step(ending, ended, _, S0, S, none, [L]) :- !,
+    S = S0.put(stage, done),
+    mission_end_log(S, L).
+step(ending, _, _, S, S, D, []) :- !,
+    directive(S, end, D).
+step(waiting, started, _, S0, S, D, Logs) :- !,
+    S1 = S0.put(start_t, S0.t),
+    S1.mission.initial = Init,
+    enter(S1, Init, S, D, Logs).
+step(waiting, fault, Ev, S0, S, D, [F|Logs]) :- !,
+    fault_log(S0, Ev, F),
+    S1 = S0.put(history, [none-fault]),
+    enter_terminal(S1, failure, "fault before start", S, D, Logs).
+step(waiting, _, _, S, S, D, []) :- !,
+    idle(S, D).
+step(surfacing, K, Ev, S0, S, D, Logs) :- !,
+    (   K == fault
+    ->  fault_log(S0, Ev, F), Logs = [F|Logs1], to_safe(S0, S, D, Logs1)
+    ;   ( K == surfaced ; S0.t >= S0.stage_deadline )
+    ->  to_safe(S0, S, D, Logs)
+    ;   S = S0, idle(S, D), Logs = []
+    ).
+step(safe, _, _, S0, S, D, Logs) :- !,
+    (   S0.t >= S0.stage_deadline
+    ->  S = S0.put(_{stage: ending, stage_deadline: none}),
+        directive(S, end, D),
+        Logs = [_{event: safe_state, t: S0.t, stage: end}]
+    ;   S = S0, directive(S, safe, D), Logs = []
+    ).
+step(phase, K, Ev, S0, S, D, Logs) :-
+    (   due_deadline(S0, Kind)
+    ->  deadline_outcome(Kind, S0, S, D, Logs)
+    ;   phase_event(K, Ev, S0, S, D, Logs)
+    ).
+
+to_safe(S0, S, D, [_{event: safe_state, t: S0.t, stage: safe}]) :-
+    executive_parameter(safe_dwell_s, Dw),
+    Dl is S0.t + Dw,
+    S = S0.put(_{stage: safe, stage_deadline: Dl}),
+    directive(S, safe, D).
+
+                 /*******************************
+                 *         PHASE EVENTS         *
+                 *******************************/
+
+phase_event(K, Ev, S0, S, D, Logs) :-
+    current_phase(S0, Ph),
+    command_kind(Ph.command, CK),
+    phase_event(K, CK, Ev, S0, S, D, Logs).
+
+%   phase_event(+Kind, +CommandKind, +Event, +S0, -S, -D, -Logs)
+phase_event(fault, _, Ev, S0, S, D, [F|Logs]) :- !,
+    fault_log(S0, Ev, F),
+    transition(S0, fault, S, D, Logs).
+phase_event(depth_reached, dive, _, S0, S, D, Logs) :- !,
+    transition(S0, reached, S, D, Logs).
+phase_event(target_found, sweep, _, S0, S, D, Logs) :- !,
+    transition(S0, target_found, S, D, Logs).
+phase_event(surfaced, surface, _, S0, S, D, Logs) :- !,
+    transition(S0, reached, S, D, Logs).
+phase_event(target_lost, CK, _, S0, S, D, Logs) :-
+    memberchk(CK, [pose, station]), !,
+    transition(S0, target_lost, S, D, Logs).
+phase_event(fix, CK, Ev, S0, S, D, Logs) :-
+    memberchk(CK, [pose, station]), !,
+    current_phase(S0, Ph),
+    pose_of(Ph.command, Pose),
+    C = Ph.completion,
+    pose_sigma(Pose, Ev, C, Sigma),                     % eq 27
+    completion_update(C, Sigma, S0.dwell, Dwell, Reached),
+    progress_measure(Sigma, C, M),
+    executive_parameter(progress_min_improvement, Imp),
+    (   ( S0.best == inf ; M < S0.best*(1 - Imp) )
+    ->  Best = M, PT = S0.t
+    ;   Best = S0.best, PT = S0.progress_t
+    ),
+    S1 = S0.put(_{last_fix: Ev, sigma: Sigma, dwell: Dwell,
+                  best: Best, progress_t: PT}),
+    (   Reached == true, CK == pose
+    ->  transition(S1, reached, S, D, Logs)
+    ;   S = S1, idle(S, D), Logs = []
+    ).
+phase_event(fix, _, Ev, S0, S, D, []) :- !,
+    S = S0.put(last_fix, Ev),
+    idle(S, D).
+phase_event(_, _, _, S, S, D, []) :-     % heartbeat, timer, reacquired, ...
+    idle(S, D).
+
+pose_of(pose(X, Y, P), pose(X, Y, P)).
+pose_of(station(X, Y, P, _), pose(X, Y, P)).
+
+command_kind(C, K) :- ( atom(C) -> K = C ; functor(C, K, _) ).
+
+current_phase(S, Ph) :-
+    mission_phase(S.mission, S.phase, Ph).
+
+                 /*******************************
+                 *          DEADLINES           *
+                 *******************************/
+
+%   deadlines(+State, -Pairs): Kind-Time of every pending deadline, in the
+%   priority order used for ties: budget, timeout, no_progress, reached.
+deadlines(S, Ds) :-
+    (   S.stage == phase
+    ->  current_phase(S, Ph),
+        findall(K-T, phase_deadline(S, Ph, K, T), Ds)
+    ;   memberchk(S.stage, [surfacing, safe]), S.stage_deadline \== none
+    ->  Ds = [stage-S.stage_deadline]
+    ;   Ds = []
+    ).
+
+phase_deadline(S, _, budget, T) :-
+    B = S.mission.budget, B \== none,
+    T is S.start_t + B.
+phase_deadline(S, Ph, timeout, T) :-
+    memberchk(time_limit(L), Ph.options),
+    T is S.entered + L.
+phase_deadline(S, Ph, no_progress, T) :-
+    memberchk(no_progress(L), Ph.options),
+    T is S.progress_t + L.
+phase_deadline(S, Ph, reached, T) :-
+    (   Ph.command = station(_, _, _, Dur)
+    ;   Ph.command = wait(Dur)
+    ),
+    T is S.entered + Dur.
+
+%   due_deadline(+S, -Kind): the earliest deadline that has passed (ties
+%   by the priority order of deadlines/2).
+due_deadline(S, Kind) :-
+    deadlines(S, Ds),
+    include([_-T]>>(S.t >= T), Ds, Due),
+    Due = [_|_],
+    foldl([K-T, K0-T0, K1-T1]>>( T < T0 -> K1-T1 = K-T ; K1-T1 = K0-T0 ),
+          Due, none-inf, Kind-_).
+
+deadline_outcome(budget, S0, S, D, [Exit|Logs]) :- !,
+    exit_log(S0, timeout, Exit0),
+    Exit = Exit0.put(detail, "mission budget"),
+    S1 = S0.put(history, [S0.phase-timeout|S0.history]),
+    enter_terminal(S1, failure, "budget: mission budget exhausted", S, D, Logs).
+deadline_outcome(Kind, S0, S, D, Logs) :-
+    transition(S0, Kind, S, D, Logs).
+
+wake_at(S, W) :-
+    deadlines(S, Ds),
+    (   Ds == []
+    ->  W = -1.0
+    ;   pairs_values_(Ds, Ts), min_list(Ts, W0), W is float(W0)
+    ).
+
+pairs_values_([], []).
+pairs_values_([_-V|Ps], [V|Vs]) :- pairs_values_(Ps, Vs).
+
+                 /*******************************
+                 *         TRANSITIONS          *
+                 *******************************/
+
+%   transition(+S0, +Outcome, -S, -D, -Logs): the current phase ends with
+%   Outcome.
+transition(S0, Outcome, S, D, [Exit|Logs]) :-
+    exit_log(S0, Outcome, Exit),
+    current_phase(S0, Ph),
+    History = [S0.phase-Outcome|S0.history],
+    S1 = S0.put(history, History),
+    (   memberchk(Outcome-Next, Ph.successors)
+    ->  enter(S1, Next, S, D, Logs)
+    ;   format(string(Cause), "~w:~w (not routed)", [S0.phase, Outcome]),
+        enter_terminal(S1, failure, Cause, S, D, Logs)
+    ).
+
+enter(S0, Next, S, D, Logs) :-
+    (   terminal(Next)
+    ->  cause(S0.history, Cause),
+        enter_terminal(S0, Next, Cause, S, D, Logs)
+    ;   enter_phase(S0, Next, S, D, Logs)
+    ).
+
+enter_phase(S0, Name, S, D, [_{event: phase_enter, t: T, phase: Name}]) :-
+    T = S0.t,
+    mission_phase(S0.mission, Name, Ph),
+    S1 = S0.put(_{stage: phase, phase: Name, entered: T, dwell: 0,
+                  sigma: none, best: inf, progress_t: T}),
+    command_directive(Ph.command, S1, S, D).
+
+command_directive(dive(Depth), S0, S, D) :-
+    S = S0.put(_{depth: Depth, surfaced: false}),
+    directive(S, dive, D).
+command_directive(sweep, S0, S, D) :-
+    S = S0.put(surfaced, false),
+    directive(S, sweep, D).
+command_directive(pose(X, Y, P), S0, S, D) :-
+    S = S0.put(_{setpoint: sp(X, Y, P), surfaced: false}),
+    directive(S, hold, D).
+command_directive(station(X, Y, P, _), S0, S, D) :-
+    S = S0.put(_{setpoint: sp(X, Y, P), surfaced: false}),
+    directive(S, hold, D).
+command_directive(surface, S, S, D) :-
+    directive(S, surface, D).
+command_directive(wait(_), S, S, D) :-
+    directive(S, idle, D).
+
+enter_terminal(S0, success, Cause, S, D, [_{event: phase_enter, t: T, phase: success}]) :-
+    T = S0.t,
+    S = S0.put(_{stage: ending, phase: success, outcome: success, cause: Cause,
+                 stage_deadline: none}),
+    directive(S, end, D).
+enter_terminal(S0, failure, Cause, S, D,
+               [ _{event: phase_enter, t: T, phase: failure} | Logs ]) :-
+    T = S0.t,
+    S1 = S0.put(_{phase: failure, outcome: failure, cause: Cause}),
+    (   S0.surfaced == true                 % already at the surface
+    ->  to_safe(S1, S, D, Logs)
+    ;   Dl is T + S0.mission.surface_time_limit,
+        S = S1.put(_{stage: surfacing, stage_deadline: Dl}),
+        directive(S, surface, D),
+        Logs = [_{event: safe_state, t: T, stage: surface}]
+    ).
+
+%   cause(+HistoryNewestFirst, -Cause): "Phase:Outcome" of the first
+%   off-nominal outcome of the mission, else of the last transition.
+cause(History, Cause) :-
+    reverse(History, Oldest),
+    (   member(P-O, Oldest), \+ memberchk(O, [reached, target_found])
+    ->  true
+    ;   History = [P-O|_]
+    ->  true
+    ;   P = none, O = none
+    ),
+    format(string(Cause), "~w:~w", [P, O]).
+
+                 /*******************************
+                 *      DIRECTIVES AND LOGS     *
+                 *******************************/
+
+idle(S, D) :- directive(S, idle, D).
+
+directive(S, Action, D) :-
+    S.setpoint = sp(X, Y, P),
+    (   surface_depth(S, Action)
+    ->  Depth = 0.0
+    ;   Depth = S.depth
+    ),
+    wake_at(S, W),
+    (   S.phase == none -> Phase = "" ; atom_string(S.phase, Phase) ),
+    D = _{type: directive, action: Action, 'X_com': X, 'Y_com': Y,
+          psi_com: P, depth_com: Depth, wake_at: W, phase: Phase}.
+
+%   the depth set-point is 0 when surfacing or in the safe state, also in
+%   the idle directives that carry such a state on
+surface_depth(_, Action) :- memberchk(Action, [surface, safe, end]), !.
+surface_depth(S, _) :- memberchk(S.stage, [surfacing, safe, ending, done]), !.
+surface_depth(S, _) :-
+    S.stage == phase,
+    current_phase(S, Ph),
+    Ph.command == surface.
+
+exit_log(S, Outcome, Log) :-
+    Base = _{event: phase_exit, t: S.t, phase: S.phase, outcome: Outcome},
+    (   current_phase(S, Ph),
+        command_kind(Ph.command, CK), memberchk(CK, [pose, station])
+    ->  (   S.sigma = sigma{x: Sx, y: Sy, psi: Sp}
+        ->  Sig = _{x: Sx, y: Sy, psi: Sp}
+        ;   Sig = null
+        ),
+        (   S.last_fix \== none, S.sigma \== none
+        ->  XV = S.last_fix.'X_v', YV = S.last_fix.'Y_v'
+        ;   XV = null, YV = null
+        ),
+        Log = Base.put(_{sigma: Sig, 'X_v': XV, 'Y_v': YV})
+    ;   Log = Base
+    ).
+
+fault_log(S, Ev, _{event: fault, t: S.t, phase: S.phase, detail: Detail}) :-
+    (   get_dict(detail, Ev, Detail0) -> text_to_string_(Detail0, Detail)
+    ;   Detail = ""
+    ).
+
+text_to_string_(X, S) :- ( string(X) -> S = X ; format(string(S), "~w", [X]) ).
+
+mission_end_log(S, _{event: mission_end, t: S.t, outcome: O, cause: S.cause}) :-
+    (   S.outcome == success -> O = success ; O = failure ).
