@@ -124,9 +124,7 @@ def test_rk4_matches_solve_ivp_over_manoeuvre_with_lag(overrides, tol):
     sc = load_scenario("paper_tank", ov)
     w = World(sc, 0)
     k_const = plant_constants(sc.plant, lag_coefficients(sc.thrusters))
-    y = [sc.start.u_m_per_s, sc.start.v_m_per_s, 0.0, sc.start.X_m, sc.start.Y_m, 0.0, 0.0, 0.3] + [0.0] * 5
-    # start the reference at the world's depth 0 but offset in a way that keeps it off the surface clamp:
-    y[7] = 0.0
+    y = [sc.start.u_m_per_s, sc.start.v_m_per_s, 0.0, sc.start.X_m, sc.start.Y_m, 0.0, 0.0, 0.0] + [0.0] * 5
     for k in range(90):
         vs = _manoeuvre(k)
         cmd = tuple(x * abs(x) for x in vs) + (0.0, 0.0)
