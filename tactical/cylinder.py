@@ -5,12 +5,15 @@ A segment is the cylinder when it
 1. has a pixel count ``n`` with ``n_cyl_min <= n <= n_max`` (paper:
    n_max = 10; a longer segment is a wall);
 2. lies in front of the tank walls: its central range is shorter, by at
-   least ``front_margin_m``, than the mean range of each neighbouring segment
-   in the same pass (the one before and the one after it in the scan); at
-   least one neighbour must exist, since a segment with no neighbour cannot
-   be placed in front of anything;
-3. has a central range closer than both its edges (first and last pixels),
-   by ``centre_margin_m``.
+   least ``front_margin_m``, than the mean range of both neighbouring
+   segments in the same pass (the one before and the one after it in the
+   scan). Both must exist: a segment cut by the start or end of a sweep pass
+   has an unknown extent (it may be the middle of a wall), so it is never
+   taken for the cylinder; the sector sweep is centred on the cylinder, so
+   the cylinder always has both neighbours there;
+3. has a central range closer than both its edges, by ``centre_margin_m``;
+   the edges are the first and last *measured* pixels (a pixel replaced by
+   ``r_bar`` says nothing about the shape).
 
 The central range is the middle pixel's range for odd ``n`` and the mean of
 the two middle pixels' ranges for even ``n``.
@@ -23,6 +26,22 @@ from tactical.segmentation import Segment
 
 #: Reasons :func:`classify` gives; "cylinder" means the test passed.
 REASONS = ("cylinder", "too_few", "too_many", "no_neighbour", "behind_neighbour", "not_convex")
+
+
+def _edges(seg: Segment) -> tuple[float, float] | None:
+    meas = seg.measured
+    first = last = None
+    for i, m in enumerate(meas):
+        if m:
+            first = i
+            break
+    if first is None:
+        return None
+    for i in range(len(meas) - 1, -1, -1):
+        if meas[i]:
+            last = i
+            break
+    return seg.pings[first][2], seg.pings[last][2]
 
 
 def central_range(ranges: list) -> float:
@@ -80,13 +99,12 @@ def classify(seg: Segment, n_cyl_min: int, n_max: int, front_margin_m: float,
     else:
         rc = 0.5 * (pings[h - 1][2] + pings[h][2])
     prev_r, next_r = seg.prev_r_m, seg.next_r_m
-    if prev_r is None and next_r is None:
+    if prev_r is None or next_r is None:
         return "no_neighbour"
-    if prev_r is not None and not rc + front_margin_m < prev_r:
+    if not (rc + front_margin_m < prev_r and rc + front_margin_m < next_r):
         return "behind_neighbour"
-    if next_r is not None and not rc + front_margin_m < next_r:
-        return "behind_neighbour"
-    if not (rc + centre_margin_m < pings[0][2] and rc + centre_margin_m < pings[-1][2]):
+    edges = _edges(seg)
+    if edges is None or not (rc + centre_margin_m < edges[0] and rc + centre_margin_m < edges[1]):
         return "not_convex"
     return "cylinder"
 

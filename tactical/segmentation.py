@@ -22,9 +22,10 @@ Choices the paper leaves open (documented here, tested in
 
 - replaced (infeasible) returns are stored as pixels with range ``r_bar``
   but do not change the average;
-- absorbed false-alarm returns are stored as pixels with their measured
-  range (so a cylinder's grazing edge keeps its longer range for Figure 4's
-  edge test) but do not change the average;
+- absorbed false-alarm returns are stored as pixels with range ``r_bar``
+  too: they are noise, and a false short range kept at a wall segment's
+  centre would make it pass Figure 4 (centre closer than the edges and in
+  front of the neighbours);
 - an infeasible return while a candidate is open is replaced by ``r_bar``
   and so falls near the previous average: the candidate is a false alarm;
 - the pings at the fixed bearing only set ``r_bar``; they are not pixels;
@@ -53,6 +54,9 @@ class Segment:
     ----------
     pings : list of (t_s, bearing_rad, range_m, psi_rad)
         The pixels in scan order (at most ``segment_store_max`` are kept).
+    measured : list of bool
+        Parallel to ``pings``: False for a pixel whose range was replaced by
+        ``r_bar`` (infeasible return or absorbed false alarm).
     n : int
         Pixel count (Figure 4's ``n``), including replaced and absorbed ones
         and any beyond the stored maximum.
@@ -70,10 +74,12 @@ class Segment:
         the segment closed at the end of a pass.
     """
 
-    __slots__ = ("pings", "n", "n_replaced", "n_absorbed", "r_mean_m", "prev_r_m", "next_r_m")
+    __slots__ = ("pings", "measured", "n", "n_replaced", "n_absorbed", "r_mean_m", "prev_r_m",
+                 "next_r_m")
 
     def __init__(self) -> None:
         self.pings: list = []
+        self.measured: list = []
         self.n = 0
         self.n_replaced = 0
         self.n_absorbed = 0
@@ -163,21 +169,24 @@ class Segmenter:
         """Pixels in the segment being built."""
         return self._seg.n
 
-    def _store(self, ping: tuple) -> None:
+    def _store(self, ping: tuple, measured: bool) -> None:
         seg = self._seg
         if seg.n < self.store_max:
             seg.pings.append(ping)
+            seg.measured.append(measured)
         seg.n += 1
 
     def _absorb_candidate(self) -> None:
         """False alarm: the candidate's returns become pixels of the current
-        segment (measured ranges kept, average unchanged)."""
+        segment with range ``r_bar``, like an infeasible return (average
+        unchanged)."""
         cand = self._cand
         self._cand = None
         if cand:
             self.false_alarms += 1
+            r_bar = self.r_bar
             for ping in cand:
-                self._store(ping)
+                self._store((ping[0], ping[1], r_bar, ping[3]), False)
             self._seg.n_absorbed += len(cand)
 
     def _close(self, next_r: float | None) -> Segment | None:
@@ -229,7 +238,7 @@ class Segmenter:
         cand = self._cand
         if cand is None:
             if abs(rng_m - self.r_bar) <= dr:
-                self._store(ping)
+                self._store(ping, ok)
                 if ok:
                     self._k += 1
                     self.r_bar += (rng_m - self.r_bar) / self._k
@@ -249,6 +258,7 @@ class Segmenter:
                 self._cand = None
                 seg = self._seg
                 seg.pings.extend(cand)
+                seg.measured.extend([True] * len(cand))
                 seg.n = len(cand)
                 self.r_bar = self._r_new
                 self._k = len(cand)
@@ -258,7 +268,7 @@ class Segmenter:
             # Inconsistent with r_new and near the previous average: a false
             # alarm, absorbed; the scan goes on with r_bar.
             self._absorb_candidate()
-            self._store(ping)
+            self._store(ping, ok)
             if ok:
                 self._k += 1
                 self.r_bar += (rng_m - self.r_bar) / self._k
@@ -272,6 +282,7 @@ class Segmenter:
         closed = self._close(self._r_new)
         seg = self._seg
         seg.pings.extend(cand)
+        seg.measured.extend([True] * len(cand))
         seg.n = len(cand)
         self.r_bar = self._r_new
         self._k = len(cand)
