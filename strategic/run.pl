@@ -19,6 +19,11 @@
 
 :- initialization(main, main).
 
+% The driver (and with it the ZeroMQ foreign library) is loaded only when
+% a mission is run, so that --validate-only and --paths need no sockets.
+:- dynamic run_dir/1.
+:- prolog_load_context(directory, D), retractall(run_dir(_)), asserta(run_dir(D)).
+
 %!  main is det.
 %
 %   Entry point: parse the command line (current_prolog_flag(argv)),
@@ -60,7 +65,9 @@ run(Opts) :-
         format(user_error, "run.pl: --tactical and --run-dir are needed to run a mission~n~s~n", [U]),
         halt(2)
     ),
-    use_module(driver),
+    run_dir(Here),
+    directory_file_path(Here, driver, DriverFile),
+    use_module(DriverFile),
     driver:run_mission(Mission, Endpoint, Dir, [], Outcome),
     report(Outcome, Code),
     halt(Code).
