@@ -1,0 +1,132 @@
+"""Micro-benchmark of the tactical level per ping.
+
+``bench_ping(n)`` returns the median wall time, in microseconds, of
+:meth:`TacticalNavigator.on_sonar` on a one-ping ``sonar`` message (pass
+detection by the sonar manager, Figure 3 segmentation, the Figure 4 test
+and, when a cylinder closes, the eq 19-20 fix), over n pings of a sector
+sweep about the cylinder from Table 1 pose 1 (key ``ping_us_tactical`` for
+``make bench``; goal < 50 us). The pings are ray-cast here against the
+paper's tank so the benchmark needs nothing from ``sim/``.
+Run ``python -m tactical.bench`` for a JSON line.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import statistics
+import time
+
+from tactical.navigator import TacticalNavigator
+from tactical.params import TacticalParams
+from tactical.relpos import scan_direction, wrap_pi
+
+__all__ = ["bench_ping", "ray_range", "main"]
+
+#: Tank walls (X_min, X_max, Y_min, Y_max) in the nav frame, m (PAPER_NOTES 7).
+BENCH_WALLS_M = (-3.04, 2.96, -3.0, 3.0)
+#: Vehicle pose of the benchmark (Table 1 pose 1): X m, Y m, psi rad.
+BENCH_POSE = (2.13, -2.13, 0.0)
+
+
+def ray_range(px_m: float, py_m: float, theta_rad: float, r_cyl_m: float,
+              walls_m: tuple = BENCH_WALLS_M) -> float:
+    """Distance from (px, py) along nav direction theta to the first of the
+    cylinder (radius r_cyl at the origin) and the walls, m."""
+    dx, dy = math.cos(theta_rad), math.sin(theta_rad)
+    best = math.inf
+    b = px_m * dx + py_m * dy
+    c = px_m * px_m + py_m * py_m - r_cyl_m * r_cyl_m
+    disc = b * b - c
+    if disc >= 0.0 and c > 0.0:
+        s = -b - math.sqrt(disc)
+        if s > 0.0:
+            best = s
+    x0, x1, y0, y1 = walls_m
+    if dx > 1e-15:
+        best = min(best, (x1 - px_m) / dx)
+    elif dx < -1e-15:
+        best = min(best, (x0 - px_m) / dx)
+    if dy > 1e-15:
+        best = min(best, (y1 - py_m) / dy)
+    elif dy < -1e-15:
+        best = min(best, (y0 - py_m) / dy)
+    return best
+
+
+def _sector_pings(n: int, p: TacticalParams) -> list:
+    X, Y, psi = BENCH_POSE
+    cx = X + p.x_s_m * math.cos(psi) - p.y_s_m * math.sin(psi)
+    cy = Y + p.x_s_m * math.sin(psi) + p.y_s_m * math.cos(psi)
+    centre = scan_direction(X, Y, psi, p.x_s_m, p.y_s_m)
+    half = 0.5 * p.psi_sw_rad
+    b, d = centre - half, 1.0
+    out = []
+    for j in range(n):
+        out.append((0.1 * j, wrap_pi(b), ray_range(cx, cy, psi + b, p.r_cyl_m), psi))
+        b += d * p.head_step_rad
+        if b >= centre + half:
+            b, d = centre + half, -1.0
+        elif b <= centre - half:
+            b, d = centre - half, 1.0
+    return out
+
+
+def bench_ping(n: int = 3000, params: TacticalParams | None = None) -> float:
+    """Median time of ``on_sonar`` on a one-ping message, us.
+
+    Parameters
+    ----------
+    n : int
+        Pings timed (>= 1).
+    params : TacticalParams, optional
+
+    Returns
+    -------
+    float
+        Median microseconds per ping.
+    """
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"n: must be an int >= 1, got {n!r}")
+    p = params or TacticalParams()
+    nav = TacticalNavigator(p)
+    nav.on_directive({"action": "hold", "X_com": 2.13, "Y_com": -2.13, "psi_com": 0.0,
+                      "depth_com": 0.4, "wake_at": -1.0})
+    X, Y, psi = BENCH_POSE
+    est = {"t": 0.0, "X_hat": X, "Y_hat": Y, "u_hat": 0.0, "v_hat": 0.0, "psi": psi, "r": 0.0,
+           "depth": 0.4, "fixes": 0, "fault": ""}
+    nav.on_estimate(est)
+    # initialise the filter at the fixed bearing, then let the manager switch
+    r0 = ray_range(X + p.x_s_m, Y, psi + p.init_bearing_rad, p.r_cyl_m)
+    for j in range(p.n_init):
+        nav.on_sonar({"t": 0.1 * j, "ping_t": [0.1 * j], "ping_bearing": [p.init_bearing_rad],
+                      "ping_range": [r0], "ping_psi": [psi]})
+    nav.on_estimate(est)
+    t_off = 0.1 * p.n_init
+    times = []
+    perf = time.perf_counter_ns
+    msg = {"t": 0.0, "ping_t": [0.0], "ping_bearing": [0.0], "ping_range": [0.0], "ping_psi": [0.0]}
+    for (t, b, r, ps) in _sector_pings(n, p):
+        t += t_off
+        msg["t"] = t
+        msg["ping_t"][0] = t
+        msg["ping_bearing"][0] = b
+        msg["ping_range"][0] = r
+        msg["ping_psi"][0] = ps
+        t0 = perf()
+        nav.on_sonar(msg)
+        times.append(perf() - t0)
+        est["t"] = t
+        nav.on_estimate(est)
+    if nav.counters["fixes"] == 0:
+        raise RuntimeError("bench_ping: the benchmark sweep made no fix (the pipeline is broken)")
+    return statistics.median(times) / 1000.0
+
+
+def main() -> None:
+    """Print ``{"ping_us_tactical": ...}`` as one JSON line."""
+    print(json.dumps({"ping_us_tactical": round(bench_ping(3000), 2)}))
+
+
+if __name__ == "__main__":
+    main()
