@@ -339,7 +339,8 @@ def _wrap(a: float) -> float:
     return math.pi if w == -math.pi else w
 
 
-def pose_problem(tank: TankParams, sonar: SonarParams, X_m: float, Y_m: float, psi_rad: float) -> str | None:
+def pose_problem(tank: TankParams, sonar: SonarParams, X_m: float, Y_m: float,
+                 psi_rad: float) -> tuple[str, str, str] | None:
     """Why a pose does not fit in the tank, or None when it fits.
 
     The centre of mass and the sonar head (at ``h(psi) (x_s, y_s)``, eq 19)
@@ -348,23 +349,23 @@ def pose_problem(tank: TankParams, sonar: SonarParams, X_m: float, Y_m: float, p
 
     Returns
     -------
-    str or None
-        ``'<key>: reason'`` naming the wall key that is violated.
+    (wall_key, axis, reason) or None
+        ``wall_key`` the tank key violated, ``axis`` 'X' or 'Y'.
     """
     c, s = math.cos(psi_rad), math.sin(psi_rad)
     head = (X_m + c * sonar.x_s_m - s * sonar.y_s_m, Y_m + s * sonar.x_s_m + c * sonar.y_s_m)
     g = tank.wall_clearance_m
     for what, (x, y) in (("centre of mass", (X_m, Y_m)), ("sonar head", head)):
         if x < tank.x_min_m + g:
-            return f"tank.x_min_m|{what} at X={x:.3f} m is not {g} m inside the west wall X={tank.x_min_m}"
+            return ("tank.x_min_m", "X", f"{what} at X={x:.3f} m is not {g} m inside the west wall X={tank.x_min_m}")
         if x > tank.x_max_m - g:
-            return f"tank.x_max_m|{what} at X={x:.3f} m is not {g} m inside the east wall X={tank.x_max_m}"
+            return ("tank.x_max_m", "X", f"{what} at X={x:.3f} m is not {g} m inside the east wall X={tank.x_max_m}")
         if y < tank.y_min_m + g:
-            return f"tank.y_min_m|{what} at Y={y:.3f} m is not {g} m inside the south wall Y={tank.y_min_m}"
+            return ("tank.y_min_m", "Y", f"{what} at Y={y:.3f} m is not {g} m inside the south wall Y={tank.y_min_m}")
         if y > tank.y_max_m - g:
-            return f"tank.y_max_m|{what} at Y={y:.3f} m is not {g} m inside the north wall Y={tank.y_max_m}"
+            return ("tank.y_max_m", "Y", f"{what} at Y={y:.3f} m is not {g} m inside the north wall Y={tank.y_max_m}")
         if math.hypot(x, y) <= tank.cylinder_radius_m:
-            return f"tank.cylinder_radius_m|{what} at ({x:.3f}, {y:.3f}) m is inside the cylinder"
+            return ("tank.cylinder_radius_m", "X", f"{what} at ({x:.3f}, {y:.3f}) m is inside the cylinder")
     return None
 
 
@@ -379,14 +380,14 @@ def _cross_check(sc: Scenario) -> None:
     st = sc.start
     prob = pose_problem(t, sc.sonar, st.X_m, st.Y_m, st.psi_rad)
     if prob:
-        wall, _, why = prob.partition("|")
-        raise ScenarioError("start.X_m" if "X=" in why else "start.Y_m", f"start pose outside: {why} ({wall})")
+        wall, axis, why = prob
+        raise ScenarioError(f"start.{axis}_m", f"start pose outside: {why} ({wall})")
     if st.depth_m > t.depth_m:
         raise ScenarioError("start.depth_m", f"{st.depth_m} m is below the tank bottom tank.depth_m={t.depth_m}")
     for i, (X, Y, psi) in enumerate(TABLE1_POSES, start=1):
         prob = pose_problem(t, sc.sonar, X, Y, psi)
         if prob:
-            wall, _, why = prob.partition("|")
+            wall, _axis, why = prob
             raise ScenarioError(wall, f"Table 1 pose {i} (X={X}, Y={Y}, psi={psi}) does not fit: {why} "
                                       f"(sonar.x_s_m={sc.sonar.x_s_m}, sonar.y_s_m={sc.sonar.y_s_m})")
     so = sc.sonar
