@@ -391,6 +391,9 @@ def _cross_check(sc: Scenario) -> None:
             raise ScenarioError(wall, f"Table 1 pose {i} (X={X}, Y={Y}, psi={psi}) does not fit: {why} "
                                       f"(sonar.x_s_m={sc.sonar.x_s_m}, sonar.y_s_m={sc.sonar.y_s_m})")
     so = sc.sonar
+    n_steps = 2.0 * math.pi / so.min_step_rad
+    if abs(n_steps - round(n_steps)) > 1e-6 or round(n_steps) < 2:
+        raise ScenarioError("sonar.min_step_rad", f"{so.min_step_rad} rad does not divide a revolution into whole steps")
     if so.beam_width_rad >= math.pi / 2:
         raise ScenarioError("sonar.beam_width_rad", f"must be below pi/2 rad, got {so.beam_width_rad}")
     if so.fail_mode != "none" and so.fail_at_s >= sc.run.max_sim_time_s:

@@ -72,6 +72,8 @@ def test_overrides_apply_and_degrees_convert():
     ({"integrator.substeps": 1, "thrusters.lateral_lag_a": 5.0}, "integrator.substeps", "too long"),
     ({"sonar.fail_mode": "silent", "sonar.fail_at_s": 2000.0}, "sonar.fail_at_s", "max_sim_time"),
     ({"start.psi_deg": 10.0, "start.psi_rad": 0.1}, "start.psi_rad", "start.psi_deg"),
+    ({"sonar.min_step_deg": 0.7}, "sonar.min_step_rad", "whole steps"),
+    ({"sonar.n_rays": 0}, "sonar.n_rays", "> 0"),
 ])
 def test_invalid_scenarios_refused_naming_key(overrides, key, words):
     with pytest.raises(ScenarioError) as ei:
