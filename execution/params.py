@@ -378,6 +378,7 @@ def load_params(path=None, overrides=None) -> ExecutionParams:
         - {"vehicle", "control"}
 
     vals_v, vals_c, vals_e = {}, {}, {}
+    vsec = {}                      # vehicle key -> its toml section
     for sec in _VEHICLE_SECTIONS + (_CONTROL_SECTION,):
         table = doc.get(sec)
         if not isinstance(table, dict):
@@ -388,12 +389,15 @@ def load_params(path=None, overrides=None) -> ExecutionParams:
             if k not in allowed:
                 raise ParamsError(f"{path}: unknown key", f"{sec}.{k}")
             target[k] = _number(f"{sec}.{k}", v)
+            if sec != _CONTROL_SECTION:
+                vsec[k] = sec
     for (sec, k), v in ov.items():
         key = f"{sec}.{k}"
         if sec in _VEHICLE_SECTIONS:
             if k not in vfields:
                 raise ParamsError("unknown key", key)
             vals_v[k] = _number(key, v)
+            vsec[k] = sec
         elif sec == _CONTROL_SECTION:
             if k not in cfields:
                 raise ParamsError("unknown key", key)
@@ -405,13 +409,13 @@ def load_params(path=None, overrides=None) -> ExecutionParams:
         else:
             raise ParamsError("unknown section", sec)
     for name in vfields - vals_v.keys():
-        raise ParamsError(f"{path}: missing key", name)
+        raise ParamsError(f"{path}: missing key", f"vehicle.{name}")
     for name in cfields - vals_c.keys():
         raise ParamsError(f"{path}: missing key", f"control.{name}")
     for name in ("M_z", "b_z", "alpha_z", "m", "I_zz", "I_azz",
                  "alpha_x", "alpha_y", "alpha_psi", "v_max"):
         if vals_v[name] <= 0:
-            raise ParamsError("must be > 0", name)
+            raise ParamsError("must be > 0", f"{vsec[name]}.{name}")
     for name in cfields:
         if vals_c[name] <= 0:
             raise ParamsError("must be > 0", f"control.{name}")
