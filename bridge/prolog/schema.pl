@@ -210,8 +210,7 @@ type_name(decode, T, Type) :- string(T), atom_string(Type, T).
 check_value(float, V, F, _, X) :-
     !,
     (   number(V)
-    ->  X is float(V),
-        finite(X, F)
+    ->  to_float(V, F, X)
     ;   wrong_type("a number", V, F)
     ).
 check_value(int, V, F, _, V) :-
@@ -269,17 +268,21 @@ check_value(float_list, V, F, _, L) :-
 
 list_item(F, V, X) :-
     (   number(V)
-    ->  X is float(V),
-        finite(X, F)
+    ->  to_float(V, F, X)
     ;   format(string(R), "list item is not a number: ~q", [V]),
         bridge_error(R, F)
     ).
 
-finite(X, F) :-
-    float_class(X, C),
-    (   ( C == nan ; C == infinite )
-    ->  bridge_error("number is not finite", F)
-    ;   true
+% to_float(+Number, +Field, -Float): a finite float, or bridge_error.
+to_float(V, F, X) :-
+    (   float(V)
+    ->  float_class(V, C),
+        (   ( C == nan ; C == infinite )
+        ->  bridge_error("number is not finite", F)
+        ;   X = V
+        )
+    ;   catch(X is float(V), error(evaluation_error(_), _),
+              bridge_error("number is out of the float range", F))
     ).
 
 wrong_type(Expected, V, F) :-
