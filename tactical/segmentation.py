@@ -26,8 +26,12 @@ Choices the paper leaves open (documented here, tested in
   too: they are noise, and a false short range kept at a wall segment's
   centre would make it pass Figure 4 (centre closer than the edges and in
   front of the neighbours);
-- an infeasible return while a candidate is open is replaced by ``r_bar``
-  and so falls near the previous average: the candidate is a false alarm;
+- an infeasible return while a candidate is open is "ignored" in the
+  paper's sense: it neither confirms nor refutes the candidate (only measured
+  agreeing returns count towards ``n_min``) and is kept as a candidate pixel
+  with range ``r_new``. (Replacing it by ``r_bar`` would make every drop-out
+  inside the cylinder's ~6 pixels a false alarm: on the simulated clean tank
+  that lost 4 sweeps in 100 instead of 1.)
 - the pings at the fixed bearing only set ``r_bar``; they are not pixels;
 - a return that agrees with neither ``r_new`` nor ``r_bar`` (a "third
   range", as on a wall seen at grazing incidence, whose range changes by more
@@ -119,7 +123,7 @@ class Segmenter:
     """
 
     __slots__ = ("dr", "r_max", "n_min", "n_init", "store_max", "_init_sum", "_init_n",
-                 "initialised", "r_bar", "_k", "_seg", "_cand", "_r_new", "_prev_r",
+                 "initialised", "r_bar", "_k", "_seg", "_cand", "_cand_meas", "_cand_ok", "_r_new", "_prev_r",
                  "false_alarms", "replaced")
 
     def __init__(self, dr_m: float, r_max_m: float, n_min: int, n_init: int,
@@ -152,6 +156,8 @@ class Segmenter:
         self._k = 0
         self._seg = Segment()
         self._cand: list | None = None
+        self._cand_meas: list = []
+        self._cand_ok = 0
         self._r_new = 0.0
         self._prev_r: float | None = None
 
@@ -188,6 +194,19 @@ class Segmenter:
             for ping in cand:
                 self._store((ping[0], ping[1], r_bar, ping[3]), False)
             self._seg.n_absorbed += len(cand)
+
+    def _take_candidate(self) -> None:
+        """The candidate becomes the current segment, r_new the average."""
+        cand = self._cand
+        self._cand = None
+        seg = self._seg
+        r_new = self._r_new
+        seg.pings.extend(cand)
+        seg.measured.extend(self._cand_meas)
+        seg.n = len(cand)
+        seg.n_replaced = len(cand) - self._cand_ok
+        self.r_bar = r_new
+        self._k = self._cand_ok
 
     def _close(self, next_r: float | None) -> Segment | None:
         seg = self._seg
@@ -230,12 +249,18 @@ class Segmenter:
                     self.initialised = True
             return None
         dr = self.dr
+        cand = self._cand
         if not ok:
-            # Figure 3: infeasible -> r_i = r_bar, the scan proceeds.
+            # Figure 3: an infeasible return is ignored, its range set to the
+            # current average, and the scan proceeds. While a candidate is
+            # being examined it neither confirms nor refutes it.
             self.replaced += 1
+            if cand is not None:
+                cand.append((t_s, bearing_rad, self._r_new, psi_rad))
+                self._cand_meas.append(False)
+                return None
             rng_m = self.r_bar
         ping = (t_s, bearing_rad, rng_m, psi_rad)
-        cand = self._cand
         if cand is None:
             if abs(rng_m - self.r_bar) <= dr:
                 self._store(ping, ok)
@@ -246,22 +271,20 @@ class Segmenter:
                     self._seg.n_replaced += 1
                 return None
             self._cand = [ping]
+            self._cand_ok = 1
+            self._cand_meas = [True]
             self._r_new = rng_m
             return None
-        if ok and abs(rng_m - self._r_new) <= dr:
+        if abs(rng_m - self._r_new) <= dr:
             cand.append(ping)
-            self._r_new += (rng_m - self._r_new) / len(cand)
-            if len(cand) > self.n_min:
+            self._cand_meas.append(True)
+            self._cand_ok += 1
+            self._r_new += (rng_m - self._r_new) / self._cand_ok
+            if self._cand_ok > self.n_min:
                 # n_min returns agreed after the opener: new segment; the old
                 # one ends at i - n_min.
                 closed = self._close(self._r_new)
-                self._cand = None
-                seg = self._seg
-                seg.pings.extend(cand)
-                seg.measured.extend([True] * len(cand))
-                seg.n = len(cand)
-                self.r_bar = self._r_new
-                self._k = len(cand)
+                self._take_candidate()
                 return closed
             return None
         if abs(rng_m - self.r_bar) <= dr:
@@ -280,13 +303,10 @@ class Segmenter:
         # too few to confirm, form a segment of their own (which Figure 4
         # rejects for its size); this return opens a new candidate.
         closed = self._close(self._r_new)
-        seg = self._seg
-        seg.pings.extend(cand)
-        seg.measured.extend([True] * len(cand))
-        seg.n = len(cand)
-        self.r_bar = self._r_new
-        self._k = len(cand)
+        self._take_candidate()
         self._cand = [ping]
+        self._cand_ok = 1
+        self._cand_meas = [True]
         self._r_new = rng_m
         return closed
 

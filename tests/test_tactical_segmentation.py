@@ -99,11 +99,21 @@ def test_n_min_boundary(n_min):
     assert [seg.n for _, seg in closed] == [4, n_min + 1]
 
 
-def test_infeasible_return_during_candidate_is_a_false_alarm():
+def test_infeasible_return_during_candidate_neither_confirms_nor_refutes():
+    # ignored while the candidate is examined: the later 5.0 makes it a false alarm
     s = make(r0=5.0)
     assert feed(s, [5.0] * 3 + [2.0, 2.0, 0.0, 5.0]) == []
     seg = s.end_pass()
-    assert seg.n == 7 and seg.n_absorbed == 2 and seg.n_replaced == 1
+    assert seg.n == 7 and seg.n_absorbed == 3
+    # ... and a drop-out between agreeing returns does not stop confirmation:
+    # the opener plus n_min = 3 measured agreeing returns
+    s = make(r0=5.0)
+    closed = feed(s, [5.0] * 3 + [2.0, 0.0, 2.1, 1.9] + [2.0] + [5.0] * 4)
+    assert [i for i, _ in closed] == [7, 11]
+    cyl = closed[1][1]
+    assert cyl.n == 5 and cyl.measured == [True, False, True, True, True]
+    assert cyl.pings[1][2] == pytest.approx(2.0)       # replaced by r_new at that time
+    assert cyl.r_mean_m == pytest.approx((2.0 + 2.1 + 1.9 + 2.0) / 4)
 
 
 def test_third_range_ends_the_old_segment():
