@@ -30,7 +30,8 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
 
     fixes = CsvLog(os.path.join(args.run_dir, "fixes.csv"), FIX_COLUMNS)
-    level = ExecutionLevel(load_params(), fix_log=fixes.write)
+    # the nav watchdog runs on simulated time in lockstep and on the clock in real time
+    level = ExecutionLevel(load_params(overrides={"execution": {"clock_mode": args.mode}}), fix_log=fixes.write)
     svc = Service("execution", bind=args.bind)
     phase = {"name": ""}
 

@@ -108,8 +108,8 @@ class TankParams:
 class StartParams:
     """[start]: the vehicle's initial state (nav frame)."""
 
-    X_m: float = _f(-2.2, "initial X of the centre of mass (the cylinder spans about 8 pixels at 1.8 deg steps from here)")
-    Y_m: float = _f(1.5, "initial Y of the centre of mass")
+    X_m: float = _f(-2.0, "initial X of the centre of mass (2.8 m from the cylinder, which spans about 8 pixels at 1.8 deg steps from here; the way to pose 1 keeps 2 m clear of it)")
+    Y_m: float = _f(-2.0, "initial Y of the centre of mass")
     psi_rad: float = _f(0.0, "initial heading (clockwise from X)")
     depth_m: float = _f(0.0, "initial depth, positive down", "nonnegative")
     u_m_per_s: float = _f(0.0, "initial surge rate (body)")

@@ -22,7 +22,6 @@ and waits for ``shutdown``.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import time
 
@@ -31,7 +30,7 @@ from bridge.runlog import CsvLog
 from bridge.service import DEFAULT_BIND, Service
 
 from .scenario import load_scenario
-from .world import World
+from .world import World, WorldEnded
 
 TELEMETRY_COLUMNS = [
     "t", "phase", "X", "Y", "psi", "u", "v", "r", "depth",
@@ -89,7 +88,7 @@ class SimService:
             raise ValueError("warp must be positive")
         self.mode = msg["mode"]
         self.warp = msg["warp"]
-        self.max_sim_time_s = msg["max_sim_time_s"]
+        self.max_sim_time_s = min(msg["max_sim_time_s"], self.world.max_sim_time_s)
         self.running = True
         return {"type": "ok"}
 
@@ -152,6 +151,8 @@ class SimService:
                 self.step()
             except (BridgeTimeout, BridgeRefused) as exc:
                 self.stop(f"level stopped answering: {exc}")
+            except WorldEnded as exc:
+                self.stop(str(exc))
         self.finish()
         self.svc.close()
 

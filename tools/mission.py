@@ -49,8 +49,8 @@ def resolve_mission(name: str) -> str:
 
 
 def tank_arg(scenario) -> str:
-    xmin, xmax, ymin, ymax = scenario.tank_bounds()
-    return f"{xmin},{xmax},{ymin},{ymax},{scenario.sonar_x_m()}"
+    xmin, xmax, ymin, ymax = scenario.tank_bounds
+    return f"{xmin},{xmax},{ymin},{ymax},{scenario.sonar.x_s_m}"
 
 
 def strategic_argv(mission_path: str, tank: str, *extra: str) -> list[str]:
