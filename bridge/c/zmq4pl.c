@@ -955,6 +955,459 @@ pl_utf8_text(term_t tbytes, term_t ttext)
 
 
 		 /*******************************
+		 *	   JSON (RFC 8259)	*
+		 *******************************/
+
+/* A strict JSON reader for message payloads, much cheaper than reading
+   through a Prolog stream.  zmq_json_parse(+Bytes, -Term): Bytes is text
+   whose characters are bytes (an octet frame), holding UTF-8 JSON.  Term:
+   object -> dict with atom keys, array -> list, string -> string, integer
+   -> integer (unbounded), other number -> float, true/false/null -> atoms.
+   Refused, as error(syntax_error(json(Reason)), json_position(Offset)):
+   invalid UTF-8, anything outside RFC 8259 (NaN, Infinity, leading zeros,
+   "1.", raw control characters in strings, bad escapes, lone surrogates,
+   trailing text), numbers beyond the float range, duplicate keys and
+   nesting deeper than ZMQ4PL_JSON_MAX_DEPTH. */
+
+/** Deepest nesting of arrays and objects accepted by zmq_json_parse/2. */
+#define ZMQ4PL_JSON_MAX_DEPTH 64
+
+typedef struct
+{ const char *s;			/* input */
+  size_t len;
+  size_t i;				/* read position */
+  const char *error;			/* reason, when failed */
+  char *buf;				/* scratch for strings (malloc) */
+  size_t bufsize;
+} jreader;
+
+static int
+jfail(jreader *r, const char *why)
+{ if ( !r->error )
+    r->error = why;
+  return FALSE;
+}
+
+static void
+jws(jreader *r)
+{ while( r->i < r->len )
+  { char c = r->s[r->i];
+    if ( c == ' ' || c == '\t' || c == '\n' || c == '\r' )
+      r->i++;
+    else
+      break;
+  }
+}
+
+static int
+jbuf_put(jreader *r, size_t *n, const char *data, size_t k)
+{ if ( *n + k > r->bufsize )
+  { size_t nsize = r->bufsize ? 2*r->bufsize : 256;
+    char *nb;
+    while( nsize < *n + k )
+      nsize *= 2;
+    if ( !(nb = realloc(r->buf, nsize)) )
+      return jfail(r, "out of memory");
+    r->buf = nb;
+    r->bufsize = nsize;
+  }
+  memcpy(r->buf + *n, data, k);
+  *n += k;
+  return TRUE;
+}
+
+static int
+jhex4(jreader *r, unsigned *v)
+{ unsigned x = 0;
+
+  if ( r->len - r->i < 4 )
+    return jfail(r, "short \\u escape");
+  for(int k = 0; k < 4; k++)
+  { char c = r->s[r->i++];
+    x <<= 4;
+    if ( c >= '0' && c <= '9' ) x |= c - '0';
+    else if ( c >= 'a' && c <= 'f' ) x |= c - 'a' + 10;
+    else if ( c >= 'A' && c <= 'F' ) x |= c - 'A' + 10;
+    else return jfail(r, "bad \\u escape");
+  }
+  *v = x;
+  return TRUE;
+}
+
+static int
+jput_utf8(jreader *r, size_t *n, unsigned cp)
+{ char out[4];
+  size_t k;
+
+  if ( cp < 0x80 ) { out[0] = (char)cp; k = 1; }
+  else if ( cp < 0x800 )
+  { out[0] = (char)(0xc0 | (cp >> 6));
+    out[1] = (char)(0x80 | (cp & 0x3f)); k = 2;
+  } else if ( cp < 0x10000 )
+  { out[0] = (char)(0xe0 | (cp >> 12));
+    out[1] = (char)(0x80 | ((cp >> 6) & 0x3f));
+    out[2] = (char)(0x80 | (cp & 0x3f)); k = 3;
+  } else
+  { out[0] = (char)(0xf0 | (cp >> 18));
+    out[1] = (char)(0x80 | ((cp >> 12) & 0x3f));
+    out[2] = (char)(0x80 | ((cp >> 6) & 0x3f));
+    out[3] = (char)(0x80 | (cp & 0x3f)); k = 4;
+  }
+  return jbuf_put(r, n, out, k);
+}
+
+/* Read a string (at the opening quote) into r->buf[0..*n). */
+static int
+jstring(jreader *r, size_t *n)
+{ *n = 0;
+  r->i++;				/* the opening quote */
+  for(;;)
+  { size_t start = r->i;
+
+    while( r->i < r->len )		/* a run of plain bytes */
+    { unsigned char c = (unsigned char)r->s[r->i];
+      if ( c == '"' || c == '\\' || c < 0x20 )
+	break;
+      r->i++;
+    }
+    if ( r->i > start && !jbuf_put(r, n, r->s+start, r->i-start) )
+      return FALSE;
+    if ( r->i >= r->len )
+      return jfail(r, "unterminated string");
+    { unsigned char c = (unsigned char)r->s[r->i++];
+
+      if ( c == '"' )
+	return TRUE;
+      if ( c < 0x20 )
+	return jfail(r, "control character in string");
+      if ( r->i >= r->len )		/* c is '\\' */
+	return jfail(r, "unterminated string");
+      c = (unsigned char)r->s[r->i++];
+      switch(c)
+      { case '"':  if ( !jbuf_put(r, n, "\"", 1) ) return FALSE; break;
+	case '\\': if ( !jbuf_put(r, n, "\\", 1) ) return FALSE; break;
+	case '/':  if ( !jbuf_put(r, n, "/", 1) ) return FALSE; break;
+	case 'b':  if ( !jbuf_put(r, n, "\b", 1) ) return FALSE; break;
+	case 'f':  if ( !jbuf_put(r, n, "\f", 1) ) return FALSE; break;
+	case 'n':  if ( !jbuf_put(r, n, "\n", 1) ) return FALSE; break;
+	case 'r':  if ( !jbuf_put(r, n, "\r", 1) ) return FALSE; break;
+	case 't':  if ( !jbuf_put(r, n, "\t", 1) ) return FALSE; break;
+	case 'u':
+	{ unsigned cp, lo;
+	  if ( !jhex4(r, &cp) )
+	    return FALSE;
+	  if ( cp >= 0xdc00 && cp <= 0xdfff )
+	    return jfail(r, "lone UTF-16 surrogate");
+	  if ( cp >= 0xd800 && cp <= 0xdbff )
+	  { if ( r->len - r->i < 6 || r->s[r->i] != '\\' || r->s[r->i+1] != 'u' )
+	      return jfail(r, "lone UTF-16 surrogate");
+	    r->i += 2;
+	    if ( !jhex4(r, &lo) )
+	      return FALSE;
+	    if ( lo < 0xdc00 || lo > 0xdfff )
+	      return jfail(r, "lone UTF-16 surrogate");
+	    cp = 0x10000 + ((cp - 0xd800) << 10) + (lo - 0xdc00);
+	  }
+	  if ( !jput_utf8(r, n, cp) )
+	    return FALSE;
+	  break;
+	}
+	default:
+	  return jfail(r, "bad escape in string");
+      }
+    }
+  }
+}
+
+static int
+jdigits(jreader *r)
+{ size_t start = r->i;
+  while( r->i < r->len && r->s[r->i] >= '0' && r->s[r->i] <= '9' )
+    r->i++;
+  return r->i > start;
+}
+
+static int
+jnumber(jreader *r, term_t t)
+{ size_t start = r->i;
+  int integral = TRUE;
+  char tmp[64];
+  char *text = tmp;
+  size_t n;
+  int rc;
+
+  if ( r->s[r->i] == '-' )
+    r->i++;
+  if ( r->i < r->len && r->s[r->i] == '0' )
+  { r->i++;
+    if ( r->i < r->len && r->s[r->i] >= '0' && r->s[r->i] <= '9' )
+      return jfail(r, "leading zero in number");
+  } else if ( !jdigits(r) )
+    return jfail(r, "illegal number");
+  if ( r->i < r->len && r->s[r->i] == '.' )
+  { r->i++;
+    integral = FALSE;
+    if ( !jdigits(r) )
+      return jfail(r, "illegal number");
+  }
+  if ( r->i < r->len && (r->s[r->i] == 'e' || r->s[r->i] == 'E') )
+  { r->i++;
+    integral = FALSE;
+    if ( r->i < r->len && (r->s[r->i] == '+' || r->s[r->i] == '-') )
+      r->i++;
+    if ( !jdigits(r) )
+      return jfail(r, "illegal number");
+  }
+  n = r->i - start;
+  if ( n >= sizeof(tmp) && !(text = malloc(n+1)) )
+    return jfail(r, "out of memory");
+  memcpy(text, r->s+start, n);
+  text[n] = 0;
+  if ( integral )
+  { char *end;
+    long long v;
+    errno = 0;
+    v = strtoll(text, &end, 10);
+    if ( errno == 0 )
+      rc = PL_put_int64(t, (int64_t)v);
+    else				/* unbounded integer: digits only */
+      rc = PL_chars_to_term(text, t);
+  } else
+  { double d = strtod(text, NULL);
+    if ( d > 1.7976931348623157e308 || d < -1.7976931348623157e308 )
+      rc = jfail(r, "number out of the float range");
+    else
+      rc = PL_put_float(t, d);
+  }
+  if ( text != tmp )
+    free(text);
+  return rc ? TRUE : jfail(r, "cannot represent number");
+}
+
+static int jvalue(jreader *r, term_t t, int depth);
+
+static int
+jliteral(jreader *r, const char *word, atom_t *a)
+{ size_t k = strlen(word);
+  if ( r->len - r->i >= k && memcmp(r->s+r->i, word, k) == 0 )
+  { r->i += k;
+    *a = PL_new_atom(word);
+    return TRUE;
+  }
+  return jfail(r, "illegal json");
+}
+
+static int
+jarray(jreader *r, term_t t, int depth)
+{ size_t n = 0, cap = 0;
+  term_t *elems = NULL;
+  int rc = FALSE;
+
+  r->i++;				/* [ */
+  jws(r);
+  if ( r->i < r->len && r->s[r->i] == ']' )
+  { r->i++;
+    return PL_put_nil(t);
+  }
+  for(;;)
+  { term_t e = PL_new_term_ref();
+    if ( !e )
+      goto out;
+    if ( n == cap )
+    { size_t nc = cap ? 2*cap : 16;
+      term_t *ne = realloc(elems, nc*sizeof(*ne));
+      if ( !ne ) { jfail(r, "out of memory"); goto out; }
+      elems = ne; cap = nc;
+    }
+    elems[n++] = e;
+    if ( !jvalue(r, e, depth+1) )
+      goto out;
+    jws(r);
+    if ( r->i < r->len && r->s[r->i] == ',' ) { r->i++; continue; }
+    if ( r->i < r->len && r->s[r->i] == ']' ) { r->i++; break; }
+    jfail(r, "expected , or ] in array");
+    goto out;
+  }
+  if ( !PL_put_nil(t) )
+    goto out;
+  while( n > 0 )
+  { if ( !PL_cons_list(t, elems[--n], t) )
+      goto out;
+  }
+  rc = TRUE;
+out:
+  free(elems);
+  return rc;
+}
+
+static int
+jobject(jreader *r, term_t t, int depth)
+{ atom_t *keys = NULL;
+  term_t values = 0;
+  size_t n = 0, cap = 0, i;
+  int rc = FALSE;
+  term_t *vals = NULL;
+
+  r->i++;				/* { */
+  jws(r);
+  if ( r->i < r->len && r->s[r->i] == '}' )
+  { r->i++;
+    return PL_put_dict(t, 0, 0, NULL, 0);
+  }
+  for(;;)
+  { size_t klen;
+    jws(r);
+    if ( r->i >= r->len || r->s[r->i] != '"' )
+    { jfail(r, "expected a string key in object");
+      goto out;
+    }
+    if ( !jstring(r, &klen) )
+      goto out;
+    if ( n == cap )
+    { size_t nc = cap ? 2*cap : 16;
+      atom_t *nk = realloc(keys, nc*sizeof(*nk));
+      term_t *nv;
+      if ( !nk ) { jfail(r, "out of memory"); goto out; }
+      keys = nk;
+      if ( !(nv = realloc(vals, nc*sizeof(*nv))) )
+      { jfail(r, "out of memory"); goto out; }
+      vals = nv;
+      cap = nc;
+    }
+    keys[n] = PL_new_atom_mbchars(REP_UTF8, klen, r->buf);
+    if ( !(vals[n] = PL_new_term_ref()) )
+      goto out_n1;
+    for(i = 0; i < n; i++)
+    { if ( keys[i] == keys[n] )
+      { jfail(r, "duplicate key in object");
+	goto out_n1;
+      }
+    }
+    n++;
+    jws(r);
+    if ( r->i >= r->len || r->s[r->i] != ':' )
+    { jfail(r, "expected : in object");
+      goto out;
+    }
+    r->i++;
+    if ( !jvalue(r, vals[n-1], depth+1) )
+      goto out;
+    jws(r);
+    if ( r->i < r->len && r->s[r->i] == ',' ) { r->i++; continue; }
+    if ( r->i < r->len && r->s[r->i] == '}' ) { r->i++; break; }
+    jfail(r, "expected , or } in object");
+    goto out;
+  }
+  /* PL_put_dict() wants the values in consecutive term references */
+  if ( !(values = PL_new_term_refs(n)) )
+    goto out;
+  for(i = 0; i < n; i++)
+  { if ( !PL_put_term(values+i, vals[i]) )
+      goto out;
+  }
+  if ( !PL_put_dict(t, 0, n, keys, values) )
+  { jfail(r, "duplicate key in object");
+    goto out;
+  }
+  rc = TRUE;
+  goto out;
+
+out_n1:
+  PL_unregister_atom(keys[n]);
+out:
+  for(i = 0; i < n; i++)
+    PL_unregister_atom(keys[i]);
+  free(keys);
+  free(vals);
+  return rc;
+}
+
+static int
+jvalue(jreader *r, term_t t, int depth)
+{ atom_t a;
+
+  if ( depth >= ZMQ4PL_JSON_MAX_DEPTH )
+    return jfail(r, "nesting too deep");
+  jws(r);
+  if ( r->i >= r->len )
+    return jfail(r, "unexpected end of text");
+  switch(r->s[r->i])
+  { case '{': return jobject(r, t, depth);
+    case '[': return jarray(r, t, depth);
+    case '"':
+    { size_t n;
+      if ( !jstring(r, &n) )
+	return FALSE;
+      return PL_put_chars(t, PL_STRING|REP_UTF8, n, r->buf ? r->buf : "")
+	? TRUE : jfail(r, "cannot make string");
+    }
+    case 't':
+      if ( !jliteral(r, "true", &a) ) return FALSE;
+      break;
+    case 'f':
+      if ( !jliteral(r, "false", &a) ) return FALSE;
+      break;
+    case 'n':
+      if ( !jliteral(r, "null", &a) ) return FALSE;
+      break;
+    default:
+    { char c = r->s[r->i];
+      if ( c == '-' || (c >= '0' && c <= '9') )
+	return jnumber(r, t);
+      return jfail(r, "illegal json");
+    }
+  }
+  { int rc = PL_put_atom(t, a);
+    PL_unregister_atom(a);
+    return rc;
+  }
+}
+
+static foreign_t
+pl_json_parse(term_t tbytes, term_t tterm)
+{ char *data;
+  size_t len;
+  jreader r = {0};
+  term_t t = 0;
+  int rc;
+
+  if ( !PL_get_nchars(tbytes, &len, &data,
+		      CVT_ATOM|CVT_STRING|CVT_LIST|CVT_EXCEPTION|
+		      REP_ISO_LATIN_1|BUF_STACK) )
+    return FALSE;
+  r.s = data;
+  r.len = len;
+  if ( !valid_utf8((const unsigned char*)data, len) )
+    r.error = "not UTF-8";
+  else if ( !(t = PL_new_term_ref()) )
+    return FALSE;
+  else if ( jvalue(&r, t, 0) )
+  { jws(&r);
+    if ( r.i < r.len )
+      jfail(&r, "text after the value");
+  }
+  free(r.buf);
+  if ( r.error )
+  { term_t ex;
+    if ( PL_exception(0) )
+      PL_clear_exception();
+    if ( !(ex = PL_new_term_ref()) ||
+	 !PL_unify_term(ex,
+			PL_FUNCTOR_CHARS, "error", 2,
+			  PL_FUNCTOR_CHARS, "syntax_error", 1,
+			    PL_FUNCTOR_CHARS, "json", 1,
+			      PL_CHARS, r.error,
+			  PL_FUNCTOR_CHARS, "json_position", 1,
+			    PL_INT64, (int64_t)r.i) )
+      return FALSE;
+    return PL_raise_exception(ex);
+  }
+  rc = PL_unify(tterm, t);
+  return rc;
+}
+
+
+		 /*******************************
 		 *		POLL		*
 		 *******************************/
 
@@ -1063,4 +1516,5 @@ install_zmq4pl(void)
   PL_register_foreign("zmq_poll_readable",   3, pl_poll_readable,   0);
   PL_register_foreign("zmq_version",         3, pl_zmq_version,     0);
   PL_register_foreign("zmq_utf8_text",       2, pl_utf8_text,       0);
+  PL_register_foreign("zmq_json_parse",      2, pl_json_parse,      0);
 }

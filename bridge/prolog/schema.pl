@@ -11,7 +11,7 @@
 :- use_module(library(error)).
 :- use_module(library(lists)).
 :- use_module(library(apply)).
-:- use_module(zmq, [zmq_utf8_text/2]).
+:- use_module(zmq, [zmq_json_parse/2]).
 
 /** <module> The message schema, Prolog side
 
@@ -37,11 +37,12 @@ Every violation throws error(bridge_error(Reason, Field), _): Reason is a
 string in words, Field the offending key as an atom ('' when the message as
 a whole is wrong).  Strings are at most `max_string` characters, lists at
 most `max_list` items, and an encoded message at most `max_message_bytes`
-bytes.  Decoding is json_read_dict/3 on the received bytes: nothing received
-is ever called.  The JSON reader of SWI-Prolog 9.0.4 is more lenient than
-Python's on number syntax (`01`, `1.` are read as numbers) and on raw
-control characters inside strings; everything else (NaN, Infinity, numbers
-out of range, trailing text, duplicate keys) is refused.
+bytes.  Decoding is zmq_json_parse/2 (a strict RFC 8259 reader in C, about
+ten times cheaper than json_read_dict/3) on the received bytes: nothing
+received is ever called.  It refuses NaN, Infinity, numbers beyond the float
+range, leading zeros, raw control characters in strings, lone surrogates,
+trailing text and duplicate keys (Python's json.loads keeps the last of
+duplicate keys; the Prolog side refuses the message).
 */
 
 :- dynamic
@@ -227,10 +228,7 @@ check_value(string, V, F, Mode, S) :-
     ->  atom_string(V, S0)
     ;   wrong_type("a string", V, F)
     ),
-    (   Mode == decode
-    ->  join_surrogates(S0, S, F)
-    ;   S = S0
-    ),
+    S = S0,
     string_length(S, Len),
     limit(max_string, Max),
     (   Len =< Max
@@ -302,37 +300,6 @@ value_kind(V, Kind) :-
     ;   is_list(V) -> Kind = "a list"
     ;   Kind = "a compound term"
     ).
-
-% SWI-Prolog 9.0.4's JSON reader leaves \uD83D\uDE00 as two surrogate
-% characters; join them into one code point, refuse lone surrogates.
-join_surrogates(S0, S, F) :-
-    string_codes(S0, Cs0),
-    (   has_surrogate(Cs0)
-    ->  (   join_codes(Cs0, Cs)
-        ->  string_codes(S, Cs)
-        ;   bridge_error("string holds a lone UTF-16 surrogate", F)
-        )
-    ;   S = S0
-    ).
-
-has_surrogate([C|T]) :-
-    (   C >= 0xD800, C =< 0xDFFF
-    ->  true
-    ;   has_surrogate(T)
-    ).
-
-join_codes([], []).
-join_codes([H,L|T0], [C|T]) :-
-    H >= 0xD800, H =< 0xDBFF,
-    !,
-    L >= 0xDC00, L =< 0xDFFF,
-    C is 0x10000 + ((H - 0xD800) << 10) + (L - 0xDC00),
-    join_codes(T0, T).
-join_codes([C|T0], [C|T]) :-
-    ( C < 0xD800 ; C > 0xDFFF ),
-    !,
-    join_codes(T0, T).
-
 
                  /*******************************
                  *            ENCODE            *
@@ -445,9 +412,8 @@ schema_decode(Bytes, Dict) :-
     ;   format(string(R), "message of ~d bytes exceeds ~d", [Len, Max]),
         bridge_error(R, '')
     ),
-    catch(zmq_utf8_text(Bytes, Text), error(representation_error(_), _),
-          bridge_error("message is not UTF-8 text", '')),
-    parse_json(Text, Raw),
+    catch(zmq_json_parse(Bytes, Raw), error(syntax_error(json(Why)), _),
+          not_json(Why)),
     envelope(Raw, Fields, decode),
     get_dict(type, Raw, TypeS),
     atom_string(Type, TypeS),
@@ -459,46 +425,15 @@ decode_field(Raw, Name-Spec, [Name-X|T], T) :-
     get_dict(Name, Raw, V),
     check_value(Spec, V, Name, decode, X).
 
-parse_json(Text, Raw) :-
-    catch(setup_call_cleanup(
-              open_string(Text, In),
-              ( json_read_dict(In, Raw, [value_string_as(string)]),
-                only_blanks_left(In, Rest)
-              ),
-              close(In)),
-          E,
-          json_failure(E)),
-    (   Rest == []
-    ->  true
-    ;   bridge_error("message is not JSON: text after the object", '')
-    ).
-
-only_blanks_left(In, Rest) :-
-    read_pending_codes(In, Codes, []),
-    (   Codes == []
-    ->  Rest = []
-    ;   exclude(blank_code, Codes, Rest0),
-        (   Rest0 == []
-        ->  only_blanks_left(In, Rest)
-        ;   Rest = Rest0
-        )
-    ).
-
-blank_code(C) :- memberchk(C, [0'\s, 0'\t, 0'\n, 0'\r]).
-
-json_failure(error(bridge_error(R, F), C)) :-
+not_json('not UTF-8') :-
     !,
-    throw(error(bridge_error(R, F), C)).
-json_failure(error(duplicate_key(K), _)) :-
+    bridge_error("message is not UTF-8 text", '').
+not_json('duplicate key in object') :-
     !,
-    format(string(R), "message is not JSON: duplicate key ~w", [K]),
-    bridge_error(R, K).
-json_failure(error(syntax_error(What), _)) :-
-    !,
-    format(string(R), "message is not JSON: ~w", [What]),
+    bridge_error("message is not JSON: duplicate key in object", '').
+not_json(Why) :-
+    format(string(R), "message is not JSON: ~w", [Why]),
     bridge_error(R, '').
-json_failure(E) :-
-    throw(E).
 
 
                  /*******************************

@@ -18,6 +18,7 @@
             zmq_poll_readable/3,      % +Sockets, +TimeoutMs, -Readable
             zmq_with_socket/4,        % +Type, -Socket, +Options, :Goal
             zmq_utf8_text/2,          % +Bytes, -Text (strict UTF-8 decoding)
+            zmq_json_parse/2,         % +Bytes, -Term (strict JSON reader)
             zmq_version/3             % -Major, -Minor, -Patch
           ]).
 :- use_module(library(error)).
@@ -146,6 +147,19 @@ Rules:
 %   representation_error(utf8) if Bytes is not valid UTF-8 (overlong forms
 %   and surrogates included) and representation_error(encoding) if a
 %   character of Bytes is not a byte.
+
+%!  zmq_json_parse(+Bytes, -Term) is det.
+%
+%   Parse Bytes (text whose characters are bytes, e.g. an `octet` frame),
+%   holding one UTF-8 JSON value (RFC 8259), in C: an object becomes a dict
+%   with atom keys, an array a list, a string a string, an integer an
+%   integer (unbounded), any other number a float, true/false/null the
+%   atoms.  Strict: raises error(syntax_error(json(Reason)),
+%   json_position(ByteOffset)) for invalid UTF-8, NaN, Infinity, leading
+%   zeros, `1.`, raw control characters in strings, bad escapes, lone
+%   UTF-16 surrogates, numbers beyond the float range, duplicate keys,
+%   trailing text and nesting deeper than 64.  Used by schema_decode/2
+%   for the bridge's message payloads.
 
 %!  zmq_version(-Major, -Minor, -Patch) is det.
 %

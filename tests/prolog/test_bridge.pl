@@ -108,9 +108,9 @@ test(decode_every_malformed_kind) :-
     assertion(F17 == mode),
     decode_error("{\"type\":\"pong\",\"seq\":1,\"service\":\"\u00ff\",\"pid\":1}", F18), assertion(F18 == ''),  % not UTF-8
     decode_error("{\"type\":\"pong\",\"seq\":1,\"service\":\"x\",\"pid\":1} trailing", F19), assertion(F19 == ''),
-    decode_error("{\"type\":\"pong\",\"seq\":1,\"service\":\"x\",\"pid\":1,\"pid\":2}", F20), assertion(F20 == pid),
+    decode_error("{\"type\":\"pong\",\"seq\":1,\"service\":\"x\",\"pid\":1,\"pid\":2}", F20), assertion(F20 == ''),
     decode_error("{\"type\":\"pong\",\"seq\":1,\"service\":null,\"pid\":1}", F21), assertion(F21 == service),
-    decode_error("{\"type\":\"pong\",\"seq\":1,\"service\":\"\\ud83d\",\"pid\":1}", F22), assertion(F22 == service).
+    decode_error("{\"type\":\"pong\",\"seq\":1,\"service\":\"\\ud83d\",\"pid\":1}", F22), assertion(F22 == '').
 
 test(decode_oversize_and_limits) :-
     length(L, 65537), maplist(=(0'x), L), string_codes(Big, L),

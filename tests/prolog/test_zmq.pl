@@ -5,6 +5,7 @@
 :- use_module(library(plunit)).
 :- use_module(library(lists)).
 :- use_module(library(apply)).
+:- use_module(library(http/json)).
 :- use_module('../../bridge/prolog/zmq').
 :- use_module(bridge_test_support).
 
@@ -286,3 +287,85 @@ test(version) :-
     assertion((integer(Mi), integer(Pa))).
 
 :- end_tests(zmq).
+
+:- begin_tests(zmq_json).
+
+json_ok(Text, Term) :-
+    zmq_json_parse(Text, Term).
+
+json_bad(Text, Reason) :-
+    catch(( zmq_json_parse(Text, _), Reason = accepted ),
+          error(syntax_error(json(Reason)), json_position(P)),
+          assertion(integer(P))).
+
+same_dict(D1, D2) :-
+    dict_pairs(D1, _, P1),
+    dict_pairs(D2, _, P2),
+    P1 == P2.
+
+test(values_hand_checked) :-
+    json_ok("[1, -0, 2.5, -0.0, 1E5, 1e-2, 123456789012345678901234567890, true, false, null, \"s\", [], {}]", L),
+    assertion(L = [1, 0, 2.5, -0.0, 100000.0, 0.01, 123456789012345678901234567890,
+                   true, false, null, "s", [], _]),
+    last(L, D), assertion(is_dict(D)), assertion(dict_pairs(D, _, [])),
+    json_ok(" {\"X_com\" : 1.5 , \"n\":{\"k\":[1,{\"z\":null}]}}\r\n\t", O),
+    assertion(O =@= _{'X_com': 1.5, n: _{k: [1, _{z: null}]}}).
+
+test(strings_and_escapes) :-
+    json_ok("\"a\\\"b\\\\c\\/d\\b\\f\\n\\r\\t\\u0000\\u00e9\\ud83d\\ude00\"", S),
+    assertion(S == "a\"b\\c/d\b\f\n\r\t\u0000\u00e9\U0001F600"),
+    % raw UTF-8 bytes: c3 a9 is e-acute, f0 9f 98 80 is U+1F600
+    json_ok("\"\u00c3\u00a9\u00f0\u009f\u0098\u0080\"", U),
+    assertion(U == "\u00e9\U0001F600").
+
+test(strict_refusals) :-
+    forall(member(Text-Why,
+                  [ "{\"a\":NaN}"-'illegal json',
+                    "{\"a\":Infinity}"-'illegal json',
+                    "[-Infinity]"-'illegal number',
+                    "[1e400]"-'number out of the float range',
+                    "[-1e400]"-'number out of the float range',
+                    "[01]"-'leading zero in number',
+                    "[1.]"-'illegal number',
+                    "[.5]"-'illegal json',
+                    "[1e]"-'illegal number',
+                    "{\"a\":1} x"-'text after the value',
+                    "{\"a\":1,\"a\":2}"-'duplicate key in object',
+                    "\"\u0001\""-'control character in string',
+                    "\"\\x\""-'bad escape in string',
+                    "\"\\ud83d\""-'lone UTF-16 surrogate',
+                    "\"\\ude00\""-'lone UTF-16 surrogate',
+                    "\"\\u12\""-'short \\u escape',
+                    "\"\\u12x4\""-'bad \\u escape',
+                    "\"abc"-'unterminated string',
+                    "\"\u00ff\""-'not UTF-8',
+                    ""-'unexpected end of text',
+                    "[1,]"-'illegal json',
+                    "[1 2]"-'expected , or ] in array',
+                    "{\"a\" 1}"-'expected : in object',
+                    "{a:1}"-'expected a string key in object',
+                    "tru"-'illegal json'
+                  ]),
+           ( json_bad(Text, Got),
+             assertion(Got-Text == Why-Text) )).
+
+test(nesting_limit) :-
+    length(O, 64), maplist(=(0'[), O), length(C, 64), maplist(=(0']), C),
+    append(O, C, Cs), string_codes(Ok, Cs),
+    json_ok(Ok, _),
+    string_concat("[", Ok, Deep0), string_concat(Deep0, "]", Deep),
+    json_bad(Deep, Why),
+    assertion(Why == 'nesting too deep').
+
+test(agrees_with_library_json) :-
+    % library(http/json) as the independent reader on valid inputs
+    Texts = [ "{\"type\":\"sonar\",\"seq\":1,\"ping_t\":[0.1,0.25,1e-3],\"x\":[[],{}]}",
+              "[1,2,3,-4.5e10,\"\\u00e9\",true,null]",
+              "{\"a\":{\"b\":{\"c\":\"deep\"}},\"n\":-0.000125}" ],
+    forall(member(T, Texts),
+           ( zmq_json_parse(T, Mine),
+             zmq_utf8_text(T, U),
+             atom_json_dict(U, Lib, [value_string_as(string)]),
+             assertion(Mine =@= Lib) )).
+
+:- end_tests(zmq_json).
