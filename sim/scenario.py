@@ -94,7 +94,8 @@ class TankParams:
     depth_m: float = _f(1.8, "water depth of the tank (bottom), depth positive down", "positive")
     cylinder_radius_m: float = _f(0.25, "target cylinder radius r_cyl (0.5 m diameter, section 4)", "positive")
     wall_clearance_m: float = _f(
-        0.0, "least distance from a wall of the centre of mass and sonar head at the start and Table 1 poses",
+        0.05, "least distance from every wall of the centre of mass and the sonar head: the start and Table 1 "
+              "poses must keep it, and the world's inelastic bumper holds the vehicle there (sim/world.py)",
         "nonnegative",
     )
 

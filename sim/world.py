@@ -14,6 +14,24 @@ sub-step boundaries and the pose there is the integrated one; a ping inside a
 sub-step (20 Hz) uses the pose (X, Y, psi) linearly interpolated between the
 sub-step's ends (error of order h^2 |acceleration| / 8: micrometres).
 
+Wall contact
+------------
+The hull is not collided: the vehicle is its centre of mass (CoM) and its
+sonar head (at ``h(psi) (x_s, y_s)``, eq 19).  After every RK4 sub-step both
+must be at least ``tank.wall_clearance_m`` = g inside every wall, i.e.
+``X_min + g <= X, X + hx <= X_max - g`` (hx, hy the head offset in the nav
+frame) and likewise in Y.  A sub-step that ends beyond is corrected as an
+inelastic bumper: the pose is translated back onto the allowed box (heading
+kept), the nav-frame velocity component of the CoM into that wall is zeroed
+and, when the head is the point in contact, so is a yaw rate that would swing
+the head further into the wall.  Thrust, shaft states and the current are left
+alone (a screw can keep pushing against the wall).  ``World.contacts`` counts
+contact onsets (a sub-step that needed a correction after one that did not);
+``World.in_contact`` says whether the last sub-step did.  Cost: four
+comparisons per sub-step while the CoM is farther than ``hypot(x_s, y_s) + g``
+from every wall, so a run that stays clear of the walls is bit-for-bit the
+unconstrained integration.
+
 Randomness
 ----------
 One ``numpy.random.default_rng(seed)``; its four spawned children feed the
@@ -80,6 +98,13 @@ class World:
                           st.w_m_per_s, st.depth_m, 0.0, 0.0, 0.0, 0.0, 0.0)
         self._tick = 0
         self._bounds = sc.tank.bounds
+        g = sc.tank.wall_clearance_m
+        x0, x1, y0, y1 = self._bounds
+        self._box = (x0 + g, x1 - g, y0 + g, y1 - g)      # allowed region of CoM and head
+        rh = math.hypot(sc.sonar.x_s_m, sc.sonar.y_s_m)
+        self._free = (x0 + g + rh, x1 - g - rh, y0 + g + rh, y1 - g - rh)  # CoM here: no contact possible
+        self._contacts = 0
+        self._in_contact = False
         self._r_cyl = sc.tank.cylinder_radius_m
         self._bottom = sc.tank.depth_m
         so = sc.sonar
@@ -123,6 +148,16 @@ class World:
     def shaft_states(self) -> tuple[float, float, float, float, float]:
         """Thruster shaft states Omega (ls, rs, blr, slr, vert), V (sim/thrusters.py)."""
         return tuple(self._y[8:13])
+
+    @property
+    def contacts(self) -> int:
+        """Number of wall contacts so far (onsets; see "Wall contact" in the module docstring)."""
+        return self._contacts
+
+    @property
+    def in_contact(self) -> bool:
+        """True if the last sub-step ended in contact with a wall (pose projected back)."""
+        return self._in_contact
 
     def sensors(self) -> dict:
         """Gyro heading psi (rad), yaw rate r (rad/s) and depth (m, down) at t_s.
@@ -217,6 +252,7 @@ class World:
         k = self._k
         bottom = self._bottom
         t_ping = self._ping_j * self._ping_period
+        free = self._free
         for i in range(self._n_sub):
             ti = t0 + i * h
             y1 = rk4_step(rhs, y, h, k, cmd)
@@ -226,6 +262,15 @@ class World:
                 lst[7] = 0.0 if d < 0.0 else bottom
                 lst[6] = max(lst[6], 0.0) if d < 0.0 else min(lst[6], 0.0)
                 y1 = tuple(lst)
+            fx0, fx1, fy0, fy1 = free
+            X, Y = y1[3], y1[4]
+            if X < fx0 or X > fx1 or Y < fy0 or Y > fy1:
+                y1, hit = self._wall_contact(y1)
+                if hit and not self._in_contact:
+                    self._contacts += 1
+                self._in_contact = hit
+            else:
+                self._in_contact = False
             t_next = ti + h - _T_EPS
             while t_ping < t_next and t_ping < t_end:
                 frac = (t_ping - ti) / h
@@ -245,6 +290,50 @@ class World:
         self._tick += 1
         self._current.advance()
         return pings
+
+    def _wall_contact(self, y: tuple) -> tuple[tuple, bool]:
+        """Project the state back inside the walls (inelastic bumper); return (state, contact?)."""
+        u, v, r, X, Y, psi = y[:6]
+        c, s = math.cos(psi), math.sin(psi)
+        hx = c * self._xs - s * self._ys           # head offset, nav frame
+        hy = s * self._xs + c * self._ys
+        bx0, bx1, by0, by1 = self._box
+        lo_x = bx0 - hx if hx < 0.0 else bx0       # X >= bx0 and X + hx >= bx0
+        hi_x = bx1 - hx if hx > 0.0 else bx1       # X <= bx1 and X + hx <= bx1
+        lo_y = by0 - hy if hy < 0.0 else by0
+        hi_y = by1 - hy if hy > 0.0 else by1
+        if lo_x <= X <= hi_x and lo_y <= Y <= hi_y:
+            return y, False
+        Xd = c * u - s * v                          # CoM velocity, nav frame (through the water)
+        Yd = s * u + c * v
+        # head velocity from yaw: d(hx)/dt = -r hy, d(hy)/dt = r hx
+        if X < lo_x:
+            X = lo_x
+            Xd = max(Xd, 0.0)
+            if hx < 0.0 and -r * hy < 0.0:          # head in contact, yaw swings it further in
+                r = 0.0
+        elif X > hi_x:
+            X = hi_x
+            Xd = min(Xd, 0.0)
+            if hx > 0.0 and -r * hy > 0.0:
+                r = 0.0
+        if Y < lo_y:
+            Y = lo_y
+            Yd = max(Yd, 0.0)
+            if hy < 0.0 and r * hx < 0.0:
+                r = 0.0
+        elif Y > hi_y:
+            Y = hi_y
+            Yd = min(Yd, 0.0)
+            if hy > 0.0 and r * hx > 0.0:
+                r = 0.0
+        out = list(y)
+        out[0] = c * Xd + s * Yd                    # back to body rates, h(psi)^T
+        out[1] = -s * Xd + c * Yd
+        out[2] = r
+        out[3] = X
+        out[4] = Y
+        return tuple(out), True
 
     def _ping(self, t: float, X: float, Y: float, psi: float):
         head = self.head

@@ -11,6 +11,9 @@ from sim.thrusters import lag_coefficients
 
 V = 24.0
 
+#: Walls far away: the closed forms below are for open water (no wall contact, sim/world.py).
+OPEN = {"tank.x_min_m": -1000.0, "tank.x_max_m": 1000.0, "tank.y_min_m": -1000.0, "tank.y_max_m": 1000.0}
+
 
 def run(world, volts, ticks):
     for _ in range(ticks):
@@ -20,7 +23,7 @@ def run(world, volts, ticks):
 
 @pytest.mark.parametrize("scenario", ["lag_off", "paper_tank"])
 def test_steady_surge_rate_closed_form(scenario):
-    sc = load_scenario(scenario)
+    sc = load_scenario(scenario, OPEN)
     p = sc.plant
     w = World(sc, 0)
     tr = run(w, (V, V, 0, 0, 0), 600)
@@ -33,7 +36,7 @@ def test_steady_surge_rate_closed_form(scenario):
 
 @pytest.mark.parametrize("scenario", ["lag_off", "paper_tank"])
 def test_steady_sway_rate_two_thrusters(scenario):
-    sc = load_scenario(scenario)
+    sc = load_scenario(scenario, OPEN)
     p = sc.plant
     w = World(sc, 0)
     tr = run(w, (0, 0, V, V, 0), 600)
@@ -62,7 +65,7 @@ def test_steady_yaw_rate_opposite_voltages(scenario):
 ])
 def test_decay_from_initial_speed_matches_analytic(axis, key, mass, drag):
     u0 = 0.4
-    sc = load_scenario("lag_off", {key: u0})
+    sc = load_scenario("lag_off", {key: u0, **OPEN})
     M = getattr(sc.plant, mass)
     b = getattr(sc.plant, drag)
     w = World(sc, 0)
