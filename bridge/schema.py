@@ -86,48 +86,88 @@ def _is_number(x: Any) -> bool:
     return (isinstance(x, (int, float)) and not isinstance(x, bool))
 
 
-def _check_field(schema: Schema, name: str, spec: dict, value: Any) -> Any:
-    kind = spec["type"]
-    if kind == "float":
-        if not _is_number(value):
-            raise SchemaError(f"expected a number, got {type(value).__name__}", name)
-        value = float(value)
-        if not math.isfinite(value):
+def _float(name: str, value: Any) -> float:
+    if type(value) is float:
+        if value - value != 0.0:          # inf - inf and nan - nan are nan
             raise SchemaError("number is not finite", name)
         return value
+    if type(value) is int:
+        try:
+            return float(value)
+        except OverflowError:
+            raise SchemaError("integer too large for a float", name) from None
+    raise SchemaError(f"expected a number, got {type(value).__name__}", name)
+
+
+def _compile_field(schema_max_string: int, schema_max_list: int, name: str, spec: dict):
+    """A checker ``check(value) -> normalised value`` for one field."""
+    kind = spec["type"]
+    if kind == "float":
+        return lambda v: _float(name, v)
     if kind == "int":
-        if not isinstance(value, int) or isinstance(value, bool):
-            raise SchemaError(f"expected an integer, got {type(value).__name__}", name)
-        return value
+        def check_int(v):
+            if type(v) is not int:
+                raise SchemaError(f"expected an integer, got {type(v).__name__}", name)
+            return v
+        return check_int
     if kind == "bool":
-        if not isinstance(value, bool):
-            raise SchemaError(f"expected a boolean, got {type(value).__name__}", name)
-        return value
+        def check_bool(v):
+            if type(v) is not bool:
+                raise SchemaError(f"expected a boolean, got {type(v).__name__}", name)
+            return v
+        return check_bool
     if kind == "string":
-        if not isinstance(value, str):
-            raise SchemaError(f"expected a string, got {type(value).__name__}", name)
-        if len(value) > schema.max_string:
-            raise SchemaError(f"string longer than {schema.max_string} characters", name)
-        return value
+        def check_string(v):
+            if type(v) is not str:
+                raise SchemaError(f"expected a string, got {type(v).__name__}", name)
+            if len(v) > schema_max_string:
+                raise SchemaError(f"string longer than {schema_max_string} characters", name)
+            return v
+        return check_string
     if kind == "enum":
-        if not isinstance(value, str) or value not in spec["values"]:
-            raise SchemaError(f"expected one of {spec['values']}, got {value!r}", name)
-        return value
+        values = frozenset(spec["values"])
+        listed = list(spec["values"])
+
+        def check_enum(v):
+            if type(v) is not str or v not in values:
+                raise SchemaError(f"expected one of {listed}, got {v!r}", name)
+            return v
+        return check_enum
     if kind == "float_list":
-        if not isinstance(value, list):
-            raise SchemaError(f"expected a list of numbers, got {type(value).__name__}", name)
-        if len(value) > schema.max_list:
-            raise SchemaError(f"list longer than {schema.max_list} items", name)
-        out = []
-        for item in value:
-            if not _is_number(item):
-                raise SchemaError(f"list item is not a number: {item!r}", name)
-            item = float(item)
-            if not math.isfinite(item):
-                raise SchemaError("list item is not finite", name)
-            out.append(item)
-        return out
+        def check_list(v):
+            if type(v) is not list:
+                raise SchemaError(f"expected a list of numbers, got {type(v).__name__}", name)
+            if len(v) > schema_max_list:
+                raise SchemaError(f"list longer than {schema_max_list} items", name)
+            out = []
+            for item in v:
+                if not _is_number(item):
+                    raise SchemaError(f"list item is not a number: {item!r}", name)
+                try:
+                    item = float(item)
+                except OverflowError:
+                    raise SchemaError("list item too large for a float", name) from None
+                if item - item != 0.0:
+                    raise SchemaError("list item is not finite", name)
+                out.append(item)
+            return out
+        return check_list
     raise SchemaError(f"unknown field type {kind!r}", name)  # pragma: no cover
+
+
+def _compiled(schema: Schema) -> dict:
+    """Per message type: a tuple of (field name, checker), built once per schema."""
+    cache = _COMPILED.get(id(schema))
+    if cache is None or cache[0] is not schema:
+        table = {t: tuple((n, _compile_field(schema.max_string, schema.max_list, n, f))
+                          for n, f in spec["fields"].items())
+                 for t, spec in schema.types.items()}
+        cache = (schema, table)
+        _COMPILED[id(schema)] = cache
+    return cache[1]
+
+
+_COMPILED: dict = {}
 
 
 def validate(msg: Any, schema: Schema = SCHEMA) -> dict:
@@ -149,23 +189,29 @@ def validate(msg: Any, schema: Schema = SCHEMA) -> dict:
         Not an object, unknown type, bad ``seq``, a missing or extra field, a
         value of the wrong type, a non-finite number, an overlong string/list.
     """
-    if not isinstance(msg, dict):
+    if type(msg) is not dict:
         raise SchemaError("message is not a JSON object")
     mtype = msg.get("type")
-    if not isinstance(mtype, str):
+    if type(mtype) is not str:
         raise SchemaError("missing or non-string 'type'", "type")
-    fields = schema.fields(mtype)
+    fields = _compiled(schema).get(mtype)
+    if fields is None:
+        raise SchemaError(f"unknown message type {mtype!r}", "type")
     seq = msg.get("seq")
-    if not isinstance(seq, int) or isinstance(seq, bool) or seq < 0:
+    if type(seq) is not int or seq < 0:
         raise SchemaError("missing or invalid 'seq' (a non-negative integer)", "seq")
-    for key in msg:
-        if key not in fields and key not in ENVELOPE:
-            raise SchemaError(f"unexpected field for {mtype}", str(key))
+    if len(msg) != len(fields) + 2:
+        declared = {n for n, _ in fields}
+        for key in msg:
+            if key not in declared and key not in ENVELOPE:
+                raise SchemaError(f"unexpected field for {mtype}", str(key))
     out = {"type": mtype, "seq": seq}
-    for name, spec in fields.items():
-        if name not in msg:
-            raise SchemaError(f"missing field for {mtype}", name)
-        out[name] = _check_field(schema, name, spec, msg[name])
+    for name, check in fields:
+        try:
+            value = msg[name]
+        except KeyError:
+            raise SchemaError(f"missing field for {mtype}", name) from None
+        out[name] = check(value)
     return out
 
 

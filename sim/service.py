@@ -65,6 +65,8 @@ class SimService:
         self.warp = 1.0
         self.tick = 0
         self.pings: list = []
+        #: wall seconds spent per tick waiting for each level and in the world itself
+        self.cost_s = {"tactical": 0.0, "execution": 0.0, "world": 0.0}
         self.telemetry = CsvLog(os.path.join(run_dir, "telemetry.csv"), TELEMETRY_COLUMNS)
         self.sonar_log = CsvLog(os.path.join(run_dir, "sonar.csv"), SONAR_COLUMNS)
         s = self.svc
@@ -102,14 +104,18 @@ class SimService:
         w = self.world
         t = w.t_s
         pings = self.pings
+        c0 = time.perf_counter()
         head = self.tactical.request(
             "sonar", tick=self.tick, t=t,
             ping_t=[p[0] for p in pings], ping_bearing=[p[1] for p in pings],
             ping_range=[p[2] for p in pings], ping_psi=[p[3] for p in pings])
+        c1 = time.perf_counter()
         w.set_head(head["mode"], head["center"], head["width"], head["step"])
         sens = w.sensors()
+        c2 = time.perf_counter()
         act = self.execution.request("sensors", tick=self.tick, t=t, psi=sens["psi"],
                                      r=sens["r"], depth=sens["depth"])
+        c3 = time.perf_counter()
         truth = w.truth()
         row = dict(act)
         row.update({k: truth[k] for k in ("X", "Y", "psi", "u", "v", "r", "depth")})
@@ -119,6 +125,11 @@ class SimService:
         for p in self.pings:
             self.sonar_log.fh.write(f"{p[0]!r},{p[1]!r},{p[2]!r},{1 if p[2] > 0 else 0}\n")
         self.sonar_log.fh.flush()
+        c4 = time.perf_counter()
+        cost = self.cost_s
+        cost["tactical"] += c1 - c0
+        cost["execution"] += c3 - c2
+        cost["world"] += c4 - c3 + c2 - c1
         self.tick += 1
         if head["end"]:
             self.stop("mission ended")
@@ -129,7 +140,9 @@ class SimService:
         self.running = False
         self.ended = True
         self.reason = reason
-        self.svc.log(f"stopped at t={self.world.t_s:.1f} s: {reason}")
+        n = max(1, self.tick)
+        self.svc.log(f"stopped at t={self.world.t_s:.1f} s after {self.tick} ticks: {reason}; "
+                     + ", ".join(f"{k} {1e6 * v / n:.0f} us/tick" for k, v in self.cost_s.items()))
 
     def run(self) -> None:
         next_wall = None

@@ -7,7 +7,10 @@ Serves three peers on one ROUTER socket:
   until one happens);
 - ``state_query`` from the console or tests (answered at once).
 
-and is a client of the execution level (``nav`` -> ``estimate``, each tick).
+and is a client of the execution level (``nav`` -> ``estimate``: at once
+when a fix was made or the mode, set-point or phase changed, and at least
+every ``--nav-period-ticks`` ticks otherwise; in between the last estimate
+stands).
 
 Lockstep (docs/INTERFACES.md): while the strategic level has an event it has
 not answered with its next directive, the reply to the world's tick is held,
@@ -36,6 +39,11 @@ from .params import TacticalParams
 HEARTBEAT_S = 0.5
 #: Default timeout of one nav request to the execution level, s.
 EXECUTION_TIMEOUT_S = 2.0
+#: Default longest run of ticks without a nav to the execution level. A nav is
+#: sent at once when it carries a fix or a new mode, set-point or phase; in
+#: between, the last estimate stands. 5 ticks = 0.5 s, half the execution
+#: level's nav watchdog (1 s).
+NAV_PERIOD_TICKS = 5
 
 
 class TacticalService:
@@ -43,7 +51,13 @@ class TacticalService:
 
     def __init__(self, mode: str = "lockstep", bind: str = DEFAULT_BIND,
                  heartbeat_s: float = HEARTBEAT_S, execution_timeout_s: float = EXECUTION_TIMEOUT_S,
-                 params: TacticalParams | None = None):
+                 nav_period_ticks: int = NAV_PERIOD_TICKS, params: TacticalParams | None = None):
+        if nav_period_ticks < 1:
+            raise ValueError(f"nav_period_ticks must be at least 1, got {nav_period_ticks}")
+        self.nav_period_ticks = nav_period_ticks
+        self._last_nav_key = None
+        self._ticks_since_nav = 0
+        self._last_est = None
         self.mode = mode
         self.heartbeat_s = heartbeat_s
         self.execution_timeout_s = execution_timeout_s
@@ -77,7 +91,15 @@ class TacticalService:
             raise ValueError("no execution peer yet (send peers first)")
         nav_req = self.nav.on_sonar(msg)
         nav_req["phase"] = self.phase
-        est = self.execution.request("nav", **nav_req)
+        key = (nav_req["mode"], nav_req["X_com"], nav_req["Y_com"], nav_req["psi_com"],
+               nav_req["depth_com"], nav_req["phase"])
+        self._ticks_since_nav += 1
+        if (nav_req["fix"] or key != self._last_nav_key or self._last_est is None
+                or self._ticks_since_nav >= self.nav_period_ticks):
+            self._last_est = self.execution.request("nav", **nav_req)
+            self._last_nav_key = key
+            self._ticks_since_nav = 0
+        est = self._last_est
         head, events = self.nav.on_estimate(est)
         head["type"] = "head_command"
         self.events.extend(events)
@@ -153,8 +175,11 @@ def main(argv=None) -> None:
     ap.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep")
     ap.add_argument("--heartbeat-s", type=float, default=HEARTBEAT_S,
                     help="wall-clock heartbeat period towards a waiting strategic level, s")
+    ap.add_argument("--nav-period-ticks", type=int, default=NAV_PERIOD_TICKS,
+                    help="longest run of ticks without a nav to the execution level")
     args = ap.parse_args(argv)
-    ts = TacticalService(mode=args.mode, bind=args.bind, heartbeat_s=args.heartbeat_s)
+    ts = TacticalService(mode=args.mode, bind=args.bind, heartbeat_s=args.heartbeat_s,
+                         nav_period_ticks=args.nav_period_ticks)
     ts.svc.install_signal_handlers()
     ts.svc.announce()
     try:

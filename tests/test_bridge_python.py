@@ -156,18 +156,14 @@ def test_state_round_trip_has_every_field(echo_service):
 
 # -- Lazy Pirate -------------------------------------------------------------
 
-def test_absent_peer_times_out_after_all_tries():
-    ctx = zmq.Context()
-    s = ctx.socket(zmq.ROUTER)
-    port = s.bind_to_random_port("tcp://127.0.0.1")
-    s.close(linger=0)          # the port is free now: nobody listens
-    ctx.term()
+def test_absent_peer_times_out_after_all_tries(tmp_path):
+    endpoint = f"ipc://{tmp_path}/nobody.sock"     # nothing ever binds it
     t0 = time.monotonic()
-    with Client(f"tcp://127.0.0.1:{port}", timeout_s=0.1, retries=2) as c:
+    with Client(endpoint, timeout_s=0.1, retries=2) as c:
         with pytest.raises(BridgeTimeout) as ei:
             c.request("ping")
     assert ei.value.tries == 3
-    assert time.monotonic() - t0 >= 0.3
+    assert time.monotonic() - t0 >= 0.25     # 3 tries of 0.1 s (poll rounds to ms)
 
 
 def test_slow_peer_times_out_then_succeeds_with_longer_timeout():

@@ -13,6 +13,8 @@ import math
 import os
 import sys
 
+#: Successor names that end a mission (strategic/README.md); not phases.
+TERMINALS = {"success", "failure"}
 #: Telemetry columns that are not numbers.
 TEXT_COLUMNS = {"phase", "mode", "fault"}
 
@@ -72,7 +74,9 @@ def phases_from_events(events: list[dict], telemetry: list[dict]) -> list[dict]:
     current = None
     for e in events:
         name = event_name(e)
-        if name == "phase_enter":
+        if name == "phase_enter" and e.get("phase") in TERMINALS:
+            current = None
+        elif name == "phase_enter":
             current = {"name": e.get("phase"), "outcome": "unfinished",
                        "t_start": float(e.get("t", 0.0)), "t_end": None,
                        "final_error_m": None, "final_error_rad": None}
