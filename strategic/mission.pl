@@ -211,7 +211,10 @@ mission_check(File0, Tank, Mission, Errors) :-
     read_clauses(File, Clauses, ReadErrors),
     Ctx = ctx(File, Tank),
     check_clauses(Clauses, Ctx, Facts, ClauseErrors),
-    global_checks(Facts, Ctx, GlobalErrors),
+    (   ReadErrors == []
+    ->  global_checks(Facts, Ctx, GlobalErrors)
+    ;   GlobalErrors = []           % a clause is missing: graph checks would mislead
+    ),
     append([ReadErrors, ClauseErrors, GlobalErrors], Errors0),
     sort(0, @=<, Errors0, Errors1),
     predsort(by_line, Errors1, Errors),
@@ -271,7 +274,7 @@ read_all(In, File, Offsets, Clauses, Errors) :-
     ->  Clauses = [], Errors = []
     ;   stream_position_data(line_count, TP, Line),
         (   Vs \== []
-        ->  pairs_keys(Vs, Names),
+        ->  maplist([N=_, N]>>true, Vs, Names),
             atomic_list_concat(Names, ', ', NamesA),
             format(string(Msg), "variables are not allowed in a mission file (~w)",
                    [NamesA]),
@@ -467,8 +470,8 @@ check_completion_option(O, P, What, Sub, Ctx) -->
 unit_of(sigma_x, m).
 unit_of(sigma_y, m).
 unit_of(sigma_psi, rad).
-unit_of(w_e, '1').
-unit_of(w_edot, '1').
+unit_of(w_e, dimensionless).
+unit_of(w_edot, dimensionless).
 
 positive(V, Label, P, Sub, Ctx) -->
     (   { number(V), V > 0 } -> []

@@ -1,0 +1,5 @@
+mission(unknown_phase, []).
+initial(a).
+phase(a, surface, [],
+      [reached -> success,
+       fault -> nowhere]).
