@@ -176,7 +176,11 @@ class TacticalParams:
         ``surfaced`` when depth is below this, m. Default 0.05 m.
     sonar_silence_s : float
         With the sonar on, no feasible return (or no valid ping) for this
-        long raises a ``fault`` event, s. Default 5 s.
+        long raises a ``fault`` event, s. Default 20 s: longer than
+        ``reacquire_timeout_s``, so a sonar that goes silent while tracking
+        first loses the target (``target_lost``, back to the continuous
+        sweep, the mission's recovery path) and is declared faulty only if
+        the continuous sweep stays silent too.
     log_every : int
         Invalid pings of one reason are logged for the first one and then
         every ``log_every``-th, to keep a noisy sensor from flooding the log.
@@ -206,7 +210,7 @@ class TacticalParams:
     fix_gate_m: float = math.inf
     depth_tol_m: float = 0.05
     surface_tol_m: float = 0.05
-    sonar_silence_s: float = 5.0
+    sonar_silence_s: float = 20.0
     log_every: int = 100
 
     def __post_init__(self) -> None:

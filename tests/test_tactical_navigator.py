@@ -204,12 +204,13 @@ def test_invalid_pings_are_counted_logged_and_skipped():
 def test_sonar_silence_is_a_fault_once(nav):
     nav.on_directive(directive("sweep"))
     faults = []
-    for k in range(80):
+    silence = nav.p.sonar_silence_s
+    for k in range(int(silence / 0.1) + 30):
         t = 0.1 * k
         nav.on_sonar(sonar(t, [(t, 0.0, 0.0, 0.0)]))     # only drop-outs
         faults += [e for e in nav.on_estimate(estimate(t))[1] if e["kind"] == "fault"]
     assert len(faults) == 1 and "sonar" in faults[0]["detail"]
-    assert 5.0 < faults[0]["t"] <= 5.0 + 0.1 + 1e-9
+    assert silence < faults[0]["t"] <= silence + 0.1 + 1e-9
 
 
 def test_sweep_finds_target_then_sector_about_eq21(nav):
