@@ -1,0 +1,157 @@
+"""End to end: ``python -m tools.mission`` drives the real processes (world,
+execution, tactical in Python; the strategic level in SWI-Prolog) over ZeroMQ.
+
+- five_pose completes all five Table 1 poses in lockstep with the default seed;
+- eq 27 recomputed here from ``fixes.csv`` agrees with the executive at every
+  pose: reached at the fix that ended the phase, not at any fix before it;
+- the same mission, scenario and seed give byte-identical logs;
+- a bad mission is refused with file and line before any process starts;
+- the lost-target mission takes its recovery and abort path and ends safe.
+"""
+
+from __future__ import annotations
+
+import bisect
+import json
+import math
+import os
+import subprocess
+import sys
+
+import pytest
+
+from bridge.testing import ROOT, child_env
+from tools.report import read_csv, read_events, wrap_pi
+
+with open(os.path.join(ROOT, "config", "mission_defaults.json"), encoding="utf-8") as fh:
+    DEFAULTS = json.load(fh)
+
+TABLE1 = [(2.13, -2.13, 0.0), (2.13, 0.0, 0.0), (2.13, 2.13, 0.0), (2.13, 0.0, 0.5236), (-2.74, -2.13, 0.0)]
+
+
+def run(runs: str, *args: str) -> tuple[subprocess.CompletedProcess, str | None]:
+    """Run a mission; return the process and its run folder (None if none was made)."""
+    os.makedirs(runs, exist_ok=True)
+    before = set(os.listdir(runs))
+    proc = subprocess.run([sys.executable, "-m", "tools.mission", "--runs", runs, "--no-figures", *args],
+                          capture_output=True, text=True, cwd=ROOT, env=child_env(), timeout=600)
+    made = sorted(set(os.listdir(runs)) - before - {"latest"})
+    return proc, (os.path.join(runs, made[-1]) if made else None)
+
+
+@pytest.fixture(scope="module")
+def five_pose(tmp_path_factory):
+    runs = str(tmp_path_factory.mktemp("runs"))
+    proc, run_dir = run(runs, "--mission", "five_pose")
+    with open(os.path.join(run_dir, "summary.json"), encoding="utf-8") as fh:
+        summary = json.load(fh)
+    return proc, run_dir, summary, runs
+
+
+def test_five_pose_completes_every_pose(five_pose):
+    proc, run_dir, s, _ = five_pose
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert s["outcome"] == "success" and s["mode"] == "lockstep" and s["seed"] == 1
+    poses = [p for p in s["phases"] if p.get("pose")]
+    assert [tuple(round(v, 4) for v in p["pose"]) for p in poses] == TABLE1
+    assert all(p["outcome"] == "reached" for p in poses)
+    # eq 27 holds the sonar position within 0.08 m (plus |rate|); the truth is within the
+    # threshold plus the sonar's own error (a few cm)
+    assert all(p["final_error_m"] < 0.15 and p["final_error_rad"] < 0.1 for p in poses)
+    for key in ("mission", "scenario", "seed", "mode", "outcome", "sim_time_s", "wall_time_s",
+                "phases", "fix_count", "max_fix_gap_s", "fixes"):
+        assert key in s
+    assert s["fix_count"] > 20
+    for f in s["fixes"]:
+        assert {"t_detect", "dX_m", "dY_m"} <= set(f)
+    for name in ("telemetry.csv", "sonar.csv", "fixes.csv", "events.jsonl", "endpoints.json"):
+        assert os.path.getsize(os.path.join(run_dir, name)) > 0
+
+
+def nearest(rows, t):
+    ts = [r["t"] for r in rows]
+    i = bisect.bisect_left(ts, t - 1e-9)
+    return rows[min(i, len(rows) - 1)]
+
+
+def sigma27(fix, prev, pose, tel):
+    """Eq 27 from the logs: e from the sonar fix, edot from the last two fixes, gyro psi and r."""
+    w_e, w_d = DEFAULTS["w_e"], DEFAULTS["w_edot"]
+    dt = fix["t_detect"] - prev["t_detect"]
+    xdot = (fix["X_v"] - prev["X_v"]) / dt
+    ydot = (fix["Y_v"] - prev["Y_v"]) / dt
+    row = nearest(tel, fix["t_detect"])
+    return (w_e * abs(pose[0] - fix["X_v"]) + w_d * abs(xdot),
+            w_e * abs(pose[1] - fix["Y_v"]) + w_d * abs(ydot),
+            w_e * abs(wrap_pi(pose[2] - row["psi"])) + w_d * abs(row["r"]))
+
+
+def test_eq27_recomputed_from_fixes_agrees_with_the_executive(five_pose):
+    _, run_dir, s, _ = five_pose
+    fixes = read_csv(os.path.join(run_dir, "fixes.csv"))
+    tel = read_csv(os.path.join(run_dir, "telemetry.csv"))
+    thr = (DEFAULTS["sigma_x_m"], DEFAULTS["sigma_y_m"], DEFAULTS["sigma_psi_rad"])
+    margin = 1e-3     # gyro r is read from the nearest tick; skip decisions this close to a threshold
+    checked = 0
+    for p in (p for p in s["phases"] if p.get("pose")):
+        idx = [i for i, f in enumerate(fixes) if p["t_start"] + 1e-9 < f["t_detect"] <= p["t_end"] + 1e-9]
+        assert idx, f"no fix during {p['name']}"
+        last = fixes[idx[-1]]
+        assert abs(last["t_detect"] - p["t_end"]) < 1e-6, "the phase ended at a fix"
+        sig = sigma27(last, fixes[idx[-1] - 1], p["pose"], tel)
+        assert all(v < th + margin for v, th in zip(sig, thr)), (p["name"], sig)
+        for i in idx[:-1]:
+            sig = sigma27(fixes[i], fixes[i - 1], p["pose"], tel)
+            if all(abs(v - th) > margin for v, th in zip(sig, thr)):
+                assert not all(v < th for v, th in zip(sig, thr)), (p["name"], fixes[i]["t_detect"], sig)
+                checked += 1
+    assert checked > 10
+
+
+def test_same_seed_gives_byte_identical_logs(five_pose):
+    _, run_dir, _, runs = five_pose
+    proc, again = run(runs, "--mission", "five_pose")
+    assert proc.returncode == 0
+    for name in ("telemetry.csv", "sonar.csv", "fixes.csv", "events.jsonl"):
+        with open(os.path.join(run_dir, name), "rb") as a, open(os.path.join(again, name), "rb") as b:
+            assert a.read() == b.read(), name
+
+
+def test_a_bad_mission_is_refused_before_anything_starts(tmp_path):
+    bad = tmp_path / "bad.pl"
+    bad.write_text("mission(bad, []).\ninitial(p1).\n"
+                   "phase(p1, pose(9.0, 0.0, 0.0), [time_limit(60)], [reached -> success, timeout -> failure, fault -> failure]).\n"
+                   "phase(p2, fly_to_the_moon, [], [reached -> success]).\n")
+    runs = str(tmp_path / "runs")
+    proc, run_dir = run(runs, "--mission", str(bad))
+    assert proc.returncode == 2
+    assert run_dir is None, "a run folder was made: something started"
+    assert f"{bad}:3:" in proc.stderr and f"{bad}:4:" in proc.stderr, proc.stderr
+    assert "fly_to_the_moon" in proc.stderr
+
+
+def test_a_bad_scenario_key_is_refused_before_anything_starts(tmp_path):
+    runs = str(tmp_path / "runs")
+    proc, run_dir = run(runs, "--mission", "five_pose", "--set", "plant.m_kg=-3")
+    assert proc.returncode == 2 and run_dir is None
+    assert "plant.m_kg" in proc.stderr and "must be > 0" in proc.stderr
+
+
+def test_lost_target_takes_recovery_and_abort_path_and_ends_safe(tmp_path):
+    proc, run_dir = run(str(tmp_path / "runs"), "--mission", "lost_target", "--scenario", "sonar_fail")
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    with open(os.path.join(run_dir, "summary.json"), encoding="utf-8") as fh:
+        s = json.load(fh)
+    trail = [(p["name"], p["outcome"]) for p in s["phases"]]
+    assert ("pose1", "target_lost") in trail
+    names = [n for n, _ in trail]
+    assert names.index("recover") > names.index("pose1")
+    assert names[-1] == "abort"
+    events = read_events(os.path.join(run_dir, "events.jsonl"))
+    assert events[-1]["event"] == "mission_end" and events[-1]["outcome"] == "failure"
+    assert any(e["event"] == "safe_state" for e in events)
+    tel = read_csv(os.path.join(run_dir, "telemetry.csv"))
+    last = tel[-1]
+    assert all(last[k] == 0.0 for k in ("v_ls", "v_rs", "v_blr", "v_slr", "v_vert")), last
+    assert last["depth"] < 0.1          # surfaced (the abort phase surfaces first)
+    assert math.isfinite(last["X"])
