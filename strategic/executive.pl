@@ -400,13 +400,13 @@ command_directive(surface, S, S, D) :-
 command_directive(wait(_), S, S, D) :-
     directive(S, idle, D).
 
-enter_terminal(S0, success, Cause, S, D, [_{event: phase_enter, t: T, phase: success}]) :-
+enter_terminal(S0, success, Cause, S, D, [_{event: phase_enter, t: T, phase: success}]) :- !,
     T = S0.t,
     S = S0.put(_{stage: ending, phase: success, outcome: success, cause: Cause,
                  stage_deadline: none}),
     directive(S, end, D).
 enter_terminal(S0, failure, Cause, S, D,
-               [ _{event: phase_enter, t: T, phase: failure} | Logs ]) :-
+               [ _{event: phase_enter, t: T, phase: failure} | Logs ]) :- !,
     T = S0.t,
     S1 = S0.put(_{phase: failure, outcome: failure, cause: Cause}),
     (   S0.surfaced == true                 % already at the surface
