@@ -11,7 +11,9 @@ type, NaN/infinity, oversize) gets an ``error`` reply naming the problem and is
 counted in `Service.rejected`; the service goes on. A handler that raises gets
 an ``error`` reply too. Nothing received is evaluated.
 
-``ping`` and ``shutdown`` are answered by the framework itself. SIGTERM and
+``ping``, ``stats`` and ``shutdown`` are answered by the framework itself.
+Each peer's sequence numbers must increase: a replayed or out-of-order
+request is refused (and counted). SIGTERM and
 SIGINT stop the loop cleanly; sockets close with linger 0.
 """
 
@@ -34,6 +36,8 @@ DEFAULT_BIND = "tcp://127.0.0.1:*"
 
 #: Returned by a handler that will answer later with `Service.reply`.
 DEFER = object()
+#: Peers whose last sequence number is remembered (oldest forgotten first).
+SEQ_MEMORY_PEERS = 256
 
 
 @dataclass
@@ -81,7 +85,10 @@ class Service:
         self.handled = 0           # requests answered normally
         self.stopping = False
         self.log = log or (lambda s: print(f"[{self.name}] {s}", file=sys.stderr, flush=True))
+        self._last_seq: dict[bytes, int] = {}   # peer identity -> last seq seen
         self.on("ping", lambda msg, p: {"type": "pong", "service": self.name, "pid": os.getpid()})
+        self.on("stats", lambda msg, p: {"type": "service_stats", "service": self.name,
+                                         "handled": self.handled, "rejected": self.rejected})
         self.on("shutdown", self._on_shutdown)
         self.on_shutdown: Callable[[], None] | None = None
 
@@ -144,6 +151,17 @@ class Service:
             seq = _salvage_seq(payload)
             self._refuse(envelope, seq, exc.reason, exc.field)
             return
+        # a peer's sequence numbers must grow: a replayed or out-of-order request is
+        # refused (a Lazy Pirate retry comes on a fresh socket, i.e. a new identity)
+        peer = envelope[0]
+        last = self._last_seq.get(peer)
+        if last is not None and msg["seq"] <= last:
+            self._refuse(envelope, msg["seq"], f"replayed or out-of-order seq {msg['seq']} "
+                         f"(last was {last})", "seq")
+            return
+        if last is None and len(self._last_seq) >= SEQ_MEMORY_PEERS:
+            self._last_seq.pop(next(iter(self._last_seq)))
+        self._last_seq[peer] = msg["seq"]
         handler = self.handlers.get(msg["type"])
         if handler is None:
             self._refuse(envelope, msg["seq"], f"{self.name} does not handle {msg['type']}", "type")

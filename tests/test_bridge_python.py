@@ -197,3 +197,25 @@ def test_service_exits_cleanly_on_sigterm_and_sigint():
         proc, _ = start_service("bridge.echo_service")
         proc.send_signal(sig)
         assert proc.wait(5) == 0
+
+
+def test_replayed_and_out_of_order_seq_are_refused_and_counted(echo_service):
+    _, ep = echo_service
+    ctx = zmq.Context()
+    s = ctx.socket(zmq.REQ)
+    s.setsockopt(zmq.LINGER, 0)
+    s.connect(ep)
+    try:
+        replies = []
+        for seq in (5, 6, 6, 3, 7):       # 6 replayed, 3 out of order
+            s.send(json.dumps({"type": "ping", "seq": seq}).encode())
+            assert s.poll(3000)
+            replies.append(json.loads(s.recv()))
+    finally:
+        s.close()
+        ctx.term()
+    assert [r["type"] for r in replies] == ["pong", "pong", "error", "error", "pong"]
+    assert "replayed or out-of-order" in replies[2]["reason"] and replies[2]["field"] == "seq"
+    with Client(ep) as c:
+        st = c.request("stats")
+    assert st["rejected"] == 2 and st["handled"] >= 3
