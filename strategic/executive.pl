@@ -191,7 +191,7 @@ executive_stop(S0, T0, S, D, Logs) :-
 step(done, _, _, S, S, none, []) :- !.
 step(_, ended, _, S0, S, none, Logs) :-
     S0.stage \== ending, !,
-    (   S0.outcome == success
+    (   S0.outcome \== running             % already in a terminal: keep its cause
     ->  S1 = S0
     ;   S1 = S0.put(_{outcome: failure,
                       cause: "ended by the tactical level before the mission's end"})

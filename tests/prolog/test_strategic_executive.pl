@@ -264,6 +264,14 @@ test(ended_early_is_failure) :-
     executive_outcome(S, failure(_)),
     assertion(executive_finished(S)).
 
+test(ended_while_surfacing_keeps_cause) :-
+    % fault routed to failure, then the tactical level ends the run
+    small(M),
+    ev(started, 0.0, St), ev(fault, 1.0, Fl), ev(ended, 2.0, En),
+    run(M, [St, Fl, En], S, _, _),
+    executive_outcome(S, O),
+    assertion(O == failure("p:fault")).
+
 test(unknown_event_kind, [throws(error(domain_error(event_kind, explode), _))]) :-
     small(M),
     executive_init(M, S0),
