@@ -6,6 +6,7 @@
 :- use_module(library(plunit)).
 :- use_module(library(lists)).
 :- use_module(library(apply)).
+:- use_module(library(readutil)).
 :- use_module('../../strategic/mission').
 
 :- prolog_load_context(directory, D), asserta(here(D)).
@@ -189,6 +190,22 @@ test(required_outcomes_table) :-
     assertion(P == [reached, target_lost, fault, timeout, abort]),
     command_outcomes(sweep, [], R2, _),
     assertion(R2 == [target_found, fault]).
+
+test(readme_example_is_valid) :-
+    % the full example of strategic/README.md (its first prolog block
+    % starting with mission/2) validates
+    here(D), format(atom(R), '~w/../../strategic/README.md', [D]),
+    read_file_to_string(R, Text, []),
+    sub_string(Text, B, _, _, "```prolog\nmission("), !,
+    B1 is B + 10,
+    sub_string(Text, B1, _, 0, Rest),
+    sub_string(Rest, E, _, _, "```"), !,
+    sub_string(Rest, 0, E, _, Example),
+    setup_call_cleanup(tmp_file_stream(text, F, S), write(S, Example), close(S)),
+    call_cleanup(mission_check(F, tank(-3.04, 2.96, -3.0, 3.0, 0.5), M, Errs),
+                 delete_file(F)),
+    assertion(Errs == []),
+    assertion(M.name == five_pose).
 
 test(mission_by_name) :-
     mission_file(five_pose, F),
