@@ -192,11 +192,11 @@ test(required_outcomes_table) :-
     assertion(R2 == [target_found, fault]).
 
 test(readme_example_is_valid) :-
-    % the full example of strategic/README.md (its first prolog block
-    % starting with mission/2) validates
+    % the full example of strategic/README.md (the prolog block that
+    % starts with mission(five_pose, ...)) validates
     here(D), format(atom(R), '~w/../../strategic/README.md', [D]),
     read_file_to_string(R, Text, []),
-    sub_string(Text, B, _, _, "```prolog\nmission("), !,
+    sub_string(Text, B, _, _, "```prolog\nmission(five_pose"), !,
     B1 is B + 10,
     sub_string(Text, B1, _, 0, Rest),
     sub_string(Rest, E, _, _, "```"), !,
