@@ -36,7 +36,8 @@ State is a dict exec{...} with these keys:
     directive sent), done (the `ended` event arrived)
   - phase: the current phase name (a terminal once the mission ended)
   - entered: simulated time the phase was entered (s)
-  - t: simulated time of the last event (s); start_t: of `started`
+  - t: the executive's clock, the latest event time seen (s; a fix's t
+    is its detection time and may be earlier); start_t: of `started`
   - depth: depth in force (m, the last dive depth; 0.0 before any dive)
   - setpoint: sp(X_com, Y_com, Psi_com) of the last hold (m, m, rad)
   - dwell: consecutive fixes inside the eq 27 thresholds
@@ -150,7 +151,11 @@ executive_step(S0, Ev, S, D, Logs) :-
     ;   type_error(atom, kind=K0)
     ),
     (   event_kind(K) -> true ; domain_error(event_kind, K) ),
-    (   number(T0) -> T is float(T0) ; type_error(number, t=T0) ),
+    (   number(T0) -> true ; type_error(number, t=T0) ),
+    % The clock is the latest event time seen: a fix carries its detection
+    % time T (the central ping's, eq 19), which may lie before the time of
+    % an event already processed.
+    (   S0.stage == waiting -> T is float(T0) ; T is max(S0.t, float(T0)) ),
     (   K == surfaced
     ->  S1 = S0.put(_{t: T, surfaced: true})
     ;   S1 = S0.put(t, T)

@@ -272,6 +272,18 @@ test(ended_while_surfacing_keeps_cause) :-
     executive_outcome(S, O),
     assertion(O == failure("p:fault")).
 
+test(clock_never_goes_back) :-
+    % a fix detected at 2.5 arrives after a heartbeat at 3.0: the phase
+    % after p is entered at 3.0, not 2.5
+    small(M),
+    ev(started, 0.0, St), ev(heartbeat, 3.0, Hb),
+    fix(2.5, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, Fx),
+    run(M, [St, Hb, Fx], S, _, Logs),
+    assertion(S.phase == w),
+    assertion(S.entered == 3.0),
+    member(L, Logs), L.event == phase_exit, !,
+    assertion(L.t == 3.0).
+
 test(unknown_event_kind, [throws(error(domain_error(event_kind, explode), _))]) :-
     small(M),
     executive_init(M, S0),
