@@ -268,7 +268,8 @@ phase_event(target_lost, CK, _, S0, S, D, Logs) :-
     memberchk(CK, [pose, station]), !,
     transition(S0, target_lost, S, D, Logs).
 phase_event(fix, CK, Ev, S0, S, D, Logs) :-
-    memberchk(CK, [pose, station]), !,
+    memberchk(CK, [pose, station]),
+    Ev.t >= S0.entered, !,              % detected while this phase was on
     current_phase(S0, Ph),
     pose_of(Ph.command, Pose),
     C = Ph.completion,
@@ -286,7 +287,7 @@ phase_event(fix, CK, Ev, S0, S, D, Logs) :-
     ->  transition(S1, reached, S, D, Logs)
     ;   S = S1, idle(S, D), Logs = []
     ).
-phase_event(fix, _, Ev, S0, S, D, []) :- !,
+phase_event(fix, _, Ev, S0, S, D, []) :- !,     % other phases; stale fixes
     S = S0.put(last_fix, Ev),
     idle(S, D).
 phase_event(_, _, _, S, S, D, []) :-     % heartbeat, timer, reacquired, ...

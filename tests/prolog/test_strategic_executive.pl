@@ -284,6 +284,19 @@ test(clock_never_goes_back) :-
     member(L, Logs), L.event == phase_exit, !,
     assertion(L.t == 3.0).
 
+test(fix_detected_before_phase_entry_is_not_evidence) :-
+    % p entered at 5.0; a fix detected at 4.0 on the set-point does not
+    % reach it (it predates the set-point), one detected at 6.0 does
+    small(M),
+    ev(started, 5.0, St),
+    fix(4.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, Old),
+    fix(6.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, New),
+    run(M, [St, Old, New], _, [_, D1, D2], _),
+    assertion(D1.action == idle),
+    assertion(D1.phase == "p"),
+    assertion(D2.action == idle),       % w is a wait phase: idle
+    assertion(D2.phase == "w").
+
 test(unknown_event_kind, [throws(error(domain_error(event_kind, explode), _))]) :-
     small(M),
     executive_init(M, S0),
