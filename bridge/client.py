@@ -29,6 +29,10 @@ class BridgeTimeout(TimeoutError):
         self.tries = tries
 
 
+class BridgeAborted(RuntimeError):
+    """The wait for a reply was abandoned because the serving service is stopping."""
+
+
 class BridgeRefused(RuntimeError):
     """The peer answered with an ``error`` reply."""
 
@@ -71,9 +75,28 @@ class Client:
     def _reopen(self) -> None:
         self.sock.close(linger=0)
         self._open()
+        self._polled = None
 
-    def request(self, msg_type: str, timeout_s: float | None | str = "default", **fields) -> dict:
+    def _poller(self, serve) -> zmq.Poller:
+        cached = getattr(self, "_polled", None)
+        if cached is None or cached[0] is not serve or cached[1] is not self.sock:
+            poller = zmq.Poller()
+            poller.register(self.sock, zmq.POLLIN)
+            poller.register(serve.sock, zmq.POLLIN)
+            self._polled = cached = (serve, self.sock, poller)
+        return cached[2]
+
+    def request(self, msg_type: str, timeout_s: float | None | str = "default", serve=None,
+                **fields) -> dict:
         """Send ``{type, seq, **fields}`` and return the validated reply.
+
+        Parameters
+        ----------
+        serve : bridge.service.Service, optional
+            A service of the caller's own whose requests are answered while
+            this call waits (so that e.g. the world answers ``status`` and
+            ``ping`` while a level holds its tick). If it starts stopping
+            (``shutdown``), the wait is abandoned with `BridgeAborted`.
 
         Raises
         ------
@@ -96,8 +119,19 @@ class Client:
             deadline = None if timeout is None else time.monotonic() + timeout
             while True:
                 wait_ms = None if deadline is None else max(0, int((deadline - time.monotonic()) * 1000))
-                if not self.sock.poll(wait_ms, zmq.POLLIN):
-                    break               # timed out this try
+                if serve is None:
+                    if not self.sock.poll(wait_ms, zmq.POLLIN):
+                        break           # timed out this try
+                else:
+                    events = dict(self._poller(serve).poll(wait_ms))
+                    if serve.sock in events:
+                        serve.poll(0)
+                        if serve.stopping:
+                            raise BridgeAborted(f"{serve.name} is stopping")
+                    if self.sock not in events:
+                        if deadline is not None and time.monotonic() >= deadline:
+                            break       # timed out this try
+                        continue
                 raw = self.sock.recv()
                 try:
                     reply = decode(raw, self.schema)
@@ -117,7 +151,7 @@ class Client:
         """Close the socket (linger 0) and, if owned, the context."""
         if self.sock is not None and not self.sock.closed:
             self.sock.close(linger=0)
-        if self._own_ctx:
+        if self._own_ctx and not self.ctx.closed:
             self.ctx.term()
 
     def __enter__(self):

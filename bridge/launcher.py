@@ -5,8 +5,10 @@ terminal reaches only the launcher, which then stops the children in order),
 reads the ``READY <endpoint>`` line every service prints once bound, pings it
 until it answers, records the endpoints in ``endpoints.json`` and, on exit, on
 error and on SIGINT/SIGTERM, stops every process it started: ``shutdown``
-request first, then SIGTERM, then SIGKILL. Each child's standard error goes
-to ``<run_dir>/<name>.log``.
+request first, then SIGTERM, then SIGKILL. Each child also asks the kernel
+for SIGTERM when the launcher dies, so even a launcher killed with SIGKILL
+leaves no process behind. Each child's standard error goes to
+``<run_dir>/<name>.log``.
 """
 
 from __future__ import annotations
@@ -25,6 +27,19 @@ from .client import BridgeRefused, BridgeTimeout, Client
 READY_TIMEOUT_S = 20.0
 #: Default grace period between shutdown request, SIGTERM and SIGKILL, s.
 STOP_GRACE_S = 2.0
+#: prctl option: signal to receive when the parent dies (linux/prctl.h).
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent() -> None:
+    """In the child, before exec: get SIGTERM when the launcher dies (even by
+    SIGKILL), so that no service outlives its run."""
+    try:
+        import ctypes
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+    except (OSError, AttributeError):   # not Linux: the launcher's own clean-up still runs
+        pass
 
 
 class LaunchError(RuntimeError):
@@ -60,7 +75,8 @@ class Launcher:
         log = open(os.path.join(self.run_dir, f"{name}.log"), "w", encoding="utf-8")
         self._logs[name] = log
         proc = subprocess.Popen(argv, stdout=stdout, stderr=log, stdin=subprocess.DEVNULL,
-                                cwd=self.root, env=self.env, start_new_session=True, text=True)
+                                cwd=self.root, env=self.env, start_new_session=True, text=True,
+                                preexec_fn=_die_with_parent)
         self.procs[name] = proc
         return proc
 

@@ -98,10 +98,20 @@ class Service:
         self.schema.fields(msg_type)   # raises for a type the schema lacks
         self.handlers[msg_type] = handler
 
-    def install_signal_handlers(self) -> None:
-        """SIGTERM and SIGINT make the loop stop at its next poll."""
+    def install_signal_handlers(self, interrupt: bool = False) -> None:
+        """SIGTERM and SIGINT make the loop stop at its next poll.
+
+        Parameters
+        ----------
+        interrupt : bool
+            Also raise `SystemExit` at once, to break out of a blocking
+            request to another service (the caller's ``finally`` flushes its
+            logs); for services that are clients of others.
+        """
         def _stop(signum, frame):
             self.stopping = True
+            if interrupt:
+                raise SystemExit(0)
         signal.signal(signal.SIGTERM, _stop)
         signal.signal(signal.SIGINT, _stop)
 
@@ -212,7 +222,7 @@ class Service:
         """Close the socket (linger 0) and, if owned, the context."""
         if not self.sock.closed:
             self.sock.close(linger=0)
-        if self._own_ctx:
+        if self._own_ctx and not self.ctx.closed:
             self.ctx.term()
 
     def announce(self) -> None:

@@ -25,7 +25,7 @@ import argparse
 import os
 import time
 
-from bridge.client import BridgeRefused, BridgeTimeout, Client
+from bridge.client import BridgeAborted, BridgeRefused, BridgeTimeout, Client
 from bridge.runlog import CsvLog
 from bridge.service import DEFAULT_BIND, Service
 
@@ -106,14 +106,14 @@ class SimService:
         pings = self.pings
         c0 = time.perf_counter()
         head = self.tactical.request(
-            "sonar", tick=self.tick, t=t,
+            "sonar", serve=self.svc, tick=self.tick, t=t,
             ping_t=[p[0] for p in pings], ping_bearing=[p[1] for p in pings],
             ping_range=[p[2] for p in pings], ping_psi=[p[3] for p in pings])
         c1 = time.perf_counter()
         w.set_head(head["mode"], head["center"], head["width"], head["step"])
         sens = w.sensors()
         c2 = time.perf_counter()
-        act = self.execution.request("sensors", tick=self.tick, t=t, psi=sens["psi"],
+        act = self.execution.request("sensors", serve=self.svc, tick=self.tick, t=t, psi=sens["psi"],
                                      r=sens["r"], depth=sens["depth"])
         c3 = time.perf_counter()
         truth = w.truth()
@@ -166,11 +166,13 @@ class SimService:
                 self.stop(f"level stopped answering: {exc}")
             except WorldEnded as exc:
                 self.stop(str(exc))
+            except BridgeAborted:
+                self.stop("shutdown requested during a tick")
         self.finish()
         self.svc.close()
 
     def finish(self) -> None:
-        """Zero the thrusters in the world and flush every log."""
+        """Stop ticking (the world's thrusters are not driven any more) and flush every log."""
         self.running = False
         self.telemetry.close()
         self.sonar_log.close()
@@ -194,9 +196,13 @@ def main(argv=None) -> None:
     scenario = load_scenario(args.scenario, overrides=overrides)
     world = World(scenario, args.seed)
     ss = SimService(world, args.run_dir, bind=args.bind, peer_timeout_s=args.peer_timeout_s)
-    ss.svc.install_signal_handlers()
+    ss.svc.install_signal_handlers(interrupt=True)
     ss.svc.announce()
-    ss.run()
+    try:
+        ss.run()
+    finally:
+        ss.finish()
+        ss.svc.close()
 
 
 def parse_overrides(items) -> dict:

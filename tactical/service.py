@@ -180,12 +180,13 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
     ts = TacticalService(mode=args.mode, bind=args.bind, heartbeat_s=args.heartbeat_s,
                          nav_period_ticks=args.nav_period_ticks)
-    ts.svc.install_signal_handlers()
+    ts.svc.install_signal_handlers(interrupt=True)
     ts.svc.announce()
     try:
         ts.svc.run(idle=ts.idle, poll_ms=20)
     finally:
         ts.close()
+        ts.svc.close()
 
 
 if __name__ == "__main__":

@@ -34,6 +34,12 @@ EXIT_SUCCESS, EXIT_FAILURE, EXIT_INVALID, EXIT_TRANSPORT = 0, 1, 2, 3
 MAX_SIM_TIME_S = 3000.0
 #: Default wall-clock cap on a whole run, s.
 MAX_WALL_TIME_S = 600.0
+#: Default time without a tick before the run is declared stalled and the
+#: frozen process is looked for, s (wall clock, in lockstep as in real time:
+#: a frozen process stops simulated time itself).
+STALL_TIMEOUT_S = 1.0
+#: Default period of the launcher's liveness checks, s.
+MONITOR_PERIOD_S = 0.1
 
 
 class MissionRefused(ValueError):
@@ -85,7 +91,7 @@ def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
                 mode: str = "lockstep", warp: float = 1.0, runs_root: str | None = None,
                 overrides: list[str] | None = None, max_sim_time_s: float = MAX_SIM_TIME_S,
                 max_wall_time_s: float = MAX_WALL_TIME_S, figures: bool = True,
-                quiet: bool = False) -> dict:
+                quiet: bool = False, stall_timeout_s: float = STALL_TIMEOUT_S) -> dict:
     """Run one mission; return the summary dict (also written to summary.json).
 
     Raises
@@ -137,15 +143,7 @@ def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
         launcher.request("sim", "start", mode=mode, warp=float(warp), max_sim_time_s=float(max_sim_time_s))
         t_started = time.monotonic()
         deadline = t_started + max_wall_time_s
-        while strat.poll() is None:
-            dead = [n for n, up in launcher.alive().items() if not up and n != "strategic"]
-            if dead:
-                cause = f"process died: {', '.join(dead)} ({launcher.tail_log(dead[0])})"
-                break
-            if time.monotonic() > deadline:
-                cause = f"wall-clock limit {max_wall_time_s} s reached"
-                break
-            time.sleep(0.005)
+        cause = monitor(launcher, strat, deadline, stall_timeout_s)
         strategic_status = strat.poll()
         t_done = time.monotonic()
         if strategic_status == EXIT_SUCCESS:
@@ -170,6 +168,8 @@ def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
         t_done = time.monotonic()
     finally:
         codes = launcher.stop_all()
+    if outcome != "success" and cause:
+        log_launcher_fault(run_dir, cause, sim_status)
     from tools.report import write_summary
     summary = write_summary(
         run_dir, mission=mission_name, scenario=scenario_name, seed=seed, mode=mode,
@@ -179,6 +179,78 @@ def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
     if not quiet:
         print_summary(summary)
     return summary
+
+
+def monitor(launcher: Launcher, strat, deadline: float, stall_timeout_s: float) -> str:
+    """Wait for the strategic level to end; return '' or the cause of a fault.
+
+    Every `MONITOR_PERIOD_S` the launcher checks that every process is alive
+    and that the world's tick advances. A process that died is named at once;
+    a tick that has not advanced for ``stall_timeout_s`` means a frozen
+    process: the Python services are pinged, and the one that does not answer
+    is named; if all answer, the strategic level (which the tactical level is
+    waiting for) is the frozen one.
+    """
+    last_tick, last_progress = -1, time.monotonic()
+    next_check = 0.0
+    while strat.poll() is None:
+        now = time.monotonic()
+        dead = [n for n, up in launcher.alive().items() if not up and n != "strategic"]
+        if dead:
+            return f"process died: {', '.join(dead)} ({launcher.tail_log(dead[0])})"
+        if now > deadline:
+            return "wall-clock limit of the run reached"
+        if now >= next_check:
+            next_check = now + MONITOR_PERIOD_S
+            try:
+                st = launcher.request("sim", "status", timeout_s=stall_timeout_s)
+            except Exception:  # noqa: BLE001 - no answer is the finding
+                if strat.poll() is not None:
+                    break
+                return frozen(launcher, "sim", f"no answer to status in {stall_timeout_s} s", stall_timeout_s)
+            if st["ended"]:
+                # the world stopped (end of mission, or a level stopped answering it)
+                if strat.poll() is None and "mission ended" not in st["reason"]:
+                    time.sleep(0.2)
+                    if strat.poll() is None:
+                        return f"world stopped: {st['reason']}"
+            elif st["tick"] != last_tick:
+                last_tick, last_progress = st["tick"], now
+            elif st["tick"] > 0 and now - last_progress > stall_timeout_s:
+                if strat.poll() is None:
+                    return frozen(launcher, "strategic", f"no tick for {now - last_progress:.1f} s; "
+                                  "the tactical level waits for it", stall_timeout_s)
+        time.sleep(0.005)
+    return ""
+
+
+def frozen(launcher: Launcher, suspect: str, why: str, timeout_s: float) -> str:
+    """Name the frozen process: the first of the Python services, leaves first
+    (a frozen execution level also blocks the tactical level and the world), that
+    does not answer a ping; ``suspect`` if every one answers."""
+    for name in ("execution", "tactical", "sim"):
+        try:
+            launcher.ping(name, timeout_s=timeout_s / 2, retries=0)
+        except LaunchError:
+            return f"process frozen: {name} (no answer to ping in {timeout_s / 2} s)"
+    return f"process frozen: {suspect} ({why})"
+
+
+def log_launcher_fault(run_dir: str, cause: str, sim_status: dict) -> None:
+    """Append the launcher's account of a failed run to events.jsonl."""
+    from bridge.runlog import JsonLinesLog
+    from tools.report import read_events
+    events = read_events(os.path.join(run_dir, "events.jsonl"))
+    t = float(sim_status.get("t", 0.0)) if sim_status else (
+        float(events[-1].get("t", 0.0)) if events else 0.0)
+    log = JsonLinesLog(os.path.join(run_dir, "events.jsonl"))
+    try:
+        log.write({"event": "fault", "source": "launcher", "t": t, "detail": cause})
+        if not any(e.get("event") == "mission_end" for e in events):
+            log.write({"event": "mission_end", "source": "launcher", "t": t,
+                       "outcome": "failure", "cause": cause})
+    finally:
+        log.close()
 
 
 def print_summary(s: dict) -> None:
