@@ -125,7 +125,8 @@ class ThrusterParams:
 
     lag: bool = _f(True, "false: thrust = alpha V|V| at once (plant equals the controller's model)", "", "bool")
     shrouded: bool = _f(False, "true: rear screws get the near-ideal lateral_lag_a (shrouds fitted)", "", "bool")
-    screw_lag_a: float = _f(0.03, "lag coefficient a of the open rear screws, 1/(V s)", "positive")
+    screw_lag_a: float = _f(0.05, "lag coefficient a of the open rear screws, 1/(V s); calibrated against the "
+                                  "paper's section 7 finding (docs/CALIBRATION.md)", "positive")
     lateral_lag_a: float = _f(1.0, "lag coefficient a of the tunnel (lateral) thrusters, 1/(V s); near-ideal",
                               "positive")
     vertical_lag_a: float = _f(1.0, "lag coefficient a of the vertical thrusters, 1/(V s); near-ideal", "positive")

@@ -8,7 +8,9 @@ square-law lag of the Yoerger, Cooke & Slotine family::
 so that in steady state Omega = V exactly and the thrust
 ``alpha * Omega|Omega|`` equals the paper's steady-state thrust ``alpha V|V|``
 of eqs 1-3; the linearised time constant ``1 / (2 a |Omega|)`` grows as the
-command shrinks.  The unshrouded rear screws are slow (``screw_lag_a``); the
+command shrinks.  The unshrouded rear screws are slow (``screw_lag_a``,
+default 0.05 1/(V s), calibrated so that the five-pose run shows the paper's
+section 7 finding: docs/CALIBRATION.md, ``python -m tools.calibrate_lag``); the
 tunnel (lateral) and vertical thrusters are near-ideal.  With
 ``thrusters.lag = false`` every a is 0 and Omega is set to V at each tick, so
 the thrust is ``alpha V|V|`` at once (the plant equals the controller's model).
