@@ -168,7 +168,8 @@ def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
         t_done = time.monotonic()
     finally:
         codes = launcher.stop_all()
-    if outcome != "success" and cause:
+    if outcome != "success" and cause and strategic_status not in (EXIT_SUCCESS, EXIT_FAILURE):
+        # not the strategic level's own, logged ending: the launcher tells what happened
         log_launcher_fault(run_dir, cause, sim_status)
     from tools.report import write_summary
     summary = write_summary(
