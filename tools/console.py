@@ -18,7 +18,7 @@ import subprocess
 import sys
 
 from bridge.launcher import LaunchError, Launcher, install_stop_signals
-from tools.mission import PY, ROOT, make_run_dir
+from tools.mission import PY, ROOT, make_run_dir, tank_arg
 
 #: Default simulated-time cap of a console session, s.
 CONSOLE_MAX_SIM_TIME_S = 36000.0
@@ -47,7 +47,9 @@ def main(argv=None) -> int:
         launcher.request("tactical", "peers", **peers)
         launcher.request("sim", "start", mode="realtime", warp=float(args.warp),
                          max_sim_time_s=CONSOLE_MAX_SIM_TIME_S)
-        env = dict(os.environ, PHOENIX_TACTICAL=launcher.endpoints["tactical"], PHOENIX_RUN_DIR=run_dir)
+        from sim.scenario import load_scenario
+        env = dict(os.environ, PHOENIX_TACTICAL=launcher.endpoints["tactical"], PHOENIX_RUN_DIR=run_dir,
+                   PHOENIX_TANK=tank_arg(load_scenario(args.scenario)))
         print(f"services running in real time (warp {args.warp}); run folder {run_dir}")
         # Ctrl-C at the prompt belongs to swipl (it interrupts the query), not to us.
         old = signal.signal(signal.SIGINT, signal.SIG_IGN)
