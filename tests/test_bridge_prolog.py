@@ -251,3 +251,33 @@ def test_bench_rtt_usage():
                        text=True, timeout=HANG_GUARD_S, cwd=ROOT)
     assert r.returncode == 2
     assert "usage" in r.stderr
+
+
+# -- zmq_json_parse/2 against Python's json on generated documents ----------
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+_text = st.text(alphabet=st.characters(blacklist_categories=("Cs",)), max_size=20)
+_json = st.recursive(
+    st.none() | st.booleans() | st.integers(min_value=-10**30, max_value=10**30)
+    | st.floats(allow_nan=False, allow_infinity=False) | _text,
+    lambda kids: st.lists(kids, max_size=5) | st.dictionaries(_text, kids, max_size=5),
+    max_leaves=20)
+
+
+@settings(max_examples=1, deadline=None)
+@given(st.lists(_json, min_size=150, max_size=150))
+def test_json_parse_agrees_with_python(docs):
+    # One swipl process parses every document (bytes as hex, one a line) and
+    # writes it back with library(http/json); Python reads the values back.
+    data = b"".join(json.dumps(d, ensure_ascii=False).encode().hex().encode() + b"\n"
+                    for d in docs)
+    goal = ("use_module(library(http/json)), set_stream(user_output, encoding(utf8)), "
+            "repeat, read_line_to_string(user_input, L), "
+            "(L == end_of_file -> ! ; hex_bytes(L, Bs), string_codes(B, Bs), "
+            " zmq_json_parse(B, T), json_write_dict(user_output, T, [width(0)]), nl, fail)")
+    r = subprocess.run(swipl_args(goal), input=data, capture_output=True, timeout=HANG_GUARD_S,
+                       cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    back = [json.loads(line) for line in r.stdout.decode("utf-8").splitlines()]
+    assert back == docs

@@ -79,16 +79,17 @@ check_options([H|T]) :-
     (   H = timeout(S)
     ->  (   S == infinite
         ->  true
-        ;   must_be(positive_number, S)
+        ;   must_be(number, S),
+            (   S > 0
+            ->  true
+            ;   domain_error(positive_timeout_s, S)
+            )
         )
     ;   H = retries(N)
     ->  must_be(nonneg, N)
     ;   domain_error(bridge_option, H)
     ),
     check_options(T).
-
-:- multifile error:has_type/2.
-error:has_type(positive_number, X) :- number(X), X > 0.
 
 timeout_ms(infinite, infinite) :- !.
 timeout_ms(Seconds, Ms) :-

@@ -44,6 +44,11 @@ Rules:
   - Timeouts are in milliseconds: a non-negative integer or `infinite`.
     A wait polls in slices of 20 ms and handles signals in between, so
     Ctrl-C and thread_signal/2 interrupt any blocked send, receive or poll.
+    In the interactive toplevel Ctrl-C brings up the usual interrupt
+    prompt.  A non-interactive `swipl -g Goal` leaves SIGINT at the
+    operating system's default (the process dies at once); a program that
+    wants to clean up calls on_signal(int, _, throw) first, after which
+    Ctrl-C raises error(signal(int, 2), _) out of the blocked call.
   - Frames.  A received frame is a string whose characters are the frame's
     bytes (ISO Latin-1; binary ROUTER identities survive) unless the
     receive asks for encoding(utf8), which decodes every frame as UTF-8
