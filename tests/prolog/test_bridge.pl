@@ -330,7 +330,7 @@ test(bad_options) :-
     catch(bridge_open('tcp://127.0.0.1:1', _, [timeout(-1)]), E1, true),
     catch(bridge_open('tcp://127.0.0.1:1', _, [retries(x)]), E2, true),
     catch(bridge_open('tcp://127.0.0.1:1', _, [colour(red)]), E3, true),
-    assertion(E1 = error(domain_error(positive_timeout_s, -1), _)),
+    assertion(E1 = error(type_error(positive_number, -1), _)),
     assertion(E2 = error(type_error(nonneg, x), _)),
     assertion(E3 = error(domain_error(bridge_option, colour(red)), _)).
 
