@@ -181,8 +181,7 @@ bridge_request(Client, Request, Reply, Options) :-
 
 attempt(N, Tries, Id, Endpoint, Bytes, Seq, ReplyType, TimeoutMs, Reply) :-
     client_socket(Id, Socket),
-    (   zmq_send_multipart(Socket, [Bytes], TimeoutMs),
-        zmq_recv_multipart(Socket, Frames, TimeoutMs),
+    (   exchange(Socket, Id, Endpoint, Bytes, TimeoutMs, Frames),
         reply(Frames, Seq, Reply0)
     ->  check_reply(Reply0, ReplyType, Endpoint, Reply)
     ;   reconnect(Id, Endpoint, Socket),
@@ -193,6 +192,19 @@ attempt(N, Tries, Id, Endpoint, Bytes, Seq, ReplyType, TimeoutMs, Reply) :-
         ;   throw(error(bridge_timeout(Endpoint, Tries), _))
         )
     ).
+
+% exchange(+Socket, +Id, +Endpoint, +Bytes, +TimeoutMs, -Frames) is semidet.
+% Send and wait for the reply; fails on timeout.  If the wait is
+% interrupted (signal, thread_signal/2), the REQ socket would be left
+% waiting for a reply, so it is replaced by a fresh one before the
+% exception goes on: the client stays usable.
+exchange(Socket, Id, Endpoint, Bytes, TimeoutMs, Frames) :-
+    catch(( zmq_send_multipart(Socket, [Bytes], TimeoutMs),
+            zmq_recv_multipart(Socket, Frames, TimeoutMs)
+          ),
+          E,
+          ( reconnect(Id, Endpoint, Socket),
+            throw(E) )).
 
 % reply(+Frames, +Seq, -Reply) is semidet: fails for a stale reply.
 reply([Bytes], Seq, Reply) :-

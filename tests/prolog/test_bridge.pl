@@ -307,13 +307,19 @@ test(thread_signal_interrupts_infinite_request) :-
                 thread_create(( bridge_open(Ep, C, [timeout(infinite)]),
                                 thread_send_message(Me, waiting),
                                 catch(bridge_request(C, _{type: ping}, _), X, true),
+                                % the client is still usable: the next
+                                % request times out (peer drops it), it
+                                % does not fail with efsm
+                                catch(bridge_request(C, _{type: ping}, _,
+                                                     [timeout(0.05), retries(0)]),
+                                      error(Next, _), true),
                                 bridge_close(C),
-                                thread_exit(X) ), T, []),
+                                thread_exit(X-Next) ), T, []),
                 thread_get_message(waiting),
                 sleep(0.2),
                 thread_signal(T, throw(stop_waiting)),
                 within(5, thread_join(T, Status)) )),
-    assertion(Status == exited(stop_waiting)).
+    assertion(Status = exited(stop_waiting-bridge_timeout(_, 1))).
 
 test(client_belongs_to_its_thread) :-
     bridge_open('tcp://127.0.0.1:1', C, []),
