@@ -1,0 +1,147 @@
+"""Every failure ends safe and loses nothing: a process killed or frozen
+mid-mission, Ctrl-C and SIGTERM to the mission, a launcher killed with SIGKILL.
+
+Each test starts ``python -m tools.mission`` on five_pose, waits until the run
+is well under way (telemetry rows written), injects the fault, and checks: the
+mission exits non-zero, the cause names the process, ``events.jsonl`` records
+it, every log parses up to its last row, and no process of the run is left.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from bridge.testing import ROOT, child_env
+from tools.report import read_csv, read_events
+
+#: Rows of telemetry to wait for before injecting (a few simulated seconds in).
+WARM_ROWS = 300
+#: Upper bound on detection plus shutdown, wall seconds (detection is 1 s).
+DETECT_S = 8.0
+
+
+def start_mission(runs: str, *extra: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "tools.mission", "--runs", runs, "--no-figures", *extra],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+                            env=child_env())
+
+
+def wait_for_run(runs: str, rows: int = WARM_ROWS, timeout_s: float = 60.0) -> tuple[str, dict]:
+    """The run folder and the pids of its processes, once ``rows`` ticks are logged."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        dirs = [d for d in os.listdir(runs) if d != "latest"] if os.path.isdir(runs) else []
+        if dirs:
+            run_dir = os.path.join(runs, dirs[0])
+            try:
+                with open(os.path.join(run_dir, "endpoints.json"), encoding="utf-8") as fh:
+                    pids = json.load(fh)["pids"]
+                with open(os.path.join(run_dir, "telemetry.csv"), encoding="utf-8") as fh:
+                    n = sum(1 for _ in fh)
+            except (OSError, ValueError, KeyError):
+                n, pids = 0, {}
+            if n > rows and "strategic" in pids:
+                return run_dir, pids
+        time.sleep(0.05)
+    raise AssertionError("the mission did not get under way")
+
+
+def alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    # a zombie is gone for our purposes
+    try:
+        with open(f"/proc/{pid}/stat", encoding="utf-8") as fh:
+            return fh.read().split(") ")[1][0] != "Z"
+    except OSError:
+        return False
+
+
+def assert_nothing_left(pids: dict, timeout_s: float = 5.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline and any(alive(p) for p in pids.values()):
+        time.sleep(0.05)
+    left = {n: p for n, p in pids.items() if alive(p)}
+    for p in left.values():
+        os.kill(p, signal.SIGKILL)
+    assert not left, f"processes left behind: {left}"
+
+
+def assert_logs_parse(run_dir: str) -> list[dict]:
+    tel = read_csv(os.path.join(run_dir, "telemetry.csv"))
+    assert len(tel) > WARM_ROWS
+    ts = [r["t"] for r in tel]
+    assert ts == sorted(ts)
+    read_csv(os.path.join(run_dir, "sonar.csv"))
+    read_csv(os.path.join(run_dir, "fixes.csv"))
+    return read_events(os.path.join(run_dir, "events.jsonl"))
+
+
+@pytest.mark.parametrize("victim", ["execution", "tactical", "sim", "strategic"])
+@pytest.mark.parametrize("how", ["kill", "freeze"])
+def test_a_killed_or_frozen_process_ends_the_run_safe_and_named(tmp_path, victim, how):
+    runs = str(tmp_path / "runs")
+    proc = start_mission(runs)
+    run_dir, pids = wait_for_run(runs)
+    t0 = time.monotonic()
+    os.kill(pids[victim], signal.SIGKILL if how == "kill" else signal.SIGSTOP)
+    try:
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if how == "freeze" and alive(pids[victim]):
+            os.kill(pids[victim], signal.SIGKILL)
+    elapsed = time.monotonic() - t0
+    assert proc.returncode == 1, out + err
+    assert elapsed < DETECT_S + 5, elapsed
+    with open(os.path.join(run_dir, "summary.json"), encoding="utf-8") as fh:
+        s = json.load(fh)
+    assert s["outcome"] == "failure"
+    if victim == "strategic" and how == "kill":
+        assert "strategic" in s["cause"]
+    else:
+        word = "died" if how == "kill" else "frozen"
+        assert f"{word}: {victim}" in s["cause"] or f"process {word}: {victim}" in s["cause"], s["cause"]
+    events = assert_logs_parse(run_dir)
+    faults = [e for e in events if e.get("event") == "fault" and e.get("source") == "launcher"]
+    assert faults and victim in faults[-1]["detail"]
+    ends = [e for e in events if e.get("event") == "mission_end"]
+    assert len(ends) == 1 and ends[0]["outcome"] == "failure"
+    assert "FAILURE" in out
+    assert_nothing_left(pids)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_ctrl_c_or_sigterm_to_the_mission_stops_cleanly(tmp_path, sig):
+    runs = str(tmp_path / "runs")
+    proc = start_mission(runs)
+    run_dir, pids = wait_for_run(runs)
+    proc.send_signal(sig)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 1, out + err
+    with open(os.path.join(run_dir, "summary.json"), encoding="utf-8") as fh:
+        s = json.load(fh)
+    assert s["outcome"] == "failure" and "interrupted" in s["cause"]
+    events = assert_logs_parse(run_dir)
+    assert [e["outcome"] for e in events if e.get("event") == "mission_end"] == ["failure"]
+    assert_nothing_left(pids)
+
+
+def test_a_launcher_killed_with_sigkill_leaves_a_readable_run_and_no_process(tmp_path):
+    runs = str(tmp_path / "runs")
+    proc = start_mission(runs)
+    run_dir, pids = wait_for_run(runs)
+    proc.kill()
+    proc.communicate(timeout=10)
+    # the children get SIGTERM from the kernel when their parent dies
+    assert_nothing_left(pids, timeout_s=10.0)
+    events = assert_logs_parse(run_dir)
+    assert events and events[0]["event"] == "phase_enter"
