@@ -350,7 +350,9 @@ test(thousand_requests_no_leak) :-
                            garbage_collect, garbage_collect_atoms,
                            fd_count(Fd1), vm_rss_kb(Rss1),
                            bridge_close(C) ))),
-    assertion(Fd1 =:= Fd0),
+    % a leaked socket per request would be >= 1000 descriptors; earlier
+    % tests' garbage may still be closing, so the count can also drop
+    assertion(Fd1 - Fd0 =< 2),
     assertion(Rss1 - Rss0 < 2048).              % kB; a leak of 2 kB/request would be 2000
 
 test(thousand_reconnects_no_fd_leak) :-
