@@ -13,7 +13,10 @@ def fmt(value) -> str:
         return "1" if value else "0"
     if isinstance(value, float):
         return repr(value)
-    return str(value)
+    text = str(value)
+    if any(c in text for c in ',"\n\r'):
+        return '"' + text.replace('"', '""') + '"'        # RFC 4180 quoting
+    return text
 
 
 class CsvLog:

@@ -10,6 +10,7 @@ simulated time inside `ExecutionLevel`.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import time
 
@@ -42,6 +43,10 @@ def main(argv=None) -> None:
         return est
 
     def on_sensors(msg, pending):
+        if not msg["gyro_valid"]:
+            # the driver flagged a non-finite gyro reading: hand the level what it
+            # stands for, so that its gyro watchdog trips
+            msg = dict(msg, psi=math.nan, r=math.nan)
         act = level.on_sensors(msg)
         act["type"] = "actuators"
         act["phase"] = phase["name"]

@@ -178,6 +178,10 @@ class SensorParams:
     gyro_r_bias_rad_per_s: float = _f(0.0, "constant yaw-rate bias")
     depth_noise_m: float = _f(0.0, "depth noise sigma", "nonnegative")
     depth_bias_m: float = _f(0.0, "constant depth bias")
+    gyro_fail_mode: str = _f("none", "none | frozen (heading and rate stuck at their last values) | nan "
+                             "(non-finite readings), from gyro_fail_at_s on", "enum", "str",
+                             ("none", "frozen", "nan"))
+    gyro_fail_at_s: float = _f(0.0, "simulated time at which gyro_fail_mode starts", "nonnegative")
 
 
 @dataclass(frozen=True)

@@ -22,6 +22,7 @@ and waits for ``shutdown``.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import time
 
@@ -67,6 +68,8 @@ class SimService:
         self.pings: list = []
         #: wall seconds spent per tick waiting for each level and in the world itself
         self.cost_s = {"tactical": 0.0, "execution": 0.0, "world": 0.0}
+        #: pings dropped because the gyro heading at their time was not finite
+        self.dropped_pings = 0
         self.telemetry = CsvLog(os.path.join(run_dir, "telemetry.csv"), TELEMETRY_COLUMNS)
         self.sonar_log = CsvLog(os.path.join(run_dir, "sonar.csv"), SONAR_COLUMNS)
         s = self.svc
@@ -104,6 +107,10 @@ class SimService:
         w = self.world
         t = w.t_s
         pings = self.pings
+        if pings and not all(math.isfinite(p[3]) for p in pings):
+            # pings without a heading cannot be placed: the driver drops them
+            self.dropped_pings += sum(1 for p in pings if not math.isfinite(p[3]))
+            pings = [p for p in pings if math.isfinite(p[3])]
         c0 = time.perf_counter()
         head = self.tactical.request(
             "sonar", serve=self.svc, tick=self.tick, t=t,
@@ -113,8 +120,12 @@ class SimService:
         w.set_head(head["mode"], head["center"], head["width"], head["step"])
         sens = w.sensors()
         c2 = time.perf_counter()
-        act = self.execution.request("sensors", serve=self.svc, tick=self.tick, t=t, psi=sens["psi"],
-                                     r=sens["r"], depth=sens["depth"])
+        # a driver cannot put a non-finite reading on the wire: it flags it instead
+        gyro_ok = math.isfinite(sens["psi"]) and math.isfinite(sens["r"])
+        act = self.execution.request("sensors", serve=self.svc, tick=self.tick, t=t,
+                                     psi=sens["psi"] if gyro_ok else 0.0,
+                                     r=sens["r"] if gyro_ok else 0.0, depth=sens["depth"],
+                                     gyro_valid=gyro_ok)
         c3 = time.perf_counter()
         truth = w.truth()
         row = dict(act)

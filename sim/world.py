@@ -118,6 +118,9 @@ class World:
         self.head = SonarHead(so.min_step_rad, so.initial_bearing_rad)
         self._noise = SonarNoise(so, rng_sonar)
         self._ping_gyro = Sensors(sc.sensors, rng_ping_gyro)
+        self._gyro_fail_mode = sc.sensors.gyro_fail_mode
+        self._gyro_fail_at = sc.sensors.gyro_fail_at_s
+        self._gyro_last = (0.0, 0.0)        # last good (psi, r), for the 'frozen' failure
         self._sensors = Sensors(sc.sensors, rng_sensors)
         self._sensor_cache: tuple[int, dict] | None = None
         self._current = CurrentModel(sc.current, self.dt_s, rng_current)
@@ -170,8 +173,18 @@ class World:
         y = self._y
         m = {"psi": self._sensors.heading(y[5]), "r": self._sensors.yaw_rate(y[2]),
              "depth": self._sensors.depth(y[7])}
+        m["psi"], m["r"] = self._gyro_failure(m["psi"], m["r"])
         self._sensor_cache = (self._tick, m)
         return dict(m)
+
+    def _gyro_failure(self, psi: float, r: float) -> tuple[float, float]:
+        """Apply sensors.gyro_fail_mode from sensors.gyro_fail_at_s on (tick and ping readings)."""
+        if self._gyro_fail_mode == "none" or self.t_s < self._gyro_fail_at - _T_EPS:
+            self._gyro_last = (psi, r)
+            return psi, r
+        if self._gyro_fail_mode == "nan":
+            return math.nan, math.nan
+        return self._gyro_last                              # frozen
 
     def truth(self) -> dict:
         """True state at t_s, nav frame (origin at the cylinder centre).
@@ -353,5 +366,7 @@ class World:
             true_r = beam_range(px, py, psi + bearing, self._offsets, self._bounds, self._r_cyl, self._max_range)
             rng_m = self._noise.apply(true_r)
         psi_meas = self._ping_gyro.heading(psi)
+        if self._gyro_fail_mode != "none" and t >= self._gyro_fail_at - _T_EPS:
+            psi_meas = math.nan if self._gyro_fail_mode == "nan" else self._gyro_last[0]
         head.advance()
         return (t, bearing, rng_m, psi_meas)

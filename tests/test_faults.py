@@ -145,3 +145,40 @@ def test_a_launcher_killed_with_sigkill_leaves_a_readable_run_and_no_process(tmp
     assert_nothing_left(pids, timeout_s=10.0)
     events = assert_logs_parse(run_dir)
     assert events and events[0]["event"] == "phase_enter"
+
+
+def run_to_end(runs: str, *args: str) -> tuple[subprocess.CompletedProcess, str]:
+    proc = subprocess.run([sys.executable, "-m", "tools.mission", "--runs", runs, "--no-figures", *args],
+                          capture_output=True, text=True, cwd=ROOT, env=child_env(), timeout=300)
+    run_dir = os.path.realpath(os.path.join(runs, "latest"))
+    return proc, run_dir
+
+
+@pytest.mark.parametrize("mode, detail", [("nan", "not finite"), ("frozen", "frozen")])
+def test_a_failed_gyro_is_a_fault_and_the_vehicle_ends_safe(tmp_path, mode, detail):
+    fail_at = 60.0
+    proc, run_dir = run_to_end(str(tmp_path / "runs"), "--set", f'sensors.gyro_fail_mode="{mode}"',
+                               "--set", f"sensors.gyro_fail_at_s={fail_at}")
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    events = read_events(os.path.join(run_dir, "events.jsonl"))
+    faults = [e for e in events if e.get("event") == "fault"]
+    assert faults and "gyro" in faults[0]["detail"] and detail in faults[0]["detail"], faults
+    assert faults[0]["t"] >= fail_at
+    if mode == "nan":
+        assert faults[0]["t"] <= fail_at + 0.5        # the next tick or two
+    tel = read_csv(os.path.join(run_dir, "telemetry.csv"))
+    after = [r for r in tel if r["t"] > faults[0]["t"] + 0.2]
+    assert after and all(r[k] == 0.0 for r in after for k in ("v_ls", "v_rs", "v_blr", "v_slr", "v_vert"))
+    assert events[-1]["event"] == "mission_end" and events[-1]["outcome"] == "failure"
+
+
+def test_a_garbage_sonar_makes_no_fix_and_the_mission_takes_its_recovery_path(tmp_path):
+    proc, run_dir = run_to_end(str(tmp_path / "runs"), "--mission", "lost_target", "--scenario", "sonar_fail",
+                               "--set", 'sonar.fail_mode="garbage"')
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    fail_at = 40.0                                     # sim/scenarios/sonar_fail.toml
+    fixes = read_csv(os.path.join(run_dir, "fixes.csv"))
+    assert fixes and all(f["t_detect"] < fail_at for f in fixes), [f["t_detect"] for f in fixes]
+    with open(os.path.join(run_dir, "summary.json"), encoding="utf-8") as fh:
+        trail = [(p["name"], p["outcome"]) for p in json.load(fh)["phases"]]
+    assert ("pose1", "target_lost") in trail and trail[-1][0] == "abort", trail

@@ -287,6 +287,9 @@ def main(argv=None) -> int:
     except MissionRefused as exc:
         print(f"mission refused, nothing started:\n{exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:          # the reader of our summary went away (| head)
+        sys.stdout = open(os.devnull, "w")
+        return 1
     return 0 if s["outcome"] == "success" else 1
 
 
