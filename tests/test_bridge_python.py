@@ -111,7 +111,7 @@ MALFORMED = [
      "non-finite"),
     (json.dumps({"type": "ping", "seq": 6, "pad": "x" * 70000}).encode(), "exceeds"),
     (json.dumps({"type": "sensors", "seq": 7, "tick": 1, "t": 0.1, "psi": 0.0, "r": 0.0,
-                 "depth": 0.0}).encode(), "does not handle"),
+                 "depth": 0.0, "gyro_valid": True}).encode(), "does not handle"),
 ]
 
 
@@ -137,7 +137,7 @@ def test_client_raises_refused_on_error_reply(echo_service):
     _, ep = echo_service
     with Client(ep, timeout_s=2.0, retries=0) as c:
         with pytest.raises(BridgeRefused) as ei:
-            c.request("sensors", tick=0, t=0.0, psi=0.0, r=0.0, depth=0.0)
+            c.request("sensors", tick=0, t=0.0, psi=0.0, r=0.0, depth=0.0, gyro_valid=True)
         assert "does not handle" in ei.value.reason
 
 
