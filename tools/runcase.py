@@ -1,0 +1,294 @@
+"""One isolated run from a plain description, and many of them in parallel.
+
+The regression suite (`tools.regress`), the outcome-path coverage
+(`tools.paths_runs`) and the campaigns (`tools.campaign`) all describe a run
+as a *spec*, a JSON-able dict::
+
+    {"mission": "five_pose",          # name in missions/ or a path
+     "scenario": "paper_tank",        # name in sim/scenarios/ or a path
+     "seed": 1,
+     "overrides": ["sonar.range_noise_m=0.05"],   # scenario keys (sim/README.md)
+     "tactical": {"psi_sw_deg": 120},             # TacticalParams fields (optional)
+     "mission_edits": {"search": {"time_limit": 2.0}},  # phase options (optional)
+     "max_sim_time_s": 3000.0, "max_wall_time_s": 600.0}
+
+`run_spec(spec, run_dir)` runs it exactly as ``tools/mission.py`` does (same
+services, same order of start-up, its ``monitor`` for dead or frozen
+processes and ``log_launcher_fault``, OS-chosen loopback
+endpoints, so runs in parallel never share a socket) in the folder
+``run_dir`` it is given, and returns a small result dict. The differences from
+``tools.mission.run_mission``, all in the launcher, none in a level:
+
+- ``tactical``: the tactical service is started as
+  ``python -m tools.tactical_params_service --param NAME=VALUE`` (the same
+  `TacticalService`, constructed with those `TacticalParams`);
+- ``mission_edits``: a copy of the mission file with the phases' options
+  changed is written into the run folder and run instead (see
+  `edit_mission_text`);
+- the strategic validator runs once per (mission file, tank) per process
+  (`VALIDATE_CACHE`), not once per run: ``run.pl`` checks the mission again
+  when it starts anyway, so a bad one still ends the run with status 2.
+
+`run_many(specs, run_dirs, workers)` runs specs in a local process pool.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shlex
+import subprocess
+import sys
+import time
+
+from tools.mission import (EXIT_FAILURE, EXIT_SUCCESS, EXIT_TRANSPORT, MAX_SIM_TIME_S, MAX_WALL_TIME_S,
+                           PY, ROOT, STALL_TIMEOUT_S, MissionRefused, log_launcher_fault, monitor,
+                           resolve_mission, strategic_argv, tank_arg, validate_mission)
+
+#: (mission path, tank) pairs this process has validated already.
+VALIDATE_CACHE: set = set()
+#: Launcher poll period while the strategic level runs, s (as tools/mission.py).
+POLL_S = 0.005
+
+
+def edit_mission_text(text: str, edits: dict) -> str:
+    """The mission text with some phases' options changed.
+
+    ``edits`` maps a phase name to ``{option: value}``, e.g.
+    ``{"pose1": {"time_limit": 2.0, "no_progress": 1.0}}``; an option present
+    in the phase's option list is replaced, an absent one is added. Raises
+    ``ValueError`` if a phase is not found. The result is validated by the
+    strategic level like any mission file.
+    """
+    for phase, opts in edits.items():
+        m = re.search(r"^phase\(\s*" + re.escape(phase) + r"\s*,", text, flags=re.M)
+        if not m:
+            raise ValueError(f"mission has no phase {phase!r}")
+        lb = text.index("[", m.end())            # the options list is the first list
+        depth, i = 0, lb
+        while True:
+            if text[i] == "[":
+                depth += 1
+            elif text[i] == "]":
+                depth -= 1
+                if depth == 0:
+                    break
+            i += 1
+        options = text[lb + 1:i]
+        for name, value in opts.items():
+            new = f"{name}({float(value)!r})"
+            pat = re.compile(re.escape(name) + r"\(\s*[^()]*\)")
+            if pat.search(options):
+                options = pat.sub(new, options, count=1)
+            else:
+                options = (options.strip() + ", " if options.strip() else "") + new
+        text = text[:lb + 1] + options + text[i:]
+    return text
+
+
+def reproduce_command(spec: dict) -> str:
+    """The shell command that redoes this run by hand (from the repository root)."""
+    plain = not spec.get("tactical") and not spec.get("mission_edits")
+    mod = "tools.mission" if plain else "tools.runcase"
+    argv = ["PYTHONPATH=.", ".venv/bin/python", "-m", mod, "--mission", str(spec["mission"]),
+            "--scenario", str(spec.get("scenario", "paper_tank")), "--seed", str(spec.get("seed", 1))]
+    for o in spec.get("overrides", []):
+        argv += ["--set", o]
+    if not plain:
+        for k, v in (spec.get("tactical") or {}).items():
+            argv += ["--tactical", f"{k}={v}"]
+        for ph, opts in (spec.get("mission_edits") or {}).items():
+            for k, v in opts.items():
+                argv += ["--edit", f"{ph}.{k}={v}"]
+    return " ".join(a if a.startswith("PYTHONPATH") else shlex.quote(a) for a in argv)
+
+
+def run_spec(spec: dict, run_dir: str, figures: bool = False) -> dict:
+    """Run one spec in ``run_dir`` (created; must not exist); return the result.
+
+    The result: ``{"spec", "run_dir", "host", "outcome", "cause", "summary"}``
+    with ``summary`` the run's ``summary.json`` minus the per-fix list; on a
+    refused mission or scenario, ``outcome`` is ``"refused"`` and no summary.
+    """
+    from sim.scenario import ScenarioError, load_scenario
+    from sim.service import parse_overrides
+    from bridge.launcher import LaunchError, Launcher
+    from tools.report import write_summary
+
+    wall0 = time.monotonic()
+    os.makedirs(run_dir)
+    base = {"spec": spec, "run_dir": os.path.abspath(run_dir), "host": os.uname().nodename,
+            "command": reproduce_command(spec)}
+    mode = "lockstep"
+    scenario_name = spec.get("scenario", "paper_tank")
+    seed = int(spec.get("seed", 1))
+    overrides = list(spec.get("overrides", []))
+    max_sim = float(spec.get("max_sim_time_s", MAX_SIM_TIME_S))
+    max_wall = float(spec.get("max_wall_time_s", MAX_WALL_TIME_S))
+    try:
+        scenario = load_scenario(scenario_name, overrides=parse_overrides(overrides))
+        mission_path = resolve_mission(spec["mission"])
+        mission_name = os.path.splitext(os.path.basename(mission_path))[0]
+        if spec.get("mission_edits"):
+            with open(mission_path, encoding="utf-8") as fh:
+                text = edit_mission_text(fh.read(), spec["mission_edits"])
+            mission_path = os.path.join(run_dir, f"{mission_name}.pl")
+            with open(mission_path, "w", encoding="utf-8") as fh:
+                fh.write(text)
+        tank = tank_arg(scenario)
+        if (mission_path, tank) not in VALIDATE_CACHE or spec.get("mission_edits"):
+            validate_mission(mission_path, tank)
+            if not spec.get("mission_edits"):
+                VALIDATE_CACHE.add((mission_path, tank))
+    except (ScenarioError, MissionRefused, ValueError) as exc:
+        return {**base, "outcome": "refused", "cause": str(exc), "summary": None}
+    with open(os.path.join(run_dir, "scenario.json"), "w", encoding="utf-8") as fh:
+        json.dump({"name": scenario_name, "overrides": overrides, "resolved": scenario.to_dict()}, fh, indent=2)
+    with open(os.path.join(run_dir, "spec.json"), "w", encoding="utf-8") as fh:
+        json.dump(spec, fh, indent=2)
+
+    if spec.get("tactical"):
+        tactical_argv = [PY, "-m", "tools.tactical_params_service", "--mode", mode]
+        for k, v in spec["tactical"].items():
+            tactical_argv += ["--param", f"{k}={json.dumps(v)}"]
+    else:
+        tactical_argv = [PY, "-m", "tactical.service", "--mode", mode]
+
+    launcher = Launcher(run_dir)
+    outcome, cause, t_started, t_done = "failure", "", None, time.monotonic()
+    status, st = None, {}
+    try:
+        set_args = [a for o in overrides for a in ("--set", o)]
+        launcher.start_services({
+            "execution": [PY, "-m", "execution.service", "--run-dir", run_dir, "--mode", mode],
+            "tactical": tactical_argv,
+            "sim": [PY, "-m", "sim.service", "--scenario", scenario_name, "--seed", str(seed),
+                    "--run-dir", run_dir, *set_args],
+        })
+        peers = {"execution": launcher.endpoints["execution"], "tactical": launcher.endpoints["tactical"]}
+        launcher.request("sim", "peers", **peers)
+        launcher.request("tactical", "peers", **peers)
+        strat = launcher.spawn("strategic", strategic_argv(
+            mission_path, tank, "--tactical", launcher.endpoints["tactical"], "--run-dir", run_dir),
+            stdout=subprocess.DEVNULL)
+        launcher.write_endpoints()
+        launcher.request("sim", "start", mode=mode, warp=1.0, max_sim_time_s=max_sim)
+        t_started = time.monotonic()
+        cause = monitor(launcher, strat, t_started + max_wall,
+                        float(spec.get("stall_timeout_s", STALL_TIMEOUT_S)))
+        status = strat.poll()
+        t_done = time.monotonic()
+        if status == EXIT_SUCCESS:
+            outcome = "success"
+        elif not cause:
+            cause = {EXIT_FAILURE: "mission failed", EXIT_TRANSPORT: "strategic level lost the tactical level"
+                     }.get(status, f"strategic level exited with status {status}")
+        for _ in range(200):
+            try:
+                st = launcher.request("sim", "status", timeout_s=1.0)
+            except Exception:  # noqa: BLE001 - the world may be gone already
+                break
+            if st.get("ended") or not st.get("running"):
+                break
+            time.sleep(POLL_S)
+    except LaunchError as exc:
+        cause = f"launch failed: {exc}"
+        t_done = time.monotonic()
+    finally:
+        codes = launcher.stop_all()
+    if outcome != "success" and cause and status not in (EXIT_SUCCESS, EXIT_FAILURE):
+        log_launcher_fault(run_dir, cause, st)      # as tools/mission.py does
+    summary = write_summary(
+        run_dir, mission=mission_name, scenario=scenario_name, seed=seed, mode=mode,
+        outcome=outcome, cause=cause, wall_time_s=time.monotonic() - wall0,
+        loop_wall_time_s=(t_done - t_started) if t_started else 0.0,
+        exit_codes=codes, figures=figures)
+    small = {k: v for k, v in summary.items() if k != "fixes"}
+    return {**base, "outcome": summary["outcome"], "cause": summary["cause"], "summary": small}
+
+
+def _run_job(job):
+    spec, run_dir, figures = job
+    try:
+        return run_spec(spec, run_dir, figures=figures)
+    except Exception as exc:  # noqa: BLE001 - one broken run must not sink the others
+        return {"spec": spec, "run_dir": run_dir, "host": os.uname().nodename, "outcome": "error",
+                "cause": f"{type(exc).__name__}: {exc}", "summary": None, "command": reproduce_command(spec)}
+
+
+def default_workers() -> int:
+    """Local parallel runs: one per core (``os.cpu_count()``)."""
+    return max(1, os.cpu_count() or 1)
+
+
+def run_many(specs: list[dict], run_dirs: list[str], workers: int | None = None,
+             figures: bool = False, on_result=None) -> list[dict]:
+    """Run specs in a pool of ``workers`` processes (default `default_workers`).
+
+    Results come back in the order of ``specs``; ``on_result(i, result)`` is
+    called as each one finishes.
+    """
+    import concurrent.futures as cf
+    import multiprocessing as mp
+
+    workers = workers or default_workers()
+    jobs = [(s, d, figures) for s, d in zip(specs, run_dirs)]
+    out: list = [None] * len(jobs)
+    if workers == 1:
+        for i, j in enumerate(jobs):
+            out[i] = _run_job(j)
+            if on_result:
+                on_result(i, out[i])
+        return out
+    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("forkserver")) as ex:
+        futs = {ex.submit(_run_job, j): i for i, j in enumerate(jobs)}
+        for f in cf.as_completed(futs):
+            i = futs[f]
+            out[i] = f.result()
+            if on_result:
+                on_result(i, out[i])
+    return out
+
+
+def main(argv=None) -> int:
+    import argparse
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--mission", default="five_pose")
+    ap.add_argument("--scenario", default="paper_tank")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="scenario override")
+    ap.add_argument("--tactical", action="append", default=[], metavar="NAME=VALUE", help="TacticalParams field")
+    ap.add_argument("--edit", action="append", default=[], metavar="PHASE.OPTION=VALUE",
+                    help="phase option in a copy of the mission, e.g. search.time_limit=2")
+    ap.add_argument("--runs", default=os.path.join(ROOT, "runs"))
+    args = ap.parse_args(argv)
+    from tools.tactical_params_service import parse_params  # noqa: F401 - same syntax
+    tactical = {}
+    for item in args.tactical:
+        k, _, v = item.partition("=")
+        tactical[k] = json.loads(v) if v.replace(".", "", 1).replace("-", "", 1).isdigit() else v
+    edits: dict = {}
+    for item in args.edit:
+        key, _, v = item.partition("=")
+        ph, _, opt = key.rpartition(".")
+        edits.setdefault(ph, {})[opt] = float(v)
+    spec = {"mission": args.mission, "scenario": args.scenario, "seed": args.seed, "overrides": args.set}
+    if tactical:
+        spec["tactical"] = tactical
+    if edits:
+        spec["mission_edits"] = edits
+    run_dir = os.path.join(args.runs, f"case-{args.seed}-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}")
+    res = run_spec(spec, run_dir, figures=False)
+    s = res["summary"]
+    if s:
+        from tools.mission import print_summary
+        print_summary(s)
+    else:
+        print(f"refused: {res['cause']}", file=sys.stderr)
+        return 2
+    return 0 if res["outcome"] == "success" else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
