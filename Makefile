@@ -11,11 +11,16 @@ SCENARIO ?= paper_tank
 SEED     ?= 1
 MODE     ?= lockstep
 WARP     ?= 1
+# make regress / make campaign (README.md, "Regression runs and campaigns")
+PATHS    ?= station_keep lost_target five_pose
+WORKERS  ?=
+SPEC     ?= campaigns/five_pose_mc.toml
+ADDRESS  ?=
 
 export PYTHONPATH := $(CURDIR)
 export PHOENIX_ROOT := $(CURDIR)
 
-.PHONY: setup lib test test-prolog test-python mission console bench clean
+.PHONY: setup lib test test-prolog test-python mission console bench regress campaign clean
 
 setup: $(STAMP) $(LIB)
 
@@ -49,6 +54,12 @@ console: setup
 
 bench: setup
 	$(PY) -m tools.bench
+
+regress: setup
+	$(PY) -m tools.regress $(if $(WORKERS),--workers $(WORKERS)) $(foreach m,$(PATHS),--paths $(m))
+
+campaign: setup
+	$(PY) -m tools.campaign $(SPEC) $(if $(ADDRESS),--address $(ADDRESS)) $(if $(WORKERS),--workers $(WORKERS))
 
 clean:
 	rm -rf bridge/lib runs .pytest_cache

@@ -12,6 +12,11 @@ Writes ``runs/bench/bench.json`` and prints a table. Keys:
 - ``five_pose_sim_s``, ``five_pose_wall_s`` (the whole ``python -m tools.mission``
   process), ``five_pose_rtf`` (simulated s over wall s of the tick loop, start-up
   excluded); goals rtf >= 300, whole process < 5 s.
+- ``campaign_missions_per_min``: a campaign of `BENCH_CAMPAIGN_RUNS` five_pose
+  missions (paper_tank, seeds 1..N) through ``tools.campaign`` on the local
+  process pool, finished missions per wall minute (start-up, tick loop, summary
+  included), with ``campaign_workers`` parallel runs (one per core) and
+  ``campaign_successes``; goal >= 60.
 """
 
 from __future__ import annotations
@@ -28,6 +33,8 @@ from tools.mission import PY, ROOT
 BENCH_DIR = os.path.join(ROOT, "runs", "bench")
 #: Round trips per bridge measurement.
 RTT_N = 5000
+#: Missions in the campaign-throughput benchmark.
+BENCH_CAMPAIGN_RUNS = 12
 
 
 def python_rtt(endpoint: str, n: int = RTT_N) -> dict:
@@ -96,6 +103,19 @@ def bench_five_pose(results: dict) -> None:
     results["five_pose_rtf"] = s["rtf"]
 
 
+def bench_campaign(results: dict) -> None:
+    from tools.campaign import run_campaign
+    from tools.runcase import default_workers
+    c = {"name": "bench_five_pose", "mission": "five_pose", "scenario": "paper_tank",
+         "runs": BENCH_CAMPAIGN_RUNS, "seed0": 1, "draw_seed": 0, "overrides": [], "params": {}}
+    rep = run_campaign(c, os.path.join(BENCH_DIR, "campaign"), workers=default_workers(), fresh=True, quiet=True)
+    inv = rep["this_invocation"]
+    results["campaign_missions_per_min"] = inv["missions_per_min"]
+    results["campaign_workers"] = inv["workers"]
+    results["campaign_runs"] = inv["ran"]
+    results["campaign_successes"] = rep["succeeded"]
+
+
 GOALS = {
     "bridge_rtt_us_prolog_python": ("<", 100.0),
     "bridge_rtt_ratio": ("<=", 1.5),
@@ -104,6 +124,7 @@ GOALS = {
     "ping_us_tactical": ("<", 50.0),
     "five_pose_rtf": (">=", 300.0),
     "five_pose_wall_s": ("<", 5.0),
+    "campaign_missions_per_min": (">=", 60.0),
 }
 
 
@@ -111,7 +132,8 @@ def main() -> int:
     os.makedirs(BENCH_DIR, exist_ok=True)
     results: dict = {"machine_cpus": os.cpu_count()}
     errors = {}
-    for name, fn in (("bridge", bench_bridge), ("levels", bench_levels), ("five_pose", bench_five_pose)):
+    for name, fn in (("bridge", bench_bridge), ("levels", bench_levels), ("five_pose", bench_five_pose),
+                     ("campaign", bench_campaign)):
         try:
             fn(results)
         except Exception as exc:  # noqa: BLE001 - report every benchmark that ran
