@@ -33,10 +33,14 @@ def start_mission(runs: str, *extra: str) -> subprocess.Popen:
                             env=child_env())
 
 
-def wait_for_run(runs: str, rows: int = WARM_ROWS, timeout_s: float = 60.0) -> tuple[str, dict]:
+def wait_for_run(runs: str, proc: subprocess.Popen, rows: int = WARM_ROWS,
+                 timeout_s: float = 120.0) -> tuple[str, dict]:
     """The run folder and the pids of its processes, once ``rows`` ticks are logged."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            out, err = proc.communicate()
+            raise AssertionError(f"the mission ended before the fault was injected: {out} {err}")
         dirs = [d for d in os.listdir(runs) if d != "latest"] if os.path.isdir(runs) else []
         if dirs:
             run_dir = os.path.join(runs, dirs[0])
@@ -91,7 +95,7 @@ def assert_logs_parse(run_dir: str) -> list[dict]:
 def test_a_killed_or_frozen_process_ends_the_run_safe_and_named(tmp_path, victim, how):
     runs = str(tmp_path / "runs")
     proc = start_mission(runs)
-    run_dir, pids = wait_for_run(runs)
+    run_dir, pids = wait_for_run(runs, proc)
     t0 = time.monotonic()
     os.kill(pids[victim], signal.SIGKILL if how == "kill" else signal.SIGSTOP)
     try:
@@ -123,7 +127,7 @@ def test_a_killed_or_frozen_process_ends_the_run_safe_and_named(tmp_path, victim
 def test_ctrl_c_or_sigterm_to_the_mission_stops_cleanly(tmp_path, sig):
     runs = str(tmp_path / "runs")
     proc = start_mission(runs)
-    run_dir, pids = wait_for_run(runs)
+    run_dir, pids = wait_for_run(runs, proc)
     proc.send_signal(sig)
     out, err = proc.communicate(timeout=30)
     assert proc.returncode == 1, out + err
@@ -138,7 +142,7 @@ def test_ctrl_c_or_sigterm_to_the_mission_stops_cleanly(tmp_path, sig):
 def test_a_launcher_killed_with_sigkill_leaves_a_readable_run_and_no_process(tmp_path):
     runs = str(tmp_path / "runs")
     proc = start_mission(runs)
-    run_dir, pids = wait_for_run(runs)
+    run_dir, pids = wait_for_run(runs, proc)
     proc.kill()
     proc.communicate(timeout=10)
     # the children get SIGTERM from the kernel when their parent dies
