@@ -162,6 +162,25 @@ def draw_runs(c: dict) -> list[dict]:
     return specs
 
 
+#: The folders whose code decides a run's result (for `code_version`).
+CODE_DIRS = ("strategic", "tactical", "execution", "sim", "bridge", "config", "missions", "tools")
+
+
+def code_version() -> dict:
+    """The commit and whether the levels' code differs from it (a reproduce
+    command is exact only for the same code)."""
+    import subprocess
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                              cwd=ROOT, timeout=10).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--", *CODE_DIRS], capture_output=True,
+                               text=True, cwd=ROOT, timeout=10).stdout.split("\n")
+        dirty = sorted({ln[3:].strip() for ln in dirty if ln.strip() and not ln.startswith("??")})
+    except (OSError, subprocess.SubprocessError):
+        return {"commit": "unknown", "modified": []}
+    return {"commit": head, "modified": dirty}
+
+
 def _write_atomic(path: str, obj) -> None:
     tmp = f"{path}.tmp{os.getpid()}"
     with open(tmp, "w", encoding="utf-8") as fh:
@@ -208,8 +227,10 @@ def run_campaign(c: dict, out_root: str = CAMPAIGN_ROOT, workers: int | None = N
         print(f"campaign {c['name']}: {len(plan)} runs, {skipped} done before, {len(todo)} to run")
     t0 = time.monotonic()
 
+    version = code_version()
+
     def keep(item, result):
-        result = {**result, "id": item["id"], "drawn": item["drawn"]}
+        result = {**result, "id": item["id"], "drawn": item["drawn"], "code": version}
         _write_atomic(os.path.join(res_dir, f"{item['id']}.json"), result)
         if not quiet:
             s = result.get("summary") or {}
@@ -283,6 +304,7 @@ def make_report(c: dict, out: str, plan: list[dict]) -> dict:
             "failures": [{"id": r["id"], "seed": r["spec"]["seed"], "outcome": r["outcome"], "cause": r["cause"],
                           "trace": [f"{p['name']}:{p['outcome']}" for p in (r.get("summary") or {}).get("phases", [])],
                           "drawn": r["drawn"], "host": r.get("host"), "run_dir": r.get("run_dir"),
+                          "code": r.get("code"),
                           "command": r.get("command") or reproduce_command(r["spec"])} for r in bad]}
 
 
@@ -328,7 +350,9 @@ def write_report(rep: dict, out: str) -> None:
     for f in rep["failures"]:
         md.append(f"- **{f['id']}** (seed {f['seed']}): {f['outcome']} - {f['cause']}; "
                   f"trace {' -> '.join(f['trace'])}; drawn {json.dumps(f['drawn'])}; host {f['host']}")
-        md.append(f"  - reproduce: `{f['command']}`")
+        code = f.get("code") or {}
+        mod = f"; then modified: {', '.join(code['modified'])}" if code.get("modified") else ""
+        md.append(f"  - reproduce: `{f['command']}` (code at commit {code.get('commit', '?')}{mod})")
     with open(os.path.join(out, "report.md"), "w", encoding="utf-8") as fh:
         fh.write("\n".join(md) + "\n")
     with open(os.path.join(out, "report.json"), "w", encoding="utf-8") as fh:

@@ -248,7 +248,10 @@ def write_report(verdicts: list[dict], out_dir: str, wall_s: float, workers: int
     n_x = sum(v["status"] == "xfail" for v in verdicts)
     table = table_markdown(verdicts)
     plot_bounds(verdicts, os.path.join(out_dir, "bounds.png"))
-    md = [f"# Regression runs\n",
+    from tools.campaign import code_version
+    ver = code_version()
+    mod = f" (modified since: {', '.join(ver['modified'])})" if ver["modified"] else ""
+    md = [f"# Regression runs\n", f"Code at commit {ver['commit']}{mod}.\n",
           f"{len(verdicts)} cases, {len(verdicts) - n_fail - n_x} passed, {n_x} known failures, {n_fail} failed; "
           f"{wall_s:.1f} s wall with {workers} parallel runs (lockstep).\n", table, "",
           "![metrics against bounds](bounds.png)\n", "## Cases\n"]
