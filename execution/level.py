@@ -108,6 +108,7 @@ class ExecutionLevel:
         self._gyro_ok = None          # last finite (psi, r)
         self._ctrl = (0.0, 0.0, 0.0)  # control vector in force, V^2
         self._v_vert = 0.0
+        self._volts = (0.0, 0.0, 0.0, 0.0)   # last output v_ls, v_rs, ...
         self._last_reply = None
         self._last_t = None
 
@@ -192,6 +193,17 @@ class ExecutionLevel:
         self.fault = fault
 
         X, Y, u, v = self.predictor.estimate()
+        p = self.p
+        # quiet tick (ExecutionParams.current_*): holding near the set-point,
+        # judged on the estimate now and the rear-screw voltages in force;
+        # only then does the current estimate enter the control and eq 5
+        quiet = (p.current_estimation and self.mode == "hold"
+                 and not fault and self.predictor.fixes > 0
+                 and abs(u) <= p.current_quiet_speed_m_s
+                 and abs(v) <= p.current_quiet_speed_m_s
+                 and abs(self._volts[0]) <= p.current_quiet_volts
+                 and abs(self._volts[1]) <= p.current_quiet_volts)
+        cur = self.predictor.current if quiet else (0.0, 0.0)
         ctrl = (0.0, 0.0, 0.0)
         v_vert = 0.0
         sig = (0.0, 0.0, 0.0)
@@ -203,11 +215,13 @@ class ExecutionLevel:
                                    or not self.p.hold_requires_fix):
                 out = sliding_mode.control(vp, cp, self.z_com, (X, Y, gp),
                                            (u, v, gr),
-                                           reaching=self.p.reaching)
+                                           reaching=self.p.reaching,
+                                           current=cur)
                 ctrl, sig = out
         volts = allocation.to_voltages(ctrl, vp.v_max)
         applied = allocation.to_control(*volts)
-        self.predictor.set_control(*applied)
+        self.predictor.set_control(*applied, quiet=quiet)
+        self._volts = volts
         self._ctrl = applied
         self._v_vert = v_vert
         reply = {

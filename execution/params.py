@@ -229,6 +229,35 @@ class ExecutionParams:
         Rate gain of the depth alpha-beta filter, 1 (the rate correction is
         beta/dt times the residual). Default 0.15 (close to the critically
         damped beta = alpha^2/(2 - alpha)).
+    current_estimation : bool
+        True (default): estimate the nav-frame current u_c of eq 5 from the
+        fix innovations and use it in the predictor (eq 5) and in the
+        sliding surface and control (zdot = h x + u_c^ in eqs 8-17); see
+        ``execution.predictor.current_update`` and docs/ROBUSTNESS.md.
+        False: the paper's model, u_c = 0 (eq 9).
+    current_gain : float
+        k_c, the fraction of a quiet interval's innovation rate added to
+        the current estimate per fix, 1. Default 0.3 (the estimate error
+        shrinks by 0.7 per fix, about 4 s: 90 % in about 25 s).
+    current_max_m_s : float
+        Bound on |u_c^|, m/s; an innovation rate above it is not taken as
+        a current (a lag transient, a false fix). Default 0.1 (five times
+        the 0.02 m/s of the 'current' scenario; the vehicle's sway speed at
+        24 V is 0.16 m/s).
+    current_min_interval_s, current_max_interval_s : float
+        A fix interval (time since the previous fix) outside this range
+        does not update the estimate, s. Defaults 1.0 (shorter: the
+        innovation is sonar noise over a tiny interval) and 15.0 (longer:
+        the model's own error has grown too much; re-searches).
+    current_quiet_speed_m_s : float
+        A tick is quiet (counts for the current estimate) only when
+        |u^| and |v^| are at most this, m/s. Default 0.05: holding, not
+        moving between poses.
+    current_quiet_volts : float
+        ... and the rear-screw voltages |v_ls|, |v_rs| are at most this, V.
+        Default 10.0: the unmodelled open-screw lag (section 7) makes the
+        model's X error between fixes large while the screws work hard
+        (paper_tank: 0.05-0.08 m/s innovation rates at 11-16 V).
     """
 
     vehicle: VehicleParams
@@ -250,6 +279,13 @@ class ExecutionParams:
     depth_rate: str = "model"
     depth_alpha: float = 0.5
     depth_beta: float = 0.15
+    current_estimation: bool = True
+    current_gain: float = 0.3
+    current_max_m_s: float = 0.1
+    current_min_interval_s: float = 1.0
+    current_max_interval_s: float = 15.0
+    current_quiet_speed_m_s: float = 0.05
+    current_quiet_volts: float = 10.0
 
     def __post_init__(self):
         _check_choice("execution.fix_mode", self.fix_mode, FIX_MODES)
@@ -275,7 +311,23 @@ class ExecutionParams:
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
                 raise ParamsError(f"must be an integer >= 1, got {v!r}",
                                   f"execution.{name}")
-        for name in ("apply_at_arrival", "hold_requires_fix"):
+        for name in ("current_gain", "current_max_m_s",
+                     "current_min_interval_s", "current_quiet_speed_m_s",
+                     "current_quiet_volts"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or isinstance(v, bool) \
+                    or not math.isfinite(v) or v < 0:
+                raise ParamsError(f"must be a finite number >= 0, got {v!r}",
+                                  f"execution.{name}")
+        if not 0.0 < self.current_gain <= 1.0:
+            raise ParamsError("must be in (0, 1]", "execution.current_gain")
+        v = self.current_max_interval_s
+        if not isinstance(v, (int, float)) or isinstance(v, bool) \
+                or math.isnan(v) or v < self.current_min_interval_s:
+            raise ParamsError("must be a number >= current_min_interval_s",
+                              "execution.current_max_interval_s")
+        for name in ("apply_at_arrival", "hold_requires_fix",
+                     "current_estimation"):
             if not isinstance(getattr(self, name), bool):
                 raise ParamsError("must be true or false",
                                   f"execution.{name}")

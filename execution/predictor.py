@@ -2,7 +2,9 @@
 
 Between fixes the estimate (X, Y, u, v) is carried forward each 0.1 s tick
 by integrating eq 4 (surge and sway, with the commanded control vector held
-over the tick) and eq 5 (kinematics, current taken as zero), using the
+over the tick) and eq 5 (kinematics zdot = h x + u_c, with the estimated
+nav-frame current u_c^; zero when ``current_estimation`` is off, the
+paper's model), using the
 gyro's heading instead of the model's (paper section 5: the gyro is
 "synchronous and highly accurate"). Over a tick [t_a, t_b] the heading is
 taken as the linear interpolation of the gyro readings psi_a, psi_b (the
@@ -20,6 +22,18 @@ Fix update (eq 22): X^(T) = (1 - K) X^-(T) + K X_v(T), same for Y, with
   fix gets K = 1) and becomes (1 - K) s_m^2 after a fix; s_s^2 is
   ``sonar_var_m2``. The variance is part of the state, so replay treats it
   like the position.
+
+Current estimate (beyond the paper, its section 8 "handling currents"):
+u_c^ is part of the state; each fix whose interval since the previous fix
+was quiet (every tick flagged by the level through :meth:`set_control`:
+holding near the set-point, see ``ExecutionParams.current_quiet_*``) moves
+it by a fraction of the innovation rate, see :func:`current_update`. It
+enters eq 5 over quiet ticks only: during a transit the model's error is
+dominated by the unmodelled rear-screw lag (section 7, up to 0.5-0.9 m per
+fix interval), which an estimate learnt at a pose cannot tell from a
+current, and applying it there moved the eq 21 sector off the cylinder on
+the long pose 4 -> pose 5 move (docs/ROBUSTNESS.md). Being state, it is
+rewritten by replay like the position.
 
 Delayed fixes: a fix is stamped with its detection time T, earlier than
 now. Unless ``apply_at_arrival`` is set, it is applied AT T: the stored
@@ -45,15 +59,26 @@ import math
 
 from execution.sliding_mode import wrap_angle
 
-__all__ = ["Predictor", "advance", "fix_gain", "FixRecord"]
+__all__ = ["Predictor", "advance", "fix_gain", "current_update",
+           "FixRecord"]
 
-# history record layout (a list, rewritten by replay)
-_T, _X, _Y, _U, _V, _P, _UX, _UBLR, _USLR, _PSI, _R = range(11)
+# history record layout (a list, rewritten by replay). The state part
+# rec[_X:_S_END] is (X, Y, u, v, P, cX, cY, t_fix, quiet): position, body
+# rates, model variance, the current estimate (nav frame), the time of the
+# last fix applied and whether every tick since it was quiet. The inputs
+# part is the control vector, the gyro reading and the tick's quiet flag.
+(_T, _X, _Y, _U, _V, _P, _CX, _CY, _TF, _Q,
+ _UX, _UBLR, _USLR, _PSI, _R, _QT) = range(16)
+_S_END = _Q + 1
 
 
 def advance(vp, X, Y, u, v, P, ux, ublr, uslr, t0, t1, ta, psia, kpsi,
-            var_rate, substeps):
+            var_rate, substeps, cX=0.0, cY=0.0):
     """Integrate eqs 4 and 5 from t0 to t1 with the control held.
+
+    Eq 5 with its current term: zdot = h(psi) x + u_c, u_c here the
+    (constant over the interval) nav-frame drift (cX, cY); u, v are rates
+    through the water.
 
     Parameters
     ----------
@@ -75,6 +100,8 @@ def advance(vp, X, Y, u, v, P, ux, ublr, uslr, t0, t1, ta, psia, kpsi,
         Growth of P, m^2/s.
     substeps : int
         RK4 steps.
+    cX, cY : float, optional
+        Nav-frame current u_c of eq 5, m/s (default 0, the paper's model).
 
     Returns
     -------
@@ -128,7 +155,7 @@ def advance(vp, X, Y, u, v, P, ux, ublr, uslr, t0, t1, ta, psia, kpsi,
         v += h6 * (k1v + 2.0 * (k2v + k3v) + k4v)
     if P != math.inf:
         P += var_rate * span
-    return X, Y, u, v, P
+    return X + cX * span, Y + cY * span, u, v, P
 
 
 def fix_gain(P, sonar_var):
@@ -155,6 +182,55 @@ def fix_gain(P, sonar_var):
     return K, P * sonar_var / total
 
 
+def current_update(p, cX, cY, dX, dY, dt):
+    """One step of the current estimate from a fix innovation.
+
+    Between two fixes the predictor integrates eq 5 with the estimate
+    u_c^ = (cX, cY); with K = 1 (eq 24) the estimate was reset to the
+    previous fix, so the innovation (X_v - X^-, Y_v - Y^-) at this fix,
+    divided by the interval dt, is the mean drift the model missed:
+    u_c - u_c^ plus the model's other errors over the interval (which the
+    level keeps small by updating only over quiet intervals). The update is
+
+        u_c^ <- u_c^ + k_c (X_v - X^-, Y_v - Y^-) / dt
+
+    with k_c = ``current_gain``, skipped when dt is outside
+    [``current_min_interval_s``, ``current_max_interval_s``] or the drift
+    rate exceeds ``current_max_m_s`` (not a current: a lag transient or a
+    false fix), and the result clipped to |u_c^| <= ``current_max_m_s``.
+
+    Parameters
+    ----------
+    p : ExecutionParams
+    cX, cY : float
+        Current estimate before the fix, m/s (nav frame).
+    dX, dY : float
+        Innovation at the fix, m.
+    dt : float
+        Time since the previous fix, s.
+
+    Returns
+    -------
+    (cX, cY) or None
+        The new estimate, m/s, or None when the fix is not used.
+    """
+    if not p.current_min_interval_s <= dt <= p.current_max_interval_s:
+        return None
+    rX = dX / dt
+    rY = dY / dt
+    cmax = p.current_max_m_s
+    if math.hypot(rX, rY) > cmax:
+        return None
+    k = p.current_gain
+    cX += k * rX
+    cY += k * rY
+    n = math.hypot(cX, cY)
+    if n > cmax:
+        cX *= cmax / n
+        cY *= cmax / n
+    return cX, cY
+
+
 class FixRecord(dict):
     """One applied fix, as passed to the level's ``fix_log``.
 
@@ -178,6 +254,9 @@ class Predictor:
         not counted).
     stale_fixes : int
         Fixes older than the history, applied at arrival.
+    current_updates : int
+        Fixes that updated the current estimate (re-applications during
+        replay included).
     """
 
     def __init__(self, params):
@@ -192,7 +271,11 @@ class Predictor:
         self._pending = []         # (T, X_v, Y_v), sorted, T > t_last
         self.fixes = 0
         self.stale_fixes = 0
-        self._init = (0.0, 0.0, 0.0, 0.0, params.model_var_initial_m2)
+        self.current_updates = 0
+        self._cur_on = params.current_estimation
+        # (X, Y, u, v, P, cX, cY, t_fix, quiet) before the first tick
+        self._init = (0.0, 0.0, 0.0, 0.0, params.model_var_initial_m2,
+                      0.0, 0.0, -math.inf, False)
 
     # -- state -----------------------------------------------------------
     @property
@@ -217,6 +300,15 @@ class Predictor:
         """Model position variance s_m^2 at :attr:`t`, m^2."""
         return self._hist[-1][_P] if self._hist else self._init[4]
 
+    @property
+    def current(self):
+        """Estimated nav-frame current u_c of eq 5 (cX, cY) at :attr:`t`,
+        m/s; (0, 0) with ``current_estimation`` off."""
+        src = self._hist[-1] if self._hist else None
+        if src is None:
+            return self._init[5], self._init[6]
+        return src[_CX], src[_CY]
+
     # -- per tick --------------------------------------------------------
     def step(self, t, psi, r):
         """Predict to t with the control held since the last tick.
@@ -237,15 +329,14 @@ class Predictor:
         """
         done = []
         if not self._hist:
-            X, Y, u, v, P = self._init
-            self._hist.append([t, X, Y, u, v, P, 0.0, 0.0, 0.0, psi, r])
+            self._hist.append([t, *self._init, 0.0, 0.0, 0.0, psi, r, False])
         else:
             a = self._hist[-1]
             if t <= a[_T]:
                 raise ValueError(f"t: {t!r} is not after the last tick "
                                  f"{a[_T]!r}")
             kpsi = wrap_angle(psi - a[_PSI]) / (t - a[_T])
-            state = (a[_X], a[_Y], a[_U], a[_V], a[_P])
+            state = tuple(a[_X:_S_END])
             t0 = a[_T]
             while self._pending and self._pending[0][0] < t:
                 T, Xv, Yv = self._pending.pop(0)
@@ -257,7 +348,7 @@ class Predictor:
                 self._applied.append((T, Xv, Yv))
                 t0 = T
             state = self._adv(state, a, t0, t, kpsi)
-            self._hist.append([t, *state, 0.0, 0.0, 0.0, psi, r])
+            self._hist.append([t, *state, 0.0, 0.0, 0.0, psi, r, False])
         # a fix stamped exactly at this tick
         while self._pending and self._pending[0][0] <= t:
             T, Xv, Yv = self._pending.pop(0)
@@ -265,13 +356,19 @@ class Predictor:
         self._trim()
         return done
 
-    def set_control(self, ux, ublr, uslr):
+    def set_control(self, ux, ublr, uslr, quiet=False):
         """Store the control vector (V^2, eq 6) applied from the last tick
-        on; the next :meth:`step` integrates with it."""
+        on; the next :meth:`step` integrates with it.
+
+        ``quiet``: the vehicle holds near its set-point over this tick (the
+        level's test, see ``ExecutionParams.current_quiet_*``); a fix
+        interval whose ticks were all quiet updates the current estimate.
+        """
         rec = self._hist[-1]
         rec[_UX] = ux
         rec[_UBLR] = ublr
         rec[_USLR] = uslr
+        rec[_QT] = bool(quiet)
 
     # -- fixes -------------------------------------------------------------
     def add_fix(self, T, Xv, Yv):
@@ -292,8 +389,10 @@ class Predictor:
         """
         if not self._hist:
             # no time origin yet: take the fix as the initial position
-            self._init = (Xv, Yv, self._init[2], self._init[3],
-                          fix_gain(self._init[4], self.p.sonar_var_m2)[1])
+            i = self._init
+            self._init = (Xv, Yv, i[2], i[3],
+                          fix_gain(i[4], self.p.sonar_var_m2)[1],
+                          i[5], i[6], T, True)
             self.fixes += 1
             return FixRecord(t_detect=T, t_applied=T, X_v=Xv, Y_v=Yv,
                              X_hat_before=0.0, Y_hat_before=0.0)
@@ -313,20 +412,36 @@ class Predictor:
 
     # -- internals -----------------------------------------------------
     def _adv(self, state, rec, t0, t1, kpsi):
-        return advance(self.vp, state[0], state[1], state[2], state[3],
-                       state[4], rec[_UX], rec[_UBLR], rec[_USLR], t0, t1,
-                       rec[_T], rec[_PSI], kpsi, self._var_rate, self._sub)
+        X, Y, u, v, P, cX, cY, tf, q = state
+        quiet = rec[_QT]
+        # the current enters eq 5 over quiet ticks only (module doc)
+        if quiet:
+            nxt = advance(self.vp, X, Y, u, v, P, rec[_UX], rec[_UBLR],
+                          rec[_USLR], t0, t1, rec[_T], rec[_PSI], kpsi,
+                          self._var_rate, self._sub, cX, cY)
+        else:
+            nxt = advance(self.vp, X, Y, u, v, P, rec[_UX], rec[_UBLR],
+                          rec[_USLR], t0, t1, rec[_T], rec[_PSI], kpsi,
+                          self._var_rate, self._sub)
+        return nxt + (cX, cY, tf, q and (quiet or t1 <= t0))
 
-    def _update(self, state, Xv, Yv):
-        """Eq 22 (eq 24 in reset mode) on a state tuple."""
-        X, Y, u, v, P = state
+    def _update(self, state, Xv, Yv, T):
+        """Eq 22 (eq 24 in reset mode) on a state tuple, and the current
+        estimate from the innovation (see :func:`current_update`)."""
+        X, Y, u, v, P, cX, cY, tf, q = state
+        if self._cur_on and q:
+            new_c = current_update(self.p, cX, cY, Xv - X, Yv - Y, T - tf)
+            if new_c is not None:
+                cX, cY = new_c
+                self.current_updates += 1
         if self._reset_mode:
-            return (Xv, Yv, u, v, P)
+            return (Xv, Yv, u, v, P, cX, cY, T, True)
         K, P2 = fix_gain(P, self.p.sonar_var_m2)
-        return ((1.0 - K) * X + K * Xv, (1.0 - K) * Y + K * Yv, u, v, P2)
+        return ((1.0 - K) * X + K * Xv, (1.0 - K) * Y + K * Yv, u, v, P2,
+                cX, cY, T, True)
 
     def _fix_at(self, state, T, Xv, Yv):
-        new = self._update(state, Xv, Yv)
+        new = self._update(state, Xv, Yv, T)
         self.fixes += 1
         return FixRecord(t_detect=T, t_applied=T, X_v=Xv, Y_v=Yv,
                          X_hat_before=state[0], Y_hat_before=state[1],
@@ -335,9 +450,10 @@ class Predictor:
     def _fix_record_now(self, T, Xv, Yv, t_now, before=None):
         """Apply a fix to the current (last) record."""
         rec = self._hist[-1]
-        state = (rec[_X], rec[_Y], rec[_U], rec[_V], rec[_P])
-        new = self._update(state, Xv, Yv)
-        rec[_X], rec[_Y], rec[_U], rec[_V], rec[_P] = new
+        state = tuple(rec[_X:_S_END])
+        # applied to the estimate at t_now: that is where the interval ends
+        new = self._update(state, Xv, Yv, t_now)
+        rec[_X:_S_END] = new
         self.fixes += 1
         self._applied.append((t_now, Xv, Yv))
         b = before if before is not None else state[:2]
@@ -361,7 +477,7 @@ class Predictor:
         a = self._hist[j]
         if j == len(self._hist) - 1:
             return a[_X], a[_Y]
-        state = (a[_X], a[_Y], a[_U], a[_V], a[_P])
+        state = tuple(a[_X:_S_END])
         s = self._adv(state, a, a[_T], T, self._kpsi(j))
         return s[0], s[1]
 
@@ -376,7 +492,7 @@ class Predictor:
         events = sorted(redo + [(T, Xv, Yv, True)],
                         key=lambda e: e[0])
         out = None
-        state = (a[_X], a[_Y], a[_U], a[_V], a[_P])
+        state = tuple(a[_X:_S_END])
         ei = 0
         # a fix exactly at t_j acts on the stored record j
         while ei < len(events) and events[ei][0] <= a[_T]:
@@ -387,9 +503,9 @@ class Predictor:
                                 X_hat_before=state[0],
                                 Y_hat_before=state[1])
                 self.fixes += 1
-            state = self._update(state, e[1], e[2])
+            state = self._update(state, e[1], e[2], e[0])
             self._applied.append(e[:3])
-        a[_X], a[_Y], a[_U], a[_V], a[_P] = state
+        a[_X:_S_END] = state
         for m in range(j, len(hist) - 1):
             a = hist[m]
             b = hist[m + 1]
@@ -404,7 +520,7 @@ class Predictor:
                                     Y_v=Yv, X_hat_before=state[0],
                                     Y_hat_before=state[1])
                     self.fixes += 1
-                state = self._update(state, e[1], e[2])
+                state = self._update(state, e[1], e[2], e[0])
                 self._applied.append(e[:3])
                 t0 = e[0]
             state = self._adv(state, a, t0, b[_T], kpsi)
@@ -416,9 +532,9 @@ class Predictor:
                                     Y_v=Yv, X_hat_before=state[0],
                                     Y_hat_before=state[1])
                     self.fixes += 1
-                state = self._update(state, e[1], e[2])
+                state = self._update(state, e[1], e[2], e[0])
                 self._applied.append(e[:3])
-            b[_X], b[_Y], b[_U], b[_V], b[_P] = state
+            b[_X:_S_END] = state
         return out
 
     def _trim(self):

@@ -3,8 +3,10 @@
 The consistent form derived in PAPER_NOTES section 2 (errors are commanded
 minus actual, S1 = I, S2 = diag(lambda)):
 
-- tracking errors (eqs 8, 9): z~ = z_com - z, x~ = x_com - x, h x~ = zdot~
-  (current taken as zero), with the heading error wrapped to (-pi, pi];
+- tracking errors (eqs 8, 9): z~ = z_com - z, zdot~ = zdot_com - zdot with
+  zdot = h x + u_c (eq 5); the paper takes u_c = 0 (eq 9: zdot~ = h x~);
+  here u_c is the nav-frame current estimate (cX, cY, 0), zero by default
+  in these functions; the heading error is wrapped to (-pi, pi];
 - surface (eq 10): sigma = h x~ + S2 z~ = zdot~ + S2 z~;
 - reaching law (eq 13 with the boundary layer): sigmadot = -F,
   F_i = eta_i sat(sigma_i / phi_i) (or tanh(sigma_i / phi_i));
@@ -17,6 +19,17 @@ minus actual, S1 = I, S2 = diag(lambda)):
   with commanded body accelerations from commanded global rates and
   accelerations: xdot_com = h^T (-hdot h^T zdot_com + zddot_com)
   (zero for a set-point).
+
+  With a constant current u_c the same steps give (sigmadot = zddot_com -
+  hdot x - h xdot + S2 zdot~ = -F):
+
+      xdot = h^T [ zddot_com - hdot x + S2 zdot~ + F ],
+      zdot~ = zdot_com - h x - u_c,
+
+  i.e. the form above with zdot~ in the S2 term and in sigma replaced by
+  zdot~ - u_c, while the hdot term keeps zdot_com - h x (hdot x does not
+  involve the current); u = g^-1 (M xdot - f) as before. With u_c = 0 it
+  is the paper's law, bit for bit.
 
 Plain floats throughout: this runs every 0.1 s tick.
 """
@@ -73,7 +86,7 @@ def reaching_term(sigma, eta, phi, kind="sat"):
     raise ValueError(f"reaching: must be 'sat' or 'tanh', got {kind!r}")
 
 
-def surface(cp, z_com, z, x, zdot_com=_ZERO3):
+def surface(cp, z_com, z, x, zdot_com=_ZERO3, current=(0.0, 0.0)):
     """Sliding surface sigma of eq 10 (S1 = I, S2 = diag(lambda)).
 
     Parameters
@@ -87,6 +100,8 @@ def surface(cp, z_com, z, x, zdot_com=_ZERO3):
         Body rates (u, v, r), m/s, m/s, rad/s.
     zdot_com : tuple of 3 floats, optional
         Commanded global rates, m/s, m/s, rad/s (zero for a set-point).
+    current : tuple of 2 floats, optional
+        Nav-frame current (cX, cY) of eq 5, m/s (default 0: the paper).
 
     Returns
     -------
@@ -100,8 +115,8 @@ def surface(cp, z_com, z, x, zdot_com=_ZERO3):
     ex = z_com[0] - z[0]
     ey = z_com[1] - z[1]
     ep = wrap_angle(z_com[2] - psi)
-    return (zdot_com[0] - (c * u - s * v) + cp.lambda_x * ex,
-            zdot_com[1] - (s * u + c * v) + cp.lambda_y * ey,
+    return (zdot_com[0] - (c * u - s * v) - current[0] + cp.lambda_x * ex,
+            zdot_com[1] - (s * u + c * v) - current[1] + cp.lambda_y * ey,
             zdot_com[2] - r + cp.lambda_psi * ep)
 
 
@@ -121,7 +136,7 @@ class ControlOutput(tuple):
 
 
 def control(vp, cp, z_com, z, x, zdot_com=_ZERO3, zddot_com=_ZERO3,
-            reaching="sat"):
+            reaching="sat", current=(0.0, 0.0)):
     """The sliding-mode control vector (eqs 14-17) and the surface (eq 10).
 
     Parameters
@@ -140,6 +155,9 @@ def control(vp, cp, z_com, z, x, zdot_com=_ZERO3, zddot_com=_ZERO3,
     zddot_com : tuple of 3 floats, optional
         Commanded global accelerations (m/s^2, m/s^2, rad/s^2).
     reaching : {'sat', 'tanh'}
+    current : tuple of 2 floats, optional
+        Estimated nav-frame current (cX, cY) of eq 5, m/s (default 0, the
+        paper's eq 9); see the module doc for the law with a current.
 
     Returns
     -------
@@ -151,9 +169,10 @@ def control(vp, cp, z_com, z, x, zdot_com=_ZERO3, zddot_com=_ZERO3,
     c = math.cos(psi)
     s = math.sin(psi)
     u, v, r = x
-    # zdot~ = zdot_com - h x (eqs 8, 9)
-    edx = zdot_com[0] - (c * u - s * v)
-    edy = zdot_com[1] - (s * u + c * v)
+    cX, cY = current
+    # zdot~ = zdot_com - (h x + u_c) (eqs 8, 9 with eq 5's current)
+    edx = zdot_com[0] - (c * u - s * v) - cX
+    edy = zdot_com[1] - (s * u + c * v) - cY
     edp = zdot_com[2] - r
     lx, ly, lp = cp.lambda_x, cp.lambda_y, cp.lambda_psi
     sx = edx + lx * (z_com[0] - z[0])           # eq 10
@@ -163,9 +182,10 @@ def control(vp, cp, z_com, z, x, zdot_com=_ZERO3, zddot_com=_ZERO3,
     fy = reaching_term(sy, cp.eta_y, cp.phi_y, reaching)
     fp = reaching_term(sp, cp.eta_psi, cp.phi_psi, reaching)
     # hdot h^T = r [[0, -1, 0], [1, 0, 0], [0, 0, 0]] (eq 7 and its rate)
-    # w = (hdot h^T + S2) zdot~ + F   (eqs 16, 17 before M h^T)
-    wx = -r * edy + lx * edx + fx
-    wy = r * edx + ly * edy + fy
+    # w = hdot h^T (zdot_com - h x) + S2 zdot~ + F   (eqs 16, 17 before
+    # M h^T; zdot_com - h x = zdot~ + u_c)
+    wx = -r * (edy + cY) + lx * edx + fx
+    wy = r * (edx + cX) + ly * edy + fy
     wp = lp * edp + fp
     # xdot_com = h^T (-hdot h^T zdot_com + zddot_com)
     ax = zddot_com[0] + r * zdot_com[1]
