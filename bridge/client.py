@@ -20,6 +20,11 @@ import zmq
 from .schema import SCHEMA, Schema, SchemaError, decode, encode
 
 
+#: While a request waits with ``serve=``, the caller's own service is answered
+#: at least this often, ms.
+SERVE_SLICE_MS = 20
+
+
 class BridgeTimeout(TimeoutError):
     """No valid reply after every try."""
 
@@ -75,16 +80,6 @@ class Client:
     def _reopen(self) -> None:
         self.sock.close(linger=0)
         self._open()
-        self._polled = None
-
-    def _poller(self, serve) -> zmq.Poller:
-        cached = getattr(self, "_polled", None)
-        if cached is None or cached[0] is not serve or cached[1] is not self.sock:
-            poller = zmq.Poller()
-            poller.register(self.sock, zmq.POLLIN)
-            poller.register(serve.sock, zmq.POLLIN)
-            self._polled = cached = (serve, self.sock, poller)
-        return cached[2]
 
     def request(self, msg_type: str, timeout_s: float | None | str = "default", serve=None,
                 **fields) -> dict:
@@ -123,12 +118,13 @@ class Client:
                     if not self.sock.poll(wait_ms, zmq.POLLIN):
                         break           # timed out this try
                 else:
-                    events = dict(self._poller(serve).poll(wait_ms))
-                    if serve.sock in events:
+                    # wait on our reply in short slices; between slices answer
+                    # the requests that came to our own service meanwhile
+                    slice_ms = SERVE_SLICE_MS if wait_ms is None else min(wait_ms, SERVE_SLICE_MS)
+                    if not self.sock.poll(slice_ms, zmq.POLLIN):
                         serve.poll(0)
                         if serve.stopping:
                             raise BridgeAborted(f"{serve.name} is stopping")
-                    if self.sock not in events:
                         if deadline is not None and time.monotonic() >= deadline:
                             break       # timed out this try
                         continue

@@ -194,13 +194,10 @@ class Service:
     def poll(self, timeout_ms: int) -> int:
         """Handle every request that arrives within ``timeout_ms``; return the count."""
         n = 0
-        if self.sock.poll(timeout_ms, zmq.POLLIN):
-            while True:
-                try:
-                    frames = self.sock.recv_multipart(zmq.NOBLOCK, copy=True)
-                except zmq.Again:
-                    break
-                self.handle_frames(frames)
+        sock = self.sock
+        if sock.poll(timeout_ms, zmq.POLLIN):
+            while sock.getsockopt(zmq.EVENTS) & zmq.POLLIN:
+                self.handle_frames(sock.recv_multipart(zmq.NOBLOCK))
                 n += 1
         return n
 
