@@ -10,7 +10,7 @@ Writes ``runs/bench/bench.json`` and prints a table. Keys:
 - ``tick_us_execution``: predictor plus controller per tick; goal < 100 us.
 - ``ping_us_tactical``: sonar manager, segmentation and cylinder test per ping; goal < 50 us.
 - ``five_pose_sim_s``, ``five_pose_wall_s`` (the whole ``python -m tools.mission``
-  process), ``five_pose_rtf`` (simulated s over wall s of the tick loop, start-up
+  process, what ``make mission`` runs, figures included), ``five_pose_rtf`` (simulated s over wall s of the tick loop, start-up
   excluded); goals rtf >= 300, whole process < 5 s.
 - ``campaign_missions_per_min``: a campaign of `BENCH_CAMPAIGN_RUNS` five_pose
   missions (paper_tank, seeds 1..N) through ``tools.campaign`` on the local
@@ -90,7 +90,7 @@ def bench_levels(results: dict) -> None:
 def bench_five_pose(results: dict) -> None:
     runs = os.path.join(BENCH_DIR, "runs")
     t0 = time.monotonic()
-    proc = subprocess.run([PY, "-m", "tools.mission", "--mission", "five_pose", "--runs", runs, "--no-figures"],
+    proc = subprocess.run([PY, "-m", "tools.mission", "--mission", "five_pose", "--runs", runs],
                           capture_output=True, text=True, cwd=ROOT, timeout=900,
                           env=dict(os.environ, PYTHONPATH=ROOT))
     wall = time.monotonic() - t0
