@@ -17,12 +17,15 @@ A case is one TOML file::
     [expect]
     outcome = "success"                          # success | failure
     trace = ["dive:reached", "search:target_found", ...]   # phase:outcome, in order
+    ignore_recoveries = true                     # optional: compare the trace without lost-target
+                                                 # recoveries (bound their number with `recoveries`)
     [bounds]                                     # metric = [min, max]
     sim_time_s = [300.0, 420.0]
     final_error_m = [0.0, 0.08]
 
 Metrics (`metrics`): ``sim_time_s``, ``wall_time_s``, ``fix_count``,
-``max_fix_gap_s``, ``final_error_m`` / ``final_error_rad`` (largest over the
+``max_fix_gap_s``, ``recoveries`` (phase visits that ended ``target_lost``),
+``final_error_m`` / ``final_error_rad`` (largest over the
 phase visits that ended ``reached`` holding a pose; truth against command), ``PHASE.final_error_m`` /
 ``PHASE.final_error_rad`` / ``PHASE.duration_s`` for one phase.
 
@@ -58,7 +61,8 @@ OUT_DIR = os.path.join(ROOT, "runs", "regress")
 CASE_KEYS = {"name", "description", "known_failure", "mission", "scenario", "seed", "overrides", "fast", "tactical",
              "mission_edits", "expect", "bounds", "max_sim_time_s", "max_wall_time_s"}
 #: Global metrics a bound may name (besides PHASE.final_error_m, ...).
-GLOBAL_METRICS = ("sim_time_s", "wall_time_s", "fix_count", "max_fix_gap_s", "final_error_m", "final_error_rad")
+GLOBAL_METRICS = ("sim_time_s", "wall_time_s", "fix_count", "max_fix_gap_s", "final_error_m", "final_error_rad",
+                  "recoveries")
 PHASE_METRICS = ("final_error_m", "final_error_rad", "duration_s")
 
 
@@ -114,12 +118,27 @@ def trace_of(summary: dict) -> list[str]:
     return [f"{p['name']}:{p['outcome']}" for p in summary.get("phases", [])]
 
 
+def without_recoveries(trace: list[str]) -> list[str]:
+    """The trace without the lost-target recoveries: a ``P:target_lost`` visit
+    and the re-search visit right after it that ended ``target_found``."""
+    out, skip_next = [], False
+    for step in trace:
+        if skip_next and step.endswith(":target_found"):
+            skip_next = False
+            continue
+        skip_next = step.endswith(":target_lost")
+        if not skip_next:
+            out.append(step)
+    return out
+
+
 def metrics(summary: dict) -> dict:
     """The metrics a bound can name, from a run's summary."""
     m = {k: summary.get(k) for k in ("sim_time_s", "wall_time_s", "fix_count", "max_fix_gap_s")}
     held = [p for p in summary["phases"] if p["outcome"] == "reached" and p.get("final_error_m") is not None]
     errs = [p["final_error_m"] for p in held]
     rads = [p["final_error_rad"] for p in held]
+    m["recoveries"] = sum(p["outcome"] == "target_lost" for p in summary["phases"])
     m["final_error_m"] = max(errs) if errs else None
     m["final_error_rad"] = max(rads) if rads else None
     for p in summary["phases"]:           # a phase visited twice: its last visit
@@ -142,6 +161,8 @@ def check_case(case: dict, result: dict) -> dict:
     if "outcome" in exp and s["outcome"] != exp["outcome"]:
         failed.append(f"outcome {s['outcome']} (expected {exp['outcome']}; {s.get('cause', '')})")
     tr = trace_of(s)
+    if exp.get("ignore_recoveries"):
+        tr = without_recoveries(tr)
     if "trace" in exp and tr != list(exp["trace"]):
         first = next((i for i, (a, b) in enumerate(zip(tr, exp["trace"])) if a != b), min(len(tr), len(exp["trace"])))
         got = tr[first] if first < len(tr) else "(end)"
