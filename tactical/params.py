@@ -152,7 +152,13 @@ class TacticalParams:
     reacquire_timeout_s : float
         Sector sweep without a fix for this long -> ``target_lost`` event and
         back to the continuous sweep, s (section 6, "within a specified
-        time"). Default 15 s (about four +-35 deg passes at 10 pings/s).
+        time"; the paper gives no number). Default 25 s (about six +-35 deg
+        passes at 10 pings/s). It was 15 s: the first fix interval of the
+        4.87 m pose 4 -> pose 5 move is 12-16 s (the model's X prediction
+        runs ahead, so the eq 21 sector is off the cylinder), and with a
+        0.75 detection rate per sweep (noisy_sonar) gaps of 16-20 s occur
+        while holding; at 15 s both raised target_lost and a re-search,
+        which timed out on noisy_sonar seed 1 (docs/ROBUSTNESS.md).
     pass_gap_rad : float
         A jump of the head bearing between consecutive pings larger than
         this ends the sweep pass (the head was re-commanded), rad. Default
@@ -176,7 +182,8 @@ class TacticalParams:
         ``surfaced`` when depth is below this, m. Default 0.05 m.
     sonar_silence_s : float
         With the sonar on, no feasible return (or no valid ping) for this
-        long raises a ``fault`` event, s. Default 20 s: longer than
+        long raises a ``fault`` event, s. Default 30 s (20 s before
+        ``reacquire_timeout_s`` went to 25 s): longer than
         ``reacquire_timeout_s``, so a sonar that goes silent while tracking
         first loses the target (``target_lost``, back to the continuous
         sweep, the mission's recovery path) and is declared faulty only if
@@ -203,14 +210,14 @@ class TacticalParams:
     psi_sw_rad: float = math.radians(70.0)
     head_step_rad: float = math.radians(1.8)
     recentre_tol_rad: float = math.radians(1.8)
-    reacquire_timeout_s: float = 15.0
+    reacquire_timeout_s: float = 25.0
     pass_gap_rad: float = math.radians(5.0)
     pass_gap_s: float = 0.5
     segment_store_max: int = 400
     fix_gate_m: float = math.inf
     depth_tol_m: float = 0.05
     surface_tol_m: float = 0.05
-    sonar_silence_s: float = 20.0
+    sonar_silence_s: float = 30.0
     log_every: int = 100
 
     def __post_init__(self) -> None:
