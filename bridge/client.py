@@ -47,6 +47,16 @@ class BridgeRefused(RuntimeError):
         self.field = field
 
 
+class Call:
+    """A request in flight (see `Client.send_request`)."""
+
+    __slots__ = ("msg_type", "seq", "data", "timeout", "expected", "deadline")
+
+    def __init__(self, msg_type: str, seq: int, data: bytes, timeout, expected):
+        self.msg_type, self.seq, self.data = msg_type, seq, data
+        self.timeout, self.expected, self.deadline = timeout, expected, None
+
+
 class Client:
     """A Lazy Pirate REQ client of one endpoint.
 
@@ -102,16 +112,31 @@ class Client:
         BridgeRefused
             The peer answered ``error``.
         """
+        return self.wait_reply(self.send_request(msg_type, timeout_s, **fields), serve)
+
+    def send_request(self, msg_type: str, timeout_s: float | None | str = "default", **fields) -> "Call":
+        """Send a request now and return its `Call`, to be finished by `wait_reply`.
+
+        Lets a caller have requests to several services in flight at once.
+        """
         seq = next(self._seq)
         msg = {"type": msg_type, "seq": seq}
         msg.update(fields)
         data = encode(msg, self.schema)
         timeout = self.timeout_s if timeout_s == "default" else timeout_s
-        expected = self.schema.reply_type(msg_type)
+        call = Call(msg_type, seq, data, timeout, self.schema.reply_type(msg_type))
+        self.sock.send(data)
+        call.deadline = None if timeout is None else time.monotonic() + timeout
+        return call
+
+    def wait_reply(self, call: "Call", serve=None) -> dict:
+        """Wait for the reply to a `send_request` (retrying as `request` does)."""
         tries = 1 + self.retries
         for attempt in range(tries):
-            self.sock.send(data)
-            deadline = None if timeout is None else time.monotonic() + timeout
+            if attempt:
+                self.sock.send(call.data)
+                call.deadline = None if call.timeout is None else time.monotonic() + call.timeout
+            deadline = call.deadline
             while True:
                 wait_ms = None if deadline is None else max(0, int((deadline - time.monotonic()) * 1000))
                 if serve is None:
@@ -133,15 +158,15 @@ class Client:
                     reply = decode(raw, self.schema)
                 except SchemaError:
                     break               # garbage from the peer: treat as no reply
-                if reply["seq"] != seq:
+                if reply["seq"] != call.seq:
                     continue            # stale (cannot happen on a fresh REQ, kept for safety)
                 if reply["type"] == "error":
                     raise BridgeRefused(reply["reason"], reply["field"])
-                if expected is not None and reply["type"] != expected:
-                    raise BridgeRefused(f"reply type {reply['type']} does not answer {msg_type}", "type")
+                if call.expected is not None and reply["type"] != call.expected:
+                    raise BridgeRefused(f"reply type {reply['type']} does not answer {call.msg_type}", "type")
                 return reply
             self._reopen()
-        raise BridgeTimeout(self.endpoint, tries, msg_type)
+        raise BridgeTimeout(self.endpoint, tries, call.msg_type)
 
     def close(self) -> None:
         """Close the socket (linger 0) and, if owned, the context."""

@@ -1,7 +1,9 @@
 """The execution level as a service: ``python -m execution.service --run-dir DIR``.
 
 Answers ``nav`` (tactical level: mode, set-point, fix) with ``estimate`` and
-``sensors`` (the world, each tick) with ``actuators``. Writes ``fixes.csv``.
+``sensors`` (the world, each tick) with ``actuators``. Within a tick the
+sensors are always handled first: a nav stamped with a tick whose sensors have
+not come yet is held until they have (see docs/INTERFACES.md). Writes ``fixes.csv``.
 In real time a wall-clock watchdog zeroes the thrusters when ticks stop
 coming (see `execution.watchdog`); in lockstep the same checks run on
 simulated time inside `ExecutionLevel`.
@@ -15,10 +17,16 @@ import os
 import time
 
 from bridge.runlog import CsvLog
-from bridge.service import DEFAULT_BIND, Service
+from bridge.service import DEFAULT_BIND, DEFER, Service
 
 from .level import ExecutionLevel
 from .params import load_params
+
+#: Tolerance when comparing a nav's tick time with the last sensors time, s.
+T_EPS_S = 1e-9
+#: A nav held for its tick's sensors is answered anyway after this long, s
+#: (wall clock: the world stopped ticking).
+NAV_HOLD_MAX_S = 0.5
 
 FIX_COLUMNS = ["t_detect", "t_applied", "X_v", "Y_v", "X_hat_before", "Y_hat_before"]
 
@@ -35,12 +43,37 @@ def main(argv=None) -> None:
     level = ExecutionLevel(load_params(overrides={"execution": {"clock_mode": args.mode}}), fix_log=fixes.write)
     svc = Service("execution", bind=args.bind)
     phase = {"name": ""}
+    last_sensors_t = [None]          # time of the last sensors tick handled
+    waiting_navs: list = []          # (msg, pending, wall time) of navs for a tick not yet sensed
 
-    def on_nav(msg, pending):
+    def answer_nav(msg):
         phase["name"] = msg.get("phase", "")
         est = level.on_nav(msg)
         est["type"] = "estimate"
         return est
+
+    def on_nav(msg, pending):
+        # The world sends tick k's sensors at the same time as tick k's sonar, so
+        # the nav that the sonar causes may overtake the sensors: it is held until
+        # they have been handled, so that every tick is sensors(k) then nav(k),
+        # whichever came first (a deterministic order).
+        t_last = last_sensors_t[0]
+        if t_last is None or msg["t"] > t_last + T_EPS_S:
+            waiting_navs.append((msg, pending, time.monotonic()))
+            return DEFER
+        return answer_nav(msg)
+
+    def release_navs(force_older_than_s=None):
+        keep = []
+        now = time.monotonic()
+        for msg, pending, since in waiting_navs:
+            t_last = last_sensors_t[0]
+            due = t_last is not None and msg["t"] <= t_last + T_EPS_S
+            if due or (force_older_than_s is not None and now - since > force_older_than_s):
+                svc.reply(pending, answer_nav(msg))
+            else:
+                keep.append((msg, pending, since))
+        waiting_navs[:] = keep
 
     def on_sensors(msg, pending):
         if not msg["gyro_valid"]:
@@ -50,15 +83,19 @@ def main(argv=None) -> None:
         act = level.on_sensors(msg)
         act["type"] = "actuators"
         act["phase"] = phase["name"]
-        return act
+        last_sensors_t[0] = msg["t"]
+        svc.reply(pending, act)
+        release_navs()
+        return DEFER                 # already answered, before the held navs
 
     svc.on("nav", on_nav)
     svc.on("sensors", on_sensors)
     svc.install_signal_handlers()
     svc.announce()
-    idle = None
-    if args.mode == "realtime":
-        idle = lambda: level.check_watchdog(time.monotonic())  # noqa: E731
+    def idle():
+        release_navs(force_older_than_s=NAV_HOLD_MAX_S)     # no sensors are coming
+        if args.mode == "realtime":
+            level.check_watchdog(time.monotonic())
     try:
         svc.run(idle=idle, poll_ms=20)
     finally:

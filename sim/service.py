@@ -112,21 +112,24 @@ class SimService:
             self.dropped_pings += sum(1 for p in pings if not math.isfinite(p[3]))
             pings = [p for p in pings if math.isfinite(p[3])]
         c0 = time.perf_counter()
-        head = self.tactical.request(
-            "sonar", serve=self.svc, tick=self.tick, t=t,
-            ping_t=[p[0] for p in pings], ping_bearing=[p[1] for p in pings],
-            ping_range=[p[2] for p in pings], ping_psi=[p[3] for p in pings])
-        c1 = time.perf_counter()
-        w.set_head(head["mode"], head["center"], head["width"], head["step"])
         sens = w.sensors()
-        c2 = time.perf_counter()
         # a driver cannot put a non-finite reading on the wire: it flags it instead
         gyro_ok = math.isfinite(sens["psi"]) and math.isfinite(sens["r"])
-        act = self.execution.request("sensors", serve=self.svc, tick=self.tick, t=t,
-                                     psi=sens["psi"] if gyro_ok else 0.0,
-                                     r=sens["r"] if gyro_ok else 0.0, depth=sens["depth"],
-                                     gyro_valid=gyro_ok)
+        # tick k's sonar and sensors go out together; the execution level handles
+        # the sensors before any nav the sonar causes (docs/INTERFACES.md)
+        sonar_call = self.tactical.send_request(
+            "sonar", tick=self.tick, t=t,
+            ping_t=[p[0] for p in pings], ping_bearing=[p[1] for p in pings],
+            ping_range=[p[2] for p in pings], ping_psi=[p[3] for p in pings])
+        sensors_call = self.execution.send_request(
+            "sensors", tick=self.tick, t=t, psi=sens["psi"] if gyro_ok else 0.0,
+            r=sens["r"] if gyro_ok else 0.0, depth=sens["depth"], gyro_valid=gyro_ok)
+        c1 = time.perf_counter()
+        act = self.execution.wait_reply(sensors_call, serve=self.svc)
+        c2 = time.perf_counter()
+        head = self.tactical.wait_reply(sonar_call, serve=self.svc)
         c3 = time.perf_counter()
+        w.set_head(head["mode"], head["center"], head["width"], head["step"])
         truth = w.truth()
         row = dict(act)
         row.update({k: truth[k] for k in ("X", "Y", "psi", "u", "v", "r", "depth")})
@@ -138,9 +141,9 @@ class SimService:
         self.sonar_log.fh.flush()
         c4 = time.perf_counter()
         cost = self.cost_s
-        cost["tactical"] += c1 - c0
-        cost["execution"] += c3 - c2
-        cost["world"] += c4 - c3 + c2 - c1
+        cost["execution"] += c2 - c1
+        cost["tactical"] += c3 - c2
+        cost["world"] += c4 - c3 + c1 - c0
         self.tick += 1
         if head["end"]:
             self.stop("mission ended")
