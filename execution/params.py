@@ -258,6 +258,14 @@ class ExecutionParams:
         Default 10.0: the unmodelled open-screw lag (section 7) makes the
         model's X error between fixes large while the screws work hard
         (paper_tank: 0.05-0.08 m/s innovation rates at 11-16 V).
+    current_quiet_grace_s : float
+        Ticks this soon after a fix do not break a quiet interval, s.
+        Default 3.0: right after a reset (eq 24) the controller corrects
+        with a short kick of the screws (up to ~16 V, |u^| up to ~0.06 m/s
+        for about 2 s); without this grace every interval of a vehicle held
+        off its set-point by a wrong current estimate counts as busy and the
+        estimate is never corrected (seen with the sparse sonar: held 0.3 m
+        short of pose 5 for 150 s).
     """
 
     vehicle: VehicleParams
@@ -286,6 +294,7 @@ class ExecutionParams:
     current_max_interval_s: float = 15.0
     current_quiet_speed_m_s: float = 0.05
     current_quiet_volts: float = 10.0
+    current_quiet_grace_s: float = 3.0
 
     def __post_init__(self):
         _check_choice("execution.fix_mode", self.fix_mode, FIX_MODES)
@@ -313,7 +322,7 @@ class ExecutionParams:
                                   f"execution.{name}")
         for name in ("current_gain", "current_max_m_s",
                      "current_min_interval_s", "current_quiet_speed_m_s",
-                     "current_quiet_volts"):
+                     "current_quiet_volts", "current_quiet_grace_s"):
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or isinstance(v, bool) \
                     or not math.isfinite(v) or v < 0:

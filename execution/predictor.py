@@ -273,6 +273,7 @@ class Predictor:
         self.stale_fixes = 0
         self.current_updates = 0
         self._cur_on = params.current_estimation
+        self._grace = params.current_quiet_grace_s
         # (X, Y, u, v, P, cX, cY, t_fix, quiet) before the first tick
         self._init = (0.0, 0.0, 0.0, 0.0, params.model_var_initial_m2,
                       0.0, 0.0, -math.inf, False)
@@ -423,7 +424,9 @@ class Predictor:
             nxt = advance(self.vp, X, Y, u, v, P, rec[_UX], rec[_UBLR],
                           rec[_USLR], t0, t1, rec[_T], rec[_PSI], kpsi,
                           self._var_rate, self._sub)
-        return nxt + (cX, cY, tf, q and (quiet or t1 <= t0))
+        # a tick within the grace after the last fix does not break the
+        # interval's quiet (ExecutionParams.current_quiet_grace_s)
+        return nxt + (cX, cY, tf, q and (quiet or t1 <= t0 or t1 - tf <= self._grace))
 
     def _update(self, state, Xv, Yv, T):
         """Eq 22 (eq 24 in reset mode) on a state tuple, and the current

@@ -178,9 +178,10 @@ def test_only_quiet_intervals_update_and_current_enters_eq5_when_quiet():
     quiet ticks the prediction drifts by u_c^ dt (eq 5)."""
     pred = Predictor(P)
     pred.add_fix(0.0, 0.0, 0.0)
+    busy = int(round((P.current_quiet_grace_s + 0.5) / DT))   # after the grace
     for k in range(41):
         pred.step(k * DT, 0.0, 0.0)
-        pred.set_control(0.0, 0.0, 0.0, quiet=(k != 20))
+        pred.set_control(0.0, 0.0, 0.0, quiet=(k != busy))
     pred.add_fix(40 * DT, 0.0, 0.08)
     assert pred.current == (0.0, 0.0) and pred.current_updates == 0
     for k in range(41, 81):
@@ -199,6 +200,22 @@ def test_only_quiet_intervals_update_and_current_enters_eq5_when_quiet():
         pred.step(k * DT, 0.0, 0.0)
         pred.set_control(0.0, 0.0, 0.0, quiet=False)
     assert pred.estimate()[1] - Y0 == pytest.approx(cY * 1.1, rel=1e-9)
+
+
+def test_busy_ticks_in_the_grace_after_a_fix_do_not_break_the_interval():
+    """The correction kick right after a reset (eq 24) is busy; within
+    current_quiet_grace_s it does not stop the interval from counting."""
+    grace_ticks = int(P.current_quiet_grace_s / DT)
+    for busy_until, counts in ((grace_ticks - 1, True), (grace_ticks + 2, False)):
+        pred = Predictor(P)
+        pred.add_fix(0.0, 0.0, 0.0)
+        for k in range(41):
+            pred.step(k * DT, 0.0, 0.0)
+            pred.set_control(0.0, 0.0, 0.0, quiet=k > busy_until)
+        pred.add_fix(40 * DT, 0.0, 0.08)
+        assert (pred.current_updates == 1) is counts, (busy_until, pred.current)
+        if counts:
+            assert pred.current[1] == pytest.approx(P.current_gain * 0.02)
 
 
 def test_delayed_fix_replay_carries_the_current_estimate():
@@ -222,6 +239,7 @@ def test_delayed_fix_replay_carries_the_current_estimate():
                                      ("current_gain", 1.5),
                                      ("current_max_m_s", -0.1),
                                      ("current_quiet_volts", math.inf),
+                                     ("current_quiet_grace_s", -1.0),
                                      ("current_max_interval_s", 0.5),
                                      ("current_estimation", 1)])
 def test_bad_current_params_name_the_key(key, val):
