@@ -1,0 +1,20 @@
+"""The paper's finding (a), section 7, holds in the default world: with the
+unshrouded rear screws the model over-predicts the X displacement at the first
+fix of the long move to pose 5 (ratio in the band of PAPER_NOTES, 1.6-2.9),
+the Y prediction stays right, and every run still succeeds (seeds 1-3).
+``tools/calibrate_lag.py --default-only --check`` decides it from the runs."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+from bridge.testing import ROOT, child_env
+
+
+def test_finding_a_holds_on_the_default_lag(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "tools.calibrate_lag", "--default-only", "--check",
+                           "--out", str(tmp_path), "--runs", str(tmp_path / "runs")], capture_output=True, text=True, cwd=ROOT,
+                          env=child_env(), timeout=600)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-2000:]
+    assert "finding holds" in proc.stdout
