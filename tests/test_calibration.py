@@ -14,7 +14,7 @@ from bridge.testing import ROOT, child_env
 
 def test_finding_a_holds_on_the_default_lag(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "tools.calibrate_lag", "--default-only", "--check",
-                           "--out", str(tmp_path), "--runs", str(tmp_path / "runs")], capture_output=True, text=True, cwd=ROOT,
+                           "--runs", str(tmp_path / "runs")], capture_output=True, text=True, cwd=ROOT,
                           env=child_env(), timeout=600)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-2000:]
     assert "finding holds" in proc.stdout
