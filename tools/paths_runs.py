@@ -14,11 +14,12 @@ run that should follow it, with mechanisms that exist today:
 | ``no_progress`` | a copy with that phase's ``no_progress`` = `FORCE_NO_PROGRESS_S` |
 | ``target_lost`` (pose, station) | the sonar goes silent (``sonar.fail_mode=silent``) `SONAR_FAIL_DELAY_S` after the phase began in the nominal run |
 | ``fault`` (sweep) | the sonar goes silent when the phase began in the nominal run (or is already silent): the tactical level's silence fault |
+| ``fault`` (pose, station, surface, wait) | the gyro fails (``sensors.gyro_fail_mode=nan``) `GYRO_FAIL_DELAY_S` after the phase began in the nominal run: the execution level's gyro fault (thrusters off, latched) |
 
-A path with a step no mechanism can force (a ``fault`` in a dive, pose,
-station or surface phase: the only fault source reachable from the scenario
-is the sonar, and a silent sonar in a pose phase loses the target first) is
-reported ``not forceable`` with the reason, and not run. Every other path
+After a gyro fault the thrusters stay off, so a later ``reached`` or
+``target_found`` (or a second fault) cannot be forced; a path with such a
+step, or with any step no mechanism can force, is reported ``not forceable``
+with the reason, and not run. Every other path
 is run (lockstep, in parallel, each in its own folder) and reported
 ``exercised`` if the observed phase trace and terminal equal the path, else
 ``diverged`` with the trace that was observed.
@@ -43,6 +44,8 @@ FORCE_TIMEOUT_S = 2.0
 FORCE_NO_PROGRESS_S = 1.0
 #: The sonar goes silent this long after a pose/station phase began (nominal run), s.
 SONAR_FAIL_DELAY_S = 1.0
+#: The gyro fails this long after a dive/pose/station/surface phase began (nominal run), s.
+GYRO_FAIL_DELAY_S = 1.0
 #: Default output folder.
 OUT_DIR = os.path.join(ROOT, "runs", "regress", "paths")
 NATURAL = {"reached", "target_found"}
@@ -70,10 +73,13 @@ def plan(steps: list[dict], commands: dict, nominal: dict | None, scenario: str,
     """One run spec that forces this path, or (None, why not)."""
     edits: dict = {}
     fail_at = None
+    gyro_at = None
     natural_so_far = True
     for st in steps:
         ph, oc = st["phase"], st["outcome"]
         cmd = commands.get(ph, "?")
+        if gyro_at is not None and oc != "timeout":
+            return None, f"{ph}:{oc} after the gyro failed (the thrusters stay off)"
         if oc in NATURAL:
             if fail_at is not None and oc == "target_found":
                 return None, f"{ph}:{oc} after the sonar failed (a failure cannot end)"
@@ -84,9 +90,15 @@ def plan(steps: list[dict], commands: dict, nominal: dict | None, scenario: str,
         elif oc in ("target_lost", "fault"):
             if oc == "target_lost" and cmd not in ("pose", "station"):
                 return None, f"{ph}:{oc}: target_lost in a {cmd} phase"
+            if oc == "fault" and cmd == "dive":
+                return None, (f"{ph}:fault in a dive phase: a gyro fault there leaves the vehicle "
+                              "near the surface, so whether a later surface phase is reached is not decided")
             if oc == "fault" and cmd != "sweep":
-                return None, (f"{ph}:fault in a {cmd} phase: no injectable fault source "
-                              "(needs a fault hook, e.g. an execution-level fault at a given time)")
+                if not natural_so_far or nominal is None or ph not in nominal:
+                    return None, f"{ph}:{oc}: the phase's start time is unknown (not in the nominal run)"
+                gyro_at = nominal[ph] + GYRO_FAIL_DELAY_S
+                natural_so_far = False
+                continue
             if fail_at is None:
                 if not natural_so_far or nominal is None or ph not in nominal:
                     return None, f"{ph}:{oc}: the phase's start time is unknown (not in the nominal run)"
@@ -98,6 +110,8 @@ def plan(steps: list[dict], commands: dict, nominal: dict | None, scenario: str,
     spec = {"mission": mission, "scenario": scenario, "seed": seed, "overrides": []}
     if fail_at is not None:
         spec["overrides"] = ["sonar.fail_mode=silent", f"sonar.fail_at_s={fail_at:.2f}"]
+    if gyro_at is not None:
+        spec["overrides"] += ['sensors.gyro_fail_mode="nan"', f"sensors.gyro_fail_at_s={gyro_at:.2f}"]
     if edits:
         spec["mission_edits"] = edits
     return spec, ""
