@@ -27,7 +27,9 @@ from __future__ import annotations
 
 import argparse
 import collections
+import math
 import time
+import tomllib
 
 from bridge.client import Client
 from bridge.service import DEFAULT_BIND, DEFER, Service
@@ -169,6 +171,33 @@ class TacticalService:
             self.execution = None
 
 
+def parse_params(items: list[str]) -> dict:
+    """``['psi_sw_deg=120', 'n_min=4']`` -> ``{'psi_sw_rad': 2.094.., 'n_min': 4}``."""
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise SystemExit(f"--param {item!r}: expected NAME=VALUE")
+        try:
+            val = tomllib.loads(f"v = {value}")["v"]
+        except tomllib.TOMLDecodeError:
+            raise SystemExit(f"--param {item!r}: value is not a TOML number or boolean") from None
+        if key.endswith("_deg"):
+            key, val = key[:-4] + "_rad", math.radians(float(val))
+        out[key] = val
+    return out
+
+
+def make_params(changes: dict) -> TacticalParams:
+    """`TacticalParams` with ``changes``; an unknown name raises ``SystemExit``."""
+    known = set(TacticalParams.__dataclass_fields__)
+    bad = sorted(set(changes) - known)
+    if bad:
+        raise SystemExit(f"unknown TacticalParams field(s): {', '.join(bad)}")
+    return TacticalParams(**changes)
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--bind", default=DEFAULT_BIND, help="endpoint to bind (loopback by default)")
@@ -177,9 +206,13 @@ def main(argv=None) -> None:
                     help="wall-clock heartbeat period towards a waiting strategic level, s")
     ap.add_argument("--nav-period-ticks", type=int, default=NAV_PERIOD_TICKS,
                     help="longest run of ticks without a nav to the execution level")
+    ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                    help="change a TacticalParams field (NAME_deg=V for a NAME_rad field), "
+                         "e.g. psi_sw_deg=120")
     args = ap.parse_args(argv)
     ts = TacticalService(mode=args.mode, bind=args.bind, heartbeat_s=args.heartbeat_s,
-                         nav_period_ticks=args.nav_period_ticks)
+                         nav_period_ticks=args.nav_period_ticks,
+                         params=make_params(parse_params(args.param)) if args.param else None)
     ts.svc.install_signal_handlers(interrupt=True)
     ts.svc.announce()
     try:

@@ -20,7 +20,7 @@ endpoints, so runs in parallel never share a socket) in the folder
 ``tools.mission.run_mission``, all in the launcher, none in a level:
 
 - ``tactical``: the tactical service is started as
-  ``python -m tools.tactical_params_service --param NAME=VALUE`` (the same
+  ``python -m tactical.service --param NAME=VALUE`` (the same
   `TacticalService`, constructed with those `TacticalParams`);
 - ``mission_edits``: a copy of the mission file with the phases' options
   changed is written into the run folder and run instead (see
@@ -149,7 +149,7 @@ def run_spec(spec: dict, run_dir: str, figures: bool = False) -> dict:
         json.dump(spec, fh, indent=2)
 
     if spec.get("tactical"):
-        tactical_argv = [PY, "-m", "tools.tactical_params_service", "--mode", mode]
+        tactical_argv = [PY, "-m", "tactical.service", "--mode", mode]
         for k, v in spec["tactical"].items():
             tactical_argv += ["--param", f"{k}={json.dumps(v)}"]
     else:
@@ -263,7 +263,6 @@ def main(argv=None) -> int:
                     help="phase option in a copy of the mission, e.g. search.time_limit=2")
     ap.add_argument("--runs", default=os.path.join(ROOT, "runs"))
     args = ap.parse_args(argv)
-    from tools.tactical_params_service import parse_params  # noqa: F401 - same syntax
     tactical = {}
     for item in args.tactical:
         k, _, v = item.partition("=")
