@@ -120,63 +120,8 @@ def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
         json.dump({"name": scenario_name, "overrides": overrides, "resolved": scenario.to_dict()},
                   fh, indent=2)
 
-    launcher = Launcher(run_dir)
-    outcome, cause = "failure", ""
-    strategic_status = None
-    t_started = None
-    sim_status = {}
-    try:
-        set_args = [a for o in overrides for a in ("--set", o)]
-        launcher.start_services({
-            "execution": [PY, "-m", "execution.service", "--run-dir", run_dir, "--mode", mode],
-            "tactical": [PY, "-m", "tactical.service", "--mode", mode],
-            "sim": [PY, "-m", "sim.service", "--scenario", scenario_name, "--seed", str(seed),
-                    "--run-dir", run_dir, *set_args],
-        })
-        peers = {"execution": launcher.endpoints["execution"], "tactical": launcher.endpoints["tactical"]}
-        launcher.request("sim", "peers", **peers)
-        launcher.request("tactical", "peers", **peers)
-        strat = launcher.spawn("strategic", strategic_argv(
-            mission_path, tank, "--tactical", launcher.endpoints["tactical"], "--run-dir", run_dir),
-            stdout=subprocess.DEVNULL)
-        launcher.write_endpoints()
-        launcher.request("sim", "start", mode=mode, warp=float(warp), max_sim_time_s=float(max_sim_time_s))
-        t_started = time.monotonic()
-        deadline = t_started + max_wall_time_s
-        cause = monitor(launcher, strat, deadline, stall_timeout_s)
-        strategic_status = strat.poll()
-        t_done = time.monotonic()
-        if strategic_status == EXIT_SUCCESS:
-            outcome = "success"
-        elif not cause:
-            cause = {EXIT_FAILURE: "mission failed", EXIT_TRANSPORT: "strategic level lost the tactical level"
-                     }.get(strategic_status, f"strategic level exited with status {strategic_status}")
-        # the world stops ticking right after the end directive; wait for it
-        for _ in range(200):
-            try:
-                sim_status = launcher.request("sim", "status", timeout_s=1.0)
-            except Exception:  # noqa: BLE001 - the world may be gone already
-                break
-            if sim_status.get("ended") or not sim_status.get("running"):
-                break
-            time.sleep(0.005)
-    except KeyboardInterrupt:
-        cause = "interrupted by the user"
-        t_done = time.monotonic()
-    except LaunchError as exc:
-        cause = f"launch failed: {exc}"
-        t_done = time.monotonic()
-    finally:
-        codes = launcher.stop_all()
-    if outcome != "success" and cause and strategic_status not in (EXIT_SUCCESS, EXIT_FAILURE):
-        # not the strategic level's own, logged ending: the launcher tells what happened
-        log_launcher_fault(run_dir, cause, sim_status)
-    from tools.report import write_summary
-    summary = write_summary(
-        run_dir, mission=mission_name, scenario=scenario_name, seed=seed, mode=mode,
-        outcome=outcome, cause=cause, wall_time_s=time.monotonic() - wall0,
-        loop_wall_time_s=(t_done - t_started) if t_started else 0.0,
-        exit_codes=codes, figures=figures)
+    summary = execute_run(run_dir, mission_path, mission_name, tank, scenario_name, seed, mode, warp,
+                          overrides, max_sim_time_s, max_wall_time_s, stall_timeout_s, figures, wall0)
     if not quiet:
         print_summary(summary)
     return summary
@@ -252,6 +197,80 @@ def log_launcher_fault(run_dir: str, cause: str, sim_status: dict) -> None:
                        "outcome": "failure", "cause": cause})
     finally:
         log.close()
+
+
+def execute_run(run_dir: str, mission_path: str, mission_name: str, tank: str, scenario_name: str,
+                seed: int, mode: str, warp: float, overrides: list[str], max_sim_time_s: float,
+                max_wall_time_s: float, stall_timeout_s: float, figures: bool, wall0: float,
+                tactical_params: dict | None = None) -> dict:
+    """Start the services of one run in ``run_dir``, run the (validated) mission,
+    stop every process, write ``summary.json`` (and the figures); return the summary.
+
+    Shared by `run_mission` and the regression/campaign runner
+    (``tools/runcase.py``); ``tactical_params`` changes TacticalParams fields
+    (``python -m tactical.service --param NAME=VALUE``).
+    """
+    tactical_argv = [PY, "-m", "tactical.service", "--mode", mode]
+    for k, v in (tactical_params or {}).items():
+        tactical_argv += ["--param", f"{k}={json.dumps(v)}"]
+    launcher = Launcher(run_dir)
+    outcome, cause = "failure", ""
+    strategic_status = None
+    t_started = None
+    sim_status = {}
+    try:
+        set_args = [a for o in overrides for a in ("--set", o)]
+        launcher.start_services({
+            "execution": [PY, "-m", "execution.service", "--run-dir", run_dir, "--mode", mode],
+            "tactical": tactical_argv,
+            "sim": [PY, "-m", "sim.service", "--scenario", scenario_name, "--seed", str(seed),
+                    "--run-dir", run_dir, *set_args],
+        })
+        peers = {"execution": launcher.endpoints["execution"], "tactical": launcher.endpoints["tactical"]}
+        launcher.request("sim", "peers", **peers)
+        launcher.request("tactical", "peers", **peers)
+        strat = launcher.spawn("strategic", strategic_argv(
+            mission_path, tank, "--tactical", launcher.endpoints["tactical"], "--run-dir", run_dir),
+            stdout=subprocess.DEVNULL)
+        launcher.write_endpoints()
+        launcher.request("sim", "start", mode=mode, warp=float(warp), max_sim_time_s=float(max_sim_time_s))
+        t_started = time.monotonic()
+        deadline = t_started + max_wall_time_s
+        cause = monitor(launcher, strat, deadline, stall_timeout_s)
+        strategic_status = strat.poll()
+        t_done = time.monotonic()
+        if strategic_status == EXIT_SUCCESS:
+            outcome = "success"
+        elif not cause:
+            cause = {EXIT_FAILURE: "mission failed", EXIT_TRANSPORT: "strategic level lost the tactical level"
+                     }.get(strategic_status, f"strategic level exited with status {strategic_status}")
+        # the world stops ticking right after the end directive; wait for it
+        for _ in range(200):
+            try:
+                sim_status = launcher.request("sim", "status", timeout_s=1.0)
+            except Exception:  # noqa: BLE001 - the world may be gone already
+                break
+            if sim_status.get("ended") or not sim_status.get("running"):
+                break
+            time.sleep(0.005)
+    except KeyboardInterrupt:
+        cause = "interrupted by the user"
+        t_done = time.monotonic()
+    except LaunchError as exc:
+        cause = f"launch failed: {exc}"
+        t_done = time.monotonic()
+    finally:
+        codes = launcher.stop_all()
+    if outcome != "success" and cause and strategic_status not in (EXIT_SUCCESS, EXIT_FAILURE):
+        # not the strategic level's own, logged ending: the launcher tells what happened
+        log_launcher_fault(run_dir, cause, sim_status)
+    from tools.report import write_summary
+    summary = write_summary(
+        run_dir, mission=mission_name, scenario=scenario_name, seed=seed, mode=mode,
+        outcome=outcome, cause=cause, wall_time_s=time.monotonic() - wall0,
+        loop_wall_time_s=(t_done - t_started) if t_started else 0.0,
+        exit_codes=codes, figures=figures)
+    return summary
 
 
 def print_summary(s: dict) -> None:

@@ -12,9 +12,9 @@ as a *spec*, a JSON-able dict::
      "mission_edits": {"search": {"time_limit": 2.0}},  # phase options (optional)
      "max_sim_time_s": 3000.0, "max_wall_time_s": 600.0}
 
-`run_spec(spec, run_dir)` runs it exactly as ``tools/mission.py`` does (same
-services, same order of start-up, its ``monitor`` for dead or frozen
-processes and ``log_launcher_fault``, OS-chosen loopback
+`run_spec(spec, run_dir)` runs it exactly as ``tools/mission.py`` does (its
+``execute_run``: same services, same order of start-up, the same watch for
+dead or frozen processes, OS-chosen loopback
 endpoints, so runs in parallel never share a socket) in the folder
 ``run_dir`` it is given, and returns a small result dict. The differences from
 ``tools.mission.run_mission``, all in the launcher, none in a level:
@@ -38,18 +38,14 @@ import json
 import os
 import re
 import shlex
-import subprocess
 import sys
 import time
 
-from tools.mission import (EXIT_FAILURE, EXIT_SUCCESS, EXIT_TRANSPORT, MAX_SIM_TIME_S, MAX_WALL_TIME_S,
-                           PY, ROOT, STALL_TIMEOUT_S, MissionRefused, log_launcher_fault, monitor,
-                           resolve_mission, strategic_argv, tank_arg, validate_mission)
+from tools.mission import (MAX_SIM_TIME_S, MAX_WALL_TIME_S, ROOT, STALL_TIMEOUT_S, MissionRefused,
+                           execute_run, resolve_mission, tank_arg, validate_mission)
 
 #: (mission path, tank) pairs this process has validated already.
 VALIDATE_CACHE: set = set()
-#: Launcher poll period while the strategic level runs, s (as tools/mission.py).
-POLL_S = 0.005
 
 
 def edit_mission_text(text: str, edits: dict) -> str:
@@ -113,8 +109,6 @@ def run_spec(spec: dict, run_dir: str, figures: bool = False) -> dict:
     """
     from sim.scenario import ScenarioError, load_scenario
     from sim.service import parse_overrides
-    from bridge.launcher import LaunchError, Launcher
-    from tools.report import write_summary
 
     wall0 = time.monotonic()
     os.makedirs(run_dir)
@@ -148,62 +142,10 @@ def run_spec(spec: dict, run_dir: str, figures: bool = False) -> dict:
     with open(os.path.join(run_dir, "spec.json"), "w", encoding="utf-8") as fh:
         json.dump(spec, fh, indent=2)
 
-    if spec.get("tactical"):
-        tactical_argv = [PY, "-m", "tactical.service", "--mode", mode]
-        for k, v in spec["tactical"].items():
-            tactical_argv += ["--param", f"{k}={json.dumps(v)}"]
-    else:
-        tactical_argv = [PY, "-m", "tactical.service", "--mode", mode]
-
-    launcher = Launcher(run_dir)
-    outcome, cause, t_started, t_done = "failure", "", None, time.monotonic()
-    status, st = None, {}
-    try:
-        set_args = [a for o in overrides for a in ("--set", o)]
-        launcher.start_services({
-            "execution": [PY, "-m", "execution.service", "--run-dir", run_dir, "--mode", mode],
-            "tactical": tactical_argv,
-            "sim": [PY, "-m", "sim.service", "--scenario", scenario_name, "--seed", str(seed),
-                    "--run-dir", run_dir, *set_args],
-        })
-        peers = {"execution": launcher.endpoints["execution"], "tactical": launcher.endpoints["tactical"]}
-        launcher.request("sim", "peers", **peers)
-        launcher.request("tactical", "peers", **peers)
-        strat = launcher.spawn("strategic", strategic_argv(
-            mission_path, tank, "--tactical", launcher.endpoints["tactical"], "--run-dir", run_dir),
-            stdout=subprocess.DEVNULL)
-        launcher.write_endpoints()
-        launcher.request("sim", "start", mode=mode, warp=1.0, max_sim_time_s=max_sim)
-        t_started = time.monotonic()
-        cause = monitor(launcher, strat, t_started + max_wall,
-                        float(spec.get("stall_timeout_s", STALL_TIMEOUT_S)))
-        status = strat.poll()
-        t_done = time.monotonic()
-        if status == EXIT_SUCCESS:
-            outcome = "success"
-        elif not cause:
-            cause = {EXIT_FAILURE: "mission failed", EXIT_TRANSPORT: "strategic level lost the tactical level"
-                     }.get(status, f"strategic level exited with status {status}")
-        for _ in range(200):
-            try:
-                st = launcher.request("sim", "status", timeout_s=1.0)
-            except Exception:  # noqa: BLE001 - the world may be gone already
-                break
-            if st.get("ended") or not st.get("running"):
-                break
-            time.sleep(POLL_S)
-    except LaunchError as exc:
-        cause = f"launch failed: {exc}"
-        t_done = time.monotonic()
-    finally:
-        codes = launcher.stop_all()
-    if outcome != "success" and cause and status not in (EXIT_SUCCESS, EXIT_FAILURE):
-        log_launcher_fault(run_dir, cause, st)      # as tools/mission.py does
-    summary = write_summary(
-        run_dir, mission=mission_name, scenario=scenario_name, seed=seed, mode=mode,
-        outcome=outcome, cause=cause, wall_time_s=time.monotonic() - wall0,
-        loop_wall_time_s=(t_done - t_started) if t_started else 0.0,
-        exit_codes=codes, figures=figures)
+    summary = execute_run(run_dir, mission_path, mission_name, tank, scenario_name, seed, mode, 1.0,
+                          overrides, max_sim, max_wall,
+                          float(spec.get("stall_timeout_s", STALL_TIMEOUT_S)), figures, wall0,
+                          tactical_params=spec.get("tactical"))
     small = {k: v for k, v in summary.items() if k != "fixes"}
     return {**base, "outcome": summary["outcome"], "cause": summary["cause"], "summary": small}
 
