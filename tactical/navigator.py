@@ -72,7 +72,8 @@ class TacticalNavigator:
         self.seg = Segmenter.from_params(self.p)
         self.manager = SonarManager(self.p)
         self.counters = {"pings": 0, "invalid_pings": {}, "ignored_pings": 0, "segments": 0,
-                         "cylinders": 0, "fixes": 0, "rejected_fixes": 0, "not_cylinder": {}}
+                         "cylinders": 0, "fixes": 0, "rejected_fixes": 0, "reaccepted_fixes": 0,
+                         "not_cylinder": {}}
         # directive in force
         self.action = "none"
         self.X_com = 0.0
@@ -97,6 +98,7 @@ class TacticalNavigator:
         self._last_feasible_t = -math.inf
         # fixes: (T_s, X_m, Y_m, psi_rad)
         self._fixes: list = []
+        self._gate_rejected: list = []     # (X, Y) of the consecutive fixes the gate refused
         self._tick_fix = None
         self._lost = False
         self._tick_new_track = False
@@ -178,12 +180,26 @@ class TacticalNavigator:
         T, R, psi_s, psi = segment_centre(seg, p.bearing_from_edges)
         X, Y = vehicle_position(R, psi_s, psi, p.x_s_m, p.y_s_m, p.r_cyl_m)
         if math.isfinite(p.fix_gate_m) and self._fixes and self._have_est:
+            # the fix gate (TacticalParams.fix_gate_*): an implausible jump from the
+            # prediction is not applied, unless enough rejected fixes agree
             e = self._est
             d = math.hypot(X - e["X_hat"], Y - e["Y_hat"])
-            if d > p.fix_gate_m:
-                c["rejected_fixes"] += 1
-                self._note(f"tactical: fix at T={T:.2f} s rejected, {d:.2f} m from the estimate")
-                return
+            recent = T - self._fixes[-1][0] <= p.fix_gate_window_s
+            if d > p.fix_gate_m and recent:
+                agree = [q for q in self._gate_rejected if math.hypot(q[0] - X, q[1] - Y) <= p.fix_gate_m]
+                if len(agree) + 1 >= p.fix_gate_reaccept:
+                    c["reaccepted_fixes"] += 1
+                    self._note(f"tactical: fix at T={T:.2f} s accepted after {len(agree)} agreeing "
+                               f"rejections, {d:.2f} m from the estimate")
+                    self._gate_rejected.clear()
+                else:
+                    c["rejected_fixes"] += 1
+                    self._gate_rejected.append((X, Y))
+                    del self._gate_rejected[:-p.fix_gate_reaccept]
+                    self._note(f"tactical: fix at T={T:.2f} s rejected, {d:.2f} m from the estimate")
+                    return
+            else:
+                self._gate_rejected.clear()
         self._tick_fix = (T, X, Y, psi)
 
     def on_sonar(self, msg: dict) -> dict:

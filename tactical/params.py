@@ -172,9 +172,21 @@ class TacticalParams:
         (one revolution at 0.9 deg).
     fix_gate_m : float
         A fix farther than this from the execution level's current estimate
-        is rejected (counted in ``rejected_fixes``), m. Default ``inf``: no
-        gate (the paper trusts every identified cylinder; with K = 1 a
-        rejected good fix would let the model drift further).
+        is rejected (counted in ``rejected_fixes``, not applied), m: e.g. a
+        wall segment mistaken for the cylinder. Default 1.5 m: the largest
+        model-versus-sonar difference at a fix in normal runs was 0.9 m
+        (paper_tank, open screws) and 1.2 m (noisy sonar after a long
+        re-search). ``inf`` switches the gate off (the paper trusts every
+        identified cylinder).
+    fix_gate_window_s : float
+        The gate applies only while the last accepted fix is at most this
+        old, s: after a longer gap the estimate itself is doubtful. Default
+        30 s.
+    fix_gate_reaccept : int
+        This many consecutive rejected fixes that agree with each other
+        (within ``fix_gate_m``) are taken as the truth and the last one is
+        accepted, so that a drifted estimate cannot lock out good fixes.
+        Default 3.
     depth_tol_m : float
         ``depth_reached`` when |depth - depth_com| is below this, m.
         Default 0.05 m.
@@ -214,7 +226,9 @@ class TacticalParams:
     pass_gap_rad: float = math.radians(5.0)
     pass_gap_s: float = 0.5
     segment_store_max: int = 400
-    fix_gate_m: float = math.inf
+    fix_gate_m: float = 1.5
+    fix_gate_window_s: float = 30.0
+    fix_gate_reaccept: int = 3
     depth_tol_m: float = 0.05
     surface_tol_m: float = 0.05
     sonar_silence_s: float = 30.0
@@ -235,7 +249,7 @@ class TacticalParams:
                 if f.name != "fix_gate_m" and not math.isfinite(val):
                     raise TacticalParamError(f"TacticalParams.{f.name} must be finite, got {val!r}")
         positive = ("dr_m", "r_max_m", "r_cyl_m", "psi_sw_rad", "head_step_rad",
-                    "reacquire_timeout_s", "pass_gap_rad", "pass_gap_s", "fix_gate_m",
+                    "reacquire_timeout_s", "pass_gap_rad", "pass_gap_s", "fix_gate_m", "fix_gate_window_s",
                     "depth_tol_m", "surface_tol_m", "sonar_silence_s")
         for name in positive:
             if getattr(self, name) <= 0:
@@ -243,7 +257,8 @@ class TacticalParams:
         for name in ("front_margin_m", "centre_margin_m", "recentre_tol_rad"):
             if getattr(self, name) < 0:
                 raise TacticalParamError(f"TacticalParams.{name} must be >= 0, got {getattr(self, name)!r}")
-        for name in ("n_min", "n_init", "n_max", "n_cyl_min", "segment_store_max", "log_every"):
+        for name in ("n_min", "n_init", "n_max", "n_cyl_min", "segment_store_max", "log_every",
+                     "fix_gate_reaccept"):
             if getattr(self, name) < 1:
                 raise TacticalParamError(f"TacticalParams.{name} must be >= 1, got {getattr(self, name)!r}")
         if self.n_cyl_min > self.n_max:

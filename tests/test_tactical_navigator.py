@@ -275,3 +275,41 @@ def test_fix_gate_rejects_far_fixes():
     # the estimate now says the vehicle is 1 m away from where the sonar puts it
     drive(nav, POSE1, 100, t0=15.0, est_pose=(POSE1[0] - 1.0, POSE1[1], 0.0))
     assert nav.counters["rejected_fixes"] >= 1
+
+
+def test_default_fix_gate_rejects_a_jump_counts_it_and_reaccepts_agreeing_fixes():
+    """A fix 2 m from the prediction (e.g. a wall segment taken for the
+    cylinder) is not applied and is counted; once fix_gate_reaccept fixes in a
+    row agree with each other, the estimate is the doubtful one and the fix is
+    applied."""
+    drive.head = Head(math.radians(1.8))
+    p = TacticalParams()
+    assert math.isfinite(p.fix_gate_m) and p.fix_gate_m < 2.0
+    nav = TacticalNavigator(p)
+    nav.on_directive(directive("hold", X=2.13, Y=-2.13))
+    drive(nav, POSE1, 150)
+    assert nav.counters["fixes"] >= 1 and nav.counters["rejected_fixes"] == 0
+    # 2 m off along the line of sight, so the sector (eq 21) still covers the cylinder
+    off = 2.0 / math.sqrt(2.0)
+    navs, _ = drive(nav, POSE1, 600, t0=15.0, est_pose=(POSE1[0] - off, POSE1[1] + off, 0.0))
+    rejected = nav.counters["rejected_fixes"]
+    assert rejected >= p.fix_gate_reaccept - 1
+    assert nav.counters["reaccepted_fixes"] >= 1
+    sent = [m for m in navs if m["fix"]]
+    # only the re-accepted ones reach the execution level, each near the truth
+    assert len(sent) == nav.counters["reaccepted_fixes"]
+    assert all(math.hypot(m["fix_X"] - POSE1[0], m["fix_Y"] - POSE1[1]) < 0.1 for m in sent)
+
+
+def test_fix_gate_does_not_apply_after_a_long_gap():
+    drive.head = Head(math.radians(1.8))
+    p = TacticalParams()
+    nav = TacticalNavigator(p)
+    nav.on_directive(directive("hold", X=2.13, Y=-2.13))
+    drive(nav, POSE1, 150)
+    before = nav.counters["fixes"]
+    # the next fixes come after the gate's window: trusted even 2 m from the estimate
+    navs, _ = drive(nav, POSE1, 150, t0=15.0 + p.fix_gate_window_s + 5.0,
+                    est_pose=(POSE1[0] - 2.0, POSE1[1], 0.0))
+    assert nav.counters["fixes"] > before
+    assert any(m["fix"] for m in navs[:80])
