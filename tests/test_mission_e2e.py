@@ -155,3 +155,21 @@ def test_lost_target_takes_recovery_and_abort_path_and_ends_safe(tmp_path):
     assert all(last[k] == 0.0 for k in ("v_ls", "v_rs", "v_blr", "v_slr", "v_vert")), last
     assert last["depth"] < 0.1          # surfaced (the abort phase surfaces first)
     assert math.isfinite(last["X"])
+
+
+def test_two_runs_at_once_do_not_clash(tmp_path):
+    runs = [str(tmp_path / f"runs{i}") for i in (1, 2)]
+    procs = [subprocess.Popen([sys.executable, "-m", "tools.mission", "--runs", r, "--no-figures",
+                               "--mission", "station_keep", "--seed", str(i + 1)],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+                              env=child_env()) for i, r in enumerate(runs)]
+    outs = [p.communicate(timeout=300) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], outs
+    eps = []
+    for r in runs:
+        run_dir = os.path.realpath(os.path.join(r, "latest"))
+        with open(os.path.join(run_dir, "endpoints.json"), encoding="utf-8") as fh:
+            eps.append(set(json.load(fh)["endpoints"].values()))
+        with open(os.path.join(run_dir, "summary.json"), encoding="utf-8") as fh:
+            assert json.load(fh)["outcome"] == "success"
+    assert not (eps[0] & eps[1]), eps
