@@ -6,7 +6,7 @@ detection by the sonar manager, Figure 3 segmentation, the Figure 4 test
 and, when a cylinder closes, the eq 19-20 fix), over n pings of a sector
 sweep about the cylinder from Table 1 pose 1 (key ``ping_us_tactical`` for
 ``make bench``; goal < 50 us). The pings are ray-cast here against the
-paper's tank so the benchmark needs nothing from ``sim/``.
+paper's tank with the world's own ray caster (``sim.sonar.ray_range``).
 Run ``python -m tactical.bench`` for a JSON line.
 """
 
@@ -19,9 +19,10 @@ import time
 
 from tactical.navigator import TacticalNavigator
 from tactical.params import TacticalParams
+from sim.sonar import ray_range as _sim_ray_range
 from tactical.relpos import scan_direction, wrap_pi
 
-__all__ = ["bench_ping", "ray_range", "main"]
+__all__ = ["bench_ping", "main"]
 
 #: Tank walls (X_min, X_max, Y_min, Y_max) in the nav frame, m (PAPER_NOTES 7).
 BENCH_WALLS_M = (-3.04, 2.96, -3.0, 3.0)
@@ -29,29 +30,9 @@ BENCH_WALLS_M = (-3.04, 2.96, -3.0, 3.0)
 BENCH_POSE = (2.13, -2.13, 0.0)
 
 
-def ray_range(px_m: float, py_m: float, theta_rad: float, r_cyl_m: float,
-              walls_m: tuple = BENCH_WALLS_M) -> float:
-    """Distance from (px, py) along nav direction theta to the first of the
-    cylinder (radius r_cyl at the origin) and the walls, m."""
-    dx, dy = math.cos(theta_rad), math.sin(theta_rad)
-    best = math.inf
-    b = px_m * dx + py_m * dy
-    c = px_m * px_m + py_m * py_m - r_cyl_m * r_cyl_m
-    disc = b * b - c
-    if disc >= 0.0 and c > 0.0:
-        s = -b - math.sqrt(disc)
-        if s > 0.0:
-            best = s
-    x0, x1, y0, y1 = walls_m
-    if dx > 1e-15:
-        best = min(best, (x1 - px_m) / dx)
-    elif dx < -1e-15:
-        best = min(best, (x0 - px_m) / dx)
-    if dy > 1e-15:
-        best = min(best, (y1 - py_m) / dy)
-    elif dy < -1e-15:
-        best = min(best, (y0 - py_m) / dy)
-    return best
+def ray_range(px_m: float, py_m: float, theta_rad: float, r_cyl_m: float) -> float:
+    """Range from (px, py) along nav direction theta to the cylinder or a wall of the bench tank, m."""
+    return _sim_ray_range(px_m, py_m, theta_rad, BENCH_WALLS_M, r_cyl_m)
 
 
 def _sector_pings(n: int, p: TacticalParams) -> list:
