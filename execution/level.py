@@ -100,6 +100,7 @@ class ExecutionLevel:
         self.watchdog = Watchdog(params)
         self.mode = "off"
         self.z_com = (0.0, 0.0, 0.0)
+        self._holding = False      # latched: the vehicle has settled on the set-point in force
         self.depth_com = 0.0
         self.fault = ""
         self._psi = 0.0
@@ -137,6 +138,8 @@ class ExecutionLevel:
             T = _num(msg, "fix_t")
             Xv = _num(msg, "fix_X")
             Yv = _num(msg, "fix_Y")
+        if mode != self.mode or z_com != self.z_com:
+            self._holding = False          # a new set-point: the current is learnt afresh to be used
         self.mode = mode
         self.z_com = z_com
         self.depth_com = d_com
@@ -197,13 +200,22 @@ class ExecutionLevel:
         # quiet tick (ExecutionParams.current_*): holding near the set-point,
         # judged on the estimate now and the rear-screw voltages in force;
         # only then does the current estimate enter the control and eq 5
-        quiet = (p.current_estimation and self.mode == "hold"
-                 and not fault and self.predictor.fixes > 0
-                 and abs(u) <= p.current_quiet_speed_m_s
-                 and abs(v) <= p.current_quiet_speed_m_s
-                 and abs(self._volts[0]) <= p.current_quiet_volts
+        slow = (p.current_estimation and self.mode == "hold"
+                and not fault and self.predictor.fixes > 0
+                and abs(u) <= p.current_quiet_speed_m_s
+                and abs(v) <= p.current_quiet_speed_m_s)
+        # The current enters the control and eq 5 once the vehicle has settled
+        # on the set-point in force (latched until the set-point or the mode
+        # changes). Gating it tick by tick on the speed or the voltages it
+        # itself produces made a limit cycle (the screws flipping between about
+        # +13 and -10 V every tick). Whether a tick counts for the estimate's
+        # update (quiet) still depends on the speed and the screw voltages.
+        if slow:
+            self._holding = True
+        holding = self._holding and p.current_estimation and self.mode == "hold" and not fault
+        quiet = (slow and abs(self._volts[0]) <= p.current_quiet_volts
                  and abs(self._volts[1]) <= p.current_quiet_volts)
-        cur = self.predictor.current if quiet else (0.0, 0.0)
+        cur = self.predictor.current if holding else (0.0, 0.0)
         ctrl = (0.0, 0.0, 0.0)
         v_vert = 0.0
         sig = (0.0, 0.0, 0.0)
@@ -220,7 +232,7 @@ class ExecutionLevel:
                 ctrl, sig = out
         volts = allocation.to_voltages(ctrl, vp.v_max)
         applied = allocation.to_control(*volts)
-        self.predictor.set_control(*applied, quiet=quiet)
+        self.predictor.set_control(*applied, quiet=quiet, drift=holding)
         self._volts = volts
         self._ctrl = applied
         self._v_vert = v_vert

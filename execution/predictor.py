@@ -66,9 +66,10 @@ __all__ = ["Predictor", "advance", "fix_gain", "current_update",
 # rec[_X:_S_END] is (X, Y, u, v, P, cX, cY, t_fix, quiet): position, body
 # rates, model variance, the current estimate (nav frame), the time of the
 # last fix applied and whether every tick since it was quiet. The inputs
-# part is the control vector, the gyro reading and the tick's quiet flag.
+# part is the control vector, the gyro reading, the tick's quiet flag (counts
+# for the current's update) and its drift flag (the current enters eq 5).
 (_T, _X, _Y, _U, _V, _P, _CX, _CY, _TF, _Q,
- _UX, _UBLR, _USLR, _PSI, _R, _QT) = range(16)
+ _UX, _UBLR, _USLR, _PSI, _R, _QT, _DR) = range(17)
 _S_END = _Q + 1
 
 
@@ -330,7 +331,7 @@ class Predictor:
         """
         done = []
         if not self._hist:
-            self._hist.append([t, *self._init, 0.0, 0.0, 0.0, psi, r, False])
+            self._hist.append([t, *self._init, 0.0, 0.0, 0.0, psi, r, False, False])
         else:
             a = self._hist[-1]
             if t <= a[_T]:
@@ -349,7 +350,7 @@ class Predictor:
                 self._applied.append((T, Xv, Yv))
                 t0 = T
             state = self._adv(state, a, t0, t, kpsi)
-            self._hist.append([t, *state, 0.0, 0.0, 0.0, psi, r, False])
+            self._hist.append([t, *state, 0.0, 0.0, 0.0, psi, r, False, False])
         # a fix stamped exactly at this tick
         while self._pending and self._pending[0][0] <= t:
             T, Xv, Yv = self._pending.pop(0)
@@ -357,19 +358,22 @@ class Predictor:
         self._trim()
         return done
 
-    def set_control(self, ux, ublr, uslr, quiet=False):
+    def set_control(self, ux, ublr, uslr, quiet=False, drift=None):
         """Store the control vector (V^2, eq 6) applied from the last tick
         on; the next :meth:`step` integrates with it.
 
         ``quiet``: the vehicle holds near its set-point over this tick (the
         level's test, see ``ExecutionParams.current_quiet_*``); a fix
         interval whose ticks were all quiet updates the current estimate.
+        ``drift``: the current estimate enters eq 5 over this tick (the
+        control assumed it); default: the same as ``quiet``.
         """
         rec = self._hist[-1]
         rec[_UX] = ux
         rec[_UBLR] = ublr
         rec[_USLR] = uslr
         rec[_QT] = bool(quiet)
+        rec[_DR] = bool(quiet if drift is None else drift)
 
     # -- fixes -------------------------------------------------------------
     def add_fix(self, T, Xv, Yv):
@@ -415,8 +419,8 @@ class Predictor:
     def _adv(self, state, rec, t0, t1, kpsi):
         X, Y, u, v, P, cX, cY, tf, q = state
         quiet = rec[_QT]
-        # the current enters eq 5 over quiet ticks only (module doc)
-        if quiet:
+        # the current enters eq 5 over the ticks whose control assumed it (module doc)
+        if rec[_DR]:
             nxt = advance(self.vp, X, Y, u, v, P, rec[_UX], rec[_UBLR],
                           rec[_USLR], t0, t1, rec[_T], rec[_PSI], kpsi,
                           self._var_rate, self._sub, cX, cY)

@@ -173,3 +173,14 @@ def test_two_runs_at_once_do_not_clash(tmp_path):
         with open(os.path.join(run_dir, "summary.json"), encoding="utf-8") as fh:
             assert json.load(fh)["outcome"] == "success"
     assert not (eps[0] & eps[1]), eps
+
+
+def test_screw_voltages_do_not_chatter(five_pose):
+    """The boundary layer (eqs 13-17, sat(sigma/phi)) is there against chatter:
+    tick-to-tick reversals of the screw voltage by more than 3 V stay rare (a
+    limit cycle in the current-estimate gating once flipped the screws between
+    about +13 and -10 V every tick, 23 % of the ticks)."""
+    _, run_dir, _, _ = five_pose
+    v = [r["v_ls"] for r in read_csv(os.path.join(run_dir, "telemetry.csv"))]
+    reversals = sum(1 for a, b, c in zip(v, v[1:], v[2:]) if (b - a) * (c - b) < 0 and abs(b - a) > 3.0)
+    assert reversals < 0.05 * len(v), (reversals, len(v))

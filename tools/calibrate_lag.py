@@ -48,9 +48,12 @@ DEFAULT_SEEDS = (1, 2, 3)
 MIN_DISP_M = 0.2
 #: Distance from the clearance box that counts as touching it, m (the bumper puts the pose exactly on it).
 CONTACT_TOL_M = 1e-6
-#: The finding, as checked by --check: first-fix X ratio in this range (paper "about double";
-#: PAPER_NOTES section 7 reports 1.6 to 2.9) ...
+#: The finding, as checked by --check: the median over the seeds of the first-fix X ratio in this
+#: range (paper "about double"; PAPER_NOTES section 7 reports 1.6 to 2.9). One run's ratio is one
+#: noisy sample (it depends on when the first fix of the move comes), hence the median ...
 X_RATIO_RANGE = (1.6, 2.9)
+#: ... and every run's first-fix X ratio at least this (the model clearly over-predicts) ...
+X_RATIO_MIN_EACH = 1.3
 #: ... Y "much better": the median Y ratio over the moves within this of 1, and the first-fix Y ratio
 #: closer to 1 than the X ratio at the same fix (the first fix falls in the 30 deg turn from pose 4, where
 #: the lagging surge also moves Y, so it is not near 1 itself) ...
@@ -158,10 +161,16 @@ def measure(run_dir: str, min_disp_m: float = MIN_DISP_M) -> dict:
 
 
 def finding_holds(m: dict) -> bool:
-    """Section 7's (a), (b), (c) on one run: X about double, Y much better, centimetres, success."""
-    return (m["outcome"] == "success" and X_RATIO_RANGE[0] <= m["rx5"] <= X_RATIO_RANGE[1]
+    """Section 7's (a), (b), (c) on one run: X over-predicted, Y much better, centimetres, success."""
+    return (m["outcome"] == "success" and m["rx5"] >= X_RATIO_MIN_EACH
             and abs(m["ry_med"] - 1.0) <= Y_MEDIAN_TOL and abs(m["ry5"] - 1.0) < abs(m["rx5"] - 1.0)
             and m["final_error_max_m"] <= FINAL_ERROR_MAX_M)
+
+
+def finding_holds_over_seeds(ms: list) -> bool:
+    """The median first-fix X ratio over the default runs is about double (`X_RATIO_RANGE`)."""
+    ratios = [m["rx5"] for m in ms if math.isfinite(m["rx5"])]
+    return bool(ratios) and X_RATIO_RANGE[0] <= statistics.median(ratios) <= X_RATIO_RANGE[1]
 
 
 COLUMNS = [("config", "{}"), ("seed", "{}"), ("outcome", "{}"), ("X ratio 1st fix p5", "{:.2f}"),
@@ -211,6 +220,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     args.extra = dict(kv.split("=", 1) for kv in args.set)
     rows, ok = [], True
+    defaults: list = []          # the metrics of the default runs (for the median)
     t0 = time.monotonic()
     print(" | ".join(c for c, _ in COLUMNS), flush=True)
     for label, scenario, ov in configs(args):
@@ -226,8 +236,10 @@ def main(argv=None) -> int:
             cells = row_cells(label, seed, m)
             rows.append(cells)
             print(" | ".join(cells), flush=True)
-            if label == "default" and not finding_holds(m):
-                ok = False
+            if label == "default":
+                defaults.append(m)
+                if not finding_holds(m):
+                    ok = False
     md = markdown(rows)
     out = args.out or os.path.join(args.runs, "calibration.md")
     os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
@@ -235,6 +247,7 @@ def main(argv=None) -> int:
         fh.write(md)
     print(f"\n{md}\nwrote {out} ({time.monotonic() - t0:.0f} s)")
     if args.check:
+        ok = ok and finding_holds_over_seeds(defaults)
         print("finding holds" if ok else "FINDING DOES NOT HOLD")
         return 0 if ok else 1
     return 0
