@@ -137,8 +137,7 @@ class SimService:
         self.telemetry.write(row)
         self.pings = w.step((act["v_ls"], act["v_rs"], act["v_blr"], act["v_slr"], act["v_vert"]))
         for p in self.pings:
-            self.sonar_log.fh.write(f"{p[0]!r},{p[1]!r},{p[2]!r},{1 if p[2] > 0 else 0}\n")
-        self.sonar_log.fh.flush()
+            self.sonar_log.write({"t": p[0], "bearing": p[1], "range": p[2], "valid": 1 if p[2] > 0 else 0})
         c4 = time.perf_counter()
         cost = self.cost_s
         cost["execution"] += c2 - c1

@@ -175,6 +175,16 @@ class Segmenter:
         """Pixels in the segment being built."""
         return self._seg.n
 
+    def _join(self, ping: tuple, measured: bool) -> None:
+        """A return within +-dr of r_bar joins the segment (Figure 3): a
+        measured one updates the running average, a replaced one is counted."""
+        self._store(ping, measured)
+        if measured:
+            self._k += 1
+            self.r_bar += (ping[2] - self.r_bar) / self._k
+        else:
+            self._seg.n_replaced += 1
+
     def _store(self, ping: tuple, measured: bool) -> None:
         seg = self._seg
         if seg.n < self.store_max:
@@ -263,12 +273,7 @@ class Segmenter:
         ping = (t_s, bearing_rad, rng_m, psi_rad)
         if cand is None:
             if abs(rng_m - self.r_bar) <= dr:
-                self._store(ping, ok)
-                if ok:
-                    self._k += 1
-                    self.r_bar += (rng_m - self.r_bar) / self._k
-                else:
-                    self._seg.n_replaced += 1
+                self._join(ping, ok)
                 return None
             self._cand = [ping]
             self._cand_ok = 1
@@ -291,12 +296,7 @@ class Segmenter:
             # Inconsistent with r_new and near the previous average: a false
             # alarm, absorbed; the scan goes on with r_bar.
             self._absorb_candidate()
-            self._store(ping, ok)
-            if ok:
-                self._k += 1
-                self.r_bar += (rng_m - self.r_bar) / self._k
-            else:
-                self._seg.n_replaced += 1
+            self._join(ping, ok)
             return None
         # Near neither average (a third range): the scan has left the old
         # segment, which ends before the candidate; the candidate's returns,

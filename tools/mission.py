@@ -40,6 +40,11 @@ MAX_WALL_TIME_S = 600.0
 STALL_TIMEOUT_S = 1.0
 #: Default period of the launcher's liveness checks, s.
 MONITOR_PERIOD_S = 0.1
+#: The launcher's poll of its children while a run goes on, s.
+POLL_S = 0.005
+#: After the strategic level exits, wait at most this long for the world to
+#: report that it stopped ticking (it does right after the end directive), s.
+WORLD_END_WAIT_S = 1.0
 
 
 class MissionRefused(ValueError):
@@ -166,7 +171,7 @@ def monitor(launcher: Launcher, strat, deadline: float, stall_timeout_s: float) 
                 if strat.poll() is None:
                     return frozen(launcher, "strategic", f"no tick for {now - last_progress:.1f} s; "
                                   "the tactical level waits for it", stall_timeout_s)
-        time.sleep(0.005)
+        time.sleep(POLL_S)
     return ""
 
 
@@ -245,14 +250,15 @@ def execute_run(run_dir: str, mission_path: str, mission_name: str, tank: str, s
             cause = {EXIT_FAILURE: "mission failed", EXIT_TRANSPORT: "strategic level lost the tactical level"
                      }.get(strategic_status, f"strategic level exited with status {strategic_status}")
         # the world stops ticking right after the end directive; wait for it
-        for _ in range(200):
+        end_wait = time.monotonic() + WORLD_END_WAIT_S
+        while time.monotonic() < end_wait:
             try:
-                sim_status = launcher.request("sim", "status", timeout_s=1.0)
+                sim_status = launcher.request("sim", "status", timeout_s=WORLD_END_WAIT_S)
             except Exception:  # noqa: BLE001 - the world may be gone already
                 break
             if sim_status.get("ended") or not sim_status.get("running"):
                 break
-            time.sleep(0.005)
+            time.sleep(POLL_S)
     except KeyboardInterrupt:
         cause = "interrupted by the user"
         t_done = time.monotonic()
