@@ -11,6 +11,8 @@ SCENARIO ?= paper_tank
 SEED     ?= 1
 MODE     ?= lockstep
 WARP     ?= 1
+# CPUs of a run's processes: auto | none | 0 | 0,1 (bridge/placement.py)
+CPU      ?= auto
 # make regress / make campaign (README.md, "Regression runs and campaigns")
 PATHS    ?= station_keep lost_target five_pose
 WORKERS  ?=
@@ -47,7 +49,7 @@ test-python: setup
 
 mission: setup
 	$(PY) -m tools.mission --mission $(MISSION) --scenario $(SCENARIO) \
-	  --seed $(SEED) --mode $(MODE) --warp $(WARP)
+	  --seed $(SEED) --mode $(MODE) --warp $(WARP) --cpu $(CPU)
 
 console: setup
 	$(PY) -m tools.console --scenario $(SCENARIO) --seed $(SEED) --warp $(WARP)

@@ -17,6 +17,7 @@ import time
 
 import zmq
 
+from . import wire
 from .schema import SCHEMA, Schema, SchemaError, decode, encode
 
 
@@ -125,7 +126,7 @@ class Client:
         data = encode(msg, self.schema)
         timeout = self.timeout_s if timeout_s == "default" else timeout_s
         call = Call(msg_type, seq, data, timeout, self.schema.reply_type(msg_type))
-        self.sock.send(data)
+        wire.send(self.sock, data)
         call.deadline = None if timeout is None else time.monotonic() + timeout
         return call
 
@@ -134,26 +135,28 @@ class Client:
         tries = 1 + self.retries
         for attempt in range(tries):
             if attempt:
-                self.sock.send(call.data)
+                wire.send(self.sock, call.data)
                 call.deadline = None if call.timeout is None else time.monotonic() + call.timeout
             deadline = call.deadline
             while True:
                 wait_ms = None if deadline is None else max(0, int((deadline - time.monotonic()) * 1000))
                 if serve is None:
-                    if not self.sock.poll(wait_ms, zmq.POLLIN):
+                    if not wire.readable([self.sock], wait_ms):
                         break           # timed out this try
-                else:
-                    # wait on our reply in short slices; between slices answer
-                    # the requests that came to our own service meanwhile
+                elif not wire.has_input(self.sock):
+                    # wait on our reply and on our own service at once, in
+                    # slices; answer the requests that come to our service meanwhile
                     slice_ms = SERVE_SLICE_MS if wait_ms is None else min(wait_ms, SERVE_SLICE_MS)
-                    if not self.sock.poll(slice_ms, zmq.POLLIN):
+                    ready = wire.readable([self.sock, serve.sock], slice_ms)
+                    if serve.sock in ready or not ready:
                         serve.poll(0)
                         if serve.stopping:
                             raise BridgeAborted(f"{serve.name} is stopping")
+                    if self.sock not in ready:
                         if deadline is not None and time.monotonic() >= deadline:
                             break       # timed out this try
                         continue
-                raw = self.sock.recv()
+                raw = wire.recv(self.sock)
                 try:
                     reply = decode(raw, self.schema)
                 except SchemaError:

@@ -56,10 +56,14 @@ class Launcher:
     env : dict, optional
         Environment for the children (default: this process's, with the
         repository on ``PYTHONPATH``).
+    cpus : set of int, optional
+        CPUs every child is pinned to (`bridge.placement`); None: not pinned.
+        The launcher itself is not pinned.
     """
 
-    def __init__(self, run_dir: str, env: dict | None = None):
+    def __init__(self, run_dir: str, env: dict | None = None, cpus: set[int] | None = None):
         self.run_dir = run_dir
+        self.cpus = set(cpus) if cpus else None
         self.root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
         if env is None:
             env = dict(os.environ)
@@ -76,9 +80,15 @@ class Launcher:
         self._logs[name] = log
         proc = subprocess.Popen(argv, stdout=stdout, stderr=log, stdin=subprocess.DEVNULL,
                                 cwd=self.root, env=self.env, start_new_session=True, text=True,
-                                preexec_fn=_die_with_parent)
+                                preexec_fn=self._child_setup)
         self.procs[name] = proc
         return proc
+
+    def _child_setup(self) -> None:
+        """In the child, before exec: die with the launcher; pin to `cpus`."""
+        _die_with_parent()
+        if self.cpus:
+            os.sched_setaffinity(0, self.cpus)
 
     def start_services(self, specs: dict[str, list[str]], timeout_s: float = READY_TIMEOUT_S) -> dict:
         """Start several services at once and wait for each one's READY line.

@@ -19,6 +19,9 @@ def fmt(value) -> str:
     return text
 
 
+_repr = float.__repr__
+
+
 class CsvLog:
     """A CSV file with a fixed header, one flushed line per `write`.
 
@@ -41,7 +44,9 @@ class CsvLog:
         self._n = 0
 
     def write(self, row) -> None:
-        self.fh.write(",".join(fmt(row[c]) for c in self.columns) + "\n")
+        # floats (nearly every cell) take the short way; the same text as fmt()
+        self.fh.write(",".join([_repr(v) if type(v) is float else fmt(v)
+                                for v in map(row.__getitem__, self.columns)]) + "\n")
         self._n += 1
         if self._n % self.flush_every == 0:
             self.fh.flush()

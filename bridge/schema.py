@@ -159,7 +159,10 @@ def _compiled(schema: Schema) -> dict:
     """Per message type: a tuple of (field name, checker), built once per schema."""
     cache = _COMPILED.get(id(schema))
     if cache is None or cache[0] is not schema:
-        table = {t: tuple((n, _compile_field(schema.max_string, schema.max_list, n, f))
+        # (name, is_float_field, checker): a finite float in a float field is
+        # accepted inline, everything else goes through its checker
+        table = {t: tuple((n, f["type"] == "float",
+                           _compile_field(schema.max_string, schema.max_list, n, f))
                           for n, f in spec["fields"].items())
                  for t, spec in schema.types.items()}
         cache = (schema, table)
@@ -201,23 +204,26 @@ def validate(msg: Any, schema: Schema = SCHEMA) -> dict:
     if type(seq) is not int or seq < 0:
         raise SchemaError("missing or invalid 'seq' (a non-negative integer)", "seq")
     if len(msg) != len(fields) + 2:
-        declared = {n for n, _ in fields}
+        declared = {n for n, _, _ in fields}
         for key in msg:
             if key not in declared and key not in ENVELOPE:
                 raise SchemaError(f"unexpected field for {mtype}", str(key))
     out = {"type": mtype, "seq": seq}
-    for name, check in fields:
+    for name, is_float, check in fields:
         try:
             value = msg[name]
         except KeyError:
             raise SchemaError(f"missing field for {mtype}", name) from None
-        out[name] = check(value)
+        if is_float and type(value) is float and value - value == 0.0:
+            out[name] = value           # the common case, checked inline
+        else:
+            out[name] = check(value)
     return out
 
 
 def encode(msg: dict, schema: Schema = SCHEMA) -> bytes:
     """Validate and serialise a message to UTF-8 JSON bytes."""
-    data = json.dumps(validate(msg, schema), allow_nan=False, separators=(",", ":")).encode()
+    data = _ENCODER.encode(validate(msg, schema)).encode()
     if len(data) > schema.max_message_bytes:
         raise SchemaError(f"message of {len(data)} bytes exceeds {schema.max_message_bytes}")
     return data
@@ -225,6 +231,12 @@ def encode(msg: dict, schema: Schema = SCHEMA) -> bytes:
 
 def _no_constants(token: str):
     raise SchemaError(f"non-finite number {token} is not allowed")
+
+
+#: One encoder and one decoder for every message (``json.dumps``/``json.loads``
+#: with options would build a new one per call).
+_ENCODER = json.JSONEncoder(allow_nan=False, separators=(",", ":"))
+_DECODER = json.JSONDecoder(parse_constant=_no_constants)
 
 
 def decode(data: bytes, schema: Schema = SCHEMA) -> dict:
@@ -242,7 +254,7 @@ def decode(data: bytes, schema: Schema = SCHEMA) -> dict:
     except UnicodeDecodeError:
         raise SchemaError("message is not UTF-8 text") from None
     try:
-        obj = json.loads(text, parse_constant=_no_constants)
+        obj = _DECODER.decode(text)
     except SchemaError:
         raise
     except (ValueError, RecursionError) as exc:

@@ -24,11 +24,11 @@ import signal
 import sys
 import time
 import traceback
-from dataclasses import dataclass, field
 from typing import Callable
 
 import zmq
 
+from . import wire
 from .schema import SCHEMA, Schema, SchemaError, decode, encode, error_reply
 
 #: Default bind address: loopback only, port chosen by the OS.
@@ -40,14 +40,16 @@ DEFER = object()
 SEQ_MEMORY_PEERS = 256
 
 
-@dataclass
 class Pending:
     """A request whose reply is deferred: where to send it and what it answers."""
 
-    envelope: list
-    seq: int
-    request_type: str
-    received_at: float = field(default_factory=time.monotonic)
+    __slots__ = ("envelope", "seq", "request_type", "received_at")
+
+    def __init__(self, envelope: list, seq: int, request_type: str, received_at: float | None = None):
+        self.envelope = envelope
+        self.seq = seq
+        self.request_type = request_type
+        self.received_at = time.monotonic() if received_at is None else received_at
 
 
 class Service:
@@ -135,7 +137,7 @@ class Service:
             data = encode(error_reply(pending.seq, f"internal error: {exc.reason}", exc.field),
                           self.schema)
         try:
-            self.sock.send_multipart(pending.envelope + [data], zmq.NOBLOCK)
+            wire.send_frames(self.sock, pending.envelope + [data])
         except zmq.ZMQError as exc:   # peer gone: nothing to do, it will retry
             self.log(f"reply to {pending.request_type} not sent: {exc}")
 
@@ -144,7 +146,7 @@ class Service:
         self.log(f"refused: {reason}" + (f" (field {field_name})" if field_name else ""))
         data = encode(error_reply(seq, reason, field_name), self.schema)
         try:
-            self.sock.send_multipart(envelope + [data], zmq.NOBLOCK)
+            wire.send_frames(self.sock, envelope + [data])
         except zmq.ZMQError:
             pass
 
@@ -195,9 +197,9 @@ class Service:
         """Handle every request that arrives within ``timeout_ms``; return the count."""
         n = 0
         sock = self.sock
-        if sock.poll(timeout_ms, zmq.POLLIN):
-            while sock.getsockopt(zmq.EVENTS) & zmq.POLLIN:
-                self.handle_frames(sock.recv_multipart(zmq.NOBLOCK))
+        if wire.readable([sock], timeout_ms):
+            while wire.has_input(sock):
+                self.handle_frames(wire.recv_frames(sock))
                 n += 1
         return n
 

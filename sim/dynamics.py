@@ -38,7 +38,7 @@ import math
 
 from sim.params import PlantParams
 
-__all__ = ["plant_constants", "rhs", "N_STATE"]
+__all__ = ["plant_constants", "rhs", "rk4_plant_step", "N_STATE"]
 
 N_STATE = 13
 
@@ -112,4 +112,82 @@ def rhs(y: tuple, k: tuple, cmd: tuple) -> tuple:
         ab * (qb - tb),
         as_ * (qs - ts),
         av * (qv - tv),
+    )
+
+
+def rk4_plant_step(y: tuple, h: float, k: tuple, cmd: tuple) -> tuple:
+    """One classical RK4 step of :func:`rhs`, fused for speed.
+
+    The same floating-point operations in the same order as
+    ``sim.integrator.rk4_step(rhs, y, h, k, cmd)``, so the result is
+    bit-for-bit the same (tests/test_sim_dynamics.py checks it); written out
+    on scalars instead of 13-tuples, it takes about half the time. The world
+    calls it 50 times per simulated second.
+
+    Parameters
+    ----------
+    y : tuple of 13 floats
+        State at the start of the step.
+    h : float
+        Step length, s.
+    k, cmd : tuple
+        As for :func:`rhs`.
+
+    Returns
+    -------
+    tuple of 13 floats
+        State after the step.
+    """
+    u, v, r, X, Y, psi, w, d, wl, wr, wb, ws, wv = y
+    iMx, bx, iMy, by, iIz, bpsi, ax, ay, apsi, iMz, bz, az, buoy, al, ar, ab, as_, av = k
+    ql, qr, qb, qs, qv, cX, cY = cmd
+    hh = 0.5 * h
+
+    def f(u, v, r, psi, w, wl, wr, wb, ws, wv):
+        # rhs() on scalars; the derivatives of X, Y, d do not depend on them
+        tl = wl * abs(wl)
+        tr = wr * abs(wr)
+        tb = wb * abs(wb)
+        ts = ws * abs(ws)
+        tv = wv * abs(wv)
+        c = _cos(psi)
+        s = _sin(psi)
+        return ((ax * (tl + tr) - bx * u * abs(u)) * iMx,
+                (ay * (tb + ts) - by * v * abs(v)) * iMy,
+                (apsi * (tb - ts) - bpsi * r * abs(r)) * iIz,
+                c * u - s * v + cX,
+                s * u + c * v + cY,
+                (2.0 * az * tv - bz * w * abs(w) - buoy) * iMz,
+                al * (ql - tl), ar * (qr - tr), ab * (qb - tb), as_ * (qs - ts), av * (qv - tv))
+
+    # k1 .. k4 in the order of rk4_step; (dpsi, dd) = (r, w) of the stage's state
+    a1, b1, c1, x1, y1, e1, l1, m1, n1, o1, p1 = f(u, v, r, psi, w, wl, wr, wb, ws, wv)
+    r1, w1 = r, w
+    u2, v2, rr2, psi2, ww2 = u + hh * a1, v + hh * b1, r + hh * c1, psi + hh * r1, w + hh * e1
+    a2, b2, c2, x2, y2, e2, l2, m2, n2, o2, p2 = f(
+        u2, v2, rr2, psi2, ww2, wl + hh * l1, wr + hh * m1, wb + hh * n1, ws + hh * o1, wv + hh * p1)
+    r2, w2 = rr2, ww2
+    u3, v3, rr3, psi3, ww3 = u + hh * a2, v + hh * b2, r + hh * c2, psi + hh * r2, w + hh * e2
+    a3, b3, c3, x3, y3, e3, l3, m3, n3, o3, p3 = f(
+        u3, v3, rr3, psi3, ww3, wl + hh * l2, wr + hh * m2, wb + hh * n2, ws + hh * o2, wv + hh * p2)
+    r3, w3 = rr3, ww3
+    u4, v4, rr4, psi4, ww4 = u + h * a3, v + h * b3, r + h * c3, psi + h * r3, w + h * e3
+    a4, b4, c4, x4, y4, e4, l4, m4, n4, o4, p4 = f(
+        u4, v4, rr4, psi4, ww4, wl + h * l3, wr + h * m3, wb + h * n3, ws + h * o3, wv + h * p3)
+    r4, w4 = rr4, ww4
+    h6 = h / 6.0
+    return (
+        u + h6 * (a1 + 2.0 * (a2 + a3) + a4),
+        v + h6 * (b1 + 2.0 * (b2 + b3) + b4),
+        r + h6 * (c1 + 2.0 * (c2 + c3) + c4),
+        X + h6 * (x1 + 2.0 * (x2 + x3) + x4),
+        Y + h6 * (y1 + 2.0 * (y2 + y3) + y4),
+        psi + h6 * (r1 + 2.0 * (r2 + r3) + r4),
+        w + h6 * (e1 + 2.0 * (e2 + e3) + e4),
+        d + h6 * (w1 + 2.0 * (w2 + w3) + w4),
+        wl + h6 * (l1 + 2.0 * (l2 + l3) + l4),
+        wr + h6 * (m1 + 2.0 * (m2 + m3) + m4),
+        wb + h6 * (n1 + 2.0 * (n2 + n3) + n4),
+        ws + h6 * (o1 + 2.0 * (o2 + o3) + o4),
+        wv + h6 * (p1 + 2.0 * (p2 + p3) + p4),
     )

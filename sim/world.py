@@ -47,8 +47,7 @@ import math
 import numpy as np
 
 from sim.current import CurrentModel
-from sim.dynamics import plant_constants, rhs
-from sim.integrator import rk4_step
+from sim.dynamics import plant_constants, rk4_plant_step
 from sim.scenario import Scenario
 from sim.sensors import Sensors, wrap_pi
 from sim.sonar import SonarHead, SonarNoise, beam_range, ray_offsets
@@ -268,7 +267,7 @@ class World:
         free = self._free
         for i in range(self._n_sub):
             ti = t0 + i * h
-            y1 = rk4_step(rhs, y, h, k, cmd)
+            y1 = rk4_plant_step(y, h, k, cmd)
             d = y1[7]
             if d < 0.0 or d > bottom:  # surface and bottom: the vehicle stops there
                 lst = list(y1)

@@ -194,3 +194,23 @@ def test_constant_current_drifts_vehicle_in_nav_frame():
     # body-fixed components at psi = 0 (eq 5): u_c = Y_c sin(psi) + X_c cos(psi) = 0, v_c = 0.02
     assert tr["u_c"] == pytest.approx(0.0, abs=1e-15)
     assert tr["v_c"] == pytest.approx(speed)
+
+
+def test_fused_rk4_step_is_bit_identical_to_generic_rk4():
+    """The world's fused step (sim.dynamics.rk4_plant_step) against the generic
+    RK4 of sim.integrator on rhs: the same bits, over random states, commands
+    and step lengths (so a run's log does not depend on which one is used)."""
+    import random
+
+    from sim.dynamics import rk4_plant_step
+    from sim.integrator import rk4_step
+
+    w = World(load_scenario("paper_tank"), 0)
+    k = w._k
+    rng = random.Random(7)
+    for _ in range(3000):
+        y = tuple(rng.uniform(-3.0, 3.0) for _ in range(13))
+        cmd = tuple(rng.uniform(-576.0, 576.0) for _ in range(5)) + (rng.uniform(-0.1, 0.1),
+                                                                     rng.uniform(-0.1, 0.1))
+        h = rng.choice([0.02, 0.1, rng.uniform(1e-4, 0.2)])
+        assert rk4_plant_step(y, h, k, cmd) == rk4_step(rhs, y, h, k, cmd)

@@ -24,6 +24,7 @@ import sys
 import time
 
 from bridge.launcher import LaunchError, Launcher, install_stop_signals
+from bridge.placement import PlacementError, resolve_cpus
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PY = sys.executable
@@ -96,8 +97,12 @@ def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
                 mode: str = "lockstep", warp: float = 1.0, runs_root: str | None = None,
                 overrides: list[str] | None = None, max_sim_time_s: float = MAX_SIM_TIME_S,
                 max_wall_time_s: float = MAX_WALL_TIME_S, figures: bool = True,
-                quiet: bool = False, stall_timeout_s: float = STALL_TIMEOUT_S) -> dict:
+                quiet: bool = False, stall_timeout_s: float = STALL_TIMEOUT_S,
+                cpu: str | None = "auto") -> dict:
     """Run one mission; return the summary dict (also written to summary.json).
+
+    ``cpu``: where the run's processes execute (`bridge.placement.resolve_cpus`:
+    ``auto``, ``none`` or CPU numbers).
 
     Raises
     ------
@@ -116,6 +121,10 @@ def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
     mission_path = resolve_mission(mission)
     mission_name = os.path.splitext(os.path.basename(mission_path))[0]
     tank = tank_arg(scenario)
+    try:
+        cpus = resolve_cpus(cpu, mode)
+    except PlacementError as exc:
+        raise MissionRefused(str(exc)) from None
     validate_mission(mission_path, tank)
 
     runs_root = runs_root or os.path.join(ROOT, "runs")
@@ -126,7 +135,8 @@ def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
                   fh, indent=2)
 
     summary = execute_run(run_dir, mission_path, mission_name, tank, scenario_name, seed, mode, warp,
-                          overrides, max_sim_time_s, max_wall_time_s, stall_timeout_s, figures, wall0)
+                          overrides, max_sim_time_s, max_wall_time_s, stall_timeout_s, figures, wall0,
+                          cpus=cpus)
     if not quiet:
         print_summary(summary)
     return summary
@@ -207,18 +217,19 @@ def log_launcher_fault(run_dir: str, cause: str, sim_status: dict) -> None:
 def execute_run(run_dir: str, mission_path: str, mission_name: str, tank: str, scenario_name: str,
                 seed: int, mode: str, warp: float, overrides: list[str], max_sim_time_s: float,
                 max_wall_time_s: float, stall_timeout_s: float, figures: bool, wall0: float,
-                tactical_params: dict | None = None) -> dict:
+                tactical_params: dict | None = None, cpus: set[int] | None = None) -> dict:
     """Start the services of one run in ``run_dir``, run the (validated) mission,
     stop every process, write ``summary.json`` (and the figures); return the summary.
 
     Shared by `run_mission` and the regression/campaign runner
     (``tools/runcase.py``); ``tactical_params`` changes TacticalParams fields
-    (``python -m tactical.service --param NAME=VALUE``).
+    (``python -m tactical.service --param NAME=VALUE``); ``cpus`` pins every
+    process of the run (`bridge.placement`).
     """
     tactical_argv = [PY, "-m", "tactical.service", "--mode", mode]
     for k, v in (tactical_params or {}).items():
         tactical_argv += ["--param", f"{k}={json.dumps(v)}"]
-    launcher = Launcher(run_dir)
+    launcher = Launcher(run_dir, cpus=cpus)
     outcome, cause = "failure", ""
     strategic_status = None
     t_started = None
@@ -304,11 +315,15 @@ def main(argv=None) -> int:
                     help="override a scenario key, e.g. sonar.range_noise_m=0.05")
     ap.add_argument("--runs", default=None, help="runs folder (default: runs/)")
     ap.add_argument("--no-figures", action="store_true", help="skip the matplotlib figures")
+    ap.add_argument("--cpu", default="auto",
+                    help="CPUs of the run's processes: auto (lockstep: the least busy CPU; "
+                         "realtime: not pinned), none, or numbers such as 1 or 0,1")
     args = ap.parse_args(argv)
     install_stop_signals()
     try:
         s = run_mission(args.mission, args.scenario, args.seed, args.mode, args.warp,
-                        runs_root=args.runs, overrides=args.set, figures=not args.no_figures)
+                        runs_root=args.runs, overrides=args.set, figures=not args.no_figures,
+                        cpu=args.cpu)
     except MissionRefused as exc:
         print(f"mission refused, nothing started:\n{exc}", file=sys.stderr)
         return 2

@@ -1,0 +1,117 @@
+"""Where the processes of a run execute: one CPU for a lockstep run.
+
+A lockstep tick is a chain: the world asks the execution and tactical levels,
+each answers, the world integrates, and nothing of the next tick starts before
+that. There is nothing to run in parallel inside a run, but every ZeroMQ
+message wakes threads in two processes (each process's I/O thread, then the
+receiving thread). A wake-up that crosses cores costs far more than one on the
+same core on a virtual machine (an inter-processor interrupt through the
+hypervisor): measured here, a pyzmq round trip between two processes was
+118-131 us across cores and 24-32 us on one core, and a whole lockstep tick
+of the three Python levels' messages alone 450-480 us unpinned against
+207-216 us on one core (docs/PERFORMANCE.md). So a lockstep run puts every
+process it starts on one CPU, and parallel runs (regressions, campaigns) each
+get their own CPU.
+
+The choice is an option of the run (``make mission CPU=...``):
+
+- ``auto`` (the default): lockstep runs on the least busy CPU this process
+  may use (sampled from ``/proc/stat`` over `CPU_SAMPLE_S`); real-time runs
+  are not pinned (their ticks are paced by the clock, not chained);
+- ``none``: no pinning;
+- ``N`` or ``N,M,...``: these CPUs.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+#: How long ``auto`` watches the CPUs' busy time before it picks one, s.
+CPU_SAMPLE_S = 0.03
+
+
+class PlacementError(ValueError):
+    """A CPU option that names no usable CPU."""
+
+
+def allowed_cpus() -> list[int]:
+    """The CPUs this process may run on, in order."""
+    try:
+        return sorted(os.sched_getaffinity(0))
+    except (AttributeError, OSError):          # not Linux
+        return list(range(os.cpu_count() or 1))
+
+
+def _busy_jiffies() -> dict[int, int]:
+    """CPU -> busy time so far (user+nice+system+irq+softirq+steal), jiffies."""
+    out = {}
+    with open("/proc/stat", encoding="ascii") as fh:
+        for line in fh:
+            if line.startswith("cpu") and line[3].isdigit():
+                f = line.split()
+                user, nice, system, _idle, _iowait, irq, softirq, *rest = (int(x) for x in f[1:])
+                steal = rest[0] if rest else 0
+                out[int(f[0][3:])] = user + nice + system + irq + softirq + steal
+    return out
+
+
+def least_busy_cpu(sample_s: float = CPU_SAMPLE_S) -> int:
+    """The allowed CPU with the least busy time over the next ``sample_s`` seconds.
+
+    Ties go to the highest-numbered CPU (CPU 0 takes most device interrupts).
+    Without ``/proc/stat`` the last allowed CPU.
+    """
+    cpus = allowed_cpus()
+    try:
+        a = _busy_jiffies()
+        time.sleep(sample_s)
+        b = _busy_jiffies()
+    except (OSError, ValueError):
+        return cpus[-1]
+    return min(reversed(cpus), key=lambda c: b.get(c, 0) - a.get(c, 0))
+
+
+def cpu_for_slot(slot: int) -> int:
+    """The CPU of parallel run slot ``slot`` (0, 1, ...): the allowed CPUs in turn."""
+    cpus = allowed_cpus()
+    return cpus[slot % len(cpus)]
+
+
+def resolve_cpus(option: str | None, mode: str = "lockstep", slot: int | None = None) -> set[int] | None:
+    """The CPU set for a run's processes, or None for no pinning.
+
+    Parameters
+    ----------
+    option : str or None
+        ``"auto"`` (or None), ``"none"``, or a comma-separated list of CPU numbers.
+    mode : str
+        ``"lockstep"`` or ``"realtime"``; ``auto`` pins lockstep runs only.
+    slot : int, optional
+        For ``auto``: the run's parallel slot; its CPU is `cpu_for_slot`
+        instead of the least busy one.
+
+    Raises
+    ------
+    PlacementError
+        Not ``auto``/``none``/numbers, or a CPU this process may not use.
+    """
+    text = "auto" if option is None else str(option).strip().lower()
+    if text == "none":
+        return None
+    if text == "auto":
+        if mode != "lockstep":
+            return None
+        return {cpu_for_slot(slot) if slot is not None else least_busy_cpu()}
+    try:
+        cpus = {int(x) for x in text.split(",") if x.strip()}
+    except ValueError:
+        raise PlacementError(f"CPU option {option!r}: expected auto, none or CPU numbers "
+                             "such as 1 or 0,1") from None
+    if not cpus:
+        raise PlacementError(f"CPU option {option!r} names no CPU")
+    bad = sorted(cpus - set(allowed_cpus()))
+    if bad:
+        raise PlacementError(f"CPU option {option!r}: CPU {bad[0]} is not one this process may use "
+                             f"(allowed: {','.join(map(str, allowed_cpus()))})")
+    return cpus

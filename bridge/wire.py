@@ -1,0 +1,57 @@
+"""The per-message ZeroMQ calls of the bridge, on pyzmq's compiled socket methods.
+
+pyzmq's Python layer (``zmq.sugar``) turns every flag and option value into an
+enum and back; on the bridge's hot path (a few messages per 0.1 s tick, many
+thousand ticks per lockstep run) that cost more than the send itself
+(docs/PERFORMANCE.md). These helpers call the compiled methods with plain int
+flags. They work on any pyzmq socket; nothing else differs.
+"""
+
+from __future__ import annotations
+
+import zmq
+from zmq.backend import Socket as _RawSocket
+from zmq.backend import zmq_poll
+
+__all__ = ["send", "recv", "send_frames", "recv_frames", "has_input", "readable", "NOBLOCK"]
+
+_send, _recv, _get = _RawSocket.send, _RawSocket.recv, _RawSocket.get
+NOBLOCK = int(zmq.NOBLOCK)
+_SNDMORE = int(zmq.SNDMORE)
+_RCVMORE, _EVENTS, _POLLIN = int(zmq.RCVMORE), int(zmq.EVENTS), int(zmq.POLLIN)
+
+
+def send(sock, data: bytes, flags: int = 0) -> None:
+    """Send one frame (``flags``: 0 or `NOBLOCK`)."""
+    _send(sock, data, flags)
+
+
+def recv(sock, flags: int = 0) -> bytes:
+    """Receive one frame (``flags``: 0 or `NOBLOCK`)."""
+    return _recv(sock, flags)
+
+
+def send_frames(sock, frames: list) -> None:
+    """Send a multipart message without blocking (raises `zmq.Again` if it cannot)."""
+    last = len(frames) - 1
+    for i, f in enumerate(frames):
+        _send(sock, f, NOBLOCK | _SNDMORE if i < last else NOBLOCK)
+
+
+def recv_frames(sock) -> list:
+    """Receive one whole multipart message that is known to be waiting."""
+    frames = [_recv(sock, NOBLOCK)]
+    while _get(sock, _RCVMORE):
+        frames.append(_recv(sock, NOBLOCK))
+    return frames
+
+
+def has_input(sock) -> bool:
+    """A whole message is waiting on ``sock`` (no wait)."""
+    return bool(_get(sock, _EVENTS) & _POLLIN)
+
+
+def readable(socks: list, timeout_ms: int | None) -> list:
+    """Of ``socks``, those with input within ``timeout_ms`` (None: wait for ever)."""
+    ready = zmq_poll([(s, _POLLIN) for s in socks], -1 if timeout_ms is None else timeout_ms)
+    return [s for s, _ev in ready]
