@@ -223,7 +223,15 @@ def validate(msg: Any, schema: Schema = SCHEMA) -> dict:
 
 def encode(msg: dict, schema: Schema = SCHEMA) -> bytes:
     """Validate and serialise a message to UTF-8 JSON bytes."""
-    data = _ENCODER.encode(validate(msg, schema)).encode()
+    valid = validate(msg, schema)
+    data = None
+    if _orjson is not None:
+        try:
+            data = _orjson.dumps(valid)
+        except TypeError:      # e.g. an int beyond 64 bits: the standard library's way
+            data = None
+    if data is None:
+        data = _ENCODER.encode(valid).encode()
     if len(data) > schema.max_message_bytes:
         raise SchemaError(f"message of {len(data)} bytes exceeds {schema.max_message_bytes}")
     return data
@@ -238,6 +246,17 @@ def _no_constants(token: str):
 _ENCODER = json.JSONEncoder(allow_nan=False, separators=(",", ":"))
 _DECODER = json.JSONDecoder(parse_constant=_no_constants)
 
+# orjson (requirements.txt), when installed, parses and writes the messages
+# 5-30 times faster than the standard library (docs/PERFORMANCE.md). It is a
+# strict RFC 8259 codec: whatever it refuses (NaN literals, ints beyond 64
+# bits, malformed text) goes to the standard library's decoder above, which
+# either accepts it as before or names what is wrong. Floats round-trip
+# exactly either way (shortest repr), so a run's logs do not depend on it.
+try:
+    import orjson as _orjson
+except ImportError:     # pragma: no cover - the standard library alone works too
+    _orjson = None
+
 
 def decode(data: bytes, schema: Schema = SCHEMA) -> dict:
     """Parse and validate received bytes.
@@ -249,6 +268,11 @@ def decode(data: bytes, schema: Schema = SCHEMA) -> dict:
     """
     if len(data) > schema.max_message_bytes:
         raise SchemaError(f"message of {len(data)} bytes exceeds {schema.max_message_bytes}")
+    if _orjson is not None:
+        try:
+            return validate(_orjson.loads(data), schema)
+        except _orjson.JSONDecodeError:
+            pass               # the standard library's decoder names the problem
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError:

@@ -229,3 +229,36 @@ def test_run_log_csv_quotes_text_and_reads_back(tmp_path):
     log.close()
     rows = read_csv(str(tmp_path / "t.csv"))
     assert rows == [{"t": 0.1 + 0.2, "phase": "pose1", "fault": 'gyro: frozen (psi, r "stuck")'}]
+
+
+def test_fast_codec_and_standard_library_agree_bit_for_bit():
+    """orjson (the fast path) and the standard library's json write texts that
+    parse back to the very same floats, in both directions, so a run's logs do
+    not depend on which codec a machine has."""
+    import random
+    import struct
+
+    if schema._orjson is None:
+        pytest.skip("orjson is not installed")
+    rng = random.Random(11)
+    bits = lambda x: struct.pack("<d", x)
+    for _ in range(20000):
+        x = rng.choice([rng.uniform(-1e3, 1e3), rng.gauss(0.0, 1e-6), 10.0 ** rng.uniform(-300, 300),
+                        struct.unpack("<d", struct.pack("<Q", rng.getrandbits(62)))[0]])
+        fast = schema._orjson.dumps(x)
+        std = json.dumps(x).encode()
+        assert bits(json.loads(fast)) == bits(x)
+        assert bits(schema._orjson.loads(std)) == bits(x)
+    m = good_state()
+    m["psi"] = 0.1 + 0.2
+    assert json.loads(schema.encode(m)) == m       # what encode wrote, read by the standard library
+
+
+def test_codec_fallback_names_what_the_fast_path_refuses():
+    """Text the strict fast decoder refuses reaches the standard library's, which
+    either names the problem or accepts it as before."""
+    with pytest.raises(schema.SchemaError, match="non-finite number NaN"):
+        schema.decode(b'{"type":"ping","seq":1,"x":NaN}')
+    with pytest.raises(schema.SchemaError, match="integer too large for a float"):
+        schema.decode(('{"type":"sensors","seq":1,"tick":1,"t":1' + "0" * 400 +
+                       ',"psi":0.0,"r":0.0,"depth":0.0,"gyro_valid":true}').encode())
