@@ -109,8 +109,10 @@ def test_eq27_recomputed_from_fixes_agrees_with_the_executive(five_pose):
 
 
 def test_same_seed_gives_byte_identical_logs(five_pose):
+    """Again, and this time not pinned to one CPU (the first run was, by default):
+    where the processes run changes nothing in the logs."""
     _, run_dir, _, runs = five_pose
-    proc, again = run(runs, "--mission", "five_pose")
+    proc, again = run(runs, "--mission", "five_pose", "--cpu", "none")
     assert proc.returncode == 0
     for name in ("telemetry.csv", "sonar.csv", "fixes.csv", "events.jsonl"):
         with open(os.path.join(run_dir, name), "rb") as a, open(os.path.join(again, name), "rb") as b:
@@ -135,6 +137,13 @@ def test_a_bad_scenario_key_is_refused_before_anything_starts(tmp_path):
     proc, run_dir = run(runs, "--mission", "five_pose", "--set", "plant.m_kg=-3")
     assert proc.returncode == 2 and run_dir is None
     assert "plant.m_kg" in proc.stderr and "must be > 0" in proc.stderr
+
+
+def test_a_cpu_the_run_may_not_use_is_refused_before_anything_starts(tmp_path):
+    runs = str(tmp_path / "runs")
+    proc, run_dir = run(runs, "--mission", "five_pose", "--cpu", "4096")
+    assert proc.returncode == 2 and run_dir is None
+    assert "CPU 4096 is not one this process may use" in proc.stderr
 
 
 def test_lost_target_takes_recovery_and_abort_path_and_ends_safe(tmp_path):
