@@ -5,13 +5,17 @@ Writes ``runs/bench/bench.json`` and prints a table. Keys:
 - ``bridge_rtt_us_prolog_python`` / ``bridge_rtt_us_python_python`` (median and
   p99 of a small ``ping`` round trip to the same Python service, from SWI-Prolog
   through the project's foreign library and from pyzmq), ``bridge_rtt_ratio``
-  (median Prolog / median Python); goal ratio <= 1.5, Prolog median < 100 us.
+  (median Prolog / median Python); every end on one CPU, as a lockstep run
+  places its processes, and again unpinned (``*_unpinned``); goal ratio <= 1.5,
+  Prolog median < 100 us.
 - ``tick_us_sim``: the world's cost per 0.1 s tick, one ping included; goal < 100 us.
 - ``tick_us_execution``: predictor plus controller per tick; goal < 100 us.
 - ``ping_us_tactical``: sonar manager, segmentation and cylinder test per ping; goal < 50 us.
 - ``five_pose_sim_s``, ``five_pose_wall_s`` (the whole ``python -m tools.mission``
   process, what ``make mission`` runs, figures included), ``five_pose_rtf`` (simulated s over wall s of the tick loop, start-up
-  excluded); goals rtf >= 300, whole process < 5 s.
+  excluded); medians of `FIVE_POSE_RUNS` runs placed as ``make mission`` places
+  them (every process on one CPU, bridge/placement.py), interleaved with as
+  many unpinned runs (``five_pose_rtf_unpinned`` and the ratio); goals rtf >= 300, whole process < 5 s.
 - ``campaign_missions_per_min``: a campaign of `BENCH_CAMPAIGN_RUNS` five_pose
   missions (paper_tank, seeds 1..N) through ``tools.campaign`` on the local
   process pool, finished missions per wall minute (start-up, tick loop, summary
@@ -33,6 +37,8 @@ from tools.mission import PY, ROOT
 BENCH_DIR = os.path.join(ROOT, "runs", "bench")
 #: Round trips per bridge measurement.
 RTT_N = 5000
+#: five_pose runs of each placement (one CPU, unpinned) in the real-time-factor benchmark.
+FIVE_POSE_RUNS = 3
 #: Missions in the campaign-throughput benchmark.
 BENCH_CAMPAIGN_RUNS = 12
 
@@ -51,30 +57,51 @@ def python_rtt(endpoint: str, n: int = RTT_N) -> dict:
     return {"n": n, "median_us": statistics.median(samples), "p99_us": samples[int(0.99 * (n - 1))]}
 
 
-def prolog_rtt(endpoint: str, n: int = RTT_N) -> dict:
+def _pin(cpus):
+    """A ``preexec_fn`` that pins the child to ``cpus`` (None: nothing)."""
+    return (lambda: os.sched_setaffinity(0, cpus)) if cpus else None
+
+
+def prolog_rtt(endpoint: str, n: int = RTT_N, cpus: set | None = None) -> dict:
     out = subprocess.run(["swipl", os.path.join(ROOT, "bridge", "prolog", "bench_rtt.pl"), endpoint, str(n)],
-                         capture_output=True, text=True, cwd=ROOT, timeout=300)
+                         capture_output=True, text=True, cwd=ROOT, timeout=300, preexec_fn=_pin(cpus))
     if out.returncode != 0:
         raise RuntimeError(f"bench_rtt.pl failed: {out.stderr.strip()}")
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def bench_bridge(results: dict) -> None:
-    from bridge.testing import start_service, stop
-    proc, ep = start_service("bridge.echo_service")
+def _bridge_pair(cpus: set | None) -> tuple[dict, dict]:
+    """(Python, Prolog) round trips to one echo service; every end on ``cpus``."""
+    from bridge.testing import child_env, stop
+    proc = subprocess.Popen([PY, "-m", "bridge.echo_service"], stdout=subprocess.PIPE, text=True,
+                            cwd=ROOT, env=child_env(), preexec_fn=_pin(cpus))
+    mine = os.sched_getaffinity(0)
     try:
-        # interleave to share the machine's state fairly: py, pl, py, pl
-        py1, pl1 = python_rtt(ep), prolog_rtt(ep)
-        py2, pl2 = python_rtt(ep), prolog_rtt(ep)
+        ep = proc.stdout.readline().split()[1]
+        if cpus:
+            os.sched_setaffinity(0, cpus)     # the client's own I/O thread inherits it
+        try:
+            # interleave to share the machine's state fairly: py, pl, py, pl
+            py1, pl1 = python_rtt(ep), prolog_rtt(ep, cpus=cpus)
+            py2, pl2 = python_rtt(ep), prolog_rtt(ep, cpus=cpus)
+        finally:
+            os.sched_setaffinity(0, mine)
     finally:
         stop(proc)
-    py = min((py1, py2), key=lambda r: r["median_us"])
-    pl = min((pl1, pl2), key=lambda r: r["median_us"])
-    results["bridge_rtt_us_python_python"] = py["median_us"]
-    results["bridge_rtt_us_python_python_p99"] = py["p99_us"]
-    results["bridge_rtt_us_prolog_python"] = pl["median_us"]
-    results["bridge_rtt_us_prolog_python_p99"] = pl["p99_us"]
-    results["bridge_rtt_ratio"] = pl["median_us"] / py["median_us"]
+    return (min((py1, py2), key=lambda r: r["median_us"]), min((pl1, pl2), key=lambda r: r["median_us"]))
+
+
+def bench_bridge(results: dict) -> None:
+    """Both ends on one CPU, as a lockstep run places its processes
+    (bridge/placement.py), then unpinned (``*_unpinned``)."""
+    from bridge.placement import least_busy_cpu
+    for suffix, cpus in (("", {least_busy_cpu()}), ("_unpinned", None)):
+        py, pl = _bridge_pair(cpus)
+        results[f"bridge_rtt_us_python_python{suffix}"] = py["median_us"]
+        results[f"bridge_rtt_us_python_python_p99{suffix}"] = py["p99_us"]
+        results[f"bridge_rtt_us_prolog_python{suffix}"] = pl["median_us"]
+        results[f"bridge_rtt_us_prolog_python_p99{suffix}"] = pl["p99_us"]
+        results[f"bridge_rtt_ratio{suffix}"] = pl["median_us"] / py["median_us"]
 
 
 def bench_levels(results: dict) -> None:
@@ -87,20 +114,36 @@ def bench_levels(results: dict) -> None:
     results["ping_us_tactical"] = bench_ping(3000)
 
 
-def bench_five_pose(results: dict) -> None:
+def _five_pose_once(cpu: str) -> dict:
     runs = os.path.join(BENCH_DIR, "runs")
     t0 = time.monotonic()
-    proc = subprocess.run([PY, "-m", "tools.mission", "--mission", "five_pose", "--runs", runs],
+    proc = subprocess.run([PY, "-m", "tools.mission", "--mission", "five_pose", "--runs", runs, "--cpu", cpu],
                           capture_output=True, text=True, cwd=ROOT, timeout=900,
                           env=dict(os.environ, PYTHONPATH=ROOT))
     wall = time.monotonic() - t0
     with open(os.path.join(runs, "latest", "summary.json"), encoding="utf-8") as fh:
         s = json.load(fh)
-    results["five_pose_outcome"] = s["outcome"]
-    results["five_pose_exit_status"] = proc.returncode
-    results["five_pose_sim_s"] = s["sim_time_s"]
-    results["five_pose_wall_s"] = wall
-    results["five_pose_rtf"] = s["rtf"]
+    return {"outcome": s["outcome"], "status": proc.returncode, "sim_s": s["sim_time_s"],
+            "wall_s": wall, "rtf": s["rtf"]}
+
+
+def bench_five_pose(results: dict) -> None:
+    """`FIVE_POSE_RUNS` runs as ``make mission`` does them (one CPU, ``--cpu auto``)
+    interleaved with as many unpinned (``--cpu none``); medians of each."""
+    pinned, free = [], []
+    for _ in range(FIVE_POSE_RUNS):
+        pinned.append(_five_pose_once("auto"))
+        free.append(_five_pose_once("none"))
+    med = lambda rs, k: statistics.median(r[k] for r in rs)
+    results["five_pose_outcome"] = ",".join(sorted({r["outcome"] for r in pinned + free}))
+    results["five_pose_exit_status"] = max(r["status"] for r in pinned + free)
+    results["five_pose_runs"] = len(pinned)
+    results["five_pose_sim_s"] = pinned[0]["sim_s"]
+    results["five_pose_wall_s"] = med(pinned, "wall_s")
+    results["five_pose_rtf"] = med(pinned, "rtf")
+    results["five_pose_rtf_min"] = min(r["rtf"] for r in pinned)
+    results["five_pose_rtf_unpinned"] = med(free, "rtf")
+    results["five_pose_rtf_ratio_pinned_unpinned"] = results["five_pose_rtf"] / results["five_pose_rtf_unpinned"]
 
 
 def bench_campaign(results: dict) -> None:
