@@ -70,6 +70,40 @@ def plant_constants(p: PlantParams, lag_a: tuple[float, float, float, float, flo
     )
 
 
+def _kernel(k: tuple, cmd: tuple):
+    """The plant's equations with the constants and the held command bound.
+
+    Returns ``f(u, v, r, psi, w, W_ls, W_rs, W_blr, W_slr, W_vert)`` ->
+    (du, dv, dr, dX, dY, dw, dW_ls, dW_rs, dW_blr, dW_slr, dW_vert) per
+    second; dpsi = r and dd = w (the state's own), and no derivative depends
+    on X, Y or d. The one place the equations are written (:func:`rhs` and
+    :func:`rk4_plant_step` both use it).
+    """
+    iMx, bx, iMy, by, iIz, bpsi, ax, ay, apsi, iMz, bz, az, buoy, al, ar, ab, as_, av = k
+    ql, qr, qb, qs, qv, cX, cY = cmd
+
+    def f(u, v, r, psi, w, wl, wr, wb, ws, wv):
+        tl = wl * abs(wl)
+        tr = wr * abs(wr)
+        tb = wb * abs(wb)
+        ts = ws * abs(ws)
+        tv = wv * abs(wv)
+        c = _cos(psi)
+        s = _sin(psi)
+        return ((ax * (tl + tr) - bx * u * abs(u)) * iMx,      # eq 1
+                (ay * (tb + ts) - by * v * abs(v)) * iMy,      # eq 2
+                (apsi * (tb - ts) - bpsi * r * abs(r)) * iIz,  # eq 3
+                c * u - s * v + cX,                            # eqs 5, 7
+                s * u + c * v + cY,
+                (2.0 * az * tv - bz * w * abs(w) - buoy) * iMz,  # heave
+                al * (ql - tl),                                # thruster lag
+                ar * (qr - tr),
+                ab * (qb - tb),
+                as_ * (qs - ts),
+                av * (qv - tv))
+    return f
+
+
 def rhs(y: tuple, k: tuple, cmd: tuple) -> tuple:
     """Time derivative of the state (see the module docstring).
 
@@ -89,30 +123,8 @@ def rhs(y: tuple, k: tuple, cmd: tuple) -> tuple:
         dy/dt.
     """
     u, v, r, _X, _Y, psi, w, _d, wl, wr, wb, ws, wv = y
-    iMx, bx, iMy, by, iIz, bpsi, ax, ay, apsi, iMz, bz, az, buoy, al, ar, ab, as_, av = k
-    ql, qr, qb, qs, qv, cX, cY = cmd
-    tl = wl * abs(wl)
-    tr = wr * abs(wr)
-    tb = wb * abs(wb)
-    ts = ws * abs(ws)
-    tv = wv * abs(wv)
-    c = _cos(psi)
-    s = _sin(psi)
-    return (
-        (ax * (tl + tr) - bx * u * abs(u)) * iMx,      # eq 1
-        (ay * (tb + ts) - by * v * abs(v)) * iMy,      # eq 2
-        (apsi * (tb - ts) - bpsi * r * abs(r)) * iIz,  # eq 3
-        c * u - s * v + cX,                            # eqs 5, 7
-        s * u + c * v + cY,
-        r,
-        (2.0 * az * tv - bz * w * abs(w) - buoy) * iMz,
-        w,
-        al * (ql - tl),                                # thruster lag
-        ar * (qr - tr),
-        ab * (qb - tb),
-        as_ * (qs - ts),
-        av * (qv - tv),
-    )
+    du, dv, dr, dX, dY, dw, dl, dr_, db, ds, dv_ = _kernel(k, cmd)(u, v, r, psi, w, wl, wr, wb, ws, wv)
+    return (du, dv, dr, dX, dY, r, dw, w, dl, dr_, db, ds, dv_)
 
 
 def rk4_plant_step(y: tuple, h: float, k: tuple, cmd: tuple) -> tuple:
@@ -139,26 +151,8 @@ def rk4_plant_step(y: tuple, h: float, k: tuple, cmd: tuple) -> tuple:
         State after the step.
     """
     u, v, r, X, Y, psi, w, d, wl, wr, wb, ws, wv = y
-    iMx, bx, iMy, by, iIz, bpsi, ax, ay, apsi, iMz, bz, az, buoy, al, ar, ab, as_, av = k
-    ql, qr, qb, qs, qv, cX, cY = cmd
+    f = _kernel(k, cmd)
     hh = 0.5 * h
-
-    def f(u, v, r, psi, w, wl, wr, wb, ws, wv):
-        # rhs() on scalars; the derivatives of X, Y, d do not depend on them
-        tl = wl * abs(wl)
-        tr = wr * abs(wr)
-        tb = wb * abs(wb)
-        ts = ws * abs(ws)
-        tv = wv * abs(wv)
-        c = _cos(psi)
-        s = _sin(psi)
-        return ((ax * (tl + tr) - bx * u * abs(u)) * iMx,
-                (ay * (tb + ts) - by * v * abs(v)) * iMy,
-                (apsi * (tb - ts) - bpsi * r * abs(r)) * iIz,
-                c * u - s * v + cX,
-                s * u + c * v + cY,
-                (2.0 * az * tv - bz * w * abs(w) - buoy) * iMz,
-                al * (ql - tl), ar * (qr - tr), ab * (qb - tb), as_ * (qs - ts), av * (qv - tv))
 
     # k1 .. k4 in the order of rk4_step; (dpsi, dd) = (r, w) of the stage's state
     a1, b1, c1, x1, y1, e1, l1, m1, n1, o1, p1 = f(u, v, r, psi, w, wl, wr, wb, ws, wv)
