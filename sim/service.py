@@ -68,6 +68,10 @@ class SimService:
         self.pings: list = []
         #: wall seconds spent per tick waiting for each level and in the world itself
         self.cost_s = {"tactical": 0.0, "execution": 0.0, "world": 0.0}
+        #: perf_counter when tick 0 was released (both levels answered) and at the end
+        #: of the last tick: the tick loop's wall time, start-up excluded
+        self.wall_first: float | None = None
+        self.wall_last = 0.0
         #: pings dropped because the gyro heading at their time was not finite
         self.dropped_pings = 0
         self.telemetry = CsvLog(os.path.join(run_dir, "telemetry.csv"), TELEMETRY_COLUMNS)
@@ -98,8 +102,10 @@ class SimService:
         return {"type": "ok"}
 
     def on_status(self, msg, pending):
+        loop = self.wall_last - self.wall_first if self.wall_first is not None else 0.0
         return {"type": "sim_status", "t": self.world.t_s, "tick": self.tick,
-                "running": self.running, "ended": self.ended, "reason": self.reason}
+                "running": self.running, "ended": self.ended, "reason": self.reason,
+                "loop_wall_s": loop}
 
     # -- one tick -------------------------------------------------------
     def step(self) -> None:
@@ -129,6 +135,8 @@ class SimService:
         c2 = time.perf_counter()
         head = self.tactical.wait_reply(sonar_call, serve=self.svc)
         c3 = time.perf_counter()
+        if self.wall_first is None:
+            self.wall_first = c3
         w.set_head(head["mode"], head["center"], head["width"], head["step"])
         truth = w.truth()
         row = dict(act)
@@ -139,6 +147,7 @@ class SimService:
         for p in self.pings:
             self.sonar_log.write({"t": p[0], "bearing": p[1], "range": p[2], "valid": 1 if p[2] > 0 else 0})
         c4 = time.perf_counter()
+        self.wall_last = c4
         cost = self.cost_s
         cost["execution"] += c2 - c1
         cost["tactical"] += c3 - c2

@@ -120,9 +120,10 @@ CASES = [
      'ping_range: [0, 12.25], ping_psi: [1.0e300, -0.0]}',
      {"type": "sonar", "seq": 4, "tick": 7, "t": 0.7, "ping_t": [0.61, 0.65],
       "ping_bearing": [-3.0e-5, 3.0], "ping_range": [0.0, 12.25], "ping_psi": [1.0e300, -0.0]}),
-    ('_{type: sim_status, seq: 5, t: 1, tick: 10, running: true, ended: false, reason: ""}',
+    ('_{type: sim_status, seq: 5, t: 1, tick: 10, running: true, ended: false, reason: "", '
+     'loop_wall_s: 2}',
      {"type": "sim_status", "seq": 5, "t": 1.0, "tick": 10, "running": True, "ended": False,
-      "reason": ""}),
+      "reason": "", "loop_wall_s": 2.0}),
 ]
 
 

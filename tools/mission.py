@@ -285,7 +285,9 @@ def execute_run(run_dir: str, mission_path: str, mission_name: str, tank: str, s
     summary = write_summary(
         run_dir, mission=mission_name, scenario=scenario_name, seed=seed, mode=mode,
         outcome=outcome, cause=cause, wall_time_s=time.monotonic() - wall0,
-        loop_wall_time_s=(t_done - t_started) if t_started else 0.0,
+        # the world's own measure of its tick loop (from the release of tick 0,
+        # so the strategic level's start-up is excluded); else the launcher's
+        loop_wall_time_s=sim_status.get("loop_wall_s") or ((t_done - t_started) if t_started else 0.0),
         exit_codes=codes, figures=figures)
     return summary
 
