@@ -218,11 +218,12 @@ class Service:
         return {"type": "ok"}
 
     def close(self) -> None:
-        """Close the socket (linger 0) and, if owned, the context."""
+        """Close the socket (linger 0) and, if owned, the context with every
+        socket still open on it (clients that share the context, see `Client`)."""
         if not self.sock.closed:
             self.sock.close(linger=0)
         if self._own_ctx and not self.ctx.closed:
-            self.ctx.term()
+            self.ctx.destroy(linger=0)
 
     def announce(self) -> None:
         """Print ``READY <endpoint>`` on stdout for the launcher."""

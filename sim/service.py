@@ -86,8 +86,8 @@ class SimService:
         for c in (self.tactical, self.execution):
             if c is not None:
                 c.close()
-        self.tactical = Client(msg["tactical"], timeout_s=self.peer_timeout_s, retries=0)
-        self.execution = Client(msg["execution"], timeout_s=self.peer_timeout_s, retries=0)
+        self.tactical = Client(msg["tactical"], timeout_s=self.peer_timeout_s, retries=0, context=self.svc.ctx)
+        self.execution = Client(msg["execution"], timeout_s=self.peer_timeout_s, retries=0, context=self.svc.ctx)
         return {"type": "ok"}
 
     def on_start(self, msg, pending):

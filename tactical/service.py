@@ -85,7 +85,7 @@ class TacticalService:
     def on_peers(self, msg, pending):
         if self.execution is not None:
             self.execution.close()
-        self.execution = Client(msg["execution"], timeout_s=self.execution_timeout_s, retries=0)
+        self.execution = Client(msg["execution"], timeout_s=self.execution_timeout_s, retries=0, context=self.svc.ctx)
         return {"type": "ok"}
 
     def on_sonar(self, msg, pending):
