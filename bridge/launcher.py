@@ -9,6 +9,17 @@ request first, then SIGTERM, then SIGKILL. Each child also asks the kernel
 for SIGTERM when the launcher dies, so even a launcher killed with SIGKILL
 leaves no process behind. Each child's standard error goes to
 ``<run_dir>/<name>.log``.
+
+A process may install a fork server (`use_zygote`, `bridge.zygote`): every
+Launcher of that process then forks the Python services it starts
+(``python -m`` of a module the server preloaded, with the server's
+environment) from the server instead of starting a new interpreter, with the
+same session, pinning, fds, logs and exit statuses (a forked child's death
+signal is on the server, and the server's SIGKILL on the launcher's process,
+so nothing outlives a killed launcher either); anything else (the strategic
+level, another environment) is started with Popen as always, and so is a
+service the server fails to fork. The local campaign and regression pool
+does this (`tools.runcase`); ``make mission`` does not.
 """
 
 from __future__ import annotations
@@ -29,6 +40,31 @@ READY_TIMEOUT_S = 20.0
 STOP_GRACE_S = 2.0
 #: prctl option: signal to receive when the parent dies (linux/prctl.h).
 _PR_SET_PDEATHSIG = 1
+#: The fork server every Launcher of this process uses (`use_zygote`).
+_ZYGOTE = None
+#: ``Launcher(zygote=...)`` default: the one installed with `use_zygote`, if any.
+INSTALLED = "installed"
+
+
+def child_env(root: str | None = None) -> dict:
+    """This process's environment with the repository on ``PYTHONPATH``: the
+    default environment of a launcher's children (and of a fork server's)."""
+    root = root or os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    env = dict(os.environ)
+    env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
+    return env
+
+
+def use_zygote(zygote) -> None:
+    """Install ``zygote`` (a `bridge.zygote.Zygote`, or None to remove it) for
+    every Launcher this process makes from now on."""
+    global _ZYGOTE
+    _ZYGOTE = zygote
+
+
+def installed_zygote():
+    """The fork server installed with `use_zygote`, or None."""
+    return _ZYGOTE
 
 
 def _die_with_parent() -> None:
@@ -59,28 +95,39 @@ class Launcher:
     cpus : set of int, optional
         CPUs every child is pinned to (`bridge.placement`); None: not pinned.
         The launcher itself is not pinned.
+    zygote : bridge.zygote.Zygote or None, optional
+        Fork server for the Python services it accepts (`Zygote.accepts`);
+        default `INSTALLED` (the one of `use_zygote`, if any); None: none.
     """
 
-    def __init__(self, run_dir: str, env: dict | None = None, cpus: set[int] | None = None):
+    def __init__(self, run_dir: str, env: dict | None = None, cpus: set[int] | None = None,
+                 zygote=INSTALLED):
         self.run_dir = run_dir
         self.cpus = set(cpus) if cpus else None
         self.root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-        if env is None:
-            env = dict(os.environ)
-            env["PYTHONPATH"] = self.root + os.pathsep + env.get("PYTHONPATH", "")
-        self.env = env
+        self.env = child_env(self.root) if env is None else env
+        self.zygote = _ZYGOTE if zygote is INSTALLED else zygote
         self.procs: dict[str, subprocess.Popen] = {}
         self.endpoints: dict[str, str] = {}
         self._logs = {}
 
     # -- starting ---------------------------------------------------------
     def spawn(self, name: str, argv: list[str], stdout=subprocess.PIPE) -> subprocess.Popen:
-        """Start a child process in its own session, stderr to ``name.log``."""
+        """Start a child process in its own session, stderr to ``name.log``
+        (forked by the fork server if it accepts ``argv``, else Popen)."""
         log = open(os.path.join(self.run_dir, f"{name}.log"), "w", encoding="utf-8")
         self._logs[name] = log
-        proc = subprocess.Popen(argv, stdout=stdout, stderr=log, stdin=subprocess.DEVNULL,
-                                cwd=self.root, env=self.env, start_new_session=True, text=True,
-                                preexec_fn=self._child_setup)
+        proc = None
+        if self.zygote is not None and self.zygote.accepts(argv, self.env):
+            from .zygote import ZygoteError
+            try:
+                proc = self.zygote.spawn(argv, stdout=stdout, stderr=log, cwd=self.root, cpus=self.cpus)
+            except ZygoteError as exc:      # the run goes on with a new interpreter
+                print(f"launcher: {name} not forked ({exc}); starting python -m", file=sys.stderr)
+        if proc is None:
+            proc = subprocess.Popen(argv, stdout=stdout, stderr=log, stdin=subprocess.DEVNULL,
+                                    cwd=self.root, env=self.env, start_new_session=True, text=True,
+                                    preexec_fn=self._child_setup)
         self.procs[name] = proc
         return proc
 
@@ -146,10 +193,14 @@ class Launcher:
             return c.request(msg_type, **fields)
 
     def write_endpoints(self) -> None:
+        """``endpoints.json``: each service's endpoint, each process's pid, and
+        the fork server's pid for each process it forked (``forked_by``)."""
         path = os.path.join(self.run_dir, "endpoints.json")
         with open(path, "w", encoding="utf-8") as fh:
             json.dump({"endpoints": self.endpoints,
-                       "pids": {n: p.pid for n, p in self.procs.items()}}, fh, indent=2)
+                       "pids": {n: p.pid for n, p in self.procs.items()},
+                       "forked_by": {n: p.zygote.pid for n, p in self.procs.items() if hasattr(p, "zygote")}},
+                      fh, indent=2)
 
     def tail_log(self, name: str, lines: int = 5) -> str:
         try:

@@ -18,9 +18,14 @@ Writes ``runs/bench/bench.json`` and prints a table. Keys:
   many unpinned runs (``five_pose_rtf_unpinned`` and the ratio); goals rtf >= 300, whole process < 5 s.
 - ``campaign_missions_per_min``: a campaign of `BENCH_CAMPAIGN_RUNS` five_pose
   missions (paper_tank, seeds 1..N) through ``tools.campaign`` on the local
-  process pool, finished missions per wall minute (start-up, tick loop, summary
-  included), with ``campaign_workers`` parallel runs (one per core) and
-  ``campaign_successes``; goal >= 60.
+  process pool, finished missions per wall minute (pool and fork-server
+  start-up, every run's start-up, tick loop and summary included), with
+  ``campaign_workers`` parallel runs (one per core, each on its own CPU with
+  its own fork server: tools/runcase.py) and ``campaign_successes``; goal >= 60.
+  ``campaign_run_loop_s`` and ``campaign_run_overhead_s``: medians over the
+  runs of the tick loop's wall time and of the rest of the run up to its
+  summary (``wall_time_s - loop_wall_time_s`` of summary.json: services'
+  start-up, peers, stop, validation when not cached).
 """
 
 from __future__ import annotations
@@ -157,6 +162,17 @@ def bench_campaign(results: dict) -> None:
     results["campaign_workers"] = inv["workers"]
     results["campaign_runs"] = inv["ran"]
     results["campaign_successes"] = rep["succeeded"]
+    runs = []
+    for i in range(BENCH_CAMPAIGN_RUNS):
+        with open(os.path.join(BENCH_DIR, "campaign", c["name"], "results", f"run{i:04d}.json"),
+                  encoding="utf-8") as fh:
+            s = json.load(fh).get("summary")
+        if s:
+            runs.append(s)
+    if runs:
+        results["campaign_run_loop_s"] = statistics.median(s["loop_wall_time_s"] for s in runs)
+        results["campaign_run_overhead_s"] = statistics.median(s["wall_time_s"] - s["loop_wall_time_s"]
+                                                               for s in runs)
 
 
 GOALS = {

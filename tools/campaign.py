@@ -44,11 +44,18 @@ success rate, time to complete, final-error and fix-gap distributions and
 every failure with the command that reproduces it.
 
 Locally the runs go to a process pool with one worker per core
-(``--workers``). With ``--address`` they go to an existing Dask distributed
-scheduler (``dask scheduler`` on one machine, ``dask worker ADDRESS
---nthreads 1`` on each; every worker needs this repository at the same path,
-set up with ``make setup``). Each task is one whole run on the worker's
-machine; run folders stay on the worker's disk (the result names the host).
+(``--workers``; `tools.runcase.run_many`): worker ``k`` and every process of
+its runs execute on CPU ``k`` (a lockstep run is a serial chain of messages,
+and a wake-up across cores costs far more than one on the same core), and the
+worker forks its runs' Python services from its own fork server
+(`bridge.zygote`) instead of starting three interpreters per run. With
+``--address`` they go to an existing Dask distributed scheduler (``dask
+scheduler`` on one machine, ``dask worker ADDRESS --nthreads 1`` on each;
+every worker needs this repository at the same path, set up with ``make
+setup``). Each task is one whole run on the worker's machine, its processes
+on the CPU that is least busy when it starts (``auto`` placement,
+`bridge.placement`), its services started with ``python -m``; run folders
+stay on the worker's disk (the result names the host).
 """
 
 from __future__ import annotations
@@ -66,6 +73,7 @@ import tomllib
 import numpy as np
 
 from tools.mission import ROOT
+from tools import runcase
 from tools.runcase import default_workers, reproduce_command, run_many, run_spec
 
 #: Default output root.
@@ -238,7 +246,8 @@ def run_campaign(c: dict, out_root: str = CAMPAIGN_ROOT, workers: int | None = N
                   f" ({s.get('sim_time_s', 0):.0f} s sim) on {result.get('host')}", flush=True)
 
     n_workers = workers or default_workers()
-    engine = "local process pool"
+    engine = ("local process pool (a CPU" + (" and a fork server" if runcase.USE_ZYGOTE else "") + " per worker)"
+              if n_workers > 1 else "this process, serially")
     if address is None:
         dirs = [os.path.join(runs_dir, r["id"]) for r in todo]
         for d in dirs:

@@ -31,7 +31,8 @@ phase visits that ended ``reached`` holding a pose; truth against command), ``PH
 
 Every case runs in lockstep in its own run folder
 ``<out>/cases/<name>/`` with its own OS-chosen endpoints, ``--workers`` at a
-time (default: one per core). The table (case, pass/fail, what failed, each
+time (default: one per core), each worker on its own CPU with its own fork
+server for the services (`tools.runcase.run_many`). The table (case, pass/fail, what failed, each
 bounded metric against its bound) is printed and written with a plot to
 ``<out>/regress.md`` (and ``regress.json``); the exit status is 1 if any
 case failed. A case with ``known_failure`` that fails is reported ``xfail``

@@ -30,6 +30,23 @@ endpoints, so runs in parallel never share a socket) in the folder
   when it starts anyway, so a bad one still ends the run with status 2.
 
 `run_many(specs, run_dirs, workers)` runs specs in a local process pool.
+A lockstep run is a serial chain of messages between its processes, so each
+pool worker owns one CPU slot (`bridge.placement.cpu_for_slot`): the worker
+(the run's launcher) and every process of its runs execute on that CPU, and
+two parallel runs never share one (``run_spec(..., cpu=...)`` places a run
+by hand; outside a pool, ``auto`` is the least busy CPU, as for
+``make mission``, and that is what a Dask worker's runs get).
+
+Each pool worker also starts a fork server (`bridge.zygote`, `USE_ZYGOTE`)
+that has imported the Python services' modules once: every run still gets
+three fresh service processes, but forked in milliseconds instead of three
+interpreters importing numpy and pyzmq again. Measured with ``make bench``'s
+campaign on this 2-core machine, the median time of a run outside its tick
+loop went from 0.41-0.47 s to 0.12-0.15 s, with byte-identical logs (40
+five_pose_mc runs compared file by file). A serial `run_many`
+(``workers=1``) does the same from `ZYGOTE_MIN_RUNS` runs on. A server
+whose code changed on disk is replaced before the next run
+(`bridge.zygote.Zygote.stale`).
 """
 
 from __future__ import annotations
@@ -41,11 +58,30 @@ import shlex
 import sys
 import time
 
+from bridge.placement import PlacementError, cpu_for_slot, resolve_cpus
 from tools.mission import (MAX_SIM_TIME_S, MAX_WALL_TIME_S, ROOT, STALL_TIMEOUT_S, MissionRefused,
                            execute_run, resolve_mission, tank_arg, validate_mission)
 
 #: (mission path, tank) pairs this process has validated already.
 VALIDATE_CACHE: set = set()
+#: Local pool workers (and serial runs of `ZYGOTE_MIN_RUNS` or more) fork
+#: the Python services from a fork server (`bridge.zygote`); False: every
+#: service is a new ``python -m`` interpreter, as in ``make mission``.
+USE_ZYGOTE = True
+#: A serial `run_many` starts a fork server from this many runs on. A single
+#: run would gain about 0.1 s at most (the server's own start-up, 0.15 s
+#: measured, against the 0.25-0.3 s it saves), so it is started as
+#: ``make mission`` starts one.
+ZYGOTE_MIN_RUNS = 2
+#: Pin each local pool worker process itself (the runs' launcher, whose
+#: monitor wakes every `tools.mission.POLL_S`) to its slot's CPU, so that it
+#: never wakes on the CPU of another worker's run.
+PIN_WORKER = True
+#: This process's slot in a local pool (None outside one).
+_SLOT: int | None = None
+#: The fork server this module started and installed (it replaces or closes
+#: only that one, never a server its caller installed).
+_OWN_ZYGOTE = None
 
 
 def edit_mission_text(text: str, edits: dict) -> str:
@@ -100,12 +136,18 @@ def reproduce_command(spec: dict) -> str:
     return " ".join(a if a.startswith("PYTHONPATH") else shlex.quote(a) for a in argv)
 
 
-def run_spec(spec: dict, run_dir: str, figures: bool = False) -> dict:
+def run_spec(spec: dict, run_dir: str, figures: bool = False, cpu: str | None = "auto") -> dict:
     """Run one spec in ``run_dir`` (created; must not exist); return the result.
 
-    The result: ``{"spec", "run_dir", "host", "outcome", "cause", "summary"}``
-    with ``summary`` the run's ``summary.json`` minus the per-fix list; on a
-    refused mission or scenario, ``outcome`` is ``"refused"`` and no summary.
+    The result: ``{"spec", "run_dir", "host", "launcher_pid", "cpus", "outcome",
+    "cause", "summary"}`` with ``summary`` the run's ``summary.json`` minus the
+    per-fix list and ``cpus`` the CPUs its processes ran on (None: not pinned); on a
+    refused mission, scenario or CPU option, ``outcome`` is ``"refused"`` and
+    no summary.
+
+    ``cpu``: where the run's processes execute (`bridge.placement.resolve_cpus`);
+    ``auto``: the CPU of this process's pool slot in a `run_many` pool, else
+    the least busy CPU.
     """
     from sim.scenario import ScenarioError, load_scenario
     from sim.service import parse_overrides
@@ -113,7 +155,7 @@ def run_spec(spec: dict, run_dir: str, figures: bool = False) -> dict:
     wall0 = time.monotonic()
     os.makedirs(run_dir)
     base = {"spec": spec, "run_dir": os.path.abspath(run_dir), "host": os.uname().nodename,
-            "command": reproduce_command(spec)}
+            "launcher_pid": os.getpid(), "cpus": None, "command": reproduce_command(spec)}
     mode = "lockstep"
     scenario_name = spec.get("scenario", "paper_tank")
     seed = int(spec.get("seed", 1))
@@ -135,7 +177,8 @@ def run_spec(spec: dict, run_dir: str, figures: bool = False) -> dict:
             validate_mission(mission_path, tank)
             if not spec.get("mission_edits"):
                 VALIDATE_CACHE.add((mission_path, tank))
-    except (ScenarioError, MissionRefused, ValueError) as exc:
+        cpus = resolve_cpus(cpu, mode, slot=_SLOT)
+    except (ScenarioError, MissionRefused, PlacementError, ValueError) as exc:
         return {**base, "outcome": "refused", "cause": str(exc), "summary": None}
     with open(os.path.join(run_dir, "scenario.json"), "w", encoding="utf-8") as fh:
         json.dump({"name": scenario_name, "overrides": overrides, "resolved": scenario.to_dict()}, fh, indent=2)
@@ -145,14 +188,15 @@ def run_spec(spec: dict, run_dir: str, figures: bool = False) -> dict:
     summary = execute_run(run_dir, mission_path, mission_name, tank, scenario_name, seed, mode, 1.0,
                           overrides, max_sim, max_wall,
                           float(spec.get("stall_timeout_s", STALL_TIMEOUT_S)), figures, wall0,
-                          tactical_params=spec.get("tactical"))
+                          tactical_params=spec.get("tactical"), cpus=cpus)
     small = {k: v for k, v in summary.items() if k != "fixes"}
-    return {**base, "outcome": summary["outcome"], "cause": summary["cause"], "summary": small}
+    return {**base, "cpus": sorted(cpus) if cpus else None, "outcome": summary["outcome"], "cause": summary["cause"], "summary": small}
 
 
 def _run_job(job):
     spec, run_dir, figures = job
     try:
+        _refresh_zygote()
         return run_spec(spec, run_dir, figures=figures)
     except Exception as exc:  # noqa: BLE001 - one broken run must not sink the others
         return {"spec": spec, "run_dir": run_dir, "host": os.uname().nodename, "outcome": "error",
@@ -164,26 +208,96 @@ def default_workers() -> int:
     return max(1, os.cpu_count() or 1)
 
 
+def _start_zygote(cpus: set[int] | None):
+    """A fork server for this process's launchers (`bridge.zygote`), installed;
+    None (services started by Popen) if it cannot start."""
+    from bridge.launcher import child_env, use_zygote
+    from bridge.zygote import Zygote, ZygoteError
+    try:
+        z = Zygote(child_env(ROOT), ROOT, cpus=cpus)
+    except (ZygoteError, OSError) as exc:
+        print(f"runcase: no fork server ({exc}); starting services with python -m", file=sys.stderr)
+        return None
+    global _OWN_ZYGOTE
+    use_zygote(z)
+    _OWN_ZYGOTE = z
+    return z
+
+
+def _close_zygote() -> None:
+    """Close and remove the fork server `_start_zygote` installed, if any."""
+    global _OWN_ZYGOTE
+    from bridge.launcher import installed_zygote, use_zygote
+    z, _OWN_ZYGOTE = _OWN_ZYGOTE, None
+    if z is not None:
+        if installed_zygote() is z:
+            use_zygote(None)
+        z.close()
+
+
+def _refresh_zygote() -> None:
+    """Before a run: replace the fork server `_start_zygote` installed if it
+    died or its code changed on disk (`bridge.zygote.Zygote.stale`)."""
+    from bridge.launcher import installed_zygote
+    z = _OWN_ZYGOTE
+    if z is not None and installed_zygote() is z and not z.usable():
+        _close_zygote()
+        _start_zygote(z.cpus)
+
+
+def _init_worker(slots, zygote: bool, pin: bool) -> None:
+    """Pool worker start: claim a slot (its CPU), pin to it, start a fork server."""
+    global _SLOT
+    _SLOT = slots.get()
+    cpu = cpu_for_slot(_SLOT)
+    if pin:
+        os.sched_setaffinity(0, {cpu})
+    if zygote:
+        from multiprocessing.util import Finalize
+        _start_zygote({cpu})
+        Finalize(None, _close_zygote, exitpriority=10)   # at worker exit (it dies with us anyway)
+
+
 def run_many(specs: list[dict], run_dirs: list[str], workers: int | None = None,
              figures: bool = False, on_result=None) -> list[dict]:
     """Run specs in a pool of ``workers`` processes (default `default_workers`).
 
-    Results come back in the order of ``specs``; ``on_result(i, result)`` is
-    called as each one finishes.
+    Worker ``k`` (of at most ``min(workers, len(specs))``) runs on CPU
+    ``cpu_for_slot(k)`` with all its runs' processes, and forks their Python
+    services from its own fork server (`USE_ZYGOTE`, `PIN_WORKER`). Results
+    come back in the order of ``specs``; ``on_result(i, result)`` is called as
+    each one finishes.
     """
     import concurrent.futures as cf
     import multiprocessing as mp
 
+    from bridge.launcher import installed_zygote
+
     workers = workers or default_workers()
     jobs = [(s, d, figures) for s, d in zip(specs, run_dirs)]
     out: list = [None] * len(jobs)
-    if workers == 1:
-        for i, j in enumerate(jobs):
-            out[i] = _run_job(j)
-            if on_result:
-                on_result(i, out[i])
+    if not jobs:
         return out
-    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("forkserver")) as ex:
+    if workers == 1:
+        own = USE_ZYGOTE and installed_zygote() is None and len(jobs) >= ZYGOTE_MIN_RUNS
+        if own:
+            _start_zygote(None)
+        try:
+            for i, j in enumerate(jobs):
+                out[i] = _run_job(j)
+                if on_result:
+                    on_result(i, out[i])
+        finally:
+            if own:
+                _close_zygote()
+        return out
+    n = min(workers, len(jobs))
+    ctx = mp.get_context("forkserver")
+    slots = ctx.SimpleQueue()
+    for k in range(n):
+        slots.put(k)
+    with cf.ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_init_worker,
+                                initargs=(slots, USE_ZYGOTE, PIN_WORKER)) as ex:
         futs = {ex.submit(_run_job, j): i for i, j in enumerate(jobs)}
         for f in cf.as_completed(futs):
             i = futs[f]
