@@ -23,9 +23,10 @@ Writes ``runs/bench/bench.json`` and prints a table. Keys:
   ``campaign_workers`` parallel runs (one per core, each on its own CPU with
   its own fork server: tools/runcase.py) and ``campaign_successes``; goal >= 60.
   ``campaign_run_loop_s`` and ``campaign_run_overhead_s``: medians over the
-  runs of the tick loop's wall time and of the rest of the run up to its
-  summary (``wall_time_s - loop_wall_time_s`` of summary.json: services'
-  start-up, peers, stop, validation when not cached).
+  runs of ``loop_wall_time_s`` (the world's tick loop, as summary.json
+  measures it) and of the rest of the run up to its summary (``wall_time_s -
+  loop_wall_time_s``: the services' and the strategic level's start-up up
+  to tick 0, peers, stop, validation when not cached).
 """
 
 from __future__ import annotations
