@@ -19,11 +19,13 @@ signal is on the server, and the server's SIGKILL on the launcher's process,
 so nothing outlives a killed launcher either); anything else (the strategic
 level, another environment) is started with Popen as always, and so is a
 service the server fails to fork. The local campaign and regression pool
-does this (`tools.runcase`); ``make mission`` does not.
+does this (`tools.runcase`), and so does ``make mission`` (`fork_server`, one
+server per run).
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import select
@@ -65,6 +67,38 @@ def use_zygote(zygote) -> None:
 def installed_zygote():
     """The fork server installed with `use_zygote`, or None."""
     return _ZYGOTE
+
+
+@contextlib.contextmanager
+def fork_server(cpus: set[int] | None = None, stderr=None):
+    """A fork server (`bridge.zygote`) installed for this process's launchers
+    while the ``with`` block runs; yields it, or None when one is installed
+    already (it is used) or it could not start (the services then start with
+    ``python -m``, and the reason goes to ``stderr``). Closed at the end.
+
+    Besides a cheaper start-up, services forked from one server share the
+    pages of the modules it imported, and a lockstep run, whose processes take
+    turns on one CPU, runs faster for it (docs/PERFORMANCE.md).
+    """
+    if installed_zygote() is not None:
+        yield None
+        return
+    from .zygote import Zygote, ZygoteError
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    try:
+        z = Zygote(child_env(root), root, cpus=cpus, stderr=stderr)
+    except (ZygoteError, OSError) as exc:
+        print(f"no fork server ({exc}); starting the services with python -m",
+              file=stderr if stderr is not None else sys.stderr, flush=True)
+        yield None
+        return
+    use_zygote(z)
+    try:
+        yield z
+    finally:
+        if installed_zygote() is z:
+            use_zygote(None)
+        z.close()
 
 
 def _die_with_parent() -> None:

@@ -54,8 +54,14 @@ If the server itself dies, its children get SIGTERM (their parent died);
 no process can learn that status any more.
 
 Used by the local pool of `tools.runcase.run_many` (one server per worker,
-pinned to the worker's CPU); `make mission` and Dask runs start their
-services with ``python -m`` as before (`bridge.launcher`).
+pinned to the worker's CPU) and by `make mission` (one server per run,
+`bridge.launcher.fork_server`); Dask runs start their services with
+``python -m`` (`bridge.launcher`).
+
+Forked services also run faster: they share the physical pages of what the
+server imported, and in a lockstep run, whose processes take turns on one
+CPU, that leaves more of the caches to each (five_pose RTF median 323
+against 261 with ``python -m``, 4 interleaved pairs, docs/PERFORMANCE.md).
 """
 
 from __future__ import annotations

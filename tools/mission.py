@@ -16,6 +16,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime as _dt
 import json
 import os
@@ -24,6 +25,7 @@ import sys
 import time
 
 from bridge.launcher import LaunchError, Launcher, install_stop_signals
+from bridge.launcher import fork_server as start_fork_server
 from bridge.placement import PlacementError, resolve_cpus
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -98,11 +100,14 @@ def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
                 overrides: list[str] | None = None, max_sim_time_s: float = MAX_SIM_TIME_S,
                 max_wall_time_s: float = MAX_WALL_TIME_S, figures: bool = True,
                 quiet: bool = False, stall_timeout_s: float = STALL_TIMEOUT_S,
-                cpu: str | None = "auto") -> dict:
+                cpu: str | None = "auto", fork_server: bool = True) -> dict:
     """Run one mission; return the summary dict (also written to summary.json).
 
     ``cpu``: where the run's processes execute (`bridge.placement.resolve_cpus`:
-    ``auto``, ``none`` or CPU numbers).
+    ``auto``, ``none`` or CPU numbers). ``fork_server``: fork the Python
+    services from one server that has imported their modules
+    (`bridge.launcher.fork_server`, its log ``forkserver.log`` in the run
+    folder); False: start each with ``python -m``.
 
     Raises
     ------
@@ -134,9 +139,13 @@ def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
         json.dump({"name": scenario_name, "overrides": overrides, "resolved": scenario.to_dict()},
                   fh, indent=2)
 
-    summary = execute_run(run_dir, mission_path, mission_name, tank, scenario_name, seed, mode, warp,
-                          overrides, max_sim_time_s, max_wall_time_s, stall_timeout_s, figures, wall0,
-                          cpus=cpus)
+    with contextlib.ExitStack() as stack:
+        if fork_server:
+            log = stack.enter_context(open(os.path.join(run_dir, "forkserver.log"), "w", encoding="utf-8"))
+            stack.enter_context(start_fork_server(cpus=cpus, stderr=log))
+        summary = execute_run(run_dir, mission_path, mission_name, tank, scenario_name, seed, mode, warp,
+                              overrides, max_sim_time_s, max_wall_time_s, stall_timeout_s, figures, wall0,
+                              cpus=cpus)
     if not quiet:
         print_summary(summary)
     return summary
@@ -317,6 +326,9 @@ def main(argv=None) -> int:
                     help="override a scenario key, e.g. sonar.range_noise_m=0.05")
     ap.add_argument("--runs", default=None, help="runs folder (default: runs/)")
     ap.add_argument("--no-figures", action="store_true", help="skip the matplotlib figures")
+    ap.add_argument("--no-fork-server", action="store_true",
+                    help="start each Python service with python -m instead of forking it "
+                         "from a server that has imported their modules")
     ap.add_argument("--cpu", default="auto",
                     help="CPUs of the run's processes: auto (lockstep: the least busy CPU; "
                          "realtime: not pinned), none, or numbers such as 1 or 0,1")
@@ -325,7 +337,7 @@ def main(argv=None) -> int:
     try:
         s = run_mission(args.mission, args.scenario, args.seed, args.mode, args.warp,
                         runs_root=args.runs, overrides=args.set, figures=not args.no_figures,
-                        cpu=args.cpu)
+                        cpu=args.cpu, fork_server=not args.no_fork_server)
     except MissionRefused as exc:
         print(f"mission refused, nothing started:\n{exc}", file=sys.stderr)
         return 2
