@@ -13,9 +13,11 @@ Writes ``runs/bench/bench.json`` and prints a table. Keys:
 - ``ping_us_tactical``: sonar manager, segmentation and cylinder test per ping; goal < 50 us.
 - ``five_pose_sim_s``, ``five_pose_wall_s`` (the whole ``python -m tools.mission``
   process, what ``make mission`` runs, figures included), ``five_pose_rtf`` (simulated s over wall s of the tick loop, start-up
-  excluded); medians of `FIVE_POSE_RUNS` runs placed as ``make mission`` places
-  them (every process on one CPU, bridge/placement.py), interleaved with as
-  many unpinned runs (``five_pose_rtf_unpinned`` and the ratio); goals rtf >= 300, whole process < 5 s.
+  excluded); medians of `FIVE_POSE_RUNS` runs made as ``make mission`` makes
+  them (every process on one CPU, bridge/placement.py; the Python services
+  forked from a fork server, bridge/zygote.py), interleaved with as many
+  unpinned runs (``five_pose_rtf_unpinned`` and the ratio) and as many with
+  ``python -m`` services (``*_no_fork_server``); goals rtf >= 300, whole process < 5 s.
 - ``campaign_missions_per_min``: a campaign of `BENCH_CAMPAIGN_RUNS` five_pose
   missions (paper_tank, seeds 1..N) through ``tools.campaign`` on the local
   process pool, finished missions per wall minute (pool and fork-server
@@ -120,10 +122,10 @@ def bench_levels(results: dict) -> None:
     results["ping_us_tactical"] = bench_ping(3000)
 
 
-def _five_pose_once(cpu: str) -> dict:
+def _five_pose_once(*options: str) -> dict:
     runs = os.path.join(BENCH_DIR, "runs")
     t0 = time.monotonic()
-    proc = subprocess.run([PY, "-m", "tools.mission", "--mission", "five_pose", "--runs", runs, "--cpu", cpu],
+    proc = subprocess.run([PY, "-m", "tools.mission", "--mission", "five_pose", "--runs", runs, *options],
                           capture_output=True, text=True, cwd=ROOT, timeout=900,
                           env=dict(os.environ, PYTHONPATH=ROOT))
     wall = time.monotonic() - t0
@@ -134,15 +136,19 @@ def _five_pose_once(cpu: str) -> dict:
 
 
 def bench_five_pose(results: dict) -> None:
-    """`FIVE_POSE_RUNS` runs as ``make mission`` does them (one CPU, ``--cpu auto``)
-    interleaved with as many unpinned (``--cpu none``); medians of each."""
-    pinned, free = [], []
+    """`FIVE_POSE_RUNS` runs as ``make mission`` does them (one CPU, services
+    forked from a fork server), interleaved with as many unpinned
+    (``--cpu none``) and as many with ``python -m`` services
+    (``--no-fork-server``); medians of each."""
+    pinned, free, plain = [], [], []
     for _ in range(FIVE_POSE_RUNS):
-        pinned.append(_five_pose_once("auto"))
-        free.append(_five_pose_once("none"))
+        pinned.append(_five_pose_once("--cpu", "auto"))
+        free.append(_five_pose_once("--cpu", "none"))
+        plain.append(_five_pose_once("--cpu", "auto", "--no-fork-server"))
     med = lambda rs, k: statistics.median(r[k] for r in rs)
-    results["five_pose_outcome"] = ",".join(sorted({r["outcome"] for r in pinned + free}))
-    results["five_pose_exit_status"] = max(r["status"] for r in pinned + free)
+    every = pinned + free + plain
+    results["five_pose_outcome"] = ",".join(sorted({r["outcome"] for r in every}))
+    results["five_pose_exit_status"] = max(r["status"] for r in every)
     results["five_pose_runs"] = len(pinned)
     results["five_pose_sim_s"] = pinned[0]["sim_s"]
     results["five_pose_wall_s"] = med(pinned, "wall_s")
@@ -150,6 +156,8 @@ def bench_five_pose(results: dict) -> None:
     results["five_pose_rtf_min"] = min(r["rtf"] for r in pinned)
     results["five_pose_rtf_unpinned"] = med(free, "rtf")
     results["five_pose_rtf_ratio_pinned_unpinned"] = results["five_pose_rtf"] / results["five_pose_rtf_unpinned"]
+    results["five_pose_rtf_no_fork_server"] = med(plain, "rtf")
+    results["five_pose_wall_s_no_fork_server"] = med(plain, "wall_s")
 
 
 def bench_campaign(results: dict) -> None:
