@@ -234,13 +234,15 @@ def _become_child(server_pid: int, sock: socket.socket, req: dict, fds: list[int
             os._exit(SETUP_FAILED_STATUS)
 
 
-def serve(sock: socket.socket) -> _ChildJob | None:
+def serve(sock: socket.socket, modules=PRELOAD) -> _ChildJob | None:
     """The server's loop: fork children on request, report their exits.
 
-    Returns None in the server when the launcher closed the control socket,
-    and a `_ChildJob` in each forked child (which then runs it and exits
-    through the interpreter's normal finalisation).
+    Only a module of ``modules`` (the preloaded ones) is ever run; a request
+    for any other is refused. Returns None in the server when the launcher
+    closed the control socket, and a `_ChildJob` in each forked child (which
+    then runs it and exits through the interpreter's normal finalisation).
     """
+    modules = frozenset(modules)
     me = os.getpid()
     watched: dict[int, int] = {}      # pidfd -> pid
     poller = select.poll()            # holds no fd of its own (a forked child must not own one)
@@ -263,10 +265,11 @@ def serve(sock: socket.socket) -> _ChildJob | None:
                 except ChildProcessError:
                     pass
                 continue
-            if req["op"] != "spawn" or len(fds) != 3:
+            if req["op"] != "spawn" or len(fds) != 3 or req.get("module") not in modules:
                 for f in fds:
                     os.close(f)
-                _send(sock, {"op": "error", "error": f"bad request {req.get('op')!r} with {len(fds)} fds"})
+                _send(sock, {"op": "error", "error": f"bad request {req.get('op')!r} of module "
+                                                    f"{req.get('module')!r} with {len(fds)} fds"})
                 continue
             for s in (sys.stdout, sys.stderr):
                 s.flush()
@@ -307,7 +310,7 @@ def main(argv=None):
         gc.collect()
         gc.freeze()
     _send(sock, {"op": "ready", "pid": os.getpid(), "preload": args.preload.split(",")})
-    job = serve(sock)
+    job = serve(sock, [m for m in args.preload.split(",") if m])
     if job is None:
         sock.close()
         return 0

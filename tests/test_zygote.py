@@ -152,6 +152,17 @@ def test_the_server_takes_only_what_it_starts_exactly(env, zygote):
     assert not zygote.accepts([py + "x", "-m", PROBE], env)
 
 
+def test_the_server_itself_runs_no_module_it_did_not_preload(env, zygote):
+    """Asked directly (past `accepts`), the server refuses a module outside its
+    preload list and forks nothing; it goes on serving."""
+    from bridge.zygote import ZygoteError
+    with pytest.raises(ZygoteError, match="'bridge.echo_service'"):
+        zygote.spawn([sys.executable, "-m", "bridge.echo_service"], stdout=subprocess.DEVNULL)
+    assert zygote.usable()
+    child = zygote.spawn([sys.executable, "-m", PROBE, "--exit", "0"], stdout=subprocess.DEVNULL)
+    assert child.wait(10) == 0
+
+
 def test_a_spawn_the_server_fails_is_started_with_python_m(tmp_path, env, zygote, monkeypatch):
     from bridge.zygote import ZygoteError
 
