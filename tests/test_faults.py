@@ -19,6 +19,7 @@ import time
 import pytest
 
 from bridge.testing import ROOT, child_env
+from conftest import run_progress
 from tools.report import read_csv, read_events
 
 #: Rows of telemetry to wait for before injecting (a few simulated seconds in).
@@ -44,13 +45,7 @@ def wait_for_run(runs: str, proc: subprocess.Popen, rows: int = WARM_ROWS,
         dirs = [d for d in os.listdir(runs) if d != "latest"] if os.path.isdir(runs) else []
         if dirs:
             run_dir = os.path.join(runs, dirs[0])
-            try:
-                with open(os.path.join(run_dir, "endpoints.json"), encoding="utf-8") as fh:
-                    pids = json.load(fh)["pids"]
-                with open(os.path.join(run_dir, "telemetry.csv"), encoding="utf-8") as fh:
-                    n = sum(1 for _ in fh)
-            except (OSError, ValueError, KeyError):
-                n, pids = 0, {}
+            pids, n = run_progress(run_dir)
             if n > rows and "strategic" in pids:
                 return run_dir, pids
         time.sleep(0.05)

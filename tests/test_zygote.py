@@ -26,6 +26,7 @@ import pytest
 from bridge.launcher import Launcher, child_env, installed_zygote, use_zygote
 from bridge.placement import allowed_cpus, cpu_for_slot
 from bridge.testing import ROOT
+from conftest import run_progress
 from bridge.zygote import LOST_STATUS, PRELOAD, Zygote, ZygoteChild
 from tools import runcase
 from tools.report import read_csv
@@ -293,13 +294,7 @@ def _wait_under_way(run_dir: str, running, timeout_s: float = 60.0) -> dict:
     (``running()`` false: the run ended first)."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline and running():
-        try:
-            with open(os.path.join(run_dir, "endpoints.json"), encoding="utf-8") as fh:
-                pids = json.load(fh)["pids"]
-            with open(os.path.join(run_dir, "telemetry.csv"), encoding="utf-8") as fh:
-                rows = sum(1 for _ in fh)
-        except (OSError, ValueError, KeyError):
-            pids, rows = {}, 0
+        pids, rows = run_progress(run_dir)
         if rows > WARM_ROWS and "strategic" in pids:
             return pids
         time.sleep(0.002)
