@@ -65,14 +65,13 @@ from tools.mission import (MAX_SIM_TIME_S, MAX_WALL_TIME_S, ROOT, STALL_TIMEOUT_
 #: (mission path, tank) pairs this process has validated already.
 VALIDATE_CACHE: set = set()
 #: Local pool workers (and serial runs of `ZYGOTE_MIN_RUNS` or more) fork
-#: the Python services from a fork server (`bridge.zygote`); False: every
-#: service is a new ``python -m`` interpreter, as in ``make mission``.
+#: the Python services from a fork server (`bridge.zygote`), as ``make
+#: mission`` does; False: every service is a new ``python -m`` interpreter.
 USE_ZYGOTE = True
-#: A serial `run_many` starts a fork server from this many runs on. A single
-#: run would gain about 0.1 s at most (the server's own start-up, 0.15 s
-#: measured, against the 0.25-0.3 s it saves), so it is started as
-#: ``make mission`` starts one.
-ZYGOTE_MIN_RUNS = 2
+#: A serial `run_many` starts a fork server from this many runs on: from one,
+#: since forked services also run the tick loop faster (five_pose RTF 323
+#: against 261 with ``python -m``, docs/PERFORMANCE.md).
+ZYGOTE_MIN_RUNS = 1
 #: Pin each local pool worker process itself (the runs' launcher, whose
 #: monitor wakes every `tools.mission.POLL_S`) to its slot's CPU, so that it
 #: never wakes on the CPU of another worker's run.
