@@ -109,10 +109,11 @@ def test_eq27_recomputed_from_fixes_agrees_with_the_executive(five_pose):
 
 
 def test_same_seed_gives_byte_identical_logs(five_pose):
-    """Again, and this time not pinned to one CPU (the first run was, by default):
-    where the processes run changes nothing in the logs."""
+    """Again, and this time not pinned to one CPU and with the services started
+    by ``python -m`` (the first run was pinned, its services forked from a fork
+    server, by default): where and how the processes run changes nothing in the logs."""
     _, run_dir, _, runs = five_pose
-    proc, again = run(runs, "--mission", "five_pose", "--cpu", "none")
+    proc, again = run(runs, "--mission", "five_pose", "--cpu", "none", "--no-fork-server")
     assert proc.returncode == 0
     for name in ("telemetry.csv", "sonar.csv", "fixes.csv", "events.jsonl"):
         with open(os.path.join(run_dir, name), "rb") as a, open(os.path.join(again, name), "rb") as b:
