@@ -16,19 +16,28 @@ get their own CPU.
 The choice is an option of the run (``make mission CPU=...``):
 
 - ``auto`` (the default): lockstep runs on the least busy CPU this process
-  may use (sampled from ``/proc/stat`` over `CPU_SAMPLE_S`); real-time runs
-  are not pinned (their ticks are paced by the clock, not chained);
+  may use (sampled from ``/proc/stat`` over `CPU_SAMPLE_S`) that no other run
+  of this machine holds (`place`: a lock on a file per CPU in `CLAIM_DIR`,
+  held for the run and dropped by the kernel if the run's launcher dies, so
+  that two runs started at the same moment, by hand or by Dask workers, do
+  not both pick the same idle CPU; if every CPU is held, the least busy one);
+  real-time runs are not pinned (their ticks are paced by the clock, not
+  chained);
 - ``none``: no pinning;
 - ``N`` or ``N,M,...``: these CPUs.
 """
 
 from __future__ import annotations
 
+import fcntl
 import os
+import tempfile
 import time
 
 #: How long ``auto`` watches the CPUs' busy time before it picks one, s.
 CPU_SAMPLE_S = 0.03
+#: Folder of the claim files of ``auto`` placement (``cpu<N>.lock``), one per user.
+CLAIM_DIR = os.path.join(tempfile.gettempdir(), f"phoenix-cpus-{os.getuid()}")
 
 
 class PlacementError(ValueError):
@@ -56,11 +65,11 @@ def _busy_jiffies() -> dict[int, int]:
     return out
 
 
-def least_busy_cpu(sample_s: float = CPU_SAMPLE_S) -> int:
-    """The allowed CPU with the least busy time over the next ``sample_s`` seconds.
+def cpus_by_load(sample_s: float = CPU_SAMPLE_S) -> list[int]:
+    """The allowed CPUs, least busy over the next ``sample_s`` seconds first.
 
     Ties go to the highest-numbered CPU (CPU 0 takes most device interrupts).
-    Without ``/proc/stat`` the last allowed CPU.
+    Without ``/proc/stat``: from the last allowed CPU down.
     """
     cpus = allowed_cpus()
     try:
@@ -68,8 +77,67 @@ def least_busy_cpu(sample_s: float = CPU_SAMPLE_S) -> int:
         time.sleep(sample_s)
         b = _busy_jiffies()
     except (OSError, ValueError):
-        return cpus[-1]
-    return min(reversed(cpus), key=lambda c: b.get(c, 0) - a.get(c, 0))
+        return cpus[::-1]
+    return sorted(reversed(cpus), key=lambda c: b.get(c, 0) - a.get(c, 0))
+
+
+def least_busy_cpu(sample_s: float = CPU_SAMPLE_S) -> int:
+    """The allowed CPU with the least busy time over the next ``sample_s`` seconds
+    (`cpus_by_load`'s first)."""
+    return cpus_by_load(sample_s)[0]
+
+
+def claim(cpu: int, claim_dir: str | None = None) -> int | None:
+    """Hold CPU ``cpu`` for this process: the fd of its locked claim file, or
+    None if another process holds it (or the claim cannot be made). Release
+    with `release`; the kernel releases it when the process ends."""
+    claim_dir = claim_dir or CLAIM_DIR
+    try:
+        os.makedirs(claim_dir, mode=0o700, exist_ok=True)
+        fd = os.open(os.path.join(claim_dir, f"cpu{cpu}.lock"), os.O_RDWR | os.O_CREAT, 0o600)
+    except OSError:
+        return None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        return None
+    return fd
+
+
+def release(fd: int | None) -> None:
+    """Drop a claim made by `claim` (None: nothing)."""
+    if fd is not None:
+        try:
+            os.close(fd)             # closing the only fd drops the lock
+        except OSError:
+            pass
+
+
+class Placement:
+    """Where a run's processes execute, and the claim that holds the CPU.
+
+    Attributes
+    ----------
+    cpus : set of int or None
+        CPUs to pin to (None: not pinned).
+    claim_fd : int or None
+        The held claim (`claim`) of an ``auto`` choice, else None.
+    """
+
+    def __init__(self, cpus: set[int] | None, claim_fd: int | None = None):
+        self.cpus, self.claim_fd = cpus, claim_fd
+
+    def release(self) -> None:
+        """Drop the claim (the CPU set stays as it was)."""
+        release(self.claim_fd)
+        self.claim_fd = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.release()
 
 
 def cpu_for_slot(slot: int) -> int:
@@ -78,8 +146,31 @@ def cpu_for_slot(slot: int) -> int:
     return cpus[slot % len(cpus)]
 
 
+def place(option: str | None, mode: str = "lockstep", slot: int | None = None,
+          claim_dir: str | None = None) -> Placement:
+    """`resolve_cpus`, holding the CPU of an ``auto`` choice without a slot:
+    the least busy CPU that no other process holds (`claim`); if all are
+    held, the least busy one, unheld. Release the placement when the run ends.
+
+    Raises
+    ------
+    PlacementError
+        As `resolve_cpus`.
+    """
+    text = "auto" if option is None else str(option).strip().lower()
+    if text != "auto" or mode != "lockstep" or slot is not None:
+        return Placement(resolve_cpus(option, mode, slot))
+    order = cpus_by_load()
+    for cpu in order:
+        fd = claim(cpu, claim_dir)
+        if fd is not None:
+            return Placement({cpu}, fd)
+    return Placement({order[0]})
+
+
 def resolve_cpus(option: str | None, mode: str = "lockstep", slot: int | None = None) -> set[int] | None:
-    """The CPU set for a run's processes, or None for no pinning.
+    """The CPU set for a run's processes, or None for no pinning (nothing held:
+    a run should use `place`).
 
     Parameters
     ----------

@@ -175,14 +175,20 @@ def test_two_runs_at_once_do_not_clash(tmp_path):
                               env=child_env()) for i, r in enumerate(runs)]
     outs = [p.communicate(timeout=300) for p in procs]
     assert [p.returncode for p in procs] == [0, 0], outs
-    eps = []
+    eps, cpus = [], []
     for r in runs:
         run_dir = os.path.realpath(os.path.join(r, "latest"))
         with open(os.path.join(run_dir, "endpoints.json"), encoding="utf-8") as fh:
             eps.append(set(json.load(fh)["endpoints"].values()))
         with open(os.path.join(run_dir, "summary.json"), encoding="utf-8") as fh:
-            assert json.load(fh)["outcome"] == "success"
+            s = json.load(fh)
+        assert s["outcome"] == "success"
+        cpus.append(s["cpus"])
     assert not (eps[0] & eps[1]), eps
+    # started together, each held its CPU (bridge/placement.py): never the same one
+    assert all(c is not None and len(c) == 1 for c in cpus), cpus
+    if len(os.sched_getaffinity(0)) >= 2:
+        assert cpus[0] != cpus[1], cpus
 
 
 def test_screw_voltages_do_not_chatter(five_pose):

@@ -95,3 +95,52 @@ def test_unpinned_launcher_leaves_children_on_every_cpu(tmp_path):
         assert proc.stdout.readline().strip() == str(sorted(os.sched_getaffinity(0)))
     finally:
         launcher.stop_all(grace_s=0.5)
+
+
+def test_auto_skips_a_cpu_another_run_holds(tmp_path):
+    """Every CPU but one held by someone else: ``auto`` takes the free one,
+    whatever the load, and holds it in turn; with every CPU held it still
+    places the run (least busy), holding nothing."""
+    claims = str(tmp_path / "claims")
+    free = CPUS[0]
+    held = [placement.claim(c, claims) for c in CPUS if c != free]
+    assert all(fd is not None for fd in held)
+    try:
+        with placement.place("auto", "lockstep", claim_dir=claims) as p:
+            assert p.cpus == {free} and p.claim_fd is not None
+            assert placement.claim(free, claims) is None           # now it is held
+            with placement.place("auto", "lockstep", claim_dir=claims) as q:
+                assert len(q.cpus) == 1 and q.claim_fd is None     # all held: placed anyway
+        fd = placement.claim(free, claims)                          # released at the end
+        assert fd is not None
+        placement.release(fd)
+    finally:
+        for fd in held:
+            placement.release(fd)
+
+
+def test_a_claim_dies_with_its_process(tmp_path):
+    claims = str(tmp_path / "claims")
+    cpu = CPUS[-1]
+    code = ("import sys, time; from bridge import placement; "
+            f"fd = placement.claim({cpu}, {claims!r}); print(fd is not None, flush=True); time.sleep(30)")
+    holder = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True,
+                              env=dict(os.environ, PYTHONPATH=os.path.dirname(os.path.dirname(__file__))))
+    try:
+        assert holder.stdout.readline().strip() == "True"
+        assert placement.claim(cpu, claims) is None
+    finally:
+        holder.kill()
+        holder.wait()
+    fd = placement.claim(cpu, claims)
+    assert fd is not None
+    placement.release(fd)
+
+
+def test_explicit_none_and_realtime_placements_hold_nothing(tmp_path):
+    claims = str(tmp_path / "claims")
+    for option, mode in (("none", "lockstep"), (str(CPUS[0]), "lockstep"), ("auto", "realtime")):
+        with placement.place(option, mode, claim_dir=claims) as p:
+            assert p.claim_fd is None
+    with placement.place("auto", "lockstep", slot=0, claim_dir=claims) as p:
+        assert p.cpus == {CPUS[0]} and p.claim_fd is None

@@ -26,7 +26,7 @@ import time
 
 from bridge.launcher import LaunchError, Launcher, install_stop_signals
 from bridge.launcher import fork_server as start_fork_server
-from bridge.placement import PlacementError, resolve_cpus
+from bridge.placement import PlacementError, place
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PY = sys.executable
@@ -103,7 +103,7 @@ def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
                 cpu: str | None = "auto", fork_server: bool = True) -> dict:
     """Run one mission; return the summary dict (also written to summary.json).
 
-    ``cpu``: where the run's processes execute (`bridge.placement.resolve_cpus`:
+    ``cpu``: where the run's processes execute (`bridge.placement.place`:
     ``auto``, ``none`` or CPU numbers). ``fork_server``: fork the Python
     services from one server that has imported their modules
     (`bridge.launcher.fork_server`, its log ``forkserver.log`` in the run
@@ -127,19 +127,18 @@ def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
     mission_name = os.path.splitext(os.path.basename(mission_path))[0]
     tank = tank_arg(scenario)
     try:
-        cpus = resolve_cpus(cpu, mode)
+        placement = place(cpu, mode)       # the CPU is held for this run until it ends
     except PlacementError as exc:
         raise MissionRefused(str(exc)) from None
-    validate_mission(mission_path, tank)
-
-    runs_root = runs_root or os.path.join(ROOT, "runs")
-    os.makedirs(runs_root, exist_ok=True)
-    run_dir = make_run_dir(runs_root, mission_name, seed)
-    with open(os.path.join(run_dir, "scenario.json"), "w", encoding="utf-8") as fh:
-        json.dump({"name": scenario_name, "overrides": overrides, "resolved": scenario.to_dict()},
-                  fh, indent=2)
-
-    with contextlib.ExitStack() as stack:
+    with placement, contextlib.ExitStack() as stack:
+        cpus = placement.cpus
+        validate_mission(mission_path, tank)
+        runs_root = runs_root or os.path.join(ROOT, "runs")
+        os.makedirs(runs_root, exist_ok=True)
+        run_dir = make_run_dir(runs_root, mission_name, seed)
+        with open(os.path.join(run_dir, "scenario.json"), "w", encoding="utf-8") as fh:
+            json.dump({"name": scenario_name, "overrides": overrides, "resolved": scenario.to_dict()},
+                      fh, indent=2)
         if fork_server:
             log = stack.enter_context(open(os.path.join(run_dir, "forkserver.log"), "w", encoding="utf-8"))
             stack.enter_context(start_fork_server(cpus=cpus, stderr=log))
@@ -297,7 +296,7 @@ def execute_run(run_dir: str, mission_path: str, mission_name: str, tank: str, s
         # the world's own measure of its tick loop (from the release of tick 0,
         # so the strategic level's start-up is excluded); else the launcher's
         loop_wall_time_s=sim_status.get("loop_wall_s") or ((t_done - t_started) if t_started else 0.0),
-        exit_codes=codes, figures=figures)
+        exit_codes=codes, figures=figures, cpus=cpus)
     return summary
 
 

@@ -126,8 +126,12 @@ def fix_statistics(fixes: list[dict]) -> dict:
 
 def write_summary(run_dir: str, *, mission: str, scenario: str, seed: int, mode: str,
                   outcome: str, cause: str, wall_time_s: float, loop_wall_time_s: float,
-                  exit_codes: dict | None = None, figures: bool = True) -> dict:
-    """Compute and write ``summary.json`` (and the figures); return the summary."""
+                  exit_codes: dict | None = None, figures: bool = True,
+                  cpus: set[int] | None = None) -> dict:
+    """Compute and write ``summary.json`` (and the figures); return the summary.
+
+    ``cpus``: the CPUs the run's processes were pinned to (None: not pinned),
+    written as a sorted list (or null)."""
     telemetry = read_csv(os.path.join(run_dir, "telemetry.csv"))
     fixes = read_csv(os.path.join(run_dir, "fixes.csv"))
     events = read_events(os.path.join(run_dir, "events.jsonl"))
@@ -146,6 +150,7 @@ def write_summary(run_dir: str, *, mission: str, scenario: str, seed: int, mode:
         "fix_count": stats["fix_count"], "max_fix_gap_s": stats["max_fix_gap_s"],
         "fixes": stats["fixes"],
         "exit_codes": exit_codes or {},
+        "cpus": sorted(cpus) if cpus else None,
         "run_dir": run_dir,
     }
     with open(os.path.join(run_dir, "summary.json"), "w", encoding="utf-8") as fh:

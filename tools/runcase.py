@@ -58,7 +58,7 @@ import shlex
 import sys
 import time
 
-from bridge.placement import PlacementError, cpu_for_slot, resolve_cpus
+from bridge.placement import PlacementError, claim, cpu_for_slot, place
 from tools.mission import (MAX_SIM_TIME_S, MAX_WALL_TIME_S, ROOT, STALL_TIMEOUT_S, MissionRefused,
                            execute_run, resolve_mission, tank_arg, validate_mission)
 
@@ -78,6 +78,8 @@ ZYGOTE_MIN_RUNS = 1
 PIN_WORKER = True
 #: This process's slot in a local pool (None outside one).
 _SLOT: int | None = None
+#: The claim this pool worker holds on its slot's CPU (`bridge.placement.claim`).
+_CPU_CLAIM: int | None = None
 #: The fork server this module started and installed (it replaces or closes
 #: only that one, never a server its caller installed).
 _OWN_ZYGOTE = None
@@ -144,7 +146,7 @@ def run_spec(spec: dict, run_dir: str, figures: bool = False, cpu: str | None = 
     refused mission, scenario or CPU option, ``outcome`` is ``"refused"`` and
     no summary.
 
-    ``cpu``: where the run's processes execute (`bridge.placement.resolve_cpus`);
+    ``cpu``: where the run's processes execute (`bridge.placement.place`);
     ``auto``: the CPU of this process's pool slot in a `run_many` pool, else
     the least busy CPU.
     """
@@ -176,18 +178,20 @@ def run_spec(spec: dict, run_dir: str, figures: bool = False, cpu: str | None = 
             validate_mission(mission_path, tank)
             if not spec.get("mission_edits"):
                 VALIDATE_CACHE.add((mission_path, tank))
-        cpus = resolve_cpus(cpu, mode, slot=_SLOT)
+        placement = place(cpu, mode, slot=_SLOT)     # held until the run ends
     except (ScenarioError, MissionRefused, PlacementError, ValueError) as exc:
         return {**base, "outcome": "refused", "cause": str(exc), "summary": None}
-    with open(os.path.join(run_dir, "scenario.json"), "w", encoding="utf-8") as fh:
-        json.dump({"name": scenario_name, "overrides": overrides, "resolved": scenario.to_dict()}, fh, indent=2)
-    with open(os.path.join(run_dir, "spec.json"), "w", encoding="utf-8") as fh:
-        json.dump(spec, fh, indent=2)
-
-    summary = execute_run(run_dir, mission_path, mission_name, tank, scenario_name, seed, mode, 1.0,
-                          overrides, max_sim, max_wall,
-                          float(spec.get("stall_timeout_s", STALL_TIMEOUT_S)), figures, wall0,
-                          tactical_params=spec.get("tactical"), cpus=cpus)
+    cpus = placement.cpus
+    with placement:
+        with open(os.path.join(run_dir, "scenario.json"), "w", encoding="utf-8") as fh:
+            json.dump({"name": scenario_name, "overrides": overrides, "resolved": scenario.to_dict()}, fh,
+                      indent=2)
+        with open(os.path.join(run_dir, "spec.json"), "w", encoding="utf-8") as fh:
+            json.dump(spec, fh, indent=2)
+        summary = execute_run(run_dir, mission_path, mission_name, tank, scenario_name, seed, mode, 1.0,
+                              overrides, max_sim, max_wall,
+                              float(spec.get("stall_timeout_s", STALL_TIMEOUT_S)), figures, wall0,
+                              tactical_params=spec.get("tactical"), cpus=cpus)
     small = {k: v for k, v in summary.items() if k != "fixes"}
     return {**base, "cpus": sorted(cpus) if cpus else None, "outcome": summary["outcome"], "cause": summary["cause"], "summary": small}
 
@@ -245,10 +249,14 @@ def _refresh_zygote() -> None:
 
 
 def _init_worker(slots, zygote: bool, pin: bool) -> None:
-    """Pool worker start: claim a slot (its CPU), pin to it, start a fork server."""
-    global _SLOT
+    """Pool worker start: claim a slot (its CPU), pin to it, start a fork server.
+
+    The worker also holds its CPU's claim (`bridge.placement.claim`) for its
+    life, so that a ``make mission`` started meanwhile picks another CPU."""
+    global _SLOT, _CPU_CLAIM
     _SLOT = slots.get()
     cpu = cpu_for_slot(_SLOT)
+    _CPU_CLAIM = claim(cpu)           # None if someone holds it: the slot is used anyway
     if pin:
         os.sched_setaffinity(0, {cpu})
     if zygote:
