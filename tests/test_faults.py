@@ -77,7 +77,7 @@ def assert_nothing_left(pids: dict, timeout_s: float = 5.0) -> None:
 
 def assert_logs_parse(run_dir: str) -> list[dict]:
     tel = read_csv(os.path.join(run_dir, "telemetry.csv"))
-    assert len(tel) > WARM_ROWS
+    assert len(tel) >= WARM_ROWS      # every row logged before the fault (the wait counted the header too)
     ts = [r["t"] for r in tel]
     assert ts == sorted(ts)
     read_csv(os.path.join(run_dir, "sonar.csv"))

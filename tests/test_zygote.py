@@ -318,7 +318,9 @@ def test_a_killed_or_frozen_forked_service_is_named_and_the_next_run_is_clean(tm
         assert res["outcome"] == "failure" and f"process {word}: {victim}" in res["cause"], res["cause"]
         assert res["summary"]["exit_codes"][victim] == -signal.SIGKILL
         assert wait_gone(list(pids.values())) == []
-        assert len(read_csv(os.path.join(run_dir, "telemetry.csv"))) > WARM_ROWS
+        # the rows logged before the fault are all there (the header made the
+        # line count that _wait_under_way waited for)
+        assert len(read_csv(os.path.join(run_dir, "telemetry.csv"))) >= WARM_ROWS
         # the server is unharmed: the next run through it succeeds
         again = runcase.run_spec(spec, str(tmp_path / "next"))
         assert again["outcome"] == "success", again["cause"]
