@@ -181,3 +181,41 @@ def test_a_garbage_sonar_makes_no_fix_and_the_mission_takes_its_recovery_path(tm
     with open(os.path.join(run_dir, "summary.json"), encoding="utf-8") as fh:
         trail = [(p["name"], p["outcome"]) for p in json.load(fh)["phases"]]
     assert ("pose1", "target_lost") in trail and trail[-1][0] == "abort", trail
+
+
+class _FakeLauncher:
+    """Stands in for bridge.launcher.Launcher in `monitor`: ``sim`` dies while
+    the launcher's status request to it is waiting (then times out)."""
+
+    def __init__(self):
+        self.sim_dead = False
+
+    def alive(self):
+        return {"execution": True, "tactical": True, "sim": not self.sim_dead, "strategic": True}
+
+    def request(self, name, msg_type, timeout_s=5.0, **fields):
+        assert (name, msg_type) == ("sim", "status")
+        self.sim_dead = True              # killed while we wait for its answer
+        raise TimeoutError("no reply")
+
+    def ping(self, name, timeout_s=2.0, retries=2):
+        if name == "sim" and self.sim_dead:
+            from bridge.launcher import LaunchError
+            raise LaunchError("no pong")
+        return {"type": "pong"}
+
+    def tail_log(self, name, lines=5):
+        return "(log)"
+
+
+class _Running:
+    def poll(self):
+        return None
+
+
+def test_a_process_that_dies_during_a_status_request_is_named_dead_not_frozen():
+    """The race that a real kill hits now and then: the world dies while the
+    launcher waits for its status answer; the cause must say died, not frozen."""
+    from tools.mission import monitor
+    cause = monitor(_FakeLauncher(), _Running(), time.monotonic() + 30, stall_timeout_s=0.2)
+    assert cause.startswith("process died: sim"), cause

@@ -162,11 +162,16 @@ def monitor(launcher: Launcher, strat, deadline: float, stall_timeout_s: float) 
     """
     last_tick, last_progress = -1, time.monotonic()
     next_check = 0.0
+
+    def died() -> str:
+        dead = [n for n, up in launcher.alive().items() if not up and n != "strategic"]
+        return f"process died: {', '.join(dead)} ({launcher.tail_log(dead[0])})" if dead else ""
+
     while strat.poll() is None:
         now = time.monotonic()
-        dead = [n for n, up in launcher.alive().items() if not up and n != "strategic"]
-        if dead:
-            return f"process died: {', '.join(dead)} ({launcher.tail_log(dead[0])})"
+        cause = died()
+        if cause:
+            return cause
         if now > deadline:
             return "wall-clock limit of the run reached"
         if now >= next_check:
@@ -176,7 +181,9 @@ def monitor(launcher: Launcher, strat, deadline: float, stall_timeout_s: float) 
             except Exception:  # noqa: BLE001 - no answer is the finding
                 if strat.poll() is not None:
                     break
-                return frozen(launcher, "sim", f"no answer to status in {stall_timeout_s} s", stall_timeout_s)
+                # a process that died while we waited is named as dead, not frozen
+                return died() or frozen(launcher, "sim", f"no answer to status in {stall_timeout_s} s",
+                                        stall_timeout_s)
             if st["ended"]:
                 # the world stopped (end of mission, or a level stopped answering it)
                 if strat.poll() is None and "mission ended" not in st["reason"]:
@@ -187,8 +194,8 @@ def monitor(launcher: Launcher, strat, deadline: float, stall_timeout_s: float) 
                 last_tick, last_progress = st["tick"], now
             elif st["tick"] > 0 and now - last_progress > stall_timeout_s:
                 if strat.poll() is None:
-                    return frozen(launcher, "strategic", f"no tick for {now - last_progress:.1f} s; "
-                                  "the tactical level waits for it", stall_timeout_s)
+                    return died() or frozen(launcher, "strategic", f"no tick for {now - last_progress:.1f} s; "
+                                            "the tactical level waits for it", stall_timeout_s)
         time.sleep(POLL_S)
     return ""
 
@@ -201,6 +208,8 @@ def frozen(launcher: Launcher, suspect: str, why: str, timeout_s: float) -> str:
         try:
             launcher.ping(name, timeout_s=timeout_s / 2, retries=0)
         except LaunchError:
+            if not launcher.alive().get(name, True):      # it died meanwhile: say so
+                return f"process died: {name} ({launcher.tail_log(name)})"
             return f"process frozen: {name} (no answer to ping in {timeout_s / 2} s)"
     return f"process frozen: {suspect} ({why})"
 
