@@ -29,6 +29,7 @@ The choice is an option of the run (``make mission CPU=...``):
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import os
 import tempfile
@@ -127,6 +128,20 @@ class Placement:
 
     def __init__(self, cpus: set[int] | None, claim_fd: int | None = None):
         self.cpus, self.claim_fd = cpus, claim_fd
+
+    @contextlib.contextmanager
+    def away(self):
+        """While the ``with`` block runs, this thread runs on the allowed CPUs
+        other than `cpus` (if there are any; else where it was). Restored after."""
+        mine = os.sched_getaffinity(0)
+        others = mine - self.cpus if self.cpus else set()
+        if others:
+            os.sched_setaffinity(0, others)
+        try:
+            yield
+        finally:
+            if others:
+                os.sched_setaffinity(0, mine)
 
     def release(self) -> None:
         """Drop the claim (the CPU set stays as it was)."""

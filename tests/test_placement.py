@@ -144,3 +144,15 @@ def test_explicit_none_and_realtime_placements_hold_nothing(tmp_path):
             assert p.claim_fd is None
     with placement.place("auto", "lockstep", slot=0, claim_dir=claims) as p:
         assert p.cpus == {CPUS[0]} and p.claim_fd is None
+
+
+def test_away_moves_this_thread_off_the_run_cpus_and_back():
+    if len(CPUS) < 2:
+        pytest.skip("needs two CPUs")
+    before = os.sched_getaffinity(0)
+    p = placement.Placement({CPUS[-1]})
+    with p.away():
+        assert os.sched_getaffinity(0) == before - {CPUS[-1]}
+    assert os.sched_getaffinity(0) == before
+    with placement.Placement(None).away():          # not pinned: stays
+        assert os.sched_getaffinity(0) == before

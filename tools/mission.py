@@ -37,6 +37,11 @@ EXIT_SUCCESS, EXIT_FAILURE, EXIT_INVALID, EXIT_TRANSPORT = 0, 1, 2, 3
 MAX_SIM_TIME_S = 3000.0
 #: Default wall-clock cap on a whole run, s.
 MAX_WALL_TIME_S = 600.0
+#: While a pinned run goes, this process (the launcher, whose monitor wakes
+#: every `POLL_S`) runs on the other CPUs, if there are any, so that it does not
+#: take turns with the run's processes on theirs (five_pose RTF median 303
+#: against 282 with the launcher unpinned, 5 interleaved pairs, docs/PERFORMANCE.md).
+LAUNCHER_OFF_RUN_CPUS = True
 #: Default time without a tick before the run is declared stalled and the
 #: frozen process is looked for, s (wall clock, in lockstep as in real time:
 #: a frozen process stops simulated time itself).
@@ -132,6 +137,8 @@ def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
         raise MissionRefused(str(exc)) from None
     with placement, contextlib.ExitStack() as stack:
         cpus = placement.cpus
+        if LAUNCHER_OFF_RUN_CPUS:
+            stack.enter_context(placement.away())
         validate_mission(mission_path, tank)
         runs_root = runs_root or os.path.join(ROOT, "runs")
         os.makedirs(runs_root, exist_ok=True)
