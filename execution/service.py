@@ -64,6 +64,8 @@ def main(argv=None) -> None:
         return answer_nav(msg)
 
     def release_navs(force_older_than_s=None):
+        if not waiting_navs:         # the usual case, twice a tick
+            return
         keep = []
         now = time.monotonic()
         for msg, pending, since in waiting_navs:
