@@ -21,14 +21,11 @@ _SNDMORE = int(zmq.SNDMORE)
 _RCVMORE, _EVENTS, _POLLIN = int(zmq.RCVMORE), int(zmq.EVENTS), int(zmq.POLLIN)
 
 
-def send(sock, data: bytes, flags: int = 0) -> None:
-    """Send one frame (``flags``: 0 or `NOBLOCK`)."""
-    _send(sock, data, flags)
-
-
-def recv(sock, flags: int = 0) -> bytes:
-    """Receive one frame (``flags``: 0 or `NOBLOCK`)."""
-    return _recv(sock, flags)
+#: ``send(sock, data, flags=0)``: send one frame (``flags``: 0 or `NOBLOCK`);
+#: the compiled method itself, no Python call in between.
+send = _send
+#: ``recv(sock, flags=0) -> bytes``: receive one frame (``flags``: 0 or `NOBLOCK`).
+recv = _recv
 
 
 def send_frames(sock, frames: list) -> None:
