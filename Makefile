@@ -5,6 +5,10 @@ VENV    := .venv
 PY      := $(VENV)/bin/python
 STAMP   := $(VENV)/.setup-done
 LIB     := bridge/lib/zmq4pl.so
+# The world's compiled RK4 plant step (sim/_plant.c; sim.dynamics falls back to
+# Python without it). -ffp-contract=off: no fused multiply-add, so the same
+# bits as the Python step (tests/test_sim_dynamics.py).
+PLANT   := sim/_plant.so
 
 MISSION  ?= five_pose
 SCENARIO ?= paper_tank
@@ -24,7 +28,7 @@ export PHOENIX_ROOT := $(CURDIR)
 
 .PHONY: setup lib test test-prolog test-python mission console bench regress campaign clean
 
-setup: $(STAMP) $(LIB)
+setup: $(STAMP) $(LIB) $(PLANT)
 
 $(STAMP): tools/setup.sh requirements.txt
 	bash tools/setup.sh
@@ -37,7 +41,11 @@ $(LIB): bridge/c/zmq4pl.c $(STAMP)
 	  -I"$$(swipl --dump-runtime-variables | sed -n 's/^PLBASE="\(.*\)";/\1/p')/include" \
 	  $$(pkg-config --cflags --libs libzmq)
 
-lib: $(LIB)
+$(PLANT): sim/_plant.c $(STAMP)
+	cc -O2 -g -Wall -Wextra -ffp-contract=off -fPIC -shared -o $@ sim/_plant.c \
+	  -I"$$($(PY) -c 'import sysconfig; print(sysconfig.get_paths()["include"])')"
+
+lib: $(LIB) $(PLANT)
 
 test: setup test-prolog test-python
 
@@ -64,4 +72,4 @@ campaign: setup
 	$(PY) -m tools.campaign $(SPEC) $(if $(ADDRESS),--address $(ADDRESS)) $(if $(WORKERS),--workers $(WORKERS))
 
 clean:
-	rm -rf bridge/lib runs .pytest_cache
+	rm -rf bridge/lib $(PLANT) runs .pytest_cache

@@ -21,6 +21,32 @@ def fmt(value) -> str:
 
 _repr = float.__repr__
 
+try:
+    from orjson import dumps as _dumps
+except ImportError:     # pragma: no cover - the per-float way alone works too
+    _dumps = None
+
+
+def _float_cells(floats: list) -> list | None:
+    """``[repr(x) for x in floats]``, the fast way when it gives the same text.
+
+    orjson writes a float's shortest round-trip digits like ``repr`` (the
+    same digits: tests/test_bridge_python.py compares millions of values) and
+    in the same fixed-point form for 1e-4 <= |x| < 1e16; it differs only in
+    how it writes exponents (``1e-5`` for ``1e-05``) and in where it starts
+    using them. So the row's floats go through one ``orjson.dumps`` (0.5 us
+    for 26 floats against 13-25 us for 26 ``repr`` calls, docs/PERFORMANCE.md)
+    unless its text has an exponent or a run of four zeros after a point
+    (``0.0000..``, the one range where the forms differ); then ``None``: the
+    caller writes each float with ``repr``.
+    """
+    if _dumps is None:
+        return None
+    blob = _dumps(floats)
+    if b"e" in blob or b".0000" in blob:
+        return None
+    return blob[1:-1].decode().split(",") if floats else []
+
 
 class CsvLog:
     """A CSV file with a fixed header, one flushed line per `write`.
@@ -45,8 +71,14 @@ class CsvLog:
 
     def write(self, row) -> None:
         # floats (nearly every cell) take the short way; the same text as fmt()
-        self.fh.write(",".join([_repr(v) if type(v) is float else fmt(v)
-                                for v in map(row.__getitem__, self.columns)]) + "\n")
+        values = list(map(row.__getitem__, self.columns))
+        cells = _float_cells([v for v in values if type(v) is float])
+        if cells is None:
+            text = [_repr(v) if type(v) is float else fmt(v) for v in values]
+        else:
+            floats = iter(cells)
+            text = [next(floats) if type(v) is float else fmt(v) for v in values]
+        self.fh.write(",".join(text) + "\n")
         self._n += 1
         if self._n % self.flush_every == 0:
             self.fh.flush()

@@ -35,10 +35,11 @@ World.truth).  No rotational current (r_c = 0).
 from __future__ import annotations
 
 import math
+import os
 
 from sim.params import PlantParams
 
-__all__ = ["plant_constants", "rhs", "rk4_plant_step", "N_STATE"]
+__all__ = ["plant_constants", "rhs", "rk4_plant_step", "rk4_plant_step_python", "COMPILED", "N_STATE"]
 
 N_STATE = 13
 
@@ -127,14 +128,16 @@ def rhs(y: tuple, k: tuple, cmd: tuple) -> tuple:
     return (du, dv, dr, dX, dY, r, dw, w, dl, dr_, db, ds, dv_)
 
 
-def rk4_plant_step(y: tuple, h: float, k: tuple, cmd: tuple) -> tuple:
-    """One classical RK4 step of :func:`rhs`, fused for speed.
+def rk4_plant_step_python(y: tuple, h: float, k: tuple, cmd: tuple) -> tuple:
+    """One classical RK4 step of :func:`rhs`, fused for speed (the reference
+    of the compiled `rk4_plant_step`).
 
     The same floating-point operations in the same order as
     ``sim.integrator.rk4_step(rhs, y, h, k, cmd)``, so the result is
     bit-for-bit the same (tests/test_sim_dynamics.py checks it); written out
     on scalars instead of 13-tuples, it takes about half the time. The world
-    calls it 50 times per simulated second.
+    makes 50 steps per simulated second, with the compiled `rk4_plant_step`
+    (sim/_plant.c, the same bits) when it is built and with this one when not.
 
     Parameters
     ----------
@@ -185,3 +188,23 @@ def rk4_plant_step(y: tuple, h: float, k: tuple, cmd: tuple) -> tuple:
         ws + h6 * (o1 + 2.0 * (o2 + o3) + o4),
         wv + h6 * (p1 + 2.0 * (p2 + p3) + p4),
     )
+
+
+#: Environment variable: ``0`` makes the world use :func:`rk4_plant_step_python`
+#: even when the compiled step is built (for comparisons; the logs are the same).
+COMPILED_ENV = "PHOENIX_SIM_COMPILED"
+
+try:
+    from sim._plant import rk4_plant_step as _rk4_compiled
+except ImportError:       # not built (``make setup`` builds it): the Python step
+    _rk4_compiled = None
+
+#: Whether `rk4_plant_step` is the compiled one (sim/_plant.c, built by ``make
+#: setup``): the same bits as :func:`rk4_plant_step_python`
+#: (tests/test_sim_dynamics.py), about 20 times faster.
+COMPILED = _rk4_compiled is not None and os.environ.get(COMPILED_ENV, "1") != "0"
+
+#: ``rk4_plant_step(y, h, k, cmd)``: the step the world uses; the compiled
+#: sim/_plant.c when built, else :func:`rk4_plant_step_python`. Arguments and
+#: result as for :func:`rk4_plant_step_python`.
+rk4_plant_step = _rk4_compiled if COMPILED else rk4_plant_step_python

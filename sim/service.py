@@ -30,6 +30,7 @@ from bridge.client import BridgeAborted, BridgeRefused, BridgeTimeout, Client
 from bridge.runlog import CsvLog
 from bridge.service import DEFAULT_BIND, Service
 
+from . import dynamics
 from .scenario import load_scenario
 from .world import World, WorldEnded
 
@@ -98,6 +99,9 @@ class SimService:
         self.mode = msg["mode"]
         self.warp = msg["warp"]
         self.max_sim_time_s = min(msg["max_sim_time_s"], self.world.max_sim_time_s)
+        self.svc.log(f"{self.mode} start; plant step "
+                     + ("compiled (sim/_plant.c)" if dynamics.COMPILED else
+                        "in Python (sim/_plant.so not built, or PHOENIX_SIM_COMPILED=0)"))
         self.running = True
         return {"type": "ok"}
 

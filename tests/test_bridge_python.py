@@ -231,6 +231,54 @@ def test_run_log_csv_quotes_text_and_reads_back(tmp_path):
     assert rows == [{"t": 0.1 + 0.2, "phase": "pose1", "fault": 'gyro: frozen (psi, r "stuck")'}]
 
 
+def test_csv_row_fast_path_writes_exactly_what_repr_writes(tmp_path):
+    """A CSV row's floats go through orjson when its text is repr's
+    (bridge.runlog._float_cells); over values from every range (tiny, huge,
+    random bit patterns, rounded decimals, the exponent boundaries), the file
+    is the same text as repr per float gives."""
+    import random
+    import struct
+
+    from bridge import runlog
+    if runlog._dumps is None:
+        pytest.skip("orjson is not installed")
+    rng = random.Random(5)
+    edges = [0.0, -0.0, 1e-4, -1e-4, 9.999999999999999e-05, 1e-05, 0.00012, 1e15, 1e16,
+             9999999999999998.0, 1.2345678901234567e16, 5e-324, 1.7976931348623157e308, 0.1 + 0.2]
+
+    def value():
+        k = rng.random()
+        if k < 0.3:
+            return rng.uniform(-5.0, 5.0)
+        if k < 0.55:
+            return rng.uniform(-1.0, 1.0) * 10.0 ** rng.uniform(-9.0, 20.0)
+        if k < 0.7:
+            x = struct.unpack("<d", struct.pack("<Q", rng.getrandbits(64)))[0]
+            return x if math.isfinite(x) else 1.5
+        if k < 0.85:
+            return round(rng.uniform(-100.0, 100.0), rng.randint(0, 6))
+        return rng.choice(edges)
+
+    columns = [f"c{i}" for i in range(8)] + ["phase", "n", "ok"]
+    rows = [{**{f"c{i}": value() for i in range(8)}, "phase": rng.choice(["", "pose1", "a,b"]),
+             "n": rng.randint(-3, 3), "ok": rng.random() < 0.5} for _ in range(30000)]
+    fast_hits = sum(runlog._float_cells([r[c] for c in columns[:8]]) is not None for r in rows)
+    assert fast_hits > 1000            # the fast path is taken often, not only the fallback
+    log = runlog.CsvLog(str(tmp_path / "t.csv"), columns)
+    for r in rows:
+        log.write(r)
+    log.close()
+    expected = ",".join(columns) + "\n" + "".join(
+        ",".join(repr(r[c]) if type(r[c]) is float else runlog.fmt(r[c]) for c in columns) + "\n"
+        for r in rows)
+    assert (tmp_path / "t.csv").read_text(encoding="utf-8") == expected
+    # and value by value, where most rows of a run are: one float per call
+    for _ in range(200000):
+        x = value()
+        cells = runlog._float_cells([x])
+        assert cells is None or cells == [repr(x)], x
+
+
 def test_fast_codec_and_standard_library_agree_bit_for_bit():
     """orjson (the fast path) and the standard library's json write texts that
     parse back to the very same floats, in both directions, so a run's logs do

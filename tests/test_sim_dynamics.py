@@ -197,12 +197,13 @@ def test_constant_current_drifts_vehicle_in_nav_frame():
 
 
 def test_fused_rk4_step_is_bit_identical_to_generic_rk4():
-    """The world's fused step (sim.dynamics.rk4_plant_step) against the generic
-    RK4 of sim.integrator on rhs: the same bits, over random states, commands
-    and step lengths (so a run's log does not depend on which one is used)."""
+    """The world's fused step in Python (sim.dynamics.rk4_plant_step_python)
+    against the generic RK4 of sim.integrator on rhs: the same bits, over
+    random states, commands and step lengths (so a run's log does not depend
+    on which one is used)."""
     import random
 
-    from sim.dynamics import rk4_plant_step
+    from sim.dynamics import rk4_plant_step_python as rk4_plant_step
     from sim.integrator import rk4_step
 
     w = World(load_scenario("paper_tank"), 0)
@@ -214,3 +215,40 @@ def test_fused_rk4_step_is_bit_identical_to_generic_rk4():
                                                                      rng.uniform(-0.1, 0.1))
         h = rng.choice([0.02, 0.1, rng.uniform(1e-4, 0.2)])
         assert rk4_plant_step(y, h, k, cmd) == rk4_step(rhs, y, h, k, cmd)
+
+
+def test_compiled_rk4_step_is_bit_identical_to_python_step():
+    """sim/_plant.c (built by ``make setup``, which ``make test`` runs) against
+    the Python step it replaces: the same bits over random states, commands,
+    constants and step lengths, including the signs, zeros and large values
+    that the |x| terms and the lag meet; the world uses the compiled one."""
+    import random
+    import struct
+
+    from sim import _plant, dynamics
+
+    assert dynamics.rk4_plant_step is _plant.rk4_plant_step and dynamics.COMPILED
+    w = World(load_scenario("paper_tank"), 0)
+    rng = random.Random(13)
+    bits = lambda t: struct.pack("<13d", *t)
+    for i in range(20000):
+        k = w._k if i % 2 else tuple(rng.uniform(1e-3, 50.0) for _ in range(18))
+        y = tuple(rng.choice([0.0, -0.0, rng.uniform(-3.0, 3.0), rng.uniform(-1e3, 1e3)])
+                  for _ in range(13))
+        cmd = tuple(rng.uniform(-576.0, 576.0) for _ in range(5)) + (rng.uniform(-0.1, 0.1),
+                                                                     rng.uniform(-0.1, 0.1))
+        h = rng.choice([0.02, 0.1, rng.uniform(1e-4, 0.2)])
+        assert bits(_plant.rk4_plant_step(y, h, k, cmd)) == bits(dynamics.rk4_plant_step_python(y, h, k, cmd))
+
+
+def test_compiled_rk4_step_refuses_malformed_arguments():
+    from sim import _plant
+
+    k = World(load_scenario("paper_tank"), 0)._k
+    y, cmd = (0.0,) * 13, (0.0,) * 7
+    with pytest.raises(TypeError, match="y must be a tuple of 13"):
+        _plant.rk4_plant_step(y[:12], 0.02, k, cmd)
+    with pytest.raises(TypeError, match=r"cmd\[2\] is not a number"):
+        _plant.rk4_plant_step(y, 0.02, k, (0.0, 0.0, "x", 0.0, 0.0, 0.0, 0.0))
+    with pytest.raises(TypeError, match="takes 4 arguments"):
+        _plant.rk4_plant_step(y, 0.02, k)
