@@ -9,6 +9,10 @@ LIB     := bridge/lib/zmq4pl.so
 # Python without it). -ffp-contract=off: no fused multiply-add, so the same
 # bits as the Python step (tests/test_sim_dynamics.py).
 PLANT   := sim/_plant.so
+# The schema's compiled fast check (bridge/_schemacheck.c; bridge.schema checks
+# field by field in Python without it, with the same results).
+SCHEMACHECK := bridge/_schemacheck.so
+PYINC    = $$($(PY) -c 'import sysconfig; print(sysconfig.get_paths()["include"])')
 
 MISSION  ?= five_pose
 SCENARIO ?= paper_tank
@@ -28,7 +32,7 @@ export PHOENIX_ROOT := $(CURDIR)
 
 .PHONY: setup lib test test-prolog test-python mission console bench regress campaign clean
 
-setup: $(STAMP) $(LIB) $(PLANT)
+setup: $(STAMP) $(LIB) $(PLANT) $(SCHEMACHECK)
 
 $(STAMP): tools/setup.sh requirements.txt
 	bash tools/setup.sh
@@ -42,10 +46,12 @@ $(LIB): bridge/c/zmq4pl.c $(STAMP)
 	  $$(pkg-config --cflags --libs libzmq)
 
 $(PLANT): sim/_plant.c $(STAMP)
-	cc -O2 -g -Wall -Wextra -ffp-contract=off -fPIC -shared -o $@ sim/_plant.c \
-	  -I"$$($(PY) -c 'import sysconfig; print(sysconfig.get_paths()["include"])')"
+	cc -O2 -g -Wall -Wextra -ffp-contract=off -fPIC -shared -o $@ sim/_plant.c -I"$(PYINC)"
 
-lib: $(LIB) $(PLANT)
+$(SCHEMACHECK): bridge/_schemacheck.c $(STAMP)
+	cc -O2 -g -Wall -Wextra -fPIC -shared -o $@ bridge/_schemacheck.c -I"$(PYINC)"
+
+lib: $(LIB) $(PLANT) $(SCHEMACHECK)
 
 test: setup test-prolog test-python
 
@@ -72,4 +78,4 @@ campaign: setup
 	$(PY) -m tools.campaign $(SPEC) $(if $(ADDRESS),--address $(ADDRESS)) $(if $(WORKERS),--workers $(WORKERS))
 
 clean:
-	rm -rf bridge/lib $(PLANT) runs .pytest_cache
+	rm -rf bridge/lib $(PLANT) $(SCHEMACHECK) runs .pytest_cache

@@ -143,16 +143,15 @@ class Client:
                 if serve is None:
                     if not wire.readable([self.sock], wait_ms):
                         break           # timed out this try
-                elif not wire.has_input(self.sock):
+                else:
                     # wait on our reply and on our own service at once, in
                     # slices; answer the requests that come to our service meanwhile
                     slice_ms = SERVE_SLICE_MS if wait_ms is None else min(wait_ms, SERVE_SLICE_MS)
                     ready = wire.readable([self.sock, serve.sock], slice_ms)
-                    if serve.sock in ready or not ready:
+                    if self.sock not in ready:
                         serve.poll(0)
                         if serve.stopping:
                             raise BridgeAborted(f"{serve.name} is stopping")
-                    if self.sock not in ready:
                         if deadline is not None and time.monotonic() >= deadline:
                             break       # timed out this try
                         continue

@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import sys
 from dataclasses import dataclass
 from typing import Any
 
@@ -155,15 +156,51 @@ def _compile_field(schema_max_string: int, schema_max_list: int, name: str, spec
     raise SchemaError(f"unknown field type {kind!r}", name)  # pragma: no cover
 
 
+try:
+    from bridge._schemacheck import accept as _accept
+except ImportError:     # not built (``make setup`` builds it): the per-field checks alone
+    _accept = None
+
+
+def _fast_check(schema: Schema, spec: dict) -> tuple | None:
+    """The arguments after ``msg`` of the compiled check
+    ``bridge._schemacheck.accept(msg, ...)`` for one message type, or None
+    when it is not built.
+
+    ``accept`` is True when ``msg`` conforms as it is, nothing to normalise:
+    exactly the declared fields, each float a finite float, each int an int,
+    each bool a bool, each string within the length limit, each enum one of
+    its values, each list a list of at most ``max_list`` finite floats.
+    Anything else goes through `validate`'s field-by-field checks, which
+    accept it after normalising (an int in a float field) or name what is
+    wrong. For ``actuators`` (19 fields) the per-field checks take about
+    30 000 instructions, the compiled check a small fraction of that
+    (docs/PERFORMANCE.md).
+    """
+    if _accept is None:
+        return None
+    kinds: dict = {}
+    for name, f in spec["fields"].items():
+        kinds.setdefault(f["type"], []).append(name)
+    # interned, so that a key made in Python code (keyword arguments) is found by identity
+    names = lambda kind: tuple(map(sys.intern, kinds.get(kind, ())))
+    enums = tuple((sys.intern(n), frozenset(spec["fields"][n]["values"])) for n in kinds.get("enum", ()))
+    return (len(spec["fields"]) + len(ENVELOPE), names("float"), names("int"), names("bool"),
+            names("string"), schema.max_string, enums, names("float_list"), schema.max_list)
+
+
 def _compiled(schema: Schema) -> dict:
-    """Per message type: a tuple of (field name, checker), built once per schema."""
+    """Per message type: ``(fast check arguments or None, ((field name,
+    is_float, checker), ...))``, built once per schema (`_fast_check`,
+    `_compile_field`)."""
     cache = _COMPILED.get(id(schema))
     if cache is None or cache[0] is not schema:
         # (name, is_float_field, checker): a finite float in a float field is
         # accepted inline, everything else goes through its checker
-        table = {t: tuple((n, f["type"] == "float",
-                           _compile_field(schema.max_string, schema.max_list, n, f))
-                          for n, f in spec["fields"].items())
+        table = {t: (_fast_check(schema, spec),
+                     tuple((n, f["type"] == "float",
+                            _compile_field(schema.max_string, schema.max_list, n, f))
+                           for n, f in spec["fields"].items()))
                  for t, spec in schema.types.items()}
         cache = (schema, table)
         _COMPILED[id(schema)] = cache
@@ -171,6 +208,11 @@ def _compiled(schema: Schema) -> dict:
 
 
 _COMPILED: dict = {}
+
+#: The default schema's compiled-check arguments by message type (types
+#: without: not in it), so that `validate` finds them in one lookup.
+_FAST: dict = ({t: fast for t, (fast, _fields) in _compiled(SCHEMA).items() if fast is not None}
+               if _accept is not None else {})
 
 
 def validate(msg: Any, schema: Schema = SCHEMA) -> dict:
@@ -184,7 +226,9 @@ def validate(msg: Any, schema: Schema = SCHEMA) -> dict:
     Returns
     -------
     dict
-        The same message with ints in float fields converted to float.
+        The message itself when it conforms as it is (the usual case, the
+        compiled check of `_fast_check`); else a copy with ints in float
+        fields converted to float.
 
     Raises
     ------
@@ -192,17 +236,30 @@ def validate(msg: Any, schema: Schema = SCHEMA) -> dict:
         Not an object, unknown type, bad ``seq``, a missing or extra field, a
         value of the wrong type, a non-finite number, an overlong string/list.
     """
+    if type(msg) is dict and schema is SCHEMA:
+        # the usual case: the compiled check of the message as it is
+        mtype = msg.get("type")
+        if type(mtype) is str:
+            fast = _FAST.get(mtype)
+            if fast is not None and _accept(msg, *fast):
+                return msg
+    return _validate_fields(msg, schema)
+
+
+def _validate_fields(msg: Any, schema: Schema) -> dict:
+    """`validate` field by field: normalises, or names what is wrong."""
     if type(msg) is not dict:
         raise SchemaError("message is not a JSON object")
     mtype = msg.get("type")
     if type(mtype) is not str:
         raise SchemaError("missing or non-string 'type'", "type")
-    fields = _compiled(schema).get(mtype)
-    if fields is None:
+    compiled = _compiled(schema).get(mtype)
+    if compiled is None:
         raise SchemaError(f"unknown message type {mtype!r}", "type")
     seq = msg.get("seq")
     if type(seq) is not int or seq < 0:
         raise SchemaError("missing or invalid 'seq' (a non-negative integer)", "seq")
+    _fast, fields = compiled
     if len(msg) != len(fields) + 2:
         declared = {n for n, _, _ in fields}
         for key in msg:

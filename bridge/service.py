@@ -198,9 +198,11 @@ class Service:
         n = 0
         sock = self.sock
         if wire.readable([sock], timeout_ms):
-            while wire.has_input(sock):
+            while True:              # readable: a whole message is waiting
                 self.handle_frames(wire.recv_frames(sock))
                 n += 1
+                if sock.closed or not wire.has_input(sock):
+                    break
         return n
 
     def run(self, idle: Callable[[], None] | None = None, poll_ms: int = 100) -> None:

@@ -15,10 +15,10 @@ from zmq.backend import zmq_poll
 
 __all__ = ["send", "recv", "send_frames", "recv_frames", "has_input", "readable", "NOBLOCK"]
 
-_send, _recv, _get = _RawSocket.send, _RawSocket.recv, _RawSocket.get
+_send, _recv = _RawSocket.send, _RawSocket.recv
 NOBLOCK = int(zmq.NOBLOCK)
 _SNDMORE = int(zmq.SNDMORE)
-_RCVMORE, _EVENTS, _POLLIN = int(zmq.RCVMORE), int(zmq.EVENTS), int(zmq.POLLIN)
+_POLLIN = int(zmq.POLLIN)
 
 
 #: ``send(sock, data, flags=0)``: send one frame (``flags``: 0 or `NOBLOCK`);
@@ -36,16 +36,28 @@ def send_frames(sock, frames: list) -> None:
 
 
 def recv_frames(sock) -> list:
-    """Receive one whole multipart message that is known to be waiting."""
-    frames = [_recv(sock, NOBLOCK)]
-    while _get(sock, _RCVMORE):
-        frames.append(_recv(sock, NOBLOCK))
+    """Receive one whole multipart message that is known to be waiting.
+
+    Each part comes as a `zmq.Frame` that knows whether more follow: asking
+    the socket (``getsockopt(RCVMORE)``) instead costs about as much as the
+    receive itself, pyzmq turning the option into an enum each time (9 500
+    instructions against 5 000 for the frame, measured with callgrind).
+    """
+    frame = _recv(sock, NOBLOCK, False)
+    frames = [frame.bytes]
+    while frame.more:
+        frame = _recv(sock, NOBLOCK, False)
+        frames.append(frame.bytes)
     return frames
 
 
 def has_input(sock) -> bool:
-    """A whole message is waiting on ``sock`` (no wait)."""
-    return bool(_get(sock, _EVENTS) & _POLLIN)
+    """A whole message is waiting on ``sock`` (no wait).
+
+    A zero-timeout poll: ``getsockopt(EVENTS)`` takes twice its instructions
+    (the enum again, see `recv_frames`).
+    """
+    return bool(zmq_poll([(sock, _POLLIN)], 0))
 
 
 def readable(socks: list, timeout_ms: int | None) -> list:

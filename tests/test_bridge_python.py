@@ -78,6 +78,69 @@ def test_validate_names_the_field(mutate, field):
     assert ei.value.field == field
 
 
+def test_compiled_check_accepts_only_what_the_field_checks_accept_unchanged():
+    """bridge/_schemacheck.c (built by ``make setup``) against the per-field
+    checks of bridge.schema: over random valid messages of every type and
+    one-field mutations of them (missing, extra, each wrong kind, NaN,
+    infinities, overlong strings and lists, ints in float fields, bad seq),
+    whatever the compiled check accepts the field checks accept too and
+    leave unchanged; every valid message takes the compiled path; and the
+    refused ones get the field checks' error (validate raises as before)."""
+    import random
+
+    from bridge import _schemacheck
+
+    assert schema._accept is _schemacheck.accept
+    rng = random.Random(3)
+    sch = schema.SCHEMA
+    bad_values = [None, True, 1, -1, 2 ** 70, 1.5, math.nan, math.inf, -math.inf, "x", "off",
+                  "x" * (sch.max_string + 1), [], [1.0, math.nan], [1.0, 2], [0.5] * (sch.max_list + 1),
+                  {"a": 1}, [[1.0]], 1e308, (1.0,)]
+
+    def good(spec):
+        out = {}
+        for name, f in spec["fields"].items():
+            out[name] = {"float": lambda: rng.uniform(-1e3, 1e3),
+                         "int": lambda: rng.randint(0, 10 ** 6),
+                         "bool": lambda: rng.random() < 0.5,
+                         "string": lambda: rng.choice(["", "pose1", "a,b", "x" * sch.max_string]),
+                         "enum": lambda: rng.choice(f.get("values", [""])),
+                         "float_list": lambda: [rng.uniform(-4.0, 4.0) for _ in range(rng.randint(0, 3))],
+                         }[f["type"]]()
+        return out
+
+    accepted_bad = refused = 0
+    for _ in range(300):
+        for mtype, spec in sch.types.items():
+            fast = schema._FAST[mtype]
+            msg = {"type": mtype, "seq": rng.randint(0, 99), **good(spec)}
+            assert schema._accept(msg, *fast), msg
+            assert schema.validate(msg) is msg
+            variants = [{**msg, "seq": bad} for bad in (-1, 1.0, True, None)]
+            for name in spec["fields"]:
+                variants += [{**msg, name: bad} for bad in rng.sample(bad_values, 5)]
+                variants.append({k: v for k, v in msg.items() if k != name})
+            variants.append({**msg, "extra": 1.0})
+            for m in variants:
+                try:
+                    expected = schema._validate_fields(m, sch)
+                except schema.SchemaError:
+                    expected = None
+                if schema._accept(m, *fast):
+                    accepted_bad += 1
+                    assert expected == m and all(type(expected[k]) is type(m[k]) for k in m), m
+                else:
+                    refused += 1
+                    if expected is None:
+                        with pytest.raises(schema.SchemaError):
+                            schema.validate(m)
+                    else:                      # normalised (an int in a float field)
+                        assert schema.validate(m) == expected
+    # bad values that a field takes as they are (1.5 in a float field, True in a
+    # bool field, "off" in an enum that has it) were met, and many refusals
+    assert accepted_bad > 0 and refused > 100 * len(sch.types)
+
+
 def test_decode_refuses_nan_literal_and_non_json_and_oversize():
     with pytest.raises(schema.SchemaError, match="non-finite"):
         schema.decode(json.dumps(good_state()).replace('"psi": 0.0', '"psi": NaN').encode())
