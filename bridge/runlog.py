@@ -13,8 +13,8 @@ def fmt(value) -> str:
         return "1" if value else "0"
     if isinstance(value, float):
         return repr(value)
-    text = str(value)
-    if any(c in text for c in ',"\n\r'):
+    text = value if type(value) is str else str(value)
+    if "," in text or '"' in text or "\n" in text or "\r" in text:
         return '"' + text.replace('"', '""') + '"'        # RFC 4180 quoting
     return text
 
@@ -35,17 +35,23 @@ def _float_cells(floats: list) -> list | None:
     in the same fixed-point form for 1e-4 <= |x| < 1e16; it differs only in
     how it writes exponents (``1e-5`` for ``1e-05``) and in where it starts
     using them. So the row's floats go through one ``orjson.dumps`` (0.5 us
-    for 26 floats against 13-25 us for 26 ``repr`` calls, docs/PERFORMANCE.md)
-    unless its text has an exponent or a run of four zeros after a point
-    (``0.0000..``, the one range where the forms differ); then ``None``: the
-    caller writes each float with ``repr``.
+    for 26 floats against 13-25 us for 26 ``repr`` calls, docs/PERFORMANCE.md),
+    and only a cell with an exponent or with four zeros after the point
+    (``0.0000..``, the one range where the forms differ) is written again
+    with ``repr``. ``None`` without orjson: the caller writes each float with
+    ``repr``.
     """
     if _dumps is None:
         return None
+    if not floats:
+        return []
     blob = _dumps(floats)
+    cells = blob[1:-1].decode().split(",")
     if b"e" in blob or b".0000" in blob:
-        return None
-    return blob[1:-1].decode().split(",") if floats else []
+        for i, cell in enumerate(cells):
+            if "e" in cell or ".0000" in cell:
+                cells[i] = _repr(floats[i])
+    return cells
 
 
 class CsvLog:

@@ -295,10 +295,11 @@ def test_run_log_csv_quotes_text_and_reads_back(tmp_path):
 
 
 def test_csv_row_fast_path_writes_exactly_what_repr_writes(tmp_path):
-    """A CSV row's floats go through orjson when its text is repr's
-    (bridge.runlog._float_cells); over values from every range (tiny, huge,
-    random bit patterns, rounded decimals, the exponent boundaries), the file
-    is the same text as repr per float gives."""
+    """A CSV row's floats go through one orjson.dumps, the cells whose form
+    may differ from repr's written again with repr (bridge.runlog._float_cells);
+    over values from every range (tiny, huge, random bit patterns, rounded
+    decimals, the exponent boundaries), the file is the same text as repr per
+    float gives, and most cells are orjson's."""
     import random
     import struct
 
@@ -325,8 +326,9 @@ def test_csv_row_fast_path_writes_exactly_what_repr_writes(tmp_path):
     columns = [f"c{i}" for i in range(8)] + ["phase", "n", "ok"]
     rows = [{**{f"c{i}": value() for i in range(8)}, "phase": rng.choice(["", "pose1", "a,b"]),
              "n": rng.randint(-3, 3), "ok": rng.random() < 0.5} for _ in range(30000)]
-    fast_hits = sum(runlog._float_cells([r[c] for c in columns[:8]]) is not None for r in rows)
-    assert fast_hits > 1000            # the fast path is taken often, not only the fallback
+    # most cells are orjson's text (no exponent, no 0.0000 run), not repr's again
+    cells = [runlog._dumps(r[c]).decode() for r in rows for c in columns[:8]]
+    assert sum("e" not in x and ".0000" not in x for x in cells) > 0.5 * len(cells)
     log = runlog.CsvLog(str(tmp_path / "t.csv"), columns)
     for r in rows:
         log.write(r)
@@ -338,8 +340,7 @@ def test_csv_row_fast_path_writes_exactly_what_repr_writes(tmp_path):
     # and value by value, where most rows of a run are: one float per call
     for _ in range(200000):
         x = value()
-        cells = runlog._float_cells([x])
-        assert cells is None or cells == [repr(x)], x
+        assert runlog._float_cells([x]) == [repr(x)], x
 
 
 def test_fast_codec_and_standard_library_agree_bit_for_bit():
