@@ -21,6 +21,8 @@ MODE     ?= lockstep
 WARP     ?= 1
 # CPUs of a run's processes: auto | none | 0 | 0,1 (bridge/placement.py)
 CPU      ?= auto
+# how the run's services listen: auto (lockstep: ipc in the run folder) | ipc | tcp
+TRANSPORT ?= auto
 # make regress / make campaign (README.md, "Regression runs and campaigns")
 PATHS    ?= station_keep lost_target five_pose
 WORKERS  ?=
@@ -63,7 +65,7 @@ test-python: setup
 
 mission: setup
 	$(PY) -m tools.mission --mission $(MISSION) --scenario $(SCENARIO) \
-	  --seed $(SEED) --mode $(MODE) --warp $(WARP) --cpu $(CPU)
+	  --seed $(SEED) --mode $(MODE) --warp $(WARP) --cpu $(CPU) --transport $(TRANSPORT)
 
 console: setup
 	$(PY) -m tools.console --scenario $(SCENARIO) --seed $(SEED) --warp $(WARP)

@@ -66,6 +66,15 @@ def test_five_pose_completes_every_pose(five_pose):
         assert {"t_detect", "dX_m", "dY_m"} <= set(f)
     for name in ("telemetry.csv", "sonar.csv", "fixes.csv", "events.jsonl", "endpoints.json"):
         assert os.path.getsize(os.path.join(run_dir, name)) > 0
+    # a lockstep run's services listened on ipc sockets in the run folder
+    # (tools.mission.bind_endpoint), removed when the run ended
+    with open(os.path.join(run_dir, "endpoints.json"), encoding="utf-8") as fh:
+        eps = json.load(fh)["endpoints"]
+    assert sorted(eps) == ["execution", "sim", "tactical"]
+    for n, e in eps.items():
+        assert e.startswith("ipc://") and e.endswith(f"/{n}.sock"), e
+        assert os.path.samefile(os.path.dirname(e[len("ipc://"):]), run_dir)
+    assert not [f for f in os.listdir(run_dir) if f.endswith(".sock")]
 
 
 def nearest(rows, t):
@@ -200,3 +209,20 @@ def test_screw_voltages_do_not_chatter(five_pose):
     v = [r["v_ls"] for r in read_csv(os.path.join(run_dir, "telemetry.csv"))]
     reversals = sum(1 for a, b, c in zip(v, v[1:], v[2:]) if (b - a) * (c - b) < 0 and abs(b - a) > 3.0)
     assert reversals < 0.05 * len(v), (reversals, len(v))
+
+
+def test_bind_endpoint_by_transport_and_mode(tmp_path):
+    """tools.mission.bind_endpoint: ipc sockets in the run folder for lockstep
+    runs, loopback TCP for real-time ones and for a folder too deep for a Unix
+    socket's path; a transport that does not exist is refused."""
+    from tools.mission import IPC_PATH_MAX, bind_endpoint
+    run_dir = str(tmp_path)
+    assert bind_endpoint(run_dir, "sim", "auto", "lockstep") == f"ipc://{os.path.join(run_dir, 'sim.sock')}"
+    assert bind_endpoint(run_dir, "sim", "auto", "realtime") == "tcp://127.0.0.1:*"
+    assert bind_endpoint(run_dir, "sim", "tcp", "lockstep") == "tcp://127.0.0.1:*"
+    assert bind_endpoint(run_dir, "sim", "ipc", "realtime").startswith("ipc://")
+    deep = os.path.join(run_dir, "d" * (IPC_PATH_MAX - len(run_dir)))
+    assert len(os.path.join(deep, "sim.sock")) > IPC_PATH_MAX
+    assert bind_endpoint(deep, "sim", "ipc", "lockstep") == "tcp://127.0.0.1:*"
+    with pytest.raises(ValueError, match="transport 'udp'"):
+        bind_endpoint(run_dir, "sim", "udp", "lockstep")

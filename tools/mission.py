@@ -27,6 +27,7 @@ import time
 from bridge.launcher import LaunchError, Launcher, install_stop_signals
 from bridge.launcher import fork_server as start_fork_server
 from bridge.placement import PlacementError, place
+from bridge.service import DEFAULT_BIND
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PY = sys.executable
@@ -53,6 +54,37 @@ POLL_S = 0.005
 #: After the strategic level exits, wait at most this long for the world to
 #: report that it stopped ticking (it does right after the end directive), s.
 WORLD_END_WAIT_S = 1.0
+#: How the run's services listen (``--transport``): ``auto`` is ``ipc`` for
+#: lockstep runs (a Unix socket in the run folder; a round trip 31 against 36
+#: us on loopback TCP, docs/PERFORMANCE.md) and ``tcp`` (loopback, port chosen
+#: by the OS) for real-time ones, which a user may want to reach from elsewhere.
+TRANSPORT = "auto"
+#: Longest ipc socket path, bytes (the kernel's sun_path holds 108 with its
+#: NUL); a service whose socket would lie deeper listens on loopback TCP.
+IPC_PATH_MAX = 107
+
+
+def bind_endpoint(run_dir: str, name: str, transport: str = TRANSPORT, mode: str = "lockstep") -> str:
+    """The endpoint service ``name`` of the run in ``run_dir`` binds.
+
+    ``transport``: ``auto``, ``ipc`` (``ipc://<run_dir>/<name>.sock``, or
+    loopback TCP if that path is longer than `IPC_PATH_MAX`) or ``tcp``
+    (``tcp://127.0.0.1:*``).
+
+    Raises
+    ------
+    ValueError
+        An unknown transport.
+    """
+    if transport not in ("auto", "ipc", "tcp"):
+        raise ValueError(f"transport {transport!r}: expected auto, ipc or tcp")
+    if transport == "auto":
+        transport = "ipc" if mode == "lockstep" else "tcp"
+    if transport == "ipc":
+        path = os.path.join(os.path.abspath(run_dir), f"{name}.sock")
+        if len(os.fsencode(path)) <= IPC_PATH_MAX:
+            return f"ipc://{path}"
+    return DEFAULT_BIND
 
 
 class MissionRefused(ValueError):
@@ -105,14 +137,15 @@ def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
                 overrides: list[str] | None = None, max_sim_time_s: float = MAX_SIM_TIME_S,
                 max_wall_time_s: float = MAX_WALL_TIME_S, figures: bool = True,
                 quiet: bool = False, stall_timeout_s: float = STALL_TIMEOUT_S,
-                cpu: str | None = "auto", fork_server: bool = True) -> dict:
+                cpu: str | None = "auto", fork_server: bool = True, transport: str = TRANSPORT) -> dict:
     """Run one mission; return the summary dict (also written to summary.json).
 
     ``cpu``: where the run's processes execute (`bridge.placement.place`:
     ``auto``, ``none`` or CPU numbers). ``fork_server``: fork the Python
     services from one server that has imported their modules
     (`bridge.launcher.fork_server`, its log ``forkserver.log`` in the run
-    folder); False: start each with ``python -m``.
+    folder); False: start each with ``python -m``. ``transport``: how the
+    services listen (`bind_endpoint`).
 
     Raises
     ------
@@ -128,6 +161,8 @@ def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
         scenario = load_scenario(scenario_name, overrides=parse_overrides(overrides))
     except ScenarioError as exc:
         raise MissionRefused(f"scenario {scenario_name}: {exc}") from None
+    if transport not in ("auto", "ipc", "tcp"):
+        raise MissionRefused(f"transport {transport!r}: expected auto, ipc or tcp")
     mission_path = resolve_mission(mission)
     mission_name = os.path.splitext(os.path.basename(mission_path))[0]
     tank = tank_arg(scenario)
@@ -151,7 +186,7 @@ def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
             stack.enter_context(start_fork_server(cpus=cpus, stderr=log))
         summary = execute_run(run_dir, mission_path, mission_name, tank, scenario_name, seed, mode, warp,
                               overrides, max_sim_time_s, max_wall_time_s, stall_timeout_s, figures, wall0,
-                              cpus=cpus)
+                              cpus=cpus, transport=transport)
     if not quiet:
         print_summary(summary)
     return summary
@@ -241,16 +276,19 @@ def log_launcher_fault(run_dir: str, cause: str, sim_status: dict) -> None:
 def execute_run(run_dir: str, mission_path: str, mission_name: str, tank: str, scenario_name: str,
                 seed: int, mode: str, warp: float, overrides: list[str], max_sim_time_s: float,
                 max_wall_time_s: float, stall_timeout_s: float, figures: bool, wall0: float,
-                tactical_params: dict | None = None, cpus: set[int] | None = None) -> dict:
+                tactical_params: dict | None = None, cpus: set[int] | None = None,
+                transport: str = TRANSPORT) -> dict:
     """Start the services of one run in ``run_dir``, run the (validated) mission,
     stop every process, write ``summary.json`` (and the figures); return the summary.
 
     Shared by `run_mission` and the regression/campaign runner
     (``tools/runcase.py``); ``tactical_params`` changes TacticalParams fields
     (``python -m tactical.service --param NAME=VALUE``); ``cpus`` pins every
-    process of the run (`bridge.placement`).
+    process of the run (`bridge.placement`); ``transport``: how the services
+    listen (`bind_endpoint`).
     """
-    tactical_argv = [PY, "-m", "tactical.service", "--mode", mode]
+    bind = {n: ["--bind", bind_endpoint(run_dir, n, transport, mode)] for n in ("execution", "tactical", "sim")}
+    tactical_argv = [PY, "-m", "tactical.service", "--mode", mode, *bind["tactical"]]
     for k, v in (tactical_params or {}).items():
         tactical_argv += ["--param", f"{k}={json.dumps(v)}"]
     launcher = Launcher(run_dir, cpus=cpus)
@@ -261,10 +299,11 @@ def execute_run(run_dir: str, mission_path: str, mission_name: str, tank: str, s
     try:
         set_args = [a for o in overrides for a in ("--set", o)]
         launcher.start_services({
-            "execution": [PY, "-m", "execution.service", "--run-dir", run_dir, "--mode", mode],
+            "execution": [PY, "-m", "execution.service", "--run-dir", run_dir, "--mode", mode,
+                          *bind["execution"]],
             "tactical": tactical_argv,
             "sim": [PY, "-m", "sim.service", "--scenario", scenario_name, "--seed", str(seed),
-                    "--run-dir", run_dir, *set_args],
+                    "--run-dir", run_dir, *bind["sim"], *set_args],
         })
         peers = {"execution": launcher.endpoints["execution"], "tactical": launcher.endpoints["tactical"]}
         launcher.request("sim", "peers", **peers)
@@ -302,6 +341,10 @@ def execute_run(run_dir: str, mission_path: str, mission_name: str, tank: str, s
         t_done = time.monotonic()
     finally:
         codes = launcher.stop_all()
+        for ep in bind.values():      # the ipc sockets: every process that used them is gone
+            if ep[1].startswith("ipc://"):
+                with contextlib.suppress(OSError):
+                    os.unlink(ep[1][len("ipc://"):])
     if outcome != "success" and cause and strategic_status not in (EXIT_SUCCESS, EXIT_FAILURE):
         # not the strategic level's own, logged ending: the launcher tells what happened
         log_launcher_fault(run_dir, cause, sim_status)
@@ -344,6 +387,9 @@ def main(argv=None) -> int:
     ap.add_argument("--no-fork-server", action="store_true",
                     help="start each Python service with python -m instead of forking it "
                          "from a server that has imported their modules")
+    ap.add_argument("--transport", default=TRANSPORT, choices=["auto", "ipc", "tcp"],
+                    help="how the services listen: auto (lockstep: ipc sockets in the run folder; "
+                         "realtime: loopback TCP), ipc or tcp")
     ap.add_argument("--cpu", default="auto",
                     help="CPUs of the run's processes: auto (lockstep: the least busy CPU; "
                          "realtime: not pinned), none, or numbers such as 1 or 0,1")
@@ -352,7 +398,7 @@ def main(argv=None) -> int:
     try:
         s = run_mission(args.mission, args.scenario, args.seed, args.mode, args.warp,
                         runs_root=args.runs, overrides=args.set, figures=not args.no_figures,
-                        cpu=args.cpu, fork_server=not args.no_fork_server)
+                        cpu=args.cpu, fork_server=not args.no_fork_server, transport=args.transport)
     except MissionRefused as exc:
         print(f"mission refused, nothing started:\n{exc}", file=sys.stderr)
         return 2
