@@ -46,7 +46,7 @@ BENCH_DIR = os.path.join(ROOT, "runs", "bench")
 #: Round trips per bridge measurement.
 RTT_N = 5000
 #: five_pose runs of each placement (one CPU, unpinned) in the real-time-factor benchmark.
-FIVE_POSE_RUNS = 5
+FIVE_POSE_RUNS = 7
 #: Missions in the campaign-throughput benchmark.
 BENCH_CAMPAIGN_RUNS = 12
 
