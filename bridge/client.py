@@ -145,7 +145,8 @@ class Client:
                         break           # timed out this try
                 else:
                     # wait on our reply and on our own service at once, in
-                    # slices; answer the requests that come to our service meanwhile
+                    # slices; while no reply has come, answer the requests that
+                    # come to our service (the world's loop also serves it each tick)
                     slice_ms = SERVE_SLICE_MS if wait_ms is None else min(wait_ms, SERVE_SLICE_MS)
                     ready = wire.readable([self.sock, serve.sock], slice_ms)
                     if self.sock not in ready:
