@@ -59,6 +59,8 @@ WORLD_END_WAIT_S = 1.0
 #: us on loopback TCP, docs/PERFORMANCE.md) and ``tcp`` (loopback, port chosen
 #: by the OS) for real-time ones, which a user may want to reach from elsewhere.
 TRANSPORT = "auto"
+#: The ``--transport`` choices.
+TRANSPORTS = ("auto", "ipc", "tcp")
 #: Longest ipc socket path, bytes (the kernel's sun_path holds 108 with its
 #: NUL); a service whose socket would lie deeper listens on loopback TCP.
 IPC_PATH_MAX = 107
@@ -76,7 +78,7 @@ def bind_endpoint(run_dir: str, name: str, transport: str = TRANSPORT, mode: str
     ValueError
         An unknown transport.
     """
-    if transport not in ("auto", "ipc", "tcp"):
+    if transport not in TRANSPORTS:
         raise ValueError(f"transport {transport!r}: expected auto, ipc or tcp")
     if transport == "auto":
         transport = "ipc" if mode == "lockstep" else "tcp"
@@ -161,7 +163,7 @@ def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
         scenario = load_scenario(scenario_name, overrides=parse_overrides(overrides))
     except ScenarioError as exc:
         raise MissionRefused(f"scenario {scenario_name}: {exc}") from None
-    if transport not in ("auto", "ipc", "tcp"):
+    if transport not in TRANSPORTS:
         raise MissionRefused(f"transport {transport!r}: expected auto, ipc or tcp")
     mission_path = resolve_mission(mission)
     mission_name = os.path.splitext(os.path.basename(mission_path))[0]
@@ -387,7 +389,7 @@ def main(argv=None) -> int:
     ap.add_argument("--no-fork-server", action="store_true",
                     help="start each Python service with python -m instead of forking it "
                          "from a server that has imported their modules")
-    ap.add_argument("--transport", default=TRANSPORT, choices=["auto", "ipc", "tcp"],
+    ap.add_argument("--transport", default=TRANSPORT, choices=TRANSPORTS,
                     help="how the services listen: auto (lockstep: ipc sockets in the run folder; "
                          "realtime: loopback TCP), ipc or tcp")
     ap.add_argument("--cpu", default="auto",
