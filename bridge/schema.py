@@ -162,10 +162,9 @@ except ImportError:     # not built (``make setup`` builds it): the per-field ch
     _accept = None
 
 
-def _fast_check(schema: Schema, spec: dict) -> tuple | None:
+def _fast_check(schema: Schema, spec: dict) -> tuple:
     """The arguments after ``msg`` of the compiled check
-    ``bridge._schemacheck.accept(msg, ...)`` for one message type, or None
-    when it is not built.
+    ``bridge._schemacheck.accept(msg, ...)`` for one message type.
 
     ``accept`` is True when ``msg`` conforms as it is, nothing to normalise:
     exactly the declared fields, each float a finite float, each int an int,
@@ -177,8 +176,6 @@ def _fast_check(schema: Schema, spec: dict) -> tuple | None:
     30 000 instructions, the compiled check a small fraction of that
     (docs/PERFORMANCE.md).
     """
-    if _accept is None:
-        return None
     kinds: dict = {}
     for name, f in spec["fields"].items():
         kinds.setdefault(f["type"], []).append(name)
@@ -190,17 +187,14 @@ def _fast_check(schema: Schema, spec: dict) -> tuple | None:
 
 
 def _compiled(schema: Schema) -> dict:
-    """Per message type: ``(fast check arguments or None, ((field name,
-    is_float, checker), ...))``, built once per schema (`_fast_check`,
-    `_compile_field`)."""
+    """Per message type: a tuple of (field name, is_float, checker), built once per schema."""
     cache = _COMPILED.get(id(schema))
     if cache is None or cache[0] is not schema:
         # (name, is_float_field, checker): a finite float in a float field is
         # accepted inline, everything else goes through its checker
-        table = {t: (_fast_check(schema, spec),
-                     tuple((n, f["type"] == "float",
-                            _compile_field(schema.max_string, schema.max_list, n, f))
-                           for n, f in spec["fields"].items()))
+        table = {t: tuple((n, f["type"] == "float",
+                           _compile_field(schema.max_string, schema.max_list, n, f))
+                          for n, f in spec["fields"].items())
                  for t, spec in schema.types.items()}
         cache = (schema, table)
         _COMPILED[id(schema)] = cache
@@ -209,9 +203,9 @@ def _compiled(schema: Schema) -> dict:
 
 _COMPILED: dict = {}
 
-#: The default schema's compiled-check arguments by message type (types
-#: without: not in it), so that `validate` finds them in one lookup.
-_FAST: dict = ({t: fast for t, (fast, _fields) in _compiled(SCHEMA).items() if fast is not None}
+#: The default schema's compiled-check arguments by message type (empty when
+#: the check is not built), so that `validate` finds them in one lookup.
+_FAST: dict = ({t: _fast_check(SCHEMA, spec) for t, spec in SCHEMA.types.items()}
                if _accept is not None else {})
 
 
@@ -253,13 +247,12 @@ def _validate_fields(msg: Any, schema: Schema) -> dict:
     mtype = msg.get("type")
     if type(mtype) is not str:
         raise SchemaError("missing or non-string 'type'", "type")
-    compiled = _compiled(schema).get(mtype)
-    if compiled is None:
+    fields = _compiled(schema).get(mtype)
+    if fields is None:
         raise SchemaError(f"unknown message type {mtype!r}", "type")
     seq = msg.get("seq")
     if type(seq) is not int or seq < 0:
         raise SchemaError("missing or invalid 'seq' (a non-negative integer)", "seq")
-    _fast, fields = compiled
     if len(msg) != len(fields) + 2:
         declared = {n for n, _, _ in fields}
         for key in msg:
