@@ -102,6 +102,8 @@ class ExecutionLevel:
         self.z_com = (0.0, 0.0, 0.0)
         self._holding = False      # latched: the vehicle has settled on the set-point in force
         self.depth_com = 0.0
+        self.zdot_com = (0.0, 0.0, 0.0)     # commanded rates, m/s, m/s, rad/s
+        self.zddot_com = (0.0, 0.0, 0.0)    # commanded accelerations, m/s^2, m/s^2, rad/s^2
         self.fault = ""
         self._psi = 0.0
         self._r = 0.0
@@ -131,6 +133,12 @@ class ExecutionLevel:
         t = _num(msg, "t")
         z_com = (_num(msg, "X_com"), _num(msg, "Y_com"), _num(msg, "psi_com"))
         d_com = _num(msg, "depth_com")
+        # commanded rates and accelerations (a guidance trajectory); absent or
+        # zero: a set-point step, the paper's case
+        zdot_com = tuple(_num(msg, k) if k in msg else 0.0
+                         for k in ("Xdot_com", "Ydot_com", "psidot_com"))
+        zddot_com = tuple(_num(msg, k) if k in msg else 0.0
+                          for k in ("Xddot_com", "Yddot_com", "psiddot_com"))
         fix = msg.get("fix", False)
         if not isinstance(fix, bool):
             raise ExecutionInputError("must be true or false", "fix")
@@ -143,6 +151,8 @@ class ExecutionLevel:
         self.mode = mode
         self.z_com = z_com
         self.depth_com = d_com
+        self.zdot_com = zdot_com
+        self.zddot_com = zddot_com
         self.watchdog.on_nav(self._last_t, self.clock(), mode)
         if fix:
             rec = self.predictor.add_fix(T, Xv, Yv)
@@ -227,6 +237,8 @@ class ExecutionLevel:
                                    or not self.p.hold_requires_fix):
                 out = sliding_mode.control(vp, cp, self.z_com, (X, Y, gp),
                                            (u, v, gr),
+                                           zdot_com=self.zdot_com,
+                                           zddot_com=self.zddot_com,
                                            reaching=self.p.reaching,
                                            current=cur)
                 ctrl, sig = out

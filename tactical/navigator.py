@@ -289,6 +289,9 @@ class TacticalNavigator:
         return {"t": t, "mode": mode, "X_com": self.X_com, "Y_com": self.Y_com,
                 "psi_com": self.psi_com,
                 "depth_com": 0.0 if self.action == "surface" else self.depth_com,
+                # commanded rates and accelerations: zero for a set-point step
+                "Xdot_com": 0.0, "Ydot_com": 0.0, "psidot_com": 0.0,
+                "Xddot_com": 0.0, "Yddot_com": 0.0, "psiddot_com": 0.0,
                 "fix": fix is not None,
                 "fix_t": fix[0] if fix else 0.0,
                 "fix_X": fix[1] if fix else 0.0,

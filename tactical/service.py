@@ -94,7 +94,8 @@ class TacticalService:
         nav_req = self.nav.on_sonar(msg)
         nav_req["phase"] = self.phase
         key = (nav_req["mode"], nav_req["X_com"], nav_req["Y_com"], nav_req["psi_com"],
-               nav_req["depth_com"], nav_req["phase"])
+               nav_req["depth_com"], nav_req["phase"], nav_req["Xdot_com"], nav_req["Ydot_com"],
+               nav_req["psidot_com"], nav_req["Xddot_com"], nav_req["Yddot_com"], nav_req["psiddot_com"])
         self._ticks_since_nav += 1
         if (nav_req["fix"] or key != self._last_nav_key or self._last_est is None
                 or self._ticks_since_nav >= self.nav_period_ticks):
