@@ -98,6 +98,10 @@ class TankParams:
               "poses must keep it, and the world's inelastic bumper holds the vehicle there (sim/world.py)",
         "nonnegative",
     )
+    contacts: str = _f(
+        "fault", "what a contact of the centre of mass or the sonar head with a wall or the cylinder is: fault "
+                 "(default: the strategic level routes it like a fault, and a run with a contact is never a "
+                 "success) | allowed (logged and counted only)", "enum", "str", ("fault", "allowed"))
 
     @property
     def bounds(self) -> tuple[float, float, float, float]:
@@ -223,6 +227,8 @@ class Scenario:
     sonar: SonarParams
     sensors: SensorParams
     integrator: IntegratorParams
+    #: the canonical dotted keys the file or the overrides wrote (the rest took defaults)
+    explicit: tuple = ()
 
     @property
     def tank_bounds(self) -> tuple[float, float, float, float]:
@@ -504,6 +510,7 @@ def _build(path: Path, description: str, flat: dict[str, Any], vehicle: Mapping[
             sections[sec] = cls(**kw)
         else:
             sections[sec] = cls(**kw)
-    sc = Scenario(name=path.stem, source=str(path), description=description, **sections)
+    sc = Scenario(name=path.stem, source=str(path), description=description, **sections,
+                  explicit=tuple(sorted(values)))
     _cross_check(sc)
     return sc

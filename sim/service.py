@@ -6,7 +6,10 @@ tick k it sends the sonar pings of the last interval to the tactical level
 level (``sensors`` -> ``actuators``), then integrates the plant over
 [t_k, t_k+1) with the voltages it got, and logs one ``telemetry.csv`` row
 (truth at t_k plus what the execution level reported) and one ``sonar.csv``
-row per ping, flushed every tick.
+row per ping, flushed every tick.  Every contact onset of the integration
+(sim/world.py "Contacts") is written to ``contacts.csv`` and sent to the
+tactical level as a ``contact`` message (answered ``ok``) right after the tick
+in which it happened, before the next tick's ``sonar``.
 
 lockstep: the next tick starts when both levels have answered (the tactical
 level may hold its answer while the strategic level decides).
@@ -43,6 +46,7 @@ TELEMETRY_COLUMNS = [
     "v_vert", "mode", "fault",
 ]
 SONAR_COLUMNS = ["t", "bearing", "range", "valid"]
+CONTACT_COLUMNS = ["t", "body", "obstacle", "speed_m_per_s", "impulse_N_s", "X", "Y"]
 
 #: Default time to wait for a level's answer to one tick before declaring it dead, s.
 PEER_TIMEOUT_S = 5.0
@@ -77,6 +81,7 @@ class SimService:
         self.dropped_pings = 0
         self.telemetry = CsvLog(os.path.join(run_dir, "telemetry.csv"), TELEMETRY_COLUMNS)
         self.sonar_log = CsvLog(os.path.join(run_dir, "sonar.csv"), SONAR_COLUMNS)
+        self.contact_log = CsvLog(os.path.join(run_dir, "contacts.csv"), CONTACT_COLUMNS)
         s = self.svc
         s.on("peers", self.on_peers)
         s.on("start", self.on_start)
@@ -98,7 +103,10 @@ class SimService:
             raise ValueError("warp must be positive")
         self.mode = msg["mode"]
         self.warp = msg["warp"]
-        self.max_sim_time_s = min(msg["max_sim_time_s"], self.world.max_sim_time_s)
+        # the launcher's cap is the run's (tools/mission.py: the mission's budget plus
+        # the safe state's time, or the user's cap); the world adopts it
+        self.max_sim_time_s = msg["max_sim_time_s"]
+        self.world.max_sim_time_s = msg["max_sim_time_s"]
         self.svc.log(f"{self.mode} start; plant step "
                      + ("compiled (sim/_plant.c)" if dynamics.COMPILED else
                         "in Python (sim/_plant.so not built, or PHOENIX_SIM_COMPILED=0)"))
@@ -150,6 +158,12 @@ class SimService:
         self.pings = w.step((act["v_ls"], act["v_rs"], act["v_blr"], act["v_slr"], act["v_vert"]))
         for p in self.pings:
             self.sonar_log.write({"t": p[0], "bearing": p[1], "range": p[2], "valid": 1 if p[2] > 0 else 0})
+        if w.contact_log:               # rare: the world touched a wall or the cylinder
+            for c in w.take_contacts():
+                self.contact_log.write(c.as_dict())
+                self.tactical.wait_reply(self.tactical.send_request(
+                    "contact", t=c.t_s, body=c.body, obstacle=c.obstacle, speed=c.speed_m_per_s,
+                    impulse=c.impulse_N_s, X=c.X_m, Y=c.Y_m), serve=self.svc)
         c4 = time.perf_counter()
         self.wall_last = c4
         cost = self.cost_s
@@ -202,6 +216,7 @@ class SimService:
         self.running = False
         self.telemetry.close()
         self.sonar_log.close()
+        self.contact_log.close()
         for c in (self.tactical, self.execution):
             if c is not None:
                 c.close()

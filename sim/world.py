@@ -14,8 +14,8 @@ sub-step boundaries and the pose there is the integrated one; a ping inside a
 sub-step (20 Hz) uses the pose (X, Y, psi) linearly interpolated between the
 sub-step's ends (error of order h^2 |acceleration| / 8: micrometres).
 
-Wall contact
-------------
+Contacts
+--------
 The hull is not collided: the vehicle is its centre of mass (CoM) and its
 sonar head (at ``h(psi) (x_s, y_s)``, eq 19).  After every RK4 sub-step both
 must be at least ``tank.wall_clearance_m`` = g inside every wall, i.e.
@@ -25,12 +25,37 @@ inelastic bumper: the pose is translated back onto the allowed box (heading
 kept), the nav-frame velocity component of the CoM into that wall is zeroed
 and, when the head is the point in contact, so is a yaw rate that would swing
 the head further into the wall.  Thrust, shaft states and the current are left
-alone (a screw can keep pushing against the wall).  ``World.contacts`` counts
-contact onsets (a sub-step that needed a correction after one that did not);
-``World.in_contact`` says whether the last sub-step did.  Cost: four
-comparisons per sub-step while the CoM is farther than ``hypot(x_s, y_s) + g``
-from every wall, so a run that stays clear of the walls is bit-for-bit the
-unconstrained integration.
+alone (a screw can keep pushing against the wall).
+
+The cylinder (radius r_cyl at the nav origin) is a second inelastic bumper:
+neither the CoM nor the head may come closer than r_cyl to its centre.  A
+sub-step that ends inside is corrected the same way: the pose is translated
+radially (heading kept) so the point inside lies on the circle, the CoM's
+nav-frame velocity towards the centre is zeroed, and so is a yaw rate that
+swings a touching head further in.
+
+Every onset of a contact of a body (``com`` or ``head``) with an obstacle
+(``north_wall``, ``south_wall``, ``east_wall``, ``west_wall``, ``cylinder``) -
+a sub-step that needed a correction for that pair after one that did not - is
+recorded as a :class:`Contact`: the time of the sub-step's end (s), the body,
+the obstacle, the speed of the touching point towards the obstacle just before
+the correction (m/s) and the impulse the bumper gave, the magnitude of
+(M_x du, M_y dv) with M_x = m + m_ax, M_y = m + m_ay (N s).
+``World.contacts`` counts onsets of being in contact at all (a corrected
+sub-step after an uncorrected one), ``World.contact_log`` lists every
+recorded onset and :meth:`World.take_contacts` hands the new ones over once;
+``World.in_contact`` says whether the last sub-step was corrected.  Cost: four
+comparisons and a squared distance per sub-step while the CoM is farther than
+``hypot(x_s, y_s) + g`` from every wall and than ``r_cyl + hypot(x_s, y_s)``
+from the cylinder's centre, so a run that stays clear of them is bit-for-bit
+the unconstrained integration.
+
+Times
+-----
+The simulated times the world reports (``t_s``, the pings' times, the
+contacts') are computed from integer counts (ticks, pings, sub-steps) and
+rounded to the decimals of their period (`decimals_of`), so that they are the
+exact decimals the counts stand for (``12.1``, not ``12.100000000000001``).
 
 Randomness
 ----------
@@ -53,10 +78,51 @@ from sim.sensors import Sensors, wrap_pi
 from sim.sonar import SonarHead, SonarNoise, beam_range, ray_offsets
 from sim.thrusters import lag_coefficients
 
-__all__ = ["World", "WorldEnded"]
+__all__ = ["World", "WorldEnded", "Contact", "OBSTACLES", "BODIES", "decimals_of"]
 
 #: Time tolerance when comparing ping times with sub-step ends, s.
 _T_EPS = 1e-9
+#: What can touch (module docstring, "Contacts").
+BODIES = ("com", "head")
+#: What can be touched.
+OBSTACLES = ("north_wall", "south_wall", "east_wall", "west_wall", "cylinder")
+#: Most decimals a reported time is rounded to (a period with no short decimal form).
+_MAX_DECIMALS = 9
+
+
+def decimals_of(period_s: float) -> int:
+    """Fewest decimals (at most 9) that write ``period_s`` exactly as its shortest repr does.
+
+    0.1 -> 1, 0.02 -> 2, 0.05 -> 2, 1.0 -> 0; a period such as 1/3 -> 9.
+    """
+    for d in range(_MAX_DECIMALS + 1):
+        if round(period_s, d) == period_s:
+            return d
+    return _MAX_DECIMALS
+
+
+class Contact(tuple):
+    """One contact onset: (t_s, body, obstacle, speed_m_per_s, impulse_N_s, X_m, Y_m).
+
+    ``X_m, Y_m``: the centre of mass after the correction (nav frame).
+    """
+
+    __slots__ = ()
+
+    def __new__(cls, t_s, body, obstacle, speed_m_per_s, impulse_N_s, X_m, Y_m):
+        return tuple.__new__(cls, (t_s, body, obstacle, speed_m_per_s, impulse_N_s, X_m, Y_m))
+
+    t_s = property(lambda self: self[0])
+    body = property(lambda self: self[1])
+    obstacle = property(lambda self: self[2])
+    speed_m_per_s = property(lambda self: self[3])
+    impulse_N_s = property(lambda self: self[4])
+    X_m = property(lambda self: self[5])
+    Y_m = property(lambda self: self[6])
+
+    def as_dict(self) -> dict:
+        return {"t": self[0], "body": self[1], "obstacle": self[2], "speed_m_per_s": self[3],
+                "impulse_N_s": self[4], "X": self[5], "Y": self[6]}
 
 
 class WorldEnded(RuntimeError):
@@ -104,13 +170,22 @@ class World:
         self._free = (x0 + g + rh, x1 - g - rh, y0 + g + rh, y1 - g - rh)  # CoM here: no contact possible
         self._contacts = 0
         self._in_contact = False
+        self._touching: frozenset = frozenset()     # (body, obstacle) pairs of the last sub-step
+        self.contact_log: list[Contact] = []
+        self._contact_new = 0                       # contact_log[_contact_new:] not taken yet
         self._r_cyl = sc.tank.cylinder_radius_m
+        self._cyl_near2 = (sc.tank.cylinder_radius_m + rh) ** 2   # CoM farther: no cylinder contact
+        self._Mx = sc.plant.M_x_kg
+        self._My = sc.plant.M_y_kg
+        self._t_dec = decimals_of(self.dt_s)
+        self._h_dec = decimals_of(self.dt_s / sc.integrator.substeps)
         self._bottom = sc.tank.depth_m
         so = sc.sonar
         self._xs, self._ys = so.x_s_m, so.y_s_m
         self._offsets = ray_offsets(so.beam_width_rad, so.n_rays)
         self._max_range = so.max_range_m
         self._ping_period = 1.0 / so.ping_rate_hz
+        self._ping_dec = decimals_of(self._ping_period)
         self._ping_j = 0
         self._fail_mode = so.fail_mode
         self._fail_at = so.fail_at_s
@@ -128,8 +203,8 @@ class World:
     # ------------------------------------------------------------ queries
     @property
     def t_s(self) -> float:
-        """Current simulated time t_k = k dt, s."""
-        return self._tick * self.dt_s
+        """Current simulated time t_k = k dt, s (rounded to dt's decimals: "Times")."""
+        return round(self._tick * self.dt_s, self._t_dec)
 
     @property
     def tick(self) -> int:
@@ -153,13 +228,19 @@ class World:
 
     @property
     def contacts(self) -> int:
-        """Number of wall contacts so far (onsets; see "Wall contact" in the module docstring)."""
+        """Number of contact onsets so far (see "Contacts" in the module docstring)."""
         return self._contacts
 
     @property
     def in_contact(self) -> bool:
-        """True if the last sub-step ended in contact with a wall (pose projected back)."""
+        """True if the last sub-step ended in contact with a wall or the cylinder (pose projected back)."""
         return self._in_contact
+
+    def take_contacts(self) -> list[Contact]:
+        """The contact onsets recorded since the last call (each handed over once)."""
+        new = self.contact_log[self._contact_new:]
+        self._contact_new = len(self.contact_log)
+        return new
 
     def sensors(self) -> dict:
         """Gyro heading psi (rad), yaw rate r (rad/s) and depth (m, down) at t_s.
@@ -265,6 +346,7 @@ class World:
         bottom = self._bottom
         t_ping = self._ping_j * self._ping_period
         free = self._free
+        near2 = self._cyl_near2
         for i in range(self._n_sub):
             ti = t0 + i * h
             y1 = rk4_plant_step(y, h, k, cmd)
@@ -276,13 +358,16 @@ class World:
                 y1 = tuple(lst)
             fx0, fx1, fy0, fy1 = free
             X, Y = y1[3], y1[4]
-            if X < fx0 or X > fx1 or Y < fy0 or Y > fy1:
-                y1, hit = self._wall_contact(y1)
+            if X < fx0 or X > fx1 or Y < fy0 or Y > fy1 or X * X + Y * Y < near2:
+                y1, touching = self._contact(y1, self._tick * self._n_sub + i + 1)
+                hit = bool(touching)
                 if hit and not self._in_contact:
                     self._contacts += 1
                 self._in_contact = hit
+                self._touching = touching
             else:
                 self._in_contact = False
+                self._touching = frozenset()
             t_next = ti + h - _T_EPS
             while t_ping < t_next and t_ping < t_end:
                 frac = (t_ping - ti) / h
@@ -292,7 +377,7 @@ class World:
                     X = y[3] + frac * (y1[3] - y[3])
                     Y = y[4] + frac * (y1[4] - y[4])
                     psi = y[5] + frac * (y1[5] - y[5])
-                p = self._ping(t_ping, X, Y, psi)
+                p = self._ping(round(t_ping, self._ping_dec), X, Y, psi)
                 if p is not None:
                     pings.append(p)
                 self._ping_j += 1
@@ -303,8 +388,34 @@ class World:
         self._current.advance()
         return pings
 
-    def _wall_contact(self, y: tuple) -> tuple[tuple, bool]:
-        """Project the state back inside the walls (inelastic bumper); return (state, contact?)."""
+    def _contact(self, y1: tuple, sub_k: int) -> tuple[tuple, frozenset]:
+        """Walls, then the cylinder (inelastic bumpers); record onsets; return (state, touching pairs).
+
+        ``sub_k``: the count of sub-steps done at the end of this one (its time is sub_k h).
+        """
+        y, walls = self._wall_contact(y1)
+        y, cyl = self._cylinder_contact(y)
+        if not walls and not cyl:
+            return y, frozenset()
+        pairs = {}
+        for body, obstacle, speed in walls + cyl:
+            pairs.setdefault((body, obstacle), speed)
+        touching = frozenset(pairs)
+        new = [p for p in pairs if p not in self._touching]
+        if new:
+            du = y[0] - y1[0]
+            dv = y[1] - y1[1]
+            impulse = math.hypot(self._Mx * du, self._My * dv)
+            t = round(sub_k * self._h, self._h_dec)
+            for body, obstacle in sorted(new):
+                self.contact_log.append(Contact(t, body, obstacle, pairs[(body, obstacle)], impulse, y[3], y[4]))
+        return y, touching
+
+    def _wall_contact(self, y: tuple) -> tuple[tuple, list]:
+        """Project the state back inside the walls (inelastic bumper).
+
+        Returns (state, [(body, obstacle, speed into it before the correction, m/s), ...]).
+        """
         u, v, r, X, Y, psi = y[:6]
         c, s = math.cos(psi), math.sin(psi)
         hx = c * self._xs - s * self._ys           # head offset, nav frame
@@ -315,26 +426,35 @@ class World:
         lo_y = by0 - hy if hy < 0.0 else by0
         hi_y = by1 - hy if hy > 0.0 else by1
         if lo_x <= X <= hi_x and lo_y <= Y <= hi_y:
-            return y, False
+            return y, []
+        hits = []
         Xd = c * u - s * v                          # CoM velocity, nav frame (through the water)
         Yd = s * u + c * v
         # head velocity from yaw: d(hx)/dt = -r hy, d(hy)/dt = r hx
         if X < lo_x:
+            head = hx < 0.0
+            hits.append(("head" if head else "com", "west_wall", max(0.0, -(Xd - r * hy if head else Xd))))
             X = lo_x
             Xd = max(Xd, 0.0)
             if hx < 0.0 and -r * hy < 0.0:          # head in contact, yaw swings it further in
                 r = 0.0
         elif X > hi_x:
+            head = hx > 0.0
+            hits.append(("head" if head else "com", "east_wall", max(0.0, Xd - r * hy if head else Xd)))
             X = hi_x
             Xd = min(Xd, 0.0)
             if hx > 0.0 and -r * hy > 0.0:
                 r = 0.0
         if Y < lo_y:
+            head = hy < 0.0
+            hits.append(("head" if head else "com", "south_wall", max(0.0, -(Yd + r * hx if head else Yd))))
             Y = lo_y
             Yd = max(Yd, 0.0)
             if hy < 0.0 and r * hx < 0.0:
                 r = 0.0
         elif Y > hi_y:
+            head = hy > 0.0
+            hits.append(("head" if head else "com", "north_wall", max(0.0, Yd + r * hx if head else Yd)))
             Y = hi_y
             Yd = min(Yd, 0.0)
             if hy > 0.0 and r * hx > 0.0:
@@ -345,7 +465,48 @@ class World:
         out[2] = r
         out[3] = X
         out[4] = Y
-        return tuple(out), True
+        return tuple(out), hits
+
+    def _cylinder_contact(self, y: tuple) -> tuple[tuple, list]:
+        """Push the CoM and the head out of the cylinder (inelastic bumper).
+
+        Returns (state, [(body, 'cylinder', speed towards the centre before the correction, m/s)]).
+        """
+        u, v, r, X, Y, psi = y[:6]
+        rc = self._r_cyl
+        c, s = math.cos(psi), math.sin(psi)
+        hx = c * self._xs - s * self._ys
+        hy = s * self._xs + c * self._ys
+        hits = []
+        for body, ox, oy in (("com", 0.0, 0.0), ("head", hx, hy)):
+            px, py = X + ox, Y + oy
+            d = math.hypot(px, py)
+            if d >= rc:
+                continue
+            if d > 0.0:
+                nx, ny = px / d, py / d             # outward normal at the point
+            else:
+                nx, ny = 1.0, 0.0
+            Xd = c * u - s * v
+            Yd = s * u + c * v
+            pvx = Xd - r * oy                       # the point's velocity, nav frame
+            pvy = Yd + r * ox
+            hits.append((body, "cylinder", max(0.0, -(pvx * nx + pvy * ny))))
+            X += (rc - d) * nx                      # onto the circle, heading kept
+            Y += (rc - d) * ny
+            vn = Xd * nx + Yd * ny
+            if vn < 0.0:                            # CoM moving towards the centre: stopped
+                Xd -= vn * nx
+                Yd -= vn * ny
+            if body == "head" and (-r * oy * nx + r * ox * ny) < 0.0:   # yaw swings the head in
+                r = 0.0
+            u = c * Xd + s * Yd
+            v = -s * Xd + c * Yd
+        if not hits:
+            return y, []
+        out = list(y)
+        out[0], out[1], out[2], out[3], out[4] = u, v, r, X, Y
+        return tuple(out), hits
 
     def _ping(self, t: float, X: float, Y: float, psi: float):
         head = self.head

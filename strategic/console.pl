@@ -226,10 +226,10 @@ run_dir(Dir) :-
 env_tank(Tank) :-
     (   getenv('PHOENIX_TANK', S), S \== ''
     ->  split_string(S, ",", " ", Parts),
-        (   length(Parts, 5),
-            maplist([P, N]>>catch(number_string(N, P), _, fail), Parts, [A, B, C, D, E])
-        ->  Tank = tank(A, B, C, D, E)
-        ;   domain_error(tank_xmin_xmax_ymin_ymax_sonarx, S)
+        (   ( length(Parts, 5) ; length(Parts, 6) ),
+            maplist([P, N]>>catch(number_string(N, P), _, fail), Parts, Ns)
+        ->  Tank =.. [tank|Ns]
+        ;   domain_error(tank_xmin_xmax_ymin_ymax_sonarx_cylinderr, S)
         )
     ;   default_tank(Tank)
     ).

@@ -45,7 +45,9 @@ State is a dict exec{...} with these keys:
   - sigma: eq 27 sigma{x,y,psi} at the last fix of this phase, or none
   - best, progress_t: the best no_progress measure of this phase
     (completion:progress_measure/3; `inf` before the first fix) and the
-    time it last improved
+    time it last improved; best_sigma: the sigma of that fix, or none
+  - why: the cause of a failure when it is more specific than the phase
+    outcome (a contact: "contact: east wall at 35.06 s (head)"), or none
   - stage_deadline: end of the surfacing or safe stage (s), or none
   - history: the Phase-Outcome pairs so far, oldest first
   - outcome: running, success or failure; cause: a string
@@ -57,10 +59,22 @@ pending; P the phase name as a string, "" before the start), or
 the atom `none` once the mission is done (nothing more is sent).
 
 Logs is a list of dicts, each with key `event`: phase_enter (t, phase),
-phase_exit (t, phase, outcome, and for pose/station phases sigma and the
-sonar position X_v, Y_v of the last fix, `null` when none), fault (t,
-phase, detail), safe_state (t, stage: surface|safe|end), mission_end (t,
-outcome, cause).
+phase_exit (t, phase, outcome, and for pose/station phases the eq 27
+record: sigma and the sonar position X_v, Y_v of the last fix, `null`
+when none, the thresholds sigma_o{x,y,psi}, the consecutive fixes inside
+them `dwell` against `dwell_required`, and `best_sigma`, the sigma of the
+fix that was best by the no_progress measure, `null` when none), fault (t,
+phase, detail), contact (t, phase, body, obstacle, speed_m_s, impulse_N_s,
+detail; `routed`: contact, fault, or logged when contacts are allowed or
+the mission is already ending), safe_state (t, stage:
+surface|safe|end), mission_end (t, outcome, cause).
+
+Contacts: a `contact` event (the world touched a wall or the cylinder) in a
+phase ends it with the outcome `contact` when the phase routes it, else
+with `fault` (the fault path); the failure's cause is then "contact:
+OBSTACLE at T s (BODY)".  When the mission dict has contacts: allowed
+(run.pl --contacts allowed, the scenario's tank.contacts) a contact is only
+logged.
 */
 
 %!  executive_parameter(?Name, ?Value) is nondet.
@@ -87,6 +101,7 @@ event_kind(target_lost).
 event_kind(reacquired).
 event_kind(timer).
 event_kind(fault).
+event_kind(contact).
 event_kind(surfaced).
 event_kind(ended).
 event_kind(heartbeat).
@@ -100,9 +115,9 @@ executive_init(Mission, State) :-
     State = exec{mission: Mission, stage: waiting, phase: none,
                  entered: 0.0, t: 0.0, start_t: 0.0, depth: 0.0,
                  setpoint: sp(0.0, 0.0, 0.0), dwell: 0, last_fix: none,
-                 sigma: none, best: inf, progress_t: 0.0,
+                 sigma: none, best: inf, best_sigma: none, progress_t: 0.0,
                  stage_deadline: none, history: [], outcome: running,
-                 cause: "", surfaced: false}.
+                 cause: "", surfaced: false, why: none}.
 
 %!  executive_initial_directive(+State, -Directive) is det.
 %
@@ -194,6 +209,14 @@ executive_stop(S0, T0, S, D, Logs) :-
 %   step(+Stage, +Kind, +Event, +S0, -S, -D, -Logs)
 
 step(done, _, _, S, S, none, []) :- !.
+step(Stage, contact, Ev, S0, S, D, [L]) :-
+    Stage \== phase, !,                 % before the start, or the mission is ending: logged
+    contact_log(S0, Ev, logged, L),
+    S = S0,
+    (   Stage == ending -> directive(S, end, D)
+    ;   Stage == safe -> directive(S, safe, D)
+    ;   idle(S, D)
+    ).
 step(_, ended, _, S0, S, none, Logs) :-
     S0.stage \== ending, !,
     (   S0.outcome \== running             % already in a terminal: keep its cause
@@ -258,6 +281,18 @@ phase_event(K, Ev, S0, S, D, Logs) :-
 phase_event(fault, _, Ev, S0, S, D, [F|Logs]) :- !,
     fault_log(S0, Ev, F),
     transition(S0, fault, S, D, Logs).
+phase_event(contact, _, Ev, S0, S, D, [L|Logs]) :- !,
+    (   get_dict(contacts, S0.mission, allowed)
+    ->  contact_log(S0, Ev, logged, L), S = S0, idle(S, D), Logs = []
+    ;   current_phase(S0, Ph),
+        (   memberchk(contact-_, Ph.successors) -> Outcome = contact ; Outcome = fault ),
+        contact_log(S0, Ev, Outcome, L),
+        (   S0.why == none
+        ->  contact_cause(L, Why), S1 = S0.put(why, Why)
+        ;   S1 = S0
+        ),
+        transition(S1, Outcome, S, D, Logs)
+    ).
 phase_event(depth_reached, dive, _, S0, S, D, Logs) :- !,
     transition(S0, reached, S, D, Logs).
 phase_event(target_found, sweep, _, S0, S, D, Logs) :- !,
@@ -278,11 +313,11 @@ phase_event(fix, CK, Ev, S0, S, D, Logs) :-
     progress_measure(Sigma, C, M),
     executive_parameter(progress_min_improvement, Imp),
     (   ( S0.best == inf ; M < S0.best*(1 - Imp) )
-    ->  Best = M, PT = S0.t
-    ;   Best = S0.best, PT = S0.progress_t
+    ->  Best = M, PT = S0.t, BestSigma = Sigma
+    ;   Best = S0.best, PT = S0.progress_t, BestSigma = S0.best_sigma
     ),
     S1 = S0.put(_{last_fix: Ev, sigma: Sigma, dwell: Dwell,
-                  best: Best, progress_t: PT}),
+                  best: Best, progress_t: PT, best_sigma: BestSigma}),
     (   Reached == true, CK == pose
     ->  transition(S1, reached, S, D, Logs)
     ;   S = S1, idle(S, D), Logs = []
@@ -371,13 +406,19 @@ transition(S0, Outcome, S, D, [Exit|Logs]) :-
     S1 = S0.put(history, History),
     (   memberchk(Outcome-Next, Ph.successors)
     ->  enter(S1, Next, S, D, Logs)
-    ;   format(string(Cause), "~w:~w (not routed)", [S0.phase, Outcome]),
+    ;   (   S1.why \== none
+        ->  Cause = S1.why
+        ;   format(string(Cause), "~w:~w (not routed)", [S0.phase, Outcome])
+        ),
         enter_terminal(S1, failure, Cause, S, D, Logs)
     ).
 
 enter(S0, Next, S, D, Logs) :-
     (   terminal(Next)
-    ->  cause(S0.history, Cause),
+    ->  (   Next == failure, S0.why \== none
+        ->  Cause = S0.why
+        ;   cause(S0.history, Cause)
+        ),
         enter_terminal(S0, Next, Cause, S, D, Logs)
     ;   enter_phase(S0, Next, S, D, Logs)
     ).
@@ -386,7 +427,7 @@ enter_phase(S0, Name, S, D, [_{event: phase_enter, t: T, phase: Name}]) :-
     T = S0.t,
     mission_phase(S0.mission, Name, Ph),
     S1 = S0.put(_{stage: phase, phase: Name, entered: T, dwell: 0,
-                  sigma: none, best: inf, progress_t: T}),
+                  sigma: none, best: inf, best_sigma: none, progress_t: T}),
     command_directive(Ph.command, S1, S, D).
 
 command_directive(dive(Depth), S0, S, D) :-
@@ -473,9 +514,47 @@ exit_log(S, Outcome, Log) :-
         ->  XV = S.last_fix.'X_v', YV = S.last_fix.'Y_v'
         ;   XV = null, YV = null
         ),
-        Log = Base.put(_{sigma: Sig, 'X_v': XV, 'Y_v': YV})
+        (   S.best_sigma = sigma{x: Bx, y: By, psi: Bp}
+        ->  Best = _{x: Bx, y: By, psi: Bp}
+        ;   Best = null
+        ),
+        C = Ph.completion,
+        Log = Base.put(_{sigma: Sig, 'X_v': XV, 'Y_v': YV,
+                         sigma_o: _{x: C.sigma_x, y: C.sigma_y, psi: C.sigma_psi},
+                         dwell: S.dwell, dwell_required: C.dwell,
+                         best_sigma: Best})
     ;   Log = Base
     ).
+
+%   contact_log(+S, +Event, +Routed, -Log): the contact record of events.jsonl;
+%   the event's detail is "body=B obstacle=O speed_m_s=V impulse_N_s=J".
+contact_log(S, Ev, Routed, Log) :-
+    (   get_dict(detail, Ev, D0) -> text_to_string_(D0, Detail) ; Detail = "" ),
+    split_string(Detail, " ", " ", Parts),
+    foldl(detail_pair, Parts, _{}, KV),
+    (   S.phase == none -> Phase = "" ; atom_string(S.phase, Phase) ),
+    (   number(Ev.t) -> T is float(Ev.t) ; T = S.t ),
+    Log0 = _{event: contact, t: T, phase: Phase, detail: Detail, routed: Routed},
+    Log = Log0.put(KV).
+
+detail_pair(Part, KV0, KV) :-
+    (   split_string(Part, "=", "", [K, V0]),
+        memberchk(K-Key, ["body"-body, "obstacle"-obstacle,
+                          "speed_m_s"-speed_m_s, "impulse_N_s"-impulse_N_s])
+    ->  (   memberchk(Key, [speed_m_s, impulse_N_s]), catch(number_string(V, V0), _, fail)
+        ->  true
+        ;   V = V0
+        ),
+        KV = KV0.put(Key, V)
+    ;   KV = KV0
+    ).
+
+%   contact_cause(+ContactLog, -Cause): "contact: east wall at 35.06 s (head)"
+contact_cause(L, Cause) :-
+    (   get_dict(obstacle, L, O0) -> true ; O0 = "obstacle" ),
+    split_string(O0, "_", "", Words), atomic_list_concat(Words, ' ', O),
+    (   get_dict(body, L, B) -> format(string(BT), " (~w)", [B]) ; BT = "" ),
+    format(string(Cause), "contact: ~w at ~w s~s", [O, L.t, BT]).
 
 fault_log(S, Ev, _{event: fault, t: S.t, phase: S.phase, detail: Detail}) :-
     (   get_dict(detail, Ev, Detail0) -> text_to_string_(Detail0, Detail)

@@ -62,17 +62,29 @@ printed as File:Line: Message.
 %       must be at least this far from every tank wall.
 %     - max_depth_m (1.8): deepest allowed dive depth (the tank's usable
 %       depth); a depth must lie in 0..max_depth_m.
+%     - keep_out_margin_m (0.25): a pose's centre of mass and its sonar head
+%       must lie outside the cylinder's keep-out circle, of radius the
+%       cylinder's plus this margin (0.25 + 0.25 = 0.5 m in the paper's
+%       tank; below 0.7 m, so that every pose whose centre of mass is at
+%       least 1.2 m from the cylinder is accepted at any heading with the
+%       head 0.5 m ahead).
+%     - cylinder_radius_m (0.25): the cylinder's radius when the tank is
+%       given as tank/5 (without it; the paper's 0.5 m diameter).
 
 mission_parameter(wall_margin_m, 0.05).
 mission_parameter(max_depth_m, 1.8).
+mission_parameter(keep_out_margin_m, 0.25).
+mission_parameter(cylinder_radius_m, 0.25).
 
 %!  default_tank(-Tank) is det.
 %
-%   The tank of PAPER_NOTES section 7, tank(Xmin, Xmax, Ymin, Ymax, SonarX)
-%   in metres: walls at X = -3.04 and 2.96, Y = -3 and 3 in the navigation
-%   frame, sonar head 0.5 m ahead of the centre of mass.
+%   The paper's tank, tank(Xmin, Xmax, Ymin, Ymax, SonarX, CylinderR) in
+%   metres: walls at X = -3.04 and 2.96, Y = -3 and 3 in the navigation
+%   frame (origin at the cylinder's centre), sonar head 0.5 m ahead of the
+%   centre of mass, cylinder radius 0.25 m.  A tank may also be given as
+%   tank/5, without the radius (then mission_parameter(cylinder_radius_m)).
 
-default_tank(tank(-3.04, 2.96, -3.0, 3.0, 0.5)).
+default_tank(tank(-3.04, 2.96, -3.0, 3.0, 0.5, 0.25)).
 
 %!  terminal(?Terminal) is nondet.
 %
@@ -91,6 +103,7 @@ outcome(target_lost).
 outcome(timeout).
 outcome(no_progress).
 outcome(fault).
+outcome(contact).
 outcome(abort).
 
 %!  command_outcomes(+Command, +Options, -Required, -Possible) is det.
@@ -98,9 +111,11 @@ outcome(abort).
 %   Required are the outcomes a phase with Command and Options must route
 %   (the validator refuses a phase that leaves one without a successor);
 %   Possible are all the outcomes it may route (routing any other is an
-%   error, it could never happen).  Every command can fail with `fault`
-%   and be stopped with `abort`; abort need not be routed (an unrouted
-%   abort goes to the failure safe state).  time_limit(S) adds `timeout`,
+%   error, it could never happen).  Every command can fail with `fault`,
+%   end with a `contact` (the vehicle touched a wall or the cylinder) and be
+%   stopped with `abort`; contact and abort need not be routed (an unrouted
+%   contact takes the fault path, an unrouted abort goes to the failure
+%   safe state).  time_limit(S) adds `timeout`,
 %   no_progress(S) adds `no_progress` to both sets.
 %
 %     | command          | required besides fault (and timeout, no_progress) |
@@ -117,7 +132,7 @@ command_outcomes(Command, Options, Required, Possible) :-
     (   memberchk(time_limit(_), Options) -> T = [timeout] ; T = [] ),
     (   memberchk(no_progress(_), Options) -> N = [no_progress] ; N = [] ),
     append([Base, [fault], T, N], Required),
-    append(Required, [abort], Possible).
+    append(Required, [contact, abort], Possible).
 
 kind_outcomes(dive,    [reached]).
 kind_outcomes(sweep,   [target_found]).
@@ -209,7 +224,8 @@ mission_check(File0, Tank, Mission, Errors) :-
     ;   existence_error(file, File)
     ),
     read_clauses(File, Clauses, ReadErrors),
-    Ctx = ctx(File, Tank),
+    tank6(Tank, Tank6),
+    Ctx = ctx(File, Tank6),
     check_clauses(Clauses, Ctx, Facts, ClauseErrors),
     (   ReadErrors == []
     ->  global_checks(Facts, Ctx, GlobalErrors)
@@ -229,15 +245,20 @@ by_line(Order, mission_error(_, L1, M1), mission_error(_, L2, M2)) :-
 
 check_tank(Tank) :-
     must_be(compound, Tank),
-    (   Tank = tank(X0, X1, Y0, Y1, S)
+    (   tank6(Tank, tank(X0, X1, Y0, Y1, S, R))
     ->  true
     ;   type_error(tank, Tank)
     ),
-    maplist([V]>>must_be(number, V), [X0, X1, Y0, Y1, S]),
-    (   X0 < X1, Y0 < Y1, S >= 0
+    maplist([V]>>must_be(number, V), [X0, X1, Y0, Y1, S, R]),
+    (   X0 < X1, Y0 < Y1, S >= 0, R > 0
     ->  true
-    ;   domain_error(tank(xmin<xmax, ymin<ymax, sonar_x>=0), Tank)
+    ;   domain_error(tank(xmin<xmax, ymin<ymax, sonar_x>=0, cylinder_r>0), Tank)
     ).
+
+%   tank6(+Tank, -Tank6): tank/6, from tank/5 with the default cylinder radius
+tank6(tank(X0, X1, Y0, Y1, S, R), tank(X0, X1, Y0, Y1, S, R)).
+tank6(tank(X0, X1, Y0, Y1, S), tank(X0, X1, Y0, Y1, S, R)) :-
+    mission_parameter(cylinder_radius_m, R).
 
                  /*******************************
                  *            READING           *
@@ -524,7 +545,7 @@ angle_rad(A, R) :- number(A), !, R is float(A).
 angle_rad(deg(D), R) :- number(D), R is float(D)*pi/180.
 
 check_in_tank(X, Y, Psi, P, Sub, Ctx) -->
-    { Ctx = ctx(_, tank(X0, X1, Y0, Y1, S)),
+    { Ctx = ctx(_, tank(X0, X1, Y0, Y1, S, _)),
       mission_parameter(wall_margin_m, Mg),
       Sx is X + S*cos(Psi), Sy is Y + S*sin(Psi),
       findall(What-Wall,
@@ -541,6 +562,26 @@ check_in_tank(X, Y, Psi, P, Sub, Ctx) -->
           format(string(Head), "pose (~4f, ~4f, ~4f rad) is outside the tank", [X, Y, Psi])
         },
         err(Sub, P, Ctx, "~s: ~w", [Head, Why])
+    ),
+    check_keep_out(X, Y, Psi, P, Sub, Ctx).
+
+%   the centre of mass and the sonar head outside the cylinder's keep-out
+%   circle (radius + keep_out_margin_m, centred on the nav origin)
+check_keep_out(X, Y, Psi, P, Sub, Ctx) -->
+    { Ctx = ctx(_, tank(_, _, _, _, S, R)),
+      mission_parameter(keep_out_margin_m, Mg),
+      K is R + Mg,
+      Sx is X + S*cos(Psi), Sy is Y + S*sin(Psi),
+      findall(T, ( member(What-(PX, PY), [ "centre of mass"-(X, Y), "sonar head"-(Sx, Sy) ]),
+                   D is sqrt(PX*PX + PY*PY), D < K,
+                   format(string(T), "its ~s is ~4f m from the cylinder's centre", [What, D]) ),
+              Texts)
+    },
+    (   { Texts == [] } -> []
+    ;   { atomic_list_concat(Texts, '; ', Why) },
+        err(Sub, P, Ctx,
+            "pose (~4f, ~4f, ~4f rad) is inside the cylinder's keep-out circle (radius ~w m = cylinder ~w m + margin ~w m): ~w",
+            [X, Y, Psi, K, R, Mg, Why])
     ).
 
 too_close(PX, _, X0, _, _, _, Mg, W) :- PX - X0 < Mg, format(atom(W), 'X = ~w', [X0]).
@@ -573,7 +614,7 @@ check_succ_elems([S|Ss], I, Elems, Seen, Sub, Ctx) -->
             ->  err(Sub, P, Ctx, "outcome ~q routed twice", [O])
             ;   []
             )
-        ;   { atomic_list_concat([reached, target_found, target_lost, timeout, no_progress, fault, abort], ', ', All) },
+        ;   { atomic_list_concat([reached, target_found, target_lost, timeout, no_progress, fault, contact, abort], ', ', All) },
             err(Sub, P, Ctx, "unknown outcome ~q: expected one of ~w", [O, All])
         ),
         (   { atom(N) } -> []

@@ -1,8 +1,17 @@
 /*  Command-line driver of the strategic level.
 
     swipl strategic/run.pl --mission FILE --tactical ENDPOINT --run-dir DIR
-                           [--tank Xmin,Xmax,Ymin,Ymax,SonarX]
-                           [--validate-only] [--paths]
+                           [--tank Xmin,Xmax,Ymin,Ymax,SonarX[,CylinderR]]
+                           [--contacts fault|allowed]
+                           [--validate-only [--info]] [--paths]
+
+    --contacts allowed: a contact event is logged only (the scenario's
+    tank.contacts = "allowed"); fault (default): it ends the phase with
+    the outcome contact, or fault when the phase does not route contact.
+    --info with --validate-only: also print one JSON line with the
+    mission's name, budget (s, null when none) and safe_time_s, the longest
+    simulated time the failure safe state may take after the budget ends
+    (surfacing limit plus the safe dwell).
 
     Exit codes: 0 mission success (or --validate-only / --paths done);
     1 mission failure (it ended in the safe state); 2 the mission file or
@@ -38,7 +47,7 @@ main :-
             halt(2) )),
     run(Opts).
 
-usage("usage: swipl strategic/run.pl --mission FILE [--tactical ENDPOINT --run-dir DIR] [--tank Xmin,Xmax,Ymin,Ymax,SonarX] [--validate-only] [--paths]").
+usage("usage: swipl strategic/run.pl --mission FILE [--tactical ENDPOINT --run-dir DIR] [--tank Xmin,Xmax,Ymin,Ymax,SonarX[,CylinderR]] [--contacts fault|allowed] [--validate-only [--info]] [--paths]").
 
 run(Opts) :-
     memberchk(mission(Spec), Opts),
@@ -53,6 +62,7 @@ run(Opts) :-
     ),
     (   memberchk(validate_only, Opts)
     ->  format("~w: valid (~w)~n", [File, Mission.name]),
+        (   memberchk(info, Opts) -> print_info(Mission) ; true ),
         halt(0)
     ;   memberchk(paths, Opts)
     ->  print_paths_json(user_output, Mission),
@@ -68,9 +78,22 @@ run(Opts) :-
     run_dir(Here),
     directory_file_path(Here, driver, DriverFile),
     use_module(DriverFile),
-    driver:run_mission(Mission, Endpoint, Dir, [], Outcome),
+    (   memberchk(contacts(Ct), Opts) -> true ; Ct = fault ),
+    Mission1 = Mission.put(contacts, Ct),
+    driver:run_mission(Mission1, Endpoint, Dir, [], Outcome),
     report(Outcome, Code),
     halt(Code).
+
+%   print_info(+Mission): the JSON line of --info
+print_info(Mission) :-
+    use_module(library(http/json)),
+    use_module(executive),
+    executive:executive_parameter(safe_dwell_s, Dw),
+    Safe is Mission.surface_time_limit + Dw,
+    (   Mission.budget == none -> B = null ; B = Mission.budget ),
+    atom_string(Mission.name, Name),
+    json:json_write_dict(user_output, _{name: Name, budget: B, safe_time_s: Safe}, [width(0)]),
+    nl.
 
 report(success, 0) :-
     format("mission success~n").
@@ -93,22 +116,31 @@ parse(['--tactical', E|T], [tactical(E)|Os]) :- !, parse(T, Os).
 parse(['--run-dir', D|T], [run_dir(D)|Os]) :- !, parse(T, Os).
 parse(['--tank', S|T], [tank(Tank)|Os]) :- !, parse_tank(S, Tank), parse(T, Os).
 parse(['--validate-only'|T], [validate_only|Os]) :- !, parse(T, Os).
+parse(['--info'|T], [info|Os]) :- !, parse(T, Os).
+parse(['--contacts', C|T], [contacts(A)|Os]) :- !,
+    (   memberchk(C, [fault, allowed]) -> A = C
+    ;   usage_error("--contacts ~w: expected fault or allowed", [C])
+    ),
+    parse(T, Os).
 parse(['--paths'|T], [paths|Os]) :- !, parse(T, Os).
 parse([A|_], _) :-
-    (   memberchk(A, ['--mission', '--tactical', '--run-dir', '--tank'])
+    (   memberchk(A, ['--mission', '--tactical', '--run-dir', '--tank', '--contacts'])
     ->  usage_error("~w needs a value", [A])
     ;   usage_error("unknown argument ~w", [A])
     ).
 
-parse_tank(S, tank(X0, X1, Y0, Y1, Sx)) :-
+parse_tank(S, tank(X0, X1, Y0, Y1, Sx, R)) :-
     split_string(S, ",", " ", Parts),
-    (   length(Parts, 5),
-        maplist([P, N]>>catch(number_string(N, P), _, fail), Parts, [X0, X1, Y0, Y1, Sx])
-    ->  (   X0 < X1, Y0 < Y1, Sx >= 0
+    (   ( length(Parts, 5) ; length(Parts, 6) ),
+        maplist([P, N]>>catch(number_string(N, P), _, fail), Parts, Ns)
+    ->  (   Ns = [X0, X1, Y0, Y1, Sx, R] -> true
+        ;   Ns = [X0, X1, Y0, Y1, Sx], mission_parameter(cylinder_radius_m, R)
+        ),
+        (   X0 < X1, Y0 < Y1, Sx >= 0, R > 0
         ->  true
-        ;   usage_error("--tank ~w: need Xmin < Xmax, Ymin < Ymax, SonarX >= 0 (m)", [S])
+        ;   usage_error("--tank ~w: need Xmin < Xmax, Ymin < Ymax, SonarX >= 0, CylinderR > 0 (m)", [S])
         )
-    ;   usage_error("--tank ~w: expected five numbers Xmin,Xmax,Ymin,Ymax,SonarX (m)", [S])
+    ;   usage_error("--tank ~w: expected five or six numbers Xmin,Xmax,Ymin,Ymax,SonarX[,CylinderR] (m)", [S])
     ).
 
 usage_error(Fmt, Args) :-

@@ -10,7 +10,10 @@ The service (``tactical/service.py``) calls, each lockstep tick
 2. :meth:`TacticalNavigator.on_estimate` with the ``estimate`` reply: the
    sonar manager picks the head command (eq 21 from the estimate) and the
    events for the strategic level are produced;
-3. :meth:`TacticalNavigator.on_directive` whenever a ``directive`` arrives.
+3. :meth:`TacticalNavigator.on_directive` whenever a ``directive`` arrives;
+4. :meth:`TacticalNavigator.on_contact` with a ``contact`` message from the
+   world (a contact with a wall or the cylinder): passed on as a ``contact``
+   event at the next :meth:`on_estimate`.
 
 Messages are dicts with the fields of ``bridge/schema.json``; the keys
 ``type`` and ``seq`` may be present and are ignored.
@@ -102,6 +105,7 @@ class TacticalNavigator:
         self._tick_fix = None
         self._lost = False
         self._tick_new_track = False
+        self._contacts: list = []          # contact events not yet handed to the strategic level
 
     # ------------------------------------------------------------------
     def _note(self, text: str) -> None:
@@ -298,6 +302,28 @@ class TacticalNavigator:
                 "fix_Y": fix[2] if fix else 0.0}
 
     # ------------------------------------------------------------------
+    def on_contact(self, msg: dict) -> None:
+        """Take a ``contact`` message of the world; it becomes a ``contact`` event.
+
+        The event's ``t`` is the contact's time and its ``detail``
+        ``body=B obstacle=O speed_m_s=V impulse_N_s=J`` (what the strategic
+        level logs and routes).
+
+        Raises
+        ------
+        TacticalInputError
+            A number field missing or not finite, or body/obstacle not a string.
+        """
+        t = _num(msg, "t", "contact")
+        speed = _num(msg, "speed", "contact")
+        impulse = _num(msg, "impulse", "contact")
+        body, obstacle = msg.get("body"), msg.get("obstacle")
+        if not isinstance(body, str) or not isinstance(obstacle, str):
+            raise TacticalInputError("contact: fields 'body' and 'obstacle' must be strings")
+        self._contacts.append((t, f"body={body} obstacle={obstacle} speed_m_s={speed:.4f} impulse_N_s={impulse:.4f}"))
+        self._note(f"tactical: contact at t={t} s: {body} with {obstacle}, {speed:.3f} m/s, {impulse:.3f} N s")
+
+    # ------------------------------------------------------------------
     def _event(self, kind: str, t: float, detail: str = "", psi: float | None = None) -> dict:
         e = self._est
         if self._fixes:
@@ -349,6 +375,9 @@ class TacticalNavigator:
         if not self._started:
             self._started = True
             events.append(self._event("started", t))
+        for tc, detail in self._contacts:
+            events.append(self._event("contact", tc, detail))
+        self._contacts.clear()
         if fault and fault != self._fault_seen:
             events.append(self._event("fault", t, fault))
             self._note(f"tactical: execution fault '{fault}' at t={t:.2f} s")

@@ -5,7 +5,9 @@ Serves three peers on one ROUTER socket:
 - the world's ``sonar`` message each tick (answered by ``head_command``);
 - the strategic level's ``directive`` (answered by the next ``event``, held
   until one happens);
-- ``state_query`` from the console or tests (answered at once).
+- ``state_query`` from the console or tests (answered at once);
+- the world's ``contact`` (answered ``ok`` at once; a ``contact`` event
+  follows with the next tick's events).
 
 and is a client of the execution level (``nav`` -> ``estimate``: at once
 when a fix was made or the mode, set-point or phase changed, and at least
@@ -79,6 +81,7 @@ class TacticalService:
         s.on("sonar", self.on_sonar)
         s.on("directive", self.on_directive)
         s.on("state_query", self.on_state_query)
+        s.on("contact", self.on_contact)
         s.on_shutdown = self.close
 
     # -- handlers -------------------------------------------------------
@@ -128,6 +131,10 @@ class TacticalService:
         self._deliver()
         self._release_tick()
         return DEFER
+
+    def on_contact(self, msg, pending):
+        self.nav.on_contact(msg)
+        return {"type": "ok"}
 
     def on_state_query(self, msg, pending):
         st = self.nav.state()

@@ -186,6 +186,79 @@ test(fault_routed) :-
     assertion(F.detail == "thruster"),
     assertion(S.phase == failure).
 
+contact_ev(T, Body, Obstacle,
+           _{kind: contact, t: T, detail: D}) :-
+    format(string(D), "body=~w obstacle=~w speed_m_s=0.0400 impulse_N_s=1.5000", [Body, Obstacle]).
+
+test(contact_unrouted_takes_the_fault_path) :-
+    % phase p routes fault -> failure but not contact: the fault path, cause names the contact
+    small(M),
+    ev(started, 0.0, St), contact_ev(3.06, head, east_wall, C),
+    run(M, [St, C], S, Ds, Logs),
+    exits(Logs, Es),
+    assertion(Es == [p-fault]),
+    member(L, Logs), L.event == contact, !,
+    assertion(L.body == "head"), assertion(L.obstacle == "east_wall"),
+    assertion(L.speed_m_s == 0.04), assertion(L.impulse_N_s == 1.5),
+    assertion(L.t == 3.06), assertion(L.routed == fault), assertion(L.phase == "p"),
+    last(Ds, D), assertion(D.action == surface),
+    executive_outcome(S, failure(Cause)),
+    assertion(Cause == "contact: east wall at 3.06 s (head)").
+
+test(contact_routed) :-
+    mission_text("
+mission(c, []).
+initial(p).
+phase(p, pose(1.0, 0.0, 0.0), [], [reached -> success, target_lost -> failure, fault -> failure,
+                                    contact -> back]).
+phase(back, pose(0.0, 1.5, 0.0), [], [reached -> success, target_lost -> failure, fault -> failure]).
+", M),
+    ev(started, 0.0, St), contact_ev(3.0, com, cylinder, C),
+    run(M, [St, C], S, Ds, Logs),
+    exits(Logs, Es),
+    assertion(Es == [p-contact]),
+    assertion(S.phase == back),
+    last(Ds, D), assertion(D.action == hold), assertion(D.'Y_com' == 1.5),
+    member(L, Logs), L.event == contact, !,
+    assertion(L.routed == contact).
+
+test(contact_allowed_is_logged_only) :-
+    small(M0),
+    M = M0.put(contacts, allowed),
+    ev(started, 0.0, St), contact_ev(2.0, com, west_wall, C),
+    run(M, [St, C], S, Ds, Logs),
+    exits(Logs, []),
+    assertion(S.phase == p),
+    last(Ds, D), assertion(D.action == idle),
+    member(L, Logs), L.event == contact, !,
+    assertion(L.routed == logged).
+
+test(contact_while_surfacing_keeps_the_first_cause) :-
+    small(M),
+    ev(started, 0.0, St), E = _{kind: fault, t: 1.0, detail: "thruster"},
+    contact_ev(2.0, com, south_wall, C),
+    run(M, [St, E, C], S, _, Logs),
+    assertion(S.stage == surfacing),
+    executive_outcome(S, failure(Cause)),
+    assertion(Cause == "p:fault"),
+    member(L, Logs), L.event == contact, !,
+    assertion(L.routed == logged).
+
+test(eq27_record_on_pose_exit) :-
+    % the exit of a pose phase carries sigma, thresholds, the dwell and the best sigma
+    small(M),
+    ev(started, 0.0, St),
+    fix(1.0, 0.8, 0.0, 0.0, 0.0, 0.0, 0.0, Fa),      % sigma_x 0.2: not reached, best
+    fix(2.0, 0.7, 0.0, 0.0, 0.0, 0.0, 0.0, Fb),      % sigma_x 0.3: worse
+    ev(timer, 5.0, T),                               % no_progress(4) since the best fix
+    run(M, [St, Fa, Fb, T], _, _, Logs),
+    member(L, Logs), L.event == phase_exit, L.phase == p, !,
+    assertion(L.outcome == no_progress),
+    assertion(abs(L.sigma.x - 0.3) < 1e-9),
+    assertion(abs(L.best_sigma.x - 0.2) < 1e-9),
+    assertion(L.sigma_o.x == 0.08), assertion(L.sigma_o.y == 0.08), assertion(L.sigma_o.psi == 0.1),
+    assertion(L.dwell == 0), assertion(L.dwell_required == 1).
+
 test(stop_routed_abort) :-
     small(M),
     executive_init(M, S0),

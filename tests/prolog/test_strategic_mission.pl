@@ -131,6 +131,38 @@ test(poses_outside_the_tank) :-
     assertion(has(E, 7, "sonar head is closer than 0.05 m to the wall X = -3.04")),
     assertion(length(E, 3)).
 
+test(keep_out_circle) :-
+    % keep-out radius 0.25 + 0.25 = 0.5 m; the head is 0.5 m ahead:
+    % p1 (0.05, 0, 0): CoM 0.05 m from the centre, head 0.55 m (outside)
+    % p2 (-0.8, 0, 0): head at (-0.3, 0), 0.3 m from the centre
+    % p3 station (1.2, 0, 180 deg): head at (0.7, 0), just outside: valid
+    %    (the envelope's nearest pose, CoM 1.2 m from the centre)
+    % p4 (0, 0.9, -90 deg): head at (0, 0.4)
+    errors(keep_out, E),
+    assertion(has(E, 5, "inside the cylinder's keep-out circle (radius 0.5 m = cylinder 0.25 m + margin 0.25 m): its centre of mass is 0.0500 m from the cylinder's centre")),
+    assertion(has(E, 7, "its sonar head is 0.3000 m from the cylinder's centre")),
+    assertion(has(E, 11, "its sonar head is 0.4000 m from the cylinder's centre")),
+    assertion(length(E, 3)).
+
+test(keep_out_radius_from_the_tank) :-
+    % a larger cylinder (tank/6): p3's head, 0.7 m from the centre, is now inside
+    bad(keep_out, F),
+    mission_check(F, tank(-3.04, 2.96, -3.0, 3.0, 0.5, 0.5), _, Errs),
+    findall(L, member(mission_error(_, L, _), Errs), Ls),
+    assertion(Ls == [5, 7, 9, 11]).
+
+test(keep_out_accepts_every_heading_at_1_2_m) :-
+    % the envelope: a CoM 1.2 m from the cylinder's centre is accepted at any heading
+    mission_parameter(keep_out_margin_m, Mg),
+    default_tank(tank(_, _, _, _, S, R)),
+    assertion(R + Mg < 1.2 - S),
+    forall(between(0, 35, K),
+           ( A is K*10*pi/180, X is 1.2*cos(A), Y is 1.2*sin(A), H is A + pi,
+             format(atom(Text), "mission(m, []). initial(p). phase(p, pose(~w, ~w, ~w), [], [reached -> success, target_lost -> failure, fault -> failure]).", [X, Y, H]),
+             setup_call_cleanup(tmp_file_stream(text, F, St), write(St, Text), close(St)),
+             call_cleanup(mission_check(F, tank(-3.04, 2.96, -3.0, 3.0, 0.5), _, Errs), delete_file(F)),
+             assertion(Errs == []) )).
+
 test(tank_given_by_caller) :-
     % in a bigger tank the same file is valid
     bad(outside_tank, F),
@@ -187,7 +219,7 @@ test(bad_tank, [throws(error(domain_error(_, _), _))]) :-
 test(required_outcomes_table) :-
     command_outcomes(pose(0.0, 0.0, 0.0), [time_limit(1.0)], R, P),
     assertion(R == [reached, target_lost, fault, timeout]),
-    assertion(P == [reached, target_lost, fault, timeout, abort]),
+    assertion(P == [reached, target_lost, fault, timeout, contact, abort]),
     command_outcomes(sweep, [], R2, _),
     assertion(R2 == [target_found, fault]).
 

@@ -21,7 +21,7 @@ test(small_mission_paths) :-
 mission(m, []).
 initial(d).
 phase(d, dive(0.4), [], [reached -> p, fault -> failure]).
-phase(p, pose(0.0, 0.0, 0.0), [], [reached -> success, target_lost -> s, fault -> failure]).
+phase(p, pose(1.5, 0.0, 0.0), [], [reached -> success, target_lost -> s, fault -> failure]).
 phase(s, sweep, [], [target_found -> p, fault -> failure]).
 ", M),
     mission_paths(M, Ps),
