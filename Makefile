@@ -23,6 +23,10 @@ WARP     ?= 1
 CPU      ?= auto
 # how the run's services listen: auto (lockstep: ipc in the run folder) | ipc | tcp
 TRANSPORT ?= auto
+# scenario overrides, space-separated: SET="sonar.range_noise_m=0.05 tank.contacts='allowed'"
+SET      ?=
+# PAPER=1: the paper's method exactly (config/paper_mode.toml)
+PAPER    ?=
 # make regress / make campaign (README.md, "Regression runs and campaigns")
 PATHS    ?= station_keep lost_target five_pose
 WORKERS  ?=
@@ -65,7 +69,8 @@ test-python: setup
 
 mission: setup
 	$(PY) -m tools.mission --mission $(MISSION) --scenario $(SCENARIO) \
-	  --seed $(SEED) --mode $(MODE) --warp $(WARP) --cpu $(CPU) --transport $(TRANSPORT)
+	  --seed $(SEED) --mode $(MODE) --warp $(WARP) --cpu $(CPU) --transport $(TRANSPORT) \
+	  $(foreach s,$(SET),--set '$(s)') $(if $(filter 1 yes true,$(PAPER)),--paper)
 
 console: setup
 	$(PY) -m tools.console --scenario $(SCENARIO) --seed $(SEED) --warp $(WARP)

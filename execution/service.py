@@ -12,15 +12,17 @@ simulated time inside `ExecutionLevel`.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 import time
+import tomllib
 
 from bridge.runlog import CsvLog
 from bridge.service import DEFAULT_BIND, DEFER, Service
 
 from .level import ExecutionLevel
-from .params import load_params
+from .params import ExecutionParams, ParamsError, load_params
 
 #: Tolerance when comparing a nav's tick time with the last sensors time, s.
 T_EPS_S = 1e-9
@@ -31,17 +33,59 @@ NAV_HOLD_MAX_S = 0.5
 FIX_COLUMNS = ["t_detect", "t_applied", "X_v", "Y_v", "X_hat_before", "Y_hat_before"]
 
 
+def parse_params(items: list[str]) -> dict:
+    """``['current_estimation=false', 'fix_mode="reset"']`` -> ``{'current_estimation': False, ...}``.
+
+    Values are TOML (numbers, ``inf``, ``true``/``false``, quoted strings); a
+    bare word is taken as a string. A name that is not an `ExecutionParams`
+    field (other than ``vehicle``, ``control``, ``clock_mode``) raises
+    ``SystemExit`` naming it.
+    """
+    known = {f.name for f in dataclasses.fields(ExecutionParams)} - {"vehicle", "control", "clock_mode"}
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise SystemExit(f"--param {item!r}: expected NAME=VALUE")
+        if key not in known:
+            raise SystemExit(f"--param {item!r}: unknown ExecutionParams field {key!r}")
+        try:
+            out[key] = tomllib.loads(f"v = {value}")["v"]
+        except tomllib.TOMLDecodeError:
+            out[key] = value.strip()
+    return out
+
+
+def changed_params(params: ExecutionParams) -> dict:
+    """The execution tunables that differ from their defaults (for the log)."""
+    return {f.name: getattr(params, f.name) for f in dataclasses.fields(ExecutionParams)
+            if f.name not in ("vehicle", "control") and f.default is not dataclasses.MISSING
+            and getattr(params, f.name) != f.default}
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--bind", default=DEFAULT_BIND, help="endpoint to bind (loopback by default)")
     ap.add_argument("--run-dir", required=True, help="run folder for fixes.csv")
     ap.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep")
+    ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                    help="change an ExecutionParams field, value in TOML syntax, "
+                         "e.g. current_estimation=false or fix_mode='\"reset\"'")
     args = ap.parse_args(argv)
+    changes = parse_params(args.param)
+    # the nav watchdog runs on simulated time in lockstep and on the clock in real time
+    try:
+        params = load_params(overrides={"execution": {**changes, "clock_mode": args.mode}})
+    except (ParamsError, TypeError) as exc:
+        raise SystemExit(f"execution.service: {exc}") from None
 
     fixes = CsvLog(os.path.join(args.run_dir, "fixes.csv"), FIX_COLUMNS)
-    # the nav watchdog runs on simulated time in lockstep and on the clock in real time
-    level = ExecutionLevel(load_params(overrides={"execution": {"clock_mode": args.mode}}), fix_log=fixes.write)
+    level = ExecutionLevel(params, fix_log=fixes.write)
     svc = Service("execution", bind=args.bind)
+    changed = changed_params(params)
+    svc.log("params changed from the defaults: "
+            + (", ".join(f"{k}={v!r}" for k, v in sorted(changed.items())) or "none"))
     phase = {"name": ""}
     last_sensors_t = [None]          # time of the last sensors tick handled
     waiting_navs: list = []          # (msg, pending, wall time) of navs for a tick not yet sensed

@@ -23,8 +23,10 @@
 :- use_module(library(error)).
 :- use_module(library(lists)).
 :- use_module(library(apply)).
+:- use_module(library(http/json)).
 :- use_module(mission).
 :- use_module(paths).
+:- use_module(executive, [executive_parameter/2]).
 
 :- initialization(main, main).
 
@@ -86,13 +88,11 @@ run(Opts) :-
 
 %   print_info(+Mission): the JSON line of --info
 print_info(Mission) :-
-    use_module(library(http/json)),
-    use_module(executive),
-    executive:executive_parameter(safe_dwell_s, Dw),
+    executive_parameter(safe_dwell_s, Dw),
     Safe is Mission.surface_time_limit + Dw,
     (   Mission.budget == none -> B = null ; B = Mission.budget ),
     atom_string(Mission.name, Name),
-    json:json_write_dict(user_output, _{name: Name, budget: B, safe_time_s: Safe}, [width(0)]),
+    json_write_dict(user_output, _{name: Name, budget: B, safe_time_s: Safe}, [width(0)]),
     nl.
 
 report(success, 0) :-

@@ -190,7 +190,7 @@ def parse_params(items: list[str]) -> dict:
         try:
             val = tomllib.loads(f"v = {value}")["v"]
         except tomllib.TOMLDecodeError:
-            raise SystemExit(f"--param {item!r}: value is not a TOML number or boolean") from None
+            val = value.strip()       # a bare word: a string
         if key.endswith("_deg"):
             key, val = key[:-4] + "_rad", math.radians(float(val))
         out[key] = val
@@ -221,6 +221,11 @@ def main(argv=None) -> None:
     ts = TacticalService(mode=args.mode, bind=args.bind, heartbeat_s=args.heartbeat_s,
                          nav_period_ticks=args.nav_period_ticks,
                          params=make_params(parse_params(args.param)) if args.param else None)
+    defaults = TacticalParams()
+    changed = {k: getattr(ts.nav.p, k) for k in TacticalParams.__dataclass_fields__
+               if getattr(ts.nav.p, k) != getattr(defaults, k)}
+    ts.svc.log("params changed from the defaults: "
+               + (", ".join(f"{k}={v!r}" for k, v in sorted(changed.items())) or "none"))
     ts.svc.install_signal_handlers(interrupt=True)
     ts.svc.announce()
     try:

@@ -9,8 +9,17 @@
    tactical level their peers, start the strategic level (SWI-Prolog) on the
    mission, start the world's tick.
 4. Wait for the strategic level to end the mission (or a process to die, or
-   Ctrl-C), stop every process, write ``summary.json`` and the figures, print
-   a short summary. Exit status 0 only if the mission succeeded.
+   Ctrl-C), stop every process, write ``summary.json`` (and ``why.json`` when
+   the run went off-nominal) and the figures, print a short summary. Exit
+   status 0 only if the mission succeeded.
+
+The world's time cap is the mission's budget plus the time the failure safe
+state may need after it (`SAFE_MARGIN_S` more), unless the user sets one
+(``--max-sim-time-s``, or the scenario key ``run.max_sim_time_s`` written in
+the scenario file or with ``--set``); a cap below the budget is refused
+before anything starts. ``--paper`` runs the paper's method exactly
+(config/paper_mode.toml). A run with a contact (sim/world.py "Contacts") is
+never a success unless the scenario sets ``tank.contacts = "allowed"``.
 """
 
 from __future__ import annotations
@@ -19,10 +28,12 @@ import argparse
 import contextlib
 import datetime as _dt
 import json
+import math
 import os
 import subprocess
 import sys
 import time
+import tomllib
 
 from bridge.launcher import LaunchError, Launcher, install_stop_signals
 from bridge.launcher import fork_server as start_fork_server
@@ -34,8 +45,15 @@ PY = sys.executable
 
 #: Strategic exit statuses (strategic/run.pl).
 EXIT_SUCCESS, EXIT_FAILURE, EXIT_INVALID, EXIT_TRANSPORT = 0, 1, 2, 3
-#: Default cap on simulated time, s (the mission budget normally ends first).
+#: Cap on simulated time of a mission without a budget when neither the user nor
+#: the scenario file sets one, s: the scenario's ``run.max_sim_time_s`` default
+#: decides (1500 s); kept for callers that pass a cap of their own.
 MAX_SIM_TIME_S = 3000.0
+#: Ticks of margin beyond the budget and the safe state's time in the world's
+#: cap, s: the end directive and its tick.
+SAFE_MARGIN_S = 5.0
+#: The paper's method: per level, the fields that switch off what the default adds.
+PAPER_MODE_FILE = os.path.join(ROOT, "config", "paper_mode.toml")
 #: Default wall-clock cap on a whole run, s.
 MAX_WALL_TIME_S = 600.0
 #: While a pinned run goes, this process (the launcher, whose monitor wakes
@@ -102,8 +120,9 @@ def resolve_mission(name: str) -> str:
 
 
 def tank_arg(scenario) -> str:
+    """``Xmin,Xmax,Ymin,Ymax,SonarX,CylinderR`` (m): the tank the validator checks poses against."""
     xmin, xmax, ymin, ymax = scenario.tank_bounds
-    return f"{xmin},{xmax},{ymin},{ymax},{scenario.sonar.x_s_m}"
+    return f"{xmin},{xmax},{ymin},{ymax},{scenario.sonar.x_s_m},{scenario.tank.cylinder_radius_m}"
 
 
 def strategic_argv(mission_path: str, tank: str, *extra: str) -> list[str]:
@@ -111,13 +130,98 @@ def strategic_argv(mission_path: str, tank: str, *extra: str) -> list[str]:
             "--mission", mission_path, "--tank", tank, *extra]
 
 
-def validate_mission(mission_path: str, tank: str) -> None:
-    """Run the strategic level's validator; raise `MissionRefused` with its messages."""
-    res = subprocess.run(strategic_argv(mission_path, tank, "--validate-only"),
+def validate_mission(mission_path: str, tank: str) -> dict:
+    """Run the strategic level's validator; raise `MissionRefused` with its messages.
+
+    Returns the mission's ``{"name", "budget" (s or None), "safe_time_s"}``
+    (``run.pl --validate-only --info``)."""
+    res = subprocess.run(strategic_argv(mission_path, tank, "--validate-only", "--info"),
                          capture_output=True, text=True, cwd=ROOT, timeout=60)
     if res.returncode != 0:
         raise MissionRefused((res.stderr or res.stdout).strip() or
                              f"mission validation failed with status {res.returncode}")
+    for line in reversed(res.stdout.strip().splitlines()):
+        if line.startswith("{"):
+            return json.loads(line)
+    raise MissionRefused(f"the validator gave no mission information: {res.stdout!r}")
+
+
+def sim_time_cap(scenario, info: dict, user_cap_s: float | None = None) -> float:
+    """The world's cap on simulated time for this mission, s (module docstring).
+
+    Raises
+    ------
+    MissionRefused
+        The user's cap (or the scenario file's ``run.max_sim_time_s``) is below the budget.
+    """
+    budget = info.get("budget")
+    if user_cap_s is not None:
+        cap, who = float(user_cap_s), "the cap asked for"
+    elif "run.max_sim_time_s" in getattr(scenario, "explicit", ()):
+        cap, who = scenario.run.max_sim_time_s, f"the scenario's run.max_sim_time_s"
+    elif budget is not None:
+        return float(budget) + float(info.get("safe_time_s", 0.0)) + SAFE_MARGIN_S
+    else:
+        return scenario.run.max_sim_time_s
+    if budget is not None and cap < budget:
+        raise MissionRefused(f"{who} ({cap} s of simulated time) is below the mission's budget "
+                             f"({budget} s): the run would be cut before the mission could end; "
+                             f"raise the cap or lower budget(...) in the mission file")
+    return cap
+
+
+def load_paper_mode(path: str = PAPER_MODE_FILE) -> dict:
+    """config/paper_mode.toml as ``{"tactical": {...}, "execution": {...}}``.
+
+    Raises
+    ------
+    MissionRefused
+        A section other than [tactical] and [execution], or a key that names no
+        field of TacticalParams / ExecutionParams.
+    """
+    import dataclasses
+
+    from execution.params import ExecutionParams
+    from tactical.params import TacticalParams
+    try:
+        with open(path, "rb") as fh:
+            doc = tomllib.load(fh)
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise MissionRefused(f"{path}: {exc}") from None
+    fields = {"tactical": {f.name for f in dataclasses.fields(TacticalParams)},
+              "execution": {f.name for f in dataclasses.fields(ExecutionParams)} - {"vehicle", "control",
+                                                                                    "clock_mode"}}
+    out = {"tactical": {}, "execution": {}}
+    for sec, table in doc.items():
+        if sec not in fields or not isinstance(table, dict):
+            raise MissionRefused(f"{path}: unknown section [{sec}] (expected [tactical], [execution])")
+        for k, v in table.items():
+            if k not in fields[sec]:
+                raise MissionRefused(f"{path}: [{sec}] {k} is not a field of "
+                                     f"{'TacticalParams' if sec == 'tactical' else 'ExecutionParams'}")
+            out[sec][k] = v
+    return out
+
+
+def param_arg(name: str, value) -> str:
+    """``NAME=VALUE`` with the value in TOML syntax, for a service's ``--param``."""
+    if isinstance(value, bool):
+        text = "true" if value else "false"
+    elif isinstance(value, float) and math.isinf(value):
+        text = "inf" if value > 0 else "-inf"
+    else:
+        text = json.dumps(value)
+    return f"{name}={text}"
+
+
+def run_label(s: dict) -> str:
+    """``seed 1, lockstep, paper mode, set sonar.range_noise_m=0.05``: what the header line shows."""
+    parts = [f"seed {s['seed']}", s["mode"]]
+    if s.get("paper"):
+        parts.append("paper mode")
+    if s.get("overrides"):
+        parts.append("set " + " ".join(s["overrides"]))
+    return ", ".join(parts)
 
 
 def make_run_dir(runs_root: str, mission: str, seed: int) -> str:
@@ -136,11 +240,16 @@ def make_run_dir(runs_root: str, mission: str, seed: int) -> str:
 
 def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
                 mode: str = "lockstep", warp: float = 1.0, runs_root: str | None = None,
-                overrides: list[str] | None = None, max_sim_time_s: float = MAX_SIM_TIME_S,
+                overrides: list[str] | None = None, max_sim_time_s: float | None = None,
                 max_wall_time_s: float = MAX_WALL_TIME_S, figures: bool = True,
                 quiet: bool = False, stall_timeout_s: float = STALL_TIMEOUT_S,
-                cpu: str | None = "auto", fork_server: bool = True, transport: str = TRANSPORT) -> dict:
+                cpu: str | None = "auto", fork_server: bool = True, transport: str = TRANSPORT,
+                paper: bool = False) -> dict:
     """Run one mission; return the summary dict (also written to summary.json).
+
+    ``max_sim_time_s``: the world's cap on simulated time; None: the
+    mission's budget plus the safe state's time (`sim_time_cap`). ``paper``:
+    the paper's method (config/paper_mode.toml, `load_paper_mode`).
 
     ``cpu``: where the run's processes execute (`bridge.placement.place`:
     ``auto``, ``none`` or CPU numbers). ``fork_server``: fork the Python
@@ -168,6 +277,7 @@ def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
     mission_path = resolve_mission(mission)
     mission_name = os.path.splitext(os.path.basename(mission_path))[0]
     tank = tank_arg(scenario)
+    paper_params = load_paper_mode() if paper else None
     try:
         placement = place(cpu, mode)       # the CPU is held for this run until it ends
     except PlacementError as exc:
@@ -176,7 +286,8 @@ def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
         cpus = placement.cpus
         if LAUNCHER_OFF_RUN_CPUS:
             stack.enter_context(placement.away())
-        validate_mission(mission_path, tank)
+        info = validate_mission(mission_path, tank)
+        cap = sim_time_cap(scenario, info, max_sim_time_s)
         runs_root = runs_root or os.path.join(ROOT, "runs")
         os.makedirs(runs_root, exist_ok=True)
         run_dir = make_run_dir(runs_root, mission_name, seed)
@@ -187,8 +298,11 @@ def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
             log = stack.enter_context(open(os.path.join(run_dir, "forkserver.log"), "w", encoding="utf-8"))
             stack.enter_context(start_fork_server(cpus=cpus, stderr=log))
         summary = execute_run(run_dir, mission_path, mission_name, tank, scenario_name, seed, mode, warp,
-                              overrides, max_sim_time_s, max_wall_time_s, stall_timeout_s, figures, wall0,
-                              cpus=cpus, transport=transport)
+                              overrides, cap, max_wall_time_s, stall_timeout_s, figures, wall0,
+                              cpus=cpus, transport=transport,
+                              tactical_params=(paper_params or {}).get("tactical"),
+                              execution_params=(paper_params or {}).get("execution"),
+                              paper=paper, contacts=scenario.tank.contacts)
     if not quiet:
         print_summary(summary)
     return summary
@@ -279,20 +393,27 @@ def execute_run(run_dir: str, mission_path: str, mission_name: str, tank: str, s
                 seed: int, mode: str, warp: float, overrides: list[str], max_sim_time_s: float,
                 max_wall_time_s: float, stall_timeout_s: float, figures: bool, wall0: float,
                 tactical_params: dict | None = None, cpus: set[int] | None = None,
-                transport: str = TRANSPORT) -> dict:
+                transport: str = TRANSPORT, execution_params: dict | None = None,
+                paper: bool = False, contacts: str = "fault") -> dict:
     """Start the services of one run in ``run_dir``, run the (validated) mission,
     stop every process, write ``summary.json`` (and the figures); return the summary.
 
     Shared by `run_mission` and the regression/campaign runner
-    (``tools/runcase.py``); ``tactical_params`` changes TacticalParams fields
-    (``python -m tactical.service --param NAME=VALUE``); ``cpus`` pins every
-    process of the run (`bridge.placement`); ``transport``: how the services
-    listen (`bind_endpoint`).
+    (``tools/runcase.py``); ``tactical_params`` / ``execution_params`` change
+    TacticalParams / ExecutionParams fields (``python -m tactical.service
+    --param NAME=VALUE``, the same for ``execution.service``); ``paper``:
+    they are paper mode's (recorded in the summary); ``contacts``: the
+    scenario's ``tank.contacts`` (``allowed``: a contact is only logged);
+    ``cpus`` pins every process of the run (`bridge.placement`);
+    ``transport``: how the services listen (`bind_endpoint`).
     """
     bind = {n: ["--bind", bind_endpoint(run_dir, n, transport, mode)] for n in ("execution", "tactical", "sim")}
     tactical_argv = [PY, "-m", "tactical.service", "--mode", mode, *bind["tactical"]]
     for k, v in (tactical_params or {}).items():
-        tactical_argv += ["--param", f"{k}={json.dumps(v)}"]
+        tactical_argv += ["--param", param_arg(k, v)]
+    execution_argv = [PY, "-m", "execution.service", "--run-dir", run_dir, "--mode", mode, *bind["execution"]]
+    for k, v in (execution_params or {}).items():
+        execution_argv += ["--param", param_arg(k, v)]
     launcher = Launcher(run_dir, cpus=cpus)
     outcome, cause = "failure", ""
     strategic_status = None
@@ -301,8 +422,7 @@ def execute_run(run_dir: str, mission_path: str, mission_name: str, tank: str, s
     try:
         set_args = [a for o in overrides for a in ("--set", o)]
         launcher.start_services({
-            "execution": [PY, "-m", "execution.service", "--run-dir", run_dir, "--mode", mode,
-                          *bind["execution"]],
+            "execution": execution_argv,
             "tactical": tactical_argv,
             "sim": [PY, "-m", "sim.service", "--scenario", scenario_name, "--seed", str(seed),
                     "--run-dir", run_dir, *bind["sim"], *set_args],
@@ -311,8 +431,8 @@ def execute_run(run_dir: str, mission_path: str, mission_name: str, tank: str, s
         launcher.request("sim", "peers", **peers)
         launcher.request("tactical", "peers", **peers)
         strat = launcher.spawn("strategic", strategic_argv(
-            mission_path, tank, "--tactical", launcher.endpoints["tactical"], "--run-dir", run_dir),
-            stdout=subprocess.DEVNULL)
+            mission_path, tank, "--tactical", launcher.endpoints["tactical"], "--run-dir", run_dir,
+            "--contacts", contacts), stdout=subprocess.DEVNULL)
         launcher.write_endpoints()
         launcher.request("sim", "start", mode=mode, warp=float(warp), max_sim_time_s=float(max_sim_time_s))
         t_started = time.monotonic()
@@ -322,8 +442,10 @@ def execute_run(run_dir: str, mission_path: str, mission_name: str, tank: str, s
         t_done = time.monotonic()
         if strategic_status == EXIT_SUCCESS:
             outcome = "success"
+        elif not cause and strategic_status == EXIT_FAILURE:
+            cause = executive_cause(run_dir) or "mission failed"
         elif not cause:
-            cause = {EXIT_FAILURE: "mission failed", EXIT_TRANSPORT: "strategic level lost the tactical level"
+            cause = {EXIT_TRANSPORT: "strategic level lost the tactical level"
                      }.get(strategic_status, f"strategic level exited with status {strategic_status}")
         # the world stops ticking right after the end directive; wait for it
         end_wait = time.monotonic() + WORLD_END_WAIT_S
@@ -357,21 +479,50 @@ def execute_run(run_dir: str, mission_path: str, mission_name: str, tank: str, s
         # the world's own measure of its tick loop (from the release of tick 0,
         # so the strategic level's start-up is excluded); else the launcher's
         loop_wall_time_s=sim_status.get("loop_wall_s") or ((t_done - t_started) if t_started else 0.0),
-        exit_codes=codes, figures=figures, cpus=cpus)
+        exit_codes=codes, figures=figures, cpus=cpus, paper=paper,
+        paper_overrides={k: v for k, v in (("tactical", tactical_params), ("execution", execution_params)) if v}
+        if paper else {}, overrides=overrides, contacts_allowed=contacts == "allowed",
+        sim_time_cap_s=max_sim_time_s)
     return summary
 
 
+def executive_cause(run_dir: str) -> str:
+    """The cause of the mission_end record the executive wrote in events.jsonl ('' if none)."""
+    from tools.report import read_events
+    ends = [e for e in read_events(os.path.join(run_dir, "events.jsonl"))
+            if e.get("event") == "mission_end" and e.get("source") != "launcher"]
+    return str(ends[-1].get("cause", "")) if ends else ""
+
+
+def eq27_text(eq: dict | None) -> str:
+    """``sigma x 0.070<0.08 y 0.026<0.08 psi 0.000<0.1, dwell 1/1``: eq 27 at a phase's exit."""
+    if not eq or not eq.get("sigma") or not eq.get("sigma_o"):
+        return ""
+    sig, so = eq["sigma"], eq["sigma_o"]
+    axes = " ".join(f"{k} {sig[k]:.3f}{'<' if sig[k] < so[k] else '>='}{so[k]:g}" for k in ("x", "y", "psi"))
+    return f"; eq 27 sigma {axes}, dwell {eq.get('dwell')}/{eq.get('dwell_required')}"
+
+
 def print_summary(s: dict) -> None:
-    print(f"mission {s['mission']} on {s['scenario']} (seed {s['seed']}, {s['mode']}): "
+    print(f"mission {s['mission']} on {s['scenario']} ({run_label(s)}): "
           f"{s['outcome'].upper()}" + (f" - {s['cause']}" if s.get("cause") else ""))
+    contacts = s.get("contacts") or []
     print(f"  simulated {s['sim_time_s']:.1f} s in {s['wall_time_s']:.2f} s wall "
           f"(real-time factor {s.get('rtf', 0):.0f}), {s['fix_count']} fixes, "
-          f"largest gap {s['max_fix_gap_s']:.1f} s")
+          f"largest gap {s['max_fix_gap_s']:.1f} s, {len(contacts)} contact{'' if len(contacts) == 1 else 's'}"
+          + (" (allowed)" if contacts and s.get("contacts_allowed") else ""))
     for p in s["phases"]:
         extra = ""
         if p.get("final_error_m") is not None:
             extra = f"  final error {100 * p['final_error_m']:.1f} cm, {p['final_error_rad']:.3f} rad"
+            if p["outcome"] == "reached":
+                extra += eq27_text(p.get("eq27"))
         print(f"  {p['name']:<12} {p['outcome']:<13} {p['t_start']:7.1f} -> {p['t_end']:7.1f} s{extra}")
+    for c in contacts:
+        print(f"  contact      {c['body']} with the {c['obstacle'].replace('_', ' ')} at {c['t']:.2f} s, "
+              f"{c['speed_m_per_s']:.3f} m/s, impulse {c['impulse_N_s']:.2f} N s")
+    if s.get("why"):
+        print(f"  why: {s['why']['line']}")
     print(f"  run folder: {s['run_dir']}")
 
 
@@ -384,6 +535,10 @@ def main(argv=None) -> int:
     ap.add_argument("--warp", type=float, default=1.0, help="realtime speed-up (simulated s per wall s)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a scenario key, e.g. sonar.range_noise_m=0.05")
+    ap.add_argument("--paper", action="store_true",
+                    help="the paper's method exactly (config/paper_mode.toml)")
+    ap.add_argument("--max-sim-time-s", type=float, default=None,
+                    help="cap on simulated time, s (default: the mission's budget plus the safe state's time)")
     ap.add_argument("--runs", default=None, help="runs folder (default: runs/)")
     ap.add_argument("--no-figures", action="store_true", help="skip the matplotlib figures")
     ap.add_argument("--no-fork-server", action="store_true",
@@ -400,7 +555,8 @@ def main(argv=None) -> int:
     try:
         s = run_mission(args.mission, args.scenario, args.seed, args.mode, args.warp,
                         runs_root=args.runs, overrides=args.set, figures=not args.no_figures,
-                        cpu=args.cpu, fork_server=not args.no_fork_server, transport=args.transport)
+                        cpu=args.cpu, fork_server=not args.no_fork_server, transport=args.transport,
+                        paper=args.paper, max_sim_time_s=args.max_sim_time_s)
     except MissionRefused as exc:
         print(f"mission refused, nothing started:\n{exc}", file=sys.stderr)
         return 2

@@ -60,7 +60,7 @@ CASES_DIR = os.path.join(ROOT, "tests", "regression")
 OUT_DIR = os.path.join(ROOT, "runs", "regress")
 #: Keys a case file may have.
 CASE_KEYS = {"name", "description", "known_failure", "mission", "scenario", "seed", "overrides", "fast", "tactical",
-             "mission_edits", "expect", "bounds", "max_sim_time_s", "max_wall_time_s"}
+             "execution", "paper", "mission_edits", "expect", "bounds", "max_sim_time_s", "max_wall_time_s"}
 #: Global metrics a bound may name (besides PHASE.final_error_m, ...).
 GLOBAL_METRICS = ("sim_time_s", "wall_time_s", "fix_count", "max_fix_gap_s", "final_error_m", "final_error_rad",
                   "recoveries")
@@ -109,7 +109,7 @@ def load_suite(cases_dir: str = CASES_DIR, fast_only: bool = False, names: list[
 
 def case_spec(c: dict) -> dict:
     spec = {k: c[k] for k in ("mission", "scenario", "seed", "overrides") if k in c}
-    for k in ("tactical", "mission_edits", "max_sim_time_s", "max_wall_time_s"):
+    for k in ("tactical", "execution", "paper", "mission_edits", "max_sim_time_s", "max_wall_time_s"):
         if c.get(k):
             spec[k] = c[k]
     return spec

@@ -15,8 +15,12 @@ import sys
 
 #: Successor names that end a mission (strategic/README.md); not phases.
 TERMINALS = {"success", "failure"}
-#: Telemetry columns that are not numbers.
-TEXT_COLUMNS = {"phase", "mode", "fault"}
+#: Telemetry (and contacts.csv) columns that are not numbers.
+TEXT_COLUMNS = {"phase", "mode", "fault", "body", "obstacle"}
+#: Phase outcomes that are the nominal way on (not explained in why.json).
+NOMINAL = {"reached", "target_found"}
+#: The eq 27 record a pose/station phase exit carries in events.jsonl (strategic/executive.pl).
+EQ27_KEYS = ("sigma", "sigma_o", "dwell", "dwell_required", "best_sigma", "X_v", "Y_v")
 
 
 def read_csv(path: str) -> list[dict]:
@@ -84,6 +88,8 @@ def phases_from_events(events: list[dict], telemetry: list[dict]) -> list[dict]:
         elif name == "phase_exit" and current is not None:
             current["outcome"] = e.get("outcome", "unknown")
             current["t_end"] = float(e.get("t", current["t_start"]))
+            if "sigma" in e:                 # a pose or station phase: eq 27 at its exit
+                current["eq27"] = {k: e.get(k) for k in EQ27_KEYS}
             current = None
     last_t = telemetry[-1]["t"] if telemetry else 0.0
     for p in phases:
@@ -124,35 +130,74 @@ def fix_statistics(fixes: list[dict]) -> dict:
             "fixes": per_fix}
 
 
+def read_contacts(run_dir: str) -> list[dict]:
+    """The world's contact onsets (``contacts.csv``, sim/world.py "Contacts"), oldest first."""
+    return read_csv(os.path.join(run_dir, "contacts.csv"))
+
+
+def contact_text(c: dict) -> str:
+    """``contact: east wall at 35.06 s (head)``: the cause a contact gives (as the executive words it)."""
+    return f"contact: {str(c['obstacle']).replace('_', ' ')} at {c['t']!r} s ({c['body']})"
+
+
+def contact_outcome(outcome: str, cause: str, contacts: list[dict], allowed: bool) -> tuple[str, str]:
+    """A run with a contact is never a success unless contacts are allowed (tank.contacts)."""
+    if contacts and not allowed and outcome == "success":
+        return "failure", contact_text(contacts[0])
+    return outcome, cause
+
+
 def write_summary(run_dir: str, *, mission: str, scenario: str, seed: int, mode: str,
                   outcome: str, cause: str, wall_time_s: float, loop_wall_time_s: float,
                   exit_codes: dict | None = None, figures: bool = True,
-                  cpus: set[int] | None = None) -> dict:
-    """Compute and write ``summary.json`` (and the figures); return the summary.
+                  cpus: set[int] | None = None, paper: bool = False, paper_overrides: dict | None = None,
+                  overrides: list | None = None, contacts_allowed: bool = False,
+                  sim_time_cap_s: float | None = None) -> dict:
+    """Compute and write ``summary.json`` (and ``why.json``, the figures); return the summary.
 
     ``cpus``: the CPUs the run's processes were pinned to (None: not pinned),
-    written as a sorted list (or null)."""
+    written as a sorted list (or null). ``paper``, ``paper_overrides``: paper
+    mode and what it changed (config/paper_mode.toml); ``overrides``: the
+    scenario keys set for this run (``--set``); ``contacts_allowed``: the
+    scenario's ``tank.contacts == "allowed"`` (else a contact makes the run a
+    failure, `contact_outcome`); ``sim_time_cap_s``: the world's time cap."""
     telemetry = read_csv(os.path.join(run_dir, "telemetry.csv"))
     fixes = read_csv(os.path.join(run_dir, "fixes.csv"))
     events = read_events(os.path.join(run_dir, "events.jsonl"))
+    contacts = read_contacts(run_dir)
     sim_time_s = telemetry[-1]["t"] if telemetry else 0.0
     stats = fix_statistics(fixes)
     end = [e for e in events if event_name(e) == "mission_end"]
     if end and not cause and outcome != "success":
         cause = str(end[-1].get("cause", ""))
+    outcome, cause = contact_outcome(outcome, cause, contacts, contacts_allowed)
+    phases = phases_from_events(events, telemetry)
     summary = {
         "mission": mission, "scenario": scenario, "seed": seed, "mode": mode,
         "outcome": outcome, "cause": cause,
+        "paper": bool(paper), "paper_overrides": paper_overrides or {},
+        "overrides": list(overrides or []),
         "sim_time_s": sim_time_s, "wall_time_s": wall_time_s,
         "loop_wall_time_s": loop_wall_time_s,
+        "sim_time_cap_s": sim_time_cap_s,
         "rtf": sim_time_s / loop_wall_time_s if loop_wall_time_s > 0 else 0.0,
-        "phases": phases_from_events(events, telemetry),
+        "phases": phases,
+        "contacts": contacts, "contacts_allowed": bool(contacts_allowed),
         "fix_count": stats["fix_count"], "max_fix_gap_s": stats["max_fix_gap_s"],
         "fixes": stats["fixes"],
         "exit_codes": exit_codes or {},
         "cpus": sorted(cpus) if cpus else None,
         "run_dir": run_dir,
     }
+    from tools.why import explain
+    why = explain(run_dir, summary, events, telemetry, fixes)
+    summary["why"] = why
+    why_path = os.path.join(run_dir, "why.json")
+    if why is not None:
+        with open(why_path, "w", encoding="utf-8") as fh:
+            json.dump(why, fh, indent=2)
+    elif os.path.exists(why_path):
+        os.remove(why_path)
     with open(os.path.join(run_dir, "summary.json"), "w", encoding="utf-8") as fh:
         json.dump(summary, fh, indent=2)
     if figures and telemetry:
@@ -232,6 +277,9 @@ def main(argv=None) -> int:
         old = json.load(fh)
     keep = {k: old[k] for k in ("mission", "scenario", "seed", "mode", "outcome", "cause",
                                 "wall_time_s", "loop_wall_time_s")}
+    for k in ("paper", "paper_overrides", "overrides", "contacts_allowed", "sim_time_cap_s"):
+        if k in old:
+            keep[k] = old[k]
     write_summary(run_dir, exit_codes=old.get("exit_codes"), **keep)
     return 0
 

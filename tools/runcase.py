@@ -9,8 +9,11 @@ as a *spec*, a JSON-able dict::
      "seed": 1,
      "overrides": ["sonar.range_noise_m=0.05"],   # scenario keys (sim/README.md)
      "tactical": {"psi_sw_deg": 120},             # TacticalParams fields (optional)
+     "execution": {"current_estimation": False},  # ExecutionParams fields (optional)
+     "paper": False,                   # paper mode (config/paper_mode.toml; optional)
      "mission_edits": {"search": {"time_limit": 2.0}},  # phase options (optional)
-     "max_sim_time_s": 3000.0, "max_wall_time_s": 600.0}
+     "max_sim_time_s": 3000.0, "max_wall_time_s": 600.0}   # optional: default the
+                                       # mission's budget plus the safe state's time
 
 `run_spec(spec, run_dir)` runs it exactly as ``tools/mission.py`` does (its
 ``execute_run``: same services, same order of start-up, the same watch for
@@ -59,11 +62,12 @@ import sys
 import time
 
 from bridge.placement import PlacementError, claim, cpu_for_slot, place
-from tools.mission import (MAX_SIM_TIME_S, MAX_WALL_TIME_S, ROOT, STALL_TIMEOUT_S, MissionRefused,
-                           execute_run, resolve_mission, tank_arg, validate_mission)
+from tools.mission import (MAX_WALL_TIME_S, ROOT, STALL_TIMEOUT_S, MissionRefused, execute_run,
+                           load_paper_mode, resolve_mission, sim_time_cap, tank_arg, validate_mission)
 
-#: (mission path, tank) pairs this process has validated already.
-VALIDATE_CACHE: set = set()
+#: (mission path, tank) -> the validator's mission information, for the pairs
+#: this process has validated already.
+VALIDATE_CACHE: dict = {}
 #: Local pool workers (and serial runs of `ZYGOTE_MIN_RUNS` or more) fork
 #: the Python services from a fork server (`bridge.zygote`), as ``make
 #: mission`` does; False: every service is a new ``python -m`` interpreter.
@@ -122,15 +126,21 @@ def edit_mission_text(text: str, edits: dict) -> str:
 
 def reproduce_command(spec: dict) -> str:
     """The shell command that redoes this run by hand (from the repository root)."""
-    plain = not spec.get("tactical") and not spec.get("mission_edits")
+    plain = not spec.get("tactical") and not spec.get("mission_edits") and not spec.get("execution")
     mod = "tools.mission" if plain else "tools.runcase"
     argv = ["PYTHONPATH=.", ".venv/bin/python", "-m", mod, "--mission", str(spec["mission"]),
             "--scenario", str(spec.get("scenario", "paper_tank")), "--seed", str(spec.get("seed", 1))]
     for o in spec.get("overrides", []):
         argv += ["--set", o]
+    if spec.get("paper"):
+        argv += ["--paper"]
+    if spec.get("max_sim_time_s") is not None:
+        argv += ["--max-sim-time-s", str(spec["max_sim_time_s"])]
     if not plain:
         for k, v in (spec.get("tactical") or {}).items():
             argv += ["--tactical", f"{k}={v}"]
+        for k, v in (spec.get("execution") or {}).items():
+            argv += ["--execution", f"{k}={v}"]
         for ph, opts in (spec.get("mission_edits") or {}).items():
             for k, v in opts.items():
                 argv += ["--edit", f"{ph}.{k}={v}"]
@@ -161,7 +171,7 @@ def run_spec(spec: dict, run_dir: str, figures: bool = False, cpu: str | None = 
     scenario_name = spec.get("scenario", "paper_tank")
     seed = int(spec.get("seed", 1))
     overrides = list(spec.get("overrides", []))
-    max_sim = float(spec.get("max_sim_time_s", MAX_SIM_TIME_S))
+    max_sim = spec.get("max_sim_time_s")
     max_wall = float(spec.get("max_wall_time_s", MAX_WALL_TIME_S))
     try:
         scenario = load_scenario(scenario_name, overrides=parse_overrides(overrides))
@@ -175,9 +185,18 @@ def run_spec(spec: dict, run_dir: str, figures: bool = False, cpu: str | None = 
                 fh.write(text)
         tank = tank_arg(scenario)
         if (mission_path, tank) not in VALIDATE_CACHE or spec.get("mission_edits"):
-            validate_mission(mission_path, tank)
+            info = validate_mission(mission_path, tank)
             if not spec.get("mission_edits"):
-                VALIDATE_CACHE.add((mission_path, tank))
+                VALIDATE_CACHE[(mission_path, tank)] = info
+        else:
+            info = VALIDATE_CACHE[(mission_path, tank)]
+        cap = sim_time_cap(scenario, info, None if max_sim is None else float(max_sim))
+        tactical_params = dict(spec.get("tactical") or {})
+        execution_params = dict(spec.get("execution") or {})
+        if spec.get("paper"):
+            paper = load_paper_mode()
+            tactical_params = {**paper["tactical"], **tactical_params}
+            execution_params = {**paper["execution"], **execution_params}
         placement = place(cpu, mode, slot=_SLOT)     # held until the run ends
     except (ScenarioError, MissionRefused, PlacementError, ValueError) as exc:
         return {**base, "outcome": "refused", "cause": str(exc), "summary": None}
@@ -189,9 +208,11 @@ def run_spec(spec: dict, run_dir: str, figures: bool = False, cpu: str | None = 
         with open(os.path.join(run_dir, "spec.json"), "w", encoding="utf-8") as fh:
             json.dump(spec, fh, indent=2)
         summary = execute_run(run_dir, mission_path, mission_name, tank, scenario_name, seed, mode, 1.0,
-                              overrides, max_sim, max_wall,
+                              overrides, cap, max_wall,
                               float(spec.get("stall_timeout_s", STALL_TIMEOUT_S)), figures, wall0,
-                              tactical_params=spec.get("tactical"), cpus=cpus)
+                              tactical_params=tactical_params or None, cpus=cpus,
+                              execution_params=execution_params or None, paper=bool(spec.get("paper")),
+                              contacts=scenario.tank.contacts)
     small = {k: v for k, v in summary.items() if k != "fixes"}
     return {**base, "cpus": sorted(cpus) if cpus else None, "outcome": summary["outcome"], "cause": summary["cause"], "summary": small}
 
@@ -322,6 +343,9 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="scenario override")
     ap.add_argument("--tactical", action="append", default=[], metavar="NAME=VALUE", help="TacticalParams field")
+    ap.add_argument("--execution", action="append", default=[], metavar="NAME=VALUE", help="ExecutionParams field")
+    ap.add_argument("--paper", action="store_true", help="paper mode (config/paper_mode.toml)")
+    ap.add_argument("--max-sim-time-s", type=float, default=None, help="cap on simulated time, s")
     ap.add_argument("--edit", action="append", default=[], metavar="PHASE.OPTION=VALUE",
                     help="phase option in a copy of the mission, e.g. search.time_limit=2")
     ap.add_argument("--runs", default=os.path.join(ROOT, "runs"))
@@ -338,6 +362,19 @@ def main(argv=None) -> int:
     spec = {"mission": args.mission, "scenario": args.scenario, "seed": args.seed, "overrides": args.set}
     if tactical:
         spec["tactical"] = tactical
+    execution = {}
+    for item in args.execution:
+        k, _, v = item.partition("=")
+        try:
+            execution[k] = json.loads(v)
+        except json.JSONDecodeError:
+            execution[k] = v
+    if execution:
+        spec["execution"] = execution
+    if args.paper:
+        spec["paper"] = True
+    if args.max_sim_time_s is not None:
+        spec["max_sim_time_s"] = args.max_sim_time_s
     if edits:
         spec["mission_edits"] = edits
     run_dir = os.path.join(args.runs, f"case-{args.seed}-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}")
