@@ -293,6 +293,10 @@ def make_report(c: dict, out: str, plan: list[dict]) -> dict:
                 results.append(json.load(fh))
     ok = [r for r in results if r["outcome"] == "success"]
     bad = [r for r in results if r["outcome"] != "success"]
+    n_contacts = [len((r.get("summary") or {}).get("contacts") or []) for r in results]
+    causes: dict = {}
+    for r in bad:
+        causes[r["cause"]] = causes.get(r["cause"], 0) + 1
 
     def dist(vals):
         vals = [v for v in vals if v is not None]
@@ -309,8 +313,12 @@ def make_report(c: dict, out: str, plan: list[dict]) -> dict:
     return {"name": c["name"], "mission": c["mission"], "scenario": c["scenario"],
             "planned": len(plan), "finished": len(results), "succeeded": len(ok),
             "success_rate": len(ok) / len(results) if results else None,
+            "runs_with_contacts": sum(1 for n in n_contacts if n), "contacts": sum(n_contacts),
+            "causes": dict(sorted(causes.items(), key=lambda kv: (-kv[1], kv[0]))),
             "distributions": {k: dist(v) for k, v in data.items()}, "samples": data,
             "failures": [{"id": r["id"], "seed": r["spec"]["seed"], "outcome": r["outcome"], "cause": r["cause"],
+                          "contacts": len((r.get("summary") or {}).get("contacts") or []),
+                          "why": ((r.get("summary") or {}).get("why") or {}).get("line"),
                           "trace": [f"{p['name']}:{p['outcome']}" for p in (r.get("summary") or {}).get("phases", [])],
                           "drawn": r["drawn"], "host": r.get("host"), "run_dir": r.get("run_dir"),
                           "code": r.get("code"),
@@ -340,7 +348,12 @@ def write_report(rep: dict, out: str) -> None:
     md = [f"# Campaign {rep['name']}\n",
           f"{rep['mission']} on {rep['scenario']}: {rep['finished']}/{rep['planned']} runs finished, "
           f"{rep['succeeded']} succeeded (success rate {100 * sr:.1f} %)." if sr is not None else "no runs finished.",
-          ""]
+          "", f"Contacts with a wall or the cylinder: {rep.get('contacts', 0)} in "
+              f"{rep.get('runs_with_contacts', 0)} runs.", ""]
+    if rep.get("causes"):
+        md += ["| cause of failure | runs |", "|---|---|"]
+        md += [f"| {c} | {n} |" for c, n in rep["causes"].items()]
+        md.append("")
     if inv:
         mpm = inv.get("missions_per_min")
         md.append(f"This invocation: {inv['ran']} runs ({inv['skipped_done']} already done were skipped) in "
@@ -358,7 +371,10 @@ def write_report(rep: dict, out: str) -> None:
                "![gap](hist_max_fix_gap_s.png)", "", f"## Failures ({len(rep['failures'])})", ""]
     for f in rep["failures"]:
         md.append(f"- **{f['id']}** (seed {f['seed']}): {f['outcome']} - {f['cause']}; "
+                  f"{f.get('contacts', 0)} contacts; "
                   f"trace {' -> '.join(f['trace'])}; drawn {json.dumps(f['drawn'])}; host {f['host']}")
+        if f.get("why"):
+            md.append(f"  - why: {f['why']}")
         code = f.get("code") or {}
         mod = f"; then modified: {', '.join(code['modified'])}" if code.get("modified") else ""
         md.append(f"  - reproduce: `{f['command']}` (code at commit {code.get('commit', '?')}{mod})")

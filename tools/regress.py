@@ -25,6 +25,7 @@ A case is one TOML file::
 
 Metrics (`metrics`): ``sim_time_s``, ``wall_time_s``, ``fix_count``,
 ``max_fix_gap_s``, ``recoveries`` (phase visits that ended ``target_lost``),
+``contacts`` (contact onsets with a wall or the cylinder, summary.json ``contacts``),
 ``final_error_m`` / ``final_error_rad`` (largest over the
 phase visits that ended ``reached`` holding a pose; truth against command), ``PHASE.final_error_m`` /
 ``PHASE.final_error_rad`` / ``PHASE.duration_s`` for one phase.
@@ -63,7 +64,7 @@ CASE_KEYS = {"name", "description", "known_failure", "mission", "scenario", "see
              "execution", "paper", "mission_edits", "expect", "bounds", "max_sim_time_s", "max_wall_time_s"}
 #: Global metrics a bound may name (besides PHASE.final_error_m, ...).
 GLOBAL_METRICS = ("sim_time_s", "wall_time_s", "fix_count", "max_fix_gap_s", "final_error_m", "final_error_rad",
-                  "recoveries")
+                  "recoveries", "contacts")
 PHASE_METRICS = ("final_error_m", "final_error_rad", "duration_s")
 
 
@@ -140,6 +141,7 @@ def metrics(summary: dict) -> dict:
     errs = [p["final_error_m"] for p in held]
     rads = [p["final_error_rad"] for p in held]
     m["recoveries"] = sum(p["outcome"] == "target_lost" for p in summary["phases"])
+    m["contacts"] = len(summary.get("contacts") or [])
     m["final_error_m"] = max(errs) if errs else None
     m["final_error_rad"] = max(rads) if rads else None
     for p in summary["phases"]:           # a phase visited twice: its last visit
@@ -156,8 +158,9 @@ def check_case(case: dict, result: dict) -> dict:
     rows = []
     if s is None:
         failed.append(f"run {result.get('outcome')}: {result.get('cause')}")
-        return {"name": case["name"], "passed": False, "failed": failed, "metrics": rows,
-                "status": status_of(case, False), "run_dir": result.get("run_dir"), "command": result.get("command")}
+        return {"name": case["name"], "passed": False, "failed": failed, "metrics": rows, "cause": result.get("cause"),
+                "contacts": None, "status": status_of(case, False), "run_dir": result.get("run_dir"),
+                "command": result.get("command")}
     exp = case["expect"]
     if "outcome" in exp and s["outcome"] != exp["outcome"]:
         failed.append(f"outcome {s['outcome']} (expected {exp['outcome']}; {s.get('cause', '')})")
@@ -177,7 +180,9 @@ def check_case(case: dict, result: dict) -> dict:
         if not ok:
             failed.append(f"{k} = {fmt(v)} not in [{fmt(lo)}, {fmt(hi)}]")
     return {"name": case["name"], "passed": not failed, "failed": failed, "metrics": rows,
-            "status": status_of(case, not failed), "outcome": s["outcome"], "trace": tr, "run_dir": result.get("run_dir"),
+            "status": status_of(case, not failed), "outcome": s["outcome"], "cause": s.get("cause", ""),
+            "contacts": len(s.get("contacts") or []), "why": (s.get("why") or {}).get("line"),
+            "trace": tr, "run_dir": result.get("run_dir"),
             "command": result.get("command"), "sim_time_s": s["sim_time_s"], "wall_time_s": s["wall_time_s"]}
 
 
@@ -228,12 +233,14 @@ def run_suite(cases: list[dict], out_dir: str = OUT_DIR, workers: int | None = N
 
 
 def table_markdown(verdicts: list[dict]) -> str:
-    lines = ["| case | result | what failed | metrics (value in [min, max]) |", "|---|---|---|---|"]
+    lines = ["| case | result | outcome (cause) | contacts | what failed | metrics (value in [min, max]) |",
+             "|---|---|---|---|---|---|"]
     for v in verdicts:
         ms = "; ".join(f"{r['metric']} {fmt(r['value'])} in [{fmt(r['min'])}, {fmt(r['max'])}]"
                        + ("" if r["ok"] else " **NO**") for r in v["metrics"])
         st = v["status"] if not counts_as_failure(v) else f"**{v['status']}**"
-        lines.append(f"| {v['name']} | {st} | "
+        oc = f"{v.get('outcome', '-')}" + (f" ({v['cause']})" if v.get("cause") and v.get("outcome") != "success" else "")
+        lines.append(f"| {v['name']} | {st} | {oc} | {fmt(v.get('contacts'))} | "
                      f"{'; '.join(v['failed']) or ''} | {ms} |")
     return "\n".join(lines)
 
@@ -282,7 +289,11 @@ def write_report(verdicts: list[dict], out_dir: str, wall_s: float, workers: int
         md.append(f"### {v['name']}: {v['status']}\n")
         if v.get("known_failure"):
             md.append(f"- known failure: {v['known_failure']}")
-        md.append(f"- trace: {' -> '.join(v.get('trace', []))} -> {v.get('outcome', '?')}")
+        md.append(f"- trace: {' -> '.join(v.get('trace', []))} -> {v.get('outcome', '?')}"
+                  + (f" (cause: {v['cause']})" if v.get("cause") and v.get("outcome") != "success" else ""))
+        md.append(f"- contacts: {fmt(v.get('contacts'))}")
+        if v.get("why"):
+            md.append(f"- why: {v['why']}")
         md.append(f"- reproduce: `{v.get('command')}`")
         md.append(f"- run folder: `{rel}`")
         if os.path.exists(os.path.join(v.get("run_dir") or "", "fig8_poses.png")):

@@ -1,0 +1,114 @@
+"""Paper mode still means what it says (config/paper_mode.toml, ``--paper``).
+
+- every key of the file names a field of TacticalParams ([tactical]) or
+  ExecutionParams ([execution]), read here from the dataclasses themselves;
+- a file with a key that names no field is refused;
+- in a ``--paper`` run each service logs the parameters that differ from its
+  defaults; they are exactly the file's entries that differ from the
+  defaults, with the file's values, so every switch is off in the running
+  processes; summary.json records the mode and what it changed, and the
+  header line says it.
+"""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+import json
+import math
+import os
+import subprocess
+import sys
+import tomllib
+
+import pytest
+
+from bridge.testing import ROOT, child_env
+from execution.params import ExecutionParams, load_params
+from tactical.params import TacticalParams
+
+PAPER_FILE = os.path.join(ROOT, "config", "paper_mode.toml")
+
+
+def paper_file() -> dict:
+    with open(PAPER_FILE, "rb") as fh:
+        return tomllib.load(fh)
+
+
+def defaults() -> dict:
+    ex = load_params()
+    return {"tactical": {f.name: getattr(TacticalParams(), f.name) for f in dataclasses.fields(TacticalParams)},
+            "execution": {f.name: getattr(ex, f.name) for f in dataclasses.fields(ExecutionParams)
+                          if f.name not in ("vehicle", "control")}}
+
+
+def test_every_key_names_a_real_field():
+    doc = paper_file()
+    assert set(doc) <= {"tactical", "execution"} and doc
+    d = defaults()
+    for sec, table in doc.items():
+        for key, value in table.items():
+            assert key in d[sec], f"[{sec}] {key} is not a field"
+            assert type(value) is type(d[sec][key]) or isinstance(d[sec][key], float), (sec, key, value)
+
+
+def test_the_paper_switches_named_by_the_issue_are_off():
+    doc = paper_file()
+    assert doc["tactical"]["fix_gate_m"] == math.inf          # no fix gate
+    assert doc["execution"]["current_estimation"] is False    # no current estimate
+    assert doc["execution"]["fix_mode"] == "reset"            # K = 1 (eq 24)
+    assert doc["execution"]["apply_at_arrival"] is True       # no lag compensation of the fix
+    assert doc["tactical"]["bearing_from_edges"] is False     # eq 20 from the central ping
+
+
+def test_a_key_that_names_no_field_is_refused(tmp_path):
+    from tools.mission import MissionRefused, load_paper_mode
+    p = tmp_path / "paper.toml"
+    p.write_text("[tactical]\nfix_gate_meters = inf\n")
+    with pytest.raises(MissionRefused, match="fix_gate_meters is not a field of TacticalParams"):
+        load_paper_mode(str(p))
+    p.write_text("[world]\nx = 1\n")
+    with pytest.raises(MissionRefused, match=r"unknown section \[world\]"):
+        load_paper_mode(str(p))
+
+
+def test_execution_service_refuses_an_unknown_param():
+    from execution.service import parse_params
+    assert parse_params(["current_estimation=false", 'fix_mode="variance"', "history_s=12"]) == {
+        "current_estimation": False, "fix_mode": "variance", "history_s": 12}
+    with pytest.raises(SystemExit, match="unknown ExecutionParams field 'no_such'"):
+        parse_params(["no_such=1"])
+
+
+def logged_changes(path: str) -> dict:
+    """The 'params changed from the defaults' line of a service's log, as a dict."""
+    with open(path, encoding="utf-8") as fh:
+        line = next(ln for ln in fh if "params changed from the defaults: " in ln)
+    text = line.split("params changed from the defaults: ", 1)[1].strip()
+    if text == "none":
+        return {}
+    out = {}
+    for item in text.split(", "):
+        k, _, v = item.partition("=")
+        out[k] = math.inf if v == "inf" else ast.literal_eval(v)
+    return out
+
+
+def test_a_paper_run_gives_every_service_its_paper_values(tmp_path):
+    runs = tmp_path / "runs"
+    proc = subprocess.run([sys.executable, "-m", "tools.mission", "--runs", str(runs), "--no-figures",
+                           "--mission", "five_pose", "--paper"], capture_output=True, text=True, cwd=ROOT,
+                          env=child_env(), timeout=600)
+    run_dir = os.path.realpath(runs / "latest")
+    with open(os.path.join(run_dir, "summary.json"), encoding="utf-8") as fh:
+        s = json.load(fh)
+    doc, d = paper_file(), defaults()
+    assert s["paper"] is True and s["paper_overrides"] == doc
+    assert "paper mode" in proc.stdout.splitlines()[0]
+    for sec, log in (("tactical", "tactical.log"), ("execution", "execution.log")):
+        got = logged_changes(os.path.join(run_dir, log))
+        want = {k: v for k, v in doc.get(sec, {}).items() if v != d[sec][k]}
+        assert got == want, (sec, got, want)
+        # every entry is in force: changed as logged, or already the default
+        for k, v in doc.get(sec, {}).items():
+            assert got.get(k, d[sec][k]) == v
