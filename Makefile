@@ -73,7 +73,7 @@ mission: setup
 	  $(foreach s,$(SET),--set '$(s)') $(if $(filter 1 yes true,$(PAPER)),--paper)
 
 console: setup
-	$(PY) -m tools.console --scenario $(SCENARIO) --seed $(SEED) --warp $(WARP)
+	$(PY) -m tools.console --scenario $(SCENARIO) --seed $(SEED) --warp $(WARP) $(foreach s,$(SET),--set '$(s)')
 
 bench: setup
 	$(PY) -m tools.bench

@@ -66,7 +66,9 @@ mission_start(Spec) :-
 %   Validate the mission (a file, or a name in missions/) and run it in
 %   its own thread against the tactical level at $PHOENIX_TACTICAL,
 %   logging to $PHOENIX_RUN_DIR/events.jsonl.  Options: tank(Tank)
-%   overrides $PHOENIX_TANK and the default tank.  Raises
+%   overrides $PHOENIX_TANK and the default tank.  $PHOENIX_CONTACTS =
+%   allowed: a contact is only logged (the scenario's tank.contacts), as
+%   run.pl --contacts.  Raises
 %   error(mission_invalid(File, Errors), _) on a bad mission (nothing
 %   starts), permission_error(start, mission, Name) while another mission
 %   runs, existence_error(environment_variable, 'PHOENIX_TACTICAL').
@@ -81,7 +83,9 @@ mission_start(Spec, Options) :-
     run_dir(Dir),
     (   option(tank(Tank), Options) -> true ; env_tank(Tank) ),
     mission_file(Spec, File),
-    validate_mission(File, Tank, Mission),
+    validate_mission(File, Tank, Mission0),
+    (   getenv('PHOENIX_CONTACTS', allowed) -> Ct = allowed ; Ct = fault ),
+    Mission = Mission0.put(contacts, Ct),
     with_mutex(phoenix_console,
                ( retractall(published_state(_)),
                  retractall(published_outcome(_)),

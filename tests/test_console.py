@@ -11,6 +11,7 @@ import sys
 import time
 
 from bridge.testing import ROOT, child_env
+from tests.guidance_pending import ALLOW_CONTACTS
 
 QUERIES = """\
 mission_start(station_keep).
@@ -25,7 +26,8 @@ halt.
 
 def test_console_queries_live_state_stops_and_leaves_nothing(tmp_path):
     runs = str(tmp_path / "runs")
-    proc = subprocess.run([sys.executable, "-m", "tools.console", "--warp", "20", "--runs", runs],
+    # guidance_pending: station_keep touches the east wall at 35.1 s (1.8 s at warp 20) today
+    proc = subprocess.run([sys.executable, "-m", "tools.console", "--warp", "20", "--runs", runs, *ALLOW_CONTACTS],
                           input=QUERIES, capture_output=True, text=True, cwd=ROOT, env=child_env(),
                           timeout=120)
     assert proc.returncode == 0, proc.stdout + proc.stderr

@@ -25,6 +25,7 @@ from hypothesis import strategies as st
 
 from bridge.schema import SCHEMA, SchemaError, validate
 from bridge.testing import ROOT, child_env
+from tests.guidance_pending import ALLOW_CONTACTS
 
 HARMLESS = {"ping", "stats", "state_query"}
 SERVICES = ("sim", "tactical", "execution")
@@ -94,7 +95,8 @@ def is_harmful(payload: bytes) -> bool:
 def live_mission(tmp_path_factory):
     runs = str(tmp_path_factory.mktemp("runs"))
     proc = subprocess.Popen([sys.executable, "-m", "tools.mission", "--runs", runs, "--no-figures",
-                             "--mode", "realtime", "--warp", "15"],
+                             "--mode", "realtime", "--warp", "15",
+                             *ALLOW_CONTACTS],        # guidance_pending (tests/guidance_pending.py)
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
                             env=child_env())
     deadline = time.monotonic() + 60

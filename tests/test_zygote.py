@@ -29,6 +29,7 @@ from bridge.testing import ROOT
 from conftest import run_progress
 from bridge.zygote import LOST_STATUS, PRELOAD, Zygote, ZygoteChild
 from tools import runcase
+from tests.guidance_pending import ALLOW_CONTACTS_OVERRIDE
 from tools.report import read_csv
 
 PROBE = "tests.peers.zygote_probe"
@@ -265,7 +266,8 @@ def installed():
 
 
 def test_runs_through_the_server_write_the_same_bytes(tmp_path):
-    spec = {"mission": "station_keep", "scenario": "paper_tank", "seed": 3}
+    # guidance_pending: contacts allowed until the guidance lands (tests/guidance_pending.py)
+    spec = {"mission": "station_keep", "scenario": "paper_tank", "seed": 3, "overrides": [ALLOW_CONTACTS_OVERRIDE]}
     plain = runcase.run_spec(spec, str(tmp_path / "plain"))
     with installed() as z:
         forked = runcase.run_spec(spec, str(tmp_path / "forked"))
@@ -304,7 +306,8 @@ def _wait_under_way(run_dir: str, running, timeout_s: float = 60.0) -> dict:
 @pytest.mark.parametrize("victim, how", [("execution", "kill"), ("tactical", "kill"), ("sim", "kill"),
                                          ("sim", "freeze"), ("execution", "freeze")])
 def test_a_killed_or_frozen_forked_service_is_named_and_the_next_run_is_clean(tmp_path, victim, how):
-    spec = {"mission": "five_pose", "scenario": "paper_tank", "seed": 1}
+    # guidance_pending: contacts allowed until the guidance lands (tests/guidance_pending.py)
+    spec = {"mission": "five_pose", "scenario": "paper_tank", "seed": 1, "overrides": [ALLOW_CONTACTS_OVERRIDE]}
     run_dir = str(tmp_path / "faulty")
     with installed() as z:
         th, out = _run_in_thread(spec, run_dir)
@@ -332,7 +335,7 @@ def test_a_launcher_killed_mid_run_leaves_no_process(tmp_path):
     runs = tmp_path / "runs"
     code = textwrap.dedent(f"""
         from tools.runcase import run_many
-        spec = {{"mission": "five_pose", "scenario": "paper_tank", "seed": 1}}
+        spec = {{"mission": "five_pose", "scenario": "paper_tank", "seed": 1, "overrides": [{ALLOW_CONTACTS_OVERRIDE!r}]}}
         run_many([spec, spec], [{str(runs / 'a')!r}, {str(runs / 'b')!r}], workers=1)
     """)
     drv = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, env=child_env(ROOT))
@@ -347,7 +350,10 @@ def test_a_launcher_killed_mid_run_leaves_no_process(tmp_path):
 
 
 def test_pool_workers_each_own_a_cpu(tmp_path):
-    spec = {"mission": "station_keep", "scenario": "paper_tank", "seed": 1, "max_sim_time_s": 20.0}
+    # a short run: the dive times out at 2 s, the mission aborts (a cap below the budget
+    # would be refused, tools.mission.sim_time_cap)
+    spec = {"mission": "station_keep", "scenario": "paper_tank", "seed": 1,
+            "mission_edits": {"dive": {"time_limit": 2.0}}}
     n = min(2, len(allowed_cpus()))
     res = runcase.run_many([spec] * (2 * n), [str(tmp_path / f"r{i}") for i in range(2 * n)], workers=n)
     assert all(r["summary"] for r in res), [r["cause"] for r in res]

@@ -196,7 +196,7 @@ def markdown(rows: list[list[str]]) -> str:
 def configs(args) -> list[tuple[str, str, dict]]:
     out = []
     if args.default_only:
-        return [("default", "paper_tank", {})]
+        return [("default", "paper_tank", dict(args.extra))]
     for a in args.a:
         out.append((f"a={a:g}", "paper_tank", {"thrusters.screw_lag_a": a, **args.extra}))
     if not args.no_reference:

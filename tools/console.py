@@ -30,7 +30,12 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--warp", type=float, default=1.0, help="simulated s per wall s")
     ap.add_argument("--runs", default=os.path.join(ROOT, "runs"))
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a scenario key, e.g. tank.contacts='\"allowed\"'")
     args = ap.parse_args(argv)
+    from sim.scenario import load_scenario
+    from sim.service import parse_overrides
+    scenario = load_scenario(args.scenario, overrides=parse_overrides(args.set))
     install_stop_signals()
     os.makedirs(args.runs, exist_ok=True)
     run_dir = make_run_dir(args.runs, "console", args.seed)
@@ -40,16 +45,15 @@ def main(argv=None) -> int:
             "execution": [PY, "-m", "execution.service", "--run-dir", run_dir, "--mode", "realtime"],
             "tactical": [PY, "-m", "tactical.service", "--mode", "realtime"],
             "sim": [PY, "-m", "sim.service", "--scenario", args.scenario, "--seed", str(args.seed),
-                    "--run-dir", run_dir],
+                    "--run-dir", run_dir, *[a for o in args.set for a in ("--set", o)]],
         })
         peers = {"execution": launcher.endpoints["execution"], "tactical": launcher.endpoints["tactical"]}
         launcher.request("sim", "peers", **peers)
         launcher.request("tactical", "peers", **peers)
         launcher.request("sim", "start", mode="realtime", warp=float(args.warp),
                          max_sim_time_s=CONSOLE_MAX_SIM_TIME_S)
-        from sim.scenario import load_scenario
         env = dict(os.environ, PHOENIX_TACTICAL=launcher.endpoints["tactical"], PHOENIX_RUN_DIR=run_dir,
-                   PHOENIX_TANK=tank_arg(load_scenario(args.scenario)))
+                   PHOENIX_TANK=tank_arg(scenario), PHOENIX_CONTACTS=scenario.tank.contacts)
         print(f"services running in real time (warp {args.warp}); run folder {run_dir}")
         # Ctrl-C at the prompt belongs to swipl (it interrupts the query), not to us.
         old = signal.signal(signal.SIGINT, signal.SIG_IGN)
