@@ -62,11 +62,12 @@ Y_MEDIAN_TOL = 0.1
 FINAL_ERROR_MAX_M = 0.10
 
 
-def run_mission(runs_dir: str, seed: int, scenario: str, overrides: dict, timeout_s: float = 600.0) -> str:
-    """Run five_pose once; return its run folder."""
+def run_mission(runs_dir: str, seed: int, scenario: str, overrides: dict, timeout_s: float = 600.0,
+                paper: bool = False) -> str:
+    """Run five_pose once (``paper``: in paper mode); return its run folder."""
     os.makedirs(runs_dir, exist_ok=True)
     argv = [PY, "-m", "tools.mission", "--mission", "five_pose", "--scenario", scenario, "--seed", str(seed),
-            "--mode", "lockstep", "--no-figures", "--runs", runs_dir]
+            "--mode", "lockstep", "--no-figures", "--runs", runs_dir] + (["--paper"] if paper else [])
     for k, v in overrides.items():
         argv += ["--set", f"{k}={v}"]
     env = dict(os.environ)
@@ -213,6 +214,7 @@ def main(argv=None) -> int:
                     help="extra scenario override for every grid run (e.g. thrusters.screw_lag_tau_s=0.5)")
     ap.add_argument("--no-reference", action="store_true", help="skip the shrouded and lag_off reference runs")
     ap.add_argument("--default-only", action="store_true", help="only the default paper_tank scenario")
+    ap.add_argument("--paper", action="store_true", help="every run in paper mode (config/paper_mode.toml)")
     ap.add_argument("--check", action="store_true", help="exit 1 unless the finding holds for every default run")
     ap.add_argument("--runs", default="/tmp/calibrate_lag", help="runs folder (default /tmp/calibrate_lag)")
     ap.add_argument("--out", default=None, help="Markdown table path (default RUNS/calibration.md)")
@@ -227,7 +229,7 @@ def main(argv=None) -> int:
         sub = os.path.join(args.runs, label.replace("=", "_"))
         for seed in args.seeds:
             try:
-                m = measure(run_mission(sub, seed, scenario, ov), args.min_disp)
+                m = measure(run_mission(sub, seed, scenario, ov, paper=args.paper), args.min_disp)
             except Exception as exc:  # a run that dies is a row, not a crash of the calibration
                 print(f"{label} seed {seed}: run failed: {exc}", file=sys.stderr)
                 rows.append([label, str(seed), "run failed"] + [""] * (len(COLUMNS) - 3))

@@ -65,7 +65,8 @@ def sector_view(sonar: list[dict], telemetry: list[dict], t0: float, t1: float) 
     """
     rows = [r for r in sonar if t0 <= r["t"] <= t1]
     out = {"t0": t0, "t1": t1, "pings": len(rows),
-           "returns": sum(1 for r in rows if r.get("valid")), "segments": {}}
+           "returns": sum(1 for r in rows if r.get("valid")),
+           "last_ping_t": rows[-1]["t"] if rows else None, "segments": {}}
     if not rows:
         return out
     try:
@@ -96,6 +97,11 @@ def sector_view(sonar: list[dict], telemetry: list[dict], t0: float, t1: float) 
     return out
 
 
+def _pings_text(sector: dict) -> str:
+    last = f", the last at {sector['last_ping_t']:.1f} s" if sector.get("last_ping_t") is not None else ""
+    return f"{sector['pings']} pings ({sector['returns']} returns{last})"
+
+
 def _phase_rows(telemetry, p):
     return [r for r in telemetry if r["phase"] == p["name"] and p["t_start"] <= r["t"] <= p["t_end"] + 1e-9]
 
@@ -115,7 +121,7 @@ def _explain_phase(p: dict, events, telemetry, fixes, sonar, losses) -> dict:
     if o == "target_lost":
         t0 = last["t_detect"] if last else p["t_start"]
         item["last_fix"] = ({"t": last["t_detect"], "X_v": last["X_v"], "Y_v": last["Y_v"]} if last else None)
-        item["fix_gap_s"] = t - t0 if last else None
+        item["fix_gap_s"] = round(t - t0, 6) if last else None
         item["sector"] = sector_view(sonar, telemetry, t0, t)
         near = [x for x in losses if abs(float(x.get("t", -1e9)) - t) <= LOSS_MATCH_S]
         if near:
@@ -123,8 +129,8 @@ def _explain_phase(p: dict, events, telemetry, fixes, sonar, losses) -> dict:
         segs = ", ".join(f"{n} {k}" for k, n in item["sector"]["segments"].items()) or "no segment"
         lf = (f"last fix {last['t_detect']:.1f} s at ({last['X_v']:.2f}, {last['Y_v']:.2f}) m, gap {t - t0:.1f} s"
               if last else "no fix before")
-        item["text"] = (f"{p['name']}: target lost at {t:.1f} s: {lf}; sonar {item['sector']['pings']} pings, "
-                        f"{item['sector']['returns']} returns, segments: {segs}")
+        item["text"] = (f"{p['name']}: target lost at {t:.1f} s: {lf}; sonar since: {_pings_text(item['sector'])}, "
+                        f"segments: {segs}")
     elif o in ("timeout", "no_progress"):
         eq = p.get("eq27")
         rows = _phase_rows(telemetry, p)
@@ -145,13 +151,13 @@ def _explain_phase(p: dict, events, telemetry, fixes, sonar, losses) -> dict:
             segs = ", ".join(f"{n} {k}" for k, n in item["sector"]["segments"].items()) or "no segment"
             item["depth_m"] = rows[-1]["depth"]
             item["text"] = (f"{p['name']}: {o} at {t:.1f} s: depth {rows[-1]['depth']:.2f} m; sonar "
-                            f"{item['sector']['pings']} pings, {item['sector']['returns']} returns, segments: {segs}")
+                            f"{_pings_text(item['sector'])}, segments: {segs}")
         else:
             item["sector"] = sector_view(sonar, telemetry, p["t_start"], t)
             segs = ", ".join(f"{n} {k}" for k, n in item["sector"]["segments"].items()) or "no segment"
             item["depth_m"] = rows[-1]["depth"] if rows else None
-            item["text"] = (f"{p['name']}: {o} at {t:.1f} s; sonar {item['sector']['pings']} pings, "
-                            f"{item['sector']['returns']} returns, segments: {segs}")
+            item["text"] = (f"{p['name']}: {o} at {t:.1f} s; sonar {_pings_text(item['sector'])}, "
+                            f"segments: {segs}")
     elif o in ("fault", "contact"):
         evs = [e for e in events if e.get("event") in ("fault", "contact") and e.get("phase") == p["name"]
                and abs(float(e.get("t", -1e9)) - t) <= 1.0]
