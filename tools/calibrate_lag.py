@@ -131,7 +131,9 @@ def measure(run_dir: str, min_disp_m: float = MIN_DISP_M) -> dict:
            "final_error_max_m": max((p["final_error_m"] for p in poses if p["final_error_m"] is not None),
                                     default=math.nan),
            "poses_reached": sum(p["outcome"] == "reached" for p in poses),
-           "contacts": wall_contacts(telemetry, scenario)}
+           # the world's own record (sim/world.py "Contacts") where the run has it
+           "contacts": (len(summary["contacts"]) if "contacts" in summary
+                        else wall_contacts(telemetry, scenario))}
     # (i) the first fix interval of the pose-5 move
     out.update(rx5=math.nan, ry5=math.nan, mx5=math.nan, sx5=math.nan, my5=math.nan, sy5=math.nan, dt5=math.nan)
     p5 = phases.get("pose5")

@@ -353,7 +353,10 @@ def main(argv=None) -> int:
     tactical = {}
     for item in args.tactical:
         k, _, v = item.partition("=")
-        tactical[k] = json.loads(v) if v.replace(".", "", 1).replace("-", "", 1).isdigit() else v
+        try:
+            tactical[k] = json.loads(v)          # numbers, true/false
+        except json.JSONDecodeError:
+            tactical[k] = v
     edits: dict = {}
     for item in args.edit:
         key, _, v = item.partition("=")
