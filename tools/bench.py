@@ -45,6 +45,12 @@ from tools.mission import PY, ROOT
 BENCH_DIR = os.path.join(ROOT, "runs", "bench")
 #: Round trips per bridge measurement.
 RTT_N = 5000
+#: Scenario overrides of every benchmark run: contacts allowed, so that the
+#: benchmark keeps timing the whole five_pose (251.5 s simulated) while the
+#: set-point step still touches the east wall at 35.1 s (a fault otherwise;
+#: tests/guidance_pending.py). Remove once the guidance lands.
+BENCH_OVERRIDES = ['tank.contacts="allowed"']
+BENCH_OVERRIDES_ARGS = [a for o in BENCH_OVERRIDES for a in ("--set", o)]
 #: five_pose runs of each placement (one CPU, unpinned) in the real-time-factor benchmark.
 FIVE_POSE_RUNS = 7
 #: Missions in the campaign-throughput benchmark.
@@ -125,7 +131,8 @@ def bench_levels(results: dict) -> None:
 def _five_pose_once(*options: str) -> dict:
     runs = os.path.join(BENCH_DIR, "runs")
     t0 = time.monotonic()
-    proc = subprocess.run([PY, "-m", "tools.mission", "--mission", "five_pose", "--runs", runs, *options],
+    proc = subprocess.run([PY, "-m", "tools.mission", "--mission", "five_pose", "--runs", runs,
+                           *BENCH_OVERRIDES_ARGS, *options],
                           capture_output=True, text=True, cwd=ROOT, timeout=900,
                           env=dict(os.environ, PYTHONPATH=ROOT))
     wall = time.monotonic() - t0
@@ -164,7 +171,8 @@ def bench_campaign(results: dict) -> None:
     from tools.campaign import run_campaign
     from tools.runcase import default_workers
     c = {"name": "bench_five_pose", "mission": "five_pose", "scenario": "paper_tank",
-         "runs": BENCH_CAMPAIGN_RUNS, "seed0": 1, "draw_seed": 0, "overrides": [], "params": {}}
+         "runs": BENCH_CAMPAIGN_RUNS, "seed0": 1, "draw_seed": 0, "overrides": list(BENCH_OVERRIDES),
+         "params": {}}
     rep = run_campaign(c, os.path.join(BENCH_DIR, "campaign"), workers=default_workers(), fresh=True, quiet=True)
     inv = rep["this_invocation"]
     results["campaign_missions_per_min"] = inv["missions_per_min"]
