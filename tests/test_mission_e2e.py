@@ -193,8 +193,17 @@ def test_lost_target_takes_recovery_and_abort_path_and_ends_safe(tmp_path):
     proc, run_dir = run(str(tmp_path / "runs"), "--mission", "lost_target", "--scenario", "sonar_fail",
                         *ALLOW_CONTACTS)
     assert proc.returncode == 1, proc.stdout + proc.stderr
-    # the cause is the executive's, and why.json tells what the sonar saw
+    # the cause is the executive's, and why.json tells what the sonar saw: the last fix
+    # before the loss, the gap, and no ping after the failure at 40 s (sonar_fail.toml)
     assert s_cause(run_dir) == "pose1:target_lost"
+    with open(os.path.join(run_dir, "why.json"), encoding="utf-8") as fh:
+        why = json.load(fh)
+    lost = next(i for i in why["items"] if i["phase"] == "pose1" and i["outcome"] == "target_lost")
+    fixes = read_csv(os.path.join(run_dir, "fixes.csv"))
+    assert lost["last_fix"]["t"] == max(f["t_detect"] for f in fixes if f["t_detect"] <= lost["t"])
+    assert lost["fix_gap_s"] == pytest.approx(lost["t"] - lost["last_fix"]["t"])
+    assert lost["sector"]["last_ping_t"] < 40.0 <= lost["t"]
+    assert why["line"] == lost["text"] and why["line"].startswith("pose1: target lost at")
     with open(os.path.join(run_dir, "summary.json"), encoding="utf-8") as fh:
         s = json.load(fh)
     trail = [(p["name"], p["outcome"]) for p in s["phases"]]

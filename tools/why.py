@@ -146,17 +146,12 @@ def _explain_phase(p: dict, events, telemetry, fixes, sonar, losses) -> dict:
             item["text"] = (f"{p['name']}: {o} at {t:.1f} s: best sigma {_fmt_sigma(eq.get('best_sigma'), eq.get('sigma_o'))}"
                             f" (last {_fmt_sigma(eq.get('sigma'), eq.get('sigma_o'))}); "
                             + (f"{100 * dl:.1f} cm left (truth)" if dl is not None else "distance left unknown"))
-        elif rows and p["name"] and any(r["mode"] == "depth" for r in rows) and not fixes:
-            item["sector"] = sector_view(sonar, telemetry, p["t_start"], t)
-            segs = ", ".join(f"{n} {k}" for k, n in item["sector"]["segments"].items()) or "no segment"
-            item["depth_m"] = rows[-1]["depth"]
-            item["text"] = (f"{p['name']}: {o} at {t:.1f} s: depth {rows[-1]['depth']:.2f} m; sonar "
-                            f"{_pings_text(item['sector'])}, segments: {segs}")
-        else:
+        else:                                # a dive, sweep, surface or wait phase
             item["sector"] = sector_view(sonar, telemetry, p["t_start"], t)
             segs = ", ".join(f"{n} {k}" for k, n in item["sector"]["segments"].items()) or "no segment"
             item["depth_m"] = rows[-1]["depth"] if rows else None
-            item["text"] = (f"{p['name']}: {o} at {t:.1f} s; sonar {_pings_text(item['sector'])}, "
+            depth = f" depth {rows[-1]['depth']:.2f} m;" if rows else ""
+            item["text"] = (f"{p['name']}: {o} at {t:.1f} s:{depth} sonar {_pings_text(item['sector'])}, "
                             f"segments: {segs}")
     elif o in ("fault", "contact"):
         evs = [e for e in events if e.get("event") in ("fault", "contact") and e.get("phase") == p["name"]
