@@ -28,11 +28,15 @@ PATHS    ?= station_keep lost_target five_pose
 WORKERS  ?=
 SPEC     ?= campaigns/five_pose_mc.toml
 ADDRESS  ?=
+# make envelope (tools/envelope.py): missions per scenario, seed of the draws, scenarios
+N        ?= 200
+ENV_SEED ?= 2026
+SCENARIOS ?= paper_tank noisy_sonar
 
 export PYTHONPATH := $(CURDIR)
 export PHOENIX_ROOT := $(CURDIR)
 
-.PHONY: setup lib test test-prolog test-python mission console bench regress campaign clean
+.PHONY: setup lib test test-prolog test-python mission console bench regress campaign envelope clean
 
 setup: $(STAMP) $(LIB) $(PLANT) $(SCHEMACHECK)
 
@@ -78,6 +82,10 @@ regress: setup
 
 campaign: setup
 	$(PY) -m tools.campaign $(SPEC) $(if $(ADDRESS),--address $(ADDRESS)) $(if $(WORKERS),--workers $(WORKERS))
+
+envelope: setup
+	$(PY) -m tools.envelope --n $(N) --seed $(ENV_SEED) $(foreach s,$(SCENARIOS),--scenario $(s)) \
+	  $(if $(WORKERS),--workers $(WORKERS))
 
 clean:
 	rm -rf bridge/lib $(PLANT) $(SCHEMACHECK) runs .pytest_cache
