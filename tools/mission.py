@@ -45,10 +45,6 @@ PY = sys.executable
 
 #: Strategic exit statuses (strategic/run.pl).
 EXIT_SUCCESS, EXIT_FAILURE, EXIT_INVALID, EXIT_TRANSPORT = 0, 1, 2, 3
-#: Cap on simulated time of a mission without a budget when neither the user nor
-#: the scenario file sets one, s: the scenario's ``run.max_sim_time_s`` default
-#: decides (1500 s); kept for callers that pass a cap of their own.
-MAX_SIM_TIME_S = 3000.0
 #: Ticks of margin beyond the budget and the safe state's time in the world's
 #: cap, s: the end directive and its tick.
 SAFE_MARGIN_S = 5.0

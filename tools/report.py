@@ -17,8 +17,6 @@ import sys
 TERMINALS = {"success", "failure"}
 #: Telemetry (and contacts.csv) columns that are not numbers.
 TEXT_COLUMNS = {"phase", "mode", "fault", "body", "obstacle"}
-#: Phase outcomes that are the nominal way on (not explained in why.json).
-NOMINAL = {"reached", "target_found"}
 #: The eq 27 record a pose/station phase exit carries in events.jsonl (strategic/executive.pl).
 EQ27_KEYS = ("sigma", "sigma_o", "dwell", "dwell_required", "best_sigma", "X_v", "Y_v")
 
