@@ -28,11 +28,14 @@ PATHS    ?= station_keep lost_target five_pose
 WORKERS  ?=
 SPEC     ?= campaigns/five_pose_mc.toml
 ADDRESS  ?=
+# VIEW=1: serve the live web view of make mission / make console (view/README.md)
+VIEW     ?=
+RUN      ?= runs/latest
 
 export PYTHONPATH := $(CURDIR)
 export PHOENIX_ROOT := $(CURDIR)
 
-.PHONY: setup lib test test-prolog test-python mission console bench regress campaign clean
+.PHONY: setup lib test test-prolog test-python mission console bench regress campaign clean replay
 
 setup: $(STAMP) $(LIB) $(PLANT) $(SCHEMACHECK)
 
@@ -65,10 +68,14 @@ test-python: setup
 
 mission: setup
 	$(PY) -m tools.mission --mission $(MISSION) --scenario $(SCENARIO) \
-	  --seed $(SEED) --mode $(MODE) --warp $(WARP) --cpu $(CPU) --transport $(TRANSPORT)
+	  --seed $(SEED) --mode $(MODE) --warp $(WARP) --cpu $(CPU) --transport $(TRANSPORT) $(if $(filter-out 0 no,$(VIEW)),--view)
 
 console: setup
-	$(PY) -m tools.console --scenario $(SCENARIO) --seed $(SEED) --warp $(WARP)
+	$(PY) -m tools.console --scenario $(SCENARIO) --seed $(SEED) --warp $(WARP) $(if $(filter-out 0 no,$(VIEW)),--view)
+
+# the web view of a finished (or half-written) run folder: make replay RUN=runs/<folder>
+replay: setup
+	$(PY) -m view.server replay $(RUN)
 
 bench: setup
 	$(PY) -m tools.bench

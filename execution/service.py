@@ -31,17 +31,46 @@ NAV_HOLD_MAX_S = 0.5
 FIX_COLUMNS = ["t_detect", "t_applied", "X_v", "Y_v", "X_hat_before", "Y_hat_before"]
 
 
+def _published(write, ctx, endpoint: str):
+    """``write`` (the fixes.csv log), then the same fix as a ``view_fix`` on a
+    PUB socket connected to the operator's view at ``endpoint`` (never blocks:
+    a fix the view cannot take is dropped; the log is unchanged)."""
+    import zmq
+
+    from bridge import wire
+    from bridge.schema import SchemaError, encode
+    sock = ctx.socket(zmq.PUB)
+    sock.setsockopt(zmq.LINGER, 0)
+    for ep in endpoint.split(","):
+        sock.connect(ep)
+
+    def log(row: dict) -> None:
+        write(row)
+        try:
+            wire.send(sock, encode({"type": "view_fix", "seq": 0, **{k: row[k] for k in (
+                "t_detect", "t_applied", "X_v", "Y_v")}}), wire.NOBLOCK)
+        except (zmq.Again, SchemaError):
+            pass
+    return log
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--bind", default=DEFAULT_BIND, help="endpoint to bind (loopback by default)")
     ap.add_argument("--run-dir", required=True, help="run folder for fixes.csv")
     ap.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep")
+    ap.add_argument("--publish", default=None, metavar="ENDPOINT",
+                    help="publish each fix (view_fix) to the operator's view listening there "
+                         "(several: comma-separated)")
     args = ap.parse_args(argv)
 
     fixes = CsvLog(os.path.join(args.run_dir, "fixes.csv"), FIX_COLUMNS)
-    # the nav watchdog runs on simulated time in lockstep and on the clock in real time
-    level = ExecutionLevel(load_params(overrides={"execution": {"clock_mode": args.mode}}), fix_log=fixes.write)
     svc = Service("execution", bind=args.bind)
+    fix_log = fixes.write
+    if args.publish:
+        fix_log = _published(fixes.write, svc.ctx, args.publish)
+    # the nav watchdog runs on simulated time in lockstep and on the clock in real time
+    level = ExecutionLevel(load_params(overrides={"execution": {"clock_mode": args.mode}}), fix_log=fix_log)
     phase = {"name": ""}
     last_sensors_t = [None]          # time of the last sensors tick handled
     waiting_navs: list = []          # (msg, pending, wall time) of navs for a tick not yet sensed

@@ -26,6 +26,7 @@ import math
 import os
 import time
 
+from bridge import wire
 from bridge.client import BridgeAborted, BridgeRefused, BridgeTimeout, Client
 from bridge.runlog import CsvLog
 from bridge.service import DEFAULT_BIND, Service
@@ -52,7 +53,8 @@ class SimService:
     """Ticks a `World` against the tactical and execution services."""
 
     def __init__(self, world: World, run_dir: str, bind: str = DEFAULT_BIND,
-                 peer_timeout_s: float = PEER_TIMEOUT_S, max_sim_time_s: float | None = None):
+                 peer_timeout_s: float = PEER_TIMEOUT_S, max_sim_time_s: float | None = None,
+                 publish: str | None = None):
         self.world = world
         self.run_dir = run_dir
         self.peer_timeout_s = peer_timeout_s
@@ -82,6 +84,8 @@ class SimService:
         s.on("start", self.on_start)
         s.on("status", self.on_status)
         s.on_shutdown = self.finish
+        #: the operator's view (``--publish``): a PUB socket, None when no view was asked for
+        self.view = ViewPublisher(self.svc.ctx, publish) if publish else None
 
     def on_peers(self, msg, pending):
         for c in (self.tactical, self.execution):
@@ -150,6 +154,8 @@ class SimService:
         self.pings = w.step((act["v_ls"], act["v_rs"], act["v_blr"], act["v_slr"], act["v_vert"]))
         for p in self.pings:
             self.sonar_log.write({"t": p[0], "bearing": p[1], "range": p[2], "valid": 1 if p[2] > 0 else 0})
+        if self.view is not None:
+            self.view.tick(self.tick, row, head, self.pings)
         c4 = time.perf_counter()
         self.wall_last = c4
         cost = self.cost_s
@@ -206,6 +212,50 @@ class SimService:
             if c is not None:
                 c.close()
         self.tactical = self.execution = None
+        if self.view is not None:
+            self.view.close()
+            self.view = None
+
+
+class ViewPublisher:
+    """The world's ticks for an operator's view (view/): ``view_tick`` messages
+    on a ZeroMQ PUB socket that connects to the view's SUB endpoints (comma-separated).
+
+    Only made when a view is asked for. A PUB socket never blocks the sender:
+    with no view reading, or one that falls `SNDHWM` messages behind, messages
+    are dropped, so the tick (and every log) is the same with or without it.
+    """
+
+    #: messages queued for a slow view before newer ones are dropped
+    SNDHWM = 2000
+
+    def __init__(self, ctx, endpoints: str):
+        import zmq
+        from bridge.schema import SchemaError, encode
+        self._encode = encode
+        self._skip = (zmq.Again, SchemaError)
+        self.sock = ctx.socket(zmq.PUB)
+        self.sock.setsockopt(zmq.LINGER, 0)
+        self.sock.setsockopt(zmq.SNDHWM, self.SNDHWM)
+        for ep in endpoints.split(","):
+            self.sock.connect(ep)
+
+    def tick(self, tick: int, row: dict, head: dict, pings: list) -> None:
+        msg = {"type": "view_tick", "seq": tick, "tick": tick, "t": row["t"],
+               "phase": row["phase"], "mode": row["mode"],
+               "head_mode": head["mode"], "head_center": head["center"], "head_width": head["width"],
+               "ping_t": [p[0] for p in pings], "ping_bearing": [p[1] for p in pings],
+               "ping_range": [p[2] for p in pings]}
+        for k in ("X", "Y", "psi", "r", "depth", "X_hat", "Y_hat", "X_com", "Y_com", "psi_com",
+                  "v_ls", "v_rs", "v_blr", "v_slr", "v_vert"):
+            msg[k] = row[k]
+        try:
+            wire.send(self.sock, self._encode(msg), wire.NOBLOCK)
+        except self._skip:
+            pass    # the view is behind, or a value it cannot carry (non-finite): not shown
+
+    def close(self) -> None:
+        self.sock.close(0)
 
 
 def main(argv=None) -> None:
@@ -217,11 +267,15 @@ def main(argv=None) -> None:
     ap.add_argument("--run-dir", required=True)
     ap.add_argument("--bind", default=DEFAULT_BIND, help="endpoint to bind (loopback by default)")
     ap.add_argument("--peer-timeout-s", type=float, default=PEER_TIMEOUT_S)
+    ap.add_argument("--publish", default=None, metavar="ENDPOINT",
+                    help="publish each tick (view_tick) to the operator's view listening there "
+                         "(several: comma-separated)")
     args = ap.parse_args(argv)
     overrides = parse_overrides(args.set)
     scenario = load_scenario(args.scenario, overrides=overrides)
     world = World(scenario, args.seed)
-    ss = SimService(world, args.run_dir, bind=args.bind, peer_timeout_s=args.peer_timeout_s)
+    ss = SimService(world, args.run_dir, bind=args.bind, peer_timeout_s=args.peer_timeout_s,
+                    publish=args.publish)
     ss.svc.install_signal_handlers(interrupt=True)
     ss.svc.announce()
     try:

@@ -139,7 +139,8 @@ def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
                 overrides: list[str] | None = None, max_sim_time_s: float = MAX_SIM_TIME_S,
                 max_wall_time_s: float = MAX_WALL_TIME_S, figures: bool = True,
                 quiet: bool = False, stall_timeout_s: float = STALL_TIMEOUT_S,
-                cpu: str | None = "auto", fork_server: bool = True, transport: str = TRANSPORT) -> dict:
+                cpu: str | None = "auto", fork_server: bool = True, transport: str = TRANSPORT,
+                view: bool = False) -> dict:
     """Run one mission; return the summary dict (also written to summary.json).
 
     ``cpu``: where the run's processes execute (`bridge.placement.place`:
@@ -147,7 +148,10 @@ def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
     services from one server that has imported their modules
     (`bridge.launcher.fork_server`, its log ``forkserver.log`` in the run
     folder); False: start each with ``python -m``. ``transport``: how the
-    services listen (`bind_endpoint`).
+    services listen (`bind_endpoint`). ``view``: serve the live web view
+    (view/, its URL printed; a lockstep run starts when a page has opened).
+    A real-time run prints a one-line progress display (`view.progress`)
+    unless ``quiet``.
 
     Raises
     ------
@@ -186,12 +190,39 @@ def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
         if fork_server:
             log = stack.enter_context(open(os.path.join(run_dir, "forkserver.log"), "w", encoding="utf-8"))
             stack.enter_context(start_fork_server(cpus=cpus, stderr=log))
+        publish, on_ready = _view_hooks(stack, run_dir, scenario_name, overrides, mode, view, quiet)
         summary = execute_run(run_dir, mission_path, mission_name, tank, scenario_name, seed, mode, warp,
                               overrides, max_sim_time_s, max_wall_time_s, stall_timeout_s, figures, wall0,
-                              cpus=cpus, transport=transport)
+                              cpus=cpus, transport=transport, publish=publish, on_ready=on_ready)
     if not quiet:
         print_summary(summary)
     return summary
+
+
+def _view_hooks(stack, run_dir: str, scenario_name: str, overrides: list[str], mode: str,
+                view: bool, quiet: bool):
+    """The live view and the progress display of a run, if any: the endpoints
+    the world and the execution level publish to (or None) and what to do
+    right before the world starts ticking (or None). Stopped by ``stack``."""
+    publish, on_ready = [], None
+    if view:
+        from view.launch import LiveView
+        live = LiveView(scenario_name, overrides, log_path=os.path.join(run_dir, "view.log"))
+        stack.callback(live.stop)
+        publish.append(live.sub)
+        with open(os.path.join(run_dir, "view.url"), "w", encoding="utf-8") as fh:
+            fh.write(live.url + "\n")
+        print(f"view: {live.url}", flush=True)
+        if mode == "lockstep":
+            def on_ready():
+                print("view: the run starts when the page is open", flush=True)
+                live.wait_viewer()
+    if mode == "realtime" and not quiet:
+        from view.progress import Progress
+        prog = Progress().start()
+        stack.callback(prog.stop)
+        publish.append(prog.endpoint)
+    return (",".join(publish) or None), on_ready
 
 
 def monitor(launcher: Launcher, strat, deadline: float, stall_timeout_s: float) -> str:
@@ -279,7 +310,7 @@ def execute_run(run_dir: str, mission_path: str, mission_name: str, tank: str, s
                 seed: int, mode: str, warp: float, overrides: list[str], max_sim_time_s: float,
                 max_wall_time_s: float, stall_timeout_s: float, figures: bool, wall0: float,
                 tactical_params: dict | None = None, cpus: set[int] | None = None,
-                transport: str = TRANSPORT) -> dict:
+                transport: str = TRANSPORT, publish: str | None = None, on_ready=None) -> dict:
     """Start the services of one run in ``run_dir``, run the (validated) mission,
     stop every process, write ``summary.json`` (and the figures); return the summary.
 
@@ -287,8 +318,11 @@ def execute_run(run_dir: str, mission_path: str, mission_name: str, tank: str, s
     (``tools/runcase.py``); ``tactical_params`` changes TacticalParams fields
     (``python -m tactical.service --param NAME=VALUE``); ``cpus`` pins every
     process of the run (`bridge.placement`); ``transport``: how the services
-    listen (`bind_endpoint`).
+    listen (`bind_endpoint`); ``publish``: the view's SUB endpoints the world
+    and the execution level publish to (``--publish``); ``on_ready()`` is
+    called right before the world starts ticking.
     """
+    pub = ["--publish", publish] if publish else []
     bind = {n: ["--bind", bind_endpoint(run_dir, n, transport, mode)] for n in ("execution", "tactical", "sim")}
     tactical_argv = [PY, "-m", "tactical.service", "--mode", mode, *bind["tactical"]]
     for k, v in (tactical_params or {}).items():
@@ -302,10 +336,10 @@ def execute_run(run_dir: str, mission_path: str, mission_name: str, tank: str, s
         set_args = [a for o in overrides for a in ("--set", o)]
         launcher.start_services({
             "execution": [PY, "-m", "execution.service", "--run-dir", run_dir, "--mode", mode,
-                          *bind["execution"]],
+                          *bind["execution"], *pub],
             "tactical": tactical_argv,
             "sim": [PY, "-m", "sim.service", "--scenario", scenario_name, "--seed", str(seed),
-                    "--run-dir", run_dir, *bind["sim"], *set_args],
+                    "--run-dir", run_dir, *bind["sim"], *set_args, *pub],
         })
         peers = {"execution": launcher.endpoints["execution"], "tactical": launcher.endpoints["tactical"]}
         launcher.request("sim", "peers", **peers)
@@ -314,6 +348,8 @@ def execute_run(run_dir: str, mission_path: str, mission_name: str, tank: str, s
             mission_path, tank, "--tactical", launcher.endpoints["tactical"], "--run-dir", run_dir),
             stdout=subprocess.DEVNULL)
         launcher.write_endpoints()
+        if on_ready is not None:
+            on_ready()
         launcher.request("sim", "start", mode=mode, warp=float(warp), max_sim_time_s=float(max_sim_time_s))
         t_started = time.monotonic()
         deadline = t_started + max_wall_time_s
@@ -392,6 +428,8 @@ def main(argv=None) -> int:
     ap.add_argument("--transport", default=TRANSPORT, choices=TRANSPORTS,
                     help="how the services listen: auto (lockstep: ipc sockets in the run folder; "
                          "realtime: loopback TCP), ipc or tcp")
+    ap.add_argument("--view", action="store_true",
+                    help="serve the live web view of the run on loopback (its URL is printed)")
     ap.add_argument("--cpu", default="auto",
                     help="CPUs of the run's processes: auto (lockstep: the least busy CPU; "
                          "realtime: not pinned), none, or numbers such as 1 or 0,1")
@@ -400,7 +438,8 @@ def main(argv=None) -> int:
     try:
         s = run_mission(args.mission, args.scenario, args.seed, args.mode, args.warp,
                         runs_root=args.runs, overrides=args.set, figures=not args.no_figures,
-                        cpu=args.cpu, fork_server=not args.no_fork_server, transport=args.transport)
+                        cpu=args.cpu, fork_server=not args.no_fork_server, transport=args.transport,
+                        view=args.view)
     except MissionRefused as exc:
         print(f"mission refused, nothing started:\n{exc}", file=sys.stderr)
         return 2

@@ -11,6 +11,11 @@ command -v swipl >/dev/null 2>&1 || need_apt+=(swi-prolog-nox)
 [ -f /usr/include/zmq.h ] || need_apt+=(libzmq3-dev)
 command -v pkg-config >/dev/null 2>&1 || need_apt+=(pkg-config)
 command -v cc >/dev/null 2>&1 || need_apt+=(gcc)
+# Debian's headless-capable Chromium: only the view's browser tests use it
+# (tests/test_view_browser.py); PHOENIX_NO_BROWSER=1 leaves it out.
+if [ "${PHOENIX_NO_BROWSER:-0}" != 1 ]; then
+  command -v chromium >/dev/null 2>&1 || need_apt+=(chromium)
+fi
 if [ ${#need_apt[@]} -gt 0 ]; then
   echo "setup: installing Debian packages: ${need_apt[*]}"
   SUDO=""
@@ -27,6 +32,7 @@ if [ ! -x .venv/bin/python ]; then
 fi
 if ! cmp -s requirements.txt .venv/.requirements.installed 2>/dev/null; then
   echo "setup: installing pinned Python packages"
-  .venv/bin/pip install -q --disable-pip-version-check -r requirements.txt
+  # python -m pip: the venv's own pip, whatever its script's first line says
+  .venv/bin/python -m pip install -q --disable-pip-version-check -r requirements.txt
   cp requirements.txt .venv/.requirements.installed
 fi
