@@ -86,7 +86,8 @@ class Browser:
         if ws_url is None:
             self.close()
             raise BrowserError("chromium shows no page")
-        self.ws = connect(ws_url, max_size=2 ** 26, open_timeout=timeout_s)
+        self._ws_cm = connect(ws_url, max_size=2 ** 26, open_timeout=timeout_s)
+        self.ws = self._ws_cm.__enter__()
         self._ids = itertools.count(1)
 
     def call(self, method: str, **params) -> dict:
@@ -137,7 +138,7 @@ class Browser:
     def close(self) -> None:
         try:
             if getattr(self, "ws", None) is not None:
-                self.ws.close()
+                self._ws_cm.__exit__(None, None, None)
         except Exception:  # noqa: BLE001 - the browser may be gone
             pass
         if self.proc.poll() is None:

@@ -1,0 +1,205 @@
+"""The operator's view (view/): geometry in closed form, eq 27 against the
+executive's own values, the live data path end to end (a lockstep run with
+``--view``, read by a WebSocket client as a page would) against the replay of
+the same run folder, logs byte-identical with and without the view, and the
+server's read-only, loopback-only edges."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import queue
+import subprocess
+import sys
+import threading
+import time
+import urllib.error
+import urllib.request
+
+import pytest
+
+from bridge.testing import ROOT, child_env
+from view.model import RunFolderError, load_run
+from view.scene import SigmaTracker, keep_out_radius, ping_point, wrap_pi
+
+LOGS = ("telemetry.csv", "sonar.csv", "events.jsonl", "fixes.csv")
+
+
+# -- pure parts ------------------------------------------------------------------
+def test_ping_point_closed_form():
+    # heading 90 deg: body x along tank +Y; head 0.5 m ahead; a return 1 m dead ahead
+    x, y = ping_point(1.0, 2.0, math.pi / 2, 0.0, 1.0, 0.5)
+    assert (x, y) == pytest.approx((1.0, 3.5), abs=1e-12)
+    # heading 0, head bearing +90 deg (starboard = +Y), range 2
+    x, y = ping_point(0.0, 0.0, 0.0, math.pi / 2, 2.0, 0.5)
+    assert (x, y) == pytest.approx((0.5, 2.0), abs=1e-12)
+
+
+def test_keep_out_radius_from_the_scenario():
+    assert keep_out_radius({"cylinder_radius_m": 0.25}) == pytest.approx(0.5)
+    assert keep_out_radius({"cylinder_radius_m": 0.25, "keep_out_margin_m": 0.4}) == pytest.approx(0.65)
+    assert keep_out_radius({"cylinder_radius_m": 0.25, "keep_out_radius_m": 0.9}) == pytest.approx(0.9)
+
+
+def test_sigma_hand_computed():
+    s = SigmaTracker(w_e=1.0, w_edot=2.0)
+    # first fix: no rates yet
+    assert s.fix(10.0, 1.0, 2.0, 1.5, 1.0, 0.1, 0.0, 0.02) == pytest.approx((0.5, 1.0, 0.1 + 0.04))
+    # second, 2 s later: Xdot = 0.1, Ydot = -0.05 m/s
+    assert s.fix(12.0, 1.2, 1.9, 1.5, 1.0, 0.0, 0.0, 0.0) == pytest.approx((0.3 + 0.2, 0.9 + 0.1, 0.0))
+    assert wrap_pi(3 * math.pi / 2) == pytest.approx(-math.pi / 2)
+
+
+def test_replay_refuses_what_is_not_a_run_folder(tmp_path):
+    with pytest.raises(RunFolderError, match="no such run folder"):
+        load_run(str(tmp_path / "nope"))
+    with pytest.raises(RunFolderError, match="no scenario.json"):
+        load_run(str(tmp_path))
+    res = subprocess.run([sys.executable, "-m", "view.server", "replay", str(tmp_path)], capture_output=True,
+                         text=True, cwd=ROOT, env=child_env(), timeout=60)
+    assert res.returncode == 2 and res.stderr.count("\n") == 1 and "no scenario.json" in res.stderr
+
+
+# -- a lockstep run with the view, read as a page would ------------------------------
+def _md5(path):
+    with open(path, "rb") as fh:
+        return hashlib.md5(fh.read()).hexdigest()
+
+
+def _run_dir(runs):
+    return os.path.join(runs, sorted(d for d in os.listdir(runs) if d.startswith("five_pose-"))[-1])
+
+
+def _lines(proc, q):
+    for line in proc.stdout:
+        q.put(line.rstrip("\n"))
+    q.put(None)
+
+
+def _wait_line(q, prefix, timeout_s):
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            line = q.get(timeout=max(0.01, deadline - time.monotonic()))
+        except queue.Empty:
+            line = None
+        if line is None:
+            raise AssertionError(f"no line starting {prefix!r} in {timeout_s} s")
+        if line.startswith(prefix):
+            return line
+
+
+@pytest.fixture(scope="module")
+def viewed_run(tmp_path_factory):
+    """five_pose in lockstep with --view; a WebSocket client collects what a page gets."""
+    from websockets.sync.client import connect
+    runs = str(tmp_path_factory.mktemp("viewruns"))
+    proc = subprocess.Popen([sys.executable, "-m", "tools.mission", "--mission", "five_pose", "--view",
+                             "--runs", runs, "--no-figures"], stdout=subprocess.PIPE, text=True,
+                            cwd=ROOT, env=child_env())
+    q: queue.Queue = queue.Queue()
+    threading.Thread(target=_lines, args=(proc, q), daemon=True).start()
+    try:
+        url = _wait_line(q, "view: http", 120).split()[1]
+        msgs = []
+        with connect(url.replace("http://", "ws://") + "ws", open_timeout=30, max_size=None) as ws:
+            ws.send("anything: the page is read-only")       # dropped by the server
+            try:
+                while True:
+                    msgs.append(json.loads(ws.recv(timeout=120)))
+            except Exception:  # noqa: BLE001 - the server closed when the run ended
+                pass
+        assert proc.wait(timeout=300) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    return url, msgs, _run_dir(runs)
+
+
+def test_live_page_data_is_the_replay_of_the_same_run(viewed_run):
+    _, msgs, run_dir = viewed_run
+    assert msgs[0]["kind"] == "hello" and msgs[0]["mode"] == "live"
+    cols = msgs[0]["tick_columns"]
+    live = {"ticks": [], "pings": [], "fixes": []}
+    for m in msgs:
+        if m["kind"] == "data":
+            for k in live:
+                live[k] += m[k]
+    replay = load_run(run_dir)
+    # every tick, with the same numbers (the head's sector is live only)
+    keep = [i for i, c in enumerate(cols) if c not in ("head_center", "head_width")]
+    assert len(live["ticks"]) == len(replay.ticks) > 2000
+    assert [[r[i] for i in keep] for r in live["ticks"]] == [[r[i] for i in keep] for r in replay.ticks]
+    assert all(r[cols.index("head_width")] is not None for r in live["ticks"])
+    assert live["pings"] == replay.pings and len(live["pings"]) > 1000
+    assert live["fixes"] == replay.fixes and len(live["fixes"]) == 51
+
+
+def test_view_sigma_is_the_executives(viewed_run):
+    """At the last fix of each pose phase the view's eq 27 is the executive's
+    (phase_exit in events.jsonl): x and y exactly (same fixes, same rates);
+    psi within 1e-3 rad (the view takes the true heading, the executive the gyro's)."""
+    from tools.report import read_events
+    _, _, run_dir = viewed_run
+    model = load_run(run_dir)
+    exits = [e for e in read_events(os.path.join(run_dir, "events.jsonl")) if e.get("sigma")]
+    assert len(exits) == 5
+    for e in exits:
+        f = [f for f in model.fixes if f[0] <= e["t"] + 1e-9][-1]
+        assert (f[2], f[3]) == (e["X_v"], e["Y_v"])
+        assert f[4] == pytest.approx(e["sigma"]["x"], abs=1e-12)
+        assert f[5] == pytest.approx(e["sigma"]["y"], abs=1e-12)
+        assert f[6] == pytest.approx(e["sigma"]["psi"], abs=1e-3)
+
+
+def test_logs_byte_identical_with_and_without_the_view(viewed_run, tmp_path):
+    _, _, viewed = viewed_run
+    runs = str(tmp_path / "runs")
+    res = subprocess.run([sys.executable, "-m", "tools.mission", "--mission", "five_pose", "--runs", runs,
+                          "--no-figures"], capture_output=True, text=True, cwd=ROOT, env=child_env(), timeout=300)
+    assert res.returncode == 0, res.stdout + res.stderr
+    plain = _run_dir(runs)
+    for name in LOGS:
+        assert _md5(os.path.join(viewed, name)) == _md5(os.path.join(plain, name)), name
+
+
+# -- the server's edges ----------------------------------------------------------
+@pytest.fixture
+def replay_server(viewed_run):
+    _, _, run_dir = viewed_run
+    proc = subprocess.Popen([sys.executable, "-m", "view.server", "replay", run_dir], stdout=subprocess.PIPE,
+                            text=True, cwd=ROOT, env=child_env())
+    q: queue.Queue = queue.Queue()
+    threading.Thread(target=_lines, args=(proc, q), daemon=True).start()
+    try:
+        line = _wait_line(q, "VIEW url=", 60)
+        yield line.split()[1][len("url="):]
+    finally:
+        proc.terminate()
+        proc.wait(timeout=30)
+
+
+def test_server_is_loopback_and_serves_only_its_page(replay_server):
+    url = replay_server
+    assert url.startswith("http://127.0.0.1:")
+    with urllib.request.urlopen(url, timeout=30) as r:
+        body = r.read().decode()
+        assert "view.js" in body and "default-src 'self'" in r.headers["Content-Security-Policy"]
+    assert "http" not in body.split("<body>", 1)[1]       # nothing fetched from elsewhere
+    for path in ("../README.md", "view/server.py", "%2e%2e/Makefile"):
+        with pytest.raises(urllib.error.HTTPError) as e:
+            urllib.request.urlopen(url + path, timeout=30)
+        assert e.value.code == 404
+
+
+def test_server_refuses_a_cross_origin_websocket(replay_server):
+    from websockets.exceptions import InvalidStatus
+    from websockets.sync.client import connect
+    ws_url = replay_server.replace("http://", "ws://") + "ws"
+    with pytest.raises(InvalidStatus) as e:
+        connect(ws_url, origin="http://evil.example", open_timeout=30)
+    assert e.value.response.status_code == 403
+    with connect(ws_url, open_timeout=30, max_size=None) as ws:   # same origin (none): served
+        assert json.loads(ws.recv(timeout=30))["mode"] == "replay"
