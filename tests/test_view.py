@@ -203,3 +203,53 @@ def test_server_refuses_a_cross_origin_websocket(replay_server):
     assert e.value.response.status_code == 403
     with connect(ws_url, open_timeout=30, max_size=None) as ws:   # same origin (none): served
         assert json.loads(ws.recv(timeout=30))["mode"] == "replay"
+
+
+# -- the progress display ------------------------------------------------------------
+def test_progress_line_text():
+    from view.progress import progress_line
+    assert progress_line(123.44, "pose2", 0.4213, 17) == "t   123.4 s  pose2        to set-point  0.42 m  fixes 17"
+    assert progress_line(0.0, "", None, 0).startswith("t     0.0 s  (before the start)")
+
+
+def test_progress_on_a_terminal_rewrites_one_line():
+    import io
+
+    from view.progress import Progress
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+    out = Tty()
+    p = Progress(out=out)
+    tick = {"type": "view_tick", "t": 20.0, "phase": "pose1", "mode": "hold",
+            "X": 1.0, "Y": 1.0, "X_com": 4.0, "Y_com": 5.0}
+    p.take(tick)
+    p.take({"type": "view_fix"})
+    p._emit()
+    p.take(dict(tick, t=20.1, X=4.0, Y=5.0))
+    p._emit()
+    p.stop()
+    text = out.getvalue()
+    assert text.count("\n") == 1 and text.endswith("\n")          # one line, ended at the end
+    assert text.startswith("\rt    20.0 s  pose1        to set-point  5.00 m  fixes 1\x1b[K\r")
+    assert "t    20.1 s  pose1        to set-point  0.00 m  fixes 1" in text
+
+
+def test_realtime_mission_prints_progress_and_its_clock_starts_with_the_strategic_level(tmp_path):
+    """A real-time run prints plain progress lines when its output is not a
+    terminal (one per phase change); the world's clock waits for the strategic
+    level's first directive, so the dive is under way within a second of
+    simulated time (it was 30 s and more at warp 50 when the world started first)."""
+    from tools.report import read_csv
+    runs = str(tmp_path / "runs")
+    res = subprocess.run([sys.executable, "-m", "tools.mission", "--mission", "five_pose", "--mode", "realtime",
+                          "--warp", "50", "--runs", runs, "--no-figures"], capture_output=True, text=True,
+                         cwd=ROOT, env=child_env(), timeout=300)
+    assert res.returncode == 0, res.stdout + res.stderr
+    progress = [x.split()[3] for x in res.stdout.splitlines() if x.startswith("t ") and " fixes " in x]
+    for phase in ("dive", "search", "pose1", "pose5", "finish"):
+        assert phase in progress, res.stdout
+    assert "\r" not in res.stdout
+    tele = read_csv(os.path.join(_run_dir(runs), "telemetry.csv"))
+    assert next(r["t"] for r in tele if r["phase"] == "dive") < 1.0

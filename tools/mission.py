@@ -54,6 +54,9 @@ POLL_S = 0.005
 #: After the strategic level exits, wait at most this long for the world to
 #: report that it stopped ticking (it does right after the end directive), s.
 WORLD_END_WAIT_S = 1.0
+#: In real time, wall seconds to wait for the strategic level's first directive
+#: before the world's clock starts anyway (`wait_first_directive`).
+FIRST_DIRECTIVE_WAIT_S = 60.0
 #: How the run's services listen (``--transport``): ``auto`` is ``ipc`` for
 #: lockstep runs (a Unix socket in the run folder; a round trip 31 against 36
 #: us on loopback TCP, docs/PERFORMANCE.md) and ``tcp`` (loopback, port chosen
@@ -289,6 +292,31 @@ def frozen(launcher: Launcher, suspect: str, why: str, timeout_s: float) -> str:
     return f"process frozen: {suspect} ({why})"
 
 
+def tactical_handled(launcher: Launcher) -> int:
+    """Requests the tactical level has handled so far (its ``stats``; the
+    ``stats`` request asking is not counted in its own answer)."""
+    return launcher.request("tactical", "stats")["handled"]
+
+
+def wait_first_directive(launcher: Launcher, strat, handled_before: int,
+                         timeout_s: float = FIRST_DIRECTIVE_WAIT_S) -> None:
+    """In real time, wait until the strategic level has sent its first directive
+    before the world's clock starts: the world does not wait for it, so the
+    mission's timers would otherwise count the strategic level's start-up too
+    (seconds of wall time, minutes of simulated time at a high warp).
+    ``handled_before``: `tactical_handled` before the strategic level started;
+    nothing but it and these queries talk to the tactical level meanwhile.
+    Gives up after ``timeout_s`` or when the strategic level exits (the
+    monitor then names the cause)."""
+    deadline = time.monotonic() + timeout_s
+    asked = 0
+    while time.monotonic() < deadline and strat.poll() is None:
+        asked += 1
+        if tactical_handled(launcher) - handled_before - asked >= 1:
+            return
+        time.sleep(POLL_S)
+
+
 def log_launcher_fault(run_dir: str, cause: str, sim_status: dict) -> None:
     """Append the launcher's account of a failed run to events.jsonl."""
     from bridge.runlog import JsonLinesLog
@@ -344,10 +372,13 @@ def execute_run(run_dir: str, mission_path: str, mission_name: str, tank: str, s
         peers = {"execution": launcher.endpoints["execution"], "tactical": launcher.endpoints["tactical"]}
         launcher.request("sim", "peers", **peers)
         launcher.request("tactical", "peers", **peers)
+        handled0 = tactical_handled(launcher) if mode == "realtime" else 0
         strat = launcher.spawn("strategic", strategic_argv(
             mission_path, tank, "--tactical", launcher.endpoints["tactical"], "--run-dir", run_dir),
             stdout=subprocess.DEVNULL)
         launcher.write_endpoints()
+        if mode == "realtime":
+            wait_first_directive(launcher, strat, handled0)
         if on_ready is not None:
             on_ready()
         launcher.request("sim", "start", mode=mode, warp=float(warp), max_sim_time_s=float(max_sim_time_s))

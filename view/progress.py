@@ -57,7 +57,7 @@ class Progress:
             self.fixes += 1
             return False
         self.t = msg["t"]
-        moving = msg["mode"] not in ("", "off")
+        moving = msg["mode"] == "hold"        # a horizontal set-point in force
         self.dist = math.hypot(msg["X_com"] - msg["X"], msg["Y_com"] - msg["Y"]) if moving else None
         changed = msg["phase"] != self.phase
         self.phase = msg["phase"]
@@ -99,7 +99,8 @@ class Progress:
     def stop(self) -> None:
         """Stop the thread; end the terminal line so that what follows starts afresh."""
         self._stop.set()
-        self._thread.join(timeout=5)
+        if self._thread.ident is not None:      # started
+            self._thread.join(timeout=5)
         self.sock.close(0)
         if self.tty and self._printed:
             self.out.write("\n")

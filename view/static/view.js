@@ -204,7 +204,7 @@
 
     // set-point and the path to it (a planned path when the run sends one)
     const Xc = a[C.X_com], Yc = a[C.Y_com], pc = a[C.psi_com];
-    const moving = a[C.mode] && a[C.mode] !== "off";
+    const moving = a[C.mode] === "hold";      // a horizontal set-point in force
     if (moving) {
       g.strokeStyle = "#c00"; g.lineWidth = 1.5; g.setLineDash([6, 4]); g.beginPath();
       const path = C.path !== undefined ? a[C.path] : null;
