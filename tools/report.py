@@ -160,23 +160,74 @@ def write_summary(run_dir: str, *, mission: str, scenario: str, seed: int, mode:
     return summary
 
 
+#: Poses closer than this share one label on Fig 8 ("2, 4"), m.
+POSE_LABEL_MERGE_M = 0.05
+
+
+def pose_labels(poses: list) -> list[tuple[float, float, str]]:
+    """(X, Y, label) per distinct commanded position: poses at the same place
+    (within `POSE_LABEL_MERGE_M`) share one label, their numbers in order."""
+    groups: list[list] = []
+    for i, (x, y, _psi) in enumerate(poses, 1):
+        for g in groups:
+            if math.hypot(g[0] - x, g[1] - y) < POSE_LABEL_MERGE_M:
+                g[2].append(i)
+                break
+        else:
+            groups.append([x, y, [i]])
+    return [(x, y, ", ".join(str(i) for i in ids)) for x, y, ids in groups]
+
+
+def read_tank(run_dir: str) -> dict | None:
+    """The resolved scenario's ``[tank]`` of a run folder (``scenario.json``), or None."""
+    try:
+        with open(os.path.join(run_dir, "scenario.json"), encoding="utf-8") as fh:
+            return json.load(fh)["resolved"]["tank"]
+    except (OSError, ValueError, KeyError):
+        return None
+
+
+def phase_marks(ax, phases: list[dict], label: bool) -> None:
+    """A vertical line at each phase's start (and its name, on top, if ``label``)."""
+    for p in phases:
+        ax.axvline(p["t_start"], color="0.6", lw=0.7, ls="--", zorder=0)
+        if label:
+            ax.text(p["t_start"], 1.0, " " + p["name"], transform=ax.get_xaxis_transform(),
+                    rotation=90, va="top", ha="left", fontsize=7, color="0.35")
+
+
 def draw_figures(run_dir: str, telemetry: list[dict], fixes: list[dict], summary: dict) -> None:
-    """The paper's Figures 8 (poses and path), 9 (X^, Y^ with fixes), 10 (screw voltage, X)."""
+    """The paper's Figures 8 (poses and path in the tank), 9 (X^, Y^ with fixes),
+    10 (the screw voltages and X), with the phase changes marked on 9 and 10."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.patches import Circle, Rectangle
+
+    from view.scene import keep_out_radius
 
     t = [r["t"] for r in telemetry]
     col = lambda k: [r[k] for r in telemetry]  # noqa: E731
+    phases = summary["phases"]
 
-    fig, ax = plt.subplots(figsize=(6, 6))
+    fig, ax = plt.subplots(figsize=(6.4, 6.4))
+    tank = read_tank(run_dir)
+    if tank is not None:
+        ax.add_patch(Rectangle((tank["y_min_m"], tank["x_min_m"]), tank["y_max_m"] - tank["y_min_m"],
+                               tank["x_max_m"] - tank["x_min_m"], fill=False, lw=2, ec="k", label="tank walls"))
+        ax.add_patch(Circle((0, 0), tank["cylinder_radius_m"], fc="0.6", ec="k", label="cylinder"))
+        ax.add_patch(Circle((0, 0), keep_out_radius(tank), fill=False, ec="r", ls="--", label="keep-out"))
+        ax.set_xlim(tank["y_min_m"] - 0.2, tank["y_max_m"] + 0.2)
+        ax.set_ylim(tank["x_min_m"] - 0.2, tank["x_max_m"] + 0.2)
+    else:
+        ax.plot(0, 0, "o", ms=14, mfc="none", mec="r", label="cylinder")
     ax.plot(col("Y"), col("X"), lw=1, label="path (truth)")
-    poses = [p["pose"] for p in summary["phases"] if p.get("pose")]
-    for i, (x, y, psi) in enumerate(poses, 1):
+    poses = [p["pose"] for p in phases if p.get("pose")]
+    for x, y, psi in poses:
         ax.plot(y, x, "k^", ms=8)
-        ax.annotate(f"{i}", (y, x), textcoords="offset points", xytext=(6, 6))
         ax.arrow(y, x, 0.3 * math.sin(psi), 0.3 * math.cos(psi), head_width=0.06, color="k")
-    ax.plot(0, 0, "o", ms=14, mfc="none", mec="r", label="cylinder")
+    for x, y, text in pose_labels(poses):
+        ax.annotate(text, (y, x), textcoords="offset points", xytext=(6, 6))
     ax.set_xlabel("Y (m)")
     ax.set_ylabel("X (m)")
     ax.set_aspect("equal")
@@ -188,6 +239,7 @@ def draw_figures(run_dir: str, telemetry: list[dict], fixes: list[dict], summary
     plt.close(fig)
 
     fig, ax = plt.subplots(figsize=(9, 4.5))
+    phase_marks(ax, phases, label=True)
     ax.plot(t, col("X_hat"), label="X^ (model)")
     ax.plot(t, col("Y_hat"), label="Y^ (model)")
     ax.plot(t, col("X"), ":", lw=0.8, label="X (truth)")
@@ -199,15 +251,19 @@ def draw_figures(run_dir: str, telemetry: list[dict], fixes: list[dict], summary
     ax.set_ylabel("position (m)")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8, ncol=3)
-    ax.set_title("Fig 9: position response")
+    ax.set_title("Fig 9: position response (dashed: phase changes)")
     fig.tight_layout()
     fig.savefig(os.path.join(run_dir, "fig9_position.png"), dpi=90)
     plt.close(fig)
 
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
-    a1.plot(t, col("v_ls"), label="v_ls = v_rs (V)")
+    phase_marks(a1, phases, label=True)
+    phase_marks(a2, phases, label=False)
+    a1.plot(t, col("v_ls"), label="v_ls (left screw)")
+    a1.plot(t, col("v_rs"), "--", lw=0.9, label="v_rs (right screw)")
     a1.set_ylabel("screw voltage (V)")
     a1.grid(True, alpha=0.3)
+    a1.legend(fontsize=8, loc="lower right")
     a2.plot(t, col("X_hat"), label="X^ (model)")
     a2.plot(t, col("X"), ":", label="X (truth)")
     if fixes:
@@ -216,7 +272,7 @@ def draw_figures(run_dir: str, telemetry: list[dict], fixes: list[dict], summary
     a2.set_ylabel("X (m)")
     a2.grid(True, alpha=0.3)
     a2.legend(fontsize=8)
-    a1.set_title("Fig 10: control voltage and longitudinal response")
+    a1.set_title("Fig 10: rear screw voltages v_ls (left), v_rs (right) and the longitudinal response")
     fig.tight_layout()
     fig.savefig(os.path.join(run_dir, "fig10_control.png"), dpi=90)
     plt.close(fig)
