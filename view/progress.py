@@ -4,7 +4,7 @@
 publish to (``--publish``, the same ``view_tick``/``view_fix`` messages as the
 web view) and prints, on a terminal, one line rewritten in place:
 
-    t   123.4 s  pose2       to set-point 0.42 m  fixes 17
+    t   123.4 s  pose2        to set-point  0.42 m  fixes 17
 
 When the output is not a terminal it prints plain lines instead: one at each
 phase change and one every `PLAIN_PERIOD_S`.
