@@ -253,3 +253,61 @@ def test_realtime_mission_prints_progress_and_its_clock_starts_with_the_strategi
     assert "\r" not in res.stdout
     tele = read_csv(os.path.join(_run_dir(runs), "telemetry.csv"))
     assert next(r["t"] for r in tele if r["phase"] == "dive") < 1.0
+
+
+def test_replay_of_a_run_that_died_halfway(viewed_run, tmp_path):
+    """A torn last telemetry line and no fixes.csv (the writers died): the
+    replay shows what was written, to the last whole line."""
+    import shutil
+    _, _, run_dir = viewed_run
+    for name in ("scenario.json", "sonar.csv"):
+        shutil.copy(os.path.join(run_dir, name), tmp_path / name)
+    with open(os.path.join(run_dir, "telemetry.csv"), encoding="utf-8") as fh:
+        lines = fh.readlines()
+    with open(tmp_path / "telemetry.csv", "w", encoding="utf-8") as fh:
+        fh.writelines(lines[:1001])
+        fh.write(lines[1001][:20])                      # torn mid-row
+    model = load_run(str(tmp_path))
+    assert len(model.ticks) == 1000 and model.fixes == []
+    assert model.ticks[-1][0] == pytest.approx(99.9)
+    assert model.pings and all(p[0] < 100.0 + 1e-9 for p in model.pings)
+
+
+def test_console_view_shows_each_mission_in_turn(tmp_path):
+    """make console VIEW=1: one page follows every mission of the session; a
+    new run starts a new picture (a reset, then ticks from t = 0)."""
+    from websockets.sync.client import connect
+    runs = str(tmp_path / "runs")
+    proc = subprocess.Popen([sys.executable, "-m", "tools.console", "--warp", "50", "--view", "--runs", runs,
+                             "--no-figures"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                            stderr=subprocess.DEVNULL, text=True, cwd=ROOT, env=child_env())
+    q: queue.Queue = queue.Queue()
+    threading.Thread(target=_lines, args=(proc, q), daemon=True).start()
+    msgs = []
+    try:
+        url = _wait_line(q, "view: http", 120).split()[1]
+        with connect(url.replace("http://", "ws://") + "ws", open_timeout=30, max_size=None) as ws:
+            assert json.loads(ws.recv(timeout=30))["mode"] == "live"
+            proc.stdin.write("".join("mission_start(station_keep).\nsleep(1), mission_stop.\n"
+                                     "mission_wait(_).\n" for _ in range(2)) + "halt.\n")
+            proc.stdin.close()
+            try:
+                while True:
+                    msgs.append(json.loads(ws.recv(timeout=120)))
+            except Exception:  # noqa: BLE001 - the server closed when the console ended
+                pass
+        assert proc.wait(timeout=120) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    runs_seen, current = [], None
+    for m in msgs:
+        if m["kind"] == "reset":
+            current = []
+            runs_seen.append(current)
+        elif m["kind"] == "data" and current is not None:
+            current += m["ticks"]
+    runs_seen = [r for r in runs_seen if r]
+    assert len(runs_seen) == 2, [len(r) for r in runs_seen]
+    for ticks in runs_seen:
+        assert ticks[0][0] < 1.0 and ticks[-1][0] > 10.0

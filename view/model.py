@@ -125,9 +125,10 @@ def load_run(run_dir: str) -> RunModel:
     times = [r["t"] for r in tele]
     # the returns of [t_k, t_k+1) go with tick k, as the world publishes them
     per_tick: list[list] = [[] for _ in tele]
+    t_after = times[-1] + model.scene["dt_s"] if times else 0.0    # the last tick's interval ends
     for p in sonar:
         k = bisect.bisect_right(times, p["t"] + 1e-9) - 1
-        if 0 <= k < len(tele):
+        if 0 <= k < len(tele) and p["t"] < t_after - 1e-9:
             per_tick[k].append((p["t"], p["bearing"], p["range"] if p.get("valid", 1) else 0.0))
     for row, pings in zip(tele, per_tick):
         row = dict(row, head_center=None, head_width=None)
