@@ -311,3 +311,26 @@ def test_console_view_shows_each_mission_in_turn(tmp_path):
     assert len(runs_seen) == 2, [len(r) for r in runs_seen]
     for ticks in runs_seen:
         assert ticks[0][0] < 1.0 and ticks[-1][0] > 10.0
+
+
+def test_a_fix_that_overtakes_its_tick_waits_for_it():
+    """Live, a fix (execution level) may arrive before the world's tick of its
+    detection time: its eq 27 is the same as in order."""
+    from view.model import TICK_COLUMNS, RunModel
+    from view.scene import scene
+    sc = scene({"tank": {"x_min_m": -3, "x_max_m": 3, "y_min_m": -3, "y_max_m": 3, "cylinder_radius_m": 0.25},
+                "sonar": {"x_s_m": 0.5}})
+    rows = [dict({k: 0.0 for k in TICK_COLUMNS}, t=0.1 * k, phase="pose1", mode="hold", psi=0.01 * k,
+                 r=0.1, X_com=1.0, Y_com=2.0) for k in range(10)]
+    in_order, early = RunModel(sc), RunModel(sc)
+    for r in rows:
+        in_order.add_tick(r)
+    in_order.add_fix(0.5, 0.9, 0.8, 1.9)
+    for r in rows[:3]:
+        early.add_tick(r)
+    early.add_fix(0.5, 0.9, 0.8, 1.9)
+    assert early.fixes == []
+    for r in rows[3:]:
+        early.add_tick(r)
+    assert early.fixes == in_order.fixes
+    assert in_order.fixes[0][4:] == pytest.approx([0.2, 0.1, 0.05 + 0.1])

@@ -312,7 +312,10 @@ def wait_first_directive(launcher: Launcher, strat, handled_before: int,
     asked = 0
     while time.monotonic() < deadline and strat.poll() is None:
         asked += 1
-        if tactical_handled(launcher) - handled_before - asked >= 1:
+        try:
+            if tactical_handled(launcher) - handled_before - asked >= 1:
+                return
+        except Exception:  # noqa: BLE001 - no answer: the monitor names the cause
             return
         time.sleep(POLL_S)
 
@@ -465,6 +468,7 @@ def main(argv=None) -> int:
                     help="CPUs of the run's processes: auto (lockstep: the least busy CPU; "
                          "realtime: not pinned), none, or numbers such as 1 or 0,1")
     args = ap.parse_args(argv)
+    from view.launch import ViewError
     install_stop_signals()
     try:
         s = run_mission(args.mission, args.scenario, args.seed, args.mode, args.warp,
@@ -474,6 +478,9 @@ def main(argv=None) -> int:
     except MissionRefused as exc:
         print(f"mission refused, nothing started:\n{exc}", file=sys.stderr)
         return 2
+    except ViewError as exc:
+        print(f"mission: {exc}", file=sys.stderr)
+        return 1
     except BrokenPipeError:          # the reader of our summary went away (| head)
         sys.stdout = open(os.devnull, "w")
         return 1

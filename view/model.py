@@ -37,6 +37,9 @@ class RunModel:
         self._t: list[float] = []
         self.pings: list[list] = []
         self.fixes: list[list] = []
+        #: fixes whose detection tick has not come yet (live, the world's and the
+        #: execution level's messages arrive on two connections, in either order)
+        self._waiting: list[tuple] = []
         th = scene_dict["thresholds"]
         self._sigma = SigmaTracker(th["w_e"], th["w_edot"])
 
@@ -52,6 +55,8 @@ class RunModel:
             if rng > 0 and math.isfinite(rng):
                 x, y = ping_point(row["X"], row["Y"], row["psi"], bearing, rng, sx, sy)
                 self.pings.append([pt, x, y, bearing])
+        while self._waiting and self._waiting[0][0] <= row["t"] + 1e-9:
+            self._fix(*self._waiting.pop(0))
 
     def add_view_tick(self, msg: dict) -> None:
         """A ``view_tick`` message."""
@@ -64,7 +69,19 @@ class RunModel:
         return self.ticks[i] if i >= 0 else None
 
     def add_fix(self, t_detect: float, t_applied: float, X_v: float, Y_v: float) -> None:
-        """A fix; its eq 27 sigma against the set-point and heading at ``t_detect``."""
+        """A fix; its eq 27 sigma against the set-point and heading at ``t_detect``
+        (kept back until the tick of ``t_detect`` has come; `flush` at the end)."""
+        if self._waiting or not self._t or self._t[-1] < t_detect - 1e-9:
+            self._waiting.append((t_detect, t_applied, X_v, Y_v))
+        else:
+            self._fix(t_detect, t_applied, X_v, Y_v)
+
+    def flush(self) -> None:
+        """Take the fixes still kept back (the run's last ticks never came)."""
+        while self._waiting:
+            self._fix(*self._waiting.pop(0))
+
+    def _fix(self, t_detect: float, t_applied: float, X_v: float, Y_v: float) -> None:
         row = self.tick_at(t_detect)
         if row is None:
             s = (math.nan,) * 3
@@ -135,4 +152,5 @@ def load_run(run_dir: str) -> RunModel:
         model.add_tick(row, pings)
     for f in fixes:
         model.add_fix(f["t_detect"], f["t_applied"], f["X_v"], f["Y_v"])
+    model.flush()
     return model
