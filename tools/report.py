@@ -284,8 +284,12 @@ def main(argv=None) -> int:
         print("usage: python -m tools.report RUN_DIR", file=sys.stderr)
         return 2
     run_dir = os.path.realpath(argv[0])
-    with open(os.path.join(run_dir, "summary.json"), encoding="utf-8") as fh:
-        old = json.load(fh)
+    try:
+        with open(os.path.join(run_dir, "summary.json"), encoding="utf-8") as fh:
+            old = json.load(fh)
+    except (OSError, ValueError) as exc:
+        print(f"report: {run_dir}: no readable summary.json to redo ({exc})", file=sys.stderr)
+        return 2
     keep = {k: old[k] for k in ("mission", "scenario", "seed", "mode", "outcome", "cause",
                                 "wall_time_s", "loop_wall_time_s")}
     write_summary(run_dir, exit_codes=old.get("exit_codes"), **keep)
