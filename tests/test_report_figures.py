@@ -38,3 +38,18 @@ def test_figures_drawn_with_the_tank_and_phase_marks(tmp_path):
     draw_figures(str(tmp_path), tele, fixes, summary)
     for name in ("fig8_poses.png", "fig9_position.png", "fig10_control.png"):
         assert os.path.getsize(os.path.join(tmp_path, name)) > 5000
+
+
+def test_campaign_histograms_count_whole_runs():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from tools.campaign import draw_hist
+    fig, ax = plt.subplots()
+    draw_hist(ax, [1.0, 2.5, 2.6, None])         # three runs (a None is no run's value)
+    ax.figure.canvas.draw()
+    ticks = [t for t in ax.get_yticks() if ax.get_ylim()[0] <= t <= ax.get_ylim()[1]]
+    assert ticks and all(float(t).is_integer() for t in ticks), ticks
+    assert sum(p.get_height() for p in ax.patches) == 3
+    plt.close(fig)

@@ -317,6 +317,16 @@ def make_report(c: dict, out: str, plan: list[dict]) -> dict:
                           "command": r.get("command") or reproduce_command(r["spec"])} for r in bad]}
 
 
+def draw_hist(ax, vals: list) -> None:
+    """A histogram of one value per run (None: not counted); the count axis in whole runs."""
+    from matplotlib.ticker import MaxNLocator
+    vals = [v for v in vals if v is not None]
+    if vals:
+        ax.hist(vals, bins=HIST_BINS)
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.set_ylabel("runs")
+
+
 def write_report(rep: dict, out: str) -> None:
     import matplotlib
     matplotlib.use("Agg")
@@ -325,12 +335,9 @@ def write_report(rep: dict, out: str) -> None:
               "final_error_m": "worst final pose error (m, successful runs)",
               "max_fix_gap_s": "largest fix gap (s, all runs)"}
     for k, vals in rep["samples"].items():
-        vals = [v for v in vals if v is not None]
         fig, ax = plt.subplots(figsize=(6, 3.5))
-        if vals:
-            ax.hist(vals, bins=HIST_BINS)
+        draw_hist(ax, vals)
         ax.set_xlabel(labels[k])
-        ax.set_ylabel("runs")
         ax.set_title(f"{rep['name']}: {labels[k].split(' (')[0]}")
         fig.tight_layout()
         fig.savefig(os.path.join(out, f"hist_{k}.png"), dpi=90)
