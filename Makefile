@@ -36,11 +36,14 @@ ADDRESS  ?=
 N        ?= 200
 ENV_SEED ?= 2026
 SCENARIOS ?= paper_tank noisy_sonar
+# VIEW=1: serve the live web view of make mission / make console (view/README.md)
+VIEW     ?=
+RUN      ?= runs/latest
 
 export PYTHONPATH := $(CURDIR)
 export PHOENIX_ROOT := $(CURDIR)
 
-.PHONY: setup lib test test-prolog test-python mission console bench regress campaign envelope clean
+.PHONY: setup lib test test-prolog test-python mission console bench regress campaign envelope clean replay
 
 setup: $(STAMP) $(LIB) $(PLANT) $(SCHEMACHECK)
 
@@ -74,10 +77,16 @@ test-python: setup
 mission: setup
 	$(PY) -m tools.mission --mission $(MISSION) --scenario $(SCENARIO) \
 	  --seed $(SEED) --mode $(MODE) --warp $(WARP) --cpu $(CPU) --transport $(TRANSPORT) \
-	  $(foreach s,$(SET),--set '$(s)') $(if $(filter 1 yes true,$(PAPER)),--paper)
+	  $(foreach s,$(SET),--set '$(s)') $(if $(filter 1 yes true,$(PAPER)),--paper) \
+	  $(if $(filter-out 0 no,$(VIEW)),--view)
 
 console: setup
-	$(PY) -m tools.console --scenario $(SCENARIO) --seed $(SEED) --warp $(WARP) $(foreach s,$(SET),--set '$(s)')
+	$(PY) -m tools.console --scenario $(SCENARIO) --seed $(SEED) --warp $(WARP) $(foreach s,$(SET),--set '$(s)') \
+	  $(if $(filter-out 0 no,$(VIEW)),--view)
+
+# the web view of a finished (or half-written) run folder: make replay RUN=runs/<folder>
+replay: setup
+	$(PY) -m view.server replay $(RUN)
 
 bench: setup
 	$(PY) -m tools.bench

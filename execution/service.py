@@ -62,6 +62,27 @@ def changed_params(params: ExecutionParams) -> dict:
     return {f.name: getattr(params, f.name) for f in dataclasses.fields(ExecutionParams)
             if f.name not in ("vehicle", "control") and f.default is not dataclasses.MISSING
             and getattr(params, f.name) != f.default}
+def _published(write, ctx, endpoint: str):
+    """``write`` (the fixes.csv log), then the same fix as a ``view_fix`` on a
+    PUB socket connected to the operator's view at ``endpoint`` (never blocks:
+    a fix the view cannot take is dropped; the log is unchanged)."""
+    import zmq
+
+    from bridge import wire
+    from bridge.schema import SchemaError, encode
+    sock = ctx.socket(zmq.PUB)
+    sock.setsockopt(zmq.LINGER, 0)
+    for ep in endpoint.split(","):
+        sock.connect(ep)
+
+    def log(row: dict) -> None:
+        write(row)
+        try:
+            wire.send(sock, encode({"type": "view_fix", "seq": 0, **{k: row[k] for k in (
+                "t_detect", "t_applied", "X_v", "Y_v")}}), wire.NOBLOCK)
+        except (zmq.Again, SchemaError):
+            pass
+    return log
 
 
 def main(argv=None) -> None:
@@ -72,6 +93,9 @@ def main(argv=None) -> None:
     ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                     help="change an ExecutionParams field, value in TOML syntax, "
                          "e.g. current_estimation=false or fix_mode='\"reset\"'")
+    ap.add_argument("--publish", default=None, metavar="ENDPOINT",
+                    help="publish each fix (view_fix) to the operator's view listening there "
+                         "(several: comma-separated)")
     args = ap.parse_args(argv)
     changes = parse_params(args.param)
     # the nav watchdog runs on simulated time in lockstep and on the clock in real time
@@ -81,8 +105,11 @@ def main(argv=None) -> None:
         raise SystemExit(f"execution.service: {exc}") from None
 
     fixes = CsvLog(os.path.join(args.run_dir, "fixes.csv"), FIX_COLUMNS)
-    level = ExecutionLevel(params, fix_log=fixes.write)
     svc = Service("execution", bind=args.bind)
+    fix_log = fixes.write
+    if args.publish:
+        fix_log = _published(fixes.write, svc.ctx, args.publish)
+    level = ExecutionLevel(params, fix_log=fix_log)
     changed = changed_params(params)
     svc.log("params changed from the defaults: "
             + (", ".join(f"{k}={v!r}" for k, v in sorted(changed.items())) or "none"))

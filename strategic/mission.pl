@@ -62,7 +62,8 @@ printed as File:Line: Message.
 %       must be at least this far from every tank wall.
 %     - max_depth_m (1.8): deepest allowed dive depth (the tank's usable
 %       depth); a depth must lie in 0..max_depth_m.
-%     - keep_out_margin_m (0.25): a pose's centre of mass and its sonar head
+%     - keep_out_margin_m (config/mission_defaults.json, 0.25): a pose's
+%       centre of mass and its sonar head
 %       must lie outside the cylinder's keep-out circle, of radius the
 %       cylinder's plus this margin (0.25 + 0.25 = 0.5 m in the paper's
 %       tank; below 0.7 m, so that every pose whose centre of mass is at
@@ -73,7 +74,9 @@ printed as File:Line: Message.
 
 mission_parameter(wall_margin_m, 0.05).
 mission_parameter(max_depth_m, 1.8).
-mission_parameter(keep_out_margin_m, 0.25).
+mission_parameter(keep_out_margin_m, M) :-
+    mission_defaults(D),
+    M = D.keep_out_margin_m.
 mission_parameter(cylinder_radius_m, 0.25).
 
 %!  default_tank(-Tank) is det.

@@ -68,6 +68,9 @@ POLL_S = 0.005
 #: After the strategic level exits, wait at most this long for the world to
 #: report that it stopped ticking (it does right after the end directive), s.
 WORLD_END_WAIT_S = 1.0
+#: In real time, wall seconds to wait for the strategic level's first directive
+#: before the world's clock starts anyway (`wait_first_directive`).
+FIRST_DIRECTIVE_WAIT_S = 60.0
 #: How the run's services listen (``--transport``): ``auto`` is ``ipc`` for
 #: lockstep runs (a Unix socket in the run folder; a round trip 31 against 36
 #: us on loopback TCP, docs/PERFORMANCE.md) and ``tcp`` (loopback, port chosen
@@ -240,7 +243,7 @@ def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
                 max_wall_time_s: float = MAX_WALL_TIME_S, figures: bool = True,
                 quiet: bool = False, stall_timeout_s: float = STALL_TIMEOUT_S,
                 cpu: str | None = "auto", fork_server: bool = True, transport: str = TRANSPORT,
-                paper: bool = False) -> dict:
+                paper: bool = False, view: bool = False) -> dict:
     """Run one mission; return the summary dict (also written to summary.json).
 
     ``max_sim_time_s``: the world's cap on simulated time; None: the
@@ -252,7 +255,10 @@ def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
     services from one server that has imported their modules
     (`bridge.launcher.fork_server`, its log ``forkserver.log`` in the run
     folder); False: start each with ``python -m``. ``transport``: how the
-    services listen (`bind_endpoint`).
+    services listen (`bind_endpoint`). ``view``: serve the live web view
+    (view/, its URL printed; a lockstep run starts when a page has opened).
+    A real-time run prints a one-line progress display (`view.progress`)
+    unless ``quiet``.
 
     Raises
     ------
@@ -293,15 +299,43 @@ def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
         if fork_server:
             log = stack.enter_context(open(os.path.join(run_dir, "forkserver.log"), "w", encoding="utf-8"))
             stack.enter_context(start_fork_server(cpus=cpus, stderr=log))
+        publish, on_ready = _view_hooks(stack, run_dir, scenario_name, overrides, mode, view, quiet)
         summary = execute_run(run_dir, mission_path, mission_name, tank, scenario_name, seed, mode, warp,
                               overrides, cap, max_wall_time_s, stall_timeout_s, figures, wall0,
                               cpus=cpus, transport=transport,
                               tactical_params=(paper_params or {}).get("tactical"),
                               execution_params=(paper_params or {}).get("execution"),
-                              paper=paper, contacts=scenario.tank.contacts)
+                              paper=paper, contacts=scenario.tank.contacts,
+                              publish=publish, on_ready=on_ready)
     if not quiet:
         print_summary(summary)
     return summary
+
+
+def _view_hooks(stack, run_dir: str, scenario_name: str, overrides: list[str], mode: str,
+                view: bool, quiet: bool):
+    """The live view and the progress display of a run, if any: the endpoints
+    the world and the execution level publish to (or None) and what to do
+    right before the world starts ticking (or None). Stopped by ``stack``."""
+    publish, on_ready = [], None
+    if view:
+        from view.launch import LiveView
+        live = LiveView(scenario_name, overrides, log_path=os.path.join(run_dir, "view.log"))
+        stack.callback(live.stop)
+        publish.append(live.sub)
+        with open(os.path.join(run_dir, "view.url"), "w", encoding="utf-8") as fh:
+            fh.write(live.url + "\n")
+        print(f"view: {live.url}", flush=True)
+        if mode == "lockstep":
+            def on_ready():
+                print("view: the run starts when the page is open", flush=True)
+                live.wait_viewer()
+    if mode == "realtime" and not quiet:
+        from view.progress import Progress
+        prog = Progress().start()
+        stack.callback(prog.stop)
+        publish.append(prog.endpoint)
+    return (",".join(publish) or None), on_ready
 
 
 def monitor(launcher: Launcher, strat, deadline: float, stall_timeout_s: float) -> str:
@@ -368,6 +402,34 @@ def frozen(launcher: Launcher, suspect: str, why: str, timeout_s: float) -> str:
     return f"process frozen: {suspect} ({why})"
 
 
+def tactical_handled(launcher: Launcher) -> int:
+    """Requests the tactical level has handled so far (its ``stats``; the
+    ``stats`` request asking is not counted in its own answer)."""
+    return launcher.request("tactical", "stats")["handled"]
+
+
+def wait_first_directive(launcher: Launcher, strat, handled_before: int,
+                         timeout_s: float = FIRST_DIRECTIVE_WAIT_S) -> None:
+    """In real time, wait until the strategic level has sent its first directive
+    before the world's clock starts: the world does not wait for it, so the
+    mission's timers would otherwise count the strategic level's start-up too
+    (seconds of wall time, minutes of simulated time at a high warp).
+    ``handled_before``: `tactical_handled` before the strategic level started;
+    nothing but it and these queries talk to the tactical level meanwhile.
+    Gives up after ``timeout_s`` or when the strategic level exits (the
+    monitor then names the cause)."""
+    deadline = time.monotonic() + timeout_s
+    asked = 0
+    while time.monotonic() < deadline and strat.poll() is None:
+        asked += 1
+        try:
+            if tactical_handled(launcher) - handled_before - asked >= 1:
+                return
+        except Exception:  # noqa: BLE001 - no answer: the monitor names the cause
+            return
+        time.sleep(POLL_S)
+
+
 def log_launcher_fault(run_dir: str, cause: str, sim_status: dict) -> None:
     """Append the launcher's account of a failed run to events.jsonl."""
     from bridge.runlog import JsonLinesLog
@@ -390,7 +452,8 @@ def execute_run(run_dir: str, mission_path: str, mission_name: str, tank: str, s
                 max_wall_time_s: float, stall_timeout_s: float, figures: bool, wall0: float,
                 tactical_params: dict | None = None, cpus: set[int] | None = None,
                 transport: str = TRANSPORT, execution_params: dict | None = None,
-                paper: bool = False, contacts: str = "fault") -> dict:
+                paper: bool = False, contacts: str = "fault", publish: str | None = None,
+                on_ready=None) -> dict:
     """Start the services of one run in ``run_dir``, run the (validated) mission,
     stop every process, write ``summary.json`` (and the figures); return the summary.
 
@@ -401,13 +464,17 @@ def execute_run(run_dir: str, mission_path: str, mission_name: str, tank: str, s
     they are paper mode's (recorded in the summary); ``contacts``: the
     scenario's ``tank.contacts`` (``allowed``: a contact is only logged);
     ``cpus`` pins every process of the run (`bridge.placement`);
-    ``transport``: how the services listen (`bind_endpoint`).
+    ``transport``: how the services listen (`bind_endpoint`); ``publish``:
+    the view's SUB endpoints the world and the execution level publish to
+    (``--publish``); ``on_ready()`` is called right before the world starts
+    ticking.
     """
+    pub = ["--publish", publish] if publish else []
     bind = {n: ["--bind", bind_endpoint(run_dir, n, transport, mode)] for n in ("execution", "tactical", "sim")}
     tactical_argv = [PY, "-m", "tactical.service", "--mode", mode, *bind["tactical"]]
     for k, v in (tactical_params or {}).items():
         tactical_argv += ["--param", param_arg(k, v)]
-    execution_argv = [PY, "-m", "execution.service", "--run-dir", run_dir, "--mode", mode, *bind["execution"]]
+    execution_argv = [PY, "-m", "execution.service", "--run-dir", run_dir, "--mode", mode, *bind["execution"], *pub]
     for k, v in (execution_params or {}).items():
         execution_argv += ["--param", param_arg(k, v)]
     launcher = Launcher(run_dir, cpus=cpus)
@@ -421,15 +488,20 @@ def execute_run(run_dir: str, mission_path: str, mission_name: str, tank: str, s
             "execution": execution_argv,
             "tactical": tactical_argv,
             "sim": [PY, "-m", "sim.service", "--scenario", scenario_name, "--seed", str(seed),
-                    "--run-dir", run_dir, *bind["sim"], *set_args],
+                    "--run-dir", run_dir, *bind["sim"], *set_args, *pub],
         })
         peers = {"execution": launcher.endpoints["execution"], "tactical": launcher.endpoints["tactical"]}
         launcher.request("sim", "peers", **peers)
         launcher.request("tactical", "peers", **peers)
+        handled0 = tactical_handled(launcher) if mode == "realtime" else 0
         strat = launcher.spawn("strategic", strategic_argv(
             mission_path, tank, "--tactical", launcher.endpoints["tactical"], "--run-dir", run_dir,
             "--contacts", contacts), stdout=subprocess.DEVNULL)
         launcher.write_endpoints()
+        if mode == "realtime":
+            wait_first_directive(launcher, strat, handled0)
+        if on_ready is not None:
+            on_ready()
         launcher.request("sim", "start", mode=mode, warp=float(warp), max_sim_time_s=float(max_sim_time_s))
         t_started = time.monotonic()
         deadline = t_started + max_wall_time_s
@@ -543,19 +615,25 @@ def main(argv=None) -> int:
     ap.add_argument("--transport", default=TRANSPORT, choices=TRANSPORTS,
                     help="how the services listen: auto (lockstep: ipc sockets in the run folder; "
                          "realtime: loopback TCP), ipc or tcp")
+    ap.add_argument("--view", action="store_true",
+                    help="serve the live web view of the run on loopback (its URL is printed)")
     ap.add_argument("--cpu", default="auto",
                     help="CPUs of the run's processes: auto (lockstep: the least busy CPU; "
                          "realtime: not pinned), none, or numbers such as 1 or 0,1")
     args = ap.parse_args(argv)
+    from view.launch import ViewError
     install_stop_signals()
     try:
         s = run_mission(args.mission, args.scenario, args.seed, args.mode, args.warp,
                         runs_root=args.runs, overrides=args.set, figures=not args.no_figures,
                         cpu=args.cpu, fork_server=not args.no_fork_server, transport=args.transport,
-                        paper=args.paper, max_sim_time_s=args.max_sim_time_s)
+                        paper=args.paper, max_sim_time_s=args.max_sim_time_s, view=args.view)
     except MissionRefused as exc:
         print(f"mission refused, nothing started:\n{exc}", file=sys.stderr)
         return 2
+    except ViewError as exc:
+        print(f"mission: {exc}", file=sys.stderr)
+        return 1
     except BrokenPipeError:          # the reader of our summary went away (| head)
         sys.stdout = open(os.devnull, "w")
         return 1
