@@ -32,7 +32,7 @@ ADDRESS  ?=
 export PYTHONPATH := $(CURDIR)
 export PHOENIX_ROOT := $(CURDIR)
 
-.PHONY: setup lib test test-prolog test-python mission console bench regress campaign clean
+.PHONY: setup lib test test-fast test-prolog test-python test-python-fast mission console bench regress campaign clean
 
 setup: $(STAMP) $(LIB) $(PLANT) $(SCHEMACHECK)
 
@@ -55,13 +55,22 @@ $(SCHEMACHECK): bridge/_schemacheck.c $(STAMP)
 
 lib: $(LIB) $(PLANT) $(SCHEMACHECK)
 
+# Everything: the plunit suites and every Python test (pyproject.toml
+# configures pytest: markers, per-test timeout).
 test: setup test-prolog test-python
+
+# The unit tiers: the plunit suites and the Python tests that start no
+# process (marker `process`, pyproject.toml).
+test-fast: setup test-prolog test-python-fast
 
 test-prolog: setup
 	swipl -q tests/prolog/run_all.pl
 
 test-python: setup
 	$(PY) -m pytest -q tests
+
+test-python-fast: setup
+	$(PY) -m pytest -q -m "not process" tests
 
 mission: setup
 	$(PY) -m tools.mission --mission $(MISSION) --scenario $(SCENARIO) \

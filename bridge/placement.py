@@ -4,27 +4,26 @@ A lockstep tick is a chain: the world asks the execution and tactical levels,
 each answers, the world integrates, and nothing of the next tick starts before
 that. There is nothing to run in parallel inside a run, but every ZeroMQ
 message wakes threads in two processes (each process's I/O thread, then the
-receiving thread). A wake-up that crosses cores costs far more than one on the
-same core on a virtual machine (an inter-processor interrupt through the
-hypervisor): measured here, a pyzmq round trip between two processes was
-118-131 us across cores and 24-32 us on one core, and a whole lockstep tick
-of the three Python levels' messages alone 450-480 us unpinned against
-207-216 us on one core (docs/PERFORMANCE.md). So a lockstep run puts every
-process it starts on one CPU, and parallel runs (regressions, campaigns) each
-get their own CPU.
+receiving thread), and a wake-up that crosses cores costs far more than one
+on the same core on a virtual machine (docs/PERFORMANCE.md, "CPU placement",
+has the measurements). So a lockstep run puts every process it starts on one
+CPU, and parallel runs (regressions, campaigns) each get their own CPU.
 
 The choice is an option of the run (``make mission CPU=...``):
 
 - ``auto`` (the default): lockstep runs on the least busy CPU this process
   may use (sampled from ``/proc/stat`` over `CPU_SAMPLE_S`) that no other run
-  of this machine holds (`place`: a lock on a file per CPU in `CLAIM_DIR`,
-  held for the run and dropped by the kernel if the run's launcher dies, so
-  that two runs started at the same moment, by hand or by Dask workers, do
-  not both pick the same idle CPU; if every CPU is held, the least busy one);
-  real-time runs are not pinned (their ticks are paced by the clock, not
-  chained);
+  holds (`place`: a lock on a file per CPU in the claim folder, held for the
+  run and dropped by the kernel if the run's launcher dies, so that two runs
+  started at the same moment, by hand or by Dask workers, do not both pick
+  the same idle CPU; if every CPU is held, the least busy one); real-time
+  runs are not pinned (their ticks are paced by the clock, not chained);
 - ``none``: no pinning;
 - ``N`` or ``N,M,...``: these CPUs.
+
+The claim folder is `claim_folder`: `CLAIM_DIR_ENV` if set (the tests give each
+test session its own, so that their runs do not meet the claims of other runs
+of the machine), else `CLAIM_DIR`.
 """
 
 from __future__ import annotations
@@ -37,8 +36,12 @@ import time
 
 #: How long ``auto`` watches the CPUs' busy time before it picks one, s.
 CPU_SAMPLE_S = 0.03
-#: Folder of the claim files of ``auto`` placement (``cpu<N>.lock``), one per user.
+#: Default folder of the claim files of ``auto`` placement (``cpu<N>.lock``),
+#: one per user: shared by every run of this user on the machine.
 CLAIM_DIR = os.path.join(tempfile.gettempdir(), f"phoenix-cpus-{os.getuid()}")
+#: Environment variable that names another claim folder (inherited by the
+#: processes a run starts, so one test session's runs share theirs).
+CLAIM_DIR_ENV = "PHOENIX_CPU_CLAIMS"
 
 
 class PlacementError(ValueError):
@@ -53,24 +56,39 @@ def allowed_cpus() -> list[int]:
         return list(range(os.cpu_count() or 1))
 
 
-def _busy_jiffies() -> dict[int, int]:
-    """CPU -> busy time so far (user+nice+system+irq+softirq+steal), jiffies."""
+def claim_folder() -> str:
+    """The folder of the CPU claims: `CLAIM_DIR_ENV` if set and not empty, else `CLAIM_DIR`."""
+    return os.environ.get(CLAIM_DIR_ENV) or CLAIM_DIR
+
+
+def parse_busy_jiffies(text: str) -> dict[int, int]:
+    """CPU -> busy time so far (user+nice+system+irq+softirq+steal), jiffies,
+    from the text of ``/proc/stat``."""
     out = {}
-    with open("/proc/stat", encoding="ascii") as fh:
-        for line in fh:
-            if line.startswith("cpu") and line[3].isdigit():
-                f = line.split()
-                user, nice, system, _idle, _iowait, irq, softirq, *rest = (int(x) for x in f[1:])
-                steal = rest[0] if rest else 0
-                out[int(f[0][3:])] = user + nice + system + irq + softirq + steal
+    for line in text.splitlines():
+        if line.startswith("cpu") and line[3:4].isdigit():
+            f = line.split()
+            user, nice, system, _idle, _iowait, irq, softirq, *rest = (int(x) for x in f[1:])
+            steal = rest[0] if rest else 0
+            out[int(f[0][3:])] = user + nice + system + irq + softirq + steal
     return out
 
 
-def cpus_by_load(sample_s: float = CPU_SAMPLE_S) -> list[int]:
-    """The allowed CPUs, least busy over the next ``sample_s`` seconds first.
+def _busy_jiffies() -> dict[int, int]:
+    """`parse_busy_jiffies` of this machine's ``/proc/stat`` now."""
+    with open("/proc/stat", encoding="ascii") as fh:
+        return parse_busy_jiffies(fh.read())
 
-    Ties go to the highest-numbered CPU (CPU 0 takes most device interrupts).
-    Without ``/proc/stat``: from the last allowed CPU down.
+
+def order_by_load(cpus: list[int], before: dict[int, int], after: dict[int, int]) -> list[int]:
+    """``cpus``, least busy between two `parse_busy_jiffies` readings first;
+    ties go to the highest-numbered CPU (CPU 0 takes most device interrupts)."""
+    return sorted(reversed(cpus), key=lambda c: after.get(c, 0) - before.get(c, 0))
+
+
+def cpus_by_load(sample_s: float = CPU_SAMPLE_S) -> list[int]:
+    """The allowed CPUs, least busy over the next ``sample_s`` seconds first
+    (`order_by_load`). Without ``/proc/stat``: from the last allowed CPU down.
     """
     cpus = allowed_cpus()
     try:
@@ -79,7 +97,7 @@ def cpus_by_load(sample_s: float = CPU_SAMPLE_S) -> list[int]:
         b = _busy_jiffies()
     except (OSError, ValueError):
         return cpus[::-1]
-    return sorted(reversed(cpus), key=lambda c: b.get(c, 0) - a.get(c, 0))
+    return order_by_load(cpus, a, b)
 
 
 def least_busy_cpu(sample_s: float = CPU_SAMPLE_S) -> int:
@@ -91,11 +109,12 @@ def least_busy_cpu(sample_s: float = CPU_SAMPLE_S) -> int:
 def claim(cpu: int, claim_dir: str | None = None) -> int | None:
     """Hold CPU ``cpu`` for this process: the fd of its locked claim file, or
     None if another process holds it (or the claim cannot be made). Release
-    with `release`; the kernel releases it when the process ends."""
-    claim_dir = claim_dir or CLAIM_DIR
+    with `release`; the kernel releases it when the process ends.
+    ``claim_dir``: the folder of the claims (default: `claim_folder`)."""
+    folder = claim_dir or claim_folder()
     try:
-        os.makedirs(claim_dir, mode=0o700, exist_ok=True)
-        fd = os.open(os.path.join(claim_dir, f"cpu{cpu}.lock"), os.O_RDWR | os.O_CREAT, 0o600)
+        os.makedirs(folder, mode=0o700, exist_ok=True)
+        fd = os.open(os.path.join(folder, f"cpu{cpu}.lock"), os.O_RDWR | os.O_CREAT, 0o600)
     except OSError:
         return None
     try:

@@ -1,10 +1,36 @@
-"""Shared fixtures: Python services as real processes."""
+"""Shared fixtures: Python services as real processes; a CPU claim folder
+of this test session's own; hypothesis without wall-clock deadlines."""
 
 from __future__ import annotations
 
+import os
+
 import pytest
+from hypothesis import settings
+
+from bridge import placement
+
+# A loaded machine may take far longer than hypothesis's default deadline
+# (200 ms) for one example: no test fails on the time an example takes.
+settings.register_profile("phoenix", deadline=None)
+settings.load_profile("phoenix")
 
 from bridge.testing import ROOT, child_env, start_service, stop  # noqa: F401
+
+
+@pytest.fixture(scope="session", autouse=True)
+def own_cpu_claims(tmp_path_factory):
+    """The runs of this test session claim their CPUs (bridge/placement.py) in
+    a folder of their own, inherited by every process they start: they meet
+    each other's claims (two runs at once take two CPUs) but not those of the
+    other runs of the machine."""
+    old = os.environ.get(placement.CLAIM_DIR_ENV)
+    os.environ[placement.CLAIM_DIR_ENV] = str(tmp_path_factory.mktemp("cpu-claims"))
+    yield
+    if old is None:
+        os.environ.pop(placement.CLAIM_DIR_ENV, None)
+    else:
+        os.environ[placement.CLAIM_DIR_ENV] = old
 
 
 @pytest.fixture

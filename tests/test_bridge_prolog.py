@@ -26,7 +26,7 @@ PEER = os.path.join(ROOT, "tests", "peers", "echo_peer.py")
 #: Guard against a hung child, s (not a speed requirement).
 HANG_GUARD_S = 20.0
 
-pytestmark = pytest.mark.skipif(shutil.which("swipl") is None, reason="swipl not installed")
+pytestmark = [pytest.mark.process, pytest.mark.skipif(shutil.which("swipl") is None, reason="swipl not installed")]
 
 
 def swipl_args(goal: str) -> list[str]:

@@ -178,6 +178,7 @@ MALFORMED = [
 ]
 
 
+@pytest.mark.process
 def test_live_service_refuses_each_malformed_message_and_goes_on(echo_service):
     proc, ep = echo_service
     for payload, expect in MALFORMED:
@@ -185,17 +186,19 @@ def test_live_service_refuses_each_malformed_message_and_goes_on(echo_service):
         assert reply["type"] == "error", payload[:60]
         assert expect in reply["reason"], (expect, reply)
         # and the service still answers a good request
-        with Client(ep, timeout_s=2.0, retries=0) as c:
+        with Client(ep, timeout_s=30.0, retries=0) as c:       # far longer than the delay
             assert c.request("ping")["type"] == "pong"
     assert proc.poll() is None
 
 
+@pytest.mark.process
 def test_error_reply_echoes_seq_of_a_parsable_request(echo_service):
     _, ep = echo_service
     reply = raw_request(ep, json.dumps({"type": "ping", "seq": 41, "bogus": 1}).encode())
     assert reply["seq"] == 41 and reply["field"] == "bogus"
 
 
+@pytest.mark.process
 def test_client_raises_refused_on_error_reply(echo_service):
     _, ep = echo_service
     with Client(ep, timeout_s=2.0, retries=0) as c:
@@ -210,6 +213,7 @@ def test_client_refuses_to_send_an_invalid_request():
             c.request("sensors", tick=0, t=0.0, psi=math.nan, r=0.0, depth=0.0)
 
 
+@pytest.mark.process
 def test_state_round_trip_has_every_field(echo_service):
     _, ep = echo_service
     with Client(ep) as c:
@@ -219,6 +223,7 @@ def test_state_round_trip_has_every_field(echo_service):
 
 # -- Lazy Pirate -------------------------------------------------------------
 
+@pytest.mark.process
 def test_absent_peer_times_out_after_all_tries(tmp_path):
     endpoint = f"ipc://{tmp_path}/nobody.sock"     # nothing ever binds it
     t0 = time.monotonic()
@@ -229,21 +234,23 @@ def test_absent_peer_times_out_after_all_tries(tmp_path):
     assert time.monotonic() - t0 >= 0.25     # 3 tries of 0.1 s (poll rounds to ms)
 
 
+@pytest.mark.process
 def test_slow_peer_times_out_then_succeeds_with_longer_timeout():
     proc, ep = start_service("bridge.echo_service", "--delay-s", "0.4")
     try:
         with Client(ep, timeout_s=0.1, retries=1) as c:
             with pytest.raises(BridgeTimeout):
                 c.request("ping")
-        with Client(ep, timeout_s=2.0, retries=0) as c:
+        with Client(ep, timeout_s=30.0, retries=0) as c:       # far longer than the delay
             assert c.request("ping")["type"] == "pong"
     finally:
         stop(proc)
 
 
+@pytest.mark.process
 def test_peer_restart_is_survived_by_retry():
     proc, ep = start_service("bridge.echo_service")
-    c = Client(ep, timeout_s=0.3, retries=20)
+    c = Client(ep, timeout_s=0.3, retries=200)    # tries for a minute: a loaded machine starts it slowly
     try:
         assert c.request("ping")["type"] == "pong"
         stop(proc)
@@ -255,6 +262,7 @@ def test_peer_restart_is_survived_by_retry():
         stop(proc)
 
 
+@pytest.mark.process
 def test_service_exits_cleanly_on_sigterm_and_sigint():
     for sig in (signal.SIGTERM, signal.SIGINT):
         proc, _ = start_service("bridge.echo_service")
@@ -262,6 +270,7 @@ def test_service_exits_cleanly_on_sigterm_and_sigint():
         assert proc.wait(5) == 0
 
 
+@pytest.mark.process
 def test_replayed_and_out_of_order_seq_are_refused_and_counted(echo_service):
     _, ep = echo_service
     ctx = zmq.Context()

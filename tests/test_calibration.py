@@ -9,7 +9,11 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import pytest
+
 from bridge.testing import ROOT, child_env
+
+pytestmark = pytest.mark.process
 
 
 def test_finding_a_holds_on_the_default_lag(tmp_path):

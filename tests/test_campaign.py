@@ -9,6 +9,8 @@ distributed = pytest.importorskip("distributed")
 
 from tools import campaign  # noqa: E402
 
+pytestmark = [pytest.mark.process, pytest.mark.mission]
+
 SPEC = """
 [campaign]
 name = "tiny"

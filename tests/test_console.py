@@ -10,7 +10,11 @@ import subprocess
 import sys
 import time
 
+import pytest
+
 from bridge.testing import ROOT, child_env
+
+pytestmark = [pytest.mark.process, pytest.mark.mission]
 
 QUERIES = """\
 mission_start(station_keep).
@@ -41,7 +45,7 @@ def test_console_queries_live_state_stops_and_leaves_nothing(tmp_path):
     run_dir = os.path.join(runs, [d for d in os.listdir(runs) if d.startswith("console-")][0])
     with open(os.path.join(run_dir, "endpoints.json"), encoding="utf-8") as fh:
         pids = json.load(fh)["pids"]
-    deadline = time.monotonic() + 5
+    deadline = time.monotonic() + 30
     while time.monotonic() < deadline and any(os.path.exists(f"/proc/{p}") for p in pids.values()):
         time.sleep(0.05)
     assert not [p for p in pids.values() if os.path.exists(f"/proc/{p}")]

@@ -20,12 +20,18 @@ import pytest
 
 from bridge.testing import ROOT, child_env
 from conftest import run_progress
+from tools.mission import MAX_WALL_TIME_S, STALL_TIMEOUT_S
 from tools.report import read_csv, read_events
+
+pytestmark = [pytest.mark.process, pytest.mark.mission]
 
 #: Rows of telemetry to wait for before injecting (a few simulated seconds in).
 WARM_ROWS = 300
-#: Upper bound on detection plus shutdown, wall seconds (detection is 1 s).
-DETECT_S = 8.0
+#: Upper bound on detection plus shutdown, wall seconds: the launcher waits
+#: up to STALL_TIMEOUT_S for the world's status, then pings each service for
+#: up to half that (tools/mission.py), and stops every process; loose, so that
+#: a loaded machine passes, but far below the run's wall-clock limit.
+DETECT_S = 3 * STALL_TIMEOUT_S + 20.0
 
 
 def start_mission(runs: str, *extra: str) -> subprocess.Popen:
@@ -94,13 +100,13 @@ def test_a_killed_or_frozen_process_ends_the_run_safe_and_named(tmp_path, victim
     t0 = time.monotonic()
     os.kill(pids[victim], signal.SIGKILL if how == "kill" else signal.SIGSTOP)
     try:
-        out, err = proc.communicate(timeout=30)
+        out, err = proc.communicate(timeout=DETECT_S)
     finally:
         if how == "freeze" and alive(pids[victim]):
             os.kill(pids[victim], signal.SIGKILL)
     elapsed = time.monotonic() - t0
     assert proc.returncode == 1, out + err
-    assert elapsed < DETECT_S + 5, elapsed
+    assert elapsed < DETECT_S < MAX_WALL_TIME_S, elapsed
     with open(os.path.join(run_dir, "summary.json"), encoding="utf-8") as fh:
         s = json.load(fh)
     assert s["outcome"] == "failure"

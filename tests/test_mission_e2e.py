@@ -23,6 +23,8 @@ import pytest
 from bridge.testing import ROOT, child_env
 from tools.report import read_csv, read_events, wrap_pi
 
+pytestmark = [pytest.mark.process, pytest.mark.mission]
+
 with open(os.path.join(ROOT, "config", "mission_defaults.json"), encoding="utf-8") as fh:
     DEFAULTS = json.load(fh)
 

@@ -54,21 +54,59 @@ def test_bad_cpu_options_are_refused_by_name(bad, message):
     assert isinstance(ei.value, ValueError)
 
 
-def test_least_busy_cpu_prefers_an_idle_cpu_to_a_busy_one():
-    """A busy loop pinned to one CPU: the sampler must pick another one."""
-    if len(CPUS) < 2:
-        pytest.skip("needs two CPUs")
-    busy = CPUS[-1]
-    hog = subprocess.Popen([sys.executable, "-c", "while True: pass"],
-                           preexec_fn=lambda: os.sched_setaffinity(0, {busy}))
+#: Two readings of /proc/stat, 100 jiffies apart: CPU 1 busy (user 90 + system
+#: 8 + irq 1 + softirq 1 = 100 busy), CPU 0 idle but for 3 of steal.
+STAT_BEFORE = """cpu  2000 0 900 50000 10 5 5 0 0 0
+cpu0 1000 0 400 25000 5 2 3 0 0 0
+cpu1 1000 0 500 25000 5 3 2 0 0 0
+intr 12345 0 0
+ctxt 999
+"""
+STAT_AFTER = """cpu  2090 0 908 50097 10 6 6 3 0 0
+cpu0 1000 0 400 25097 5 2 3 3 0 0
+cpu1 1090 0 508 25000 5 4 3 0 0 0
+intr 12400 0 0
+ctxt 1010
+"""
+
+
+def test_busy_time_is_read_per_cpu_from_proc_stat_text():
+    """Busy = user + nice + system + irq + softirq + steal; the total line,
+    the idle and iowait columns and the other lines are not counted."""
+    assert placement.parse_busy_jiffies(STAT_BEFORE) == {0: 1405, 1: 1505}
+    assert placement.parse_busy_jiffies(STAT_AFTER) == {0: 1408, 1: 1605}
+    assert placement.parse_busy_jiffies("cpu0 1 2 3 4 5 6 7\n") == {0: 1 + 2 + 3 + 6 + 7}   # no steal column
+
+
+def test_the_least_busy_cpu_comes_first_and_ties_go_to_the_highest():
+    a, b = placement.parse_busy_jiffies(STAT_BEFORE), placement.parse_busy_jiffies(STAT_AFTER)
+    assert placement.order_by_load([0, 1], a, b) == [0, 1]        # CPU 1 was busy
+    assert placement.order_by_load([0, 1], b, b) == [1, 0]        # no change: highest first
+    assert placement.order_by_load([0, 1, 2], a, b) == [2, 0, 1]  # CPU 2 not in the readings: 0
+
+
+def test_this_machines_proc_stat_has_every_allowed_cpu():
+    if not os.path.exists("/proc/stat"):
+        pytest.skip("no /proc/stat")
+    with open("/proc/stat", encoding="ascii") as fh:
+        busy = placement.parse_busy_jiffies(fh.read())
+    assert set(CPUS) <= set(busy) and all(v >= 0 for v in busy.values())
+    assert sorted(placement.cpus_by_load(sample_s=0.0)) == CPUS
+
+
+def test_the_claim_folder_is_a_parameter(tmp_path, monkeypatch):
+    monkeypatch.setenv(placement.CLAIM_DIR_ENV, str(tmp_path / "mine"))
+    assert placement.claim_folder() == str(tmp_path / "mine")
+    fd = placement.claim(CPUS[0])
     try:
-        picks = [placement.least_busy_cpu(sample_s=0.1) for _ in range(3)]
+        assert os.path.exists(tmp_path / "mine" / f"cpu{CPUS[0]}.lock")
     finally:
-        hog.kill()
-        hog.wait()
-    assert picks.count(busy) <= 1, picks
+        placement.release(fd)
+    monkeypatch.setenv(placement.CLAIM_DIR_ENV, "")
+    assert placement.claim_folder() == placement.CLAIM_DIR
 
 
+@pytest.mark.process
 def test_launcher_pins_every_child_and_not_itself(tmp_path):
     cpu = CPUS[-1]
     before = os.sched_getaffinity(0)
@@ -87,6 +125,7 @@ def test_launcher_pins_every_child_and_not_itself(tmp_path):
         launcher.stop_all(grace_s=0.5)
 
 
+@pytest.mark.process
 def test_unpinned_launcher_leaves_children_on_every_cpu(tmp_path):
     launcher = Launcher(str(tmp_path))
     proc = launcher.spawn("probe", [sys.executable, "-c",
@@ -119,6 +158,7 @@ def test_auto_skips_a_cpu_another_run_holds(tmp_path):
             placement.release(fd)
 
 
+@pytest.mark.process
 def test_a_claim_dies_with_its_process(tmp_path):
     claims = str(tmp_path / "claims")
     cpu = CPUS[-1]

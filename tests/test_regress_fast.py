@@ -13,6 +13,8 @@ import pytest
 from tools import regress
 from tools.runcase import edit_mission_text
 
+pytestmark = [pytest.mark.process, pytest.mark.mission]
+
 
 @pytest.fixture(scope="module")
 def verdicts(tmp_path_factory):

@@ -21,7 +21,7 @@ import zmq
 from bridge import schema as pyschema
 from bridge.testing import ROOT
 
-pytestmark = pytest.mark.skipif(shutil.which("swipl") is None, reason="swipl not installed")
+pytestmark = [pytest.mark.process, pytest.mark.skipif(shutil.which("swipl") is None, reason="swipl not installed")]
 
 PROLOG = os.path.join(ROOT, "bridge", "prolog")
 

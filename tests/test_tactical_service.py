@@ -10,6 +10,8 @@ import pytest
 from bridge.client import Client
 from bridge.testing import start_service, stop
 
+pytestmark = pytest.mark.process
+
 HOLD_PROBE_S = 0.4
 
 

@@ -31,6 +31,8 @@ from bridge.zygote import LOST_STATUS, PRELOAD, Zygote, ZygoteChild
 from tools import runcase
 from tools.report import read_csv
 
+pytestmark = pytest.mark.process
+
 PROBE = "tests.peers.zygote_probe"
 #: Telemetry rows (0.1 s each) to wait for before a fault is injected.
 WARM_ROWS = 100

@@ -45,8 +45,13 @@ MAX_WALL_TIME_S = 600.0
 LAUNCHER_OFF_RUN_CPUS = True
 #: Default time without a tick before the run is declared stalled and the
 #: frozen process is looked for, s (wall clock, in lockstep as in real time:
-#: a frozen process stops simulated time itself).
-STALL_TIMEOUT_S = 1.0
+#: a frozen process stops simulated time itself). Generous, so that a loaded
+#: machine that keeps a live process off its CPU for a while is not taken for
+#: a fault: in lockstep nothing is lost by waiting. A frozen Python level is
+#: usually found sooner, when the world stops because a level stopped
+#: answering it (sim.service.PEER_TIMEOUT_S); also the reply timeout of the
+#: launcher's status requests, and twice that of its pings (`frozen`).
+STALL_TIMEOUT_S = 10.0
 #: Default period of the launcher's liveness checks, s.
 MONITOR_PERIOD_S = 0.1
 #: The launcher's poll of its children while a run goes on, s.
@@ -233,6 +238,9 @@ def monitor(launcher: Launcher, strat, deadline: float, stall_timeout_s: float) 
                 if strat.poll() is None and "mission ended" not in st["reason"]:
                     time.sleep(0.2)
                     if strat.poll() is None:
+                        if "stopped answering" in st["reason"]:     # name the level that froze
+                            return died() or frozen(launcher, "strategic", f"world stopped: {st['reason']}",
+                                                    stall_timeout_s)
                         return f"world stopped: {st['reason']}"
             elif st["tick"] != last_tick:
                 last_tick, last_progress = st["tick"], now
@@ -244,10 +252,11 @@ def monitor(launcher: Launcher, strat, deadline: float, stall_timeout_s: float) 
     return ""
 
 
-def frozen(launcher: Launcher, suspect: str, why: str, timeout_s: float) -> str:
-    """Name the frozen process: the first of the Python services, leaves first
-    (a frozen execution level also blocks the tactical level and the world), that
-    does not answer a ping; ``suspect`` if every one answers."""
+def silent(launcher: Launcher, timeout_s: float) -> str:
+    """The first of the Python services, leaves first (a frozen execution level
+    also blocks the tactical level and the world), that does not answer a ping
+    within ``timeout_s / 2``, as a cause (``process frozen: ...``, or ``process
+    died: ...`` if it died meanwhile); '' if every one answers."""
     for name in ("execution", "tactical", "sim"):
         try:
             launcher.ping(name, timeout_s=timeout_s / 2, retries=0)
@@ -255,7 +264,13 @@ def frozen(launcher: Launcher, suspect: str, why: str, timeout_s: float) -> str:
             if not launcher.alive().get(name, True):      # it died meanwhile: say so
                 return f"process died: {name} ({launcher.tail_log(name)})"
             return f"process frozen: {name} (no answer to ping in {timeout_s / 2} s)"
-    return f"process frozen: {suspect} ({why})"
+    return ""
+
+
+def frozen(launcher: Launcher, suspect: str, why: str, timeout_s: float) -> str:
+    """Name the frozen process: the first `silent` one; ``suspect`` if every
+    one answers."""
+    return silent(launcher, timeout_s) or f"process frozen: {suspect} ({why})"
 
 
 def log_launcher_fault(run_dir: str, cause: str, sim_status: dict) -> None:
@@ -325,6 +340,8 @@ def execute_run(run_dir: str, mission_path: str, mission_name: str, tank: str, s
         elif not cause:
             cause = {EXIT_FAILURE: "mission failed", EXIT_TRANSPORT: "strategic level lost the tactical level"
                      }.get(strategic_status, f"strategic level exited with status {strategic_status}")
+            if strategic_status == EXIT_TRANSPORT:      # name the level that stopped answering
+                cause = silent(launcher, stall_timeout_s) or cause
         # the world stops ticking right after the end directive; wait for it
         end_wait = time.monotonic() + WORLD_END_WAIT_S
         while time.monotonic() < end_wait:
