@@ -39,6 +39,7 @@
 :- use_module(library(lists)).
 :- use_module(library(apply)).
 :- use_module(library(http/json)).
+:- use_module(search_paths).
 
 /** <module> Eq 27 completion test
 
@@ -55,16 +56,12 @@ positive integer number of consecutive fixes.
 A Sigma is a dict sigma{x: SigX, y: SigY, psi: SigPsi} (m, m, rad).
 */
 
-:- dynamic strategic_dir/1.
-:- prolog_load_context(directory, Dir), retractall(strategic_dir(_)),
-   asserta(strategic_dir(Dir)).
-
 %!  mission_defaults(-Defaults:dict) is det.
 %
 %   Defaults is the JSON object of config/mission_defaults.json (keys as
 %   atoms).  The file is found as $PHOENIX_ROOT/config/mission_defaults.json
-%   when that environment variable is set, else relative to this module
-%   (../config/).  Raises existence_error(file, Path) if it is missing.
+%   when that environment variable is set, else in the repository
+%   (search_paths:project_root/1).  Raises existence_error(file, Path) if it is missing.
 
 mission_defaults(Defaults) :-
     defaults_file(File),
@@ -77,12 +74,7 @@ mission_defaults(Defaults) :-
                        close(In)).
 
 defaults_file(File) :-
-    (   getenv('PHOENIX_ROOT', Root), Root \== ''
-    ->  true
-    ;   strategic_dir(Dir),
-        directory_file_path(Dir, '..', Root0),
-        absolute_file_name(Root0, Root, [file_type(directory)])
-    ),
+    project_root(Root),
     directory_file_path(Root, 'config/mission_defaults.json', File).
 
 %!  completion_defaults(-Completion:dict) is det.

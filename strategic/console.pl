@@ -33,7 +33,10 @@
 :- use_module(mission).
 :- use_module(executive).
 :- use_module(driver).
-:- use_module('../bridge/prolog/bridge_client').
+:- use_module(search_paths).
+:- use_module(error_text).
+:- use_module(tank).
+:- use_module(phoenix(bridge/prolog/bridge_client)).
 
 /** <module> Console: run a mission in a thread, query it from the prompt
 
@@ -105,18 +108,12 @@ mission_thread(Mission, Endpoint, Dir) :-
                       [observer(publish), stop_requested(stop_request)],
                       Outcome0),
           E,
-          ( message_to_string(E, Msg), Outcome0 = failure(Msg) )),
+          ( error_text(E, Msg), Outcome0 = failure(Msg) )),
     (   Outcome0 = transport_error(Msg1) -> Outcome = failure(Msg1) ; Outcome = Outcome0 ),
     with_mutex(phoenix_console,
                ( retractall(published_outcome(_)),
                  assertz(published_outcome(Outcome)) )),
     format(user_error, "~nmission ~w ended: ~q~n", [Mission.name, Outcome]).
-
-message_to_string(E, S) :-
-    (   E = error(Formal, _), catch(phrase(prolog:error_message(Formal), Lines), _, fail)
-    ->  with_output_to(string(S), print_message_lines(current_output, '', Lines))
-    ;   format(string(S), "~q", [E])
-    ).
 
 publish(State) :-
     with_mutex(phoenix_console,
@@ -225,11 +222,6 @@ run_dir(Dir) :-
 
 env_tank(Tank) :-
     (   getenv('PHOENIX_TANK', S), S \== ''
-    ->  split_string(S, ",", " ", Parts),
-        (   length(Parts, 5),
-            maplist([P, N]>>catch(number_string(N, P), _, fail), Parts, [A, B, C, D, E])
-        ->  Tank = tank(A, B, C, D, E)
-        ;   domain_error(tank_xmin_xmax_ymin_ymax_sonarx, S)
-        )
+    ->  tank_string(S, Tank)
     ;   default_tank(Tank)
     ).

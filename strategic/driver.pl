@@ -14,8 +14,10 @@
 :- use_module(library(apply)).
 :- use_module(library(filesex)).
 :- use_module(library(http/json)).
+:- use_module(search_paths).
+:- use_module(error_text).
 :- use_module(executive).
-:- use_module('../bridge/prolog/bridge_client').
+:- use_module(phoenix(bridge/prolog/bridge_client)).
 
 /** <module> Mission driver (transport and logging)
 
@@ -61,7 +63,7 @@ run_mission(Mission, Endpoint, RunDir, Module:Options, Outcome) :-
     must_be(list, Options),
     driver_parameter(event_timeout_s, T0),
     option(timeout(Timeout), Options, T0),
-    must_be(positive_number, Timeout),
+    (   number(Timeout), Timeout > 0 -> true ; type_error(positive_number, Timeout) ),
     (   option(observer(Obs0), Options) -> Obs = Module:Obs0 ; Obs = none ),
     (   option(stop_requested(St0), Options) -> Stop = Module:St0 ; Stop = fail ),
     make_directory_path(RunDir),
@@ -98,15 +100,6 @@ transport_failure(E, _, _, _, _) :-
 transport_error(error(bridge_timeout(_, _), _)).
 transport_error(error(bridge_refused(_, _), _)).
 transport_error(error(bridge_error(_, _), _)).
-
-%   error_text(+Error, -Text): the message of a bridge error as a string
-error_text(error(Formal, _), Text) :-
-    (   catch(phrase(prolog:error_message(Formal), Lines), _, fail)
-    ->  with_output_to(string(Text0),
-                       print_message_lines(current_output, '', Lines)),
-        split_string(Text0, "", " \n", [Text])
-    ;   format(string(Text), "~q", [Formal])
-    ).
 
 loop(C, Log, Obs, Stop, S0, D0, S) :-
     bridge_request(C, D0, Ev),

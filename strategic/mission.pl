@@ -27,7 +27,9 @@
 :- use_module(library(pairs)).
 :- use_module(library(readutil)).
 :- use_module(library(ugraphs)).
+:- use_module(search_paths).
 :- use_module(completion).
+:- use_module(error_text).
 
 /** <module> Mission loading and validation
 
@@ -63,8 +65,30 @@ printed as File:Line: Message.
 %     - max_depth_m (1.8): deepest allowed dive depth (the tank's usable
 %       depth); a depth must lie in 0..max_depth_m.
 
+%     - max_file_bytes (10485760): a larger mission file is refused
+%       unread (10 MiB).
+%     - max_clauses (2000): reading stops, with an error at its line, at
+%       the clause after this many (a mission has a handful of facts).
+%     - max_errors (100): reading stops after this many errors.
+%     - max_list_length (64): a longer option or successor list is refused
+%       unchecked (a valid one has fewer elements than there are option
+%       names or outcomes).
+%     - max_message_chars (400): a longer error message is cut there (it
+%       may quote a large term of the file).
+%     - max_located_chars (65536): the errors of a longer clause are
+%       given at its first line, not at the line of the part at fault.
+%
+%   The limits bound the validator's work: any file is read, checked and
+%   refused or accepted in time linear in its size.
+
 mission_parameter(wall_margin_m, 0.05).
 mission_parameter(max_depth_m, 1.8).
+mission_parameter(max_file_bytes, 10485760).
+mission_parameter(max_clauses, 2000).
+mission_parameter(max_errors, 100).
+mission_parameter(max_list_length, 64).
+mission_parameter(max_message_chars, 400).
+mission_parameter(max_located_chars, 65536).
 
 %!  default_tank(-Tank) is det.
 %
@@ -150,16 +174,6 @@ mission_file(Spec, File) :-
     ;   existence_error(mission, Spec)
     ).
 
-:- dynamic strategic_dir/1.
-:- prolog_load_context(directory, Dir), retractall(strategic_dir(_)),
-   asserta(strategic_dir(Dir)).
-
-project_root(Root) :-
-    (   getenv('PHOENIX_ROOT', Root), Root \== ''
-    ->  true
-    ;   strategic_dir(Dir),
-        file_directory_name(Dir, Root)
-    ).
 
 %!  mission_phase(+Mission, ?Name, -Phase) is semidet.
 %
@@ -208,9 +222,8 @@ mission_check(File0, Tank, Mission, Errors) :-
     ->  true
     ;   existence_error(file, File)
     ),
-    read_clauses(File, Clauses, ReadErrors),
     Ctx = ctx(File, Tank),
-    check_clauses(Clauses, Ctx, Facts, ClauseErrors),
+    read_and_check_clauses(File, Ctx, Facts, ReadErrors, ClauseErrors),
     (   ReadErrors == []
     ->  global_checks(Facts, Ctx, GlobalErrors)
     ;   GlobalErrors = []           % a clause is missing: graph checks would mislead
@@ -243,35 +256,61 @@ check_tank(Tank) :-
                  *            READING           *
                  *******************************/
 
-%   read_clauses(+File, -Clauses, -Errors)
-%   Clauses is a list of clause(Term, Line, Pos, Offsets); nothing is
-%   executed.  Offsets is the list of character offsets of newlines, used
-%   to turn subterm positions into line numbers.
+%   read_and_check_clauses(+File, +Ctx, -Facts, -ReadErrors, -ClauseErrors)
+%   Read every clause of File (read_clauses/4) and check each one
+%   (check_clauses/5), on one stream.
 
-read_clauses(File, Clauses, Errors) :-
-    read_file_to_string(File, Text, [encoding(utf8)]),
-    newline_offsets(Text, Offsets),
-    setup_call_cleanup(
-        open(File, read, In, [encoding(utf8)]),
-        read_all(In, File, Offsets, Clauses, Errors),
-        close(In)).
+read_and_check_clauses(File, Ctx, Facts, ReadErrors, ClauseErrors) :-
+    size_file(File, Bytes),
+    mission_parameter(max_file_bytes, MaxBytes),
+    (   Bytes > MaxBytes
+    ->  Facts = [], ClauseErrors = [],
+        format(string(Msg), "the file has ~D bytes, more than the ~D a mission file may have",
+               [Bytes, MaxBytes]),
+        ReadErrors = [mission_error(File, 1, Msg)]
+    ;   setup_call_cleanup(
+            open(File, read, In, [encoding(utf8), reposition(true)]),
+            ( read_clauses(In, File, Clauses, ReadErrors),
+              check_clauses(Clauses, In, Ctx, Facts, ClauseErrors) ),
+            close(In))
+    ).
 
-newline_offsets(Text, Offsets) :-
-    findall(I, sub_string(Text, I, 1, _, "\n"), Offsets).
+%   read_clauses(+In, +File, -Clauses, -Errors)
+%   Clauses is a list of clause(Term, Line, Start-End, none) (Start the
+%   stream position of the term, End the character count after it);
+%   nothing is executed.  Reading stops at the clause after max_clauses,
+%   after max_errors errors, or at an error that is not a syntax error
+%   (the stream cannot be trusted after it).  The terms are read without
+%   their subterm positions (costly for a large term); check_clauses/5
+%   reads the clauses that are not too long again with them.
 
-read_all(In, File, Offsets, Clauses, Errors) :-
-    catch(read_term(In, T, [ term_position(TP), subterm_positions(SP),
-                             variable_names(Vs), syntax_errors(error) ]),
+read_clauses(In, File, Clauses, Errors) :-
+    read_all(In, File, 0, 0, Clauses, Errors).
+
+%   read_all(+In, +File, +NClauses, +NErrors, -Clauses, -Errors)
+read_all(In, File, NC, NE, Clauses, Errors) :-
+    mission_parameter(max_errors, MaxE),
+    mission_parameter(max_clauses, MaxC),
+    catch(read_term(In, T, [ term_position(TP), variable_names(Vs), syntax_errors(error) ]),
           E, true),
     (   nonvar(E)
     ->  syntax_error_line(E, File, In, Line, Msg),
         Errors = [mission_error(File, Line, Msg)|Errors1],
-        (   at_end_of_stream(In)
+        NE1 is NE + 1,
+        (   ( E \= error(syntax_error(_), _) ; at_end_of_stream(In) )
         ->  Clauses = [], Errors1 = []
-        ;   read_all(In, File, Offsets, Clauses, Errors1)
+        ;   NE1 >= MaxE
+        ->  Clauses = [], too_many_errors(File, In, Errors1)
+        ;   read_all(In, File, NC, NE1, Clauses, Errors1)
         )
     ;   T == end_of_file
     ->  Clauses = [], Errors = []
+    ;   stream_position_data(line_count, TP, Line),
+        NC >= MaxC
+    ->  Clauses = [],
+        format(string(Msg), "more than ~D clauses: reading stopped here (a mission has a handful of facts)",
+               [MaxC]),
+        Errors = [mission_error(File, Line, Msg)]
     ;   stream_position_data(line_count, TP, Line),
         (   Vs \== []
         ->  maplist([N=_, N]>>true, Vs, Names),
@@ -279,12 +318,24 @@ read_all(In, File, Offsets, Clauses, Errors) :-
             format(string(Msg), "variables are not allowed in a mission file (~w)",
                    [NamesA]),
             Errors = [mission_error(File, Line, Msg)|Errors1],
+            NE1 is NE + 1,
             Clauses = Clauses1
-        ;   Clauses = [clause(T, Line, SP, Offsets)|Clauses1],
-            Errors = Errors1
+        ;   character_count(In, End),
+            Clauses = [clause(T, Line, TP-End, none)|Clauses1],
+            Errors = Errors1,
+            NE1 = NE
         ),
-        read_all(In, File, Offsets, Clauses1, Errors1)
+        NC1 is NC + 1,
+        (   NE1 >= MaxE
+        ->  Clauses1 = [], too_many_errors(File, In, Errors1)
+        ;   read_all(In, File, NC1, NE1, Clauses1, Errors1)
+        )
     ).
+
+too_many_errors(File, In, [mission_error(File, Line, Msg)]) :-
+    line_count(In, Line),
+    mission_parameter(max_errors, MaxE),
+    format(string(Msg), "~D errors: reading stopped here", [MaxE]).
 
 syntax_error_line(error(syntax_error(What), Ctx), _File, In, Line, Msg) :- !,
     (   Ctx = file(_, L, _, _) -> Line = L
@@ -294,21 +345,51 @@ syntax_error_line(error(syntax_error(What), Ctx), _File, In, Line, Msg) :- !,
     format(string(Msg), "syntax error: ~w", [What]).
 syntax_error_line(E, File, In, Line, Msg) :-
     line_count(In, Line),
-    message_to_codes(E, Codes),
-    format(string(Msg), "cannot read ~w: ~s", [File, Codes]).
+    error_text(E, Text),
+    format(string(Msg), "cannot read ~w: ~s", [File, Text]).
 
-message_to_codes(E, Codes) :-
-    message_to_codes(E, [], Codes0), !, Codes = Codes0.
-message_to_codes(E, Codes) :-
-    format(codes(Codes), "~q", [E]).
+%   with_positions(+Clause, +In, -Located)
+%   Clause read again from In with its subterm positions, as
+%   clause(Term, Line, SubPos, lines_of(0, Line, NLs)): NLs holds the
+%   offsets of the clause text's newlines, as the arguments of one
+%   compound for a binary search (pos_line/4).  Fails for a clause longer
+%   than max_located_chars (its errors stay at its first line).
+
+with_positions(clause(_, Line, TP-End, none), In, clause(T, Line, SP, lines_of(0, Line, NLs))) :-
+    stream_position_data(char_count, TP, Start),
+    Len is End - Start,
+    mission_parameter(max_located_chars, Max),
+    Len =< Max,
+    set_stream_position(In, TP),
+    read_string(In, Len, Text),
+    findall(I, sub_string(Text, I, 1, _, "\n"), Offs),
+    compound_name_arguments(NLs, nl, Offs),
+    term_string(T, Text, [subterm_positions(SP)]).
 
 %   Line of a subterm position; Default when the position is unknown.
-pos_line(Pos, Offsets, Default, Line) :-
-    (   compound(Pos), arg(1, Pos, From), integer(From)
-    ->  include([O]>>(O < From), Offsets, Before),
-        length(Before, N),
-        Line is N + 1
+pos_line(_, none, Default, Line) :- !,
+    Line = Default.
+pos_line(Pos, lines_of(Start, Line0, NLs), Default, Line) :-
+    (   compound(Pos), arg(1, Pos, From), integer(From), From >= Start
+    ->  Rel is From - Start,
+        compound_name_arity(NLs, _, N),
+        count_below(NLs, Rel, 0, N, Before),
+        Line is Line0 + Before
     ;   Line = Default
+    ).
+
+%   count_below(+NLs, +Rel, +Lo, +Hi, -Count): Count arguments of the
+%   ascending NLs are < Rel, knowing that it lies in Lo..Hi.
+count_below(_, _, Lo, Hi, Count) :-
+    Lo >= Hi, !,
+    Count = Lo.
+count_below(NLs, Rel, Lo, Hi, Count) :-
+    Mid is (Lo + Hi) // 2,
+    I is Mid + 1,
+    arg(I, NLs, Off),
+    (   Off < Rel
+    ->  count_below(NLs, Rel, I, Hi, Count)
+    ;   count_below(NLs, Rel, Lo, Mid, Count)
     ).
 
 arg_pos(term_position(_, _, _, _, Args), N, P) :- !,
@@ -332,10 +413,14 @@ elem_pos(Elems, I, P) :-
 
 %   Facts: a list of fact(Kind, Line, Data) for the global checks.
 
-check_clauses([], _, [], []).
-check_clauses([C|Cs], Ctx, Facts, Errors) :-
+%   check_clauses(+Clauses, +In, +Ctx, -Facts, -Errors): each clause no
+%   longer than max_located_chars is read again with its subterm
+%   positions, so that each error names the line of the part it is about.
+check_clauses([], _, _, [], []).
+check_clauses([C0|Cs], In, Ctx, Facts, Errors) :-
+    (   with_positions(C0, In, C) -> true ; C = C0 ),
     check_clause(C, Ctx, Facts, Facts1, Errors, Errors1),
-    check_clauses(Cs, Ctx, Facts1, Errors1).
+    check_clauses(Cs, In, Ctx, Facts1, Errors1).
 
 check_clause(clause(T, Line, _, _), ctx(File, _), Fs, Fs, [E|Es], Es) :-
     T = (:- Body), !,
@@ -365,11 +450,30 @@ mission_clause(completion(_)).
 mission_clause(initial(_)).
 mission_clause(phase(_, _, _, _)).
 
-%   err(+Sub, +Pos, +Ctx, +Format, +Args)// : one error at the line of Pos
+%   err(+Sub, +Pos, +Ctx, +Format, +Args)// : one error at the line of Pos;
+%   the terms of the file in Args are quoted at most 6 deep,
+%   the message is cut at max_message_chars.
 err(sub(Line, _, Offs), Pos, ctx(File, _), Fmt, Args) -->
     { pos_line(Pos, Offs, Line, L),
-      format(string(M), Fmt, Args) },
+      maplist(shallow(6), Args, Args1),
+      format(string(M0), Fmt, Args1),
+      mission_parameter(max_message_chars, Max),
+      (   string_length(M0, Len), Len > Max
+      ->  sub_string(M0, 0, Max, _, M1), string_concat(M1, " ...", M)
+      ;   M = M0
+      ) },
     [ mission_error(File, L, M) ].
+
+%   shallow(+Depth, +Term, -Shallow): Term with its subterms deeper than
+%   Depth replaced by '...' (a term of the file can be nested very deep).
+shallow(_, T, T) :-
+    \+ compound(T), !.
+shallow(0, _, '...') :- !.
+shallow(D, T, S) :-
+    D1 is D - 1,
+    compound_name_arguments(T, N, As),
+    maplist(shallow(D1), As, As1),
+    compound_name_arguments(S, N, As1).
 
 subpos(sub(_, SP, _), N, P) :- arg_pos(SP, N, P).
 
@@ -383,9 +487,10 @@ check_fact(completion(Opts), Sub, Ctx, [fact(completion, Line, Opts)|Fs], Fs) --
 check_fact(initial(P), Sub, Ctx, [fact(initial, Line, P)|Fs], Fs) -->
     { Sub = sub(Line, _, _) },
     (   { atom(P) } -> [] ; err(Sub, none, Ctx, "initial phase must be an atom, found ~q", [P]) ).
-check_fact(phase(Name, Cmd, Opts, Succs), Sub, Ctx,
+check_fact(phase(Name, Cmd, Opts, Succs0), Sub, Ctx,
            [fact(phase, Line, phase(Name, Cmd, Opts, Succs, SuccLines))|Fs], Fs) -->
     { Sub = sub(Line, _, Offs),
+      (   long_list(Succs0) -> Succs = too_long ; Succs = Succs0 ),   % refused below
       subpos(Sub, 1, NP), subpos(Sub, 2, CP), subpos(Sub, 3, OP), subpos(Sub, 4, SP)
     },
     (   { atom(Name) }
@@ -397,8 +502,20 @@ check_fact(phase(Name, Cmd, Opts, Succs), Sub, Ctx,
     ),
     check_command(Cmd, CP, Sub, Ctx),
     check_option_list(Opts, OP, phase_option(Cmd), "phase option", Sub, Ctx),
-    check_successors(Succs, SP, Name, Cmd, Opts, Sub, Ctx),
+    check_successors(Succs0, SP, Name, Cmd, Opts, Sub, Ctx),
     { succ_lines(Succs, SP, Offs, Line, SuccLines) }.
+
+%   long_list(+List): a proper list longer than max_list_length
+long_list(List) :-
+    is_list(List),
+    mission_parameter(max_list_length, Max),
+    length(List, N),
+    N > Max.
+
+%   too_long(+List, +Pos, +What, +Sub, +Ctx)// : the error for a long_list/1
+too_long(List, Pos, What, Sub, Ctx) -->
+    { length(List, N), mission_parameter(max_list_length, Max) },
+    err(Sub, Pos, Ctx, "~s list has ~D elements, more than ~D", [What, N, Max]).
 
 succ_lines(Succs, SP, Offs, Line, Lines) :-
     (   is_list(Succs)
@@ -410,7 +527,9 @@ succ_lines(Succs, SP, Offs, Line, Lines) :-
 
 %   Options: a proper list of Name(Value) terms known by Kind, no duplicates
 check_option_list(Opts, Pos, Kind, What, Sub, Ctx) -->
-    (   { is_list(Opts) }
+    (   { long_list(Opts) }
+    ->  too_long(Opts, Pos, What, Sub, Ctx)
+    ;   { is_list(Opts) }
     ->  { elem_positions(Pos, Elems) },
         check_options(Opts, 1, Elems, Kind, What, [], Sub, Ctx)
     ;   err(Sub, Pos, Ctx, "~s list expected, found ~q", [What, Opts])
@@ -549,10 +668,12 @@ too_close(_, PY, _, _, Y0, _, Mg, W) :- PY - Y0 < Mg, format(atom(W), 'Y = ~w', 
 too_close(_, PY, _, _, _, Y1, Mg, W) :- Y1 - PY < Mg, format(atom(W), 'Y = ~w', [Y1]).
 
 check_successors(Succs, Pos, Name, Cmd, Opts, Sub, Ctx) -->
-    (   { is_list(Succs) }
+    (   { long_list(Succs) }
+    ->  too_long(Succs, Pos, "successor", Sub, Ctx)
+    ;   { is_list(Succs) }
     ->  { elem_positions(Pos, Elems) },
         check_succ_elems(Succs, 1, Elems, [], Sub, Ctx),
-        (   { known_command(Cmd), is_list(Opts) }
+        (   { known_command(Cmd), is_list(Opts), \+ long_list(Opts) }
         ->  { command_outcomes(Cmd, Opts, Required, Possible),
               command_kind(Cmd, Kind),
               findall(O, member((O -> _), Succs), Routed)

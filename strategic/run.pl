@@ -14,31 +14,46 @@
 :- use_module(library(error)).
 :- use_module(library(lists)).
 :- use_module(library(apply)).
+:- use_module(library(main), [argv_options/4]).
+:- use_module(search_paths).
 :- use_module(mission).
 :- use_module(paths).
+:- use_module(tank).
 
 :- initialization(main, main).
 
-% The driver (and with it the ZeroMQ foreign library) is loaded only when
-% a mission is run, so that --validate-only and --paths need no sockets.
-:- dynamic run_dir/1.
-:- prolog_load_context(directory, D), retractall(run_dir(_)), asserta(run_dir(D)).
-
 %!  main is det.
 %
-%   Entry point: parse the command line (current_prolog_flag(argv)),
+%   Entry point: parse the command line (current_prolog_flag(argv), with
+%   library(main)'s argv_options/4 and the options of opt_type/3),
 %   validate, then --validate-only, --paths or run the mission; halts with
 %   the exit code documented at the top of this file.
 
 main :-
     current_prolog_flag(argv, Argv),
-    catch(parse_args(Argv, Opts), error(usage(Msg), _),
+    argv_options(Argv, Positional, Opts0, [on_error(halt(2))]),
+    catch(check_args(Positional, Opts0, Opts), error(usage(Msg), _),
           ( usage(Usage),
             format(user_error, "run.pl: ~s~n~s~n", [Msg, Usage]),
             halt(2) )),
     run(Opts).
 
 usage("usage: swipl strategic/run.pl --mission FILE [--tactical ENDPOINT --run-dir DIR] [--tank Xmin,Xmax,Ymin,Ymax,SonarX] [--validate-only] [--paths]").
+
+% The options (argv_options/4 reads --run-dir as run_dir, and so on).
+opt_type(mission,       mission,       atom).
+opt_type(tactical,      tactical,      atom).
+opt_type(run_dir,       run_dir,       atom).
+opt_type(tank,          tank,          string).
+opt_type(validate_only, validate_only, boolean).
+opt_type(paths,         paths,         boolean).
+
+opt_help(mission,       "mission file, or a name in missions/").
+opt_help(tactical,      "endpoint of the tactical level").
+opt_help(run_dir,       "run folder (events.jsonl)").
+opt_help(tank,          "Xmin,Xmax,Ymin,Ymax,SonarX (m) of the tank poses are checked against").
+opt_help(validate_only, "validate the mission and exit").
+opt_help(paths,         "print the mission's outcome paths as JSON and exit").
 
 run(Opts) :-
     memberchk(mission(Spec), Opts),
@@ -65,9 +80,9 @@ run(Opts) :-
         format(user_error, "run.pl: --tactical and --run-dir are needed to run a mission~n~s~n", [U]),
         halt(2)
     ),
-    run_dir(Here),
-    directory_file_path(Here, driver, DriverFile),
-    use_module(DriverFile),
+    % the driver (and with it the ZeroMQ foreign library) is loaded only
+    % when a mission is run, so that --validate-only and --paths need no sockets
+    use_module(phoenix(strategic/driver)),
     driver:run_mission(Mission, Endpoint, Dir, [], Outcome),
     report(Outcome, Code),
     halt(Code).
@@ -79,37 +94,29 @@ report(failure(Cause), 1) :-
 report(transport_error(Msg), 3) :-
     format(user_error, "transport error: ~s~n", [Msg]).
 
-%   parse_args(+Argv, -Options); throws error(usage(Message), _)
-parse_args(Argv, Opts) :-
-    parse(Argv, Opts0),
+%   check_args(+Positional, +Options0, -Options): Options0 with the tank
+%   text read and `true` flags as plain atoms; throws error(usage(Message), _)
+check_args(Positional, Opts0, Opts) :-
+    (   Positional == []
+    ->  true
+    ;   Positional = [A|_],
+        usage_error("unknown argument ~w", [A])
+    ),
     (   memberchk(mission(_), Opts0)
-    ->  Opts = Opts0
+    ->  true
     ;   usage_error("--mission FILE is required", [])
-    ).
+    ),
+    foldl(check_opt, Opts0, Opts1, []),
+    Opts = Opts1.
 
-parse([], []).
-parse(['--mission', F|T], [mission(F)|Os]) :- !, parse(T, Os).
-parse(['--tactical', E|T], [tactical(E)|Os]) :- !, parse(T, Os).
-parse(['--run-dir', D|T], [run_dir(D)|Os]) :- !, parse(T, Os).
-parse(['--tank', S|T], [tank(Tank)|Os]) :- !, parse_tank(S, Tank), parse(T, Os).
-parse(['--validate-only'|T], [validate_only|Os]) :- !, parse(T, Os).
-parse(['--paths'|T], [paths|Os]) :- !, parse(T, Os).
-parse([A|_], _) :-
-    (   memberchk(A, ['--mission', '--tactical', '--run-dir', '--tank'])
-    ->  usage_error("~w needs a value", [A])
-    ;   usage_error("unknown argument ~w", [A])
-    ).
-
-parse_tank(S, tank(X0, X1, Y0, Y1, Sx)) :-
-    split_string(S, ",", " ", Parts),
-    (   length(Parts, 5),
-        maplist([P, N]>>catch(number_string(N, P), _, fail), Parts, [X0, X1, Y0, Y1, Sx])
-    ->  (   X0 < X1, Y0 < Y1, Sx >= 0
-        ->  true
-        ;   usage_error("--tank ~w: need Xmin < Xmax, Ymin < Ymax, SonarX >= 0 (m)", [S])
-        )
-    ;   usage_error("--tank ~w: expected five numbers Xmin,Xmax,Ymin,Ymax,SonarX (m)", [S])
-    ).
+check_opt(tank(S), [tank(Tank)|T], T) :- !,
+    catch(tank_string(S, Tank), error(domain_error(tank_text, _), _),
+          usage_error("--tank ~w: expected five numbers Xmin,Xmax,Ymin,Ymax,SonarX (m) with Xmin < Xmax, Ymin < Ymax, SonarX >= 0", [S])).
+check_opt(validate_only(true), [validate_only|T], T) :- !.
+check_opt(paths(true), [paths|T], T) :- !.
+check_opt(validate_only(false), T, T) :- !.
+check_opt(paths(false), T, T) :- !.
+check_opt(O, [O|T], T).
 
 usage_error(Fmt, Args) :-
     format(string(Msg), Fmt, Args),

@@ -79,20 +79,15 @@ check_options([H|T]) :-
     (   H = timeout(S)
     ->  (   S == infinite
         ->  true
-        ;   must_be(positive_number, S)
+        ;   number(S), S > 0
+        ->  true
+        ;   type_error(positive_number, S)
         )
     ;   H = retries(N)
     ->  must_be(nonneg, N)
     ;   domain_error(bridge_option, H)
     ),
     check_options(T).
-
-% The type positive_number for must_be/2 (a number > 0).  Other modules
-% (strategic/driver.pl) rely on it being defined once this module is loaded.
-:- multifile error:has_type/2.
-error:has_type(positive_number, X) :-
-    number(X),
-    X > 0.
 
 timeout_ms(infinite, infinite) :- !.
 timeout_ms(Seconds, Ms) :-
