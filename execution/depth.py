@@ -1,7 +1,7 @@
 """Depth hold on the vertical thrusters.
 
 The paper holds depth "by a separate controller" and gives no heave model;
-we use the ASSUMED model of PAPER_NOTES section 1 (``[heave]`` of
+we use the ASSUMED model of docs/MODEL.md section 8 (``[heave]`` of
 config/vehicle.toml), depth d positive down, heave rate w = ddot:
 
     M_z wdot = -b_z w|w| + 2 alpha_z v_vert|v_vert|     (v_vert > 0 pushes down)

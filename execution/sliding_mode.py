@@ -1,6 +1,6 @@
 """Sliding-mode pose control, eqs 8-18 of Marco & Healey (AUV '96).
 
-The consistent form derived in PAPER_NOTES section 2 (errors are commanded
+The consistent form of docs/MODEL.md section 3 (errors are commanded
 minus actual, S1 = I, S2 = diag(lambda)):
 
 - tracking errors (eqs 8, 9): z~ = z_com - z, zdot~ = zdot_com - zdot with
@@ -10,7 +10,7 @@ minus actual, S1 = I, S2 = diag(lambda)):
 - surface (eq 10): sigma = h x~ + S2 z~ = zdot~ + S2 z~;
 - reaching law (eq 13 with the boundary layer): sigmadot = -F,
   F_i = eta_i sat(sigma_i / phi_i) (or tanh(sigma_i / phi_i));
-- control (eqs 14-17; eq 18 printed with flipped signs, see the notes):
+- control (eqs 14-17; eq 18 printed with flipped signs, docs/MODEL.md section 3):
 
       u = g^-1 [ M xdot_com - f                       (u1, eq 15)
                + M h^T (hdot h^T + S2) zdot~          (u2, eq 16)

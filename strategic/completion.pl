@@ -8,7 +8,7 @@
       e    = (X_com - X_v,  Y_com - Y_v,  wrap(psi_com - psi))
       edot = (0 - Xdot,     0 - Ydot,     0 - r)
 
-    Choice of sources (the paper leaves edot open, PAPER_NOTES section 6):
+    Choice of sources (the paper leaves edot open, docs/MODEL.md section 7):
     the position X_v, Y_v is the sonar fix (eq 19), as in the experiment
     ("the transition was based on position errors from the sonar ranges, not
     from the model estimates"); the X, Y rates Xdot, Ydot are the ones the

@@ -92,7 +92,7 @@ mission_parameter(max_located_chars, 65536).
 
 %!  default_tank(-Tank) is det.
 %
-%   The tank of PAPER_NOTES section 7, tank(Xmin, Xmax, Ymin, Ymax, SonarX)
+%   The tank of docs/MODEL.md section 8, tank(Xmin, Xmax, Ymin, Ymax, SonarX)
 %   in metres: walls at X = -3.04 and 2.96, Y = -3 and 3 in the navigation
 %   frame, sonar head 0.5 m ahead of the centre of mass.
 

@@ -24,7 +24,7 @@ from tactical.relpos import scan_direction, wrap_pi
 
 __all__ = ["bench_ping", "main"]
 
-#: Tank walls (X_min, X_max, Y_min, Y_max) in the nav frame, m (PAPER_NOTES 7).
+#: Tank walls (X_min, X_max, Y_min, Y_max) in the nav frame, m (docs/MODEL.md section 8).
 BENCH_WALLS_M = (-3.04, 2.96, -3.0, 3.0)
 #: Vehicle pose of the benchmark (Table 1 pose 1): X m, Y m, psi rad.
 BENCH_POSE = (2.13, -2.13, 0.0)

@@ -69,7 +69,7 @@ def scan_direction(X_hat_m: float, Y_hat_m: float, psi_rad: float, x_s_m: float,
     ``psi_sd = atan2(-(Y^ + x_s sin psi + y_s cos psi),
     -(X^ + x_s cos psi - y_s sin psi)) - psi``, wrapped to (-pi, pi]. The
     printed X term reads ``+ y_s sin psi``; the rotation h(psi) of eq 19
-    gives ``- y_s sin psi`` (PAPER_NOTES section 5), used here.
+    gives ``- y_s sin psi`` (docs/MODEL.md section 5), used here.
 
     Parameters
     ----------

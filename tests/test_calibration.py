@@ -1,6 +1,6 @@
 """The paper's finding (a), section 7, holds in the default world: with the
 unshrouded rear screws the model over-predicts the X displacement at the first
-fix of the long move to pose 5 (ratio in the band of PAPER_NOTES, 1.6-2.9),
+fix of the long move to pose 5 (ratio in the band 1.6-2.9 of docs/MODEL.md section 8),
 the Y prediction stays right, and every run still succeeds (seeds 1-3).
 ``tools/calibrate_lag.py --default-only --check`` decides it from the runs."""
 

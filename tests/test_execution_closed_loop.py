@@ -34,7 +34,7 @@ DT = CT["dt"]
 
 TABLE1 = [(2.13, -2.13, 0.0), (2.13, 0.0, 0.0), (2.13, 2.13, 0.0),
           (2.13, 0.0, 0.5236), (-2.74, -2.13, 0.0)]
-# tank walls in the navigation frame (PAPER_NOTES section 7), with margin
+# tank walls in the navigation frame (docs/MODEL.md section 8), with margin
 TANK_X = (-2.74, 2.66)
 TANK_Y = (-2.7, 2.7)
 
@@ -244,8 +244,8 @@ def test_control_law_finite_difference_eq14(seed):
 
 
 def test_control_law_matches_matrix_form():
-    """The float implementation equals the matrix form of PAPER_NOTES
-    section 2 (eqs 15-17), computed here with numpy."""
+    """The float implementation equals the matrix form of docs/MODEL.md
+    section 3 (eqs 15-17), computed here with numpy."""
     rng = np.random.default_rng(5)
     M = np.diag([M_X, M_Y, I_Z])
     g = np.array([[2 * MD["alpha_x"], 0, 0],

@@ -29,7 +29,7 @@ def test_values_come_from_the_toml():
         assert getattr(cp, k) == v, k
     m = TOML["model"]
     assert vp.M_x == pytest.approx(m["m"] + m["m_ax"])
-    assert vp.M_y == pytest.approx(350.7)        # PAPER_NOTES section 1
+    assert vp.M_y == pytest.approx(350.7)        # docs/MODEL.md section 1
     assert vp.I_z == pytest.approx(107.2)
 
 
@@ -97,7 +97,7 @@ def test_eq6_rear_screw_average():
 
 
 def test_model_steady_states_match_notes():
-    """PAPER_NOTES section 1: at 24 V u = 1.01 m/s, v = 0.16, r = 0.35."""
+    """docs/MODEL.md section 8: at 24 V u = 1.01 m/s, v = 0.16, r = 0.35."""
     vp = P.vehicle
     q = VMAX ** 2
     u = math.sqrt(2 * vp.alpha_x * q / vp.b_x)

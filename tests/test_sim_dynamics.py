@@ -30,7 +30,7 @@ def test_steady_surge_rate_closed_form(scenario):
     # eq 1 steady: b_x u^2 = 2 alpha_x V^2
     expected = math.sqrt(2 * p.alpha_x_N_per_V2 * V * V / p.b_x_kg_per_m)
     assert tr["u"] == pytest.approx(expected, rel=1e-6)
-    assert expected == pytest.approx(1.01, abs=5e-3)  # PAPER_NOTES section 1: u = 1.01 m/s
+    assert expected == pytest.approx(1.01, abs=5e-3)  # docs/MODEL.md section 8: u = 1.01 m/s
     assert tr["v"] == 0.0 and tr["r"] == 0.0
 
 

@@ -24,7 +24,7 @@ def test_plant_defaults_come_from_vehicle_toml():
     v = load_vehicle_toml()
     sc = load_scenario("paper_tank")
     assert sc.plant.M_x_kg == pytest.approx(v["model"]["m"] + v["model"]["m_ax"])
-    assert sc.plant.M_y_kg == pytest.approx(350.7, abs=0.01)  # PAPER_NOTES section 1
+    assert sc.plant.M_y_kg == pytest.approx(350.7, abs=0.01)  # docs/MODEL.md section 1
     assert sc.plant.I_z_kg_m2 == pytest.approx(107.2)
     assert sc.plant.alpha_psi_N_m_per_V2 == v["model"]["alpha_psi"]
     assert sc.plant.v_max_V == v["thrusters"]["v_max"]

@@ -49,7 +49,7 @@ MIN_DISP_M = 0.2
 #: Distance from the clearance box that counts as touching it, m (the bumper puts the pose exactly on it).
 CONTACT_TOL_M = 1e-6
 #: The finding, as checked by --check: the median over the seeds of the first-fix X ratio in this
-#: range (paper "about double"; PAPER_NOTES section 7 reports 1.6 to 2.9). One run's ratio is one
+#: range (paper "about double", read as 1.6 to 2.9: docs/MODEL.md section 8). One run's ratio is one
 #: noisy sample (it depends on when the first fix of the move comes), hence the median ...
 X_RATIO_RANGE = (1.6, 2.9)
 #: ... and every run's first-fix X ratio at least this (the model clearly over-predicts) ...
