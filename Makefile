@@ -23,7 +23,7 @@ WARP     ?= 1
 CPU      ?= auto
 # how the run's services listen: auto (lockstep: ipc in the run folder) | ipc | tcp
 TRANSPORT ?= auto
-# make regress / make campaign (README.md, "Regression runs and campaigns")
+# make regress / make campaign (docs/CAMPAIGNS.md)
 PATHS    ?= station_keep lost_target five_pose
 WORKERS  ?=
 SPEC     ?= campaigns/five_pose_mc.toml
