@@ -34,8 +34,8 @@ def _float_cells(floats: list) -> list | None:
     same digits: tests/test_bridge_python.py compares millions of values) and
     in the same fixed-point form for 1e-4 <= |x| < 1e16; it differs only in
     how it writes exponents (``1e-5`` for ``1e-05``) and in where it starts
-    using them. So the row's floats go through one ``orjson.dumps`` (0.5 us
-    for 26 floats against 13-25 us for 26 ``repr`` calls, docs/PERFORMANCE.md),
+    using them. So the row's floats go through one ``orjson.dumps`` (far
+    cheaper than a ``repr`` per float: docs/PERFORMANCE.md sections 9, 11),
     and only a cell with an exponent or with four zeros after the point
     (``0.0000..``, the one range where the forms differ) is written again
     with ``repr``. ``None`` without orjson: the caller writes each float with

@@ -172,9 +172,8 @@ def _fast_check(schema: Schema, spec: dict) -> tuple:
     its values, each list a list of at most ``max_list`` finite floats.
     Anything else goes through `validate`'s field-by-field checks, which
     accept it after normalising (an int in a float field) or name what is
-    wrong. For ``actuators`` (19 fields) the per-field checks take about
-    30 000 instructions, the compiled check a small fraction of that
-    (docs/PERFORMANCE.md).
+    wrong. The compiled check costs a small fraction of the per-field checks
+    (docs/PERFORMANCE.md section 9 has the instruction counts).
     """
     kinds: dict = {}
     for name, f in spec["fields"].items():

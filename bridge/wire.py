@@ -39,9 +39,9 @@ def recv_frames(sock) -> list:
     """Receive one whole multipart message that is known to be waiting.
 
     Each part comes as a `zmq.Frame` that knows whether more follow: asking
-    the socket (``getsockopt(RCVMORE)``, 9 500 instructions) costs more,
-    pyzmq turning the option into an enum at each call (a 3-part receive
-    49 200 instructions that way, 37 400 by frames; callgrind).
+    the socket (``getsockopt(RCVMORE)``) costs more, pyzmq turning the
+    option into an enum at each call (docs/PERFORMANCE.md section 9 has the
+    instruction counts).
     """
     frame = _recv(sock, NOBLOCK, False)
     frames = [frame.bytes]
@@ -54,8 +54,8 @@ def recv_frames(sock) -> list:
 def has_input(sock) -> bool:
     """A whole message is waiting on ``sock`` (no wait).
 
-    A zero-timeout poll (4 000 instructions): ``getsockopt(EVENTS)`` takes
-    9 700 (the enum again, see `recv_frames`).
+    A zero-timeout poll: cheaper than ``getsockopt(EVENTS)`` (the enum
+    again, see `recv_frames`; docs/PERFORMANCE.md section 9).
     """
     return bool(zmq_poll([(sock, _POLLIN)], 0))
 

@@ -3,18 +3,15 @@ services forked from it in a few milliseconds.
 
 Why
 ---
-A lockstep five_pose run is about a second of tick loop on this machine, and
-the three Python services' start-up adds about 0.27 s to it (mostly imports:
-numpy, pyzmq, the levels' modules; ``python -c 'import sim.service'`` is
-0.18 s wall). A campaign runs the same three services hundreds of times, so
-a process that has imported their modules once and forks a child per service
-makes that start-up nearly free (measured here, one CPU: the launcher's
-``start_services`` of all three, READY and ping included, 30-45 ms against
-270-280 ms with ``python -m``), without reusing a service across runs (every
-run still gets fresh processes, fresh state, fresh endpoints) and without
-any change to a level. Without `FREEZE_GC` each forked service took about
-45 ms to exit instead of 15-25 ms (its exit walked, and so copied, the
-pages it shares with the server); with it, as fast as a ``python -m`` one.
+The three Python services' start-up is a sizeable part of a short lockstep
+run (mostly imports: numpy, pyzmq, the levels' modules). A campaign runs the
+same three services hundreds of times, so a process that has imported their
+modules once and forks a child per service makes that start-up nearly free
+(docs/PERFORMANCE.md sections 6 and 11 have the measurements), without
+reusing a service across runs (every run still gets fresh processes, fresh
+state, fresh endpoints) and without any change to a level. `FREEZE_GC`
+keeps a forked service's exit as fast as a ``python -m`` one's (without it,
+the exit walks, and so copies, the pages it shares with the server).
 
 What a child is
 ---------------
@@ -60,8 +57,7 @@ pinned to the worker's CPU) and by `make mission` (one server per run,
 
 Forked services also run faster: they share the physical pages of what the
 server imported, and in a lockstep run, whose processes take turns on one
-CPU, that leaves more of the caches to each (five_pose RTF median 323
-against 261 with ``python -m``, 4 interleaved pairs, docs/PERFORMANCE.md).
+CPU, that leaves more of the caches to each (docs/PERFORMANCE.md section 6).
 """
 
 from __future__ import annotations

@@ -153,12 +153,10 @@ class TacticalParams:
         Sector sweep without a fix for this long -> ``target_lost`` event and
         back to the continuous sweep, s (section 6, "within a specified
         time"; the paper gives no number). Default 25 s (about six +-35 deg
-        passes at 10 pings/s). It was 15 s: the first fix interval of the
-        4.87 m pose 4 -> pose 5 move is 12-16 s (the model's X prediction
-        runs ahead, so the eq 21 sector is off the cylinder), and with a
-        0.75 detection rate per sweep (noisy_sonar) gaps of 16-20 s occur
-        while holding; at 15 s both raised target_lost and a re-search,
-        which timed out on noisy_sonar seed 1 (docs/ROBUSTNESS.md).
+        passes at 10 pings/s): longer than the longest fix gaps of normal
+        runs, the long pose 4 -> pose 5 move and a noisy sonar's holds
+        (docs/ROBUSTNESS.md, "Tactical level: reacquisition timeout", has
+        the measurements and why it is not shorter).
     pass_gap_rad : float
         A jump of the head bearing between consecutive pings larger than
         this ends the sweep pass (the head was re-commanded), rad. Default
@@ -173,10 +171,10 @@ class TacticalParams:
     fix_gate_m : float
         A fix farther than this from the execution level's current estimate
         is rejected (counted in ``rejected_fixes``, not applied), m: e.g. a
-        wall segment mistaken for the cylinder. Default 1.5 m: the largest
-        model-versus-sonar difference at a fix in normal runs was 0.9 m
-        (paper_tank, open screws) and 1.2 m (noisy sonar after a long
-        re-search). ``inf`` switches the gate off (the paper trusts every
+        wall segment mistaken for the cylinder. Default 1.5 m: above the
+        largest model-versus-sonar difference at a fix in normal runs
+        (docs/ROBUSTNESS.md, "Figures moved from code comments"). ``inf``
+        switches the gate off (the paper trusts every
         identified cylinder).
     fix_gate_window_s : float
         The gate applies only while the last accepted fix is at most this

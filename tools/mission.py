@@ -40,8 +40,7 @@ MAX_SIM_TIME_S = 3000.0
 MAX_WALL_TIME_S = 600.0
 #: While a pinned run goes, this process (the launcher, whose monitor wakes
 #: every `POLL_S`) runs on the other CPUs, if there are any, so that it does not
-#: take turns with the run's processes on theirs (five_pose RTF median 303
-#: against 282 with the launcher unpinned, 5 interleaved pairs, docs/PERFORMANCE.md).
+#: take turns with the run's processes on theirs (docs/PERFORMANCE.md section 5).
 LAUNCHER_OFF_RUN_CPUS = True
 #: Default time without a tick before the run is declared stalled and the
 #: frozen process is looked for, s (wall clock, in lockstep as in real time:
@@ -60,8 +59,8 @@ POLL_S = 0.005
 #: report that it stopped ticking (it does right after the end directive), s.
 WORLD_END_WAIT_S = 1.0
 #: How the run's services listen (``--transport``): ``auto`` is ``ipc`` for
-#: lockstep runs (a Unix socket in the run folder; a round trip 31 against 36
-#: us on loopback TCP, docs/PERFORMANCE.md) and ``tcp`` (loopback, port chosen
+#: lockstep runs (a Unix socket in the run folder, a little faster than loopback
+#: TCP: docs/PERFORMANCE.md section 9) and ``tcp`` (loopback, port chosen
 #: by the OS) for real-time ones, which a user may want to reach from elsewhere.
 TRANSPORT = "auto"
 #: The ``--transport`` choices.

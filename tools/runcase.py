@@ -40,10 +40,9 @@ by hand; outside a pool, ``auto`` is the least busy CPU, as for
 Each pool worker also starts a fork server (`bridge.zygote`, `USE_ZYGOTE`)
 that has imported the Python services' modules once: every run still gets
 three fresh service processes, but forked in milliseconds instead of three
-interpreters importing numpy and pyzmq again. Measured with ``make bench``'s
-campaign on this 2-core machine, the median time of a run outside its tick
-loop went from 0.41-0.47 s to 0.12-0.15 s, with byte-identical logs (40
-five_pose_mc runs compared file by file). A serial `run_many`
+interpreters importing numpy and pyzmq again, with byte-identical logs
+(docs/CAMPAIGNS.md and docs/PERFORMANCE.md section 6 have the measurements).
+A serial `run_many`
 (``workers=1``) does the same from `ZYGOTE_MIN_RUNS` runs on. A server
 whose code changed on disk is replaced before the next run
 (`bridge.zygote.Zygote.stale`).
@@ -69,8 +68,8 @@ VALIDATE_CACHE: set = set()
 #: mission`` does; False: every service is a new ``python -m`` interpreter.
 USE_ZYGOTE = True
 #: A serial `run_many` starts a fork server from this many runs on: from one,
-#: since forked services also run the tick loop faster (five_pose RTF 323
-#: against 261 with ``python -m``, docs/PERFORMANCE.md).
+#: since forked services also run the tick loop faster (docs/PERFORMANCE.md
+#: section 6).
 ZYGOTE_MIN_RUNS = 1
 #: Pin each local pool worker process itself (the runs' launcher, whose
 #: monitor wakes every `tools.mission.POLL_S`) to its slot's CPU, so that it
