@@ -662,10 +662,11 @@ check_in_tank(X, Y, Psi, P, Sub, Ctx) -->
         err(Sub, P, Ctx, "~s: ~w", [Head, Why])
     ).
 
-too_close(PX, _, X0, _, _, _, Mg, W) :- PX - X0 < Mg, format(atom(W), 'X = ~w', [X0]).
-too_close(PX, _, _, X1, _, _, Mg, W) :- X1 - PX < Mg, format(atom(W), 'X = ~w', [X1]).
-too_close(_, PY, _, _, Y0, _, Mg, W) :- PY - Y0 < Mg, format(atom(W), 'Y = ~w', [Y0]).
-too_close(_, PY, _, _, _, Y1, Mg, W) :- Y1 - PY < Mg, format(atom(W), 'Y = ~w', [Y1]).
+% the same comparisons as sim/scenario.py pose_problem (tests/test_agreement.py)
+too_close(PX, _, X0, _, _, _, Mg, W) :- PX < X0 + Mg, format(atom(W), 'X = ~w', [X0]).
+too_close(PX, _, _, X1, _, _, Mg, W) :- PX > X1 - Mg, format(atom(W), 'X = ~w', [X1]).
+too_close(_, PY, _, _, Y0, _, Mg, W) :- PY < Y0 + Mg, format(atom(W), 'Y = ~w', [Y0]).
+too_close(_, PY, _, _, _, Y1, Mg, W) :- PY > Y1 - Mg, format(atom(W), 'Y = ~w', [Y1]).
 
 check_successors(Succs, Pos, Name, Cmd, Opts, Sub, Ctx) -->
     (   { long_list(Succs) }
