@@ -34,27 +34,17 @@ import subprocess
 import sys
 import time
 
+from .children import child_env, die_with_parent
 from .client import BridgeRefused, BridgeTimeout, Client
 
 #: Default wait for a service's READY line, s (Python start-up and imports).
 READY_TIMEOUT_S = 20.0
 #: Default grace period between shutdown request, SIGTERM and SIGKILL, s.
 STOP_GRACE_S = 2.0
-#: prctl option: signal to receive when the parent dies (linux/prctl.h).
-_PR_SET_PDEATHSIG = 1
 #: The fork server every Launcher of this process uses (`use_zygote`).
 _ZYGOTE = None
 #: ``Launcher(zygote=...)`` default: the one installed with `use_zygote`, if any.
 INSTALLED = "installed"
-
-
-def child_env(root: str | None = None) -> dict:
-    """This process's environment with the repository on ``PYTHONPATH``: the
-    default environment of a launcher's children (and of a fork server's)."""
-    root = root or os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    env = dict(os.environ)
-    env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
-    return env
 
 
 def use_zygote(zygote) -> None:
@@ -99,17 +89,6 @@ def fork_server(cpus: set[int] | None = None, stderr=None):
         if installed_zygote() is z:
             use_zygote(None)
         z.close()
-
-
-def _die_with_parent() -> None:
-    """In the child, before exec: get SIGTERM when the launcher dies (even by
-    SIGKILL), so that no service outlives its run."""
-    try:
-        import ctypes
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
-    except (OSError, AttributeError):   # not Linux: the launcher's own clean-up still runs
-        pass
 
 
 class LaunchError(RuntimeError):
@@ -167,7 +146,7 @@ class Launcher:
 
     def _child_setup(self) -> None:
         """In the child, before exec: die with the launcher; pin to `cpus`."""
-        _die_with_parent()
+        die_with_parent()        # SIGTERM when the launcher dies (even by SIGKILL)
         if self.cpus:
             os.sched_setaffinity(0, self.cpus)
 

@@ -2,18 +2,10 @@
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-
-
-def child_env() -> dict:
-    """This process's environment with the repository on PYTHONPATH."""
-    e = dict(os.environ)
-    e["PYTHONPATH"] = ROOT + os.pathsep + e.get("PYTHONPATH", "")
-    return e
+from .children import ROOT, child_env  # noqa: F401 - the tests' helpers
 
 
 def start_service(module: str, *args: str):

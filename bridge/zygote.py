@@ -74,6 +74,8 @@ import threading
 import time
 import traceback
 
+from bridge.children import set_death_signal
+
 #: The modules the server imports before it forks anything (each one's
 #: dependencies stay imported; the module itself is dropped, see the module
 #: docstring). Only these modules are started through a server.
@@ -81,7 +83,7 @@ PRELOAD = ("sim.service", "tactical.service", "execution.service")
 #: The folders (under the server's working folder) whose files the preloaded
 #: modules are or read when imported (``bridge/schema.json``, ``config/``): a
 #: server whose files changed on disk since it started is stale (`Zygote.stale`).
-CODE_DIRS = ("bridge", "sim", "tactical", "execution", "config")
+CODE_DIRS = ("bridge", "common", "sim", "tactical", "execution", "config")
 #: After `PRELOAD`, move every object the server has into the collector's
 #: permanent generation (``gc.freeze``), so that a child's collections (and
 #: its exit) do not walk, and so copy, the pages it shares with the server.
@@ -99,8 +101,6 @@ LOST_STATUS = 255
 #: Exit status of a child whose set-up after the fork failed (the traceback
 #: is in its log), as a shell reports a command it could not run.
 SETUP_FAILED_STATUS = 127
-#: prctl option: signal to receive when the parent dies (linux/prctl.h).
-_PR_SET_PDEATHSIG = 1
 
 
 class ZygoteError(RuntimeError):
@@ -122,13 +122,6 @@ def code_fingerprint(root: str, dirs=CODE_DIRS) -> tuple:
                     continue
                 out.append((path, st.st_mtime_ns, st.st_size))
     return tuple(sorted(out))
-
-
-def _set_pdeathsig(sig: int) -> None:
-    import ctypes
-    libc = ctypes.CDLL(None, use_errno=True)
-    if libc.prctl(_PR_SET_PDEATHSIG, int(sig), 0, 0, 0) != 0:
-        raise OSError(ctypes.get_errno(), "prctl(PR_SET_PDEATHSIG) failed")
 
 
 # ---------------------------------------------------------------------------
@@ -213,7 +206,7 @@ def _become_child(server_pid: int, sock: socket.socket, req: dict, fds: list[int
     try:
         sock.detach()                 # the fd itself goes with closerange below
         os.setsid()
-        _set_pdeathsig(signal.SIGTERM)
+        set_death_signal(signal.SIGTERM)
         if os.getppid() != server_pid:          # the server died before prctl
             os.kill(os.getpid(), signal.SIGTERM)
         os.sched_setaffinity(0, set(req["cpus"]))
@@ -403,7 +396,7 @@ class Zygote:
     ----------
     env : dict
         The server's environment, hence its children's (the launcher's
-        children's environment: `bridge.launcher.child_env`).
+        children's environment: `bridge.children.child_env`).
     cwd : str
         The server's working folder (``sys.path[0]`` of ``python -m``).
     cpus : set of int, optional
@@ -442,7 +435,7 @@ class Zygote:
         pin = set(cpus) if cpus else None
 
         def setup():                  # in the server, before exec
-            _set_pdeathsig(signal.SIGKILL)
+            set_death_signal(signal.SIGKILL)
             if pin:
                 os.sched_setaffinity(0, pin)
         try:

@@ -362,7 +362,12 @@ _CONTROL_SECTION = "control"
 
 
 def default_config_path() -> Path:
-    """Path of ``config/vehicle.toml`` (``$PHOENIX_ROOT`` or the repo)."""
+    """Path of ``config/vehicle.toml`` (``$PHOENIX_ROOT`` or the repo).
+
+    The same rule as common.config.config_path (tests/test_common.py); this
+    level keeps its copy until its modules move onto common/ (another branch
+    edits them now).
+    """
     root = os.environ.get("PHOENIX_ROOT")
     base = Path(root) if root else Path(__file__).resolve().parent.parent
     return base / "config" / "vehicle.toml"

@@ -46,7 +46,12 @@ _ZERO3 = (0.0, 0.0, 0.0)
 
 
 def wrap_angle(a):
-    """Wrap an angle to (-pi, pi], rad."""
+    """Wrap an angle to (-pi, pi], rad.
+
+    The same algorithm as common.angles.wrap_pi, bit for bit
+    (tests/test_common.py); this level keeps its copy until its modules move
+    onto common/ (another branch edits them now).
+    """
     a = math.fmod(a, _TWO_PI)
     if a <= -math.pi:
         a += _TWO_PI

@@ -13,11 +13,12 @@ Derived quantities follow the paper's eqs 1-3:
 from __future__ import annotations
 
 import dataclasses
-import math
 import os
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from common.config import ConfigError, config_path, toml_number
 
 __all__ = [
     "PlantParams",
@@ -29,7 +30,7 @@ __all__ = [
 ]
 
 
-class VehicleConfigError(ValueError):
+class VehicleConfigError(ConfigError):
     """config/vehicle.toml is missing a value or holds an impossible one."""
 
 
@@ -91,10 +92,9 @@ class SonarMount:
 
 
 def vehicle_toml_path() -> Path:
-    """Path of config/vehicle.toml (``$PHOENIX_ROOT`` or the repository root)."""
-    root = os.environ.get("PHOENIX_ROOT")
-    base = Path(root) if root else Path(__file__).resolve().parent.parent
-    return base / "config" / "vehicle.toml"
+    """Path of config/vehicle.toml (``$PHOENIX_ROOT`` or the repository root,
+    `common.config.config_path`)."""
+    return config_path("vehicle.toml")
 
 
 def load_vehicle_toml(path: str | os.PathLike | None = None) -> dict:
@@ -117,12 +117,9 @@ def load_vehicle_toml(path: str | os.PathLike | None = None) -> dict:
 
 def _get(doc: dict, table: str, key: str) -> float:
     try:
-        value = doc[table][key]
-    except KeyError:
-        raise VehicleConfigError(f"config/vehicle.toml: missing [{table}] {key}") from None
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise VehicleConfigError(f"config/vehicle.toml: [{table}] {key} must be a finite number")
-    return float(value)
+        return toml_number(doc, table, key)
+    except ConfigError as exc:
+        raise VehicleConfigError(str(exc)) from None
 
 
 def plant_from_vehicle(doc: dict | None = None) -> PlantParams:

@@ -340,11 +340,6 @@ def _check_value(key: str, f: dataclasses.Field, value: Any) -> Any:
     return v
 
 
-def _wrap(a: float) -> float:
-    w = math.remainder(a, 2.0 * math.pi)
-    return math.pi if w == -math.pi else w
-
-
 def pose_problem(tank: TankParams, sonar: SonarParams, X_m: float, Y_m: float,
                  psi_rad: float) -> tuple[str, str, str] | None:
     """Why a pose does not fit in the tank, or None when it fits.

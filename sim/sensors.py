@@ -8,20 +8,14 @@ heading is wrapped to (-pi, pi].
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
+from common.angles import wrap_pi
 from sim.draws import NormalDraws
 from sim.scenario import SensorParams
 
 __all__ = ["Sensors", "wrap_pi"]
-
-
-def wrap_pi(a: float) -> float:
-    """Angle wrapped to (-pi, pi], rad."""
-    w = math.remainder(a, 2.0 * math.pi)
-    return math.pi if w <= -math.pi else w
 
 
 class Sensors:

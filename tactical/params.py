@@ -31,7 +31,10 @@ def vehicle_config_path() -> Path:
     -------
     pathlib.Path
         ``$PHOENIX_ROOT/config/vehicle.toml`` when the environment variable
-        ``PHOENIX_ROOT`` is set, else the file next to this package.
+        ``PHOENIX_ROOT`` is set, else the file next to this package: the same
+        rule as common.config.config_path (tests/test_common.py); this level
+        keeps its copy until its modules move onto common/ (another branch
+        edits them now).
     """
     root = os.environ.get("PHOENIX_ROOT")
     base = Path(root) if root else Path(__file__).resolve().parent.parent

@@ -17,7 +17,12 @@ _TWO_PI = 2.0 * math.pi
 
 
 def wrap_pi(a_rad: float) -> float:
-    """Wrap an angle to (-pi, pi], rad."""
+    """Wrap an angle to (-pi, pi], rad.
+
+    The same algorithm as common.angles.wrap_pi, bit for bit
+    (tests/test_common.py); this level keeps its copy until its modules move
+    onto common/ (another branch edits them now).
+    """
     a = math.fmod(a_rad, _TWO_PI)
     if a <= -math.pi:
         a += _TWO_PI

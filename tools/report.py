@@ -13,6 +13,8 @@ import math
 import os
 import sys
 
+from common.angles import wrap_pi
+
 #: Successor names that end a mission (strategic/README.md); not phases.
 TERMINALS = {"success", "failure"}
 #: Telemetry columns that are not numbers.
@@ -54,14 +56,6 @@ def read_events(path: str) -> list[dict]:
             except json.JSONDecodeError:
                 break
     return out
-
-
-def wrap_pi(a: float) -> float:
-    """Angle wrapped to (-pi, pi]."""
-    a = math.fmod(a + math.pi, 2 * math.pi)
-    if a <= 0:
-        a += 2 * math.pi
-    return a - math.pi
 
 
 def event_name(e: dict) -> str:
