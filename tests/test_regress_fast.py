@@ -11,7 +11,7 @@ import os
 import pytest
 
 from tools import regress
-from tools.runcase import edit_mission_text
+from tools.runcase import edit_mission_file
 
 pytestmark = [pytest.mark.process, pytest.mark.mission]
 
@@ -59,12 +59,19 @@ def test_wrong_trace_and_outcome_detected(verdicts):
     assert regress.status_of(case, False) == "xfail" and regress.status_of(case, True) == "XPASS"
 
 
-def test_mission_edit_replaces_and_adds_options():
-    text = open(os.path.join(regress.ROOT, "missions", "station_keep.pl")).read()
-    new = edit_mission_text(text, {"search": {"time_limit": 2.0}, "approach": {"no_progress": 1.0},
-                                   "finish": {"time_limit": 3}})
-    assert "phase(search,   sweep,     [time_limit(2.0)]" in new
+def test_mission_edit_replaces_and_adds_options(tmp_path):
+    """The edit is made on terms (strategic/mission_edit.pl): the phases'
+    option lists are read back as the validator reads them."""
+    src = os.path.join(regress.ROOT, "missions", "station_keep.pl")
+    dst = str(tmp_path / "edited.pl")
+    edit_mission_file(src, {"search": {"time_limit": 2.0}, "approach": {"no_progress": 1.0},
+                            "finish": {"time_limit": 3}}, dst)
+    new = open(dst).read()
+    assert "phase(search, sweep, [time_limit(2.0)]" in new
     assert "[time_limit(300), no_progress(1.0)]" in new
-    assert "phase(finish,   surface,   [time_limit(3.0)]" in new
-    with pytest.raises(ValueError):
-        edit_mission_text(text, {"nosuch": {"time_limit": 1}})
+    assert "phase(finish, surface, [time_limit(3.0)]" in new
+    assert new.count("phase(") == open(src).read().count("\nphase(")
+    with pytest.raises(ValueError, match="mission has no phase nosuch"):
+        edit_mission_file(src, {"nosuch": {"time_limit": 1}}, str(tmp_path / "x.pl"))
+    with pytest.raises(ValueError):                     # not a number
+        edit_mission_file(src, {"search": {"time_limit": "soon"}}, str(tmp_path / "y.pl"))

@@ -24,7 +24,7 @@ endpoints, so runs in parallel never share a socket) in the folder
   `TacticalService`, constructed with those `TacticalParams`);
 - ``mission_edits``: a copy of the mission file with the phases' options
   changed is written into the run folder and run instead (see
-  `edit_mission_text`);
+  `edit_mission_file`);
 - the strategic validator runs once per (mission file, tank) per process
   (`VALIDATE_CACHE`), not once per run: ``run.pl`` checks the mission again
   when it starts anyway, so a bad one still ends the run with status 2.
@@ -52,8 +52,8 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import shlex
+import subprocess
 import sys
 import time
 
@@ -84,39 +84,29 @@ _CPU_CLAIM: int | None = None
 _OWN_ZYGOTE = None
 
 
-def edit_mission_text(text: str, edits: dict) -> str:
-    """The mission text with some phases' options changed.
+def edit_mission_file(src: str, edits: dict, dst: str) -> None:
+    """Write to ``dst`` the mission ``src`` with some phases' options changed.
 
     ``edits`` maps a phase name to ``{option: value}``, e.g.
     ``{"pose1": {"time_limit": 2.0, "no_progress": 1.0}}``; an option present
-    in the phase's option list is replaced, an absent one is added. Raises
-    ``ValueError`` if a phase is not found. The result is validated by the
-    strategic level like any mission file.
+    in the phase's option list is replaced, an absent one is added. The edit
+    is made on the mission's terms by the strategic level
+    (``strategic/mission_edit.pl``), and the result is validated like any
+    mission file.
+
+    Raises
+    ------
+    ValueError
+        A phase that the mission does not have, a value that is not a
+        number, or a mission that cannot be read (the editor's message).
     """
+    argv = ["swipl", os.path.join(ROOT, "strategic", "mission_edit.pl"), "--mission", src, "--out", dst]
     for phase, opts in edits.items():
-        m = re.search(r"^phase\(\s*" + re.escape(phase) + r"\s*,", text, flags=re.M)
-        if not m:
-            raise ValueError(f"mission has no phase {phase!r}")
-        lb = text.index("[", m.end())            # the options list is the first list
-        depth, i = 0, lb
-        while True:
-            if text[i] == "[":
-                depth += 1
-            elif text[i] == "]":
-                depth -= 1
-                if depth == 0:
-                    break
-            i += 1
-        options = text[lb + 1:i]
         for name, value in opts.items():
-            new = f"{name}({float(value)!r})"
-            pat = re.compile(re.escape(name) + r"\(\s*[^()]*\)")
-            if pat.search(options):
-                options = pat.sub(new, options, count=1)
-            else:
-                options = (options.strip() + ", " if options.strip() else "") + new
-        text = text[:lb + 1] + options + text[i:]
-    return text
+            argv += ["--set", f"{phase}.{name}={float(value)!r}"]
+    res = subprocess.run(argv, capture_output=True, text=True, cwd=ROOT, timeout=60)
+    if res.returncode != 0:
+        raise ValueError((res.stderr or res.stdout).strip() or f"mission edit failed ({res.returncode})")
 
 
 def reproduce_command(spec: dict) -> str:
@@ -167,11 +157,9 @@ def run_spec(spec: dict, run_dir: str, figures: bool = False, cpu: str | None = 
         mission_path = resolve_mission(spec["mission"])
         mission_name = os.path.splitext(os.path.basename(mission_path))[0]
         if spec.get("mission_edits"):
-            with open(mission_path, encoding="utf-8") as fh:
-                text = edit_mission_text(fh.read(), spec["mission_edits"])
-            mission_path = os.path.join(run_dir, f"{mission_name}.pl")
-            with open(mission_path, "w", encoding="utf-8") as fh:
-                fh.write(text)
+            edited = os.path.join(run_dir, f"{mission_name}.pl")
+            edit_mission_file(mission_path, spec["mission_edits"], edited)
+            mission_path = edited
         tank = tank_arg(scenario)
         if (mission_path, tank) not in VALIDATE_CACHE or spec.get("mission_edits"):
             validate_mission(mission_path, tank)
