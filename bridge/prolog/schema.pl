@@ -230,12 +230,7 @@ check_value(string, V, F, Mode, S) :-
     ),
     S = S0,
     string_length(S, Len),
-    limit(max_string, Max),
-    (   Len =< Max
-    ->  true
-    ;   format(string(R), "string longer than ~d characters", [Max]),
-        bridge_error(R, F)
-    ).
+    within_limit(max_string, Len, "string longer than ~d characters", F).
 check_value(enum(Values), V, F, Mode, A) :-
     !,
     (   Mode == encode, atom(V)
@@ -256,13 +251,18 @@ check_value(float_list, V, F, _, L) :-
     ;   wrong_type("a list of numbers", V, F)
     ),
     length(V, N),
-    limit(max_list, Max),
+    within_limit(max_list, N, "list longer than ~d items", F),
+    maplist(list_item(F), V, L).
+
+%   within_limit(+Limit, +N, +Format, +Field): N is at most the schema's
+%   Limit, else bridge_error(Format with the limit, Field)
+within_limit(Limit, N, Fmt, F) :-
+    limit(Limit, Max),
     (   N =< Max
     ->  true
-    ;   format(string(R), "list longer than ~d items", [Max]),
+    ;   format(string(R), Fmt, [Max]),
         bridge_error(R, F)
-    ),
-    maplist(list_item(F), V, L).
+    ).
 
 list_item(F, V, X) :-
     (   number(V)
