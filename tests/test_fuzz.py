@@ -257,7 +257,7 @@ def test_rejected_counters_count_every_refused_request(live_mission):
 
 def test_the_mission_still_completes(live_mission):
     strat, _, _, _, gate, run_dir = live_mission
-    assert gate.ticks >= 1                  # held mid-mission until now (one tick per request before)
+    assert gate.held is not None            # the run is held in a tick until now
     deadline = time.monotonic() + FREE_RUN_S
     while strat.poll() is None and time.monotonic() < deadline:
         gate.advance(wait_s=0.2)            # let it go: every tick through at once
