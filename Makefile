@@ -27,7 +27,7 @@ TRANSPORT ?= auto
 SET      ?=
 # PAPER=1: the paper's method exactly (config/paper_mode.toml)
 PAPER    ?=
-# make regress / make campaign (README.md, "Regression runs and campaigns")
+# make regress / make campaign (docs/CAMPAIGNS.md)
 PATHS    ?= station_keep lost_target five_pose
 WORKERS  ?=
 SPEC     ?= campaigns/five_pose_mc.toml
@@ -43,7 +43,7 @@ RUN      ?= runs/latest
 export PYTHONPATH := $(CURDIR)
 export PHOENIX_ROOT := $(CURDIR)
 
-.PHONY: setup lib test test-prolog test-python mission console bench regress campaign envelope clean replay
+.PHONY: setup lib test test-fast test-prolog test-python test-python-fast mission console bench regress campaign envelope clean replay
 
 setup: $(STAMP) $(LIB) $(PLANT) $(SCHEMACHECK)
 
@@ -66,13 +66,22 @@ $(SCHEMACHECK): bridge/_schemacheck.c $(STAMP)
 
 lib: $(LIB) $(PLANT) $(SCHEMACHECK)
 
+# Everything: the plunit suites and every Python test (pyproject.toml
+# configures pytest: markers, per-test timeout).
 test: setup test-prolog test-python
+
+# The unit tiers: the plunit suites and the Python tests that start no
+# process (marker `process`, pyproject.toml).
+test-fast: setup test-prolog test-python-fast
 
 test-prolog: setup
 	swipl -q tests/prolog/run_all.pl
 
 test-python: setup
 	$(PY) -m pytest -q tests
+
+test-python-fast: setup
+	$(PY) -m pytest -q -m "not process" tests
 
 mission: setup
 	$(PY) -m tools.mission --mission $(MISSION) --scenario $(SCENARIO) \

@@ -3,18 +3,15 @@ services forked from it in a few milliseconds.
 
 Why
 ---
-A lockstep five_pose run is about a second of tick loop on this machine, and
-the three Python services' start-up adds about 0.27 s to it (mostly imports:
-numpy, pyzmq, the levels' modules; ``python -c 'import sim.service'`` is
-0.18 s wall). A campaign runs the same three services hundreds of times, so
-a process that has imported their modules once and forks a child per service
-makes that start-up nearly free (measured here, one CPU: the launcher's
-``start_services`` of all three, READY and ping included, 30-45 ms against
-270-280 ms with ``python -m``), without reusing a service across runs (every
-run still gets fresh processes, fresh state, fresh endpoints) and without
-any change to a level. Without `FREEZE_GC` each forked service took about
-45 ms to exit instead of 15-25 ms (its exit walked, and so copied, the
-pages it shares with the server); with it, as fast as a ``python -m`` one.
+The three Python services' start-up is a sizeable part of a short lockstep
+run (mostly imports: numpy, pyzmq, the levels' modules). A campaign runs the
+same three services hundreds of times, so a process that has imported their
+modules once and forks a child per service makes that start-up nearly free
+(docs/PERFORMANCE.md sections 6 and 11 have the measurements), without
+reusing a service across runs (every run still gets fresh processes, fresh
+state, fresh endpoints) and without any change to a level. `FREEZE_GC`
+keeps a forked service's exit as fast as a ``python -m`` one's (without it,
+the exit walks, and so copies, the pages it shares with the server).
 
 What a child is
 ---------------
@@ -60,8 +57,7 @@ pinned to the worker's CPU) and by `make mission` (one server per run,
 
 Forked services also run faster: they share the physical pages of what the
 server imported, and in a lockstep run, whose processes take turns on one
-CPU, that leaves more of the caches to each (five_pose RTF median 323
-against 261 with ``python -m``, 4 interleaved pairs, docs/PERFORMANCE.md).
+CPU, that leaves more of the caches to each (docs/PERFORMANCE.md section 6).
 """
 
 from __future__ import annotations
@@ -78,6 +74,8 @@ import threading
 import time
 import traceback
 
+from bridge.children import set_death_signal
+
 #: The modules the server imports before it forks anything (each one's
 #: dependencies stay imported; the module itself is dropped, see the module
 #: docstring). Only these modules are started through a server.
@@ -85,7 +83,7 @@ PRELOAD = ("sim.service", "tactical.service", "execution.service")
 #: The folders (under the server's working folder) whose files the preloaded
 #: modules are or read when imported (``bridge/schema.json``, ``config/``): a
 #: server whose files changed on disk since it started is stale (`Zygote.stale`).
-CODE_DIRS = ("bridge", "sim", "tactical", "execution", "config")
+CODE_DIRS = ("bridge", "common", "sim", "tactical", "execution", "config")
 #: After `PRELOAD`, move every object the server has into the collector's
 #: permanent generation (``gc.freeze``), so that a child's collections (and
 #: its exit) do not walk, and so copy, the pages it shares with the server.
@@ -103,8 +101,6 @@ LOST_STATUS = 255
 #: Exit status of a child whose set-up after the fork failed (the traceback
 #: is in its log), as a shell reports a command it could not run.
 SETUP_FAILED_STATUS = 127
-#: prctl option: signal to receive when the parent dies (linux/prctl.h).
-_PR_SET_PDEATHSIG = 1
 
 
 class ZygoteError(RuntimeError):
@@ -126,13 +122,6 @@ def code_fingerprint(root: str, dirs=CODE_DIRS) -> tuple:
                     continue
                 out.append((path, st.st_mtime_ns, st.st_size))
     return tuple(sorted(out))
-
-
-def _set_pdeathsig(sig: int) -> None:
-    import ctypes
-    libc = ctypes.CDLL(None, use_errno=True)
-    if libc.prctl(_PR_SET_PDEATHSIG, int(sig), 0, 0, 0) != 0:
-        raise OSError(ctypes.get_errno(), "prctl(PR_SET_PDEATHSIG) failed")
 
 
 # ---------------------------------------------------------------------------
@@ -217,7 +206,7 @@ def _become_child(server_pid: int, sock: socket.socket, req: dict, fds: list[int
     try:
         sock.detach()                 # the fd itself goes with closerange below
         os.setsid()
-        _set_pdeathsig(signal.SIGTERM)
+        set_death_signal(signal.SIGTERM)
         if os.getppid() != server_pid:          # the server died before prctl
             os.kill(os.getpid(), signal.SIGTERM)
         os.sched_setaffinity(0, set(req["cpus"]))
@@ -407,7 +396,7 @@ class Zygote:
     ----------
     env : dict
         The server's environment, hence its children's (the launcher's
-        children's environment: `bridge.launcher.child_env`).
+        children's environment: `bridge.children.child_env`).
     cwd : str
         The server's working folder (``sys.path[0]`` of ``python -m``).
     cpus : set of int, optional
@@ -446,7 +435,7 @@ class Zygote:
         pin = set(cpus) if cpus else None
 
         def setup():                  # in the server, before exec
-            _set_pdeathsig(signal.SIGKILL)
+            set_death_signal(signal.SIGKILL)
             if pin:
                 os.sched_setaffinity(0, pin)
         try:

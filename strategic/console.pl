@@ -46,7 +46,10 @@
 :- use_module(mission).
 :- use_module(executive).
 :- use_module(driver).
-:- use_module('../bridge/prolog/bridge_client').
+:- use_module(search_paths).
+:- use_module(error_text).
+:- use_module(tank).
+:- use_module(phoenix(bridge/prolog/bridge_client)).
 
 /** <module> Console: run a mission in a thread, query it from the prompt
 
@@ -199,7 +202,7 @@ start_run(Name, Endpoint, Dir, true) :-
               bridge_request(C, _{type: console_run_start, mission: NameS}, Reply),
               bridge_close(C)),
           error(E, _),
-          ( message_to_string(error(E, _), Msg), throw(error(console_run(Msg), _)) )),
+          ( error_text(error(E, _), Msg), throw(error(console_run(Msg), _)) )),
     (   Reply.type == console_run
     ->  atom_string(Endpoint, Reply.tactical),
         atom_string(Dir, Reply.run_dir)
@@ -222,7 +225,7 @@ mission_thread(Mission, Endpoint, Dir, Supervised) :-
                       [observer(publish), stop_requested(stop_request)],
                       Outcome0),
           E,
-          ( message_to_string(E, Msg), Outcome0 = failure(Msg) )),
+          ( error_text(E, Msg), Outcome0 = failure(Msg) )),
     (   Outcome0 = transport_error(Msg1) -> Outcome = failure(Msg1) ; Outcome = Outcome0 ),
     with_mutex(phoenix_console,
                ( retractall(published_outcome(_)),
@@ -246,16 +249,10 @@ end_run(Outcome, Dir) :-
               bridge_open(Service, C, [timeout(T), retries(0)]),
               bridge_request(C, _{type: console_run_end, outcome: O, cause: Cause1}, Reply),
               bridge_close(C)),
-          E, ( message_to_string(E, M), Reply = _{type: error, reason: M} )),
+          E, ( error_text(E, M), Reply = _{type: error, reason: M} )),
     (   Reply.type == ok
     ->  format(user_error, "run folder ~w: summary.json and figures written~n", [Dir])
     ;   format(user_error, "run folder ~w: the run could not be closed: ~w~n", [Dir, Reply.reason])
-    ).
-
-message_to_string(E, S) :-
-    (   E = error(Formal, _), catch(phrase(prolog:error_message(Formal), Lines), _, fail)
-    ->  with_output_to(string(S), print_message_lines(current_output, '', Lines))
-    ;   format(string(S), "~q", [E])
     ).
 
 publish(State) :-
@@ -390,11 +387,6 @@ run_dir(Dir) :-
 
 env_tank(Tank) :-
     (   getenv('PHOENIX_TANK', S), S \== ''
-    ->  split_string(S, ",", " ", Parts),
-        (   ( length(Parts, 5) ; length(Parts, 6) ),
-            maplist([P, N]>>catch(number_string(N, P), _, fail), Parts, Ns)
-        ->  Tank =.. [tank|Ns]
-        ;   domain_error(tank_xmin_xmax_ymin_ymax_sonarx_cylinderr, S)
-        )
+    ->  tank_string(S, Tank)
     ;   default_tank(Tank)
     ).

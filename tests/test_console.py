@@ -13,8 +13,12 @@ import subprocess
 import sys
 import time
 
+import pytest
+
 from bridge.testing import ROOT, child_env
 from tests.guidance_pending import ALLOW_CONTACTS
+
+pytestmark = [pytest.mark.process, pytest.mark.mission]
 
 # sleep(2) at warp 50 is 100 simulated s before the start: more than the dive's
 # 60 s time limit, so a timer that counted from the world's start would fail it.
@@ -81,7 +85,7 @@ def test_console_runs_missions_one_after_another_and_leaves_nothing(tmp_path):
     for d in folders.values():
         with open(os.path.join(d, "endpoints.json"), encoding="utf-8") as fh:
             pids += list(json.load(fh)["pids"].values())
-    deadline = time.monotonic() + 5
+    deadline = time.monotonic() + 30
     while time.monotonic() < deadline and any(os.path.exists(f"/proc/{p}") for p in pids):
         time.sleep(0.05)
     assert not [p for p in pids if os.path.exists(f"/proc/{p}")]

@@ -27,6 +27,8 @@ from bridge.testing import ROOT, child_env
 from tests.guidance_pending import ALLOW_CONTACTS
 from tools.report import read_csv, read_events
 
+pytestmark = [pytest.mark.process, pytest.mark.mission]
+
 INTO_WALL = os.path.join(ROOT, "tests", "missions", "into_wall.pl")
 
 

@@ -27,6 +27,8 @@ from bridge.testing import ROOT, child_env
 from execution.params import ExecutionParams, load_params
 from tactical.params import TacticalParams
 
+pytestmark = [pytest.mark.process, pytest.mark.mission]
+
 PAPER_FILE = os.path.join(ROOT, "config", "paper_mode.toml")
 
 

@@ -25,6 +25,8 @@ from tests.guidance_pending import ALLOW_CONTACTS  # guidance_pending: five_pose
 from view.model import RunFolderError, load_run
 from view.scene import SigmaTracker, keep_out_radius, ping_point, wrap_pi
 
+pytestmark = [pytest.mark.process, pytest.mark.mission]
+
 LOGS = ("telemetry.csv", "sonar.csv", "events.jsonl", "fixes.csv")
 
 

@@ -32,6 +32,8 @@ from tools import runcase
 from tests.guidance_pending import ALLOW_CONTACTS_OVERRIDE
 from tools.report import read_csv
 
+pytestmark = pytest.mark.process
+
 PROBE = "tests.peers.zygote_probe"
 #: Telemetry rows (0.1 s each) to wait for before a fault is injected.
 WARM_ROWS = 100

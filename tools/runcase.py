@@ -27,7 +27,7 @@ endpoints, so runs in parallel never share a socket) in the folder
   `TacticalService`, constructed with those `TacticalParams`);
 - ``mission_edits``: a copy of the mission file with the phases' options
   changed is written into the run folder and run instead (see
-  `edit_mission_text`);
+  `edit_mission_file`);
 - the strategic validator runs once per (mission file, tank) per process
   (`VALIDATE_CACHE`), not once per run: ``run.pl`` checks the mission again
   when it starts anyway, so a bad one still ends the run with status 2.
@@ -43,10 +43,9 @@ by hand; outside a pool, ``auto`` is the least busy CPU, as for
 Each pool worker also starts a fork server (`bridge.zygote`, `USE_ZYGOTE`)
 that has imported the Python services' modules once: every run still gets
 three fresh service processes, but forked in milliseconds instead of three
-interpreters importing numpy and pyzmq again. Measured with ``make bench``'s
-campaign on this 2-core machine, the median time of a run outside its tick
-loop went from 0.41-0.47 s to 0.12-0.15 s, with byte-identical logs (40
-five_pose_mc runs compared file by file). A serial `run_many`
+interpreters importing numpy and pyzmq again, with byte-identical logs
+(docs/CAMPAIGNS.md and docs/PERFORMANCE.md section 6 have the measurements).
+A serial `run_many`
 (``workers=1``) does the same from `ZYGOTE_MIN_RUNS` runs on. A server
 whose code changed on disk is replaced before the next run
 (`bridge.zygote.Zygote.stale`).
@@ -56,8 +55,8 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import shlex
+import subprocess
 import sys
 import time
 
@@ -73,8 +72,8 @@ VALIDATE_CACHE: dict = {}
 #: mission`` does; False: every service is a new ``python -m`` interpreter.
 USE_ZYGOTE = True
 #: A serial `run_many` starts a fork server from this many runs on: from one,
-#: since forked services also run the tick loop faster (five_pose RTF 323
-#: against 261 with ``python -m``, docs/PERFORMANCE.md).
+#: since forked services also run the tick loop faster (docs/PERFORMANCE.md
+#: section 6).
 ZYGOTE_MIN_RUNS = 1
 #: Pin each local pool worker process itself (the runs' launcher, whose
 #: monitor wakes every `tools.mission.POLL_S`) to its slot's CPU, so that it
@@ -89,39 +88,29 @@ _CPU_CLAIM: int | None = None
 _OWN_ZYGOTE = None
 
 
-def edit_mission_text(text: str, edits: dict) -> str:
-    """The mission text with some phases' options changed.
+def edit_mission_file(src: str, edits: dict, dst: str) -> None:
+    """Write to ``dst`` the mission ``src`` with some phases' options changed.
 
     ``edits`` maps a phase name to ``{option: value}``, e.g.
     ``{"pose1": {"time_limit": 2.0, "no_progress": 1.0}}``; an option present
-    in the phase's option list is replaced, an absent one is added. Raises
-    ``ValueError`` if a phase is not found. The result is validated by the
-    strategic level like any mission file.
+    in the phase's option list is replaced, an absent one is added. The edit
+    is made on the mission's terms by the strategic level
+    (``strategic/mission_edit.pl``), and the result is validated like any
+    mission file.
+
+    Raises
+    ------
+    ValueError
+        A phase that the mission does not have, a value that is not a
+        number, or a mission that cannot be read (the editor's message).
     """
+    argv = ["swipl", os.path.join(ROOT, "strategic", "mission_edit.pl"), "--mission", src, "--out", dst]
     for phase, opts in edits.items():
-        m = re.search(r"^phase\(\s*" + re.escape(phase) + r"\s*,", text, flags=re.M)
-        if not m:
-            raise ValueError(f"mission has no phase {phase!r}")
-        lb = text.index("[", m.end())            # the options list is the first list
-        depth, i = 0, lb
-        while True:
-            if text[i] == "[":
-                depth += 1
-            elif text[i] == "]":
-                depth -= 1
-                if depth == 0:
-                    break
-            i += 1
-        options = text[lb + 1:i]
         for name, value in opts.items():
-            new = f"{name}({float(value)!r})"
-            pat = re.compile(re.escape(name) + r"\(\s*[^()]*\)")
-            if pat.search(options):
-                options = pat.sub(new, options, count=1)
-            else:
-                options = (options.strip() + ", " if options.strip() else "") + new
-        text = text[:lb + 1] + options + text[i:]
-    return text
+            argv += ["--set", f"{phase}.{name}={float(value)!r}"]
+    res = subprocess.run(argv, capture_output=True, text=True, cwd=ROOT, timeout=60)
+    if res.returncode != 0:
+        raise ValueError((res.stderr or res.stdout).strip() or f"mission edit failed ({res.returncode})")
 
 
 def reproduce_command(spec: dict) -> str:
@@ -178,11 +167,9 @@ def run_spec(spec: dict, run_dir: str, figures: bool = False, cpu: str | None = 
         mission_path = resolve_mission(spec["mission"])
         mission_name = os.path.splitext(os.path.basename(mission_path))[0]
         if spec.get("mission_edits"):
-            with open(mission_path, encoding="utf-8") as fh:
-                text = edit_mission_text(fh.read(), spec["mission_edits"])
-            mission_path = os.path.join(run_dir, f"{mission_name}.pl")
-            with open(mission_path, "w", encoding="utf-8") as fh:
-                fh.write(text)
+            edited = os.path.join(run_dir, f"{mission_name}.pl")
+            edit_mission_file(mission_path, spec["mission_edits"], edited)
+            mission_path = edited
         tank = tank_arg(scenario)
         if (mission_path, tank) not in VALIDATE_CACHE or spec.get("mission_edits"):
             info = validate_mission(mission_path, tank)
