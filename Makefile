@@ -23,6 +23,9 @@ WARP     ?= 1
 CPU      ?= auto
 # how the run's services listen: auto (lockstep: ipc in the run folder) | ipc | tcp
 TRANSPORT ?= auto
+# world, tactical and execution: services (a process each) | inproc (one process,
+# lockstep only); docs/ENGINES.md. make regress/campaign default to inproc.
+ENGINE   ?=
 # make regress / make campaign (README.md, "Regression runs and campaigns")
 PATHS    ?= station_keep lost_target five_pose
 WORKERS  ?=
@@ -65,7 +68,8 @@ test-python: setup
 
 mission: setup
 	$(PY) -m tools.mission --mission $(MISSION) --scenario $(SCENARIO) \
-	  --seed $(SEED) --mode $(MODE) --warp $(WARP) --cpu $(CPU) --transport $(TRANSPORT)
+	  --seed $(SEED) --mode $(MODE) --warp $(WARP) --cpu $(CPU) --transport $(TRANSPORT) \
+	  $(if $(ENGINE),--engine $(ENGINE))
 
 console: setup
 	$(PY) -m tools.console --scenario $(SCENARIO) --seed $(SEED) --warp $(WARP)
@@ -74,10 +78,11 @@ bench: setup
 	$(PY) -m tools.bench
 
 regress: setup
-	$(PY) -m tools.regress $(if $(WORKERS),--workers $(WORKERS)) $(foreach m,$(PATHS),--paths $(m))
+	$(PY) -m tools.regress $(if $(WORKERS),--workers $(WORKERS)) $(if $(ENGINE),--engine $(ENGINE)) $(foreach m,$(PATHS),--paths $(m))
 
 campaign: setup
-	$(PY) -m tools.campaign $(SPEC) $(if $(ADDRESS),--address $(ADDRESS)) $(if $(WORKERS),--workers $(WORKERS))
+	$(PY) -m tools.campaign $(SPEC) $(if $(ADDRESS),--address $(ADDRESS)) $(if $(WORKERS),--workers $(WORKERS)) \
+	  $(if $(ENGINE),--engine $(ENGINE))
 
 clean:
 	rm -rf bridge/lib $(PLANT) $(SCHEMACHECK) runs .pytest_cache

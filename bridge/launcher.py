@@ -177,7 +177,9 @@ class Launcher:
         Parameters
         ----------
         specs : dict
-            name -> argv (each prints ``READY <endpoint>`` when bound).
+            name -> argv (each prints ``READY <endpoint>`` when bound; a
+            process that serves several names them after it, ``READY <endpoint>
+            NAME=<endpoint> ...``, each recorded in `endpoints` too).
 
         Returns
         -------
@@ -206,7 +208,10 @@ class Launcher:
                     line = partial[name].split("\n", 1)[0]
                     if not line.startswith("READY "):
                         raise LaunchError(f"{name} printed {line!r} instead of READY")
-                    self.endpoints[name] = line.split()[1]
+                    words = line.split()
+                    self.endpoints[name] = words[1]
+                    # a process that serves several (engine.inproc): READY <ep> NAME=<ep> ...
+                    self.endpoints.update(w.split("=", 1) for w in words[2:] if "=" in w)
                     del waiting[fd]
         for name in specs:
             self.ping(name)

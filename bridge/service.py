@@ -29,7 +29,7 @@ from typing import Callable
 import zmq
 
 from . import wire
-from .schema import SCHEMA, Schema, SchemaError, decode, encode, error_reply
+from .schema import SCHEMA, Schema, SchemaError, decode, encode, error_reply, validate
 
 #: Default bind address: loopback only, port chosen by the OS.
 DEFAULT_BIND = "tcp://127.0.0.1:*"
@@ -41,15 +41,22 @@ SEQ_MEMORY_PEERS = 256
 
 
 class Pending:
-    """A request whose reply is deferred: where to send it and what it answers."""
+    """A request whose reply is deferred: where to send it and what it answers.
 
-    __slots__ = ("envelope", "seq", "request_type", "received_at")
+    ``local``: for a request made in the same process (the in-process engine,
+    `bridge.inproc`), ``local(reply)`` takes the validated reply instead of
+    the socket; ``envelope`` is then unused.
+    """
 
-    def __init__(self, envelope: list, seq: int, request_type: str, received_at: float | None = None):
+    __slots__ = ("envelope", "seq", "request_type", "received_at", "local")
+
+    def __init__(self, envelope: list, seq: int, request_type: str, received_at: float | None = None,
+                 local: Callable[[dict], None] | None = None):
         self.envelope = envelope
         self.seq = seq
         self.request_type = request_type
         self.received_at = time.monotonic() if received_at is None else received_at
+        self.local = local
 
 
 class Service:
@@ -93,6 +100,9 @@ class Service:
                                          "handled": self.handled, "rejected": self.rejected})
         self.on("shutdown", self._on_shutdown)
         self.on_shutdown: Callable[[], None] | None = None
+        #: Set when several services share one process and one thread (the
+        #: in-process engine, `bridge.inproc.Group`): `poll` then serves all of them.
+        self.group = None
 
     # -- registration ---------------------------------------------------
     def on(self, msg_type: str, handler: Callable[[dict, Pending], object]) -> None:
@@ -127,6 +137,17 @@ class Service:
         reply = dict(reply)
         reply["seq"] = pending.seq
         expected = self.schema.reply_type(pending.request_type)
+        if pending.local is not None:          # a caller in this process (bridge.inproc)
+            try:
+                if reply.get("type") not in (expected, "error"):
+                    raise SchemaError(f"reply type {reply.get('type')!r} does not answer "
+                                      f"{pending.request_type}", "type")
+                reply = validate(reply, self.schema)
+            except SchemaError as exc:
+                self.log(f"internal: invalid reply to {pending.request_type}: {exc}")
+                reply = error_reply(pending.seq, f"internal error: {exc.reason}", exc.field)
+            pending.local(reply)
+            return
         try:
             if reply.get("type") not in (expected, "error"):
                 raise SchemaError(f"reply type {reply.get('type')!r} does not answer "
@@ -174,27 +195,47 @@ class Service:
         if last is None and len(self._last_seq) >= SEQ_MEMORY_PEERS:
             self._last_seq.pop(next(iter(self._last_seq)))
         self._last_seq[peer] = msg["seq"]
+        self.dispatch(msg, Pending(envelope, msg["seq"], msg["type"]))
+
+    def dispatch(self, msg: dict, pending: Pending) -> None:
+        """Hand a valid request to its handler and send the reply (unless deferred);
+        a refusal or a handler's failure is answered with an ``error``."""
         handler = self.handlers.get(msg["type"])
         if handler is None:
-            self._refuse(envelope, msg["seq"], f"{self.name} does not handle {msg['type']}", "type")
+            self._refuse_pending(pending, f"{self.name} does not handle {msg['type']}", "type")
             return
-        pending = Pending(envelope, msg["seq"], msg["type"])
         try:
             result = handler(msg, pending)
         except (SchemaError, ValueError, KeyError, TypeError) as exc:
-            self._refuse(envelope, msg["seq"], f"{msg['type']} refused: {exc}",
-                         getattr(exc, "field", ""))
+            self._refuse_pending(pending, f"{msg['type']} refused: {exc}", getattr(exc, "field", ""))
             return
         except Exception as exc:  # noqa: BLE001 - the service must go on
             self.log(f"handler for {msg['type']} failed:\n{traceback.format_exc()}")
-            self._refuse(envelope, msg["seq"], f"internal error: {type(exc).__name__}: {exc}")
+            self._refuse_pending(pending, f"internal error: {type(exc).__name__}: {exc}")
             return
         self.handled += 1
         if result is not DEFER:
             self.reply(pending, result)
 
+    def _refuse_pending(self, pending: Pending, reason: str, field_name: str = "") -> None:
+        if pending.local is None:
+            self._refuse(pending.envelope, pending.seq, reason, field_name)
+            return
+        self.rejected += 1
+        self.log(f"refused: {reason}" + (f" (field {field_name})" if field_name else ""))
+        pending.local(error_reply(pending.seq, reason, field_name))
+
     def poll(self, timeout_ms: int) -> int:
-        """Handle every request that arrives within ``timeout_ms``; return the count."""
+        """Handle every request that arrives within ``timeout_ms``; return the count.
+
+        A service of a `group` serves every service of the group (and their
+        idle work) instead."""
+        if self.group is not None:
+            return self.group.poll(timeout_ms)
+        return self.poll_own(timeout_ms)
+
+    def poll_own(self, timeout_ms: int) -> int:
+        """`poll` of this service's own socket alone."""
         n = 0
         sock = self.sock
         if wire.readable([sock], timeout_ms):

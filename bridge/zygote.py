@@ -81,11 +81,11 @@ import traceback
 #: The modules the server imports before it forks anything (each one's
 #: dependencies stay imported; the module itself is dropped, see the module
 #: docstring). Only these modules are started through a server.
-PRELOAD = ("sim.service", "tactical.service", "execution.service")
+PRELOAD = ("sim.service", "tactical.service", "execution.service", "engine.inproc")
 #: The folders (under the server's working folder) whose files the preloaded
 #: modules are or read when imported (``bridge/schema.json``, ``config/``): a
 #: server whose files changed on disk since it started is stale (`Zygote.stale`).
-CODE_DIRS = ("bridge", "sim", "tactical", "execution", "config")
+CODE_DIRS = ("bridge", "sim", "tactical", "execution", "engine", "config")
 #: After `PRELOAD`, move every object the server has into the collector's
 #: permanent generation (``gc.freeze``), so that a child's collections (and
 #: its exit) do not walk, and so copy, the pages it shares with the server.

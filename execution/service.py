@@ -38,10 +38,33 @@ def main(argv=None) -> None:
     ap.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep")
     args = ap.parse_args(argv)
 
-    fixes = CsvLog(os.path.join(args.run_dir, "fixes.csv"), FIX_COLUMNS)
-    # the nav watchdog runs on simulated time in lockstep and on the clock in real time
-    level = ExecutionLevel(load_params(overrides={"execution": {"clock_mode": args.mode}}), fix_log=fixes.write)
+    level, fixes = make_level(args.run_dir, args.mode)
     svc = Service("execution", bind=args.bind)
+    idle = serve_level(svc, level, args.mode)
+    svc.install_signal_handlers()
+    svc.announce()
+    try:
+        svc.run(idle=idle, poll_ms=20)
+    finally:
+        fixes.close()
+
+
+def make_level(run_dir: str, mode: str):
+    """The `ExecutionLevel` of a run and its ``fixes.csv`` log (close it at the end)."""
+    fixes = CsvLog(os.path.join(run_dir, "fixes.csv"), FIX_COLUMNS)
+    # the nav watchdog runs on simulated time in lockstep and on the clock in real time
+    level = ExecutionLevel(load_params(overrides={"execution": {"clock_mode": mode}}), fix_log=fixes.write)
+    return level, fixes
+
+
+def serve_level(svc: Service, level: ExecutionLevel, mode: str):
+    """Register the execution level's ``nav`` and ``sensors`` handlers on
+    ``svc``; return the service's idle work (``idle()``: held navs released
+    after `NAV_HOLD_MAX_S`, the wall-clock watchdog in real time).
+
+    `main` serves them on the service's socket; the in-process engine
+    (`bridge.inproc`) calls the same handlers directly.
+    """
     phase = {"name": ""}
     last_sensors_t = [None]          # time of the last sensors tick handled
     waiting_navs: list = []          # (msg, pending, wall time) of navs for a tick not yet sensed
@@ -92,16 +115,12 @@ def main(argv=None) -> None:
 
     svc.on("nav", on_nav)
     svc.on("sensors", on_sensors)
-    svc.install_signal_handlers()
-    svc.announce()
+
     def idle():
         release_navs(force_older_than_s=NAV_HOLD_MAX_S)     # no sensors are coming
-        if args.mode == "realtime":
+        if mode == "realtime":
             level.check_watchdog(time.monotonic())
-    try:
-        svc.run(idle=idle, poll_ms=20)
-    finally:
-        fixes.close()
+    return idle
 
 
 if __name__ == "__main__":

@@ -61,6 +61,14 @@ WORLD_END_WAIT_S = 1.0
 TRANSPORT = "auto"
 #: The ``--transport`` choices.
 TRANSPORTS = ("auto", "ipc", "tcp")
+#: How the world, tactical and execution levels run (``--engine``, docs/ENGINES.md):
+#: ``services``, a process each (real time, the console, hardware), or
+#: ``inproc``, one process (`engine.inproc`; lockstep only).
+ENGINE = "services"
+#: The ``--engine`` choices.
+ENGINES = ("services", "inproc")
+#: The order `frozen` pings the Python processes in, leaves first.
+FROZEN_ORDER = ("execution", "tactical", "sim", "engine")
 #: Longest ipc socket path, bytes (the kernel's sun_path holds 108 with its
 #: NUL); a service whose socket would lie deeper listens on loopback TCP.
 IPC_PATH_MAX = 107
@@ -139,7 +147,8 @@ def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
                 overrides: list[str] | None = None, max_sim_time_s: float = MAX_SIM_TIME_S,
                 max_wall_time_s: float = MAX_WALL_TIME_S, figures: bool = True,
                 quiet: bool = False, stall_timeout_s: float = STALL_TIMEOUT_S,
-                cpu: str | None = "auto", fork_server: bool = True, transport: str = TRANSPORT) -> dict:
+                cpu: str | None = "auto", fork_server: bool = True, transport: str = TRANSPORT,
+                engine: str = ENGINE) -> dict:
     """Run one mission; return the summary dict (also written to summary.json).
 
     ``cpu``: where the run's processes execute (`bridge.placement.place`:
@@ -147,7 +156,7 @@ def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
     services from one server that has imported their modules
     (`bridge.launcher.fork_server`, its log ``forkserver.log`` in the run
     folder); False: start each with ``python -m``. ``transport``: how the
-    services listen (`bind_endpoint`).
+    services listen (`bind_endpoint`). ``engine``: `ENGINES`.
 
     Raises
     ------
@@ -165,6 +174,7 @@ def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
         raise MissionRefused(f"scenario {scenario_name}: {exc}") from None
     if transport not in TRANSPORTS:
         raise MissionRefused(f"transport {transport!r}: expected auto, ipc or tcp")
+    check_engine(engine, mode)
     mission_path = resolve_mission(mission)
     mission_name = os.path.splitext(os.path.basename(mission_path))[0]
     tank = tank_arg(scenario)
@@ -188,10 +198,18 @@ def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
             stack.enter_context(start_fork_server(cpus=cpus, stderr=log))
         summary = execute_run(run_dir, mission_path, mission_name, tank, scenario_name, seed, mode, warp,
                               overrides, max_sim_time_s, max_wall_time_s, stall_timeout_s, figures, wall0,
-                              cpus=cpus, transport=transport)
+                              cpus=cpus, transport=transport, engine=engine)
     if not quiet:
         print_summary(summary)
     return summary
+
+
+def check_engine(engine: str, mode: str) -> None:
+    """Raise `MissionRefused` for an unknown engine or one that cannot run ``mode``."""
+    if engine not in ENGINES:
+        raise MissionRefused(f"engine {engine!r}: expected one of {', '.join(ENGINES)}")
+    if engine == "inproc" and mode != "lockstep":
+        raise MissionRefused("engine inproc runs lockstep only (real time: engine services)")
 
 
 def monitor(launcher: Launcher, strat, deadline: float, stall_timeout_s: float) -> str:
@@ -248,7 +266,7 @@ def frozen(launcher: Launcher, suspect: str, why: str, timeout_s: float) -> str:
     """Name the frozen process: the first of the Python services, leaves first
     (a frozen execution level also blocks the tactical level and the world), that
     does not answer a ping; ``suspect`` if every one answers."""
-    for name in ("execution", "tactical", "sim"):
+    for name in (n for n in FROZEN_ORDER if n in launcher.alive()):
         try:
             launcher.ping(name, timeout_s=timeout_s / 2, retries=0)
         except LaunchError:
@@ -279,7 +297,7 @@ def execute_run(run_dir: str, mission_path: str, mission_name: str, tank: str, s
                 seed: int, mode: str, warp: float, overrides: list[str], max_sim_time_s: float,
                 max_wall_time_s: float, stall_timeout_s: float, figures: bool, wall0: float,
                 tactical_params: dict | None = None, cpus: set[int] | None = None,
-                transport: str = TRANSPORT) -> dict:
+                transport: str = TRANSPORT, engine: str = ENGINE) -> dict:
     """Start the services of one run in ``run_dir``, run the (validated) mission,
     stop every process, write ``summary.json`` (and the figures); return the summary.
 
@@ -287,10 +305,11 @@ def execute_run(run_dir: str, mission_path: str, mission_name: str, tank: str, s
     (``tools/runcase.py``); ``tactical_params`` changes TacticalParams fields
     (``python -m tactical.service --param NAME=VALUE``); ``cpus`` pins every
     process of the run (`bridge.placement`); ``transport``: how the services
-    listen (`bind_endpoint`).
+    listen (`bind_endpoint`); ``engine``: `ENGINES` (``inproc``: one process,
+    ``engine``, with the three levels' sockets).
     """
     bind = {n: ["--bind", bind_endpoint(run_dir, n, transport, mode)] for n in ("execution", "tactical", "sim")}
-    tactical_argv = [PY, "-m", "tactical.service", "--mode", mode, *bind["tactical"]]
+    tactical_argv = [PY, "-m", "tactical.service", "--mode", mode, *bind["tactical"]]   # [7:]: --param ...
     for k, v in (tactical_params or {}).items():
         tactical_argv += ["--param", f"{k}={json.dumps(v)}"]
     launcher = Launcher(run_dir, cpus=cpus)
@@ -300,16 +319,21 @@ def execute_run(run_dir: str, mission_path: str, mission_name: str, tank: str, s
     sim_status = {}
     try:
         set_args = [a for o in overrides for a in ("--set", o)]
-        launcher.start_services({
-            "execution": [PY, "-m", "execution.service", "--run-dir", run_dir, "--mode", mode,
-                          *bind["execution"]],
-            "tactical": tactical_argv,
-            "sim": [PY, "-m", "sim.service", "--scenario", scenario_name, "--seed", str(seed),
-                    "--run-dir", run_dir, *bind["sim"], *set_args],
-        })
-        peers = {"execution": launcher.endpoints["execution"], "tactical": launcher.endpoints["tactical"]}
-        launcher.request("sim", "peers", **peers)
-        launcher.request("tactical", "peers", **peers)
+        if engine == "inproc":         # one process, the three levels' sockets (engine.inproc)
+            launcher.start_services({"engine": [
+                PY, "-m", "engine.inproc", "--scenario", scenario_name, "--seed", str(seed), "--run-dir", run_dir,
+                *set_args, *tactical_argv[7:], *(a for n, ep in bind.items() for a in (f"--bind-{n}", ep[1]))]})
+        else:
+            launcher.start_services({
+                "execution": [PY, "-m", "execution.service", "--run-dir", run_dir, "--mode", mode,
+                              *bind["execution"]],
+                "tactical": tactical_argv,
+                "sim": [PY, "-m", "sim.service", "--scenario", scenario_name, "--seed", str(seed),
+                        "--run-dir", run_dir, *bind["sim"], *set_args],
+            })
+            peers = {"execution": launcher.endpoints["execution"], "tactical": launcher.endpoints["tactical"]}
+            launcher.request("sim", "peers", **peers)
+            launcher.request("tactical", "peers", **peers)
         strat = launcher.spawn("strategic", strategic_argv(
             mission_path, tank, "--tactical", launcher.endpoints["tactical"], "--run-dir", run_dir),
             stdout=subprocess.DEVNULL)
@@ -392,6 +416,9 @@ def main(argv=None) -> int:
     ap.add_argument("--transport", default=TRANSPORT, choices=TRANSPORTS,
                     help="how the services listen: auto (lockstep: ipc sockets in the run folder; "
                          "realtime: loopback TCP), ipc or tcp")
+    ap.add_argument("--engine", default=ENGINE, choices=ENGINES,
+                    help="services: a process per level (the default; real time, the console); "
+                         "inproc: world, tactical and execution in one process (lockstep only)")
     ap.add_argument("--cpu", default="auto",
                     help="CPUs of the run's processes: auto (lockstep: the least busy CPU; "
                          "realtime: not pinned), none, or numbers such as 1 or 0,1")
@@ -400,7 +427,8 @@ def main(argv=None) -> int:
     try:
         s = run_mission(args.mission, args.scenario, args.seed, args.mode, args.warp,
                         runs_root=args.runs, overrides=args.set, figures=not args.no_figures,
-                        cpu=args.cpu, fork_server=not args.no_fork_server, transport=args.transport)
+                        cpu=args.cpu, fork_server=not args.no_fork_server, transport=args.transport,
+                        engine=args.engine)
     except MissionRefused as exc:
         print(f"mission refused, nothing started:\n{exc}", file=sys.stderr)
         return 2

@@ -1,0 +1,149 @@
+"""The in-process engine: ``python -m engine.inproc --scenario S --seed N --run-dir DIR``.
+
+One process runs the world (`sim.service.SimService`), the tactical level
+(`tactical.service.TacticalService`) and the execution level (the handlers
+of `execution.service.serve_level` on an `execution.level.ExecutionLevel`):
+the very objects and handlers each level's own ``python -m`` service runs,
+built the way each one's ``main`` builds them. Only their transport differs:
+the world's two clients and the tactical level's client of the execution
+level are `bridge.inproc.LocalClient` objects of one `bridge.inproc.Group`,
+so a tick is a chain of function calls in the order of the lockstep
+choreography (docs/INTERFACES.md), not of ZeroMQ messages between processes
+(docs/ENGINES.md says what that changes and what it does not).
+
+Each level still binds its own socket: the strategic level (SWI-Prolog)
+sends its directives to the tactical level's endpoint as before, the launcher
+asks the world's for ``status`` and stops the engine with ``shutdown`` there,
+and every one answers ``ping``. The one READY line names them all::
+
+    READY <world endpoint> sim=<endpoint> tactical=<endpoint> execution=<endpoint>
+
+Lockstep only: in real time the execution level's wall-clock watchdog is
+there to stop the thrusters when the world or the tactical level stops, and
+in one process it would stop with them (real time runs on the services
+engine, ``ENGINE=services``).
+
+Logs: ``telemetry.csv`` and ``sonar.csv`` (the world), ``fixes.csv`` (the
+execution level), the same bytes as the services engine writes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from bridge.inproc import Group
+from bridge.service import DEFAULT_BIND, Service
+from execution.service import make_level, serve_level
+from sim.scenario import load_scenario
+from sim.service import PEER_TIMEOUT_S, SimService, parse_overrides
+from sim.world import World
+from tactical.service import (EXECUTION_TIMEOUT_S, HEARTBEAT_S, NAV_PERIOD_TICKS, TacticalService,
+                              make_params, parse_params)
+
+#: The one mode the engine runs (see the module docstring).
+MODES = ("lockstep",)
+
+
+class Engine:
+    """The three levels of one run wired in one `Group`.
+
+    Parameters
+    ----------
+    world : sim.world.World
+    run_dir : str
+        Run folder for the logs.
+    bind : dict
+        Endpoint each level's socket binds, by name (``sim``, ``tactical``,
+        ``execution``); default loopback TCP, OS-chosen ports.
+    peer_timeout_s, execution_timeout_s, heartbeat_s, nav_period_ticks, tactical_params
+        As the services' own options (their defaults).
+    """
+
+    def __init__(self, world: World, run_dir: str, bind: dict | None = None,
+                 peer_timeout_s: float = PEER_TIMEOUT_S, execution_timeout_s: float = EXECUTION_TIMEOUT_S,
+                 heartbeat_s: float = HEARTBEAT_S, nav_period_ticks: int = NAV_PERIOD_TICKS,
+                 tactical_params=None):
+        bind = {"sim": DEFAULT_BIND, "tactical": DEFAULT_BIND, "execution": DEFAULT_BIND, **(bind or {})}
+        mode = "lockstep"
+        self.level, self.fixes = make_level(run_dir, mode)
+        self.execution = Service("execution", bind=bind["execution"])
+        exec_idle = serve_level(self.execution, self.level, mode)
+        self.tactical = TacticalService(mode=mode, bind=bind["tactical"], heartbeat_s=heartbeat_s,
+                                        execution_timeout_s=execution_timeout_s,
+                                        nav_period_ticks=nav_period_ticks, params=tactical_params)
+        self.sim = SimService(world, run_dir, bind=bind["sim"], peer_timeout_s=peer_timeout_s)
+        ss, ts = self.sim, self.tactical
+        self.group = Group([ss.svc, ts.svc, self.execution],
+                           idles=[(ts.svc, ts.idle), (self.execution, exec_idle)])
+        # the wiring that a `peers` request makes between the services' sockets
+        ss.tactical = self.group.client(ts.svc, owner=ss.svc, timeout_s=peer_timeout_s)
+        ss.execution = self.group.client(self.execution, owner=ss.svc, timeout_s=peer_timeout_s)
+        ts.execution = self.group.client(self.execution, owner=ts.svc, timeout_s=execution_timeout_s)
+        for svc in (ss.svc, ts.svc):
+            svc.on("peers", self._on_peers)
+
+    @staticmethod
+    def _on_peers(msg, pending):
+        raise ValueError("the in-process engine wires its levels itself (no peers)")
+
+    def endpoints(self) -> dict:
+        return {"sim": self.sim.svc.endpoint, "tactical": self.tactical.svc.endpoint,
+                "execution": self.execution.endpoint}
+
+    def announce(self) -> None:
+        """The READY line (see the module docstring)."""
+        eps = self.endpoints()
+        print(f"READY {eps['sim']} " + " ".join(f"{k}={v}" for k, v in eps.items()), flush=True)
+
+    def run(self) -> None:
+        """The world's own loop (`SimService.run`) until shutdown; then every log flushed."""
+        try:
+            self.sim.run()
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        """Stop ticking, flush and close every log and socket (idempotent)."""
+        self.sim.finish()
+        self.tactical.close()
+        self.fixes.close()
+        for svc in (self.sim.svc, self.tactical.svc, self.execution):
+            svc.close()
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--scenario", default="paper_tank", help="name in sim/scenarios or a path")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a scenario key (dotted), value in TOML syntax")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--run-dir", required=True)
+    ap.add_argument("--mode", default="lockstep", help="lockstep (the only mode of this engine)")
+    for name in ("sim", "tactical", "execution"):
+        ap.add_argument(f"--bind-{name}", default=DEFAULT_BIND,
+                        help=f"endpoint the {name} level's socket binds (loopback by default)")
+    ap.add_argument("--peer-timeout-s", type=float, default=PEER_TIMEOUT_S)
+    ap.add_argument("--nav-period-ticks", type=int, default=NAV_PERIOD_TICKS,
+                    help="longest run of ticks without a nav to the execution level")
+    ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                    help="change a TacticalParams field, as python -m tactical.service --param")
+    args = ap.parse_args(argv)
+    if args.mode not in MODES:
+        print(f"engine.inproc: mode {args.mode!r}: the in-process engine runs lockstep only "
+              "(real time: the services engine)", file=sys.stderr)
+        return 2
+    scenario = load_scenario(args.scenario, overrides=parse_overrides(args.set))
+    eng = Engine(World(scenario, args.seed), args.run_dir,
+                 bind={"sim": args.bind_sim, "tactical": args.bind_tactical, "execution": args.bind_execution},
+                 peer_timeout_s=args.peer_timeout_s, nav_period_ticks=args.nav_period_ticks,
+                 tactical_params=make_params(parse_params(args.param)) if args.param else None)
+    # SIGTERM/SIGINT: stop at once (out of any wait); the finally flushes the logs
+    eng.sim.svc.install_signal_handlers(interrupt=True)
+    eng.announce()
+    eng.run()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
