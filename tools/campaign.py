@@ -74,7 +74,8 @@ import numpy as np
 
 from tools.mission import ROOT
 from tools import runcase
-from tools.runcase import default_workers, reproduce_command, run_many, run_spec
+from tools.mission import ENGINES
+from tools.runcase import BATCH_ENGINE, default_workers, reproduce_command, run_many, run_spec
 
 #: Default output root.
 CAMPAIGN_ROOT = os.path.join(ROOT, "runs", "campaign")
@@ -198,20 +199,24 @@ def _write_atomic(path: str, obj) -> None:
     os.replace(tmp, path)
 
 
-def _remote_run(spec: dict, run_dir: str) -> dict:
+def _remote_run(spec: dict, run_dir: str, engine: str = BATCH_ENGINE) -> dict:
     """One run on a Dask worker (a top-level function, so it pickles by name)."""
     if os.path.exists(run_dir):          # a run cut short before: start it again
         shutil.rmtree(run_dir)
     try:
-        return run_spec(spec, run_dir, figures=False)
+        return run_spec(spec, run_dir, figures=False, engine=engine)
     except Exception as exc:  # noqa: BLE001
         return {"spec": spec, "run_dir": run_dir, "host": os.uname().nodename, "outcome": "error",
                 "cause": f"{type(exc).__name__}: {exc}", "summary": None, "command": reproduce_command(spec)}
 
 
 def run_campaign(c: dict, out_root: str = CAMPAIGN_ROOT, workers: int | None = None, address=None,
-                 limit: int | None = None, fresh: bool = False, quiet: bool = False) -> dict:
+                 limit: int | None = None, fresh: bool = False, quiet: bool = False,
+                 engine: str = BATCH_ENGINE) -> dict:
     """Run (or resume) a campaign; return its report dict.
+
+    ``engine``: how each run's levels run (`tools.mission.ENGINES`; the
+    logs are the same bytes either way, docs/ENGINES.md).
 
     ``address``: a Dask scheduler address, or a ``distributed.Client`` /
     ``LocalCluster`` object; None: a local process pool of ``workers``.
@@ -246,7 +251,7 @@ def run_campaign(c: dict, out_root: str = CAMPAIGN_ROOT, workers: int | None = N
                   f" ({s.get('sim_time_s', 0):.0f} s sim) on {result.get('host')}", flush=True)
 
     n_workers = workers or default_workers()
-    engine = ("local process pool (a CPU" + (" and a fork server" if runcase.USE_ZYGOTE else "") + " per worker)"
+    runner = ("local process pool (a CPU" + (" and a fork server" if runcase.USE_ZYGOTE else "") + " per worker)"
               if n_workers > 1 else "this process, serially")
     if address is None:
         dirs = [os.path.join(runs_dir, r["id"]) for r in todo]
@@ -254,15 +259,15 @@ def run_campaign(c: dict, out_root: str = CAMPAIGN_ROOT, workers: int | None = N
             if os.path.exists(d):
                 shutil.rmtree(d)
         run_many([r["spec"] for r in todo], dirs, workers=n_workers,
-                 on_result=lambda i, res: keep(todo[i], res))
+                 on_result=lambda i, res: keep(todo[i], res), engine=engine)
     else:
         from distributed import Client, as_completed
         own = isinstance(address, str)
         client = Client(address) if own else (address if isinstance(address, Client) else Client(address))
         try:
             n_workers = sum(w.get("nthreads", 1) for w in client.scheduler_info()["workers"].values())
-            engine = f"dask distributed at {client.scheduler.address}"
-            futs = {client.submit(_remote_run, r["spec"], os.path.join(runs_dir, r["id"]),
+            runner = f"dask distributed at {client.scheduler.address}"
+            futs = {client.submit(_remote_run, r["spec"], os.path.join(runs_dir, r["id"]), engine,
                                   key=f"{c['name']}-{r['id']}-{time.time_ns()}", pure=False): r for r in todo}
             for f in as_completed(futs):
                 keep(futs[f], f.result())
@@ -272,7 +277,7 @@ def run_campaign(c: dict, out_root: str = CAMPAIGN_ROOT, workers: int | None = N
     wall = time.monotonic() - t0
     report = make_report(c, out, plan)
     report["this_invocation"] = {"ran": len(todo), "skipped_done": skipped, "wall_s": wall,
-                                 "workers": n_workers, "engine": engine,
+                                 "workers": n_workers, "engine": f"{runner}; {engine} engine",
                                  "missions_per_min": 60.0 * len(todo) / wall if todo and wall > 0 else None}
     write_report(report, out)
     return report
@@ -376,6 +381,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=CAMPAIGN_ROOT, help="output root (default runs/campaign)")
     ap.add_argument("--limit", type=int, default=None, help="run at most this many of the missing runs")
     ap.add_argument("--fresh", action="store_true", help="forget finished runs and start over")
+    ap.add_argument("--engine", default=BATCH_ENGINE, choices=ENGINES,
+                    help=f"how each run's levels run (default {BATCH_ENGINE}; the same logs either way)")
     args = ap.parse_args(argv)
     try:
         c = load_spec(args.spec)
@@ -383,7 +390,7 @@ def main(argv=None) -> int:
         print(f"campaign: {exc}", file=sys.stderr)
         return 2
     rep = run_campaign(c, args.out, workers=args.workers, address=args.address or None,
-                       limit=args.limit, fresh=args.fresh)
+                       limit=args.limit, fresh=args.fresh, engine=args.engine)
     with open(os.path.join(args.out, c["name"], "report.md"), encoding="utf-8") as fh:
         print(fh.read())
     return 0 if rep["finished"] == rep["planned"] else 1

@@ -32,7 +32,11 @@ phase visits that ended ``reached`` holding a pose; truth against command), ``PH
 Every case runs in lockstep in its own run folder
 ``<out>/cases/<name>/`` with its own OS-chosen endpoints, ``--workers`` at a
 time (default: one per core), each worker on its own CPU with its own fork
-server for the services (`tools.runcase.run_many`). The table (case, pass/fail, what failed, each
+server for the services (`tools.runcase.run_many`), on the in-process engine
+(``--engine``, default `tools.runcase.BATCH_ENGINE`); every case also runs on
+the other engine in ``<out>/cases/<name>.<engine>/``, and a case whose
+``telemetry.csv``, ``sonar.csv``, ``fixes.csv`` or ``events.jsonl`` differ
+between the two fails (``--no-compare-engines``: one engine only). The table (case, pass/fail, what failed, each
 bounded metric against its bound) is printed and written with a plot to
 ``<out>/regress.md`` (and ``regress.json``); the exit status is 1 if any
 case failed. A case with ``known_failure`` that fails is reported ``xfail``
@@ -52,7 +56,8 @@ import time
 import tomllib
 
 from tools.mission import ROOT
-from tools.runcase import default_workers, run_many
+from tools.mission import ENGINES
+from tools.runcase import BATCH_ENGINE, default_workers, run_many
 
 #: The suite's folder.
 CASES_DIR = os.path.join(ROOT, "tests", "regression")
@@ -65,6 +70,30 @@ CASE_KEYS = {"name", "description", "known_failure", "mission", "scenario", "see
 GLOBAL_METRICS = ("sim_time_s", "wall_time_s", "fix_count", "max_fix_gap_s", "final_error_m", "final_error_rad",
                   "recoveries")
 PHASE_METRICS = ("final_error_m", "final_error_rad", "duration_s")
+#: The logs that must be the same bytes whichever engine ran the case (docs/ENGINES.md).
+ENGINE_LOGS = ("telemetry.csv", "sonar.csv", "fixes.csv", "events.jsonl")
+
+
+def other_engine(engine: str) -> str:
+    """The engine that is not ``engine``."""
+    return next(e for e in ENGINES if e != engine)
+
+
+def engines_differ(dir_a: str, dir_b: str) -> list[str]:
+    """The `ENGINE_LOGS` whose bytes differ between two run folders (a missing
+    file differs from a present one)."""
+    out = []
+    for name in ENGINE_LOGS:
+        blobs = []
+        for d in (dir_a, dir_b):
+            try:
+                with open(os.path.join(d, name), "rb") as fh:
+                    blobs.append(fh.read())
+            except OSError:
+                blobs.append(None)
+        if blobs[0] != blobs[1]:
+            out.append(name)
+    return out
 
 
 class CaseError(ValueError):
@@ -201,40 +230,59 @@ def fmt(v) -> str:
 
 
 def run_suite(cases: list[dict], out_dir: str = OUT_DIR, workers: int | None = None,
-              figures: bool = False, quiet: bool = False) -> list[dict]:
-    """Run the cases (in parallel), check them; return one verdict per case."""
+              figures: bool = False, quiet: bool = False, engine: str = BATCH_ENGINE,
+              compare_engines: bool = True) -> list[dict]:
+    """Run the cases (in parallel), check them; return one verdict per case.
+
+    Each case runs on ``engine`` (its verdict) in ``cases/<name>/``; with
+    ``compare_engines`` also on the other engine in ``cases/<name>.<engine>/``,
+    and a case whose `ENGINE_LOGS` differ between the two fails.
+    """
     cases_root = os.path.join(out_dir, "cases")
-    dirs = []
-    for c in cases:
-        d = os.path.join(cases_root, c["name"])
+    other = other_engine(engine)
+    runs = [(i, engine, os.path.join(cases_root, c["name"])) for i, c in enumerate(cases)]
+    if compare_engines:
+        runs += [(i, other, os.path.join(cases_root, f"{c['name']}.{other}")) for i, c in enumerate(cases)]
+    for _, _, d in runs:
         if os.path.exists(d):
             shutil.rmtree(d)
-        dirs.append(d)
     os.makedirs(cases_root, exist_ok=True)
 
-    def progress(i, r):
+    def progress(k, r):
+        i, eng, _ = runs[k]
         if not quiet:
             v = check_case(cases[i], r)
-            print(f"  {v['status']:<5}  {cases[i]['name']}  "
+            print(f"  {v['status']:<5}  {cases[i]['name']}  [{eng}] "
                   f"({fmt((r.get('summary') or {}).get('wall_time_s'))} s wall)", flush=True)
 
-    results = run_many([case_spec(c) for c in cases], dirs, workers=workers, figures=figures, on_result=progress)
+    results = run_many([case_spec(cases[i]) for i, _, _ in runs], [d for _, _, d in runs], workers=workers,
+                       figures=figures, on_result=progress, engine=[e for _, e, _ in runs])
     out = []
-    for c, r in zip(cases, results):
-        v = check_case(c, r)
+    for i, c in enumerate(cases):
+        v = check_case(c, results[i])
+        v["engine"] = engine
+        if compare_engines:
+            differ = engines_differ(runs[i][2], runs[len(cases) + i][2])
+            v["engines_identical"] = not differ
+            if differ:
+                v["failed"].append(f"{engine} and {other} engines differ in {', '.join(differ)}")
+                v["passed"] = False
+                v["status"] = status_of(c, False)
         v["known_failure"] = c.get("known_failure", "")
         out.append(v)
     return out
 
 
 def table_markdown(verdicts: list[dict]) -> str:
-    lines = ["| case | result | what failed | metrics (value in [min, max]) |", "|---|---|---|---|"]
+    lines = ["| case | result | what failed | metrics (value in [min, max]) | engines' logs |",
+             "|---|---|---|---|---|"]
     for v in verdicts:
         ms = "; ".join(f"{r['metric']} {fmt(r['value'])} in [{fmt(r['min'])}, {fmt(r['max'])}]"
                        + ("" if r["ok"] else " **NO**") for r in v["metrics"])
         st = v["status"] if not counts_as_failure(v) else f"**{v['status']}**"
+        same = {True: "identical", False: "**differ**"}.get(v.get("engines_identical"), "not compared")
         lines.append(f"| {v['name']} | {st} | "
-                     f"{'; '.join(v['failed']) or ''} | {ms} |")
+                     f"{'; '.join(v['failed']) or ''} | {ms} | {same} |")
     return "\n".join(lines)
 
 
@@ -305,6 +353,10 @@ def main(argv=None) -> int:
     ap.add_argument("--fast", action="store_true", help="only the cases marked fast = true")
     ap.add_argument("--only", action="append", default=[], metavar="NAME", help="only this case (repeatable)")
     ap.add_argument("--no-figures", action="store_true", help="skip each run's Figures 8-10")
+    ap.add_argument("--engine", default=BATCH_ENGINE, choices=ENGINES,
+                    help=f"engine whose runs are checked (default {BATCH_ENGINE})")
+    ap.add_argument("--no-compare-engines", action="store_true",
+                    help="do not also run every case on the other engine and compare the logs")
     ap.add_argument("--paths", action="append", default=[], metavar="MISSION",
                     help="also run the outcome-path coverage of this mission (repeatable)")
     args = ap.parse_args(argv)
@@ -316,7 +368,8 @@ def main(argv=None) -> int:
     workers = args.workers or default_workers()
     print(f"regress: {len(cases)} cases, {workers} at a time")
     t0 = time.monotonic()
-    verdicts = run_suite(cases, args.out, workers=workers, figures=not args.no_figures)
+    verdicts = run_suite(cases, args.out, workers=workers, figures=not args.no_figures, engine=args.engine,
+                         compare_engines=not args.no_compare_engines)
     wall = time.monotonic() - t0
     paths_md, paths_bad = "", 0
     if args.paths:

@@ -59,9 +59,14 @@ import sys
 import time
 
 from bridge.placement import PlacementError, claim, cpu_for_slot, place
-from tools.mission import (MAX_SIM_TIME_S, MAX_WALL_TIME_S, ROOT, STALL_TIMEOUT_S, MissionRefused,
-                           execute_run, resolve_mission, tank_arg, validate_mission)
+from tools.mission import (ENGINE, ENGINES, MAX_SIM_TIME_S, MAX_WALL_TIME_S, ROOT, STALL_TIMEOUT_S, MissionRefused,
+                           check_engine, execute_run, resolve_mission, tank_arg, validate_mission)
 
+#: The default engine of the regression suite and the campaigns
+#: (`tools.mission.ENGINES`): the in-process one, several times faster than
+#: the services and with the same logs (docs/ENGINES.md). `run_spec` and
+#: `run_many` themselves default to `tools.mission.ENGINE`, as ``make mission``.
+BATCH_ENGINE = "inproc"
 #: (mission path, tank) pairs this process has validated already.
 VALIDATE_CACHE: set = set()
 #: Local pool workers (and serial runs of `ZYGOTE_MIN_RUNS` or more) fork
@@ -137,7 +142,8 @@ def reproduce_command(spec: dict) -> str:
     return " ".join(a if a.startswith("PYTHONPATH") else shlex.quote(a) for a in argv)
 
 
-def run_spec(spec: dict, run_dir: str, figures: bool = False, cpu: str | None = "auto") -> dict:
+def run_spec(spec: dict, run_dir: str, figures: bool = False, cpu: str | None = "auto",
+             engine: str = ENGINE) -> dict:
     """Run one spec in ``run_dir`` (created; must not exist); return the result.
 
     The result: ``{"spec", "run_dir", "host", "launcher_pid", "cpus", "outcome",
@@ -148,7 +154,8 @@ def run_spec(spec: dict, run_dir: str, figures: bool = False, cpu: str | None = 
 
     ``cpu``: where the run's processes execute (`bridge.placement.place`);
     ``auto``: the CPU of this process's pool slot in a `run_many` pool, else
-    the least busy CPU.
+    the least busy CPU. ``engine``: `tools.mission.ENGINES` (recorded in the
+    result).
     """
     from sim.scenario import ScenarioError, load_scenario
     from sim.service import parse_overrides
@@ -156,7 +163,7 @@ def run_spec(spec: dict, run_dir: str, figures: bool = False, cpu: str | None = 
     wall0 = time.monotonic()
     os.makedirs(run_dir)
     base = {"spec": spec, "run_dir": os.path.abspath(run_dir), "host": os.uname().nodename,
-            "launcher_pid": os.getpid(), "cpus": None, "command": reproduce_command(spec)}
+            "launcher_pid": os.getpid(), "cpus": None, "engine": engine, "command": reproduce_command(spec)}
     mode = "lockstep"
     scenario_name = spec.get("scenario", "paper_tank")
     seed = int(spec.get("seed", 1))
@@ -174,6 +181,7 @@ def run_spec(spec: dict, run_dir: str, figures: bool = False, cpu: str | None = 
             with open(mission_path, "w", encoding="utf-8") as fh:
                 fh.write(text)
         tank = tank_arg(scenario)
+        check_engine(engine, mode)
         if (mission_path, tank) not in VALIDATE_CACHE or spec.get("mission_edits"):
             validate_mission(mission_path, tank)
             if not spec.get("mission_edits"):
@@ -191,16 +199,16 @@ def run_spec(spec: dict, run_dir: str, figures: bool = False, cpu: str | None = 
         summary = execute_run(run_dir, mission_path, mission_name, tank, scenario_name, seed, mode, 1.0,
                               overrides, max_sim, max_wall,
                               float(spec.get("stall_timeout_s", STALL_TIMEOUT_S)), figures, wall0,
-                              tactical_params=spec.get("tactical"), cpus=cpus)
+                              tactical_params=spec.get("tactical"), cpus=cpus, engine=engine)
     small = {k: v for k, v in summary.items() if k != "fixes"}
     return {**base, "cpus": sorted(cpus) if cpus else None, "outcome": summary["outcome"], "cause": summary["cause"], "summary": small}
 
 
 def _run_job(job):
-    spec, run_dir, figures = job
+    spec, run_dir, figures, engine = job
     try:
         _refresh_zygote()
-        return run_spec(spec, run_dir, figures=figures)
+        return run_spec(spec, run_dir, figures=figures, engine=engine)
     except Exception as exc:  # noqa: BLE001 - one broken run must not sink the others
         return {"spec": spec, "run_dir": run_dir, "host": os.uname().nodename, "outcome": "error",
                 "cause": f"{type(exc).__name__}: {exc}", "summary": None, "command": reproduce_command(spec)}
@@ -266,14 +274,14 @@ def _init_worker(slots, zygote: bool, pin: bool) -> None:
 
 
 def run_many(specs: list[dict], run_dirs: list[str], workers: int | None = None,
-             figures: bool = False, on_result=None) -> list[dict]:
+             figures: bool = False, on_result=None, engine: str | list[str] = ENGINE) -> list[dict]:
     """Run specs in a pool of ``workers`` processes (default `default_workers`).
 
     Worker ``k`` (of at most ``min(workers, len(specs))``) runs on CPU
     ``cpu_for_slot(k)`` with all its runs' processes, and forks their Python
     services from its own fork server (`USE_ZYGOTE`, `PIN_WORKER`). Results
     come back in the order of ``specs``; ``on_result(i, result)`` is called as
-    each one finishes.
+    each one finishes. ``engine``: one for every run, or a list (one per spec).
     """
     import concurrent.futures as cf
     import multiprocessing as mp
@@ -281,7 +289,8 @@ def run_many(specs: list[dict], run_dirs: list[str], workers: int | None = None,
     from bridge.launcher import installed_zygote
 
     workers = workers or default_workers()
-    jobs = [(s, d, figures) for s, d in zip(specs, run_dirs)]
+    engines = [engine] * len(specs) if isinstance(engine, str) else list(engine)
+    jobs = [(s, d, figures, e) for s, d, e in zip(specs, run_dirs, engines)]
     out: list = [None] * len(jobs)
     if not jobs:
         return out
@@ -325,6 +334,8 @@ def main(argv=None) -> int:
     ap.add_argument("--edit", action="append", default=[], metavar="PHASE.OPTION=VALUE",
                     help="phase option in a copy of the mission, e.g. search.time_limit=2")
     ap.add_argument("--runs", default=os.path.join(ROOT, "runs"))
+    ap.add_argument("--engine", default=BATCH_ENGINE, choices=ENGINES,
+                    help=f"{' or '.join(ENGINES)} (default {BATCH_ENGINE})")
     args = ap.parse_args(argv)
     tactical = {}
     for item in args.tactical:
@@ -341,7 +352,7 @@ def main(argv=None) -> int:
     if edits:
         spec["mission_edits"] = edits
     run_dir = os.path.join(args.runs, f"case-{args.seed}-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}")
-    res = run_spec(spec, run_dir, figures=False)
+    res = run_spec(spec, run_dir, figures=False, engine=args.engine)
     s = res["summary"]
     if s:
         from tools.mission import print_summary
