@@ -18,12 +18,32 @@ Writes ``runs/bench/bench.json`` and prints a table. Keys:
   forked from a fork server, bridge/zygote.py), interleaved with as many
   unpinned runs (``five_pose_rtf_unpinned`` and the ratio) and as many with
   ``python -m`` services (``*_no_fork_server``); goals rtf >= 300, whole process < 5 s.
+- ``five_pose_rtf_inproc``: the same runs on the in-process engine
+  (``--engine inproc``, docs/ENGINES.md), interleaved with the others, and
+  ``five_pose_rtf_ratio_inproc_services`` (over ``five_pose_rtf``, which is the
+  services engine's); goal >= 5 (stretch 10). ``loop_tick_us_services`` /
+  ``loop_tick_us_inproc``: the tick loop's wall time per tick of the same runs
+  (the strategic level's decisions, about 60 held ticks a run, included).
+- ``tick_us_services`` / ``tick_us_inproc``: the median wall time of one tick
+  (`sim.service.SimService.step`, timed in this process, which hosts the
+  world; the other levels are forked services on the same CPU, or in this
+  process with the in-process engine) over `TICK_RUNS` interleaved five_pose
+  runs per engine; held ticks are in the samples but not in the median.
+  Against the levels' own compute, ``compute_us_per_tick`` = ``tick_us_sim +
+  tick_us_execution + ping_us_tactical`` measured again before each pair of
+  runs (median):
+  ``tick_ratio_inproc_compute`` = ``tick_us_inproc / compute_us_per_tick``,
+  goal <= 1.5; ``tick_rtts_services`` = ``(tick_us_services -
+  compute_us_per_tick) / bridge_rtt_us_python_python``, goal <= 2.5 round trips.
 - ``campaign_missions_per_min``: a campaign of `BENCH_CAMPAIGN_RUNS` five_pose
   missions (paper_tank, seeds 1..N) through ``tools.campaign`` on the local
   process pool, finished missions per wall minute (pool and fork-server
   start-up, every run's start-up, tick loop and summary included), with
   ``campaign_workers`` parallel runs (one per core, each on its own CPU with
   its own fork server: tools/runcase.py) and ``campaign_successes``; goal >= 60.
+  It is the services engine's; ``campaign_missions_per_min_inproc`` the
+  in-process engine's and ``campaign_ratio_inproc_services`` their ratio: two
+  halves of the campaign per engine, interleaved.
   ``campaign_run_loop_s`` and ``campaign_run_overhead_s``: medians over the
   runs of ``loop_wall_time_s`` (the world's tick loop, as summary.json
   measures it) and of the rest of the run up to its summary (``wall_time_s -
@@ -33,6 +53,7 @@ Writes ``runs/bench/bench.json`` and prints a table. Keys:
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import statistics
@@ -47,8 +68,10 @@ BENCH_DIR = os.path.join(ROOT, "runs", "bench")
 RTT_N = 5000
 #: five_pose runs of each placement (one CPU, unpinned) in the real-time-factor benchmark.
 FIVE_POSE_RUNS = 7
-#: Missions in the campaign-throughput benchmark.
+#: Missions in the campaign-throughput benchmark (per engine, in two interleaved halves).
 BENCH_CAMPAIGN_RUNS = 12
+#: five_pose runs per engine of the tick benchmark (`bench_ticks`).
+TICK_RUNS = 3
 
 
 def python_rtt(endpoint: str, n: int = RTT_N) -> dict:
@@ -138,15 +161,16 @@ def _five_pose_once(*options: str) -> dict:
 def bench_five_pose(results: dict) -> None:
     """`FIVE_POSE_RUNS` runs as ``make mission`` does them (one CPU, services
     forked from a fork server), interleaved with as many unpinned
-    (``--cpu none``) and as many with ``python -m`` services
-    (``--no-fork-server``); medians of each."""
-    pinned, free, plain = [], [], []
+    (``--cpu none``), as many with ``python -m`` services
+    (``--no-fork-server``) and as many on the in-process engine; medians of each."""
+    pinned, free, plain, inproc = [], [], [], []
     for _ in range(FIVE_POSE_RUNS):
         pinned.append(_five_pose_once("--cpu", "auto"))
+        inproc.append(_five_pose_once("--cpu", "auto", "--engine", "inproc"))
         free.append(_five_pose_once("--cpu", "none"))
         plain.append(_five_pose_once("--cpu", "auto", "--no-fork-server"))
     med = lambda rs, k: statistics.median(r[k] for r in rs)
-    every = pinned + free + plain
+    every = pinned + free + plain + inproc
     results["five_pose_outcome"] = ",".join(sorted({r["outcome"] for r in every}))
     results["five_pose_exit_status"] = max(r["status"] for r in every)
     results["five_pose_runs"] = len(pinned)
@@ -158,30 +182,140 @@ def bench_five_pose(results: dict) -> None:
     results["five_pose_rtf_ratio_pinned_unpinned"] = results["five_pose_rtf"] / results["five_pose_rtf_unpinned"]
     results["five_pose_rtf_no_fork_server"] = med(plain, "rtf")
     results["five_pose_wall_s_no_fork_server"] = med(plain, "wall_s")
+    results["five_pose_rtf_inproc"] = med(inproc, "rtf")
+    results["five_pose_rtf_inproc_min"] = min(r["rtf"] for r in inproc)
+    results["five_pose_wall_s_inproc"] = med(inproc, "wall_s")
+    results["five_pose_rtf_ratio_inproc_services"] = results["five_pose_rtf_inproc"] / results["five_pose_rtf"]
+    dt_us = 0.1e6
+    results["loop_tick_us_services"] = dt_us / results["five_pose_rtf"]
+    results["loop_tick_us_inproc"] = dt_us / results["five_pose_rtf_inproc"]
+
+
+def _tick_run(engine: str, cpus: set[int], run_dir: str) -> list[float]:
+    """One five_pose run with the world in this process; the wall time of every
+    tick (`SimService.step`), s. ``services``: the tactical and execution
+    levels are services forked from a fork server, every process on ``cpus``;
+    ``inproc``: they are in this process (`engine.inproc.Engine`)."""
+    from bridge.client import Client
+    from bridge.launcher import Launcher, fork_server
+    from engine.inproc import Engine
+    from sim.scenario import load_scenario
+    from sim.service import SimService
+    from sim.world import World
+    from tools.mission import resolve_mission, strategic_argv, tank_arg
+    os.makedirs(run_dir)
+    sc = load_scenario("paper_tank")
+    samples: list[float] = []
+    mine = os.sched_getaffinity(0)
+    eng = None
+    with fork_server(cpus=cpus) if engine == "services" else contextlib.nullcontext():
+        launcher = Launcher(run_dir, cpus=cpus)
+        try:
+            if engine == "inproc":
+                eng = Engine(World(sc, 1), run_dir)
+                ss, tactical_ep = eng.sim, eng.tactical.svc.endpoint
+            else:
+                eps = launcher.start_services({
+                    "execution": [PY, "-m", "execution.service", "--run-dir", run_dir],
+                    "tactical": [PY, "-m", "tactical.service"]})
+                launcher.request("tactical", "peers", execution=eps["execution"], tactical=eps["tactical"])
+                ss = SimService(World(sc, 1), run_dir)
+                ss.tactical = Client(eps["tactical"], timeout_s=5.0, retries=0, context=ss.svc.ctx)
+                ss.execution = Client(eps["execution"], timeout_s=5.0, retries=0, context=ss.svc.ctx)
+                tactical_ep = eps["tactical"]
+            strat = launcher.spawn("strategic", strategic_argv(resolve_mission("five_pose"), tank_arg(sc),
+                                                               "--tactical", tactical_ep, "--run-dir", run_dir),
+                                   stdout=subprocess.DEVNULL)
+            os.sched_setaffinity(0, cpus)
+            ss.on_start({"mode": "lockstep", "warp": 1.0, "max_sim_time_s": 3000.0}, None)
+            step, perf = ss.step, time.perf_counter
+
+            def timed():
+                t0 = perf()
+                step()
+                samples.append(perf() - t0)
+                if ss.ended:
+                    ss.svc.stopping = True     # out of SimService.run
+            ss.step = timed
+            ss.run()                           # the world's own loop
+            strat.wait(60)
+        finally:
+            os.sched_setaffinity(0, mine)
+            if eng is not None:
+                eng.close()
+            launcher.stop_all()
+    if len(samples) < 100:
+        raise RuntimeError(f"{engine} tick run made only {len(samples)} ticks")
+    return samples
+
+
+def bench_ticks(results: dict) -> None:
+    """`TICK_RUNS` interleaved runs per engine of `_tick_run` (see the module docstring)."""
+    import shutil
+    from bridge.placement import place
+    root = os.path.join(BENCH_DIR, "ticks")
+    shutil.rmtree(root, ignore_errors=True)
+    from execution.bench import bench_tick as exec_tick
+    from sim.bench import bench_tick as sim_tick
+    from tactical.bench import bench_ping
+    meds: dict = {"services": [], "inproc": []}
+    computes = []
+    for i in range(TICK_RUNS):
+        # the levels' own compute again just before each pair of runs, so the
+        # ratios compare figures of the same minutes
+        computes.append(sim_tick(1000) + exec_tick(1000) + bench_ping(1000))
+        for engine in meds:
+            with place("auto") as p:
+                s = _tick_run(engine, p.cpus, os.path.join(root, f"{engine}-{i}"))
+            meds[engine].append(1e6 * statistics.median(s))
+    results["tick_us_services"] = statistics.median(meds["services"])
+    results["tick_us_inproc"] = statistics.median(meds["inproc"])
+    compute = statistics.median(computes)
+    results["compute_us_per_tick"] = compute
+    results["tick_ratio_inproc_compute"] = results["tick_us_inproc"] / compute
+    results["tick_ratio_services_compute"] = results["tick_us_services"] / compute
+    if "bridge_rtt_us_python_python" in results:
+        results["tick_rtts_services"] = ((results["tick_us_services"] - compute)
+                                         / results["bridge_rtt_us_python_python"])
+    results["tick_ratio_services_inproc"] = results["tick_us_services"] / results["tick_us_inproc"]
 
 
 def bench_campaign(results: dict) -> None:
+    """Per engine, two campaigns of half of `BENCH_CAMPAIGN_RUNS` five_pose
+    missions, the engines taking turns (services, inproc, services, inproc)."""
     from tools.campaign import run_campaign
     from tools.runcase import default_workers
-    c = {"name": "bench_five_pose", "mission": "five_pose", "scenario": "paper_tank",
-         "runs": BENCH_CAMPAIGN_RUNS, "seed0": 1, "draw_seed": 0, "overrides": [], "params": {}}
-    rep = run_campaign(c, os.path.join(BENCH_DIR, "campaign"), workers=default_workers(), fresh=True, quiet=True)
-    inv = rep["this_invocation"]
-    results["campaign_missions_per_min"] = inv["missions_per_min"]
-    results["campaign_workers"] = inv["workers"]
-    results["campaign_runs"] = inv["ran"]
-    results["campaign_successes"] = rep["succeeded"]
-    runs = []
-    for i in range(BENCH_CAMPAIGN_RUNS):
-        with open(os.path.join(BENCH_DIR, "campaign", c["name"], "results", f"run{i:04d}.json"),
-                  encoding="utf-8") as fh:
-            s = json.load(fh).get("summary")
-        if s:
-            runs.append(s)
-    if runs:
-        results["campaign_run_loop_s"] = statistics.median(s["loop_wall_time_s"] for s in runs)
-        results["campaign_run_overhead_s"] = statistics.median(s["wall_time_s"] - s["loop_wall_time_s"]
-                                                               for s in runs)
+    half = BENCH_CAMPAIGN_RUNS // 2
+    acc = {e: {"ran": 0, "wall": 0.0, "ok": 0, "runs": []} for e in ("services", "inproc")}
+    for k in range(2):
+        for engine, a in acc.items():
+            c = {"name": f"bench_five_pose_{engine}_{k}", "mission": "five_pose", "scenario": "paper_tank",
+                 "runs": half, "seed0": 1 + k * half, "draw_seed": 0, "overrides": [], "params": {}}
+            rep = run_campaign(c, os.path.join(BENCH_DIR, "campaign"), workers=default_workers(), fresh=True,
+                               quiet=True, engine=engine)
+            inv = rep["this_invocation"]
+            a["ran"] += inv["ran"]
+            a["wall"] += inv["wall_s"]
+            a["ok"] += rep["succeeded"]
+            results["campaign_workers"] = inv["workers"]
+            for i in range(half):
+                with open(os.path.join(BENCH_DIR, "campaign", c["name"], "results", f"run{i:04d}.json"),
+                          encoding="utf-8") as fh:
+                    s = json.load(fh).get("summary")
+                if s:
+                    a["runs"].append(s)
+    for engine, a in acc.items():
+        sfx = "" if engine == "services" else "_inproc"
+        results[f"campaign_missions_per_min{sfx}"] = 60.0 * a["ran"] / a["wall"] if a["wall"] > 0 else None
+        results[f"campaign_runs{sfx}"] = a["ran"]
+        results[f"campaign_successes{sfx}"] = a["ok"]
+        if a["runs"]:
+            results[f"campaign_run_loop_s{sfx}"] = statistics.median(s["loop_wall_time_s"] for s in a["runs"])
+            results[f"campaign_run_overhead_s{sfx}"] = statistics.median(
+                s["wall_time_s"] - s["loop_wall_time_s"] for s in a["runs"])
+    if results.get("campaign_missions_per_min") and results.get("campaign_missions_per_min_inproc"):
+        results["campaign_ratio_inproc_services"] = (results["campaign_missions_per_min_inproc"]
+                                                     / results["campaign_missions_per_min"])
 
 
 GOALS = {
@@ -193,15 +327,21 @@ GOALS = {
     "five_pose_rtf": (">=", 300.0),
     "five_pose_wall_s": ("<", 5.0),
     "campaign_missions_per_min": (">=", 60.0),
+    "five_pose_rtf_ratio_inproc_services": (">=", 5.0),
+    "tick_ratio_inproc_compute": ("<=", 1.5),
+    "tick_rtts_services": ("<=", 2.5),
 }
+#: Stretch goals, reported beside the goals.
+STRETCH = {"five_pose_rtf_ratio_inproc_services": (">=", 10.0)}
 
 
 def main() -> int:
     os.makedirs(BENCH_DIR, exist_ok=True)
     results: dict = {"machine_cpus": os.cpu_count()}
     errors = {}
-    for name, fn in (("bridge", bench_bridge), ("levels", bench_levels), ("five_pose", bench_five_pose),
-                     ("campaign", bench_campaign)):
+    results["date"] = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+    for name, fn in (("bridge", bench_bridge), ("levels", bench_levels), ("ticks", bench_ticks),
+                     ("five_pose", bench_five_pose), ("campaign", bench_campaign)):
         try:
             fn(results)
         except Exception as exc:  # noqa: BLE001 - report every benchmark that ran
@@ -220,7 +360,12 @@ def main() -> int:
             op, g = goal
             met = "yes" if {"<": v < g, "<=": v <= g, ">=": v >= g}[op] else "NO"
         val = f"{v:.2f}" if isinstance(v, float) else str(v)
-        lines.append(f"| {k} | {val} | {' '.join(map(str, goal)) if goal else ''} | {met} |")
+        goal_text = ' '.join(map(str, goal)) if goal else ''
+        if k in STRETCH and isinstance(v, (int, float)):
+            op, g = STRETCH[k]
+            goal_text += f" (stretch {op} {g})"
+            met += " (stretch " + ("yes" if {"<=": v <= g, ">=": v >= g}[op] else "no") + ")"
+        lines.append(f"| {k} | {val} | {goal_text} | {met} |")
     table = "\n".join(lines)
     with open(os.path.join(BENCH_DIR, "bench.md"), "w", encoding="utf-8") as fh:
         fh.write(table + "\n")
