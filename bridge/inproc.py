@@ -57,6 +57,12 @@ from .service import Pending, Service
 
 __all__ = ["Group", "LocalClient", "LocalCall", "VALIDATE"]
 
+#: A zero-timeout `Group.poll` (the world's loop makes one before every tick)
+#: looks at the sockets and runs the idle work at most this often, s: what
+#: they serve (the launcher's status every 0.1 s, pings, the tactical level's
+#: 0.5 s heartbeat) needs no more, and a lockstep tick is some 0.1 ms. A
+#: poll that may wait (a held reply) always looks.
+ZERO_POLL_PERIOD_S = 0.002
 #: Validate every request that crosses in-process against the schema, as
 #: encoding does on the wire (replies are always validated, by
 #: `Service.reply`). The compiled check costs 1-3 us a message.
@@ -97,6 +103,7 @@ class Group:
         self.queue: collections.deque = collections.deque()   # (service, msg, pending)
         self._socks = [(s.sock, wire._POLLIN) for s in self.services]
         self._by_sock = {s.sock: s for s in self.services}
+        self._next_zero_poll = 0.0
         for s in self.services:
             s.group = self
 
@@ -126,6 +133,11 @@ class Group:
         socket nor its idle work is served meanwhile, as in its own process."""
         while self.queue:
             self.run_one()
+        if timeout_ms == 0:
+            now = time.monotonic()
+            if now < self._next_zero_poll:
+                return 0
+            self._next_zero_poll = now + ZERO_POLL_PERIOD_S
         n = 0
         socks = self._socks if skip is None else [p for p in self._socks if p[0] is not skip.sock]
         ready = wire.zmq_poll(socks, -1 if timeout_ms is None else timeout_ms) if socks else []

@@ -33,7 +33,11 @@ Writes ``runs/bench/bench.json`` and prints a table. Keys:
   tick_us_execution + ping_us_tactical`` measured again before each pair of
   runs (median):
   ``tick_ratio_inproc_compute`` = ``tick_us_inproc / compute_us_per_tick``,
-  goal <= 1.5; ``tick_rtts_services`` = ``(tick_us_services -
+  goal <= 1.5; ``tick_us_inproc_alone`` the in-process engine's whole tick
+  in a hot loop with the strategic level's part answered at once in-process
+  (`engine.bench`), measured between the compute measurements, and
+  ``tick_ratio_inproc_alone_compute`` its ratio to them (hot loop against hot
+  loops); ``tick_rtts_services`` = ``(tick_us_services -
   compute_us_per_tick) / bridge_rtt_us_python_python``, goal <= 2.5 round trips.
 - ``campaign_missions_per_min``: a campaign of `BENCH_CAMPAIGN_RUNS` five_pose
   missions (paper_tank, seeds 1..N) through ``tools.campaign`` on the local
@@ -258,11 +262,15 @@ def bench_ticks(results: dict) -> None:
     from execution.bench import bench_tick as exec_tick
     from sim.bench import bench_tick as sim_tick
     from tactical.bench import bench_ping
+    from engine.bench import bench_tick as engine_tick
     meds: dict = {"services": [], "inproc": []}
-    computes = []
+    computes, alone = [], []
     for i in range(TICK_RUNS):
         # the levels' own compute again just before each pair of runs, so the
-        # ratios compare figures of the same minutes
+        # ratios compare figures of the same minutes; the engine's whole tick in
+        # the same kind of hot loop between them
+        computes.append(sim_tick(1000) + exec_tick(1000) + bench_ping(1000))
+        alone.append(engine_tick(1500))
         computes.append(sim_tick(1000) + exec_tick(1000) + bench_ping(1000))
         for engine in meds:
             with place("auto") as p:
@@ -273,6 +281,8 @@ def bench_ticks(results: dict) -> None:
     compute = statistics.median(computes)
     results["compute_us_per_tick"] = compute
     results["tick_ratio_inproc_compute"] = results["tick_us_inproc"] / compute
+    results["tick_us_inproc_alone"] = statistics.median(alone)
+    results["tick_ratio_inproc_alone_compute"] = results["tick_us_inproc_alone"] / compute
     results["tick_ratio_services_compute"] = results["tick_us_services"] / compute
     if "bridge_rtt_us_python_python" in results:
         results["tick_rtts_services"] = ((results["tick_us_services"] - compute)
