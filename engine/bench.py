@@ -2,7 +2,7 @@
 
 ``bench_tick(n)`` runs `n` lockstep ticks of `engine.inproc.Engine` (world,
 tactical and execution levels, their logs and the in-process bridge) in a
-hot loop and returns the median microseconds per tick over batches. The
+hot loop and returns the median microseconds of one tick. The
 strategic level's part is played in-process by `_Acknowledger`: every event
 is answered at once with an ``idle`` directive through the same queue a
 socket request would take, so the held ticks are released as the real
@@ -65,31 +65,29 @@ def make_engine(run_dir: str, scenario: str = "paper_tank", seed: int = 1):
     return eng, ack
 
 
-def bench_tick(n_ticks: int = 3000, batch: int = 250, warmup: int = 300) -> float:
-    """Median wall microseconds per in-process tick over batches of ``batch``
-    ticks, after ``warmup`` ticks (the dive towards the first pose)."""
+def bench_tick(n_ticks: int = 3000, warmup: int = 300) -> float:
+    """Median wall microseconds of one in-process tick over ``n_ticks`` ticks,
+    after ``warmup`` ticks (the dive towards the first pose). Each tick is
+    timed alone: on a busy machine a batch's mean would count the time the
+    process was preempted, the median of single ticks does not."""
     if n_ticks < 1:
         raise ValueError(f"n_ticks must be >= 1, got {n_ticks}")
     with tempfile.TemporaryDirectory(prefix="engine-bench-") as d:
         eng, _ack = make_engine(d)
         try:
-            step, poll = eng.sim.step, eng.sim.svc.poll
+            step, poll, perf = eng.sim.step, eng.sim.svc.poll, time.perf_counter
             for _ in range(warmup):
                 poll(0)
                 step()
             per = []
-            done = 0
-            while done < n_ticks:
-                m = min(batch, n_ticks - done)
-                t0 = time.perf_counter()
-                for _ in range(m):
-                    poll(0)              # as SimService.run does before every tick
-                    step()
-                per.append((time.perf_counter() - t0) / m * 1e6)
-                done += m
+            for _ in range(n_ticks):
+                t0 = perf()
+                poll(0)                  # as SimService.run does before every tick
+                step()
+                per.append(perf() - t0)
         finally:
             eng.close()
-    return statistics.median(per)
+    return 1e6 * statistics.median(per)
 
 
 def main(argv=None) -> None:
