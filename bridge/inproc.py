@@ -69,9 +69,10 @@ ZERO_POLL_PERIOD_S = 0.002
 VALIDATE = True
 
 
-#: The list fields of each message type (the only values a message shares by reference).
-_LISTS = {t: tuple(n for n, f in spec["fields"].items() if f["type"] == "float_list")
-          for t, spec in SCHEMA.types.items()}
+#: The list fields of each message type that has some (the only values a
+#: message shares by reference).
+_LISTS = {t: names for t, spec in SCHEMA.types.items()
+          if (names := tuple(n for n, f in spec["fields"].items() if f["type"] == "float_list"))}
 
 
 def _own_lists(msg: dict) -> dict:
@@ -169,7 +170,7 @@ class LocalCall:
 
     def deliver(self, reply: dict) -> None:
         # `Service.reply` made the dict (and validation may have); the lists may be the handler's
-        self.reply = _own_lists(reply)
+        self.reply = _own_lists(reply) if reply["type"] in _LISTS else reply
 
 
 class LocalClient:
@@ -205,8 +206,9 @@ class LocalClient:
             msg = validate(msg, self.schema)
         timeout = self.timeout_s if timeout_s == "default" else timeout_s
         call = LocalCall(msg_type, seq, timeout)
-        self.group.queue.append((self.service, _own_lists(msg),
-                                 Pending(None, seq, msg_type, 0.0, local=call.deliver)))
+        if msg_type in _LISTS:
+            msg = _own_lists(msg)
+        self.group.queue.append((self.service, msg, Pending(None, seq, msg_type, 0.0, local=call.deliver)))
         return call
 
     def wait_reply(self, call: LocalCall, serve=None) -> dict:
@@ -227,9 +229,12 @@ class LocalClient:
             A service of the group is stopping (shutdown) while the reply waits.
         """
         group = self.group
+        queue = group.queue
         deadline = None
         while call.reply is None:
-            if group.run_one():
+            if queue:                   # `Group.run_one`, inline: the usual case, twice a tick
+                svc, msg, pending = queue.popleft()
+                svc.dispatch(msg, pending)
                 continue
             if serve is not None and group.stopping():
                 raise BridgeAborted(f"{self.service.name}: the engine is stopping")
