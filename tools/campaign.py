@@ -55,7 +55,10 @@ every worker needs this repository at the same path, set up with ``make
 setup``). Each task is one whole run on the worker's machine, its processes
 on the CPU that is least busy when it starts (``auto`` placement,
 `bridge.placement`), its services started with ``python -m``; run folders
-stay on the worker's disk (the result names the host).
+stay on the worker's disk (the result names the host); docs/CAMPAIGNS.md
+says how to set up a cluster. ``--engine`` (``make campaign ENGINE=``): how
+each run's levels run, ``inproc`` by default (`tools.runcase.BATCH_ENGINE`;
+the same logs as ``services``, docs/ENGINES.md).
 """
 
 from __future__ import annotations

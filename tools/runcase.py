@@ -29,6 +29,11 @@ endpoints, so runs in parallel never share a socket) in the folder
   (`VALIDATE_CACHE`), not once per run: ``run.pl`` checks the mission again
   when it starts anyway, so a bad one still ends the run with status 2.
 
+``engine`` (`run_spec`, `run_many`): ``services`` (the default, as ``make
+mission``) or ``inproc`` (`engine.inproc`, one process for the world, tactical
+and execution levels; the default of the regression suite and the campaigns,
+`BATCH_ENGINE`); the logs are the same bytes (docs/ENGINES.md).
+
 `run_many(specs, run_dirs, workers)` runs specs in a local process pool.
 A lockstep run is a serial chain of messages between its processes, so each
 pool worker owns one CPU slot (`bridge.placement.cpu_for_slot`): the worker
