@@ -27,6 +27,9 @@ TRANSPORT ?= auto
 SET      ?=
 # PAPER=1: the paper's method exactly (config/paper_mode.toml)
 PAPER    ?=
+# world, tactical and execution: services (a process each) | inproc (one process,
+# lockstep only); docs/ENGINES.md. make regress/campaign/envelope default to inproc.
+ENGINE   ?=
 # make regress / make campaign (docs/CAMPAIGNS.md)
 PATHS    ?= station_keep lost_target five_pose
 WORKERS  ?=
@@ -87,7 +90,7 @@ mission: setup
 	$(PY) -m tools.mission --mission $(MISSION) --scenario $(SCENARIO) \
 	  --seed $(SEED) --mode $(MODE) --warp $(WARP) --cpu $(CPU) --transport $(TRANSPORT) \
 	  $(foreach s,$(SET),--set '$(s)') $(if $(filter 1 yes true,$(PAPER)),--paper) \
-	  $(if $(filter-out 0 no,$(VIEW)),--view)
+	  $(if $(filter-out 0 no,$(VIEW)),--view) $(if $(ENGINE),--engine $(ENGINE))
 
 console: setup
 	$(PY) -m tools.console --scenario $(SCENARIO) --seed $(SEED) --warp $(WARP) $(foreach s,$(SET),--set '$(s)') \
@@ -101,14 +104,15 @@ bench: setup
 	$(PY) -m tools.bench
 
 regress: setup
-	$(PY) -m tools.regress $(if $(WORKERS),--workers $(WORKERS)) $(foreach m,$(PATHS),--paths $(m))
+	$(PY) -m tools.regress $(if $(WORKERS),--workers $(WORKERS)) $(if $(ENGINE),--engine $(ENGINE)) $(foreach m,$(PATHS),--paths $(m))
 
 campaign: setup
-	$(PY) -m tools.campaign $(SPEC) $(if $(ADDRESS),--address $(ADDRESS)) $(if $(WORKERS),--workers $(WORKERS))
+	$(PY) -m tools.campaign $(SPEC) $(if $(ADDRESS),--address $(ADDRESS)) $(if $(WORKERS),--workers $(WORKERS)) \
+	  $(if $(ENGINE),--engine $(ENGINE))
 
 envelope: setup
 	$(PY) -m tools.envelope --n $(N) --seed $(ENV_SEED) $(foreach s,$(SCENARIOS),--scenario $(s)) \
-	  $(if $(WORKERS),--workers $(WORKERS))
+	  $(if $(WORKERS),--workers $(WORKERS)) $(if $(ENGINE),--engine $(ENGINE))
 
 clean:
 	rm -rf bridge/lib $(PLANT) $(SCHEMACHECK) runs .pytest_cache

@@ -97,22 +97,52 @@ def main(argv=None) -> None:
                     help="publish each fix (view_fix) to the operator's view listening there "
                          "(several: comma-separated)")
     args = ap.parse_args(argv)
-    changes = parse_params(args.param)
+    svc = Service("execution", bind=args.bind)
+    level, fixes = make_level(args.run_dir, args.mode, args.param, log=svc.log,
+                              publish=args.publish, ctx=svc.ctx)
+    idle = serve_level(svc, level, args.mode)
+    svc.install_signal_handlers()
+    svc.announce()
+    try:
+        svc.run(idle=idle, poll_ms=20)
+    finally:
+        fixes.close()
+
+
+def make_level(run_dir: str, mode: str, param_items=(), log=None, publish: str | None = None, ctx=None):
+    """The `ExecutionLevel` of a run and its ``fixes.csv`` log (close it at the end).
+
+    ``param_items``: ``NAME=VALUE`` changes of `ExecutionParams` fields
+    (`parse_params`; ``SystemExit`` naming a bad one); ``log(text)`` is told
+    which fields differ from their defaults; ``publish``: the view endpoints
+    each fix is also published to (`_published`, on the ZeroMQ context ``ctx``).
+    """
+    changes = parse_params(list(param_items))
     # the nav watchdog runs on simulated time in lockstep and on the clock in real time
     try:
-        params = load_params(overrides={"execution": {**changes, "clock_mode": args.mode}})
+        params = load_params(overrides={"execution": {**changes, "clock_mode": mode}})
     except (ParamsError, TypeError) as exc:
         raise SystemExit(f"execution.service: {exc}") from None
-
-    fixes = CsvLog(os.path.join(args.run_dir, "fixes.csv"), FIX_COLUMNS)
-    svc = Service("execution", bind=args.bind)
+    fixes = CsvLog(os.path.join(run_dir, "fixes.csv"), FIX_COLUMNS)
     fix_log = fixes.write
-    if args.publish:
-        fix_log = _published(fixes.write, svc.ctx, args.publish)
+    if publish:
+        fix_log = _published(fixes.write, ctx, publish)
     level = ExecutionLevel(params, fix_log=fix_log)
-    changed = changed_params(params)
-    svc.log("params changed from the defaults: "
+    if log is not None:
+        changed = changed_params(params)
+        log("params changed from the defaults: "
             + (", ".join(f"{k}={v!r}" for k, v in sorted(changed.items())) or "none"))
+    return level, fixes
+
+
+def serve_level(svc: Service, level: ExecutionLevel, mode: str):
+    """Register the execution level's ``nav`` and ``sensors`` handlers on
+    ``svc``; return the service's idle work (``idle()``: held navs released
+    after `NAV_HOLD_MAX_S`, the wall-clock watchdog in real time).
+
+    `main` serves them on the service's socket; the in-process engine
+    (`bridge.inproc`) calls the same handlers directly.
+    """
     phase = {"name": ""}
     last_sensors_t = [None]          # time of the last sensors tick handled
     waiting_navs: list = []          # (msg, pending, wall time) of navs for a tick not yet sensed
@@ -163,16 +193,12 @@ def main(argv=None) -> None:
 
     svc.on("nav", on_nav)
     svc.on("sensors", on_sensors)
-    svc.install_signal_handlers()
-    svc.announce()
+
     def idle():
         release_navs(force_older_than_s=NAV_HOLD_MAX_S)     # no sensors are coming
-        if args.mode == "realtime":
+        if mode == "realtime":
             level.check_watchdog(time.monotonic())
-    try:
-        svc.run(idle=idle, poll_ms=20)
-    finally:
-        fixes.close()
+    return idle
 
 
 if __name__ == "__main__":

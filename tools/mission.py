@@ -82,6 +82,14 @@ FIRST_DIRECTIVE_WAIT_S = 60.0
 TRANSPORT = "auto"
 #: The ``--transport`` choices.
 TRANSPORTS = ("auto", "ipc", "tcp")
+#: How the world, tactical and execution levels run (``--engine``, docs/ENGINES.md):
+#: ``services``, a process each (real time, the console, hardware), or
+#: ``inproc``, one process (`engine.inproc`; lockstep only).
+ENGINE = "services"
+#: The ``--engine`` choices.
+ENGINES = ("services", "inproc")
+#: The order `frozen` pings the Python processes in, leaves first.
+FROZEN_ORDER = ("execution", "tactical", "sim", "engine")
 #: Longest ipc socket path, bytes (the kernel's sun_path holds 108 with its
 #: NUL); a service whose socket would lie deeper listens on loopback TCP.
 IPC_PATH_MAX = 107
@@ -247,7 +255,7 @@ def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
                 max_wall_time_s: float = MAX_WALL_TIME_S, figures: bool = True,
                 quiet: bool = False, stall_timeout_s: float = STALL_TIMEOUT_S,
                 cpu: str | None = "auto", fork_server: bool = True, transport: str = TRANSPORT,
-                paper: bool = False, view: bool = False) -> dict:
+                paper: bool = False, view: bool = False, engine: str = ENGINE) -> dict:
     """Run one mission; return the summary dict (also written to summary.json).
 
     ``max_sim_time_s``: the world's cap on simulated time; None: the
@@ -262,7 +270,7 @@ def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
     services listen (`bind_endpoint`). ``view``: serve the live web view
     (view/, its URL printed; a lockstep run starts when a page has opened).
     A real-time run prints a one-line progress display (`view.progress`)
-    unless ``quiet``.
+    unless ``quiet``. ``engine``: `ENGINES`.
 
     Raises
     ------
@@ -280,6 +288,7 @@ def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
         raise MissionRefused(f"scenario {scenario_name}: {exc}") from None
     if transport not in TRANSPORTS:
         raise MissionRefused(f"transport {transport!r}: expected auto, ipc or tcp")
+    check_engine(engine, mode)
     mission_path = resolve_mission(mission)
     mission_name = os.path.splitext(os.path.basename(mission_path))[0]
     tank = tank_arg(scenario)
@@ -310,7 +319,7 @@ def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
                               tactical_params=(paper_params or {}).get("tactical"),
                               execution_params=(paper_params or {}).get("execution"),
                               paper=paper, contacts=scenario.tank.contacts,
-                              publish=publish, on_ready=on_ready)
+                              publish=publish, on_ready=on_ready, engine=engine)
     if not quiet:
         print_summary(summary)
     return summary
@@ -340,6 +349,12 @@ def _view_hooks(stack, run_dir: str, scenario_name: str, overrides: list[str], m
         stack.callback(prog.stop)
         publish.append(prog.endpoint)
     return (",".join(publish) or None), on_ready
+def check_engine(engine: str, mode: str) -> None:
+    """Raise `MissionRefused` for an unknown engine or one that cannot run ``mode``."""
+    if engine not in ENGINES:
+        raise MissionRefused(f"engine {engine!r}: expected one of {', '.join(ENGINES)}")
+    if engine == "inproc" and mode != "lockstep":
+        raise MissionRefused("engine inproc runs lockstep only (real time: engine services)")
 
 
 def monitor(launcher: Launcher, strat, deadline: float, stall_timeout_s: float) -> str:
@@ -399,8 +414,10 @@ def silent(launcher: Launcher, timeout_s: float) -> str:
     """The first of the Python services, leaves first (a frozen execution level
     also blocks the tactical level and the world), that does not answer a ping
     within ``timeout_s / 2``, as a cause (``process frozen: ...``, or ``process
-    died: ...`` if it died meanwhile); '' if every one answers."""
-    for name in ("execution", "tactical", "sim"):
+    died: ...`` if it died meanwhile); '' if every one answers. Only the
+    processes of the run are asked (`FROZEN_ORDER`: with the in-process engine,
+    the one ``engine`` process)."""
+    for name in (n for n in FROZEN_ORDER if n in launcher.alive()):
         try:
             launcher.ping(name, timeout_s=timeout_s / 2, retries=0)
         except LaunchError:
@@ -467,7 +484,7 @@ def execute_run(run_dir: str, mission_path: str, mission_name: str, tank: str, s
                 tactical_params: dict | None = None, cpus: set[int] | None = None,
                 transport: str = TRANSPORT, execution_params: dict | None = None,
                 paper: bool = False, contacts: str = "fault", publish: str | None = None,
-                on_ready=None) -> dict:
+                on_ready=None, engine: str = ENGINE) -> dict:
     """Start the services of one run in ``run_dir``, run the (validated) mission,
     stop every process, write ``summary.json`` (and the figures); return the summary.
 
@@ -481,16 +498,16 @@ def execute_run(run_dir: str, mission_path: str, mission_name: str, tank: str, s
     ``transport``: how the services listen (`bind_endpoint`); ``publish``:
     the view's SUB endpoints the world and the execution level publish to
     (``--publish``); ``on_ready()`` is called right before the world starts
-    ticking.
+    ticking; ``engine``: `ENGINES` (``inproc``: one process, ``engine``,
+    with the three levels' sockets).
     """
     pub = ["--publish", publish] if publish else []
     bind = {n: ["--bind", bind_endpoint(run_dir, n, transport, mode)] for n in ("execution", "tactical", "sim")}
-    tactical_argv = [PY, "-m", "tactical.service", "--mode", mode, *bind["tactical"]]
-    for k, v in (tactical_params or {}).items():
-        tactical_argv += ["--param", param_arg(k, v)]
-    execution_argv = [PY, "-m", "execution.service", "--run-dir", run_dir, "--mode", mode, *bind["execution"], *pub]
-    for k, v in (execution_params or {}).items():
-        execution_argv += ["--param", param_arg(k, v)]
+    tactical_set = [a for k, v in (tactical_params or {}).items() for a in ("--param", param_arg(k, v))]
+    execution_set = [a for k, v in (execution_params or {}).items() for a in ("--param", param_arg(k, v))]
+    tactical_argv = [PY, "-m", "tactical.service", "--mode", mode, *bind["tactical"], *tactical_set]
+    execution_argv = [PY, "-m", "execution.service", "--run-dir", run_dir, "--mode", mode, *bind["execution"],
+                      *pub, *execution_set]
     launcher = Launcher(run_dir, cpus=cpus)
     outcome, cause = "failure", ""
     strategic_status = None
@@ -498,15 +515,22 @@ def execute_run(run_dir: str, mission_path: str, mission_name: str, tank: str, s
     sim_status = {}
     try:
         set_args = [a for o in overrides for a in ("--set", o)]
-        launcher.start_services({
-            "execution": execution_argv,
-            "tactical": tactical_argv,
-            "sim": [PY, "-m", "sim.service", "--scenario", scenario_name, "--seed", str(seed),
-                    "--run-dir", run_dir, *bind["sim"], *set_args, *pub],
-        })
-        peers = {"execution": launcher.endpoints["execution"], "tactical": launcher.endpoints["tactical"]}
-        launcher.request("sim", "peers", **peers)
-        launcher.request("tactical", "peers", **peers)
+        if engine == "inproc":         # one process, the three levels' sockets (engine.inproc)
+            launcher.start_services({"engine": [
+                PY, "-m", "engine.inproc", "--scenario", scenario_name, "--seed", str(seed), "--run-dir", run_dir,
+                *set_args, *tactical_set, *(x for v in execution_set[1::2] for x in ("--execution-param", v)),
+                *pub,
+                *(a for n, ep in bind.items() for a in (f"--bind-{n}", ep[1]))]})
+        else:
+            launcher.start_services({
+                "execution": execution_argv,
+                "tactical": tactical_argv,
+                "sim": [PY, "-m", "sim.service", "--scenario", scenario_name, "--seed", str(seed),
+                        "--run-dir", run_dir, *bind["sim"], *set_args, *pub],
+            })
+            peers = {"execution": launcher.endpoints["execution"], "tactical": launcher.endpoints["tactical"]}
+            launcher.request("sim", "peers", **peers)
+            launcher.request("tactical", "peers", **peers)
         handled0 = tactical_handled(launcher) if mode == "realtime" else 0
         strat = launcher.spawn("strategic", strategic_argv(
             mission_path, tank, "--tactical", launcher.endpoints["tactical"], "--run-dir", run_dir,
@@ -633,6 +657,9 @@ def main(argv=None) -> int:
                          "realtime: loopback TCP), ipc or tcp")
     ap.add_argument("--view", action="store_true",
                     help="serve the live web view of the run on loopback (its URL is printed)")
+    ap.add_argument("--engine", default=ENGINE, choices=ENGINES,
+                    help="services: a process per level (the default; real time, the console); "
+                         "inproc: world, tactical and execution in one process (lockstep only)")
     ap.add_argument("--cpu", default="auto",
                     help="CPUs of the run's processes: auto (lockstep: the least busy CPU; "
                          "realtime: not pinned), none, or numbers such as 1 or 0,1")
@@ -643,7 +670,8 @@ def main(argv=None) -> int:
         s = run_mission(args.mission, args.scenario, args.seed, args.mode, args.warp,
                         runs_root=args.runs, overrides=args.set, figures=not args.no_figures,
                         cpu=args.cpu, fork_server=not args.no_fork_server, transport=args.transport,
-                        paper=args.paper, max_sim_time_s=args.max_sim_time_s, view=args.view)
+                        paper=args.paper, max_sim_time_s=args.max_sim_time_s, view=args.view,
+                        engine=args.engine)
     except MissionRefused as exc:
         print(f"mission refused, nothing started:\n{exc}", file=sys.stderr)
         return 2

@@ -32,6 +32,11 @@ endpoints, so runs in parallel never share a socket) in the folder
   (`VALIDATE_CACHE`), not once per run: ``run.pl`` checks the mission again
   when it starts anyway, so a bad one still ends the run with status 2.
 
+``engine`` (`run_spec`, `run_many`): ``services`` (the default, as ``make
+mission``) or ``inproc`` (`engine.inproc`, one process for the world, tactical
+and execution levels; the default of the regression suite and the campaigns,
+`BATCH_ENGINE`); the logs are the same bytes (docs/ENGINES.md).
+
 `run_many(specs, run_dirs, workers)` runs specs in a local process pool.
 A lockstep run is a serial chain of messages between its processes, so each
 pool worker owns one CPU slot (`bridge.placement.cpu_for_slot`): the worker
@@ -61,9 +66,15 @@ import sys
 import time
 
 from bridge.placement import PlacementError, claim, cpu_for_slot, place
-from tools.mission import (MAX_WALL_TIME_S, ROOT, STALL_TIMEOUT_S, MissionRefused, execute_run,
-                           load_paper_mode, resolve_mission, sim_time_cap, tank_arg, validate_mission)
+from tools.mission import (ENGINE, ENGINES, MAX_WALL_TIME_S, ROOT, STALL_TIMEOUT_S, MissionRefused,
+                           check_engine, execute_run, load_paper_mode, resolve_mission, sim_time_cap, tank_arg,
+                           validate_mission)
 
+#: The default engine of the regression suite and the campaigns
+#: (`tools.mission.ENGINES`): the in-process one, several times faster than
+#: the services and with the same logs (docs/ENGINES.md). `run_spec` and
+#: `run_many` themselves default to `tools.mission.ENGINE`, as ``make mission``.
+BATCH_ENGINE = "inproc"
 #: (mission path, tank) -> the validator's mission information, for the pairs
 #: this process has validated already.
 VALIDATE_CACHE: dict = {}
@@ -136,7 +147,8 @@ def reproduce_command(spec: dict) -> str:
     return " ".join(a if a.startswith("PYTHONPATH") else shlex.quote(a) for a in argv)
 
 
-def run_spec(spec: dict, run_dir: str, figures: bool = False, cpu: str | None = "auto") -> dict:
+def run_spec(spec: dict, run_dir: str, figures: bool = False, cpu: str | None = "auto",
+             engine: str = ENGINE) -> dict:
     """Run one spec in ``run_dir`` (created; must not exist); return the result.
 
     The result: ``{"spec", "run_dir", "host", "launcher_pid", "cpus", "outcome",
@@ -147,7 +159,8 @@ def run_spec(spec: dict, run_dir: str, figures: bool = False, cpu: str | None = 
 
     ``cpu``: where the run's processes execute (`bridge.placement.place`);
     ``auto``: the CPU of this process's pool slot in a `run_many` pool, else
-    the least busy CPU.
+    the least busy CPU. ``engine``: `tools.mission.ENGINES` (recorded in the
+    result).
     """
     from sim.scenario import ScenarioError, load_scenario
     from sim.service import parse_overrides
@@ -155,7 +168,7 @@ def run_spec(spec: dict, run_dir: str, figures: bool = False, cpu: str | None = 
     wall0 = time.monotonic()
     os.makedirs(run_dir)
     base = {"spec": spec, "run_dir": os.path.abspath(run_dir), "host": os.uname().nodename,
-            "launcher_pid": os.getpid(), "cpus": None, "command": reproduce_command(spec)}
+            "launcher_pid": os.getpid(), "cpus": None, "engine": engine, "command": reproduce_command(spec)}
     mode = "lockstep"
     scenario_name = spec.get("scenario", "paper_tank")
     seed = int(spec.get("seed", 1))
@@ -171,6 +184,7 @@ def run_spec(spec: dict, run_dir: str, figures: bool = False, cpu: str | None = 
             edit_mission_file(mission_path, spec["mission_edits"], edited)
             mission_path = edited
         tank = tank_arg(scenario)
+        check_engine(engine, mode)
         if (mission_path, tank) not in VALIDATE_CACHE or spec.get("mission_edits"):
             info = validate_mission(mission_path, tank)
             if not spec.get("mission_edits"):
@@ -199,16 +213,16 @@ def run_spec(spec: dict, run_dir: str, figures: bool = False, cpu: str | None = 
                               float(spec.get("stall_timeout_s", STALL_TIMEOUT_S)), figures, wall0,
                               tactical_params=tactical_params or None, cpus=cpus,
                               execution_params=execution_params or None, paper=bool(spec.get("paper")),
-                              contacts=scenario.tank.contacts)
+                              contacts=scenario.tank.contacts, engine=engine)
     small = {k: v for k, v in summary.items() if k != "fixes"}
     return {**base, "cpus": sorted(cpus) if cpus else None, "outcome": summary["outcome"], "cause": summary["cause"], "summary": small}
 
 
 def _run_job(job):
-    spec, run_dir, figures = job
+    spec, run_dir, figures, engine = job
     try:
         _refresh_zygote()
-        return run_spec(spec, run_dir, figures=figures)
+        return run_spec(spec, run_dir, figures=figures, engine=engine)
     except Exception as exc:  # noqa: BLE001 - one broken run must not sink the others
         return {"spec": spec, "run_dir": run_dir, "host": os.uname().nodename, "outcome": "error",
                 "cause": f"{type(exc).__name__}: {exc}", "summary": None, "command": reproduce_command(spec)}
@@ -274,14 +288,14 @@ def _init_worker(slots, zygote: bool, pin: bool) -> None:
 
 
 def run_many(specs: list[dict], run_dirs: list[str], workers: int | None = None,
-             figures: bool = False, on_result=None) -> list[dict]:
+             figures: bool = False, on_result=None, engine: str | list[str] = ENGINE) -> list[dict]:
     """Run specs in a pool of ``workers`` processes (default `default_workers`).
 
     Worker ``k`` (of at most ``min(workers, len(specs))``) runs on CPU
     ``cpu_for_slot(k)`` with all its runs' processes, and forks their Python
     services from its own fork server (`USE_ZYGOTE`, `PIN_WORKER`). Results
     come back in the order of ``specs``; ``on_result(i, result)`` is called as
-    each one finishes.
+    each one finishes. ``engine``: one for every run, or a list (one per spec).
     """
     import concurrent.futures as cf
     import multiprocessing as mp
@@ -289,7 +303,8 @@ def run_many(specs: list[dict], run_dirs: list[str], workers: int | None = None,
     from bridge.launcher import installed_zygote
 
     workers = workers or default_workers()
-    jobs = [(s, d, figures) for s, d in zip(specs, run_dirs)]
+    engines = [engine] * len(specs) if isinstance(engine, str) else list(engine)
+    jobs = [(s, d, figures, e) for s, d, e in zip(specs, run_dirs, engines)]
     out: list = [None] * len(jobs)
     if not jobs:
         return out
@@ -336,6 +351,8 @@ def main(argv=None) -> int:
     ap.add_argument("--edit", action="append", default=[], metavar="PHASE.OPTION=VALUE",
                     help="phase option in a copy of the mission, e.g. search.time_limit=2")
     ap.add_argument("--runs", default=os.path.join(ROOT, "runs"))
+    ap.add_argument("--engine", default=BATCH_ENGINE, choices=ENGINES,
+                    help=f"{' or '.join(ENGINES)} (default {BATCH_ENGINE})")
     args = ap.parse_args(argv)
     tactical = {}
     for item in args.tactical:
@@ -368,7 +385,7 @@ def main(argv=None) -> int:
     if edits:
         spec["mission_edits"] = edits
     run_dir = os.path.join(args.runs, f"case-{args.seed}-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}")
-    res = run_spec(spec, run_dir, figures=False)
+    res = run_spec(spec, run_dir, figures=False, engine=args.engine)
     s = res["summary"]
     if s:
         from tools.mission import print_summary
