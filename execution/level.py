@@ -42,15 +42,21 @@ from __future__ import annotations
 import math
 import time
 
-from execution import allocation, depth as depth_mod, sliding_mode
+from execution import allocation, depth as depth_mod, lag as lag_mod, sliding_mode
 from execution.errors import ExecutionInputError
 from execution.params import ExecutionParams, load_params
 from execution.predictor import Predictor
 from execution.watchdog import Watchdog
 
-__all__ = ["ExecutionLevel", "MODES"]
+__all__ = ["ExecutionLevel", "MODES", "FIX_FIELDS"]
 
 MODES = ("off", "depth", "hold")
+
+#: The fields of a fix record given to ``fix_log`` (the columns of fixes.csv),
+#: see :class:`execution.predictor.FixRecord`.
+FIX_FIELDS = ("t_detect", "t_applied", "X_v", "Y_v", "X_hat_before",
+              "Y_hat_before", "X_hat_after", "Y_hat_after", "u_hat_before",
+              "v_hat_before", "u_hat_after", "v_hat_after")
 
 
 def _num(msg, key, finite=True):
@@ -75,10 +81,13 @@ class ExecutionLevel:
     params : ExecutionParams, optional
         Default: :func:`execution.params.load_params()`.
     fix_log : callable, optional
-        Called once per fix applied with a dict: t_detect, t_applied, X_v,
-        Y_v, X_hat_before, Y_hat_before (the estimate at t_detect just
-        before the fix; in ``apply_at_arrival`` mode the model's estimate
-        at t_detect, while the fix itself replaces the estimate at arrival).
+        Called once per fix applied with a dict of :data:`FIX_FIELDS`:
+        t_detect, t_applied, X_v, Y_v, X_hat_before, Y_hat_before (the
+        estimate at t_detect just before the fix; in ``apply_at_arrival``
+        mode the model's estimate at t_detect, while the fix itself replaces
+        the estimate at arrival), X_hat_after, Y_hat_after (just after it),
+        u_hat_before, v_hat_before, u_hat_after, v_hat_after (the body
+        rates before and after).
     clock : callable, optional
         Wall clock in s (default ``time.monotonic``), used for the wall
         watchdog stamps.
@@ -114,6 +123,8 @@ class ExecutionLevel:
         self._volts = (0.0, 0.0, 0.0, 0.0)   # last output v_ls, v_rs, ...
         self._last_reply = None
         self._last_t = None
+        self._lag = lag_mod.coefficients(params)
+        self._settle_fixes = []    # (T, X_v, Y_v) of the fixes since the set-point was given
 
     # -- messages -----------------------------------------------------------
     def on_nav(self, msg):
@@ -148,6 +159,7 @@ class ExecutionLevel:
             Yv = _num(msg, "fix_Y")
         if mode != self.mode or z_com != self.z_com:
             self._holding = False          # a new set-point: the current is learnt afresh to be used
+            self._settle_fixes.clear()     # and the position must settle on it afresh
         self.mode = mode
         self.z_com = z_com
         self.depth_com = d_com
@@ -155,6 +167,8 @@ class ExecutionLevel:
         self.zddot_com = zddot_com
         self.watchdog.on_nav(self._last_t, self.clock(), mode)
         if fix:
+            self._settle_fixes.append((T, Xv, Yv))
+            del self._settle_fixes[:-self.p.current_settle_fixes]
             rec = self.predictor.add_fix(T, Xv, Yv)
             if rec is not None:
                 self._log(rec)
@@ -213,7 +227,8 @@ class ExecutionLevel:
         slow = (p.current_estimation and self.mode == "hold"
                 and not fault and self.predictor.fixes > 0
                 and abs(u) <= p.current_quiet_speed_m_s
-                and abs(v) <= p.current_quiet_speed_m_s)
+                and abs(v) <= p.current_quiet_speed_m_s
+                and self._settled(t))
         # The current enters the control and eq 5 once the vehicle has settled
         # on the set-point in force (latched until the set-point or the mode
         # changes). Gating it tick by tick on the speed or the voltages it
@@ -242,9 +257,21 @@ class ExecutionLevel:
                                            reaching=self.p.reaching,
                                            current=cur)
                 ctrl, sig = out
-        volts = allocation.to_voltages(ctrl, vp.v_max)
+        if self._lag is not None and ctrl != (0.0, 0.0, 0.0):
+            # the command that accounts for the shafts' build-up (execution.lag)
+            om = self.predictor.shafts
+            a, tau = self._lag, p.lag_command_tau_s
+            vm = vp.v_max
+            volts = (lag_mod.command_voltage(a[0], om[0], ctrl[0], tau, vm),
+                     lag_mod.command_voltage(a[1], om[1], ctrl[0], tau, vm),
+                     lag_mod.command_voltage(a[2], om[2], ctrl[1], tau, vm),
+                     lag_mod.command_voltage(a[3], om[3], ctrl[2], tau, vm))
+        else:
+            volts = allocation.to_voltages(ctrl, vp.v_max)
         applied = allocation.to_control(*volts)
-        self.predictor.set_control(*applied, quiet=quiet, drift=holding)
+        self.predictor.set_control(*applied, quiet=quiet, drift=holding,
+                                   screws=(volts[0] * abs(volts[0]),
+                                           volts[1] * abs(volts[1])))
         self._volts = volts
         self._ctrl = applied
         self._v_vert = v_vert
@@ -258,6 +285,10 @@ class ExecutionLevel:
             "surf_x": sig[0], "surf_y": sig[1], "surf_psi": sig[2],
             "mode": mode, "fault": fault,
         }
+        reply["P_X"], reply["P_Y"], reply["P_u"], reply["P_v"] = \
+            self.predictor.variances
+        reply["cX_hat"], reply["cY_hat"] = self.predictor.current
+        reply["current_on"] = 1 if holding else 0
         self._last_reply = reply
         return dict(reply)
 
@@ -302,8 +333,18 @@ class ExecutionLevel:
             "fault": self.current_fault,
         }
 
+    def _settled(self, t):
+        """True when the position has settled on the set-point in force,
+        judged on the sonar (``ExecutionParams.current_settle_*``)."""
+        p = self.p
+        fx = self._settle_fixes
+        if len(fx) < p.current_settle_fixes or t - fx[0][0] > p.current_settle_window_s:
+            return False
+        xs = [f[1] for f in fx]
+        ys = [f[2] for f in fx]
+        lim = p.current_settle_spread_m
+        return max(xs) - min(xs) <= lim and max(ys) - min(ys) <= lim
+
     def _log(self, rec):
         if self.fix_log is not None:
-            self.fix_log({k: rec[k] for k in
-                          ("t_detect", "t_applied", "X_v", "Y_v",
-                           "X_hat_before", "Y_hat_before")})
+            self.fix_log({k: rec[k] for k in FIX_FIELDS})

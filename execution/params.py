@@ -154,7 +154,7 @@ class ControlParams:
     dt: float
 
 
-FIX_MODES = ("reset", "variance")
+FIX_MODES = ("reset", "variance", "kalman")
 REACHING = ("sat", "tanh")
 CLOCK_MODES = ("lockstep", "realtime")
 DEPTH_RATE_MODES = ("model", "filter")
@@ -171,12 +171,51 @@ class ExecutionParams:
     control : ControlParams
         The gains (from ``config/vehicle.toml``).
     fix_mode : str
-        ``'reset'`` (default, the paper's eq 24: K = 1, the estimate is reset
-        to the fix) or ``'variance'`` (eq 22 with K of eq 23 from a model
-        variance that grows between fixes).
+        ``'kalman'`` (default): a Kalman filter on (X, Y, u, v) whose
+        process is the model (eqs 4, 5, linearised along the prediction)
+        and whose measurement is the fix; a fix corrects the velocity as
+        well as the position (``execution.predictor`` module doc).
+        ``'reset'``: the paper's eq 24, K = 1 on the position only, the
+        velocity untouched. ``'variance'``: eq 22 with K of eq 23 from a
+        scalar model variance that grows between fixes, position only.
     sonar_var_m2 : float
-        Variance of a sonar fix sigma_s^2, m^2 (``'variance'`` mode only).
-        Default 0.0025 (5 cm standard deviation).
+        Variance of a sonar fix sigma_s^2, m^2, per axis (``'variance'``
+        and ``'kalman'``). Default 0.0025 (5 cm standard deviation).
+    kf_accel_psd : float
+        ``'kalman'``: spectral density of the unmodelled body acceleration
+        on u and on v (white, isotropic), m^2/s^3. Default 2e-3: over a
+        4 s fix interval the velocity's standard deviation grows by
+        sqrt(2e-3 * 4) = 0.09 m/s, the size of the model's velocity errors
+        measured at the fixes of five_pose (docs/ESTIMATION.md).
+    kf_pos_psd : float
+        ``'kalman'``: spectral density of an unmodelled drift of the
+        position (a current the model does not have), m^2/s. Default 1e-4
+        (0.01 m/s over 1 s).
+    kf_initial_pos_var_m2 : float
+        ``'kalman'``: position variance before the first fix, m^2. Default
+        100.0 (the position is unknown; the first fix gets K ~ 1).
+    kf_initial_vel_var : float
+        ``'kalman'``: velocity variance at the start, m^2/s^2. Default
+        1e-4 (the vehicle starts at rest).
+    lag_compensation : bool
+        True (default): the predictor carries a shaft state Omega per
+        horizontal thruster, dOmega/dt = a (V|V| - Omega|Omega|), thrust
+        alpha Omega|Omega| (the open-screw force lag of section 8,
+        Yoerger; Healey et al.), and the voltage command accounts for the
+        build-up (``execution.lag`` module doc). False: the paper's model,
+        thrust alpha V|V| at once (eq 6).
+    screw_lag_a : float
+        The execution level's own lag coefficient a of each rear screw,
+        1/(V s). Default 0.05, fitted to the surge rate of a five_pose run
+        (``python -m tools.calibrate_lag --fit``; docs/ESTIMATION.md).
+    lateral_lag_a : float
+        Lag coefficient of each lateral (tunnel) thruster, 1/(V s).
+        Default 1.0, fitted to the sway rate of the same run.
+    lag_command_tau_s : float
+        Time constant with which the command drives the modelled shaft
+        towards the one that gives the demanded thrust, s. Default 0.3
+        (three ticks: faster overdrives the screws on every correction,
+        slower gives back the lag).
     model_var_rate_m2_s : float
         Growth rate of the model's position variance sigma_m^2 between
         fixes, m^2/s (``'variance'`` mode only). Default 0.01.
@@ -258,6 +297,21 @@ class ExecutionParams:
         Default 10.0: the unmodelled open-screw lag (section 7) makes the
         model's X error between fixes large while the screws work hard
         (paper_tank: 0.05-0.08 m/s innovation rates at 11-16 V).
+    current_settle_fixes : int
+        The current estimate switches on (and a tick counts as quiet) only
+        once the position has settled too, judged on the sonar: the last
+        this many fixes since the set-point was given lie within
+        ``current_settle_spread_m`` of each other on each axis and the
+        oldest of them is at most ``current_settle_window_s`` old.
+        Default 3 (two fix intervals). Judging on the fixes, not the
+        model, is the point: the model can believe the vehicle stopped
+        while the lag carries it on.
+    current_settle_spread_m : float
+        Largest spread (max - min, per axis) of those fixes, m. Default
+        0.05 (sonar scatter is 1-2 cm; a vehicle still drifting at 1 cm/s
+        spreads them 8 cm over two 4 s intervals).
+    current_settle_window_s : float
+        Age limit of the oldest of those fixes, s. Default 15.0.
     current_quiet_grace_s : float
         Ticks this soon after a fix do not break a quiet interval, s.
         Default 3.0: right after a reset (eq 24) the controller corrects
@@ -270,8 +324,16 @@ class ExecutionParams:
 
     vehicle: VehicleParams
     control: ControlParams
-    fix_mode: str = "reset"
+    fix_mode: str = "kalman"
     sonar_var_m2: float = 0.0025
+    kf_accel_psd: float = 2e-3
+    kf_pos_psd: float = 1e-4
+    kf_initial_pos_var_m2: float = 100.0
+    kf_initial_vel_var: float = 1e-4
+    lag_compensation: bool = True
+    screw_lag_a: float = 0.05
+    lateral_lag_a: float = 1.0
+    lag_command_tau_s: float = 0.3
     model_var_rate_m2_s: float = 0.01
     model_var_initial_m2: float = math.inf
     reaching: str = "sat"
@@ -295,6 +357,9 @@ class ExecutionParams:
     current_quiet_speed_m_s: float = 0.05
     current_quiet_volts: float = 10.0
     current_quiet_grace_s: float = 3.0
+    current_settle_fixes: int = 3
+    current_settle_spread_m: float = 0.05
+    current_settle_window_s: float = 15.0
 
     def __post_init__(self):
         _check_choice("execution.fix_mode", self.fix_mode, FIX_MODES)
@@ -315,7 +380,22 @@ class ExecutionParams:
                     or not math.isfinite(v) or v <= 0:
                 raise ParamsError(f"must be a finite number > 0, got {v!r}",
                                   f"execution.{name}")
-        for name in ("predictor_substeps", "gyro_frozen_ticks"):
+        for name in ("kf_accel_psd", "kf_pos_psd", "kf_initial_pos_var_m2",
+                     "kf_initial_vel_var", "current_settle_window_s",
+                     "current_settle_spread_m"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or isinstance(v, bool) \
+                    or not math.isfinite(v) or v < 0:
+                raise ParamsError(f"must be a finite number >= 0, got {v!r}",
+                                  f"execution.{name}")
+        for name in ("screw_lag_a", "lateral_lag_a", "lag_command_tau_s"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or isinstance(v, bool) \
+                    or not math.isfinite(v) or v <= 0:
+                raise ParamsError(f"must be a finite number > 0, got {v!r}",
+                                  f"execution.{name}")
+        for name in ("predictor_substeps", "gyro_frozen_ticks",
+                     "current_settle_fixes"):
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
                 raise ParamsError(f"must be an integer >= 1, got {v!r}",
@@ -336,7 +416,7 @@ class ExecutionParams:
             raise ParamsError("must be a number >= current_min_interval_s",
                               "execution.current_max_interval_s")
         for name in ("apply_at_arrival", "hold_requires_fix",
-                     "current_estimation"):
+                     "current_estimation", "lag_compensation"):
             if not isinstance(getattr(self, name), bool):
                 raise ParamsError("must be true or false",
                                   f"execution.{name}")

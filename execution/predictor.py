@@ -1,27 +1,51 @@
 """Model-based predictor (eqs 4, 5) with the sonar fix update (eqs 22-24).
 
 Between fixes the estimate (X, Y, u, v) is carried forward each 0.1 s tick
-by integrating eq 4 (surge and sway, with the commanded control vector held
-over the tick) and eq 5 (kinematics zdot = h x + u_c, with the estimated
-nav-frame current u_c^; zero when ``current_estimation`` is off, the
-paper's model), using the
-gyro's heading instead of the model's (paper section 5: the gyro is
+by integrating eq 4 (surge and sway, with the voltages held over the tick)
+and eq 5 (kinematics zdot = h x + u_c, with the estimated nav-frame current
+u_c^; zero when ``current_estimation`` is off, the paper's model), using
+the gyro's heading instead of the model's (paper section 5: the gyro is
 "synchronous and highly accurate"). Over a tick [t_a, t_b] the heading is
 taken as the linear interpolation of the gyro readings psi_a, psi_b (the
 shorter way round); eq 4 in surge and sway is uncoupled from r in this
 model, so r enters only through psi. Integration: classical RK4,
-``predictor_substeps`` steps per tick.
+``predictor_substeps`` steps per tick (more when a fast shaft needs them).
+
+Force lag (``lag_compensation``, default on; paper section 8): the state
+also carries a shaft state Omega per horizontal thruster (ls, rs, blr, slr)
+with dOmega/dt = a (V|V| - Omega|Omega|) and thrust alpha Omega|Omega| in
+eqs 1, 2 (``execution.lag``). Off: the thrust is alpha V|V| at once (eq 6),
+the paper's model.
 
 Fix update (eq 22): X^(T) = (1 - K) X^-(T) + K X_v(T), same for Y, with
 
-- ``fix_mode='reset'``: K = 1, the paper's choice (eq 24, sigma_s = 0,
-  sigma_m = inf);
+- ``fix_mode='kalman'`` (default): a Kalman filter on (X, Y, u, v). The
+  covariance C (4 x 4) is propagated along the prediction with the model
+  linearised about it, over a tick of length h at the mid-tick heading psi:
+  Phi = [[I, R(psi) G], [0, D]] with D = diag(exp(d_u h), exp(d_v h)),
+  d_u = -2 b_x |u| / M_x, d_v = -2 b_y |v| / M_y (eq 4's drag derivatives)
+  and G = diag((exp(d h) - 1) / d), R(psi) the rotation of eq 7; the
+  process noise is a white body acceleration of density q on u and v and a
+  white position drift of density q_p (``kf_accel_psd``, ``kf_pos_psd``):
+  Q = [[(q h^3/3 + q_p h) I, q h^2/2 R], [q h^2/2 R^T, q h I]] (the drag's
+  damping neglected inside Q). The fix is the measurement z = (X, Y) + n,
+  n of variance s_s^2 = ``sonar_var_m2`` per axis: S = C_pp + s_s^2 I,
+  K = C[:, pos] S^-1 (4 x 2), x += K (z - x_pos), C -= K S K^T. So a fix
+  corrects the velocity through the position-velocity covariance that the
+  model built up since the last fix;
+- ``fix_mode='reset'``: K = 1 on the position only, the paper's choice
+  (eq 24, sigma_s = 0, sigma_m = inf); the velocity is untouched;
 - ``fix_mode='variance'``: K = s_m^2 / (s_m^2 + s_s^2) (eq 23), where the
   model's position variance s_m^2 grows at ``model_var_rate_m2_s`` between
   fixes (it starts at ``model_var_initial_m2``, inf by default, so the first
   fix gets K = 1) and becomes (1 - K) s_m^2 after a fix; s_s^2 is
-  ``sonar_var_m2``. The variance is part of the state, so replay treats it
-  like the position.
+  ``sonar_var_m2``; position only.
+
+The covariance C is propagated in every mode (it is logged); in 'reset' and
+'variance' mode a fix sets its position block to the fix's variance
+(s_s^2, or (1 - K) s_m^2) and the position-velocity block to zero. Both the
+scalar variance and C are part of the state, so replay treats them like the
+position.
 
 Current estimate (beyond the paper, its section 8 "handling currents"):
 u_c^ is part of the state; each fix whose interval since the previous fix
@@ -57,29 +81,41 @@ from __future__ import annotations
 import bisect
 import math
 
+from execution import lag as lag_mod
 from execution.sliding_mode import wrap_angle
 
-__all__ = ["Predictor", "advance", "fix_gain", "current_update",
-           "FixRecord"]
+__all__ = ["Predictor", "advance", "propagate_cov", "kalman_update",
+           "fix_gain", "current_update", "FixRecord"]
 
 # history record layout (a list, rewritten by replay). The state part
-# rec[_X:_S_END] is (X, Y, u, v, P, cX, cY, t_fix, quiet): position, body
-# rates, model variance, the current estimate (nav frame), the time of the
-# last fix applied and whether every tick since it was quiet. The inputs
-# part is the control vector, the gyro reading, the tick's quiet flag (counts
-# for the current's update) and its drift flag (the current enters eq 5).
-(_T, _X, _Y, _U, _V, _P, _CX, _CY, _TF, _Q,
- _UX, _UBLR, _USLR, _PSI, _R, _QT, _DR) = range(17)
-_S_END = _Q + 1
+# rec[_X:_S_END] is (X, Y, u, v, P, cX, cY, t_fix, quiet, O_ls, O_rs, O_blr,
+# O_slr, C): position, body rates, scalar model variance, the current
+# estimate (nav frame), the time of the last fix applied and whether every
+# tick since it was quiet, the modelled shaft states (V) and the covariance
+# of (X, Y, u, v) as a flat row-major 16-tuple. The inputs part is the
+# applied V|V| per thruster (ls, rs, blr, slr), the gyro reading, the tick's
+# quiet flag (counts for the current's update) and its drift flag (the
+# current enters eq 5).
+(_T, _X, _Y, _U, _V, _P, _CX, _CY, _TF, _Q, _O1, _O2, _O3, _O4, _C,
+ _W1, _W2, _W3, _W4, _PSI, _R, _QT, _DR) = range(23)
+_S_END = _C + 1
+
+#: Largest h * (linearised shaft rate 2 a |Omega|) per RK4 step; more
+#: substeps are taken when a fast shaft needs them (RK4's stability limit
+#: is 2.785; this keeps the error small as well).
+_SHAFT_STEP_MAX = 0.5
 
 
-def advance(vp, X, Y, u, v, P, ux, ublr, uslr, t0, t1, ta, psia, kpsi,
-            var_rate, substeps, cX=0.0, cY=0.0):
-    """Integrate eqs 4 and 5 from t0 to t1 with the control held.
+def advance(vp, X, Y, u, v, om, w, t0, t1, ta, psia, kpsi, substeps,
+            lag=None, cX=0.0, cY=0.0):
+    """Integrate eqs 4 and 5 (and the shaft lag) from t0 to t1, inputs held.
 
     Eq 5 with its current term: zdot = h(psi) x + u_c, u_c here the
     (constant over the interval) nav-frame drift (cX, cY); u, v are rates
-    through the water.
+    through the water. Thrust: surge alpha_x (T_ls + T_rs), sway
+    alpha_y (T_blr + T_slr) (eqs 1, 2, 6) with T_i = Omega_i |Omega_i| when
+    ``lag`` is given (dOmega_i/dt = a_i (w_i - Omega_i|Omega_i|)) and
+    T_i = w_i otherwise (the paper's model).
 
     Parameters
     ----------
@@ -88,39 +124,97 @@ def advance(vp, X, Y, u, v, P, ux, ublr, uslr, t0, t1, ta, psia, kpsi,
         Position at t0, m.
     u, v : float
         Surge and sway rates at t0, m/s.
-    P : float
-        Model position variance at t0, m^2 (may be inf).
-    ux, ublr, uslr : float
-        Control vector held over the interval, V^2 (eq 6).
+    om : tuple of 4 floats
+        Shaft states (ls, rs, blr, slr) at t0, V.
+    w : tuple of 4 floats
+        Applied V|V| per thruster (ls, rs, blr, slr), held, V^2.
     t0, t1 : float
         Interval, s (t1 >= t0).
     ta, psia, kpsi : float
         Heading model psi(s) = psia + kpsi (s - ta): reference time (s),
         heading (rad) and rate (rad/s) of the gyro interpolation.
-    var_rate : float
-        Growth of P, m^2/s.
     substeps : int
-        RK4 steps.
+        Least number of RK4 steps.
+    lag : tuple of 4 floats or None
+        Lag coefficients a_i, 1/(V s); None: no lag.
     cX, cY : float, optional
         Nav-frame current u_c of eq 5, m/s (default 0, the paper's model).
 
     Returns
     -------
-    tuple of 5 floats
-        (X, Y, u, v, P) at t1.
+    tuple
+        (X, Y, u, v, om) at t1, om a tuple of 4 floats.
     """
     span = t1 - t0
     if span <= 0.0:
-        return X, Y, u, v, P
-    h = span / substeps
-    hh = 0.5 * h
-    h6 = h / 6.0
+        return X, Y, u, v, om
     Mx, My = vp.M_x, vp.M_y
     bx, by = vp.b_x, vp.b_y
-    tx = 2.0 * vp.alpha_x * ux           # eq 1 thrust, N
-    ty = vp.alpha_y * (ublr + uslr)      # eq 2 thrust, N
+    ax2, ay = vp.alpha_x, vp.alpha_y
     cos, sin = math.cos, math.sin
-    for i in range(substeps):
+    if lag is None:
+        # eq 6: thrust alpha V|V| at once; the shafts sit at their steady value
+        tx = ax2 * (w[0] + w[1])
+        ty = ay * (w[2] + w[3])
+        n = substeps
+        h = span / n
+        hh = 0.5 * h
+        h6 = h / 6.0
+        for i in range(n):
+            s0 = t0 + i * h
+            p1 = psia + kpsi * (s0 - ta)
+            p2 = p1 + kpsi * hh
+            p4 = p1 + kpsi * h
+            c1, s1 = cos(p1), sin(p1)
+            c2, s2 = cos(p2), sin(p2)
+            c4, s4 = cos(p4), sin(p4)
+            k1u = (tx - bx * u * abs(u)) / Mx
+            k1v = (ty - by * v * abs(v)) / My
+            k1X = c1 * u - s1 * v
+            k1Y = s1 * u + c1 * v
+            u2 = u + hh * k1u
+            v2 = v + hh * k1v
+            k2u = (tx - bx * u2 * abs(u2)) / Mx
+            k2v = (ty - by * v2 * abs(v2)) / My
+            k2X = c2 * u2 - s2 * v2
+            k2Y = s2 * u2 + c2 * v2
+            u3 = u + hh * k2u
+            v3 = v + hh * k2v
+            k3u = (tx - bx * u3 * abs(u3)) / Mx
+            k3v = (ty - by * v3 * abs(v3)) / My
+            k3X = c2 * u3 - s2 * v3
+            k3Y = s2 * u3 + c2 * v3
+            u4 = u + h * k3u
+            v4 = v + h * k3v
+            k4u = (tx - bx * u4 * abs(u4)) / Mx
+            k4v = (ty - by * v4 * abs(v4)) / My
+            k4X = c4 * u4 - s4 * v4
+            k4Y = s4 * u4 + c4 * v4
+            X += h6 * (k1X + 2.0 * (k2X + k3X) + k4X)
+            Y += h6 * (k1Y + 2.0 * (k2Y + k3Y) + k4Y)
+            u += h6 * (k1u + 2.0 * (k2u + k3u) + k4u)
+            v += h6 * (k1v + 2.0 * (k2v + k3v) + k4v)
+        om = tuple(lag_mod.steady_omega(wi) for wi in w)
+        return X + cX * span, Y + cY * span, u, v, om
+    # with the lag: RK4 on (X, Y, u, v, O1..O4)
+    rate = max(2.0 * a * max(abs(o), math.sqrt(abs(wi)))
+               for a, o, wi in zip(lag, om, w))
+    n = max(substeps, math.ceil(span * rate / _SHAFT_STEP_MAX))
+    h = span / n
+    hh = 0.5 * h
+    h6 = h / 6.0
+    a1, a2, a3, a4 = lag
+    w1, w2, w3, w4 = w
+    o1, o2, o3, o4 = om
+
+    def f(c, s_, u, v, o1, o2, o3, o4):
+        return (c * u - s_ * v, s_ * u + c * v,
+                (ax2 * (o1 * abs(o1) + o2 * abs(o2)) - bx * u * abs(u)) / Mx,
+                (ay * (o3 * abs(o3) + o4 * abs(o4)) - by * v * abs(v)) / My,
+                a1 * (w1 - o1 * abs(o1)), a2 * (w2 - o2 * abs(o2)),
+                a3 * (w3 - o3 * abs(o3)), a4 * (w4 - o4 * abs(o4)))
+
+    for i in range(n):
         s0 = t0 + i * h
         p1 = psia + kpsi * (s0 - ta)
         p2 = p1 + kpsi * hh
@@ -128,35 +222,129 @@ def advance(vp, X, Y, u, v, P, ux, ublr, uslr, t0, t1, ta, psia, kpsi,
         c1, s1 = cos(p1), sin(p1)
         c2, s2 = cos(p2), sin(p2)
         c4, s4 = cos(p4), sin(p4)
-        k1u = (tx - bx * u * abs(u)) / Mx
-        k1v = (ty - by * v * abs(v)) / My
-        k1X = c1 * u - s1 * v
-        k1Y = s1 * u + c1 * v
-        u2 = u + hh * k1u
-        v2 = v + hh * k1v
-        k2u = (tx - bx * u2 * abs(u2)) / Mx
-        k2v = (ty - by * v2 * abs(v2)) / My
-        k2X = c2 * u2 - s2 * v2
-        k2Y = s2 * u2 + c2 * v2
-        u3 = u + hh * k2u
-        v3 = v + hh * k2v
-        k3u = (tx - bx * u3 * abs(u3)) / Mx
-        k3v = (ty - by * v3 * abs(v3)) / My
-        k3X = c2 * u3 - s2 * v3
-        k3Y = s2 * u3 + c2 * v3
-        u4 = u + h * k3u
-        v4 = v + h * k3v
-        k4u = (tx - bx * u4 * abs(u4)) / Mx
-        k4v = (ty - by * v4 * abs(v4)) / My
-        k4X = c4 * u4 - s4 * v4
-        k4Y = s4 * u4 + c4 * v4
-        X += h6 * (k1X + 2.0 * (k2X + k3X) + k4X)
-        Y += h6 * (k1Y + 2.0 * (k2Y + k3Y) + k4Y)
-        u += h6 * (k1u + 2.0 * (k2u + k3u) + k4u)
-        v += h6 * (k1v + 2.0 * (k2v + k3v) + k4v)
-    if P != math.inf:
-        P += var_rate * span
-    return X + cX * span, Y + cY * span, u, v, P
+        y = (u, v, o1, o2, o3, o4)
+        k1 = f(c1, s1, *y)
+        y2 = [y[j] + hh * k1[j + 2] for j in range(6)]
+        k2 = f(c2, s2, *y2)
+        y3 = [y[j] + hh * k2[j + 2] for j in range(6)]
+        k3 = f(c2, s2, *y3)
+        y4 = [y[j] + h * k3[j + 2] for j in range(6)]
+        k4 = f(c4, s4, *y4)
+        X += h6 * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
+        Y += h6 * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
+        u, v, o1, o2, o3, o4 = (
+            y[j] + h6 * (k1[j + 2] + 2.0 * (k2[j + 2] + k3[j + 2]) + k4[j + 2])
+            for j in range(6))
+    return X + cX * span, Y + cY * span, u, v, (o1, o2, o3, o4)
+
+
+def propagate_cov(vp, C, u, v, psi, h, q, qp):
+    """Covariance of (X, Y, u, v) carried over h: Phi C Phi^T + Q.
+
+    See the module doc for Phi and Q (the model linearised about the body
+    rates u, v at heading psi).
+
+    Parameters
+    ----------
+    vp : VehicleParams
+    C : sequence of 16 floats
+        Covariance, row-major, units m^2, m^2/s, m^2/s^2.
+    u, v : float
+        Body rates of the linearisation, m/s.
+    psi : float
+        Heading of the linearisation, rad.
+    h : float
+        Interval, s (>= 0).
+    q : float
+        Body acceleration noise density, m^2/s^3.
+    qp : float
+        Position drift noise density, m^2/s.
+
+    Returns
+    -------
+    tuple of 16 floats
+    """
+    if h <= 0.0:
+        return tuple(C)
+    du = -2.0 * vp.b_x * abs(u) / vp.M_x
+    dv = -2.0 * vp.b_y * abs(v) / vp.M_y
+    Du = math.exp(du * h)
+    Dv = math.exp(dv * h)
+    gu = (Du - 1.0) / du if du else h
+    gv = (Dv - 1.0) / dv if dv else h
+    c, s = math.cos(psi), math.sin(psi)
+    F = ((1.0, 0.0, c * gu, -s * gv),
+         (0.0, 1.0, s * gu, c * gv),
+         (0.0, 0.0, Du, 0.0),
+         (0.0, 0.0, 0.0, Dv))
+    # F C
+    FC = [[sum(F[i][k] * C[4 * k + j] for k in range(4)) for j in range(4)]
+          for i in range(4)]
+    qpp = q * h * h * h / 3.0 + qp * h
+    qpv = 0.5 * q * h * h
+    qvv = q * h
+    Q = ((qpp, 0.0, qpv * c, -qpv * s),
+         (0.0, qpp, qpv * s, qpv * c),
+         (qpv * c, qpv * s, qvv, 0.0),
+         (-qpv * s, qpv * c, 0.0, qvv))
+    out = [0.0] * 16
+    for i in range(4):
+        for j in range(i, 4):
+            x = sum(FC[i][k] * F[j][k] for k in range(4)) + Q[i][j]
+            out[4 * i + j] = x
+            out[4 * j + i] = x
+    return tuple(out)
+
+
+def kalman_update(x, C, z, r):
+    """Kalman measurement update of (X, Y, u, v) by a position fix.
+
+    Parameters
+    ----------
+    x : sequence of 4 floats
+        Prior (X, Y, u, v), m, m, m/s, m/s.
+    C : sequence of 16 floats
+        Prior covariance, row-major.
+    z : tuple of 2 floats
+        The fix (X_v, Y_v), m.
+    r : float
+        Fix variance per axis, m^2 (> 0, or the prior position block must
+        be non-singular).
+
+    Returns
+    -------
+    (x, C) : tuple of 4 floats, tuple of 16 floats
+        Posterior; C - K S K^T, symmetrised.
+    """
+    s00 = C[0] + r
+    s01 = C[1]
+    s10 = C[4]
+    s11 = C[5] + r
+    det = s00 * s11 - s01 * s10
+    i00, i01, i10, i11 = s11 / det, -s01 / det, -s10 / det, s00 / det
+    # K = C[:, 0:2] S^-1
+    K = [(C[4 * i] * i00 + C[4 * i + 1] * i10,
+          C[4 * i] * i01 + C[4 * i + 1] * i11) for i in range(4)]
+    e0 = z[0] - x[0]
+    e1 = z[1] - x[1]
+    xn = tuple(x[i] + K[i][0] * e0 + K[i][1] * e1 for i in range(4))
+    # C - K (H C), H C = rows 0, 1 of C
+    out = [0.0] * 16
+    for i in range(4):
+        for j in range(i, 4):
+            y = C[4 * i + j] - K[i][0] * C[j] - K[i][1] * C[4 + j]
+            out[4 * i + j] = y
+            out[4 * j + i] = y
+    return xn, tuple(out)
+
+
+def _fix_cov(C, pos_var):
+    """The covariance after a position-only fix: position block pos_var I,
+    position-velocity block zero, velocity block kept ('reset', 'variance')."""
+    return (pos_var, 0.0, 0.0, 0.0,
+            0.0, pos_var, 0.0, 0.0,
+            0.0, 0.0, C[10], C[11],
+            0.0, 0.0, C[14], C[15])
 
 
 def fix_gain(P, sonar_var):
@@ -237,8 +425,21 @@ class FixRecord(dict):
 
     Keys: t_detect (T, s), t_applied (simulated time at which the corrected
     estimate became current, s), X_v, Y_v (the fix, m), X_hat_before,
-    Y_hat_before (the model's estimate at T just before the fix, m).
+    Y_hat_before (the model's estimate at T just before the fix, m),
+    u_hat_before, v_hat_before (its body rates, m/s), X_hat_after,
+    Y_hat_after, u_hat_after, v_hat_after (the estimate just after the fix).
     """
+
+
+def _after(rec, before, after):
+    """Fill a FixRecord's rate and after-the-fix fields from state tuples."""
+    rec["u_hat_before"] = before[2]
+    rec["v_hat_before"] = before[3]
+    rec["X_hat_after"] = after[0]
+    rec["Y_hat_after"] = after[1]
+    rec["u_hat_after"] = after[2]
+    rec["v_hat_after"] = after[3]
+    return rec
 
 
 class Predictor:
@@ -263,10 +464,13 @@ class Predictor:
     def __init__(self, params):
         self.vp = params.vehicle
         self.p = params
-        self._reset_mode = params.fix_mode == "reset"
+        self._mode = params.fix_mode
         self._var_rate = (params.model_var_rate_m2_s
-                          if not self._reset_mode else 0.0)
+                          if self._mode == "variance" else 0.0)
         self._sub = params.predictor_substeps
+        self._lag = lag_mod.coefficients(params)
+        self._q = params.kf_accel_psd
+        self._qp = params.kf_pos_psd
         self._hist = []            # records, oldest first
         self._applied = []         # (T_eff, X_v, Y_v), sorted by T_eff
         self._pending = []         # (T, X_v, Y_v), sorted, T > t_last
@@ -275,9 +479,12 @@ class Predictor:
         self.current_updates = 0
         self._cur_on = params.current_estimation
         self._grace = params.current_quiet_grace_s
-        # (X, Y, u, v, P, cX, cY, t_fix, quiet) before the first tick
+        pv, vv = params.kf_initial_pos_var_m2, params.kf_initial_vel_var
+        # (X, Y, u, v, P, cX, cY, t_fix, quiet, shafts, C) before the first tick
         self._init = (0.0, 0.0, 0.0, 0.0, params.model_var_initial_m2,
-                      0.0, 0.0, -math.inf, False)
+                      0.0, 0.0, -math.inf, False, 0.0, 0.0, 0.0, 0.0,
+                      (pv, 0.0, 0.0, 0.0, 0.0, pv, 0.0, 0.0,
+                       0.0, 0.0, vv, 0.0, 0.0, 0.0, 0.0, vv))
 
     # -- state -----------------------------------------------------------
     @property
@@ -301,6 +508,30 @@ class Predictor:
     def variance(self):
         """Model position variance s_m^2 at :attr:`t`, m^2."""
         return self._hist[-1][_P] if self._hist else self._init[4]
+
+    @property
+    def covariance(self):
+        """Covariance of (X, Y, u, v) at :attr:`t`, flat row-major 16-tuple
+        (m^2, m^2/s, m^2/s^2)."""
+        return self._state()[_C - 1]
+
+    @property
+    def variances(self):
+        """(P_X, P_Y, P_u, P_v): the diagonal of :attr:`covariance`,
+        m^2, m^2, m^2/s^2, m^2/s^2."""
+        C = self._state()[_C - 1]
+        return C[0], C[5], C[10], C[15]
+
+    @property
+    def shafts(self):
+        """Modelled shaft states (ls, rs, blr, slr) at :attr:`t`, V (the
+        steady sgn sqrt|V|V|| of the applied voltages with the lag off)."""
+        st = self._state()
+        return st[_O1 - 1], st[_O2 - 1], st[_O3 - 1], st[_O4 - 1]
+
+    def _state(self):
+        """The state tuple (X, ..., C) at :attr:`t`."""
+        return tuple(self._hist[-1][_X:_S_END]) if self._hist else self._init
 
     @property
     def current(self):
@@ -331,7 +562,8 @@ class Predictor:
         """
         done = []
         if not self._hist:
-            self._hist.append([t, *self._init, 0.0, 0.0, 0.0, psi, r, False, False])
+            self._hist.append([t, *self._init, 0.0, 0.0, 0.0, 0.0, psi, r,
+                               False, False])
         else:
             a = self._hist[-1]
             if t <= a[_T]:
@@ -350,7 +582,8 @@ class Predictor:
                 self._applied.append((T, Xv, Yv))
                 t0 = T
             state = self._adv(state, a, t0, t, kpsi)
-            self._hist.append([t, *state, 0.0, 0.0, 0.0, psi, r, False, False])
+            self._hist.append([t, *state, 0.0, 0.0, 0.0, 0.0, psi, r,
+                               False, False])
         # a fix stamped exactly at this tick
         while self._pending and self._pending[0][0] <= t:
             T, Xv, Yv = self._pending.pop(0)
@@ -358,9 +591,13 @@ class Predictor:
         self._trim()
         return done
 
-    def set_control(self, ux, ublr, uslr, quiet=False, drift=None):
+    def set_control(self, ux, ublr, uslr, quiet=False, drift=None,
+                    screws=None):
         """Store the control vector (V^2, eq 6) applied from the last tick
         on; the next :meth:`step` integrates with it.
+
+        ``screws``: (v_ls|v_ls|, v_rs|v_rs|) of the two rear screws, V^2,
+        when they differ; default both ``ux``.
 
         ``quiet``: the vehicle holds near its set-point over this tick (the
         level's test, see ``ExecutionParams.current_quiet_*``); a fix
@@ -369,9 +606,12 @@ class Predictor:
         control assumed it); default: the same as ``quiet``.
         """
         rec = self._hist[-1]
-        rec[_UX] = ux
-        rec[_UBLR] = ublr
-        rec[_USLR] = uslr
+        if screws is None:
+            rec[_W1] = rec[_W2] = ux
+        else:
+            rec[_W1], rec[_W2] = screws
+        rec[_W3] = ublr
+        rec[_W4] = uslr
         rec[_QT] = bool(quiet)
         rec[_DR] = bool(quiet if drift is None else drift)
 
@@ -394,13 +634,12 @@ class Predictor:
         """
         if not self._hist:
             # no time origin yet: take the fix as the initial position
-            i = self._init
-            self._init = (Xv, Yv, i[2], i[3],
-                          fix_gain(i[4], self.p.sonar_var_m2)[1],
-                          i[5], i[6], T, True)
+            before = self._init
+            self._init = self._update(self._init, Xv, Yv, T)
             self.fixes += 1
-            return FixRecord(t_detect=T, t_applied=T, X_v=Xv, Y_v=Yv,
-                             X_hat_before=0.0, Y_hat_before=0.0)
+            return _after(FixRecord(t_detect=T, t_applied=T, X_v=Xv, Y_v=Yv,
+                                    X_hat_before=0.0, Y_hat_before=0.0),
+                          before, self._init)
         t_last = self._hist[-1][_T]
         if self.p.apply_at_arrival:
             before = self._state_at(T)
@@ -417,42 +656,57 @@ class Predictor:
 
     # -- internals -----------------------------------------------------
     def _adv(self, state, rec, t0, t1, kpsi):
-        X, Y, u, v, P, cX, cY, tf, q = state
+        X, Y, u, v, P, cX, cY, tf, q, o1, o2, o3, o4, C = state
         quiet = rec[_QT]
+        w = (rec[_W1], rec[_W2], rec[_W3], rec[_W4])
         # the current enters eq 5 over the ticks whose control assumed it (module doc)
         if rec[_DR]:
-            nxt = advance(self.vp, X, Y, u, v, P, rec[_UX], rec[_UBLR],
-                          rec[_USLR], t0, t1, rec[_T], rec[_PSI], kpsi,
-                          self._var_rate, self._sub, cX, cY)
+            X2, Y2, u2, v2, om = advance(
+                self.vp, X, Y, u, v, (o1, o2, o3, o4), w, t0, t1, rec[_T],
+                rec[_PSI], kpsi, self._sub, self._lag, cX, cY)
         else:
-            nxt = advance(self.vp, X, Y, u, v, P, rec[_UX], rec[_UBLR],
-                          rec[_USLR], t0, t1, rec[_T], rec[_PSI], kpsi,
-                          self._var_rate, self._sub)
+            X2, Y2, u2, v2, om = advance(
+                self.vp, X, Y, u, v, (o1, o2, o3, o4), w, t0, t1, rec[_T],
+                rec[_PSI], kpsi, self._sub, self._lag)
+        span = t1 - t0
+        if P != math.inf:
+            P += self._var_rate * span
+        # linearised about the mid-interval heading and the mean rates
+        psi_m = rec[_PSI] + kpsi * (0.5 * (t0 + t1) - rec[_T])
+        C = propagate_cov(self.vp, C, 0.5 * (u + u2), 0.5 * (v + v2), psi_m,
+                          span, self._q, self._qp)
         # a tick within the grace after the last fix does not break the
         # interval's quiet (ExecutionParams.current_quiet_grace_s)
-        return nxt + (cX, cY, tf, q and (quiet or t1 <= t0 or t1 - tf <= self._grace))
+        return (X2, Y2, u2, v2, P, cX, cY, tf,
+                q and (quiet or t1 <= t0 or t1 - tf <= self._grace),
+                *om, C)
 
     def _update(self, state, Xv, Yv, T):
-        """Eq 22 (eq 24 in reset mode) on a state tuple, and the current
+        """The fix update (module doc) on a state tuple, and the current
         estimate from the innovation (see :func:`current_update`)."""
-        X, Y, u, v, P, cX, cY, tf, q = state
+        X, Y, u, v, P, cX, cY, tf, q, o1, o2, o3, o4, C = state
         if self._cur_on and q:
             new_c = current_update(self.p, cX, cY, Xv - X, Yv - Y, T - tf)
             if new_c is not None:
                 cX, cY = new_c
                 self.current_updates += 1
-        if self._reset_mode:
-            return (Xv, Yv, u, v, P, cX, cY, T, True)
+        if self._mode == "kalman":
+            (X, Y, u, v), C = kalman_update((X, Y, u, v), C, (Xv, Yv),
+                                            self.p.sonar_var_m2)
+            return (X, Y, u, v, P, cX, cY, T, True, o1, o2, o3, o4, C)
+        if self._mode == "reset":
+            return (Xv, Yv, u, v, P, cX, cY, T, True, o1, o2, o3, o4,
+                    _fix_cov(C, self.p.sonar_var_m2))
         K, P2 = fix_gain(P, self.p.sonar_var_m2)
         return ((1.0 - K) * X + K * Xv, (1.0 - K) * Y + K * Yv, u, v, P2,
-                cX, cY, T, True)
+                cX, cY, T, True, o1, o2, o3, o4, _fix_cov(C, P2))
 
     def _fix_at(self, state, T, Xv, Yv):
         new = self._update(state, Xv, Yv, T)
         self.fixes += 1
-        return FixRecord(t_detect=T, t_applied=T, X_v=Xv, Y_v=Yv,
-                         X_hat_before=state[0], Y_hat_before=state[1],
-                         _state=new)
+        return _after(FixRecord(t_detect=T, t_applied=T, X_v=Xv, Y_v=Yv,
+                                X_hat_before=state[0], Y_hat_before=state[1],
+                                _state=new), state, new)
 
     def _fix_record_now(self, T, Xv, Yv, t_now, before=None):
         """Apply a fix to the current (last) record."""
@@ -464,8 +718,9 @@ class Predictor:
         self.fixes += 1
         self._applied.append((t_now, Xv, Yv))
         b = before if before is not None else state[:2]
-        return FixRecord(t_detect=T, t_applied=t_now, X_v=Xv, Y_v=Yv,
-                         X_hat_before=b[0], Y_hat_before=b[1])
+        return _after(FixRecord(t_detect=T, t_applied=t_now, X_v=Xv, Y_v=Yv,
+                                X_hat_before=b[0], Y_hat_before=b[1]),
+                      state, new)
 
     def _kpsi(self, j):
         a = self._hist[j]
@@ -510,7 +765,10 @@ class Predictor:
                                 X_hat_before=state[0],
                                 Y_hat_before=state[1])
                 self.fixes += 1
+            prior = state
             state = self._update(state, e[1], e[2], e[0])
+            if len(e) == 4:
+                _after(out, prior, state)
             self._applied.append(e[:3])
         a[_X:_S_END] = state
         for m in range(j, len(hist) - 1):
@@ -527,7 +785,10 @@ class Predictor:
                                     Y_v=Yv, X_hat_before=state[0],
                                     Y_hat_before=state[1])
                     self.fixes += 1
+                prior = state
                 state = self._update(state, e[1], e[2], e[0])
+                if len(e) == 4:
+                    _after(out, prior, state)
                 self._applied.append(e[:3])
                 t0 = e[0]
             state = self._adv(state, a, t0, b[_T], kpsi)
@@ -539,7 +800,10 @@ class Predictor:
                                     Y_v=Yv, X_hat_before=state[0],
                                     Y_hat_before=state[1])
                     self.fixes += 1
+                prior = state
                 state = self._update(state, e[1], e[2], e[0])
+                if len(e) == 4:
+                    _after(out, prior, state)
                 self._applied.append(e[:3])
             b[_X:_S_END] = state
         return out

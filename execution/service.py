@@ -4,6 +4,14 @@ Answers ``nav`` (tactical level: mode, set-point, fix) with ``estimate`` and
 ``sensors`` (the world, each tick) with ``actuators``. Within a tick the
 sensors are always handled first: a nav stamped with a tick whose sensors have
 not come yet is held until they have (see docs/INTERFACES.md). Writes ``fixes.csv``.
+
+Parameters: ``config/vehicle.toml`` and the defaults of
+`execution.params.ExecutionParams`, changed by ``--param NAME=VALUE``
+(repeatable; NAME an ExecutionParams field such as ``lag_compensation`` or
+``section.key`` such as ``model.b_x``; VALUE TOML, a bare word is a string)
+and, before those, by the environment variable ``PHOENIX_EXECUTION_PARAMS``
+(the same items separated by spaces), so that a tool that launches whole
+runs (``tools/calibrate_lag.py``) can set them without a launcher option.
 In real time a wall-clock watchdog zeroes the thrusters when ticks stop
 coming (see `execution.watchdog`); in lockstep the same checks run on
 simulated time inside `ExecutionLevel`.
@@ -15,11 +23,12 @@ import argparse
 import math
 import os
 import time
+import tomllib
 
 from bridge.runlog import CsvLog
 from bridge.service import DEFAULT_BIND, DEFER, Service
 
-from .level import ExecutionLevel
+from .level import FIX_FIELDS, ExecutionLevel
 from .params import load_params
 
 #: Tolerance when comparing a nav's tick time with the last sensors time, s.
@@ -28,7 +37,37 @@ T_EPS_S = 1e-9
 #: (wall clock: the world stopped ticking).
 NAV_HOLD_MAX_S = 0.5
 
-FIX_COLUMNS = ["t_detect", "t_applied", "X_v", "Y_v", "X_hat_before", "Y_hat_before"]
+FIX_COLUMNS = list(FIX_FIELDS)
+
+
+#: Environment variable with execution parameter changes (module doc).
+PARAMS_ENV = "PHOENIX_EXECUTION_PARAMS"
+
+
+def parse_params(items) -> dict:
+    """``['fix_mode=reset', 'model.b_x=70']`` -> load_params overrides.
+
+    Raises
+    ------
+    SystemExit
+        An item is not NAME=VALUE (the message names it).
+    """
+    out: dict = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise SystemExit(f"--param {item!r}: expected NAME=VALUE")
+        try:
+            val = tomllib.loads(f"v = {value}")["v"]
+        except tomllib.TOMLDecodeError:
+            val = value.strip()
+        sec, dot, sub = key.partition(".")
+        if dot:
+            out.setdefault(sec, {})[sub] = val
+        else:
+            out.setdefault("execution", {})[key] = val
+    return out
 
 
 def main(argv=None) -> None:
@@ -36,11 +75,17 @@ def main(argv=None) -> None:
     ap.add_argument("--bind", default=DEFAULT_BIND, help="endpoint to bind (loopback by default)")
     ap.add_argument("--run-dir", required=True, help="run folder for fixes.csv")
     ap.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep")
+    ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                    help="change an ExecutionParams field or a vehicle.toml key (section.key), "
+                         "e.g. lag_compensation=false")
     args = ap.parse_args(argv)
 
-    fixes = CsvLog(os.path.join(args.run_dir, "fixes.csv"), FIX_COLUMNS)
+    overrides = parse_params(os.environ.get(PARAMS_ENV, "").split() + args.param)
     # the nav watchdog runs on simulated time in lockstep and on the clock in real time
-    level = ExecutionLevel(load_params(overrides={"execution": {"clock_mode": args.mode}}), fix_log=fixes.write)
+    overrides.setdefault("execution", {})["clock_mode"] = args.mode
+    params = load_params(overrides=overrides)      # a bad parameter stops here, before any log
+    fixes = CsvLog(os.path.join(args.run_dir, "fixes.csv"), FIX_COLUMNS)
+    level = ExecutionLevel(params, fix_log=fixes.write)
     svc = Service("execution", bind=args.bind)
     phase = {"name": ""}
     last_sensors_t = [None]          # time of the last sensors tick handled

@@ -41,6 +41,7 @@ TELEMETRY_COLUMNS = [
     "v_ls", "v_rs", "v_blr", "v_slr",
     "surf_x", "surf_y", "surf_psi",
     "v_vert", "mode", "fault",
+    "P_X", "P_Y", "P_u", "P_v", "cX_hat", "cY_hat", "current_on",
 ]
 SONAR_COLUMNS = ["t", "bearing", "range", "valid"]
 

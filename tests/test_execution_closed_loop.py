@@ -10,6 +10,7 @@ Lyapunov decrease (eq 11, 12) and a finite-difference check of eq 14.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tomllib
 from pathlib import Path
@@ -37,6 +38,11 @@ TABLE1 = [(2.13, -2.13, 0.0), (2.13, 0.0, 0.0), (2.13, 2.13, 0.0),
 # tank walls in the navigation frame (PAPER_NOTES section 7), with margin
 TANK_X = (-2.74, 2.66)
 TANK_Y = (-2.7, 2.7)
+
+
+#: The default parameters with the paper's thrust model (alpha V|V| at once,
+#: as this plant); the lag model's closed loop is in test_execution_lag.py.
+PAPER_THRUST = dataclasses.replace(load_params(), lag_compensation=False)
 
 
 def plant_rhs(t, s, uvec, v_vert):
@@ -86,7 +92,8 @@ def run_closed_loop(start, com, t_end, fix_every_s=DT, fix_delay_s=0.0,
     at which they are delivered (truth at the stamp from the dense output).
     Returns the final truth state and the level.
     """
-    lvl = ExecutionLevel(params or load_params())
+    # the plant has no force lag, so neither has the controller's model
+    lvl = ExecutionLevel(params or PAPER_THRUST)
     s = np.array(start, dtype=float)
     n = int(round(t_end / DT))
     every = max(1, int(round(fix_every_s / DT)))

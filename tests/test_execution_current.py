@@ -28,7 +28,10 @@ M_X = MD["m"] + MD["m_ax"]
 M_Y = MD["m"] + MD["m_ay"]
 I_Z = MD["I_zz"] + MD["I_azz"]
 DT = CT["dt"]
-P = load_params()
+# The plant here is eqs 1-5 without a force lag, so the controller's model
+# is the paper's too; the current's algebra (current_update) assumes the K = 1
+# reset of eq 24, so 'reset' is the mode under test unless named.
+P = dataclasses.replace(load_params(), lag_compensation=False, fix_mode="reset")
 
 
 def rhs(t, s, uvec, cur):
@@ -82,6 +85,20 @@ def test_constant_current_is_learnt_and_the_pose_held(cur, com):
     s, lvl, errs = hold_in_current(cur, com, 200.0, P)
     cX, cY = lvl.predictor.current
     assert abs(cX - cur[0]) < 1e-3 and abs(cY - cur[1]) < 1e-3, (cX, cY)
+    assert lvl.predictor.current_updates >= 30
+    assert max(errs[-400:]) < 0.01, max(errs[-400:])
+
+
+@pytest.mark.parametrize("cur,com", [((0.0, 0.02), (2.13, -2.13, 0.0)),
+                                     ((-0.015, 0.01), (2.13, 0.0, 0.5236))])
+def test_kalman_mode_holds_the_pose_in_a_current(cur, com):
+    """The same with the Kalman fix update: the pose is held within 1 cm
+    over the last 40 s. (The split of the drift between the current and a
+    slow through-the-water velocity is not observable at a standstill,
+    where the square-law drag is nil, so the current estimate itself is
+    not asserted here.)"""
+    s, lvl, errs = hold_in_current(cur, com, 200.0,
+                                   dataclasses.replace(P, fix_mode="kalman"))
     assert lvl.predictor.current_updates >= 30
     assert max(errs[-400:]) < 0.01, max(errs[-400:])
 

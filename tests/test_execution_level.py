@@ -3,22 +3,25 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
 from execution.errors import ExecutionInputError
-from execution.level import ExecutionLevel
+from execution.level import FIX_FIELDS, ExecutionLevel
 from execution.params import load_params
 
 P = load_params()
 DT = P.control.dt
 VOLTS = ("v_ls", "v_rs", "v_blr", "v_slr", "v_vert")
-ACTUATOR_FIELDS = {"t", *VOLTS, "X_hat", "Y_hat", "u_hat", "v_hat", "X_com",
-                   "Y_com", "psi_com", "surf_x", "surf_y", "surf_psi",
-                   "mode", "fault"}
+# the schema's actuators fields, less 'phase' (the service adds it)
+with open(Path(__file__).resolve().parent.parent / "bridge" / "schema.json",
+          encoding="utf-8") as _fh:
+    ACTUATOR_FIELDS = set(json.load(_fh)["types"]["actuators"]["fields"]) - {"phase"}
 ESTIMATE_FIELDS = {"t", "X_hat", "Y_hat", "u_hat", "v_hat", "psi", "r",
                    "depth", "fixes", "fault"}
 
@@ -194,10 +197,14 @@ def test_fix_log_rows_and_pending_fix():
     assert est["fixes"] == 0 and rows == []
     out = lvl.on_sensors(sensors(0.1))
     assert len(rows) == 1
-    assert set(rows[0]) == {"t_detect", "t_applied", "X_v", "Y_v",
-                            "X_hat_before", "Y_hat_before"}
+    assert set(rows[0]) == set(FIX_FIELDS) and len(FIX_FIELDS) == 12
     assert rows[0]["t_detect"] == 0.05 and rows[0]["t_applied"] == 0.1
-    assert (out["X_hat"], out["Y_hat"]) == (1.0, 2.0)   # at rest, K = 1
+    # at rest; the first fix: K ~ 100 / (100 + 0.0025) (unknown position; the
+    # variance grew a little over the 0.05 s to T)
+    K = P.kf_initial_pos_var_m2 / (P.kf_initial_pos_var_m2 + P.sonar_var_m2)
+    assert out["X_hat"] == pytest.approx(K * 1.0, rel=1e-7)
+    assert out["Y_hat"] == pytest.approx(K * 2.0, rel=1e-7)
+    assert rows[0]["X_hat_after"] == pytest.approx(K * 1.0, rel=1e-7)
     assert lvl.on_nav(nav(0.2, mode="off"))["fixes"] == 1
 
 

@@ -33,9 +33,18 @@ def test_values_come_from_the_toml():
     assert vp.I_z == pytest.approx(107.2)
 
 
-def test_defaults_are_the_papers():
-    assert P.fix_mode == "reset" and P.reaching == "sat"
+def test_defaults_and_the_papers_values():
+    """The defaults go beyond the paper (Kalman fix update, lag model,
+    current estimate); config/paper_mode.toml [execution] gives back the
+    paper's eq 24 reset, thrust alpha V|V| at once and u_c = 0."""
+    assert P.fix_mode == "kalman" and P.reaching == "sat"
+    assert P.lag_compensation is True and P.current_estimation is True
     assert P.apply_at_arrival is False and P.nav_timeout_s == 1.0
+    with open(ROOT / "config" / "paper_mode.toml", "rb") as fh:
+        paper = tomllib.load(fh)["execution"]
+    pp = load_params(overrides={"execution": paper})
+    assert pp.fix_mode == "reset" and pp.lag_compensation is False
+    assert pp.current_estimation is False
 
 
 def test_overrides_nested_and_dotted():
@@ -50,7 +59,12 @@ def test_overrides_nested_and_dotted():
 @pytest.mark.parametrize("ov,key", [
     ({"model": {"b_q": 1.0}}, "model.b_q"),
     ({"control.eta_x": "fast"}, "control.eta_x"),
-    ({"execution": {"fix_mode": "kalman"}}, "execution.fix_mode"),
+    ({"execution": {"fix_mode": "kalmann"}}, "execution.fix_mode"),
+    ({"execution": {"lag_compensation": 1}}, "execution.lag_compensation"),
+    ({"execution": {"screw_lag_a": 0.0}}, "execution.screw_lag_a"),
+    ({"execution": {"lag_command_tau_s": -1.0}}, "execution.lag_command_tau_s"),
+    ({"execution": {"kf_accel_psd": math.nan}}, "execution.kf_accel_psd"),
+    ({"execution": {"current_settle_fixes": 0}}, "execution.current_settle_fixes"),
     ({"execution": {"history_s": -1.0}}, "execution.history_s"),
     ({"nonsense": {"a": 1}}, "nonsense"),
     ({"model": {"alpha_x": 0.0}}, "model.alpha_x")])

@@ -12,7 +12,10 @@ from scipy.integrate import solve_ivp
 from execution.params import load_params
 from execution.predictor import Predictor, fix_gain
 
-P = load_params()
+# the paper's model (no lag, K = 1 on position) for the eq 1, 2, 24 checks;
+# the lag model and the Kalman filter have their own tests
+# (test_execution_lag.py, test_execution_kalman.py)
+P = dataclasses.replace(load_params(), lag_compensation=False, fix_mode="reset")
 DT = P.control.dt
 VP = P.vehicle
 
@@ -77,7 +80,7 @@ def test_steady_speed_is_eq1_balance():
     assert pred.estimate()[2] == pytest.approx(u_ss, rel=1e-6)
 
 
-@pytest.mark.parametrize("mode", ["reset", "variance"])
+@pytest.mark.parametrize("mode", ["reset", "variance", "kalman"])
 @pytest.mark.parametrize("T_off", [0.037, 0.0, 0.1 - 1e-9])
 def test_delayed_fix_replay_equals_on_time(mode, T_off):
     """A fix stamped T and delivered 2 s late (replay) gives the same
