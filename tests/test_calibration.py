@@ -1,7 +1,9 @@
 """The paper's finding (a), section 7, holds in the default world: with the
-unshrouded rear screws the model over-predicts the X displacement at the first
-fix of the long move to pose 5 (ratio in the band of PAPER_NOTES, 1.6-2.9),
-the Y prediction stays right, and every run still succeeds (seeds 1-3).
+unshrouded rear screws the paper's model (the execution level in paper mode)
+over-predicts the X displacement at the first fix of the long move to pose 5
+(ratio in the band of PAPER_NOTES, 1.6-2.9), the Y prediction stays right,
+and every run still succeeds (seeds 1-3); with the default execution level,
+whose model has the lag, the ratio is about 1 and every run succeeds.
 ``tools/calibrate_lag.py --default-only --check`` decides it from the runs."""
 
 from __future__ import annotations

@@ -16,13 +16,23 @@ time) for a grid of rear-screw lag settings and measures, from each run's
       ticks with the centre of mass or the sonar head on the clearance box,
       sim/world.py "Wall contact").
 
+(iv)  the estimate's velocity error at the fixes, just before and just after each
+      fix (:func:`velocity_errors`).
+
 Prints the table and writes it as Markdown (``--out``, default
 ``RUNS/calibration.md``); ``--check`` makes the exit status a regression test
-of the finding for the default scenario (see :func:`finding_holds`).
+of the finding for the default scenario (see :func:`finding_holds`), run
+with the execution level in paper mode (``paper_model``: its model has no
+lag), and of the lag compensation: with the default execution level
+(``default``) the first-fix X ratio is about 1 (:func:`compensated_ratio_holds`).
+``--exec NAME=VALUE`` changes the execution level's parameters of the grid
+runs; ``--fit RUN_DIR`` fits the execution level's own lag coefficients to a
+run's logged motion (:func:`fit_lag`).
 
     python -m tools.calibrate_lag                       # the default grid
     python -m tools.calibrate_lag --a 0.02 0.03 --seeds 1 2 --no-reference
     python -m tools.calibrate_lag --default-only --check  # regression of the finding
+    python -m tools.calibrate_lag --fit runs/latest       # the execution level's lag model
 """
 
 from __future__ import annotations
@@ -58,12 +68,16 @@ X_RATIO_MIN_EACH = 1.3
 #: closer to 1 than the X ratio at the same fix (the first fix falls in the 30 deg turn from pose 4, where
 #: the lagging surge also moves Y, so it is not near 1 itself) ...
 Y_MEDIAN_TOL = 0.1
-#: ... and every pose reached to within this, m ("positioned to centimetres").
+#: ... and every pose reached to within this, m ("positioned to centimetres"); the default runs ...
 FINAL_ERROR_MAX_M = 0.10
+#: ... and the paper-mode runs (the paper's model holds less tightly: docs/ESTIMATION.md).
+PAPER_FINAL_ERROR_MAX_M = 0.12
 
 
-def run_mission(runs_dir: str, seed: int, scenario: str, overrides: dict, timeout_s: float = 600.0) -> str:
-    """Run five_pose once; return its run folder."""
+def run_mission(runs_dir: str, seed: int, scenario: str, overrides: dict, timeout_s: float = 600.0,
+                execution: dict | None = None) -> str:
+    """Run five_pose once; return its run folder. ``execution``: ExecutionParams changes
+    (``execution.service``'s PHOENIX_EXECUTION_PARAMS)."""
     os.makedirs(runs_dir, exist_ok=True)
     argv = [PY, "-m", "tools.mission", "--mission", "five_pose", "--scenario", scenario, "--seed", str(seed),
             "--mode", "lockstep", "--no-figures", "--runs", runs_dir]
@@ -71,6 +85,9 @@ def run_mission(runs_dir: str, seed: int, scenario: str, overrides: dict, timeou
         argv += ["--set", f"{k}={v}"]
     env = dict(os.environ)
     env["PYTHONPATH"] = ROOT + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    env.pop("PHOENIX_EXECUTION_PARAMS", None)
+    if execution:
+        env["PHOENIX_EXECUTION_PARAMS"] = " ".join(f"{k}={v}" for k, v in execution.items())
     res = subprocess.run(argv, cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout_s)
     for line in res.stdout.splitlines():
         if "run folder:" in line:
@@ -157,14 +174,99 @@ def measure(run_dir: str, min_disp_m: float = MIN_DISP_M) -> dict:
             ry.append((f["Y_hat_before"] - q["Y_v"]) / sy)
     out.update(rx_med=statistics.median(rx) if rx else math.nan, nx=len(rx),
                ry_med=statistics.median(ry) if ry else math.nan, ny=len(ry))
+    out.update(velocity_errors(run_dir))
     return out
 
 
-def finding_holds(m: dict) -> bool:
+def velocity_errors(run_dir: str) -> dict:
+    """The estimate's body-rate error at the fixes, before and after each fix, m/s.
+
+    For each fix in ``fixes.csv``: before = the last telemetry row at or before its
+    detection time T (that estimate has not seen the fix), after = the first row at
+    least half a tick after ``t_applied`` (the estimate that includes it); the error is
+    hypot(u_hat - u, v_hat - v) with the truth u, v of the same row. Returns the median
+    and the 90th percentile of each, over the fixes after the first, and their count.
+    """
+    fixes = _rows(os.path.join(run_dir, "fixes.csv"))
+    tel = _rows(os.path.join(run_dir, "telemetry.csv"))
+    ts = [r["t"] for r in tel]
+    half = 0.5 * (ts[1] - ts[0]) if len(ts) > 1 else 0.05
+    import bisect
+    before, after = [], []
+    for f in fixes[1:]:
+        i = bisect.bisect_right(ts, f["t_detect"] + 1e-9) - 1
+        j = bisect.bisect_left(ts, f["t_applied"] + half)
+        if i < 0 or j >= len(tel):
+            continue
+        b, a = tel[i], tel[j]
+        before.append(math.hypot(b["u_hat"] - b["u"], b["v_hat"] - b["v"]))
+        after.append(math.hypot(a["u_hat"] - a["u"], a["v_hat"] - a["v"]))
+
+    def p90(x):
+        return sorted(x)[min(len(x) - 1, int(math.ceil(0.9 * len(x))) - 1)] if x else math.nan
+    return {"ve_before_med": statistics.median(before) if before else math.nan, "ve_before_p90": p90(before),
+            "ve_after_med": statistics.median(after) if after else math.nan, "ve_after_p90": p90(after),
+            "ve_n": len(before)}
+
+
+def fit_lag(run_dir: str, grid=None) -> dict:
+    """Fit the lag coefficient a of the rear screws and of the lateral thrusters to a run's motion.
+
+    The execution level's own calibration, from logs alone (as from trials): the logged
+    voltages drive the shaft model dOmega/dt = a (V|V| - Omega|Omega|) from Omega = 0 at
+    the start; the surge (sway) rate is predicted one tick ahead from the logged true rate
+    with eq 1 (eq 2) and the thrust alpha Omega|Omega| (vehicle.toml's mass, drag and
+    alpha); a minimises the sum of squared one-tick errors over a log grid (Euler on the
+    shaft with 20 substeps a tick). Returns {'screw_lag_a', 'lateral_lag_a', 'rms_*'}.
+    """
+    from execution.params import load_params
+    vp = load_params().vehicle
+    tel = _rows(os.path.join(run_dir, "telemetry.csv"))
+    grid = grid or [round(10 ** (k / 20.0), 6) for k in range(-50, 21)]       # 0.0032 .. 10
+
+    def shafts(a, volts):
+        om, out, n = 0.0, [], 20
+        for k in range(len(tel) - 1):
+            h = (tel[k + 1]["t"] - tel[k]["t"]) / n
+            w = volts[k] * abs(volts[k])
+            if a == math.inf:             # no lag: Omega = V at once
+                out.append([volts[k]] * (n + 1))
+                continue
+            o = [om]
+            for _ in range(n):
+                om += h * a * (w - om * abs(om))
+                o.append(om)
+            out.append(o)
+        return out
+
+    def cost(a, names, rate, M, b, alpha):
+        sh = [shafts(a, [r[nm] for r in tel]) for nm in names]
+        err = 0.0
+        for k in range(len(tel) - 1):
+            x = tel[k][rate]
+            n = len(sh[0][k]) - 1
+            h = (tel[k + 1]["t"] - tel[k]["t"]) / n
+            for i in range(n):
+                thrust = alpha * sum(s[k][i] * abs(s[k][i]) for s in sh)
+                x += h * (thrust - b * x * abs(x)) / M
+            err += (x - tel[k + 1][rate]) ** 2
+        return math.sqrt(err / max(1, len(tel) - 1))
+
+    out = {}
+    for key, names, rate, M, b, alpha in (("screw_lag_a", ("v_ls", "v_rs"), "u", vp.M_x, vp.b_x, vp.alpha_x),
+                                          ("lateral_lag_a", ("v_blr", "v_slr"), "v", vp.M_y, vp.b_y, vp.alpha_y)):
+        costs = [(cost(a, names, rate, M, b, alpha), a) for a in grid]
+        best = min(costs)
+        out[key], out["rms_" + key] = best[1], best[0]
+        out["rms_no_lag_" + key] = cost(math.inf, names, rate, M, b, alpha)
+    return out
+
+
+def finding_holds(m: dict, final_error_max_m: float = FINAL_ERROR_MAX_M) -> bool:
     """Section 7's (a), (b), (c) on one run: X over-predicted, Y much better, centimetres, success."""
     return (m["outcome"] == "success" and m["rx5"] >= X_RATIO_MIN_EACH
             and abs(m["ry_med"] - 1.0) <= Y_MEDIAN_TOL and abs(m["ry5"] - 1.0) < abs(m["rx5"] - 1.0)
-            and m["final_error_max_m"] <= FINAL_ERROR_MAX_M)
+            and m["final_error_max_m"] <= final_error_max_m)
 
 
 def finding_holds_over_seeds(ms: list) -> bool:
@@ -173,17 +275,26 @@ def finding_holds_over_seeds(ms: list) -> bool:
     return bool(ratios) and X_RATIO_RANGE[0] <= statistics.median(ratios) <= X_RATIO_RANGE[1]
 
 
+def compensated_ratio_holds(ms: list) -> bool:
+    """With the lag in the execution level's model, the median first-fix X ratio is about 1."""
+    ratios = [m["rx5"] for m in ms if math.isfinite(m["rx5"])]
+    lo, hi = COMPENSATED_X_RATIO_RANGE
+    return bool(ratios) and lo <= statistics.median(ratios) <= hi
+
+
 COLUMNS = [("config", "{}"), ("seed", "{}"), ("outcome", "{}"), ("X ratio 1st fix p5", "{:.2f}"),
            ("model/sonar dX (m)", "{}"), ("Y ratio 1st fix p5", "{:.2f}"), ("fix dt (s)", "{:.1f}"),
            ("median X ratio (n)", "{}"), ("median Y ratio (n)", "{}"), ("sim time (s)", "{:.1f}"),
-           ("max final err (cm)", "{:.1f}"), ("max fix gap (s)", "{:.1f}"), ("contacts", "{}")]
+           ("max final err (cm)", "{:.1f}"), ("max fix gap (s)", "{:.1f}"), ("contacts", "{}"),
+           ("vel err before fix med/p90 (cm/s)", "{}"), ("vel err after fix med/p90 (cm/s)", "{}")]
 
 
 def row_cells(label: str, seed: int, m: dict) -> list[str]:
     return [label, str(seed), m["outcome"], f"{m['rx5']:.2f}", f"{m['mx5']:.2f}/{m['sx5']:.2f}",
             f"{m['ry5']:.2f}", f"{m['dt5']:.1f}", f"{m['rx_med']:.2f} ({m['nx']})", f"{m['ry_med']:.2f} ({m['ny']})",
             f"{m['sim_time_s']:.1f}", f"{100 * m['final_error_max_m']:.1f}", f"{m['max_fix_gap_s']:.1f}",
-            str(m["contacts"])]
+            str(m["contacts"]), f"{100 * m['ve_before_med']:.1f}/{100 * m['ve_before_p90']:.1f}",
+            f"{100 * m['ve_after_med']:.1f}/{100 * m['ve_after_p90']:.1f}"]
 
 
 def markdown(rows: list[list[str]]) -> str:
@@ -193,15 +304,31 @@ def markdown(rows: list[list[str]]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def configs(args) -> list[tuple[str, str, dict]]:
+def paper_execution() -> dict:
+    """The execution level's paper-mode values (config/paper_mode.toml [execution]) as
+    PHOENIX_EXECUTION_PARAMS items: finding (a) is a statement about the paper's model (no
+    lag in it, K = 1 on the position, no current estimate). The "default" rows run the
+    default execution level."""
+    import tomllib
+    with open(os.path.join(ROOT, "config", "paper_mode.toml"), "rb") as fh:
+        sec = tomllib.load(fh).get("execution", {})
+    return {k: (str(v).lower() if isinstance(v, bool) else v) for k, v in sec.items()}
+#: With the lag compensated, the median over the seeds of the first-fix X ratio must be in this range
+#: (the model no longer over-predicts the move: about 1 instead of about 2).
+COMPENSATED_X_RATIO_RANGE = (0.75, 1.3)
+
+
+def configs(args) -> list[tuple[str, str, dict, dict]]:
+    """(label, scenario, scenario overrides, execution params) of every configuration."""
     out = []
     if args.default_only:
-        return [("default", "paper_tank", {})]
+        return [("paper_model", "paper_tank", {}, paper_execution()), ("default", "paper_tank", {}, {})]
+    ex = args.execution
     for a in args.a:
-        out.append((f"a={a:g}", "paper_tank", {"thrusters.screw_lag_a": a, **args.extra}))
+        out.append((f"a={a:g}", "paper_tank", {"thrusters.screw_lag_a": a, **args.extra}, ex))
     if not args.no_reference:
-        out.append(("shrouded", "shrouded", dict(args.extra)))
-        out.append(("lag_off", "paper_tank", {"thrusters.lag": "false", **args.extra}))
+        out.append(("shrouded", "shrouded", dict(args.extra), ex))
+        out.append(("lag_off", "paper_tank", {"thrusters.lag": "false", **args.extra}, ex))
     return out
 
 
@@ -212,22 +339,37 @@ def main(argv=None) -> int:
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="extra scenario override for every grid run (e.g. thrusters.screw_lag_tau_s=0.5)")
     ap.add_argument("--no-reference", action="store_true", help="skip the shrouded and lag_off reference runs")
-    ap.add_argument("--default-only", action="store_true", help="only the default paper_tank scenario")
-    ap.add_argument("--check", action="store_true", help="exit 1 unless the finding holds for every default run")
+    ap.add_argument("--exec", action="append", default=[], metavar="NAME=VALUE",
+                    help="ExecutionParams change for every grid run (e.g. lag_compensation=false)")
+    ap.add_argument("--default-only", action="store_true",
+                    help="only the default paper_tank scenario, with the paper's execution model "
+                         "(paper_model) and the default one (default)")
+    ap.add_argument("--check", action="store_true",
+                    help="exit 1 unless the finding holds for every paper_model run and the "
+                         "compensated ratio is about 1 on the default runs")
+    ap.add_argument("--fit", metavar="RUN_DIR", help="fit the execution level's lag coefficients to "
+                    "the motion logged in RUN_DIR and exit")
     ap.add_argument("--runs", default="/tmp/calibrate_lag", help="runs folder (default /tmp/calibrate_lag)")
     ap.add_argument("--out", default=None, help="Markdown table path (default RUNS/calibration.md)")
     ap.add_argument("--min-disp", type=float, default=MIN_DISP_M, help="m, see (ii)")
     args = ap.parse_args(argv)
     args.extra = dict(kv.split("=", 1) for kv in args.set)
+    args.execution = dict(kv.split("=", 1) for kv in args.exec)
+    if args.fit:
+        fit = fit_lag(args.fit)
+        for k, v in fit.items():
+            print(f"{k} = {v:.6g}")
+        return 0
     rows, ok = [], True
-    defaults: list = []          # the metrics of the default runs (for the median)
+    defaults: list = []          # the metrics of the paper_model runs (for the median)
+    compensated: list = []       # ... and of the default runs
     t0 = time.monotonic()
     print(" | ".join(c for c, _ in COLUMNS), flush=True)
-    for label, scenario, ov in configs(args):
+    for label, scenario, ov, ex in configs(args):
         sub = os.path.join(args.runs, label.replace("=", "_"))
         for seed in args.seeds:
             try:
-                m = measure(run_mission(sub, seed, scenario, ov), args.min_disp)
+                m = measure(run_mission(sub, seed, scenario, ov, execution=ex), args.min_disp)
             except Exception as exc:  # a run that dies is a row, not a crash of the calibration
                 print(f"{label} seed {seed}: run failed: {exc}", file=sys.stderr)
                 rows.append([label, str(seed), "run failed"] + [""] * (len(COLUMNS) - 3))
@@ -236,9 +378,13 @@ def main(argv=None) -> int:
             cells = row_cells(label, seed, m)
             rows.append(cells)
             print(" | ".join(cells), flush=True)
-            if label == "default":
+            if label == "paper_model":
                 defaults.append(m)
-                if not finding_holds(m):
+                if not finding_holds(m, PAPER_FINAL_ERROR_MAX_M):
+                    ok = False
+            elif label == "default" and args.default_only:
+                compensated.append(m)
+                if m["outcome"] != "success" or not m["final_error_max_m"] <= FINAL_ERROR_MAX_M:
                     ok = False
     md = markdown(rows)
     out = args.out or os.path.join(args.runs, "calibration.md")
@@ -247,7 +393,7 @@ def main(argv=None) -> int:
         fh.write(md)
     print(f"\n{md}\nwrote {out} ({time.monotonic() - t0:.0f} s)")
     if args.check:
-        ok = ok and finding_holds_over_seeds(defaults)
+        ok = ok and finding_holds_over_seeds(defaults) and compensated_ratio_holds(compensated)
         print("finding holds" if ok else "FINDING DOES NOT HOLD")
         return 0 if ok else 1
     return 0
