@@ -180,13 +180,21 @@ class ExecutionParams:
         scalar model variance that grows between fixes, position only.
     sonar_var_m2 : float
         Variance of a sonar fix sigma_s^2, m^2, per axis (``'variance'``
-        and ``'kalman'``). Default 0.0025 (5 cm standard deviation).
+        mode, and the position variance after a fix in ``'reset'`` mode).
+        Default 0.0025 (5 cm standard deviation).
+    kf_fix_var_m2 : float
+        ``'kalman'``: variance of a sonar fix per axis, m^2 (R of the
+        filter). Default 1e-3 (3 cm standard deviation; the fixes of the
+        clean-tank sonar scatter about 2 cm about the truth,
+        docs/ESTIMATION.md, and a noisier sonar should not be trusted more).
     kf_accel_psd : float
         ``'kalman'``: spectral density of the unmodelled body acceleration
-        on u and on v (white, isotropic), m^2/s^3. Default 2e-3: over a
+        on u and on v (white, isotropic), m^2/s^3. Default 2e-5: over a
         4 s fix interval the velocity's standard deviation grows by
-        sqrt(2e-3 * 4) = 0.09 m/s, the size of the model's velocity errors
-        measured at the fixes of five_pose (docs/ESTIMATION.md).
+        sqrt(2e-5 * 4) = 0.009 m/s. 100 times more made the filter follow
+        every fix with the velocity too and, with a lag model that does not
+        fit the vehicle (shrouded screws), lose the target
+        (docs/ESTIMATION.md).
     kf_pos_psd : float
         ``'kalman'``: spectral density of an unmodelled drift of the
         position (a current the model does not have), m^2/s. Default 1e-4
@@ -326,7 +334,8 @@ class ExecutionParams:
     control: ControlParams
     fix_mode: str = "kalman"
     sonar_var_m2: float = 0.0025
-    kf_accel_psd: float = 2e-3
+    kf_fix_var_m2: float = 1e-3
+    kf_accel_psd: float = 2e-5
     kf_pos_psd: float = 1e-4
     kf_initial_pos_var_m2: float = 100.0
     kf_initial_vel_var: float = 1e-4
@@ -380,7 +389,7 @@ class ExecutionParams:
                     or not math.isfinite(v) or v <= 0:
                 raise ParamsError(f"must be a finite number > 0, got {v!r}",
                                   f"execution.{name}")
-        for name in ("kf_accel_psd", "kf_pos_psd", "kf_initial_pos_var_m2",
+        for name in ("kf_fix_var_m2", "kf_accel_psd", "kf_pos_psd", "kf_initial_pos_var_m2",
                      "kf_initial_vel_var", "current_settle_window_s",
                      "current_settle_spread_m"):
             v = getattr(self, name)

@@ -29,7 +29,7 @@ Fix update (eq 22): X^(T) = (1 - K) X^-(T) + K X_v(T), same for Y, with
   white position drift of density q_p (``kf_accel_psd``, ``kf_pos_psd``):
   Q = [[(q h^3/3 + q_p h) I, q h^2/2 R], [q h^2/2 R^T, q h I]] (the drag's
   damping neglected inside Q). The fix is the measurement z = (X, Y) + n,
-  n of variance s_s^2 = ``sonar_var_m2`` per axis: S = C_pp + s_s^2 I,
+  n of variance s_s^2 = ``kf_fix_var_m2`` per axis: S = C_pp + s_s^2 I,
   K = C[:, pos] S^-1 (4 x 2), x += K (z - x_pos), C -= K S K^T. So a fix
   corrects the velocity through the position-velocity covariance that the
   model built up since the last fix;
@@ -692,7 +692,7 @@ class Predictor:
                 self.current_updates += 1
         if self._mode == "kalman":
             (X, Y, u, v), C = kalman_update((X, Y, u, v), C, (Xv, Yv),
-                                            self.p.sonar_var_m2)
+                                            self.p.kf_fix_var_m2)
             return (X, Y, u, v, P, cX, cY, T, True, o1, o2, o3, o4, C)
         if self._mode == "reset":
             return (Xv, Yv, u, v, P, cX, cY, T, True, o1, o2, o3, o4,

@@ -199,9 +199,9 @@ def test_fix_log_rows_and_pending_fix():
     assert len(rows) == 1
     assert set(rows[0]) == set(FIX_FIELDS) and len(FIX_FIELDS) == 12
     assert rows[0]["t_detect"] == 0.05 and rows[0]["t_applied"] == 0.1
-    # at rest; the first fix: K ~ 100 / (100 + 0.0025) (unknown position; the
+    # at rest; the first fix: K ~ 100 / (100 + R) (unknown position; the
     # variance grew a little over the 0.05 s to T)
-    K = P.kf_initial_pos_var_m2 / (P.kf_initial_pos_var_m2 + P.sonar_var_m2)
+    K = P.kf_initial_pos_var_m2 / (P.kf_initial_pos_var_m2 + P.kf_fix_var_m2)
     assert out["X_hat"] == pytest.approx(K * 1.0, rel=1e-7)
     assert out["Y_hat"] == pytest.approx(K * 2.0, rel=1e-7)
     assert rows[0]["X_hat_after"] == pytest.approx(K * 1.0, rel=1e-7)
