@@ -263,3 +263,54 @@ def test_bad_current_params_name_the_key(key, val):
     with pytest.raises(ParamsError) as exc:
         load_params(overrides={"execution": {key: val}})
     assert exc.value.key == f"execution.{key}"
+
+
+# -- the switch-on waits for the position to settle (on the sonar) ------------
+
+def _hold_with_fixes(lvl, t0, fixes_at, n, com=(1.0, 0.0, 0.0)):
+    """Hold com for n ticks from t0; fixes_at(k) -> (X, Y) or None. The gyro
+    reads zero; returns the replies."""
+    outs = []
+    for k in range(n):
+        t = t0 + k * DT
+        f = fixes_at(k)
+        msg = {"t": t, "mode": "hold", "X_com": com[0], "Y_com": com[1],
+               "psi_com": com[2], "depth_com": 0.0, "fix": f is not None}
+        if f is not None:
+            msg.update(fix_t=t, fix_X=f[0], fix_Y=f[1])
+        lvl.on_nav(msg)
+        outs.append(lvl.on_sensors({"t": t, "psi": 0.0, "r": 0.0, "depth": 0.0}))
+    return outs
+
+
+@pytest.mark.parametrize("mode", ["reset", "kalman"])
+def test_current_waits_until_the_fixes_settle(mode):
+    """The model believes the vehicle stopped on the set-point, but the fixes
+    show it sliding on at 2 cm/s (a lag error, not a current): the current
+    estimate stays off and learns nothing. Once the fixes agree within
+    current_settle_spread_m it switches on; a new set-point switches it off
+    until the fixes have settled on that one."""
+    p = dataclasses.replace(P, fix_mode=mode)
+    lvl = ExecutionLevel(p)
+    every = 40
+    slide = _hold_with_fixes(lvl, 0.0, lambda k: (1.0 + 0.002 * k, 0.0) if k % every == 0 else None,
+                             400)
+    assert all(o["current_on"] == 0 for o in slide)
+    assert lvl.predictor.current_updates == 0 and lvl.predictor.current == (0.0, 0.0)
+    X = slide[-1]["X_hat"]
+    still = _hold_with_fixes(lvl, 40.0, lambda k: (X, 0.0) if k % every == 0 else None, 200)
+    on = [i for i, o in enumerate(still) if o["current_on"]]
+    assert on, "never switched on"
+    # the third fix in the still water comes at tick 80
+    assert on[0] == 2 * every
+    moved = _hold_with_fixes(lvl, 60.0, lambda k: (X, 0.0) if k % every == 0 else None, 50,
+                             com=(1.5, 0.0, 0.0))
+    assert all(o["current_on"] == 0 for o in moved)
+
+
+def test_settle_is_judged_on_a_window():
+    p = dataclasses.replace(P, current_settle_window_s=5.0)
+    lvl = ExecutionLevel(p)
+    # three agreeing fixes, but 8 s apart: older than the window
+    outs = _hold_with_fixes(lvl, 0.0, lambda k: (1.0, 0.0) if k % 80 == 0 else None, 200)
+    assert all(o["current_on"] == 0 for o in outs)
