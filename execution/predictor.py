@@ -32,7 +32,13 @@ Fix update (eq 22): X^(T) = (1 - K) X^-(T) + K X_v(T), same for Y, with
   n of variance s_s^2 = ``kf_fix_var_m2`` per axis: S = C_pp + s_s^2 I,
   K = C[:, pos] S^-1 (4 x 2), x += K (z - x_pos), C -= K S K^T. So a fix
   corrects the velocity through the position-velocity covariance that the
-  model built up since the last fix;
+  model built up since the last fix. Except at a fix that updates the
+  current estimate (the interval was quiet: the vehicle held its pose): its
+  innovation is taken as the current's, and the gain's velocity rows are
+  zero (Joseph form for C). Without that the filter's velocity absorbs a
+  steady current as a slow drift through the water, which at a standstill
+  (square-law drag nil) the fixes cannot tell apart, and the current
+  estimate learnt a third of a 0.02 m/s current;
 - ``fix_mode='reset'``: K = 1 on the position only, the paper's choice
   (eq 24, sigma_s = 0, sigma_m = inf); the velocity is untouched;
 - ``fix_mode='variance'``: K = s_m^2 / (s_m^2 + s_s^2) (eq 23), where the
@@ -296,8 +302,13 @@ def propagate_cov(vp, C, u, v, psi, h, q, qp):
     return tuple(out)
 
 
-def kalman_update(x, C, z, r):
+def kalman_update(x, C, z, r, position_only=False):
     """Kalman measurement update of (X, Y, u, v) by a position fix.
+
+    ``position_only``: the gain's velocity rows are zero (the innovation is
+    not taken as a velocity error: the level's quiet intervals, where it is
+    the current estimate's, see the module doc); the covariance then takes
+    the Joseph form (I - K H) C (I - K H)^T + K r K^T, right for any gain.
 
     Parameters
     ----------
@@ -327,6 +338,23 @@ def kalman_update(x, C, z, r):
           C[4 * i] * i01 + C[4 * i + 1] * i11) for i in range(4)]
     e0 = z[0] - x[0]
     e1 = z[1] - x[1]
+    if position_only:
+        K[2] = K[3] = (0.0, 0.0)
+        xn = (x[0] + K[0][0] * e0 + K[0][1] * e1,
+              x[1] + K[1][0] * e0 + K[1][1] * e1, x[2], x[3])
+        # A = I - K H (H picks X, Y): A[i][j] = d_ij - K[i][j] for j < 2
+        A = [[(1.0 if i == j else 0.0) - (K[i][j] if j < 2 else 0.0)
+              for j in range(4)] for i in range(4)]
+        AC = [[sum(A[i][k] * C[4 * k + j] for k in range(4)) for j in range(4)]
+              for i in range(4)]
+        out = [0.0] * 16
+        for i in range(4):
+            for j in range(i, 4):
+                y = (sum(AC[i][k] * A[j][k] for k in range(4))
+                     + r * (K[i][0] * K[j][0] + K[i][1] * K[j][1]))
+                out[4 * i + j] = y
+                out[4 * j + i] = y
+        return xn, tuple(out)
     xn = tuple(x[i] + K[i][0] * e0 + K[i][1] * e1 for i in range(4))
     # C - K (H C), H C = rows 0, 1 of C
     out = [0.0] * 16
@@ -685,14 +713,18 @@ class Predictor:
         """The fix update (module doc) on a state tuple, and the current
         estimate from the innovation (see :func:`current_update`)."""
         X, Y, u, v, P, cX, cY, tf, q, o1, o2, o3, o4, C = state
+        new_c = None
         if self._cur_on and q:
             new_c = current_update(self.p, cX, cY, Xv - X, Yv - Y, T - tf)
             if new_c is not None:
                 cX, cY = new_c
                 self.current_updates += 1
         if self._mode == "kalman":
+            # an innovation that updated the current is the current's, not a
+            # velocity error: position-only gain (module doc)
             (X, Y, u, v), C = kalman_update((X, Y, u, v), C, (Xv, Yv),
-                                            self.p.kf_fix_var_m2)
+                                            self.p.kf_fix_var_m2,
+                                            position_only=new_c is not None)
             return (X, Y, u, v, P, cX, cY, T, True, o1, o2, o3, o4, C)
         if self._mode == "reset":
             return (Xv, Yv, u, v, P, cX, cY, T, True, o1, o2, o3, o4,

@@ -101,6 +101,10 @@ def test_kalman_mode_holds_the_pose_in_a_current(cur, com):
                                    dataclasses.replace(P, fix_mode="kalman"))
     assert lvl.predictor.current_updates >= 30
     assert max(errs[-400:]) < 0.01, max(errs[-400:])
+    if com[2] == 0.0:
+        # heading 0, current across: the fix that updates the current does
+        # not also move the velocity (position-only gain), so it is learnt
+        assert abs(lvl.predictor.current[1] - cur[1]) < 1e-3, lvl.predictor.current
 
 
 def test_without_estimation_the_current_leaves_an_offset():
