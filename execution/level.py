@@ -15,7 +15,9 @@ T <= t_k) comes before ``on_sensors`` for tick k. ``on_sensors``:
 2. predicts from t_{k-1} to t_k with the control applied over that interval
    and the gyro (eqs 4, 5), applying pending fixes at their T;
 3. computes the control for [t_k, t_k+1) from the estimate and set-point:
-   sliding mode in X, Y, psi (eqs 8-18), depth hold on v_vert;
+   sliding mode in X, Y, psi (eqs 8-18), depth hold on v_vert; with
+   ``lag_compensation`` the voltages drive the modelled shafts towards the
+   thrust the law asks for (``execution.lag``);
 4. returns the voltages and the estimate.
 
 Conventions:
