@@ -212,14 +212,7 @@ def advance(vp, X, Y, u, v, om, w, t0, t1, ta, psia, kpsi, substeps,
     a1, a2, a3, a4 = lag
     w1, w2, w3, w4 = w
     o1, o2, o3, o4 = om
-
-    def f(c, s_, u, v, o1, o2, o3, o4):
-        return (c * u - s_ * v, s_ * u + c * v,
-                (ax2 * (o1 * abs(o1) + o2 * abs(o2)) - bx * u * abs(u)) / Mx,
-                (ay * (o3 * abs(o3) + o4 * abs(o4)) - by * v * abs(v)) / My,
-                a1 * (w1 - o1 * abs(o1)), a2 * (w2 - o2 * abs(o2)),
-                a3 * (w3 - o3 * abs(o3)), a4 * (w4 - o4 * abs(o4)))
-
+    # written out (this runs every tick and on every replayed tick)
     for i in range(n):
         s0 = t0 + i * h
         p1 = psia + kpsi * (s0 - ta)
@@ -228,19 +221,56 @@ def advance(vp, X, Y, u, v, om, w, t0, t1, ta, psia, kpsi, substeps,
         c1, s1 = cos(p1), sin(p1)
         c2, s2 = cos(p2), sin(p2)
         c4, s4 = cos(p4), sin(p4)
-        y = (u, v, o1, o2, o3, o4)
-        k1 = f(c1, s1, *y)
-        y2 = [y[j] + hh * k1[j + 2] for j in range(6)]
-        k2 = f(c2, s2, *y2)
-        y3 = [y[j] + hh * k2[j + 2] for j in range(6)]
-        k3 = f(c2, s2, *y3)
-        y4 = [y[j] + h * k3[j + 2] for j in range(6)]
-        k4 = f(c4, s4, *y4)
-        X += h6 * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
-        Y += h6 * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
-        u, v, o1, o2, o3, o4 = (
-            y[j] + h6 * (k1[j + 2] + 2.0 * (k2[j + 2] + k3[j + 2]) + k4[j + 2])
-            for j in range(6))
+        # stage 1
+        k1X = c1 * u - s1 * v
+        k1Y = s1 * u + c1 * v
+        k1u = (ax2 * (o1 * abs(o1) + o2 * abs(o2)) - bx * u * abs(u)) / Mx
+        k1v = (ay * (o3 * abs(o3) + o4 * abs(o4)) - by * v * abs(v)) / My
+        k11 = a1 * (w1 - o1 * abs(o1))
+        k12 = a2 * (w2 - o2 * abs(o2))
+        k13 = a3 * (w3 - o3 * abs(o3))
+        k14 = a4 * (w4 - o4 * abs(o4))
+        # stage 2
+        u2, v2 = u + hh * k1u, v + hh * k1v
+        q1, q2, q3, q4 = o1 + hh * k11, o2 + hh * k12, o3 + hh * k13, o4 + hh * k14
+        k2X = c2 * u2 - s2 * v2
+        k2Y = s2 * u2 + c2 * v2
+        k2u = (ax2 * (q1 * abs(q1) + q2 * abs(q2)) - bx * u2 * abs(u2)) / Mx
+        k2v = (ay * (q3 * abs(q3) + q4 * abs(q4)) - by * v2 * abs(v2)) / My
+        k21 = a1 * (w1 - q1 * abs(q1))
+        k22 = a2 * (w2 - q2 * abs(q2))
+        k23 = a3 * (w3 - q3 * abs(q3))
+        k24 = a4 * (w4 - q4 * abs(q4))
+        # stage 3
+        u3, v3 = u + hh * k2u, v + hh * k2v
+        q1, q2, q3, q4 = o1 + hh * k21, o2 + hh * k22, o3 + hh * k23, o4 + hh * k24
+        k3X = c2 * u3 - s2 * v3
+        k3Y = s2 * u3 + c2 * v3
+        k3u = (ax2 * (q1 * abs(q1) + q2 * abs(q2)) - bx * u3 * abs(u3)) / Mx
+        k3v = (ay * (q3 * abs(q3) + q4 * abs(q4)) - by * v3 * abs(v3)) / My
+        k31 = a1 * (w1 - q1 * abs(q1))
+        k32 = a2 * (w2 - q2 * abs(q2))
+        k33 = a3 * (w3 - q3 * abs(q3))
+        k34 = a4 * (w4 - q4 * abs(q4))
+        # stage 4
+        u4, v4 = u + h * k3u, v + h * k3v
+        q1, q2, q3, q4 = o1 + h * k31, o2 + h * k32, o3 + h * k33, o4 + h * k34
+        k4X = c4 * u4 - s4 * v4
+        k4Y = s4 * u4 + c4 * v4
+        k4u = (ax2 * (q1 * abs(q1) + q2 * abs(q2)) - bx * u4 * abs(u4)) / Mx
+        k4v = (ay * (q3 * abs(q3) + q4 * abs(q4)) - by * v4 * abs(v4)) / My
+        k41 = a1 * (w1 - q1 * abs(q1))
+        k42 = a2 * (w2 - q2 * abs(q2))
+        k43 = a3 * (w3 - q3 * abs(q3))
+        k44 = a4 * (w4 - q4 * abs(q4))
+        X += h6 * (k1X + 2.0 * (k2X + k3X) + k4X)
+        Y += h6 * (k1Y + 2.0 * (k2Y + k3Y) + k4Y)
+        u += h6 * (k1u + 2.0 * (k2u + k3u) + k4u)
+        v += h6 * (k1v + 2.0 * (k2v + k3v) + k4v)
+        o1 += h6 * (k11 + 2.0 * (k21 + k31) + k41)
+        o2 += h6 * (k12 + 2.0 * (k22 + k32) + k42)
+        o3 += h6 * (k13 + 2.0 * (k23 + k33) + k43)
+        o4 += h6 * (k14 + 2.0 * (k24 + k34) + k44)
     return X + cX * span, Y + cY * span, u, v, (o1, o2, o3, o4)
 
 
@@ -279,27 +309,41 @@ def propagate_cov(vp, C, u, v, psi, h, q, qp):
     gu = (Du - 1.0) / du if du else h
     gv = (Dv - 1.0) / dv if dv else h
     c, s = math.cos(psi), math.sin(psi)
-    F = ((1.0, 0.0, c * gu, -s * gv),
-         (0.0, 1.0, s * gu, c * gv),
-         (0.0, 0.0, Du, 0.0),
-         (0.0, 0.0, 0.0, Dv))
-    # F C
-    FC = [[sum(F[i][k] * C[4 * k + j] for k in range(4)) for j in range(4)]
-          for i in range(4)]
+    # blocks of C: A = C_pp, B = C_pv, E = C_vv; Phi = [[I, G], [0, D]]
+    a00, a01, a11 = C[0], C[1], C[5]
+    b00, b01, b10, b11 = C[2], C[3], C[6], C[7]
+    e00, e01, e11 = C[10], C[11], C[15]
+    g00, g01, g10, g11 = c * gu, -s * gv, s * gu, c * gv
+    # G E
+    ge00 = g00 * e00 + g01 * e01
+    ge01 = g00 * e01 + g01 * e11
+    ge10 = g10 * e00 + g11 * e01
+    ge11 = g10 * e01 + g11 * e11
+    # G B^T
+    gb00 = g00 * b00 + g01 * b01
+    gb01 = g00 * b10 + g01 * b11
+    gb10 = g10 * b00 + g11 * b01
+    gb11 = g10 * b10 + g11 * b11
     qpp = q * h * h * h / 3.0 + qp * h
     qpv = 0.5 * q * h * h
     qvv = q * h
-    Q = ((qpp, 0.0, qpv * c, -qpv * s),
-         (0.0, qpp, qpv * s, qpv * c),
-         (qpv * c, qpv * s, qvv, 0.0),
-         (-qpv * s, qpv * c, 0.0, qvv))
-    out = [0.0] * 16
-    for i in range(4):
-        for j in range(i, 4):
-            x = sum(FC[i][k] * F[j][k] for k in range(4)) + Q[i][j]
-            out[4 * i + j] = x
-            out[4 * j + i] = x
-    return tuple(out)
+    # C_pp' = A + G B^T + B G^T + G E G^T + Q_pp
+    p00 = a00 + 2.0 * gb00 + ge00 * g00 + ge01 * g01 + qpp
+    p01 = a01 + gb01 + gb10 + ge00 * g10 + ge01 * g11
+    p11 = a11 + 2.0 * gb11 + ge10 * g10 + ge11 * g11 + qpp
+    # C_pv' = (B + G E) D + Q_pv, Q_pv = qpv R(psi)
+    v00 = (b00 + ge00) * Du + qpv * c
+    v01 = (b01 + ge01) * Dv - qpv * s
+    v10 = (b10 + ge10) * Du + qpv * s
+    v11 = (b11 + ge11) * Dv + qpv * c
+    # C_vv' = D E D + Q_vv
+    w00 = Du * Du * e00 + qvv
+    w01 = Du * Dv * e01
+    w11 = Dv * Dv * e11 + qvv
+    return (p00, p01, v00, v01,
+            p01, p11, v10, v11,
+            v00, v10, w00, w01,
+            v01, v11, w01, w11)
 
 
 def kalman_update(x, C, z, r, position_only=False):

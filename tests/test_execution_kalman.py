@@ -195,3 +195,23 @@ def test_variances_are_in_the_reply_and_behave():
     assert all(seen[k + 1]["P_u"] > seen[k]["P_u"] for k in range(1, 39))
     assert seen[40]["P_X"] < 0.5 * seen[39]["P_X"]
     assert seen[40]["P_X"] < p.kf_fix_var_m2
+
+
+def test_propagation_with_drag_is_phi_c_phi_t():
+    """With drag (the model linearised about u, v != 0) and no process noise:
+    Phi C Phi^T with Phi = expm(A h), A the linearised eqs 4, 5 at a fixed
+    heading, written here with numpy."""
+    p = load_params()
+    vp = p.vehicle
+    rng = np.random.default_rng(8)
+    L = rng.normal(size=(4, 4))
+    C = L @ L.T
+    u, v, h = 0.3, -0.1, 0.1
+    c, s = math.cos(PSI), math.sin(PSI)
+    A = np.zeros((4, 4))
+    A[0, 2], A[0, 3], A[1, 2], A[1, 3] = c, -s, s, c
+    A[2, 2] = -2 * vp.b_x * abs(u) / vp.M_x
+    A[3, 3] = -2 * vp.b_y * abs(v) / vp.M_y
+    Phi = expm(A * h)
+    ours = np.array(propagate_cov(vp, tuple(C.ravel()), u, v, PSI, h, 0.0, 0.0)).reshape(4, 4)
+    assert np.allclose(ours, Phi @ C @ Phi.T, rtol=1e-12, atol=1e-14)
