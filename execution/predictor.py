@@ -1,27 +1,57 @@
 """Model-based predictor (eqs 4, 5) with the sonar fix update (eqs 22-24).
 
 Between fixes the estimate (X, Y, u, v) is carried forward each 0.1 s tick
-by integrating eq 4 (surge and sway, with the commanded control vector held
-over the tick) and eq 5 (kinematics zdot = h x + u_c, with the estimated
-nav-frame current u_c^; zero when ``current_estimation`` is off, the
-paper's model), using the
-gyro's heading instead of the model's (paper section 5: the gyro is
+by integrating eq 4 (surge and sway, with the voltages held over the tick)
+and eq 5 (kinematics zdot = h x + u_c, with the estimated nav-frame current
+u_c^; zero when ``current_estimation`` is off, the paper's model), using
+the gyro's heading instead of the model's (paper section 5: the gyro is
 "synchronous and highly accurate"). Over a tick [t_a, t_b] the heading is
 taken as the linear interpolation of the gyro readings psi_a, psi_b (the
 shorter way round); eq 4 in surge and sway is uncoupled from r in this
 model, so r enters only through psi. Integration: classical RK4,
-``predictor_substeps`` steps per tick.
+``predictor_substeps`` steps per tick (more when a fast shaft needs them).
+
+Force lag (``lag_compensation``, default on; paper section 8): the state
+also carries a shaft state Omega per horizontal thruster (ls, rs, blr, slr)
+with dOmega/dt = a (V|V| - Omega|Omega|) and thrust alpha Omega|Omega| in
+eqs 1, 2 (``execution.lag``). Off: the thrust is alpha V|V| at once (eq 6),
+the paper's model.
 
 Fix update (eq 22): X^(T) = (1 - K) X^-(T) + K X_v(T), same for Y, with
 
-- ``fix_mode='reset'``: K = 1, the paper's choice (eq 24, sigma_s = 0,
-  sigma_m = inf);
+- ``fix_mode='kalman'`` (default): a Kalman filter on (X, Y, u, v). The
+  covariance C (4 x 4) is propagated along the prediction with the model
+  linearised about it, over a tick of length h at the mid-tick heading psi:
+  Phi = [[I, R(psi) G], [0, D]] with D = diag(exp(d_u h), exp(d_v h)),
+  d_u = -2 b_x |u| / M_x, d_v = -2 b_y |v| / M_y (eq 4's drag derivatives)
+  and G = diag((exp(d h) - 1) / d), R(psi) the rotation of eq 7; the
+  process noise is a white body acceleration of density q on u and v and a
+  white position drift of density q_p (``kf_accel_psd``, ``kf_pos_psd``):
+  Q = [[(q h^3/3 + q_p h) I, q h^2/2 R], [q h^2/2 R^T, q h I]] (the drag's
+  damping neglected inside Q). The fix is the measurement z = (X, Y) + n,
+  n of variance s_s^2 = ``kf_fix_var_m2`` per axis: S = C_pp + s_s^2 I,
+  K = C[:, pos] S^-1 (4 x 2), x += K (z - x_pos), C -= K S K^T. So a fix
+  corrects the velocity through the position-velocity covariance that the
+  model built up since the last fix. Except at a fix that updates the
+  current estimate (the interval was quiet: the vehicle held its pose): its
+  innovation is taken as the current's, and the gain's velocity rows are
+  zero (Joseph form for C). Without that the filter's velocity absorbs a
+  steady current as a slow drift through the water, which at a standstill
+  (square-law drag nil) the fixes cannot tell apart, and the current
+  estimate learnt a third of a 0.02 m/s current;
+- ``fix_mode='reset'``: K = 1 on the position only, the paper's choice
+  (eq 24, sigma_s = 0, sigma_m = inf); the velocity is untouched;
 - ``fix_mode='variance'``: K = s_m^2 / (s_m^2 + s_s^2) (eq 23), where the
   model's position variance s_m^2 grows at ``model_var_rate_m2_s`` between
   fixes (it starts at ``model_var_initial_m2``, inf by default, so the first
   fix gets K = 1) and becomes (1 - K) s_m^2 after a fix; s_s^2 is
-  ``sonar_var_m2``. The variance is part of the state, so replay treats it
-  like the position.
+  ``sonar_var_m2``; position only.
+
+The covariance C is propagated in every mode (it is logged); in 'reset' and
+'variance' mode a fix sets its position block to the fix's variance
+(s_s^2, or (1 - K) s_m^2) and the position-velocity block to zero. Both the
+scalar variance and C are part of the state, so replay treats them like the
+position.
 
 Current estimate (beyond the paper, its section 8 "handling currents"):
 u_c^ is part of the state; each fix whose interval since the previous fix
@@ -57,29 +87,41 @@ from __future__ import annotations
 import bisect
 import math
 
+from execution import lag as lag_mod
 from execution.sliding_mode import wrap_angle
 
-__all__ = ["Predictor", "advance", "fix_gain", "current_update",
-           "FixRecord"]
+__all__ = ["Predictor", "advance", "propagate_cov", "kalman_update",
+           "fix_gain", "current_update", "FixRecord"]
 
 # history record layout (a list, rewritten by replay). The state part
-# rec[_X:_S_END] is (X, Y, u, v, P, cX, cY, t_fix, quiet): position, body
-# rates, model variance, the current estimate (nav frame), the time of the
-# last fix applied and whether every tick since it was quiet. The inputs
-# part is the control vector, the gyro reading, the tick's quiet flag (counts
-# for the current's update) and its drift flag (the current enters eq 5).
-(_T, _X, _Y, _U, _V, _P, _CX, _CY, _TF, _Q,
- _UX, _UBLR, _USLR, _PSI, _R, _QT, _DR) = range(17)
-_S_END = _Q + 1
+# rec[_X:_S_END] is (X, Y, u, v, P, cX, cY, t_fix, quiet, O_ls, O_rs, O_blr,
+# O_slr, C): position, body rates, scalar model variance, the current
+# estimate (nav frame), the time of the last fix applied and whether every
+# tick since it was quiet, the modelled shaft states (V) and the covariance
+# of (X, Y, u, v) as a flat row-major 16-tuple. The inputs part is the
+# applied V|V| per thruster (ls, rs, blr, slr), the gyro reading, the tick's
+# quiet flag (counts for the current's update) and its drift flag (the
+# current enters eq 5).
+(_T, _X, _Y, _U, _V, _P, _CX, _CY, _TF, _Q, _O1, _O2, _O3, _O4, _C,
+ _W1, _W2, _W3, _W4, _PSI, _R, _QT, _DR) = range(23)
+_S_END = _C + 1
+
+#: Largest h * (linearised shaft rate 2 a |Omega|) per RK4 step; more
+#: substeps are taken when a fast shaft needs them (RK4's stability limit
+#: is 2.785; this keeps the error small as well).
+_SHAFT_STEP_MAX = 0.5
 
 
-def advance(vp, X, Y, u, v, P, ux, ublr, uslr, t0, t1, ta, psia, kpsi,
-            var_rate, substeps, cX=0.0, cY=0.0):
-    """Integrate eqs 4 and 5 from t0 to t1 with the control held.
+def advance(vp, X, Y, u, v, om, w, t0, t1, ta, psia, kpsi, substeps,
+            lag=None, cX=0.0, cY=0.0):
+    """Integrate eqs 4 and 5 (and the shaft lag) from t0 to t1, inputs held.
 
     Eq 5 with its current term: zdot = h(psi) x + u_c, u_c here the
     (constant over the interval) nav-frame drift (cX, cY); u, v are rates
-    through the water.
+    through the water. Thrust: surge alpha_x (T_ls + T_rs), sway
+    alpha_y (T_blr + T_slr) (eqs 1, 2, 6) with T_i = Omega_i |Omega_i| when
+    ``lag`` is given (dOmega_i/dt = a_i (w_i - Omega_i|Omega_i|)) and
+    T_i = w_i otherwise (the paper's model).
 
     Parameters
     ----------
@@ -88,39 +130,90 @@ def advance(vp, X, Y, u, v, P, ux, ublr, uslr, t0, t1, ta, psia, kpsi,
         Position at t0, m.
     u, v : float
         Surge and sway rates at t0, m/s.
-    P : float
-        Model position variance at t0, m^2 (may be inf).
-    ux, ublr, uslr : float
-        Control vector held over the interval, V^2 (eq 6).
+    om : tuple of 4 floats
+        Shaft states (ls, rs, blr, slr) at t0, V.
+    w : tuple of 4 floats
+        Applied V|V| per thruster (ls, rs, blr, slr), held, V^2.
     t0, t1 : float
         Interval, s (t1 >= t0).
     ta, psia, kpsi : float
         Heading model psi(s) = psia + kpsi (s - ta): reference time (s),
         heading (rad) and rate (rad/s) of the gyro interpolation.
-    var_rate : float
-        Growth of P, m^2/s.
     substeps : int
-        RK4 steps.
+        Least number of RK4 steps.
+    lag : tuple of 4 floats or None
+        Lag coefficients a_i, 1/(V s); None: no lag.
     cX, cY : float, optional
         Nav-frame current u_c of eq 5, m/s (default 0, the paper's model).
 
     Returns
     -------
-    tuple of 5 floats
-        (X, Y, u, v, P) at t1.
+    tuple
+        (X, Y, u, v, om) at t1, om a tuple of 4 floats.
     """
     span = t1 - t0
     if span <= 0.0:
-        return X, Y, u, v, P
-    h = span / substeps
-    hh = 0.5 * h
-    h6 = h / 6.0
+        return X, Y, u, v, om
     Mx, My = vp.M_x, vp.M_y
     bx, by = vp.b_x, vp.b_y
-    tx = 2.0 * vp.alpha_x * ux           # eq 1 thrust, N
-    ty = vp.alpha_y * (ublr + uslr)      # eq 2 thrust, N
+    ax2, ay = vp.alpha_x, vp.alpha_y
     cos, sin = math.cos, math.sin
-    for i in range(substeps):
+    if lag is None:
+        # eq 6: thrust alpha V|V| at once; the shafts sit at their steady value
+        tx = ax2 * (w[0] + w[1])
+        ty = ay * (w[2] + w[3])
+        n = substeps
+        h = span / n
+        hh = 0.5 * h
+        h6 = h / 6.0
+        for i in range(n):
+            s0 = t0 + i * h
+            p1 = psia + kpsi * (s0 - ta)
+            p2 = p1 + kpsi * hh
+            p4 = p1 + kpsi * h
+            c1, s1 = cos(p1), sin(p1)
+            c2, s2 = cos(p2), sin(p2)
+            c4, s4 = cos(p4), sin(p4)
+            k1u = (tx - bx * u * abs(u)) / Mx
+            k1v = (ty - by * v * abs(v)) / My
+            k1X = c1 * u - s1 * v
+            k1Y = s1 * u + c1 * v
+            u2 = u + hh * k1u
+            v2 = v + hh * k1v
+            k2u = (tx - bx * u2 * abs(u2)) / Mx
+            k2v = (ty - by * v2 * abs(v2)) / My
+            k2X = c2 * u2 - s2 * v2
+            k2Y = s2 * u2 + c2 * v2
+            u3 = u + hh * k2u
+            v3 = v + hh * k2v
+            k3u = (tx - bx * u3 * abs(u3)) / Mx
+            k3v = (ty - by * v3 * abs(v3)) / My
+            k3X = c2 * u3 - s2 * v3
+            k3Y = s2 * u3 + c2 * v3
+            u4 = u + h * k3u
+            v4 = v + h * k3v
+            k4u = (tx - bx * u4 * abs(u4)) / Mx
+            k4v = (ty - by * v4 * abs(v4)) / My
+            k4X = c4 * u4 - s4 * v4
+            k4Y = s4 * u4 + c4 * v4
+            X += h6 * (k1X + 2.0 * (k2X + k3X) + k4X)
+            Y += h6 * (k1Y + 2.0 * (k2Y + k3Y) + k4Y)
+            u += h6 * (k1u + 2.0 * (k2u + k3u) + k4u)
+            v += h6 * (k1v + 2.0 * (k2v + k3v) + k4v)
+        om = tuple(lag_mod.steady_omega(wi) for wi in w)
+        return X + cX * span, Y + cY * span, u, v, om
+    # with the lag: RK4 on (X, Y, u, v, O1..O4)
+    rate = max(2.0 * a * max(abs(o), math.sqrt(abs(wi)))
+               for a, o, wi in zip(lag, om, w))
+    n = max(substeps, math.ceil(span * rate / _SHAFT_STEP_MAX))
+    h = span / n
+    hh = 0.5 * h
+    h6 = h / 6.0
+    a1, a2, a3, a4 = lag
+    w1, w2, w3, w4 = w
+    o1, o2, o3, o4 = om
+    # written out (this runs every tick and on every replayed tick)
+    for i in range(n):
         s0 = t0 + i * h
         p1 = psia + kpsi * (s0 - ta)
         p2 = p1 + kpsi * hh
@@ -128,35 +221,202 @@ def advance(vp, X, Y, u, v, P, ux, ublr, uslr, t0, t1, ta, psia, kpsi,
         c1, s1 = cos(p1), sin(p1)
         c2, s2 = cos(p2), sin(p2)
         c4, s4 = cos(p4), sin(p4)
-        k1u = (tx - bx * u * abs(u)) / Mx
-        k1v = (ty - by * v * abs(v)) / My
+        # stage 1
         k1X = c1 * u - s1 * v
         k1Y = s1 * u + c1 * v
-        u2 = u + hh * k1u
-        v2 = v + hh * k1v
-        k2u = (tx - bx * u2 * abs(u2)) / Mx
-        k2v = (ty - by * v2 * abs(v2)) / My
+        k1u = (ax2 * (o1 * abs(o1) + o2 * abs(o2)) - bx * u * abs(u)) / Mx
+        k1v = (ay * (o3 * abs(o3) + o4 * abs(o4)) - by * v * abs(v)) / My
+        k11 = a1 * (w1 - o1 * abs(o1))
+        k12 = a2 * (w2 - o2 * abs(o2))
+        k13 = a3 * (w3 - o3 * abs(o3))
+        k14 = a4 * (w4 - o4 * abs(o4))
+        # stage 2
+        u2, v2 = u + hh * k1u, v + hh * k1v
+        q1, q2, q3, q4 = o1 + hh * k11, o2 + hh * k12, o3 + hh * k13, o4 + hh * k14
         k2X = c2 * u2 - s2 * v2
         k2Y = s2 * u2 + c2 * v2
-        u3 = u + hh * k2u
-        v3 = v + hh * k2v
-        k3u = (tx - bx * u3 * abs(u3)) / Mx
-        k3v = (ty - by * v3 * abs(v3)) / My
+        k2u = (ax2 * (q1 * abs(q1) + q2 * abs(q2)) - bx * u2 * abs(u2)) / Mx
+        k2v = (ay * (q3 * abs(q3) + q4 * abs(q4)) - by * v2 * abs(v2)) / My
+        k21 = a1 * (w1 - q1 * abs(q1))
+        k22 = a2 * (w2 - q2 * abs(q2))
+        k23 = a3 * (w3 - q3 * abs(q3))
+        k24 = a4 * (w4 - q4 * abs(q4))
+        # stage 3
+        u3, v3 = u + hh * k2u, v + hh * k2v
+        q1, q2, q3, q4 = o1 + hh * k21, o2 + hh * k22, o3 + hh * k23, o4 + hh * k24
         k3X = c2 * u3 - s2 * v3
         k3Y = s2 * u3 + c2 * v3
-        u4 = u + h * k3u
-        v4 = v + h * k3v
-        k4u = (tx - bx * u4 * abs(u4)) / Mx
-        k4v = (ty - by * v4 * abs(v4)) / My
+        k3u = (ax2 * (q1 * abs(q1) + q2 * abs(q2)) - bx * u3 * abs(u3)) / Mx
+        k3v = (ay * (q3 * abs(q3) + q4 * abs(q4)) - by * v3 * abs(v3)) / My
+        k31 = a1 * (w1 - q1 * abs(q1))
+        k32 = a2 * (w2 - q2 * abs(q2))
+        k33 = a3 * (w3 - q3 * abs(q3))
+        k34 = a4 * (w4 - q4 * abs(q4))
+        # stage 4
+        u4, v4 = u + h * k3u, v + h * k3v
+        q1, q2, q3, q4 = o1 + h * k31, o2 + h * k32, o3 + h * k33, o4 + h * k34
         k4X = c4 * u4 - s4 * v4
         k4Y = s4 * u4 + c4 * v4
+        k4u = (ax2 * (q1 * abs(q1) + q2 * abs(q2)) - bx * u4 * abs(u4)) / Mx
+        k4v = (ay * (q3 * abs(q3) + q4 * abs(q4)) - by * v4 * abs(v4)) / My
+        k41 = a1 * (w1 - q1 * abs(q1))
+        k42 = a2 * (w2 - q2 * abs(q2))
+        k43 = a3 * (w3 - q3 * abs(q3))
+        k44 = a4 * (w4 - q4 * abs(q4))
         X += h6 * (k1X + 2.0 * (k2X + k3X) + k4X)
         Y += h6 * (k1Y + 2.0 * (k2Y + k3Y) + k4Y)
         u += h6 * (k1u + 2.0 * (k2u + k3u) + k4u)
         v += h6 * (k1v + 2.0 * (k2v + k3v) + k4v)
-    if P != math.inf:
-        P += var_rate * span
-    return X + cX * span, Y + cY * span, u, v, P
+        o1 += h6 * (k11 + 2.0 * (k21 + k31) + k41)
+        o2 += h6 * (k12 + 2.0 * (k22 + k32) + k42)
+        o3 += h6 * (k13 + 2.0 * (k23 + k33) + k43)
+        o4 += h6 * (k14 + 2.0 * (k24 + k34) + k44)
+    return X + cX * span, Y + cY * span, u, v, (o1, o2, o3, o4)
+
+
+def propagate_cov(vp, C, u, v, psi, h, q, qp):
+    """Covariance of (X, Y, u, v) carried over h: Phi C Phi^T + Q.
+
+    See the module doc for Phi and Q (the model linearised about the body
+    rates u, v at heading psi).
+
+    Parameters
+    ----------
+    vp : VehicleParams
+    C : sequence of 16 floats
+        Covariance, row-major, units m^2, m^2/s, m^2/s^2.
+    u, v : float
+        Body rates of the linearisation, m/s.
+    psi : float
+        Heading of the linearisation, rad.
+    h : float
+        Interval, s (>= 0).
+    q : float
+        Body acceleration noise density, m^2/s^3.
+    qp : float
+        Position drift noise density, m^2/s.
+
+    Returns
+    -------
+    tuple of 16 floats
+    """
+    if h <= 0.0:
+        return tuple(C)
+    du = -2.0 * vp.b_x * abs(u) / vp.M_x
+    dv = -2.0 * vp.b_y * abs(v) / vp.M_y
+    Du = math.exp(du * h)
+    Dv = math.exp(dv * h)
+    gu = (Du - 1.0) / du if du else h
+    gv = (Dv - 1.0) / dv if dv else h
+    c, s = math.cos(psi), math.sin(psi)
+    # blocks of C: A = C_pp, B = C_pv, E = C_vv; Phi = [[I, G], [0, D]]
+    a00, a01, a11 = C[0], C[1], C[5]
+    b00, b01, b10, b11 = C[2], C[3], C[6], C[7]
+    e00, e01, e11 = C[10], C[11], C[15]
+    g00, g01, g10, g11 = c * gu, -s * gv, s * gu, c * gv
+    # G E
+    ge00 = g00 * e00 + g01 * e01
+    ge01 = g00 * e01 + g01 * e11
+    ge10 = g10 * e00 + g11 * e01
+    ge11 = g10 * e01 + g11 * e11
+    # G B^T
+    gb00 = g00 * b00 + g01 * b01
+    gb01 = g00 * b10 + g01 * b11
+    gb10 = g10 * b00 + g11 * b01
+    gb11 = g10 * b10 + g11 * b11
+    qpp = q * h * h * h / 3.0 + qp * h
+    qpv = 0.5 * q * h * h
+    qvv = q * h
+    # C_pp' = A + G B^T + B G^T + G E G^T + Q_pp
+    p00 = a00 + 2.0 * gb00 + ge00 * g00 + ge01 * g01 + qpp
+    p01 = a01 + gb01 + gb10 + ge00 * g10 + ge01 * g11
+    p11 = a11 + 2.0 * gb11 + ge10 * g10 + ge11 * g11 + qpp
+    # C_pv' = (B + G E) D + Q_pv, Q_pv = qpv R(psi)
+    v00 = (b00 + ge00) * Du + qpv * c
+    v01 = (b01 + ge01) * Dv - qpv * s
+    v10 = (b10 + ge10) * Du + qpv * s
+    v11 = (b11 + ge11) * Dv + qpv * c
+    # C_vv' = D E D + Q_vv
+    w00 = Du * Du * e00 + qvv
+    w01 = Du * Dv * e01
+    w11 = Dv * Dv * e11 + qvv
+    return (p00, p01, v00, v01,
+            p01, p11, v10, v11,
+            v00, v10, w00, w01,
+            v01, v11, w01, w11)
+
+
+def kalman_update(x, C, z, r, position_only=False):
+    """Kalman measurement update of (X, Y, u, v) by a position fix.
+
+    ``position_only``: the gain's velocity rows are zero (the innovation is
+    not taken as a velocity error: the level's quiet intervals, where it is
+    the current estimate's, see the module doc); the covariance then takes
+    the Joseph form (I - K H) C (I - K H)^T + K r K^T, right for any gain.
+
+    Parameters
+    ----------
+    x : sequence of 4 floats
+        Prior (X, Y, u, v), m, m, m/s, m/s.
+    C : sequence of 16 floats
+        Prior covariance, row-major.
+    z : tuple of 2 floats
+        The fix (X_v, Y_v), m.
+    r : float
+        Fix variance per axis, m^2 (> 0, or the prior position block must
+        be non-singular).
+
+    Returns
+    -------
+    (x, C) : tuple of 4 floats, tuple of 16 floats
+        Posterior; C - K S K^T, symmetrised.
+    """
+    s00 = C[0] + r
+    s01 = C[1]
+    s10 = C[4]
+    s11 = C[5] + r
+    det = s00 * s11 - s01 * s10
+    i00, i01, i10, i11 = s11 / det, -s01 / det, -s10 / det, s00 / det
+    # K = C[:, 0:2] S^-1
+    K = [(C[4 * i] * i00 + C[4 * i + 1] * i10,
+          C[4 * i] * i01 + C[4 * i + 1] * i11) for i in range(4)]
+    e0 = z[0] - x[0]
+    e1 = z[1] - x[1]
+    if position_only:
+        K[2] = K[3] = (0.0, 0.0)
+        xn = (x[0] + K[0][0] * e0 + K[0][1] * e1,
+              x[1] + K[1][0] * e0 + K[1][1] * e1, x[2], x[3])
+        # A = I - K H (H picks X, Y): A[i][j] = d_ij - K[i][j] for j < 2
+        A = [[(1.0 if i == j else 0.0) - (K[i][j] if j < 2 else 0.0)
+              for j in range(4)] for i in range(4)]
+        AC = [[sum(A[i][k] * C[4 * k + j] for k in range(4)) for j in range(4)]
+              for i in range(4)]
+        out = [0.0] * 16
+        for i in range(4):
+            for j in range(i, 4):
+                y = (sum(AC[i][k] * A[j][k] for k in range(4))
+                     + r * (K[i][0] * K[j][0] + K[i][1] * K[j][1]))
+                out[4 * i + j] = y
+                out[4 * j + i] = y
+        return xn, tuple(out)
+    xn = tuple(x[i] + K[i][0] * e0 + K[i][1] * e1 for i in range(4))
+    # C - K (H C), H C = rows 0, 1 of C
+    out = [0.0] * 16
+    for i in range(4):
+        for j in range(i, 4):
+            y = C[4 * i + j] - K[i][0] * C[j] - K[i][1] * C[4 + j]
+            out[4 * i + j] = y
+            out[4 * j + i] = y
+    return xn, tuple(out)
+
+
+def _fix_cov(C, pos_var):
+    """The covariance after a position-only fix: position block pos_var I,
+    position-velocity block zero, velocity block kept ('reset', 'variance')."""
+    return (pos_var, 0.0, 0.0, 0.0,
+            0.0, pos_var, 0.0, 0.0,
+            0.0, 0.0, C[10], C[11],
+            0.0, 0.0, C[14], C[15])
 
 
 def fix_gain(P, sonar_var):
@@ -237,8 +497,21 @@ class FixRecord(dict):
 
     Keys: t_detect (T, s), t_applied (simulated time at which the corrected
     estimate became current, s), X_v, Y_v (the fix, m), X_hat_before,
-    Y_hat_before (the model's estimate at T just before the fix, m).
+    Y_hat_before (the model's estimate at T just before the fix, m),
+    u_hat_before, v_hat_before (its body rates, m/s), X_hat_after,
+    Y_hat_after, u_hat_after, v_hat_after (the estimate just after the fix).
     """
+
+
+def _after(rec, before, after):
+    """Fill a FixRecord's rate and after-the-fix fields from state tuples."""
+    rec["u_hat_before"] = before[2]
+    rec["v_hat_before"] = before[3]
+    rec["X_hat_after"] = after[0]
+    rec["Y_hat_after"] = after[1]
+    rec["u_hat_after"] = after[2]
+    rec["v_hat_after"] = after[3]
+    return rec
 
 
 class Predictor:
@@ -263,10 +536,13 @@ class Predictor:
     def __init__(self, params):
         self.vp = params.vehicle
         self.p = params
-        self._reset_mode = params.fix_mode == "reset"
+        self._mode = params.fix_mode
         self._var_rate = (params.model_var_rate_m2_s
-                          if not self._reset_mode else 0.0)
+                          if self._mode == "variance" else 0.0)
         self._sub = params.predictor_substeps
+        self._lag = lag_mod.coefficients(params)
+        self._q = params.kf_accel_psd
+        self._qp = params.kf_pos_psd
         self._hist = []            # records, oldest first
         self._applied = []         # (T_eff, X_v, Y_v), sorted by T_eff
         self._pending = []         # (T, X_v, Y_v), sorted, T > t_last
@@ -275,9 +551,12 @@ class Predictor:
         self.current_updates = 0
         self._cur_on = params.current_estimation
         self._grace = params.current_quiet_grace_s
-        # (X, Y, u, v, P, cX, cY, t_fix, quiet) before the first tick
+        pv, vv = params.kf_initial_pos_var_m2, params.kf_initial_vel_var
+        # (X, Y, u, v, P, cX, cY, t_fix, quiet, shafts, C) before the first tick
         self._init = (0.0, 0.0, 0.0, 0.0, params.model_var_initial_m2,
-                      0.0, 0.0, -math.inf, False)
+                      0.0, 0.0, -math.inf, False, 0.0, 0.0, 0.0, 0.0,
+                      (pv, 0.0, 0.0, 0.0, 0.0, pv, 0.0, 0.0,
+                       0.0, 0.0, vv, 0.0, 0.0, 0.0, 0.0, vv))
 
     # -- state -----------------------------------------------------------
     @property
@@ -301,6 +580,30 @@ class Predictor:
     def variance(self):
         """Model position variance s_m^2 at :attr:`t`, m^2."""
         return self._hist[-1][_P] if self._hist else self._init[4]
+
+    @property
+    def covariance(self):
+        """Covariance of (X, Y, u, v) at :attr:`t`, flat row-major 16-tuple
+        (m^2, m^2/s, m^2/s^2)."""
+        return self._state()[_C - 1]
+
+    @property
+    def variances(self):
+        """(P_X, P_Y, P_u, P_v): the diagonal of :attr:`covariance`,
+        m^2, m^2, m^2/s^2, m^2/s^2."""
+        C = self._state()[_C - 1]
+        return C[0], C[5], C[10], C[15]
+
+    @property
+    def shafts(self):
+        """Modelled shaft states (ls, rs, blr, slr) at :attr:`t`, V (the
+        steady sgn sqrt|V|V|| of the applied voltages with the lag off)."""
+        st = self._state()
+        return st[_O1 - 1], st[_O2 - 1], st[_O3 - 1], st[_O4 - 1]
+
+    def _state(self):
+        """The state tuple (X, ..., C) at :attr:`t`."""
+        return tuple(self._hist[-1][_X:_S_END]) if self._hist else self._init
 
     @property
     def current(self):
@@ -331,7 +634,8 @@ class Predictor:
         """
         done = []
         if not self._hist:
-            self._hist.append([t, *self._init, 0.0, 0.0, 0.0, psi, r, False, False])
+            self._hist.append([t, *self._init, 0.0, 0.0, 0.0, 0.0, psi, r,
+                               False, False])
         else:
             a = self._hist[-1]
             if t <= a[_T]:
@@ -350,7 +654,8 @@ class Predictor:
                 self._applied.append((T, Xv, Yv))
                 t0 = T
             state = self._adv(state, a, t0, t, kpsi)
-            self._hist.append([t, *state, 0.0, 0.0, 0.0, psi, r, False, False])
+            self._hist.append([t, *state, 0.0, 0.0, 0.0, 0.0, psi, r,
+                               False, False])
         # a fix stamped exactly at this tick
         while self._pending and self._pending[0][0] <= t:
             T, Xv, Yv = self._pending.pop(0)
@@ -358,9 +663,13 @@ class Predictor:
         self._trim()
         return done
 
-    def set_control(self, ux, ublr, uslr, quiet=False, drift=None):
+    def set_control(self, ux, ublr, uslr, quiet=False, drift=None,
+                    screws=None):
         """Store the control vector (V^2, eq 6) applied from the last tick
         on; the next :meth:`step` integrates with it.
+
+        ``screws``: (v_ls|v_ls|, v_rs|v_rs|) of the two rear screws, V^2,
+        when they differ; default both ``ux``.
 
         ``quiet``: the vehicle holds near its set-point over this tick (the
         level's test, see ``ExecutionParams.current_quiet_*``); a fix
@@ -369,9 +678,12 @@ class Predictor:
         control assumed it); default: the same as ``quiet``.
         """
         rec = self._hist[-1]
-        rec[_UX] = ux
-        rec[_UBLR] = ublr
-        rec[_USLR] = uslr
+        if screws is None:
+            rec[_W1] = rec[_W2] = ux
+        else:
+            rec[_W1], rec[_W2] = screws
+        rec[_W3] = ublr
+        rec[_W4] = uslr
         rec[_QT] = bool(quiet)
         rec[_DR] = bool(quiet if drift is None else drift)
 
@@ -394,13 +706,12 @@ class Predictor:
         """
         if not self._hist:
             # no time origin yet: take the fix as the initial position
-            i = self._init
-            self._init = (Xv, Yv, i[2], i[3],
-                          fix_gain(i[4], self.p.sonar_var_m2)[1],
-                          i[5], i[6], T, True)
+            before = self._init
+            self._init = self._update(self._init, Xv, Yv, T)
             self.fixes += 1
-            return FixRecord(t_detect=T, t_applied=T, X_v=Xv, Y_v=Yv,
-                             X_hat_before=0.0, Y_hat_before=0.0)
+            return _after(FixRecord(t_detect=T, t_applied=T, X_v=Xv, Y_v=Yv,
+                                    X_hat_before=0.0, Y_hat_before=0.0),
+                          before, self._init)
         t_last = self._hist[-1][_T]
         if self.p.apply_at_arrival:
             before = self._state_at(T)
@@ -417,42 +728,61 @@ class Predictor:
 
     # -- internals -----------------------------------------------------
     def _adv(self, state, rec, t0, t1, kpsi):
-        X, Y, u, v, P, cX, cY, tf, q = state
+        X, Y, u, v, P, cX, cY, tf, q, o1, o2, o3, o4, C = state
         quiet = rec[_QT]
+        w = (rec[_W1], rec[_W2], rec[_W3], rec[_W4])
         # the current enters eq 5 over the ticks whose control assumed it (module doc)
         if rec[_DR]:
-            nxt = advance(self.vp, X, Y, u, v, P, rec[_UX], rec[_UBLR],
-                          rec[_USLR], t0, t1, rec[_T], rec[_PSI], kpsi,
-                          self._var_rate, self._sub, cX, cY)
+            X2, Y2, u2, v2, om = advance(
+                self.vp, X, Y, u, v, (o1, o2, o3, o4), w, t0, t1, rec[_T],
+                rec[_PSI], kpsi, self._sub, self._lag, cX, cY)
         else:
-            nxt = advance(self.vp, X, Y, u, v, P, rec[_UX], rec[_UBLR],
-                          rec[_USLR], t0, t1, rec[_T], rec[_PSI], kpsi,
-                          self._var_rate, self._sub)
+            X2, Y2, u2, v2, om = advance(
+                self.vp, X, Y, u, v, (o1, o2, o3, o4), w, t0, t1, rec[_T],
+                rec[_PSI], kpsi, self._sub, self._lag)
+        span = t1 - t0
+        if P != math.inf:
+            P += self._var_rate * span
+        # linearised about the mid-interval heading and the mean rates
+        psi_m = rec[_PSI] + kpsi * (0.5 * (t0 + t1) - rec[_T])
+        C = propagate_cov(self.vp, C, 0.5 * (u + u2), 0.5 * (v + v2), psi_m,
+                          span, self._q, self._qp)
         # a tick within the grace after the last fix does not break the
         # interval's quiet (ExecutionParams.current_quiet_grace_s)
-        return nxt + (cX, cY, tf, q and (quiet or t1 <= t0 or t1 - tf <= self._grace))
+        return (X2, Y2, u2, v2, P, cX, cY, tf,
+                q and (quiet or t1 <= t0 or t1 - tf <= self._grace),
+                *om, C)
 
     def _update(self, state, Xv, Yv, T):
-        """Eq 22 (eq 24 in reset mode) on a state tuple, and the current
+        """The fix update (module doc) on a state tuple, and the current
         estimate from the innovation (see :func:`current_update`)."""
-        X, Y, u, v, P, cX, cY, tf, q = state
+        X, Y, u, v, P, cX, cY, tf, q, o1, o2, o3, o4, C = state
+        new_c = None
         if self._cur_on and q:
             new_c = current_update(self.p, cX, cY, Xv - X, Yv - Y, T - tf)
             if new_c is not None:
                 cX, cY = new_c
                 self.current_updates += 1
-        if self._reset_mode:
-            return (Xv, Yv, u, v, P, cX, cY, T, True)
+        if self._mode == "kalman":
+            # an innovation that updated the current is the current's, not a
+            # velocity error: position-only gain (module doc)
+            (X, Y, u, v), C = kalman_update((X, Y, u, v), C, (Xv, Yv),
+                                            self.p.kf_fix_var_m2,
+                                            position_only=new_c is not None)
+            return (X, Y, u, v, P, cX, cY, T, True, o1, o2, o3, o4, C)
+        if self._mode == "reset":
+            return (Xv, Yv, u, v, P, cX, cY, T, True, o1, o2, o3, o4,
+                    _fix_cov(C, self.p.sonar_var_m2))
         K, P2 = fix_gain(P, self.p.sonar_var_m2)
         return ((1.0 - K) * X + K * Xv, (1.0 - K) * Y + K * Yv, u, v, P2,
-                cX, cY, T, True)
+                cX, cY, T, True, o1, o2, o3, o4, _fix_cov(C, P2))
 
     def _fix_at(self, state, T, Xv, Yv):
         new = self._update(state, Xv, Yv, T)
         self.fixes += 1
-        return FixRecord(t_detect=T, t_applied=T, X_v=Xv, Y_v=Yv,
-                         X_hat_before=state[0], Y_hat_before=state[1],
-                         _state=new)
+        return _after(FixRecord(t_detect=T, t_applied=T, X_v=Xv, Y_v=Yv,
+                                X_hat_before=state[0], Y_hat_before=state[1],
+                                _state=new), state, new)
 
     def _fix_record_now(self, T, Xv, Yv, t_now, before=None):
         """Apply a fix to the current (last) record."""
@@ -464,8 +794,9 @@ class Predictor:
         self.fixes += 1
         self._applied.append((t_now, Xv, Yv))
         b = before if before is not None else state[:2]
-        return FixRecord(t_detect=T, t_applied=t_now, X_v=Xv, Y_v=Yv,
-                         X_hat_before=b[0], Y_hat_before=b[1])
+        return _after(FixRecord(t_detect=T, t_applied=t_now, X_v=Xv, Y_v=Yv,
+                                X_hat_before=b[0], Y_hat_before=b[1]),
+                      state, new)
 
     def _kpsi(self, j):
         a = self._hist[j]
@@ -510,7 +841,10 @@ class Predictor:
                                 X_hat_before=state[0],
                                 Y_hat_before=state[1])
                 self.fixes += 1
+            prior = state
             state = self._update(state, e[1], e[2], e[0])
+            if len(e) == 4:
+                _after(out, prior, state)
             self._applied.append(e[:3])
         a[_X:_S_END] = state
         for m in range(j, len(hist) - 1):
@@ -527,7 +861,10 @@ class Predictor:
                                     Y_v=Yv, X_hat_before=state[0],
                                     Y_hat_before=state[1])
                     self.fixes += 1
+                prior = state
                 state = self._update(state, e[1], e[2], e[0])
+                if len(e) == 4:
+                    _after(out, prior, state)
                 self._applied.append(e[:3])
                 t0 = e[0]
             state = self._adv(state, a, t0, b[_T], kpsi)
@@ -539,7 +876,10 @@ class Predictor:
                                     Y_v=Yv, X_hat_before=state[0],
                                     Y_hat_before=state[1])
                     self.fixes += 1
+                prior = state
                 state = self._update(state, e[1], e[2], e[0])
+                if len(e) == 4:
+                    _after(out, prior, state)
                 self._applied.append(e[:3])
             b[_X:_S_END] = state
         return out

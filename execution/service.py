@@ -4,6 +4,14 @@ Answers ``nav`` (tactical level: mode, set-point, fix) with ``estimate`` and
 ``sensors`` (the world, each tick) with ``actuators``. Within a tick the
 sensors are always handled first: a nav stamped with a tick whose sensors have
 not come yet is held until they have (see docs/INTERFACES.md). Writes ``fixes.csv``.
+
+Parameters: ``config/vehicle.toml`` and the defaults of
+`execution.params.ExecutionParams`, changed by ``--param NAME=VALUE``
+(repeatable; NAME an ExecutionParams field such as ``lag_compensation`` or
+``section.key`` such as ``model.b_x``; VALUE TOML, a bare word is a string)
+and, before those, by the environment variable ``PHOENIX_EXECUTION_PARAMS``
+(the same items separated by spaces), so that a tool that launches whole
+runs (``tools/calibrate_lag.py``) can set them without a launcher option.
 In real time a wall-clock watchdog zeroes the thrusters when ticks stop
 coming (see `execution.watchdog`); in lockstep the same checks run on
 simulated time inside `ExecutionLevel`.
@@ -21,7 +29,7 @@ import tomllib
 from bridge.runlog import CsvLog
 from bridge.service import DEFAULT_BIND, DEFER, Service
 
-from .level import ExecutionLevel
+from .level import FIX_FIELDS, ExecutionLevel
 from .params import ExecutionParams, ParamsError, load_params
 
 #: Tolerance when comparing a nav's tick time with the last sensors time, s.
@@ -30,30 +38,46 @@ T_EPS_S = 1e-9
 #: (wall clock: the world stopped ticking).
 NAV_HOLD_MAX_S = 0.5
 
-FIX_COLUMNS = ["t_detect", "t_applied", "X_v", "Y_v", "X_hat_before", "Y_hat_before"]
+FIX_COLUMNS = list(FIX_FIELDS)
+
+
+#: Environment variable with execution parameter changes (module doc).
+PARAMS_ENV = "PHOENIX_EXECUTION_PARAMS"
 
 
 def parse_params(items: list[str]) -> dict:
-    """``['current_estimation=false', 'fix_mode="reset"']`` -> ``{'current_estimation': False, ...}``.
+    """``['current_estimation=false', 'model.b_x=70']`` -> `load_params` overrides.
 
     Values are TOML (numbers, ``inf``, ``true``/``false``, quoted strings); a
-    bare word is taken as a string. A name that is not an `ExecutionParams`
-    field (other than ``vehicle``, ``control``, ``clock_mode``) raises
-    ``SystemExit`` naming it.
+    bare word is taken as a string. A plain NAME is an `ExecutionParams`
+    field (other than ``vehicle``, ``control``, ``clock_mode``), else
+    ``SystemExit`` names it; ``SECTION.KEY`` changes a key of
+    config/vehicle.toml's section (``model``, ``heave``, ``thrusters``,
+    ``control``, ``execution_model``; checked by `load_params`).
+
+    Returns
+    -------
+    dict
+        ``{'execution': {...}, SECTION: {...}}``.
     """
     known = {f.name for f in dataclasses.fields(ExecutionParams)} - {"vehicle", "control", "clock_mode"}
-    out = {}
+    out: dict = {"execution": {}}
     for item in items:
         key, sep, value = item.partition("=")
         key = key.strip()
         if not sep or not key:
             raise SystemExit(f"--param {item!r}: expected NAME=VALUE")
-        if key not in known:
-            raise SystemExit(f"--param {item!r}: unknown ExecutionParams field {key!r}")
         try:
-            out[key] = tomllib.loads(f"v = {value}")["v"]
+            val = tomllib.loads(f"v = {value}")["v"]
         except tomllib.TOMLDecodeError:
-            out[key] = value.strip()
+            val = value.strip()
+        sec, dot, sub = key.partition(".")
+        if dot:
+            out.setdefault(sec, {})[sub] = val
+        elif key not in known:
+            raise SystemExit(f"--param {item!r}: unknown ExecutionParams field {key!r}")
+        else:
+            out["execution"][key] = val
     return out
 
 
@@ -62,6 +86,8 @@ def changed_params(params: ExecutionParams) -> dict:
     return {f.name: getattr(params, f.name) for f in dataclasses.fields(ExecutionParams)
             if f.name not in ("vehicle", "control") and f.default is not dataclasses.MISSING
             and getattr(params, f.name) != f.default}
+
+
 def _published(write, ctx, endpoint: str):
     """``write`` (the fixes.csv log), then the same fix as a ``view_fix`` on a
     PUB socket connected to the operator's view at ``endpoint`` (never blocks:
@@ -113,14 +139,17 @@ def make_level(run_dir: str, mode: str, param_items=(), log=None, publish: str |
     """The `ExecutionLevel` of a run and its ``fixes.csv`` log (close it at the end).
 
     ``param_items``: ``NAME=VALUE`` changes of `ExecutionParams` fields
-    (`parse_params`; ``SystemExit`` naming a bad one); ``log(text)`` is told
+    (`parse_params`; ``SystemExit`` naming a bad one), after those of the
+    environment variable `PARAMS_ENV` (blank-separated, for tools that run
+    whole missions with a changed execution level, tools/calibrate_lag.py); ``log(text)`` is told
     which fields differ from their defaults; ``publish``: the view endpoints
     each fix is also published to (`_published`, on the ZeroMQ context ``ctx``).
     """
-    changes = parse_params(list(param_items))
+    overrides = parse_params(os.environ.get(PARAMS_ENV, "").split() + list(param_items))
     # the nav watchdog runs on simulated time in lockstep and on the clock in real time
+    overrides["execution"]["clock_mode"] = mode
     try:
-        params = load_params(overrides={"execution": {**changes, "clock_mode": mode}})
+        params = load_params(overrides=overrides)
     except (ParamsError, TypeError) as exc:
         raise SystemExit(f"execution.service: {exc}") from None
     fixes = CsvLog(os.path.join(run_dir, "fixes.csv"), FIX_COLUMNS)

@@ -45,6 +45,7 @@ TELEMETRY_COLUMNS = [
     "v_ls", "v_rs", "v_blr", "v_slr",
     "surf_x", "surf_y", "surf_psi",
     "v_vert", "mode", "fault",
+    "P_X", "P_Y", "P_u", "P_v", "cX_hat", "cY_hat", "current_on",
 ]
 SONAR_COLUMNS = ["t", "bearing", "range", "valid"]
 CONTACT_COLUMNS = ["t", "body", "obstacle", "speed_m_per_s", "impulse_N_s", "X", "Y"]

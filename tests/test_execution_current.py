@@ -28,7 +28,10 @@ M_X = MD["m"] + MD["m_ax"]
 M_Y = MD["m"] + MD["m_ay"]
 I_Z = MD["I_zz"] + MD["I_azz"]
 DT = CT["dt"]
-P = load_params()
+# The plant here is eqs 1-5 without a force lag, so the controller's model
+# is the paper's too; the current's algebra (current_update) assumes the K = 1
+# reset of eq 24, so 'reset' is the mode under test unless named.
+P = dataclasses.replace(load_params(), lag_compensation=False, fix_mode="reset")
 
 
 def rhs(t, s, uvec, cur):
@@ -84,6 +87,24 @@ def test_constant_current_is_learnt_and_the_pose_held(cur, com):
     assert abs(cX - cur[0]) < 1e-3 and abs(cY - cur[1]) < 1e-3, (cX, cY)
     assert lvl.predictor.current_updates >= 30
     assert max(errs[-400:]) < 0.01, max(errs[-400:])
+
+
+@pytest.mark.parametrize("cur,com", [((0.0, 0.02), (2.13, -2.13, 0.0)),
+                                     ((-0.015, 0.01), (2.13, 0.0, 0.5236))])
+def test_kalman_mode_holds_the_pose_in_a_current(cur, com):
+    """The same with the Kalman fix update: the pose is held within 1 cm
+    over the last 40 s. (The split of the drift between the current and a
+    slow through-the-water velocity is not observable at a standstill,
+    where the square-law drag is nil, so the current estimate itself is
+    not asserted here.)"""
+    s, lvl, errs = hold_in_current(cur, com, 200.0,
+                                   dataclasses.replace(P, fix_mode="kalman"))
+    assert lvl.predictor.current_updates >= 30
+    assert max(errs[-400:]) < 0.01, max(errs[-400:])
+    if com[2] == 0.0:
+        # heading 0, current across: the fix that updates the current does
+        # not also move the velocity (position-only gain), so it is learnt
+        assert abs(lvl.predictor.current[1] - cur[1]) < 1e-3, lvl.predictor.current
 
 
 def test_without_estimation_the_current_leaves_an_offset():
@@ -246,3 +267,54 @@ def test_bad_current_params_name_the_key(key, val):
     with pytest.raises(ParamsError) as exc:
         load_params(overrides={"execution": {key: val}})
     assert exc.value.key == f"execution.{key}"
+
+
+# -- the switch-on waits for the position to settle (on the sonar) ------------
+
+def _hold_with_fixes(lvl, t0, fixes_at, n, com=(1.0, 0.0, 0.0)):
+    """Hold com for n ticks from t0; fixes_at(k) -> (X, Y) or None. The gyro
+    reads zero; returns the replies."""
+    outs = []
+    for k in range(n):
+        t = t0 + k * DT
+        f = fixes_at(k)
+        msg = {"t": t, "mode": "hold", "X_com": com[0], "Y_com": com[1],
+               "psi_com": com[2], "depth_com": 0.0, "fix": f is not None}
+        if f is not None:
+            msg.update(fix_t=t, fix_X=f[0], fix_Y=f[1])
+        lvl.on_nav(msg)
+        outs.append(lvl.on_sensors({"t": t, "psi": 0.0, "r": 0.0, "depth": 0.0}))
+    return outs
+
+
+@pytest.mark.parametrize("mode", ["reset", "kalman"])
+def test_current_waits_until_the_fixes_settle(mode):
+    """The model believes the vehicle stopped on the set-point, but the fixes
+    show it sliding on at 2 cm/s (a lag error, not a current): the current
+    estimate stays off and learns nothing. Once the fixes agree within
+    current_settle_spread_m it switches on; a new set-point switches it off
+    until the fixes have settled on that one."""
+    p = dataclasses.replace(P, fix_mode=mode)
+    lvl = ExecutionLevel(p)
+    every = 40
+    slide = _hold_with_fixes(lvl, 0.0, lambda k: (1.0 + 0.002 * k, 0.0) if k % every == 0 else None,
+                             400)
+    assert all(o["current_on"] == 0 for o in slide)
+    assert lvl.predictor.current_updates == 0 and lvl.predictor.current == (0.0, 0.0)
+    X = slide[-1]["X_hat"]
+    still = _hold_with_fixes(lvl, 40.0, lambda k: (X, 0.0) if k % every == 0 else None, 200)
+    on = [i for i, o in enumerate(still) if o["current_on"]]
+    assert on, "never switched on"
+    # the third fix in the still water comes at tick 80
+    assert on[0] == 2 * every
+    moved = _hold_with_fixes(lvl, 60.0, lambda k: (X, 0.0) if k % every == 0 else None, 50,
+                             com=(1.5, 0.0, 0.0))
+    assert all(o["current_on"] == 0 for o in moved)
+
+
+def test_settle_is_judged_on_a_window():
+    p = dataclasses.replace(P, current_settle_window_s=5.0)
+    lvl = ExecutionLevel(p)
+    # three agreeing fixes, but 8 s apart: older than the window
+    outs = _hold_with_fixes(lvl, 0.0, lambda k: (1.0, 0.0) if k % 80 == 0 else None, 200)
+    assert all(o["current_on"] == 0 for o in outs)

@@ -59,7 +59,8 @@ def test_the_paper_switches_named_by_the_issue_are_off():
     assert doc["tactical"]["fix_gate_m"] == math.inf          # no fix gate
     assert doc["execution"]["current_estimation"] is False    # no current estimate
     assert doc["execution"]["fix_mode"] == "reset"            # K = 1 (eq 24)
-    assert doc["execution"]["apply_at_arrival"] is True       # no lag compensation of the fix
+    assert doc["execution"]["lag_compensation"] is False      # no force-lag model
+    assert "apply_at_arrival" not in doc["execution"]         # eq 22 at the fix's time T (the default)
     assert doc["tactical"]["bearing_from_edges"] is False     # eq 20 from the central ping
 
 
@@ -76,8 +77,9 @@ def test_a_key_that_names_no_field_is_refused(tmp_path):
 
 def test_execution_service_refuses_an_unknown_param():
     from execution.service import parse_params
-    assert parse_params(["current_estimation=false", 'fix_mode="variance"', "history_s=12"]) == {
-        "current_estimation": False, "fix_mode": "variance", "history_s": 12}
+    assert parse_params(["current_estimation=false", 'fix_mode="variance"', "history_s=12", "model.b_x=70"]) == {
+        "execution": {"current_estimation": False, "fix_mode": "variance", "history_s": 12},
+        "model": {"b_x": 70}}
     with pytest.raises(SystemExit, match="unknown ExecutionParams field 'no_such'"):
         parse_params(["no_such=1"])
 

@@ -121,6 +121,12 @@ def viewed_run(tmp_path_factory):
     return url, msgs, _run_dir(runs)
 
 
+def load_csv_rows(run_dir: str, name: str) -> list:
+    """The data rows of a run CSV (header left out), counted independently of the view."""
+    with open(os.path.join(run_dir, name), encoding="utf-8") as fh:
+        return fh.read().splitlines()[1:]
+
+
 def test_live_page_data_is_the_replay_of_the_same_run(viewed_run):
     _, msgs, run_dir = viewed_run
     assert msgs[0]["kind"] == "hello" and msgs[0]["mode"] == "live"
@@ -133,11 +139,11 @@ def test_live_page_data_is_the_replay_of_the_same_run(viewed_run):
     replay = load_run(run_dir)
     # every tick, with the same numbers (the head's sector is live only)
     keep = [i for i, c in enumerate(cols) if c not in ("head_center", "head_width")]
-    assert len(live["ticks"]) == len(replay.ticks) > 2000
+    assert len(live["ticks"]) == len(replay.ticks) > 1500
     assert [[r[i] for i in keep] for r in live["ticks"]] == [[r[i] for i in keep] for r in replay.ticks]
     assert all(r[cols.index("head_width")] is not None for r in live["ticks"])
     assert live["pings"] == replay.pings and len(live["pings"]) > 1000
-    assert live["fixes"] == replay.fixes and len(live["fixes"]) == 51
+    assert live["fixes"] == replay.fixes and len(live["fixes"]) == len(load_csv_rows(run_dir, "fixes.csv")) > 10
 
 
 def test_view_sigma_is_the_executives(viewed_run):

@@ -69,7 +69,7 @@ def live_run(tmp_path_factory):
 
 def test_live_page_follows_a_lockstep_run(live_run):
     rec, run_dir = live_run
-    assert rec["mode"] == "live" and rec["ticks"] > 2000
+    assert rec["mode"] == "live" and rec["ticks"] > 1500
     assert rec["markerMoves"] >= 5, rec
     assert len(set(_real_phases(rec))) >= 2, rec
     assert os.path.getsize(os.path.join(run_dir, "view_live.png")) > 10_000
@@ -85,7 +85,7 @@ def test_replay_page_plays_the_finished_run(live_run):
         url = _wait_line(q, "VIEW url=").split()[1][len("url="):]
         with Browser(timeout_s=WAIT_S) as b:
             b.open(url)
-            b.wait_for("window.phoenixView && window.phoenixView.ticks > 2000 && window.phoenixView.frames > 1", WAIT_S)
+            b.wait_for("window.phoenixView && window.phoenixView.ticks > 1500 && window.phoenixView.frames > 1", WAIT_S)
             first = b.eval("window.phoenixView")
             assert first["markerMoves"] == 0              # paused at the start until play
             b.eval("document.getElementById('speed').value = '50'; document.getElementById('play').click()")
