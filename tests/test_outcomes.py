@@ -48,15 +48,15 @@ def run(runs: str, *args: str) -> tuple[subprocess.CompletedProcess, str | None,
 
 @pytest.fixture(scope="module")
 def five_pose_contact(tmp_path_factory):
-    """five_pose as it is today, contacts a fault (the default), with an override that
-    changes nothing (sonar.range_noise_m at its default) to see it reported."""
-    return run(str(tmp_path_factory.mktemp("runs")), "--mission", "five_pose",
+    """five_pose in paper mode, contacts a fault (the default), with an override that
+    changes nothing (sonar.range_noise_m at its default) to see it reported: the
+    paper's set-point step overshoots pose 1 and the head touches the east wall."""
+    return run(str(tmp_path_factory.mktemp("runs")), "--mission", "five_pose", "--paper",
                "--set", "sonar.range_noise_m=0.01")
 
 
 def test_five_pose_touching_the_east_wall_is_a_failure_with_the_contact_as_cause(five_pose_contact):
-    # This is today's behaviour with the set-point step (tests/guidance_pending.py): when the
-    # guidance keeps the vehicle off the wall, this run has no contact and this test must change.
+    # the paper's method (set-point step, no lag in the model) overshoots pose 1 in X
     proc, run_dir, s = five_pose_contact
     assert proc.returncode == 1, proc.stdout + proc.stderr
     c = s["contacts"][0]
@@ -85,9 +85,9 @@ def test_five_pose_touching_the_east_wall_is_a_failure_with_the_contact_as_cause
 
 def test_overrides_are_in_the_header_line_and_the_summary(five_pose_contact):
     proc, _, s = five_pose_contact
-    assert s["overrides"] == ["sonar.range_noise_m=0.01"] and s["paper"] is False
+    assert s["overrides"] == ["sonar.range_noise_m=0.01"] and s["paper"] is True and s["paper_overrides"]
     assert proc.stdout.splitlines()[0].startswith(
-        "mission five_pose on paper_tank (seed 1, lockstep, set sonar.range_noise_m=0.01): ")
+        "mission five_pose on paper_tank (seed 1, lockstep, paper mode, set sonar.range_noise_m=0.01): ")
 
 
 def test_simulated_times_in_the_files_are_exact_decimals(five_pose_contact):
@@ -109,7 +109,8 @@ def test_simulated_times_in_the_files_are_exact_decimals(five_pose_contact):
 def test_a_mission_driving_into_the_wall_on_purpose(tmp_path):
     """The contact is routed back and the executive ends in success; the run is still a
     failure (never a success with a contact), unless the scenario allows contacts."""
-    proc, run_dir, s = run(str(tmp_path / "a"), "--mission", INTO_WALL)
+    # paper mode: its set-point step overshoots the pose into the wall
+    proc, run_dir, s = run(str(tmp_path / "a"), "--mission", INTO_WALL, "--paper")
     assert proc.returncode == 1, proc.stdout + proc.stderr
     trace = [(p["name"], p["outcome"]) for p in s["phases"]]
     assert trace[2] == ("wall", "contact") and trace[3][0] == "back" and trace[-1] == ("finish", "reached")
@@ -120,7 +121,7 @@ def test_a_mission_driving_into_the_wall_on_purpose(tmp_path):
     assert s["outcome"] == "failure" and s["cause"] == f"contact: east wall at {c['t']!r} s (head)"
     ev = [e for e in read_events(os.path.join(run_dir, "events.jsonl")) if e["event"] == "contact"]
     assert ev[0]["routed"] == "contact"
-    proc, run_dir, s = run(str(tmp_path / "b"), "--mission", INTO_WALL, *ALLOW_CONTACTS)
+    proc, run_dir, s = run(str(tmp_path / "b"), "--mission", INTO_WALL, "--paper", *ALLOW_CONTACTS)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert s["outcome"] == "success" and s["contacts_allowed"] and s["contacts"]
     assert "(allowed)" in proc.stdout.splitlines()[1]

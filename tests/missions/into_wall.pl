@@ -1,6 +1,6 @@
 % Drives into the east wall on purpose (tests/test_outcomes.py): the pose puts
 % the sonar head 6 cm inside the wall's bumper (X = 2.96 - 0.05), and the
-% set-point step overshoots in X by more than that, so the head touches the
+% paper mode's set-point step overshoots in X by more than that, so the head touches the
 % east wall.  The contact is routed to a pose 0.9 m back from the wall.
 
 mission(into_wall, [budget(600), description("a pose against the east wall; the contact routed back")]).
