@@ -21,17 +21,35 @@ from __future__ import annotations
 import math
 from typing import Callable
 
-from tactical.cylinder import classify
+from tactical import guidance
+from tactical.cylinder import central_range, classify
 from tactical.errors import TacticalInputError
 from tactical.params import TacticalParams
-from tactical.relpos import segment_centre, vehicle_position
+from tactical.relpos import segment_centre, vehicle_position, wrap_pi
 from tactical.segmentation import Segment, Segmenter
 from tactical.sonar_manager import SonarManager
 
 ACTIONS = ("idle", "dive", "sweep", "hold", "surface", "safe", "end")
+#: Segments kept for the account of a lost target (the latest ones since the last fix).
+LOSS_SEGMENTS_KEPT = 24
+#: Sector commands kept for the account of a lost target.
+LOSS_SECTORS_KEPT = 40
+#: Ping period assumed to advance the heading to the next ping, s (10 pings/s).
+PING_PERIOD_S = 0.1
 _SONAR_ACTIONS = ("sweep", "hold")
 _PI = math.pi
 _isfinite = math.isfinite
+
+
+def guidance_limits(p: TacticalParams) -> guidance.GuidanceLimits:
+    """The guidance's limits and geometry from the tactical parameters."""
+    return guidance.GuidanceLimits(
+        surge_max_m_s=p.guide_surge_max_m_s, sway_max_m_s=p.guide_sway_max_m_s,
+        accel_max_m_s2=p.guide_accel_max_m_s2, yaw_rate_max_rad_s=p.guide_yaw_rate_max_rad_s,
+        yaw_accel_max_rad_s2=p.guide_yaw_accel_max_rad_s2, los_rate_max_rad_s=p.guide_los_rate_max_rad_s,
+        walls=(p.wall_x_min_m, p.wall_x_max_m, p.wall_y_min_m, p.wall_y_max_m), r_cyl_m=p.r_cyl_m,
+        x_s_m=p.x_s_m, y_s_m=p.y_s_m, wall_com_m=p.guide_wall_com_m, wall_head_m=p.guide_wall_head_m,
+        cyl_com_m=p.guide_cyl_com_m, cyl_head_m=p.guide_cyl_head_m)
 
 
 def _num(msg: dict, key: str, what: str) -> float:
@@ -62,7 +80,19 @@ class TacticalNavigator:
         count), ``ignored_pings`` (valid pings while the sonar was off or the
         head not yet at the fixed bearing), ``segments``, ``cylinders``,
         ``fixes`` (sent to the execution level), ``rejected_fixes`` (failed
-        the fix gate), ``not_cylinder`` (dict Figure 4 reason -> count).
+        the fix gate), ``not_cylinder`` (dict Figure 4 reason -> count),
+        ``plans`` and ``replans`` (trajectories planned, and planned again
+        because the estimate left the trajectory), ``losses``.
+    losses : list of dict
+        One record per lost target, appended when it happens (the service
+        writes and clears them): ``t``, ``last_fix`` (t, X, Y or None),
+        ``estimate`` (t, X_hat, Y_hat, psi as used), ``uncertainty_m``,
+        ``predicted_bearing_deg`` (body and nav), ``range_m`` (predicted,
+        head to the cylinder's centre), ``sectors`` (the sector commands
+        since the last fix: t, centre body and nav, width, all deg),
+        ``segments`` (the latest closed segments since the last fix: t, n,
+        central range, nav bearing of the centre, Figure 4 verdict),
+        ``pings_since_fix``.
     """
 
     def __init__(self, params: TacticalParams | None = None,
@@ -102,7 +132,20 @@ class TacticalNavigator:
         self._tick_fix = None
         self._lost = False
         self._tick_new_track = False
-
+        # tracking: newest ping heading, distance moved since the last fix
+        self._ping_psi = None
+        self._moved_m = 0.0
+        self._est_t_prev = None
+        self._last_fix_t = None
+        self._unc_m = self.p.unc_fix_m
+        self._seg_log: list = []
+        self._sector_log: list = []
+        self._pings_since_fix = 0
+        self.losses: list = []
+        # guidance
+        self._limits = guidance_limits(self.p)
+        self._traj: guidance.Trajectory | None = None
+        self.counters.update(plans=0, replans=0, losses=0)
     # ------------------------------------------------------------------
     def _note(self, text: str) -> None:
         if self._log is not None:
@@ -171,7 +214,12 @@ class TacticalNavigator:
         c = self.counters
         c["segments"] += 1
         p = self.p
-        why = classify(seg, p.n_cyl_min, p.n_max, p.front_margin_m, p.centre_margin_m)
+        why = classify(seg, p.n_cyl_min, p.n_max, p.front_margin_m, p.centre_margin_m, p)
+        if seg.pings:
+            T0, b0, _, psi0 = seg.pings[len(seg.pings) // 2]
+            self._seg_log.append((round(T0, 2), seg.n, round(central_range(seg.ranges), 3),
+                                  round(math.degrees(wrap_pi(psi0 + b0)), 1), why))
+            del self._seg_log[:-LOSS_SEGMENTS_KEPT]
         if why != "cylinder":
             nc = c["not_cylinder"]
             nc[why] = nc.get(why, 0) + 1
@@ -264,6 +312,8 @@ class TacticalNavigator:
                 self._invalid("time_backwards", f"ping {i}: t {ti!r} s after {self._last_ping_t!r} s")
                 continue
             self._last_ping_t = ti
+            self._ping_psi = (ti, psii)
+            self._pings_since_fix += 1
             c["pings"] += 1
             if not on or (init and not man.accepts_init_ping(bi)):
                 c["ignored_pings"] += 1
@@ -285,19 +335,95 @@ class TacticalNavigator:
                 del self._fixes[0]
             c["fixes"] += 1
             self._tick_new_track = man.on_fix(t)
+            self._last_fix_t = fix[0]
+            self._moved_m = 0.0
+            self._seg_log.clear()
+            self._sector_log.clear()
+            self._pings_since_fix = 0
         mode = self._mode()
-        return {"t": t, "mode": mode, "X_com": self.X_com, "Y_com": self.Y_com,
-                "psi_com": self.psi_com,
+        g = self._guided(t) if mode == "hold" else self._no_guidance()
+        if g is None:
+            # the paper's set-point step: rates and accelerations zero
+            g = (self.X_com, self.Y_com, self.psi_com, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        return {"t": t, "mode": mode, "X_com": g[0], "Y_com": g[1], "psi_com": g[2],
                 "depth_com": 0.0 if self.action == "surface" else self.depth_com,
-                # commanded rates and accelerations: zero for a set-point step
-                "Xdot_com": 0.0, "Ydot_com": 0.0, "psidot_com": 0.0,
-                "Xddot_com": 0.0, "Yddot_com": 0.0, "psiddot_com": 0.0,
+                "Xdot_com": g[3], "Ydot_com": g[4], "psidot_com": g[5],
+                "Xddot_com": g[6], "Yddot_com": g[7], "psiddot_com": g[8],
                 "fix": fix is not None,
                 "fix_t": fix[0] if fix else 0.0,
                 "fix_X": fix[1] if fix else 0.0,
                 "fix_Y": fix[2] if fix else 0.0}
 
     # ------------------------------------------------------------------
+    def _no_guidance(self) -> None:
+        self._traj = None
+        return None
+
+    def _pose_now(self, t: float) -> tuple[float, float, float]:
+        """The vehicle's pose as best known at tick time t: the execution
+        level's estimate advanced from its own time by its velocity (or the
+        last fix if the estimate has not seen a fix yet), and the newest
+        gyro heading (ping or estimate)."""
+        e = self._est
+        psi = e["psi"]
+        if self._ping_psi is not None and self._ping_psi[0] >= e["t"]:
+            psi = self._ping_psi[1]
+        if e.get("fixes", 0) <= 0 and self._fixes:
+            return self._fixes[-1][1], self._fixes[-1][2], psi
+        dt = max(0.0, t - e["t"])
+        c, s = math.cos(e["psi"]), math.sin(e["psi"])
+        u, v = e.get("u_hat", 0.0), e.get("v_hat", 0.0)
+        return e["X_hat"] + (c * u - s * v) * dt, e["Y_hat"] + (s * u + c * v) * dt, psi
+
+    def _guided(self, t: float):
+        """Commanded pose, rates and accelerations of the trajectory at tick
+        time t, or None for the paper's step (TacticalParams.guidance)."""
+        p = self.p
+        if p.guidance != "trajectory" or not self._have_est:
+            self._traj = None
+            return None
+        goal = (self.X_com, self.Y_com, self.psi_com)
+        tr = self._traj
+        start = self._pose_now(t)
+        if tr is None or tr.goal != goal:
+            tr = guidance.plan(t, start, goal, self._limits)
+            self.counters["plans"] += 1
+            self._note(f"tactical: t={t:.1f} s planned {tr.kind} from ({start[0]:.2f}, {start[1]:.2f}, "
+                       f"{math.degrees(start[2]):.0f} deg) to ({goal[0]:.2f}, {goal[1]:.2f}, "
+                       f"{math.degrees(goal[2]):.0f} deg): {tr.duration:.1f} s, path {tr.path.length:.2f} m, "
+                       f"clearance margin {tr.min_clearance_m:.2f} m")
+        elif not tr.done(t) and self._est.get("fixes", 0) > 0:
+            q = tr.sample(t)
+            off = math.hypot(start[0] - q[0], start[1] - q[1])
+            if off > p.guide_replan_m:
+                tr = guidance.plan(t, start, goal, self._limits)
+                self.counters["replans"] += 1
+                self._note(f"tactical: t={t:.1f} s estimate {off:.2f} m off the trajectory; planned again "
+                           f"({tr.kind}, {tr.duration:.1f} s)")
+        self._traj = tr
+        return tr.sample(t)
+
+    def _loss_record(self, t: float, pose: tuple) -> dict:
+        man = self.manager
+        last = self._fixes[-1] if self._fixes else None
+        pred = man.predicted_rad
+        return {
+            "t": t,
+            "phase_action": self.action,
+            "last_fix": None if last is None else {"t": last[0], "X": last[1], "Y": last[2]},
+            "since_fix_s": None if self._last_fix_t is None else t - self._last_fix_t,
+            "estimate": {"t": self._est["t"], "X_hat": pose[0], "Y_hat": pose[1],
+                         "psi_deg": math.degrees(pose[2])},
+            "uncertainty_m": self._unc_m,
+            "moved_since_fix_m": self._moved_m,
+            "predicted_bearing_deg": {"body": math.degrees(pred),
+                                      "nav": math.degrees(wrap_pi(pred + pose[2]))},
+            "range_m": man.range_m,
+            "sectors": [list(x) for x in self._sector_log],
+            "segments": [list(x) for x in self._seg_log],
+            "pings_since_fix": self._pings_since_fix,
+        }
+
     def _event(self, kind: str, t: float, detail: str = "", psi: float | None = None) -> dict:
         e = self._est
         if self._fixes:
@@ -337,6 +463,9 @@ class TacticalNavigator:
             If a number field is missing or not finite.
         """
         e = {k: _num(est, k, "estimate") for k in ("t", "X_hat", "Y_hat", "psi", "r", "depth")}
+        for k in ("u_hat", "v_hat", "fixes"):
+            v = est.get(k, 0.0)
+            e[k] = float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) else 0.0
         fault = est.get("fault", "")
         if not isinstance(fault, str):
             raise TacticalInputError(f"estimate: field 'fault' must be a string, got {fault!r}")
@@ -391,9 +520,37 @@ class TacticalNavigator:
             events.append(self._event("fix", fix[0], psi=fix[3]))
         self._tick_fix = None
         self._tick_new_track = False
-        lost = self.manager.update(t, self.sonar_on, self.seg.initialised, e["X_hat"], e["Y_hat"], e["psi"])
+        # position uncertainty since the last fix (TacticalParams.unc_*)
+        if self._est_t_prev is not None and t > self._est_t_prev:
+            self._moved_m += math.hypot(e["u_hat"], e["v_hat"]) * (t - self._est_t_prev)
+        self._est_t_prev = t
+        since = t - self._last_fix_t if self._last_fix_t is not None else 0.0
+        self._unc_m = p.unc_fix_m + p.unc_rate_m_s * max(0.0, since) + p.unc_per_m * self._moved_m
+        man = self.manager
+        if p.sector_tracking == "gyro":
+            X, Y, psi = self._pose_now(t)
+            # the heading at the next ping: the newest one advanced by the yaw rate
+            t_ref = self._ping_psi[0] if (self._ping_psi is not None and self._ping_psi[1] == psi) else e["t"]
+            psi = wrap_pi(psi + e["r"] * max(0.0, t + PING_PERIOD_S - t_ref))
+        else:
+            X, Y, psi = e["X_hat"], e["Y_hat"], e["psi"]
+        old = (man.mode, man.center_rad, man.width_rad)
+        lost = man.update(t, self.sonar_on, self.seg.initialised, X, Y, psi, self._unc_m)
+        if man.mode == "sector" and (man.mode, man.center_rad, man.width_rad) != old:
+            self._sector_log.append((round(t, 2), round(math.degrees(man.center_rad), 1),
+                                     round(math.degrees(wrap_pi(man.center_rad + psi)), 1),
+                                     round(math.degrees(man.width_rad), 1)))
+            del self._sector_log[:-LOSS_SECTORS_KEPT]
         if lost:
             self._lost = True
+            self.counters["losses"] += 1
+            rec = self._loss_record(t, (X, Y, psi))
+            self.losses.append(rec)
+            lf = rec["last_fix"]
+            self._note(f"tactical: target lost at t={t:.1f} s: last fix "
+                       + (f"at t={lf['t']:.1f} s ({lf['X']:.2f}, {lf['Y']:.2f})" if lf else "none")
+                       + f", predicted bearing {rec['predicted_bearing_deg']['body']:.0f} deg (body), "
+                       f"uncertainty {self._unc_m:.2f} m, {len(rec['segments'])} segments since")
             events.append(self._event("target_lost", t,
                                       f"no fix for {p.reacquire_timeout_s:.1f} s in the sector sweep"))
         return self.manager.head_command(), events

@@ -84,6 +84,11 @@ def _y_s_default() -> float:
     return load_sonar_mount()[1]
 
 
+#: Allowed values of the string-valued fields of :class:`TacticalParams`.
+CHOICES = {"cylinder_test": ("range", "fixed"), "sector_tracking": ("gyro", "paper"),
+           "guidance": ("trajectory", "step")}
+
+
 @dataclass(frozen=True)
 class TacticalParams:
     """Parameters of the tactical level. SI units, radians.
@@ -200,6 +205,99 @@ class TacticalParams:
         first loses the target (``target_lost``, back to the continuous
         sweep, the mission's recovery path) and is declared faulty only if
         the continuous sweep stays silent too.
+    cylinder_test : str
+        How Figure 4's pixel-count bounds are set. ``"range"`` (default): from
+        the segment's own central range R_c: a cylinder of radius r_cyl whose
+        centre is D = R_c + r_cyl from the head spans 2 asin(r_cyl / D) plus
+        the beam width (``beam_width_rad``); divided by the nav-frame angle
+        between consecutive pixels of the segment (the head step plus the yaw
+        between pings, from each ping's gyro heading) it gives the expected
+        count n_exp; the segment passes the count test when
+        ``max(n_cyl_min, floor(n_exp (1 - cyl_count_tol_lo))) <= n <=
+        ceil(n_exp (1 + cyl_count_tol_hi)) + cyl_count_slack``. ``"fixed"``:
+        the paper's ``n_cyl_min <= n <= n_max``.
+    beam_width_rad : float
+        Full width of the sonar beam, rad: a beam catches the cylinder over
+        its angular width plus the beam width. Default 1.8 deg (ST1000).
+    cyl_count_tol_lo : float
+        Fraction of the expected pixel count that may be missing (the edge
+        pixels graze the cylinder; their ranges are the first to leave the
+        segmentation band under noise). Default 0.5.
+    cyl_count_tol_hi : float
+        Fraction of the expected count that may be exceeded. Default 0.5.
+    cyl_count_slack : int
+        Pixels allowed beyond the upper bound (the quantisation of the head
+        step: a segment can catch one more pixel at each edge). Default 2.
+    sector_tracking : str
+        Where eq 21's inputs come from for the sector centre. ``"gyro"``
+        (default): at every tick, the heading of the newest ping (each ping
+        carries its gyro heading) advanced by the yaw rate to the next ping,
+        and the execution level's estimate advanced from its own time to the
+        tick by its velocity; the width grows with the estimate's
+        uncertainty (below). ``"paper"``: the heading and the position of the
+        last estimate, width ``psi_sw_rad``.
+    unc_fix_m : float
+        Position uncertainty of the estimate just after a fix, m. Default
+        0.05 m.
+    unc_rate_m_s : float
+        Growth of the uncertainty per second since the last fix, m/s.
+        Default 0.02 m/s (drift while holding).
+    unc_per_m : float
+        Growth of the uncertainty per metre the estimate moved since the
+        last fix. Default 0.15 (the model's lag error during moves).
+    sector_edge_pixels : int
+        Pixels of the segments on either side of the cylinder that the
+        sector must include beyond the cylinder's predicted edges (Figure 3
+        needs ``n_min`` of them to close the cylinder's segment, and Figure 4
+        needs both neighbours). Default 5.
+    research_after_s : float
+        In ``"gyro"`` tracking, after this long without a fix the sector is a
+        local re-search: at least ``research_width_rad`` wide about the
+        predicted bearing, until ``reacquire_timeout_s`` ends it with
+        ``target_lost``, s. Default 12 s (three passes of the normal
+        sector).
+    research_width_rad : float
+        Width of the local re-search sector, rad. Default 180 deg (one pass
+        in about 10 s).
+    guidance : str
+        ``"trajectory"`` (default): a change of the commanded pose becomes a
+        trajectory (tactical/guidance.py) with commanded rates and
+        accelerations in the nav message; ``"step"``: the paper's set-point
+        step (rates zero).
+    wall_x_min_m, wall_x_max_m, wall_y_min_m, wall_y_max_m : float
+        Tank walls in the nav frame, m (defaults: the paper's tank, walls at
+        X = -3.04 / 2.96, Y = -3 / 3). ``tools/mission.py`` passes the
+        scenario's.
+    guide_surge_max_m_s, guide_sway_max_m_s : float
+        Body-frame speed ellipse of the trajectory, m/s. Defaults 0.30 and
+        0.12 (the saturated steady speeds of the vehicle model are about 1.0
+        and 0.16 m/s; the rear screws' force lag and the sway thrusters'
+        share in yaw leave the rest as margin).
+    guide_accel_max_m_s2 : float
+        Acceleration along the path and lateral on an arc, m/s^2. Default
+        0.03 (the sway thrusters give about 0.06 m/s^2 at full voltage).
+    guide_yaw_rate_max_rad_s, guide_yaw_accel_max_rad_s2 : float
+        Turn limits, rad/s and rad/s^2. Defaults 0.15 rad/s (under the head's
+        18 deg/s sweep, so the sector keeps up) and 0.03 rad/s^2.
+    guide_los_rate_max_rad_s : float
+        Largest turn rate of the cylinder's bearing from the head caused by
+        the translation, rad/s. Default 0.15.
+    guide_wall_com_m, guide_wall_head_m : float
+        Clearance of the centre of mass and of the sonar head from the walls
+        along the trajectory, m (relaxed to what the start or goal pose has
+        when less). Defaults 0.35 and 0.30: the envelope's 0.35 m for the
+        centre of mass; for the head, room for the model's error at the end
+        of a move (the truth ran up to 0.25 m past the estimate in tryouts).
+    guide_cyl_com_m, guide_cyl_head_m : float
+        Clearance of the centre of mass and of the sonar head from the
+        cylinder's surface, m. Defaults 0.50 and 0.40: the centre of mass
+        keeps r_cyl + 0.40 + x_s = 1.15 m from the cylinder's centre, inside
+        the envelope's 1.2 m, and the head 0.40 m from the surface at any
+        heading.
+    guide_replan_m : float
+        When the estimate is farther than this from the trajectory's
+        commanded position, the rest of the pose change is planned again from
+        the estimate, m. Default 0.5.
     log_every : int
         Invalid pings of one reason are logged for the first one and then
         every ``log_every``-th, to keep a noisy sensor from flooding the log.
@@ -233,6 +331,34 @@ class TacticalParams:
     surface_tol_m: float = 0.05
     sonar_silence_s: float = 30.0
     log_every: int = 100
+    cylinder_test: str = "range"
+    beam_width_rad: float = math.radians(1.8)
+    cyl_count_tol_lo: float = 0.5
+    cyl_count_tol_hi: float = 0.5
+    cyl_count_slack: int = 2
+    sector_tracking: str = "gyro"
+    unc_fix_m: float = 0.05
+    unc_rate_m_s: float = 0.02
+    unc_per_m: float = 0.15
+    sector_edge_pixels: int = 5
+    research_after_s: float = 12.0
+    research_width_rad: float = math.radians(180.0)
+    guidance: str = "trajectory"
+    wall_x_min_m: float = -3.04
+    wall_x_max_m: float = 2.96
+    wall_y_min_m: float = -3.0
+    wall_y_max_m: float = 3.0
+    guide_surge_max_m_s: float = 0.30
+    guide_sway_max_m_s: float = 0.12
+    guide_accel_max_m_s2: float = 0.03
+    guide_yaw_rate_max_rad_s: float = 0.15
+    guide_yaw_accel_max_rad_s2: float = 0.03
+    guide_los_rate_max_rad_s: float = 0.15
+    guide_wall_com_m: float = 0.35
+    guide_wall_head_m: float = 0.30
+    guide_cyl_com_m: float = 0.50
+    guide_cyl_head_m: float = 0.40
+    guide_replan_m: float = 0.5
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -243,22 +369,31 @@ class TacticalParams:
             elif f.type in ("bool",):
                 if not isinstance(val, bool):
                     raise TacticalParamError(f"TacticalParams.{f.name} must be a bool, got {val!r}")
+            elif f.type in ("str",):
+                if val not in CHOICES[f.name]:
+                    raise TacticalParamError(
+                        f"TacticalParams.{f.name} must be one of {CHOICES[f.name]}, got {val!r}")
             else:
                 if isinstance(val, bool) or not isinstance(val, (int, float)) or math.isnan(val):
                     raise TacticalParamError(f"TacticalParams.{f.name} must be a number, got {val!r}")
-                if f.name != "fix_gate_m" and not math.isfinite(val):
+                if f.name not in ("fix_gate_m", "research_after_s") and not math.isfinite(val):
                     raise TacticalParamError(f"TacticalParams.{f.name} must be finite, got {val!r}")
         positive = ("dr_m", "r_max_m", "r_cyl_m", "psi_sw_rad", "head_step_rad",
                     "reacquire_timeout_s", "pass_gap_rad", "pass_gap_s", "fix_gate_m", "fix_gate_window_s",
-                    "depth_tol_m", "surface_tol_m", "sonar_silence_s")
+                    "depth_tol_m", "surface_tol_m", "sonar_silence_s", "research_after_s",
+                    "research_width_rad", "guide_surge_max_m_s", "guide_sway_max_m_s",
+                    "guide_accel_max_m_s2", "guide_yaw_rate_max_rad_s", "guide_yaw_accel_max_rad_s2",
+                    "guide_los_rate_max_rad_s", "guide_replan_m")
         for name in positive:
             if getattr(self, name) <= 0:
                 raise TacticalParamError(f"TacticalParams.{name} must be > 0, got {getattr(self, name)!r}")
-        for name in ("front_margin_m", "centre_margin_m", "recentre_tol_rad"):
+        for name in ("front_margin_m", "centre_margin_m", "recentre_tol_rad", "beam_width_rad",
+                     "cyl_count_tol_hi", "unc_fix_m", "unc_rate_m_s", "unc_per_m", "guide_wall_com_m",
+                     "guide_wall_head_m", "guide_cyl_com_m", "guide_cyl_head_m"):
             if getattr(self, name) < 0:
                 raise TacticalParamError(f"TacticalParams.{name} must be >= 0, got {getattr(self, name)!r}")
         for name in ("n_min", "n_init", "n_max", "n_cyl_min", "segment_store_max", "log_every",
-                     "fix_gate_reaccept"):
+                     "fix_gate_reaccept", "sector_edge_pixels"):
             if getattr(self, name) < 1:
                 raise TacticalParamError(f"TacticalParams.{name} must be >= 1, got {getattr(self, name)!r}")
         if self.n_cyl_min > self.n_max:
@@ -267,6 +402,18 @@ class TacticalParams:
         if self.segment_store_max <= self.n_max:
             raise TacticalParamError(
                 f"TacticalParams.segment_store_max ({self.segment_store_max}) must exceed n_max ({self.n_max})")
+        if self.cyl_count_slack < 0:
+            raise TacticalParamError(f"TacticalParams.cyl_count_slack must be >= 0, got {self.cyl_count_slack!r}")
+        if not 0.0 <= self.cyl_count_tol_lo < 1.0:
+            raise TacticalParamError(
+                f"TacticalParams.cyl_count_tol_lo must be in [0, 1), got {self.cyl_count_tol_lo!r}")
+        if not (self.wall_x_min_m < 0.0 < self.wall_x_max_m and self.wall_y_min_m < 0.0 < self.wall_y_max_m):
+            raise TacticalParamError(
+                "TacticalParams.wall_*: the walls must enclose the cylinder at the origin, got X "
+                f"{self.wall_x_min_m!r}..{self.wall_x_max_m!r}, Y {self.wall_y_min_m!r}..{self.wall_y_max_m!r}")
+        if self.research_width_rad > 2 * math.pi:
+            raise TacticalParamError(
+                f"TacticalParams.research_width_rad must be <= 2 pi, got {self.research_width_rad!r}")
         if self.psi_sw_rad > 2 * math.pi:
             raise TacticalParamError(f"TacticalParams.psi_sw_rad must be <= 2 pi, got {self.psi_sw_rad!r}")
         if not -math.pi < self.init_bearing_rad <= math.pi:

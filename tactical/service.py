@@ -27,13 +27,16 @@ from __future__ import annotations
 
 import argparse
 import collections
+import json
 import math
+import os
 import time
 import tomllib
 
 from bridge.client import Client
 from bridge.service import DEFAULT_BIND, DEFER, Service
 
+from .errors import TacticalParamError
 from .navigator import TacticalNavigator
 from .params import TacticalParams
 
@@ -46,6 +49,8 @@ EXECUTION_TIMEOUT_S = 2.0
 #: between, the last estimate stands. 5 ticks = 0.5 s, half the execution
 #: level's nav watchdog (1 s).
 NAV_PERIOD_TICKS = 5
+#: File in the run folder with one JSON line per lost target.
+LOSSES_FILE = "tactical_losses.jsonl"
 
 
 class TacticalService:
@@ -53,7 +58,8 @@ class TacticalService:
 
     def __init__(self, mode: str = "lockstep", bind: str = DEFAULT_BIND,
                  heartbeat_s: float = HEARTBEAT_S, execution_timeout_s: float = EXECUTION_TIMEOUT_S,
-                 nav_period_ticks: int = NAV_PERIOD_TICKS, params: TacticalParams | None = None):
+                 nav_period_ticks: int = NAV_PERIOD_TICKS, params: TacticalParams | None = None,
+                 run_dir: str | None = None):
         if nav_period_ticks < 1:
             raise ValueError(f"nav_period_ticks must be at least 1, got {nav_period_ticks}")
         self.nav_period_ticks = nav_period_ticks
@@ -65,6 +71,8 @@ class TacticalService:
         self.execution_timeout_s = execution_timeout_s
         self.svc = Service("tactical", bind=bind)
         self.nav = TacticalNavigator(params, log=self.svc.log)
+        #: one JSON line per lost target (TacticalNavigator.losses), when a run folder is given
+        self.losses_path = os.path.join(run_dir, LOSSES_FILE) if run_dir else None
         self.execution: Client | None = None
         self.events: collections.deque = collections.deque()
         self.pending_directive = None      # Pending directive request, waiting for an event
@@ -104,6 +112,8 @@ class TacticalService:
             self._ticks_since_nav = 0
         est = self._last_est
         head, events = self.nav.on_estimate(est)
+        if self.nav.losses:
+            self._write_losses()
         head["type"] = "head_command"
         self.events.extend(events)
         self._deliver()
@@ -133,6 +143,20 @@ class TacticalService:
         st = self.nav.state()
         st["type"] = "state"
         return st
+
+    def _write_losses(self) -> None:
+        """Append the navigator's loss records to the run folder's file (one
+        JSON object a line, flushed); without a run folder they are dropped
+        (the log line was written already)."""
+        recs, self.nav.losses = self.nav.losses, []
+        if self.losses_path is None:
+            return
+        try:
+            with open(self.losses_path, "a", encoding="utf-8") as fh:
+                for r in recs:
+                    fh.write(json.dumps(r, allow_nan=False, default=str) + "\n")
+        except (OSError, ValueError) as exc:
+            self.svc.log(f"tactical: cannot write {self.losses_path}: {exc}")
 
     # -- event flow -----------------------------------------------------
     def _event(self, kind: str, detail: str = "") -> dict:
@@ -183,11 +207,26 @@ def parse_params(items: list[str]) -> dict:
         try:
             val = tomllib.loads(f"v = {value}")["v"]
         except tomllib.TOMLDecodeError:
-            raise SystemExit(f"--param {item!r}: value is not a TOML number or boolean") from None
+            raise SystemExit(f"--param {item!r}: value is not a TOML number, boolean or string") from None
         if key.endswith("_deg"):
             key, val = key[:-4] + "_rad", math.radians(float(val))
         out[key] = val
     return out
+
+
+def parse_tank(text: str) -> dict:
+    """``'-3.04,2.96,-3,3,0.5'`` (the strategic level's ``--tank``: walls
+    X_min, X_max, Y_min, Y_max in m, then the head's x_s, which the tactical
+    level reads from config/vehicle.toml instead) -> the TacticalParams wall
+    fields."""
+    parts = text.split(",")
+    try:
+        vals = [float(x) for x in parts]
+    except ValueError:
+        raise SystemExit(f"--tank {text!r}: expected X_MIN,X_MAX,Y_MIN,Y_MAX[,X_S] in m") from None
+    if len(vals) not in (4, 5) or not all(math.isfinite(v) for v in vals):
+        raise SystemExit(f"--tank {text!r}: expected X_MIN,X_MAX,Y_MIN,Y_MAX[,X_S] in m")
+    return dict(zip(("wall_x_min_m", "wall_x_max_m", "wall_y_min_m", "wall_y_max_m"), vals[:4]))
 
 
 def make_params(changes: dict) -> TacticalParams:
@@ -210,10 +249,22 @@ def main(argv=None) -> None:
     ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                     help="change a TacticalParams field (NAME_deg=V for a NAME_rad field), "
                          "e.g. psi_sw_deg=120")
+    ap.add_argument("--run-dir", default=None,
+                    help=f"run folder: each lost target is explained in {LOSSES_FILE} there")
+    ap.add_argument("--tank", default=None, metavar="X_MIN,X_MAX,Y_MIN,Y_MAX[,X_S]",
+                    help="tank walls, m (the scenario's; default the paper's tank); --param wins")
     args = ap.parse_args(argv)
+    changes = parse_tank(args.tank) if args.tank else {}
+    changes.update(parse_params(args.param))
+    if changes:
+        try:
+            params = make_params(changes)
+        except TacticalParamError as exc:
+            raise SystemExit(f"tactical parameters: {exc}") from None
+    else:
+        params = None
     ts = TacticalService(mode=args.mode, bind=args.bind, heartbeat_s=args.heartbeat_s,
-                         nav_period_ticks=args.nav_period_ticks,
-                         params=make_params(parse_params(args.param)) if args.param else None)
+                         nav_period_ticks=args.nav_period_ticks, params=params, run_dir=args.run_dir)
     ts.svc.install_signal_handlers(interrupt=True)
     ts.svc.announce()
     try:

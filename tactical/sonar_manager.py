@@ -6,10 +6,25 @@ Modes of the head:
 - ``init``: the head pings at a fixed bearing (a sector of width 0) until the
   segmentation filter has its initial average ``r_bar`` (Figure 3);
 - ``continuous``: clockwise sweep until the cylinder is identified;
-- ``sector``: after an identification, a sweep of width psi_sw about the
-  eq 21 bearing of the cylinder computed from the execution level's current
-  estimate; if no fix comes within ``reacquire_timeout_s`` the target is
-  lost and the head returns to ``continuous``.
+- ``sector``: after an identification, a sweep about the eq 21 bearing of
+  the cylinder computed from the execution level's current estimate; if no
+  fix comes within ``reacquire_timeout_s`` the target is lost and the head
+  returns to ``continuous``.
+
+Sector tracking (``TacticalParams.sector_tracking``):
+
+- ``"paper"``: width psi_sw, centre from eq 21 with the estimate's position
+  and heading as given;
+- ``"gyro"`` (default): the caller passes the heading expected at the next
+  ping (the newest ping's gyro heading plus the yaw rate times a ping
+  period) and the estimate advanced to the tick, so the sector follows the
+  cylinder while the vehicle turns; the half-width is the larger of
+  psi_sw / 2 and ``asin((u + r_cyl) / D) + sector_edge_pixels * step``, with
+  u the position uncertainty since the last fix (passed by the caller) and D
+  the predicted distance from the head to the cylinder's centre, up to a
+  full sweep when ``u + r_cyl >= D``; after ``research_after_s`` without a
+  fix, the sector is a local re-search at least ``research_width_rad`` wide
+  about the predicted bearing, until ``reacquire_timeout_s``.
 
 The manager also tells where a sweep pass ends (the head reversed, jumped,
 or the pings stopped for a while), for :meth:`Segmenter.end_pass`.
@@ -43,13 +58,17 @@ class SonarManager:
         Sector centre last commanded, body-relative, rad.
     """
 
-    __slots__ = ("p", "mode", "center_rad", "tracking", "_track_t", "_last_t", "_last_b",
-                 "_dir", "_break")
+    __slots__ = ("p", "mode", "center_rad", "width_rad", "tracking", "_track_t", "_last_t", "_last_b",
+                 "_dir", "_break", "predicted_rad", "range_m", "researching")
 
     def __init__(self, p: TacticalParams) -> None:
         self.p = p
         self.mode = "off"
         self.center_rad = 0.0
+        self.width_rad = p.psi_sw_rad
+        self.predicted_rad = 0.0     # eq 21 bearing of the last update, body-relative, rad
+        self.range_m = 0.0           # predicted head-to-cylinder-centre distance, m
+        self.researching = False
         self.tracking = False
         self._track_t = 0.0
         self._last_t: float | None = None
@@ -130,8 +149,31 @@ class SonarManager:
             self.mode = mode
             self._break = True
 
+    def sector_width(self, t_s: float, D_m: float, unc_m: float) -> float:
+        """Width of the tracking sector, rad (see the module docstring).
+
+        Parameters
+        ----------
+        t_s : float
+            Tick time, s.
+        D_m : float
+            Predicted distance from the head to the cylinder's centre, m.
+        unc_m : float
+            Position uncertainty of the estimate, m.
+        """
+        p = self.p
+        if p.sector_tracking != "gyro":
+            return p.psi_sw_rad
+        q = (unc_m + p.r_cyl_m) / D_m if D_m > 0 else 2.0
+        half = math.asin(q) + p.sector_edge_pixels * p.head_step_rad if q < 1.0 else math.pi
+        half = max(half, 0.5 * p.psi_sw_rad)
+        self.researching = t_s - self._track_t > p.research_after_s
+        if self.researching:
+            half = max(half, 0.5 * p.research_width_rad)
+        return min(2.0 * math.pi, 2.0 * half)
+
     def update(self, t_s: float, sonar_on: bool, initialised: bool, X_hat_m: float,
-               Y_hat_m: float, psi_rad: float) -> bool:
+               Y_hat_m: float, psi_rad: float, unc_m: float = 0.0) -> bool:
         """Choose the head mode for the next tick.
 
         Parameters
@@ -143,7 +185,10 @@ class SonarManager:
         initialised : bool
             The segmentation filter has its initial average.
         X_hat_m, Y_hat_m, psi_rad : float
-            Execution level's estimate and the gyro heading (eq 21).
+            Execution level's estimate and the gyro heading (eq 21); in
+            ``"gyro"`` tracking, as expected at the next ping.
+        unc_m : float
+            Position uncertainty of the estimate, m (``"gyro"`` tracking).
 
         Returns
         -------
@@ -167,11 +212,19 @@ class SonarManager:
             self._set_mode("init")
         elif self.tracking:
             psi_sd = scan_direction(X_hat_m, Y_hat_m, psi_rad, p.x_s_m, p.y_s_m)
+            c, s = math.cos(psi_rad), math.sin(psi_rad)
+            D = math.hypot(X_hat_m + c * p.x_s_m - s * p.y_s_m, Y_hat_m + s * p.x_s_m + c * p.y_s_m)
+            self.predicted_rad = psi_sd
+            self.range_m = D
+            width = self.sector_width(t_s, D, unc_m)
             if self.mode != "sector":
                 self.center_rad = psi_sd
+                self.width_rad = width
                 self._set_mode("sector")
-            elif abs(wrap_pi(psi_sd - self.center_rad)) > p.recentre_tol_rad:
+            elif (abs(wrap_pi(psi_sd - self.center_rad)) > p.recentre_tol_rad
+                  or abs(width - self.width_rad) >= p.head_step_rad):
                 self.center_rad = psi_sd
+                self.width_rad = width
         else:
             self._set_mode("continuous")
         return lost
@@ -182,7 +235,7 @@ class SonarManager:
         p = self.p
         m = self.mode
         if m == "sector":
-            return {"mode": "sector", "center": self.center_rad, "width": p.psi_sw_rad,
+            return {"mode": "sector", "center": self.center_rad, "width": self.width_rad,
                     "step": p.head_step_rad, "end": False}
         if m == "init":
             return {"mode": "sector", "center": p.init_bearing_rad, "width": 0.0,

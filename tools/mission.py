@@ -290,7 +290,8 @@ def execute_run(run_dir: str, mission_path: str, mission_name: str, tank: str, s
     listen (`bind_endpoint`).
     """
     bind = {n: ["--bind", bind_endpoint(run_dir, n, transport, mode)] for n in ("execution", "tactical", "sim")}
-    tactical_argv = [PY, "-m", "tactical.service", "--mode", mode, *bind["tactical"]]
+    tactical_argv = [PY, "-m", "tactical.service", "--mode", mode, *bind["tactical"],
+                    "--run-dir", run_dir, f"--tank={tank}"]   # the scenario's walls (TacticalParams.wall_*)
     for k, v in (tactical_params or {}).items():
         tactical_argv += ["--param", f"{k}={json.dumps(v)}"]
     launcher = Launcher(run_dir, cpus=cpus)

@@ -1,0 +1,461 @@
+"""Guidance between poses: a pose change becomes a trajectory (pure core, no I/O).
+
+The paper commands a pose as a step of the set-point; the sliding-mode law
+(eqs 8-18) then saturates, the model runs ahead of the truth, and nothing
+keeps the vehicle or its sonar head away from the cylinder and the walls.
+Here a change of the commanded pose becomes a time-parametrised trajectory
+``z_com(t)`` with its rates ``zdot_com(t)`` and accelerations
+``zddot_com(t)`` (global frame, the ``*_com`` fields of the ``nav``
+message), which the execution level feeds to the same law.
+
+A plan is a sequence of three pieces in time:
+
+1. a turn on the spot from the start heading to the travel heading;
+2. a translation along a path at the travel heading (held constant, or
+   facing the cylinder all along);
+3. a turn on the spot to the goal heading.
+
+The path is the straight line from start to goal or, when that line passes
+closer than the keep-out radius ``R_keep`` to the cylinder's centre, the
+shortest way around it: tangent, arc of radius ``R_keep``, tangent (the side
+that is shorter). ``R_keep = r_cyl + max(cyl_com_m, cyl_head_m + |r_s|)``,
+so that the head clears the cylinder by ``cyl_head_m`` at any heading.
+
+Speed along the path is a trapezoid (or triangle) in the path length with a
+cruise speed that is the least, over the path, of
+
+- the body-frame speed ellipse ``(u/u_max)^2 + (v/v_max)^2 <= 1`` (the
+  rear screws push surge harder than the lateral thrusters push sway);
+- the line-of-sight limit: the bearing of the cylinder seen from the sonar
+  head must not turn faster than ``los_rate_max`` (rad/s), so that the
+  sector sweep, re-aimed from the estimate, follows it;
+- on an arc, the lateral acceleration ``v^2 / R <= a_max``.
+
+Turns are trapezoids in the heading with ``yaw_rate_max``,
+``yaw_accel_max``; each turn goes the shorter way unless that swings the
+sonar head into a wall.
+
+Candidate plans (travel heading = goal heading, = start heading, or facing
+the cylinder; both turn directions) are sampled against the clearances
+(centre of mass and sonar head from the walls and from the cylinder surface)
+and the fastest plan that keeps them is used. A clearance that the start or
+the goal itself does not have is relaxed to what they have (a pose that the
+user put nearer a wall than the standoff is still reachable). If no
+candidate keeps the clearances, the one with the largest worst clearance is
+taken.
+
+Conventions as in :mod:`tactical.relpos`: nav frame with the cylinder at
+the origin, heading psi clockwise from X, the head at ``h(psi) (x_s, y_s)``
+from the centre of mass.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+_TWO_PI = 2.0 * math.pi
+
+
+def wrap_pi(a: float) -> float:
+    """Wrap an angle to (-pi, pi], rad."""
+    a = math.fmod(a, _TWO_PI)
+    if a <= -math.pi:
+        a += _TWO_PI
+    elif a > math.pi:
+        a -= _TWO_PI
+    return a
+
+
+@dataclass(frozen=True)
+class GuidanceLimits:
+    """Limits and geometry of the guidance (SI units, radians).
+
+    Attributes
+    ----------
+    surge_max_m_s, sway_max_m_s : float
+        Semi-axes of the body-frame speed ellipse, m/s.
+    accel_max_m_s2 : float
+        Largest acceleration along the path and on an arc (lateral), m/s^2.
+    yaw_rate_max_rad_s, yaw_accel_max_rad_s2 : float
+        Turn limits, rad/s and rad/s^2.
+    los_rate_max_rad_s : float
+        Largest turn rate of the cylinder's bearing seen from the sonar head
+        caused by the translation, rad/s.
+    walls : tuple of 4 float
+        (X_min, X_max, Y_min, Y_max) of the tank walls, m.
+    r_cyl_m : float
+        Cylinder radius, m (centre at the origin).
+    x_s_m, y_s_m : float
+        Sonar head in body coordinates, m.
+    wall_com_m, wall_head_m : float
+        Clearance from the walls of the centre of mass and of the head, m.
+    cyl_com_m, cyl_head_m : float
+        Clearance from the cylinder's surface of the centre of mass and of
+        the head, m.
+    """
+
+    surge_max_m_s: float = 0.30
+    sway_max_m_s: float = 0.12
+    accel_max_m_s2: float = 0.03
+    yaw_rate_max_rad_s: float = 0.15
+    yaw_accel_max_rad_s2: float = 0.03
+    los_rate_max_rad_s: float = 0.15
+    walls: tuple = (-3.04, 2.96, -3.0, 3.0)
+    r_cyl_m: float = 0.25
+    x_s_m: float = 0.5
+    y_s_m: float = 0.0
+    wall_com_m: float = 0.30
+    wall_head_m: float = 0.10
+    cyl_com_m: float = 0.50
+    cyl_head_m: float = 0.40
+
+    @property
+    def r_keep_m(self) -> float:
+        """Keep-out radius of the centre of mass around the cylinder's centre, m."""
+        return self.r_cyl_m + max(self.cyl_com_m, self.cyl_head_m + math.hypot(self.x_s_m, self.y_s_m))
+
+
+# ----------------------------------------------------------------------
+# one-dimensional rest-to-rest profile
+class RestToRest:
+    """Trapezoidal (or triangular) rest-to-rest profile over a distance.
+
+    Parameters
+    ----------
+    length : float
+        Distance to cover, >= 0 (m or rad).
+    v_max, a_max : float
+        Cruise rate and acceleration limits, > 0.
+
+    Attributes
+    ----------
+    duration : float
+        Time of the whole profile, s.
+    """
+
+    __slots__ = ("L", "a", "v", "t_acc", "t_cruise", "duration")
+
+    def __init__(self, length: float, v_max: float, a_max: float) -> None:
+        if not (v_max > 0 and a_max > 0) or length < 0:
+            raise ValueError(f"RestToRest: need length >= 0, v_max, a_max > 0, got {length}, {v_max}, {a_max}")
+        self.L = float(length)
+        self.a = float(a_max)
+        v = min(float(v_max), math.sqrt(self.a * self.L))
+        self.v = v
+        self.t_acc = v / self.a if v > 0 else 0.0
+        d_acc = 0.5 * self.a * self.t_acc ** 2
+        self.t_cruise = (self.L - 2 * d_acc) / v if v > 0 else 0.0
+        self.duration = 2 * self.t_acc + self.t_cruise
+
+    def at(self, t: float) -> tuple[float, float, float]:
+        """(s, sdot, sddot) at time t from the start (clamped to the ends)."""
+        if t <= 0.0 or self.L == 0.0:
+            return 0.0, 0.0, 0.0
+        a, v, ta, tc = self.a, self.v, self.t_acc, self.t_cruise
+        if t < ta:
+            return 0.5 * a * t * t, a * t, a
+        d_acc = 0.5 * a * ta * ta
+        if t < ta + tc:
+            return d_acc + v * (t - ta), v, 0.0
+        if t < self.duration:
+            r = self.duration - t
+            return self.L - 0.5 * a * r * r, a * r, -a
+        return self.L, 0.0, 0.0
+
+
+# ----------------------------------------------------------------------
+# paths
+class Path:
+    """A planar path made of lines and circular arcs about the origin.
+
+    Attributes
+    ----------
+    pieces : list
+        ``("line", (x0, y0), (x1, y1), length)`` or
+        ``("arc", R, theta0, dtheta, length)`` (dtheta signed: > 0
+        counter-clockwise in the X-Y plane, i.e. increasing atan2(Y, X)).
+    length : float
+        Total length, m.
+    """
+
+    def __init__(self, pieces: list) -> None:
+        self.pieces = [p for p in pieces if p[-1] > 1e-12]
+        self.length = sum(p[-1] for p in self.pieces)
+
+    def at(self, s: float) -> tuple[float, float, float, float, float, float]:
+        """Point at arc length s: (x, y, tx, ty, kx, ky) with the unit
+        tangent t and the curvature vector k (d^2 r / ds^2), 1/m."""
+        if not self.pieces:
+            raise ValueError("Path.at: empty path")
+        s = min(max(s, 0.0), self.length)
+        for p in self.pieces:
+            L = p[-1]
+            if s <= L or p is self.pieces[-1]:
+                return _piece_at(p, min(s, L))
+            s -= L
+        raise AssertionError("unreachable")
+
+    @property
+    def start(self) -> tuple[float, float]:
+        return self.at(0.0)[:2]
+
+    @property
+    def end(self) -> tuple[float, float]:
+        return self.at(self.length)[:2]
+
+
+def _piece_at(p, s):
+    if p[0] == "line":
+        (x0, y0), (x1, y1), L = p[1], p[2], p[3]
+        tx, ty = (x1 - x0) / L, (y1 - y0) / L
+        return x0 + tx * s, y0 + ty * s, tx, ty, 0.0, 0.0
+    _, R, th0, dth, L = p
+    sgn = 1.0 if dth > 0 else -1.0
+    th = th0 + sgn * s / R
+    c, si = math.cos(th), math.sin(th)
+    return R * c, R * si, -sgn * si, sgn * c, -c / R, -si / R
+
+
+def segment_distance_to_origin(p0, p1) -> float:
+    """Least distance from the origin to the segment p0-p1, m."""
+    x0, y0 = p0
+    dx, dy = p1[0] - x0, p1[1] - y0
+    L2 = dx * dx + dy * dy
+    if L2 == 0.0:
+        return math.hypot(x0, y0)
+    u = min(1.0, max(0.0, -(x0 * dx + y0 * dy) / L2))
+    return math.hypot(x0 + u * dx, y0 + u * dy)
+
+
+def plan_path(p0: tuple, p1: tuple, R: float) -> Path:
+    """Shortest path from p0 to p1 that stays outside the disc of radius R
+    about the origin (both points at least R from it).
+
+    Returns the straight line when it clears the disc, else tangent - arc -
+    tangent on the shorter side.
+    """
+    d0, d1 = math.hypot(*p0), math.hypot(*p1)
+    L = math.hypot(p1[0] - p0[0], p1[1] - p0[1])
+    if L < 1e-9:
+        return Path([])
+    if segment_distance_to_origin(p0, p1) >= R - 1e-9 or d0 < R or d1 < R:
+        return Path([("line", tuple(p0), tuple(p1), L)])
+    f0, f1 = math.atan2(p0[1], p0[0]), math.atan2(p1[1], p1[0])
+    a0, a1 = math.acos(min(1.0, R / d0)), math.acos(min(1.0, R / d1))
+    l0, l1 = math.sqrt(max(0.0, d0 * d0 - R * R)), math.sqrt(max(0.0, d1 * d1 - R * R))
+    best = None
+    for sgn in (1.0, -1.0):          # +1: counter-clockwise (increasing atan2)
+        th0 = f0 + sgn * a0
+        th1 = f1 - sgn * a1
+        dth = (sgn * (th1 - th0)) % _TWO_PI
+        total = l0 + R * dth + l1
+        if best is None or total < best[0]:
+            best = (total, sgn, th0, th1, dth)
+    _, sgn, th0, th1, dth = best
+    t0 = (R * math.cos(th0), R * math.sin(th0))
+    t1 = (R * math.cos(th1), R * math.sin(th1))
+    return Path([("line", tuple(p0), t0, l0), ("arc", R, th0, sgn * dth, R * dth),
+                 ("line", t1, tuple(p1), l1)])
+
+
+# ----------------------------------------------------------------------
+# trajectory
+class Trajectory:
+    """A planned pose change: turn, translate, turn.
+
+    Attributes
+    ----------
+    t0 : float
+        Start time, s.
+    duration : float
+        Length of the whole plan, s.
+    kind : str
+        Which candidate it is (``"goal_heading"``, ``"start_heading"``,
+        ``"face"``, ``"turn"``, ``"none"``).
+    min_clearance_m : float
+        Worst clearance over the plan relative to what was required, m
+        (>= 0: every clearance kept).
+    """
+
+    def __init__(self, t0, start, goal, path, psi_travel, turn1, turn2, move, kind, face):
+        self.t0 = float(t0)
+        self.start = start
+        self.goal = goal
+        self.path = path
+        self.psi_travel = psi_travel
+        self.turn1 = turn1          # (psi_from, signed angle, RestToRest)
+        self.turn2 = turn2
+        self.move = move            # RestToRest over the path length, or None
+        self.kind = kind
+        self.face = face
+        self.t1 = turn1[2].duration
+        self.t2 = self.t1 + (move.duration if move is not None else 0.0)
+        self.duration = self.t2 + turn2[2].duration
+        self.min_clearance_m = math.inf
+
+    def sample(self, t: float) -> tuple:
+        """Commanded pose, rates and accelerations at time t, s.
+
+        Returns
+        -------
+        tuple of 9 float
+            (X, Y, psi, Xdot, Ydot, psidot, Xddot, Yddot, psiddot): m, rad,
+            m/s, rad/s, m/s^2, rad/s^2; psi wrapped to (-pi, pi].
+        """
+        tau = t - self.t0
+        X0, Y0, _ = self.start
+        if tau < self.t1:
+            psi0, ang, prof = self.turn1
+            a, ad, add = prof.at(tau)
+            sg = 1.0 if ang >= 0 else -1.0
+            return (X0, Y0, wrap_pi(psi0 + sg * a), 0.0, 0.0, sg * ad, 0.0, 0.0, sg * add)
+        if tau < self.t2 and self.move is not None:
+            s, sd, sdd = self.move.at(tau - self.t1)
+            x, y, tx, ty, kx, ky = self.path.at(s)
+            Xd, Yd = tx * sd, ty * sd
+            Xdd, Ydd = tx * sdd + kx * sd * sd, ty * sdd + ky * sd * sd
+            if self.face:
+                psi, pd, pdd = facing(x, y, Xd, Yd, Xdd, Ydd)
+            else:
+                psi, pd, pdd = self.psi_travel, 0.0, 0.0
+            return (x, y, psi, Xd, Yd, pd, Xdd, Ydd, pdd)
+        X1, Y1, _ = self.goal
+        psi0, ang, prof = self.turn2
+        a, ad, add = prof.at(tau - self.t2)
+        sg = 1.0 if ang >= 0 else -1.0
+        return (X1, Y1, wrap_pi(psi0 + sg * a), 0.0, 0.0, sg * ad, 0.0, 0.0, sg * add)
+
+    def done(self, t: float) -> bool:
+        """True once the plan has ended at time t."""
+        return t - self.t0 >= self.duration
+
+
+def facing(x, y, xd, yd, xdd, ydd) -> tuple[float, float, float]:
+    """Heading that points the body x axis at the origin from (x, y), with
+    its first and second time derivatives for a point moving with
+    (xd, yd), (xdd, ydd). Returns (psi, psidot, psiddot), rad, rad/s, rad/s^2."""
+    r2 = x * x + y * y
+    psi = math.atan2(-y, -x)
+    n = x * yd - y * xd
+    dn = x * ydd - y * xdd
+    dr2 = 2.0 * (x * xd + y * yd)
+    return psi, n / r2, (dn * r2 - n * dr2) / (r2 * r2)
+
+
+def _head(lim: GuidanceLimits, X, Y, psi):
+    c, s = math.cos(psi), math.sin(psi)
+    return X + c * lim.x_s_m - s * lim.y_s_m, Y + s * lim.x_s_m + c * lim.y_s_m
+
+
+def clearances(lim: GuidanceLimits, X: float, Y: float, psi: float) -> tuple[float, float, float, float]:
+    """(CoM-wall, head-wall, CoM-cylinder surface, head-cylinder surface), m."""
+    hx, hy = _head(lim, X, Y, psi)
+    x0, x1, y0, y1 = lim.walls
+    cw = min(X - x0, x1 - X, Y - y0, y1 - Y)
+    hw = min(hx - x0, x1 - hx, hy - y0, y1 - hy)
+    return cw, hw, math.hypot(X, Y) - lim.r_cyl_m, math.hypot(hx, hy) - lim.r_cyl_m
+
+
+def _cruise_speed(lim: GuidanceLimits, path: Path, psi_travel: float, face: bool) -> float:
+    """Least allowed speed over the path (ellipse, line of sight, arc)."""
+    v = math.inf
+    n = max(2, int(path.length / 0.05) + 1)
+    for i in range(n):
+        s = path.length * i / (n - 1)
+        x, y, tx, ty, kx, ky = path.at(s)
+        psi = math.atan2(-y, -x) if face else psi_travel
+        c, si = math.cos(psi), math.sin(psi)
+        ub, vb = c * tx + si * ty, -si * tx + c * ty          # body components of the unit tangent
+        v = min(v, 1.0 / math.hypot(ub / lim.surge_max_m_s, vb / lim.sway_max_m_s))
+        hx, hy = _head(lim, x, y, psi)
+        D = math.hypot(hx, hy)
+        if D > 1e-6:
+            # bearing rate of the origin seen from a point moving at unit speed along t
+            cross = abs(hx * ty - hy * tx) / D
+            if cross > 1e-9:
+                v = min(v, lim.los_rate_max_rad_s * D / cross)
+            if face:
+                # the heading turns with the CoM's line of sight
+                rc = math.hypot(x, y)
+                cc = abs(x * ty - y * tx) / rc
+                if cc > 1e-9:
+                    v = min(v, lim.yaw_rate_max_rad_s * rc / cc)
+        k = math.hypot(kx, ky)
+        if k > 1e-9:
+            v = min(v, math.sqrt(lim.accel_max_m_s2 / k))
+    return v
+
+
+def _turn(psi_from: float, psi_to: float, lim: GuidanceLimits, long_way: bool):
+    d = wrap_pi(psi_to - psi_from)
+    if long_way and abs(d) > 1e-9:
+        d = d - math.copysign(_TWO_PI, d)
+    return (psi_from, d, RestToRest(abs(d), lim.yaw_rate_max_rad_s, lim.yaw_accel_max_rad_s2))
+
+
+def _worst(lim: GuidanceLimits, traj: Trajectory, need: tuple, dt: float = 0.2) -> float:
+    worst = math.inf
+    n = int(traj.duration / dt) + 2
+    for i in range(n):
+        t = traj.t0 + min(traj.duration, i * dt)
+        X, Y, psi = traj.sample(t)[:3]
+        cl = clearances(lim, X, Y, psi)
+        worst = min(worst, *(c - q for c, q in zip(cl, need)))
+    return worst
+
+
+def plan(t0: float, start: tuple, goal: tuple, lim: GuidanceLimits) -> Trajectory:
+    """Plan the pose change from ``start`` to ``goal`` beginning at ``t0``.
+
+    Parameters
+    ----------
+    t0 : float
+        Start time, s.
+    start, goal : tuple of 3 float
+        (X, Y, psi): m, m, rad.
+    lim : GuidanceLimits
+
+    Returns
+    -------
+    Trajectory
+        The fastest candidate that keeps the clearances (see the module
+        docstring); ``min_clearance_m`` says by how much (negative: none
+        did, and this is the one that came closest).
+    """
+    X0, Y0, p0 = start
+    X1, Y1, p1 = goal
+    cs, cg = clearances(lim, X0, Y0, p0), clearances(lim, X1, Y1, p1)
+    want = (lim.wall_com_m, lim.wall_head_m, lim.cyl_com_m, lim.cyl_head_m)
+    need = tuple(min(w, a - 1e-6, b - 1e-6) for w, a, b in zip(want, cs, cg))
+    R = min(lim.r_keep_m, math.hypot(X0, Y0) - 1e-6, math.hypot(X1, Y1) - 1e-6)
+    path = plan_path((X0, Y0), (X1, Y1), R)
+    cands = []
+    if path.length < 1e-6:
+        for lw in (False, True):
+            cands.append(Trajectory(t0, start, goal, path, p0, _turn(p0, p0, lim, False), _turn(p0, p1, lim, lw),
+                                    None, "turn", False))
+    else:
+        x_a, y_a = path.at(0.0)[:2]
+        x_b, y_b = path.at(path.length)[:2]
+        face0, face1 = math.atan2(-y_a, -x_a), math.atan2(-y_b, -x_b)
+        options = [("goal_heading", p1, p1, False), ("start_heading", p0, p0, False),
+                   ("face", face0, face1, True)]
+        for kind, h_a, h_b, face in options:
+            v = _cruise_speed(lim, path, h_a, face)
+            move = RestToRest(path.length, v, lim.accel_max_m_s2)
+            for lw1 in (False, True):
+                for lw2 in (False, True):
+                    cands.append(Trajectory(t0, start, goal, path, h_a, _turn(p0, h_a, lim, lw1),
+                                            _turn(h_b, p1, lim, lw2), move, kind, face))
+    # fastest feasible, ties to the order above (short turns first)
+    best, best_bad = None, None
+    for tr in sorted(cands, key=lambda c: c.duration):
+        w = _worst(lim, tr, need)
+        tr.min_clearance_m = w
+        if w >= -1e-6:
+            best = tr
+            break
+        if best_bad is None or w > best_bad.min_clearance_m:
+            best_bad = tr
+    return best if best is not None else best_bad
