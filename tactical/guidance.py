@@ -105,8 +105,8 @@ class GuidanceLimits:
     r_cyl_m: float = 0.25
     x_s_m: float = 0.5
     y_s_m: float = 0.0
-    wall_com_m: float = 0.30
-    wall_head_m: float = 0.10
+    wall_com_m: float = 0.35
+    wall_head_m: float = 0.30
     cyl_com_m: float = 0.50
     cyl_head_m: float = 0.40
 
@@ -358,9 +358,9 @@ def clearances(lim: GuidanceLimits, X: float, Y: float, psi: float) -> tuple[flo
 
 
 def _cruise_speed(lim: GuidanceLimits, path: Path, psi_travel: float, face: bool) -> float:
-    """Least allowed speed over the path (ellipse, line of sight, arc)."""
+    """Least allowed speed over the path (ellipse, line of sight, arc), sampled every 2 cm."""
     v = math.inf
-    n = max(2, int(path.length / 0.05) + 1)
+    n = max(2, int(path.length / 0.02) + 1)
     for i in range(n):
         s = path.length * i / (n - 1)
         x, y, tx, ty, kx, ky = path.at(s)
