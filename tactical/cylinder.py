@@ -65,6 +65,16 @@ def _edges(seg: Segment) -> tuple[float, float] | None:
     return seg.pings[first][2], seg.pings[last][2]
 
 
+def _edge_means(seg: Segment) -> tuple[float, float] | None:
+    """Mean range of the outer measured pixels on each side: the first and
+    last ``max(1, n_measured // 5)`` measured pixels (``"range"`` test)."""
+    meas = [q[2] for q, m in zip(seg.pings, seg.measured) if m]
+    if not meas:
+        return None
+    k = max(1, len(meas) // 5)
+    return sum(meas[:k]) / k, sum(meas[-k:]) / k
+
+
 def central_range(ranges: list) -> float:
     """Central range of a segment, m.
 
@@ -202,8 +212,13 @@ def classify(seg: Segment, n_cyl_min: int, n_max: int, front_margin_m: float,
         return "no_neighbour"
     if not (rc + front_margin_m < prev_r and rc + front_margin_m < next_r):
         return "behind_neighbour"
-    edges = _edges(seg)
-    if edges is None or not (rc + centre_margin_m < edges[0] and rc + centre_margin_m < edges[1]):
+    if p is not None and p.cylinder_test == "range":
+        edges = _edge_means(seg)
+        margin = centre_margin_m - p.convex_tol_m
+    else:
+        edges = _edges(seg)
+        margin = centre_margin_m
+    if edges is None or not (rc + margin < edges[0] and rc + margin < edges[1]):
         return "not_convex"
     return "cylinder"
 

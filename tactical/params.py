@@ -97,10 +97,13 @@ class TacticalParams:
     ----------
     dr_m : float
         Half-width of the segmentation error band, m (Figure 3, ``+-dr``).
-        Default 0.25 m = r_cyl: the cylinder's visible face spans less than
-        r_cyl in range (centre to grazing edge), so it stays one segment;
-        far narrower than the gap between the cylinder and the wall behind it
-        (> 1 m at every Table 1 pose).
+        Default 0.35 m: the cylinder's visible face spans less than r_cyl
+        (0.25 m) in range from its centre to a grazing edge, close to all of
+        it beyond 2 m; 0.1 m more keeps the edge pixels in the cylinder's
+        segment under 5 cm range noise (with 0.25 m a noisy edge pixel split
+        off as a one-pixel segment that then failed the front margin as the
+        cylinder's "neighbour"); still far narrower than the gap between the
+        cylinder and the wall behind it (> 2.5 m anywhere in the tank).
     r_max_m : float
         Maximum operating range, m (Figure 3): a range above it, or 0 (no
         return), is infeasible and replaced by ``r_bar``. Default 8.5 m, the
@@ -216,6 +219,11 @@ class TacticalParams:
         ``max(n_cyl_min, floor(n_exp (1 - cyl_count_tol_lo))) <= n <=
         ceil(n_exp (1 + cyl_count_tol_hi)) + cyl_count_slack``. ``"fixed"``:
         the paper's ``n_cyl_min <= n <= n_max``.
+    convex_tol_m : float
+        ``"range"`` test only: the outer pixels (mean of the outer fifth on
+        each side) may be up to this much nearer than the central range and
+        the segment still counts as convex, m. Default 0.10 m (twice the
+        noisy sonar's range noise; see tactical/cylinder.py).
     beam_width_rad : float
         Full width of the sonar beam, rad: a beam catches the cylinder over
         its angular width plus the beam width. Default 1.8 deg (ST1000).
@@ -224,7 +232,11 @@ class TacticalParams:
         pixels graze the cylinder; their ranges are the first to leave the
         segmentation band under noise). Default 0.5.
     cyl_count_tol_hi : float
-        Fraction of the expected count that may be exceeded. Default 0.5.
+        Fraction of the expected count that may be exceeded. Default 1.0:
+        translating across the line of sight at the guidance's bearing-rate
+        limit (0.15 rad/s, 0.86 deg per ping) slows the beam's sweep across
+        the cylinder by up to half, doubling the count; false alarms absorbed
+        into the segment add a few more.
     cyl_count_slack : int
         Pixels allowed beyond the upper bound (the quantisation of the head
         step: a segment can catch one more pixel at each edge). Default 2.
@@ -244,7 +256,9 @@ class TacticalParams:
         Default 0.02 m/s (drift while holding).
     unc_per_m : float
         Growth of the uncertainty per metre the estimate moved since the
-        last fix. Default 0.15 (the model's lag error during moves).
+        last fix. Default 0.08 (the estimate's error after a move of 3-4 m
+        without a fix was 0.1-0.2 m in tryouts with the execution level's
+        lag-compensated model).
     sector_edge_pixels : int
         Pixels of the segments on either side of the cylinder that the
         sector must include beyond the cylinder's predicted edges (Figure 3
@@ -304,7 +318,7 @@ class TacticalParams:
         Default 100.
     """
 
-    dr_m: float = 0.25
+    dr_m: float = 0.35
     r_max_m: float = 8.5
     n_min: int = 3
     n_init: int = 5
@@ -332,14 +346,15 @@ class TacticalParams:
     sonar_silence_s: float = 30.0
     log_every: int = 100
     cylinder_test: str = "range"
+    convex_tol_m: float = 0.10
     beam_width_rad: float = math.radians(1.8)
     cyl_count_tol_lo: float = 0.5
-    cyl_count_tol_hi: float = 0.5
+    cyl_count_tol_hi: float = 1.0
     cyl_count_slack: int = 2
     sector_tracking: str = "gyro"
     unc_fix_m: float = 0.05
     unc_rate_m_s: float = 0.02
-    unc_per_m: float = 0.15
+    unc_per_m: float = 0.08
     sector_edge_pixels: int = 5
     research_after_s: float = 12.0
     research_width_rad: float = math.radians(180.0)
@@ -387,7 +402,7 @@ class TacticalParams:
         for name in positive:
             if getattr(self, name) <= 0:
                 raise TacticalParamError(f"TacticalParams.{name} must be > 0, got {getattr(self, name)!r}")
-        for name in ("front_margin_m", "centre_margin_m", "recentre_tol_rad", "beam_width_rad",
+        for name in ("front_margin_m", "centre_margin_m", "recentre_tol_rad", "beam_width_rad", "convex_tol_m",
                      "cyl_count_tol_hi", "unc_fix_m", "unc_rate_m_s", "unc_per_m", "guide_wall_com_m",
                      "guide_wall_head_m", "guide_cyl_com_m", "guide_cyl_head_m"):
             if getattr(self, name) < 0:

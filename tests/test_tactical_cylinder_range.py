@@ -65,10 +65,10 @@ def test_apparent_width_and_bounds_closed_form():
     assert apparent_width(0.7, 0.25, STEP) == pytest.approx(2 * math.asin(0.25 / 0.7) + STEP)
     assert apparent_width(0.2, 0.25) == pytest.approx(math.pi)      # head inside the radius
     p = TacticalParams()
-    # R_c = 0.45 m: width 41.85 + 1.8 deg = 24.25 steps -> [floor(12.1), ceil(36.4) + 2]
-    assert count_bounds(0.45, STEP, p) == (12, 39)
-    # far: R_c = 3.95 m (D = 4.2 m): 6.82 + 1.8 deg = 4.79 steps -> [max(3, 2), ceil(7.19) + 2]
-    assert count_bounds(3.95, STEP, p) == (3, 10)
+    # R_c = 0.45 m: width 41.85 + 1.8 deg = 24.25 steps -> [floor(12.1), ceil(48.5) + 2]
+    assert count_bounds(0.45, STEP, p) == (12, 51)
+    # far: R_c = 3.95 m (D = 4.2 m): 6.82 + 1.8 deg = 4.79 steps -> [max(3, 2), ceil(9.58) + 2]
+    assert count_bounds(3.95, STEP, p) == (3, 12)
 
 
 def test_fixed_test_is_the_papers():
@@ -166,10 +166,10 @@ def _blob(n, r_centre, rise=0.1):
 
 def test_a_segment_whose_size_does_not_fit_its_range_is_rejected():
     p = TacticalParams()
-    # at 3.95 m a cylinder spans about 5 pixels (bounds 3..10): 13 is too many
+    # at 3.95 m a cylinder spans about 5 pixels (bounds 3..12): 13 is too many
     assert verdicts([_blob(13, 3.95)], p) == ["too_many"]
     assert verdicts([_blob(7, 3.95)], p) == ["cylinder"]
-    # at 0.45 m it spans about 24 (bounds 12..39): 7 is too few
+    # at 0.45 m it spans about 24 (bounds 12..51): 7 is too few
     assert verdicts([_blob(7, 0.45)], p) == ["too_few"]
     assert verdicts([_blob(23, 0.45)], p) == ["cylinder"]
     # the paper's fixed bounds (3..10) judge both by count alone

@@ -110,7 +110,7 @@ def test_widening_re_search_and_the_account_of_a_loss():
     rec = rec[0]
     # the loss clock runs from the tick that took the fix, after its central ping
     assert rec["t"] - rec["last_fix"]["t"] == pytest.approx(p.reacquire_timeout_s, abs=1.5)
-    assert rec["last_fix"]["t"] == pytest.approx(t_fix)
+    assert t_fix <= rec["last_fix"]["t"] <= 20.0     # a pass open at t = 20 s may still close on it
     assert math.hypot(rec["last_fix"]["X"] - 2.13, rec["last_fix"]["Y"] + 2.13) < 0.05
     widths = [s[3] for s in rec["sectors"]]
     assert max(widths) >= math.degrees(p.research_width_rad) - 0.1
