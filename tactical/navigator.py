@@ -25,7 +25,7 @@ from tactical import guidance
 from tactical.cylinder import central_range, classify
 from tactical.errors import TacticalInputError
 from tactical.params import TacticalParams
-from tactical.relpos import segment_centre, vehicle_position, wrap_pi
+from tactical.relpos import fit_position, segment_centre, vehicle_position, wrap_pi
 from tactical.segmentation import Segment, Segmenter
 from tactical.sonar_manager import SonarManager
 
@@ -145,7 +145,7 @@ class TacticalNavigator:
         # guidance
         self._limits = guidance_limits(self.p)
         self._traj: guidance.Trajectory | None = None
-        self.counters.update(plans=0, replans=0, losses=0)
+        self.counters.update(plans=0, replans=0, losses=0, fitted_fixes=0)
     # ------------------------------------------------------------------
     def _note(self, text: str) -> None:
         if self._log is not None:
@@ -227,6 +227,16 @@ class TacticalNavigator:
         c["cylinders"] += 1
         T, R, psi_s, psi = segment_centre(seg, p.bearing_from_edges)
         X, Y = vehicle_position(R, psi_s, psi, p.x_s_m, p.y_s_m, p.r_cyl_m)
+        if p.fix_method == "fit":
+            # every pixel of the segment (TacticalParams.fix_method), from the eq 20 fix
+            e = self._est
+            ce, se = math.cos(e["psi"]), math.sin(e["psi"])
+            u, v = (e.get("u_hat", 0.0), e.get("v_hat", 0.0)) if self._have_est else (0.0, 0.0)
+            f = fit_position(seg, T, X, Y, (ce * u - se * v, se * u + ce * v), p.x_s_m, p.y_s_m, p.r_cyl_m,
+                             p.beam_width_rad, p.fit_outlier_m)
+            if f is not None and math.hypot(f[0] - X, f[1] - Y) <= p.fit_max_shift_m:
+                X, Y = f[0], f[1]
+                c["fitted_fixes"] = c.get("fitted_fixes", 0) + 1
         if math.isfinite(p.fix_gate_m) and self._fixes and self._have_est:
             # the fix gate (TacticalParams.fix_gate_*): an implausible jump from the
             # prediction is not applied, unless enough rejected fixes agree

@@ -85,7 +85,7 @@ def _y_s_default() -> float:
 
 
 #: Allowed values of the string-valued fields of :class:`TacticalParams`.
-CHOICES = {"cylinder_test": ("range", "fixed"), "sector_tracking": ("gyro", "paper"),
+CHOICES = {"cylinder_test": ("range", "fixed"), "fix_method": ("fit", "centre"), "sector_tracking": ("gyro", "paper"),
            "guidance": ("trajectory", "step")}
 
 
@@ -224,6 +224,23 @@ class TacticalParams:
         each side) may be up to this much nearer than the central range and
         the segment still counts as convex, m. Default 0.10 m (twice the
         noisy sonar's range noise; see tactical/cylinder.py).
+    fix_method : str
+        ``"fit"`` (default): the fix of eqs 19-20 from every measured pixel
+        of the cylinder segment (tactical/relpos.py ``fit_position``: each
+        pixel's own ping time, heading and head position, moved with the
+        estimate's velocity, the range of a beam of ``beam_width_rad`` that
+        first meets the cylinder, least squares from the eq 20 fix);
+        ``"centre"``: the paper's, from the central ping's range and the
+        segment's bearing alone. On hand-built noisy pings (5 cm noise, 10 %
+        drop-outs, 5 % false ranges) the fit's median error was 2.6 cm
+        against 4.2 cm, p95 8.7 against 12.3 cm (docs/GUIDANCE.md).
+    fit_outlier_m : float
+        Pixels whose range residual exceeds this after the first step of the
+        fit are left out, m. Default 0.15 m (three times the noisy sonar's
+        range noise).
+    fit_max_shift_m : float
+        A fit farther than this from the eq 20 fix is not used (the eq 20 fix
+        is), m. Default 0.3 m.
     beam_width_rad : float
         Full width of the sonar beam, rad: a beam catches the cylinder over
         its angular width plus the beam width. Default 1.8 deg (ST1000).
@@ -347,6 +364,9 @@ class TacticalParams:
     log_every: int = 100
     cylinder_test: str = "range"
     convex_tol_m: float = 0.10
+    fix_method: str = "fit"
+    fit_outlier_m: float = 0.15
+    fit_max_shift_m: float = 0.3
     beam_width_rad: float = math.radians(1.8)
     cyl_count_tol_lo: float = 0.5
     cyl_count_tol_hi: float = 1.0
@@ -398,7 +418,7 @@ class TacticalParams:
                     "depth_tol_m", "surface_tol_m", "sonar_silence_s", "research_after_s",
                     "research_width_rad", "guide_surge_max_m_s", "guide_sway_max_m_s",
                     "guide_accel_max_m_s2", "guide_yaw_rate_max_rad_s", "guide_yaw_accel_max_rad_s2",
-                    "guide_los_rate_max_rad_s", "guide_replan_m")
+                    "guide_los_rate_max_rad_s", "guide_replan_m", "fit_outlier_m", "fit_max_shift_m")
         for name in positive:
             if getattr(self, name) <= 0:
                 raise TacticalParamError(f"TacticalParams.{name} must be > 0, got {getattr(self, name)!r}")

@@ -133,3 +133,102 @@ def segment_centre(seg: Segment, bearing_from_edges: bool = True) -> tuple[float
         mid = af + 0.5 * wrap_pi(al - af)
         b = wrap_pi(mid - psi)
     return T, R, b, psi
+
+
+def beam_first_return(hx: float, hy: float, a_rad: float, half_beam_rad: float, r_cyl_m: float) -> float | None:
+    """First return from the cylinder (at the origin) of a beam from the head.
+
+    The beam is a fan of half-width ``half_beam_rad`` about nav direction
+    ``a_rad`` from the head at (hx, hy). A ray at angle alpha from the line
+    to the cylinder's centre (distance D) meets the circle at
+    ``D cos(alpha) - sqrt(r^2 - D^2 sin^2(alpha))``, which grows with
+    |alpha|; the first return is therefore the ray of the fan nearest to
+    that line.
+
+    Returns
+    -------
+    float or None
+        The range, m, or None when no ray of the fan meets the cylinder.
+    """
+    dx, dy = -hx, -hy
+    D = math.hypot(dx, dy)
+    if D <= r_cyl_m:
+        return None
+    d = wrap_pi(a_rad - math.atan2(dy, dx))
+    if abs(d) <= half_beam_rad:
+        al = 0.0
+    else:
+        al = d - math.copysign(half_beam_rad, d)
+    s = D * math.sin(al)
+    q = r_cyl_m * r_cyl_m - s * s
+    if q < 0.0:
+        return None
+    return D * math.cos(al) - math.sqrt(q)
+
+
+def fit_position(seg: Segment, T_s: float, X0_m: float, Y0_m: float, vel: tuple[float, float],
+                 x_s_m: float, y_s_m: float, r_cyl_m: float, beam_width_rad: float,
+                 outlier_m: float = 0.15, iterations: int = 8) -> tuple[float, float, int] | None:
+    """Vehicle position at T from every measured pixel of a cylinder segment.
+
+    The geometry of eqs 19-20 applied to each pixel instead of the central
+    one: pixel i, pinged at t_i with heading psi_i along nav direction
+    ``a_i = psi_i + bearing_i``, came from the head at
+    ``P + V (t_i - T) + h(psi_i) (x_s, y_s)`` (P the position at T sought, V
+    the estimate's nav-frame velocity) and its range is the first return of
+    the beam (:func:`beam_first_return`). Gauss-Newton on the range
+    residuals, from the eq 20 fix (X0, Y0); pixels whose beam misses the
+    cylinder at the current P, or whose residual exceeds ``outlier_m`` after
+    the first step, are left out.
+
+    Returns
+    -------
+    (X_m, Y_m, n_used) or None
+        None when fewer than 3 pixels can be used or the solution does not
+        settle; the caller then keeps the eq 20 fix.
+    """
+    pix = []
+    for (t, b, r, psi), m in zip(seg.pings, seg.measured):
+        if not m:
+            continue
+        c, s = math.cos(psi), math.sin(psi)
+        ox = c * x_s_m - s * y_s_m + vel[0] * (t - T_s)
+        oy = s * x_s_m + c * y_s_m + vel[1] * (t - T_s)
+        pix.append((ox, oy, psi + b, r))
+    if len(pix) < 3:
+        return None
+    hb = 0.5 * beam_width_rad
+    X, Y = X0_m, Y0_m
+    used = 0
+    for it in range(iterations):
+        jtj00 = jtj01 = jtj11 = jtr0 = jtr1 = 0.0
+        used = 0
+        h = 1e-5
+        for ox, oy, a, r in pix:
+            rho = beam_first_return(X + ox, Y + oy, a, hb, r_cyl_m)
+            if rho is None:
+                continue
+            res = r - rho
+            if it > 0 and abs(res) > outlier_m:
+                continue
+            rx = beam_first_return(X + h + ox, Y + oy, a, hb, r_cyl_m)
+            ry = beam_first_return(X + ox, Y + h + oy, a, hb, r_cyl_m)
+            if rx is None or ry is None:
+                continue
+            gx, gy = (rx - rho) / h, (ry - rho) / h
+            jtj00 += gx * gx
+            jtj01 += gx * gy
+            jtj11 += gy * gy
+            jtr0 += gx * res
+            jtr1 += gy * res
+            used += 1
+        det = jtj00 * jtj11 - jtj01 * jtj01
+        if used < 3 or det <= 1e-12:
+            return None
+        dX = (jtj11 * jtr0 - jtj01 * jtr1) / det
+        dY = (jtj00 * jtr1 - jtj01 * jtr0) / det
+        X += dX
+        Y += dY
+        if math.hypot(dX, dY) < 1e-4:
+            return X, Y, used
+    return None

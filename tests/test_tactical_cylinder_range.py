@@ -175,3 +175,82 @@ def test_a_segment_whose_size_does_not_fit_its_range_is_rejected():
     # the paper's fixed bounds (3..10) judge both by count alone
     pf = TacticalParams(cylinder_test="fixed")
     assert verdicts([_blob(7, 0.45), _blob(23, 0.45)], pf) == ["cylinder", "too_many"]
+
+
+def test_beam_first_return_matches_a_dense_ray_fan():
+    from sim.sonar import beam_range, ray_offsets
+    from tactical.relpos import beam_first_return
+    offs = ray_offsets(STEP, 201)
+    for hx, hy, a in [(1.0, 0.3, math.pi), (-2.2, 1.4, -0.6), (0.5, -0.6, 2.3), (2.9, 2.5, -2.4)]:
+        for da in [0.0, 0.05, 0.2, 0.3, -0.25]:
+            th = math.atan2(-hy, -hx) + da
+            got = beam_first_return(hx, hy, th, 0.5 * STEP, R_CYL)
+            want = beam_range(hx, hy, th, offs, (-50, 50, -50, 50), R_CYL, 100.0)
+            if got is None:
+                assert want > 40.0            # the fan missed the cylinder: the far "walls"
+            else:
+                assert got == pytest.approx(want, abs=1e-4)
+
+
+def _noisy_pass(rng, pose, vel, noise, p):
+    """One +-35 deg pass across the cylinder from a moving vehicle, 5-ray beam."""
+    from sim.sonar import beam_range, ray_offsets
+    offs = ray_offsets(STEP, 5)
+    X, Y, psi = pose
+    seg = Segmenter.from_params(p)
+    hx, hy = X + 0.5 * math.cos(psi), Y + 0.5 * math.sin(psi)
+    for k in range(p.n_init):
+        seg.add(-1 + 0.1 * k, 0.0, beam_range(hx, hy, psi, offs, WALLS, R_CYL, 10.0), psi)
+    seg.end_pass()
+    b0 = wrap_pi(math.atan2(-hy, -hx) - psi) - math.radians(35) + rng.uniform(0.0, STEP)
+    segs = []
+    for k in range(40):
+        t = 0.1 * k
+        Xk, Yk = X + vel[0] * (t - 2.0), Y + vel[1] * (t - 2.0)
+        hx, hy = Xk + 0.5 * math.cos(psi), Yk + 0.5 * math.sin(psi)
+        b = wrap_pi(b0 + k * STEP)
+        r = beam_range(hx, hy, psi + b, offs, WALLS, R_CYL, 10.0)
+        if noise:
+            u = rng.random()
+            r = 0.0 if u < 0.10 else rng.uniform(0.0, 10.0) if u < 0.15 else r + rng.gauss(0.0, noise)
+        s = seg.add(t, b, r, psi)
+        if s is not None:
+            segs.append(s)
+    s = seg.end_pass()
+    if s is not None:
+        segs.append(s)
+    return [s for s in segs if verdicts([s], p) == ["cylinder"]]
+
+
+@pytest.mark.parametrize("noise", [0.0, 0.05])
+def test_the_fit_of_every_pixel_beats_the_central_ping(noise):
+    """Fixes from a moving vehicle (0.2, 0.1 m/s) over the envelope: the
+    least-squares fit of every pixel (fix_method = "fit") against the
+    paper's central ping (eqs 19-20), on the same hand-built passes."""
+    import random
+    from tactical.relpos import fit_position
+    p = TacticalParams()
+    rng = random.Random(7)
+    vel = (0.2, 0.1)
+    e_c, e_f = [], []
+    while len(e_c) < 120:
+        X, Y = rng.uniform(-2.6, 2.6), rng.uniform(-2.6, 2.6)
+        if math.hypot(X, Y) < 1.2:
+            continue
+        psi = rng.uniform(-math.pi, math.pi)
+        for s in _noisy_pass(rng, (X, Y, psi), vel, noise, p):
+            T, R, ps, pT = segment_centre(s, True)
+            Xc, Yc = vehicle_position(R, ps, pT, p.x_s_m, p.y_s_m, p.r_cyl_m)
+            Xt, Yt = X + vel[0] * (T - 2.0), Y + vel[1] * (T - 2.0)
+            if math.hypot(Xc - Xt, Yc - Yt) > 1.0:
+                continue                     # a false cylinder: the fix gate's business
+            f = fit_position(s, T, Xc, Yc, vel, p.x_s_m, p.y_s_m, p.r_cyl_m, p.beam_width_rad)
+            e_c.append(math.hypot(Xc - Xt, Yc - Yt))
+            e_f.append(math.hypot(f[0] - Xt, f[1] - Yt) if f else e_c[-1])
+    e_c.sort()
+    e_f.sort()
+    med = lambda e: e[len(e) // 2]          # noqa: E731
+    if noise == 0.0:
+        assert e_f[-1] < 1e-3 and med(e_c) > 0.005      # exact without noise; the central ping is not
+    else:
+        assert med(e_f) < 0.8 * med(e_c) and e_f[int(0.95 * len(e_f))] < e_c[int(0.95 * len(e_c))]

@@ -167,6 +167,6 @@ def test_paper_mode_names_tactical_fields_and_switches_the_additions_off():
     with open(os.path.join(root, "config", "paper_mode.toml"), "rb") as fh:
         tac = tomllib.load(fh)["tactical"]
     p = TacticalParams(**tac)
-    assert (p.cylinder_test, p.sector_tracking, p.guidance) == ("fixed", "paper", "step")
+    assert (p.cylinder_test, p.sector_tracking, p.guidance, p.fix_method) == ("fixed", "paper", "step", "centre")
     with pytest.raises(ValueError, match="guidance"):
         TacticalParams(guidance="spline")
