@@ -83,6 +83,11 @@ class TacticalNavigator:
         the fix gate), ``not_cylinder`` (dict Figure 4 reason -> count),
         ``plans`` and ``replans`` (trajectories planned, and planned again
         because the estimate left the trajectory), ``losses``.
+    plans : list of dict
+        One record per planned trajectory (the service writes and clears
+        them): ``t``, ``goal`` and ``start`` (X, Y, psi: m, m, rad),
+        ``kind``, ``duration_s``, ``path_m``, ``clearance_margin_m``,
+        ``replan``.
     losses : list of dict
         One record per lost target, appended when it happens (the service
         writes and clears them): ``t``, ``last_fix`` (t, X, Y or None),
@@ -142,10 +147,11 @@ class TacticalNavigator:
         self._sector_log: list = []
         self._pings_since_fix = 0
         self.losses: list = []
+        self.plans: list = []
         # guidance
         self._limits = guidance_limits(self.p)
         self._traj: guidance.Trajectory | None = None
-        self.counters.update(plans=0, replans=0, losses=0, fitted_fixes=0)
+        self.counters.update(plans=0, replans=0, losses=0, fitted_fixes=0, outside_fixes=0)
     # ------------------------------------------------------------------
     def _note(self, text: str) -> None:
         if self._log is not None:
@@ -237,6 +243,11 @@ class TacticalNavigator:
             if f is not None and math.hypot(f[0] - X, f[1] - Y) <= p.fit_max_shift_m:
                 X, Y = f[0], f[1]
                 c["fitted_fixes"] = c.get("fitted_fixes", 0) + 1
+        if p.fix_in_tank and not (p.wall_x_min_m < X < p.wall_x_max_m and p.wall_y_min_m < Y < p.wall_y_max_m):
+            # a fix outside the walls is impossible (TacticalParams.fix_in_tank)
+            c["outside_fixes"] = c.get("outside_fixes", 0) + 1
+            self._note(f"tactical: fix at T={T:.2f} s outside the tank ({X:.2f}, {Y:.2f}), not used")
+            return
         if math.isfinite(p.fix_gate_m) and self._fixes and self._have_est:
             # the fix gate (TacticalParams.fix_gate_*): an implausible jump from the
             # prediction is not applied, unless enough rejected fixes agree
@@ -398,6 +409,7 @@ class TacticalNavigator:
         if tr is None or tr.goal != goal:
             tr = guidance.plan(t, start, goal, self._limits)
             self.counters["plans"] += 1
+            self._plan_record(t, start, tr, False)
             self._note(f"tactical: t={t:.1f} s planned {tr.kind} from ({start[0]:.2f}, {start[1]:.2f}, "
                        f"{math.degrees(start[2]):.0f} deg) to ({goal[0]:.2f}, {goal[1]:.2f}, "
                        f"{math.degrees(goal[2]):.0f} deg): {tr.duration:.1f} s, path {tr.path.length:.2f} m, "
@@ -408,10 +420,17 @@ class TacticalNavigator:
             if off > p.guide_replan_m:
                 tr = guidance.plan(t, start, goal, self._limits)
                 self.counters["replans"] += 1
+                self._plan_record(t, start, tr, True)
                 self._note(f"tactical: t={t:.1f} s estimate {off:.2f} m off the trajectory; planned again "
                            f"({tr.kind}, {tr.duration:.1f} s)")
         self._traj = tr
         return tr.sample(t)
+
+    def _plan_record(self, t: float, start: tuple, tr: guidance.Trajectory, replan: bool) -> None:
+        self.plans.append({"t": t, "goal": list(tr.goal), "start": list(start), "kind": tr.kind,
+                           "duration_s": tr.duration, "path_m": tr.path.length,
+                           "clearance_margin_m": (tr.min_clearance_m if math.isfinite(tr.min_clearance_m)
+                                                  else None), "replan": replan})
 
     def _loss_record(self, t: float, pose: tuple) -> dict:
         man = self.manager

@@ -224,6 +224,10 @@ class TacticalParams:
         each side) may be up to this much nearer than the central range and
         the segment still counts as convex, m. Default 0.10 m (twice the
         noisy sonar's range noise; see tactical/cylinder.py).
+    fix_in_tank : bool
+        True (default): a fix whose position lies outside the tank walls
+        (``wall_*``) is not used (counted in ``outside_fixes``); False: the
+        paper's, every identified cylinder is a fix.
     fix_method : str
         ``"fit"`` (default): the fix of eqs 19-20 from every measured pixel
         of the cylinder segment (tactical/relpos.py ``fit_position``: each
@@ -365,6 +369,7 @@ class TacticalParams:
     cylinder_test: str = "range"
     convex_tol_m: float = 0.10
     fix_method: str = "fit"
+    fix_in_tank: bool = True
     fit_outlier_m: float = 0.15
     fit_max_shift_m: float = 0.3
     beam_width_rad: float = math.radians(1.8)

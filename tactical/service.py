@@ -51,6 +51,11 @@ EXECUTION_TIMEOUT_S = 2.0
 NAV_PERIOD_TICKS = 5
 #: File in the run folder with one JSON line per lost target.
 LOSSES_FILE = "tactical_losses.jsonl"
+#: File in the run folder with one JSON line per planned trajectory (its goal, start, kind, duration).
+PLANS_FILE = "tactical_plans.jsonl"
+#: Environment variable with TacticalParams changes, ``NAME=VALUE`` separated by spaces (as
+#: ``--param``; the command line wins), for tools that start runs through tools/mission.py.
+PARAMS_ENV = "PHOENIX_TACTICAL_PARAMS"
 
 
 class TacticalService:
@@ -73,6 +78,8 @@ class TacticalService:
         self.nav = TacticalNavigator(params, log=self.svc.log)
         #: one JSON line per lost target (TacticalNavigator.losses), when a run folder is given
         self.losses_path = os.path.join(run_dir, LOSSES_FILE) if run_dir else None
+        #: one JSON line per planned trajectory (TacticalNavigator.plans)
+        self.plans_path = os.path.join(run_dir, PLANS_FILE) if run_dir else None
         self.execution: Client | None = None
         self.events: collections.deque = collections.deque()
         self.pending_directive = None      # Pending directive request, waiting for an event
@@ -112,7 +119,7 @@ class TacticalService:
             self._ticks_since_nav = 0
         est = self._last_est
         head, events = self.nav.on_estimate(est)
-        if self.nav.losses:
+        if self.nav.losses or self.nav.plans:
             self._write_losses()
         head["type"] = "head_command"
         self.events.extend(events)
@@ -145,18 +152,25 @@ class TacticalService:
         return st
 
     def _write_losses(self) -> None:
-        """Append the navigator's loss records to the run folder's file (one
-        JSON object a line, flushed); without a run folder they are dropped
-        (the log line was written already)."""
-        recs, self.nav.losses = self.nav.losses, []
+        """Append the navigator's loss and plan records to the run folder's
+        files (one JSON object a line; the phase in force added to each
+        plan); without a run folder they are dropped (the log lines were
+        written already)."""
+        losses, self.nav.losses = self.nav.losses, []
+        plans, self.nav.plans = self.nav.plans, []
         if self.losses_path is None:
             return
-        try:
-            with open(self.losses_path, "a", encoding="utf-8") as fh:
-                for r in recs:
-                    fh.write(json.dumps(r, allow_nan=False, default=str) + "\n")
-        except (OSError, ValueError) as exc:
-            self.svc.log(f"tactical: cannot write {self.losses_path}: {exc}")
+        for r in plans:
+            r["phase"] = self.phase
+        for path, recs in ((self.losses_path, losses), (self.plans_path, plans)):
+            if not recs:
+                continue
+            try:
+                with open(path, "a", encoding="utf-8") as fh:
+                    for r in recs:
+                        fh.write(json.dumps(r, default=str) + "\n")
+            except (OSError, ValueError) as exc:
+                self.svc.log(f"tactical: cannot write {path}: {exc}")
 
     # -- event flow -----------------------------------------------------
     def _event(self, kind: str, detail: str = "") -> dict:
@@ -255,6 +269,7 @@ def main(argv=None) -> None:
                     help="tank walls, m (the scenario's; default the paper's tank); --param wins")
     args = ap.parse_args(argv)
     changes = parse_tank(args.tank) if args.tank else {}
+    changes.update(parse_params(os.environ.get(PARAMS_ENV, "").split()))
     changes.update(parse_params(args.param))
     if changes:
         try:

@@ -167,6 +167,7 @@ def test_paper_mode_names_tactical_fields_and_switches_the_additions_off():
     with open(os.path.join(root, "config", "paper_mode.toml"), "rb") as fh:
         tac = tomllib.load(fh)["tactical"]
     p = TacticalParams(**tac)
-    assert (p.cylinder_test, p.sector_tracking, p.guidance, p.fix_method) == ("fixed", "paper", "step", "centre")
+    assert (p.cylinder_test, p.sector_tracking, p.guidance, p.fix_method, p.fix_in_tank) == (
+        "fixed", "paper", "step", "centre", False)
     with pytest.raises(ValueError, match="guidance"):
         TacticalParams(guidance="spline")

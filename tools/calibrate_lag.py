@@ -86,6 +86,10 @@ def run_mission(runs_dir: str, seed: int, scenario: str, overrides: dict, timeou
     env = dict(os.environ)
     env["PYTHONPATH"] = ROOT + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     env.pop("PHOENIX_EXECUTION_PARAMS", None)
+    # finding (a) is about the paper's method: set-point steps, Figure 4's fixed count, eq 21 as printed,
+    # the central-ping fix (config/paper_mode.toml [tactical]), with the segmentation band it was calibrated on
+    env["PHOENIX_TACTICAL_PARAMS"] = ('guidance="step" cylinder_test="fixed" sector_tracking="paper" '
+                                      'fix_method="centre" dr_m=0.25')
     if execution:
         env["PHOENIX_EXECUTION_PARAMS"] = " ".join(f"{k}={v}" for k, v in execution.items())
     res = subprocess.run(argv, cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout_s)

@@ -68,8 +68,13 @@ def event_name(e: dict) -> str:
     return e.get("event") or e.get("kind") or ""
 
 
-def phases_from_events(events: list[dict], telemetry: list[dict]) -> list[dict]:
-    """One entry per phase visit: name, outcome, t_start, t_end, pose errors."""
+def phases_from_events(events: list[dict], telemetry: list[dict], goals: list | None = None) -> list[dict]:
+    """One entry per phase visit: name, outcome, t_start, t_end, pose errors.
+
+    ``goals``: (t, X, Y, psi) of the tactical level's trajectories
+    (``tactical_plans.jsonl``); when the guidance moved the set-point, a
+    hold phase's pose and final error are those of the goal in force at its
+    end, not of the moving set-point in the telemetry."""
     phases = []
     current = None
     for e in events:
@@ -95,7 +100,24 @@ def phases_from_events(events: list[dict], telemetry: list[dict]) -> list[dict]:
             p["final_error_m"] = math.hypot(r["X_com"] - r["X"], r["Y_com"] - r["Y"])
             p["final_error_rad"] = abs(wrap_pi(r["psi_com"] - r["psi"]))
             p["pose"] = [r["X_com"], r["Y_com"], r["psi_com"]]
+            g = [q for q in (goals or ()) if q[0] <= p["t_end"] + 1e-9]
+            if g:
+                gx, gy, gpsi = g[-1][1:]
+                p["final_error_m"] = math.hypot(gx - r["X"], gy - r["Y"])
+                p["final_error_rad"] = abs(wrap_pi(gpsi - r["psi"]))
+                p["pose"] = [gx, gy, gpsi]
     return phases
+
+
+def read_goals(run_dir: str) -> list:
+    """(t, X, Y, psi) of each trajectory in ``tactical_plans.jsonl`` (empty without one)."""
+    path = os.path.join(run_dir, "tactical_plans.jsonl")
+    out = []
+    if os.path.exists(path):
+        for rec in read_events(path):
+            if isinstance(rec.get("goal"), list) and len(rec["goal"]) == 3:
+                out.append((float(rec["t"]), *map(float, rec["goal"])))
+    return out
 
 
 def fix_statistics(fixes: list[dict]) -> dict:
@@ -146,7 +168,7 @@ def write_summary(run_dir: str, *, mission: str, scenario: str, seed: int, mode:
         "sim_time_s": sim_time_s, "wall_time_s": wall_time_s,
         "loop_wall_time_s": loop_wall_time_s,
         "rtf": sim_time_s / loop_wall_time_s if loop_wall_time_s > 0 else 0.0,
-        "phases": phases_from_events(events, telemetry),
+        "phases": phases_from_events(events, telemetry, read_goals(run_dir)),
         "fix_count": stats["fix_count"], "max_fix_gap_s": stats["max_fix_gap_s"],
         "fixes": stats["fixes"],
         "exit_codes": exit_codes or {},
