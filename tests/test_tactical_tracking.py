@@ -171,3 +171,30 @@ def test_paper_mode_names_tactical_fields_and_switches_the_additions_off():
         "fixed", "paper", "step", "centre", False)
     with pytest.raises(ValueError, match="guidance"):
         TacticalParams(guidance="spline")
+
+
+def test_plans_are_written_and_the_report_takes_the_goal_not_the_moving_set_point(tmp_path):
+    from tactical.service import PLANS_FILE, TacticalService
+    from tools.report import phases_from_events, read_goals
+    ts = TacticalService(run_dir=str(tmp_path))
+    try:
+        ts.phase = "pose1"
+        ts.nav.plans.append({"t": 16.0, "goal": [2.13, -2.13, 0.0], "start": [-2.0, -2.0, 0.0], "kind": "x",
+                             "duration_s": 20.0, "path_m": 4.1, "clearance_margin_m": 0.2, "replan": False})
+        ts._write_losses()
+    finally:
+        ts.close()
+        ts.svc.close()
+    rec = json.loads((tmp_path / PLANS_FILE).read_text())
+    assert rec["phase"] == "pose1" and rec["goal"] == [2.13, -2.13, 0.0]
+    goals = read_goals(str(tmp_path))
+    assert goals == [(16.0, 2.13, -2.13, 0.0)]
+    events = [{"event": "phase_enter", "phase": "pose1", "t": 15.0},
+              {"event": "phase_exit", "phase": "pose1", "outcome": "reached", "t": 30.0}]
+    # the phase ended with the trajectory's set-point still 2 cm short of the goal
+    row = {"t": 30.0, "phase": "pose1", "mode": "hold", "X": 2.12, "Y": -2.13, "psi": 0.01,
+           "X_com": 2.11, "Y_com": -2.13, "psi_com": 0.0}
+    p = phases_from_events(events, [row], goals)[0]
+    assert p["pose"] == [2.13, -2.13, 0.0]
+    assert p["final_error_m"] == pytest.approx(0.01) and p["final_error_rad"] == pytest.approx(0.01)
+    assert phases_from_events(events, [row])[0]["pose"] == [2.11, -2.13, 0.0]   # without plans: as before
