@@ -254,7 +254,10 @@ class TacticalNavigator:
             e = self._est
             d = math.hypot(X - e["X_hat"], Y - e["Y_hat"])
             recent = T - self._fixes[-1][0] <= p.fix_gate_window_s
-            if d > p.fix_gate_m and recent:
+            # the gate narrows with the estimate's uncertainty since the last fix
+            # (TacticalParams.fix_gate_min_m, fix_gate_sigmas)
+            gate = min(p.fix_gate_m, p.fix_gate_min_m + p.fix_gate_sigmas * self._unc_m)
+            if d > gate and recent:
                 agree = [q for q in self._gate_rejected if math.hypot(q[0] - X, q[1] - Y) <= p.fix_gate_m]
                 if len(agree) + 1 >= p.fix_gate_reaccept:
                     c["reaccepted_fixes"] += 1

@@ -186,6 +186,16 @@ class TacticalParams:
         (paper_tank, open screws) and 1.2 m (noisy sonar after a long
         re-search). ``inf`` switches the gate off (the paper trusts every
         identified cylinder).
+    fix_gate_min_m, fix_gate_sigmas : float
+        The gate is ``min(fix_gate_m, fix_gate_min_m + fix_gate_sigmas *
+        u)``, with u the position uncertainty since the last fix (``unc_*``),
+        m and a pure number. Defaults 0.3 m and 3: one fix interval (4 s)
+        after a fix with the vehicle still (u about 0.13 m) the gate is
+        0.7 m; after 25 s and 3 m moved (u about 0.8 m) the 1.5 m gate is
+        back. On noisy_sonar a wall
+        piece taken for the cylinder 1 s after a good fix put the estimate
+        1.4 m off, inside the 1.5 m gate, which then refused the true
+        cylinder. ``fix_gate_sigmas = inf`` gives the fixed gate.
     fix_gate_window_s : float
         The gate applies only while the last accepted fix is at most this
         old, s: after a longer gap the estimate itself is doubtful. Default
@@ -360,6 +370,8 @@ class TacticalParams:
     pass_gap_s: float = 0.5
     segment_store_max: int = 400
     fix_gate_m: float = 1.5
+    fix_gate_min_m: float = 0.3
+    fix_gate_sigmas: float = 3.0
     fix_gate_window_s: float = 30.0
     fix_gate_reaccept: int = 3
     depth_tol_m: float = 0.05
@@ -416,14 +428,15 @@ class TacticalParams:
             else:
                 if isinstance(val, bool) or not isinstance(val, (int, float)) or math.isnan(val):
                     raise TacticalParamError(f"TacticalParams.{f.name} must be a number, got {val!r}")
-                if f.name not in ("fix_gate_m", "research_after_s") and not math.isfinite(val):
+                if f.name not in ("fix_gate_m", "research_after_s", "fix_gate_sigmas") and not math.isfinite(val):
                     raise TacticalParamError(f"TacticalParams.{f.name} must be finite, got {val!r}")
         positive = ("dr_m", "r_max_m", "r_cyl_m", "psi_sw_rad", "head_step_rad",
                     "reacquire_timeout_s", "pass_gap_rad", "pass_gap_s", "fix_gate_m", "fix_gate_window_s",
                     "depth_tol_m", "surface_tol_m", "sonar_silence_s", "research_after_s",
                     "research_width_rad", "guide_surge_max_m_s", "guide_sway_max_m_s",
                     "guide_accel_max_m_s2", "guide_yaw_rate_max_rad_s", "guide_yaw_accel_max_rad_s2",
-                    "guide_los_rate_max_rad_s", "guide_replan_m", "fit_outlier_m", "fit_max_shift_m")
+                    "guide_los_rate_max_rad_s", "guide_replan_m", "fit_outlier_m", "fit_max_shift_m",
+                    "fix_gate_min_m", "fix_gate_sigmas")
         for name in positive:
             if getattr(self, name) <= 0:
                 raise TacticalParamError(f"TacticalParams.{name} must be > 0, got {getattr(self, name)!r}")

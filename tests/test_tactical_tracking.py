@@ -198,3 +198,26 @@ def test_plans_are_written_and_the_report_takes_the_goal_not_the_moving_set_poin
     assert p["pose"] == [2.13, -2.13, 0.0]
     assert p["final_error_m"] == pytest.approx(0.01) and p["final_error_rad"] == pytest.approx(0.01)
     assert phases_from_events(events, [row])[0]["pose"] == [2.11, -2.13, 0.0]   # without plans: as before
+
+
+def test_the_fix_gate_narrows_with_the_uncertainty():
+    """An estimate 0.9 m off the truth, the vehicle still: a few seconds after
+    a fix (u = 0.05 + 0.02 t, about 0.15 m) the gate is 0.3 + 3 u, about
+    0.75 m, so the (true) fix is refused; with the fixed 1.5 m gate
+    (fix_gate_sigmas = inf) it is taken."""
+    import sys
+    import os
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from test_tactical_navigator import POSE1, Head, directive as nav_directive, drive
+    for sig, want_rejected in ((3.0, True), (math.inf, False)):
+        drive.head = Head(math.radians(1.8))
+        p = TacticalParams(fix_gate_sigmas=sig)
+        nav = TacticalNavigator(p)
+        nav.on_directive(nav_directive("hold", X=2.13, Y=-2.13))
+        drive(nav, POSE1, 150)
+        assert nav.counters["fixes"] >= 1 and nav.counters["rejected_fixes"] == 0
+        off = 0.9 / math.sqrt(2.0)
+        drive(nav, POSE1, 60, t0=15.0, est_pose=(POSE1[0] - off, POSE1[1] + off, 0.0))
+        assert (nav.counters["rejected_fixes"] >= 1) == want_rejected
+        gate = p.fix_gate_min_m + p.fix_gate_sigmas * nav._unc_m
+        assert (gate < 0.9) == want_rejected
