@@ -213,6 +213,9 @@ def classify(seg: Segment, n_cyl_min: int, n_max: int, front_margin_m: float,
     if not (rc + front_margin_m < prev_r and rc + front_margin_m < next_r):
         return "behind_neighbour"
     if p is not None and p.cylinder_test == "range":
+        meas = [q[2] for q, m in zip(pings, seg.measured) if m]
+        if len(meas) >= 4 and min(meas) in (meas[0], meas[-1]):
+            return "not_convex"          # nearest at an end: part of one (cut by a pass end) or a slope
         edges = _edge_means(seg)
         margin = centre_margin_m - p.convex_tol_m
     else:

@@ -240,15 +240,15 @@ class TacticalNavigator:
             u, v = (e.get("u_hat", 0.0), e.get("v_hat", 0.0)) if self._have_est else (0.0, 0.0)
             f = fit_position(seg, T, X, Y, (ce * u - se * v, se * u + ce * v), p.x_s_m, p.y_s_m, p.r_cyl_m,
                              p.beam_width_rad, p.fit_outlier_m)
-            if f is None or math.hypot(f[0] - X, f[1] - Y) > p.fit_max_shift_m:
-                # the pixels are not a cylinder seen from about the eq 20 fix (e.g. half
-                # of one, cut by the end of a pass): no fix from this segment
+            if f is not None and math.hypot(f[0] - X, f[1] - Y) > p.fit_max_shift_m:
+                # the pixels are not a cylinder seen from about the eq 20 fix: no fix
                 c["unfit_fixes"] += 1
-                self._note(f"tactical: cylinder at T={T:.2f} s not used: its pixels do not fit one "
-                           + ("" if f is None else f"({math.hypot(f[0] - X, f[1] - Y):.2f} m from eq 20)"))
+                self._note(f"tactical: cylinder at T={T:.2f} s not used: its pixels fit one "
+                           f"{math.hypot(f[0] - X, f[1] - Y):.2f} m from its eq 20 fix")
                 return
-            X, Y = f[0], f[1]
-            c["fitted_fixes"] += 1
+            if f is not None:            # else (too few pixels fit) the eq 20 fix stands
+                X, Y = f[0], f[1]
+                c["fitted_fixes"] += 1
         if p.fix_in_tank and not (p.wall_x_min_m < X < p.wall_x_max_m and p.wall_y_min_m < Y < p.wall_y_max_m):
             # a fix outside the walls is impossible (TacticalParams.fix_in_tank)
             c["outside_fixes"] = c.get("outside_fixes", 0) + 1

@@ -253,11 +253,10 @@ class TacticalParams:
         fit are left out, m. Default 0.15 m (three times the noisy sonar's
         range noise).
     fit_max_shift_m : float
-        A segment whose fit does not settle, or settles farther than this
-        from its eq 20 fix, gives no fix at all, m: its pixels are not a
-        cylinder seen from there (on paper_tank, half a cylinder cut by the
-        end of a pass passed Figure 4 and its eq 20 fix was 17 cm off).
-        Default 0.3 m.
+        A segment whose fit settles farther than this from its eq 20 fix
+        gives no fix at all, m: its pixels are not a cylinder seen from
+        there. A fit that does not settle (too few pixels meet the modelled
+        beam) leaves the eq 20 fix. Default 0.3 m.
     beam_width_rad : float
         Full width of the sonar beam, rad: a beam catches the cylinder over
         its angular width plus the beam width. Default 1.8 deg (ST1000).

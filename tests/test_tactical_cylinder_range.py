@@ -254,3 +254,23 @@ def test_the_fit_of_every_pixel_beats_the_central_ping(noise):
         assert e_f[-1] < 1e-3 and med(e_c) > 0.005      # exact without noise; the central ping is not
     else:
         assert med(e_f) < 0.8 * med(e_c) and e_f[int(0.95 * len(e_f))] < e_c[int(0.95 * len(e_c))]
+
+
+def test_half_a_cylinder_is_not_a_cylinder():
+    """The second half of a cylinder at 2.2 m, from its nearest pixel to its
+    edge (a pass that ended in the middle of it): four pixels, the nearest at
+    an end. The count fits (3..17 at that range) but its bearing would be off
+    by a quarter of its width."""
+    p = TacticalParams()
+    X, Y, psi = 2.45, 0.0, math.pi
+    sx, sy = X + 0.5 * math.cos(psi), 0.0
+    from tactical.segmentation import Segment
+    seg = Segment()
+    for k in range(4):
+        a = math.pi + STEP * k                # from the centre line outwards
+        seg.pings.append((0.1 * k, wrap_pi(a - psi), ray_range(sx, sy, a, WALLS, R_CYL), psi))
+        seg.measured.append(True)
+    seg.n = 4
+    seg.prev_r_m = seg.next_r_m = 5.0
+    assert seg.ranges[0] == min(seg.ranges)
+    assert verdicts([seg], p) == ["not_convex"]
