@@ -23,7 +23,14 @@ WARP     ?= 1
 CPU      ?= auto
 # how the run's services listen: auto (lockstep: ipc in the run folder) | ipc | tcp
 TRANSPORT ?= auto
-# make regress / make campaign (README.md, "Regression runs and campaigns")
+# scenario overrides, space-separated: SET="sonar.range_noise_m=0.05 tank.contacts='allowed'"
+SET      ?=
+# PAPER=1: the paper's method exactly (config/paper_mode.toml)
+PAPER    ?=
+# world, tactical and execution: services (a process each) | inproc (one process,
+# lockstep only); docs/ENGINES.md. make regress/campaign/envelope default to inproc.
+ENGINE   ?=
+# make regress / make campaign (docs/CAMPAIGNS.md)
 PATHS    ?= station_keep lost_target five_pose
 WORKERS  ?=
 SPEC     ?= campaigns/five_pose_mc.toml
@@ -32,11 +39,14 @@ ADDRESS  ?=
 N        ?= 200
 ENV_SEED ?= 2026
 SCENARIOS ?= paper_tank noisy_sonar
+# VIEW=1: serve the live web view of make mission / make console (view/README.md)
+VIEW     ?=
+RUN      ?= runs/latest
 
 export PYTHONPATH := $(CURDIR)
 export PHOENIX_ROOT := $(CURDIR)
 
-.PHONY: setup lib test test-prolog test-python mission console bench regress campaign envelope clean
+.PHONY: setup lib test test-fast test-prolog test-python test-python-fast mission console bench regress campaign envelope clean replay
 
 setup: $(STAMP) $(LIB) $(PLANT) $(SCHEMACHECK)
 
@@ -59,7 +69,13 @@ $(SCHEMACHECK): bridge/_schemacheck.c $(STAMP)
 
 lib: $(LIB) $(PLANT) $(SCHEMACHECK)
 
+# Everything: the plunit suites and every Python test (pyproject.toml
+# configures pytest: markers, per-test timeout).
 test: setup test-prolog test-python
+
+# The unit tiers: the plunit suites and the Python tests that start no
+# process (marker `process`, pyproject.toml).
+test-fast: setup test-prolog test-python-fast
 
 test-prolog: setup
 	swipl -q tests/prolog/run_all.pl
@@ -67,25 +83,36 @@ test-prolog: setup
 test-python: setup
 	$(PY) -m pytest -q tests
 
+test-python-fast: setup
+	$(PY) -m pytest -q -m "not process" tests
+
 mission: setup
 	$(PY) -m tools.mission --mission $(MISSION) --scenario $(SCENARIO) \
-	  --seed $(SEED) --mode $(MODE) --warp $(WARP) --cpu $(CPU) --transport $(TRANSPORT)
+	  --seed $(SEED) --mode $(MODE) --warp $(WARP) --cpu $(CPU) --transport $(TRANSPORT) \
+	  $(foreach s,$(SET),--set '$(s)') $(if $(filter 1 yes true,$(PAPER)),--paper) \
+	  $(if $(filter-out 0 no,$(VIEW)),--view) $(if $(ENGINE),--engine $(ENGINE))
 
 console: setup
-	$(PY) -m tools.console --scenario $(SCENARIO) --seed $(SEED) --warp $(WARP)
+	$(PY) -m tools.console --scenario $(SCENARIO) --seed $(SEED) --warp $(WARP) $(foreach s,$(SET),--set '$(s)') \
+	  $(if $(filter-out 0 no,$(VIEW)),--view)
+
+# the web view of a finished (or half-written) run folder: make replay RUN=runs/<folder>
+replay: setup
+	$(PY) -m view.server replay $(RUN)
 
 bench: setup
 	$(PY) -m tools.bench
 
 regress: setup
-	$(PY) -m tools.regress $(if $(WORKERS),--workers $(WORKERS)) $(foreach m,$(PATHS),--paths $(m))
+	$(PY) -m tools.regress $(if $(WORKERS),--workers $(WORKERS)) $(if $(ENGINE),--engine $(ENGINE)) $(foreach m,$(PATHS),--paths $(m))
 
 campaign: setup
-	$(PY) -m tools.campaign $(SPEC) $(if $(ADDRESS),--address $(ADDRESS)) $(if $(WORKERS),--workers $(WORKERS))
+	$(PY) -m tools.campaign $(SPEC) $(if $(ADDRESS),--address $(ADDRESS)) $(if $(WORKERS),--workers $(WORKERS)) \
+	  $(if $(ENGINE),--engine $(ENGINE))
 
 envelope: setup
 	$(PY) -m tools.envelope --n $(N) --seed $(ENV_SEED) $(foreach s,$(SCENARIOS),--scenario $(s)) \
-	  $(if $(WORKERS),--workers $(WORKERS))
+	  $(if $(WORKERS),--workers $(WORKERS)) $(if $(ENGINE),--engine $(ENGINE))
 
 clean:
 	rm -rf bridge/lib $(PLANT) $(SCHEMACHECK) runs .pytest_cache

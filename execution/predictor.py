@@ -29,10 +29,16 @@ Fix update (eq 22): X^(T) = (1 - K) X^-(T) + K X_v(T), same for Y, with
   white position drift of density q_p (``kf_accel_psd``, ``kf_pos_psd``):
   Q = [[(q h^3/3 + q_p h) I, q h^2/2 R], [q h^2/2 R^T, q h I]] (the drag's
   damping neglected inside Q). The fix is the measurement z = (X, Y) + n,
-  n of variance s_s^2 = ``sonar_var_m2`` per axis: S = C_pp + s_s^2 I,
+  n of variance s_s^2 = ``kf_fix_var_m2`` per axis: S = C_pp + s_s^2 I,
   K = C[:, pos] S^-1 (4 x 2), x += K (z - x_pos), C -= K S K^T. So a fix
   corrects the velocity through the position-velocity covariance that the
-  model built up since the last fix;
+  model built up since the last fix. Except at a fix that updates the
+  current estimate (the interval was quiet: the vehicle held its pose): its
+  innovation is taken as the current's, and the gain's velocity rows are
+  zero (Joseph form for C). Without that the filter's velocity absorbs a
+  steady current as a slow drift through the water, which at a standstill
+  (square-law drag nil) the fixes cannot tell apart, and the current
+  estimate learnt a third of a 0.02 m/s current;
 - ``fix_mode='reset'``: K = 1 on the position only, the paper's choice
   (eq 24, sigma_s = 0, sigma_m = inf); the velocity is untouched;
 - ``fix_mode='variance'``: K = s_m^2 / (s_m^2 + s_s^2) (eq 23), where the
@@ -206,14 +212,7 @@ def advance(vp, X, Y, u, v, om, w, t0, t1, ta, psia, kpsi, substeps,
     a1, a2, a3, a4 = lag
     w1, w2, w3, w4 = w
     o1, o2, o3, o4 = om
-
-    def f(c, s_, u, v, o1, o2, o3, o4):
-        return (c * u - s_ * v, s_ * u + c * v,
-                (ax2 * (o1 * abs(o1) + o2 * abs(o2)) - bx * u * abs(u)) / Mx,
-                (ay * (o3 * abs(o3) + o4 * abs(o4)) - by * v * abs(v)) / My,
-                a1 * (w1 - o1 * abs(o1)), a2 * (w2 - o2 * abs(o2)),
-                a3 * (w3 - o3 * abs(o3)), a4 * (w4 - o4 * abs(o4)))
-
+    # written out (this runs every tick and on every replayed tick)
     for i in range(n):
         s0 = t0 + i * h
         p1 = psia + kpsi * (s0 - ta)
@@ -222,19 +221,56 @@ def advance(vp, X, Y, u, v, om, w, t0, t1, ta, psia, kpsi, substeps,
         c1, s1 = cos(p1), sin(p1)
         c2, s2 = cos(p2), sin(p2)
         c4, s4 = cos(p4), sin(p4)
-        y = (u, v, o1, o2, o3, o4)
-        k1 = f(c1, s1, *y)
-        y2 = [y[j] + hh * k1[j + 2] for j in range(6)]
-        k2 = f(c2, s2, *y2)
-        y3 = [y[j] + hh * k2[j + 2] for j in range(6)]
-        k3 = f(c2, s2, *y3)
-        y4 = [y[j] + h * k3[j + 2] for j in range(6)]
-        k4 = f(c4, s4, *y4)
-        X += h6 * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
-        Y += h6 * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
-        u, v, o1, o2, o3, o4 = (
-            y[j] + h6 * (k1[j + 2] + 2.0 * (k2[j + 2] + k3[j + 2]) + k4[j + 2])
-            for j in range(6))
+        # stage 1
+        k1X = c1 * u - s1 * v
+        k1Y = s1 * u + c1 * v
+        k1u = (ax2 * (o1 * abs(o1) + o2 * abs(o2)) - bx * u * abs(u)) / Mx
+        k1v = (ay * (o3 * abs(o3) + o4 * abs(o4)) - by * v * abs(v)) / My
+        k11 = a1 * (w1 - o1 * abs(o1))
+        k12 = a2 * (w2 - o2 * abs(o2))
+        k13 = a3 * (w3 - o3 * abs(o3))
+        k14 = a4 * (w4 - o4 * abs(o4))
+        # stage 2
+        u2, v2 = u + hh * k1u, v + hh * k1v
+        q1, q2, q3, q4 = o1 + hh * k11, o2 + hh * k12, o3 + hh * k13, o4 + hh * k14
+        k2X = c2 * u2 - s2 * v2
+        k2Y = s2 * u2 + c2 * v2
+        k2u = (ax2 * (q1 * abs(q1) + q2 * abs(q2)) - bx * u2 * abs(u2)) / Mx
+        k2v = (ay * (q3 * abs(q3) + q4 * abs(q4)) - by * v2 * abs(v2)) / My
+        k21 = a1 * (w1 - q1 * abs(q1))
+        k22 = a2 * (w2 - q2 * abs(q2))
+        k23 = a3 * (w3 - q3 * abs(q3))
+        k24 = a4 * (w4 - q4 * abs(q4))
+        # stage 3
+        u3, v3 = u + hh * k2u, v + hh * k2v
+        q1, q2, q3, q4 = o1 + hh * k21, o2 + hh * k22, o3 + hh * k23, o4 + hh * k24
+        k3X = c2 * u3 - s2 * v3
+        k3Y = s2 * u3 + c2 * v3
+        k3u = (ax2 * (q1 * abs(q1) + q2 * abs(q2)) - bx * u3 * abs(u3)) / Mx
+        k3v = (ay * (q3 * abs(q3) + q4 * abs(q4)) - by * v3 * abs(v3)) / My
+        k31 = a1 * (w1 - q1 * abs(q1))
+        k32 = a2 * (w2 - q2 * abs(q2))
+        k33 = a3 * (w3 - q3 * abs(q3))
+        k34 = a4 * (w4 - q4 * abs(q4))
+        # stage 4
+        u4, v4 = u + h * k3u, v + h * k3v
+        q1, q2, q3, q4 = o1 + h * k31, o2 + h * k32, o3 + h * k33, o4 + h * k34
+        k4X = c4 * u4 - s4 * v4
+        k4Y = s4 * u4 + c4 * v4
+        k4u = (ax2 * (q1 * abs(q1) + q2 * abs(q2)) - bx * u4 * abs(u4)) / Mx
+        k4v = (ay * (q3 * abs(q3) + q4 * abs(q4)) - by * v4 * abs(v4)) / My
+        k41 = a1 * (w1 - q1 * abs(q1))
+        k42 = a2 * (w2 - q2 * abs(q2))
+        k43 = a3 * (w3 - q3 * abs(q3))
+        k44 = a4 * (w4 - q4 * abs(q4))
+        X += h6 * (k1X + 2.0 * (k2X + k3X) + k4X)
+        Y += h6 * (k1Y + 2.0 * (k2Y + k3Y) + k4Y)
+        u += h6 * (k1u + 2.0 * (k2u + k3u) + k4u)
+        v += h6 * (k1v + 2.0 * (k2v + k3v) + k4v)
+        o1 += h6 * (k11 + 2.0 * (k21 + k31) + k41)
+        o2 += h6 * (k12 + 2.0 * (k22 + k32) + k42)
+        o3 += h6 * (k13 + 2.0 * (k23 + k33) + k43)
+        o4 += h6 * (k14 + 2.0 * (k24 + k34) + k44)
     return X + cX * span, Y + cY * span, u, v, (o1, o2, o3, o4)
 
 
@@ -273,31 +309,50 @@ def propagate_cov(vp, C, u, v, psi, h, q, qp):
     gu = (Du - 1.0) / du if du else h
     gv = (Dv - 1.0) / dv if dv else h
     c, s = math.cos(psi), math.sin(psi)
-    F = ((1.0, 0.0, c * gu, -s * gv),
-         (0.0, 1.0, s * gu, c * gv),
-         (0.0, 0.0, Du, 0.0),
-         (0.0, 0.0, 0.0, Dv))
-    # F C
-    FC = [[sum(F[i][k] * C[4 * k + j] for k in range(4)) for j in range(4)]
-          for i in range(4)]
+    # blocks of C: A = C_pp, B = C_pv, E = C_vv; Phi = [[I, G], [0, D]]
+    a00, a01, a11 = C[0], C[1], C[5]
+    b00, b01, b10, b11 = C[2], C[3], C[6], C[7]
+    e00, e01, e11 = C[10], C[11], C[15]
+    g00, g01, g10, g11 = c * gu, -s * gv, s * gu, c * gv
+    # G E
+    ge00 = g00 * e00 + g01 * e01
+    ge01 = g00 * e01 + g01 * e11
+    ge10 = g10 * e00 + g11 * e01
+    ge11 = g10 * e01 + g11 * e11
+    # G B^T
+    gb00 = g00 * b00 + g01 * b01
+    gb01 = g00 * b10 + g01 * b11
+    gb10 = g10 * b00 + g11 * b01
+    gb11 = g10 * b10 + g11 * b11
     qpp = q * h * h * h / 3.0 + qp * h
     qpv = 0.5 * q * h * h
     qvv = q * h
-    Q = ((qpp, 0.0, qpv * c, -qpv * s),
-         (0.0, qpp, qpv * s, qpv * c),
-         (qpv * c, qpv * s, qvv, 0.0),
-         (-qpv * s, qpv * c, 0.0, qvv))
-    out = [0.0] * 16
-    for i in range(4):
-        for j in range(i, 4):
-            x = sum(FC[i][k] * F[j][k] for k in range(4)) + Q[i][j]
-            out[4 * i + j] = x
-            out[4 * j + i] = x
-    return tuple(out)
+    # C_pp' = A + G B^T + B G^T + G E G^T + Q_pp
+    p00 = a00 + 2.0 * gb00 + ge00 * g00 + ge01 * g01 + qpp
+    p01 = a01 + gb01 + gb10 + ge00 * g10 + ge01 * g11
+    p11 = a11 + 2.0 * gb11 + ge10 * g10 + ge11 * g11 + qpp
+    # C_pv' = (B + G E) D + Q_pv, Q_pv = qpv R(psi)
+    v00 = (b00 + ge00) * Du + qpv * c
+    v01 = (b01 + ge01) * Dv - qpv * s
+    v10 = (b10 + ge10) * Du + qpv * s
+    v11 = (b11 + ge11) * Dv + qpv * c
+    # C_vv' = D E D + Q_vv
+    w00 = Du * Du * e00 + qvv
+    w01 = Du * Dv * e01
+    w11 = Dv * Dv * e11 + qvv
+    return (p00, p01, v00, v01,
+            p01, p11, v10, v11,
+            v00, v10, w00, w01,
+            v01, v11, w01, w11)
 
 
-def kalman_update(x, C, z, r):
+def kalman_update(x, C, z, r, position_only=False):
     """Kalman measurement update of (X, Y, u, v) by a position fix.
+
+    ``position_only``: the gain's velocity rows are zero (the innovation is
+    not taken as a velocity error: the level's quiet intervals, where it is
+    the current estimate's, see the module doc); the covariance then takes
+    the Joseph form (I - K H) C (I - K H)^T + K r K^T, right for any gain.
 
     Parameters
     ----------
@@ -327,6 +382,23 @@ def kalman_update(x, C, z, r):
           C[4 * i] * i01 + C[4 * i + 1] * i11) for i in range(4)]
     e0 = z[0] - x[0]
     e1 = z[1] - x[1]
+    if position_only:
+        K[2] = K[3] = (0.0, 0.0)
+        xn = (x[0] + K[0][0] * e0 + K[0][1] * e1,
+              x[1] + K[1][0] * e0 + K[1][1] * e1, x[2], x[3])
+        # A = I - K H (H picks X, Y): A[i][j] = d_ij - K[i][j] for j < 2
+        A = [[(1.0 if i == j else 0.0) - (K[i][j] if j < 2 else 0.0)
+              for j in range(4)] for i in range(4)]
+        AC = [[sum(A[i][k] * C[4 * k + j] for k in range(4)) for j in range(4)]
+              for i in range(4)]
+        out = [0.0] * 16
+        for i in range(4):
+            for j in range(i, 4):
+                y = (sum(AC[i][k] * A[j][k] for k in range(4))
+                     + r * (K[i][0] * K[j][0] + K[i][1] * K[j][1]))
+                out[4 * i + j] = y
+                out[4 * j + i] = y
+        return xn, tuple(out)
     xn = tuple(x[i] + K[i][0] * e0 + K[i][1] * e1 for i in range(4))
     # C - K (H C), H C = rows 0, 1 of C
     out = [0.0] * 16
@@ -685,14 +757,18 @@ class Predictor:
         """The fix update (module doc) on a state tuple, and the current
         estimate from the innovation (see :func:`current_update`)."""
         X, Y, u, v, P, cX, cY, tf, q, o1, o2, o3, o4, C = state
+        new_c = None
         if self._cur_on and q:
             new_c = current_update(self.p, cX, cY, Xv - X, Yv - Y, T - tf)
             if new_c is not None:
                 cX, cY = new_c
                 self.current_updates += 1
         if self._mode == "kalman":
+            # an innovation that updated the current is the current's, not a
+            # velocity error: position-only gain (module doc)
             (X, Y, u, v), C = kalman_update((X, Y, u, v), C, (Xv, Yv),
-                                            self.p.sonar_var_m2)
+                                            self.p.kf_fix_var_m2,
+                                            position_only=new_c is not None)
             return (X, Y, u, v, P, cX, cY, T, True, o1, o2, o3, o4, C)
         if self._mode == "reset":
             return (Xv, Yv, u, v, P, cX, cY, T, True, o1, o2, o3, o4,

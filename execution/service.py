@@ -20,6 +20,7 @@ simulated time inside `ExecutionLevel`.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 import time
@@ -29,7 +30,7 @@ from bridge.runlog import CsvLog
 from bridge.service import DEFAULT_BIND, DEFER, Service
 
 from .level import FIX_FIELDS, ExecutionLevel
-from .params import load_params
+from .params import ExecutionParams, ParamsError, load_params
 
 #: Tolerance when comparing a nav's tick time with the last sensors time, s.
 T_EPS_S = 1e-9
@@ -44,15 +45,23 @@ FIX_COLUMNS = list(FIX_FIELDS)
 PARAMS_ENV = "PHOENIX_EXECUTION_PARAMS"
 
 
-def parse_params(items) -> dict:
-    """``['fix_mode=reset', 'model.b_x=70']`` -> load_params overrides.
+def parse_params(items: list[str]) -> dict:
+    """``['current_estimation=false', 'model.b_x=70']`` -> `load_params` overrides.
 
-    Raises
-    ------
-    SystemExit
-        An item is not NAME=VALUE (the message names it).
+    Values are TOML (numbers, ``inf``, ``true``/``false``, quoted strings); a
+    bare word is taken as a string. A plain NAME is an `ExecutionParams`
+    field (other than ``vehicle``, ``control``, ``clock_mode``), else
+    ``SystemExit`` names it; ``SECTION.KEY`` changes a key of
+    config/vehicle.toml's section (``model``, ``heave``, ``thrusters``,
+    ``control``, ``execution_model``; checked by `load_params`).
+
+    Returns
+    -------
+    dict
+        ``{'execution': {...}, SECTION: {...}}``.
     """
-    out: dict = {}
+    known = {f.name for f in dataclasses.fields(ExecutionParams)} - {"vehicle", "control", "clock_mode"}
+    out: dict = {"execution": {}}
     for item in items:
         key, sep, value = item.partition("=")
         key = key.strip()
@@ -65,9 +74,41 @@ def parse_params(items) -> dict:
         sec, dot, sub = key.partition(".")
         if dot:
             out.setdefault(sec, {})[sub] = val
+        elif key not in known:
+            raise SystemExit(f"--param {item!r}: unknown ExecutionParams field {key!r}")
         else:
-            out.setdefault("execution", {})[key] = val
+            out["execution"][key] = val
     return out
+
+
+def changed_params(params: ExecutionParams) -> dict:
+    """The execution tunables that differ from their defaults (for the log)."""
+    return {f.name: getattr(params, f.name) for f in dataclasses.fields(ExecutionParams)
+            if f.name not in ("vehicle", "control") and f.default is not dataclasses.MISSING
+            and getattr(params, f.name) != f.default}
+
+
+def _published(write, ctx, endpoint: str):
+    """``write`` (the fixes.csv log), then the same fix as a ``view_fix`` on a
+    PUB socket connected to the operator's view at ``endpoint`` (never blocks:
+    a fix the view cannot take is dropped; the log is unchanged)."""
+    import zmq
+
+    from bridge import wire
+    from bridge.schema import SchemaError, encode
+    sock = ctx.socket(zmq.PUB)
+    sock.setsockopt(zmq.LINGER, 0)
+    for ep in endpoint.split(","):
+        sock.connect(ep)
+
+    def log(row: dict) -> None:
+        write(row)
+        try:
+            wire.send(sock, encode({"type": "view_fix", "seq": 0, **{k: row[k] for k in (
+                "t_detect", "t_applied", "X_v", "Y_v")}}), wire.NOBLOCK)
+        except (zmq.Again, SchemaError):
+            pass
+    return log
 
 
 def main(argv=None) -> None:
@@ -76,17 +117,61 @@ def main(argv=None) -> None:
     ap.add_argument("--run-dir", required=True, help="run folder for fixes.csv")
     ap.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep")
     ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                    help="change an ExecutionParams field or a vehicle.toml key (section.key), "
-                         "e.g. lag_compensation=false")
+                    help="change an ExecutionParams field, value in TOML syntax, "
+                         "e.g. current_estimation=false or fix_mode='\"reset\"'")
+    ap.add_argument("--publish", default=None, metavar="ENDPOINT",
+                    help="publish each fix (view_fix) to the operator's view listening there "
+                         "(several: comma-separated)")
     args = ap.parse_args(argv)
-
-    overrides = parse_params(os.environ.get(PARAMS_ENV, "").split() + args.param)
-    # the nav watchdog runs on simulated time in lockstep and on the clock in real time
-    overrides.setdefault("execution", {})["clock_mode"] = args.mode
-    params = load_params(overrides=overrides)      # a bad parameter stops here, before any log
-    fixes = CsvLog(os.path.join(args.run_dir, "fixes.csv"), FIX_COLUMNS)
-    level = ExecutionLevel(params, fix_log=fixes.write)
     svc = Service("execution", bind=args.bind)
+    level, fixes = make_level(args.run_dir, args.mode, args.param, log=svc.log,
+                              publish=args.publish, ctx=svc.ctx)
+    idle = serve_level(svc, level, args.mode)
+    svc.install_signal_handlers()
+    svc.announce()
+    try:
+        svc.run(idle=idle, poll_ms=20)
+    finally:
+        fixes.close()
+
+
+def make_level(run_dir: str, mode: str, param_items=(), log=None, publish: str | None = None, ctx=None):
+    """The `ExecutionLevel` of a run and its ``fixes.csv`` log (close it at the end).
+
+    ``param_items``: ``NAME=VALUE`` changes of `ExecutionParams` fields
+    (`parse_params`; ``SystemExit`` naming a bad one), after those of the
+    environment variable `PARAMS_ENV` (blank-separated, for tools that run
+    whole missions with a changed execution level, tools/calibrate_lag.py); ``log(text)`` is told
+    which fields differ from their defaults; ``publish``: the view endpoints
+    each fix is also published to (`_published`, on the ZeroMQ context ``ctx``).
+    """
+    overrides = parse_params(os.environ.get(PARAMS_ENV, "").split() + list(param_items))
+    # the nav watchdog runs on simulated time in lockstep and on the clock in real time
+    overrides["execution"]["clock_mode"] = mode
+    try:
+        params = load_params(overrides=overrides)
+    except (ParamsError, TypeError) as exc:
+        raise SystemExit(f"execution.service: {exc}") from None
+    fixes = CsvLog(os.path.join(run_dir, "fixes.csv"), FIX_COLUMNS)
+    fix_log = fixes.write
+    if publish:
+        fix_log = _published(fixes.write, ctx, publish)
+    level = ExecutionLevel(params, fix_log=fix_log)
+    if log is not None:
+        changed = changed_params(params)
+        log("params changed from the defaults: "
+            + (", ".join(f"{k}={v!r}" for k, v in sorted(changed.items())) or "none"))
+    return level, fixes
+
+
+def serve_level(svc: Service, level: ExecutionLevel, mode: str):
+    """Register the execution level's ``nav`` and ``sensors`` handlers on
+    ``svc``; return the service's idle work (``idle()``: held navs released
+    after `NAV_HOLD_MAX_S`, the wall-clock watchdog in real time).
+
+    `main` serves them on the service's socket; the in-process engine
+    (`bridge.inproc`) calls the same handlers directly.
+    """
     phase = {"name": ""}
     last_sensors_t = [None]          # time of the last sensors tick handled
     waiting_navs: list = []          # (msg, pending, wall time) of navs for a tick not yet sensed
@@ -137,16 +222,12 @@ def main(argv=None) -> None:
 
     svc.on("nav", on_nav)
     svc.on("sensors", on_sensors)
-    svc.install_signal_handlers()
-    svc.announce()
+
     def idle():
         release_navs(force_older_than_s=NAV_HOLD_MAX_S)     # no sensors are coming
-        if args.mode == "realtime":
+        if mode == "realtime":
             level.check_watchdog(time.monotonic())
-    try:
-        svc.run(idle=idle, poll_ms=20)
-    finally:
-        fixes.close()
+    return idle
 
 
 if __name__ == "__main__":

@@ -98,6 +98,10 @@ class TankParams:
               "poses must keep it, and the world's inelastic bumper holds the vehicle there (sim/world.py)",
         "nonnegative",
     )
+    contacts: str = _f(
+        "fault", "what a contact of the centre of mass or the sonar head with a wall or the cylinder is: fault "
+                 "(default: the strategic level routes it like a fault, and a run with a contact is never a "
+                 "success) | allowed (logged and counted only)", "enum", "str", ("fault", "allowed"))
 
     @property
     def bounds(self) -> tuple[float, float, float, float]:
@@ -223,6 +227,8 @@ class Scenario:
     sonar: SonarParams
     sensors: SensorParams
     integrator: IntegratorParams
+    #: the canonical dotted keys the file or the overrides wrote (the rest took defaults)
+    explicit: tuple = ()
 
     @property
     def tank_bounds(self) -> tuple[float, float, float, float]:
@@ -338,11 +344,6 @@ def _check_value(key: str, f: dataclasses.Field, value: Any) -> Any:
     if check == "prob" and not 0.0 <= v <= 1.0:
         raise ScenarioError(key, f"must be a probability in [0, 1], got {v}")
     return v
-
-
-def _wrap(a: float) -> float:
-    w = math.remainder(a, 2.0 * math.pi)
-    return math.pi if w == -math.pi else w
 
 
 def pose_problem(tank: TankParams, sonar: SonarParams, X_m: float, Y_m: float,
@@ -504,6 +505,7 @@ def _build(path: Path, description: str, flat: dict[str, Any], vehicle: Mapping[
             sections[sec] = cls(**kw)
         else:
             sections[sec] = cls(**kw)
-    sc = Scenario(name=path.stem, source=str(path), description=description, **sections)
+    sc = Scenario(name=path.stem, source=str(path), description=description, **sections,
+                  explicit=tuple(sorted(values)))
     _cross_check(sc)
     return sc

@@ -6,7 +6,10 @@ tick k it sends the sonar pings of the last interval to the tactical level
 level (``sensors`` -> ``actuators``), then integrates the plant over
 [t_k, t_k+1) with the voltages it got, and logs one ``telemetry.csv`` row
 (truth at t_k plus what the execution level reported) and one ``sonar.csv``
-row per ping, flushed every tick.
+row per ping, flushed every tick.  Every contact onset of the integration
+(sim/world.py "Contacts") is written to ``contacts.csv`` and sent to the
+tactical level as a ``contact`` message (answered ``ok``) right after the tick
+in which it happened, before the next tick's ``sonar``.
 
 lockstep: the next tick starts when both levels have answered (the tactical
 level may hold its answer while the strategic level decides).
@@ -26,6 +29,7 @@ import math
 import os
 import time
 
+from bridge import wire
 from bridge.client import BridgeAborted, BridgeRefused, BridgeTimeout, Client
 from bridge.runlog import CsvLog
 from bridge.service import DEFAULT_BIND, Service
@@ -44,6 +48,7 @@ TELEMETRY_COLUMNS = [
     "P_X", "P_Y", "P_u", "P_v", "cX_hat", "cY_hat", "current_on",
 ]
 SONAR_COLUMNS = ["t", "bearing", "range", "valid"]
+CONTACT_COLUMNS = ["t", "body", "obstacle", "speed_m_per_s", "impulse_N_s", "X", "Y"]
 
 #: Default time to wait for a level's answer to one tick before declaring it dead, s.
 PEER_TIMEOUT_S = 5.0
@@ -53,7 +58,8 @@ class SimService:
     """Ticks a `World` against the tactical and execution services."""
 
     def __init__(self, world: World, run_dir: str, bind: str = DEFAULT_BIND,
-                 peer_timeout_s: float = PEER_TIMEOUT_S, max_sim_time_s: float | None = None):
+                 peer_timeout_s: float = PEER_TIMEOUT_S, max_sim_time_s: float | None = None,
+                 publish: str | None = None):
         self.world = world
         self.run_dir = run_dir
         self.peer_timeout_s = peer_timeout_s
@@ -78,11 +84,14 @@ class SimService:
         self.dropped_pings = 0
         self.telemetry = CsvLog(os.path.join(run_dir, "telemetry.csv"), TELEMETRY_COLUMNS)
         self.sonar_log = CsvLog(os.path.join(run_dir, "sonar.csv"), SONAR_COLUMNS)
+        self.contact_log = CsvLog(os.path.join(run_dir, "contacts.csv"), CONTACT_COLUMNS)
         s = self.svc
         s.on("peers", self.on_peers)
         s.on("start", self.on_start)
         s.on("status", self.on_status)
         s.on_shutdown = self.finish
+        #: the operator's view (``--publish``): a PUB socket, None when no view was asked for
+        self.view = ViewPublisher(self.svc.ctx, publish) if publish else None
 
     def on_peers(self, msg, pending):
         for c in (self.tactical, self.execution):
@@ -99,7 +108,10 @@ class SimService:
             raise ValueError("warp must be positive")
         self.mode = msg["mode"]
         self.warp = msg["warp"]
-        self.max_sim_time_s = min(msg["max_sim_time_s"], self.world.max_sim_time_s)
+        # the launcher's cap is the run's (tools/mission.py: the mission's budget plus
+        # the safe state's time, or the user's cap); the world adopts it
+        self.max_sim_time_s = msg["max_sim_time_s"]
+        self.world.max_sim_time_s = msg["max_sim_time_s"]
         self.svc.log(f"{self.mode} start; plant step "
                      + ("compiled (sim/_plant.c)" if dynamics.COMPILED else
                         "in Python (sim/_plant.so not built, or PHOENIX_SIM_COMPILED=0)"))
@@ -151,6 +163,14 @@ class SimService:
         self.pings = w.step((act["v_ls"], act["v_rs"], act["v_blr"], act["v_slr"], act["v_vert"]))
         for p in self.pings:
             self.sonar_log.write({"t": p[0], "bearing": p[1], "range": p[2], "valid": 1 if p[2] > 0 else 0})
+        if w.contact_log:               # rare: the world touched a wall or the cylinder
+            for c in w.take_contacts():
+                self.contact_log.write(c.as_dict())
+                self.tactical.wait_reply(self.tactical.send_request(
+                    "contact", t=c.t_s, body=c.body, obstacle=c.obstacle, speed=c.speed_m_per_s,
+                    impulse=c.impulse_N_s, X=c.X_m, Y=c.Y_m), serve=self.svc)
+        if self.view is not None:
+            self.view.tick(self.tick, row, head, self.pings)
         c4 = time.perf_counter()
         self.wall_last = c4
         cost = self.cost_s
@@ -203,10 +223,55 @@ class SimService:
         self.running = False
         self.telemetry.close()
         self.sonar_log.close()
+        self.contact_log.close()
         for c in (self.tactical, self.execution):
             if c is not None:
                 c.close()
         self.tactical = self.execution = None
+        if self.view is not None:
+            self.view.close()
+            self.view = None
+
+
+class ViewPublisher:
+    """The world's ticks for an operator's view (view/): ``view_tick`` messages
+    on a ZeroMQ PUB socket that connects to the view's SUB endpoints (comma-separated).
+
+    Only made when a view is asked for. A PUB socket never blocks the sender:
+    with no view reading, or one that falls `SNDHWM` messages behind, messages
+    are dropped, so the tick (and every log) is the same with or without it.
+    """
+
+    #: messages queued for a slow view before newer ones are dropped
+    SNDHWM = 2000
+
+    def __init__(self, ctx, endpoints: str):
+        import zmq
+        from bridge.schema import SchemaError, encode
+        self._encode = encode
+        self._skip = (zmq.Again, SchemaError)
+        self.sock = ctx.socket(zmq.PUB)
+        self.sock.setsockopt(zmq.LINGER, 0)
+        self.sock.setsockopt(zmq.SNDHWM, self.SNDHWM)
+        for ep in endpoints.split(","):
+            self.sock.connect(ep)
+
+    def tick(self, tick: int, row: dict, head: dict, pings: list) -> None:
+        msg = {"type": "view_tick", "seq": tick, "tick": tick, "t": row["t"],
+               "phase": row["phase"], "mode": row["mode"],
+               "head_mode": head["mode"], "head_center": head["center"], "head_width": head["width"],
+               "ping_t": [p[0] for p in pings], "ping_bearing": [p[1] for p in pings],
+               "ping_range": [p[2] for p in pings]}
+        for k in ("X", "Y", "psi", "r", "depth", "X_hat", "Y_hat", "X_com", "Y_com", "psi_com",
+                  "v_ls", "v_rs", "v_blr", "v_slr", "v_vert"):
+            msg[k] = row[k]
+        try:
+            wire.send(self.sock, self._encode(msg), wire.NOBLOCK)
+        except self._skip:
+            pass    # the view is behind, or a value it cannot carry (non-finite): not shown
+
+    def close(self) -> None:
+        self.sock.close(0)
 
 
 def main(argv=None) -> None:
@@ -218,11 +283,15 @@ def main(argv=None) -> None:
     ap.add_argument("--run-dir", required=True)
     ap.add_argument("--bind", default=DEFAULT_BIND, help="endpoint to bind (loopback by default)")
     ap.add_argument("--peer-timeout-s", type=float, default=PEER_TIMEOUT_S)
+    ap.add_argument("--publish", default=None, metavar="ENDPOINT",
+                    help="publish each tick (view_tick) to the operator's view listening there "
+                         "(several: comma-separated)")
     args = ap.parse_args(argv)
     overrides = parse_overrides(args.set)
     scenario = load_scenario(args.scenario, overrides=overrides)
     world = World(scenario, args.seed)
-    ss = SimService(world, args.run_dir, bind=args.bind, peer_timeout_s=args.peer_timeout_s)
+    ss = SimService(world, args.run_dir, bind=args.bind, peer_timeout_s=args.peer_timeout_s,
+                    publish=args.publish)
     ss.svc.install_signal_handlers(interrupt=True)
     ss.svc.announce()
     try:

@@ -17,7 +17,12 @@ _TWO_PI = 2.0 * math.pi
 
 
 def wrap_pi(a_rad: float) -> float:
-    """Wrap an angle to (-pi, pi], rad."""
+    """Wrap an angle to (-pi, pi], rad.
+
+    The same algorithm as common.angles.wrap_pi, bit for bit
+    (tests/test_common.py); this level keeps its copy until its modules move
+    onto common/ (another branch edits them now).
+    """
     a = math.fmod(a_rad, _TWO_PI)
     if a <= -math.pi:
         a += _TWO_PI
@@ -69,7 +74,7 @@ def scan_direction(X_hat_m: float, Y_hat_m: float, psi_rad: float, x_s_m: float,
     ``psi_sd = atan2(-(Y^ + x_s sin psi + y_s cos psi),
     -(X^ + x_s cos psi - y_s sin psi)) - psi``, wrapped to (-pi, pi]. The
     printed X term reads ``+ y_s sin psi``; the rotation h(psi) of eq 19
-    gives ``- y_s sin psi`` (PAPER_NOTES section 5), used here.
+    gives ``- y_s sin psi`` (docs/MODEL.md section 5), used here.
 
     Parameters
     ----------

@@ -5,7 +5,9 @@ Serves three peers on one ROUTER socket:
 - the world's ``sonar`` message each tick (answered by ``head_command``);
 - the strategic level's ``directive`` (answered by the next ``event``, held
   until one happens);
-- ``state_query`` from the console or tests (answered at once).
+- ``state_query`` from the console or tests (answered at once);
+- the world's ``contact`` (answered ``ok`` at once; a ``contact`` event
+  follows with the next tick's events).
 
 and is a client of the execution level (``nav`` -> ``estimate``: at once
 when a fix was made or the mode, set-point or phase changed, and at least
@@ -94,6 +96,7 @@ class TacticalService:
         s.on("sonar", self.on_sonar)
         s.on("directive", self.on_directive)
         s.on("state_query", self.on_state_query)
+        s.on("contact", self.on_contact)
         s.on_shutdown = self.close
 
     # -- handlers -------------------------------------------------------
@@ -145,6 +148,10 @@ class TacticalService:
         self._deliver()
         self._release_tick()
         return DEFER
+
+    def on_contact(self, msg, pending):
+        self.nav.on_contact(msg)
+        return {"type": "ok"}
 
     def on_state_query(self, msg, pending):
         st = self.nav.state()
@@ -221,7 +228,7 @@ def parse_params(items: list[str]) -> dict:
         try:
             val = tomllib.loads(f"v = {value}")["v"]
         except tomllib.TOMLDecodeError:
-            raise SystemExit(f"--param {item!r}: value is not a TOML number, boolean or string") from None
+            val = value.strip()       # a bare word: a string
         if key.endswith("_deg"):
             key, val = key[:-4] + "_rad", math.radians(float(val))
         out[key] = val
@@ -229,18 +236,21 @@ def parse_params(items: list[str]) -> dict:
 
 
 def parse_tank(text: str) -> dict:
-    """``'-3.04,2.96,-3,3,0.5'`` (the strategic level's ``--tank``: walls
+    """``'-3.04,2.96,-3,3,0.5,0.25'`` (the strategic level's ``--tank``: walls
     X_min, X_max, Y_min, Y_max in m, then the head's x_s, which the tactical
-    level reads from config/vehicle.toml instead) -> the TacticalParams wall
-    fields."""
+    level reads from config/vehicle.toml instead, then the cylinder's radius)
+    -> the TacticalParams fields ``wall_*`` (and ``r_cyl_m`` when given)."""
     parts = text.split(",")
     try:
         vals = [float(x) for x in parts]
     except ValueError:
-        raise SystemExit(f"--tank {text!r}: expected X_MIN,X_MAX,Y_MIN,Y_MAX[,X_S] in m") from None
-    if len(vals) not in (4, 5) or not all(math.isfinite(v) for v in vals):
-        raise SystemExit(f"--tank {text!r}: expected X_MIN,X_MAX,Y_MIN,Y_MAX[,X_S] in m")
-    return dict(zip(("wall_x_min_m", "wall_x_max_m", "wall_y_min_m", "wall_y_max_m"), vals[:4]))
+        raise SystemExit(f"--tank {text!r}: expected X_MIN,X_MAX,Y_MIN,Y_MAX[,X_S[,R_CYL]] in m") from None
+    if len(vals) not in (4, 5, 6) or not all(math.isfinite(v) for v in vals):
+        raise SystemExit(f"--tank {text!r}: expected X_MIN,X_MAX,Y_MIN,Y_MAX[,X_S[,R_CYL]] in m")
+    out = dict(zip(("wall_x_min_m", "wall_x_max_m", "wall_y_min_m", "wall_y_max_m"), vals[:4]))
+    if len(vals) == 6:
+        out["r_cyl_m"] = vals[5]
+    return out
 
 
 def make_params(changes: dict) -> TacticalParams:
@@ -265,7 +275,7 @@ def main(argv=None) -> None:
                          "e.g. psi_sw_deg=120")
     ap.add_argument("--run-dir", default=None,
                     help=f"run folder: each lost target is explained in {LOSSES_FILE} there")
-    ap.add_argument("--tank", default=None, metavar="X_MIN,X_MAX,Y_MIN,Y_MAX[,X_S]",
+    ap.add_argument("--tank", default=None, metavar="X_MIN,X_MAX,Y_MIN,Y_MAX[,X_S[,R_CYL]]",
                     help="tank walls, m (the scenario's; default the paper's tank); --param wins")
     args = ap.parse_args(argv)
     changes = parse_tank(args.tank) if args.tank else {}
@@ -280,6 +290,11 @@ def main(argv=None) -> None:
         params = None
     ts = TacticalService(mode=args.mode, bind=args.bind, heartbeat_s=args.heartbeat_s,
                          nav_period_ticks=args.nav_period_ticks, params=params, run_dir=args.run_dir)
+    defaults = TacticalParams()
+    changed = {k: getattr(ts.nav.p, k) for k in TacticalParams.__dataclass_fields__
+               if getattr(ts.nav.p, k) != getattr(defaults, k)}
+    ts.svc.log("params changed from the defaults: "
+               + (", ".join(f"{k}={v!r}" for k, v in sorted(changed.items())) or "none"))
     ts.svc.install_signal_handlers(interrupt=True)
     ts.svc.announce()
     try:

@@ -9,6 +9,8 @@ distributed = pytest.importorskip("distributed")
 
 from tools import campaign  # noqa: E402
 
+pytestmark = [pytest.mark.process, pytest.mark.mission]
+
 SPEC = """
 [campaign]
 name = "tiny"
@@ -17,7 +19,7 @@ scenario = "paper_tank"
 runs = 4
 seed0 = 10
 draw_seed = 3
-overrides = ["sonar.fail_at_s=20.0"]
+overrides = ["sonar.fail_at_s=20.0", 'tank.contacts="allowed"']   # guidance_pending (tests/guidance_pending.py)
 
 [params."sonar.fail_mode"]
 dist = "choice"

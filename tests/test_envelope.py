@@ -48,6 +48,7 @@ def test_an_empty_envelope_is_refused_not_looped_on():
         env.draw_poses(3, 1, env.EnvelopeLimits(d_min_m=10.0), BOUNDS, X_S)
 
 
+@pytest.mark.process
 def test_generated_missions_pass_the_strategic_validator(tmp_path):
     spec = env.EnvelopeSpec(n=3, seed=3)
     cases, scenario = env.plan(spec, "paper_tank")
@@ -91,6 +92,8 @@ def test_summary_counts_contacts_as_failures():
     assert s["causes"] == {"contact": 1, "pose:target_lost": 1}
 
 
+@pytest.mark.process
+@pytest.mark.mission
 def test_a_small_envelope_runs_end_to_end_and_writes_its_report(tmp_path):
     spec = env.EnvelopeSpec(n=2, seed=77, scenarios=("paper_tank",))
     rep = env.run_envelope(spec, out=str(tmp_path), workers=1)

@@ -19,13 +19,20 @@ import time
 import pytest
 
 from bridge.testing import ROOT, child_env
+from tests.guidance_pending import ALLOW_CONTACTS
 from conftest import run_progress
+from tools.mission import MAX_WALL_TIME_S, STALL_TIMEOUT_S
 from tools.report import read_csv, read_events
+
+pytestmark = [pytest.mark.process, pytest.mark.mission]
 
 #: Rows of telemetry to wait for before injecting (a few simulated seconds in).
 WARM_ROWS = 300
-#: Upper bound on detection plus shutdown, wall seconds (detection is 1 s).
-DETECT_S = 8.0
+#: Upper bound on detection plus shutdown, wall seconds: the launcher waits
+#: up to STALL_TIMEOUT_S for the world's status, then pings each service for
+#: up to half that (tools/mission.py), and stops every process; loose, so that
+#: a loaded machine passes, but far below the run's wall-clock limit.
+DETECT_S = 3 * STALL_TIMEOUT_S + 20.0
 
 
 def start_mission(runs: str, *extra: str) -> subprocess.Popen:
@@ -94,13 +101,13 @@ def test_a_killed_or_frozen_process_ends_the_run_safe_and_named(tmp_path, victim
     t0 = time.monotonic()
     os.kill(pids[victim], signal.SIGKILL if how == "kill" else signal.SIGSTOP)
     try:
-        out, err = proc.communicate(timeout=30)
+        out, err = proc.communicate(timeout=DETECT_S)
     finally:
         if how == "freeze" and alive(pids[victim]):
             os.kill(pids[victim], signal.SIGKILL)
     elapsed = time.monotonic() - t0
     assert proc.returncode == 1, out + err
-    assert elapsed < DETECT_S + 5, elapsed
+    assert elapsed < DETECT_S < MAX_WALL_TIME_S, elapsed
     with open(os.path.join(run_dir, "summary.json"), encoding="utf-8") as fh:
         s = json.load(fh)
     assert s["outcome"] == "failure"
@@ -156,8 +163,9 @@ def run_to_end(runs: str, *args: str) -> tuple[subprocess.CompletedProcess, str]
 @pytest.mark.parametrize("mode, detail", [("nan", "not finite"), ("frozen", "frozen")])
 def test_a_failed_gyro_is_a_fault_and_the_vehicle_ends_safe(tmp_path, mode, detail):
     fail_at = 60.0
+    # guidance_pending: the east-wall contact at 35.1 s would end pose 1 before the gyro fails
     proc, run_dir = run_to_end(str(tmp_path / "runs"), "--set", f'sensors.gyro_fail_mode="{mode}"',
-                               "--set", f"sensors.gyro_fail_at_s={fail_at}")
+                               "--set", f"sensors.gyro_fail_at_s={fail_at}", *ALLOW_CONTACTS)
     assert proc.returncode == 1, proc.stdout + proc.stderr
     events = read_events(os.path.join(run_dir, "events.jsonl"))
     faults = [e for e in events if e.get("event") == "fault"]
@@ -173,7 +181,7 @@ def test_a_failed_gyro_is_a_fault_and_the_vehicle_ends_safe(tmp_path, mode, deta
 
 def test_a_garbage_sonar_makes_no_fix_and_the_mission_takes_its_recovery_path(tmp_path):
     proc, run_dir = run_to_end(str(tmp_path / "runs"), "--mission", "lost_target", "--scenario", "sonar_fail",
-                               "--set", 'sonar.fail_mode="garbage"')
+                               "--set", 'sonar.fail_mode="garbage"', *ALLOW_CONTACTS)   # guidance_pending
     assert proc.returncode == 1, proc.stdout + proc.stderr
     fail_at = 40.0                                     # sim/scenarios/sonar_fail.toml
     fixes = read_csv(os.path.join(run_dir, "fixes.csv"))

@@ -135,6 +135,7 @@ def test_losses_are_written_to_the_run_folder(tmp_path):
         ts.svc.close()
     lines = (tmp_path / LOSSES_FILE).read_text().splitlines()
     assert [json.loads(x)["t"] for x in lines] == [1.0, 2.0]
+    assert parse_tank("-3.04,2.96,-3.0,3.0,0.5,0.3")["r_cyl_m"] == 0.3
     assert parse_tank("-3.04,2.96,-3.0,3.0,0.5") == {"wall_x_min_m": -3.04, "wall_x_max_m": 2.96,
                                                      "wall_y_min_m": -3.0, "wall_y_max_m": 3.0}
     with pytest.raises(SystemExit, match="--tank"):

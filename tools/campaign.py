@@ -55,7 +55,10 @@ every worker needs this repository at the same path, set up with ``make
 setup``). Each task is one whole run on the worker's machine, its processes
 on the CPU that is least busy when it starts (``auto`` placement,
 `bridge.placement`), its services started with ``python -m``; run folders
-stay on the worker's disk (the result names the host).
+stay on the worker's disk (the result names the host); docs/CAMPAIGNS.md
+says how to set up a cluster. ``--engine`` (``make campaign ENGINE=``): how
+each run's levels run, ``inproc`` by default (`tools.runcase.BATCH_ENGINE`;
+the same logs as ``services``, docs/ENGINES.md).
 """
 
 from __future__ import annotations
@@ -74,7 +77,8 @@ import numpy as np
 
 from tools.mission import ROOT
 from tools import runcase
-from tools.runcase import default_workers, reproduce_command, run_many, run_spec
+from tools.mission import ENGINES
+from tools.runcase import BATCH_ENGINE, default_workers, reproduce_command, run_many, run_spec
 
 #: Default output root.
 CAMPAIGN_ROOT = os.path.join(ROOT, "runs", "campaign")
@@ -198,20 +202,24 @@ def _write_atomic(path: str, obj) -> None:
     os.replace(tmp, path)
 
 
-def _remote_run(spec: dict, run_dir: str) -> dict:
+def _remote_run(spec: dict, run_dir: str, engine: str = BATCH_ENGINE) -> dict:
     """One run on a Dask worker (a top-level function, so it pickles by name)."""
     if os.path.exists(run_dir):          # a run cut short before: start it again
         shutil.rmtree(run_dir)
     try:
-        return run_spec(spec, run_dir, figures=False)
+        return run_spec(spec, run_dir, figures=False, engine=engine)
     except Exception as exc:  # noqa: BLE001
         return {"spec": spec, "run_dir": run_dir, "host": os.uname().nodename, "outcome": "error",
                 "cause": f"{type(exc).__name__}: {exc}", "summary": None, "command": reproduce_command(spec)}
 
 
 def run_campaign(c: dict, out_root: str = CAMPAIGN_ROOT, workers: int | None = None, address=None,
-                 limit: int | None = None, fresh: bool = False, quiet: bool = False) -> dict:
+                 limit: int | None = None, fresh: bool = False, quiet: bool = False,
+                 engine: str = BATCH_ENGINE) -> dict:
     """Run (or resume) a campaign; return its report dict.
+
+    ``engine``: how each run's levels run (`tools.mission.ENGINES`; the
+    logs are the same bytes either way, docs/ENGINES.md).
 
     ``address``: a Dask scheduler address, or a ``distributed.Client`` /
     ``LocalCluster`` object; None: a local process pool of ``workers``.
@@ -246,7 +254,7 @@ def run_campaign(c: dict, out_root: str = CAMPAIGN_ROOT, workers: int | None = N
                   f" ({s.get('sim_time_s', 0):.0f} s sim) on {result.get('host')}", flush=True)
 
     n_workers = workers or default_workers()
-    engine = ("local process pool (a CPU" + (" and a fork server" if runcase.USE_ZYGOTE else "") + " per worker)"
+    runner = ("local process pool (a CPU" + (" and a fork server" if runcase.USE_ZYGOTE else "") + " per worker)"
               if n_workers > 1 else "this process, serially")
     if address is None:
         dirs = [os.path.join(runs_dir, r["id"]) for r in todo]
@@ -254,15 +262,15 @@ def run_campaign(c: dict, out_root: str = CAMPAIGN_ROOT, workers: int | None = N
             if os.path.exists(d):
                 shutil.rmtree(d)
         run_many([r["spec"] for r in todo], dirs, workers=n_workers,
-                 on_result=lambda i, res: keep(todo[i], res))
+                 on_result=lambda i, res: keep(todo[i], res), engine=engine)
     else:
         from distributed import Client, as_completed
         own = isinstance(address, str)
         client = Client(address) if own else (address if isinstance(address, Client) else Client(address))
         try:
             n_workers = sum(w.get("nthreads", 1) for w in client.scheduler_info()["workers"].values())
-            engine = f"dask distributed at {client.scheduler.address}"
-            futs = {client.submit(_remote_run, r["spec"], os.path.join(runs_dir, r["id"]),
+            runner = f"dask distributed at {client.scheduler.address}"
+            futs = {client.submit(_remote_run, r["spec"], os.path.join(runs_dir, r["id"]), engine,
                                   key=f"{c['name']}-{r['id']}-{time.time_ns()}", pure=False): r for r in todo}
             for f in as_completed(futs):
                 keep(futs[f], f.result())
@@ -272,7 +280,7 @@ def run_campaign(c: dict, out_root: str = CAMPAIGN_ROOT, workers: int | None = N
     wall = time.monotonic() - t0
     report = make_report(c, out, plan)
     report["this_invocation"] = {"ran": len(todo), "skipped_done": skipped, "wall_s": wall,
-                                 "workers": n_workers, "engine": engine,
+                                 "workers": n_workers, "engine": f"{runner}; {engine} engine",
                                  "missions_per_min": 60.0 * len(todo) / wall if todo and wall > 0 else None}
     write_report(report, out)
     return report
@@ -293,6 +301,10 @@ def make_report(c: dict, out: str, plan: list[dict]) -> dict:
                 results.append(json.load(fh))
     ok = [r for r in results if r["outcome"] == "success"]
     bad = [r for r in results if r["outcome"] != "success"]
+    n_contacts = [len((r.get("summary") or {}).get("contacts") or []) for r in results]
+    causes: dict = {}
+    for r in bad:
+        causes[r["cause"]] = causes.get(r["cause"], 0) + 1
 
     def dist(vals):
         vals = [v for v in vals if v is not None]
@@ -309,12 +321,26 @@ def make_report(c: dict, out: str, plan: list[dict]) -> dict:
     return {"name": c["name"], "mission": c["mission"], "scenario": c["scenario"],
             "planned": len(plan), "finished": len(results), "succeeded": len(ok),
             "success_rate": len(ok) / len(results) if results else None,
+            "runs_with_contacts": sum(1 for n in n_contacts if n), "contacts": sum(n_contacts),
+            "causes": dict(sorted(causes.items(), key=lambda kv: (-kv[1], kv[0]))),
             "distributions": {k: dist(v) for k, v in data.items()}, "samples": data,
             "failures": [{"id": r["id"], "seed": r["spec"]["seed"], "outcome": r["outcome"], "cause": r["cause"],
+                          "contacts": len((r.get("summary") or {}).get("contacts") or []),
+                          "why": ((r.get("summary") or {}).get("why") or {}).get("line"),
                           "trace": [f"{p['name']}:{p['outcome']}" for p in (r.get("summary") or {}).get("phases", [])],
                           "drawn": r["drawn"], "host": r.get("host"), "run_dir": r.get("run_dir"),
                           "code": r.get("code"),
                           "command": r.get("command") or reproduce_command(r["spec"])} for r in bad]}
+
+
+def draw_hist(ax, vals: list) -> None:
+    """A histogram of one value per run (None: not counted); the count axis in whole runs."""
+    from matplotlib.ticker import MaxNLocator
+    vals = [v for v in vals if v is not None]
+    if vals:
+        ax.hist(vals, bins=HIST_BINS)
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.set_ylabel("runs")
 
 
 def write_report(rep: dict, out: str) -> None:
@@ -325,12 +351,9 @@ def write_report(rep: dict, out: str) -> None:
               "final_error_m": "worst final pose error (m, successful runs)",
               "max_fix_gap_s": "largest fix gap (s, all runs)"}
     for k, vals in rep["samples"].items():
-        vals = [v for v in vals if v is not None]
         fig, ax = plt.subplots(figsize=(6, 3.5))
-        if vals:
-            ax.hist(vals, bins=HIST_BINS)
+        draw_hist(ax, vals)
         ax.set_xlabel(labels[k])
-        ax.set_ylabel("runs")
         ax.set_title(f"{rep['name']}: {labels[k].split(' (')[0]}")
         fig.tight_layout()
         fig.savefig(os.path.join(out, f"hist_{k}.png"), dpi=90)
@@ -340,7 +363,12 @@ def write_report(rep: dict, out: str) -> None:
     md = [f"# Campaign {rep['name']}\n",
           f"{rep['mission']} on {rep['scenario']}: {rep['finished']}/{rep['planned']} runs finished, "
           f"{rep['succeeded']} succeeded (success rate {100 * sr:.1f} %)." if sr is not None else "no runs finished.",
-          ""]
+          "", f"Contacts with a wall or the cylinder: {rep.get('contacts', 0)} in "
+              f"{rep.get('runs_with_contacts', 0)} runs.", ""]
+    if rep.get("causes"):
+        md += ["| cause of failure | runs |", "|---|---|"]
+        md += [f"| {c} | {n} |" for c, n in rep["causes"].items()]
+        md.append("")
     if inv:
         mpm = inv.get("missions_per_min")
         md.append(f"This invocation: {inv['ran']} runs ({inv['skipped_done']} already done were skipped) in "
@@ -358,7 +386,10 @@ def write_report(rep: dict, out: str) -> None:
                "![gap](hist_max_fix_gap_s.png)", "", f"## Failures ({len(rep['failures'])})", ""]
     for f in rep["failures"]:
         md.append(f"- **{f['id']}** (seed {f['seed']}): {f['outcome']} - {f['cause']}; "
+                  f"{f.get('contacts', 0)} contacts; "
                   f"trace {' -> '.join(f['trace'])}; drawn {json.dumps(f['drawn'])}; host {f['host']}")
+        if f.get("why"):
+            md.append(f"  - why: {f['why']}")
         code = f.get("code") or {}
         mod = f"; then modified: {', '.join(code['modified'])}" if code.get("modified") else ""
         md.append(f"  - reproduce: `{f['command']}` (code at commit {code.get('commit', '?')}{mod})")
@@ -376,6 +407,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=CAMPAIGN_ROOT, help="output root (default runs/campaign)")
     ap.add_argument("--limit", type=int, default=None, help="run at most this many of the missing runs")
     ap.add_argument("--fresh", action="store_true", help="forget finished runs and start over")
+    ap.add_argument("--engine", default=BATCH_ENGINE, choices=ENGINES,
+                    help=f"how each run's levels run (default {BATCH_ENGINE}; the same logs either way)")
     args = ap.parse_args(argv)
     try:
         c = load_spec(args.spec)
@@ -383,7 +416,7 @@ def main(argv=None) -> int:
         print(f"campaign: {exc}", file=sys.stderr)
         return 2
     rep = run_campaign(c, args.out, workers=args.workers, address=args.address or None,
-                       limit=args.limit, fresh=args.fresh)
+                       limit=args.limit, fresh=args.fresh, engine=args.engine)
     with open(os.path.join(args.out, c["name"], "report.md"), encoding="utf-8") as fh:
         print(fh.read())
     return 0 if rep["finished"] == rep["planned"] else 1

@@ -298,11 +298,15 @@ def plan(spec: EnvelopeSpec, scenario_name: str):
 
 
 def run_envelope(spec: EnvelopeSpec, out: str = ENVELOPE_ROOT, workers: int | None = None,
-                 progress=None) -> dict:
-    """Run the benchmark; write the report into ``out``; return the report dict."""
-    from tools.runcase import run_many
+                 progress=None, engine: str | None = None) -> dict:
+    """Run the benchmark; write the report into ``out``; return the report dict.
+
+    ``engine``: `tools.mission.ENGINES`; default `tools.runcase.BATCH_ENGINE`
+    (the same logs either way, docs/ENGINES.md)."""
+    from tools.runcase import BATCH_ENGINE, run_many
+    engine = engine or BATCH_ENGINE
     os.makedirs(out, exist_ok=True)
-    report = {"seed": spec.seed, "n": spec.n, "limits": dataclasses.asdict(spec.limits),
+    report = {"engine": engine, "seed": spec.seed, "n": spec.n, "limits": dataclasses.asdict(spec.limits),
               "station_s": spec.station_s, "overrides": list(spec.overrides), "tactical": spec.tactical,
               "scenarios": {}}
     for scenario_name in spec.scenarios:
@@ -327,7 +331,7 @@ def run_envelope(spec: EnvelopeSpec, out: str = ENVELOPE_ROOT, workers: int | No
         def done(i, result, _n=len(cases), _name=name):
             if progress:
                 progress(f"{_name}: {i + 1}/{_n} {cases[i]['id']} {result['outcome']}")
-        results = run_many(specs, dirs, workers=workers, on_result=done)
+        results = run_many(specs, dirs, workers=workers, on_result=done, engine=engine)
         rows = []
         for c, r in zip(cases, results):
             m = case_metrics(r["run_dir"], r.get("summary"), c["pose"], scenario)
@@ -455,6 +459,8 @@ def main(argv=None) -> int:
     ap.add_argument("--tactical", action="append", default=[], metavar="NAME=VALUE",
                     help="TacticalParams field for every run (value in JSON)")
     ap.add_argument("--workers", type=int, default=None, help="parallel runs (default: one per core)")
+    ap.add_argument("--engine", default=None, choices=("services", "inproc"),
+                    help="services or inproc (default: inproc, tools.runcase.BATCH_ENGINE)")
     ap.add_argument("--station-s", type=float, default=20.0, help="station after reaching, s (default 20)")
     ap.add_argument("--out", default=ENVELOPE_ROOT, help="output folder (default runs/envelope)")
     args = ap.parse_args(argv)
@@ -475,7 +481,7 @@ def main(argv=None) -> int:
     def progress(line):
         if tty:
             print("\r" + line[:100].ljust(100), end="", flush=True)
-    rep = run_envelope(spec, out=args.out, workers=args.workers, progress=progress)
+    rep = run_envelope(spec, out=args.out, workers=args.workers, progress=progress, engine=args.engine)
     if tty:
         print()
     with open(os.path.join(args.out, "report.md"), encoding="utf-8") as fh:

@@ -13,10 +13,14 @@ import math
 import os
 import sys
 
+from common.angles import wrap_pi
+
 #: Successor names that end a mission (strategic/README.md); not phases.
 TERMINALS = {"success", "failure"}
-#: Telemetry columns that are not numbers.
-TEXT_COLUMNS = {"phase", "mode", "fault"}
+#: Telemetry (and contacts.csv) columns that are not numbers.
+TEXT_COLUMNS = {"phase", "mode", "fault", "body", "obstacle"}
+#: The eq 27 record a pose/station phase exit carries in events.jsonl (strategic/executive.pl).
+EQ27_KEYS = ("sigma", "sigma_o", "dwell", "dwell_required", "best_sigma", "X_v", "Y_v")
 
 
 def read_csv(path: str) -> list[dict]:
@@ -56,14 +60,6 @@ def read_events(path: str) -> list[dict]:
     return out
 
 
-def wrap_pi(a: float) -> float:
-    """Angle wrapped to (-pi, pi]."""
-    a = math.fmod(a + math.pi, 2 * math.pi)
-    if a <= 0:
-        a += 2 * math.pi
-    return a - math.pi
-
-
 def event_name(e: dict) -> str:
     return e.get("event") or e.get("kind") or ""
 
@@ -89,6 +85,8 @@ def phases_from_events(events: list[dict], telemetry: list[dict], goals: list | 
         elif name == "phase_exit" and current is not None:
             current["outcome"] = e.get("outcome", "unknown")
             current["t_end"] = float(e.get("t", current["t_start"]))
+            if "sigma" in e:                 # a pose or station phase: eq 27 at its exit
+                current["eq27"] = {k: e.get(k) for k in EQ27_KEYS}
             current = None
     last_t = telemetry[-1]["t"] if telemetry else 0.0
     for p in phases:
@@ -146,35 +144,74 @@ def fix_statistics(fixes: list[dict]) -> dict:
             "fixes": per_fix}
 
 
+def read_contacts(run_dir: str) -> list[dict]:
+    """The world's contact onsets (``contacts.csv``, sim/world.py "Contacts"), oldest first."""
+    return read_csv(os.path.join(run_dir, "contacts.csv"))
+
+
+def contact_text(c: dict) -> str:
+    """``contact: east wall at 35.06 s (head)``: the cause a contact gives (as the executive words it)."""
+    return f"contact: {str(c['obstacle']).replace('_', ' ')} at {c['t']!r} s ({c['body']})"
+
+
+def contact_outcome(outcome: str, cause: str, contacts: list[dict], allowed: bool) -> tuple[str, str]:
+    """A run with a contact is never a success unless contacts are allowed (tank.contacts)."""
+    if contacts and not allowed and outcome == "success":
+        return "failure", contact_text(contacts[0])
+    return outcome, cause
+
+
 def write_summary(run_dir: str, *, mission: str, scenario: str, seed: int, mode: str,
                   outcome: str, cause: str, wall_time_s: float, loop_wall_time_s: float,
                   exit_codes: dict | None = None, figures: bool = True,
-                  cpus: set[int] | None = None) -> dict:
-    """Compute and write ``summary.json`` (and the figures); return the summary.
+                  cpus: set[int] | None = None, paper: bool = False, paper_overrides: dict | None = None,
+                  overrides: list | None = None, contacts_allowed: bool = False,
+                  sim_time_cap_s: float | None = None) -> dict:
+    """Compute and write ``summary.json`` (and ``why.json``, the figures); return the summary.
 
     ``cpus``: the CPUs the run's processes were pinned to (None: not pinned),
-    written as a sorted list (or null)."""
+    written as a sorted list (or null). ``paper``, ``paper_overrides``: paper
+    mode and what it changed (config/paper_mode.toml); ``overrides``: the
+    scenario keys set for this run (``--set``); ``contacts_allowed``: the
+    scenario's ``tank.contacts == "allowed"`` (else a contact makes the run a
+    failure, `contact_outcome`); ``sim_time_cap_s``: the world's time cap."""
     telemetry = read_csv(os.path.join(run_dir, "telemetry.csv"))
     fixes = read_csv(os.path.join(run_dir, "fixes.csv"))
     events = read_events(os.path.join(run_dir, "events.jsonl"))
+    contacts = read_contacts(run_dir)
     sim_time_s = telemetry[-1]["t"] if telemetry else 0.0
     stats = fix_statistics(fixes)
     end = [e for e in events if event_name(e) == "mission_end"]
     if end and not cause and outcome != "success":
         cause = str(end[-1].get("cause", ""))
+    outcome, cause = contact_outcome(outcome, cause, contacts, contacts_allowed)
+    phases = phases_from_events(events, telemetry, read_goals(run_dir))
     summary = {
         "mission": mission, "scenario": scenario, "seed": seed, "mode": mode,
         "outcome": outcome, "cause": cause,
+        "paper": bool(paper), "paper_overrides": paper_overrides or {},
+        "overrides": list(overrides or []),
         "sim_time_s": sim_time_s, "wall_time_s": wall_time_s,
         "loop_wall_time_s": loop_wall_time_s,
+        "sim_time_cap_s": sim_time_cap_s,
         "rtf": sim_time_s / loop_wall_time_s if loop_wall_time_s > 0 else 0.0,
-        "phases": phases_from_events(events, telemetry, read_goals(run_dir)),
+        "phases": phases,
+        "contacts": contacts, "contacts_allowed": bool(contacts_allowed),
         "fix_count": stats["fix_count"], "max_fix_gap_s": stats["max_fix_gap_s"],
         "fixes": stats["fixes"],
         "exit_codes": exit_codes or {},
         "cpus": sorted(cpus) if cpus else None,
         "run_dir": run_dir,
     }
+    from tools.why import explain
+    why = explain(run_dir, summary, events, telemetry, fixes)
+    summary["why"] = why
+    why_path = os.path.join(run_dir, "why.json")
+    if why is not None:
+        with open(why_path, "w", encoding="utf-8") as fh:
+            json.dump(why, fh, indent=2)
+    elif os.path.exists(why_path):
+        os.remove(why_path)
     with open(os.path.join(run_dir, "summary.json"), "w", encoding="utf-8") as fh:
         json.dump(summary, fh, indent=2)
     if figures and telemetry:
@@ -182,23 +219,74 @@ def write_summary(run_dir: str, *, mission: str, scenario: str, seed: int, mode:
     return summary
 
 
+#: Poses closer than this share one label on Fig 8 ("2, 4"), m.
+POSE_LABEL_MERGE_M = 0.05
+
+
+def pose_labels(poses: list) -> list[tuple[float, float, str]]:
+    """(X, Y, label) per distinct commanded position: poses at the same place
+    (within `POSE_LABEL_MERGE_M`) share one label, their numbers in order."""
+    groups: list[list] = []
+    for i, (x, y, _psi) in enumerate(poses, 1):
+        for g in groups:
+            if math.hypot(g[0] - x, g[1] - y) < POSE_LABEL_MERGE_M:
+                g[2].append(i)
+                break
+        else:
+            groups.append([x, y, [i]])
+    return [(x, y, ", ".join(str(i) for i in ids)) for x, y, ids in groups]
+
+
+def read_tank(run_dir: str) -> dict | None:
+    """The resolved scenario's ``[tank]`` of a run folder (``scenario.json``), or None."""
+    try:
+        with open(os.path.join(run_dir, "scenario.json"), encoding="utf-8") as fh:
+            return json.load(fh)["resolved"]["tank"]
+    except (OSError, ValueError, KeyError):
+        return None
+
+
+def phase_marks(ax, phases: list[dict], label: bool) -> None:
+    """A vertical line at each phase's start (and its name, on top, if ``label``)."""
+    for p in phases:
+        ax.axvline(p["t_start"], color="0.6", lw=0.7, ls="--", zorder=0)
+        if label:
+            ax.text(p["t_start"], 1.0, " " + p["name"], transform=ax.get_xaxis_transform(),
+                    rotation=90, va="top", ha="left", fontsize=7, color="0.35")
+
+
 def draw_figures(run_dir: str, telemetry: list[dict], fixes: list[dict], summary: dict) -> None:
-    """The paper's Figures 8 (poses and path), 9 (X^, Y^ with fixes), 10 (screw voltage, X)."""
+    """The paper's Figures 8 (poses and path in the tank), 9 (X^, Y^ with fixes),
+    10 (the screw voltages and X), with the phase changes marked on 9 and 10."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.patches import Circle, Rectangle
+
+    from view.scene import keep_out_radius
 
     t = [r["t"] for r in telemetry]
     col = lambda k: [r[k] for r in telemetry]  # noqa: E731
+    phases = summary["phases"]
 
-    fig, ax = plt.subplots(figsize=(6, 6))
+    fig, ax = plt.subplots(figsize=(6.4, 6.4))
+    tank = read_tank(run_dir)
+    if tank is not None:
+        ax.add_patch(Rectangle((tank["y_min_m"], tank["x_min_m"]), tank["y_max_m"] - tank["y_min_m"],
+                               tank["x_max_m"] - tank["x_min_m"], fill=False, lw=2, ec="k", label="tank walls"))
+        ax.add_patch(Circle((0, 0), tank["cylinder_radius_m"], fc="0.6", ec="k", label="cylinder"))
+        ax.add_patch(Circle((0, 0), keep_out_radius(tank), fill=False, ec="r", ls="--", label="keep-out"))
+        ax.set_xlim(tank["y_min_m"] - 0.2, tank["y_max_m"] + 0.2)
+        ax.set_ylim(tank["x_min_m"] - 0.2, tank["x_max_m"] + 0.2)
+    else:
+        ax.plot(0, 0, "o", ms=14, mfc="none", mec="r", label="cylinder")
     ax.plot(col("Y"), col("X"), lw=1, label="path (truth)")
-    poses = [p["pose"] for p in summary["phases"] if p.get("pose")]
-    for i, (x, y, psi) in enumerate(poses, 1):
+    poses = [p["pose"] for p in phases if p.get("pose")]
+    for x, y, psi in poses:
         ax.plot(y, x, "k^", ms=8)
-        ax.annotate(f"{i}", (y, x), textcoords="offset points", xytext=(6, 6))
         ax.arrow(y, x, 0.3 * math.sin(psi), 0.3 * math.cos(psi), head_width=0.06, color="k")
-    ax.plot(0, 0, "o", ms=14, mfc="none", mec="r", label="cylinder")
+    for x, y, text in pose_labels(poses):
+        ax.annotate(text, (y, x), textcoords="offset points", xytext=(6, 6))
     ax.set_xlabel("Y (m)")
     ax.set_ylabel("X (m)")
     ax.set_aspect("equal")
@@ -210,6 +298,7 @@ def draw_figures(run_dir: str, telemetry: list[dict], fixes: list[dict], summary
     plt.close(fig)
 
     fig, ax = plt.subplots(figsize=(9, 4.5))
+    phase_marks(ax, phases, label=True)
     ax.plot(t, col("X_hat"), label="X^ (model)")
     ax.plot(t, col("Y_hat"), label="Y^ (model)")
     ax.plot(t, col("X"), ":", lw=0.8, label="X (truth)")
@@ -221,15 +310,19 @@ def draw_figures(run_dir: str, telemetry: list[dict], fixes: list[dict], summary
     ax.set_ylabel("position (m)")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8, ncol=3)
-    ax.set_title("Fig 9: position response")
+    ax.set_title("Fig 9: position response (dashed: phase changes)")
     fig.tight_layout()
     fig.savefig(os.path.join(run_dir, "fig9_position.png"), dpi=90)
     plt.close(fig)
 
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
-    a1.plot(t, col("v_ls"), label="v_ls = v_rs (V)")
+    phase_marks(a1, phases, label=True)
+    phase_marks(a2, phases, label=False)
+    a1.plot(t, col("v_ls"), label="v_ls (left screw)")
+    a1.plot(t, col("v_rs"), "--", lw=0.9, label="v_rs (right screw)")
     a1.set_ylabel("screw voltage (V)")
     a1.grid(True, alpha=0.3)
+    a1.legend(fontsize=8, loc="lower right")
     a2.plot(t, col("X_hat"), label="X^ (model)")
     a2.plot(t, col("X"), ":", label="X (truth)")
     if fixes:
@@ -238,7 +331,7 @@ def draw_figures(run_dir: str, telemetry: list[dict], fixes: list[dict], summary
     a2.set_ylabel("X (m)")
     a2.grid(True, alpha=0.3)
     a2.legend(fontsize=8)
-    a1.set_title("Fig 10: control voltage and longitudinal response")
+    a1.set_title("Fig 10: rear screw voltages v_ls (left), v_rs (right) and the longitudinal response")
     fig.tight_layout()
     fig.savefig(os.path.join(run_dir, "fig10_control.png"), dpi=90)
     plt.close(fig)
@@ -250,10 +343,17 @@ def main(argv=None) -> int:
         print("usage: python -m tools.report RUN_DIR", file=sys.stderr)
         return 2
     run_dir = os.path.realpath(argv[0])
-    with open(os.path.join(run_dir, "summary.json"), encoding="utf-8") as fh:
-        old = json.load(fh)
+    try:
+        with open(os.path.join(run_dir, "summary.json"), encoding="utf-8") as fh:
+            old = json.load(fh)
+    except (OSError, ValueError) as exc:
+        print(f"report: {run_dir}: no readable summary.json to redo ({exc})", file=sys.stderr)
+        return 2
     keep = {k: old[k] for k in ("mission", "scenario", "seed", "mode", "outcome", "cause",
                                 "wall_time_s", "loop_wall_time_s")}
+    for k in ("paper", "paper_overrides", "overrides", "contacts_allowed", "sim_time_cap_s"):
+        if k in old:
+            keep[k] = old[k]
     write_summary(run_dir, exit_codes=old.get("exit_codes"), **keep)
     return 0
 

@@ -1,0 +1,345 @@
+"""The operator's view (view/): geometry in closed form, eq 27 against the
+executive's own values, the live data path end to end (a lockstep run with
+``--view``, read by a WebSocket client as a page would) against the replay of
+the same run folder, logs byte-identical with and without the view, and the
+server's read-only, loopback-only edges."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import queue
+import subprocess
+import sys
+import threading
+import time
+import urllib.error
+import urllib.request
+
+import pytest
+
+from bridge.testing import ROOT, child_env
+from tests.guidance_pending import ALLOW_CONTACTS  # guidance_pending: five_pose touches the east wall today
+from view.model import RunFolderError, load_run
+from view.scene import SigmaTracker, keep_out_radius, ping_point, wrap_pi
+
+pytestmark = [pytest.mark.process, pytest.mark.mission]
+
+LOGS = ("telemetry.csv", "sonar.csv", "events.jsonl", "fixes.csv")
+
+
+# -- pure parts ------------------------------------------------------------------
+def test_ping_point_closed_form():
+    # heading 90 deg: body x along tank +Y; head 0.5 m ahead; a return 1 m dead ahead
+    x, y = ping_point(1.0, 2.0, math.pi / 2, 0.0, 1.0, 0.5)
+    assert (x, y) == pytest.approx((1.0, 3.5), abs=1e-12)
+    # heading 0, head bearing +90 deg (starboard = +Y), range 2
+    x, y = ping_point(0.0, 0.0, 0.0, math.pi / 2, 2.0, 0.5)
+    assert (x, y) == pytest.approx((0.5, 2.0), abs=1e-12)
+
+
+def test_keep_out_radius_from_the_scenario():
+    assert keep_out_radius({"cylinder_radius_m": 0.25}) == pytest.approx(0.5)
+    assert keep_out_radius({"cylinder_radius_m": 0.25, "keep_out_margin_m": 0.4}) == pytest.approx(0.65)
+    assert keep_out_radius({"cylinder_radius_m": 0.25, "keep_out_radius_m": 0.9}) == pytest.approx(0.9)
+
+
+def test_sigma_hand_computed():
+    s = SigmaTracker(w_e=1.0, w_edot=2.0)
+    # first fix: no rates yet
+    assert s.fix(10.0, 1.0, 2.0, 1.5, 1.0, 0.1, 0.0, 0.02) == pytest.approx((0.5, 1.0, 0.1 + 0.04))
+    # second, 2 s later: Xdot = 0.1, Ydot = -0.05 m/s
+    assert s.fix(12.0, 1.2, 1.9, 1.5, 1.0, 0.0, 0.0, 0.0) == pytest.approx((0.3 + 0.2, 0.9 + 0.1, 0.0))
+    assert wrap_pi(3 * math.pi / 2) == pytest.approx(-math.pi / 2)
+
+
+def test_replay_refuses_what_is_not_a_run_folder(tmp_path):
+    with pytest.raises(RunFolderError, match="no such run folder"):
+        load_run(str(tmp_path / "nope"))
+    with pytest.raises(RunFolderError, match="no scenario.json"):
+        load_run(str(tmp_path))
+    res = subprocess.run([sys.executable, "-m", "view.server", "replay", str(tmp_path)], capture_output=True,
+                         text=True, cwd=ROOT, env=child_env(), timeout=60)
+    assert res.returncode == 2 and res.stderr.count("\n") == 1 and "no scenario.json" in res.stderr
+
+
+# -- a lockstep run with the view, read as a page would ------------------------------
+def _md5(path):
+    with open(path, "rb") as fh:
+        return hashlib.md5(fh.read()).hexdigest()
+
+
+def _run_dir(runs):
+    return os.path.join(runs, sorted(d for d in os.listdir(runs) if d.startswith("five_pose-"))[-1])
+
+
+def _lines(proc, q):
+    for line in proc.stdout:
+        q.put(line.rstrip("\n"))
+    q.put(None)
+
+
+def _wait_line(q, prefix, timeout_s):
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            line = q.get(timeout=max(0.01, deadline - time.monotonic()))
+        except queue.Empty:
+            line = None
+        if line is None:
+            raise AssertionError(f"no line starting {prefix!r} in {timeout_s} s")
+        if line.startswith(prefix):
+            return line
+
+
+@pytest.fixture(scope="module")
+def viewed_run(tmp_path_factory):
+    """five_pose in lockstep with --view; a WebSocket client collects what a page gets."""
+    from websockets.sync.client import connect
+    runs = str(tmp_path_factory.mktemp("viewruns"))
+    proc = subprocess.Popen([sys.executable, "-m", "tools.mission", "--mission", "five_pose", *ALLOW_CONTACTS, "--view",
+                             "--runs", runs, "--no-figures"], stdout=subprocess.PIPE, text=True,
+                            cwd=ROOT, env=child_env())
+    q: queue.Queue = queue.Queue()
+    threading.Thread(target=_lines, args=(proc, q), daemon=True).start()
+    try:
+        url = _wait_line(q, "view: http", 120).split()[1]
+        msgs = []
+        with connect(url.replace("http://", "ws://") + "ws", open_timeout=30, max_size=None) as ws:
+            ws.send("anything: the page is read-only")       # dropped by the server
+            try:
+                while True:
+                    msgs.append(json.loads(ws.recv(timeout=120)))
+            except Exception:  # noqa: BLE001 - the server closed when the run ended
+                pass
+        assert proc.wait(timeout=300) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    return url, msgs, _run_dir(runs)
+
+
+def load_csv_rows(run_dir: str, name: str) -> list:
+    """The data rows of a run CSV (header left out), counted independently of the view."""
+    with open(os.path.join(run_dir, name), encoding="utf-8") as fh:
+        return fh.read().splitlines()[1:]
+
+
+def test_live_page_data_is_the_replay_of_the_same_run(viewed_run):
+    _, msgs, run_dir = viewed_run
+    assert msgs[0]["kind"] == "hello" and msgs[0]["mode"] == "live"
+    cols = msgs[0]["tick_columns"]
+    live = {"ticks": [], "pings": [], "fixes": []}
+    for m in msgs:
+        if m["kind"] == "data":
+            for k in live:
+                live[k] += m[k]
+    replay = load_run(run_dir)
+    # every tick, with the same numbers (the head's sector is live only)
+    keep = [i for i, c in enumerate(cols) if c not in ("head_center", "head_width")]
+    assert len(live["ticks"]) == len(replay.ticks) > 1500
+    assert [[r[i] for i in keep] for r in live["ticks"]] == [[r[i] for i in keep] for r in replay.ticks]
+    assert all(r[cols.index("head_width")] is not None for r in live["ticks"])
+    assert live["pings"] == replay.pings and len(live["pings"]) > 1000
+    assert live["fixes"] == replay.fixes and len(live["fixes"]) == len(load_csv_rows(run_dir, "fixes.csv")) > 10
+
+
+def test_view_sigma_is_the_executives(viewed_run):
+    """At the last fix of each pose phase the view's eq 27 is the executive's
+    (phase_exit in events.jsonl): x and y exactly (same fixes, same rates);
+    psi within 1e-3 rad (the view takes the true heading, the executive the gyro's)."""
+    from tools.report import read_events
+    _, _, run_dir = viewed_run
+    model = load_run(run_dir)
+    exits = [e for e in read_events(os.path.join(run_dir, "events.jsonl")) if e.get("sigma")]
+    assert len(exits) == 5
+    for e in exits:
+        f = [f for f in model.fixes if f[0] <= e["t"] + 1e-9][-1]
+        assert (f[2], f[3]) == (e["X_v"], e["Y_v"])
+        assert f[4] == pytest.approx(e["sigma"]["x"], abs=1e-12)
+        assert f[5] == pytest.approx(e["sigma"]["y"], abs=1e-12)
+        assert f[6] == pytest.approx(e["sigma"]["psi"], abs=1e-3)
+
+
+def test_logs_byte_identical_with_and_without_the_view(viewed_run, tmp_path):
+    _, _, viewed = viewed_run
+    runs = str(tmp_path / "runs")
+    res = subprocess.run([sys.executable, "-m", "tools.mission", "--mission", "five_pose", *ALLOW_CONTACTS, "--runs", runs,
+                          "--no-figures"], capture_output=True, text=True, cwd=ROOT, env=child_env(), timeout=300)
+    assert res.returncode == 0, res.stdout + res.stderr
+    plain = _run_dir(runs)
+    for name in LOGS:
+        assert _md5(os.path.join(viewed, name)) == _md5(os.path.join(plain, name)), name
+
+
+# -- the server's edges ----------------------------------------------------------
+@pytest.fixture
+def replay_server(viewed_run):
+    _, _, run_dir = viewed_run
+    proc = subprocess.Popen([sys.executable, "-m", "view.server", "replay", run_dir], stdout=subprocess.PIPE,
+                            text=True, cwd=ROOT, env=child_env())
+    q: queue.Queue = queue.Queue()
+    threading.Thread(target=_lines, args=(proc, q), daemon=True).start()
+    try:
+        line = _wait_line(q, "VIEW url=", 60)
+        yield line.split()[1][len("url="):]
+    finally:
+        proc.terminate()
+        proc.wait(timeout=30)
+
+
+def test_server_is_loopback_and_serves_only_its_page(replay_server):
+    url = replay_server
+    assert url.startswith("http://127.0.0.1:")
+    with urllib.request.urlopen(url, timeout=30) as r:
+        body = r.read().decode()
+        assert "view.js" in body and "default-src 'self'" in r.headers["Content-Security-Policy"]
+    assert "http" not in body.split("<body>", 1)[1]       # nothing fetched from elsewhere
+    for path in ("../README.md", "view/server.py", "%2e%2e/Makefile"):
+        with pytest.raises(urllib.error.HTTPError) as e:
+            urllib.request.urlopen(url + path, timeout=30)
+        assert e.value.code == 404
+
+
+def test_server_refuses_a_cross_origin_websocket(replay_server):
+    from websockets.exceptions import InvalidStatus
+    from websockets.sync.client import connect
+    ws_url = replay_server.replace("http://", "ws://") + "ws"
+    with pytest.raises(InvalidStatus) as e:
+        connect(ws_url, origin="http://evil.example", open_timeout=30)
+    assert e.value.response.status_code == 403
+    with connect(ws_url, open_timeout=30, max_size=None) as ws:   # same origin (none): served
+        assert json.loads(ws.recv(timeout=30))["mode"] == "replay"
+
+
+# -- the progress display ------------------------------------------------------------
+def test_progress_line_text():
+    from view.progress import progress_line
+    assert progress_line(123.44, "pose2", 0.4213, 17) == "t   123.4 s  pose2        to set-point  0.42 m  fixes 17"
+    assert progress_line(0.0, "", None, 0).startswith("t     0.0 s  (before the start)")
+
+
+def test_progress_on_a_terminal_rewrites_one_line():
+    import io
+
+    from view.progress import Progress
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+    out = Tty()
+    p = Progress(out=out)
+    tick = {"type": "view_tick", "t": 20.0, "phase": "pose1", "mode": "hold",
+            "X": 1.0, "Y": 1.0, "X_com": 4.0, "Y_com": 5.0}
+    p.take(tick)
+    p.take({"type": "view_fix"})
+    p._emit()
+    p.take(dict(tick, t=20.1, X=4.0, Y=5.0))
+    p._emit()
+    p.stop()
+    text = out.getvalue()
+    assert text.count("\n") == 1 and text.endswith("\n")          # one line, ended at the end
+    assert text.startswith("\rt    20.0 s  pose1        to set-point  5.00 m  fixes 1\x1b[K\r")
+    assert "t    20.1 s  pose1        to set-point  0.00 m  fixes 1" in text
+
+
+def test_realtime_mission_prints_progress_and_its_clock_starts_with_the_strategic_level(tmp_path):
+    """A real-time run prints plain progress lines when its output is not a
+    terminal (one per phase change); the world's clock waits for the strategic
+    level's first directive, so the dive is under way within a second of
+    simulated time (it was 30 s and more at warp 50 when the world started first)."""
+    from tools.report import read_csv
+    runs = str(tmp_path / "runs")
+    res = subprocess.run([sys.executable, "-m", "tools.mission", "--mission", "five_pose", *ALLOW_CONTACTS, "--mode", "realtime",
+                          "--warp", "50", "--runs", runs, "--no-figures"], capture_output=True, text=True,
+                         cwd=ROOT, env=child_env(), timeout=300)
+    assert res.returncode == 0, res.stdout + res.stderr
+    progress = [x.split()[3] for x in res.stdout.splitlines() if x.startswith("t ") and " fixes " in x]
+    for phase in ("dive", "search", "pose1", "pose5", "finish"):
+        assert phase in progress, res.stdout
+    assert "\r" not in res.stdout
+    tele = read_csv(os.path.join(_run_dir(runs), "telemetry.csv"))
+    assert next(r["t"] for r in tele if r["phase"] == "dive") < 1.0
+
+
+def test_replay_of_a_run_that_died_halfway(viewed_run, tmp_path):
+    """A torn last telemetry line and no fixes.csv (the writers died): the
+    replay shows what was written, to the last whole line."""
+    import shutil
+    _, _, run_dir = viewed_run
+    for name in ("scenario.json", "sonar.csv"):
+        shutil.copy(os.path.join(run_dir, name), tmp_path / name)
+    with open(os.path.join(run_dir, "telemetry.csv"), encoding="utf-8") as fh:
+        lines = fh.readlines()
+    with open(tmp_path / "telemetry.csv", "w", encoding="utf-8") as fh:
+        fh.writelines(lines[:1001])
+        fh.write(lines[1001][:20])                      # torn mid-row
+    model = load_run(str(tmp_path))
+    assert len(model.ticks) == 1000 and model.fixes == []
+    assert model.ticks[-1][0] == pytest.approx(99.9)
+    assert model.pings and all(p[0] < 100.0 + 1e-9 for p in model.pings)
+
+
+def test_console_view_shows_each_mission_in_turn(tmp_path):
+    """make console VIEW=1: one page follows every mission of the session; a
+    new run starts a new picture (a reset, then ticks from t = 0)."""
+    from websockets.sync.client import connect
+    runs = str(tmp_path / "runs")
+    proc = subprocess.Popen([sys.executable, "-m", "tools.console", "--warp", "50", "--view", "--runs", runs,
+                             "--no-figures"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                            stderr=subprocess.DEVNULL, text=True, cwd=ROOT, env=child_env())
+    q: queue.Queue = queue.Queue()
+    threading.Thread(target=_lines, args=(proc, q), daemon=True).start()
+    msgs = []
+    try:
+        url = _wait_line(q, "view: http", 120).split()[1]
+        with connect(url.replace("http://", "ws://") + "ws", open_timeout=30, max_size=None) as ws:
+            assert json.loads(ws.recv(timeout=30))["mode"] == "live"
+            proc.stdin.write("".join("mission_start(station_keep).\nsleep(1), mission_stop.\n"
+                                     "mission_wait(_).\n" for _ in range(2)) + "halt.\n")
+            proc.stdin.close()
+            try:
+                while True:
+                    msgs.append(json.loads(ws.recv(timeout=120)))
+            except Exception:  # noqa: BLE001 - the server closed when the console ended
+                pass
+        assert proc.wait(timeout=120) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    runs_seen, current = [], None
+    for m in msgs:
+        if m["kind"] == "reset":
+            current = []
+            runs_seen.append(current)
+        elif m["kind"] == "data" and current is not None:
+            current += m["ticks"]
+    runs_seen = [r for r in runs_seen if r]
+    assert len(runs_seen) == 2, [len(r) for r in runs_seen]
+    for ticks in runs_seen:
+        assert ticks[0][0] < 1.0 and ticks[-1][0] > 10.0
+
+
+def test_a_fix_that_overtakes_its_tick_waits_for_it():
+    """Live, a fix (execution level) may arrive before the world's tick of its
+    detection time: its eq 27 is the same as in order."""
+    from view.model import TICK_COLUMNS, RunModel
+    from view.scene import scene
+    sc = scene({"tank": {"x_min_m": -3, "x_max_m": 3, "y_min_m": -3, "y_max_m": 3, "cylinder_radius_m": 0.25},
+                "sonar": {"x_s_m": 0.5}})
+    rows = [dict({k: 0.0 for k in TICK_COLUMNS}, t=0.1 * k, phase="pose1", mode="hold", psi=0.01 * k,
+                 r=0.1, X_com=1.0, Y_com=2.0) for k in range(10)]
+    in_order, early = RunModel(sc), RunModel(sc)
+    for r in rows:
+        in_order.add_tick(r)
+    in_order.add_fix(0.5, 0.9, 0.8, 1.9)
+    for r in rows[:3]:
+        early.add_tick(r)
+    early.add_fix(0.5, 0.9, 0.8, 1.9)
+    assert early.fixes == []
+    for r in rows[3:]:
+        early.add_tick(r)
+    assert early.fixes == in_order.fixes
+    assert in_order.fixes[0][4:] == pytest.approx([0.2, 0.1, 0.05 + 0.1])
