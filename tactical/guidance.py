@@ -93,6 +93,12 @@ class GuidanceLimits:
     cyl_com_m, cyl_head_m : float
         Clearance from the cylinder's surface of the centre of mass and of
         the head, m.
+    snap_m, snap_rad : float
+        Once the commanded pose is within ``snap_m`` of the goal's position
+        and ``snap_rad`` of its heading, the goal itself is commanded, with
+        zero rates, m and rad: the set-point then is the pose the user asked
+        for (what the telemetry's ``X_com`` shows and eq 27 compares with)
+        rather than the last centimetre of a slow tail.
     """
 
     surge_max_m_s: float = 0.30
@@ -109,6 +115,8 @@ class GuidanceLimits:
     wall_head_m: float = 0.30
     cyl_com_m: float = 0.50
     cyl_head_m: float = 0.40
+    snap_m: float = 0.01
+    snap_rad: float = 0.01
 
     @property
     def r_keep_m(self) -> float:
@@ -278,7 +286,7 @@ class Trajectory:
         (>= 0: every clearance kept).
     """
 
-    def __init__(self, t0, start, goal, path, psi_travel, turn1, turn2, move, kind, face):
+    def __init__(self, t0, start, goal, path, psi_travel, turn1, turn2, move, kind, face, snap=(0.0, 0.0)):
         self.t0 = float(t0)
         self.start = start
         self.goal = goal
@@ -289,12 +297,29 @@ class Trajectory:
         self.move = move            # RestToRest over the path length, or None
         self.kind = kind
         self.face = face
+        self.snap = snap
         self.t1 = turn1[2].duration
         self.t2 = self.t1 + (move.duration if move is not None else 0.0)
         self.duration = self.t2 + turn2[2].duration
         self.min_clearance_m = math.inf
 
     def sample(self, t: float) -> tuple:
+        """Commanded pose, rates and accelerations at time t, s (the goal
+        itself within ``snap`` of it; see `GuidanceLimits`).
+
+        Returns
+        -------
+        tuple of 9 float
+            As `raw_sample`.
+        """
+        q = self.raw_sample(t)
+        sm, sr = self.snap
+        X1, Y1, p1 = self.goal
+        if (t > self.t0 and math.hypot(q[0] - X1, q[1] - Y1) <= sm and abs(wrap_pi(q[2] - p1)) <= sr):
+            return (X1, Y1, p1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        return q
+
+    def raw_sample(self, t: float) -> tuple:
         """Commanded pose, rates and accelerations at time t, s.
 
         Returns
@@ -429,12 +454,13 @@ def plan(t0: float, start: tuple, goal: tuple, lim: GuidanceLimits) -> Trajector
     want = (lim.wall_com_m, lim.wall_head_m, lim.cyl_com_m, lim.cyl_head_m)
     need = tuple(min(w, a - 1e-6, b - 1e-6) for w, a, b in zip(want, cs, cg))
     R = min(lim.r_keep_m, math.hypot(X0, Y0) - 1e-6, math.hypot(X1, Y1) - 1e-6)
+    snap = (lim.snap_m, lim.snap_rad)
     path = plan_path((X0, Y0), (X1, Y1), R)
     cands = []
     if path.length < 1e-6:
         for lw in (False, True):
             cands.append(Trajectory(t0, start, goal, path, p0, _turn(p0, p0, lim, False), _turn(p0, p1, lim, lw),
-                                    None, "turn", False))
+                                    None, "turn", False, snap))
     else:
         x_a, y_a = path.at(0.0)[:2]
         x_b, y_b = path.at(path.length)[:2]
@@ -447,7 +473,7 @@ def plan(t0: float, start: tuple, goal: tuple, lim: GuidanceLimits) -> Trajector
             for lw1 in (False, True):
                 for lw2 in (False, True):
                     cands.append(Trajectory(t0, start, goal, path, h_a, _turn(p0, h_a, lim, lw1),
-                                            _turn(h_b, p1, lim, lw2), move, kind, face))
+                                            _turn(h_b, p1, lim, lw2), move, kind, face, snap))
     # fastest feasible, ties to the order above (short turns first)
     best, best_bad = None, None
     for tr in sorted(cands, key=lambda c: c.duration):

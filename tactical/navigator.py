@@ -52,7 +52,8 @@ def guidance_limits(p: TacticalParams) -> guidance.GuidanceLimits:
         yaw_accel_max_rad_s2=p.guide_yaw_accel_max_rad_s2, los_rate_max_rad_s=p.guide_los_rate_max_rad_s,
         walls=(p.wall_x_min_m, p.wall_x_max_m, p.wall_y_min_m, p.wall_y_max_m), r_cyl_m=p.r_cyl_m,
         x_s_m=p.x_s_m, y_s_m=p.y_s_m, wall_com_m=p.guide_wall_com_m, wall_head_m=p.guide_wall_head_m,
-        cyl_com_m=p.guide_cyl_com_m, cyl_head_m=p.guide_cyl_head_m)
+        cyl_com_m=p.guide_cyl_com_m, cyl_head_m=p.guide_cyl_head_m, snap_m=p.guide_snap_m,
+        snap_rad=p.guide_snap_rad)
 
 
 def _num(msg: dict, key: str, what: str) -> float:

@@ -342,6 +342,11 @@ class TacticalParams:
         keeps r_cyl + 0.40 + x_s = 1.15 m from the cylinder's centre, inside
         the envelope's 1.2 m, and the head 0.40 m from the surface at any
         heading.
+    guide_snap_m, guide_snap_rad : float
+        Within this of the goal's position and heading the trajectory
+        commands the goal itself with zero rates, m and rad. Defaults 0.01 m
+        and 0.01 rad (a step of at most 1 cm and 2.4 cm/s in the law's
+        surface, inside its 6 cm/s boundary layer).
     guide_replan_m : float
         When the estimate is farther than this from the trajectory's
         commanded position, the rest of the pose change is planned again from
@@ -414,6 +419,8 @@ class TacticalParams:
     guide_cyl_com_m: float = 0.50
     guide_cyl_head_m: float = 0.40
     guide_replan_m: float = 0.5
+    guide_snap_m: float = 0.01
+    guide_snap_rad: float = 0.01
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -445,7 +452,7 @@ class TacticalParams:
                 raise TacticalParamError(f"TacticalParams.{name} must be > 0, got {getattr(self, name)!r}")
         for name in ("front_margin_m", "centre_margin_m", "recentre_tol_rad", "beam_width_rad", "convex_tol_m",
                      "cyl_count_tol_hi", "unc_fix_m", "unc_rate_m_s", "unc_per_m", "guide_wall_com_m",
-                     "guide_wall_head_m", "guide_cyl_com_m", "guide_cyl_head_m"):
+                     "guide_wall_head_m", "guide_cyl_com_m", "guide_cyl_head_m", "guide_snap_m", "guide_snap_rad"):
             if getattr(self, name) < 0:
                 raise TacticalParamError(f"TacticalParams.{name} must be >= 0, got {getattr(self, name)!r}")
         for name in ("n_min", "n_init", "n_max", "n_cyl_min", "segment_store_max", "log_every",

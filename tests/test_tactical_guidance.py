@@ -78,6 +78,7 @@ def check_trajectory(tr, lim, start, goal):
     need = [min(w, a, b) - 1e-6 for w, a, b in zip(
         (lim.wall_com_m, lim.wall_head_m, lim.cyl_com_m, lim.cyl_head_m),
         clearances(lim, *start), clearances(lim, *goal))]
+    goal = tuple(goal)
     q0 = tr.sample(tr.t0)
     assert q0[:2] == pytest.approx(start[:2]) and wrap_pi(q0[2] - start[2]) == pytest.approx(0.0, abs=1e-9)
     qe = tr.sample(tr.t0 + tr.duration + 1.0)
@@ -88,8 +89,14 @@ def check_trajectory(tr, lim, start, goal):
     worst_los = 0.0
     for k in range(1, n + 1):
         t = tr.t0 + k * dt
-        q = tr.sample(t)
+        q = tr.raw_sample(t)
         X, Y, psi, Xd, Yd, pd, Xdd, Ydd, pdd = q
+        # the commanded sample is the raw one, or the goal within the snap distance of it
+        qs = tr.sample(t)
+        if qs != q:
+            assert qs[:3] == goal and qs[3:] == (0.0,) * 6
+            assert math.hypot(X - goal[0], Y - goal[1]) <= lim.snap_m + 1e-12
+            assert abs(wrap_pi(psi - goal[2])) <= lim.snap_rad + 1e-12
         # positions are integrals of the rates, rates of the accelerations
         assert X - prev[0] == pytest.approx(0.5 * (Xd + prev[3]) * dt, abs=2e-5)
         assert Y - prev[1] == pytest.approx(0.5 * (Yd + prev[4]) * dt, abs=2e-5)
