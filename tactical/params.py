@@ -87,6 +87,11 @@ def _y_s_default() -> float:
     return load_sonar_mount()[1]
 
 
+#: Allowed values of the string-valued fields of :class:`TacticalParams`.
+CHOICES = {"cylinder_test": ("range", "fixed"), "fix_method": ("fit", "centre"), "sector_tracking": ("gyro", "paper"),
+           "guidance": ("trajectory", "step")}
+
+
 @dataclass(frozen=True)
 class TacticalParams:
     """Parameters of the tactical level. SI units, radians.
@@ -95,10 +100,13 @@ class TacticalParams:
     ----------
     dr_m : float
         Half-width of the segmentation error band, m (Figure 3, ``+-dr``).
-        Default 0.25 m = r_cyl: the cylinder's visible face spans less than
-        r_cyl in range (centre to grazing edge), so it stays one segment;
-        far narrower than the gap between the cylinder and the wall behind it
-        (> 1 m at every Table 1 pose).
+        Default 0.35 m: the cylinder's visible face spans less than r_cyl
+        (0.25 m) in range from its centre to a grazing edge, close to all of
+        it beyond 2 m; 0.1 m more keeps the edge pixels in the cylinder's
+        segment under 5 cm range noise (with 0.25 m a noisy edge pixel split
+        off as a one-pixel segment that then failed the front margin as the
+        cylinder's "neighbour"); still far narrower than the gap between the
+        cylinder and the wall behind it (> 2.5 m anywhere in the tank).
     r_max_m : float
         Maximum operating range, m (Figure 3): a range above it, or 0 (no
         return), is infeasible and replaced by ``r_bar``. Default 8.5 m, the
@@ -179,6 +187,16 @@ class TacticalParams:
         (docs/ROBUSTNESS.md, "Figures moved from code comments"). ``inf``
         switches the gate off (the paper trusts every
         identified cylinder).
+    fix_gate_min_m, fix_gate_sigmas : float
+        The gate is ``min(fix_gate_m, fix_gate_min_m + fix_gate_sigmas *
+        u)``, with u the position uncertainty since the last fix (``unc_*``),
+        m and a pure number. Defaults 0.3 m and 3: one fix interval (4 s)
+        after a fix with the vehicle still (u about 0.13 m) the gate is
+        0.7 m; after 25 s and 3 m moved (u about 0.8 m) the 1.5 m gate is
+        back. On noisy_sonar a wall
+        piece taken for the cylinder 1 s after a good fix put the estimate
+        1.4 m off, inside the 1.5 m gate, which then refused the true
+        cylinder. ``fix_gate_sigmas = inf`` gives the fixed gate.
     fix_gate_window_s : float
         The gate applies only while the last accepted fix is at most this
         old, s: after a longer gap the estimate itself is doubtful. Default
@@ -201,13 +219,145 @@ class TacticalParams:
         first loses the target (``target_lost``, back to the continuous
         sweep, the mission's recovery path) and is declared faulty only if
         the continuous sweep stays silent too.
+    cylinder_test : str
+        How Figure 4's pixel-count bounds are set. ``"range"`` (default): from
+        the segment's own central range R_c: a cylinder of radius r_cyl whose
+        centre is D = R_c + r_cyl from the head spans 2 asin(r_cyl / D) plus
+        the beam width (``beam_width_rad``); divided by the nav-frame angle
+        between consecutive pixels of the segment (the head step plus the yaw
+        between pings, from each ping's gyro heading) it gives the expected
+        count n_exp; the segment passes the count test when
+        ``max(n_cyl_min, floor(n_exp (1 - cyl_count_tol_lo))) <= n <=
+        ceil(n_exp (1 + cyl_count_tol_hi)) + cyl_count_slack``. ``"fixed"``:
+        the paper's ``n_cyl_min <= n <= n_max``.
+    convex_tol_m : float
+        ``"range"`` test only: the outer pixels (mean of the outer fifth on
+        each side) may be up to this much nearer than the central range and
+        the segment still counts as convex, m. Default 0.10 m (twice the
+        noisy sonar's range noise; see tactical/cylinder.py).
+    fix_in_tank : bool
+        True (default): a fix whose position lies outside the tank walls
+        (``wall_*``) is not used (counted in ``outside_fixes``); False: the
+        paper's, every identified cylinder is a fix.
+    fix_method : str
+        ``"fit"`` (default): the fix of eqs 19-20 from every measured pixel
+        of the cylinder segment (tactical/relpos.py ``fit_position``: each
+        pixel's own ping time, heading and head position, moved with the
+        estimate's velocity, the range of a beam of ``beam_width_rad`` that
+        first meets the cylinder, least squares from the eq 20 fix);
+        ``"centre"``: the paper's, from the central ping's range and the
+        segment's bearing alone. On hand-built noisy pings (5 cm noise, 10 %
+        drop-outs, 5 % false ranges) the fit's median error was 2.6 cm
+        against 4.2 cm, p95 8.7 against 12.3 cm (docs/GUIDANCE.md).
+    fit_outlier_m : float
+        Pixels whose range residual exceeds this after the first step of the
+        fit are left out, m. Default 0.15 m (three times the noisy sonar's
+        range noise).
+    fit_max_shift_m : float
+        A segment whose fit settles farther than this from its eq 20 fix
+        gives no fix at all, m: its pixels are not a cylinder seen from
+        there. A fit that does not settle (too few pixels meet the modelled
+        beam) leaves the eq 20 fix. Default 0.3 m.
+    beam_width_rad : float
+        Full width of the sonar beam, rad: a beam catches the cylinder over
+        its angular width plus the beam width. Default 1.8 deg (ST1000).
+    cyl_count_tol_lo : float
+        Fraction of the expected pixel count that may be missing (the edge
+        pixels graze the cylinder; their ranges are the first to leave the
+        segmentation band under noise). Default 0.5.
+    cyl_count_tol_hi : float
+        Fraction of the expected count that may be exceeded. Default 1.0:
+        translating across the line of sight at the guidance's bearing-rate
+        limit (0.15 rad/s, 0.86 deg per ping) slows the beam's sweep across
+        the cylinder by up to half, doubling the count; false alarms absorbed
+        into the segment add a few more.
+    cyl_count_slack : int
+        Pixels allowed beyond the upper bound (the quantisation of the head
+        step: a segment can catch one more pixel at each edge). Default 2.
+    sector_tracking : str
+        Where eq 21's inputs come from for the sector centre. ``"gyro"``
+        (default): at every tick, the heading of the newest ping (each ping
+        carries its gyro heading) advanced by the yaw rate to the next ping,
+        and the execution level's estimate advanced from its own time to the
+        tick by its velocity; the width grows with the estimate's
+        uncertainty (below). ``"paper"``: the heading and the position of the
+        last estimate, width ``psi_sw_rad``.
+    unc_fix_m : float
+        Position uncertainty of the estimate just after a fix, m. Default
+        0.05 m.
+    unc_rate_m_s : float
+        Growth of the uncertainty per second since the last fix, m/s.
+        Default 0.02 m/s (drift while holding).
+    unc_per_m : float
+        Growth of the uncertainty per metre the estimate moved since the
+        last fix. Default 0.08 (the estimate's error after a move of 3-4 m
+        without a fix was 0.1-0.2 m in tryouts with the execution level's
+        lag-compensated model).
+    sector_edge_pixels : int
+        Pixels of the segments on either side of the cylinder that the
+        sector must include beyond the cylinder's predicted edges (Figure 3
+        needs ``n_min`` of them to close the cylinder's segment, and Figure 4
+        needs both neighbours). Default 5.
+    research_after_s : float
+        In ``"gyro"`` tracking, after this long without a fix the sector is a
+        local re-search: at least ``research_width_rad`` wide about the
+        predicted bearing, until ``reacquire_timeout_s`` ends it with
+        ``target_lost``, s. Default 12 s (three passes of the normal
+        sector).
+    research_width_rad : float
+        Width of the local re-search sector, rad. Default 180 deg (one pass
+        in about 10 s).
+    guidance : str
+        ``"trajectory"`` (default): a change of the commanded pose becomes a
+        trajectory (tactical/guidance.py) with commanded rates and
+        accelerations in the nav message; ``"step"``: the paper's set-point
+        step (rates zero).
+    wall_x_min_m, wall_x_max_m, wall_y_min_m, wall_y_max_m : float
+        Tank walls in the nav frame, m (defaults: the paper's tank, walls at
+        X = -3.04 / 2.96, Y = -3 / 3). ``tools/mission.py`` passes the
+        scenario's.
+    guide_surge_max_m_s, guide_sway_max_m_s : float
+        Body-frame speed ellipse of the trajectory, m/s. Defaults 0.30 and
+        0.12 (the saturated steady speeds of the vehicle model are about 1.0
+        and 0.16 m/s; the rear screws' force lag and the sway thrusters'
+        share in yaw leave the rest as margin).
+    guide_accel_max_m_s2 : float
+        Acceleration along the path and lateral on an arc, m/s^2. Default
+        0.03 (the sway thrusters give about 0.06 m/s^2 at full voltage).
+    guide_yaw_rate_max_rad_s, guide_yaw_accel_max_rad_s2 : float
+        Turn limits, rad/s and rad/s^2. Defaults 0.15 rad/s (under the head's
+        18 deg/s sweep, so the sector keeps up) and 0.03 rad/s^2.
+    guide_los_rate_max_rad_s : float
+        Largest turn rate of the cylinder's bearing from the head caused by
+        the translation, rad/s. Default 0.15.
+    guide_wall_com_m, guide_wall_head_m : float
+        Clearance of the centre of mass and of the sonar head from the walls
+        along the trajectory, m (relaxed to what the start or goal pose has
+        when less). Defaults 0.35 and 0.30: the envelope's 0.35 m for the
+        centre of mass; for the head, room for the model's error at the end
+        of a move (the truth ran up to 0.25 m past the estimate in tryouts).
+    guide_cyl_com_m, guide_cyl_head_m : float
+        Clearance of the centre of mass and of the sonar head from the
+        cylinder's surface, m. Defaults 0.50 and 0.40: the centre of mass
+        keeps r_cyl + 0.40 + x_s = 1.15 m from the cylinder's centre, inside
+        the envelope's 1.2 m, and the head 0.40 m from the surface at any
+        heading.
+    guide_snap_m, guide_snap_rad : float
+        Within this of the goal's position and heading the trajectory
+        commands the goal itself with zero rates, m and rad. Defaults 0.01 m
+        and 0.01 rad (a step of at most 1 cm and 2.4 cm/s in the law's
+        surface, inside its 6 cm/s boundary layer).
+    guide_replan_m : float
+        When the estimate is farther than this from the trajectory's
+        commanded position, the rest of the pose change is planned again from
+        the estimate, m. Default 0.5.
     log_every : int
         Invalid pings of one reason are logged for the first one and then
         every ``log_every``-th, to keep a noisy sensor from flooding the log.
         Default 100.
     """
 
-    dr_m: float = 0.25
+    dr_m: float = 0.35
     r_max_m: float = 8.5
     n_min: int = 3
     n_init: int = 5
@@ -228,12 +378,49 @@ class TacticalParams:
     pass_gap_s: float = 0.5
     segment_store_max: int = 400
     fix_gate_m: float = 1.5
+    fix_gate_min_m: float = 0.3
+    fix_gate_sigmas: float = 3.0
     fix_gate_window_s: float = 30.0
     fix_gate_reaccept: int = 3
     depth_tol_m: float = 0.05
     surface_tol_m: float = 0.05
     sonar_silence_s: float = 30.0
     log_every: int = 100
+    cylinder_test: str = "range"
+    convex_tol_m: float = 0.10
+    fix_method: str = "fit"
+    fix_in_tank: bool = True
+    fit_outlier_m: float = 0.15
+    fit_max_shift_m: float = 0.3
+    beam_width_rad: float = math.radians(1.8)
+    cyl_count_tol_lo: float = 0.5
+    cyl_count_tol_hi: float = 1.0
+    cyl_count_slack: int = 2
+    sector_tracking: str = "gyro"
+    unc_fix_m: float = 0.05
+    unc_rate_m_s: float = 0.02
+    unc_per_m: float = 0.08
+    sector_edge_pixels: int = 5
+    research_after_s: float = 12.0
+    research_width_rad: float = math.radians(180.0)
+    guidance: str = "trajectory"
+    wall_x_min_m: float = -3.04
+    wall_x_max_m: float = 2.96
+    wall_y_min_m: float = -3.0
+    wall_y_max_m: float = 3.0
+    guide_surge_max_m_s: float = 0.30
+    guide_sway_max_m_s: float = 0.12
+    guide_accel_max_m_s2: float = 0.03
+    guide_yaw_rate_max_rad_s: float = 0.15
+    guide_yaw_accel_max_rad_s2: float = 0.03
+    guide_los_rate_max_rad_s: float = 0.15
+    guide_wall_com_m: float = 0.35
+    guide_wall_head_m: float = 0.30
+    guide_cyl_com_m: float = 0.50
+    guide_cyl_head_m: float = 0.40
+    guide_replan_m: float = 0.5
+    guide_snap_m: float = 0.01
+    guide_snap_rad: float = 0.01
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -244,22 +431,32 @@ class TacticalParams:
             elif f.type in ("bool",):
                 if not isinstance(val, bool):
                     raise TacticalParamError(f"TacticalParams.{f.name} must be a bool, got {val!r}")
+            elif f.type in ("str",):
+                if val not in CHOICES[f.name]:
+                    raise TacticalParamError(
+                        f"TacticalParams.{f.name} must be one of {CHOICES[f.name]}, got {val!r}")
             else:
                 if isinstance(val, bool) or not isinstance(val, (int, float)) or math.isnan(val):
                     raise TacticalParamError(f"TacticalParams.{f.name} must be a number, got {val!r}")
-                if f.name != "fix_gate_m" and not math.isfinite(val):
+                if f.name not in ("fix_gate_m", "research_after_s", "fix_gate_sigmas") and not math.isfinite(val):
                     raise TacticalParamError(f"TacticalParams.{f.name} must be finite, got {val!r}")
         positive = ("dr_m", "r_max_m", "r_cyl_m", "psi_sw_rad", "head_step_rad",
                     "reacquire_timeout_s", "pass_gap_rad", "pass_gap_s", "fix_gate_m", "fix_gate_window_s",
-                    "depth_tol_m", "surface_tol_m", "sonar_silence_s")
+                    "depth_tol_m", "surface_tol_m", "sonar_silence_s", "research_after_s",
+                    "research_width_rad", "guide_surge_max_m_s", "guide_sway_max_m_s",
+                    "guide_accel_max_m_s2", "guide_yaw_rate_max_rad_s", "guide_yaw_accel_max_rad_s2",
+                    "guide_los_rate_max_rad_s", "guide_replan_m", "fit_outlier_m", "fit_max_shift_m",
+                    "fix_gate_min_m", "fix_gate_sigmas")
         for name in positive:
             if getattr(self, name) <= 0:
                 raise TacticalParamError(f"TacticalParams.{name} must be > 0, got {getattr(self, name)!r}")
-        for name in ("front_margin_m", "centre_margin_m", "recentre_tol_rad"):
+        for name in ("front_margin_m", "centre_margin_m", "recentre_tol_rad", "beam_width_rad", "convex_tol_m",
+                     "cyl_count_tol_hi", "unc_fix_m", "unc_rate_m_s", "unc_per_m", "guide_wall_com_m",
+                     "guide_wall_head_m", "guide_cyl_com_m", "guide_cyl_head_m", "guide_snap_m", "guide_snap_rad"):
             if getattr(self, name) < 0:
                 raise TacticalParamError(f"TacticalParams.{name} must be >= 0, got {getattr(self, name)!r}")
         for name in ("n_min", "n_init", "n_max", "n_cyl_min", "segment_store_max", "log_every",
-                     "fix_gate_reaccept"):
+                     "fix_gate_reaccept", "sector_edge_pixels"):
             if getattr(self, name) < 1:
                 raise TacticalParamError(f"TacticalParams.{name} must be >= 1, got {getattr(self, name)!r}")
         if self.n_cyl_min > self.n_max:
@@ -268,6 +465,18 @@ class TacticalParams:
         if self.segment_store_max <= self.n_max:
             raise TacticalParamError(
                 f"TacticalParams.segment_store_max ({self.segment_store_max}) must exceed n_max ({self.n_max})")
+        if self.cyl_count_slack < 0:
+            raise TacticalParamError(f"TacticalParams.cyl_count_slack must be >= 0, got {self.cyl_count_slack!r}")
+        if not 0.0 <= self.cyl_count_tol_lo < 1.0:
+            raise TacticalParamError(
+                f"TacticalParams.cyl_count_tol_lo must be in [0, 1), got {self.cyl_count_tol_lo!r}")
+        if not (self.wall_x_min_m < 0.0 < self.wall_x_max_m and self.wall_y_min_m < 0.0 < self.wall_y_max_m):
+            raise TacticalParamError(
+                "TacticalParams.wall_*: the walls must enclose the cylinder at the origin, got X "
+                f"{self.wall_x_min_m!r}..{self.wall_x_max_m!r}, Y {self.wall_y_min_m!r}..{self.wall_y_max_m!r}")
+        if self.research_width_rad > 2 * math.pi:
+            raise TacticalParamError(
+                f"TacticalParams.research_width_rad must be <= 2 pi, got {self.research_width_rad!r}")
         if self.psi_sw_rad > 2 * math.pi:
             raise TacticalParamError(f"TacticalParams.psi_sw_rad must be <= 2 pi, got {self.psi_sw_rad!r}")
         if not -math.pi < self.init_bearing_rad <= math.pi:

@@ -29,13 +29,16 @@ from __future__ import annotations
 
 import argparse
 import collections
+import json
 import math
+import os
 import time
 import tomllib
 
 from bridge.client import Client
 from bridge.service import DEFAULT_BIND, DEFER, Service
 
+from .errors import TacticalParamError
 from .navigator import TacticalNavigator
 from .params import TacticalParams
 
@@ -48,6 +51,13 @@ EXECUTION_TIMEOUT_S = 2.0
 #: between, the last estimate stands. 5 ticks = 0.5 s, half the execution
 #: level's nav watchdog (1 s).
 NAV_PERIOD_TICKS = 5
+#: File in the run folder with one JSON line per lost target.
+LOSSES_FILE = "tactical_losses.jsonl"
+#: File in the run folder with one JSON line per planned trajectory (its goal, start, kind, duration).
+PLANS_FILE = "tactical_plans.jsonl"
+#: Environment variable with TacticalParams changes, ``NAME=VALUE`` separated by spaces (as
+#: ``--param``; the command line wins), for tools that start runs through tools/mission.py.
+PARAMS_ENV = "PHOENIX_TACTICAL_PARAMS"
 
 
 class TacticalService:
@@ -55,7 +65,8 @@ class TacticalService:
 
     def __init__(self, mode: str = "lockstep", bind: str = DEFAULT_BIND,
                  heartbeat_s: float = HEARTBEAT_S, execution_timeout_s: float = EXECUTION_TIMEOUT_S,
-                 nav_period_ticks: int = NAV_PERIOD_TICKS, params: TacticalParams | None = None):
+                 nav_period_ticks: int = NAV_PERIOD_TICKS, params: TacticalParams | None = None,
+                 run_dir: str | None = None):
         if nav_period_ticks < 1:
             raise ValueError(f"nav_period_ticks must be at least 1, got {nav_period_ticks}")
         self.nav_period_ticks = nav_period_ticks
@@ -67,6 +78,10 @@ class TacticalService:
         self.execution_timeout_s = execution_timeout_s
         self.svc = Service("tactical", bind=bind)
         self.nav = TacticalNavigator(params, log=self.svc.log)
+        #: one JSON line per lost target (TacticalNavigator.losses), when a run folder is given
+        self.losses_path = os.path.join(run_dir, LOSSES_FILE) if run_dir else None
+        #: one JSON line per planned trajectory (TacticalNavigator.plans)
+        self.plans_path = os.path.join(run_dir, PLANS_FILE) if run_dir else None
         self.execution: Client | None = None
         self.events: collections.deque = collections.deque()
         self.pending_directive = None      # Pending directive request, waiting for an event
@@ -107,6 +122,8 @@ class TacticalService:
             self._ticks_since_nav = 0
         est = self._last_est
         head, events = self.nav.on_estimate(est)
+        if self.nav.losses or self.nav.plans:
+            self._write_losses()
         head["type"] = "head_command"
         self.events.extend(events)
         self._deliver()
@@ -140,6 +157,27 @@ class TacticalService:
         st = self.nav.state()
         st["type"] = "state"
         return st
+
+    def _write_losses(self) -> None:
+        """Append the navigator's loss and plan records to the run folder's
+        files (one JSON object a line; the phase in force added to each
+        plan); without a run folder they are dropped (the log lines were
+        written already)."""
+        losses, self.nav.losses = self.nav.losses, []
+        plans, self.nav.plans = self.nav.plans, []
+        if self.losses_path is None:
+            return
+        for r in plans:
+            r["phase"] = self.phase
+        for path, recs in ((self.losses_path, losses), (self.plans_path, plans)):
+            if not recs:
+                continue
+            try:
+                with open(path, "a", encoding="utf-8") as fh:
+                    for r in recs:
+                        fh.write(json.dumps(r, default=str) + "\n")
+            except (OSError, ValueError) as exc:
+                self.svc.log(f"tactical: cannot write {path}: {exc}")
 
     # -- event flow -----------------------------------------------------
     def _event(self, kind: str, detail: str = "") -> dict:
@@ -197,6 +235,24 @@ def parse_params(items: list[str]) -> dict:
     return out
 
 
+def parse_tank(text: str) -> dict:
+    """``'-3.04,2.96,-3,3,0.5,0.25'`` (the strategic level's ``--tank``: walls
+    X_min, X_max, Y_min, Y_max in m, then the head's x_s, which the tactical
+    level reads from config/vehicle.toml instead, then the cylinder's radius)
+    -> the TacticalParams fields ``wall_*`` (and ``r_cyl_m`` when given)."""
+    parts = text.split(",")
+    try:
+        vals = [float(x) for x in parts]
+    except ValueError:
+        raise SystemExit(f"--tank {text!r}: expected X_MIN,X_MAX,Y_MIN,Y_MAX[,X_S[,R_CYL]] in m") from None
+    if len(vals) not in (4, 5, 6) or not all(math.isfinite(v) for v in vals):
+        raise SystemExit(f"--tank {text!r}: expected X_MIN,X_MAX,Y_MIN,Y_MAX[,X_S[,R_CYL]] in m")
+    out = dict(zip(("wall_x_min_m", "wall_x_max_m", "wall_y_min_m", "wall_y_max_m"), vals[:4]))
+    if len(vals) == 6:
+        out["r_cyl_m"] = vals[5]
+    return out
+
+
 def make_params(changes: dict) -> TacticalParams:
     """`TacticalParams` with ``changes``; an unknown name raises ``SystemExit``."""
     known = set(TacticalParams.__dataclass_fields__)
@@ -217,10 +273,23 @@ def main(argv=None) -> None:
     ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                     help="change a TacticalParams field (NAME_deg=V for a NAME_rad field), "
                          "e.g. psi_sw_deg=120")
+    ap.add_argument("--run-dir", default=None,
+                    help=f"run folder: each lost target is explained in {LOSSES_FILE} there")
+    ap.add_argument("--tank", default=None, metavar="X_MIN,X_MAX,Y_MIN,Y_MAX[,X_S[,R_CYL]]",
+                    help="tank walls, m (the scenario's; default the paper's tank); --param wins")
     args = ap.parse_args(argv)
+    changes = parse_tank(args.tank) if args.tank else {}
+    changes.update(parse_params(os.environ.get(PARAMS_ENV, "").split()))
+    changes.update(parse_params(args.param))
+    if changes:
+        try:
+            params = make_params(changes)
+        except TacticalParamError as exc:
+            raise SystemExit(f"tactical parameters: {exc}") from None
+    else:
+        params = None
     ts = TacticalService(mode=args.mode, bind=args.bind, heartbeat_s=args.heartbeat_s,
-                         nav_period_ticks=args.nav_period_ticks,
-                         params=make_params(parse_params(args.param)) if args.param else None)
+                         nav_period_ticks=args.nav_period_ticks, params=params, run_dir=args.run_dir)
     defaults = TacticalParams()
     changed = {k: getattr(ts.nav.p, k) for k in TacticalParams.__dataclass_fields__
                if getattr(ts.nav.p, k) != getattr(defaults, k)}

@@ -27,6 +27,8 @@ def run_dir(tmp_path_factory):
     runs = tmp_path_factory.mktemp("exec_e2e")
     env = child_env()
     env.pop("PHOENIX_EXECUTION_PARAMS", None)
+    # the first-fix ratio measures the model on the paper's set-point steps (long saturated moves)
+    env["PHOENIX_TACTICAL_PARAMS"] = 'guidance="step"'
     proc = subprocess.run([sys.executable, "-m", "tools.mission", "--mission", "five_pose", "--seed", "1",
                            "--no-figures", "--runs", str(runs)], capture_output=True, text=True, cwd=ROOT,
                           env=env, timeout=600)

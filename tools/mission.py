@@ -503,9 +503,13 @@ def execute_run(run_dir: str, mission_path: str, mission_name: str, tank: str, s
     """
     pub = ["--publish", publish] if publish else []
     bind = {n: ["--bind", bind_endpoint(run_dir, n, transport, mode)] for n in ("execution", "tactical", "sim")}
-    tactical_set = [a for k, v in (tactical_params or {}).items() for a in ("--param", param_arg(k, v))]
+    from tactical.service import parse_tank
+    # the scenario's walls (TacticalParams.wall_*) first, the caller's changes after them
+    tac = {**parse_tank(tank), **(tactical_params or {})}
+    tactical_set = [a for k, v in tac.items() for a in ("--param", param_arg(k, v))]
     execution_set = [a for k, v in (execution_params or {}).items() for a in ("--param", param_arg(k, v))]
-    tactical_argv = [PY, "-m", "tactical.service", "--mode", mode, *bind["tactical"], *tactical_set]
+    tactical_argv = [PY, "-m", "tactical.service", "--mode", mode, *bind["tactical"], "--run-dir", run_dir,
+                     *tactical_set]
     execution_argv = [PY, "-m", "execution.service", "--run-dir", run_dir, "--mode", mode, *bind["execution"],
                       *pub, *execution_set]
     launcher = Launcher(run_dir, cpus=cpus)
