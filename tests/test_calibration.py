@@ -15,15 +15,16 @@ import sys
 import pytest
 
 from bridge.testing import ROOT, child_env
-from tests.guidance_pending import ALLOW_CONTACTS
 
 pytestmark = pytest.mark.process
 
 
 def test_finding_a_holds_on_the_default_lag(tmp_path):
-    # guidance_pending: contacts allowed until the guidance lands (tests/guidance_pending.py)
     proc = subprocess.run([sys.executable, "-m", "tools.calibrate_lag", "--default-only", "--check",
-                           "--runs", str(tmp_path / "runs"), *ALLOW_CONTACTS], capture_output=True, text=True, cwd=ROOT,
+                           "--runs", str(tmp_path / "runs"),
+                           # the paper's set-point step touches the east wall near 35 s; finding (a)
+                           # is measured over the whole of five_pose, so the contact is only logged
+                           "--set", 'tank.contacts="allowed"'], capture_output=True, text=True, cwd=ROOT,
                           env=child_env(), timeout=600)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-2000:]
     assert "finding holds" in proc.stdout

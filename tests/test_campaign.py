@@ -19,7 +19,7 @@ scenario = "paper_tank"
 runs = 4
 seed0 = 10
 draw_seed = 3
-overrides = ["sonar.fail_at_s=20.0", 'tank.contacts="allowed"']   # guidance_pending (tests/guidance_pending.py)
+overrides = ["sonar.fail_at_s=20.0"]
 
 [params."sonar.fail_mode"]
 dist = "choice"

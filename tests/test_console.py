@@ -16,7 +16,6 @@ import time
 import pytest
 
 from bridge.testing import ROOT, child_env
-from tests.guidance_pending import ALLOW_CONTACTS
 
 pytestmark = [pytest.mark.process, pytest.mark.mission]
 
@@ -44,8 +43,7 @@ halt.
 
 def test_console_runs_missions_one_after_another_and_leaves_nothing(tmp_path):
     runs = str(tmp_path / "runs")
-    # guidance_pending: five_pose and station_keep touch the east wall at 35.1 s today
-    proc = subprocess.run([sys.executable, "-m", "tools.console", "--warp", "50", "--runs", runs, *ALLOW_CONTACTS],
+    proc = subprocess.run([sys.executable, "-m", "tools.console", "--warp", "50", "--runs", runs],
                           input=QUERIES, capture_output=True, text=True, cwd=ROOT, env=child_env(),
                           timeout=300)
     out = proc.stdout + proc.stderr

@@ -25,11 +25,9 @@ import pytest
 
 from bridge.client import BridgeRefused, BridgeTimeout, Client
 from bridge.inproc import Group
-from tests.guidance_pending import ALLOW_CONTACTS
 from bridge.schema import SchemaError
 from bridge.service import DEFER, Service
 from bridge.testing import ROOT, child_env
-from tests.guidance_pending import ALLOW_CONTACTS
 from execution.service import serve_level
 
 LOGS = ("telemetry.csv", "sonar.csv", "fixes.csv", "events.jsonl")
@@ -199,12 +197,9 @@ def run_mission(runs: str, *args: str) -> tuple[subprocess.CompletedProcess, str
     made = sorted(set(os.listdir(runs)) - before - {"latest"})
     assert made, proc.stdout + proc.stderr
     return proc, os.path.join(runs, made[-1])
-
-
-# guidance_pending: five_pose and lost_target touch the east wall at 35.1 s today
 @pytest.mark.parametrize("mission, extra, status", [
-    ("five_pose", [*ALLOW_CONTACTS], 0),
-    ("lost_target", ["--scenario", "sonar_fail", *ALLOW_CONTACTS], 1),
+    ("five_pose", [], 0),
+    ("lost_target", ["--scenario", "sonar_fail"], 1),
 ])
 def test_both_engines_write_the_same_bytes(tmp_path, mission, extra, status):
     dirs = {}

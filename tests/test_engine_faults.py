@@ -17,7 +17,6 @@ import signal
 
 import pytest
 
-from tests.guidance_pending import ALLOW_CONTACTS
 from test_faults import (DETECT_S, alive, assert_logs_parse, assert_nothing_left, run_to_end, start_mission,
                          wait_for_run)
 from tools.report import read_csv, read_events
@@ -87,7 +86,7 @@ def test_a_launcher_killed_with_sigkill_leaves_a_readable_run_and_no_process(tmp
 def test_a_failed_gyro_is_a_fault_and_the_vehicle_ends_safe(tmp_path):
     fail_at = 60.0
     proc, run_dir = run_to_end(str(tmp_path / "runs"), *ENGINE, "--set", 'sensors.gyro_fail_mode="nan"',
-                               "--set", f"sensors.gyro_fail_at_s={fail_at}", *ALLOW_CONTACTS)   # guidance_pending
+                               "--set", f"sensors.gyro_fail_at_s={fail_at}")
     assert proc.returncode == 1, proc.stdout + proc.stderr
     events = read_events(os.path.join(run_dir, "events.jsonl"))
     faults = [e for e in events if e.get("event") == "fault"]
@@ -100,8 +99,7 @@ def test_a_failed_gyro_is_a_fault_and_the_vehicle_ends_safe(tmp_path):
 
 def test_a_garbage_sonar_makes_no_fix_and_the_mission_takes_its_recovery_path(tmp_path):
     proc, run_dir = run_to_end(str(tmp_path / "runs"), *ENGINE, "--mission", "lost_target",
-                               "--scenario", "sonar_fail", "--set", 'sonar.fail_mode="garbage"',
-                               *ALLOW_CONTACTS)   # guidance_pending
+                               "--scenario", "sonar_fail", "--set", 'sonar.fail_mode="garbage"')
     assert proc.returncode == 1, proc.stdout + proc.stderr
     fixes = read_csv(os.path.join(run_dir, "fixes.csv"))
     assert fixes and all(f["t_detect"] < 40.0 for f in fixes)

@@ -19,7 +19,6 @@ import time
 import pytest
 
 from bridge.testing import ROOT, child_env
-from tests.guidance_pending import ALLOW_CONTACTS
 from conftest import run_progress
 from tools.mission import MAX_WALL_TIME_S, STALL_TIMEOUT_S
 from tools.report import read_csv, read_events
@@ -163,9 +162,8 @@ def run_to_end(runs: str, *args: str) -> tuple[subprocess.CompletedProcess, str]
 @pytest.mark.parametrize("mode, detail", [("nan", "not finite"), ("frozen", "frozen")])
 def test_a_failed_gyro_is_a_fault_and_the_vehicle_ends_safe(tmp_path, mode, detail):
     fail_at = 60.0
-    # guidance_pending: the east-wall contact at 35.1 s would end pose 1 before the gyro fails
     proc, run_dir = run_to_end(str(tmp_path / "runs"), "--set", f'sensors.gyro_fail_mode="{mode}"',
-                               "--set", f"sensors.gyro_fail_at_s={fail_at}", *ALLOW_CONTACTS)
+                               "--set", f"sensors.gyro_fail_at_s={fail_at}")
     assert proc.returncode == 1, proc.stdout + proc.stderr
     events = read_events(os.path.join(run_dir, "events.jsonl"))
     faults = [e for e in events if e.get("event") == "fault"]
@@ -181,7 +179,7 @@ def test_a_failed_gyro_is_a_fault_and_the_vehicle_ends_safe(tmp_path, mode, deta
 
 def test_a_garbage_sonar_makes_no_fix_and_the_mission_takes_its_recovery_path(tmp_path):
     proc, run_dir = run_to_end(str(tmp_path / "runs"), "--mission", "lost_target", "--scenario", "sonar_fail",
-                               "--set", 'sonar.fail_mode="garbage"', *ALLOW_CONTACTS)   # guidance_pending
+                               "--set", 'sonar.fail_mode="garbage"')
     assert proc.returncode == 1, proc.stdout + proc.stderr
     fail_at = 40.0                                     # sim/scenarios/sonar_fail.toml
     fixes = read_csv(os.path.join(run_dir, "fixes.csv"))

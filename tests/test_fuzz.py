@@ -31,7 +31,6 @@ from hypothesis import strategies as st
 from bridge.launcher import Launcher
 from bridge.schema import SCHEMA, SchemaError, validate
 from bridge.service import DEFAULT_BIND
-from tests.guidance_pending import ALLOW_CONTACTS
 from tools.mission import EXIT_SUCCESS, resolve_mission, strategic_argv, tank_arg
 
 pytestmark = [pytest.mark.process, pytest.mark.mission]
@@ -166,16 +165,14 @@ def live_mission(tmp_path_factory):
             "execution": [py, "-m", "execution.service", "--run-dir", run_dir, "--bind", DEFAULT_BIND],
             "tactical": [py, "-m", "tactical.service", "--bind", DEFAULT_BIND],
             "sim": [py, "-m", "sim.service", "--scenario", "paper_tank", "--seed", "1", "--run-dir", run_dir,
-                    "--bind", DEFAULT_BIND, "--peer-timeout-s", str(HELD_PEER_TIMEOUT_S),
-                    *ALLOW_CONTACTS],        # guidance_pending (tests/guidance_pending.py)
+                    "--bind", DEFAULT_BIND, "--peer-timeout-s", str(HELD_PEER_TIMEOUT_S)]
         })
         gate = TickGate(ctx, eps["execution"])
         launcher.request("sim", "peers", execution=gate.endpoint, tactical=eps["tactical"])
         launcher.request("tactical", "peers", execution=eps["execution"], tactical=eps["tactical"])
         mission = resolve_mission("five_pose")
         strat = launcher.spawn("strategic", strategic_argv(
-            mission, tank_arg(load_scenario("paper_tank")), "--tactical", eps["tactical"], "--run-dir", run_dir,
-            "--contacts", "allowed"),       # guidance_pending
+            mission, tank_arg(load_scenario("paper_tank")), "--tactical", eps["tactical"], "--run-dir", run_dir),
             stdout=subprocess.DEVNULL)
         launcher.request("sim", "start", mode="lockstep", warp=1.0, max_sim_time_s=3000.0)
         assert gate.advance(), "the world did not start ticking"

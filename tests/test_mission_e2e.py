@@ -21,7 +21,6 @@ import sys
 import pytest
 
 from bridge.testing import ROOT, child_env
-from tests.guidance_pending import ALLOW_CONTACTS  # contacts allowed until the guidance lands
 from tools.report import read_csv, read_events, wrap_pi
 
 pytestmark = [pytest.mark.process, pytest.mark.mission]
@@ -45,8 +44,7 @@ def run(runs: str, *args: str) -> tuple[subprocess.CompletedProcess, str | None]
 @pytest.fixture(scope="module")
 def five_pose(tmp_path_factory):
     runs = str(tmp_path_factory.mktemp("runs"))
-    # guidance_pending: five_pose touches the east wall at 35.1 s today (tests/guidance_pending.py)
-    proc, run_dir = run(runs, "--mission", "five_pose", *ALLOW_CONTACTS)
+    proc, run_dir = run(runs, "--mission", "five_pose")
     with open(os.path.join(run_dir, "summary.json"), encoding="utf-8") as fh:
         summary = json.load(fh)
     return proc, run_dir, summary, runs
@@ -151,7 +149,7 @@ def test_same_seed_gives_byte_identical_logs(five_pose):
     by ``python -m`` (the first run was pinned, its services forked from a fork
     server, by default): where and how the processes run changes nothing in the logs."""
     _, run_dir, _, runs = five_pose
-    proc, again = run(runs, "--mission", "five_pose", "--cpu", "none", "--no-fork-server", *ALLOW_CONTACTS)
+    proc, again = run(runs, "--mission", "five_pose", "--cpu", "none", "--no-fork-server")
     assert proc.returncode == 0
     for name in ("telemetry.csv", "sonar.csv", "fixes.csv", "events.jsonl"):
         with open(os.path.join(run_dir, name), "rb") as a, open(os.path.join(again, name), "rb") as b:
@@ -191,9 +189,7 @@ def s_cause(run_dir: str) -> str:
 
 
 def test_lost_target_takes_recovery_and_abort_path_and_ends_safe(tmp_path):
-    # guidance_pending: the contact at 35.1 s would end pose 1 before the sonar fails at 40 s
-    proc, run_dir = run(str(tmp_path / "runs"), "--mission", "lost_target", "--scenario", "sonar_fail",
-                        *ALLOW_CONTACTS)
+    proc, run_dir = run(str(tmp_path / "runs"), "--mission", "lost_target", "--scenario", "sonar_fail")
     assert proc.returncode == 1, proc.stdout + proc.stderr
     # the cause is the executive's, and why.json tells what the sonar saw: the last fix
     # before the loss, the gap, and no ping after the failure at 40 s (sonar_fail.toml)
@@ -226,8 +222,7 @@ def test_lost_target_takes_recovery_and_abort_path_and_ends_safe(tmp_path):
 def test_two_runs_at_once_do_not_clash(tmp_path):
     runs = [str(tmp_path / f"runs{i}") for i in (1, 2)]
     procs = [subprocess.Popen([sys.executable, "-m", "tools.mission", "--runs", r, "--no-figures",
-                               "--mission", "station_keep", "--seed", str(i + 1),
-                               *ALLOW_CONTACTS],     # guidance_pending
+                               "--mission", "station_keep", "--seed", str(i + 1)],
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
                               env=child_env()) for i, r in enumerate(runs)]
     outs = [p.communicate(timeout=300) for p in procs]

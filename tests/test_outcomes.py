@@ -24,12 +24,13 @@ import sys
 import pytest
 
 from bridge.testing import ROOT, child_env
-from tests.guidance_pending import ALLOW_CONTACTS
 from tools.report import read_csv, read_events
 
 pytestmark = [pytest.mark.process, pytest.mark.mission]
 
 INTO_WALL = os.path.join(ROOT, "tests", "missions", "into_wall.pl")
+#: The scenario override that allows contacts (tank.contacts, sim/scenario.py).
+ALLOW_CONTACTS = ["--set", 'tank.contacts="allowed"']
 
 
 def run(runs: str, *args: str) -> tuple[subprocess.CompletedProcess, str | None, dict | None]:

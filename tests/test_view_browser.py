@@ -15,7 +15,6 @@ import threading
 import pytest
 
 from bridge.testing import ROOT, child_env
-from tests.guidance_pending import ALLOW_CONTACTS  # guidance_pending: five_pose touches the east wall today
 from view.browser import Browser, find_chromium
 
 pytestmark = pytest.mark.skipif(find_chromium() is None,
@@ -47,7 +46,7 @@ def _real_phases(rec):
 def live_run(tmp_path_factory):
     """A lockstep five_pose with --view, watched in Chromium from its start."""
     runs = str(tmp_path_factory.mktemp("browserruns"))
-    proc = subprocess.Popen([sys.executable, "-m", "tools.mission", "--mission", "five_pose", *ALLOW_CONTACTS, "--view",
+    proc = subprocess.Popen([sys.executable, "-m", "tools.mission", "--mission", "five_pose", "--view",
                              "--runs", runs, "--no-figures"], stdout=subprocess.PIPE, text=True,
                             cwd=ROOT, env=child_env())
     q: queue.Queue = queue.Queue()

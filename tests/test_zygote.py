@@ -29,7 +29,6 @@ from bridge.testing import ROOT
 from conftest import run_progress
 from bridge.zygote import LOST_STATUS, PRELOAD, Zygote, ZygoteChild
 from tools import runcase
-from tests.guidance_pending import ALLOW_CONTACTS_OVERRIDE
 from tools.report import read_csv
 
 pytestmark = pytest.mark.process
@@ -268,8 +267,7 @@ def installed():
 
 
 def test_runs_through_the_server_write_the_same_bytes(tmp_path):
-    # guidance_pending: contacts allowed until the guidance lands (tests/guidance_pending.py)
-    spec = {"mission": "station_keep", "scenario": "paper_tank", "seed": 3, "overrides": [ALLOW_CONTACTS_OVERRIDE]}
+    spec = {"mission": "station_keep", "scenario": "paper_tank", "seed": 3, "overrides": []}
     plain = runcase.run_spec(spec, str(tmp_path / "plain"))
     with installed() as z:
         forked = runcase.run_spec(spec, str(tmp_path / "forked"))
@@ -308,8 +306,7 @@ def _wait_under_way(run_dir: str, running, timeout_s: float = 60.0) -> dict:
 @pytest.mark.parametrize("victim, how", [("execution", "kill"), ("tactical", "kill"), ("sim", "kill"),
                                          ("sim", "freeze"), ("execution", "freeze")])
 def test_a_killed_or_frozen_forked_service_is_named_and_the_next_run_is_clean(tmp_path, victim, how):
-    # guidance_pending: contacts allowed until the guidance lands (tests/guidance_pending.py)
-    spec = {"mission": "five_pose", "scenario": "paper_tank", "seed": 1, "overrides": [ALLOW_CONTACTS_OVERRIDE]}
+    spec = {"mission": "five_pose", "scenario": "paper_tank", "seed": 1, "overrides": []}
     run_dir = str(tmp_path / "faulty")
     with installed() as z:
         th, out = _run_in_thread(spec, run_dir)
@@ -337,7 +334,7 @@ def test_a_launcher_killed_mid_run_leaves_no_process(tmp_path):
     runs = tmp_path / "runs"
     code = textwrap.dedent(f"""
         from tools.runcase import run_many
-        spec = {{"mission": "five_pose", "scenario": "paper_tank", "seed": 1, "overrides": [{ALLOW_CONTACTS_OVERRIDE!r}]}}
+        spec = {{"mission": "five_pose", "scenario": "paper_tank", "seed": 1, "overrides": []}}
         run_many([spec, spec], [{str(runs / 'a')!r}, {str(runs / 'b')!r}], workers=1)
     """)
     drv = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, env=child_env(ROOT))

@@ -70,12 +70,6 @@ from tools.mission import PY, ROOT
 BENCH_DIR = os.path.join(ROOT, "runs", "bench")
 #: Round trips per bridge measurement.
 RTT_N = 5000
-#: Scenario overrides of every benchmark run: contacts allowed, so that the
-#: benchmark keeps timing the whole five_pose (251.5 s simulated) while the
-#: set-point step still touches the east wall at 35.1 s (a fault otherwise;
-#: tests/guidance_pending.py). Remove once the guidance lands.
-BENCH_OVERRIDES = ['tank.contacts="allowed"']
-BENCH_OVERRIDES_ARGS = [a for o in BENCH_OVERRIDES for a in ("--set", o)]
 #: five_pose runs of each placement (one CPU, unpinned) in the real-time-factor benchmark.
 FIVE_POSE_RUNS = 7
 #: Missions in the campaign-throughput benchmark (per engine, in two interleaved halves).
@@ -159,7 +153,7 @@ def _five_pose_once(*options: str) -> dict:
     runs = os.path.join(BENCH_DIR, "runs")
     t0 = time.monotonic()
     proc = subprocess.run([PY, "-m", "tools.mission", "--mission", "five_pose", "--runs", runs,
-                           *BENCH_OVERRIDES_ARGS, *options],
+                           *options],
                           capture_output=True, text=True, cwd=ROOT, timeout=900,
                           env=dict(os.environ, PYTHONPATH=ROOT))
     wall = time.monotonic() - t0
@@ -307,7 +301,7 @@ def bench_campaign(results: dict) -> None:
     for k in range(2):
         for engine, a in acc.items():
             c = {"name": f"bench_five_pose_{engine}_{k}", "mission": "five_pose", "scenario": "paper_tank",
-                 "runs": half, "seed0": 1 + k * half, "draw_seed": 0, "overrides": list(BENCH_OVERRIDES),
+                 "runs": half, "seed0": 1 + k * half, "draw_seed": 0, "overrides": [],
                  "params": {}}
             rep = run_campaign(c, os.path.join(BENCH_DIR, "campaign"), workers=default_workers(), fresh=True,
                                quiet=True, engine=engine)
@@ -336,7 +330,35 @@ def bench_campaign(results: dict) -> None:
                                                      / results["campaign_missions_per_min"])
 
 
+#: Missions of the envelope benchmark inside `make bench` (`bench_envelope`; the
+#: full benchmark, 200 per scenario, is `make envelope`).
+BENCH_ENVELOPE_N = 40
+
+
+def bench_envelope(results: dict) -> None:
+    """The envelope benchmark (tools/envelope.py) on `BENCH_ENVELOPE_N`
+    missions of paper_tank, with its own seed: success rate, completion and
+    station errors, runs with a contact, and its missions per minute."""
+    from tools.envelope import DEFAULT_SEED, EnvelopeSpec, run_envelope
+    t0 = time.monotonic()
+    rep = run_envelope(EnvelopeSpec(n=BENCH_ENVELOPE_N, seed=DEFAULT_SEED, scenarios=("paper_tank",)),
+                       out=os.path.join(BENCH_DIR, "envelope"))
+    wall = time.monotonic() - t0
+    s = rep["scenarios"]["paper_tank"]
+    results["envelope_runs"] = s["runs"]
+    results["envelope_success_rate"] = s["success_rate"]
+    results["envelope_runs_with_contact"] = s["runs_with_contact"]
+    results["envelope_completion_error_m_median"] = s["completion_error_m"].get("median")
+    results["envelope_completion_error_m_max"] = s["completion_error_m"].get("max")
+    results["envelope_station_error_m_p95"] = s["station_error_m"].get("p95")
+    results["envelope_missions_per_min"] = 60.0 * s["runs"] / wall if wall > 0 else None
+
+
 GOALS = {
+    "envelope_success_rate": (">=", 0.95),
+    "envelope_completion_error_m_median": ("<", 0.05),
+    "envelope_completion_error_m_max": ("<", 0.10),
+    "envelope_station_error_m_p95": ("<", 0.05),
     "bridge_rtt_us_prolog_python": ("<", 100.0),
     "bridge_rtt_ratio": ("<=", 1.5),
     "tick_us_sim": ("<", 100.0),
@@ -359,7 +381,7 @@ def main() -> int:
     errors = {}
     results["date"] = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     for name, fn in (("bridge", bench_bridge), ("levels", bench_levels), ("ticks", bench_ticks),
-                     ("five_pose", bench_five_pose), ("campaign", bench_campaign)):
+                     ("five_pose", bench_five_pose), ("campaign", bench_campaign), ("envelope", bench_envelope)):
         try:
             fn(results)
         except Exception as exc:  # noqa: BLE001 - report every benchmark that ran

@@ -48,11 +48,10 @@ SONAR_FAIL_DELAY_S = 1.0
 GYRO_FAIL_DELAY_S = 1.0
 #: Default output folder.
 OUT_DIR = os.path.join(ROOT, "runs", "regress", "paths")
-#: Scenario overrides of every forced run. Contacts allowed: today the missions
-#: touch the east wall on the way to pose 1 with the set-point step (a fault
-#: since contacts are detected), which would end every path at its first pose;
-#: the coverage checks the executive's routing, not the guidance. Remove once
-#: the guidance keeps the vehicle off the walls (tests/guidance_pending.py).
+#: Scenario overrides of every forced run. Contacts allowed: the coverage checks
+#: the executive's routing, and a forced fault (a failed gyro turns the
+#: thrusters off, a phase cut short by a tiny time limit) may leave the vehicle
+#: drifting against a wall, whose contact would then end the path early.
 COVERAGE_OVERRIDES = ['tank.contacts="allowed"']
 NATURAL = {"reached", "target_found"}
 
