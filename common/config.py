@@ -61,3 +61,22 @@ def toml_number(doc: dict, table: str, key: str, source: str = "config/vehicle.t
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
         raise ConfigError(f"{source}: [{table}] {key} must be a finite number, got {value!r}")
     return float(value)
+
+
+def parse_assignment(item: str, flag: str = "--param") -> tuple[str, object]:
+    """``'NAME=VALUE'`` -> ``(NAME, value)``, the value read as TOML (numbers,
+    ``inf``, ``true``/``false``, quoted strings); a bare word is a string.
+
+    Raises
+    ------
+    SystemExit
+        ``item`` is not NAME=VALUE (the message names ``flag`` and the item).
+    """
+    key, sep, value = item.partition("=")
+    key = key.strip()
+    if not sep or not key:
+        raise SystemExit(f"{flag} {item!r}: expected NAME=VALUE")
+    try:
+        return key, tomllib.loads(f"v = {value}")["v"]
+    except tomllib.TOMLDecodeError:
+        return key, value.strip()

@@ -24,10 +24,10 @@ import dataclasses
 import math
 import os
 import time
-import tomllib
 
 from bridge.runlog import CsvLog
 from bridge.service import DEFAULT_BIND, DEFER, Service
+from common.config import parse_assignment
 
 from .level import FIX_FIELDS, ExecutionLevel
 from .params import ExecutionParams, ParamsError, load_params
@@ -63,14 +63,7 @@ def parse_params(items: list[str]) -> dict:
     known = {f.name for f in dataclasses.fields(ExecutionParams)} - {"vehicle", "control", "clock_mode"}
     out: dict = {"execution": {}}
     for item in items:
-        key, sep, value = item.partition("=")
-        key = key.strip()
-        if not sep or not key:
-            raise SystemExit(f"--param {item!r}: expected NAME=VALUE")
-        try:
-            val = tomllib.loads(f"v = {value}")["v"]
-        except tomllib.TOMLDecodeError:
-            val = value.strip()
+        key, val = parse_assignment(item)
         sec, dot, sub = key.partition(".")
         if dot:
             out.setdefault(sec, {})[sub] = val

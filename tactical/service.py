@@ -33,10 +33,10 @@ import json
 import math
 import os
 import time
-import tomllib
 
 from bridge.client import Client
 from bridge.service import DEFAULT_BIND, DEFER, Service
+from common.config import parse_assignment
 
 from .errors import TacticalParamError
 from .navigator import TacticalNavigator
@@ -221,14 +221,7 @@ def parse_params(items: list[str]) -> dict:
     """``['psi_sw_deg=120', 'n_min=4']`` -> ``{'psi_sw_rad': 2.094.., 'n_min': 4}``."""
     out = {}
     for item in items:
-        key, sep, value = item.partition("=")
-        key = key.strip()
-        if not sep or not key:
-            raise SystemExit(f"--param {item!r}: expected NAME=VALUE")
-        try:
-            val = tomllib.loads(f"v = {value}")["v"]
-        except tomllib.TOMLDecodeError:
-            val = value.strip()       # a bare word: a string
+        key, val = parse_assignment(item)
         if key.endswith("_deg"):
             key, val = key[:-4] + "_rad", math.radians(float(val))
         out[key] = val

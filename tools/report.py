@@ -44,7 +44,7 @@ def read_csv(path: str) -> list[dict]:
 
 
 def read_events(path: str) -> list[dict]:
-    """Lines of ``events.jsonl``; a torn last line is dropped."""
+    """Lines of ``events.jsonl`` (or any JSON-lines log of a run); a torn last line is dropped."""
     out = []
     if not os.path.exists(path):
         return out

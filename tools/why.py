@@ -29,7 +29,6 @@ the lines within `LOSS_MATCH_S` of a loss are attached to its record as
 
 from __future__ import annotations
 
-import json
 import math
 import os
 
@@ -37,22 +36,6 @@ import os
 NOMINAL = {"reached", "target_found"}
 #: A tactical_losses.jsonl line belongs to a loss at most this far in time, s.
 LOSS_MATCH_S = 1.0
-
-
-def _read_jsonl(path: str) -> list[dict]:
-    out = []
-    if not os.path.exists(path):
-        return out
-    with open(path, encoding="utf-8") as fh:
-        for line in fh:
-            line = line.strip()
-            if not line:
-                continue
-            try:
-                out.append(json.loads(line))
-            except json.JSONDecodeError:
-                break
-    return out
 
 
 def sector_view(sonar: list[dict], telemetry: list[dict], t0: float, t1: float) -> dict:
@@ -170,9 +153,9 @@ def _explain_phase(p: dict, events, telemetry, fixes, sonar, losses) -> dict:
 def explain(run_dir: str, summary: dict, events: list[dict], telemetry: list[dict],
             fixes: list[dict]) -> dict | None:
     """The why.json record of a run (module docstring); None for a nominal success."""
-    from tools.report import read_csv
+    from tools.report import read_csv, read_events
     sonar = None
-    losses = _read_jsonl(os.path.join(run_dir, "tactical_losses.jsonl"))
+    losses = read_events(os.path.join(run_dir, "tactical_losses.jsonl"))     # any JSON-lines file
     items = []
     for p in summary["phases"]:
         if p["outcome"] in NOMINAL:
