@@ -124,10 +124,15 @@ def test_a_killed_or_frozen_process_ends_the_run_safe_and_named(tmp_path, victim
     assert_nothing_left(pids)
 
 
+#: The engines the faults below apply to alike (docs/ENGINES.md): each test runs on both.
+ENGINES = ("services", "inproc")
+
+
+@pytest.mark.parametrize("engine", ENGINES)
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_ctrl_c_or_sigterm_to_the_mission_stops_cleanly(tmp_path, sig):
+def test_ctrl_c_or_sigterm_to_the_mission_stops_cleanly(tmp_path, sig, engine):
     runs = str(tmp_path / "runs")
-    proc = start_mission(runs)
+    proc = start_mission(runs, "--engine", engine)
     run_dir, pids = wait_for_run(runs, proc)
     proc.send_signal(sig)
     out, err = proc.communicate(timeout=30)
@@ -140,9 +145,10 @@ def test_ctrl_c_or_sigterm_to_the_mission_stops_cleanly(tmp_path, sig):
     assert_nothing_left(pids)
 
 
-def test_a_launcher_killed_with_sigkill_leaves_a_readable_run_and_no_process(tmp_path):
+@pytest.mark.parametrize("engine", ENGINES)
+def test_a_launcher_killed_with_sigkill_leaves_a_readable_run_and_no_process(tmp_path, engine):
     runs = str(tmp_path / "runs")
-    proc = start_mission(runs)
+    proc = start_mission(runs, "--engine", engine)
     run_dir, pids = wait_for_run(runs, proc)
     proc.kill()
     proc.communicate(timeout=10)
@@ -159,10 +165,11 @@ def run_to_end(runs: str, *args: str) -> tuple[subprocess.CompletedProcess, str]
     return proc, run_dir
 
 
+@pytest.mark.parametrize("engine", ENGINES)
 @pytest.mark.parametrize("mode, detail", [("nan", "not finite"), ("frozen", "frozen")])
-def test_a_failed_gyro_is_a_fault_and_the_vehicle_ends_safe(tmp_path, mode, detail):
+def test_a_failed_gyro_is_a_fault_and_the_vehicle_ends_safe(tmp_path, mode, detail, engine):
     fail_at = 60.0
-    proc, run_dir = run_to_end(str(tmp_path / "runs"), "--set", f'sensors.gyro_fail_mode="{mode}"',
+    proc, run_dir = run_to_end(str(tmp_path / "runs"), "--engine", engine, "--set", f'sensors.gyro_fail_mode="{mode}"',
                                "--set", f"sensors.gyro_fail_at_s={fail_at}")
     assert proc.returncode == 1, proc.stdout + proc.stderr
     events = read_events(os.path.join(run_dir, "events.jsonl"))
@@ -177,8 +184,9 @@ def test_a_failed_gyro_is_a_fault_and_the_vehicle_ends_safe(tmp_path, mode, deta
     assert events[-1]["event"] == "mission_end" and events[-1]["outcome"] == "failure"
 
 
-def test_a_garbage_sonar_makes_no_fix_and_the_mission_takes_its_recovery_path(tmp_path):
-    proc, run_dir = run_to_end(str(tmp_path / "runs"), "--mission", "lost_target", "--scenario", "sonar_fail",
+@pytest.mark.parametrize("engine", ENGINES)
+def test_a_garbage_sonar_makes_no_fix_and_the_mission_takes_its_recovery_path(tmp_path, engine):
+    proc, run_dir = run_to_end(str(tmp_path / "runs"), "--engine", engine, "--mission", "lost_target", "--scenario", "sonar_fail",
                                "--set", 'sonar.fail_mode="garbage"')
     assert proc.returncode == 1, proc.stdout + proc.stderr
     fail_at = 40.0                                     # sim/scenarios/sonar_fail.toml

@@ -15,6 +15,7 @@ import threading
 import pytest
 
 from bridge.testing import ROOT, child_env
+from test_view import _lines, _wait_line
 from view.browser import Browser, find_chromium
 
 pytestmark = pytest.mark.skipif(find_chromium() is None,
@@ -22,20 +23,6 @@ pytestmark = pytest.mark.skipif(find_chromium() is None,
 
 #: Wall s allowed for each condition (a loaded machine is slow, never stuck).
 WAIT_S = 120
-
-
-def _lines(proc, q):
-    for line in proc.stdout:
-        q.put(line.rstrip("\n"))
-    q.put(None)
-
-
-def _wait_line(q, prefix):
-    while True:
-        line = q.get(timeout=WAIT_S)
-        assert line is not None, f"process ended before printing {prefix!r}"
-        if line.startswith(prefix):
-            return line
 
 
 def _real_phases(rec):
@@ -52,7 +39,7 @@ def live_run(tmp_path_factory):
     q: queue.Queue = queue.Queue()
     threading.Thread(target=_lines, args=(proc, q), daemon=True).start()
     try:
-        url = _wait_line(q, "view: http").split()[1]
+        url = _wait_line(q, "view: http", WAIT_S).split()[1]
         with Browser(timeout_s=WAIT_S) as b:
             b.open(url)           # the run starts when this page is connected
             b.wait_for("document.getElementById('status').textContent.startsWith('run over')", WAIT_S)
@@ -81,7 +68,7 @@ def test_replay_page_plays_the_finished_run(live_run):
     q: queue.Queue = queue.Queue()
     threading.Thread(target=_lines, args=(proc, q), daemon=True).start()
     try:
-        url = _wait_line(q, "VIEW url=").split()[1][len("url="):]
+        url = _wait_line(q, "VIEW url=", WAIT_S).split()[1][len("url="):]
         with Browser(timeout_s=WAIT_S) as b:
             b.open(url)
             b.wait_for("window.phoenixView && window.phoenixView.ticks > 1500 && window.phoenixView.frames > 1", WAIT_S)
