@@ -28,7 +28,8 @@ __all__ = ["bench_tick", "make_engine"]
 
 #: The directive the benchmark holds: pose 1 of Table 1 at the mission depth.
 HOLD = {"action": "hold", "X_com": 2.13, "Y_com": -2.13, "psi_com": 0.0, "depth_com": 0.4,
-        "wake_at": -1.0, "phase": "bench"}
+        "wake_at": -1.0, "phase": "bench",
+        "sigma_o_x": 0.08, "sigma_o_y": 0.08, "sigma_o_psi": 0.1, "w_e": 1.0, "w_edot": 1.0}
 
 
 class _Acknowledger:

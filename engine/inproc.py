@@ -79,7 +79,7 @@ class Engine:
         self.tactical = TacticalService(mode=mode, bind=bind["tactical"], heartbeat_s=heartbeat_s,
                                         execution_timeout_s=execution_timeout_s,
                                         nav_period_ticks=nav_period_ticks, params=tactical_params,
-                                        run_dir=run_dir)
+                                        run_dir=run_dir, publish=publish)
         self.sim = SimService(world, run_dir, bind=bind["sim"], peer_timeout_s=peer_timeout_s, publish=publish)
         ss, ts = self.sim, self.tactical
         self.group = Group([ss.svc, ts.svc, self.execution],

@@ -54,11 +54,15 @@ State is a dict exec{...} with these keys:
 
 A Directive is a dict for the `directive` message with every field:
 _{type: directive, action: A, 'X_com': X, 'Y_com': Y, psi_com: Psi,
-depth_com: D, wake_at: W, phase: P} (floats; W = -1.0 when nothing is
-pending; P the phase name as a string, "" before the start), or
+depth_com: D, wake_at: W, phase: P, sigma_o_x: Sx, sigma_o_y: Sy,
+sigma_o_psi: Sp, w_e: We, w_edot: Wd} (floats; W = -1.0 when nothing is
+pending; P the phase name as a string, "" before the start; Sx .. Wd the
+eq 27 completion of the phase in force, the mission's outside a phase), or
 the atom `none` once the mission is done (nothing more is sent).
 
-Logs is a list of dicts, each with key `event`: phase_enter (t, phase),
+Logs is a list of dicts, each with key `event`: phase_enter (t, phase,
+and for pose/station phases the eq 27 completion in force: sigma_o{x,y,psi},
+w_e, w_edot, dwell_required),
 phase_exit (t, phase, outcome, and for pose/station phases the eq 27
 record: sigma and the sonar position X_v, Y_v of the last fix, `null`
 when none, the thresholds sigma_o{x,y,psi}, the consecutive fixes inside
@@ -423,9 +427,10 @@ enter(S0, Next, S, D, Logs) :-
     ;   enter_phase(S0, Next, S, D, Logs)
     ).
 
-enter_phase(S0, Name, S, D, [_{event: phase_enter, t: T, phase: Name}]) :-
+enter_phase(S0, Name, S, D, [Enter]) :-
     T = S0.t,
     mission_phase(S0.mission, Name, Ph),
+    enter_log(T, Name, Ph, Enter),
     S1 = S0.put(_{stage: phase, phase: Name, entered: T, dwell: 0,
                   sigma: none, best: inf, best_sigma: none, progress_t: T}),
     command_directive(Ph.command, S1, S, D).
@@ -490,8 +495,21 @@ directive(S, Action, D) :-
     ),
     wake_at(S, W),
     (   S.phase == none -> Phase = "" ; atom_string(S.phase, Phase) ),
+    directive_completion(S, C),
+    Sx is float(C.sigma_x), Sy is float(C.sigma_y), Sp is float(C.sigma_psi),
+    We is float(C.w_e), Wd is float(C.w_edot),
     D = _{type: directive, action: Action, 'X_com': X, 'Y_com': Y,
-          psi_com: P, depth_com: Depth, wake_at: W, phase: Phase}.
+          psi_com: P, depth_com: Depth, wake_at: W, phase: Phase,
+          sigma_o_x: Sx, sigma_o_y: Sy, sigma_o_psi: Sp, w_e: We, w_edot: Wd}.
+
+%   the eq 27 completion the phase in force is judged by (the mission's
+%   when no mission phase is in force); sent with every directive so that
+%   the operator's view shows the mission's own thresholds
+directive_completion(S, C) :-
+    (   S.phase \== none, mission_phase(S.mission, S.phase, Ph)
+    ->  C = Ph.completion
+    ;   C = S.mission.completion
+    ).
 
 %   the depth set-point is 0 when surfacing or in the safe state, also in
 %   the idle directives that carry such a state on
@@ -501,6 +519,17 @@ surface_depth(S, _) :-
     S.stage == phase,
     current_phase(S, Ph),
     Ph.command == surface.
+
+%   enter_log(+T, +Name, +Phase, -Log): phase_enter, and for pose/station
+%   phases the eq 27 completion in force (thresholds, weights, dwell)
+enter_log(T, Name, Ph, Log) :-
+    Base = _{event: phase_enter, t: T, phase: Name},
+    (   command_kind(Ph.command, CK), memberchk(CK, [pose, station])
+    ->  C = Ph.completion,
+        Log = Base.put(_{sigma_o: _{x: C.sigma_x, y: C.sigma_y, psi: C.sigma_psi},
+                         w_e: C.w_e, w_edot: C.w_edot, dwell_required: C.dwell})
+    ;   Log = Base
+    ).
 
 exit_log(S, Outcome, Log) :-
     Base = _{event: phase_exit, t: S.t, phase: S.phase, outcome: Outcome},

@@ -212,6 +212,17 @@ class Path:
     def end(self) -> tuple[float, float]:
         return self.at(self.length)[:2]
 
+    def polyline(self, step_m: float = 0.1, max_points: int = 64) -> tuple[list, list]:
+        """The path as points equally spaced in arc length, at most ``step_m``
+        apart (m) unless that needs more than ``max_points``; both ends
+        included. Returns the X list and the Y list, m (rounded to 0.1 mm),
+        for the logs and the operator's view."""
+        if not self.pieces:
+            raise ValueError("Path.polyline: empty path")
+        n = min(max_points, max(2, math.ceil(self.length / step_m) + 1))
+        pts = [self.at(self.length * i / (n - 1))[:2] for i in range(n)]
+        return [round(x, 4) for x, _ in pts], [round(y, 4) for _, y in pts]
+
 
 def _piece_at(p, s):
     if p[0] == "line":

@@ -442,10 +442,13 @@ class TacticalNavigator:
         return tr.sample(t)
 
     def _plan_record(self, t: float, start: tuple, tr: guidance.Trajectory, replan: bool) -> None:
+        # the set-point's path as points (for the operator's view); a turn on the spot: its one point
+        xs, ys = tr.path.polyline() if tr.path.pieces else ([tr.goal[0]], [tr.goal[1]])
         self.plans.append({"t": t, "goal": list(tr.goal), "start": list(start), "kind": tr.kind,
                            "duration_s": tr.duration, "path_m": tr.path.length,
                            "clearance_margin_m": (tr.min_clearance_m if math.isfinite(tr.min_clearance_m)
-                                                  else None), "replan": replan})
+                                                  else None), "replan": replan,
+                           "path_X": xs, "path_Y": ys})
 
     def _loss_record(self, t: float, pose: tuple) -> dict:
         man = self.manager

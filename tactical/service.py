@@ -36,6 +36,7 @@ import time
 
 from bridge.client import Client
 from bridge.service import DEFAULT_BIND, DEFER, Service
+from bridge.viewpub import ViewPub
 from common.config import parse_assignment
 
 from .errors import TacticalParamError
@@ -66,7 +67,7 @@ class TacticalService:
     def __init__(self, mode: str = "lockstep", bind: str = DEFAULT_BIND,
                  heartbeat_s: float = HEARTBEAT_S, execution_timeout_s: float = EXECUTION_TIMEOUT_S,
                  nav_period_ticks: int = NAV_PERIOD_TICKS, params: TacticalParams | None = None,
-                 run_dir: str | None = None):
+                 run_dir: str | None = None, publish: str | None = None):
         if nav_period_ticks < 1:
             raise ValueError(f"nav_period_ticks must be at least 1, got {nav_period_ticks}")
         self.nav_period_ticks = nav_period_ticks
@@ -82,6 +83,10 @@ class TacticalService:
         self.losses_path = os.path.join(run_dir, LOSSES_FILE) if run_dir else None
         #: one JSON line per planned trajectory (TacticalNavigator.plans)
         self.plans_path = os.path.join(run_dir, PLANS_FILE) if run_dir else None
+        #: the operator's view (``--publish``): each plan (view_plan) and each new phase's
+        #: eq 27 completion (view_phase) on a PUB socket; None when no view was asked for
+        self.view = ViewPub(self.svc.ctx, publish) if publish else None
+        self._view_phase = None
         self.execution: Client | None = None
         self.events: collections.deque = collections.deque()
         self.pending_directive = None      # Pending directive request, waiting for an event
@@ -138,6 +143,10 @@ class TacticalService:
             # a new directive supersedes one still waiting (the peer retried)
             self.pending_directive = None
         self.phase = msg["phase"]
+        if self.view is not None and msg["phase"] != self._view_phase:
+            self._view_phase = msg["phase"]
+            self.view.publish({"type": "view_phase", "phase": msg["phase"], "action": msg["action"],
+                               **{k: msg[k] for k in ("sigma_o_x", "sigma_o_y", "sigma_o_psi", "w_e", "w_edot")}})
         self.nav.on_directive(msg)
         self.awaiting_ack = False
         if msg["action"] == "end":
@@ -165,10 +174,13 @@ class TacticalService:
         written already)."""
         losses, self.nav.losses = self.nav.losses, []
         plans, self.nav.plans = self.nav.plans, []
-        if self.losses_path is None:
-            return
         for r in plans:
             r["phase"] = self.phase
+            if self.view is not None:
+                self.view.publish({"type": "view_plan", **{k: r[k] for k in (
+                    "t", "phase", "kind", "duration_s", "replan", "path_X", "path_Y")}})
+        if self.losses_path is None:
+            return
         for path, recs in ((self.losses_path, losses), (self.plans_path, plans)):
             if not recs:
                 continue
@@ -215,6 +227,9 @@ class TacticalService:
         if self.execution is not None:
             self.execution.close()
             self.execution = None
+        if self.view is not None:
+            self.view.close()
+            self.view = None
 
 
 def parse_params(items: list[str]) -> dict:
@@ -270,6 +285,9 @@ def main(argv=None) -> None:
                     help=f"run folder: each lost target is explained in {LOSSES_FILE} there")
     ap.add_argument("--tank", default=None, metavar="X_MIN,X_MAX,Y_MIN,Y_MAX[,X_S[,R_CYL]]",
                     help="tank walls, m (the scenario's; default the paper's tank); --param wins")
+    ap.add_argument("--publish", default=None, metavar="ENDPOINT",
+                    help="publish each plan (view_plan) and phase (view_phase) to the operator's view "
+                         "listening there (several: comma-separated)")
     args = ap.parse_args(argv)
     changes = parse_tank(args.tank) if args.tank else {}
     changes.update(parse_params(os.environ.get(PARAMS_ENV, "").split()))
@@ -282,7 +300,8 @@ def main(argv=None) -> None:
     else:
         params = None
     ts = TacticalService(mode=args.mode, bind=args.bind, heartbeat_s=args.heartbeat_s,
-                         nav_period_ticks=args.nav_period_ticks, params=params, run_dir=args.run_dir)
+                         nav_period_ticks=args.nav_period_ticks, params=params, run_dir=args.run_dir,
+                         publish=args.publish)
     defaults = TacticalParams()
     changed = {k: getattr(ts.nav.p, k) for k in TacticalParams.__dataclass_fields__
                if getattr(ts.nav.p, k) != getattr(defaults, k)}

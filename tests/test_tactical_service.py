@@ -38,7 +38,7 @@ def tick(world_t: Client, world_e: Client, k: int):
 
 def directive(action: str) -> dict:
     return dict(action=action, X_com=0.0, Y_com=0.0, psi_com=0.0, depth_com=0.4, wake_at=-1.0,
-                phase="p")
+                phase="p", sigma_o_x=0.08, sigma_o_y=0.08, sigma_o_psi=0.1, w_e=1.0, w_edot=1.0)
 
 
 def replied(client: Client, call, within_s: float) -> bool:

@@ -26,7 +26,13 @@ from view.scene import SigmaTracker, keep_out_radius, ping_point, wrap_pi
 
 pytestmark = [pytest.mark.process, pytest.mark.mission]
 
-LOGS = ("telemetry.csv", "sonar.csv", "events.jsonl", "fixes.csv")
+LOGS = ("telemetry.csv", "sonar.csv", "events.jsonl", "fixes.csv", "tactical_plans.jsonl")
+#: A short mission with eq 27 thresholds and weights of its own (not the defaults),
+#: one of them per phase, and two guidance moves.
+OWN_THRESHOLDS = os.path.join(ROOT, "tests", "missions", "view_thresholds.pl")
+#: Its thresholds by phase, from the mission file (sigma_psi(deg(6)) = 0.10472 rad).
+OWN = {"pose1": {"sigma_x_m": 0.09, "sigma_y_m": 0.07, "sigma_psi_rad": math.radians(6), "w_e": 1.0, "w_edot": 1.5},
+       "pose2": {"sigma_x_m": 0.1, "sigma_y_m": 0.07, "sigma_psi_rad": 0.12, "w_e": 1.0, "w_edot": 1.5}}
 
 
 # -- pure parts ------------------------------------------------------------------
@@ -70,8 +76,8 @@ def _md5(path):
         return hashlib.md5(fh.read()).hexdigest()
 
 
-def _run_dir(runs):
-    return os.path.join(runs, sorted(d for d in os.listdir(runs) if d.startswith("five_pose-"))[-1])
+def _run_dir(runs, mission="five_pose"):
+    return os.path.join(runs, sorted(d for d in os.listdir(runs) if d.startswith(mission + "-"))[-1])
 
 
 def _lines(proc, q):
@@ -95,10 +101,11 @@ def _wait_line(q, prefix, timeout_s):
 
 @pytest.fixture(scope="module")
 def viewed_run(tmp_path_factory):
-    """five_pose in lockstep with --view; a WebSocket client collects what a page gets."""
+    """The mission with its own thresholds in lockstep with --view; a WebSocket
+    client collects what a page gets."""
     from websockets.sync.client import connect
     runs = str(tmp_path_factory.mktemp("viewruns"))
-    proc = subprocess.Popen([sys.executable, "-m", "tools.mission", "--mission", "five_pose", "--view",
+    proc = subprocess.Popen([sys.executable, "-m", "tools.mission", "--mission", OWN_THRESHOLDS, "--view",
                              "--runs", runs, "--no-figures"], stdout=subprocess.PIPE, text=True,
                             cwd=ROOT, env=child_env())
     q: queue.Queue = queue.Queue()
@@ -117,7 +124,7 @@ def viewed_run(tmp_path_factory):
     finally:
         if proc.poll() is None:
             proc.kill()
-    return url, msgs, _run_dir(runs)
+    return url, msgs, _run_dir(runs, "view_thresholds")
 
 
 def load_csv_rows(run_dir: str, name: str) -> list:
@@ -130,19 +137,64 @@ def test_live_page_data_is_the_replay_of_the_same_run(viewed_run):
     _, msgs, run_dir = viewed_run
     assert msgs[0]["kind"] == "hello" and msgs[0]["mode"] == "live"
     cols = msgs[0]["tick_columns"]
-    live = {"ticks": [], "pings": [], "fixes": []}
+    live = {"ticks": [], "pings": [], "fixes": [], "plans": []}
+    thresholds = None
     for m in msgs:
         if m["kind"] == "data":
             for k in live:
                 live[k] += m[k]
+            thresholds = m["thresholds"] if m["thresholds"] is not None else thresholds
     replay = load_run(run_dir)
     # every tick, with the same numbers (the head's sector is live only)
     keep = [i for i, c in enumerate(cols) if c not in ("head_center", "head_width")]
-    assert len(live["ticks"]) == len(replay.ticks) > 1500
+    assert len(live["ticks"]) == len(replay.ticks) > 700
     assert [[r[i] for i in keep] for r in live["ticks"]] == [[r[i] for i in keep] for r in replay.ticks]
     assert all(r[cols.index("head_width")] is not None for r in live["ticks"])
-    assert live["pings"] == replay.pings and len(live["pings"]) > 1000
+    assert live["pings"] == replay.pings and len(live["pings"]) > 400
     assert live["fixes"] == replay.fixes and len(live["fixes"]) == len(load_csv_rows(run_dir, "fixes.csv")) > 10
+    # the guidance's plans (tactical level, view_plan) and the mission's thresholds (strategic
+    # level's directives, view_phase) are those the run folder's logs record
+    with open(os.path.join(run_dir, "tactical_plans.jsonl"), encoding="utf-8") as fh:
+        assert live["plans"] == replay.plans and len(live["plans"]) == len(fh.read().splitlines()) >= 2
+    assert thresholds == replay.thresholds
+    for phase, th in OWN.items():
+        assert thresholds[phase] == pytest.approx(th), phase
+
+
+def test_planned_path_is_the_guidance_plan_and_holds_the_set_point(viewed_run):
+    """Each plan's points run from the plan's start to its goal
+    (tactical_plans.jsonl), at most 0.1 m apart, and the set-point of every
+    tick of its phase's move lies on the polyline (within 5 mm: the chords of
+    an arc)."""
+    from tools.report import read_events
+    _, msgs, run_dir = viewed_run
+    model = load_run(run_dir)
+    recs = read_events(os.path.join(run_dir, "tactical_plans.jsonl"))
+    cols = list(msgs[0]["tick_columns"])
+    iX, iY, it, iph, imode = (cols.index(k) for k in ("X_com", "Y_com", "t", "phase", "mode"))
+    for rec, plan in zip(recs, model.plans):
+        xs, ys = plan[5], plan[6]
+        assert len(xs) == len(ys) > 2
+        assert (xs[0], ys[0]) == pytest.approx(tuple(rec["start"][:2]), abs=1e-4)
+        assert (xs[-1], ys[-1]) == pytest.approx(tuple(rec["goal"][:2]), abs=1e-4)
+        steps = [math.hypot(xs[k + 1] - xs[k], ys[k + 1] - ys[k]) for k in range(len(xs) - 1)]
+        assert max(steps) <= 0.1 + 1e-3 and sum(steps) == pytest.approx(rec["path_m"], rel=1e-3)
+        during = [r for r in model.ticks if plan[0] <= r[it] <= plan[0] + plan[3] and r[iph] == plan[1]
+                  and r[imode] == "hold"]
+        assert len(during) > 100
+        for r in during:
+            assert _off_polyline(r[iX], r[iY], xs, ys) < 5e-3, r[it]
+
+
+def _off_polyline(x, y, xs, ys):
+    """Distance (m) from (x, y) to the polyline (xs, ys)."""
+    best = math.inf
+    for k in range(len(xs) - 1):
+        dx, dy = xs[k + 1] - xs[k], ys[k + 1] - ys[k]
+        L2 = dx * dx + dy * dy
+        u = 0.0 if L2 == 0 else min(1.0, max(0.0, ((x - xs[k]) * dx + (y - ys[k]) * dy) / L2))
+        best = min(best, math.hypot(xs[k] + u * dx - x, ys[k] + u * dy - y))
+    return best
 
 
 def test_view_sigma_is_the_executives(viewed_run):
@@ -153,8 +205,11 @@ def test_view_sigma_is_the_executives(viewed_run):
     _, _, run_dir = viewed_run
     model = load_run(run_dir)
     exits = [e for e in read_events(os.path.join(run_dir, "events.jsonl")) if e.get("sigma")]
-    assert len(exits) == 5
+    assert len(exits) == 2
     for e in exits:
+        # the mission's own thresholds (and w_edot = 1.5 in the sigma below)
+        assert e["sigma_o"] == pytest.approx({"x": OWN[e["phase"]]["sigma_x_m"], "y": OWN[e["phase"]]["sigma_y_m"],
+                                              "psi": OWN[e["phase"]]["sigma_psi_rad"]})
         f = [f for f in model.fixes if f[0] <= e["t"] + 1e-9][-1]
         assert (f[2], f[3]) == (e["X_v"], e["Y_v"])
         assert f[4] == pytest.approx(e["sigma"]["x"], abs=1e-12)
@@ -165,10 +220,10 @@ def test_view_sigma_is_the_executives(viewed_run):
 def test_logs_byte_identical_with_and_without_the_view(viewed_run, tmp_path):
     _, _, viewed = viewed_run
     runs = str(tmp_path / "runs")
-    res = subprocess.run([sys.executable, "-m", "tools.mission", "--mission", "five_pose", "--runs", runs,
+    res = subprocess.run([sys.executable, "-m", "tools.mission", "--mission", OWN_THRESHOLDS, "--runs", runs,
                           "--no-figures"], capture_output=True, text=True, cwd=ROOT, env=child_env(), timeout=300)
     assert res.returncode == 0, res.stdout + res.stderr
-    plain = _run_dir(runs)
+    plain = _run_dir(runs, "view_thresholds")
     for name in LOGS:
         assert _md5(os.path.join(viewed, name)) == _md5(os.path.join(plain, name)), name
 
@@ -273,12 +328,12 @@ def test_replay_of_a_run_that_died_halfway(viewed_run, tmp_path):
     with open(os.path.join(run_dir, "telemetry.csv"), encoding="utf-8") as fh:
         lines = fh.readlines()
     with open(tmp_path / "telemetry.csv", "w", encoding="utf-8") as fh:
-        fh.writelines(lines[:1001])
-        fh.write(lines[1001][:20])                      # torn mid-row
+        fh.writelines(lines[:501])
+        fh.write(lines[501][:20])                       # torn mid-row
     model = load_run(str(tmp_path))
-    assert len(model.ticks) == 1000 and model.fixes == []
-    assert model.ticks[-1][0] == pytest.approx(99.9)
-    assert model.pings and all(p[0] < 100.0 + 1e-9 for p in model.pings)
+    assert len(model.ticks) == 500 and model.fixes == [] and model.plans == []
+    assert model.ticks[-1][0] == pytest.approx(49.9)
+    assert model.pings and all(p[0] < 50.0 + 1e-9 for p in model.pings)
 
 
 def test_console_view_shows_each_mission_in_turn(tmp_path):

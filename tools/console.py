@@ -77,7 +77,7 @@ class RunService:
         try:
             launcher.start_services({
                 "execution": [PY, "-m", "execution.service", "--run-dir", run_dir, "--mode", "realtime", *pub],
-                "tactical": [PY, "-m", "tactical.service", "--mode", "realtime"],
+                "tactical": [PY, "-m", "tactical.service", "--mode", "realtime", "--run-dir", run_dir, *pub],
                 "sim": [PY, "-m", "sim.service", "--scenario", self.scenario, "--seed", str(self.seed),
                         "--run-dir", run_dir, *[a for o in self.overrides for a in ("--set", o)], *pub],
             })

@@ -509,7 +509,7 @@ def execute_run(run_dir: str, mission_path: str, mission_name: str, tank: str, s
     tactical_set = [a for k, v in tac.items() for a in ("--param", param_arg(k, v))]
     execution_set = [a for k, v in (execution_params or {}).items() for a in ("--param", param_arg(k, v))]
     tactical_argv = [PY, "-m", "tactical.service", "--mode", mode, *bind["tactical"], "--run-dir", run_dir,
-                     *tactical_set]
+                     *pub, *tactical_set]
     execution_argv = [PY, "-m", "execution.service", "--run-dir", run_dir, "--mode", mode, *bind["execution"],
                       *pub, *execution_set]
     launcher = Launcher(run_dir, cpus=cpus)

@@ -56,6 +56,8 @@ class Progress:
         if msg["type"] == "view_fix":
             self.fixes += 1
             return False
+        if msg["type"] != "view_tick":       # the tactical level's plans and phases: not shown here
+            return False
         self.t = msg["t"]
         moving = msg["mode"] == "hold"        # a horizontal set-point in force
         self.dist = math.hypot(msg["X_com"] - msg["X"], msg["Y_com"] - msg["Y"]) if moving else None

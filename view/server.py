@@ -4,10 +4,11 @@
     python -m view.server replay runs/<folder>
 
 Live: the server binds a ZeroMQ SUB socket (loopback, port chosen by the OS)
-that the world (``sim.service --publish``) and the execution level
-(``execution.service --publish``) connect their PUB sockets to, and keeps every
-``view_tick`` and ``view_fix`` of the run (a new run, its time going back,
-starts a new picture: the console's missions one after another). Replay: the run
+that the world (``sim.service --publish``), the execution level
+(``execution.service --publish``) and the tactical level (``tactical.service
+--publish``) connect their PUB sockets to, and keeps every ``view_tick``,
+``view_fix``, ``view_plan`` and ``view_phase`` of the run (a new run, its time
+going back, starts a new picture: the console's missions one after another). Replay: the run
 folder's logs are read once (`view.model.load_run`) and the page plays them
 with a time slider.
 
@@ -29,7 +30,7 @@ import signal
 import sys
 import time
 
-from .model import RunFolderError, RunModel, hello, load_run
+from .model import PLAN_COLUMNS, RunFolderError, RunModel, hello, load_run
 from .scene import scene
 
 STATIC = os.path.join(os.path.dirname(os.path.abspath(__file__)), "static")
@@ -38,6 +39,8 @@ FILES = {"/": ("index.html", "text/html; charset=utf-8"),
          "/index.html": ("index.html", "text/html; charset=utf-8"),
          "/view.js": ("view.js", "text/javascript; charset=utf-8"),
          "/view.css": ("view.css", "text/css; charset=utf-8")}
+#: Messages of the run the view takes (bridge/schema.json); others are dropped.
+VIEW_TYPES = ("view_tick", "view_fix", "view_plan", "view_phase")
 #: Period of the batches sent to each page, s.
 BATCH_S = 0.1
 #: Window over which the live real-time factor is measured, wall s.
@@ -69,7 +72,7 @@ class ViewServer:
 
     # -- live input ------------------------------------------------------------
     def take(self, msg: dict) -> None:
-        """One message from the run (``view_tick`` or ``view_fix``)."""
+        """One message from the run (``view_tick``, ``view_fix``, ``view_plan``, ``view_phase``)."""
         if msg["type"] == "view_tick":
             if self.model.ticks and msg["t"] < self.model.ticks[-1][0]:
                 self.model = RunModel(self.scene)          # time went back: a new run
@@ -84,6 +87,12 @@ class ViewServer:
                 self.rtf = (self._rate[-1][1] - self._rate[0][1]) / (now - self._rate[0][0])
         elif msg["type"] == "view_fix":
             self.model.add_fix(msg["t_detect"], msg["t_applied"], msg["X_v"], msg["Y_v"])
+        elif msg["type"] == "view_plan":
+            self.model.add_plan(*(msg[k] for k in PLAN_COLUMNS))
+        elif msg["type"] == "view_phase" and msg["action"] == "hold":
+            # eq 27 judges pose and station phases only (the ones events.jsonl records it for)
+            self.model.set_thresholds(msg["phase"], msg["sigma_o_x"], msg["sigma_o_y"], msg["sigma_o_psi"],
+                                      msg["w_e"], msg["w_edot"])
 
     # -- HTTP and WebSocket ------------------------------------------------------
     def process_request(self, connection, request):
@@ -116,13 +125,13 @@ class ViewServer:
         drainer = asyncio.ensure_future(drain())
         try:
             await ws.send(json.dumps(hello(self.scene, self.mode, self.source)))
-            run_no, cursor = -1, (0, 0, 0)
+            run_no, cursor = -1, RunModel.START
             while not drainer.done():
                 if run_no != self.run_no:
-                    run_no, cursor = self.run_no, (0, 0, 0)
+                    run_no, cursor = self.run_no, RunModel.START
                     await ws.send('{"kind":"reset"}')
                 data, cursor = self.model.since(cursor)
-                if data["ticks"] or data["pings"] or data["fixes"] or self.ended:
+                if self.model.news(data) or self.ended:
                     data.update(kind="data", rtf=self.rtf, ended=self.ended)
                     await ws.send(json.dumps(data, allow_nan=False))
                 if self.ended and self.mode == "replay":
@@ -144,7 +153,7 @@ async def _sub_loop(server: ViewServer, sock) -> None:
         except SchemaError as exc:
             print(f"view: message dropped: {exc}", file=sys.stderr)
             continue
-        if msg["type"] in ("view_tick", "view_fix"):
+        if msg["type"] in VIEW_TYPES:
             server.take(msg)
 
 

@@ -16,12 +16,18 @@
   const tank = $("tank"), g = tank.getContext("2d");
   const volts = $("volts"), gv = volts.getContext("2d");
 
-  let hello = null, C = {}, P = {}, F = {};
-  let ticks = [], pings = [], fixes = [];
+  let hello = null, C = {}, P = {}, F = {}, PL = {};
+  let ticks = [], pings = [], fixes = [], plans = [];
+  let phaseTh = {};            // each phase's eq 27 completion (the mission's own), by phase name
+  let segs = [];               // [first tick index, phase] of each run of ticks in one phase
   let rtf = null, ended = false, closed = false;
   let tDisp = null, lastNow = null, playing = false;
   // what the page has shown, for the browser tests and for anyone curious
-  const rec = { phases: [], markerMoves: 0, marker: null, frames: 0, ticks: 0, mode: null };
+  // plansDrawn/stepsDrawn: frames with a planned path / a set-point step drawn; planPoints: most
+  // points of a path drawn; spOffPath: farthest the set-point was from the path drawn (m);
+  // thresholds: the eq 27 thresholds shown, by phase ([x m, y m, psi rad, "mission" or "defaults"])
+  const rec = { phases: [], markerMoves: 0, marker: null, frames: 0, ticks: 0, mode: null,
+                plansDrawn: 0, stepsDrawn: 0, planPoints: 0, spOffPath: 0, thresholds: {} };
   window.phoenixView = rec;
 
   function connect() {
@@ -41,16 +47,22 @@
       m.tick_columns.forEach((k, i) => { C[k] = i; });
       m.ping_columns.forEach((k, i) => { P[k] = i; });
       m.fix_columns.forEach((k, i) => { F[k] = i; });
+      m.plan_columns.forEach((k, i) => { PL[k] = i; });
       $("source").textContent = (m.mode === "replay" ? "replay of " : "live: ") + m.source;
       $("replay").hidden = m.mode !== "replay";
       $("window").textContent = VOLT_WINDOW_S;
       if (m.mode === "replay") $("status").textContent = "replay";
     } else if (m.kind === "reset") {
-      ticks = []; pings = []; fixes = []; tDisp = null;
+      ticks = []; pings = []; fixes = []; plans = []; phaseTh = {}; segs = []; tDisp = null;
     } else if (m.kind === "data") {
-      for (const r of m.ticks) ticks.push(r);
+      for (const r of m.ticks) {
+        if (!segs.length || segs[segs.length - 1][1] !== r[C.phase]) segs.push([ticks.length, r[C.phase]]);
+        ticks.push(r);
+      }
       for (const r of m.pings) pings.push(r);
       for (const r of m.fixes) fixes.push(r);
+      for (const r of m.plans) plans.push(r);
+      if (m.thresholds) phaseTh = m.thresholds;
       rtf = m.rtf; ended = m.ended;
       rec.ticks = ticks.length;
       if (hello && hello.mode === "replay" && ticks.length) {
@@ -202,15 +214,25 @@
       g.beginPath(); g.moveTo(x - 4, y); g.lineTo(x + 4, y); g.moveTo(x, y - 4); g.lineTo(x, y + 4); g.stroke();
     }
 
-    // set-point and the path to it (a planned path when the run sends one)
+    // set-point and the planned path it moves along (the guidance's plan of this
+    // visit of the phase), or the step the set-point made (paper mode, or before a plan)
     const Xc = a[C.X_com], Yc = a[C.Y_com], pc = a[C.psi_com];
     const moving = a[C.mode] === "hold";      // a horizontal set-point in force
+    let planText = "-";
     if (moving) {
-      g.strokeStyle = "#c00"; g.lineWidth = 1.5; g.setLineDash([6, 4]); g.beginPath();
-      const path = C.path !== undefined ? a[C.path] : null;
-      if (path && path.length) { g.moveTo(S.x(path[0][1]), S.y(path[0][0])); for (const q of path) g.lineTo(S.x(q[1]), S.y(q[0])); }
-      else if (haveEst) { g.moveTo(S.x(Yh), S.y(Xh)); g.lineTo(S.x(Yc), S.y(Xc)); }
-      g.stroke(); g.setLineDash([]);
+      const seg = segs[upTo(segs, 0, i)], p = plans[upTo(plans, PL.t, a[C.t])];
+      const tSeg = ticks[seg[0]][C.t];
+      if (p && p[PL.t] >= tSeg - 1e-9 && p[PL.phase] === a[C.phase]) {
+        drawPlan(p[PL.path_X], p[PL.path_Y], Xc, Yc);
+        planText = `${p[PL.kind]}${p[PL.replan] ? " (again)" : ""}, ${p[PL.duration_s].toFixed(1)} s from t = ${p[PL.t].toFixed(1)} s`;
+      } else {
+        // from the estimate at the step (the truth when there was no estimate yet)
+        const r0 = ticks[seg[0]], est = seg[0] >= firstFix;
+        const X0 = r0[C[est ? "X_hat" : "X"]], Y0 = r0[C[est ? "Y_hat" : "Y"]];
+        drawStep(X0, Y0, Xc, Yc);
+        planText = `step at t = ${ticks[seg[0]][C.t].toFixed(1)} s (no planned path)`;
+      }
+      g.strokeStyle = "#c00"; g.lineWidth = 1.5;
       g.beginPath(); g.arc(S.x(Yc), S.y(Xc), 7, 0, 2 * Math.PI); g.stroke();
       g.beginPath(); g.moveTo(S.x(Yc), S.y(Xc)); g.lineTo(S.x(Yc + 0.35 * Math.sin(pc)), S.y(Xc + 0.35 * Math.cos(pc))); g.stroke();
     }
@@ -232,13 +254,62 @@
     $("time").textContent = `t = ${t.toFixed(1)} s` + (hello.mode === "replay" ? ` of ${ticks[ticks.length - 1][C.t].toFixed(1)} s` : "");
     $("rtf").textContent = hello.mode === "replay" ? `${$("speed").value}x (replay)` : (rtf ? rtf.toFixed(1) : "-");
     $("fixes").textContent = String(nf);
+    $("plan").textContent = planText;
     $("dist").textContent = moving ? `${Math.hypot(Xc - X, Yc - Y).toFixed(2)} m (estimate ${Math.hypot(Xc - Xh, Yc - Yh).toFixed(2)} m)` : "-";
     drawSigma(nf, a[C.phase]);
     drawVolts(i, t);
   }
 
+  // a planned path (points xs, ys, m): whole path light, the rest from the set-point (Xc, Yc) on dark
+  function drawPlan(xs, ys, Xc, Yc) {
+    let near = 0, dmin = Infinity;
+    for (let q = 0; q < xs.length; q++) {
+      const d = Math.hypot(xs[q] - Xc, ys[q] - Yc);
+      if (d < dmin) { dmin = d; near = q; }
+    }
+    // distance of the set-point from the polyline (segments next to the nearest point)
+    let off = dmin;
+    for (const q of [near - 1, near]) {
+      if (q < 0 || q + 1 >= xs.length) continue;
+      const dx = xs[q + 1] - xs[q], dy = ys[q + 1] - ys[q], L2 = dx * dx + dy * dy;
+      const u = L2 > 0 ? Math.min(1, Math.max(0, ((Xc - xs[q]) * dx + (Yc - ys[q]) * dy) / L2)) : 0;
+      off = Math.min(off, Math.hypot(xs[q] + u * dx - Xc, ys[q] + u * dy - Yc));
+    }
+    rec.plansDrawn += 1; rec.planPoints = Math.max(rec.planPoints, xs.length); rec.spOffPath = Math.max(rec.spOffPath, off);
+    const line = (q0, col, w) => {
+      g.strokeStyle = col; g.lineWidth = w; g.beginPath();
+      g.moveTo(S.x(ys[q0]), S.y(xs[q0]));
+      for (let q = q0 + 1; q < xs.length; q++) g.lineTo(S.x(ys[q]), S.y(xs[q]));
+      g.stroke();
+    };
+    line(0, "rgba(204,0,0,0.25)", 3);
+    g.strokeStyle = "rgba(204,0,0,0.85)"; g.lineWidth = 2; g.beginPath();
+    g.moveTo(S.x(Yc), S.y(Xc));
+    for (let q = near + 1; q < xs.length; q++) g.lineTo(S.x(ys[q]), S.y(xs[q]));
+    g.stroke();
+    const e = xs.length - 1;
+    g.fillStyle = "#c00"; g.fillRect(S.x(ys[e]) - 3, S.y(xs[e]) - 3, 6, 6);
+  }
+
+  // the paper's set-point step: from where the vehicle was (X0, Y0) when it stepped to the set-point
+  function drawStep(X0, Y0, Xc, Yc) {
+    rec.stepsDrawn += 1;
+    const x0 = S.x(Y0), y0 = S.y(X0), x1 = S.x(Yc), y1 = S.y(Xc), L = Math.hypot(x1 - x0, y1 - y0);
+    g.strokeStyle = "#c00"; g.lineWidth = 1.5; g.setLineDash([6, 4]);
+    g.beginPath(); g.moveTo(x0, y0); g.lineTo(x1, y1); g.stroke(); g.setLineDash([]);
+    if (L > 20) {
+      const ux = (x1 - x0) / L, uy = (y1 - y0) / L, bx = x1 - 10 * ux, by = y1 - 10 * uy;
+      g.beginPath(); g.moveTo(x1 - 7 * ux, y1 - 7 * uy); g.lineTo(bx - 8 * ux - 5 * uy, by - 8 * uy + 5 * ux);
+      g.moveTo(x1 - 7 * ux, y1 - 7 * uy); g.lineTo(bx - 8 * ux + 5 * uy, by - 8 * uy - 5 * ux); g.stroke();
+      g.fillStyle = "#c00"; g.font = "12px sans-serif"; g.fillText("step", (x0 + x1) / 2 + 6, (y0 + y1) / 2 - 6);
+    }
+  }
+
   function drawSigma(nf, phase) {
-    const th = hello.scene.thresholds;
+    const own = phaseTh[phase], th = own || hello.scene.thresholds;
+    const src = own ? "mission" : "defaults";
+    rec.thresholds[phase] = [th.sigma_x_m, th.sigma_y_m, th.sigma_psi_rad, src];
+    $("thsrc").textContent = own ? "the mission's own" : "the defaults (config/mission_defaults.json)";
     let fx = null;
     for (let k = nf - 1; k >= 0; k--) {
       const row = ticks[upTo(ticks, C.t, fixes[k][F.t_detect])];
