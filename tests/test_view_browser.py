@@ -1,8 +1,11 @@
 """The view in a real browser (Debian's headless Chromium, tools/setup.sh): the
-live page during a lockstep run and the replay page on the finished run. The
-page records what it drew (``window.phoenixView``): the vehicle marker must
-have moved and the phase text changed. A screenshot of each goes to the run
-folder. Every wait is for a condition, with a timeout."""
+live page during a lockstep run and the replay page on the finished run, and
+the replay of a paper-mode run. The page records what it drew
+(``window.phoenixView``): the vehicle marker must have moved and the phase
+text changed; on a guidance move the planned path is drawn as a polyline of
+more than 2 points with the set-point on it (the paper's step when there is
+no plan); sigma is shown against the mission's own thresholds. A screenshot
+of each goes to the run folder. Every wait is for a condition, with a timeout."""
 
 from __future__ import annotations
 
@@ -15,7 +18,7 @@ import threading
 import pytest
 
 from bridge.testing import ROOT, child_env
-from test_view import _lines, _wait_line
+from test_view import OWN, OWN_THRESHOLDS, _lines, _wait_line
 from view.browser import Browser, find_chromium
 
 pytestmark = pytest.mark.skipif(find_chromium() is None,
@@ -31,9 +34,10 @@ def _real_phases(rec):
 
 @pytest.fixture(scope="module")
 def live_run(tmp_path_factory):
-    """A lockstep five_pose with --view, watched in Chromium from its start."""
+    """A lockstep run of the mission with its own thresholds (two guidance
+    moves) with --view, watched in Chromium from its start."""
     runs = str(tmp_path_factory.mktemp("browserruns"))
-    proc = subprocess.Popen([sys.executable, "-m", "tools.mission", "--mission", "five_pose", "--view",
+    proc = subprocess.Popen([sys.executable, "-m", "tools.mission", "--mission", OWN_THRESHOLDS, "--view",
                              "--runs", runs, "--no-figures"], stdout=subprocess.PIPE, text=True,
                             cwd=ROOT, env=child_env())
     q: queue.Queue = queue.Queue()
@@ -44,7 +48,7 @@ def live_run(tmp_path_factory):
             b.open(url)           # the run starts when this page is connected
             b.wait_for("document.getElementById('status').textContent.startsWith('run over')", WAIT_S)
             rec = b.eval("window.phoenixView")
-            run_dir = os.path.join(runs, next(d for d in os.listdir(runs) if d.startswith("five_pose-")))
+            run_dir = os.path.join(runs, next(d for d in os.listdir(runs) if d.startswith("view_thresholds-")))
             b.screenshot(os.path.join(run_dir, "view_live.png"))
         assert proc.wait(timeout=WAIT_S) == 0
     finally:
@@ -53,11 +57,29 @@ def live_run(tmp_path_factory):
     return rec, run_dir
 
 
+def _own(phase):
+    th = OWN[phase]
+    return [th["sigma_x_m"], th["sigma_y_m"], th["sigma_psi_rad"], "mission"]
+
+
+def _assert_pose_thresholds_are_the_missions(rec):
+    """Every pose phase the page showed had the mission's own thresholds; returns those shown."""
+    shown = {p: v for p, v in rec["thresholds"].items() if p in OWN}
+    for p, v in shown.items():
+        assert v == pytest.approx(_own(p)), (p, v)
+    return shown
+
+
 def test_live_page_follows_a_lockstep_run(live_run):
     rec, run_dir = live_run
-    assert rec["mode"] == "live" and rec["ticks"] > 1500
+    assert rec["mode"] == "live" and rec["ticks"] > 700
     assert rec["markerMoves"] >= 5, rec
     assert len(set(_real_phases(rec))) >= 2, rec
+    # the page showed at least one of the two pose phases (it follows a fast
+    # lockstep run as it can): there, the planned path and the mission's thresholds
+    assert _assert_pose_thresholds_are_the_missions(rec), rec
+    assert rec["plansDrawn"] > 0 and rec["planPoints"] > 2, rec
+    assert rec["spOffPath"] < 0.01, rec
     assert os.path.getsize(os.path.join(run_dir, "view_live.png")) > 10_000
 
 
@@ -71,21 +93,71 @@ def test_replay_page_plays_the_finished_run(live_run):
         url = _wait_line(q, "VIEW url=", WAIT_S).split()[1][len("url="):]
         with Browser(timeout_s=WAIT_S) as b:
             b.open(url)
-            b.wait_for("window.phoenixView && window.phoenixView.ticks > 1500 && window.phoenixView.frames > 1", WAIT_S)
+            b.wait_for("window.phoenixView && window.phoenixView.ticks > 700 && window.phoenixView.frames > 1", WAIT_S)
             first = b.eval("window.phoenixView")
             assert first["markerMoves"] == 0              # paused at the start until play
             b.eval("document.getElementById('speed').value = '50'; document.getElementById('play').click()")
             rec = b.wait_for("window.phoenixView.markerMoves >= 5 && "
                              "window.phoenixView.phases.filter(p => !p.startsWith('(')).length >= 2 && "
                              "window.phoenixView", WAIT_S)
-            # the slider moves the picture too
+            # the slider moves the picture too: into each pose's guidance move
             b.eval("document.getElementById('play').click()")
-            b.eval("const s = document.getElementById('slider'); s.value = 120; s.dispatchEvent(new Event('input'))")
-            b.wait_for("document.getElementById('time').textContent.startsWith('t = 120.0 s')", WAIT_S)
-            b.screenshot(os.path.join(run_dir, "view_replay.png"))
+            moves = {}
+            for phase, t in (("pose1", 30), ("pose2", 55)):
+                _seek(b, t)
+                moves[phase] = b.eval("[window.phoenixView.plansDrawn, document.getElementById('phase').textContent, "
+                                      "document.getElementById('plan').textContent]")
+                if phase == "pose1":
+                    b.screenshot(os.path.join(run_dir, "view_replay.png"))
+            rec = b.eval("window.phoenixView")
     finally:
         proc.terminate()
         proc.wait(timeout=30)
     assert rec["mode"] == "replay"
     assert len(set(_real_phases(rec))) >= 2
+    for phase, (drawn, shown, plan) in moves.items():
+        assert shown == phase and drawn > 0 and not plan.startswith("step"), (phase, shown, plan)
+    assert _assert_pose_thresholds_are_the_missions(rec).keys() == OWN.keys(), rec
+    assert rec["planPoints"] > 2 and rec["spOffPath"] < 0.01, rec
     assert os.path.getsize(os.path.join(run_dir, "view_replay.png")) > 10_000
+
+
+def _seek(b, t):
+    """Move the replay's slider to ``t`` (s) and wait until the page drew it."""
+    b.eval(f"{{ const s = document.getElementById('slider'); s.value = {t}; s.dispatchEvent(new Event('input')); }}")
+    b.wait_for(f"document.getElementById('time').textContent.startsWith('t = {t:.1f} s')", WAIT_S)
+    n = b.eval("window.phoenixView.frames")
+    b.wait_for(f"window.phoenixView.frames > {n}", WAIT_S)
+
+
+def test_replay_page_shows_the_papers_step(tmp_path):
+    """Paper mode (guidance "step", no plans): the page draws the set-point's
+    step, not a planned path."""
+    runs = str(tmp_path / "runs")
+    res = subprocess.run([sys.executable, "-m", "tools.mission", "--mission", OWN_THRESHOLDS, "--paper",
+                          "--runs", runs, "--no-figures"], capture_output=True, text=True, cwd=ROOT,
+                         env=child_env(), timeout=300)
+    run_dir = os.path.join(runs, next(d for d in os.listdir(runs) if d.startswith("view_thresholds-")))
+    assert not os.path.exists(os.path.join(run_dir, "tactical_plans.jsonl")), res.stdout
+    proc = subprocess.Popen([sys.executable, "-m", "view.server", "replay", run_dir], stdout=subprocess.PIPE,
+                            text=True, cwd=ROOT, env=child_env())
+    q: queue.Queue = queue.Queue()
+    threading.Thread(target=_lines, args=(proc, q), daemon=True).start()
+    try:
+        url = _wait_line(q, "VIEW url=", WAIT_S).split()[1][len("url="):]
+        with Browser(timeout_s=WAIT_S) as b:
+            b.open(url)
+            b.wait_for("window.phoenixView && window.phoenixView.ticks > 300 && window.phoenixView.frames > 1", WAIT_S)
+            _seek(b, 25)
+            rec = b.eval("window.phoenixView")
+            plan = b.eval("document.getElementById('plan').textContent")
+            b.screenshot(os.path.join(run_dir, "view_replay_step.png"))
+    finally:
+        proc.terminate()
+        proc.wait(timeout=30)
+    assert rec["stepsDrawn"] > 0 and rec["plansDrawn"] == 0, rec
+    # the step is at the first tick of pose1 in the telemetry
+    from tools.report import read_csv
+    t_step = next(r["t"] for r in read_csv(os.path.join(run_dir, "telemetry.csv")) if r["phase"] == "pose1")
+    assert plan.startswith(f"step at t = {t_step:.1f} s"), plan
+    assert rec["thresholds"]["pose1"] == pytest.approx(_own("pose1"))

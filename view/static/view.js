@@ -63,6 +63,7 @@
       for (const r of m.fixes) fixes.push(r);
       for (const r of m.plans) plans.push(r);
       if (m.thresholds) phaseTh = m.thresholds;
+      rec.plans = plans.length;
       rtf = m.rtf; ended = m.ended;
       rec.ticks = ticks.length;
       if (hello && hello.mode === "replay" && ticks.length) {
@@ -220,9 +221,12 @@
     const moving = a[C.mode] === "hold";      // a horizontal set-point in force
     let planText = "-";
     if (moving) {
-      const seg = segs[upTo(segs, 0, i)], p = plans[upTo(plans, PL.t, a[C.t])];
-      const tSeg = ticks[seg[0]][C.t];
-      if (p && p[PL.t] >= tSeg - 1e-9 && p[PL.phase] === a[C.phase]) {
+      // the plan of this visit of the phase: the telemetry's phase (the execution level's)
+      // follows the tactical level's a tick or so late, so a plan may come just before
+      // the phase's first tick, but not before the previous phase began
+      const si = upTo(segs, 0, i), seg = segs[si], p = plans[upTo(plans, PL.t, a[C.t])];
+      const tPrev = si > 0 ? ticks[segs[si - 1][0]][C.t] : -Infinity;
+      if (p && p[PL.t] > tPrev && p[PL.phase] === a[C.phase]) {
         drawPlan(p[PL.path_X], p[PL.path_Y], Xc, Yc);
         planText = `${p[PL.kind]}${p[PL.replan] ? " (again)" : ""}, ${p[PL.duration_s].toFixed(1)} s from t = ${p[PL.t].toFixed(1)} s`;
       } else {
@@ -330,7 +334,7 @@
       const [fill, , txt] = box.children[q].children;
       fill.style.width = `${(100 * (v === null ? 0 : Math.min(1, v / (2 * thr)))).toFixed(1)}%`;
       fill.className = v !== null && v >= thr ? "fill over" : "fill";
-      txt.textContent = v === null ? `${name}: no fix in this phase yet (< ${thr} ${unit})` : `${name}: ${v.toFixed(3)} / ${thr} ${unit}`;
+      txt.textContent = v === null ? `${name}: no fix in this phase yet (< ${+thr.toPrecision(3)} ${unit})` : `${name}: ${v.toFixed(3)} / ${+thr.toPrecision(3)} ${unit}`;
     });
   }
 
