@@ -60,6 +60,99 @@ def test_sigma_hand_computed():
     assert wrap_pi(3 * math.pi / 2) == pytest.approx(-math.pi / 2)
 
 
+def test_plan_polyline_of_a_line_closed_form():
+    from tactical.guidance import plan_path
+    path = plan_path((1.0, -2.0), (1.0, 2.0), 0.75)            # clears the keep-out: a line
+    xs, ys = path.polyline(step_m=0.1)
+    assert len(xs) == 41 and set(xs) == {1.0}
+    assert ys == pytest.approx([-2.0 + 0.1 * k for k in range(41)], abs=1e-9)
+    xs, ys = path.polyline(step_m=0.01, max_points=64)           # 401 would be needed: capped
+    assert len(xs) == 64 and (ys[0], ys[-1]) == (-2.0, 2.0)
+
+
+def test_plan_polyline_around_the_cylinder_closed_form():
+    """(-2, 0) to (2, 0) around a disc of radius 1: tangents of length sqrt(3)
+    touching at 60 deg from the axis, an arc of 60 deg through (0, +-1)."""
+    from tactical.guidance import plan_path
+    path = plan_path((-2.0, 0.0), (2.0, 0.0), 1.0)
+    assert path.length == pytest.approx(2 * math.sqrt(3) + math.pi / 3)
+    xs, ys = path.polyline(step_m=0.1)
+    assert len(xs) == 47 and (xs[0], ys[0], xs[-1], ys[-1]) == (-2.0, 0.0, 2.0, 0.0)
+    assert max(abs(y) for y in ys) == pytest.approx(1.0, abs=2e-4)            # the middle point, (0, +-1)
+    assert min(math.hypot(x, y) for x, y in zip(xs, ys)) >= 1.0 - 2e-4     # never inside the disc
+    chords = [math.hypot(xs[k + 1] - xs[k], ys[k + 1] - ys[k]) for k in range(len(xs) - 1)]
+    assert max(chords) <= path.length / (len(xs) - 1) + 1e-4
+
+
+def test_plans_and_thresholds_read_from_a_run_folders_logs():
+    from view.model import phase_thresholds, plan_row
+    from view.scene import thresholds
+    d = thresholds()
+    # a record from before the path was logged: the straight line start -> goal
+    old = {"t": 3.0, "goal": [2.0, 1.0, 0.0], "start": [-1.0, -2.0, 0.5], "kind": "face", "duration_s": 9.0,
+           "replan": False, "phase": "pose1"}
+    assert plan_row(old) == (3.0, "pose1", "face", 9.0, False, [-1.0, 2.0], [-2.0, 1.0])
+    assert plan_row(dict(old, path_X=[0, 1, 2], path_Y=[3, 4, 5]))[5:] == ([0, 1, 2], [3, 4, 5])
+    events = [{"event": "phase_enter", "phase": "dive", "t": 0.0},
+              {"event": "phase_enter", "phase": "p1", "t": 1.0, "sigma_o": {"x": 0.1, "y": 0.2, "psi": 0.3},
+               "w_e": 2.0, "w_edot": 0.5, "dwell_required": 1},
+              {"event": "phase_exit", "phase": "p1", "t": 2.0, "sigma_o": {"x": 9, "y": 9, "psi": 9}},
+              # a run logged before phase_enter carried the completion: the exit's, default weights
+              {"event": "phase_exit", "phase": "p2", "t": 3.0, "sigma_o": {"x": 0.4, "y": 0.5, "psi": 0.6}}]
+    assert phase_thresholds(events) == {
+        "p1": {"sigma_x_m": 0.1, "sigma_y_m": 0.2, "sigma_psi_rad": 0.3, "w_e": 2.0, "w_edot": 0.5},
+        "p2": {"sigma_x_m": 0.4, "sigma_y_m": 0.5, "sigma_psi_rad": 0.6, "w_e": d["w_e"], "w_edot": d["w_edot"]}}
+
+
+def test_the_view_sigma_takes_the_phases_own_weights():
+    """eq 27 with w_e = 2, w_edot = 0.5 (hand computed as in
+    test_a_fix_that_overtakes_its_tick_waits_for_it: e = (0.2, 0.1, 0.05),
+    edot = (0, 0, 0.1)); a phase without its own: the defaults (1, 1)."""
+    from view.model import TICK_COLUMNS, RunModel
+    from view.scene import scene
+    sc = scene({"tank": {"x_min_m": -3, "x_max_m": 3, "y_min_m": -3, "y_max_m": 3, "cylinder_radius_m": 0.25},
+                "sonar": {"x_s_m": 0.5}})
+    out = []
+    for phase in ("pose1", "pose2"):
+        m = RunModel(sc)
+        m.set_thresholds("pose1", 0.1, 0.1, 0.1, 2.0, 0.5)
+        for k in range(10):
+            m.add_tick(dict({c: 0.0 for c in TICK_COLUMNS}, t=0.1 * k, phase=phase, mode="hold", psi=0.01 * k,
+                            r=0.1, X_com=1.0, Y_com=2.0))
+        m.add_fix(0.5, 0.9, 0.8, 1.9)
+        out.append(m.fixes[0][4:])
+    assert out[0] == pytest.approx([0.4, 0.2, 0.1 + 0.05])
+    assert out[1] == pytest.approx([0.2, 0.1, 0.05 + 0.1])
+    assert m.thresholds_of("pose2") == sc["thresholds"]
+
+
+def test_the_view_messages_are_in_the_schema():
+    from bridge.schema import SchemaError, decode, encode
+    plan = {"type": "view_plan", "seq": 0, "t": 16.7, "phase": "pose1", "kind": "goal_heading",
+            "duration_s": 23.8, "replan": False, "path_X": [0.0, 0.1], "path_Y": [1.0, 1.1]}
+    assert decode(encode(plan)) == plan
+    phase = {"type": "view_phase", "seq": 0, "phase": "pose1", "action": "hold", "sigma_o_x": 0.09,
+             "sigma_o_y": 0.07, "sigma_o_psi": 0.1, "w_e": 1.0, "w_edot": 1.5}
+    assert decode(encode(phase)) == phase
+    with pytest.raises(SchemaError, match="path_X"):
+        encode(dict(plan, path_X=[0.0] * 65))                   # more points than max_list
+    directive = {"type": "directive", "seq": 1, "action": "hold", "X_com": 1.0, "Y_com": 0.0, "psi_com": 0.0,
+                 "depth_com": 0.4, "wake_at": -1.0, "phase": "p"}
+    with pytest.raises(SchemaError, match="sigma_o_x"):
+        encode(directive)                                       # the thresholds are required
+
+
+def test_progress_ignores_the_tactical_levels_messages():
+    import io
+
+    from view.progress import Progress
+    p = Progress(out=io.StringIO())
+    assert p.take({"type": "view_plan", "t": 5.0}) is False
+    assert p.take({"type": "view_phase", "phase": "pose1"}) is False
+    assert (p.t, p.phase) == (0.0, "")
+    p.stop()
+
+
 def test_replay_refuses_what_is_not_a_run_folder(tmp_path):
     with pytest.raises(RunFolderError, match="no such run folder"):
         load_run(str(tmp_path / "nope"))

@@ -110,6 +110,35 @@ test(directive_has_every_field_as_float) :-
     assertion(D.phase == "p"),
     assertion(D.type == directive).
 
+%   the mission's own eq 27 completion travels with each directive (for the
+%   operator's view) and is logged at phase_enter: the phase's where it has
+%   one, the mission's elsewhere and outside a phase
+test(directive_and_phase_enter_carry_the_phases_completion) :-
+    mission_text("
+mission(own, []).
+completion([sigma_x(0.09), w_edot(1.5)]).
+initial(p).
+phase(p, pose(1.0, 0.0, 0.0), [time_limit(10), completion([sigma_psi(deg(5))])],
+      [reached -> q, target_lost -> failure, timeout -> failure, fault -> failure]).
+phase(q, pose(2.0, 0.0, 0.0), [time_limit(10)],
+      [reached -> success, target_lost -> failure, timeout -> failure, fault -> failure]).
+", M),
+    executive_init(M, S0),
+    executive_initial_directive(S0, D0),
+    assertion(D0.sigma_o_x =:= 0.09), assertion(D0.sigma_o_psi =:= 0.1),
+    ev(started, 1, E),
+    executive_step(S0, E, _, D1, Logs),
+    assertion(D1.phase == "p"),
+    assertion(D1.sigma_o_x =:= 0.09), assertion(D1.sigma_o_y =:= 0.08),
+    assertion(abs(D1.sigma_o_psi - 5*pi/180) < 1e-12),
+    assertion(D1.w_e =:= 1.0), assertion(D1.w_edot =:= 1.5),
+    forall(member(K, [sigma_o_x, sigma_o_y, sigma_o_psi, w_e, w_edot]),
+           ( get_dict(K, D1, V), assertion(float(V)) )),
+    member(L, Logs), L.event == phase_enter, !,
+    assertion(L.phase == p),
+    assertion(abs(L.sigma_o.psi - 5*pi/180) < 1e-12),
+    assertion(L.sigma_o.x =:= 0.09), assertion(L.w_edot =:= 1.5), assertion(L.dwell_required =:= 1).
+
 test(wake_at_earliest_deadline) :-
     % entered p at 5: timeout at 15, no_progress at 9 -> wake 9.0;
     % an improving fix at 7 moves no_progress to 11 -> wake 11.0
