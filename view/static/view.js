@@ -27,7 +27,10 @@
   // points of a path drawn; spOffPath: farthest the set-point was from the path drawn (m);
   // thresholds: the eq 27 thresholds shown, by phase ([x m, y m, psi rad, "mission" or "defaults"])
   const rec = { phases: [], markerMoves: 0, marker: null, frames: 0, ticks: 0, mode: null,
-                plansDrawn: 0, stepsDrawn: 0, planPoints: 0, spOffPath: 0, thresholds: {} };
+                plansDrawn: 0, stepsDrawn: 0, planPoints: 0, spOffPath: 0, thresholds: {},
+                drawnFrames: 0, maxGapMs: 0, maxStepS: 0 };
+  // drawnFrames, maxGapMs, maxStepS: frames drawn with data, the longest wall time between two
+  // of them (ms) and the largest step of the shown simulated time from one to the next (s)
   window.phoenixView = rec;
 
   function connect() {
@@ -89,6 +92,11 @@
 
   function frame(now) {
     const dt = lastNow === null ? 0 : Math.min(0.5, (now - lastNow) / 1000);
+    const tPrevFrame = tDisp;
+    if (lastNow !== null && tPrevFrame !== null && ticks.length) {
+      rec.maxGapMs = Math.max(rec.maxGapMs, now - lastNow);
+      rec.drawnFrames += 1;
+    }
     lastNow = now;
     if (hello && ticks.length) {
       const t0 = ticks[0][C.t], tEnd = ticks[ticks.length - 1][C.t];
@@ -105,6 +113,7 @@
         $("slider").value = tDisp;
       }
       tDisp = Math.min(Math.max(tDisp, t0), tEnd);
+      if (tPrevFrame !== null && tDisp > tPrevFrame) rec.maxStepS = Math.max(rec.maxStepS, tDisp - tPrevFrame);
       draw(tDisp);
     } else {
       drawTank(null);
