@@ -11,6 +11,7 @@
   const TRAIL_STEP_S = 0.5;    // simulated s between drawn points of the tracks
   const BEAM_AGE_S = 1.0;      // a return older than this is not the head's current beam
   const MARGIN_PX = 24;
+  const REC_FRAMES = 5000;     // frame intervals and time steps kept in window.phoenixView
 
   const $ = (id) => document.getElementById(id);
   const tank = $("tank"), g = tank.getContext("2d");
@@ -28,9 +29,10 @@
   // thresholds: the eq 27 thresholds shown, by phase ([x m, y m, psi rad, "mission" or "defaults"])
   const rec = { phases: [], markerMoves: 0, marker: null, frames: 0, ticks: 0, mode: null,
                 plansDrawn: 0, stepsDrawn: 0, planPoints: 0, spOffPath: 0, thresholds: {},
-                drawnFrames: 0, maxGapMs: 0, maxStepS: 0 };
+                drawnFrames: 0, maxGapMs: 0, maxStepS: 0, gapsMs: [], stepsS: [] };
   // drawnFrames, maxGapMs, maxStepS: frames drawn with data, the longest wall time between two
-  // of them (ms) and the largest step of the shown simulated time from one to the next (s)
+  // of them (ms) and the largest step of the shown simulated time from one to the next (s);
+  // gapsMs, stepsS: the first REC_FRAMES of each
   window.phoenixView = rec;
 
   function connect() {
@@ -96,6 +98,7 @@
     if (lastNow !== null && tPrevFrame !== null && ticks.length) {
       rec.maxGapMs = Math.max(rec.maxGapMs, now - lastNow);
       rec.drawnFrames += 1;
+      if (rec.gapsMs.length < REC_FRAMES) rec.gapsMs.push(Math.round(now - lastNow));
     }
     lastNow = now;
     if (hello && ticks.length) {
@@ -113,7 +116,10 @@
         $("slider").value = tDisp;
       }
       tDisp = Math.min(Math.max(tDisp, t0), tEnd);
-      if (tPrevFrame !== null && tDisp > tPrevFrame) rec.maxStepS = Math.max(rec.maxStepS, tDisp - tPrevFrame);
+      if (tPrevFrame !== null && tDisp > tPrevFrame) {
+        rec.maxStepS = Math.max(rec.maxStepS, tDisp - tPrevFrame);
+        if (rec.stepsS.length < REC_FRAMES) rec.stepsS.push(+(tDisp - tPrevFrame).toFixed(3));
+      }
       draw(tDisp);
     } else {
       drawTank(null);
