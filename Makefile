@@ -19,7 +19,7 @@ SCENARIO ?= paper_tank
 SEED     ?= 1
 MODE     ?= lockstep
 WARP     ?= 1
-# CPUs of a run's processes: auto | none | 0 | 0,1 (bridge/placement.py)
+# CPUs of a run's processes: auto | none | 0 | 0,1 (run/placement.py)
 CPU      ?= auto
 # how the run's services listen: auto (lockstep: ipc in the run folder) | ipc | tcp
 TRANSPORT ?= auto
@@ -87,7 +87,7 @@ test-python-fast: setup
 	$(PY) -m pytest -q -m "not process" tests
 
 mission: setup
-	$(PY) -m tools.mission --mission $(MISSION) --scenario $(SCENARIO) \
+	$(PY) -m run.supervisor --mission $(MISSION) --scenario $(SCENARIO) \
 	  --seed $(SEED) --mode $(MODE) --warp $(WARP) --cpu $(CPU) --transport $(TRANSPORT) \
 	  $(foreach s,$(SET),--set '$(s)') $(if $(filter 1 yes true,$(PAPER)),--paper) \
 	  $(if $(filter-out 0 no,$(VIEW)),--view) $(if $(ENGINE),--engine $(ENGINE))

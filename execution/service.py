@@ -25,7 +25,7 @@ import math
 import os
 import time
 
-from bridge.runlog import CsvLog
+from run.runlog import CsvLog
 from bridge.service import DEFAULT_BIND, DEFER, Service
 from common.config import parse_assignment
 

@@ -31,7 +31,7 @@ import time
 
 from bridge import wire
 from bridge.client import BridgeAborted, BridgeRefused, BridgeTimeout, Client
-from bridge.runlog import CsvLog
+from run.runlog import CsvLog
 from bridge.service import DEFAULT_BIND, Service
 
 from . import dynamics
@@ -108,7 +108,7 @@ class SimService:
             raise ValueError("warp must be positive")
         self.mode = msg["mode"]
         self.warp = msg["warp"]
-        # the launcher's cap is the run's (tools/mission.py: the mission's budget plus
+        # the launcher's cap is the run's (run/supervisor.py: the mission's budget plus
         # the safe state's time, or the user's cap); the world adopts it
         self.max_sim_time_s = msg["max_sim_time_s"]
         self.world.max_sim_time_s = msg["max_sim_time_s"]

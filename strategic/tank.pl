@@ -13,7 +13,7 @@
 The tank the mission validator checks poses against,
 tank(Xmin, Xmax, Ymin, Ymax, SonarX, CylinderR) in metres (or tank/5
 without the cylinder's radius; mission:default_tank/1),
-read from the text form the launcher writes (tools/mission.py tank_arg).
+read from the text form the launcher writes (run/supervisor.py tank_arg).
 */
 
 %!  tank_string(+Text, -Tank) is det.

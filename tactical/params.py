@@ -314,7 +314,7 @@ class TacticalParams:
         step (rates zero).
     wall_x_min_m, wall_x_max_m, wall_y_min_m, wall_y_max_m : float
         Tank walls in the nav frame, m (defaults: the paper's tank, walls at
-        X = -3.04 / 2.96, Y = -3 / 3). ``tools/mission.py`` passes the
+        X = -3.04 / 2.96, Y = -3 / 3). ``run/supervisor.py`` passes the
         scenario's.
     guide_surge_max_m_s, guide_sway_max_m_s : float
         Body-frame speed ellipse of the trajectory, m/s. Defaults 0.30 and

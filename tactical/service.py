@@ -56,7 +56,7 @@ LOSSES_FILE = "tactical_losses.jsonl"
 #: File in the run folder with one JSON line per planned trajectory (its goal, start, kind, duration).
 PLANS_FILE = "tactical_plans.jsonl"
 #: Environment variable with TacticalParams changes, ``NAME=VALUE`` separated by spaces (as
-#: ``--param``; the command line wins), for tools that start runs through tools/mission.py.
+#: ``--param``; the command line wins), for tools that start runs through run/supervisor.py.
 PARAMS_ENV = "PHOENIX_TACTICAL_PARAMS"
 
 

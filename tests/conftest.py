@@ -8,19 +8,19 @@ import os
 import pytest
 from hypothesis import settings
 
-from bridge import placement
+from run import placement
 
 # A loaded machine may take far longer than hypothesis's default deadline
 # (200 ms) for one example: no test fails on the time an example takes.
 settings.register_profile("phoenix", deadline=None)
 settings.load_profile("phoenix")
 
-from bridge.testing import ROOT, child_env, start_service, stop  # noqa: F401
+from run.testing import ROOT, child_env, start_service, stop  # noqa: F401
 
 
 @pytest.fixture(scope="session", autouse=True)
 def own_cpu_claims(tmp_path_factory):
-    """The runs of this test session claim their CPUs (bridge/placement.py) in
+    """The runs of this test session claim their CPUs (run/placement.py) in
     a folder of their own, inherited by every process they start: they meet
     each other's claims (two runs at once take two CPUs) but not those of the
     other runs of the machine."""

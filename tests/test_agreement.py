@@ -14,9 +14,9 @@ import subprocess
 
 import pytest
 
-from bridge.testing import ROOT, child_env
+from run.testing import ROOT, child_env
 from sim.scenario import load_scenario, pose_problem
-from tools.mission import strategic_argv, tank_arg
+from run.supervisor import strategic_argv, tank_arg
 
 pytestmark = [pytest.mark.process,
               pytest.mark.skipif(shutil.which("swipl") is None, reason="swipl not installed")]

@@ -294,7 +294,7 @@ def test_replayed_and_out_of_order_seq_are_refused_and_counted(echo_service):
 
 
 def test_run_log_csv_quotes_text_and_reads_back(tmp_path):
-    from bridge.runlog import CsvLog
+    from run.runlog import CsvLog
     from tools.report import read_csv
     log = CsvLog(str(tmp_path / "t.csv"), ["t", "phase", "fault"])
     log.write({"t": 0.1 + 0.2, "phase": "pose1", "fault": 'gyro: frozen (psi, r "stuck")'})
@@ -305,14 +305,14 @@ def test_run_log_csv_quotes_text_and_reads_back(tmp_path):
 
 def test_csv_row_fast_path_writes_exactly_what_repr_writes(tmp_path):
     """A CSV row's floats go through one orjson.dumps, the cells whose form
-    may differ from repr's written again with repr (bridge.runlog._float_cells);
+    may differ from repr's written again with repr (run.runlog._float_cells);
     over values from every range (tiny, huge, random bit patterns, rounded
     decimals, the exponent boundaries), the file is the same text as repr per
     float gives, and most cells are orjson's."""
     import random
     import struct
 
-    from bridge import runlog
+    from run import runlog
     if runlog._dumps is None:
         pytest.skip("orjson is not installed")
     rng = random.Random(5)

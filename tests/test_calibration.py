@@ -14,7 +14,7 @@ import sys
 
 import pytest
 
-from bridge.testing import ROOT, child_env
+from run.testing import ROOT, child_env
 
 pytestmark = pytest.mark.process
 

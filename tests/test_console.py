@@ -15,7 +15,7 @@ import time
 
 import pytest
 
-from bridge.testing import ROOT, child_env
+from run.testing import ROOT, child_env
 
 pytestmark = [pytest.mark.process, pytest.mark.mission]
 

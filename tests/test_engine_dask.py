@@ -20,7 +20,7 @@ import pytest
 
 distributed = pytest.importorskip("distributed")
 
-from bridge.testing import ROOT, child_env  # noqa: E402
+from run.testing import ROOT, child_env  # noqa: E402
 from tools import campaign  # noqa: E402
 
 SPEC = """

@@ -10,7 +10,7 @@ import pytest
 
 from sim.scenario import load_scenario
 from tools import envelope as env
-from tools.mission import tank_arg, validate_mission
+from run.supervisor import tank_arg, validate_mission
 
 BOUNDS = (-3.04, 2.96, -3.0, 3.0)
 X_S = 0.5

@@ -1,7 +1,7 @@
 """Every failure ends safe and loses nothing: a process killed or frozen
 mid-mission, Ctrl-C and SIGTERM to the mission, a launcher killed with SIGKILL.
 
-Each test starts ``python -m tools.mission`` on five_pose, waits until the run
+Each test starts ``python -m run.supervisor`` on five_pose, waits until the run
 is well under way (telemetry rows written), injects the fault, and checks: the
 mission exits non-zero, the cause names the process, ``events.jsonl`` records
 it, every log parses up to its last row, and no process of the run is left.
@@ -18,9 +18,9 @@ import time
 
 import pytest
 
-from bridge.testing import ROOT, child_env
+from run.testing import ROOT, child_env
 from conftest import run_progress
-from tools.mission import MAX_WALL_TIME_S, STALL_TIMEOUT_S
+from run.supervisor import MAX_WALL_TIME_S, STALL_TIMEOUT_S
 from tools.report import read_csv, read_events
 
 pytestmark = [pytest.mark.process, pytest.mark.mission]
@@ -29,13 +29,13 @@ pytestmark = [pytest.mark.process, pytest.mark.mission]
 WARM_ROWS = 300
 #: Upper bound on detection plus shutdown, wall seconds: the launcher waits
 #: up to STALL_TIMEOUT_S for the world's status, then pings each service for
-#: up to half that (tools/mission.py), and stops every process; loose, so that
+#: up to half that (run/supervisor.py), and stops every process; loose, so that
 #: a loaded machine passes, but far below the run's wall-clock limit.
 DETECT_S = 3 * STALL_TIMEOUT_S + 20.0
 
 
 def start_mission(runs: str, *extra: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "tools.mission", "--runs", runs, "--no-figures", *extra],
+    return subprocess.Popen([sys.executable, "-m", "run.supervisor", "--runs", runs, "--no-figures", *extra],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
                             env=child_env())
 
@@ -159,7 +159,7 @@ def test_a_launcher_killed_with_sigkill_leaves_a_readable_run_and_no_process(tmp
 
 
 def run_to_end(runs: str, *args: str) -> tuple[subprocess.CompletedProcess, str]:
-    proc = subprocess.run([sys.executable, "-m", "tools.mission", "--runs", runs, "--no-figures", *args],
+    proc = subprocess.run([sys.executable, "-m", "run.supervisor", "--runs", runs, "--no-figures", *args],
                           capture_output=True, text=True, cwd=ROOT, env=child_env(), timeout=300)
     run_dir = os.path.realpath(os.path.join(runs, "latest"))
     return proc, run_dir
@@ -198,7 +198,7 @@ def test_a_garbage_sonar_makes_no_fix_and_the_mission_takes_its_recovery_path(tm
 
 
 class _FakeLauncher:
-    """Stands in for bridge.launcher.Launcher in `monitor`: ``sim`` dies while
+    """Stands in for run.launcher.Launcher in `monitor`: ``sim`` dies while
     the launcher's status request to it is waiting (then times out)."""
 
     def __init__(self):
@@ -214,7 +214,7 @@ class _FakeLauncher:
 
     def ping(self, name, timeout_s=2.0, retries=2):
         if name == "sim" and self.sim_dead:
-            from bridge.launcher import LaunchError
+            from run.launcher import LaunchError
             raise LaunchError("no pong")
         return {"type": "pong"}
 
@@ -230,6 +230,6 @@ class _Running:
 def test_a_process_that_dies_during_a_status_request_is_named_dead_not_frozen():
     """The race that a real kill hits now and then: the world dies while the
     launcher waits for its status answer; the cause must say died, not frozen."""
-    from tools.mission import monitor
+    from run.supervisor import monitor
     cause = monitor(_FakeLauncher(), _Running(), time.monotonic() + 30, stall_timeout_s=0.2)
     assert cause.startswith("process died: sim"), cause

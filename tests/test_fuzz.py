@@ -28,10 +28,10 @@ import zmq
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
-from bridge.launcher import Launcher
+from run.launcher import Launcher
 from bridge.schema import SCHEMA, SchemaError, validate
 from bridge.service import DEFAULT_BIND
-from tools.mission import EXIT_SUCCESS, resolve_mission, strategic_argv, tank_arg
+from run.supervisor import EXIT_SUCCESS, resolve_mission, strategic_argv, tank_arg
 
 pytestmark = [pytest.mark.process, pytest.mark.mission]
 
@@ -151,7 +151,7 @@ class TickGate:
 def live_mission(tmp_path_factory):
     """five_pose in lockstep with its world behind a `TickGate`: (strategic
     process, fuzzing sockets per service, counts of refused requests sent,
-    endpoints, gate, run folder). Started as tools/mission.py starts a run,
+    endpoints, gate, run folder). Started as run/supervisor.py starts a run,
     loopback TCP, not pinned."""
     from sim.scenario import load_scenario
     run_dir = str(tmp_path_factory.mktemp("held_run"))

@@ -1,4 +1,4 @@
-"""End to end: ``python -m tools.mission`` drives the real processes (world,
+"""End to end: ``python -m run.supervisor`` drives the real processes (world,
 execution, tactical in Python; the strategic level in SWI-Prolog) over ZeroMQ.
 
 - five_pose completes all five Table 1 poses in lockstep with the default seed;
@@ -20,7 +20,7 @@ import sys
 
 import pytest
 
-from bridge.testing import ROOT, child_env
+from run.testing import ROOT, child_env
 from tools.report import read_csv, read_events, wrap_pi
 
 pytestmark = [pytest.mark.process, pytest.mark.mission]
@@ -35,7 +35,7 @@ def run(runs: str, *args: str) -> tuple[subprocess.CompletedProcess, str | None]
     """Run a mission; return the process and its run folder (None if none was made)."""
     os.makedirs(runs, exist_ok=True)
     before = set(os.listdir(runs))
-    proc = subprocess.run([sys.executable, "-m", "tools.mission", "--runs", runs, "--no-figures", *args],
+    proc = subprocess.run([sys.executable, "-m", "run.supervisor", "--runs", runs, "--no-figures", *args],
                           capture_output=True, text=True, cwd=ROOT, env=child_env(), timeout=600)
     made = sorted(set(os.listdir(runs)) - before - {"latest"})
     return proc, (os.path.join(runs, made[-1]) if made else None)
@@ -69,7 +69,7 @@ def test_five_pose_completes_every_pose(five_pose):
     for name in ("telemetry.csv", "sonar.csv", "fixes.csv", "events.jsonl", "endpoints.json"):
         assert os.path.getsize(os.path.join(run_dir, name)) > 0
     # a lockstep run's services listened on ipc sockets in the run folder
-    # (tools.mission.bind_endpoint), removed when the run ended
+    # (run.supervisor.bind_endpoint), removed when the run ended
     with open(os.path.join(run_dir, "endpoints.json"), encoding="utf-8") as fh:
         eps = json.load(fh)["endpoints"]
     assert sorted(eps) == ["execution", "sim", "tactical"]
@@ -221,7 +221,7 @@ def test_lost_target_takes_recovery_and_abort_path_and_ends_safe(tmp_path):
 
 def test_two_runs_at_once_do_not_clash(tmp_path):
     runs = [str(tmp_path / f"runs{i}") for i in (1, 2)]
-    procs = [subprocess.Popen([sys.executable, "-m", "tools.mission", "--runs", r, "--no-figures",
+    procs = [subprocess.Popen([sys.executable, "-m", "run.supervisor", "--runs", r, "--no-figures",
                                "--mission", "station_keep", "--seed", str(i + 1)],
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
                               env=child_env()) for i, r in enumerate(runs)]
@@ -237,7 +237,7 @@ def test_two_runs_at_once_do_not_clash(tmp_path):
         assert s["outcome"] == "success"
         cpus.append(s["cpus"])
     assert not (eps[0] & eps[1]), eps
-    # started together, each held its CPU (bridge/placement.py): never the same one
+    # started together, each held its CPU (run/placement.py): never the same one
     assert all(c is not None and len(c) == 1 for c in cpus), cpus
     if len(os.sched_getaffinity(0)) >= 2:
         assert cpus[0] != cpus[1], cpus
@@ -255,10 +255,10 @@ def test_screw_voltages_do_not_chatter(five_pose):
 
 
 def test_bind_endpoint_by_transport_and_mode(tmp_path):
-    """tools.mission.bind_endpoint: ipc sockets in the run folder for lockstep
+    """run.supervisor.bind_endpoint: ipc sockets in the run folder for lockstep
     runs, loopback TCP for real-time ones and for a folder too deep for a Unix
     socket's path; a transport that does not exist is refused."""
-    from tools.mission import IPC_PATH_MAX, bind_endpoint
+    from run.supervisor import IPC_PATH_MAX, bind_endpoint
     run_dir = str(tmp_path)
     assert bind_endpoint(run_dir, "sim", "auto", "lockstep") == f"ipc://{os.path.join(run_dir, 'sim.sock')}"
     assert bind_endpoint(run_dir, "sim", "auto", "realtime") == "tcp://127.0.0.1:*"

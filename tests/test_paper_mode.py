@@ -23,7 +23,7 @@ import tomllib
 
 import pytest
 
-from bridge.testing import ROOT, child_env
+from run.testing import ROOT, child_env
 from execution.params import ExecutionParams, load_params
 from tactical.params import TacticalParams
 
@@ -65,7 +65,7 @@ def test_the_paper_switches_named_by_the_issue_are_off():
 
 
 def test_a_key_that_names_no_field_is_refused(tmp_path):
-    from tools.mission import MissionRefused, load_paper_mode
+    from run.supervisor import MissionRefused, load_paper_mode
     p = tmp_path / "paper.toml"
     p.write_text("[tactical]\nfix_gate_meters = inf\n")
     with pytest.raises(MissionRefused, match="fix_gate_meters is not a field of TacticalParams"):
@@ -100,7 +100,7 @@ def logged_changes(path: str) -> dict:
 
 def test_a_paper_run_gives_every_service_its_paper_values(tmp_path):
     runs = tmp_path / "runs"
-    proc = subprocess.run([sys.executable, "-m", "tools.mission", "--runs", str(runs), "--no-figures",
+    proc = subprocess.run([sys.executable, "-m", "run.supervisor", "--runs", str(runs), "--no-figures",
                            "--mission", "five_pose", "--paper"], capture_output=True, text=True, cwd=ROOT,
                           env=child_env(), timeout=600)
     run_dir = os.path.realpath(runs / "latest")

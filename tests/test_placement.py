@@ -1,4 +1,4 @@
-"""CPU placement of a run's processes (bridge/placement.py): the option's
+"""CPU placement of a run's processes (run/placement.py): the option's
 meaning, its errors, and that the launcher really pins every child."""
 
 from __future__ import annotations
@@ -9,9 +9,9 @@ import sys
 
 import pytest
 
-from bridge import placement
-from bridge.launcher import Launcher
-from bridge.placement import PlacementError, resolve_cpus
+from run import placement
+from run.launcher import Launcher
+from run.placement import PlacementError, resolve_cpus
 
 CPUS = placement.allowed_cpus()
 
@@ -162,7 +162,7 @@ def test_auto_skips_a_cpu_another_run_holds(tmp_path):
 def test_a_claim_dies_with_its_process(tmp_path):
     claims = str(tmp_path / "claims")
     cpu = CPUS[-1]
-    code = ("import sys, time; from bridge import placement; "
+    code = ("import sys, time; from run import placement; "
             f"fd = placement.claim({cpu}, {claims!r}); print(fd is not None, flush=True); time.sleep(30)")
     holder = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True,
                               env=dict(os.environ, PYTHONPATH=os.path.dirname(os.path.dirname(__file__))))

@@ -19,7 +19,7 @@ import pytest
 import zmq
 
 from bridge import schema as pyschema
-from bridge.testing import ROOT
+from run.testing import ROOT
 
 pytestmark = [pytest.mark.process, pytest.mark.skipif(shutil.which("swipl") is None, reason="swipl not installed")]
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 import pytest
 
 from bridge.client import Client
-from bridge.testing import start_service, stop
+from run.testing import start_service, stop
 
 pytestmark = pytest.mark.process
 

@@ -1,4 +1,4 @@
-"""The fork server (bridge/zygote.py) keeps every property of the launcher.
+"""The fork server (run/zygote.py) keeps every property of the launcher.
 
 A child forked by the server must be indistinguishable, for the launcher and
 for itself, from the ``python -m`` child a Popen would start: the same argv,
@@ -23,12 +23,12 @@ import time
 
 import pytest
 
-from bridge.launcher import Launcher, child_env, installed_zygote, use_zygote
-from bridge.placement import allowed_cpus, cpu_for_slot
-from bridge.testing import ROOT
+from run.launcher import Launcher, child_env, installed_zygote, use_zygote
+from run.placement import allowed_cpus, cpu_for_slot
+from run.testing import ROOT
 from conftest import run_progress
-from bridge.zygote import LOST_STATUS, PRELOAD, Zygote, ZygoteChild
-from tools import runcase
+from run.zygote import LOST_STATUS, PRELOAD, Zygote, ZygoteChild
+from run import batch as runcase
 from tools.report import read_csv
 
 pytestmark = pytest.mark.process
@@ -158,7 +158,7 @@ def test_the_server_takes_only_what_it_starts_exactly(env, zygote):
 def test_the_server_itself_runs_no_module_it_did_not_preload(env, zygote):
     """Asked directly (past `accepts`), the server refuses a module outside its
     preload list and forks nothing; it goes on serving."""
-    from bridge.zygote import ZygoteError
+    from run.zygote import ZygoteError
     with pytest.raises(ZygoteError, match="'bridge.echo_service'"):
         zygote.spawn([sys.executable, "-m", "bridge.echo_service"], stdout=subprocess.DEVNULL)
     assert zygote.usable()
@@ -167,7 +167,7 @@ def test_the_server_itself_runs_no_module_it_did_not_preload(env, zygote):
 
 
 def test_a_spawn_the_server_fails_is_started_with_python_m(tmp_path, env, zygote, monkeypatch):
-    from bridge.zygote import ZygoteError
+    from run.zygote import ZygoteError
 
     def refuse(*a, **k):
         raise ZygoteError("refused for the test")
@@ -227,9 +227,9 @@ def test_a_killed_server_takes_its_children_with_it(tmp_path):
 def test_a_launcher_killed_with_sigkill_leaves_neither_server_nor_child(tmp_path):
     code = textwrap.dedent(f"""
         import sys, time
-        from bridge.launcher import Launcher
-        from bridge.zygote import Zygote
-        from bridge.launcher import child_env
+        from run.launcher import Launcher
+        from run.zygote import Zygote
+        from run.launcher import child_env
         z = Zygote(child_env({ROOT!r}), {ROOT!r}, preload=({PROBE!r},))
         lau = Launcher({str(tmp_path)!r}, zygote=z)
         p = lau.spawn("probe", [sys.executable, "-m", {PROBE!r}, "--serve"])
@@ -333,7 +333,7 @@ def test_a_killed_or_frozen_forked_service_is_named_and_the_next_run_is_clean(tm
 def test_a_launcher_killed_mid_run_leaves_no_process(tmp_path):
     runs = tmp_path / "runs"
     code = textwrap.dedent(f"""
-        from tools.runcase import run_many
+        from run.batch import run_many
         spec = {{"mission": "five_pose", "scenario": "paper_tank", "seed": 1, "overrides": []}}
         run_many([spec, spec], [{str(runs / 'a')!r}, {str(runs / 'b')!r}], workers=1)
     """)
@@ -350,7 +350,7 @@ def test_a_launcher_killed_mid_run_leaves_no_process(tmp_path):
 
 def test_pool_workers_each_own_a_cpu(tmp_path):
     # a short run: the dive times out at 2 s, the mission aborts (a cap below the budget
-    # would be refused, tools.mission.sim_time_cap)
+    # would be refused, run.supervisor.sim_time_cap)
     spec = {"mission": "station_keep", "scenario": "paper_tank", "seed": 1,
             "mission_edits": {"dive": {"time_limit": 2.0}}}
     n = min(2, len(allowed_cpus()))

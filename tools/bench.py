@@ -11,11 +11,11 @@ Writes ``runs/bench/bench.json`` and prints a table. Keys:
 - ``tick_us_sim``: the world's cost per 0.1 s tick, one ping included; goal < 100 us.
 - ``tick_us_execution``: predictor plus controller per tick; goal < 100 us.
 - ``ping_us_tactical``: sonar manager, segmentation and cylinder test per ping; goal < 50 us.
-- ``five_pose_sim_s``, ``five_pose_wall_s`` (the whole ``python -m tools.mission``
+- ``five_pose_sim_s``, ``five_pose_wall_s`` (the whole ``python -m run.supervisor``
   process, what ``make mission`` runs, figures included), ``five_pose_rtf`` (simulated s over wall s of the tick loop, start-up
   excluded); medians of `FIVE_POSE_RUNS` runs made as ``make mission`` makes
-  them (every process on one CPU, bridge/placement.py; the Python services
-  forked from a fork server, bridge/zygote.py), interleaved with as many
+  them (every process on one CPU, run/placement.py; the Python services
+  forked from a fork server, run/zygote.py), interleaved with as many
   unpinned runs (``five_pose_rtf_unpinned`` and the ratio) and as many with
   ``python -m`` services (``*_no_fork_server``); goals rtf >= 300, whole process < 5 s.
 - ``five_pose_rtf_inproc``: the same runs on the in-process engine
@@ -44,7 +44,7 @@ Writes ``runs/bench/bench.json`` and prints a table. Keys:
   process pool, finished missions per wall minute (pool and fork-server
   start-up, every run's start-up, tick loop and summary included), with
   ``campaign_workers`` parallel runs (one per core, each on its own CPU with
-  its own fork server: tools/runcase.py) and ``campaign_successes``; goal >= 60.
+  its own fork server: run/batch.py) and ``campaign_successes``; goal >= 60.
   It is the services engine's; ``campaign_missions_per_min_inproc`` the
   in-process engine's and ``campaign_ratio_inproc_services`` their ratio: two
   halves of the campaign per engine, interleaved.
@@ -65,7 +65,7 @@ import subprocess
 import sys
 import time
 
-from tools.mission import PY, ROOT
+from run.supervisor import PY, ROOT
 
 BENCH_DIR = os.path.join(ROOT, "runs", "bench")
 #: Round trips per bridge measurement.
@@ -107,7 +107,7 @@ def prolog_rtt(endpoint: str, n: int = RTT_N, cpus: set | None = None) -> dict:
 
 def _bridge_pair(cpus: set | None) -> tuple[dict, dict]:
     """(Python, Prolog) round trips to one echo service; every end on ``cpus``."""
-    from bridge.testing import child_env, stop
+    from run.testing import child_env, stop
     proc = subprocess.Popen([PY, "-m", "bridge.echo_service"], stdout=subprocess.PIPE, text=True,
                             cwd=ROOT, env=child_env(), preexec_fn=_pin(cpus))
     mine = os.sched_getaffinity(0)
@@ -128,8 +128,8 @@ def _bridge_pair(cpus: set | None) -> tuple[dict, dict]:
 
 def bench_bridge(results: dict) -> None:
     """Both ends on one CPU, as a lockstep run places its processes
-    (bridge/placement.py), then unpinned (``*_unpinned``)."""
-    from bridge.placement import least_busy_cpu
+    (run/placement.py), then unpinned (``*_unpinned``)."""
+    from run.placement import least_busy_cpu
     for suffix, cpus in (("", {least_busy_cpu()}), ("_unpinned", None)):
         py, pl = _bridge_pair(cpus)
         results[f"bridge_rtt_us_python_python{suffix}"] = py["median_us"]
@@ -152,7 +152,7 @@ def bench_levels(results: dict) -> None:
 def _five_pose_once(*options: str) -> dict:
     runs = os.path.join(BENCH_DIR, "runs")
     t0 = time.monotonic()
-    proc = subprocess.run([PY, "-m", "tools.mission", "--mission", "five_pose", "--runs", runs,
+    proc = subprocess.run([PY, "-m", "run.supervisor", "--mission", "five_pose", "--runs", runs,
                            *options],
                           capture_output=True, text=True, cwd=ROOT, timeout=900,
                           env=dict(os.environ, PYTHONPATH=ROOT))
@@ -202,12 +202,12 @@ def _tick_run(engine: str, cpus: set[int], run_dir: str) -> list[float]:
     levels are services forked from a fork server, every process on ``cpus``;
     ``inproc``: they are in this process (`engine.inproc.Engine`)."""
     from bridge.client import Client
-    from bridge.launcher import Launcher, fork_server
+    from run.launcher import Launcher, fork_server
     from engine.inproc import Engine
     from sim.scenario import load_scenario
     from sim.service import SimService
     from sim.world import World
-    from tools.mission import resolve_mission, strategic_argv, tank_arg
+    from run.supervisor import resolve_mission, strategic_argv, tank_arg
     os.makedirs(run_dir)
     sc = load_scenario("paper_tank")
     samples: list[float] = []
@@ -257,7 +257,7 @@ def _tick_run(engine: str, cpus: set[int], run_dir: str) -> list[float]:
 def bench_ticks(results: dict) -> None:
     """`TICK_RUNS` interleaved runs per engine of `_tick_run` (see the module docstring)."""
     import shutil
-    from bridge.placement import place
+    from run.placement import place
     root = os.path.join(BENCH_DIR, "ticks")
     shutil.rmtree(root, ignore_errors=True)
     from execution.bench import bench_tick as exec_tick
@@ -295,7 +295,7 @@ def bench_campaign(results: dict) -> None:
     """Per engine, two campaigns of half of `BENCH_CAMPAIGN_RUNS` five_pose
     missions, the engines taking turns (services, inproc, services, inproc)."""
     from tools.campaign import run_campaign
-    from tools.runcase import default_workers
+    from run.batch import default_workers
     half = BENCH_CAMPAIGN_RUNS // 2
     acc = {e: {"ran": 0, "wall": 0.0, "ok": 0, "runs": []} for e in ("services", "inproc")}
     for k in range(2):

@@ -44,20 +44,20 @@ success rate, time to complete, final-error and fix-gap distributions and
 every failure with the command that reproduces it.
 
 Locally the runs go to a process pool with one worker per core
-(``--workers``; `tools.runcase.run_many`): worker ``k`` and every process of
+(``--workers``; `run.batch.run_many`): worker ``k`` and every process of
 its runs execute on CPU ``k`` (a lockstep run is a serial chain of messages,
 and a wake-up across cores costs far more than one on the same core), and the
 worker forks its runs' Python services from its own fork server
-(`bridge.zygote`) instead of starting three interpreters per run. With
+(`run.zygote`) instead of starting three interpreters per run. With
 ``--address`` they go to an existing Dask distributed scheduler (``dask
 scheduler`` on one machine, ``dask worker ADDRESS --nthreads 1`` on each;
 every worker needs this repository at the same path, set up with ``make
 setup``). Each task is one whole run on the worker's machine, its processes
 on the CPU that is least busy when it starts (``auto`` placement,
-`bridge.placement`), its services started with ``python -m``; run folders
+`run.placement`), its services started with ``python -m``; run folders
 stay on the worker's disk (the result names the host); docs/CAMPAIGNS.md
 says how to set up a cluster. ``--engine`` (``make campaign ENGINE=``): how
-each run's levels run, ``inproc`` by default (`tools.runcase.BATCH_ENGINE`;
+each run's levels run, ``inproc`` by default (`run.batch.BATCH_ENGINE`;
 the same logs as ``services``, docs/ENGINES.md).
 """
 
@@ -75,10 +75,10 @@ import tomllib
 
 import numpy as np
 
-from tools.mission import ROOT
-from tools import runcase
-from tools.mission import ENGINES
-from tools.runcase import BATCH_ENGINE, default_workers, reproduce_command, run_many, run_spec
+from run.supervisor import ROOT
+from run import batch as runcase
+from run.supervisor import ENGINES
+from run.batch import BATCH_ENGINE, default_workers, reproduce_command, run_many, run_spec
 
 #: Default output root.
 CAMPAIGN_ROOT = os.path.join(ROOT, "runs", "campaign")
@@ -218,7 +218,7 @@ def run_campaign(c: dict, out_root: str = CAMPAIGN_ROOT, workers: int | None = N
                  engine: str = BATCH_ENGINE) -> dict:
     """Run (or resume) a campaign; return its report dict.
 
-    ``engine``: how each run's levels run (`tools.mission.ENGINES`; the
+    ``engine``: how each run's levels run (`run.supervisor.ENGINES`; the
     logs are the same bytes either way, docs/ENGINES.md).
 
     ``address``: a Dask scheduler address, or a ``distributed.Client`` /

@@ -27,9 +27,9 @@ import sys
 import threading
 import time
 
-from bridge.launcher import LaunchError, Launcher, install_stop_signals
+from run.launcher import LaunchError, Launcher, install_stop_signals
 from bridge.service import Service
-from tools.mission import PY, ROOT, make_run_dir, tank_arg
+from run.supervisor import PY, ROOT, make_run_dir, tank_arg
 
 #: Default simulated-time cap of one console run, s.
 CONSOLE_MAX_SIM_TIME_S = 36000.0

@@ -2,7 +2,7 @@
 
 The benchmark draws ``n`` single-pose missions from a seed over the feasible
 envelope of the tank (`EnvelopeLimits`), writes each as a mission file in the
-mission language, runs them on the campaign pool (`tools.runcase.run_many`)
+mission language, runs them on the campaign pool (`run.batch.run_many`)
 on each scenario asked for, and reports, per scenario:
 
 - the success rate (a run succeeds when its mission succeeded and nothing
@@ -43,7 +43,7 @@ import sys
 
 import numpy as np
 
-from tools.mission import ROOT
+from run.supervisor import ROOT
 
 #: Default output folder.
 ENVELOPE_ROOT = os.path.join(ROOT, "runs", "envelope")
@@ -301,9 +301,9 @@ def run_envelope(spec: EnvelopeSpec, out: str = ENVELOPE_ROOT, workers: int | No
                  progress=None, engine: str | None = None) -> dict:
     """Run the benchmark; write the report into ``out``; return the report dict.
 
-    ``engine``: `tools.mission.ENGINES`; default `tools.runcase.BATCH_ENGINE`
+    ``engine``: `run.supervisor.ENGINES`; default `run.batch.BATCH_ENGINE`
     (the same logs either way, docs/ENGINES.md)."""
-    from tools.runcase import BATCH_ENGINE, run_many
+    from run.batch import BATCH_ENGINE, run_many
     engine = engine or BATCH_ENGINE
     os.makedirs(out, exist_ok=True)
     report = {"engine": engine, "seed": spec.seed, "n": spec.n, "limits": dataclasses.asdict(spec.limits),
@@ -460,7 +460,7 @@ def main(argv=None) -> int:
                     help="TacticalParams field for every run (value in JSON)")
     ap.add_argument("--workers", type=int, default=None, help="parallel runs (default: one per core)")
     ap.add_argument("--engine", default=None, choices=("services", "inproc"),
-                    help="services or inproc (default: inproc, tools.runcase.BATCH_ENGINE)")
+                    help="services or inproc (default: inproc, run.batch.BATCH_ENGINE)")
     ap.add_argument("--station-s", type=float, default=20.0, help="station after reaching, s (default 20)")
     ap.add_argument("--out", default=ENVELOPE_ROOT, help="output folder (default runs/envelope)")
     args = ap.parse_args(argv)

@@ -35,8 +35,8 @@ import shutil
 import subprocess
 import sys
 
-from tools.mission import ROOT, resolve_mission
-from tools.runcase import default_workers, reproduce_command, run_many
+from run.supervisor import ROOT, resolve_mission
+from run.batch import default_workers, reproduce_command, run_many
 
 #: Forced timeout: the phase's time_limit in the mission copy, s.
 FORCE_TIMEOUT_S = 2.0

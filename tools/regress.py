@@ -33,8 +33,8 @@ phase visits that ended ``reached`` holding a pose; truth against command), ``PH
 Every case runs in lockstep in its own run folder
 ``<out>/cases/<name>/`` with its own OS-chosen endpoints, ``--workers`` at a
 time (default: one per core), each worker on its own CPU with its own fork
-server for the services (`tools.runcase.run_many`), on the in-process engine
-(``--engine``, default `tools.runcase.BATCH_ENGINE`); every case also runs on
+server for the services (`run.batch.run_many`), on the in-process engine
+(``--engine``, default `run.batch.BATCH_ENGINE`); every case also runs on
 the other engine in ``<out>/cases/<name>.<engine>/``, and a case whose
 ``telemetry.csv``, ``sonar.csv``, ``fixes.csv`` or ``events.jsonl`` differ
 between the two fails (``--no-compare-engines``: one engine only). The table (case, pass/fail, what failed, each
@@ -56,9 +56,9 @@ import sys
 import time
 import tomllib
 
-from tools.mission import ROOT
-from tools.mission import ENGINES
-from tools.runcase import BATCH_ENGINE, default_workers, run_many
+from run.supervisor import ROOT
+from run.supervisor import ENGINES
+from run.batch import BATCH_ENGINE, default_workers, run_many
 
 #: The suite's folder.
 CASES_DIR = os.path.join(ROOT, "tests", "regression")

@@ -7,7 +7,7 @@ Draws ``n`` poses from a seed over the envelope (centre of mass at least
 walls with the sonar head inside them too, any heading), writes for each a
 mission in the mission language (dive, sweep, one ``pose``, a 20 s
 ``station`` on the same pose, surface), runs them on a local pool
-(`tools.runcase.run_many`) and prints, per run and overall: the outcome,
+(`run.batch.run_many`) and prints, per run and overall: the outcome,
 the true error when the pose was reached, the largest true error during the
 station, wall and cylinder contacts seen in the telemetry (true pose; the
 head ``x_s`` ahead of the centre of mass) and the largest fix gap.
@@ -26,7 +26,7 @@ import os
 import random
 import sys
 
-from tools.runcase import run_many
+from run.batch import run_many
 
 WALLS = (-3.04, 2.96, -3.0, 3.0)
 R_CYL = 0.25

@@ -1,6 +1,6 @@
 """Start and stop the live view server (``python -m view.server live``) for a run.
 
-Used by ``make mission VIEW=1`` (tools/mission.py) and ``make console VIEW=1``
+Used by ``make mission VIEW=1`` (run/supervisor.py) and ``make console VIEW=1``
 (tools/console.py): the server is started first, its SUB endpoint is handed
 to the world and the execution level (``--publish``), its URL is printed.
 """

@@ -1,5 +1,5 @@
 """A child that reports its own process state, to compare a fork-server child
-(bridge/zygote.py) with a ``python -m`` one (tests/test_zygote.py).
+(run/zygote.py) with a ``python -m`` one (tests/test_zygote.py).
 
 ``python -m tests.peers.zygote_probe [--exit N | --raise | --serve]``:
 prints one JSON line (argv, path, environment, folder, std streams, signal

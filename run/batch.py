@@ -15,12 +15,12 @@ as a *spec*, a JSON-able dict::
      "max_sim_time_s": 3000.0, "max_wall_time_s": 600.0}   # optional: default the
                                        # mission's budget plus the safe state's time
 
-`run_spec(spec, run_dir)` runs it exactly as ``tools/mission.py`` does (its
+`run_spec(spec, run_dir)` runs it exactly as ``run/supervisor.py`` does (its
 ``execute_run``: same services, same order of start-up, the same watch for
 dead or frozen processes, OS-chosen loopback
 endpoints, so runs in parallel never share a socket) in the folder
 ``run_dir`` it is given, and returns a small result dict. The differences from
-``tools.mission.run_mission``, all in the launcher, none in a level:
+``run.supervisor.run_mission``, all in the launcher, none in a level:
 
 - ``tactical``: the tactical service is started as
   ``python -m tactical.service --param NAME=VALUE`` (the same
@@ -39,13 +39,13 @@ and execution levels; the default of the regression suite and the campaigns,
 
 `run_many(specs, run_dirs, workers)` runs specs in a local process pool.
 A lockstep run is a serial chain of messages between its processes, so each
-pool worker owns one CPU slot (`bridge.placement.cpu_for_slot`): the worker
+pool worker owns one CPU slot (`run.placement.cpu_for_slot`): the worker
 (the run's launcher) and every process of its runs execute on that CPU, and
 two parallel runs never share one (``run_spec(..., cpu=...)`` places a run
 by hand; outside a pool, ``auto`` is the least busy CPU, as for
 ``make mission``, and that is what a Dask worker's runs get).
 
-Each pool worker also starts a fork server (`bridge.zygote`, `USE_ZYGOTE`)
+Each pool worker also starts a fork server (`run.zygote`, `USE_ZYGOTE`)
 that has imported the Python services' modules once: every run still gets
 three fresh service processes, but forked in milliseconds instead of three
 interpreters importing numpy and pyzmq again, with byte-identical logs
@@ -53,7 +53,7 @@ interpreters importing numpy and pyzmq again, with byte-identical logs
 A serial `run_many`
 (``workers=1``) does the same from `ZYGOTE_MIN_RUNS` runs on. A server
 whose code changed on disk is replaced before the next run
-(`bridge.zygote.Zygote.stale`).
+(`run.zygote.Zygote.stale`).
 """
 
 from __future__ import annotations
@@ -65,21 +65,21 @@ import subprocess
 import sys
 import time
 
-from bridge.placement import PlacementError, claim, cpu_for_slot, place
-from tools.mission import (ENGINE, ENGINES, MAX_WALL_TIME_S, ROOT, STALL_TIMEOUT_S, MissionRefused,
+from run.placement import PlacementError, claim, cpu_for_slot, place
+from run.supervisor import (ENGINE, ENGINES, MAX_WALL_TIME_S, ROOT, STALL_TIMEOUT_S, MissionRefused,
                            check_engine, execute_run, load_paper_mode, resolve_mission, sim_time_cap, tank_arg,
                            validate_mission)
 
 #: The default engine of the regression suite and the campaigns
-#: (`tools.mission.ENGINES`): the in-process one, several times faster than
+#: (`run.supervisor.ENGINES`): the in-process one, several times faster than
 #: the services and with the same logs (docs/ENGINES.md). `run_spec` and
-#: `run_many` themselves default to `tools.mission.ENGINE`, as ``make mission``.
+#: `run_many` themselves default to `run.supervisor.ENGINE`, as ``make mission``.
 BATCH_ENGINE = "inproc"
 #: (mission path, tank) -> the validator's mission information, for the pairs
 #: this process has validated already.
 VALIDATE_CACHE: dict = {}
 #: Local pool workers (and serial runs of `ZYGOTE_MIN_RUNS` or more) fork
-#: the Python services from a fork server (`bridge.zygote`), as ``make
+#: the Python services from a fork server (`run.zygote`), as ``make
 #: mission`` does; False: every service is a new ``python -m`` interpreter.
 USE_ZYGOTE = True
 #: A serial `run_many` starts a fork server from this many runs on: from one,
@@ -87,12 +87,12 @@ USE_ZYGOTE = True
 #: section 6).
 ZYGOTE_MIN_RUNS = 1
 #: Pin each local pool worker process itself (the runs' launcher, whose
-#: monitor wakes every `tools.mission.POLL_S`) to its slot's CPU, so that it
+#: monitor wakes every `run.supervisor.POLL_S`) to its slot's CPU, so that it
 #: never wakes on the CPU of another worker's run.
 PIN_WORKER = True
 #: This process's slot in a local pool (None outside one).
 _SLOT: int | None = None
-#: The claim this pool worker holds on its slot's CPU (`bridge.placement.claim`).
+#: The claim this pool worker holds on its slot's CPU (`run.placement.claim`).
 _CPU_CLAIM: int | None = None
 #: The fork server this module started and installed (it replaces or closes
 #: only that one, never a server its caller installed).
@@ -127,7 +127,7 @@ def edit_mission_file(src: str, edits: dict, dst: str) -> None:
 def reproduce_command(spec: dict) -> str:
     """The shell command that redoes this run by hand (from the repository root)."""
     plain = not spec.get("tactical") and not spec.get("mission_edits") and not spec.get("execution")
-    mod = "tools.mission" if plain else "tools.runcase"
+    mod = "run.supervisor" if plain else "run.batch"
     argv = ["PYTHONPATH=.", ".venv/bin/python", "-m", mod, "--mission", str(spec["mission"]),
             "--scenario", str(spec.get("scenario", "paper_tank")), "--seed", str(spec.get("seed", 1))]
     for o in spec.get("overrides", []):
@@ -157,9 +157,9 @@ def run_spec(spec: dict, run_dir: str, figures: bool = False, cpu: str | None = 
     refused mission, scenario or CPU option, ``outcome`` is ``"refused"`` and
     no summary.
 
-    ``cpu``: where the run's processes execute (`bridge.placement.place`);
+    ``cpu``: where the run's processes execute (`run.placement.place`);
     ``auto``: the CPU of this process's pool slot in a `run_many` pool, else
-    the least busy CPU. ``engine``: `tools.mission.ENGINES` (recorded in the
+    the least busy CPU. ``engine``: `run.supervisor.ENGINES` (recorded in the
     result).
     """
     from sim.scenario import ScenarioError, load_scenario
@@ -234,10 +234,10 @@ def default_workers() -> int:
 
 
 def _start_zygote(cpus: set[int] | None):
-    """A fork server for this process's launchers (`bridge.zygote`), installed;
+    """A fork server for this process's launchers (`run.zygote`), installed;
     None (services started by Popen) if it cannot start."""
-    from bridge.launcher import child_env, use_zygote
-    from bridge.zygote import Zygote, ZygoteError
+    from run.launcher import child_env, use_zygote
+    from run.zygote import Zygote, ZygoteError
     try:
         z = Zygote(child_env(ROOT), ROOT, cpus=cpus)
     except (ZygoteError, OSError) as exc:
@@ -252,7 +252,7 @@ def _start_zygote(cpus: set[int] | None):
 def _close_zygote() -> None:
     """Close and remove the fork server `_start_zygote` installed, if any."""
     global _OWN_ZYGOTE
-    from bridge.launcher import installed_zygote, use_zygote
+    from run.launcher import installed_zygote, use_zygote
     z, _OWN_ZYGOTE = _OWN_ZYGOTE, None
     if z is not None:
         if installed_zygote() is z:
@@ -262,8 +262,8 @@ def _close_zygote() -> None:
 
 def _refresh_zygote() -> None:
     """Before a run: replace the fork server `_start_zygote` installed if it
-    died or its code changed on disk (`bridge.zygote.Zygote.stale`)."""
-    from bridge.launcher import installed_zygote
+    died or its code changed on disk (`run.zygote.Zygote.stale`)."""
+    from run.launcher import installed_zygote
     z = _OWN_ZYGOTE
     if z is not None and installed_zygote() is z and not z.usable():
         _close_zygote()
@@ -273,7 +273,7 @@ def _refresh_zygote() -> None:
 def _init_worker(slots, zygote: bool, pin: bool) -> None:
     """Pool worker start: claim a slot (its CPU), pin to it, start a fork server.
 
-    The worker also holds its CPU's claim (`bridge.placement.claim`) for its
+    The worker also holds its CPU's claim (`run.placement.claim`) for its
     life, so that a ``make mission`` started meanwhile picks another CPU."""
     global _SLOT, _CPU_CLAIM
     _SLOT = slots.get()
@@ -300,7 +300,7 @@ def run_many(specs: list[dict], run_dirs: list[str], workers: int | None = None,
     import concurrent.futures as cf
     import multiprocessing as mp
 
-    from bridge.launcher import installed_zygote
+    from run.launcher import installed_zygote
 
     workers = workers or default_workers()
     engines = [engine] * len(specs) if isinstance(engine, str) else list(engine)
@@ -388,7 +388,7 @@ def main(argv=None) -> int:
     res = run_spec(spec, run_dir, figures=False, engine=args.engine)
     s = res["summary"]
     if s:
-        from tools.mission import print_summary
+        from run.supervisor import print_summary
         print_summary(s)
     else:
         print(f"refused: {res['cause']}", file=sys.stderr)

@@ -1,6 +1,6 @@
 """How the processes that a run starts are set up: their environment and
-their death signal. Shared by the launcher (`bridge.launcher`), the fork
-server (`bridge.zygote`) and the tests' helpers (`bridge.testing`)."""
+their death signal. Shared by the launcher (`run.launcher`), the fork
+server (`run.zygote`) and the tests' helpers (`run.testing`)."""
 
 from __future__ import annotations
 

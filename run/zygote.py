@@ -16,7 +16,7 @@ the exit walks, and so copies, the pages it shares with the server).
 What a child is
 ---------------
 `Zygote.spawn` is the same contract as ``subprocess.Popen([sys.executable,
-"-m", MODULE, *args], ...)`` as `bridge.launcher.Launcher.spawn` uses it:
+"-m", MODULE, *args], ...)`` as `run.launcher.Launcher.spawn` uses it:
 
 - the child runs ``MODULE`` as ``__main__`` (``runpy.run_module``, as ``-m``
   does: `PRELOAD`'s service modules are imported in the server only for their
@@ -50,10 +50,10 @@ If the server itself dies, its children get SIGTERM (their parent died);
 `ZygoteChild.poll` then reports `LOST_STATUS` once the child is gone, since
 no process can learn that status any more.
 
-Used by the local pool of `tools.runcase.run_many` (one server per worker,
+Used by the local pool of `run.batch.run_many` (one server per worker,
 pinned to the worker's CPU) and by `make mission` (one server per run,
-`bridge.launcher.fork_server`); Dask runs start their services with
-``python -m`` (`bridge.launcher`).
+`run.launcher.fork_server`); Dask runs start their services with
+``python -m`` (`run.launcher`).
 
 Forked services also run faster: they share the physical pages of what the
 server imported, and in a lockstep run, whose processes take turns on one
@@ -74,7 +74,7 @@ import threading
 import time
 import traceback
 
-from bridge.children import set_death_signal
+from run.children import set_death_signal
 
 #: The modules the server imports before it forks anything (each one's
 #: dependencies stay imported; the module itself is dropped, see the module
@@ -125,7 +125,7 @@ def code_fingerprint(root: str, dirs=CODE_DIRS) -> tuple:
 
 
 # ---------------------------------------------------------------------------
-# The server (python -m bridge.zygote --fd N --parent PID)
+# The server (python -m run.zygote --fd N --parent PID)
 # ---------------------------------------------------------------------------
 
 def _preload(modules) -> None:
@@ -281,7 +281,7 @@ def serve(sock: socket.socket, modules=PRELOAD) -> _ChildJob | None:
 
 def main(argv=None):
     import argparse
-    ap = argparse.ArgumentParser(description="fork server of the Python services (bridge/zygote.py)")
+    ap = argparse.ArgumentParser(description="fork server of the Python services (run/zygote.py)")
     ap.add_argument("--fd", type=int, required=True, help="the control socket (inherited)")
     ap.add_argument("--parent", type=int, required=True, help="the launcher's pid")
     ap.add_argument("--preload", default=",".join(PRELOAD), help="modules to import first")
@@ -390,13 +390,13 @@ class Zygote:
     child reads every file when it starts, so a file of `CODE_DIRS` edited
     since makes the server stale (`stale`): it accepts no more children (they
     get Popen, with the code on disk) and a pool replaces it before its next
-    run (`tools.runcase`). A run therefore never mixes two versions of the code.
+    run (`run.batch`). A run therefore never mixes two versions of the code.
 
     Parameters
     ----------
     env : dict
         The server's environment, hence its children's (the launcher's
-        children's environment: `bridge.children.child_env`).
+        children's environment: `run.children.child_env`).
     cwd : str
         The server's working folder (``sys.path[0]`` of ``python -m``).
     cpus : set of int, optional
@@ -440,7 +440,7 @@ class Zygote:
                 os.sched_setaffinity(0, pin)
         try:
             self.proc = subprocess.Popen(
-                [self.executable, "-m", "bridge.zygote", "--fd", str(theirs.fileno()), "--parent", str(parent),
+                [self.executable, "-m", "run.zygote", "--fd", str(theirs.fileno()), "--parent", str(parent),
                  "--preload", ",".join(self.preload)],
                 pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                 stderr=stderr, cwd=cwd, env=self.env, start_new_session=True, preexec_fn=setup)

@@ -10,7 +10,7 @@ for SIGTERM when the launcher dies, so even a launcher killed with SIGKILL
 leaves no process behind. Each child's standard error goes to
 ``<run_dir>/<name>.log``.
 
-A process may install a fork server (`use_zygote`, `bridge.zygote`): every
+A process may install a fork server (`use_zygote`, `run.zygote`): every
 Launcher of that process then forks the Python services it starts
 (``python -m`` of a module the server preloaded, with the server's
 environment) from the server instead of starting a new interpreter, with the
@@ -19,7 +19,7 @@ signal is on the server, and the server's SIGKILL on the launcher's process,
 so nothing outlives a killed launcher either); anything else (the strategic
 level, another environment) is started with Popen as always, and so is a
 service the server fails to fork. The local campaign and regression pool
-does this (`tools.runcase`), and so does ``make mission`` (`fork_server`, one
+does this (`run.batch`), and so does ``make mission`` (`fork_server`, one
 server per run).
 """
 
@@ -35,7 +35,7 @@ import sys
 import time
 
 from .children import child_env, die_with_parent
-from .client import BridgeRefused, BridgeTimeout, Client
+from bridge.client import BridgeRefused, BridgeTimeout, Client
 
 #: Default wait for a service's READY line, s (Python start-up and imports).
 READY_TIMEOUT_S = 20.0
@@ -48,7 +48,7 @@ INSTALLED = "installed"
 
 
 def use_zygote(zygote) -> None:
-    """Install ``zygote`` (a `bridge.zygote.Zygote`, or None to remove it) for
+    """Install ``zygote`` (a `run.zygote.Zygote`, or None to remove it) for
     every Launcher this process makes from now on."""
     global _ZYGOTE
     _ZYGOTE = zygote
@@ -61,7 +61,7 @@ def installed_zygote():
 
 @contextlib.contextmanager
 def fork_server(cpus: set[int] | None = None, stderr=None):
-    """A fork server (`bridge.zygote`) installed for this process's launchers
+    """A fork server (`run.zygote`) installed for this process's launchers
     while the ``with`` block runs; yields it, or None when one is installed
     already (it is used) or it could not start (the services then start with
     ``python -m``, and the reason goes to ``stderr``). Closed at the end.
@@ -106,9 +106,9 @@ class Launcher:
         Environment for the children (default: this process's, with the
         repository on ``PYTHONPATH``).
     cpus : set of int, optional
-        CPUs every child is pinned to (`bridge.placement`); None: not pinned.
+        CPUs every child is pinned to (`run.placement`); None: not pinned.
         The launcher itself is not pinned.
-    zygote : bridge.zygote.Zygote or None, optional
+    zygote : run.zygote.Zygote or None, optional
         Fork server for the Python services it accepts (`Zygote.accepts`);
         default `INSTALLED` (the one of `use_zygote`, if any); None: none.
     """

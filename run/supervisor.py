@@ -35,9 +35,9 @@ import sys
 import time
 import tomllib
 
-from bridge.launcher import LaunchError, Launcher, install_stop_signals
-from bridge.launcher import fork_server as start_fork_server
-from bridge.placement import PlacementError, place
+from run.launcher import LaunchError, Launcher, install_stop_signals
+from run.launcher import fork_server as start_fork_server
+from run.placement import PlacementError, place
 from bridge.service import DEFAULT_BIND
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -262,10 +262,10 @@ def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
     mission's budget plus the safe state's time (`sim_time_cap`). ``paper``:
     the paper's method (config/paper_mode.toml, `load_paper_mode`).
 
-    ``cpu``: where the run's processes execute (`bridge.placement.place`:
+    ``cpu``: where the run's processes execute (`run.placement.place`:
     ``auto``, ``none`` or CPU numbers). ``fork_server``: fork the Python
     services from one server that has imported their modules
-    (`bridge.launcher.fork_server`, its log ``forkserver.log`` in the run
+    (`run.launcher.fork_server`, its log ``forkserver.log`` in the run
     folder); False: start each with ``python -m``. ``transport``: how the
     services listen (`bind_endpoint`). ``view``: serve the live web view
     (view/, its URL printed; a lockstep run starts when a page has opened).
@@ -463,7 +463,7 @@ def wait_first_directive(launcher: Launcher, strat, handled_before: int,
 
 def log_launcher_fault(run_dir: str, cause: str, sim_status: dict) -> None:
     """Append the launcher's account of a failed run to events.jsonl."""
-    from bridge.runlog import JsonLinesLog
+    from run.runlog import JsonLinesLog
     from tools.report import read_events
     events = read_events(os.path.join(run_dir, "events.jsonl"))
     t = float(sim_status.get("t", 0.0)) if sim_status else (
@@ -489,12 +489,12 @@ def execute_run(run_dir: str, mission_path: str, mission_name: str, tank: str, s
     stop every process, write ``summary.json`` (and the figures); return the summary.
 
     Shared by `run_mission` and the regression/campaign runner
-    (``tools/runcase.py``); ``tactical_params`` / ``execution_params`` change
+    (``run/batch.py``); ``tactical_params`` / ``execution_params`` change
     TacticalParams / ExecutionParams fields (``python -m tactical.service
     --param NAME=VALUE``, the same for ``execution.service``); ``paper``:
     they are paper mode's (recorded in the summary); ``contacts``: the
     scenario's ``tank.contacts`` (``allowed``: a contact is only logged);
-    ``cpus`` pins every process of the run (`bridge.placement`);
+    ``cpus`` pins every process of the run (`run.placement`);
     ``transport``: how the services listen (`bind_endpoint`); ``publish``:
     the view's SUB endpoints the world and the execution level publish to
     (``--publish``); ``on_ready()`` is called right before the world starts
