@@ -35,8 +35,8 @@ import sys
 from bridge.inproc import Group
 from bridge.service import DEFAULT_BIND, Service
 from execution.service import make_level, serve_level
-from sim.scenario import load_scenario
-from sim.service import PEER_TIMEOUT_S, SimService, parse_overrides
+from sim.scenario import load_scenario, parse_overrides
+from sim.service import PEER_TIMEOUT_S, SimService
 from sim.world import World
 from tactical.service import (EXECUTION_TIMEOUT_S, HEARTBEAT_S, NAV_PERIOD_TICKS, TacticalService,
                               make_params, parse_params)

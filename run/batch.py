@@ -163,7 +163,7 @@ def run_spec(spec: dict, run_dir: str, figures: bool = False, cpu: str | None = 
     result).
     """
     from sim.scenario import ScenarioError, load_scenario
-    from sim.service import parse_overrides
+    from sim.scenario import parse_overrides
 
     wall0 = time.monotonic()
     os.makedirs(run_dir)

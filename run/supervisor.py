@@ -278,7 +278,7 @@ def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
         The mission file or the scenario is invalid (nothing was started).
     """
     from sim.scenario import ScenarioError, load_scenario
-    from sim.service import parse_overrides
+    from sim.scenario import parse_overrides
 
     wall0 = time.monotonic()
     overrides = list(overrides or [])

@@ -46,6 +46,7 @@ __all__ = [
     "TABLE1_POSES",
     "SCENARIO_DIR",
     "load_scenario",
+    "parse_overrides",
     "scenario_names",
     "key_table",
     "pose_problem",
@@ -509,3 +510,29 @@ def _build(path: Path, description: str, flat: dict[str, Any], vehicle: Mapping[
                   explicit=tuple(sorted(values)))
     _cross_check(sc)
     return sc
+
+
+def parse_overrides(items) -> dict[str, Any]:
+    """Scenario overrides as given on a command line (``--set KEY=VALUE``,
+    ``make mission SET=...``) -> the mapping `load_scenario` takes.
+
+    ``['sonar.range_noise_m=0.05', 'tank.contacts=allowed']`` ->
+    ``{'sonar.range_noise_m': 0.05, 'tank.contacts': 'allowed'}``: each value
+    is read as TOML (numbers, ``inf``, ``true``/``false``, quoted strings), a
+    bare word is a string (`common.config.parse_assignment`). The keys are
+    checked by `load_scenario`, not here.
+
+    Raises
+    ------
+    ScenarioError
+        An item that is not ``KEY=VALUE`` (the message names it).
+    """
+    from common.config import parse_assignment
+    out: dict[str, Any] = {}
+    for item in items:
+        try:
+            key, value = parse_assignment(item, flag="--set")
+        except SystemExit as exc:
+            raise ScenarioError("", str(exc)) from None
+        out[key] = value
+    return out

@@ -35,7 +35,7 @@ from run.runlog import CsvLog
 from bridge.service import DEFAULT_BIND, Service
 
 from . import dynamics
-from .scenario import load_scenario
+from .scenario import load_scenario, parse_overrides
 from .world import World, WorldEnded
 
 TELEMETRY_COLUMNS = [
@@ -299,21 +299,6 @@ def main(argv=None) -> None:
     finally:
         ss.finish()
         ss.svc.close()
-
-
-def parse_overrides(items) -> dict:
-    """``['sonar.range_noise_m=0.05', ...]`` -> dict, values parsed as TOML."""
-    import tomllib
-    out = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep:
-            raise SystemExit(f"--set {item!r}: expected KEY=VALUE")
-        try:
-            out[key.strip()] = tomllib.loads(f"v = {value}")["v"]
-        except tomllib.TOMLDecodeError:
-            out[key.strip()] = value
-    return out
 
 
 if __name__ == "__main__":

@@ -114,3 +114,19 @@ def test_key_table_is_documented_in_readme():
     assert len(keys) == len(set(keys)) > 40
     missing = [k for k in keys if f"`{k}`" not in readme]
     assert not missing, missing
+
+
+def test_command_line_overrides_read_as_toml_and_bad_ones_named():
+    """``--set KEY=VALUE`` items (sim.scenario.parse_overrides): TOML values,
+    a bare word as a string, and the result is what load_scenario takes."""
+    from sim.scenario import parse_overrides
+    got = parse_overrides(["sonar.range_noise_m=0.05", "tank.contacts=allowed", "run.max_sim_time_s=inf",
+                           "a.flag=false", ' a.quoted = "fault"'])
+    assert got == {"sonar.range_noise_m": 0.05, "tank.contacts": "allowed", "run.max_sim_time_s": math.inf,
+                   "a.flag": False, "a.quoted": "fault"}
+    sc = load_scenario("paper_tank", overrides=parse_overrides(["sonar.range_noise_m=0.05", "tank.contacts=allowed"]))
+    assert sc.sonar.range_noise_m == 0.05 and sc.tank.contacts == "allowed"
+    with pytest.raises(ScenarioError, match="sonar.range_noise_m"):
+        parse_overrides(["sonar.range_noise_m"])
+    with pytest.raises(ScenarioError, match="KEY|NAME=VALUE"):
+        parse_overrides(["=3"])

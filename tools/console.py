@@ -44,7 +44,7 @@ class RunService:
     def __init__(self, scenario: str, seed: int, warp: float, runs: str, publish: str | None = None,
                  figures: bool = True, overrides: list[str] | None = None):
         from sim.scenario import load_scenario
-        from sim.service import parse_overrides
+        from sim.scenario import parse_overrides
         self.scenario, self.seed, self.warp, self.runs = scenario, seed, warp, runs
         self.overrides = list(overrides or [])
         self.contacts_allowed = load_scenario(
@@ -65,7 +65,7 @@ class RunService:
         if self.run is not None:
             raise ValueError(f"a run is going on ({self.run['run_dir']})")
         from sim.scenario import load_scenario
-        from sim.service import parse_overrides
+        from sim.scenario import parse_overrides
         run_dir = make_run_dir(self.runs, os.path.basename(msg["mission"]) or "console", self.seed)
         with open(os.path.join(run_dir, "scenario.json"), "w", encoding="utf-8") as fh:
             json.dump({"name": self.scenario, "overrides": self.overrides,
@@ -150,7 +150,7 @@ def main(argv=None) -> int:
     os.makedirs(args.runs, exist_ok=True)
     from sim.scenario import ScenarioError, load_scenario
     try:
-        from sim.service import parse_overrides
+        from sim.scenario import parse_overrides
         scenario = load_scenario(args.scenario, overrides=parse_overrides(args.set))
         tank = tank_arg(scenario)
     except ScenarioError as exc:

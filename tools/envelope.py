@@ -285,7 +285,7 @@ def _dist(vals) -> dict:
 def plan(spec: EnvelopeSpec, scenario_name: str):
     """(cases, scenario): the cases of one scenario, each a dict with id, pose, spec, mission text."""
     from sim.scenario import load_scenario
-    from sim.service import parse_overrides
+    from sim.scenario import parse_overrides
     scenario = load_scenario(scenario_name, overrides=parse_overrides(list(spec.overrides)))
     poses = draw_poses(spec.n, spec.seed, spec.limits, scenario.tank.bounds,
                        scenario.sonar.x_s_m, scenario.sonar.y_s_m)

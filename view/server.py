@@ -211,7 +211,7 @@ def main(argv=None) -> int:
         sub = None
     else:
         from sim.scenario import ScenarioError, load_scenario
-        from sim.service import parse_overrides
+        from sim.scenario import parse_overrides
         try:
             sc = load_scenario(args.scenario, overrides=parse_overrides(args.set))
         except ScenarioError as exc:
