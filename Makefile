@@ -87,7 +87,7 @@ test-python-fast: setup
 	$(PY) -m pytest -q -m "not process" tests
 
 mission: setup
-	$(PY) -m run.supervisor --mission $(MISSION) --scenario $(SCENARIO) \
+	$(PY) -m tools.mission --mission $(MISSION) --scenario $(SCENARIO) \
 	  --seed $(SEED) --mode $(MODE) --warp $(WARP) --cpu $(CPU) --transport $(TRANSPORT) \
 	  $(foreach s,$(SET),--set '$(s)') $(if $(filter 1 yes true,$(PAPER)),--paper) \
 	  $(if $(filter-out 0 no,$(VIEW)),--view) $(if $(ENGINE),--engine $(ENGINE))

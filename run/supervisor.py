@@ -1,4 +1,5 @@
-"""Run one mission end to end: ``make mission MISSION=five_pose``.
+"""The run supervisor: one mission end to end, as a `run.spec.RunSpec` says
+(`run`; ``make mission`` is its command line, tools/mission.py).
 
 1. Load and check the scenario (sim/scenarios) and the mission file
    (missions/NAME.pl, validated by the strategic level itself with
@@ -10,22 +11,21 @@
    mission, start the world's tick.
 4. Wait for the strategic level to end the mission (or a process to die, or
    Ctrl-C), stop every process, write ``summary.json`` (and ``why.json`` when
-   the run went off-nominal) and the figures, print a short summary. Exit
-   status 0 only if the mission succeeded.
+   the run went off-nominal) and the figures, return the summary.
 
 The world's time cap is the mission's budget plus the time the failure safe
 state may need after it (`SAFE_MARGIN_S` more), unless the user sets one
-(``--max-sim-time-s``, or the scenario key ``run.max_sim_time_s`` written in
-the scenario file or with ``--set``); a cap below the budget is refused
-before anything starts. ``--paper`` runs the paper's method exactly
+(``RunSpec.max_sim_time_s``, or the scenario key ``run.max_sim_time_s``
+written in the scenario file or with ``--set``); a cap below the budget is refused
+before anything starts. ``RunSpec.paper`` runs the paper's method exactly
 (config/paper_mode.toml). A run with a contact (sim/world.py "Contacts") is
 never a success unless the scenario sets ``tank.contacts = "allowed"``.
 """
 
 from __future__ import annotations
 
-import argparse
 import contextlib
+import dataclasses
 import datetime as _dt
 import json
 import math
@@ -35,10 +35,12 @@ import sys
 import time
 import tomllib
 
-from run.launcher import LaunchError, Launcher, install_stop_signals
-from run.launcher import fork_server as start_fork_server
-from run.placement import PlacementError, place
 from bridge.service import DEFAULT_BIND
+from run.launcher import LaunchError, Launcher
+from run.launcher import fork_server as start_fork_server
+from run.launcher import installed_zygote
+from run.placement import PlacementError, place
+from run.spec import TRANSPORT, TRANSPORTS, RunSpec
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PY = sys.executable
@@ -50,21 +52,10 @@ EXIT_SUCCESS, EXIT_FAILURE, EXIT_INVALID, EXIT_TRANSPORT = 0, 1, 2, 3
 SAFE_MARGIN_S = 5.0
 #: The paper's method: per level, the fields that switch off what the default adds.
 PAPER_MODE_FILE = os.path.join(ROOT, "config", "paper_mode.toml")
-#: Default wall-clock cap on a whole run, s.
-MAX_WALL_TIME_S = 600.0
 #: While a pinned run goes, this process (the launcher, whose monitor wakes
 #: every `POLL_S`) runs on the other CPUs, if there are any, so that it does not
 #: take turns with the run's processes on theirs (docs/PERFORMANCE.md section 5).
 LAUNCHER_OFF_RUN_CPUS = True
-#: Default time without a tick before the run is declared stalled and the
-#: frozen process is looked for, s (wall clock, in lockstep as in real time:
-#: a frozen process stops simulated time itself). Generous, so that a loaded
-#: machine that keeps a live process off its CPU for a while is not taken for
-#: a fault: in lockstep nothing is lost by waiting. A frozen Python level is
-#: usually found sooner, when the world stops because a level stopped
-#: answering it (sim.service.PEER_TIMEOUT_S); also the reply timeout of the
-#: launcher's status requests, and twice that of its pings (`frozen`).
-STALL_TIMEOUT_S = 10.0
 #: Default period of the launcher's liveness checks, s.
 MONITOR_PERIOD_S = 0.1
 #: The launcher's poll of its children while a run goes on, s.
@@ -75,19 +66,6 @@ WORLD_END_WAIT_S = 1.0
 #: In real time, wall seconds to wait for the strategic level's first directive
 #: before the world's clock starts anyway (`wait_first_directive`).
 FIRST_DIRECTIVE_WAIT_S = 60.0
-#: How the run's services listen (``--transport``): ``auto`` is ``ipc`` for
-#: lockstep runs (a Unix socket in the run folder, a little faster than loopback
-#: TCP: docs/PERFORMANCE.md section 9) and ``tcp`` (loopback, port chosen
-#: by the OS) for real-time ones, which a user may want to reach from elsewhere.
-TRANSPORT = "auto"
-#: The ``--transport`` choices.
-TRANSPORTS = ("auto", "ipc", "tcp")
-#: How the world, tactical and execution levels run (``--engine``, docs/ENGINES.md):
-#: ``services``, a process each (real time, the console, hardware), or
-#: ``inproc``, one process (`engine.inproc`; lockstep only).
-ENGINE = "services"
-#: The ``--engine`` choices.
-ENGINES = ("services", "inproc")
 #: The order `frozen` pings the Python processes in, leaves first.
 FROZEN_ORDER = ("execution", "tactical", "sim", "engine")
 #: Longest ipc socket path, bytes (the kernel's sun_path holds 108 with its
@@ -225,16 +203,6 @@ def param_arg(name: str, value) -> str:
     return f"{name}={text}"
 
 
-def run_label(s: dict) -> str:
-    """``seed 1, lockstep, paper mode, set sonar.range_noise_m=0.05``: what the header line shows."""
-    parts = [f"seed {s['seed']}", s["mode"]]
-    if s.get("paper"):
-        parts.append("paper mode")
-    if s.get("overrides"):
-        parts.append("set " + " ".join(s["overrides"]))
-    return ", ".join(parts)
-
-
 def make_run_dir(runs_root: str, mission: str, seed: int) -> str:
     stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S-%f")
     run_dir = os.path.join(runs_root, f"{mission}-{seed}-{stamp}")
@@ -249,80 +217,184 @@ def make_run_dir(runs_root: str, mission: str, seed: int) -> str:
     return run_dir
 
 
-def run_mission(mission: str, scenario_name: str = "paper_tank", seed: int = 1,
-                mode: str = "lockstep", warp: float = 1.0, runs_root: str | None = None,
-                overrides: list[str] | None = None, max_sim_time_s: float | None = None,
-                max_wall_time_s: float = MAX_WALL_TIME_S, figures: bool = True,
-                quiet: bool = False, stall_timeout_s: float = STALL_TIMEOUT_S,
-                cpu: str | None = "auto", fork_server: bool = True, transport: str = TRANSPORT,
-                paper: bool = False, view: bool = False, engine: str = ENGINE) -> dict:
-    """Run one mission; return the summary dict (also written to summary.json).
+#: (mission path, its mtime and size, tank) -> the validator's mission
+#: information, for the mission files this process has validated already
+#: (``run.pl`` checks the mission again when it starts anyway, so a bad one
+#: still ends the run with status 2).
+VALIDATE_CACHE: dict = {}
 
-    ``max_sim_time_s``: the world's cap on simulated time; None: the
-    mission's budget plus the safe state's time (`sim_time_cap`). ``paper``:
-    the paper's method (config/paper_mode.toml, `load_paper_mode`).
 
-    ``cpu``: where the run's processes execute (`run.placement.place`:
-    ``auto``, ``none`` or CPU numbers). ``fork_server``: fork the Python
-    services from one server that has imported their modules
-    (`run.launcher.fork_server`, its log ``forkserver.log`` in the run
-    folder); False: start each with ``python -m``. ``transport``: how the
-    services listen (`bind_endpoint`). ``view``: serve the live web view
-    (view/, its URL printed; a lockstep run starts when a page has opened).
-    A real-time run prints a one-line progress display (`view.progress`)
-    unless ``quiet``. ``engine``: `ENGINES`.
+@dataclasses.dataclass(frozen=True)
+class Plan:
+    """What `prepare` made of a `RunSpec`: the checked scenario and mission,
+    the run folder and what the levels are started with.
+
+    Attributes
+    ----------
+    scenario : sim.scenario.Scenario
+        The resolved scenario (``spec.overrides`` applied).
+    mission_path, mission_name : str
+        The mission file the strategic level runs (the edited copy in the run
+        folder if ``spec.mission_edits``) and its name.
+    tank : str
+        `tank_arg` of the scenario.
+    sim_time_cap_s : float
+        The world's cap on simulated time (`sim_time_cap`).
+    tactical_params, execution_params : dict
+        TacticalParams / ExecutionParams fields the levels get (paper mode's,
+        then the spec's).
+    run_dir : str
+        The run folder (made, with ``scenario.json`` and ``spec.json``).
+    """
+
+    scenario: object
+    mission_path: str
+    mission_name: str
+    tank: str
+    sim_time_cap_s: float
+    tactical_params: dict
+    execution_params: dict
+    run_dir: str
+
+    @property
+    def contacts(self) -> str:
+        """The scenario's policy on contacts (``tank.contacts``)."""
+        return self.scenario.tank.contacts
+
+
+def _validated(mission_path: str, tank: str) -> dict:
+    """`validate_mission`, once per mission file (as it is on disk) and tank."""
+    st = os.stat(mission_path)
+    key = (mission_path, st.st_mtime_ns, st.st_size, tank)
+    if key not in VALIDATE_CACHE:
+        VALIDATE_CACHE[key] = validate_mission(mission_path, tank)
+    return VALIDATE_CACHE[key]
+
+
+def prepare(spec: RunSpec, validate: bool = True) -> Plan:
+    """Check the scenario and the mission of ``spec`` and make its run folder.
+
+    ``spec.run_dir`` is made first (so a refusal still leaves the folder its
+    caller named); a fresh folder under ``spec.runs`` only once everything
+    is checked, unless mission edits need it earlier. ``validate``: run the
+    strategic validator on the mission file (False: the console, whose
+    strategic level checks the missions typed at its prompt; the mission is
+    then a name only).
 
     Raises
     ------
     MissionRefused
-        The mission file or the scenario is invalid (nothing was started).
+        The scenario, the mission, the paper-mode file or the time cap was
+        refused (nothing was started).
     """
-    from sim.scenario import ScenarioError, load_scenario
-    from sim.scenario import parse_overrides
+    from sim.scenario import ScenarioError, load_scenario, parse_overrides
 
-    wall0 = time.monotonic()
-    overrides = list(overrides or [])
+    run_dir = None
+    if spec.run_dir:
+        os.makedirs(spec.run_dir)
+        run_dir = spec.run_dir
     try:
-        scenario = load_scenario(scenario_name, overrides=parse_overrides(overrides))
+        scenario = load_scenario(spec.scenario, overrides=parse_overrides(spec.overrides))
     except ScenarioError as exc:
-        raise MissionRefused(f"scenario {scenario_name}: {exc}") from None
-    if transport not in TRANSPORTS:
-        raise MissionRefused(f"transport {transport!r}: expected auto, ipc or tcp")
-    check_engine(engine, mode)
-    mission_path = resolve_mission(mission)
-    mission_name = os.path.splitext(os.path.basename(mission_path))[0]
+        raise MissionRefused(f"scenario {spec.scenario}: {exc}") from None
     tank = tank_arg(scenario)
-    paper_params = load_paper_mode() if paper else None
+    runs_root = spec.runs or os.path.join(ROOT, "runs")
+    if validate:
+        mission_path = resolve_mission(spec.mission)
+        mission_name = os.path.splitext(os.path.basename(mission_path))[0]
+        if spec.mission_edits:
+            if run_dir is None:
+                os.makedirs(runs_root, exist_ok=True)
+                run_dir = make_run_dir(runs_root, mission_name, spec.seed)
+            edited = os.path.join(run_dir, f"{mission_name}.pl")
+            try:
+                edit_mission_file(mission_path, spec.mission_edits, edited)
+            except ValueError as exc:
+                raise MissionRefused(str(exc)) from None
+            mission_path = edited
+            info = validate_mission(mission_path, tank)
+        else:
+            info = _validated(mission_path, tank)
+    else:
+        mission_path = mission_name = spec.mission
+        info = {}
+    cap = sim_time_cap(scenario, info, spec.max_sim_time_s)
+    tactical_params, execution_params = dict(spec.tactical), dict(spec.execution)
+    if spec.paper:
+        paper = load_paper_mode()
+        tactical_params = {**paper["tactical"], **tactical_params}
+        execution_params = {**paper["execution"], **execution_params}
+    if run_dir is None:
+        os.makedirs(runs_root, exist_ok=True)
+        run_dir = make_run_dir(runs_root, os.path.basename(mission_name) or "console", spec.seed)
+    with open(os.path.join(run_dir, "scenario.json"), "w", encoding="utf-8") as fh:
+        json.dump({"name": spec.scenario, "overrides": list(spec.overrides), "resolved": scenario.to_dict()},
+                  fh, indent=2)
+    with open(os.path.join(run_dir, "spec.json"), "w", encoding="utf-8") as fh:
+        json.dump(spec.to_dict(), fh, indent=2)
+    return Plan(scenario, mission_path, mission_name, tank, cap, tactical_params, execution_params, run_dir)
+
+
+def edit_mission_file(src: str, edits: dict, dst: str) -> None:
+    """Write to ``dst`` the mission ``src`` with some phases' options changed.
+
+    ``edits`` maps a phase name to ``{option: value}``, e.g.
+    ``{"pose1": {"time_limit": 2.0, "no_progress": 1.0}}``; an option present
+    in the phase's option list is replaced, an absent one is added. The edit
+    is made on the mission's terms by the strategic level
+    (``strategic/mission_edit.pl``), and the result is validated like any
+    mission file.
+
+    Raises
+    ------
+    ValueError
+        A phase that the mission does not have, a value that is not a
+        number, or a mission that cannot be read (the editor's message).
+    """
+    argv = ["swipl", os.path.join(ROOT, "strategic", "mission_edit.pl"), "--mission", src, "--out", dst]
+    for phase, opts in edits.items():
+        for name, value in opts.items():
+            argv += ["--set", f"{phase}.{name}={float(value)!r}"]
+    res = subprocess.run(argv, capture_output=True, text=True, cwd=ROOT, timeout=60)
+    if res.returncode != 0:
+        raise ValueError((res.stderr or res.stdout).strip() or f"mission edit failed ({res.returncode})")
+
+
+def run(spec: RunSpec, slot: int | None = None) -> dict:
+    """Run one mission as ``spec`` says; return the summary dict (also written
+    to summary.json). The one entry for ``make mission``, the regression
+    suite, the campaigns and the envelope (`run.batch`).
+
+    The run's processes are placed first (`run.placement.place`; ``slot``:
+    the CPU slot of a `run.batch` pool worker, whose CPU the run takes),
+    then `prepare` checks the scenario and mission and makes the run folder,
+    a fork server is started for the run unless one is installed already
+    (``spec.fork_server``; its log ``forkserver.log`` in the run folder), the
+    live view and the progress display are started if asked for, and
+    `execute` runs it.
+
+    Raises
+    ------
+    MissionRefused
+        The mission file, the scenario or the CPU option is invalid (nothing
+        was started).
+    """
+    wall0 = time.monotonic()
     try:
-        placement = place(cpu, mode)       # the CPU is held for this run until it ends
+        placement = place(spec.cpu, spec.mode, slot=slot)   # the CPU is held for this run until it ends
     except PlacementError as exc:
         raise MissionRefused(str(exc)) from None
     with placement, contextlib.ExitStack() as stack:
         cpus = placement.cpus
-        if LAUNCHER_OFF_RUN_CPUS:
+        if LAUNCHER_OFF_RUN_CPUS and slot is None:     # a pool worker stays on its slot's CPU
             stack.enter_context(placement.away())
-        info = validate_mission(mission_path, tank)
-        cap = sim_time_cap(scenario, info, max_sim_time_s)
-        runs_root = runs_root or os.path.join(ROOT, "runs")
-        os.makedirs(runs_root, exist_ok=True)
-        run_dir = make_run_dir(runs_root, mission_name, seed)
-        with open(os.path.join(run_dir, "scenario.json"), "w", encoding="utf-8") as fh:
-            json.dump({"name": scenario_name, "overrides": overrides, "resolved": scenario.to_dict()},
-                      fh, indent=2)
-        if fork_server:
-            log = stack.enter_context(open(os.path.join(run_dir, "forkserver.log"), "w", encoding="utf-8"))
+        plan = prepare(spec)
+        if spec.fork_server and installed_zygote() is None:
+            log = stack.enter_context(open(os.path.join(plan.run_dir, "forkserver.log"), "w", encoding="utf-8"))
             stack.enter_context(start_fork_server(cpus=cpus, stderr=log))
-        publish, on_ready = _view_hooks(stack, run_dir, scenario_name, overrides, mode, view, quiet)
-        summary = execute_run(run_dir, mission_path, mission_name, tank, scenario_name, seed, mode, warp,
-                              overrides, cap, max_wall_time_s, stall_timeout_s, figures, wall0,
-                              cpus=cpus, transport=transport,
-                              tactical_params=(paper_params or {}).get("tactical"),
-                              execution_params=(paper_params or {}).get("execution"),
-                              paper=paper, contacts=scenario.tank.contacts,
-                              publish=publish, on_ready=on_ready, engine=engine)
-    if not quiet:
-        print_summary(summary)
-    return summary
+        publish, on_ready = _view_hooks(stack, plan.run_dir, spec.scenario, list(spec.overrides), spec.mode,
+                                        spec.view, spec.quiet)
+        return execute(spec, plan, wall0, cpus=cpus, publish=publish, on_ready=on_ready)
 
 
 def _view_hooks(stack, run_dir: str, scenario_name: str, overrides: list[str], mode: str,
@@ -349,14 +421,6 @@ def _view_hooks(stack, run_dir: str, scenario_name: str, overrides: list[str], m
         stack.callback(prog.stop)
         publish.append(prog.endpoint)
     return (",".join(publish) or None), on_ready
-def check_engine(engine: str, mode: str) -> None:
-    """Raise `MissionRefused` for an unknown engine or one that cannot run ``mode``."""
-    if engine not in ENGINES:
-        raise MissionRefused(f"engine {engine!r}: expected one of {', '.join(ENGINES)}")
-    if engine == "inproc" and mode != "lockstep":
-        raise MissionRefused("engine inproc runs lockstep only (real time: engine services)")
-
-
 def monitor(launcher: Launcher, strat, deadline: float, stall_timeout_s: float) -> str:
     """Wait for the strategic level to end; return '' or the cause of a fault.
 
@@ -478,76 +542,125 @@ def log_launcher_fault(run_dir: str, cause: str, sim_status: dict) -> None:
         log.close()
 
 
-def execute_run(run_dir: str, mission_path: str, mission_name: str, tank: str, scenario_name: str,
-                seed: int, mode: str, warp: float, overrides: list[str], max_sim_time_s: float,
-                max_wall_time_s: float, stall_timeout_s: float, figures: bool, wall0: float,
-                tactical_params: dict | None = None, cpus: set[int] | None = None,
-                transport: str = TRANSPORT, execution_params: dict | None = None,
-                paper: bool = False, contacts: str = "fault", publish: str | None = None,
-                on_ready=None, engine: str = ENGINE) -> dict:
-    """Start the services of one run in ``run_dir``, run the (validated) mission,
+def start_services(launcher: Launcher, spec: RunSpec, plan: Plan, publish: str | None = None) -> dict:
+    """Start the execution, tactical and world services of a run (or the one
+    ``engine`` process, ``spec.engine == "inproc"``) and tell the world and
+    the tactical level their peers; return the endpoints they bind
+    (``{name: endpoint}``, `bind_endpoint`).
+
+    The tactical level gets the scenario's walls (``TacticalParams.wall_*``)
+    and then ``plan.tactical_params``, the execution level
+    ``plan.execution_params`` (``--param NAME=VALUE``); ``publish``: the
+    view's SUB endpoints the world and the execution level publish to.
+
+    Raises
+    ------
+    run.launcher.LaunchError
+        A service did not start.
+    """
+    from tactical.service import parse_tank
+    run_dir, mode = plan.run_dir, spec.mode
+    pub = ["--publish", publish] if publish else []
+    bind = {n: bind_endpoint(run_dir, n, spec.transport, mode) for n in ("execution", "tactical", "sim")}
+    # the scenario's walls (TacticalParams.wall_*) first, the caller's changes after them
+    tac = {**parse_tank(plan.tank), **plan.tactical_params}
+    tactical_set = [a for k, v in tac.items() for a in ("--param", param_arg(k, v))]
+    execution_set = [a for k, v in plan.execution_params.items() for a in ("--param", param_arg(k, v))]
+    set_args = [a for o in spec.overrides for a in ("--set", o)]
+    seed = str(spec.seed)
+    if spec.engine == "inproc":         # one process, the three levels' sockets (engine.inproc)
+        launcher.start_services({"engine": [
+            PY, "-m", "engine.inproc", "--scenario", spec.scenario, "--seed", seed, "--run-dir", run_dir,
+            *set_args, *tactical_set, *(x for v in execution_set[1::2] for x in ("--execution-param", v)),
+            *pub, *(a for n, ep in bind.items() for a in (f"--bind-{n}", ep))]})
+    else:
+        launcher.start_services({
+            "execution": [PY, "-m", "execution.service", "--run-dir", run_dir, "--mode", mode,
+                          "--bind", bind["execution"], *pub, *execution_set],
+            "tactical": [PY, "-m", "tactical.service", "--mode", mode, "--bind", bind["tactical"],
+                         "--run-dir", run_dir, *tactical_set],
+            "sim": [PY, "-m", "sim.service", "--scenario", spec.scenario, "--seed", seed,
+                    "--run-dir", run_dir, "--bind", bind["sim"], *set_args, *pub],
+        })
+        peers = {"execution": launcher.endpoints["execution"], "tactical": launcher.endpoints["tactical"]}
+        launcher.request("sim", "peers", **peers)
+        launcher.request("tactical", "peers", **peers)
+    return bind
+
+
+def wait_world_end(launcher: Launcher, wait_s: float = WORLD_END_WAIT_S, poll_s: float = POLL_S) -> dict:
+    """After the mission's end, wait at most ``wait_s`` for the world to stop
+    ticking (it does right after the end directive); return its last status
+    (``{}`` if it did not answer)."""
+    status: dict = {}
+    end_wait = time.monotonic() + wait_s
+    while time.monotonic() < end_wait:
+        try:
+            status = launcher.request("sim", "status", timeout_s=wait_s)
+        except Exception:  # noqa: BLE001 - the world may be gone already
+            break
+        if status.get("ended") or not status.get("running"):
+            break
+        time.sleep(poll_s)
+    return status
+
+
+def stop(launcher: Launcher, bind: dict | None) -> dict:
+    """Stop every process of the run; remove its ipc sockets; return the exit codes."""
+    codes = launcher.stop_all()
+    for ep in (bind or {}).values():      # the ipc sockets: every process that used them is gone
+        if ep.startswith("ipc://"):
+            with contextlib.suppress(OSError):
+                os.unlink(ep[len("ipc://"):])
+    return codes
+
+
+def summarize(spec: RunSpec, plan: Plan, outcome: str, cause: str, wall0: float, loop_wall_time_s: float,
+              codes: dict, cpus: set[int] | None = None) -> dict:
+    """Write the run's ``summary.json`` (and ``why.json``, the figures:
+    `tools.report.write_summary`); return the summary."""
+    from tools.report import write_summary
+    return write_summary(
+        plan.run_dir, mission=plan.mission_name, scenario=spec.scenario, seed=spec.seed, mode=spec.mode,
+        outcome=outcome, cause=cause, wall_time_s=time.monotonic() - wall0,
+        loop_wall_time_s=loop_wall_time_s, exit_codes=codes, figures=spec.figures, cpus=cpus, paper=spec.paper,
+        paper_overrides={k: v for k, v in (("tactical", plan.tactical_params),
+                                           ("execution", plan.execution_params)) if v}
+        if spec.paper else {}, overrides=list(spec.overrides), contacts_allowed=plan.contacts == "allowed",
+        sim_time_cap_s=plan.sim_time_cap_s)
+
+
+def execute(spec: RunSpec, plan: Plan, wall0: float, cpus: set[int] | None = None,
+            publish: str | None = None, on_ready=None) -> dict:
+    """Start the services of the prepared run, run the (validated) mission,
     stop every process, write ``summary.json`` (and the figures); return the summary.
 
-    Shared by `run_mission` and the regression/campaign runner
-    (``run/batch.py``); ``tactical_params`` / ``execution_params`` change
-    TacticalParams / ExecutionParams fields (``python -m tactical.service
-    --param NAME=VALUE``, the same for ``execution.service``); ``paper``:
-    they are paper mode's (recorded in the summary); ``contacts``: the
-    scenario's ``tank.contacts`` (``allowed``: a contact is only logged);
-    ``cpus`` pins every process of the run (`run.placement`);
-    ``transport``: how the services listen (`bind_endpoint`); ``publish``:
-    the view's SUB endpoints the world and the execution level publish to
-    (``--publish``); ``on_ready()`` is called right before the world starts
-    ticking; ``engine``: `ENGINES` (``inproc``: one process, ``engine``,
-    with the three levels' sockets).
+    ``cpus`` pins every process of the run (`run.placement`); ``publish``:
+    the view's SUB endpoints (`start_services`); ``on_ready()`` is called
+    right before the world starts ticking.
     """
-    pub = ["--publish", publish] if publish else []
-    bind = {n: ["--bind", bind_endpoint(run_dir, n, transport, mode)] for n in ("execution", "tactical", "sim")}
-    from tactical.service import parse_tank
-    # the scenario's walls (TacticalParams.wall_*) first, the caller's changes after them
-    tac = {**parse_tank(tank), **(tactical_params or {})}
-    tactical_set = [a for k, v in tac.items() for a in ("--param", param_arg(k, v))]
-    execution_set = [a for k, v in (execution_params or {}).items() for a in ("--param", param_arg(k, v))]
-    tactical_argv = [PY, "-m", "tactical.service", "--mode", mode, *bind["tactical"], "--run-dir", run_dir,
-                     *tactical_set]
-    execution_argv = [PY, "-m", "execution.service", "--run-dir", run_dir, "--mode", mode, *bind["execution"],
-                      *pub, *execution_set]
+    run_dir, mode = plan.run_dir, spec.mode
     launcher = Launcher(run_dir, cpus=cpus)
     outcome, cause = "failure", ""
     strategic_status = None
     t_started = None
     sim_status = {}
+    bind = None
     try:
-        set_args = [a for o in overrides for a in ("--set", o)]
-        if engine == "inproc":         # one process, the three levels' sockets (engine.inproc)
-            launcher.start_services({"engine": [
-                PY, "-m", "engine.inproc", "--scenario", scenario_name, "--seed", str(seed), "--run-dir", run_dir,
-                *set_args, *tactical_set, *(x for v in execution_set[1::2] for x in ("--execution-param", v)),
-                *pub,
-                *(a for n, ep in bind.items() for a in (f"--bind-{n}", ep[1]))]})
-        else:
-            launcher.start_services({
-                "execution": execution_argv,
-                "tactical": tactical_argv,
-                "sim": [PY, "-m", "sim.service", "--scenario", scenario_name, "--seed", str(seed),
-                        "--run-dir", run_dir, *bind["sim"], *set_args, *pub],
-            })
-            peers = {"execution": launcher.endpoints["execution"], "tactical": launcher.endpoints["tactical"]}
-            launcher.request("sim", "peers", **peers)
-            launcher.request("tactical", "peers", **peers)
+        bind = start_services(launcher, spec, plan, publish)
         handled0 = tactical_handled(launcher) if mode == "realtime" else 0
         strat = launcher.spawn("strategic", strategic_argv(
-            mission_path, tank, "--tactical", launcher.endpoints["tactical"], "--run-dir", run_dir,
-            "--contacts", contacts), stdout=subprocess.DEVNULL)
+            plan.mission_path, plan.tank, "--tactical", launcher.endpoints["tactical"], "--run-dir", run_dir,
+            "--contacts", plan.contacts), stdout=subprocess.DEVNULL)
         launcher.write_endpoints()
         if mode == "realtime":
             wait_first_directive(launcher, strat, handled0)
         if on_ready is not None:
             on_ready()
-        launcher.request("sim", "start", mode=mode, warp=float(warp), max_sim_time_s=float(max_sim_time_s))
+        launcher.request("sim", "start", mode=mode, warp=float(spec.warp), max_sim_time_s=float(plan.sim_time_cap_s))
         t_started = time.monotonic()
-        deadline = t_started + max_wall_time_s
-        cause = monitor(launcher, strat, deadline, stall_timeout_s)
+        deadline = t_started + spec.max_wall_time_s
+        cause = monitor(launcher, strat, deadline, spec.stall_timeout_s)
         strategic_status = strat.poll()
         t_done = time.monotonic()
         if strategic_status == EXIT_SUCCESS:
@@ -558,17 +671,9 @@ def execute_run(run_dir: str, mission_path: str, mission_name: str, tank: str, s
             cause = {EXIT_TRANSPORT: "strategic level lost the tactical level"
                      }.get(strategic_status, f"strategic level exited with status {strategic_status}")
             if strategic_status == EXIT_TRANSPORT:      # name the level that stopped answering
-                cause = silent(launcher, stall_timeout_s) or cause
+                cause = silent(launcher, spec.stall_timeout_s) or cause
         # the world stops ticking right after the end directive; wait for it
-        end_wait = time.monotonic() + WORLD_END_WAIT_S
-        while time.monotonic() < end_wait:
-            try:
-                sim_status = launcher.request("sim", "status", timeout_s=WORLD_END_WAIT_S)
-            except Exception:  # noqa: BLE001 - the world may be gone already
-                break
-            if sim_status.get("ended") or not sim_status.get("running"):
-                break
-            time.sleep(POLL_S)
+        sim_status = wait_world_end(launcher)
     except KeyboardInterrupt:
         cause = "interrupted by the user"
         t_done = time.monotonic()
@@ -576,26 +681,14 @@ def execute_run(run_dir: str, mission_path: str, mission_name: str, tank: str, s
         cause = f"launch failed: {exc}"
         t_done = time.monotonic()
     finally:
-        codes = launcher.stop_all()
-        for ep in bind.values():      # the ipc sockets: every process that used them is gone
-            if ep[1].startswith("ipc://"):
-                with contextlib.suppress(OSError):
-                    os.unlink(ep[1][len("ipc://"):])
+        codes = stop(launcher, bind)
     if outcome != "success" and cause and strategic_status not in (EXIT_SUCCESS, EXIT_FAILURE):
         # not the strategic level's own, logged ending: the launcher tells what happened
         log_launcher_fault(run_dir, cause, sim_status)
-    from tools.report import write_summary
-    summary = write_summary(
-        run_dir, mission=mission_name, scenario=scenario_name, seed=seed, mode=mode,
-        outcome=outcome, cause=cause, wall_time_s=time.monotonic() - wall0,
-        # the world's own measure of its tick loop (from the release of tick 0,
-        # so the strategic level's start-up is excluded); else the launcher's
-        loop_wall_time_s=sim_status.get("loop_wall_s") or ((t_done - t_started) if t_started else 0.0),
-        exit_codes=codes, figures=figures, cpus=cpus, paper=paper,
-        paper_overrides={k: v for k, v in (("tactical", tactical_params), ("execution", execution_params)) if v}
-        if paper else {}, overrides=overrides, contacts_allowed=contacts == "allowed",
-        sim_time_cap_s=max_sim_time_s)
-    return summary
+    # the world's own measure of its tick loop (from the release of tick 0,
+    # so the strategic level's start-up is excluded); else the launcher's
+    loop = sim_status.get("loop_wall_s") or ((t_done - t_started) if t_started else 0.0)
+    return summarize(spec, plan, outcome, cause, wall0, loop, codes, cpus=cpus)
 
 
 def executive_cause(run_dir: str) -> str:
@@ -604,89 +697,3 @@ def executive_cause(run_dir: str) -> str:
     ends = [e for e in read_events(os.path.join(run_dir, "events.jsonl"))
             if e.get("event") == "mission_end" and e.get("source") != "launcher"]
     return str(ends[-1].get("cause", "")) if ends else ""
-
-
-def eq27_text(eq: dict | None) -> str:
-    """``sigma x 0.070<0.08 y 0.026<0.08 psi 0.000<0.1, dwell 1/1``: eq 27 at a phase's exit."""
-    if not eq or not eq.get("sigma") or not eq.get("sigma_o"):
-        return ""
-    sig, so = eq["sigma"], eq["sigma_o"]
-    axes = " ".join(f"{k} {sig[k]:.3f}{'<' if sig[k] < so[k] else '>='}{so[k]:g}" for k in ("x", "y", "psi"))
-    return f"; eq 27 sigma {axes}, dwell {eq.get('dwell')}/{eq.get('dwell_required')}"
-
-
-def print_summary(s: dict) -> None:
-    print(f"mission {s['mission']} on {s['scenario']} ({run_label(s)}): "
-          f"{s['outcome'].upper()}" + (f" - {s['cause']}" if s.get("cause") else ""))
-    contacts = s.get("contacts") or []
-    print(f"  simulated {s['sim_time_s']:.1f} s in {s['wall_time_s']:.2f} s wall "
-          f"(real-time factor {s.get('rtf', 0):.0f}), {s['fix_count']} fixes, "
-          f"largest gap {s['max_fix_gap_s']:.1f} s, {len(contacts)} contact{'' if len(contacts) == 1 else 's'}"
-          + (" (allowed)" if contacts and s.get("contacts_allowed") else ""))
-    for p in s["phases"]:
-        extra = ""
-        if p.get("final_error_m") is not None:
-            extra = f"  final error {100 * p['final_error_m']:.1f} cm, {p['final_error_rad']:.3f} rad"
-            if p["outcome"] == "reached":
-                extra += eq27_text(p.get("eq27"))
-        print(f"  {p['name']:<12} {p['outcome']:<13} {p['t_start']:7.1f} -> {p['t_end']:7.1f} s{extra}")
-    for c in contacts:
-        print(f"  contact      {c['body']} with the {c['obstacle'].replace('_', ' ')} at {c['t']:.2f} s, "
-              f"{c['speed_m_per_s']:.3f} m/s, impulse {c['impulse_N_s']:.2f} N s")
-    if s.get("why"):
-        print(f"  why: {s['why']['line']}")
-    print(f"  run folder: {s['run_dir']}")
-
-
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--mission", default="five_pose", help="name in missions/ or a path to a .pl file")
-    ap.add_argument("--scenario", default="paper_tank", help="name in sim/scenarios/ or a path")
-    ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep")
-    ap.add_argument("--warp", type=float, default=1.0, help="realtime speed-up (simulated s per wall s)")
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                    help="override a scenario key, e.g. sonar.range_noise_m=0.05")
-    ap.add_argument("--paper", action="store_true",
-                    help="the paper's method exactly (config/paper_mode.toml)")
-    ap.add_argument("--max-sim-time-s", type=float, default=None,
-                    help="cap on simulated time, s (default: the mission's budget plus the safe state's time)")
-    ap.add_argument("--runs", default=None, help="runs folder (default: runs/)")
-    ap.add_argument("--no-figures", action="store_true", help="skip the matplotlib figures")
-    ap.add_argument("--no-fork-server", action="store_true",
-                    help="start each Python service with python -m instead of forking it "
-                         "from a server that has imported their modules")
-    ap.add_argument("--transport", default=TRANSPORT, choices=TRANSPORTS,
-                    help="how the services listen: auto (lockstep: ipc sockets in the run folder; "
-                         "realtime: loopback TCP), ipc or tcp")
-    ap.add_argument("--view", action="store_true",
-                    help="serve the live web view of the run on loopback (its URL is printed)")
-    ap.add_argument("--engine", default=ENGINE, choices=ENGINES,
-                    help="services: a process per level (the default; real time, the console); "
-                         "inproc: world, tactical and execution in one process (lockstep only)")
-    ap.add_argument("--cpu", default="auto",
-                    help="CPUs of the run's processes: auto (lockstep: the least busy CPU; "
-                         "realtime: not pinned), none, or numbers such as 1 or 0,1")
-    args = ap.parse_args(argv)
-    from view.launch import ViewError
-    install_stop_signals()
-    try:
-        s = run_mission(args.mission, args.scenario, args.seed, args.mode, args.warp,
-                        runs_root=args.runs, overrides=args.set, figures=not args.no_figures,
-                        cpu=args.cpu, fork_server=not args.no_fork_server, transport=args.transport,
-                        paper=args.paper, max_sim_time_s=args.max_sim_time_s, view=args.view,
-                        engine=args.engine)
-    except MissionRefused as exc:
-        print(f"mission refused, nothing started:\n{exc}", file=sys.stderr)
-        return 2
-    except ViewError as exc:
-        print(f"mission: {exc}", file=sys.stderr)
-        return 1
-    except BrokenPipeError:          # the reader of our summary went away (| head)
-        sys.stdout = open(os.devnull, "w")
-        return 1
-    return 0 if s["outcome"] == "success" else 1
-
-
-if __name__ == "__main__":
-    sys.exit(main())

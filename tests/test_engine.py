@@ -192,7 +192,7 @@ def test_no_list_is_shared_and_ints_become_floats_as_off_the_wire(trio):
 def run_mission(runs: str, *args: str) -> tuple[subprocess.CompletedProcess, str]:
     os.makedirs(runs, exist_ok=True)
     before = set(os.listdir(runs))
-    proc = subprocess.run([sys.executable, "-m", "run.supervisor", "--runs", runs, "--no-figures", *args],
+    proc = subprocess.run([sys.executable, "-m", "tools.mission", "--runs", runs, "--no-figures", *args],
                           capture_output=True, text=True, cwd=ROOT, env=child_env(), timeout=600)
     made = sorted(set(os.listdir(runs)) - before - {"latest"})
     assert made, proc.stdout + proc.stderr
@@ -226,7 +226,7 @@ def test_both_engines_write_the_same_bytes(tmp_path, mission, extra, status):
 
 def test_the_inproc_engine_refuses_real_time_before_anything_starts(tmp_path):
     runs = tmp_path / "runs"
-    proc = subprocess.run([sys.executable, "-m", "run.supervisor", "--runs", str(runs), "--no-figures",
+    proc = subprocess.run([sys.executable, "-m", "tools.mission", "--runs", str(runs), "--no-figures",
                            "--engine", "inproc", "--mode", "realtime"],
                           capture_output=True, text=True, cwd=ROOT, env=child_env(), timeout=120)
     assert proc.returncode == 2 and "lockstep only" in proc.stderr, proc.stderr

@@ -29,7 +29,7 @@ def run_dir(tmp_path_factory):
     env.pop("PHOENIX_EXECUTION_PARAMS", None)
     # the first-fix ratio measures the model on the paper's set-point steps (long saturated moves)
     env["PHOENIX_TACTICAL_PARAMS"] = 'guidance="step"'
-    proc = subprocess.run([sys.executable, "-m", "run.supervisor", "--mission", "five_pose", "--seed", "1",
+    proc = subprocess.run([sys.executable, "-m", "tools.mission", "--mission", "five_pose", "--seed", "1",
                            "--no-figures", "--runs", str(runs)], capture_output=True, text=True, cwd=ROOT,
                           env=env, timeout=600)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-2000:]

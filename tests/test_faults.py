@@ -1,7 +1,7 @@
 """Every failure ends safe and loses nothing: a process killed or frozen
 mid-mission, Ctrl-C and SIGTERM to the mission, a launcher killed with SIGKILL.
 
-Each test starts ``python -m run.supervisor`` on five_pose, waits until the run
+Each test starts ``python -m tools.mission`` on five_pose, waits until the run
 is well under way (telemetry rows written), injects the fault, and checks: the
 mission exits non-zero, the cause names the process, ``events.jsonl`` records
 it, every log parses up to its last row, and no process of the run is left.
@@ -20,7 +20,7 @@ import pytest
 
 from run.testing import ROOT, child_env
 from conftest import run_progress
-from run.supervisor import MAX_WALL_TIME_S, STALL_TIMEOUT_S
+from run.spec import MAX_WALL_TIME_S, STALL_TIMEOUT_S
 from tools.report import read_csv, read_events
 
 pytestmark = [pytest.mark.process, pytest.mark.mission]
@@ -35,7 +35,7 @@ DETECT_S = 3 * STALL_TIMEOUT_S + 20.0
 
 
 def start_mission(runs: str, *extra: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "run.supervisor", "--runs", runs, "--no-figures", *extra],
+    return subprocess.Popen([sys.executable, "-m", "tools.mission", "--runs", runs, "--no-figures", *extra],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
                             env=child_env())
 
@@ -159,7 +159,7 @@ def test_a_launcher_killed_with_sigkill_leaves_a_readable_run_and_no_process(tmp
 
 
 def run_to_end(runs: str, *args: str) -> tuple[subprocess.CompletedProcess, str]:
-    proc = subprocess.run([sys.executable, "-m", "run.supervisor", "--runs", runs, "--no-figures", *args],
+    proc = subprocess.run([sys.executable, "-m", "tools.mission", "--runs", runs, "--no-figures", *args],
                           capture_output=True, text=True, cwd=ROOT, env=child_env(), timeout=300)
     run_dir = os.path.realpath(os.path.join(runs, "latest"))
     return proc, run_dir

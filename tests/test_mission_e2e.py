@@ -1,4 +1,4 @@
-"""End to end: ``python -m run.supervisor`` drives the real processes (world,
+"""End to end: ``python -m tools.mission`` drives the real processes (world,
 execution, tactical in Python; the strategic level in SWI-Prolog) over ZeroMQ.
 
 - five_pose completes all five Table 1 poses in lockstep with the default seed;
@@ -35,7 +35,7 @@ def run(runs: str, *args: str) -> tuple[subprocess.CompletedProcess, str | None]
     """Run a mission; return the process and its run folder (None if none was made)."""
     os.makedirs(runs, exist_ok=True)
     before = set(os.listdir(runs))
-    proc = subprocess.run([sys.executable, "-m", "run.supervisor", "--runs", runs, "--no-figures", *args],
+    proc = subprocess.run([sys.executable, "-m", "tools.mission", "--runs", runs, "--no-figures", *args],
                           capture_output=True, text=True, cwd=ROOT, env=child_env(), timeout=600)
     made = sorted(set(os.listdir(runs)) - before - {"latest"})
     return proc, (os.path.join(runs, made[-1]) if made else None)
@@ -221,7 +221,7 @@ def test_lost_target_takes_recovery_and_abort_path_and_ends_safe(tmp_path):
 
 def test_two_runs_at_once_do_not_clash(tmp_path):
     runs = [str(tmp_path / f"runs{i}") for i in (1, 2)]
-    procs = [subprocess.Popen([sys.executable, "-m", "run.supervisor", "--runs", r, "--no-figures",
+    procs = [subprocess.Popen([sys.executable, "-m", "tools.mission", "--runs", r, "--no-figures",
                                "--mission", "station_keep", "--seed", str(i + 1)],
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
                               env=child_env()) for i, r in enumerate(runs)]

@@ -1,4 +1,4 @@
-"""Honest outcomes, end to end (``python -m run.supervisor`` on the real processes).
+"""Honest outcomes, end to end (``python -m tools.mission`` on the real processes).
 
 - a contact with a wall is a fault: five_pose, which touches the east wall on
   the way to pose 1 today, fails with the contact as its cause, and a mission
@@ -37,7 +37,7 @@ def run(runs: str, *args: str) -> tuple[subprocess.CompletedProcess, str | None,
     """Run a mission; return the process, its run folder and its summary (None if none)."""
     os.makedirs(runs, exist_ok=True)
     before = set(os.listdir(runs))
-    proc = subprocess.run([sys.executable, "-m", "run.supervisor", "--runs", runs, "--no-figures", *args],
+    proc = subprocess.run([sys.executable, "-m", "tools.mission", "--runs", runs, "--no-figures", *args],
                           capture_output=True, text=True, cwd=ROOT, env=child_env(), timeout=600)
     made = sorted(set(os.listdir(runs)) - before - {"latest"})
     if not made:
@@ -202,7 +202,7 @@ def test_a_pose_inside_the_cylinders_keep_out_is_refused_with_file_and_line(tmp_
 def test_make_mission_passes_set_and_paper():
     res = subprocess.run(["make", "-n", "mission", "SET=sonar.range_noise_m=0.02 tank.contacts=\"allowed\"",
                           "PAPER=1"], capture_output=True, text=True, cwd=ROOT, timeout=60)
-    line = next(ln for ln in res.stdout.replace("\\\n", " ").splitlines() if "run.supervisor" in ln)
+    line = next(ln for ln in res.stdout.replace("\\\n", " ").splitlines() if "tools.mission" in ln)
     assert "--set 'sonar.range_noise_m=0.02' --set 'tank.contacts=\"allowed\"'" in line
     assert line.rstrip().endswith("--paper")
     assert line.split()[0] == ".venv/bin/python"           # no activated venv needed

@@ -100,7 +100,7 @@ def logged_changes(path: str) -> dict:
 
 def test_a_paper_run_gives_every_service_its_paper_values(tmp_path):
     runs = tmp_path / "runs"
-    proc = subprocess.run([sys.executable, "-m", "run.supervisor", "--runs", str(runs), "--no-figures",
+    proc = subprocess.run([sys.executable, "-m", "tools.mission", "--runs", str(runs), "--no-figures",
                            "--mission", "five_pose", "--paper"], capture_output=True, text=True, cwd=ROOT,
                           env=child_env(), timeout=600)
     run_dir = os.path.realpath(runs / "latest")

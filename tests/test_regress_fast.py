@@ -11,7 +11,7 @@ import os
 import pytest
 
 from tools import regress
-from run.batch import edit_mission_file
+from run.supervisor import edit_mission_file
 
 pytestmark = [pytest.mark.process, pytest.mark.mission]
 

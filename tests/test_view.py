@@ -98,7 +98,7 @@ def viewed_run(tmp_path_factory):
     """five_pose in lockstep with --view; a WebSocket client collects what a page gets."""
     from websockets.sync.client import connect
     runs = str(tmp_path_factory.mktemp("viewruns"))
-    proc = subprocess.Popen([sys.executable, "-m", "run.supervisor", "--mission", "five_pose", "--view",
+    proc = subprocess.Popen([sys.executable, "-m", "tools.mission", "--mission", "five_pose", "--view",
                              "--runs", runs, "--no-figures"], stdout=subprocess.PIPE, text=True,
                             cwd=ROOT, env=child_env())
     q: queue.Queue = queue.Queue()
@@ -165,7 +165,7 @@ def test_view_sigma_is_the_executives(viewed_run):
 def test_logs_byte_identical_with_and_without_the_view(viewed_run, tmp_path):
     _, _, viewed = viewed_run
     runs = str(tmp_path / "runs")
-    res = subprocess.run([sys.executable, "-m", "run.supervisor", "--mission", "five_pose", "--runs", runs,
+    res = subprocess.run([sys.executable, "-m", "tools.mission", "--mission", "five_pose", "--runs", runs,
                           "--no-figures"], capture_output=True, text=True, cwd=ROOT, env=child_env(), timeout=300)
     assert res.returncode == 0, res.stdout + res.stderr
     plain = _run_dir(runs)
@@ -251,7 +251,7 @@ def test_realtime_mission_prints_progress_and_its_clock_starts_with_the_strategi
     simulated time (it was 30 s and more at warp 50 when the world started first)."""
     from tools.report import read_csv
     runs = str(tmp_path / "runs")
-    res = subprocess.run([sys.executable, "-m", "run.supervisor", "--mission", "five_pose", "--mode", "realtime",
+    res = subprocess.run([sys.executable, "-m", "tools.mission", "--mission", "five_pose", "--mode", "realtime",
                           "--warp", "50", "--runs", runs, "--no-figures"], capture_output=True, text=True,
                          cwd=ROOT, env=child_env(), timeout=300)
     assert res.returncode == 0, res.stdout + res.stderr

@@ -33,7 +33,7 @@ def _real_phases(rec):
 def live_run(tmp_path_factory):
     """A lockstep five_pose with --view, watched in Chromium from its start."""
     runs = str(tmp_path_factory.mktemp("browserruns"))
-    proc = subprocess.Popen([sys.executable, "-m", "run.supervisor", "--mission", "five_pose", "--view",
+    proc = subprocess.Popen([sys.executable, "-m", "tools.mission", "--mission", "five_pose", "--view",
                              "--runs", runs, "--no-figures"], stdout=subprocess.PIPE, text=True,
                             cwd=ROOT, env=child_env())
     q: queue.Queue = queue.Queue()

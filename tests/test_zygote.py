@@ -28,7 +28,7 @@ from run.placement import allowed_cpus, cpu_for_slot
 from run.testing import ROOT
 from conftest import run_progress
 from run.zygote import LOST_STATUS, PRELOAD, Zygote, ZygoteChild
-from run import batch as runcase
+from run import batch
 from tools.report import read_csv
 
 pytestmark = pytest.mark.process
@@ -193,21 +193,21 @@ def test_a_server_whose_code_changed_starts_nothing_more(tmp_path, env):
 
 
 def test_the_pool_replaces_a_stale_or_dead_server(monkeypatch):
-    old = runcase._start_zygote(None)
+    old = batch._start_zygote(None)
     try:
-        runcase._refresh_zygote()
+        batch._refresh_zygote()
         assert installed_zygote() is old                 # usable: kept
         monkeypatch.setattr(old, "stale", lambda: True)
-        runcase._refresh_zygote()
+        batch._refresh_zygote()
         new = installed_zygote()
         assert new is not None and new is not old and new.pid != old.pid and new.usable()
         assert old.proc.poll() is not None               # the stale one is gone
         new.proc.kill()
         new.proc.wait()
-        runcase._refresh_zygote()
+        batch._refresh_zygote()
         assert installed_zygote() not in (None, new)
     finally:
-        runcase._close_zygote()
+        batch._close_zygote()
     assert installed_zygote() is None
 
 
@@ -268,9 +268,9 @@ def installed():
 
 def test_runs_through_the_server_write_the_same_bytes(tmp_path):
     spec = {"mission": "station_keep", "scenario": "paper_tank", "seed": 3, "overrides": []}
-    plain = runcase.run_spec(spec, str(tmp_path / "plain"))
+    plain = batch.run_case(batch.case(spec, str(tmp_path / "plain"), engine="services"))
     with installed() as z:
-        forked = runcase.run_spec(spec, str(tmp_path / "forked"))
+        forked = batch.run_case(batch.case(spec, str(tmp_path / "forked"), engine="services"))
     ends = {}
     for kind in ("plain", "forked"):
         with open(tmp_path / kind / "endpoints.json", encoding="utf-8") as fh:
@@ -286,7 +286,8 @@ def test_runs_through_the_server_write_the_same_bytes(tmp_path):
 
 def _run_in_thread(spec, run_dir):
     out = []
-    th = threading.Thread(target=lambda: out.append(runcase.run_spec(spec, run_dir)), daemon=True)
+    th = threading.Thread(target=lambda: out.append(batch.run_case(batch.case(spec, run_dir, engine="services"))),
+                          daemon=True)
     th.start()
     return th, out
 
@@ -324,7 +325,7 @@ def test_a_killed_or_frozen_forked_service_is_named_and_the_next_run_is_clean(tm
         # line count that _wait_under_way waited for)
         assert len(read_csv(os.path.join(run_dir, "telemetry.csv"))) >= WARM_ROWS
         # the server is unharmed: the next run through it succeeds
-        again = runcase.run_spec(spec, str(tmp_path / "next"))
+        again = batch.run_case(batch.case(spec, str(tmp_path / "next"), engine="services"))
         assert again["outcome"] == "success", again["cause"]
         with open(tmp_path / "next" / "endpoints.json", encoding="utf-8") as fh:
             assert json.load(fh)["forked_by"]["sim"] == z.pid
@@ -333,9 +334,10 @@ def test_a_killed_or_frozen_forked_service_is_named_and_the_next_run_is_clean(tm
 def test_a_launcher_killed_mid_run_leaves_no_process(tmp_path):
     runs = tmp_path / "runs"
     code = textwrap.dedent(f"""
-        from run.batch import run_many
+        from run.batch import case, run_many
         spec = {{"mission": "five_pose", "scenario": "paper_tank", "seed": 1, "overrides": []}}
-        run_many([spec, spec], [{str(runs / 'a')!r}, {str(runs / 'b')!r}], workers=1)
+        run_many([case(spec, {str(runs / 'a')!r}, engine="services"),
+                  case(spec, {str(runs / 'b')!r}, engine="services")], workers=1)
     """)
     drv = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, env=child_env(ROOT))
     try:
@@ -354,7 +356,8 @@ def test_pool_workers_each_own_a_cpu(tmp_path):
     spec = {"mission": "station_keep", "scenario": "paper_tank", "seed": 1,
             "mission_edits": {"dive": {"time_limit": 2.0}}}
     n = min(2, len(allowed_cpus()))
-    res = runcase.run_many([spec] * (2 * n), [str(tmp_path / f"r{i}") for i in range(2 * n)], workers=n)
+    res = batch.run_many([batch.case(spec, str(tmp_path / f"r{i}"), engine="services") for i in range(2 * n)],
+                         workers=n)
     assert all(r["summary"] for r in res), [r["cause"] for r in res]
     by_worker: dict = {}
     for r in res:

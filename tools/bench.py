@@ -11,7 +11,7 @@ Writes ``runs/bench/bench.json`` and prints a table. Keys:
 - ``tick_us_sim``: the world's cost per 0.1 s tick, one ping included; goal < 100 us.
 - ``tick_us_execution``: predictor plus controller per tick; goal < 100 us.
 - ``ping_us_tactical``: sonar manager, segmentation and cylinder test per ping; goal < 50 us.
-- ``five_pose_sim_s``, ``five_pose_wall_s`` (the whole ``python -m run.supervisor``
+- ``five_pose_sim_s``, ``five_pose_wall_s`` (the whole ``python -m tools.mission``
   process, what ``make mission`` runs, figures included), ``five_pose_rtf`` (simulated s over wall s of the tick loop, start-up
   excluded); medians of `FIVE_POSE_RUNS` runs made as ``make mission`` makes
   them (every process on one CPU, run/placement.py; the Python services
@@ -152,7 +152,7 @@ def bench_levels(results: dict) -> None:
 def _five_pose_once(*options: str) -> dict:
     runs = os.path.join(BENCH_DIR, "runs")
     t0 = time.monotonic()
-    proc = subprocess.run([PY, "-m", "run.supervisor", "--mission", "five_pose", "--runs", runs,
+    proc = subprocess.run([PY, "-m", "tools.mission", "--mission", "five_pose", "--runs", runs,
                            *options],
                           capture_output=True, text=True, cwd=ROOT, timeout=900,
                           env=dict(os.environ, PYTHONPATH=ROOT))

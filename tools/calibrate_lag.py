@@ -79,7 +79,7 @@ def run_mission(runs_dir: str, seed: int, scenario: str, overrides: dict, timeou
     """Run five_pose once (``paper``: in paper mode); return its run folder. ``execution``:
     ExecutionParams changes (``execution.service``'s PHOENIX_EXECUTION_PARAMS)."""
     os.makedirs(runs_dir, exist_ok=True)
-    argv = [PY, "-m", "run.supervisor", "--mission", "five_pose", "--scenario", scenario, "--seed", str(seed),
+    argv = [PY, "-m", "tools.mission", "--mission", "five_pose", "--scenario", scenario, "--seed", str(seed),
             "--mode", "lockstep", "--no-figures", "--runs", runs_dir] + (["--paper"] if paper else [])
     for k, v in overrides.items():
         argv += ["--set", f"{k}={v}"]
@@ -357,7 +357,8 @@ def station_errors(run_dir: str, pose: tuple[float, float, float]) -> dict:
 
 def run_stations(args) -> int:
     """--stations: the station missions with the default and the paper-mode execution level."""
-    from run.supervisor import run_mission as run_one
+    from run.spec import RunSpec
+    from run.supervisor import run as run_one
     poses = station_poses(args.stations, args.station_seed)
     os.makedirs(args.runs, exist_ok=True)
     lines = ["| execution | pose (X m, Y m, psi rad) | outcome | completion err (cm) | station max err (cm) |",
@@ -371,8 +372,8 @@ def run_stations(args) -> int:
             if ex:
                 os.environ["PHOENIX_EXECUTION_PARAMS"] = " ".join(f"{k}={v}" for k, v in ex.items())
             try:
-                s = run_one(mission, "paper_tank", 1, runs_root=os.path.join(args.runs, label), figures=False,
-                            quiet=True, cpu="none")
+                s = run_one(RunSpec(mission, "paper_tank", 1, runs=os.path.join(args.runs, label), figures=False,
+                                    quiet=True, cpu="none"))
             finally:
                 os.environ.pop("PHOENIX_EXECUTION_PARAMS", None)
                 if old is not None:

@@ -75,10 +75,10 @@ import tomllib
 
 import numpy as np
 
+from run import batch
+from run.batch import BATCH_ENGINE, case, default_workers, error_result, run_case, run_many
+from run.spec import ENGINES, RunSpec
 from run.supervisor import ROOT
-from run import batch as runcase
-from run.supervisor import ENGINES
-from run.batch import BATCH_ENGINE, default_workers, reproduce_command, run_many, run_spec
 
 #: Default output root.
 CAMPAIGN_ROOT = os.path.join(ROOT, "runs", "campaign")
@@ -202,15 +202,14 @@ def _write_atomic(path: str, obj) -> None:
     os.replace(tmp, path)
 
 
-def _remote_run(spec: dict, run_dir: str, engine: str = BATCH_ENGINE) -> dict:
+def _remote_run(spec: RunSpec) -> dict:
     """One run on a Dask worker (a top-level function, so it pickles by name)."""
-    if os.path.exists(run_dir):          # a run cut short before: start it again
-        shutil.rmtree(run_dir)
+    if os.path.exists(spec.run_dir):          # a run cut short before: start it again
+        shutil.rmtree(spec.run_dir)
     try:
-        return run_spec(spec, run_dir, figures=False, engine=engine)
+        return run_case(spec)
     except Exception as exc:  # noqa: BLE001
-        return {"spec": spec, "run_dir": run_dir, "host": os.uname().nodename, "outcome": "error",
-                "cause": f"{type(exc).__name__}: {exc}", "summary": None, "command": reproduce_command(spec)}
+        return error_result(spec, exc)
 
 
 def run_campaign(c: dict, out_root: str = CAMPAIGN_ROOT, workers: int | None = None, address=None,
@@ -218,7 +217,7 @@ def run_campaign(c: dict, out_root: str = CAMPAIGN_ROOT, workers: int | None = N
                  engine: str = BATCH_ENGINE) -> dict:
     """Run (or resume) a campaign; return its report dict.
 
-    ``engine``: how each run's levels run (`run.supervisor.ENGINES`; the
+    ``engine``: how each run's levels run (`run.spec.ENGINES`; the
     logs are the same bytes either way, docs/ENGINES.md).
 
     ``address``: a Dask scheduler address, or a ``distributed.Client`` /
@@ -254,15 +253,15 @@ def run_campaign(c: dict, out_root: str = CAMPAIGN_ROOT, workers: int | None = N
                   f" ({s.get('sim_time_s', 0):.0f} s sim) on {result.get('host')}", flush=True)
 
     n_workers = workers or default_workers()
-    runner = ("local process pool (a CPU" + (" and a fork server" if runcase.USE_ZYGOTE else "") + " per worker)"
+    runner = ("local process pool (a CPU" + (" and a fork server" if batch.USE_ZYGOTE else "") + " per worker)"
               if n_workers > 1 else "this process, serially")
     if address is None:
         dirs = [os.path.join(runs_dir, r["id"]) for r in todo]
         for d in dirs:
             if os.path.exists(d):
                 shutil.rmtree(d)
-        run_many([r["spec"] for r in todo], dirs, workers=n_workers,
-                 on_result=lambda i, res: keep(todo[i], res), engine=engine)
+        run_many([case(r["spec"], d, engine=engine) for r, d in zip(todo, dirs)], workers=n_workers,
+                 on_result=lambda i, res: keep(todo[i], res))
     else:
         from distributed import Client, as_completed
         own = isinstance(address, str)
@@ -270,7 +269,7 @@ def run_campaign(c: dict, out_root: str = CAMPAIGN_ROOT, workers: int | None = N
         try:
             n_workers = sum(w.get("nthreads", 1) for w in client.scheduler_info()["workers"].values())
             runner = f"dask distributed at {client.scheduler.address}"
-            futs = {client.submit(_remote_run, r["spec"], os.path.join(runs_dir, r["id"]), engine,
+            futs = {client.submit(_remote_run, case(r["spec"], os.path.join(runs_dir, r["id"]), engine=engine),
                                   key=f"{c['name']}-{r['id']}-{time.time_ns()}", pure=False): r for r in todo}
             for f in as_completed(futs):
                 keep(futs[f], f.result())
@@ -330,7 +329,7 @@ def make_report(c: dict, out: str, plan: list[dict]) -> dict:
                           "trace": [f"{p['name']}:{p['outcome']}" for p in (r.get("summary") or {}).get("phases", [])],
                           "drawn": r["drawn"], "host": r.get("host"), "run_dir": r.get("run_dir"),
                           "code": r.get("code"),
-                          "command": r.get("command") or reproduce_command(r["spec"])} for r in bad]}
+                          "command": r.get("command") or RunSpec.from_dict(r["spec"]).command()} for r in bad]}
 
 
 def draw_hist(ax, vals: list) -> None:

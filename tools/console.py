@@ -3,9 +3,11 @@
 Starts ``swipl`` with ``strategic/console.pl`` loaded (banner, one-line
 errors) and a small run service of this process's own in
 ``PHOENIX_CONSOLE``. Each ``mission_start(five_pose)`` at the prompt asks it
-for a fresh run: a run folder ``runs/<mission>-<seed>-<time>/`` with its
-``scenario.json``, the execution, tactical and world services in real time
-(``--warp`` speeds the world up), the world's clock from 0, so the mission's
+for a fresh run of the console's `run.spec.RunSpec` with that mission: a run
+folder ``runs/<mission>-<seed>-<time>/`` with its ``scenario.json`` and
+``spec.json``, the execution, tactical and world services started in real
+time as ``make mission`` starts them (``--warp`` speeds the world up), the
+world's clock from 0, so the mission's
 phase timers and budget count from its start. When the mission ends the run
 service stops that run and writes its ``summary.json`` and figures, as
 ``make mission`` does; then the next ``mission_start`` gets a new run. From
@@ -19,7 +21,6 @@ input) a run still going is stopped and written; nothing is left behind.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import signal
 import subprocess
@@ -27,9 +28,11 @@ import sys
 import threading
 import time
 
-from run.launcher import LaunchError, Launcher, install_stop_signals
 from bridge.service import Service
-from run.supervisor import PY, ROOT, make_run_dir, tank_arg
+from run import supervisor
+from run.launcher import LaunchError, Launcher, install_stop_signals
+from run.spec import RunSpec
+from run.supervisor import ROOT, MissionRefused, tank_arg
 
 #: Default simulated-time cap of one console run, s.
 CONSOLE_MAX_SIM_TIME_S = 36000.0
@@ -39,18 +42,18 @@ WORLD_END_WAIT_S = 2.0
 
 class RunService:
     """The console's run service: ``console_run_start`` and ``console_run_end``
-    (bridge/schema.json), answered in a thread of its own."""
+    (bridge/schema.json), answered in a thread of its own.
 
-    def __init__(self, scenario: str, seed: int, warp: float, runs: str, publish: str | None = None,
-                 figures: bool = True, overrides: list[str] | None = None):
-        from sim.scenario import load_scenario
-        from sim.scenario import parse_overrides
-        self.scenario, self.seed, self.warp, self.runs = scenario, seed, warp, runs
-        self.overrides = list(overrides or [])
-        self.contacts_allowed = load_scenario(
-            scenario, overrides=parse_overrides(self.overrides)).tank.contacts == "allowed"
-        self.publish, self.figures = publish, figures
-        self.run: dict | None = None      # the run going on: launcher, run_dir, mission, wall0
+    ``spec``: the `RunSpec` of every run (real time); each
+    ``console_run_start`` runs it with the mission it names, through the
+    supervisor's own steps (`run.supervisor.prepare`, `start_services`,
+    `wait_world_end`, `stop`, `summarize`), the strategic level being the
+    console's prompt. ``publish``: the live view's SUB endpoint, if any.
+    """
+
+    def __init__(self, spec: RunSpec, publish: str | None = None):
+        self.spec, self.publish = spec, publish
+        self.run: dict | None = None      # the run going on: launcher, spec, plan, bind, wall0
         self.svc = Service("console")
         self.svc.on("console_run_start", self.on_start)
         self.svc.on("console_run_end", self.on_end)
@@ -63,34 +66,23 @@ class RunService:
 
     def on_start(self, msg, pending):
         if self.run is not None:
-            raise ValueError(f"a run is going on ({self.run['run_dir']})")
-        from sim.scenario import load_scenario
-        from sim.scenario import parse_overrides
-        run_dir = make_run_dir(self.runs, os.path.basename(msg["mission"]) or "console", self.seed)
-        with open(os.path.join(run_dir, "scenario.json"), "w", encoding="utf-8") as fh:
-            json.dump({"name": self.scenario, "overrides": self.overrides,
-                       "resolved": load_scenario(self.scenario, overrides=parse_overrides(self.overrides)).to_dict()},
-                      fh, indent=2)
-        pub = ["--publish", self.publish] if self.publish else []
-        launcher = Launcher(run_dir)
-        self.run = {"launcher": launcher, "run_dir": run_dir, "mission": msg["mission"], "wall0": time.monotonic()}
+            raise ValueError(f"a run is going on ({self.run['plan'].run_dir})")
+        wall0 = time.monotonic()
+        spec = self.spec.replace(mission=msg["mission"])
         try:
-            launcher.start_services({
-                "execution": [PY, "-m", "execution.service", "--run-dir", run_dir, "--mode", "realtime", *pub],
-                "tactical": [PY, "-m", "tactical.service", "--mode", "realtime"],
-                "sim": [PY, "-m", "sim.service", "--scenario", self.scenario, "--seed", str(self.seed),
-                        "--run-dir", run_dir, *[a for o in self.overrides for a in ("--set", o)], *pub],
-            })
-            peers = {"execution": launcher.endpoints["execution"], "tactical": launcher.endpoints["tactical"]}
-            launcher.request("sim", "peers", **peers)
-            launcher.request("tactical", "peers", **peers)
+            plan = supervisor.prepare(spec, validate=False)   # the prompt has checked the mission
+        except MissionRefused as exc:
+            raise ValueError(str(exc)) from None
+        launcher = Launcher(plan.run_dir)
+        self.run = {"launcher": launcher, "spec": spec, "plan": plan, "bind": None, "wall0": wall0}
+        try:
+            self.run["bind"] = supervisor.start_services(launcher, spec, plan, self.publish)
             launcher.write_endpoints()
-            launcher.request("sim", "start", mode="realtime", warp=float(self.warp),
-                             max_sim_time_s=CONSOLE_MAX_SIM_TIME_S)
+            launcher.request("sim", "start", mode=spec.mode, warp=spec.warp, max_sim_time_s=plan.sim_time_cap_s)
         except LaunchError as exc:
             self.end("failure", f"launch failed: {exc}")
             raise ValueError(f"launch failed: {exc}") from None
-        return {"type": "console_run", "tactical": launcher.endpoints["tactical"], "run_dir": run_dir}
+        return {"type": "console_run", "tactical": launcher.endpoints["tactical"], "run_dir": plan.run_dir}
 
     def on_end(self, msg, pending):
         if self.run is None:
@@ -100,28 +92,14 @@ class RunService:
 
     def end(self, outcome: str, cause: str) -> dict | None:
         """Stop the run going on (if any); write its summary.json and figures."""
-        from tools.report import write_summary
         run, self.run = self.run, None
         if run is None:
             return None
-        launcher = run["launcher"]
-        status = {}
-        deadline = time.monotonic() + WORLD_END_WAIT_S
-        while time.monotonic() < deadline:      # the world stops right after the end directive
-            try:
-                status = launcher.request("sim", "status", timeout_s=WORLD_END_WAIT_S)
-            except Exception:  # noqa: BLE001 - the world may be gone already
-                break
-            if status.get("ended") or not status.get("running"):
-                break
-            time.sleep(0.02)
-        codes = launcher.stop_all()
-        return write_summary(run["run_dir"], mission=run["mission"], scenario=self.scenario, seed=self.seed,
-                             mode="realtime", outcome=outcome, cause=cause,
-                             wall_time_s=time.monotonic() - run["wall0"],
-                             loop_wall_time_s=status.get("loop_wall_s") or 0.0,
-                             exit_codes=codes, figures=self.figures, overrides=self.overrides,
-                             contacts_allowed=self.contacts_allowed)
+        # the world stops right after the end directive
+        status = supervisor.wait_world_end(run["launcher"], WORLD_END_WAIT_S, poll_s=0.02)
+        codes = supervisor.stop(run["launcher"], run["bind"])
+        return supervisor.summarize(run["spec"], run["plan"], outcome, cause, run["wall0"],
+                                    status.get("loop_wall_s") or 0.0, codes)
 
     def close(self) -> None:
         """Stop answering, then stop and write a run still going on."""
@@ -148,9 +126,8 @@ def main(argv=None) -> int:
         return 2
     install_stop_signals()
     os.makedirs(args.runs, exist_ok=True)
-    from sim.scenario import ScenarioError, load_scenario
+    from sim.scenario import ScenarioError, load_scenario, parse_overrides
     try:
-        from sim.scenario import parse_overrides
         scenario = load_scenario(args.scenario, overrides=parse_overrides(args.set))
         tank = tank_arg(scenario)
     except ScenarioError as exc:
@@ -163,9 +140,10 @@ def main(argv=None) -> int:
             from view.launch import LiveView
             live = LiveView(args.scenario)
             print(f"view: {live.url}", flush=True)
-        runs = RunService(args.scenario, args.seed, args.warp, args.runs,
-                          publish=live.sub if live else None, figures=not args.no_figures,
-                          overrides=args.set).start()
+        spec = RunSpec("console", args.scenario, args.seed, overrides=args.set, mode="realtime",
+                       warp=args.warp, max_sim_time_s=CONSOLE_MAX_SIM_TIME_S, runs=args.runs,
+                       figures=not args.no_figures, cpu="none", fork_server=False, quiet=True)
+        runs = RunService(spec, publish=live.sub if live else None).start()
         env = dict(os.environ, PHOENIX_CONSOLE=runs.endpoint, PHOENIX_TANK=tank,
                    PHOENIX_CONTACTS=scenario.tank.contacts)
         env.pop("PHOENIX_TACTICAL", None)

@@ -301,9 +301,9 @@ def run_envelope(spec: EnvelopeSpec, out: str = ENVELOPE_ROOT, workers: int | No
                  progress=None, engine: str | None = None) -> dict:
     """Run the benchmark; write the report into ``out``; return the report dict.
 
-    ``engine``: `run.supervisor.ENGINES`; default `run.batch.BATCH_ENGINE`
+    ``engine``: `run.spec.ENGINES`; default `run.batch.BATCH_ENGINE`
     (the same logs either way, docs/ENGINES.md)."""
-    from run.batch import BATCH_ENGINE, run_many
+    from run.batch import BATCH_ENGINE, case, run_many
     engine = engine or BATCH_ENGINE
     os.makedirs(out, exist_ok=True)
     report = {"engine": engine, "seed": spec.seed, "n": spec.n, "limits": dataclasses.asdict(spec.limits),
@@ -316,7 +316,7 @@ def run_envelope(spec: EnvelopeSpec, out: str = ENVELOPE_ROOT, workers: int | No
             shutil.rmtree(folder)
         os.makedirs(os.path.join(folder, "missions"))
         cases, scenario = plan(spec, scenario_name)
-        specs, dirs = [], []
+        specs = []
         for c in cases:
             path = os.path.join(folder, "missions", f"{c['id']}.pl")
             with open(path, "w", encoding="utf-8") as fh:
@@ -325,13 +325,12 @@ def run_envelope(spec: EnvelopeSpec, out: str = ENVELOPE_ROOT, workers: int | No
                  "overrides": list(spec.overrides)}
             if spec.tactical:
                 s["tactical"] = dict(spec.tactical)
-            specs.append(s)
-            dirs.append(os.path.join(folder, "runs", c["id"]))
+            specs.append(case(s, os.path.join(folder, "runs", c["id"]), engine=engine))
 
         def done(i, result, _n=len(cases), _name=name):
             if progress:
                 progress(f"{_name}: {i + 1}/{_n} {cases[i]['id']} {result['outcome']}")
-        results = run_many(specs, dirs, workers=workers, on_result=done, engine=engine)
+        results = run_many(specs, workers=workers, on_result=done)
         rows = []
         for c, r in zip(cases, results):
             m = case_metrics(r["run_dir"], r.get("summary"), c["pose"], scenario)

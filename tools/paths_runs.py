@@ -36,7 +36,8 @@ import subprocess
 import sys
 
 from run.supervisor import ROOT, resolve_mission
-from run.batch import default_workers, reproduce_command, run_many
+from run.batch import case, default_workers, run_many
+from run.spec import ENGINE
 
 #: Forced timeout: the phase's time_limit in the mission copy, s.
 FORCE_TIMEOUT_S = 2.0
@@ -136,27 +137,27 @@ def coverage(mission: str, scenario: str = "paper_tank", seed: int = 1, out_dir:
         shutil.rmtree(out)
     os.makedirs(out)
     # the nominal run: the first all-natural path, as the mission runs untouched
-    nominal_res = run_many([{"mission": mission, "scenario": scenario, "seed": seed,
-                             "overrides": list(COVERAGE_OVERRIDES)}],
-                           [os.path.join(out, "nominal")], workers=1)[0]
+    nominal_res = run_many([case({"mission": mission, "scenario": scenario, "seed": seed,
+                                  "overrides": list(COVERAGE_OVERRIDES)}, os.path.join(out, "nominal"), engine=ENGINE)],
+                           workers=1)[0]
     nominal = None
     if nominal_res.get("summary"):
         nominal = {}
         for p in nominal_res["summary"]["phases"]:
             nominal.setdefault(p["name"], p["t_start"])
-    rows, specs, dirs, idx = [], [], [], []
+    rows, specs, idx = [], [], []
     for i, p in enumerate(paths):
         spec, why = plan(p["steps"], commands, nominal, scenario, seed, mission)
         row = {"path": path_label(p), "status": "not forceable" if spec is None else "pending", "why": why}
         if spec is not None:
-            row["command"] = reproduce_command(spec)
+            spec = case(spec, os.path.join(out, f"path{i:03d}"), engine=ENGINE)
+            row["command"] = spec.command()
             specs.append(spec)
-            dirs.append(os.path.join(out, f"path{i:03d}"))
             idx.append(i)
         rows.append(row)
     if not quiet:
         print(f"paths {mission}: {len(paths)} paths, {len(specs)} forceable, running them", flush=True)
-    results = run_many(specs, dirs, workers=workers or default_workers())
+    results = run_many(specs, workers=workers or default_workers())
     for i, r in zip(idx, results):
         s = r.get("summary")
         want = [f"{st['phase']}:{st['outcome']}" for st in paths[i]["steps"]]

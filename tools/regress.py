@@ -56,9 +56,9 @@ import sys
 import time
 import tomllib
 
+from run.batch import BATCH_ENGINE, case, default_workers, run_many
+from run.spec import ENGINES
 from run.supervisor import ROOT
-from run.supervisor import ENGINES
-from run.batch import BATCH_ENGINE, default_workers, run_many
 
 #: The suite's folder.
 CASES_DIR = os.path.join(ROOT, "tests", "regression")
@@ -138,6 +138,7 @@ def load_suite(cases_dir: str = CASES_DIR, fast_only: bool = False, names: list[
 
 
 def case_spec(c: dict) -> dict:
+    """The case's run, in the JSON form of a `run.spec.RunSpec`."""
     spec = {k: c[k] for k in ("mission", "scenario", "seed", "overrides") if k in c}
     for k in ("tactical", "execution", "paper", "mission_edits", "max_sim_time_s", "max_wall_time_s"):
         if c.get(k):
@@ -260,8 +261,8 @@ def run_suite(cases: list[dict], out_dir: str = OUT_DIR, workers: int | None = N
             print(f"  {v['status']:<5}  {cases[i]['name']}  [{eng}] "
                   f"({fmt((r.get('summary') or {}).get('wall_time_s'))} s wall)", flush=True)
 
-    results = run_many([case_spec(cases[i]) for i, _, _ in runs], [d for _, _, d in runs], workers=workers,
-                       figures=figures, on_result=progress, engine=[e for _, e, _ in runs])
+    results = run_many([case(case_spec(cases[i]), d, engine=e, figures=figures) for i, e, d in runs],
+                       workers=workers, on_result=progress)
     out = []
     for i, c in enumerate(cases):
         v = check_case(c, results[i])

@@ -26,7 +26,8 @@ import os
 import random
 import sys
 
-from run.batch import run_many
+from run.batch import case, run_many
+from run.spec import ENGINE
 
 WALLS = (-3.04, 2.96, -3.0, 3.0)
 R_CYL = 0.25
@@ -129,9 +130,9 @@ def main(argv=None) -> int:
         while os.path.exists(os.path.join(root, f"{name}-{k}")):
             k += 1
         dirs.append(os.path.join(root, f"{name}-{k}"))
-        specs.append({"mission": mpath, "scenario": args.scenario, "seed": args.seed + i,
-                      "tactical": json.loads(args.tactical), "max_wall_time_s": 600.0})
-    results = run_many(specs, dirs, workers=args.workers)
+        specs.append(case({"mission": mpath, "scenario": args.scenario, "seed": args.seed + i,
+                           "tactical": json.loads(args.tactical), "max_wall_time_s": 600.0}, dirs[-1], engine=ENGINE))
+    results = run_many(specs, workers=args.workers)
     ok = 0
     comps, stats = [], []
     for (X, Y, psi), res, d in zip(poses, results, dirs):
