@@ -83,7 +83,7 @@ PRELOAD = ("sim.service", "tactical.service", "execution.service", "engine.inpro
 #: The folders (under the server's working folder) whose files the preloaded
 #: modules are or read when imported (``bridge/schema.json``, ``config/``): a
 #: server whose files changed on disk since it started is stale (`Zygote.stale`).
-CODE_DIRS = ("bridge", "common", "sim", "tactical", "execution", "engine", "view", "config")
+CODE_DIRS = ("bridge", "run", "common", "sim", "tactical", "execution", "engine", "view", "config")
 #: After `PRELOAD`, move every object the server has into the collector's
 #: permanent generation (``gc.freeze``), so that a child's collections (and
 #: its exit) do not walk, and so copy, the pages it shares with the server.

@@ -175,7 +175,7 @@ def draw_runs(c: dict) -> list[dict]:
 
 
 #: The folders whose code decides a run's result (for `code_version`).
-CODE_DIRS = ("strategic", "tactical", "execution", "sim", "bridge", "config", "missions", "tools")
+CODE_DIRS = ("strategic", "tactical", "execution", "sim", "bridge", "run", "engine", "config", "missions", "tools")
 
 
 def code_version() -> dict:
