@@ -166,8 +166,9 @@ class RunSpec:
             put(self, name, dict(getattr(self, name) or {}))
         put(self, "mission_edits", {str(ph): dict(opts) for ph, opts in (self.mission_edits or {}).items()})
         put(self, "warp", float(self.warp))
-        if self.max_sim_time_s is not None:
-            put(self, "max_sim_time_s", float(self.max_sim_time_s))
+        if self.max_sim_time_s is not None:         # kept as given (the JSON form shows it so)
+            if isinstance(self.max_sim_time_s, bool) or not isinstance(self.max_sim_time_s, (int, float)):
+                raise SpecError(f"max_sim_time_s {self.max_sim_time_s!r}: expected a number of seconds")
         put(self, "max_wall_time_s", float(self.max_wall_time_s))
         put(self, "stall_timeout_s", float(self.stall_timeout_s))
         if self.mode not in MODES:
