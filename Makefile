@@ -19,7 +19,7 @@ SCENARIO ?= paper_tank
 SEED     ?= 1
 MODE     ?= lockstep
 WARP     ?= 1
-# CPUs of a run's processes: auto | none | 0 | 0,1 (bridge/placement.py)
+# CPUs of a run's processes: auto | none | 0 | 0,1 (run/placement.py)
 CPU      ?= auto
 # how the run's services listen: auto (lockstep: ipc in the run folder) | ipc | tcp
 TRANSPORT ?= auto

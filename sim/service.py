@@ -31,11 +31,11 @@ import time
 
 from bridge import wire
 from bridge.client import BridgeAborted, BridgeRefused, BridgeTimeout, Client
-from bridge.runlog import CsvLog
+from run.runlog import CsvLog
 from bridge.service import DEFAULT_BIND, Service
 
 from . import dynamics
-from .scenario import load_scenario
+from .scenario import load_scenario, parse_overrides
 from .world import World, WorldEnded
 
 TELEMETRY_COLUMNS = [
@@ -108,7 +108,7 @@ class SimService:
             raise ValueError("warp must be positive")
         self.mode = msg["mode"]
         self.warp = msg["warp"]
-        # the launcher's cap is the run's (tools/mission.py: the mission's budget plus
+        # the launcher's cap is the run's (run/supervisor.py: the mission's budget plus
         # the safe state's time, or the user's cap); the world adopts it
         self.max_sim_time_s = msg["max_sim_time_s"]
         self.world.max_sim_time_s = msg["max_sim_time_s"]
@@ -299,21 +299,6 @@ def main(argv=None) -> None:
     finally:
         ss.finish()
         ss.svc.close()
-
-
-def parse_overrides(items) -> dict:
-    """``['sonar.range_noise_m=0.05', ...]`` -> dict, values parsed as TOML."""
-    import tomllib
-    out = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep:
-            raise SystemExit(f"--set {item!r}: expected KEY=VALUE")
-        try:
-            out[key.strip()] = tomllib.loads(f"v = {value}")["v"]
-        except tomllib.TOMLDecodeError:
-            out[key.strip()] = value
-    return out
 
 
 if __name__ == "__main__":

@@ -20,7 +20,7 @@ import sys
 
 import pytest
 
-from bridge.testing import ROOT, child_env
+from run.testing import ROOT, child_env
 from tools.report import read_csv, read_events, wrap_pi
 
 pytestmark = [pytest.mark.process, pytest.mark.mission]
@@ -69,7 +69,7 @@ def test_five_pose_completes_every_pose(five_pose):
     for name in ("telemetry.csv", "sonar.csv", "fixes.csv", "events.jsonl", "endpoints.json"):
         assert os.path.getsize(os.path.join(run_dir, name)) > 0
     # a lockstep run's services listened on ipc sockets in the run folder
-    # (tools.mission.bind_endpoint), removed when the run ended
+    # (run.supervisor.bind_endpoint), removed when the run ended
     with open(os.path.join(run_dir, "endpoints.json"), encoding="utf-8") as fh:
         eps = json.load(fh)["endpoints"]
     assert sorted(eps) == ["execution", "sim", "tactical"]
@@ -237,7 +237,7 @@ def test_two_runs_at_once_do_not_clash(tmp_path):
         assert s["outcome"] == "success"
         cpus.append(s["cpus"])
     assert not (eps[0] & eps[1]), eps
-    # started together, each held its CPU (bridge/placement.py): never the same one
+    # started together, each held its CPU (run/placement.py): never the same one
     assert all(c is not None and len(c) == 1 for c in cpus), cpus
     if len(os.sched_getaffinity(0)) >= 2:
         assert cpus[0] != cpus[1], cpus
@@ -255,10 +255,10 @@ def test_screw_voltages_do_not_chatter(five_pose):
 
 
 def test_bind_endpoint_by_transport_and_mode(tmp_path):
-    """tools.mission.bind_endpoint: ipc sockets in the run folder for lockstep
+    """run.supervisor.bind_endpoint: ipc sockets in the run folder for lockstep
     runs, loopback TCP for real-time ones and for a folder too deep for a Unix
     socket's path; a transport that does not exist is refused."""
-    from tools.mission import IPC_PATH_MAX, bind_endpoint
+    from run.supervisor import IPC_PATH_MAX, bind_endpoint
     run_dir = str(tmp_path)
     assert bind_endpoint(run_dir, "sim", "auto", "lockstep") == f"ipc://{os.path.join(run_dir, 'sim.sock')}"
     assert bind_endpoint(run_dir, "sim", "auto", "realtime") == "tcp://127.0.0.1:*"

@@ -23,7 +23,7 @@ import sys
 
 import pytest
 
-from bridge.testing import ROOT, child_env
+from run.testing import ROOT, child_env
 from tools.report import read_csv, read_events
 
 pytestmark = [pytest.mark.process, pytest.mark.mission]
@@ -177,7 +177,7 @@ def test_a_cap_below_the_budget_is_refused_before_anything_starts(tmp_path):
 
 def test_sim_time_cap_closed_cases():
     from sim.scenario import load_scenario
-    from tools.mission import MissionRefused, sim_time_cap
+    from run.supervisor import MissionRefused, sim_time_cap
     sc = load_scenario("paper_tank")
     info = {"budget": 2400.0, "safe_time_s": 61.0}
     assert sim_time_cap(sc, info) == 2466.0

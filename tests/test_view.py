@@ -20,7 +20,7 @@ import urllib.request
 
 import pytest
 
-from bridge.testing import ROOT, child_env
+from run.testing import ROOT, child_env
 from view.model import RunFolderError, load_run
 from view.scene import SigmaTracker, keep_out_radius, ping_point, wrap_pi
 

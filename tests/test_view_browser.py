@@ -17,7 +17,7 @@ import threading
 
 import pytest
 
-from bridge.testing import ROOT, child_env
+from run.testing import ROOT, child_env
 from test_view import OWN, OWN_THRESHOLDS, _lines, _wait_line
 from view.browser import Browser, find_chromium
 

@@ -2,7 +2,7 @@
 
 The benchmark draws ``n`` single-pose missions from a seed over the feasible
 envelope of the tank (`EnvelopeLimits`), writes each as a mission file in the
-mission language, runs them on the campaign pool (`tools.runcase.run_many`)
+mission language, runs them on the campaign pool (`run.batch.run_many`)
 on each scenario asked for, and reports, per scenario:
 
 - the success rate (a run succeeds when its mission succeeded and nothing
@@ -43,7 +43,7 @@ import sys
 
 import numpy as np
 
-from tools.mission import ROOT
+from run.supervisor import ROOT
 
 #: Default output folder.
 ENVELOPE_ROOT = os.path.join(ROOT, "runs", "envelope")
@@ -285,7 +285,7 @@ def _dist(vals) -> dict:
 def plan(spec: EnvelopeSpec, scenario_name: str):
     """(cases, scenario): the cases of one scenario, each a dict with id, pose, spec, mission text."""
     from sim.scenario import load_scenario
-    from sim.service import parse_overrides
+    from sim.scenario import parse_overrides
     scenario = load_scenario(scenario_name, overrides=parse_overrides(list(spec.overrides)))
     poses = draw_poses(spec.n, spec.seed, spec.limits, scenario.tank.bounds,
                        scenario.sonar.x_s_m, scenario.sonar.y_s_m)
@@ -301,9 +301,9 @@ def run_envelope(spec: EnvelopeSpec, out: str = ENVELOPE_ROOT, workers: int | No
                  progress=None, engine: str | None = None) -> dict:
     """Run the benchmark; write the report into ``out``; return the report dict.
 
-    ``engine``: `tools.mission.ENGINES`; default `tools.runcase.BATCH_ENGINE`
+    ``engine``: `run.spec.ENGINES`; default `run.batch.BATCH_ENGINE`
     (the same logs either way, docs/ENGINES.md)."""
-    from tools.runcase import BATCH_ENGINE, run_many
+    from run.batch import BATCH_ENGINE, case, run_many
     engine = engine or BATCH_ENGINE
     os.makedirs(out, exist_ok=True)
     report = {"engine": engine, "seed": spec.seed, "n": spec.n, "limits": dataclasses.asdict(spec.limits),
@@ -316,7 +316,7 @@ def run_envelope(spec: EnvelopeSpec, out: str = ENVELOPE_ROOT, workers: int | No
             shutil.rmtree(folder)
         os.makedirs(os.path.join(folder, "missions"))
         cases, scenario = plan(spec, scenario_name)
-        specs, dirs = [], []
+        specs = []
         for c in cases:
             path = os.path.join(folder, "missions", f"{c['id']}.pl")
             with open(path, "w", encoding="utf-8") as fh:
@@ -325,13 +325,12 @@ def run_envelope(spec: EnvelopeSpec, out: str = ENVELOPE_ROOT, workers: int | No
                  "overrides": list(spec.overrides)}
             if spec.tactical:
                 s["tactical"] = dict(spec.tactical)
-            specs.append(s)
-            dirs.append(os.path.join(folder, "runs", c["id"]))
+            specs.append(case(s, os.path.join(folder, "runs", c["id"]), engine=engine))
 
         def done(i, result, _n=len(cases), _name=name):
             if progress:
                 progress(f"{_name}: {i + 1}/{_n} {cases[i]['id']} {result['outcome']}")
-        results = run_many(specs, dirs, workers=workers, on_result=done, engine=engine)
+        results = run_many(specs, workers=workers, on_result=done)
         rows = []
         for c, r in zip(cases, results):
             m = case_metrics(r["run_dir"], r.get("summary"), c["pose"], scenario)
@@ -460,7 +459,7 @@ def main(argv=None) -> int:
                     help="TacticalParams field for every run (value in JSON)")
     ap.add_argument("--workers", type=int, default=None, help="parallel runs (default: one per core)")
     ap.add_argument("--engine", default=None, choices=("services", "inproc"),
-                    help="services or inproc (default: inproc, tools.runcase.BATCH_ENGINE)")
+                    help="services or inproc (default: inproc, run.batch.BATCH_ENGINE)")
     ap.add_argument("--station-s", type=float, default=20.0, help="station after reaching, s (default 20)")
     ap.add_argument("--out", default=ENVELOPE_ROOT, help="output folder (default runs/envelope)")
     args = ap.parse_args(argv)

@@ -33,8 +33,8 @@ phase visits that ended ``reached`` holding a pose; truth against command), ``PH
 Every case runs in lockstep in its own run folder
 ``<out>/cases/<name>/`` with its own OS-chosen endpoints, ``--workers`` at a
 time (default: one per core), each worker on its own CPU with its own fork
-server for the services (`tools.runcase.run_many`), on the in-process engine
-(``--engine``, default `tools.runcase.BATCH_ENGINE`); every case also runs on
+server for the services (`run.batch.run_many`), on the in-process engine
+(``--engine``, default `run.batch.BATCH_ENGINE`); every case also runs on
 the other engine in ``<out>/cases/<name>.<engine>/``, and a case whose
 ``telemetry.csv``, ``sonar.csv``, ``fixes.csv`` or ``events.jsonl`` differ
 between the two fails (``--no-compare-engines``: one engine only). The table (case, pass/fail, what failed, each
@@ -56,9 +56,9 @@ import sys
 import time
 import tomllib
 
-from tools.mission import ROOT
-from tools.mission import ENGINES
-from tools.runcase import BATCH_ENGINE, default_workers, run_many
+from run.batch import BATCH_ENGINE, case, default_workers, run_many
+from run.spec import ENGINES
+from run.supervisor import ROOT
 
 #: The suite's folder.
 CASES_DIR = os.path.join(ROOT, "tests", "regression")
@@ -138,6 +138,7 @@ def load_suite(cases_dir: str = CASES_DIR, fast_only: bool = False, names: list[
 
 
 def case_spec(c: dict) -> dict:
+    """The case's run, in the JSON form of a `run.spec.RunSpec`."""
     spec = {k: c[k] for k in ("mission", "scenario", "seed", "overrides") if k in c}
     for k in ("tactical", "execution", "paper", "mission_edits", "max_sim_time_s", "max_wall_time_s"):
         if c.get(k):
@@ -260,8 +261,8 @@ def run_suite(cases: list[dict], out_dir: str = OUT_DIR, workers: int | None = N
             print(f"  {v['status']:<5}  {cases[i]['name']}  [{eng}] "
                   f"({fmt((r.get('summary') or {}).get('wall_time_s'))} s wall)", flush=True)
 
-    results = run_many([case_spec(cases[i]) for i, _, _ in runs], [d for _, _, d in runs], workers=workers,
-                       figures=figures, on_result=progress, engine=[e for _, e, _ in runs])
+    results = run_many([case(case_spec(cases[i]), d, engine=e, figures=figures) for i, e, d in runs],
+                       workers=workers, on_result=progress)
     out = []
     for i, c in enumerate(cases):
         v = check_case(c, results[i])

@@ -7,7 +7,7 @@ Draws ``n`` poses from a seed over the envelope (centre of mass at least
 walls with the sonar head inside them too, any heading), writes for each a
 mission in the mission language (dive, sweep, one ``pose``, a 20 s
 ``station`` on the same pose, surface), runs them on a local pool
-(`tools.runcase.run_many`) and prints, per run and overall: the outcome,
+(`run.batch.run_many`) and prints, per run and overall: the outcome,
 the true error when the pose was reached, the largest true error during the
 station, wall and cylinder contacts seen in the telemetry (true pose; the
 head ``x_s`` ahead of the centre of mass) and the largest fix gap.
@@ -26,7 +26,8 @@ import os
 import random
 import sys
 
-from tools.runcase import run_many
+from run.batch import case, run_many
+from run.spec import ENGINE
 
 WALLS = (-3.04, 2.96, -3.0, 3.0)
 R_CYL = 0.25
@@ -129,9 +130,9 @@ def main(argv=None) -> int:
         while os.path.exists(os.path.join(root, f"{name}-{k}")):
             k += 1
         dirs.append(os.path.join(root, f"{name}-{k}"))
-        specs.append({"mission": mpath, "scenario": args.scenario, "seed": args.seed + i,
-                      "tactical": json.loads(args.tactical), "max_wall_time_s": 600.0})
-    results = run_many(specs, dirs, workers=args.workers)
+        specs.append(case({"mission": mpath, "scenario": args.scenario, "seed": args.seed + i,
+                           "tactical": json.loads(args.tactical), "max_wall_time_s": 600.0}, dirs[-1], engine=ENGINE))
+    results = run_many(specs, workers=args.workers)
     ok = 0
     comps, stats = [], []
     for (X, Y, psi), res, d in zip(poses, results, dirs):
