@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
+from sim.hull import fits as hull_fits, validate_outline
 from sim.params import PlantParams, SonarMount, load_vehicle_toml, mount_from_vehicle, plant_from_vehicle
 
 __all__ = [
@@ -43,6 +44,7 @@ __all__ = [
     "SonarParams",
     "SensorParams",
     "IntegratorParams",
+    "HullParams",
     "TABLE1_POSES",
     "SCENARIO_DIR",
     "load_scenario",
@@ -195,6 +197,16 @@ class IntegratorParams:
     substeps: int = _f(5, "RK4 sub-steps per tick (0.02 s at the 0.1 s tick)", "positive", "int")
 
 
+@dataclass(frozen=True)
+class HullParams:
+    """[hull]: the vehicle's outline, collided with the walls and the cylinder (sim/hull.py)."""
+
+    outline_m: tuple = _f((), "hull outline: a list of [x, y] vertices in the body frame (x forward, y to "
+                              "starboard), m, containing the centre of mass; the world keeps it inside the walls "
+                              "and outside the cylinder and reports its contacts as body hull (empty: no hull, "
+                              "only the centre of mass and the sonar head collide)", "outline", "outline")
+
+
 _SECTIONS: dict[str, type] = {
     "run": RunParams,
     "tank": TankParams,
@@ -205,6 +217,7 @@ _SECTIONS: dict[str, type] = {
     "sonar": SonarParams,
     "sensors": SensorParams,
     "integrator": IntegratorParams,
+    "hull": HullParams,
 }
 
 _UNIT_SUFFIXES = ("_rad_per_s", "_deg_per_s", "_m_per_s", "_N_m_per_V2", "_N_per_V2", "_kg_per_m", "_kg_m2",
@@ -227,6 +240,7 @@ class Scenario:
     sonar: SonarParams
     sensors: SensorParams
     integrator: IntegratorParams
+    hull: HullParams
     #: the canonical dotted keys the file or the overrides wrote (the rest took defaults)
     explicit: tuple = ()
 
@@ -246,7 +260,11 @@ class Scenario:
         """Plain JSON-able dict of the resolved scenario (for the run folder)."""
         out: dict[str, Any] = {"name": self.name, "source": self.source, "description": self.description}
         for sec in _SECTIONS:
+            if sec == "hull" and not self.hull.outline_m:
+                continue                    # no hull: the dict (and scenario.json) as before hulls existed
             out[sec] = dataclasses.asdict(getattr(self, sec))
+        if "hull" in out:
+            out["hull"]["outline_m"] = [list(p) for p in self.hull.outline_m]
         return out
 
 
@@ -317,6 +335,11 @@ def _canonical(key: str, value: Any, fields_by_key: dict[str, dataclasses.Field]
 def _check_value(key: str, f: dataclasses.Field, value: Any) -> Any:
     t = f.metadata.get("type", "float")
     check = f.metadata.get("check", "finite")
+    if t == "outline":
+        try:
+            return validate_outline(value)
+        except ValueError as exc:
+            raise ScenarioError(key, str(exc)) from None
     if t == "bool":
         if not isinstance(value, bool):
             raise ScenarioError(key, f"must be true or false, got {type(value).__name__} {value!r}")
@@ -397,6 +420,13 @@ def _cross_check(sc: Scenario) -> None:
             wall, _axis, why = prob
             raise ScenarioError(wall, f"Table 1 pose {i} (X={X}, Y={Y}, psi={psi}) does not fit: {why} "
                                       f"(sonar.x_s_m={sc.sonar.x_s_m}, sonar.y_s_m={sc.sonar.y_s_m})")
+    outline = sc.hull.outline_m
+    if outline:
+        for what, (X, Y, psi) in [("start pose", (st.X_m, st.Y_m, st.psi_rad))] + \
+                [(f"Table 1 pose {i}", p) for i, p in enumerate(TABLE1_POSES, start=1)]:
+            why = hull_fits(X, Y, psi, outline, t.bounds, r)
+            if why:
+                raise ScenarioError("hull.outline_m", f"{what} (X={X}, Y={Y}, psi={psi}) does not fit: {why}")
     so = sc.sonar
     n_steps = 2.0 * math.pi / so.min_step_rad
     if abs(n_steps - round(n_steps)) > 1e-6 or round(n_steps) < 2:

@@ -16,8 +16,9 @@ sub-step's ends (error of order h^2 |acceleration| / 8: micrometres).
 
 Contacts
 --------
-The hull is not collided: the vehicle is its centre of mass (CoM) and its
-sonar head (at ``h(psi) (x_s, y_s)``, eq 19).  After every RK4 sub-step both
+Unless the scenario gives a hull outline (below), the hull is not collided:
+the vehicle is its centre of mass (CoM) and its sonar head (at
+``h(psi) (x_s, y_s)``, eq 19).  After every RK4 sub-step both
 must be at least ``tank.wall_clearance_m`` = g inside every wall, i.e.
 ``X_min + g <= X, X + hx <= X_max - g`` (hx, hy the head offset in the nav
 frame) and likewise in Y.  A sub-step that ends beyond is corrected as an
@@ -34,7 +35,19 @@ radially (heading kept) so the point inside lies on the circle, the CoM's
 nav-frame velocity towards the centre is zeroed, and so is a yaw rate that
 swings a touching head further in.
 
-Every onset of a contact of a body (``com`` or ``head``) with an obstacle
+A hull outline (``hull.outline_m``, a polygon in the body frame; sim/hull.py)
+is a third body, checked after the CoM and the head: its vertices must stay
+inside the walls themselves (the outline is the skin: no clearance), and its
+boundary outside the cylinder.  A sub-step that ends with the outline beyond
+a wall translates the pose back by the deepest vertex's depth; one that ends
+with the outline in the cylinder translates it along the normal through the
+nearest boundary point (a vertex, or the foot of the perpendicular on an
+edge) until that point is on the circle.  Velocities are zeroed as for the
+head (the CoM's component into the obstacle, a yaw rate swinging the
+touching point further in).  Without an outline none of this runs and a run
+is bit-for-bit what it was before hulls existed.
+
+Every onset of a contact of a body (``com``, ``head`` or ``hull``) with an obstacle
 (``north_wall``, ``south_wall``, ``east_wall``, ``west_wall``, ``cylinder``) -
 a sub-step that needed a correction for that pair after one that did not - is
 recorded as a :class:`Contact`: the time of the sub-step's end (s), the body,
@@ -44,11 +57,14 @@ the correction (m/s) and the impulse the bumper gave, the magnitude of
 ``World.contacts`` counts onsets of being in contact at all (a corrected
 sub-step after an uncorrected one), ``World.contact_log`` lists every
 recorded onset and :meth:`World.take_contacts` hands the new ones over once;
-``World.in_contact`` says whether the last sub-step was corrected.  Cost: four
+``World.in_contact`` says whether the last sub-step was corrected.  A ``hull``
+contact also carries the touching feature (``"vertex i"`` or ``"edge i-j"``,
+indices into the outline) and the point in the body frame.  Cost: four
 comparisons and a squared distance per sub-step while the CoM is farther than
 ``hypot(x_s, y_s) + g`` from every wall and than ``r_cyl + hypot(x_s, y_s)``
 from the cylinder's centre, so a run that stays clear of them is bit-for-bit
-the unconstrained integration.
+the unconstrained integration (with a hull, the outline's largest vertex
+distance takes the place of ``hypot(x_s, y_s)`` when it is larger).
 
 Times
 -----
@@ -73,6 +89,7 @@ import numpy as np
 
 from sim.current import CurrentModel
 from sim.dynamics import plant_constants, rk4_plant_step
+from sim.hull import cylinder_hit, outline_radius, wall_hits
 from sim.scenario import Scenario
 from sim.sensors import Sensors, wrap_pi
 from sim.sonar import SonarHead, SonarNoise, beam_range, ray_offsets
@@ -83,7 +100,7 @@ __all__ = ["World", "WorldEnded", "Contact", "OBSTACLES", "BODIES", "decimals_of
 #: Time tolerance when comparing ping times with sub-step ends, s.
 _T_EPS = 1e-9
 #: What can touch (module docstring, "Contacts").
-BODIES = ("com", "head")
+BODIES = ("com", "head", "hull")
 #: What can be touched.
 OBSTACLES = ("north_wall", "south_wall", "east_wall", "west_wall", "cylinder")
 #: Most decimals a reported time is rounded to (a period with no short decimal form).
@@ -102,15 +119,22 @@ def decimals_of(period_s: float) -> int:
 
 
 class Contact(tuple):
-    """One contact onset: (t_s, body, obstacle, speed_m_per_s, impulse_N_s, X_m, Y_m).
+    """One contact onset: (t_s, body, obstacle, speed_m_per_s, impulse_N_s, X_m, Y_m[, feature, x_b_m, y_b_m]).
 
-    ``X_m, Y_m``: the centre of mass after the correction (nav frame).
+    ``X_m, Y_m``: the centre of mass after the correction (nav frame).  A
+    ``hull`` contact has three more entries: the touching ``feature`` of the
+    outline (``"vertex i"`` or ``"edge i-j"``) and the touching point
+    ``(x_b_m, y_b_m)`` in the body frame (m); ``com`` and ``head`` contacts
+    have seven entries and these read None.
     """
 
     __slots__ = ()
 
-    def __new__(cls, t_s, body, obstacle, speed_m_per_s, impulse_N_s, X_m, Y_m):
-        return tuple.__new__(cls, (t_s, body, obstacle, speed_m_per_s, impulse_N_s, X_m, Y_m))
+    def __new__(cls, t_s, body, obstacle, speed_m_per_s, impulse_N_s, X_m, Y_m, feature=None, x_b_m=None,
+                y_b_m=None):
+        if feature is None:
+            return tuple.__new__(cls, (t_s, body, obstacle, speed_m_per_s, impulse_N_s, X_m, Y_m))
+        return tuple.__new__(cls, (t_s, body, obstacle, speed_m_per_s, impulse_N_s, X_m, Y_m, feature, x_b_m, y_b_m))
 
     t_s = property(lambda self: self[0])
     body = property(lambda self: self[1])
@@ -119,10 +143,16 @@ class Contact(tuple):
     impulse_N_s = property(lambda self: self[4])
     X_m = property(lambda self: self[5])
     Y_m = property(lambda self: self[6])
+    feature = property(lambda self: self[7] if len(self) > 7 else None)
+    x_b_m = property(lambda self: self[8] if len(self) > 7 else None)
+    y_b_m = property(lambda self: self[9] if len(self) > 7 else None)
 
     def as_dict(self) -> dict:
-        return {"t": self[0], "body": self[1], "obstacle": self[2], "speed_m_per_s": self[3],
-                "impulse_N_s": self[4], "X": self[5], "Y": self[6]}
+        d = {"t": self[0], "body": self[1], "obstacle": self[2], "speed_m_per_s": self[3],
+             "impulse_N_s": self[4], "X": self[5], "Y": self[6]}
+        if len(self) > 7:
+            d.update({"feature": self[7], "x_b_m": self[8], "y_b_m": self[9]})
+        return d
 
 
 class WorldEnded(RuntimeError):
@@ -175,6 +205,13 @@ class World:
         self._contact_new = 0                       # contact_log[_contact_new:] not taken yet
         self._r_cyl = sc.tank.cylinder_radius_m
         self._cyl_near2 = (sc.tank.cylinder_radius_m + rh) ** 2   # CoM farther: no cylinder contact
+        self._hull = sc.hull.outline_m                # () : no hull
+        if self._hull:
+            self._hull_box = (x0, x1, y0, y1)         # the outline may reach the walls themselves
+            rH = outline_radius(self._hull)
+            f0, f1, f2, f3 = self._free
+            self._free = (max(f0, x0 + rH), min(f1, x1 - rH), max(f2, y0 + rH), min(f3, y1 - rH))
+            self._cyl_near2 = max(self._cyl_near2, (sc.tank.cylinder_radius_m + rH) ** 2)
         self._Mx = sc.plant.M_x_kg
         self._My = sc.plant.M_y_kg
         self._t_dec = decimals_of(self.dt_s)
@@ -395,11 +432,14 @@ class World:
         """
         y, walls = self._wall_contact(y1)
         y, cyl = self._cylinder_contact(y)
+        if self._hull:
+            y, hull = self._hull_contact(y)
+            cyl = cyl + hull
         if not walls and not cyl:
             return y, frozenset()
         pairs = {}
-        for body, obstacle, speed in walls + cyl:
-            pairs.setdefault((body, obstacle), speed)
+        for hit in walls + cyl:
+            pairs.setdefault((hit[0], hit[1]), hit[2:])
         touching = frozenset(pairs)
         new = [p for p in pairs if p not in self._touching]
         if new:
@@ -408,8 +448,68 @@ class World:
             impulse = math.hypot(self._Mx * du, self._My * dv)
             t = round(sub_k * self._h, self._h_dec)
             for body, obstacle in sorted(new):
-                self.contact_log.append(Contact(t, body, obstacle, pairs[(body, obstacle)], impulse, y[3], y[4]))
+                speed, *where = pairs[(body, obstacle)]     # where: (feature, x_b, y_b) for the hull
+                self.contact_log.append(Contact(t, body, obstacle, speed, impulse, y[3], y[4], *where))
         return y, touching
+
+    def _hull_contact(self, y: tuple) -> tuple[tuple, list]:
+        """Keep the hull outline inside the walls and outside the cylinder (inelastic bumper).
+
+        Returns (state, [('hull', obstacle, speed into it before the correction (m/s), feature, x_b, y_b)]).
+        """
+        u, v, r, X, Y, psi = y[:6]
+        c, s = math.cos(psi), math.sin(psi)
+        Xd = c * u - s * v                          # CoM velocity, nav frame
+        Yd = s * u + c * v
+        hits = []
+        for obstacle, depth, i, (ox, oy) in wall_hits(X, Y, psi, self._hull, self._hull_box):
+            bx, by = self._hull[i]
+            # the vertex's velocity (nav): the CoM's plus yaw's, d(ox)/dt = -r oy, d(oy)/dt = r ox
+            if obstacle == "west_wall":
+                hits.append(("hull", obstacle, max(0.0, -(Xd - r * oy)), f"vertex {i}", bx, by))
+                X += depth
+                Xd = max(Xd, 0.0)
+                if -r * oy < 0.0:                   # yaw swings the vertex further in
+                    r = 0.0
+            elif obstacle == "east_wall":
+                hits.append(("hull", obstacle, max(0.0, Xd - r * oy), f"vertex {i}", bx, by))
+                X -= depth
+                Xd = min(Xd, 0.0)
+                if -r * oy > 0.0:
+                    r = 0.0
+            elif obstacle == "south_wall":
+                hits.append(("hull", obstacle, max(0.0, -(Yd + r * ox)), f"vertex {i}", bx, by))
+                Y += depth
+                Yd = max(Yd, 0.0)
+                if r * ox < 0.0:
+                    r = 0.0
+            else:
+                hits.append(("hull", obstacle, max(0.0, Yd + r * ox), f"vertex {i}", bx, by))
+                Y -= depth
+                Yd = min(Yd, 0.0)
+                if r * ox > 0.0:
+                    r = 0.0
+        hit = cylinder_hit(X, Y, psi, self._hull, self._r_cyl)
+        if hit is not None:
+            push, (nx, ny), feature, (bx, by), (ox, oy) = hit
+            pvx = Xd - r * oy                       # the touching point's velocity, nav frame
+            pvy = Yd + r * ox
+            hits.append(("hull", "cylinder", max(0.0, -(pvx * nx + pvy * ny)), feature, bx, by))
+            X += push * nx                          # onto the circle, heading kept
+            Y += push * ny
+            vn = Xd * nx + Yd * ny
+            if vn < 0.0:                            # CoM moving towards the cylinder: stopped
+                Xd -= vn * nx
+                Yd -= vn * ny
+            if (-r * oy * nx + r * ox * ny) < 0.0:  # yaw swings the point in
+                r = 0.0
+        if not hits:
+            return y, []
+        out = list(y)
+        out[0] = c * Xd + s * Yd                    # back to body rates, h(psi)^T
+        out[1] = -s * Xd + c * Yd
+        out[2], out[3], out[4] = r, X, Y
+        return tuple(out), hits
 
     def _wall_contact(self, y: tuple) -> tuple[tuple, list]:
         """Project the state back inside the walls (inelastic bumper).
