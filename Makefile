@@ -12,6 +12,9 @@ PLANT   := sim/_plant.so
 # The schema's compiled fast check (bridge/_schemacheck.c; bridge.schema checks
 # field by field in Python without it, with the same results).
 SCHEMACHECK := bridge/_schemacheck.so
+# The world's log lines in one call (sim/_csvrow.cc, C++17 for std::to_chars;
+# sim/csvrow.py writes the same text in Python without it).
+CSVROW  := sim/_csvrow.so
 PYINC    = $$($(PY) -c 'import sysconfig; print(sysconfig.get_paths()["include"])')
 
 MISSION  ?= five_pose
@@ -48,7 +51,7 @@ export PHOENIX_ROOT := $(CURDIR)
 
 .PHONY: setup lib test test-fast test-prolog test-python test-python-fast mission console bench regress campaign envelope clean replay
 
-setup: $(STAMP) $(LIB) $(PLANT) $(SCHEMACHECK)
+setup: $(STAMP) $(LIB) $(PLANT) $(SCHEMACHECK) $(CSVROW)
 
 $(STAMP): tools/setup.sh requirements.txt
 	bash tools/setup.sh
@@ -67,7 +70,10 @@ $(PLANT): sim/_plant.c $(STAMP)
 $(SCHEMACHECK): bridge/_schemacheck.c $(STAMP)
 	cc -O2 -g -Wall -Wextra -fPIC -shared -o $@ bridge/_schemacheck.c -I"$(PYINC)"
 
-lib: $(LIB) $(PLANT) $(SCHEMACHECK)
+$(CSVROW): sim/_csvrow.cc $(STAMP)
+	c++ -O2 -g -Wall -Wextra -std=c++17 -fPIC -shared -o $@ sim/_csvrow.cc -I"$(PYINC)"
+
+lib: $(LIB) $(PLANT) $(SCHEMACHECK) $(CSVROW)
 
 # Everything: the plunit suites and every Python test (pyproject.toml
 # configures pytest: markers, per-test timeout).
@@ -115,4 +121,4 @@ envelope: setup
 	  $(if $(WORKERS),--workers $(WORKERS)) $(if $(ENGINE),--engine $(ENGINE))
 
 clean:
-	rm -rf bridge/lib $(PLANT) $(SCHEMACHECK) runs .pytest_cache
+	rm -rf bridge/lib $(PLANT) $(SCHEMACHECK) $(CSVROW) runs .pytest_cache

@@ -28,6 +28,7 @@ import argparse
 import math
 import os
 import time
+from operator import itemgetter
 
 from bridge import wire
 from bridge.client import BridgeAborted, BridgeRefused, BridgeTimeout, Client
@@ -35,6 +36,7 @@ from bridge.runlog import CsvLog
 from bridge.service import DEFAULT_BIND, Service
 
 from . import dynamics
+from .csvrow import LineLog, csv_line, csv_lines
 from .scenario import load_scenario
 from .world import World, WorldEnded
 
@@ -49,6 +51,12 @@ TELEMETRY_COLUMNS = [
 ]
 SONAR_COLUMNS = ["t", "bearing", "range", "valid"]
 CONTACT_COLUMNS = ["t", "body", "obstacle", "speed_m_per_s", "impulse_N_s", "X", "Y"]
+#: A telemetry row: t_k, the execution level's phase, the truth at t_k
+#: (`World.truth`), then the execution level's report (its ``actuators`` reply).
+_TRUTH_COLUMNS = ("X", "Y", "psi", "u", "v", "r", "depth")
+assert TELEMETRY_COLUMNS[:2] == ["t", "phase"] and tuple(TELEMETRY_COLUMNS[2:9]) == _TRUTH_COLUMNS
+_truth_cells = itemgetter(*_TRUTH_COLUMNS)
+_report_cells = itemgetter(*TELEMETRY_COLUMNS[9:])
 
 #: Default time to wait for a level's answer to one tick before declaring it dead, s.
 PEER_TIMEOUT_S = 5.0
@@ -82,8 +90,10 @@ class SimService:
         self.wall_last = 0.0
         #: pings dropped because the gyro heading at their time was not finite
         self.dropped_pings = 0
-        self.telemetry = CsvLog(os.path.join(run_dir, "telemetry.csv"), TELEMETRY_COLUMNS)
-        self.sonar_log = CsvLog(os.path.join(run_dir, "sonar.csv"), SONAR_COLUMNS)
+        # the per-tick logs take lines made in one call (sim/csvrow.py: the same
+        # text as CsvLog), flushed once per tick, after the tick's last line
+        self.telemetry = LineLog(os.path.join(run_dir, "telemetry.csv"), TELEMETRY_COLUMNS)
+        self.sonar_log = LineLog(os.path.join(run_dir, "sonar.csv"), SONAR_COLUMNS)
         self.contact_log = CsvLog(os.path.join(run_dir, "contacts.csv"), CONTACT_COLUMNS)
         s = self.svc
         s.on("peers", self.on_peers)
@@ -155,14 +165,13 @@ class SimService:
         if self.wall_first is None:
             self.wall_first = c3
         w.set_head(head["mode"], head["center"], head["width"], head["step"])
-        truth = w.truth()
-        row = dict(act)
-        row.update({k: truth[k] for k in ("X", "Y", "psi", "u", "v", "r", "depth")})
-        row["t"] = t
-        self.telemetry.write(row)
+        cells = (t, act["phase"], *_truth_cells(w.truth()), *_report_cells(act))
+        self.telemetry.write(csv_line(cells))
         self.pings = w.step((act["v_ls"], act["v_rs"], act["v_blr"], act["v_slr"], act["v_vert"]))
-        for p in self.pings:
-            self.sonar_log.write({"t": p[0], "bearing": p[1], "range": p[2], "valid": 1 if p[2] > 0 else 0})
+        if self.pings:
+            self.sonar_log.write(csv_lines([(p[0], p[1], p[2], 1 if p[2] > 0 else 0) for p in self.pings]))
+            self.sonar_log.flush()
+        self.telemetry.flush()
         if w.contact_log:               # rare: the world touched a wall or the cylinder
             for c in w.take_contacts():
                 self.contact_log.write(c.as_dict())
@@ -170,7 +179,7 @@ class SimService:
                     "contact", t=c.t_s, body=c.body, obstacle=c.obstacle, speed=c.speed_m_per_s,
                     impulse=c.impulse_N_s, X=c.X_m, Y=c.Y_m), serve=self.svc)
         if self.view is not None:
-            self.view.tick(self.tick, row, head, self.pings)
+            self.view.tick(self.tick, dict(zip(TELEMETRY_COLUMNS, cells)), head, self.pings)
         c4 = time.perf_counter()
         self.wall_last = c4
         cost = self.cost_s

@@ -1,0 +1,113 @@
+"""sim/csvrow.py and its compiled formatter (sim/_csvrow.cc) against the logs' own rules.
+
+The world's telemetry and sonar lines must be the bytes `bridge.runlog.CsvLog`
+writes (`bridge.runlog.fmt` per cell, ``repr`` for floats): checked here
+against ``repr`` on random doubles of every magnitude, and against
+`CsvLog`'s file for rows with every kind of cell.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import random
+import struct
+
+import pytest
+
+from bridge.runlog import CsvLog, fmt
+from sim import csvrow
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+BUILT = os.path.exists(os.path.join(ROOT, "sim", "_csvrow.so"))
+
+EDGES = [0.0, -0.0, 1.0, -1.0, 0.1, 0.5, 1e16, 1e15, 9.999999999999998e15, 1.0000000000000002e16,
+         1e-4, 1e-5, 0.00011, 9.99999e-5, 5e-324, -5e-324, 2.2250738585072014e-308,
+         1.7976931348623157e308, -1.7976931348623157e308, 1e22, 1e23, 1e100, 1e-100, 123456789.0,
+         100.00001100666667, -3.1202292762389124e-05, 0.30000000000000004, 2.0 ** 53, 2.0 ** 53 + 2,
+         math.pi, -math.e, math.inf, -math.inf, math.nan, -math.nan]
+
+
+class Sub(float):
+    def __repr__(self):
+        return "sub!"
+
+
+class Weird:
+    def __str__(self):
+        return 'a,"b"'
+
+
+ROWS = [
+    [0.0, "", -2.0, 1e-05, 0.0001, "hold", "", True, False, 0, -17, 10 ** 20],
+    [49.9, "pose2", 2.129226962812067, -1.3290963427009879, "a,b", 'q"x', "line\nbreak", "cr\r", None],
+    [Sub(1.5), Weird(), "ünïcode", math.inf, -math.inf, math.nan, 3, 1],
+    [],
+]
+
+
+def _random_doubles(n: int, seed: int):
+    rnd = random.Random(seed)
+    for _ in range(n):
+        yield struct.unpack("<d", struct.pack("<Q", rnd.getrandbits(64)))[0]     # every bit pattern
+        yield rnd.uniform(-10.0, 10.0) * 10.0 ** rnd.randint(-9, 18)            # the logs' magnitudes
+        yield round(rnd.uniform(-5.0, 5.0), rnd.randint(0, 6))                  # short decimals
+
+
+@pytest.mark.skipif(not BUILT, reason="sim/_csvrow.so not built (make setup builds it)")
+def test_the_compiled_formatter_is_used_and_writes_floats_as_repr():
+    from sim._csvrow import float_repr
+    assert csvrow.COMPILED and csvrow.csv_line is not csvrow.csv_line_python
+    for x in EDGES:
+        assert float_repr(x) == repr(x), x
+    bad = [x for x in _random_doubles(150_000, seed=17) if float_repr(x) != repr(x)]
+    assert not bad, [(repr(x), float_repr(x)) for x in bad[:5]]
+
+
+@pytest.mark.parametrize("impl", ["compiled", "python"])
+def test_lines_are_the_bytes_of_csvlog(tmp_path, impl):
+    if impl == "compiled" and not BUILT:
+        pytest.skip("sim/_csvrow.so not built")
+    line = csvrow.csv_line if impl == "compiled" else csvrow.csv_line_python
+    lines = csvrow.csv_lines if impl == "compiled" else csvrow.csv_lines_python
+    rnd = random.Random(5)
+    rows = ROWS + [[rnd.choice([x, fmt(x)]) for x in EDGES] for _ in range(20)]
+    rows += [list(_random_doubles(12, seed=k)) for k in range(50)]
+    for row in rows:
+        assert line(row) == ",".join(fmt(v) for v in row) + "\n"
+        assert line(tuple(row)) == line(row)
+    # against the file CsvLog writes for the same rows; finite floats only: CsvLog's
+    # orjson path writes a non-finite float as ``null`` where its fmt (and repr)
+    # write ``inf``/``nan`` (no world log row holds one: the values are checked
+    # finite on the way)
+    rows = [[v for v in r if not (type(v) is float and not math.isfinite(v))] for r in rows]
+    width = max(len(r) for r in rows)
+    cols = [f"c{i}" for i in range(width)]
+    full = [r + [""] * (width - len(r)) for r in rows]
+    ref = CsvLog(str(tmp_path / "ref.csv"), cols)
+    for r in full:
+        ref.write(dict(zip(cols, r)))
+    ref.close()
+    mine = csvrow.LineLog(str(tmp_path / "mine.csv"), cols)
+    mine.write(lines(full[:7]))
+    for r in full[7:]:
+        mine.write(line(r))
+    mine.flush()
+    mine.close()
+    mine.close()                                   # idempotent
+    assert (tmp_path / "mine.csv").read_bytes() == (tmp_path / "ref.csv").read_bytes()
+    assert lines([]) == ""
+
+
+@pytest.mark.skipif(not BUILT, reason="sim/_csvrow.so not built")
+def test_bad_rows_raise():
+    with pytest.raises(TypeError):
+        csvrow.csv_line(3.0)
+    with pytest.raises(TypeError):
+        csvrow.csv_lines([1.0])
+
+    class Broken:
+        def __str__(self):
+            raise RuntimeError("no text")
+    with pytest.raises(RuntimeError, match="no text"):
+        csvrow.csv_line([1.0, Broken()])
