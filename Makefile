@@ -42,6 +42,8 @@ ADDRESS  ?=
 N        ?= 200
 ENV_SEED ?= 2026
 SCENARIOS ?= paper_tank noisy_sonar
+# make bench BENCH="bridge levels ticks five_pose": only those parts (default: all)
+BENCH    ?=
 # VIEW=1: serve the live web view of make mission / make console (view/README.md)
 VIEW     ?=
 RUN      ?= runs/latest
@@ -107,7 +109,7 @@ replay: setup
 	$(PY) -m view.server replay $(RUN)
 
 bench: setup
-	$(PY) -m tools.bench
+	$(PY) -m tools.bench $(BENCH)
 
 regress: setup
 	$(PY) -m tools.regress $(if $(WORKERS),--workers $(WORKERS)) $(if $(ENGINE),--engine $(ENGINE)) $(foreach m,$(PATHS),--paths $(m))

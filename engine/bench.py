@@ -12,23 +12,78 @@ segmentation, fixes and the navs at the tactical level's period all run.
 
 ``make bench`` reports it as ``tick_us_inproc_alone``; ``python -m
 engine.bench`` prints it, ``--profile`` prints where the time goes
-(cProfile on the thread's CPU clock).
+(cProfile on the thread's CPU clock), ``--split`` how much of each tick the
+levels' own calls take (`levels_timed`).
+
+`levels_timed` times the levels' own calls (`LEVEL_CALLS`: the world's
+sensors, truth, head and step, the execution level's ``on_sensors`` and
+``on_nav``, the tactical navigator's ``on_sonar`` and ``on_estimate``) inside
+whatever runs meanwhile: ``make bench`` uses it on a whole five_pose run of
+the engine to split each tick into the levels' compute and the rest (the
+services' wrappers, the bridge, the logs), measured on the same ticks
+(``compute_in_tick_us``, docs/PERFORMANCE.md section 12).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import statistics
 import tempfile
 import time
 
 from bridge.service import Pending
 
-__all__ = ["bench_tick", "make_engine"]
+__all__ = ["LEVEL_CALLS", "bench_tick", "levels_timed", "make_engine"]
 
 #: The directive the benchmark holds: pose 1 of Table 1 at the mission depth.
 HOLD = {"action": "hold", "X_com": 2.13, "Y_com": -2.13, "psi_com": 0.0, "depth_com": 0.4,
         "wake_at": -1.0, "phase": "bench"}
+
+
+def _level_calls() -> dict:
+    from execution.level import ExecutionLevel
+    from sim.world import World
+    from tactical.navigator import TacticalNavigator
+    return {"world": (World, ("sensors", "truth", "set_head", "step")),
+            "execution": (ExecutionLevel, ("on_sensors", "on_nav")),
+            "tactical": (TacticalNavigator, ("on_sonar", "on_estimate"))}
+
+
+#: The levels' own per-tick calls, by level: (class, method names). None of
+#: them calls another of them (so no time is counted twice).
+LEVEL_CALLS = _level_calls()
+
+
+@contextlib.contextmanager
+def levels_timed():
+    """Within the block, every call of `LEVEL_CALLS` adds its wall time to a
+    dict ``{level: seconds}``, yielded (the caller reads and clears it, e.g.
+    once per tick). Each timed call costs about two `time.perf_counter` calls
+    more; the classes are restored on exit."""
+    acc = {level: 0.0 for level in LEVEL_CALLS}
+    perf = time.perf_counter
+    saved = []
+
+    def timed(level, fn):
+        def call(*args, **kwargs):
+            t0 = perf()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                acc[level] += perf() - t0
+        return call
+
+    try:
+        for level, (cls, names) in LEVEL_CALLS.items():
+            for name in names:
+                fn = cls.__dict__[name]
+                saved.append((cls, name, fn))
+                setattr(cls, name, timed(level, fn))
+        yield acc
+    finally:
+        for cls, name, fn in saved:
+            setattr(cls, name, fn)
 
 
 class _Acknowledger:
@@ -90,11 +145,48 @@ def bench_tick(n_ticks: int = 3000, warmup: int = 300) -> float:
     return 1e6 * statistics.median(per)
 
 
+def split_ticks(n_ticks: int = 3000, warmup: int = 300) -> dict:
+    """`bench_tick`'s hot loop with `levels_timed`: medians over single ticks of
+    the whole tick (``tick_us``), of the levels' calls in it (``compute_us``,
+    and per level) and of the rest (``rest_us``), microseconds."""
+    if n_ticks < 1:
+        raise ValueError(f"n_ticks must be >= 1, got {n_ticks}")
+    with tempfile.TemporaryDirectory(prefix="engine-bench-") as d:
+        eng, _ack = make_engine(d)
+        try:
+            step, poll, perf = eng.sim.step, eng.sim.svc.poll, time.perf_counter
+            for _ in range(warmup):
+                poll(0)
+                step()
+            rows = []
+            with levels_timed() as acc:
+                for _ in range(n_ticks):
+                    for k in acc:
+                        acc[k] = 0.0
+                    t0 = perf()
+                    poll(0)
+                    step()
+                    rows.append((perf() - t0, *acc.values()))
+        finally:
+            eng.close()
+    med = lambda xs: 1e6 * statistics.median(xs)
+    out = {"tick_us": med([r[0] for r in rows]), "compute_us": med([sum(r[1:]) for r in rows]),
+           "rest_us": med([r[0] - sum(r[1:]) for r in rows])}
+    for i, level in enumerate(LEVEL_CALLS):
+        out[f"{level}_us"] = med([r[1 + i] for r in rows])
+    return out
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--ticks", type=int, default=3000)
     ap.add_argument("--profile", action="store_true", help="cProfile of the ticks (thread CPU time)")
+    ap.add_argument("--split", action="store_true",
+                    help="per tick: the levels' own calls against the whole tick (medians)")
     args = ap.parse_args(argv)
+    if args.split:
+        print(" ".join(f"{k} {v:.1f}" for k, v in split_ticks(args.ticks).items()))
+        return
     if not args.profile:
         print(f"tick_us_inproc_alone {bench_tick(args.ticks):.1f}")
         return

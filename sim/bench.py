@@ -23,7 +23,10 @@ class BenchParams:
 
     scenario: str = "paper_tank"      #: scenario benchmarked (lag on, one ping per tick)
     seed: int = 1                      #: world seed
-    batch_ticks: int = 100             #: ticks timed together; the median over batches is reported
+    #: ticks timed together, the median over batches reported; 1 (each tick
+    #: alone): a batch's mean counts the time the process was preempted, which
+    #: on a busy machine is most of it (docs/PERFORMANCE.md section 12)
+    batch_ticks: int = 1
     head_step_rad: float = math.radians(1.8)  #: continuous sweep step, rad
 
 
@@ -45,7 +48,8 @@ def bench_tick(n_ticks: int = 3000, params: BenchParams = BenchParams()) -> floa
     Returns
     -------
     float
-        Median over batches of ``params.batch_ticks`` ticks, microseconds per tick.
+        Median over batches of ``params.batch_ticks`` ticks (single ticks by
+        default), microseconds per tick.
     """
     if n_ticks < 1:
         raise ValueError(f"n_ticks must be >= 1, got {n_ticks}")

@@ -39,6 +39,14 @@ Writes ``runs/bench/bench.json`` and prints a table. Keys:
   ``tick_ratio_inproc_alone_compute`` its ratio to them (hot loop against hot
   loops); ``tick_rtts_services`` = ``(tick_us_services -
   compute_us_per_tick) / bridge_rtt_us_python_python``, goal <= 2.5 round trips.
+  ``compute_in_tick_us_inproc``: the levels' own calls (`engine.bench.LEVEL_CALLS`)
+  timed inside the ticks of one more in-process five_pose run per pair
+  (median per tick), ``rest_in_tick_us_inproc`` the rest of the same ticks
+  (the services' wrappers, the bridge, the logs), ``tick_us_inproc_split``
+  those ticks' median and ``tick_ratio_inproc_in_tick_compute`` its ratio to
+  the compute in them: the engine's overhead measured on the very ticks,
+  where ``tick_ratio_inproc_compute`` compares with hot loops of other work
+  (docs/PERFORMANCE.md section 12).
 - ``campaign_missions_per_min``: a campaign of `BENCH_CAMPAIGN_RUNS` five_pose
   missions (paper_tank, seeds 1..N) through ``tools.campaign`` on the local
   process pool, finished missions per wall minute (pool and fork-server
@@ -196,11 +204,14 @@ def bench_five_pose(results: dict) -> None:
     results["loop_tick_us_inproc"] = dt_us / results["five_pose_rtf_inproc"]
 
 
-def _tick_run(engine: str, cpus: set[int], run_dir: str) -> list[float]:
+def _tick_run(engine: str, cpus: set[int], run_dir: str, split: dict | None = None) -> list[float]:
     """One five_pose run with the world in this process; the wall time of every
     tick (`SimService.step`), s. ``services``: the tactical and execution
     levels are services forked from a fork server, every process on ``cpus``;
-    ``inproc``: they are in this process (`engine.inproc.Engine`)."""
+    ``inproc``: they are in this process (`engine.inproc.Engine`).
+
+    ``split``: the accumulator of `engine.bench.levels_timed` (inproc); then
+    each sample is (tick wall s, the levels' own calls in it s)."""
     from bridge.client import Client
     from bridge.launcher import Launcher, fork_server
     from engine.inproc import Engine
@@ -236,9 +247,13 @@ def _tick_run(engine: str, cpus: set[int], run_dir: str) -> list[float]:
             step, perf = ss.step, time.perf_counter
 
             def timed():
+                if split is not None:
+                    for k in split:
+                        split[k] = 0.0
                 t0 = perf()
                 step()
-                samples.append(perf() - t0)
+                dt = perf() - t0
+                samples.append(dt if split is None else (dt, sum(split.values())))
                 if ss.ended:
                     ss.svc.stopping = True     # out of SimService.run
             ss.step = timed
@@ -263,9 +278,10 @@ def bench_ticks(results: dict) -> None:
     from execution.bench import bench_tick as exec_tick
     from sim.bench import bench_tick as sim_tick
     from tactical.bench import bench_ping
-    from engine.bench import bench_tick as engine_tick
+    from engine.bench import bench_tick as engine_tick, levels_timed
     meds: dict = {"services": [], "inproc": []}
     computes, alone = [], []
+    split_ticks, split_computes, split_rests = [], [], []
     for i in range(TICK_RUNS):
         # the levels' own compute again just before each pair of runs, so the
         # ratios compare figures of the same minutes; the engine's whole tick in
@@ -277,6 +293,12 @@ def bench_ticks(results: dict) -> None:
             with place("auto") as p:
                 s = _tick_run(engine, p.cpus, os.path.join(root, f"{engine}-{i}"))
             meds[engine].append(1e6 * statistics.median(s))
+        # the in-process engine again, its levels' own calls timed in every tick
+        with place("auto") as p, levels_timed() as acc:
+            s = _tick_run("inproc", p.cpus, os.path.join(root, f"inproc-split-{i}"), split=acc)
+        split_ticks.append(1e6 * statistics.median(w for w, _c in s))
+        split_computes.append(1e6 * statistics.median(c for _w, c in s))
+        split_rests.append(1e6 * statistics.median(w - c for w, c in s))
     results["tick_us_services"] = statistics.median(meds["services"])
     results["tick_us_inproc"] = statistics.median(meds["inproc"])
     compute = statistics.median(computes)
@@ -289,6 +311,11 @@ def bench_ticks(results: dict) -> None:
         results["tick_rtts_services"] = ((results["tick_us_services"] - compute)
                                          / results["bridge_rtt_us_python_python"])
     results["tick_ratio_services_inproc"] = results["tick_us_services"] / results["tick_us_inproc"]
+    results["tick_us_inproc_split"] = statistics.median(split_ticks)
+    results["compute_in_tick_us_inproc"] = statistics.median(split_computes)
+    results["rest_in_tick_us_inproc"] = statistics.median(split_rests)
+    results["tick_ratio_inproc_in_tick_compute"] = (results["tick_us_inproc_split"]
+                                                    / results["compute_in_tick_us_inproc"])
 
 
 def bench_campaign(results: dict) -> None:
@@ -375,13 +402,29 @@ GOALS = {
 STRETCH = {"five_pose_rtf_ratio_inproc_services": (">=", 10.0)}
 
 
-def main() -> int:
+#: The benchmarks of `main`, in the order they run.
+PARTS = ("bridge", "levels", "ticks", "five_pose", "campaign", "envelope")
+
+
+def main(argv=None) -> int:
+    """Run every benchmark, or the parts named (``python -m tools.bench ticks
+    five_pose``, ``make bench BENCH="bridge levels ticks five_pose"``)."""
+    parts = list(sys.argv[1:] if argv is None else argv) or list(PARTS)
+    unknown = [p for p in parts if p not in PARTS]
+    if unknown:
+        print(f"tools.bench: unknown part(s) {', '.join(unknown)}; parts: {', '.join(PARTS)}", file=sys.stderr)
+        return 2
     os.makedirs(BENCH_DIR, exist_ok=True)
     results: dict = {"machine_cpus": os.cpu_count()}
     errors = {}
     results["date"] = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+    results["load_average"] = " ".join(f"{x:.2f}" for x in os.getloadavg())
+    if len(parts) < len(PARTS):
+        results["parts"] = ",".join(parts)
     for name, fn in (("bridge", bench_bridge), ("levels", bench_levels), ("ticks", bench_ticks),
                      ("five_pose", bench_five_pose), ("campaign", bench_campaign), ("envelope", bench_envelope)):
+        if name not in parts:
+            continue
         try:
             fn(results)
         except Exception as exc:  # noqa: BLE001 - report every benchmark that ran

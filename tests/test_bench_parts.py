@@ -1,0 +1,60 @@
+"""The benchmarks' machinery (no speed is asserted: speed is for ``make bench``).
+
+`engine.bench.levels_timed` must time the levels' calls without changing
+what they do, put every class back afterwards, and count each call once;
+``tools.bench`` must refuse a part it does not know.
+"""
+
+from __future__ import annotations
+
+import math
+
+from engine import bench as ebench
+from execution.level import ExecutionLevel
+from sim.world import World
+from tactical.navigator import TacticalNavigator
+
+
+def test_levels_timed_wraps_and_restores_every_call():
+    before = {(cls, n): cls.__dict__[n] for cls, names in ebench.LEVEL_CALLS.values() for n in names}
+    assert {cls for cls, _ in ebench.LEVEL_CALLS.values()} == {World, ExecutionLevel, TacticalNavigator}
+    with ebench.levels_timed() as acc:
+        assert set(acc) == {"world", "execution", "tactical"}
+        for (cls, n), fn in before.items():
+            assert cls.__dict__[n] is not fn
+    for (cls, n), fn in before.items():
+        assert cls.__dict__[n] is fn
+
+
+def test_split_ticks_parts_add_up_and_the_run_is_the_same(tmp_path):
+    # the same ticks with and without the timing give the same telemetry bytes
+    def run(timed: bool) -> bytes:
+        d = tmp_path / ("timed" if timed else "plain")
+        d.mkdir()
+        eng, _ack = ebench.make_engine(str(d))
+        try:
+            if timed:
+                with ebench.levels_timed() as acc:
+                    for _ in range(150):
+                        eng.sim.svc.poll(0)
+                        eng.sim.step()
+                assert all(v > 0.0 for v in acc.values()), acc
+            else:
+                for _ in range(150):
+                    eng.sim.svc.poll(0)
+                    eng.sim.step()
+        finally:
+            eng.close()
+        return (d / "telemetry.csv").read_bytes()
+    assert run(True) == run(False)
+    out = ebench.split_ticks(60, warmup=20)
+    assert set(out) == {"tick_us", "compute_us", "rest_us", "world_us", "execution_us", "tactical_us"}
+    assert all(math.isfinite(v) and v > 0.0 for k, v in out.items() if k != "rest_us")
+    # medians of parts need not add up exactly, but the compute is within the tick
+    assert out["compute_us"] <= out["tick_us"]
+
+
+def test_bench_refuses_an_unknown_part(capsys):
+    from tools import bench
+    assert bench.main(["ticks", "nonsense"]) == 2
+    assert "nonsense" in capsys.readouterr().err
