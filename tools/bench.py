@@ -41,7 +41,8 @@ Writes ``runs/bench/bench.json`` and prints a table. Keys:
   compute_us_per_tick) / bridge_rtt_us_python_python``, goal <= 2.5 round trips.
   ``compute_in_tick_us_inproc``: the levels' own calls (`engine.bench.LEVEL_CALLS`)
   timed inside the ticks of one more in-process five_pose run per pair
-  (median per tick), ``rest_in_tick_us_inproc`` the rest of the same ticks
+  (median per tick; ``compute_in_tick_us_world`` / ``_execution`` /
+  ``_tactical`` each level's), ``rest_in_tick_us_inproc`` the rest of the same ticks
   (the services' wrappers, the bridge, the logs), ``tick_us_inproc_split``
   those ticks' median and ``tick_ratio_inproc_in_tick_compute`` its ratio to
   the compute in them: the engine's overhead measured on the very ticks,
@@ -211,7 +212,7 @@ def _tick_run(engine: str, cpus: set[int], run_dir: str, split: dict | None = No
     ``inproc``: they are in this process (`engine.inproc.Engine`).
 
     ``split``: the accumulator of `engine.bench.levels_timed` (inproc); then
-    each sample is (tick wall s, the levels' own calls in it s)."""
+    each sample is (tick wall s, then each level's own calls in it s)."""
     from bridge.client import Client
     from bridge.launcher import Launcher, fork_server
     from engine.inproc import Engine
@@ -253,7 +254,7 @@ def _tick_run(engine: str, cpus: set[int], run_dir: str, split: dict | None = No
                 t0 = perf()
                 step()
                 dt = perf() - t0
-                samples.append(dt if split is None else (dt, sum(split.values())))
+                samples.append(dt if split is None else (dt, *split.values()))
                 if ss.ended:
                     ss.svc.stopping = True     # out of SimService.run
             ss.step = timed
@@ -278,10 +279,11 @@ def bench_ticks(results: dict) -> None:
     from execution.bench import bench_tick as exec_tick
     from sim.bench import bench_tick as sim_tick
     from tactical.bench import bench_ping
-    from engine.bench import bench_tick as engine_tick, levels_timed
+    from engine.bench import LEVEL_CALLS, bench_tick as engine_tick, levels_timed
     meds: dict = {"services": [], "inproc": []}
     computes, alone = [], []
     split_ticks, split_computes, split_rests = [], [], []
+    split_levels: dict = {level: [] for level in LEVEL_CALLS}
     for i in range(TICK_RUNS):
         # the levels' own compute again just before each pair of runs, so the
         # ratios compare figures of the same minutes; the engine's whole tick in
@@ -296,9 +298,11 @@ def bench_ticks(results: dict) -> None:
         # the in-process engine again, its levels' own calls timed in every tick
         with place("auto") as p, levels_timed() as acc:
             s = _tick_run("inproc", p.cpus, os.path.join(root, f"inproc-split-{i}"), split=acc)
-        split_ticks.append(1e6 * statistics.median(w for w, _c in s))
-        split_computes.append(1e6 * statistics.median(c for _w, c in s))
-        split_rests.append(1e6 * statistics.median(w - c for w, c in s))
+        split_ticks.append(1e6 * statistics.median(r[0] for r in s))
+        split_computes.append(1e6 * statistics.median(sum(r[1:]) for r in s))
+        split_rests.append(1e6 * statistics.median(r[0] - sum(r[1:]) for r in s))
+        for j, level in enumerate(LEVEL_CALLS):
+            split_levels[level].append(1e6 * statistics.median(r[1 + j] for r in s))
     results["tick_us_services"] = statistics.median(meds["services"])
     results["tick_us_inproc"] = statistics.median(meds["inproc"])
     compute = statistics.median(computes)
@@ -314,6 +318,8 @@ def bench_ticks(results: dict) -> None:
     results["tick_us_inproc_split"] = statistics.median(split_ticks)
     results["compute_in_tick_us_inproc"] = statistics.median(split_computes)
     results["rest_in_tick_us_inproc"] = statistics.median(split_rests)
+    for level, meds_level in split_levels.items():
+        results[f"compute_in_tick_us_{level}"] = statistics.median(meds_level)
     results["tick_ratio_inproc_in_tick_compute"] = (results["tick_us_inproc_split"]
                                                     / results["compute_in_tick_us_inproc"])
 
