@@ -200,15 +200,13 @@ class LocalClient:
             The request does not conform (nothing is queued), as on the wire.
         """
         seq = next(self._seq)
-        msg = {"type": msg_type, "seq": seq}
-        msg.update(fields)
+        msg = {"type": msg_type, "seq": seq, **fields}
         if VALIDATE:
             msg = validate(msg, self.schema)
-        timeout = self.timeout_s if timeout_s == "default" else timeout_s
-        call = LocalCall(msg_type, seq, timeout)
+        call = LocalCall(msg_type, seq, self.timeout_s if timeout_s == "default" else timeout_s)
         if msg_type in _LISTS:
             msg = _own_lists(msg)
-        self.group.queue.append((self.service, msg, Pending(None, seq, msg_type, 0.0, local=call.deliver)))
+        self.group.queue.append((self.service, msg, Pending(None, seq, msg_type, 0.0, call.deliver)))
         return call
 
     def wait_reply(self, call: LocalCall, serve=None) -> dict:
