@@ -11,6 +11,7 @@ command -v swipl >/dev/null 2>&1 || need_apt+=(swi-prolog-nox)
 [ -f /usr/include/zmq.h ] || need_apt+=(libzmq3-dev)
 command -v pkg-config >/dev/null 2>&1 || need_apt+=(pkg-config)
 command -v cc >/dev/null 2>&1 || need_apt+=(gcc)
+command -v c++ >/dev/null 2>&1 || need_apt+=(g++)
 # Debian's headless-capable Chromium: only the view's browser tests use it
 # (tests/test_view_browser.py); PHOENIX_NO_BROWSER=1 leaves it out.
 if [ "${PHOENIX_NO_BROWSER:-0}" != 1 ]; then
