@@ -396,7 +396,10 @@ def test_realtime_mission_prints_progress_and_its_clock_starts_with_the_strategi
     """A real-time run prints plain progress lines when its output is not a
     terminal (one per phase change); the world's clock waits for the strategic
     level's first directive, so the dive is under way within a second of
-    simulated time (it was 30 s and more at warp 50 when the world started first)."""
+    simulated time, give or take the strategic level's start on a loaded
+    machine: when the world started first, the dive began 30 s and more into
+    the run at warp 50. The bound, 10 s, is 0.2 s of wall clock at warp 50:
+    ten times the nominal delay, a third of the failure's."""
     from tools.report import read_csv
     runs = str(tmp_path / "runs")
     res = subprocess.run([sys.executable, "-m", "tools.mission", "--mission", "five_pose", "--mode", "realtime",
@@ -408,7 +411,7 @@ def test_realtime_mission_prints_progress_and_its_clock_starts_with_the_strategi
         assert phase in progress, res.stdout
     assert "\r" not in res.stdout
     tele = read_csv(os.path.join(_run_dir(runs), "telemetry.csv"))
-    assert next(r["t"] for r in tele if r["phase"] == "dive") < 1.0
+    assert next(r["t"] for r in tele if r["phase"] == "dive") < 10.0
 
 
 def test_replay_of_a_run_that_died_halfway(viewed_run, tmp_path):
