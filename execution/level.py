@@ -271,9 +271,19 @@ class ExecutionLevel:
         else:
             volts = allocation.to_voltages(ctrl, vp.v_max)
         applied = allocation.to_control(*volts)
+        # station tick (ExecutionParams.kf_station_*): a fixed set-point, the
+        # estimate near it and slow; the filter's process noise is then the
+        # station's, so the estimate averages fixes instead of following each
+        station = (mode == "hold" and not fault and self.predictor.fixes > 0
+                   and not any(self.zdot_com) and not any(self.zddot_com)
+                   and math.hypot(X - self.z_com[0], Y - self.z_com[1])
+                   <= p.kf_station_radius_m
+                   and abs(u) <= p.kf_station_speed_m_s
+                   and abs(v) <= p.kf_station_speed_m_s)
         self.predictor.set_control(*applied, quiet=quiet, drift=holding,
                                    screws=(volts[0] * abs(volts[0]),
-                                           volts[1] * abs(volts[1])))
+                                           volts[1] * abs(volts[1])),
+                                   station=station)
         self._volts = volts
         self._ctrl = applied
         self._v_vert = v_vert

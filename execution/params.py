@@ -199,6 +199,29 @@ class ExecutionParams:
         ``'kalman'``: spectral density of an unmodelled drift of the
         position (a current the model does not have), m^2/s. Default 1e-4
         (0.01 m/s over 1 s).
+    kf_station_accel_psd : float
+        ``'kalman'``: the acceleration noise density that replaces
+        ``kf_accel_psd`` over a station tick (the vehicle holds a fixed
+        set-point and is near it, see ``kf_station_radius_m``), m^2/s^3.
+        Default 1e-7: holding, the thrusts are small and the model's motion
+        over a fix interval errs by about 0.25 cm (paper_tank,
+        docs/ESTIMATION.md), so the filter may average several fixes
+        instead of following each; the transit value there made the
+        estimate follow every noisy fix (K about 0.8).
+    kf_station_pos_psd : float
+        ``'kalman'``: the position drift density that replaces
+        ``kf_pos_psd`` over a station tick, m^2/s. Default 1e-6.
+    kf_station_radius_m : float
+        A tick is a station tick when the mode is 'hold', a fix has come,
+        the commanded rates and accelerations are zero (a fixed set-point,
+        not a trajectory), the estimate is within this of the set-point
+        and its body rates are at most ``kf_station_speed_m_s``, m.
+        Default 0.15 (twice eq 27's 8 cm thresholds: the last part of the
+        approach counts, so the estimate is smooth when "reached" is
+        judged). inf with a speed of inf: every hold tick; 0: never (the
+        transit noise everywhere, the filter of before).
+    kf_station_speed_m_s : float
+        Largest |u^|, |v^| of a station tick, m/s. Default 0.05.
     kf_initial_pos_var_m2 : float
         ``'kalman'``: position variance before the first fix, m^2. Default
         100.0 (the position is unknown; the first fix gets K ~ 1).
@@ -335,8 +358,12 @@ class ExecutionParams:
     fix_mode: str = "kalman"
     sonar_var_m2: float = 0.0025
     kf_fix_var_m2: float = 1e-3
-    kf_accel_psd: float = 2e-5
+    kf_accel_psd: float = 2e-6
     kf_pos_psd: float = 1e-4
+    kf_station_accel_psd: float = 1e-7
+    kf_station_pos_psd: float = 1e-6
+    kf_station_radius_m: float = 0.15
+    kf_station_speed_m_s: float = 0.05
     kf_initial_pos_var_m2: float = 100.0
     kf_initial_vel_var: float = 1e-4
     lag_compensation: bool = True
@@ -389,7 +416,16 @@ class ExecutionParams:
                     or not math.isfinite(v) or v <= 0:
                 raise ParamsError(f"must be a finite number > 0, got {v!r}",
                                   f"execution.{name}")
-        for name in ("kf_fix_var_m2", "kf_accel_psd", "kf_pos_psd", "kf_initial_pos_var_m2",
+        for name in ("kf_station_radius_m", "kf_station_speed_m_s"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or isinstance(v, bool) \
+                    or math.isnan(v) or v < 0:
+                raise ParamsError(f"must be a number >= 0, got {v!r}",
+                                  f"execution.{name}")
+        for name in ("kf_fix_var_m2", "kf_accel_psd", "kf_pos_psd",
+                     "kf_station_accel_psd", "kf_station_pos_psd",
+
+                     "kf_initial_pos_var_m2",
                      "kf_initial_vel_var", "current_settle_window_s",
                      "current_settle_spread_m"):
             v = getattr(self, name)

@@ -100,10 +100,10 @@ __all__ = ["Predictor", "advance", "propagate_cov", "kalman_update",
 # tick since it was quiet, the modelled shaft states (V) and the covariance
 # of (X, Y, u, v) as a flat row-major 16-tuple. The inputs part is the
 # applied V|V| per thruster (ls, rs, blr, slr), the gyro reading, the tick's
-# quiet flag (counts for the current's update) and its drift flag (the
-# current enters eq 5).
+# quiet flag (counts for the current's update), its drift flag (the
+# current enters eq 5) and its station flag (the station process noise).
 (_T, _X, _Y, _U, _V, _P, _CX, _CY, _TF, _Q, _O1, _O2, _O3, _O4, _C,
- _W1, _W2, _W3, _W4, _PSI, _R, _QT, _DR) = range(23)
+ _W1, _W2, _W3, _W4, _PSI, _R, _QT, _DR, _ST) = range(24)
 _S_END = _C + 1
 
 #: Largest h * (linearised shaft rate 2 a |Omega|) per RK4 step; more
@@ -543,6 +543,8 @@ class Predictor:
         self._lag = lag_mod.coefficients(params)
         self._q = params.kf_accel_psd
         self._qp = params.kf_pos_psd
+        self._q_st = params.kf_station_accel_psd
+        self._qp_st = params.kf_station_pos_psd
         self._hist = []            # records, oldest first
         self._applied = []         # (T_eff, X_v, Y_v), sorted by T_eff
         self._pending = []         # (T, X_v, Y_v), sorted, T > t_last
@@ -635,7 +637,7 @@ class Predictor:
         done = []
         if not self._hist:
             self._hist.append([t, *self._init, 0.0, 0.0, 0.0, 0.0, psi, r,
-                               False, False])
+                               False, False, False])
         else:
             a = self._hist[-1]
             if t <= a[_T]:
@@ -655,7 +657,7 @@ class Predictor:
                 t0 = T
             state = self._adv(state, a, t0, t, kpsi)
             self._hist.append([t, *state, 0.0, 0.0, 0.0, 0.0, psi, r,
-                               False, False])
+                               False, False, False])
         # a fix stamped exactly at this tick
         while self._pending and self._pending[0][0] <= t:
             T, Xv, Yv = self._pending.pop(0)
@@ -664,7 +666,7 @@ class Predictor:
         return done
 
     def set_control(self, ux, ublr, uslr, quiet=False, drift=None,
-                    screws=None):
+                    screws=None, station=False):
         """Store the control vector (V^2, eq 6) applied from the last tick
         on; the next :meth:`step` integrates with it.
 
@@ -676,6 +678,9 @@ class Predictor:
         interval whose ticks were all quiet updates the current estimate.
         ``drift``: the current estimate enters eq 5 over this tick (the
         control assumed it); default: the same as ``quiet``.
+        ``station``: the vehicle holds a fixed set-point near it over this
+        tick (the level's test, ``ExecutionParams.kf_station_*``); the
+        covariance then grows with the station process noise.
         """
         rec = self._hist[-1]
         if screws is None:
@@ -686,6 +691,7 @@ class Predictor:
         rec[_W4] = uslr
         rec[_QT] = bool(quiet)
         rec[_DR] = bool(quiet if drift is None else drift)
+        rec[_ST] = bool(station)
 
     # -- fixes -------------------------------------------------------------
     def add_fix(self, T, Xv, Yv):
@@ -745,8 +751,12 @@ class Predictor:
             P += self._var_rate * span
         # linearised about the mid-interval heading and the mean rates
         psi_m = rec[_PSI] + kpsi * (0.5 * (t0 + t1) - rec[_T])
+        if rec[_ST]:
+            qa, qd = self._q_st, self._qp_st
+        else:
+            qa, qd = self._q, self._qp
         C = propagate_cov(self.vp, C, 0.5 * (u + u2), 0.5 * (v + v2), psi_m,
-                          span, self._q, self._qp)
+                          span, qa, qd)
         # a tick within the grace after the last fix does not break the
         # interval's quiet (ExecutionParams.current_quiet_grace_s)
         return (X2, Y2, u2, v2, P, cX, cY, tf,

@@ -124,6 +124,7 @@ class TacticalNavigator:
         self._depth_reached_sent = False
         self._target_found_sent = False
         self._surfaced_sent = False
+        self._surface_hold = False      # a surface directive holds the pose (surface_mode)
         # time and estimate
         self.t = 0.0
         self._last_ping_t = -math.inf
@@ -212,10 +213,19 @@ class TacticalNavigator:
         self._depth_reached_sent = False
         self._target_found_sent = False
         self._surfaced_sent = False
+        self._surface_hold = False
+        if action == "surface" and self.p.surface_mode == "hold" and self._have_est \
+                and self._est.get("fixes", 0) > 0:
+            # hold where the estimate is while ascending (TacticalParams.surface_mode)
+            e = self._est
+            self.X_com, self.Y_com, self.psi_com = e["X_hat"], e["Y_hat"], e["psi"]
+            self._surface_hold = True
 
     # ------------------------------------------------------------------
     def _mode(self) -> str:
         a = self.action
+        if a == "surface" and self._surface_hold:
+            return "hold"
         if a in ("dive", "sweep", "surface"):
             return "depth"
         if a == "hold":

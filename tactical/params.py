@@ -89,7 +89,7 @@ def _y_s_default() -> float:
 
 #: Allowed values of the string-valued fields of :class:`TacticalParams`.
 CHOICES = {"cylinder_test": ("range", "fixed"), "fix_method": ("fit", "centre"), "sector_tracking": ("gyro", "paper"),
-           "guidance": ("trajectory", "step")}
+           "guidance": ("trajectory", "step"), "surface_mode": ("hold", "depth")}
 
 
 @dataclass(frozen=True)
@@ -312,6 +312,13 @@ class TacticalParams:
         trajectory (tactical/guidance.py) with commanded rates and
         accelerations in the nav message; ``"step"``: the paper's set-point
         step (rates zero).
+    surface_mode : str
+        What a ``surface`` directive does horizontally. ``"hold"``
+        (default): once the execution level has a fix, hold the pose the
+        estimate had when the directive came (position and heading), mode
+        'hold' with depth 0, so a vehicle near a wall does not drift into it
+        while it ascends; before any fix, as ``"depth"``. ``"depth"``: the
+        paper's, mode 'depth' (the horizontal thrusters off).
     wall_x_min_m, wall_x_max_m, wall_y_min_m, wall_y_max_m : float
         Tank walls in the nav frame, m (defaults: the paper's tank, walls at
         X = -3.04 / 2.96, Y = -3 / 3). ``tools/mission.py`` passes the
@@ -404,6 +411,7 @@ class TacticalParams:
     research_after_s: float = 12.0
     research_width_rad: float = math.radians(180.0)
     guidance: str = "trajectory"
+    surface_mode: str = "hold"
     wall_x_min_m: float = -3.04
     wall_x_max_m: float = 2.96
     wall_y_min_m: float = -3.0

@@ -130,6 +130,8 @@ class EnvelopeSpec:
         Scenario keys set for every run (``key=value``).
     tactical : dict
         TacticalParams fields set for every run.
+    execution : dict
+        ExecutionParams fields set for every run.
     """
 
     n: int = DEFAULT_N
@@ -142,6 +144,7 @@ class EnvelopeSpec:
     pose_no_progress_s: float = 120.0
     overrides: tuple = ()
     tactical: dict = dataclasses.field(default_factory=dict)
+    execution: dict = dataclasses.field(default_factory=dict)
 
 
 def draw_poses(n: int, seed: int, limits: EnvelopeLimits, bounds, x_s_m: float,
@@ -308,6 +311,7 @@ def run_envelope(spec: EnvelopeSpec, out: str = ENVELOPE_ROOT, workers: int | No
     os.makedirs(out, exist_ok=True)
     report = {"engine": engine, "seed": spec.seed, "n": spec.n, "limits": dataclasses.asdict(spec.limits),
               "station_s": spec.station_s, "overrides": list(spec.overrides), "tactical": spec.tactical,
+              "execution": spec.execution,
               "scenarios": {}}
     for scenario_name in spec.scenarios:
         name = os.path.splitext(os.path.basename(scenario_name))[0]
@@ -325,6 +329,8 @@ def run_envelope(spec: EnvelopeSpec, out: str = ENVELOPE_ROOT, workers: int | No
                  "overrides": list(spec.overrides)}
             if spec.tactical:
                 s["tactical"] = dict(spec.tactical)
+            if spec.execution:
+                s["execution"] = dict(spec.execution)
             specs.append(s)
             dirs.append(os.path.join(folder, "runs", c["id"]))
 
@@ -458,6 +464,8 @@ def main(argv=None) -> int:
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="scenario override")
     ap.add_argument("--tactical", action="append", default=[], metavar="NAME=VALUE",
                     help="TacticalParams field for every run (value in JSON)")
+    ap.add_argument("--execution", action="append", default=[], metavar="NAME=VALUE",
+                    help="ExecutionParams field for every run (value in JSON)")
     ap.add_argument("--workers", type=int, default=None, help="parallel runs (default: one per core)")
     ap.add_argument("--engine", default=None, choices=("services", "inproc"),
                     help="services or inproc (default: inproc, tools.runcase.BATCH_ENGINE)")
@@ -474,8 +482,16 @@ def main(argv=None) -> int:
             print(f"envelope: --tactical {item!r}: expected NAME=VALUE", file=sys.stderr)
             return 2
         tactical[k] = json.loads(v)
+    execution = {}
+    for item in args.execution:
+        k, sep, v = item.partition("=")
+        if not sep:
+            print(f"envelope: --execution {item!r}: expected NAME=VALUE", file=sys.stderr)
+            return 2
+        execution[k] = json.loads(v)
     spec = EnvelopeSpec(n=args.n, seed=args.seed, scenarios=tuple(args.scenario or DEFAULT_SCENARIOS),
-                        station_s=args.station_s, overrides=tuple(args.set), tactical=tactical)
+                        station_s=args.station_s, overrides=tuple(args.set), tactical=tactical,
+                        execution=execution)
     tty = sys.stdout.isatty()
 
     def progress(line):
