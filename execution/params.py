@@ -358,9 +358,10 @@ class ExecutionParams:
     fix_mode: str = "kalman"
     sonar_var_m2: float = 0.0025
     kf_fix_var_m2: float = 1e-3
-    kf_accel_psd: float = 2e-6
-    kf_pos_psd: float = 1e-4
+    kf_accel_psd: float = 5e-7
+    kf_pos_psd: float = 1e-5
     kf_station_accel_psd: float = 1e-7
+    kf_thrust_accel_s: float = 0.02
     kf_station_pos_psd: float = 1e-6
     kf_station_radius_m: float = 0.15
     kf_station_speed_m_s: float = 0.05
@@ -424,6 +425,7 @@ class ExecutionParams:
                                   f"execution.{name}")
         for name in ("kf_fix_var_m2", "kf_accel_psd", "kf_pos_psd",
                      "kf_station_accel_psd", "kf_station_pos_psd",
+                     "kf_thrust_accel_s",
 
                      "kf_initial_pos_var_m2",
                      "kf_initial_vel_var", "current_settle_window_s",

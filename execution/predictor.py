@@ -544,6 +544,7 @@ class Predictor:
         self._q = params.kf_accel_psd
         self._qp = params.kf_pos_psd
         self._q_st = params.kf_station_accel_psd
+        self._q_f = params.kf_thrust_accel_s
         self._qp_st = params.kf_station_pos_psd
         self._hist = []            # records, oldest first
         self._applied = []         # (T_eff, X_v, Y_v), sorted by T_eff
@@ -755,6 +756,13 @@ class Predictor:
             qa, qd = self._q_st, self._qp_st
         else:
             qa, qd = self._q, self._qp
+            if self._q_f:
+                # the model's force error grows with the force: the modelled
+                # thrust accelerations at the interval's start (module doc)
+                vp = self.vp
+                ax = vp.alpha_x * (o1 * abs(o1) + o2 * abs(o2)) / vp.M_x
+                ay = vp.alpha_y * (o3 * abs(o3) + o4 * abs(o4)) / vp.M_y
+                qa += self._q_f * (ax * ax + ay * ay)
         C = propagate_cov(self.vp, C, 0.5 * (u + u2), 0.5 * (v + v2), psi_m,
                           span, qa, qd)
         # a tick within the grace after the last fix does not break the

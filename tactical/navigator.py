@@ -173,8 +173,9 @@ class TacticalNavigator:
 
     @property
     def sonar_on(self) -> bool:
-        """The directive in force needs the sonar (sweep or hold)."""
-        return self.action in _SONAR_ACTIONS
+        """The directive in force needs the sonar (sweep, hold, or a surface
+        that holds the pose: TacticalParams.surface_mode)."""
+        return self.action in _SONAR_ACTIONS or (self.action == "surface" and self._surface_hold)
 
     # ------------------------------------------------------------------
     def on_directive(self, msg: dict) -> None:

@@ -28,7 +28,8 @@ Q_ST, Q_TR = 1e-6, 1e-4        # position drift densities, m^2/s
 def params(**kw):
     base = dict(fix_mode="kalman", kf_fix_var_m2=R, kf_accel_psd=0.0, kf_pos_psd=Q_TR,
                 kf_station_accel_psd=0.0, kf_station_pos_psd=Q_ST,
-                kf_initial_pos_var_m2=1.0, kf_initial_vel_var=0.0, current_estimation=False)
+                kf_initial_pos_var_m2=1.0, kf_initial_vel_var=0.0, current_estimation=False,
+                kf_thrust_accel_s=0.0)
     base.update(kw)
     return load_params(overrides={"execution": base})
 
@@ -147,7 +148,7 @@ def p_x_growth(X_com, xdot=0.0, **kw):
     """Growth of P_X over 2 s after a fix at (0, 0), the vehicle at rest."""
     lvl = ExecutionLevel(load_params(overrides={"execution": dict(
         kf_accel_psd=0.0, kf_pos_psd=Q_TR, kf_station_accel_psd=0.0, kf_station_pos_psd=Q_ST,
-        kf_initial_vel_var=0.0, current_estimation=False, **kw)}))
+        kf_initial_vel_var=0.0, kf_thrust_accel_s=0.0, current_estimation=False, **kw)}))
     lvl.on_nav(nav(0.0, X_com, 0.0))
     lvl.on_sensors({"t": 0.0, "psi": 0.0, "r": 0.0, "depth": 0.0})
     lvl.on_nav(nav(0.1, X_com, 0.0, fix=(0.0, 0.0, 0.0), xdot=xdot))
@@ -170,3 +171,26 @@ def test_level_uses_the_station_noise_only_near_a_fixed_set_point():
     assert p_x_growth(0.05, xdot=0.05) == pytest.approx(Q_TR * span, rel=0.05)
     # radius 0: never a station tick (the filter as before)
     assert p_x_growth(0.05, kf_station_radius_m=0.0) == pytest.approx(Q_TR * span, rel=0.05)
+
+
+def test_transit_acceleration_noise_grows_with_the_modelled_thrust():
+    """Off station q = kf_accel_psd + kf_thrust_accel_s (a_x^2 + a_y^2),
+    a the modelled thrust accelerations; with no drag (b = 0) and the
+    paper's thrust (no lag) P_u grows by exactly q h per tick."""
+    q0, kf = 5e-7, 0.02
+    p = load_params(overrides={"model": {"b_x": 0.0, "b_y": 0.0}, "execution": dict(
+        fix_mode="kalman", kf_accel_psd=q0, kf_thrust_accel_s=kf, lag_compensation=False,
+        kf_initial_vel_var=0.0, current_estimation=False)})
+    vp = p.vehicle
+    w_x, w_y = 100.0, 64.0           # V|V| of each rear screw and each lateral thruster
+    a_x = vp.alpha_x * 2.0 * w_x / vp.M_x
+    a_y = vp.alpha_y * 2.0 * w_y / vp.M_y
+    for station, q in ((False, q0 + kf * (a_x ** 2 + a_y ** 2)), (True, p.kf_station_accel_psd)):
+        pr = Predictor(p)
+        pr.step(0.0, 0.0, 0.0)
+        pr.set_control(w_x, w_y, w_y, station=station)
+        pr.step(DT, 0.0, 0.0)            # the shafts reach their steady value at once
+        pr.set_control(w_x, w_y, w_y, station=station)
+        pu = pr.variances[2]
+        pr.step(2 * DT, 0.0, 0.0)
+        assert pr.variances[2] - pu == pytest.approx(q * DT, rel=1e-9)
