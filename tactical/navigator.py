@@ -217,9 +217,11 @@ class TacticalNavigator:
         self._surface_hold = False
         if action == "surface" and self.p.surface_mode == "hold" and self._have_est \
                 and self._est.get("fixes", 0) > 0:
-            # hold where the estimate is while ascending (TacticalParams.surface_mode)
+            # hold the pose while ascending (TacticalParams.surface_mode): the
+            # directive's set-point when the vehicle is on it, else where it is
             e = self._est
-            self.X_com, self.Y_com, self.psi_com = e["X_hat"], e["Y_hat"], e["psi"]
+            if math.hypot(e["X_hat"] - self.X_com, e["Y_hat"] - self.Y_com) > self.p.surface_setpoint_radius_m:
+                self.X_com, self.Y_com, self.psi_com = e["X_hat"], e["Y_hat"], e["psi"]
             self._surface_hold = True
 
     # ------------------------------------------------------------------

@@ -314,11 +314,17 @@ class TacticalParams:
         step (rates zero).
     surface_mode : str
         What a ``surface`` directive does horizontally. ``"hold"``
-        (default): once the execution level has a fix, hold the pose the
-        estimate had when the directive came (position and heading), mode
-        'hold' with depth 0, so a vehicle near a wall does not drift into it
-        while it ascends; before any fix, as ``"depth"``. ``"depth"``: the
-        paper's, mode 'depth' (the horizontal thrusters off).
+        (default): once the execution level has a fix, hold a pose in mode
+        'hold' with depth 0 and the sonar tracking, so a vehicle near a wall
+        does not drift into it while it ascends: the directive's set-point
+        (the last pose) when the estimate is within
+        ``surface_setpoint_radius_m`` of it, else the pose the estimate had
+        when the directive came (an abort on the way). Before any fix, as
+        ``"depth"``. ``"depth"``: the paper's, mode 'depth' (the horizontal
+        thrusters off).
+    surface_setpoint_radius_m : float
+        See ``surface_mode``, m. Default 0.15 (about twice eq 27's 8 cm:
+        the vehicle was holding the set-point).
     wall_x_min_m, wall_x_max_m, wall_y_min_m, wall_y_max_m : float
         Tank walls in the nav frame, m (defaults: the paper's tank, walls at
         X = -3.04 / 2.96, Y = -3 / 3). ``tools/mission.py`` passes the
@@ -412,6 +418,7 @@ class TacticalParams:
     research_width_rad: float = math.radians(180.0)
     guidance: str = "trajectory"
     surface_mode: str = "hold"
+    surface_setpoint_radius_m: float = 0.15
     wall_x_min_m: float = -3.04
     wall_x_max_m: float = 2.96
     wall_y_min_m: float = -3.0
