@@ -189,16 +189,23 @@ class ExecutionParams:
         docs/ESTIMATION.md, and a noisier sonar should not be trusted more).
     kf_accel_psd : float
         ``'kalman'``: spectral density of the unmodelled body acceleration
-        on u and on v (white, isotropic), m^2/s^3. Default 2e-5: over a
-        4 s fix interval the velocity's standard deviation grows by
-        sqrt(2e-5 * 4) = 0.009 m/s. 100 times more made the filter follow
-        every fix with the velocity too and, with a lag model that does not
-        fit the vehicle (shrouded screws), lose the target
-        (docs/ESTIMATION.md).
+        on u and on v (white, isotropic) off station, the part that does
+        not depend on the force, m^2/s^3. Default 5e-7 (with the force
+        term: about 1e-6 when cruising, 2e-5 at the guidance's 0.03 m/s^2).
+        A flat 2e-5 (the default until 2026-12-16) made the estimate follow
+        every noisy fix; a flat 5e-7 slowed the worlds whose screws do not
+        match the model's lag (docs/ESTIMATION.md); 100 times more made the
+        filter lose the target there.
+    kf_thrust_accel_s : float
+        ``'kalman'``: off station the acceleration noise grows by this
+        times a_x^2 + a_y^2, the squared thrust accelerations of the model
+        (alpha_x (O_ls|O_ls| + O_rs|O_rs|) / M_x, alpha_y (O_blr|O_blr| +
+        O_slr|O_slr|) / M_y at the tick's start): the model's force error
+        scales with the force, s. Default 0.02. 0: a flat noise.
     kf_pos_psd : float
         ``'kalman'``: spectral density of an unmodelled drift of the
-        position (a current the model does not have), m^2/s. Default 1e-4
-        (0.01 m/s over 1 s).
+        position (a current the model does not have) off station, m^2/s.
+        Default 1e-5 (1e-4 until 2026-12-16).
     kf_station_accel_psd : float
         ``'kalman'``: the acceleration noise density that replaces
         ``kf_accel_psd`` over a station tick (the vehicle holds a fixed

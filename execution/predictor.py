@@ -28,7 +28,13 @@ Fix update (eq 22): X^(T) = (1 - K) X^-(T) + K X_v(T), same for Y, with
   process noise is a white body acceleration of density q on u and v and a
   white position drift of density q_p (``kf_accel_psd``, ``kf_pos_psd``):
   Q = [[(q h^3/3 + q_p h) I, q h^2/2 R], [q h^2/2 R^T, q h I]] (the drag's
-  damping neglected inside Q). The fix is the measurement z = (X, Y) + n,
+  damping neglected inside Q). Over a station tick (flagged by the level
+  through :meth:`Predictor.set_control`: a fixed set-point, the estimate
+  near it and slow) q and q_p are ``kf_station_accel_psd`` and
+  ``kf_station_pos_psd``, so the filter averages fixes instead of following
+  each; otherwise q = ``kf_accel_psd`` + ``kf_thrust_accel_s`` (a_x^2 +
+  a_y^2), a the model's thrust accelerations at the tick's start (the
+  force error scales with the force). The fix is the measurement z = (X, Y) + n,
   n of variance s_s^2 = ``kf_fix_var_m2`` per axis: S = C_pp + s_s^2 I,
   K = C[:, pos] S^-1 (4 x 2), x += K (z - x_pos), C -= K S K^T. So a fix
   corrects the velocity through the position-velocity covariance that the
