@@ -54,7 +54,9 @@ def test_five_pose_completes_every_pose(five_pose):
     proc, run_dir, s, _ = five_pose
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert s["outcome"] == "success" and s["mode"] == "lockstep" and s["seed"] == 1
-    poses = [p for p in s["phases"] if p.get("pose")]
+    # the pose phases (eq 27 at their exit); the surface phase holds a pose too
+    # (TacticalParams.surface_mode) but is not one the mission asked for
+    poses = [p for p in s["phases"] if p.get("pose") and "eq27" in p]
     assert [tuple(round(v, 4) for v in p["pose"]) for p in poses] == TABLE1
     assert all(p["outcome"] == "reached" for p in poses)
     # eq 27 holds the sonar position within 0.08 m (plus |rate|); the truth is within the
@@ -104,7 +106,7 @@ def test_eq27_recomputed_from_fixes_agrees_with_the_executive(five_pose):
     thr = (DEFAULTS["sigma_x_m"], DEFAULTS["sigma_y_m"], DEFAULTS["sigma_psi_rad"])
     margin = 1e-3     # gyro r is read from the nearest tick; skip decisions this close to a threshold
     checked = 0
-    for p in (p for p in s["phases"] if p.get("pose")):
+    for p in (p for p in s["phases"] if p.get("pose") and "eq27" in p):
         idx = [i for i, f in enumerate(fixes) if p["t_start"] + 1e-9 < f["t_detect"] <= p["t_end"] + 1e-9]
         assert idx, f"no fix during {p['name']}"
         last = fixes[idx[-1]]
@@ -127,7 +129,7 @@ def test_eq27_of_every_reached_pose_is_in_the_summary(five_pose):
     fixes = read_csv(os.path.join(run_dir, "fixes.csv"))
     tel = read_csv(os.path.join(run_dir, "telemetry.csv"))
     thr = {"x": DEFAULTS["sigma_x_m"], "y": DEFAULTS["sigma_y_m"], "psi": DEFAULTS["sigma_psi_rad"]}
-    poses = [p for p in s["phases"] if p.get("pose") and p["outcome"] == "reached"]
+    poses = [p for p in s["phases"] if p.get("pose") and "eq27" in p and p["outcome"] == "reached"]
     assert len(poses) == 5
     for p in poses:
         eq = p["eq27"]
