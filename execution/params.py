@@ -189,16 +189,46 @@ class ExecutionParams:
         docs/ESTIMATION.md, and a noisier sonar should not be trusted more).
     kf_accel_psd : float
         ``'kalman'``: spectral density of the unmodelled body acceleration
-        on u and on v (white, isotropic), m^2/s^3. Default 2e-5: over a
-        4 s fix interval the velocity's standard deviation grows by
-        sqrt(2e-5 * 4) = 0.009 m/s. 100 times more made the filter follow
-        every fix with the velocity too and, with a lag model that does not
-        fit the vehicle (shrouded screws), lose the target
-        (docs/ESTIMATION.md).
+        on u and on v (white, isotropic) off station, the part that does
+        not depend on the force, m^2/s^3. Default 5e-7 (with the force
+        term: about 1e-6 when cruising, 2e-5 at the guidance's 0.03 m/s^2).
+        A flat 2e-5 (the default until 2026-12-16) made the estimate follow
+        every noisy fix; a flat 5e-7 slowed the worlds whose screws do not
+        match the model's lag (docs/ESTIMATION.md); 100 times more made the
+        filter lose the target there.
+    kf_thrust_accel_s : float
+        ``'kalman'``: off station the acceleration noise grows by this
+        times a_x^2 + a_y^2, the squared thrust accelerations of the model
+        (alpha_x (O_ls|O_ls| + O_rs|O_rs|) / M_x, alpha_y (O_blr|O_blr| +
+        O_slr|O_slr|) / M_y at the tick's start): the model's force error
+        scales with the force, s. Default 0.02. 0: a flat noise.
     kf_pos_psd : float
         ``'kalman'``: spectral density of an unmodelled drift of the
-        position (a current the model does not have), m^2/s. Default 1e-4
-        (0.01 m/s over 1 s).
+        position (a current the model does not have) off station, m^2/s.
+        Default 1e-5 (1e-4 until 2026-12-16).
+    kf_station_accel_psd : float
+        ``'kalman'``: the acceleration noise density that replaces
+        ``kf_accel_psd`` over a station tick (the vehicle holds a fixed
+        set-point and is near it, see ``kf_station_radius_m``), m^2/s^3.
+        Default 1e-7: holding, the thrusts are small and the model's motion
+        over a fix interval errs by about 0.25 cm (paper_tank,
+        docs/ESTIMATION.md), so the filter may average several fixes
+        instead of following each; the transit value there made the
+        estimate follow every noisy fix (K about 0.8).
+    kf_station_pos_psd : float
+        ``'kalman'``: the position drift density that replaces
+        ``kf_pos_psd`` over a station tick, m^2/s. Default 1e-6.
+    kf_station_radius_m : float
+        A tick is a station tick when the mode is 'hold', a fix has come,
+        the commanded rates and accelerations are zero (a fixed set-point,
+        not a trajectory), the estimate is within this of the set-point
+        and its body rates are at most ``kf_station_speed_m_s``, m.
+        Default 0.15 (twice eq 27's 8 cm thresholds: the last part of the
+        approach counts, so the estimate is smooth when "reached" is
+        judged). inf with a speed of inf: every hold tick; 0: never (the
+        transit noise everywhere, the filter of before).
+    kf_station_speed_m_s : float
+        Largest |u^|, |v^| of a station tick, m/s. Default 0.05.
     kf_initial_pos_var_m2 : float
         ``'kalman'``: position variance before the first fix, m^2. Default
         100.0 (the position is unknown; the first fix gets K ~ 1).
@@ -335,8 +365,13 @@ class ExecutionParams:
     fix_mode: str = "kalman"
     sonar_var_m2: float = 0.0025
     kf_fix_var_m2: float = 1e-3
-    kf_accel_psd: float = 2e-5
-    kf_pos_psd: float = 1e-4
+    kf_accel_psd: float = 5e-7
+    kf_pos_psd: float = 1e-5
+    kf_station_accel_psd: float = 1e-7
+    kf_thrust_accel_s: float = 0.02
+    kf_station_pos_psd: float = 1e-6
+    kf_station_radius_m: float = 0.15
+    kf_station_speed_m_s: float = 0.05
     kf_initial_pos_var_m2: float = 100.0
     kf_initial_vel_var: float = 1e-4
     lag_compensation: bool = True
@@ -389,7 +424,17 @@ class ExecutionParams:
                     or not math.isfinite(v) or v <= 0:
                 raise ParamsError(f"must be a finite number > 0, got {v!r}",
                                   f"execution.{name}")
-        for name in ("kf_fix_var_m2", "kf_accel_psd", "kf_pos_psd", "kf_initial_pos_var_m2",
+        for name in ("kf_station_radius_m", "kf_station_speed_m_s"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or isinstance(v, bool) \
+                    or math.isnan(v) or v < 0:
+                raise ParamsError(f"must be a number >= 0, got {v!r}",
+                                  f"execution.{name}")
+        for name in ("kf_fix_var_m2", "kf_accel_psd", "kf_pos_psd",
+                     "kf_station_accel_psd", "kf_station_pos_psd",
+                     "kf_thrust_accel_s",
+
+                     "kf_initial_pos_var_m2",
                      "kf_initial_vel_var", "current_settle_window_s",
                      "current_settle_spread_m"):
             v = getattr(self, name)

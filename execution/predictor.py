@@ -28,7 +28,13 @@ Fix update (eq 22): X^(T) = (1 - K) X^-(T) + K X_v(T), same for Y, with
   process noise is a white body acceleration of density q on u and v and a
   white position drift of density q_p (``kf_accel_psd``, ``kf_pos_psd``):
   Q = [[(q h^3/3 + q_p h) I, q h^2/2 R], [q h^2/2 R^T, q h I]] (the drag's
-  damping neglected inside Q). The fix is the measurement z = (X, Y) + n,
+  damping neglected inside Q). Over a station tick (flagged by the level
+  through :meth:`Predictor.set_control`: a fixed set-point, the estimate
+  near it and slow) q and q_p are ``kf_station_accel_psd`` and
+  ``kf_station_pos_psd``, so the filter averages fixes instead of following
+  each; otherwise q = ``kf_accel_psd`` + ``kf_thrust_accel_s`` (a_x^2 +
+  a_y^2), a the model's thrust accelerations at the tick's start (the
+  force error scales with the force). The fix is the measurement z = (X, Y) + n,
   n of variance s_s^2 = ``kf_fix_var_m2`` per axis: S = C_pp + s_s^2 I,
   K = C[:, pos] S^-1 (4 x 2), x += K (z - x_pos), C -= K S K^T. So a fix
   corrects the velocity through the position-velocity covariance that the
@@ -100,10 +106,10 @@ __all__ = ["Predictor", "advance", "propagate_cov", "kalman_update",
 # tick since it was quiet, the modelled shaft states (V) and the covariance
 # of (X, Y, u, v) as a flat row-major 16-tuple. The inputs part is the
 # applied V|V| per thruster (ls, rs, blr, slr), the gyro reading, the tick's
-# quiet flag (counts for the current's update) and its drift flag (the
-# current enters eq 5).
+# quiet flag (counts for the current's update), its drift flag (the
+# current enters eq 5) and its station flag (the station process noise).
 (_T, _X, _Y, _U, _V, _P, _CX, _CY, _TF, _Q, _O1, _O2, _O3, _O4, _C,
- _W1, _W2, _W3, _W4, _PSI, _R, _QT, _DR) = range(23)
+ _W1, _W2, _W3, _W4, _PSI, _R, _QT, _DR, _ST) = range(24)
 _S_END = _C + 1
 
 #: Largest h * (linearised shaft rate 2 a |Omega|) per RK4 step; more
@@ -543,6 +549,9 @@ class Predictor:
         self._lag = lag_mod.coefficients(params)
         self._q = params.kf_accel_psd
         self._qp = params.kf_pos_psd
+        self._q_st = params.kf_station_accel_psd
+        self._q_f = params.kf_thrust_accel_s
+        self._qp_st = params.kf_station_pos_psd
         self._hist = []            # records, oldest first
         self._applied = []         # (T_eff, X_v, Y_v), sorted by T_eff
         self._pending = []         # (T, X_v, Y_v), sorted, T > t_last
@@ -635,7 +644,7 @@ class Predictor:
         done = []
         if not self._hist:
             self._hist.append([t, *self._init, 0.0, 0.0, 0.0, 0.0, psi, r,
-                               False, False])
+                               False, False, False])
         else:
             a = self._hist[-1]
             if t <= a[_T]:
@@ -655,7 +664,7 @@ class Predictor:
                 t0 = T
             state = self._adv(state, a, t0, t, kpsi)
             self._hist.append([t, *state, 0.0, 0.0, 0.0, 0.0, psi, r,
-                               False, False])
+                               False, False, False])
         # a fix stamped exactly at this tick
         while self._pending and self._pending[0][0] <= t:
             T, Xv, Yv = self._pending.pop(0)
@@ -664,7 +673,7 @@ class Predictor:
         return done
 
     def set_control(self, ux, ublr, uslr, quiet=False, drift=None,
-                    screws=None):
+                    screws=None, station=False):
         """Store the control vector (V^2, eq 6) applied from the last tick
         on; the next :meth:`step` integrates with it.
 
@@ -676,6 +685,9 @@ class Predictor:
         interval whose ticks were all quiet updates the current estimate.
         ``drift``: the current estimate enters eq 5 over this tick (the
         control assumed it); default: the same as ``quiet``.
+        ``station``: the vehicle holds a fixed set-point near it over this
+        tick (the level's test, ``ExecutionParams.kf_station_*``); the
+        covariance then grows with the station process noise.
         """
         rec = self._hist[-1]
         if screws is None:
@@ -686,6 +698,7 @@ class Predictor:
         rec[_W4] = uslr
         rec[_QT] = bool(quiet)
         rec[_DR] = bool(quiet if drift is None else drift)
+        rec[_ST] = bool(station)
 
     # -- fixes -------------------------------------------------------------
     def add_fix(self, T, Xv, Yv):
@@ -745,8 +758,19 @@ class Predictor:
             P += self._var_rate * span
         # linearised about the mid-interval heading and the mean rates
         psi_m = rec[_PSI] + kpsi * (0.5 * (t0 + t1) - rec[_T])
+        if rec[_ST]:
+            qa, qd = self._q_st, self._qp_st
+        else:
+            qa, qd = self._q, self._qp
+            if self._q_f:
+                # the model's force error grows with the force: the modelled
+                # thrust accelerations at the interval's start (module doc)
+                vp = self.vp
+                ax = vp.alpha_x * (o1 * abs(o1) + o2 * abs(o2)) / vp.M_x
+                ay = vp.alpha_y * (o3 * abs(o3) + o4 * abs(o4)) / vp.M_y
+                qa += self._q_f * (ax * ax + ay * ay)
         C = propagate_cov(self.vp, C, 0.5 * (u + u2), 0.5 * (v + v2), psi_m,
-                          span, self._q, self._qp)
+                          span, qa, qd)
         # a tick within the grace after the last fix does not break the
         # interval's quiet (ExecutionParams.current_quiet_grace_s)
         return (X2, Y2, u2, v2, P, cX, cY, tf,

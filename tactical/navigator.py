@@ -124,6 +124,7 @@ class TacticalNavigator:
         self._depth_reached_sent = False
         self._target_found_sent = False
         self._surfaced_sent = False
+        self._surface_hold = False      # a surface directive holds the pose (surface_mode)
         # time and estimate
         self.t = 0.0
         self._last_ping_t = -math.inf
@@ -172,8 +173,9 @@ class TacticalNavigator:
 
     @property
     def sonar_on(self) -> bool:
-        """The directive in force needs the sonar (sweep or hold)."""
-        return self.action in _SONAR_ACTIONS
+        """The directive in force needs the sonar (sweep, hold, or a surface
+        that holds the pose: TacticalParams.surface_mode)."""
+        return self.action in _SONAR_ACTIONS or (self.action == "surface" and self._surface_hold)
 
     # ------------------------------------------------------------------
     def on_directive(self, msg: dict) -> None:
@@ -212,10 +214,21 @@ class TacticalNavigator:
         self._depth_reached_sent = False
         self._target_found_sent = False
         self._surfaced_sent = False
+        self._surface_hold = False
+        if action == "surface" and self.p.surface_mode == "hold" and self._have_est \
+                and self._est.get("fixes", 0) > 0:
+            # hold the pose while ascending (TacticalParams.surface_mode): the
+            # directive's set-point when the vehicle is on it, else where it is
+            e = self._est
+            if math.hypot(e["X_hat"] - self.X_com, e["Y_hat"] - self.Y_com) > self.p.surface_setpoint_radius_m:
+                self.X_com, self.Y_com, self.psi_com = e["X_hat"], e["Y_hat"], e["psi"]
+            self._surface_hold = True
 
     # ------------------------------------------------------------------
     def _mode(self) -> str:
         a = self.action
+        if a == "surface" and self._surface_hold:
+            return "hold"
         if a in ("dive", "sweep", "surface"):
             return "depth"
         if a == "hold":
