@@ -49,13 +49,19 @@ class BridgeRefused(RuntimeError):
 
 
 class Call:
-    """A request in flight (see `Client.send_request`)."""
+    """A request in flight (see `Client.send_request`).
 
-    __slots__ = ("msg_type", "seq", "data", "timeout", "expected", "deadline")
+    ``attached``: once answered, the frames of the messages attached to the
+    reply (bytes, as received: decode them with `bridge.schema.decode`, or pass
+    them on attached to another request, whose receiver validates them).
+    """
 
-    def __init__(self, msg_type: str, seq: int, data: bytes, timeout, expected):
+    __slots__ = ("msg_type", "seq", "data", "timeout", "expected", "deadline", "attached")
+
+    def __init__(self, msg_type: str, seq: int, data, timeout, expected):
         self.msg_type, self.seq, self.data = msg_type, seq, data
         self.timeout, self.expected, self.deadline = timeout, expected, None
+        self.attached = []
 
 
 class Client:
@@ -115,18 +121,36 @@ class Client:
         """
         return self.wait_reply(self.send_request(msg_type, timeout_s, **fields), serve)
 
-    def send_request(self, msg_type: str, timeout_s: float | None | str = "default", **fields) -> "Call":
+    #: `send_request` takes ``attach`` (`bridge.inproc.LocalClient` does not).
+    attaches = True
+
+    def send_request(self, msg_type: str, timeout_s: float | None | str = "default", attach: list | None = None,
+                     **fields) -> "Call":
         """Send a request now and return its `Call`, to be finished by `wait_reply`.
 
         Lets a caller have requests to several services in flight at once.
+        ``attach``: messages sent attached to the request (docs/INTERFACES.md),
+        each a dict (validated and given the request's ``seq``) or the bytes
+        of a message received attached to a reply (passed on as they are).
         """
         seq = next(self._seq)
         msg = {"type": msg_type, "seq": seq}
         msg.update(fields)
         data = encode(msg, self.schema)
         timeout = self.timeout_s if timeout_s == "default" else timeout_s
-        call = Call(msg_type, seq, data, timeout, self.schema.reply_type(msg_type))
-        wire.send(self.sock, data)
+        if attach:
+            parts = [data, wire.ATTACHED]
+            for m in attach:
+                if type(m) is not bytes:
+                    m = dict(m)
+                    m["seq"] = seq
+                    m = encode(m, self.schema)
+                parts.append(m)
+            call = Call(msg_type, seq, parts, timeout, self.schema.reply_type(msg_type))
+            wire.send_parts(self.sock, parts)
+        else:
+            call = Call(msg_type, seq, data, timeout, self.schema.reply_type(msg_type))
+            wire.send(self.sock, data)
         call.deadline = None if timeout is None else time.monotonic() + timeout
         return call
 
@@ -135,7 +159,10 @@ class Client:
         tries = 1 + self.retries
         for attempt in range(tries):
             if attempt:
-                wire.send(self.sock, call.data)
+                if type(call.data) is list:
+                    wire.send_parts(self.sock, call.data)
+                else:
+                    wire.send(self.sock, call.data)
                 call.deadline = None if call.timeout is None else time.monotonic() + call.timeout
             deadline = call.deadline
             while True:
@@ -156,9 +183,9 @@ class Client:
                         if deadline is not None and time.monotonic() >= deadline:
                             break       # timed out this try
                         continue
-                raw = wire.recv(self.sock)
+                frames = wire.recv_frames(self.sock)
                 try:
-                    reply = decode(raw, self.schema)
+                    reply = decode(frames[0], self.schema)
                 except SchemaError:
                     break               # garbage from the peer: treat as no reply
                 if reply["seq"] != call.seq:
@@ -167,6 +194,10 @@ class Client:
                     raise BridgeRefused(reply["reason"], reply["field"])
                 if call.expected is not None and reply["type"] != call.expected:
                     raise BridgeRefused(f"reply type {reply['type']} does not answer {call.msg_type}", "type")
+                if len(frames) > 1:
+                    if frames[1] != wire.ATTACHED or len(frames) - 2 > wire.MAX_ATTACHED:
+                        break           # not a reply of the bridge: treat as no reply
+                    call.attached = frames[2:]
                 return reply
             self._reopen()
         raise BridgeTimeout(self.endpoint, tries, call.msg_type)

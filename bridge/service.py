@@ -45,18 +45,20 @@ class Pending:
 
     ``local``: for a request made in the same process (the in-process engine,
     `bridge.inproc`), ``local(reply)`` takes the validated reply instead of
-    the socket; ``envelope`` is then unused.
+    the socket; ``envelope`` is then unused. ``attached``: the messages the
+    request carried attached (validated dicts, in order; docs/INTERFACES.md).
     """
 
-    __slots__ = ("envelope", "seq", "request_type", "received_at", "local")
+    __slots__ = ("envelope", "seq", "request_type", "received_at", "local", "attached")
 
     def __init__(self, envelope: list, seq: int, request_type: str, received_at: float | None = None,
-                 local: Callable[[dict], None] | None = None):
+                 local: Callable[[dict], None] | None = None, attached: list = ()):
         self.envelope = envelope
         self.seq = seq
         self.request_type = request_type
         self.received_at = time.monotonic() if received_at is None else received_at
         self.local = local
+        self.attached = attached
 
 
 class Service:
@@ -90,6 +92,8 @@ class Service:
         self.sock.bind(bind)
         self.endpoint = self.sock.getsockopt_string(zmq.LAST_ENDPOINT)
         self.handlers: dict[str, Callable[[dict, Pending], object]] = {}
+        #: per request type, the message types it may carry attached (`on`)
+        self.attachable: dict[str, frozenset] = {}
         self.rejected = 0          # requests refused with an error reply
         self.handled = 0           # requests answered normally
         self.stopping = False
@@ -105,10 +109,18 @@ class Service:
         self.group = None
 
     # -- registration ---------------------------------------------------
-    def on(self, msg_type: str, handler: Callable[[dict, Pending], object]) -> None:
-        """Register ``handler(msg, pending) -> reply dict | DEFER`` for a type."""
+    def on(self, msg_type: str, handler: Callable[[dict, Pending], object], attached: tuple = ()) -> None:
+        """Register ``handler(msg, pending) -> reply dict | DEFER`` for a type.
+
+        ``attached``: the message types a request of this type may carry
+        attached (the handler finds them in ``pending.attached``); any other
+        attached message gets the request refused.
+        """
         self.schema.fields(msg_type)   # raises for a type the schema lacks
+        for t in attached:
+            self.schema.fields(t)
         self.handlers[msg_type] = handler
+        self.attachable[msg_type] = frozenset(attached)
 
     def install_signal_handlers(self, interrupt: bool = False) -> None:
         """SIGTERM and SIGINT make the loop stop at its next poll.
@@ -128,11 +140,14 @@ class Service:
         signal.signal(signal.SIGINT, _stop)
 
     # -- replies --------------------------------------------------------
-    def reply(self, pending: Pending, reply: dict) -> None:
+    def reply(self, pending: Pending, reply: dict, attach: list | None = None) -> None:
         """Send the reply to a (possibly deferred) request.
 
         The reply is validated against the schema; a reply that fails
         validation is a bug of this service and is replaced by an ``error``.
+        ``attach``: messages (dicts, each with its ``type``; ``seq`` is the
+        request's) sent attached to the reply, each validated too (a socket's
+        request only: a caller in this process gets none).
         """
         reply = dict(reply)
         reply["seq"] = pending.seq
@@ -153,12 +168,19 @@ class Service:
                 raise SchemaError(f"reply type {reply.get('type')!r} does not answer "
                                   f"{pending.request_type}", "type")
             data = encode(reply, self.schema)
+            frames = pending.envelope + [data]
+            if attach:
+                frames.append(wire.ATTACHED)
+                for m in attach:
+                    m = dict(m)
+                    m["seq"] = pending.seq
+                    frames.append(encode(m, self.schema))
         except SchemaError as exc:
             self.log(f"internal: invalid reply to {pending.request_type}: {exc}")
-            data = encode(error_reply(pending.seq, f"internal error: {exc.reason}", exc.field),
-                          self.schema)
+            frames = pending.envelope + [encode(error_reply(pending.seq, f"internal error: {exc.reason}",
+                                                            exc.field), self.schema)]
         try:
-            wire.send_frames(self.sock, pending.envelope + [data])
+            wire.send_frames(self.sock, frames)
         except zmq.ZMQError as exc:   # peer gone: nothing to do, it will retry
             self.log(f"reply to {pending.request_type} not sent: {exc}")
 
@@ -174,16 +196,33 @@ class Service:
     # -- the loop -------------------------------------------------------
     def handle_frames(self, frames: list) -> None:
         """Validate and dispatch one received multipart message."""
-        if len(frames) < 2:
+        i, extra = wire.split_attached(frames)
+        if i < 1:
             self.rejected += 1
             return                      # no envelope: nowhere to reply
-        envelope, payload = frames[:-1], frames[-1]
+        envelope, payload = frames[:i], frames[i]
         try:
             msg = decode(payload, self.schema)
         except SchemaError as exc:
             seq = _salvage_seq(payload)
             self._refuse(envelope, seq, exc.reason, exc.field)
             return
+        attached = ()
+        if extra:
+            if len(extra) > wire.MAX_ATTACHED:
+                self._refuse(envelope, msg["seq"], f"more than {wire.MAX_ATTACHED} attached messages")
+                return
+            try:
+                attached = [decode(a, self.schema) for a in extra]
+            except SchemaError as exc:
+                self._refuse(envelope, msg["seq"], f"attached message: {exc.reason}", exc.field)
+                return
+            allowed = self.attachable.get(msg["type"], ())
+            for a in attached:
+                if a["type"] not in allowed:
+                    self._refuse(envelope, msg["seq"], f"{msg['type']} cannot carry an attached "
+                                 f"{a['type']}", "type")
+                    return
         # a peer's sequence numbers must grow: a replayed or out-of-order request is
         # refused (a Lazy Pirate retry comes on a fresh socket, i.e. a new identity)
         peer = envelope[0]
@@ -195,7 +234,7 @@ class Service:
         if last is None and len(self._last_seq) >= SEQ_MEMORY_PEERS:
             self._last_seq.pop(next(iter(self._last_seq)))
         self._last_seq[peer] = msg["seq"]
-        self.dispatch(msg, Pending(envelope, msg["seq"], msg["type"]))
+        self.dispatch(msg, Pending(envelope, msg["seq"], msg["type"], attached=attached))
 
     def dispatch(self, msg: dict, pending: Pending) -> None:
         """Hand a valid request to its handler and send the reply (unless deferred);

@@ -13,12 +13,21 @@ import zmq
 from zmq.backend import Socket as _RawSocket
 from zmq.backend import zmq_poll
 
-__all__ = ["send", "recv", "send_frames", "recv_frames", "has_input", "readable", "NOBLOCK"]
+__all__ = ["send", "recv", "send_frames", "send_parts", "recv_frames", "has_input", "readable", "NOBLOCK",
+           "ATTACHED", "MAX_ATTACHED", "split_attached"]
 
 _send, _recv = _RawSocket.send, _RawSocket.recv
 NOBLOCK = int(zmq.NOBLOCK)
 _SNDMORE = int(zmq.SNDMORE)
 _POLLIN = int(zmq.POLLIN)
+
+#: The frame that separates a message from the messages attached to it: a
+#: request or reply ``[..., message, ATTACHED, attached_1, ...]`` carries
+#: further whole messages, each one JSON object of the schema (docs/INTERFACES.md,
+#: "Attached messages"). Longer than any routing identity ZeroMQ makes up.
+ATTACHED = b"phoenix/attached"
+#: Most messages one message may carry attached (more: the request is refused).
+MAX_ATTACHED = 4
 
 
 #: ``send(sock, data, flags=0)``: send one frame (``flags``: 0 or `NOBLOCK`);
@@ -33,6 +42,24 @@ def send_frames(sock, frames: list) -> None:
     last = len(frames) - 1
     for i, f in enumerate(frames):
         _send(sock, f, NOBLOCK | _SNDMORE if i < last else NOBLOCK)
+
+
+def send_parts(sock, parts: list) -> None:
+    """Send a multipart message, blocking as `send` does (a REQ socket's request)."""
+    last = len(parts) - 1
+    for i, f in enumerate(parts):
+        _send(sock, f, _SNDMORE if i < last else 0)
+
+
+def split_attached(parts: list) -> tuple[int, list]:
+    """``(i, attached)``: the index of the message in ``parts`` and the frames
+    attached to it (empty: none). Without `ATTACHED` the message is the last frame."""
+    n = len(parts)
+    if n > 1:
+        for i in range(1, n):
+            if parts[i] == ATTACHED:
+                return i - 1, parts[i + 1:]
+    return n - 1, []
 
 
 def recv_frames(sock) -> list:

@@ -3,7 +3,10 @@
 Answers ``nav`` (tactical level: mode, set-point, fix) with ``estimate`` and
 ``sensors`` (the world, each tick) with ``actuators``. Within a tick the
 sensors are always handled first: a nav stamped with a tick whose sensors have
-not come yet is held until they have (see docs/INTERFACES.md). Writes ``fixes.csv``.
+not come yet is held until they have (see docs/INTERFACES.md). In lockstep
+the world's ``sensors`` may carry attached the navs of the previous tick
+(handled before these sensors) and an ``estimate_query`` (answered after them
+by the estimate, attached to the ``actuators``). Writes ``fixes.csv``.
 
 Parameters: ``config/vehicle.toml`` and the defaults of
 `execution.params.ExecutionParams`, changed by ``--param NAME=VALUE``
@@ -201,6 +204,19 @@ def serve_level(svc: Service, level: ExecutionLevel, mode: str):
         waiting_navs[:] = keep
 
     def on_sensors(msg, pending):
+        query = False
+        for att in pending.attached:
+            # lockstep (docs/INTERFACES.md): the navs of the previous tick that the
+            # tactical level handed to the world come first, as if right after
+            # that tick's sensors; an estimate_query is answered after these sensors
+            if att["type"] == "nav":
+                t_last = last_sensors_t[0]
+                if t_last is None or att["t"] > t_last + T_EPS_S:
+                    raise ValueError(f"attached nav of t={att['t']!r} is for a tick whose sensors "
+                                     f"have not come (last {t_last!r})")
+                answer_nav(att)
+            else:
+                query = True
         if not msg["gyro_valid"]:
             # the driver flagged a non-finite gyro reading: hand the level what it
             # stands for, so that its gyro watchdog trips
@@ -209,12 +225,17 @@ def serve_level(svc: Service, level: ExecutionLevel, mode: str):
         act["type"] = "actuators"
         act["phase"] = phase["name"]
         last_sensors_t[0] = msg["t"]
-        svc.reply(pending, act)
+        if query:
+            est = level.estimate()
+            est["type"] = "estimate"
+            svc.reply(pending, act, attach=[est])
+        else:
+            svc.reply(pending, act)
         release_navs()
         return DEFER                 # already answered, before the held navs
 
     svc.on("nav", on_nav)
-    svc.on("sensors", on_sensors)
+    svc.on("sensors", on_sensors, attached=("nav", "estimate_query"))
 
     def idle():
         release_navs(force_older_than_s=NAV_HOLD_MAX_S)     # no sensors are coming

@@ -12,7 +12,11 @@ tactical level as a ``contact`` message (answered ``ok``) right after the tick
 in which it happened, before the next tick's ``sonar``.
 
 lockstep: the next tick starts when both levels have answered (the tactical
-level may hold its answer while the strategic level decides).
+level may hold its answer while the strategic level decides). With socket
+peers the tick's messages go one after the other and carry the execution
+level's estimate to the tactical level and the tactical level's nav back to
+the execution level (attached messages, docs/INTERFACES.md), so that a tick is
+two round trips.
 realtime: ticks are paced by the wall clock, ``dt / warp`` apart.
 
 Control requests (from the launcher): ``peers``, ``start``, ``status``,
@@ -50,6 +54,9 @@ TELEMETRY_COLUMNS = [
 SONAR_COLUMNS = ["t", "bearing", "range", "valid"]
 CONTACT_COLUMNS = ["t", "body", "obstacle", "speed_m_per_s", "impulse_N_s", "X", "Y"]
 
+#: Attached to the sensors in lockstep: the execution level attaches its estimate to the actuators.
+_ESTIMATE_QUERY = [{"type": "estimate_query"}]
+
 #: Default time to wait for a level's answer to one tick before declaring it dead, s.
 PEER_TIMEOUT_S = 5.0
 
@@ -74,6 +81,11 @@ class SimService:
         self.warp = 1.0
         self.tick = 0
         self.pings: list = []
+        #: lockstep relay (`on_start`): the estimate goes from the execution level to
+        #: the tactical level, and a nav back, through the world's tick messages
+        self.relay = False
+        #: the nav frames the tactical level handed over with the last head command
+        self._handed: list = []
         #: wall seconds spent per tick waiting for each level and in the world itself
         self.cost_s = {"tactical": 0.0, "execution": 0.0, "world": 0.0}
         #: perf_counter when tick 0 was released (both levels answered) and at the end
@@ -108,6 +120,11 @@ class SimService:
             raise ValueError("warp must be positive")
         self.mode = msg["mode"]
         self.warp = msg["warp"]
+        # the lockstep relay of the estimate and the nav (docs/INTERFACES.md), when
+        # both peers are bridge clients (not the in-process engine's)
+        self.relay = (self.mode == "lockstep" and getattr(self.tactical, "attaches", False)
+                      and getattr(self.execution, "attaches", False))
+        self._handed = []
         # the launcher's cap is the run's (tools/mission.py: the mission's budget plus
         # the safe state's time, or the user's cap); the world adopts it
         self.max_sim_time_s = msg["max_sim_time_s"]
@@ -138,19 +155,33 @@ class SimService:
         sens = w.sensors()
         # a driver cannot put a non-finite reading on the wire: it flags it instead
         gyro_ok = math.isfinite(sens["psi"]) and math.isfinite(sens["r"])
-        # tick k's sonar and sensors go out together; the execution level handles
-        # the sensors before any nav the sonar causes (docs/INTERFACES.md)
-        sonar_call = self.tactical.send_request(
-            "sonar", tick=self.tick, t=t,
-            ping_t=[p[0] for p in pings], ping_bearing=[p[1] for p in pings],
-            ping_range=[p[2] for p in pings], ping_psi=[p[3] for p in pings])
-        sensors_call = self.execution.send_request(
-            "sensors", tick=self.tick, t=t, psi=sens["psi"] if gyro_ok else 0.0,
-            r=sens["r"] if gyro_ok else 0.0, depth=sens["depth"], gyro_valid=gyro_ok)
-        c1 = time.perf_counter()
-        act = self.execution.wait_reply(sensors_call, serve=self.svc)
-        c2 = time.perf_counter()
-        head = self.tactical.wait_reply(sonar_call, serve=self.svc)
+        sensors = dict(tick=self.tick, t=t, psi=sens["psi"] if gyro_ok else 0.0,
+                       r=sens["r"] if gyro_ok else 0.0, depth=sens["depth"], gyro_valid=gyro_ok)
+        sonar = dict(tick=self.tick, t=t,
+                     ping_t=[p[0] for p in pings], ping_bearing=[p[1] for p in pings],
+                     ping_range=[p[2] for p in pings], ping_psi=[p[3] for p in pings])
+        if self.relay:
+            # lockstep (docs/INTERFACES.md): sensors first, carrying the nav the
+            # tactical level handed over last tick and asking for the estimate;
+            # then the sonar, carrying that estimate; the head command comes back
+            # with the nav, if any, for the next sensors
+            sensors_call = self.execution.send_request("sensors", attach=self._handed + _ESTIMATE_QUERY,
+                                                       **sensors)
+            c1 = time.perf_counter()
+            act = self.execution.wait_reply(sensors_call, serve=self.svc)
+            c2 = time.perf_counter()
+            sonar_call = self.tactical.send_request("sonar", attach=sensors_call.attached, **sonar)
+            head = self.tactical.wait_reply(sonar_call, serve=self.svc)
+            self._handed = sonar_call.attached
+        else:
+            # tick k's sonar and sensors go out together; the execution level handles
+            # the sensors before any nav the sonar causes (docs/INTERFACES.md)
+            sonar_call = self.tactical.send_request("sonar", **sonar)
+            sensors_call = self.execution.send_request("sensors", **sensors)
+            c1 = time.perf_counter()
+            act = self.execution.wait_reply(sensors_call, serve=self.svc)
+            c2 = time.perf_counter()
+            head = self.tactical.wait_reply(sonar_call, serve=self.svc)
         c3 = time.perf_counter()
         if self.wall_first is None:
             self.wall_first = c3

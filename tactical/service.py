@@ -12,7 +12,10 @@ Serves three peers on one ROUTER socket:
 and is a client of the execution level (``nav`` -> ``estimate``: at once
 when a fix was made or the mode, set-point or phase changed, and at least
 every ``--nav-period-ticks`` ticks otherwise; in between the last estimate
-stands).
+stands). When the world's ``sonar`` carries the execution level's estimate
+attached (lockstep, docs/INTERFACES.md), a nav without a fix is not sent: that
+estimate is its answer, and the nav goes back attached to the
+``head_command``, for the world to pass on with the next ``sensors``.
 
 Lockstep (docs/INTERFACES.md): while the strategic level has an event it has
 not answered with its next directive, the reply to the world's tick is held,
@@ -93,7 +96,7 @@ class TacticalService:
         self.last_event = None
         s = self.svc
         s.on("peers", self.on_peers)
-        s.on("sonar", self.on_sonar)
+        s.on("sonar", self.on_sonar, attached=("estimate",))
         s.on("directive", self.on_directive)
         s.on("state_query", self.on_state_query)
         s.on("contact", self.on_contact)
@@ -115,9 +118,20 @@ class TacticalService:
                nav_req["depth_com"], nav_req["phase"], nav_req["Xdot_com"], nav_req["Ydot_com"],
                nav_req["psidot_com"], nav_req["Xddot_com"], nav_req["Yddot_com"], nav_req["psiddot_com"])
         self._ticks_since_nav += 1
+        handed = None
         if (nav_req["fix"] or key != self._last_nav_key or self._last_est is None
                 or self._ticks_since_nav >= self.nav_period_ticks):
-            self._last_est = self.execution.request("nav", **nav_req)
+            relayed = pending.attached[0] if pending.attached else None
+            if relayed is not None and not nav_req["fix"]:
+                # lockstep (docs/INTERFACES.md): the world brought the execution
+                # level's estimate after this tick's sensors, which is what the nav
+                # would answer (a nav without a fix leaves the estimate as it is);
+                # the nav goes back with the head command and on with the next sensors
+                self._last_est = relayed
+                nav_req["type"] = "nav"
+                handed = [nav_req]
+            else:
+                self._last_est = self.execution.request("nav", **nav_req)
             self._last_nav_key = key
             self._ticks_since_nav = 0
         est = self._last_est
@@ -128,9 +142,12 @@ class TacticalService:
         self.events.extend(events)
         self._deliver()
         if self.mode == "lockstep" and self.awaiting_ack and not self.end:
-            self.held_tick = (pending, head)
+            self.held_tick = (pending, head, handed)
             return DEFER
         head["end"] = self.end
+        if handed is not None:
+            self.svc.reply(pending, head, attach=handed)
+            return DEFER                 # answered
         return head
 
     def on_directive(self, msg, pending):
@@ -199,10 +216,10 @@ class TacticalService:
 
     def _release_tick(self) -> None:
         if self.held_tick is not None and (not self.awaiting_ack or self.end):
-            pending, head = self.held_tick
+            pending, head, handed = self.held_tick
             self.held_tick = None
             head["end"] = self.end
-            self.svc.reply(pending, head)
+            self.svc.reply(pending, head, attach=handed)
 
     def idle(self) -> None:
         """Heartbeat towards a waiting strategic level (wall clock)."""
