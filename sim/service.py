@@ -36,6 +36,7 @@ import time
 from bridge import wire
 from bridge.client import BridgeAborted, BridgeRefused, BridgeTimeout, Client
 from bridge.runlog import CsvLog
+from bridge.schema import encode
 from bridge.service import DEFAULT_BIND, Service
 
 from . import dynamics
@@ -54,8 +55,9 @@ TELEMETRY_COLUMNS = [
 SONAR_COLUMNS = ["t", "bearing", "range", "valid"]
 CONTACT_COLUMNS = ["t", "body", "obstacle", "speed_m_per_s", "impulse_N_s", "X", "Y"]
 
-#: Attached to the sensors in lockstep: the execution level attaches its estimate to the actuators.
-_ESTIMATE_QUERY = [{"type": "estimate_query"}]
+#: Attached to the sensors in lockstep (encoded once): the execution level
+#: attaches its estimate to the actuators.
+_ESTIMATE_QUERY = [encode({"type": "estimate_query", "seq": 0})]
 
 #: Default time to wait for a level's answer to one tick before declaring it dead, s.
 PEER_TIMEOUT_S = 5.0
