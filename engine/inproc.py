@@ -35,8 +35,8 @@ import sys
 from bridge.inproc import Group
 from bridge.service import DEFAULT_BIND, Service
 from execution.service import make_level, serve_level
-from sim.scenario import load_scenario
-from sim.service import PEER_TIMEOUT_S, SimService, parse_overrides
+from sim.scenario import load_scenario, parse_overrides
+from sim.service import PEER_TIMEOUT_S, SimService
 from sim.world import World
 from tactical.service import (EXECUTION_TIMEOUT_S, HEARTBEAT_S, NAV_PERIOD_TICKS, TacticalService,
                               make_params, parse_params)
@@ -79,7 +79,7 @@ class Engine:
         self.tactical = TacticalService(mode=mode, bind=bind["tactical"], heartbeat_s=heartbeat_s,
                                         execution_timeout_s=execution_timeout_s,
                                         nav_period_ticks=nav_period_ticks, params=tactical_params,
-                                        run_dir=run_dir)
+                                        run_dir=run_dir, publish=publish)
         self.sim = SimService(world, run_dir, bind=bind["sim"], peer_timeout_s=peer_timeout_s, publish=publish)
         ss, ts = self.sim, self.tactical
         self.group = Group([ss.svc, ts.svc, self.execution],

@@ -27,7 +27,7 @@ from bridge.client import BridgeRefused, BridgeTimeout, Client
 from bridge.inproc import Group
 from bridge.schema import SchemaError
 from bridge.service import DEFER, Service
-from bridge.testing import ROOT, child_env
+from run.testing import ROOT, child_env
 from execution.service import serve_level
 
 LOGS = ("telemetry.csv", "sonar.csv", "fixes.csv", "events.jsonl")

@@ -16,7 +16,7 @@ import sys
 
 import pytest
 
-from bridge.testing import ROOT, child_env
+from run.testing import ROOT, child_env
 from tools.calibrate_lag import measure
 
 NEW_COLUMNS = ["P_X", "P_Y", "P_u", "P_v", "cX_hat", "cY_hat", "current_on"]

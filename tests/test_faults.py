@@ -18,9 +18,9 @@ import time
 
 import pytest
 
-from bridge.testing import ROOT, child_env
+from run.testing import ROOT, child_env
 from conftest import run_progress
-from tools.mission import MAX_WALL_TIME_S, STALL_TIMEOUT_S
+from run.spec import MAX_WALL_TIME_S, STALL_TIMEOUT_S
 from tools.report import read_csv, read_events
 
 pytestmark = [pytest.mark.process, pytest.mark.mission]
@@ -29,7 +29,7 @@ pytestmark = [pytest.mark.process, pytest.mark.mission]
 WARM_ROWS = 300
 #: Upper bound on detection plus shutdown, wall seconds: the launcher waits
 #: up to STALL_TIMEOUT_S for the world's status, then pings each service for
-#: up to half that (tools/mission.py), and stops every process; loose, so that
+#: up to half that (run/supervisor.py), and stops every process; loose, so that
 #: a loaded machine passes, but far below the run's wall-clock limit.
 DETECT_S = 3 * STALL_TIMEOUT_S + 20.0
 
@@ -198,7 +198,7 @@ def test_a_garbage_sonar_makes_no_fix_and_the_mission_takes_its_recovery_path(tm
 
 
 class _FakeLauncher:
-    """Stands in for bridge.launcher.Launcher in `monitor`: ``sim`` dies while
+    """Stands in for run.launcher.Launcher in `monitor`: ``sim`` dies while
     the launcher's status request to it is waiting (then times out)."""
 
     def __init__(self):
@@ -214,7 +214,7 @@ class _FakeLauncher:
 
     def ping(self, name, timeout_s=2.0, retries=2):
         if name == "sim" and self.sim_dead:
-            from bridge.launcher import LaunchError
+            from run.launcher import LaunchError
             raise LaunchError("no pong")
         return {"type": "pong"}
 
@@ -230,6 +230,6 @@ class _Running:
 def test_a_process_that_dies_during_a_status_request_is_named_dead_not_frozen():
     """The race that a real kill hits now and then: the world dies while the
     launcher waits for its status answer; the cause must say died, not frozen."""
-    from tools.mission import monitor
+    from run.supervisor import monitor
     cause = monitor(_FakeLauncher(), _Running(), time.monotonic() + 30, stall_timeout_s=0.2)
     assert cause.startswith("process died: sim"), cause

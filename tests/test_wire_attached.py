@@ -179,11 +179,11 @@ def _lockstep_run(run_dir: str, relay: bool) -> dict:
     (as `tools/bench.py` runs its tick benchmark); ``relay`` False forces the
     direct nav requests. Returns the md5 of each log and the execution
     service's counts."""
-    from bridge.launcher import Launcher
+    from run.launcher import Launcher
     from sim.scenario import load_scenario
     from sim.service import SimService
     from sim.world import World
-    from tools.mission import PY, resolve_mission, strategic_argv, tank_arg
+    from run.supervisor import PY, resolve_mission, strategic_argv, tank_arg
     os.makedirs(run_dir)
     sc = load_scenario("paper_tank")
     launcher = Launcher(run_dir, zygote=None)
