@@ -93,6 +93,18 @@ class GuidanceLimits:
     cyl_com_m, cyl_head_m : float
         Clearance from the cylinder's surface of the centre of mass and of
         the head, m.
+    unc_fix_m, unc_rate_m_s, unc_per_m, unc_sigmas : float
+        The estimate's position uncertainty just after a fix (m), its growth
+        without a fix per second and per metre moved (m/s and a pure
+        number), and how many times its gain beyond ``unc_fix_m`` is added
+        to every clearance: at a time t into the plan, after a path length
+        s, each clearance wanted is its value plus :meth:`margin_m` ``(u0,
+        t, s) = unc_sigmas * max(0, u0 + unc_rate_m_s * t + unc_per_m * s -
+        unc_fix_m)``, with u0 the uncertainty at the plan's start
+        (:func:`plan`). The fixed clearances are sized for an estimate just
+        after a fix; they grow by what it loses since. The arc around the
+        cylinder grows by the margin at half the straight distance, reached
+        at the sway speed. Defaults 0 (fixed clearances).
     snap_m, snap_rad : float
         Once the commanded pose is within ``snap_m`` of the goal's position
         and ``snap_rad`` of its heading, the goal itself is commanded, with
@@ -115,8 +127,19 @@ class GuidanceLimits:
     wall_head_m: float = 0.30
     cyl_com_m: float = 0.50
     cyl_head_m: float = 0.40
+    unc_fix_m: float = 0.0
+    unc_rate_m_s: float = 0.0
+    unc_per_m: float = 0.0
+    unc_sigmas: float = 0.0
     snap_m: float = 0.01
     snap_rad: float = 0.01
+
+    def margin_m(self, u0_m: float, t_s: float, s_m: float) -> float:
+        """Growth of every clearance at time ``t_s`` into a plan, after
+        ``s_m`` of path, from the uncertainty ``u0_m`` at its start, m."""
+        if self.unc_sigmas <= 0.0:
+            return 0.0
+        return self.unc_sigmas * max(0.0, u0_m + self.unc_rate_m_s * t_s + self.unc_per_m * s_m - self.unc_fix_m)
 
     @property
     def r_keep_m(self) -> float:
@@ -419,18 +442,35 @@ def _turn(psi_from: float, psi_to: float, lim: GuidanceLimits, long_way: bool):
     return (psi_from, d, RestToRest(abs(d), lim.yaw_rate_max_rad_s, lim.yaw_accel_max_rad_s2))
 
 
-def _worst(lim: GuidanceLimits, traj: Trajectory, need: tuple, dt: float = 0.2) -> float:
+def _worst(lim: GuidanceLimits, traj: Trajectory, need: tuple, dt: float = 0.2, unc_m: float = 0.0,
+           floor: tuple | None = None) -> float:
+    """Least margin of the trajectory's clearances over ``need`` (sampled
+    every ``dt``); with an uncertainty, ``need`` grows along the plan (see
+    :class:`GuidanceLimits`) but never above ``floor`` (what the start or
+    the goal itself has), m."""
     worst = math.inf
     n = int(traj.duration / dt) + 2
+    grow = lim.unc_sigmas > 0.0
+    X_p = Y_p = None
+    s = 0.0
     for i in range(n):
-        t = traj.t0 + min(traj.duration, i * dt)
-        X, Y, psi = traj.sample(t)[:3]
+        t = min(traj.duration, i * dt)
+        X, Y, psi = traj.sample(traj.t0 + t)[:3]
         cl = clearances(lim, X, Y, psi)
-        worst = min(worst, *(c - q for c, q in zip(cl, need)))
+        if grow:
+            if X_p is not None:
+                s += math.hypot(X - X_p, Y - Y_p)
+            X_p, Y_p = X, Y
+            m = lim.margin_m(unc_m, t, s)
+            q_t = tuple(min(q + m, f) for q, f in zip(need, floor)) if floor is not None else \
+                tuple(q + m for q in need)
+            worst = min(worst, *(c - q for c, q in zip(cl, q_t)))
+        else:
+            worst = min(worst, *(c - q for c, q in zip(cl, need)))
     return worst
 
 
-def plan(t0: float, start: tuple, goal: tuple, lim: GuidanceLimits) -> Trajectory:
+def plan(t0: float, start: tuple, goal: tuple, lim: GuidanceLimits, unc_m: float = 0.0) -> Trajectory:
     """Plan the pose change from ``start`` to ``goal`` beginning at ``t0``.
 
     Parameters
@@ -440,6 +480,9 @@ def plan(t0: float, start: tuple, goal: tuple, lim: GuidanceLimits) -> Trajector
     start, goal : tuple of 3 float
         (X, Y, psi): m, m, rad.
     lim : GuidanceLimits
+    unc_m : float, optional
+        Position uncertainty of the estimate at ``t0``, m: with
+        ``lim.unc_sigmas > 0`` the clearances grow from it along the plan.
 
     Returns
     -------
@@ -452,8 +495,11 @@ def plan(t0: float, start: tuple, goal: tuple, lim: GuidanceLimits) -> Trajector
     X1, Y1, p1 = goal
     cs, cg = clearances(lim, X0, Y0, p0), clearances(lim, X1, Y1, p1)
     want = (lim.wall_com_m, lim.wall_head_m, lim.cyl_com_m, lim.cyl_head_m)
-    need = tuple(min(w, a - 1e-6, b - 1e-6) for w, a, b in zip(want, cs, cg))
-    R = min(lim.r_keep_m, math.hypot(X0, Y0) - 1e-6, math.hypot(X1, Y1) - 1e-6)
+    floor = tuple(min(a, b) - 1e-6 for a, b in zip(cs, cg))
+    need = tuple(min(w, f) for w, f in zip(want, floor))
+    half = 0.5 * math.hypot(X1 - X0, Y1 - Y0)
+    R_keep = lim.r_keep_m + lim.margin_m(unc_m, half / lim.sway_max_m_s, half)
+    R = min(R_keep, math.hypot(X0, Y0) - 1e-6, math.hypot(X1, Y1) - 1e-6)
     snap = (lim.snap_m, lim.snap_rad)
     path = plan_path((X0, Y0), (X1, Y1), R)
     cands = []
@@ -477,7 +523,7 @@ def plan(t0: float, start: tuple, goal: tuple, lim: GuidanceLimits) -> Trajector
     # fastest feasible, ties to the order above (short turns first)
     best, best_bad = None, None
     for tr in sorted(cands, key=lambda c: c.duration):
-        w = _worst(lim, tr, need)
+        w = _worst(lim, tr, need, unc_m=unc_m, floor=floor)
         tr.min_clearance_m = w
         if w >= -1e-6:
             best = tr

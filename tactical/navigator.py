@@ -21,6 +21,8 @@ Messages are dicts with the fields of ``bridge/schema.json``; the keys
 
 from __future__ import annotations
 
+import collections
+import dataclasses
 import math
 from typing import Callable
 
@@ -39,6 +41,8 @@ LOSS_SEGMENTS_KEPT = 24
 LOSS_SECTORS_KEPT = 40
 #: Ping period assumed to advance the heading to the next ping, s (10 pings/s).
 PING_PERIOD_S = 0.1
+#: Ping intervals kept to measure the sonar's ping period (their median).
+PING_INTERVALS_KEPT = 21
 _SONAR_ACTIONS = ("sweep", "hold")
 _PI = math.pi
 _isfinite = math.isfinite
@@ -53,7 +57,17 @@ def guidance_limits(p: TacticalParams) -> guidance.GuidanceLimits:
         walls=(p.wall_x_min_m, p.wall_x_max_m, p.wall_y_min_m, p.wall_y_max_m), r_cyl_m=p.r_cyl_m,
         x_s_m=p.x_s_m, y_s_m=p.y_s_m, wall_com_m=p.guide_wall_com_m, wall_head_m=p.guide_wall_head_m,
         cyl_com_m=p.guide_cyl_com_m, cyl_head_m=p.guide_cyl_head_m, snap_m=p.guide_snap_m,
-        snap_rad=p.guide_snap_rad)
+        snap_rad=p.guide_snap_rad, unc_fix_m=p.unc_fix_m, unc_rate_m_s=p.unc_rate_m_s, unc_per_m=p.unc_per_m,
+        unc_sigmas=p.guide_unc_sigmas)
+
+
+def rate_scale(p: TacticalParams, ping_period_s: float | None) -> float:
+    """Factor on the guidance's yaw and line-of-sight rate limits for the
+    measured ping period (``TacticalParams.guide_ping_period_ref_s``): 1 up
+    to 5 % beyond the reference period, the ratio beyond."""
+    if ping_period_s is None or ping_period_s <= 1.05 * p.guide_ping_period_ref_s:
+        return 1.0
+    return p.guide_ping_period_ref_s / ping_period_s
 
 
 def _num(msg: dict, key: str, what: str) -> float:
@@ -86,7 +100,12 @@ class TacticalNavigator:
         ``fixes`` (sent to the execution level), ``rejected_fixes`` (failed
         the fix gate), ``not_cylinder`` (dict Figure 4 reason -> count),
         ``plans`` and ``replans`` (trajectories planned, and planned again
-        because the estimate left the trajectory), ``losses``.
+        because the estimate left the trajectory), ``losses``,
+        ``candidates`` (identifications that would start a track, held for
+        confirmation), ``confirmed`` (tracks started on agreeing
+        identifications) and ``unconfirmed`` (candidates dropped: no
+        agreeing identification within ``confirm_timeout_s``, or replaced
+        by one that disagreed).
     plans : list of dict
         One record per planned trajectory (the service writes and clears
         them): ``t``, ``goal`` and ``start`` (X, Y, psi: m, m, rad),
@@ -155,7 +174,13 @@ class TacticalNavigator:
         # guidance
         self._limits = guidance_limits(self.p)
         self._traj: guidance.Trajectory | None = None
-        self.counters.update(plans=0, replans=0, losses=0, fitted_fixes=0, unfit_fixes=0, outside_fixes=0)
+        self.counters.update(plans=0, replans=0, losses=0, fitted_fixes=0, unfit_fixes=0, outside_fixes=0,
+                             candidates=0, confirmed=0, unconfirmed=0)
+        # an identification that would start a track, waiting for an agreeing one
+        # (TacticalParams.confirm_*): T, X, Y, psi of the fix, the estimate's X_hat, Y_hat then, count
+        self._cand: dict | None = None
+        self._ping_dt = collections.deque(maxlen=PING_INTERVALS_KEPT)
+        self._limits_scaled = (1.0, self._limits)
         self._contacts: list = []          # contact events not yet handed to the strategic level
 
     # ------------------------------------------------------------------
@@ -347,6 +372,8 @@ class TacticalNavigator:
             if ti < self._last_ping_t:
                 self._invalid("time_backwards", f"ping {i}: t {ti!r} s after {self._last_ping_t!r} s")
                 continue
+            if 0.0 < ti - self._last_ping_t < self.p.pass_gap_s:
+                self._ping_dt.append(ti - self._last_ping_t)
             self._last_ping_t = ti
             self._ping_psi = (ti, psii)
             self._pings_since_fix += 1
@@ -365,12 +392,17 @@ class TacticalNavigator:
                 self._on_segment(closed)
         fix = self._tick_fix
         self._tick_new_track = False
+        confirmed = False
+        if fix is not None and self.p.confirm_detections > 1 and (not man.tracking or self._cand is not None):
+            # a fix that would start a track waits for an agreeing one (TacticalParams.confirm_*)
+            fix, confirmed = self._confirm(fix, t), True
+            self._tick_fix = fix
         if fix is not None:
             self._fixes.append(fix)
             if len(self._fixes) > 2:
                 del self._fixes[0]
             c["fixes"] += 1
-            self._tick_new_track = man.on_fix(t)
+            self._tick_new_track = man.on_fix(t) or confirmed
             self._last_fix_t = fix[0]
             self._moved_m = 0.0
             self._seg_log.clear()
@@ -390,6 +422,37 @@ class TacticalNavigator:
                 "fix_X": fix[1] if fix else 0.0,
                 "fix_Y": fix[2] if fix else 0.0}
 
+    def _confirm(self, fix: tuple, t: float):
+        """The fix if it confirms the candidate (TacticalParams.confirm_*),
+        else None: it becomes the candidate, and the sector is aimed at it."""
+        p = self.p
+        c = self.counters
+        T, X, Y, _ = fix
+        Xh, Yh = self._est["X_hat"], self._est["Y_hat"]
+        cand = self._cand
+        if cand is not None:
+            # agreement after the estimate's own displacement between the two
+            d = math.hypot(X - cand["X"] - (Xh - cand["X_hat"]), Y - cand["Y"] - (Yh - cand["Y_hat"]))
+            if d <= p.confirm_gate_m and T - cand["T"] <= p.confirm_timeout_s:
+                n = cand["n"] + 1
+                if n >= p.confirm_detections:
+                    self._cand = None
+                    c["confirmed"] += 1
+                    self._note(f"tactical: cylinder at T={T:.2f} s ({X:.2f}, {Y:.2f}) confirms the one at "
+                               f"T={cand['T']:.2f} s ({d:.2f} m apart): track started")
+                    return fix
+                cand.update(T=T, X=X, Y=Y, X_hat=Xh, Y_hat=Yh, n=n)
+                return None
+            c["unconfirmed"] += 1
+            self._note(f"tactical: cylinder at T={T:.2f} s ({X:.2f}, {Y:.2f}) does not confirm the one at "
+                       f"T={cand['T']:.2f} s ({cand['X']:.2f}, {cand['Y']:.2f}), {d:.2f} m apart: "
+                       "it is the candidate now")
+        c["candidates"] += 1
+        self._cand = {"T": T, "X": X, "Y": Y, "X_hat": Xh, "Y_hat": Yh, "n": 1, "t0": T}
+        self.manager.on_fix(t)           # the sector about it is the confirming look
+        self._note(f"tactical: cylinder at T={T:.2f} s ({X:.2f}, {Y:.2f}) held for confirmation")
+        return None
+
     # ------------------------------------------------------------------
     def _no_guidance(self) -> None:
         self._traj = None
@@ -404,6 +467,12 @@ class TacticalNavigator:
         psi = e["psi"]
         if self._ping_psi is not None and self._ping_psi[0] >= e["t"]:
             psi = self._ping_psi[1]
+        cand = self._cand
+        if cand is not None:
+            # aiming at a candidate: it, moved by the estimate since
+            if e.get("fixes", 0) <= 0:
+                return cand["X"], cand["Y"], psi
+            return cand["X"] + e["X_hat"] - cand["X_hat"], cand["Y"] + e["Y_hat"] - cand["Y_hat"], psi
         if e.get("fixes", 0) <= 0 and self._fixes:
             return self._fixes[-1][1], self._fixes[-1][2], psi
         dt = max(0.0, t - e["t"])
@@ -422,7 +491,7 @@ class TacticalNavigator:
         tr = self._traj
         start = self._pose_now(t)
         if tr is None or tr.goal != goal:
-            tr = guidance.plan(t, start, goal, self._limits)
+            tr = guidance.plan(t, start, goal, self._plan_limits(), self._unc_m)
             self.counters["plans"] += 1
             self._plan_record(t, start, tr, False)
             self._note(f"tactical: t={t:.1f} s planned {tr.kind} from ({start[0]:.2f}, {start[1]:.2f}, "
@@ -433,13 +502,30 @@ class TacticalNavigator:
             q = tr.sample(t)
             off = math.hypot(start[0] - q[0], start[1] - q[1])
             if off > p.guide_replan_m:
-                tr = guidance.plan(t, start, goal, self._limits)
+                tr = guidance.plan(t, start, goal, self._plan_limits(), self._unc_m)
                 self.counters["replans"] += 1
                 self._plan_record(t, start, tr, True)
                 self._note(f"tactical: t={t:.1f} s estimate {off:.2f} m off the trajectory; planned again "
                            f"({tr.kind}, {tr.duration:.1f} s)")
         self._traj = tr
         return tr.sample(t)
+
+    def ping_period_s(self) -> float | None:
+        """The sonar's ping period, s: the median of the latest intervals
+        between valid pings (None before two)."""
+        if not self._ping_dt:
+            return None
+        return sorted(self._ping_dt)[len(self._ping_dt) // 2]
+
+    def _plan_limits(self) -> guidance.GuidanceLimits:
+        """The guidance's limits with the yaw and line-of-sight rates scaled
+        to the measured ping period (TacticalParams.guide_ping_period_ref_s)."""
+        k = rate_scale(self.p, self.ping_period_s())
+        if k != self._limits_scaled[0]:
+            lim = self._limits
+            self._limits_scaled = (k, dataclasses.replace(
+                lim, yaw_rate_max_rad_s=k * lim.yaw_rate_max_rad_s, los_rate_max_rad_s=k * lim.los_rate_max_rad_s))
+        return self._limits_scaled[1]
 
     def _plan_record(self, t: float, start: tuple, tr: guidance.Trajectory, replan: bool) -> None:
         self.plans.append({"t": t, "goal": list(tr.goal), "start": list(start), "kind": tr.kind,
@@ -581,7 +667,7 @@ class TacticalNavigator:
         if fix is not None and self._tick_new_track and self._lost:
             self._lost = False
             events.append(self._event("reacquired", fix[0], psi=fix[3]))
-        if a == "sweep" and not self._target_found_sent and self.manager.tracking:
+        if a == "sweep" and not self._target_found_sent and self.manager.tracking and self._cand is None:
             self._target_found_sent = True
             ft = fix[0] if fix is not None else t
             events.append(self._event("target_found", ft))
@@ -596,6 +682,14 @@ class TacticalNavigator:
         since = t - self._last_fix_t if self._last_fix_t is not None else 0.0
         self._unc_m = p.unc_fix_m + p.unc_rate_m_s * max(0.0, since) + p.unc_per_m * self._moved_m
         man = self.manager
+        cand = self._cand
+        if cand is not None and (t - cand["t0"] > p.confirm_timeout_s or not self.sonar_on):
+            # no agreeing identification came: back to the continuous sweep
+            self._cand = None
+            self.counters["unconfirmed"] += 1
+            man.abandon()
+            self._note(f"tactical: the cylinder at T={cand['t0']:.2f} s ({cand['X']:.2f}, {cand['Y']:.2f}) "
+                       f"was not confirmed by t={t:.1f} s; sweeping on")
         if p.sector_tracking == "gyro":
             X, Y, psi = self._pose_now(t)
             # the heading at the next ping: the newest one advanced by the yaw rate
@@ -604,7 +698,7 @@ class TacticalNavigator:
         else:
             X, Y, psi = e["X_hat"], e["Y_hat"], e["psi"]
         old = (man.mode, man.center_rad, man.width_rad)
-        lost = man.update(t, self.sonar_on, self.seg.initialised, X, Y, psi, self._unc_m)
+        lost = man.update(t, self.sonar_on, self.seg.initialised, X, Y, psi, self._unc_m, self._cand is not None)
         if man.mode == "sector" and (man.mode, man.center_rad, man.width_rad) != old:
             self._sector_log.append((round(t, 2), round(math.degrees(man.center_rad), 1),
                                      round(math.degrees(wrap_pi(man.center_rad + psi)), 1),

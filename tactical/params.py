@@ -191,9 +191,8 @@ class TacticalParams:
         The gate is ``min(fix_gate_m, fix_gate_min_m + fix_gate_sigmas *
         u)``, with u the position uncertainty since the last fix (``unc_*``),
         m and a pure number. Defaults 0.3 m and 3: one fix interval (4 s)
-        after a fix with the vehicle still (u about 0.13 m) the gate is
-        0.7 m; after 25 s and 3 m moved (u about 0.8 m) the 1.5 m gate is
-        back. On noisy_sonar a wall
+        after a fix with the vehicle still (u about 0.11 m) the gate is
+        0.64 m; after 25 s and 3 m moved (u about 0.24 m) 1.0 m. On noisy_sonar a wall
         piece taken for the cylinder 1 s after a good fix put the estimate
         1.4 m off, inside the 1.5 m gate, which then refused the true
         cylinder. ``fix_gate_sigmas = inf`` gives the fixed gate.
@@ -284,15 +283,38 @@ class TacticalParams:
         last estimate, width ``psi_sw_rad``.
     unc_fix_m : float
         Position uncertainty of the estimate just after a fix, m. Default
-        0.05 m.
+        0.10 m: about the p95 of the estimate's error in the first 4 s after
+        a fix on noisy_sonar (the fix's own noise); 1.5 cm on paper_tank.
     unc_rate_m_s : float
         Growth of the uncertainty per second since the last fix, m/s.
-        Default 0.02 m/s (drift while holding).
+        Default 0.003 m/s.
     unc_per_m : float
         Growth of the uncertainty per metre the estimate moved since the
-        last fix. Default 0.08 (the estimate's error after a move of 3-4 m
-        without a fix was 0.1-0.2 m in tryouts with the execution level's
-        lag-compensated model).
+        last fix. Default 0.02. The three defaults come from the estimate's
+        error against the truth at every tick between fixes, measured with
+        ``python -m tactical.calibrate_uncertainty`` over envelope runs of
+        three scenarios (docs/GUIDANCE.md, "The estimate's uncertainty"):
+        the error grows by a few centimetres over 30 s and 4 m with the
+        execution level's lag-compensated Kalman model; most of it is the
+        fix's own noise.
+    confirm_detections : int
+        Identifications of the cylinder that must agree (``confirm_gate_m``)
+        before a track starts (the first fix, ``target_found``, or
+        ``reacquired`` after a loss). The first one only aims a short
+        confirming sector at it (``confirm_timeout_s``); nothing is sent to
+        the execution level or the strategic level before the last. Default
+        2: on noisy_sonar one wall piece taken for the cylinder in the
+        continuous sweep (3.1 m off) became the first fix, and the fix gate
+        then refused every true one. 1 is the paper's single identification.
+    confirm_gate_m : float
+        Two identifications agree when their vehicle positions differ by at
+        most this, after the estimate's own displacement between them is
+        taken out, m. Default 0.3 m: three times the p95 fix error on
+        noisy_sonar, a tenth of the false identification's offset.
+    confirm_timeout_s : float
+        A first identification that no agreeing one follows within this long
+        is dropped and the continuous sweep goes on, s. Default 12 s (three
+        passes of the 70 deg sector at 10 pings/s, one and a half at 5).
     sector_edge_pixels : int
         Pixels of the segments on either side of the cylinder that the
         sector must include beyond the cylinder's predicted edges (Figure 3
@@ -342,6 +364,22 @@ class TacticalParams:
         keeps r_cyl + 0.40 + x_s = 1.15 m from the cylinder's centre, inside
         the envelope's 1.2 m, and the head 0.40 m from the surface at any
         heading.
+    guide_unc_sigmas : float
+        The four clearances above grow along a planned trajectory by this
+        many times the position uncertainty the estimate would have there
+        without a fix (``unc_*`` from the uncertainty at the plan's start,
+        the time and the path length), so that the truth, not only the
+        estimate, keeps them; a pure number. Default 1 (``unc_*`` is about
+        a p95 already). 0: fixed clearances.
+    guide_ping_period_ref_s : float
+        The ping period for which ``guide_yaw_rate_max_rad_s`` and
+        ``guide_los_rate_max_rad_s`` are set, s. When the sonar pings more
+        slowly (the period is measured from the pings' times), both limits
+        shrink in proportion, so that the beam still sweeps across the
+        cylinder at least twice as fast as the cylinder's bearing turns:
+        at 5 pings/s the head sweeps 9 deg/s, and a translation at the
+        10-ping limit (0.15 rad/s) made the cylinder a 50-pixel segment
+        that Figure 4 refused. Default 0.1 s (10 pings/s).
     guide_snap_m, guide_snap_rad : float
         Within this of the goal's position and heading the trajectory
         commands the goal itself with zero rates, m and rad. Defaults 0.01 m
@@ -397,9 +435,12 @@ class TacticalParams:
     cyl_count_tol_hi: float = 1.0
     cyl_count_slack: int = 2
     sector_tracking: str = "gyro"
-    unc_fix_m: float = 0.05
-    unc_rate_m_s: float = 0.02
-    unc_per_m: float = 0.08
+    unc_fix_m: float = 0.10
+    unc_rate_m_s: float = 0.003
+    unc_per_m: float = 0.02
+    confirm_detections: int = 2
+    confirm_gate_m: float = 0.3
+    confirm_timeout_s: float = 12.0
     sector_edge_pixels: int = 5
     research_after_s: float = 12.0
     research_width_rad: float = math.radians(180.0)
@@ -420,6 +461,8 @@ class TacticalParams:
     guide_cyl_head_m: float = 0.40
     guide_replan_m: float = 0.5
     guide_snap_m: float = 0.01
+    guide_unc_sigmas: float = 1.0
+    guide_ping_period_ref_s: float = 0.1
     guide_snap_rad: float = 0.01
 
     def __post_init__(self) -> None:
@@ -446,17 +489,19 @@ class TacticalParams:
                     "research_width_rad", "guide_surge_max_m_s", "guide_sway_max_m_s",
                     "guide_accel_max_m_s2", "guide_yaw_rate_max_rad_s", "guide_yaw_accel_max_rad_s2",
                     "guide_los_rate_max_rad_s", "guide_replan_m", "fit_outlier_m", "fit_max_shift_m",
-                    "fix_gate_min_m", "fix_gate_sigmas")
+                    "fix_gate_min_m", "fix_gate_sigmas", "confirm_gate_m", "confirm_timeout_s",
+                    "guide_ping_period_ref_s")
         for name in positive:
             if getattr(self, name) <= 0:
                 raise TacticalParamError(f"TacticalParams.{name} must be > 0, got {getattr(self, name)!r}")
         for name in ("front_margin_m", "centre_margin_m", "recentre_tol_rad", "beam_width_rad", "convex_tol_m",
                      "cyl_count_tol_hi", "unc_fix_m", "unc_rate_m_s", "unc_per_m", "guide_wall_com_m",
-                     "guide_wall_head_m", "guide_cyl_com_m", "guide_cyl_head_m", "guide_snap_m", "guide_snap_rad"):
+                     "guide_wall_head_m", "guide_cyl_com_m", "guide_cyl_head_m", "guide_snap_m", "guide_snap_rad",
+                     "guide_unc_sigmas"):
             if getattr(self, name) < 0:
                 raise TacticalParamError(f"TacticalParams.{name} must be >= 0, got {getattr(self, name)!r}")
         for name in ("n_min", "n_init", "n_max", "n_cyl_min", "segment_store_max", "log_every",
-                     "fix_gate_reaccept", "sector_edge_pixels"):
+                     "fix_gate_reaccept", "sector_edge_pixels", "confirm_detections"):
             if getattr(self, name) < 1:
                 raise TacticalParamError(f"TacticalParams.{name} must be >= 1, got {getattr(self, name)!r}")
         if self.n_cyl_min > self.n_max:
@@ -465,6 +510,10 @@ class TacticalParams:
         if self.segment_store_max <= self.n_max:
             raise TacticalParamError(
                 f"TacticalParams.segment_store_max ({self.segment_store_max}) must exceed n_max ({self.n_max})")
+        if self.confirm_timeout_s >= self.reacquire_timeout_s:
+            raise TacticalParamError(
+                f"TacticalParams.confirm_timeout_s ({self.confirm_timeout_s!r}) must be shorter than "
+                f"reacquire_timeout_s ({self.reacquire_timeout_s!r})")
         if self.cyl_count_slack < 0:
             raise TacticalParamError(f"TacticalParams.cyl_count_slack must be >= 0, got {self.cyl_count_slack!r}")
         if not 0.0 <= self.cyl_count_tol_lo < 1.0:

@@ -143,13 +143,18 @@ class SonarManager:
         self._track_t = t_s
         return not was
 
+    def abandon(self) -> None:
+        """Stop tracking without a loss (an identification that was not
+        confirmed): the next update goes back to the continuous sweep."""
+        self.tracking = False
+
     # -- per tick ---------------------------------------------------------
     def _set_mode(self, mode: str) -> None:
         if mode != self.mode:
             self.mode = mode
             self._break = True
 
-    def sector_width(self, t_s: float, D_m: float, unc_m: float) -> float:
+    def sector_width(self, t_s: float, D_m: float, unc_m: float, confirming: bool = False) -> float:
         """Width of the tracking sector, rad (see the module docstring).
 
         Parameters
@@ -160,20 +165,26 @@ class SonarManager:
             Predicted distance from the head to the cylinder's centre, m.
         unc_m : float
             Position uncertainty of the estimate, m.
+        confirming : bool
+            The sector looks again at an identification held for
+            confirmation (``TacticalParams.confirm_detections``): it is only
+            as wide as the uncertainty needs, without the ``psi_sw`` floor,
+            so that the head is back on the cylinder soon.
         """
         p = self.p
         if p.sector_tracking != "gyro":
             return p.psi_sw_rad
         q = (unc_m + p.r_cyl_m) / D_m if D_m > 0 else 2.0
         half = math.asin(q) + p.sector_edge_pixels * p.head_step_rad if q < 1.0 else math.pi
-        half = max(half, 0.5 * p.psi_sw_rad)
+        if not confirming:
+            half = max(half, 0.5 * p.psi_sw_rad)
         self.researching = t_s - self._track_t > p.research_after_s
         if self.researching:
             half = max(half, 0.5 * p.research_width_rad)
         return min(2.0 * math.pi, 2.0 * half)
 
     def update(self, t_s: float, sonar_on: bool, initialised: bool, X_hat_m: float,
-               Y_hat_m: float, psi_rad: float, unc_m: float = 0.0) -> bool:
+               Y_hat_m: float, psi_rad: float, unc_m: float = 0.0, confirming: bool = False) -> bool:
         """Choose the head mode for the next tick.
 
         Parameters
@@ -189,6 +200,9 @@ class SonarManager:
             ``"gyro"`` tracking, as expected at the next ping.
         unc_m : float
             Position uncertainty of the estimate, m (``"gyro"`` tracking).
+        confirming : bool
+            Tracking an identification held for confirmation (see
+            :meth:`sector_width`).
 
         Returns
         -------
@@ -216,7 +230,7 @@ class SonarManager:
             D = math.hypot(X_hat_m + c * p.x_s_m - s * p.y_s_m, Y_hat_m + s * p.x_s_m + c * p.y_s_m)
             self.predicted_rad = psi_sd
             self.range_m = D
-            width = self.sector_width(t_s, D, unc_m)
+            width = self.sector_width(t_s, D, unc_m, confirming)
             if self.mode != "sector":
                 self.center_rad = psi_sd
                 self.width_rad = width

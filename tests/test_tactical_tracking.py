@@ -48,7 +48,8 @@ def run(nav, pose_of_t, n_ticks, t0=0.0, est_every=5, est_offset=(0.0, 0.0), r_c
         cmd, ev = nav.on_estimate(est)
         evs.extend(ev)
         head.set(cmd["mode"], cmd["center"], cmd["width"], cmd["step"])
-        if cmd["mode"] == "sector":
+        if cmd["mode"] == "sector" and nav.counters["fixes"] > 0:
+            # once a track has started (before, the sector is aimed at the held candidate's own fix)
             sx, sy = X + 0.5 * math.cos(psi), Y + 0.5 * math.sin(psi)
             errs.append(abs(wrap_pi(cmd["center"] + psi + r * 0.1 - math.atan2(-sy, -sx))))
     return navs, evs, errs
