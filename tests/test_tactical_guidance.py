@@ -150,3 +150,58 @@ def test_a_turn_near_a_wall_goes_the_way_that_keeps_the_head_off_it():
     check_trajectory(tr, LIM, start, goal)
     psis = [tr.sample(0.1 * k)[2] for k in range(int(tr.duration * 10) + 1)]
     assert max(math.cos(p) for p in psis) < 0.0       # never faced the wall
+
+
+ULIM = GuidanceLimits(unc_fix_m=0.10, unc_rate_m_s=0.003, unc_per_m=0.02, unc_sigmas=1.0)
+
+
+def test_the_clearance_margin_closed_form():
+    assert ULIM.margin_m(0.10, 0.0, 0.0) == 0.0                     # just after a fix: the fixed clearances
+    assert ULIM.margin_m(0.05, 0.0, 0.0) == 0.0                     # never negative
+    assert ULIM.margin_m(0.10, 10.0, 2.0) == pytest.approx(0.003 * 10 + 0.02 * 2)
+    assert ULIM.margin_m(0.30, 10.0, 2.0) == pytest.approx(0.20 + 0.07)
+    assert GuidanceLimits(unc_sigmas=2.0, unc_fix_m=0.1).margin_m(0.3, 0.0, 0.0) == pytest.approx(0.4)
+    assert LIM.margin_m(5.0, 100.0, 100.0) == 0.0                   # unc_sigmas = 0: fixed
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_clearances_grow_with_the_uncertainty_along_the_plan(seed):
+    """An estimate 0.3 m uncertain at the start: every sample keeps each
+    clearance plus the margin at its own time and path length (integrated
+    here every 0.02 s), or what the start or goal itself has."""
+    rng = random.Random(2000 + seed)
+    start, goal = envelope_pose(rng), envelope_pose(rng)
+    u0 = 0.3
+    tr = plan(0.0, start, goal, ULIM, unc_m=u0)
+    if tr.min_clearance_m < -1e-6:
+        pytest.skip("no candidate keeps the grown clearances (the fallback is checked elsewhere)")
+    want = (ULIM.wall_com_m, ULIM.wall_head_m, ULIM.cyl_com_m, ULIM.cyl_head_m)
+    floor = [min(a, b) - 1e-6 for a, b in zip(clearances(ULIM, *start), clearances(ULIM, *goal))]
+    dt = 0.02
+    s, prev = 0.0, tr.sample(0.0)
+    for k in range(int(tr.duration / dt) + 2):
+        t = min(tr.duration, k * dt)
+        q = tr.sample(t)
+        s += math.hypot(q[0] - prev[0], q[1] - prev[1])
+        prev = q
+        m = 0.3 - 0.1 + 0.003 * t + 0.02 * s
+        cl = clearances(ULIM, *q[:3])
+        # the plan is checked every 0.2 s: allow what 0.2 s at the speed limit moves the head
+        assert all(c >= min(w + m, f) - 0.07 for c, w, f in zip(cl, want, floor)), (t, cl, m)
+
+
+def test_the_arc_around_the_cylinder_grows_with_the_uncertainty():
+    start, goal = (-2.0, 0.1, 0.0), (2.0, -0.1, 0.0)
+    fixed = plan(0.0, start, goal, ULIM, unc_m=0.1)
+    grown = plan(0.0, start, goal, ULIM, unc_m=0.3)
+    half = 0.5 * math.hypot(4.0, 0.2)
+
+    def radius(u0):     # the margin at half the straight distance, reached at the sway speed
+        return ULIM.r_keep_m + (u0 - 0.1 + 0.003 * half / ULIM.sway_max_m_s + 0.02 * half)
+    R = radius(0.3)
+    assert plan(0.0, start, goal, LIM).path.length < fixed.path.length    # unc_sigmas = 0: r_keep itself
+    for tr, r in ((fixed, radius(0.1)), (grown, R)):
+        dmin = min(math.hypot(*tr.sample(0.1 * k)[:2]) for k in range(int(tr.duration * 10) + 1))
+        assert dmin == pytest.approx(r, abs=2e-3)
+    assert grown.path.length == pytest.approx(plan_path(start[:2], goal[:2], R).length)
+    assert grown.path.length > fixed.path.length
