@@ -695,6 +695,9 @@ class TacticalNavigator:
             # the heading at the next ping: the newest one advanced by the yaw rate
             t_ref = self._ping_psi[0] if (self._ping_psi is not None and self._ping_psi[1] == psi) else e["t"]
             psi = wrap_pi(psi + e["r"] * max(0.0, t + PING_PERIOD_S - t_ref))
+        elif self._cand is not None:
+            # the paper's inputs, but aimed at the candidate (the estimate has not seen it)
+            X, Y, psi = *self._pose_now(t)[:2], e["psi"]
         else:
             X, Y, psi = e["X_hat"], e["Y_hat"], e["psi"]
         old = (man.mode, man.center_rad, man.width_rad)

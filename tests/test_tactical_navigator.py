@@ -308,8 +308,11 @@ def test_fix_gate_does_not_apply_after_a_long_gap():
     nav.on_directive(directive("hold", X=2.13, Y=-2.13))
     drive(nav, POSE1, 150)
     before = nav.counters["fixes"]
-    # the next fixes come after the gate's window: trusted even 2 m from the estimate
-    navs, _ = drive(nav, POSE1, 150, t0=15.0 + p.fix_gate_window_s + 5.0,
+    # the next fixes come after the gate's window: trusted even 2 m from the estimate (the
+    # target was lost meanwhile: a revolution of the continuous sweep, 20 s, then the confirming look)
+    navs, _ = drive(nav, POSE1, 300, t0=15.0 + p.fix_gate_window_s + 5.0,
                     est_pose=(POSE1[0] - 2.0, POSE1[1], 0.0))
+    # (the later ones are gated again: this test's estimate never follows the fixes)
     assert nav.counters["fixes"] > before
-    assert any(m["fix"] for m in navs[:80])
+    sent = [m for m in navs if m["fix"]]
+    assert sent and all(math.hypot(m["fix_X"] - POSE1[0], m["fix_Y"] - POSE1[1]) < 0.08 for m in sent)

@@ -204,8 +204,8 @@ def test_plans_are_written_and_the_report_takes_the_goal_not_the_moving_set_poin
 
 def test_the_fix_gate_narrows_with_the_uncertainty():
     """An estimate 0.9 m off the truth, the vehicle still: a few seconds after
-    a fix (u = 0.05 + 0.02 t, about 0.15 m) the gate is 0.3 + 3 u, about
-    0.75 m, so the (true) fix is refused; with the fixed 1.5 m gate
+    a fix (u = 0.10 + 0.003 t, about 0.11 m) the gate is 0.3 + 3 u, about
+    0.65 m, so the (true) fix is refused; with the fixed 1.5 m gate
     (fix_gate_sigmas = inf) it is taken."""
     import sys
     import os
