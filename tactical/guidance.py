@@ -103,8 +103,8 @@ class GuidanceLimits:
         unc_fix_m)``, with u0 the uncertainty at the plan's start
         (:func:`plan`). The fixed clearances are sized for an estimate just
         after a fix; they grow by what it loses since. The arc around the
-        cylinder grows by the margin at half the straight distance, reached
-        at the sway speed. Defaults 0 (fixed clearances).
+        cylinder grows by the margin at the whole straight distance, covered
+        at the sway speed (an upper bound of the margin anywhere on the arc). Defaults 0 (fixed clearances).
     snap_m, snap_rad : float
         Once the commanded pose is within ``snap_m`` of the goal's position
         and ``snap_rad`` of its heading, the goal itself is commanded, with
@@ -497,8 +497,8 @@ def plan(t0: float, start: tuple, goal: tuple, lim: GuidanceLimits, unc_m: float
     want = (lim.wall_com_m, lim.wall_head_m, lim.cyl_com_m, lim.cyl_head_m)
     floor = tuple(min(a, b) - 1e-6 for a, b in zip(cs, cg))
     need = tuple(min(w, f) for w, f in zip(want, floor))
-    half = 0.5 * math.hypot(X1 - X0, Y1 - Y0)
-    R_keep = lim.r_keep_m + lim.margin_m(unc_m, half / lim.sway_max_m_s, half)
+    L = math.hypot(X1 - X0, Y1 - Y0)
+    R_keep = lim.r_keep_m + lim.margin_m(unc_m, L / lim.sway_max_m_s, L)
     R = min(R_keep, math.hypot(X0, Y0) - 1e-6, math.hypot(X1, Y1) - 1e-6)
     snap = (lim.snap_m, lim.snap_rad)
     path = plan_path((X0, Y0), (X1, Y1), R)

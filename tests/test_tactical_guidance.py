@@ -194,10 +194,10 @@ def test_the_arc_around_the_cylinder_grows_with_the_uncertainty():
     start, goal = (-2.0, 0.1, 0.0), (2.0, -0.1, 0.0)
     fixed = plan(0.0, start, goal, ULIM, unc_m=0.1)
     grown = plan(0.0, start, goal, ULIM, unc_m=0.3)
-    half = 0.5 * math.hypot(4.0, 0.2)
+    L = math.hypot(4.0, 0.2)
 
-    def radius(u0):     # the margin at half the straight distance, reached at the sway speed
-        return ULIM.r_keep_m + (u0 - 0.1 + 0.003 * half / ULIM.sway_max_m_s + 0.02 * half)
+    def radius(u0):     # the margin at the whole straight distance, covered at the sway speed
+        return ULIM.r_keep_m + (u0 - 0.1 + 0.003 * L / ULIM.sway_max_m_s + 0.02 * L)
     R = radius(0.3)
     assert plan(0.0, start, goal, LIM).path.length < fixed.path.length    # unc_sigmas = 0: r_keep itself
     for tr, r in ((fixed, radius(0.1)), (grown, R)):
