@@ -86,15 +86,19 @@ def nearest(rows, t):
 
 
 def sigma27(fix, prev, pose, tel):
-    """Eq 27 from the logs: e from the sonar fix, edot from the last two fixes, gyro psi and r."""
+    """Eq 27 from the logs: e from the sonar fix, edot from the last two fixes, gyro psi
+    at the fix's time T and gyro r of the tick that made the fix event (the fix event
+    carries the ping's heading and the estimate's yaw rate then, t_applied): the two
+    differ when the vehicle is still turning at the fix."""
     w_e, w_d = DEFAULTS["w_e"], DEFAULTS["w_edot"]
     dt = fix["t_detect"] - prev["t_detect"]
     xdot = (fix["X_v"] - prev["X_v"]) / dt
     ydot = (fix["Y_v"] - prev["Y_v"]) / dt
     row = nearest(tel, fix["t_detect"])
+    now = nearest(tel, fix["t_applied"])
     return (w_e * abs(pose[0] - fix["X_v"]) + w_d * abs(xdot),
             w_e * abs(pose[1] - fix["Y_v"]) + w_d * abs(ydot),
-            w_e * abs(wrap_pi(pose[2] - row["psi"])) + w_d * abs(row["r"]))
+            w_e * abs(wrap_pi(pose[2] - row["psi"])) + w_d * abs(now["r"]))
 
 
 def test_eq27_recomputed_from_fixes_agrees_with_the_executive(five_pose):

@@ -55,7 +55,7 @@ class RunModel:
             if rng > 0 and math.isfinite(rng):
                 x, y = ping_point(row["X"], row["Y"], row["psi"], bearing, rng, sx, sy)
                 self.pings.append([pt, x, y, bearing])
-        while self._waiting and self._waiting[0][0] <= row["t"] + 1e-9:
+        while self._waiting and max(self._waiting[0][0], self._waiting[0][1]) <= row["t"] + 1e-9:
             self._fix(*self._waiting.pop(0))
 
     def add_view_tick(self, msg: dict) -> None:
@@ -70,8 +70,9 @@ class RunModel:
 
     def add_fix(self, t_detect: float, t_applied: float, X_v: float, Y_v: float) -> None:
         """A fix; its eq 27 sigma against the set-point and heading at ``t_detect``
-        (kept back until the tick of ``t_detect`` has come; `flush` at the end)."""
-        if self._waiting or not self._t or self._t[-1] < t_detect - 1e-9:
+        and the yaw rate at ``t_applied`` (kept back until that tick has come;
+        `flush` at the end)."""
+        if self._waiting or not self._t or self._t[-1] < max(t_detect, t_applied) - 1e-9:
             self._waiting.append((t_detect, t_applied, X_v, Y_v))
         else:
             self._fix(t_detect, t_applied, X_v, Y_v)
@@ -87,7 +88,10 @@ class RunModel:
             s = (math.nan,) * 3
         else:
             c = dict(zip(TICK_COLUMNS, row))
-            s = self._sigma.fix(t_detect, X_v, Y_v, c["X_com"], c["Y_com"], c["psi_com"], c["psi"], c["r"])
+            # the yaw rate of the tick that applied the fix: the executive's (the fix event's r)
+            now = self.tick_at(t_applied)
+            r = dict(zip(TICK_COLUMNS, now))["r"] if now is not None else c["r"]
+            s = self._sigma.fix(t_detect, X_v, Y_v, c["X_com"], c["Y_com"], c["psi_com"], c["psi"], r)
         self.fixes.append([t_detect, t_applied, X_v, Y_v, *s])
 
     # -- for the page ----------------------------------------------------------
