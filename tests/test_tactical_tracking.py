@@ -48,7 +48,8 @@ def run(nav, pose_of_t, n_ticks, t0=0.0, est_every=5, est_offset=(0.0, 0.0), r_c
         cmd, ev = nav.on_estimate(est)
         evs.extend(ev)
         head.set(cmd["mode"], cmd["center"], cmd["width"], cmd["step"])
-        if cmd["mode"] == "sector":
+        if cmd["mode"] == "sector" and nav.counters["fixes"] > 0:
+            # once a track has started (before, the sector is aimed at the held candidate's own fix)
             sx, sy = X + 0.5 * math.cos(psi), Y + 0.5 * math.sin(psi)
             errs.append(abs(wrap_pi(cmd["center"] + psi + r * 0.1 - math.atan2(-sy, -sx))))
     return navs, evs, errs
@@ -203,8 +204,8 @@ def test_plans_are_written_and_the_report_takes_the_goal_not_the_moving_set_poin
 
 def test_the_fix_gate_narrows_with_the_uncertainty():
     """An estimate 0.9 m off the truth, the vehicle still: a few seconds after
-    a fix (u = 0.05 + 0.02 t, about 0.15 m) the gate is 0.3 + 3 u, about
-    0.75 m, so the (true) fix is refused; with the fixed 1.5 m gate
+    a fix (u = 0.10 + 0.003 t, about 0.11 m) the gate is 0.3 + 3 u, about
+    0.65 m, so the (true) fix is refused; with the fixed 1.5 m gate
     (fix_gate_sigmas = inf) it is taken."""
     import sys
     import os
