@@ -214,8 +214,9 @@ class ExecutionParams:
         thrust alpha V|V| at once (eq 6).
     screw_lag_a : float
         The execution level's own lag coefficient a of each rear screw,
-        1/(V s). Default 0.05, fitted to the surge rate of a five_pose run
-        (``python -m tools.calibrate_lag --fit``; docs/ESTIMATION.md).
+        1/(V s). Default 0.08, fitted to the surge rate of a five_pose run
+        (``python -m tools.calibrate_lag --fit``; docs/ESTIMATION.md,
+        "Calibration of the lag coefficients").
     lateral_lag_a : float
         Lag coefficient of each lateral (tunnel) thruster, 1/(V s).
         Default 1.0, fitted to the sway rate of the same run.
@@ -340,7 +341,7 @@ class ExecutionParams:
     kf_initial_pos_var_m2: float = 100.0
     kf_initial_vel_var: float = 1e-4
     lag_compensation: bool = True
-    screw_lag_a: float = 0.05
+    screw_lag_a: float = 0.08
     lateral_lag_a: float = 1.0
     lag_command_tau_s: float = 0.3
     model_var_rate_m2_s: float = 0.01

@@ -132,8 +132,10 @@ class ThrusterParams:
 
     lag: bool = _f(True, "false: thrust = alpha V|V| at once (plant equals the controller's model)", "", "bool")
     shrouded: bool = _f(False, "true: rear screws get the near-ideal lateral_lag_a (shrouds fitted)", "", "bool")
-    screw_lag_a: float = _f(0.05, "lag coefficient a of the open rear screws, 1/(V s); calibrated against the "
-                                  "paper's section 7 finding (docs/CALIBRATION.md)", "positive")
+    screw_lag_a: float = _f(0.08, "lag coefficient a of the open rear screws, 1/(V s); ASSUMED, calibrated against "
+                                  "the paper's section 7 findings (a)-(c) in paper mode (docs/CALIBRATION.md, "
+                                  "'Why paper-mode five_pose touches the walls'); 0.05 is scenario strong_lag",
+                            "positive")
     lateral_lag_a: float = _f(1.0, "lag coefficient a of the tunnel (lateral) thrusters, 1/(V s); near-ideal",
                               "positive")
     vertical_lag_a: float = _f(1.0, "lag coefficient a of the vertical thrusters, 1/(V s); near-ideal", "positive")

@@ -9,8 +9,10 @@ so that in steady state Omega = V exactly and the thrust
 ``alpha * Omega|Omega|`` equals the paper's steady-state thrust ``alpha V|V|``
 of eqs 1-3; the linearised time constant ``1 / (2 a |Omega|)`` grows as the
 command shrinks.  The unshrouded rear screws are slow (``screw_lag_a``,
-default 0.05 1/(V s), calibrated so that the five-pose run shows the paper's
-section 7 finding: docs/CALIBRATION.md, ``python -m tools.calibrate_lag``); the
+default 0.08 1/(V s), an assumed value calibrated so that the paper's method
+on the five-pose run shows the paper's section 7 findings (a)-(c): see
+docs/CALIBRATION.md, "Why paper-mode five_pose touches the walls"; the older,
+stronger lag is scenario ``strong_lag``); the
 tunnel (lateral) and vertical thrusters are near-ideal.  With
 ``thrusters.lag = false`` every a is 0 and Omega is set to V at each tick, so
 the thrust is ``alpha V|V|`` at once (the plant equals the controller's model).

@@ -118,11 +118,10 @@ def test_a_paper_run_gives_every_service_its_paper_values(tmp_path):
             assert got.get(k, d[sec][k]) == v
 
 
-@pytest.mark.xfail(strict=True, reason="known failure (docs/CALIBRATION.md, 'Why paper-mode five_pose touches the "
-                                       "walls'): the set-point step overshoots pose 1 by about 0.33 m and the head "
-                                       "touches the east wall near 35 s; strict, so the suite fails once it succeeds")
 def test_paper_five_pose_succeeds_without_contact(tmp_path):
-    """five_pose in paper mode (issue 14): every pose reached, no contact, one lockstep run in process."""
+    """five_pose in paper mode (issue 14): every pose reached, no contact, one lockstep run in process.
+    On the strong_lag plant (the old default lag) it touches a wall: docs/CALIBRATION.md, 'Why
+    paper-mode five_pose touches the walls'."""
     runs = tmp_path / "runs"
     subprocess.run([sys.executable, "-m", "tools.mission", "--runs", str(runs), "--no-figures", "--engine", "inproc",
                     "--mission", "five_pose", "--seed", "1", "--paper"], capture_output=True, text=True, cwd=ROOT,

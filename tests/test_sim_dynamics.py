@@ -179,7 +179,16 @@ def test_lag_off_thrust_is_instant_and_shrouded_is_fast():
         wp.step((20, 20, 0, 0, 0))
     a_s = load_scenario("shrouded").thrusters.lateral_lag_a
     assert ws.shaft_states[0] == pytest.approx(20 * math.tanh(a_s * 20 * 0.5), rel=1e-4)
-    assert wp.shaft_states[0] < 0.5 * ws.shaft_states[0]
+    # the open screws: Omega = V tanh(a V t) with their own, ten times smaller a; after 0.5 s at 20 V
+    # they have two thirds of the shaft speed (0.66 at the default a = 0.08, 0.46 on strong_lag)
+    for name in ("paper_tank", "strong_lag"):
+        a_p = load_scenario(name).thrusters.screw_lag_a
+        w_open = World(load_scenario(name), 0)
+        for _ in range(5):
+            w_open.step((20, 20, 0, 0, 0))
+        assert w_open.shaft_states[0] == pytest.approx(20 * math.tanh(a_p * 20 * 0.5), rel=1e-4), name
+        assert a_p <= 0.1 * a_s and w_open.shaft_states[0] < 0.7 * ws.shaft_states[0], name
+    assert wp.shaft_states[0] < 0.7 * ws.shaft_states[0]
 
 
 def test_constant_current_drifts_vehicle_in_nav_frame():
