@@ -132,3 +132,19 @@ def test_paper_five_pose_succeeds_without_contact(tmp_path):
     assert s["contacts"] == [], s["contacts"]
     assert s["outcome"] == "success", s["cause"]
     assert [p["outcome"] for p in s["phases"] if str(p["name"]).startswith("pose")] == ["reached"] * 5
+
+
+def test_paper_five_pose_touches_a_wall_on_strong_lag(tmp_path):
+    """The robustness scenario strong_lag (the old plant, a = 0.05) keeps the known overshoot: the paper's
+    method passes pose 1 by about 0.33 m, more than the 0.28 m the tank leaves ahead of the head
+    (docs/CALIBRATION.md), so the head touches the east wall and the run fails on the contact."""
+    runs = tmp_path / "runs"
+    subprocess.run([sys.executable, "-m", "tools.mission", "--runs", str(runs), "--no-figures", "--engine", "inproc",
+                    "--mission", "five_pose", "--scenario", "strong_lag", "--seed", "1", "--paper"],
+                   capture_output=True, text=True, cwd=ROOT, env=child_env(), timeout=600)
+    with open(os.path.join(os.path.realpath(runs / "latest"), "summary.json"), encoding="utf-8") as fh:
+        s = json.load(fh)
+    assert s["outcome"] == "failure", s["cause"]
+    first = s["contacts"][0]
+    assert (first["obstacle"], first["body"]) == ("east_wall", "head"), s["contacts"]
+    assert 30.0 < first["t"] < 45.0, first
