@@ -49,11 +49,12 @@ def run(runs: str, *args: str) -> tuple[subprocess.CompletedProcess, str | None,
 
 @pytest.fixture(scope="module")
 def five_pose_contact(tmp_path_factory):
-    """five_pose in paper mode, contacts a fault (the default), with an override that
-    changes nothing (sonar.range_noise_m at its default) to see it reported: the
-    paper's set-point step overshoots pose 1 and the head touches the east wall."""
+    """five_pose in paper mode on strong_lag (the old plant, a = 0.05: docs/CALIBRATION.md),
+    contacts a fault (the default), with an override that changes nothing
+    (sonar.range_noise_m at its default) to see it reported: the paper's set-point
+    step overshoots pose 1 and the head touches the east wall."""
     return run(str(tmp_path_factory.mktemp("runs")), "--mission", "five_pose", "--paper",
-               "--set", "sonar.range_noise_m=0.01")
+               "--scenario", "strong_lag", "--set", "sonar.range_noise_m=0.01")
 
 
 def test_five_pose_touching_the_east_wall_is_a_failure_with_the_contact_as_cause(five_pose_contact):
@@ -88,7 +89,7 @@ def test_overrides_are_in_the_header_line_and_the_summary(five_pose_contact):
     proc, _, s = five_pose_contact
     assert s["overrides"] == ["sonar.range_noise_m=0.01"] and s["paper"] is True and s["paper_overrides"]
     assert proc.stdout.splitlines()[0].startswith(
-        "mission five_pose on paper_tank (seed 1, lockstep, paper mode, set sonar.range_noise_m=0.01): ")
+        "mission five_pose on strong_lag (seed 1, lockstep, paper mode, set sonar.range_noise_m=0.01): ")
 
 
 def test_simulated_times_in_the_files_are_exact_decimals(five_pose_contact):
