@@ -27,7 +27,7 @@ Metrics (`metrics`): ``sim_time_s``, ``wall_time_s``, ``fix_count``,
 ``max_fix_gap_s``, ``recoveries`` (phase visits that ended ``target_lost``),
 ``contacts`` (contact onsets with a wall or the cylinder, summary.json ``contacts``),
 ``final_error_m`` / ``final_error_rad`` (largest over the
-phase visits that ended ``reached`` holding a pose; truth against command), ``PHASE.final_error_m`` /
+pose and station visits that eq 27 ended ``reached``; truth against command), ``PHASE.final_error_m`` /
 ``PHASE.final_error_rad`` / ``PHASE.duration_s`` for one phase.
 
 Every case runs in lockstep in its own run folder
@@ -167,7 +167,10 @@ def without_recoveries(trace: list[str]) -> list[str]:
 def metrics(summary: dict) -> dict:
     """The metrics a bound can name, from a run's summary."""
     m = {k: summary.get(k) for k in ("sim_time_s", "wall_time_s", "fix_count", "max_fix_gap_s")}
-    held = [p for p in summary["phases"] if p["outcome"] == "reached" and p.get("final_error_m") is not None]
+    # the poses eq 27 judged (pose and station phases); a surface that holds
+    # its pose on the way up has its own PHASE.final_error_m
+    held = [p for p in summary["phases"] if p["outcome"] == "reached" and p.get("final_error_m") is not None
+            and p.get("eq27") is not None]
     errs = [p["final_error_m"] for p in held]
     rads = [p["final_error_rad"] for p in held]
     m["recoveries"] = sum(p["outcome"] == "target_lost" for p in summary["phases"])
