@@ -16,16 +16,16 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
+from common.config import ConfigError, config_path, read_toml
+
 __all__ = ["VehicleParams", "ControlParams", "ExecutionParams",
-           "ParamsError", "load_params", "default_config_path"]
+           "ParamsError", "load_params"]
 
 
-class ParamsError(ValueError):
+class ParamsError(ConfigError):
     """A parameter file or override is wrong; the message names the key.
 
     Attributes
@@ -450,18 +450,6 @@ _VEHICLE_SECTIONS = ("model", "heave", "thrusters")
 _CONTROL_SECTION = "control"
 
 
-def default_config_path() -> Path:
-    """Path of ``config/vehicle.toml`` (``$PHOENIX_ROOT`` or the repo).
-
-    The same rule as common.config.config_path (tests/test_common.py); this
-    level keeps its copy until its modules move onto common/ (another branch
-    edits them now).
-    """
-    root = os.environ.get("PHOENIX_ROOT")
-    base = Path(root) if root else Path(__file__).resolve().parent.parent
-    return base / "config" / "vehicle.toml"
-
-
 def _flatten_overrides(overrides):
     """Turn ``{'model': {'b_x': 1}}`` and ``{'model.b_x': 1}`` into pairs."""
     out = {}
@@ -498,7 +486,8 @@ def load_params(path=None, overrides=None) -> ExecutionParams:
     Parameters
     ----------
     path : str or Path, optional
-        The vehicle file; default :func:`default_config_path`.
+        The vehicle file; default ``config/vehicle.toml`` under the
+        repository root (`common.config.config_path`).
     overrides : dict, optional
         Changes applied after loading, either nested by section
         (``{'model': {'b_x': 70.0}, 'execution': {'fix_mode': 'variance'}}``)
@@ -515,16 +504,14 @@ def load_params(path=None, overrides=None) -> ExecutionParams:
     Raises
     ------
     ParamsError
-        Unknown or missing key, non-numeric value (the message names it).
-    FileNotFoundError
-        No such file.
+        Unknown or missing key, non-numeric value, or a file that cannot
+        be read or is not TOML (the message names the file or the key).
     """
-    path = Path(path) if path is not None else default_config_path()
-    with open(path, "rb") as fh:
-        try:
-            doc = tomllib.load(fh)
-        except tomllib.TOMLDecodeError as exc:
-            raise ParamsError(f"{path}: {exc}") from exc
+    path = Path(path) if path is not None else config_path("vehicle.toml")
+    try:
+        doc = read_toml(path)
+    except ConfigError as exc:
+        raise ParamsError(str(exc)) from None
     ov = _flatten_overrides(overrides)
 
     vfields = {f.name for f in dataclasses.fields(VehicleParams)}

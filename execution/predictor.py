@@ -87,8 +87,8 @@ from __future__ import annotations
 import bisect
 import math
 
+from common.angles import wrap_pi as wrap_angle
 from execution import lag as lag_mod
-from execution.sliding_mode import wrap_angle
 
 __all__ = ["Predictor", "advance", "propagate_cov", "kalman_update",
            "fix_gain", "current_update", "FixRecord"]

@@ -38,26 +38,11 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["wrap_angle", "reaching_term", "surface", "control",
-           "ControlOutput"]
+from common.angles import wrap_pi as wrap_angle
 
-_TWO_PI = 2.0 * math.pi
+__all__ = ["reaching_term", "surface", "control", "ControlOutput"]
+
 _ZERO3 = (0.0, 0.0, 0.0)
-
-
-def wrap_angle(a):
-    """Wrap an angle to (-pi, pi], rad.
-
-    The same algorithm as common.angles.wrap_pi, bit for bit
-    (tests/test_common.py); this level keeps its copy until its modules move
-    onto common/ (another branch edits them now).
-    """
-    a = math.fmod(a, _TWO_PI)
-    if a <= -math.pi:
-        a += _TWO_PI
-    elif a > math.pi:
-        a -= _TWO_PI
-    return a
 
 
 def reaching_term(sigma, eta, phi, kind="sat"):

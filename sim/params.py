@@ -14,11 +14,10 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from common.config import ConfigError, config_path, toml_number
+from common.config import ConfigError, config_path, read_toml, toml_number
 
 __all__ = [
     "PlantParams",
@@ -98,7 +97,7 @@ def vehicle_toml_path() -> Path:
 
 
 def load_vehicle_toml(path: str | os.PathLike | None = None) -> dict:
-    """Parse config/vehicle.toml with tomllib.
+    """Parse config/vehicle.toml.
 
     Parameters
     ----------
@@ -109,10 +108,16 @@ def load_vehicle_toml(path: str | os.PathLike | None = None) -> dict:
     -------
     dict
         The parsed TOML tables.
+
+    Raises
+    ------
+    VehicleConfigError
+        The file cannot be read or is not TOML (the message names it).
     """
-    p = Path(path) if path is not None else vehicle_toml_path()
-    with open(p, "rb") as fh:
-        return tomllib.load(fh)
+    try:
+        return read_toml(path if path is not None else vehicle_toml_path())
+    except ConfigError as exc:
+        raise VehicleConfigError(str(exc)) from None
 
 
 def _get(doc: dict, table: str, key: str) -> float:

@@ -20,7 +20,8 @@ import time
 from tactical.navigator import TacticalNavigator
 from tactical.params import TacticalParams
 from sim.sonar import ray_range as _sim_ray_range
-from tactical.relpos import scan_direction, wrap_pi
+from common.angles import wrap_pi
+from tactical.relpos import scan_direction
 
 __all__ = ["bench_ping", "main"]
 

@@ -42,7 +42,7 @@ from __future__ import annotations
 import math
 
 from tactical.params import TacticalParams
-from tactical.relpos import wrap_pi
+from common.angles import wrap_pi
 from tactical.segmentation import Segment
 
 #: Reasons :func:`classify` gives; "cylinder" means the test passed.

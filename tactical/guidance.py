@@ -54,17 +54,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from common.angles import wrap_pi
+
 _TWO_PI = 2.0 * math.pi
-
-
-def wrap_pi(a: float) -> float:
-    """Wrap an angle to (-pi, pi], rad."""
-    a = math.fmod(a, _TWO_PI)
-    if a <= -math.pi:
-        a += _TWO_PI
-    elif a > math.pi:
-        a -= _TWO_PI
-    return a
 
 
 @dataclass(frozen=True)

@@ -28,7 +28,8 @@ from tactical import guidance
 from tactical.cylinder import central_range, classify
 from tactical.errors import TacticalInputError
 from tactical.params import TacticalParams
-from tactical.relpos import fit_position, segment_centre, vehicle_position, wrap_pi
+from common.angles import wrap_pi
+from tactical.relpos import fit_position, segment_centre, vehicle_position
 from tactical.segmentation import Segment, Segmenter
 from tactical.sonar_manager import SonarManager
 

@@ -13,32 +13,14 @@ extraction and model based predictive control", AUV '96 ("the paper").
 from __future__ import annotations
 
 import math
-import os
-import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
+from common.config import ConfigError, config_path, read_toml, toml_number
 from tactical.errors import TacticalParamError
 
 #: Mechanical resolution of the Tritech ST1000 head stepper (paper, section 4).
 HEAD_RESOLUTION_RAD = math.radians(0.9)
-
-
-def vehicle_config_path() -> Path:
-    """Path of ``config/vehicle.toml``.
-
-    Returns
-    -------
-    pathlib.Path
-        ``$PHOENIX_ROOT/config/vehicle.toml`` when the environment variable
-        ``PHOENIX_ROOT`` is set, else the file next to this package: the same
-        rule as common.config.config_path (tests/test_common.py); this level
-        keeps its copy until its modules move onto common/ (another branch
-        edits them now).
-    """
-    root = os.environ.get("PHOENIX_ROOT")
-    base = Path(root) if root else Path(__file__).resolve().parent.parent
-    return base / "config" / "vehicle.toml"
 
 
 def load_sonar_mount(path: Path | str | None = None) -> tuple[float, float]:
@@ -48,7 +30,8 @@ def load_sonar_mount(path: Path | str | None = None) -> tuple[float, float]:
     ----------
     path : path-like, optional
         TOML file with a ``[sonar_mount]`` table holding ``x_s`` and ``y_s``
-        (m). Defaults to :func:`vehicle_config_path`.
+        (m). Default ``config/vehicle.toml`` under the repository root
+        (`common.config.config_path`).
 
     Returns
     -------
@@ -61,22 +44,13 @@ def load_sonar_mount(path: Path | str | None = None) -> tuple[float, float]:
     TacticalParamError
         If the file or the keys are missing or not finite numbers.
     """
-    p = Path(path) if path is not None else vehicle_config_path()
+    p = Path(path) if path is not None else config_path("vehicle.toml")
     try:
-        with open(p, "rb") as fh:
-            cfg = tomllib.load(fh)
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise TacticalParamError(f"cannot read sonar mount from {p}: {exc}") from exc
-    mount = cfg.get("sonar_mount")
-    if not isinstance(mount, dict):
-        raise TacticalParamError(f"{p}: missing table [sonar_mount]")
-    out = []
-    for key in ("x_s", "y_s"):
-        val = mount.get(key)
-        if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val):
-            raise TacticalParamError(f"{p}: [sonar_mount] {key} must be a finite number, got {val!r}")
-        out.append(float(val))
-    return out[0], out[1]
+        doc = read_toml(p)
+        return (toml_number(doc, "sonar_mount", "x_s", source=str(p)),
+                toml_number(doc, "sonar_mount", "y_s", source=str(p)))
+    except ConfigError as exc:
+        raise TacticalParamError(str(exc)) from None
 
 
 def _x_s_default() -> float:

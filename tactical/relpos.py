@@ -11,24 +11,8 @@ from __future__ import annotations
 
 import math
 
+from common.angles import wrap_pi
 from tactical.segmentation import Segment
-
-_TWO_PI = 2.0 * math.pi
-
-
-def wrap_pi(a_rad: float) -> float:
-    """Wrap an angle to (-pi, pi], rad.
-
-    The same algorithm as common.angles.wrap_pi, bit for bit
-    (tests/test_common.py); this level keeps its copy until its modules move
-    onto common/ (another branch edits them now).
-    """
-    a = math.fmod(a_rad, _TWO_PI)
-    if a <= -math.pi:
-        a += _TWO_PI
-    elif a > math.pi:
-        a -= _TWO_PI
-    return a
 
 
 def vehicle_position(R_m: float, psi_s_rad: float, psi_rad: float, x_s_m: float, y_s_m: float,

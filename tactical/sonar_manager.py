@@ -35,7 +35,8 @@ from __future__ import annotations
 import math
 
 from tactical.params import TacticalParams
-from tactical.relpos import scan_direction, wrap_pi
+from common.angles import wrap_pi
+from tactical.relpos import scan_direction
 
 MODES = ("off", "init", "continuous", "sector")
 

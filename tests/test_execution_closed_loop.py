@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from common.angles import wrap_pi
 from execution import allocation, sliding_mode
 from execution.level import ExecutionLevel
 from execution.params import load_params
@@ -133,7 +134,7 @@ def random_start(rng, com):
 
 def pose_error(s, com):
     return (math.hypot(s[0] - com[0], s[1] - com[1]),
-            abs(sliding_mode.wrap_angle(s[2] - com[2])))
+            abs(wrap_pi(s[2] - com[2])))
 
 
 @pytest.mark.parametrize("pose", TABLE1)

@@ -11,7 +11,7 @@ from hypothesis import given, strategies as st
 
 from execution import allocation, dynamics
 from execution.params import ParamsError, load_params
-from execution.sliding_mode import reaching_term, wrap_angle
+from execution.sliding_mode import reaching_term
 
 ROOT = Path(__file__).resolve().parent.parent
 with open(ROOT / "config" / "vehicle.toml", "rb") as fh:
@@ -128,16 +128,7 @@ def test_model_steady_states_match_notes():
     assert dynamics.input_gain_inverse(vp, *f) == pytest.approx((1, 2, 3))
 
 
-@given(st.floats(-50, 50, allow_nan=False))
-def test_wrap_angle_range(a):
-    w = wrap_angle(a)
-    assert -math.pi < w <= math.pi
-    assert math.cos(w) == pytest.approx(math.cos(a), abs=1e-9)
-    assert math.sin(w) == pytest.approx(math.sin(a), abs=1e-9)
-
-
-def test_wrap_angle_pi_and_reaching():
-    assert wrap_angle(-math.pi) == math.pi
+def test_reaching_term():
     assert reaching_term(0.3, 0.15, 0.06) == 0.15
     assert reaching_term(-0.03, 0.15, 0.06) == pytest.approx(-0.075)
     assert reaching_term(0.06, 0.15, 0.06, "tanh") == pytest.approx(

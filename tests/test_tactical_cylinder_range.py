@@ -11,10 +11,11 @@ import math
 
 import pytest
 
+from common.angles import wrap_pi
 from sim.sonar import ray_range
 from tactical.cylinder import apparent_width, classify, count_bounds, nav_step
 from tactical.params import TacticalParams
-from tactical.relpos import segment_centre, vehicle_position, wrap_pi
+from tactical.relpos import segment_centre, vehicle_position
 from tactical.segmentation import Segmenter
 
 WALLS = (-3.04, 2.96, -3.0, 3.0)

@@ -6,10 +6,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from common.angles import wrap_pi
 from tactical.cylinder import central_range, classify
 from tactical.params import TacticalParams, load_sonar_mount
 from tactical.errors import TacticalParamError
-from tactical.relpos import scan_direction, segment_centre, vehicle_position, wrap_pi
+from tactical.relpos import scan_direction, segment_centre, vehicle_position
 from tactical.segmentation import Segment
 
 STEP = math.radians(1.8)

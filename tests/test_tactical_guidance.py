@@ -6,8 +6,9 @@ import random
 
 import pytest
 
+from common.angles import wrap_pi
 from tactical.guidance import (GuidanceLimits, RestToRest, clearances, facing, plan, plan_path,
-                               segment_distance_to_origin, wrap_pi)
+                               segment_distance_to_origin)
 
 LIM = GuidanceLimits()
 WALLS = LIM.walls

@@ -7,11 +7,12 @@ import math
 
 import pytest
 
+from common.angles import wrap_pi
 from sim.sonar import ray_range
 from tactical.errors import TacticalInputError
 from tactical.navigator import TacticalNavigator
 from tactical.params import TacticalParams
-from tactical.relpos import scan_direction, wrap_pi
+from tactical.relpos import scan_direction
 
 WALLS = (-3.04, 2.96, -3.0, 3.0)
 POSE1 = (2.13, -2.13, 0.0)

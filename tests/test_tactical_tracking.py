@@ -12,10 +12,10 @@ import math
 
 import pytest
 
+from common.angles import wrap_pi
 from sim.sonar import SonarHead, ray_range
 from tactical.navigator import TacticalNavigator
 from tactical.params import TacticalParams
-from tactical.relpos import wrap_pi
 from tactical.sonar_manager import SonarManager
 
 WALLS = (-3.04, 2.96, -3.0, 3.0)

@@ -43,6 +43,7 @@ import sys
 
 import numpy as np
 
+from common.angles import wrap_pi
 from tools.mission import ROOT
 
 #: Default output folder.
@@ -206,10 +207,6 @@ phase(abort,   surface, [time_limit(60)],
 
 
 # ------------------------------------------------------------------ metrics
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
 def track_contacts(telemetry: list[dict], bounds, wall_clearance_m: float, r_cyl_m: float,
                    x_s_m: float, y_s_m: float = 0.0) -> list[dict]:
     """Contacts seen in the true track (one per onset), for worlds that do not report them.
@@ -268,7 +265,7 @@ def case_metrics(run_dir: str, summary: dict | None, pose, scenario) -> dict:
     st = [r for r in telemetry if r["phase"] == "station"]
     if st:
         out["station_error_m"] = max(math.hypot(r["X"] - X, r["Y"] - Y) for r in st)
-        out["station_error_rad"] = max(abs(_wrap(r["psi"] - psi)) for r in st)
+        out["station_error_rad"] = max(abs(wrap_pi(r["psi"] - psi)) for r in st)
     return out
 
 

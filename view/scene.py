@@ -12,6 +12,8 @@ import json
 import math
 import os
 
+from common.angles import wrap_pi
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 def _keep_out_margin_m() -> float:
@@ -79,14 +81,6 @@ def ping_point(X: float, Y: float, psi: float, bearing: float, rng: float,
     hx, hy = X + x_s * c - y_s * s, Y + x_s * s + y_s * c
     a = psi + bearing
     return hx + rng * math.cos(a), hy + rng * math.sin(a)
-
-
-def wrap_pi(a: float) -> float:
-    """Angle wrapped to (-pi, pi]."""
-    a = math.fmod(a + math.pi, 2 * math.pi)
-    if a <= 0:
-        a += 2 * math.pi
-    return a - math.pi
 
 
 class SigmaTracker:
