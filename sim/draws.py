@@ -27,10 +27,14 @@ class NormalDraws:
         self._buf: list[float] = []
         self._i = 0
 
+    def _block(self) -> list[float]:
+        """The next ``block_size`` values of the stream."""
+        return self._rng.standard_normal(self._n).tolist()
+
     def next(self) -> float:
-        """Next N(0, 1) value."""
+        """Next value (N(0, 1) here, U[0, 1) in `UniformDraws`)."""
         if self._i >= len(self._buf):
-            self._buf = self._rng.standard_normal(self._n).tolist()
+            self._buf = self._block()
             self._i = 0
         x = self._buf[self._i]
         self._i += 1
@@ -40,11 +44,5 @@ class NormalDraws:
 class UniformDraws(NormalDraws):
     """Uniform [0, 1) values from ``rng``, one at a time (:meth:`next`)."""
 
-    def next(self) -> float:
-        """Next U[0, 1) value."""
-        if self._i >= len(self._buf):
-            self._buf = self._rng.random(self._n).tolist()
-            self._i = 0
-        x = self._buf[self._i]
-        self._i += 1
-        return x
+    def _block(self) -> list[float]:
+        return self._rng.random(self._n).tolist()

@@ -11,14 +11,17 @@ from tools import campaign  # noqa: E402
 
 pytestmark = [pytest.mark.process, pytest.mark.mission]
 
-SPEC = """
+
+def tiny_spec(name: str, seed0: int, draw_seed: int) -> str:
+    """A four-run station_keep campaign: sonar failure mode and range noise drawn."""
+    return f"""
 [campaign]
-name = "tiny"
+name = "{name}"
 mission = "station_keep"
 scenario = "paper_tank"
 runs = 4
-seed0 = 10
-draw_seed = 3
+seed0 = {seed0}
+draw_seed = {draw_seed}
 overrides = ["sonar.fail_at_s=20.0"]
 
 [params."sonar.fail_mode"]
@@ -30,6 +33,9 @@ dist = "uniform"
 low = 0.005
 high = 0.02
 """
+
+
+SPEC = tiny_spec("tiny", 10, 3)
 
 
 @pytest.fixture(scope="module")

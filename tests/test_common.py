@@ -140,6 +140,18 @@ def test_the_levels_refuse_a_bad_vehicle_file_naming_it(tmp_path):
         load_sonar_mount(mount)
 
 
+
+def test_the_campaign_and_case_readers_refuse_a_bad_file_naming_it(tmp_path):
+    from tools.campaign import SpecError, load_spec
+    from tools.regress import CaseError, load_case
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[campaign\n")
+    for path in (bad, tmp_path / "nothing.toml"):
+        for load, err in ((load_spec, SpecError), (load_case, CaseError)):
+            with pytest.raises(err, match=f"{path.name}: cannot read") as ei:
+                load(str(path))
+            assert isinstance(ei.value, ConfigError)
+
 # ------------------------------------------------------------ the layering
 #: The Python levels (strategic/ is Prolog). A level imports no other level;
 #: each may import common/ (this package's helpers) and bridge/ (messaging).

@@ -21,27 +21,10 @@ import pytest
 distributed = pytest.importorskip("distributed")
 
 from bridge.testing import ROOT, child_env  # noqa: E402
+from test_campaign import tiny_spec  # noqa: E402
 from tools import campaign  # noqa: E402
 
-SPEC = """
-[campaign]
-name = "dask_vs_pool"
-mission = "station_keep"
-scenario = "paper_tank"
-runs = 4
-seed0 = 20
-draw_seed = 5
-overrides = ["sonar.fail_at_s=20.0"]
-
-[params."sonar.fail_mode"]
-dist = "choice"
-values = ["none", "silent"]
-
-[params."sonar.range_noise_m"]
-dist = "uniform"
-low = 0.005
-high = 0.02
-"""
+SPEC = tiny_spec("dask_vs_pool", 20, 5)
 #: Summary keys that depend on where and how fast a run went, not on what it did.
 VOLATILE = {"wall_time_s", "loop_wall_time_s", "rtf", "cpus", "run_dir", "exit_codes"}
 LOGS = ("telemetry.csv", "sonar.csv", "fixes.csv", "events.jsonl")

@@ -71,10 +71,10 @@ import shutil
 import statistics
 import sys
 import time
-import tomllib
 
 import numpy as np
 
+from common.config import ConfigError, read_toml
 from tools.mission import ROOT
 from tools import runcase
 from tools.mission import ENGINES
@@ -88,16 +88,16 @@ DISTS = {"uniform": ("low", "high"), "normal": ("mean", "std"), "lognormal": ("m
          "choice": ("values",), "fixed": ("value",)}
 
 
-class SpecError(ValueError):
-    """A campaign spec is malformed (the message names the key)."""
+class SpecError(ConfigError):
+    """A campaign spec is missing, unreadable or malformed (the message names
+    the file or the key)."""
 
 
 def load_spec(path: str) -> dict:
-    with open(path, "rb") as fh:
-        try:
-            doc = tomllib.load(fh)
-        except tomllib.TOMLDecodeError as exc:
-            raise SpecError(f"{path}: {exc}") from None
+    try:
+        doc = read_toml(path)
+    except ConfigError as exc:
+        raise SpecError(str(exc)) from None
     c = dict(doc.get("campaign", {}))
     if "mission" not in c:
         raise SpecError(f"{path}: campaign.mission is required")

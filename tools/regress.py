@@ -54,8 +54,8 @@ import os
 import shutil
 import sys
 import time
-import tomllib
 
+from common.config import ConfigError, read_toml
 from tools.mission import ROOT
 from tools.mission import ENGINES
 from tools.runcase import BATCH_ENGINE, default_workers, run_many
@@ -97,17 +97,17 @@ def engines_differ(dir_a: str, dir_b: str) -> list[str]:
     return out
 
 
-class CaseError(ValueError):
-    """A case file is malformed (the message names the file and key)."""
+class CaseError(ConfigError):
+    """A case file is missing, unreadable or malformed (the message names the
+    file and key)."""
 
 
 def load_case(path: str) -> dict:
     """Read and check a case file; return it as a dict with defaults filled in."""
-    with open(path, "rb") as fh:
-        try:
-            c = tomllib.load(fh)
-        except tomllib.TOMLDecodeError as exc:
-            raise CaseError(f"{path}: {exc}") from None
+    try:
+        c = read_toml(path)
+    except ConfigError as exc:
+        raise CaseError(str(exc)) from None
     bad = set(c) - CASE_KEYS
     if bad:
         raise CaseError(f"{path}: unknown key(s) {', '.join(sorted(bad))}")

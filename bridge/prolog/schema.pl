@@ -320,6 +320,12 @@ schema_encode(Dict, Bytes) :-
     get_dict(seq, Dict, Seq),
     foldl(encode_field(Dict), Fields, Pieces, ["}"]),
     atomics_to_string(["{\"type\":\"", Type, "\",\"seq\":", Seq|Pieces], Bytes),
+    check_length(Bytes).
+
+%   check_length(+Bytes): Bytes (sent or received) is no longer than
+%   max_message_bytes; else bridge_error("message of N bytes exceeds M", '').
+
+check_length(Bytes) :-
     string_length(Bytes, Len),
     limit(max_message_bytes, Max),
     (   Len =< Max
@@ -405,13 +411,7 @@ hex4(C) -->
 
 schema_decode(Bytes, Dict) :-
     (   string(Bytes) -> true ; must_be(text, Bytes) ),
-    string_length(Bytes, Len),
-    limit(max_message_bytes, Max),
-    (   Len =< Max
-    ->  true
-    ;   format(string(R), "message of ~d bytes exceeds ~d", [Len, Max]),
-        bridge_error(R, '')
-    ),
+    check_length(Bytes),
     catch(zmq_json_parse(Bytes, Raw), error(syntax_error(json(Why)), _),
           not_json(Why)),
     envelope(Raw, Fields, decode),

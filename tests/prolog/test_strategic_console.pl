@@ -10,29 +10,21 @@
 :- use_module(library(filesex)).
 :- use_module(library(http/json)).
 :- use_module('../../strategic/console').
+:- use_module(bridge_test_support, [repo_root/1]).
+:- use_module(strategic_test_support).
 
-:- prolog_load_context(directory, D),
-   directory_file_path(D, '../..', R0), absolute_file_name(R0, R),
-   asserta(root(R)).
-
+%   with_console_peer(+Events, :Goal): Goal with the console pointed (by
+%   its environment variables) at a fake tactical peer playing Events and
+%   at a run folder of its own, removed afterwards.
 with_console_peer(Events, Goal) :-
-    root(Root),
-    tmp_file(script, Script), tmp_file(record, Rec), tmp_file(run, Dir),
-    setup_call_cleanup(open(Script, write, S), json_write_dict(S, Events), close(S)),
-    directory_file_path(Root, '.venv/bin/python', Py),
-    directory_file_path(Root, 'strategic/testing/fake_tactical.py', Peer),
+    tmp_file(run, Dir),
     setup_call_cleanup(
-        process_create(Py, [Peer, '--script', Script, '--record', Rec],
-                       [stdout(pipe(Out)), process(PID)]),
-        ( read_line_to_string(Out, Line),
-          split_string(Line, " ", "", ["READY", Ep]),
-          setenv('PHOENIX_TACTICAL', Ep),
-          setenv('PHOENIX_RUN_DIR', Dir),
-          call(Goal) ),
-        ( catch(process_kill(PID), _, true),
-          process_wait(PID, _), close(Out),
-          delete_file(Script),
-          catch(delete_directory_and_contents(Dir), _, true) )).
+        true,
+        with_fake_tactical(Events, Ep, _,
+                           ( setenv('PHOENIX_TACTICAL', Ep),
+                             setenv('PHOENIX_RUN_DIR', Dir),
+                             call(Goal) )),
+        catch(delete_directory_and_contents(Dir), _, true)).
 
 :- begin_tests(strategic_console).
 
@@ -69,7 +61,7 @@ test(mission_stop_aborts) :-
 
 test(bad_mission_does_not_start,
      [throws(error(mission_invalid(_, _), _))]) :-
-    root(Root),
+    repo_root(Root),
     directory_file_path(Root, 'tests/prolog/bad_missions/cycle.pl', F),
     setenv('PHOENIX_TACTICAL', 'tcp://127.0.0.1:1'),
     mission_start(F).

@@ -14,28 +14,8 @@
 :- use_module('../../strategic/mission').
 :- use_module('../../strategic/driver').
 
-:- prolog_load_context(directory, D),
-   directory_file_path(D, '../..', R0), absolute_file_name(R0, R),
-   asserta(root(R)).
-
-%   with_peer(+Events, -Endpoint, -RecordFile, :Goal)
-with_peer(Events, Ep, Rec, Goal) :-
-    root(Root),
-    tmp_file(script, Script), tmp_file(record, Rec),
-    setup_call_cleanup(open(Script, write, S), json_write_dict(S, Events), close(S)),
-    directory_file_path(Root, '.venv/bin/python', Py),
-    directory_file_path(Root, 'strategic/testing/fake_tactical.py', Peer),
-    setup_call_cleanup(
-        process_create(Py, [Peer, '--script', Script, '--record', Rec],
-                       [stdout(pipe(Out)), process(PID)]),
-        ( read_line_to_string(Out, Line),
-          split_string(Line, " ", "", ["READY", EpS]),
-          atom_string(Ep, EpS),
-          call(Goal) ),
-        ( catch(process_kill(PID), _, true),
-          process_wait(PID, _),
-          close(Out),
-          delete_file(Script) )).
+:- use_module(bridge_test_support, [repo_root/1]).
+:- use_module(strategic_test_support).
 
 records(Rec, Ds) :-
     read_file_to_string(Rec, Text, []),
@@ -63,7 +43,7 @@ test(station_keep_end_to_end) :-
     mission_file(station_keep, F), validate_mission(F, M),
     station_events(Evs),
     tmp_file(run, Dir),
-    with_peer(Evs, Ep, Rec,
+    with_fake_tactical(Evs, Ep, Rec,
               ( run_mission(M, Ep, Dir, [timeout(5)], Outcome),
                 records(Rec, Ds) )),
     assertion(Outcome == success),
@@ -86,7 +66,7 @@ test(transport_error_when_tactical_stops_answering) :-
     % the script ends after `started`: the next directive gets no reply
     mission_file(station_keep, F), validate_mission(F, M),
     tmp_file(run, Dir),
-    with_peer([_{kind: started, t: 0.0}], Ep, _,
+    with_fake_tactical([_{kind: started, t: 0.0}], Ep, _,
               run_mission(M, Ep, Dir, [timeout(0.3)], Outcome)),
     assertion(Outcome = transport_error(_)),
     directory_file_path(Dir, 'events.jsonl', Log),
@@ -104,7 +84,7 @@ test(stop_request_aborts) :-
     Evs = [ _{kind: started, t: 0.0}, _{kind: heartbeat, t: 0.5},
             _{kind: surfaced, t: 3.0}, _{kind: timer, t: 4.0},
             _{kind: ended, t: 4.1} ],
-    with_peer(Evs, Ep, Rec,
+    with_fake_tactical(Evs, Ep, Rec,
               ( run_mission(M, Ep, Dir, [timeout(5), stop_requested(true)], Outcome),
                 records(Rec, Ds) )),
     assertion(Outcome == failure("dive:abort (not routed)")),
@@ -113,7 +93,7 @@ test(stop_request_aborts) :-
     delete_directory_and_contents(Dir).
 
 test(run_script_exit_codes) :-
-    root(Root),
+    repo_root(Root),
     directory_file_path(Root, 'strategic/run.pl', Run),
     directory_file_path(Root, 'tests/prolog/bad_missions/depth.pl', Bad),
     run_script([Run, '--mission', Bad, '--validate-only'], C1, Err1),
@@ -131,11 +111,11 @@ test(run_script_exit_codes) :-
     assertion(sub_string(Err4, _, _, _, "outside the tank")).
 
 test(run_script_mission_success) :-
-    root(Root),
+    repo_root(Root),
     directory_file_path(Root, 'strategic/run.pl', Run),
     station_events(Evs),
     tmp_file(run, Dir),
-    with_peer(Evs, Ep, _,
+    with_fake_tactical(Evs, Ep, _,
               run_script([Run, '--mission', station_keep, '--tactical', Ep,
                           '--run-dir', Dir], Code, _)),
     assertion(Code == 0),

@@ -209,12 +209,16 @@ test(with_socket_closes_on_exception) :-
     nb_delete(test_zmq_socket),
     assertion(\+ zmq_socket_is_open(S1)).
 
-test(thread_signal_interrupts_receive) :-
+%   signal_ends_block(?S, :Setup, :Block): a thread runs Setup (which makes
+%   the socket S), says it is about to block, and runs Block on S; a
+%   thread_signal/2 throw(wake_up) ends Block, the thread closes S and
+%   exits with wake_up.
+
+signal_ends_block(S, Setup, Block) :-
     thread_self(Me),
-    thread_create(( zmq_socket_new(pull, S),
-                    zmq_bind(S, 'tcp://127.0.0.1:*', _),
+    thread_create(( Setup,
                     thread_send_message(Me, blocking),
-                    catch(zmq_recv_multipart(S, _, infinite), E, true),
+                    catch(Block, E, true),
                     zmq_socket_close(S),
                     thread_exit(E) ), T, []),
     thread_get_message(blocking),
@@ -222,34 +226,21 @@ test(thread_signal_interrupts_receive) :-
     thread_signal(T, throw(wake_up)),
     within(5, thread_join(T, Status)),
     assertion(Status == exited(wake_up)).
+
+test(thread_signal_interrupts_receive) :-
+    signal_ends_block(S, ( zmq_socket_new(pull, S),
+                           zmq_bind(S, 'tcp://127.0.0.1:*', _) ),
+                      zmq_recv_multipart(S, _, infinite)).
 
 test(thread_signal_interrupts_poll) :-
-    thread_self(Me),
-    thread_create(( zmq_socket_new(pull, S),
-                    zmq_bind(S, 'tcp://127.0.0.1:*', _),
-                    thread_send_message(Me, blocking),
-                    catch(zmq_poll_readable([S], infinite, _), E, true),
-                    zmq_socket_close(S),
-                    thread_exit(E) ), T, []),
-    thread_get_message(blocking),
-    sleep(0.1),
-    thread_signal(T, throw(wake_up)),
-    within(5, thread_join(T, Status)),
-    assertion(Status == exited(wake_up)).
+    signal_ends_block(S, ( zmq_socket_new(pull, S),
+                           zmq_bind(S, 'tcp://127.0.0.1:*', _) ),
+                      zmq_poll_readable([S], infinite, _)).
 
 test(thread_signal_interrupts_blocked_send) :-
-    thread_self(Me),
     % a PUSH socket with no peer blocks in send
-    thread_create(( zmq_socket_new(push, S),
-                    thread_send_message(Me, blocking),
-                    catch(zmq_send_multipart(S, ["x"], infinite), E, true),
-                    zmq_socket_close(S),
-                    thread_exit(E) ), T, []),
-    thread_get_message(blocking),
-    sleep(0.1),
-    thread_signal(T, throw(wake_up)),
-    within(5, thread_join(T, Status)),
-    assertion(Status == exited(wake_up)).
+    signal_ends_block(S, zmq_socket_new(push, S),
+                      zmq_send_multipart(S, ["x"], infinite)).
 
 make_garbage_socket(Ep) :-
     zmq_socket_new(req, S),
