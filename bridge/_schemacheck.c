@@ -1,9 +1,10 @@
 /*  bridge/_schemacheck.c: the schema's fast check of one message, compiled.
 
-    bridge.schema.validate checks a message field by field in Python; for a
-    message of 19 fields (actuators) that is about 30 000 instructions, and a
-    lockstep tick validates 8 to 10 messages (each is checked where it is
-    sent and where it is received).  This is the common case in C: does the
+    bridge.schema.validate checks a message field by field in Python, a cost
+    that grows with the fields (actuators has 19), and a lockstep tick
+    validates 8 to 10 messages (each is checked where it is sent and where it
+    is received); the instruction counts before and after this file are in
+    docs/PERFORMANCE.md section 9.  This is the common case in C: does the
     message conform *as it is*, with nothing to normalise?  True: validate
     returns it.  False: validate runs its field-by-field checks, which accept
     it after normalising (an int in a float field) or name what is wrong, so

@@ -296,10 +296,10 @@ _ENCODER = json.JSONEncoder(allow_nan=False, separators=(",", ":"))
 _DECODER = json.JSONDecoder(parse_constant=_no_constants)
 
 # orjson (requirements.txt), when installed, parses and writes the messages
-# 5-30 times faster than the standard library (docs/PERFORMANCE.md). It is a
-# strict RFC 8259 codec: whatever it refuses (NaN literals, ints beyond 64
-# bits, malformed text) goes to the standard library's decoder above, which
-# either accepts it as before or names what is wrong. Floats round-trip
+# faster than the standard library (figures: docs/PERFORMANCE.md section 2).
+# It is a strict RFC 8259 codec: whatever it refuses (NaN literals, ints
+# beyond 64 bits, malformed text) goes to the standard library's decoder
+# above, which either accepts it or names what is wrong. Floats round-trip
 # exactly either way (shortest repr), so a run's logs do not depend on it.
 try:
     import orjson as _orjson

@@ -14,8 +14,8 @@
 
     The equations are Marco & Healey eqs 1-3, 5, 7 with heave and thruster
     lag; see sim/dynamics.py for their statement, the state layout and units.
-    The world calls this 50 times per simulated second; in Python it was
-    about two thirds of the world's cost per tick (docs/PERFORMANCE.md).
+    The world calls this 50 times per simulated second (5 sub-steps a 0.1 s
+    tick); what the compiled step saves is in docs/PERFORMANCE.md section 9.
 */
 
 #define PY_SSIZE_T_CLEAN

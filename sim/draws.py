@@ -1,8 +1,7 @@
 """Pre-drawn blocks of random numbers, so the per-ping cost stays flat.
 
-numpy's per-call overhead (about a microsecond) dominates single draws; a
-block of ``block_size`` draws converted to a Python list costs a fraction of
-that per value.  Every block comes from the one Generator it was given, so a
+numpy's cost per call dominates a single draw; a block of ``block_size``
+draws converted to a Python list costs a fraction of it per value.  Every block comes from the one Generator it was given, so a
 seeded stream is reproducible.
 """
 

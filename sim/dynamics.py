@@ -201,7 +201,8 @@ except ImportError:       # not built (``make setup`` builds it): the Python ste
 
 #: Whether `rk4_plant_step` is the compiled one (sim/_plant.c, built by ``make
 #: setup``): the same bits as :func:`rk4_plant_step_python`
-#: (tests/test_sim_dynamics.py), about 20 times faster.
+#: (tests/test_sim_dynamics.py), in a fraction of the time (docs/PERFORMANCE.md
+#: section 9).
 COMPILED = _rk4_compiled is not None and os.environ.get(COMPILED_ENV, "1") != "0"
 
 #: ``rk4_plant_step(y, h, k, cmd)``: the step the world uses; the compiled

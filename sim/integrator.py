@@ -2,8 +2,8 @@
 
 The world advances each 0.1 s tick in ``integrator.substeps`` equal RK4
 steps (scenario key, default 5, i.e. h = 0.02 s) with the voltages and the
-current held over the tick.  Plain Python floats: for a 13-element state this
-is several times faster than numpy arrays.
+current held over the tick.  Plain Python floats: for a 13-element state
+numpy's cost per call outweighs what its vector arithmetic saves.
 """
 
 from __future__ import annotations

@@ -47,6 +47,8 @@ import subprocess
 import sys
 import time
 
+from common.config import config_path, read_toml
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PY = sys.executable
 
@@ -434,12 +436,11 @@ def paper_execution() -> dict:
     PHOENIX_EXECUTION_PARAMS items: finding (a) is a statement about the paper's model (no
     lag in it, K = 1 on the position, no current estimate). The "default" rows run the
     default execution level."""
-    import tomllib
-    with open(os.path.join(ROOT, "config", "paper_mode.toml"), "rb") as fh:
-        sec = tomllib.load(fh).get("execution", {})
+    sec = read_toml(config_path("paper_mode.toml")).get("execution", {})
     return {k: (str(v).lower() if isinstance(v, bool) else v) for k, v in sec.items()}
 #: With the lag compensated, the median over the seeds of the first-fix X ratio must be in this range
-#: (the model no longer over-predicts the move: about 1 instead of about 2).
+#: (the model does not over-predict the move; the ratios measured with and without the
+#: compensation are in docs/CALIBRATION.md).
 COMPENSATED_X_RATIO_RANGE = (0.75, 1.3)
 
 
