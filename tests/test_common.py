@@ -196,7 +196,8 @@ def test_no_level_keeps_a_copy_of_the_shared_helpers():
         for path in sorted((repo_root() / level).glob("*.py")):
             tree = ast.parse(path.read_text(encoding="utf-8"))
             names = {n.name for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
-            assert not names & {"wrap_pi", "wrap_angle", "repo_root", "config_path"}, path
+            assert not any(n.startswith("wrap") for n in names), path
+            assert not names & {"repo_root", "config_path"}, path
             consts = {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant)}
             assert "PHOENIX_ROOT" not in consts, path
 
