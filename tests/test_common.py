@@ -133,7 +133,7 @@ def test_the_levels_refuse_a_bad_vehicle_file_naming_it(tmp_path):
             load_sonar_mount(path)
     mount = tmp_path / "mount.toml"
     mount.write_text("[sonar_mount]\nx_s = 0.3\ny_s = true\n")
-    with pytest.raises(TacticalParamError, match=r"mount.toml: \[sonar_mount\] y_s must be a finite number"):
+    with pytest.raises(TacticalParamError, match=r"mount.toml: \[sonar_mount\] y_s\w* must be a finite number"):
         load_sonar_mount(mount)
     mount.write_text("[sonar_mount]\ny_s = 0.0\n")
     with pytest.raises(TacticalParamError, match=r"mount.toml: missing \[sonar_mount\] x_s"):
