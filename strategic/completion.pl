@@ -210,6 +210,9 @@ progress_measure(S, C, M) :-
 %!  wrap_angle(+Angle:number, -Wrapped:float) is det.
 %
 %   Wrapped is Angle (rad, an evaluable expression) reduced to (-pi, pi].
+%   The strategic level's own copy of common/angles.py's wrap_pi: a
+%   Prolog level cannot call the Python one; tests/test_agreement.py
+%   checks that both give the same bits on the angles the levels form.
 
 wrap_angle(A0, W) :-
     A is float(A0),

@@ -1,13 +1,16 @@
 """Where two languages must agree, they do: the wall rule of the world
 (sim/scenario.py ``pose_problem``) and of the mission validator
 (strategic/mission.pl, a pose too close to a wall) give the same verdict on
-the same poses, and use the same margin. (The event kinds and the fields
+the same poses, and use the same margin; the strategic level's angle wrap
+(strategic/completion.pl) and common/angles.py give the same bits. (The
+event kinds and the fields
 the strategic level reads against bridge/schema.json:
 tests/prolog/test_strategic_schema.pl.)"""
 
 from __future__ import annotations
 
 import math
+import random
 import re
 import shutil
 import subprocess
@@ -15,6 +18,7 @@ import subprocess
 import pytest
 
 from bridge.testing import ROOT, child_env
+from common.angles import wrap_pi
 from sim.scenario import load_scenario, pose_problem
 from tools.mission import strategic_argv, tank_arg
 
@@ -78,3 +82,20 @@ def test_the_wall_rules_agree_pose_by_pose(tmp_path, scenario):
     prolog = prolog_refused(tmp_path, sc, poses)
     assert 0 < len(python) < len(poses)              # both verdicts occur
     assert python == prolog, [(poses[i], i in python) for i in sorted(python ^ prolog)][:10]
+
+
+def test_the_angle_wraps_agree_to_the_bit():
+    """completion.pl's wrap_angle/2 (floor-based, for eq 27's heading error)
+    against common.angles.wrap_pi (the exact remainder) on the angles the
+    levels form (differences of headings, |a| < 50 rad) and the edges."""
+    rng = random.Random(5)
+    values = [rng.uniform(-50.0, 50.0) for _ in range(2000)] + [
+        math.pi, -math.pi, 3 * math.pi, -3 * math.pi, 2 * math.pi, 0.0,
+        math.nextafter(math.pi, 4.0), math.nextafter(-math.pi, -4.0), math.nextafter(math.pi, 0.0)]
+    goal = ("forall(member(A, [%s]), (completion:wrap_angle(A, W), format('~17g~n', [W])))"
+            % ",".join(repr(v) for v in values))
+    res = subprocess.run(["swipl", "-q", "-g", "use_module(strategic/completion)", "-g", goal, "-t", "halt"],
+                         capture_output=True, text=True, cwd=ROOT, env=child_env(), timeout=120)
+    got = [float(w) for w in res.stdout.split()]
+    assert len(got) == len(values), res.stderr
+    assert [(a, w) for a, w in zip(values, got) if w != wrap_pi(a)] == []
