@@ -1,6 +1,6 @@
-"""The shared helpers (common/) against closed forms and a second method, the
-levels' use of them (every level finds and reads config/vehicle.toml the same
-way), and the layering rule that lets every level import common/."""
+"""The shared helpers (common/) against closed forms and a second method, and
+the levels' use of them: every level finds and reads config/vehicle.toml the
+same way, and none keeps a copy of a helper."""
 
 from __future__ import annotations
 
@@ -152,11 +152,11 @@ def test_the_campaign_and_case_readers_refuse_a_bad_file_naming_it(tmp_path):
                 load(str(path))
             assert isinstance(ei.value, ConfigError)
 
-# ------------------------------------------------------------ the layering
-#: The Python levels (strategic/ is Prolog). A level imports no other level;
-#: each may import common/ (this package's helpers) and bridge/ (messaging).
+# ------------------------------------------------------------ the one home
+#: The Python levels (strategic/ is Prolog). The layering rule itself (a level
+#: imports no other level; bridge/ and common/ are what every level may use) is
+#: tests/test_layering.py's; here: that the levels use common/ and keep no copy.
 LEVELS = ("sim", "execution", "tactical")
-SHARED = ("common", "bridge")
 
 
 def _imported_packages(path):
@@ -168,18 +168,8 @@ def _imported_packages(path):
 
 
 @pytest.mark.parametrize("level", LEVELS)
-def test_a_level_imports_no_other_level_and_may_import_common(level):
-    """``bench.py`` is left out: a level's benchmark times it against the
-    world's own model (tactical/bench.py against sim.sonar's ray caster); it
-    is a tool beside the level, never imported by it."""
-    used = set()
-    for path in sorted((repo_root() / level).glob("*.py")):
-        if path.name == "bench.py":
-            continue
-        pkgs = set(_imported_packages(path))
-        others = pkgs & (set(LEVELS) - {level})
-        assert not others, f"{path.relative_to(repo_root())} imports the level(s) {sorted(others)}"
-        used |= pkgs
+def test_every_level_uses_common(level):
+    used = {pkg for path in (repo_root() / level).glob("*.py") for pkg in _imported_packages(path)}
     assert "common" in used, f"{level}/ does not use common/"
 
 
