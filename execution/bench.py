@@ -36,7 +36,7 @@ def bench_tick(n=2000, params=None):
         raise ValueError(f"n: must be >= 1, got {n!r}")
     p = params or load_params()
     lvl = ExecutionLevel(p)
-    dt = p.control.dt
+    dt = p.control.dt_s
     nav = {"t": 0.0, "mode": "hold", "X_com": 2.13, "Y_com": 0.0,
            "psi_com": 0.5236, "depth_com": 0.4, "fix": True,
            "fix_t": 0.0, "fix_X": 1.0, "fix_Y": -0.5}

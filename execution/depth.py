@@ -52,11 +52,11 @@ def depth_control(vp, cp, d_com, d, w, reaching="sat", w_com=0.0,
         Voltage of both vertical thrusters (V, clipped at v_max, positive
         pushes down) and the surface (m/s).
     """
-    sigma = (w_com - w) + cp.lambda_z * (d_com - d)
-    F = reaching_term(sigma, cp.eta_z, cp.phi_z, reaching)
-    wdot_des = wdot_com + cp.lambda_z * (w_com - w) + F
-    q = (vp.M_z * wdot_des + vp.b_z * w * abs(w)) / (2.0 * vp.alpha_z)
-    return clip(signed_sqrt(q), vp.v_max), sigma
+    sigma = (w_com - w) + cp.lambda_z_per_s * (d_com - d)
+    F = reaching_term(sigma, cp.eta_z_m_s2, cp.phi_z_m_s, reaching)
+    wdot_des = wdot_com + cp.lambda_z_per_s * (w_com - w) + F
+    q = (vp.M_z_kg * wdot_des + vp.b_z_kg_m * w * abs(w)) / (2.0 * vp.alpha_z_N_V2)
+    return clip(signed_sqrt(q), vp.v_max_V), sigma
 
 
 class DepthEstimator:

@@ -20,7 +20,7 @@ __all__ = ["mass", "drag", "input_force", "input_gain_inverse",
 
 def mass(vp):
     """Diagonal of M (eq 4): (M_x, M_y, I_z) in kg, kg, kg m^2."""
-    return (vp.M_x, vp.M_y, vp.I_z)
+    return (vp.M_x_kg, vp.M_y_kg, vp.I_z_kgm2)
 
 
 def drag(vp, u, v, r):
@@ -39,8 +39,8 @@ def drag(vp, u, v, r):
     tuple of 3 floats
         (-b_x u|u|, -b_y v|v|, -b_psi r|r|).
     """
-    return (-vp.b_x * u * abs(u), -vp.b_y * v * abs(v),
-            -vp.b_psi * r * abs(r))
+    return (-vp.b_x_kg_m * u * abs(u), -vp.b_y_kg_m * v * abs(v),
+            -vp.b_psi_kgm2 * r * abs(r))
 
 
 def input_force(vp, ux, ublr, uslr):
@@ -51,9 +51,9 @@ def input_force(vp, ux, ublr, uslr):
     ux, ublr, uslr : float
         Control vector of eq 6, V^2.
     """
-    return (2.0 * vp.alpha_x * ux,
-            vp.alpha_y * (ublr + uslr),
-            vp.alpha_psi * (ublr - uslr))
+    return (2.0 * vp.alpha_x_N_V2 * ux,
+            vp.alpha_y_N_V2 * (ublr + uslr),
+            vp.alpha_psi_Nm_V2 * (ublr - uslr))
 
 
 def input_gain_inverse(vp, fx, fy, n):
@@ -61,9 +61,9 @@ def input_gain_inverse(vp, fx, fy, n):
 
     g = [[2 a_x, 0, 0], [0, a_y, a_y], [0, a_psi, -a_psi]] (eq 4).
     """
-    sy = fy / vp.alpha_y
-    sp = n / vp.alpha_psi
-    return (fx / (2.0 * vp.alpha_x), 0.5 * (sy + sp), 0.5 * (sy - sp))
+    sy = fy / vp.alpha_y_N_V2
+    sp = n / vp.alpha_psi_Nm_V2
+    return (fx / (2.0 * vp.alpha_x_N_V2), 0.5 * (sy + sp), 0.5 * (sy - sp))
 
 
 def body_accel(vp, u, v, r, ux, ublr, uslr):
@@ -72,9 +72,9 @@ def body_accel(vp, u, v, r, ux, ublr, uslr):
     Units m/s^2, m/s^2, rad/s^2.
     """
     fx, fy, n = input_force(vp, ux, ublr, uslr)
-    return ((fx - vp.b_x * u * abs(u)) / vp.M_x,
-            (fy - vp.b_y * v * abs(v)) / vp.M_y,
-            (n - vp.b_psi * r * abs(r)) / vp.I_z)
+    return ((fx - vp.b_x_kg_m * u * abs(u)) / vp.M_x_kg,
+            (fy - vp.b_y_kg_m * v * abs(v)) / vp.M_y_kg,
+            (n - vp.b_psi_kgm2 * r * abs(r)) / vp.I_z_kgm2)
 
 
 def kinematics(psi, u, v, r, uc=0.0, vc=0.0, rc=0.0):
@@ -119,5 +119,5 @@ def heave_accel(vp, w, v_vert):
     float
         m/s^2.
     """
-    return (2.0 * vp.alpha_z * v_vert * abs(v_vert)
-            - vp.b_z * w * abs(w)) / vp.M_z
+    return (2.0 * vp.alpha_z_N_V2 * v_vert * abs(v_vert)
+            - vp.b_z_kg_m * w * abs(w)) / vp.M_z_kg

@@ -203,7 +203,7 @@ class ExecutionLevel:
                     f"{self._last_t!r}", "t")
         vp, cp = self.vp, self.cp
         prev = self._ctrl
-        yaw_prev = vp.alpha_psi * (prev[1] - prev[2])
+        yaw_prev = vp.alpha_psi_Nm_V2 * (prev[1] - prev[2])
         fault = self.watchdog.on_sensors(t, self.clock(), psi, r, dep,
                                          yaw_prev)
         gyro_ok = math.isfinite(psi) and math.isfinite(r)
@@ -240,8 +240,8 @@ class ExecutionLevel:
         if slow:
             self._holding = True
         holding = self._holding and p.current_estimation and self.mode == "hold" and not fault
-        quiet = (slow and abs(self._volts[0]) <= p.current_quiet_volts
-                 and abs(self._volts[1]) <= p.current_quiet_volts)
+        quiet = (slow and abs(self._volts[0]) <= p.current_quiet_V
+                 and abs(self._volts[1]) <= p.current_quiet_V)
         cur = self.predictor.current if holding else (0.0, 0.0)
         ctrl = (0.0, 0.0, 0.0)
         v_vert = 0.0
@@ -263,13 +263,13 @@ class ExecutionLevel:
             # the command that accounts for the shafts' build-up (execution.lag)
             om = self.predictor.shafts
             a, tau = self._lag, p.lag_command_tau_s
-            vm = vp.v_max
+            vm = vp.v_max_V
             volts = (lag_mod.command_voltage(a[0], om[0], ctrl[0], tau, vm),
                      lag_mod.command_voltage(a[1], om[1], ctrl[0], tau, vm),
                      lag_mod.command_voltage(a[2], om[2], ctrl[1], tau, vm),
                      lag_mod.command_voltage(a[3], om[3], ctrl[2], tau, vm))
         else:
-            volts = allocation.to_voltages(ctrl, vp.v_max)
+            volts = allocation.to_voltages(ctrl, vp.v_max_V)
         applied = allocation.to_control(*volts)
         self.predictor.set_control(*applied, quiet=quiet, drift=holding,
                                    screws=(volts[0] * abs(volts[0]),

@@ -31,7 +31,7 @@ class ParamsError(ConfigError):
     Attributes
     ----------
     key : str
-        Dotted name of the offending key (e.g. ``'model.b_x'``).
+        Dotted name of the offending key (e.g. ``'model.b_x_kg_m'``).
     """
 
     def __init__(self, reason, key=""):
@@ -48,66 +48,66 @@ class VehicleParams:
 
     Attributes
     ----------
-    m : float
+    m_kg : float
         Vehicle mass, kg.
-    m_ax, m_ay : float
+    m_ax_kg, m_ay_kg : float
         Surge and sway added mass, kg.
-    I_zz, I_azz : float
+    I_zz_kgm2, I_azz_kgm2 : float
         Yaw inertia and yaw added inertia, kg m^2.
-    b_x, b_y : float
+    b_x_kg_m, b_y_kg_m : float
         Surge and sway square-law drag, kg/m.
-    b_psi : float
+    b_psi_kgm2 : float
         Yaw square-law drag, kg m^2.
-    alpha_x : float
+    alpha_x_N_V2 : float
         Thrust per squared volt of one rear screw, N/V^2.
-    alpha_y : float
+    alpha_y_N_V2 : float
         Thrust per squared volt of one lateral thruster, N/V^2.
-    l_lr : float
+    l_lr_m : float
         Lateral thruster arm, m (documentation; the model uses alpha_psi).
-    alpha_psi : float
+    alpha_psi_Nm_V2 : float
         Yaw moment per squared volt of one lateral thruster, N m/V^2.
-    M_z : float
+    M_z_kg : float
         Heave mass including added mass, kg (ASSUMED, [heave]).
-    b_z : float
+    b_z_kg_m : float
         Heave square-law drag, kg/m (ASSUMED).
-    alpha_z : float
+    alpha_z_N_V2 : float
         Thrust per squared volt of one vertical thruster, N/V^2 (ASSUMED;
         two vertical thrusters).
-    v_max : float
+    v_max_V : float
         Voltage limit of every thruster, V.
     """
 
-    m: float
-    m_ax: float
-    m_ay: float
-    I_zz: float
-    I_azz: float
-    b_x: float
-    b_y: float
-    b_psi: float
-    alpha_x: float
-    alpha_y: float
-    l_lr: float
-    alpha_psi: float
-    M_z: float
-    b_z: float
-    alpha_z: float
-    v_max: float
+    m_kg: float
+    m_ax_kg: float
+    m_ay_kg: float
+    I_zz_kgm2: float
+    I_azz_kgm2: float
+    b_x_kg_m: float
+    b_y_kg_m: float
+    b_psi_kgm2: float
+    alpha_x_N_V2: float
+    alpha_y_N_V2: float
+    l_lr_m: float
+    alpha_psi_Nm_V2: float
+    M_z_kg: float
+    b_z_kg_m: float
+    alpha_z_N_V2: float
+    v_max_V: float
 
     @property
-    def M_x(self) -> float:
+    def M_x_kg(self) -> float:
         """Surge mass m + m_ax, kg (eq 1)."""
-        return self.m + self.m_ax
+        return self.m_kg + self.m_ax_kg
 
     @property
-    def M_y(self) -> float:
+    def M_y_kg(self) -> float:
         """Sway mass m + m_ay, kg (eq 2)."""
-        return self.m + self.m_ay
+        return self.m_kg + self.m_ay_kg
 
     @property
-    def I_z(self) -> float:
+    def I_z_kgm2(self) -> float:
         """Yaw inertia I_zz + I_azz, kg m^2 (eq 3)."""
-        return self.I_zz + self.I_azz
+        return self.I_zz_kgm2 + self.I_azz_kgm2
 
 
 @dataclass(frozen=True)
@@ -119,39 +119,39 @@ class ControlParams:
 
     Attributes
     ----------
-    lambda_x, lambda_y, lambda_psi : float
+    lambda_x_per_s, lambda_y_per_s, lambda_psi_per_s : float
         Sliding surface slopes S2 = diag(lambda), rad/s (eq 10).
-    eta_x, eta_y : float
+    eta_x_m_s2, eta_y_m_s2 : float
         Reaching gains, m/s^2 (eq 13).
-    eta_psi : float
+    eta_psi_rad_s2 : float
         Reaching gain, rad/s^2.
-    phi_x, phi_y : float
+    phi_x_m_s, phi_y_m_s : float
         Boundary layer widths, m/s.
-    phi_psi : float
+    phi_psi_rad_s : float
         Boundary layer width, rad/s.
-    lambda_z : float
+    lambda_z_per_s : float
         Depth surface slope, rad/s.
-    eta_z : float
+    eta_z_m_s2 : float
         Depth reaching gain, m/s^2.
-    phi_z : float
+    phi_z_m_s : float
         Depth boundary layer, m/s.
-    dt : float
+    dt_s : float
         Control period, s (10 Hz).
     """
 
-    lambda_x: float
-    lambda_y: float
-    lambda_psi: float
-    eta_x: float
-    eta_y: float
-    eta_psi: float
-    phi_x: float
-    phi_y: float
-    phi_psi: float
-    lambda_z: float
-    eta_z: float
-    phi_z: float
-    dt: float
+    lambda_x_per_s: float
+    lambda_y_per_s: float
+    lambda_psi_per_s: float
+    eta_x_m_s2: float
+    eta_y_m_s2: float
+    eta_psi_rad_s2: float
+    phi_x_m_s: float
+    phi_y_m_s: float
+    phi_psi_rad_s: float
+    lambda_z_per_s: float
+    eta_z_m_s2: float
+    phi_z_m_s: float
+    dt_s: float
 
 
 FIX_MODES = ("reset", "variance", "kalman")
@@ -187,7 +187,7 @@ class ExecutionParams:
         filter). Default 1e-3 (3 cm standard deviation; the fixes of the
         clean-tank sonar scatter about 2 cm about the truth,
         docs/ESTIMATION.md, and a noisier sonar should not be trusted more).
-    kf_accel_psd : float
+    kf_accel_psd_m2_s3 : float
         ``'kalman'``: spectral density of the unmodelled body acceleration
         on u and on v (white, isotropic), m^2/s^3. Default 2e-5: over a
         4 s fix interval the velocity's standard deviation grows by
@@ -195,14 +195,14 @@ class ExecutionParams:
         every fix with the velocity too and, with a lag model that does not
         fit the vehicle (shrouded screws), lose the target
         (docs/ESTIMATION.md).
-    kf_pos_psd : float
+    kf_pos_psd_m2_s : float
         ``'kalman'``: spectral density of an unmodelled drift of the
         position (a current the model does not have), m^2/s. Default 1e-4
         (0.01 m/s over 1 s).
     kf_initial_pos_var_m2 : float
         ``'kalman'``: position variance before the first fix, m^2. Default
         100.0 (the position is unknown; the first fix gets K ~ 1).
-    kf_initial_vel_var : float
+    kf_initial_vel_var_m2_s2 : float
         ``'kalman'``: velocity variance at the start, m^2/s^2. Default
         1e-4 (the vehicle starts at rest).
     lag_compensation : bool
@@ -300,7 +300,7 @@ class ExecutionParams:
         A tick is quiet (counts for the current estimate) only when
         |u^| and |v^| are at most this, m/s. Default 0.05: holding, not
         moving between poses.
-    current_quiet_volts : float
+    current_quiet_V : float
         ... and the rear-screw voltages |v_ls|, |v_rs| are at most this, V.
         Default 10.0: the unmodelled open-screw lag (section 7) makes the
         model's X error between fixes large while the screws work hard
@@ -335,10 +335,10 @@ class ExecutionParams:
     fix_mode: str = "kalman"
     sonar_var_m2: float = 0.0025
     kf_fix_var_m2: float = 1e-3
-    kf_accel_psd: float = 2e-5
-    kf_pos_psd: float = 1e-4
+    kf_accel_psd_m2_s3: float = 2e-5
+    kf_pos_psd_m2_s: float = 1e-4
     kf_initial_pos_var_m2: float = 100.0
-    kf_initial_vel_var: float = 1e-4
+    kf_initial_vel_var_m2_s2: float = 1e-4
     lag_compensation: bool = True
     screw_lag_a: float = 0.05
     lateral_lag_a: float = 1.0
@@ -364,7 +364,7 @@ class ExecutionParams:
     current_min_interval_s: float = 1.0
     current_max_interval_s: float = 15.0
     current_quiet_speed_m_s: float = 0.05
-    current_quiet_volts: float = 10.0
+    current_quiet_V: float = 10.0
     current_quiet_grace_s: float = 3.0
     current_settle_fixes: int = 3
     current_settle_spread_m: float = 0.05
@@ -389,8 +389,8 @@ class ExecutionParams:
                     or not math.isfinite(v) or v <= 0:
                 raise ParamsError(f"must be a finite number > 0, got {v!r}",
                                   f"execution.{name}")
-        for name in ("kf_fix_var_m2", "kf_accel_psd", "kf_pos_psd", "kf_initial_pos_var_m2",
-                     "kf_initial_vel_var", "current_settle_window_s",
+        for name in ("kf_fix_var_m2", "kf_accel_psd_m2_s3", "kf_pos_psd_m2_s", "kf_initial_pos_var_m2",
+                     "kf_initial_vel_var_m2_s2", "current_settle_window_s",
                      "current_settle_spread_m"):
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or isinstance(v, bool) \
@@ -411,7 +411,7 @@ class ExecutionParams:
                                   f"execution.{name}")
         for name in ("current_gain", "current_max_m_s",
                      "current_min_interval_s", "current_quiet_speed_m_s",
-                     "current_quiet_volts", "current_quiet_grace_s"):
+                     "current_quiet_V", "current_quiet_grace_s"):
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or isinstance(v, bool) \
                     or not math.isfinite(v) or v < 0:
@@ -451,7 +451,7 @@ _CONTROL_SECTION = "control"
 
 
 def _flatten_overrides(overrides):
-    """Turn ``{'model': {'b_x': 1}}`` and ``{'model.b_x': 1}`` into pairs."""
+    """Turn ``{'model': {'b_x_kg_m': 1}}`` and ``{'model.b_x_kg_m': 1}`` into pairs."""
     out = {}
     if overrides is None:
         return out
@@ -490,8 +490,8 @@ def load_params(path=None, overrides=None) -> ExecutionParams:
         repository root (`common.config.config_path`).
     overrides : dict, optional
         Changes applied after loading, either nested by section
-        (``{'model': {'b_x': 70.0}, 'execution': {'fix_mode': 'variance'}}``)
-        or dotted (``{'model.b_x': 70.0}``). Sections: ``model``, ``heave``,
+        (``{'model': {'b_x_kg_m': 70.0}, 'execution': {'fix_mode': 'variance'}}``)
+        or dotted (``{'model.b_x_kg_m': 70.0}``). Sections: ``model``, ``heave``,
         ``thrusters`` (-> :class:`VehicleParams`), ``control``
         (-> :class:`ControlParams`), ``execution`` (-> the other fields of
         :class:`ExecutionParams`). Use it to give the controller a model
@@ -554,8 +554,8 @@ def load_params(path=None, overrides=None) -> ExecutionParams:
         raise ParamsError(f"{path}: missing key", f"vehicle.{name}")
     for name in cfields - vals_c.keys():
         raise ParamsError(f"{path}: missing key", f"control.{name}")
-    for name in ("M_z", "b_z", "alpha_z", "m", "I_zz", "I_azz",
-                 "alpha_x", "alpha_y", "alpha_psi", "v_max"):
+    for name in ("M_z_kg", "b_z_kg_m", "alpha_z_N_V2", "m_kg", "I_zz_kgm2", "I_azz_kgm2",
+                 "alpha_x_N_V2", "alpha_y_N_V2", "alpha_psi_Nm_V2", "v_max_V"):
         if vals_v[name] <= 0:
             raise ParamsError("must be > 0", f"{vsec[name]}.{name}")
     for name in cfields:

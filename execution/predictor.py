@@ -26,7 +26,7 @@ Fix update (eq 22): X^(T) = (1 - K) X^-(T) + K X_v(T), same for Y, with
   d_u = -2 b_x |u| / M_x, d_v = -2 b_y |v| / M_y (eq 4's drag derivatives)
   and G = diag((exp(d h) - 1) / d), R(psi) the rotation of eq 7; the
   process noise is a white body acceleration of density q on u and v and a
-  white position drift of density q_p (``kf_accel_psd``, ``kf_pos_psd``):
+  white position drift of density q_p (``kf_accel_psd_m2_s3``, ``kf_pos_psd_m2_s``):
   Q = [[(q h^3/3 + q_p h) I, q h^2/2 R], [q h^2/2 R^T, q h I]] (the drag's
   damping neglected inside Q). The fix is the measurement z = (X, Y) + n,
   n of variance s_s^2 = ``kf_fix_var_m2`` per axis: S = C_pp + s_s^2 I,
@@ -87,7 +87,7 @@ from __future__ import annotations
 import bisect
 import math
 
-from common.angles import wrap_pi as wrap_angle
+from common.angles import wrap_pi
 from execution import lag as lag_mod
 
 __all__ = ["Predictor", "advance", "propagate_cov", "kalman_update",
@@ -154,9 +154,9 @@ def advance(vp, X, Y, u, v, om, w, t0, t1, ta, psia, kpsi, substeps,
     span = t1 - t0
     if span <= 0.0:
         return X, Y, u, v, om
-    Mx, My = vp.M_x, vp.M_y
-    bx, by = vp.b_x, vp.b_y
-    ax2, ay = vp.alpha_x, vp.alpha_y
+    Mx, My = vp.M_x_kg, vp.M_y_kg
+    bx, by = vp.b_x_kg_m, vp.b_y_kg_m
+    ax2, ay = vp.alpha_x_N_V2, vp.alpha_y_N_V2
     cos, sin = math.cos, math.sin
     if lag is None:
         # eq 6: thrust alpha V|V| at once; the shafts sit at their steady value
@@ -302,8 +302,8 @@ def propagate_cov(vp, C, u, v, psi, h, q, qp):
     """
     if h <= 0.0:
         return tuple(C)
-    du = -2.0 * vp.b_x * abs(u) / vp.M_x
-    dv = -2.0 * vp.b_y * abs(v) / vp.M_y
+    du = -2.0 * vp.b_x_kg_m * abs(u) / vp.M_x_kg
+    dv = -2.0 * vp.b_y_kg_m * abs(v) / vp.M_y_kg
     Du = math.exp(du * h)
     Dv = math.exp(dv * h)
     gu = (Du - 1.0) / du if du else h
@@ -541,8 +541,8 @@ class Predictor:
                           if self._mode == "variance" else 0.0)
         self._sub = params.predictor_substeps
         self._lag = lag_mod.coefficients(params)
-        self._q = params.kf_accel_psd
-        self._qp = params.kf_pos_psd
+        self._q = params.kf_accel_psd_m2_s3
+        self._qp = params.kf_pos_psd_m2_s
         self._hist = []            # records, oldest first
         self._applied = []         # (T_eff, X_v, Y_v), sorted by T_eff
         self._pending = []         # (T, X_v, Y_v), sorted, T > t_last
@@ -551,7 +551,7 @@ class Predictor:
         self.current_updates = 0
         self._cur_on = params.current_estimation
         self._grace = params.current_quiet_grace_s
-        pv, vv = params.kf_initial_pos_var_m2, params.kf_initial_vel_var
+        pv, vv = params.kf_initial_pos_var_m2, params.kf_initial_vel_var_m2_s2
         # (X, Y, u, v, P, cX, cY, t_fix, quiet, shafts, C) before the first tick
         self._init = (0.0, 0.0, 0.0, 0.0, params.model_var_initial_m2,
                       0.0, 0.0, -math.inf, False, 0.0, 0.0, 0.0, 0.0,
@@ -641,7 +641,7 @@ class Predictor:
             if t <= a[_T]:
                 raise ValueError(f"t: {t!r} is not after the last tick "
                                  f"{a[_T]!r}")
-            kpsi = wrap_angle(psi - a[_PSI]) / (t - a[_T])
+            kpsi = wrap_pi(psi - a[_PSI]) / (t - a[_T])
             state = tuple(a[_X:_S_END])
             t0 = a[_T]
             while self._pending and self._pending[0][0] < t:
@@ -801,7 +801,7 @@ class Predictor:
     def _kpsi(self, j):
         a = self._hist[j]
         b = self._hist[j + 1]
-        return wrap_angle(b[_PSI] - a[_PSI]) / (b[_T] - a[_T])
+        return wrap_pi(b[_PSI] - a[_PSI]) / (b[_T] - a[_T])
 
     def _index(self, T):
         """j with t_j <= T (< t_{j+1} when j is not the last)."""

@@ -8,7 +8,7 @@ not come yet is held until they have (see docs/INTERFACES.md). Writes ``fixes.cs
 Parameters: ``config/vehicle.toml`` and the defaults of
 `execution.params.ExecutionParams`, changed by ``--param NAME=VALUE``
 (repeatable; NAME an ExecutionParams field such as ``lag_compensation`` or
-``section.key`` such as ``model.b_x``; VALUE TOML, a bare word is a string)
+``section.key`` such as ``model.b_x_kg_m``; VALUE TOML, a bare word is a string)
 and, before those, by the environment variable ``PHOENIX_EXECUTION_PARAMS``
 (the same items separated by spaces), so that a tool that launches whole
 runs (``tools/calibrate_lag.py``) can set them without a launcher option.
@@ -46,7 +46,7 @@ PARAMS_ENV = "PHOENIX_EXECUTION_PARAMS"
 
 
 def parse_params(items: list[str]) -> dict:
-    """``['current_estimation=false', 'model.b_x=70']`` -> `load_params` overrides.
+    """``['current_estimation=false', 'model.b_x_kg_m=70']`` -> `load_params` overrides.
 
     Values are TOML (numbers, ``inf``, ``true``/``false``, quoted strings); a
     bare word is taken as a string. A plain NAME is an `ExecutionParams`

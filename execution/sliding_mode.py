@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import math
 
-from common.angles import wrap_pi as wrap_angle
+from common.angles import wrap_pi
 
 __all__ = ["reaching_term", "surface", "control", "ControlOutput"]
 
@@ -104,10 +104,10 @@ def surface(cp, z_com, z, x, zdot_com=_ZERO3, current=(0.0, 0.0)):
     u, v, r = x
     ex = z_com[0] - z[0]
     ey = z_com[1] - z[1]
-    ep = wrap_angle(z_com[2] - psi)
-    return (zdot_com[0] - (c * u - s * v) - current[0] + cp.lambda_x * ex,
-            zdot_com[1] - (s * u + c * v) - current[1] + cp.lambda_y * ey,
-            zdot_com[2] - r + cp.lambda_psi * ep)
+    ep = wrap_pi(z_com[2] - psi)
+    return (zdot_com[0] - (c * u - s * v) - current[0] + cp.lambda_x_per_s * ex,
+            zdot_com[1] - (s * u + c * v) - current[1] + cp.lambda_y_per_s * ey,
+            zdot_com[2] - r + cp.lambda_psi_per_s * ep)
 
 
 class ControlOutput(tuple):
@@ -164,13 +164,13 @@ def control(vp, cp, z_com, z, x, zdot_com=_ZERO3, zddot_com=_ZERO3,
     edx = zdot_com[0] - (c * u - s * v) - cX
     edy = zdot_com[1] - (s * u + c * v) - cY
     edp = zdot_com[2] - r
-    lx, ly, lp = cp.lambda_x, cp.lambda_y, cp.lambda_psi
+    lx, ly, lp = cp.lambda_x_per_s, cp.lambda_y_per_s, cp.lambda_psi_per_s
     sx = edx + lx * (z_com[0] - z[0])           # eq 10
     sy = edy + ly * (z_com[1] - z[1])
-    sp = edp + lp * wrap_angle(z_com[2] - psi)
-    fx = reaching_term(sx, cp.eta_x, cp.phi_x, reaching)   # eq 13
-    fy = reaching_term(sy, cp.eta_y, cp.phi_y, reaching)
-    fp = reaching_term(sp, cp.eta_psi, cp.phi_psi, reaching)
+    sp = edp + lp * wrap_pi(z_com[2] - psi)
+    fx = reaching_term(sx, cp.eta_x_m_s2, cp.phi_x_m_s, reaching)   # eq 13
+    fy = reaching_term(sy, cp.eta_y_m_s2, cp.phi_y_m_s, reaching)
+    fp = reaching_term(sp, cp.eta_psi_rad_s2, cp.phi_psi_rad_s, reaching)
     # hdot h^T = r [[0, -1, 0], [1, 0, 0], [0, 0, 0]] (eq 7 and its rate)
     # w = hdot h^T (zdot_com - h x) + S2 zdot~ + F   (eqs 16, 17 before
     # M h^T; zdot_com - h x = zdot~ + u_c)
@@ -186,10 +186,10 @@ def control(vp, cp, z_com, z, x, zdot_com=_ZERO3, zddot_com=_ZERO3,
     by = -s * (ax + wx) + c * (ay + wy)
     bp = ap + wp
     # g u = M (xdot_com + h^T w) - f   (eq 15 + 16 + 17)
-    Fx = vp.M_x * bx + vp.b_x * u * abs(u)
-    Fy = vp.M_y * by + vp.b_y * v * abs(v)
-    Nz = vp.I_z * bp + vp.b_psi * r * abs(r)
-    sy_ = Fy / vp.alpha_y
-    sp_ = Nz / vp.alpha_psi
-    uvec = (Fx / (2.0 * vp.alpha_x), 0.5 * (sy_ + sp_), 0.5 * (sy_ - sp_))
+    Fx = vp.M_x_kg * bx + vp.b_x_kg_m * u * abs(u)
+    Fy = vp.M_y_kg * by + vp.b_y_kg_m * v * abs(v)
+    Nz = vp.I_z_kgm2 * bp + vp.b_psi_kgm2 * r * abs(r)
+    sy_ = Fy / vp.alpha_y_N_V2
+    sp_ = Nz / vp.alpha_psi_Nm_V2
+    uvec = (Fx / (2.0 * vp.alpha_x_N_V2), 0.5 * (sy_ + sp_), 0.5 * (sy_ - sp_))
     return ControlOutput((uvec, (sx, sy, sp)))

@@ -2,7 +2,7 @@
 
 The paper's eq 5 carries a current u_c; the tank current is fixed in the nav
 frame, so it is modelled there as (X_c, Y_c) (see sim/dynamics.py for the
-body-fixed components).  The mean is ``speed_m_per_s`` towards
+body-fixed components).  The mean is ``speed_m_s`` towards
 ``direction_rad``; the Gauss-Markov model adds to each nav component an
 independent fluctuation integrated exactly for the tick length dt::
 
@@ -57,17 +57,17 @@ class CurrentModel:
     def __init__(self, params: CurrentParams, dt_s: float, rng: np.random.Generator):
         self.params = params
         self._dt = dt_s
-        self._gm = params.model == "gauss_markov" and params.sigma_m_per_s > 0.0
+        self._gm = params.model == "gauss_markov" and params.sigma_m_s > 0.0
         if params.model == "zero":
             self._mean = (0.0, 0.0)
         else:
-            sp = params.speed_m_per_s
+            sp = params.speed_m_s
             self._mean = (sp * math.cos(params.direction_rad), sp * math.sin(params.direction_rad))
         self._draws = NormalDraws(rng, 256)
         self._phi = math.exp(-dt_s / params.tau_s)
-        self._gain = params.sigma_m_per_s * math.sqrt(1.0 - self._phi * self._phi)
+        self._gain = params.sigma_m_s * math.sqrt(1.0 - self._phi * self._phi)
         if self._gm:
-            s = params.sigma_m_per_s
+            s = params.sigma_m_s
             self._fx = s * self._draws.next()
             self._fy = s * self._draws.next()
         else:

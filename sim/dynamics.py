@@ -64,9 +64,9 @@ def plant_constants(p: PlantParams, lag_a: tuple[float, float, float, float, flo
         1/M_z, b_z, alpha_z, B, a_ls, a_rs, a_blr, a_slr, a_vert).
     """
     return (
-        1.0 / p.M_x_kg, p.b_x_kg_per_m, 1.0 / p.M_y_kg, p.b_y_kg_per_m, 1.0 / p.I_z_kg_m2, p.b_psi_kg_m2,
-        p.alpha_x_N_per_V2, p.alpha_y_N_per_V2, p.alpha_psi_N_m_per_V2,
-        1.0 / p.M_z_kg, p.b_z_kg_per_m, p.alpha_z_N_per_V2, p.net_buoyancy_N,
+        1.0 / p.M_x_kg, p.b_x_kg_m, 1.0 / p.M_y_kg, p.b_y_kg_m, 1.0 / p.I_z_kgm2, p.b_psi_kgm2,
+        p.alpha_x_N_V2, p.alpha_y_N_V2, p.alpha_psi_Nm_V2,
+        1.0 / p.M_z_kg, p.b_z_kg_m, p.alpha_z_N_V2, p.net_buoyancy_N,
         *lag_a,
     )
 

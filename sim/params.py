@@ -49,17 +49,17 @@ class PlantParams:
     m_kg: float = field(metadata=_doc("vehicle mass m (Table 2)"))
     m_ax_kg: float = field(metadata=_doc("surge added mass m_ax (Table 2)", "nonnegative"))
     m_ay_kg: float = field(metadata=_doc("sway added mass m_ay (Table 2)", "nonnegative"))
-    I_zz_kg_m2: float = field(metadata=_doc("yaw inertia I_zz (Table 2)"))
-    I_azz_kg_m2: float = field(metadata=_doc("yaw added inertia I_azz (Table 2)", "nonnegative"))
-    b_x_kg_per_m: float = field(metadata=_doc("surge square-law drag b_x, eq 1"))
-    b_y_kg_per_m: float = field(metadata=_doc("sway square-law drag b_y, eq 2"))
-    b_psi_kg_m2: float = field(metadata=_doc("yaw square-law drag b_psi, eq 3"))
-    alpha_x_N_per_V2: float = field(metadata=_doc("thrust per rear screw per V^2, eq 1"))
-    alpha_y_N_per_V2: float = field(metadata=_doc("thrust per lateral thruster per V^2, eq 2"))
-    alpha_psi_N_m_per_V2: float = field(metadata=_doc("yaw moment per lateral thruster per V^2, eq 3"))
+    I_zz_kgm2: float = field(metadata=_doc("yaw inertia I_zz (Table 2)"))
+    I_azz_kgm2: float = field(metadata=_doc("yaw added inertia I_azz (Table 2)", "nonnegative"))
+    b_x_kg_m: float = field(metadata=_doc("surge square-law drag b_x, eq 1"))
+    b_y_kg_m: float = field(metadata=_doc("sway square-law drag b_y, eq 2"))
+    b_psi_kgm2: float = field(metadata=_doc("yaw square-law drag b_psi, eq 3"))
+    alpha_x_N_V2: float = field(metadata=_doc("thrust per rear screw per V^2, eq 1"))
+    alpha_y_N_V2: float = field(metadata=_doc("thrust per lateral thruster per V^2, eq 2"))
+    alpha_psi_Nm_V2: float = field(metadata=_doc("yaw moment per lateral thruster per V^2, eq 3"))
     M_z_kg: float = field(metadata=_doc("heave mass incl. added mass (ASSUMED = M_y)"))
-    b_z_kg_per_m: float = field(metadata=_doc("heave square-law drag (ASSUMED = b_y)"))
-    alpha_z_N_per_V2: float = field(metadata=_doc("thrust per vertical thruster per V^2 (ASSUMED = alpha_y)"))
+    b_z_kg_m: float = field(metadata=_doc("heave square-law drag (ASSUMED = b_y)"))
+    alpha_z_N_V2: float = field(metadata=_doc("thrust per vertical thruster per V^2 (ASSUMED = alpha_y)"))
     v_max_V: float = field(metadata=_doc("voltage saturation of every thruster (ASSUMED)"))
     net_buoyancy_N: float = field(
         default=0.0,
@@ -77,9 +77,9 @@ class PlantParams:
         return self.m_kg + self.m_ay_kg
 
     @property
-    def I_z_kg_m2(self) -> float:
+    def I_z_kgm2(self) -> float:
         """Yaw inertia incl. added inertia, eq 3: I_zz + I_azz (kg m^2)."""
-        return self.I_zz_kg_m2 + self.I_azz_kg_m2
+        return self.I_zz_kgm2 + self.I_azz_kgm2
 
 
 @dataclass(frozen=True)
@@ -138,28 +138,28 @@ def plant_from_vehicle(doc: dict | None = None) -> PlantParams:
     d = load_vehicle_toml() if doc is None else doc
     g = lambda t, k: _get(d, t, k)  # noqa: E731
     return PlantParams(
-        m_kg=g("model", "m"),
-        m_ax_kg=g("model", "m_ax"),
-        m_ay_kg=g("model", "m_ay"),
-        I_zz_kg_m2=g("model", "I_zz"),
-        I_azz_kg_m2=g("model", "I_azz"),
-        b_x_kg_per_m=g("model", "b_x"),
-        b_y_kg_per_m=g("model", "b_y"),
-        b_psi_kg_m2=g("model", "b_psi"),
-        alpha_x_N_per_V2=g("model", "alpha_x"),
-        alpha_y_N_per_V2=g("model", "alpha_y"),
-        alpha_psi_N_m_per_V2=g("model", "alpha_psi"),
-        M_z_kg=g("heave", "M_z"),
-        b_z_kg_per_m=g("heave", "b_z"),
-        alpha_z_N_per_V2=g("heave", "alpha_z"),
-        v_max_V=g("thrusters", "v_max"),
+        m_kg=g("model", "m_kg"),
+        m_ax_kg=g("model", "m_ax_kg"),
+        m_ay_kg=g("model", "m_ay_kg"),
+        I_zz_kgm2=g("model", "I_zz_kgm2"),
+        I_azz_kgm2=g("model", "I_azz_kgm2"),
+        b_x_kg_m=g("model", "b_x_kg_m"),
+        b_y_kg_m=g("model", "b_y_kg_m"),
+        b_psi_kgm2=g("model", "b_psi_kgm2"),
+        alpha_x_N_V2=g("model", "alpha_x_N_V2"),
+        alpha_y_N_V2=g("model", "alpha_y_N_V2"),
+        alpha_psi_Nm_V2=g("model", "alpha_psi_Nm_V2"),
+        M_z_kg=g("heave", "M_z_kg"),
+        b_z_kg_m=g("heave", "b_z_kg_m"),
+        alpha_z_N_V2=g("heave", "alpha_z_N_V2"),
+        v_max_V=g("thrusters", "v_max_V"),
     )
 
 
 def mount_from_vehicle(doc: dict | None = None) -> SonarMount:
     """Default sonar head position (x_s, y_s) from [sonar_mount], m."""
     d = load_vehicle_toml() if doc is None else doc
-    return SonarMount(x_s_m=_get(d, "sonar_mount", "x_s"), y_s_m=_get(d, "sonar_mount", "y_s"))
+    return SonarMount(x_s_m=_get(d, "sonar_mount", "x_s_m"), y_s_m=_get(d, "sonar_mount", "y_s_m"))
 
 
 def plant_fields() -> tuple[dataclasses.Field, ...]:

@@ -2,8 +2,8 @@
 
 A scenario is a TOML file ``sim/scenarios/NAME.toml`` whose tables are the
 sections below; every key carries its unit in its name (``_m``, ``_s``,
-``_rad``, ``_hz``; an angle key ``*_rad`` / ``*_rad_per_s`` may instead be
-written in degrees as ``*_deg`` / ``*_deg_per_s``).  Keys left out take the
+``_rad``, ``_hz``; an angle key ``*_rad`` / ``*_rad_s`` may instead be
+written in degrees as ``*_deg`` / ``*_deg_s``).  Keys left out take the
 defaults documented here (and, for ``plant.*`` and ``sonar.x_s_m``/``y_s_m``,
 from config/vehicle.toml, the one source of the vehicle parameters).
 
@@ -117,10 +117,10 @@ class StartParams:
     Y_m: float = _f(-2.0, "initial Y of the centre of mass")
     psi_rad: float = _f(0.0, "initial heading (clockwise from X)")
     depth_m: float = _f(0.0, "initial depth, positive down", "nonnegative")
-    u_m_per_s: float = _f(0.0, "initial surge rate (body)")
-    v_m_per_s: float = _f(0.0, "initial sway rate (body, starboard positive)")
-    r_rad_per_s: float = _f(0.0, "initial yaw rate (clockwise positive)")
-    w_m_per_s: float = _f(0.0, "initial heave rate (down positive)")
+    u_m_s: float = _f(0.0, "initial surge rate (body)")
+    v_m_s: float = _f(0.0, "initial sway rate (body, starboard positive)")
+    r_rad_s: float = _f(0.0, "initial yaw rate (clockwise positive)")
+    w_m_s: float = _f(0.0, "initial heave rate (down positive)")
 
 
 @dataclass(frozen=True)
@@ -141,10 +141,10 @@ class CurrentParams:
     """[current]: water current, given in the nav (tank) frame."""
 
     model: str = _f("zero", "zero | constant | gauss_markov", "enum", "str", ("zero", "constant", "gauss_markov"))
-    speed_m_per_s: float = _f(0.0, "mean current speed (constant and gauss_markov)", "nonnegative")
+    speed_m_s: float = _f(0.0, "mean current speed (constant and gauss_markov)", "nonnegative")
     direction_rad: float = _f(0.0, "direction the current flows towards, nav frame (0 = +X)")
     tau_s: float = _f(60.0, "Gauss-Markov correlation time", "positive")
-    sigma_m_per_s: float = _f(0.0, "Gauss-Markov stationary std of each nav component", "nonnegative")
+    sigma_m_s: float = _f(0.0, "Gauss-Markov stationary std of each nav component", "nonnegative")
 
 
 @dataclass(frozen=True)
@@ -178,8 +178,8 @@ class SensorParams:
 
     gyro_psi_noise_rad: float = _f(0.0, "heading noise sigma (the paper: highly accurate)", "nonnegative")
     gyro_psi_bias_rad: float = _f(0.0, "constant heading bias")
-    gyro_r_noise_rad_per_s: float = _f(0.0, "yaw-rate noise sigma", "nonnegative")
-    gyro_r_bias_rad_per_s: float = _f(0.0, "constant yaw-rate bias")
+    gyro_r_noise_rad_s: float = _f(0.0, "yaw-rate noise sigma", "nonnegative")
+    gyro_r_bias_rad_s: float = _f(0.0, "constant yaw-rate bias")
     depth_noise_m: float = _f(0.0, "depth noise sigma", "nonnegative")
     depth_bias_m: float = _f(0.0, "constant depth bias")
     gyro_fail_mode: str = _f("none", "none | frozen (heading and rate stuck at their last values) | nan "
@@ -207,7 +207,7 @@ _SECTIONS: dict[str, type] = {
     "integrator": IntegratorParams,
 }
 
-_UNIT_SUFFIXES = ("_rad_per_s", "_deg_per_s", "_m_per_s", "_N_m_per_V2", "_N_per_V2", "_kg_per_m", "_kg_m2",
+_UNIT_SUFFIXES = ("_rad_s", "_deg_s", "_m_s", "_Nm_V2", "_N_V2", "_kg_m", "_kgm2",
                   "_rad", "_deg", "_hz", "_kg", "_m", "_s", "_V", "_N")
 
 
@@ -296,7 +296,7 @@ def _canonical(key: str, value: Any, fields_by_key: dict[str, dataclasses.Field]
     """Map a written key to its canonical key; converts degree keys to radians."""
     if key in fields_by_key:
         return key, value
-    for deg, rad in (("_deg_per_s", "_rad_per_s"), ("_deg", "_rad")):
+    for deg, rad in (("_deg_s", "_rad_s"), ("_deg", "_rad")):
         if key.endswith(deg):
             rkey = key[: -len(deg)] + rad
             if rkey in fields_by_key:

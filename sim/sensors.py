@@ -38,11 +38,11 @@ class Sensors:
             return wrap_pi(psi_rad + p.gyro_psi_bias_rad + p.gyro_psi_noise_rad * self._n.next())
         return wrap_pi(psi_rad + p.gyro_psi_bias_rad)
 
-    def yaw_rate(self, r_rad_per_s: float) -> float:
+    def yaw_rate(self, r_rad_s: float) -> float:
         """Gyro yaw rate, rad/s."""
         p = self.p
-        noise = p.gyro_r_noise_rad_per_s * self._n.next() if p.gyro_r_noise_rad_per_s > 0.0 else 0.0
-        return r_rad_per_s + p.gyro_r_bias_rad_per_s + noise
+        noise = p.gyro_r_noise_rad_s * self._n.next() if p.gyro_r_noise_rad_s > 0.0 else 0.0
+        return r_rad_s + p.gyro_r_bias_rad_s + noise
 
     def depth(self, depth_m: float) -> float:
         """Depth sensor, m, positive down."""

@@ -159,8 +159,8 @@ class World:
         self._k = plant_constants(sc.plant, self._lag)
         self._ideal = tuple(a == 0.0 for a in self._lag)
         st = sc.start
-        self._y: tuple = (st.u_m_per_s, st.v_m_per_s, st.r_rad_per_s, st.X_m, st.Y_m, st.psi_rad,
-                          st.w_m_per_s, st.depth_m, 0.0, 0.0, 0.0, 0.0, 0.0)
+        self._y: tuple = (st.u_m_s, st.v_m_s, st.r_rad_s, st.X_m, st.Y_m, st.psi_rad,
+                          st.w_m_s, st.depth_m, 0.0, 0.0, 0.0, 0.0, 0.0)
         self._tick = 0
         self._bounds = sc.tank.bounds
         g = sc.tank.wall_clearance_m

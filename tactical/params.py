@@ -29,7 +29,7 @@ def load_sonar_mount(path: Path | str | None = None) -> tuple[float, float]:
     Parameters
     ----------
     path : path-like, optional
-        TOML file with a ``[sonar_mount]`` table holding ``x_s`` and ``y_s``
+        TOML file with a ``[sonar_mount]`` table holding ``x_s_m`` and ``y_s_m``
         (m). Default ``config/vehicle.toml`` under the repository root
         (`common.config.config_path`).
 
@@ -47,8 +47,8 @@ def load_sonar_mount(path: Path | str | None = None) -> tuple[float, float]:
     p = Path(path) if path is not None else config_path("vehicle.toml")
     try:
         doc = read_toml(p)
-        return (toml_number(doc, "sonar_mount", "x_s", source=str(p)),
-                toml_number(doc, "sonar_mount", "y_s", source=str(p)))
+        return (toml_number(doc, "sonar_mount", "x_s_m", source=str(p)),
+                toml_number(doc, "sonar_mount", "y_s_m", source=str(p)))
     except ConfigError as exc:
         raise TacticalParamError(str(exc)) from None
 

@@ -83,7 +83,7 @@ def test_every_level_reads_the_vehicle_file_under_phoenix_root(monkeypatch, tmp_
     (tmp_path / "config").mkdir()
     text = config_path("vehicle.toml").read_text(encoding="utf-8")
     doc = read_toml(config_path("vehicle.toml"))
-    b_x, x_s = doc["model"]["b_x"], doc["sonar_mount"]["x_s"]
+    b_x, x_s = doc["model"]["b_x_kg_m"], doc["sonar_mount"]["x_s_m"]
     lines = text.splitlines(keepends=True)
     section, out = "", []
     for line in lines:
@@ -91,31 +91,31 @@ def test_every_level_reads_the_vehicle_file_under_phoenix_root(monkeypatch, tmp_
         if s.startswith("["):
             section = s
         key = s.split("=")[0].strip() if "=" in s and not s.startswith("#") else ""
-        if (section, key) == ("[model]", "b_x"):
-            line = f"b_x = {b_x + 1.5}\n"
-        elif (section, key) == ("[sonar_mount]", "x_s"):
-            line = f"x_s = {x_s + 0.25}\n"
+        if (section, key) == ("[model]", "b_x_kg_m"):
+            line = f"b_x_kg_m = {b_x + 1.5}\n"
+        elif (section, key) == ("[sonar_mount]", "x_s_m"):
+            line = f"x_s_m = {x_s + 0.25}\n"
         out.append(line)
     (tmp_path / "config" / "vehicle.toml").write_text("".join(out), encoding="utf-8")
     monkeypatch.setenv("PHOENIX_ROOT", str(tmp_path))
-    assert load_params().vehicle.b_x == pytest.approx(b_x + 1.5)
+    assert load_params().vehicle.b_x_kg_m == pytest.approx(b_x + 1.5)
     assert load_sonar_mount()[0] == pytest.approx(x_s + 0.25)
-    assert plant_from_vehicle(load_vehicle_toml()).b_x_kg_per_m == pytest.approx(b_x + 1.5)
+    assert plant_from_vehicle(load_vehicle_toml()).b_x_kg_m == pytest.approx(b_x + 1.5)
     assert mount_from_vehicle(load_vehicle_toml()).x_s_m == pytest.approx(x_s + 0.25)
 
 
 def test_toml_errors_name_the_file_and_the_key(tmp_path):
-    doc = {"model": {"m": 194.8, "flag": True, "bad": float("inf")}}
-    assert toml_number(doc, "model", "m") == 194.8
+    doc = {"model": {"m_kg": 194.8, "flag": True, "bad": float("inf")}}
+    assert toml_number(doc, "model", "m_kg") == 194.8
     with pytest.raises(ConfigError, match=r"x\.toml: missing \[model\] b_x"):
-        toml_number(doc, "model", "b_x", source="x.toml")
+        toml_number(doc, "model", "b_x_kg_m", source="x.toml")
     with pytest.raises(ConfigError, match=r"missing \[heave\] M_z"):
-        toml_number(doc, "heave", "M_z")
+        toml_number(doc, "heave", "M_z_kg")
     for key in ("flag", "bad"):
         with pytest.raises(ConfigError, match=rf"\[model\] {key} must be a finite number"):
             toml_number(doc, "model", key)
     bad = tmp_path / "bad.toml"
-    bad.write_text("m = = 3\n")
+    bad.write_text("m_kg = = 3\n")
     with pytest.raises(ConfigError, match="bad.toml: cannot read"):
         read_toml(bad)
     with pytest.raises(ConfigError, match="nothing.toml: cannot read"):
@@ -124,7 +124,7 @@ def test_toml_errors_name_the_file_and_the_key(tmp_path):
 
 def test_the_levels_refuse_a_bad_vehicle_file_naming_it(tmp_path):
     bad = tmp_path / "bad.toml"
-    bad.write_text("m = = 3\n")
+    bad.write_text("m_kg = = 3\n")
     for path in (bad, tmp_path / "nothing.toml"):
         with pytest.raises(ParamsError, match=f"{path.name}: cannot read") as ei:
             load_params(path)
@@ -132,10 +132,10 @@ def test_the_levels_refuse_a_bad_vehicle_file_naming_it(tmp_path):
         with pytest.raises(TacticalParamError, match=f"{path.name}: cannot read"):
             load_sonar_mount(path)
     mount = tmp_path / "mount.toml"
-    mount.write_text("[sonar_mount]\nx_s = 0.3\ny_s = true\n")
+    mount.write_text("[sonar_mount]\nx_s_m = 0.3\ny_s_m = true\n")
     with pytest.raises(TacticalParamError, match=r"mount.toml: \[sonar_mount\] y_s\w* must be a finite number"):
         load_sonar_mount(mount)
-    mount.write_text("[sonar_mount]\ny_s = 0.0\n")
+    mount.write_text("[sonar_mount]\ny_s_m = 0.0\n")
     with pytest.raises(TacticalParamError, match=r"mount.toml: missing \[sonar_mount\] x_s"):
         load_sonar_mount(mount)
 

@@ -28,11 +28,11 @@ ROOT = Path(__file__).resolve().parent.parent
 with open(ROOT / "config" / "vehicle.toml", "rb") as _fh:
     TOML = tomllib.load(_fh)
 MD, HV, CT = TOML["model"], TOML["heave"], TOML["control"]
-V_MAX = TOML["thrusters"]["v_max"]
-M_X = MD["m"] + MD["m_ax"]
-M_Y = MD["m"] + MD["m_ay"]
-I_Z = MD["I_zz"] + MD["I_azz"]
-DT = CT["dt"]
+V_MAX = TOML["thrusters"]["v_max_V"]
+M_X = MD["m_kg"] + MD["m_ax_kg"]
+M_Y = MD["m_kg"] + MD["m_ay_kg"]
+I_Z = MD["I_zz_kgm2"] + MD["I_azz_kgm2"]
+DT = CT["dt_s"]
 
 TABLE1 = [(2.13, -2.13, 0.0), (2.13, 0.0, 0.0), (2.13, 2.13, 0.0),
           (2.13, 0.0, 0.5236), (-2.74, -2.13, 0.0)]
@@ -52,14 +52,14 @@ def plant_rhs(t, s, uvec, v_vert):
     ux, ub, us = uvec
     c, sn = math.cos(psi), math.sin(psi)
     return [c * u - sn * v, sn * u + c * v, r,
-            (2 * MD["alpha_x"] * ux - MD["b_x"] * u * abs(u)) / M_X,
-            (MD["alpha_y"] * ub + MD["alpha_y"] * us
-             - MD["b_y"] * v * abs(v)) / M_Y,
-            (MD["alpha_psi"] * ub - MD["alpha_psi"] * us
-             - MD["b_psi"] * r * abs(r)) / I_Z,
+            (2 * MD["alpha_x_N_V2"] * ux - MD["b_x_kg_m"] * u * abs(u)) / M_X,
+            (MD["alpha_y_N_V2"] * ub + MD["alpha_y_N_V2"] * us
+             - MD["b_y_kg_m"] * v * abs(v)) / M_Y,
+            (MD["alpha_psi_Nm_V2"] * ub - MD["alpha_psi_Nm_V2"] * us
+             - MD["b_psi_kgm2"] * r * abs(r)) / I_Z,
             w,
-            (2 * HV["alpha_z"] * v_vert * abs(v_vert)
-             - HV["b_z"] * w * abs(w)) / HV["M_z"]]
+            (2 * HV["alpha_z_N_V2"] * v_vert * abs(v_vert)
+             - HV["b_z_kg_m"] * w * abs(w)) / HV["M_z_kg"]]
 
 
 def volts_to_u(out):
@@ -177,7 +177,7 @@ def sigma_true(s, com, zdot_com=(0.0, 0.0, 0.0)):
     X, Y, psi, u, v, r = s[:6]
     h = np.array([[math.cos(psi), -math.sin(psi), 0],
                   [math.sin(psi), math.cos(psi), 0], [0, 0, 1]])
-    S2 = np.diag([CT["lambda_x"], CT["lambda_y"], CT["lambda_psi"]])
+    S2 = np.diag([CT["lambda_x_per_s"], CT["lambda_y_per_s"], CT["lambda_psi_per_s"]])
     zt = np.array(com, dtype=float) - np.array([X, Y, psi])
     zt[2] = (zt[2] + math.pi) % (2 * math.pi) - math.pi
     return np.asarray(zdot_com) - h @ np.array([u, v, r]) + S2 @ zt
@@ -186,7 +186,7 @@ def sigma_true(s, com, zdot_com=(0.0, 0.0, 0.0)):
 def test_lyapunov_decreases_outside_boundary_layer():
     """V = sigma'sigma/2 falls at every unsaturated tick with some
     |sigma_i| > phi_i (ideal model: plant = controller model, true state)."""
-    phi = np.array([CT["phi_x"], CT["phi_y"], CT["phi_psi"]])
+    phi = np.array([CT["phi_x_m_s"], CT["phi_y_m_s"], CT["phi_psi_rad_s"]])
     rng = np.random.default_rng(11)
     checked = 0
     # sway and yaw saturate as soon as their surfaces leave the boundary
@@ -235,8 +235,8 @@ def test_control_law_finite_difference_eq14(seed):
                                tuple(s[:3]), tuple(s[3:6]), tuple(zd),
                                tuple(zdd), reaching=reaching)
     sig0 = sigma_true(s, z0, zd)
-    eta = np.array([CT["eta_x"], CT["eta_y"], CT["eta_psi"]])
-    phi = np.array([CT["phi_x"], CT["phi_y"], CT["phi_psi"]])
+    eta = np.array([CT["eta_x_m_s2"], CT["eta_y_m_s2"], CT["eta_psi_rad_s2"]])
+    phi = np.array([CT["phi_x_m_s"], CT["phi_y_m_s"], CT["phi_psi_rad_s"]])
     q = sig0 / phi
     F = eta * (np.clip(q, -1, 1) if reaching == "sat" else np.tanh(q))
     h = 1e-3
@@ -256,10 +256,10 @@ def test_control_law_matches_matrix_form():
     section 3 (eqs 15-17), computed here with numpy."""
     rng = np.random.default_rng(5)
     M = np.diag([M_X, M_Y, I_Z])
-    g = np.array([[2 * MD["alpha_x"], 0, 0],
-                  [0, MD["alpha_y"], MD["alpha_y"]],
-                  [0, MD["alpha_psi"], -MD["alpha_psi"]]])
-    S2 = np.diag([CT["lambda_x"], CT["lambda_y"], CT["lambda_psi"]])
+    g = np.array([[2 * MD["alpha_x_N_V2"], 0, 0],
+                  [0, MD["alpha_y_N_V2"], MD["alpha_y_N_V2"]],
+                  [0, MD["alpha_psi_Nm_V2"], -MD["alpha_psi_Nm_V2"]]])
+    S2 = np.diag([CT["lambda_x_per_s"], CT["lambda_y_per_s"], CT["lambda_psi_per_s"]])
     for _ in range(20):
         X, Y, psi = rng.uniform(-3, 3, 3)
         u, v, r = rng.uniform(-0.5, 0.5, 3)
@@ -270,13 +270,13 @@ def test_control_law_matches_matrix_form():
         h = np.array([[c, -sn, 0], [sn, c, 0], [0, 0, 1]])
         hdot = r * np.array([[-sn, -c, 0], [c, -sn, 0], [0, 0, 0]])
         x = np.array([u, v, r])
-        f = -np.array([MD["b_x"], MD["b_y"], MD["b_psi"]]) * x * np.abs(x)
+        f = -np.array([MD["b_x_kg_m"], MD["b_y_kg_m"], MD["b_psi_kgm2"]]) * x * np.abs(x)
         zt = z_com - np.array([X, Y, psi])
         zt[2] = math.atan2(math.sin(zt[2]), math.cos(zt[2]))
         ztd = zd - h @ x
         sig = ztd + S2 @ zt
-        eta = np.array([CT["eta_x"], CT["eta_y"], CT["eta_psi"]])
-        phi = np.array([CT["phi_x"], CT["phi_y"], CT["phi_psi"]])
+        eta = np.array([CT["eta_x_m_s2"], CT["eta_y_m_s2"], CT["eta_psi_rad_s2"]])
+        phi = np.array([CT["phi_x_m_s"], CT["phi_y_m_s"], CT["phi_psi_rad_s"]])
         F = eta * np.clip(sig / phi, -1, 1)
         xdot_com = h.T @ (-hdot @ h.T @ zd + zdd)
         rhs = (M @ xdot_com - f + M @ h.T @ (hdot @ h.T + S2) @ ztd

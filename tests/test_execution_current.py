@@ -24,10 +24,10 @@ ROOT = Path(__file__).resolve().parent.parent
 with open(ROOT / "config" / "vehicle.toml", "rb") as _fh:
     TOML = tomllib.load(_fh)
 MD, CT = TOML["model"], TOML["control"]
-M_X = MD["m"] + MD["m_ax"]
-M_Y = MD["m"] + MD["m_ay"]
-I_Z = MD["I_zz"] + MD["I_azz"]
-DT = CT["dt"]
+M_X = MD["m_kg"] + MD["m_ax_kg"]
+M_Y = MD["m_kg"] + MD["m_ay_kg"]
+I_Z = MD["I_zz_kgm2"] + MD["I_azz_kgm2"]
+DT = CT["dt_s"]
 # The plant here is eqs 1-5 without a force lag, so the controller's model
 # is the paper's too; the current's algebra (current_update) assumes the K = 1
 # reset of eq 24, so 'reset' is the mode under test unless named.
@@ -39,9 +39,9 @@ def rhs(t, s, uvec, cur):
     ux, ub, us = uvec
     c, sn = math.cos(psi), math.sin(psi)
     return [c * u - sn * v + cur[0], sn * u + c * v + cur[1], r,
-            (2 * MD["alpha_x"] * ux - MD["b_x"] * u * abs(u)) / M_X,
-            (MD["alpha_y"] * (ub + us) - MD["b_y"] * v * abs(v)) / M_Y,
-            (MD["alpha_psi"] * (ub - us) - MD["b_psi"] * r * abs(r)) / I_Z]
+            (2 * MD["alpha_x_N_V2"] * ux - MD["b_x_kg_m"] * u * abs(u)) / M_X,
+            (MD["alpha_y_N_V2"] * (ub + us) - MD["b_y_kg_m"] * v * abs(v)) / M_Y,
+            (MD["alpha_psi_Nm_V2"] * (ub - us) - MD["b_psi_kgm2"] * r * abs(r)) / I_Z]
 
 
 def volts_to_u(out):
@@ -122,9 +122,9 @@ def test_control_law_finite_difference_with_current():
     """Eq 14 with the current: on a plant drifting with u_c and the law
     given the same u_c, (sigma(+h) - sigma(-h)) / 2h equals -F."""
     rng = np.random.default_rng(42)
-    eta = np.array([CT["eta_x"], CT["eta_y"], CT["eta_psi"]])
-    phi = np.array([CT["phi_x"], CT["phi_y"], CT["phi_psi"]])
-    S2 = np.diag([CT["lambda_x"], CT["lambda_y"], CT["lambda_psi"]])
+    eta = np.array([CT["eta_x_m_s2"], CT["eta_y_m_s2"], CT["eta_psi_rad_s2"]])
+    phi = np.array([CT["phi_x_m_s"], CT["phi_y_m_s"], CT["phi_psi_rad_s"]])
+    S2 = np.diag([CT["lambda_x_per_s"], CT["lambda_y_per_s"], CT["lambda_psi_per_s"]])
     for _ in range(6):
         s = np.concatenate([rng.uniform(-2, 2, 2), rng.uniform(-3, 3, 1),
                             rng.uniform(-0.5, 0.5, 2),
@@ -259,7 +259,7 @@ def test_delayed_fix_replay_carries_the_current_estimate():
 @pytest.mark.parametrize("key,val", [("current_gain", 0.0),
                                      ("current_gain", 1.5),
                                      ("current_max_m_s", -0.1),
-                                     ("current_quiet_volts", math.inf),
+                                     ("current_quiet_V", math.inf),
                                      ("current_quiet_grace_s", -1.0),
                                      ("current_max_interval_s", 0.5),
                                      ("current_estimation", 1)])

@@ -25,10 +25,10 @@ Q_A, Q_P, R = 3e-4, 2e-5, 1e-3
 
 
 def linear_params(**kw):
-    base = dict(fix_mode="kalman", kf_accel_psd=Q_A, kf_pos_psd=Q_P, kf_fix_var_m2=R,
-                kf_initial_pos_var_m2=1.0, kf_initial_vel_var=0.01, current_estimation=False)
+    base = dict(fix_mode="kalman", kf_accel_psd_m2_s3=Q_A, kf_pos_psd_m2_s=Q_P, kf_fix_var_m2=R,
+                kf_initial_pos_var_m2=1.0, kf_initial_vel_var_m2_s2=0.01, current_estimation=False)
     base.update(kw)
-    return load_params(overrides={"model": {"b_x": 0.0, "b_y": 0.0}, "execution": base})
+    return load_params(overrides={"model": {"b_x_kg_m": 0.0, "b_y_kg_m": 0.0}, "execution": base})
 
 
 def van_loan(h):
@@ -46,7 +46,7 @@ def van_loan(h):
 class TextbookKF:
     def __init__(self, p):
         self.x = np.zeros(4)
-        self.P = np.diag([p.kf_initial_pos_var_m2] * 2 + [p.kf_initial_vel_var] * 2)
+        self.P = np.diag([p.kf_initial_pos_var_m2] * 2 + [p.kf_initial_vel_var_m2_s2] * 2)
         self.t = 0.0
 
     def predict(self, t):
@@ -130,8 +130,8 @@ def test_filter_equals_a_textbook_kf_with_delayed_fixes(delay_ticks):
 def test_without_process_noise_it_is_batch_least_squares():
     """q = q_p = 0 and a vague prior: the filter's estimate is the weighted
     least-squares fit of a constant-velocity track to all the fixes."""
-    p = linear_params(kf_accel_psd=0.0, kf_pos_psd=0.0, kf_initial_pos_var_m2=1e6,
-                      kf_initial_vel_var=1e6)
+    p = linear_params(kf_accel_psd_m2_s3=0.0, kf_pos_psd_m2_s=0.0, kf_initial_pos_var_m2=1e6,
+                      kf_initial_vel_var_m2_s2=1e6)
     rng = np.random.default_rng(2)
     n = 200
     fixes = truth_fixes(rng, n, 17)
@@ -210,8 +210,8 @@ def test_propagation_with_drag_is_phi_c_phi_t():
     c, s = math.cos(PSI), math.sin(PSI)
     A = np.zeros((4, 4))
     A[0, 2], A[0, 3], A[1, 2], A[1, 3] = c, -s, s, c
-    A[2, 2] = -2 * vp.b_x * abs(u) / vp.M_x
-    A[3, 3] = -2 * vp.b_y * abs(v) / vp.M_y
+    A[2, 2] = -2 * vp.b_x_kg_m * abs(u) / vp.M_x_kg
+    A[3, 3] = -2 * vp.b_y_kg_m * abs(v) / vp.M_y_kg
     Phi = expm(A * h)
     ours = np.array(propagate_cov(vp, tuple(C.ravel()), u, v, PSI, h, 0.0, 0.0)).reshape(4, 4)
     assert np.allclose(ours, Phi @ C @ Phi.T, rtol=1e-12, atol=1e-14)

@@ -29,12 +29,12 @@ ROOT = Path(__file__).resolve().parent.parent
 with open(ROOT / "config" / "vehicle.toml", "rb") as _fh:
     TOML = tomllib.load(_fh)
 MD = TOML["model"]
-M_X = MD["m"] + MD["m_ax"]
-M_Y = MD["m"] + MD["m_ay"]
-I_Z = MD["I_zz"] + MD["I_azz"]
-V_MAX = TOML["thrusters"]["v_max"]
+M_X = MD["m_kg"] + MD["m_ax_kg"]
+M_Y = MD["m_kg"] + MD["m_ay_kg"]
+I_Z = MD["I_zz_kgm2"] + MD["I_azz_kgm2"]
+V_MAX = TOML["thrusters"]["v_max_V"]
 P = load_params()
-DT = P.control.dt
+DT = P.control.dt_s
 A_S, A_L = P.screw_lag_a, P.lateral_lag_a
 
 
@@ -84,7 +84,7 @@ def test_steady_thrust_and_speed_are_eq1():
         pred.step(k * DT, 0.0, 0.0)
         pred.set_control(V * V, 0.0, 0.0)
     assert pred.shafts[0] == pytest.approx(V, rel=1e-9)
-    u_ss = math.sqrt(2 * MD["alpha_x"] * V * V / MD["b_x"])
+    u_ss = math.sqrt(2 * MD["alpha_x_N_V2"] * V * V / MD["b_x_kg_m"])
     assert pred.estimate()[2] == pytest.approx(u_ss, rel=1e-6)
 
 
@@ -107,8 +107,8 @@ def plant_rhs(t, s, volts, a):
     psi = 0.3
     w = [x * abs(x) for x in volts]
     return [math.cos(psi) * u - math.sin(psi) * v, math.sin(psi) * u + math.cos(psi) * v,
-            (MD["alpha_x"] * (o1 * abs(o1) + o2 * abs(o2)) - MD["b_x"] * u * abs(u)) / M_X,
-            (MD["alpha_y"] * (o3 * abs(o3) + o4 * abs(o4)) - MD["b_y"] * v * abs(v)) / M_Y,
+            (MD["alpha_x_N_V2"] * (o1 * abs(o1) + o2 * abs(o2)) - MD["b_x_kg_m"] * u * abs(u)) / M_X,
+            (MD["alpha_y_N_V2"] * (o3 * abs(o3) + o4 * abs(o4)) - MD["b_y_kg_m"] * v * abs(v)) / M_Y,
             a[0] * (w[0] - o1 * abs(o1)), a[1] * (w[1] - o2 * abs(o2)),
             a[2] * (w[2] - o3 * abs(o3)), a[3] * (w[3] - o4 * abs(o4))]
 

@@ -16,7 +16,7 @@ from execution.level import FIX_FIELDS, ExecutionLevel
 from execution.params import load_params
 
 P = load_params()
-DT = P.control.dt
+DT = P.control.dt_s
 VOLTS = ("v_ls", "v_rs", "v_blr", "v_slr", "v_vert")
 # the schema's actuators fields, less 'phase' (the service adds it)
 with open(Path(__file__).resolve().parent.parent / "bridge" / "schema.json",
@@ -91,9 +91,9 @@ def test_voltages_within_limit_and_lateral_sign():
     lvl.on_nav(nav(0.0, com=(0.0, 3.0, 0.0), fix=(0.0, 0.0, 0.0)))
     out = lvl.on_sensors(sensors(0.0))
     # big +Y error at psi = 0: both lateral thrusters push +y, saturated
-    assert out["v_blr"] == pytest.approx(P.vehicle.v_max)
-    assert out["v_slr"] == pytest.approx(P.vehicle.v_max)
-    assert all(abs(out[v]) <= P.vehicle.v_max for v in VOLTS)
+    assert out["v_blr"] == pytest.approx(P.vehicle.v_max_V)
+    assert out["v_slr"] == pytest.approx(P.vehicle.v_max_V)
+    assert all(abs(out[v]) <= P.vehicle.v_max_V for v in VOLTS)
 
 
 def test_nav_watchdog_trips_after_one_simulated_second():
@@ -251,7 +251,7 @@ def heave_rhs(t, s, vz):
     """The ASSUMED heave model, written from config/vehicle.toml values."""
     d, w = s
     vp = P.vehicle
-    return [w, (2 * vp.alpha_z * vz * abs(vz) - vp.b_z * w * abs(w)) / vp.M_z]
+    return [w, (2 * vp.alpha_z_N_V2 * vz * abs(vz) - vp.b_z_kg_m * w * abs(w)) / vp.M_z_kg]
 
 
 @pytest.mark.parametrize("rate", ["model", "filter"])

@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parent.parent
 with open(ROOT / "config" / "vehicle.toml", "rb") as fh:
     TOML = tomllib.load(fh)
 P = load_params()
-VMAX = TOML["thrusters"]["v_max"]
+VMAX = TOML["thrusters"]["v_max_V"]
 
 
 def test_values_come_from_the_toml():
@@ -28,9 +28,9 @@ def test_values_come_from_the_toml():
     for k, v in TOML["control"].items():
         assert getattr(cp, k) == v, k
     m = TOML["model"]
-    assert vp.M_x == pytest.approx(m["m"] + m["m_ax"])
-    assert vp.M_y == pytest.approx(350.7)        # docs/MODEL.md section 1
-    assert vp.I_z == pytest.approx(107.2)
+    assert vp.M_x_kg == pytest.approx(m["m_kg"] + m["m_ax_kg"])
+    assert vp.M_y_kg == pytest.approx(350.7)        # docs/MODEL.md section 1
+    assert vp.I_z_kgm2 == pytest.approx(107.2)
 
 
 def test_defaults_and_the_papers_values():
@@ -48,26 +48,26 @@ def test_defaults_and_the_papers_values():
 
 
 def test_overrides_nested_and_dotted():
-    p = load_params(overrides={"model": {"b_x": 70.0},
-                               "control.eta_x": 0.3,
+    p = load_params(overrides={"model": {"b_x_kg_m": 70.0},
+                               "control.eta_x_m_s2": 0.3,
                                "execution": {"fix_mode": "variance"}})
-    assert p.vehicle.b_x == 70.0 and p.control.eta_x == 0.3
+    assert p.vehicle.b_x_kg_m == 70.0 and p.control.eta_x_m_s2 == 0.3
     assert p.fix_mode == "variance"
-    assert p.vehicle.b_y == TOML["model"]["b_y"]
+    assert p.vehicle.b_y_kg_m == TOML["model"]["b_y_kg_m"]
 
 
 @pytest.mark.parametrize("ov,key", [
     ({"model": {"b_q": 1.0}}, "model.b_q"),
-    ({"control.eta_x": "fast"}, "control.eta_x"),
+    ({"control.eta_x_m_s2": "fast"}, "control.eta_x_m_s2"),
     ({"execution": {"fix_mode": "kalmann"}}, "execution.fix_mode"),
     ({"execution": {"lag_compensation": 1}}, "execution.lag_compensation"),
     ({"execution": {"screw_lag_a": 0.0}}, "execution.screw_lag_a"),
     ({"execution": {"lag_command_tau_s": -1.0}}, "execution.lag_command_tau_s"),
-    ({"execution": {"kf_accel_psd": math.nan}}, "execution.kf_accel_psd"),
+    ({"execution": {"kf_accel_psd_m2_s3": math.nan}}, "execution.kf_accel_psd_m2_s3"),
     ({"execution": {"current_settle_fixes": 0}}, "execution.current_settle_fixes"),
     ({"execution": {"history_s": -1.0}}, "execution.history_s"),
     ({"nonsense": {"a": 1}}, "nonsense"),
-    ({"model": {"alpha_x": 0.0}}, "model.alpha_x")])
+    ({"model": {"alpha_x_N_V2": 0.0}}, "model.alpha_x_N_V2")])
 def test_bad_overrides_name_the_key(ov, key):
     with pytest.raises(ParamsError) as ei:
         load_params(overrides=ov)
@@ -78,7 +78,7 @@ def test_bad_overrides_name_the_key(ov, key):
 def test_missing_key_in_file(tmp_path):
     text = (ROOT / "config" / "vehicle.toml").read_text()
     bad = tmp_path / "v.toml"
-    bad.write_text(text.replace("b_psi = 74.86", ""))
+    bad.write_text(text.replace("b_psi_kgm2 = 74.86", ""))
     with pytest.raises(ParamsError, match="b_psi"):
         load_params(bad)
 
@@ -114,9 +114,9 @@ def test_model_steady_states_match_notes():
     """docs/MODEL.md section 8: at 24 V u = 1.01 m/s, v = 0.16, r = 0.35."""
     vp = P.vehicle
     q = VMAX ** 2
-    u = math.sqrt(2 * vp.alpha_x * q / vp.b_x)
-    v = math.sqrt(2 * vp.alpha_y * q / vp.b_y)
-    r = math.sqrt(2 * vp.alpha_psi * q / vp.b_psi)
+    u = math.sqrt(2 * vp.alpha_x_N_V2 * q / vp.b_x_kg_m)
+    v = math.sqrt(2 * vp.alpha_y_N_V2 * q / vp.b_y_kg_m)
+    r = math.sqrt(2 * vp.alpha_psi_Nm_V2 * q / vp.b_psi_kgm2)
     assert (round(u, 2), round(v, 2), round(r, 2)) == (1.01, 0.16, 0.35)
     assert dynamics.body_accel(vp, u, 0, 0, q, 0, 0)[0] == pytest.approx(
         0, abs=1e-12)

@@ -16,7 +16,7 @@ from execution.predictor import Predictor, fix_gain
 # the lag model and the Kalman filter have their own tests
 # (test_execution_lag.py, test_execution_kalman.py)
 P = dataclasses.replace(load_params(), lag_compensation=False, fix_mode="reset")
-DT = P.control.dt
+DT = P.control.dt_s
 VP = P.vehicle
 
 
@@ -61,8 +61,8 @@ def test_prediction_matches_solve_ivp():
         psi = psi0 + rate * t
         return [math.cos(psi) * u - math.sin(psi) * v,
                 math.sin(psi) * u + math.cos(psi) * v,
-                (2 * VP.alpha_x * ux - VP.b_x * u * abs(u)) / VP.M_x,
-                (VP.alpha_y * (ub + us) - VP.b_y * v * abs(v)) / VP.M_y]
+                (2 * VP.alpha_x_N_V2 * ux - VP.b_x_kg_m * u * abs(u)) / VP.M_x_kg,
+                (VP.alpha_y_N_V2 * (ub + us) - VP.b_y_kg_m * v * abs(v)) / VP.M_y_kg]
 
     sol = solve_ivp(rhs, (0, n * DT), [0, 0, 0, 0], rtol=1e-11, atol=1e-12)
     est = pred.estimate()
@@ -76,7 +76,7 @@ def test_steady_speed_is_eq1_balance():
     for k in range(400):
         pred.step(k * DT, 0.0, 0.0)
         pred.set_control(576.0, 0.0, 0.0)
-    u_ss = math.sqrt(2 * VP.alpha_x * 576.0 / VP.b_x)
+    u_ss = math.sqrt(2 * VP.alpha_x_N_V2 * 576.0 / VP.b_x_kg_m)
     assert pred.estimate()[2] == pytest.approx(u_ss, rel=1e-6)
 
 

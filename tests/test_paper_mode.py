@@ -77,9 +77,9 @@ def test_a_key_that_names_no_field_is_refused(tmp_path):
 
 def test_execution_service_refuses_an_unknown_param():
     from execution.service import parse_params
-    assert parse_params(["current_estimation=false", 'fix_mode="variance"', "history_s=12", "model.b_x=70"]) == {
+    assert parse_params(["current_estimation=false", 'fix_mode="variance"', "history_s=12", "model.b_x_kg_m=70"]) == {
         "execution": {"current_estimation": False, "fix_mode": "variance", "history_s": 12},
-        "model": {"b_x": 70}}
+        "model": {"b_x_kg_m": 70}}
     with pytest.raises(SystemExit, match="unknown ExecutionParams field 'no_such'"):
         parse_params(["no_such=1"])
 

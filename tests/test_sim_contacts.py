@@ -41,7 +41,7 @@ def test_head_into_the_cylinder_stops_on_it_and_is_recorded(scenario):
     tr = w.truth()
     assert tr["X"] == pytest.approx(-r - sc.sonar.x_s_m, abs=1e-12) and tr["u"] == 0.0
     # still accelerating within the last tick, below the 24 V steady speed V sqrt(2 alpha_x / b_x)
-    u_max = V * math.sqrt(2 * sc.plant.alpha_x_N_per_V2 / sc.plant.b_x_kg_per_m)
+    u_max = V * math.sqrt(2 * sc.plant.alpha_x_N_V2 / sc.plant.b_x_kg_m)
     assert 0.0 < u_before <= c.speed_m_per_s <= u_max
     assert c.impulse_N_s == pytest.approx(sc.plant.M_x_kg * c.speed_m_per_s, rel=1e-12)
     for _ in range(100):                        # pressed against it: one onset

@@ -18,9 +18,9 @@ def test_gauss_markov_step_is_the_exact_discretisation():
 
 
 def test_gauss_markov_stationary_variance_and_correlation():
-    sc = load_scenario("gm_current", {"current.tau_s": 1.0, "current.sigma_m_per_s": 0.02})
+    sc = load_scenario("gm_current", {"current.tau_s": 1.0, "current.sigma_m_s": 0.02})
     cm = CurrentModel(sc.current, 0.1, np.random.default_rng(4))
-    mean_x = -sc.current.speed_m_per_s
+    mean_x = -sc.current.speed_m_s
     xs = []
     for _ in range(40000):
         xs.append(cm.value[0] - mean_x)

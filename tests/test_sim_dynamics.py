@@ -28,7 +28,7 @@ def test_steady_surge_rate_closed_form(scenario):
     w = World(sc, 0)
     tr = run(w, (V, V, 0, 0, 0), 600)
     # eq 1 steady: b_x u^2 = 2 alpha_x V^2
-    expected = math.sqrt(2 * p.alpha_x_N_per_V2 * V * V / p.b_x_kg_per_m)
+    expected = math.sqrt(2 * p.alpha_x_N_V2 * V * V / p.b_x_kg_m)
     assert tr["u"] == pytest.approx(expected, rel=1e-6)
     assert expected == pytest.approx(1.01, abs=5e-3)  # docs/MODEL.md section 8: u = 1.01 m/s
     assert tr["v"] == 0.0 and tr["r"] == 0.0
@@ -41,7 +41,7 @@ def test_steady_sway_rate_two_thrusters(scenario):
     w = World(sc, 0)
     tr = run(w, (0, 0, V, V, 0), 600)
     # eq 2 steady: two lateral thrusters, alpha_y each
-    expected = math.sqrt(2 * p.alpha_y_N_per_V2 * V * V / p.b_y_kg_per_m)
+    expected = math.sqrt(2 * p.alpha_y_N_V2 * V * V / p.b_y_kg_m)
     assert tr["v"] == pytest.approx(expected, rel=1e-6)
     assert abs(tr["r"]) < 1e-12  # equal thrust fore and aft: no moment (eq 3)
 
@@ -53,15 +53,15 @@ def test_steady_yaw_rate_opposite_voltages(scenario):
     w = World(sc, 0)
     tr = run(w, (0, 0, V, -V, 0), 400)
     # eq 3 steady: alpha_psi (V|V| - (-V)|-V|) = b_psi r^2
-    expected = math.sqrt(2 * p.alpha_psi_N_m_per_V2 * V * V / p.b_psi_kg_m2)
+    expected = math.sqrt(2 * p.alpha_psi_Nm_V2 * V * V / p.b_psi_kgm2)
     assert tr["r"] == pytest.approx(expected, rel=1e-6)
     assert abs(tr["v"]) < 1e-12  # opposite lateral thrusts: no sway force (eq 2)
 
 
 @pytest.mark.parametrize("axis,key,mass,drag", [
-    ("u", "start.u_m_per_s", "M_x_kg", "b_x_kg_per_m"),
-    ("v", "start.v_m_per_s", "M_y_kg", "b_y_kg_per_m"),
-    ("r", "start.r_rad_per_s", "I_z_kg_m2", "b_psi_kg_m2"),
+    ("u", "start.u_m_s", "M_x_kg", "b_x_kg_m"),
+    ("v", "start.v_m_s", "M_y_kg", "b_y_kg_m"),
+    ("r", "start.r_rad_s", "I_z_kgm2", "b_psi_kgm2"),
 ])
 def test_decay_from_initial_speed_matches_analytic(axis, key, mass, drag):
     u0 = 0.4
@@ -81,13 +81,13 @@ def test_heave_from_rest_matches_tanh_and_surface_stops_vehicle():
     sc = load_scenario("lag_off")
     p = sc.plant
     w = World(sc, 0)
-    w_inf = math.sqrt(2 * p.alpha_z_N_per_V2 * V * V / p.b_z_kg_per_m)
+    w_inf = math.sqrt(2 * p.alpha_z_N_V2 * V * V / p.b_z_kg_m)
     depth_prev = 0.0
     for _ in range(50):
         w.step((0, 0, 0, 0, V))
     t = w.t_s
     # M_z dw/dt = F - b_z w^2 from rest: w = w_inf tanh(b_z w_inf t / M_z); depth = (M_z/b_z) ln cosh(.)
-    expected_depth = p.M_z_kg / p.b_z_kg_per_m * math.log(math.cosh(p.b_z_kg_per_m * w_inf * t / p.M_z_kg))
+    expected_depth = p.M_z_kg / p.b_z_kg_m * math.log(math.cosh(p.b_z_kg_m * w_inf * t / p.M_z_kg))
     assert w.truth()["depth"] == pytest.approx(expected_depth, rel=1e-6)
     assert w.sensors()["depth"] == w.truth()["depth"]
     # full reverse: the vehicle rises and stops at the surface (depth 0), never above
@@ -100,14 +100,14 @@ def test_heave_from_rest_matches_tanh_and_surface_stops_vehicle():
 
 def test_kinematics_eq5_heading_rotates_surge_into_nav_frame():
     psi0 = math.radians(30.0)
-    sc = load_scenario("lag_off", {"start.psi_rad": psi0, "start.u_m_per_s": 0.3, "start.X_m": -2.0,
+    sc = load_scenario("lag_off", {"start.psi_rad": psi0, "start.u_m_s": 0.3, "start.X_m": -2.0,
                                    "start.Y_m": -2.0})
     p = sc.plant
     w = World(sc, 0)
     for _ in range(20):
         w.step((0, 0, 0, 0, 0))
     t = w.t_s
-    dist = p.M_x_kg / p.b_x_kg_per_m * math.log(1 + p.b_x_kg_per_m * 0.3 * t / p.M_x_kg)
+    dist = p.M_x_kg / p.b_x_kg_m * math.log(1 + p.b_x_kg_m * 0.3 * t / p.M_x_kg)
     tr = w.truth()
     assert tr["X"] == pytest.approx(-2.0 + dist * math.cos(psi0), rel=1e-8)
     assert tr["Y"] == pytest.approx(-2.0 + dist * math.sin(psi0), rel=1e-8)  # clockwise psi: +Y at 90 deg
@@ -127,7 +127,7 @@ def test_rk4_matches_solve_ivp_over_manoeuvre_with_lag(overrides, tol):
     sc = load_scenario("paper_tank", ov)
     w = World(sc, 0)
     k_const = plant_constants(sc.plant, lag_coefficients(sc.thrusters))
-    y = [sc.start.u_m_per_s, sc.start.v_m_per_s, 0.0, sc.start.X_m, sc.start.Y_m, 0.0, 0.0, 0.0] + [0.0] * 5
+    y = [sc.start.u_m_s, sc.start.v_m_s, 0.0, sc.start.X_m, sc.start.Y_m, 0.0, 0.0, 0.0] + [0.0] * 5
     for k in range(90):
         vs = _manoeuvre(k)
         cmd = tuple(x * abs(x) for x in vs) + (0.0, 0.0)
@@ -185,7 +185,7 @@ def test_lag_off_thrust_is_instant_and_shrouded_is_fast():
 def test_constant_current_drifts_vehicle_in_nav_frame():
     sc = load_scenario("current")
     w = World(sc, 0)
-    speed = sc.current.speed_m_per_s
+    speed = sc.current.speed_m_s
     for _ in range(100):
         w.step((0, 0, 0, 0, 0))
     tr = w.truth()

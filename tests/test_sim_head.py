@@ -120,7 +120,7 @@ def test_world_stops_at_max_sim_time():
 
 
 def test_sensors_bias_noise_and_truth_keys():
-    sc = load_scenario("lag_off", {"sensors.gyro_psi_bias_rad": 0.01, "sensors.gyro_r_noise_rad_per_s": 0.002,
+    sc = load_scenario("lag_off", {"sensors.gyro_psi_bias_rad": 0.01, "sensors.gyro_r_noise_rad_s": 0.002,
                                    "sensors.depth_bias_m": 0.05, "start.psi_rad": math.pi - 0.005})
     w = World(sc, 3)
     s = w.sensors()

@@ -23,12 +23,12 @@ def test_required_scenarios_exist_and_load():
 def test_plant_defaults_come_from_vehicle_toml():
     v = load_vehicle_toml()
     sc = load_scenario("paper_tank")
-    assert sc.plant.M_x_kg == pytest.approx(v["model"]["m"] + v["model"]["m_ax"])
+    assert sc.plant.M_x_kg == pytest.approx(v["model"]["m_kg"] + v["model"]["m_ax_kg"])
     assert sc.plant.M_y_kg == pytest.approx(350.7, abs=0.01)  # docs/MODEL.md section 1
-    assert sc.plant.I_z_kg_m2 == pytest.approx(107.2)
-    assert sc.plant.alpha_psi_N_m_per_V2 == v["model"]["alpha_psi"]
-    assert sc.plant.v_max_V == v["thrusters"]["v_max"]
-    assert (sc.sonar.x_s_m, sc.sonar.y_s_m) == (v["sonar_mount"]["x_s"], v["sonar_mount"]["y_s"])
+    assert sc.plant.I_z_kgm2 == pytest.approx(107.2)
+    assert sc.plant.alpha_psi_Nm_V2 == v["model"]["alpha_psi_Nm_V2"]
+    assert sc.plant.v_max_V == v["thrusters"]["v_max_V"]
+    assert (sc.sonar.x_s_m, sc.sonar.y_s_m) == (v["sonar_mount"]["x_s_m"], v["sonar_mount"]["y_s_m"])
     assert sc.tank_bounds == (-3.04, 2.96, -3.0, 3.0)
 
 
@@ -38,10 +38,10 @@ def test_shipped_scenarios_do_not_repeat_vehicle_defaults():
 
 
 def test_overrides_apply_and_degrees_convert():
-    sc = load_scenario("paper_tank", {"sonar.range_noise_m": 0.05, "plant.b_x_kg_per_m": 70.0,
+    sc = load_scenario("paper_tank", {"sonar.range_noise_m": 0.05, "plant.b_x_kg_m": 70.0,
                                       "start.psi_deg": 90.0})
     assert sc.sonar.range_noise_m == 0.05
-    assert sc.plant.b_x_kg_per_m == 70.0
+    assert sc.plant.b_x_kg_m == 70.0
     assert sc.start.psi_rad == pytest.approx(math.pi / 2)
 
 
@@ -56,7 +56,7 @@ def test_overrides_apply_and_degrees_convert():
     ({"tank.x_min_cm": -304.0}, "tank.x_min_cm", "wrong unit"),
     ({"sonar.max_range_km": 0.01}, "sonar.max_range_km", "wrong unit"),
     ({"plant.m_kg": -194.8}, "plant.m_kg", "> 0"),
-    ({"plant.b_x_kg_per_m": 0.0}, "plant.b_x_kg_per_m", "> 0"),
+    ({"plant.b_x_kg_m": 0.0}, "plant.b_x_kg_m", "> 0"),
     ({"sonar.dropout_prob": 1.5}, "sonar.dropout_prob", "probability"),
     ({"sonar.range_noise_m": float("nan")}, "sonar.range_noise_m", "finite"),
     ({"run.dt_s": -0.1}, "run.dt_s", "> 0"),

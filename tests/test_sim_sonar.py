@@ -170,17 +170,17 @@ def test_sparse_sonar_scenario_pings_every_other_tick():
 
 def test_ping_between_substeps_is_interpolated():
     # 20 Hz at 5 sub-steps of 0.02 s: the 0.05 s pings fall inside a sub-step
-    sc = load_scenario("lag_off", {"sonar.ping_rate_hz": 20.0, "start.u_m_per_s": 0.4, "start.X_m": -2.5,
+    sc = load_scenario("lag_off", {"sonar.ping_rate_hz": 20.0, "start.u_m_s": 0.4, "start.X_m": -2.5,
                                    "start.Y_m": 0.0})
     w = World(sc, 0)
     w.set_head("sector", 0.0, 0.0, STEP)
     p = sc.plant
     pings = w.step((0, 0, 0, 0, 0))
     t = pings[1][0]
-    X = -2.5 + p.M_x_kg / p.b_x_kg_per_m * math.log(1 + p.b_x_kg_per_m * 0.4 * t / p.M_x_kg)
+    X = -2.5 + p.M_x_kg / p.b_x_kg_m * math.log(1 + p.b_x_kg_m * 0.4 * t / p.M_x_kg)
     # linear interpolation over a sub-step h: error at most h^2/8 max|du/dt|, du/dt = b_x u^2 / M_x
     h = w.dt_s / sc.integrator.substeps
-    bound = h * h / 8 * p.b_x_kg_per_m * 0.4 ** 2 / p.M_x_kg
+    bound = h * h / 8 * p.b_x_kg_m * 0.4 ** 2 / p.M_x_kg
     assert abs(pings[1][2] - (-X - sc.sonar.x_s_m - R)) <= bound * 1.01
 
 

@@ -183,6 +183,6 @@ def test_params_read_the_sonar_mount_and_validate(tmp_path):
     with pytest.raises(ValueError, match="dr_m"):
         TacticalParams(dr_m=float("nan"))
     bad = tmp_path / "v.toml"
-    bad.write_text("[sonar_mount]\nx_s = 'a'\ny_s = 0.0\n")
+    bad.write_text("[sonar_mount]\nx_s_m = 'a'\ny_s_m = 0.0\n")
     with pytest.raises(TacticalParamError, match="x_s"):
         load_sonar_mount(bad)

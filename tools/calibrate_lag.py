@@ -261,8 +261,8 @@ def fit_lag(run_dir: str, grid=None) -> dict:
         return math.sqrt(err / max(1, len(tel) - 1))
 
     out = {}
-    for key, names, rate, M, b, alpha in (("screw_lag_a", ("v_ls", "v_rs"), "u", vp.M_x, vp.b_x, vp.alpha_x),
-                                          ("lateral_lag_a", ("v_blr", "v_slr"), "v", vp.M_y, vp.b_y, vp.alpha_y)):
+    for key, names, rate, M, b, alpha in (("screw_lag_a", ("v_ls", "v_rs"), "u", vp.M_x_kg, vp.b_x_kg_m, vp.alpha_x_N_V2),
+                                          ("lateral_lag_a", ("v_blr", "v_slr"), "v", vp.M_y_kg, vp.b_y_kg_m, vp.alpha_y_N_V2)):
         costs = [(cost(a, names, rate, M, b, alpha), a) for a in grid]
         best = min(costs)
         out[key], out["rms_" + key] = best[1], best[0]

@@ -13,11 +13,11 @@ A spec (TOML)::
     max_sim_time_s = 3000.0        # optional, per run
     max_wall_time_s = 600.0        # optional, per run
 
-    [params."current.speed_m_per_s"]        # a scenario key (sim/README.md) ...
+    [params."current.speed_m_s"]        # a scenario key (sim/README.md) ...
     dist = "uniform"                        # uniform(low, high) | normal(mean, std) |
     low = 0.0                               # lognormal(mean, sigma of log) | choice(values) |
     high = 0.02                             # fixed(value)
-    [params."plant.b_x_kg_per_m"]           # relative = true: default * (1 + draw)
+    [params."plant.b_x_kg_m"]           # relative = true: default * (1 + draw)
     dist = "normal"                         #   (model parameter errors: the plant
     mean = 0.0                              #   differs from config/vehicle.toml,
     std = 0.1                               #   which the controller uses)
@@ -27,7 +27,7 @@ A spec (TOML)::
     values = [70, 120]
 
 Optional ``clip = [lo, hi]`` on any parameter. Useful keys: current
-(``current.speed_m_per_s``, ``current.direction_deg`` with
+(``current.speed_m_s``, ``current.direction_deg`` with
 ``current.model=constant``), sonar noise and drop-outs
 (``sonar.range_noise_m``, ``sonar.dropout_prob``, ``sonar.false_range_prob``),
 thruster lag (``thrusters.screw_lag_a``), model errors (``plant.*`` with
