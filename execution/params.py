@@ -120,7 +120,7 @@ class ControlParams:
     Attributes
     ----------
     lambda_x_per_s, lambda_y_per_s, lambda_psi_per_s : float
-        Sliding surface slopes S2 = diag(lambda), rad/s (eq 10).
+        Sliding surface slopes S2 = diag(lambda), 1/s (eq 10).
     eta_x_m_s2, eta_y_m_s2 : float
         Reaching gains, m/s^2 (eq 13).
     eta_psi_rad_s2 : float
@@ -130,7 +130,7 @@ class ControlParams:
     phi_psi_rad_s : float
         Boundary layer width, rad/s.
     lambda_z_per_s : float
-        Depth surface slope, rad/s.
+        Depth surface slope, 1/s.
     eta_z_m_s2 : float
         Depth reaching gain, m/s^2.
     phi_z_m_s : float
