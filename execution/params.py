@@ -94,6 +94,8 @@ class VehicleParams:
     alpha_z_N_V2: float
     v_max_V: float
 
+    # Eqs 1-3's masses of the controller's model; the plant's are its own
+    # (sim/params.py PlantParams, independent on purpose, see there).
     @property
     def M_x_kg(self) -> float:
         """Surge mass m + m_ax, kg (eq 1)."""

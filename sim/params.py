@@ -66,6 +66,10 @@ class PlantParams:
         metadata=_doc("net buoyancy, positive pushes up (not in vehicle.toml; default neutral)", "finite"),
     )
 
+    # Eqs 1-3's masses of the plant. execution/params.py (VehicleParams) has the
+    # same three for the controller's model, on purpose: a level imports no
+    # other, and the two models are independent (a scenario may give the plant
+    # other values); tests/test_units_naming.py checks they agree on one file.
     @property
     def M_x_kg(self) -> float:
         """Surge mass incl. added mass, eq 1: m + m_ax (kg)."""
