@@ -16,22 +16,22 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
+from common.config import ConfigError, config_path, read_toml
+
 __all__ = ["VehicleParams", "ControlParams", "ExecutionParams",
-           "ParamsError", "load_params", "default_config_path"]
+           "ParamsError", "load_params"]
 
 
-class ParamsError(ValueError):
+class ParamsError(ConfigError):
     """A parameter file or override is wrong; the message names the key.
 
     Attributes
     ----------
     key : str
-        Dotted name of the offending key (e.g. ``'model.b_x'``).
+        Dotted name of the offending key (e.g. ``'model.b_x_kg_m'``).
     """
 
     def __init__(self, reason, key=""):
@@ -48,66 +48,68 @@ class VehicleParams:
 
     Attributes
     ----------
-    m : float
+    m_kg : float
         Vehicle mass, kg.
-    m_ax, m_ay : float
+    m_ax_kg, m_ay_kg : float
         Surge and sway added mass, kg.
-    I_zz, I_azz : float
+    I_zz_kgm2, I_azz_kgm2 : float
         Yaw inertia and yaw added inertia, kg m^2.
-    b_x, b_y : float
+    b_x_kg_m, b_y_kg_m : float
         Surge and sway square-law drag, kg/m.
-    b_psi : float
+    b_psi_kgm2 : float
         Yaw square-law drag, kg m^2.
-    alpha_x : float
+    alpha_x_N_V2 : float
         Thrust per squared volt of one rear screw, N/V^2.
-    alpha_y : float
+    alpha_y_N_V2 : float
         Thrust per squared volt of one lateral thruster, N/V^2.
-    l_lr : float
+    l_lr_m : float
         Lateral thruster arm, m (documentation; the model uses alpha_psi).
-    alpha_psi : float
+    alpha_psi_Nm_V2 : float
         Yaw moment per squared volt of one lateral thruster, N m/V^2.
-    M_z : float
+    M_z_kg : float
         Heave mass including added mass, kg (ASSUMED, [heave]).
-    b_z : float
+    b_z_kg_m : float
         Heave square-law drag, kg/m (ASSUMED).
-    alpha_z : float
+    alpha_z_N_V2 : float
         Thrust per squared volt of one vertical thruster, N/V^2 (ASSUMED;
         two vertical thrusters).
-    v_max : float
+    v_max_V : float
         Voltage limit of every thruster, V.
     """
 
-    m: float
-    m_ax: float
-    m_ay: float
-    I_zz: float
-    I_azz: float
-    b_x: float
-    b_y: float
-    b_psi: float
-    alpha_x: float
-    alpha_y: float
-    l_lr: float
-    alpha_psi: float
-    M_z: float
-    b_z: float
-    alpha_z: float
-    v_max: float
+    m_kg: float
+    m_ax_kg: float
+    m_ay_kg: float
+    I_zz_kgm2: float
+    I_azz_kgm2: float
+    b_x_kg_m: float
+    b_y_kg_m: float
+    b_psi_kgm2: float
+    alpha_x_N_V2: float
+    alpha_y_N_V2: float
+    l_lr_m: float
+    alpha_psi_Nm_V2: float
+    M_z_kg: float
+    b_z_kg_m: float
+    alpha_z_N_V2: float
+    v_max_V: float
 
+    # Eqs 1-3's masses of the controller's model; the plant's are its own
+    # (sim/params.py PlantParams, independent on purpose, see there).
     @property
-    def M_x(self) -> float:
+    def M_x_kg(self) -> float:
         """Surge mass m + m_ax, kg (eq 1)."""
-        return self.m + self.m_ax
+        return self.m_kg + self.m_ax_kg
 
     @property
-    def M_y(self) -> float:
+    def M_y_kg(self) -> float:
         """Sway mass m + m_ay, kg (eq 2)."""
-        return self.m + self.m_ay
+        return self.m_kg + self.m_ay_kg
 
     @property
-    def I_z(self) -> float:
+    def I_z_kgm2(self) -> float:
         """Yaw inertia I_zz + I_azz, kg m^2 (eq 3)."""
-        return self.I_zz + self.I_azz
+        return self.I_zz_kgm2 + self.I_azz_kgm2
 
 
 @dataclass(frozen=True)
@@ -119,39 +121,39 @@ class ControlParams:
 
     Attributes
     ----------
-    lambda_x, lambda_y, lambda_psi : float
-        Sliding surface slopes S2 = diag(lambda), rad/s (eq 10).
-    eta_x, eta_y : float
+    lambda_x_per_s, lambda_y_per_s, lambda_psi_per_s : float
+        Sliding surface slopes S2 = diag(lambda), 1/s (eq 10).
+    eta_x_m_s2, eta_y_m_s2 : float
         Reaching gains, m/s^2 (eq 13).
-    eta_psi : float
+    eta_psi_rad_s2 : float
         Reaching gain, rad/s^2.
-    phi_x, phi_y : float
+    phi_x_m_s, phi_y_m_s : float
         Boundary layer widths, m/s.
-    phi_psi : float
+    phi_psi_rad_s : float
         Boundary layer width, rad/s.
-    lambda_z : float
-        Depth surface slope, rad/s.
-    eta_z : float
+    lambda_z_per_s : float
+        Depth surface slope, 1/s.
+    eta_z_m_s2 : float
         Depth reaching gain, m/s^2.
-    phi_z : float
+    phi_z_m_s : float
         Depth boundary layer, m/s.
-    dt : float
+    dt_s : float
         Control period, s (10 Hz).
     """
 
-    lambda_x: float
-    lambda_y: float
-    lambda_psi: float
-    eta_x: float
-    eta_y: float
-    eta_psi: float
-    phi_x: float
-    phi_y: float
-    phi_psi: float
-    lambda_z: float
-    eta_z: float
-    phi_z: float
-    dt: float
+    lambda_x_per_s: float
+    lambda_y_per_s: float
+    lambda_psi_per_s: float
+    eta_x_m_s2: float
+    eta_y_m_s2: float
+    eta_psi_rad_s2: float
+    phi_x_m_s: float
+    phi_y_m_s: float
+    phi_psi_rad_s: float
+    lambda_z_per_s: float
+    eta_z_m_s2: float
+    phi_z_m_s: float
+    dt_s: float
 
 
 FIX_MODES = ("reset", "variance", "kalman")
@@ -187,7 +189,7 @@ class ExecutionParams:
         filter). Default 1e-3 (3 cm standard deviation; the fixes of the
         clean-tank sonar scatter about 2 cm about the truth,
         docs/ESTIMATION.md, and a noisier sonar should not be trusted more).
-    kf_accel_psd : float
+    kf_accel_psd_m2_s3 : float
         ``'kalman'``: spectral density of the unmodelled body acceleration
         on u and on v (white, isotropic) off station, the part that does
         not depend on the force, m^2/s^3. Default 5e-7 (with the force
@@ -202,22 +204,22 @@ class ExecutionParams:
         (alpha_x (O_ls|O_ls| + O_rs|O_rs|) / M_x, alpha_y (O_blr|O_blr| +
         O_slr|O_slr|) / M_y at the tick's start): the model's force error
         scales with the force, s. Default 0.02. 0: a flat noise.
-    kf_pos_psd : float
+    kf_pos_psd_m2_s : float
         ``'kalman'``: spectral density of an unmodelled drift of the
         position (a current the model does not have) off station, m^2/s.
         Default 1e-5 (1e-4 until 2026-12-16).
-    kf_station_accel_psd : float
+    kf_station_accel_psd_m2_s3 : float
         ``'kalman'``: the acceleration noise density that replaces
-        ``kf_accel_psd`` over a station tick (the vehicle holds a fixed
+        ``kf_accel_psd_m2_s3`` over a station tick (the vehicle holds a fixed
         set-point and is near it, see ``kf_station_radius_m``), m^2/s^3.
         Default 1e-7: holding, the thrusts are small and the model's motion
         over a fix interval errs by about 0.25 cm (paper_tank,
         docs/ESTIMATION.md), so the filter may average several fixes
         instead of following each; the transit value there made the
         estimate follow every noisy fix (K about 0.8).
-    kf_station_pos_psd : float
+    kf_station_pos_psd_m2_s : float
         ``'kalman'``: the position drift density that replaces
-        ``kf_pos_psd`` over a station tick, m^2/s. Default 1e-6.
+        ``kf_pos_psd_m2_s`` over a station tick, m^2/s. Default 1e-6.
     kf_station_radius_m : float
         A tick is a station tick when the mode is 'hold', a fix has come,
         the commanded rates and accelerations are zero (a fixed set-point,
@@ -232,7 +234,7 @@ class ExecutionParams:
     kf_initial_pos_var_m2 : float
         ``'kalman'``: position variance before the first fix, m^2. Default
         100.0 (the position is unknown; the first fix gets K ~ 1).
-    kf_initial_vel_var : float
+    kf_initial_vel_var_m2_s2 : float
         ``'kalman'``: velocity variance at the start, m^2/s^2. Default
         1e-4 (the vehicle starts at rest).
     lag_compensation : bool
@@ -331,7 +333,7 @@ class ExecutionParams:
         A tick is quiet (counts for the current estimate) only when
         |u^| and |v^| are at most this, m/s. Default 0.05: holding, not
         moving between poses.
-    current_quiet_volts : float
+    current_quiet_V : float
         ... and the rear-screw voltages |v_ls|, |v_rs| are at most this, V.
         Default 10.0: the unmodelled open-screw lag (section 7) makes the
         model's X error between fixes large while the screws work hard
@@ -366,15 +368,15 @@ class ExecutionParams:
     fix_mode: str = "kalman"
     sonar_var_m2: float = 0.0025
     kf_fix_var_m2: float = 1e-3
-    kf_accel_psd: float = 5e-7
-    kf_pos_psd: float = 1e-5
-    kf_station_accel_psd: float = 1e-7
+    kf_accel_psd_m2_s3: float = 5e-7
+    kf_pos_psd_m2_s: float = 1e-5
+    kf_station_accel_psd_m2_s3: float = 1e-7
     kf_thrust_accel_s: float = 0.02
-    kf_station_pos_psd: float = 1e-6
+    kf_station_pos_psd_m2_s: float = 1e-6
     kf_station_radius_m: float = 0.15
     kf_station_speed_m_s: float = 0.05
     kf_initial_pos_var_m2: float = 100.0
-    kf_initial_vel_var: float = 1e-4
+    kf_initial_vel_var_m2_s2: float = 1e-4
     lag_compensation: bool = True
     screw_lag_a: float = 0.08
     lateral_lag_a: float = 1.0
@@ -400,7 +402,7 @@ class ExecutionParams:
     current_min_interval_s: float = 1.0
     current_max_interval_s: float = 15.0
     current_quiet_speed_m_s: float = 0.05
-    current_quiet_volts: float = 10.0
+    current_quiet_V: float = 10.0
     current_quiet_grace_s: float = 3.0
     current_settle_fixes: int = 3
     current_settle_spread_m: float = 0.05
@@ -431,12 +433,12 @@ class ExecutionParams:
                     or math.isnan(v) or v < 0:
                 raise ParamsError(f"must be a number >= 0, got {v!r}",
                                   f"execution.{name}")
-        for name in ("kf_fix_var_m2", "kf_accel_psd", "kf_pos_psd",
-                     "kf_station_accel_psd", "kf_station_pos_psd",
+        for name in ("kf_fix_var_m2", "kf_accel_psd_m2_s3", "kf_pos_psd_m2_s",
+                     "kf_station_accel_psd_m2_s3", "kf_station_pos_psd_m2_s",
                      "kf_thrust_accel_s",
 
                      "kf_initial_pos_var_m2",
-                     "kf_initial_vel_var", "current_settle_window_s",
+                     "kf_initial_vel_var_m2_s2", "current_settle_window_s",
                      "current_settle_spread_m"):
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or isinstance(v, bool) \
@@ -457,7 +459,7 @@ class ExecutionParams:
                                   f"execution.{name}")
         for name in ("current_gain", "current_max_m_s",
                      "current_min_interval_s", "current_quiet_speed_m_s",
-                     "current_quiet_volts", "current_quiet_grace_s"):
+                     "current_quiet_V", "current_quiet_grace_s"):
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or isinstance(v, bool) \
                     or not math.isfinite(v) or v < 0:
@@ -496,20 +498,8 @@ _VEHICLE_SECTIONS = ("model", "heave", "thrusters")
 _CONTROL_SECTION = "control"
 
 
-def default_config_path() -> Path:
-    """Path of ``config/vehicle.toml`` (``$PHOENIX_ROOT`` or the repo).
-
-    The same rule as common.config.config_path (tests/test_common.py); this
-    level keeps its copy until its modules move onto common/ (another branch
-    edits them now).
-    """
-    root = os.environ.get("PHOENIX_ROOT")
-    base = Path(root) if root else Path(__file__).resolve().parent.parent
-    return base / "config" / "vehicle.toml"
-
-
 def _flatten_overrides(overrides):
-    """Turn ``{'model': {'b_x': 1}}`` and ``{'model.b_x': 1}`` into pairs."""
+    """Turn ``{'model': {'b_x_kg_m': 1}}`` and ``{'model.b_x_kg_m': 1}`` into pairs."""
     out = {}
     if overrides is None:
         return out
@@ -544,11 +534,12 @@ def load_params(path=None, overrides=None) -> ExecutionParams:
     Parameters
     ----------
     path : str or Path, optional
-        The vehicle file; default :func:`default_config_path`.
+        The vehicle file; default ``config/vehicle.toml`` under the
+        repository root (`common.config.config_path`).
     overrides : dict, optional
         Changes applied after loading, either nested by section
-        (``{'model': {'b_x': 70.0}, 'execution': {'fix_mode': 'variance'}}``)
-        or dotted (``{'model.b_x': 70.0}``). Sections: ``model``, ``heave``,
+        (``{'model': {'b_x_kg_m': 70.0}, 'execution': {'fix_mode': 'variance'}}``)
+        or dotted (``{'model.b_x_kg_m': 70.0}``). Sections: ``model``, ``heave``,
         ``thrusters`` (-> :class:`VehicleParams`), ``control``
         (-> :class:`ControlParams`), ``execution`` (-> the other fields of
         :class:`ExecutionParams`). Use it to give the controller a model
@@ -561,16 +552,14 @@ def load_params(path=None, overrides=None) -> ExecutionParams:
     Raises
     ------
     ParamsError
-        Unknown or missing key, non-numeric value (the message names it).
-    FileNotFoundError
-        No such file.
+        Unknown or missing key, non-numeric value, or a file that cannot
+        be read or is not TOML (the message names the file or the key).
     """
-    path = Path(path) if path is not None else default_config_path()
-    with open(path, "rb") as fh:
-        try:
-            doc = tomllib.load(fh)
-        except tomllib.TOMLDecodeError as exc:
-            raise ParamsError(f"{path}: {exc}") from exc
+    path = Path(path) if path is not None else config_path("vehicle.toml")
+    try:
+        doc = read_toml(path)
+    except ConfigError as exc:
+        raise ParamsError(str(exc)) from None
     ov = _flatten_overrides(overrides)
 
     vfields = {f.name for f in dataclasses.fields(VehicleParams)}
@@ -613,8 +602,8 @@ def load_params(path=None, overrides=None) -> ExecutionParams:
         raise ParamsError(f"{path}: missing key", f"vehicle.{name}")
     for name in cfields - vals_c.keys():
         raise ParamsError(f"{path}: missing key", f"control.{name}")
-    for name in ("M_z", "b_z", "alpha_z", "m", "I_zz", "I_azz",
-                 "alpha_x", "alpha_y", "alpha_psi", "v_max"):
+    for name in ("M_z_kg", "b_z_kg_m", "alpha_z_N_V2", "m_kg", "I_zz_kgm2", "I_azz_kgm2",
+                 "alpha_x_N_V2", "alpha_y_N_V2", "alpha_psi_Nm_V2", "v_max_V"):
         if vals_v[name] <= 0:
             raise ParamsError("must be > 0", f"{vsec[name]}.{name}")
     for name in cfields:

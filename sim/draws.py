@@ -1,8 +1,7 @@
 """Pre-drawn blocks of random numbers, so the per-ping cost stays flat.
 
-numpy's per-call overhead (about a microsecond) dominates single draws; a
-block of ``block_size`` draws converted to a Python list costs a fraction of
-that per value.  Every block comes from the one Generator it was given, so a
+numpy's cost per call dominates a single draw; a block of ``block_size``
+draws converted to a Python list costs a fraction of it per value.  Every block comes from the one Generator it was given, so a
 seeded stream is reproducible.
 """
 
@@ -27,10 +26,14 @@ class NormalDraws:
         self._buf: list[float] = []
         self._i = 0
 
+    def _block(self) -> list[float]:
+        """The next ``block_size`` values of the stream."""
+        return self._rng.standard_normal(self._n).tolist()
+
     def next(self) -> float:
-        """Next N(0, 1) value."""
+        """Next value (N(0, 1) here, U[0, 1) in `UniformDraws`)."""
         if self._i >= len(self._buf):
-            self._buf = self._rng.standard_normal(self._n).tolist()
+            self._buf = self._block()
             self._i = 0
         x = self._buf[self._i]
         self._i += 1
@@ -40,11 +43,5 @@ class NormalDraws:
 class UniformDraws(NormalDraws):
     """Uniform [0, 1) values from ``rng``, one at a time (:meth:`next`)."""
 
-    def next(self) -> float:
-        """Next U[0, 1) value."""
-        if self._i >= len(self._buf):
-            self._buf = self._rng.random(self._n).tolist()
-            self._i = 0
-        x = self._buf[self._i]
-        self._i += 1
-        return x
+    def _block(self) -> list[float]:
+        return self._rng.random(self._n).tolist()

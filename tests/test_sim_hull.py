@@ -90,7 +90,7 @@ def test_world_stops_a_rotated_rectangle_on_the_east_wall():
     c, s = math.cos(PSI), math.sin(PSI)
     reach = c * 0.6 + s * 0.2
     sc = load_scenario("lag_off", {"hull.outline_m": RECT, "start.X_m": 2.96 - reach - 0.02, "start.Y_m": 0.0,
-                                   "start.psi_rad": PSI, "start.u_m_per_s": 0.3})
+                                   "start.psi_rad": PSI, "start.u_m_s": 0.3})
     w = World(sc, 0)
     for _ in range(3):
         w.step((0, 0, 0, 0, 0))
@@ -109,7 +109,7 @@ def test_world_stops_a_rotated_rectangle_on_the_east_wall():
 
 def test_world_stops_an_edge_on_the_cylinder_between_its_vertices():
     sc = load_scenario("lag_off", {"hull.outline_m": RECT, "start.X_m": -0.1, "start.Y_m": -0.47,
-                                   "start.v_m_per_s": 0.15})
+                                   "start.v_m_s": 0.15})
     w = World(sc, 0)
     for _ in range(5):
         w.step((0, 0, 0, 0, 0))

@@ -6,10 +6,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from common.angles import wrap_pi
 from tactical.cylinder import central_range, classify
 from tactical.params import TacticalParams, load_sonar_mount
 from tactical.errors import TacticalParamError
-from tactical.relpos import scan_direction, segment_centre, vehicle_position, wrap_pi
+from tactical.relpos import scan_direction, segment_centre, vehicle_position
 from tactical.segmentation import Segment
 
 STEP = math.radians(1.8)
@@ -182,6 +183,6 @@ def test_params_read_the_sonar_mount_and_validate(tmp_path):
     with pytest.raises(ValueError, match="dr_m"):
         TacticalParams(dr_m=float("nan"))
     bad = tmp_path / "v.toml"
-    bad.write_text("[sonar_mount]\nx_s = 'a'\ny_s = 0.0\n")
+    bad.write_text("[sonar_mount]\nx_s_m = 'a'\ny_s_m = 0.0\n")
     with pytest.raises(TacticalParamError, match="x_s"):
         load_sonar_mount(bad)

@@ -47,6 +47,8 @@ import subprocess
 import sys
 import time
 
+from common.config import config_path, read_toml
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PY = sys.executable
 
@@ -259,8 +261,8 @@ def fit_lag(run_dir: str, grid=None) -> dict:
         return math.sqrt(err / max(1, len(tel) - 1))
 
     out = {}
-    for key, names, rate, M, b, alpha in (("screw_lag_a", ("v_ls", "v_rs"), "u", vp.M_x, vp.b_x, vp.alpha_x),
-                                          ("lateral_lag_a", ("v_blr", "v_slr"), "v", vp.M_y, vp.b_y, vp.alpha_y)):
+    for key, names, rate, M, b, alpha in (("screw_lag_a", ("v_ls", "v_rs"), "u", vp.M_x_kg, vp.b_x_kg_m, vp.alpha_x_N_V2),
+                                          ("lateral_lag_a", ("v_blr", "v_slr"), "v", vp.M_y_kg, vp.b_y_kg_m, vp.alpha_y_N_V2)):
         costs = [(cost(a, names, rate, M, b, alpha), a) for a in grid]
         best = min(costs)
         out[key], out["rms_" + key] = best[1], best[0]
@@ -435,12 +437,11 @@ def paper_execution() -> dict:
     PHOENIX_EXECUTION_PARAMS items: finding (a) is a statement about the paper's model (no
     lag in it, K = 1 on the position, no current estimate). The "default" rows run the
     default execution level."""
-    import tomllib
-    with open(os.path.join(ROOT, "config", "paper_mode.toml"), "rb") as fh:
-        sec = tomllib.load(fh).get("execution", {})
+    sec = read_toml(config_path("paper_mode.toml")).get("execution", {})
     return {k: (str(v).lower() if isinstance(v, bool) else v) for k, v in sec.items()}
 #: With the lag compensated, the median over the seeds of the first-fix X ratio must be in this range
-#: (the model no longer over-predicts the move: about 1 instead of about 2).
+#: (the model does not over-predict the move; the ratios measured with and without the
+#: compensation are in docs/CALIBRATION.md).
 COMPENSATED_X_RATIO_RANGE = (0.75, 1.3)
 
 

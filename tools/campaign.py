@@ -13,11 +13,11 @@ A spec (TOML)::
     max_sim_time_s = 3000.0        # optional, per run
     max_wall_time_s = 600.0        # optional, per run
 
-    [params."current.speed_m_per_s"]        # a scenario key (sim/README.md) ...
+    [params."current.speed_m_s"]        # a scenario key (sim/README.md) ...
     dist = "uniform"                        # uniform(low, high) | normal(mean, std) |
     low = 0.0                               # lognormal(mean, sigma of log) | choice(values) |
     high = 0.02                             # fixed(value)
-    [params."plant.b_x_kg_per_m"]           # relative = true: default * (1 + draw)
+    [params."plant.b_x_kg_m"]           # relative = true: default * (1 + draw)
     dist = "normal"                         #   (model parameter errors: the plant
     mean = 0.0                              #   differs from config/vehicle.toml,
     std = 0.1                               #   which the controller uses)
@@ -27,7 +27,7 @@ A spec (TOML)::
     values = [70, 120]
 
 Optional ``clip = [lo, hi]`` on any parameter. Useful keys: current
-(``current.speed_m_per_s``, ``current.direction_deg`` with
+(``current.speed_m_s``, ``current.direction_deg`` with
 ``current.model=constant``), sonar noise and drop-outs
 (``sonar.range_noise_m``, ``sonar.dropout_prob``, ``sonar.false_range_prob``),
 thruster lag (``thrusters.screw_lag_a``), model errors (``plant.*`` with
@@ -71,10 +71,10 @@ import shutil
 import statistics
 import sys
 import time
-import tomllib
 
 import numpy as np
 
+from common.config import ConfigError, read_toml
 from run import batch
 from run.batch import BATCH_ENGINE, case, default_workers, error_result, run_case, run_many
 from run.spec import ENGINES, RunSpec
@@ -88,16 +88,16 @@ DISTS = {"uniform": ("low", "high"), "normal": ("mean", "std"), "lognormal": ("m
          "choice": ("values",), "fixed": ("value",)}
 
 
-class SpecError(ValueError):
-    """A campaign spec is malformed (the message names the key)."""
+class SpecError(ConfigError):
+    """A campaign spec is missing, unreadable or malformed (the message names
+    the file or the key)."""
 
 
 def load_spec(path: str) -> dict:
-    with open(path, "rb") as fh:
-        try:
-            doc = tomllib.load(fh)
-        except tomllib.TOMLDecodeError as exc:
-            raise SpecError(f"{path}: {exc}") from None
+    try:
+        doc = read_toml(path)
+    except ConfigError as exc:
+        raise SpecError(str(exc)) from None
     c = dict(doc.get("campaign", {}))
     if "mission" not in c:
         raise SpecError(f"{path}: campaign.mission is required")
