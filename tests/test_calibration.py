@@ -1,93 +1,98 @@
-"""The paper's section 7 findings hold on the default plant (docs/CALIBRATION.md,
-"Why paper-mode five_pose touches the walls").
+"""The paper's section 7 findings hold on the default plant, and the tool that
+checks them says so (docs/CALIBRATION.md, "Checking the findings").
 
-In paper mode (``--paper``: the paper's method, no lag in the model, K = 1),
-five_pose on paper_tank, seeds 1-3:
+``python -m tools.calibrate_lag --default-only --check`` runs five_pose on
+paper_tank, seeds 1-3, lockstep, in-process, in paper mode (``paper``: the
+RunSpec's paper flag, config/paper_mode.toml) and with the default method
+(``default``), and applies the criteria of `tools.paper_findings`, which
+these tests apply too (one definition):
 
-- (a) the model over-predicts the X displacement at the first fix of the long
-  move to pose 5 about twice (median over the seeds in the band 1.6-2.9 of
-  docs/MODEL.md section 8; every run whose first fix of the move comes within
-  `SHORT_FIX_S` at least 1.3: a later first fix falls when the move is nearly
-  over and reads about 1 whatever the lag);
-- (b) the Y prediction is right (median Y ratio over the moves within 0.1 of 1,
-  and at that first fix nearer 1 than the X ratio);
-- (c) every pose is reached within centimetres and nothing touches a wall.
+- (a) the paper's model over-predicts the X displacement at the first fix of
+  the long move to pose 5 about twice;
+- (b) its Y prediction is right;
+- (c) every pose is reached within centimetres and nothing touches a wall;
+- with the default method, whose model has the lag, that first-fix ratio is
+  about 1 and every run succeeds.
 
-With the default execution level, whose model has the lag, the same first-fix
-ratio is about 1 and every run succeeds (``tools.calibrate_lag``'s "default"
-configuration: the paper's set-point steps, the default estimator)."""
+The criteria must also be able to fail: with the plant's lag switched off
+the model and the plant have the same surge dynamics, so the ratio is 1 (not
+about 2) and the same command exits 1 naming finding (a)."""
 
 from __future__ import annotations
 
 import json
-import math
 import os
-import statistics
 import subprocess
 import sys
 
 import pytest
 
 from run.testing import ROOT, child_env
-from tools.calibrate_lag import (FINAL_ERROR_MAX_M, PAPER_FINAL_ERROR_MAX_M, X_RATIO_MIN_EACH, X_RATIO_RANGE,
-                                 Y_MEDIAN_TOL, compensated_ratio_holds, measure, run_mission)
+from tools.paper_findings import compensated, finding_a, finding_b, finding_c
 
 pytestmark = pytest.mark.process
 
-SEEDS = (1, 2, 3)
-#: A first fix of the pose-5 move later than this (s after the previous fix) is not a reading of (a).
-SHORT_FIX_S = 6.0
+SEEDS = ("1", "2", "3")
 
 
-def _paper_run(runs: str, seed: int) -> str:
+def _check(runs: str, *extra: str) -> tuple[int, dict, str]:
+    """Run ``tools.calibrate_lag --default-only --check`` into ``runs``; (exit status, its JSON, stdout)."""
     env = child_env()
     env.pop("PHOENIX_EXECUTION_PARAMS", None)
     env.pop("PHOENIX_TACTICAL_PARAMS", None)
-    proc = subprocess.run([sys.executable, "-m", "tools.mission", "--mission", "five_pose", "--paper",
-                           "--engine", "inproc", "--seed", str(seed), "--no-figures", "--runs", runs],
-                          capture_output=True, text=True, cwd=ROOT, env=env, timeout=600)
-    line = [x for x in proc.stdout.splitlines() if "run folder:" in x]
-    assert line, proc.stdout[-3000:] + proc.stderr[-2000:]
-    return line[0].split("run folder:", 1)[1].strip()
+    proc = subprocess.run([sys.executable, "-m", "tools.calibrate_lag", "--default-only", "--check",
+                           "--runs", runs, *extra], capture_output=True, text=True, cwd=ROOT, env=env,
+                          timeout=900)
+    path = os.path.join(runs, "calibration.json")
+    assert os.path.exists(path), proc.stdout[-3000:] + proc.stderr[-3000:]
+    with open(path, encoding="utf-8") as fh:
+        return proc.returncode, json.load(fh), proc.stdout
 
 
 @pytest.fixture(scope="module")
-def paper_runs(tmp_path_factory):
-    runs = str(tmp_path_factory.mktemp("paper_findings"))
-    return [measure(_paper_run(runs, s)) for s in SEEDS]
+def default_plant(tmp_path_factory):
+    return _check(str(tmp_path_factory.mktemp("findings")), "--seeds", *SEEDS)
 
 
-def test_finding_c_paper_five_pose_reaches_every_pose_without_contact(paper_runs):
-    for m in paper_runs:
-        with open(os.path.join(m["run_dir"], "summary.json"), encoding="utf-8") as fh:
-            s = json.load(fh)
-        assert s["paper"] is True
-        assert m["outcome"] == "success" and m["contacts"] == 0, (m["run_dir"], s["cause"], s["contacts"])
-        assert m["poses_reached"] == 5
-        assert m["final_error_max_m"] <= PAPER_FINAL_ERROR_MAX_M, m
+def _summary(m: dict) -> dict:
+    with open(os.path.join(m["run_dir"], "summary.json"), encoding="utf-8") as fh:
+        return json.load(fh)
 
 
-def test_finding_a_paper_model_over_predicts_the_surge_about_double(paper_runs):
-    ratios = [m["rx5"] for m in paper_runs]
-    assert all(math.isfinite(r) for r in ratios), ratios
-    assert X_RATIO_RANGE[0] <= statistics.median(ratios) <= X_RATIO_RANGE[1], ratios
-    for m in paper_runs:
-        if m["dt5"] <= SHORT_FIX_S:
-            assert m["rx5"] >= X_RATIO_MIN_EACH, (m["run_dir"], m["rx5"], m["dt5"])
-    assert any(m["dt5"] <= SHORT_FIX_S for m in paper_runs), [m["dt5"] for m in paper_runs]
+def test_check_passes_on_the_default_plant(default_plant):
+    rc, res, out = default_plant
+    assert rc == 0 and out.rstrip().endswith("finding holds"), out[-3000:]
+    assert [m["seed"] for m in res["paper"]["runs"]] == [int(s) for s in SEEDS]
+    # the paper configuration is paper mode as `make mission PAPER=1` runs it, the other the default
+    assert all(_summary(m)["paper"] is True for m in res["paper"]["runs"])
+    assert all(_summary(m)["paper"] is False for m in res["default"]["runs"])
 
 
-def test_finding_b_paper_model_predicts_the_sway(paper_runs):
-    for m in paper_runs:
-        assert m["ny"] >= 5 and abs(m["ry_med"] - 1.0) <= Y_MEDIAN_TOL, (m["run_dir"], m["ry_med"], m["ny"])
-        # at the same first fix of the pose-5 move the Y prediction is the better one
-        if m["dt5"] <= SHORT_FIX_S:
-            assert abs(m["ry5"] - 1.0) < abs(m["rx5"] - 1.0), (m["run_dir"], m["rx5"], m["ry5"])
+def test_finding_a_paper_model_over_predicts_the_surge_about_double(default_plant):
+    ms = default_plant[1]["paper"]["runs"]
+    assert finding_a(ms) == [], [m["rx5"] for m in ms]
 
 
-def test_default_method_compensates_the_lag(tmp_path):
-    ms = [measure(run_mission(str(tmp_path / "default"), s, "paper_tank", {}, execution={})) for s in SEEDS]
-    for m in ms:
-        assert m["outcome"] == "success" and m["contacts"] == 0, m
-        assert m["final_error_max_m"] <= FINAL_ERROR_MAX_M, m
-    assert compensated_ratio_holds(ms), [m["rx5"] for m in ms]
+def test_finding_b_paper_model_predicts_the_sway(default_plant):
+    ms = default_plant[1]["paper"]["runs"]
+    assert finding_b(ms) == [], [(m["ry_med"], m["ny"], m["ry5"]) for m in ms]
+
+
+def test_finding_c_paper_five_pose_reaches_every_pose_without_contact(default_plant):
+    ms = default_plant[1]["paper"]["runs"]
+    assert finding_c(ms) == [], [(_summary(m)["cause"], _summary(m)["contacts"]) for m in ms]
+
+
+def test_default_method_compensates_the_lag(default_plant):
+    ms = default_plant[1]["default"]["runs"]
+    assert compensated(ms) == [], [(m["outcome"], m["rx5"], m["final_error_max_m"]) for m in ms]
+
+
+def test_check_fails_when_the_plant_has_no_lag(tmp_path):
+    rc, res, out = _check(str(tmp_path), "--seeds", "1", "--set", "thrusters.lag=false")
+    assert rc == 1 and out.rstrip().endswith("FINDING DOES NOT HOLD"), out[-3000:]
+    (m,) = res["paper"]["runs"]
+    # no lag in the plant nor in the paper's model: the same surge dynamics, the ratio is 1
+    assert abs(m["rx5"] - 1.0) < 0.1, m["rx5"]
+    assert res["paper"]["failures"]["a"], res["paper"]["failures"]
+    assert finding_a([m]) == res["paper"]["failures"]["a"]

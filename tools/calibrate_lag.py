@@ -19,19 +19,31 @@ time) for a grid of rear-screw lag settings and measures, from each run's
 (iv)  the estimate's velocity error at the fixes, just before and just after each
       fix (:func:`velocity_errors`).
 
-Prints the table and writes it as Markdown (``--out``, default
-``RUNS/calibration.md``); ``--check`` makes the exit status a regression test
-of the finding for the default scenario (see :func:`finding_holds`), run
-with the execution level in paper mode (``paper_model``: its model has no
-lag), and of the lag compensation: with the default execution level
-(``default``) the first-fix X ratio is about 1 (:func:`compensated_ratio_holds`).
-``--exec NAME=VALUE`` changes the execution level's parameters of the grid
-runs; ``--fit RUN_DIR`` fits the execution level's own lag coefficients to a
-run's logged motion (:func:`fit_lag`).
+Every run is five_pose, lockstep, on the in-process engine (``--engine``),
+through `run.supervisor.run` with a `run.spec.RunSpec`: paper mode is the
+RunSpec's ``paper`` flag, so config/paper_mode.toml is loaded by the same
+loader as ``make mission PAPER=1``. The grid runs the paper's method
+(``--method default`` for the default one).
 
-    python -m tools.calibrate_lag                       # the default grid
-    python -m tools.calibrate_lag --a 0.02 0.03 --seeds 1 2 --no-reference
-    python -m tools.calibrate_lag --default-only --check  # regression of the finding
+Prints the table and writes it as Markdown (``--out``, default
+``RUNS/calibration.md``) and the metrics with each configuration's verdict as
+JSON (``RUNS/calibration.json``). ``--check`` makes the exit status the test
+of the paper's findings (a)-(c) (`tools.paper_findings`, the criteria that
+tests/test_calibration.py asserts): on every configuration run in paper mode
+the findings must hold; on every configuration run with the default method,
+whose model has the lag, the first pose-5 fix X ratio must be about 1 and
+every run succeed (`tools.paper_findings.compensated`). ``--default-only``
+runs the two configurations that matter on the default plant: ``paper``
+(paper mode) and ``default`` (the default method); ``--set`` changes the
+plant of both (e.g. ``--set thrusters.lag=false``: a plant on which (a) fails).
+``--exec NAME=VALUE`` changes the execution level's parameters of the grid
+runs (over paper mode's); ``--fit RUN_DIR`` fits the execution level's own
+lag coefficients to a run's logged motion (:func:`fit_lag`).
+
+    python -m tools.calibrate_lag                       # the grid, paper mode
+    python -m tools.calibrate_lag --a 0.07 0.08 --seeds 1 2 --no-reference
+    python -m tools.calibrate_lag --default-only --check  # the findings on the default plant
+    python -m tools.calibrate_lag --default-only --check --set thrusters.lag=false   # exits 1
     python -m tools.calibrate_lag --fit runs/latest       # the execution level's lag model
 """
 
@@ -43,62 +55,70 @@ import json
 import math
 import os
 import statistics
-import subprocess
 import sys
 import time
 
-from common.config import config_path, read_toml
+from tools.paper_findings import compensated, paper_findings
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-PY = sys.executable
 
-#: Default grid of thrusters.screw_lag_a, 1/(V s).
-DEFAULT_A = (0.005, 0.01, 0.015, 0.02, 0.03, 0.05, 0.1)
+#: Default grid of thrusters.screw_lag_a, 1/(V s) (the default plant is 0.08: docs/CALIBRATION.md).
+DEFAULT_A = (0.03, 0.05, 0.065, 0.07, 0.08, 0.09, 0.1)
 #: Default seeds (each configuration is run once per seed).
 DEFAULT_SEEDS = (1, 2, 3)
 #: Least |sonar displacement| on an axis for a fix interval to enter the median ratio, m.
 MIN_DISP_M = 0.2
 #: Distance from the clearance box that counts as touching it, m (the bumper puts the pose exactly on it).
 CONTACT_TOL_M = 1e-6
-#: The finding, as checked by --check: the median over the seeds of the first-fix X ratio in this
-#: range (paper "about double", read as 1.6 to 2.9: docs/MODEL.md section 8). One run's ratio is one
-#: noisy sample (it depends on when the first fix of the move comes), hence the median ...
-X_RATIO_RANGE = (1.6, 2.9)
-#: ... and every run's first-fix X ratio at least this (the model clearly over-predicts) ...
-X_RATIO_MIN_EACH = 1.3
-#: ... Y "much better": the median Y ratio over the moves within this of 1, and the first-fix Y ratio
-#: closer to 1 than the X ratio at the same fix (the first fix falls in the 30 deg turn from pose 4, where
-#: the lagging surge also moves Y, so it is not near 1 itself) ...
-Y_MEDIAN_TOL = 0.1
-#: ... and every pose reached to within this, m ("positioned to centimetres"); the default runs ...
-FINAL_ERROR_MAX_M = 0.10
-#: ... and the paper-mode runs (the paper's model holds less tightly: docs/ESTIMATION.md).
-PAPER_FINAL_ERROR_MAX_M = 0.12
+#: The methods a configuration runs: the paper's (paper mode) or the default one.
+METHODS = ("paper", "default")
 
 
-def run_mission(runs_dir: str, seed: int, scenario: str, overrides: dict, timeout_s: float = 600.0,
-                paper: bool = False, execution: dict | None = None) -> str:
-    """Run five_pose once (``paper``: in paper mode); return its run folder. ``execution``:
-    ExecutionParams changes (``execution.service``'s PHOENIX_EXECUTION_PARAMS)."""
+def run_mission(runs_dir: str, seed: int, scenario: str, overrides: dict, paper: bool = False,
+                execution: dict | None = None, engine: str = "inproc", timeout_s: float = 600.0) -> str:
+    """Run five_pose once, lockstep; return its run folder.
+
+    Parameters
+    ----------
+    runs_dir : str
+        Root of the run folders.
+    seed : int
+        World seed.
+    scenario : str
+        Scenario name or path.
+    overrides : dict
+        Scenario keys to values in TOML syntax (``{"thrusters.lag": "false"}``).
+    paper : bool
+        Paper mode (`RunSpec.paper`: config/paper_mode.toml, the loader of ``make mission PAPER=1``).
+    execution : dict or None
+        ExecutionParams changes (win over paper mode's values).
+    engine : str
+        `run.spec.ENGINES`.
+    timeout_s : float
+        Wall-clock cap of the run, s.
+    """
+    from run.spec import RunSpec
+    from run.supervisor import run
     os.makedirs(runs_dir, exist_ok=True)
-    argv = [PY, "-m", "tools.mission", "--mission", "five_pose", "--scenario", scenario, "--seed", str(seed),
-            "--mode", "lockstep", "--no-figures", "--runs", runs_dir] + (["--paper"] if paper else [])
-    for k, v in overrides.items():
-        argv += ["--set", f"{k}={v}"]
-    env = dict(os.environ)
-    env["PYTHONPATH"] = ROOT + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-    env.pop("PHOENIX_EXECUTION_PARAMS", None)
-    # finding (a) is about the paper's method: set-point steps, Figure 4's fixed count, eq 21 as printed,
-    # the central-ping fix (config/paper_mode.toml [tactical]), with the segmentation band it was calibrated on
-    env["PHOENIX_TACTICAL_PARAMS"] = ('guidance="step" cylinder_test="fixed" sector_tracking="paper" '
-                                      'fix_method="centre" dr_m=0.25')
-    if execution:
-        env["PHOENIX_EXECUTION_PARAMS"] = " ".join(f"{k}={v}" for k, v in execution.items())
-    res = subprocess.run(argv, cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout_s)
-    for line in res.stdout.splitlines():
-        if "run folder:" in line:
-            return line.split("run folder:", 1)[1].strip()
-    raise RuntimeError(f"mission did not report a run folder (status {res.returncode}):\n{res.stdout}\n{res.stderr}")
+    spec = RunSpec("five_pose", scenario, seed, overrides=tuple(f"{k}={v}" for k, v in overrides.items()),
+                   execution=_typed(execution or {}), paper=paper, mode="lockstep", engine=engine,
+                   runs=runs_dir, figures=False, quiet=True, cpu="none", max_wall_time_s=timeout_s)
+    return run(spec)["run_dir"]
+
+
+def _typed(params: dict) -> dict:
+    """``--exec`` values (text) as TOML values: ``false`` -> False, ``0.5`` -> 0.5, ``"x"`` -> 'x'."""
+    import tomllib
+    out = {}
+    for k, v in params.items():
+        if not isinstance(v, str):
+            out[k] = v
+            continue
+        try:
+            out[k] = tomllib.loads(f"v = {v}")["v"]
+        except tomllib.TOMLDecodeError:
+            out[k] = v
+    return out
 
 
 def _rows(path: str) -> list[dict]:
@@ -270,19 +290,6 @@ def fit_lag(run_dir: str, grid=None) -> dict:
     return out
 
 
-def finding_holds(m: dict, final_error_max_m: float = FINAL_ERROR_MAX_M) -> bool:
-    """Section 7's (a), (b), (c) on one run: X over-predicted, Y much better, centimetres, success."""
-    return (m["outcome"] == "success" and m["rx5"] >= X_RATIO_MIN_EACH
-            and abs(m["ry_med"] - 1.0) <= Y_MEDIAN_TOL and abs(m["ry5"] - 1.0) < abs(m["rx5"] - 1.0)
-            and m["final_error_max_m"] <= final_error_max_m)
-
-
-def finding_holds_over_seeds(ms: list) -> bool:
-    """The median first-fix X ratio over the default runs is about double (`X_RATIO_RANGE`)."""
-    ratios = [m["rx5"] for m in ms if math.isfinite(m["rx5"])]
-    return bool(ratios) and X_RATIO_RANGE[0] <= statistics.median(ratios) <= X_RATIO_RANGE[1]
-
-
 #: Single-pose station missions (--stations): the pose is drawn this far from the cylinder, m ...
 STATION_RANGE_M = (1.8, 3.0)
 #: ... facing it within this, rad ...
@@ -358,28 +365,23 @@ def station_errors(run_dir: str, pose: tuple[float, float, float]) -> dict:
 
 
 def run_stations(args) -> int:
-    """--stations: the station missions with the default and the paper-mode execution level."""
+    """--stations: the station missions with the default execution level and with the
+    execution level of paper mode (config/paper_mode.toml [execution] only, through the
+    supervisor's loader; the tactical level stays the default one)."""
     from run.spec import RunSpec
+    from run.supervisor import load_paper_mode
     from run.supervisor import run as run_one
     poses = station_poses(args.stations, args.station_seed)
     os.makedirs(args.runs, exist_ok=True)
     lines = ["| execution | pose (X m, Y m, psi rad) | outcome | completion err (cm) | station max err (cm) |",
              "|---|---|---|---|---|"]
     summary = {}
-    for label, ex in (("default", {}), ("paper_model", paper_execution())):
+    for label, ex in (("default", {}), ("paper_model", load_paper_mode()["execution"])):
         errs = []
         for i, pose in enumerate(poses):
             mission = station_mission(os.path.join(args.runs, f"station_{i}.pl"), pose)
-            old = os.environ.pop("PHOENIX_EXECUTION_PARAMS", None)
-            if ex:
-                os.environ["PHOENIX_EXECUTION_PARAMS"] = " ".join(f"{k}={v}" for k, v in ex.items())
-            try:
-                s = run_one(RunSpec(mission, "paper_tank", 1, runs=os.path.join(args.runs, label), figures=False,
-                                    quiet=True, cpu="none"))
-            finally:
-                os.environ.pop("PHOENIX_EXECUTION_PARAMS", None)
-                if old is not None:
-                    os.environ["PHOENIX_EXECUTION_PARAMS"] = old
+            s = run_one(RunSpec(mission, "paper_tank", 1, execution=dict(ex), engine=args.engine,
+                                runs=os.path.join(args.runs, label), figures=False, quiet=True, cpu="none"))
             m = station_errors(s["run_dir"], pose)
             errs.append(m)
             lines.append(f"| {label} | {pose} | {m['outcome']} | {100 * m['completion_m']:.1f} | "
@@ -401,13 +403,6 @@ def run_stations(args) -> int:
         fh.write(md)
     print(f"\n{md}\nwrote {out}")
     return 0
-
-
-def compensated_ratio_holds(ms: list) -> bool:
-    """With the lag in the execution level's model, the median first-fix X ratio is about 1."""
-    ratios = [m["rx5"] for m in ms if math.isfinite(m["rx5"])]
-    lo, hi = COMPENSATED_X_RATIO_RANGE
-    return bool(ratios) and lo <= statistics.median(ratios) <= hi
 
 
 COLUMNS = [("config", "{}"), ("seed", "{}"), ("outcome", "{}"), ("X ratio 1st fix p5", "{:.2f}"),
@@ -432,32 +427,31 @@ def markdown(rows: list[list[str]]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def paper_execution() -> dict:
-    """The execution level's paper-mode values (config/paper_mode.toml [execution]) as
-    PHOENIX_EXECUTION_PARAMS items: finding (a) is a statement about the paper's model (no
-    lag in it, K = 1 on the position, no current estimate). The "default" rows run the
-    default execution level."""
-    sec = read_toml(config_path("paper_mode.toml")).get("execution", {})
-    return {k: (str(v).lower() if isinstance(v, bool) else v) for k, v in sec.items()}
-#: With the lag compensated, the median over the seeds of the first-fix X ratio must be in this range
-#: (the model does not over-predict the move; the ratios measured with and without the
-#: compensation are in docs/CALIBRATION.md).
-COMPENSATED_X_RATIO_RANGE = (0.75, 1.3)
+def configs(args) -> list[tuple[str, str, dict, str, dict]]:
+    """(label, scenario, scenario overrides, method, execution params) of every configuration.
 
-
-def configs(args) -> list[tuple[str, str, dict, dict]]:
-    """(label, scenario, scenario overrides, execution params) of every configuration."""
-    out = []
+    ``--default-only``: ``paper`` (paper mode) and ``default`` (the default method) on
+    paper_tank with ``--set``; else the ``--a`` grid, and unless ``--no-reference`` the
+    shrouded scenario and the lag switched off, all with ``--method`` and ``--exec``.
+    """
     if args.default_only:
-        return [("paper_model", "paper_tank", dict(args.extra), paper_execution()),
-                ("default", "paper_tank", dict(args.extra), {})]
-    ex = args.execution
-    for a in args.a:
-        out.append((f"a={a:g}", "paper_tank", {"thrusters.screw_lag_a": a, **args.extra}, ex))
+        return [("paper", "paper_tank", dict(args.extra), "paper", dict(args.execution)),
+                ("default", "paper_tank", dict(args.extra), "default", dict(args.execution))]
+    ex, meth = dict(args.execution), args.method
+    out = [(f"a={a:g}", "paper_tank", {"thrusters.screw_lag_a": a, **args.extra}, meth, ex) for a in args.a]
     if not args.no_reference:
-        out.append(("shrouded", "shrouded", dict(args.extra), ex))
-        out.append(("lag_off", "paper_tank", {"thrusters.lag": "false", **args.extra}, ex))
+        out.append(("shrouded", "shrouded", dict(args.extra), meth, ex))
+        out.append(("lag_off", "paper_tank", {"thrusters.lag": "false", **args.extra}, meth, ex))
     return out
+
+
+def verdict(method: str, ms: list) -> dict[str, list[str]]:
+    """The failures of one configuration's runs: findings (a)-(c) for the paper's method
+    (`tools.paper_findings.paper_findings`), the compensation for the default one
+    (`tools.paper_findings.compensated`); every list empty when it holds."""
+    if method == "paper":
+        return paper_findings(ms)
+    return {"compensated": compensated(ms)}
 
 
 def main(argv=None) -> int:
@@ -465,17 +459,22 @@ def main(argv=None) -> int:
     ap.add_argument("--a", type=float, nargs="+", default=list(DEFAULT_A), help="screw_lag_a grid, 1/(V s)")
     ap.add_argument("--seeds", type=int, nargs="+", default=list(DEFAULT_SEEDS))
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                    help="extra scenario override for every grid run (e.g. thrusters.screw_lag_tau_s=0.5)")
+                    help="scenario override for every run (e.g. thrusters.lag=false)")
     ap.add_argument("--no-reference", action="store_true", help="skip the shrouded and lag_off reference runs")
+    ap.add_argument("--method", choices=METHODS, default="paper",
+                    help="the grid's method: the paper's (paper mode, config/paper_mode.toml; default) "
+                         "or the default one")
     ap.add_argument("--exec", action="append", default=[], metavar="NAME=VALUE",
-                    help="ExecutionParams change for every grid run (e.g. lag_compensation=false)")
+                    help="ExecutionParams change for every run, over paper mode's (e.g. fix_mode=\"kalman\")")
     ap.add_argument("--default-only", action="store_true",
-                    help="only the default paper_tank scenario, with the paper's execution model "
-                         "(paper_model) and the default one (default)")
-    ap.add_argument("--paper", action="store_true", help="every run in paper mode (config/paper_mode.toml)")
+                    help="only paper_tank (with --set), in paper mode (paper) and with the default method "
+                         "(default)")
     ap.add_argument("--check", action="store_true",
-                    help="exit 1 unless the finding holds for every paper_model run and the "
-                         "compensated ratio is about 1 on the default runs")
+                    help="exit 1 unless the paper's findings (a)-(c) hold on every paper-mode configuration "
+                         "and the lag is compensated (first-fix X ratio about 1, every run a success) on "
+                         "every default-method one (tools/paper_findings.py)")
+    ap.add_argument("--engine", choices=("inproc", "services"), default="inproc",
+                    help="how the levels run (docs/ENGINES.md; default inproc)")
     ap.add_argument("--stations", type=int, default=0, metavar="N",
                     help="instead: N single-pose missions with a 20 s station, default and paper-mode "
                          "execution level, completion and station errors")
@@ -483,9 +482,14 @@ def main(argv=None) -> int:
     ap.add_argument("--fit", metavar="RUN_DIR", help="fit the execution level's lag coefficients to "
                     "the motion logged in RUN_DIR and exit")
     ap.add_argument("--runs", default="/tmp/calibrate_lag", help="runs folder (default /tmp/calibrate_lag)")
-    ap.add_argument("--out", default=None, help="Markdown table path (default RUNS/calibration.md)")
+    ap.add_argument("--out", default=None, help="Markdown table path (default RUNS/calibration.md; the JSON "
+                    "beside it, .json)")
     ap.add_argument("--min-disp", type=float, default=MIN_DISP_M, help="m, see (ii)")
     args = ap.parse_args(argv)
+    for opt, items in (("--set", args.set), ("--exec", args.exec)):
+        bad = [kv for kv in items if "=" not in kv]
+        if bad:
+            ap.error(f"{opt} {bad[0]!r}: expected NAME=VALUE")
     args.extra = dict(kv.split("=", 1) for kv in args.set)
     args.execution = dict(kv.split("=", 1) for kv in args.exec)
     if args.stations:
@@ -496,39 +500,42 @@ def main(argv=None) -> int:
             print(f"{k} = {v:.6g}")
         return 0
     rows, ok = [], True
-    defaults: list = []          # the metrics of the paper_model runs (for the median)
-    compensated: list = []       # ... and of the default runs
+    results: dict = {}
     t0 = time.monotonic()
     print(" | ".join(c for c, _ in COLUMNS), flush=True)
-    for label, scenario, ov, ex in configs(args):
+    for label, scenario, ov, method, ex in configs(args):
         sub = os.path.join(args.runs, label.replace("=", "_"))
+        ms = []
         for seed in args.seeds:
             try:
-                m = measure(run_mission(sub, seed, scenario, ov, paper=args.paper, execution=ex), args.min_disp)
+                m = measure(run_mission(sub, seed, scenario, ov, paper=method == "paper", execution=ex,
+                                        engine=args.engine), args.min_disp)
             except Exception as exc:  # a run that dies is a row, not a crash of the calibration
                 print(f"{label} seed {seed}: run failed: {exc}", file=sys.stderr)
                 rows.append([label, str(seed), "run failed"] + [""] * (len(COLUMNS) - 3))
                 ok = False
                 continue
+            m["seed"] = seed
+            ms.append(m)
             cells = row_cells(label, seed, m)
             rows.append(cells)
             print(" | ".join(cells), flush=True)
-            if label == "paper_model":
-                defaults.append(m)
-                if not finding_holds(m, PAPER_FINAL_ERROR_MAX_M):
-                    ok = False
-            elif label == "default" and args.default_only:
-                compensated.append(m)
-                if m["outcome"] != "success" or not m["final_error_max_m"] <= FINAL_ERROR_MAX_M:
-                    ok = False
+        results[label] = {"method": method, "scenario": scenario, "overrides": ov, "execution": ex,
+                          "runs": ms, "failures": verdict(method, ms)}
     md = markdown(rows)
     out = args.out or os.path.join(args.runs, "calibration.md")
     os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
     with open(out, "w", encoding="utf-8") as fh:
         fh.write(md)
+    with open(os.path.splitext(out)[0] + ".json", "w", encoding="utf-8") as fh:
+        json.dump(results, fh, indent=1, default=str)
     print(f"\n{md}\nwrote {out} ({time.monotonic() - t0:.0f} s)")
+    for label, r in results.items():
+        fails = [f for fs in r["failures"].values() for f in fs]
+        held = ", ".join(k for k, fs in r["failures"].items() if not fs) or "none"
+        print(f"{label} ({r['method']} method): holds: {held}" + "".join(f"\n  {f}" for f in fails))
+        ok = ok and not fails
     if args.check:
-        ok = ok and finding_holds_over_seeds(defaults) and compensated_ratio_holds(compensated)
         print("finding holds" if ok else "FINDING DOES NOT HOLD")
         return 0 if ok else 1
     return 0
