@@ -528,7 +528,7 @@ def wait_first_directive(launcher: Launcher, strat, handled_before: int,
 def log_launcher_fault(run_dir: str, cause: str, sim_status: dict) -> None:
     """Append the launcher's account of a failed run to events.jsonl."""
     from run.runlog import JsonLinesLog
-    from tools.report import read_events
+    from run.report import read_events
     events = read_events(os.path.join(run_dir, "events.jsonl"))
     t = float(sim_status.get("t", 0.0)) if sim_status else (
         float(events[-1].get("t", 0.0)) if events else 0.0)
@@ -618,8 +618,8 @@ def stop(launcher: Launcher, bind: dict | None) -> dict:
 def summarize(spec: RunSpec, plan: Plan, outcome: str, cause: str, wall0: float, loop_wall_time_s: float,
               codes: dict, cpus: set[int] | None = None) -> dict:
     """Write the run's ``summary.json`` (and ``why.json``, the figures:
-    `tools.report.write_summary`); return the summary."""
-    from tools.report import write_summary
+    `run.report.write_summary`); return the summary."""
+    from run.report import write_summary
     return write_summary(
         plan.run_dir, mission=plan.mission_name, scenario=spec.scenario, seed=spec.seed, mode=spec.mode,
         outcome=outcome, cause=cause, wall_time_s=time.monotonic() - wall0,
@@ -693,7 +693,7 @@ def execute(spec: RunSpec, plan: Plan, wall0: float, cpus: set[int] | None = Non
 
 def executive_cause(run_dir: str) -> str:
     """The cause of the mission_end record the executive wrote in events.jsonl ('' if none)."""
-    from tools.report import read_events
+    from run.report import read_events
     ends = [e for e in read_events(os.path.join(run_dir, "events.jsonl"))
             if e.get("event") == "mission_end" and e.get("source") != "launcher"]
     return str(ends[-1].get("cause", "")) if ends else ""

@@ -295,7 +295,7 @@ def test_replayed_and_out_of_order_seq_are_refused_and_counted(echo_service):
 
 def test_run_log_csv_quotes_text_and_reads_back(tmp_path):
     from run.runlog import CsvLog
-    from tools.report import read_csv
+    from run.report import read_csv
     log = CsvLog(str(tmp_path / "t.csv"), ["t", "phase", "fault"])
     log.write({"t": 0.1 + 0.2, "phase": "pose1", "fault": 'gyro: frozen (psi, r "stuck")'})
     log.close()

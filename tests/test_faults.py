@@ -21,7 +21,7 @@ import pytest
 from run.testing import ROOT, child_env
 from conftest import run_progress
 from run.spec import MAX_WALL_TIME_S, STALL_TIMEOUT_S
-from tools.report import read_csv, read_events
+from run.report import read_csv, read_events
 
 pytestmark = [pytest.mark.process, pytest.mark.mission]
 

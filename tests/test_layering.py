@@ -31,9 +31,12 @@ ALLOWED = {
     "bridge": ("common",),
     # run/ starts the levels: it reads the scenario, the levels' parameter
     # fields (paper mode) and the tank's walls the way the tactical level
-    # does; it writes the summary with tools/report.py and serves the live view
+    # does; its summary (run/report.py) draws the keep-out circle the view
+    # draws, and why.json (run/why.py) reruns the tactical level's
+    # segmentation and cylinder test on the logged pings; it serves the live view
     "run": ("bridge", "common", "sim.scenario", "tactical.params", "tactical.service", "execution.params",
-            "tools.report", "view.launch", "view.progress"),
+            "tactical.cylinder", "tactical.segmentation", "tactical.sonar_manager",
+            "view.launch", "view.progress", "view.scene"),
 }
 #: run/ modules that import nothing of the project: the levels import run.runlog,
 #: every process the launcher starts runs run.children, and a RunSpec is plain data.
@@ -108,3 +111,4 @@ def test_the_checker_sees_a_forbidden_import(tmp_path):
     assert sorted(m for _, m in project_imports(p)) == ["run", "run.batch", "sim.world", "tactical.params"]
     assert not allowed("execution", "sim.world") and allowed("execution", "run.runlog")
     assert not allowed("execution", "run.supervisor") and not allowed("bridge", "run.launcher")
+    assert not allowed("run", "tools.report") and allowed("run", "run.report")

@@ -21,7 +21,7 @@ import sys
 import pytest
 
 from run.testing import ROOT, child_env
-from tools.report import read_csv, read_events, wrap_pi
+from run.report import read_csv, read_events, wrap_pi
 
 pytestmark = [pytest.mark.process, pytest.mark.mission]
 

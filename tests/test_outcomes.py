@@ -24,7 +24,7 @@ import sys
 import pytest
 
 from run.testing import ROOT, child_env
-from tools.report import read_csv, read_events
+from run.report import read_csv, read_events
 
 pytestmark = [pytest.mark.process, pytest.mark.mission]
 

@@ -1,4 +1,4 @@
-"""Figures 8-10 (tools/report.draw_figures): labels of repeated poses, the tank
+"""Figures 8-10 (run/report.draw_figures): labels of repeated poses, the tank
 read from the run folder, and the three files drawn from a run's logs."""
 
 from __future__ import annotations
@@ -7,7 +7,7 @@ import json
 import math
 import os
 
-from tools.report import pose_labels, read_tank
+from run.report import pose_labels, read_tank
 
 
 def test_repeated_poses_share_one_label():
@@ -26,7 +26,7 @@ def test_tank_from_the_run_folder(tmp_path):
 
 
 def test_figures_drawn_with_the_tank_and_phase_marks(tmp_path):
-    from tools.report import draw_figures
+    from run.report import draw_figures
     tank = {"x_min_m": -3.0, "x_max_m": 3.0, "y_min_m": -2.0, "y_max_m": 2.0, "cylinder_radius_m": 0.25}
     with open(os.path.join(tmp_path, "scenario.json"), "w", encoding="utf-8") as fh:
         json.dump({"resolved": {"tank": tank}}, fh)

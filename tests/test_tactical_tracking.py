@@ -177,7 +177,7 @@ def test_paper_mode_names_tactical_fields_and_switches_the_additions_off():
 
 def test_plans_are_written_and_the_report_takes_the_goal_not_the_moving_set_point(tmp_path):
     from tactical.service import PLANS_FILE, TacticalService
-    from tools.report import phases_from_events, read_goals
+    from run.report import phases_from_events, read_goals
     ts = TacticalService(run_dir=str(tmp_path))
     try:
         ts.phase = "pose1"

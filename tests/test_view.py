@@ -259,7 +259,7 @@ def test_planned_path_is_the_guidance_plan_and_holds_the_set_point(viewed_run):
     (tactical_plans.jsonl), at most 0.1 m apart, and the set-point of every
     tick of its phase's move lies on the polyline (within 5 mm: the chords of
     an arc)."""
-    from tools.report import read_events
+    from run.report import read_events
     _, msgs, run_dir = viewed_run
     model = load_run(run_dir)
     recs = read_events(os.path.join(run_dir, "tactical_plans.jsonl"))
@@ -294,7 +294,7 @@ def test_view_sigma_is_the_executives(viewed_run):
     """At the last fix of each pose phase the view's eq 27 is the executive's
     (phase_exit in events.jsonl): x and y exactly (same fixes, same rates);
     psi within 1e-3 rad (the view takes the true heading, the executive the gyro's)."""
-    from tools.report import read_events
+    from run.report import read_events
     _, _, run_dir = viewed_run
     model = load_run(run_dir)
     exits = [e for e in read_events(os.path.join(run_dir, "events.jsonl")) if e.get("sigma")]
@@ -400,7 +400,7 @@ def test_realtime_mission_prints_progress_and_its_clock_starts_with_the_strategi
     machine: when the world started first, the dive began 30 s and more into
     the run at warp 50. The bound, 10 s, is 0.2 s of wall clock at warp 50:
     ten times the nominal delay, a third of the failure's."""
-    from tools.report import read_csv
+    from run.report import read_csv
     runs = str(tmp_path / "runs")
     res = subprocess.run([sys.executable, "-m", "tools.mission", "--mission", "five_pose", "--mode", "realtime",
                           "--warp", "50", "--runs", runs, "--no-figures"], capture_output=True, text=True,

@@ -157,7 +157,7 @@ def test_replay_page_shows_the_papers_step(tmp_path):
         proc.wait(timeout=30)
     assert rec["stepsDrawn"] > 0 and rec["plansDrawn"] == 0, rec
     # the step is at the first tick of pose1 in the telemetry
-    from tools.report import read_csv
+    from run.report import read_csv
     t_step = next(r["t"] for r in read_csv(os.path.join(run_dir, "telemetry.csv")) if r["phase"] == "pose1")
     assert plan.startswith(f"step at t = {t_step:.1f} s"), plan
     assert rec["thresholds"]["pose1"] == pytest.approx(_own("pose1"))

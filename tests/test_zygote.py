@@ -29,7 +29,7 @@ from run.testing import ROOT
 from conftest import run_progress
 from run.zygote import LOST_STATUS, PRELOAD, Zygote, ZygoteChild
 from run import batch
-from tools.report import read_csv
+from run.report import read_csv
 
 pytestmark = pytest.mark.process
 

@@ -245,7 +245,7 @@ def track_contacts(telemetry: list[dict], bounds, wall_clearance_m: float, r_cyl
 
 def case_metrics(run_dir: str, summary: dict | None, pose, scenario) -> dict:
     """The envelope figures of one finished run (from its folder)."""
-    from tools.report import read_csv
+    from run.report import read_csv
     telemetry = read_csv(os.path.join(run_dir, "telemetry.csv"))
     out = {"completion_error_m": None, "completion_error_rad": None, "station_error_m": None,
            "station_error_rad": None, "max_fix_gap_s": None, "contacts": [], "reached": False,

@@ -167,7 +167,7 @@ def load_run(run_dir: str) -> RunModel:
     RunFolderError
         No such folder, or no ``scenario.json`` or ``telemetry.csv`` in it.
     """
-    from tools.report import read_csv, read_events
+    from run.report import read_csv, read_events
     if not os.path.isdir(run_dir):
         raise RunFolderError(f"{run_dir}: no such run folder")
     for name in ("scenario.json", "telemetry.csv"):

@@ -153,7 +153,7 @@ def _explain_phase(p: dict, events, telemetry, fixes, sonar, losses) -> dict:
 def explain(run_dir: str, summary: dict, events: list[dict], telemetry: list[dict],
             fixes: list[dict]) -> dict | None:
     """The why.json record of a run (module docstring); None for a nominal success."""
-    from tools.report import read_csv, read_events
+    from run.report import read_csv, read_events
     sonar = None
     losses = read_events(os.path.join(run_dir, "tactical_losses.jsonl"))     # any JSON-lines file
     items = []
@@ -164,7 +164,7 @@ def explain(run_dir: str, summary: dict, events: list[dict], telemetry: list[dic
             sonar = read_csv(os.path.join(run_dir, "sonar.csv"))
         items.append(_explain_phase(p, events, telemetry, fixes, sonar, losses))
     for c in summary.get("contacts", []):
-        from tools.report import contact_text
+        from run.report import contact_text
         items.append({"phase": "", "outcome": "contact", "t": c["t"], "contact": c,
                       "text": f"{contact_text(c)}, {c['speed_m_per_s']:.3f} m/s, impulse {c['impulse_N_s']:.2f} N s"
                               + (" (allowed)" if summary.get("contacts_allowed") else "")})

@@ -2,7 +2,7 @@
 
 Everything here is computed from the files the levels wrote as the run went
 (``telemetry.csv``, ``fixes.csv``, ``events.jsonl``), so it can be redone on a
-run folder at any time: ``python -m tools.report runs/latest``.
+run folder at any time: ``python -m run.report runs/latest``.
 """
 
 from __future__ import annotations
@@ -203,7 +203,7 @@ def write_summary(run_dir: str, *, mission: str, scenario: str, seed: int, mode:
         "cpus": sorted(cpus) if cpus else None,
         "run_dir": run_dir,
     }
-    from tools.why import explain
+    from run.why import explain
     why = explain(run_dir, summary, events, telemetry, fixes)
     summary["why"] = why
     why_path = os.path.join(run_dir, "why.json")
@@ -340,7 +340,7 @@ def draw_figures(run_dir: str, telemetry: list[dict], fixes: list[dict], summary
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if len(argv) != 1:
-        print("usage: python -m tools.report RUN_DIR", file=sys.stderr)
+        print("usage: python -m run.report RUN_DIR", file=sys.stderr)
         return 2
     run_dir = os.path.realpath(argv[0])
     try:
