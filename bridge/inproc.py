@@ -60,12 +60,15 @@ __all__ = ["Group", "LocalClient", "LocalCall", "VALIDATE"]
 #: A zero-timeout `Group.poll` (the world's loop makes one before every tick)
 #: looks at the sockets and runs the idle work at most this often, s: what
 #: they serve (the launcher's status every 0.1 s, pings, the tactical level's
-#: 0.5 s heartbeat) needs no more, and a lockstep tick is some 0.1 ms. A
+#: 0.5 s heartbeat) needs no more, and a lockstep tick is far shorter than
+#: this (its time, dated: docs/PERFORMANCE.md section 12, ``tick_us_inproc``),
+#: so most ticks skip the look. A
 #: poll that may wait (a held reply) always looks.
 ZERO_POLL_PERIOD_S = 0.002
 #: Validate every request that crosses in-process against the schema, as
 #: encoding does on the wire (replies are always validated, by
-#: `Service.reply`). The compiled check costs 1-3 us a message.
+#: `Service.reply`). The compiled check is cheap next to a tick (its cost,
+#: dated: docs/PERFORMANCE.md sections 2 and 9).
 VALIDATE = True
 
 

@@ -194,10 +194,10 @@ class ExecutionParams:
         on u and on v (white, isotropic) off station, the part that does
         not depend on the force, m^2/s^3. Default 5e-7 (with the force
         term: about 1e-6 when cruising, 2e-5 at the guidance's 0.03 m/s^2).
-        A flat 2e-5 (the default until 2026-12-16) made the estimate follow
-        every noisy fix; a flat 5e-7 slowed the worlds whose screws do not
-        match the model's lag (docs/ESTIMATION.md); 100 times more made the
-        filter lose the target there.
+        Large, the estimate follows every noisy fix; small and flat, it
+        lags the worlds whose screws do not match the model's lag; hence a
+        small floor that grows with the force (the runs that chose it:
+        docs/ESTIMATION.md, "Holding on noisy fixes").
     kf_thrust_accel_s : float
         ``'kalman'``: off station the acceleration noise grows by this
         times a_x^2 + a_y^2, the squared thrust accelerations of the model
@@ -207,16 +207,16 @@ class ExecutionParams:
     kf_pos_psd_m2_s : float
         ``'kalman'``: spectral density of an unmodelled drift of the
         position (a current the model does not have) off station, m^2/s.
-        Default 1e-5 (1e-4 until 2026-12-16).
+        Default 1e-5 (docs/ESTIMATION.md, "Holding on noisy fixes").
     kf_station_accel_psd_m2_s3 : float
         ``'kalman'``: the acceleration noise density that replaces
         ``kf_accel_psd_m2_s3`` over a station tick (the vehicle holds a fixed
         set-point and is near it, see ``kf_station_radius_m``), m^2/s^3.
         Default 1e-7: holding, the thrusts are small and the model's motion
-        over a fix interval errs by about 0.25 cm (paper_tank,
-        docs/ESTIMATION.md), so the filter may average several fixes
-        instead of following each; the transit value there made the
-        estimate follow every noisy fix (K about 0.8).
+        over a fix interval errs far less than a noisy fix (measured:
+        docs/ESTIMATION.md, "Holding on noisy fixes"), so the filter may
+        average several fixes instead of following each, as the transit
+        value there would make it do.
     kf_station_pos_psd_m2_s : float
         ``'kalman'``: the position drift density that replaces
         ``kf_pos_psd_m2_s`` over a station tick, m^2/s. Default 1e-6.
@@ -228,7 +228,7 @@ class ExecutionParams:
         Default 0.15 (twice eq 27's 8 cm thresholds: the last part of the
         approach counts, so the estimate is smooth when "reached" is
         judged). inf with a speed of inf: every hold tick; 0: never (the
-        transit noise everywhere, the filter of before).
+        transit noise everywhere).
     kf_station_speed_m_s : float
         Largest |u^|, |v^| of a station tick, m/s. Default 0.05.
     kf_initial_pos_var_m2 : float

@@ -264,7 +264,7 @@ class Scenario:
         out: dict[str, Any] = {"name": self.name, "source": self.source, "description": self.description}
         for sec in _SECTIONS:
             if sec == "hull" and not self.hull.outline_m:
-                continue                    # no hull: the dict (and scenario.json) as before hulls existed
+                continue                    # no hull: the section is left out (of the dict and scenario.json)
             out[sec] = dataclasses.asdict(getattr(self, sec))
         if "hull" in out:
             out["hull"]["outline_m"] = [list(p) for p in self.hull.outline_m]

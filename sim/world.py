@@ -44,8 +44,8 @@ with the outline in the cylinder translates it along the normal through the
 nearest boundary point (a vertex, or the foot of the perpendicular on an
 edge) until that point is on the circle.  Velocities are zeroed as for the
 head (the CoM's component into the obstacle, a yaw rate swinging the
-touching point further in).  Without an outline none of this runs and a run
-is bit-for-bit what it was before hulls existed.
+touching point further in).  Without an outline none of this runs, and a run
+is bit-for-bit that of the two bodies alone (centre of mass and head).
 
 Every onset of a contact of a body (``com``, ``head`` or ``hull``) with an obstacle
 (``north_wall``, ``south_wall``, ``east_wall``, ``west_wall``, ``cylinder``) -

@@ -186,8 +186,7 @@ class TacticalParams:
         ``surfaced`` when depth is below this, m. Default 0.05 m.
     sonar_silence_s : float
         With the sonar on, no feasible return (or no valid ping) for this
-        long raises a ``fault`` event, s. Default 30 s (20 s before
-        ``reacquire_timeout_s`` went to 25 s): longer than
+        long raises a ``fault`` event, s. Default 30 s: longer than
         ``reacquire_timeout_s``, so a sonar that goes silent while tracking
         first loses the target (``target_lost``, back to the continuous
         sweep, the mission's recovery path) and is declared faulty only if
@@ -219,9 +218,8 @@ class TacticalParams:
         estimate's velocity, the range of a beam of ``beam_width_rad`` that
         first meets the cylinder, least squares from the eq 20 fix);
         ``"centre"``: the paper's, from the central ping's range and the
-        segment's bearing alone. On hand-built noisy pings (5 cm noise, 10 %
-        drop-outs, 5 % false ranges) the fit's median error was 2.6 cm
-        against 4.2 cm, p95 8.7 against 12.3 cm (docs/GUIDANCE.md).
+        segment's bearing alone. The fit errs less, most of all on noisy
+        pings (measured: docs/GUIDANCE.md, "The fix from every pixel").
     fit_outlier_m : float
         Pixels whose range residual exceeds this after the first step of the
         fit are left out, m. Default 0.15 m (three times the noisy sonar's
@@ -257,29 +255,31 @@ class TacticalParams:
         last estimate, width ``psi_sw_rad``.
     unc_fix_m : float
         Position uncertainty of the estimate just after a fix, m. Default
-        0.10 m: about the p95 of the estimate's error in the first 4 s after
-        a fix on noisy_sonar (the fix's own noise); 1.5 cm on paper_tank.
+        0.10 m: about the p95 of the estimate's error in the first seconds
+        after a fix on noisy_sonar (the fix's own noise; measured:
+        docs/GUIDANCE.md, "The estimate's uncertainty, measured").
     unc_rate_m_s : float
         Growth of the uncertainty per second since the last fix, m/s.
         Default 0.003 m/s.
     unc_per_m : float
         Growth of the uncertainty per metre the estimate moved since the
         last fix. Default 0.02. The three defaults come from the estimate's
-        error against the truth at every tick between fixes, measured with
-        ``python -m tactical.calibrate_uncertainty`` over envelope runs of
-        three scenarios (docs/GUIDANCE.md, "The estimate's uncertainty"):
-        the error grows by a few centimetres over 30 s and 4 m with the
-        execution level's lag-compensated Kalman model; most of it is the
-        fix's own noise.
+        error against the truth at every tick between fixes, as
+        ``python -m tactical.calibrate_uncertainty`` measures it over
+        envelope runs (the figures, dated: docs/GUIDANCE.md, "The estimate's
+        uncertainty, measured"): with the execution level's lag-compensated
+        Kalman model the error hardly grows between fixes; most of it is
+        the fix's own noise.
     confirm_detections : int
         Identifications of the cylinder that must agree (``confirm_gate_m``)
         before a track starts (the first fix, ``target_found``, or
         ``reacquired`` after a loss). The first one only aims a short
         confirming sector at it (``confirm_timeout_s``); nothing is sent to
         the execution level or the strategic level before the last. Default
-        2: on noisy_sonar one wall piece taken for the cylinder in the
-        continuous sweep (3.1 m off) became the first fix, and the fix gate
-        then refused every true one. 1 is the paper's single identification.
+        2: a wall piece taken for the cylinder in the continuous sweep must
+        not become the first fix, which the fix gate would then hold every
+        true one against (the case: docs/GUIDANCE.md, "A track starts on two
+        identifications"). 1 is the paper's single identification.
     confirm_gate_m : float
         Two identifications agree when their vehicle positions differ by at
         most this, after the estimate's own displacement between them is
@@ -344,7 +344,8 @@ class TacticalParams:
         along the trajectory, m (relaxed to what the start or goal pose has
         when less). Defaults 0.35 and 0.30: the envelope's 0.35 m for the
         centre of mass; for the head, room for the model's error at the end
-        of a move (the truth ran up to 0.25 m past the estimate in tryouts).
+        of a move, where the truth can overshoot the estimate (docs/GUIDANCE.md,
+        "Figures moved from code comments").
     guide_cyl_com_m, guide_cyl_head_m : float
         Clearance of the centre of mass and of the sonar head from the
         cylinder's surface, m. Defaults 0.50 and 0.40: the centre of mass
@@ -363,10 +364,10 @@ class TacticalParams:
         ``guide_los_rate_max_rad_s`` are set, s. When the sonar pings more
         slowly (the period is measured from the pings' times), both limits
         shrink in proportion, so that the beam still sweeps across the
-        cylinder at least twice as fast as the cylinder's bearing turns:
-        at 5 pings/s the head sweeps 9 deg/s, and a translation at the
-        10-ping limit (0.15 rad/s) made the cylinder a 50-pixel segment
-        that Figure 4 refused. Default 0.1 s (10 pings/s).
+        cylinder at least twice as fast as the cylinder's bearing turns
+        (else the cylinder stays in the beam for a segment too long for
+        Figure 4: docs/GUIDANCE.md, "five_pose on sparse_sonar"). Default
+        0.1 s (10 pings/s).
     guide_snap_m, guide_snap_rad : float
         Within this of the goal's position and heading the trajectory
         commands the goal itself with zero rates, m and rad. Defaults 0.01 m
