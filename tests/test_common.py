@@ -104,6 +104,24 @@ def test_every_level_reads_the_vehicle_file_under_phoenix_root(monkeypatch, tmp_
     assert mount_from_vehicle(load_vehicle_toml()).x_s_m == pytest.approx(x_s + 0.25)
 
 
+def test_the_view_reads_the_mission_defaults_under_phoenix_root(monkeypatch, tmp_path):
+    """view/scene.py reads config/mission_defaults.json through common.config:
+    under another root, with two values changed, both its readers (the eq 27
+    thresholds and the keep-out margin) give the new ones."""
+    import json
+
+    from view.scene import _keep_out_margin_m, mission_defaults, thresholds
+    d = json.loads(config_path("mission_defaults.json").read_text(encoding="utf-8"))
+    assert mission_defaults() == d
+    (tmp_path / "config").mkdir()
+    (tmp_path / "config" / "mission_defaults.json").write_text(
+        json.dumps(dict(d, sigma_x_m=d["sigma_x_m"] + 0.5, keep_out_margin_m=d["keep_out_margin_m"] + 0.25)),
+        encoding="utf-8")
+    monkeypatch.setenv("PHOENIX_ROOT", str(tmp_path))
+    assert thresholds()["sigma_x_m"] == pytest.approx(d["sigma_x_m"] + 0.5)
+    assert _keep_out_margin_m() == pytest.approx(d["keep_out_margin_m"] + 0.25)
+
+
 def test_toml_errors_name_the_file_and_the_key(tmp_path):
     doc = {"model": {"m_kg": 194.8, "flag": True, "bad": float("inf")}}
     assert toml_number(doc, "model", "m_kg") == 194.8

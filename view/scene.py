@@ -10,16 +10,22 @@ from __future__ import annotations
 
 import json
 import math
-import os
 
 from common.angles import wrap_pi
+from common.config import config_path
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+def mission_defaults(path: str | None = None) -> dict:
+    """The mission validator's defaults (``config/mission_defaults.json`` under
+    the repository root, `common.config.repo_root`, which honours
+    ``$PHOENIX_ROOT``; or the file at ``path``)."""
+    with open(path or config_path("mission_defaults.json"), encoding="utf-8") as fh:
+        return json.load(fh)
+
 
 def _keep_out_margin_m() -> float:
     """The mission validator's keep-out margin, m (config/mission_defaults.json)."""
-    with open(os.path.join(ROOT, "config", "mission_defaults.json"), encoding="utf-8") as fh:
-        return float(json.load(fh)["keep_out_margin_m"])
+    return float(mission_defaults()["keep_out_margin_m"])
 
 
 #: Keep-out radius around the cylinder's centre when the scenario names none:
@@ -65,9 +71,7 @@ def scene(resolved: dict) -> dict:
 
 def thresholds(path: str | None = None) -> dict:
     """The default eq 27 completion thresholds and weights (config/mission_defaults.json)."""
-    path = path or os.path.join(os.environ.get("PHOENIX_ROOT") or ROOT, "config", "mission_defaults.json")
-    with open(path, encoding="utf-8") as fh:
-        d = json.load(fh)
+    d = mission_defaults(path)
     return {"sigma_x_m": d["sigma_x_m"], "sigma_y_m": d["sigma_y_m"], "sigma_psi_rad": d["sigma_psi_rad"],
             "w_e": d["w_e"], "w_edot": d["w_edot"]}
 
