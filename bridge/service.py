@@ -154,19 +154,14 @@ class Service:
         expected = self.schema.reply_type(pending.request_type)
         if pending.local is not None:          # a caller in this process (bridge.inproc)
             try:
-                if reply.get("type") not in (expected, "error"):
-                    raise SchemaError(f"reply type {reply.get('type')!r} does not answer "
-                                      f"{pending.request_type}", "type")
+                self._check_answers(pending, reply, expected)
                 reply = validate(reply, self.schema)
             except SchemaError as exc:
-                self.log(f"internal: invalid reply to {pending.request_type}: {exc}")
-                reply = error_reply(pending.seq, f"internal error: {exc.reason}", exc.field)
+                reply = self._internal_error(pending, exc)
             pending.local(reply)
             return
         try:
-            if reply.get("type") not in (expected, "error"):
-                raise SchemaError(f"reply type {reply.get('type')!r} does not answer "
-                                  f"{pending.request_type}", "type")
+            self._check_answers(pending, reply, expected)
             data = encode(reply, self.schema)
             frames = pending.envelope + [data]
             if attach:
@@ -176,13 +171,25 @@ class Service:
                     m["seq"] = pending.seq
                     frames.append(encode(m, self.schema))
         except SchemaError as exc:
-            self.log(f"internal: invalid reply to {pending.request_type}: {exc}")
-            frames = pending.envelope + [encode(error_reply(pending.seq, f"internal error: {exc.reason}",
-                                                            exc.field), self.schema)]
+            frames = pending.envelope + [encode(self._internal_error(pending, exc), self.schema)]
         try:
             wire.send_frames(self.sock, frames)
         except zmq.ZMQError as exc:   # peer gone: nothing to do, it will retry
             self.log(f"reply to {pending.request_type} not sent: {exc}")
+
+    @staticmethod
+    def _check_answers(pending: Pending, reply: dict, expected: str | None) -> None:
+        """Raise `SchemaError` unless ``reply`` is of the request's reply type
+        (``expected``, the schema's) or an ``error``."""
+        if reply.get("type") not in (expected, "error"):
+            raise SchemaError(f"reply type {reply.get('type')!r} does not answer "
+                              f"{pending.request_type}", "type")
+
+    def _internal_error(self, pending: Pending, exc: SchemaError) -> dict:
+        """The ``error`` reply that replaces an invalid reply of this service (a
+        bug of the service, logged), so the caller still gets an answer."""
+        self.log(f"internal: invalid reply to {pending.request_type}: {exc}")
+        return error_reply(pending.seq, f"internal error: {exc.reason}", exc.field)
 
     def _refuse(self, envelope: list, seq: int, reason: str, field_name: str = "") -> None:
         self.rejected += 1

@@ -137,6 +137,36 @@ def test_a_deferred_reply_comes_when_a_socket_request_releases_it(trio):
     assert got and got[0]["reason"] == "released"
 
 
+def test_a_reply_of_the_wrong_type_becomes_an_internal_error_both_ways(trio):
+    """A handler that answers with a valid message of another type than the
+    schema's reply: the caller gets an ``error`` naming both types, in-process
+    and over the socket alike (`Service.reply`), and the service goes on."""
+    g, world, tac, exe, level = trio
+    tac.on("sonar", lambda msg, pending: fill("sim_status", reason="not a head_command"))
+    tac.on("status", lambda msg, pending: fill("head_command", mode="sector"))
+    with pytest.raises(BridgeRefused, match="internal error: reply type 'sim_status' does not answer sonar"):
+        g.client(tac, owner=world).request("sonar", tick=0, t=0.0, ping_t=[], ping_bearing=[], ping_range=[],
+                                           ping_psi=[])
+    got = []
+
+    def peer():
+        with Client(tac.endpoint, timeout_s=10.0, retries=0) as cl:
+            try:
+                cl.request("status")
+            except BridgeRefused as exc:
+                got.append(str(exc))
+    th = threading.Thread(target=peer, daemon=True)
+    th.start()
+    deadline = time.monotonic() + 30.0
+    while th.is_alive() and time.monotonic() < deadline:
+        g.poll(50)
+    th.join(1.0)
+    assert got and "internal error: reply type 'head_command' does not answer status" in got[0], got
+    tac.on("sonar", lambda msg, pending: fill("head_command", mode="sector"))      # and it goes on
+    assert g.client(tac, owner=world).request("sonar", tick=1, t=0.1, ping_t=[], ping_bearing=[], ping_range=[],
+                                              ping_psi=[])["mode"] == "sector"
+
+
 def test_a_reply_held_for_ever_times_out(trio):
     g, world, tac, exe, level = trio
     tac.on("sonar", lambda msg, pending: DEFER)

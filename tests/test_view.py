@@ -179,6 +179,16 @@ def _lines(proc, q):
     q.put(None)
 
 
+def _start(*args, **popen):
+    """``python -m ARGS`` in the repository, its stdout lines queued as they come
+    (None at its end) by a reader thread: (process, queue)."""
+    proc = subprocess.Popen([sys.executable, "-m", *args], stdout=subprocess.PIPE, text=True, cwd=ROOT,
+                            env=child_env(), **popen)
+    q: queue.Queue = queue.Queue()
+    threading.Thread(target=_lines, args=(proc, q), daemon=True).start()
+    return proc, q
+
+
 def _wait_line(q, prefix, timeout_s):
     deadline = time.monotonic() + timeout_s
     while True:
@@ -198,11 +208,7 @@ def viewed_run(tmp_path_factory):
     client collects what a page gets."""
     from websockets.sync.client import connect
     runs = str(tmp_path_factory.mktemp("viewruns"))
-    proc = subprocess.Popen([sys.executable, "-m", "tools.mission", "--mission", OWN_THRESHOLDS, "--view",
-                             "--runs", runs, "--no-figures"], stdout=subprocess.PIPE, text=True,
-                            cwd=ROOT, env=child_env())
-    q: queue.Queue = queue.Queue()
-    threading.Thread(target=_lines, args=(proc, q), daemon=True).start()
+    proc, q = _start("tools.mission", "--mission", OWN_THRESHOLDS, "--view", "--runs", runs, "--no-figures")
     try:
         url = _wait_line(q, "view: http", 120).split()[1]
         msgs = []
@@ -325,10 +331,7 @@ def test_logs_byte_identical_with_and_without_the_view(viewed_run, tmp_path):
 @pytest.fixture
 def replay_server(viewed_run):
     _, _, run_dir = viewed_run
-    proc = subprocess.Popen([sys.executable, "-m", "view.server", "replay", run_dir], stdout=subprocess.PIPE,
-                            text=True, cwd=ROOT, env=child_env())
-    q: queue.Queue = queue.Queue()
-    threading.Thread(target=_lines, args=(proc, q), daemon=True).start()
+    proc, q = _start("view.server", "replay", run_dir)
     try:
         line = _wait_line(q, "VIEW url=", 60)
         yield line.split()[1][len("url="):]
@@ -437,11 +440,8 @@ def test_console_view_shows_each_mission_in_turn(tmp_path):
     new run starts a new picture (a reset, then ticks from t = 0)."""
     from websockets.sync.client import connect
     runs = str(tmp_path / "runs")
-    proc = subprocess.Popen([sys.executable, "-m", "tools.console", "--warp", "50", "--view", "--runs", runs,
-                             "--no-figures"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                            stderr=subprocess.DEVNULL, text=True, cwd=ROOT, env=child_env())
-    q: queue.Queue = queue.Queue()
-    threading.Thread(target=_lines, args=(proc, q), daemon=True).start()
+    proc, q = _start("tools.console", "--warp", "50", "--view", "--runs", runs, "--no-figures",
+                     stdin=subprocess.PIPE, stderr=subprocess.DEVNULL)
     msgs = []
     try:
         url = _wait_line(q, "view: http", 120).split()[1]

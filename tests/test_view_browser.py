@@ -10,15 +10,13 @@ of each goes to the run folder. Every wait is for a condition, with a timeout.""
 from __future__ import annotations
 
 import os
-import queue
 import subprocess
 import sys
-import threading
 
 import pytest
 
 from run.testing import ROOT, child_env
-from test_view import OWN, OWN_THRESHOLDS, _lines, _wait_line
+from test_view import OWN, OWN_THRESHOLDS, _start, _wait_line
 from view.browser import Browser, find_chromium
 
 pytestmark = pytest.mark.skipif(find_chromium() is None,
@@ -37,11 +35,7 @@ def live_run(tmp_path_factory):
     """A lockstep run of the mission with its own thresholds (two guidance
     moves) with --view, watched in Chromium from its start."""
     runs = str(tmp_path_factory.mktemp("browserruns"))
-    proc = subprocess.Popen([sys.executable, "-m", "tools.mission", "--mission", OWN_THRESHOLDS, "--view",
-                             "--runs", runs, "--no-figures"], stdout=subprocess.PIPE, text=True,
-                            cwd=ROOT, env=child_env())
-    q: queue.Queue = queue.Queue()
-    threading.Thread(target=_lines, args=(proc, q), daemon=True).start()
+    proc, q = _start("tools.mission", "--mission", OWN_THRESHOLDS, "--view", "--runs", runs, "--no-figures")
     try:
         url = _wait_line(q, "view: http", WAIT_S).split()[1]
         with Browser(timeout_s=WAIT_S) as b:
@@ -85,10 +79,7 @@ def test_live_page_follows_a_lockstep_run(live_run):
 
 def test_replay_page_plays_the_finished_run(live_run):
     _, run_dir = live_run
-    proc = subprocess.Popen([sys.executable, "-m", "view.server", "replay", run_dir], stdout=subprocess.PIPE,
-                            text=True, cwd=ROOT, env=child_env())
-    q: queue.Queue = queue.Queue()
-    threading.Thread(target=_lines, args=(proc, q), daemon=True).start()
+    proc, q = _start("view.server", "replay", run_dir)
     try:
         url = _wait_line(q, "VIEW url=", WAIT_S).split()[1][len("url="):]
         with Browser(timeout_s=WAIT_S) as b:
@@ -139,10 +130,7 @@ def test_replay_page_shows_the_papers_step(tmp_path):
                          env=child_env(), timeout=300)
     run_dir = os.path.join(runs, next(d for d in os.listdir(runs) if d.startswith("view_thresholds-")))
     assert not os.path.exists(os.path.join(run_dir, "tactical_plans.jsonl")), res.stdout
-    proc = subprocess.Popen([sys.executable, "-m", "view.server", "replay", run_dir], stdout=subprocess.PIPE,
-                            text=True, cwd=ROOT, env=child_env())
-    q: queue.Queue = queue.Queue()
-    threading.Thread(target=_lines, args=(proc, q), daemon=True).start()
+    proc, q = _start("view.server", "replay", run_dir)
     try:
         url = _wait_line(q, "VIEW url=", WAIT_S).split()[1][len("url="):]
         with Browser(timeout_s=WAIT_S) as b:

@@ -178,12 +178,15 @@ compare_ptr(atom_t a, atom_t b)
   return pa > pb ? 1 : pa < pb ? -1 : 0;
 }
 
+/* Both blob types print as <name>(address): <zmq_context>(0x...),
+   <zmq_socket>(0x...). */
 static int
-write_ctx(IOSTREAM *s, atom_t a, int flags)
-{ zctx *c = *(zctx**)PL_blob_data(a, NULL, NULL);
+write_blob(IOSTREAM *s, atom_t a, int flags)
+{ PL_blob_t *type;
+  void *p = *(void**)PL_blob_data(a, NULL, &type);
   (void)flags;
 
-  Sfprintf(s, "<zmq_context>(%p)", c);
+  Sfprintf(s, "<%s>(%p)", type->name, p);
   return TRUE;
 }
 
@@ -199,7 +202,7 @@ static PL_blob_t ctx_blob =
   "zmq_context",
   release_ctx,
   compare_ptr,
-  write_ctx,
+  write_blob,
   acquire_ctx,
   NULL, NULL, 0,
   {NULL}, 0, 0, NULL, 0
@@ -298,15 +301,6 @@ release_socket(atom_t a)
   return TRUE;
 }
 
-static int
-write_socket(IOSTREAM *s, atom_t a, int flags)
-{ zsock *z = *(zsock**)PL_blob_data(a, NULL, NULL);
-  (void)flags;
-
-  Sfprintf(s, "<zmq_socket>(%p)", z);
-  return TRUE;
-}
-
 static void
 acquire_socket(atom_t a)
 { zsock *s = *(zsock**)PL_blob_data(a, NULL, NULL);
@@ -319,7 +313,7 @@ static PL_blob_t socket_blob =
   "zmq_socket",
   release_socket,
   compare_ptr,
-  write_socket,
+  write_blob,
   acquire_socket,
   NULL, NULL, 0,
   {NULL}, 0, 0, NULL, 0
@@ -471,20 +465,30 @@ lookup(const name_value *table, const char *name)
   return NULL;
 }
 
+/* The socket and the option Name(Value) of zmq_setsockopt/2 and
+   zmq_getsockopt/2: the open socket in *sp, Name in *name, Value in arg. */
+static int
+get_option(term_t tsock, term_t topt, zsock **sp, atom_t *name, term_t arg)
+{ size_t arity;
+
+  if ( !get_socket(tsock, sp) )
+    return FALSE;
+  if ( !PL_get_name_arity(topt, name, &arity) || arity != 1 )
+    return PL_type_error("zmq_option", topt);
+  _PL_get_arg(1, topt, arg);
+  return TRUE;
+}
+
 /* zmq_setsockopt(+Socket, +Option): Option is Name(Value). */
 static foreign_t
 pl_setsockopt(term_t tsock, term_t topt)
 { zsock *s = NULL;
   atom_t name;
-  size_t arity;
   const name_value *nv;
   term_t arg = PL_new_term_ref();
 
-  if ( !get_socket(tsock, &s) )
+  if ( !get_option(tsock, topt, &s, &name, arg) )
     return FALSE;
-  if ( !PL_get_name_arity(topt, &name, &arity) || arity != 1 )
-    return PL_type_error("zmq_option", topt);
-  _PL_get_arg(1, topt, arg);
 
   if ( (nv = lookup(int_options, PL_atom_chars(name))) )
   { int v, rc;
@@ -523,15 +527,11 @@ static foreign_t
 pl_getsockopt(term_t tsock, term_t topt)
 { zsock *s = NULL;
   atom_t name;
-  size_t arity;
   const name_value *nv;
   term_t arg = PL_new_term_ref();
 
-  if ( !get_socket(tsock, &s) )
+  if ( !get_option(tsock, topt, &s, &name, arg) )
     return FALSE;
-  if ( !PL_get_name_arity(topt, &name, &arity) || arity != 1 )
-    return PL_type_error("zmq_option", topt);
-  _PL_get_arg(1, topt, arg);
 
   if ( (nv = lookup(int_options, PL_atom_chars(name))) )
   { int v;
