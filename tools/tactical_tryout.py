@@ -12,8 +12,9 @@ the true error when the pose was reached, the largest true error during the
 station, wall and cylinder contacts seen in the telemetry (true pose; the
 head ``x_s`` ahead of the centre of mass) and the largest fix gap.
 
-This is the tactical engineer's own tryout until the project's envelope
-benchmark exists; it never uses Table 1's poses.
+A quick check while working on the tactical level; the project's own
+envelope benchmark is ``make envelope`` (tools/envelope.py,
+docs/GUIDANCE.md). It never uses Table 1's poses.
 """
 
 from __future__ import annotations
