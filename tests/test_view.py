@@ -179,6 +179,16 @@ def _lines(proc, q):
     q.put(None)
 
 
+def _start(*args, **popen):
+    """``python -m ARGS`` in the repository, its stdout lines queued as they come
+    (None at its end) by a reader thread: (process, queue)."""
+    proc = subprocess.Popen([sys.executable, "-m", *args], stdout=subprocess.PIPE, text=True, cwd=ROOT,
+                            env=child_env(), **popen)
+    q: queue.Queue = queue.Queue()
+    threading.Thread(target=_lines, args=(proc, q), daemon=True).start()
+    return proc, q
+
+
 def _wait_line(q, prefix, timeout_s):
     deadline = time.monotonic() + timeout_s
     while True:
@@ -198,11 +208,7 @@ def viewed_run(tmp_path_factory):
     client collects what a page gets."""
     from websockets.sync.client import connect
     runs = str(tmp_path_factory.mktemp("viewruns"))
-    proc = subprocess.Popen([sys.executable, "-m", "tools.mission", "--mission", OWN_THRESHOLDS, "--view",
-                             "--runs", runs, "--no-figures"], stdout=subprocess.PIPE, text=True,
-                            cwd=ROOT, env=child_env())
-    q: queue.Queue = queue.Queue()
-    threading.Thread(target=_lines, args=(proc, q), daemon=True).start()
+    proc, q = _start("tools.mission", "--mission", OWN_THRESHOLDS, "--view", "--runs", runs, "--no-figures")
     try:
         url = _wait_line(q, "view: http", 120).split()[1]
         msgs = []
@@ -259,7 +265,7 @@ def test_planned_path_is_the_guidance_plan_and_holds_the_set_point(viewed_run):
     (tactical_plans.jsonl), at most 0.1 m apart, and the set-point of every
     tick of its phase's move lies on the polyline (within 5 mm: the chords of
     an arc)."""
-    from tools.report import read_events
+    from run.report import read_events
     _, msgs, run_dir = viewed_run
     model = load_run(run_dir)
     recs = read_events(os.path.join(run_dir, "tactical_plans.jsonl"))
@@ -294,7 +300,7 @@ def test_view_sigma_is_the_executives(viewed_run):
     """At the last fix of each pose phase the view's eq 27 is the executive's
     (phase_exit in events.jsonl): x and y exactly (same fixes, same rates);
     psi within 1e-3 rad (the view takes the true heading, the executive the gyro's)."""
-    from tools.report import read_events
+    from run.report import read_events
     _, _, run_dir = viewed_run
     model = load_run(run_dir)
     exits = [e for e in read_events(os.path.join(run_dir, "events.jsonl")) if e.get("sigma")]
@@ -325,10 +331,7 @@ def test_logs_byte_identical_with_and_without_the_view(viewed_run, tmp_path):
 @pytest.fixture
 def replay_server(viewed_run):
     _, _, run_dir = viewed_run
-    proc = subprocess.Popen([sys.executable, "-m", "view.server", "replay", run_dir], stdout=subprocess.PIPE,
-                            text=True, cwd=ROOT, env=child_env())
-    q: queue.Queue = queue.Queue()
-    threading.Thread(target=_lines, args=(proc, q), daemon=True).start()
+    proc, q = _start("view.server", "replay", run_dir)
     try:
         line = _wait_line(q, "VIEW url=", 60)
         yield line.split()[1][len("url="):]
@@ -400,7 +403,7 @@ def test_realtime_mission_prints_progress_and_its_clock_starts_with_the_strategi
     machine: when the world started first, the dive began 30 s and more into
     the run at warp 50. The bound, 10 s, is 0.2 s of wall clock at warp 50:
     ten times the nominal delay, a third of the failure's."""
-    from tools.report import read_csv
+    from run.report import read_csv
     runs = str(tmp_path / "runs")
     res = subprocess.run([sys.executable, "-m", "tools.mission", "--mission", "five_pose", "--mode", "realtime",
                           "--warp", "50", "--runs", runs, "--no-figures"], capture_output=True, text=True,
@@ -437,11 +440,8 @@ def test_console_view_shows_each_mission_in_turn(tmp_path):
     new run starts a new picture (a reset, then ticks from t = 0)."""
     from websockets.sync.client import connect
     runs = str(tmp_path / "runs")
-    proc = subprocess.Popen([sys.executable, "-m", "tools.console", "--warp", "50", "--view", "--runs", runs,
-                             "--no-figures"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                            stderr=subprocess.DEVNULL, text=True, cwd=ROOT, env=child_env())
-    q: queue.Queue = queue.Queue()
-    threading.Thread(target=_lines, args=(proc, q), daemon=True).start()
+    proc, q = _start("tools.console", "--warp", "50", "--view", "--runs", runs, "--no-figures",
+                     stdin=subprocess.PIPE, stderr=subprocess.DEVNULL)
     msgs = []
     try:
         url = _wait_line(q, "view: http", 120).split()[1]

@@ -11,15 +11,13 @@ from __future__ import annotations
 
 import contextlib
 import os
-import queue
 import subprocess
 import sys
-import threading
 
 import pytest
 
 from run.testing import ROOT, child_env
-from test_view import OWN, OWN_THRESHOLDS, _lines, _wait_line
+from test_view import OWN, OWN_THRESHOLDS, _start, _wait_line
 from view.browser import Browser, find_chromium
 
 pytestmark = pytest.mark.skipif(find_chromium() is None,
@@ -32,10 +30,7 @@ WAIT_S = 120
 @contextlib.contextmanager
 def _replay_server(run_dir):
     """``python -m view.server replay RUN_DIR`` running; yields its URL, stops it after."""
-    proc = subprocess.Popen([sys.executable, "-m", "view.server", "replay", run_dir], stdout=subprocess.PIPE,
-                            text=True, cwd=ROOT, env=child_env())
-    q: queue.Queue = queue.Queue()
-    threading.Thread(target=_lines, args=(proc, q), daemon=True).start()
+    proc, q = _start("view.server", "replay", run_dir)
     try:
         yield _wait_line(q, "VIEW url=", WAIT_S).split()[1][len("url="):]
     finally:
@@ -52,11 +47,7 @@ def live_run(tmp_path_factory):
     """A lockstep run of the mission with its own thresholds (two guidance
     moves) with --view, watched in Chromium from its start."""
     runs = str(tmp_path_factory.mktemp("browserruns"))
-    proc = subprocess.Popen([sys.executable, "-m", "tools.mission", "--mission", OWN_THRESHOLDS, "--view",
-                             "--runs", runs, "--no-figures"], stdout=subprocess.PIPE, text=True,
-                            cwd=ROOT, env=child_env())
-    q: queue.Queue = queue.Queue()
-    threading.Thread(target=_lines, args=(proc, q), daemon=True).start()
+    proc, q = _start("tools.mission", "--mission", OWN_THRESHOLDS, "--view", "--runs", runs, "--no-figures")
     try:
         url = _wait_line(q, "view: http", WAIT_S).split()[1]
         with Browser(timeout_s=WAIT_S) as b:
@@ -157,7 +148,7 @@ def test_replay_page_shows_the_papers_step(tmp_path):
         b.screenshot(os.path.join(run_dir, "view_replay_step.png"))
     assert rec["stepsDrawn"] > 0 and rec["plansDrawn"] == 0, rec
     # the step is at the first tick of pose1 in the telemetry
-    from tools.report import read_csv
+    from run.report import read_csv
     t_step = next(r["t"] for r in read_csv(os.path.join(run_dir, "telemetry.csv")) if r["phase"] == "pose1")
     assert plan.startswith(f"step at t = {t_step:.1f} s"), plan
     assert rec["thresholds"]["pose1"] == pytest.approx(_own("pose1"))

@@ -7,7 +7,7 @@ time) for a grid of rear-screw lag settings and measures, from each run's
 (i)   at the first fix after the pose-5 phase starts (the 4.87 m move along
       X), the ratio of the displacement the model predicted since the previous
       fix, ``X_hat_before(k) - X_v(k-1)``, to the one the sonar measured,
-      ``X_v(k) - X_v(k-1)`` (tools/report.py, ``fix_statistics``); the same
+      ``X_v(k) - X_v(k-1)`` (run/report.py, ``fix_statistics``); the same
       for Y;
 (ii)  the median of those ratios over every fix interval inside a pose phase
       whose sonar displacement on that axis exceeds ``--min-disp`` (0.2 m);
