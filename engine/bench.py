@@ -16,8 +16,8 @@ engine.bench`` prints it, ``--profile`` prints where the time goes
 levels' own calls take (`levels_timed`).
 
 `levels_timed` times the levels' own calls (`LEVEL_CALLS`: the world's
-sensors, truth, head and step, the execution level's ``on_sensors`` and
-``on_nav``, the tactical navigator's ``on_sonar`` and ``on_estimate``) inside
+sensors, truth, head and step, the execution level's ``on_sensors``,
+``on_nav`` and ``estimate``, the tactical navigator's ``on_sonar`` and ``on_estimate``) inside
 whatever runs meanwhile: ``make bench`` uses it on a whole five_pose run of
 the engine to split each tick into the levels' compute and the rest (the
 services' wrappers, the bridge, the logs), measured on the same ticks
@@ -47,12 +47,13 @@ def _level_calls() -> dict:
     from sim.world import World
     from tactical.navigator import TacticalNavigator
     return {"world": (World, ("sensors", "truth", "set_head", "step")),
-            "execution": (ExecutionLevel, ("on_sensors", "on_nav")),
+            "execution": (ExecutionLevel, ("on_sensors", "on_nav", "estimate")),
             "tactical": (TacticalNavigator, ("on_sonar", "on_estimate"))}
 
 
-#: The levels' own per-tick calls, by level: (class, method names). None of
-#: them calls another of them (so no time is counted twice).
+#: The levels' own per-tick calls, by level: (class, method names). A call
+#: made inside another of the same level (``on_nav`` returns ``estimate()``)
+#: is counted once, in the outer one.
 LEVEL_CALLS = _level_calls()
 
 
@@ -63,16 +64,21 @@ def levels_timed():
     once per tick). Each timed call costs about two `time.perf_counter` calls
     more; the classes are restored on exit."""
     acc = {level: 0.0 for level in LEVEL_CALLS}
+    depth = {level: 0 for level in LEVEL_CALLS}
     perf = time.perf_counter
     saved = []
 
     def timed(level, fn):
         def call(*args, **kwargs):
+            if depth[level]:
+                return fn(*args, **kwargs)
+            depth[level] = 1
             t0 = perf()
             try:
                 return fn(*args, **kwargs)
             finally:
                 acc[level] += perf() - t0
+                depth[level] = 0
         return call
 
     try:

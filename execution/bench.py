@@ -1,8 +1,10 @@
 """Micro-benchmark of one execution tick (predictor + controller).
 
 ``bench_tick(n)`` returns the median wall time of ``on_sensors`` in
-microseconds over n ticks of a hold manoeuvre (key ``tick_us_execution``
-for ``make bench``). Run ``python -m execution.bench`` for a JSON line.
+microseconds over n ticks of a hold manoeuvre (a hot loop: key
+``tick_us_execution_hot`` of ``make bench``); `replay_level` builds the level
+for a replay of a real run's calls (`engine.replay`; key ``tick_us_execution``).
+Run ``python -m execution.bench`` for a JSON line.
 """
 
 from __future__ import annotations
@@ -15,7 +17,31 @@ import time
 from execution.level import ExecutionLevel
 from execution.params import load_params
 
-__all__ = ["bench_tick", "main"]
+__all__ = ["REPLAY_TIMED", "bench_tick", "main", "replay_level"]
+
+#: The execution level's calls a replay times (`engine.replay`), as
+#: `engine.bench.LEVEL_CALLS` has them.
+REPLAY_TIMED = ("on_sensors", "on_nav", "estimate")
+
+
+def replay_level(meta: dict):
+    """The execution level of a recorded lockstep run for `engine.replay`,
+    built by the service's own `execution.service.make_level` (its
+    ``fixes.csv`` in a temporary folder, written as in the run); returns
+    (level, `REPLAY_TIMED`, None). ``meta`` is not used: the run's level has
+    the default parameters."""
+    import atexit
+    import shutil
+    import tempfile
+    from execution.service import make_level
+    d = tempfile.mkdtemp(prefix="execution-replay-")
+    level, fixes = make_level(d, "lockstep")
+
+    def done():
+        fixes.close()
+        shutil.rmtree(d, ignore_errors=True)
+    atexit.register(done)
+    return level, REPLAY_TIMED, None
 
 
 def bench_tick(n=2000, params=None):
@@ -60,7 +86,7 @@ def bench_tick(n=2000, params=None):
 
 
 def main():
-    print(json.dumps({"tick_us_execution": round(bench_tick(), 2)}))
+    print(json.dumps({"tick_us_execution_hot": round(bench_tick(), 2)}))
 
 
 if __name__ == "__main__":

@@ -1,4 +1,8 @@
-"""Benchmarks of the simulated world (``make bench`` reports ``tick_us_sim``).
+"""Benchmarks of the simulated world.
+
+`bench_tick` is a hot loop of ``sensors`` and ``step`` (``make bench``:
+``tick_us_sim_hot``); `replay_level` builds the world for a replay of a real
+run's calls (`engine.replay`; ``make bench``: ``tick_us_sim``).
 
 Run ``python -m sim.bench`` for a printout.  Speed is measured here, never in
 tests.
@@ -14,7 +18,11 @@ from dataclasses import dataclass
 from sim.scenario import load_scenario
 from sim.world import World
 
-__all__ = ["BenchParams", "bench_tick", "real_time_factor"]
+__all__ = ["BenchParams", "REPLAY_TIMED", "bench_tick", "real_time_factor", "replay_level"]
+
+#: The world's calls a replay times (`engine.replay`): those of a tick
+#: (`sim.service.SimService.step`), as `engine.bench.LEVEL_CALLS` has them.
+REPLAY_TIMED = ("sensors", "truth", "set_head", "step")
 
 
 @dataclass(frozen=True)
@@ -71,6 +79,16 @@ def bench_tick(n_ticks: int = 3000, params: BenchParams = BenchParams()) -> floa
     return statistics.median(per_tick)
 
 
+def replay_level(meta: dict):
+    """The world of a recorded run for `engine.replay`, built as the world
+    service has it: ``World(scenario, seed)`` with the run's ``max_sim_time_s``
+    (``meta``: ``scenario``, ``seed``, ``max_sim_time_s``); returns
+    (world, `REPLAY_TIMED`, None)."""
+    w = World(load_scenario(meta["scenario"]), meta["seed"])
+    w.max_sim_time_s = meta["max_sim_time_s"]
+    return w, REPLAY_TIMED, None
+
+
 def real_time_factor(n_ticks: int = 3000, params: BenchParams = BenchParams()) -> float:
     """Simulated seconds per wall second of the world alone (no messaging)."""
     us = bench_tick(n_ticks, params)
@@ -78,5 +96,5 @@ def real_time_factor(n_ticks: int = 3000, params: BenchParams = BenchParams()) -
 
 
 if __name__ == "__main__":
-    print(f"tick_us_sim {bench_tick():.1f}")
+    print(f"tick_us_sim_hot {bench_tick():.1f}")
     print(f"real_time_factor_sim {real_time_factor():.0f}")

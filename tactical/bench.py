@@ -4,8 +4,10 @@
 :meth:`TacticalNavigator.on_sonar` on a one-ping ``sonar`` message (pass
 detection by the sonar manager, Figure 3 segmentation, the Figure 4 test
 and, when a cylinder closes, the eq 19-20 fix), over n pings of a sector
-sweep about the cylinder from Table 1 pose 1 (key ``ping_us_tactical`` for
-``make bench``; goal < 50 us). The pings are ray-cast here against the
+sweep about the cylinder from Table 1 pose 1 (a hot loop: key
+``ping_us_tactical_hot`` of ``make bench``). `replay_level` builds the
+navigator for a replay of a real run's calls (`engine.replay`; key
+``ping_us_tactical``, goal < 50 us). The pings are ray-cast here against the
 paper's tank with the world's own ray caster (``sim.sonar.ray_range``).
 Run ``python -m tactical.bench`` for a JSON line.
 """
@@ -23,7 +25,29 @@ from sim.sonar import ray_range as _sim_ray_range
 from common.angles import wrap_pi
 from tactical.relpos import scan_direction
 
-__all__ = ["bench_ping", "main"]
+__all__ = ["REPLAY_TIMED", "bench_ping", "main", "replay_level"]
+
+#: The tactical navigator's calls a replay times (`engine.replay`), as
+#: `engine.bench.LEVEL_CALLS` has them: a tick's ``on_sonar`` and ``on_estimate``.
+REPLAY_TIMED = ("on_sonar", "on_estimate")
+
+
+def _take_records(nav: TacticalNavigator, method: str) -> None:
+    """What the service does after ``on_estimate``: it takes the navigator's
+    loss and plan records (to write them to files)."""
+    if method == "on_estimate" and (nav.losses or nav.plans):
+        nav.losses, nav.plans = [], []
+
+
+def replay_level(meta: dict):
+    """The tactical navigator of a recorded run for `engine.replay`, built as
+    `tactical.service.TacticalService` builds it (default parameters, a log
+    function; here the log lines go to the null device); returns
+    (navigator, `REPLAY_TIMED`, the service's record taking)."""
+    import os
+    sink = open(os.devnull, "w", encoding="utf-8")  # noqa: SIM115 - lives as long as the process
+    nav = TacticalNavigator(None, log=lambda text: print(f"[tactical] {text}", file=sink, flush=True))
+    return nav, REPLAY_TIMED, _take_records
 
 #: Tank walls (X_min, X_max, Y_min, Y_max) in the nav frame, m (docs/MODEL.md section 8).
 BENCH_WALLS_M = (-3.04, 2.96, -3.0, 3.0)
@@ -106,8 +130,8 @@ def bench_ping(n: int = 3000, params: TacticalParams | None = None) -> float:
 
 
 def main() -> None:
-    """Print ``{"ping_us_tactical": ...}`` as one JSON line."""
-    print(json.dumps({"ping_us_tactical": round(bench_ping(3000), 2)}))
+    """Print ``{"ping_us_tactical_hot": ...}`` (the hot loop) as one JSON line."""
+    print(json.dumps({"ping_us_tactical_hot": round(bench_ping(3000), 2)}))
 
 
 if __name__ == "__main__":

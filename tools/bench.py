@@ -8,9 +8,19 @@ Writes ``runs/bench/bench.json`` and prints a table. Keys:
   (median Prolog / median Python); every end on one CPU, as a lockstep run
   places its processes, and again unpinned (``*_unpinned``); goal ratio <= 1.5,
   Prolog median < 100 us.
-- ``tick_us_sim``: the world's cost per 0.1 s tick, one ping included; goal < 100 us.
-- ``tick_us_execution``: predictor plus controller per tick; goal < 100 us.
-- ``ping_us_tactical``: sonar manager, segmentation and cylinder test per ping; goal < 50 us.
+- ``tick_us_sim``, ``tick_us_execution``, ``ping_us_tactical``: each level's
+  own compute per tick, the median over the ticks of one five_pose run
+  (paper_tank, seed 1) of the calls the in-tick split times
+  (`engine.bench.LEVEL_CALLS`), made again on the run's recorded inputs, the
+  three levels in one process of their own and in the run's order, nothing
+  else between their calls (`engine.replay`; every call must return what it
+  returned in the run); goals < 100, < 100 and < 50 us. ``*_replay_alone``:
+  the same replay of each level alone in a process of its own. The
+  hot loops that had these names before 2026-12-16 are ``tick_us_sim_hot``
+  (`sim.bench`: sensors and step), ``tick_us_execution_hot``
+  (`execution.bench`: ``on_sensors`` of a hold) and ``ping_us_tactical_hot``
+  (`tactical.bench`: ``on_sonar`` of one ping); ``replay_ticks`` and
+  ``replay_calls`` count what the replays made.
 - ``five_pose_sim_s``, ``five_pose_wall_s`` (the whole ``python -m tools.mission``
   process, what ``make mission`` runs, figures included), ``five_pose_rtf`` (simulated s over wall s of the tick loop, start-up
   excluded); medians of `FIVE_POSE_RUNS` runs made as ``make mission`` makes
@@ -30,23 +40,32 @@ Writes ``runs/bench/bench.json`` and prints a table. Keys:
   process with the in-process engine) over `TICK_RUNS` interleaved five_pose
   runs per engine; held ticks are in the samples but not in the median.
   Against the levels' own compute, ``compute_us_per_tick`` = ``tick_us_sim +
-  tick_us_execution + ping_us_tactical`` measured again before each pair of
-  runs (median):
+  tick_us_execution + ping_us_tactical`` replayed again before each pair of
+  runs (median of the sums; ``compute_us_per_tick_range`` their range,
+  ``*_in_ticks_bench`` each level's median, ``compute_us_per_tick_median_of_sums``
+  the median of the per-tick sums):
   ``tick_ratio_inproc_compute`` = ``tick_us_inproc / compute_us_per_tick``,
-  goal <= 1.5; ``tick_us_inproc_alone`` the in-process engine's whole tick
-  in a hot loop with the strategic level's part answered at once in-process
-  (`engine.bench`), measured between the compute measurements, and
-  ``tick_ratio_inproc_alone_compute`` its ratio to them (hot loop against hot
-  loops); ``tick_rtts_services`` = ``(tick_us_services -
-  compute_us_per_tick) / bridge_rtt_us_python_python``, goal <= 2.5 round trips.
+  goal <= 1.5; ``tick_rtts_services`` = ``(tick_us_services -
+  compute_us_per_tick) / bridge_rtt_us_python_python``, goal <= 2.5 round
+  trips. The same with each level replayed alone
+  (``compute_replay_alone_us_per_tick``, ``tick_ratio_inproc_compute_replay_alone``,
+  ``tick_rtts_services_compute_replay_alone``) and with the hot loops:
+  ``compute_hot_us_per_tick`` (measured
+  twice a pair), ``tick_ratio_inproc_compute_hot``,
+  ``tick_rtts_services_compute_hot``; ``tick_us_inproc_alone`` the in-process
+  engine's whole tick in a hot loop with the strategic level's part answered
+  at once in-process (`engine.bench`) and ``tick_ratio_inproc_alone_compute_hot``
+  its ratio to the hot loops.
   ``compute_in_tick_us_inproc``: the levels' own calls (`engine.bench.LEVEL_CALLS`)
   timed inside the ticks of one more in-process five_pose run per pair
-  (median per tick; ``compute_in_tick_us_world`` / ``_execution`` /
+  (median per tick, ``_range`` over the runs; ``compute_in_tick_us_world`` / ``_execution`` /
   ``_tactical`` each level's), ``rest_in_tick_us_inproc`` the rest of the same ticks
   (the services' wrappers, the bridge, the logs), ``tick_us_inproc_split``
   those ticks' median and ``tick_ratio_inproc_in_tick_compute`` its ratio to
-  the compute in them: the engine's overhead measured on the very ticks,
-  where ``tick_ratio_inproc_compute`` compares with hot loops of other work
+  the compute in them. The check of the compute keys:
+  ``compute_ratio_replay_in_tick`` (replayed compute over the compute in the
+  ticks) and ``compute_check_replay_in_tick``, "within spread" when the range
+  of the replayed totals overlaps the range of the in-tick ones
   (docs/PERFORMANCE.md section 12).
 - ``campaign_missions_per_min``: a campaign of `BENCH_CAMPAIGN_RUNS` five_pose
   missions (paper_tank, seeds 1..N) through ``tools.campaign`` on the local
@@ -148,14 +167,86 @@ def bench_bridge(results: dict) -> None:
         results[f"bridge_rtt_ratio{suffix}"] = pl["median_us"] / py["median_us"]
 
 
+#: The run whose calls the replays make again (`record_five_pose`).
+REPLAY_META = {"scenario": "paper_tank", "seed": 1, "max_sim_time_s": 3000.0}
+REPLAY_FILE = os.path.join(BENCH_DIR, "replay", "five_pose_calls.pkl")
+#: The level replays (`engine.replay`) and the keys of their per-tick medians.
+REPLAY_KEYS = {"world": "tick_us_sim", "execution": "tick_us_execution", "tactical": "ping_us_tactical"}
+
+
+def record_five_pose() -> str:
+    """One in-process five_pose run (`_tick_run`, `REPLAY_META`) with every
+    level call recorded (`engine.replay.recording`); the recording's path
+    (made once per process)."""
+    import shutil
+    from engine.replay import recording
+    from run.placement import place
+    if os.path.exists(REPLAY_FILE) and getattr(record_five_pose, "done", False):
+        return REPLAY_FILE
+    root = os.path.dirname(REPLAY_FILE)
+    shutil.rmtree(root, ignore_errors=True)
+    with place("auto") as p, recording(REPLAY_META) as rec:
+        _tick_run("inproc", p.cpus, os.path.join(root, "run"), record=rec)
+    rec.save(REPLAY_FILE)
+    record_five_pose.done = True
+    return REPLAY_FILE
+
+
+def _replay(what: str, path: str, cpus: set | None) -> dict:
+    """``python -m engine.replay WHAT PATH`` on ``cpus``: its result, each level's
+    with ``median_us`` added; refused when a call did not return what it did in the run."""
+    proc = subprocess.run([PY, "-m", "engine.replay", what, path], capture_output=True, text=True,
+                          cwd=ROOT, timeout=300, env=dict(os.environ, PYTHONPATH=ROOT), preexec_fn=_pin(cpus))
+    if proc.returncode != 0:
+        raise RuntimeError(f"engine.replay {what} failed: {proc.stderr.strip()[-400:]}")
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    for level, r in out.items():
+        if r["mismatches"]:
+            raise RuntimeError(f"engine.replay {what}: {r['mismatches']} of {r['calls']} calls of {level} did "
+                               f"not return what the run's did (first: tick, method {r['first_mismatch']})")
+        r["median_us"] = 1e6 * statistics.median(r["tick_s"])
+    return out
+
+
+def replay_levels(cpus: set | None = None, alone: bool = True) -> tuple[dict, dict]:
+    """The recording (`record_five_pose`) replayed on ``cpus``: the three levels
+    together in one process, in the run's order (``python -m engine.replay
+    all``), and (``alone``) each level alone in a process of its own;
+    ``({level: result}, {level: result alone})``."""
+    path = record_five_pose()
+    together = _replay("all", path, cpus)
+    apart = {level: _replay(level, path, cpus)[level] for level in REPLAY_KEYS} if alone else {}
+    return together, apart
+
+
+def _replay_compute(reps: dict) -> tuple[float, float]:
+    """(sum of the levels' per-tick medians, median of the per-tick sums), us."""
+    per_tick: dict = {}
+    for r in reps.values():
+        for k, v in zip(r["ticks"], r["tick_s"]):
+            per_tick[k] = per_tick.get(k, 0.0) + v
+    return (sum(r["median_us"] for r in reps.values()), 1e6 * statistics.median(per_tick.values()))
+
+
 def bench_levels(results: dict) -> None:
+    """The levels' compute per tick, replayed (`replay_levels`: ``tick_us_sim``,
+    ``tick_us_execution``, ``ping_us_tactical``), and their hot loops
+    (``*_hot``: `sim.bench`, `execution.bench`, `tactical.bench`)."""
     from execution.bench import bench_tick as exec_tick
+    from run.placement import place
     from sim.bench import bench_tick as sim_tick
     from tactical.bench import bench_ping
-    results["tick_us_sim"] = sim_tick(3000)
-    results["sim_rtf_alone"] = 0.1e6 / results["tick_us_sim"]
-    results["tick_us_execution"] = exec_tick(3000)
-    results["ping_us_tactical"] = bench_ping(3000)
+    results["tick_us_sim_hot"] = sim_tick(3000)
+    results["sim_rtf_alone"] = 0.1e6 / results["tick_us_sim_hot"]
+    results["tick_us_execution_hot"] = exec_tick(3000)
+    results["ping_us_tactical_hot"] = bench_ping(3000)
+    with place("auto") as p:
+        reps, apart = replay_levels(p.cpus)
+    for level, key in REPLAY_KEYS.items():
+        results[key] = reps[level]["median_us"]
+        results[f"{key}_replay_alone"] = apart[level]["median_us"]
+    results["replay_ticks"] = len(reps["world"]["ticks"])
+    results["replay_calls"] = sum(r["calls"] for r in reps.values())
 
 
 def _five_pose_once(*options: str) -> dict:
@@ -205,14 +296,16 @@ def bench_five_pose(results: dict) -> None:
     results["loop_tick_us_inproc"] = dt_us / results["five_pose_rtf_inproc"]
 
 
-def _tick_run(engine: str, cpus: set[int], run_dir: str, split: dict | None = None) -> list[float]:
+def _tick_run(engine: str, cpus: set[int], run_dir: str, split: dict | None = None,
+              record=None) -> list[float]:
     """One five_pose run with the world in this process; the wall time of every
     tick (`SimService.step`), s. ``services``: the tactical and execution
     levels are services forked from a fork server, every process on ``cpus``;
     ``inproc``: they are in this process (`engine.inproc.Engine`).
 
     ``split``: the accumulator of `engine.bench.levels_timed` (inproc); then
-    each sample is (tick wall s, then each level's own calls in it s)."""
+    each sample is (tick wall s, then each level's own calls in it s).
+    ``record``: an `engine.replay.Recorder` (its ``tick`` set before each tick)."""
     from bridge.client import Client
     from run.launcher import Launcher, fork_server
     from engine.inproc import Engine
@@ -221,7 +314,7 @@ def _tick_run(engine: str, cpus: set[int], run_dir: str, split: dict | None = No
     from sim.world import World
     from run.supervisor import resolve_mission, strategic_argv, tank_arg
     os.makedirs(run_dir)
-    sc = load_scenario("paper_tank")
+    sc = load_scenario(REPLAY_META["scenario"])
     samples: list[float] = []
     mine = os.sched_getaffinity(0)
     eng = None
@@ -229,14 +322,14 @@ def _tick_run(engine: str, cpus: set[int], run_dir: str, split: dict | None = No
         launcher = Launcher(run_dir, cpus=cpus)
         try:
             if engine == "inproc":
-                eng = Engine(World(sc, 1), run_dir)
+                eng = Engine(World(sc, REPLAY_META["seed"]), run_dir)
                 ss, tactical_ep = eng.sim, eng.tactical.svc.endpoint
             else:
                 eps = launcher.start_services({
                     "execution": [PY, "-m", "execution.service", "--run-dir", run_dir],
                     "tactical": [PY, "-m", "tactical.service"]})
                 launcher.request("tactical", "peers", execution=eps["execution"], tactical=eps["tactical"])
-                ss = SimService(World(sc, 1), run_dir)
+                ss = SimService(World(sc, REPLAY_META["seed"]), run_dir)
                 ss.tactical = Client(eps["tactical"], timeout_s=5.0, retries=0, context=ss.svc.ctx)
                 ss.execution = Client(eps["execution"], timeout_s=5.0, retries=0, context=ss.svc.ctx)
                 tactical_ep = eps["tactical"]
@@ -244,13 +337,16 @@ def _tick_run(engine: str, cpus: set[int], run_dir: str, split: dict | None = No
                                                                "--tactical", tactical_ep, "--run-dir", run_dir),
                                    stdout=subprocess.DEVNULL)
             os.sched_setaffinity(0, cpus)
-            ss.on_start({"mode": "lockstep", "warp": 1.0, "max_sim_time_s": 3000.0}, None)
+            ss.on_start({"mode": "lockstep", "warp": 1.0, "max_sim_time_s": REPLAY_META["max_sim_time_s"]},
+                        None)
             step, perf = ss.step, time.perf_counter
 
             def timed():
                 if split is not None:
                     for k in split:
                         split[k] = 0.0
+                if record is not None:
+                    record.tick = ss.tick
                 t0 = perf()
                 step()
                 dt = perf() - t0
@@ -270,6 +366,14 @@ def _tick_run(engine: str, cpus: set[int], run_dir: str, split: dict | None = No
     return samples
 
 
+def _spread_check(a: list, b: list) -> str:
+    """``within spread`` when the ranges [min, max] of ``a`` and ``b`` overlap."""
+    if max(min(a), min(b)) <= min(max(a), max(b)):
+        return "within spread"
+    return (f"outside spread (replay {min(a):.1f}-{max(a):.1f} us, "
+            f"in tick {min(b):.1f}-{max(b):.1f} us)")
+
+
 def bench_ticks(results: dict) -> None:
     """`TICK_RUNS` interleaved runs per engine of `_tick_run` (see the module docstring)."""
     import shutil
@@ -281,16 +385,27 @@ def bench_ticks(results: dict) -> None:
     from tactical.bench import bench_ping
     from engine.bench import LEVEL_CALLS, bench_tick as engine_tick, levels_timed
     meds: dict = {"services": [], "inproc": []}
-    computes, alone = [], []
+    computes, computes_pertick, computes_apart, hot, alone = [], [], [], [], []
+    replay_levels_us: dict = {level: [] for level in REPLAY_KEYS}
     split_ticks, split_computes, split_rests = [], [], []
     split_levels: dict = {level: [] for level in LEVEL_CALLS}
+    record_five_pose()
     for i in range(TICK_RUNS):
         # the levels' own compute again just before each pair of runs, so the
-        # ratios compare figures of the same minutes; the engine's whole tick in
-        # the same kind of hot loop between them
-        computes.append(sim_tick(1000) + exec_tick(1000) + bench_ping(1000))
+        # ratios compare figures of the same minutes: replayed (the compute)
+        # and hot loops (``*_hot``), the engine's whole tick in a hot loop
+        # between them
+        with place("auto") as p:
+            reps, apart = replay_levels(p.cpus)
+        total, pertick = _replay_compute(reps)
+        computes.append(total)
+        computes_pertick.append(pertick)
+        computes_apart.append(_replay_compute(apart)[0])
+        for level, r in reps.items():
+            replay_levels_us[level].append(r["median_us"])
+        hot.append(sim_tick(1000) + exec_tick(1000) + bench_ping(1000))
         alone.append(engine_tick(1500))
-        computes.append(sim_tick(1000) + exec_tick(1000) + bench_ping(1000))
+        hot.append(sim_tick(1000) + exec_tick(1000) + bench_ping(1000))
         for engine in meds:
             with place("auto") as p:
                 s = _tick_run(engine, p.cpus, os.path.join(root, f"{engine}-{i}"))
@@ -307,21 +422,40 @@ def bench_ticks(results: dict) -> None:
     results["tick_us_inproc"] = statistics.median(meds["inproc"])
     compute = statistics.median(computes)
     results["compute_us_per_tick"] = compute
+    for level, key in REPLAY_KEYS.items():
+        results[f"{key}_in_ticks_bench"] = statistics.median(replay_levels_us[level])
+    results["compute_us_per_tick_median_of_sums"] = statistics.median(computes_pertick)
+    results["compute_us_per_tick_range"] = f"{min(computes):.1f}-{max(computes):.1f}"
+    results["compute_replay_alone_us_per_tick"] = statistics.median(computes_apart)
+    results["tick_ratio_inproc_compute_replay_alone"] = (results["tick_us_inproc"]
+                                                         / results["compute_replay_alone_us_per_tick"])
     results["tick_ratio_inproc_compute"] = results["tick_us_inproc"] / compute
+    results["compute_hot_us_per_tick"] = statistics.median(hot)
+    results["tick_ratio_inproc_compute_hot"] = results["tick_us_inproc"] / results["compute_hot_us_per_tick"]
     results["tick_us_inproc_alone"] = statistics.median(alone)
-    results["tick_ratio_inproc_alone_compute"] = results["tick_us_inproc_alone"] / compute
+    results["tick_ratio_inproc_alone_compute_hot"] = (results["tick_us_inproc_alone"]
+                                                      / results["compute_hot_us_per_tick"])
     results["tick_ratio_services_compute"] = results["tick_us_services"] / compute
     if "bridge_rtt_us_python_python" in results:
-        results["tick_rtts_services"] = ((results["tick_us_services"] - compute)
-                                         / results["bridge_rtt_us_python_python"])
+        rtt = results["bridge_rtt_us_python_python"]
+        results["tick_rtts_services"] = (results["tick_us_services"] - compute) / rtt
+        results["tick_rtts_services_compute_hot"] = ((results["tick_us_services"]
+                                                      - results["compute_hot_us_per_tick"]) / rtt)
+        results["tick_rtts_services_compute_replay_alone"] = ((results["tick_us_services"]
+                                                               - results["compute_replay_alone_us_per_tick"]) / rtt)
     results["tick_ratio_services_inproc"] = results["tick_us_services"] / results["tick_us_inproc"]
     results["tick_us_inproc_split"] = statistics.median(split_ticks)
     results["compute_in_tick_us_inproc"] = statistics.median(split_computes)
+    results["compute_in_tick_us_inproc_range"] = f"{min(split_computes):.1f}-{max(split_computes):.1f}"
     results["rest_in_tick_us_inproc"] = statistics.median(split_rests)
     for level, meds_level in split_levels.items():
         results[f"compute_in_tick_us_{level}"] = statistics.median(meds_level)
     results["tick_ratio_inproc_in_tick_compute"] = (results["tick_us_inproc_split"]
                                                     / results["compute_in_tick_us_inproc"])
+    # the check that the compute keys measure the levels' compute of a tick:
+    # the replays' total against the same levels' calls timed inside real ticks
+    results["compute_ratio_replay_in_tick"] = compute / results["compute_in_tick_us_inproc"]
+    results["compute_check_replay_in_tick"] = _spread_check(computes, split_computes)
 
 
 def bench_campaign(results: dict) -> None:
