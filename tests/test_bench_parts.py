@@ -58,3 +58,18 @@ def test_bench_refuses_an_unknown_part(capsys):
     from tools import bench
     assert bench.main(["ticks", "nonsense"]) == 2
     assert "nonsense" in capsys.readouterr().err
+
+
+def test_spread_check_and_replay_compute_by_hand():
+    from tools import bench
+    assert bench._spread_check([100.0, 104.0], [103.0, 120.0]) == "within spread"
+    assert bench._spread_check([100.0, 101.0], [101.0, 102.0]) == "within spread"   # touching ranges
+    out = bench._spread_check([78.0, 86.0], [101.0, 103.0])
+    assert out.startswith("outside spread") and "78.0-86.0" in out and "101.0-103.0" in out
+    # the sum of the levels' medians (2 + 10 us), and the median of the per-tick sums;
+    # a tick that only one level has counts that level alone
+    reps = {"a": {"ticks": [0, 1, 2], "tick_s": [1e-6, 2e-6, 4e-6], "median_us": 2.0},
+            "b": {"ticks": [0, 1, 2, 3], "tick_s": [10e-6, 10e-6, 10e-6, 3e-6], "median_us": 10.0}}
+    total, pertick = bench._replay_compute(reps)
+    assert total == 12.0
+    assert abs(pertick - 11.5) < 1e-9          # per-tick sums 11, 12, 14, 3: median 11.5
