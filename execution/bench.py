@@ -39,7 +39,7 @@ def bench_tick(n=2000, params=None):
     dt = p.control.dt_s
     nav = {"t": 0.0, "mode": "hold", "X_com": 2.13, "Y_com": 0.0,
            "psi_com": 0.5236, "depth_com": 0.4, "fix": True,
-           "fix_t": 0.0, "fix_X": 1.0, "fix_Y": -0.5}
+           "fix_t": 0.0, "fix_X": 1.0, "fix_Y": -0.5, "fix_var": 1e-3}
     lvl.on_nav(nav)
     nav["fix"] = False
     times = []

@@ -58,7 +58,7 @@ MODES = ("off", "depth", "hold")
 #: see :class:`execution.predictor.FixRecord`.
 FIX_FIELDS = ("t_detect", "t_applied", "X_v", "Y_v", "X_hat_before",
               "Y_hat_before", "X_hat_after", "Y_hat_after", "u_hat_before",
-              "v_hat_before", "u_hat_after", "v_hat_after")
+              "v_hat_before", "u_hat_after", "v_hat_after", "R_m2")
 
 
 def _num(msg, key, finite=True):
@@ -159,6 +159,9 @@ class ExecutionLevel:
             T = _num(msg, "fix_t")
             Xv = _num(msg, "fix_X")
             Yv = _num(msg, "fix_Y")
+            Rv = _num(msg, "fix_var")
+            if Rv < 0:
+                raise ExecutionInputError(f"must be >= 0, got {Rv!r}", "fix_var")
         if mode != self.mode or z_com != self.z_com:
             self._holding = False          # a new set-point: the current is learnt afresh to be used
             self._settle_fixes.clear()     # and the position must settle on it afresh
@@ -171,7 +174,7 @@ class ExecutionLevel:
         if fix:
             self._settle_fixes.append((T, Xv, Yv))
             del self._settle_fixes[:-self.p.current_settle_fixes]
-            rec = self.predictor.add_fix(T, Xv, Yv)
+            rec = self.predictor.add_fix(T, Xv, Yv, Rv)
             if rec is not None:
                 self._log(rec)
         return self.estimate(t_default=t)

@@ -159,6 +159,7 @@ class ControlParams:
 FIX_MODES = ("reset", "variance", "kalman")
 REACHING = ("sat", "tanh")
 CLOCK_MODES = ("lockstep", "realtime")
+FIX_VAR_SOURCES = ("reported", "fixed")
 DEPTH_RATE_MODES = ("model", "filter")
 
 
@@ -189,6 +190,26 @@ class ExecutionParams:
         filter). Default 1e-3 (3 cm standard deviation; the fixes of the
         clean-tank sonar scatter about 2 cm about the truth,
         docs/ESTIMATION.md, and a noisier sonar should not be trusted more).
+        With ``fix_var_source`` 'reported' it is R only for a fix that comes
+        without a variance.
+    fix_var_source : str
+        ``'kalman'``: where R of a fix comes from. ``'reported'`` (default):
+        the variance the tactical level sends with the fix (``nav.fix_var``,
+        from the fit's range residuals and geometry, TacticalParams
+        ``fix_var_*``), at least ``kf_fix_var_floor_m2``; ``'fixed'``:
+        ``kf_fix_var_m2`` for every fix (the filter of before).
+    kf_fix_var_scale : float
+        ``'reported'``: R is this times the reported variance (then at least
+        the floor), dimensionless. The reported variance is that of one fix
+        alone; the fixes of one station share their geometry, so their
+        errors are not independent from fix to fix, and a filter that
+        averages them as independent follows them too closely. Default
+        TBD.
+    kf_fix_var_floor_m2 : float
+        Smallest R taken from a reported variance, m^2. Default 1e-3 (the
+        fixed R: the clean sonar's fixes scatter about 2 cm, more than its
+        1 cm range noise alone predicts, so a reported variance below this
+        is not believed; docs/ESTIMATION.md).
     kf_accel_psd_m2_s3 : float
         ``'kalman'``: spectral density of the unmodelled body acceleration
         on u and on v (white, isotropic) off station, the part that does
@@ -368,6 +389,9 @@ class ExecutionParams:
     fix_mode: str = "kalman"
     sonar_var_m2: float = 0.0025
     kf_fix_var_m2: float = 1e-3
+    fix_var_source: str = "reported"
+    kf_fix_var_floor_m2: float = 1e-3
+    kf_fix_var_scale: float = 1.0
     kf_accel_psd_m2_s3: float = 5e-7
     kf_pos_psd_m2_s: float = 1e-5
     kf_station_accel_psd_m2_s3: float = 1e-7
@@ -410,6 +434,8 @@ class ExecutionParams:
 
     def __post_init__(self):
         _check_choice("execution.fix_mode", self.fix_mode, FIX_MODES)
+        _check_choice("execution.fix_var_source", self.fix_var_source,
+                      FIX_VAR_SOURCES)
         _check_choice("execution.reaching", self.reaching, REACHING)
         _check_choice("execution.clock_mode", self.clock_mode, CLOCK_MODES)
         _check_choice("execution.depth_rate", self.depth_rate,
@@ -433,7 +459,8 @@ class ExecutionParams:
                     or math.isnan(v) or v < 0:
                 raise ParamsError(f"must be a number >= 0, got {v!r}",
                                   f"execution.{name}")
-        for name in ("kf_fix_var_m2", "kf_accel_psd_m2_s3", "kf_pos_psd_m2_s",
+        for name in ("kf_fix_var_m2", "kf_fix_var_floor_m2", "kf_fix_var_scale",
+                     "kf_accel_psd_m2_s3", "kf_pos_psd_m2_s",
                      "kf_station_accel_psd_m2_s3", "kf_station_pos_psd_m2_s",
                      "kf_thrust_accel_s",
 

@@ -505,12 +505,16 @@ class FixRecord(dict):
     estimate became current, s), X_v, Y_v (the fix, m), X_hat_before,
     Y_hat_before (the model's estimate at T just before the fix, m),
     u_hat_before, v_hat_before (its body rates, m/s), X_hat_after,
-    Y_hat_after, u_hat_after, v_hat_after (the estimate just after the fix).
+    Y_hat_after, u_hat_after, v_hat_after (the estimate just after the fix),
+    R_m2 (the fix variance the update used, m^2: ``Predictor.fix_var`` in
+    'kalman' mode, ``sonar_var_m2`` otherwise).
     """
 
 
-def _after(rec, before, after):
-    """Fill a FixRecord's rate and after-the-fix fields from state tuples."""
+def _after(rec, before, after, r_used=None):
+    """Fill a FixRecord's rate and after-the-fix fields from state tuples,
+    and R_m2 (the fix variance the update used, m^2)."""
+    rec["R_m2"] = r_used
     rec["u_hat_before"] = before[2]
     rec["v_hat_before"] = before[3]
     rec["X_hat_after"] = after[0]
@@ -553,8 +557,8 @@ class Predictor:
         self._q_f = params.kf_thrust_accel_s
         self._qp_st = params.kf_station_pos_psd_m2_s
         self._hist = []            # records, oldest first
-        self._applied = []         # (T_eff, X_v, Y_v), sorted by T_eff
-        self._pending = []         # (T, X_v, Y_v), sorted, T > t_last
+        self._applied = []         # (T_eff, X_v, Y_v, var), sorted by T_eff
+        self._pending = []         # (T, X_v, Y_v, var), sorted, T > t_last
         self.fixes = 0
         self.stale_fixes = 0
         self.current_updates = 0
@@ -654,21 +658,21 @@ class Predictor:
             state = tuple(a[_X:_S_END])
             t0 = a[_T]
             while self._pending and self._pending[0][0] < t:
-                T, Xv, Yv = self._pending.pop(0)
+                T, Xv, Yv, Rv = self._pending.pop(0)
                 state = self._adv(state, a, t0, T, kpsi)
-                rec = self._fix_at(state, T, Xv, Yv)
+                rec = self._fix_at(state, T, Xv, Yv, Rv)
                 state = rec.pop("_state")
                 rec["t_applied"] = t
                 done.append(rec)
-                self._applied.append((T, Xv, Yv))
+                self._applied.append((T, Xv, Yv, Rv))
                 t0 = T
             state = self._adv(state, a, t0, t, kpsi)
             self._hist.append([t, *state, 0.0, 0.0, 0.0, 0.0, psi, r,
                                False, False, False])
         # a fix stamped exactly at this tick
         while self._pending and self._pending[0][0] <= t:
-            T, Xv, Yv = self._pending.pop(0)
-            done.append(self._fix_record_now(T, Xv, Yv, t))
+            T, Xv, Yv, Rv = self._pending.pop(0)
+            done.append(self._fix_record_now(T, Xv, Yv, t, var=Rv))
         self._trim()
         return done
 
@@ -701,7 +705,7 @@ class Predictor:
         rec[_ST] = bool(station)
 
     # -- fixes -------------------------------------------------------------
-    def add_fix(self, T, Xv, Yv):
+    def add_fix(self, T, Xv, Yv, var=None):
         """Take a sonar fix X_v(T), Y_v(T) (eq 19) stamped at time T.
 
         Parameters
@@ -710,6 +714,9 @@ class Predictor:
             Detection time, s.
         Xv, Yv : float
             Sonar-derived position, m.
+        var : float, optional
+            The fix's variance per axis as its sender reported it, m^2;
+            ``'kalman'`` mode takes R from it (:meth:`fix_var`).
 
         Returns
         -------
@@ -720,24 +727,35 @@ class Predictor:
         if not self._hist:
             # no time origin yet: take the fix as the initial position
             before = self._init
-            self._init = self._update(self._init, Xv, Yv, T)
+            self._init = self._update(self._init, Xv, Yv, T, var)
             self.fixes += 1
             return _after(FixRecord(t_detect=T, t_applied=T, X_v=Xv, Y_v=Yv,
                                     X_hat_before=0.0, Y_hat_before=0.0),
-                          before, self._init)
+                          before, self._init, self._r_used(var))
         t_last = self._hist[-1][_T]
         if self.p.apply_at_arrival:
             before = self._state_at(T)
-            rec = self._fix_record_now(T, Xv, Yv, t_last, before=before)
+            rec = self._fix_record_now(T, Xv, Yv, t_last, before=before,
+                                       var=var)
             return rec
         if T > t_last:
-            bisect.insort(self._pending, (T, Xv, Yv))
+            bisect.insort(self._pending, (T, Xv, Yv, var), key=lambda e: e[:3])
             return None
         if T < self._hist[0][_T]:
             self.stale_fixes += 1
             return self._fix_record_now(T, Xv, Yv, t_last,
-                                        before=self.estimate()[:2])
-        return self._replay_fix(T, Xv, Yv, t_last)
+                                        before=self.estimate()[:2], var=var)
+        return self._replay_fix(T, Xv, Yv, t_last, var)
+
+    def fix_var(self, var=None):
+        """R of the ``'kalman'`` update for a fix whose sender reported
+        ``var`` (m^2, None: not reported): ``ExecutionParams.fix_var_source``
+        'reported' takes max(``kf_fix_var_scale`` var,
+        ``kf_fix_var_floor_m2``), 'fixed' (or no report) ``kf_fix_var_m2``,
+        m^2."""
+        if var is None or self.p.fix_var_source == "fixed":
+            return self.p.kf_fix_var_m2
+        return max(self.p.kf_fix_var_scale * var, self.p.kf_fix_var_floor_m2)
 
     # -- internals -----------------------------------------------------
     def _adv(self, state, rec, t0, t1, kpsi):
@@ -777,7 +795,7 @@ class Predictor:
                 q and (quiet or t1 <= t0 or t1 - tf <= self._grace),
                 *om, C)
 
-    def _update(self, state, Xv, Yv, T):
+    def _update(self, state, Xv, Yv, T, var=None):
         """The fix update (module doc) on a state tuple, and the current
         estimate from the innovation (see :func:`current_update`)."""
         X, Y, u, v, P, cX, cY, tf, q, o1, o2, o3, o4, C = state
@@ -791,7 +809,7 @@ class Predictor:
             # an innovation that updated the current is the current's, not a
             # velocity error: position-only gain (module doc)
             (X, Y, u, v), C = kalman_update((X, Y, u, v), C, (Xv, Yv),
-                                            self.p.kf_fix_var_m2,
+                                            self.fix_var(var),
                                             position_only=new_c is not None)
             return (X, Y, u, v, P, cX, cY, T, True, o1, o2, o3, o4, C)
         if self._mode == "reset":
@@ -801,26 +819,31 @@ class Predictor:
         return ((1.0 - K) * X + K * Xv, (1.0 - K) * Y + K * Yv, u, v, P2,
                 cX, cY, T, True, o1, o2, o3, o4, _fix_cov(C, P2))
 
-    def _fix_at(self, state, T, Xv, Yv):
-        new = self._update(state, Xv, Yv, T)
+    def _fix_at(self, state, T, Xv, Yv, var=None):
+        new = self._update(state, Xv, Yv, T, var)
         self.fixes += 1
         return _after(FixRecord(t_detect=T, t_applied=T, X_v=Xv, Y_v=Yv,
                                 X_hat_before=state[0], Y_hat_before=state[1],
-                                _state=new), state, new)
+                                _state=new), state, new, self._r_used(var))
 
-    def _fix_record_now(self, T, Xv, Yv, t_now, before=None):
+    def _r_used(self, var):
+        """The fix variance the update used, m^2 (the fixes.csv column
+        R_m2): R in 'kalman' mode, sigma_s^2 otherwise."""
+        return self.fix_var(var) if self._mode == "kalman" else self.p.sonar_var_m2
+
+    def _fix_record_now(self, T, Xv, Yv, t_now, before=None, var=None):
         """Apply a fix to the current (last) record."""
         rec = self._hist[-1]
         state = tuple(rec[_X:_S_END])
         # applied to the estimate at t_now: that is where the interval ends
-        new = self._update(state, Xv, Yv, t_now)
+        new = self._update(state, Xv, Yv, t_now, var)
         rec[_X:_S_END] = new
         self.fixes += 1
-        self._applied.append((t_now, Xv, Yv))
+        self._applied.append((t_now, Xv, Yv, var))
         b = before if before is not None else state[:2]
         return _after(FixRecord(t_detect=T, t_applied=t_now, X_v=Xv, Y_v=Yv,
                                 X_hat_before=b[0], Y_hat_before=b[1]),
-                      state, new)
+                      state, new, self._r_used(var))
 
     def _kpsi(self, j):
         a = self._hist[j]
@@ -843,7 +866,7 @@ class Predictor:
         s = self._adv(state, a, a[_T], T, self._kpsi(j))
         return s[0], s[1]
 
-    def _replay_fix(self, T, Xv, Yv, t_now):
+    def _replay_fix(self, T, Xv, Yv, t_now, var=None):
         hist = self._hist
         j = self._index(T)
         a = hist[j]
@@ -851,7 +874,8 @@ class Predictor:
         k = bisect.bisect_right(self._applied, (a[_T], math.inf, math.inf))
         redo = self._applied[k:]
         del self._applied[k:]
-        events = sorted(redo + [(T, Xv, Yv, True)],
+        # (T, X, Y, var) re-applied; the new fix marked by a fifth element
+        events = sorted(redo + [(T, Xv, Yv, var, True)],
                         key=lambda e: e[0])
         out = None
         state = tuple(a[_X:_S_END])
@@ -860,16 +884,16 @@ class Predictor:
         while ei < len(events) and events[ei][0] <= a[_T]:
             e = events[ei]
             ei += 1
-            if len(e) == 4:
+            if len(e) == 5:
                 out = FixRecord(t_detect=T, t_applied=t_now, X_v=Xv, Y_v=Yv,
                                 X_hat_before=state[0],
                                 Y_hat_before=state[1])
                 self.fixes += 1
             prior = state
-            state = self._update(state, e[1], e[2], e[0])
-            if len(e) == 4:
-                _after(out, prior, state)
-            self._applied.append(e[:3])
+            state = self._update(state, e[1], e[2], e[0], e[3])
+            if len(e) == 5:
+                _after(out, prior, state, self._r_used(e[3]))
+            self._applied.append(e[:4])
         a[_X:_S_END] = state
         for m in range(j, len(hist) - 1):
             a = hist[m]
@@ -880,31 +904,31 @@ class Predictor:
                 e = events[ei]
                 ei += 1
                 state = self._adv(state, a, t0, e[0], kpsi)
-                if len(e) == 4:
+                if len(e) == 5:
                     out = FixRecord(t_detect=T, t_applied=t_now, X_v=Xv,
                                     Y_v=Yv, X_hat_before=state[0],
                                     Y_hat_before=state[1])
                     self.fixes += 1
                 prior = state
-                state = self._update(state, e[1], e[2], e[0])
-                if len(e) == 4:
-                    _after(out, prior, state)
-                self._applied.append(e[:3])
+                state = self._update(state, e[1], e[2], e[0], e[3])
+                if len(e) == 5:
+                    _after(out, prior, state, self._r_used(e[3]))
+                self._applied.append(e[:4])
                 t0 = e[0]
             state = self._adv(state, a, t0, b[_T], kpsi)
             while ei < len(events) and events[ei][0] <= b[_T]:
                 e = events[ei]
                 ei += 1
-                if len(e) == 4:
+                if len(e) == 5:
                     out = FixRecord(t_detect=T, t_applied=t_now, X_v=Xv,
                                     Y_v=Yv, X_hat_before=state[0],
                                     Y_hat_before=state[1])
                     self.fixes += 1
                 prior = state
-                state = self._update(state, e[1], e[2], e[0])
-                if len(e) == 4:
-                    _after(out, prior, state)
-                self._applied.append(e[:3])
+                state = self._update(state, e[1], e[2], e[0], e[3])
+                if len(e) == 5:
+                    _after(out, prior, state, self._r_used(e[3]))
+                self._applied.append(e[:4])
             b[_X:_S_END] = state
         return out
 

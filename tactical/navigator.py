@@ -167,6 +167,7 @@ class TacticalNavigator:
         self._moved_m = 0.0
         self._est_t_prev = None
         self._last_fix_t = None
+        self._fit_resid = []             # (sum of squared range residuals m^2, n - 2) of recent fits
         self._unc_m = self.p.unc_fix_m
         self._seg_log: list = []
         self._sector_log: list = []
@@ -278,6 +279,7 @@ class TacticalNavigator:
         c["cylinders"] += 1
         T, R, psi_s, psi = segment_centre(seg, p.bearing_from_edges)
         X, Y = vehicle_position(R, psi_s, psi, p.x_s_m, p.y_s_m, p.r_cyl_m)
+        gdop = None
         if p.fix_method == "fit":
             # every pixel of the segment (TacticalParams.fix_method), from the eq 20 fix
             e = self._est
@@ -294,6 +296,11 @@ class TacticalNavigator:
             if f is not None:            # else (too few pixels fit) the eq 20 fix stands
                 X, Y = f[0], f[1]
                 c["fitted_fixes"] += 1
+                # pooled range noise (TacticalParams.fix_var_pool_fixes)
+                if f[2] > 2:
+                    self._fit_resid.append((f[3], f[2] - 2))
+                    del self._fit_resid[:-p.fix_var_pool_fixes]
+                gdop = f[4]
         if p.fix_in_tank and not (p.wall_x_min_m < X < p.wall_x_max_m and p.wall_y_min_m < Y < p.wall_y_max_m):
             # a fix outside the walls is impossible (TacticalParams.fix_in_tank)
             c["outside_fixes"] = c.get("outside_fixes", 0) + 1
@@ -323,7 +330,20 @@ class TacticalNavigator:
                     return
             else:
                 self._gate_rejected.clear()
-        self._tick_fix = (T, X, Y, psi)
+        self._tick_fix = (T, X, Y, psi, self._fix_var(gdop))
+
+    def _fix_var(self, gdop: float | None) -> float:
+        """Variance per axis of a fix, m^2 (``TacticalParams.fix_var_*``):
+        the pooled range noise s^2 times the fit's geometry factor, or for a
+        fix without a fit the larger of s^2 and ``fix_var_default_m2``."""
+        p = self.p
+        dof = sum(d for _, d in self._fit_resid)
+        if dof <= 0:
+            return p.fix_var_default_m2
+        s2 = sum(q for q, _ in self._fit_resid) / dof
+        if gdop is None:
+            return max(p.fix_var_default_m2, s2)
+        return s2 * gdop
 
     def on_sonar(self, msg: dict) -> dict:
         """Process the pings of one tick and make the ``nav`` message.
@@ -339,7 +359,7 @@ class TacticalNavigator:
         -------
         dict
             Fields of schema ``nav``: t, mode, X_com, Y_com, psi_com,
-            depth_com, fix, fix_t, fix_X, fix_Y (fix_* are 0 without a fix).
+            depth_com, fix, fix_t, fix_X, fix_Y, fix_var (fix_* are 0 without a fix).
 
         Raises
         ------
@@ -434,14 +454,15 @@ class TacticalNavigator:
                 "fix": fix is not None,
                 "fix_t": fix[0] if fix else 0.0,
                 "fix_X": fix[1] if fix else 0.0,
-                "fix_Y": fix[2] if fix else 0.0}
+                "fix_Y": fix[2] if fix else 0.0,
+                "fix_var": fix[4] if fix else 0.0}
 
     def _confirm(self, fix: tuple, t: float):
         """The fix if it confirms the candidate (TacticalParams.confirm_*),
         else None: it becomes the candidate, and the sector is aimed at it."""
         p = self.p
         c = self.counters
-        T, X, Y, _ = fix
+        T, X, Y = fix[:3]
         Xh, Yh = self._est["X_hat"], self._est["Y_hat"]
         cand = self._cand
         if cand is not None:
@@ -601,7 +622,7 @@ class TacticalNavigator:
             X = Y = 0.0
         Xdot = Ydot = 0.0
         if len(self._fixes) == 2:
-            (t0, x0, y0, _), (t1, x1, y1, _) = self._fixes
+            (t0, x0, y0), (t1, x1, y1) = (f[:3] for f in self._fixes)
             if t1 > t0:
                 Xdot = (x1 - x0) / (t1 - t0)
                 Ydot = (y1 - y0) / (t1 - t0)

@@ -231,6 +231,20 @@ class TacticalParams:
         gives no fix at all, m: its pixels are not a cylinder seen from
         there. A fit that does not settle (too few pixels meet the modelled
         beam) leaves the eq 20 fix. Default 0.3 m.
+    fix_var_pool_fixes : int
+        The variance sent with each fix (``nav.fix_var``) is s^2 g: g the
+        fit's geometry factor (the mean diagonal of (J^T J)^-1,
+        tactical/relpos.py ``fit_position``) and s^2 the range noise
+        estimated from the squared range residuals of the last this many
+        fitted segments pooled (sum of squares over sum of n - 2), so that
+        one segment's few pixels do not make its own fix look precise.
+        Default 8.
+    fix_var_default_m2 : float
+        Variance per axis sent with a fix that has no fit (``fix_method``
+        "centre", or a fit that does not settle) and with any fix before a
+        fit has pooled residuals: the larger of this and s^2 (a central
+        ping's range error is about one range error), m^2. Default 1e-3
+        (the execution level's fixed R).
     beam_width_rad : float
         Full width of the sonar beam, rad: a beam catches the cylinder over
         its angular width plus the beam width. Default 1.8 deg (ST1000).
@@ -417,6 +431,8 @@ class TacticalParams:
     fix_in_tank: bool = True
     fit_outlier_m: float = 0.15
     fit_max_shift_m: float = 0.3
+    fix_var_pool_fixes: int = 8
+    fix_var_default_m2: float = 1e-3
     beam_width_rad: float = math.radians(1.8)
     cyl_count_tol_lo: float = 0.5
     cyl_count_tol_hi: float = 1.0
@@ -479,7 +495,7 @@ class TacticalParams:
                     "guide_accel_max_m_s2", "guide_yaw_rate_max_rad_s", "guide_yaw_accel_max_rad_s2",
                     "guide_los_rate_max_rad_s", "guide_replan_m", "fit_outlier_m", "fit_max_shift_m",
                     "fix_gate_min_m", "fix_gate_sigmas", "confirm_gate_m", "confirm_timeout_s",
-                    "guide_ping_period_ref_s")
+                    "guide_ping_period_ref_s", "fix_var_default_m2")
         for name in positive:
             if getattr(self, name) <= 0:
                 raise TacticalParamError(f"TacticalParams.{name} must be > 0, got {getattr(self, name)!r}")
@@ -490,7 +506,8 @@ class TacticalParams:
             if getattr(self, name) < 0:
                 raise TacticalParamError(f"TacticalParams.{name} must be >= 0, got {getattr(self, name)!r}")
         for name in ("n_min", "n_init", "n_max", "n_cyl_min", "segment_store_max", "log_every",
-                     "fix_gate_reaccept", "sector_edge_pixels", "confirm_detections"):
+                     "fix_gate_reaccept", "sector_edge_pixels", "confirm_detections",
+                     "fix_var_pool_fixes"):
             if getattr(self, name) < 1:
                 raise TacticalParamError(f"TacticalParams.{name} must be >= 1, got {getattr(self, name)!r}")
         if self.n_cyl_min > self.n_max:

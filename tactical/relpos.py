@@ -157,7 +157,7 @@ def beam_first_return(hx: float, hy: float, a_rad: float, half_beam_rad: float, 
 
 def fit_position(seg: Segment, T_s: float, X0_m: float, Y0_m: float, vel: tuple[float, float],
                  x_s_m: float, y_s_m: float, r_cyl_m: float, beam_width_rad: float,
-                 outlier_m: float = 0.15, iterations: int = 8) -> tuple[float, float, int] | None:
+                 outlier_m: float = 0.15, iterations: int = 8) -> tuple[float, float, int, float, float] | None:
     """Vehicle position at T from every measured pixel of a cylinder segment.
 
     The geometry of eqs 19-20 applied to each pixel instead of the central
@@ -172,7 +172,13 @@ def fit_position(seg: Segment, T_s: float, X0_m: float, Y0_m: float, vel: tuple[
 
     Returns
     -------
-    (X_m, Y_m, n_used) or None
+    (X_m, Y_m, n_used, ssr_m2, gdop) or None
+        ``ssr_m2`` is the sum of the squared range residuals of the used
+        pixels at the solution, m^2, and ``gdop`` the mean of the diagonal
+        of (J^T J)^-1 (J the ranges' derivatives by X, Y; dimensionless):
+        with independent range errors of variance sigma^2 the fix's
+        variance per axis is sigma^2 gdop (the Gauss-Newton covariance
+        sigma^2 (J^T J)^-1), and ssr_m2 / (n_used - 2) estimates sigma^2.
         None when fewer than 3 pixels can be used or the solution does not
         settle; the caller then keeps the eq 20 fix.
     """
@@ -190,7 +196,7 @@ def fit_position(seg: Segment, T_s: float, X0_m: float, Y0_m: float, vel: tuple[
     X, Y = X0_m, Y0_m
     used = 0
     for it in range(iterations):
-        jtj00 = jtj01 = jtj11 = jtr0 = jtr1 = 0.0
+        jtj00 = jtj01 = jtj11 = jtr0 = jtr1 = ssr = 0.0
         used = 0
         h = 1e-5
         for ox, oy, a, r in pix:
@@ -210,6 +216,7 @@ def fit_position(seg: Segment, T_s: float, X0_m: float, Y0_m: float, vel: tuple[
             jtj11 += gy * gy
             jtr0 += gx * res
             jtr1 += gy * res
+            ssr += res * res
             used += 1
         det = jtj00 * jtj11 - jtj01 * jtj01
         if used < 3 or det <= 1e-12:
@@ -219,5 +226,7 @@ def fit_position(seg: Segment, T_s: float, X0_m: float, Y0_m: float, vel: tuple[
         X += dX
         Y += dY
         if math.hypot(dX, dY) < 1e-4:
-            return X, Y, used
+            # the residuals and J of this last step are those at the solution
+            # to within the 0.1 mm step just taken
+            return X, Y, used, ssr, 0.5 * (jtj00 + jtj11) / det
     return None

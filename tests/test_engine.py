@@ -39,7 +39,7 @@ def sensors(tick: int) -> dict:
 
 def nav(tick: int) -> dict:
     return {"t": 0.1 * tick, "mode": "hold", "X_com": 0.0, "Y_com": 0.0, "psi_com": 0.0, "depth_com": 0.4,
-            "fix": False, "fix_t": 0.0, "fix_X": 0.0, "fix_Y": 0.0, "phase": "p",
+            "fix": False, "fix_t": 0.0, "fix_X": 0.0, "fix_Y": 0.0, "fix_var": 0.0, "phase": "p",
             "Xdot_com": 0.0, "Ydot_com": 0.0, "psidot_com": 0.0, "Xddot_com": 0.0, "Yddot_com": 0.0,
             "psiddot_com": 0.0}
 

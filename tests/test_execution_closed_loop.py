@@ -81,7 +81,7 @@ def nav(t, com, depth_com=0.0, mode="hold", fix=None):
            "X_com": com[0], "Y_com": com[1], "psi_com": com[2],
            "depth_com": depth_com, "fix": fix is not None}
     if fix is not None:
-        msg.update(fix_t=fix[0], fix_X=fix[1], fix_Y=fix[2])
+        msg.update(fix_t=fix[0], fix_X=fix[1], fix_Y=fix[2], fix_var=1e-3)
     return msg
 
 

@@ -185,7 +185,7 @@ def test_variances_are_in_the_reply_and_behave():
         msg = {"t": t, "mode": "hold", "X_com": 0.0, "Y_com": 0.0, "psi_com": 0.0,
                "depth_com": 0.0, "fix": fix}
         if fix:
-            msg.update(fix_t=t, fix_X=0.0, fix_Y=0.0)
+            msg.update(fix_t=t, fix_X=0.0, fix_Y=0.0, fix_var=1e-3)
         lvl.on_nav(msg)
         out = lvl.on_sensors({"t": t, "psi": 0.0, "r": 0.0, "depth": 0.0})
         assert (out["P_X"], out["P_Y"], out["P_u"], out["P_v"]) == lvl.predictor.variances

@@ -174,7 +174,7 @@ def lagged_closed_loop(params, com, t_end=60.0, fix_every=40):
         msg = {"t": t, "mode": "hold", "X_com": com[0], "Y_com": com[1], "psi_com": 0.3,
                "depth_com": 0.0, "fix": k % fix_every == 0}
         if msg["fix"]:
-            msg.update(fix_t=t, fix_X=float(s[0]), fix_Y=float(s[1]))
+            msg.update(fix_t=t, fix_X=float(s[0]), fix_Y=float(s[1]), fix_var=1e-3)
         lvl.on_nav(msg)
         out = lvl.on_sensors({"t": t, "psi": 0.3, "r": 0.0, "depth": 0.0})
         volts = (out["v_ls"], out["v_rs"], out["v_blr"], out["v_slr"])

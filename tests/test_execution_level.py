@@ -31,7 +31,7 @@ def nav(t, mode="hold", com=(2.13, 0.0, 0.5), depth_com=0.4, fix=None):
          "Y_com": com[1], "psi_com": com[2], "depth_com": depth_com,
          "fix": fix is not None}
     if fix:
-        m.update(fix_t=fix[0], fix_X=fix[1], fix_Y=fix[2])
+        m.update(fix_t=fix[0], fix_X=fix[1], fix_Y=fix[2], fix_var=1e-3)
     return m
 
 
@@ -197,7 +197,7 @@ def test_fix_log_rows_and_pending_fix():
     assert est["fixes"] == 0 and rows == []
     out = lvl.on_sensors(sensors(0.1))
     assert len(rows) == 1
-    assert set(rows[0]) == set(FIX_FIELDS) and len(FIX_FIELDS) == 12
+    assert set(rows[0]) == set(FIX_FIELDS) and len(FIX_FIELDS) == 13 and rows[0]["R_m2"] == 1e-3
     assert rows[0]["t_detect"] == 0.05 and rows[0]["t_applied"] == 0.1
     # at rest; the first fix: K ~ 100 / (100 + R) (unknown position; the
     # variance grew a little over the 0.05 s to T)

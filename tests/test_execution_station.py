@@ -138,7 +138,7 @@ def nav(t, X_com, Y_com, fix=None, xdot=0.0):
     m = {"t": t, "mode": "hold", "X_com": X_com, "Y_com": Y_com, "psi_com": 0.0,
          "depth_com": 0.0, "Xdot_com": xdot, "Ydot_com": 0.0, "psidot_com": 0.0,
          "Xddot_com": 0.0, "Yddot_com": 0.0, "psiddot_com": 0.0, "fix": fix is not None,
-         "fix_t": 0.0, "fix_X": 0.0, "fix_Y": 0.0}
+         "fix_t": 0.0, "fix_X": 0.0, "fix_Y": 0.0, "fix_var": 1e-3}
     if fix is not None:
         m["fix_t"], m["fix_X"], m["fix_Y"] = fix
     return m
