@@ -204,7 +204,7 @@ class ExecutionParams:
         alone; the fixes of one station share their geometry, so their
         errors are not independent from fix to fix, and a filter that
         averages them as independent follows them too closely. Default
-        TBD.
+        1.0 (3 and 6 did not hold better on noisy_sonar, docs/ESTIMATION.md).
     kf_fix_var_floor_m2 : float
         Smallest R taken from a reported variance, m^2. Default 1e-3 (the
         fixed R: the clean sonar's fixes scatter about 2 cm, more than its
@@ -340,6 +340,12 @@ class ExecutionParams:
         k_c, the fraction of a quiet interval's innovation rate added to
         the current estimate per fix, 1. Default 0.3 (the estimate error
         shrinks by 0.7 per fix, about 4 s: 90 % in about 25 s).
+    current_rate_var_m2_s2 : float
+        s_c^2: with ``fix_var_source`` 'reported' the gain of a fix is
+        ``current_gain`` s_c^2 / (s_c^2 + 2 R / dt^2), R the fix's reported
+        variance and dt the fix interval (``execution.predictor``
+        ``current_update``), m^2/s^2. Default 2.5e-5 ((5 mm/s)^2). inf: the
+        gain as it is.
     current_max_m_s : float
         Bound on |u_c^|, m/s; an innovation rate above it is not taken as
         a current (a lag transient, a false fix). Default 0.1 (five times
@@ -422,6 +428,7 @@ class ExecutionParams:
     depth_beta: float = 0.15
     current_estimation: bool = True
     current_gain: float = 0.3
+    current_rate_var_m2_s2: float = 2.5e-5
     current_max_m_s: float = 0.1
     current_min_interval_s: float = 1.0
     current_max_interval_s: float = 15.0
@@ -484,6 +491,11 @@ class ExecutionParams:
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
                 raise ParamsError(f"must be an integer >= 1, got {v!r}",
                                   f"execution.{name}")
+        v = self.current_rate_var_m2_s2
+        if not isinstance(v, (int, float)) or isinstance(v, bool) \
+                or math.isnan(v) or v <= 0:
+            raise ParamsError(f"must be a number > 0 (inf allowed), got {v!r}",
+                              "execution.current_rate_var_m2_s2")
         for name in ("current_gain", "current_max_m_s",
                      "current_min_interval_s", "current_quiet_speed_m_s",
                      "current_quiet_V", "current_quiet_grace_s"):

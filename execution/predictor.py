@@ -449,7 +449,7 @@ def fix_gain(P, sonar_var):
     return K, P * sonar_var / total
 
 
-def current_update(p, cX, cY, dX, dY, dt):
+def current_update(p, cX, cY, dX, dY, dt, fix_var=None):
     """One step of the current estimate from a fix innovation.
 
     Between two fixes the predictor integrates eq 5 with the estimate
@@ -465,6 +465,10 @@ def current_update(p, cX, cY, dX, dY, dt):
     [``current_min_interval_s``, ``current_max_interval_s``] or the drift
     rate exceeds ``current_max_m_s`` (not a current: a lag transient or a
     false fix), and the result clipped to |u_c^| <= ``current_max_m_s``.
+    With a reported fix variance R (``fix_var``) k_c is scaled by
+    s_c^2 / (s_c^2 + 2 R / dt^2), s_c^2 = ``current_rate_var_m2_s2``: the
+    innovation rate of two fixes of variance R scatters by 2 R / dt^2, so
+    a noisy sonar's innovations teach the current less.
 
     Parameters
     ----------
@@ -475,6 +479,8 @@ def current_update(p, cX, cY, dX, dY, dt):
         Innovation at the fix, m.
     dt : float
         Time since the previous fix, s.
+    fix_var : float, optional
+        The fix's reported variance per axis, m^2 (None: k_c as it is).
 
     Returns
     -------
@@ -489,6 +495,9 @@ def current_update(p, cX, cY, dX, dY, dt):
     if math.hypot(rX, rY) > cmax:
         return None
     k = p.current_gain
+    if fix_var is not None and math.isfinite(p.current_rate_var_m2_s2):
+        c2 = p.current_rate_var_m2_s2
+        k *= c2 / (c2 + 2.0 * fix_var / (dt * dt))
     cX += k * rX
     cY += k * rY
     n = math.hypot(cX, cY)
@@ -801,7 +810,8 @@ class Predictor:
         X, Y, u, v, P, cX, cY, tf, q, o1, o2, o3, o4, C = state
         new_c = None
         if self._cur_on and q:
-            new_c = current_update(self.p, cX, cY, Xv - X, Yv - Y, T - tf)
+            new_c = current_update(self.p, cX, cY, Xv - X, Yv - Y, T - tf,
+                                   None if var is None or self.p.fix_var_source == "fixed" else var)
             if new_c is not None:
                 cX, cY = new_c
                 self.current_updates += 1

@@ -64,7 +64,7 @@ def hold_in_current(cur, com, t_end, params, fix_every_s=4.0,
         msg = {"t": t, "mode": "hold", "X_com": com[0], "Y_com": com[1],
                "psi_com": com[2], "depth_com": 0.0, "fix": k % every == 0}
         if msg["fix"]:
-            msg.update(fix_t=t, fix_X=float(s[0]), fix_Y=float(s[1]), fix_var=1e-3)
+            msg.update(fix_t=t, fix_X=float(s[0]), fix_Y=float(s[1]), fix_var=1e-5)
         lvl.on_nav(msg)
         out = lvl.on_sensors({"t": t, "psi": float(s[2]), "r": float(s[5]),
                               "depth": 0.0})
@@ -281,7 +281,7 @@ def _hold_with_fixes(lvl, t0, fixes_at, n, com=(1.0, 0.0, 0.0)):
         msg = {"t": t, "mode": "hold", "X_com": com[0], "Y_com": com[1],
                "psi_com": com[2], "depth_com": 0.0, "fix": f is not None}
         if f is not None:
-            msg.update(fix_t=t, fix_X=f[0], fix_Y=f[1], fix_var=1e-3)
+            msg.update(fix_t=t, fix_X=f[0], fix_Y=f[1], fix_var=1e-5)
         lvl.on_nav(msg)
         outs.append(lvl.on_sensors({"t": t, "psi": 0.0, "r": 0.0, "depth": 0.0}))
     return outs

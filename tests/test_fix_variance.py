@@ -186,3 +186,19 @@ def test_the_level_requires_a_valid_fix_variance():
         lvl.on_nav(dict(m, fix_var=-1e-3))
     with pytest.raises(ParamsError, match="fix_var_source"):
         dataclasses.replace(load_params(), fix_var_source="guess")
+
+
+def test_a_noisy_fix_teaches_the_current_less():
+    """Hand-computed: s_c^2 = 2.5e-5, R = 1e-4, dt = 4 s: 2 R / dt^2 =
+    1.25e-5, the gain 0.3 x 2/3 = 0.2; an innovation of 2 cm over 4 s
+    (5 mm/s) adds 1 mm/s. No variance: the full 0.3."""
+    from execution.predictor import current_update
+    p = dataclasses.replace(load_params(), current_gain=0.3, current_rate_var_m2_s2=2.5e-5)
+    cX, cY = current_update(p, 0.0, 0.0, 0.02, -0.01, 4.0, fix_var=1e-4)
+    assert (cX, cY) == pytest.approx((0.001, -0.0005), rel=1e-12)
+    cX, cY = current_update(p, 0.0, 0.0, 0.02, -0.01, 4.0)
+    assert (cX, cY) == pytest.approx((0.0015, -0.00075), rel=1e-12)
+    q = dataclasses.replace(p, current_rate_var_m2_s2=math.inf)
+    assert current_update(q, 0.0, 0.0, 0.02, -0.01, 4.0, fix_var=1e-4) == pytest.approx((0.0015, -0.00075))
+    with pytest.raises(ParamsError, match="current_rate_var_m2_s2"):
+        dataclasses.replace(p, current_rate_var_m2_s2=0.0)
