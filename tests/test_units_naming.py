@@ -24,6 +24,7 @@ PER_AFTER_UNIT = re.compile(rf"_{_UNIT}_per_")
 #: Float parameters without a unit, each dimensionless or documented in its docstring.
 UNITLESS = {"dropout_prob", "false_range_prob",                       # probabilities
             "depth_alpha", "depth_beta", "current_gain",              # filter gains, 1
+            "kf_fix_var_scale",                                       # a ratio of variances
             "screw_lag_a", "lateral_lag_a", "vertical_lag_a"}         # 1/(V s)
 
 
