@@ -159,6 +159,7 @@ class ControlParams:
 FIX_MODES = ("reset", "variance", "kalman")
 REACHING = ("sat", "tanh")
 CLOCK_MODES = ("lockstep", "realtime")
+FIX_VAR_SOURCES = ("reported", "fixed")
 DEPTH_RATE_MODES = ("model", "filter")
 
 
@@ -189,6 +190,26 @@ class ExecutionParams:
         filter). Default 1e-3 (3 cm standard deviation; the fixes of the
         clean-tank sonar scatter about 2 cm about the truth,
         docs/ESTIMATION.md, and a noisier sonar should not be trusted more).
+        With ``fix_var_source`` 'reported' it is R only for a fix that comes
+        without a variance.
+    fix_var_source : str
+        ``'kalman'``: where R of a fix comes from. ``'reported'`` (default):
+        the variance the tactical level sends with the fix (``nav.fix_var``,
+        from the fit's range residuals and geometry, TacticalParams
+        ``fix_var_*``), at least ``kf_fix_var_floor_m2``; ``'fixed'``:
+        ``kf_fix_var_m2`` for every fix (the filter of before).
+    kf_fix_var_scale : float
+        ``'reported'``: R is this times the reported variance (then at least
+        the floor), dimensionless. The reported variance is that of one fix
+        alone; the fixes of one station share their geometry, so their
+        errors are not independent from fix to fix, and a filter that
+        averages them as independent follows them too closely. Default
+        1.0 (3 and 6 did not hold better on noisy_sonar, docs/ESTIMATION.md).
+    kf_fix_var_floor_m2 : float
+        Smallest R taken from a reported variance, m^2. Default 1e-3 (the
+        fixed R: the clean sonar's fixes scatter about 2 cm, more than its
+        1 cm range noise alone predicts, so a reported variance below this
+        is not believed; docs/ESTIMATION.md).
     kf_accel_psd_m2_s3 : float
         ``'kalman'``: spectral density of the unmodelled body acceleration
         on u and on v (white, isotropic) off station, the part that does
@@ -319,6 +340,12 @@ class ExecutionParams:
         k_c, the fraction of a quiet interval's innovation rate added to
         the current estimate per fix, 1. Default 0.3 (the estimate error
         shrinks by 0.7 per fix, about 4 s: 90 % in about 25 s).
+    current_rate_var_m2_s2 : float
+        s_c^2: with ``fix_var_source`` 'reported' the gain of a fix is
+        ``current_gain`` s_c^2 / (s_c^2 + 2 R / dt^2), R the fix's reported
+        variance and dt the fix interval (``execution.predictor``
+        ``current_update``), m^2/s^2. Default 2.5e-5 ((5 mm/s)^2). inf: the
+        gain as it is.
     current_max_m_s : float
         Bound on |u_c^|, m/s; an innovation rate above it is not taken as
         a current (a lag transient, a false fix). Default 0.1 (five times
@@ -368,6 +395,9 @@ class ExecutionParams:
     fix_mode: str = "kalman"
     sonar_var_m2: float = 0.0025
     kf_fix_var_m2: float = 1e-3
+    fix_var_source: str = "reported"
+    kf_fix_var_floor_m2: float = 1e-3
+    kf_fix_var_scale: float = 1.0
     kf_accel_psd_m2_s3: float = 5e-7
     kf_pos_psd_m2_s: float = 1e-5
     kf_station_accel_psd_m2_s3: float = 1e-7
@@ -398,6 +428,7 @@ class ExecutionParams:
     depth_beta: float = 0.15
     current_estimation: bool = True
     current_gain: float = 0.3
+    current_rate_var_m2_s2: float = 2.5e-5
     current_max_m_s: float = 0.1
     current_min_interval_s: float = 1.0
     current_max_interval_s: float = 15.0
@@ -410,6 +441,8 @@ class ExecutionParams:
 
     def __post_init__(self):
         _check_choice("execution.fix_mode", self.fix_mode, FIX_MODES)
+        _check_choice("execution.fix_var_source", self.fix_var_source,
+                      FIX_VAR_SOURCES)
         _check_choice("execution.reaching", self.reaching, REACHING)
         _check_choice("execution.clock_mode", self.clock_mode, CLOCK_MODES)
         _check_choice("execution.depth_rate", self.depth_rate,
@@ -433,7 +466,8 @@ class ExecutionParams:
                     or math.isnan(v) or v < 0:
                 raise ParamsError(f"must be a number >= 0, got {v!r}",
                                   f"execution.{name}")
-        for name in ("kf_fix_var_m2", "kf_accel_psd_m2_s3", "kf_pos_psd_m2_s",
+        for name in ("kf_fix_var_m2", "kf_fix_var_floor_m2", "kf_fix_var_scale",
+                     "kf_accel_psd_m2_s3", "kf_pos_psd_m2_s",
                      "kf_station_accel_psd_m2_s3", "kf_station_pos_psd_m2_s",
                      "kf_thrust_accel_s",
 
@@ -457,6 +491,11 @@ class ExecutionParams:
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
                 raise ParamsError(f"must be an integer >= 1, got {v!r}",
                                   f"execution.{name}")
+        v = self.current_rate_var_m2_s2
+        if not isinstance(v, (int, float)) or isinstance(v, bool) \
+                or math.isnan(v) or v <= 0:
+            raise ParamsError(f"must be a number > 0 (inf allowed), got {v!r}",
+                              "execution.current_rate_var_m2_s2")
         for name in ("current_gain", "current_max_m_s",
                      "current_min_interval_s", "current_quiet_speed_m_s",
                      "current_quiet_V", "current_quiet_grace_s"):
