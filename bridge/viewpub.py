@@ -20,10 +20,14 @@ class ViewPub:
 
     #: messages queued for a slow view before newer ones are dropped
     SNDHWM = 2000
+    #: at close, how long the last queued messages may still take to leave, ms
+    #: (the run's last ticks reach a view; bounded, so a view that is gone
+    #: delays a level's exit by at most this)
+    LINGER_MS = 500
 
     def __init__(self, ctx, endpoints: str):
         self.sock = ctx.socket(zmq.PUB)
-        self.sock.setsockopt(zmq.LINGER, 0)
+        self.sock.setsockopt(zmq.LINGER, self.LINGER_MS)
         self.sock.setsockopt(zmq.SNDHWM, self.SNDHWM)
         for ep in endpoints.split(","):
             self.sock.connect(ep)
@@ -39,4 +43,4 @@ class ViewPub:
         return True
 
     def close(self) -> None:
-        self.sock.close(0)
+        self.sock.close(self.LINGER_MS)

@@ -86,24 +86,14 @@ def changed_params(params: ExecutionParams) -> dict:
 
 def _published(write, ctx, endpoint: str):
     """``write`` (the fixes.csv log), then the same fix as a ``view_fix`` on a
-    PUB socket connected to the operator's view at ``endpoint`` (never blocks:
-    a fix the view cannot take is dropped; the log is unchanged)."""
-    import zmq
-
-    from bridge import wire
-    from bridge.schema import SchemaError, encode
-    sock = ctx.socket(zmq.PUB)
-    sock.setsockopt(zmq.LINGER, 0)
-    for ep in endpoint.split(","):
-        sock.connect(ep)
+    `bridge.viewpub.ViewPub` connected to the operator's view at ``endpoint``
+    (never blocks: a fix the view cannot take is dropped; the log is unchanged)."""
+    from bridge.viewpub import ViewPub
+    pub = ViewPub(ctx, endpoint)
 
     def log(row: dict) -> None:
         write(row)
-        try:
-            wire.send(sock, encode({"type": "view_fix", "seq": 0, **{k: row[k] for k in (
-                "t_detect", "t_applied", "X_v", "Y_v")}}), wire.NOBLOCK)
-        except (zmq.Again, SchemaError):
-            pass
+        pub.publish({"type": "view_fix", "seq": 0, **{k: row[k] for k in ("t_detect", "t_applied", "X_v", "Y_v")}})
     return log
 
 

@@ -34,7 +34,6 @@ import os
 import time
 from operator import itemgetter
 
-from bridge import wire
 from bridge.client import BridgeAborted, BridgeRefused, BridgeTimeout, Client
 from bridge.schema import encode
 from run.runlog import CsvLog
@@ -277,26 +276,13 @@ class SimService:
 
 class ViewPublisher:
     """The world's ticks for an operator's view (view/): ``view_tick`` messages
-    on a ZeroMQ PUB socket that connects to the view's SUB endpoints (comma-separated).
-
-    Only made when a view is asked for. A PUB socket never blocks the sender:
-    with no view reading, or one that falls `SNDHWM` messages behind, messages
-    are dropped, so the tick (and every log) is the same with or without it.
-    """
-
-    #: messages queued for a slow view before newer ones are dropped
-    SNDHWM = 2000
+    on a `bridge.viewpub.ViewPub` (a PUB socket that never blocks the tick:
+    what the view cannot take is dropped, so every log is the same with or
+    without it). Only made when a view is asked for."""
 
     def __init__(self, ctx, endpoints: str):
-        import zmq
-        from bridge.schema import SchemaError, encode
-        self._encode = encode
-        self._skip = (zmq.Again, SchemaError)
-        self.sock = ctx.socket(zmq.PUB)
-        self.sock.setsockopt(zmq.LINGER, 0)
-        self.sock.setsockopt(zmq.SNDHWM, self.SNDHWM)
-        for ep in endpoints.split(","):
-            self.sock.connect(ep)
+        from bridge.viewpub import ViewPub
+        self.pub = ViewPub(ctx, endpoints)
 
     def tick(self, tick: int, row: dict, head: dict, pings: list) -> None:
         msg = {"type": "view_tick", "seq": tick, "tick": tick, "t": row["t"],
@@ -307,13 +293,11 @@ class ViewPublisher:
         for k in ("X", "Y", "psi", "r", "depth", "X_hat", "Y_hat", "X_com", "Y_com", "psi_com",
                   "v_ls", "v_rs", "v_blr", "v_slr", "v_vert"):
             msg[k] = row[k]
-        try:
-            wire.send(self.sock, self._encode(msg), wire.NOBLOCK)
-        except self._skip:
-            pass    # the view is behind, or a value it cannot carry (non-finite): not shown
+        self.pub.publish(msg)     # False: the view is behind, or a non-finite value: not shown
 
     def close(self) -> None:
-        self.sock.close(0)
+        """Close the socket; its last ticks may take `ViewPub.LINGER_MS` to leave."""
+        self.pub.close()
 
 
 def main(argv=None) -> None:

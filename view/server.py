@@ -43,6 +43,11 @@ FILES = {"/": ("index.html", "text/html; charset=utf-8"),
 VIEW_TYPES = ("view_tick", "view_fix", "view_plan", "view_phase")
 #: Period of the batches sent to each page, s.
 BATCH_S = 0.1
+#: At the end (SIGTERM), the SUB socket is read until it has been quiet this
+#: long, wall s, so that the run's last messages reach the pages...
+DRAIN_QUIET_S = 0.3
+#: ...but for no longer than this, wall s.
+DRAIN_MAX_S = 3.0
 #: Window over which the live real-time factor is measured, wall s.
 RTF_WINDOW_S = 2.0
 #: Default address the page is served on: loopback only.
@@ -157,6 +162,20 @@ async def _sub_loop(server: ViewServer, sock) -> None:
             server.take(msg)
 
 
+async def _drain(server: ViewServer, sock, quiet_s: float = DRAIN_QUIET_S, max_s: float = DRAIN_MAX_S) -> None:
+    """Take what the SUB socket still holds or receives until it has been quiet
+    for ``quiet_s`` (at most ``max_s`` in all), wall s."""
+    from bridge.schema import SchemaError, decode
+    deadline = time.monotonic() + max_s
+    while time.monotonic() < deadline and await sock.poll(int(quiet_s * 1000)):
+        try:
+            msg = decode(await sock.recv())
+        except SchemaError:
+            continue
+        if msg["type"] in VIEW_TYPES:
+            server.take(msg)
+
+
 async def serve(server: ViewServer, host: str = HOST, port: int = 0, sub: str | None = None,
                 announce=print) -> None:
     """Serve until SIGTERM or SIGINT; announce ``VIEW url=... sub=...`` once listening."""
@@ -184,8 +203,12 @@ async def serve(server: ViewServer, host: str = HOST, port: int = 0, sub: str | 
         server.url = f"http://{sockname[0]}:{sockname[1]}/"
         announce(f"VIEW url={server.url} sub={sub_ep}")
         await stop
-    for t in tasks:
-        t.cancel()
+        for t in tasks:
+            t.cancel()
+        if sock is not None:            # the run's last messages, already on their way
+            await _drain(server, sock)
+        server.ended = True
+        await asyncio.sleep(2 * BATCH_S)    # each page's loop sends its last batch
     if sock is not None:
         sock.close(0)
         ctx.term()
