@@ -227,6 +227,8 @@ def run_mission(runs: str, *args: str) -> tuple[subprocess.CompletedProcess, str
     made = sorted(set(os.listdir(runs)) - before - {"latest"})
     assert made, proc.stdout + proc.stderr
     return proc, os.path.join(runs, made[-1])
+@pytest.mark.process
+@pytest.mark.mission
 @pytest.mark.parametrize("mission, extra, status", [
     ("five_pose", [], 0),
     ("lost_target", ["--scenario", "sonar_fail"], 1),
@@ -254,6 +256,7 @@ def test_both_engines_write_the_same_bytes(tmp_path, mission, extra, status):
     assert not [f for f in os.listdir(dirs["inproc"]) if f.endswith(".sock")]
 
 
+@pytest.mark.process
 def test_the_inproc_engine_refuses_real_time_before_anything_starts(tmp_path):
     runs = tmp_path / "runs"
     proc = subprocess.run([sys.executable, "-m", "tools.mission", "--runs", str(runs), "--no-figures",

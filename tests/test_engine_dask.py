@@ -20,6 +20,9 @@ import pytest
 
 distributed = pytest.importorskip("distributed")
 
+#: they run whole missions (not in `make test-fast`)
+pytestmark = [pytest.mark.process, pytest.mark.mission]
+
 from run.testing import ROOT, child_env  # noqa: E402
 from test_campaign import tiny_spec  # noqa: E402
 from tools import campaign  # noqa: E402

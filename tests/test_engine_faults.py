@@ -17,6 +17,9 @@ import signal
 
 import pytest
 
+#: they run whole missions (not in `make test-fast`)
+pytestmark = [pytest.mark.process, pytest.mark.mission]
+
 from test_faults import DETECT_S, alive, assert_logs_parse, assert_nothing_left, start_mission, wait_for_run
 
 ENGINE = ("--engine", "inproc")

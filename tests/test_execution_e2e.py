@@ -16,6 +16,9 @@ import sys
 
 import pytest
 
+#: they run whole missions (not in `make test-fast`)
+pytestmark = [pytest.mark.process, pytest.mark.mission]
+
 from run.testing import ROOT, child_env
 from tools.calibrate_lag import measure
 

@@ -20,8 +20,9 @@ from run.testing import ROOT, child_env
 from test_view import OWN, OWN_THRESHOLDS, _start, _wait_line
 from view.browser import Browser, find_chromium
 
-pytestmark = pytest.mark.skipif(find_chromium() is None,
-                                reason="chromium not installed (tools/setup.sh installs it)")
+pytestmark = [pytest.mark.process, pytest.mark.mission,
+              pytest.mark.skipif(find_chromium() is None,
+                                 reason="chromium not installed (tools/setup.sh installs it)")]
 
 #: Wall s allowed for each condition (a loaded machine is slow, never stuck).
 WAIT_S = 120

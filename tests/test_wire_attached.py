@@ -223,6 +223,8 @@ def _lockstep_run(run_dir: str, relay: bool) -> dict:
     return {"md5": md5, "handled": stats["handled"], "ticks": ticks, "fixes": fixes}
 
 
+@pytest.mark.process
+@pytest.mark.mission
 @pytest.mark.timeout(900)
 def test_the_relay_writes_the_same_bytes_with_fewer_navs(tmp_path):
     relayed = _lockstep_run(str(tmp_path / "relay"), True)
