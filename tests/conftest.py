@@ -53,3 +53,18 @@ def run_progress(run_dir: str) -> tuple[dict, int]:
     except (OSError, ValueError, KeyError):
         return {}, 0
     return pids, rows
+
+
+@pytest.fixture(autouse=True)
+def unit_tests_start_no_process(request, monkeypatch):
+    """A test without the ``process`` (or ``mission``) marker may start no
+    process: `make test-fast` selects the unit tiers by these markers, so an
+    unmarked test that spawns one would slow it down unseen."""
+    if request.node.get_closest_marker("process") or request.node.get_closest_marker("mission"):
+        return
+    import subprocess
+
+    def refuse(self, args, *a, **kw):
+        raise AssertionError(f"{request.node.nodeid} starts a process ({args!r}) but has no "
+                             "process marker (pyproject.toml [tool.pytest.ini_options] markers)")
+    monkeypatch.setattr(subprocess.Popen, "__init__", refuse)

@@ -112,3 +112,12 @@ def test_the_checker_sees_a_forbidden_import(tmp_path):
     assert not allowed("execution", "sim.world") and allowed("execution", "run.runlog")
     assert not allowed("execution", "run.supervisor") and not allowed("bridge", "run.launcher")
     assert not allowed("run", "tools.report") and allowed("run", "run.report")
+
+
+def test_an_unmarked_test_cannot_start_a_process():
+    """The conftest guard: this test has no ``process`` marker, so starting a
+    process fails (`make test-fast` stays the unit tiers)."""
+    import subprocess
+    import sys
+    with pytest.raises(AssertionError, match="no process marker"):
+        subprocess.run([sys.executable, "-c", "pass"], timeout=30)
