@@ -127,28 +127,37 @@ def make_engine(run_dir: str, scenario: str = "paper_tank", seed: int = 1):
     return eng, ack
 
 
-def bench_tick(n_ticks: int = 3000, warmup: int = 300) -> float:
-    """Median wall microseconds of one in-process tick over ``n_ticks`` ticks,
-    after ``warmup`` ticks (the dive towards the first pose). Each tick is
-    timed alone: on a busy machine a batch's mean would count the time the
-    process was preempted, the median of single ticks does not."""
+@contextlib.contextmanager
+def _warm_engine(n_ticks: int, warmup: int):
+    """A `make_engine` engine after ``warmup`` ticks (the dive towards the
+    first pose); yields (poll, step, perf counter) for timing single ticks,
+    closes it after."""
     if n_ticks < 1:
         raise ValueError(f"n_ticks must be >= 1, got {n_ticks}")
     with tempfile.TemporaryDirectory(prefix="engine-bench-") as d:
         eng, _ack = make_engine(d)
         try:
-            step, poll, perf = eng.sim.step, eng.sim.svc.poll, time.perf_counter
+            step, poll = eng.sim.step, eng.sim.svc.poll
             for _ in range(warmup):
-                poll(0)
-                step()
-            per = []
-            for _ in range(n_ticks):
-                t0 = perf()
                 poll(0)                  # as SimService.run does before every tick
                 step()
-                per.append(perf() - t0)
+            yield poll, step, time.perf_counter
         finally:
             eng.close()
+
+
+def bench_tick(n_ticks: int = 3000, warmup: int = 300) -> float:
+    """Median wall microseconds of one in-process tick over ``n_ticks`` ticks,
+    after ``warmup`` ticks (the dive towards the first pose). Each tick is
+    timed alone: on a busy machine a batch's mean would count the time the
+    process was preempted, the median of single ticks does not."""
+    with _warm_engine(n_ticks, warmup) as (poll, step, perf):
+        per = []
+        for _ in range(n_ticks):
+            t0 = perf()
+            poll(0)
+            step()
+            per.append(perf() - t0)
     return 1e6 * statistics.median(per)
 
 
@@ -156,26 +165,16 @@ def split_ticks(n_ticks: int = 3000, warmup: int = 300) -> dict:
     """`bench_tick`'s hot loop with `levels_timed`: medians over single ticks of
     the whole tick (``tick_us``), of the levels' calls in it (``compute_us``,
     and per level) and of the rest (``rest_us``), microseconds."""
-    if n_ticks < 1:
-        raise ValueError(f"n_ticks must be >= 1, got {n_ticks}")
-    with tempfile.TemporaryDirectory(prefix="engine-bench-") as d:
-        eng, _ack = make_engine(d)
-        try:
-            step, poll, perf = eng.sim.step, eng.sim.svc.poll, time.perf_counter
-            for _ in range(warmup):
+    with _warm_engine(n_ticks, warmup) as (poll, step, perf):
+        rows = []
+        with levels_timed() as acc:
+            for _ in range(n_ticks):
+                for k in acc:
+                    acc[k] = 0.0
+                t0 = perf()
                 poll(0)
                 step()
-            rows = []
-            with levels_timed() as acc:
-                for _ in range(n_ticks):
-                    for k in acc:
-                        acc[k] = 0.0
-                    t0 = perf()
-                    poll(0)
-                    step()
-                    rows.append((perf() - t0, *acc.values()))
-        finally:
-            eng.close()
+                rows.append((perf() - t0, *acc.values()))
     med = lambda xs: 1e6 * statistics.median(xs)
     out = {"tick_us": med([r[0] for r in rows]), "compute_us": med([sum(r[1:]) for r in rows]),
            "rest_us": med([r[0] - sum(r[1:]) for r in rows])}

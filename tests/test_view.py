@@ -214,16 +214,24 @@ def viewed_run(tmp_path_factory):
         msgs = []
         with connect(url.replace("http://", "ws://") + "ws", open_timeout=30, max_size=None) as ws:
             ws.send("anything: the page is read-only")       # dropped by the server
-            try:
-                while True:
-                    msgs.append(json.loads(ws.recv(timeout=120)))
-            except Exception:  # noqa: BLE001 - the server closed when the run ended
-                pass
+            msgs += _until_closed(ws)
         assert proc.wait(timeout=300) == 0
     finally:
         if proc.poll() is None:
             proc.kill()
     return url, msgs, _run_dir(runs, "view_thresholds")
+
+
+def _until_closed(ws, timeout_s: float = 120.0) -> list:
+    """Every message a view's WebSocket sends until the server closes it (at
+    the run's or the console's end), each waited for at most ``timeout_s``."""
+    out = []
+    try:
+        while True:
+            out.append(json.loads(ws.recv(timeout=timeout_s)))
+    except Exception:  # noqa: BLE001 - the server closed
+        pass
+    return out
 
 
 def load_csv_rows(run_dir: str, name: str) -> list:
@@ -450,11 +458,7 @@ def test_console_view_shows_each_mission_in_turn(tmp_path):
             proc.stdin.write("".join("mission_start(station_keep).\nsleep(1), mission_stop.\n"
                                      "mission_wait(_).\n" for _ in range(2)) + "halt.\n")
             proc.stdin.close()
-            try:
-                while True:
-                    msgs.append(json.loads(ws.recv(timeout=120)))
-            except Exception:  # noqa: BLE001 - the server closed when the console ended
-                pass
+            msgs += _until_closed(ws)
         assert proc.wait(timeout=120) == 0
     finally:
         if proc.poll() is None:
