@@ -99,6 +99,10 @@ __all__ = ["World", "WorldEnded", "Contact", "OBSTACLES", "BODIES", "decimals_of
 
 #: Time tolerance when comparing ping times with sub-step ends, s.
 _T_EPS = 1e-9
+#: The voltages of `World.step`, in order (the names its errors give).
+_VOLTAGE_NAMES = ("v_ls", "v_rs", "v_blr", "v_slr", "v_vert")
+#: No (body, obstacle) pair touching.
+_NO_PAIRS: frozenset = frozenset()
 #: What can touch (module docstring, "Contacts").
 BODIES = ("com", "head", "hull")
 #: What can be touched.
@@ -188,6 +192,8 @@ class World:
         self._lag = lag_coefficients(sc.thrusters)
         self._k = plant_constants(sc.plant, self._lag)
         self._ideal = tuple(a == 0.0 for a in self._lag)
+        #: the shafts that follow their voltage at once (lag off), by index
+        self._ideal_idx = tuple(i for i, ideal in enumerate(self._ideal) if ideal)
         st = sc.start
         self._y: tuple = (st.u_m_s, st.v_m_s, st.r_rad_s, st.X_m, st.Y_m, st.psi_rad,
                           st.w_m_s, st.depth_m, 0.0, 0.0, 0.0, 0.0, 0.0)
@@ -200,7 +206,7 @@ class World:
         self._free = (x0 + g + rh, x1 - g - rh, y0 + g + rh, y1 - g - rh)  # CoM here: no contact possible
         self._contacts = 0
         self._in_contact = False
-        self._touching: frozenset = frozenset()     # (body, obstacle) pairs of the last sub-step
+        self._touching: frozenset = _NO_PAIRS       # (body, obstacle) pairs of the last sub-step
         self.contact_log: list[Contact] = []
         self._contact_new = 0                       # contact_log[_contact_new:] not taken yet
         self._r_cyl = sc.tank.cylinder_radius_m
@@ -361,17 +367,22 @@ class World:
             raise ValueError(f"voltages must have 5 entries (v_ls, v_rs, v_blr, v_slr, v_vert), got {len(vs)}")
         vmax = self._vmax
         clipped = []
-        for name, x in zip(("v_ls", "v_rs", "v_blr", "v_slr", "v_vert"), vs):
-            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+        isfinite = math.isfinite
+        for name, x in zip(_VOLTAGE_NAMES, vs):
+            if type(x) is not float:            # a float is the usual case: no conversion
+                if isinstance(x, bool) or not isinstance(x, (int, float)):
+                    raise ValueError(f"{name} must be a finite number, got {x!r}")
+                x = float(x)
+            if not isfinite(x):
                 raise ValueError(f"{name} must be a finite number, got {x!r}")
-            x = float(x)
             clipped.append(vmax if x > vmax else (-vmax if x < -vmax else x))
         self._applied = tuple(clipped)
-        y = list(self._y)
-        for i, ideal in enumerate(self._ideal):  # lag off: Omega = V at once
-            if ideal:
+        y = self._y
+        if self._ideal_idx:                     # lag off: Omega = V at once
+            y = list(y)
+            for i in self._ideal_idx:
                 y[8 + i] = clipped[i]
-        y = tuple(y)
+            y = tuple(y)
         cX, cY = self._current.value
         cmd = (clipped[0] * abs(clipped[0]), clipped[1] * abs(clipped[1]), clipped[2] * abs(clipped[2]),
                clipped[3] * abs(clipped[3]), clipped[4] * abs(clipped[4]), cX, cY)
@@ -382,8 +393,9 @@ class World:
         k = self._k
         bottom = self._bottom
         t_ping = self._ping_j * self._ping_period
-        free = self._free
+        fx0, fx1, fy0, fy1 = self._free
         near2 = self._cyl_near2
+        eps = _T_EPS
         for i in range(self._n_sub):
             ti = t0 + i * h
             y1 = rk4_plant_step(y, h, k, cmd)
@@ -393,7 +405,6 @@ class World:
                 lst[7] = 0.0 if d < 0.0 else bottom
                 lst[6] = max(lst[6], 0.0) if d < 0.0 else min(lst[6], 0.0)
                 y1 = tuple(lst)
-            fx0, fx1, fy0, fy1 = free
             X, Y = y1[3], y1[4]
             if X < fx0 or X > fx1 or Y < fy0 or Y > fy1 or X * X + Y * Y < near2:
                 y1, touching = self._contact(y1, self._tick * self._n_sub + i + 1)
@@ -402,10 +413,10 @@ class World:
                     self._contacts += 1
                 self._in_contact = hit
                 self._touching = touching
-            else:
+            elif self._in_contact or self._touching:   # the usual case: nothing to clear
                 self._in_contact = False
-                self._touching = frozenset()
-            t_next = ti + h - _T_EPS
+                self._touching = _NO_PAIRS
+            t_next = ti + h - eps
             while t_ping < t_next and t_ping < t_end:
                 frac = (t_ping - ti) / h
                 if frac <= 1e-9:

@@ -75,7 +75,7 @@ run_mission(Mission, Endpoint, RunDir, Module:Options, Outcome) :-
         close(Log)).
 
 guarded_run(Mission, Endpoint, Timeout, Log, Obs, Stop, S0, Outcome) :-
-    nb_setval(driver_last_state, S0),
+    note_last_state(S0),
     catch(setup_call_cleanup(
               bridge_open(Endpoint, C, [timeout(Timeout), retries(0)]),
               ( executive_initial_directive(S0, D0),
@@ -90,12 +90,18 @@ transport_failure(E, _Mission, Endpoint, Log, transport_error(Msg)) :-
     transport_error(E), !,
     error_text(E, Msg0),
     format(string(Msg), "transport (~w): ~s", [Endpoint, Msg0]),
-    nb_getval(driver_last_state, S),
-    (   S.phase == none -> Phase = "" ; atom_string(S.phase, Phase) ),
-    write_log_line(Log, _{event: fault, t: S.t, phase: Phase, detail: Msg}),
-    write_log_line(Log, _{event: mission_end, t: S.t, outcome: failure, cause: Msg}).
+    nb_getval(driver_last_state, last(T, Phase0)),
+    (   Phase0 == none -> Phase = "" ; atom_string(Phase0, Phase) ),
+    write_log_line(Log, _{event: fault, t: T, phase: Phase, detail: Msg}),
+    write_log_line(Log, _{event: mission_end, t: T, outcome: failure, cause: Msg}).
 transport_failure(E, _, _, _, _) :-
     throw(E).
+
+% note_last_state(+State): keep what a transport failure's records need of
+% the executive's latest state (its clock and phase), not the whole state:
+% nb_setval/2 copies its value, and the state holds the whole mission.
+note_last_state(S) :-
+    nb_setval(driver_last_state, last(S.t, S.phase)).
 
 transport_error(error(bridge_timeout(_, _), _)).
 transport_error(error(bridge_refused(_, _), _)).
@@ -108,7 +114,7 @@ loop(C, Log, Obs, Stop, S0, D0, S) :-
     ->  executive_stop(S1, S1.t, S2, D2, Logs2)
     ;   S2 = S1, D2 = D1, Logs2 = []
     ),
-    nb_setval(driver_last_state, S2),
+    note_last_state(S2),
     maplist(write_log_line(Log), Logs1),
     maplist(write_log_line(Log), Logs2),
     (   Obs == none -> true ; ignore(call(Obs, S2)) ),

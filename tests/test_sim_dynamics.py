@@ -261,3 +261,29 @@ def test_compiled_rk4_step_refuses_malformed_arguments():
         _plant.rk4_plant_step(y, 0.02, k, (0.0, 0.0, "x", 0.0, 0.0, 0.0, 0.0))
     with pytest.raises(TypeError, match="takes 4 arguments"):
         _plant.rk4_plant_step(y, 0.02, k)
+
+
+@pytest.mark.parametrize("bad, what", [(True, "True"), (math.nan, "nan"), (math.inf, "inf"), ("1.0", "'1.0'"),
+                                       (None, "None")])
+def test_step_refuses_a_voltage_that_is_not_a_finite_number(bad, what):
+    w = World(load_scenario("paper_tank"), 0)
+    for i, name in enumerate(("v_ls", "v_rs", "v_blr", "v_slr", "v_vert")):
+        volts = [0.0] * 5
+        volts[i] = bad
+        with pytest.raises(ValueError, match=rf"^{name} must be a finite number, got {what}$"):
+            w.step(volts)
+    assert w.tick == 0                  # nothing moved
+
+
+@pytest.mark.parametrize("scenario", ["lag_off", "paper_tank"])
+def test_step_takes_ints_as_the_same_floats(scenario):
+    """An int voltage is the float of the same value (the float fast path and
+    the conversion give the same states, bit for bit), clipped alike."""
+    a, b = World(load_scenario(scenario), 3), World(load_scenario(scenario), 3)
+    for k in range(40):
+        vi = (k % 7 - 3, 30, -30, 2, k % 5 - 2)          # 30: beyond v_max, clipped
+        pa = a.step(vi)
+        pb = b.step(tuple(float(x) for x in vi))
+        assert pa == pb and a.applied_voltages == b.applied_voltages
+        assert a.truth() == b.truth() and a.shaft_states == b.shaft_states
+    assert max(abs(x) for x in a.applied_voltages) < 30.0
