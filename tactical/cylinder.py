@@ -40,6 +40,7 @@ Test 1 has two forms (``TacticalParams.cylinder_test``):
 from __future__ import annotations
 
 import math
+import statistics
 
 from tactical.params import TacticalParams
 from common.angles import wrap_pi
@@ -165,7 +166,7 @@ def count_bounds(R_c_m: float, step_rad: float, p: TacticalParams) -> tuple[int,
 
 
 def classify(seg: Segment, n_cyl_min: int, n_max: int, front_margin_m: float,
-             centre_margin_m: float, p: TacticalParams | None = None) -> str:
+             centre_margin_m: float, p: TacticalParams | None = None, noise_m: float = 0.0) -> str:
     """Figure 4 test of one segment.
 
     Parameters
@@ -181,6 +182,13 @@ def classify(seg: Segment, n_cyl_min: int, n_max: int, front_margin_m: float,
     p : TacticalParams, optional
         When given and ``p.cylinder_test == "range"``, the count bounds come
         from :func:`count_bounds` instead of ``n_cyl_min``, ``n_max``.
+    noise_m : float
+        ``"range"`` test: the range noise, m (the tactical level's pooled
+        estimate). A segment whose nearest measured pixel is at an end is
+        not convex only when that pixel is nearer than the median of the
+        measured ranges by more than ``p.convex_end_sigmas * noise_m`` (default 0: any
+        amount); at 5 cm noise the flat middle of a cylinder 2.5 m away
+        often has its nearest pixel at an end.
 
     Returns
     -------
@@ -214,7 +222,8 @@ def classify(seg: Segment, n_cyl_min: int, n_max: int, front_margin_m: float,
         return "behind_neighbour"
     if p is not None and p.cylinder_test == "range":
         meas = [q[2] for q, m in zip(pings, seg.measured) if m]
-        if len(meas) >= 4 and min(meas) in (meas[0], meas[-1]):
+        if len(meas) >= 4 and min(meas) in (meas[0], meas[-1]) \
+                and min(meas) < statistics.median(meas) - p.convex_end_sigmas * noise_m:
             return "not_convex"          # nearest at an end: part of one (cut by a pass end) or a slope
         edges = _edge_means(seg)
         margin = centre_margin_m - p.convex_tol_m

@@ -31,7 +31,7 @@ from tactical.cylinder import central_range, classify
 from tactical.errors import TacticalInputError
 from tactical.params import TacticalParams
 from common.angles import wrap_pi
-from tactical.relpos import fit_position, segment_centre, vehicle_position
+from tactical.relpos import cylinder_fix, segment_centre, vehicle_position
 from tactical.segmentation import Segment, Segmenter
 from tactical.sonar_manager import SonarManager
 
@@ -177,7 +177,7 @@ class TacticalNavigator:
         # guidance
         self._limits = guidance_limits(self.p)
         self._traj: guidance.Trajectory | None = None
-        self.counters.update(plans=0, replans=0, losses=0, fitted_fixes=0, unfit_fixes=0, outside_fixes=0,
+        self.counters.update(plans=0, replans=0, losses=0, fitted_fixes=0, unfit_fixes=0, partial_fixes=0, outside_fixes=0,
                              candidates=0, confirmed=0, unconfirmed=0)
         # an identification that would start a track, waiting for an agreeing one
         # (TacticalParams.confirm_*): T, X, Y, psi of the fix, the estimate's X_hat, Y_hat then, count
@@ -266,7 +266,8 @@ class TacticalNavigator:
         c = self.counters
         c["segments"] += 1
         p = self.p
-        why = classify(seg, p.n_cyl_min, p.n_max, p.front_margin_m, p.centre_margin_m, p)
+        why = classify(seg, p.n_cyl_min, p.n_max, p.front_margin_m, p.centre_margin_m, p,
+                       math.sqrt(self._range_var()))
         if seg.pings:
             T0, b0, _, psi0 = seg.pings[len(seg.pings) // 2]
             self._seg_log.append((round(T0, 2), seg.n, round(central_range(seg.ranges), 3),
@@ -277,30 +278,39 @@ class TacticalNavigator:
             nc[why] = nc.get(why, 0) + 1
             return
         c["cylinders"] += 1
-        T, R, psi_s, psi = segment_centre(seg, p.bearing_from_edges)
-        X, Y = vehicle_position(R, psi_s, psi, p.x_s_m, p.y_s_m, p.r_cyl_m)
-        gdop = None
-        if p.fix_method == "fit":
-            # every pixel of the segment (TacticalParams.fix_method), from the eq 20 fix
+        # the fix (TacticalParams.fix_method, fit_*, fix_extent_min_frac)
+        if p.fix_method == "fit" and self._have_est:
             e = self._est
             ce, se = math.cos(e["psi"]), math.sin(e["psi"])
-            u, v = (e.get("u_hat", 0.0), e.get("v_hat", 0.0)) if self._have_est else (0.0, 0.0)
-            f = fit_position(seg, T, X, Y, (ce * u - se * v, se * u + ce * v), p.x_s_m, p.y_s_m, p.r_cyl_m,
-                             p.beam_width_rad, p.fit_outlier_m)
-            if f is not None and math.hypot(f[0] - X, f[1] - Y) > p.fit_max_shift_m:
-                # the pixels are not a cylinder seen from about the eq 20 fix: no fix
-                c["unfit_fixes"] += 1
-                self._note(f"tactical: cylinder at T={T:.2f} s not used: its pixels fit one "
-                           f"{math.hypot(f[0] - X, f[1] - Y):.2f} m from its eq 20 fix")
-                return
-            if f is not None:            # else (too few pixels fit) the eq 20 fix stands
-                X, Y = f[0], f[1]
-                c["fitted_fixes"] += 1
-                # pooled range noise (TacticalParams.fix_var_pool_fixes)
-                if f[2] > 2:
-                    self._fit_resid.append((f[3], f[2] - 2))
-                    del self._fit_resid[:-p.fix_var_pool_fixes]
-                gdop = f[4]
+            u, v = e.get("u_hat", 0.0), e.get("v_hat", 0.0)
+            vel = (ce * u - se * v, se * u + ce * v)
+        else:
+            vel = (0.0, 0.0)
+        outcome, T, X, Y, psi, f, wb = cylinder_fix(seg, p, vel, math.sqrt(self._range_var()))
+        if outcome == "partial":
+            # the segment saw part of the cylinder only: its bearing is off
+            c["partial_fixes"] += 1
+            self._note(f"tactical: cylinder at T={T:.2f} s not used: its segment spans too little of the "
+                       f"cylinder's width")
+            return
+        if outcome == "unfit":
+            # the pixels are not a cylinder seen from about the eq 20 fix: no fix
+            c["unfit_fixes"] += 1
+            T0, R0, b0, psi0 = segment_centre(seg, p.bearing_from_edges)
+            X0, Y0 = vehicle_position(R0, b0, psi0, p.x_s_m, p.y_s_m, p.r_cyl_m)
+            self._note(f"tactical: cylinder at T={T:.2f} s not used: its pixels fit one "
+                       f"{math.hypot(X - X0, Y - Y0):.2f} m from its eq 20 fix")
+            return
+        gdop = None
+        if f is not None:                # else (too few pixels fit) the eq 20 fix stands
+            c["fitted_fixes"] += 1
+            # pooled range noise (TacticalParams.fix_var_pool_fixes); the edge
+            # bearing takes one degree of freedom of the two off the ranges
+            dof = f[2] - (1 if wb else 2)
+            if dof > 0:
+                self._fit_resid.append((f[3], dof))
+                del self._fit_resid[:-p.fix_var_pool_fixes]
+            gdop = f[4]
         if p.fix_in_tank and not (p.wall_x_min_m < X < p.wall_x_max_m and p.wall_y_min_m < Y < p.wall_y_max_m):
             # a fix outside the walls is impossible (TacticalParams.fix_in_tank)
             c["outside_fixes"] = c.get("outside_fixes", 0) + 1
@@ -332,15 +342,23 @@ class TacticalNavigator:
                 self._gate_rejected.clear()
         self._tick_fix = (T, X, Y, psi, self._fix_var(gdop))
 
+    def _range_var(self) -> float:
+        """The pooled range noise s^2 of the recent fits, m^2
+        (``TacticalParams.fix_var_pool_fixes``); ``fix_var_default_m2``
+        before any fit."""
+        dof = sum(d for _, d in self._fit_resid)
+        if dof <= 0:
+            return self.p.fix_var_default_m2
+        return sum(q for q, _ in self._fit_resid) / dof
+
     def _fix_var(self, gdop: float | None) -> float:
         """Variance per axis of a fix, m^2 (``TacticalParams.fix_var_*``):
         the pooled range noise s^2 times the fit's geometry factor, or for a
         fix without a fit the larger of s^2 and ``fix_var_default_m2``."""
         p = self.p
-        dof = sum(d for _, d in self._fit_resid)
-        if dof <= 0:
+        if not self._fit_resid:
             return p.fix_var_default_m2
-        s2 = sum(q for q, _ in self._fit_resid) / dof
+        s2 = self._range_var()
         if gdop is None:
             return max(p.fix_var_default_m2, s2)
         return s2 * gdop

@@ -207,6 +207,16 @@ class TacticalParams:
         each side) may be up to this much nearer than the central range and
         the segment still counts as convex, m. Default 0.10 m (twice the
         noisy sonar's range noise; see tactical/cylinder.py).
+    convex_end_sigmas : float
+        ``"range"`` test only: a segment whose nearest measured pixel is at
+        one of its ends (half a cylinder, or a slope) is not convex when that
+        pixel is nearer than the median measured range by more than this many times
+        the pooled range noise (``fix_var_pool_fixes``), a pure number.
+        Default 2: with 5 cm noise the cylinder's range profile, flat to a
+        few centimetres across its middle, puts the nearest pixel at an end
+        in about one pass in five, which lost the target on long moves
+        (docs/GUIDANCE.md, "What makes a bad fix"). 0: any amount (as first
+        built).
     fix_in_tank : bool
         True (default): a fix whose position lies outside the tank walls
         (``wall_*``) is not used (counted in ``outside_fixes``); False: the
@@ -229,6 +239,26 @@ class TacticalParams:
         gives no fix at all, m: its pixels are not a cylinder seen from
         there. A fit that does not settle (too few pixels meet the modelled
         beam) leaves the eq 20 fix. Default 0.3 m.
+    fit_iterations : int
+        Gauss-Newton steps the fit may take to settle, each time it starts
+        (again after dropping an outlier pixel). Default 30: a fit whose
+        pixels toggle between meeting and missing the modelled beam can need
+        more than 10 (docs/GUIDANCE.md, "What makes a bad fix").
+    fit_bearing_prior : bool
+        True (default): the fit also holds the direction to the cylinder's
+        centre taken from the segment's bracketed edges
+        (tactical/relpos.py ``edge_bearing``), weighted by its variance
+        against the range noise; the ranges alone see the cross-range part of
+        the fix poorly. False: ranges only (the fit as first built).
+    fix_extent_min_frac : float
+        ``"fit"`` method with the edge bearing: a cylinder segment whose
+        bracketed angular width, plus the slack of its brackets, is below
+        this fraction of the width a cylinder at its central range spans
+        saw part of the cylinder only
+        (an edge cut off by a drop-out or an absorbed false range, which
+        moves its bearing by up to half the missing width) and gives no
+        fix; counted in ``partial_fixes``. Default 0.7 (a pure number;
+        0 switches the test off).
     fix_var_pool_fixes : int
         The variance sent with each fix (``nav.fix_var``) is s^2 g: g the
         fit's geometry factor (the mean diagonal of (J^T J)^-1,
@@ -428,10 +458,14 @@ class TacticalParams:
     log_every: int = 100
     cylinder_test: str = "range"
     convex_tol_m: float = 0.10
+    convex_end_sigmas: float = 2.0
     fix_method: str = "fit"
     fix_in_tank: bool = True
     fit_outlier_m: float = 0.15
     fit_max_shift_m: float = 0.3
+    fit_iterations: int = 30
+    fit_bearing_prior: bool = True
+    fix_extent_min_frac: float = 0.7
     fix_var_pool_fixes: int = 8
     fix_var_default_m2: float = 1e-3
     beam_width_rad: float = math.radians(1.8)
@@ -503,12 +537,12 @@ class TacticalParams:
         for name in ("front_margin_m", "centre_margin_m", "recentre_tol_rad", "beam_width_rad", "convex_tol_m",
                      "cyl_count_tol_hi", "unc_fix_m", "unc_rate_m_s", "unc_per_m", "guide_wall_com_m",
                      "guide_wall_head_m", "guide_cyl_com_m", "guide_cyl_head_m", "guide_snap_m", "guide_snap_rad",
-                     "guide_unc_sigmas"):
+                     "guide_unc_sigmas", "fix_extent_min_frac", "convex_end_sigmas"):
             if getattr(self, name) < 0:
                 raise TacticalParamError(f"TacticalParams.{name} must be >= 0, got {getattr(self, name)!r}")
         for name in ("n_min", "n_init", "n_max", "n_cyl_min", "segment_store_max", "log_every",
                      "fix_gate_reaccept", "sector_edge_pixels", "confirm_detections",
-                     "fix_var_pool_fixes"):
+                     "fix_var_pool_fixes", "fit_iterations"):
             if getattr(self, name) < 1:
                 raise TacticalParamError(f"TacticalParams.{name} must be >= 1, got {getattr(self, name)!r}")
         if self.n_cyl_min > self.n_max:

@@ -44,7 +44,14 @@ Choices the paper leaves open (documented here, tested in
 
 from __future__ import annotations
 
+import collections
+
 from tactical.params import TacticalParams
+
+#: Segments longer than this (walls) get no raw pings about them: no cylinder
+#: segment is that long (the range test's bound at the envelope's 1.2 m is
+#: about 30 pixels).
+RAW_SEGMENT_MAX = 64
 
 #: A stored pixel: (t_s, bearing_rad, range_m, psi_rad) with the body-relative
 #: head bearing, the (possibly replaced) range and the gyro heading at the ping.
@@ -76,10 +83,20 @@ class Segment:
     next_r_m : float or None
         Average ``r_new`` of the segment that closed this one, m; None when
         the segment closed at the end of a pass.
+    raw : list of ping tuples
+        The pings of the same pass from up to ``edge_keep`` before the
+        segment's first pixel to the ping that closed it, with their ranges
+        as measured (0 for no return), in scan order; empty for a segment
+        longer than ``RAW_SEGMENT_MAX``. With them the segment's angular
+        edges can be bracketed from the raw returns (tactical/relpos.py
+        ``edge_bearing``), whatever the segmentation made of a false range
+        or a drop-out at or near an edge.
+    raw_first : int
+        Index in ``raw`` of the segment's first pixel.
     """
 
     __slots__ = ("pings", "measured", "n", "n_replaced", "n_absorbed", "r_mean_m", "prev_r_m",
-                 "next_r_m")
+                 "next_r_m", "raw", "raw_first")
 
     def __init__(self) -> None:
         self.pings: list = []
@@ -90,6 +107,8 @@ class Segment:
         self.r_mean_m = 0.0
         self.prev_r_m: float | None = None
         self.next_r_m: float | None = None
+        self.raw: list = []
+        self.raw_first = 0
 
     @property
     def ranges(self) -> list:
@@ -116,6 +135,9 @@ class Segmenter:
         Feasible fixed-bearing pings averaged into the initial ``r_bar``.
     store_max : int
         Pixels stored per segment (the count goes on beyond it).
+    edge_keep : int
+        Raw pings kept before a closed segment's first pixel
+        (``Segment.raw``).
 
     Notes
     -----
@@ -124,10 +146,10 @@ class Segmenter:
 
     __slots__ = ("dr", "r_max", "n_min", "n_init", "store_max", "_init_sum", "_init_n",
                  "initialised", "r_bar", "_k", "_seg", "_cand", "_cand_meas", "_cand_ok", "_r_new", "_prev_r",
-                 "false_alarms", "replaced")
+                 "_raw", "edge_keep", "false_alarms", "replaced")
 
     def __init__(self, dr_m: float, r_max_m: float, n_min: int, n_init: int,
-                 store_max: int = 400) -> None:
+                 store_max: int = 400, edge_keep: int = 6) -> None:
         if not dr_m > 0 or not r_max_m > 0:
             raise ValueError(f"Segmenter: dr_m and r_max_m must be > 0, got {dr_m!r}, {r_max_m!r}")
         if n_min < 1 or n_init < 1 or store_max < 1:
@@ -138,6 +160,7 @@ class Segmenter:
         self.n_min = int(n_min)
         self.n_init = int(n_init)
         self.store_max = int(store_max)
+        self.edge_keep = int(edge_keep)
         self.false_alarms = 0
         self.replaced = 0
         self.reset()
@@ -160,6 +183,8 @@ class Segmenter:
         self._cand_ok = 0
         self._r_new = 0.0
         self._prev_r: float | None = None
+        # raw pings of this pass, newest last (Segment.raw)
+        self._raw: collections.deque = collections.deque(maxlen=RAW_SEGMENT_MAX + 2 * self.edge_keep + 8)
 
     def feasible(self, rng_m: float) -> bool:
         """Figure 3 feasibility test: ``0 < range <= r_max``."""
@@ -227,6 +252,19 @@ class Segmenter:
         seg.prev_r_m = self._prev_r
         seg.next_r_m = next_r
         self._prev_r = self.r_bar
+        if seg.pings and seg.n <= RAW_SEGMENT_MAX:
+            # the raw pings about it (every ping is one pixel of some segment,
+            # so the segment's pixels are contiguous in the ring)
+            t0 = seg.pings[0][0]
+            raw, before = [], 0
+            for q in reversed(self._raw):
+                raw.append(q)
+                if q[0] < t0:
+                    before += 1
+                    if before >= self.edge_keep:
+                        break
+            raw.reverse()
+            seg.raw, seg.raw_first = raw, before
         return seg
 
     def add(self, t_s: float, bearing_rad: float, rng_m: float, psi_rad: float) -> Segment | None:
@@ -258,6 +296,7 @@ class Segmenter:
                     self._k = 1
                     self.initialised = True
             return None
+        self._raw.append((t_s, bearing_rad, rng_m, psi_rad))
         dr = self.dr
         cand = self._cand
         if not ok:
@@ -326,4 +365,5 @@ class Segmenter:
         self._absorb_candidate()
         closed = self._close(None)
         self._prev_r = None
+        self._raw.clear()
         return closed
