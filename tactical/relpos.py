@@ -191,20 +191,37 @@ def _edge(raw: list, k: int, step: int, r_seg_m: float, dr_m: float, r_max_m: fl
     """One side of :func:`edge_bearing`, walking from raw[k] by ``step``:
     (outermost ping that saw the segment's object, first of two pings that
     saw past it) or None."""
+    def kind(q: tuple) -> int:
+        r = q[2]
+        if 0.0 < r <= r_max_m and abs(r - r_seg_m) <= dr_m:
+            return 1                            # sees the segment's object
+        if r_seg_m + beyond_m < r <= r_max_m:
+            return -1                           # sees past it
+        return 0                                # no return, something in front (a false range), or a
+                                                # range the object's grazing edge may give under noise
+    kinds = [kind(q) for q in raw]
     on = raw[k]
     pending = None
     k += step
     while 0 <= k < len(raw):
-        q = raw[k]
-        r = q[2]
-        if 0.0 < r <= r_max_m and abs(r - r_seg_m) <= dr_m:
-            on, pending = q, None               # sees the segment's object
-        elif r_seg_m + beyond_m < r <= r_max_m:
-            if pending is not None:
-                return on, pending              # two returns from beyond it: the edge is passed
-            pending = q
-        # else no return, something in front of it (a false range), or a range
-        # the object's grazing edge may give under noise: unknown
+        c = kinds[k]
+        if c == 1:
+            on, pending = raw[k], None
+        elif c == -1:
+            if pending is None:
+                pending = raw[k]
+            else:
+                # two returns from beyond: the edge is passed, unless two agreeing
+                # returns follow (then these were two false ranges on the object)
+                seen = []
+                m = k + step
+                while 0 <= m < len(raw) and len(seen) < 2:
+                    if kinds[m] != 0:
+                        seen.append(kinds[m])
+                    m += step
+                if seen != [1, 1]:
+                    return on, pending
+                pending = None
         k += step
     return None
 
@@ -220,7 +237,8 @@ def edge_bearing(seg: Segment, dr_m: float, r_max_m: float,
     pings, before any further agreeing one, whose ranges are beyond it by
     more than ``r_cyl_m + dr_m`` (the beam passed it: a cylinder's grazing
     edge returns up to r_cyl beyond its nearest point, and a noisy edge
-    pixel there is not taken for a miss). A single return from beyond, or no return, between
+    pixel there is not taken for a miss) and that are not followed by two
+    more agreeing returns (else they were two false ranges on the object). A single return from beyond, or no return, between
     pings that saw the object is not taken for the edge, and a false range
     that agrees with the object beyond the edge is not taken for part of it,
     whatever the segmentation made of them. The edge is taken at the middle
@@ -439,7 +457,8 @@ def cylinder_fix(seg: Segment, p: TacticalParams, vel: tuple[float, float] = (0.
     only (an edge cut off by drop-outs or false ranges) and gives no fix;
     otherwise any mismatch beyond the slack, x, adds ``x^2 / 4`` to the
     bearing's variance (one of the two edges is off by x, the centre by
-    x / 2).
+    x / 2). A segment whose edges cannot be bracketed at all is refused the
+    same way.
 
     Parameters
     ----------
@@ -470,13 +489,16 @@ def cylinder_fix(seg: Segment, p: TacticalParams, vel: tuple[float, float] = (0.
     bearing = None
     if p.fit_bearing_prior:
         eb = edge_bearing(seg, p.dr_m, p.r_max_m, p.r_cyl_m)
-        if eb is not None:
-            a, var, width, slack = eb
-            w_exp = apparent_width(R + p.r_cyl_m, p.r_cyl_m, p.beam_width_rad)
-            if width + slack < p.fix_extent_min_frac * w_exp:
-                return "partial", T, X, Y, psi, None, True
-            x = max(0.0, abs(width - w_exp) - slack)
-            bearing = (a, var + 0.25 * x * x)
+        if eb is None:
+            # an edge that cannot be bracketed (false ranges and drop-outs all
+            # the way to the end of the raw pings): the segment's extent is unknown
+            return "partial", T, X, Y, psi, None, True
+        a, var, width, slack = eb
+        w_exp = apparent_width(R + p.r_cyl_m, p.r_cyl_m, p.beam_width_rad)
+        if width + slack < p.fix_extent_min_frac * w_exp:
+            return "partial", T, X, Y, psi, None, True
+        x = max(0.0, abs(width - w_exp) - slack)
+        bearing = (a, var + 0.25 * x * x)
     f = fit_position(seg, T, X, Y, vel, p.x_s_m, p.y_s_m, p.r_cyl_m, p.beam_width_rad, p.fit_outlier_m,
                      p.fit_iterations, psi, bearing, sigma_r_m)
     wb = bearing is not None

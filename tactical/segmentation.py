@@ -149,7 +149,7 @@ class Segmenter:
                  "_raw", "edge_keep", "false_alarms", "replaced")
 
     def __init__(self, dr_m: float, r_max_m: float, n_min: int, n_init: int,
-                 store_max: int = 400, edge_keep: int = 6) -> None:
+                 store_max: int = 400, edge_keep: int = 12) -> None:
         if not dr_m > 0 or not r_max_m > 0:
             raise ValueError(f"Segmenter: dr_m and r_max_m must be > 0, got {dr_m!r}, {r_max_m!r}")
         if n_min < 1 or n_init < 1 or store_max < 1:
