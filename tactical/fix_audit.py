@@ -186,7 +186,8 @@ def summary(rows: list[dict]) -> str:
         e = [100 * r["err_m"] for r in g]
         er = [100 * abs(r["err_rng_m"]) for r in g]
         ex = [100 * abs(r["err_x_m"]) for r in g]
-        lines.append(f"| {name} | {len(g)} | {bad} ({100 * bad / len(g):.1f} %) | {_pc(e, .5):.1f} / {_pc(e, .95):.1f} | "
+        lines.append(f"| {name} | {len(g)} | {bad} ({100 * bad / len(g):.1f} %) | "
+                     f"{_pc(e, .5):.1f} / {_pc(e, .95):.1f} | "
                      f"{_pc(er, .5):.1f} / {_pc(er, .95):.1f} | {_pc(ex, .5):.1f} / {_pc(ex, .95):.1f} |")
     bad = [r for r in rows if r["err_m"] > BAD_M]
     if bad:

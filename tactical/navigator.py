@@ -177,8 +177,8 @@ class TacticalNavigator:
         # guidance
         self._limits = guidance_limits(self.p)
         self._traj: guidance.Trajectory | None = None
-        self.counters.update(plans=0, replans=0, losses=0, fitted_fixes=0, unfit_fixes=0, partial_fixes=0, outside_fixes=0,
-                             candidates=0, confirmed=0, unconfirmed=0)
+        self.counters.update(plans=0, replans=0, losses=0, fitted_fixes=0, unfit_fixes=0, partial_fixes=0,
+                             outside_fixes=0, candidates=0, confirmed=0, unconfirmed=0)
         # an identification that would start a track, waiting for an agreeing one
         # (TacticalParams.confirm_*): T, X, Y, psi of the fix, the estimate's X_hat, Y_hat then, count
         self._cand: dict | None = None

@@ -238,10 +238,11 @@ def edge_bearing(seg: Segment, dr_m: float, r_max_m: float,
     more than ``r_cyl_m + dr_m`` (the beam passed it: a cylinder's grazing
     edge returns up to r_cyl beyond its nearest point, and a noisy edge
     pixel there is not taken for a miss) and that are not followed by two
-    more agreeing returns (else they were two false ranges on the object). A single return from beyond, or no return, between
-    pings that saw the object is not taken for the edge, and a false range
-    that agrees with the object beyond the edge is not taken for part of it,
-    whatever the segmentation made of them. The edge is taken at the middle
+    more agreeing returns (else they were two false ranges on the object).
+    A single return from beyond, or no return, between pings that saw the
+    object is not taken for the edge, and a false range that agrees with the
+    object beyond the edge is not taken for part of it, whatever the
+    segmentation made of them. The edge is taken at the middle
     of its bracket, the centre at the middle of the two edges. With clean
     pings the brackets are one head step wide and the centre is the mean of
     the first and last pixels' directions.

@@ -292,3 +292,45 @@ def test_the_fix_scatter_shrinks_on_a_noisy_sonar():
     assert p95(err["edges"]) < 0.8 * p95(err["ranges"])
     assert p95(err["edges"]) < 0.6 * p95(err["centre"])
     assert p95(err["edges"]) < 0.05
+
+
+def test_the_fix_audit_splits_a_fix_error_along_and_across(tmp_path):
+    """tactical.fix_audit on a run folder written by hand: a still vehicle,
+    one clean pass, and a fix put 2 cm farther from the cylinder and 3 cm to
+    the side of the line of sight: the audit finds those two parts."""
+    import csv
+    from tactical.fix_audit import audit_run
+    p = TacticalParams()
+    pose = POSES[0]
+    X, Y, psi = pose
+    hx, hy = X + p.x_s_m * math.cos(psi), Y + p.x_s_m * math.sin(psi)
+    offs = ray_offsets(STEP, 5)
+    b0 = wrap_pi(math.atan2(-hy, -hx) - psi) - math.radians(35)
+    pings = [(round(-1 + 0.1 * k, 2), 0.0, beam_range(hx, hy, psi, offs, WALLS, R_CYL, 10.0))
+             for k in range(p.n_init)]
+    pings += [(round(0.1 * k, 2), wrap_pi(b0 + k * STEP),
+               beam_range(hx, hy, psi + wrap_pi(b0 + k * STEP), offs, WALLS, R_CYL, 10.0)) for k in range(40)]
+    with open(tmp_path / "sonar.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["t", "bearing", "range", "valid"])
+        w.writerows([(t, b, r, 1) for t, b, r in pings])
+    with open(tmp_path / "telemetry.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["t", "phase", "X", "Y", "psi"])
+        w.writerows([(round(-1.5 + 0.1 * k, 2), "station", X, Y, psi) for k in range(60)])
+    cyl, _ = one_pass(pose)
+    T = cylinder_fix(cyl[0], p)[1]
+    D = math.hypot(hx, hy)
+    ux, uy = -hx / D, -hy / D
+    Xf, Yf = X - 0.02 * ux + 0.03 * uy, Y - 0.02 * uy - 0.03 * ux
+    with open(tmp_path / "fixes.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["t_detect", "X_v", "Y_v", "R_m2"])
+        w.writerow([T, Xf, Yf, 1e-3])
+    rows = audit_run(str(tmp_path), p)
+    assert len(rows) == 1
+    r = rows[0]
+    assert r["err_rng_m"] == pytest.approx(0.02, abs=1e-9)
+    assert r["err_x_m"] == pytest.approx(0.03, abs=1e-9)
+    assert r["D_m"] == pytest.approx(D)
+    assert r["n_drop"] == 0 and r["n_false"] == 0 and r["phase"] == "station"
