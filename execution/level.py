@@ -58,7 +58,8 @@ MODES = ("off", "depth", "hold")
 #: see :class:`execution.predictor.FixRecord`.
 FIX_FIELDS = ("t_detect", "t_applied", "X_v", "Y_v", "X_hat_before",
               "Y_hat_before", "X_hat_after", "Y_hat_after", "u_hat_before",
-              "v_hat_before", "u_hat_after", "v_hat_after", "R_m2")
+              "v_hat_before", "u_hat_after", "v_hat_after", "R_m2",
+              "accepted", "nis", "gate_dist_m")
 
 
 def _num(msg, key, finite=True):
@@ -89,7 +90,15 @@ class ExecutionLevel:
         mode the model's estimate at t_detect, while the fix itself replaces
         the estimate at arrival), X_hat_after, Y_hat_after (just after it),
         u_hat_before, v_hat_before, u_hat_after, v_hat_after (the body
-        rates before and after).
+        rates before and after), R_m2 (the fix variance the update used),
+        accepted (1 passed the gates, 0 rejected: the estimate unchanged,
+        the after fields equal the before ones; 2 failed but accepted by
+        the recovery rule; 3 applied with an inflated R), nis (the
+        normalised innovation squared, -1 when undefined) and gate_dist_m
+        (the distance from the recent fixes' median, m, -1 when not
+        judged); see ``ExecutionParams.kf_gate_*``,
+        ``kf_consistency_*``. Every fix received is logged, rejected or
+        not.
     clock : callable, optional
         Wall clock in s (default ``time.monotonic``), used for the wall
         watchdog stamps.

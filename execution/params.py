@@ -161,6 +161,8 @@ REACHING = ("sat", "tanh")
 CLOCK_MODES = ("lockstep", "realtime")
 FIX_VAR_SOURCES = ("reported", "fixed")
 DEPTH_RATE_MODES = ("model", "filter")
+CONSISTENCY_SCOPES = ("always", "station")
+GATE_ACTIONS = ("reject", "inflate")
 
 
 @dataclass(frozen=True)
@@ -252,6 +254,74 @@ class ExecutionParams:
         transit noise everywhere).
     kf_station_speed_m_s : float
         Largest |u^|, |v^| of a station tick, m/s. Default 0.05.
+    kf_station_position_only : bool
+        ``'kalman'``: a fix whose time falls in a station tick corrects the
+        position only (the gain's velocity rows zero, Joseph form), as a
+        current-updating fix does. Holding, the model knows the velocity
+        to about a millimetre per second, while the velocity gain turns a
+        noisy fix into a velocity error that moves the vehicle for the rest
+        of the station. Default False, the velocity is corrected at every
+        fix: True held a little better on noisy_sonar but slowed five_pose
+        in the current worlds by up to a minute (docs/ESTIMATION.md,
+        "Gating the fixes").
+    kf_gate_nis_chi2 : float
+        Innovation gate: a fix whose normalised innovation squared
+        e^T S^-1 e, e = z - (X^-, Y^-) at its time T and S = C_pp + R I
+        (the prior position covariance plus the fix variance R the update
+        would use; ``sonar_var_m2`` outside 'kalman' mode), exceeds this
+        is rejected (``kf_gate_action``), 1 (a chi-square quantile with 2
+        degrees of freedom: 9.21 is its 99 % point, 13.8 the 99.9 %). Default
+        inf: off (the prior covariance on noisy_sonar is large when the
+        worst fixes come, so they pass; docs/ESTIMATION.md, "Gating the
+        fixes").
+    kf_consistency_gate_m : float
+        Consistency gate: a fix is rejected (``kf_gate_action``) when it
+        lies more than this from the median of the recent fixes carried to
+        its time by the model, m (see ``kf_consistency_follow_last``). Each fix is kept as its offset from the
+        model's own track (the estimate less the corrections the fixes
+        made: z - (X^- - J)); the median is over the last
+        ``kf_consistency_fixes`` of them within ``kf_consistency_window_s``
+        (at least ``kf_consistency_min_fixes``, else no test). Default inf:
+        off. 0.10 is the value measured (the noisy sonar's good fixes
+        scatter 2-3 cm per axis about the truth, its worst 10-20 cm): it
+        rejects most of the worst fixes but did not lower the noisy_sonar
+        station error at p95 and slowed five_pose where the model drifts
+        from the truth (currents, shrouded screws); docs/ESTIMATION.md,
+        "Gating the fixes".
+    kf_consistency_fixes : int
+        Recent fixes (accepted or not) whose median the consistency gate
+        uses. Default 4.
+    kf_consistency_min_fixes : int
+        Fewest recent fixes for the consistency gate to judge. Default 3.
+    kf_consistency_window_s : float
+        Age limit of those fixes, s. Default 13.0 (three fix intervals:
+        over a longer gap the model's own drift makes older fixes disagree
+        with good new ones; 30 s locked good fixes out after a 12 s gap,
+        docs/ESTIMATION.md).
+    kf_consistency_follow_last : bool
+        True: a fix that fails the consistency gate is still accepted when
+        it lies within ``kf_consistency_gate_m`` of the last accepted fix
+        (on the model's track), so a truth drifting off the model (a
+        current not yet learnt) is followed fix by fix instead of through
+        the recovery rule. Default False: on noisy_sonar it let a second
+        bad fix in after a middling one and then locked the good ones out
+        (docs/ESTIMATION.md, "Gating the fixes").
+    kf_consistency_scope : str
+        ``'always'`` (default): the consistency gate judges every fix;
+        ``'station'``: only a fix whose time falls in a station tick
+        (``kf_station_*``).
+    kf_gate_max_rejects : int
+        Recovery: after this many consecutive rejected fixes the next one
+        is accepted whatever the gates say (logged as recovered), so a
+        filter whose estimate has left the truth is never locked out of
+        it. Rejected fixes also enter the consistency gate's history, so
+        fixes that agree among themselves move its median. Default 2.
+    kf_gate_action : str
+        What a failed gate does: ``'reject'`` (default), the fix is not
+        applied (logged in fixes.csv with ``accepted`` 0); ``'inflate'``,
+        it is applied with its R multiplied by the largest of
+        NIS / ``kf_gate_nis_chi2`` and (distance / ``kf_consistency_gate_m``)^2
+        (a robust, Cauchy-like weight instead of a hard rejection).
     kf_initial_pos_var_m2 : float
         ``'kalman'``: position variance before the first fix, m^2. Default
         100.0 (the position is unknown; the first fix gets K ~ 1).
@@ -405,6 +475,16 @@ class ExecutionParams:
     kf_station_pos_psd_m2_s: float = 1e-6
     kf_station_radius_m: float = 0.15
     kf_station_speed_m_s: float = 0.05
+    kf_station_position_only: bool = False
+    kf_gate_nis_chi2: float = math.inf
+    kf_consistency_gate_m: float = math.inf
+    kf_consistency_fixes: int = 4
+    kf_consistency_min_fixes: int = 3
+    kf_consistency_window_s: float = 13.0
+    kf_consistency_scope: str = "always"
+    kf_consistency_follow_last: bool = False
+    kf_gate_max_rejects: int = 2
+    kf_gate_action: str = "reject"
     kf_initial_pos_var_m2: float = 100.0
     kf_initial_vel_var_m2_s2: float = 1e-4
     lag_compensation: bool = True
@@ -444,6 +524,33 @@ class ExecutionParams:
         _check_choice("execution.fix_var_source", self.fix_var_source,
                       FIX_VAR_SOURCES)
         _check_choice("execution.reaching", self.reaching, REACHING)
+        _check_choice("execution.kf_consistency_scope",
+                      self.kf_consistency_scope, CONSISTENCY_SCOPES)
+        _check_choice("execution.kf_gate_action", self.kf_gate_action,
+                      GATE_ACTIONS)
+        for name in ("kf_gate_nis_chi2", "kf_consistency_gate_m"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or isinstance(v, bool) \
+                    or math.isnan(v) or v <= 0:
+                raise ParamsError(f"must be a number > 0 (inf: off), got {v!r}",
+                                  f"execution.{name}")
+        v = self.kf_consistency_window_s
+        if not isinstance(v, (int, float)) or isinstance(v, bool) \
+                or not math.isfinite(v) or v <= 0:
+            raise ParamsError(f"must be a finite number > 0, got {v!r}",
+                              "execution.kf_consistency_window_s")
+        for name in ("kf_consistency_fixes", "kf_consistency_min_fixes"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+                raise ParamsError(f"must be an integer >= 1, got {v!r}",
+                                  f"execution.{name}")
+        if self.kf_consistency_min_fixes > self.kf_consistency_fixes:
+            raise ParamsError("must be at most kf_consistency_fixes",
+                              "execution.kf_consistency_min_fixes")
+        v = self.kf_gate_max_rejects
+        if not isinstance(v, int) or isinstance(v, bool) or v < 0:
+            raise ParamsError(f"must be an integer >= 0, got {v!r}",
+                              "execution.kf_gate_max_rejects")
         _check_choice("execution.clock_mode", self.clock_mode, CLOCK_MODES)
         _check_choice("execution.depth_rate", self.depth_rate,
                       DEPTH_RATE_MODES)
@@ -512,7 +619,8 @@ class ExecutionParams:
             raise ParamsError("must be a number >= current_min_interval_s",
                               "execution.current_max_interval_s")
         for name in ("apply_at_arrival", "hold_requires_fix",
-                     "current_estimation", "lag_compensation"):
+                     "current_estimation", "lag_compensation",
+                     "kf_station_position_only", "kf_consistency_follow_last"):
             if not isinstance(getattr(self, name), bool):
                 raise ParamsError("must be true or false",
                                   f"execution.{name}")

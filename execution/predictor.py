@@ -59,6 +59,35 @@ The covariance C is propagated in every mode (it is logged); in 'reset' and
 scalar variance and C are part of the state, so replay treats them like the
 position.
 
+Gates (beyond the paper; ``ExecutionParams.kf_gate_*``,
+``kf_consistency_*``): each new fix is judged once, on the prior state
+carried to its own time T (a delayed fix at T, not at its arrival), before
+it is applied:
+
+- the innovation gate: NIS = e^T S^-1 e, e = z - (X^-, Y^-), S = C_pp + R I;
+  NIS > ``kf_gate_nis_chi2`` (a chi-square quantile, 2 dof) fails;
+- the consistency gate: the fix as an offset from the model's own track,
+  o = z - (X^- - J), J the sum of the position corrections the fixes have
+  made (part of the state, so replayed), against the median of the last
+  ``kf_consistency_fixes`` such offsets within ``kf_consistency_window_s``:
+  |o - median| > ``kf_consistency_gate_m`` fails (with
+  ``kf_consistency_follow_last``, unless the fix lies within that distance
+  of the last accepted one's offset too (a truth drifting off
+  the model's track, as in a current not yet learnt, moves every fix by
+  a few centimetres per interval; an outlier is far from both). The model's motion
+  cancels between fixes, so fixes taken metres apart on a move compare as
+  well as fixes of one station;
+- a failed fix is not applied (``kf_gate_action`` 'reject': it is not
+  stored for replay either) or applied with its R inflated ('inflate');
+  after ``kf_gate_max_rejects`` rejected fixes in a row the next is
+  accepted whatever the gates say (recovery), and every fix, rejected or
+  not, enters the consistency history, so fixes that agree among
+  themselves move its median: a filter that has left the truth is never
+  locked out of it.
+
+The decision is stored with an applied fix (its R factor), so a replay
+re-applies it as it was; the gates judge only new fixes.
+
 Current estimate (beyond the paper, its section 8 "handling currents"):
 u_c^ is part of the state; each fix whose interval since the previous fix
 was quiet (every tick flagged by the level through :meth:`set_control`:
@@ -101,16 +130,18 @@ __all__ = ["Predictor", "advance", "propagate_cov", "kalman_update",
 
 # history record layout (a list, rewritten by replay). The state part
 # rec[_X:_S_END] is (X, Y, u, v, P, cX, cY, t_fix, quiet, O_ls, O_rs, O_blr,
-# O_slr, C): position, body rates, scalar model variance, the current
+# O_slr, C, JX, JY): position, body rates, scalar model variance, the current
 # estimate (nav frame), the time of the last fix applied and whether every
 # tick since it was quiet, the modelled shaft states (V) and the covariance
-# of (X, Y, u, v) as a flat row-major 16-tuple. The inputs part is the
+# of (X, Y, u, v) as a flat row-major 16-tuple, and the sum (JX, JY) of the
+# position corrections the fixes made (the estimate less it is the model's
+# own track, on which the consistency gate compares fixes). The inputs part is the
 # applied V|V| per thruster (ls, rs, blr, slr), the gyro reading, the tick's
 # quiet flag (counts for the current's update), its drift flag (the
 # current enters eq 5) and its station flag (the station process noise).
-(_T, _X, _Y, _U, _V, _P, _CX, _CY, _TF, _Q, _O1, _O2, _O3, _O4, _C,
- _W1, _W2, _W3, _W4, _PSI, _R, _QT, _DR, _ST) = range(24)
-_S_END = _C + 1
+(_T, _X, _Y, _U, _V, _P, _CX, _CY, _TF, _Q, _O1, _O2, _O3, _O4, _C, _JX, _JY,
+ _W1, _W2, _W3, _W4, _PSI, _R, _QT, _DR, _ST) = range(26)
+_S_END = _JY + 1
 
 #: Largest h * (linearised shaft rate 2 a |Omega|) per RK4 step; more
 #: substeps are taken when a fast shaft needs them (RK4's stability limit
@@ -520,6 +551,21 @@ class FixRecord(dict):
     """
 
 
+def _median(xs):
+    xs = sorted(xs)
+    n = len(xs)
+    return xs[n // 2] if n % 2 else 0.5 * (xs[n // 2 - 1] + xs[n // 2])
+
+
+def _gated(rec, g):
+    """Fill a FixRecord's gate fields from :meth:`Predictor._gate`'s
+    result: accepted, nis, gate_dist_m."""
+    rec["accepted"] = g[0]
+    rec["nis"] = g[2]
+    rec["gate_dist_m"] = g[3]
+    return rec
+
+
 def _after(rec, before, after, r_used=None):
     """Fill a FixRecord's rate and after-the-fix fields from state tuples,
     and R_m2 (the fix variance the update used, m^2)."""
@@ -571,6 +617,9 @@ class Predictor:
         self.fixes = 0
         self.stale_fixes = 0
         self.current_updates = 0
+        self.rejected_fixes = 0
+        self._cons = []            # (T, oX, oY, accepted): recent fixes' offsets from the model's own track
+        self._rejects = 0          # consecutive rejected fixes
         self._cur_on = params.current_estimation
         self._grace = params.current_quiet_grace_s
         pv, vv = params.kf_initial_pos_var_m2, params.kf_initial_vel_var_m2_s2
@@ -578,7 +627,7 @@ class Predictor:
         self._init = (0.0, 0.0, 0.0, 0.0, params.model_var_initial_m2,
                       0.0, 0.0, -math.inf, False, 0.0, 0.0, 0.0, 0.0,
                       (pv, 0.0, 0.0, 0.0, 0.0, pv, 0.0, 0.0,
-                       0.0, 0.0, vv, 0.0, 0.0, 0.0, 0.0, vv))
+                       0.0, 0.0, vv, 0.0, 0.0, 0.0, 0.0, vv), 0.0, 0.0)
 
     # -- state -----------------------------------------------------------
     @property
@@ -669,11 +718,14 @@ class Predictor:
             while self._pending and self._pending[0][0] < t:
                 T, Xv, Yv, Rv = self._pending.pop(0)
                 state = self._adv(state, a, t0, T, kpsi)
-                rec = self._fix_at(state, T, Xv, Yv, Rv)
+                rec = self._fix_at(state, T, Xv, Yv, Rv, a[_ST])
                 state = rec.pop("_state")
                 rec["t_applied"] = t
                 done.append(rec)
-                self._applied.append((T, Xv, Yv, Rv))
+                if rec["accepted"]:
+                    self._applied.append((T, Xv, Yv, Rv, rec.pop("_scale")))
+                else:
+                    rec.pop("_scale")
                 t0 = T
             state = self._adv(state, a, t0, t, kpsi)
             self._hist.append([t, *state, 0.0, 0.0, 0.0, 0.0, psi, r,
@@ -736,11 +788,15 @@ class Predictor:
         if not self._hist:
             # no time origin yet: take the fix as the initial position
             before = self._init
-            self._init = self._update(self._init, Xv, Yv, T, var)
-            self.fixes += 1
-            return _after(FixRecord(t_detect=T, t_applied=T, X_v=Xv, Y_v=Yv,
-                                    X_hat_before=0.0, Y_hat_before=0.0),
-                          before, self._init, self._r_used(var))
+            g = self._gate(before, T, Xv, Yv, var, False)
+            if g[0]:
+                self._init = self._update(self._init, Xv, Yv, T, var, g[1])
+                self.fixes += 1
+            return _gated(_after(FixRecord(t_detect=T, t_applied=T, X_v=Xv,
+                                           Y_v=Yv, X_hat_before=0.0,
+                                           Y_hat_before=0.0),
+                                 before, self._init,
+                                 self._r_used(var) * g[1]), g)
         t_last = self._hist[-1][_T]
         if self.p.apply_at_arrival:
             before = self._state_at(T)
@@ -768,7 +824,7 @@ class Predictor:
 
     # -- internals -----------------------------------------------------
     def _adv(self, state, rec, t0, t1, kpsi):
-        X, Y, u, v, P, cX, cY, tf, q, o1, o2, o3, o4, C = state
+        X, Y, u, v, P, cX, cY, tf, q, o1, o2, o3, o4, C, jX, jY = state
         quiet = rec[_QT]
         w = (rec[_W1], rec[_W2], rec[_W3], rec[_W4])
         # the current enters eq 5 over the ticks whose control assumed it (module doc)
@@ -802,11 +858,20 @@ class Predictor:
         # interval's quiet (ExecutionParams.current_quiet_grace_s)
         return (X2, Y2, u2, v2, P, cX, cY, tf,
                 q and (quiet or t1 <= t0 or t1 - tf <= self._grace),
-                *om, C)
+                *om, C, jX, jY)
 
-    def _update(self, state, Xv, Yv, T, var=None):
+    def _update(self, state, Xv, Yv, T, var=None, r_scale=1.0, station=False):
         """The fix update (module doc) on a state tuple, and the current
-        estimate from the innovation (see :func:`current_update`)."""
+        estimate from the innovation (see :func:`current_update`); the
+        corrections' sum (JX, JY) grows by the position change.
+        ``r_scale``: the fix variance multiplied by it (the 'inflate'
+        gate action). ``station``: T falls in a station tick (with
+        ``kf_station_position_only`` the gain's velocity rows are zero)."""
+        new = self._update_core(state[:_C], Xv, Yv, T, var, r_scale, station)
+        return (*new, state[_JX - 1] + new[0] - state[0],
+                state[_JY - 1] + new[1] - state[1])
+
+    def _update_core(self, state, Xv, Yv, T, var, r_scale, station):
         X, Y, u, v, P, cX, cY, tf, q, o1, o2, o3, o4, C = state
         new_c = None
         if self._cur_on and q:
@@ -819,22 +884,31 @@ class Predictor:
             # an innovation that updated the current is the current's, not a
             # velocity error: position-only gain (module doc)
             (X, Y, u, v), C = kalman_update((X, Y, u, v), C, (Xv, Yv),
-                                            self.fix_var(var),
-                                            position_only=new_c is not None)
+                                            self.fix_var(var) * r_scale,
+                                            position_only=new_c is not None or (
+                                                station and self.p.kf_station_position_only))
             return (X, Y, u, v, P, cX, cY, T, True, o1, o2, o3, o4, C)
         if self._mode == "reset":
             return (Xv, Yv, u, v, P, cX, cY, T, True, o1, o2, o3, o4,
                     _fix_cov(C, self.p.sonar_var_m2))
-        K, P2 = fix_gain(P, self.p.sonar_var_m2)
+        K, P2 = fix_gain(P, self.p.sonar_var_m2 * r_scale)
         return ((1.0 - K) * X + K * Xv, (1.0 - K) * Y + K * Yv, u, v, P2,
                 cX, cY, T, True, o1, o2, o3, o4, _fix_cov(C, P2))
 
-    def _fix_at(self, state, T, Xv, Yv, var=None):
-        new = self._update(state, Xv, Yv, T, var)
-        self.fixes += 1
-        return _after(FixRecord(t_detect=T, t_applied=T, X_v=Xv, Y_v=Yv,
-                                X_hat_before=state[0], Y_hat_before=state[1],
-                                _state=new), state, new, self._r_used(var))
+    def _fix_at(self, state, T, Xv, Yv, var=None, station=False):
+        """A new fix at T on the state carried to T: gated, then applied
+        (the record's '_state' is the state after it, '_scale' the R
+        factor of its update)."""
+        g = self._gate(state, T, Xv, Yv, var, station)
+        new = state
+        if g[0]:
+            new = self._update(state, Xv, Yv, T, var, g[1], station)
+            self.fixes += 1
+        return _gated(_after(FixRecord(t_detect=T, t_applied=T, X_v=Xv,
+                                       Y_v=Yv, X_hat_before=state[0],
+                                       Y_hat_before=state[1], _state=new,
+                                       _scale=g[1]),
+                             state, new, self._r_used(var) * g[1]), g)
 
     def _r_used(self, var):
         """The fix variance the update used, m^2 (the fixes.csv column
@@ -845,15 +919,19 @@ class Predictor:
         """Apply a fix to the current (last) record."""
         rec = self._hist[-1]
         state = tuple(rec[_X:_S_END])
-        # applied to the estimate at t_now: that is where the interval ends
-        new = self._update(state, Xv, Yv, t_now, var)
-        rec[_X:_S_END] = new
-        self.fixes += 1
-        self._applied.append((t_now, Xv, Yv, var))
+        # judged and applied at t_now: that is where the interval ends
+        g = self._gate(state, t_now, Xv, Yv, var, rec[_ST])
+        new = state
+        if g[0]:
+            new = self._update(state, Xv, Yv, t_now, var, g[1], rec[_ST])
+            rec[_X:_S_END] = new
+            self.fixes += 1
+            self._applied.append((t_now, Xv, Yv, var, g[1]))
         b = before if before is not None else state[:2]
-        return _after(FixRecord(t_detect=T, t_applied=t_now, X_v=Xv, Y_v=Yv,
-                                X_hat_before=b[0], Y_hat_before=b[1]),
-                      state, new, self._r_used(var))
+        return _gated(_after(FixRecord(t_detect=T, t_applied=t_now, X_v=Xv,
+                                       Y_v=Yv, X_hat_before=b[0],
+                                       Y_hat_before=b[1]),
+                             state, new, self._r_used(var) * g[1]), g)
 
     def _kpsi(self, j):
         a = self._hist[j]
@@ -884,26 +962,31 @@ class Predictor:
         k = bisect.bisect_right(self._applied, (a[_T], math.inf, math.inf))
         redo = self._applied[k:]
         del self._applied[k:]
-        # (T, X, Y, var) re-applied; the new fix marked by a fifth element
-        events = sorted(redo + [(T, Xv, Yv, var, True)],
-                        key=lambda e: e[0])
-        out = None
+        # (T, X, Y, var, R factor) re-applied as they were; the new fix (no
+        # factor yet) judged by the gates on the state carried to its T
+        events = sorted(redo + [(T, Xv, Yv, var, None)], key=lambda e: e[0])
+        out = []
+
+        def apply(e, state, rec):
+            if e[4] is not None:
+                self._applied.append(e)
+                return self._update(state, e[1], e[2], e[0], e[3], e[4],
+                                    rec[_ST])
+            r = self._fix_at(state, T, Xv, Yv, var, rec[_ST])
+            new = r.pop("_state")
+            scale = r.pop("_scale")
+            r["t_applied"] = t_now
+            if r["accepted"]:
+                self._applied.append((T, Xv, Yv, var, scale))
+            out.append(r)
+            return new
+
         state = tuple(a[_X:_S_END])
         ei = 0
         # a fix exactly at t_j acts on the stored record j
         while ei < len(events) and events[ei][0] <= a[_T]:
-            e = events[ei]
+            state = apply(events[ei], state, a)
             ei += 1
-            if len(e) == 5:
-                out = FixRecord(t_detect=T, t_applied=t_now, X_v=Xv, Y_v=Yv,
-                                X_hat_before=state[0],
-                                Y_hat_before=state[1])
-                self.fixes += 1
-            prior = state
-            state = self._update(state, e[1], e[2], e[0], e[3])
-            if len(e) == 5:
-                _after(out, prior, state, self._r_used(e[3]))
-            self._applied.append(e[:4])
         a[_X:_S_END] = state
         for m in range(j, len(hist) - 1):
             a = hist[m]
@@ -914,33 +997,83 @@ class Predictor:
                 e = events[ei]
                 ei += 1
                 state = self._adv(state, a, t0, e[0], kpsi)
-                if len(e) == 5:
-                    out = FixRecord(t_detect=T, t_applied=t_now, X_v=Xv,
-                                    Y_v=Yv, X_hat_before=state[0],
-                                    Y_hat_before=state[1])
-                    self.fixes += 1
-                prior = state
-                state = self._update(state, e[1], e[2], e[0], e[3])
-                if len(e) == 5:
-                    _after(out, prior, state, self._r_used(e[3]))
-                self._applied.append(e[:4])
+                state = apply(e, state, a)
                 t0 = e[0]
             state = self._adv(state, a, t0, b[_T], kpsi)
             while ei < len(events) and events[ei][0] <= b[_T]:
-                e = events[ei]
+                state = apply(events[ei], state, a)
                 ei += 1
-                if len(e) == 5:
-                    out = FixRecord(t_detect=T, t_applied=t_now, X_v=Xv,
-                                    Y_v=Yv, X_hat_before=state[0],
-                                    Y_hat_before=state[1])
-                    self.fixes += 1
-                prior = state
-                state = self._update(state, e[1], e[2], e[0], e[3])
-                if len(e) == 5:
-                    _after(out, prior, state, self._r_used(e[3]))
-                self._applied.append(e[:4])
             b[_X:_S_END] = state
-        return out
+        return out[0]
+
+    def _gate(self, state, T, Xv, Yv, var, station):
+        """Judge a new fix at T against the prior state carried to T.
+
+        The innovation gate (``ExecutionParams.kf_gate_nis_chi2``) and the
+        consistency gate (``kf_consistency_*``), with the recovery rule
+        ``kf_gate_max_rejects`` (module doc, "Gates"). Every new fix
+        enters the consistency history, rejected or not.
+
+        Returns
+        -------
+        (accepted, r_scale, nis, dist_m) : tuple
+            accepted 0 (rejected), 1 (passed), 2 (failed, accepted by the
+            recovery rule) or 3 (failed, applied with its R times
+            r_scale, ``kf_gate_action`` 'inflate'); nis the normalised
+            innovation squared (-1 when S is singular); dist_m the
+            distance from the recent fixes' median, m (-1 when not judged).
+        """
+        p = self.p
+        eX = Xv - state[0]
+        eY = Yv - state[1]
+        C = state[_C - 1]
+        r = self._r_used(var)
+        s00, s01, s11 = C[0] + r, C[1], C[5] + r
+        det = s00 * s11 - s01 * s01
+        nis = ((s11 * eX * eX - 2.0 * s01 * eX * eY + s00 * eY * eY) / det
+               if det > 0.0 else -1.0)
+        # the fix as an offset from the model's own track (the estimate less
+        # the fixes' corrections): the model's motion cancels between fixes
+        oX = eX + state[_JX - 1]
+        oY = eY + state[_JY - 1]
+        cons = self._cons
+        lo = T - p.kf_consistency_window_s
+        recent = [c for c in cons if lo <= c[0] <= T][-p.kf_consistency_fixes:]
+        dist = -1.0
+        fail_c = False
+        if (len(recent) >= p.kf_consistency_min_fixes
+                and (station or p.kf_consistency_scope == "always")):
+            mX = _median([c[1] for c in recent])
+            mY = _median([c[2] for c in recent])
+            dist = math.hypot(oX - mX, oY - mY)
+            # with kf_consistency_follow_last, a fix that agrees with the last
+            # accepted one is kept though far from the median (a truth
+            # drifting off the model's track, a current not yet learnt,
+            # moves every fix a little)
+            last = (next((c for c in reversed(recent) if c[3]), None)
+                    if p.kf_consistency_follow_last else None)
+            fail_c = dist > p.kf_consistency_gate_m and (
+                last is None or math.hypot(oX - last[1], oY - last[2])
+                > p.kf_consistency_gate_m)
+        fail_n = nis > p.kf_gate_nis_chi2
+        code, f = 1, 1.0
+        if fail_n or fail_c:
+            if p.kf_gate_action == "inflate":
+                code = 3
+                f = max(nis / p.kf_gate_nis_chi2 if fail_n else 1.0,
+                        (dist / p.kf_consistency_gate_m) ** 2 if fail_c else 1.0)
+            elif self._rejects >= p.kf_gate_max_rejects:
+                code = 2
+            else:
+                code = 0
+        bisect.insort(cons, (T, oX, oY, code != 0))
+        del cons[:max(0, len(cons) - 4 * p.kf_consistency_fixes)]
+        if code:
+            self._rejects = 0
+            return code, f, nis, dist
+        self._rejects += 1
+        self.rejected_fixes += 1
+        return 0, 1.0, nis, dist
 
     def _trim(self):
         hist = self._hist

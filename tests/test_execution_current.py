@@ -81,11 +81,31 @@ def hold_in_current(cur, com, t_end, params, fix_every_s=4.0,
 def test_constant_current_is_learnt_and_the_pose_held(cur, com):
     """Perfect fixes every 4 s in a constant current: the estimate
     converges to it (within 1 mm/s) and the pose is held within 1 cm over
-    the last 40 s."""
-    s, lvl, errs = hold_in_current(cur, com, 200.0, P)
+    the last 40 s. With the consistency gate on (0.10 m) and following the
+    last accepted fix (kf_consistency_follow_last): no fix of the drifting
+    truth is rejected."""
+    s, lvl, errs = hold_in_current(cur, com, 200.0,
+                                   dataclasses.replace(P, kf_consistency_gate_m=0.10,
+                                                       kf_consistency_follow_last=True))
+    assert lvl.predictor.rejected_fixes == 0
     cX, cY = lvl.predictor.current
     assert abs(cX - cur[0]) < 1e-3 and abs(cY - cur[1]) < 1e-3, (cX, cY)
     assert lvl.predictor.current_updates >= 30
+    assert max(errs[-400:]) < 0.01, max(errs[-400:])
+
+
+@pytest.mark.parametrize("cur,com", [((0.0, 0.02), (2.13, -2.13, 0.0)),
+                                     ((-0.015, 0.01), (2.13, 0.0, 0.5236))])
+def test_the_consistency_gate_still_learns_the_current(cur, com):
+    """The same with the consistency gate on (0.10 m, the median alone):
+    while the current is not yet learnt the drifting fixes disagree with
+    the recent median and some are rejected (the recovery rule lets every
+    third in), but the current is still learnt and the pose held as above."""
+    s, lvl, errs = hold_in_current(cur, com, 200.0,
+                                   dataclasses.replace(P, kf_consistency_gate_m=0.10))
+    assert lvl.predictor.rejected_fixes > 0
+    cX, cY = lvl.predictor.current
+    assert abs(cX - cur[0]) < 1e-3 and abs(cY - cur[1]) < 1e-3, (cX, cY)
     assert max(errs[-400:]) < 0.01, max(errs[-400:])
 
 

@@ -26,7 +26,8 @@ Q_A, Q_P, R = 3e-4, 2e-5, 1e-3
 
 def linear_params(**kw):
     base = dict(fix_mode="kalman", kf_accel_psd_m2_s3=Q_A, kf_pos_psd_m2_s=Q_P, kf_fix_var_m2=R,
-                kf_initial_pos_var_m2=1.0, kf_initial_vel_var_m2_s2=0.01, current_estimation=False)
+                kf_initial_pos_var_m2=1.0, kf_initial_vel_var_m2_s2=0.01, current_estimation=False,
+                kf_consistency_gate_m=math.inf)
     base.update(kw)
     return load_params(overrides={"model": {"b_x_kg_m": 0.0, "b_y_kg_m": 0.0}, "execution": base})
 

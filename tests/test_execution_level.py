@@ -197,7 +197,8 @@ def test_fix_log_rows_and_pending_fix():
     assert est["fixes"] == 0 and rows == []
     out = lvl.on_sensors(sensors(0.1))
     assert len(rows) == 1
-    assert set(rows[0]) == set(FIX_FIELDS) and len(FIX_FIELDS) == 13 and rows[0]["R_m2"] == 1e-3
+    assert set(rows[0]) == set(FIX_FIELDS) and len(FIX_FIELDS) == 16 and rows[0]["R_m2"] == 1e-3
+    assert rows[0]["accepted"] == 1 and rows[0]["gate_dist_m"] == -1.0
     assert rows[0]["t_detect"] == 0.05 and rows[0]["t_applied"] == 0.1
     # at rest; the first fix: K ~ 100 / (100 + R) (unknown position; the
     # variance grew a little over the 0.05 s to T)

@@ -29,7 +29,7 @@ def params(**kw):
     base = dict(fix_mode="kalman", kf_fix_var_m2=R, kf_accel_psd_m2_s3=0.0, kf_pos_psd_m2_s=Q_TR,
                 kf_station_accel_psd_m2_s3=0.0, kf_station_pos_psd_m2_s=Q_ST,
                 kf_initial_pos_var_m2=1.0, kf_initial_vel_var_m2_s2=0.0, current_estimation=False,
-                kf_thrust_accel_s=0.0)
+                kf_thrust_accel_s=0.0, kf_consistency_gate_m=math.inf)
     base.update(kw)
     return load_params(overrides={"execution": base})
 

@@ -25,6 +25,7 @@ PER_AFTER_UNIT = re.compile(rf"_{_UNIT}_per_")
 UNITLESS = {"dropout_prob", "false_range_prob",                       # probabilities
             "depth_alpha", "depth_beta", "current_gain",              # filter gains, 1
             "kf_fix_var_scale",                                       # a ratio of variances
+            "kf_gate_nis_chi2",                                       # a chi-square quantile, 1
             "screw_lag_a", "lateral_lag_a", "vertical_lag_a"}         # 1/(V s)
 
 
