@@ -90,7 +90,9 @@ def run_case(spec: RunSpec) -> dict:
     "command", "outcome", "cause", "summary"}`` with ``spec`` the JSON form,
     ``summary`` the run's ``summary.json`` minus the per-fix list and ``cpus``
     the CPUs its processes ran on (None: not pinned); on a refused mission,
-    scenario or CPU option, ``outcome`` is ``"refused"`` and no summary.
+    scenario or CPU option, ``outcome`` is ``"refused"``, ``refusal`` says
+    what refused it (``"mission"`` or ``"hull limit"``, `MissionRefused`)
+    and there is no summary.
     ``spec.cpu`` ``auto``: the CPU of this process's pool slot in a
     `run_many` pool, else the least busy CPU.
     """
@@ -101,7 +103,7 @@ def run_case(spec: RunSpec) -> dict:
     try:
         summary = supervise(spec, slot=_SLOT)
     except MissionRefused as exc:
-        return {**base, "outcome": "refused", "cause": str(exc), "summary": None}
+        return {**base, "outcome": "refused", "cause": str(exc), "refusal": exc.refusal, "summary": None}
     small = {k: v for k, v in summary.items() if k != "fixes"}
     return {**base, "cpus": summary.get("cpus"), "outcome": summary["outcome"], "cause": summary["cause"],
             "summary": small}

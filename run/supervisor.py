@@ -3,7 +3,9 @@
 
 1. Load and check the scenario (sim/scenarios) and the mission file
    (missions/NAME.pl, validated by the strategic level itself with
-   ``--validate-only``): a bad one is refused here, before any service starts.
+   ``--validate-only``): a bad one is refused here, before any service starts;
+   so is a held pose that the scenario's hull outline cannot fit (the hull
+   preflight, run/preflight.py: ``hull_clearance_m``).
 2. Make the run folder ``runs/<mission>-<seed>-<time>/`` and ``runs/latest``.
 3. Start the execution, tactical and world services in parallel on
    OS-chosen loopback endpoints (``endpoints.json``), tell the world and the
@@ -98,6 +100,15 @@ def bind_endpoint(run_dir: str, name: str, transport: str = TRANSPORT, mode: str
 
 class MissionRefused(ValueError):
     """The mission or the scenario was refused before anything started."""
+
+    #: What refused it (`run.batch.run_case` reports it as ``refusal``).
+    refusal = "mission"
+
+
+class HullRefused(MissionRefused):
+    """A held pose of the mission cannot fit the scenario's hull outline (run/preflight.py)."""
+
+    refusal = "hull limit"
 
 
 def resolve_mission(name: str) -> str:
@@ -289,6 +300,8 @@ def prepare(spec: RunSpec, validate: bool = True) -> Plan:
     """
     from sim.scenario import ScenarioError, load_scenario, parse_overrides
 
+    from run.preflight import hull_refusals
+
     run_dir = None
     if spec.run_dir:
         os.makedirs(spec.run_dir)
@@ -315,6 +328,10 @@ def prepare(spec: RunSpec, validate: bool = True) -> Plan:
             info = validate_mission(mission_path, tank)
         else:
             info = _validated(mission_path, tank)
+        # what only the world knows: the hull outline at every held pose (run/preflight.py)
+        refusals = hull_refusals(mission_path, info.get("poses", []), scenario)
+        if refusals:
+            raise HullRefused("\n".join(refusals))
     else:
         mission_path = mission_name = spec.mission
         info = {}

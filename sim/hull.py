@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 
 __all__ = ["validate_outline", "outline_radius", "nav_points", "nearest_boundary_point",
-           "point_in_polygon", "wall_hits", "cylinder_hit", "fits"]
+           "point_in_polygon", "wall_hits", "cylinder_hit", "fits", "least_clearance"]
 
 #: Projection parameters closer than this to 0 or 1 count as the vertex itself.
 _T_EPS = 1e-9
@@ -251,3 +251,51 @@ def fits(X: float, Y: float, psi: float, outline, bounds, r_cyl: float) -> str |
     if hit is not None:
         return f"hull {hit[2]} is {hit[0]:.3f} m inside the cylinder"
     return None
+
+
+def least_clearance(X: float, Y: float, psi: float, outline, bounds, r_cyl: float):
+    """How close the outline at pose (X, Y, psi) comes to the walls and the cylinder.
+
+    The mission preflight (run/preflight.py) refuses a held pose whose
+    clearance is below its limit; this is the geometry it uses, the same
+    as the world's contacts (:func:`wall_hits`, :func:`cylinder_hit`).
+
+    Parameters
+    ----------
+    X, Y, psi : float
+        Pose of the centre of mass, m, m, rad.
+    outline : tuple of (x, y)
+        Body-frame vertices, m (:func:`validate_outline`); not empty.
+    bounds : (x_min, x_max, y_min, y_max)
+        The walls, nav frame, m.
+    r_cyl : float
+        Radius of the cylinder at the nav origin, m.
+
+    Returns
+    -------
+    (clearance_m, obstacle, feature)
+        The least signed distance, m, from the outline to an obstacle
+        (negative: the outline crosses it by that much), the obstacle
+        (``"west_wall"``, ``"east_wall"``, ``"south_wall"``, ``"north_wall"``
+        or ``"cylinder"``) and the outline's nearest part (``"vertex i"``
+        or ``"edge i-j"``).  Walls are half-planes, so a polygon's least
+        distance to one is at a vertex; to the cylinder it is the distance
+        from the cylinder's centre to the outline's boundary minus r_cyl
+        (minus their sum when the centre is inside the outline).
+    """
+    if not outline:
+        raise ValueError("least_clearance needs a hull outline (got none)")
+    pts = nav_points(X, Y, psi, outline)
+    x0, x1, y0, y1 = bounds
+    best = None
+    for obstacle, gap in (("west_wall", lambda p: p[0] - x0), ("east_wall", lambda p: x1 - p[0]),
+                          ("south_wall", lambda p: p[1] - y0), ("north_wall", lambda p: y1 - p[1])):
+        for i, p in enumerate(pts):                 # first vertex on a tie, as wall_hits
+            g = gap(p)
+            if best is None or g < best[0]:
+                best = (g, obstacle, f"vertex {i}")
+    d, _q, i, t = nearest_boundary_point(0.0, 0.0, pts)
+    g = -(d + r_cyl) if point_in_polygon(0.0, 0.0, pts) else d - r_cyl
+    if g < best[0]:
+        best = (g, "cylinder", _feature(i, t, len(pts)))
+    return best

@@ -105,14 +105,27 @@ run(Opts) :-
     report(Outcome, Code),
     halt(Code).
 
-%   print_info(+Mission): the JSON line of --info
+%   print_info(+Mission): the JSON line of --info: the name, the budget
+%   (s or null), the safe-state time (s) and every pose the mission holds
+%   (pose and station phases, in line order: the phase, the line of its
+%   clause, X and Y in m and the heading in rad), so that the run's
+%   preflight can check them against what only the world knows (the hull
+%   outline of the scenario: run/preflight.py)
 print_info(Mission) :-
     executive_parameter(safe_dwell_s, Dw),
     Safe is Mission.surface_time_limit + Dw,
     (   Mission.budget == none -> B = null ; B = Mission.budget ),
     atom_string(Mission.name, Name),
-    json_write_dict(user_output, _{name: Name, budget: B, safe_time_s: Safe}, [width(0)]),
+    findall(_{phase: PN, line: L, x_m: X, y_m: Y, psi_rad: P},
+            ( member(Ph, Mission.phases),
+              held_pose(Ph.command, X, Y, P),
+              atom_string(Ph.name, PN), L = Ph.line ),
+            Poses),
+    json_write_dict(user_output, _{name: Name, budget: B, safe_time_s: Safe, poses: Poses}, [width(0)]),
     nl.
+
+held_pose(pose(X, Y, P), X, Y, P).
+held_pose(station(X, Y, P, _), X, Y, P).
 
 report(success, 0) :-
     format("mission success~n").

@@ -33,8 +33,10 @@ ALLOWED = {
     # fields (paper mode) and the tank's walls the way the tactical level
     # does; its summary (run/report.py) draws the keep-out circle the view
     # draws, and why.json (run/why.py) reruns the tactical level's
-    # segmentation and cylinder test on the logged pings; it serves the live view
-    "run": ("bridge", "common", "sim.scenario", "tactical.params", "tactical.service", "execution.params",
+    # segmentation and cylinder test on the logged pings; it serves the live view;
+    # its preflight (run/preflight.py) checks the held poses against the
+    # scenario's hull outline with the world's geometry (sim/hull.py)
+    "run": ("bridge", "common", "sim.scenario", "sim.hull", "tactical.params", "tactical.service", "execution.params",
             "tactical.cylinder", "tactical.segmentation", "tactical.sonar_manager",
             "view.launch", "view.progress", "view.scene"),
 }

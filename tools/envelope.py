@@ -15,6 +15,12 @@ on each scenario asked for, and reports, per scenario:
   world reports them, else from the true track in ``telemetry.csv``
   (`track_contacts`);
 - the largest gap between fixes;
+- the poses refused for the scenario's hull outline (``refused: hull
+  limit``: the run's hull preflight, run/preflight.py, refuses a pose at
+  which the outline would come closer than ``hull_clearance_m`` to a wall
+  or the cylinder), apart from the failures and out of the success rate:
+  they are the envelope's limit for that hull (no scenario without an
+  outline has any);
 
 with a map of the tank that shows every pose coloured by its result
 (``map_<scenario>.png``), ``report.md`` and ``report.json`` in the output
@@ -58,6 +64,8 @@ DEFAULT_SCENARIOS = ("paper_tank", "noisy_sonar")
 #: (the world's bumper puts the body exactly on the clearance; the track is
 #: written with 17 significant digits).
 CONTACT_EPS_M = 1e-6
+#: ``refusal`` of a run refused for the scenario's hull outline (run.supervisor.HullRefused).
+HULL_LIMIT = "hull limit"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -336,11 +344,17 @@ def run_envelope(spec: EnvelopeSpec, out: str = ENVELOPE_ROOT, workers: int | No
         results = run_many(specs, workers=workers, on_result=done)
         rows = []
         for c, r in zip(cases, results):
-            m = case_metrics(r["run_dir"], r.get("summary"), c["pose"], scenario)
+            hull = r["outcome"] == "refused" and r.get("refusal") == HULL_LIMIT
+            if hull:                                # refused before anything moved: no logs
+                m = {"completion_error_m": None, "completion_error_rad": None, "station_error_m": None,
+                     "station_error_rad": None, "max_fix_gap_s": None, "contacts": [], "reached": False,
+                     "trace": []}
+            else:
+                m = case_metrics(r["run_dir"], r.get("summary"), c["pose"], scenario)
             ok = r["outcome"] == "success" and not m["contacts"]
             rows.append({"id": c["id"], "pose": list(c["pose"]), "seed": c["seed"], "outcome": r["outcome"],
-                         "cause": r.get("cause", ""), "success": ok, "run_dir": r["run_dir"],
-                         "command": r.get("command", ""), **m})
+                         "cause": r.get("cause", ""), "success": ok, "hull_refused": hull,
+                         "run_dir": r["run_dir"], "command": r.get("command", ""), **m})
         report["scenarios"][name] = summarise(rows)
         report["scenarios"][name]["cases"] = rows
         draw_map(rows, scenario, os.path.join(out, f"map_{name}.png"), f"{name}, seed {spec.seed}")
@@ -351,17 +365,28 @@ def run_envelope(spec: EnvelopeSpec, out: str = ENVELOPE_ROOT, workers: int | No
 
 
 def summarise(rows: list[dict]) -> dict:
-    """Success rate and the distributions over the cases of one scenario."""
+    """Success rate and the distributions over the cases of one scenario.
+
+    A case refused for the scenario's hull outline (``hull_refused``: the
+    run's hull preflight, run/preflight.py) is the envelope's limit for
+    that hull, not a failure: it is counted as ``refused_hull_limit`` and
+    left out of ``attempted`` and of the success rate
+    (``successes / attempted``).  Any other refusal is a failure.
+    """
     n = len(rows)
     ok = [r for r in rows if r["success"]]
+    refused = sum(1 for r in rows if r.get("hull_refused"))
+    tried = n - refused
     return {
-        "runs": n, "successes": len(ok), "success_rate": len(ok) / n if n else None,
+        "runs": n, "refused_hull_limit": refused, "attempted": tried, "successes": len(ok),
+        "success_rate": len(ok) / tried if tried else None,
         "runs_with_contact": sum(1 for r in rows if r["contacts"]),
         "reached": sum(1 for r in rows if r["reached"]),
         "completion_error_m": _dist([r["completion_error_m"] for r in rows if r["reached"]]),
         "station_error_m": _dist([r["station_error_m"] for r in rows if r["reached"]]),
         "max_fix_gap_s": _dist([r["max_fix_gap_s"] for r in rows]),
-        "causes": _count(r["cause"] or ("contact" if r["contacts"] else "?") for r in rows if not r["success"]),
+        "causes": _count(r["cause"] or ("contact" if r["contacts"] else "?")
+                         for r in rows if not r["success"] and not r.get("hull_refused")),
     }
 
 
@@ -383,13 +408,14 @@ def draw_map(rows: list[dict], scenario, path: str, title: str) -> None:
     # nav frame X north (up), Y east (right), as the paper's Figure 8
     ax.plot([y0, y1, y1, y0, y0], [x0, x0, x1, x1, x0], "k-", lw=2)
     ax.add_patch(plt.Circle((0, 0), r_cyl, color="0.4"))
-    colours = {"success": "tab:green", "contact": "tab:orange", "failure": "tab:red"}
+    colours = {"success": "tab:green", "contact": "tab:orange", "failure": "tab:red", "refused": "tab:purple"}
     seen = set()
     for r in rows:
         X, Y, psi = r["pose"]
-        kind = "success" if r["success"] else ("contact" if r["contacts"] else "failure")
+        kind = "success" if r["success"] else ("refused" if r.get("hull_refused") else
+                                                ("contact" if r["contacts"] else "failure"))
         label = None if kind in seen else {"success": "success", "contact": "contact (mission may have succeeded)",
-                                           "failure": "failure"}[kind]
+                                           "failure": "failure", "refused": "refused: hull limit"}[kind]
         seen.add(kind)
         ax.plot(Y, X, "o", color=colours[kind], ms=4, label=label)
         ax.arrow(Y, X, 0.18 * math.sin(psi), 0.18 * math.cos(psi), color=colours[kind], width=0.004,
@@ -403,7 +429,9 @@ def draw_map(rows: list[dict], scenario, path: str, title: str) -> None:
     ax.legend(loc="upper right", fontsize=8)
     n = len(rows)
     ok = sum(1 for r in rows if r["success"])
-    ax.set_title(f"Envelope {title}: {ok}/{n} succeeded")
+    refused = sum(1 for r in rows if r.get("hull_refused"))
+    ax.set_title(f"Envelope {title}: {ok}/{n - refused} succeeded"
+                 + (f", {refused} refused: hull limit" if refused else ""))
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
@@ -421,13 +449,18 @@ def write_markdown(report: dict, path: str) -> None:
           f"{lim['com_wall_m']} m inside every wall, sonar head at least {lim['head_wall_m']} m inside, "
           f"any heading. Each mission: dive, sweep, the pose (eq 27), a {report['station_s']:g} s station "
           "on it, surface; any loss, timeout or fault aborts. Success: the mission succeeded and nothing "
-          "touched a wall or the cylinder.\n",
-          "| scenario | success | runs with contact | completion error median / max (cm) | "
+          "touched a wall or the cylinder. With a hull outline in the scenario, a pose at which the outline "
+          "would come closer than the hull limit to a wall or the cylinder is refused before anything moves "
+          "(run/preflight.py): it is the envelope's limit for that hull, counted as refused: hull limit and "
+          "left out of the success rate.\n",
+          "| scenario | success | refused: hull limit | runs with contact | completion error median / max (cm) | "
           "station error p95 / max (cm) | largest fix gap median / max (s) |",
-          "|---|---|---|---|---|---|"]
+          "|---|---|---|---|---|---|---|"]
     for name, s in report["scenarios"].items():
         ce, se, fg = s["completion_error_m"], s["station_error_m"], s["max_fix_gap_s"]
-        md.append(f"| {name} | {s['successes']}/{s['runs']} ({100 * (s['success_rate'] or 0):.1f} %) | "
+        tried = s.get("attempted", s["runs"])
+        md.append(f"| {name} | {s['successes']}/{tried} ({100 * (s['success_rate'] or 0):.1f} %) | "
+                  f"{s.get('refused_hull_limit', 0)} | "
                   f"{s['runs_with_contact']} | {_cm(ce, 'median')} / {_cm(ce, 'max')} | "
                   f"{_cm(se, 'p95')} / {_cm(se, 'max')} | "
                   f"{fg.get('median', 0):.1f} / {fg.get('max', 0):.1f} |")
@@ -436,7 +469,13 @@ def write_markdown(report: dict, path: str) -> None:
         md.append(f"![map](map_{name}.png)\n")
         if s["causes"]:
             md.append("Causes of failure: " + ", ".join(f"{k} ({v})" for k, v in s["causes"].items()) + "\n")
-        bad = [r for r in s["cases"] if not r["success"]]
+        refused = [r for r in s["cases"] if r.get("hull_refused")]
+        if refused:
+            md.append("Refused: hull limit (the poses this hull cannot hold; the first line of the refusal): "
+                      + "; ".join(f"{r['id']} ({r['pose'][0]:.3f}, {r['pose'][1]:.3f}, "
+                                  f"{math.degrees(r['pose'][2]):.1f} deg): "
+                                  f"{r['cause'].splitlines()[0].split(': ', 1)[-1]}" for r in refused) + "\n")
+        bad = [r for r in s["cases"] if not r["success"] and not r.get("hull_refused")]
         if bad:
             md.append("| case | pose (X m, Y m, psi deg) | outcome | cause | contacts | trace |")
             md.append("|---|---|---|---|---|---|")
