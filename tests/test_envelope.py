@@ -92,6 +92,24 @@ def test_summary_counts_contacts_as_failures():
     assert s["causes"] == {"contact": 1, "pose:target_lost": 1}
 
 
+def test_summary_counts_hull_refusals_apart_from_failures():
+    """A pose refused for the hull limit is neither a success nor a failure:
+    it is left out of the success rate and of the causes."""
+    ok = {"success": True, "contacts": [], "reached": True, "completion_error_m": 0.01,
+          "station_error_m": 0.02, "max_fix_gap_s": 5.0, "cause": "", "hull_refused": False}
+    refused = {"success": False, "contacts": [], "reached": False, "completion_error_m": None,
+               "station_error_m": None, "max_fix_gap_s": None, "cause": "m.pl:11: ... hull limit",
+               "hull_refused": True}
+    lost = {**ok, "success": False, "reached": False, "cause": "pose:target_lost"}
+    s = env.summarise([ok, ok, ok, refused, lost])
+    assert (s["runs"], s["refused_hull_limit"], s["attempted"], s["successes"]) == (5, 1, 4, 3)
+    assert s["success_rate"] == pytest.approx(3 / 4)
+    assert s["causes"] == {"pose:target_lost": 1}
+    # rows without the key (no hull): as before
+    s = env.summarise([{k: v for k, v in ok.items() if k != "hull_refused"}])
+    assert (s["refused_hull_limit"], s["attempted"], s["success_rate"]) == (0, 1, 1.0)
+
+
 @pytest.mark.process
 @pytest.mark.mission
 def test_a_small_envelope_runs_end_to_end_and_writes_its_report(tmp_path):
