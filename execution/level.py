@@ -41,6 +41,7 @@ Conventions:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 
@@ -113,6 +114,12 @@ class ExecutionLevel:
         self.p = params
         self.vp = params.vehicle
         self.cp = params.control
+        # the gains of a station tick (ExecutionParams.station_lambda_per_s):
+        # the station slope on x and y, heading and the rest as Table 2
+        ls = params.station_lambda_per_s
+        self.cp_station = (dataclasses.replace(
+            params.control, lambda_x_per_s=ls, lambda_y_per_s=ls)
+            if ls > 0 else params.control)
         self.fix_log = fix_log
         self.clock = clock
         self.predictor = Predictor(params)
@@ -259,12 +266,28 @@ class ExecutionLevel:
         v_vert = 0.0
         sig = (0.0, 0.0, 0.0)
         mode = self.mode
+        # station tick (ExecutionParams.kf_station_*): a fixed set-point, the
+        # estimate near it and slow; the filter's process noise is then the
+        # station's, so the estimate averages fixes instead of following each,
+        # and the surface takes the station's slope (station_lambda_per_s)
+        station = (mode == "hold" and not fault and self.predictor.fixes > 0
+                   and not any(self.zdot_com) and not any(self.zddot_com)
+                   and math.hypot(X - self.z_com[0], Y - self.z_com[1])
+                   <= p.kf_station_radius_m
+                   and abs(u) <= p.kf_station_speed_m_s
+                   and abs(v) <= p.kf_station_speed_m_s)
         if not fault and mode != "off":
             v_vert, _ = depth_mod.depth_control(
                 vp, cp, self.depth_com, d_hat, w_hat, self.p.reaching)
             if mode == "hold" and (self.predictor.fixes > 0
                                    or not self.p.hold_requires_fix):
-                out = sliding_mode.control(vp, cp, self.z_com, (X, Y, gp),
+                # the station's gentler slope, unless a current pushes the
+                # vehicle (ExecutionParams.station_lambda_*)
+                gentle = (station and math.hypot(*self.predictor.current)
+                          <= p.station_lambda_max_current_m_s)
+                out = sliding_mode.control(vp,
+                                           self.cp_station if gentle else cp,
+                                           self.z_com, (X, Y, gp),
                                            (u, v, gr),
                                            zdot_com=self.zdot_com,
                                            zddot_com=self.zddot_com,
@@ -283,15 +306,6 @@ class ExecutionLevel:
         else:
             volts = allocation.to_voltages(ctrl, vp.v_max_V)
         applied = allocation.to_control(*volts)
-        # station tick (ExecutionParams.kf_station_*): a fixed set-point, the
-        # estimate near it and slow; the filter's process noise is then the
-        # station's, so the estimate averages fixes instead of following each
-        station = (mode == "hold" and not fault and self.predictor.fixes > 0
-                   and not any(self.zdot_com) and not any(self.zddot_com)
-                   and math.hypot(X - self.z_com[0], Y - self.z_com[1])
-                   <= p.kf_station_radius_m
-                   and abs(u) <= p.kf_station_speed_m_s
-                   and abs(v) <= p.kf_station_speed_m_s)
         self.predictor.set_control(*applied, quiet=quiet, drift=holding,
                                    screws=(volts[0] * abs(volts[0]),
                                            volts[1] * abs(volts[1])),

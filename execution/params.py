@@ -264,6 +264,26 @@ class ExecutionParams:
         fix: True held a little better on noisy_sonar but slowed five_pose
         in the current worlds by up to a minute (docs/ESTIMATION.md,
         "Gating the fixes").
+    station_lambda_per_s : float
+        Sliding surface slope lambda of eq 10 on x and y over a station tick
+        (the tick the filter's station noise is used on, see
+        ``kf_station_radius_m``), 1/s. The Table 2 lambda (0.2 1/s) is a 5 s
+        time constant: after a fix moves the estimate, the gap to the
+        set-point closes by only about half before the next fix, so a 20 s
+        station holds most of each fix's jump. Heading keeps its lambda.
+        0: off, the [control] lambda on every tick (the paper). Default 0.0:
+        0.1 lowered the noisy sonar's station error (a gentler hold follows
+        less of each fix's scatter, which there is most of the error;
+        steeper slopes, 0.4-1.0, made it worse) but raised it where a
+        current pushes the vehicle and slowed five_pose in the current
+        world (docs/ESTIMATION.md, "Holding the station").
+    station_lambda_max_current_m_s : float
+        ``station_lambda_per_s`` is used only while the magnitude of the
+        current estimate (``current_*``) is at most this, m/s: where a
+        current pushes the vehicle, the position error is the current's, not
+        the sonar's, and a gentler hold lets it grow. Default 0.005 (the
+        estimate stayed below 3.1 mm/s in the still worlds measured, and is
+        mostly 5-25 mm/s in the current worlds). inf: whatever the current.
     kf_gate_nis_chi2 : float
         Innovation gate: a fix whose normalised innovation squared
         e^T S^-1 e, e = z - (X^-, Y^-) at its time T and S = C_pp + R I
@@ -476,6 +496,8 @@ class ExecutionParams:
     kf_station_radius_m: float = 0.15
     kf_station_speed_m_s: float = 0.05
     kf_station_position_only: bool = False
+    station_lambda_per_s: float = 0.0
+    station_lambda_max_current_m_s: float = 0.005
     kf_gate_nis_chi2: float = math.inf
     kf_consistency_gate_m: float = math.inf
     kf_consistency_fixes: int = 4
@@ -567,13 +589,15 @@ class ExecutionParams:
                     or not math.isfinite(v) or v <= 0:
                 raise ParamsError(f"must be a finite number > 0, got {v!r}",
                                   f"execution.{name}")
-        for name in ("kf_station_radius_m", "kf_station_speed_m_s"):
+        for name in ("kf_station_radius_m", "kf_station_speed_m_s",
+                     "station_lambda_max_current_m_s"):
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or isinstance(v, bool) \
                     or math.isnan(v) or v < 0:
                 raise ParamsError(f"must be a number >= 0, got {v!r}",
                                   f"execution.{name}")
-        for name in ("kf_fix_var_m2", "kf_fix_var_floor_m2", "kf_fix_var_scale",
+        for name in ("station_lambda_per_s",
+                     "kf_fix_var_m2", "kf_fix_var_floor_m2", "kf_fix_var_scale",
                      "kf_accel_psd_m2_s3", "kf_pos_psd_m2_s",
                      "kf_station_accel_psd_m2_s3", "kf_station_pos_psd_m2_s",
                      "kf_thrust_accel_s",
