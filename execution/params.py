@@ -458,6 +458,40 @@ class ExecutionParams:
         off its set-point by a wrong current estimate counts as busy and the
         estimate is never corrected (seen with the sparse sonar: held 0.3 m
         short of pose 5 for 150 s).
+    kf_force_bias : bool
+        True: the ``'kalman'`` filter's state is augmented with a body-frame
+        acceleration bias (b_u, b_v) added to eq 4, a random walk learnt
+        from the fix innovations (``execution.predictor.propagate_cov_bias``;
+        docs/ESTIMATION.md, "Following a plant that differs from the
+        model"). Default False (measured, not better: see that section);
+        the paper's model has no bias.
+    kf_bias_psd_m2_s5 : float
+        Density of the bias's random walk, m^2/s^5 (a bias that wanders by
+        sqrt(q t) m/s^2 over t s). Default 1e-6 ((1e-3 m/s^2)^2 per s: the
+        bias of a lag mismatch changes with the command within seconds).
+    kf_bias_initial_var_m2_s4 : float
+        The bias's initial variance, m^2/s^4. Default 1e-4 ((0.01 m/s^2)^2,
+        about the model's thrust acceleration at 3 V on the rear screws).
+    kf_bias_max_m_s2 : float
+        Largest magnitude of the bias estimate (clipped after each fix),
+        m/s^2. Default 0.02.
+    kf_lag_gain : bool
+        True (with ``lag_compensation``): the same augmented state, but the
+        bias is a gain k per axis times the lag deficit, the thrust
+        acceleration alpha (V|V| - Omega|Omega|) / M that the model's shafts
+        have not built up yet: k = 1 is a plant without lag, k < 0 one that
+        lags more than the model. Exclusive with ``kf_force_bias``.
+        Default False (docs/ESTIMATION.md, "Following a plant that differs
+        from the model").
+    kf_lag_gain_psd_per_s : float
+        Density of the gain's random walk, 1/s. Default 1e-3.
+    kf_lag_gain_initial_var : float
+        The gain's initial variance, 1. Default 4.0 (a gain of +-2: from a
+        plant without lag to one lagging much more; smaller learns the
+        lag_off plant's k = 1 too slowly).
+    kf_lag_gain_max : float
+        Largest magnitude of each gain (clipped, as a vector, after each
+        fix), 1. Default 2.0.
     """
 
     vehicle: VehicleParams
@@ -518,6 +552,14 @@ class ExecutionParams:
     current_settle_fixes: int = 3
     current_settle_spread_m: float = 0.05
     current_settle_window_s: float = 15.0
+    kf_force_bias: bool = False
+    kf_bias_psd_m2_s5: float = 1e-6
+    kf_bias_initial_var_m2_s4: float = 1e-4
+    kf_bias_max_m_s2: float = 0.02
+    kf_lag_gain: bool = False
+    kf_lag_gain_psd_per_s: float = 1e-3
+    kf_lag_gain_initial_var: float = 4.0
+    kf_lag_gain_max: float = 2.0
 
     def __post_init__(self):
         _check_choice("execution.fix_mode", self.fix_mode, FIX_MODES)
@@ -623,6 +665,20 @@ class ExecutionParams:
                      "kf_station_position_only", "kf_consistency_follow_last"):
             if not isinstance(getattr(self, name), bool):
                 raise ParamsError("must be true or false",
+                                  f"execution.{name}")
+        for name in ("kf_force_bias", "kf_lag_gain"):
+            if not isinstance(getattr(self, name), bool):
+                raise ParamsError("must be true or false", f"execution.{name}")
+        if self.kf_force_bias and self.kf_lag_gain:
+            raise ParamsError("kf_force_bias and kf_lag_gain exclude each other",
+                              "execution.kf_lag_gain")
+        for name in ("kf_bias_psd_m2_s5", "kf_bias_initial_var_m2_s4",
+                     "kf_bias_max_m_s2", "kf_lag_gain_psd_per_s",
+                     "kf_lag_gain_initial_var", "kf_lag_gain_max"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or isinstance(v, bool) \
+                    or not math.isfinite(v) or v < 0:
+                raise ParamsError(f"must be a finite number >= 0, got {v!r}",
                                   f"execution.{name}")
         if not 0.0 < self.depth_alpha <= 1.0:
             raise ParamsError("must be in (0, 1]", "execution.depth_alpha")

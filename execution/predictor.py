@@ -126,7 +126,8 @@ from common.angles import wrap_pi
 from execution import lag as lag_mod
 
 __all__ = ["Predictor", "advance", "propagate_cov", "kalman_update",
-           "fix_gain", "current_update", "FixRecord"]
+           "fix_gain", "current_update", "FixRecord", "propagate_cov_bias",
+           "kalman_update_bias"]
 
 # history record layout (a list, rewritten by replay). The state part
 # rec[_X:_S_END] is (X, Y, u, v, P, cX, cY, t_fix, quiet, O_ls, O_rs, O_blr,
@@ -139,9 +140,14 @@ __all__ = ["Predictor", "advance", "propagate_cov", "kalman_update",
 # applied V|V| per thruster (ls, rs, blr, slr), the gyro reading, the tick's
 # quiet flag (counts for the current's update), its drift flag (the
 # current enters eq 5) and its station flag (the station process noise).
+# With ``kf_force_bias`` the state also carries (BU, BV, CA): the body-frame
+# acceleration bias of eq 4 (m/s^2) and the covariance of (X, Y, u, v, BU,
+# BV) as a flat row-major 36-tuple (C is then its top-left block); CA is
+# None with the switch off.
 (_T, _X, _Y, _U, _V, _P, _CX, _CY, _TF, _Q, _O1, _O2, _O3, _O4, _C, _JX, _JY,
- _W1, _W2, _W3, _W4, _PSI, _R, _QT, _DR, _ST) = range(26)
-_S_END = _JY + 1
+ _BU, _BV, _CA,
+ _W1, _W2, _W3, _W4, _PSI, _R, _QT, _DR, _ST) = range(29)
+_S_END = _CA + 1
 
 #: Largest h * (linearised shaft rate 2 a |Omega|) per RK4 step; more
 #: substeps are taken when a fast shaft needs them (RK4's stability limit
@@ -150,7 +156,7 @@ _SHAFT_STEP_MAX = 0.5
 
 
 def advance(vp, X, Y, u, v, om, w, t0, t1, ta, psia, kpsi, substeps,
-            lag=None, cX=0.0, cY=0.0):
+            lag=None, cX=0.0, cY=0.0, bu=0.0, bv=0.0):
     """Integrate eqs 4 and 5 (and the shaft lag) from t0 to t1, inputs held.
 
     Eq 5 with its current term: zdot = h(psi) x + u_c, u_c here the
@@ -182,6 +188,9 @@ def advance(vp, X, Y, u, v, om, w, t0, t1, ta, psia, kpsi, substeps,
         Lag coefficients a_i, 1/(V s); None: no lag.
     cX, cY : float, optional
         Nav-frame current u_c of eq 5, m/s (default 0, the paper's model).
+    bu, bv : float, optional
+        Body-frame acceleration bias added to eq 4's surge and sway rates,
+        m/s^2 (``kf_force_bias``; default 0, the paper's model).
 
     Returns
     -------
@@ -197,8 +206,8 @@ def advance(vp, X, Y, u, v, om, w, t0, t1, ta, psia, kpsi, substeps,
     cos, sin = math.cos, math.sin
     if lag is None:
         # eq 6: thrust alpha V|V| at once; the shafts sit at their steady value
-        tx = ax2 * (w[0] + w[1])
-        ty = ay * (w[2] + w[3])
+        tx = ax2 * (w[0] + w[1]) + Mx * bu
+        ty = ay * (w[2] + w[3]) + My * bv
         n = substeps
         h = span / n
         hh = 0.5 * h
@@ -261,8 +270,8 @@ def advance(vp, X, Y, u, v, om, w, t0, t1, ta, psia, kpsi, substeps,
         # stage 1
         k1X = c1 * u - s1 * v
         k1Y = s1 * u + c1 * v
-        k1u = (ax2 * (o1 * abs(o1) + o2 * abs(o2)) - bx * u * abs(u)) / Mx
-        k1v = (ay * (o3 * abs(o3) + o4 * abs(o4)) - by * v * abs(v)) / My
+        k1u = (ax2 * (o1 * abs(o1) + o2 * abs(o2)) - bx * u * abs(u)) / Mx + bu
+        k1v = (ay * (o3 * abs(o3) + o4 * abs(o4)) - by * v * abs(v)) / My + bv
         k11 = a1 * (w1 - o1 * abs(o1))
         k12 = a2 * (w2 - o2 * abs(o2))
         k13 = a3 * (w3 - o3 * abs(o3))
@@ -272,8 +281,8 @@ def advance(vp, X, Y, u, v, om, w, t0, t1, ta, psia, kpsi, substeps,
         q1, q2, q3, q4 = o1 + hh * k11, o2 + hh * k12, o3 + hh * k13, o4 + hh * k14
         k2X = c2 * u2 - s2 * v2
         k2Y = s2 * u2 + c2 * v2
-        k2u = (ax2 * (q1 * abs(q1) + q2 * abs(q2)) - bx * u2 * abs(u2)) / Mx
-        k2v = (ay * (q3 * abs(q3) + q4 * abs(q4)) - by * v2 * abs(v2)) / My
+        k2u = (ax2 * (q1 * abs(q1) + q2 * abs(q2)) - bx * u2 * abs(u2)) / Mx + bu
+        k2v = (ay * (q3 * abs(q3) + q4 * abs(q4)) - by * v2 * abs(v2)) / My + bv
         k21 = a1 * (w1 - q1 * abs(q1))
         k22 = a2 * (w2 - q2 * abs(q2))
         k23 = a3 * (w3 - q3 * abs(q3))
@@ -283,8 +292,8 @@ def advance(vp, X, Y, u, v, om, w, t0, t1, ta, psia, kpsi, substeps,
         q1, q2, q3, q4 = o1 + hh * k21, o2 + hh * k22, o3 + hh * k23, o4 + hh * k24
         k3X = c2 * u3 - s2 * v3
         k3Y = s2 * u3 + c2 * v3
-        k3u = (ax2 * (q1 * abs(q1) + q2 * abs(q2)) - bx * u3 * abs(u3)) / Mx
-        k3v = (ay * (q3 * abs(q3) + q4 * abs(q4)) - by * v3 * abs(v3)) / My
+        k3u = (ax2 * (q1 * abs(q1) + q2 * abs(q2)) - bx * u3 * abs(u3)) / Mx + bu
+        k3v = (ay * (q3 * abs(q3) + q4 * abs(q4)) - by * v3 * abs(v3)) / My + bv
         k31 = a1 * (w1 - q1 * abs(q1))
         k32 = a2 * (w2 - q2 * abs(q2))
         k33 = a3 * (w3 - q3 * abs(q3))
@@ -294,8 +303,8 @@ def advance(vp, X, Y, u, v, om, w, t0, t1, ta, psia, kpsi, substeps,
         q1, q2, q3, q4 = o1 + h * k31, o2 + h * k32, o3 + h * k33, o4 + h * k34
         k4X = c4 * u4 - s4 * v4
         k4Y = s4 * u4 + c4 * v4
-        k4u = (ax2 * (q1 * abs(q1) + q2 * abs(q2)) - bx * u4 * abs(u4)) / Mx
-        k4v = (ay * (q3 * abs(q3) + q4 * abs(q4)) - by * v4 * abs(v4)) / My
+        k4u = (ax2 * (q1 * abs(q1) + q2 * abs(q2)) - bx * u4 * abs(u4)) / Mx + bu
+        k4v = (ay * (q3 * abs(q3) + q4 * abs(q4)) - by * v4 * abs(v4)) / My + bv
         k41 = a1 * (w1 - q1 * abs(q1))
         k42 = a2 * (w2 - q2 * abs(q2))
         k43 = a3 * (w3 - q3 * abs(q3))
@@ -445,6 +454,145 @@ def kalman_update(x, C, z, r, position_only=False):
             out[4 * i + j] = y
             out[4 * j + i] = y
     return xn, tuple(out)
+
+
+def propagate_cov_bias(vp, CA, u, v, psi, h, q, qp, qb, su=1.0, sv=1.0):
+    """Covariance of (X, Y, u, v, b_u, b_v) carried over h: Phi C Phi^T + Q.
+
+    The state of :func:`propagate_cov` augmented with a body-frame
+    acceleration bias b (``kf_force_bias``), a random walk: eq 4 becomes
+    udot = f(u) + b_u (likewise v), so over h, linearised as in
+    :func:`propagate_cov` (d the drag derivative, D = exp(d h),
+    g = (D - 1) / d, k = (g - h) / d, the integral of g; h^2 / 2 at d = 0):
+
+        Phi = [[I, R(psi) G, R(psi) K], [0, D, G], [0, 0, I]]
+
+    with G = diag(g_u, g_v), K = diag(k_u, k_v). Q is that of
+    :func:`propagate_cov` with qb h I added on the bias block (the bias
+    noise's small cross terms with u and the position neglected).
+
+    Parameters
+    ----------
+    vp : VehicleParams
+    CA : sequence of 36 floats
+        Covariance, row-major (m^2, m^2/s, m^2/s^2, m^2/s^3, m^2/s^4).
+    u, v : float
+        Body rates of the linearisation, m/s.
+    psi : float
+        Heading of the linearisation, rad.
+    h : float
+        Interval, s (>= 0).
+    q, qp : float
+        As in :func:`propagate_cov`, m^2/s^3 and m^2/s.
+    qb : float
+        Bias random-walk density, m^2/s^5 (1/s for a gain).
+    su, sv : float, optional
+        The bias state's regressors: the acceleration is b_u su, b_v sv
+        (1: the state is the acceleration; ``kf_lag_gain``: the state is a
+        gain on the lag deficit su, sv, m/s^2), so its columns of Phi are
+        scaled by them.
+
+    Returns
+    -------
+    tuple of 36 floats
+    """
+    if h <= 0.0:
+        return tuple(CA)
+    du = -2.0 * vp.b_x_kg_m * abs(u) / vp.M_x_kg
+    dv = -2.0 * vp.b_y_kg_m * abs(v) / vp.M_y_kg
+
+    def gk(d):
+        if abs(d * h) < 1e-6:
+            return math.exp(d * h), h + 0.5 * d * h * h, 0.5 * h * h + d * h ** 3 / 6.0
+        D = math.exp(d * h)
+        g = (D - 1.0) / d
+        return D, g, (g - h) / d
+
+    Du, gu, ku = gk(du)
+    Dv, gv, kv = gk(dv)
+    c, s = math.cos(psi), math.sin(psi)
+    F = ((1.0, 0.0, c * gu, -s * gv, c * ku * su, -s * kv * sv),
+         (0.0, 1.0, s * gu, c * gv, s * ku * su, c * kv * sv),
+         (0.0, 0.0, Du, 0.0, gu * su, 0.0),
+         (0.0, 0.0, 0.0, Dv, 0.0, gv * sv),
+         (0.0, 0.0, 0.0, 0.0, 1.0, 0.0),
+         (0.0, 0.0, 0.0, 0.0, 0.0, 1.0))
+    FC = [[sum(F[i][k] * CA[6 * k + j] for k in range(6) if F[i][k])
+           for j in range(6)] for i in range(6)]
+    out = [0.0] * 36
+    for i in range(6):
+        for j in range(i, 6):
+            y = sum(FC[i][k] * F[j][k] for k in range(6) if F[j][k])
+            out[6 * i + j] = y
+            out[6 * j + i] = y
+    qpp = q * h * h * h / 3.0 + qp * h
+    qpv = 0.5 * q * h * h
+    out[0] += qpp
+    out[7] += qpp
+    for i, j, y in ((0, 2, qpv * c), (0, 3, -qpv * s), (1, 2, qpv * s),
+                    (1, 3, qpv * c)):
+        out[6 * i + j] += y
+        out[6 * j + i] += y
+    out[14] += q * h
+    out[21] += q * h
+    out[28] += qb * h
+    out[35] += qb * h
+    return tuple(out)
+
+
+def kalman_update_bias(x, CA, z, r, learn=(True,) * 6):
+    """Kalman update of (X, Y, u, v, b_u, b_v) by a position fix.
+
+    K = C[:, pos] S^-1, S = C_pp + r I; the rows of K whose ``learn`` entry
+    is False are zero (that state is not corrected by this fix), and the
+    covariance takes the Joseph form (I - K H) C (I - K H)^T + r K K^T,
+    right for any gain.
+
+    Parameters
+    ----------
+    x : sequence of 6 floats
+        Prior, m, m, m/s, m/s, m/s^2, m/s^2.
+    CA : sequence of 36 floats
+        Prior covariance, row-major.
+    z : tuple of 2 floats
+        The fix (X_v, Y_v), m.
+    r : float
+        Fix variance per axis, m^2.
+    learn : sequence of 6 bools
+
+    Returns
+    -------
+    (x, CA) : tuple of 6 floats, tuple of 36 floats
+    """
+    s00 = CA[0] + r
+    s01 = CA[1]
+    s10 = CA[6]
+    s11 = CA[7] + r
+    det = s00 * s11 - s01 * s10
+    i00, i01, i10, i11 = s11 / det, -s01 / det, -s10 / det, s00 / det
+    K = [((CA[6 * i] * i00 + CA[6 * i + 1] * i10,
+           CA[6 * i] * i01 + CA[6 * i + 1] * i11) if learn[i] else (0.0, 0.0))
+         for i in range(6)]
+    e0 = z[0] - x[0]
+    e1 = z[1] - x[1]
+    xn = tuple(x[i] + K[i][0] * e0 + K[i][1] * e1 for i in range(6))
+    A = [[(1.0 if i == j else 0.0) - (K[i][j] if j < 2 else 0.0)
+          for j in range(6)] for i in range(6)]
+    AC = [[sum(A[i][k] * CA[6 * k + j] for k in range(6)) for j in range(6)]
+          for i in range(6)]
+    out = [0.0] * 36
+    for i in range(6):
+        for j in range(i, 6):
+            y = (sum(AC[i][k] * A[j][k] for k in range(6))
+                 + r * (K[i][0] * K[j][0] + K[i][1] * K[j][1]))
+            out[6 * i + j] = y
+            out[6 * j + i] = y
+    return xn, tuple(out)
+
+
+def _top4(CA):
+    """The (X, Y, u, v) block of a 6 x 6 covariance, flat 16-tuple."""
+    return tuple(CA[6 * i + j] for i in range(4) for j in range(4))
 
 
 def _fix_cov(C, pos_var):
@@ -623,11 +771,22 @@ class Predictor:
         self._cur_on = params.current_estimation
         self._grace = params.current_quiet_grace_s
         pv, vv = params.kf_initial_pos_var_m2, params.kf_initial_vel_var_m2_s2
-        # (X, Y, u, v, P, cX, cY, t_fix, quiet, shafts, C) before the first tick
+        self._gain = params.kf_lag_gain
+        self._qb = params.kf_lag_gain_psd_per_s if self._gain else params.kf_bias_psd_m2_s5
+        self._bmax = params.kf_lag_gain_max if self._gain else params.kf_bias_max_m_s2
+        CA = None
+        if (params.kf_force_bias or self._gain) and self._mode == "kalman":
+            bv0 = (params.kf_lag_gain_initial_var if self._gain
+                   else params.kf_bias_initial_var_m2_s4)
+            CA = tuple((pv, pv, vv, vv, bv0, bv0)[i] if i == j else 0.0
+                       for i in range(6) for j in range(6))
+        # (X, Y, u, v, P, cX, cY, t_fix, quiet, shafts, C, JX, JY, BU, BV,
+        # CA) before the first tick
         self._init = (0.0, 0.0, 0.0, 0.0, params.model_var_initial_m2,
                       0.0, 0.0, -math.inf, False, 0.0, 0.0, 0.0, 0.0,
                       (pv, 0.0, 0.0, 0.0, 0.0, pv, 0.0, 0.0,
-                       0.0, 0.0, vv, 0.0, 0.0, 0.0, 0.0, vv), 0.0, 0.0)
+                       0.0, 0.0, vv, 0.0, 0.0, 0.0, 0.0, vv), 0.0, 0.0,
+                      0.0, 0.0, CA)
 
     # -- state -----------------------------------------------------------
     @property
@@ -675,6 +834,13 @@ class Predictor:
     def _state(self):
         """The state tuple (X, ..., C) at :attr:`t`."""
         return tuple(self._hist[-1][_X:_S_END]) if self._hist else self._init
+
+    @property
+    def bias(self):
+        """Estimated body-frame acceleration bias (b_u, b_v) of eq 4 at
+        :attr:`t`, m/s^2; (0, 0) with ``kf_force_bias`` off."""
+        st = self._state()
+        return st[_BU - 1], st[_BV - 1]
 
     @property
     def current(self):
@@ -824,18 +990,29 @@ class Predictor:
 
     # -- internals -----------------------------------------------------
     def _adv(self, state, rec, t0, t1, kpsi):
-        X, Y, u, v, P, cX, cY, tf, q, o1, o2, o3, o4, C, jX, jY = state
+        X, Y, u, v, P, cX, cY, tf, q, o1, o2, o3, o4, C, jX, jY, bu, bv, CA = state
         quiet = rec[_QT]
         w = (rec[_W1], rec[_W2], rec[_W3], rec[_W4])
         # the current enters eq 5 over the ticks whose control assumed it (module doc)
+        su = sv = 1.0
+        if self._gain and self._lag is not None:
+            # kf_lag_gain: the bias is the state times the lag deficit, the
+            # thrust acceleration the model's shafts have not built up yet
+            # (a plant without lag gives it at once), held over the tick at
+            # its value from the start (module doc of propagate_cov_bias)
+            vp = self.vp
+            su = vp.alpha_x_N_V2 * (w[0] + w[1] - o1 * abs(o1) - o2 * abs(o2)) / vp.M_x_kg
+            sv = vp.alpha_y_N_V2 * (w[2] + w[3] - o3 * abs(o3) - o4 * abs(o4)) / vp.M_y_kg
+        elif self._gain:
+            su = sv = 0.0
         if rec[_DR]:
             X2, Y2, u2, v2, om = advance(
                 self.vp, X, Y, u, v, (o1, o2, o3, o4), w, t0, t1, rec[_T],
-                rec[_PSI], kpsi, self._sub, self._lag, cX, cY)
+                rec[_PSI], kpsi, self._sub, self._lag, cX, cY, bu * su, bv * sv)
         else:
             X2, Y2, u2, v2, om = advance(
                 self.vp, X, Y, u, v, (o1, o2, o3, o4), w, t0, t1, rec[_T],
-                rec[_PSI], kpsi, self._sub, self._lag)
+                rec[_PSI], kpsi, self._sub, self._lag, bu=bu * su, bv=bv * sv)
         span = t1 - t0
         if P != math.inf:
             P += self._var_rate * span
@@ -852,13 +1029,19 @@ class Predictor:
                 ax = vp.alpha_x_N_V2 * (o1 * abs(o1) + o2 * abs(o2)) / vp.M_x_kg
                 ay = vp.alpha_y_N_V2 * (o3 * abs(o3) + o4 * abs(o4)) / vp.M_y_kg
                 qa += self._q_f * (ax * ax + ay * ay)
-        C = propagate_cov(self.vp, C, 0.5 * (u + u2), 0.5 * (v + v2), psi_m,
-                          span, qa, qd)
+        if CA is None:
+            C = propagate_cov(self.vp, C, 0.5 * (u + u2), 0.5 * (v + v2),
+                              psi_m, span, qa, qd)
+        else:
+            CA = propagate_cov_bias(self.vp, CA, 0.5 * (u + u2),
+                                    0.5 * (v + v2), psi_m, span, qa, qd,
+                                    self._qb, su, sv)
+            C = _top4(CA)
         # a tick within the grace after the last fix does not break the
         # interval's quiet (ExecutionParams.current_quiet_grace_s)
         return (X2, Y2, u2, v2, P, cX, cY, tf,
                 q and (quiet or t1 <= t0 or t1 - tf <= self._grace),
-                *om, C, jX, jY)
+                *om, C, jX, jY, bu, bv, CA)
 
     def _update(self, state, Xv, Yv, T, var=None, r_scale=1.0, station=False):
         """The fix update (module doc) on a state tuple, and the current
@@ -867,12 +1050,14 @@ class Predictor:
         ``r_scale``: the fix variance multiplied by it (the 'inflate'
         gate action). ``station``: T falls in a station tick (with
         ``kf_station_position_only`` the gain's velocity rows are zero)."""
-        new = self._update_core(state[:_C], Xv, Yv, T, var, r_scale, station)
+        new, bias = self._update_core(state[:_C], Xv, Yv, T, var, r_scale,
+                                      station, state[_BU - 1:])
         return (*new, state[_JX - 1] + new[0] - state[0],
-                state[_JY - 1] + new[1] - state[1])
+                state[_JY - 1] + new[1] - state[1], *bias)
 
-    def _update_core(self, state, Xv, Yv, T, var, r_scale, station):
+    def _update_core(self, state, Xv, Yv, T, var, r_scale, station, bias):
         X, Y, u, v, P, cX, cY, tf, q, o1, o2, o3, o4, C = state
+        bu, bv, CA = bias
         new_c = None
         if self._cur_on and q:
             new_c = current_update(self.p, cX, cY, Xv - X, Yv - Y, T - tf,
@@ -880,6 +1065,23 @@ class Predictor:
             if new_c is not None:
                 cX, cY = new_c
                 self.current_updates += 1
+        if self._mode == "kalman" and CA is not None:
+            # the augmented filter (kf_force_bias): the velocity rows as
+            # below; the bias learns at every fix but one whose innovation
+            # was taken as the current's
+            vel = not (new_c is not None or (
+                station and self.p.kf_station_position_only))
+            (X, Y, u, v, bu, bv), CA = kalman_update_bias(
+                (X, Y, u, v, bu, bv), CA, (Xv, Yv),
+                self.fix_var(var) * r_scale,
+                (True, True, vel, vel, new_c is None, new_c is None))
+            n = math.hypot(bu, bv)
+            bmax = self._bmax
+            if n > bmax:
+                bu *= bmax / n
+                bv *= bmax / n
+            return ((X, Y, u, v, P, cX, cY, T, True, o1, o2, o3, o4,
+                     _top4(CA)), (bu, bv, CA))
         if self._mode == "kalman":
             # an innovation that updated the current is the current's, not a
             # velocity error: position-only gain (module doc)
@@ -887,13 +1089,13 @@ class Predictor:
                                             self.fix_var(var) * r_scale,
                                             position_only=new_c is not None or (
                                                 station and self.p.kf_station_position_only))
-            return (X, Y, u, v, P, cX, cY, T, True, o1, o2, o3, o4, C)
+            return (X, Y, u, v, P, cX, cY, T, True, o1, o2, o3, o4, C), bias
         if self._mode == "reset":
             return (Xv, Yv, u, v, P, cX, cY, T, True, o1, o2, o3, o4,
-                    _fix_cov(C, self.p.sonar_var_m2))
+                    _fix_cov(C, self.p.sonar_var_m2)), bias
         K, P2 = fix_gain(P, self.p.sonar_var_m2 * r_scale)
         return ((1.0 - K) * X + K * Xv, (1.0 - K) * Y + K * Yv, u, v, P2,
-                cX, cY, T, True, o1, o2, o3, o4, _fix_cov(C, P2))
+                cX, cY, T, True, o1, o2, o3, o4, _fix_cov(C, P2)), bias
 
     def _fix_at(self, state, T, Xv, Yv, var=None, station=False):
         """A new fix at T on the state carried to T: gated, then applied
