@@ -392,6 +392,24 @@ def propagate_cov(vp, C, u, v, psi, h, q, qp):
             v01, v11, w01, w11)
 
 
+def _joseph(C, K, r, n):
+    """(I - K H) C (I - K H)^T + r K K^T for a position fix (H picks X, Y):
+    C flat row-major n x n, K n rows of 2; a flat n*n tuple, symmetric."""
+    # A = I - K H: A[i][j] = d_ij - K[i][j] for j < 2
+    A = [[(1.0 if i == j else 0.0) - (K[i][j] if j < 2 else 0.0)
+          for j in range(n)] for i in range(n)]
+    AC = [[sum(A[i][k] * C[n * k + j] for k in range(n)) for j in range(n)]
+          for i in range(n)]
+    out = [0.0] * (n * n)
+    for i in range(n):
+        for j in range(i, n):
+            y = (sum(AC[i][k] * A[j][k] for k in range(n))
+                 + r * (K[i][0] * K[j][0] + K[i][1] * K[j][1]))
+            out[n * i + j] = y
+            out[n * j + i] = y
+    return tuple(out)
+
+
 def kalman_update(x, C, z, r, position_only=False):
     """Kalman measurement update of (X, Y, u, v) by a position fix.
 
@@ -432,19 +450,7 @@ def kalman_update(x, C, z, r, position_only=False):
         K[2] = K[3] = (0.0, 0.0)
         xn = (x[0] + K[0][0] * e0 + K[0][1] * e1,
               x[1] + K[1][0] * e0 + K[1][1] * e1, x[2], x[3])
-        # A = I - K H (H picks X, Y): A[i][j] = d_ij - K[i][j] for j < 2
-        A = [[(1.0 if i == j else 0.0) - (K[i][j] if j < 2 else 0.0)
-              for j in range(4)] for i in range(4)]
-        AC = [[sum(A[i][k] * C[4 * k + j] for k in range(4)) for j in range(4)]
-              for i in range(4)]
-        out = [0.0] * 16
-        for i in range(4):
-            for j in range(i, 4):
-                y = (sum(AC[i][k] * A[j][k] for k in range(4))
-                     + r * (K[i][0] * K[j][0] + K[i][1] * K[j][1]))
-                out[4 * i + j] = y
-                out[4 * j + i] = y
-        return xn, tuple(out)
+        return xn, _joseph(C, K, r, 4)
     xn = tuple(x[i] + K[i][0] * e0 + K[i][1] * e1 for i in range(4))
     # C - K (H C), H C = rows 0, 1 of C
     out = [0.0] * 16
@@ -576,18 +582,7 @@ def kalman_update_bias(x, CA, z, r, learn=(True,) * 6):
     e0 = z[0] - x[0]
     e1 = z[1] - x[1]
     xn = tuple(x[i] + K[i][0] * e0 + K[i][1] * e1 for i in range(6))
-    A = [[(1.0 if i == j else 0.0) - (K[i][j] if j < 2 else 0.0)
-          for j in range(6)] for i in range(6)]
-    AC = [[sum(A[i][k] * CA[6 * k + j] for k in range(6)) for j in range(6)]
-          for i in range(6)]
-    out = [0.0] * 36
-    for i in range(6):
-        for j in range(i, 6):
-            y = (sum(AC[i][k] * A[j][k] for k in range(6))
-                 + r * (K[i][0] * K[j][0] + K[i][1] * K[j][1]))
-            out[6 * i + j] = y
-            out[6 * j + i] = y
-    return xn, tuple(out)
+    return xn, _joseph(CA, K, r, 6)
 
 
 def _top4(CA):
