@@ -16,6 +16,13 @@ run that should follow it, with mechanisms that exist today:
 | ``fault`` (sweep) | the sonar goes silent when the phase began in the nominal run (or is already silent): the tactical level's silence fault |
 | ``fault`` (pose, station, surface, wait) | the gyro fails (``sensors.gyro_fail_mode=nan``) `GYRO_FAIL_DELAY_S` after the phase began in the nominal run: the execution level's gyro fault (thrusters off, latched) |
 
+A silent sonar also raises the tactical level's silence fault
+``sonar_silence_s`` (30 s) after it fails. On a path that forces
+``target_lost`` and asks for no sonar fault after it, that fault would end
+whatever phase is running 30 s on (a recovery, the abort's ascent) and the
+run would not follow the path for a reason that is not the path's: such a run
+gets ``sonar_silence_s`` = `SILENCE_PUSHED_S`, after the run's end.
+
 After a gyro fault the thrusters stay off, so a later ``reached`` or
 ``target_found`` (or a second fault) cannot be forced; a path with such a
 step, or with any step no mechanism can force, is reported ``not forceable``
@@ -47,6 +54,9 @@ FORCE_NO_PROGRESS_S = 1.0
 SONAR_FAIL_DELAY_S = 1.0
 #: The gyro fails this long after a dive/pose/station/surface phase began (nominal run), s.
 GYRO_FAIL_DELAY_S = 1.0
+#: The tactical level's silence fault delay on a path that forces ``target_lost``
+#: but no sonar fault: longer than any forced run, s.
+SILENCE_PUSHED_S = 3600.0
 #: Default output folder.
 OUT_DIR = os.path.join(ROOT, "runs", "regress", "paths")
 #: Scenario overrides of every forced run. Contacts allowed: the coverage checks
@@ -80,6 +90,7 @@ def plan(steps: list[dict], commands: dict, nominal: dict | None, scenario: str,
     edits: dict = {}
     fail_at = None
     gyro_at = None
+    sonar_fault = False
     natural_so_far = True
     for st in steps:
         ph, oc = st["phase"], st["outcome"]
@@ -105,6 +116,7 @@ def plan(steps: list[dict], commands: dict, nominal: dict | None, scenario: str,
                 gyro_at = nominal[ph] + GYRO_FAIL_DELAY_S
                 natural_so_far = False
                 continue
+            sonar_fault = sonar_fault or oc == "fault"
             if fail_at is None:
                 if not natural_so_far or nominal is None or ph not in nominal:
                     return None, f"{ph}:{oc}: the phase's start time is unknown (not in the nominal run)"
@@ -116,6 +128,8 @@ def plan(steps: list[dict], commands: dict, nominal: dict | None, scenario: str,
     spec = {"mission": mission, "scenario": scenario, "seed": seed, "overrides": list(COVERAGE_OVERRIDES)}
     if fail_at is not None:
         spec["overrides"] += ["sonar.fail_mode=silent", f"sonar.fail_at_s={fail_at:.2f}"]
+        if not sonar_fault:
+            spec["tactical"] = {"sonar_silence_s": SILENCE_PUSHED_S}
     if gyro_at is not None:
         spec["overrides"] += ['sensors.gyro_fail_mode="nan"', f"sensors.gyro_fail_at_s={gyro_at:.2f}"]
     if edits:
