@@ -45,7 +45,7 @@ import dataclasses
 import math
 import time
 
-from execution import allocation, depth as depth_mod, lag as lag_mod, sliding_mode
+from execution import allocation, depth as depth_mod, innovation_test, lag as lag_mod, sliding_mode
 from execution.errors import ExecutionInputError
 from execution.params import ExecutionParams, load_params
 from execution.predictor import Predictor
@@ -120,6 +120,9 @@ class ExecutionLevel:
         self.cp_station = (dataclasses.replace(
             params.control, lambda_x_per_s=ls, lambda_y_per_s=ls)
             if ls > 0 else params.control)
+        self._t_thr = (innovation_test.t_threshold(
+            params.station_lambda_test_fixes, params.station_lambda_test_alpha)
+            if params.station_lambda_test_fixes else None)
         self.fix_log = fix_log
         self.clock = clock
         self.predictor = Predictor(params)
@@ -283,8 +286,17 @@ class ExecutionLevel:
                                    or not self.p.hold_requires_fix):
                 # the station's gentler slope, unless a current pushes the
                 # vehicle (ExecutionParams.station_lambda_*)
+                # vehicle (ExecutionParams.station_lambda_*), and while the
+                # recent fix innovations look like noise, not drift
+                # (station_lambda_test_fixes, execution.innovation_test)
                 gentle = (station and math.hypot(*self.predictor.current)
-                          <= p.station_lambda_max_current_m_s)
+                          <= p.station_lambda_max_current_m_s
+                          and (p.station_lambda_test_fixes == 0
+                               or innovation_test.noise_limited(
+                                   self.predictor.innovations,
+                                   p.station_lambda_test_fixes,
+                                   p.station_lambda_test_alpha,
+                                   self._t_thr)))
                 out = sliding_mode.control(vp,
                                            self.cp_station if gentle else cp,
                                            self.z_com, (X, Y, gp),

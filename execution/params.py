@@ -284,6 +284,17 @@ class ExecutionParams:
         the sonar's, and a gentler hold lets it grow. Default 0.005 (the
         estimate stayed below 3.1 mm/s in the still worlds measured, and is
         mostly 5-25 mm/s in the current worlds). inf: whatever the current.
+    station_lambda_test_fixes : int
+        ``station_lambda_per_s`` is used only while the last this many fix
+        innovations pass a zero-mean test (``execution.innovation_test``,
+        Student's t per axis on the innovations normalised by their
+        reported sqrt(S)): a hold limited by sonar noise has zero-mean
+        innovations, one limited by a disturbance innovations of one sign.
+        0: no test. Default 0 (docs/ESTIMATION.md, "Holding the station").
+    station_lambda_test_alpha : float
+        Joint false-alarm rate of that test (both axes), 1: zero-mean noise
+        fails it this often. Default 0.05 (0.2 threw away the noisy sonar's
+        gain: docs/ESTIMATION.md, "Holding the station").
     kf_gate_nis_chi2 : float
         Innovation gate: a fix whose normalised innovation squared
         e^T S^-1 e, e = z - (X^-, Y^-) at its time T and S = C_pp + R I
@@ -532,6 +543,8 @@ class ExecutionParams:
     kf_station_position_only: bool = False
     station_lambda_per_s: float = 0.0
     station_lambda_max_current_m_s: float = 0.005
+    station_lambda_test_fixes: int = 0
+    station_lambda_test_alpha: float = 0.05
     kf_gate_nis_chi2: float = math.inf
     kf_consistency_gate_m: float = math.inf
     kf_consistency_fixes: int = 4
@@ -638,6 +651,15 @@ class ExecutionParams:
                     or math.isnan(v) or v < 0:
                 raise ParamsError(f"must be a number >= 0, got {v!r}",
                                   f"execution.{name}")
+        v = self.station_lambda_test_fixes
+        if not isinstance(v, int) or isinstance(v, bool) or v < 0 or v == 1:
+            raise ParamsError(f"must be 0 or an int >= 2, got {v!r}",
+                              "execution.station_lambda_test_fixes")
+        v = self.station_lambda_test_alpha
+        if not isinstance(v, (int, float)) or isinstance(v, bool) \
+                or not 0.0 < v < 1.0:
+            raise ParamsError(f"must be a number in (0, 1), got {v!r}",
+                              "execution.station_lambda_test_alpha")
         for name in ("station_lambda_per_s",
                      "kf_fix_var_m2", "kf_fix_var_floor_m2", "kf_fix_var_scale",
                      "kf_accel_psd_m2_s3", "kf_pos_psd_m2_s",

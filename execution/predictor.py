@@ -120,6 +120,7 @@ Plain floats and lists only: this runs every tick.
 from __future__ import annotations
 
 import bisect
+import collections
 import math
 
 from common.angles import wrap_pi
@@ -763,6 +764,9 @@ class Predictor:
         self.rejected_fixes = 0
         self._cons = []            # (T, oX, oY, accepted): recent fixes' offsets from the model's own track
         self._rejects = 0          # consecutive rejected fixes
+        # the last fixes' normalised innovations (e_X / sqrt(S_XX), e_Y /
+        # sqrt(S_YY)), oldest first, for ExecutionParams.station_lambda_test_*
+        self._innov = collections.deque(maxlen=max(2, params.station_lambda_test_fixes))
         self._cur_on = params.current_estimation
         self._grace = params.current_quiet_grace_s
         pv, vv = params.kf_initial_pos_var_m2, params.kf_initial_vel_var_m2_s2
@@ -836,6 +840,14 @@ class Predictor:
         :attr:`t`, m/s^2; (0, 0) with ``kf_force_bias`` off."""
         st = self._state()
         return st[_BU - 1], st[_BV - 1]
+
+    @property
+    def innovations(self):
+        """The last new fixes' normalised innovations, oldest first: tuples
+        (e_X / sqrt(S_XX), e_Y / sqrt(S_YY)), e the fix less the prior
+        position at its time, S the innovation covariance, 1 (at most
+        ``station_lambda_test_fixes``, at least 2, kept)."""
+        return tuple(self._innov)
 
     @property
     def current(self):
@@ -1229,6 +1241,8 @@ class Predictor:
         det = s00 * s11 - s01 * s01
         nis = ((s11 * eX * eX - 2.0 * s01 * eX * eY + s00 * eY * eY) / det
                if det > 0.0 else -1.0)
+        if s00 > 0.0 and s11 > 0.0:
+            self._innov.append((eX / math.sqrt(s00), eY / math.sqrt(s11)))
         # the fix as an offset from the model's own track (the estimate less
         # the fixes' corrections): the model's motion cancels between fixes
         oX = eX + state[_JX - 1]
