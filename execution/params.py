@@ -271,12 +271,12 @@ class ExecutionParams:
         time constant: after a fix moves the estimate, the gap to the
         set-point closes by only about half before the next fix, so a 20 s
         station holds most of each fix's jump. Heading keeps its lambda.
-        0: off, the [control] lambda on every tick (the paper). Default 0.0:
-        0.1 lowered the noisy sonar's station error (a gentler hold follows
+        0: off, the [control] lambda on every tick (the paper). Default 0.1:
+        it lowers the noisy sonar's station error (a gentler hold follows
         less of each fix's scatter, which there is most of the error;
-        steeper slopes, 0.4-1.0, made it worse) but raised it where a
-        current pushes the vehicle and slowed five_pose in the current
-        world (docs/ESTIMATION.md, "Holding the station").
+        steeper slopes, 0.4-1.0, made it worse). Alone it raised the error
+        where a current pushes the vehicle; with the innovation test below
+        it does not (docs/ESTIMATION.md, "Holding the station").
     station_lambda_max_current_m_s : float
         ``station_lambda_per_s`` is used only while the magnitude of the
         current estimate (``current_*``) is at most this, m/s: where a
@@ -290,7 +290,8 @@ class ExecutionParams:
         Student's t per axis on the innovations normalised by their
         reported sqrt(S)): a hold limited by sonar noise has zero-mean
         innovations, one limited by a disturbance innovations of one sign.
-        0: no test. Default 0 (docs/ESTIMATION.md, "Holding the station").
+        0: no test. Default 4 (a 20 s station has about five fixes;
+        docs/ESTIMATION.md, "Holding the station").
     station_lambda_test_alpha : float
         Joint false-alarm rate of that test (both axes), 1: zero-mean noise
         fails it this often. Default 0.05 (0.2 threw away the noisy sonar's
@@ -541,9 +542,9 @@ class ExecutionParams:
     kf_station_radius_m: float = 0.15
     kf_station_speed_m_s: float = 0.05
     kf_station_position_only: bool = False
-    station_lambda_per_s: float = 0.0
+    station_lambda_per_s: float = 0.1
     station_lambda_max_current_m_s: float = 0.005
-    station_lambda_test_fixes: int = 0
+    station_lambda_test_fixes: int = 4
     station_lambda_test_alpha: float = 0.05
     kf_gate_nis_chi2: float = math.inf
     kf_consistency_gate_m: float = math.inf

@@ -122,5 +122,13 @@ def test_bad_values_are_refused_by_name(key, bad):
         params(**{key: bad})
 
 
-def test_off_by_default():
-    assert load_params().station_lambda_test_fixes == 0
+def test_default_and_paper_mode():
+    # the default gates the station slope on the last 4 innovations; the
+    # paper's method has no station slope and no test
+    import tomllib
+    from pathlib import Path
+    assert load_params().station_lambda_test_fixes == 4
+    assert load_params().station_lambda_test_alpha == 0.05
+    paper = tomllib.loads((Path(__file__).resolve().parents[1] / "config" / "paper_mode.toml")
+                          .read_text(encoding="utf-8"))
+    assert paper["execution"]["station_lambda_test_fixes"] == 0

@@ -24,7 +24,7 @@ LAM_ST = 0.1
 
 
 def params(**kw):
-    base = dict(current_estimation=False, station_lambda_per_s=LAM_ST)
+    base = dict(current_estimation=False, station_lambda_per_s=LAM_ST, station_lambda_test_fixes=0)
     base.update(kw)
     return load_params(overrides={"execution": base})
 
@@ -86,11 +86,17 @@ def test_trajectory_keeps_table_2():
                                       abs=1e-12)
 
 
-def test_off_by_default_and_in_paper_mode():
+def test_zero_is_table_2_and_the_paper_mode_value():
     com = (0.06, -0.04, 0.3)
     out = first_hold_tick(params(station_lambda_per_s=0.0), com)
     assert surf(out) == pytest.approx(expected(out, com, LAM_T2), abs=1e-12)
-    assert load_params().station_lambda_per_s == 0.0
+    # the default method's slope is the measured 0.1 1/s; the paper's is off
+    assert load_params().station_lambda_per_s == LAM_ST
+    import tomllib
+    from pathlib import Path
+    paper = tomllib.loads((Path(__file__).resolve().parents[1] / "config" / "paper_mode.toml")
+                          .read_text(encoding="utf-8"))
+    assert paper["execution"]["station_lambda_per_s"] == 0.0
 
 
 def test_a_current_estimate_above_the_limit_keeps_table_2(monkeypatch):
