@@ -42,6 +42,8 @@ ADDRESS  ?=
 N        ?= 200
 ENV_SEED ?= 2026
 SCENARIOS ?= paper_tank noisy_sonar
+# POSES=K: tours of K poses per mission instead of single poses (docs/GUIDANCE.md)
+POSES    ?= 1
 # make bench BENCH="bridge levels ticks five_pose": only those parts (default: all)
 BENCH    ?=
 # VIEW=1: serve the live web view of make mission / make console (view/README.md)
@@ -119,7 +121,7 @@ campaign: setup
 	  $(if $(ENGINE),--engine $(ENGINE))
 
 envelope: setup
-	$(PY) -m tools.envelope --n $(N) --seed $(ENV_SEED) $(foreach s,$(SCENARIOS),--scenario $(s)) \
+	$(PY) -m tools.envelope --n $(N) --seed $(ENV_SEED) --poses $(POSES) $(foreach s,$(SCENARIOS),--scenario $(s)) \
 	  $(if $(WORKERS),--workers $(WORKERS)) $(if $(ENGINE),--engine $(ENGINE))
 
 clean:
