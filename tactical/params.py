@@ -107,6 +107,17 @@ class TacticalParams:
         one before and the one after it in the scan, where they exist) by at
         least this margin, m. Default 0.5 m (the wall behind the cylinder is
         more than 1 m further at every Table 1 pose).
+    neighbour_min_pixels : int
+        Least pixels of a segment that counts as a neighbour in the
+        ``front_margin_m`` test, and of a candidate whose range closes the
+        segment before it as its next neighbour. Default 2: a lone return
+        that agrees with neither side (a false range, section 4's "false
+        ranges", or a drop-out's replacement) is not a surface, so the
+        neighbour is the segment beyond it (the last one with at least this
+        many pixels before; for the next, the range that opens the candidate
+        after it). 1: every segment is a neighbour (the behaviour before; a
+        false range next to the cylinder then refused it as
+        ``behind_neighbour``, docs/GUIDANCE.md).
     centre_margin_m : float
         Figure 4 "central range closer than its edges": central range plus
         this margin must be below both edge ranges, m. Default 0 (strictly
@@ -435,6 +446,7 @@ class TacticalParams:
     n_max: int = 10
     n_cyl_min: int = 3
     front_margin_m: float = 0.5
+    neighbour_min_pixels: int = 2
     centre_margin_m: float = 0.0
     bearing_from_edges: bool = True
     r_cyl_m: float = 0.25
@@ -542,7 +554,7 @@ class TacticalParams:
                 raise TacticalParamError(f"TacticalParams.{name} must be >= 0, got {getattr(self, name)!r}")
         for name in ("n_min", "n_init", "n_max", "n_cyl_min", "segment_store_max", "log_every",
                      "fix_gate_reaccept", "sector_edge_pixels", "confirm_detections",
-                     "fix_var_pool_fixes", "fit_iterations"):
+                     "fix_var_pool_fixes", "fit_iterations", "neighbour_min_pixels"):
             if getattr(self, name) < 1:
                 raise TacticalParamError(f"TacticalParams.{name} must be >= 1, got {getattr(self, name)!r}")
         if self.n_cyl_min > self.n_max:

@@ -40,6 +40,16 @@ Choices the paper leaves open (documented here, tested in
   segment of their own (Figure 4 rejects it for its size) and the return
   opens a new candidate. Absorbing them instead would glue a steep wall onto
   the cylinder segment in front of it.
+- neighbours (``Segment.prev_r_m``, ``next_r_m``, for Figure 4's "in front
+  of" test) are segments of at least ``neighbour_min`` pixels
+  (``TacticalParams.neighbour_min_pixels``, default 2): a lone return that
+  agreed with neither side (a false range) is a one-pixel segment of its
+  own, and is not a neighbour: the previous neighbour is the last segment
+  with enough pixels, and a segment that closes on a lone-return candidate
+  takes as its next neighbour the range that opens the candidate after
+  it. With 1, every segment is a neighbour: a false range just before the
+  cylinder's first pixel (nearer than it) then refused the cylinder as
+  ``behind_neighbour``.
 """
 
 from __future__ import annotations
@@ -138,6 +148,10 @@ class Segmenter:
     edge_keep : int
         Raw pings kept before a closed segment's first pixel
         (``Segment.raw``).
+    neighbour_min : int
+        Least pixels of a neighbour (module docstring); 1 (the default of
+        this class): every segment. :meth:`from_params` takes
+        ``TacticalParams.neighbour_min_pixels``.
 
     Notes
     -----
@@ -146,21 +160,22 @@ class Segmenter:
 
     __slots__ = ("dr", "r_max", "n_min", "n_init", "store_max", "_init_sum", "_init_n",
                  "initialised", "r_bar", "_k", "_seg", "_cand", "_cand_meas", "_cand_ok", "_r_new", "_prev_r",
-                 "_raw", "edge_keep", "false_alarms", "replaced")
+                 "_raw", "edge_keep", "false_alarms", "replaced", "neighbour_min")
 
     def __init__(self, dr_m: float, r_max_m: float, n_min: int, n_init: int,
-                 store_max: int = 400, edge_keep: int = 12) -> None:
+                 store_max: int = 400, edge_keep: int = 12, neighbour_min: int = 1) -> None:
         if not dr_m > 0 or not r_max_m > 0:
             raise ValueError(f"Segmenter: dr_m and r_max_m must be > 0, got {dr_m!r}, {r_max_m!r}")
-        if n_min < 1 or n_init < 1 or store_max < 1:
-            raise ValueError(f"Segmenter: n_min, n_init, store_max must be >= 1, got "
-                             f"{n_min!r}, {n_init!r}, {store_max!r}")
+        if n_min < 1 or n_init < 1 or store_max < 1 or neighbour_min < 1:
+            raise ValueError(f"Segmenter: n_min, n_init, store_max, neighbour_min must be >= 1, got "
+                             f"{n_min!r}, {n_init!r}, {store_max!r}, {neighbour_min!r}")
         self.dr = float(dr_m)
         self.r_max = float(r_max_m)
         self.n_min = int(n_min)
         self.n_init = int(n_init)
         self.store_max = int(store_max)
         self.edge_keep = int(edge_keep)
+        self.neighbour_min = int(neighbour_min)
         self.false_alarms = 0
         self.replaced = 0
         self.reset()
@@ -168,7 +183,8 @@ class Segmenter:
     @classmethod
     def from_params(cls, p: TacticalParams) -> "Segmenter":
         """Build from :class:`~tactical.params.TacticalParams`."""
-        return cls(p.dr_m, p.r_max_m, p.n_min, p.n_init, p.segment_store_max)
+        return cls(p.dr_m, p.r_max_m, p.n_min, p.n_init, p.segment_store_max,
+                   neighbour_min=p.neighbour_min_pixels)
 
     def reset(self) -> None:
         """Forget everything: the next pings re-initialise ``r_bar``."""
@@ -251,7 +267,8 @@ class Segmenter:
         seg.r_mean_m = self.r_bar
         seg.prev_r_m = self._prev_r
         seg.next_r_m = next_r
-        self._prev_r = self.r_bar
+        if seg.n >= self.neighbour_min:
+            self._prev_r = self.r_bar           # a lone return is no neighbour (module docstring)
         if seg.pings and seg.n <= RAW_SEGMENT_MAX:
             # the raw pings about it (every ping is one pixel of some segment,
             # so the segment's pixels are contiguous in the ring)
@@ -340,8 +357,10 @@ class Segmenter:
         # Near neither average (a third range): the scan has left the old
         # segment, which ends before the candidate; the candidate's returns,
         # too few to confirm, form a segment of their own (which Figure 4
-        # rejects for its size); this return opens a new candidate.
-        closed = self._close(self._r_new)
+        # rejects for its size); this return opens a new candidate. A
+        # candidate too short to be a neighbour: the old segment's next
+        # neighbour is this return's range instead.
+        closed = self._close(self._r_new if len(cand) >= self.neighbour_min else rng_m)
         self._take_candidate()
         self._cand = [ping]
         self._cand_ok = 1
