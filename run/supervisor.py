@@ -273,6 +273,14 @@ class Plan:
         return self.scenario.tank.contacts
 
 
+def _line_of(message: str) -> int:
+    """The line of a ``FILE:LINE: message`` (the preflight's refusals, sorted by it)."""
+    try:
+        return int(message.split(": ", 1)[0].rsplit(":", 1)[1])
+    except (IndexError, ValueError):
+        return 0
+
+
 def _validated(mission_path: str, tank: str) -> dict:
     """`validate_mission`, once per mission file (as it is on disk) and tank."""
     st = os.stat(mission_path)
@@ -300,7 +308,7 @@ def prepare(spec: RunSpec, validate: bool = True) -> Plan:
     """
     from sim.scenario import ScenarioError, load_scenario, parse_overrides
 
-    from run.preflight import hull_refusals
+    from run.preflight import hull_guidance_params, hull_refusals, planned_limits, transit_refusals
 
     run_dir = None
     if spec.run_dir:
@@ -328,19 +336,25 @@ def prepare(spec: RunSpec, validate: bool = True) -> Plan:
             info = validate_mission(mission_path, tank)
         else:
             info = _validated(mission_path, tank)
-        # what only the world knows: the hull outline at every held pose (run/preflight.py)
-        refusals = hull_refusals(mission_path, info.get("poses", []), scenario)
-        if refusals:
-            raise HullRefused("\n".join(refusals))
     else:
         mission_path = mission_name = spec.mission
         info = {}
-    cap = sim_time_cap(scenario, info, spec.max_sim_time_s)
     tactical_params, execution_params = dict(spec.tactical), dict(spec.execution)
     if spec.paper:
         paper = load_paper_mode()
         tactical_params = {**paper["tactical"], **tactical_params}
         execution_params = {**paper["execution"], **execution_params}
+    if scenario.hull.outline_m:
+        # the guidance plans every move with the hull outline (run/preflight.py)
+        tactical_params = {**hull_guidance_params(scenario), **tactical_params}
+    if validate:
+        # what only the world knows: the hull outline at every held pose and on
+        # the planned move into it (run/preflight.py)
+        refused = hull_refusals(mission_path, info.get("poses", []), scenario)
+        refused += transit_refusals(mission_path, info, scenario, planned_limits(scenario, tank, tactical_params))
+        if refused:
+            raise HullRefused("\n".join(sorted(refused, key=_line_of)))
+    cap = sim_time_cap(scenario, info, spec.max_sim_time_s)
     if run_dir is None:
         os.makedirs(runs_root, exist_ok=True)
         run_dir = make_run_dir(runs_root, os.path.basename(mission_name) or "console", spec.seed)

@@ -138,6 +138,8 @@ prolog:error_message(permission_error(start, mission, Name)) -->
     [ 'mission ~w is running: mission_stop/0 or mission_wait/1 first'-[Name] ].
 prolog:error_message(console_run(Msg)) -->
     [ 'the run could not start: ~w'-[Msg] ].
+prolog:error_message(mission_refused(File, Msg)) -->
+    [ 'mission ~w ~w'-[File, Msg] ].
 
 %!  mission_start(+FileOrName) is det.
 %
@@ -160,6 +162,10 @@ mission_start(Spec) :-
 %   error(mission_invalid(File, Errors), _) on a bad mission (nothing
 %   starts), existence_error(mission, Name) for no such mission file,
 %   permission_error(start, mission, Name) while another mission runs,
+%   error(mission_refused(File, Message), _) when the run service's
+%   checks refuse the file before anything starts (a held pose, or the
+%   planned move into it, that the scenario's hull outline cannot keep
+%   the hull limit at: run/preflight.py),
 %   error(console_run(Message), _) when the run service cannot start a
 %   run, existence_error(environment_variable, 'PHOENIX_TACTICAL').
 
@@ -176,7 +182,7 @@ mission_start(Spec, Options) :-
     Mission = Mission0.put(contacts, Ct),
     % the previous mission's thread ends once its run is stopped and written
     (   catch(thread_join(phoenix_mission, _), _, true) -> true ; true ),
-    start_run(Mission.name, Endpoint, Dir, Supervised),
+    start_run(Mission.name, File, Endpoint, Dir, Supervised),
     with_mutex(phoenix_console,
                ( retractall(published_state(_)),
                  retractall(published_outcome(_)),
@@ -191,26 +197,44 @@ mission_start(Spec, Options) :-
     print_message(informational, format("mission ~w started (run folder: ~w)",
                                         [Mission.name, Dir])).
 
-%   start_run(+MissionName, -TacticalEndpoint, -RunDir, -Supervised):
+%   start_run(+MissionName, +File, -TacticalEndpoint, -RunDir, -Supervised):
 %   a fresh run from the run service, or the services already running.
-start_run(Name, Endpoint, Dir, true) :-
+%   The run service checks File as a run checks its mission before anything
+%   starts (the hull outline at every held pose and along the planned move
+%   into it, run/preflight.py); a refusal is error(mission_refused(File,
+%   Message), _), the full messages on the console's standard error.
+start_run(Name, File, Endpoint, Dir, true) :-
     run_service(Service), !,
     console_parameter(run_start_timeout_s, T),
     atom_string(Name, NameS),
+    absolute_file_name(File, Abs),
+    atom_string(Abs, FileS),
     catch(setup_call_cleanup(
               bridge_open(Service, C, [timeout(T), retries(0)]),
-              bridge_request(C, _{type: console_run_start, mission: NameS}, Reply),
+              bridge_request(C, _{type: console_run_start, mission: NameS, file: FileS}, Reply),
               bridge_close(C)),
           error(E, _),
-          ( error_text(error(E, _), Msg), throw(error(console_run(Msg), _)) )),
+          start_refused(E, File)),
     (   Reply.type == console_run
     ->  atom_string(Endpoint, Reply.tactical),
         atom_string(Dir, Reply.run_dir)
     ;   throw(error(console_run(Reply.reason), _))
     ).
-start_run(_, Endpoint, Dir, false) :-
+start_run(_, _, Endpoint, Dir, false) :-
     endpoint(Endpoint),
     run_dir(Dir).
+
+%   start_refused(+Error, +File): the run service refused File (an error
+%   reply on field `file`: mission_refused/2), or could not start the run.
+start_refused(bridge_refused(Reason, file), File) :- !,
+    (   once(sub_string(Reason, B, _, _, "refused before"))
+    ->  sub_string(Reason, B, _, 0, Why)
+    ;   Why = Reason
+    ),
+    throw(error(mission_refused(File, Why), _)).
+start_refused(E, _) :-
+    error_text(error(E, _), Msg),
+    throw(error(console_run(Msg), _)).
 
 run_service(Ep) :-
     getenv('PHOENIX_CONSOLE', Ep), Ep \== ''.

@@ -110,7 +110,10 @@ run(Opts) :-
 %   (pose and station phases, in line order: the phase, the line of its
 %   clause, X and Y in m and the heading in rad), so that the run's
 %   preflight can check them against what only the world knows (the hull
-%   outline of the scenario: run/preflight.py)
+%   outline of the scenario: run/preflight.py), the initial phase and,
+%   for every phase, the phases it may be followed by (its successors
+%   that are not terminals), from which the preflight finds the moves
+%   between held poses (the transits it checks)
 print_info(Mission) :-
     executive_parameter(safe_dwell_s, Dw),
     Safe is Mission.surface_time_limit + Dw,
@@ -121,7 +124,15 @@ print_info(Mission) :-
               held_pose(Ph.command, X, Y, P),
               atom_string(Ph.name, PN), L = Ph.line ),
             Poses),
-    json_write_dict(user_output, _{name: Name, budget: B, safe_time_s: Safe, poses: Poses}, [width(0)]),
+    atom_string(Mission.initial, Init),
+    findall(_{name: PN, next: Next},
+            ( member(Ph, Mission.phases),
+              atom_string(Ph.name, PN),
+              findall(NS, ( member(_-N, Ph.successors), \+ terminal(N), atom_string(N, NS) ), Next0),
+              sort(Next0, Next) ),
+            Graph),
+    json_write_dict(user_output, _{name: Name, budget: B, safe_time_s: Safe, poses: Poses,
+                                   initial: Init, phases: Graph}, [width(0)]),
     nl.
 
 held_pose(pose(X, Y, P), X, Y, P).

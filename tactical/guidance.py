@@ -37,7 +37,10 @@ sonar head into a wall.
 
 Candidate plans (travel heading = goal heading, = start heading, or facing
 the cylinder; both turn directions) are sampled against the clearances
-(centre of mass and sonar head from the walls and from the cylinder surface)
+(centre of mass and sonar head from the walls and from the cylinder surface;
+with a hull outline, ``GuidanceLimits.hull_outline_m``, also the outline's
+least distance from the walls and the cylinder, `common.hull.least_clearance`,
+against ``hull_clearance_m``, sampled every ``hull_step_s``)
 and the fastest plan that keeps them is used. A clearance that the start or
 the goal itself does not have is relaxed to what they have (a pose that the
 user put nearer a wall than the standoff is still reachable). If no
@@ -55,6 +58,7 @@ import math
 from dataclasses import dataclass
 
 from common.angles import wrap_pi
+from common.hull import least_clearance
 
 _TWO_PI = 2.0 * math.pi
 
@@ -97,6 +101,20 @@ class GuidanceLimits:
         after a fix; they grow by what it loses since. The arc around the
         cylinder grows by the margin at the whole straight distance, covered
         at the sway speed (an upper bound of the margin anywhere on the arc). Defaults 0 (fixed clearances).
+    hull_outline_m : tuple of (x, y)
+        The vehicle's hull outline in the body frame, m (x forward, y to
+        starboard; `common.hull.validate_outline`); empty (the default): no
+        hull, only the centre of mass and the head are kept clear.
+    hull_clearance_m : float
+        With an outline: the least distance the outline must keep from the
+        walls and the cylinder's surface along the plan, m (the run passes
+        the hull limit ``hull_clearance_m`` of config/mission_defaults.json;
+        relaxed, like the others, to what the start or the goal itself
+        has). Default 0.05 m.
+    hull_step_s : float
+        With an outline: the time step at which the outline is checked
+        along each candidate, s (the run passes ``hull_transit_step_s``).
+        Default 0.05 s.
     snap_m, snap_rad : float
         Once the commanded pose is within ``snap_m`` of the goal's position
         and ``snap_rad`` of its heading, the goal itself is commanded, with
@@ -125,6 +143,16 @@ class GuidanceLimits:
     unc_sigmas: float = 0.0
     snap_m: float = 0.01
     snap_rad: float = 0.01
+    hull_outline_m: tuple = ()
+    hull_clearance_m: float = 0.05
+    hull_step_s: float = 0.05
+
+    def hull_gap_m(self, X: float, Y: float, psi: float) -> float:
+        """Least distance of the hull outline at (X, Y, psi) from the walls
+        and the cylinder's surface, m (inf without an outline)."""
+        if not self.hull_outline_m:
+            return math.inf
+        return least_clearance(X, Y, psi, self.hull_outline_m, self.walls, self.r_cyl_m)[0]
 
     def margin_m(self, u0_m: float, t_s: float, s_m: float) -> float:
         """Growth of every clearance at time ``t_s`` into a plan, after
@@ -445,12 +473,34 @@ def _turn(psi_from: float, psi_to: float, lim: GuidanceLimits, long_way: bool):
     return (psi_from, d, RestToRest(abs(d), lim.yaw_rate_max_rad_s, lim.yaw_accel_max_rad_s2))
 
 
+def _hull_worst(lim: GuidanceLimits, traj: Trajectory, need_m: float) -> float:
+    """Least margin of the hull outline's clearance over ``need_m`` along
+    the trajectory (sampled every ``lim.hull_step_s`` and at its end), m."""
+    worst = math.inf
+    step = lim.hull_step_s
+    n = int(math.ceil(traj.duration / step)) if traj.duration > 0 else 0
+    for k in range(n + 1):
+        X, Y, psi = traj.sample(traj.t0 + min(traj.duration, k * step))[:3]
+        worst = min(worst, lim.hull_gap_m(X, Y, psi) - need_m)
+    return worst
+
+
 def _worst(lim: GuidanceLimits, traj: Trajectory, need: tuple, dt: float = 0.2, unc_m: float = 0.0,
-           floor: tuple | None = None) -> float:
+           floor: tuple | None = None, hull_need_m: float | None = None) -> float:
     """Least margin of the trajectory's clearances over ``need`` (sampled
     every ``dt``); with an uncertainty, ``need`` grows along the plan (see
     :class:`GuidanceLimits`) but never above ``floor`` (what the start or
-    the goal itself has), m."""
+    the goal itself has), m. ``hull_need_m``: with an outline, the hull's
+    clearance wanted (`_hull_worst`)."""
+    worst = _worst_points(lim, traj, need, dt, unc_m, floor)
+    if hull_need_m is not None:
+        worst = min(worst, _hull_worst(lim, traj, hull_need_m))
+    return worst
+
+
+def _worst_points(lim: GuidanceLimits, traj: Trajectory, need: tuple, dt: float, unc_m: float,
+                  floor: tuple | None) -> float:
+    """`_worst` for the centre of mass and the head."""
     worst = math.inf
     n = int(traj.duration / dt) + 2
     grow = lim.unc_sigmas > 0.0
@@ -500,6 +550,9 @@ def plan(t0: float, start: tuple, goal: tuple, lim: GuidanceLimits, unc_m: float
     want = (lim.wall_com_m, lim.wall_head_m, lim.cyl_com_m, lim.cyl_head_m)
     floor = tuple(min(a, b) - 1e-6 for a, b in zip(cs, cg))
     need = tuple(min(w, f) for w, f in zip(want, floor))
+    hull_need = None
+    if lim.hull_outline_m:
+        hull_need = min(lim.hull_clearance_m, lim.hull_gap_m(X0, Y0, p0) - 1e-6, lim.hull_gap_m(X1, Y1, p1) - 1e-6)
     L = math.hypot(X1 - X0, Y1 - Y0)
     R_keep = lim.r_keep_m + lim.margin_m(unc_m, L / lim.sway_max_m_s, L)
     R = min(R_keep, math.hypot(X0, Y0) - 1e-6, math.hypot(X1, Y1) - 1e-6)
@@ -526,7 +579,7 @@ def plan(t0: float, start: tuple, goal: tuple, lim: GuidanceLimits, unc_m: float
     # fastest feasible, ties to the order above (short turns first)
     best, best_bad = None, None
     for tr in sorted(cands, key=lambda c: c.duration):
-        w = _worst(lim, tr, need, unc_m=unc_m, floor=floor)
+        w = _worst(lim, tr, need, unc_m=unc_m, floor=floor, hull_need_m=hull_need)
         tr.min_clearance_m = w
         if w >= -1e-6:
             best = tr

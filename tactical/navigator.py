@@ -59,7 +59,8 @@ def guidance_limits(p: TacticalParams) -> guidance.GuidanceLimits:
         x_s_m=p.x_s_m, y_s_m=p.y_s_m, wall_com_m=p.guide_wall_com_m, wall_head_m=p.guide_wall_head_m,
         cyl_com_m=p.guide_cyl_com_m, cyl_head_m=p.guide_cyl_head_m, snap_m=p.guide_snap_m,
         snap_rad=p.guide_snap_rad, unc_fix_m=p.unc_fix_m, unc_rate_m_s=p.unc_rate_m_s, unc_per_m=p.unc_per_m,
-        unc_sigmas=p.guide_unc_sigmas)
+        unc_sigmas=p.guide_unc_sigmas, hull_outline_m=p.guide_hull_outline_m,
+        hull_clearance_m=p.guide_hull_clearance_m, hull_step_s=p.guide_hull_step_s)
 
 
 def rate_scale(p: TacticalParams, ping_period_s: float | None) -> float:

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 from common.config import ConfigError, config_path, read_toml, toml_number
+from common.hull import validate_outline
 from tactical.errors import TacticalParamError
 
 #: Mechanical resolution of the Tritech ST1000 head stepper (paper, section 4).
@@ -423,6 +424,19 @@ class TacticalParams:
         (else the cylinder stays in the beam for a segment too long for
         Figure 4: docs/GUIDANCE.md, "five_pose on sparse_sonar"). Default
         0.1 s (10 pings/s).
+    guide_hull_outline_m : tuple of (x, y)
+        The vehicle's hull outline, body frame (x forward, y to starboard),
+        m: the trajectory guidance then keeps the whole outline
+        ``guide_hull_clearance_m`` from the walls and the cylinder on every
+        planned move (tactical/guidance.py). Default empty: no outline. The
+        run (run/supervisor.py) sets it from the scenario's
+        ``hull.outline_m``.
+    guide_hull_clearance_m, guide_hull_step_s : float
+        With an outline: the least distance the outline keeps along a plan,
+        m, and the time step at which the plan is checked, s. Defaults 0.05
+        m and 0.05 s, the hull limit ``hull_clearance_m`` and
+        ``hull_transit_step_s`` of config/mission_defaults.json, which the
+        run passes (tests/test_hull_transit.py checks that they agree).
     guide_snap_m, guide_snap_rad : float
         Within this of the goal's position and heading the trajectory
         commands the goal itself with zero rates, m and rad. Defaults 0.01 m
@@ -516,11 +530,19 @@ class TacticalParams:
     guide_unc_sigmas: float = 1.0
     guide_ping_period_ref_s: float = 0.1
     guide_snap_rad: float = 0.01
+    guide_hull_outline_m: tuple = ()
+    guide_hull_clearance_m: float = 0.05
+    guide_hull_step_s: float = 0.05
 
     def __post_init__(self) -> None:
         for f in fields(self):
             val = getattr(self, f.name)
-            if f.type in ("int",):
+            if f.type == "tuple":
+                try:
+                    object.__setattr__(self, f.name, validate_outline(val))
+                except ValueError as exc:
+                    raise TacticalParamError(f"TacticalParams.{f.name} {exc}") from None
+            elif f.type in ("int",):
                 if isinstance(val, bool) or not isinstance(val, int):
                     raise TacticalParamError(f"TacticalParams.{f.name} must be an int, got {val!r}")
             elif f.type in ("bool",):
@@ -542,14 +564,14 @@ class TacticalParams:
                     "guide_accel_max_m_s2", "guide_yaw_rate_max_rad_s", "guide_yaw_accel_max_rad_s2",
                     "guide_los_rate_max_rad_s", "guide_replan_m", "fit_outlier_m", "fit_max_shift_m",
                     "fix_gate_min_m", "fix_gate_sigmas", "confirm_gate_m", "confirm_timeout_s",
-                    "guide_ping_period_ref_s", "fix_var_default_m2")
+                    "guide_ping_period_ref_s", "fix_var_default_m2", "guide_hull_step_s")
         for name in positive:
             if getattr(self, name) <= 0:
                 raise TacticalParamError(f"TacticalParams.{name} must be > 0, got {getattr(self, name)!r}")
         for name in ("front_margin_m", "centre_margin_m", "recentre_tol_rad", "beam_width_rad", "convex_tol_m",
                      "cyl_count_tol_hi", "unc_fix_m", "unc_rate_m_s", "unc_per_m", "guide_wall_com_m",
                      "guide_wall_head_m", "guide_cyl_com_m", "guide_cyl_head_m", "guide_snap_m", "guide_snap_rad",
-                     "guide_unc_sigmas", "fix_extent_min_frac", "convex_end_sigmas"):
+                     "guide_unc_sigmas", "fix_extent_min_frac", "convex_end_sigmas", "guide_hull_clearance_m"):
             if getattr(self, name) < 0:
                 raise TacticalParamError(f"TacticalParams.{name} must be >= 0, got {getattr(self, name)!r}")
         for name in ("n_min", "n_init", "n_max", "n_cyl_min", "segment_store_max", "log_every",

@@ -35,8 +35,11 @@ ALLOWED = {
     # draws, and why.json (run/why.py) reruns the tactical level's
     # segmentation and cylinder test on the logged pings; it serves the live view;
     # its preflight (run/preflight.py) checks the held poses against the
-    # scenario's hull outline with the world's geometry (sim/hull.py)
+    # scenario's hull outline with the world's geometry (sim/hull.py), and
+    # the move into each with the guidance's own planner and the limits the
+    # tactical level builds (tactical/guidance.py, tactical/navigator.py)
     "run": ("bridge", "common", "sim.scenario", "sim.hull", "tactical.params", "tactical.service", "execution.params",
+            "tactical.guidance", "tactical.navigator",
             "tactical.cylinder", "tactical.segmentation", "tactical.sonar_manager",
             "view.launch", "view.progress", "view.scene"),
 }

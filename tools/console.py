@@ -32,7 +32,7 @@ from bridge.service import Service
 from run import supervisor
 from run.launcher import LaunchError, Launcher, install_stop_signals
 from run.spec import RunSpec
-from run.supervisor import ROOT, MissionRefused, tank_arg
+from run.supervisor import ROOT, HullRefused, MissionRefused, tank_arg
 
 #: Default simulated-time cap of one console run, s.
 CONSOLE_MAX_SIM_TIME_S = 36000.0
@@ -40,12 +40,34 @@ CONSOLE_MAX_SIM_TIME_S = 36000.0
 WORLD_END_WAIT_S = 2.0
 
 
+class Refused(ValueError):
+    """A mission the run's preflight refused (answered as an ``error`` on field ``file``)."""
+
+    field = "file"
+
+
+def short_reason(exc: MissionRefused) -> str:
+    """One line for the prompt (an ``error`` reply's reason is at most 256
+    characters): the limit and the lines for a hull refusal (the full
+    ``FILE:LINE: message`` lines go to the console's standard error)."""
+    text = str(exc)
+    if isinstance(exc, HullRefused):
+        from run.preflight import hull_clearance_m
+        lines = sorted({ln.split(": ", 1)[0].rsplit(":", 1)[-1] for ln in text.splitlines() if ": " in ln},
+                       key=lambda v: int(v) if v.isdigit() else 0)
+        return (f"refused before anything started: the hull limit hull_clearance_m = {hull_clearance_m():g} m "
+                f"(config/mission_defaults.json), at line {', '.join(lines)} (the messages above)")[:220]
+    return f"refused before anything started: {text.splitlines()[0] if text else exc.refusal}"[:220]
+
+
 class RunService:
     """The console's run service: ``console_run_start`` and ``console_run_end``
     (bridge/schema.json), answered in a thread of its own.
 
     ``spec``: the `RunSpec` of every run (real time); each
-    ``console_run_start`` runs it with the mission it names, through the
+    ``console_run_start`` runs it with the mission file it names (checked
+    first as ``make mission`` checks it: a refusal, e.g. at the hull limit,
+    is an ``error`` reply on field ``file`` and nothing starts), through the
     supervisor's own steps (`run.supervisor.prepare`, `start_services`,
     `wait_world_end`, `stop`, `summarize`), the strategic level being the
     console's prompt. ``publish``: the live view's SUB endpoint, if any.
@@ -68,11 +90,16 @@ class RunService:
         if self.run is not None:
             raise ValueError(f"a run is going on ({self.run['plan'].run_dir})")
         wall0 = time.monotonic()
-        spec = self.spec.replace(mission=msg["mission"])
+        # the run's own checks on the file the prompt validated, as make mission
+        # runs them: the validator, then the hull outline at every held pose and
+        # along the planned move into it (run/preflight.py); nothing starts if refused
+        spec = self.spec.replace(mission=msg["file"])
         try:
-            plan = supervisor.prepare(spec, validate=False)   # the prompt has checked the mission
+            plan = supervisor.prepare(spec)
         except MissionRefused as exc:
-            raise ValueError(str(exc)) from None
+            print(f"console: mission {msg['file']} refused before anything started:\n{exc}",
+                  file=sys.stderr, flush=True)
+            raise Refused(short_reason(exc)) from None
         launcher = Launcher(plan.run_dir)
         self.run = {"launcher": launcher, "spec": spec, "plan": plan, "bind": None, "wall0": wall0}
         try:
