@@ -17,6 +17,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 from common.config import ConfigError, config_path, read_toml, toml_number
+from common.hull import validate_outline
 from tactical.errors import TacticalParamError
 
 #: Mechanical resolution of the Tritech ST1000 head stepper (paper, section 4).
@@ -107,6 +108,17 @@ class TacticalParams:
         one before and the one after it in the scan, where they exist) by at
         least this margin, m. Default 0.5 m (the wall behind the cylinder is
         more than 1 m further at every Table 1 pose).
+    neighbour_min_pixels : int
+        Least pixels of a segment that counts as a neighbour in the
+        ``front_margin_m`` test, and of a candidate whose range closes the
+        segment before it as its next neighbour. Default 2: a lone return
+        that agrees with neither side (a false range, section 4's "false
+        ranges", or a drop-out's replacement) is not a surface, so the
+        neighbour is the segment beyond it (the last one with at least this
+        many pixels before; for the next, the range that opens the candidate
+        after it). 1: every segment is a neighbour (the behaviour before; a
+        false range next to the cylinder then refused it as
+        ``behind_neighbour``, docs/GUIDANCE.md).
     centre_margin_m : float
         Figure 4 "central range closer than its edges": central range plus
         this margin must be below both edge ranges, m. Default 0 (strictly
@@ -412,6 +424,19 @@ class TacticalParams:
         (else the cylinder stays in the beam for a segment too long for
         Figure 4: docs/GUIDANCE.md, "five_pose on sparse_sonar"). Default
         0.1 s (10 pings/s).
+    guide_hull_outline_m : tuple of (x, y)
+        The vehicle's hull outline, body frame (x forward, y to starboard),
+        m: the trajectory guidance then keeps the whole outline
+        ``guide_hull_clearance_m`` from the walls and the cylinder on every
+        planned move (tactical/guidance.py). Default empty: no outline. The
+        run (run/supervisor.py) sets it from the scenario's
+        ``hull.outline_m``.
+    guide_hull_clearance_m, guide_hull_step_s : float
+        With an outline: the least distance the outline keeps along a plan,
+        m, and the time step at which the plan is checked, s. Defaults 0.05
+        m and 0.05 s, the hull limit ``hull_clearance_m`` and
+        ``hull_transit_step_s`` of config/mission_defaults.json, which the
+        run passes (tests/test_hull_transit.py checks that they agree).
     guide_snap_m, guide_snap_rad : float
         Within this of the goal's position and heading the trajectory
         commands the goal itself with zero rates, m and rad. Defaults 0.01 m
@@ -435,6 +460,7 @@ class TacticalParams:
     n_max: int = 10
     n_cyl_min: int = 3
     front_margin_m: float = 0.5
+    neighbour_min_pixels: int = 2
     centre_margin_m: float = 0.0
     bearing_from_edges: bool = True
     r_cyl_m: float = 0.25
@@ -504,11 +530,19 @@ class TacticalParams:
     guide_unc_sigmas: float = 1.0
     guide_ping_period_ref_s: float = 0.1
     guide_snap_rad: float = 0.01
+    guide_hull_outline_m: tuple = ()
+    guide_hull_clearance_m: float = 0.05
+    guide_hull_step_s: float = 0.05
 
     def __post_init__(self) -> None:
         for f in fields(self):
             val = getattr(self, f.name)
-            if f.type in ("int",):
+            if f.type == "tuple":
+                try:
+                    object.__setattr__(self, f.name, validate_outline(val))
+                except ValueError as exc:
+                    raise TacticalParamError(f"TacticalParams.{f.name} {exc}") from None
+            elif f.type in ("int",):
                 if isinstance(val, bool) or not isinstance(val, int):
                     raise TacticalParamError(f"TacticalParams.{f.name} must be an int, got {val!r}")
             elif f.type in ("bool",):
@@ -530,19 +564,19 @@ class TacticalParams:
                     "guide_accel_max_m_s2", "guide_yaw_rate_max_rad_s", "guide_yaw_accel_max_rad_s2",
                     "guide_los_rate_max_rad_s", "guide_replan_m", "fit_outlier_m", "fit_max_shift_m",
                     "fix_gate_min_m", "fix_gate_sigmas", "confirm_gate_m", "confirm_timeout_s",
-                    "guide_ping_period_ref_s", "fix_var_default_m2")
+                    "guide_ping_period_ref_s", "fix_var_default_m2", "guide_hull_step_s")
         for name in positive:
             if getattr(self, name) <= 0:
                 raise TacticalParamError(f"TacticalParams.{name} must be > 0, got {getattr(self, name)!r}")
         for name in ("front_margin_m", "centre_margin_m", "recentre_tol_rad", "beam_width_rad", "convex_tol_m",
                      "cyl_count_tol_hi", "unc_fix_m", "unc_rate_m_s", "unc_per_m", "guide_wall_com_m",
                      "guide_wall_head_m", "guide_cyl_com_m", "guide_cyl_head_m", "guide_snap_m", "guide_snap_rad",
-                     "guide_unc_sigmas", "fix_extent_min_frac", "convex_end_sigmas"):
+                     "guide_unc_sigmas", "fix_extent_min_frac", "convex_end_sigmas", "guide_hull_clearance_m"):
             if getattr(self, name) < 0:
                 raise TacticalParamError(f"TacticalParams.{name} must be >= 0, got {getattr(self, name)!r}")
         for name in ("n_min", "n_init", "n_max", "n_cyl_min", "segment_store_max", "log_every",
                      "fix_gate_reaccept", "sector_edge_pixels", "confirm_detections",
-                     "fix_var_pool_fixes", "fit_iterations"):
+                     "fix_var_pool_fixes", "fit_iterations", "neighbour_min_pixels"):
             if getattr(self, name) < 1:
                 raise TacticalParamError(f"TacticalParams.{name} must be >= 1, got {getattr(self, name)!r}")
         if self.n_cyl_min > self.n_max:
