@@ -227,6 +227,37 @@ class ExecutionParams:
         (alpha_x (O_ls|O_ls| + O_rs|O_rs|) / M_x, alpha_y (O_blr|O_blr| +
         O_slr|O_slr|) / M_y at the tick's start): the model's force error
         scales with the force, s. Default 0.02. 0: a flat noise.
+    kf_thrust_adapt_fixes : int
+        ``'kalman'``: the force term of the transit noise
+        (``kf_thrust_accel_s``) is scaled by a factor s: with m the mean
+        normalised innovation squared (NIS, e^T S^-1 e with S = C_pp + R I,
+        the innovation gate's) of the last this many new fixes, accepted or
+        not (the first fix of a run, whose prior is the unknown initial
+        position, left out), s = 0 at m <= ``kf_thrust_adapt_nis_lo``, 1 at
+        m >= ``kf_thrust_adapt_nis``, linear between; s = 1 until
+        ``kf_thrust_adapt_min_fixes`` such fixes have come. A filter whose innovations are smaller than its
+        covariance claims (the model matches the plant: paper_tank,
+        noisy_sonar) carries less force noise into the next move, so it
+        stops weighting the fixes as if the model were poor; where the
+        model's force is wrong (other screws, a current) the innovations
+        are large and the term stays whole. Judged once per new fix (a
+        delayed fix's replay uses the scale in force). 0: off (the full
+        term always; paper mode). Default 6 (docs/ESTIMATION.md,
+        "Consistency at the reach").
+    kf_thrust_adapt_min_fixes : int
+        Fewest fixes for the scale to be judged (1 <= it <=
+        ``kf_thrust_adapt_fixes``). Default 2.
+    kf_thrust_adapt_nis : float
+        The mean NIS at and above which the force term is whole, 1
+        (dimensionless; 2 is the mean of a consistent filter's NIS, a
+        chi-square with 2 degrees of freedom). Default 2.0.
+    kf_thrust_adapt_nis_lo : float
+        The mean NIS at and below which the force term is off, 1 (>= 0,
+        below ``kf_thrust_adapt_nis``). Default 1.0: with the fix variance
+        floor (``kf_fix_var_floor_m2``) above the noisy sonar's real
+        scatter, a model that matches the plant gives a mean NIS of about
+        0.5 on noisy_sonar and 0.03 on paper_tank, a plant that differs
+        2.4-4.8 (docs/ESTIMATION.md, "Consistency at the reach").
     kf_pos_psd_m2_s : float
         ``'kalman'``: spectral density of an unmodelled drift of the
         position (a current the model does not have) off station, m^2/s.
@@ -538,6 +569,10 @@ class ExecutionParams:
     kf_pos_psd_m2_s: float = 1e-5
     kf_station_accel_psd_m2_s3: float = 1e-7
     kf_thrust_accel_s: float = 0.02
+    kf_thrust_adapt_fixes: int = 6
+    kf_thrust_adapt_min_fixes: int = 2
+    kf_thrust_adapt_nis: float = 2.0
+    kf_thrust_adapt_nis_lo: float = 1.0
     kf_station_pos_psd_m2_s: float = 1e-6
     kf_station_radius_m: float = 0.15
     kf_station_speed_m_s: float = 0.05
@@ -656,6 +691,25 @@ class ExecutionParams:
         if not isinstance(v, int) or isinstance(v, bool) or v < 0 or v == 1:
             raise ParamsError(f"must be 0 or an int >= 2, got {v!r}",
                               "execution.station_lambda_test_fixes")
+        v = self.kf_thrust_adapt_fixes
+        if not isinstance(v, int) or isinstance(v, bool) or v < 0:
+            raise ParamsError(f"must be an integer >= 0, got {v!r}",
+                              "execution.kf_thrust_adapt_fixes")
+        v = self.kf_thrust_adapt_min_fixes
+        if not isinstance(v, int) or isinstance(v, bool) or v < 1 \
+                or (self.kf_thrust_adapt_fixes and v > self.kf_thrust_adapt_fixes):
+            raise ParamsError(f"must be an integer >= 1 and at most kf_thrust_adapt_fixes, got {v!r}",
+                              "execution.kf_thrust_adapt_min_fixes")
+        v = self.kf_thrust_adapt_nis
+        if not isinstance(v, (int, float)) or isinstance(v, bool) \
+                or not math.isfinite(v) or v <= 0:
+            raise ParamsError(f"must be a finite number > 0, got {v!r}",
+                              "execution.kf_thrust_adapt_nis")
+        v = self.kf_thrust_adapt_nis_lo
+        if not isinstance(v, (int, float)) or isinstance(v, bool) \
+                or not 0.0 <= v < self.kf_thrust_adapt_nis:
+            raise ParamsError(f"must be a number >= 0 and below kf_thrust_adapt_nis, got {v!r}",
+                              "execution.kf_thrust_adapt_nis_lo")
         v = self.station_lambda_test_alpha
         if not isinstance(v, (int, float)) or isinstance(v, bool) \
                 or not 0.0 < v < 1.0:

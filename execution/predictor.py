@@ -32,9 +32,13 @@ Fix update (eq 22): X^(T) = (1 - K) X^-(T) + K X_v(T), same for Y, with
   through :meth:`Predictor.set_control`: a fixed set-point, the estimate
   near it and slow) q and q_p are ``kf_station_accel_psd_m2_s3`` and
   ``kf_station_pos_psd_m2_s``, so the filter averages fixes instead of following
-  each; otherwise q = ``kf_accel_psd_m2_s3`` + ``kf_thrust_accel_s`` (a_x^2 +
+  each; otherwise q = ``kf_accel_psd_m2_s3`` + ``kf_thrust_accel_s`` s (a_x^2 +
   a_y^2), a the model's thrust accelerations at the tick's start (the
-  force error scales with the force). The fix is the measurement z = (X, Y) + n,
+  force error scales with the force) and s in [0, 1] a scale judged from
+  the recent fixes' normalised innovations squared (``kf_thrust_adapt_*``,
+  :func:`thrust_noise_scale`: innovations no larger than the filter claims
+  say the model's force is right, and the term falls away; s = 1 with the
+  switch off). The fix is the measurement z = (X, Y) + n,
   n of variance s_s^2 = ``kf_fix_var_m2`` per axis: S = C_pp + s_s^2 I,
   K = C[:, pos] S^-1 (4 x 2), x += K (z - x_pos), C -= K S K^T. So a fix
   corrects the velocity through the position-velocity covariance that the
@@ -128,7 +132,7 @@ from execution import lag as lag_mod
 
 __all__ = ["Predictor", "advance", "propagate_cov", "kalman_update",
            "fix_gain", "current_update", "FixRecord", "propagate_cov_bias",
-           "kalman_update_bias"]
+           "kalman_update_bias", "thrust_noise_scale"]
 
 # history record layout (a list, rewritten by replay). The state part
 # rec[_X:_S_END] is (X, Y, u, v, P, cX, cY, t_fix, quiet, O_ls, O_rs, O_blr,
@@ -591,6 +595,28 @@ def _top4(CA):
     return tuple(CA[6 * i + j] for i in range(4) for j in range(4))
 
 
+def thrust_noise_scale(nis, nis_lo, nis_ref):
+    """The factor on the force term of the transit noise
+    (``ExecutionParams.kf_thrust_adapt_*``): with m the mean of ``nis``,
+    0 at m <= nis_lo, 1 at m >= nis_ref, linear between.
+
+    Parameters
+    ----------
+    nis : sequence of float
+        Normalised innovations squared of the last fixes (each >= 0), 1.
+    nis_lo, nis_ref : float
+        The mean NIS below which the term is off and above which it is
+        whole, 0 <= nis_lo < nis_ref, 1.
+
+    Returns
+    -------
+    float
+        In [0, 1], 1.
+    """
+    m = math.fsum(nis) / len(nis)
+    return min(1.0, max(0.0, (m - nis_lo) / (nis_ref - nis_lo)))
+
+
 def _fix_cov(C, pos_var):
     """The covariance after a position-only fix: position block pos_var I,
     position-velocity block zero, velocity block kept ('reset', 'variance')."""
@@ -767,6 +793,10 @@ class Predictor:
         # the last fixes' normalised innovations (e_X / sqrt(S_XX), e_Y /
         # sqrt(S_YY)), oldest first, for ExecutionParams.station_lambda_test_*
         self._innov = collections.deque(maxlen=max(2, params.station_lambda_test_fixes))
+        # the last new fixes' NIS, for the force term's scale
+        # (ExecutionParams.kf_thrust_adapt_*)
+        self._nis = collections.deque(maxlen=max(1, params.kf_thrust_adapt_fixes))
+        self._q_f_scale = 1.0
         self._cur_on = params.current_estimation
         self._grace = params.current_quiet_grace_s
         pv, vv = params.kf_initial_pos_var_m2, params.kf_initial_vel_var_m2_s2
@@ -1035,7 +1065,7 @@ class Predictor:
                 vp = self.vp
                 ax = vp.alpha_x_N_V2 * (o1 * abs(o1) + o2 * abs(o2)) / vp.M_x_kg
                 ay = vp.alpha_y_N_V2 * (o3 * abs(o3) + o4 * abs(o4)) / vp.M_y_kg
-                qa += self._q_f * (ax * ax + ay * ay)
+                qa += self._q_f * self._q_f_scale * (ax * ax + ay * ay)
         if CA is None:
             C = propagate_cov(self.vp, C, 0.5 * (u + u2), 0.5 * (v + v2),
                               psi_m, span, qa, qd)
@@ -1243,6 +1273,13 @@ class Predictor:
                if det > 0.0 else -1.0)
         if s00 > 0.0 and s11 > 0.0:
             self._innov.append((eX / math.sqrt(s00), eY / math.sqrt(s11)))
+        # the force term's scale (kf_thrust_adapt_*), from the fixes after
+        # the first (whose prior is the unknown initial position)
+        if p.kf_thrust_adapt_fixes and nis >= 0.0 and self.fixes > 0:
+            self._nis.append(nis)
+            if len(self._nis) >= p.kf_thrust_adapt_min_fixes:
+                self._q_f_scale = thrust_noise_scale(self._nis, p.kf_thrust_adapt_nis_lo,
+                                                     p.kf_thrust_adapt_nis)
         # the fix as an offset from the model's own track (the estimate less
         # the fixes' corrections): the model's motion cancels between fixes
         oX = eX + state[_JX - 1]
