@@ -235,9 +235,10 @@ class ExecutionParams:
         not (the first fix of a run, whose prior is the unknown initial
         position, left out), s = 0 at m <= ``kf_thrust_adapt_nis_lo``, 1 at
         m >= ``kf_thrust_adapt_nis``, linear between; s = 1 until
-        ``kf_thrust_adapt_min_fixes`` such fixes have come. A filter whose innovations are smaller than its
-        covariance claims (the model matches the plant: paper_tank,
-        noisy_sonar) carries less force noise into the next move, so it
+        ``kf_thrust_adapt_min_fixes`` such fixes have come. A filter
+        whose innovations are smaller than its covariance claims (the model
+        matches the plant: paper_tank, noisy_sonar) carries less force
+        noise into the next move, so it
         stops weighting the fixes as if the model were poor; where the
         model's force is wrong (other screws, a current) the innovations
         are large and the term stays whole. Judged once per new fix (a
