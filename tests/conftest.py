@@ -1,5 +1,39 @@
 """Shared fixtures: Python services as real processes; a CPU claim folder
-of this test session's own; hypothesis without wall-clock deadlines."""
+of this test session's own; hypothesis without wall-clock deadlines; whole
+missions run once per session and shared.
+
+Markers (pyproject.toml): ``process`` for a test that starts any process,
+``mission`` (with ``process``) for one that runs whole missions. `make
+test-fast` runs ``-m "not process"``; an unmarked test that starts a process
+fails (`unit_tests_start_no_process`).
+
+Shared runs (`shared_runs`, session scope). A mission that several tests
+read, each for something else, runs once per test session::
+
+    @pytest.fixture(scope="module")
+    def five_pose(shared_runs):
+        return shared_runs.mission("--mission", "five_pose", "--engine", "inproc")
+
+    def test_something(five_pose):
+        proc, run_dir, summary = five_pose      # a `MissionRun`
+
+``shared_runs.mission(*args)`` runs ``python -m tools.mission --runs TMP
+--no-figures *args`` the first time it is asked for those exact arguments
+and hands every later caller the same `MissionRun` (its completed process,
+with stdout and stderr; its run folder; its summary.json, or None). The run
+folder is shared: read it, never write into it (copy what you must change to
+your own ``tmp_path``). A test that must see a fresh run (byte-identical
+logs of two runs, a fault injected mid-run) runs its own. Prefer ``--engine
+inproc`` unless the test is about the services or their processes: the
+in-process engine writes the same logs byte for byte
+(tests/test_engine.py::test_both_engines_write_the_same_bytes). Only a
+``process``/``mission`` test (or its fixture) may ask for a run.
+
+`run_concurrently` runs independent jobs (each a function, typically a
+whole fault run that mostly waits on the wall clock) in threads at once and
+returns what each returned or raised; the tests then assert on their own
+job's record (tests/test_faults.py).
+"""
 
 from __future__ import annotations
 
@@ -16,6 +50,91 @@ settings.register_profile("phoenix", deadline=None)
 settings.load_profile("phoenix")
 
 from run.testing import ROOT, child_env, start_service, stop  # noqa: F401
+
+
+class MissionRun(tuple):
+    """(completed process, run folder or None, summary.json as a dict or None)."""
+
+    __slots__ = ()
+
+    def __new__(cls, proc, run_dir, summary):
+        return super().__new__(cls, (proc, run_dir, summary))
+
+    proc = property(lambda self: self[0])
+    run_dir = property(lambda self: self[1])
+    summary = property(lambda self: self[2])
+
+
+def run_mission(runs: str, *args: str, timeout_s: float = 600.0, env: dict | None = None) -> MissionRun:
+    """``python -m tools.mission --runs RUNS --no-figures ARGS`` to its end (at
+    most ``timeout_s`` wall s); the `MissionRun` of the folder it made."""
+    import json
+    import subprocess
+    import sys
+    os.makedirs(runs, exist_ok=True)
+    before = set(os.listdir(runs))
+    proc = subprocess.run([sys.executable, "-m", "tools.mission", "--runs", runs, "--no-figures", *args],
+                          capture_output=True, text=True, cwd=ROOT, env=env or child_env(), timeout=timeout_s)
+    made = sorted(set(os.listdir(runs)) - before - {"latest"})
+    if not made:
+        return MissionRun(proc, None, None)
+    run_dir = os.path.join(runs, made[-1])
+    summary = None
+    if os.path.exists(os.path.join(run_dir, "summary.json")):
+        with open(os.path.join(run_dir, "summary.json"), encoding="utf-8") as fh:
+            summary = json.load(fh)
+    return MissionRun(proc, run_dir, summary)
+
+
+class SharedRuns:
+    """Missions run once per session, keyed by their exact arguments (module docstring)."""
+
+    def __init__(self, base: str):
+        import threading
+        self._base = base
+        self._runs: dict[tuple, MissionRun] = {}
+        self._lock = threading.Lock()
+
+    def mission(self, *args: str) -> MissionRun:
+        """The `MissionRun` of ``tools.mission ARGS``, run now if no test asked for it before."""
+        with self._lock:
+            if args not in self._runs:
+                # a short path: a lockstep run's sockets are in its folder, and a Unix
+                # socket's path is short (run.supervisor.IPC_PATH_MAX)
+                runs = os.path.join(self._base, f"r{len(self._runs)}")
+                self._runs[args] = run_mission(runs, *args)
+            return self._runs[args]
+
+
+@pytest.fixture(scope="session")
+def shared_runs(tmp_path_factory) -> SharedRuns:
+    """The session's `SharedRuns` (module docstring): ``shared_runs.mission(*args)``."""
+    return SharedRuns(str(tmp_path_factory.mktemp("sr")))
+
+
+def run_concurrently(jobs: dict, max_workers: int | None = None) -> dict:
+    """Run each job of ``jobs`` (name -> function of no argument) in its own
+    thread, at most ``max_workers`` at once (default: all); return name ->
+    ("ok", value) or ("raised", exception). Each job must bound its own waits
+    (timeouts): this waits for all of them."""
+    from concurrent.futures import ThreadPoolExecutor
+    out = {}
+    with ThreadPoolExecutor(max_workers=max_workers or max(1, len(jobs))) as pool:
+        futures = {name: pool.submit(fn) for name, fn in jobs.items()}
+        for name, fut in futures.items():
+            try:
+                out[name] = ("ok", fut.result())
+            except BaseException as exc:  # noqa: BLE001 - handed to the test that owns the job
+                out[name] = ("raised", exc)
+    return out
+
+
+def job_result(results: dict, name):
+    """The value of job ``name`` of `run_concurrently`; re-raises what it raised."""
+    kind, value = results[name]
+    if kind == "raised":
+        raise value
+    return value
 
 
 @pytest.fixture(scope="session", autouse=True)

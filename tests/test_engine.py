@@ -219,28 +219,25 @@ def test_no_list_is_shared_and_ints_become_floats_as_off_the_wire(trio):
 
 # -- whole missions: the two engines write the same bytes -----------------------------
 
-def run_mission(runs: str, *args: str) -> tuple[subprocess.CompletedProcess, str]:
-    os.makedirs(runs, exist_ok=True)
-    before = set(os.listdir(runs))
-    proc = subprocess.run([sys.executable, "-m", "tools.mission", "--runs", runs, "--no-figures", *args],
-                          capture_output=True, text=True, cwd=ROOT, env=child_env(), timeout=600)
-    made = sorted(set(os.listdir(runs)) - before - {"latest"})
-    assert made, proc.stdout + proc.stderr
-    return proc, os.path.join(runs, made[-1])
 @pytest.mark.process
 @pytest.mark.mission
 @pytest.mark.parametrize("mission, extra, status", [
     ("five_pose", [], 0),
     ("lost_target", ["--scenario", "sonar_fail"], 1),
 ])
-def test_both_engines_write_the_same_bytes(tmp_path, mission, extra, status):
+def test_both_engines_write_the_same_bytes(shared_runs, mission, extra, status):
+    """The services' run is the session's default run of the mission
+    (conftest.py `shared_runs`; tests/test_mission_e2e.py reads it too), the
+    in-process one with ``--engine inproc``."""
     dirs = {}
-    for engine in ("services", "inproc"):
-        proc, dirs[engine] = run_mission(str(tmp_path / engine), "--mission", mission, "--engine", engine, *extra)
-        assert proc.returncode == status, proc.stdout + proc.stderr
+    for engine, args in (("services", ()), ("inproc", ("--engine", "inproc"))):
+        proc, dirs[engine], _ = shared_runs.mission("--mission", mission, *extra, *args)
+        assert dirs[engine] is not None and proc.returncode == status, proc.stdout + proc.stderr
+    with open(os.path.join(dirs["services"], "endpoints.json"), encoding="utf-8") as fh:
+        assert sorted(json.load(fh)["pids"]) == ["execution", "sim", "strategic", "tactical"]
     for name in LOGS:
-        a = (tmp_path / dirs["services"] / name).read_bytes()
-        b = (tmp_path / dirs["inproc"] / name).read_bytes()
+        with open(os.path.join(dirs["services"], name), "rb") as fa, open(os.path.join(dirs["inproc"], name), "rb") as fb:
+            a, b = fa.read(), fb.read()
         assert a and a == b, name
     with open(os.path.join(dirs["inproc"], "endpoints.json"), encoding="utf-8") as fh:
         eps = json.load(fh)

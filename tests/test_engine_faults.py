@@ -11,39 +11,39 @@ engine.
 
 from __future__ import annotations
 
-import json
-import os
-import signal
-
 import pytest
 
 #: they run whole missions (not in `make test-fast`)
 pytestmark = [pytest.mark.process, pytest.mark.mission]
 
-from test_faults import DETECT_S, alive, assert_logs_parse, assert_nothing_left, start_mission, wait_for_run
+from conftest import job_result, run_concurrently
+from test_faults import CONCURRENT_RUNS, DETECT_S, assert_logs_parse, fault_jobs, kill_or_freeze_run
 
 ENGINE = ("--engine", "inproc")
 
 
+def _job(name: str, params: dict, runs: str):
+    """The fault run of test ``name`` with ``params`` (tests/test_faults.py, `fault_jobs`)."""
+    if name == "test_a_killed_or_frozen_process_ends_the_run_safe_and_named":
+        return lambda: kill_or_freeze_run(runs, params["victim"], params["how"], *ENGINE, detect_s=30)
+    return None
+
+
+@pytest.fixture(scope="module")
+def fault_runs(request):
+    """The records of this module's fault runs, by test name (run a few at once)."""
+    return run_concurrently(fault_jobs(request, _job), max_workers=CONCURRENT_RUNS)
+
+
 @pytest.mark.parametrize("victim", ["engine", "strategic"])
 @pytest.mark.parametrize("how", ["kill", "freeze"])
-def test_a_killed_or_frozen_process_ends_the_run_safe_and_named(tmp_path, victim, how):
-    import time
-    runs = str(tmp_path / "runs")
-    proc = start_mission(runs, *ENGINE)
-    run_dir, pids = wait_for_run(runs, proc)
-    assert sorted(pids) == ["engine", "strategic"]
-    t0 = time.monotonic()
-    os.kill(pids[victim], signal.SIGKILL if how == "kill" else signal.SIGSTOP)
-    try:
-        out, err = proc.communicate(timeout=30)
-    finally:
-        if how == "freeze" and alive(pids[victim]):
-            os.kill(pids[victim], signal.SIGKILL)
-    assert proc.returncode == 1, out + err
-    assert time.monotonic() - t0 < DETECT_S + 5
-    with open(os.path.join(run_dir, "summary.json"), encoding="utf-8") as fh:
-        s = json.load(fh)
+def test_a_killed_or_frozen_process_ends_the_run_safe_and_named(fault_runs, request, victim, how):
+    r = job_result(fault_runs, request.node.name)
+    out, err, run_dir = r["out"], r["err"], r["run_dir"]
+    assert sorted(r["pids"]) == ["engine", "strategic"]
+    assert r["returncode"] == 1, out + err
+    assert r["elapsed"] < DETECT_S + 5
+    s = r["summary"]
     assert s["outcome"] == "failure"
     if victim == "strategic" and how == "kill":
         assert "strategic" in s["cause"], s["cause"]
@@ -54,4 +54,4 @@ def test_a_killed_or_frozen_process_ends_the_run_safe_and_named(tmp_path, victim
     faults = [e for e in events if e.get("event") == "fault" and e.get("source") == "launcher"]
     assert faults and victim in faults[-1]["detail"]
     assert [e["outcome"] for e in events if e.get("event") == "mission_end"] == ["failure"]
-    assert_nothing_left(pids)
+    assert not r["left"], f"processes left behind: {r['left']}"

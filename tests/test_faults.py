@@ -1,10 +1,13 @@
 """Every failure ends safe and loses nothing: a process killed or frozen
 mid-mission, Ctrl-C and SIGTERM to the mission, a launcher killed with SIGKILL.
 
-Each test starts ``python -m tools.mission`` on five_pose, waits until the run
-is well under way (telemetry rows written), injects the fault, and checks: the
-mission exits non-zero, the cause names the process, ``events.jsonl`` records
-it, every log parses up to its last row, and no process of the run is left.
+Each test has its own run of ``python -m tools.mission`` on five_pose, which
+waits until the run is well under way (telemetry rows written) and injects
+the fault, and checks: the mission exits non-zero, the cause names the
+process, ``events.jsonl`` records it, every log parses up to its last row,
+and no process of the run is left. The runs are made a few at once by the
+module's fixture `fault_runs` (they mostly wait on the wall clock); each test
+asserts on its own.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ import time
 import pytest
 
 from run.testing import ROOT, child_env
-from conftest import run_progress
+from conftest import job_result, run_concurrently, run_progress
 from run.spec import MAX_WALL_TIME_S, STALL_TIMEOUT_S
 from run.report import read_csv, read_events
 
@@ -71,16 +74,6 @@ def alive(pid: int) -> bool:
         return False
 
 
-def assert_nothing_left(pids: dict, timeout_s: float = 5.0) -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline and any(alive(p) for p in pids.values()):
-        time.sleep(0.05)
-    left = {n: p for n, p in pids.items() if alive(p)}
-    for p in left.values():
-        os.kill(p, signal.SIGKILL)
-    assert not left, f"processes left behind: {left}"
-
-
 def assert_logs_parse(run_dir: str) -> list[dict]:
     tel = read_csv(os.path.join(run_dir, "telemetry.csv"))
     assert len(tel) >= WARM_ROWS      # every row logged before the fault (the wait counted the header too)
@@ -91,24 +84,141 @@ def assert_logs_parse(run_dir: str) -> list[dict]:
     return read_events(os.path.join(run_dir, "events.jsonl"))
 
 
-@pytest.mark.parametrize("victim", ["execution", "tactical", "sim", "strategic"])
-@pytest.mark.parametrize("how", ["kill", "freeze"])
-def test_a_killed_or_frozen_process_ends_the_run_safe_and_named(tmp_path, victim, how):
-    runs = str(tmp_path / "runs")
-    proc = start_mission(runs)
+# -- the fault runs -------------------------------------------------------------
+#
+# Every run below mostly waits on the wall clock (the stall limit, the pings,
+# the shutdown), so the module runs them a few at a time (`fault_runs`: one
+# job per selected test, `conftest.run_concurrently`) and each test asserts on
+# the record of its own run. Each job makes the same run, injects the same
+# fault with the same timeouts and measures the same things as when the test
+# ran it alone; what waits for the processes to be gone (`left_after`) is
+# measured in the job, right after the run ended, with the same bound.
+
+#: Fault runs at once: their waits overlap; their compute (a few seconds of
+#: CPU each) shares the machine as before.
+CONCURRENT_RUNS = 4
+
+
+def left_after(pids: dict, timeout_s: float = 5.0) -> dict:
+    """The processes of ``pids`` still alive ``timeout_s`` after the call
+    (killed, so that nothing is left behind either way)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline and any(alive(p) for p in pids.values()):
+        time.sleep(0.05)
+    left = {n: p for n, p in pids.items() if alive(p)}
+    for p in left.values():
+        os.kill(p, signal.SIGKILL)
+    return left
+
+
+def _summary(run_dir: str) -> dict | None:
+    path = os.path.join(run_dir, "summary.json")
+    if not os.path.exists(path):
+        return None
+    with open(path, encoding="utf-8") as fh:
+        return json.load(fh)
+
+
+def kill_or_freeze_run(runs: str, victim: str, how: str, *extra: str, detect_s: float = DETECT_S) -> dict:
+    """A mission under way, ``victim`` killed or frozen (SIGKILL or SIGSTOP):
+    its exit status, output, the wall s from the fault to the exit, summary,
+    the processes left after it."""
+    proc = start_mission(runs, *extra)
     run_dir, pids = wait_for_run(runs, proc)
     t0 = time.monotonic()
     os.kill(pids[victim], signal.SIGKILL if how == "kill" else signal.SIGSTOP)
     try:
-        out, err = proc.communicate(timeout=DETECT_S)
+        out, err = proc.communicate(timeout=detect_s)
     finally:
         if how == "freeze" and alive(pids[victim]):
             os.kill(pids[victim], signal.SIGKILL)
+        if proc.poll() is None:
+            proc.kill()
     elapsed = time.monotonic() - t0
-    assert proc.returncode == 1, out + err
-    assert elapsed < DETECT_S < MAX_WALL_TIME_S, elapsed
-    with open(os.path.join(run_dir, "summary.json"), encoding="utf-8") as fh:
-        s = json.load(fh)
+    return {"returncode": proc.returncode, "out": out, "err": err, "elapsed": elapsed, "run_dir": run_dir,
+            "pids": pids, "summary": _summary(run_dir), "left": left_after(pids)}
+
+
+def signal_run(runs: str, sig: int, engine: str) -> dict:
+    """A mission under way, ``sig`` sent to the mission itself."""
+    proc = start_mission(runs, "--engine", engine)
+    run_dir, pids = wait_for_run(runs, proc)
+    proc.send_signal(sig)
+    try:
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    return {"returncode": proc.returncode, "out": out, "err": err, "run_dir": run_dir, "pids": pids,
+            "summary": _summary(run_dir), "left": left_after(pids)}
+
+
+def launcher_killed_run(runs: str, engine: str) -> dict:
+    """A mission under way, the launcher killed with SIGKILL."""
+    proc = start_mission(runs, "--engine", engine)
+    run_dir, pids = wait_for_run(runs, proc)
+    proc.kill()
+    proc.communicate(timeout=10)
+    # the children get SIGTERM from the kernel when their parent dies
+    return {"run_dir": run_dir, "pids": pids, "left": left_after(pids, timeout_s=10.0)}
+
+
+def run_to_end(runs: str, *args: str) -> tuple[subprocess.CompletedProcess, str]:
+    proc = subprocess.run([sys.executable, "-m", "tools.mission", "--runs", runs, "--no-figures", *args],
+                          capture_output=True, text=True, cwd=ROOT, env=child_env(), timeout=300)
+    run_dir = os.path.realpath(os.path.join(runs, "latest"))
+    return proc, run_dir
+
+
+def _job(name: str, params: dict, runs: str):
+    """The fault run of test ``name`` (its function name) with ``params`` (its parameters)."""
+    if name == "test_a_killed_or_frozen_process_ends_the_run_safe_and_named":
+        return lambda: kill_or_freeze_run(runs, params["victim"], params["how"])
+    if name == "test_ctrl_c_or_sigterm_to_the_mission_stops_cleanly":
+        return lambda: signal_run(runs, params["sig"], params["engine"])
+    if name == "test_a_launcher_killed_with_sigkill_leaves_a_readable_run_and_no_process":
+        return lambda: launcher_killed_run(runs, params["engine"])
+    if name == "test_a_failed_gyro_is_a_fault_and_the_vehicle_ends_safe":
+        return lambda: run_to_end(runs, "--engine", params["engine"],
+                                  "--set", f'sensors.gyro_fail_mode="{params["mode"]}"',
+                                  "--set", f"sensors.gyro_fail_at_s={GYRO_FAIL_AT_S}")
+    if name == "test_a_garbage_sonar_makes_no_fix_and_the_mission_takes_its_recovery_path":
+        return lambda: run_to_end(runs, "--engine", params["engine"], "--mission", "lost_target",
+                                  "--scenario", "sonar_fail", "--set", 'sonar.fail_mode="garbage"')
+    return None
+
+
+def fault_jobs(request, make_job) -> dict:
+    """One job per test of this module selected in the session that
+    ``make_job(function name, parameters, runs folder)`` has a run for,
+    keyed by the test's name; the longest waits (freezes) first."""
+    jobs = {}
+    items = [it for it in request.session.items if getattr(it, "module", None) is request.module]
+    items.sort(key=lambda it: getattr(it, "callspec", None) is None
+               or it.callspec.params.get("how") != "freeze")
+    for it in items:
+        params = it.callspec.params if hasattr(it, "callspec") else {}
+        runs = str(request.getfixturevalue("tmp_path_factory").mktemp("fault"))
+        job = make_job(it.originalname, params, os.path.join(runs, "runs"))
+        if job is not None:
+            jobs[it.name] = job
+    return jobs
+
+
+@pytest.fixture(scope="module")
+def fault_runs(request):
+    """The records of this module's fault runs, by test name (run a few at once)."""
+    return run_concurrently(fault_jobs(request, _job), max_workers=CONCURRENT_RUNS)
+
+
+@pytest.mark.parametrize("victim", ["execution", "tactical", "sim", "strategic"])
+@pytest.mark.parametrize("how", ["kill", "freeze"])
+def test_a_killed_or_frozen_process_ends_the_run_safe_and_named(fault_runs, request, victim, how):
+    r = job_result(fault_runs, request.node.name)
+    out, err, run_dir = r["out"], r["err"], r["run_dir"]
+    assert r["returncode"] == 1, out + err
+    assert r["elapsed"] < DETECT_S < MAX_WALL_TIME_S, r["elapsed"]
+    s = r["summary"]
     assert s["outcome"] == "failure"
     if victim == "strategic" and how == "kill":
         assert "strategic" in s["cause"]
@@ -121,7 +231,7 @@ def test_a_killed_or_frozen_process_ends_the_run_safe_and_named(tmp_path, victim
     ends = [e for e in events if e.get("event") == "mission_end"]
     assert len(ends) == 1 and ends[0]["outcome"] == "failure"
     assert "FAILURE" in out
-    assert_nothing_left(pids)
+    assert not r["left"], f"processes left behind: {r['left']}"
 
 
 #: The engines the faults below apply to alike (docs/ENGINES.md): each test runs on both.
@@ -130,47 +240,33 @@ ENGINES = ("services", "inproc")
 
 @pytest.mark.parametrize("engine", ENGINES)
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_ctrl_c_or_sigterm_to_the_mission_stops_cleanly(tmp_path, sig, engine):
-    runs = str(tmp_path / "runs")
-    proc = start_mission(runs, "--engine", engine)
-    run_dir, pids = wait_for_run(runs, proc)
-    proc.send_signal(sig)
-    out, err = proc.communicate(timeout=30)
-    assert proc.returncode == 1, out + err
-    with open(os.path.join(run_dir, "summary.json"), encoding="utf-8") as fh:
-        s = json.load(fh)
+def test_ctrl_c_or_sigterm_to_the_mission_stops_cleanly(fault_runs, request, sig, engine):
+    r = job_result(fault_runs, request.node.name)
+    assert r["returncode"] == 1, r["out"] + r["err"]
+    s = r["summary"]
     assert s["outcome"] == "failure" and "interrupted" in s["cause"]
-    events = assert_logs_parse(run_dir)
+    events = assert_logs_parse(r["run_dir"])
     assert [e["outcome"] for e in events if e.get("event") == "mission_end"] == ["failure"]
-    assert_nothing_left(pids)
+    assert not r["left"], f"processes left behind: {r['left']}"
 
 
 @pytest.mark.parametrize("engine", ENGINES)
-def test_a_launcher_killed_with_sigkill_leaves_a_readable_run_and_no_process(tmp_path, engine):
-    runs = str(tmp_path / "runs")
-    proc = start_mission(runs, "--engine", engine)
-    run_dir, pids = wait_for_run(runs, proc)
-    proc.kill()
-    proc.communicate(timeout=10)
-    # the children get SIGTERM from the kernel when their parent dies
-    assert_nothing_left(pids, timeout_s=10.0)
-    events = assert_logs_parse(run_dir)
+def test_a_launcher_killed_with_sigkill_leaves_a_readable_run_and_no_process(fault_runs, request, engine):
+    r = job_result(fault_runs, request.node.name)
+    assert not r["left"], f"processes left behind: {r['left']}"
+    events = assert_logs_parse(r["run_dir"])
     assert events and events[0]["event"] == "phase_enter"
 
 
-def run_to_end(runs: str, *args: str) -> tuple[subprocess.CompletedProcess, str]:
-    proc = subprocess.run([sys.executable, "-m", "tools.mission", "--runs", runs, "--no-figures", *args],
-                          capture_output=True, text=True, cwd=ROOT, env=child_env(), timeout=300)
-    run_dir = os.path.realpath(os.path.join(runs, "latest"))
-    return proc, run_dir
+#: When the gyro fails in the gyro tests, simulated s.
+GYRO_FAIL_AT_S = 60.0
 
 
 @pytest.mark.parametrize("engine", ENGINES)
 @pytest.mark.parametrize("mode, detail", [("nan", "not finite"), ("frozen", "frozen")])
-def test_a_failed_gyro_is_a_fault_and_the_vehicle_ends_safe(tmp_path, mode, detail, engine):
-    fail_at = 60.0
-    proc, run_dir = run_to_end(str(tmp_path / "runs"), "--engine", engine, "--set", f'sensors.gyro_fail_mode="{mode}"',
-                               "--set", f"sensors.gyro_fail_at_s={fail_at}")
+def test_a_failed_gyro_is_a_fault_and_the_vehicle_ends_safe(fault_runs, request, mode, detail, engine):
+    fail_at = GYRO_FAIL_AT_S
+    proc, run_dir = job_result(fault_runs, request.node.name)
     assert proc.returncode == 1, proc.stdout + proc.stderr
     events = read_events(os.path.join(run_dir, "events.jsonl"))
     faults = [e for e in events if e.get("event") == "fault"]
@@ -185,9 +281,8 @@ def test_a_failed_gyro_is_a_fault_and_the_vehicle_ends_safe(tmp_path, mode, deta
 
 
 @pytest.mark.parametrize("engine", ENGINES)
-def test_a_garbage_sonar_makes_no_fix_and_the_mission_takes_its_recovery_path(tmp_path, engine):
-    proc, run_dir = run_to_end(str(tmp_path / "runs"), "--engine", engine, "--mission", "lost_target", "--scenario", "sonar_fail",
-                               "--set", 'sonar.fail_mode="garbage"')
+def test_a_garbage_sonar_makes_no_fix_and_the_mission_takes_its_recovery_path(fault_runs, request, engine):
+    proc, run_dir = job_result(fault_runs, request.node.name)
     assert proc.returncode == 1, proc.stdout + proc.stderr
     fail_at = 40.0                                     # sim/scenarios/sonar_fail.toml
     fixes = read_csv(os.path.join(run_dir, "fixes.csv"))

@@ -41,17 +41,22 @@ def run(runs: str, *args: str) -> tuple[subprocess.CompletedProcess, str | None]
     return proc, (os.path.join(runs, made[-1]) if made else None)
 
 
+#: The session's five_pose run with every default (services engine, lockstep, seed 1;
+#: conftest.py `shared_runs`): also the services' side of tests/test_engine.py.
+FIVE_POSE = ("--mission", "five_pose")
+#: The lost-target mission on the failing sonar (also tests/test_engine.py's).
+LOST_TARGET = ("--mission", "lost_target", "--scenario", "sonar_fail")
+
+
 @pytest.fixture(scope="module")
-def five_pose(tmp_path_factory):
-    runs = str(tmp_path_factory.mktemp("runs"))
-    proc, run_dir = run(runs, "--mission", "five_pose")
-    with open(os.path.join(run_dir, "summary.json"), encoding="utf-8") as fh:
-        summary = json.load(fh)
-    return proc, run_dir, summary, runs
+def five_pose(shared_runs):
+    proc, run_dir, summary = shared_runs.mission(*FIVE_POSE)
+    assert run_dir is not None, proc.stdout + proc.stderr
+    return proc, run_dir, summary
 
 
 def test_five_pose_completes_every_pose(five_pose):
-    proc, run_dir, s, _ = five_pose
+    proc, run_dir, s = five_pose
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert s["outcome"] == "success" and s["mode"] == "lockstep" and s["seed"] == 1
     # the pose phases (eq 27 at their exit); the surface phase holds a pose too
@@ -104,7 +109,7 @@ def sigma27(fix, prev, pose, tel):
 
 
 def test_eq27_recomputed_from_fixes_agrees_with_the_executive(five_pose):
-    _, run_dir, s, _ = five_pose
+    _, run_dir, s = five_pose
     fixes = read_csv(os.path.join(run_dir, "fixes.csv"))
     tel = read_csv(os.path.join(run_dir, "telemetry.csv"))
     thr = (DEFAULTS["sigma_x_m"], DEFAULTS["sigma_y_m"], DEFAULTS["sigma_psi_rad"])
@@ -129,7 +134,7 @@ def test_eq27_of_every_reached_pose_is_in_the_summary(five_pose):
     """summary.json and the printed line give, at every reached pose, eq 27's sigma
     per axis against its threshold and the dwell: the sigma is the one recomputed
     here from the phase's last fix, the thresholds the mission's."""
-    proc, run_dir, s, _ = five_pose
+    proc, run_dir, s = five_pose
     fixes = read_csv(os.path.join(run_dir, "fixes.csv"))
     tel = read_csv(os.path.join(run_dir, "telemetry.csv"))
     thr = {"x": DEFAULTS["sigma_x_m"], "y": DEFAULTS["sigma_y_m"], "psi": DEFAULTS["sigma_psi_rad"]}
@@ -150,12 +155,12 @@ def test_eq27_of_every_reached_pose_is_in_the_summary(five_pose):
         assert f"dwell {eq['dwell']}/{eq['dwell_required']}" in line
 
 
-def test_same_seed_gives_byte_identical_logs(five_pose):
+def test_same_seed_gives_byte_identical_logs(five_pose, tmp_path):
     """Again, and this time not pinned to one CPU and with the services started
     by ``python -m`` (the first run was pinned, its services forked from a fork
     server, by default): where and how the processes run changes nothing in the logs."""
-    _, run_dir, _, runs = five_pose
-    proc, again = run(runs, "--mission", "five_pose", "--cpu", "none", "--no-fork-server")
+    _, run_dir, _ = five_pose
+    proc, again = run(str(tmp_path / "runs"), "--mission", "five_pose", "--cpu", "none", "--no-fork-server")
     assert proc.returncode == 0
     for name in ("telemetry.csv", "sonar.csv", "fixes.csv", "events.jsonl"):
         with open(os.path.join(run_dir, name), "rb") as a, open(os.path.join(again, name), "rb") as b:
@@ -194,8 +199,8 @@ def s_cause(run_dir: str) -> str:
         return json.load(fh)["cause"]
 
 
-def test_lost_target_takes_recovery_and_abort_path_and_ends_safe(tmp_path):
-    proc, run_dir = run(str(tmp_path / "runs"), "--mission", "lost_target", "--scenario", "sonar_fail")
+def test_lost_target_takes_recovery_and_abort_path_and_ends_safe(shared_runs):
+    proc, run_dir, _ = shared_runs.mission(*LOST_TARGET)
     assert proc.returncode == 1, proc.stdout + proc.stderr
     # the cause is the executive's, and why.json tells what the sonar saw: the last fix
     # before the loss, the gap, and no ping after the failure at 40 s (sonar_fail.toml)
@@ -254,7 +259,7 @@ def test_screw_voltages_do_not_chatter(five_pose):
     tick-to-tick reversals of the screw voltage by more than 3 V stay rare (a
     limit cycle in the current-estimate gating once flipped the screws between
     about +13 and -10 V every tick, 23 % of the ticks)."""
-    _, run_dir, _, _ = five_pose
+    _, run_dir, _ = five_pose
     v = [r["v_ls"] for r in read_csv(os.path.join(run_dir, "telemetry.csv"))]
     reversals = sum(1 for a, b, c in zip(v, v[1:], v[2:]) if (b - a) * (c - b) < 0 and abs(b - a) > 3.0)
     assert reversals < 0.05 * len(v), (reversals, len(v))

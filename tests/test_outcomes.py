@@ -31,6 +31,9 @@ pytestmark = [pytest.mark.process, pytest.mark.mission]
 INTO_WALL = os.path.join(ROOT, "tests", "missions", "into_wall.pl")
 #: The scenario override that allows contacts (tank.contacts, sim/scenario.py).
 ALLOW_CONTACTS = ["--set", 'tank.contacts="allowed"']
+#: The whole runs here are not about the services or their processes: one process for
+#: the three levels (docs/ENGINES.md; the same logs, tests/test_engine.py).
+INPROC = ["--engine", "inproc"]
 
 
 def run(runs: str, *args: str) -> tuple[subprocess.CompletedProcess, str | None, dict | None]:
@@ -47,14 +50,20 @@ def run(runs: str, *args: str) -> tuple[subprocess.CompletedProcess, str | None,
         return proc, run_dir, json.load(fh)
 
 
+#: five_pose in paper mode on strong_lag, in process (conftest.py `shared_runs`; also
+#: tests/test_paper_mode.py's run on strong_lag).
+PAPER_STRONG_LAG = ("--mission", "five_pose", "--paper", "--scenario", "strong_lag",
+                    "--set", "sonar.range_noise_m=0.01", "--engine", "inproc")
+
+
 @pytest.fixture(scope="module")
-def five_pose_contact(tmp_path_factory):
+def five_pose_contact(shared_runs):
     """five_pose in paper mode on strong_lag (the old plant, a = 0.05: docs/CALIBRATION.md),
     contacts a fault (the default), with an override that changes nothing
     (sonar.range_noise_m at its default) to see it reported: the paper's set-point
-    step overshoots pose 1 and the head touches the east wall."""
-    return run(str(tmp_path_factory.mktemp("runs")), "--mission", "five_pose", "--paper",
-               "--scenario", "strong_lag", "--set", "sonar.range_noise_m=0.01")
+    step overshoots pose 1 and the head touches the east wall. On the in-process
+    engine: nothing here is about the processes, and its logs are the services' bytes."""
+    return shared_runs.mission(*PAPER_STRONG_LAG)
 
 
 def test_five_pose_touching_the_east_wall_is_a_failure_with_the_contact_as_cause(five_pose_contact):
@@ -112,7 +121,7 @@ def test_a_mission_driving_into_the_wall_on_purpose(tmp_path):
     """The contact is routed back and the executive ends in success; the run is still a
     failure (never a success with a contact), unless the scenario allows contacts."""
     # paper mode: its set-point step overshoots the pose into the wall
-    proc, run_dir, s = run(str(tmp_path / "a"), "--mission", INTO_WALL, "--paper")
+    proc, run_dir, s = run(str(tmp_path / "a"), "--mission", INTO_WALL, "--paper", *INPROC)
     assert proc.returncode == 1, proc.stdout + proc.stderr
     trace = [(p["name"], p["outcome"]) for p in s["phases"]]
     assert trace[2] == ("wall", "contact") and trace[3][0] == "back" and trace[-1] == ("finish", "reached")
@@ -123,7 +132,7 @@ def test_a_mission_driving_into_the_wall_on_purpose(tmp_path):
     assert s["outcome"] == "failure" and s["cause"] == f"contact: east wall at {c['t']!r} s (head)"
     ev = [e for e in read_events(os.path.join(run_dir, "events.jsonl")) if e["event"] == "contact"]
     assert ev[0]["routed"] == "contact"
-    proc, run_dir, s = run(str(tmp_path / "b"), "--mission", INTO_WALL, "--paper", *ALLOW_CONTACTS)
+    proc, run_dir, s = run(str(tmp_path / "b"), "--mission", INTO_WALL, "--paper", *ALLOW_CONTACTS, *INPROC)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert s["outcome"] == "success" and s["contacts_allowed"] and s["contacts"]
     assert "(allowed)" in proc.stdout.splitlines()[1]
@@ -161,7 +170,7 @@ def test_the_time_cap_follows_the_budget(tmp_path):
     m = tmp_path / "long_wait.pl"
     m.write_text("mission(long_wait, [budget(1600)]).\ninitial(w).\n"
                  "phase(w, wait(1550), [], [reached -> success, fault -> failure]).\n")
-    proc, _, s = run(str(tmp_path / "runs"), "--mission", str(m), *ALLOW_CONTACTS)
+    proc, _, s = run(str(tmp_path / "runs"), "--mission", str(m), *ALLOW_CONTACTS, *INPROC)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert s["sim_time_cap_s"] == 1600 + 61 + 5
     assert 1550 <= s["sim_time_s"] < 1560

@@ -14,16 +14,13 @@ from __future__ import annotations
 
 import ast
 import dataclasses
-import json
 import math
 import os
-import subprocess
-import sys
 import tomllib
 
 import pytest
 
-from run.testing import ROOT, child_env
+from run.testing import ROOT
 from execution.params import ExecutionParams, load_params
 from tactical.params import TacticalParams
 
@@ -98,14 +95,18 @@ def logged_changes(path: str) -> dict:
     return out
 
 
-def test_a_paper_run_gives_every_service_its_paper_values(tmp_path):
-    runs = tmp_path / "runs"
-    proc = subprocess.run([sys.executable, "-m", "tools.mission", "--runs", str(runs), "--no-figures",
-                           "--mission", "five_pose", "--paper"], capture_output=True, text=True, cwd=ROOT,
-                          env=child_env(), timeout=600)
-    run_dir = os.path.realpath(runs / "latest")
-    with open(os.path.join(run_dir, "summary.json"), encoding="utf-8") as fh:
-        s = json.load(fh)
+#: five_pose in paper mode on paper_tank, seed 1, on the services (each service logs its
+#: parameters): shared by the two tests below (conftest.py `shared_runs`).
+PAPER_FIVE_POSE = ("--mission", "five_pose", "--paper")
+#: five_pose in paper mode on strong_lag: tests/test_outcomes.py's run (the override is
+#: the default value: the same run as without it).
+PAPER_STRONG_LAG = ("--mission", "five_pose", "--paper", "--scenario", "strong_lag",
+                    "--set", "sonar.range_noise_m=0.01", "--engine", "inproc")
+
+
+def test_a_paper_run_gives_every_service_its_paper_values(shared_runs):
+    proc, run_dir, s = shared_runs.mission(*PAPER_FIVE_POSE)
+    assert s is not None, proc.stdout + proc.stderr
     doc, d = paper_file(), defaults()
     assert s["paper"] is True and s["paper_overrides"] == doc
     assert "paper mode" in proc.stdout.splitlines()[0]
@@ -118,32 +119,26 @@ def test_a_paper_run_gives_every_service_its_paper_values(tmp_path):
             assert got.get(k, d[sec][k]) == v
 
 
-def test_paper_five_pose_succeeds_without_contact(tmp_path):
-    """five_pose in paper mode (issue 14): every pose reached, no contact, one lockstep run in process.
-    On the strong_lag plant (the old default lag) it touches a wall: docs/CALIBRATION.md, 'Why
-    paper-mode five_pose touches the walls'."""
-    runs = tmp_path / "runs"
-    subprocess.run([sys.executable, "-m", "tools.mission", "--runs", str(runs), "--no-figures", "--engine", "inproc",
-                    "--mission", "five_pose", "--seed", "1", "--paper"], capture_output=True, text=True, cwd=ROOT,
-                   env=child_env(), timeout=600)
-    with open(os.path.join(os.path.realpath(runs / "latest"), "summary.json"), encoding="utf-8") as fh:
-        s = json.load(fh)
+def test_paper_five_pose_succeeds_without_contact(shared_runs):
+    """five_pose in paper mode (issue 14), seed 1: every pose reached, no contact (the run of
+    the test above). On the strong_lag plant (the old default lag) it touches a wall:
+    docs/CALIBRATION.md, 'Why paper-mode five_pose touches the walls'."""
+    proc, _, s = shared_runs.mission(*PAPER_FIVE_POSE)
+    assert s is not None, proc.stdout + proc.stderr
+    assert s["seed"] == 1 and s["scenario"] == "paper_tank"
     assert s["paper"] is True
     assert s["contacts"] == [], s["contacts"]
     assert s["outcome"] == "success", s["cause"]
     assert [p["outcome"] for p in s["phases"] if str(p["name"]).startswith("pose")] == ["reached"] * 5
 
 
-def test_paper_five_pose_touches_a_wall_on_strong_lag(tmp_path):
+def test_paper_five_pose_touches_a_wall_on_strong_lag(shared_runs):
     """The robustness scenario strong_lag (the old plant, a = 0.05) keeps the known overshoot: the paper's
     method passes pose 1 by about 0.33 m, more than the 0.28 m the tank leaves ahead of the head
     (docs/CALIBRATION.md), so the head touches the east wall and the run fails on the contact."""
-    runs = tmp_path / "runs"
-    subprocess.run([sys.executable, "-m", "tools.mission", "--runs", str(runs), "--no-figures", "--engine", "inproc",
-                    "--mission", "five_pose", "--scenario", "strong_lag", "--seed", "1", "--paper"],
-                   capture_output=True, text=True, cwd=ROOT, env=child_env(), timeout=600)
-    with open(os.path.join(os.path.realpath(runs / "latest"), "summary.json"), encoding="utf-8") as fh:
-        s = json.load(fh)
+    proc, _, s = shared_runs.mission(*PAPER_STRONG_LAG)
+    assert s is not None, proc.stdout + proc.stderr
+    assert s["seed"] == 1 and s["scenario"] == "strong_lag" and s["paper"] is True
     assert s["outcome"] == "failure", s["cause"]
     first = s["contacts"][0]
     assert (first["obstacle"], first["body"]) == ("east_wall", "head"), s["contacts"]

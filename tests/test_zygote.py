@@ -34,6 +34,9 @@ from run.report import read_csv
 pytestmark = pytest.mark.process
 
 PROBE = "tests.peers.zygote_probe"
+#: A short mission that succeeds (dive and surface, about 24 s simulated).
+SHORT_SPEC = {"mission": os.path.join(ROOT, "tests", "missions", "dive_surface.pl"), "scenario": "paper_tank",
+              "seed": 1, "overrides": []}
 #: Telemetry rows (0.1 s each) to wait for before a fault is injected.
 WARM_ROWS = 100
 
@@ -324,8 +327,9 @@ def test_a_killed_or_frozen_forked_service_is_named_and_the_next_run_is_clean(tm
         # the rows logged before the fault are all there (the header made the
         # line count that _wait_under_way waited for)
         assert len(read_csv(os.path.join(run_dir, "telemetry.csv"))) >= WARM_ROWS
-        # the server is unharmed: the next run through it succeeds
-        again = batch.run_case(batch.case(spec, str(tmp_path / "next"), engine="services"))
+        # the server is unharmed: the next run through it succeeds (a short mission: what
+        # is asked is that the server starts a clean run, not what the run does)
+        again = batch.run_case(batch.case(SHORT_SPEC, str(tmp_path / "next"), engine="services"))
         assert again["outcome"] == "success", again["cause"]
         with open(tmp_path / "next" / "endpoints.json", encoding="utf-8") as fh:
             assert json.load(fh)["forked_by"]["sim"] == z.pid
