@@ -78,18 +78,24 @@ $(CSVROW): sim/_csvrow.cc $(STAMP)
 lib: $(LIB) $(PLANT) $(SCHEMACHECK) $(CSVROW)
 
 # Everything: the plunit suites and every Python test (pyproject.toml
-# configures pytest: markers, per-test timeout).
-test: setup test-prolog test-python
+# configures pytest: markers, per-test timeout). tests/shards.py runs the
+# plunit suites and SHARDS pytest processes at once, each with its share of
+# the tests, and prints their outputs one after the other; SHARDS=1: one
+# pytest process (and the plunit suites beside it).
+SHARDS  ?= 2
+test: setup
+	$(PY) tests/shards.py --shards $(SHARDS) --prolog tests
 
 # The unit tiers: the plunit suites and the Python tests that start no
-# process (marker `process`, pyproject.toml).
+# process (marker `process`, pyproject.toml). One pytest process: these
+# tests only compute, and a second process would only add its start-up.
 test-fast: setup test-prolog test-python-fast
 
 test-prolog: setup
 	swipl -q tests/prolog/run_all.pl
 
 test-python: setup
-	$(PY) -m pytest -q tests
+	$(PY) tests/shards.py --shards $(SHARDS) tests
 
 test-python-fast: setup
 	$(PY) -m pytest -q -m "not process" tests

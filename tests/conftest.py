@@ -29,6 +29,10 @@ in-process engine writes the same logs byte for byte
 (tests/test_engine.py::test_both_engines_write_the_same_bytes). Only a
 ``process``/``mission`` test (or its fixture) may ask for a run.
 
+`make test` runs the suite as concurrent pytest processes (tests/shards.py;
+each keeps its share, `pytest_collection_modifyitems` below): the tests that
+use `shared_runs` stay together in one. tests/README.md has the whole picture.
+
 `run_concurrently` runs independent jobs (each a function, typically a
 whole fault run that mostly waits on the wall clock) in threads at once and
 returns what each returned or raised; the tests then assert on their own
@@ -187,3 +191,66 @@ def unit_tests_start_no_process(request, monkeypatch):
         raise AssertionError(f"{request.node.nodeid} starts a process ({args!r}) but has no "
                              "process marker (pyproject.toml [tool.pytest.ini_options] markers)")
     monkeypatch.setattr(subprocess.Popen, "__init__", refuse)
+
+
+# -- shards: `make test` runs the suite as concurrent pytest processes ---------------
+#
+# tests/shards.py starts N pytest processes with PHOENIX_TEST_SHARD=K/N; each keeps
+# its share of the collected tests (`pytest_collection_modifyitems`), whole groups
+# at a time: a test module, or every test that reads the session's shared runs
+# (`shared_runs`: they stay in one process, so each shared run is made once).
+# Groups go to the lightest shard, heaviest first, by `shard_weight`.
+
+SHARD_ENV = "PHOENIX_TEST_SHARD"
+
+
+def shard_weight(item) -> float:
+    """A guess of a test's wall time, s, from its markers (a whole mission, a
+    process, or neither); only the balance of the shards depends on it."""
+    if item.get_closest_marker("mission"):
+        return 6.0
+    if item.get_closest_marker("process"):
+        return 3.0
+    return 0.05
+
+
+def shard_of(spec: str) -> tuple[int, int]:
+    """``"K/N"`` -> (K, N), 1 <= K <= N; a clear error otherwise."""
+    try:
+        k, n = (int(x) for x in spec.split("/"))
+    except ValueError:
+        raise pytest.UsageError(f"{SHARD_ENV}={spec!r}: expected K/N, e.g. 1/2") from None
+    if not 1 <= k <= n:
+        raise pytest.UsageError(f"{SHARD_ENV}={spec!r}: K must be in 1..N")
+    return k, n
+
+
+def assign_shards(items, n: int) -> dict:
+    """Group key -> shard index 0..n-1 (greedy: heaviest group to the lightest shard)."""
+    groups: dict[str, float] = {}
+    for it in items:
+        key = "shared_runs" if "shared_runs" in getattr(it, "fixturenames", ()) else it.nodeid.split("::")[0]
+        groups[key] = groups.get(key, 0.0) + shard_weight(it)
+    load = [0.0] * n
+    owner = {}
+    for key in sorted(groups, key=lambda g: (-groups[g], g)):
+        i = min(range(n), key=lambda j: (load[j], j))
+        owner[key] = i
+        load[i] += groups[key]
+    return owner
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_collection_modifyitems(config, items):
+    spec = os.environ.get(SHARD_ENV, "")
+    if not spec:
+        return
+    k, n = shard_of(spec)
+    owner = assign_shards(items, n)
+    keep, drop = [], []
+    for it in items:
+        key = "shared_runs" if "shared_runs" in getattr(it, "fixturenames", ()) else it.nodeid.split("::")[0]
+        (keep if owner[key] == k - 1 else drop).append(it)
+    if drop:
+        config.hook.pytest_deselected(items=drop)
+    items[:] = keep

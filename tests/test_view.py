@@ -358,6 +358,7 @@ def test_server_is_loopback_and_serves_only_its_page(replay_server):
     for path in ("../README.md", "view/server.py", "%2e%2e/Makefile"):
         with pytest.raises(urllib.error.HTTPError) as e:
             urllib.request.urlopen(url + path, timeout=30)
+        e.value.close()     # its connection, else the server waits out its close timeout (10 s) at the end
         assert e.value.code == 404
 
 

@@ -135,9 +135,10 @@ def test_replay_page_shows_the_papers_step(tmp_path):
     """Paper mode (guidance "step", no plans): the page draws the set-point's
     step, not a planned path."""
     runs = str(tmp_path / "runs")
+    # the run only gives the replay its logs: in process (the services' bytes, docs/ENGINES.md)
     res = subprocess.run([sys.executable, "-m", "tools.mission", "--mission", OWN_THRESHOLDS, "--paper",
-                          "--runs", runs, "--no-figures"], capture_output=True, text=True, cwd=ROOT,
-                         env=child_env(), timeout=300)
+                          "--engine", "inproc", "--runs", runs, "--no-figures"], capture_output=True, text=True,
+                         cwd=ROOT, env=child_env(), timeout=300)
     run_dir = os.path.join(runs, next(d for d in os.listdir(runs) if d.startswith("view_thresholds-")))
     assert not os.path.exists(os.path.join(run_dir, "tactical_plans.jsonl")), res.stdout
     with _replay_server(run_dir) as url, Browser(timeout_s=WAIT_S) as b:
