@@ -48,6 +48,8 @@ def main(argv: list[str] | None = None) -> int:
         env = {"PHOENIX_TEST_SHARD": f"{k}/{args.shards}"} if args.shards > 1 else {}
         jobs.append((f"pytest shard {k}/{args.shards}",
                      [sys.executable, "-m", "pytest", "-q", *(pytest_args or ["tests"])], env))
+    print(f"==== {', '.join(name for name, _, _ in jobs)}: at once; each output follows when all have ended",
+          flush=True)
     t0 = time.monotonic()
     with tempfile.TemporaryDirectory(prefix="phoenix-shards-") as tmp:
         running = []

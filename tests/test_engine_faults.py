@@ -14,7 +14,7 @@ from __future__ import annotations
 import pytest
 
 #: they run whole missions (not in `make test-fast`)
-pytestmark = [pytest.mark.process, pytest.mark.mission]
+pytestmark = [pytest.mark.process, pytest.mark.mission, pytest.mark.timeout(1800)]
 
 from conftest import job_result, run_concurrently
 from test_faults import CONCURRENT_RUNS, DETECT_S, assert_logs_parse, fault_jobs, kill_or_freeze_run

@@ -26,7 +26,9 @@ from conftest import job_result, run_concurrently, run_progress
 from run.spec import MAX_WALL_TIME_S, STALL_TIMEOUT_S
 from run.report import read_csv, read_events
 
-pytestmark = [pytest.mark.process, pytest.mark.mission]
+#: the timeout: a guard (pyproject.toml) that here also covers the module's
+#: fixture, which makes every fault run of the module (a few at once)
+pytestmark = [pytest.mark.process, pytest.mark.mission, pytest.mark.timeout(1800)]
 
 #: Rows of telemetry to wait for before injecting (a few simulated seconds in).
 WARM_ROWS = 300
