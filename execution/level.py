@@ -262,6 +262,12 @@ class ExecutionLevel:
         if slow:
             self._holding = True
         holding = self._holding and p.current_estimation and self.mode == "hold" and not fault
+        if self.predictor.current_in_state:
+            # kf_current_state: the filter's current is in eq 5 on every tick;
+            # the law takes it as a feed-forward on every hold tick after a fix
+            holding = (self.mode == "hold" and not fault
+                       and self.predictor.fixes > 0
+                       and p.kf_current_feedforward)
         quiet = (slow and abs(self._volts[0]) <= p.current_quiet_V
                  and abs(self._volts[1]) <= p.current_quiet_V)
         cur = self.predictor.current if holding else (0.0, 0.0)

@@ -524,6 +524,43 @@ class ExecutionParams:
     kf_lag_gain_max : float
         Largest magnitude of each gain (clipped, as a vector, after each
         fix), 1. Default 2.0.
+    kf_current_state : bool
+        True (with ``current_estimation`` and ``fix_mode`` 'kalman'): the
+        nav-frame current (u_c, v_c) of eq 5 is a state of the Kalman
+        filter, a random walk that enters the position rates (zdot =
+        h x + u_c) on every tick, moving or not, and is learnt at every fix
+        through its covariance with the position
+        (``execution.predictor.propagate_cov_current``); it replaces the
+        settled-only estimate (``current_gain``, ``current_quiet_*``,
+        ``current_settle_*`` are then unused), and the law takes it as a
+        feed-forward on every hold tick. Exclusive with ``kf_force_bias``
+        and ``kf_lag_gain``. False: the settled-only estimate
+        (``execution.predictor.current_update``). Default False
+        (docs/ESTIMATION.md, "A current state in the Kalman filter").
+    kf_current_psd_m2_s3 : float
+        Density of the current's random walk on each nav axis, m^2/s^3
+        (the current wanders by sqrt(q t) m/s over t s). Default 5e-6
+        (2.2 mm/s in 1 s, 1.4 cm/s in 40 s; a Gauss-Markov current of std
+        sigma and correlation time tau has 2 sigma^2 / tau, 7e-6 for
+        gm_current's 0.01 m/s and 30 s). 1e-6 held the steady current a
+        little worse and gm_current much worse, 2e-5 gm_current a little
+        better and the still worlds worse (docs/ESTIMATION.md, "A current
+        state in the Kalman filter").
+    kf_current_initial_var_m2_s2 : float
+        The current's variance before the first fix, per axis, m^2/s^2.
+        Default 4e-4 ((0.02 m/s)^2, a tank current of a few cm/s).
+    kf_current_feedforward : bool
+        True (default): with ``kf_current_state`` the law takes the filter's
+        current as a feed-forward (zdot = h x + u_c^ in eqs 8-17) on every
+        hold tick once a fix has come; False: the law is given no current
+        (the filter still carries it in eq 5).
+    kf_current_nis_max : float
+        A fix whose normalised innovation squared e^T S^-1 e (S = C_pp +
+        R I, the prior position covariance plus the fix variance; 2
+        degrees of freedom) exceeds this does not correct the current (the
+        position and velocity take it as usual): a current moves the
+        position slowly, within the covariance it builds up, while a false
+        fix jumps, 1. Default inf (every fix).
     """
 
     vehicle: VehicleParams
@@ -596,6 +633,11 @@ class ExecutionParams:
     kf_lag_gain_psd_per_s: float = 1e-3
     kf_lag_gain_initial_var: float = 4.0
     kf_lag_gain_max: float = 2.0
+    kf_current_state: bool = False
+    kf_current_psd_m2_s3: float = 5e-6
+    kf_current_initial_var_m2_s2: float = 4e-4
+    kf_current_nis_max: float = math.inf
+    kf_current_feedforward: bool = True
 
     def __post_init__(self):
         _check_choice("execution.fix_mode", self.fix_mode, FIX_MODES)
@@ -606,7 +648,7 @@ class ExecutionParams:
                       self.kf_consistency_scope, CONSISTENCY_SCOPES)
         _check_choice("execution.kf_gate_action", self.kf_gate_action,
                       GATE_ACTIONS)
-        for name in ("kf_gate_nis_chi2", "kf_consistency_gate_m"):
+        for name in ("kf_gate_nis_chi2", "kf_consistency_gate_m", "kf_current_nis_max"):
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or isinstance(v, bool) \
                     or math.isnan(v) or v <= 0:
@@ -713,15 +755,20 @@ class ExecutionParams:
             if not isinstance(getattr(self, name), bool):
                 raise ParamsError("must be true or false",
                                   f"execution.{name}")
-        for name in ("kf_force_bias", "kf_lag_gain"):
+        for name in ("kf_force_bias", "kf_lag_gain", "kf_current_state",
+                     "kf_current_feedforward"):
             if not isinstance(getattr(self, name), bool):
                 raise ParamsError("must be true or false", f"execution.{name}")
+        if self.kf_current_state and (self.kf_force_bias or self.kf_lag_gain):
+            raise ParamsError("kf_current_state excludes kf_force_bias and kf_lag_gain",
+                              "execution.kf_current_state")
         if self.kf_force_bias and self.kf_lag_gain:
             raise ParamsError("kf_force_bias and kf_lag_gain exclude each other",
                               "execution.kf_lag_gain")
         for name in ("kf_bias_psd_m2_s5", "kf_bias_initial_var_m2_s4",
                      "kf_bias_max_m_s2", "kf_lag_gain_psd_per_s",
-                     "kf_lag_gain_initial_var", "kf_lag_gain_max"):
+                     "kf_lag_gain_initial_var", "kf_lag_gain_max",
+                     "kf_current_psd_m2_s3", "kf_current_initial_var_m2_s2"):
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or isinstance(v, bool) \
                     or not math.isfinite(v) or v < 0:

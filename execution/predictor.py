@@ -114,6 +114,18 @@ reading that ends the interval is known). A fix older than the history
 With ``apply_at_arrival`` (the paper's behaviour) every fix is applied to
 the current estimate when it arrives, whatever T.
 
+Current state (``kf_current_state``, 'kalman' mode; beyond the paper):
+instead of the settled-only estimate above, (u_c^, v_c^) is part of the
+Kalman filter's state, a random walk of density ``kf_current_psd_m2_s3``
+per nav axis that enters eq 5 on every tick (:func:`propagate_cov_current`);
+every fix corrects it through its covariance with the position, moving or
+not, and :func:`current_update` is not used. Observability: the fixes see
+the sum of the body velocity rotated into the nav frame and the current;
+the two are told apart by the model's response to the thrust and the drag
+(the drag derivative vanishes at rest) and, at rest, by the ratio of their
+noise densities: the station's small acceleration noise leaves a steady
+drift to the current.
+
 Plain floats and lists only: this runs every tick.
 """
 
@@ -128,7 +140,7 @@ from execution import lag as lag_mod
 
 __all__ = ["Predictor", "advance", "propagate_cov", "kalman_update",
            "fix_gain", "current_update", "FixRecord", "propagate_cov_bias",
-           "kalman_update_bias"]
+           "kalman_update_bias", "propagate_cov_current"]
 
 # history record layout (a list, rewritten by replay). The state part
 # rec[_X:_S_END] is (X, Y, u, v, P, cX, cY, t_fix, quiet, O_ls, O_rs, O_blr,
@@ -586,6 +598,90 @@ def kalman_update_bias(x, CA, z, r, learn=(True,) * 6):
     return xn, _joseph(CA, K, r, 6)
 
 
+def propagate_cov_current(vp, CA, u, v, psi, h, q, qp, qc):
+    """Covariance of (X, Y, u, v, u_c, v_c) carried over h: Phi C Phi^T + Q.
+
+    The state of :func:`propagate_cov` augmented with the nav-frame current
+    (u_c, v_c) of eq 5 (``kf_current_state``), a random walk of density qc
+    on each axis that enters the position rates: zdot = h(psi) x + u_c, so
+    over h (G, D as in :func:`propagate_cov`)
+
+        Phi = [[I, R(psi) G, h I], [0, D, 0], [0, 0, I]]
+
+    and Q is that of :func:`propagate_cov` plus the current's own, exact
+    for a random walk integrated into the position:
+    qc [[h^3/3 I, 0, h^2/2 I], [0, 0, 0], [h^2/2 I, 0, h I]].
+
+    Parameters
+    ----------
+    vp : VehicleParams
+    CA : sequence of 36 floats
+        Covariance, row-major (m^2, m^2/s, m^2/s^2).
+    u, v : float
+        Body rates of the linearisation, m/s.
+    psi : float
+        Heading of the linearisation, rad.
+    h : float
+        Interval, s (>= 0).
+    q, qp : float
+        As in :func:`propagate_cov`, m^2/s^3 and m^2/s.
+    qc : float
+        Density of the current's random walk per nav axis, m^2/s^3.
+
+    Returns
+    -------
+    tuple of 36 floats
+    """
+    if h <= 0.0:
+        return tuple(CA)
+    C4 = propagate_cov(vp, _top4(CA), u, v, psi, h, q, qp)
+    du = -2.0 * vp.b_x_kg_m * abs(u) / vp.M_x_kg
+    dv = -2.0 * vp.b_y_kg_m * abs(v) / vp.M_y_kg
+    Du = math.exp(du * h)
+    Dv = math.exp(dv * h)
+    gu = (Du - 1.0) / du if du else h
+    gv = (Dv - 1.0) / dv if dv else h
+    c, s = math.cos(psi), math.sin(psi)
+    g00, g01, g10, g11 = c * gu, -s * gv, s * gu, c * gv
+    # blocks: F = C_pc (rows X, Y; columns u_c, v_c), H = C_wc (rows u, v), J = C_cc
+    f00, f01, f10, f11 = CA[4], CA[5], CA[10], CA[11]
+    h00, h01, h10, h11 = CA[16], CA[17], CA[22], CA[23]
+    j00, j01, j11 = CA[28], CA[29], CA[35]
+    # G H
+    gh00 = g00 * h00 + g01 * h10
+    gh01 = g00 * h01 + g01 * h11
+    gh10 = g10 * h00 + g11 * h10
+    gh11 = g10 * h01 + g11 * h11
+    hh = h * h
+    qpp = qc * hh * h / 3.0
+    qpc = 0.5 * qc * hh
+    # C_pp' = (4-state) + h (F + F^T) + h (G H + (G H)^T) + h^2 J + qc h^3/3
+    p00 = C4[0] + 2.0 * h * (f00 + gh00) + hh * j00 + qpp
+    p01 = C4[1] + h * (f01 + f10 + gh01 + gh10) + hh * j01
+    p11 = C4[5] + 2.0 * h * (f11 + gh11) + hh * j11 + qpp
+    # C_pw' = (4-state) + h H^T D
+    b00 = C4[2] + h * h00 * Du
+    b01 = C4[3] + h * h10 * Dv
+    b10 = C4[6] + h * h01 * Du
+    b11 = C4[7] + h * h11 * Dv
+    # C_pc' = F + G H + h J + qc h^2/2
+    n00 = f00 + gh00 + h * j00 + qpc
+    n01 = f01 + gh01 + h * j01
+    n10 = f10 + gh10 + h * j01
+    n11 = f11 + gh11 + h * j11 + qpc
+    # C_wc' = D H
+    m00, m01, m10, m11 = Du * h00, Du * h01, Dv * h10, Dv * h11
+    # C_cc' = J + qc h
+    k00, k01, k11 = j00 + qc * h, j01, j11 + qc * h
+    w00, w01, w11 = C4[10], C4[11], C4[15]
+    return (p00, p01, b00, b01, n00, n01,
+            p01, p11, b10, b11, n10, n11,
+            b00, b10, w00, w01, m00, m01,
+            b01, b11, w01, w11, m10, m11,
+            n00, n10, m00, m10, k00, k01,
+            n01, n11, m01, m11, k01, k11)
+
+
 def _top4(CA):
     """The (X, Y, u, v) block of a 6 x 6 covariance, flat 16-tuple."""
     return tuple(CA[6 * i + j] for i in range(4) for j in range(4))
@@ -767,7 +863,13 @@ class Predictor:
         # the last fixes' normalised innovations (e_X / sqrt(S_XX), e_Y /
         # sqrt(S_YY)), oldest first, for ExecutionParams.station_lambda_test_*
         self._innov = collections.deque(maxlen=max(2, params.station_lambda_test_fixes))
-        self._cur_on = params.current_estimation
+        # kf_current_state: the current is a state of the Kalman filter (the
+        # covariance CA of (X, Y, u, v, cX, cY)), learnt at every fix and in
+        # eq 5 on every tick; the settled-only estimate is then off
+        self._cstate = (params.kf_current_state and params.current_estimation
+                        and self._mode == "kalman")
+        self._qc = params.kf_current_psd_m2_s3
+        self._cur_on = params.current_estimation and not self._cstate
         self._grace = params.current_quiet_grace_s
         pv, vv = params.kf_initial_pos_var_m2, params.kf_initial_vel_var_m2_s2
         self._gain = params.kf_lag_gain
@@ -778,6 +880,10 @@ class Predictor:
             bv0 = (params.kf_lag_gain_initial_var if self._gain
                    else params.kf_bias_initial_var_m2_s4)
             CA = tuple((pv, pv, vv, vv, bv0, bv0)[i] if i == j else 0.0
+                       for i in range(6) for j in range(6))
+        elif self._cstate:
+            cv0 = params.kf_current_initial_var_m2_s2
+            CA = tuple((pv, pv, vv, vv, cv0, cv0)[i] if i == j else 0.0
                        for i in range(6) for j in range(6))
         # (X, Y, u, v, P, cX, cY, t_fix, quiet, shafts, C, JX, JY, BU, BV,
         # CA) before the first tick
@@ -848,6 +954,22 @@ class Predictor:
         position at its time, S the innovation covariance, 1 (at most
         ``station_lambda_test_fixes``, at least 2, kept)."""
         return tuple(self._innov)
+
+    @property
+    def current_in_state(self):
+        """True when the current is a state of the Kalman filter
+        (``kf_current_state`` with ``current_estimation`` and ``fix_mode``
+        'kalman'): it then enters eq 5 on every tick."""
+        return self._cstate
+
+    @property
+    def current_variance(self):
+        """Variances (P_cX, P_cY) of the current state at :attr:`t`,
+        m^2/s^2; (0, 0) when the current is not a state of the filter."""
+        if not self._cstate:
+            return 0.0, 0.0
+        CA = self._state()[_CA - 1]
+        return CA[28], CA[35]
 
     @property
     def current(self):
@@ -1012,7 +1134,7 @@ class Predictor:
             sv = vp.alpha_y_N_V2 * (w[2] + w[3] - o3 * abs(o3) - o4 * abs(o4)) / vp.M_y_kg
         elif self._gain:
             su = sv = 0.0
-        if rec[_DR]:
+        if rec[_DR] or self._cstate:
             X2, Y2, u2, v2, om = advance(
                 self.vp, X, Y, u, v, (o1, o2, o3, o4), w, t0, t1, rec[_T],
                 rec[_PSI], kpsi, self._sub, self._lag, cX, cY, bu * su, bv * sv)
@@ -1039,6 +1161,11 @@ class Predictor:
         if CA is None:
             C = propagate_cov(self.vp, C, 0.5 * (u + u2), 0.5 * (v + v2),
                               psi_m, span, qa, qd)
+        elif self._cstate:
+            CA = propagate_cov_current(self.vp, CA, 0.5 * (u + u2),
+                                       0.5 * (v + v2), psi_m, span, qa, qd,
+                                       self._qc)
+            C = _top4(CA)
         else:
             CA = propagate_cov_bias(self.vp, CA, 0.5 * (u + u2),
                                     0.5 * (v + v2), psi_m, span, qa, qd,
@@ -1072,6 +1199,32 @@ class Predictor:
             if new_c is not None:
                 cX, cY = new_c
                 self.current_updates += 1
+        if self._cstate:
+            # the current state (kf_current_state): every fix corrects the
+            # current through its covariance with the position; the velocity
+            # rows as below
+            vel = not (station and self.p.kf_station_position_only)
+            r = self.fix_var(var) * r_scale
+            cur = True
+            if self.p.kf_current_nis_max != math.inf:
+                # an innovation the prior covariance cannot explain is not the
+                # current's (kf_current_nis_max)
+                eX, eY = Xv - X, Yv - Y
+                s00, s01, s11 = CA[0] + r, CA[1], CA[7] + r
+                det = s00 * s11 - s01 * s01
+                cur = det > 0.0 and ((s11 * eX * eX - 2.0 * s01 * eX * eY
+                                      + s00 * eY * eY) / det
+                                     <= self.p.kf_current_nis_max)
+            (X, Y, u, v, cX, cY), CA = kalman_update_bias(
+                (X, Y, u, v, cX, cY), CA, (Xv, Yv), r,
+                (True, True, vel, vel, cur, cur))
+            n = math.hypot(cX, cY)
+            cmax = self.p.current_max_m_s
+            if n > cmax:
+                cX *= cmax / n
+                cY *= cmax / n
+            return ((X, Y, u, v, P, cX, cY, T, True, o1, o2, o3, o4,
+                     _top4(CA)), bias[:2] + (CA,))
         if self._mode == "kalman" and CA is not None:
             # the augmented filter (kf_force_bias): the velocity rows as
             # below; the bias learns at every fix but one whose innovation
