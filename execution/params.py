@@ -436,7 +436,8 @@ class ExecutionParams:
         True (default): estimate the nav-frame current u_c of eq 5 from the
         fix innovations and use it in the predictor (eq 5) and in the
         sliding surface and control (zdot = h x + u_c^ in eqs 8-17); see
-        ``execution.predictor.current_update`` and docs/ROBUSTNESS.md.
+        ``execution.predictor.current_update`` and docs/ROBUSTNESS.md (or,
+        with ``kf_current_state``, as a state of the Kalman filter).
         False: the paper's model, u_c = 0 (eq 9).
     current_gain : float
         k_c, the fraction of a quiet interval's innovation rate added to

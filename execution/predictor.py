@@ -156,7 +156,8 @@ __all__ = ["Predictor", "advance", "propagate_cov", "kalman_update",
 # With ``kf_force_bias`` the state also carries (BU, BV, CA): the body-frame
 # acceleration bias of eq 4 (m/s^2) and the covariance of (X, Y, u, v, BU,
 # BV) as a flat row-major 36-tuple (C is then its top-left block); CA is
-# None with the switch off.
+# None with the switch off. With ``kf_current_state`` CA is instead the
+# covariance of (X, Y, u, v, cX, cY), the current in its usual slots.
 (_T, _X, _Y, _U, _V, _P, _CX, _CY, _TF, _Q, _O1, _O2, _O3, _O4, _C, _JX, _JY,
  _BU, _BV, _CA,
  _W1, _W2, _W3, _W4, _PSI, _R, _QT, _DR, _ST) = range(29)

@@ -25,7 +25,7 @@ PER_AFTER_UNIT = re.compile(rf"_{_UNIT}_per_")
 UNITLESS = {"dropout_prob", "false_range_prob",                       # probabilities
             "depth_alpha", "depth_beta", "current_gain",              # filter gains, 1
             "kf_fix_var_scale",                                       # a ratio of variances
-            "kf_gate_nis_chi2",                                       # a chi-square quantile, 1
+            "kf_gate_nis_chi2", "kf_current_nis_max",                 # chi-square quantiles, 1
             "station_lambda_test_alpha",                              # a false-alarm probability, 1
             "kf_lag_gain_initial_var", "kf_lag_gain_max",             # a gain's variance and bound, 1
             "screw_lag_a", "lateral_lag_a", "vertical_lag_a"}         # 1/(V s)
