@@ -15,6 +15,12 @@ SCHEMACHECK := bridge/_schemacheck.so
 # The world's log lines in one call (sim/_csvrow.cc, C++17 for std::to_chars;
 # sim/csvrow.py writes the same text in Python without it).
 CSVROW  := sim/_csvrow.so
+# The execution predictor's interval (eqs 4, 5, the lag, the covariance) in one
+# call (execution/_predictor.c, plain C loaded with ctypes by
+# execution/predictor_c.py; execution.predictor runs the Python reference
+# without it). -fno-fast-math -ffp-contract=off: the same bits as the Python
+# (tests/test_predictor_compiled.py).
+PREDICTOR := execution/_predictor.so
 PYINC    = $$($(PY) -c 'import sysconfig; print(sysconfig.get_paths()["include"])')
 
 MISSION  ?= five_pose
@@ -53,7 +59,7 @@ export PHOENIX_ROOT := $(CURDIR)
 
 .PHONY: setup lib test test-fast test-prolog test-python test-python-fast mission console bench regress campaign envelope clean replay
 
-setup: $(STAMP) $(LIB) $(PLANT) $(SCHEMACHECK) $(CSVROW)
+setup: $(STAMP) $(LIB) $(PLANT) $(SCHEMACHECK) $(CSVROW) $(PREDICTOR)
 
 $(STAMP): tools/setup.sh requirements.txt
 	bash tools/setup.sh
@@ -75,7 +81,10 @@ $(SCHEMACHECK): bridge/_schemacheck.c $(STAMP)
 $(CSVROW): sim/_csvrow.cc $(STAMP)
 	c++ -O2 -g -Wall -Wextra -std=c++17 -fPIC -shared -o $@ sim/_csvrow.cc -I"$(PYINC)"
 
-lib: $(LIB) $(PLANT) $(SCHEMACHECK) $(CSVROW)
+$(PREDICTOR): execution/_predictor.c $(STAMP)
+	cc -O2 -g -Wall -Wextra -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ execution/_predictor.c -lm
+
+lib: $(LIB) $(PLANT) $(SCHEMACHECK) $(CSVROW) $(PREDICTOR)
 
 # Everything: the plunit suites and every Python test (pyproject.toml
 # configures pytest: markers, per-test timeout).
@@ -123,4 +132,4 @@ envelope: setup
 	  $(if $(WORKERS),--workers $(WORKERS)) $(if $(ENGINE),--engine $(ENGINE))
 
 clean:
-	rm -rf bridge/lib $(PLANT) $(SCHEMACHECK) $(CSVROW) runs .pytest_cache
+	rm -rf bridge/lib $(PLANT) $(SCHEMACHECK) $(CSVROW) $(PREDICTOR) runs .pytest_cache

@@ -125,6 +125,7 @@ import math
 
 from common.angles import wrap_pi
 from execution import lag as lag_mod
+from execution import predictor_c
 
 __all__ = ["Predictor", "advance", "propagate_cov", "kalman_update",
            "fix_gain", "current_update", "FixRecord", "propagate_cov_bias",
@@ -755,6 +756,13 @@ class Predictor:
         self._q_st = params.kf_station_accel_psd_m2_s3
         self._q_f = params.kf_thrust_accel_s
         self._qp_st = params.kf_station_pos_psd_m2_s
+        # the compiled interval (execution/_predictor.c, the same bits as
+        # advance + propagate_cov below); None: the Python code
+        # (PHOENIX_EXEC_COMPILED=0, or the library not built)
+        self._cint = (predictor_c.Interval(
+            self.vp, self._lag, self._sub, self._var_rate, self._q, self._qp,
+            self._q_st, self._qp_st, self._q_f, _SHAFT_STEP_MAX)
+            if predictor_c.COMPILED else None)
         self._hist = []            # records, oldest first
         self._applied = []         # (T_eff, X_v, Y_v, var), sorted by T_eff
         self._pending = []         # (T, X_v, Y_v, var), sorted, T > t_last
@@ -1012,6 +1020,16 @@ class Predictor:
             sv = vp.alpha_y_N_V2 * (w[2] + w[3] - o3 * abs(o3) - o4 * abs(o4)) / vp.M_y_kg
         elif self._gain:
             su = sv = 0.0
+        if CA is None and self._cint is not None:
+            drift = rec[_DR]
+            out = self._cint.run(X, Y, u, v, P, cX if drift else 0.0,
+                                 cY if drift else 0.0, o1, o2, o3, o4, C, *w,
+                                 t0, t1, rec[_T], rec[_PSI], kpsi, bu * su,
+                                 bv * sv, rec[_ST])
+            if out is not None:
+                return (*out[:5], cX, cY, tf,
+                        q and (quiet or t1 <= t0 or t1 - tf <= self._grace),
+                        *out[5:9], out[9:], jX, jY, bu, bv, CA)
         if rec[_DR]:
             X2, Y2, u2, v2, om = advance(
                 self.vp, X, Y, u, v, (o1, o2, o3, o4), w, t0, t1, rec[_T],

@@ -1,0 +1,324 @@
+/*  execution/_predictor.c: the execution predictor's per-tick work, compiled.
+
+    One call carries the estimate over one interval [t0, t1] of a tick: the
+    RK4 integration of eqs 4 and 5 with the shaft lag (execution.predictor.
+    advance), the model variance's growth, and the covariance propagation
+    Phi C Phi^T + Q (execution.predictor.propagate_cov) with the tick's
+    process noise.  It is what execution.predictor.Predictor._adv does when
+    the covariance is the 4 x 4 one (no kf_force_bias / kf_lag_gain state);
+    the Python code stays the reference, and execution/predictor_c.py is the
+    ctypes wrapper.
+
+    Plain C on arrays of doubles (no Python headers; loaded with ctypes).
+    The result is meant to be bit-for-bit the Python one
+    (tests/test_predictor_compiled.py checks it on random and hand-built
+    intervals):
+
+      - every expression is the Python one with the same parenthesisation
+        and the same order of operations (C and Python both evaluate
+        a * b * c as (a * b) * c, and Python's abs, max, math.cos, sin, exp,
+        sqrt, copysign and ceil are fabs, the comparisons below and the C
+        library's functions);
+      - the build (Makefile) passes -O2 -fno-fast-math -ffp-contract=off,
+        so no multiply-add is fused and nothing is reassociated; x86-64 does
+        double arithmetic in SSE2 registers (no x87 extended precision).
+
+    Where Python would raise (math.cos of an infinity, math.ceil of a NaN)
+    or where a non-finite number appears, the function returns a non-zero
+    code and writes nothing usable: the wrapper then runs the Python
+    reference, which behaves as it always did.
+*/
+
+#include <math.h>
+#include <string.h>
+
+/* k: the constants (execution/predictor_c.py packs them once per predictor) */
+enum
+{ K_MX, K_MY, K_BX, K_BY, K_AX, K_AY,		/* VehicleParams: M_x, M_y, b_x, b_y, alpha_x, alpha_y */
+  K_A1, K_A2, K_A3, K_A4, K_HASLAG,		/* lag coefficients (ls, rs, blr, slr), 1/(V s); lag on */
+  K_SUB,					/* predictor_substeps */
+  K_VARRATE,					/* model variance rate, m^2/s (0 unless 'variance') */
+  K_Q, K_QP, K_QST, K_QPST, K_QF,		/* kf_accel, kf_pos, kf_station_accel, _pos, kf_thrust_accel_s */
+  K_SHAFTMAX,					/* largest h * shaft rate per RK4 step */
+  K_N
+};
+
+/* in: the state at t0 and the tick's inputs */
+enum
+{ I_X, I_Y, I_U, I_V, I_P, I_CX, I_CY,		/* cX, cY: the current, or 0 over a tick without drift */
+  I_O1, I_O2, I_O3, I_O4,
+  I_C,						/* 16: covariance of (X, Y, u, v), row-major */
+  I_W1 = I_C + 16, I_W2, I_W3, I_W4,		/* applied V|V| (ls, rs, blr, slr) */
+  I_T0, I_T1, I_TA, I_PSIA, I_KPSI,		/* interval; heading model psia + kpsi (s - ta) */
+  I_BU, I_BV,					/* body acceleration bias of eq 4 (bu su, bv sv), m/s^2 */
+  I_STATION,					/* 1: a station tick */
+  I_N
+};
+
+/* out: the state at t1 */
+enum
+{ O_X, O_Y, O_U, O_V, O_P, O_O1, O_O2, O_O3, O_O4, O_C, O_N = O_C + 16 };
+
+/* Python's max(a, b) on floats: a unless b > a. */
+static inline double
+pymax(double a, double b)
+{ return b > a ? b : a;
+}
+
+/* execution.lag.steady_omega: sgn(w) sqrt|w|, 0 at 0. */
+static inline double
+steady_omega(double w)
+{ return w != 0.0 ? copysign(sqrt(fabs(w)), w) : 0.0;
+}
+
+/* execution.predictor.advance; returns 0, or 1 when Python's would raise
+   (the step count of a NaN or an unbounded rate). */
+static int
+advance(const double *k, double *X_, double *Y_, double *u_, double *v_,
+	double om[4], const double w[4], double t0, double t1, double ta,
+	double psia, double kpsi, double cX, double cY, double bu, double bv)
+{ double span = t1 - t0;
+  double X = *X_, Y = *Y_, u = *u_, v = *v_;
+  double Mx = k[K_MX], My = k[K_MY], bx = k[K_BX], by = k[K_BY];
+  double ax2 = k[K_AX], ay = k[K_AY];
+  long n;
+
+  if ( span <= 0.0 )			/* nothing moves */
+    return 0;
+  if ( k[K_HASLAG] == 0.0 )
+  { /* eq 6: thrust alpha V|V| at once; the shafts sit at their steady value */
+    double tx = ax2 * (w[0] + w[1]) + Mx * bu;
+    double ty = ay * (w[2] + w[3]) + My * bv;
+    n = (long)k[K_SUB];
+    double h = span / (double)n;
+    double hh = 0.5 * h;
+    double h6 = h / 6.0;
+    for(long i = 0; i < n; i++)
+    { double s0 = t0 + (double)i * h;
+      double p1 = psia + kpsi * (s0 - ta);
+      double p2 = p1 + kpsi * hh;
+      double p4 = p1 + kpsi * h;
+      double c1 = cos(p1), s1 = sin(p1);
+      double c2 = cos(p2), s2 = sin(p2);
+      double c4 = cos(p4), s4 = sin(p4);
+      double k1u = (tx - bx * u * fabs(u)) / Mx;
+      double k1v = (ty - by * v * fabs(v)) / My;
+      double k1X = c1 * u - s1 * v;
+      double k1Y = s1 * u + c1 * v;
+      double u2 = u + hh * k1u;
+      double v2 = v + hh * k1v;
+      double k2u = (tx - bx * u2 * fabs(u2)) / Mx;
+      double k2v = (ty - by * v2 * fabs(v2)) / My;
+      double k2X = c2 * u2 - s2 * v2;
+      double k2Y = s2 * u2 + c2 * v2;
+      double u3 = u + hh * k2u;
+      double v3 = v + hh * k2v;
+      double k3u = (tx - bx * u3 * fabs(u3)) / Mx;
+      double k3v = (ty - by * v3 * fabs(v3)) / My;
+      double k3X = c2 * u3 - s2 * v3;
+      double k3Y = s2 * u3 + c2 * v3;
+      double u4 = u + h * k3u;
+      double v4 = v + h * k3v;
+      double k4u = (tx - bx * u4 * fabs(u4)) / Mx;
+      double k4v = (ty - by * v4 * fabs(v4)) / My;
+      double k4X = c4 * u4 - s4 * v4;
+      double k4Y = s4 * u4 + c4 * v4;
+      X += h6 * (k1X + 2.0 * (k2X + k3X) + k4X);
+      Y += h6 * (k1Y + 2.0 * (k2Y + k3Y) + k4Y);
+      u += h6 * (k1u + 2.0 * (k2u + k3u) + k4u);
+      v += h6 * (k1v + 2.0 * (k2v + k3v) + k4v);
+    }
+    for(int i = 0; i < 4; i++)
+      om[i] = steady_omega(w[i]);
+  } else
+  { /* with the lag: RK4 on (X, Y, u, v, O1..O4) */
+    double a1 = k[K_A1], a2 = k[K_A2], a3 = k[K_A3], a4 = k[K_A4];
+    double w1 = w[0], w2 = w[1], w3 = w[2], w4 = w[3];
+    double o1 = om[0], o2 = om[1], o3 = om[2], o4 = om[3];
+    double lag[4] = {a1, a2, a3, a4};
+    double rate = 0.0;
+
+    for(int i = 0; i < 4; i++)
+    { double ri = 2.0 * lag[i] * pymax(fabs(om[i]), sqrt(fabs(w[i])));
+      rate = i == 0 ? ri : pymax(rate, ri);
+    }
+    double steps = ceil(span * rate / k[K_SHAFTMAX]);
+    if ( !(steps < 1e9) )		/* NaN (Python raises), or too many to be a tick */
+      return 1;
+    n = (long)pymax(k[K_SUB], steps);
+    double h = span / (double)n;
+    double hh = 0.5 * h;
+    double h6 = h / 6.0;
+    for(long i = 0; i < n; i++)
+    { double s0 = t0 + (double)i * h;
+      double p1 = psia + kpsi * (s0 - ta);
+      double p2 = p1 + kpsi * hh;
+      double p4 = p1 + kpsi * h;
+      double c1 = cos(p1), s1 = sin(p1);
+      double c2 = cos(p2), s2 = sin(p2);
+      double c4 = cos(p4), s4 = sin(p4);
+      double q1, q2, q3, q4;
+      /* stage 1 */
+      double k1X = c1 * u - s1 * v;
+      double k1Y = s1 * u + c1 * v;
+      double k1u = (ax2 * (o1 * fabs(o1) + o2 * fabs(o2)) - bx * u * fabs(u)) / Mx + bu;
+      double k1v = (ay * (o3 * fabs(o3) + o4 * fabs(o4)) - by * v * fabs(v)) / My + bv;
+      double k11 = a1 * (w1 - o1 * fabs(o1));
+      double k12 = a2 * (w2 - o2 * fabs(o2));
+      double k13 = a3 * (w3 - o3 * fabs(o3));
+      double k14 = a4 * (w4 - o4 * fabs(o4));
+      /* stage 2 */
+      double u2 = u + hh * k1u, v2 = v + hh * k1v;
+      q1 = o1 + hh * k11; q2 = o2 + hh * k12; q3 = o3 + hh * k13; q4 = o4 + hh * k14;
+      double k2X = c2 * u2 - s2 * v2;
+      double k2Y = s2 * u2 + c2 * v2;
+      double k2u = (ax2 * (q1 * fabs(q1) + q2 * fabs(q2)) - bx * u2 * fabs(u2)) / Mx + bu;
+      double k2v = (ay * (q3 * fabs(q3) + q4 * fabs(q4)) - by * v2 * fabs(v2)) / My + bv;
+      double k21 = a1 * (w1 - q1 * fabs(q1));
+      double k22 = a2 * (w2 - q2 * fabs(q2));
+      double k23 = a3 * (w3 - q3 * fabs(q3));
+      double k24 = a4 * (w4 - q4 * fabs(q4));
+      /* stage 3 */
+      double u3 = u + hh * k2u, v3 = v + hh * k2v;
+      q1 = o1 + hh * k21; q2 = o2 + hh * k22; q3 = o3 + hh * k23; q4 = o4 + hh * k24;
+      double k3X = c2 * u3 - s2 * v3;
+      double k3Y = s2 * u3 + c2 * v3;
+      double k3u = (ax2 * (q1 * fabs(q1) + q2 * fabs(q2)) - bx * u3 * fabs(u3)) / Mx + bu;
+      double k3v = (ay * (q3 * fabs(q3) + q4 * fabs(q4)) - by * v3 * fabs(v3)) / My + bv;
+      double k31 = a1 * (w1 - q1 * fabs(q1));
+      double k32 = a2 * (w2 - q2 * fabs(q2));
+      double k33 = a3 * (w3 - q3 * fabs(q3));
+      double k34 = a4 * (w4 - q4 * fabs(q4));
+      /* stage 4 */
+      double u4 = u + h * k3u, v4 = v + h * k3v;
+      q1 = o1 + h * k31; q2 = o2 + h * k32; q3 = o3 + h * k33; q4 = o4 + h * k34;
+      double k4X = c4 * u4 - s4 * v4;
+      double k4Y = s4 * u4 + c4 * v4;
+      double k4u = (ax2 * (q1 * fabs(q1) + q2 * fabs(q2)) - bx * u4 * fabs(u4)) / Mx + bu;
+      double k4v = (ay * (q3 * fabs(q3) + q4 * fabs(q4)) - by * v4 * fabs(v4)) / My + bv;
+      double k41 = a1 * (w1 - q1 * fabs(q1));
+      double k42 = a2 * (w2 - q2 * fabs(q2));
+      double k43 = a3 * (w3 - q3 * fabs(q3));
+      double k44 = a4 * (w4 - q4 * fabs(q4));
+      X += h6 * (k1X + 2.0 * (k2X + k3X) + k4X);
+      Y += h6 * (k1Y + 2.0 * (k2Y + k3Y) + k4Y);
+      u += h6 * (k1u + 2.0 * (k2u + k3u) + k4u);
+      v += h6 * (k1v + 2.0 * (k2v + k3v) + k4v);
+      o1 += h6 * (k11 + 2.0 * (k21 + k31) + k41);
+      o2 += h6 * (k12 + 2.0 * (k22 + k32) + k42);
+      o3 += h6 * (k13 + 2.0 * (k23 + k33) + k43);
+      o4 += h6 * (k14 + 2.0 * (k24 + k34) + k44);
+    }
+    om[0] = o1; om[1] = o2; om[2] = o3; om[3] = o4;
+  }
+  *X_ = X + cX * span;
+  *Y_ = Y + cY * span;
+  *u_ = u;
+  *v_ = v;
+  return 0;
+}
+
+/* execution.predictor.propagate_cov: Phi C Phi^T + Q over h into out. */
+static void
+propagate_cov(const double *k, const double *C, double u, double v,
+	      double psi, double h, double q, double qp, double *out)
+{ if ( h <= 0.0 )				/* unchanged */
+  { memcpy(out, C, 16 * sizeof(double));
+    return;
+  }
+  double du = -2.0 * k[K_BX] * fabs(u) / k[K_MX];
+  double dv = -2.0 * k[K_BY] * fabs(v) / k[K_MY];
+  double Du = exp(du * h);
+  double Dv = exp(dv * h);
+  double gu = du != 0.0 ? (Du - 1.0) / du : h;
+  double gv = dv != 0.0 ? (Dv - 1.0) / dv : h;
+  double c = cos(psi), s = sin(psi);
+  double a00 = C[0], a01 = C[1], a11 = C[5];
+  double b00 = C[2], b01 = C[3], b10 = C[6], b11 = C[7];
+  double e00 = C[10], e01 = C[11], e11 = C[15];
+  double g00 = c * gu, g01 = -s * gv, g10 = s * gu, g11 = c * gv;
+  /* G E */
+  double ge00 = g00 * e00 + g01 * e01;
+  double ge01 = g00 * e01 + g01 * e11;
+  double ge10 = g10 * e00 + g11 * e01;
+  double ge11 = g10 * e01 + g11 * e11;
+  /* G B^T */
+  double gb00 = g00 * b00 + g01 * b01;
+  double gb01 = g00 * b10 + g01 * b11;
+  double gb10 = g10 * b00 + g11 * b01;
+  double gb11 = g10 * b10 + g11 * b11;
+  double qpp = q * h * h * h / 3.0 + qp * h;
+  double qpv = 0.5 * q * h * h;
+  double qvv = q * h;
+  /* C_pp' = A + G B^T + B G^T + G E G^T + Q_pp */
+  double p00 = a00 + 2.0 * gb00 + ge00 * g00 + ge01 * g01 + qpp;
+  double p01 = a01 + gb01 + gb10 + ge00 * g10 + ge01 * g11;
+  double p11 = a11 + 2.0 * gb11 + ge10 * g10 + ge11 * g11 + qpp;
+  /* C_pv' = (B + G E) D + Q_pv */
+  double v00 = (b00 + ge00) * Du + qpv * c;
+  double v01 = (b01 + ge01) * Dv - qpv * s;
+  double v10 = (b10 + ge10) * Du + qpv * s;
+  double v11 = (b11 + ge11) * Dv + qpv * c;
+  /* C_vv' = D E D + Q_vv */
+  double w00 = Du * Du * e00 + qvv;
+  double w01 = Du * Dv * e01;
+  double w11 = Dv * Dv * e11 + qvv;
+
+  out[0] = p00;  out[1] = p01;  out[2] = v00;  out[3] = v01;
+  out[4] = p01;  out[5] = p11;  out[6] = v10;  out[7] = v11;
+  out[8] = v00;  out[9] = v10;  out[10] = w00; out[11] = w01;
+  out[12] = v01; out[13] = v11; out[14] = w01; out[15] = w11;
+}
+
+/* The interval's state change (Predictor._adv without the augmented
+   covariance): in[I_N] -> out[O_N].  Returns 0 on success; 1 when the
+   Python reference must do it (it would raise, or a number is not finite). */
+int
+phoenix_predictor_adv(const double *k, const double *in, double *out)
+{ for(int i = 0; i < I_N; i++)
+  { if ( i != I_P && !isfinite(in[i]) )
+      return 1;
+  }
+  double X = in[I_X], Y = in[I_Y], u = in[I_U], v = in[I_V];
+  double om[4] = {in[I_O1], in[I_O2], in[I_O3], in[I_O4]};
+  double t0 = in[I_T0], t1 = in[I_T1], ta = in[I_TA], psia = in[I_PSIA], kpsi = in[I_KPSI];
+  double o1 = in[I_O1], o2 = in[I_O2], o3 = in[I_O3], o4 = in[I_O4];
+
+  if ( advance(k, &X, &Y, &u, &v, om, in + I_W1, t0, t1, ta, psia, kpsi,
+	       in[I_CX], in[I_CY], in[I_BU], in[I_BV]) != 0 )
+    return 1;
+  double span = t1 - t0;
+  double P = in[I_P];
+  if ( P != INFINITY )
+    P += k[K_VARRATE] * span;
+  /* linearised about the mid-interval heading and the mean rates */
+  double psi_m = psia + kpsi * (0.5 * (t0 + t1) - ta);
+  double qa, qd;
+  if ( in[I_STATION] != 0.0 )
+  { qa = k[K_QST];
+    qd = k[K_QPST];
+  } else
+  { qa = k[K_Q];
+    qd = k[K_QP];
+    if ( k[K_QF] != 0.0 )
+    { /* the force error grows with the modelled thrust accelerations */
+      double ax = k[K_AX] * (o1 * fabs(o1) + o2 * fabs(o2)) / k[K_MX];
+      double ay = k[K_AY] * (o3 * fabs(o3) + o4 * fabs(o4)) / k[K_MY];
+      qa += k[K_QF] * (ax * ax + ay * ay);
+    }
+  }
+  propagate_cov(k, in + I_C, 0.5 * (in[I_U] + u), 0.5 * (in[I_V] + v),
+		psi_m, span, qa, qd, out + O_C);
+  out[O_X] = X; out[O_Y] = Y; out[O_U] = u; out[O_V] = v; out[O_P] = P;
+  out[O_O1] = om[0]; out[O_O2] = om[1]; out[O_O3] = om[2]; out[O_O4] = om[3];
+  for(int i = 0; i < O_N; i++)
+  { if ( i != O_P && !isfinite(out[i]) )
+      return 1;
+  }
+  return 0;
+}
+
+/* The layout sizes, so the wrapper can check it was built for this file. */
+int phoenix_predictor_layout(int which)
+{ return which == 0 ? K_N : which == 1 ? I_N : which == 2 ? O_N : -1;
+}

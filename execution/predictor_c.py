@@ -1,0 +1,163 @@
+"""ctypes wrapper of execution/_predictor.c: one predictor interval in one call.
+
+`Interval` packs a predictor's constants once and carries its state over
+one interval of a tick, what `execution.predictor.Predictor._adv` does with
+`execution.predictor.advance` (eqs 4, 5 and the shaft lag, RK4) and
+`execution.predictor.propagate_cov` (the 4 x 4 covariance) when the filter
+has no augmented bias state. The Python functions stay the reference: the
+compiled interval gives the same bits (tests/test_predictor_compiled.py), and
+where the Python code would raise or a number is not finite it declines
+(`Interval.run` returns None) and the caller runs the Python code.
+
+Plain C loaded with ctypes (no Python headers); ``make setup`` (``make
+lib``) builds ``execution/_predictor.so``. Without it, or with the
+environment variable ``PHOENIX_EXEC_COMPILED=0`` (default ``1``), `COMPILED`
+is False and the predictor runs in Python, with the same results.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import struct
+
+__all__ = ["COMPILED", "COMPILED_ENV", "LIBRARY", "LOAD_ERROR", "Interval"]
+
+#: Environment variable: ``0`` makes the predictor use the Python reference
+#: even when the compiled interval is built (the results are the same).
+COMPILED_ENV = "PHOENIX_EXEC_COMPILED"
+
+#: The shared library ``make lib`` builds from execution/_predictor.c.
+LIBRARY = os.path.join(os.path.dirname(os.path.abspath(__file__)), "_predictor.so")
+
+# the array layouts of _predictor.c (its enums K_*, I_*, O_*)
+_K_N = 19
+_I_N = 39
+_O_N = 25
+_PACK_IN = struct.Struct(f"<{_I_N}d")
+_UNPACK_OUT = struct.Struct(f"<{_O_N}d")
+
+
+def _load():
+    """(the library's interval function, None) or (None, why it is not used)."""
+    if not os.path.exists(LIBRARY):
+        return None, f"{LIBRARY} is not built (make lib)"
+    try:
+        lib = ctypes.CDLL(LIBRARY)
+    except OSError as exc:
+        return None, f"{LIBRARY} does not load: {exc}"
+    layout = lib.phoenix_predictor_layout
+    layout.argtypes = (ctypes.c_int,)
+    layout.restype = ctypes.c_int
+    got = tuple(layout(i) for i in range(3))
+    if got != (_K_N, _I_N, _O_N):
+        return None, (f"{LIBRARY} has the layout {got}, this wrapper {(_K_N, _I_N, _O_N)}: "
+                      "rebuild it (make lib)")
+    fn = lib.phoenix_predictor_adv
+    fn.argtypes = (ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p)
+    fn.restype = ctypes.c_int
+    return fn, None
+
+
+_FN, LOAD_ERROR = _load()
+
+#: Whether `Interval` may be used: the library is built and loads, and
+#: ``PHOENIX_EXEC_COMPILED`` is not ``0``. `LOAD_ERROR` says why not, when
+#: the library is the reason.
+COMPILED = _FN is not None and os.environ.get(COMPILED_ENV, "1") != "0"
+
+
+class Interval:
+    """A predictor's compiled interval step (its constants bound).
+
+    Parameters
+    ----------
+    vp : VehicleParams
+        The model's M_x, M_y (kg), b_x, b_y (kg/m), alpha_x, alpha_y (N/V^2).
+    lag : tuple of 4 floats or None
+        Lag coefficients (ls, rs, blr, slr), 1/(V s); None: no lag (eq 6).
+    substeps : int
+        Least number of RK4 steps an interval (``predictor_substeps``).
+    var_rate : float
+        Growth of the scalar model variance, m^2/s.
+    q, qp : float
+        Process noise densities off station, m^2/s^3 and m^2/s.
+    q_station, qp_station : float
+        The same on a station tick.
+    q_thrust : float
+        ``kf_thrust_accel_s``, s: q grows by it times the squared modelled
+        thrust acceleration off station.
+    shaft_step_max : float
+        Largest h times the linearised shaft rate per RK4 step.
+
+    Raises
+    ------
+    RuntimeError
+        The compiled library is not available (see `LOAD_ERROR`).
+    """
+
+    __slots__ = ("_k", "_in", "_out", "_kp", "_ip", "_op", "_fn")
+
+    def __init__(self, vp, lag, substeps, var_rate, q, qp, q_station, qp_station, q_thrust,
+                 shaft_step_max):
+        if _FN is None:
+            raise RuntimeError(f"the compiled predictor is not available: {LOAD_ERROR}")
+        if isinstance(substeps, bool) or not isinstance(substeps, int) or not 1 <= substeps < 10**9:
+            raise ValueError(f"substeps must be an int in [1, 1e9), got {substeps!r}")
+        a = (0.0, 0.0, 0.0, 0.0) if lag is None else tuple(float(x) for x in lag)
+        if len(a) != 4:
+            raise ValueError(f"lag must be 4 coefficients or None, got {lag!r}")
+        k = (vp.M_x_kg, vp.M_y_kg, vp.b_x_kg_m, vp.b_y_kg_m, vp.alpha_x_N_V2, vp.alpha_y_N_V2,
+             *a, 0.0 if lag is None else 1.0, float(substeps), var_rate, q, qp, q_station,
+             qp_station, q_thrust, shaft_step_max)
+        self._k = (ctypes.c_double * _K_N)(*(float(x) for x in k))
+        self._in = (ctypes.c_double * _I_N)()
+        self._out = (ctypes.c_double * _O_N)()
+        self._kp = ctypes.addressof(self._k)
+        self._ip = ctypes.addressof(self._in)
+        self._op = ctypes.addressof(self._out)
+        self._fn = _FN
+
+    def run(self, X, Y, u, v, P, cX, cY, o1, o2, o3, o4, C, w1, w2, w3, w4,
+            t0, t1, ta, psia, kpsi, bu, bv, station):
+        """Carry a state over [t0, t1].
+
+        Parameters
+        ----------
+        X, Y : float
+            Position at t0, m.
+        u, v : float
+            Body rates at t0, m/s.
+        P : float
+            Scalar model variance, m^2 (inf allowed).
+        cX, cY : float
+            Nav-frame current entering eq 5 over the interval, m/s (0 when
+            it does not).
+        o1, o2, o3, o4 : float
+            Shaft states (ls, rs, blr, slr) at t0, V.
+        C : sequence of 16 floats
+            Covariance of (X, Y, u, v), row-major.
+        w1, w2, w3, w4 : float
+            Applied V|V| per thruster, held, V^2.
+        t0, t1 : float
+            The interval, s.
+        ta, psia, kpsi : float
+            Heading model psia + kpsi (s - ta): s, rad, rad/s.
+        bu, bv : float
+            Body acceleration bias added to eq 4, m/s^2.
+        station : bool
+            A station tick (the station process noise).
+
+        Returns
+        -------
+        tuple of 25 floats or None
+            (X, Y, u, v, P, o1, o2, o3, o4, *C) at t1; None when the Python
+            reference must do it (it would raise there, or a number is not
+            finite).
+        """
+        _PACK_IN.pack_into(self._in, 0, X, Y, u, v, P, cX, cY, o1, o2, o3, o4, *C,
+                           w1, w2, w3, w4, t0, t1, ta, psia, kpsi, bu, bv,
+                           1.0 if station else 0.0)
+        if self._fn(self._kp, self._ip, self._op):
+            return None
+        return _UNPACK_OUT.unpack_from(self._out)
