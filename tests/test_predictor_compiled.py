@@ -254,3 +254,11 @@ def test_a_missing_or_stale_library_is_not_used(tmp_path, monkeypatch):
     monkeypatch.setattr(predictor_c, "LIBRARY", str(lib))
     fn, why = predictor_c._load()
     assert fn is None and "layout (7, 7, 7)" in why and "rebuild it (make lib)" in why
+
+
+def test_the_bench_names_the_compiled_paths_in_use():
+    """``make bench`` records which compiled helpers it ran with (its key
+    ``compiled``): the predictor is named exactly when it is in use."""
+    from tools.bench import compiled_paths
+    names = compiled_paths().split(",")
+    assert ("predictor" in names) == predictor_c.COMPILED

@@ -2,6 +2,10 @@
 
 Writes ``runs/bench/bench.json`` and prints a table. Keys:
 
+- ``date``, ``load_average``, ``compiled`` (the compiled helpers in use,
+  `compiled_paths`: ``plant,csvrow,predictor`` when ``make lib`` built
+  them all and no ``PHOENIX_*_COMPILED=0`` switch is set).
+
 - ``bridge_rtt_us_prolog_python`` / ``bridge_rtt_us_python_python`` (median and
   p99 of a small ``ping`` round trip to the same Python service, from SWI-Prolog
   through the project's foreign library and from pyzmq), ``bridge_rtt_ratio``
@@ -546,6 +550,18 @@ STRETCH = {"five_pose_rtf_ratio_inproc_services": (">=", 10.0)}
 PARTS = ("bridge", "levels", "ticks", "five_pose", "campaign", "envelope")
 
 
+def compiled_paths() -> str:
+    """The compiled helpers this process would use, comma-separated ("none"
+    if none): ``plant`` (sim/_plant.c), ``csvrow`` (sim/_csvrow.cc),
+    ``predictor`` (execution/_predictor.c); a bench without one is slower
+    for that reason alone (the results are the same)."""
+    from execution import predictor_c
+    from sim import csvrow, dynamics
+    on = [n for n, c in (("plant", dynamics.COMPILED), ("csvrow", csvrow.COMPILED),
+                         ("predictor", predictor_c.COMPILED)) if c]
+    return ",".join(on) or "none"
+
+
 def main(argv=None) -> int:
     """Run every benchmark, or the parts named (``python -m tools.bench ticks
     five_pose``, ``make bench BENCH="bridge levels ticks five_pose"``)."""
@@ -559,6 +575,7 @@ def main(argv=None) -> int:
     errors = {}
     results["date"] = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     results["load_average"] = " ".join(f"{x:.2f}" for x in os.getloadavg())
+    results["compiled"] = compiled_paths()
     if len(parts) < len(PARTS):
         results["parts"] = ",".join(parts)
     for name, fn in (("bridge", bench_bridge), ("levels", bench_levels), ("ticks", bench_ticks),
