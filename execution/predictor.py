@@ -114,7 +114,13 @@ reading that ends the interval is known). A fix older than the history
 With ``apply_at_arrival`` (the paper's behaviour) every fix is applied to
 the current estimate when it arrives, whatever T.
 
-Plain floats and lists only: this runs every tick.
+Plain floats and lists only: this runs every tick. The interval's
+arithmetic (:func:`advance`, :func:`propagate_cov` and the variance's
+growth in ``Predictor._adv``) runs compiled when ``make lib`` has built
+execution/_predictor.so (`execution.predictor_c`; the same bits, one call
+per interval; ``PHOENIX_EXEC_COMPILED=0`` selects this Python code, which
+stays the reference and also does the augmented ``kf_force_bias`` /
+``kf_lag_gain`` filter).
 """
 
 from __future__ import annotations
