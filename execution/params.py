@@ -587,6 +587,26 @@ class ExecutionParams:
         current as a feed-forward (zdot = h x + u_c^ in eqs 8-17) on every
         hold tick once a fix has come; False: the law is given no current
         (the filter still carries it in eq 5).
+    kf_current_auto : bool
+        True (with ``current_estimation``, ``fix_mode`` 'kalman' and
+        ``kf_current_state`` False): the filter starts with the settled-only
+        estimate, as with ``kf_current_state`` off, and switches the current
+        state on by itself, for the rest of the run, once the mean NIS of
+        the last ``kf_current_auto_fixes`` new fixes has exceeded
+        ``kf_current_auto_nis`` at ``kf_current_auto_count`` fixes in a row
+        (``execution.predictor.CurrentLatch``); the current's variance then
+        starts at ``kf_current_initial_var_m2_s2``. Exclusive with
+        ``kf_force_bias`` and ``kf_lag_gain``. Default False
+        (docs/ESTIMATION.md, "Switching the current state on by itself").
+    kf_current_auto_fixes : int
+        Window of the mean NIS, new fixes (>= 1). Default 6 (that of
+        ``kf_thrust_adapt_fixes``).
+    kf_current_auto_nis : float
+        Threshold on that mean, 1 (> 0; a consistent filter's mean is 2,
+        the NIS having 2 degrees of freedom). Default 4.0.
+    kf_current_auto_count : int
+        Consecutive new fixes whose window mean exceeds the threshold
+        before the switch closes, fixes (>= 1). Default 6.
     kf_current_nis_max : float
         A fix whose normalised innovation squared e^T S^-1 e (S = C_pp +
         R I, the prior position covariance plus the fix variance; 2
@@ -675,6 +695,10 @@ class ExecutionParams:
     kf_current_initial_var_m2_s2: float = 4e-4
     kf_current_nis_max: float = math.inf
     kf_current_feedforward: bool = True
+    kf_current_auto: bool = False
+    kf_current_auto_fixes: int = 6
+    kf_current_auto_nis: float = 4.0
+    kf_current_auto_count: int = 6
 
     def __post_init__(self):
         _check_choice("execution.fix_mode", self.fix_mode, FIX_MODES)
@@ -812,12 +836,25 @@ class ExecutionParams:
                 raise ParamsError("must be true or false",
                                   f"execution.{name}")
         for name in ("kf_force_bias", "kf_lag_gain", "kf_current_state",
-                     "kf_current_feedforward"):
+                     "kf_current_feedforward", "kf_current_auto"):
             if not isinstance(getattr(self, name), bool):
                 raise ParamsError("must be true or false", f"execution.{name}")
         if self.kf_current_state and (self.kf_force_bias or self.kf_lag_gain):
             raise ParamsError("kf_current_state excludes kf_force_bias and kf_lag_gain",
                               "execution.kf_current_state")
+        if self.kf_current_auto and (self.kf_force_bias or self.kf_lag_gain):
+            raise ParamsError("kf_current_auto excludes kf_force_bias and kf_lag_gain",
+                              "execution.kf_current_auto")
+        for name in ("kf_current_auto_fixes", "kf_current_auto_count"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+                raise ParamsError(f"must be an integer >= 1, got {v!r}",
+                                  f"execution.{name}")
+        v = self.kf_current_auto_nis
+        if not isinstance(v, (int, float)) or isinstance(v, bool) \
+                or not math.isfinite(v) or v <= 0:
+            raise ParamsError(f"must be a finite number > 0, got {v!r}",
+                              "execution.kf_current_auto_nis")
         if self.kf_force_bias and self.kf_lag_gain:
             raise ParamsError("kf_force_bias and kf_lag_gain exclude each other",
                               "execution.kf_lag_gain")

@@ -130,6 +130,20 @@ the two are told apart by the model's response to the thrust and the drag
 noise densities: the station's small acceleration noise leaves a steady
 drift to the current.
 
+Automatic current state (``kf_current_auto``; beyond the paper): the
+filter starts as with ``kf_current_state`` off (the settled-only estimate
+above) and watches the mean NIS of its recent new fixes
+(:class:`CurrentLatch`); once that mean has stayed above
+``kf_current_auto_nis`` for ``kf_current_auto_count`` fixes in a row the
+model is taken to be missing a drift and the current state is switched on
+for the rest of the run (latched: once the current is learnt the NIS falls,
+and switching it off again would bring the drift back). On switching, every
+stored history record's covariance is augmented with the current's block
+(``kf_current_initial_var_m2_s2`` on the diagonal, no correlation,
+:func:`augment_current_cov`), its mean the settled-only estimate at that
+record, so a fix replayed later learns the current too. Before the latch the
+filter, the law and the logs are exactly those of ``kf_current_state`` off.
+
 Plain floats and lists only: this runs every tick.
 """
 
@@ -144,7 +158,8 @@ from execution import lag as lag_mod
 
 __all__ = ["Predictor", "advance", "propagate_cov", "kalman_update",
            "fix_gain", "current_update", "FixRecord", "propagate_cov_bias",
-           "kalman_update_bias", "thrust_noise_scale", "propagate_cov_current"]
+           "kalman_update_bias", "thrust_noise_scale", "propagate_cov_current",
+           "CurrentLatch", "augment_current_cov"]
 
 # history record layout (a list, rewritten by replay). The state part
 # rec[_X:_S_END] is (X, Y, u, v, P, cX, cY, t_fix, quiet, O_ls, O_rs, O_blr,
@@ -687,6 +702,74 @@ def propagate_cov_current(vp, CA, u, v, psi, h, q, qp, qc):
             n01, n11, m01, m11, k01, k11)
 
 
+def augment_current_cov(C, cv0):
+    """The 6 x 6 covariance of (X, Y, u, v, u_c, v_c) from the 4 x 4 one of
+    (X, Y, u, v) and an uncorrelated current of variance ``cv0`` per axis.
+
+    Parameters
+    ----------
+    C : sequence of 16 floats
+        Covariance of (X, Y, u, v), row-major (m^2, m^2/s, m^2/s^2).
+    cv0 : float
+        The current's variance per nav axis, m^2/s^2.
+
+    Returns
+    -------
+    tuple of 36 floats
+    """
+    return tuple((C[4 * i + j] if i < 4 and j < 4 else
+                  (cv0 if i == j else 0.0)) for i in range(6) for j in range(6))
+
+
+class CurrentLatch:
+    """The switch of ``ExecutionParams.kf_current_auto``: on (for good) once
+    the mean of the last ``fixes`` NIS values has exceeded ``nis`` at
+    ``count`` new fixes in a row.
+
+    A consistent filter's position NIS is chi-square with 2 degrees of
+    freedom (mean 2); the mean of ``fixes`` of them is chi-square with
+    2 ``fixes`` degrees of freedom over ``fixes``. The false-alarm rate per
+    fix of the defaults (6 fixes, 4.0, 6 in a row) on such innovations is
+    documented in docs/ESTIMATION.md ("Switching the current state on by
+    itself") and checked by tests/test_execution_current_auto.py.
+
+    Parameters
+    ----------
+    fixes : int
+        Window of the mean, fixes (>= 1).
+    nis : float
+        Threshold on the window's mean NIS, 1 (> 0).
+    count : int
+        Consecutive fixes (with a full window) above it, fixes (>= 1).
+    """
+
+    def __init__(self, fixes, nis, count):
+        self._win = collections.deque(maxlen=fixes)
+        self._nis = nis
+        self._count = count
+        self._run = 0
+        self.on = False
+        #: new fixes seen before the latch closed (None while open)
+        self.fixes_to_on = None
+        self._seen = 0
+
+    def update(self, nis):
+        """Take one new fix's NIS (>= 0, 1); return :attr:`on`."""
+        if self.on:
+            return True
+        self._seen += 1
+        self._win.append(nis)
+        if len(self._win) == self._win.maxlen and \
+                math.fsum(self._win) / len(self._win) > self._nis:
+            self._run += 1
+        else:
+            self._run = 0
+        if self._run >= self._count:
+            self.on = True
+            self.fixes_to_on = self._seen
+        return self.on
+
+
 def _top4(CA):
     """The (X, Y, u, v) block of a 6 x 6 covariance, flat 16-tuple."""
     return tuple(CA[6 * i + j] for i in range(4) for j in range(4))
@@ -901,6 +984,16 @@ class Predictor:
                         and self._mode == "kalman")
         self._qc = params.kf_current_psd_m2_s3
         self._cur_on = params.current_estimation and not self._cstate
+        # kf_current_auto: the current state switched on by the fixes'
+        # NIS (module doc); engaged at the start of the next public call
+        # so that no replay is cut in two
+        self._latch = None
+        self._engage = False
+        if (params.kf_current_auto and not self._cstate
+                and params.current_estimation and self._mode == "kalman"):
+            self._latch = CurrentLatch(params.kf_current_auto_fixes,
+                                       params.kf_current_auto_nis,
+                                       params.kf_current_auto_count)
         self._grace = params.current_quiet_grace_s
         pv, vv = params.kf_initial_pos_var_m2, params.kf_initial_vel_var_m2_s2
         self._gain = params.kf_lag_gain
@@ -994,6 +1087,25 @@ class Predictor:
         return self._cstate
 
     @property
+    def current_switched_on_at(self):
+        """With ``kf_current_auto``: the time the current state was switched
+        on, s (None while off, and without the switch)."""
+        return getattr(self, "_t_on", None)
+
+    def _engage_current(self):
+        """Switch the current state on (``kf_current_auto``, module doc)."""
+        self._engage = False
+        cv0 = self.p.kf_current_initial_var_m2_s2
+        for rec in self._hist:
+            rec[_CA] = augment_current_cov(rec[_C], cv0)
+        init = list(self._init)
+        init[_CA - 1] = augment_current_cov(init[_C - 1], cv0)
+        self._init = tuple(init)
+        self._cstate = True
+        self._cur_on = False
+        self._t_on = self._hist[-1][_T] if self._hist else 0.0
+
+    @property
     def current_variance(self):
         """Variances (P_cX, P_cY) of the current state at :attr:`t`,
         m^2/s^2; (0, 0) when the current is not a state of the filter."""
@@ -1029,6 +1141,8 @@ class Predictor:
         list of FixRecord
             Pending fixes that this step applied.
         """
+        if self._engage:
+            self._engage_current()
         done = []
         if not self._hist:
             self._hist.append([t, *self._init, 0.0, 0.0, 0.0, 0.0, psi, r,
@@ -1111,6 +1225,8 @@ class Predictor:
             The applied fix, or None when it was kept pending (T after the
             last tick; :meth:`step` applies it and returns its record).
         """
+        if self._engage:
+            self._engage_current()
         if not self._hist:
             # no time origin yet: take the fix as the initial position
             before = self._init
@@ -1434,6 +1550,10 @@ class Predictor:
             if len(self._nis) >= p.kf_thrust_adapt_min_fixes:
                 self._q_f_scale = thrust_noise_scale(self._nis, p.kf_thrust_adapt_nis_lo,
                                                      p.kf_thrust_adapt_nis)
+        # kf_current_auto: the same fixes' NIS into the latch
+        if self._latch is not None and nis >= 0.0 and self.fixes > 0 \
+                and not self._latch.on and self._latch.update(nis):
+            self._engage = True
         # the fix as an offset from the model's own track (the estimate less
         # the fixes' corrections): the model's motion cancels between fixes
         oX = eX + state[_JX - 1]
