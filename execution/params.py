@@ -595,7 +595,8 @@ class ExecutionParams:
         the last ``kf_current_auto_fixes`` new fixes has exceeded
         ``kf_current_auto_nis`` at ``kf_current_auto_count`` fixes in a row
         (``execution.predictor.CurrentLatch``); the current's variance then
-        starts at ``kf_current_initial_var_m2_s2``. Exclusive with
+        starts at ``kf_current_initial_var_m2_s2`` at the oldest stored
+        record, and the stored history's fixes are re-applied. Exclusive with
         ``kf_force_bias`` and ``kf_lag_gain``. Default False
         (docs/ESTIMATION.md, "Switching the current state on by itself").
     kf_current_auto_fixes : int

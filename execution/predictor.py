@@ -141,8 +141,11 @@ and switching it off again would bring the drift back). On switching, every
 stored history record's covariance is augmented with the current's block
 (``kf_current_initial_var_m2_s2`` on the diagonal, no correlation,
 :func:`augment_current_cov`), its mean the settled-only estimate at that
-record, so a fix replayed later learns the current too. Before the latch the
-filter, the law and the logs are exactly those of ``kf_current_state`` off.
+record, and the fixes applied inside the stored history (``history_s``) are
+re-applied from its oldest record, as they were, so that the current state
+learns from them at once and a fix replayed later learns it too. Before the
+latch the filter, the law and the logs are exactly those of
+``kf_current_state`` off.
 
 Plain floats and lists only: this runs every tick.
 """
@@ -1104,6 +1107,37 @@ class Predictor:
         self._cstate = True
         self._cur_on = False
         self._t_on = self._hist[-1][_T] if self._hist else 0.0
+        if len(self._hist) > 1:
+            self._replay_history()
+
+    def _replay_history(self):
+        """Re-run the stored history from its oldest record with the fixes
+        applied inside it (as they were: same times, values and R factors),
+        so that the current state learns from them at once
+        (``kf_current_auto``, module doc)."""
+        hist = self._hist
+        a = hist[0]
+        k = bisect.bisect_right(self._applied, (a[_T], math.inf, math.inf))
+        events = self._applied[k:]
+        state = tuple(a[_X:_S_END])
+        ei = 0
+        for m in range(len(hist) - 1):
+            a = hist[m]
+            b = hist[m + 1]
+            kpsi = self._kpsi(m)
+            t0 = a[_T]
+            while ei < len(events) and events[ei][0] < b[_T]:
+                e = events[ei]
+                ei += 1
+                state = self._adv(state, a, t0, e[0], kpsi)
+                state = self._update(state, e[1], e[2], e[0], e[3], e[4], a[_ST])
+                t0 = e[0]
+            state = self._adv(state, a, t0, b[_T], kpsi)
+            while ei < len(events) and events[ei][0] <= b[_T]:
+                e = events[ei]
+                ei += 1
+                state = self._update(state, e[1], e[2], e[0], e[3], e[4], a[_ST])
+            b[_X:_S_END] = state
 
     @property
     def current_variance(self):

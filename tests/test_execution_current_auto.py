@@ -123,7 +123,8 @@ def test_on_for_a_constant_current_and_learnt(cur):
     test_execution_current_state, solve_ivp) in a constant current of
     1.5-2 cm/s with a component along the motion, a fix every 4 s with the
     filter's own noise: the switch
-    closes within 15 fixes, stays on, and the current state then learns
+    closes within 15 fixes, stays on, its variance at the switch is already
+    below half the initial one (the stored fixes re-applied), and the current state then learns
     the current within 5 mm/s by the 40th fix (noisy fixes, the default
     random walk). (At rest the velocity states
     absorb a steady drift, and across the motion the undamped sway rate
@@ -144,6 +145,10 @@ def test_on_for_a_constant_current_and_learnt(cur):
         if i % 40 == 0:
             pr.add_fix(t, float(s[0]) + sd * rng.standard_normal(),
                        float(s[1]) + sd * rng.standard_normal())
+        if pr.current_in_state and not any(on):
+            # the tick it switched on: the stored history's fixes were
+            # re-applied, so the current is already learnt from them
+            cv_at_switch = pr.current_variance
         on.append(pr.current_in_state)
         s = solve_ivp(plant_rhs, (t, t + DT), s, args=(144.0, cur), rtol=1e-10, atol=1e-12).y[:, -1]
     assert pr.current_in_state
@@ -151,6 +156,7 @@ def test_on_for_a_constant_current_and_learnt(cur):
     k = on.index(True)
     assert all(on[k:])
     assert pr.current == pytest.approx(cur, abs=5e-3), pr.current
+    assert max(cv_at_switch) < 0.5 * p.kf_current_initial_var_m2_s2, cv_at_switch
 
 
 @pytest.mark.parametrize("key,val", [("kf_current_auto", "yes"), ("kf_current_auto", 1),
