@@ -596,8 +596,11 @@ class ExecutionParams:
         ``kf_current_auto_nis`` at ``kf_current_auto_count`` fixes in a row
         (``execution.predictor.CurrentLatch``); the current's variance then
         starts at ``kf_current_initial_var_m2_s2`` at the oldest stored
-        record, and the stored history's fixes are re-applied. Exclusive with
-        ``kf_force_bias`` and ``kf_lag_gain``. Default False
+        record, and the stored history's fixes are re-applied. Inert with
+        ``kf_force_bias`` and ``kf_lag_gain``: with either on it does
+        nothing. Default True: the still worlds never switch it on, so their
+        results are those of the settled-only estimate, and the measured
+        worlds with a current or a mismatched model were not made worse
         (docs/ESTIMATION.md, "Switching the current state on by itself").
     kf_current_auto_fixes : int
         Window of the mean NIS, new fixes (>= 1). Default 6 (that of
@@ -696,7 +699,7 @@ class ExecutionParams:
     kf_current_initial_var_m2_s2: float = 4e-4
     kf_current_nis_max: float = math.inf
     kf_current_feedforward: bool = True
-    kf_current_auto: bool = False
+    kf_current_auto: bool = True
     kf_current_auto_fixes: int = 6
     kf_current_auto_nis: float = 4.0
     kf_current_auto_count: int = 6
@@ -843,9 +846,6 @@ class ExecutionParams:
         if self.kf_current_state and (self.kf_force_bias or self.kf_lag_gain):
             raise ParamsError("kf_current_state excludes kf_force_bias and kf_lag_gain",
                               "execution.kf_current_state")
-        if self.kf_current_auto and (self.kf_force_bias or self.kf_lag_gain):
-            raise ParamsError("kf_current_auto excludes kf_force_bias and kf_lag_gain",
-                              "execution.kf_current_auto")
         for name in ("kf_current_auto_fixes", "kf_current_auto_count"):
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:

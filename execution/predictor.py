@@ -993,7 +993,8 @@ class Predictor:
         self._latch = None
         self._engage = False
         if (params.kf_current_auto and not self._cstate
-                and params.current_estimation and self._mode == "kalman"):
+                and params.current_estimation and self._mode == "kalman"
+                and not (params.kf_force_bias or params.kf_lag_gain)):
             self._latch = CurrentLatch(params.kf_current_auto_fixes,
                                        params.kf_current_auto_nis,
                                        params.kf_current_auto_count)

@@ -313,8 +313,9 @@ def test_current_waits_until_the_fixes_settle(mode):
     show it sliding on at 2 cm/s (a lag error, not a current): the current
     estimate stays off and learns nothing. Once the fixes agree within
     current_settle_spread_m it switches on; a new set-point switches it off
-    until the fixes have settled on that one."""
-    p = dataclasses.replace(P, fix_mode=mode)
+    until the fixes have settled on that one. (The settled-only estimate:
+    kf_current_auto off, which would take the slide for a current.)"""
+    p = dataclasses.replace(P, fix_mode=mode, kf_current_auto=False)
     lvl = ExecutionLevel(p)
     every = 40
     slide = _hold_with_fixes(lvl, 0.0, lambda k: (1.0 + 0.002 * k, 0.0) if k % every == 0 else None,

@@ -171,6 +171,16 @@ def test_bad_values_refused_by_name(key, val):
 
 
 @pytest.mark.parametrize("other", ["kf_force_bias", "kf_lag_gain"])
-def test_excludes_the_other_augmented_states(other):
-    with pytest.raises(ParamsError, match="kf_current_auto"):
-        load_params(overrides={"execution": {"kf_current_auto": True, other: True}})
+def test_inert_with_the_other_augmented_states(other):
+    """With kf_force_bias or kf_lag_gain the switch does nothing (their
+    state takes the covariance's extra rows)."""
+    pr = Predictor(params(**{other: True}))
+    assert pr._latch is None and not pr.current_in_state
+
+
+def test_on_by_default_but_not_in_the_paper_mode():
+    assert load_params().kf_current_auto is True
+    assert Predictor(load_params())._latch is not None
+    from run.supervisor import load_paper_mode
+    paper = load_params(overrides={"execution": load_paper_mode()["execution"]})
+    assert Predictor(paper)._latch is None

@@ -246,14 +246,15 @@ def test_the_current_is_learnt_while_moving(cur):
     in a current, a perfect fix every 4 s: the current state learns it to
     2 mm/s within 60 s, across and along the motion (along it, the drag
     derivative tells the water speed from the drift), while the settled-
-    only estimate learns nothing when the vehicle never holds a pose."""
+    only estimate (kf_current_auto off) learns nothing when the vehicle
+    never holds a pose."""
     ux = 144.0
     truth = np.array([-2.0, -1.0, 0.0, 0.0])
     got = {}
     for state in (True, False):
         p = dataclasses.replace(params(drag=True, kf_current_psd_m2_s3=5e-6,
                                        kf_accel_psd_m2_s3=1e-6, kf_pos_psd_m2_s=1e-6),
-                                kf_current_state=state)
+                                kf_current_state=state, kf_current_auto=False)
         pr = Predictor(p)
         s = truth.copy()
         for i in range(601):
