@@ -611,6 +611,16 @@ class ExecutionParams:
     kf_current_auto_count : int
         Consecutive new fixes whose window mean exceeds the threshold
         before the switch closes, fixes (>= 1). Default 6.
+    kf_current_auto_mean_alpha : float
+        0 (default): the switch looks at the NIS alone. In (0, 1): a fix
+        counts towards ``kf_current_auto_count`` only if, as well, the last
+        ``kf_current_auto_mean_fixes`` normalised nav-frame fix innovations
+        fail Student's t test of a zero mean at this joint false-alarm level
+        (``execution.innovation_test``), 1: a current drifts one way in the
+        nav frame, a mismatched lag pushes along a command that changes sign
+        (docs/ESTIMATION.md, "Switching the current state on by itself").
+    kf_current_auto_mean_fixes : int
+        Innovations in that test, fixes (>= 2). Default 6.
     kf_current_nis_max : float
         A fix whose normalised innovation squared e^T S^-1 e (S = C_pp +
         R I, the prior position covariance plus the fix variance; 2
@@ -703,6 +713,8 @@ class ExecutionParams:
     kf_current_auto_fixes: int = 6
     kf_current_auto_nis: float = 4.0
     kf_current_auto_count: int = 6
+    kf_current_auto_mean_alpha: float = 0.0
+    kf_current_auto_mean_fixes: int = 6
 
     def __post_init__(self):
         _check_choice("execution.fix_mode", self.fix_mode, FIX_MODES)
@@ -856,6 +868,15 @@ class ExecutionParams:
                 or not math.isfinite(v) or v <= 0:
             raise ParamsError(f"must be a finite number > 0, got {v!r}",
                               "execution.kf_current_auto_nis")
+        v = self.kf_current_auto_mean_alpha
+        if not isinstance(v, (int, float)) or isinstance(v, bool) \
+                or not math.isfinite(v) or not 0.0 <= v < 1.0:
+            raise ParamsError(f"must be a number in [0, 1), got {v!r}",
+                              "execution.kf_current_auto_mean_alpha")
+        v = self.kf_current_auto_mean_fixes
+        if not isinstance(v, int) or isinstance(v, bool) or v < 2:
+            raise ParamsError(f"must be an integer >= 2, got {v!r}",
+                              "execution.kf_current_auto_mean_fixes")
         if self.kf_force_bias and self.kf_lag_gain:
             raise ParamsError("kf_force_bias and kf_lag_gain exclude each other",
                               "execution.kf_lag_gain")

@@ -163,6 +163,7 @@ import collections
 import math
 
 from common.angles import wrap_pi
+from execution import innovation_test
 from execution import lag as lag_mod
 from execution import predictor_c
 
@@ -751,25 +752,49 @@ class CurrentLatch:
         Threshold on the window's mean NIS, 1 (> 0).
     count : int
         Consecutive fixes (with a full window) above it, fixes (>= 1).
+    mean_alpha : float
+        0 (default): the NIS alone. In (0, 1): a fix counts towards the run
+        only when, besides the NIS, the last ``mean_fixes`` normalised
+        nav-frame innovations fail the zero-mean t test of
+        :func:`execution.innovation_test.noise_limited` at this joint level
+        (1). A current is a constant drift in the nav frame, so its
+        innovations keep one sign; a mismatched thrust lag pushes along the
+        command, which changes sign, so its mean stays near zero.
+    mean_fixes : int
+        Number of innovations in that test, fixes (>= 2).
     """
 
-    def __init__(self, fixes, nis, count):
+    def __init__(self, fixes, nis, count, mean_alpha=0.0, mean_fixes=6):
         self._win = collections.deque(maxlen=fixes)
         self._nis = nis
         self._count = count
         self._run = 0
+        self._alpha = mean_alpha
+        self._innov = collections.deque(maxlen=max(2, mean_fixes))
+        self._t_thr = (innovation_test.t_threshold(max(2, mean_fixes), mean_alpha)
+                       if mean_alpha > 0.0 else None)
         self.on = False
         #: new fixes seen before the latch closed (None while open)
         self.fixes_to_on = None
         self._seen = 0
 
-    def update(self, nis):
-        """Take one new fix's NIS (>= 0, 1); return :attr:`on`."""
+    def update(self, nis, innov=None):
+        """Take one new fix's NIS (>= 0, 1) and, with ``mean_alpha``, its
+        normalised nav-frame innovation (e_X / sqrt(S_XX), e_Y /
+        sqrt(S_YY)), 1; return :attr:`on`."""
         if self.on:
             return True
         self._seen += 1
         self._win.append(nis)
-        if len(self._win) == self._win.maxlen and \
+        drift = True
+        if self._t_thr is not None:
+            if innov is None:
+                raise ValueError("CurrentLatch with mean_alpha > 0 needs innov")
+            self._innov.append(innov)
+            drift = (len(self._innov) == self._innov.maxlen and not
+                     innovation_test.noise_limited(tuple(self._innov), self._innov.maxlen,
+                                                   self._alpha, self._t_thr))
+        if drift and len(self._win) == self._win.maxlen and \
                 math.fsum(self._win) / len(self._win) > self._nis:
             self._run += 1
         else:
@@ -1011,7 +1036,9 @@ class Predictor:
                 and not (params.kf_force_bias or params.kf_lag_gain)):
             self._latch = CurrentLatch(params.kf_current_auto_fixes,
                                        params.kf_current_auto_nis,
-                                       params.kf_current_auto_count)
+                                       params.kf_current_auto_count,
+                                       params.kf_current_auto_mean_alpha,
+                                       params.kf_current_auto_mean_fixes)
         self._grace = params.current_quiet_grace_s
         pv, vv = params.kf_initial_pos_var_m2, params.kf_initial_vel_var_m2_s2
         self._gain = params.kf_lag_gain
@@ -1600,8 +1627,10 @@ class Predictor:
         det = s00 * s11 - s01 * s01
         nis = ((s11 * eX * eX - 2.0 * s01 * eX * eY + s00 * eY * eY) / det
                if det > 0.0 else -1.0)
+        z = None
         if s00 > 0.0 and s11 > 0.0:
-            self._innov.append((eX / math.sqrt(s00), eY / math.sqrt(s11)))
+            z = (eX / math.sqrt(s00), eY / math.sqrt(s11))
+            self._innov.append(z)
         # the force term's scale (kf_thrust_adapt_*), from the fixes after
         # the first (whose prior is the unknown initial position)
         if p.kf_thrust_adapt_fixes and nis >= 0.0 and self.fixes > 0:
@@ -1612,8 +1641,8 @@ class Predictor:
                 if self._cint is not None:      # the compiled interval's copy of the density
                     self._cint.set_q_thrust(self._q_f * self._q_f_scale)
         # kf_current_auto: the same fixes' NIS into the latch
-        if self._latch is not None and nis >= 0.0 and self.fixes > 0 \
-                and not self._latch.on and self._latch.update(nis):
+        if self._latch is not None and nis >= 0.0 and z is not None and self.fixes > 0 \
+                and not self._latch.on and self._latch.update(nis, z):
             self._engage = True
         # the fix as an offset from the model's own track (the estimate less
         # the fixes' corrections): the model's motion cancels between fixes
