@@ -603,22 +603,27 @@ class ExecutionParams:
         worlds with a current or a mismatched model were not made worse
         (docs/ESTIMATION.md, "Switching the current state on by itself").
     kf_current_auto_fixes : int
-        Window of the mean NIS, new fixes (>= 1). Default 6 (that of
-        ``kf_thrust_adapt_fixes``).
+        Window of the mean NIS, new fixes (>= 1). Default 4 (6 before the
+        mean test, ``kf_current_auto_mean_alpha``, was on).
     kf_current_auto_nis : float
         Threshold on that mean, 1 (> 0; a consistent filter's mean is 2,
-        the NIS having 2 degrees of freedom). Default 4.0.
+        the NIS having 2 degrees of freedom). Default 3.0 (4.0 without the
+        mean test).
     kf_current_auto_count : int
         Consecutive new fixes whose window mean exceeds the threshold
-        before the switch closes, fixes (>= 1). Default 6.
+        before the switch closes, fixes (>= 1). Default 2 (6 without the
+        mean test).
     kf_current_auto_mean_alpha : float
-        0 (default): the switch looks at the NIS alone. In (0, 1): a fix
+        0: the switch looks at the NIS alone. In (0, 1): a fix
         counts towards ``kf_current_auto_count`` only if, as well, the last
         ``kf_current_auto_mean_fixes`` normalised nav-frame fix innovations
         fail Student's t test of a zero mean at this joint false-alarm level
         (``execution.innovation_test``), 1: a current drifts one way in the
-        nav frame, a mismatched lag pushes along a command that changes sign
-        (docs/ESTIMATION.md, "Switching the current state on by itself").
+        nav frame, a mismatched lag pushes along a command that changes sign.
+        Default 0.01: with it the switch closes earlier in a current and
+        stayed off in every shrouded, lag_off, noisy_sonar and paper_tank
+        envelope run measured (docs/ESTIMATION.md, "Switching the current
+        state on by itself").
     kf_current_auto_mean_fixes : int
         Innovations in that test, fixes (>= 2). Default 6.
     kf_current_nis_max : float
@@ -710,10 +715,10 @@ class ExecutionParams:
     kf_current_nis_max: float = math.inf
     kf_current_feedforward: bool = True
     kf_current_auto: bool = True
-    kf_current_auto_fixes: int = 6
-    kf_current_auto_nis: float = 4.0
-    kf_current_auto_count: int = 6
-    kf_current_auto_mean_alpha: float = 0.0
+    kf_current_auto_fixes: int = 4
+    kf_current_auto_nis: float = 3.0
+    kf_current_auto_count: int = 2
+    kf_current_auto_mean_alpha: float = 0.01
     kf_current_auto_mean_fixes: int = 6
 
     def __post_init__(self):

@@ -739,10 +739,12 @@ class CurrentLatch:
 
     A consistent filter's position NIS is chi-square with 2 degrees of
     freedom (mean 2); the mean of ``fixes`` of them is chi-square with
-    2 ``fixes`` degrees of freedom over ``fixes``. The false-alarm rate per
-    fix of the defaults (6 fixes, 4.0, 6 in a row) on such innovations is
-    documented in docs/ESTIMATION.md ("Switching the current state on by
-    itself") and checked by tests/test_execution_current_auto.py.
+    2 ``fixes`` degrees of freedom over ``fixes``. The false-alarm rates per
+    fix on such innovations, of the NIS alone (6 fixes, 4.0, 6 in a row)
+    and of the defaults with the mean test, are documented in
+    docs/ESTIMATION.md ("Switching the current state on by itself") and
+    checked by tests/test_execution_current_auto.py and
+    tests/test_execution_current_auto_mean.py.
 
     Parameters
     ----------

@@ -25,7 +25,7 @@ from execution.params import ParamsError, load_params
 from execution.predictor import CurrentLatch, Predictor
 
 DT = 0.1
-#: false-alarm rate per fix of the defaults (6 fixes, 4.0, 6 in a row) on
+#: false-alarm rate per fix of the NIS-only latch (6 fixes, 4.0, 6 in a row) on
 #: independent chi-square(2) NIS values, measured by a 2e6-fix Monte Carlo
 #: (docs/ESTIMATION.md, "Switching the current state on by itself")
 FA_RATE = 6.2e-4
@@ -60,7 +60,7 @@ def test_latch_hand_built_sequences():
     assert L.update(5.0) and L.fixes_to_on == 12
 
 
-def test_false_alarm_rate_of_the_defaults():
+def test_false_alarm_rate_of_the_nis_only_latch():
     """Independent chi-square(2) NIS values (a consistent filter): with the
     latch re-armed after each alarm, the alarms per fix match the
     documented rate within the Monte Carlo's spread (4 sigma)."""
@@ -69,12 +69,11 @@ def test_false_alarm_rate_of_the_defaults():
     n = 200_000
     x = rng.chisquare(2, n)
     alarms = 0
-    L = CurrentLatch(p.kf_current_auto_fixes, p.kf_current_auto_nis, p.kf_current_auto_count)
+    L = CurrentLatch(6, 4.0, 6)
     for v in x:
         if L.update(float(v)):
             alarms += 1
-            L = CurrentLatch(p.kf_current_auto_fixes, p.kf_current_auto_nis,
-                             p.kf_current_auto_count)
+            L = CurrentLatch(6, 4.0, 6)
     expected = FA_RATE * n
     assert abs(alarms - expected) < 4.0 * math.sqrt(expected), alarms
 
@@ -106,15 +105,29 @@ def test_before_the_switch_the_mode_is_the_default():
     assert oa == ob
 
 
+STILL = dict(kf_accel_psd_m2_s3=0.0, kf_pos_psd_m2_s=0.0,
+             kf_station_accel_psd_m2_s3=0.0, kf_station_pos_psd_m2_s=0.0)
+
+
 def test_never_on_for_consistent_fixes():
-    """Fixes of exactly the assumed variance, no current, 1200 fixes (the
-    expected false alarms at the documented rate, 0.7, are below one) on
-    three seeds: never on."""
+    """The NIS-only latch (6 fixes, 4.0, 6 in a row, no mean test): fixes
+    of exactly the assumed variance, no current, 1200 fixes (the expected
+    false alarms at the documented rate, 0.7, are below one) on three
+    seeds: never on."""
     for seed in (1, 2, 3):
-        pr, _ = still_run(params(kf_accel_psd_m2_s3=0.0, kf_pos_psd_m2_s=0.0,
-                                 kf_station_accel_psd_m2_s3=0.0, kf_station_pos_psd_m2_s=0.0),
+        pr, _ = still_run(params(kf_current_auto_mean_alpha=0.0, kf_current_auto_fixes=6,
+                                 kf_current_auto_nis=4.0, kf_current_auto_count=6, **STILL),
                           400, seed=seed)
         assert not pr.current_in_state
+
+
+def test_rarely_on_for_consistent_fixes_with_the_defaults():
+    """The default latch (with the mean test), the same still world on six
+    seeds of 400 fixes: the documented 2.7e-4 alarms per fix expect 0.65 of
+    the six runs to switch on; at most 4 do (Poisson, P(>= 5) = 4e-4)."""
+    on = sum(still_run(params(**STILL), 400, seed=seed)[0].current_in_state
+             for seed in range(1, 7))
+    assert on <= 4, on
 
 
 @pytest.mark.parametrize("cur", [(0.02, 0.0), (-0.015, 0.0), (0.012, 0.012)])

@@ -86,7 +86,7 @@ def test_defaults_and_predictor_wiring():
 
 
 #: the documented default of kf_current_auto_mean_alpha (docs/ESTIMATION.md)
-DEFAULT_ALPHA = 0.0
+DEFAULT_ALPHA = 0.01
 
 
 @pytest.mark.parametrize("key,val", [("kf_current_auto_mean_alpha", -0.01),
@@ -100,3 +100,27 @@ DEFAULT_ALPHA = 0.0
 def test_bad_values_refused_by_name(key, val):
     with pytest.raises(ParamsError, match=key):
         load_params(overrides={"execution": {key: val}})
+
+
+def test_false_alarm_rate_of_the_defaults():
+    """Independent unit Gaussian innovations (a consistent filter), the
+    latch re-armed after each alarm: the alarms per fix of the defaults
+    (window 4, 3.0, 2 in a row, mean test 0.01 over 6) match the rate
+    measured by a separate 3e5-fix Monte Carlo (2.7e-4, docs/ESTIMATION.md)
+    within 4 sigma."""
+    p = load_params()
+    rng = np.random.default_rng(11216)
+    n = 200_000
+    z = rng.standard_normal((n, 2))
+
+    def mk():
+        return CurrentLatch(p.kf_current_auto_fixes, p.kf_current_auto_nis,
+                            p.kf_current_auto_count, p.kf_current_auto_mean_alpha,
+                            p.kf_current_auto_mean_fixes)
+    L, alarms = mk(), 0
+    for x, y in z:
+        if L.update(float(x * x + y * y), (float(x), float(y))):
+            alarms += 1
+            L = mk()
+    expected = 2.7e-4 * n
+    assert abs(alarms - expected) < 4.0 * math.sqrt(expected), alarms

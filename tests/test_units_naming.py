@@ -29,6 +29,7 @@ UNITLESS = {"dropout_prob", "false_range_prob",                       # probabil
             "kf_thrust_adapt_nis", "kf_thrust_adapt_nis_lo",          # mean NIS levels, 1
             "kf_current_auto_nis",                                    # a mean NIS level, 1
             "station_lambda_test_alpha",                              # a false-alarm probability, 1
+            "kf_current_auto_mean_alpha",                             # a false-alarm probability, 1
             "kf_lag_gain_initial_var", "kf_lag_gain_max",             # a gain's variance and bound, 1
             "screw_lag_a", "lateral_lag_a", "vertical_lag_a"}         # 1/(V s)
 
