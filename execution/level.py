@@ -123,6 +123,9 @@ class ExecutionLevel:
         self._t_thr = (innovation_test.t_threshold(
             params.station_lambda_test_fixes, params.station_lambda_test_alpha)
             if params.station_lambda_test_fixes else None)
+        # (innovations_added, result) of the last station test: the test's
+        # inputs change only when a fix adds an innovation
+        self._noise_test = (-1, False)
         self.fix_log = fix_log
         self.clock = clock
         self.predictor = Predictor(params)
@@ -291,18 +294,13 @@ class ExecutionLevel:
             if mode == "hold" and (self.predictor.fixes > 0
                                    or not self.p.hold_requires_fix):
                 # the station's gentler slope, unless a current pushes the
-                # vehicle (ExecutionParams.station_lambda_*)
                 # vehicle (ExecutionParams.station_lambda_*), and while the
                 # recent fix innovations look like noise, not drift
                 # (station_lambda_test_fixes, execution.innovation_test)
                 gentle = (station and math.hypot(*self.predictor.current)
                           <= p.station_lambda_max_current_m_s
                           and (p.station_lambda_test_fixes == 0
-                               or innovation_test.noise_limited(
-                                   self.predictor.innovations,
-                                   p.station_lambda_test_fixes,
-                                   p.station_lambda_test_alpha,
-                                   self._t_thr)))
+                               or self._innovations_noise_limited()))
                 out = sliding_mode.control(vp,
                                            self.cp_station if gentle else cp,
                                            self.z_com, (X, Y, gp),
@@ -388,6 +386,18 @@ class ExecutionLevel:
             "fixes": self.predictor.fixes,
             "fault": self.current_fault,
         }
+
+    def _innovations_noise_limited(self):
+        """`innovation_test.noise_limited` on the predictor's innovations
+        (``station_lambda_test_*``), worked out once per new innovation
+        rather than on every station tick."""
+        n = self.predictor.innovations_added
+        if self._noise_test[0] != n:
+            p = self.p
+            self._noise_test = (n, innovation_test.noise_limited(
+                self.predictor.innovations, p.station_lambda_test_fixes,
+                p.station_lambda_test_alpha, self._t_thr))
+        return self._noise_test[1]
 
     def _settled(self, t):
         """True when the position has settled on the set-point in force,

@@ -1017,6 +1017,8 @@ class Predictor:
         # the last fixes' normalised innovations (e_X / sqrt(S_XX), e_Y /
         # sqrt(S_YY)), oldest first, for ExecutionParams.station_lambda_test_*
         self._innov = collections.deque(maxlen=max(2, params.station_lambda_test_fixes))
+        #: innovations appended so far (``innovations`` changes only when it grows)
+        self.innovations_added = 0
         # the last new fixes' NIS, for the force term's scale
         # (ExecutionParams.kf_thrust_adapt_*)
         self._nis = collections.deque(maxlen=max(1, params.kf_thrust_adapt_fixes))
@@ -1633,6 +1635,7 @@ class Predictor:
         if s00 > 0.0 and s11 > 0.0:
             z = (eX / math.sqrt(s00), eY / math.sqrt(s11))
             self._innov.append(z)
+            self.innovations_added += 1
         # the force term's scale (kf_thrust_adapt_*), from the fixes after
         # the first (whose prior is the unknown initial position)
         if p.kf_thrust_adapt_fixes and nis >= 0.0 and self.fixes > 0:
