@@ -9,6 +9,11 @@ LIB     := bridge/lib/zmq4pl.so
 # Python without it). -ffp-contract=off: no fused multiply-add, so the same
 # bits as the Python step (tests/test_sim_dynamics.py).
 PLANT   := sim/_plant.so
+# The world's tick (sub-steps, bumpers, ping poses) and the sonar's ray cast in
+# one call each (sim/_world.c, with sim/_rk4.h shared with sim/_plant.c);
+# sim.world and sim.sonar run their Python references without it (or with
+# PHOENIX_SIM_COMPILED=0). The same flags, the same bits.
+WORLD   := sim/_world.so
 # The schema's compiled fast check (bridge/_schemacheck.c; bridge.schema checks
 # field by field in Python without it, with the same results).
 SCHEMACHECK := bridge/_schemacheck.so
@@ -61,7 +66,7 @@ export PHOENIX_ROOT := $(CURDIR)
 
 .PHONY: setup lib test test-fast test-prolog test-python test-python-fast mission console bench regress campaign envelope clean replay
 
-setup: $(STAMP) $(LIB) $(PLANT) $(SCHEMACHECK) $(CSVROW) $(PREDICTOR)
+setup: $(STAMP) $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(CSVROW) $(PREDICTOR)
 
 $(STAMP): tools/setup.sh requirements.txt
 	bash tools/setup.sh
@@ -74,8 +79,11 @@ $(LIB): bridge/c/zmq4pl.c $(STAMP)
 	  -I"$$(swipl --dump-runtime-variables | sed -n 's/^PLBASE="\(.*\)";/\1/p')/include" \
 	  $$(pkg-config --cflags --libs libzmq)
 
-$(PLANT): sim/_plant.c $(STAMP)
+$(PLANT): sim/_plant.c sim/_rk4.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -ffp-contract=off -fPIC -shared -o $@ sim/_plant.c -I"$(PYINC)"
+
+$(WORLD): sim/_world.c sim/_rk4.h $(STAMP)
+	cc -O2 -g -Wall -Wextra -std=c99 -ffp-contract=off -fPIC -shared -o $@ sim/_world.c -I"$(PYINC)"
 
 $(SCHEMACHECK): bridge/_schemacheck.c $(STAMP)
 	cc -O2 -g -Wall -Wextra -fPIC -shared -o $@ bridge/_schemacheck.c -I"$(PYINC)"
@@ -86,7 +94,7 @@ $(CSVROW): sim/_csvrow.cc $(STAMP)
 $(PREDICTOR): execution/_predictor.c $(STAMP)
 	cc -O2 -g -Wall -Wextra -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ execution/_predictor.c -lm
 
-lib: $(LIB) $(PLANT) $(SCHEMACHECK) $(CSVROW) $(PREDICTOR)
+lib: $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(CSVROW) $(PREDICTOR)
 
 # Everything: the plunit suites and every Python test (pyproject.toml
 # configures pytest: markers, per-test timeout). tests/shards.py runs the
@@ -140,4 +148,4 @@ envelope: setup
 	  $(if $(WORKERS),--workers $(WORKERS)) $(if $(ENGINE),--engine $(ENGINE))
 
 clean:
-	rm -rf bridge/lib $(PLANT) $(SCHEMACHECK) $(CSVROW) $(PREDICTOR) runs .pytest_cache
+	rm -rf bridge/lib $(PLANT) $(WORLD) $(SCHEMACHECK) $(CSVROW) $(PREDICTOR) runs .pytest_cache

@@ -72,14 +72,12 @@ class CurrentModel:
             self._fy = s * self._draws.next()
         else:
             self._fx = self._fy = 0.0
-
-    @property
-    def value(self) -> tuple[float, float]:
-        """(X_c, Y_c), m/s, nav frame, over the current tick."""
-        return (self._mean[0] + self._fx, self._mean[1] + self._fy)
+        #: (X_c, Y_c), m/s, nav frame, over the current tick (set by `advance`)
+        self.value: tuple[float, float] = (self._mean[0] + self._fx, self._mean[1] + self._fy)
 
     def advance(self) -> None:
         """Move to the next tick (exact Gauss-Markov step of length dt)."""
         if self._gm:
             self._fx = self._phi * self._fx + self._gain * self._draws.next()
             self._fy = self._phi * self._fy + self._gain * self._draws.next()
+            self.value = (self._mean[0] + self._fx, self._mean[1] + self._fy)

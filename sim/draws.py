@@ -7,6 +7,8 @@ seeded stream is reproducible.
 
 from __future__ import annotations
 
+from itertools import chain
+
 import numpy as np
 
 __all__ = ["NormalDraws", "UniformDraws", "DEFAULT_BLOCK"]
@@ -16,32 +18,29 @@ DEFAULT_BLOCK = 4096
 
 
 class NormalDraws:
-    """Standard-normal values from ``rng``, one at a time (:meth:`next`)."""
+    """Standard-normal values from ``rng``, one at a time (``next()``).
+
+    ``next`` is the ``__next__`` of a chain of the blocks, each drawn when
+    the one before is used up (so the stream is the generator's, in order,
+    and a block is drawn no earlier than its first value is asked for): one
+    call into C per value, no Python frame.
+    """
 
     def __init__(self, rng: np.random.Generator, block_size: int = DEFAULT_BLOCK):
         if block_size < 1:
             raise ValueError(f"block_size must be >= 1, got {block_size}")
         self._rng = rng
         self._n = block_size
-        self._buf: list[float] = []
-        self._i = 0
+        #: ``next()``: the next value (N(0, 1) here, U[0, 1) in `UniformDraws`)
+        self.next = chain.from_iterable(iter(self._block, None)).__next__
 
     def _block(self) -> list[float]:
         """The next ``block_size`` values of the stream."""
         return self._rng.standard_normal(self._n).tolist()
 
-    def next(self) -> float:
-        """Next value (N(0, 1) here, U[0, 1) in `UniformDraws`)."""
-        if self._i >= len(self._buf):
-            self._buf = self._block()
-            self._i = 0
-        x = self._buf[self._i]
-        self._i += 1
-        return x
-
 
 class UniformDraws(NormalDraws):
-    """Uniform [0, 1) values from ``rng``, one at a time (:meth:`next`)."""
+    """Uniform [0, 1) values from ``rng``, one at a time (``next()``)."""
 
     def _block(self) -> list[float]:
         return self._rng.random(self._n).tolist()

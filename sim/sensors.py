@@ -30,22 +30,24 @@ class Sensors:
     def __init__(self, params: SensorParams, rng: np.random.Generator):
         self.p = params
         self._n = NormalDraws(rng, 1024)
+        self._draw = self._n.next
+        # the parameters read every tick, as plain attributes
+        self._psi_bias, self._psi_noise = params.gyro_psi_bias_rad, params.gyro_psi_noise_rad
+        self._r_bias, self._r_noise = params.gyro_r_bias_rad_s, params.gyro_r_noise_rad_s
+        self._d_bias, self._d_noise = params.depth_bias_m, params.depth_noise_m
 
     def heading(self, psi_rad: float) -> float:
         """Gyro heading, rad in (-pi, pi], for a true heading psi_rad."""
-        p = self.p
-        if p.gyro_psi_noise_rad > 0.0:
-            return wrap_pi(psi_rad + p.gyro_psi_bias_rad + p.gyro_psi_noise_rad * self._n.next())
-        return wrap_pi(psi_rad + p.gyro_psi_bias_rad)
+        if self._psi_noise > 0.0:
+            return wrap_pi(psi_rad + self._psi_bias + self._psi_noise * self._draw())
+        return wrap_pi(psi_rad + self._psi_bias)
 
     def yaw_rate(self, r_rad_s: float) -> float:
         """Gyro yaw rate, rad/s."""
-        p = self.p
-        noise = p.gyro_r_noise_rad_s * self._n.next() if p.gyro_r_noise_rad_s > 0.0 else 0.0
-        return r_rad_s + p.gyro_r_bias_rad_s + noise
+        noise = self._r_noise * self._draw() if self._r_noise > 0.0 else 0.0
+        return r_rad_s + self._r_bias + noise
 
     def depth(self, depth_m: float) -> float:
         """Depth sensor, m, positive down."""
-        p = self.p
-        noise = p.depth_noise_m * self._n.next() if p.depth_noise_m > 0.0 else 0.0
-        return depth_m + p.depth_bias_m + noise
+        noise = self._d_noise * self._draw() if self._d_noise > 0.0 else 0.0
+        return depth_m + self._d_bias + noise

@@ -43,10 +43,11 @@ import math
 
 import numpy as np
 
+from sim import dynamics
 from sim.draws import NormalDraws, UniformDraws
 from sim.scenario import SonarParams
 
-__all__ = ["SonarHead", "ray_range", "beam_range", "ray_offsets", "SonarNoise", "HEAD_MODES"]
+__all__ = ["SonarHead", "ray_range", "beam_range", "beam_range_python", "ray_offsets", "SonarNoise", "HEAD_MODES"]
 
 HEAD_MODES = ("off", "continuous", "sector")
 _INF = math.inf
@@ -113,15 +114,32 @@ def ray_offsets(beam_width_rad: float, n_rays: int) -> tuple[float, ...]:
     return tuple(-0.5 * beam_width_rad + beam_width_rad * i / (n_rays - 1) for i in range(n_rays))
 
 
-def beam_range(px: float, py: float, theta: float, offsets: tuple[float, ...],
-               bounds: tuple[float, float, float, float], r_cyl: float, max_range_m: float) -> float:
-    """First return of the beam: the nearest ray hit, or 0 beyond max_range_m, m."""
+def beam_range_python(px: float, py: float, theta: float, offsets: tuple[float, ...],
+                      bounds: tuple[float, float, float, float], r_cyl: float, max_range_m: float) -> float:
+    """First return of the beam: the nearest ray hit (`ray_range`), or 0 beyond max_range_m, m.
+
+    The reference of the compiled `beam_range` (sim/_world.c: the same
+    bits, tests/test_sim_tick_compiled.py).
+    """
     best = _INF
     for off in offsets:
         t = ray_range(px, py, theta + off, bounds, r_cyl)
         if t < best:
             best = t
     return best if best <= max_range_m else 0.0
+
+
+try:
+    from sim._world import beam_range as _beam_range_compiled
+except ImportError:       # not built (``make setup`` builds it): the Python cast
+    _beam_range_compiled = None
+
+#: ``beam_range(px, py, theta, offsets, bounds, r_cyl, max_range_m)``: the
+#: beam's first return, m; the compiled sim/_world.c when built (and not
+#: ``PHOENIX_SIM_COMPILED=0``), else `beam_range_python`. Arguments and
+#: result as for `beam_range_python`.
+beam_range = _beam_range_compiled if _beam_range_compiled is not None and dynamics.COMPILED \
+    else beam_range_python
 
 
 class SonarNoise:
@@ -135,13 +153,14 @@ class SonarNoise:
         self.p = p
         self._u = UniformDraws(rng)
         self._n = NormalDraws(rng)
+        self._next_u, self._next_n = self._u.next, self._n.next
 
     def apply(self, true_range_m: float) -> float:
         """Measured range for a true first-return range (0 = none), m."""
         p = self.p
-        e = self._u.next()
-        f = self._u.next()
-        n = self._n.next()
+        e = self._next_u()
+        f = self._next_u()
+        n = self._next_n()
         if e < p.dropout_prob:
             return 0.0
         if e < p.dropout_prob + p.false_range_prob:
@@ -197,6 +216,10 @@ class SonarHead:
             Unknown mode, non-finite numbers, a step that is not a positive
             multiple of the motor step, or a width outside [0, 2 pi].
         """
+        last = self._cmd
+        if (mode == last[0] and center_rad == last[1] and width_rad == last[2] and step_rad == last[3]
+                and type(center_rad) is float and type(width_rad) is float and type(step_rad) is float):
+            return                  # the usual case: the command of the last tick again, floats
         if mode not in HEAD_MODES:
             raise ValueError(f"head mode must be one of {HEAD_MODES}, got {mode!r}")
         for name, x in (("center_rad", center_rad), ("width_rad", width_rad), ("step_rad", step_rad)):

@@ -84,9 +84,11 @@ the sonar's noise.  Same seed, same calls: identical outputs.
 from __future__ import annotations
 
 import math
+import struct
 
 import numpy as np
 
+from sim import dynamics
 from sim.current import CurrentModel
 from sim.dynamics import plant_constants, rk4_plant_step
 from sim.hull import cylinder_hit, outline_radius, wall_hits
@@ -109,6 +111,20 @@ BODIES = ("com", "head", "hull")
 OBSTACLES = ("north_wall", "south_wall", "east_wall", "west_wall", "cylinder")
 #: Most decimals a reported time is rounded to (a period with no short decimal form).
 _MAX_DECIMALS = 9
+#: The body-obstacle pairs of the compiled tick's contact bits (sim/_world.c):
+#: bit ``5 body + obstacle``, bodies and obstacles each in sorted order, so that
+#: increasing bits are sorted pairs (the order `World._contact` records onsets in).
+_PAIR_OF_BIT = tuple((body, obstacle) for body in ("com", "head") for obstacle in sorted(OBSTACLES))
+
+# The compiled tick (sim/_world.c, built by ``make setup``): the same bits as
+# `World._step_python` (tests/test_sim_tick_compiled.py); not used with
+# PHOENIX_SIM_COMPILED=0 (`sim.dynamics.COMPILED_ENV`), nor when not built.
+try:
+    from sim import _world as _cworld
+except ImportError:
+    _cworld = None
+#: Whether worlds without a hull outline tick in compiled code (sim/_world.c).
+COMPILED = _cworld is not None and dynamics.COMPILED
 
 
 def decimals_of(period_s: float) -> int:
@@ -198,6 +214,8 @@ class World:
         self._y: tuple = (st.u_m_s, st.v_m_s, st.r_rad_s, st.X_m, st.Y_m, st.psi_rad,
                           st.w_m_s, st.depth_m, 0.0, 0.0, 0.0, 0.0, 0.0)
         self._tick = 0
+        self._t_dec = decimals_of(self.dt_s)
+        self._t_now = round(0 * self.dt_s, self._t_dec)   # t_s, set by step
         self._bounds = sc.tank.bounds
         g = sc.tank.wall_clearance_m
         x0, x1, y0, y1 = self._bounds
@@ -220,7 +238,6 @@ class World:
             self._cyl_near2 = max(self._cyl_near2, (sc.tank.cylinder_radius_m + rH) ** 2)
         self._Mx = sc.plant.M_x_kg
         self._My = sc.plant.M_y_kg
-        self._t_dec = decimals_of(self.dt_s)
         self._h_dec = decimals_of(self.dt_s / sc.integrator.substeps)
         self._bottom = sc.tank.depth_m
         so = sc.sonar
@@ -242,12 +259,29 @@ class World:
         self._sensor_cache: tuple[int, dict] | None = None
         self._current = CurrentModel(sc.current, self.dt_s, rng_current)
         self._applied: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0)
+        self._touch_bits = 0                # _touching as the compiled tick's pair bits
+        #: the compiled tick's constants (sim/_world.c), None: the Python tick
+        self._tick_cfg = self._tick_config() if COMPILED else None
+
+    def _tick_config(self) -> bytes | None:
+        """The constants of the compiled tick, packed in sim/_world.c's layout;
+        None when the Python tick must run (a hull outline, a state that is not floats)."""
+        if self._hull or not all(type(x) is float for x in self._y):
+            return None
+        ideal = sum(1 << i for i in self._ideal_idx)
+        cfg = (*self._k, self._h, float(self._n_sub), self.dt_s, self._bottom, *self._free, self._cyl_near2,
+               *self._box, self._xs, self._ys, self._r_cyl, _T_EPS, self._ping_period, float(ideal),
+               self._vmax)
+        if len(cfg) != _cworld.CONFIG_DOUBLES:
+            raise RuntimeError(f"sim/_world.so expects {_cworld.CONFIG_DOUBLES} constants, sim.world packs "
+                               f"{len(cfg)}: rebuild it (make lib)")
+        return struct.pack(f"{len(cfg)}d", *cfg)
 
     # ------------------------------------------------------------ queries
     @property
     def t_s(self) -> float:
         """Current simulated time t_k = k dt, s (rounded to dt's decimals: "Times")."""
-        return round(self._tick * self.dt_s, self._t_dec)
+        return self._t_now
 
     @property
     def tick(self) -> int:
@@ -257,7 +291,7 @@ class World:
     @property
     def ended(self) -> bool:
         """True once t_s has reached run.max_sim_time_s."""
-        return self.t_s >= self.max_sim_time_s - _T_EPS
+        return self._t_now >= self.max_sim_time_s - _T_EPS
 
     @property
     def applied_voltages(self) -> tuple[float, float, float, float, float]:
@@ -291,18 +325,25 @@ class World:
         The measurement is made once per tick; repeated calls in the same tick
         return the same values.
         """
-        if self._sensor_cache is not None and self._sensor_cache[0] == self._tick:
-            return dict(self._sensor_cache[1])
+        cache = self._sensor_cache
+        if cache is not None and cache[0] == self._tick:
+            return dict(cache[1])
         y = self._y
-        m = {"psi": self._sensors.heading(y[5]), "r": self._sensors.yaw_rate(y[2]),
-             "depth": self._sensors.depth(y[7])}
-        m["psi"], m["r"] = self._gyro_failure(m["psi"], m["r"])
+        sen = self._sensors
+        psi = sen.heading(y[5])
+        r = sen.yaw_rate(y[2])
+        depth = sen.depth(y[7])
+        if self._gyro_fail_mode == "none":  # the usual case of _gyro_failure
+            self._gyro_last = (psi, r)
+        else:
+            psi, r = self._gyro_failure(psi, r)
+        m = {"psi": psi, "r": r, "depth": depth}
         self._sensor_cache = (self._tick, m)
         return dict(m)
 
     def _gyro_failure(self, psi: float, r: float) -> tuple[float, float]:
         """Apply sensors.gyro_fail_mode from sensors.gyro_fail_at_s on (tick and ping readings)."""
-        if self._gyro_fail_mode == "none" or self.t_s < self._gyro_fail_at - _T_EPS:
+        if self._gyro_fail_mode == "none" or self._t_now < self._gyro_fail_at - _T_EPS:
             self._gyro_last = (psi, r)
             return psi, r
         if self._gyro_fail_mode == "nan":
@@ -322,7 +363,7 @@ class World:
         u, v, r, X, Y, psi, _w, d = self._y[:8]
         cX, cY = self._current.value
         c, s = math.cos(psi), math.sin(psi)
-        return {"t": self.t_s, "X": X, "Y": Y, "psi": wrap_pi(psi), "u": u, "v": v, "r": r, "depth": d,
+        return {"t": self._t_now, "X": X, "Y": Y, "psi": wrap_pi(psi), "u": u, "v": v, "r": r, "depth": d,
                 "u_c": c * cX + s * cY, "v_c": -s * cX + c * cY}
 
     # ------------------------------------------------------------ commands
@@ -359,6 +400,36 @@ class World:
         """
         if self.ended:
             raise WorldEnded(f"simulated time {self.t_s:.3f} s reached run.max_sim_time_s={self.max_sim_time_s}")
+        cfg = self._tick_cfg
+        if cfg is None:
+            return self._step_python(self._clipped(voltages))
+        cX, cY = self._current.value
+        out = _cworld.tick(cfg, self._y, voltages, cX, cY, self._tick, self._ping_j, self._touch_bits,
+                           self._in_contact)
+        if out is None:                         # not five finite floats: checked, converted or refused here
+            out = _cworld.tick(cfg, self._y, self._clipped(voltages), cX, cY, self._tick, self._ping_j,
+                               self._touch_bits, self._in_contact)
+        y, self._applied, poses, ping_j, bits, self._in_contact, onsets, records = out
+        if records is not None:                 # rare: a contact began in this tick
+            self._record_onsets(records)
+        if bits != self._touch_bits:
+            self._touch_bits = bits
+            self._touching = frozenset(p for i, p in enumerate(_PAIR_OF_BIT) if bits >> i & 1)
+        self._contacts += onsets
+        pings: list = []
+        for j, X, Y, psi in poses:
+            p = self._ping(round(j * self._ping_period, self._ping_dec), X, Y, psi)
+            if p is not None:
+                pings.append(p)
+        self._ping_j = ping_j
+        self._y = y
+        self._tick += 1
+        self._t_now = round(self._tick * self.dt_s, self._t_dec)
+        self._current.advance()
+        return pings
+
+    def _clipped(self, voltages) -> tuple[float, float, float, float, float]:
+        """The five voltages as floats clipped at +-v_max, V; ValueError naming a bad one."""
         try:
             vs = tuple(voltages)
         except TypeError:
@@ -376,7 +447,22 @@ class World:
             if not isfinite(x):
                 raise ValueError(f"{name} must be a finite number, got {x!r}")
             clipped.append(vmax if x > vmax else (-vmax if x < -vmax else x))
-        self._applied = tuple(clipped)
+        return tuple(clipped)
+
+    def _record_onsets(self, records) -> None:
+        """The compiled tick's contact onsets into `contact_log`, as `_contact` records them:
+        per sub-step (sub_k, du, dv, X, Y, ((pair bit, speed), ...)), the pairs sorted."""
+        for sub_k, du, dv, X, Y, pairs in records:
+            impulse = math.hypot(self._Mx * du, self._My * dv)
+            t = round(sub_k * self._h, self._h_dec)
+            for bit, speed in pairs:
+                body, obstacle = _PAIR_OF_BIT[bit]
+                self.contact_log.append(Contact(t, body, obstacle, speed, impulse, X, Y))
+
+    def _step_python(self, clipped: tuple) -> list:
+        """`step` after the voltages' check, in Python: the reference of the
+        compiled tick (sim/_world.c), and the tick of a world with a hull outline."""
+        self._applied = clipped
         y = self._y
         if self._ideal_idx:                     # lag off: Omega = V at once
             y = list(y)
@@ -433,6 +519,7 @@ class World:
             y = y1
         self._y = y
         self._tick += 1
+        self._t_now = round(self._tick * self.dt_s, self._t_dec)
         self._current.advance()
         return pings
 
