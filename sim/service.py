@@ -40,7 +40,7 @@ from run.runlog import CsvLog
 from bridge.service import DEFAULT_BIND, Service
 
 from . import dynamics
-from .csvrow import LineLog, csv_line, csv_lines
+from .csvrow import LineLog, csv_line_mapped, csv_lines
 from .scenario import load_scenario, parse_overrides
 from .world import World, WorldEnded
 
@@ -59,8 +59,9 @@ CONTACT_COLUMNS = ["t", "body", "obstacle", "speed_m_per_s", "impulse_N_s", "X",
 #: (`World.truth`), then the execution level's report (its ``actuators`` reply).
 _TRUTH_COLUMNS = ("X", "Y", "psi", "u", "v", "r", "depth")
 assert TELEMETRY_COLUMNS[:2] == ["t", "phase"] and tuple(TELEMETRY_COLUMNS[2:9]) == _TRUTH_COLUMNS
+_REPORT_COLUMNS = tuple(TELEMETRY_COLUMNS[9:])
 _truth_cells = itemgetter(*_TRUTH_COLUMNS)
-_report_cells = itemgetter(*TELEMETRY_COLUMNS[9:])
+_report_cells = itemgetter(*_REPORT_COLUMNS)
 
 #: Attached to the sensors in lockstep (encoded once): the execution level
 #: attaches its estimate to the actuators.
@@ -104,7 +105,7 @@ class SimService:
         #: pings dropped because the gyro heading at their time was not finite
         self.dropped_pings = 0
         # the per-tick logs take lines made in one call (sim/csvrow.py: the same
-        # text as CsvLog), flushed once per tick, after the tick's last line
+        # text as CsvLog), each handed to the OS as it is written (once per tick)
         self.telemetry = LineLog(os.path.join(run_dir, "telemetry.csv"), TELEMETRY_COLUMNS)
         self.sonar_log = LineLog(os.path.join(run_dir, "sonar.csv"), SONAR_COLUMNS)
         self.contact_log = CsvLog(os.path.join(run_dir, "contacts.csv"), CONTACT_COLUMNS)
@@ -165,12 +166,15 @@ class SimService:
         c0 = time.perf_counter()
         sens = w.sensors()
         # a driver cannot put a non-finite reading on the wire: it flags it instead
-        gyro_ok = math.isfinite(sens["psi"]) and math.isfinite(sens["r"])
-        sensors = dict(tick=self.tick, t=t, psi=sens["psi"] if gyro_ok else 0.0,
-                       r=sens["r"] if gyro_ok else 0.0, depth=sens["depth"], gyro_valid=gyro_ok)
-        sonar = dict(tick=self.tick, t=t,
-                     ping_t=[p[0] for p in pings], ping_bearing=[p[1] for p in pings],
-                     ping_range=[p[2] for p in pings], ping_psi=[p[3] for p in pings])
+        psi, r = sens["psi"], sens["r"]
+        gyro_ok = math.isfinite(psi) and math.isfinite(r)
+        if not gyro_ok:
+            psi = r = 0.0
+        sensors = {"tick": self.tick, "t": t, "psi": psi, "r": r, "depth": sens["depth"], "gyro_valid": gyro_ok}
+        # the pings by column, each its own list
+        ping_t, ping_bearing, ping_range, ping_psi = map(list, zip(*pings)) if pings else ([], [], [], [])
+        sonar = {"tick": self.tick, "t": t, "ping_t": ping_t, "ping_bearing": ping_bearing,
+                 "ping_range": ping_range, "ping_psi": ping_psi}
         if self.relay:
             # lockstep (docs/INTERFACES.md): sensors first, carrying the nav the
             # tactical level handed over last tick and asking for the estimate;
@@ -197,13 +201,12 @@ class SimService:
         if self.wall_first is None:
             self.wall_first = c3
         w.set_head(head["mode"], head["center"], head["width"], head["step"])
-        cells = (t, act["phase"], *_truth_cells(w.truth()), *_report_cells(act))
-        self.telemetry.write(csv_line(cells))
+        truth = w.truth()
+        # the row (t, phase, the truth's cells, the report's) made and written in one call
+        self.telemetry.write(csv_line_mapped((t, act["phase"]), ((truth, _TRUTH_COLUMNS), (act, _REPORT_COLUMNS))))
         self.pings = w.step((act["v_ls"], act["v_rs"], act["v_blr"], act["v_slr"], act["v_vert"]))
-        if self.pings:
+        if self.pings:                  # the tick's sonar lines in one write
             self.sonar_log.write(csv_lines([(p[0], p[1], p[2], 1 if p[2] > 0 else 0) for p in self.pings]))
-            self.sonar_log.flush()
-        self.telemetry.flush()
         if w.contact_log:               # rare: the world touched a wall or the cylinder
             for c in w.take_contacts():
                 self.contact_log.write(c.as_dict())
@@ -211,6 +214,7 @@ class SimService:
                     "contact", t=c.t_s, body=c.body, obstacle=c.obstacle, speed=c.speed_m_per_s,
                     impulse=c.impulse_N_s, X=c.X_m, Y=c.Y_m), serve=self.svc)
         if self.view is not None:
+            cells = (t, act["phase"], *_truth_cells(truth), *_report_cells(act))
             self.view.tick(self.tick, dict(zip(TELEMETRY_COLUMNS, cells)), head, self.pings)
         c4 = time.perf_counter()
         self.wall_last = c4

@@ -111,3 +111,41 @@ def test_bad_rows_raise():
             raise RuntimeError("no text")
     with pytest.raises(RuntimeError, match="no text"):
         csvrow.csv_line([1.0, Broken()])
+
+
+@pytest.mark.parametrize("impl", ["compiled", "python"])
+def test_mapped_lines_are_the_lines_of_the_cells_they_name(impl):
+    """csv_line_mapped(head, ((m, keys), ...)) is csv_line of the head's cells
+    and then each mapping's named cells: every kind of cell, ints beyond 64
+    bits, heads and key lists of every length, a mapping that is not a dict."""
+    if impl == "compiled" and not BUILT:
+        pytest.skip("sim/_csvrow.so not built")
+    mapped = csvrow.csv_line_mapped if impl == "compiled" else csvrow.csv_line_mapped_python
+    rnd = random.Random(9)
+    cells = [c for r in ROWS for c in r] + EDGES + list(_random_doubles(30, seed=3)) + [2 ** 63, -2 ** 63 - 1]
+    for _ in range(300):
+        row = [rnd.choice(cells) for _ in range(rnd.randint(0, 40))]
+        cut = sorted(rnd.randint(0, len(row)) for _ in range(2))
+        head, a, b = row[:cut[0]], row[cut[0]:cut[1]], row[cut[1]:]
+        da = {f"a{i}": v for i, v in enumerate(a)}
+        db = {f"b{i}": v for i, v in enumerate(b)}
+        ka, kb = tuple(da)[::-1], tuple(db)                 # any key order: the keys' order is the line's
+        want = csvrow.csv_line_python([*head, *[da[k] for k in ka], *b])
+        assert mapped(tuple(head), ((da, ka), (db, kb))) == want
+    import types
+    proxy = types.MappingProxyType({"x": 1.5, "y": "s"})
+    assert mapped((0.1,), ((proxy, ("y", "x")),)) == "0.1,s,1.5\n"
+    with pytest.raises(KeyError, match="'nope'"):
+        mapped((1.0,), (({"x": 1.0}, ("x", "nope")),))
+
+
+def test_line_log_hands_each_write_to_the_os(tmp_path):
+    """What a LineLog has written is in the file before any flush or close
+    (the world's once-per-tick flush), header first; non-ASCII text as UTF-8."""
+    path = tmp_path / "t.csv"
+    log = csvrow.LineLog(str(path), ["a", "b"])
+    assert path.read_bytes() == b"a,b\n"
+    log.write("1.0,ünï\n")
+    assert path.read_bytes() == "a,b\n1.0,ünï\n".encode("utf-8")
+    log.close()
+    log.close()
