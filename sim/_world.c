@@ -476,8 +476,6 @@ ray_range(double px, double py, double theta, const double bounds[4], double r_c
   return best;
 }
 
-#define MAX_RAYS 64
-
 static PyObject *
 beam_range(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 { (void)self;
@@ -491,16 +489,25 @@ beam_range(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   double r_cyl = PyFloat_AsDouble(args[5]), max_range = PyFloat_AsDouble(args[6]);
   if ( PyErr_Occurred() )
     return NULL;
-  double offsets[MAX_RAYS], bounds[4];
-  Py_ssize_t n = read_floats(args[3], offsets, -1, MAX_RAYS, "offsets");
-  if ( n < 0 || read_floats(args[4], bounds, 4, 4, "bounds") < 0 )
+  double bounds[4];
+  if ( read_floats(args[4], bounds, 4, 4, "bounds") < 0 )
     return NULL;
+  PyObject *offs = PySequence_Fast(args[3], "offsets must be a sequence of numbers");
+  if ( !offs )
+    return NULL;
+  Py_ssize_t n = PySequence_Fast_GET_SIZE(offs);
   double best = INFINITY;
   for(Py_ssize_t i = 0; i < n; i++)
-  { double t = ray_range(px, py, theta + offsets[i], bounds, r_cyl);
+  { double off = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(offs, i));
+    if ( off == -1.0 && PyErr_Occurred() )
+    { Py_DECREF(offs);
+      return NULL;
+    }
+    double t = ray_range(px, py, theta + off, bounds, r_cyl);
     if ( t < best )
       best = t;
   }
+  Py_DECREF(offs);
   return PyFloat_FromDouble(best <= max_range ? best : 0.0);
 }
 
