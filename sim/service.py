@@ -141,8 +141,9 @@ class SimService:
         # the safe state's time, or the user's cap); the world adopts it
         self.max_sim_time_s = msg["max_sim_time_s"]
         self.world.max_sim_time_s = msg["max_sim_time_s"]
-        self.svc.log(f"{self.mode} start; plant step "
-                     + ("compiled (sim/_plant.c)" if dynamics.COMPILED else
+        self.svc.log(f"{self.mode} start; "
+                     + ("tick compiled (sim/_world.c)" if self.world._tick_cfg is not None else
+                        "plant step compiled (sim/_plant.c), tick in Python" if dynamics.COMPILED else
                         "in Python (sim/_plant.so not built, or PHOENIX_SIM_COMPILED=0)"))
         self.running = True
         return {"type": "ok"}
