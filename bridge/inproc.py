@@ -20,13 +20,18 @@ from the services' own code, not from here:
   services' `Service.dispatch` (the same handler table, error replies and
   deferred replies as a request from the socket) until the awaited reply has
   come. A request sent by a handler while it runs (the tactical level's
-  ``nav``) joins the end of the queue and is handled when that handler waits
-  for it. So the world's tick k, which sends ``sonar`` then ``sensors`` and
-  then waits, runs the tactical level's sonar handler, whose ``nav`` is
-  queued behind the ``sensors``: the execution level handles sensors(k) and
-  then nav(k). Had the nav come first, the execution service's own rule
-  (a nav is held until its tick's sensors have been handled) would order
-  them the same way;
+  ``nav`` with a fix) joins the end of the queue and is handled when that
+  handler waits for it;
+- messages attached to a request or a reply (docs/INTERFACES.md, "Attached
+  messages") cross as on the wire: each one validated where the wire encodes
+  or decodes it, refused by the receiving service with the same ``error``
+  (`Service.attached_refusal`), and a copy for its receiver. So the world
+  relays the execution level's estimate and the tactical level's nav in
+  lockstep exactly as with the services ("One lockstep tick": ``sensors``
+  with the previous tick's nav and an ``estimate_query`` attached, then
+  ``sonar`` with the estimate attached, the nav coming back with the
+  ``head_command``), and the levels' calls come in the same order: sensors(k),
+  nav(k), sensors(k+1);
 - a reply that a handler defers (the tactical level holds the world's
   ``head_command`` while the strategic level decides) is delivered when the
   service calls `Service.reply` (``Pending.local``); meanwhile the waiting
@@ -52,10 +57,10 @@ from typing import Callable
 
 from . import wire
 from .client import SERVE_SLICE_MS, BridgeAborted, BridgeRefused, BridgeTimeout
-from .schema import SCHEMA, Schema, validate
+from .schema import SCHEMA, Schema, SchemaError, decode, validate
 from .service import Pending, Service
 
-__all__ = ["Group", "LocalClient", "LocalCall", "VALIDATE"]
+__all__ = ["Group", "LocalClient", "LocalCall", "Received", "VALIDATE"]
 
 #: A zero-timeout `Group.poll` (the world's loop makes one before every tick)
 #: looks at the sockets and runs the idle work at most this often, s: what
@@ -162,18 +167,73 @@ class Group:
         return any(s.stopping for s in self.services)
 
 
-class LocalCall:
-    """A request in flight in-process (see `LocalClient.send_request`)."""
+class Received:
+    """A message received attached to a reply in-process (`LocalCall.attached`):
+    what the bytes of `bridge.client.Call.attached` are on the wire. It was
+    validated when the replying service attached it (`Service.reply`, where
+    the wire encodes it); passed on attached to another request it goes as it
+    is, seq and all, and its receiver gets a copy of its own."""
 
-    __slots__ = ("msg_type", "seq", "timeout", "reply")
+    __slots__ = ("msg",)
+
+    def __init__(self, msg: dict):
+        self.msg = msg
+
+
+class LocalCall:
+    """A request in flight in-process (see `LocalClient.send_request`).
+
+    ``attached``: once answered, the messages attached to the reply, each a
+    `Received` (pass them on attached to another request, or read ``.msg``).
+    """
+
+    __slots__ = ("msg_type", "seq", "timeout", "reply", "attached")
 
     def __init__(self, msg_type: str, seq: int, timeout):
         self.msg_type, self.seq, self.timeout = msg_type, seq, timeout
         self.reply = None
+        self.attached = []
 
-    def deliver(self, reply: dict) -> None:
-        # `Service.reply` made the dict (and validation may have); the lists may be the handler's
+    def deliver(self, reply: dict, attached: list | None = None) -> None:
+        # `Service.reply` made the dicts (and validation may have); the lists may be the handler's
         self.reply = _own_lists(reply) if reply["type"] in _LISTS else reply
+        if attached:
+            self.attached = [Received(_own_lists(m) if m["type"] in _LISTS else m) for m in attached]
+
+
+#: Messages attached as bytes (a sender's pre-encoded constant, e.g. the world's
+#: ``estimate_query``), decoded and validated once: bytes -> validated dict.
+_DECODED: dict = {}
+#: At most this many distinct bytes are remembered (a constant or two in practice).
+_DECODED_MAX = 64
+
+
+def _decoded(data: bytes, schema: Schema) -> dict:
+    """``data`` decoded and validated (`bridge.schema.decode`, so an invalid
+    one raises its `SchemaError`), from `_DECODED` when seen before."""
+    if schema is not SCHEMA:
+        return decode(data, schema)
+    msg = _DECODED.get(data)
+    if msg is None:
+        msg = decode(data, schema)
+        if len(_DECODED) >= _DECODED_MAX:
+            _DECODED.pop(next(iter(_DECODED)))
+        _DECODED[data] = msg
+    return msg
+
+
+class _Refusal:
+    """Stands for a service in the group's queue when a request must be refused
+    before its handler (attached messages it may not carry), as the receiving
+    service refuses it on the wire (`Service.handle_frames`)."""
+
+    __slots__ = ("service", "reason", "field")
+
+    def __init__(self, service: Service, reason: str, field: str):
+        self.service, self.reason, self.field = service, reason, field
+
+    def dispatch(self, msg: dict, pending: Pending) -> None:
+        self.service._refuse_pending(pending, self.reason, self.field)
 
 
 class LocalClient:
@@ -183,6 +243,10 @@ class LocalClient:
     group); ``timeout_s`` is the wall-clock wait for a deferred reply
     (``None``: for ever); a request nobody holds is answered without waiting.
     """
+
+    #: `send_request` takes ``attach``, as `bridge.client.Client`'s does (so the
+    #: world relays the estimate and the nav in lockstep, docs/INTERFACES.md)
+    attaches = True
 
     def __init__(self, group: Group, service: Service, owner: Service | None = None,
                  timeout_s: float | None = 2.5, schema: Schema = SCHEMA):
@@ -194,13 +258,24 @@ class LocalClient:
         self.schema = schema
         self._seq = itertools.count(1)
 
-    def send_request(self, msg_type: str, timeout_s: float | None | str = "default", **fields) -> LocalCall:
+    def send_request(self, msg_type: str, timeout_s: float | None | str = "default", attach: list | None = None,
+                     **fields) -> LocalCall:
         """Queue a request (validated as `bridge.schema.encode` would); return its call.
+
+        ``attach``: messages attached to the request (docs/INTERFACES.md), as
+        `bridge.client.Client.send_request` takes them: a dict (a copy, given
+        the request's ``seq``, validated now as encoding would), the bytes of
+        a message (decoded and validated, as its receiver would on the wire)
+        or a `Received` of a reply (passed on as it is). The receiving
+        service refuses, with an ``error`` reply, more than `wire.MAX_ATTACHED`
+        of them or one of a type it does not take with ``msg_type``, as on
+        the wire.
 
         Raises
         ------
         SchemaError
-            The request does not conform (nothing is queued), as on the wire.
+            The request, or a dict or bytes attached to it, does not conform
+            (nothing is queued), as on the wire.
         """
         seq = next(self._seq)
         msg = {"type": msg_type, "seq": seq, **fields}
@@ -209,7 +284,35 @@ class LocalClient:
         call = LocalCall(msg_type, seq, self.timeout_s if timeout_s == "default" else timeout_s)
         if msg_type in _LISTS:
             msg = _own_lists(msg)
-        self.group.queue.append((self.service, msg, Pending(None, seq, msg_type, 0.0, call.deliver)))
+        svc = self.service
+        attached = ()
+        if attach:
+            # the receiver's checks in the wire's order (`Service.handle_frames`):
+            # how many, each one valid, each of a type it takes
+            refusal = ((f"more than {wire.MAX_ATTACHED} attached messages", "")
+                       if len(attach) > wire.MAX_ATTACHED else None)
+            attached = []
+            for m in attach:
+                if type(m) is Received:
+                    m = dict(m.msg)
+                elif type(m) is bytes:
+                    try:
+                        m = dict(_decoded(m, self.schema))
+                    except SchemaError as exc:
+                        refusal = refusal or (f"attached message: {exc.reason}", exc.field)
+                        continue
+                else:
+                    m = dict(m)
+                    m["seq"] = seq
+                    m = validate(m, self.schema)
+                attached.append(_own_lists(m) if m["type"] in _LISTS else m)
+            if refusal is None:
+                reason = svc.attached_refusal(msg_type, attached)
+                if reason is not None:
+                    refusal = (reason, "type")
+            if refusal is not None:
+                svc = _Refusal(svc, *refusal)
+        self.group.queue.append((svc, msg, Pending(None, seq, msg_type, 0.0, call.deliver, attached)))
         return call
 
     def wait_reply(self, call: LocalCall, serve=None) -> dict:

@@ -45,7 +45,8 @@ class Pending:
 
     ``local``: for a request made in the same process (the in-process engine,
     `bridge.inproc`), ``local(reply)`` takes the validated reply instead of
-    the socket; ``envelope`` is then unused. ``attached``: the messages the
+    the socket, ``local(reply, attached)`` when messages are attached to it
+    (validated copies, in order); ``envelope`` is then unused. ``attached``: the messages the
     request carried attached (validated dicts, in order; docs/INTERFACES.md).
     """
 
@@ -92,6 +93,8 @@ class Service:
         self.sock.bind(bind)
         self.endpoint = self.sock.getsockopt_string(zmq.LAST_ENDPOINT)
         self.handlers: dict[str, Callable[[dict, Pending], object]] = {}
+        #: the schema's reply type of each request type (`Schema.reply_type`), looked up once
+        self._reply_of = {t: spec.get("reply") for t, spec in schema.types.items()}
         #: per request type, the message types it may carry attached (`on`)
         self.attachable: dict[str, frozenset] = {}
         self.rejected = 0          # requests refused with an error reply
@@ -146,19 +149,30 @@ class Service:
         The reply is validated against the schema; a reply that fails
         validation is a bug of this service and is replaced by an ``error``.
         ``attach``: messages (dicts, each with its ``type``; ``seq`` is the
-        request's) sent attached to the reply, each validated too (a socket's
-        request only: a caller in this process gets none).
+        request's) sent attached to the reply, each validated too; a caller in
+        this process (`Pending.local`) gets them as validated copies.
         """
         reply = dict(reply)
         reply["seq"] = pending.seq
-        expected = self.schema.reply_type(pending.request_type)
+        expected = self._reply_of.get(pending.request_type)
         if pending.local is not None:          # a caller in this process (bridge.inproc)
+            attached = None
             try:
-                self._check_answers(pending, reply, expected)
+                if reply.get("type") != expected:
+                    self._check_answers(pending, reply, expected)
                 reply = validate(reply, self.schema)
+                if attach:
+                    attached = []
+                    for m in attach:
+                        m = dict(m)
+                        m["seq"] = pending.seq
+                        attached.append(validate(m, self.schema))
             except SchemaError as exc:
-                reply = self._internal_error(pending, exc)
-            pending.local(reply)
+                reply, attached = self._internal_error(pending, exc), None
+            if attached:
+                pending.local(reply, attached)
+            else:
+                pending.local(reply)
             return
         try:
             self._check_answers(pending, reply, expected)
@@ -224,12 +238,10 @@ class Service:
             except SchemaError as exc:
                 self._refuse(envelope, msg["seq"], f"attached message: {exc.reason}", exc.field)
                 return
-            allowed = self.attachable.get(msg["type"], ())
-            for a in attached:
-                if a["type"] not in allowed:
-                    self._refuse(envelope, msg["seq"], f"{msg['type']} cannot carry an attached "
-                                 f"{a['type']}", "type")
-                    return
+            reason = self.attached_refusal(msg["type"], attached)
+            if reason is not None:
+                self._refuse(envelope, msg["seq"], reason, "type")
+                return
         # a peer's sequence numbers must grow: a replayed or out-of-order request is
         # refused (a Lazy Pirate retry comes on a fresh socket, i.e. a new identity)
         peer = envelope[0]
@@ -242,6 +254,15 @@ class Service:
             self._last_seq.pop(next(iter(self._last_seq)))
         self._last_seq[peer] = msg["seq"]
         self.dispatch(msg, Pending(envelope, msg["seq"], msg["type"], attached=attached))
+
+    def attached_refusal(self, msg_type: str, attached: list) -> str | None:
+        """Why a request of ``msg_type`` may not carry the (valid) messages
+        ``attached``, or None: each must be of a type registered for it (`on`)."""
+        allowed = self.attachable.get(msg_type, ())
+        for a in attached:
+            if a["type"] not in allowed:
+                return f"{msg_type} cannot carry an attached {a['type']}"
+        return None
 
     def dispatch(self, msg: dict, pending: Pending) -> None:
         """Hand a valid request to its handler and send the reply (unless deferred);
