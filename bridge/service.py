@@ -92,6 +92,8 @@ class Service:
         self.sock.setsockopt(zmq.ROUTER_MANDATORY, 0)
         self.sock.bind(bind)
         self.endpoint = self.sock.getsockopt_string(zmq.LAST_ENDPOINT)
+        #: the socket's readiness poll, made once (`wire.zmq_poll` takes this list as it is)
+        self._pollin = [(self.sock, wire._POLLIN)]
         self.handlers: dict[str, Callable[[dict, Pending], object]] = {}
         #: the schema's reply type of each request type (`Schema.reply_type`), looked up once
         self._reply_of = {t: spec.get("reply") for t, spec in schema.types.items()}
@@ -305,7 +307,7 @@ class Service:
         """`poll` of this service's own socket alone."""
         n = 0
         sock = self.sock
-        if wire.readable([sock], timeout_ms):
+        if wire.zmq_poll(self._pollin, -1 if timeout_ms is None else timeout_ms):
             while True:              # readable: a whole message is waiting
                 self.handle_frames(wire.recv_frames(sock))
                 n += 1
@@ -314,9 +316,20 @@ class Service:
         return n
 
     def run(self, idle: Callable[[], None] | None = None, poll_ms: int = 100) -> None:
-        """Serve until `stopping` is set (shutdown request or signal)."""
+        """Serve until `stopping` is set (shutdown request or signal).
+
+        Each turn waits up to ``poll_ms`` for a request, handles one, then
+        does the idle work: a burst of requests is handled one a turn, so the
+        next turn's wait (which returns at once while one is waiting) is the
+        only look at the socket per request (`poll` drains a burst, asking the
+        socket once more after each). Services of a `group` are served by
+        the group's `poll`."""
+        sock, pollin = self.sock, self._pollin
         while not self.stopping:
-            self.poll(poll_ms)
+            if self.group is not None:
+                self.group.poll(poll_ms)
+            elif wire.zmq_poll(pollin, poll_ms) and not sock.closed:
+                self.handle_frames(wire.recv_frames(sock))
             if idle is not None and not self.stopping:
                 idle()
         self.close()
