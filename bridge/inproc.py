@@ -287,29 +287,34 @@ class LocalClient:
         svc = self.service
         attached = ()
         if attach:
-            # the receiver's checks in the wire's order (`Service.handle_frames`):
-            # how many, each one valid, each of a type it takes
-            refusal = ((f"more than {wire.MAX_ATTACHED} attached messages", "")
-                       if len(attach) > wire.MAX_ATTACHED else None)
+            # the receiver's checks as on the wire (`Service.handle_frames`), the first
+            # failing one refusing: how many; each one valid; each of a type it takes
+            allowed = svc.attachable.get(msg_type, ())
             attached = []
+            bad_msg = bad_type = None
             for m in attach:
-                if type(m) is Received:
-                    m = dict(m.msg)
-                elif type(m) is bytes:
+                tm = type(m)
+                if tm is Received:
+                    m = m.msg.copy()
+                elif tm is bytes:
                     try:
-                        m = dict(_decoded(m, self.schema))
+                        m = _decoded(m, self.schema).copy()
                     except SchemaError as exc:
-                        refusal = refusal or (f"attached message: {exc.reason}", exc.field)
+                        if bad_msg is None:
+                            bad_msg = (f"attached message: {exc.reason}", exc.field)
                         continue
                 else:
                     m = dict(m)
                     m["seq"] = seq
                     m = validate(m, self.schema)
-                attached.append(_own_lists(m) if m["type"] in _LISTS else m)
-            if refusal is None:
-                reason = svc.attached_refusal(msg_type, attached)
-                if reason is not None:
-                    refusal = (reason, "type")
+                t = m["type"]
+                if t in _LISTS:
+                    m = _own_lists(m)
+                if t not in allowed and bad_type is None:
+                    bad_type = (svc.attached_refusal(msg_type, (m,)), "type")
+                attached.append(m)
+            refusal = ((f"more than {wire.MAX_ATTACHED} attached messages", "")
+                       if len(attach) > wire.MAX_ATTACHED else bad_msg or bad_type)
             if refusal is not None:
                 svc = _Refusal(svc, *refusal)
         self.group.queue.append((svc, msg, Pending(None, seq, msg_type, 0.0, call.deliver, attached)))
