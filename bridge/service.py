@@ -45,7 +45,8 @@ class Pending:
 
     ``local``: for a request made in the same process (the in-process engine,
     `bridge.inproc`), ``local(reply)`` takes the validated reply instead of
-    the socket; ``envelope`` is then unused. ``attached``: the messages the
+    the socket, ``local(reply, attached)`` when messages are attached to it
+    (validated copies, in order); ``envelope`` is then unused. ``attached``: the messages the
     request carried attached (validated dicts, in order; docs/INTERFACES.md).
     """
 
@@ -91,7 +92,11 @@ class Service:
         self.sock.setsockopt(zmq.ROUTER_MANDATORY, 0)
         self.sock.bind(bind)
         self.endpoint = self.sock.getsockopt_string(zmq.LAST_ENDPOINT)
+        #: the socket's readiness poll, made once (`wire.zmq_poll` takes this list as it is)
+        self._pollin = [(self.sock, wire._POLLIN)]
         self.handlers: dict[str, Callable[[dict, Pending], object]] = {}
+        #: the schema's reply type of each request type (`Schema.reply_type`), looked up once
+        self._reply_of = {t: spec.get("reply") for t, spec in schema.types.items()}
         #: per request type, the message types it may carry attached (`on`)
         self.attachable: dict[str, frozenset] = {}
         self.rejected = 0          # requests refused with an error reply
@@ -146,19 +151,30 @@ class Service:
         The reply is validated against the schema; a reply that fails
         validation is a bug of this service and is replaced by an ``error``.
         ``attach``: messages (dicts, each with its ``type``; ``seq`` is the
-        request's) sent attached to the reply, each validated too (a socket's
-        request only: a caller in this process gets none).
+        request's) sent attached to the reply, each validated too; a caller in
+        this process (`Pending.local`) gets them as validated copies.
         """
         reply = dict(reply)
         reply["seq"] = pending.seq
-        expected = self.schema.reply_type(pending.request_type)
+        expected = self._reply_of.get(pending.request_type)
         if pending.local is not None:          # a caller in this process (bridge.inproc)
+            attached = None
             try:
-                self._check_answers(pending, reply, expected)
+                if reply.get("type") != expected:
+                    self._check_answers(pending, reply, expected)
                 reply = validate(reply, self.schema)
+                if attach:
+                    attached = []
+                    for m in attach:
+                        m = dict(m)
+                        m["seq"] = pending.seq
+                        attached.append(validate(m, self.schema))
             except SchemaError as exc:
-                reply = self._internal_error(pending, exc)
-            pending.local(reply)
+                reply, attached = self._internal_error(pending, exc), None
+            if attached:
+                pending.local(reply, attached)
+            else:
+                pending.local(reply)
             return
         try:
             self._check_answers(pending, reply, expected)
@@ -224,12 +240,10 @@ class Service:
             except SchemaError as exc:
                 self._refuse(envelope, msg["seq"], f"attached message: {exc.reason}", exc.field)
                 return
-            allowed = self.attachable.get(msg["type"], ())
-            for a in attached:
-                if a["type"] not in allowed:
-                    self._refuse(envelope, msg["seq"], f"{msg['type']} cannot carry an attached "
-                                 f"{a['type']}", "type")
-                    return
+            reason = self.attached_refusal(msg["type"], attached)
+            if reason is not None:
+                self._refuse(envelope, msg["seq"], reason, "type")
+                return
         # a peer's sequence numbers must grow: a replayed or out-of-order request is
         # refused (a Lazy Pirate retry comes on a fresh socket, i.e. a new identity)
         peer = envelope[0]
@@ -242,6 +256,15 @@ class Service:
             self._last_seq.pop(next(iter(self._last_seq)))
         self._last_seq[peer] = msg["seq"]
         self.dispatch(msg, Pending(envelope, msg["seq"], msg["type"], attached=attached))
+
+    def attached_refusal(self, msg_type: str, attached: list) -> str | None:
+        """Why a request of ``msg_type`` may not carry the (valid) messages
+        ``attached``, or None: each must be of a type registered for it (`on`)."""
+        allowed = self.attachable.get(msg_type, ())
+        for a in attached:
+            if a["type"] not in allowed:
+                return f"{msg_type} cannot carry an attached {a['type']}"
+        return None
 
     def dispatch(self, msg: dict, pending: Pending) -> None:
         """Hand a valid request to its handler and send the reply (unless deferred);
@@ -284,7 +307,7 @@ class Service:
         """`poll` of this service's own socket alone."""
         n = 0
         sock = self.sock
-        if wire.readable([sock], timeout_ms):
+        if wire.zmq_poll(self._pollin, -1 if timeout_ms is None else timeout_ms):
             while True:              # readable: a whole message is waiting
                 self.handle_frames(wire.recv_frames(sock))
                 n += 1
@@ -293,9 +316,20 @@ class Service:
         return n
 
     def run(self, idle: Callable[[], None] | None = None, poll_ms: int = 100) -> None:
-        """Serve until `stopping` is set (shutdown request or signal)."""
+        """Serve until `stopping` is set (shutdown request or signal).
+
+        Each turn waits up to ``poll_ms`` for a request, handles one, then
+        does the idle work: a burst of requests is handled one a turn, so the
+        next turn's wait (which returns at once while one is waiting) is the
+        only look at the socket per request (`poll` drains a burst, asking the
+        socket once more after each). Services of a `group` are served by
+        the group's `poll`."""
+        sock, pollin = self.sock, self._pollin
         while not self.stopping:
-            self.poll(poll_ms)
+            if self.group is not None:
+                self.group.poll(poll_ms)
+            elif wire.zmq_poll(pollin, poll_ms) and not sock.closed:
+                self.handle_frames(wire.recv_frames(sock))
             if idle is not None and not self.stopping:
                 idle()
         self.close()
