@@ -21,6 +21,11 @@ CSVROW  := sim/_csvrow.so
 # without it). -fno-fast-math -ffp-contract=off: the same bits as the Python
 # (tests/test_predictor_compiled.py).
 PREDICTOR := execution/_predictor.so
+# The execution level's control law of a tick (depth filter and law, sliding
+# mode, lag command, eq 6) in one call (execution/_law.c; execution.law runs
+# the Python reference without it); the same flags, the same bits
+# (tests/test_law_compiled.py).
+LAW := execution/_law.so
 PYINC    = $$($(PY) -c 'import sysconfig; print(sysconfig.get_paths()["include"])')
 
 MISSION  ?= five_pose
@@ -61,7 +66,7 @@ export PHOENIX_ROOT := $(CURDIR)
 
 .PHONY: setup lib test test-fast test-prolog test-python test-python-fast mission console bench regress campaign envelope clean replay
 
-setup: $(STAMP) $(LIB) $(PLANT) $(SCHEMACHECK) $(CSVROW) $(PREDICTOR)
+setup: $(STAMP) $(LIB) $(PLANT) $(SCHEMACHECK) $(CSVROW) $(PREDICTOR) $(LAW)
 
 $(STAMP): tools/setup.sh requirements.txt
 	bash tools/setup.sh
@@ -86,7 +91,10 @@ $(CSVROW): sim/_csvrow.cc $(STAMP)
 $(PREDICTOR): execution/_predictor.c $(STAMP)
 	cc -O2 -g -Wall -Wextra -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ execution/_predictor.c -lm
 
-lib: $(LIB) $(PLANT) $(SCHEMACHECK) $(CSVROW) $(PREDICTOR)
+$(LAW): execution/_law.c $(STAMP)
+	cc -O2 -g -Wall -Wextra -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ execution/_law.c -I"$(PYINC)" -lm
+
+lib: $(LIB) $(PLANT) $(SCHEMACHECK) $(CSVROW) $(PREDICTOR) $(LAW)
 
 # Everything: the plunit suites and every Python test (pyproject.toml
 # configures pytest: markers, per-test timeout). tests/shards.py runs the
@@ -140,4 +148,4 @@ envelope: setup
 	  $(if $(WORKERS),--workers $(WORKERS)) $(if $(ENGINE),--engine $(ENGINE))
 
 clean:
-	rm -rf bridge/lib $(PLANT) $(SCHEMACHECK) $(CSVROW) $(PREDICTOR) runs .pytest_cache
+	rm -rf bridge/lib $(PLANT) $(SCHEMACHECK) $(CSVROW) $(PREDICTOR) $(LAW) runs .pytest_cache

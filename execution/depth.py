@@ -27,7 +27,7 @@ from execution.allocation import clip, signed_sqrt
 from execution.dynamics import heave_accel
 from execution.sliding_mode import reaching_term
 
-__all__ = ["depth_control", "DepthEstimator"]
+__all__ = ["depth_control", "DepthEstimator", "filter_step"]
 
 
 def depth_control(vp, cp, d_com, d, w, reaching="sat", w_com=0.0,
@@ -94,27 +94,50 @@ class DepthEstimator:
         (d, w) : tuple of floats
             Filtered depth (m) and heave rate (m/s).
         """
-        if self.t != self.t:          # first reading
-            self.t, self.d, self.w = t, d_meas, 0.0
-            return self.d, self.w
-        dt = t - self.t
-        if dt <= 0.0:
-            return self.d, self.w
-        d, w = self.d, self.w
-        if self.use_model:
-            # two RK2 half steps of the heave model
-            n = 2
-            h = dt / n
-            for _ in range(n):
-                a1 = heave_accel(self.vp, w, v_vert)
-                wm = w + 0.5 * h * a1
-                a2 = heave_accel(self.vp, wm, v_vert)
-                d += h * wm
-                w += h * a2
-        else:
-            d += w * dt
-        e = d_meas - d
-        self.d = d + self.alpha * e
-        self.w = w + (self.beta / dt) * e
-        self.t = t
+        self.t, self.d, self.w = filter_step(self.vp, self.use_model, self.alpha, self.beta,
+                                             self.t, self.d, self.w, t, d_meas, v_vert)
         return self.d, self.w
+
+
+def filter_step(vp, use_model, alpha, beta, t_prev, d, w, t, d_meas, v_vert):
+    """One reading of the alpha-beta filter (`DepthEstimator`), on its state.
+
+    Parameters
+    ----------
+    vp : VehicleParams
+        The heave model.
+    use_model : bool
+        Predict by the heave model (``depth_rate='model'``), else at
+        constant rate.
+    alpha, beta : float
+        The filter's gains.
+    t_prev, d, w : float
+        The state: time of the last reading (s, nan before the first),
+        depth (m) and heave rate (m/s).
+    t, d_meas, v_vert : float
+        As `DepthEstimator.update`.
+
+    Returns
+    -------
+    (t, d, w) : tuple of floats
+        The state after the reading.
+    """
+    if t_prev != t_prev:          # first reading
+        return t, d_meas, 0.0
+    dt = t - t_prev
+    if dt <= 0.0:
+        return t_prev, d, w
+    if use_model:
+        # two RK2 half steps of the heave model
+        n = 2
+        h = dt / n
+        for _ in range(n):
+            a1 = heave_accel(vp, w, v_vert)
+            wm = w + 0.5 * h * a1
+            a2 = heave_accel(vp, wm, v_vert)
+            d += h * wm
+            w += h * a2
+    else:
+        d += w * dt
+    e = d_meas - d
+    return t, d + alpha * e, w + (beta / dt) * e

@@ -45,13 +45,15 @@ import dataclasses
 import math
 import time
 
-from execution import allocation, depth as depth_mod, innovation_test, lag as lag_mod, sliding_mode
+from execution import depth as depth_mod, innovation_test, law
 from execution.errors import ExecutionInputError
 from execution.params import ExecutionParams, load_params
 from execution.predictor import Predictor
 from execution.watchdog import Watchdog
 
 __all__ = ["ExecutionLevel", "MODES", "FIX_FIELDS"]
+
+_NO_CURRENT = (0.0, 0.0)
 
 MODES = ("off", "depth", "hold")
 
@@ -147,7 +149,10 @@ class ExecutionLevel:
         self._volts = (0.0, 0.0, 0.0, 0.0)   # last output v_ls, v_rs, ...
         self._last_reply = None
         self._last_t = None
-        self._lag = lag_mod.coefficients(params)
+        # the tick's law (depth filter and law, sliding mode, voltages) with
+        # its constants bound (execution.law)
+        self._law = law.LawConstants(params, self.cp_station)
+        self._alpha_psi = params.vehicle.alpha_psi_Nm_V2
         self._settle_fixes = []    # (T, X_v, Y_v) of the fixes since the set-point was given
 
     # -- messages -----------------------------------------------------------
@@ -226,33 +231,33 @@ class ExecutionLevel:
                 raise ExecutionInputError(
                     f"{t!r} is earlier than the previous sensors time "
                     f"{self._last_t!r}", "t")
-        vp, cp = self.vp, self.cp
         prev = self._ctrl
-        yaw_prev = vp.alpha_psi_Nm_V2 * (prev[1] - prev[2])
+        yaw_prev = self._alpha_psi * (prev[1] - prev[2])
         fault = self.watchdog.on_sensors(t, self.clock(), psi, r, dep,
                                          yaw_prev)
-        gyro_ok = math.isfinite(psi) and math.isfinite(r)
-        if gyro_ok:
+        if psi - psi == 0.0 and r - r == 0.0:          # both finite
             self._gyro_ok = (psi, r)
         gp, gr = self._gyro_ok if self._gyro_ok is not None else (0.0, 0.0)
-        for rec in self.predictor.step(t, gp, gr):
-            self._log(rec)
-        if math.isfinite(dep):
-            d_hat, w_hat = self.depth_est.update(t, dep, self._v_vert)
+        pred = self.predictor
+        recs = pred.step(t, gp, gr)
+        if recs:
+            for rec in recs:
+                self._log(rec)
+        if dep - dep == 0.0:
             self._depth = dep
-        else:
-            d_hat, w_hat = self.depth_est.d, self.depth_est.w
         self._psi, self._r = gp, gr
         self._last_t = t
         self.fault = fault
 
-        X, Y, u, v = self.predictor.estimate()
+        X, Y, u, v = pred.estimate()
         p = self.p
+        mode = self.mode
+        fixes = pred.fixes
+        hold = mode == "hold" and not fault
         # quiet tick (ExecutionParams.current_*): holding near the set-point,
         # judged on the estimate now and the rear-screw voltages in force;
         # only then does the current estimate enter the control and eq 5
-        slow = (p.current_estimation and self.mode == "hold"
-                and not fault and self.predictor.fixes > 0
+        slow = (p.current_estimation and hold and fixes > 0
                 and abs(u) <= p.current_quiet_speed_m_s
                 and abs(v) <= p.current_quiet_speed_m_s
                 and self._settled(t))
@@ -264,87 +269,65 @@ class ExecutionLevel:
         # update (quiet) still depends on the speed and the screw voltages.
         if slow:
             self._holding = True
-        holding = self._holding and p.current_estimation and self.mode == "hold" and not fault
-        if self.predictor.current_in_state:
+        holding = self._holding and p.current_estimation and hold
+        if pred.current_in_state:
             # kf_current_state: the filter's current is in eq 5 on every tick;
             # the law takes it as a feed-forward on every hold tick after a fix
-            holding = (self.mode == "hold" and not fault
-                       and self.predictor.fixes > 0
-                       and p.kf_current_feedforward)
+            holding = (hold and fixes > 0 and p.kf_current_feedforward)
         quiet = (slow and abs(self._volts[0]) <= p.current_quiet_V
                  and abs(self._volts[1]) <= p.current_quiet_V)
-        cur = self.predictor.current if holding else (0.0, 0.0)
-        ctrl = (0.0, 0.0, 0.0)
-        v_vert = 0.0
-        sig = (0.0, 0.0, 0.0)
-        mode = self.mode
+        current = pred.current
+        z_com = self.z_com
         # station tick (ExecutionParams.kf_station_*): a fixed set-point, the
         # estimate near it and slow; the filter's process noise is then the
         # station's, so the estimate averages fixes instead of following each,
         # and the surface takes the station's slope (station_lambda_per_s)
-        station = (mode == "hold" and not fault and self.predictor.fixes > 0
+        station = (hold and fixes > 0
                    and not any(self.zdot_com) and not any(self.zddot_com)
-                   and math.hypot(X - self.z_com[0], Y - self.z_com[1])
+                   and math.hypot(X - z_com[0], Y - z_com[1])
                    <= p.kf_station_radius_m
                    and abs(u) <= p.kf_station_speed_m_s
                    and abs(v) <= p.kf_station_speed_m_s)
-        if not fault and mode != "off":
-            v_vert, _ = depth_mod.depth_control(
-                vp, cp, self.depth_com, d_hat, w_hat, self.p.reaching)
-            if mode == "hold" and (self.predictor.fixes > 0
-                                   or not self.p.hold_requires_fix):
-                # the station's gentler slope, unless a current pushes the
-                # vehicle (ExecutionParams.station_lambda_*), and while the
-                # recent fix innovations look like noise, not drift
-                # (station_lambda_test_fixes, execution.innovation_test)
-                gentle = (station and math.hypot(*self.predictor.current)
-                          <= p.station_lambda_max_current_m_s
-                          and (p.station_lambda_test_fixes == 0
-                               or self._innovations_noise_limited()))
-                out = sliding_mode.control(vp,
-                                           self.cp_station if gentle else cp,
-                                           self.z_com, (X, Y, gp),
-                                           (u, v, gr),
-                                           zdot_com=self.zdot_com,
-                                           zddot_com=self.zddot_com,
-                                           reaching=self.p.reaching,
-                                           current=cur)
-                ctrl, sig = out
-        if self._lag is not None and ctrl != (0.0, 0.0, 0.0):
-            # the command that accounts for the shafts' build-up (execution.lag)
-            om = self.predictor.shafts
-            a, tau = self._lag, p.lag_command_tau_s
-            vm = vp.v_max_V
-            volts = (lag_mod.command_voltage(a[0], om[0], ctrl[0], tau, vm),
-                     lag_mod.command_voltage(a[1], om[1], ctrl[0], tau, vm),
-                     lag_mod.command_voltage(a[2], om[2], ctrl[1], tau, vm),
-                     lag_mod.command_voltage(a[3], om[3], ctrl[2], tau, vm))
-        else:
-            volts = allocation.to_voltages(ctrl, vp.v_max_V)
-        applied = allocation.to_control(*volts)
-        self.predictor.set_control(*applied, quiet=quiet, drift=holding,
-                                   screws=(volts[0] * abs(volts[0]),
-                                           volts[1] * abs(volts[1])),
-                                   station=station)
-        self._volts = volts
-        self._ctrl = applied
+        run_depth = not fault and mode != "off"
+        run_pose = (run_depth and mode == "hold"
+                    and (fixes > 0 or not p.hold_requires_fix))
+        # the station's gentler slope, unless a current pushes the vehicle
+        # (ExecutionParams.station_lambda_*), and while the recent fix
+        # innovations look like noise, not drift (station_lambda_test_fixes,
+        # execution.innovation_test)
+        gentle = (run_pose and station
+                  and math.hypot(*current) <= p.station_lambda_max_current_m_s
+                  and (p.station_lambda_test_fixes == 0
+                       or self._innovations_noise_limited()))
+        # the depth filter's reading, the depth and pose laws and the
+        # voltages (execution.law: one compiled call, or the Python reference)
+        de = self.depth_est
+        (de.t, de.d, de.w, v_vert, sx, sy, sp, v_ls, v_rs, v_blr, v_slr,
+         ux, ublr, uslr) = law.tick(
+            self._law, run_depth, run_pose, gentle, t, dep, self._v_vert, de.t, de.d, de.w,
+            self.depth_com, X, Y, gp, u, v, gr, z_com, self.zdot_com, self.zddot_com,
+            current if holding else _NO_CURRENT, pred.shafts)
+        pred.set_control(ux, ublr, uslr, quiet, holding,
+                         (v_ls * abs(v_ls), v_rs * abs(v_rs)), station)
+        self._volts = (v_ls, v_rs, v_blr, v_slr)
+        self._ctrl = (ux, ublr, uslr)
         self._v_vert = v_vert
+        P = pred.covariance
         reply = {
             "t": t,
-            "v_ls": volts[0], "v_rs": volts[1],
-            "v_blr": volts[2], "v_slr": volts[3], "v_vert": v_vert,
+            "v_ls": v_ls, "v_rs": v_rs,
+            "v_blr": v_blr, "v_slr": v_slr, "v_vert": v_vert,
             "X_hat": X, "Y_hat": Y, "u_hat": u, "v_hat": v,
-            "X_com": self.z_com[0], "Y_com": self.z_com[1],
-            "psi_com": self.z_com[2],
-            "surf_x": sig[0], "surf_y": sig[1], "surf_psi": sig[2],
+            "X_com": z_com[0], "Y_com": z_com[1],
+            "psi_com": z_com[2],
+            "surf_x": sx, "surf_y": sy, "surf_psi": sp,
             "mode": mode, "fault": fault,
+            "P_X": P[0], "P_Y": P[5], "P_u": P[10], "P_v": P[15],
+            "cX_hat": current[0], "cY_hat": current[1],
+            "current_on": 1 if holding else 0,
         }
-        reply["P_X"], reply["P_Y"], reply["P_u"], reply["P_v"] = \
-            self.predictor.variances
-        reply["cX_hat"], reply["cY_hat"] = self.predictor.current
-        reply["current_on"] = 1 if holding else 0
         self._last_reply = reply
-        return dict(reply)
+        return reply.copy()
 
     def check_watchdog(self, now_s):
         """Wall-clock watchdog, for the service to call between messages.

@@ -1093,21 +1093,24 @@ class Predictor:
     def covariance(self):
         """Covariance of (X, Y, u, v) at :attr:`t`, flat row-major 16-tuple
         (m^2, m^2/s, m^2/s^2)."""
-        return self._state()[_C - 1]
+        return self._hist[-1][_C] if self._hist else self._init[_C - 1]
 
     @property
     def variances(self):
         """(P_X, P_Y, P_u, P_v): the diagonal of :attr:`covariance`,
         m^2, m^2, m^2/s^2, m^2/s^2."""
-        C = self._state()[_C - 1]
+        C = self._hist[-1][_C] if self._hist else self._init[_C - 1]
         return C[0], C[5], C[10], C[15]
 
     @property
     def shafts(self):
         """Modelled shaft states (ls, rs, blr, slr) at :attr:`t`, V (the
         steady sgn sqrt|V|V|| of the applied voltages with the lag off)."""
-        st = self._state()
-        return st[_O1 - 1], st[_O2 - 1], st[_O3 - 1], st[_O4 - 1]
+        if not self._hist:
+            st = self._init
+            return st[_O1 - 1], st[_O2 - 1], st[_O3 - 1], st[_O4 - 1]
+        rec = self._hist[-1]
+        return rec[_O1], rec[_O2], rec[_O3], rec[_O4]
 
     def _state(self):
         """The state tuple (X, ..., C) at :attr:`t`."""
