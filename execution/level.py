@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import operator
 import time
 
 from execution import depth as depth_mod, innovation_test, law
@@ -77,6 +78,32 @@ def _num(msg, key, finite=True):
     if finite and not math.isfinite(v):
         raise ExecutionInputError("must be finite", key)
     return v
+
+
+#: The numbers of a nav (`ExecutionLevel.on_nav`), its fix's apart.
+_NAV_NUMBERS = operator.itemgetter("t", "X_com", "Y_com", "psi_com", "depth_com",
+                                   "Xdot_com", "Ydot_com", "psidot_com",
+                                   "Xddot_com", "Yddot_com", "psiddot_com")
+#: The numbers of a sensors message (`ExecutionLevel.on_sensors`).
+_SENSORS_NUMBERS = operator.itemgetter("t", "psi", "r", "depth")
+_FLOAT_ONLY = {float}
+
+
+def _floats(msg, get):
+    """The fields ``get`` (an `operator.itemgetter`) takes from ``msg`` when
+    they are all there, all floats and all finite, the usual message,
+    checked in a few calls; else None, and `_num` field by field says what
+    is wrong. A sum of floats is finite only when every term is (one that
+    overflows just takes the field-by-field path)."""
+    try:
+        vals = get(msg)
+    except KeyError:
+        return None
+    if set(map(type, vals)) == _FLOAT_ONLY:
+        total = sum(vals)
+        if total - total == 0.0:
+            return vals
+    return None
 
 
 class ExecutionLevel:
@@ -170,15 +197,23 @@ class ExecutionLevel:
         if mode not in MODES:
             raise ExecutionInputError(f"must be one of {', '.join(MODES)}, "
                                       f"got {mode!r}", "mode")
-        t = _num(msg, "t")
-        z_com = (_num(msg, "X_com"), _num(msg, "Y_com"), _num(msg, "psi_com"))
-        d_com = _num(msg, "depth_com")
-        # commanded rates and accelerations (a guidance trajectory); absent or
-        # zero: a set-point step, the paper's case
-        zdot_com = tuple(_num(msg, k) if k in msg else 0.0
-                         for k in ("Xdot_com", "Ydot_com", "psidot_com"))
-        zddot_com = tuple(_num(msg, k) if k in msg else 0.0
-                          for k in ("Xddot_com", "Yddot_com", "psiddot_com"))
+        vals = _floats(msg, _NAV_NUMBERS)
+        if vals is not None:         # the usual nav: every number there, a finite float
+            t = vals[0]
+            z_com = vals[1:4]
+            d_com = vals[4]
+            zdot_com = vals[5:8]
+            zddot_com = vals[8:11]
+        else:                        # field by field, naming the first wrong one
+            t = _num(msg, "t")
+            z_com = (_num(msg, "X_com"), _num(msg, "Y_com"), _num(msg, "psi_com"))
+            d_com = _num(msg, "depth_com")
+            # commanded rates and accelerations (a guidance trajectory); absent or
+            # zero: a set-point step, the paper's case
+            zdot_com = tuple(_num(msg, k) if k in msg else 0.0
+                             for k in ("Xdot_com", "Ydot_com", "psidot_com"))
+            zddot_com = tuple(_num(msg, k) if k in msg else 0.0
+                              for k in ("Xddot_com", "Yddot_com", "psiddot_com"))
         fix = msg.get("fix", False)
         if not isinstance(fix, bool):
             raise ExecutionInputError("must be true or false", "fix")
@@ -220,10 +255,18 @@ class ExecutionLevel:
         """
         if not isinstance(msg, dict):
             raise ExecutionInputError("sensors must be a dict")
-        t = _num(msg, "t")
-        psi = _num(msg, "psi", finite=False)
-        r = _num(msg, "r", finite=False)
-        dep = _num(msg, "depth", finite=False)
+        try:
+            t, psi, r, dep = _SENSORS_NUMBERS(msg)
+        except KeyError:
+            t = None
+        # the usual sensors: four floats, t finite (psi, r, depth may not be);
+        # else field by field, naming the first wrong one
+        if not (type(t) is float and type(psi) is float and type(r) is float
+                and type(dep) is float and t - t == 0.0):
+            t = _num(msg, "t")
+            psi = _num(msg, "psi", finite=False)
+            r = _num(msg, "r", finite=False)
+            dep = _num(msg, "depth", finite=False)
         if self._last_t is not None:
             if t == self._last_t and self._last_reply is not None:
                 return dict(self._last_reply)
@@ -353,8 +396,8 @@ class ExecutionLevel:
     @property
     def current_fault(self):
         """The tick's fault and any wall-clock fault, '; '-joined."""
-        return "; ".join(f for f in (self.fault, self.watchdog.wall_fault)
-                         if f)
+        f, w = self.fault, self.watchdog.wall_fault
+        return f + "; " + w if f and w else f or w
 
     def estimate(self, t_default=0.0):
         """The ``estimate`` message fields at the last sensors time."""

@@ -22,7 +22,6 @@ Checks (each gives a fault string; any fault zeroes every voltage):
 
 from __future__ import annotations
 
-import math
 
 __all__ = ["Watchdog"]
 
@@ -75,7 +74,8 @@ class Watchdog:
         """
         self.sensors_wall = wall_s
         self.wall_fault = ""
-        faults = []
+        p = self.p
+        faults = None                  # the usual tick has none: no list made
         if self.nav_stamp is None:
             self.nav_stamp = t         # the nav timer starts at first sensors
         if self.realtime:
@@ -83,30 +83,30 @@ class Watchdog:
                             else wall_s)
         else:
             age = t - self.nav_stamp
-        if age > self.p.nav_timeout_s:
-            faults.append(f"nav: none for {age:.2f} s "
-                          f"(limit {self.p.nav_timeout_s:g} s)")
-        if not (math.isfinite(psi) and math.isfinite(r)):
-            faults.append("gyro: psi or r not finite")
+        if age > p.nav_timeout_s:
+            faults = [f"nav: none for {age:.2f} s "
+                      f"(limit {p.nav_timeout_s:g} s)"]
+        if not (psi - psi == 0.0 and r - r == 0.0):     # not both finite
+            faults = (faults or []) + ["gyro: psi or r not finite"]
             self._same = 0
             self._last_gyro = None
         else:
-            g = (psi, r)
-            if g == self._last_gyro and \
-                    abs(yaw_moment_prev_Nm) >= self.p.gyro_frozen_min_yaw_Nm:
+            last = self._last_gyro
+            if last is not None and psi == last[0] and r == last[1] and \
+                    abs(yaw_moment_prev_Nm) >= p.gyro_frozen_min_yaw_Nm:
                 self._same += 1
             else:
                 self._same = 0
-            self._last_gyro = g
-            if self._same >= self.p.gyro_frozen_ticks:
+            self._last_gyro = (psi, r)
+            if self._same >= p.gyro_frozen_ticks:
                 self.frozen = True
         if self.frozen:
-            faults.append(f"gyro: frozen (psi, r unchanged for "
-                          f"{self.p.gyro_frozen_ticks} ticks under a yaw "
-                          f"command)")
-        if not math.isfinite(depth):
-            faults.append("depth: reading not finite")
-        return "; ".join(faults)
+            faults = (faults or []) + [f"gyro: frozen (psi, r unchanged for "
+                                       f"{p.gyro_frozen_ticks} ticks under a yaw "
+                                       f"command)"]
+        if not (depth - depth == 0.0):    # not finite
+            faults = (faults or []) + ["depth: reading not finite"]
+        return "; ".join(faults) if faults else ""
 
     def check_wall(self, now_s):
         """Wall-clock checks (sensors overdue; nav overdue in real time).
