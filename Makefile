@@ -16,8 +16,8 @@ SCHEMACHECK := bridge/_schemacheck.so
 # sim/csvrow.py writes the same text in Python without it).
 CSVROW  := sim/_csvrow.so
 # The execution predictor's interval (eqs 4, 5, the lag, the covariance) in one
-# call (execution/_predictor.c, plain C loaded with ctypes by
-# execution/predictor_c.py; execution.predictor runs the Python reference
+# call (execution/_predictor.c, plain C whose layout execution/predictor_c.py
+# checks with ctypes before it calls the interval's Python entry; execution.predictor runs the Python reference
 # without it). -fno-fast-math -ffp-contract=off: the same bits as the Python
 # (tests/test_predictor_compiled.py).
 PREDICTOR := execution/_predictor.so
@@ -89,7 +89,7 @@ $(CSVROW): sim/_csvrow.cc $(STAMP)
 	c++ -O2 -g -Wall -Wextra -std=c++17 -fPIC -shared -o $@ sim/_csvrow.cc -I"$(PYINC)"
 
 $(PREDICTOR): execution/_predictor.c $(STAMP)
-	cc -O2 -g -Wall -Wextra -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ execution/_predictor.c -lm
+	cc -O2 -g -Wall -Wextra -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ execution/_predictor.c -I"$(PYINC)" -lm
 
 $(LAW): execution/_law.c $(STAMP)
 	cc -O2 -g -Wall -Wextra -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ execution/_law.c -I"$(PYINC)" -lm

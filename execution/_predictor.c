@@ -9,7 +9,12 @@
     the Python code stays the reference, and execution/predictor_c.py is the
     ctypes wrapper.
 
-    Plain C on arrays of doubles (no Python headers; loaded with ctypes).
+    Plain C on arrays of doubles. execution/predictor_c.py loads the library
+    with ctypes to check its layout (phoenix_predictor_layout) and then calls
+    the interval through the module entry `adv` at the end of this file (a
+    CPython extension function: the arguments read straight from the Python
+    objects, no packing), or through phoenix_predictor_adv when the library
+    has no such entry.
     The result is meant to be bit-for-bit the Python one
     (tests/test_predictor_compiled.py checks it on random and hand-built
     intervals):
@@ -29,6 +34,8 @@
     reference, which behaves as it always did.
 */
 
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
 #include <math.h>
 #include <string.h>
 
@@ -321,4 +328,91 @@ phoenix_predictor_adv(const double *k, const double *in, double *out)
 /* The layout sizes, so the wrapper can check it was built for this file. */
 int phoenix_predictor_layout(int which)
 { return which == 0 ? K_N : which == 1 ? I_N : which == 2 ? O_N : -1;
+}
+
+/* The Python entry: adv(k, X, Y, u, v, P, cX, cY, o1, o2, o3, o4, C, w1, w2,
+   w3, w4, t0, t1, ta, psia, kpsi, bu, bv, station) -> 25-tuple or None, the
+   arguments and result of execution.predictor_c.Interval.run with k the
+   constants (a bytearray of K_N doubles). */
+static int
+num(PyObject *o, double *out)
+{ if ( PyFloat_CheckExact(o) )
+  { *out = PyFloat_AS_DOUBLE(o);
+    return 0;
+  }
+  double v = PyFloat_AsDouble(o);
+  if ( v == -1.0 && PyErr_Occurred() )
+    return -1;
+  *out = v;
+  return 0;
+}
+
+static PyObject *
+py_adv(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 25 )
+  { PyErr_Format(PyExc_TypeError, "adv takes 25 arguments, got %zd", nargs);
+    return NULL;
+  }
+  if ( !PyByteArray_Check(args[0]) ||
+       PyByteArray_GET_SIZE(args[0]) != K_N * (Py_ssize_t)sizeof(double) )
+  { PyErr_Format(PyExc_TypeError, "k must be a bytearray of %d doubles", K_N);
+    return NULL;
+  }
+  double k[K_N], in[I_N], out[O_N];
+  memcpy(k, PyByteArray_AS_STRING(args[0]), sizeof k);
+  /* X .. o4 (11 numbers), C (16), w1 .. bv (11), station: in the order of I_* */
+  for(int i = 0; i < I_C; i++)
+  { if ( num(args[1 + i], in + i) < 0 )
+      return NULL;
+  }
+  PyObject *C = args[1 + I_C];
+  if ( !PyTuple_Check(C) || PyTuple_GET_SIZE(C) != 16 )
+  { PyErr_SetString(PyExc_TypeError, "C must be a tuple of 16 floats");
+    return NULL;
+  }
+  for(int i = 0; i < 16; i++)
+  { if ( num(PyTuple_GET_ITEM(C, i), in + I_C + i) < 0 )
+      return NULL;
+  }
+  for(int i = I_W1; i < I_STATION; i++)
+  { if ( num(args[i - 14], in + i) < 0 )
+      return NULL;
+  }
+  int st = PyObject_IsTrue(args[24]);
+  if ( st < 0 )
+    return NULL;
+  in[I_STATION] = st ? 1.0 : 0.0;
+  if ( phoenix_predictor_adv(k, in, out) != 0 )
+    Py_RETURN_NONE;
+  PyObject *res = PyTuple_New(O_N);
+  if ( res == NULL )
+    return NULL;
+  for(int i = 0; i < O_N; i++)
+  { PyObject *f = PyFloat_FromDouble(out[i]);
+    if ( f == NULL )
+    { Py_DECREF(res);
+      return NULL;
+    }
+    PyTuple_SET_ITEM(res, i, f);
+  }
+  return res;
+}
+
+static PyMethodDef methods[] =
+{ { "adv", (PyCFunction)(void(*)(void))py_adv, METH_FASTCALL,
+    "adv(k, X, Y, u, v, P, cX, cY, o1, o2, o3, o4, C, w1, w2, w3, w4, t0, t1, ta, psia, kpsi, "
+    "bu, bv, station) -> 25-tuple or None: one predictor interval (execution.predictor_c)." },
+  { NULL, NULL, 0, NULL }
+};
+
+static struct PyModuleDef module =
+{ PyModuleDef_HEAD_INIT, "_predictor",
+  "The execution predictor's interval, compiled (execution/predictor_c.py).",
+  -1, methods, NULL, NULL, NULL, NULL
+};
+
+PyMODINIT_FUNC
+PyInit__predictor(void)
+{ return PyModule_Create(&module);
 }

@@ -9,8 +9,11 @@ compiled interval gives the same bits (tests/test_predictor_compiled.py), and
 where the Python code would raise or a number is not finite it declines
 (`Interval.run` returns None) and the caller runs the Python code.
 
-Plain C loaded with ctypes (no Python headers); ``make setup`` (``make
-lib``) builds ``execution/_predictor.so``. Without it, or with the
+Plain C; ``make setup`` (``make lib``) builds ``execution/_predictor.so``.
+The wrapper checks its layout with ctypes, then imports the library's
+Python entry ``adv`` (it reads the arguments straight from the Python
+objects: no packing) and calls the plain C function through ctypes only
+when a library has no such entry. Without it, or with the
 environment variable ``PHOENIX_EXEC_COMPILED=0`` (default ``1``), `COMPILED`
 is False and the predictor runs in Python, with the same results.
 """
@@ -18,6 +21,9 @@ is False and the predictor runs in Python, with the same results.
 from __future__ import annotations
 
 import ctypes
+import functools
+import importlib.machinery
+import importlib.util
 import os
 import struct
 
@@ -59,7 +65,22 @@ def _load():
     return fn, None
 
 
+def _entry():
+    """The library's Python entry ``adv`` (execution/_predictor.c), or None
+    when it has none (a library built without it: ctypes is used)."""
+    try:
+        loader = importlib.machinery.ExtensionFileLoader("execution._predictor", LIBRARY)
+        spec = importlib.util.spec_from_file_location("execution._predictor", LIBRARY,
+                                                      loader=loader)
+        mod = importlib.util.module_from_spec(spec)
+        loader.exec_module(mod)
+        return mod.adv
+    except (ImportError, AttributeError):
+        return None
+
+
 _FN, LOAD_ERROR = _load()
+_ADV = _entry() if _FN is not None else None
 
 #: Whether `Interval` may be used: the library is built and loads, and
 #: ``PHOENIX_EXEC_COMPILED`` is not ``0``. `LOAD_ERROR` says why not, when
@@ -101,7 +122,7 @@ class Interval:
         The compiled library is not available (see `LOAD_ERROR`).
     """
 
-    __slots__ = ("_k", "_in", "_out", "_kp", "_ip", "_op", "_fn")
+    __slots__ = ("_k", "_kb", "_in", "_out", "_kp", "_ip", "_op", "_fn", "run")
 
     def __init__(self, vp, lag, substeps, var_rate, q, qp, q_station, qp_station, q_thrust,
                  shaft_step_max):
@@ -122,6 +143,13 @@ class Interval:
         self._ip = ctypes.addressof(self._in)
         self._op = ctypes.addressof(self._out)
         self._fn = _FN
+        # the constants as the Python entry takes them; run: that entry with
+        # them bound, or the ctypes call
+        self._kb = bytearray(self._k)
+        if _ADV is not None:
+            self.run = functools.partial(_ADV, self._kb)
+        else:
+            self.run = self._run_ctypes
 
     def set_q_thrust(self, q_thrust):
         """Set ``q_thrust`` (s) for the calls that follow: the force term's
@@ -129,10 +157,12 @@ class Interval:
         ``kf_thrust_accel_s`` times the scale, the same product the Python
         reference forms."""
         self._k[_K_QF] = float(q_thrust)
+        self._kb[:] = bytes(self._k)
 
-    def run(self, X, Y, u, v, P, cX, cY, o1, o2, o3, o4, C, w1, w2, w3, w4,
-            t0, t1, ta, psia, kpsi, bu, bv, station):
-        """Carry a state over [t0, t1].
+    def _run_ctypes(self, X, Y, u, v, P, cX, cY, o1, o2, o3, o4, C, w1, w2, w3, w4,
+                    t0, t1, ta, psia, kpsi, bu, bv, station):
+        """Carry a state over [t0, t1] (``run``: the library's Python entry
+        with the same arguments and result, or this, through ctypes).
 
         Parameters
         ----------
