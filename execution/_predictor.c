@@ -399,8 +399,160 @@ py_adv(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   return res;
 }
 
+/* The layout of execution.predictor's history record (its _T .. _ST). */
+enum
+{ R_T, R_X, R_Y, R_U, R_V, R_P, R_CX, R_CY, R_TF, R_Q, R_O1, R_O2, R_O3, R_O4, R_C,
+  R_JX, R_JY, R_BU, R_BV, R_CA, R_W1, R_W2, R_W3, R_W4, R_PSI, R_R, R_QT, R_DR, R_ST,
+  R_N
+};
+
+/* common.angles.wrap_pi: fmod by the float 2 pi, one correction (exact) */
+static double
+wrap_pi(double a_rad)
+{ double two_pi = 2.0 * M_PI;
+  double a = fmod(a_rad, two_pi);
+  if ( a <= -M_PI )
+    a += two_pi;
+  else if ( a > M_PI )
+    a -= two_pi;
+  return a;
+}
+
+/* A record's float at i, or -1 when it is not a float (the caller declines). */
+static inline int
+rec_float(PyObject *rec, int i, double *out)
+{ PyObject *o = PyList_GET_ITEM(rec, i);
+  if ( !PyFloat_CheckExact(o) )
+    return -1;
+  *out = PyFloat_AS_DOUBLE(o);
+  return 0;
+}
+
+/* The Python entry step(k, a, t, psi, r, grace) -> the next record or None:
+   execution.predictor.Predictor.step on a tick with no fix to apply, from
+   the last record a (a list of R_N items, its covariance 4 x 4: a[R_CA] is
+   None) to the new record at t with the gyro reading (psi, r), what
+   Predictor._adv and step build in Python.  None (the Python code then
+   does the tick, and raises where it raises) when t is not after a's time,
+   an item is not a float, the state is augmented, or the interval
+   declines. */
+static PyObject *
+py_step(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 6 )
+  { PyErr_Format(PyExc_TypeError, "step takes 6 arguments, got %zd", nargs);
+    return NULL;
+  }
+  if ( !PyByteArray_Check(args[0]) ||
+       PyByteArray_GET_SIZE(args[0]) != K_N * (Py_ssize_t)sizeof(double) )
+  { PyErr_Format(PyExc_TypeError, "k must be a bytearray of %d doubles", K_N);
+    return NULL;
+  }
+  PyObject *a = args[1], *pt = args[2], *ppsi = args[3], *pr = args[4];
+  if ( !PyList_CheckExact(a) || PyList_GET_SIZE(a) != R_N )
+  { PyErr_Format(PyExc_TypeError, "a must be a history record (a list of %d)", R_N);
+    return NULL;
+  }
+  if ( !PyFloat_CheckExact(pt) || !PyFloat_CheckExact(ppsi) || !PyFloat_CheckExact(args[5]) ||
+       PyList_GET_ITEM(a, R_CA) != Py_None )
+    Py_RETURN_NONE;
+  double t = PyFloat_AS_DOUBLE(pt), psi = PyFloat_AS_DOUBLE(ppsi);
+  double grace = PyFloat_AS_DOUBLE(args[5]);
+  double k[K_N], in[I_N], out[O_N], t0, psia, tf;
+  memcpy(k, PyByteArray_AS_STRING(args[0]), sizeof k);
+  if ( rec_float(a, R_T, &t0) < 0 || rec_float(a, R_PSI, &psia) < 0 ||
+       rec_float(a, R_TF, &tf) < 0 || !(t > t0) )
+    Py_RETURN_NONE;
+  int drift = PyObject_IsTrue(PyList_GET_ITEM(a, R_DR));
+  int station = PyObject_IsTrue(PyList_GET_ITEM(a, R_ST));
+  if ( drift < 0 || station < 0 )
+    return NULL;
+  static const int from[] = {R_X, R_Y, R_U, R_V, R_P, R_CX, R_CY, R_O1, R_O2, R_O3, R_O4};
+  for(int i = 0; i < 11; i++)
+  { if ( rec_float(a, from[i], in + i) < 0 )
+      Py_RETURN_NONE;
+  }
+  if ( !drift )				/* the current enters eq 5 only on drift ticks */
+    in[I_CX] = in[I_CY] = 0.0;
+  PyObject *C = PyList_GET_ITEM(a, R_C);
+  if ( !PyTuple_CheckExact(C) || PyTuple_GET_SIZE(C) != 16 )
+    Py_RETURN_NONE;
+  for(int i = 0; i < 16; i++)
+  { PyObject *o = PyTuple_GET_ITEM(C, i);
+    if ( !PyFloat_CheckExact(o) )
+      Py_RETURN_NONE;
+    in[I_C + i] = PyFloat_AS_DOUBLE(o);
+  }
+  if ( rec_float(a, R_W1, in + I_W1) < 0 || rec_float(a, R_W2, in + I_W2) < 0 ||
+       rec_float(a, R_W3, in + I_W3) < 0 || rec_float(a, R_W4, in + I_W4) < 0 ||
+       rec_float(a, R_BU, in + I_BU) < 0 || rec_float(a, R_BV, in + I_BV) < 0 )
+    Py_RETURN_NONE;
+  in[I_T0] = t0;
+  in[I_T1] = t;
+  in[I_TA] = t0;
+  in[I_PSIA] = psia;
+  in[I_KPSI] = wrap_pi(psi - psia) / (t - t0);
+  in[I_STATION] = station ? 1.0 : 0.0;
+  if ( phoenix_predictor_adv(k, in, out) != 0 )
+    Py_RETURN_NONE;
+
+  /* the quiet flag: q and (quiet or t1 <= t0 or t1 - tf <= grace), Python's
+     and/or (the operand objects themselves) */
+  PyObject *q = PyList_GET_ITEM(a, R_Q), *qt = PyList_GET_ITEM(a, R_QT), *qflag;
+  int tq = PyObject_IsTrue(q), tqt = PyObject_IsTrue(qt);
+  if ( tq < 0 || tqt < 0 )
+    return NULL;
+  if ( !tq )
+    qflag = q;
+  else if ( tqt )
+    qflag = qt;
+  else
+    qflag = (t <= t0 || t - tf <= grace) ? Py_True : Py_False;
+
+  PyObject *rec = PyList_New(R_N);
+  if ( rec == NULL )
+    return NULL;
+#define SETF(i, v) do { PyObject *f_ = PyFloat_FromDouble(v);		\
+			 if ( f_ == NULL ) { goto fail; }		\
+			 PyList_SET_ITEM(rec, i, f_); } while(0)
+#define SETO(i, o) do { PyObject *o_ = (o); Py_INCREF(o_); PyList_SET_ITEM(rec, i, o_); } while(0)
+  SETO(R_T, pt);
+  SETF(R_X, out[O_X]); SETF(R_Y, out[O_Y]); SETF(R_U, out[O_U]); SETF(R_V, out[O_V]);
+  SETF(R_P, out[O_P]);
+  SETO(R_CX, PyList_GET_ITEM(a, R_CX)); SETO(R_CY, PyList_GET_ITEM(a, R_CY));
+  SETO(R_TF, PyList_GET_ITEM(a, R_TF));
+  SETO(R_Q, qflag);
+  SETF(R_O1, out[O_O1]); SETF(R_O2, out[O_O2]); SETF(R_O3, out[O_O3]); SETF(R_O4, out[O_O4]);
+  { PyObject *Cn = PyTuple_New(16);
+    if ( Cn == NULL )
+      goto fail;
+    PyList_SET_ITEM(rec, R_C, Cn);
+    for(int i = 0; i < 16; i++)
+    { PyObject *f = PyFloat_FromDouble(out[O_C + i]);
+      if ( f == NULL )
+	goto fail;
+      PyTuple_SET_ITEM(Cn, i, f);
+    }
+  }
+  SETO(R_JX, PyList_GET_ITEM(a, R_JX)); SETO(R_JY, PyList_GET_ITEM(a, R_JY));
+  SETO(R_BU, PyList_GET_ITEM(a, R_BU)); SETO(R_BV, PyList_GET_ITEM(a, R_BV));
+  SETO(R_CA, Py_None);
+  SETF(R_W1, 0.0); SETF(R_W2, 0.0); SETF(R_W3, 0.0); SETF(R_W4, 0.0);
+  SETO(R_PSI, ppsi); SETO(R_R, pr);
+  SETO(R_QT, Py_False); SETO(R_DR, Py_False); SETO(R_ST, Py_False);
+#undef SETF
+#undef SETO
+  return rec;
+fail:
+  Py_DECREF(rec);
+  return NULL;
+}
+
 static PyMethodDef methods[] =
-{ { "adv", (PyCFunction)(void(*)(void))py_adv, METH_FASTCALL,
+{ { "step", (PyCFunction)(void(*)(void))py_step, METH_FASTCALL,
+    "step(k, a, t, psi, r, grace) -> the next history record or None: a predictor tick "
+    "without a fix to apply (execution.predictor.Predictor.step)." },
+  { "adv", (PyCFunction)(void(*)(void))py_adv, METH_FASTCALL,
     "adv(k, X, Y, u, v, P, cX, cY, o1, o2, o3, o4, C, w1, w2, w3, w4, t0, t1, ta, psia, kpsi, "
     "bu, bv, station) -> 25-tuple or None: one predictor interval (execution.predictor_c)." },
   { NULL, NULL, 0, NULL }

@@ -1227,28 +1227,18 @@ class Predictor:
         if self._engage:
             self._engage_current()
         hist = self._hist
-        if hist and not self._pending and self._cint is not None and not self._gain:
-            # the usual tick: no fix to apply, the compiled interval straight
-            # from the last record (what _adv does with it, without the state
-            # tuple in between)
-            a = hist[-1]
-            t0 = a[_T]
-            if a[_CA] is None and t > t0:
-                kpsi = wrap_pi(psi - a[_PSI]) / (t - t0)
-                drift = a[_DR]
-                out = self._cint.run(a[_X], a[_Y], a[_U], a[_V], a[_P],
-                                     a[_CX] if drift else 0.0, a[_CY] if drift else 0.0,
-                                     a[_O1], a[_O2], a[_O3], a[_O4], a[_C], a[_W1], a[_W2],
-                                     a[_W3], a[_W4], t0, t, t0, a[_PSI], kpsi, a[_BU],
-                                     a[_BV], a[_ST])
-                if out is not None:
-                    tf = a[_TF]
-                    hist.append([t, *out[:5], a[_CX], a[_CY], tf,
-                                 a[_Q] and (a[_QT] or t <= t0 or t - tf <= self._grace),
-                                 *out[5:9], out[9:], a[_JX], a[_JY], a[_BU], a[_BV], None,
-                                 0.0, 0.0, 0.0, 0.0, psi, r, False, False, False])
-                    self._trim()
-                    return []
+        cint = self._cint
+        if hist and not self._pending and cint is not None and cint.step is not None \
+                and not self._gain:
+            # the usual tick, no fix to apply: the compiled interval builds the
+            # next record from the last (what _adv and the lines below do;
+            # None where they must: an augmented state, t not after the last
+            # tick, a number the compiled code declines)
+            rec = cint.step(hist[-1], t, psi, r, self._grace)
+            if rec is not None:
+                hist.append(rec)
+                self._trim()
+                return []
         done = []
         if not self._hist:
             self._hist.append([t, *self._init, 0.0, 0.0, 0.0, 0.0, psi, r,

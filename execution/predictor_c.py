@@ -66,21 +66,22 @@ def _load():
 
 
 def _entry():
-    """The library's Python entry ``adv`` (execution/_predictor.c), or None
-    when it has none (a library built without it: ctypes is used)."""
+    """The library's Python entries ``adv`` and ``step``
+    (execution/_predictor.c), or None, None when it has none (a library
+    built without them: ctypes is used)."""
     try:
         loader = importlib.machinery.ExtensionFileLoader("execution._predictor", LIBRARY)
         spec = importlib.util.spec_from_file_location("execution._predictor", LIBRARY,
                                                       loader=loader)
         mod = importlib.util.module_from_spec(spec)
         loader.exec_module(mod)
-        return mod.adv
+        return mod.adv, mod.step
     except (ImportError, AttributeError):
-        return None
+        return None, None
 
 
 _FN, LOAD_ERROR = _load()
-_ADV = _entry() if _FN is not None else None
+_ADV, _STEP = _entry() if _FN is not None else (None, None)
 
 #: Whether `Interval` may be used: the library is built and loads, and
 #: ``PHOENIX_EXEC_COMPILED`` is not ``0``. `LOAD_ERROR` says why not, when
@@ -122,7 +123,7 @@ class Interval:
         The compiled library is not available (see `LOAD_ERROR`).
     """
 
-    __slots__ = ("_k", "_kb", "_in", "_out", "_kp", "_ip", "_op", "_fn", "run")
+    __slots__ = ("_k", "_kb", "_in", "_out", "_kp", "_ip", "_op", "_fn", "run", "step")
 
     def __init__(self, vp, lag, substeps, var_rate, q, qp, q_station, qp_station, q_thrust,
                  shaft_step_max):
@@ -150,6 +151,10 @@ class Interval:
             self.run = functools.partial(_ADV, self._kb)
         else:
             self.run = self._run_ctypes
+        # step(a, t, psi, r, grace): a whole tick without a fix from the last
+        # history record a to the next (`Predictor.step`), or None (the
+        # Python code does it); None without the library's Python entry
+        self.step = functools.partial(_STEP, self._kb) if _STEP is not None else None
 
     def set_q_thrust(self, q_thrust):
         """Set ``q_thrust`` (s) for the calls that follow: the force term's

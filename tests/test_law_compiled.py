@@ -190,6 +190,49 @@ def test_the_predictor_entry_and_ctypes_give_the_same_bits():
     assert bits(iv.run(*args)) == bits(iv._run_ctypes(*args))
 
 
+def test_the_predictor_tick_entry_builds_the_python_record():
+    """execution/_predictor.c's ``step`` (a tick without a fix, the last
+    history record to the next) against the Python code, whole records
+    compared (state, inputs and flags): 3 000 ticks with the heading wrapped
+    to (-pi, pi] and turning fast, so that the heading rate's wrap matters,
+    random controls and flags, and fixes now and then (their ticks take the
+    Python path in both)."""
+    from common.angles import wrap_pi
+    from execution.predictor import Predictor
+    a, b = Predictor(DEFAULT), Predictor(DEFAULT)
+    assert a._cint.step is not None
+    b._cint = None
+    used = [0]                         # ticks the compiled entry built
+    entry = a._cint.step
+
+    def counted(*args):
+        rec = entry(*args)
+        used[0] += rec is not None
+        return rec
+    a._cint.step = counted
+    rng = random.Random(21)
+    t, psi = 0.0, 3.0
+    for k in range(3000):
+        t = round(t + 0.1, 10)
+        psi = wrap_pi(psi + rng.choice([0.0, 0.3, -0.3, rng.uniform(-2.5, 2.5)]))
+        ra, rb = a.step(t, psi, 0.01), b.step(t, psi, 0.01)
+        assert [sorted(r.items()) for r in ra] == [sorted(r.items()) for r in rb]
+        assert bits(a._hist[-1]) == bits(b._hist[-1]), k
+        ctrl = (rng.uniform(-500, 500), rng.uniform(-200, 200), rng.uniform(-200, 200))
+        kw = dict(quiet=rng.random() < 0.5, drift=rng.random() < 0.5, station=rng.random() < 0.3)
+        a.set_control(*ctrl, **kw)
+        b.set_control(*ctrl, **kw)
+        if k % 11 == 5:
+            X, Y = a.estimate()[:2]
+            fix = (t - rng.choice([0.0, 0.3, 1.1]) + rng.choice([0.0, 0.05]), X + 0.02, Y - 0.01,
+                   4e-4)
+            fa, fb = a.add_fix(*fix), b.add_fix(*fix)
+            assert (fa is None) == (fb is None)
+            if fa is not None:
+                assert sorted(fa.items()) == sorted(fb.items())
+    assert used[0] > 2000 and a.fixes == b.fixes > 100
+
+
 # -- whole levels -------------------------------------------------------------
 
 def full_nav(t, mode, com, rates, fix=None):
