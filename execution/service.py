@@ -168,6 +168,11 @@ def serve_level(svc: Service, level: ExecutionLevel, mode: str):
         est["type"] = "estimate"
         return est
 
+    def take_attached_nav(msg):
+        # a nav attached to the sensors is not answered: no estimate made
+        phase["name"] = msg.get("phase", "")
+        level.on_nav(msg, reply=False)
+
     def on_nav(msg, pending):
         # The world sends tick k's sensors at the same time as tick k's sonar, so
         # the nav that the sonar causes may overtake the sensors: it is held until
@@ -204,7 +209,7 @@ def serve_level(svc: Service, level: ExecutionLevel, mode: str):
                 if t_last is None or att["t"] > t_last + T_EPS_S:
                     raise ValueError(f"attached nav of t={att['t']!r} is for a tick whose sensors "
                                      f"have not come (last {t_last!r})")
-                answer_nav(att)
+                take_attached_nav(att)
             else:
                 query = True
         if not msg["gyro_valid"]:
@@ -221,7 +226,8 @@ def serve_level(svc: Service, level: ExecutionLevel, mode: str):
             svc.reply(pending, act, attach=[est])
         else:
             svc.reply(pending, act)
-        release_navs()
+        if waiting_navs:             # held navs now due (none, the usual case)
+            release_navs()
         return DEFER                 # already answered, before the held navs
 
     svc.on("nav", on_nav)

@@ -414,3 +414,24 @@ def test_a_recorded_run_replays_the_same_on_the_python_path(tmp_path):
     assert out.returncode == 0, out.stderr[-2000:]
     mism, n = map(int, out.stdout.split()[-2:])
     assert mism == 0 and n == len(rec.calls["execution"])
+
+
+def test_a_nav_without_reply_changes_the_level_as_one_with():
+    """on_nav(msg, reply=False) (the service's attached navs) returns None
+    and leaves the level as on_nav(msg) does: the same replies after, over a
+    run with fixes on time and delayed."""
+    a = ExecutionLevel(DEFAULT, clock=lambda: 0.0)
+    b = ExecutionLevel(DEFAULT, clock=lambda: 0.0)
+    rng = random.Random(31)
+    t, X, Y = 0.0, 0.0, 0.0
+    for k in range(600):
+        t = round(t + 0.1, 10)
+        s = {"t": t, "psi": 0.2 + 0.001 * k, "r": 0.01, "depth": 0.4}
+        ra, rb = a.on_sensors(dict(s)), b.on_sensors(dict(s))
+        assert bits(ra) == bits(rb)
+        fix = (t - rng.choice([0.0, 0.4]), ra["X_hat"] + 0.01, ra["Y_hat"], 1e-3) if k % 8 == 2 else None
+        n = full_nav(t, "hold", (1.0, -1.0, 0.3), (0.0,) * 6, fix)
+        assert a.on_nav(dict(n), reply=False) is None
+        assert isinstance(b.on_nav(dict(n)), dict)
+    assert a.predictor.fixes == b.predictor.fixes > 50
+    assert bits(a.estimate()) == bits(b.estimate())

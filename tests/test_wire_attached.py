@@ -136,9 +136,9 @@ class RecordingLevel:
                 "P_X": 0.0, "P_Y": 0.0, "P_u": 0.0, "P_v": 0.0, "cX_hat": 0.0, "cY_hat": 0.0,
                 "current_on": 0}
 
-    def on_nav(self, msg):
+    def on_nav(self, msg, reply=True):
         self.calls.append(("nav", round(msg["t"] * 10)))
-        return self.estimate()
+        return self.estimate() if reply else None
 
     def estimate(self):
         n = len(self.calls)
