@@ -23,6 +23,7 @@ Python code, so even the exceptions are the same.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import struct
@@ -58,10 +59,14 @@ class LawConstants:
         built or is switched off, or a constant the law divides by is zero
         or a constant is not finite, where the Python code's behaviour is
         its own).
+    compiled : callable or None
+        The compiled call with ``k`` bound, taking `tick_python`'s arguments
+        after ``lc`` (None where ``k`` is); the level calls it without
+        `tick`'s Python frame.
     """
 
     __slots__ = ("vp", "cp", "cp_station", "reaching", "lag", "tau", "use_model", "alpha",
-                 "beta", "k")
+                 "beta", "k", "compiled")
 
     def __init__(self, params, cp_station):
         self.vp = vp = params.vehicle
@@ -95,6 +100,8 @@ class LawConstants:
         usable = (COMPILED and self.reaching in ("sat", "tanh")
                   and all(math.isfinite(x) for x in k) and all(d != 0.0 for d in divisors))
         self.k = struct.pack(f"<{len(k)}d", *k) if usable else None
+        #: the compiled call with ``k`` bound (`tick`'s first step), or None
+        self.compiled = functools.partial(_tick_compiled, self.k) if usable else None
 
 
 def tick_python(lc, run_depth, run_pose, gentle, t, dep, v_vert_prev, de_t, de_d, de_w,

@@ -356,11 +356,17 @@ class ExecutionLevel:
         # the depth filter's reading, the depth and pose laws and the
         # voltages (execution.law: one compiled call, or the Python reference)
         de = self.depth_est
+        lc = self._law
+        args = (run_depth, run_pose, gentle, t, dep, self._v_vert, de.t, de.d, de.w,
+                self.depth_com, X, Y, gp, u, v, gr, z_com, self.zdot_com, self.zddot_com,
+                current if holding else _NO_CURRENT, pred.shafts)
+        # law.tick without its Python frame: the compiled call, or where it is
+        # not used or declines, the Python reference
+        out = lc.compiled(*args) if lc.compiled is not None else None
+        if out is None:
+            out = law.tick_python(lc, *args)
         (de.t, de.d, de.w, v_vert, sx, sy, sp, v_ls, v_rs, v_blr, v_slr,
-         ux, ublr, uslr) = law.tick(
-            self._law, run_depth, run_pose, gentle, t, dep, self._v_vert, de.t, de.d, de.w,
-            self.depth_com, X, Y, gp, u, v, gr, z_com, self.zdot_com, self.zddot_com,
-            current if holding else _NO_CURRENT, pred.shafts)
+         ux, ublr, uslr) = out
         pred.set_control(ux, ublr, uslr, quiet, holding,
                          (v_ls * abs(v_ls), v_rs * abs(v_rs)), station)
         self._volts = (v_ls, v_rs, v_blr, v_slr)

@@ -252,7 +252,7 @@ def pair(params):
     a = ExecutionLevel(params, fix_log=logs[0].append, clock=lambda: 0.0)
     b = ExecutionLevel(params, fix_log=logs[1].append, clock=lambda: 0.0)
     assert a._law.k is not None and a.predictor._cint is not None
-    b._law.k = None
+    b._law.k = b._law.compiled = None
     b.predictor._cint = None
     return a, b, logs
 
