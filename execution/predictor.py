@@ -151,7 +151,8 @@ Plain floats and lists only: this runs every tick. The interval's
 arithmetic (:func:`advance`, :func:`propagate_cov` and the variance's
 growth in ``Predictor._adv``) runs compiled when ``make lib`` has built
 execution/_predictor.so (`execution.predictor_c`; the same bits, one call
-per interval; ``PHOENIX_EXEC_COMPILED=0`` selects this Python code, which
+per interval, and on a tick with no fix to apply one call from the last
+history record to the next; ``PHOENIX_EXEC_COMPILED=0`` selects this Python code, which
 stays the reference and also does the augmented ``kf_force_bias`` /
 ``kf_lag_gain`` filter).
 """
