@@ -21,11 +21,16 @@ SCHEMACHECK := bridge/_schemacheck.so
 # sim/csvrow.py writes the same text in Python without it).
 CSVROW  := sim/_csvrow.so
 # The execution predictor's interval (eqs 4, 5, the lag, the covariance) in one
-# call (execution/_predictor.c, plain C loaded with ctypes by
-# execution/predictor_c.py; execution.predictor runs the Python reference
+# call (execution/_predictor.c, plain C whose layout execution/predictor_c.py
+# checks with ctypes before it calls the interval's Python entry; execution.predictor runs the Python reference
 # without it). -fno-fast-math -ffp-contract=off: the same bits as the Python
 # (tests/test_predictor_compiled.py).
 PREDICTOR := execution/_predictor.so
+# The execution level's control law of a tick (depth filter and law, sliding
+# mode, lag command, eq 6) in one call (execution/_law.c; execution.law runs
+# the Python reference without it); the same flags, the same bits
+# (tests/test_law_compiled.py).
+LAW := execution/_law.so
 PYINC    = $$($(PY) -c 'import sysconfig; print(sysconfig.get_paths()["include"])')
 
 MISSION  ?= five_pose
@@ -66,7 +71,7 @@ export PHOENIX_ROOT := $(CURDIR)
 
 .PHONY: setup lib test test-fast test-prolog test-python test-python-fast mission console bench regress campaign envelope clean replay
 
-setup: $(STAMP) $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(CSVROW) $(PREDICTOR)
+setup: $(STAMP) $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(CSVROW) $(PREDICTOR) $(LAW)
 
 $(STAMP): tools/setup.sh requirements.txt
 	bash tools/setup.sh
@@ -92,9 +97,12 @@ $(CSVROW): sim/_csvrow.cc $(STAMP)
 	c++ -O2 -g -Wall -Wextra -std=c++17 -fPIC -shared -o $@ sim/_csvrow.cc -I"$(PYINC)"
 
 $(PREDICTOR): execution/_predictor.c $(STAMP)
-	cc -O2 -g -Wall -Wextra -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ execution/_predictor.c -lm
+	cc -O2 -g -Wall -Wextra -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ execution/_predictor.c -I"$(PYINC)" -lm
 
-lib: $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(CSVROW) $(PREDICTOR)
+$(LAW): execution/_law.c $(STAMP)
+	cc -O2 -g -Wall -Wextra -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ execution/_law.c -I"$(PYINC)" -lm
+
+lib: $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(CSVROW) $(PREDICTOR) $(LAW)
 
 # Everything: the plunit suites and every Python test (pyproject.toml
 # configures pytest: markers, per-test timeout). tests/shards.py runs the
@@ -148,4 +156,4 @@ envelope: setup
 	  $(if $(WORKERS),--workers $(WORKERS)) $(if $(ENGINE),--engine $(ENGINE))
 
 clean:
-	rm -rf bridge/lib $(PLANT) $(WORLD) $(SCHEMACHECK) $(CSVROW) $(PREDICTOR) runs .pytest_cache
+	rm -rf bridge/lib $(PLANT) $(WORLD) $(SCHEMACHECK) $(CSVROW) $(PREDICTOR) $(LAW) runs .pytest_cache

@@ -9,7 +9,12 @@
     the Python code stays the reference, and execution/predictor_c.py is the
     ctypes wrapper.
 
-    Plain C on arrays of doubles (no Python headers; loaded with ctypes).
+    Plain C on arrays of doubles. execution/predictor_c.py loads the library
+    with ctypes to check its layout (phoenix_predictor_layout) and then calls
+    the interval through the module entry `adv` at the end of this file (a
+    CPython extension function: the arguments read straight from the Python
+    objects, no packing), or through phoenix_predictor_adv when the library
+    has no such entry.
     The result is meant to be bit-for-bit the Python one
     (tests/test_predictor_compiled.py checks it on random and hand-built
     intervals):
@@ -29,6 +34,8 @@
     reference, which behaves as it always did.
 */
 
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
 #include <math.h>
 #include <string.h>
 
@@ -321,4 +328,243 @@ phoenix_predictor_adv(const double *k, const double *in, double *out)
 /* The layout sizes, so the wrapper can check it was built for this file. */
 int phoenix_predictor_layout(int which)
 { return which == 0 ? K_N : which == 1 ? I_N : which == 2 ? O_N : -1;
+}
+
+/* The Python entry: adv(k, X, Y, u, v, P, cX, cY, o1, o2, o3, o4, C, w1, w2,
+   w3, w4, t0, t1, ta, psia, kpsi, bu, bv, station) -> 25-tuple or None, the
+   arguments and result of execution.predictor_c.Interval.run with k the
+   constants (a bytearray of K_N doubles). */
+static int
+num(PyObject *o, double *out)
+{ if ( PyFloat_CheckExact(o) )
+  { *out = PyFloat_AS_DOUBLE(o);
+    return 0;
+  }
+  double v = PyFloat_AsDouble(o);
+  if ( v == -1.0 && PyErr_Occurred() )
+    return -1;
+  *out = v;
+  return 0;
+}
+
+static PyObject *
+py_adv(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 25 )
+  { PyErr_Format(PyExc_TypeError, "adv takes 25 arguments, got %zd", nargs);
+    return NULL;
+  }
+  if ( !PyByteArray_Check(args[0]) ||
+       PyByteArray_GET_SIZE(args[0]) != K_N * (Py_ssize_t)sizeof(double) )
+  { PyErr_Format(PyExc_TypeError, "k must be a bytearray of %d doubles", K_N);
+    return NULL;
+  }
+  double k[K_N], in[I_N], out[O_N];
+  memcpy(k, PyByteArray_AS_STRING(args[0]), sizeof k);
+  /* X .. o4 (11 numbers), C (16), w1 .. bv (11), station: in the order of I_* */
+  for(int i = 0; i < I_C; i++)
+  { if ( num(args[1 + i], in + i) < 0 )
+      return NULL;
+  }
+  PyObject *C = args[1 + I_C];
+  if ( !PyTuple_Check(C) || PyTuple_GET_SIZE(C) != 16 )
+  { PyErr_SetString(PyExc_TypeError, "C must be a tuple of 16 floats");
+    return NULL;
+  }
+  for(int i = 0; i < 16; i++)
+  { if ( num(PyTuple_GET_ITEM(C, i), in + I_C + i) < 0 )
+      return NULL;
+  }
+  for(int i = I_W1; i < I_STATION; i++)
+  { if ( num(args[i - 14], in + i) < 0 )
+      return NULL;
+  }
+  int st = PyObject_IsTrue(args[24]);
+  if ( st < 0 )
+    return NULL;
+  in[I_STATION] = st ? 1.0 : 0.0;
+  if ( phoenix_predictor_adv(k, in, out) != 0 )
+    Py_RETURN_NONE;
+  PyObject *res = PyTuple_New(O_N);
+  if ( res == NULL )
+    return NULL;
+  for(int i = 0; i < O_N; i++)
+  { PyObject *f = PyFloat_FromDouble(out[i]);
+    if ( f == NULL )
+    { Py_DECREF(res);
+      return NULL;
+    }
+    PyTuple_SET_ITEM(res, i, f);
+  }
+  return res;
+}
+
+/* The layout of execution.predictor's history record (its _T .. _ST). */
+enum
+{ R_T, R_X, R_Y, R_U, R_V, R_P, R_CX, R_CY, R_TF, R_Q, R_O1, R_O2, R_O3, R_O4, R_C,
+  R_JX, R_JY, R_BU, R_BV, R_CA, R_W1, R_W2, R_W3, R_W4, R_PSI, R_R, R_QT, R_DR, R_ST,
+  R_N
+};
+
+/* common.angles.wrap_pi: fmod by the float 2 pi, one correction (exact) */
+static double
+wrap_pi(double a_rad)
+{ double two_pi = 2.0 * M_PI;
+  double a = fmod(a_rad, two_pi);
+  if ( a <= -M_PI )
+    a += two_pi;
+  else if ( a > M_PI )
+    a -= two_pi;
+  return a;
+}
+
+/* A record's float at i, or -1 when it is not a float (the caller declines). */
+static inline int
+rec_float(PyObject *rec, int i, double *out)
+{ PyObject *o = PyList_GET_ITEM(rec, i);
+  if ( !PyFloat_CheckExact(o) )
+    return -1;
+  *out = PyFloat_AS_DOUBLE(o);
+  return 0;
+}
+
+/* The Python entry step(k, a, t, psi, r, grace) -> the next record or None:
+   execution.predictor.Predictor.step on a tick with no fix to apply, from
+   the last record a (a list of R_N items, its covariance 4 x 4: a[R_CA] is
+   None) to the new record at t with the gyro reading (psi, r), what
+   Predictor._adv and step build in Python.  None (the Python code then
+   does the tick, and raises where it raises) when t is not after a's time,
+   an item is not a float, the state is augmented, or the interval
+   declines. */
+static PyObject *
+py_step(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 6 )
+  { PyErr_Format(PyExc_TypeError, "step takes 6 arguments, got %zd", nargs);
+    return NULL;
+  }
+  if ( !PyByteArray_Check(args[0]) ||
+       PyByteArray_GET_SIZE(args[0]) != K_N * (Py_ssize_t)sizeof(double) )
+  { PyErr_Format(PyExc_TypeError, "k must be a bytearray of %d doubles", K_N);
+    return NULL;
+  }
+  PyObject *a = args[1], *pt = args[2], *ppsi = args[3], *pr = args[4];
+  if ( !PyList_CheckExact(a) || PyList_GET_SIZE(a) != R_N )
+  { PyErr_Format(PyExc_TypeError, "a must be a history record (a list of %d)", R_N);
+    return NULL;
+  }
+  if ( !PyFloat_CheckExact(pt) || !PyFloat_CheckExact(ppsi) || !PyFloat_CheckExact(args[5]) ||
+       PyList_GET_ITEM(a, R_CA) != Py_None )
+    Py_RETURN_NONE;
+  double t = PyFloat_AS_DOUBLE(pt), psi = PyFloat_AS_DOUBLE(ppsi);
+  double grace = PyFloat_AS_DOUBLE(args[5]);
+  double k[K_N], in[I_N], out[O_N], t0, psia, tf;
+  memcpy(k, PyByteArray_AS_STRING(args[0]), sizeof k);
+  if ( rec_float(a, R_T, &t0) < 0 || rec_float(a, R_PSI, &psia) < 0 ||
+       rec_float(a, R_TF, &tf) < 0 || !(t > t0) )
+    Py_RETURN_NONE;
+  int drift = PyObject_IsTrue(PyList_GET_ITEM(a, R_DR));
+  int station = PyObject_IsTrue(PyList_GET_ITEM(a, R_ST));
+  if ( drift < 0 || station < 0 )
+    return NULL;
+  static const int from[] = {R_X, R_Y, R_U, R_V, R_P, R_CX, R_CY, R_O1, R_O2, R_O3, R_O4};
+  for(int i = 0; i < 11; i++)
+  { if ( rec_float(a, from[i], in + i) < 0 )
+      Py_RETURN_NONE;
+  }
+  if ( !drift )				/* the current enters eq 5 only on drift ticks */
+    in[I_CX] = in[I_CY] = 0.0;
+  PyObject *C = PyList_GET_ITEM(a, R_C);
+  if ( !PyTuple_CheckExact(C) || PyTuple_GET_SIZE(C) != 16 )
+    Py_RETURN_NONE;
+  for(int i = 0; i < 16; i++)
+  { PyObject *o = PyTuple_GET_ITEM(C, i);
+    if ( !PyFloat_CheckExact(o) )
+      Py_RETURN_NONE;
+    in[I_C + i] = PyFloat_AS_DOUBLE(o);
+  }
+  if ( rec_float(a, R_W1, in + I_W1) < 0 || rec_float(a, R_W2, in + I_W2) < 0 ||
+       rec_float(a, R_W3, in + I_W3) < 0 || rec_float(a, R_W4, in + I_W4) < 0 ||
+       rec_float(a, R_BU, in + I_BU) < 0 || rec_float(a, R_BV, in + I_BV) < 0 )
+    Py_RETURN_NONE;
+  in[I_T0] = t0;
+  in[I_T1] = t;
+  in[I_TA] = t0;
+  in[I_PSIA] = psia;
+  in[I_KPSI] = wrap_pi(psi - psia) / (t - t0);
+  in[I_STATION] = station ? 1.0 : 0.0;
+  if ( phoenix_predictor_adv(k, in, out) != 0 )
+    Py_RETURN_NONE;
+
+  /* the quiet flag: q and (quiet or t1 <= t0 or t1 - tf <= grace), Python's
+     and/or (the operand objects themselves) */
+  PyObject *q = PyList_GET_ITEM(a, R_Q), *qt = PyList_GET_ITEM(a, R_QT), *qflag;
+  int tq = PyObject_IsTrue(q), tqt = PyObject_IsTrue(qt);
+  if ( tq < 0 || tqt < 0 )
+    return NULL;
+  if ( !tq )
+    qflag = q;
+  else if ( tqt )
+    qflag = qt;
+  else
+    qflag = (t <= t0 || t - tf <= grace) ? Py_True : Py_False;
+
+  PyObject *rec = PyList_New(R_N);
+  if ( rec == NULL )
+    return NULL;
+#define SETF(i, v) do { PyObject *f_ = PyFloat_FromDouble(v);		\
+			 if ( f_ == NULL ) { goto fail; }		\
+			 PyList_SET_ITEM(rec, i, f_); } while(0)
+#define SETO(i, o) do { PyObject *o_ = (o); Py_INCREF(o_); PyList_SET_ITEM(rec, i, o_); } while(0)
+  SETO(R_T, pt);
+  SETF(R_X, out[O_X]); SETF(R_Y, out[O_Y]); SETF(R_U, out[O_U]); SETF(R_V, out[O_V]);
+  SETF(R_P, out[O_P]);
+  SETO(R_CX, PyList_GET_ITEM(a, R_CX)); SETO(R_CY, PyList_GET_ITEM(a, R_CY));
+  SETO(R_TF, PyList_GET_ITEM(a, R_TF));
+  SETO(R_Q, qflag);
+  SETF(R_O1, out[O_O1]); SETF(R_O2, out[O_O2]); SETF(R_O3, out[O_O3]); SETF(R_O4, out[O_O4]);
+  { PyObject *Cn = PyTuple_New(16);
+    if ( Cn == NULL )
+      goto fail;
+    PyList_SET_ITEM(rec, R_C, Cn);
+    for(int i = 0; i < 16; i++)
+    { PyObject *f = PyFloat_FromDouble(out[O_C + i]);
+      if ( f == NULL )
+	goto fail;
+      PyTuple_SET_ITEM(Cn, i, f);
+    }
+  }
+  SETO(R_JX, PyList_GET_ITEM(a, R_JX)); SETO(R_JY, PyList_GET_ITEM(a, R_JY));
+  SETO(R_BU, PyList_GET_ITEM(a, R_BU)); SETO(R_BV, PyList_GET_ITEM(a, R_BV));
+  SETO(R_CA, Py_None);
+  SETF(R_W1, 0.0); SETF(R_W2, 0.0); SETF(R_W3, 0.0); SETF(R_W4, 0.0);
+  SETO(R_PSI, ppsi); SETO(R_R, pr);
+  SETO(R_QT, Py_False); SETO(R_DR, Py_False); SETO(R_ST, Py_False);
+#undef SETF
+#undef SETO
+  return rec;
+fail:
+  Py_DECREF(rec);
+  return NULL;
+}
+
+static PyMethodDef methods[] =
+{ { "step", (PyCFunction)(void(*)(void))py_step, METH_FASTCALL,
+    "step(k, a, t, psi, r, grace) -> the next history record or None: a predictor tick "
+    "without a fix to apply (execution.predictor.Predictor.step)." },
+  { "adv", (PyCFunction)(void(*)(void))py_adv, METH_FASTCALL,
+    "adv(k, X, Y, u, v, P, cX, cY, o1, o2, o3, o4, C, w1, w2, w3, w4, t0, t1, ta, psia, kpsi, "
+    "bu, bv, station) -> 25-tuple or None: one predictor interval (execution.predictor_c)." },
+  { NULL, NULL, 0, NULL }
+};
+
+static struct PyModuleDef module =
+{ PyModuleDef_HEAD_INIT, "_predictor",
+  "The execution predictor's interval, compiled (execution/predictor_c.py).",
+  -1, methods, NULL, NULL, NULL, NULL
+};
+
+PyMODINIT_FUNC
+PyInit__predictor(void)
+{ return PyModule_Create(&module);
 }

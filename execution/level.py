@@ -43,15 +43,18 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import operator
 import time
 
-from execution import allocation, depth as depth_mod, innovation_test, lag as lag_mod, sliding_mode
+from execution import depth as depth_mod, innovation_test, law
 from execution.errors import ExecutionInputError
 from execution.params import ExecutionParams, load_params
 from execution.predictor import Predictor
 from execution.watchdog import Watchdog
 
 __all__ = ["ExecutionLevel", "MODES", "FIX_FIELDS"]
+
+_NO_CURRENT = (0.0, 0.0)
 
 MODES = ("off", "depth", "hold")
 
@@ -75,6 +78,38 @@ def _num(msg, key, finite=True):
     if finite and not math.isfinite(v):
         raise ExecutionInputError("must be finite", key)
     return v
+
+
+#: The numbers of a nav (`ExecutionLevel.on_nav`), its fix's apart.
+_NAV_NUMBERS = operator.itemgetter("t", "X_com", "Y_com", "psi_com", "depth_com",
+                                   "Xdot_com", "Ydot_com", "psidot_com",
+                                   "Xddot_com", "Yddot_com", "psiddot_com")
+#: The numbers of a sensors message (`ExecutionLevel.on_sensors`).
+_SENSORS_NUMBERS = operator.itemgetter("t", "psi", "r", "depth")
+_FLOAT_ONLY = {float}
+#: The fields of on_sensors' reply (the ``actuators`` message less its
+#: ``type`` and ``phase``), in order: the template each reply is copied from.
+_ACTUATORS = dict.fromkeys(("t", "v_ls", "v_rs", "v_blr", "v_slr", "v_vert", "X_hat", "Y_hat",
+                            "u_hat", "v_hat", "X_com", "Y_com", "psi_com", "surf_x", "surf_y",
+                            "surf_psi", "mode", "fault", "P_X", "P_Y", "P_u", "P_v", "cX_hat",
+                            "cY_hat", "current_on"))
+
+
+def _floats(msg, get):
+    """The fields ``get`` (an `operator.itemgetter`) takes from ``msg`` when
+    they are all there, all floats and all finite, the usual message,
+    checked in a few calls; else None, and `_num` field by field says what
+    is wrong. A sum of floats is finite only when every term is (one that
+    overflows just takes the field-by-field path)."""
+    try:
+        vals = get(msg)
+    except KeyError:
+        return None
+    if set(map(type, vals)) == _FLOAT_ONLY:
+        total = sum(vals)
+        if total - total == 0.0:
+            return vals
+    return None
 
 
 class ExecutionLevel:
@@ -147,12 +182,20 @@ class ExecutionLevel:
         self._volts = (0.0, 0.0, 0.0, 0.0)   # last output v_ls, v_rs, ...
         self._last_reply = None
         self._last_t = None
-        self._lag = lag_mod.coefficients(params)
+        # the tick's law (depth filter and law, sliding mode, voltages) with
+        # its constants bound (execution.law)
+        self._law = law.LawConstants(params, self.cp_station)
+        self._alpha_psi = params.vehicle.alpha_psi_Nm_V2
         self._settle_fixes = []    # (T, X_v, Y_v) of the fixes since the set-point was given
 
     # -- messages -----------------------------------------------------------
-    def on_nav(self, msg):
+    def on_nav(self, msg, reply=True):
         """Take a ``nav`` message; return the ``estimate`` fields.
+
+        ``reply``: False when the caller has no use for the estimate (the
+        service with a nav attached to the sensors, which it does not
+        answer, docs/INTERFACES.md): then None is returned, and the estimate
+        is not made.
 
         Raises
         ------
@@ -165,15 +208,23 @@ class ExecutionLevel:
         if mode not in MODES:
             raise ExecutionInputError(f"must be one of {', '.join(MODES)}, "
                                       f"got {mode!r}", "mode")
-        t = _num(msg, "t")
-        z_com = (_num(msg, "X_com"), _num(msg, "Y_com"), _num(msg, "psi_com"))
-        d_com = _num(msg, "depth_com")
-        # commanded rates and accelerations (a guidance trajectory); absent or
-        # zero: a set-point step, the paper's case
-        zdot_com = tuple(_num(msg, k) if k in msg else 0.0
-                         for k in ("Xdot_com", "Ydot_com", "psidot_com"))
-        zddot_com = tuple(_num(msg, k) if k in msg else 0.0
-                          for k in ("Xddot_com", "Yddot_com", "psiddot_com"))
+        vals = _floats(msg, _NAV_NUMBERS)
+        if vals is not None:         # the usual nav: every number there, a finite float
+            t = vals[0]
+            z_com = vals[1:4]
+            d_com = vals[4]
+            zdot_com = vals[5:8]
+            zddot_com = vals[8:11]
+        else:                        # field by field, naming the first wrong one
+            t = _num(msg, "t")
+            z_com = (_num(msg, "X_com"), _num(msg, "Y_com"), _num(msg, "psi_com"))
+            d_com = _num(msg, "depth_com")
+            # commanded rates and accelerations (a guidance trajectory); absent or
+            # zero: a set-point step, the paper's case
+            zdot_com = tuple(_num(msg, k) if k in msg else 0.0
+                             for k in ("Xdot_com", "Ydot_com", "psidot_com"))
+            zddot_com = tuple(_num(msg, k) if k in msg else 0.0
+                              for k in ("Xddot_com", "Yddot_com", "psiddot_com"))
         fix = msg.get("fix", False)
         if not isinstance(fix, bool):
             raise ExecutionInputError("must be true or false", "fix")
@@ -199,7 +250,7 @@ class ExecutionLevel:
             rec = self.predictor.add_fix(T, Xv, Yv, Rv)
             if rec is not None:
                 self._log(rec)
-        return self.estimate(t_default=t)
+        return self.estimate(t_default=t) if reply else None
 
     def on_sensors(self, msg):
         """Take a ``sensors`` message; return the ``actuators`` fields.
@@ -215,10 +266,18 @@ class ExecutionLevel:
         """
         if not isinstance(msg, dict):
             raise ExecutionInputError("sensors must be a dict")
-        t = _num(msg, "t")
-        psi = _num(msg, "psi", finite=False)
-        r = _num(msg, "r", finite=False)
-        dep = _num(msg, "depth", finite=False)
+        try:
+            t, psi, r, dep = _SENSORS_NUMBERS(msg)
+        except KeyError:
+            t = None
+        # the usual sensors: four floats, t finite (psi, r, depth may not be);
+        # else field by field, naming the first wrong one
+        if not (type(t) is float and type(psi) is float and type(r) is float
+                and type(dep) is float and t - t == 0.0):
+            t = _num(msg, "t")
+            psi = _num(msg, "psi", finite=False)
+            r = _num(msg, "r", finite=False)
+            dep = _num(msg, "depth", finite=False)
         if self._last_t is not None:
             if t == self._last_t and self._last_reply is not None:
                 return dict(self._last_reply)
@@ -226,33 +285,33 @@ class ExecutionLevel:
                 raise ExecutionInputError(
                     f"{t!r} is earlier than the previous sensors time "
                     f"{self._last_t!r}", "t")
-        vp, cp = self.vp, self.cp
         prev = self._ctrl
-        yaw_prev = vp.alpha_psi_Nm_V2 * (prev[1] - prev[2])
+        yaw_prev = self._alpha_psi * (prev[1] - prev[2])
         fault = self.watchdog.on_sensors(t, self.clock(), psi, r, dep,
                                          yaw_prev)
-        gyro_ok = math.isfinite(psi) and math.isfinite(r)
-        if gyro_ok:
+        if psi - psi == 0.0 and r - r == 0.0:          # both finite
             self._gyro_ok = (psi, r)
         gp, gr = self._gyro_ok if self._gyro_ok is not None else (0.0, 0.0)
-        for rec in self.predictor.step(t, gp, gr):
-            self._log(rec)
-        if math.isfinite(dep):
-            d_hat, w_hat = self.depth_est.update(t, dep, self._v_vert)
+        pred = self.predictor
+        recs = pred.step(t, gp, gr)
+        if recs:
+            for rec in recs:
+                self._log(rec)
+        if dep - dep == 0.0:
             self._depth = dep
-        else:
-            d_hat, w_hat = self.depth_est.d, self.depth_est.w
         self._psi, self._r = gp, gr
         self._last_t = t
         self.fault = fault
 
-        X, Y, u, v = self.predictor.estimate()
+        X, Y, u, v = pred.estimate()
         p = self.p
+        mode = self.mode
+        fixes = pred.fixes
+        hold = mode == "hold" and not fault
         # quiet tick (ExecutionParams.current_*): holding near the set-point,
         # judged on the estimate now and the rear-screw voltages in force;
         # only then does the current estimate enter the control and eq 5
-        slow = (p.current_estimation and self.mode == "hold"
-                and not fault and self.predictor.fixes > 0
+        slow = (p.current_estimation and hold and fixes > 0
                 and abs(u) <= p.current_quiet_speed_m_s
                 and abs(v) <= p.current_quiet_speed_m_s
                 and self._settled(t))
@@ -264,87 +323,83 @@ class ExecutionLevel:
         # update (quiet) still depends on the speed and the screw voltages.
         if slow:
             self._holding = True
-        holding = self._holding and p.current_estimation and self.mode == "hold" and not fault
-        if self.predictor.current_in_state:
+        holding = self._holding and p.current_estimation and hold
+        if pred.current_in_state:
             # kf_current_state: the filter's current is in eq 5 on every tick;
             # the law takes it as a feed-forward on every hold tick after a fix
-            holding = (self.mode == "hold" and not fault
-                       and self.predictor.fixes > 0
-                       and p.kf_current_feedforward)
+            holding = (hold and fixes > 0 and p.kf_current_feedforward)
         quiet = (slow and abs(self._volts[0]) <= p.current_quiet_V
                  and abs(self._volts[1]) <= p.current_quiet_V)
-        cur = self.predictor.current if holding else (0.0, 0.0)
-        ctrl = (0.0, 0.0, 0.0)
-        v_vert = 0.0
-        sig = (0.0, 0.0, 0.0)
-        mode = self.mode
+        current = pred.current
+        z_com = self.z_com
         # station tick (ExecutionParams.kf_station_*): a fixed set-point, the
         # estimate near it and slow; the filter's process noise is then the
         # station's, so the estimate averages fixes instead of following each,
         # and the surface takes the station's slope (station_lambda_per_s)
-        station = (mode == "hold" and not fault and self.predictor.fixes > 0
+        station = (hold and fixes > 0
                    and not any(self.zdot_com) and not any(self.zddot_com)
-                   and math.hypot(X - self.z_com[0], Y - self.z_com[1])
+                   and math.hypot(X - z_com[0], Y - z_com[1])
                    <= p.kf_station_radius_m
                    and abs(u) <= p.kf_station_speed_m_s
                    and abs(v) <= p.kf_station_speed_m_s)
-        if not fault and mode != "off":
-            v_vert, _ = depth_mod.depth_control(
-                vp, cp, self.depth_com, d_hat, w_hat, self.p.reaching)
-            if mode == "hold" and (self.predictor.fixes > 0
-                                   or not self.p.hold_requires_fix):
-                # the station's gentler slope, unless a current pushes the
-                # vehicle (ExecutionParams.station_lambda_*), and while the
-                # recent fix innovations look like noise, not drift
-                # (station_lambda_test_fixes, execution.innovation_test)
-                gentle = (station and math.hypot(*self.predictor.current)
-                          <= p.station_lambda_max_current_m_s
-                          and (p.station_lambda_test_fixes == 0
-                               or self._innovations_noise_limited()))
-                out = sliding_mode.control(vp,
-                                           self.cp_station if gentle else cp,
-                                           self.z_com, (X, Y, gp),
-                                           (u, v, gr),
-                                           zdot_com=self.zdot_com,
-                                           zddot_com=self.zddot_com,
-                                           reaching=self.p.reaching,
-                                           current=cur)
-                ctrl, sig = out
-        if self._lag is not None and ctrl != (0.0, 0.0, 0.0):
-            # the command that accounts for the shafts' build-up (execution.lag)
-            om = self.predictor.shafts
-            a, tau = self._lag, p.lag_command_tau_s
-            vm = vp.v_max_V
-            volts = (lag_mod.command_voltage(a[0], om[0], ctrl[0], tau, vm),
-                     lag_mod.command_voltage(a[1], om[1], ctrl[0], tau, vm),
-                     lag_mod.command_voltage(a[2], om[2], ctrl[1], tau, vm),
-                     lag_mod.command_voltage(a[3], om[3], ctrl[2], tau, vm))
-        else:
-            volts = allocation.to_voltages(ctrl, vp.v_max_V)
-        applied = allocation.to_control(*volts)
-        self.predictor.set_control(*applied, quiet=quiet, drift=holding,
-                                   screws=(volts[0] * abs(volts[0]),
-                                           volts[1] * abs(volts[1])),
-                                   station=station)
-        self._volts = volts
-        self._ctrl = applied
+        run_depth = not fault and mode != "off"
+        run_pose = (run_depth and mode == "hold"
+                    and (fixes > 0 or not p.hold_requires_fix))
+        # the station's gentler slope, unless a current pushes the vehicle
+        # (ExecutionParams.station_lambda_*), and while the recent fix
+        # innovations look like noise, not drift (station_lambda_test_fixes,
+        # execution.innovation_test)
+        gentle = (run_pose and station
+                  and math.hypot(*current) <= p.station_lambda_max_current_m_s
+                  and (p.station_lambda_test_fixes == 0
+                       or self._innovations_noise_limited()))
+        # the depth filter's reading, the depth and pose laws and the
+        # voltages (execution.law: one compiled call, or the Python reference)
+        de = self.depth_est
+        lc = self._law
+        args = (run_depth, run_pose, gentle, t, dep, self._v_vert, de.t, de.d, de.w,
+                self.depth_com, X, Y, gp, u, v, gr, z_com, self.zdot_com, self.zddot_com,
+                current if holding else _NO_CURRENT, pred.shafts)
+        # law.tick without its Python frame: the compiled call, or where it is
+        # not used or declines, the Python reference
+        out = lc.compiled(*args) if lc.compiled is not None else None
+        if out is None:
+            out = law.tick_python(lc, *args)
+        (de.t, de.d, de.w, v_vert, sx, sy, sp, v_ls, v_rs, v_blr, v_slr,
+         ux, ublr, uslr) = out
+        pred.set_control(ux, ublr, uslr, quiet, holding,
+                         (v_ls * abs(v_ls), v_rs * abs(v_rs)), station)
+        self._volts = (v_ls, v_rs, v_blr, v_slr)
+        self._ctrl = (ux, ublr, uslr)
         self._v_vert = v_vert
-        reply = {
-            "t": t,
-            "v_ls": volts[0], "v_rs": volts[1],
-            "v_blr": volts[2], "v_slr": volts[3], "v_vert": v_vert,
-            "X_hat": X, "Y_hat": Y, "u_hat": u, "v_hat": v,
-            "X_com": self.z_com[0], "Y_com": self.z_com[1],
-            "psi_com": self.z_com[2],
-            "surf_x": sig[0], "surf_y": sig[1], "surf_psi": sig[2],
-            "mode": mode, "fault": fault,
-        }
-        reply["P_X"], reply["P_Y"], reply["P_u"], reply["P_v"] = \
-            self.predictor.variances
-        reply["cX_hat"], reply["cY_hat"] = self.predictor.current
+        P = pred.covariance
+        # the reply: a copy of the template (its keys in their order) filled
+        # in, which costs two thirds of a dict display of 25 keys
+        reply = _ACTUATORS.copy()
+        reply["t"] = t
+        reply["v_ls"] = v_ls
+        reply["v_rs"] = v_rs
+        reply["v_blr"] = v_blr
+        reply["v_slr"] = v_slr
+        reply["v_vert"] = v_vert
+        reply["X_hat"] = X
+        reply["Y_hat"] = Y
+        reply["u_hat"] = u
+        reply["v_hat"] = v
+        reply["X_com"], reply["Y_com"], reply["psi_com"] = z_com
+        reply["surf_x"] = sx
+        reply["surf_y"] = sy
+        reply["surf_psi"] = sp
+        reply["mode"] = mode
+        reply["fault"] = fault
+        reply["P_X"] = P[0]
+        reply["P_Y"] = P[5]
+        reply["P_u"] = P[10]
+        reply["P_v"] = P[15]
+        reply["cX_hat"], reply["cY_hat"] = current
         reply["current_on"] = 1 if holding else 0
         self._last_reply = reply
-        return dict(reply)
+        return reply.copy()
 
     def check_watchdog(self, now_s):
         """Wall-clock watchdog, for the service to call between messages.
@@ -370,8 +425,8 @@ class ExecutionLevel:
     @property
     def current_fault(self):
         """The tick's fault and any wall-clock fault, '; '-joined."""
-        return "; ".join(f for f in (self.fault, self.watchdog.wall_fault)
-                         if f)
+        f, w = self.fault, self.watchdog.wall_fault
+        return f + "; " + w if f and w else f or w
 
     def estimate(self, t_default=0.0):
         """The ``estimate`` message fields at the last sensors time."""

@@ -151,7 +151,8 @@ Plain floats and lists only: this runs every tick. The interval's
 arithmetic (:func:`advance`, :func:`propagate_cov` and the variance's
 growth in ``Predictor._adv``) runs compiled when ``make lib`` has built
 execution/_predictor.so (`execution.predictor_c`; the same bits, one call
-per interval; ``PHOENIX_EXEC_COMPILED=0`` selects this Python code, which
+per interval, and on a tick with no fix to apply one call from the last
+history record to the next; ``PHOENIX_EXEC_COMPILED=0`` selects this Python code, which
 stays the reference and also does the augmented ``kf_force_bias`` /
 ``kf_lag_gain`` filter).
 """
@@ -1093,21 +1094,24 @@ class Predictor:
     def covariance(self):
         """Covariance of (X, Y, u, v) at :attr:`t`, flat row-major 16-tuple
         (m^2, m^2/s, m^2/s^2)."""
-        return self._state()[_C - 1]
+        return self._hist[-1][_C] if self._hist else self._init[_C - 1]
 
     @property
     def variances(self):
         """(P_X, P_Y, P_u, P_v): the diagonal of :attr:`covariance`,
         m^2, m^2, m^2/s^2, m^2/s^2."""
-        C = self._state()[_C - 1]
+        C = self._hist[-1][_C] if self._hist else self._init[_C - 1]
         return C[0], C[5], C[10], C[15]
 
     @property
     def shafts(self):
         """Modelled shaft states (ls, rs, blr, slr) at :attr:`t`, V (the
         steady sgn sqrt|V|V|| of the applied voltages with the lag off)."""
-        st = self._state()
-        return st[_O1 - 1], st[_O2 - 1], st[_O3 - 1], st[_O4 - 1]
+        if not self._hist:
+            st = self._init
+            return st[_O1 - 1], st[_O2 - 1], st[_O3 - 1], st[_O4 - 1]
+        rec = self._hist[-1]
+        return rec[_O1], rec[_O2], rec[_O3], rec[_O4]
 
     def _state(self):
         """The state tuple (X, ..., C) at :attr:`t`."""
@@ -1223,6 +1227,19 @@ class Predictor:
         """
         if self._engage:
             self._engage_current()
+        hist = self._hist
+        cint = self._cint
+        if hist and not self._pending and cint is not None and cint.step is not None \
+                and not self._gain:
+            # the usual tick, no fix to apply: the compiled interval builds the
+            # next record from the last (what _adv and the lines below do;
+            # None where they must: an augmented state, t not after the last
+            # tick, a number the compiled code declines)
+            rec = cint.step(hist[-1], t, psi, r, self._grace)
+            if rec is not None:
+                hist.append(rec)
+                self._trim()
+                return []
         done = []
         if not self._hist:
             self._hist.append([t, *self._init, 0.0, 0.0, 0.0, 0.0, psi, r,
