@@ -3,7 +3,7 @@
 Writes ``runs/bench/bench.json`` and prints a table. Keys:
 
 - ``date``, ``load_average``, ``compiled`` (the compiled helpers in use,
-  `compiled_paths`: ``plant,csvrow,predictor`` when ``make lib`` built
+  `compiled_paths`: ``plant,world,csvrow,predictor,law`` when ``make lib`` built
   them all and no ``PHOENIX_*_COMPILED=0`` switch is set).
 
 - ``bridge_rtt_us_prolog_python`` / ``bridge_rtt_us_python_python`` (median and
@@ -552,13 +552,15 @@ PARTS = ("bridge", "levels", "ticks", "five_pose", "campaign", "envelope")
 
 def compiled_paths() -> str:
     """The compiled helpers this process would use, comma-separated ("none"
-    if none): ``plant`` (sim/_plant.c), ``csvrow`` (sim/_csvrow.cc),
-    ``predictor`` (execution/_predictor.c); a bench without one is slower
-    for that reason alone (the results are the same)."""
-    from execution import predictor_c
-    from sim import csvrow, dynamics
-    on = [n for n, c in (("plant", dynamics.COMPILED), ("csvrow", csvrow.COMPILED),
-                         ("predictor", predictor_c.COMPILED)) if c]
+    if none): ``plant`` (sim/_plant.c), ``world`` (the whole world tick,
+    sim/_world.c), ``csvrow`` (sim/_csvrow.cc), ``predictor``
+    (execution/_predictor.c), ``law`` (the execution tick's control law,
+    execution/_law.c); a bench without one is slower for that reason alone
+    (the results are the same)."""
+    from execution import law, predictor_c
+    from sim import csvrow, dynamics, world
+    on = [n for n, c in (("plant", dynamics.COMPILED), ("world", world.COMPILED), ("csvrow", csvrow.COMPILED),
+                         ("predictor", predictor_c.COMPILED), ("law", law.COMPILED)) if c]
     return ",".join(on) or "none"
 
 
