@@ -133,7 +133,7 @@ class SimService:
         self.mode = msg["mode"]
         self.warp = msg["warp"]
         # the lockstep relay of the estimate and the nav (docs/INTERFACES.md), when
-        # both peers are bridge clients (not the in-process engine's)
+        # both peers' clients can attach (the sockets' and the in-process engine's)
         self.relay = (self.mode == "lockstep" and getattr(self.tactical, "attaches", False)
                       and getattr(self.execution, "attaches", False))
         self._handed = []
