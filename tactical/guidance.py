@@ -237,13 +237,19 @@ class Path:
     def at(self, s: float) -> tuple[float, float, float, float, float, float]:
         """Point at arc length s: (x, y, tx, ty, kx, ky) with the unit
         tangent t and the curvature vector k (d^2 r / ds^2), 1/m."""
-        if not self.pieces:
+        pieces = self.pieces
+        if not pieces:
             raise ValueError("Path.at: empty path")
-        s = min(max(s, 0.0), self.length)
-        for p in self.pieces:
+        # s clamped to [0, length], as min(max(s, 0.0), length) does it
+        if 0.0 > s:
+            s = 0.0
+        if self.length < s:
+            s = self.length
+        last = pieces[-1]
+        for p in pieces:
             L = p[-1]
-            if s <= L or p is self.pieces[-1]:
-                return _piece_at(p, min(s, L))
+            if s <= L or p is last:
+                return _piece_at(p, L if L < s else s)      # min(s, L)
             s -= L
         raise AssertionError("unreachable")
 
@@ -367,10 +373,11 @@ class Trajectory:
             As `raw_sample`.
         """
         q = self.raw_sample(t)
-        sm, sr = self.snap
-        X1, Y1, p1 = self.goal
-        if (t > self.t0 and math.hypot(q[0] - X1, q[1] - Y1) <= sm and abs(wrap_pi(q[2] - p1)) <= sr):
-            return (X1, Y1, p1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        if t > self.t0:
+            X1, Y1, p1 = self.goal
+            sm, sr = self.snap
+            if math.hypot(q[0] - X1, q[1] - Y1) <= sm and abs(wrap_pi(q[2] - p1)) <= sr:
+                return (X1, Y1, p1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         return q
 
     def raw_sample(self, t: float) -> tuple:
@@ -383,8 +390,8 @@ class Trajectory:
             m/s, rad/s, m/s^2, rad/s^2; psi wrapped to (-pi, pi].
         """
         tau = t - self.t0
-        X0, Y0, _ = self.start
         if tau < self.t1:
+            X0, Y0, _ = self.start
             psi0, ang, prof = self.turn1
             a, ad, add = prof.at(tau)
             sg = 1.0 if ang >= 0 else -1.0

@@ -45,6 +45,8 @@ PING_PERIOD_S = 0.1
 #: Ping intervals kept to measure the sonar's ping period (their median).
 PING_INTERVALS_KEPT = 21
 _SONAR_ACTIONS = ("sweep", "hold")
+#: The sonar message's ping lists, in the order they are checked.
+_PING_LISTS = ("ping_t", "ping_bearing", "ping_range", "ping_psi")
 _PI = math.pi
 _isfinite = math.isfinite
 
@@ -79,6 +81,16 @@ def _num(msg: dict, key: str, what: str) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
         raise TacticalInputError(f"{what}: field '{key}' must be a finite number, got {v!r}")
     return float(v)
+
+
+def _opt_num(v) -> float:
+    """An optional number field's value: the number as a float, or 0.0 if it
+    is not a finite int or float (a bool is not a number here)."""
+    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) else 0.0
+
+
+#: The estimate's required number fields, in the order they are checked.
+_EST_NUMS = ("t", "X_hat", "Y_hat", "psi", "r", "depth")
 
 
 class TacticalNavigator:
@@ -386,18 +398,21 @@ class TacticalNavigator:
             Only if ``t`` or the ping lists themselves are missing or not
             lists; single bad pings are counted and skipped.
         """
-        t = _num(msg, "t", "sonar")
-        lists = []
-        for key in ("ping_t", "ping_bearing", "ping_range", "ping_psi"):
-            v = msg.get(key)
-            if not isinstance(v, (list, tuple)):
-                raise TacticalInputError(f"sonar: field '{key}' must be a list, got {type(v).__name__}")
-            lists.append(v)
-        pt, pb, pr, pp = lists
-        n = min(len(pt), len(pb), len(pr), len(pp))
-        m = max(len(pt), len(pb), len(pr), len(pp))
-        for _ in range(m - n):
-            self._invalid("length_mismatch", "ping lists of unequal length")
+        t = msg.get("t")
+        if type(t) is not float or t - t != 0.0:        # not a finite float: the checks and their messages
+            t = _num(msg, "t", "sonar")
+        g = msg.get
+        pt, pb, pr, pp = g("ping_t"), g("ping_bearing"), g("ping_range"), g("ping_psi")
+        if not (type(pt) is list and type(pb) is list and type(pr) is list and type(pp) is list):
+            for key, v in zip(_PING_LISTS, (pt, pb, pr, pp)):
+                if not isinstance(v, (list, tuple)):
+                    raise TacticalInputError(f"sonar: field '{key}' must be a list, got {type(v).__name__}")
+        n = len(pt)
+        if not (len(pb) == n and len(pr) == n and len(pp) == n):
+            n = min(len(pt), len(pb), len(pr), len(pp))
+            m = max(len(pt), len(pb), len(pr), len(pp))
+            for _ in range(m - n):
+                self._invalid("length_mismatch", "ping lists of unequal length")
         self.t = t
         self._tick_fix = None
         seg = self.seg
@@ -406,27 +421,37 @@ class TacticalNavigator:
         on = man.mode != "off"
         init = man.mode == "init"
         r_max = self.p.r_max_m
+        pass_gap_s = self.p.pass_gap_s
         for i in range(n):
             ti, bi, ri, psii = pt[i], pb[i], pr[i], pp[i]
+            # the common case in one test: numbers whose sum is finite are each
+            # finite; otherwise (a non-number, a non-finite value, an overflow)
+            # the checks one by one decide, with their reasons
             try:
-                ok = _isfinite(ti) and _isfinite(bi) and _isfinite(ri) and _isfinite(psii)
-            except TypeError:
-                self._invalid("not_a_number", f"ping {i}: {ti!r}, {bi!r}, {ri!r}, {psii!r}")
-                continue
-            if not ok:
-                self._invalid("not_finite", f"ping {i}: t={ti!r} bearing={bi!r} range={ri!r} psi={psii!r}")
-                continue
+                fin = _isfinite(ti + bi + ri + psii)
+            except Exception:            # noqa: BLE001 - the checks below name the problem
+                fin = False
+            if not fin:
+                try:
+                    ok = _isfinite(ti) and _isfinite(bi) and _isfinite(ri) and _isfinite(psii)
+                except TypeError:
+                    self._invalid("not_a_number", f"ping {i}: {ti!r}, {bi!r}, {ri!r}, {psii!r}")
+                    continue
+                if not ok:
+                    self._invalid("not_finite", f"ping {i}: t={ti!r} bearing={bi!r} range={ri!r} psi={psii!r}")
+                    continue
             if ri < 0.0:
                 self._invalid("negative_range", f"ping {i}: range {ri!r} m")
                 continue
             if not -_PI < bi <= _PI:
                 self._invalid("bearing_out_of_range", f"ping {i}: bearing {bi!r} rad")
                 continue
-            if ti < self._last_ping_t:
-                self._invalid("time_backwards", f"ping {i}: t {ti!r} s after {self._last_ping_t!r} s")
+            last_t = self._last_ping_t
+            if ti < last_t:
+                self._invalid("time_backwards", f"ping {i}: t {ti!r} s after {last_t!r} s")
                 continue
-            if 0.0 < ti - self._last_ping_t < self.p.pass_gap_s:
-                self._ping_dt.append(ti - self._last_ping_t)
+            if 0.0 < ti - last_t < pass_gap_s:
+                self._ping_dt.append(ti - last_t)
             self._last_ping_t = ti
             self._ping_psi = (ti, psii)
             self._pings_since_fix += 1
@@ -466,15 +491,17 @@ class TacticalNavigator:
         if g is None:
             # the paper's set-point step: rates and accelerations zero
             g = (self.X_com, self.Y_com, self.psi_com, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-        return {"t": t, "mode": mode, "X_com": g[0], "Y_com": g[1], "psi_com": g[2],
-                "depth_com": 0.0 if self.action == "surface" else self.depth_com,
-                "Xdot_com": g[3], "Ydot_com": g[4], "psidot_com": g[5],
-                "Xddot_com": g[6], "Yddot_com": g[7], "psiddot_com": g[8],
-                "fix": fix is not None,
-                "fix_t": fix[0] if fix else 0.0,
-                "fix_X": fix[1] if fix else 0.0,
-                "fix_Y": fix[2] if fix else 0.0,
-                "fix_var": fix[4] if fix else 0.0}
+        X_c, Y_c, psi_c, Xd, Yd, psid, Xdd, Ydd, psidd = g
+        depth_com = 0.0 if self.action == "surface" else self.depth_com
+        if fix is None:
+            return {"t": t, "mode": mode, "X_com": X_c, "Y_com": Y_c, "psi_com": psi_c, "depth_com": depth_com,
+                    "Xdot_com": Xd, "Ydot_com": Yd, "psidot_com": psid,
+                    "Xddot_com": Xdd, "Yddot_com": Ydd, "psiddot_com": psidd,
+                    "fix": False, "fix_t": 0.0, "fix_X": 0.0, "fix_Y": 0.0, "fix_var": 0.0}
+        return {"t": t, "mode": mode, "X_com": X_c, "Y_com": Y_c, "psi_com": psi_c, "depth_com": depth_com,
+                "Xdot_com": Xd, "Ydot_com": Yd, "psidot_com": psid,
+                "Xddot_com": Xdd, "Yddot_com": Ydd, "psiddot_com": psidd,
+                "fix": True, "fix_t": fix[0], "fix_X": fix[1], "fix_Y": fix[2], "fix_var": fix[4]}
 
     def _confirm(self, fix: tuple, t: float):
         """The fix if it confirms the candidate (TacticalParams.confirm_*),
@@ -517,21 +544,25 @@ class TacticalNavigator:
         level's estimate advanced from its own time by its velocity (or the
         last fix if the estimate has not seen a fix yet), and the newest
         gyro heading (ping or estimate)."""
-        e = self._est
-        psi = e["psi"]
-        if self._ping_psi is not None and self._ping_psi[0] >= e["t"]:
-            psi = self._ping_psi[1]
+        e = self._est                    # it always holds every field (__init__, on_estimate)
+        et = e["t"]
+        psi_e = psi = e["psi"]
+        pp = self._ping_psi
+        if pp is not None and pp[0] >= et:
+            psi = pp[1]
         cand = self._cand
         if cand is not None:
             # aiming at a candidate: it, moved by the estimate since
-            if e.get("fixes", 0) <= 0:
+            if e["fixes"] <= 0:
                 return cand["X"], cand["Y"], psi
             return cand["X"] + e["X_hat"] - cand["X_hat"], cand["Y"] + e["Y_hat"] - cand["Y_hat"], psi
-        if e.get("fixes", 0) <= 0 and self._fixes:
+        if e["fixes"] <= 0 and self._fixes:
             return self._fixes[-1][1], self._fixes[-1][2], psi
-        dt = max(0.0, t - e["t"])
-        c, s = math.cos(e["psi"]), math.sin(e["psi"])
-        u, v = e.get("u_hat", 0.0), e.get("v_hat", 0.0)
+        dt = t - et
+        if not dt > 0.0:                 # max(0.0, dt)
+            dt = 0.0
+        c, s = math.cos(psi_e), math.sin(psi_e)
+        u, v = e["u_hat"], e["v_hat"]
         return e["X_hat"] + (c * u - s * v) * dt, e["Y_hat"] + (s * u + c * v) * dt, psi
 
     def _guided(self, t: float):
@@ -543,8 +574,8 @@ class TacticalNavigator:
             return None
         goal = (self.X_com, self.Y_com, self.psi_com)
         tr = self._traj
-        start = self._pose_now(t)
         if tr is None or tr.goal != goal:
+            start = self._pose_now(t)
             tr = guidance.plan(t, start, goal, self._plan_limits(), self._unc_m)
             self.counters["plans"] += 1
             self._plan_record(t, start, tr, False)
@@ -552,15 +583,18 @@ class TacticalNavigator:
                        f"{math.degrees(start[2]):.0f} deg) to ({goal[0]:.2f}, {goal[1]:.2f}, "
                        f"{math.degrees(goal[2]):.0f} deg): {tr.duration:.1f} s, path {tr.path.length:.2f} m, "
                        f"clearance margin {tr.min_clearance_m:.2f} m")
-        elif not tr.done(t) and self._est.get("fixes", 0) > 0:
+        elif t - tr.t0 < tr.duration and self._est["fixes"] > 0:      # not tr.done(t)
+            # the estimate's distance from the set-point (the pose is needed only here)
+            start = self._pose_now(t)
             q = tr.sample(t)
             off = math.hypot(start[0] - q[0], start[1] - q[1])
-            if off > p.guide_replan_m:
-                tr = guidance.plan(t, start, goal, self._plan_limits(), self._unc_m)
-                self.counters["replans"] += 1
-                self._plan_record(t, start, tr, True)
-                self._note(f"tactical: t={t:.1f} s estimate {off:.2f} m off the trajectory; planned again "
-                           f"({tr.kind}, {tr.duration:.1f} s)")
+            if off <= p.guide_replan_m:
+                return q                 # the tick's sample, taken once
+            tr = guidance.plan(t, start, goal, self._plan_limits(), self._unc_m)
+            self.counters["replans"] += 1
+            self._plan_record(t, start, tr, True)
+            self._note(f"tactical: t={t:.1f} s estimate {off:.2f} m off the trajectory; planned again "
+                       f"({tr.kind}, {tr.duration:.1f} s)")
         self._traj = tr
         return tr.sample(t)
 
@@ -671,15 +705,36 @@ class TacticalNavigator:
         TacticalInputError
             If a number field is missing or not finite.
         """
-        e = {k: _num(est, k, "estimate") for k in ("t", "X_hat", "Y_hat", "psi", "r", "depth")}
-        for k in ("u_hat", "v_hat", "fixes"):
-            v = est.get(k, 0.0)
-            e[k] = float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) else 0.0
-        fault = est.get("fault", "")
-        if not isinstance(fault, str):
+        g = est.get
+        et, X_hat, Y_hat, psi_e, r_e, depth = g("t"), g("X_hat"), g("Y_hat"), g("psi"), g("r"), g("depth")
+        # the common case in one test: six floats whose sum is finite are each
+        # finite (an infinity or a NaN makes the sum one); anything else (a
+        # missing field, an int, a bool, a non-number, a sum that overflows)
+        # goes through the field-by-field checks and their error messages
+        if not (type(et) is float and type(X_hat) is float and type(Y_hat) is float and type(psi_e) is float
+                and type(r_e) is float and type(depth) is float
+                and _isfinite(et + X_hat + Y_hat + psi_e + r_e + depth)):
+            et, X_hat, Y_hat, psi_e, r_e, depth = [_num(est, k, "estimate") for k in _EST_NUMS]
+        u_hat, v_hat, nfix = g("u_hat", 0.0), g("v_hat", 0.0), g("fixes", 0.0)
+        if type(u_hat) is not float or u_hat - u_hat != 0.0:     # not a finite float
+            u_hat = _opt_num(u_hat)
+        if type(v_hat) is not float or v_hat - v_hat != 0.0:
+            v_hat = _opt_num(v_hat)
+        nfix = float(nfix) if type(nfix) is int else _opt_num(nfix)
+        fault = g("fault", "")
+        if type(fault) is not str and not isinstance(fault, str):
             raise TacticalInputError(f"estimate: field 'fault' must be a string, got {fault!r}")
+        e = self._est
+        e["t"] = et
+        e["X_hat"] = X_hat
+        e["Y_hat"] = Y_hat
+        e["psi"] = psi_e
+        e["r"] = r_e
+        e["depth"] = depth
+        e["u_hat"] = u_hat
+        e["v_hat"] = v_hat
+        e["fixes"] = nfix
         e["fault"] = fault
-        self._est.update(e)
         self._have_est = True
         t = self.t
         p = self.p
@@ -687,18 +742,23 @@ class TacticalNavigator:
         if not self._started:
             self._started = True
             events.append(self._event("started", t))
-        for tc, detail in self._contacts:
-            events.append(self._event("contact", tc, detail))
-        self._contacts.clear()
+        if self._contacts:
+            for tc, detail in self._contacts:
+                events.append(self._event("contact", tc, detail))
+            self._contacts.clear()
         if fault and fault != self._fault_seen:
             events.append(self._event("fault", t, fault))
             self._note(f"tactical: execution fault '{fault}' at t={t:.2f} s")
         self._fault_seen = fault
-        # sonar health
-        if self.sonar_on:
-            if self._sonar_on_since is None:
-                self._sonar_on_since = t
-            quiet_since = max(self._sonar_on_since, self._last_feasible_t)
+        # sonar health (the directive, hence sonar_on, does not change in this call)
+        a = self.action
+        on = a in _SONAR_ACTIONS or (a == "surface" and self._surface_hold)
+        if on:
+            on_since = self._sonar_on_since
+            if on_since is None:
+                self._sonar_on_since = on_since = t
+            feasible_t = self._last_feasible_t
+            quiet_since = feasible_t if feasible_t > on_since else on_since     # max(on_since, feasible_t)
             if t - quiet_since > p.sonar_silence_s:
                 if not self._sonar_fault:
                     self._sonar_fault = True
@@ -713,52 +773,57 @@ class TacticalNavigator:
         if not self._timer_done and t >= self.wake_at:
             self._timer_done = True
             events.append(self._event("timer", t))
-        a = self.action
-        if a == "dive" and not self._depth_reached_sent and abs(e["depth"] - self.depth_com) < p.depth_tol_m:
+        if a == "dive" and not self._depth_reached_sent and abs(depth - self.depth_com) < p.depth_tol_m:
             self._depth_reached_sent = True
             events.append(self._event("depth_reached", t))
-        if a == "surface" and not self._surfaced_sent and e["depth"] < p.surface_tol_m:
+        if a == "surface" and not self._surfaced_sent and depth < p.surface_tol_m:
             self._surfaced_sent = True
             events.append(self._event("surfaced", t))
         fix = self._tick_fix
-        if fix is not None and self._tick_new_track and self._lost:
-            self._lost = False
-            events.append(self._event("reacquired", fix[0], psi=fix[3]))
-        if a == "sweep" and not self._target_found_sent and self.manager.tracking and self._cand is None:
+        if fix is not None:
+            if self._tick_new_track and self._lost:
+                self._lost = False
+                events.append(self._event("reacquired", fix[0], psi=fix[3]))
+            self._tick_fix = None
+        man = self.manager
+        if a == "sweep" and not self._target_found_sent and man.tracking and self._cand is None:
             self._target_found_sent = True
             ft = fix[0] if fix is not None else t
             events.append(self._event("target_found", ft))
         if a == "hold" and fix is not None:
             events.append(self._event("fix", fix[0], psi=fix[3]))
-        self._tick_fix = None
         self._tick_new_track = False
         # position uncertainty since the last fix (TacticalParams.unc_*)
-        if self._est_t_prev is not None and t > self._est_t_prev:
-            self._moved_m += math.hypot(e["u_hat"], e["v_hat"]) * (t - self._est_t_prev)
+        t_prev = self._est_t_prev
+        if t_prev is not None and t > t_prev:
+            self._moved_m += math.hypot(u_hat, v_hat) * (t - t_prev)
         self._est_t_prev = t
         since = t - self._last_fix_t if self._last_fix_t is not None else 0.0
-        self._unc_m = p.unc_fix_m + p.unc_rate_m_s * max(0.0, since) + p.unc_per_m * self._moved_m
-        man = self.manager
+        unc = p.unc_fix_m + p.unc_rate_m_s * (since if since > 0.0 else 0.0) + p.unc_per_m * self._moved_m
+        self._unc_m = unc
         cand = self._cand
-        if cand is not None and (t - cand["t0"] > p.confirm_timeout_s or not self.sonar_on):
+        if cand is not None and (t - cand["t0"] > p.confirm_timeout_s or not on):
             # no agreeing identification came: back to the continuous sweep
             self._cand = None
             self.counters["unconfirmed"] += 1
             man.abandon()
             self._note(f"tactical: the cylinder at T={cand['t0']:.2f} s ({cand['X']:.2f}, {cand['Y']:.2f}) "
                        f"was not confirmed by t={t:.1f} s; sweeping on")
+            cand = None
         if p.sector_tracking == "gyro":
             X, Y, psi = self._pose_now(t)
             # the heading at the next ping: the newest one advanced by the yaw rate
-            t_ref = self._ping_psi[0] if (self._ping_psi is not None and self._ping_psi[1] == psi) else e["t"]
-            psi = wrap_pi(psi + e["r"] * max(0.0, t + PING_PERIOD_S - t_ref))
-        elif self._cand is not None:
+            pp = self._ping_psi
+            t_ref = pp[0] if (pp is not None and pp[1] == psi) else et
+            dt = t + PING_PERIOD_S - t_ref
+            psi = wrap_pi(psi + r_e * (dt if dt > 0.0 else 0.0))
+        elif cand is not None:
             # the paper's inputs, but aimed at the candidate (the estimate has not seen it)
-            X, Y, psi = *self._pose_now(t)[:2], e["psi"]
+            X, Y, psi = *self._pose_now(t)[:2], psi_e
         else:
-            X, Y, psi = e["X_hat"], e["Y_hat"], e["psi"]
+            X, Y, psi = X_hat, Y_hat, psi_e
         old = (man.mode, man.center_rad, man.width_rad)
-        lost = man.update(t, self.sonar_on, self.seg.initialised, X, Y, psi, self._unc_m, self._cand is not None)
+        lost = man.update(t, on, self.seg.initialised, X, Y, psi, unc, cand is not None)
         if man.mode == "sector" and (man.mode, man.center_rad, man.width_rad) != old:
             self._sector_log.append((round(t, 2), round(math.degrees(man.center_rad), 1),
                                      round(math.degrees(wrap_pi(man.center_rad + psi)), 1),
@@ -773,10 +838,10 @@ class TacticalNavigator:
             self._note(f"tactical: target lost at t={t:.1f} s: last fix "
                        + (f"at t={lf['t']:.1f} s ({lf['X']:.2f}, {lf['Y']:.2f})" if lf else "none")
                        + f", predicted bearing {rec['predicted_bearing_deg']['body']:.0f} deg (body), "
-                       f"uncertainty {self._unc_m:.2f} m, {len(rec['segments'])} segments since")
+                       f"uncertainty {unc:.2f} m, {len(rec['segments'])} segments since")
             events.append(self._event("target_lost", t,
                                       f"no fix for {p.reacquire_timeout_s:.1f} s in the sector sweep"))
-        return self.manager.head_command(), events
+        return man.head_command(), events
 
     # ------------------------------------------------------------------
     def state(self) -> dict:

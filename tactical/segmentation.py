@@ -313,7 +313,8 @@ class Segmenter:
                     self._k = 1
                     self.initialised = True
             return None
-        self._raw.append((t_s, bearing_rad, rng_m, psi_rad))
+        ping = (t_s, bearing_rad, rng_m, psi_rad)      # as measured (the raw ring), and the pixel if feasible
+        self._raw.append(ping)
         dr = self.dr
         cand = self._cand
         if not ok:
@@ -326,7 +327,7 @@ class Segmenter:
                 self._cand_meas.append(False)
                 return None
             rng_m = self.r_bar
-        ping = (t_s, bearing_rad, rng_m, psi_rad)
+            ping = (t_s, bearing_rad, rng_m, psi_rad)
         if cand is None:
             if abs(rng_m - self.r_bar) <= dr:
                 self._join(ping, ok)

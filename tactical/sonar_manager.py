@@ -36,7 +36,6 @@ import math
 
 from tactical.params import TacticalParams
 from common.angles import wrap_pi
-from tactical.relpos import scan_direction
 
 MODES = ("off", "init", "continuous", "sector")
 
@@ -226,9 +225,14 @@ class SonarManager:
         if not initialised:
             self._set_mode("init")
         elif self.tracking:
-            psi_sd = scan_direction(X_hat_m, Y_hat_m, psi_rad, p.x_s_m, p.y_s_m)
+            # eq 21 (relpos.scan_direction, the same expressions) and the distance
+            # from the head to the cylinder's centre, with one cos and sin
+            x_s, y_s = p.x_s_m, p.y_s_m
             c, s = math.cos(psi_rad), math.sin(psi_rad)
-            D = math.hypot(X_hat_m + c * p.x_s_m - s * p.y_s_m, Y_hat_m + s * p.x_s_m + c * p.y_s_m)
+            hx = X_hat_m + x_s * c - y_s * s
+            hy = Y_hat_m + x_s * s + y_s * c
+            psi_sd = wrap_pi(math.atan2(-hy, -hx) - psi_rad)
+            D = math.hypot(hx, hy)
             self.predicted_rad = psi_sd
             self.range_m = D
             width = self.sector_width(t_s, D, unc_m, confirming)
