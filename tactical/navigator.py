@@ -265,16 +265,6 @@ class TacticalNavigator:
             self._surface_hold = True
 
     # ------------------------------------------------------------------
-    def _mode(self) -> str:
-        a = self.action
-        if a == "surface" and self._surface_hold:
-            return "hold"
-        if a in ("dive", "sweep", "surface"):
-            return "depth"
-        if a == "hold":
-            return "hold" if self._fixes else "depth"
-        return "off"
-
     def _on_segment(self, seg: Segment) -> None:
         c = self.counters
         c["segments"] += 1
@@ -398,10 +388,10 @@ class TacticalNavigator:
             Only if ``t`` or the ping lists themselves are missing or not
             lists; single bad pings are counted and skipped.
         """
-        t = msg.get("t")
+        g = msg.get
+        t = g("t")
         if type(t) is not float or t - t != 0.0:        # not a finite float: the checks and their messages
             t = _num(msg, "t", "sonar")
-        g = msg.get
         pt, pb, pr, pp = g("ping_t"), g("ping_bearing"), g("ping_range"), g("ping_psi")
         if not (type(pt) is list and type(pb) is list and type(pr) is list and type(pp) is list):
             for key, v in zip(_PING_LISTS, (pt, pb, pr, pp)):
@@ -486,13 +476,22 @@ class TacticalNavigator:
             self._seg_log.clear()
             self._sector_log.clear()
             self._pings_since_fix = 0
-        mode = self._mode()
+        # the execution level's mode (a hold needs a fix first) and the set-point
+        a = self.action
+        if a == "surface" and self._surface_hold:
+            mode = "hold"
+        elif a in ("dive", "sweep", "surface"):
+            mode = "depth"
+        elif a == "hold":
+            mode = "hold" if self._fixes else "depth"
+        else:
+            mode = "off"
         g = self._guided(t) if mode == "hold" else self._no_guidance()
         if g is None:
             # the paper's set-point step: rates and accelerations zero
             g = (self.X_com, self.Y_com, self.psi_com, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         X_c, Y_c, psi_c, Xd, Yd, psid, Xdd, Ydd, psidd = g
-        depth_com = 0.0 if self.action == "surface" else self.depth_com
+        depth_com = 0.0 if a == "surface" else self.depth_com
         if fix is None:
             return {"t": t, "mode": mode, "X_com": X_c, "Y_com": Y_c, "psi_com": psi_c, "depth_com": depth_com,
                     "Xdot_com": Xd, "Ydot_com": Yd, "psidot_com": psid,
@@ -705,23 +704,30 @@ class TacticalNavigator:
         TacticalInputError
             If a number field is missing or not finite.
         """
-        g = est.get
-        et, X_hat, Y_hat, psi_e, r_e, depth = g("t"), g("X_hat"), g("Y_hat"), g("psi"), g("r"), g("depth")
         # the common case in one test: six floats whose sum is finite are each
         # finite (an infinity or a NaN makes the sum one); anything else (a
         # missing field, an int, a bool, a non-number, a sum that overflows)
         # goes through the field-by-field checks and their error messages
-        if not (type(et) is float and type(X_hat) is float and type(Y_hat) is float and type(psi_e) is float
-                and type(r_e) is float and type(depth) is float
-                and _isfinite(et + X_hat + Y_hat + psi_e + r_e + depth)):
+        try:
+            et, X_hat, Y_hat, psi_e, r_e, depth = est["t"], est["X_hat"], est["Y_hat"], est["psi"], est["r"], \
+                est["depth"]
+            ok = (type(et) is float and type(X_hat) is float and type(Y_hat) is float and type(psi_e) is float
+                  and type(r_e) is float and type(depth) is float
+                  and _isfinite(et + X_hat + Y_hat + psi_e + r_e + depth))
+        except (KeyError, TypeError):
+            ok = False
+        if not ok:
             et, X_hat, Y_hat, psi_e, r_e, depth = [_num(est, k, "estimate") for k in _EST_NUMS]
-        u_hat, v_hat, nfix = g("u_hat", 0.0), g("v_hat", 0.0), g("fixes", 0.0)
+        try:
+            u_hat, v_hat, nfix, fault = est["u_hat"], est["v_hat"], est["fixes"], est["fault"]
+        except KeyError:                 # optional fields (0 or "" when absent)
+            g = est.get
+            u_hat, v_hat, nfix, fault = g("u_hat", 0.0), g("v_hat", 0.0), g("fixes", 0.0), g("fault", "")
         if type(u_hat) is not float or u_hat - u_hat != 0.0:     # not a finite float
             u_hat = _opt_num(u_hat)
         if type(v_hat) is not float or v_hat - v_hat != 0.0:
             v_hat = _opt_num(v_hat)
         nfix = float(nfix) if type(nfix) is int else _opt_num(nfix)
-        fault = g("fault", "")
         if type(fault) is not str and not isinstance(fault, str):
             raise TacticalInputError(f"estimate: field 'fault' must be a string, got {fault!r}")
         e = self._est

@@ -219,12 +219,16 @@ class Segmenter:
     def _join(self, ping: tuple, measured: bool) -> None:
         """A return within +-dr of r_bar joins the segment (Figure 3): a
         measured one updates the running average, a replaced one is counted."""
-        self._store(ping, measured)
+        seg = self._seg                  # _store, inline: the common case of every ping
+        if seg.n < self.store_max:
+            seg.pings.append(ping)
+            seg.measured.append(measured)
+        seg.n += 1
         if measured:
             self._k += 1
             self.r_bar += (ping[2] - self.r_bar) / self._k
         else:
-            self._seg.n_replaced += 1
+            seg.n_replaced += 1
 
     def _store(self, ping: tuple, measured: bool) -> None:
         seg = self._seg

@@ -34,6 +34,7 @@ import argparse
 import collections
 import json
 import math
+import operator
 import os
 import time
 
@@ -62,6 +63,11 @@ PLANS_FILE = "tactical_plans.jsonl"
 #: Environment variable with TacticalParams changes, ``NAME=VALUE`` separated by spaces (as
 #: ``--param``; the command line wins), for tools that start runs through run/supervisor.py.
 PARAMS_ENV = "PHOENIX_TACTICAL_PARAMS"
+
+#: The fields of a nav whose change sends it at once (the set-point, mode and
+#: phase): one C call makes the key tuple.
+_nav_key = operator.itemgetter("mode", "X_com", "Y_com", "psi_com", "depth_com", "phase", "Xdot_com",
+                               "Ydot_com", "psidot_com", "Xddot_com", "Yddot_com", "psiddot_com")
 
 
 class TacticalService:
@@ -119,9 +125,7 @@ class TacticalService:
             raise ValueError("no execution peer yet (send peers first)")
         nav_req = self.nav.on_sonar(msg)
         nav_req["phase"] = self.phase
-        key = (nav_req["mode"], nav_req["X_com"], nav_req["Y_com"], nav_req["psi_com"],
-               nav_req["depth_com"], nav_req["phase"], nav_req["Xdot_com"], nav_req["Ydot_com"],
-               nav_req["psidot_com"], nav_req["Xddot_com"], nav_req["Yddot_com"], nav_req["psiddot_com"])
+        key = _nav_key(nav_req)
         self._ticks_since_nav += 1
         handed = None
         if (nav_req["fix"] or key != self._last_nav_key or self._last_est is None
@@ -145,7 +149,8 @@ class TacticalService:
             self._write_losses()
         head["type"] = "head_command"
         self.events.extend(events)
-        self._deliver()
+        if self.pending_directive is not None and self.events:     # what _deliver needs to act
+            self._deliver()
         if self.mode == "lockstep" and self.awaiting_ack and not self.end:
             self.held_tick = (pending, head, handed)
             return DEFER

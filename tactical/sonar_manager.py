@@ -223,7 +223,8 @@ class SonarManager:
             self.tracking = False
             lost = True
         if not initialised:
-            self._set_mode("init")
+            if self.mode != "init":
+                self._set_mode("init")
         elif self.tracking:
             # eq 21 (relpos.scan_direction, the same expressions) and the distance
             # from the head to the cylinder's centre, with one cos and sin
@@ -244,7 +245,7 @@ class SonarManager:
                   or abs(width - self.width_rad) >= p.head_step_rad):
                 self.center_rad = psi_sd
                 self.width_rad = width
-        else:
+        elif self.mode != "continuous":
             self._set_mode("continuous")
         return lost
 
