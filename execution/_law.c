@@ -237,10 +237,10 @@ tick(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   }
   double k[K_N];
   memcpy(k, PyBytes_AS_STRING(args[A_K]), sizeof k);
-  int run_depth = PyObject_IsTrue(args[A_RUNDEPTH]);
-  int run_pose = PyObject_IsTrue(args[A_RUNPOSE]);
-  int gentle = PyObject_IsTrue(args[A_GENTLE]);
-  if ( run_depth < 0 || run_pose < 0 || gentle < 0 )
+  int run_depth, run_pose, gentle;	/* each checked at once: no call runs with an error set */
+  if ( (run_depth = PyObject_IsTrue(args[A_RUNDEPTH])) < 0 ||
+       (run_pose = PyObject_IsTrue(args[A_RUNPOSE])) < 0 ||
+       (gentle = PyObject_IsTrue(args[A_GENTLE])) < 0 )
     return NULL;
   double x[A_R + 1];
   for(int i = A_T; i <= A_R; i++)

@@ -463,10 +463,14 @@ py_step(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   if ( rec_float(a, R_T, &t0) < 0 || rec_float(a, R_PSI, &psia) < 0 ||
        rec_float(a, R_TF, &tf) < 0 || !(t > t0) )
     Py_RETURN_NONE;
-  int drift = PyObject_IsTrue(PyList_GET_ITEM(a, R_DR));
-  int station = PyObject_IsTrue(PyList_GET_ITEM(a, R_ST));
-  if ( drift < 0 || station < 0 )
-    return NULL;
+  /* the flags are the bools the level writes; anything else (whose __bool__
+     could change the record under us) is the Python step's */
+  PyObject *pdr = PyList_GET_ITEM(a, R_DR), *pst = PyList_GET_ITEM(a, R_ST);
+  if ( !PyBool_Check(pdr) || !PyBool_Check(pst) ||
+       !PyBool_Check(PyList_GET_ITEM(a, R_Q)) || !PyBool_Check(PyList_GET_ITEM(a, R_QT)) )
+    Py_RETURN_NONE;
+  int drift = pdr == Py_True;
+  int station = pst == Py_True;
   static const int from[] = {R_X, R_Y, R_U, R_V, R_P, R_CX, R_CY, R_O1, R_O2, R_O3, R_O4};
   for(int i = 0; i < 11; i++)
   { if ( rec_float(a, from[i], in + i) < 0 )
@@ -499,9 +503,7 @@ py_step(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   /* the quiet flag: q and (quiet or t1 <= t0 or t1 - tf <= grace), Python's
      and/or (the operand objects themselves) */
   PyObject *q = PyList_GET_ITEM(a, R_Q), *qt = PyList_GET_ITEM(a, R_QT), *qflag;
-  int tq = PyObject_IsTrue(q), tqt = PyObject_IsTrue(qt);
-  if ( tq < 0 || tqt < 0 )
-    return NULL;
+  int tq = q == Py_True, tqt = qt == Py_True;	/* bools, checked above */
   if ( !tq )
     qflag = q;
   else if ( tqt )

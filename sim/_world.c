@@ -299,13 +299,23 @@ tick(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
       Py_RETURN_NONE;
     clipped[i] = x > vmax ? vmax : (x < -vmax ? -vmax : x);
   }
-  double cX = PyFloat_AsDouble(args[3]);
-  double cY = PyFloat_AsDouble(args[4]);
+  /* each conversion checked at once: no later call runs with an error set */
+  double cX, cY;
+  if ( (cX = PyFloat_AsDouble(args[3])) == -1.0 && PyErr_Occurred() )
+    return NULL;
+  if ( (cY = PyFloat_AsDouble(args[4])) == -1.0 && PyErr_Occurred() )
+    return NULL;
   long long tk = PyLong_AsLongLong(args[5]);
+  if ( tk == -1 && PyErr_Occurred() )
+    return NULL;
   long long ping_j = PyLong_AsLongLong(args[6]);
+  if ( ping_j == -1 && PyErr_Occurred() )
+    return NULL;
   long touching = PyLong_AsLong(args[7]);
+  if ( touching == -1 && PyErr_Occurred() )
+    return NULL;
   int in_contact = PyObject_IsTrue(args[8]);
-  if ( PyErr_Occurred() || in_contact < 0 )
+  if ( in_contact < 0 )
     return NULL;
 
   int ideal = (int)cfg[C_IDEAL];		/* lag off: Omega = V at once */
@@ -343,6 +353,11 @@ tick(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     double X = y1[3], Y = y1[4];
     if ( X < fx0 || X > fx1 || Y < fy0 || Y > fy1 || X * X + Y * Y < near2 )
     { /* World._contact: walls, then the cylinder */
+      if ( isinf(y1[5]) )		/* math.cos raises there: False, the Python tick does it */
+      { Py_DECREF(pings);
+	Py_XDECREF(onsets);
+	Py_RETURN_FALSE;
+      }
       double yc[RK4_N_STATE];
       hits hs = { 0, { 0 } };
       memcpy(yc, y1, sizeof yc);
@@ -484,11 +499,13 @@ beam_range(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 		 "takes 7 arguments, got %zd", nargs);
     return NULL;
   }
-  double px = PyFloat_AsDouble(args[0]), py = PyFloat_AsDouble(args[1]);
-  double theta = PyFloat_AsDouble(args[2]);
-  double r_cyl = PyFloat_AsDouble(args[5]), max_range = PyFloat_AsDouble(args[6]);
-  if ( PyErr_Occurred() )
-    return NULL;
+  double v[5];				/* px, py, theta, r_cyl, max_range_m; each checked at once */
+  static const int at[5] = {0, 1, 2, 5, 6};
+  for(int i = 0; i < 5; i++)
+  { if ( (v[i] = PyFloat_AsDouble(args[at[i]])) == -1.0 && PyErr_Occurred() )
+      return NULL;
+  }
+  double px = v[0], py = v[1], theta = v[2], r_cyl = v[3], max_range = v[4];
   double bounds[4];
   if ( read_floats(args[4], bounds, 4, 4, "bounds") < 0 )
     return NULL;
@@ -501,6 +518,11 @@ beam_range(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   { double off = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(offs, i));
     if ( off == -1.0 && PyErr_Occurred() )
     { Py_DECREF(offs);
+      return NULL;
+    }
+    if ( isinf(theta + off) )		/* math.cos(theta + off) raises in the reference */
+    { Py_DECREF(offs);
+      PyErr_SetString(PyExc_ValueError, "math domain error");
       return NULL;
     }
     double t = ray_range(px, py, theta + off, bounds, r_cyl);

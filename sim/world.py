@@ -409,6 +409,8 @@ class World:
         if out is None:                         # not five finite floats: checked, converted or refused here
             out = _cworld.tick(cfg, self._y, self._clipped(voltages), cX, cY, self._tick, self._ping_j,
                                self._touch_bits, self._in_contact)
+        if out is False:                        # an infinite heading at a bumper: the Python tick (it raises)
+            return self._step_python(self._clipped(voltages))
         y, self._applied, poses, ping_j, bits, self._in_contact, onsets, records = out
         if records is not None:                 # rare: a contact began in this tick
             self._record_onsets(records)

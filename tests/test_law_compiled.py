@@ -435,3 +435,37 @@ def test_a_nav_without_reply_changes_the_level_as_one_with():
         assert isinstance(b.on_nav(dict(n)), dict)
     assert a.predictor.fixes == b.predictor.fixes > 50
     assert bits(a.estimate()) == bits(b.estimate())
+
+
+class _BadBool:
+    """A flag whose truth value raises: the error must come out of the
+    compiled call as it is, and no later conversion may run over it."""
+
+    def __bool__(self):
+        raise RuntimeError("no truth value")
+
+
+def test_a_flag_whose_truth_raises_raises_from_the_compiled_law():
+    lc = constants(DEFAULT)
+    args = list(random_args(random.Random(6)))
+    for i in range(3):                 # run_depth, run_pose, gentle
+        bad = list(args)
+        bad[i] = _BadBool()
+        with pytest.raises(RuntimeError, match="no truth value"):
+            law._tick_compiled(lc.k, *bad)
+
+
+def test_the_predictor_tick_entry_declines_flags_that_are_not_bools():
+    """The record's flags are the bools the level writes; anything else (an
+    object whose truth value runs Python code) is left to the Python step."""
+    from execution.predictor import Predictor
+    p = Predictor(DEFAULT)
+    p.step(0.1, 0.0, 0.0)
+    p.set_control(10.0, 0.0, 0.0)
+    rec = p._hist[-1]
+    assert p._cint.step(rec, 0.2, 0.0, 0.0, p._grace) is not None
+    for i, v in enumerate(rec):
+        if v is True or v is False:
+            bad = list(rec)
+            bad[i] = int(v)
+            assert p._cint.step(bad, 0.2, 0.0, 0.0, p._grace) is None, i

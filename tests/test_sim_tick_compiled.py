@@ -160,3 +160,46 @@ def test_compiled_beam_range_is_the_python_cast_bit_for_bit():
     # lists and ints as the Python cast takes them
     assert _world.beam_range(-2, 0, 0.0, [0.0], [-3, 3, -3, 3], 0.25, 10) == \
         sonar.beam_range_python(-2, 0, 0.0, [0.0], [-3, 3, -3, 3], 0.25, 10)
+
+
+def test_an_infinite_heading_at_a_bumper_raises_as_the_python_tick():
+    """A state spinning so fast that the heading overflows while the vehicle
+    is at the cylinder: the Python tick's bumper (math.cos) raises, so the
+    compiled tick declines and the Python tick raises the same error."""
+    sc = load_scenario("paper_tank")
+    errors = []
+    for w in (World(sc, 0), _python_world(sc, 0)):
+        y = list(w._y)
+        y[2], y[3], y[4] = 1e6, 0.456, 0.0          # r rad/s, X m, Y m
+        w._y = tuple(y)
+        with pytest.raises(ValueError) as info:
+            for _ in range(5):
+                w.step((0.0,) * 5)
+        errors.append(str(info.value))
+    assert errors[0] == errors[1] == "math domain error"
+
+
+def test_compiled_beam_range_raises_where_the_python_cast_raises():
+    bounds = (-3.0, 3.0, -3.0, 3.0)
+    for theta, offs in ((math.inf, (0.0, 0.01)), (1.0, (0.0, math.inf)), (-math.inf, (0.0,))):
+        for f in (_world.beam_range, sonar.beam_range_python):
+            with pytest.raises(ValueError, match="math domain error"):
+                f(0.5, 0.3, theta, offs, bounds, 0.3, 5.0)
+    with pytest.raises(TypeError):
+        _world.beam_range(None, 0.3, 0.0, (0.0,), bounds, 0.3, 5.0)
+
+
+def test_a_bad_conversion_is_not_lost_by_the_compiled_tick():
+    """A number argument that does not convert raises at once: the calls
+    after it (here a flag with a Python-level truth value) do not run."""
+    w = World(load_scenario("paper_tank"), 0)
+    called = []
+
+    class Flag:
+        def __bool__(self):
+            called.append(1)
+            return False
+
+    with pytest.raises(TypeError):
+        _world.tick(w._tick_cfg, w._y, (0.0,) * 5, "x", 0.0, 0, 0, 0, Flag())
+    assert called == []
