@@ -28,7 +28,7 @@ import math
 import os
 import struct
 
-from execution import allocation, depth as depth_mod, lag as lag_mod, sliding_mode
+from execution import allocation, depth as depth_mod, lag as lag_mod, predictor_c, sliding_mode
 
 __all__ = ["COMPILED", "LawConstants", "tick", "tick_python"]
 
@@ -39,7 +39,7 @@ except ImportError:          # not built (``make lib``): the Python reference
 
 #: Whether `tick` may use execution/_law.c (built, and ``PHOENIX_EXEC_COMPILED``
 #: is not ``0``).
-COMPILED = _tick_compiled is not None and os.environ.get("PHOENIX_EXEC_COMPILED", "1") != "0"
+COMPILED = _tick_compiled is not None and os.environ.get(predictor_c.COMPILED_ENV, "1") != "0"
 
 
 class LawConstants:

@@ -372,7 +372,6 @@ class ExecutionLevel:
         self._volts = (v_ls, v_rs, v_blr, v_slr)
         self._ctrl = (ux, ublr, uslr)
         self._v_vert = v_vert
-        P = pred.covariance
         # the reply: a copy of the template (its keys in their order) filled
         # in, which costs two thirds of a dict display of 25 keys
         reply = _ACTUATORS.copy()
@@ -392,10 +391,7 @@ class ExecutionLevel:
         reply["surf_psi"] = sp
         reply["mode"] = mode
         reply["fault"] = fault
-        reply["P_X"] = P[0]
-        reply["P_Y"] = P[5]
-        reply["P_u"] = P[10]
-        reply["P_v"] = P[15]
+        reply["P_X"], reply["P_Y"], reply["P_u"], reply["P_v"] = pred.variances
         reply["cX_hat"], reply["cY_hat"] = current
         reply["current_on"] = 1 if holding else 0
         self._last_reply = reply

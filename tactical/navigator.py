@@ -89,6 +89,8 @@ def _opt_num(v) -> float:
     return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) else 0.0
 
 
+#: A nav's fix fields (fix_t, fix_X, fix_Y, fix_var) on a tick without a fix.
+_NO_FIX = (0.0, 0.0, 0.0, 0.0)
 #: The estimate's required number fields, in the order they are checked.
 _EST_NUMS = ("t", "X_hat", "Y_hat", "psi", "r", "depth")
 
@@ -491,16 +493,12 @@ class TacticalNavigator:
             # the paper's set-point step: rates and accelerations zero
             g = (self.X_com, self.Y_com, self.psi_com, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         X_c, Y_c, psi_c, Xd, Yd, psid, Xdd, Ydd, psidd = g
-        depth_com = 0.0 if a == "surface" else self.depth_com
-        if fix is None:
-            return {"t": t, "mode": mode, "X_com": X_c, "Y_com": Y_c, "psi_com": psi_c, "depth_com": depth_com,
-                    "Xdot_com": Xd, "Ydot_com": Yd, "psidot_com": psid,
-                    "Xddot_com": Xdd, "Yddot_com": Ydd, "psiddot_com": psidd,
-                    "fix": False, "fix_t": 0.0, "fix_X": 0.0, "fix_Y": 0.0, "fix_var": 0.0}
-        return {"t": t, "mode": mode, "X_com": X_c, "Y_com": Y_c, "psi_com": psi_c, "depth_com": depth_com,
+        fix_t, fix_X, fix_Y, fix_var = _NO_FIX if fix is None else (fix[0], fix[1], fix[2], fix[4])
+        return {"t": t, "mode": mode, "X_com": X_c, "Y_com": Y_c, "psi_com": psi_c,
+                "depth_com": 0.0 if a == "surface" else self.depth_com,
                 "Xdot_com": Xd, "Ydot_com": Yd, "psidot_com": psid,
                 "Xddot_com": Xdd, "Yddot_com": Ydd, "psiddot_com": psidd,
-                "fix": True, "fix_t": fix[0], "fix_X": fix[1], "fix_Y": fix[2], "fix_var": fix[4]}
+                "fix": fix is not None, "fix_t": fix_t, "fix_X": fix_X, "fix_Y": fix_Y, "fix_var": fix_var}
 
     def _confirm(self, fix: tuple, t: float):
         """The fix if it confirms the candidate (TacticalParams.confirm_*),
@@ -582,7 +580,7 @@ class TacticalNavigator:
                        f"{math.degrees(start[2]):.0f} deg) to ({goal[0]:.2f}, {goal[1]:.2f}, "
                        f"{math.degrees(goal[2]):.0f} deg): {tr.duration:.1f} s, path {tr.path.length:.2f} m, "
                        f"clearance margin {tr.min_clearance_m:.2f} m")
-        elif t - tr.t0 < tr.duration and self._est["fixes"] > 0:      # not tr.done(t)
+        elif not tr.done(t) and self._est["fixes"] > 0:
             # the estimate's distance from the set-point (the pose is needed only here)
             start = self._pose_now(t)
             q = tr.sample(t)
@@ -728,7 +726,7 @@ class TacticalNavigator:
         if type(v_hat) is not float or v_hat - v_hat != 0.0:
             v_hat = _opt_num(v_hat)
         nfix = float(nfix) if type(nfix) is int else _opt_num(nfix)
-        if type(fault) is not str and not isinstance(fault, str):
+        if not isinstance(fault, str):
             raise TacticalInputError(f"estimate: field 'fault' must be a string, got {fault!r}")
         e = self._est
         e["t"] = et
@@ -758,7 +756,7 @@ class TacticalNavigator:
         self._fault_seen = fault
         # sonar health (the directive, hence sonar_on, does not change in this call)
         a = self.action
-        on = a in _SONAR_ACTIONS or (a == "surface" and self._surface_hold)
+        on = self.sonar_on
         if on:
             on_since = self._sonar_on_since
             if on_since is None:
