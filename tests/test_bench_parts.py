@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import math
 
+import pytest
+
 from engine import bench as ebench
 from execution.level import ExecutionLevel
 from sim.world import World
@@ -73,3 +75,27 @@ def test_spread_check_and_replay_compute_by_hand():
     total, pertick = bench._replay_compute(reps)
     assert total == 12.0
     assert abs(pertick - 11.5) < 1e-9          # per-tick sums 11, 12, 14, 3: median 11.5
+
+
+@pytest.mark.process
+def test_tick_run_as_make_mission_runs_it(tmp_path, monkeypatch):
+    # the services tick run binds the run folder's Unix sockets, pins every
+    # thread of the world's process (the ZeroMQ I/O threads too) on the run's
+    # CPU, and measures round trips on the run's own sockets before and after
+    import os
+    from tools import bench
+    monkeypatch.setattr(bench, "RUN_RTT_N", 50)
+    cpu = max(os.sched_getaffinity(0))
+    rtt, info = {}, {}
+    before = os.sched_getaffinity(0)
+    samples = bench._tick_run("services", {cpu}, str(tmp_path / "run"), rtt=rtt, info=info)
+    assert os.sched_getaffinity(0) == before               # put back
+    assert len(samples) == info["ticks"] > 100
+    assert {"ZMQbg/IO/0", "ZMQbg/Reaper"} <= set(info["threads"])
+    assert set(info["threads"].values()) == {str(cpu)}, info["threads"]
+    assert len(rtt["before"]) == len(rtt["after"]) == 2 * 50
+    assert all(0.0 < x < 5e6 for x in rtt["before"] + rtt["after"])
+    assert 0.0 < info["loop_s"] < 600.0
+    assert not list((tmp_path / "run").glob("*.sock"))      # removed as run.supervisor.stop does
+    with pytest.raises(ValueError, match="transport"):
+        bench._tick_run("services", {cpu}, str(tmp_path / "bad"), transport="udp")

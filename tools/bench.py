@@ -38,30 +38,63 @@ Writes ``runs/bench/bench.json`` and prints a table. Keys:
   services engine's); goal >= 5 (stretch 10). ``loop_tick_us_services`` /
   ``loop_tick_us_inproc``: the tick loop's wall time per tick of the same runs
   (the strategic level's decisions, about 60 held ticks a run, included).
-- ``tick_us_services`` / ``tick_us_inproc``: the median wall time of one tick
-  (`sim.service.SimService.step`, timed in this process, which hosts the
-  world; the other levels are forked services on the same CPU, or in this
-  process with the in-process engine) over `TICK_RUNS` interleaved five_pose
-  runs per engine; held ticks are in the samples but not in the median.
+- The tick benchmark (`bench_ticks`): `TICK_RUNS` rounds, each of a services
+  run, a services run of the old set-up and an in-process run, five_pose
+  (paper_tank, seed 1) with the world in this process (`_tick_run`).
+  **The goal of issue 17 for the services engine reads
+  ``tick_rtts_services_in_run``** = ``(tick_us_services_mission -
+  compute_us_per_tick) / bridge_rtt_us_in_run``, at most 2.5 round trips:
+
+  - ``tick_us_services_mission``: the median wall time of one tick
+    (`sim.service.SimService.step`) of the services engine as ``make
+    mission`` runs it: Unix sockets in the run folder
+    (`run.supervisor.bind_endpoint`), the tactical and execution levels
+    forked from a fork server, every thread of every process (this
+    process's ZeroMQ I/O threads included) on the run's one CPU; held ticks
+    are in the samples but not in the median; ``_range`` over the runs.
+  - ``bridge_rtt_us_in_run``: the median ``ping`` round trip from the world's
+    own clients to the same runs' execution and tactical services
+    (`RUN_RTT_N` each, taking turns), on the runs' sockets, processes and
+    CPU: before the strategic level starts (``_before``) and after it has
+    ended (``_after``); ``bridge_rtt_ratio_in_run_echo`` its ratio to
+    ``bridge_rtt_us_python_python`` (the echo service on loopback TCP).
+  - ``loop_tick_us_services_mission`` / ``loop_tick_us_inproc_mission``: the
+    same runs' tick loop per tick (as the real-time factor counts it, held
+    ticks included): comparable with ``loop_tick_us_services`` /
+    ``loop_tick_us_inproc`` of the five_pose part.
+  - ``tick_ratio_services_compute_mission`` (over the compute),
+    ``tick_ratio_services_inproc_mission`` (over ``tick_us_inproc``).
+  - The old set-up, kept under its old keys for comparison with the figures
+    before 2026-12-16 15:30 UTC: ``tick_us_services`` (loopback TCP, and this
+    process's main thread pinned only after its ZeroMQ context had started its
+    I/O threads on every CPU: on a quiet machine the scheduler runs them on
+    the other CPU and every message of the world crosses cores,
+    docs/PERFORMANCE.md 15.svc), ``tick_rtts_services`` = ``(tick_us_services
+    - compute_us_per_tick) / bridge_rtt_us_python_python``,
+    ``tick_ratio_services_compute``, ``tick_ratio_services_inproc``, and
+    ``tick_rtts_services_compute_replay_alone`` / ``_compute_hot`` below.
+  - ``tick_us_inproc``: the in-process engine's median tick, run as ``make
+    mission ENGINE=inproc`` runs it (its sockets, for the strategic level's
+    messages, as above; since 15:30 UTC that day, which moves only the held
+    ticks, not in the median).
+
   Against the levels' own compute, ``compute_us_per_tick`` = ``tick_us_sim +
-  tick_us_execution + ping_us_tactical`` replayed again before each pair of
-  runs (median of the sums; ``compute_us_per_tick_range`` their range,
+  tick_us_execution + ping_us_tactical`` replayed again before each round
+  (median of the sums; ``compute_us_per_tick_range`` their range,
   ``*_in_ticks_bench`` each level's median, ``compute_us_per_tick_median_of_sums``
   the median of the per-tick sums):
   ``tick_ratio_inproc_compute`` = ``tick_us_inproc / compute_us_per_tick``,
-  goal <= 1.5; ``tick_rtts_services`` = ``(tick_us_services -
-  compute_us_per_tick) / bridge_rtt_us_python_python``, goal <= 2.5 round
-  trips. The same with each level replayed alone
+  goal <= 1.5. The same with each level replayed alone
   (``compute_replay_alone_us_per_tick``, ``tick_ratio_inproc_compute_replay_alone``,
   ``tick_rtts_services_compute_replay_alone``) and with the hot loops:
   ``compute_hot_us_per_tick`` (measured
-  twice a pair), ``tick_ratio_inproc_compute_hot``,
+  twice a round), ``tick_ratio_inproc_compute_hot``,
   ``tick_rtts_services_compute_hot``; ``tick_us_inproc_alone`` the in-process
   engine's whole tick in a hot loop with the strategic level's part answered
   at once in-process (`engine.bench`) and ``tick_ratio_inproc_alone_compute_hot``
   its ratio to the hot loops.
   ``compute_in_tick_us_inproc``: the levels' own calls (`engine.bench.LEVEL_CALLS`)
-  timed inside the ticks of one more in-process five_pose run per pair
+  timed inside the ticks of one more in-process five_pose run per round
   (median per tick, ``_range`` over the runs; ``compute_in_tick_us_world`` / ``_execution`` /
   ``_tactical`` each level's), ``rest_in_tick_us_inproc`` the rest of the same ticks
   (the services' wrappers, the bridge, the logs), ``tick_us_inproc_split``
@@ -300,71 +333,158 @@ def bench_five_pose(results: dict) -> None:
     results["loop_tick_us_inproc"] = dt_us / results["five_pose_rtf_inproc"]
 
 
+#: ``_tick_run(transport=)``: how the run's sockets listen, as ``make mission
+#: TRANSPORT=`` (`run.supervisor.bind_endpoint`): ``auto`` is a Unix socket in the
+#: run folder for a lockstep run, what ``make mission`` binds; ``tcp`` loopback TCP.
+TICK_TRANSPORTS = ("auto", "ipc", "tcp")
+#: ``_tick_run(pin=)``: ``all``: this process (the world's) on the run's CPUs
+#: before its ZeroMQ context is made, so its I/O threads are there too, as a
+#: service forked on them is; ``main``: the main thread pinned only once the
+#: run is set up (the tick bench before 2026-12-16 15:30 UTC), the context's
+#: I/O threads keep this process's CPUs.
+TICK_PINS = ("all", "main")
+#: Pings per service in the round trips of a tick run (`_tick_run`'s ``rtt``).
+RUN_RTT_N = 2000
+
+
+def _thread_cpus() -> dict:
+    """Thread name -> CPUs it may run on, for every thread of this process."""
+    import glob
+    out: dict = {}
+    for path in glob.glob("/proc/self/task/*/status"):
+        try:
+            with open(path, encoding="ascii") as fh:
+                d = dict(line.split(":\t", 1) for line in fh.read().splitlines() if ":\t" in line)
+        except OSError:
+            continue
+        out.setdefault(d.get("Name", "?").strip(), set()).add(d.get("Cpus_allowed_list", "?").strip())
+    return {k: ",".join(sorted(v)) for k, v in out.items()}
+
+
+def _ping_rtts(clients: list, n: int) -> list[float]:
+    """``n`` ``ping`` round trips on each client, taking turns (after 200 of
+    each to warm up); the round trips, us."""
+    for _ in range(200):
+        for c in clients:
+            c.request("ping")
+    out = []
+    perf = time.perf_counter_ns
+    for _ in range(n):
+        for c in clients:
+            t0 = perf()
+            c.request("ping")
+            out.append((perf() - t0) / 1000.0)
+    return out
+
+
 def _tick_run(engine: str, cpus: set[int], run_dir: str, split: dict | None = None,
-              record=None) -> list[float]:
+              record=None, transport: str = "auto", pin: str = "all", rtt: dict | None = None,
+              info: dict | None = None) -> list[float]:
     """One five_pose run with the world in this process; the wall time of every
     tick (`SimService.step`), s. ``services``: the tactical and execution
     levels are services forked from a fork server, every process on ``cpus``;
     ``inproc``: they are in this process (`engine.inproc.Engine`).
 
+    ``transport`` (`TICK_TRANSPORTS`): the sockets every level binds, as
+    ``make mission`` binds them by default (``auto``) or loopback TCP.
+    ``pin`` (`TICK_PINS`): ``all`` pins this process before the world's
+    ZeroMQ context exists, so its I/O threads share the run's CPU as every
+    thread of a ``make mission`` run does; ``main`` the old way.
     ``split``: the accumulator of `engine.bench.levels_timed` (inproc); then
     each sample is (tick wall s, then each level's own calls in it s).
-    ``record``: an `engine.replay.Recorder` (its ``tick`` set before each tick)."""
+    ``record``: an `engine.replay.Recorder` (its ``tick`` set before each tick).
+    ``rtt`` (services): a dict that gets ``before`` and ``after``, each
+    `RUN_RTT_N` ``ping`` round trips (us) from the world's own clients to the
+    run's execution and tactical services, taking turns: before the strategic
+    level is started and after it has ended, on the run's sockets and CPU.
+    ``info``: a dict that gets ``loop_s`` (the world's tick loop as its
+    real-time factor counts it), ``ticks`` and ``threads`` (this process's
+    threads and the CPUs each may use, during the loop)."""
     from bridge.client import Client
     from run.launcher import Launcher, fork_server
     from engine.inproc import Engine
     from sim.scenario import load_scenario
     from sim.service import SimService
     from sim.world import World
-    from run.supervisor import resolve_mission, strategic_argv, tank_arg
+    from run.supervisor import bind_endpoint, resolve_mission, strategic_argv, tank_arg
+    if transport not in TICK_TRANSPORTS or pin not in TICK_PINS:
+        raise ValueError(f"transport {transport!r} / pin {pin!r}: expected one of {TICK_TRANSPORTS} / {TICK_PINS}")
     os.makedirs(run_dir)
     sc = load_scenario(REPLAY_META["scenario"])
+    bind = {n: bind_endpoint(run_dir, n, transport) for n in ("execution", "tactical", "sim")}
     samples: list[float] = []
     mine = os.sched_getaffinity(0)
     eng = None
-    with fork_server(cpus=cpus) if engine == "services" else contextlib.nullcontext():
-        launcher = Launcher(run_dir, cpus=cpus)
-        try:
-            if engine == "inproc":
-                eng = Engine(World(sc, REPLAY_META["seed"]), run_dir)
-                ss, tactical_ep = eng.sim, eng.tactical.svc.endpoint
-            else:
-                eps = launcher.start_services({
-                    "execution": [PY, "-m", "execution.service", "--run-dir", run_dir],
-                    "tactical": [PY, "-m", "tactical.service"]})
-                launcher.request("tactical", "peers", execution=eps["execution"], tactical=eps["tactical"])
-                ss = SimService(World(sc, REPLAY_META["seed"]), run_dir)
-                ss.tactical = Client(eps["tactical"], timeout_s=5.0, retries=0, context=ss.svc.ctx)
-                ss.execution = Client(eps["execution"], timeout_s=5.0, retries=0, context=ss.svc.ctx)
-                tactical_ep = eps["tactical"]
-            strat = launcher.spawn("strategic", strategic_argv(resolve_mission("five_pose"), tank_arg(sc),
-                                                               "--tactical", tactical_ep, "--run-dir", run_dir),
-                                   stdout=subprocess.DEVNULL)
-            os.sched_setaffinity(0, cpus)
-            ss.on_start({"mode": "lockstep", "warp": 1.0, "max_sim_time_s": REPLAY_META["max_sim_time_s"]},
-                        None)
-            step, perf = ss.step, time.perf_counter
+    if pin == "all":
+        os.sched_setaffinity(0, cpus)      # threads made from now on inherit it
+    try:
+        with fork_server(cpus=cpus) if engine == "services" else contextlib.nullcontext():
+            launcher = Launcher(run_dir, cpus=cpus)
+            try:
+                if engine == "inproc":
+                    eng = Engine(World(sc, REPLAY_META["seed"]), run_dir, bind=bind)
+                    ss, tactical_ep = eng.sim, eng.tactical.svc.endpoint
+                else:
+                    eps = launcher.start_services({
+                        "execution": [PY, "-m", "execution.service", "--run-dir", run_dir,
+                                      "--bind", bind["execution"]],
+                        "tactical": [PY, "-m", "tactical.service", "--bind", bind["tactical"]]})
+                    launcher.request("tactical", "peers", execution=eps["execution"], tactical=eps["tactical"])
+                    ss = SimService(World(sc, REPLAY_META["seed"]), run_dir, bind=bind["sim"])
+                    ss.tactical = Client(eps["tactical"], timeout_s=5.0, retries=0, context=ss.svc.ctx)
+                    ss.execution = Client(eps["execution"], timeout_s=5.0, retries=0, context=ss.svc.ctx)
+                    tactical_ep = eps["tactical"]
+                    if rtt is not None:
+                        rtt["before"] = _ping_rtts([ss.execution, ss.tactical], RUN_RTT_N)
+                strat = launcher.spawn("strategic", strategic_argv(resolve_mission("five_pose"), tank_arg(sc),
+                                                                   "--tactical", tactical_ep, "--run-dir", run_dir),
+                                       stdout=subprocess.DEVNULL)
+                os.sched_setaffinity(0, cpus)
+                ss.on_start({"mode": "lockstep", "warp": 1.0, "max_sim_time_s": REPLAY_META["max_sim_time_s"]},
+                            None)
+                step, perf = ss.step, time.perf_counter
 
-            def timed():
-                if split is not None:
-                    for k in split:
-                        split[k] = 0.0
-                if record is not None:
-                    record.tick = ss.tick
-                t0 = perf()
-                step()
-                dt = perf() - t0
-                samples.append(dt if split is None else (dt, *split.values()))
-                if ss.ended:
-                    ss.svc.stopping = True     # out of SimService.run
-            ss.step = timed
-            ss.run()                           # the world's own loop
-            strat.wait(60)
-        finally:
-            os.sched_setaffinity(0, mine)
-            if eng is not None:
-                eng.close()
-            launcher.stop_all()
+                def timed():
+                    if split is not None:
+                        for k in split:
+                            split[k] = 0.0
+                    if record is not None:
+                        record.tick = ss.tick
+                    t0 = perf()
+                    step()
+                    dt = perf() - t0
+                    samples.append(dt if split is None else (dt, *split.values()))
+                    if ss.ended:
+                        ss.svc.stopping = True     # out of SimService.run
+                ss.step = timed
+                threads = _thread_cpus()
+                ss.run()                           # the world's own loop
+                strat.wait(60)
+                if info is not None:
+                    info["loop_s"] = (ss.wall_last - ss.wall_first) if ss.wall_first is not None else 0.0
+                    info["ticks"] = ss.tick
+                    info["threads"] = threads
+                if rtt is not None and engine == "services":
+                    # the world's loop closed its clients: new ones on a context of this process
+                    import zmq
+                    ctx = zmq.Context()
+                    cs = [Client(eps[n], timeout_s=5.0, retries=0, context=ctx) for n in ("execution", "tactical")]
+                    try:
+                        rtt["after"] = _ping_rtts(cs, RUN_RTT_N)
+                    finally:
+                        for c in cs:
+                            c.close()
+                        ctx.term()
+            finally:
+                if eng is not None:
+                    eng.close()
+                launcher.stop_all()
+                for ep in bind.values():           # the ipc sockets, as run.supervisor.stop removes them
+                    if ep.startswith("ipc://"):
+                        with contextlib.suppress(OSError):
+                            os.unlink(ep[len("ipc://"):])
+    finally:
+        os.sched_setaffinity(0, mine)
     if len(samples) < 100:
         raise RuntimeError(f"{engine} tick run made only {len(samples)} ticks")
     return samples
@@ -388,7 +508,12 @@ def bench_ticks(results: dict) -> None:
     from sim.bench import bench_tick as sim_tick
     from tactical.bench import bench_ping
     from engine.bench import LEVEL_CALLS, bench_tick as engine_tick, levels_timed
-    meds: dict = {"services": [], "inproc": []}
+    # services_tcp: the set-up of the tick bench before 2026-12-16 15:30 UTC (the
+    # old keys ``tick_us_services``, ``tick_rtts_services``...); services: as
+    # ``make mission`` runs it (the goal's keys, ``*_mission``, ``*_in_run``)
+    meds: dict = {"services": [], "services_tcp": [], "inproc": []}
+    loops: dict = {"services": [], "inproc": []}
+    run_rtts: dict = {"before": [], "after": []}
     computes, computes_pertick, computes_apart, hot, alone = [], [], [], [], []
     replay_levels_us: dict = {level: [] for level in REPLAY_KEYS}
     split_ticks, split_computes, split_rests = [], [], []
@@ -410,10 +535,17 @@ def bench_ticks(results: dict) -> None:
         hot.append(sim_tick(1000) + exec_tick(1000) + bench_ping(1000))
         alone.append(engine_tick(1500))
         hot.append(sim_tick(1000) + exec_tick(1000) + bench_ping(1000))
-        for engine in meds:
+        for kind in meds:
+            engine, rtt, info = kind.split("_")[0], {}, {}
+            opts = {"transport": "tcp", "pin": "main"} if kind == "services_tcp" else {}
             with place("auto") as p:
-                s = _tick_run(engine, p.cpus, os.path.join(root, f"{engine}-{i}"))
-            meds[engine].append(1e6 * statistics.median(s))
+                s = _tick_run(engine, p.cpus, os.path.join(root, f"{kind}-{i}"), info=info,
+                              rtt=rtt if kind == "services" else None, **opts)
+            meds[kind].append(1e6 * statistics.median(s))
+            if kind in loops:
+                loops[kind].append(1e6 * info["loop_s"] / max(1, info["ticks"]))
+            for k, v in rtt.items():
+                run_rtts[k].extend(v)
         # the in-process engine again, its levels' own calls timed in every tick
         with place("auto") as p, levels_timed() as acc:
             s = _tick_run("inproc", p.cpus, os.path.join(root, f"inproc-split-{i}"), split=acc)
@@ -422,8 +554,16 @@ def bench_ticks(results: dict) -> None:
         split_rests.append(1e6 * statistics.median(r[0] - sum(r[1:]) for r in s))
         for j, level in enumerate(LEVEL_CALLS):
             split_levels[level].append(1e6 * statistics.median(r[1 + j] for r in s))
-    results["tick_us_services"] = statistics.median(meds["services"])
+    results["tick_us_services"] = statistics.median(meds["services_tcp"])
+    results["tick_us_services_mission"] = statistics.median(meds["services"])
+    results["tick_us_services_mission_range"] = f"{min(meds['services']):.1f}-{max(meds['services']):.1f}"
     results["tick_us_inproc"] = statistics.median(meds["inproc"])
+    results["loop_tick_us_services_mission"] = statistics.median(loops["services"])
+    results["loop_tick_us_inproc_mission"] = statistics.median(loops["inproc"])
+    r_run = statistics.median(run_rtts["before"] + run_rtts["after"])
+    results["bridge_rtt_us_in_run"] = r_run
+    results["bridge_rtt_us_in_run_before"] = statistics.median(run_rtts["before"])
+    results["bridge_rtt_us_in_run_after"] = statistics.median(run_rtts["after"])
     compute = statistics.median(computes)
     results["compute_us_per_tick"] = compute
     for level, key in REPLAY_KEYS.items():
@@ -448,6 +588,13 @@ def bench_ticks(results: dict) -> None:
         results["tick_rtts_services_compute_replay_alone"] = ((results["tick_us_services"]
                                                                - results["compute_replay_alone_us_per_tick"]) / rtt)
     results["tick_ratio_services_inproc"] = results["tick_us_services"] / results["tick_us_inproc"]
+    # the goal's figures: the services tick as make mission runs it, in round
+    # trips of the same runs' own sockets, processes and CPU
+    results["tick_rtts_services_in_run"] = (results["tick_us_services_mission"] - compute) / r_run
+    results["tick_ratio_services_compute_mission"] = results["tick_us_services_mission"] / compute
+    results["tick_ratio_services_inproc_mission"] = results["tick_us_services_mission"] / results["tick_us_inproc"]
+    if "bridge_rtt_us_python_python" in results:
+        results["bridge_rtt_ratio_in_run_echo"] = r_run / results["bridge_rtt_us_python_python"]
     results["tick_us_inproc_split"] = statistics.median(split_ticks)
     results["compute_in_tick_us_inproc"] = statistics.median(split_computes)
     results["compute_in_tick_us_inproc_range"] = f"{min(split_computes):.1f}-{max(split_computes):.1f}"
@@ -540,7 +687,7 @@ GOALS = {
     "campaign_missions_per_min": (">=", 60.0),
     "five_pose_rtf_ratio_inproc_services": (">=", 5.0),
     "tick_ratio_inproc_compute": ("<=", 1.5),
-    "tick_rtts_services": ("<=", 2.5),
+    "tick_rtts_services_in_run": ("<=", 2.5),
 }
 #: Stretch goals, reported beside the goals.
 STRETCH = {"five_pose_rtf_ratio_inproc_services": (">=", 10.0)}
