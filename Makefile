@@ -17,6 +17,10 @@ WORLD   := sim/_world.so
 # The schema's compiled fast check (bridge/_schemacheck.c; bridge.schema checks
 # field by field in Python without it, with the same results).
 SCHEMACHECK := bridge/_schemacheck.so
+# A whole multipart message sent or received in one call (bridge/_zmqio.c, on
+# the libzmq pyzmq loaded; bridge.wire sends frame by frame through pyzmq
+# without it, or with PHOENIX_WIRE_COMPILED=0: the same frames).
+ZMQIO := bridge/_zmqio.so
 # The world's log lines in one call (sim/_csvrow.cc, C++17 for std::to_chars;
 # sim/csvrow.py writes the same text in Python without it).
 CSVROW  := sim/_csvrow.so
@@ -71,7 +75,7 @@ export PHOENIX_ROOT := $(CURDIR)
 
 .PHONY: setup lib test test-fast test-prolog test-python test-python-fast mission console bench regress campaign envelope clean replay
 
-setup: $(STAMP) $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(CSVROW) $(PREDICTOR) $(LAW)
+setup: $(STAMP) $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(CSVROW) $(PREDICTOR) $(LAW)
 
 $(STAMP): tools/setup.sh requirements.txt
 	bash tools/setup.sh
@@ -93,6 +97,9 @@ $(WORLD): sim/_world.c sim/_rk4.h $(STAMP)
 $(SCHEMACHECK): bridge/_schemacheck.c $(STAMP)
 	cc -O2 -g -Wall -Wextra -fPIC -shared -o $@ bridge/_schemacheck.c -I"$(PYINC)"
 
+$(ZMQIO): bridge/_zmqio.c $(STAMP)
+	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ bridge/_zmqio.c -I"$(PYINC)" -ldl
+
 $(CSVROW): sim/_csvrow.cc $(STAMP)
 	c++ -O2 -g -Wall -Wextra -std=c++17 -fPIC -shared -o $@ sim/_csvrow.cc -I"$(PYINC)"
 
@@ -102,7 +109,7 @@ $(PREDICTOR): execution/_predictor.c $(STAMP)
 $(LAW): execution/_law.c $(STAMP)
 	cc -O2 -g -Wall -Wextra -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ execution/_law.c -I"$(PYINC)" -lm
 
-lib: $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(CSVROW) $(PREDICTOR) $(LAW)
+lib: $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(CSVROW) $(PREDICTOR) $(LAW)
 
 # Everything: the plunit suites and every Python test (pyproject.toml
 # configures pytest: markers, per-test timeout). tests/shards.py runs the
@@ -156,4 +163,4 @@ envelope: setup
 	  $(if $(WORKERS),--workers $(WORKERS)) $(if $(ENGINE),--engine $(ENGINE))
 
 clean:
-	rm -rf bridge/lib $(PLANT) $(WORLD) $(SCHEMACHECK) $(CSVROW) $(PREDICTOR) $(LAW) runs .pytest_cache
+	rm -rf bridge/lib $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(CSVROW) $(PREDICTOR) $(LAW) runs .pytest_cache

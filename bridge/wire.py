@@ -5,16 +5,26 @@ enum and back; on the bridge's hot path (a few messages per 0.1 s tick, many
 thousand ticks per lockstep run) that cost more than the send itself
 (docs/PERFORMANCE.md). These helpers call the compiled methods with plain int
 flags. They work on any pyzmq socket; nothing else differs.
+
+A whole multipart message is sent or received in one call of
+``bridge/_zmqio.c`` (built by ``make lib``) when it is there: the same libzmq
+calls, frame by frame, as pyzmq's methods make, without a Python call and a
+`zmq.Frame` per frame (docs/PERFORMANCE.md 15.svc). Without it, or with
+``PHOENIX_WIRE_COMPILED=0``, the pyzmq path (`send_frames_python`,
+`send_parts_python`, `recv_frames_python`) does the same; the frames, the
+errors (pyzmq's exceptions) and the blocking are the same either way.
 """
 
 from __future__ import annotations
+
+import os
 
 import zmq
 from zmq.backend import Socket as _RawSocket
 from zmq.backend import zmq_poll
 
 __all__ = ["send", "recv", "send_frames", "send_parts", "recv_frames", "has_input", "readable", "NOBLOCK",
-           "ATTACHED", "MAX_ATTACHED", "split_attached"]
+           "ATTACHED", "MAX_ATTACHED", "split_attached", "COMPILED", "COMPILED_ENV"]
 
 _send, _recv = _RawSocket.send, _RawSocket.recv
 NOBLOCK = int(zmq.NOBLOCK)
@@ -37,18 +47,82 @@ send = _send
 recv = _recv
 
 
-def send_frames(sock, frames: list) -> None:
-    """Send a multipart message without blocking (raises `zmq.Again` if it cannot)."""
+#: ``PHOENIX_WIRE_COMPILED=0``: every frame through pyzmq's socket methods
+#: (`send_frames_python`, `send_parts_python`, `recv_frames_python`, the
+#: reference) even when ``bridge/_zmqio.so`` is built (``make lib``).
+COMPILED_ENV = "PHOENIX_WIRE_COMPILED"
+
+
+def _libzmq_path() -> str | None:
+    """The file of the libzmq this process has loaded (pyzmq's), from /proc/self/maps."""
+    try:
+        with open("/proc/self/maps", encoding="utf-8", errors="replace") as fh:
+            for line in fh:
+                fields = line.split(None, 5)
+                if len(fields) == 6 and os.path.basename(fields[5].strip()).startswith("libzmq"):
+                    return fields[5].strip()
+    except OSError:
+        pass
+    return None
+
+
+def _zmq_error(errno: int) -> Exception:
+    """The exception pyzmq raises for a libzmq ``errno`` (`zmq.error._check_rc`'s)."""
+    try:
+        zmq.error._check_rc(-1, errno)
+    except zmq.ZMQError as exc:
+        return exc
+    return zmq.ZMQError(errno)
+
+
+def _load_compiled():
+    """``bridge._zmqio`` bound to pyzmq's libzmq, or None (not built, switched
+    off, or that libzmq not found)."""
+    if os.environ.get(COMPILED_ENV, "1") == "0":
+        return None
+    try:
+        from bridge import _zmqio
+    except ImportError:
+        return None
+    path = _libzmq_path()
+    if path is None:
+        return None
+    try:
+        _zmqio.init(path, _zmq_error)
+    except ImportError:
+        return None
+    return _zmqio
+
+
+_zmqio = _load_compiled()
+#: True when whole messages go through ``bridge/_zmqio.c`` (one call a message).
+COMPILED = _zmqio is not None
+
+
+def send_frames_python(sock, frames: list) -> None:
+    """`send_frames` frame by frame through pyzmq (the reference)."""
     last = len(frames) - 1
     for i, f in enumerate(frames):
         _send(sock, f, NOBLOCK | _SNDMORE if i < last else NOBLOCK)
 
 
-def send_parts(sock, parts: list) -> None:
-    """Send a multipart message, blocking as `send` does (a REQ socket's request)."""
+def send_parts_python(sock, parts: list) -> None:
+    """`send_parts` frame by frame through pyzmq (the reference)."""
     last = len(parts) - 1
     for i, f in enumerate(parts):
         _send(sock, f, _SNDMORE if i < last else 0)
+
+
+def send_frames(sock, frames: list) -> None:
+    """Send a multipart message without blocking (raises `zmq.Again` if it cannot)."""
+    if _zmqio is None or _zmqio.send_frames(sock.underlying, frames, NOBLOCK) is NotImplemented:
+        send_frames_python(sock, frames)
+
+
+def send_parts(sock, parts: list) -> None:
+    """Send a multipart message, blocking as `send` does (a REQ socket's request)."""
+    if _zmqio is None or _zmqio.send_frames(sock.underlying, parts, 0) is NotImplemented:
+        send_parts_python(sock, parts)
 
 
 def split_attached(parts: list) -> tuple[int, list]:
@@ -63,7 +137,15 @@ def split_attached(parts: list) -> tuple[int, list]:
 
 
 def recv_frames(sock) -> list:
-    """Receive one whole multipart message that is known to be waiting.
+    """Receive one whole multipart message that is known to be waiting: its
+    frames as bytes (one call of ``bridge/_zmqio.c``, or `recv_frames_python`)."""
+    if _zmqio is not None:
+        return _zmqio.recv_frames(sock.underlying)
+    return recv_frames_python(sock)
+
+
+def recv_frames_python(sock) -> list:
+    """`recv_frames` through pyzmq (the reference).
 
     Each part comes as a `zmq.Frame` that knows whether more follow: asking
     the socket (``getsockopt(RCVMORE)``) costs more, pyzmq turning the

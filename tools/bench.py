@@ -3,7 +3,7 @@
 Writes ``runs/bench/bench.json`` and prints a table. Keys:
 
 - ``date``, ``load_average``, ``compiled`` (the compiled helpers in use,
-  `compiled_paths`: ``plant,world,csvrow,predictor,law`` when ``make lib`` built
+  `compiled_paths`: ``plant,world,csvrow,predictor,law,wire`` when ``make lib`` built
   them all and no ``PHOENIX_*_COMPILED=0`` switch is set).
 
 - ``bridge_rtt_us_prolog_python`` / ``bridge_rtt_us_python_python`` (median and
@@ -702,12 +702,14 @@ def compiled_paths() -> str:
     if none): ``plant`` (sim/_plant.c), ``world`` (the whole world tick,
     sim/_world.c), ``csvrow`` (sim/_csvrow.cc), ``predictor``
     (execution/_predictor.c), ``law`` (the execution tick's control law,
-    execution/_law.c); a bench without one is slower for that reason alone
+    execution/_law.c), ``wire`` (a whole message sent or received in one call,
+    bridge/_zmqio.c); a bench without one is slower for that reason alone
     (the results are the same)."""
+    from bridge import wire
     from execution import law, predictor_c
     from sim import csvrow, dynamics, world
     on = [n for n, c in (("plant", dynamics.COMPILED), ("world", world.COMPILED), ("csvrow", csvrow.COMPILED),
-                         ("predictor", predictor_c.COMPILED), ("law", law.COMPILED)) if c]
+                         ("predictor", predictor_c.COMPILED), ("law", law.COMPILED), ("wire", wire.COMPILED)) if c]
     return ",".join(on) or "none"
 
 
