@@ -143,10 +143,28 @@ no:
   Py_RETURN_FALSE;
 }
 
+/* accept_spec(msg, spec): accept(msg, *spec) without building the call's
+   argument tuple in Python (bridge.schema keeps one spec tuple per type) */
+static PyObject *
+accept_spec(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ PyObject *all[10];
+
+  if ( nargs != 2 || !PyTuple_CheckExact(args[1]) || PyTuple_GET_SIZE(args[1]) != 9 )
+  { PyErr_SetString(PyExc_TypeError, "accept_spec() takes a message and a tuple of accept()'s 9 other arguments");
+    return NULL;
+  }
+  all[0] = args[0];
+  for(Py_ssize_t i = 0; i < 9; i++)
+    all[i + 1] = PyTuple_GET_ITEM(args[1], i);
+  return accept(self, all, 10);
+}
+
 static PyMethodDef methods[] =
 { { "accept", (PyCFunction)(void(*)(void))accept, METH_FASTCALL,
     "accept(msg, n_keys, floats, ints, bools, strings, max_string, enums, lists, max_list) -> bool\n\n"
     "True when msg conforms to the schema as it is (see bridge/_schemacheck.c)." },
+  { "accept_spec", (PyCFunction)(void(*)(void))accept_spec, METH_FASTCALL,
+    "accept_spec(msg, spec) -> bool: accept(msg, *spec)." },
   { NULL, NULL, 0, NULL }
 };
 

@@ -93,6 +93,9 @@ class Client:
         self.sock = self.ctx.socket(zmq.REQ)
         self.sock.setsockopt(zmq.LINGER, 0)
         self.sock.connect(self.endpoint)
+        #: (service, poll list of this socket and the service's) of the last
+        #: ``wait_reply(serve=)``, made once per socket and service
+        self._serve_poll = (None, None)
 
     def _reopen(self) -> None:
         self.sock.close(linger=0)
@@ -134,22 +137,20 @@ class Client:
         of a message received attached to a reply (passed on as they are).
         """
         seq = next(self._seq)
-        msg = {"type": msg_type, "seq": seq}
-        msg.update(fields)
-        data = encode(msg, self.schema)
+        schema = self.schema
+        # the message's own keys first, then the fields (a field named type or
+        # seq replaces them, as dict.update did, and the schema refuses it)
+        data = encode({"type": msg_type, "seq": seq, **fields}, schema)
         timeout = self.timeout_s if timeout_s == "default" else timeout_s
+        expected = schema.reply_type(msg_type)
         if attach:
             parts = [data, wire.ATTACHED]
             for m in attach:
-                if type(m) is not bytes:
-                    m = dict(m)
-                    m["seq"] = seq
-                    m = encode(m, self.schema)
-                parts.append(m)
-            call = Call(msg_type, seq, parts, timeout, self.schema.reply_type(msg_type))
+                parts.append(m if type(m) is bytes else encode({**m, "seq": seq}, schema))
+            call = Call(msg_type, seq, parts, timeout, expected)
             wire.send_parts(self.sock, parts)
         else:
-            call = Call(msg_type, seq, data, timeout, self.schema.reply_type(msg_type))
+            call = Call(msg_type, seq, data, timeout, expected)
             wire.send(self.sock, data)
         call.deadline = None if timeout is None else time.monotonic() + timeout
         return call
@@ -175,8 +176,13 @@ class Client:
                     # slices; while no reply has come, answer the requests that
                     # come to our service (the world's loop also serves it each tick)
                     slice_ms = SERVE_SLICE_MS if wait_ms is None else min(wait_ms, SERVE_SLICE_MS)
-                    ready = wire.readable([self.sock, serve.sock], slice_ms)
-                    if self.sock not in ready:
+                    polled, pollin = self._serve_poll
+                    if polled is not serve:
+                        pollin = [(self.sock, wire.POLLIN), (serve.sock, wire.POLLIN)]
+                        self._serve_poll = (serve, pollin)
+                    ready = wire.zmq_poll(pollin, slice_ms)
+                    # zmq_poll lists the ready sockets in the order given: ours first
+                    if not ready or ready[0][0] is not self.sock:
                         serve.poll(0)
                         if serve.stopping:
                             raise BridgeAborted(f"{serve.name} is stopping")

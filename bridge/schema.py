@@ -158,8 +158,10 @@ def _compile_field(schema_max_string: int, schema_max_list: int, name: str, spec
 
 try:
     from bridge._schemacheck import accept as _accept
+    # accept(msg, *spec) in one call, without the argument tuple (`validate`)
+    from bridge._schemacheck import accept_spec as _accept_spec
 except ImportError:     # not built (``make setup`` builds it): the per-field checks alone
-    _accept = None
+    _accept = _accept_spec = None
 
 
 def _fast_check(schema: Schema, spec: dict) -> tuple:
@@ -234,7 +236,7 @@ def validate(msg: Any, schema: Schema = SCHEMA) -> dict:
         mtype = msg.get("type")
         if type(mtype) is str:
             fast = _FAST.get(mtype)
-            if fast is not None and _accept(msg, *fast):
+            if fast is not None and _accept_spec(msg, fast):
                 return msg
     return _validate_fields(msg, schema)
 

@@ -24,12 +24,14 @@ from zmq.backend import Socket as _RawSocket
 from zmq.backend import zmq_poll
 
 __all__ = ["send", "recv", "send_frames", "send_parts", "recv_frames", "has_input", "readable", "NOBLOCK",
-           "ATTACHED", "MAX_ATTACHED", "split_attached", "COMPILED", "COMPILED_ENV"]
+           "ATTACHED", "MAX_ATTACHED", "split_attached", "COMPILED", "COMPILED_ENV", "POLLIN", "zmq_poll"]
 
 _send, _recv = _RawSocket.send, _RawSocket.recv
 NOBLOCK = int(zmq.NOBLOCK)
 _SNDMORE = int(zmq.SNDMORE)
 _POLLIN = int(zmq.POLLIN)
+#: ``zmq.POLLIN`` as a plain int, for the poll lists given to `zmq_poll`.
+POLLIN = _POLLIN
 
 #: The frame that separates a message from the messages attached to it: a
 #: request or reply ``[..., message, ATTACHED, attached_1, ...]`` carries
@@ -129,10 +131,12 @@ def split_attached(parts: list) -> tuple[int, list]:
     """``(i, attached)``: the index of the message in ``parts`` and the frames
     attached to it (empty: none). Without `ATTACHED` the message is the last frame."""
     n = len(parts)
-    if n > 1:
-        for i in range(1, n):
-            if parts[i] == ATTACHED:
-                return i - 1, parts[i + 1:]
+    if n > 1 and ATTACHED in parts:           # the list's own search, in C
+        try:
+            i = parts.index(ATTACHED, 1)
+        except ValueError:                    # only the first frame is the marker
+            return n - 1, []
+        return i - 1, parts[i + 1:]
     return n - 1, []
 
 

@@ -169,3 +169,43 @@ def test_the_switch_turns_the_compiled_path_off():
         out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
                              env=dict(env, PHOENIX_WIRE_COMPILED=value), cwd=ROOT)
         assert out.stdout.strip() == want, out.stderr
+
+
+def _split_attached_loop(parts):
+    """`wire.split_attached` as it was written first: a loop over the frames."""
+    n = len(parts)
+    if n > 1:
+        for i in range(1, n):
+            if parts[i] == wire.ATTACHED:
+                return i - 1, parts[i + 1:]
+    return n - 1, []
+
+
+def test_split_attached_finds_the_first_marker_after_the_first_frame():
+    rng = random.Random(7)
+    pool = [wire.ATTACHED, b"", b"x", b"phoenix/attache", wire.ATTACHED + b"!", b"{}"]
+    cases = [[], [wire.ATTACHED], [wire.ATTACHED, b"a"], [b"a", wire.ATTACHED], [wire.ATTACHED, wire.ATTACHED, b"b"]]
+    cases += [[rng.choice(pool) for _ in range(rng.randint(1, 8))] for _ in range(3000)]
+    for parts in cases:
+        if not parts:
+            continue
+        assert wire.split_attached(parts) == _split_attached_loop(parts), parts
+
+
+def test_accept_spec_is_accept_with_the_spec_unpacked():
+    from bridge import schema
+    rng = random.Random(13)
+    values = [0.0, -0.0, 1.5, float("inf"), float("nan"), 3, True, "", "hold", "x" * 300, [1.0, 2.0], [1.0, "a"],
+              None, {}, -1]
+    for mtype, spec in schema._FAST.items():
+        names = list(schema.SCHEMA.fields(mtype))
+        for _ in range(60):
+            msg = {"type": mtype, "seq": rng.choice([0, 5, -1, 2 ** 70, True])}
+            for n in names:
+                if rng.random() < 0.95:
+                    msg[n] = rng.choice(values)
+            if rng.random() < 0.1:
+                msg["extra"] = 1.0
+            assert schema._accept_spec(msg, spec) is schema._accept(msg, *spec), msg
+    with pytest.raises(TypeError):
+        schema._accept_spec({}, (1, 2))
