@@ -96,6 +96,9 @@ def test_tick_run_as_make_mission_runs_it(tmp_path, monkeypatch):
     assert len(rtt["before"]) == len(rtt["after"]) == 2 * 50
     assert all(0.0 < x < 5e6 for x in rtt["before"] + rtt["after"])
     assert 0.0 < info["loop_s"] < 600.0
+    per_tick = info["cpu_us_per_tick"]
+    assert set(per_tick) == {"world", "execution", "tactical"}
+    assert all(c["main"] > 0.0 and any(t.startswith("ZMQbg") for t in c) for c in per_tick.values()), per_tick
     assert not list((tmp_path / "run").glob("*.sock"))      # removed as run.supervisor.stop does
     with pytest.raises(ValueError, match="transport"):
         bench._tick_run("services", {cpu}, str(tmp_path / "bad"), transport="udp")

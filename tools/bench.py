@@ -62,6 +62,10 @@ Writes ``runs/bench/bench.json`` and prints a table. Keys:
     same runs' tick loop per tick (as the real-time factor counts it, held
     ticks included): comparable with ``loop_tick_us_services`` /
     ``loop_tick_us_inproc`` of the five_pose part.
+  - ``cpu_us_per_tick_PROCESS_main`` / ``_zmq`` (PROCESS ``world``, this
+    process; ``execution``, ``tactical``): the CPU time a tick of each
+    process's main thread and of its ZeroMQ threads over the same runs' tick
+    loops (``/proc/<pid>/task/*/schedstat``), medians over the runs.
   - ``tick_ratio_services_compute_mission`` (over the compute),
     ``tick_ratio_services_inproc_mission`` (over ``tick_us_inproc``).
   - The old set-up, kept under its old keys for comparison with the figures
@@ -361,6 +365,23 @@ def _thread_cpus() -> dict:
     return {k: ",".join(sorted(v)) for k, v in out.items()}
 
 
+def _cpu_ns(pid: int) -> dict:
+    """CPU time so far of every thread of process ``pid``, ns, by thread name
+    (``/proc/<pid>/task/*/schedstat``; the main thread under ``main``)."""
+    import glob
+    out: dict = {}
+    for task in glob.glob(f"/proc/{pid}/task/*"):
+        try:
+            with open(f"{task}/schedstat", encoding="ascii") as fh:
+                ns = int(fh.read().split()[0])
+            with open(f"{task}/comm", encoding="ascii") as fh:
+                name = "main" if task.endswith(f"/{pid}") else fh.read().strip()
+        except (OSError, ValueError, IndexError):
+            continue
+        out[name] = out.get(name, 0) + ns
+    return out
+
+
 def _ping_rtts(clients: list, n: int) -> list[float]:
     """``n`` ``ping`` round trips on each client, taking turns (after 200 of
     each to warm up); the round trips, us."""
@@ -398,8 +419,10 @@ def _tick_run(engine: str, cpus: set[int], run_dir: str, split: dict | None = No
     run's execution and tactical services, taking turns: before the strategic
     level is started and after it has ended, on the run's sockets and CPU.
     ``info``: a dict that gets ``loop_s`` (the world's tick loop as its
-    real-time factor counts it), ``ticks`` and ``threads`` (this process's
-    threads and the CPUs each may use, during the loop)."""
+    real-time factor counts it), ``ticks``, ``threads`` (this process's
+    threads and the CPUs each may use, during the loop) and
+    ``cpu_us_per_tick`` (per process, ``world`` for this one, the CPU time a
+    tick of each thread over the loop: ``main`` and the ZeroMQ threads)."""
     from bridge.client import Client
     from run.launcher import Launcher, fork_server
     from engine.inproc import Engine
@@ -456,14 +479,25 @@ def _tick_run(engine: str, cpus: set[int], run_dir: str, split: dict | None = No
                     samples.append(dt if split is None else (dt, *split.values()))
                     if ss.ended:
                         ss.svc.stopping = True     # out of SimService.run
+                        # the CPU times at the last tick's end, before the world's context closes
+                        cpu1.update({n: _cpu_ns(pid) for n, pid in pids.items()})
                 ss.step = timed
                 threads = _thread_cpus()
+                pids = {n: p.pid for n, p in launcher.procs.items() if n != "strategic"}
+                pids["world"] = os.getpid()
+                cpu0 = {n: _cpu_ns(pid) for n, pid in pids.items()}
+                cpu1: dict = {}
                 ss.run()                           # the world's own loop
                 strat.wait(60)
                 if info is not None:
                     info["loop_s"] = (ss.wall_last - ss.wall_first) if ss.wall_first is not None else 0.0
                     info["ticks"] = ss.tick
                     info["threads"] = threads
+                    # CPU a tick of each process's threads over the loop, us
+                    # (the tick loop's start and end included: about 1 % of it)
+                    info["cpu_us_per_tick"] = {
+                        n: {t: (v - cpu0[n].get(t, 0)) / 1000.0 / max(1, ss.tick) for t, v in c.items()}
+                        for n, c in (cpu1 or cpu0).items()}
                 if rtt is not None and engine == "services":
                     # the world's loop closed its clients: new ones on a context of this process
                     import zmq
@@ -514,6 +548,7 @@ def bench_ticks(results: dict) -> None:
     meds: dict = {"services": [], "services_tcp": [], "inproc": []}
     loops: dict = {"services": [], "inproc": []}
     run_rtts: dict = {"before": [], "after": []}
+    run_cpu: dict = {}                 # (process, "main" / "zmq") -> CPU us a tick, per services run
     computes, computes_pertick, computes_apart, hot, alone = [], [], [], [], []
     replay_levels_us: dict = {level: [] for level in REPLAY_KEYS}
     split_ticks, split_computes, split_rests = [], [], []
@@ -546,6 +581,11 @@ def bench_ticks(results: dict) -> None:
                 loops[kind].append(1e6 * info["loop_s"] / max(1, info["ticks"]))
             for k, v in rtt.items():
                 run_rtts[k].extend(v)
+            if kind == "services":
+                for proc, threads in info["cpu_us_per_tick"].items():
+                    run_cpu.setdefault((proc, "main"), []).append(threads.get("main", 0.0))
+                    run_cpu.setdefault((proc, "zmq"), []).append(
+                        sum(v for t, v in threads.items() if t.startswith("ZMQbg")))
         # the in-process engine again, its levels' own calls timed in every tick
         with place("auto") as p, levels_timed() as acc:
             s = _tick_run("inproc", p.cpus, os.path.join(root, f"inproc-split-{i}"), split=acc)
@@ -560,6 +600,8 @@ def bench_ticks(results: dict) -> None:
     results["tick_us_inproc"] = statistics.median(meds["inproc"])
     results["loop_tick_us_services_mission"] = statistics.median(loops["services"])
     results["loop_tick_us_inproc_mission"] = statistics.median(loops["inproc"])
+    for (proc, part), v in sorted(run_cpu.items()):
+        results[f"cpu_us_per_tick_{proc}_{part}"] = statistics.median(v)
     r_run = statistics.median(run_rtts["before"] + run_rtts["after"])
     results["bridge_rtt_us_in_run"] = r_run
     results["bridge_rtt_us_in_run_before"] = statistics.median(run_rtts["before"])
