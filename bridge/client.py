@@ -139,7 +139,7 @@ class Client:
         seq = next(self._seq)
         schema = self.schema
         # the message's own keys first, then the fields (a field named type or
-        # seq replaces them, as dict.update did, and the schema refuses it)
+        # seq replaces them, as dict.update did)
         data = encode({"type": msg_type, "seq": seq, **fields}, schema)
         timeout = self.timeout_s if timeout_s == "default" else timeout_s
         expected = schema.reply_type(msg_type)
