@@ -69,7 +69,7 @@ Writes ``runs/bench/bench.json`` and prints a table. Keys:
   - ``tick_ratio_services_compute_mission`` (over the compute),
     ``tick_ratio_services_inproc_mission`` (over ``tick_us_inproc``).
   - The old set-up, kept under its old keys for comparison with the figures
-    before 2026-12-16 15:30 UTC: ``tick_us_services`` (loopback TCP, and this
+    before 2026-12-16 15:00 UTC: ``tick_us_services`` (loopback TCP, and this
     process's main thread pinned only after its ZeroMQ context had started its
     I/O threads on every CPU: on a quiet machine the scheduler runs them on
     the other CPU and every message of the world crosses cores,
@@ -79,7 +79,7 @@ Writes ``runs/bench/bench.json`` and prints a table. Keys:
     ``tick_rtts_services_compute_replay_alone`` / ``_compute_hot`` below.
   - ``tick_us_inproc``: the in-process engine's median tick, run as ``make
     mission ENGINE=inproc`` runs it (its sockets, for the strategic level's
-    messages, as above; since 15:30 UTC that day, which moves only the held
+    messages, as above; since 15:00 UTC that day, which moves only the held
     ticks, not in the median).
 
   Against the levels' own compute, ``compute_us_per_tick`` = ``tick_us_sim +
@@ -344,7 +344,7 @@ TICK_TRANSPORTS = ("auto", "ipc", "tcp")
 #: ``_tick_run(pin=)``: ``all``: this process (the world's) on the run's CPUs
 #: before its ZeroMQ context is made, so its I/O threads are there too, as a
 #: service forked on them is; ``main``: the main thread pinned only once the
-#: run is set up (the tick bench before 2026-12-16 15:30 UTC), the context's
+#: run is set up (the tick bench before 2026-12-16 15:00 UTC), the context's
 #: I/O threads keep this process's CPUs.
 TICK_PINS = ("all", "main")
 #: Pings per service in the round trips of a tick run (`_tick_run`'s ``rtt``).
@@ -542,7 +542,7 @@ def bench_ticks(results: dict) -> None:
     from sim.bench import bench_tick as sim_tick
     from tactical.bench import bench_ping
     from engine.bench import LEVEL_CALLS, bench_tick as engine_tick, levels_timed
-    # services_tcp: the set-up of the tick bench before 2026-12-16 15:30 UTC (the
+    # services_tcp: the set-up of the tick bench before 2026-12-16 15:00 UTC (the
     # old keys ``tick_us_services``, ``tick_rtts_services``...); services: as
     # ``make mission`` runs it (the goal's keys, ``*_mission``, ``*_in_run``)
     meds: dict = {"services": [], "services_tcp": [], "inproc": []}
