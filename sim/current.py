@@ -58,6 +58,8 @@ class CurrentModel:
         self.params = params
         self._dt = dt_s
         self._gm = params.model == "gauss_markov" and params.sigma_m_s > 0.0
+        #: whether `advance` changes the value (it draws only then)
+        self.moves = self._gm
         if params.model == "zero":
             self._mean = (0.0, 0.0)
         else:

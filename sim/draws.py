@@ -20,10 +20,11 @@ DEFAULT_BLOCK = 4096
 class NormalDraws:
     """Standard-normal values from ``rng``, one at a time (``next()``).
 
-    ``next`` is the ``__next__`` of a chain of the blocks, each drawn when
-    the one before is used up (so the stream is the generator's, in order,
-    and a block is drawn no earlier than its first value is asked for): one
-    call into C per value, no Python frame.
+    ``next`` is the ``__next__`` of a chain of the blocks (`chain`), each
+    drawn when the one before is used up (so the stream is the generator's,
+    in order, and a block is drawn no earlier than its first value is asked
+    for): one call into C per value, no Python frame.  The compiled world
+    (sim/_world.c) draws from the same `chain`, so both see one stream.
     """
 
     def __init__(self, rng: np.random.Generator, block_size: int = DEFAULT_BLOCK):
@@ -31,8 +32,10 @@ class NormalDraws:
             raise ValueError(f"block_size must be >= 1, got {block_size}")
         self._rng = rng
         self._n = block_size
+        #: the values, an iterator over the blocks in order
+        self.chain = chain.from_iterable(iter(self._block, None))
         #: ``next()``: the next value (N(0, 1) here, U[0, 1) in `UniformDraws`)
-        self.next = chain.from_iterable(iter(self._block, None)).__next__
+        self.next = self.chain.__next__
 
     def _block(self) -> list[float]:
         """The next ``block_size`` values of the stream."""

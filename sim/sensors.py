@@ -31,6 +31,8 @@ class Sensors:
         self.p = params
         self._n = NormalDraws(rng, 1024)
         self._draw = self._n.next
+        #: the stream's iterator (`sim.draws.NormalDraws.chain`), for the compiled world
+        self.chain = self._n.chain
         # the parameters read every tick, as plain attributes
         self._psi_bias, self._psi_noise = params.gyro_psi_bias_rad, params.gyro_psi_noise_rad
         self._r_bias, self._r_noise = params.gyro_r_bias_rad_s, params.gyro_r_noise_rad_s

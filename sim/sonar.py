@@ -154,6 +154,8 @@ class SonarNoise:
         self._u = UniformDraws(rng)
         self._n = NormalDraws(rng)
         self._next_u, self._next_n = self._u.next, self._n.next
+        #: the two streams' iterators (`sim.draws.NormalDraws.chain`), for the compiled world
+        self.uniform_chain, self.normal_chain = self._u.chain, self._n.chain
 
     def apply(self, true_range_m: float) -> float:
         """Measured range for a true first-return range (0 = none), m."""

@@ -111,6 +111,9 @@ BODIES = ("com", "head", "hull")
 OBSTACLES = ("north_wall", "south_wall", "east_wall", "west_wall", "cylinder")
 #: Most decimals a reported time is rounded to (a period with no short decimal form).
 _MAX_DECIMALS = 9
+#: sonar.fail_mode and sensors.gyro_fail_mode as the compiled tick's codes (sim/_world.c FAIL_*, GYRO_*).
+_SONAR_FAIL_CODES = {"none": 0, "silent": 1, "no_return": 2, "garbage": 3}
+_GYRO_FAIL_CODES = {"none": 0, "frozen": 1, "nan": 2}
 #: The body-obstacle pairs of the compiled tick's contact bits (sim/_world.c):
 #: bit ``5 body + obstacle``, bodies and obstacles each in sorted order, so that
 #: increasing bits are sorted pairs (the order `World._contact` records onsets in).
@@ -188,9 +191,13 @@ class World:
         A validated scenario (:func:`sim.scenario.load_scenario`).
     seed : int
         Seed of the one random generator.
+    compiled : bool or None
+        Tick in compiled code (sim/_world.c) when the world has no hull
+        outline: None (default) when it is built and not switched off
+        (`COMPILED`), False for the Python reference.
     """
 
-    def __init__(self, scenario: Scenario, seed: int):
+    def __init__(self, scenario: Scenario, seed: int, compiled: bool | None = None):
         if not isinstance(scenario, Scenario):
             raise TypeError(f"scenario must be a sim.scenario.Scenario, got {type(scenario).__name__}")
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
@@ -211,7 +218,7 @@ class World:
         #: the shafts that follow their voltage at once (lag off), by index
         self._ideal_idx = tuple(i for i, ideal in enumerate(self._ideal) if ideal)
         st = sc.start
-        self._y: tuple = (st.u_m_s, st.v_m_s, st.r_rad_s, st.X_m, st.Y_m, st.psi_rad,
+        self._state: tuple = (st.u_m_s, st.v_m_s, st.r_rad_s, st.X_m, st.Y_m, st.psi_rad,
                           st.w_m_s, st.depth_m, 0.0, 0.0, 0.0, 0.0, 0.0)
         self._tick = 0
         self._t_dec = decimals_of(self.dt_s)
@@ -224,7 +231,7 @@ class World:
         self._free = (x0 + g + rh, x1 - g - rh, y0 + g + rh, y1 - g - rh)  # CoM here: no contact possible
         self._contacts = 0
         self._in_contact = False
-        self._touching: frozenset = _NO_PAIRS       # (body, obstacle) pairs of the last sub-step
+        self._touch_pairs: frozenset = _NO_PAIRS    # (body, obstacle) pairs of the last sub-step
         self.contact_log: list[Contact] = []
         self._contact_new = 0                       # contact_log[_contact_new:] not taken yet
         self._r_cyl = sc.tank.cylinder_radius_m
@@ -249,7 +256,7 @@ class World:
         self._ping_j = 0
         self._fail_mode = so.fail_mode
         self._fail_at = so.fail_at_s
-        self.head = SonarHead(so.min_step_rad, so.initial_bearing_rad)
+        self._head = SonarHead(so.min_step_rad, so.initial_bearing_rad)
         self._noise = SonarNoise(so, rng_sonar)
         self._ping_gyro = Sensors(sc.sensors, rng_ping_gyro)
         self._gyro_fail_mode = sc.sensors.gyro_fail_mode
@@ -259,19 +266,34 @@ class World:
         self._sensor_cache: tuple[int, dict] | None = None
         self._current = CurrentModel(sc.current, self.dt_s, rng_current)
         self._applied: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0)
-        self._touch_bits = 0                # _touching as the compiled tick's pair bits
         #: the compiled tick's constants (sim/_world.c), None: the Python tick
-        self._tick_cfg = self._tick_config() if COMPILED else None
+        use_c = COMPILED if compiled is None else (compiled and COMPILED)
+        self._tick_cfg = self._core_config() if use_c else None
+        #: the compiled world's state and ticks (sim/_world.c ``Core``), None: the Python tick. It holds
+        #: what the attributes above hold on the Python path from here on (`_y`, the tick, the pings'
+        #: count, the contact flags, the head's position, the last gyro reading, the sensors' cache)
+        #: and draws from the same streams (the chains of sim.draws).
+        self._core = None if self._tick_cfg is None else _cworld.Core(
+            self._tick_cfg, self._state, self._offsets, self._noise.uniform_chain, self._noise.normal_chain,
+            self._ping_gyro.chain, self._sensors.chain, self._current, self._head)
 
-    def _tick_config(self) -> bytes | None:
+    def _core_config(self) -> bytes | None:
         """The constants of the compiled tick, packed in sim/_world.c's layout;
         None when the Python tick must run (a hull outline, a state that is not floats)."""
-        if self._hull or not all(type(x) is float for x in self._y):
+        if self._hull or not all(type(x) is float for x in self._state):
             return None
+        sc = self.scenario
+        so, se = sc.sonar, sc.sensors
         ideal = sum(1 << i for i in self._ideal_idx)
         cfg = (*self._k, self._h, float(self._n_sub), self.dt_s, self._bottom, *self._free, self._cyl_near2,
                *self._box, self._xs, self._ys, self._r_cyl, _T_EPS, self._ping_period, float(ideal),
-               self._vmax)
+               self._vmax,
+               *self._bounds, so.max_range_m, so.dropout_prob, so.false_range_prob, so.range_noise_m,
+               float(_SONAR_FAIL_CODES[so.fail_mode]), so.fail_at_s, self._head.q, float(self._head.n_steps),
+               float(_GYRO_FAIL_CODES[se.gyro_fail_mode]), se.gyro_fail_at_s,
+               se.gyro_psi_bias_rad, se.gyro_psi_noise_rad, se.gyro_r_bias_rad_s, se.gyro_r_noise_rad_s,
+               se.depth_bias_m, se.depth_noise_m, float(self._t_dec), float(self._ping_dec),
+               1.0 if self._current.moves else 0.0)
         if len(cfg) != _cworld.CONFIG_DOUBLES:
             raise RuntimeError(f"sim/_world.so expects {_cworld.CONFIG_DOUBLES} constants, sim.world packs "
                                f"{len(cfg)}: rebuild it (make lib)")
@@ -281,22 +303,49 @@ class World:
     @property
     def t_s(self) -> float:
         """Current simulated time t_k = k dt, s (rounded to dt's decimals: "Times")."""
-        return self._t_now
+        return self._t_now if self._core is None else self._core.t_now
 
     @property
     def tick(self) -> int:
         """Ticks done so far."""
-        return self._tick
+        return self._tick if self._core is None else self._core.tick
 
     @property
     def ended(self) -> bool:
         """True once t_s has reached run.max_sim_time_s."""
-        return self._t_now >= self.max_sim_time_s - _T_EPS
+        return self.t_s >= self.max_sim_time_s - _T_EPS
 
     @property
     def applied_voltages(self) -> tuple[float, float, float, float, float]:
         """The clipped voltages (v_ls, v_rs, v_blr, v_slr, v_vert) last applied, V."""
-        return self._applied
+        return self._applied if self._core is None else self._core.applied
+
+    @property
+    def _y(self) -> tuple:
+        """The state, sim.dynamics' 13 floats (u, v, r, X, Y, psi, w, depth, the five shafts)."""
+        return self._state if self._core is None else self._core.y
+
+    @_y.setter
+    def _y(self, y: tuple) -> None:
+        if self._core is None:
+            self._state = y
+        else:
+            self._core.y = y
+
+    @property
+    def _touching(self) -> frozenset:
+        """The (body, obstacle) pairs in contact after the last sub-step."""
+        if self._core is None:
+            return self._touch_pairs
+        bits = self._core.touching
+        return frozenset(p for i, p in enumerate(_PAIR_OF_BIT) if bits >> i & 1)
+
+    @property
+    def head(self) -> SonarHead:
+        """The sonar head (sim/sonar.py), its position and sweep up to date."""
+        if self._core is not None:
+            self._core.store_head(self._head)
+        return self._head
 
     @property
     def shaft_states(self) -> tuple[float, float, float, float, float]:
@@ -306,12 +355,12 @@ class World:
     @property
     def contacts(self) -> int:
         """Number of contact onsets so far (see "Contacts" in the module docstring)."""
-        return self._contacts
+        return self._contacts if self._core is None else self._core.contacts
 
     @property
     def in_contact(self) -> bool:
         """True if the last sub-step ended in contact with a wall or the cylinder (pose projected back)."""
-        return self._in_contact
+        return self._in_contact if self._core is None else self._core.in_contact
 
     def take_contacts(self) -> list[Contact]:
         """The contact onsets recorded since the last call (each handed over once)."""
@@ -325,10 +374,12 @@ class World:
         The measurement is made once per tick; repeated calls in the same tick
         return the same values.
         """
+        if self._core is not None:
+            return self._core.sensors()
         cache = self._sensor_cache
         if cache is not None and cache[0] == self._tick:
             return dict(cache[1])
-        y = self._y
+        y = self._state
         sen = self._sensors
         psi = sen.heading(y[5])
         r = sen.yaw_rate(y[2])
@@ -360,7 +411,9 @@ class World:
             r (rad/s), depth (m, down), u_c, v_c (m/s: the current's
             body-fixed components, eq 5).
         """
-        u, v, r, X, Y, psi, _w, d = self._y[:8]
+        if self._core is not None:
+            return self._core.truth()
+        u, v, r, X, Y, psi, _w, d = self._state[:8]
         cX, cY = self._current.value
         c, s = math.cos(psi), math.sin(psi)
         return {"t": self._t_now, "X": X, "Y": Y, "psi": wrap_pi(psi), "u": u, "v": v, "r": r, "depth": d,
@@ -375,7 +428,13 @@ class World:
         ValueError
             Bad mode, or a step that is not a positive multiple of 0.9 deg.
         """
-        self.head.set(mode, center_rad, width_rad, step_rad)
+        core = self._core
+        if core is None:
+            self._head.set(mode, center_rad, width_rad, step_rad)
+        elif not core.same_head(mode, center_rad, width_rad, step_rad):   # the usual case returns here
+            head = self.head                    # its position from the compiled tick
+            head.set(mode, center_rad, width_rad, step_rad)
+            core.load_head(head)
 
     def step(self, voltages) -> list[tuple[float, float, float, float]]:
         """Apply voltages over [t, t + dt) and advance the world one tick.
@@ -398,37 +457,20 @@ class World:
         WorldEnded
             t_s has reached run.max_sim_time_s.
         """
+        core = self._core
+        if core is not None and core.t_now < self.max_sim_time_s - _T_EPS:
+            out = core.step(voltages)
+            if out.__class__ is list:           # the usual case
+                return out
+            if out is None:                     # not five finite floats: checked, converted or refused here
+                out = core.step(self._clipped(voltages))
+            if out.__class__ is tuple:          # rare: a contact began in this tick
+                out, records = out
+                self._record_onsets(records)
+            return out
         if self.ended:
             raise WorldEnded(f"simulated time {self.t_s:.3f} s reached run.max_sim_time_s={self.max_sim_time_s}")
-        cfg = self._tick_cfg
-        if cfg is None:
-            return self._step_python(self._clipped(voltages))
-        cX, cY = self._current.value
-        out = _cworld.tick(cfg, self._y, voltages, cX, cY, self._tick, self._ping_j, self._touch_bits,
-                           self._in_contact)
-        if out is None:                         # not five finite floats: checked, converted or refused here
-            out = _cworld.tick(cfg, self._y, self._clipped(voltages), cX, cY, self._tick, self._ping_j,
-                               self._touch_bits, self._in_contact)
-        if out is False:                        # an infinite heading at a bumper: the Python tick (it raises)
-            return self._step_python(self._clipped(voltages))
-        y, self._applied, poses, ping_j, bits, self._in_contact, onsets, records = out
-        if records is not None:                 # rare: a contact began in this tick
-            self._record_onsets(records)
-        if bits != self._touch_bits:
-            self._touch_bits = bits
-            self._touching = frozenset(p for i, p in enumerate(_PAIR_OF_BIT) if bits >> i & 1)
-        self._contacts += onsets
-        pings: list = []
-        for j, X, Y, psi in poses:
-            p = self._ping(round(j * self._ping_period, self._ping_dec), X, Y, psi)
-            if p is not None:
-                pings.append(p)
-        self._ping_j = ping_j
-        self._y = y
-        self._tick += 1
-        self._t_now = round(self._tick * self.dt_s, self._t_dec)
-        self._current.advance()
-        return pings
+        return self._step_python(self._clipped(voltages))
 
     def _clipped(self, voltages) -> tuple[float, float, float, float, float]:
         """The five voltages as floats clipped at +-v_max, V; ValueError naming a bad one."""
@@ -465,7 +507,7 @@ class World:
         """`step` after the voltages' check, in Python: the reference of the
         compiled tick (sim/_world.c), and the tick of a world with a hull outline."""
         self._applied = clipped
-        y = self._y
+        y = self._state
         if self._ideal_idx:                     # lag off: Omega = V at once
             y = list(y)
             for i in self._ideal_idx:
@@ -500,10 +542,10 @@ class World:
                 if hit and not self._in_contact:
                     self._contacts += 1
                 self._in_contact = hit
-                self._touching = touching
-            elif self._in_contact or self._touching:   # the usual case: nothing to clear
+                self._touch_pairs = touching
+            elif self._in_contact or self._touch_pairs:   # the usual case: nothing to clear
                 self._in_contact = False
-                self._touching = _NO_PAIRS
+                self._touch_pairs = _NO_PAIRS
             t_next = ti + h - eps
             while t_ping < t_next and t_ping < t_end:
                 frac = (t_ping - ti) / h
@@ -519,7 +561,7 @@ class World:
                 self._ping_j += 1
                 t_ping = self._ping_j * self._ping_period
             y = y1
-        self._y = y
+        self._state = y
         self._tick += 1
         self._t_now = round(self._tick * self.dt_s, self._t_dec)
         self._current.advance()
@@ -541,7 +583,7 @@ class World:
         for hit in walls + cyl:
             pairs.setdefault((hit[0], hit[1]), hit[2:])
         touching = frozenset(pairs)
-        new = [p for p in pairs if p not in self._touching]
+        new = [p for p in pairs if p not in self._touch_pairs]
         if new:
             du = y[0] - y1[0]
             dv = y[1] - y1[1]
@@ -709,7 +751,7 @@ class World:
         return tuple(out), hits
 
     def _ping(self, t: float, X: float, Y: float, psi: float):
-        head = self.head
+        head = self._head
         if head.mode == "off":
             return None
         failed = self._fail_mode != "none" and t >= self._fail_at - _T_EPS

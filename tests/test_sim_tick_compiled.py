@@ -1,13 +1,16 @@
-"""The compiled tick (sim/_world.c: `World.step` without a hull outline, and
+"""The compiled world (sim/_world.c: `World.step`, `sensors`, `truth` and
+`set_head` without a hull outline, the times' rounding, and
 `sim.sonar.beam_range`) against their Python references, bit for bit.
 
 Two worlds of the same scenario and seed, one ticking in C and one with
-`World._step_python` (the reference, what ``PHOENIX_SIM_COMPILED=0`` runs),
-get the same voltages and head commands; after every tick their states,
-pings, contacts and flags must be the same floats (compared as bytes).  The
-cases reach what the C code must reproduce: the walls and the cylinder (both
-bumpers, com and head, onsets), the surface and the bottom, lag off, pings
-inside sub-steps (20 Hz), a failing head, gyro noise, a current.
+``compiled=False`` (the Python reference, what ``PHOENIX_SIM_COMPILED=0``
+runs), get the same voltages and head commands; after every tick their
+states, pings, sensors, truths, contacts, heads and flags must be the same
+floats (compared as bytes).  The cases reach what the C code must
+reproduce: the walls and the cylinder (both bumpers, com and head, onsets),
+the surface and the bottom, lag off, pings inside sub-steps (20 Hz), every
+failure of the head and the gyro, sonar, gyro and depth noise, a moving
+current, sector sweeps.
 """
 
 from __future__ import annotations
@@ -33,8 +36,8 @@ def _bits(x):
 
 
 def _python_world(sc, seed):
-    w = World(sc, seed)
-    w._tick_cfg = None          # the Python reference tick
+    w = World(sc, seed, compiled=False)     # the Python reference
+    assert w._core is None and w._tick_cfg is None
     return w
 
 
@@ -52,8 +55,12 @@ def _same(a: World, b: World, pa, pb):
     assert a.contacts == b.contacts and a.in_contact == b.in_contact and a._touching == b._touching
     assert [_bits(tuple(c)) for c in a.contact_log] == [_bits(tuple(c)) for c in b.contact_log]
     assert a.take_contacts() == b.take_contacts()
-    assert _bits(tuple(a.truth().values())) == _bits(tuple(b.truth().values()))
-    assert a.t_s == b.t_s and a.tick == b.tick
+    ta, tb = a.truth(), b.truth()
+    assert list(ta) == list(tb) and _bits(tuple(ta.values())) == _bits(tuple(tb.values()))
+    assert _bits(a.t_s) == _bits(b.t_s) and a.tick == b.tick and _bits(a.shaft_states) == _bits(b.shaft_states)
+    ha, hb = a.head, b.head
+    assert (ha.mode, ha.pos, ha._dir, ha._k, ha._lo, ha._hi) == (hb.mode, hb.pos, hb._dir, hb._k, hb._lo, hb._hi)
+    assert _bits(ha.bearing) == _bits(hb.bearing)
 
 
 def _drive(a, b, rng, ticks, vmax=28.0, heads=True):
@@ -65,8 +72,11 @@ def _drive(a, b, rng, ticks, vmax=28.0, heads=True):
             b.set_head(*args)
         if k % 10 == 0:
             vs = [rng.choice([0.0, -0.0, rng.uniform(-vmax, vmax), rng.uniform(-40.0, 40.0)]) for _ in range(5)]
-        a.sensors()
-        b.sensors()
+        sa, sb = a.sensors(), b.sensors()
+        assert list(sa) == list(sb) == ["psi", "r", "depth"] and _bits(tuple(sa.values())) == _bits(tuple(sb.values()))
+        if k % 3 == 0:                      # again in the same tick: the same readings, no draw
+            assert _bits(tuple(a.sensors().values())) == _bits(tuple(sa.values()))
+            b.sensors()
         pa, pb = a.step(tuple(vs)), b.step(list(vs))
         _same(a, b, pa, pb)
 
@@ -79,6 +89,16 @@ def _drive(a, b, rng, ticks, vmax=28.0, heads=True):
     ("paper_tank", 101, {"sonar.ping_rate_hz": 20.0, "sensors.gyro_psi_noise_rad": 0.01,
                          "sensors.gyro_r_noise_rad_s": 0.002, "sensors.depth_noise_m": 0.01}),
     ("paper_tank", 5, {"sonar.ping_rate_hz": 5.0, "sonar.fail_mode": "garbage", "sonar.fail_at_s": 20.0}),
+    ("paper_tank", 17, {"sonar.fail_mode": "silent", "sonar.fail_at_s": 25.0,
+                        "sensors.gyro_fail_mode": "frozen", "sensors.gyro_fail_at_s": 30.0,
+                        "sensors.gyro_psi_noise_rad": 0.02, "sensors.gyro_r_noise_rad_s": 0.01}),
+    ("paper_tank", 19, {"sonar.fail_mode": "no_return", "sonar.fail_at_s": 12.0,
+                        "sensors.gyro_fail_mode": "nan", "sensors.gyro_fail_at_s": 40.0,
+                        "sensors.gyro_psi_bias_rad": 0.05, "sensors.gyro_r_bias_rad_s": -0.01,
+                        "sensors.depth_bias_m": 0.02}),
+    ("noisy_sonar", 23, {}),
+    ("gm_current", 29, {"sonar.ping_rate_hz": 20.0}),
+    ("paper_tank", 31, {"sonar.ping_rate_hz": 3.0, "sonar.n_rays": 1}),
 ])
 def test_compiled_tick_is_the_python_tick_bit_for_bit(scenario, seed, overrides):
     a, b = _pair(scenario, seed, overrides)
@@ -134,14 +154,29 @@ def test_a_hull_outline_runs_the_python_tick():
     assert World(sc, 0)._tick_cfg is None
 
 
+def _core_args(w):
+    return [w._tick_cfg, w._y, w._offsets, w._noise.uniform_chain, w._noise.normal_chain, w._ping_gyro.chain,
+            w._sensors.chain, w._current, w.head]
+
+
 def test_compiled_tick_refuses_a_malformed_call():
     w = World(load_scenario("paper_tank"), 0)
-    with pytest.raises(TypeError, match="takes 9 arguments"):
-        _world.tick(w._tick_cfg, w._y)
+    args = _core_args(w)
+    with pytest.raises(TypeError, match="expected 9 arguments"):
+        _world.Core(*args[:2])
     with pytest.raises(TypeError, match="cfg must be bytes"):
-        _world.tick(b"", w._y, (0.0,) * 5, 0.0, 0.0, 0, 0, 0, False)
+        _world.Core(b"", *args[1:])
     with pytest.raises(TypeError, match="y must be a tuple of 13"):
-        _world.tick(w._tick_cfg, w._y[:12], (0.0,) * 5, 0.0, 0.0, 0, 0, 0, False)
+        _world.Core(args[0], w._y[:12], *args[2:])
+    with pytest.raises(TypeError, match="y must be a tuple of 13"):
+        w._y = w._y[:12]
+    with pytest.raises(TypeError, match=r"y\[3\] is not a float"):
+        w._y = (0.0, 0.0, 0.0, 1, *w._y[4:])
+    with pytest.raises(TypeError, match="u_it must be an iterator"):
+        _world.Core(*args[:3], [0.5], *args[4:])
+    with pytest.raises(TypeError, match="offsets must hold at most 64"):
+        _world.Core(*args[:2], (0.0,) * 65, *args[3:])
+    assert w.tick == 0
 
 
 def test_compiled_beam_range_is_the_python_cast_bit_for_bit():
@@ -190,16 +225,119 @@ def test_compiled_beam_range_raises_where_the_python_cast_raises():
 
 
 def test_a_bad_conversion_is_not_lost_by_the_compiled_tick():
-    """A number argument that does not convert raises at once: the calls
-    after it (here a flag with a Python-level truth value) do not run."""
+    """An argument that does not convert raises at once: the reads after it
+    (here the head's attributes, through a Python-level property) do not run."""
     w = World(load_scenario("paper_tank"), 0)
     called = []
 
-    class Flag:
-        def __bool__(self):
+    class Head:
+        @property
+        def mode(self):
             called.append(1)
-            return False
+            return "sideways"
 
+    args = _core_args(w)
     with pytest.raises(TypeError):
-        _world.tick(w._tick_cfg, w._y, (0.0,) * 5, "x", 0.0, 0, 0, 0, Flag())
+        _world.Core(*args[:2], ("x",), *args[3:8], Head())
     assert called == []
+    with pytest.raises(ValueError, match="not off, continuous or sector"):
+        _world.Core(*args[:8], Head())
+    assert called == [1]
+
+
+def test_a_current_without_a_pair_is_a_type_error_in_both():
+    for w in (World(load_scenario("paper_tank"), 0), _python_world(load_scenario("paper_tank"), 0)):
+        w._current.value = 0.1
+        with pytest.raises(TypeError):
+            w.step((0.0,) * 5)
+        with pytest.raises(TypeError):
+            w.truth()
+
+
+# the periods a scenario's times are counted in: ticks, sub-steps, pings (1/rate)
+_PERIODS = (0.1, 0.05, 0.02, 0.2, 0.25, 0.5, 1.0, 0.125, 0.01, 0.001, 1 / 3, 1 / 7, 1 / 30, 1 / 12, 0.04, 0.3)
+
+
+@pytest.mark.parametrize("period", _PERIODS)
+def test_the_compiled_times_are_round_exhaustively(period):
+    """Every time k period (k < 200 000: 20 000 s of 0.1 s ticks) rounded to
+    the period's decimals (as the world reports its times) is the double
+    Python's round gives, for every count a run can reach and beyond."""
+    d = world_mod.decimals_of(period)
+    rnd = _world.round_decimals
+    bad = [k for k in range(200_000) if _bits(rnd(k * period, d)) != _bits(round(k * period, d))]
+    assert bad == []
+
+
+def test_the_compiled_round_is_round_on_random_doubles_and_ties():
+    rng = random.Random(5)
+    rnd = _world.round_decimals
+    for _ in range(300_000):
+        d = rng.randint(0, 9)
+        x = rng.choice([rng.uniform(0.0, 10.0), rng.uniform(0.0, 1e5), 10.0 ** rng.uniform(-12, 15),
+                        rng.randint(0, 10 ** 9) / 10 ** d, (rng.randint(0, 10 ** 6) + 0.5) / 10 ** d,
+                        -rng.uniform(0.0, 100.0), rng.randint(0, 2 ** 40) / 2 ** rng.randint(1, 40)])
+        assert _bits(rnd(x, d)) == _bits(round(x, d)), (x, d)
+    for x in (0.0, -0.0, 0.5, 1.5, 2.5, 0.125, 0.375, 2.675, 1e300, 5e-324, math.inf, -math.inf, 2.0 ** 52,
+              2.0 ** 52 / 10 - 0.5, 4503599627370495.5, 0.25, 0.75):
+        for d in range(10):
+            assert _bits(rnd(x, d)) == _bits(round(x, d)), (x, d)
+    assert math.isnan(rnd(math.nan, 2))
+
+
+def test_the_compiled_world_reads_the_very_streams_of_the_python_objects():
+    """The C code draws from the chains that `sim.draws` objects' ``next``
+    reads: values drawn in Python and in C interleave as one stream."""
+    sc = load_scenario("paper_tank", {"sensors.gyro_psi_noise_rad": 0.01, "sensors.depth_noise_m": 0.01})
+    a, b = World(sc, 4), _python_world(sc, 4)
+    for k in range(40):
+        if k % 7 == 3:                              # a draw of the tick sensors' stream outside the world
+            assert a._sensors._n.next() == b._sensors._n.next()
+        sa, sb = a.sensors(), b.sensors()
+        assert _bits(tuple(sa.values())) == _bits(tuple(sb.values()))
+        a.step((1.0,) * 5)
+        b.step((1.0,) * 5)
+
+
+def test_the_compiled_head_takes_the_python_checks_and_keeps_its_sweep():
+    """A head command that is not the last one goes through SonarHead.set
+    (its errors, its sweep rules) from the compiled tick's position."""
+    sc = load_scenario("paper_tank")
+    a, b = World(sc, 2), _python_world(sc, 2)
+    cmds = [("sector", 0.3, 1.2, math.radians(1.8)), ("sector", 0.3, 1.2, math.radians(1.8)),
+            ("continuous", 0.0, 0.0, math.radians(0.9)), ("sector", -2.0, 0.5, math.radians(3.6)),
+            ("off", 0.0, 0.0, 0.0), ("sector", 1, 2, math.radians(2.7)), ("sector", 3.0, 0.0, math.radians(0.9))]
+    for i, cmd in enumerate(cmds * 3):
+        a.set_head(*cmd)
+        b.set_head(*cmd)
+        for _ in range(i % 5 + 3):
+            _same(a, b, a.step((0.0,) * 5), b.step((0.0,) * 5))
+    for bad, msg in ((("sideways", 0.0, 0.0, 0.1), "head mode must be one of"),
+                     (("sector", math.nan, 0.0, 0.1), "center_rad must be a finite number"),
+                     (("sector", 0.0, 0.0, 0.001), "is not a positive multiple"),
+                     (("sector", 0.0, 7.0, math.radians(0.9)), "width_rad must be in"),
+                     (("continuous", 0.0, 0.0, True), "step_rad must be a finite number")):
+        for w in (a, b):
+            with pytest.raises(ValueError, match=msg):
+                w.set_head(*bad)
+        _same(a, b, a.step((0.0,) * 5), b.step((0.0,) * 5))
+
+
+@pytest.mark.process
+def test_a_recorded_five_pose_replays_the_same_into_both_worlds(tmp_path):
+    """The world's calls of a real in-process five_pose (paper_tank, seed 1)
+    made again on a compiled world and on the Python reference: every call
+    returns what it returned in the run (`engine.replay`)."""
+    import os
+    from engine.replay import recording, replay
+    from sim.bench import REPLAY_TIMED
+    from tools import bench
+    with recording(bench.REPLAY_META) as rec:
+        bench._tick_run("inproc", os.sched_getaffinity(0), str(tmp_path / "run"), record=rec)
+    sc = load_scenario(bench.REPLAY_META["scenario"])
+    for compiled in (True, False):
+        w = World(sc, bench.REPLAY_META["seed"], compiled=compiled)
+        assert (w._core is not None) == compiled
+        w.max_sim_time_s = bench.REPLAY_META["max_sim_time_s"]
+        out = replay({"world": (w, REPLAY_TIMED, None)}, rec.calls)["world"]
+        assert out["calls"] > 5000 and out["mismatches"] == 0, out["first_mismatch"]
