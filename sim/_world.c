@@ -499,6 +499,7 @@ typedef struct
   double y[RK4_N_STATE];		/* World._y */
   double applied[5];			/* World._applied, V */
   double t_now;				/* World._t_now, s */
+  double max_t;				/* World.max_sim_time_s as a float (NaN: not a number), s */
   long long tick, ping_j, contacts;	/* World._tick, _ping_j, _contacts */
   unsigned touching;			/* World._touching as pair bits */
   char in_contact;			/* World._in_contact */
@@ -519,6 +520,8 @@ typedef struct
 static PyObject *s_value, *s_advance, *s_mode, *s_pos, *s_k, *s_lo, *s_hi, *s_dir, *s_cmd;
 static PyObject *k_psi, *k_r, *k_depth, *k_t, *k_X, *k_Y, *k_u, *k_v, *k_uc, *k_vc;
 static PyObject *s_off, *s_continuous, *s_sector;
+/* the keys of World.sensors' and World.truth's dicts, in order, and a dict of them (values None) */
+static PyObject *sensors_key[3], *truth_key[10], *sensors_keys, *truth_keys;
 
 /* SonarHead.bearing: rad in (-pi, pi] (remainder is exact, as math.remainder). */
 static inline double
@@ -623,7 +626,8 @@ core_ping(Core *c, double t, double X, double Y, double psi, PyObject *pings)
   if ( gfail != GYRO_NONE && t >= cfg[C_GYRO_FAIL_AT] - cfg[C_TEPS] )
     psi_meas = gfail == GYRO_NAN ? math_nan : c->gyro_last[0];
   head_advance(c);
-  PyObject *p = Py_BuildValue("(dddd)", t, bearing, rng_m, psi_meas);
+  const double ping[4] = { t, bearing, rng_m, psi_meas };
+  PyObject *p = float_tuple(ping, 4);
   if ( !p )
     return -1;
   int rc = PyList_Append(pings, p);
@@ -652,13 +656,16 @@ current_value(Core *c, double *cX, double *cY)
 }
 
 /* Core.step(voltages): one tick of World.step.  The pings' list; (pings,
-   onsets) when a contact began; None when the voltages are not five finite
-   floats in a tuple or a list (the Python check converts or refuses them and
-   calls again).  An infinite heading where the Python tick calls math.cos or
+   onsets) when a contact began; None, with nothing done, when the run has
+   ended (t_s >= max_t - eps, or max_t NaN) or the voltages are not five
+   finite floats in a tuple or a list (World.step raises WorldEnded, or its
+   Python check converts or refuses them and calls again).  An infinite heading where the Python tick calls math.cos or
    math.fmod raises its ValueError; the tick is then not finished. */
 static PyObject *
 core_step(Core *c, PyObject *v_obj)
 { const double *cfg = c->cfg;
+  if ( !(c->t_now < c->max_t - cfg[C_TEPS]) )	/* World.ended */
+    Py_RETURN_NONE;
   PyObject **vs = NULL;
   if ( PyTuple_CheckExact(v_obj) && PyTuple_GET_SIZE(v_obj) == 5 )
     vs = &PyTuple_GET_ITEM(v_obj, 0);
@@ -787,6 +794,25 @@ error:
   return NULL;
 }
 
+/* A new dict of the template's keys (in its order) and these values: a copy
+   of the template (its keys table cloned, no resizing) with each value set. */
+static PyObject *
+dict_of(PyObject *template, PyObject *const *keys, const double *vals, int n)
+{ PyObject *m = PyDict_Copy(template);
+  if ( !m )
+    return NULL;
+  for(int i = 0; i < n; i++)
+  { PyObject *f = PyFloat_FromDouble(vals[i]);
+    if ( !f || PyDict_SetItem(m, keys[i], f) < 0 )
+    { Py_XDECREF(f);
+      Py_DECREF(m);
+      return NULL;
+    }
+    Py_DECREF(f);
+  }
+  return m;
+}
+
 /* Core.sensors(): World.sensors (gyro heading and rate, depth), made once a tick. */
 static PyObject *
 core_sensors(Core *c, PyObject *unused)
@@ -818,20 +844,7 @@ core_sensors(Core *c, PyObject *unused)
     c->cache[2] = d;
     c->cache_tick = c->tick;
   }
-  PyObject *m = PyDict_New();
-  if ( !m )
-    return NULL;
-  PyObject *const keys[3] = { k_psi, k_r, k_depth };
-  for(int i = 0; i < 3; i++)
-  { PyObject *f = PyFloat_FromDouble(c->cache[i]);
-    if ( !f || PyDict_SetItem(m, keys[i], f) < 0 )
-    { Py_XDECREF(f);
-      Py_DECREF(m);
-      return NULL;
-    }
-    Py_DECREF(f);
-  }
-  return m;
+  return dict_of(sensors_keys, sensors_key, c->cache, 3);
 }
 
 /* Core.truth(): World.truth, the true state at t_s (keys in its order). */
@@ -849,22 +862,9 @@ core_truth(Core *c, PyObject *unused)
   double cs = cos(y[5]), sn = sin(y[5]);
   if ( wrap_pi(y[5], &psi_w) < 0 )
     return NULL;
-  PyObject *const keys[10] = { k_t, k_X, k_Y, k_psi, k_u, k_v, k_r, k_depth, k_uc, k_vc };
   const double vals[10] = { c->t_now, y[3], y[4], psi_w, y[0], y[1], y[2], y[7],
 			    cs * cX + sn * cY, -sn * cX + cs * cY };
-  PyObject *m = PyDict_New();
-  if ( !m )
-    return NULL;
-  for(int i = 0; i < 10; i++)
-  { PyObject *f = PyFloat_FromDouble(vals[i]);
-    if ( !f || PyDict_SetItem(m, keys[i], f) < 0 )
-    { Py_XDECREF(f);
-      Py_DECREF(m);
-      return NULL;
-    }
-    Py_DECREF(f);
-  }
-  return m;
+  return dict_of(truth_keys, truth_key, vals, 10);
 }
 
 /* Core.same_head(mode, center, width, step): True when SonarHead.set would
@@ -1069,6 +1069,7 @@ static PyGetSetDef core_getset[] =
 
 static PyMemberDef core_members[] =
 { { "t_now", T_DOUBLE, offsetof(Core, t_now), READONLY, "t_s, s" },
+  { "max_t", T_DOUBLE, offsetof(Core, max_t), 0, "World.max_sim_time_s, s (NaN: step declines)" },
   { "tick", T_LONGLONG, offsetof(Core, tick), READONLY, "ticks done" },
   { "ping_j", T_LONGLONG, offsetof(Core, ping_j), READONLY, "pings due so far" },
   { "contacts", T_LONGLONG, offsetof(Core, contacts), READONLY, "contact onsets so far" },
@@ -1152,6 +1153,17 @@ PyInit__world(void)
        intern(&k_X, "X") || intern(&k_Y, "Y") || intern(&k_u, "u") || intern(&k_v, "v") ||
        intern(&k_uc, "u_c") || intern(&k_vc, "v_c") )
     return NULL;
+  sensors_key[0] = k_psi; sensors_key[1] = k_r; sensors_key[2] = k_depth;
+  PyObject *const tk[10] = { k_t, k_X, k_Y, k_psi, k_u, k_v, k_r, k_depth, k_uc, k_vc };
+  memcpy(truth_key, tk, sizeof tk);
+  if ( !(sensors_keys = PyDict_New()) || !(truth_keys = PyDict_New()) )
+    return NULL;
+  for(int i = 0; i < 3; i++)
+    if ( PyDict_SetItem(sensors_keys, sensors_key[i], Py_None) < 0 )
+      return NULL;
+  for(int i = 0; i < 10; i++)
+    if ( PyDict_SetItem(truth_keys, truth_key[i], Py_None) < 0 )
+      return NULL;
   if ( PyType_Ready(&CoreType) < 0 )
     return NULL;
   PyObject *m = PyModule_Create(&module);

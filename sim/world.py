@@ -208,7 +208,8 @@ class World:
         rng_sonar, rng_ping_gyro, rng_sensors, rng_current = rng.spawn(4)
         sc = scenario
         self.dt_s: float = sc.run.dt_s
-        self.max_sim_time_s: float = sc.run.max_sim_time_s
+        self._core = None
+        self.max_sim_time_s = sc.run.max_sim_time_s
         self._n_sub = sc.integrator.substeps
         self._h = self.dt_s / self._n_sub
         self._vmax = sc.plant.v_max_V
@@ -276,6 +277,7 @@ class World:
         self._core = None if self._tick_cfg is None else _cworld.Core(
             self._tick_cfg, self._state, self._offsets, self._noise.uniform_chain, self._noise.normal_chain,
             self._ping_gyro.chain, self._sensors.chain, self._current, self._head)
+        self.max_sim_time_s = self._max_t           # the compiled tick's copy
 
     def _core_config(self) -> bytes | None:
         """The constants of the compiled tick, packed in sim/_world.c's layout;
@@ -309,6 +311,18 @@ class World:
     def tick(self) -> int:
         """Ticks done so far."""
         return self._tick if self._core is None else self._core.tick
+
+    @property
+    def max_sim_time_s(self) -> float:
+        """The simulated time at which the run ends, s (run.max_sim_time_s unless set)."""
+        return self._max_t
+
+    @max_sim_time_s.setter
+    def max_sim_time_s(self, t_s: float) -> None:
+        self._max_t = t_s
+        if self._core is not None:              # not a real number: NaN, the Python check of `step` decides
+            real = isinstance(t_s, (int, float)) and not isinstance(t_s, bool)
+            self._core.max_t = float(t_s) if real else math.nan
 
     @property
     def ended(self) -> bool:
@@ -458,15 +472,20 @@ class World:
             t_s has reached run.max_sim_time_s.
         """
         core = self._core
-        if core is not None and core.t_now < self.max_sim_time_s - _T_EPS:
+        if core is not None:
             out = core.step(voltages)
             if out.__class__ is list:           # the usual case
                 return out
-            if out is None:                     # not five finite floats: checked, converted or refused here
-                out = core.step(self._clipped(voltages))
             if out.__class__ is tuple:          # rare: a contact began in this tick
-                out, records = out
-                self._record_onsets(records)
+                self._record_onsets(out[1])
+                return out[0]
+            # None: ended, or not five finite floats: checked here, then converted or refused
+            if self.ended:
+                raise WorldEnded(f"simulated time {self.t_s:.3f} s reached run.max_sim_time_s={self.max_sim_time_s}")
+            out = core.step(self._clipped(voltages))
+            if out.__class__ is tuple:
+                self._record_onsets(out[1])
+                return out[0]
             return out
         if self.ended:
             raise WorldEnded(f"simulated time {self.t_s:.3f} s reached run.max_sim_time_s={self.max_sim_time_s}")

@@ -341,3 +341,21 @@ def test_a_recorded_five_pose_replays_the_same_into_both_worlds(tmp_path):
         w.max_sim_time_s = bench.REPLAY_META["max_sim_time_s"]
         out = replay({"world": (w, REPLAY_TIMED, None)}, rec.calls)["world"]
         assert out["calls"] > 5000 and out["mismatches"] == 0, out["first_mismatch"]
+
+
+def test_the_end_of_the_run_is_the_python_ticks():
+    """WorldEnded at max_sim_time_s (set after construction, as the service
+    does), before any voltage check; a limit that is not a number fails as
+    the Python check fails."""
+    sc = load_scenario("paper_tank")
+    for w in (World(sc, 0), _python_world(sc, 0)):
+        w.max_sim_time_s = 0.3
+        assert [w.step((0.0,) * 5) for _ in range(3)] is not None and w.tick == 3 and w.ended
+        with pytest.raises(world_mod.WorldEnded, match=r"^simulated time 0.300 s reached run.max_sim_time_s=0.3$"):
+            w.step((math.nan,) * 5)
+        w.max_sim_time_s = 10
+        assert not w.ended and w.step((0.0,) * 5) == [] and w.tick == 4
+        w.max_sim_time_s = None
+        with pytest.raises(TypeError):
+            w.step((0.0,) * 5)
+        assert w.tick == 4
