@@ -1,16 +1,31 @@
 /*  sim/_world.c: the world's per-tick numerics, compiled.
 
-    Two functions, each the compiled twin of a Python reference that stays
-    (PHOENIX_SIM_COMPILED=0 selects the references; tests/test_sim_tick_compiled.py
-    compares the two bit for bit):
+    Each piece is the compiled twin of a Python reference that stays
+    (sim.world.World(..., compiled=False), PHOENIX_SIM_COMPILED=0 for a whole
+    run; tests/test_sim_tick_compiled.py compares the two bit for bit):
 
-      tick(cfg, y, voltages, cX, cY, tick, ping_j, touching, in_contact)
-          one tick of sim.world.World.step for a world without a hull
-          outline: the voltages checked and clipped, the RK4 sub-steps
-          (sim/_rk4.h), the surface and bottom stops, the free-box test and
-          the two bumpers (walls, cylinder: World._wall_contact and
-          World._cylinder_contact) for the centre of mass and the sonar
-          head, and the poses of the pings due in the tick;
+      Core(cfg, y, offsets, u_it, n_it, gyro_it, sensors_it, current, head)
+          the state of a world without a hull outline and its per-tick
+          calls, what sim.world.World keeps and does in Python otherwise:
+          step(voltages)   one tick of World.step: the voltages checked and
+                           clipped, the RK4 sub-steps (sim/_rk4.h), the
+                           surface and bottom stops, the free-box test and the
+                           two bumpers (walls, cylinder: World._wall_contact
+                           and World._cylinder_contact) for the centre of mass
+                           and the sonar head, and every ping due in the tick
+                           (World._ping: the head's bearing and step,
+                           sim.sonar's beam and noise, the gyro at the ping,
+                           the failures of both), the tick's and the pings'
+                           times rounded as round(x, n) does;
+          sensors(), truth()   World.sensors and World.truth;
+          same_head(...)   whether a head command is the last one again
+                           (SonarHead.set's early return); any other command
+                           goes through SonarHead.set in Python, and
+                           load_head / store_head move the head's state;
+          the random draws come from the very iterators the Python objects
+          draw from (sim.draws' chains), so both sides read one stream;
+      round_decimals(x, ndigits)
+          round(x, ndigits) as the world's times use it (round_dec below);
       beam_range(px, py, theta, offsets, bounds, r_cyl, max_range_m)
           sim.sonar.beam_range: the beam's rays cast against the cylinder
           and the walls, the nearest return.
@@ -25,9 +40,13 @@
 
     What stays in Python (sim/world.py): the voltages' error messages (the C
     code declines anything but five finite floats, and the Python check then
-    converts or refuses them), the contacts' records (the C code reports each
-    onset's sub-step, body-obstacle pairs and figures), each ping's head,
-    noise and gyro, and everything of a world with a hull outline.
+    converts or refuses them), WorldEnded, the contacts' records (the C code
+    reports each onset's sub-step, body-obstacle pairs and figures), a head
+    command that changes the head, the current's model (its value is read,
+    its advance called when it moves), and everything of a world with a hull
+    outline.  An infinite heading where the Python code calls math.cos or
+    math.fmod raises the same ValueError; as in Python, the tick it
+    interrupts is left half done.
 */
 
 #define PY_SSIZE_T_CLEAN

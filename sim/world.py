@@ -119,9 +119,12 @@ _GYRO_FAIL_CODES = {"none": 0, "frozen": 1, "nan": 2}
 #: increasing bits are sorted pairs (the order `World._contact` records onsets in).
 _PAIR_OF_BIT = tuple((body, obstacle) for body in ("com", "head") for obstacle in sorted(OBSTACLES))
 
-# The compiled tick (sim/_world.c, built by ``make setup``): the same bits as
-# `World._step_python` (tests/test_sim_tick_compiled.py); not used with
-# PHOENIX_SIM_COMPILED=0 (`sim.dynamics.COMPILED_ENV`), nor when not built.
+# The compiled world (sim/_world.c ``Core``, built by ``make setup``): the
+# state, the ticks, the pings, the sensors and the truth of a world without a
+# hull outline, the same bits as the Python code here (`World._step_python`,
+# `_ping`, `sensors`, `truth`; tests/test_sim_tick_compiled.py); not used
+# with PHOENIX_SIM_COMPILED=0 (`sim.dynamics.COMPILED_ENV`), with
+# ``World(..., compiled=False)``, nor when not built.
 try:
     from sim import _world as _cworld
 except ImportError:
