@@ -518,7 +518,7 @@ typedef struct
   double y[RK4_N_STATE];		/* World._y */
   double applied[5];			/* World._applied, V */
   double t_now;				/* World._t_now, s */
-  double max_t;				/* World.max_sim_time_s as a float (NaN: not a number), s */
+  double t_stop;			/* World.max_sim_time_s - eps as a float (NaN: none), s */
   long long tick, ping_j, contacts;	/* World._tick, _ping_j, _contacts */
   unsigned touching;			/* World._touching as pair bits */
   char in_contact;			/* World._in_contact */
@@ -674,16 +674,25 @@ current_value(Core *c, double *cX, double *cY)
   return ok ? 0 : -1;
 }
 
-/* Core.step(voltages): one tick of World.step.  The pings' list; (pings,
-   onsets) when a contact began; None, with nothing done, when the run has
-   ended (t_s >= max_t - eps, or max_t NaN) or the voltages are not five
-   finite floats in a tuple or a list (World.step raises WorldEnded, or its
-   Python check converts or refuses them and calls again).  An infinite heading where the Python tick calls math.cos or
+/* Core.step(voltages[, check_end]): one tick of World.step.  The pings'
+   list; (pings, onsets) when a contact began; None, with nothing done, when
+   the run may have ended (unless check_end is false: t_s >= t_stop, or
+   t_stop NaN) or the voltages are not five finite floats in a tuple or a
+   list (World.step then asks World.ended and raises WorldEnded, or its
+   Python check converts or refuses the voltages and calls again).  An infinite heading where the Python tick calls math.cos or
    math.fmod raises its ValueError; the tick is then not finished. */
 static PyObject *
-core_step(Core *c, PyObject *v_obj)
+core_step(Core *c, PyObject *const *args, Py_ssize_t nargs)
 { const double *cfg = c->cfg;
-  if ( !(c->t_now < c->max_t - cfg[C_TEPS]) )	/* World.ended */
+  if ( nargs < 1 || nargs > 2 )
+  { PyErr_SetString(PyExc_TypeError, "step(voltages[, check_end]) takes 1 or 2 arguments");
+    return NULL;
+  }
+  PyObject *v_obj = args[0];
+  int check_end = nargs < 2 ? 1 : PyObject_IsTrue(args[1]);
+  if ( check_end < 0 )
+    return NULL;
+  if ( check_end && !(c->t_now < c->t_stop) )	/* World.ended, perhaps */
     Py_RETURN_NONE;
   PyObject **vs = NULL;
   if ( PyTuple_CheckExact(v_obj) && PyTuple_GET_SIZE(v_obj) == 5 )
@@ -1088,7 +1097,7 @@ static PyGetSetDef core_getset[] =
 
 static PyMemberDef core_members[] =
 { { "t_now", T_DOUBLE, offsetof(Core, t_now), READONLY, "t_s, s" },
-  { "max_t", T_DOUBLE, offsetof(Core, max_t), 0, "World.max_sim_time_s, s (NaN: step declines)" },
+  { "t_stop", T_DOUBLE, offsetof(Core, t_stop), 0, "World.ended from t_s >= t_stop, s (NaN: step declines)" },
   { "tick", T_LONGLONG, offsetof(Core, tick), READONLY, "ticks done" },
   { "ping_j", T_LONGLONG, offsetof(Core, ping_j), READONLY, "pings due so far" },
   { "contacts", T_LONGLONG, offsetof(Core, contacts), READONLY, "contact onsets so far" },
@@ -1097,7 +1106,8 @@ static PyMemberDef core_members[] =
 };
 
 static PyMethodDef core_methods[] =
-{ { "step", (PyCFunction)core_step, METH_O, "step(voltages): one tick (see sim/_world.c)" },
+{ { "step", (PyCFunction)(void(*)(void))core_step, METH_FASTCALL,
+    "step(voltages[, check_end]): one tick (see sim/_world.c)" },
   { "sensors", (PyCFunction)core_sensors, METH_NOARGS, "sensors(): World.sensors" },
   { "truth", (PyCFunction)core_truth, METH_NOARGS, "truth(): World.truth" },
   { "same_head", (PyCFunction)(void(*)(void))core_same_head, METH_FASTCALL,

@@ -280,7 +280,7 @@ class World:
         self._core = None if self._tick_cfg is None else _cworld.Core(
             self._tick_cfg, self._state, self._offsets, self._noise.uniform_chain, self._noise.normal_chain,
             self._ping_gyro.chain, self._sensors.chain, self._current, self._head)
-        self.max_sim_time_s = self._max_t           # the compiled tick's copy
+        self.max_sim_time_s = self._max_t           # the compiled step's copy of the bound
 
     def _core_config(self) -> bytes | None:
         """The constants of the compiled tick, packed in sim/_world.c's layout;
@@ -323,9 +323,12 @@ class World:
     @max_sim_time_s.setter
     def max_sim_time_s(self, t_s: float) -> None:
         self._max_t = t_s
-        if self._core is not None:              # not a real number: NaN, the Python check of `step` decides
-            real = isinstance(t_s, (int, float)) and not isinstance(t_s, bool)
-            self._core.max_t = float(t_s) if real else math.nan
+        if self._core is not None:              # the compiled step's copy of `ended`'s bound
+            try:
+                stop = float(t_s - _T_EPS)
+            except (TypeError, ValueError, OverflowError):
+                stop = math.nan                 # `step` then always asks `ended`, which raises what it raises
+            self._core.t_stop = stop
 
     @property
     def ended(self) -> bool:
@@ -485,7 +488,7 @@ class World:
             # None: ended, or not five finite floats: checked here, then converted or refused
             if self.ended:
                 raise WorldEnded(f"simulated time {self.t_s:.3f} s reached run.max_sim_time_s={self.max_sim_time_s}")
-            out = core.step(self._clipped(voltages))
+            out = core.step(self._clipped(voltages), False)    # the end is checked
             if out.__class__ is tuple:
                 self._record_onsets(out[1])
                 return out[0]

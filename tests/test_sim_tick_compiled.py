@@ -359,3 +359,25 @@ def test_the_end_of_the_run_is_the_python_ticks():
         with pytest.raises(TypeError):
             w.step((0.0,) * 5)
         assert w.tick == 4
+
+
+def test_a_limit_of_another_number_type_ends_the_run_as_in_python():
+    """The run's end with max_sim_time_s an int, a numpy float, a Fraction
+    (each its own arithmetic) and a Decimal (whose arithmetic with a float
+    raises): the same ticks and the same errors in both worlds."""
+    from decimal import Decimal
+    from fractions import Fraction
+    import numpy as np
+    sc = load_scenario("paper_tank")
+    for limit in (1, np.float64(0.5), Fraction(3, 10), Decimal("0.3")):
+        got = []
+        for w in (World(sc, 0), _python_world(sc, 0)):
+            w.max_sim_time_s = limit
+            n, err = 0, None
+            try:
+                for n in range(30):
+                    w.step((0.0,) * 5)
+            except (world_mod.WorldEnded, TypeError) as exc:
+                err = type(exc).__name__
+            got.append((w.tick, err))
+        assert got[0] == got[1], (limit, got)
