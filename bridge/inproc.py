@@ -57,7 +57,7 @@ from typing import Callable
 
 from . import wire
 from .client import SERVE_SLICE_MS, BridgeAborted, BridgeRefused, BridgeTimeout
-from .schema import SCHEMA, Schema, SchemaError, decode, validate
+from .schema import _FAST, SCHEMA, Schema, SchemaError, _accept, decode, validate
 from .service import Pending, Service
 
 __all__ = ["Group", "LocalClient", "LocalCall", "Received", "VALIDATE"]
@@ -198,7 +198,10 @@ class LocalCall:
         # `Service.reply` made the dicts (and validation may have); the lists may be the handler's
         self.reply = _own_lists(reply) if reply["type"] in _LISTS else reply
         if attached:
-            self.attached = [Received(_own_lists(m) if m["type"] in _LISTS else m) for m in attached]
+            got = []                    # a loop, not a comprehension: one frame fewer a reply
+            for m in attached:
+                got.append(Received(_own_lists(m) if m["type"] in _LISTS else m))
+            self.attached = got
 
 
 #: Messages attached as bytes (a sender's pre-encoded constant, e.g. the world's
@@ -257,6 +260,10 @@ class LocalClient:
         self.timeout_s = timeout_s
         self.schema = schema
         self._seq = itertools.count(1)
+        #: the compiled check's arguments by message type (`bridge.schema.validate`'s
+        #: fast path), and the cache of attached bytes decoded, for the default schema only
+        self._fast = _FAST if schema is SCHEMA else {}
+        self._decoded = _DECODED if schema is SCHEMA else {}
 
     def send_request(self, msg_type: str, timeout_s: float | None | str = "default", attach: list | None = None,
                      **fields) -> LocalCall:
@@ -280,7 +287,11 @@ class LocalClient:
         seq = next(self._seq)
         msg = {"type": msg_type, "seq": seq, **fields}
         if VALIDATE:
-            msg = validate(msg, self.schema)
+            # `bridge.schema.validate`'s usual case inline (the compiled check of the
+            # message as it is; `_fast` is empty for another schema): one call fewer
+            fast = self._fast.get(msg_type)
+            if fast is None or not _accept(msg, *fast):
+                msg = validate(msg, self.schema)
         call = LocalCall(msg_type, seq, self.timeout_s if timeout_s == "default" else timeout_s)
         if msg_type in _LISTS:
             msg = _own_lists(msg)
@@ -297,12 +308,15 @@ class LocalClient:
                 if tm is Received:
                     m = m.msg.copy()
                 elif tm is bytes:
-                    try:
-                        m = _decoded(m, self.schema).copy()
-                    except SchemaError as exc:
-                        if bad_msg is None:
-                            bad_msg = (f"attached message: {exc.reason}", exc.field)
-                        continue
+                    d = self._decoded.get(m)     # `_decoded`'s cache first: one call fewer
+                    if d is None:
+                        try:
+                            d = _decoded(m, self.schema)
+                        except SchemaError as exc:
+                            if bad_msg is None:
+                                bad_msg = (f"attached message: {exc.reason}", exc.field)
+                            continue
+                    m = d.copy()
                 else:
                     m = dict(m)
                     m["seq"] = seq

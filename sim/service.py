@@ -29,9 +29,9 @@ and waits for ``shutdown``.
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import time
+from math import isfinite
 from operator import itemgetter
 
 from bridge.client import BridgeAborted, BridgeRefused, BridgeTimeout, Client
@@ -160,15 +160,17 @@ class SimService:
         w = self.world
         t = w.t_s
         pings = self.pings
-        if pings and not all(math.isfinite(p[3]) for p in pings):
-            # pings without a heading cannot be placed: the driver drops them
-            self.dropped_pings += sum(1 for p in pings if not math.isfinite(p[3]))
-            pings = [p for p in pings if math.isfinite(p[3])]
+        for p in pings:                 # a loop, not all(...) of a generator: no frame a tick
+            if not isfinite(p[3]):
+                # pings without a heading cannot be placed: the driver drops them
+                self.dropped_pings += sum(1 for p in pings if not isfinite(p[3]))
+                pings = [p for p in pings if isfinite(p[3])]
+                break
         c0 = time.perf_counter()
         sens = w.sensors()
         # a driver cannot put a non-finite reading on the wire: it flags it instead
         psi, r = sens["psi"], sens["r"]
-        gyro_ok = math.isfinite(psi) and math.isfinite(r)
+        gyro_ok = isfinite(psi) and isfinite(r)
         if not gyro_ok:
             psi = r = 0.0
         sensors = {"tick": self.tick, "t": t, "psi": psi, "r": r, "depth": sens["depth"], "gyro_valid": gyro_ok}
@@ -207,7 +209,10 @@ class SimService:
         self.telemetry.write(csv_line_mapped((t, act["phase"]), ((truth, _TRUTH_COLUMNS), (act, _REPORT_COLUMNS))))
         self.pings = w.step((act["v_ls"], act["v_rs"], act["v_blr"], act["v_slr"], act["v_vert"]))
         if self.pings:                  # the tick's sonar lines in one write
-            self.sonar_log.write(csv_lines([(p[0], p[1], p[2], 1 if p[2] > 0 else 0) for p in self.pings]))
+            rows = []                   # a loop, not a comprehension: no frame a tick
+            for p in self.pings:
+                rows.append((p[0], p[1], p[2], 1 if p[2] > 0 else 0))
+            self.sonar_log.write(csv_lines(rows))
         if w.contact_log:               # rare: the world touched a wall or the cylinder
             for c in w.take_contacts():
                 self.contact_log.write(c.as_dict())
