@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 
 import pytest
@@ -134,6 +135,35 @@ def test_bad_attached_messages_are_refused_the_same_way(side, attach, words, fie
     assert exc.value.reason.startswith(words)
     assert exc.value.field == field
     assert handled == [] and side.svc.rejected == 1
+    reply, _ = side.exchange("ping")                 # the service goes on
+    assert reply["type"] == "pong"
+
+
+@pytest.mark.parametrize("head, attach, words", [
+    (dict(HEAD, center=1), [], None),                          # an int in a float field: made a float
+    (dict(HEAD, width=math.nan), [], "internal error: number is not finite"),
+    (dict(HEAD, mode="sideways"), [], "internal error"),
+    ({k: v for k, v in HEAD.items() if k != "step"}, [], "internal error: missing field"),
+    (HEAD, [dict(nav(3), X_com=2)], None),                     # an attached int: made a float
+    (HEAD, [dict(nav(3), fix_var=math.inf)], "internal error: number is not finite"),
+    (HEAD, [{"type": "nav"}], "internal error: missing field"),
+])
+def test_a_reply_is_checked_and_normalised_the_same_way(side, head, attach, words):
+    # the reply's check (the compiled one, or field by field when it fails) on
+    # both paths of `Service.reply`: the socket's encode and the in-process copy
+    side.svc.log = lambda s: None
+    side.svc.on("sonar", lambda msg, pending: side.svc.reply(pending, head, attach=attach) or DEFER,
+                attached=("estimate",))
+    if words is not None:
+        with pytest.raises(BridgeRefused) as exc:
+            side.exchange("sonar", **SONAR)
+        assert exc.value.reason.startswith(words), exc.value.reason
+    else:
+        reply, call = side.exchange("sonar", **SONAR)
+        assert type(reply["center"]) is float and reply["center"] == head["center"]
+        back = side.attached(call)
+        assert [type(m["X_com"]) for m in back] == [float] * len(attach)
+        assert [m["X_com"] for m in back] == [m["X_com"] for m in attach]
     reply, _ = side.exchange("ping")                 # the service goes on
     assert reply["type"] == "pong"
 
