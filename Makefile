@@ -31,6 +31,12 @@ PREDICTOR := execution/_predictor.so
 # the Python reference without it); the same flags, the same bits
 # (tests/test_law_compiled.py).
 LAW := execution/_law.so
+# The tactical level's per-tick numerics (tactical/_tact.c: the sonar head
+# manager, a trajectory's sample, the pose at the tick, a tick of
+# on_estimate without events; tactical.compiled runs the Python references
+# without it, or with PHOENIX_TACT_COMPILED=0); the same flags, the same bits
+# (tests/test_tactical_compiled.py).
+TACT := tactical/_tact.so
 PYINC    = $$($(PY) -c 'import sysconfig; print(sysconfig.get_paths()["include"])')
 
 MISSION  ?= five_pose
@@ -71,7 +77,7 @@ export PHOENIX_ROOT := $(CURDIR)
 
 .PHONY: setup lib test test-fast test-prolog test-python test-python-fast mission console bench regress campaign envelope clean replay
 
-setup: $(STAMP) $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(CSVROW) $(PREDICTOR) $(LAW)
+setup: $(STAMP) $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT)
 
 $(STAMP): tools/setup.sh requirements.txt
 	bash tools/setup.sh
@@ -102,7 +108,10 @@ $(PREDICTOR): execution/_predictor.c $(STAMP)
 $(LAW): execution/_law.c $(STAMP)
 	cc -O2 -g -Wall -Wextra -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ execution/_law.c -I"$(PYINC)" -lm
 
-lib: $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(CSVROW) $(PREDICTOR) $(LAW)
+$(TACT): tactical/_tact.c $(STAMP)
+	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ tactical/_tact.c -I"$(PYINC)" -lm
+
+lib: $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT)
 
 # Everything: the plunit suites and every Python test (pyproject.toml
 # configures pytest: markers, per-test timeout). tests/shards.py runs the
@@ -156,4 +165,4 @@ envelope: setup
 	  $(if $(WORKERS),--workers $(WORKERS)) $(if $(ENGINE),--engine $(ENGINE))
 
 clean:
-	rm -rf bridge/lib $(PLANT) $(WORLD) $(SCHEMACHECK) $(CSVROW) $(PREDICTOR) $(LAW) runs .pytest_cache
+	rm -rf bridge/lib $(PLANT) $(WORLD) $(SCHEMACHECK) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) runs .pytest_cache

@@ -55,12 +55,16 @@ from the centre of mass.
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass
 
 from common.angles import wrap_pi
 from common.hull import least_clearance
+from tactical import compiled
 
 _TWO_PI = 2.0 * math.pi
+#: the compiled `Trajectory.sample` (tactical/_tact.c), or None
+_sample_c = compiled.sample
 
 
 @dataclass(frozen=True)
@@ -362,16 +366,52 @@ class Trajectory:
         self.t2 = self.t1 + (move.duration if move is not None else 0.0)
         self.duration = self.t2 + turn2[2].duration
         self.min_clearance_m = math.inf
+        #: the numbers `sample` needs, packed for its compiled twin (None: the Python code samples)
+        self._packed = self._pack() if _sample_c is not None else None
+
+    def _pack(self) -> bytes | None:
+        """The trajectory's numbers in tactical/_tact.c's layout (its enum
+        ``P_*``, then each path piece), or None when one is not an exact
+        float (the Python code keeps an int's own type in its samples)."""
+        def prof(r):
+            return (r.L, r.a, r.v, r.t_acc, r.t_cruise, r.duration)
+        mv = self.move
+        head = (self.t0, self.t1, self.t2, 0.0 if mv is None else 1.0, 1.0 if self.face else 0.0,
+                *self.start[:2], *self.goal, *self.snap, self.psi_travel,
+                self.turn1[0], self.turn1[1], *prof(self.turn1[2]), self.turn2[0], self.turn2[1],
+                *prof(self.turn2[2]), *(prof(mv) if mv is not None else (0.0,) * 6),
+                self.path.length, float(len(self.path.pieces)))
+        pieces = []
+        for pc in self.path.pieces:
+            if pc[0] == "line":
+                pieces += (0.0, *pc[1], *pc[2], pc[3])
+            else:
+                pieces += (1.0, *pc[1:], 0.0)
+        vals = head + tuple(pieces)
+        if len(head) != compiled.PACKED_HEAD or len(pieces) != compiled.PIECE * len(self.path.pieces) \
+                or not all(type(v) is float for v in vals):
+            return None
+        return struct.pack(f"{len(vals)}d", *vals)
 
     def sample(self, t: float) -> tuple:
         """Commanded pose, rates and accelerations at time t, s (the goal
-        itself within ``snap`` of it; see `GuidanceLimits`).
+        itself within ``snap`` of it; see `GuidanceLimits`). Compiled
+        (`tactical.compiled.sample`, the same bits) when it is built; it
+        declines (None) where `sample_python` raises or takes another way.
 
         Returns
         -------
         tuple of 9 float
             As `raw_sample`.
         """
+        if self._packed is not None:
+            q = _sample_c(self._packed, t)
+            if q is not None:
+                return q
+        return self.sample_python(t)
+
+    def sample_python(self, t: float) -> tuple:
+        """`sample` in Python (the reference)."""
         q = self.raw_sample(t)
         if t > self.t0:
             X1, Y1, p1 = self.goal

@@ -33,7 +33,8 @@ from tactical.params import TacticalParams
 from common.angles import wrap_pi
 from tactical.relpos import cylinder_fix, segment_centre, vehicle_position
 from tactical.segmentation import Segment, Segmenter
-from tactical.sonar_manager import SonarManager
+from tactical import compiled
+from tactical.sonar_manager import new_manager
 
 ACTIONS = ("idle", "dive", "sweep", "hold", "surface", "safe", "end")
 #: Segments kept for the account of a lost target (the latest ones since the last fix).
@@ -49,6 +50,10 @@ _SONAR_ACTIONS = ("sweep", "hold")
 _PING_LISTS = ("ping_t", "ping_bearing", "ping_range", "ping_psi")
 _PI = math.pi
 _isfinite = math.isfinite
+#: the compiled common case of `TacticalNavigator._pose_now`, or None
+_pose_c = compiled.pose_now
+#: the compiled tick of `TacticalNavigator.on_estimate` without events, or None
+_estimate_c = compiled.estimate
 
 
 def guidance_limits(p: TacticalParams) -> guidance.GuidanceLimits:
@@ -144,7 +149,7 @@ class TacticalNavigator:
         self.p = params if params is not None else TacticalParams()
         self._log = log
         self.seg = Segmenter.from_params(self.p)
-        self.manager = SonarManager(self.p)
+        self.manager = new_manager(self.p)
         self.counters = {"pings": 0, "invalid_pings": {}, "ignored_pings": 0, "segments": 0,
                          "cylinders": 0, "fixes": 0, "rejected_fixes": 0, "reaccepted_fixes": 0,
                          "not_cylinder": {}}
@@ -540,7 +545,17 @@ class TacticalNavigator:
         """The vehicle's pose as best known at tick time t: the execution
         level's estimate advanced from its own time by its velocity (or the
         last fix if the estimate has not seen a fix yet), and the newest
-        gyro heading (ping or estimate)."""
+        gyro heading (ping or estimate). The common case compiled
+        (`tactical.compiled.pose_now`, the same bits) when it is built; it
+        declines (None) where `_pose_now_python` takes another way."""
+        if _pose_c is not None:
+            q = _pose_c(self._est, t, self._ping_psi, self._cand, self._fixes)
+            if q is not None:
+                return q
+        return self._pose_now_python(t)
+
+    def _pose_now_python(self, t: float) -> tuple[float, float, float]:
+        """`_pose_now` in Python (the reference)."""
         e = self._est                    # it always holds every field (__init__, on_estimate)
         et = e["t"]
         psi_e = psi = e["psi"]
@@ -680,6 +695,15 @@ class TacticalNavigator:
                 "psi": e["psi"] if psi is None else psi, "r": e["r"], "depth": e["depth"],
                 "detail": detail}
 
+    def _log_sector(self, t: float, psi: float) -> None:
+        """Record a new sector command (for the account of a lost target);
+        ``psi`` is the heading the sector was aimed from, rad."""
+        man = self.manager
+        self._sector_log.append((round(t, 2), round(math.degrees(man.center_rad), 1),
+                                 round(math.degrees(wrap_pi(man.center_rad + psi)), 1),
+                                 round(math.degrees(man.width_rad), 1)))
+        del self._sector_log[:-LOSS_SECTORS_KEPT]
+
     def on_estimate(self, est: dict) -> tuple[dict, list]:
         """Take the execution level's ``estimate``; choose the head command
         and produce the events of this tick.
@@ -702,6 +726,16 @@ class TacticalNavigator:
         TacticalInputError
             If a number field is missing or not finite.
         """
+        if _estimate_c is not None:
+            # a tick with no event, no fix and no candidate, compiled (the same
+            # bits); None: this tick needs the Python code
+            out = _estimate_c(self, est, PING_PERIOD_S)
+            if out is not None:
+                return out
+        return self._on_estimate_python(est)
+
+    def _on_estimate_python(self, est: dict) -> tuple[dict, list]:
+        """`on_estimate` in Python (the reference)."""
         # the common case in one test: six floats whose sum is finite are each
         # finite (an infinity or a NaN makes the sum one); anything else (a
         # missing field, an int, a bool, a non-number, a sum that overflows)
@@ -829,10 +863,7 @@ class TacticalNavigator:
         old = (man.mode, man.center_rad, man.width_rad)
         lost = man.update(t, on, self.seg.initialised, X, Y, psi, unc, cand is not None)
         if man.mode == "sector" and (man.mode, man.center_rad, man.width_rad) != old:
-            self._sector_log.append((round(t, 2), round(math.degrees(man.center_rad), 1),
-                                     round(math.degrees(wrap_pi(man.center_rad + psi)), 1),
-                                     round(math.degrees(man.width_rad), 1)))
-            del self._sector_log[:-LOSS_SECTORS_KEPT]
+            self._log_sector(t, psi)
         if lost:
             self._lost = True
             self.counters["losses"] += 1

@@ -34,10 +34,20 @@ from __future__ import annotations
 
 import math
 
+from tactical import compiled
 from tactical.params import TacticalParams
 from common.angles import wrap_pi
 
 MODES = ("off", "init", "continuous", "sector")
+
+
+def new_manager(p: TacticalParams):
+    """A sonar manager for ``p``: the compiled twin of `SonarManager`
+    (tactical/_tact.c: the same attributes, methods and bits) when it is
+    built and not switched off (`tactical.compiled`), else `SonarManager`."""
+    if compiled.SonarManager is not None:
+        return compiled.SonarManager(p)
+    return SonarManager(p)
 
 
 class SonarManager:

@@ -1,0 +1,1376 @@
+/*  tactical/_tact.c: the tactical level's per-tick numerics, compiled.
+
+    Each piece is the compiled twin of a Python reference that stays
+    (PHOENIX_TACT_COMPILED=0 selects the references, tactical/compiled.py;
+    tests/test_tactical_compiled.py compares the two bit for bit):
+
+      SonarManager
+          the head's mode machine of tactical.sonar_manager.SonarManager
+          (pass detection, the init bearing test, eq 21's bearing and the
+          head's distance from the cylinder, the sector's width, the head
+          command), with the same attributes and methods;
+      sample(data, t)
+          tactical.guidance.Trajectory.sample: the trajectory's commanded
+          pose, rates and accelerations at t, from the trajectory's numbers
+          packed once (guidance.Trajectory._packed);
+      pose_now(est, t, ping_psi, cand, fixes)
+          the common case of tactical.navigator.TacticalNavigator._pose_now:
+          the estimate advanced to t by its velocity, and the newest gyro
+          heading.
+
+    Same bits: every expression is the Python one with the same
+    parenthesisation and order; cos, sin, asin, atan2 and fmod are the C
+    library's (what math.cos, ... call for finite arguments); max(a, b) and
+    min(a, b) are written as Python evaluates them (the first argument
+    unless the second is strictly greater / smaller); math.hypot, which
+    CPython computes its own way, is called through Python itself; the
+    build passes -ffp-contract=off (no fused multiply-add).
+
+    Where the Python code would raise or treat a value its own way (a
+    non-finite angle into math.cos or math.fmod, a division by zero, an
+    argument that is not an exact float), `sample` and `pose_now` decline
+    (return None) and the caller runs the Python code; the SonarManager's
+    methods raise what the Python methods raise (ValueError "math domain
+    error" where math.cos, math.asin or math.fmod would).
+*/
+
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <structmember.h>
+#include <math.h>
+#include <string.h>
+
+#define TWO_PI (2.0 * M_PI)
+
+static PyObject *hypot_fn;		/* math.hypot */
+static PyObject *str_mode[4];		/* "off", "init", "continuous", "sector" (MODES) */
+static PyObject *str_sector, *str_continuous, *str_off;
+static PyObject *k_mode, *k_center, *k_width, *k_step, *k_end;
+static PyObject *k_t, *k_psi, *k_fixes, *k_X_hat, *k_Y_hat, *k_u_hat, *k_v_hat;
+
+enum { M_OFF, M_INIT, M_CONTINUOUS, M_SECTOR };
+
+/* math.hypot(x, y), CPython's own (not the C library's hypot); -1 on error */
+static int
+py_hypot(double x, double y, double *out)
+{ PyObject *a[2];
+  a[0] = PyFloat_FromDouble(x);
+  a[1] = PyFloat_FromDouble(y);
+  if ( a[0] == NULL || a[1] == NULL )
+  { Py_XDECREF(a[0]);
+    Py_XDECREF(a[1]);
+    return -1;
+  }
+  PyObject *r = PyObject_Vectorcall(hypot_fn, a, 2, NULL);
+  Py_DECREF(a[0]);
+  Py_DECREF(a[1]);
+  if ( r == NULL )
+    return -1;
+  *out = PyFloat_AS_DOUBLE(r);
+  Py_DECREF(r);
+  return 0;
+}
+
+static int
+domain_error(void)
+{ PyErr_SetString(PyExc_ValueError, "math domain error");
+  return -1;
+}
+
+/* common.angles.wrap_pi: math.fmod raises for an infinite argument; -1 then */
+static int
+wrap_pi(double a_rad, double *out)
+{ if ( isinf(a_rad) )
+    return domain_error();
+  double a = fmod(a_rad, TWO_PI);
+  if ( a <= -M_PI )
+    a += TWO_PI;
+  else if ( a > M_PI )
+    a -= TWO_PI;
+  *out = a;
+  return 0;
+}
+
+/* wrap_pi for finite arguments (the callers checked) */
+static inline double
+wrap_finite(double a_rad)
+{ double a = fmod(a_rad, TWO_PI);
+  if ( a <= -M_PI )
+    a += TWO_PI;
+  else if ( a > M_PI )
+    a -= TWO_PI;
+  return a;
+}
+
+/* math.atan2 as CPython computes it (m_atan2: its own answers for NaNs,
+   infinities and zero y, the C library's atan2 otherwise) */
+static double
+py_atan2(double y, double x)
+{ if ( isnan(x) || isnan(y) )
+    return NAN;
+  if ( isinf(y) )
+  { if ( isinf(x) )
+      return copysign(copysign(1.0, x) == 1.0 ? 0.25 * M_PI : 0.75 * M_PI, y);
+    return copysign(0.5 * M_PI, y);
+  }
+  if ( isinf(x) || y == 0.0 )
+    return copysign(copysign(1.0, x) == 1.0 ? 0.0 : M_PI, y);
+  return atan2(y, x);
+}
+
+/* A number argument: a float, or anything PyFloat_AsDouble takes. */
+static int
+num(PyObject *o, double *out)
+{ if ( PyFloat_CheckExact(o) )
+  { *out = PyFloat_AS_DOUBLE(o);
+    return 0;
+  }
+  double v = PyFloat_AsDouble(o);
+  if ( v == -1.0 && PyErr_Occurred() )
+    return -1;
+  *out = v;
+  return 0;
+}
+
+static PyObject *
+tuple_of(const double *v, int n)
+{ PyObject *res = PyTuple_New(n);
+  if ( res == NULL )
+    return NULL;
+  for(int i = 0; i < n; i++)
+  { PyObject *f = PyFloat_FromDouble(v[i]);
+    if ( f == NULL )
+    { Py_DECREF(res);
+      return NULL;
+    }
+    PyTuple_SET_ITEM(res, i, f);
+  }
+  return res;
+}
+
+
+/* ------------------------------------------------------------------ */
+/* SonarManager (tactical/sonar_manager.py)                            */
+
+typedef struct
+{ PyObject_HEAD
+  PyObject *p;			/* the TacticalParams */
+  int mode;			/* M_* */
+  double center_rad, width_rad, predicted_rad, range_m, track_t, last_t, last_b;
+  char tracking, researching, brk, has_last_t;
+  int dir;
+  /* the parameters it uses, read once */
+  double psi_sw, head_step, recentre_tol, reacquire, pass_gap_rad, pass_gap_s, init_bearing,
+	 x_s, y_s, r_cyl, edge_step, research_after, research_width;
+  int gyro;			/* sector_tracking == "gyro" */
+  /* the navigator's parameters its compiled on_estimate reads (estimate) */
+  double silence, depth_tol, surface_tol, unc_fix, unc_rate, unc_per;
+  int has_tick_params;		/* p has them all as floats */
+  PyObject *psi_sw_obj;		/* p.psi_sw_rad itself (sector_width's answer in "paper" tracking) */
+} Manager;
+
+static int
+param(PyObject *p, const char *name, double *out)
+{ PyObject *v = PyObject_GetAttrString(p, name);
+  if ( v == NULL )
+    return -1;
+  int rc = num(v, out);
+  Py_DECREF(v);
+  return rc;
+}
+
+static int
+Manager_init(Manager *self, PyObject *args, PyObject *kw)
+{ PyObject *p;
+  static char *kwlist[] = {"p", NULL};
+  if ( !PyArg_ParseTupleAndKeywords(args, kw, "O:SonarManager", kwlist, &p) )
+    return -1;
+  double edge;
+  if ( param(p, "psi_sw_rad", &self->psi_sw) < 0 || param(p, "head_step_rad", &self->head_step) < 0 ||
+       param(p, "recentre_tol_rad", &self->recentre_tol) < 0 ||
+       param(p, "reacquire_timeout_s", &self->reacquire) < 0 ||
+       param(p, "pass_gap_rad", &self->pass_gap_rad) < 0 || param(p, "pass_gap_s", &self->pass_gap_s) < 0 ||
+       param(p, "init_bearing_rad", &self->init_bearing) < 0 || param(p, "x_s_m", &self->x_s) < 0 ||
+       param(p, "y_s_m", &self->y_s) < 0 || param(p, "r_cyl_m", &self->r_cyl) < 0 ||
+       param(p, "sector_edge_pixels", &edge) < 0 ||
+       param(p, "research_after_s", &self->research_after) < 0 ||
+       param(p, "research_width_rad", &self->research_width) < 0 )
+    return -1;
+  self->edge_step = edge * self->head_step;	/* p.sector_edge_pixels * p.head_step_rad */
+  /* the navigator's: exact floats, else its compiled on_estimate declines */
+  const char *tick_names[6] = {"sonar_silence_s", "depth_tol_m", "surface_tol_m", "unc_fix_m", "unc_rate_m_s",
+			       "unc_per_m"};
+  double *tick_vals[6] = {&self->silence, &self->depth_tol, &self->surface_tol, &self->unc_fix,
+			  &self->unc_rate, &self->unc_per};
+  self->has_tick_params = 1;
+  for(int i = 0; i < 6; i++)
+  { PyObject *v = PyObject_GetAttrString(p, tick_names[i]);
+    if ( v == NULL )
+      PyErr_Clear();
+    if ( v != NULL && PyFloat_CheckExact(v) )
+      *tick_vals[i] = PyFloat_AS_DOUBLE(v);
+    else
+      self->has_tick_params = 0;
+    Py_XDECREF(v);
+  }
+  PyObject *st = PyObject_GetAttrString(p, "sector_tracking");
+  if ( st == NULL )
+    return -1;
+  int g = PyUnicode_Check(st) ? PyUnicode_CompareWithASCIIString(st, "gyro") == 0 : 0;
+  Py_DECREF(st);
+  PyObject *sw = PyObject_GetAttrString(p, "psi_sw_rad");
+  if ( sw == NULL )
+    return -1;
+  self->gyro = g;
+  Py_XSETREF(self->psi_sw_obj, sw);
+  Py_INCREF(p);
+  Py_XSETREF(self->p, p);
+  self->mode = M_OFF;
+  self->center_rad = 0.0;
+  self->width_rad = self->psi_sw;
+  self->predicted_rad = 0.0;
+  self->range_m = 0.0;
+  self->researching = 0;
+  self->tracking = 0;
+  self->track_t = 0.0;
+  self->has_last_t = 0;
+  self->last_t = 0.0;
+  self->last_b = 0.0;
+  self->dir = 0;
+  self->brk = 0;
+  return 0;
+}
+
+static void
+Manager_dealloc(Manager *self)
+{ Py_XDECREF(self->p);
+  Py_XDECREF(self->psi_sw_obj);
+  Py_TYPE(self)->tp_free((PyObject *)self);
+}
+
+static void
+set_mode(Manager *self, int mode)
+{ if ( mode != self->mode )
+  { self->mode = mode;
+    self->brk = 1;
+  }
+}
+
+static PyObject *
+Manager_pass_boundary(Manager *self, PyObject *const *args, Py_ssize_t nargs)
+{ double t_s, b;
+  if ( nargs != 2 )
+  { PyErr_Format(PyExc_TypeError, "pass_boundary takes 2 arguments, got %zd", nargs);
+    return NULL;
+  }
+  if ( num(args[0], &t_s) < 0 || num(args[1], &b) < 0 )
+    return NULL;
+  int had = self->has_last_t;
+  double last_t = self->last_t;
+  self->last_t = t_s;
+  self->has_last_t = 1;
+  double d = b - self->last_b;
+  if ( d > M_PI )
+    d -= TWO_PI;
+  else if ( d <= -M_PI )
+    d += TWO_PI;
+  self->last_b = b;
+  int brk = self->brk;
+  self->brk = 0;
+  if ( !had )
+  { self->dir = 0;
+    Py_RETURN_FALSE;
+  }
+  if ( brk || t_s - last_t > self->pass_gap_s || fabs(d) > self->pass_gap_rad )
+  { self->dir = 0;
+    Py_RETURN_TRUE;
+  }
+  int sgn;
+  if ( d > 1e-9 )
+    sgn = 1;
+  else if ( d < -1e-9 )
+    sgn = -1;
+  else
+    Py_RETURN_FALSE;
+  int old = self->dir;
+  self->dir = sgn;
+  return PyBool_FromLong(old != 0 && sgn != old);
+}
+
+static PyObject *
+Manager_accepts_init_ping(Manager *self, PyObject *arg)
+{ double b, w;
+  if ( num(arg, &b) < 0 || wrap_pi(b - self->init_bearing, &w) < 0 )
+    return NULL;
+  return PyBool_FromLong(fabs(w) <= 0.5 * self->head_step + 1e-9);
+}
+
+static PyObject *
+Manager_on_fix(Manager *self, PyObject *arg)
+{ double t_s;
+  if ( num(arg, &t_s) < 0 )
+    return NULL;
+  int was = self->tracking;
+  self->tracking = 1;
+  self->track_t = t_s;
+  return PyBool_FromLong(!was);
+}
+
+static PyObject *
+Manager_abandon(Manager *self, PyObject *unused)
+{ (void)unused;
+  self->tracking = 0;
+  Py_RETURN_NONE;
+}
+
+/* SonarManager.sector_width; -1 on error (math.asin's domain) */
+static int
+sector_width(Manager *self, double t_s, double D_m, double unc_m, int confirming, double *out)
+{ double q = D_m > 0 ? (unc_m + self->r_cyl) / D_m : 2.0;
+  double half;
+  if ( q < 1.0 )
+  { if ( q < -1.0 )
+      return domain_error();
+    half = asin(q) + self->edge_step;
+  } else
+    half = M_PI;
+  if ( !confirming )
+  { double h = 0.5 * self->psi_sw;
+    if ( h > half )
+      half = h;
+  }
+  self->researching = t_s - self->track_t > self->research_after;
+  if ( self->researching )
+  { double h = 0.5 * self->research_width;
+    if ( h > half )
+      half = h;
+  }
+  double w = 2.0 * half;
+  *out = w < TWO_PI ? w : TWO_PI;
+  return 0;
+}
+
+/* The arguments of sector_width (npos 2) and update (npos 6): npos
+   positional ones, then unc_m (required when `unc_required`, else 0.0) and
+   confirming (default False), by position or by name. */
+static int
+opt_args(PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames, Py_ssize_t npos, int unc_required,
+	 const char *fname, PyObject **unc_m, PyObject **confirming)
+{ Py_ssize_t nkw = kwnames ? PyTuple_GET_SIZE(kwnames) : 0;
+  if ( nargs < npos || nargs > npos + 2 )
+  { PyErr_Format(PyExc_TypeError, "%s takes %zd to %zd positional arguments, got %zd", fname, npos, npos + 2,
+		 nargs);
+    return -1;
+  }
+  PyObject *o_unc = nargs > npos ? args[npos] : NULL;
+  PyObject *o_conf = nargs > npos + 1 ? args[npos + 1] : NULL;
+  for(Py_ssize_t i = 0; i < nkw; i++)
+  { PyObject *name = PyTuple_GET_ITEM(kwnames, i);
+    PyObject **slot;
+    if ( PyUnicode_CompareWithASCIIString(name, "unc_m") == 0 )
+      slot = &o_unc;
+    else if ( PyUnicode_CompareWithASCIIString(name, "confirming") == 0 )
+      slot = &o_conf;
+    else
+    { PyErr_Format(PyExc_TypeError, "%s() got an unexpected keyword argument '%U'", fname, name);
+      return -1;
+    }
+    if ( *slot != NULL )
+    { PyErr_Format(PyExc_TypeError, "%s() got multiple values for argument '%U'", fname, name);
+      return -1;
+    }
+    *slot = args[nargs + i];
+  }
+  if ( o_unc == NULL && unc_required )
+  { PyErr_Format(PyExc_TypeError, "%s() missing 1 required positional argument: 'unc_m'", fname);
+    return -1;
+  }
+  *unc_m = o_unc;
+  *confirming = o_conf;
+  return 0;
+}
+
+/* the optional arguments' values: unc_m (0.0 when absent), confirming (False) */
+static int
+opt_values(PyObject *o_unc, PyObject *o_conf, double *unc_m, int *confirming)
+{ *unc_m = 0.0;
+  *confirming = 0;
+  if ( o_unc != NULL && num(o_unc, unc_m) < 0 )
+    return -1;
+  if ( o_conf != NULL && (*confirming = PyObject_IsTrue(o_conf)) < 0 )
+    return -1;
+  return 0;
+}
+
+static PyObject *
+Manager_sector_width(Manager *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames)
+{ double t_s, D_m, unc_m, w;
+  int confirming;
+  PyObject *o_unc, *o_conf;
+  if ( opt_args(args, nargs, kwnames, 2, 1, "sector_width", &o_unc, &o_conf) < 0 )
+    return NULL;
+  if ( !self->gyro )
+  { Py_INCREF(self->psi_sw_obj);
+    return self->psi_sw_obj;
+  }
+  if ( num(args[1], &D_m) < 0 || opt_values(o_unc, o_conf, &unc_m, &confirming) < 0 ||
+       num(args[0], &t_s) < 0 )
+    return NULL;
+  if ( sector_width(self, t_s, D_m, unc_m, confirming, &w) < 0 )
+    return NULL;
+  return PyFloat_FromDouble(w);
+}
+
+/* The tracking branch of SonarManager.update: eq 21 and the distance from
+   the head to the cylinder's centre (relpos.scan_direction, the same
+   expressions), the sector's width and centre; -1 on error. */
+static int
+aim_sector(Manager *self, double t_s, double X, double Y, double psi, PyObject *o_unc, PyObject *o_conf,
+	   double unc_m, int confirming)
+{ if ( isinf(psi) )
+    return domain_error();		/* math.cos */
+  double c = cos(psi), s = sin(psi);
+  double hx = X + self->x_s * c - self->y_s * s;
+  double hy = Y + self->x_s * s + self->y_s * c;
+  double psi_sd, D, width;
+  if ( wrap_pi(py_atan2(-hy, -hx) - psi, &psi_sd) < 0 || py_hypot(hx, hy, &D) < 0 )
+    return -1;
+  self->predicted_rad = psi_sd;
+  self->range_m = D;
+  if ( self->gyro )
+  { if ( (o_unc != NULL || o_conf != NULL) && opt_values(o_unc, o_conf, &unc_m, &confirming) < 0 )
+      return -1;
+    if ( sector_width(self, t_s, D, unc_m, confirming, &width) < 0 )
+      return -1;
+  } else
+    width = self->psi_sw;
+  if ( self->mode != M_SECTOR )
+  { self->center_rad = psi_sd;
+    self->width_rad = width;
+    set_mode(self, M_SECTOR);
+  } else
+  { double off;
+    if ( wrap_pi(psi_sd - self->center_rad, &off) < 0 )
+      return -1;
+    if ( fabs(off) > self->recentre_tol || fabs(width - self->width_rad) >= self->head_step )
+    { self->center_rad = psi_sd;
+      self->width_rad = width;
+    }
+  }
+  return 0;
+}
+
+/* SonarManager.update with sonar_on true, from the clock on (the caller
+   did the rest); returns lost (0, 1) or -1 on error */
+static int
+update_on(Manager *self, double t_s, int initialised, double X, double Y, double psi, double unc_m,
+	  int confirming)
+{ if ( self->mode == M_OFF && self->tracking )
+    self->track_t = t_s;		/* sonar back on: the reacquisition clock restarts now */
+  int lost = 0;
+  if ( self->tracking && t_s - self->track_t > self->reacquire )
+  { self->tracking = 0;
+    lost = 1;
+  }
+  if ( !initialised )
+  { if ( self->mode != M_INIT )
+      set_mode(self, M_INIT);
+  } else if ( self->tracking )
+  { if ( aim_sector(self, t_s, X, Y, psi, NULL, NULL, unc_m, confirming) < 0 )
+      return -1;
+  } else if ( self->mode != M_CONTINUOUS )
+    set_mode(self, M_CONTINUOUS);
+  return lost;
+}
+
+static PyObject *
+Manager_update(Manager *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames)
+{ double t_s, X, Y, psi;
+  int on, initialised;
+  PyObject *o_unc, *o_conf;
+  /* the arguments converted where the Python method first uses them, so
+     that a bad one raises where it raised */
+  if ( opt_args(args, nargs, kwnames, 6, 0, "update", &o_unc, &o_conf) < 0 ||
+       (on = PyObject_IsTrue(args[1])) < 0 )
+    return NULL;
+  if ( !on )
+  { if ( self->mode != M_OFF )
+      set_mode(self, M_OFF);
+    Py_RETURN_FALSE;
+  }
+  if ( num(args[0], &t_s) < 0 )
+    return NULL;
+  if ( self->mode == M_OFF && self->tracking )
+    self->track_t = t_s;		/* sonar back on: the reacquisition clock restarts now */
+  int lost = 0;
+  if ( self->tracking && t_s - self->track_t > self->reacquire )
+  { self->tracking = 0;
+    lost = 1;
+  }
+  if ( (initialised = PyObject_IsTrue(args[2])) < 0 )
+    return NULL;
+  if ( !initialised )
+  { if ( self->mode != M_INIT )
+      set_mode(self, M_INIT);
+  } else if ( self->tracking )
+  { if ( num(args[5], &psi) < 0 )
+      return NULL;
+    if ( isinf(psi) )
+      return domain_error(), NULL;	/* math.cos */
+    if ( num(args[3], &X) < 0 || num(args[4], &Y) < 0 ||
+	 aim_sector(self, t_s, X, Y, psi, o_unc, o_conf, 0.0, 0) < 0 )
+      return NULL;
+  } else if ( self->mode != M_CONTINUOUS )
+    set_mode(self, M_CONTINUOUS);
+  return PyBool_FromLong(lost);
+}
+
+static PyObject *
+Manager_head_command(Manager *self, PyObject *unused)
+{ (void)unused;
+  PyObject *mode;
+  double center = 0.0, width = 0.0;
+  switch(self->mode)
+  { case M_SECTOR:
+      mode = str_sector; center = self->center_rad; width = self->width_rad;
+      break;
+    case M_INIT:
+      mode = str_sector; center = self->init_bearing;
+      break;
+    case M_CONTINUOUS:
+      mode = str_continuous;
+      break;
+    default:
+      mode = str_off;
+  }
+  PyObject *d = PyDict_New();
+  if ( d == NULL )
+    return NULL;
+  PyObject *fc = PyFloat_FromDouble(center), *fw = PyFloat_FromDouble(width),
+	   *fs = PyFloat_FromDouble(self->head_step);
+  if ( fc == NULL || fw == NULL || fs == NULL ||
+       PyDict_SetItem(d, k_mode, mode) < 0 || PyDict_SetItem(d, k_center, fc) < 0 ||
+       PyDict_SetItem(d, k_width, fw) < 0 || PyDict_SetItem(d, k_step, fs) < 0 ||
+       PyDict_SetItem(d, k_end, Py_False) < 0 )
+  { Py_XDECREF(fc);
+    Py_XDECREF(fw);
+    Py_XDECREF(fs);
+    Py_DECREF(d);
+    return NULL;
+  }
+  Py_DECREF(fc);
+  Py_DECREF(fw);
+  Py_DECREF(fs);
+  return d;
+}
+
+static PyObject *
+Manager_get_mode(Manager *self, void *closure)
+{ (void)closure;
+  Py_INCREF(str_mode[self->mode]);
+  return str_mode[self->mode];
+}
+
+static int
+Manager_set_mode(Manager *self, PyObject *v, void *closure)
+{ (void)closure;
+  for(int i = 0; i < 4 && v != NULL && PyUnicode_Check(v); i++)
+  { if ( PyUnicode_Compare(v, str_mode[i]) == 0 )
+    { self->mode = i;
+      return 0;
+    }
+  }
+  PyErr_Format(PyExc_ValueError, "SonarManager.mode must be one of off, init, continuous, sector, got %R", v);
+  return -1;
+}
+
+static PyObject *
+Manager_get_last_t(Manager *self, void *closure)
+{ (void)closure;
+  if ( !self->has_last_t )
+    Py_RETURN_NONE;
+  return PyFloat_FromDouble(self->last_t);
+}
+
+static int
+Manager_set_last_t(Manager *self, PyObject *v, void *closure)
+{ (void)closure;
+  if ( v == NULL || v == Py_None )
+  { self->has_last_t = 0;
+    return 0;
+  }
+  if ( num(v, &self->last_t) < 0 )
+    return -1;
+  self->has_last_t = 1;
+  return 0;
+}
+
+static PyGetSetDef Manager_getset[] =
+{ { "mode", (getter)Manager_get_mode, (setter)Manager_set_mode, "One of MODES.", NULL },
+  { "_last_t", (getter)Manager_get_last_t, (setter)Manager_set_last_t, "Time of the last ping, s, or None.",
+    NULL },
+  { NULL, NULL, NULL, NULL, NULL }
+};
+
+static PyMemberDef Manager_members[] =
+{ { "p", T_OBJECT, offsetof(Manager, p), READONLY, "The TacticalParams." },
+  { "center_rad", T_DOUBLE, offsetof(Manager, center_rad), 0, "Sector centre last commanded, rad." },
+  { "width_rad", T_DOUBLE, offsetof(Manager, width_rad), 0, "Sector width last commanded, rad." },
+  { "predicted_rad", T_DOUBLE, offsetof(Manager, predicted_rad), 0, "eq 21 bearing of the last update, rad." },
+  { "range_m", T_DOUBLE, offsetof(Manager, range_m), 0, "Predicted head-to-cylinder-centre distance, m." },
+  { "researching", T_BOOL, offsetof(Manager, researching), 0, "A local re-search." },
+  { "tracking", T_BOOL, offsetof(Manager, tracking), 0, "Tracking the cylinder." },
+  { "_track_t", T_DOUBLE, offsetof(Manager, track_t), 0, "Time of the last fix, s." },
+  { "_last_b", T_DOUBLE, offsetof(Manager, last_b), 0, "Bearing of the last ping, rad." },
+  { "_dir", T_INT, offsetof(Manager, dir), 0, "Direction of the head's last step." },
+  { "_break", T_BOOL, offsetof(Manager, brk), 0, "The mode changed since the last ping." },
+  { NULL, 0, 0, 0, NULL }
+};
+
+static PyMethodDef Manager_methods[] =
+{ { "pass_boundary", (PyCFunction)(void(*)(void))Manager_pass_boundary, METH_FASTCALL,
+    "pass_boundary(t_s, bearing_rad) -> bool: whether a new sweep pass starts at this ping." },
+  { "accepts_init_ping", (PyCFunction)Manager_accepts_init_ping, METH_O,
+    "accepts_init_ping(bearing_rad) -> bool: in init mode, a ping at the fixed bearing." },
+  { "on_fix", (PyCFunction)Manager_on_fix, METH_O,
+    "on_fix(t_s) -> bool: the cylinder identified; True if it was not tracked." },
+  { "abandon", (PyCFunction)Manager_abandon, METH_NOARGS, "abandon(): stop tracking without a loss." },
+  { "sector_width", (PyCFunction)(void(*)(void))Manager_sector_width, METH_FASTCALL | METH_KEYWORDS,
+    "sector_width(t_s, D_m, unc_m, confirming=False) -> float: the tracking sector's width, rad." },
+  { "update", (PyCFunction)(void(*)(void))Manager_update, METH_FASTCALL | METH_KEYWORDS,
+    "update(t_s, sonar_on, initialised, X_hat_m, Y_hat_m, psi_rad, unc_m=0.0, confirming=False) -> bool: "
+    "the head mode for the next tick; True if the target was lost." },
+  { "head_command", (PyCFunction)Manager_head_command, METH_NOARGS,
+    "head_command() -> dict: the head command for the mode in force." },
+  { NULL, NULL, 0, NULL }
+};
+
+static PyTypeObject ManagerType =
+{ PyVarObject_HEAD_INIT(NULL, 0)
+  .tp_name = "tactical._tact.SonarManager",
+  .tp_doc = "tactical.sonar_manager.SonarManager, compiled (the same attributes, methods and bits).",
+  .tp_basicsize = sizeof(Manager),
+  .tp_flags = Py_TPFLAGS_DEFAULT,
+  .tp_new = PyType_GenericNew,
+  .tp_init = (initproc)Manager_init,
+  .tp_dealloc = (destructor)Manager_dealloc,
+  .tp_methods = Manager_methods,
+  .tp_members = Manager_members,
+  .tp_getset = Manager_getset,
+};
+
+
+/* ------------------------------------------------------------------ */
+/* Trajectory.sample (tactical/guidance.py)                            */
+
+/* The layout of a trajectory's packed numbers (guidance.Trajectory._packed
+   packs them; PACKED_HEAD doubles, then PIECE doubles per path piece). */
+enum
+{ P_T0, P_T1, P_T2, P_HASMOVE, P_FACE, P_X0, P_Y0, P_X1, P_Y1, P_P1, P_SNAPM, P_SNAPR, P_TRAVEL,
+  P_TURN1,			/* psi_from, signed angle, then the profile's 6 (below) */
+  P_TURN2 = P_TURN1 + 8,
+  P_MOVE = P_TURN2 + 8,		/* the move's profile (zeros without a move) */
+  P_LENGTH = P_MOVE + 6,	/* the path's length */
+  P_NPIECES,
+  PACKED_HEAD
+};
+/* a RestToRest: L, a, v, t_acc, t_cruise, duration */
+enum { R_L, R_A, R_V, R_TA, R_TC, R_DUR };
+/* a path piece: kind (0 line, 1 arc), then x0, y0, x1, y1, L or R, theta0, dtheta, L, 0 */
+#define PIECE 6
+
+/* RestToRest.at */
+static void
+profile_at(const double *r, double t, double out[3])
+{ if ( t <= 0.0 || r[R_L] == 0.0 )
+  { out[0] = out[1] = out[2] = 0.0;
+    return;
+  }
+  double a = r[R_A], v = r[R_V], ta = r[R_TA], tc = r[R_TC];
+  if ( t < ta )
+  { out[0] = 0.5 * a * t * t; out[1] = a * t; out[2] = a;
+    return;
+  }
+  double d_acc = 0.5 * a * ta * ta;
+  if ( t < ta + tc )
+  { out[0] = d_acc + v * (t - ta); out[1] = v; out[2] = 0.0;
+    return;
+  }
+  if ( t < r[R_DUR] )
+  { double rr = r[R_DUR] - t;
+    out[0] = r[R_L] - 0.5 * a * rr * rr; out[1] = a * rr; out[2] = -a;
+    return;
+  }
+  out[0] = r[R_L]; out[1] = 0.0; out[2] = 0.0;
+}
+
+/* guidance._piece_at; -1: Python would raise or take another way (declined) */
+static int
+piece_at(const double *p, double s, double out[6])
+{ if ( p[0] == 0.0 )
+  { double x0 = p[1], y0 = p[2], L = p[5];
+    double tx = (p[3] - x0) / L, ty = (p[4] - y0) / L;
+    out[0] = x0 + tx * s; out[1] = y0 + ty * s; out[2] = tx; out[3] = ty; out[4] = 0.0; out[5] = 0.0;
+    return 0;
+  }
+  double R = p[1], th0 = p[2], dth = p[3];
+  if ( R == 0.0 )
+    return -1;				/* ZeroDivisionError */
+  double sgn = dth > 0 ? 1.0 : -1.0;
+  double th = th0 + sgn * s / R;
+  if ( !isfinite(th) )
+    return -1;
+  double c = cos(th), si = sin(th);
+  out[0] = R * c; out[1] = R * si; out[2] = -sgn * si; out[3] = sgn * c; out[4] = -c / R; out[5] = -si / R;
+  return 0;
+}
+
+/* Path.at */
+static int
+path_at(const double *d, Py_ssize_t npieces, double s, double out[6])
+{ const double *pieces = d + PACKED_HEAD;
+  double length = d[P_LENGTH];
+  if ( npieces == 0 )
+    return -1;				/* ValueError: empty path */
+  if ( 0.0 > s )
+    s = 0.0;
+  if ( length < s )
+    s = length;
+  for(Py_ssize_t i = 0; i < npieces; i++)
+  { const double *p = pieces + i * PIECE;
+    double L = p[0] == 0.0 ? p[5] : p[4];
+    if ( s <= L || i == npieces - 1 )
+      return piece_at(p, L < s ? L : s, out);
+    s -= L;
+  }
+  return -1;
+}
+
+/* the turn phases of Trajectory.raw_sample */
+static int
+turn_sample(const double *turn, double tau, double X, double Y, double q[9])
+{ double a[3];
+  profile_at(turn + 2, tau, a);
+  double sg = turn[1] >= 0 ? 1.0 : -1.0;
+  double x = turn[0] + sg * a[0];
+  if ( !isfinite(x) )
+    return -1;
+  q[0] = X; q[1] = Y; q[2] = wrap_finite(x); q[3] = 0.0; q[4] = 0.0; q[5] = sg * a[1];
+  q[6] = 0.0; q[7] = 0.0; q[8] = sg * a[2];
+  return 0;
+}
+
+/* Trajectory.raw_sample */
+static int
+raw_sample(const double *d, Py_ssize_t npieces, double t, double q[9])
+{ double tau = t - d[P_T0];
+  if ( tau < d[P_T1] )
+    return turn_sample(d + P_TURN1, tau, d[P_X0], d[P_Y0], q);
+  if ( tau < d[P_T2] && d[P_HASMOVE] != 0.0 )
+  { double m[3], pt[6];
+    profile_at(d + P_MOVE, tau - d[P_T1], m);
+    if ( path_at(d, npieces, m[0], pt) < 0 )
+      return -1;
+    double x = pt[0], y = pt[1], tx = pt[2], ty = pt[3], kx = pt[4], ky = pt[5];
+    double sd = m[1], sdd = m[2];
+    double Xd = tx * sd, Yd = ty * sd;
+    double Xdd = tx * sdd + kx * sd * sd, Ydd = ty * sdd + ky * sd * sd;
+    double psi, pd, pdd;
+    if ( d[P_FACE] != 0.0 )
+    { /* guidance.facing */
+      double r2 = x * x + y * y;
+      if ( r2 == 0.0 || !isfinite(r2) )
+	return -1;			/* ZeroDivisionError, or not finite */
+      psi = py_atan2(-y, -x);
+      double n = x * Yd - y * Xd;
+      double dn = x * Ydd - y * Xdd;
+      double dr2 = 2.0 * (x * Xd + y * Yd);
+      pd = n / r2;
+      pdd = (dn * r2 - n * dr2) / (r2 * r2);
+    } else
+    { psi = d[P_TRAVEL]; pd = 0.0; pdd = 0.0;
+    }
+    q[0] = x; q[1] = y; q[2] = psi; q[3] = Xd; q[4] = Yd; q[5] = pd; q[6] = Xdd; q[7] = Ydd; q[8] = pdd;
+    return 0;
+  }
+  return turn_sample(d + P_TURN2, tau - d[P_T2], d[P_X1], d[P_Y1], q);
+}
+
+/* sample(data, t) -> 9-tuple or None: guidance.Trajectory.sample */
+static PyObject *
+sample(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 2 )
+  { PyErr_Format(PyExc_TypeError, "sample takes 2 arguments, got %zd", nargs);
+    return NULL;
+  }
+  PyObject *data = args[0];
+  if ( !PyBytes_CheckExact(data) || PyBytes_GET_SIZE(data) < PACKED_HEAD * (Py_ssize_t)sizeof(double) )
+  { PyErr_SetString(PyExc_TypeError, "sample: data must be a trajectory's packed bytes");
+    return NULL;
+  }
+  if ( !PyFloat_CheckExact(args[1]) )
+    Py_RETURN_NONE;
+  double t = PyFloat_AS_DOUBLE(args[1]);
+  if ( !isfinite(t) )
+    Py_RETURN_NONE;
+  const double *d = (const double *)PyBytes_AS_STRING(data);
+  Py_ssize_t npieces = (Py_ssize_t)d[P_NPIECES];
+  if ( PyBytes_GET_SIZE(data) != (PACKED_HEAD + npieces * PIECE) * (Py_ssize_t)sizeof(double) )
+  { PyErr_SetString(PyExc_TypeError, "sample: data must be a trajectory's packed bytes");
+    return NULL;
+  }
+  double q[9];
+  if ( raw_sample(d, npieces, t, q) < 0 )
+    Py_RETURN_NONE;
+  for(int i = 0; i < 9; i++)
+  { if ( !isfinite(q[i]) )
+      Py_RETURN_NONE;
+  }
+  if ( t > d[P_T0] )
+  { /* within snap of the goal: the goal itself, with zero rates */
+    double h;
+    if ( py_hypot(q[0] - d[P_X1], q[1] - d[P_Y1], &h) < 0 )
+      return NULL;
+    if ( h <= d[P_SNAPM] && fabs(wrap_finite(q[2] - d[P_P1])) <= d[P_SNAPR] )
+    { double g[9] = {d[P_X1], d[P_Y1], d[P_P1], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+      return tuple_of(g, 9);
+    }
+  }
+  return tuple_of(q, 9);
+}
+
+
+/* ------------------------------------------------------------------ */
+/* TacticalNavigator._pose_now, the common case                        */
+
+/* an exact float item of the estimate dict, or NULL (declined) */
+static inline PyObject *
+float_item(PyObject *d, PyObject *key)
+{ PyObject *v = PyDict_GetItemWithError(d, key);
+  return v != NULL && PyFloat_CheckExact(v) ? v : NULL;
+}
+
+/* pose_now(est, t, ping_psi, cand, fixes) -> (X, Y, psi) or None */
+static PyObject *
+pose_now(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 5 )
+  { PyErr_Format(PyExc_TypeError, "pose_now takes 5 arguments, got %zd", nargs);
+    return NULL;
+  }
+  PyObject *e = args[0], *to = args[1], *pp = args[2], *fixes = args[4];
+  if ( args[3] != Py_None || !PyDict_CheckExact(e) || !PyFloat_CheckExact(to) || !PyList_CheckExact(fixes) )
+    Py_RETURN_NONE;			/* a candidate: the Python code */
+  PyObject *o_et = float_item(e, k_t), *o_psi = float_item(e, k_psi), *o_nfix = float_item(e, k_fixes),
+	   *o_X = float_item(e, k_X_hat), *o_Y = float_item(e, k_Y_hat), *o_u = float_item(e, k_u_hat),
+	   *o_v = float_item(e, k_v_hat);
+  if ( PyErr_Occurred() )
+    return NULL;
+  if ( !o_et || !o_psi || !o_nfix || !o_X || !o_Y || !o_u || !o_v )
+    Py_RETURN_NONE;
+  double et = PyFloat_AS_DOUBLE(o_et), psi_e = PyFloat_AS_DOUBLE(o_psi);
+  PyObject *psi = o_psi;		/* the newest gyro heading: ping or estimate */
+  if ( pp != Py_None )
+  { if ( !PyTuple_CheckExact(pp) || PyTuple_GET_SIZE(pp) != 2 || !PyFloat_CheckExact(PyTuple_GET_ITEM(pp, 0)) )
+      Py_RETURN_NONE;
+    if ( PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(pp, 0)) >= et )
+      psi = PyTuple_GET_ITEM(pp, 1);
+  }
+  if ( PyFloat_AS_DOUBLE(o_nfix) <= 0.0 && PyList_GET_SIZE(fixes) > 0 )
+    Py_RETURN_NONE;			/* the last fix's position: the Python code */
+  if ( !isfinite(psi_e) )
+    Py_RETURN_NONE;
+  double dt = PyFloat_AS_DOUBLE(to) - et;
+  if ( !(dt > 0.0) )
+    dt = 0.0;
+  double c = cos(psi_e), s = sin(psi_e);
+  double u = PyFloat_AS_DOUBLE(o_u), v = PyFloat_AS_DOUBLE(o_v);
+  PyObject *X = PyFloat_FromDouble(PyFloat_AS_DOUBLE(o_X) + (c * u - s * v) * dt);
+  PyObject *Y = PyFloat_FromDouble(PyFloat_AS_DOUBLE(o_Y) + (s * u + c * v) * dt);
+  if ( X == NULL || Y == NULL )
+  { Py_XDECREF(X);
+    Py_XDECREF(Y);
+    return NULL;
+  }
+  PyObject *res = PyTuple_Pack(3, X, Y, psi);
+  Py_DECREF(X);
+  Py_DECREF(Y);
+  return res;
+}
+
+
+/* ------------------------------------------------------------------ */
+/* TacticalNavigator.on_estimate, a tick without events                */
+
+/* the navigator's attributes and the parameters it reads (interned at import) */
+static PyObject *a_started, *a_contacts, *a_fault_seen, *a_action, *a_surface_hold, *a_sonar_on_since,
+		*a_last_feasible_t, *a_sonar_fault, *a_timer_done, *a_wake_at, *a_depth_reached_sent,
+		*a_depth_com, *a_surfaced_sent, *a_tick_fix, *a_manager, *a_target_found_sent, *a_cand,
+		*a_est_t_prev, *a_last_fix_t, *a_moved_m, *a_unc_m, *a_ping_psi, *a_seg, *a_initialised,
+		*a_fixes_list, *a_p, *a_t, *a_est, *a_have_est, *a_tick_new_track, *a_log_sector,
+		*k_r, *k_depth, *k_fault,
+		*s_sweep, *s_hold, *s_surface, *s_dive, *s_gyro;
+
+/* The navigator's attributes are read from and written to its instance
+   dict (TacticalNavigator defines no descriptor of these names; the dict
+   lookup of an interned name is a few tens of instructions, the generic
+   attribute protocol several hundred). Each getter: 0 with the value, 1
+   when the attribute is missing or not of the type the compiled tick takes
+   (it declines), -1 on an error. */
+
+/* an item (borrowed), or NULL: missing (no error set) or an error */
+static inline PyObject *
+dget(PyObject *d, PyObject *name)
+{ return PyDict_GetItemWithError(d, name);
+}
+
+#define MISSING() (PyErr_Occurred() ? -1 : 1)
+
+/* an exact float */
+static int
+get_float(PyObject *d, PyObject *name, double *out)
+{ PyObject *v = dget(d, name);
+  if ( v == NULL )
+    return MISSING();
+  if ( !PyFloat_CheckExact(v) )
+    return 1;
+  *out = PyFloat_AS_DOUBLE(v);
+  return 0;
+}
+
+/* None (*has = 0) or an exact float */
+static int
+get_opt_float(PyObject *d, PyObject *name, double *out, int *has)
+{ PyObject *v = dget(d, name);
+  if ( v == NULL )
+    return MISSING();
+  *has = 0;
+  if ( v == Py_None )
+    return 0;
+  if ( !PyFloat_CheckExact(v) )
+    return 1;
+  *out = PyFloat_AS_DOUBLE(v);
+  *has = 1;
+  return 0;
+}
+
+/* a bool */
+static int
+get_bool(PyObject *d, PyObject *name, int *out)
+{ PyObject *v = dget(d, name);
+  if ( v == NULL )
+    return MISSING();
+  if ( v == Py_True )
+    *out = 1;
+  else if ( v == Py_False )
+    *out = 0;
+  else
+    return 1;
+  return 0;
+}
+
+/* None (*is_none = 1) or anything else */
+static int
+get_is_none(PyObject *d, PyObject *name, int *is_none)
+{ PyObject *v = dget(d, name);
+  if ( v == NULL )
+    return MISSING();
+  *is_none = v == Py_None;
+  return 0;
+}
+
+/* any object (borrowed) */
+static int
+get_obj(PyObject *d, PyObject *name, PyObject **out)
+{ *out = dget(d, name);
+  return *out == NULL ? MISSING() : 0;
+}
+
+static int
+set_float(PyObject *d, PyObject *name, double x)
+{ PyObject *v = PyFloat_FromDouble(x);
+  if ( v == NULL )
+    return -1;
+  int rc = PyDict_SetItem(d, name, v);
+  Py_DECREF(v);
+  return rc;
+}
+
+#define TRY(expr) do { int rc_ = (expr); if ( rc_ < 0 ) goto error; if ( rc_ > 0 ) goto decline; } while(0)
+
+/* estimate(nav, est, ping_period_s) -> (head_command, []) or None.
+
+   TacticalNavigator.on_estimate for a tick that produces no event and has
+   no fix and no candidate to handle: the estimate's fields checked as the
+   Python fast check takes them, stored into the navigator's estimate, the
+   sonar's health, the position uncertainty (TacticalParams.unc_*), the
+   heading expected at the next ping ("gyro" tracking) and the sonar
+   manager's update (eq 21), the new sector's record
+   (TacticalNavigator._log_sector, called back) and the head command.
+   Everything that would make an event (the first tick, a contact, a new
+   fault, the sonar's silence, the timer, depth reached, surfaced, a fix,
+   the target found or lost), a field the Python code would convert or
+   refuse, a candidate, or a value of another type than the Python code
+   leaves there is decided first, before anything changes: the call then
+   returns None and the Python code does the whole tick. */
+static PyObject *
+estimate(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self_;
+  if ( nargs != 3 || !PyFloat_CheckExact(args[2]) )
+  { PyErr_SetString(PyExc_TypeError, "estimate(nav, est, ping_period_s: float)");
+    return NULL;
+  }
+  PyObject *nav = args[0], *est = args[1];
+  double ping_period = PyFloat_AS_DOUBLE(args[2]);
+  PyObject *nd = NULL, *nfix_o = NULL, *res = NULL, *held_man = NULL;
+  /* borrowed from the navigator's dict (nd, held for the call) or from est */
+  PyObject *o_t, *fault_seen, *action, *man_o, *p, *e, *pp, *contacts, *fixes, *seg, *o_init;
+  if ( !PyDict_CheckExact(est) )
+    Py_RETURN_NONE;
+
+  /* the estimate's fields: six exact floats whose sum is finite, u_hat and
+     v_hat finite floats, fixes an int or a finite float, fault a str */
+  PyObject *f[6], *o_u, *o_v, *o_nfix, *fault;
+  PyObject *keys[6] = {k_t, k_X_hat, k_Y_hat, k_psi, k_r, k_depth};
+  for(int i = 0; i < 6; i++)
+  { f[i] = PyDict_GetItemWithError(est, keys[i]);
+    if ( f[i] == NULL || !PyFloat_CheckExact(f[i]) )
+      goto decline_or_error;
+  }
+  double et = PyFloat_AS_DOUBLE(f[0]), X_hat = PyFloat_AS_DOUBLE(f[1]), Y_hat = PyFloat_AS_DOUBLE(f[2]),
+	 psi_e = PyFloat_AS_DOUBLE(f[3]), r_e = PyFloat_AS_DOUBLE(f[4]), depth = PyFloat_AS_DOUBLE(f[5]);
+  if ( !isfinite(et + X_hat + Y_hat + psi_e + r_e + depth) )
+    goto decline;
+  if ( (o_u = PyDict_GetItemWithError(est, k_u_hat)) == NULL ||
+       (o_v = PyDict_GetItemWithError(est, k_v_hat)) == NULL ||
+       (o_nfix = PyDict_GetItemWithError(est, k_fixes)) == NULL ||
+       (fault = PyDict_GetItemWithError(est, k_fault)) == NULL )
+    goto decline_or_error;
+  if ( !PyFloat_CheckExact(o_u) || !PyFloat_CheckExact(o_v) || !PyUnicode_CheckExact(fault) )
+    goto decline;
+  double u = PyFloat_AS_DOUBLE(o_u), v = PyFloat_AS_DOUBLE(o_v), nfix;
+  if ( u - u != 0.0 || v - v != 0.0 )
+    goto decline;
+  if ( PyLong_CheckExact(o_nfix) )
+  { nfix = PyLong_AsDouble(o_nfix);	/* float(nfix) */
+    if ( nfix == -1.0 && PyErr_Occurred() )
+    { PyErr_Clear();
+      goto decline;
+    }
+    if ( (nfix_o = PyFloat_FromDouble(nfix)) == NULL )
+      goto error;
+  } else if ( PyFloat_CheckExact(o_nfix) && isfinite(PyFloat_AS_DOUBLE(o_nfix)) )
+  { nfix = PyFloat_AS_DOUBLE(o_nfix);
+    Py_INCREF(o_nfix);
+    nfix_o = o_nfix;
+  } else
+    goto decline;
+
+  /* the navigator's state: what decides that no event comes */
+  if ( (nd = PyObject_GenericGetDict(nav, NULL)) == NULL )
+    goto error;
+  if ( !PyDict_CheckExact(nd) )
+    goto decline;
+  int started, n;
+  TRY(get_bool(nd, a_started, &started));
+  if ( !started )
+    goto decline;				/* the "started" event */
+  TRY(get_obj(nd, a_contacts, &contacts));
+  if ( !PyList_CheckExact(contacts) || PyList_GET_SIZE(contacts) != 0 )
+    goto decline;				/* contact events */
+  TRY(get_obj(nd, a_fault_seen, &fault_seen));
+  if ( PyUnicode_GET_LENGTH(fault) != 0 )
+  { if ( (n = PyObject_RichCompareBool(fault, fault_seen, Py_NE)) < 0 )
+      goto error;
+    if ( n )
+      goto decline;				/* a fault event */
+  }
+  TRY(get_obj(nd, a_t, &o_t));
+  if ( !PyFloat_CheckExact(o_t) )
+    goto decline;
+  double t = PyFloat_AS_DOUBLE(o_t);
+  TRY(get_obj(nd, a_p, &p));
+  TRY(get_obj(nd, a_manager, &man_o));
+  if ( Py_TYPE(man_o) != &ManagerType || ((Manager *)man_o)->p != p || !((Manager *)man_o)->has_tick_params )
+    goto decline;				/* the parameters below are the manager's copy of p's */
+  Manager *man = (Manager *)man_o;
+  Py_INCREF(man_o);			/* held: the sector's record calls back into Python */
+  held_man = man_o;
+  TRY(get_obj(nd, a_action, &action));
+  if ( !PyUnicode_CheckExact(action) )
+    goto decline;
+  int is_sweep = PyUnicode_Compare(action, s_sweep) == 0, is_hold = PyUnicode_Compare(action, s_hold) == 0,
+      is_surface = PyUnicode_Compare(action, s_surface) == 0, is_dive = PyUnicode_Compare(action, s_dive) == 0;
+  int surface_hold, on;
+  TRY(get_bool(nd, a_surface_hold, &surface_hold));
+  on = is_sweep || is_hold || (is_surface && surface_hold);		/* the sonar_on property */
+  double on_since = 0.0, feasible_t;
+  int has_on_since = 0, sonar_fault, quiet_ok = 1;
+  if ( on )
+  { TRY(get_opt_float(nd, a_sonar_on_since, &on_since, &has_on_since));
+    if ( !has_on_since )
+      on_since = t;
+    TRY(get_float(nd, a_last_feasible_t, &feasible_t));
+    TRY(get_bool(nd, a_sonar_fault, &sonar_fault));
+    double quiet_since = feasible_t > on_since ? feasible_t : on_since;
+    if ( t - quiet_since > man->silence )
+    { if ( !sonar_fault )
+	goto decline;				/* the sonar's silence: a fault event */
+      quiet_ok = 0;
+    }
+  }
+  int timer_done;
+  TRY(get_bool(nd, a_timer_done, &timer_done));
+  if ( !timer_done )
+  { double wake_at;
+    TRY(get_float(nd, a_wake_at, &wake_at));
+    if ( t >= wake_at )
+      goto decline;				/* the timer event */
+  }
+  if ( is_dive )
+  { int sent;
+    double depth_com;
+    TRY(get_bool(nd, a_depth_reached_sent, &sent));
+    TRY(get_float(nd, a_depth_com, &depth_com));
+    if ( !sent && fabs(depth - depth_com) < man->depth_tol )
+      goto decline;				/* depth_reached */
+  }
+  if ( is_surface )
+  { int sent;
+    TRY(get_bool(nd, a_surfaced_sent, &sent));
+    if ( !sent && depth < man->surface_tol )
+      goto decline;				/* surfaced */
+  }
+  int none;
+  TRY(get_is_none(nd, a_tick_fix, &none));
+  if ( !none )
+    goto decline;				/* a fix: reacquired, fix, target_found events */
+  TRY(get_is_none(nd, a_cand, &none));
+  if ( !none )
+    goto decline;				/* a candidate: its timeout, the aim at it */
+  if ( is_sweep && man->tracking )
+  { int sent;
+    TRY(get_bool(nd, a_target_found_sent, &sent));
+    if ( !sent )
+      goto decline;				/* target_found */
+  }
+  /* the target lost (SonarManager.update's clock, as it will run) */
+  if ( on && man->tracking )
+  { double track_t = man->mode == M_OFF ? t : man->track_t;
+    if ( t - track_t > man->reacquire )
+      goto decline;
+  }
+  /* the position uncertainty since the last fix (TacticalParams.unc_*) */
+  double t_prev, last_fix_t, moved;
+  int has_t_prev, has_last_fix;
+  TRY(get_opt_float(nd, a_est_t_prev, &t_prev, &has_t_prev));
+  TRY(get_opt_float(nd, a_last_fix_t, &last_fix_t, &has_last_fix));
+  TRY(get_float(nd, a_moved_m, &moved));
+  int moved_changed = has_t_prev && t > t_prev;
+  if ( moved_changed )
+  { double h;
+    if ( py_hypot(u, v, &h) < 0 )
+      goto error;
+    moved += h * (t - t_prev);
+  }
+  double since = has_last_fix ? t - last_fix_t : 0.0;
+  double unc = man->unc_fix + man->unc_rate * (since > 0.0 ? since : 0.0) + man->unc_per * moved;
+  /* where the sector is aimed from */
+  double X = X_hat, Y = Y_hat, psi = psi_e;
+  if ( man->gyro )
+  { /* TacticalNavigator._pose_now (no candidate) with the new estimate */
+    TRY(get_obj(nd, a_ping_psi, &pp));
+    TRY(get_obj(nd, a_fixes_list, &fixes));
+    if ( !PyList_CheckExact(fixes) )
+      goto decline;
+    if ( nfix <= 0.0 && PyList_GET_SIZE(fixes) > 0 )
+      goto decline;				/* the last fix's position: the Python code */
+    double pp_t = 0.0, pp_psi = 0.0;
+    int has_pp = pp != Py_None;
+    if ( has_pp )
+    { if ( !PyTuple_CheckExact(pp) || PyTuple_GET_SIZE(pp) != 2 || !PyFloat_CheckExact(PyTuple_GET_ITEM(pp, 0))
+	   || !PyFloat_CheckExact(PyTuple_GET_ITEM(pp, 1)) )
+	goto decline;
+      pp_t = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(pp, 0));
+      pp_psi = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(pp, 1));
+    }
+    double psi_g = has_pp && pp_t >= et ? pp_psi : psi_e;
+    double dt = t - et;
+    if ( !(dt > 0.0) )
+      dt = 0.0;
+    double c = cos(psi_e), s = sin(psi_e);
+    X = X_hat + (c * u - s * v) * dt;
+    Y = Y_hat + (s * u + c * v) * dt;
+    /* the heading at the next ping: the newest one advanced by the yaw rate */
+    double t_ref = has_pp && pp_psi == psi_g ? pp_t : et;
+    double dt2 = t + ping_period - t_ref;
+    double a = psi_g + r_e * (dt2 > 0.0 ? dt2 : 0.0);
+    if ( !isfinite(a) )
+      goto decline;				/* wrap_pi's math.fmod would raise */
+    psi = wrap_finite(a);
+  }
+  int initialised;
+  TRY(get_obj(nd, a_seg, &seg));
+  if ( (o_init = PyObject_GetAttr(seg, a_initialised)) == NULL )
+    goto error;
+  initialised = o_init == Py_True ? 1 : o_init == Py_False ? 0 : -1;
+  Py_DECREF(o_init);
+  if ( initialised < 0 )
+    goto decline;
+  TRY(get_obj(nd, a_est, &e));
+  if ( !PyDict_CheckExact(e) )
+    goto decline;
+
+  /* no event: the tick, as the Python code does it */
+  Py_INCREF(o_t);			/* held: the dict's own reference is replaced below */
+  if ( PyDict_SetItem(e, k_t, f[0]) < 0 || PyDict_SetItem(e, k_X_hat, f[1]) < 0 ||
+       PyDict_SetItem(e, k_Y_hat, f[2]) < 0 || PyDict_SetItem(e, k_psi, f[3]) < 0 ||
+       PyDict_SetItem(e, k_r, f[4]) < 0 || PyDict_SetItem(e, k_depth, f[5]) < 0 ||
+       PyDict_SetItem(e, k_u_hat, o_u) < 0 || PyDict_SetItem(e, k_v_hat, o_v) < 0 ||
+       PyDict_SetItem(e, k_fixes, nfix_o) < 0 || PyDict_SetItem(e, k_fault, fault) < 0 ||
+       PyDict_SetItem(nd, a_have_est, Py_True) < 0 || PyDict_SetItem(nd, a_fault_seen, fault) < 0 )
+    goto error_t;
+  if ( on )
+  { if ( !has_on_since && PyDict_SetItem(nd, a_sonar_on_since, o_t) < 0 )
+      goto error_t;
+    if ( quiet_ok && PyDict_SetItem(nd, a_sonar_fault, Py_False) < 0 )
+      goto error_t;
+  } else if ( PyDict_SetItem(nd, a_sonar_on_since, Py_None) < 0 ||
+	      PyDict_SetItem(nd, a_sonar_fault, Py_False) < 0 )
+    goto error_t;
+  if ( PyDict_SetItem(nd, a_tick_new_track, Py_False) < 0 ||
+       (moved_changed && set_float(nd, a_moved_m, moved) < 0) ||
+       PyDict_SetItem(nd, a_est_t_prev, o_t) < 0 || set_float(nd, a_unc_m, unc) < 0 )
+    goto error_t;
+  int old_mode = man->mode;
+  double old_c = man->center_rad, old_w = man->width_rad;
+  if ( !on )
+  { if ( man->mode != M_OFF )
+      set_mode(man, M_OFF);
+  } else if ( update_on(man, t, initialised, X, Y, psi, unc, 0) < 0 )
+    goto error_t;
+  if ( man->mode == M_SECTOR && (old_mode != M_SECTOR || man->center_rad != old_c || man->width_rad != old_w) )
+  { /* a new sector command: its record (TacticalNavigator._log_sector) */
+    PyObject *pv = PyFloat_FromDouble(psi);
+    if ( pv == NULL )
+      goto error_t;
+    PyObject *cargs[3] = {nav, o_t, pv};
+    PyObject *r = PyObject_VectorcallMethod(a_log_sector, cargs, 3 | PY_VECTORCALL_ARGUMENTS_OFFSET, NULL);
+    Py_DECREF(pv);
+    if ( r == NULL )
+      goto error_t;
+    Py_DECREF(r);
+  }
+  Py_DECREF(o_t);
+  PyObject *head = Manager_head_command(man, NULL);
+  if ( head == NULL )
+    goto error;
+  PyObject *events = PyList_New(0);
+  if ( events == NULL )
+  { Py_DECREF(head);
+    goto error;
+  }
+  res = PyTuple_Pack(2, head, events);
+  Py_DECREF(head);
+  Py_DECREF(events);
+  goto done;
+
+error_t:
+  Py_DECREF(o_t);
+  goto error;
+decline_or_error:
+  if ( PyErr_Occurred() )
+    goto error;
+decline:
+  res = Py_None;
+  Py_INCREF(res);
+  goto done;
+error:
+  res = NULL;
+done:
+  Py_XDECREF(held_man);
+  Py_XDECREF(nd);
+  Py_XDECREF(nfix_o);
+  return res;
+}
+
+/* ------------------------------------------------------------------ */
+
+static PyMethodDef methods[] =
+{ { "sample", (PyCFunction)(void(*)(void))sample, METH_FASTCALL,
+    "sample(data, t) -> 9-tuple or None: tactical.guidance.Trajectory.sample, compiled (the same bits)." },
+  { "estimate", (PyCFunction)(void(*)(void))estimate, METH_FASTCALL,
+    "estimate(nav, est, ping_period_s) -> (head_command, []) or None: TacticalNavigator.on_estimate for a "
+    "tick without events, compiled (the same bits); None: the tick needs the Python code." },
+  { "pose_now", (PyCFunction)(void(*)(void))pose_now, METH_FASTCALL,
+    "pose_now(est, t, ping_psi, cand, fixes) -> (X, Y, psi) or None: the common case of "
+    "TacticalNavigator._pose_now, compiled (the same bits)." },
+  { NULL, NULL, 0, NULL }
+};
+
+static struct PyModuleDef module =
+{ PyModuleDef_HEAD_INIT, "tactical._tact",
+  "The tactical level's per-tick numerics, compiled (tactical/compiled.py).",
+  -1, methods, NULL, NULL, NULL, NULL
+};
+
+static PyObject *
+intern(const char *s)
+{ return PyUnicode_InternFromString(s);
+}
+
+PyMODINIT_FUNC
+PyInit__tact(void)
+{ PyObject *math = PyImport_ImportModule("math");
+  if ( math == NULL )
+    return NULL;
+  hypot_fn = PyObject_GetAttrString(math, "hypot");
+  Py_DECREF(math);
+  if ( hypot_fn == NULL )
+    return NULL;
+  const char *modes[4] = {"off", "init", "continuous", "sector"};
+  for(int i = 0; i < 4; i++)
+  { if ( (str_mode[i] = intern(modes[i])) == NULL )
+      return NULL;
+  }
+  str_off = str_mode[M_OFF];
+  str_continuous = str_mode[M_CONTINUOUS];
+  str_sector = str_mode[M_SECTOR];
+  if ( !(k_mode = intern("mode")) || !(k_center = intern("center")) || !(k_width = intern("width")) ||
+       !(k_step = intern("step")) || !(k_end = intern("end")) || !(k_t = intern("t")) ||
+       !(k_psi = intern("psi")) || !(k_fixes = intern("fixes")) || !(k_X_hat = intern("X_hat")) ||
+       !(k_Y_hat = intern("Y_hat")) || !(k_u_hat = intern("u_hat")) || !(k_v_hat = intern("v_hat")) )
+    return NULL;
+  struct { PyObject **slot; const char *name; } names[] =
+  { {&a_started, "_started"}, {&a_contacts, "_contacts"}, {&a_fault_seen, "_fault_seen"},
+    {&a_action, "action"}, {&a_surface_hold, "_surface_hold"}, {&a_sonar_on_since, "_sonar_on_since"},
+    {&a_last_feasible_t, "_last_feasible_t"}, {&a_sonar_fault, "_sonar_fault"},
+    {&a_timer_done, "_timer_done"}, {&a_wake_at, "wake_at"}, {&a_depth_reached_sent, "_depth_reached_sent"},
+    {&a_depth_com, "depth_com"}, {&a_surfaced_sent, "_surfaced_sent"}, {&a_tick_fix, "_tick_fix"},
+    {&a_manager, "manager"}, {&a_target_found_sent, "_target_found_sent"}, {&a_cand, "_cand"},
+    {&a_est_t_prev, "_est_t_prev"}, {&a_last_fix_t, "_last_fix_t"}, {&a_moved_m, "_moved_m"},
+    {&a_unc_m, "_unc_m"}, {&a_ping_psi, "_ping_psi"}, {&a_seg, "seg"}, {&a_initialised, "initialised"},
+    {&a_fixes_list, "_fixes"}, {&a_p, "p"}, {&a_t, "t"}, {&a_est, "_est"}, {&a_have_est, "_have_est"},
+    {&a_tick_new_track, "_tick_new_track"}, {&a_log_sector, "_log_sector"},
+    {&k_r, "r"}, {&k_depth, "depth"}, {&k_fault, "fault"},
+    {&s_sweep, "sweep"}, {&s_hold, "hold"}, {&s_surface, "surface"}, {&s_dive, "dive"}, {&s_gyro, "gyro"} };
+  for(size_t i = 0; i < sizeof names / sizeof names[0]; i++)
+  { if ( (*names[i].slot = intern(names[i].name)) == NULL )
+      return NULL;
+  }
+  if ( PyType_Ready(&ManagerType) < 0 )
+    return NULL;
+  PyObject *m = PyModule_Create(&module);
+  if ( m == NULL )
+    return NULL;
+  Py_INCREF(&ManagerType);
+  if ( PyModule_AddObject(m, "SonarManager", (PyObject *)&ManagerType) < 0 ||
+       PyModule_AddIntConstant(m, "PACKED_HEAD", PACKED_HEAD) < 0 ||
+       PyModule_AddIntConstant(m, "PIECE", PIECE) < 0 )
+  { Py_DECREF(&ManagerType);
+    Py_DECREF(m);
+    return NULL;
+  }
+  return m;
+}

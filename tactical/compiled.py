@@ -1,0 +1,41 @@
+"""The tactical level's compiled twins (tactical/_tact.c), and the switch.
+
+`tactical/_tact.c` (a CPython extension, built by ``make lib``) holds the
+compiled twins of three per-tick pieces of the level: the sonar head
+manager (`tactical.sonar_manager.SonarManager`), a trajectory's sample
+(`tactical.guidance.Trajectory.sample`) and the common case of the
+navigator's pose at the tick (`TacticalNavigator._pose_now`). Each gives the
+same bits as its Python reference (tests/test_tactical_compiled.py); where
+the Python code would raise or take a path of its own, the compiled sample
+and pose decline (return None) and the Python code runs.
+
+The level uses them when the module is built and the environment variable
+``PHOENIX_TACT_COMPILED`` is not ``0`` (read once, at import); with ``0``,
+or without the module, every piece runs its Python reference.
+"""
+
+from __future__ import annotations
+
+import os
+
+__all__ = ["COMPILED", "COMPILED_ENV", "SonarManager", "estimate", "pose_now", "sample"]
+
+#: The environment variable that selects the Python references (``0``).
+COMPILED_ENV = "PHOENIX_TACT_COMPILED"
+
+try:
+    from tactical import _tact
+except ImportError:          # not built (``make lib``): the Python references
+    _tact = None
+
+#: Whether the tactical level uses tactical/_tact.c.
+COMPILED = _tact is not None and os.environ.get(COMPILED_ENV, "1") != "0"
+
+#: The compiled twins, or None where the Python references run.
+SonarManager = _tact.SonarManager if COMPILED else None
+sample = _tact.sample if COMPILED else None
+pose_now = _tact.pose_now if COMPILED else None
+estimate = _tact.estimate if COMPILED else None
+#: The packed trajectory's layout (guidance.Trajectory._packed): doubles before the pieces, per piece.
+PACKED_HEAD = _tact.PACKED_HEAD if _tact is not None else None
+PIECE = _tact.PIECE if _tact is not None else None
