@@ -380,7 +380,7 @@ class Trajectory:
                 *self.start[:2], *self.goal, *self.snap, self.psi_travel,
                 self.turn1[0], self.turn1[1], *prof(self.turn1[2]), self.turn2[0], self.turn2[1],
                 *prof(self.turn2[2]), *(prof(mv) if mv is not None else (0.0,) * 6),
-                self.path.length, float(len(self.path.pieces)))
+                self.path.length if self.path.pieces else 0.0, float(len(self.path.pieces)))
         pieces = []
         for pc in self.path.pieces:
             if pc[0] == "line":
