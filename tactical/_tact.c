@@ -164,8 +164,9 @@ typedef struct
 	 x_s, y_s, r_cyl, edge_step, research_after, research_width;
   int gyro;			/* sector_tracking == "gyro" */
   /* the navigator's parameters its compiled on_estimate reads (estimate) */
-  double silence, depth_tol, surface_tol, unc_fix, unc_rate, unc_per;
+  double silence, depth_tol, surface_tol, unc_fix, unc_rate, unc_per, r_max, replan;
   int has_tick_params;		/* p has them all as floats */
+  int trajectory;		/* p.guidance == "trajectory" */
   PyObject *psi_sw_obj;		/* p.psi_sw_rad itself (sector_width's answer in "paper" tracking) */
 } Manager;
 
@@ -198,12 +199,17 @@ Manager_init(Manager *self, PyObject *args, PyObject *kw)
     return -1;
   self->edge_step = edge * self->head_step;	/* p.sector_edge_pixels * p.head_step_rad */
   /* the navigator's: exact floats, else its compiled on_estimate declines */
-  const char *tick_names[6] = {"sonar_silence_s", "depth_tol_m", "surface_tol_m", "unc_fix_m", "unc_rate_m_s",
-			       "unc_per_m"};
-  double *tick_vals[6] = {&self->silence, &self->depth_tol, &self->surface_tol, &self->unc_fix,
-			  &self->unc_rate, &self->unc_per};
+  const char *tick_names[8] = {"sonar_silence_s", "depth_tol_m", "surface_tol_m", "unc_fix_m", "unc_rate_m_s",
+			       "unc_per_m", "r_max_m", "guide_replan_m"};
+  double *tick_vals[8] = {&self->silence, &self->depth_tol, &self->surface_tol, &self->unc_fix,
+			  &self->unc_rate, &self->unc_per, &self->r_max, &self->replan};
   self->has_tick_params = 1;
-  for(int i = 0; i < 6; i++)
+  PyObject *gd = PyObject_GetAttrString(p, "guidance");
+  if ( gd == NULL )
+    PyErr_Clear();
+  self->trajectory = gd != NULL && PyUnicode_Check(gd) && PyUnicode_CompareWithASCIIString(gd, "trajectory") == 0;
+  Py_XDECREF(gd);
+  for(int i = 0; i < 8; i++)
   { PyObject *v = PyObject_GetAttrString(p, tick_names[i]);
     if ( v == NULL )
       PyErr_Clear();
@@ -796,6 +802,39 @@ raw_sample(const double *d, Py_ssize_t npieces, double t, double q[9])
   return turn_sample(d + P_TURN2, tau - d[P_T2], d[P_X1], d[P_Y1], q);
 }
 
+/* Trajectory.sample into q from a trajectory's packed bytes at a finite t:
+   0, 1 declined (the Python code samples), -1 on an error */
+static int
+sample_core(PyObject *data, double t, double q[9])
+{ if ( !PyBytes_CheckExact(data) || PyBytes_GET_SIZE(data) < PACKED_HEAD * (Py_ssize_t)sizeof(double) )
+    goto bad;
+  const double *d = (const double *)PyBytes_AS_STRING(data);
+  Py_ssize_t npieces = (Py_ssize_t)d[P_NPIECES];
+  if ( PyBytes_GET_SIZE(data) != (PACKED_HEAD + npieces * PIECE) * (Py_ssize_t)sizeof(double) )
+    goto bad;
+  if ( raw_sample(d, npieces, t, q) < 0 )
+    return 1;
+  for(int i = 0; i < 9; i++)
+  { if ( !isfinite(q[i]) )
+      return 1;
+  }
+  if ( t > d[P_T0] )
+  { /* within snap of the goal: the goal itself, with zero rates */
+    double h;
+    if ( py_hypot(q[0] - d[P_X1], q[1] - d[P_Y1], &h) < 0 )
+      return -1;
+    if ( h <= d[P_SNAPM] && fabs(wrap_finite(q[2] - d[P_P1])) <= d[P_SNAPR] )
+    { q[0] = d[P_X1]; q[1] = d[P_Y1]; q[2] = d[P_P1];
+      for(int i = 3; i < 9; i++)
+	q[i] = 0.0;
+    }
+  }
+  return 0;
+bad:
+  PyErr_SetString(PyExc_TypeError, "sample: data must be a trajectory's packed bytes");
+  return -1;
+}
+
 /* sample(data, t) -> 9-tuple or None: guidance.Trajectory.sample */
 static PyObject *
 sample(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
@@ -804,39 +843,19 @@ sample(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   { PyErr_Format(PyExc_TypeError, "sample takes 2 arguments, got %zd", nargs);
     return NULL;
   }
-  PyObject *data = args[0];
-  if ( !PyBytes_CheckExact(data) || PyBytes_GET_SIZE(data) < PACKED_HEAD * (Py_ssize_t)sizeof(double) )
-  { PyErr_SetString(PyExc_TypeError, "sample: data must be a trajectory's packed bytes");
-    return NULL;
-  }
-  if ( !PyFloat_CheckExact(args[1]) )
-    Py_RETURN_NONE;
-  double t = PyFloat_AS_DOUBLE(args[1]);
-  if ( !isfinite(t) )
-    Py_RETURN_NONE;
-  const double *d = (const double *)PyBytes_AS_STRING(data);
-  Py_ssize_t npieces = (Py_ssize_t)d[P_NPIECES];
-  if ( PyBytes_GET_SIZE(data) != (PACKED_HEAD + npieces * PIECE) * (Py_ssize_t)sizeof(double) )
-  { PyErr_SetString(PyExc_TypeError, "sample: data must be a trajectory's packed bytes");
-    return NULL;
-  }
   double q[9];
-  if ( raw_sample(d, npieces, t, q) < 0 )
-    Py_RETURN_NONE;
-  for(int i = 0; i < 9; i++)
-  { if ( !isfinite(q[i]) )
-      Py_RETURN_NONE;
-  }
-  if ( t > d[P_T0] )
-  { /* within snap of the goal: the goal itself, with zero rates */
-    double h;
-    if ( py_hypot(q[0] - d[P_X1], q[1] - d[P_Y1], &h) < 0 )
+  int rc;
+  if ( !PyFloat_CheckExact(args[1]) || !isfinite(PyFloat_AS_DOUBLE(args[1])) )
+  { if ( !PyBytes_CheckExact(args[0]) )
+    { PyErr_SetString(PyExc_TypeError, "sample: data must be a trajectory's packed bytes");
       return NULL;
-    if ( h <= d[P_SNAPM] && fabs(wrap_finite(q[2] - d[P_P1])) <= d[P_SNAPR] )
-    { double g[9] = {d[P_X1], d[P_Y1], d[P_P1], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
-      return tuple_of(g, 9);
     }
+    Py_RETURN_NONE;
   }
+  if ( (rc = sample_core(args[0], PyFloat_AS_DOUBLE(args[1]), q)) < 0 )
+    return NULL;
+  if ( rc > 0 )
+    Py_RETURN_NONE;
   return tuple_of(q, 9);
 }
 
@@ -851,6 +870,42 @@ float_item(PyObject *d, PyObject *key)
   return v != NULL && PyFloat_CheckExact(v) ? v : NULL;
 }
 
+/* _pose_now's common case: 0 with X, Y and the heading (borrowed), 1
+   declined (the Python code), -1 on an error */
+static int
+pose_core(PyObject *e, double t, PyObject *pp, PyObject *cand, PyObject *fixes, double *X, double *Y,
+	  PyObject **psi)
+{ if ( cand != Py_None || !PyDict_CheckExact(e) || !PyList_CheckExact(fixes) )
+    return 1;				/* a candidate: the Python code */
+  PyObject *o_et = float_item(e, k_t), *o_psi = float_item(e, k_psi), *o_nfix = float_item(e, k_fixes),
+	   *o_X = float_item(e, k_X_hat), *o_Y = float_item(e, k_Y_hat), *o_u = float_item(e, k_u_hat),
+	   *o_v = float_item(e, k_v_hat);
+  if ( PyErr_Occurred() )
+    return -1;
+  if ( !o_et || !o_psi || !o_nfix || !o_X || !o_Y || !o_u || !o_v )
+    return 1;
+  double et = PyFloat_AS_DOUBLE(o_et), psi_e = PyFloat_AS_DOUBLE(o_psi);
+  *psi = o_psi;				/* the newest gyro heading: ping or estimate */
+  if ( pp != Py_None )
+  { if ( !PyTuple_CheckExact(pp) || PyTuple_GET_SIZE(pp) != 2 || !PyFloat_CheckExact(PyTuple_GET_ITEM(pp, 0)) )
+      return 1;
+    if ( PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(pp, 0)) >= et )
+      *psi = PyTuple_GET_ITEM(pp, 1);
+  }
+  if ( PyFloat_AS_DOUBLE(o_nfix) <= 0.0 && PyList_GET_SIZE(fixes) > 0 )
+    return 1;				/* the last fix's position: the Python code */
+  if ( !isfinite(psi_e) )
+    return 1;
+  double dt = t - et;
+  if ( !(dt > 0.0) )
+    dt = 0.0;
+  double c = cos(psi_e), s = sin(psi_e);
+  double u = PyFloat_AS_DOUBLE(o_u), v = PyFloat_AS_DOUBLE(o_v);
+  *X = PyFloat_AS_DOUBLE(o_X) + (c * u - s * v) * dt;
+  *Y = PyFloat_AS_DOUBLE(o_Y) + (s * u + c * v) * dt;
+  return 0;
+}
+
 /* pose_now(est, t, ping_psi, cand, fixes) -> (X, Y, psi) or None */
 static PyObject *
 pose_now(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
@@ -859,43 +914,24 @@ pose_now(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   { PyErr_Format(PyExc_TypeError, "pose_now takes 5 arguments, got %zd", nargs);
     return NULL;
   }
-  PyObject *e = args[0], *to = args[1], *pp = args[2], *fixes = args[4];
-  if ( args[3] != Py_None || !PyDict_CheckExact(e) || !PyFloat_CheckExact(to) || !PyList_CheckExact(fixes) )
-    Py_RETURN_NONE;			/* a candidate: the Python code */
-  PyObject *o_et = float_item(e, k_t), *o_psi = float_item(e, k_psi), *o_nfix = float_item(e, k_fixes),
-	   *o_X = float_item(e, k_X_hat), *o_Y = float_item(e, k_Y_hat), *o_u = float_item(e, k_u_hat),
-	   *o_v = float_item(e, k_v_hat);
-  if ( PyErr_Occurred() )
+  if ( !PyFloat_CheckExact(args[1]) )
+    Py_RETURN_NONE;
+  double X, Y;
+  PyObject *psi;
+  int rc = pose_core(args[0], PyFloat_AS_DOUBLE(args[1]), args[2], args[3], args[4], &X, &Y, &psi);
+  if ( rc < 0 )
     return NULL;
-  if ( !o_et || !o_psi || !o_nfix || !o_X || !o_Y || !o_u || !o_v )
+  if ( rc > 0 )
     Py_RETURN_NONE;
-  double et = PyFloat_AS_DOUBLE(o_et), psi_e = PyFloat_AS_DOUBLE(o_psi);
-  PyObject *psi = o_psi;		/* the newest gyro heading: ping or estimate */
-  if ( pp != Py_None )
-  { if ( !PyTuple_CheckExact(pp) || PyTuple_GET_SIZE(pp) != 2 || !PyFloat_CheckExact(PyTuple_GET_ITEM(pp, 0)) )
-      Py_RETURN_NONE;
-    if ( PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(pp, 0)) >= et )
-      psi = PyTuple_GET_ITEM(pp, 1);
-  }
-  if ( PyFloat_AS_DOUBLE(o_nfix) <= 0.0 && PyList_GET_SIZE(fixes) > 0 )
-    Py_RETURN_NONE;			/* the last fix's position: the Python code */
-  if ( !isfinite(psi_e) )
-    Py_RETURN_NONE;
-  double dt = PyFloat_AS_DOUBLE(to) - et;
-  if ( !(dt > 0.0) )
-    dt = 0.0;
-  double c = cos(psi_e), s = sin(psi_e);
-  double u = PyFloat_AS_DOUBLE(o_u), v = PyFloat_AS_DOUBLE(o_v);
-  PyObject *X = PyFloat_FromDouble(PyFloat_AS_DOUBLE(o_X) + (c * u - s * v) * dt);
-  PyObject *Y = PyFloat_FromDouble(PyFloat_AS_DOUBLE(o_Y) + (s * u + c * v) * dt);
-  if ( X == NULL || Y == NULL )
-  { Py_XDECREF(X);
-    Py_XDECREF(Y);
+  PyObject *oX = PyFloat_FromDouble(X), *oY = PyFloat_FromDouble(Y);
+  if ( oX == NULL || oY == NULL )
+  { Py_XDECREF(oX);
+    Py_XDECREF(oY);
     return NULL;
   }
-  PyObject *res = PyTuple_Pack(3, X, Y, psi);
-  Py_DECREF(X);
-  Py_DECREF(Y);
+  PyObject *res = PyTuple_Pack(3, oX, oY, psi);
+  Py_DECREF(oX);
+  Py_DECREF(oY);
   return res;
 }
 
@@ -1296,6 +1332,430 @@ done:
 }
 
 /* ------------------------------------------------------------------ */
+/* TacticalNavigator.on_sonar, a tick whose pings are all valid         */
+
+static PyObject *a_last_ping_t, *a_ping_dt, *a_pings_since_fix, *a_counters, *a_traj, *a_X_com, *a_Y_com,
+		*a_psi_com, *a_goal, *a_t0, *a_duration, *a_packed, *a_guided, *a_nav_reply, *a_on_segment,
+		*a_end_pass, *a_add, *a_append, *k_pings, *k_ignored, *k_ping_t, *k_ping_bearing, *k_ping_range,
+		*k_ping_psi, *s_depth, *nav_template;
+
+/* the nav message's keys, in the order of TacticalNavigator._nav_reply's */
+enum
+{ N_T, N_MODE, N_XC, N_YC, N_PSIC, N_DEPTHC, N_XD, N_YD, N_PSID, N_XDD, N_YDD, N_PSIDD, N_FIX, N_FIXT, N_FIXX,
+  N_FIXY, N_FIXVAR, N_KEYS
+};
+static const char *nav_keys[N_KEYS] =
+{ "t", "mode", "X_com", "Y_com", "psi_com", "depth_com", "Xdot_com", "Ydot_com", "psidot_com", "Xddot_com",
+  "Yddot_com", "psiddot_com", "fix", "fix_t", "fix_X", "fix_Y", "fix_var" };
+static PyObject *nav_key[N_KEYS];
+
+/* dict[key] += 1 for an int below 2**62 (else 1: declined before anything changed) */
+static int
+incr(PyObject *d, PyObject *key)
+{ PyObject *v = dget(d, key);
+  if ( v == NULL )
+    return MISSING();
+  long long n = PyLong_AsLongLong(v);
+  if ( n == -1 && PyErr_Occurred() )
+    return -1;
+  PyObject *w = PyLong_FromLongLong(n + 1);
+  if ( w == NULL )
+    return -1;
+  int rc = PyDict_SetItem(d, key, w);
+  Py_DECREF(w);
+  return rc;
+}
+
+/* an exact int below 2**62 */
+static int
+small_int(PyObject *d, PyObject *key)
+{ PyObject *v = dget(d, key);
+  if ( v == NULL )
+    return MISSING();
+  if ( !PyLong_CheckExact(v) )
+    return 1;
+  int overflow;
+  long long n = PyLong_AsLongLongAndOverflow(v, &overflow);
+  if ( overflow || n > (1LL << 62) || n < -(1LL << 62) )
+    return 1;
+  return 0;
+}
+
+/* obj.name(args...) */
+static PyObject *
+call_method(PyObject *name, PyObject *obj, PyObject *a1, PyObject *a2, PyObject *a3, PyObject *a4)
+{ PyObject *args[5] = {obj, a1, a2, a3, a4};
+  size_t n = a1 == NULL ? 1 : a2 == NULL ? 2 : a3 == NULL ? 3 : a4 == NULL ? 4 : 5;
+  return PyObject_VectorcallMethod(name, args, n | PY_VECTORCALL_ARGUMENTS_OFFSET, NULL);
+}
+
+/* nav._on_segment(closed) for a segment, nothing for None; -1 on an error */
+static int
+on_segment(PyObject *nav, PyObject *closed)
+{ if ( closed == Py_None )
+    return 0;
+  PyObject *r = call_method(a_on_segment, nav, closed, NULL, NULL, NULL);
+  if ( r == NULL )
+    return -1;
+  Py_DECREF(r);
+  return 0;
+}
+
+/* TacticalNavigator._guided's common case: the trajectory in force has the
+   goal in force, and (before its end, with a fix in the estimate) the pose
+   is within guide_replan_m of its sample: 0 with the sample in q, 1
+   declined (nothing changed: the Python _guided runs), -1 on an error */
+static int
+guided_core(PyObject *nd, Manager *man, double t, double q[9])
+{ PyObject *tr, *e, *goal, *packed, *pp, *cand, *fixes;
+  double X_com, Y_com, psi_com, t0, duration;
+  int have_est, rc;
+  if ( !man->trajectory )
+    return 1;
+  if ( (rc = get_bool(nd, a_have_est, &have_est)) != 0 )
+    return rc;
+  if ( !have_est )
+    return 1;
+  if ( (rc = get_obj(nd, a_traj, &tr)) != 0 )
+    return rc;
+  if ( tr == Py_None )
+    return 1;				/* a plan: the Python code */
+  PyObject *td = PyObject_GenericGetDict(tr, NULL);
+  if ( td == NULL )
+  { PyErr_Clear();
+    return 1;
+  }
+  rc = 1;
+  if ( !PyDict_CheckExact(td) || get_obj(td, a_goal, &goal) != 0 || get_obj(td, a_packed, &packed) != 0 ||
+       get_float(td, a_t0, &t0) != 0 || get_float(td, a_duration, &duration) != 0 ||
+       get_float(nd, a_X_com, &X_com) != 0 || get_float(nd, a_Y_com, &Y_com) != 0 ||
+       get_float(nd, a_psi_com, &psi_com) != 0 )
+    goto out;
+  if ( !PyTuple_CheckExact(goal) || PyTuple_GET_SIZE(goal) != 3 || !PyBytes_CheckExact(packed) )
+    goto out;
+  for(int i = 0; i < 3; i++)
+  { PyObject *g = PyTuple_GET_ITEM(goal, i);
+    if ( !PyFloat_CheckExact(g) || PyFloat_AS_DOUBLE(g) != (i == 0 ? X_com : i == 1 ? Y_com : psi_com) )
+      goto out;				/* a new goal: a plan */
+  }
+  if ( !(t - t0 >= duration) )		/* not Trajectory.done(t) */
+  { double nfix;
+    if ( get_obj(nd, a_est, &e) != 0 || !PyDict_CheckExact(e) )
+      goto out;
+    PyObject *o_nfix = float_item(e, k_fixes);
+    if ( o_nfix == NULL )
+      goto out;
+    nfix = PyFloat_AS_DOUBLE(o_nfix);
+    if ( nfix > 0.0 )
+    { /* the estimate's distance from the set-point */
+      double X, Y, off;
+      PyObject *psi;
+      if ( get_obj(nd, a_ping_psi, &pp) != 0 || get_obj(nd, a_cand, &cand) != 0 ||
+	   get_obj(nd, a_fixes_list, &fixes) != 0 )
+	goto out;
+      if ( (rc = pose_core(e, t, pp, cand, fixes, &X, &Y, &psi)) != 0 )
+	goto out;
+      if ( (rc = sample_core(packed, t, q)) != 0 )
+	goto out;
+      if ( (rc = py_hypot(X - q[0], Y - q[1], &off)) < 0 )
+	goto out;
+      rc = off <= man->replan ? 0 : 1;	/* else planned again: the Python code */
+      goto out;
+    }
+  }
+  rc = sample_core(packed, t, q);	/* self._traj is tr already */
+out:
+  if ( rc > 0 && PyErr_Occurred() )
+    rc = -1;
+  Py_DECREF(td);
+  return rc;
+}
+
+/* sonar(nav, msg) -> nav message or None.
+
+   TacticalNavigator.on_sonar for a tick whose message the Python fast
+   checks take as it is (t a finite float, four lists of one length) and
+   whose pings are all valid (exact floats, finite, a range >= 0, a
+   bearing in (-pi, pi], times not backwards): each ping's bookkeeping, the
+   manager's pass test (compiled) and the segmentation (Segmenter.add and
+   end_pass, TacticalNavigator._on_segment: called back, they stay Python);
+   then, without a fix, the mode, the set-point (the trajectory's sample,
+   or TacticalNavigator._guided called back when it plans) and the nav
+   message; with a fix, TacticalNavigator._nav_reply called back. A message
+   with a bad field or ping is declined (None) before anything changes, and
+   the Python code counts, logs or refuses it. */
+static PyObject *
+sonar(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self_;
+  if ( nargs != 2 )
+  { PyErr_SetString(PyExc_TypeError, "sonar(nav, msg)");
+    return NULL;
+  }
+  PyObject *nav = args[0], *msg = args[1];
+  PyObject *nd = NULL, *res = NULL, *held = NULL, *pl[4];
+  PyObject *o_t, *p, *man_o, *seg, *c, *ping_dt, *action, *fixes, *depth_com;
+  if ( !PyDict_CheckExact(msg) )
+    Py_RETURN_NONE;
+  PyObject *lk[4] = {k_ping_t, k_ping_bearing, k_ping_range, k_ping_psi};
+  if ( (o_t = PyDict_GetItemWithError(msg, k_t)) == NULL )
+    goto decline_or_error;
+  if ( !PyFloat_CheckExact(o_t) || !isfinite(PyFloat_AS_DOUBLE(o_t)) )
+    goto decline;
+  double t = PyFloat_AS_DOUBLE(o_t);
+  for(int j = 0; j < 4; j++)
+  { if ( (pl[j] = PyDict_GetItemWithError(msg, lk[j])) == NULL )
+      goto decline_or_error;
+    if ( !PyList_CheckExact(pl[j]) )
+      goto decline;
+  }
+  Py_ssize_t n = PyList_GET_SIZE(pl[0]);
+  if ( PyList_GET_SIZE(pl[1]) != n || PyList_GET_SIZE(pl[2]) != n || PyList_GET_SIZE(pl[3]) != n )
+    goto decline;				/* length_mismatch */
+
+  if ( (nd = PyObject_GenericGetDict(nav, NULL)) == NULL )
+    goto error;
+  if ( !PyDict_CheckExact(nd) )
+    goto decline;
+  TRY(get_obj(nd, a_p, &p));
+  TRY(get_obj(nd, a_manager, &man_o));
+  if ( Py_TYPE(man_o) != &ManagerType || ((Manager *)man_o)->p != p || !((Manager *)man_o)->has_tick_params )
+    goto decline;
+  Manager *man = (Manager *)man_o;
+  Py_INCREF(man_o);			/* held: the callbacks run Python code */
+  held = man_o;
+  TRY(get_obj(nd, a_seg, &seg));
+  TRY(get_obj(nd, a_counters, &c));
+  TRY(get_obj(nd, a_ping_dt, &ping_dt));
+  if ( !PyDict_CheckExact(c) )
+    goto decline;
+  TRY(small_int(c, k_pings));
+  TRY(small_int(c, k_ignored));
+  TRY(small_int(nd, a_pings_since_fix));
+  double last_t;
+  TRY(get_float(nd, a_last_ping_t, &last_t));
+  /* every ping valid, as the Python checks would find them */
+  double lt = last_t;
+  for(Py_ssize_t i = 0; i < n; i++)
+  { double v[4];
+    for(int j = 0; j < 4; j++)
+    { PyObject *o = PyList_GET_ITEM(pl[j], i);
+      if ( !PyFloat_CheckExact(o) )
+	goto decline;
+      v[j] = PyFloat_AS_DOUBLE(o);
+      if ( !isfinite(v[j]) )
+	goto decline;				/* not_finite */
+    }
+    if ( v[2] < 0.0 || !(-M_PI < v[1] && v[1] <= M_PI) || v[0] < lt )
+      goto decline;				/* negative_range, bearing_out_of_range, time_backwards */
+    lt = v[0];
+  }
+
+  /* the pings, as the Python code takes them */
+  if ( PyDict_SetItem(nd, a_t, o_t) < 0 || PyDict_SetItem(nd, a_tick_fix, Py_None) < 0 )
+    goto error;
+  int on = man->mode != M_OFF, init = man->mode == M_INIT;
+  for(Py_ssize_t i = 0; i < n; i++)
+  { PyObject *oti = PyList_GET_ITEM(pl[0], i), *obi = PyList_GET_ITEM(pl[1], i),
+	     *ori = PyList_GET_ITEM(pl[2], i), *opsi = PyList_GET_ITEM(pl[3], i);
+    double ti = PyFloat_AS_DOUBLE(oti), bi = PyFloat_AS_DOUBLE(obi), ri = PyFloat_AS_DOUBLE(ori);
+    TRY(get_float(nd, a_last_ping_t, &last_t));
+    double gap = ti - last_t;
+    if ( 0.0 < gap && gap < man->pass_gap_s )
+    { PyObject *g = PyFloat_FromDouble(gap);
+      if ( g == NULL )
+	goto error;
+      PyObject *r = call_method(a_append, ping_dt, g, NULL, NULL, NULL);
+      Py_DECREF(g);
+      if ( r == NULL )
+	goto error;
+      Py_DECREF(r);
+    }
+    PyObject *ppsi = PyTuple_Pack(2, oti, opsi);
+    if ( ppsi == NULL )
+      goto error;
+    int rc = PyDict_SetItem(nd, a_last_ping_t, oti) < 0 || PyDict_SetItem(nd, a_ping_psi, ppsi) < 0;
+    Py_DECREF(ppsi);
+    if ( rc || incr(nd, a_pings_since_fix) < 0 || incr(c, k_pings) < 0 )
+      goto error;
+    if ( !on || (init && !(fabs(wrap_finite(bi - man->init_bearing)) <= 0.5 * man->head_step + 1e-9)) )
+    { if ( incr(c, k_ignored) < 0 )
+	goto error;
+      continue;
+    }
+    if ( 0.0 < ri && ri <= man->r_max && PyDict_SetItem(nd, a_last_feasible_t, oti) < 0 )
+      goto error;
+    /* SonarManager.pass_boundary */
+    int had = man->has_last_t, brk = man->brk, boundary;
+    double mlast = man->last_t, d = bi - man->last_b;
+    man->last_t = ti;
+    man->has_last_t = 1;
+    if ( d > M_PI )
+      d -= TWO_PI;
+    else if ( d <= -M_PI )
+      d += TWO_PI;
+    man->last_b = bi;
+    man->brk = 0;
+    if ( !had )
+    { man->dir = 0;
+      boundary = 0;
+    } else if ( brk || ti - mlast > man->pass_gap_s || fabs(d) > man->pass_gap_rad )
+    { man->dir = 0;
+      boundary = 1;
+    } else
+    { int sgn = d > 1e-9 ? 1 : d < -1e-9 ? -1 : 0;
+      if ( sgn == 0 )
+	boundary = 0;
+      else
+      { boundary = man->dir != 0 && sgn != man->dir;
+	man->dir = sgn;
+      }
+    }
+    if ( boundary )
+    { PyObject *closed = call_method(a_end_pass, seg, NULL, NULL, NULL, NULL);
+      if ( closed == NULL )
+	goto error;
+      rc = on_segment(nav, closed);
+      Py_DECREF(closed);
+      if ( rc < 0 )
+	goto error;
+    }
+    PyObject *closed = call_method(a_add, seg, oti, obi, ori, opsi);
+    if ( closed == NULL )
+      goto error;
+    rc = on_segment(nav, closed);
+    Py_DECREF(closed);
+    if ( rc < 0 )
+      goto error;
+  }
+
+  /* the nav message */
+  int none;
+  TRY(get_is_none(nd, a_tick_fix, &none));
+  if ( !none )
+  { res = call_method(a_nav_reply, nav, o_t, NULL, NULL, NULL);	/* a fix: the Python code */
+    goto done;
+  }
+  if ( PyDict_SetItem(nd, a_tick_new_track, Py_False) < 0 )
+    goto error;
+  int surface_hold;
+  TRY(get_obj(nd, a_action, &action));
+  TRY(get_obj(nd, a_fixes_list, &fixes));
+  TRY(get_obj(nd, a_depth_com, &depth_com));
+  TRY(get_bool(nd, a_surface_hold, &surface_hold));
+  if ( !PyUnicode_CheckExact(action) || !PyList_CheckExact(fixes) )
+    goto call_python_reply;
+  int is_surface = PyUnicode_Compare(action, s_surface) == 0;
+  PyObject *mode;
+  if ( is_surface && surface_hold )
+    mode = s_hold;
+  else if ( PyUnicode_Compare(action, s_dive) == 0 || PyUnicode_Compare(action, s_sweep) == 0 || is_surface )
+    mode = s_depth;
+  else if ( PyUnicode_Compare(action, s_hold) == 0 )
+    mode = PyList_GET_SIZE(fixes) > 0 ? s_hold : s_depth;
+  else
+    mode = str_off;
+  double q[9];
+  PyObject *g = NULL;			/* the set-point from Python's _guided, or NULL: q */
+  int have_q = 0;
+  if ( mode == s_hold )
+  { int rc = guided_core(nd, man, t, q);
+    if ( rc < 0 )
+      goto error;
+    if ( rc == 0 )
+      have_q = 1;
+    else
+    { if ( (g = call_method(a_guided, nav, o_t, NULL, NULL, NULL)) == NULL )
+	goto error;
+      if ( g != Py_None && !(PyTuple_CheckExact(g) && PyTuple_GET_SIZE(g) == 9) )
+      { /* Python's unpacking of the set-point into nine names */
+	PyObject *tg = PySequence_Tuple(g);
+	Py_DECREF(g);
+	if ( tg == NULL )
+	  goto error;
+	if ( PyTuple_GET_SIZE(tg) != 9 )
+	{ if ( PyTuple_GET_SIZE(tg) > 9 )
+	    PyErr_SetString(PyExc_ValueError, "too many values to unpack (expected 9)");
+	  else
+	    PyErr_Format(PyExc_ValueError, "not enough values to unpack (expected 9, got %zd)",
+			 PyTuple_GET_SIZE(tg));
+	  Py_DECREF(tg);
+	  goto error;
+	}
+	g = tg;
+      }
+    }
+  } else if ( PyDict_SetItem(nd, a_traj, Py_None) < 0 )	/* _no_guidance */
+    goto error;
+  PyObject *nm = PyDict_Copy(nav_template);
+  if ( nm == NULL )
+  { Py_XDECREF(g);
+    goto error;
+  }
+  PyObject *vals[N_KEYS];
+  PyObject *made[N_KEYS];		/* new references among vals */
+  int nmade = 0, bad = 0;
+  vals[N_T] = o_t;
+  vals[N_MODE] = mode;
+  for(int i = 0; i < 9; i++)
+  { PyObject *v;
+    if ( have_q )
+      v = made[nmade++] = PyFloat_FromDouble(q[i]);
+    else if ( g != NULL && g != Py_None )
+      v = PyTuple_GET_ITEM(g, i);
+    else if ( i < 3 )
+    { v = dget(nd, i == 0 ? a_X_com : i == 1 ? a_Y_com : a_psi_com);	/* the paper's set-point step */
+      if ( v == NULL )
+      { bad = 1;
+	v = Py_None;
+      }
+    } else
+      v = made[nmade++] = PyFloat_FromDouble(0.0);
+    if ( v == NULL )
+    { bad = 1;
+      v = Py_None;
+    }
+    vals[N_XC + (i < 3 ? i : i + 1)] = v;
+  }
+  vals[N_DEPTHC] = is_surface ? (made[nmade++] = PyFloat_FromDouble(0.0)) : depth_com;
+  vals[N_FIX] = Py_False;
+  vals[N_FIXT] = vals[N_FIXX] = vals[N_FIXY] = vals[N_FIXVAR] = made[nmade++] = PyFloat_FromDouble(0.0);
+  for(int i = 0; i < N_KEYS && !bad; i++)
+  { if ( vals[i] == NULL || PyDict_SetItem(nm, nav_key[i], vals[i]) < 0 )
+      bad = 1;
+  }
+  for(int i = 0; i < nmade; i++)
+    Py_XDECREF(made[i]);
+  Py_XDECREF(g);
+  if ( bad )
+  { Py_DECREF(nm);
+    if ( !PyErr_Occurred() )
+      PyErr_SetString(PyExc_RuntimeError, "tactical._tact.sonar: the nav message could not be made");
+    goto error;
+  }
+  res = nm;
+  goto done;
+
+call_python_reply:
+  /* a state the compiled reply does not take: the Python code makes it
+     (_nav_reply sets _tick_new_track again, and plans or not as _guided did) */
+  res = call_method(a_nav_reply, nav, o_t, NULL, NULL, NULL);
+  goto done;
+decline_or_error:
+  if ( PyErr_Occurred() )
+    goto error;
+decline:
+  res = Py_None;
+  Py_INCREF(res);
+  goto done;
+error:
+  res = NULL;
+done:
+  Py_XDECREF(held);
+  Py_XDECREF(nd);
+  return res;
+}
+
+/* ------------------------------------------------------------------ */
 
 static PyMethodDef methods[] =
 { { "sample", (PyCFunction)(void(*)(void))sample, METH_FASTCALL,
@@ -1303,6 +1763,9 @@ static PyMethodDef methods[] =
   { "estimate", (PyCFunction)(void(*)(void))estimate, METH_FASTCALL,
     "estimate(nav, est, ping_period_s) -> (head_command, []) or None: TacticalNavigator.on_estimate for a "
     "tick without events, compiled (the same bits); None: the tick needs the Python code." },
+  { "sonar", (PyCFunction)(void(*)(void))sonar, METH_FASTCALL,
+    "sonar(nav, msg) -> nav message or None: TacticalNavigator.on_sonar for a tick whose pings are all "
+    "valid, compiled (the same bits); None: the tick needs the Python code." },
   { "pose_now", (PyCFunction)(void(*)(void))pose_now, METH_FASTCALL,
     "pose_now(est, t, ping_psi, cand, fixes) -> (X, Y, psi) or None: the common case of "
     "TacticalNavigator._pose_now, compiled (the same bits)." },
@@ -1357,6 +1820,25 @@ PyInit__tact(void)
     {&s_sweep, "sweep"}, {&s_hold, "hold"}, {&s_surface, "surface"}, {&s_dive, "dive"}, {&s_gyro, "gyro"} };
   for(size_t i = 0; i < sizeof names / sizeof names[0]; i++)
   { if ( (*names[i].slot = intern(names[i].name)) == NULL )
+      return NULL;
+  }
+  struct { PyObject **slot; const char *name; } names2[] =
+  { {&a_last_ping_t, "_last_ping_t"}, {&a_ping_dt, "_ping_dt"}, {&a_pings_since_fix, "_pings_since_fix"},
+    {&a_counters, "counters"}, {&a_traj, "_traj"}, {&a_X_com, "X_com"}, {&a_Y_com, "Y_com"},
+    {&a_psi_com, "psi_com"}, {&a_goal, "goal"}, {&a_t0, "t0"}, {&a_duration, "duration"},
+    {&a_packed, "_packed"}, {&a_guided, "_guided"}, {&a_nav_reply, "_nav_reply"},
+    {&a_on_segment, "_on_segment"}, {&a_end_pass, "end_pass"}, {&a_add, "add"}, {&a_append, "append"},
+    {&k_pings, "pings"}, {&k_ignored, "ignored_pings"}, {&k_ping_t, "ping_t"},
+    {&k_ping_bearing, "ping_bearing"}, {&k_ping_range, "ping_range"}, {&k_ping_psi, "ping_psi"},
+    {&s_depth, "depth"} };
+  for(size_t i = 0; i < sizeof names2 / sizeof names2[0]; i++)
+  { if ( (*names2[i].slot = intern(names2[i].name)) == NULL )
+      return NULL;
+  }
+  if ( (nav_template = PyDict_New()) == NULL )
+    return NULL;
+  for(int i = 0; i < N_KEYS; i++)
+  { if ( (nav_key[i] = intern(nav_keys[i])) == NULL || PyDict_SetItem(nav_template, nav_key[i], Py_None) < 0 )
       return NULL;
   }
   if ( PyType_Ready(&ManagerType) < 0 )

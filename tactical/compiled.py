@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import os
 
-__all__ = ["COMPILED", "COMPILED_ENV", "SonarManager", "estimate", "pose_now", "sample"]
+__all__ = ["COMPILED", "COMPILED_ENV", "SonarManager", "estimate", "pose_now", "sample", "sonar"]
 
 #: The environment variable that selects the Python references (``0``).
 COMPILED_ENV = "PHOENIX_TACT_COMPILED"
@@ -36,6 +36,7 @@ SonarManager = _tact.SonarManager if COMPILED else None
 sample = _tact.sample if COMPILED else None
 pose_now = _tact.pose_now if COMPILED else None
 estimate = _tact.estimate if COMPILED else None
+sonar = _tact.sonar if COMPILED else None
 #: The packed trajectory's layout (guidance.Trajectory._packed): doubles before the pieces, per piece.
 PACKED_HEAD = _tact.PACKED_HEAD if _tact is not None else None
 PIECE = _tact.PIECE if _tact is not None else None

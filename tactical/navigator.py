@@ -54,6 +54,8 @@ _isfinite = math.isfinite
 _pose_c = compiled.pose_now
 #: the compiled tick of `TacticalNavigator.on_estimate` without events, or None
 _estimate_c = compiled.estimate
+#: the compiled tick of `TacticalNavigator.on_sonar` with valid pings, or None
+_sonar_c = compiled.sonar
 
 
 def guidance_limits(p: TacticalParams) -> guidance.GuidanceLimits:
@@ -395,6 +397,16 @@ class TacticalNavigator:
             Only if ``t`` or the ping lists themselves are missing or not
             lists; single bad pings are counted and skipped.
         """
+        if _sonar_c is not None:
+            # a tick whose pings are all valid, compiled (the same bits); None:
+            # this tick needs the Python code
+            out = _sonar_c(self, msg)
+            if out is not None:
+                return out
+        return self._on_sonar_python(msg)
+
+    def _on_sonar_python(self, msg: dict) -> dict:
+        """`on_sonar` in Python (the reference)."""
         g = msg.get
         t = g("t")
         if type(t) is not float or t - t != 0.0:        # not a finite float: the checks and their messages
@@ -465,6 +477,14 @@ class TacticalNavigator:
             closed = seg.add(ti, bi, ri, psii)
             if closed is not None:
                 self._on_segment(closed)
+        return self._nav_reply(t)
+
+    def _nav_reply(self, t: float) -> dict:
+        """The end of `on_sonar`, once the tick's pings are taken: the tick's
+        fix (if any) taken, the execution level's mode and set-point (the
+        trajectory's sample), the ``nav`` message."""
+        man = self.manager
+        c = self.counters
         fix = self._tick_fix
         self._tick_new_track = False
         confirmed = False

@@ -1,7 +1,9 @@
 """The tactical level's compiled twins (tactical/_tact.c) give the Python
 references' bits: the sonar head manager, a trajectory's sample, the pose
 at the tick and a tick of on_estimate without events, on random cases,
-hand-built edge cases and a recorded five_pose run (also replayed on the
+hand-built edge cases and a recorded five_pose run (its ticks of on_sonar
+and on_estimate compiled, and declined to the Python code where a field is
+bad) (also replayed on the
 Python code in another process, PHOENIX_TACT_COMPILED=0)."""
 
 from __future__ import annotations
@@ -259,12 +261,12 @@ def test_the_pose_now_is_bit_identical():
 def python_paths():
     """Within the block the navigator and the guidance run their Python
     references (a navigator's manager is chosen when it is built)."""
-    saved = navigator._estimate_c, navigator._pose_c, guidance._sample_c
-    navigator._estimate_c = navigator._pose_c = guidance._sample_c = None
+    saved = navigator._estimate_c, navigator._sonar_c, navigator._pose_c, guidance._sample_c
+    navigator._estimate_c = navigator._sonar_c = navigator._pose_c = guidance._sample_c = None
     try:
         yield
     finally:
-        navigator._estimate_c, navigator._pose_c, guidance._sample_c = saved
+        navigator._estimate_c, navigator._sonar_c, navigator._pose_c, guidance._sample_c = saved
 
 
 def nav_state(nav):
@@ -345,14 +347,16 @@ def test_a_perturbed_run_gives_the_same_bits_on_both_paths(recorded_run, seed):
     with python_paths():
         nav_p = TacticalNavigator(log=logs_p.append)
         nav_p.manager = SonarManager(nav_p.p)
-    ticks = {"compiled": 0, "declined": 0}
-    estimate_c = navigator._estimate_c
+    ticks = {(name, way): 0 for name in ("estimate", "sonar") for way in ("compiled", "declined")}
+    saved = navigator._estimate_c, navigator._sonar_c
 
-    def counted(*a):
-        out = estimate_c(*a)
-        ticks["declined" if out is None else "compiled"] += 1
-        return out
-    navigator._estimate_c = counted
+    def counted(name, fn):
+        def call(*a):
+            out = fn(*a)
+            ticks[name, "declined" if out is None else "compiled"] += 1
+            return out
+        return call
+    navigator._estimate_c, navigator._sonar_c = counted("estimate", saved[0]), counted("sonar", saved[1])
     try:
         for tick, name, args, kwargs, _want, _exc, _n in calls["tactical"]:
             args = _perturb(rng, name, args)
@@ -364,10 +368,79 @@ def test_a_perturbed_run_gives_the_same_bits_on_both_paths(recorded_run, seed):
             for n in (nav_c, nav_p):
                 n.losses, n.plans = [], []
     finally:
-        navigator._estimate_c = estimate_c
+        navigator._estimate_c, navigator._sonar_c = saved
+    for name in ("estimate", "sonar"):
+        assert ticks[name, "compiled"] > 1000 and ticks[name, "declined"] > 50, ticks
     assert logs_c == logs_p and len(logs_c) > 20
     assert nav_c.counters == nav_p.counters and nav_c.counters["fixes"] > 10
-    assert ticks["compiled"] > 1000 and ticks["declined"] > 50
+
+
+def _directive(rng, t):
+    action = rng.choice(["sweep", "hold", "hold", "dive", "surface", "idle", "safe"])
+    return {"action": action, "X_com": rng.uniform(-2.5, 2.5), "Y_com": rng.uniform(-2.5, 2.5),
+            "psi_com": rng.uniform(-3.1, 3.1), "depth_com": rng.choice([0.0, 0.4, rng.uniform(0, 1)]),
+            "wake_at": rng.choice([-1.0, t + rng.uniform(0, 5)]), "phase": "p"}
+
+
+@pytest.mark.parametrize("variant", ["default", "paper", "surface_hold"])
+def test_random_ticks_give_the_same_bits_on_both_paths(variant):
+    """Random runs of a navigator on the compiled paths and one on the
+    Python references: random directives (every action, timers), pings in
+    every head mode (ignored ones, the init bearing, feasible and
+    infeasible ranges, now and then a bad one), estimates (faults, depths
+    at the set-point, at the surface), fixes given to both: every result,
+    exception, log line and counter the same, and the whole state after
+    every call."""
+    p = {"default": TacticalParams(), "paper": TacticalParams(sector_tracking="paper", guidance="step"),
+         "surface_hold": TacticalParams(surface_mode="hold")}[variant]
+    rng = random.Random(f"ticks-{variant}")
+    for _run in range(4):
+        logs_c, logs_p = [], []
+        nav_c = TacticalNavigator(p, log=logs_c.append)
+        with python_paths():
+            nav_p = TacticalNavigator(p, log=logs_p.append)
+            nav_p.manager = SonarManager(p)
+        t, X, Y, psi, depth, nfix = 0.0, rng.uniform(-2, 2), rng.uniform(-2, 2), 0.0, 0.0, 0
+        calls = [("on_directive", _directive(rng, t))]
+        for k in range(500):
+            t = round(t + 0.1, 10)
+            if rng.random() < 0.03:
+                calls.append(("on_directive", _directive(rng, t)))
+            if rng.random() < 0.01:
+                calls.append(("on_contact", {"t": t, "body": "hull", "obstacle": "wall", "speed": 0.1,
+                                             "impulse": 0.2}))
+            if k % 97 == 50:
+                calls.append(("fix", (t - 0.2, X + 0.01, Y - 0.02, psi, 0.001)))
+            n = rng.choice([0, 1, 1, 1, 2])
+            pings = [(t - 0.05 * (n - 1 - j), rng.choice([rng.uniform(-math.pi, math.pi), 0.0, math.pi]),
+                      rng.choice([0.0, rng.uniform(0.3, 3.0), rng.uniform(0.3, 3.0), 9.0]), psi)
+                     for j in range(n)]
+            msg = {"t": t, "ping_t": [q[0] for q in pings], "ping_bearing": [q[1] for q in pings],
+                   "ping_range": [q[2] for q in pings], "ping_psi": [q[3] for q in pings]}
+            calls.append(("on_sonar", msg))
+            X += rng.uniform(-0.02, 0.02)
+            Y += rng.uniform(-0.02, 0.02)
+            psi = rng.uniform(-3.1, 3.1) if rng.random() < 0.05 else psi
+            depth = rng.choice([depth, 0.4, 0.02, rng.uniform(0, 1)]) if rng.random() < 0.1 else depth
+            nfix += rng.random() < 0.02
+            calls.append(("on_estimate", {"t": t - rng.choice([0.0, 0.1]), "X_hat": X, "Y_hat": Y,
+                                          "u_hat": rng.uniform(-0.1, 0.1), "v_hat": 0.0, "psi": psi,
+                                          "r": rng.uniform(-0.1, 0.1), "depth": depth, "fixes": nfix,
+                                          "fault": "gyro" if rng.random() < 0.01 else ""}))
+        for name, arg in calls:
+            if name == "fix":
+                for nv in (nav_c, nav_p):
+                    nv._fixes.append(arg)
+                    nv.manager.on_fix(arg[0])
+                continue
+            arg = _perturb(rng, name, (arg,))[0]
+            got_c = outcome(getattr(nav_c, name), copy.deepcopy(arg))
+            with python_paths():
+                got_p = outcome(getattr(nav_p, name), copy.deepcopy(arg))
+            assert got_c == got_p, (name, arg)
+            assert nav_state(nav_c) == nav_state(nav_p), (name, arg)
+        assert logs_c == logs_p
+        assert nav_c.counters == nav_p.counters
 
 
 def _child(code, **env):
