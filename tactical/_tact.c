@@ -1492,7 +1492,8 @@ sonar(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
     return NULL;
   }
   PyObject *nav = args[0], *msg = args[1];
-  PyObject *nd = NULL, *res = NULL, *held = NULL, *pl[4];
+  PyObject *nd = NULL, *res = NULL, *held = NULL, *held_seg = NULL, *held_c = NULL, *held_dt = NULL,
+	   *held_depth = NULL, *pl[4];
   PyObject *o_t, *p, *man_o, *seg, *c, *ping_dt, *action, *fixes, *depth_com;
   if ( !PyDict_CheckExact(msg) )
     Py_RETURN_NONE;
@@ -1528,6 +1529,13 @@ sonar(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
   TRY(get_obj(nd, a_ping_dt, &ping_dt));
   if ( !PyDict_CheckExact(c) )
     goto decline;
+  /* held: the callbacks below run Python code */
+  Py_INCREF(seg);
+  Py_INCREF(c);
+  Py_INCREF(ping_dt);
+  held_seg = seg;
+  held_c = c;
+  held_dt = ping_dt;
   TRY(small_int(c, k_pings));
   TRY(small_int(c, k_ignored));
   TRY(small_int(nd, a_pings_since_fix));
@@ -1641,6 +1649,8 @@ sonar(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
   TRY(get_obj(nd, a_action, &action));
   TRY(get_obj(nd, a_fixes_list, &fixes));
   TRY(get_obj(nd, a_depth_com, &depth_com));
+  Py_INCREF(depth_com);			/* held across _guided */
+  held_depth = depth_com;
   TRY(get_bool(nd, a_surface_hold, &surface_hold));
   if ( !PyUnicode_CheckExact(action) || !PyList_CheckExact(fixes) )
     goto call_python_reply;
@@ -1751,6 +1761,10 @@ error:
   res = NULL;
 done:
   Py_XDECREF(held);
+  Py_XDECREF(held_seg);
+  Py_XDECREF(held_c);
+  Py_XDECREF(held_dt);
+  Py_XDECREF(held_depth);
   Py_XDECREF(nd);
   return res;
 }

@@ -17,6 +17,14 @@ The service (``tactical/service.py``) calls, each lockstep tick
 
 Messages are dicts with the fields of ``bridge/schema.json``; the keys
 ``type`` and ``seq`` may be present and are ignored.
+
+A tick of ``on_sonar`` whose pings are all valid and a tick of
+``on_estimate`` without events run compiled (tactical/_tact.c, through
+`tactical.compiled`; ``PHOENIX_TACT_COMPILED=0`` selects the Python code):
+the compiled tick decides first whether the tick is its own, and otherwise
+leaves the whole tick to the Python methods ``_on_sonar_python`` and
+``_on_estimate_python``, the reference (the same bits,
+tests/test_tactical_compiled.py).
 """
 
 from __future__ import annotations
