@@ -17,6 +17,14 @@ The service (``tactical/service.py``) calls, each lockstep tick
 
 Messages are dicts with the fields of ``bridge/schema.json``; the keys
 ``type`` and ``seq`` may be present and are ignored.
+
+A tick of ``on_sonar`` whose pings are all valid and a tick of
+``on_estimate`` without events run compiled (tactical/_tact.c, through
+`tactical.compiled`; ``PHOENIX_TACT_COMPILED=0`` selects the Python code):
+the compiled tick decides first whether the tick is its own, and otherwise
+leaves the whole tick to the Python methods ``_on_sonar_python`` and
+``_on_estimate_python``, the reference (the same bits,
+tests/test_tactical_compiled.py).
 """
 
 from __future__ import annotations
@@ -33,7 +41,8 @@ from tactical.params import TacticalParams
 from common.angles import wrap_pi
 from tactical.relpos import cylinder_fix, segment_centre, vehicle_position
 from tactical.segmentation import Segment, Segmenter
-from tactical.sonar_manager import SonarManager
+from tactical import compiled
+from tactical.sonar_manager import new_manager
 
 ACTIONS = ("idle", "dive", "sweep", "hold", "surface", "safe", "end")
 #: Segments kept for the account of a lost target (the latest ones since the last fix).
@@ -49,6 +58,12 @@ _SONAR_ACTIONS = ("sweep", "hold")
 _PING_LISTS = ("ping_t", "ping_bearing", "ping_range", "ping_psi")
 _PI = math.pi
 _isfinite = math.isfinite
+#: the compiled common case of `TacticalNavigator._pose_now`, or None
+_pose_c = compiled.pose_now
+#: the compiled tick of `TacticalNavigator.on_estimate` without events, or None
+_estimate_c = compiled.estimate
+#: the compiled tick of `TacticalNavigator.on_sonar` with valid pings, or None
+_sonar_c = compiled.sonar
 
 
 def guidance_limits(p: TacticalParams) -> guidance.GuidanceLimits:
@@ -144,7 +159,7 @@ class TacticalNavigator:
         self.p = params if params is not None else TacticalParams()
         self._log = log
         self.seg = Segmenter.from_params(self.p)
-        self.manager = SonarManager(self.p)
+        self.manager = new_manager(self.p)
         self.counters = {"pings": 0, "invalid_pings": {}, "ignored_pings": 0, "segments": 0,
                          "cylinders": 0, "fixes": 0, "rejected_fixes": 0, "reaccepted_fixes": 0,
                          "not_cylinder": {}}
@@ -390,6 +405,16 @@ class TacticalNavigator:
             Only if ``t`` or the ping lists themselves are missing or not
             lists; single bad pings are counted and skipped.
         """
+        if _sonar_c is not None:
+            # a tick whose pings are all valid, compiled (the same bits); None:
+            # this tick needs the Python code
+            out = _sonar_c(self, msg)
+            if out is not None:
+                return out
+        return self._on_sonar_python(msg)
+
+    def _on_sonar_python(self, msg: dict) -> dict:
+        """`on_sonar` in Python (the reference)."""
         g = msg.get
         t = g("t")
         if type(t) is not float or t - t != 0.0:        # not a finite float: the checks and their messages
@@ -460,6 +485,14 @@ class TacticalNavigator:
             closed = seg.add(ti, bi, ri, psii)
             if closed is not None:
                 self._on_segment(closed)
+        return self._nav_reply(t)
+
+    def _nav_reply(self, t: float) -> dict:
+        """The end of `on_sonar`, once the tick's pings are taken: the tick's
+        fix (if any) taken, the execution level's mode and set-point (the
+        trajectory's sample), the ``nav`` message."""
+        man = self.manager
+        c = self.counters
         fix = self._tick_fix
         self._tick_new_track = False
         confirmed = False
@@ -540,7 +573,17 @@ class TacticalNavigator:
         """The vehicle's pose as best known at tick time t: the execution
         level's estimate advanced from its own time by its velocity (or the
         last fix if the estimate has not seen a fix yet), and the newest
-        gyro heading (ping or estimate)."""
+        gyro heading (ping or estimate). The common case compiled
+        (`tactical.compiled.pose_now`, the same bits) when it is built; it
+        declines (None) where `_pose_now_python` takes another way."""
+        if _pose_c is not None:
+            q = _pose_c(self._est, t, self._ping_psi, self._cand, self._fixes)
+            if q is not None:
+                return q
+        return self._pose_now_python(t)
+
+    def _pose_now_python(self, t: float) -> tuple[float, float, float]:
+        """`_pose_now` in Python (the reference)."""
         e = self._est                    # it always holds every field (__init__, on_estimate)
         et = e["t"]
         psi_e = psi = e["psi"]
@@ -680,6 +723,15 @@ class TacticalNavigator:
                 "psi": e["psi"] if psi is None else psi, "r": e["r"], "depth": e["depth"],
                 "detail": detail}
 
+    def _log_sector(self, t: float, psi: float) -> None:
+        """Record a new sector command (for the account of a lost target);
+        ``psi`` is the heading the sector was aimed from, rad."""
+        man = self.manager
+        self._sector_log.append((round(t, 2), round(math.degrees(man.center_rad), 1),
+                                 round(math.degrees(wrap_pi(man.center_rad + psi)), 1),
+                                 round(math.degrees(man.width_rad), 1)))
+        del self._sector_log[:-LOSS_SECTORS_KEPT]
+
     def on_estimate(self, est: dict) -> tuple[dict, list]:
         """Take the execution level's ``estimate``; choose the head command
         and produce the events of this tick.
@@ -702,6 +754,16 @@ class TacticalNavigator:
         TacticalInputError
             If a number field is missing or not finite.
         """
+        if _estimate_c is not None:
+            # a tick with no event, no fix and no candidate, compiled (the same
+            # bits); None: this tick needs the Python code
+            out = _estimate_c(self, est, PING_PERIOD_S)
+            if out is not None:
+                return out
+        return self._on_estimate_python(est)
+
+    def _on_estimate_python(self, est: dict) -> tuple[dict, list]:
+        """`on_estimate` in Python (the reference)."""
         # the common case in one test: six floats whose sum is finite are each
         # finite (an infinity or a NaN makes the sum one); anything else (a
         # missing field, an int, a bool, a non-number, a sum that overflows)
@@ -829,10 +891,7 @@ class TacticalNavigator:
         old = (man.mode, man.center_rad, man.width_rad)
         lost = man.update(t, on, self.seg.initialised, X, Y, psi, unc, cand is not None)
         if man.mode == "sector" and (man.mode, man.center_rad, man.width_rad) != old:
-            self._sector_log.append((round(t, 2), round(math.degrees(man.center_rad), 1),
-                                     round(math.degrees(wrap_pi(man.center_rad + psi)), 1),
-                                     round(math.degrees(man.width_rad), 1)))
-            del self._sector_log[:-LOSS_SECTORS_KEPT]
+            self._log_sector(t, psi)
         if lost:
             self._lost = True
             self.counters["losses"] += 1
