@@ -259,10 +259,14 @@ def test_a_missing_or_stale_library_is_not_used(tmp_path, monkeypatch):
 def test_the_bench_names_the_compiled_paths_in_use():
     """``make bench`` records which compiled helpers it ran with (its key
     ``compiled``): the predictor is named exactly when it is in use."""
+    from bridge import wire
     from execution import law
     from sim import world
+    from tactical import compiled as tact
     from tools.bench import compiled_paths
     names = compiled_paths().split(",")
     assert ("predictor" in names) == predictor_c.COMPILED
     assert ("law" in names) == law.COMPILED
     assert ("world" in names) == world.COMPILED
+    assert ("tact" in names) == tact.COMPILED
+    assert ("wire" in names) == wire.COMPILED

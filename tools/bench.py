@@ -744,14 +744,17 @@ def compiled_paths() -> str:
     if none): ``plant`` (sim/_plant.c), ``world`` (the whole world tick,
     sim/_world.c), ``csvrow`` (sim/_csvrow.cc), ``predictor``
     (execution/_predictor.c), ``law`` (the execution tick's control law,
-    execution/_law.c), ``wire`` (a whole message sent or received in one call,
+    execution/_law.c), ``tact`` (the tactical level's usual tick,
+    tactical/_tact.c), ``wire`` (a whole message sent or received in one call,
     bridge/_zmqio.c); a bench without one is slower for that reason alone
     (the results are the same)."""
     from bridge import wire
     from execution import law, predictor_c
     from sim import csvrow, dynamics, world
+    from tactical import compiled as tact
     on = [n for n, c in (("plant", dynamics.COMPILED), ("world", world.COMPILED), ("csvrow", csvrow.COMPILED),
-                         ("predictor", predictor_c.COMPILED), ("law", law.COMPILED), ("wire", wire.COMPILED)) if c]
+                         ("predictor", predictor_c.COMPILED), ("law", law.COMPILED), ("tact", tact.COMPILED),
+                         ("wire", wire.COMPILED)) if c]
     return ",".join(on) or "none"
 
 
