@@ -18,7 +18,10 @@ axes the chance that zero-mean noise fails is alpha.
 """
 import math
 
-from scipy import stats
+# Student's t quantile: scipy.special's stdtrit is what scipy.stats.t.ppf
+# computes (the same double), without the 0.4-0.5 s that importing
+# scipy.stats adds to the start-up of every run's execution level
+from scipy.special import stdtrit
 
 
 def axis_level(alpha):
@@ -34,7 +37,7 @@ def t_threshold(n, alpha):
         raise ValueError(f"n must be an int >= 2, got {n!r}")
     if not isinstance(alpha, (int, float)) or not 0.0 < alpha < 1.0:
         raise ValueError(f"alpha must be in (0, 1), got {alpha!r}")
-    return float(stats.t.ppf(1.0 - 0.5 * axis_level(alpha), n - 1))
+    return float(stdtrit(n - 1, 1.0 - 0.5 * axis_level(alpha)))
 
 
 def t_statistic(xs):

@@ -11,6 +11,9 @@ binomial standard errors) and the power against a constant drift of k sigma
 from __future__ import annotations
 
 import math
+import random
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -31,6 +34,27 @@ def test_threshold_against_the_closed_form_quantiles():
             math.tan(math.pi * (p - 0.5)), rel=1e-9)
         assert it.t_threshold(3, alpha) == pytest.approx(
             (2 * p - 1) / math.sqrt(2 * p * (1 - p)), rel=1e-9)
+
+
+def test_threshold_is_scipy_stats_quantile_bit_for_bit():
+    # the level reads scipy.special's stdtrit (a lighter import); it must be
+    # the very double scipy.stats' Student t quantile gives, so that no
+    # station decision (and no log) moves with the import
+    rng = random.Random(5)
+    for _ in range(2000):
+        n, alpha = rng.randint(2, 400), rng.uniform(1e-6, 0.999)
+        q = 1.0 - 0.5 * it.axis_level(alpha)
+        assert it.t_threshold(n, alpha) == float(stats.t.ppf(q, n - 1))
+
+
+@pytest.mark.process
+def test_the_level_does_not_import_scipy_stats():
+    # a fresh interpreter: building the execution level leaves scipy.stats out
+    code = ("import sys, execution.service; "
+            "print('scipy.stats' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                         check=True)
+    assert out.stdout.strip() == "False"
 
 
 def test_t_statistic_hand_computed():
