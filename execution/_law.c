@@ -185,6 +185,45 @@ command_voltage(double a, double omega, double w_des, double tau, double v_max)
   return clip(v, v_max);
 }
 
+/* The tick's law (execution.law.tick_python) on numbers: out[14] = (de_t,
+   de_d, de_w, v_vert, sigma x y psi, v_ls, v_rs, v_blr, v_slr, the applied
+   control vector).  The caller has checked that psi and z_com's psi - psi
+   are finite where the pose law runs (else Python raises). */
+static void
+law(const double *k, int run_depth, int run_pose, int gentle, double t, double dep,
+    double v_vert_prev, double de_t, double de_d, double de_w, double d_com, double X, double Y,
+    double psi, double u, double v, double r, const double zc[3], const double zd[3],
+    const double zdd[3], const double cur[2], const double om[4], double out[14])
+{ double de[3] = {de_t, de_d, de_w};
+  if ( isfinite(dep) )
+    filter_step(k, de, t, dep, v_vert_prev);
+  double ctrl[3] = {0.0, 0.0, 0.0}, sig[3] = {0.0, 0.0, 0.0};
+  double v_vert = 0.0;
+  if ( run_depth )
+  { v_vert = depth_control(k, d_com, de[1], de[2]);
+    if ( run_pose )
+      sliding(k, k + (gentle ? K_GAINS_ST : K_GAINS), zc, X, Y, psi, u, v, r, zd, zdd,
+	      cur[0], cur[1], ctrl, sig);
+  }
+  double vm = k[K_VMAX], volts[4];
+  if ( k[K_HASLAG] != 0.0 && !(ctrl[0] == 0.0 && ctrl[1] == 0.0 && ctrl[2] == 0.0) )
+  { double tau = k[K_TAU];
+    volts[0] = command_voltage(k[K_A1], om[0], ctrl[0], tau, vm);
+    volts[1] = command_voltage(k[K_A2], om[1], ctrl[0], tau, vm);
+    volts[2] = command_voltage(k[K_A3], om[2], ctrl[1], tau, vm);
+    volts[3] = command_voltage(k[K_A4], om[3], ctrl[2], tau, vm);
+  } else
+  { volts[0] = volts[1] = clip(signed_sqrt(ctrl[0]), vm);
+    volts[2] = clip(signed_sqrt(ctrl[1]), vm);
+    volts[3] = clip(signed_sqrt(ctrl[2]), vm);
+  }
+  double applied[3] = {0.5 * (volts[0] * fabs(volts[0]) + volts[1] * fabs(volts[1])),
+		       volts[2] * fabs(volts[2]), volts[3] * fabs(volts[3])};
+  double o[14] = {de[0], de[1], de[2], v_vert, sig[0], sig[1], sig[2],
+		  volts[0], volts[1], volts[2], volts[3], applied[0], applied[1], applied[2]};
+  memcpy(out, o, sizeof o);
+}
+
 /* A number argument: a float, or anything PyFloat_AsDouble takes. */
 static int
 num(PyObject *o, double *out)
@@ -256,34 +295,10 @@ tick(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   double psi = x[A_PSI];
   if ( run_depth && run_pose && !(isfinite(psi) && isfinite(zc[2] - psi)) )
     Py_RETURN_NONE;			/* Python's math.cos / math.fmod would raise */
-
-  double de[3] = {x[A_DET], x[A_DED], x[A_DEW]};
-  if ( isfinite(x[A_DEP]) )
-    filter_step(k, de, x[A_T], x[A_DEP], x[A_VVERT]);
-  double ctrl[3] = {0.0, 0.0, 0.0}, sig[3] = {0.0, 0.0, 0.0};
-  double v_vert = 0.0;
-  if ( run_depth )
-  { v_vert = depth_control(k, x[A_DCOM], de[1], de[2]);
-    if ( run_pose )
-      sliding(k, k + (gentle ? K_GAINS_ST : K_GAINS), zc, x[A_X], x[A_Y], psi, x[A_U],
-	      x[A_V], x[A_R], zd, zdd, cur[0], cur[1], ctrl, sig);
-  }
-  double vm = k[K_VMAX], volts[4];
-  if ( k[K_HASLAG] != 0.0 && !(ctrl[0] == 0.0 && ctrl[1] == 0.0 && ctrl[2] == 0.0) )
-  { double tau = k[K_TAU];
-    volts[0] = command_voltage(k[K_A1], om[0], ctrl[0], tau, vm);
-    volts[1] = command_voltage(k[K_A2], om[1], ctrl[0], tau, vm);
-    volts[2] = command_voltage(k[K_A3], om[2], ctrl[1], tau, vm);
-    volts[3] = command_voltage(k[K_A4], om[3], ctrl[2], tau, vm);
-  } else
-  { volts[0] = volts[1] = clip(signed_sqrt(ctrl[0]), vm);
-    volts[2] = clip(signed_sqrt(ctrl[1]), vm);
-    volts[3] = clip(signed_sqrt(ctrl[2]), vm);
-  }
-  double applied[3] = {0.5 * (volts[0] * fabs(volts[0]) + volts[1] * fabs(volts[1])),
-		       volts[2] * fabs(volts[2]), volts[3] * fabs(volts[3])};
-  double out[14] = {de[0], de[1], de[2], v_vert, sig[0], sig[1], sig[2],
-		    volts[0], volts[1], volts[2], volts[3], applied[0], applied[1], applied[2]};
+  double out[14];
+  law(k, run_depth, run_pose, gentle, x[A_T], x[A_DEP], x[A_VVERT], x[A_DET], x[A_DED],
+      x[A_DEW], x[A_DCOM], x[A_X], x[A_Y], psi, x[A_U], x[A_V], x[A_R], zc, zd, zdd, cur, om,
+      out);
   PyObject *res = PyTuple_New(14);
   if ( res == NULL )
     return NULL;
@@ -298,11 +313,355 @@ tick(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   return res;
 }
 
+/* -- The usual sensors tick in one call ---------------------------------
+
+   ExecutionLevel.on_sensors, once its fields are checked, the watchdog has
+   run and the gyro reading to use is known, does on every tick without a
+   fix to apply: the predictor's step to the tick's time (eqs 4, 5, through
+   execution/_predictor.c's record step, the capsule STEP_API), the level's
+   decisions (the quiet, holding, station and gentle tests), the law above,
+   the control stored in the new record (Predictor.set_control) and the
+   ``actuators`` reply.  sensors_tick does all of it, the Python lines of
+   on_sensors being the reference (tests/test_law_compiled.py: whole runs
+   of a level on this path against one on the Python code, every reply and
+   record the same bits).  The two tests that read the level's own lists
+   (ExecutionLevel._settled, _innovations_noise_limited) are called back,
+   when the Python and/or would call them and only then; the distance tests
+   call Python's math.hypot (its rounding is its own).  It returns None
+   before anything has changed wherever the Python lines must run: a value
+   of an unexpected type, or the record step declining. */
+
+/* kd: the decisions' constants, doubles in this order (execution.law.LawConstants) */
+enum
+{ D_CUREST,				/* current_estimation: 1 or 0 */
+  D_QSPEED, D_QV,			/* current_quiet_speed_m_s, current_quiet_V */
+  D_STRAD, D_STSPEED,			/* kf_station_radius_m, kf_station_speed_m_s */
+  D_STMAXCUR,				/* station_lambda_max_current_m_s */
+  D_TESTFIXES,				/* station_lambda_test_fixes != 0: 1 or 0 */
+  D_HOLDREQ,				/* hold_requires_fix: 1 or 0 */
+  D_HIST,				/* history_s */
+  D_N
+};
+
+/* execution/_predictor.c's STEP_API (the same struct) */
+typedef struct
+{ int k_n, r_n;
+  int r_t, r_x, r_y, r_u, r_v, r_cx, r_cy, r_o1, r_c, r_w1, r_qt, r_dr, r_st;
+  PyObject *(*step_record)(PyObject *kb, PyObject *a, PyObject *pt, PyObject *ppsi,
+			   PyObject *pr, PyObject *pgrace);
+} step_api;
+
+static PyObject *math_hypot;		/* math.hypot */
+static PyObject *KEY[25];		/* the reply's keys, in the order of ExecutionLevel's template */
+static const char *const KEY_NAMES[25] =
+{ "t", "v_ls", "v_rs", "v_blr", "v_slr", "v_vert", "X_hat", "Y_hat", "u_hat", "v_hat",
+  "X_com", "Y_com", "psi_com", "surf_x", "surf_y", "surf_psi", "mode", "fault", "P_X", "P_Y",
+  "P_u", "P_v", "cX_hat", "cY_hat", "current_on"
+};
+
+/* math.hypot(a, b) <= lim, a and b objects: 1, 0, or -1 with an error set */
+static int
+hypot_within(PyObject *a, PyObject *b, double lim)
+{ PyObject *args[2] = {a, b};
+  PyObject *h = PyObject_Vectorcall(math_hypot, args, 2, NULL);
+  if ( h == NULL )
+    return -1;
+  double v = PyFloat_AsDouble(h);
+  Py_DECREF(h);
+  if ( v == -1.0 && PyErr_Occurred() )
+    return -1;
+  return v <= lim;
+}
+
+/* the truth of fn(*args): 1, 0, or -1 with an error set */
+static int
+called_truth(PyObject *fn, PyObject *arg)
+{ PyObject *r = arg != NULL ? PyObject_CallOneArg(fn, arg) : PyObject_CallNoArgs(fn);
+  if ( r == NULL )
+    return -1;
+  int b = PyObject_IsTrue(r);
+  Py_DECREF(r);
+  return b;
+}
+
+/* a str equal to an ASCII word (mode), the str checked exact by the caller */
+static inline int
+is_word(PyObject *s, const char *w)
+{ return PyUnicode_CompareWithASCIIString(s, w) == 0;
+}
+
+/* a float record item at i, or -1 */
+static inline int
+item_float(PyObject *rec, int i, double *out)
+{ PyObject *o = PyList_GET_ITEM(rec, i);
+  if ( !PyFloat_CheckExact(o) )
+    return -1;
+  *out = PyFloat_AS_DOUBLE(o);
+  return 0;
+}
+
+/* set a record item to a new float (the old one released); -1 on no memory */
+static inline int
+set_float(PyObject *rec, int i, double v)
+{ PyObject *f = PyFloat_FromDouble(v);
+  if ( f == NULL )
+    return -1;
+  return PyList_SetItem(rec, i, f);
+}
+
+enum
+{ S_K, S_KD, S_API, S_HIST, S_KP, S_GRACE, S_SETTLED, S_NOISE,	/* bound once per level */
+  S_T, S_PSI, S_R, S_DEP, S_FAULT, S_MODE, S_FIXES, S_HOLDING, S_VOLTS, S_VVERT,
+  S_DET, S_DED, S_DEW, S_DCOM, S_ZCOM, S_ZDOT, S_ZDDOT,
+  S_N
+};
+
+/* sensors_tick(k, kd, api, hist, kp, grace, settled, noise_limited, t, psi, r,
+	        dep, fault, mode, fixes, holding, volts, v_vert_prev, de_t, de_d,
+	        de_w, d_com, z_com, zdot_com, zddot_com)
+   -> (reply, de_t, de_d, de_w, v_vert, volts, ctrl, holding, trim) or None.
+   k, kd: the law's and the decisions' constants; api: _predictor's
+   STEP_API; hist, kp, grace: the predictor's history list, constants and
+   current_quiet_grace_s; settled(t), noise_limited(): the level's tests;
+   then the tick (t, the gyro reading psi, r to use, the depth reading, the
+   watchdog's fault) and the level's state (mode, the predictor's fixes, the
+   holding latch, the voltages in force, v_vert, the depth filter, the
+   set-point).  The result: the reply (a new dict), the depth filter after
+   the reading, v_vert, the voltages and the applied control vector (tuples),
+   the holding latch after the tick and whether Predictor._trim has work. */
+static PyObject *
+sensors_tick(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != S_N )
+  { PyErr_Format(PyExc_TypeError, "sensors_tick takes %d arguments, got %zd", S_N, nargs);
+    return NULL;
+  }
+  if ( !PyBytes_Check(args[S_K]) || PyBytes_GET_SIZE(args[S_K]) != K_N * (Py_ssize_t)sizeof(double) ||
+       !PyBytes_Check(args[S_KD]) || PyBytes_GET_SIZE(args[S_KD]) != D_N * (Py_ssize_t)sizeof(double) )
+  { PyErr_Format(PyExc_TypeError, "k, kd must be the bytes of %d and %d doubles", K_N, D_N);
+    return NULL;
+  }
+  const step_api *api = PyCapsule_GetPointer(args[S_API], "execution._predictor.STEP_API");
+  if ( api == NULL )
+    return NULL;
+  PyObject *hist = args[S_HIST], *kp = args[S_KP];
+  if ( !PyList_CheckExact(hist) || !PyByteArray_Check(kp) ||
+       PyByteArray_GET_SIZE(kp) != api->k_n * (Py_ssize_t)sizeof(double) )
+  { PyErr_SetString(PyExc_TypeError, "hist must be a list, kp the predictor's constants");
+    return NULL;
+  }
+  Py_ssize_t n = PyList_GET_SIZE(hist);
+  PyObject *mode = args[S_MODE], *fault = args[S_FAULT], *pfixes = args[S_FIXES];
+  PyObject *pt = args[S_T], *ppsi = args[S_PSI], *platch = args[S_HOLDING];
+  /* what the Python lines take otherwise: decline */
+  if ( n < 1 || !PyUnicode_CheckExact(mode) || !PyUnicode_CheckExact(fault) ||
+       !PyLong_CheckExact(pfixes) || !PyBool_Check(platch) || !PyFloat_CheckExact(pt) ||
+       !PyFloat_CheckExact(ppsi) )
+    Py_RETURN_NONE;
+  PyObject *a = PyList_GET_ITEM(hist, n - 1);
+  if ( !PyList_CheckExact(a) || PyList_GET_SIZE(a) != api->r_n )
+    Py_RETURN_NONE;
+  double k[K_N], kd[D_N];
+  memcpy(k, PyBytes_AS_STRING(args[S_K]), sizeof k);
+  memcpy(kd, PyBytes_AS_STRING(args[S_KD]), sizeof kd);
+  int overflow;
+  long fixes = PyLong_AsLongAndOverflow(pfixes, &overflow);
+  if ( fixes == -1 && PyErr_Occurred() )
+    return NULL;
+  int fixes_pos = overflow > 0 || (overflow == 0 && fixes > 0);
+  double t = PyFloat_AS_DOUBLE(pt), psi = PyFloat_AS_DOUBLE(ppsi);
+  double dep, vprev, det, ded, dew, dcom, zc[3], zd[3], zdd[3], volts_prev[4], r;
+  if ( num(args[S_R], &r) < 0 || num(args[S_DEP], &dep) < 0 || num(args[S_VVERT], &vprev) < 0 ||
+       num(args[S_DET], &det) < 0 || num(args[S_DED], &ded) < 0 || num(args[S_DEW], &dew) < 0 ||
+       num(args[S_DCOM], &dcom) < 0 || nums(args[S_ZCOM], zc, 3, "z_com") < 0 ||
+       nums(args[S_ZDOT], zd, 3, "zdot_com") < 0 || nums(args[S_ZDDOT], zdd, 3, "zddot_com") < 0 ||
+       nums(args[S_VOLTS], volts_prev, 4, "volts") < 0 )
+    return NULL;
+
+  /* the level's flags that do not depend on the step (on_sensors) */
+  int is_hold = is_word(mode, "hold");
+  int nofault = PyUnicode_GET_LENGTH(fault) == 0;
+  int hold = is_hold && nofault;
+  int run_depth = nofault && !is_word(mode, "off");
+  int run_pose = run_depth && is_hold && (fixes_pos || kd[D_HOLDREQ] == 0.0);
+  if ( run_depth && run_pose && !(isfinite(psi) && isfinite(zc[2] - psi)) )
+    Py_RETURN_NONE;			/* the law declines: Python raises there */
+
+  /* Predictor.step: the next record, appended; None: the Python step's */
+  PyObject *rec = api->step_record(kp, a, pt, ppsi, args[S_R], args[S_GRACE]);
+  if ( rec == NULL || rec == Py_None )
+    return rec;
+  if ( PyList_Append(hist, rec) < 0 )
+  { Py_DECREF(rec);
+    return NULL;
+  }
+  PyObject *res = NULL, *reply = NULL;
+  /* Predictor._trim's test: has it work? (a time that is not a float: let it look) */
+  n += 1;
+  int trim = 0;
+  if ( n > 8 )
+  { PyObject *old = PyList_GET_ITEM(hist, n / 8);
+    double t_old;
+    trim = !PyList_CheckExact(old) || PyList_GET_SIZE(old) <= api->r_t ||
+	   item_float(old, api->r_t, &t_old) < 0 || t_old < t - kd[D_HIST];
+  }
+  /* the estimate, the current and the shafts: the record step's floats */
+  double X, Y, u, v, cX, cY, om[4];
+  if ( item_float(rec, api->r_x, &X) < 0 || item_float(rec, api->r_y, &Y) < 0 ||
+       item_float(rec, api->r_u, &u) < 0 || item_float(rec, api->r_v, &v) < 0 ||
+       item_float(rec, api->r_cx, &cX) < 0 || item_float(rec, api->r_cy, &cY) < 0 ||
+       item_float(rec, api->r_o1, om) < 0 || item_float(rec, api->r_o1 + 1, om + 1) < 0 ||
+       item_float(rec, api->r_o1 + 2, om + 2) < 0 || item_float(rec, api->r_o1 + 3, om + 3) < 0 )
+  { PyErr_SetString(PyExc_SystemError, "sensors_tick: the record step gave a non-float");
+    goto fail;
+  }
+  PyObject *C = PyList_GET_ITEM(rec, api->r_c);
+
+  /* the quiet tick and the holding latch (on_sensors' slow, holding, quiet) */
+  int slow = 0;
+  if ( kd[D_CUREST] != 0.0 && hold && fixes_pos && fabs(u) <= kd[D_QSPEED] &&
+       fabs(v) <= kd[D_QSPEED] )
+  { if ( (slow = called_truth(args[S_SETTLED], pt)) < 0 )
+      goto fail;
+  }
+  int latch = platch == Py_True || slow;
+  int holding = latch && kd[D_CUREST] != 0.0 && hold;
+  int quiet = slow && fabs(volts_prev[0]) <= kd[D_QV] && fabs(volts_prev[1]) <= kd[D_QV];
+  /* the station tick */
+  int station = 0;
+  if ( hold && fixes_pos && zd[0] == 0.0 && zd[1] == 0.0 && zd[2] == 0.0 &&
+       zdd[0] == 0.0 && zdd[1] == 0.0 && zdd[2] == 0.0 )
+  { PyObject *dx = PyFloat_FromDouble(X - zc[0]), *dy = PyFloat_FromDouble(Y - zc[1]);
+    int near = (dx == NULL || dy == NULL) ? -1 : hypot_within(dx, dy, kd[D_STRAD]);
+    Py_XDECREF(dx);
+    Py_XDECREF(dy);
+    if ( near < 0 )
+      goto fail;
+    station = near && fabs(u) <= kd[D_STSPEED] && fabs(v) <= kd[D_STSPEED];
+  }
+  /* the station's gentler slope */
+  int gentle = 0;
+  if ( run_pose && station )
+  { if ( (gentle = hypot_within(PyList_GET_ITEM(rec, api->r_cx), PyList_GET_ITEM(rec, api->r_cy),
+				kd[D_STMAXCUR])) < 0 )
+      goto fail;
+    if ( gentle && kd[D_TESTFIXES] != 0.0 && (gentle = called_truth(args[S_NOISE], NULL)) < 0 )
+      goto fail;
+  }
+
+  /* the law, then the control in the record (Predictor.set_control) */
+  double cur[2] = {holding ? cX : 0.0, holding ? cY : 0.0};
+  double out[14];
+  law(k, run_depth, run_pose, gentle, t, dep, vprev, det, ded, dew, dcom, X, Y, psi, u, v, r,
+      zc, zd, zdd, cur, om, out);
+  double v_ls = out[7], v_rs = out[8];
+  if ( set_float(rec, api->r_w1, v_ls * fabs(v_ls)) < 0 ||
+       set_float(rec, api->r_w1 + 1, v_rs * fabs(v_rs)) < 0 ||
+       set_float(rec, api->r_w1 + 2, out[12]) < 0 || set_float(rec, api->r_w1 + 3, out[13]) < 0 )
+    goto fail;
+  PyObject *flags[3] = {quiet ? Py_True : Py_False, holding ? Py_True : Py_False,
+			station ? Py_True : Py_False};
+  int at[3] = {api->r_qt, api->r_dr, api->r_st};
+  for(int i = 0; i < 3; i++)
+  { Py_INCREF(flags[i]);
+    PyList_SetItem(rec, at[i], flags[i]);
+  }
+
+  /* the reply, in the template's order */
+  if ( !PyTuple_CheckExact(C) || PyTuple_GET_SIZE(C) != 16 || !PyTuple_CheckExact(args[S_ZCOM]) )
+  { PyErr_SetString(PyExc_SystemError, "sensors_tick: the record step gave no 4 x 4 covariance");
+    goto fail;
+  }
+  PyObject *zt = args[S_ZCOM];
+  PyObject *val[25] = {
+    pt, NULL, NULL, NULL, NULL, NULL,
+    PyList_GET_ITEM(rec, api->r_x), PyList_GET_ITEM(rec, api->r_y),
+    PyList_GET_ITEM(rec, api->r_u), PyList_GET_ITEM(rec, api->r_v),
+    PyTuple_GET_ITEM(zt, 0), PyTuple_GET_ITEM(zt, 1), PyTuple_GET_ITEM(zt, 2),
+    NULL, NULL, NULL, mode, fault,
+    PyTuple_GET_ITEM(C, 0), PyTuple_GET_ITEM(C, 5), PyTuple_GET_ITEM(C, 10), PyTuple_GET_ITEM(C, 15),
+    PyList_GET_ITEM(rec, api->r_cx), PyList_GET_ITEM(rec, api->r_cy),
+    holding ? Py_True : Py_False };
+  /* the new numbers: v_ls .. v_slr, v_vert, the surfaces */
+  static const int fresh_at[8] = {1, 2, 3, 4, 5, 13, 14, 15};
+  const double fresh[8] = {out[7], out[8], out[9], out[10], out[3], out[4], out[5], out[6]};
+  PyObject *made[8] = {NULL};
+  reply = _PyDict_NewPresized(25);	/* no resize while it fills */
+  if ( reply == NULL )
+    goto fail;
+  for(int i = 0; i < 8; i++)
+  { if ( (made[i] = PyFloat_FromDouble(fresh[i])) == NULL )
+      goto fail_made;
+    val[fresh_at[i]] = made[i];
+  }
+  PyObject *on = PyLong_FromLong(holding ? 1 : 0);
+  if ( on == NULL )
+    goto fail_made;
+  val[24] = on;
+  for(int i = 0; i < 25; i++)
+  { if ( PyDict_SetItem(reply, KEY[i], val[i]) < 0 )
+    { Py_DECREF(on);
+      goto fail_made;
+    }
+  }
+  Py_DECREF(on);
+  for(int i = 0; i < 8; i++)
+    Py_DECREF(made[i]);
+  /* (reply, de_t, de_d, de_w, v_vert, volts, ctrl, holding, trim) */
+  PyObject *volts = PyTuple_New(4), *ctrl = PyTuple_New(3);
+  res = PyTuple_New(9);
+  if ( volts == NULL || ctrl == NULL || res == NULL )
+    goto fail_res;
+  PyTuple_SET_ITEM(res, 0, reply);
+  reply = NULL;
+  PyTuple_SET_ITEM(res, 5, volts);
+  PyTuple_SET_ITEM(res, 6, ctrl);
+  Py_INCREF(latch ? Py_True : Py_False);
+  PyTuple_SET_ITEM(res, 7, latch ? Py_True : Py_False);
+  Py_INCREF(trim ? Py_True : Py_False);
+  PyTuple_SET_ITEM(res, 8, trim ? Py_True : Py_False);
+  for(int i = 0; i < 11; i++)
+  { PyObject *f = PyFloat_FromDouble(i < 4 ? out[i] : out[i + 3]);	/* out[0..3], out[7..13] */
+    if ( f == NULL )
+    { Py_DECREF(res);
+      Py_DECREF(rec);
+      return NULL;
+    }
+    if ( i < 4 )
+      PyTuple_SET_ITEM(res, 1 + i, f);
+    else if ( i < 8 )
+      PyTuple_SET_ITEM(volts, i - 4, f);
+    else
+      PyTuple_SET_ITEM(ctrl, i - 8, f);
+  }
+  Py_DECREF(rec);
+  return res;
+
+fail_res:
+  Py_XDECREF(volts);
+  Py_XDECREF(ctrl);
+  Py_XDECREF(res);
+  goto fail;
+
+fail_made:
+  for(int i = 0; i < 8; i++)
+    Py_XDECREF(made[i]);
+fail:
+  Py_XDECREF(reply);
+  Py_DECREF(rec);
+  return NULL;
+}
+
 static PyMethodDef methods[] =
 { { "tick", (PyCFunction)(void(*)(void))tick, METH_FASTCALL,
     "tick(k, run_depth, run_pose, gentle, t, dep, v_vert_prev, de_t, de_d, de_w, d_com, X, Y, "
     "psi, u, v, r, z_com, zdot_com, zddot_com, cur, shafts) -> 14-tuple or None: "
     "execution.law.tick_python, compiled (the same bits)." },
+  { "sensors_tick", (PyCFunction)(void(*)(void))sensors_tick, METH_FASTCALL,
+    "sensors_tick(k, kd, api, hist, kp, grace, settled, noise_limited, t, psi, r, dep, fault, "
+    "mode, fixes, holding, volts, v_vert_prev, de_t, de_d, de_w, d_com, z_com, zdot_com, "
+    "zddot_com) -> (reply, de_t, de_d, de_w, v_vert, volts, ctrl, holding, trim) or None: "
+    "ExecutionLevel.on_sensors' usual tick after its checks and watchdog, compiled." },
   { NULL, NULL, 0, NULL }
 };
 
@@ -314,5 +673,18 @@ static struct PyModuleDef module =
 
 PyMODINIT_FUNC
 PyInit__law(void)
-{ return PyModule_Create(&module);
+{ for(int i = 0; i < 25; i++)
+  { if ( KEY[i] == NULL && (KEY[i] = PyUnicode_InternFromString(KEY_NAMES[i])) == NULL )
+      return NULL;
+  }
+  if ( math_hypot == NULL )
+  { PyObject *math = PyImport_ImportModule("math");
+    if ( math == NULL )
+      return NULL;
+    math_hypot = PyObject_GetAttrString(math, "hypot");
+    Py_DECREF(math);
+    if ( math_hypot == NULL )
+      return NULL;
+  }
+  return PyModule_Create(&module);
 }

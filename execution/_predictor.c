@@ -436,30 +436,22 @@ rec_float(PyObject *rec, int i, double *out)
    does the tick, and raises where it raises) when t is not after a's time,
    an item is not a float, the state is augmented, or the interval
    declines. */
+/* The record step's work, for py_step and for execution/_law.c's compiled
+   tick (through the capsule `step_record`, see PyInit__predictor): the
+   constants k (a bytearray of K_N doubles, checked by the caller), the last
+   record a (a list of R_N, checked by the caller); a new reference to the
+   next record, Py_None (a new reference: the Python code must do the tick)
+   or NULL with an error set. */
 static PyObject *
-py_step(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
-{ (void)self;
-  if ( nargs != 6 )
-  { PyErr_Format(PyExc_TypeError, "step takes 6 arguments, got %zd", nargs);
-    return NULL;
-  }
-  if ( !PyByteArray_Check(args[0]) ||
-       PyByteArray_GET_SIZE(args[0]) != K_N * (Py_ssize_t)sizeof(double) )
-  { PyErr_Format(PyExc_TypeError, "k must be a bytearray of %d doubles", K_N);
-    return NULL;
-  }
-  PyObject *a = args[1], *pt = args[2], *ppsi = args[3], *pr = args[4];
-  if ( !PyList_CheckExact(a) || PyList_GET_SIZE(a) != R_N )
-  { PyErr_Format(PyExc_TypeError, "a must be a history record (a list of %d)", R_N);
-    return NULL;
-  }
-  if ( !PyFloat_CheckExact(pt) || !PyFloat_CheckExact(ppsi) || !PyFloat_CheckExact(args[5]) ||
+step_record(PyObject *kb, PyObject *a, PyObject *pt, PyObject *ppsi, PyObject *pr,
+	    PyObject *pgrace)
+{ if ( !PyFloat_CheckExact(pt) || !PyFloat_CheckExact(ppsi) || !PyFloat_CheckExact(pgrace) ||
        PyList_GET_ITEM(a, R_CA) != Py_None )
     Py_RETURN_NONE;
   double t = PyFloat_AS_DOUBLE(pt), psi = PyFloat_AS_DOUBLE(ppsi);
-  double grace = PyFloat_AS_DOUBLE(args[5]);
+  double grace = PyFloat_AS_DOUBLE(pgrace);
   double k[K_N], in[I_N], out[O_N], t0, psia, tf;
-  memcpy(k, PyByteArray_AS_STRING(args[0]), sizeof k);
+  memcpy(k, PyByteArray_AS_STRING(kb), sizeof k);
   if ( rec_float(a, R_T, &t0) < 0 || rec_float(a, R_PSI, &psia) < 0 ||
        rec_float(a, R_TF, &tf) < 0 || !(t > t0) )
     Py_RETURN_NONE;
@@ -550,6 +542,42 @@ fail:
   return NULL;
 }
 
+static PyObject *
+py_step(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 6 )
+  { PyErr_Format(PyExc_TypeError, "step takes 6 arguments, got %zd", nargs);
+    return NULL;
+  }
+  if ( !PyByteArray_Check(args[0]) ||
+       PyByteArray_GET_SIZE(args[0]) != K_N * (Py_ssize_t)sizeof(double) )
+  { PyErr_Format(PyExc_TypeError, "k must be a bytearray of %d doubles", K_N);
+    return NULL;
+  }
+  if ( !PyList_CheckExact(args[1]) || PyList_GET_SIZE(args[1]) != R_N )
+  { PyErr_Format(PyExc_TypeError, "a must be a history record (a list of %d)", R_N);
+    return NULL;
+  }
+  return step_record(args[0], args[1], args[2], args[3], args[4], args[5]);
+}
+
+/* What execution/_law.c's compiled tick takes from this module (the capsule
+   "execution._predictor.STEP_API"): the sizes it checks its arguments by,
+   and step_record. */
+typedef struct
+{ int k_n;					/* the constants' doubles, K_N */
+  int r_n;					/* a history record's items, R_N */
+  /* where the compiled tick reads and writes a record (Predictor.estimate,
+     current, shafts, variances and set_control) */
+  int r_t, r_x, r_y, r_u, r_v, r_cx, r_cy, r_o1, r_c, r_w1, r_qt, r_dr, r_st;
+  PyObject *(*step_record)(PyObject *kb, PyObject *a, PyObject *pt, PyObject *ppsi,
+			   PyObject *pr, PyObject *pgrace);
+} step_api;
+
+static const step_api STEP_API =
+{ K_N, R_N, R_T, R_X, R_Y, R_U, R_V, R_CX, R_CY, R_O1, R_C, R_W1, R_QT, R_DR, R_ST,
+  step_record };
+
 static PyMethodDef methods[] =
 { { "step", (PyCFunction)(void(*)(void))py_step, METH_FASTCALL,
     "step(k, a, t, psi, r, grace) -> the next history record or None: a predictor tick "
@@ -568,5 +596,14 @@ static struct PyModuleDef module =
 
 PyMODINIT_FUNC
 PyInit__predictor(void)
-{ return PyModule_Create(&module);
+{ PyObject *m = PyModule_Create(&module);
+  if ( m == NULL )
+    return NULL;
+  PyObject *cap = PyCapsule_New((void *)&STEP_API, "execution._predictor.STEP_API", NULL);
+  if ( cap == NULL || PyModule_AddObject(m, "STEP_API", cap) < 0 )
+  { Py_XDECREF(cap);
+    Py_DECREF(m);
+    return NULL;
+  }
+  return m;
 }

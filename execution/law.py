@@ -33,9 +33,9 @@ from execution import allocation, depth as depth_mod, lag as lag_mod, predictor_
 __all__ = ["COMPILED", "LawConstants", "tick", "tick_python"]
 
 try:
-    from execution._law import tick as _tick_compiled
+    from execution._law import sensors_tick as _sensors_tick, tick as _tick_compiled
 except ImportError:          # not built (``make lib``): the Python reference
-    _tick_compiled = None
+    _tick_compiled = _sensors_tick = None
 
 #: Whether `tick` may use execution/_law.c (built, and ``PHOENIX_EXEC_COMPILED``
 #: is not ``0``).
@@ -66,7 +66,7 @@ class LawConstants:
     """
 
     __slots__ = ("vp", "cp", "cp_station", "reaching", "lag", "tau", "use_model", "alpha",
-                 "beta", "k", "compiled")
+                 "beta", "k", "compiled", "kd", "sensors_tick")
 
     def __init__(self, params, cp_station):
         self.vp = vp = params.vehicle
@@ -102,6 +102,21 @@ class LawConstants:
         self.k = struct.pack(f"<{len(k)}d", *k) if usable else None
         #: the compiled call with ``k`` bound (`tick`'s first step), or None
         self.compiled = functools.partial(_tick_compiled, self.k) if usable else None
+        # the level's whole usual tick (execution/_law.c sensors_tick): the
+        # decisions' thresholds as doubles where that changes no comparison
+        # (an int that a double holds exactly), the order of its enum D_*
+        kd = (params.current_quiet_speed_m_s, params.current_quiet_V, params.kf_station_radius_m,
+              params.kf_station_speed_m_s, params.station_lambda_max_current_m_s, params.history_s)
+        exact = all(type(x) is float or (type(x) is int and float(x) == x) for x in kd)
+        kd = (1.0 if params.current_estimation else 0.0, *(float(x) for x in kd[:5]),
+              0.0 if params.station_lambda_test_fixes == 0 else 1.0,
+              1.0 if params.hold_requires_fix else 0.0, float(kd[5])) if exact else None
+        self.kd = struct.pack(f"<{len(kd)}d", *kd) if kd is not None else None
+        #: `sensors_tick` with the constants bound (the level binds its own
+        #: state), or None: the level's Python lines
+        self.sensors_tick = (functools.partial(_sensors_tick, self.k, self.kd, predictor_c.STEP_API)
+                             if usable and self.kd is not None and predictor_c.STEP_API is not None
+                             else None)
 
 
 def tick_python(lc, run_depth, run_pose, gentle, t, dep, v_vert_prev, de_t, de_d, de_w,

@@ -42,6 +42,7 @@ Conventions:
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import operator
 import time
@@ -185,6 +186,13 @@ class ExecutionLevel:
         # the tick's law (depth filter and law, sliding mode, voltages) with
         # its constants bound (execution.law)
         self._law = law.LawConstants(params, self.cp_station)
+        # the usual tick in one compiled call (on_sensors), its level-bound
+        # arguments bound: the predictor's history, constants and grace and
+        # the level's two tests; None: the Python lines
+        fast = self.predictor.compiled_step
+        self._tick_c = (functools.partial(self._law.sensors_tick, *fast, self._settled,
+                                          self._innovations_noise_limited)
+                        if fast is not None and self._law.sensors_tick is not None else None)
         self._alpha_psi = params.vehicle.alpha_psi_Nm_V2
         self._settle_fixes = []    # (T, X_v, Y_v) of the fixes since the set-point was given
 
@@ -293,6 +301,26 @@ class ExecutionLevel:
             self._gyro_ok = (psi, r)
         gp, gr = self._gyro_ok if self._gyro_ok is not None else (0.0, 0.0)
         pred = self.predictor
+        de = self.depth_est
+        if self._tick_c is not None and pred.usual_tick():
+            # the usual tick (no fix to apply) in one compiled call: the lines
+            # below from the predictor's step to the reply (execution/_law.c
+            # sensors_tick; None where these lines must run)
+            out = self._tick_c(t, gp, gr, dep, fault, self.mode, pred.fixes, self._holding,
+                               self._volts, self._v_vert, de.t, de.d, de.w, self.depth_com,
+                               self.z_com, self.zdot_com, self.zddot_com)
+            if out is not None:
+                (reply, de.t, de.d, de.w, self._v_vert, self._volts, self._ctrl,
+                 self._holding, trim) = out
+                if trim:
+                    pred.trim_history()
+                if dep - dep == 0.0:
+                    self._depth = dep
+                self._psi, self._r = gp, gr
+                self._last_t = t
+                self.fault = fault
+                self._last_reply = reply
+                return reply.copy()
         recs = pred.step(t, gp, gr)
         if recs:
             for rec in recs:
@@ -355,7 +383,6 @@ class ExecutionLevel:
                        or self._innovations_noise_limited()))
         # the depth filter's reading, the depth and pose laws and the
         # voltages (execution.law: one compiled call, or the Python reference)
-        de = self.depth_est
         lc = self._law
         args = (run_depth, run_pose, gentle, t, dep, self._v_vert, de.t, de.d, de.w,
                 self.depth_com, X, Y, gp, u, v, gr, z_com, self.zdot_com, self.zddot_com,

@@ -1208,6 +1208,31 @@ class Predictor:
         return src[_CX], src[_CY]
 
     # -- per tick --------------------------------------------------------
+    @property
+    def compiled_step(self):
+        """(history list, constants, ``current_quiet_grace_s``) of the
+        compiled record step (`predictor_c.Interval.step`), which the level's
+        compiled tick (execution/_law.c ``sensors_tick``) makes in place of
+        :meth:`step` when :meth:`usual_tick` says so; None without it (the
+        Python code, or ``kf_lag_gain``)."""
+        cint = self._cint
+        if cint is None or cint.step is None or self._gain:
+            return None
+        return self._hist, cint.constants, self._grace
+
+    def usual_tick(self):
+        """True when the next :meth:`step` would be the compiled record step
+        alone (a history, no pending fix, no current state to engage, the 4 x
+        4 covariance): the level may then make it in its compiled tick and
+        call :meth:`trim_history` when that says so."""
+        return (not self._pending and not self._engage and self._cint is not None
+                and not self._cstate and bool(self._hist))
+
+    def trim_history(self):
+        """Drop the records older than ``history_s`` (what :meth:`step` does
+        after each tick)."""
+        self._trim()
+
     def step(self, t, psi, r):
         """Predict to t with the control held since the last tick.
 

@@ -27,7 +27,7 @@ import importlib.util
 import os
 import struct
 
-__all__ = ["COMPILED", "COMPILED_ENV", "LIBRARY", "LOAD_ERROR", "Interval"]
+__all__ = ["COMPILED", "COMPILED_ENV", "LIBRARY", "LOAD_ERROR", "STEP_API", "Interval"]
 
 #: Environment variable: ``0`` makes the predictor use the Python reference
 #: even when the compiled interval is built (the results are the same).
@@ -66,22 +66,25 @@ def _load():
 
 
 def _entry():
-    """The library's Python entries ``adv`` and ``step``
-    (execution/_predictor.c), or None, None when it has none (a library
-    built without them: ctypes is used)."""
+    """The library's Python entries ``adv`` and ``step`` and its capsule
+    ``STEP_API`` (execution/_predictor.c: the record step for the level's
+    compiled tick, execution/_law.c), or None for those it has not (a
+    library built without them: ctypes is used)."""
     try:
         loader = importlib.machinery.ExtensionFileLoader("execution._predictor", LIBRARY)
         spec = importlib.util.spec_from_file_location("execution._predictor", LIBRARY,
                                                       loader=loader)
         mod = importlib.util.module_from_spec(spec)
         loader.exec_module(mod)
-        return mod.adv, mod.step
+        return mod.adv, mod.step, getattr(mod, "STEP_API", None)
     except (ImportError, AttributeError):
-        return None, None
+        return None, None, None
 
 
 _FN, LOAD_ERROR = _load()
-_ADV, _STEP = _entry() if _FN is not None else (None, None)
+#: STEP_API: the capsule through which execution/_law.c's compiled tick makes
+#: the record step (`Interval.step`'s work); None without the library's entries
+_ADV, _STEP, STEP_API = _entry() if _FN is not None else (None, None, None)
 
 #: Whether `Interval` may be used: the library is built and loads, and
 #: ``PHOENIX_EXEC_COMPILED`` is not ``0``. `LOAD_ERROR` says why not, when
@@ -123,7 +126,8 @@ class Interval:
         The compiled library is not available (see `LOAD_ERROR`).
     """
 
-    __slots__ = ("_k", "_kb", "_in", "_out", "_kp", "_ip", "_op", "_fn", "run", "step")
+    __slots__ = ("_k", "_kb", "_in", "_out", "_kp", "_ip", "_op", "_fn", "run", "step",
+                 "constants")
 
     def __init__(self, vp, lag, substeps, var_rate, q, qp, q_station, qp_station, q_thrust,
                  shaft_step_max):
@@ -147,6 +151,9 @@ class Interval:
         # the constants as the Python entry takes them; run: that entry with
         # them bound, or the ctypes call
         self._kb = bytearray(self._k)
+        #: the constants as the Python entries take them (changed in place by
+        #: `set_q_thrust`), for the level's compiled tick (execution/_law.c)
+        self.constants = self._kb
         if _ADV is not None:
             self.run = functools.partial(_ADV, self._kb)
         else:
