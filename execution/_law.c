@@ -353,6 +353,7 @@ typedef struct
 
 static PyObject *math_hypot;		/* math.hypot */
 static PyObject *KEY[25];		/* the reply's keys, in the order of ExecutionLevel's template */
+static PyObject *TEMPLATE;		/* a dict of those keys (values None), copied for each reply */
 static const char *const KEY_NAMES[25] =
 { "t", "v_ls", "v_rs", "v_blr", "v_slr", "v_vert", "X_hat", "Y_hat", "u_hat", "v_hat",
   "X_com", "Y_com", "psi_com", "surf_x", "surf_y", "surf_psi", "mode", "fault", "P_X", "P_Y",
@@ -586,7 +587,7 @@ sensors_tick(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   static const int fresh_at[8] = {1, 2, 3, 4, 5, 13, 14, 15};
   const double fresh[8] = {out[7], out[8], out[9], out[10], out[3], out[4], out[5], out[6]};
   PyObject *made[8] = {NULL};
-  reply = _PyDict_NewPresized(25);	/* no resize while it fills */
+  reply = PyDict_Copy(TEMPLATE);	/* a clone of the keys, then each value replaced */
   if ( reply == NULL )
     goto fail;
   for(int i = 0; i < 8; i++)
@@ -652,6 +653,121 @@ fail:
   return NULL;
 }
 
+/* -- The nav's numbers read at once --------------------------------------
+
+   ExecutionLevel.on_nav takes eleven numbers from every nav: t, the
+   set-point (X_com, Y_com, psi_com), depth_com and the commanded rates and
+   accelerations.  nav_numbers(msg) gives them, split as the level keeps
+   them, when every one is there, a float and finite (the usual nav); else
+   None, and the level's field-by-field checks name what is wrong, as
+   they always did. */
+
+static PyObject *NAV_KEY[11];
+static const char *const NAV_KEY_NAMES[11] =
+{ "t", "X_com", "Y_com", "psi_com", "depth_com", "Xdot_com", "Ydot_com", "psidot_com",
+  "Xddot_com", "Yddot_com", "psiddot_com"
+};
+
+/* nav_numbers(msg) -> (t, (X_com, Y_com, psi_com), depth_com, (Xdot_com,
+   Ydot_com, psidot_com), (Xddot_com, Yddot_com, psiddot_com)) or None, the
+   message's own float objects */
+static PyObject *
+nav_numbers(PyObject *self, PyObject *msg)
+{ (void)self;
+  if ( !PyDict_CheckExact(msg) )	/* a subclass may look up otherwise */
+    Py_RETURN_NONE;
+  PyObject *v[11];
+  for(int i = 0; i < 11; i++)
+  { PyObject *o = PyDict_GetItemWithError(msg, NAV_KEY[i]);	/* borrowed */
+    if ( o == NULL )
+    { if ( PyErr_Occurred() )
+	return NULL;
+      Py_RETURN_NONE;
+    }
+    if ( !PyFloat_CheckExact(o) || !isfinite(PyFloat_AS_DOUBLE(o)) )
+      Py_RETURN_NONE;
+    v[i] = o;
+  }
+  PyObject *z = PyTuple_Pack(3, v[1], v[2], v[3]);
+  PyObject *zd = PyTuple_Pack(3, v[5], v[6], v[7]);
+  PyObject *zdd = PyTuple_Pack(3, v[8], v[9], v[10]);
+  PyObject *res = NULL;
+  if ( z != NULL && zd != NULL && zdd != NULL )
+    res = PyTuple_Pack(5, v[0], z, v[4], zd, zdd);
+  Py_XDECREF(z);
+  Py_XDECREF(zd);
+  Py_XDECREF(zdd);
+  return res;
+}
+
+/* -- The estimate reply --------------------------------------------------
+
+   ExecutionLevel.estimate's dict (the ``estimate`` message's fields) made
+   in one call, the Python method being the reference: the predictor's last
+   record gives the estimate, the level its time, gyro reading, depth, fix
+   count and fault.  None (the Python method then makes it) before the first
+   sensors message, when both the tick's and the wall-clock fault are set
+   (the Python joins them), or when a value has an unexpected type. */
+
+static PyObject *EST_TEMPLATE;		/* the estimate's keys, in order (values None) */
+static PyObject *EST_KEY[10];
+static const char *const EST_KEY_NAMES[10] =
+{ "t", "X_hat", "Y_hat", "u_hat", "v_hat", "psi", "r", "depth", "fixes", "fault" };
+
+/* estimate_reply(api, hist, t, psi, r, depth, fixes, fault, wall_fault) -> dict or None:
+   t the last sensors time (None before the first: declined), psi and r
+   the gyro reading kept (0 where not finite) */
+static PyObject *
+estimate_reply(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 9 )
+  { PyErr_Format(PyExc_TypeError, "estimate_reply takes 9 arguments, got %zd", nargs);
+    return NULL;
+  }
+  const step_api *api = PyCapsule_GetPointer(args[0], "execution._predictor.STEP_API");
+  if ( api == NULL )
+    return NULL;
+  PyObject *hist = args[1], *pt = args[2], *ppsi = args[3], *pr = args[4];
+  PyObject *fault = args[7], *wall = args[8];
+  if ( !PyList_CheckExact(hist) || PyList_GET_SIZE(hist) < 1 || pt == Py_None ||
+       !PyFloat_CheckExact(ppsi) || !PyFloat_CheckExact(pr) ||
+       !PyUnicode_CheckExact(fault) || !PyUnicode_CheckExact(wall) )
+    Py_RETURN_NONE;
+  /* current_fault: the tick's fault or the wall-clock one (both: Python joins them) */
+  int f = PyUnicode_GET_LENGTH(fault) != 0, w = PyUnicode_GET_LENGTH(wall) != 0;
+  if ( f && w )
+    Py_RETURN_NONE;
+  PyObject *rec = PyList_GET_ITEM(hist, PyList_GET_SIZE(hist) - 1);
+  if ( !PyList_CheckExact(rec) || PyList_GET_SIZE(rec) != api->r_n )
+    Py_RETURN_NONE;
+  PyObject *zero = NULL, *val[10];
+  val[0] = pt;
+  val[1] = PyList_GET_ITEM(rec, api->r_x);
+  val[2] = PyList_GET_ITEM(rec, api->r_y);
+  val[3] = PyList_GET_ITEM(rec, api->r_u);
+  val[4] = PyList_GET_ITEM(rec, api->r_v);
+  val[5] = ppsi;
+  val[6] = pr;
+  val[7] = args[5];
+  val[8] = args[6];
+  val[9] = f ? fault : wall;
+  if ( !isfinite(PyFloat_AS_DOUBLE(ppsi)) || !isfinite(PyFloat_AS_DOUBLE(pr)) )
+  { if ( (zero = PyFloat_FromDouble(0.0)) == NULL )
+      return NULL;
+    if ( !isfinite(PyFloat_AS_DOUBLE(ppsi)) )
+      val[5] = zero;
+    if ( !isfinite(PyFloat_AS_DOUBLE(pr)) )
+      val[6] = zero;
+  }
+  PyObject *d = PyDict_Copy(EST_TEMPLATE);
+  for(int i = 0; d != NULL && i < 10; i++)
+  { if ( PyDict_SetItem(d, EST_KEY[i], val[i]) < 0 )
+      Py_CLEAR(d);
+  }
+  Py_XDECREF(zero);
+  return d;
+}
+
 static PyMethodDef methods[] =
 { { "tick", (PyCFunction)(void(*)(void))tick, METH_FASTCALL,
     "tick(k, run_depth, run_pose, gentle, t, dep, v_vert_prev, de_t, de_d, de_w, d_com, X, Y, "
@@ -662,6 +778,12 @@ static PyMethodDef methods[] =
     "mode, fixes, holding, volts, v_vert_prev, de_t, de_d, de_w, d_com, z_com, zdot_com, "
     "zddot_com) -> (reply, de_t, de_d, de_w, v_vert, volts, ctrl, holding, trim) or None: "
     "ExecutionLevel.on_sensors' usual tick after its checks and watchdog, compiled." },
+  { "estimate_reply", (PyCFunction)(void(*)(void))estimate_reply, METH_FASTCALL,
+    "estimate_reply(api, hist, t, psi, r, depth, fixes, fault, wall_fault) -> dict or None: "
+    "ExecutionLevel.estimate's fields, compiled." },
+  { "nav_numbers", (PyCFunction)nav_numbers, METH_O,
+    "nav_numbers(msg) -> (t, z_com, depth_com, zdot_com, zddot_com) or None: a nav's numbers "
+    "when all are there, floats and finite (ExecutionLevel.on_nav)." },
   { NULL, NULL, 0, NULL }
 };
 
@@ -675,6 +797,31 @@ PyMODINIT_FUNC
 PyInit__law(void)
 { for(int i = 0; i < 25; i++)
   { if ( KEY[i] == NULL && (KEY[i] = PyUnicode_InternFromString(KEY_NAMES[i])) == NULL )
+      return NULL;
+  }
+  if ( TEMPLATE == NULL )
+  { PyObject *d = PyDict_New();
+    for(int i = 0; d != NULL && i < 25; i++)
+    { if ( PyDict_SetItem(d, KEY[i], Py_None) < 0 )
+	Py_CLEAR(d);
+    }
+    if ( d == NULL )
+      return NULL;
+    TEMPLATE = d;
+  }
+  if ( EST_TEMPLATE == NULL )
+  { PyObject *d = PyDict_New();
+    for(int i = 0; d != NULL && i < 10; i++)
+    { if ( (EST_KEY[i] = PyUnicode_InternFromString(EST_KEY_NAMES[i])) == NULL ||
+	   PyDict_SetItem(d, EST_KEY[i], Py_None) < 0 )
+	Py_CLEAR(d);
+    }
+    if ( d == NULL )
+      return NULL;
+    EST_TEMPLATE = d;
+  }
+  for(int i = 0; i < 11; i++)
+  { if ( NAV_KEY[i] == NULL && (NAV_KEY[i] = PyUnicode_InternFromString(NAV_KEY_NAMES[i])) == NULL )
       return NULL;
   }
   if ( math_hypot == NULL )

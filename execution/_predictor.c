@@ -436,6 +436,73 @@ rec_float(PyObject *rec, int i, double *out)
    does the tick, and raises where it raises) when t is not after a's time,
    an item is not a float, the state is augmented, or the interval
    declines. */
+/* The next state from the last record a (a list of R_N, checked by the
+   caller, its covariance 4 x 4) to time t with the gyro heading psi:
+   Predictor._adv over [a's t, t] as Predictor.step and _replay_fix call it
+   on a tick without a fix.  out: the interval's numbers (O_*); *qflag: the
+   quiet flag, a borrowed bool.  Returns 0, or 1 where the Python code must
+   do it (t not after a's time, an item not a float or a flag not a bool, the
+   interval declining). */
+static int
+record_advance(const double *k, PyObject *a, double t, double psi, double grace,
+	       double out[O_N], PyObject **qflag)
+{ double in[I_N], t0, psia, tf;
+  if ( PyList_GET_ITEM(a, R_CA) != Py_None )
+    return 1;
+  if ( rec_float(a, R_T, &t0) < 0 || rec_float(a, R_PSI, &psia) < 0 ||
+       rec_float(a, R_TF, &tf) < 0 || !(t > t0) )
+    return 1;
+  /* the flags are the bools the level writes; anything else (whose __bool__
+     could change the record under us) is the Python step's */
+  PyObject *pdr = PyList_GET_ITEM(a, R_DR), *pst = PyList_GET_ITEM(a, R_ST);
+  if ( !PyBool_Check(pdr) || !PyBool_Check(pst) ||
+       !PyBool_Check(PyList_GET_ITEM(a, R_Q)) || !PyBool_Check(PyList_GET_ITEM(a, R_QT)) )
+    return 1;
+  int drift = pdr == Py_True;
+  int station = pst == Py_True;
+  static const int from[] = {R_X, R_Y, R_U, R_V, R_P, R_CX, R_CY, R_O1, R_O2, R_O3, R_O4};
+  for(int i = 0; i < 11; i++)
+  { if ( rec_float(a, from[i], in + i) < 0 )
+      return 1;
+  }
+  if ( !drift )				/* the current enters eq 5 only on drift ticks */
+    in[I_CX] = in[I_CY] = 0.0;
+  PyObject *C = PyList_GET_ITEM(a, R_C);
+  if ( !PyTuple_CheckExact(C) || PyTuple_GET_SIZE(C) != 16 )
+    return 1;
+  for(int i = 0; i < 16; i++)
+  { PyObject *o = PyTuple_GET_ITEM(C, i);
+    if ( !PyFloat_CheckExact(o) )
+      return 1;
+    in[I_C + i] = PyFloat_AS_DOUBLE(o);
+  }
+  if ( rec_float(a, R_W1, in + I_W1) < 0 || rec_float(a, R_W2, in + I_W2) < 0 ||
+       rec_float(a, R_W3, in + I_W3) < 0 || rec_float(a, R_W4, in + I_W4) < 0 ||
+       rec_float(a, R_BU, in + I_BU) < 0 || rec_float(a, R_BV, in + I_BV) < 0 )
+    return 1;
+  in[I_T0] = t0;
+  in[I_T1] = t;
+  in[I_TA] = t0;
+  in[I_PSIA] = psia;
+  in[I_KPSI] = wrap_pi(psi - psia) / (t - t0);
+  in[I_STATION] = station ? 1.0 : 0.0;
+  if ( phoenix_predictor_adv(k, in, out) != 0 )
+    return 1;
+
+  /* the quiet flag: q and (quiet or t1 <= t0 or t1 - tf <= grace), Python's
+     and/or (the operand objects themselves) */
+  PyObject *q = PyList_GET_ITEM(a, R_Q), *qt = PyList_GET_ITEM(a, R_QT);
+  int tq = q == Py_True, tqt = qt == Py_True;	/* bools, checked above */
+  if ( !tq )
+    *qflag = q;
+  else if ( tqt )
+    *qflag = qt;
+  else
+    *qflag = (t <= t0 || t - tf <= grace) ? Py_True : Py_False;
+  return 0;
+}
+
+
 /* The record step's work, for py_step and for execution/_law.c's compiled
    tick (through the capsule `step_record`, see PyInit__predictor): the
    constants k (a bytearray of K_N doubles, checked by the caller), the last
@@ -445,63 +512,14 @@ rec_float(PyObject *rec, int i, double *out)
 static PyObject *
 step_record(PyObject *kb, PyObject *a, PyObject *pt, PyObject *ppsi, PyObject *pr,
 	    PyObject *pgrace)
-{ if ( !PyFloat_CheckExact(pt) || !PyFloat_CheckExact(ppsi) || !PyFloat_CheckExact(pgrace) ||
-       PyList_GET_ITEM(a, R_CA) != Py_None )
+{ if ( !PyFloat_CheckExact(pt) || !PyFloat_CheckExact(ppsi) || !PyFloat_CheckExact(pgrace) )
     Py_RETURN_NONE;
-  double t = PyFloat_AS_DOUBLE(pt), psi = PyFloat_AS_DOUBLE(ppsi);
-  double grace = PyFloat_AS_DOUBLE(pgrace);
-  double k[K_N], in[I_N], out[O_N], t0, psia, tf;
+  double t = PyFloat_AS_DOUBLE(pt);
+  double k[K_N], out[O_N];
   memcpy(k, PyByteArray_AS_STRING(kb), sizeof k);
-  if ( rec_float(a, R_T, &t0) < 0 || rec_float(a, R_PSI, &psia) < 0 ||
-       rec_float(a, R_TF, &tf) < 0 || !(t > t0) )
+  PyObject *qflag;
+  if ( record_advance(k, a, t, PyFloat_AS_DOUBLE(ppsi), PyFloat_AS_DOUBLE(pgrace), out, &qflag) )
     Py_RETURN_NONE;
-  /* the flags are the bools the level writes; anything else (whose __bool__
-     could change the record under us) is the Python step's */
-  PyObject *pdr = PyList_GET_ITEM(a, R_DR), *pst = PyList_GET_ITEM(a, R_ST);
-  if ( !PyBool_Check(pdr) || !PyBool_Check(pst) ||
-       !PyBool_Check(PyList_GET_ITEM(a, R_Q)) || !PyBool_Check(PyList_GET_ITEM(a, R_QT)) )
-    Py_RETURN_NONE;
-  int drift = pdr == Py_True;
-  int station = pst == Py_True;
-  static const int from[] = {R_X, R_Y, R_U, R_V, R_P, R_CX, R_CY, R_O1, R_O2, R_O3, R_O4};
-  for(int i = 0; i < 11; i++)
-  { if ( rec_float(a, from[i], in + i) < 0 )
-      Py_RETURN_NONE;
-  }
-  if ( !drift )				/* the current enters eq 5 only on drift ticks */
-    in[I_CX] = in[I_CY] = 0.0;
-  PyObject *C = PyList_GET_ITEM(a, R_C);
-  if ( !PyTuple_CheckExact(C) || PyTuple_GET_SIZE(C) != 16 )
-    Py_RETURN_NONE;
-  for(int i = 0; i < 16; i++)
-  { PyObject *o = PyTuple_GET_ITEM(C, i);
-    if ( !PyFloat_CheckExact(o) )
-      Py_RETURN_NONE;
-    in[I_C + i] = PyFloat_AS_DOUBLE(o);
-  }
-  if ( rec_float(a, R_W1, in + I_W1) < 0 || rec_float(a, R_W2, in + I_W2) < 0 ||
-       rec_float(a, R_W3, in + I_W3) < 0 || rec_float(a, R_W4, in + I_W4) < 0 ||
-       rec_float(a, R_BU, in + I_BU) < 0 || rec_float(a, R_BV, in + I_BV) < 0 )
-    Py_RETURN_NONE;
-  in[I_T0] = t0;
-  in[I_T1] = t;
-  in[I_TA] = t0;
-  in[I_PSIA] = psia;
-  in[I_KPSI] = wrap_pi(psi - psia) / (t - t0);
-  in[I_STATION] = station ? 1.0 : 0.0;
-  if ( phoenix_predictor_adv(k, in, out) != 0 )
-    Py_RETURN_NONE;
-
-  /* the quiet flag: q and (quiet or t1 <= t0 or t1 - tf <= grace), Python's
-     and/or (the operand objects themselves) */
-  PyObject *q = PyList_GET_ITEM(a, R_Q), *qt = PyList_GET_ITEM(a, R_QT), *qflag;
-  int tq = q == Py_True, tqt = qt == Py_True;	/* bools, checked above */
-  if ( !tq )
-    qflag = q;
-  else if ( tqt )
-    qflag = qt;
-  else
-    qflag = (t <= t0 || t - tf <= grace) ? Py_True : Py_False;
 
   PyObject *rec = PyList_New(R_N);
   if ( rec == NULL )
@@ -561,6 +579,85 @@ py_step(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   return step_record(args[0], args[1], args[2], args[3], args[4], args[5]);
 }
 
+/* The Python entry replay(k, hist, m, end, te, grace) -> m': the stored
+   ticks m, m+1, ... of a fix's replay (Predictor._replay_fix) that have no
+   fix to apply, in one call: while m < end and hist[m+1]'s time is before te
+   (the next fix's time), hist[m+1]'s state (its items X .. CA) becomes the
+   one carried from hist[m] over the tick, what the Python loop does with
+   Predictor._adv.  Returns the m it stopped at: where a fix falls, at end,
+   or where the Python loop must do the tick (record_advance declines). */
+static PyObject *
+py_replay(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 6 )
+  { PyErr_Format(PyExc_TypeError, "replay takes 6 arguments, got %zd", nargs);
+    return NULL;
+  }
+  if ( !PyByteArray_Check(args[0]) ||
+       PyByteArray_GET_SIZE(args[0]) != K_N * (Py_ssize_t)sizeof(double) || !PyList_CheckExact(args[1]) )
+  { PyErr_Format(PyExc_TypeError, "k must be a bytearray of %d doubles, hist a list", K_N);
+    return NULL;
+  }
+  PyObject *hist = args[1];
+  Py_ssize_t m = PyLong_AsSsize_t(args[2]), end = PyLong_AsSsize_t(args[3]);
+  double te = PyFloat_AsDouble(args[4]), grace = PyFloat_AsDouble(args[5]);
+  if ( PyErr_Occurred() )
+    return NULL;
+  if ( m < 0 || end > PyList_GET_SIZE(hist) - 1 )
+  { PyErr_SetString(PyExc_IndexError, "replay: m, end outside the history");
+    return NULL;
+  }
+  double k[K_N], out[O_N];
+  memcpy(k, PyByteArray_AS_STRING(args[0]), sizeof k);
+  for( ; m < end; m++)
+  { PyObject *a = PyList_GET_ITEM(hist, m), *b = PyList_GET_ITEM(hist, m + 1), *qflag;
+    double t, psi;
+    if ( !PyList_CheckExact(a) || PyList_GET_SIZE(a) != R_N ||
+	 !PyList_CheckExact(b) || PyList_GET_SIZE(b) != R_N ||
+	 rec_float(b, R_T, &t) < 0 || rec_float(b, R_PSI, &psi) < 0 || !(t < te) ||
+	 record_advance(k, a, t, psi, grace, out, &qflag) )
+      break;
+    /* b[X:CA + 1] = (X, Y, u, v, P, cX, cY, tf, q, o1 .. o4, C, jX, jY, bu, bv, None) */
+    PyObject *Cn = PyTuple_New(16);
+    if ( Cn == NULL )
+      return NULL;
+    for(int i = 0; i < 16; i++)
+    { PyObject *f = PyFloat_FromDouble(out[O_C + i]);
+      if ( f == NULL )
+      { Py_DECREF(Cn);
+	return NULL;
+      }
+      PyTuple_SET_ITEM(Cn, i, f);
+    }
+    PyObject *num[9] = {NULL};
+    static const int at[9] = {R_X, R_Y, R_U, R_V, R_P, R_O1, R_O2, R_O3, R_O4};
+    static const int of[9] = {O_X, O_Y, O_U, O_V, O_P, O_O1, O_O2, O_O3, O_O4};
+    for(int i = 0; i < 9; i++)
+    { if ( (num[i] = PyFloat_FromDouble(out[of[i]])) == NULL )
+      { for(int j = 0; j < i; j++)
+	  Py_DECREF(num[j]);
+	Py_DECREF(Cn);
+	return NULL;
+      }
+    }
+    /* from here nothing fails: b is written whole */
+    for(int i = 0; i < 9; i++)
+      PyList_SetItem(b, at[i], num[i]);
+    PyList_SetItem(b, R_C, Cn);
+    static const int same[] = {R_CX, R_CY, R_TF, R_JX, R_JY, R_BU, R_BV};
+    for(int i = 0; i < 7; i++)
+    { PyObject *o = PyList_GET_ITEM(a, same[i]);
+      Py_INCREF(o);
+      PyList_SetItem(b, same[i], o);
+    }
+    Py_INCREF(qflag);
+    PyList_SetItem(b, R_Q, qflag);
+    Py_INCREF(Py_None);
+    PyList_SetItem(b, R_CA, Py_None);
+  }
+  return PyLong_FromSsize_t(m);
+}
+
 /* What execution/_law.c's compiled tick takes from this module (the capsule
    "execution._predictor.STEP_API"): the sizes it checks its arguments by,
    and step_record. */
@@ -582,6 +679,9 @@ static PyMethodDef methods[] =
 { { "step", (PyCFunction)(void(*)(void))py_step, METH_FASTCALL,
     "step(k, a, t, psi, r, grace) -> the next history record or None: a predictor tick "
     "without a fix to apply (execution.predictor.Predictor.step)." },
+  { "replay", (PyCFunction)(void(*)(void))py_replay, METH_FASTCALL,
+    "replay(k, hist, m, end, te, grace) -> m: the stored ticks of a fix's replay before te "
+    "carried in one call (execution.predictor.Predictor._replay_fix)." },
   { "adv", (PyCFunction)(void(*)(void))py_adv, METH_FASTCALL,
     "adv(k, X, Y, u, v, P, cX, cY, o1, o2, o3, o4, C, w1, w2, w3, w4, t0, t1, ta, psia, kpsi, "
     "bu, bv, station) -> 25-tuple or None: one predictor interval (execution.predictor_c)." },

@@ -30,16 +30,27 @@ import struct
 
 from execution import allocation, depth as depth_mod, lag as lag_mod, predictor_c, sliding_mode
 
-__all__ = ["COMPILED", "LawConstants", "tick", "tick_python"]
+__all__ = ["COMPILED", "LawConstants", "estimate_reply", "nav_numbers", "tick", "tick_python"]
 
 try:
-    from execution._law import sensors_tick as _sensors_tick, tick as _tick_compiled
+    from execution._law import (estimate_reply as _estimate_reply, nav_numbers as _nav_numbers,
+                                sensors_tick as _sensors_tick, tick as _tick_compiled)
 except ImportError:          # not built (``make lib``): the Python reference
-    _tick_compiled = _sensors_tick = None
+    _tick_compiled = _sensors_tick = _estimate_reply = _nav_numbers = None
 
 #: Whether `tick` may use execution/_law.c (built, and ``PHOENIX_EXEC_COMPILED``
 #: is not ``0``).
 COMPILED = _tick_compiled is not None and os.environ.get(predictor_c.COMPILED_ENV, "1") != "0"
+
+#: execution/_law.c's other entries for the level (module doc there), None
+#: where `COMPILED` is not: ``nav_numbers(msg)``, a nav's numbers
+#: (`execution.level._nav_numbers_python`); ``estimate_reply(hist, t, psi,
+#: r, depth, fixes, fault, wall_fault)``, the estimate's dict
+#: (`execution.level.ExecutionLevel.estimate`), the predictor's record
+#: layout bound.
+nav_numbers = _nav_numbers if COMPILED else None
+estimate_reply = (functools.partial(_estimate_reply, predictor_c.STEP_API)
+                  if COMPILED and predictor_c.STEP_API is not None else None)
 
 
 class LawConstants:

@@ -96,6 +96,21 @@ _ACTUATORS = dict.fromkeys(("t", "v_ls", "v_rs", "v_blr", "v_slr", "v_vert", "X_
                             "cY_hat", "current_on"))
 
 
+def _nav_numbers_python(msg):
+    """A nav's numbers split as `ExecutionLevel.on_nav` keeps them, (t,
+    z_com, depth_com, zdot_com, zddot_com), when all eleven are there,
+    floats and finite (`_floats`); else None. execution/_law.c's
+    ``nav_numbers`` is the same, compiled."""
+    vals = _floats(msg, _NAV_NUMBERS)
+    if vals is None:
+        return None
+    return vals[0], vals[1:4], vals[4], vals[5:8], vals[8:11]
+
+
+#: `_nav_numbers_python`, compiled where `law.COMPILED` (the same values)
+_nav_numbers = law.nav_numbers if law.nav_numbers is not None else _nav_numbers_python
+
+
 def _floats(msg, get):
     """The fields ``get`` (an `operator.itemgetter`) takes from ``msg`` when
     they are all there, all floats and all finite, the usual message,
@@ -193,6 +208,10 @@ class ExecutionLevel:
         self._tick_c = (functools.partial(self._law.sensors_tick, *fast, self._settled,
                                           self._innovations_noise_limited)
                         if fast is not None and self._law.sensors_tick is not None else None)
+        # the estimate's dict in one compiled call (estimate), the
+        # predictor's history bound; None: the Python lines
+        self._estimate_c = (functools.partial(law.estimate_reply, fast[0])
+                            if fast is not None and law.estimate_reply is not None else None)
         self._alpha_psi = params.vehicle.alpha_psi_Nm_V2
         self._settle_fixes = []    # (T, X_v, Y_v) of the fixes since the set-point was given
 
@@ -216,13 +235,9 @@ class ExecutionLevel:
         if mode not in MODES:
             raise ExecutionInputError(f"must be one of {', '.join(MODES)}, "
                                       f"got {mode!r}", "mode")
-        vals = _floats(msg, _NAV_NUMBERS)
+        vals = _nav_numbers(msg)
         if vals is not None:         # the usual nav: every number there, a finite float
-            t = vals[0]
-            z_com = vals[1:4]
-            d_com = vals[4]
-            zdot_com = vals[5:8]
-            zddot_com = vals[8:11]
+            t, z_com, d_com, zdot_com, zddot_com = vals
         else:                        # field by field, naming the first wrong one
             t = _num(msg, "t")
             z_com = (_num(msg, "X_com"), _num(msg, "Y_com"), _num(msg, "psi_com"))
@@ -453,6 +468,13 @@ class ExecutionLevel:
 
     def estimate(self, t_default=0.0):
         """The ``estimate`` message fields at the last sensors time."""
+        if self._estimate_c is not None:
+            # execution/_law.c estimate_reply: these lines, compiled (None
+            # where they must run)
+            est = self._estimate_c(self._last_t, self._psi, self._r, self._depth,
+                                   self.predictor.fixes, self.fault, self.watchdog.wall_fault)
+            if est is not None:
+                return est
         X, Y, u, v = self.predictor.estimate()
         started = self._last_t is not None
         return {

@@ -1629,10 +1629,23 @@ class Predictor:
             state = apply(events[ei], state, a)
             ei += 1
         a[_X:_S_END] = state
-        for m in range(j, len(hist) - 1):
+        cint = self._cint
+        replay = cint.replay if cint is not None and not self._gain else None
+        m, end = j, len(hist) - 1
+        while m < end:
+            if replay is not None:
+                # the ticks before the next fix in one compiled call (the
+                # lines below on each, the same bits), up to where it stops
+                m2 = replay(hist, m, end, events[ei][0] if ei < len(events) else math.inf,
+                            self._grace)
+                if m2 != m:
+                    m = m2
+                    state = tuple(hist[m][_X:_S_END])
+                    continue
             a = hist[m]
             b = hist[m + 1]
-            kpsi = self._kpsi(m)
+            m += 1
+            kpsi = self._kpsi(m - 1)
             t0 = a[_T]
             while ei < len(events) and events[ei][0] < b[_T]:
                 e = events[ei]

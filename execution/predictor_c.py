@@ -66,7 +66,7 @@ def _load():
 
 
 def _entry():
-    """The library's Python entries ``adv`` and ``step`` and its capsule
+    """The library's Python entries ``adv``, ``step`` and ``replay`` and its capsule
     ``STEP_API`` (execution/_predictor.c: the record step for the level's
     compiled tick, execution/_law.c), or None for those it has not (a
     library built without them: ctypes is used)."""
@@ -76,15 +76,15 @@ def _entry():
                                                       loader=loader)
         mod = importlib.util.module_from_spec(spec)
         loader.exec_module(mod)
-        return mod.adv, mod.step, getattr(mod, "STEP_API", None)
+        return mod.adv, mod.step, getattr(mod, "replay", None), getattr(mod, "STEP_API", None)
     except (ImportError, AttributeError):
-        return None, None, None
+        return None, None, None, None
 
 
 _FN, LOAD_ERROR = _load()
 #: STEP_API: the capsule through which execution/_law.c's compiled tick makes
 #: the record step (`Interval.step`'s work); None without the library's entries
-_ADV, _STEP, STEP_API = _entry() if _FN is not None else (None, None, None)
+_ADV, _STEP, _REPLAY, STEP_API = _entry() if _FN is not None else (None, None, None, None)
 
 #: Whether `Interval` may be used: the library is built and loads, and
 #: ``PHOENIX_EXEC_COMPILED`` is not ``0``. `LOAD_ERROR` says why not, when
@@ -127,7 +127,7 @@ class Interval:
     """
 
     __slots__ = ("_k", "_kb", "_in", "_out", "_kp", "_ip", "_op", "_fn", "run", "step",
-                 "constants")
+                 "replay", "constants")
 
     def __init__(self, vp, lag, substeps, var_rate, q, qp, q_station, qp_station, q_thrust,
                  shaft_step_max):
@@ -162,6 +162,11 @@ class Interval:
         # history record a to the next (`Predictor.step`), or None (the
         # Python code does it); None without the library's Python entry
         self.step = functools.partial(_STEP, self._kb) if _STEP is not None else None
+        # replay(hist, m, end, te, grace) -> m: the stored ticks of a fix's
+        # replay before te (`Predictor._replay_fix`) carried from record m
+        # on, up to where a fix falls or the Python code must go on; None
+        # without the library's Python entry
+        self.replay = functools.partial(_REPLAY, self._kb) if _REPLAY is not None else None
 
     def set_q_thrust(self, q_thrust):
         """Set ``q_thrust`` (s) for the calls that follow: the force term's

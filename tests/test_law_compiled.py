@@ -252,9 +252,25 @@ def pair(params):
     a = ExecutionLevel(params, fix_log=logs[0].append, clock=lambda: 0.0)
     b = ExecutionLevel(params, fix_log=logs[1].append, clock=lambda: 0.0)
     assert a._law.k is not None and a.predictor._cint is not None
+    assert a._tick_c is not None and a._estimate_c is not None
     b._law.k = b._law.compiled = None
     b.predictor._cint = None
+    b._tick_c = b._estimate_c = None
     return a, b, logs
+
+
+def counted(lvl, name):
+    """Wrap the level's compiled entry ``name`` (``_tick_c``, ``_estimate_c``)
+    to count the calls it answered; returns the counter [answered, declined]."""
+    n = [0, 0]
+    fn = getattr(lvl, name)
+
+    def call(*args):
+        out = fn(*args)
+        n[out is None] += 1
+        return out
+    setattr(lvl, name, call)
+    return n
 
 
 def call(lvl, name, msg):
@@ -272,6 +288,15 @@ def test_whole_runs_are_bit_identical(variant):
     tick, gyro and depth faults, retried sensors and malformed messages;
     every reply and fix record the same bits."""
     a, b, logs = pair(VARIANTS[variant])
+    ticks, ests = counted(a, "_tick_c"), counted(a, "_estimate_c")
+    replays = [0]
+    entry = a.predictor._cint.replay
+
+    def replay(*args):
+        replays[0] += 1
+        return entry(*args)
+    a.predictor._cint.replay = replay
+    station = holding = 0
     rng = random.Random({"default": 11, "paper": 12, "station": 13}[variant])
     t, psi, X, Y = 0.0, 0.3, 0.0, 0.0
     mode, com, rates = "hold", (1.0, -0.5, 0.4), (0.0,) * 6
@@ -287,6 +312,13 @@ def test_whole_runs_are_bit_identical(variant):
             s["depth"] = math.inf
         ra, rb = call(a, "on_sensors", s), call(b, "on_sensors", s)
         assert bits(ra) == bits(rb), (k, ra, rb)
+        assert bits(a.predictor._hist[-1]) == bits(b.predictor._hist[-1]), k
+        assert len(a.predictor._hist) == len(b.predictor._hist), k       # trimmed alike
+        assert bits(a.estimate()) == bits(b.estimate()), k
+        assert (a._holding, a._volts, a._ctrl, a._v_vert) == (b._holding, b._volts, b._ctrl,
+                                                             b._v_vert)
+        station += a.predictor._hist[-1][-1] is True
+        holding += isinstance(ra, dict) and ra["current_on"] == 1
         if rng.random() < 0.03:        # a retried sensors message
             assert bits(call(a, "on_sensors", s)) == bits(call(b, "on_sensors", s))
         if rng.random() < 0.02:
@@ -310,6 +342,13 @@ def test_whole_runs_are_bit_identical(variant):
         assert bits(ea) == bits(eb), (k, ea, eb)
         seen_fix += fix is not None
     assert seen_fix > 200 and delayed > 100
+    # the compiled tick made most ticks (the others: a fix to apply, faults
+    # and retries take the Python lines), the estimate every one after the
+    # first, the replay entry every delayed fix; station and holding ticks
+    # came in the runs that settle (their tests are the level's callbacks)
+    assert ticks[0] > 1500 and ests[0] > 2400 and replays[0] > 100, (ticks, ests, replays)
+    if variant != "station":
+        assert station >= 5 and holding >= 20, (station, holding)
     assert len(logs[0]) == len(logs[1]) > 200
     assert bits(logs[0]) == bits(logs[1])
     assert a.predictor.fixes == b.predictor.fixes > 100
@@ -469,3 +508,97 @@ def test_the_predictor_tick_entry_declines_flags_that_are_not_bools():
             bad = list(rec)
             bad[i] = int(v)
             assert p._cint.step(bad, 0.2, 0.0, 0.0, p._grace) is None, i
+
+
+def test_the_compiled_nav_reader_agrees_with_the_python_one():
+    """execution/_law.c's nav_numbers against level._nav_numbers_python: the
+    same objects split the same way on a full nav, and None (the field by
+    field checks then name the field) wherever one number is missing, not
+    a float (an int, a bool, a string, None) or not finite, and for a dict
+    subclass or a non-dict."""
+    from execution import level as level_mod
+    assert law.nav_numbers is not None and level_mod._nav_numbers is law.nav_numbers
+    keys = ["t", "X_com", "Y_com", "psi_com", "depth_com", "Xdot_com", "Ydot_com",
+            "psidot_com", "Xddot_com", "Yddot_com", "psiddot_com"]
+    rng = random.Random(41)
+    for _ in range(3000):
+        m = full_nav(rng.uniform(0, 100), "hold", [rng.uniform(-3, 3) for _ in range(3)],
+                     [rng.choice([0.0, -0.0, rng.uniform(-1, 1)]) for _ in range(6)])
+        if rng.random() < 0.5:
+            key = rng.choice(keys)
+            if rng.random() < 0.2:
+                del m[key]
+            else:
+                m[key] = rng.choice([math.nan, math.inf, -math.inf, 1, True, "1", None,
+                                     1e308, 5e-324, -0.0])
+        got, want = law.nav_numbers(m), level_mod._nav_numbers_python(m)
+        assert bits(got) == bits(want), m
+        if got is not None:
+            assert all(x is y for x, y in zip((got[0], got[2], *got[1], *got[3], *got[4]),
+                                              (want[0], want[2], *want[1], *want[3], *want[4])))
+
+    class Sub(dict):
+        pass
+    m = full_nav(1.0, "hold", (0.0, 0.0, 0.0), (0.0,) * 6)
+    assert law.nav_numbers(Sub(m)) is None and law.nav_numbers([1.0]) is None
+    assert law.nav_numbers(m) is not None
+
+
+def test_the_compiled_estimate_agrees_with_the_python_one():
+    """ExecutionLevel.estimate made by execution/_law.c's estimate_reply and
+    by its Python lines: the same bits before the first sensors (declined:
+    the nav's t), with a tick fault, a wall-clock fault and both (declined:
+    Python joins them), after a fix, and with a non-float gyro reading kept
+    (declined)."""
+    a, b, _ = pair(DEFAULT)
+    n = counted(a, "_estimate_c")
+    nav = full_nav(0.5, "hold", (1.0, 0.0, 0.2), (0.0,) * 6)
+    assert bits(a.on_nav(dict(nav))) == bits(b.on_nav(dict(nav)))
+    assert bits(a.estimate(t_default=0.5)) == bits(b.estimate(t_default=0.5)) and n == [0, 2]
+    for k, dep in enumerate((0.4, math.inf, 0.41, 0.42)):
+        s = {"t": 0.1 * (k + 1), "psi": 0.2, "r": 0.01, "depth": dep}
+        assert bits(a.on_sensors(dict(s))) == bits(b.on_sensors(dict(s)))
+        assert bits(a.estimate()) == bits(b.estimate())
+    a.check_watchdog(1e9)
+    b.check_watchdog(1e9)
+    assert a.watchdog.wall_fault and bits(a.estimate()) == bits(b.estimate())
+    s = {"t": 0.5, "psi": 0.2, "r": 0.01, "depth": math.nan}
+    a.on_sensors(dict(s))
+    b.on_sensors(dict(s))
+    a.check_watchdog(1e9)
+    b.check_watchdog(1e9)
+    assert "; " in a.current_fault and bits(a.estimate()) == bits(b.estimate())
+    fix = full_nav(0.5, "hold", (1.0, 0.0, 0.2), (0.0,) * 6, (0.45, 0.3, -0.2, 1e-3))
+    assert bits(a.on_nav(dict(fix))) == bits(b.on_nav(dict(fix)))
+    assert bits(a.estimate()) == bits(b.estimate()) and a.predictor.fixes == 1
+    a._psi = b._psi = 1                # an int kept: the Python lines
+    assert bits(a.estimate()) == bits(b.estimate())
+    assert n[0] >= 5 and n[1] >= 3, n
+
+
+def test_the_compiled_tick_declines_what_it_does_not_take():
+    """sensors_tick leaves the tick to the Python lines, with nothing
+    changed, where a value has a type they treat otherwise (a mode that is
+    a str subclass, an int fix count, a non-bool latch), and the level
+    then gives the Python reply."""
+    a, b, _ = pair(DEFAULT)
+    n = counted(a, "_tick_c")
+    nav = full_nav(0.0, "hold", (1.0, 0.0, 0.2), (0.0,) * 6, (0.0, 0.1, 0.0, 1e-3))
+    a.on_nav(dict(nav))
+    b.on_nav(dict(nav))
+
+    class Mode(str):
+        pass
+    for k in range(1, 40):
+        s = {"t": 0.1 * k, "psi": 0.2, "r": 0.01, "depth": 0.4}
+        if k == 10:
+            a.mode, b.mode = Mode("hold"), Mode("hold")
+        if k == 20:
+            a.mode = b.mode = "hold"
+            a._holding = b._holding = 0
+        if k == 30:
+            a._holding = b._holding = False
+        ra, rb = a.on_sensors(dict(s)), b.on_sensors(dict(s))
+        assert bits(ra) == bits(rb), k
+        assert bits(a.predictor._hist) == bits(b.predictor._hist), k
+    assert n[1] >= 20 and n[0] >= 15, n
