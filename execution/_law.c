@@ -25,6 +25,14 @@
     heading) the function returns None and the caller runs the Python code.
     The constants that the law divides by are checked non-zero by
     execution.law.LawConstants before this module is used.
+
+    The module also holds the rest of the level's per-message work that is
+    compiled, each entry with its Python lines as the reference and
+    declining (None) where they must run: sensors_tick, the usual sensors
+    tick around the law (the predictor's step, the level's decisions, the
+    reply); nav_numbers, a nav's numbers read at once; estimate_reply, the
+    estimate's dict.  The switch PHOENIX_EXEC_COMPILED=0 turns all of them
+    off (execution.law).
 */
 
 #define PY_SSIZE_T_CLEAN

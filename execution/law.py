@@ -19,6 +19,12 @@ does the same arithmetic in one compiled call, the same bits
 Where the Python code would raise (the cosine or the wrap of a non-finite
 heading), the compiled call declines (returns None) and `tick` runs the
 Python code, so even the exceptions are the same.
+
+`LawConstants.sensors_tick` is the level's whole usual sensors tick in one
+compiled call (the predictor's record step, the level's decisions, this
+law, the reply: `execution.level.ExecutionLevel.on_sensors`'s lines, the
+reference); `nav_numbers` and `estimate_reply` are the level's other
+compiled entries. All of them follow the same switch.
 """
 
 from __future__ import annotations
@@ -116,12 +122,14 @@ class LawConstants:
         # the level's whole usual tick (execution/_law.c sensors_tick): the
         # decisions' thresholds as doubles where that changes no comparison
         # (an int that a double holds exactly), the order of its enum D_*
-        kd = (params.current_quiet_speed_m_s, params.current_quiet_V, params.kf_station_radius_m,
-              params.kf_station_speed_m_s, params.station_lambda_max_current_m_s, params.history_s)
-        exact = all(type(x) is float or (type(x) is int and float(x) == x) for x in kd)
-        kd = (1.0 if params.current_estimation else 0.0, *(float(x) for x in kd[:5]),
-              0.0 if params.station_lambda_test_fixes == 0 else 1.0,
-              1.0 if params.hold_requires_fix else 0.0, float(kd[5])) if exact else None
+        limits = (params.current_quiet_speed_m_s, params.current_quiet_V,
+                  params.kf_station_radius_m, params.kf_station_speed_m_s,
+                  params.station_lambda_max_current_m_s, params.history_s)
+        exact = all(type(x) is float or (type(x) is int and float(x) == x) for x in limits)
+        kd = ((1.0 if params.current_estimation else 0.0, *(float(x) for x in limits[:5]),
+               0.0 if params.station_lambda_test_fixes == 0 else 1.0,
+               1.0 if params.hold_requires_fix else 0.0, float(limits[5])) if exact else None)
+        #: the decisions' constants (bytes of execution/_law.c's D_* doubles), or None
         self.kd = struct.pack(f"<{len(kd)}d", *kd) if kd is not None else None
         #: `sensors_tick` with the constants bound (the level binds its own
         #: state), or None: the level's Python lines
