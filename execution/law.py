@@ -19,6 +19,12 @@ does the same arithmetic in one compiled call, the same bits
 Where the Python code would raise (the cosine or the wrap of a non-finite
 heading), the compiled call declines (returns None) and `tick` runs the
 Python code, so even the exceptions are the same.
+
+`LawConstants.sensors_tick` is the level's whole usual sensors tick in one
+compiled call (the predictor's record step, the level's decisions, this
+law, the reply: `execution.level.ExecutionLevel.on_sensors`'s lines, the
+reference); `nav_numbers` and `estimate_reply` are the level's other
+compiled entries. All of them follow the same switch.
 """
 
 from __future__ import annotations
@@ -30,16 +36,27 @@ import struct
 
 from execution import allocation, depth as depth_mod, lag as lag_mod, predictor_c, sliding_mode
 
-__all__ = ["COMPILED", "LawConstants", "tick", "tick_python"]
+__all__ = ["COMPILED", "LawConstants", "estimate_reply", "nav_numbers", "tick", "tick_python"]
 
 try:
-    from execution._law import tick as _tick_compiled
+    from execution._law import (estimate_reply as _estimate_reply, nav_numbers as _nav_numbers,
+                                sensors_tick as _sensors_tick, tick as _tick_compiled)
 except ImportError:          # not built (``make lib``): the Python reference
-    _tick_compiled = None
+    _tick_compiled = _sensors_tick = _estimate_reply = _nav_numbers = None
 
 #: Whether `tick` may use execution/_law.c (built, and ``PHOENIX_EXEC_COMPILED``
 #: is not ``0``).
 COMPILED = _tick_compiled is not None and os.environ.get(predictor_c.COMPILED_ENV, "1") != "0"
+
+#: execution/_law.c's other entries for the level (module doc there), None
+#: where `COMPILED` is not: ``nav_numbers(msg)``, a nav's numbers
+#: (`execution.level._nav_numbers_python`); ``estimate_reply(hist, t, psi,
+#: r, depth, fixes, fault, wall_fault)``, the estimate's dict
+#: (`execution.level.ExecutionLevel.estimate`), the predictor's record
+#: layout bound.
+nav_numbers = _nav_numbers if COMPILED else None
+estimate_reply = (functools.partial(_estimate_reply, predictor_c.STEP_API)
+                  if COMPILED and predictor_c.STEP_API is not None else None)
 
 
 class LawConstants:
@@ -66,7 +83,7 @@ class LawConstants:
     """
 
     __slots__ = ("vp", "cp", "cp_station", "reaching", "lag", "tau", "use_model", "alpha",
-                 "beta", "k", "compiled")
+                 "beta", "k", "compiled", "kd", "sensors_tick")
 
     def __init__(self, params, cp_station):
         self.vp = vp = params.vehicle
@@ -102,6 +119,23 @@ class LawConstants:
         self.k = struct.pack(f"<{len(k)}d", *k) if usable else None
         #: the compiled call with ``k`` bound (`tick`'s first step), or None
         self.compiled = functools.partial(_tick_compiled, self.k) if usable else None
+        # the level's whole usual tick (execution/_law.c sensors_tick): the
+        # decisions' thresholds as doubles where that changes no comparison
+        # (an int that a double holds exactly), the order of its enum D_*
+        limits = (params.current_quiet_speed_m_s, params.current_quiet_V,
+                  params.kf_station_radius_m, params.kf_station_speed_m_s,
+                  params.station_lambda_max_current_m_s, params.history_s)
+        exact = all(type(x) is float or (type(x) is int and float(x) == x) for x in limits)
+        kd = ((1.0 if params.current_estimation else 0.0, *(float(x) for x in limits[:5]),
+               0.0 if params.station_lambda_test_fixes == 0 else 1.0,
+               1.0 if params.hold_requires_fix else 0.0, float(limits[5])) if exact else None)
+        #: the decisions' constants (bytes of execution/_law.c's D_* doubles), or None
+        self.kd = struct.pack(f"<{len(kd)}d", *kd) if kd is not None else None
+        #: `sensors_tick` with the constants bound (the level binds its own
+        #: state), or None: the level's Python lines
+        self.sensors_tick = (functools.partial(_sensors_tick, self.k, self.kd, predictor_c.STEP_API)
+                             if usable and self.kd is not None and predictor_c.STEP_API is not None
+                             else None)
 
 
 def tick_python(lc, run_depth, run_pose, gentle, t, dep, v_vert_prev, de_t, de_d, de_w,

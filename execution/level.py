@@ -42,6 +42,7 @@ Conventions:
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import operator
 import time
@@ -93,6 +94,21 @@ _ACTUATORS = dict.fromkeys(("t", "v_ls", "v_rs", "v_blr", "v_slr", "v_vert", "X_
                             "u_hat", "v_hat", "X_com", "Y_com", "psi_com", "surf_x", "surf_y",
                             "surf_psi", "mode", "fault", "P_X", "P_Y", "P_u", "P_v", "cX_hat",
                             "cY_hat", "current_on"))
+
+
+def _nav_numbers_python(msg):
+    """A nav's numbers split as `ExecutionLevel.on_nav` keeps them, (t,
+    z_com, depth_com, zdot_com, zddot_com), when all eleven are there,
+    floats and finite (`_floats`); else None. execution/_law.c's
+    ``nav_numbers`` is the same, compiled."""
+    vals = _floats(msg, _NAV_NUMBERS)
+    if vals is None:
+        return None
+    return vals[0], vals[1:4], vals[4], vals[5:8], vals[8:11]
+
+
+#: `_nav_numbers_python`, compiled where `law.COMPILED` (the same values)
+_nav_numbers = law.nav_numbers if law.nav_numbers is not None else _nav_numbers_python
 
 
 def _floats(msg, get):
@@ -185,6 +201,17 @@ class ExecutionLevel:
         # the tick's law (depth filter and law, sliding mode, voltages) with
         # its constants bound (execution.law)
         self._law = law.LawConstants(params, self.cp_station)
+        # the usual tick in one compiled call (on_sensors), its level-bound
+        # arguments bound: the predictor's history, constants and grace and
+        # the level's two tests; None: the Python lines
+        fast = self.predictor.compiled_step
+        self._tick_c = (functools.partial(self._law.sensors_tick, *fast, self._settled,
+                                          self._innovations_noise_limited)
+                        if fast is not None and self._law.sensors_tick is not None else None)
+        # the estimate's dict in one compiled call (estimate), the
+        # predictor's history bound; None: the Python lines
+        self._estimate_c = (functools.partial(law.estimate_reply, fast[0])
+                            if fast is not None and law.estimate_reply is not None else None)
         self._alpha_psi = params.vehicle.alpha_psi_Nm_V2
         self._settle_fixes = []    # (T, X_v, Y_v) of the fixes since the set-point was given
 
@@ -208,13 +235,9 @@ class ExecutionLevel:
         if mode not in MODES:
             raise ExecutionInputError(f"must be one of {', '.join(MODES)}, "
                                       f"got {mode!r}", "mode")
-        vals = _floats(msg, _NAV_NUMBERS)
+        vals = _nav_numbers(msg)
         if vals is not None:         # the usual nav: every number there, a finite float
-            t = vals[0]
-            z_com = vals[1:4]
-            d_com = vals[4]
-            zdot_com = vals[5:8]
-            zddot_com = vals[8:11]
+            t, z_com, d_com, zdot_com, zddot_com = vals
         else:                        # field by field, naming the first wrong one
             t = _num(msg, "t")
             z_com = (_num(msg, "X_com"), _num(msg, "Y_com"), _num(msg, "psi_com"))
@@ -293,6 +316,26 @@ class ExecutionLevel:
             self._gyro_ok = (psi, r)
         gp, gr = self._gyro_ok if self._gyro_ok is not None else (0.0, 0.0)
         pred = self.predictor
+        de = self.depth_est
+        if self._tick_c is not None and pred.usual_tick():
+            # the usual tick (no fix to apply) in one compiled call: the lines
+            # below from the predictor's step to the reply (execution/_law.c
+            # sensors_tick; None where these lines must run)
+            out = self._tick_c(t, gp, gr, dep, fault, self.mode, pred.fixes, self._holding,
+                               self._volts, self._v_vert, de.t, de.d, de.w, self.depth_com,
+                               self.z_com, self.zdot_com, self.zddot_com)
+            if out is not None:
+                (reply, de.t, de.d, de.w, self._v_vert, self._volts, self._ctrl,
+                 self._holding, trim) = out
+                if trim:
+                    pred.trim_history()
+                if dep - dep == 0.0:
+                    self._depth = dep
+                self._psi, self._r = gp, gr
+                self._last_t = t
+                self.fault = fault
+                self._last_reply = reply
+                return reply.copy()
         recs = pred.step(t, gp, gr)
         if recs:
             for rec in recs:
@@ -355,7 +398,6 @@ class ExecutionLevel:
                        or self._innovations_noise_limited()))
         # the depth filter's reading, the depth and pose laws and the
         # voltages (execution.law: one compiled call, or the Python reference)
-        de = self.depth_est
         lc = self._law
         args = (run_depth, run_pose, gentle, t, dep, self._v_vert, de.t, de.d, de.w,
                 self.depth_com, X, Y, gp, u, v, gr, z_com, self.zdot_com, self.zddot_com,
@@ -426,6 +468,13 @@ class ExecutionLevel:
 
     def estimate(self, t_default=0.0):
         """The ``estimate`` message fields at the last sensors time."""
+        if self._estimate_c is not None:
+            # execution/_law.c estimate_reply: these lines, compiled (None
+            # where they must run)
+            est = self._estimate_c(self._last_t, self._psi, self._r, self._depth,
+                                   self.predictor.fixes, self.fault, self.watchdog.wall_fault)
+            if est is not None:
+                return est
         X, Y, u, v = self.predictor.estimate()
         started = self._last_t is not None
         return {
