@@ -162,6 +162,10 @@ def profile_run(engine: str = "inproc", seed: int = 1, mission: str = "five_pose
     try:
         with place("auto") as p, (levels_timed() if split else contextlib.nullcontext()) as acc, (fork_server(cpus=p.cpus) if engine == "services"
                                   else contextlib.nullcontext()):
+            # pinned before this process makes its ZeroMQ context: its I/O
+            # threads inherit the CPUs, as a service's forked on them do
+            # (an I/O thread on the other CPU makes every message cross cores)
+            os.sched_setaffinity(0, p.cpus)
             launcher = Launcher(run_dir, cpus=p.cpus)
             try:
                 if engine == "inproc":
