@@ -97,7 +97,7 @@ $(LIB): bridge/c/zmq4pl.c $(STAMP)
 $(PLANT): sim/_plant.c sim/_rk4.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -ffp-contract=off -fPIC -shared -o $@ sim/_plant.c -I"$(PYINC)"
 
-$(WORLD): sim/_world.c sim/_rk4.h $(STAMP)
+$(WORLD): sim/_world.c sim/_rk4.h common/_capi.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -ffp-contract=off -fPIC -shared -o $@ sim/_world.c -I"$(PYINC)"
 
 $(SCHEMACHECK): bridge/_schemacheck.c $(STAMP)
@@ -109,13 +109,13 @@ $(ZMQIO): bridge/_zmqio.c $(STAMP)
 $(CSVROW): sim/_csvrow.cc $(STAMP)
 	c++ -O2 -g -Wall -Wextra -std=c++17 -fPIC -shared -o $@ sim/_csvrow.cc -I"$(PYINC)"
 
-$(PREDICTOR): execution/_predictor.c $(STAMP)
+$(PREDICTOR): execution/_predictor.c common/_capi.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ execution/_predictor.c -I"$(PYINC)" -lm
 
-$(LAW): execution/_law.c $(STAMP)
+$(LAW): execution/_law.c common/_capi.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ execution/_law.c -I"$(PYINC)" -lm
 
-$(TACT): tactical/_tact.c $(STAMP)
+$(TACT): tactical/_tact.c common/_capi.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ tactical/_tact.c -I"$(PYINC)" -lm
 
 lib: $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT)

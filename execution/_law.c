@@ -39,6 +39,8 @@
 #include <Python.h>
 #include <math.h>
 
+#include "../common/_capi.h"
+
 /* k: the constants, doubles in this order (execution.law.LawConstants) */
 enum
 { K_MX, K_MY, K_IZ, K_BX, K_BY, K_BPSI,		/* VehicleParams: M_x, M_y, I_z, b_x, b_y, b_psi */
@@ -52,19 +54,6 @@ enum
   K_USEMODEL, K_DALPHA, K_DBETA,		/* depth filter: heave model, alpha, beta */
   K_N
 };
-
-#define TWO_PI (2.0 * M_PI)
-
-/* common.angles.wrap_pi */
-static inline double
-wrap_pi(double a_rad)
-{ double a = fmod(a_rad, TWO_PI);
-  if ( a <= -M_PI )
-    a += TWO_PI;
-  else if ( a > M_PI )
-    a -= TWO_PI;
-  return a;
-}
 
 /* sliding_mode.reaching_term (eq 13 with the boundary layer) */
 static inline double
@@ -153,7 +142,7 @@ sliding(const double *k, const double *g, const double zc[3], double X, double Y
   double lx = g[0], ly = g[1], lp = g[2];
   double sx = edx + lx * (zc[0] - X);		/* eq 10 */
   double sy = edy + ly * (zc[1] - Y);
-  double sp = edp + lp * wrap_pi(zc[2] - psi);
+  double sp = edp + lp * phx_wrap_finite(zc[2] - psi);
   double fx = reaching(sx, g[3], g[6], use_tanh);	/* eq 13 */
   double fy = reaching(sy, g[4], g[7], use_tanh);
   double fp = reaching(sp, g[5], g[8], use_tanh);
@@ -232,20 +221,6 @@ law(const double *k, int run_depth, int run_pose, int gentle, double t, double d
   memcpy(out, o, sizeof o);
 }
 
-/* A number argument: a float, or anything PyFloat_AsDouble takes. */
-static int
-num(PyObject *o, double *out)
-{ if ( PyFloat_CheckExact(o) )
-  { *out = PyFloat_AS_DOUBLE(o);
-    return 0;
-  }
-  double v = PyFloat_AsDouble(o);
-  if ( v == -1.0 && PyErr_Occurred() )
-    return -1;
-  *out = v;
-  return 0;
-}
-
 /* A tuple of exactly n numbers. */
 static int
 nums(PyObject *o, double *out, Py_ssize_t n, const char *what)
@@ -254,7 +229,7 @@ nums(PyObject *o, double *out, Py_ssize_t n, const char *what)
     return -1;
   }
   for(Py_ssize_t i = 0; i < n; i++)
-  { if ( num(PyTuple_GET_ITEM(o, i), out + i) < 0 )
+  { if ( phx_num(PyTuple_GET_ITEM(o, i), out + i) < 0 )
       return -1;
   }
   return 0;
@@ -291,7 +266,7 @@ tick(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     return NULL;
   double x[A_R + 1];
   for(int i = A_T; i <= A_R; i++)
-  { if ( num(args[i], x + i) < 0 )
+  { if ( phx_num(args[i], x + i) < 0 )
       return NULL;
   }
   double zc[3], zd[3], zdd[3], cur[2], om[4];
@@ -480,9 +455,9 @@ sensors_tick(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   int fixes_pos = overflow > 0 || (overflow == 0 && fixes > 0);
   double t = PyFloat_AS_DOUBLE(pt), psi = PyFloat_AS_DOUBLE(ppsi);
   double dep, vprev, det, ded, dew, dcom, zc[3], zd[3], zdd[3], volts_prev[4], r;
-  if ( num(args[S_R], &r) < 0 || num(args[S_DEP], &dep) < 0 || num(args[S_VVERT], &vprev) < 0 ||
-       num(args[S_DET], &det) < 0 || num(args[S_DED], &ded) < 0 || num(args[S_DEW], &dew) < 0 ||
-       num(args[S_DCOM], &dcom) < 0 || nums(args[S_ZCOM], zc, 3, "z_com") < 0 ||
+  if ( phx_num(args[S_R], &r) < 0 || phx_num(args[S_DEP], &dep) < 0 || phx_num(args[S_VVERT], &vprev) < 0 ||
+       phx_num(args[S_DET], &det) < 0 || phx_num(args[S_DED], &ded) < 0 || phx_num(args[S_DEW], &dew) < 0 ||
+       phx_num(args[S_DCOM], &dcom) < 0 || nums(args[S_ZCOM], zc, 3, "z_com") < 0 ||
        nums(args[S_ZDOT], zd, 3, "zdot_com") < 0 || nums(args[S_ZDDOT], zdd, 3, "zddot_com") < 0 ||
        nums(args[S_VOLTS], volts_prev, 4, "volts") < 0 )
     return NULL;

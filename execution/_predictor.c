@@ -39,6 +39,8 @@
 #include <math.h>
 #include <string.h>
 
+#include "../common/_capi.h"
+
 /* k: the constants (execution/predictor_c.py packs them once per predictor) */
 enum
 { K_MX, K_MY, K_BX, K_BY, K_AX, K_AY,		/* VehicleParams: M_x, M_y, b_x, b_y, alpha_x, alpha_y */
@@ -334,19 +336,6 @@ int phoenix_predictor_layout(int which)
    w3, w4, t0, t1, ta, psia, kpsi, bu, bv, station) -> 25-tuple or None, the
    arguments and result of execution.predictor_c.Interval.run with k the
    constants (a bytearray of K_N doubles). */
-static int
-num(PyObject *o, double *out)
-{ if ( PyFloat_CheckExact(o) )
-  { *out = PyFloat_AS_DOUBLE(o);
-    return 0;
-  }
-  double v = PyFloat_AsDouble(o);
-  if ( v == -1.0 && PyErr_Occurred() )
-    return -1;
-  *out = v;
-  return 0;
-}
-
 static PyObject *
 py_adv(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 { (void)self;
@@ -363,7 +352,7 @@ py_adv(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   memcpy(k, PyByteArray_AS_STRING(args[0]), sizeof k);
   /* X .. o4 (11 numbers), C (16), w1 .. bv (11), station: in the order of I_* */
   for(int i = 0; i < I_C; i++)
-  { if ( num(args[1 + i], in + i) < 0 )
+  { if ( phx_num(args[1 + i], in + i) < 0 )
       return NULL;
   }
   PyObject *C = args[1 + I_C];
@@ -372,11 +361,11 @@ py_adv(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     return NULL;
   }
   for(int i = 0; i < 16; i++)
-  { if ( num(PyTuple_GET_ITEM(C, i), in + I_C + i) < 0 )
+  { if ( phx_num(PyTuple_GET_ITEM(C, i), in + I_C + i) < 0 )
       return NULL;
   }
   for(int i = I_W1; i < I_STATION; i++)
-  { if ( num(args[i - 14], in + i) < 0 )
+  { if ( phx_num(args[i - 14], in + i) < 0 )
       return NULL;
   }
   int st = PyObject_IsTrue(args[24]);
@@ -629,20 +618,20 @@ py_replay(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
       }
       PyTuple_SET_ITEM(Cn, i, f);
     }
-    PyObject *num[9] = {NULL};
+    PyObject *phx_num[9] = {NULL};
     static const int at[9] = {R_X, R_Y, R_U, R_V, R_P, R_O1, R_O2, R_O3, R_O4};
     static const int of[9] = {O_X, O_Y, O_U, O_V, O_P, O_O1, O_O2, O_O3, O_O4};
     for(int i = 0; i < 9; i++)
-    { if ( (num[i] = PyFloat_FromDouble(out[of[i]])) == NULL )
+    { if ( (phx_num[i] = PyFloat_FromDouble(out[of[i]])) == NULL )
       { for(int j = 0; j < i; j++)
-	  Py_DECREF(num[j]);
+	  Py_DECREF(phx_num[j]);
 	Py_DECREF(Cn);
 	return NULL;
       }
     }
     /* from here nothing fails: b is written whole */
     for(int i = 0; i < 9; i++)
-      PyList_SetItem(b, at[i], num[i]);
+      PyList_SetItem(b, at[i], phx_num[i]);
     PyList_SetItem(b, R_C, Cn);
     static const int same[] = {R_CX, R_CY, R_TF, R_JX, R_JY, R_BU, R_BV};
     for(int i = 0; i < 7; i++)

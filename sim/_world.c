@@ -56,6 +56,8 @@
 #include <string.h>
 #include <structmember.h>
 
+#include "../common/_capi.h"
+
 #include "_rk4.h"
 
 /* The layout of `cfg` (sim.world._tick_config packs it; the wrapper checks
@@ -467,29 +469,6 @@ round_decimals(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 
 /* ------------------------------------------------------------ the world */
 
-/* The ValueError math.cos, math.sin and math.fmod raise on an infinity. */
-static int
-domain_error(void)
-{ PyErr_SetString(PyExc_ValueError, "math domain error");
-  return -1;
-}
-
-#define TWO_PI (2.0 * M_PI)
-
-/* common.angles.wrap_pi: a to (-pi, pi] (fmod is exact, so is the correction). */
-static int
-wrap_pi(double a_rad, double *out)
-{ if ( isinf(a_rad) )
-    return domain_error();
-  double a = fmod(a_rad, TWO_PI);
-  if ( a <= -M_PI )
-    a += TWO_PI;
-  else if ( a > M_PI )
-    a -= TWO_PI;
-  *out = a;
-  return 0;
-}
-
 /* The next value of a random stream: the __next__ of the chain of blocks
    that sim.draws.NormalDraws.next is (the same iterator, so the same stream). */
 static int
@@ -545,7 +524,7 @@ static PyObject *sensors_key[3], *truth_key[10], *sensors_keys, *truth_keys;
 /* SonarHead.bearing: rad in (-pi, pi] (remainder is exact, as math.remainder). */
 static inline double
 head_bearing(const Core *c)
-{ double w = remainder((double)c->pos * c->cfg[C_HEAD_Q], TWO_PI);
+{ double w = remainder((double)c->pos * c->cfg[C_HEAD_Q], PHX_TWO_PI);
   return w <= -M_PI + 1e-12 ? M_PI : w;
 }
 
@@ -581,9 +560,9 @@ gyro_heading(const Core *c, PyObject *it, double psi, double *out)
   { double n;
     if ( draw(it, &n) < 0 )
       return -1;
-    return wrap_pi(psi + bias + noise * n, out);
+    return phx_wrap_pi(psi + bias + noise * n, out);
   }
-  return wrap_pi(psi + bias, out);
+  return phx_wrap_pi(psi + bias, out);
 }
 
 /* World._ping at time t (rounded) and pose (X, Y, psi): appends
@@ -610,7 +589,7 @@ core_ping(Core *c, double t, double X, double Y, double psi, PyObject *pings)
     }
   } else
   { if ( isinf(psi) )
-      return domain_error();
+      return phx_domain_error();
     double cs = cos(psi), sn = sin(psi);
     double px = X + cs * cfg[C_XS] - sn * cfg[C_YS];	/* head position, r_s of eq 19 */
     double py = Y + sn * cfg[C_XS] + cs * cfg[C_YS];
@@ -618,7 +597,7 @@ core_ping(Core *c, double t, double X, double Y, double psi, PyObject *pings)
     for(int i = 0; i < c->n_rays; i++)
     { double th = theta + c->offsets[i];
       if ( isinf(th) )
-	return domain_error();
+	return phx_domain_error();
       double tr = ray_range(px, py, th, cfg + C_BOUNDS, cfg[C_RCYL]);
       if ( tr < best )
 	best = tr;
@@ -752,7 +731,7 @@ core_step(Core *c, PyObject *const *args, Py_ssize_t nargs)
     if ( X < fx0 || X > fx1 || Y < fy0 || Y > fy1 || X * X + Y * Y < near2 )
     { /* World._contact: walls, then the cylinder */
       if ( isinf(y1[5]) )			/* math.cos raises there */
-      { domain_error();
+      { phx_domain_error();
 	goto error;
       }
       double yc[RK4_N_STATE];
@@ -884,11 +863,11 @@ core_truth(Core *c, PyObject *unused)
   if ( current_value(c, &cX, &cY) < 0 )
     return NULL;
   if ( isinf(y[5]) )				/* math.cos raises there */
-  { domain_error();
+  { phx_domain_error();
     return NULL;
   }
   double cs = cos(y[5]), sn = sin(y[5]);
-  if ( wrap_pi(y[5], &psi_w) < 0 )
+  if ( phx_wrap_pi(y[5], &psi_w) < 0 )
     return NULL;
   const double vals[10] = { c->t_now, y[3], y[4], psi_w, y[0], y[1], y[2], y[7],
 			    cs * cX + sn * cY, -sn * cX + cs * cY };

@@ -40,7 +40,7 @@
 #include <math.h>
 #include <string.h>
 
-#define TWO_PI (2.0 * M_PI)
+#include "../common/_capi.h"
 
 static PyObject *hypot_fn;		/* math.hypot */
 static PyObject *str_mode[4];		/* "off", "init", "continuous", "sector" (MODES) */
@@ -71,37 +71,6 @@ py_hypot(double x, double y, double *out)
   return 0;
 }
 
-static int
-domain_error(void)
-{ PyErr_SetString(PyExc_ValueError, "math domain error");
-  return -1;
-}
-
-/* common.angles.wrap_pi: math.fmod raises for an infinite argument; -1 then */
-static int
-wrap_pi(double a_rad, double *out)
-{ if ( isinf(a_rad) )
-    return domain_error();
-  double a = fmod(a_rad, TWO_PI);
-  if ( a <= -M_PI )
-    a += TWO_PI;
-  else if ( a > M_PI )
-    a -= TWO_PI;
-  *out = a;
-  return 0;
-}
-
-/* wrap_pi for finite arguments (the callers checked) */
-static inline double
-wrap_finite(double a_rad)
-{ double a = fmod(a_rad, TWO_PI);
-  if ( a <= -M_PI )
-    a += TWO_PI;
-  else if ( a > M_PI )
-    a -= TWO_PI;
-  return a;
-}
-
 /* math.atan2 as CPython computes it (m_atan2: its own answers for NaNs,
    infinities and zero y, the C library's atan2 otherwise) */
 static double
@@ -116,20 +85,6 @@ py_atan2(double y, double x)
   if ( isinf(x) || y == 0.0 )
     return copysign(copysign(1.0, x) == 1.0 ? 0.0 : M_PI, y);
   return atan2(y, x);
-}
-
-/* A number argument: a float, or anything PyFloat_AsDouble takes. */
-static int
-num(PyObject *o, double *out)
-{ if ( PyFloat_CheckExact(o) )
-  { *out = PyFloat_AS_DOUBLE(o);
-    return 0;
-  }
-  double v = PyFloat_AsDouble(o);
-  if ( v == -1.0 && PyErr_Occurred() )
-    return -1;
-  *out = v;
-  return 0;
 }
 
 static PyObject *
@@ -175,7 +130,7 @@ param(PyObject *p, const char *name, double *out)
 { PyObject *v = PyObject_GetAttrString(p, name);
   if ( v == NULL )
     return -1;
-  int rc = num(v, out);
+  int rc = phx_num(v, out);
   Py_DECREF(v);
   return rc;
 }
@@ -269,7 +224,7 @@ Manager_pass_boundary(Manager *self, PyObject *const *args, Py_ssize_t nargs)
   { PyErr_Format(PyExc_TypeError, "pass_boundary takes 2 arguments, got %zd", nargs);
     return NULL;
   }
-  if ( num(args[0], &t_s) < 0 || num(args[1], &b) < 0 )
+  if ( phx_num(args[0], &t_s) < 0 || phx_num(args[1], &b) < 0 )
     return NULL;
   int had = self->has_last_t;
   double last_t = self->last_t;
@@ -277,9 +232,9 @@ Manager_pass_boundary(Manager *self, PyObject *const *args, Py_ssize_t nargs)
   self->has_last_t = 1;
   double d = b - self->last_b;
   if ( d > M_PI )
-    d -= TWO_PI;
+    d -= PHX_TWO_PI;
   else if ( d <= -M_PI )
-    d += TWO_PI;
+    d += PHX_TWO_PI;
   self->last_b = b;
   int brk = self->brk;
   self->brk = 0;
@@ -306,7 +261,7 @@ Manager_pass_boundary(Manager *self, PyObject *const *args, Py_ssize_t nargs)
 static PyObject *
 Manager_accepts_init_ping(Manager *self, PyObject *arg)
 { double b, w;
-  if ( num(arg, &b) < 0 || wrap_pi(b - self->init_bearing, &w) < 0 )
+  if ( phx_num(arg, &b) < 0 || phx_wrap_pi(b - self->init_bearing, &w) < 0 )
     return NULL;
   return PyBool_FromLong(fabs(w) <= 0.5 * self->head_step + 1e-9);
 }
@@ -314,7 +269,7 @@ Manager_accepts_init_ping(Manager *self, PyObject *arg)
 static PyObject *
 Manager_on_fix(Manager *self, PyObject *arg)
 { double t_s;
-  if ( num(arg, &t_s) < 0 )
+  if ( phx_num(arg, &t_s) < 0 )
     return NULL;
   int was = self->tracking;
   self->tracking = 1;
@@ -336,7 +291,7 @@ sector_width(Manager *self, double t_s, double D_m, double unc_m, int confirming
   double half;
   if ( q < 1.0 )
   { if ( q < -1.0 )
-      return domain_error();
+      return phx_domain_error();
     half = asin(q) + self->edge_step;
   } else
     half = M_PI;
@@ -352,7 +307,7 @@ sector_width(Manager *self, double t_s, double D_m, double unc_m, int confirming
       half = h;
   }
   double w = 2.0 * half;
-  *out = w < TWO_PI ? w : TWO_PI;
+  *out = w < PHX_TWO_PI ? w : PHX_TWO_PI;
   return 0;
 }
 
@@ -401,7 +356,7 @@ static int
 opt_values(PyObject *o_unc, PyObject *o_conf, double *unc_m, int *confirming)
 { *unc_m = 0.0;
   *confirming = 0;
-  if ( o_unc != NULL && num(o_unc, unc_m) < 0 )
+  if ( o_unc != NULL && phx_num(o_unc, unc_m) < 0 )
     return -1;
   if ( o_conf != NULL && (*confirming = PyObject_IsTrue(o_conf)) < 0 )
     return -1;
@@ -419,8 +374,8 @@ Manager_sector_width(Manager *self, PyObject *const *args, Py_ssize_t nargs, PyO
   { Py_INCREF(self->psi_sw_obj);
     return self->psi_sw_obj;
   }
-  if ( num(args[1], &D_m) < 0 || opt_values(o_unc, o_conf, &unc_m, &confirming) < 0 ||
-       num(args[0], &t_s) < 0 )
+  if ( phx_num(args[1], &D_m) < 0 || opt_values(o_unc, o_conf, &unc_m, &confirming) < 0 ||
+       phx_num(args[0], &t_s) < 0 )
     return NULL;
   if ( sector_width(self, t_s, D_m, unc_m, confirming, &w) < 0 )
     return NULL;
@@ -434,12 +389,12 @@ static int
 aim_sector(Manager *self, double t_s, double X, double Y, double psi, PyObject *o_unc, PyObject *o_conf,
 	   double unc_m, int confirming)
 { if ( isinf(psi) )
-    return domain_error();		/* math.cos */
+    return phx_domain_error();		/* math.cos */
   double c = cos(psi), s = sin(psi);
   double hx = X + self->x_s * c - self->y_s * s;
   double hy = Y + self->x_s * s + self->y_s * c;
   double psi_sd, D, width;
-  if ( wrap_pi(py_atan2(-hy, -hx) - psi, &psi_sd) < 0 || py_hypot(hx, hy, &D) < 0 )
+  if ( phx_wrap_pi(py_atan2(-hy, -hx) - psi, &psi_sd) < 0 || py_hypot(hx, hy, &D) < 0 )
     return -1;
   self->predicted_rad = psi_sd;
   self->range_m = D;
@@ -456,7 +411,7 @@ aim_sector(Manager *self, double t_s, double X, double Y, double psi, PyObject *
     set_mode(self, M_SECTOR);
   } else
   { double off;
-    if ( wrap_pi(psi_sd - self->center_rad, &off) < 0 )
+    if ( phx_wrap_pi(psi_sd - self->center_rad, &off) < 0 )
       return -1;
     if ( fabs(off) > self->recentre_tol || fabs(width - self->width_rad) >= self->head_step )
     { self->center_rad = psi_sd;
@@ -504,7 +459,7 @@ Manager_update(Manager *self, PyObject *const *args, Py_ssize_t nargs, PyObject 
       set_mode(self, M_OFF);
     Py_RETURN_FALSE;
   }
-  if ( num(args[0], &t_s) < 0 )
+  if ( phx_num(args[0], &t_s) < 0 )
     return NULL;
   if ( self->mode == M_OFF && self->tracking )
     self->track_t = t_s;		/* sonar back on: the reacquisition clock restarts now */
@@ -519,11 +474,11 @@ Manager_update(Manager *self, PyObject *const *args, Py_ssize_t nargs, PyObject 
   { if ( self->mode != M_INIT )
       set_mode(self, M_INIT);
   } else if ( self->tracking )
-  { if ( num(args[5], &psi) < 0 )
+  { if ( phx_num(args[5], &psi) < 0 )
       return NULL;
     if ( isinf(psi) )
-      return domain_error(), NULL;	/* math.cos */
-    if ( num(args[3], &X) < 0 || num(args[4], &Y) < 0 ||
+      return phx_domain_error(), NULL;	/* math.cos */
+    if ( phx_num(args[3], &X) < 0 || phx_num(args[4], &Y) < 0 ||
 	 aim_sector(self, t_s, X, Y, psi, o_unc, o_conf, 0.0, 0) < 0 )
       return NULL;
   } else if ( self->mode != M_CONTINUOUS )
@@ -605,7 +560,7 @@ Manager_set_last_t(Manager *self, PyObject *v, void *closure)
   { self->has_last_t = 0;
     return 0;
   }
-  if ( num(v, &self->last_t) < 0 )
+  if ( phx_num(v, &self->last_t) < 0 )
     return -1;
   self->has_last_t = 1;
   return 0;
@@ -761,7 +716,7 @@ turn_sample(const double *turn, double tau, double X, double Y, double q[9])
   double x = turn[0] + sg * a[0];
   if ( !isfinite(x) )
     return -1;
-  q[0] = X; q[1] = Y; q[2] = wrap_finite(x); q[3] = 0.0; q[4] = 0.0; q[5] = sg * a[1];
+  q[0] = X; q[1] = Y; q[2] = phx_wrap_finite(x); q[3] = 0.0; q[4] = 0.0; q[5] = sg * a[1];
   q[6] = 0.0; q[7] = 0.0; q[8] = sg * a[2];
   return 0;
 }
@@ -823,7 +778,7 @@ sample_core(PyObject *data, double t, double q[9])
     double h;
     if ( py_hypot(q[0] - d[P_X1], q[1] - d[P_Y1], &h) < 0 )
       return -1;
-    if ( h <= d[P_SNAPM] && fabs(wrap_finite(q[2] - d[P_P1])) <= d[P_SNAPR] )
+    if ( h <= d[P_SNAPM] && fabs(phx_wrap_finite(q[2] - d[P_P1])) <= d[P_SNAPR] )
     { q[0] = d[P_X1]; q[1] = d[P_Y1]; q[2] = d[P_P1];
       for(int i = 3; i < 9; i++)
 	q[i] = 0.0;
@@ -1243,8 +1198,8 @@ estimate(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
     double dt2 = t + ping_period - t_ref;
     double a = psi_g + r_e * (dt2 > 0.0 ? dt2 : 0.0);
     if ( !isfinite(a) )
-      goto decline;				/* wrap_pi's math.fmod would raise */
-    psi = wrap_finite(a);
+      goto decline;				/* phx_wrap_pi's math.fmod would raise */
+    psi = phx_wrap_finite(a);
   }
   int initialised;
   TRY(get_obj(nd, a_seg, &seg));
@@ -1585,7 +1540,7 @@ sonar(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
     Py_DECREF(ppsi);
     if ( rc || incr(nd, a_pings_since_fix) < 0 || incr(c, k_pings) < 0 )
       goto error;
-    if ( !on || (init && !(fabs(wrap_finite(bi - man->init_bearing)) <= 0.5 * man->head_step + 1e-9)) )
+    if ( !on || (init && !(fabs(phx_wrap_finite(bi - man->init_bearing)) <= 0.5 * man->head_step + 1e-9)) )
     { if ( incr(c, k_ignored) < 0 )
 	goto error;
       continue;
@@ -1598,9 +1553,9 @@ sonar(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
     man->last_t = ti;
     man->has_last_t = 1;
     if ( d > M_PI )
-      d -= TWO_PI;
+      d -= PHX_TWO_PI;
     else if ( d <= -M_PI )
-      d += TWO_PI;
+      d += PHX_TWO_PI;
     man->last_b = bi;
     man->brk = 0;
     if ( !had )

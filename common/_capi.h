@@ -1,0 +1,58 @@
+/* Small helpers shared by the project's CPython extensions (sim/_world.c,
+   execution/_law.c, execution/_predictor.c, tactical/_tact.c): one home for
+   the number conversion and the angle wrap that each of them needs, so that
+   all four do them as the Python code does.  Include after <Python.h> and
+   <math.h>; everything here is static inline. */
+
+#ifndef PHOENIX_CAPI_H
+#define PHOENIX_CAPI_H
+
+#define PHX_TWO_PI (2.0 * M_PI)
+
+/* math's error for a domain fault (math.fmod of an infinity, math.cos of
+   one): ValueError("math domain error"); returns -1. */
+static inline int
+phx_domain_error(void)
+{ PyErr_SetString(PyExc_ValueError, "math domain error");
+  return -1;
+}
+
+/* common.angles.wrap_pi of a finite angle, to (-pi, pi], rad: fmod is exact
+   and so is the one correction, the same double as the Python. */
+static inline double
+phx_wrap_finite(double a_rad)
+{ double a = fmod(a_rad, PHX_TWO_PI);
+  if ( a <= -M_PI )
+    a += PHX_TWO_PI;
+  else if ( a > M_PI )
+    a -= PHX_TWO_PI;
+  return a;
+}
+
+/* common.angles.wrap_pi of any double: an infinity raises as math.fmod does
+   (-1, the error set); a NaN stays a NaN; else 0 and *out set. */
+static inline int
+phx_wrap_pi(double a_rad, double *out)
+{ if ( isinf(a_rad) )
+    return phx_domain_error();
+  *out = phx_wrap_finite(a_rad);
+  return 0;
+}
+
+/* A number argument: an exact float read directly, anything else through
+   PyFloat_AsDouble (its __float__ or __index__); -1 with the error set when
+   that fails, else 0 and *out set. */
+static inline int
+phx_num(PyObject *o, double *out)
+{ if ( PyFloat_CheckExact(o) )
+  { *out = PyFloat_AS_DOUBLE(o);
+    return 0;
+  }
+  double v = PyFloat_AsDouble(o);
+  if ( v == -1.0 && PyErr_Occurred() )
+    return -1;
+  *out = v;
+  return 0;
+}
+
+#endif /* PHOENIX_CAPI_H */
