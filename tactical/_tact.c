@@ -1566,7 +1566,14 @@ sonar(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
   { PyObject *oti = PyList_GET_ITEM(pl[0], i), *obi = PyList_GET_ITEM(pl[1], i),
 	     *ori = PyList_GET_ITEM(pl[2], i), *opsi = PyList_GET_ITEM(pl[3], i);
     double ti = PyFloat_AS_DOUBLE(oti), bi = PyFloat_AS_DOUBLE(obi), ri = PyFloat_AS_DOUBLE(ori);
-    TRY(get_float(nd, a_last_ping_t, &last_t));
+    int rc_lt = get_float(nd, a_last_ping_t, &last_t);
+    if ( rc_lt != 0 )
+    { /* the callbacks of an earlier ping changed it: too late to decline */
+      if ( rc_lt > 0 )
+	PyErr_SetString(PyExc_TypeError, "tactical._tact.sonar: TacticalNavigator._last_ping_t is no longer "
+			"a float (changed during the tick's pings)");
+      goto error;
+    }
     double gap = ti - last_t;
     if ( 0.0 < gap && gap < man->pass_gap_s )
     { PyObject *g = PyFloat_FromDouble(gap);
@@ -1636,7 +1643,11 @@ sonar(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
       goto error;
   }
 
-  /* the nav message */
+  /* the nav message.  The pings are taken now (the navigator has changed):
+     a state the compiled reply does not take goes to the Python reply,
+     never back to the whole Python tick (that would take the pings twice) */
+#undef TRY
+#define TRY(expr) do { int rc_ = (expr); if ( rc_ < 0 ) goto error; if ( rc_ > 0 ) goto call_python_reply; } while(0)
   int none;
   TRY(get_is_none(nd, a_tick_fix, &none));
   if ( !none )
@@ -1768,6 +1779,8 @@ done:
   Py_XDECREF(nd);
   return res;
 }
+#undef TRY
+#define TRY(expr) do { int rc_ = (expr); if ( rc_ < 0 ) goto error; if ( rc_ > 0 ) goto decline; } while(0)
 
 /* ------------------------------------------------------------------ */
 
