@@ -1355,10 +1355,19 @@ incr(PyObject *d, PyObject *key)
 { PyObject *v = dget(d, key);
   if ( v == NULL )
     return MISSING();
-  long long n = PyLong_AsLongLong(v);
+  int overflow;
+  long long n = PyLong_AsLongLongAndOverflow(v, &overflow);
   if ( n == -1 && PyErr_Occurred() )
     return -1;
-  PyObject *w = PyLong_FromLongLong(n + 1);
+  PyObject *w;
+  if ( overflow || n == LLONG_MAX )	/* a callback made it huge: Python's + 1 */
+  { PyObject *one = PyLong_FromLong(1);
+    if ( one == NULL )
+      return -1;
+    w = PyNumber_Add(v, one);
+    Py_DECREF(one);
+  } else
+    w = PyLong_FromLongLong(n + 1);
   if ( w == NULL )
     return -1;
   int rc = PyDict_SetItem(d, key, w);
@@ -1493,7 +1502,8 @@ sonar(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
   }
   PyObject *nav = args[0], *msg = args[1];
   PyObject *nd = NULL, *res = NULL, *held = NULL, *held_seg = NULL, *held_c = NULL, *held_dt = NULL,
-	   *held_depth = NULL, *pl[4];
+	   *held_depth = NULL, *pl[4] = {NULL, NULL, NULL, NULL}, *held_t = NULL;
+  int held_pl = 0;			/* pl[] and o_t held (from the loop on) */
   PyObject *o_t, *p, *man_o, *seg, *c, *ping_dt, *action, *fixes, *depth_com;
   if ( !PyDict_CheckExact(msg) )
     Py_RETURN_NONE;
@@ -1558,12 +1568,37 @@ sonar(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
     lt = v[0];
   }
 
-  /* the pings, as the Python code takes them */
+  /* the pings, as the Python code takes them.  The message's lists and t
+     are held: the callbacks run Python code, which may change the message */
+  for(int j = 0; j < 4; j++)
+    Py_INCREF(pl[j]);
+  held_pl = 1;
+  Py_INCREF(o_t);
+  held_t = o_t;
   if ( PyDict_SetItem(nd, a_t, o_t) < 0 || PyDict_SetItem(nd, a_tick_fix, Py_None) < 0 )
     goto error;
   int on = man->mode != M_OFF, init = man->mode == M_INIT;
   for(Py_ssize_t i = 0; i < n; i++)
-  { PyObject *oti = PyList_GET_ITEM(pl[0], i), *obi = PyList_GET_ITEM(pl[1], i),
+  { if ( i > 0 )
+    { /* a callback of the last ping may have changed the lists: Python's
+	 pt[i] raises IndexError on a shorter list; a ping changed after the
+	 checks above cannot be declined any more */
+      for(int j = 0; j < 4; j++)
+      { if ( i >= PyList_GET_SIZE(pl[j]) )
+	{ PyErr_SetString(PyExc_IndexError, "list index out of range");
+	  goto error;
+	}
+	PyObject *o = PyList_GET_ITEM(pl[j], i);
+	double x;
+	if ( !PyFloat_CheckExact(o) || !isfinite(x = PyFloat_AS_DOUBLE(o)) || (j == 2 && x < 0.0) ||
+	     (j == 1 && !(-M_PI < x && x <= M_PI)) )
+	{ PyErr_Format(PyExc_RuntimeError, "tactical._tact.sonar: ping %zd of the message changed during "
+		       "the tick (after the checks)", i);
+	  goto error;
+	}
+      }
+    }
+    PyObject *oti = PyList_GET_ITEM(pl[0], i), *obi = PyList_GET_ITEM(pl[1], i),
 	     *ori = PyList_GET_ITEM(pl[2], i), *opsi = PyList_GET_ITEM(pl[3], i);
     double ti = PyFloat_AS_DOUBLE(oti), bi = PyFloat_AS_DOUBLE(obi), ri = PyFloat_AS_DOUBLE(ori);
     int rc_lt = get_float(nd, a_last_ping_t, &last_t);
@@ -1572,6 +1607,11 @@ sonar(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
       if ( rc_lt > 0 )
 	PyErr_SetString(PyExc_TypeError, "tactical._tact.sonar: TacticalNavigator._last_ping_t is no longer "
 			"a float (changed during the tick's pings)");
+      goto error;
+    }
+    if ( ti < last_t )			/* only a callback can have moved _last_ping_t on */
+    { PyErr_Format(PyExc_RuntimeError, "tactical._tact.sonar: TacticalNavigator._last_ping_t changed during "
+		   "the tick (ping %zd before it)", i);
       goto error;
     }
     double gap = ti - last_t;
@@ -1776,6 +1816,11 @@ done:
   Py_XDECREF(held_c);
   Py_XDECREF(held_dt);
   Py_XDECREF(held_depth);
+  Py_XDECREF(held_t);
+  if ( held_pl )
+  { for(int j = 0; j < 4; j++)
+      Py_DECREF(pl[j]);
+  }
   Py_XDECREF(nd);
   return res;
 }

@@ -71,9 +71,69 @@ def test_a_sonar_tick_is_not_taken_twice_when_the_reply_needs_python():
     for python in (False, True):
         nav, logs = _started(python)
         nav._surface_hold = 0                 # falsy, not a bool: the compiled reply does not take it
-        msg = {"t": 0.2, "ping_t": [0.15, 0.2], "ping_bearing": [0.1, 0.2], "ping_range": [1.0, 1.2],
+        msg = {"t": 0.2, "ping_t": [0.15, 0.2], "ping_bearing": [0.0, 0.0], "ping_range": [1.0, 1.2],
                "ping_psi": [0.0, 0.0]}
         out = _sonar(nav, msg, python)
         got[python] = (out, dict(nav.counters), nav._pings_since_fix, logs)
     assert got[False][1]["pings"] == 2
+    assert got[False] == got[True]
+
+
+@needs_tact
+@pytest.mark.process
+def test_a_callback_that_empties_the_message_lists_is_an_error_not_a_crash():
+    """A segmenter whose add() empties the message's ping lists (Python code
+    run by _tact.sonar's callbacks): the old code read the second ping from
+    the freed list storage (a crash); now an IndexError, as the Python
+    reference's pt[i]."""
+    r = _child("""
+        from tests.test_c_review import _started
+        for python in (False, True):
+            nav, _ = _started(python)
+            msg = {"t": 0.2, "ping_t": [0.15, 0.2], "ping_bearing": [0.0, 0.0], "ping_range": [1.0, 1.2],
+                   "ping_psi": [0.0, 0.0]}
+            real = nav.seg
+            class Seg:
+                def __getattr__(self, name):
+                    return getattr(real, name)
+                def add(self, *a):
+                    for k in ("ping_t", "ping_bearing", "ping_range", "ping_psi"):
+                        msg[k].clear()
+                    del msg["ping_t"], msg["t"]
+                    return real.add(*a)
+            nav.seg = Seg()
+            from tests.test_c_review import _sonar
+            try:
+                _sonar(nav, msg, python)
+                print("no error")
+            except IndexError as exc:
+                print("IndexError", exc)
+    """)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.split("\n")[:2] == ["IndexError list index out of range"] * 2, r.stdout
+
+
+@needs_tact
+def test_a_huge_counter_is_incremented_as_python_does():
+    """A counter past 2**63 - 1 (set between the checks and the pings by a
+    callback): Python's += 1, not a C overflow."""
+    got = {}
+    for python in (False, True):
+        nav, _ = _started(python)
+        real = nav.seg
+
+        class Seg:
+            def __getattr__(self, name):
+                return getattr(real, name)
+
+            def add(self, *a, _nav=nav, _once=[]):
+                if not _once:                 # after the first ping's increment
+                    _nav._pings_since_fix = 2 ** 63 - 1
+                    _once.append(1)
+                return real.add(*a)
+        nav.seg = Seg()
+        msg = {"t": 0.2, "ping_t": [0.15, 0.2], "ping_bearing": [0.0, 0.0], "ping_range": [1.0, 1.2],
+               "ping_psi": [0.0, 0.0]}
+        got[python] = (_sonar(nav, msg, python), nav._pings_since_fix)
+    assert got[False][1] == 2 ** 63
     assert got[False] == got[True]
