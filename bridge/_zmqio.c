@@ -23,17 +23,30 @@
     gives pyzmq's own, zmq.error._check_rc's: zmq.Again for EAGAIN, ...), at
     the same frame as pyzmq's per-frame loop would.  A send that may block
     (flags 0) releases the GIL; a call interrupted by a signal (EINTR) is
-    made again, as pyzmq does.
+    made again after the signal handlers ran (PyErr_CheckSignals: an
+    exception a handler raises, KeyboardInterrupt, ends the call), as pyzmq
+    does.
 
-    libzmq is the one pyzmq loaded (its path found by bridge/wire.py and
-    passed to init(path, error)); its functions are looked up with dlsym, so
-    no libzmq headers or link are needed.  zmq_msg_t is declared with
-    libzmq's layout: 64 bytes, aligned as a pointer.
+    libzmq is the one pyzmq's backend extension uses: init(path, error) is
+    given that extension's file (bridge/wire.py), opens it as already loaded
+    and looks each function up through it (dlsym on its handle searches the
+    extension, then the libraries it needs: pyzmq's bundled libzmq whatever
+    its name, or libzmq linked into the extension itself), so another
+    libzmq in the process (the system's, loaded by something else) is not
+    taken.  init returns (file, (major, minor, patch)): the file the
+    functions are in (dladdr) and its zmq_version, for the caller to check
+    against pyzmq's; it raises ImportError naming what is missing when they
+    cannot be found, and refuses to be bound again to another file.  No
+    libzmq headers or link are needed.  zmq_msg_t is declared with libzmq's
+    layout: 64 bytes, aligned as a pointer.
 */
+
+#define _GNU_SOURCE			/* dladdr */
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <dlfcn.h>
+#include <string.h>
 #include <errno.h>
 #include <stddef.h>
 
@@ -50,6 +63,8 @@ static size_t (*p_msg_size)(const zmq_msg_t *);
 static int (*p_msg_more)(const zmq_msg_t *);
 static int (*p_send)(void *, const void *, size_t, int);
 static int (*p_errno)(void);
+static void (*p_version)(int *, int *, int *);
+static char *bound_file;		/* the file the functions above are in */
 
 static PyObject *error_factory;		/* error(errno) -> exception instance */
 
@@ -87,7 +102,12 @@ static PyObject *
 init(PyObject *self, PyObject *args)
 { const char *path;
   PyObject *factory;
-  void *lib;
+  void *lib, *f[9];
+  static const char *names[9] =
+  { "zmq_msg_init", "zmq_msg_close", "zmq_msg_recv", "zmq_msg_data", "zmq_msg_size", "zmq_msg_more",
+    "zmq_errno", "zmq_send", "zmq_version" };
+  Dl_info info;
+  int major = 0, minor = 0, patch = 0;
 
   (void)self;
   if ( !PyArg_ParseTuple(args, "sO", &path, &factory) )
@@ -97,24 +117,42 @@ init(PyObject *self, PyObject *args)
   { PyErr_Format(PyExc_ImportError, "bridge._zmqio: %s is not loaded", path);
     return NULL;
   }
-#define SYM(var, name) \
-  if ( !(*(void **)&var = dlsym(lib, name)) ) \
-  { PyErr_Format(PyExc_ImportError, "bridge._zmqio: %s has no %s", path, name); \
-    return NULL; \
+  for(int i = 0; i < 9; i++)		/* all found, or nothing changes */
+  { if ( !(f[i] = dlsym(lib, names[i])) )
+    { PyErr_Format(PyExc_ImportError, "bridge._zmqio: %s and the libraries it needs export no %s "
+		   "(libzmq linked in without its symbols?)", path, names[i]);
+      dlclose(lib);
+      return NULL;
+    }
   }
-  SYM(p_msg_init, "zmq_msg_init");
-  SYM(p_msg_close, "zmq_msg_close");
-  SYM(p_msg_recv, "zmq_msg_recv");
-  SYM(p_msg_data, "zmq_msg_data");
-  SYM(p_msg_size, "zmq_msg_size");
-  SYM(p_msg_more, "zmq_msg_more");
-  SYM(p_errno, "zmq_errno");
-  SYM(p_send, "zmq_send");
-#undef SYM
-  Py_XDECREF(error_factory);
+  if ( !dladdr(f[7], &info) || !info.dli_fname )
+  { PyErr_Format(PyExc_ImportError, "bridge._zmqio: the file of %s's zmq_send is unknown", path);
+    dlclose(lib);
+    return NULL;
+  }
+  if ( bound_file && strcmp(bound_file, info.dli_fname) != 0 )
+  { PyErr_Format(PyExc_ImportError, "bridge._zmqio: bound to %s already, not %s", bound_file, info.dli_fname);
+    dlclose(lib);
+    return NULL;
+  }
+  if ( !bound_file && !(bound_file = strdup(info.dli_fname)) )
+  { dlclose(lib);
+    return PyErr_NoMemory();
+  }
+  /* lib stays open: its functions are used for ever */
+  *(void **)&p_msg_init = f[0];
+  *(void **)&p_msg_close = f[1];
+  *(void **)&p_msg_recv = f[2];
+  *(void **)&p_msg_data = f[3];
+  *(void **)&p_msg_size = f[4];
+  *(void **)&p_msg_more = f[5];
+  *(void **)&p_errno = f[6];
+  *(void **)&p_version = f[8];
+  *(void **)&p_send = f[7];
+  p_version(&major, &minor, &patch);
   Py_INCREF(factory);
-  error_factory = factory;
-  Py_RETURN_NONE;
+  Py_XSETREF(error_factory, factory);
+  return Py_BuildValue("s(iii)", bound_file, major, minor, patch);
 }
 
 static PyObject *
@@ -136,8 +174,13 @@ recv_frames(PyObject *self, PyObject *arg)
     while ( p_msg_recv(&msg, sock, ZMQ_DONTWAIT) < 0 )
     { int err = p_errno();
 
-      if ( err == EINTR )		/* interrupted: again, as pyzmq does */
-	continue;
+      if ( err == EINTR && PyErr_CheckSignals() == 0 )
+	continue;			/* interrupted: again, as pyzmq does */
+      if ( err == EINTR )		/* a signal handler raised: that error */
+      { p_msg_close(&msg);
+	Py_DECREF(out);
+	return NULL;
+      }
       p_msg_close(&msg);
       Py_DECREF(out);
       return raise_errno(err);
@@ -154,6 +197,8 @@ recv_frames(PyObject *self, PyObject *arg)
   }
   return out;
 }
+
+static PyObject *send_held(void *sock, PyObject *const *frames, Py_ssize_t n, int flags);
 
 static PyObject *
 send_frames(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
@@ -180,8 +225,24 @@ send_frames(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   { if ( !PyBytes_CheckExact(PyList_GET_ITEM(frames, i)) )
       Py_RETURN_NOTIMPLEMENTED;
   }
-  for(Py_ssize_t i = 0; i < n; i++)
-  { PyObject *f = PyList_GET_ITEM(frames, i);
+  if ( flags == 0 )
+  { /* the GIL is released while a frame is sent: another thread may change
+       the list (and free its bytes) meanwhile, so the frames are held */
+    PyObject *held = PyList_AsTuple(frames), *r;
+    if ( !held )
+      return NULL;
+    r = send_held(sock, &PyTuple_GET_ITEM(held, 0), n, 0);
+    Py_DECREF(held);
+    return r;
+  }
+  return send_held(sock, &PyList_GET_ITEM(frames, 0), n, flags);
+}
+
+/* frames[0..n-1] (bytes, held by the caller), ZMQ_SNDMORE on all but the last */
+static PyObject *
+send_held(void *sock, PyObject *const *frames, Py_ssize_t n, int flags)
+{ for(Py_ssize_t i = 0; i < n; i++)
+  { PyObject *f = frames[i];
     const char *data = PyBytes_AS_STRING(f);
     size_t size = (size_t)PyBytes_GET_SIZE(f);
     int fl = flags | (i < n - 1 ? ZMQ_SNDMORE : 0);
@@ -199,8 +260,10 @@ send_frames(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
       }
       if ( rc >= 0 )
 	break;
-      if ( err != EINTR )		/* interrupted: again, as pyzmq does */
+      if ( err != EINTR )
 	return raise_errno(err);
+      if ( PyErr_CheckSignals() < 0 )	/* interrupted: the handlers run, and again, as pyzmq does */
+	return NULL;
     }
   }
   Py_RETURN_NONE;

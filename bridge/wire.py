@@ -18,13 +18,14 @@ errors (pyzmq's exceptions) and the blocking are the same either way.
 from __future__ import annotations
 
 import os
+import sys
 
 import zmq
 from zmq.backend import Socket as _RawSocket
 from zmq.backend import zmq_poll
 
 __all__ = ["send", "recv", "send_frames", "send_parts", "recv_frames", "has_input", "readable", "NOBLOCK",
-           "ATTACHED", "MAX_ATTACHED", "split_attached", "COMPILED", "COMPILED_ENV", "POLLIN", "zmq_poll"]
+           "ATTACHED", "MAX_ATTACHED", "split_attached", "COMPILED", "COMPILED_ENV", "COMPILED_REASON", "POLLIN", "zmq_poll"]
 
 _send, _recv = _RawSocket.send, _RawSocket.recv
 NOBLOCK = int(zmq.NOBLOCK)
@@ -55,17 +56,12 @@ recv = _recv
 COMPILED_ENV = "PHOENIX_WIRE_COMPILED"
 
 
-def _libzmq_path() -> str | None:
-    """The file of the libzmq this process has loaded (pyzmq's), from /proc/self/maps."""
-    try:
-        with open("/proc/self/maps", encoding="utf-8", errors="replace") as fh:
-            for line in fh:
-                fields = line.split(None, 5)
-                if len(fields) == 6 and os.path.basename(fields[5].strip()).startswith("libzmq"):
-                    return fields[5].strip()
-    except OSError:
-        pass
-    return None
+def _backend_file() -> str | None:
+    """The file of pyzmq's compiled backend (the extension whose libzmq the
+    sockets belong to), or None (a pure-Python or CFFI backend)."""
+    mod = sys.modules.get(_RawSocket.__module__)
+    path = getattr(mod, "__file__", None)
+    return path if path and not path.endswith(".py") else None
 
 
 def _zmq_error(errno: int) -> Exception:
@@ -78,27 +74,36 @@ def _zmq_error(errno: int) -> Exception:
 
 
 def _load_compiled():
-    """``bridge._zmqio`` bound to pyzmq's libzmq, or None (not built, switched
-    off, or that libzmq not found)."""
+    """``(bridge._zmqio bound to pyzmq's libzmq, why)``, or ``(None, why not)``:
+    not built, switched off, pyzmq's backend not a compiled extension, its
+    libzmq's functions not exported, or that libzmq another version than
+    pyzmq reports. ``bridge/_zmqio.c`` looks libzmq up through pyzmq's own
+    extension, so another libzmq in the process is never taken."""
     if os.environ.get(COMPILED_ENV, "1") == "0":
-        return None
+        return None, f"{COMPILED_ENV}=0"
     try:
         from bridge import _zmqio
-    except ImportError:
-        return None
-    path = _libzmq_path()
+    except ImportError as exc:
+        return None, f"bridge/_zmqio.so not importable ({exc}; `make lib` builds it)"
+    path = _backend_file()
     if path is None:
-        return None
+        return None, f"pyzmq's backend ({_RawSocket.__module__}) is not a compiled extension"
     try:
-        _zmqio.init(path, _zmq_error)
-    except ImportError:
-        return None
-    return _zmqio
+        lib, version = _zmqio.init(path, _zmq_error)
+    except ImportError as exc:
+        return None, str(exc)
+    if tuple(version) != tuple(zmq.zmq_version_info()):
+        return None, (f"{lib} is libzmq {'.'.join(map(str, version))}, pyzmq reports "
+                      f"{zmq.zmq_version()}")
+    return _zmqio, f"{os.path.realpath(lib)} (libzmq {zmq.zmq_version()}, pyzmq's)"
 
 
-_zmqio = _load_compiled()
+_zmqio, COMPILED_REASON = _load_compiled()
 #: True when whole messages go through ``bridge/_zmqio.c`` (one call a message).
 COMPILED = _zmqio is not None
+#: Why `COMPILED` is what it is: the libzmq file bound, or why the pyzmq
+#: path is used (e.g. ``python -c "from bridge import wire; print(wire.COMPILED_REASON)"``).
+COMPILED_REASON: str
 
 
 def send_frames_python(sock, frames: list) -> None:

@@ -27,7 +27,7 @@ needs_tact = pytest.mark.skipif(not compiled.COMPILED, reason="tactical/_tact.c 
 def _child(code: str, **env) -> subprocess.CompletedProcess:
     """Run code in a fresh interpreter (a crash there is a failed test here)."""
     return subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True,
-                          timeout=300, cwd=ROOT, env=dict(os.environ, PYTHONPATH=ROOT, PHOENIX_ROOT=ROOT, **env))
+                          timeout=120, cwd=ROOT, env=dict(os.environ, PYTHONPATH=ROOT, PHOENIX_ROOT=ROOT, **env))
 
 
 def _started(python: bool):
@@ -137,3 +137,171 @@ def test_a_huge_counter_is_incremented_as_python_does():
         got[python] = (_sonar(nav, msg, python), nav._pings_since_fix)
     assert got[False][1] == 2 ** 63
     assert got[False] == got[True]
+
+
+# ----------------------------------------------------------------------
+# bridge/_zmqio.c and its loader (bridge/wire.py)
+
+SYSTEM_LIBZMQ = "/usr/lib/x86_64-linux-gnu/libzmq.so.5"
+
+
+def _wire_compiled() -> bool:
+    from bridge import wire
+    return wire.COMPILED
+
+
+needs_zmqio = pytest.mark.skipif(not _wire_compiled(), reason="bridge/_zmqio.c not built or switched off")
+
+
+def _pyzmq_libzmq() -> str | None:
+    """The libzmq pyzmq's backend extension needs, as the dynamic linker
+    resolves it (ldd), or None when it has none (linked in)."""
+    from bridge import wire
+    out = subprocess.run(["ldd", wire._backend_file()], capture_output=True, text=True, timeout=60).stdout
+    for line in out.splitlines():
+        if line.strip().startswith("libzmq") and "=>" in line:
+            return os.path.realpath(line.split("=>")[1].split("(")[0].strip())
+    return None
+
+
+@needs_zmqio
+@pytest.mark.process
+@pytest.mark.skipif(not os.path.exists(SYSTEM_LIBZMQ), reason="no system libzmq to load beside pyzmq's")
+def test_another_libzmq_in_the_process_is_not_taken():
+    """The old loader took the first "libzmq*" of /proc/self/maps: with the
+    system's libzmq loaded after pyzmq (by ctypes here; a Prolog or C
+    library in real life) it bound pyzmq's sockets to the other library.
+    Now the functions come through pyzmq's own extension, and the reason
+    says which file."""
+    want = _pyzmq_libzmq()
+    if want is None:
+        pytest.skip("pyzmq's extension has libzmq linked in")
+    r = _child(f"""
+        import ctypes, zmq
+        ctypes.CDLL({SYSTEM_LIBZMQ!r})
+        from bridge import wire
+        print(wire.COMPILED, wire.COMPILED_REASON.split(" (")[0])
+    """)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.split() == ["True", want]
+
+
+@needs_zmqio
+@pytest.mark.process
+def test_the_loader_falls_back_with_a_reason():
+    """A backend file without libzmq's functions, a file not loaded, a second
+    library after the first: ImportError naming what is wrong (the loader
+    then chooses pyzmq's path with that reason), nothing half bound."""
+    r = _child("""
+        import zmq
+        from bridge import _schemacheck, wire, _zmqio
+        for path in (_schemacheck.__file__, "/nonexistent/libzmq.so.5"):
+            try:
+                _zmqio.init(path, wire._zmq_error)
+                print("bound")
+            except ImportError as exc:
+                print("ImportError:", exc)
+        print(_zmqio.init(wire._backend_file(), wire._zmq_error)[0] == wire.COMPILED_REASON.split(" (")[0] or
+              __import__("os").path.realpath(_zmqio.init(wire._backend_file(), wire._zmq_error)[0]) ==
+              wire.COMPILED_REASON.split(" (")[0])
+        a, b = zmq.Context.instance().socket(zmq.PAIR), zmq.Context.instance().socket(zmq.PAIR)
+        a.bind("inproc://x"); b.connect("inproc://x")
+        wire.send_frames(a, [b"1", b"2"])
+        print(wire.recv_frames(b))
+        a.close(0); b.close(0)
+    """)
+    assert r.returncode == 0, r.stderr[-2000:]
+    lines = r.stdout.splitlines()
+    assert "export no zmq_msg_init" in lines[0]
+    assert "is not loaded" in lines[1]
+    assert lines[2:] == ["True", "[b'1', b'2']"]
+    if os.path.exists(SYSTEM_LIBZMQ):
+        r = _child(f"""
+            import ctypes
+            from bridge import wire, _zmqio
+            ctypes.CDLL({SYSTEM_LIBZMQ!r})
+            try:
+                _zmqio.init({SYSTEM_LIBZMQ!r}, wire._zmq_error)
+                print("bound again")
+            except ImportError as exc:
+                print("ImportError:", exc)
+        """)
+        assert r.returncode == 0, r.stderr[-2000:]
+        assert "bound to" in r.stdout and "already" in r.stdout, r.stdout
+
+
+_BLOCKED_PUSH = """
+    import threading, time, zmq
+    from bridge import wire
+    ctx = zmq.Context()
+    pull = ctx.socket(zmq.PULL); pull.setsockopt(zmq.RCVHWM, 1); pull.bind("inproc://q")
+    push = ctx.socket(zmq.PUSH); push.setsockopt(zmq.SNDHWM, 1); push.setsockopt(zmq.LINGER, 0)
+    push.connect("inproc://q")
+    sent = 0
+    while True:                      # the queue full: the next blocking send waits
+        try:
+            wire.send_frames(push, [b"fill"])
+            sent += 1
+        except zmq.Again:
+            break
+"""
+
+
+@needs_zmqio
+@pytest.mark.process
+def test_a_blocked_send_keeps_its_frames_when_another_thread_empties_the_list():
+    """send_frames(flags 0) releases the GIL around zmq_send: the old code
+    then read the next frame from the list, which another thread had
+    emptied meanwhile (its storage freed: a crash). Now the frames are held
+    for the call, and the whole message arrives."""
+    r = _child(_BLOCKED_PUSH + """
+    frames = [b"a" * 100, b"b" * 100, b"c" * 100]
+    entered, errors = threading.Event(), []
+    def sender():
+        entered.set()
+        try:
+            wire.send_parts(push, frames)
+        except Exception as exc:
+            errors.append(exc)
+    th = threading.Thread(target=sender)
+    th.start()
+    entered.wait(60)
+    time.sleep(0.5)                  # the sender is in zmq_send, the GIL released
+    frames.clear()
+    got = []
+    while th.is_alive() or pull.poll(0):
+        if pull.poll(100):
+            got.append(pull.recv_multipart())
+    th.join(60)
+    print(errors, got[sent:] if len(got) > sent else got[-1:])
+    push.close(0); pull.close(0); ctx.term()
+    """)
+    assert r.returncode == 0, (r.returncode, r.stderr[-2000:])
+    assert r.stdout.strip() == "[] [[b'" + "a" * 100 + "', b'" + "b" * 100 + "', b'" + "c" * 100 + "']]"
+
+
+@needs_zmqio
+@pytest.mark.process
+def test_a_signal_handler_that_raises_ends_a_blocked_send():
+    """A blocked send interrupted by a signal (EINTR): pyzmq runs the
+    handlers (PyErr_CheckSignals) and an exception one raises (Ctrl-C's
+    KeyboardInterrupt) ends the call; the old code sent again without
+    running them, so the send could not be interrupted at all."""
+    r = _child(_BLOCKED_PUSH + """
+    import signal
+    class Alarm(Exception):
+        pass
+    def on_alarm(signum, frame):
+        raise Alarm()
+    signal.signal(signal.SIGALRM, on_alarm)
+    signal.setitimer(signal.ITIMER_REAL, 0.3, 0.3)
+    try:
+        wire.send_parts(push, [b"x", b"y"])
+        print("sent")
+    except Alarm:
+        print("Alarm")
+    signal.setitimer(signal.ITIMER_REAL, 0)
+    push.close(0); pull.close(0); ctx.term()
+    """)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.strip() == "Alarm"
