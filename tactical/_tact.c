@@ -1059,7 +1059,8 @@ estimate(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
   }
   PyObject *nav = args[0], *est = args[1];
   double ping_period = PyFloat_AS_DOUBLE(args[2]);
-  PyObject *nd = NULL, *nfix_o = NULL, *res = NULL, *held_man = NULL;
+  PyObject *nd = NULL, *nfix_o = NULL, *res = NULL, *held_man = NULL, *held_t = NULL;
+  int held_est = 0;			/* f[], o_u, o_v and fault held */
   /* borrowed from the navigator's dict (nd, held for the call) or from est */
   PyObject *o_t, *fault_seen, *action, *man_o, *p, *e, *pp, *contacts, *fixes, *seg, *o_init;
   if ( !PyDict_CheckExact(est) )
@@ -1102,13 +1103,21 @@ estimate(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
     nfix_o = o_nfix;
   } else
     goto decline;
+  /* held: seg.initialised and the dict stores below may run Python code,
+     which may change est */
+  for(int i = 0; i < 6; i++)
+    Py_INCREF(f[i]);
+  Py_INCREF(o_u);
+  Py_INCREF(o_v);
+  Py_INCREF(fault);
+  held_est = 1;
 
   /* the navigator's state: what decides that no event comes */
   if ( (nd = PyObject_GenericGetDict(nav, NULL)) == NULL )
     goto error;
   if ( !PyDict_CheckExact(nd) )
     goto decline;
-  int started, n;
+  int started;
   TRY(get_bool(nd, a_started, &started));
   if ( !started )
     goto decline;				/* the "started" event */
@@ -1116,15 +1125,15 @@ estimate(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
   if ( !PyList_CheckExact(contacts) || PyList_GET_SIZE(contacts) != 0 )
     goto decline;				/* contact events */
   TRY(get_obj(nd, a_fault_seen, &fault_seen));
-  if ( PyUnicode_GET_LENGTH(fault) != 0 )
-  { if ( (n = PyObject_RichCompareBool(fault, fault_seen, Py_NE)) < 0 )
-      goto error;
-    if ( n )
-      goto decline;				/* a fault event */
-  }
+  if ( !PyUnicode_CheckExact(fault_seen) )
+    goto decline;			/* its != could run Python code: the borrowed fields above */
+  if ( PyUnicode_GET_LENGTH(fault) != 0 && PyUnicode_Compare(fault, fault_seen) != 0 )
+    goto decline;				/* a fault event */
   TRY(get_obj(nd, a_t, &o_t));
   if ( !PyFloat_CheckExact(o_t) )
     goto decline;
+  Py_INCREF(o_t);			/* held: the dict's own reference is replaced below */
+  held_t = o_t;
   double t = PyFloat_AS_DOUBLE(o_t);
   TRY(get_obj(nd, a_p, &p));
   TRY(get_obj(nd, a_manager, &man_o));
@@ -1259,46 +1268,44 @@ estimate(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
     goto decline;
 
   /* no event: the tick, as the Python code does it */
-  Py_INCREF(o_t);			/* held: the dict's own reference is replaced below */
   if ( PyDict_SetItem(e, k_t, f[0]) < 0 || PyDict_SetItem(e, k_X_hat, f[1]) < 0 ||
        PyDict_SetItem(e, k_Y_hat, f[2]) < 0 || PyDict_SetItem(e, k_psi, f[3]) < 0 ||
        PyDict_SetItem(e, k_r, f[4]) < 0 || PyDict_SetItem(e, k_depth, f[5]) < 0 ||
        PyDict_SetItem(e, k_u_hat, o_u) < 0 || PyDict_SetItem(e, k_v_hat, o_v) < 0 ||
        PyDict_SetItem(e, k_fixes, nfix_o) < 0 || PyDict_SetItem(e, k_fault, fault) < 0 ||
        PyDict_SetItem(nd, a_have_est, Py_True) < 0 || PyDict_SetItem(nd, a_fault_seen, fault) < 0 )
-    goto error_t;
+    goto error;
   if ( on )
   { if ( !has_on_since && PyDict_SetItem(nd, a_sonar_on_since, o_t) < 0 )
-      goto error_t;
+      goto error;
     if ( quiet_ok && PyDict_SetItem(nd, a_sonar_fault, Py_False) < 0 )
-      goto error_t;
+      goto error;
   } else if ( PyDict_SetItem(nd, a_sonar_on_since, Py_None) < 0 ||
 	      PyDict_SetItem(nd, a_sonar_fault, Py_False) < 0 )
-    goto error_t;
+    goto error;
   if ( PyDict_SetItem(nd, a_tick_new_track, Py_False) < 0 ||
        (moved_changed && set_float(nd, a_moved_m, moved) < 0) ||
        PyDict_SetItem(nd, a_est_t_prev, o_t) < 0 || set_float(nd, a_unc_m, unc) < 0 )
-    goto error_t;
+    goto error;
   int old_mode = man->mode;
   double old_c = man->center_rad, old_w = man->width_rad;
   if ( !on )
   { if ( man->mode != M_OFF )
       set_mode(man, M_OFF);
   } else if ( update_on(man, t, initialised, X, Y, psi, unc, 0) < 0 )
-    goto error_t;
+    goto error;
   if ( man->mode == M_SECTOR && (old_mode != M_SECTOR || man->center_rad != old_c || man->width_rad != old_w) )
   { /* a new sector command: its record (TacticalNavigator._log_sector) */
     PyObject *pv = PyFloat_FromDouble(psi);
     if ( pv == NULL )
-      goto error_t;
+      goto error;
     PyObject *cargs[3] = {nav, o_t, pv};
     PyObject *r = PyObject_VectorcallMethod(a_log_sector, cargs, 3 | PY_VECTORCALL_ARGUMENTS_OFFSET, NULL);
     Py_DECREF(pv);
     if ( r == NULL )
-      goto error_t;
+      goto error;
     Py_DECREF(r);
   }
-  Py_DECREF(o_t);
   PyObject *head = Manager_head_command(man, NULL);
   if ( head == NULL )
     goto error;
@@ -1312,9 +1319,6 @@ estimate(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
   Py_DECREF(events);
   goto done;
 
-error_t:
-  Py_DECREF(o_t);
-  goto error;
 decline_or_error:
   if ( PyErr_Occurred() )
     goto error;
@@ -1325,6 +1329,14 @@ decline:
 error:
   res = NULL;
 done:
+  if ( held_est )
+  { for(int i = 0; i < 6; i++)
+      Py_DECREF(f[i]);
+    Py_DECREF(o_u);
+    Py_DECREF(o_v);
+    Py_DECREF(fault);
+  }
+  Py_XDECREF(held_t);
   Py_XDECREF(held_man);
   Py_XDECREF(nd);
   Py_XDECREF(nfix_o);

@@ -305,3 +305,91 @@ def test_a_signal_handler_that_raises_ends_a_blocked_send():
     """)
     assert r.returncode == 0, r.stderr[-2000:]
     assert r.stdout.strip() == "Alarm"
+
+
+@needs_tact
+@pytest.mark.process
+def test_an_estimate_does_not_run_python_code_while_it_holds_the_estimates_fields():
+    """_tact.estimate compared the estimate's fault with _fault_seen by
+    PyObject_RichCompareBool: for a _fault_seen that is not a str that runs
+    Python code (its __ne__), which may change the estimate dict whose
+    fields the compiled tick holds borrowed (freed floats and str then
+    stored into the navigator). Now a _fault_seen that is not a str
+    declines to the Python code, and both paths end in the same state."""
+    r = _child("""
+        import gc
+        from tests.test_c_review import _started
+        from tests.test_tactical_compiled import nav_state, python_paths, bits
+        states = []
+        for python in (False, True):
+            nav, logs = _started(python)
+            calls = []
+            class Seen:
+                def __ne__(self, other, _calls=calls):
+                    _calls.append(1)
+                    est.clear()                      # the message's fields dropped
+                    junk = [float(i) + 0.5 for i in range(100)]   # their memory used again
+                    return False
+                __hash__ = object.__hash__
+            nav._fault_seen = Seen()
+            # values made at run time (constants would stay alive in the code object)
+            est = {k: float(v) for k, v in (("t", "0.2"), ("X_hat", "0.51"), ("Y_hat", "0.21"), ("u_hat", "0.01"),
+                                            ("v_hat", "0"), ("psi", "0.01"), ("r", "0"), ("depth", "0.4"))}
+            est.update(fixes=0, fault="".join(["gy", "ro"]))
+            if python:
+                with python_paths():
+                    out = nav.on_estimate(est)
+            else:
+                out = nav.on_estimate(est)
+            gc.collect()
+            states.append((bits(out), nav_state(nav), len(calls)))
+        print(states[0] == states[1], states[0][2], states[1][2])
+        if states[0] != states[1]:
+            print([(a, b) for a, b in zip(states[0][1], states[1][1]) if a != b][:3])
+    """)
+    assert r.returncode == 0, (r.returncode, r.stderr[-2000:])
+    assert r.stdout.splitlines()[0] == "True 1 1", r.stdout
+
+
+@needs_tact
+@pytest.mark.process
+def test_an_estimate_holds_its_fields_across_python_code_it_runs():
+    """seg.initialised read by _tact.estimate may be Python code (a
+    property): one that empties the estimate dict must not leave the
+    compiled tick storing freed fields (a crash or wrong values on the old
+    code); both paths end in the same state."""
+    r = _child("""
+        import gc
+        from tests.test_c_review import _started
+        from tests.test_tactical_compiled import nav_state, python_paths, bits
+        states = []
+        for python in (False, True):
+            nav, logs = _started(python)
+            real = nav.seg
+            box = {}
+            class Seg:
+                def __getattr__(self, name):
+                    return getattr(real, name)
+                @property
+                def initialised(self):
+                    box["est"].clear()
+                    junk = [float(i) + 0.25 for i in range(100)]
+                    junk2 = ["".join(["x", str(i)]) for i in range(100)]
+                    return real.initialised
+            nav.seg = Seg()
+            est = {k: float(v) for k, v in (("t", "0.2"), ("X_hat", "0.51"), ("Y_hat", "0.21"), ("u_hat", "0.01"),
+                                            ("v_hat", "0"), ("psi", "0.01"), ("r", "0"), ("depth", "0.4"))}
+            est.update(fixes=0, fault="".join(["gy", "ro"]))
+            nav._fault_seen = "".join(["gy", "ro"])
+            box["est"] = est
+            if python:
+                with python_paths():
+                    out = nav.on_estimate(est)
+            else:
+                out = nav.on_estimate(est)
+            gc.collect()
+            states.append((bits(out), [kv for kv in nav_state(nav) if kv[0] != "seg"]))
+        print(states[0] == states[1])
+    """)
+    assert r.returncode == 0, (r.returncode, r.stderr[-2000:])
+    assert r.stdout.strip() == "True", r.stdout
