@@ -457,10 +457,21 @@ round_decimals(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   double x = PyFloat_AsDouble(args[0]), out;
   if ( x == -1.0 && PyErr_Occurred() )
     return NULL;
-  int nd = PyLong_AsLong(args[1]);
+  int overflow;
+  long nd = PyLong_AsLongAndOverflow(args[1], &overflow);
   if ( nd == -1 && PyErr_Occurred() )
     return NULL;
-  if ( round_dec(x, nd, &out) < 0 )
+  if ( overflow || nd < INT_MIN || nd > INT_MAX )
+  { /* ndigits past an int (it was truncated: round(x, 2**32 + 3) as 3
+       digits): Python's round itself, on x as a float */
+    PyObject *fx = PyFloat_FromDouble(x), *r;
+    if ( !fx )
+      return NULL;
+    r = PyObject_CallFunctionObjArgs(py_round, fx, args[1], NULL);
+    Py_DECREF(fx);
+    return r;
+  }
+  if ( round_dec(x, (int)nd, &out) < 0 )
     return NULL;
   return PyFloat_FromDouble(out);
 }

@@ -393,3 +393,16 @@ def test_an_estimate_holds_its_fields_across_python_code_it_runs():
     """)
     assert r.returncode == 0, (r.returncode, r.stderr[-2000:])
     assert r.stdout.strip() == "True", r.stdout
+
+
+# ----------------------------------------------------------------------
+# sim/_world.c
+
+def test_the_compiled_round_takes_ndigits_past_an_int_as_round_does():
+    """_world.round_decimals read ndigits into a C int: 2**32 + 3 became 3
+    (1.23456 -> 1.235, round gives 1.23456), 2**70 an OverflowError. Now
+    ndigits past an int is Python's round itself."""
+    from sim import _world
+    for x in (1.23456, 0.1, 2.5, 1e300, 0.0):
+        for nd in (2 ** 32 + 3, -2 ** 32 + 1, 2 ** 31, -2 ** 31 - 1, 2 ** 70, -2 ** 70, 3, -1):
+            assert repr(_world.round_decimals(x, nd)) == repr(round(x, nd)), (x, nd)
