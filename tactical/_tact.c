@@ -809,7 +809,14 @@ sample_core(PyObject *data, double t, double q[9])
 { if ( !PyBytes_CheckExact(data) || PyBytes_GET_SIZE(data) < PACKED_HEAD * (Py_ssize_t)sizeof(double) )
     goto bad;
   const double *d = (const double *)PyBytes_AS_STRING(data);
-  Py_ssize_t npieces = (Py_ssize_t)d[P_NPIECES];
+  /* the count the bytes hold, checked as a double first: converting a NaN
+     or a huge count, and npieces * PIECE, would overflow (a count of 2**61
+     wrapped to the size of no piece at all) */
+  Py_ssize_t room = (PyBytes_GET_SIZE(data) / (Py_ssize_t)sizeof(double) - PACKED_HEAD) / PIECE;
+  double dn = d[P_NPIECES];
+  if ( !(dn >= 0.0 && dn <= (double)room && dn == floor(dn)) )
+    goto bad;
+  Py_ssize_t npieces = (Py_ssize_t)dn;
   if ( PyBytes_GET_SIZE(data) != (PACKED_HEAD + npieces * PIECE) * (Py_ssize_t)sizeof(double) )
     goto bad;
   if ( raw_sample(d, npieces, t, q) < 0 )

@@ -406,3 +406,28 @@ def test_the_compiled_round_takes_ndigits_past_an_int_as_round_does():
     for x in (1.23456, 0.1, 2.5, 1e300, 0.0):
         for nd in (2 ** 32 + 3, -2 ** 32 + 1, 2 ** 31, -2 ** 31 - 1, 2 ** 70, -2 ** 70, 3, -1):
             assert repr(_world.round_decimals(x, nd)) == repr(round(x, nd)), (x, nd)
+
+
+@needs_tact
+@pytest.mark.process
+def test_a_packed_trajectory_with_an_impossible_piece_count_is_refused():
+    """_tact.sample converted the packed count of pieces to an integer and
+    multiplied it unchecked: a count of 2**61 made (head + n * PIECE) * 8
+    wrap to the head's size, and the sample walked 2**61 pieces past the
+    bytes. A NaN, negative, fractional or too large count is now the
+    TypeError of bytes that are not a packed trajectory."""
+    r = _child("""
+        import math, struct
+        from tactical import _tact
+        H = _tact.PACKED_HEAD                 # the count is the head's last double
+        for n in (2.0 ** 61, math.nan, -1.0, 0.5, 1.0e300, math.inf):
+            head = [0.0] * H
+            head[2], head[3], head[H - 1] = 10.0, 1.0, n     # t2 = 10 s, a move: the path is walked at t = 5 s
+            try:
+                _tact.sample(struct.pack(f"<{H}d", *head), 5.0)
+                print("sampled")
+            except TypeError as exc:
+                print("TypeError")
+    """)
+    assert r.returncode == 0, (r.returncode, r.stderr[-2000:])
+    assert r.stdout.split() == ["TypeError"] * 6
