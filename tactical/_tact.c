@@ -764,7 +764,14 @@ sample_core(PyObject *data, double t, double q[9])
 { if ( !PyBytes_CheckExact(data) || PyBytes_GET_SIZE(data) < PACKED_HEAD * (Py_ssize_t)sizeof(double) )
     goto bad;
   const double *d = (const double *)PyBytes_AS_STRING(data);
-  Py_ssize_t npieces = (Py_ssize_t)d[P_NPIECES];
+  /* the count the bytes hold, checked as a double first: converting a NaN
+     or a huge count, and npieces * PIECE, would overflow (a count of 2**61
+     wrapped to the size of no piece at all) */
+  Py_ssize_t room = (PyBytes_GET_SIZE(data) / (Py_ssize_t)sizeof(double) - PACKED_HEAD) / PIECE;
+  double dn = d[P_NPIECES];
+  if ( !(dn >= 0.0 && dn <= (double)room && dn == floor(dn)) )
+    goto bad;
+  Py_ssize_t npieces = (Py_ssize_t)dn;
   if ( PyBytes_GET_SIZE(data) != (PACKED_HEAD + npieces * PIECE) * (Py_ssize_t)sizeof(double) )
     goto bad;
   if ( raw_sample(d, npieces, t, q) < 0 )
@@ -1014,7 +1021,8 @@ estimate(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
   }
   PyObject *nav = args[0], *est = args[1];
   double ping_period = PyFloat_AS_DOUBLE(args[2]);
-  PyObject *nd = NULL, *nfix_o = NULL, *res = NULL, *held_man = NULL;
+  PyObject *nd = NULL, *nfix_o = NULL, *res = NULL, *held_man = NULL, *held_t = NULL;
+  int held_est = 0;			/* f[], o_u, o_v and fault held */
   /* borrowed from the navigator's dict (nd, held for the call) or from est */
   PyObject *o_t, *fault_seen, *action, *man_o, *p, *e, *pp, *contacts, *fixes, *seg, *o_init;
   if ( !PyDict_CheckExact(est) )
@@ -1057,13 +1065,21 @@ estimate(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
     nfix_o = o_nfix;
   } else
     goto decline;
+  /* held: seg.initialised and the dict stores below may run Python code,
+     which may change est */
+  for(int i = 0; i < 6; i++)
+    Py_INCREF(f[i]);
+  Py_INCREF(o_u);
+  Py_INCREF(o_v);
+  Py_INCREF(fault);
+  held_est = 1;
 
   /* the navigator's state: what decides that no event comes */
   if ( (nd = PyObject_GenericGetDict(nav, NULL)) == NULL )
     goto error;
   if ( !PyDict_CheckExact(nd) )
     goto decline;
-  int started, n;
+  int started;
   TRY(get_bool(nd, a_started, &started));
   if ( !started )
     goto decline;				/* the "started" event */
@@ -1071,15 +1087,15 @@ estimate(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
   if ( !PyList_CheckExact(contacts) || PyList_GET_SIZE(contacts) != 0 )
     goto decline;				/* contact events */
   TRY(get_obj(nd, a_fault_seen, &fault_seen));
-  if ( PyUnicode_GET_LENGTH(fault) != 0 )
-  { if ( (n = PyObject_RichCompareBool(fault, fault_seen, Py_NE)) < 0 )
-      goto error;
-    if ( n )
-      goto decline;				/* a fault event */
-  }
+  if ( !PyUnicode_CheckExact(fault_seen) )
+    goto decline;			/* its != could run Python code: the borrowed fields above */
+  if ( PyUnicode_GET_LENGTH(fault) != 0 && PyUnicode_Compare(fault, fault_seen) != 0 )
+    goto decline;				/* a fault event */
   TRY(get_obj(nd, a_t, &o_t));
   if ( !PyFloat_CheckExact(o_t) )
     goto decline;
+  Py_INCREF(o_t);			/* held: the dict's own reference is replaced below */
+  held_t = o_t;
   double t = PyFloat_AS_DOUBLE(o_t);
   TRY(get_obj(nd, a_p, &p));
   TRY(get_obj(nd, a_manager, &man_o));
@@ -1214,46 +1230,44 @@ estimate(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
     goto decline;
 
   /* no event: the tick, as the Python code does it */
-  Py_INCREF(o_t);			/* held: the dict's own reference is replaced below */
   if ( PyDict_SetItem(e, k_t, f[0]) < 0 || PyDict_SetItem(e, k_X_hat, f[1]) < 0 ||
        PyDict_SetItem(e, k_Y_hat, f[2]) < 0 || PyDict_SetItem(e, k_psi, f[3]) < 0 ||
        PyDict_SetItem(e, k_r, f[4]) < 0 || PyDict_SetItem(e, k_depth, f[5]) < 0 ||
        PyDict_SetItem(e, k_u_hat, o_u) < 0 || PyDict_SetItem(e, k_v_hat, o_v) < 0 ||
        PyDict_SetItem(e, k_fixes, nfix_o) < 0 || PyDict_SetItem(e, k_fault, fault) < 0 ||
        PyDict_SetItem(nd, a_have_est, Py_True) < 0 || PyDict_SetItem(nd, a_fault_seen, fault) < 0 )
-    goto error_t;
+    goto error;
   if ( on )
   { if ( !has_on_since && PyDict_SetItem(nd, a_sonar_on_since, o_t) < 0 )
-      goto error_t;
+      goto error;
     if ( quiet_ok && PyDict_SetItem(nd, a_sonar_fault, Py_False) < 0 )
-      goto error_t;
+      goto error;
   } else if ( PyDict_SetItem(nd, a_sonar_on_since, Py_None) < 0 ||
 	      PyDict_SetItem(nd, a_sonar_fault, Py_False) < 0 )
-    goto error_t;
+    goto error;
   if ( PyDict_SetItem(nd, a_tick_new_track, Py_False) < 0 ||
        (moved_changed && set_float(nd, a_moved_m, moved) < 0) ||
        PyDict_SetItem(nd, a_est_t_prev, o_t) < 0 || set_float(nd, a_unc_m, unc) < 0 )
-    goto error_t;
+    goto error;
   int old_mode = man->mode;
   double old_c = man->center_rad, old_w = man->width_rad;
   if ( !on )
   { if ( man->mode != M_OFF )
       set_mode(man, M_OFF);
   } else if ( update_on(man, t, initialised, X, Y, psi, unc, 0) < 0 )
-    goto error_t;
+    goto error;
   if ( man->mode == M_SECTOR && (old_mode != M_SECTOR || man->center_rad != old_c || man->width_rad != old_w) )
   { /* a new sector command: its record (TacticalNavigator._log_sector) */
     PyObject *pv = PyFloat_FromDouble(psi);
     if ( pv == NULL )
-      goto error_t;
+      goto error;
     PyObject *cargs[3] = {nav, o_t, pv};
     PyObject *r = PyObject_VectorcallMethod(a_log_sector, cargs, 3 | PY_VECTORCALL_ARGUMENTS_OFFSET, NULL);
     Py_DECREF(pv);
     if ( r == NULL )
-      goto error_t;
+      goto error;
     Py_DECREF(r);
   }
-  Py_DECREF(o_t);
   PyObject *head = Manager_head_command(man, NULL);
   if ( head == NULL )
     goto error;
@@ -1267,9 +1281,6 @@ estimate(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
   Py_DECREF(events);
   goto done;
 
-error_t:
-  Py_DECREF(o_t);
-  goto error;
 decline_or_error:
   if ( PyErr_Occurred() )
     goto error;
@@ -1280,6 +1291,14 @@ decline:
 error:
   res = NULL;
 done:
+  if ( held_est )
+  { for(int i = 0; i < 6; i++)
+      Py_DECREF(f[i]);
+    Py_DECREF(o_u);
+    Py_DECREF(o_v);
+    Py_DECREF(fault);
+  }
+  Py_XDECREF(held_t);
   Py_XDECREF(held_man);
   Py_XDECREF(nd);
   Py_XDECREF(nfix_o);
@@ -1310,10 +1329,19 @@ incr(PyObject *d, PyObject *key)
 { PyObject *v = dget(d, key);
   if ( v == NULL )
     return MISSING();
-  long long n = PyLong_AsLongLong(v);
+  int overflow;
+  long long n = PyLong_AsLongLongAndOverflow(v, &overflow);
   if ( n == -1 && PyErr_Occurred() )
     return -1;
-  PyObject *w = PyLong_FromLongLong(n + 1);
+  PyObject *w;
+  if ( overflow || n == LLONG_MAX )	/* a callback made it huge: Python's + 1 */
+  { PyObject *one = PyLong_FromLong(1);
+    if ( one == NULL )
+      return -1;
+    w = PyNumber_Add(v, one);
+    Py_DECREF(one);
+  } else
+    w = PyLong_FromLongLong(n + 1);
   if ( w == NULL )
     return -1;
   int rc = PyDict_SetItem(d, key, w);
@@ -1448,7 +1476,8 @@ sonar(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
   }
   PyObject *nav = args[0], *msg = args[1];
   PyObject *nd = NULL, *res = NULL, *held = NULL, *held_seg = NULL, *held_c = NULL, *held_dt = NULL,
-	   *held_depth = NULL, *pl[4];
+	   *held_depth = NULL, *pl[4] = {NULL, NULL, NULL, NULL}, *held_t = NULL;
+  int held_pl = 0;			/* pl[] and o_t held (from the loop on) */
   PyObject *o_t, *p, *man_o, *seg, *c, *ping_dt, *action, *fixes, *depth_com;
   if ( !PyDict_CheckExact(msg) )
     Py_RETURN_NONE;
@@ -1513,15 +1542,52 @@ sonar(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
     lt = v[0];
   }
 
-  /* the pings, as the Python code takes them */
+  /* the pings, as the Python code takes them.  The message's lists and t
+     are held: the callbacks run Python code, which may change the message */
+  for(int j = 0; j < 4; j++)
+    Py_INCREF(pl[j]);
+  held_pl = 1;
+  Py_INCREF(o_t);
+  held_t = o_t;
   if ( PyDict_SetItem(nd, a_t, o_t) < 0 || PyDict_SetItem(nd, a_tick_fix, Py_None) < 0 )
     goto error;
   int on = man->mode != M_OFF, init = man->mode == M_INIT;
   for(Py_ssize_t i = 0; i < n; i++)
-  { PyObject *oti = PyList_GET_ITEM(pl[0], i), *obi = PyList_GET_ITEM(pl[1], i),
+  { if ( i > 0 )
+    { /* a callback of the last ping may have changed the lists: Python's
+	 pt[i] raises IndexError on a shorter list; a ping changed after the
+	 checks above cannot be declined any more */
+      for(int j = 0; j < 4; j++)
+      { if ( i >= PyList_GET_SIZE(pl[j]) )
+	{ PyErr_SetString(PyExc_IndexError, "list index out of range");
+	  goto error;
+	}
+	PyObject *o = PyList_GET_ITEM(pl[j], i);
+	double x;
+	if ( !PyFloat_CheckExact(o) || !isfinite(x = PyFloat_AS_DOUBLE(o)) || (j == 2 && x < 0.0) ||
+	     (j == 1 && !(-M_PI < x && x <= M_PI)) )
+	{ PyErr_Format(PyExc_RuntimeError, "tactical._tact.sonar: ping %zd of the message changed during "
+		       "the tick (after the checks)", i);
+	  goto error;
+	}
+      }
+    }
+    PyObject *oti = PyList_GET_ITEM(pl[0], i), *obi = PyList_GET_ITEM(pl[1], i),
 	     *ori = PyList_GET_ITEM(pl[2], i), *opsi = PyList_GET_ITEM(pl[3], i);
     double ti = PyFloat_AS_DOUBLE(oti), bi = PyFloat_AS_DOUBLE(obi), ri = PyFloat_AS_DOUBLE(ori);
-    TRY(get_float(nd, a_last_ping_t, &last_t));
+    int rc_lt = get_float(nd, a_last_ping_t, &last_t);
+    if ( rc_lt != 0 )
+    { /* the callbacks of an earlier ping changed it: too late to decline */
+      if ( rc_lt > 0 )
+	PyErr_SetString(PyExc_TypeError, "tactical._tact.sonar: TacticalNavigator._last_ping_t is no longer "
+			"a float (changed during the tick's pings)");
+      goto error;
+    }
+    if ( ti < last_t )			/* only a callback can have moved _last_ping_t on */
+    { PyErr_Format(PyExc_RuntimeError, "tactical._tact.sonar: TacticalNavigator._last_ping_t changed during "
+		   "the tick (ping %zd before it)", i);
+      goto error;
+    }
     double gap = ti - last_t;
     if ( 0.0 < gap && gap < man->pass_gap_s )
     { PyObject *g = PyFloat_FromDouble(gap);
@@ -1591,7 +1657,11 @@ sonar(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
       goto error;
   }
 
-  /* the nav message */
+  /* the nav message.  The pings are taken now (the navigator has changed):
+     a state the compiled reply does not take goes to the Python reply,
+     never back to the whole Python tick (that would take the pings twice) */
+#undef TRY
+#define TRY(expr) do { int rc_ = (expr); if ( rc_ < 0 ) goto error; if ( rc_ > 0 ) goto call_python_reply; } while(0)
   int none;
   TRY(get_is_none(nd, a_tick_fix, &none));
   if ( !none )
@@ -1720,9 +1790,16 @@ done:
   Py_XDECREF(held_c);
   Py_XDECREF(held_dt);
   Py_XDECREF(held_depth);
+  Py_XDECREF(held_t);
+  if ( held_pl )
+  { for(int j = 0; j < 4; j++)
+      Py_DECREF(pl[j]);
+  }
   Py_XDECREF(nd);
   return res;
 }
+#undef TRY
+#define TRY(expr) do { int rc_ = (expr); if ( rc_ < 0 ) goto error; if ( rc_ > 0 ) goto decline; } while(0)
 
 /* ------------------------------------------------------------------ */
 
