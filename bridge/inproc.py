@@ -293,8 +293,12 @@ class LocalClient:
             if fast is None or not _accept(msg, *fast):
                 msg = validate(msg, self.schema)
         call = LocalCall(msg_type, seq, self.timeout_s if timeout_s == "default" else timeout_s)
-        if msg_type in _LISTS:
-            msg = _own_lists(msg)
+        names = _LISTS.get(msg_type)
+        if names is not None:           # `_own_lists`, inline: one frame fewer a tick (the sonar)
+            for k in names:
+                v = msg.get(k)
+                if type(v) is list:
+                    msg[k] = v.copy()
         svc = self.service
         attached = ()
         if attach:

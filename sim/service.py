@@ -67,6 +67,9 @@ _report_cells = itemgetter(*_REPORT_COLUMNS)
 #: attaches its estimate to the actuators.
 _ESTIMATE_QUERY = [encode({"type": "estimate_query", "seq": 0})]
 
+#: The clock of the tick's cost accounting (`SimService.cost_s`), looked up once.
+_clock = time.perf_counter
+
 #: Default time to wait for a level's answer to one tick before declaring it dead, s.
 PEER_TIMEOUT_S = 5.0
 
@@ -166,41 +169,50 @@ class SimService:
                 self.dropped_pings += sum(1 for p in pings if not isfinite(p[3]))
                 pings = [p for p in pings if isfinite(p[3])]
                 break
-        c0 = time.perf_counter()
+        clock = _clock
+        c0 = clock()
         sens = w.sensors()
         # a driver cannot put a non-finite reading on the wire: it flags it instead
         psi, r = sens["psi"], sens["r"]
         gyro_ok = isfinite(psi) and isfinite(r)
         if not gyro_ok:
             psi = r = 0.0
-        sensors = {"tick": self.tick, "t": t, "psi": psi, "r": r, "depth": sens["depth"], "gyro_valid": gyro_ok}
+        tick = self.tick
         # the pings by column, each its own list
         ping_t, ping_bearing, ping_range, ping_psi = map(list, zip(*pings)) if pings else ([], [], [], [])
-        sonar = {"tick": self.tick, "t": t, "ping_t": ping_t, "ping_bearing": ping_bearing,
-                 "ping_range": ping_range, "ping_psi": ping_psi}
+        # the requests' fields go as keywords (no dict of them made and unpacked)
+        # in the messages' field order: sensors (tick, t, psi, r, depth,
+        # gyro_valid), sonar (tick, t, ping_t, ping_bearing, ping_range, ping_psi)
+        execution, svc = self.execution, self.svc
         if self.relay:
             # lockstep (docs/INTERFACES.md): sensors first, carrying the nav the
             # tactical level handed over last tick and asking for the estimate;
             # then the sonar, carrying that estimate; the head command comes back
             # with the nav, if any, for the next sensors
-            sensors_call = self.execution.send_request("sensors", attach=self._handed + _ESTIMATE_QUERY,
-                                                       **sensors)
-            c1 = time.perf_counter()
-            act = self.execution.wait_reply(sensors_call, serve=self.svc)
-            c2 = time.perf_counter()
-            sonar_call = self.tactical.send_request("sonar", attach=sensors_call.attached, **sonar)
-            head = self.tactical.wait_reply(sonar_call, serve=self.svc)
+            sensors_call = execution.send_request("sensors", attach=self._handed + _ESTIMATE_QUERY,
+                                                  tick=tick, t=t, psi=psi, r=r, depth=sens["depth"],
+                                                  gyro_valid=gyro_ok)
+            c1 = clock()
+            act = execution.wait_reply(sensors_call, serve=svc)
+            c2 = clock()
+            sonar_call = self.tactical.send_request("sonar", attach=sensors_call.attached, tick=tick, t=t,
+                                                    ping_t=ping_t, ping_bearing=ping_bearing,
+                                                    ping_range=ping_range, ping_psi=ping_psi)
+            head = self.tactical.wait_reply(sonar_call, serve=svc)
             self._handed = sonar_call.attached
         else:
             # tick k's sonar and sensors go out together; the execution level handles
             # the sensors before any nav the sonar causes (docs/INTERFACES.md)
-            sonar_call = self.tactical.send_request("sonar", **sonar)
-            sensors_call = self.execution.send_request("sensors", **sensors)
-            c1 = time.perf_counter()
-            act = self.execution.wait_reply(sensors_call, serve=self.svc)
-            c2 = time.perf_counter()
-            head = self.tactical.wait_reply(sonar_call, serve=self.svc)
-        c3 = time.perf_counter()
+            sonar_call = self.tactical.send_request("sonar", tick=tick, t=t, ping_t=ping_t,
+                                                    ping_bearing=ping_bearing, ping_range=ping_range,
+                                                    ping_psi=ping_psi)
+            sensors_call = execution.send_request("sensors", tick=tick, t=t, psi=psi, r=r, depth=sens["depth"],
+                                                  gyro_valid=gyro_ok)
+            c1 = clock()
+            act = execution.wait_reply(sensors_call, serve=svc)
+            c2 = clock()
+            head = self.tactical.wait_reply(sonar_call, serve=svc)
+        c3 = clock()
         if self.wall_first is None:
             self.wall_first = c3
         w.set_head(head["mode"], head["center"], head["width"], head["step"])
@@ -222,7 +234,7 @@ class SimService:
         if self.view is not None:
             cells = (t, act["phase"], *_truth_cells(truth), *_report_cells(act))
             self.view.tick(self.tick, dict(zip(TELEMETRY_COLUMNS, cells)), head, self.pings)
-        c4 = time.perf_counter()
+        c4 = clock()
         self.wall_last = c4
         cost = self.cost_s
         cost["execution"] += c2 - c1
