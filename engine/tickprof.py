@@ -53,7 +53,7 @@ import sys
 import tempfile
 import time
 
-__all__ = ["profile_run", "summarize", "BINS_US"]
+__all__ = ["profile_run", "summarize", "world_with_services", "BINS_US"]
 
 #: The engines `profile_run` runs.
 ENGINES = ("inproc", "services")
@@ -74,6 +74,29 @@ class _Tick:
         self.strategic: list = []
 
 
+def world_with_services(launcher, world, run_dir: str, bind: dict, timeout_s: float = 5.0):
+    """The services engine with the world in this process, as the tick
+    measurements (this module, ``tools/bench.py``'s tick runs) run it: the
+    execution and tactical levels started by ``launcher`` (a
+    `run.launcher.Launcher`; forked from its fork server when one runs),
+    bound to ``bind[name]``, wired to each other by a ``peers`` request, and
+    a `sim.service.SimService` of ``world`` (bound to ``bind["sim"]``)
+    with a client of each, ``timeout_s`` each, no retries.
+
+    Returns (the SimService, the two services' endpoints by name)."""
+    from bridge.client import Client
+    from run.supervisor import PY
+    from sim.service import SimService
+    eps = launcher.start_services({
+        "execution": [PY, "-m", "execution.service", "--run-dir", run_dir, "--bind", bind["execution"]],
+        "tactical": [PY, "-m", "tactical.service", "--bind", bind["tactical"]]})
+    launcher.request("tactical", "peers", execution=eps["execution"], tactical=eps["tactical"])
+    ss = SimService(world, run_dir, bind=bind["sim"])
+    ss.tactical = Client(eps["tactical"], timeout_s=timeout_s, retries=0, context=ss.svc.ctx)
+    ss.execution = Client(eps["execution"], timeout_s=timeout_s, retries=0, context=ss.svc.ctx)
+    return ss, eps
+
+
 def profile_run(engine: str = "inproc", seed: int = 1, mission: str = "five_pose",
                 scenario: str = "paper_tank", gc_freeze: str = "zygote", run_dir: str | None = None,
                 split: bool = False, transport: str = "auto") -> dict:
@@ -91,17 +114,13 @@ def profile_run(engine: str = "inproc", seed: int = 1, mission: str = "five_pose
         raise ValueError(f"gc_freeze: one of {', '.join(GC_CHOICES)}, got {gc_freeze!r}")
     if split and engine != "inproc":
         raise ValueError("split: the in-process engine only (the levels run in this process)")
-    from bridge.client import Client
     from bridge.inproc import Group
     from engine.inproc import Engine
     from run.launcher import Launcher, fork_server
     from run.placement import place
-    from run.supervisor import (PY, bind_endpoint, resolve_mission, sim_time_cap, strategic_argv, tank_arg,
-                                validate_mission)
+    from run.supervisor import bind_endpoint, resolve_mission, sim_time_cap, strategic_argv, tank_arg, validate_mission
     from sim.scenario import load_scenario
-    from sim.service import SimService
     from sim.world import World
-    from tactical.service import TacticalService
     from bridge import wire
 
     sc = load_scenario(scenario)
@@ -200,14 +219,7 @@ def profile_run(engine: str = "inproc", seed: int = 1, mission: str = "five_pose
                     orig_dir = ts.svc.handlers["directive"]
                     ts.svc.handlers["directive"] = directive(orig_dir)
                 else:
-                    eps = launcher.start_services({
-                        "execution": [PY, "-m", "execution.service", "--run-dir", run_dir,
-                                      "--bind", bind["execution"]],
-                        "tactical": [PY, "-m", "tactical.service", "--bind", bind["tactical"]]})
-                    launcher.request("tactical", "peers", execution=eps["execution"], tactical=eps["tactical"])
-                    ss = SimService(World(sc, seed), run_dir, bind=bind["sim"])
-                    ss.tactical = Client(eps["tactical"], timeout_s=5.0, retries=0, context=ss.svc.ctx)
-                    ss.execution = Client(eps["execution"], timeout_s=5.0, retries=0, context=ss.svc.ctx)
+                    ss, eps = world_with_services(launcher, World(sc, seed), run_dir, bind)
                     tactical_ep = eps["tactical"]
                     hook(wire, "zmq_poll", lambda orig: _timed_zmq_poll(orig, cur, perf))
                 strat = launcher.spawn("strategic", strategic_argv(mission_path, tank_arg(sc), "--tactical",

@@ -426,8 +426,8 @@ def _tick_run(engine: str, cpus: set[int], run_dir: str, split: dict | None = No
     from bridge.client import Client
     from run.launcher import Launcher, fork_server
     from engine.inproc import Engine
+    from engine.tickprof import world_with_services
     from sim.scenario import load_scenario
-    from sim.service import SimService
     from sim.world import World
     from run.supervisor import bind_endpoint, resolve_mission, strategic_argv, tank_arg
     if transport not in TICK_TRANSPORTS or pin not in TICK_PINS:
@@ -448,14 +448,7 @@ def _tick_run(engine: str, cpus: set[int], run_dir: str, split: dict | None = No
                     eng = Engine(World(sc, REPLAY_META["seed"]), run_dir, bind=bind)
                     ss, tactical_ep = eng.sim, eng.tactical.svc.endpoint
                 else:
-                    eps = launcher.start_services({
-                        "execution": [PY, "-m", "execution.service", "--run-dir", run_dir,
-                                      "--bind", bind["execution"]],
-                        "tactical": [PY, "-m", "tactical.service", "--bind", bind["tactical"]]})
-                    launcher.request("tactical", "peers", execution=eps["execution"], tactical=eps["tactical"])
-                    ss = SimService(World(sc, REPLAY_META["seed"]), run_dir, bind=bind["sim"])
-                    ss.tactical = Client(eps["tactical"], timeout_s=5.0, retries=0, context=ss.svc.ctx)
-                    ss.execution = Client(eps["execution"], timeout_s=5.0, retries=0, context=ss.svc.ctx)
+                    ss, eps = world_with_services(launcher, World(sc, REPLAY_META["seed"]), run_dir, bind)
                     tactical_ep = eps["tactical"]
                     if rtt is not None:
                         rtt["before"] = _ping_rtts([ss.execution, ss.tactical], RUN_RTT_N)
