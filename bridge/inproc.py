@@ -57,7 +57,7 @@ from typing import Callable
 
 from . import wire
 from .client import SERVE_SLICE_MS, BridgeAborted, BridgeRefused, BridgeTimeout
-from .schema import _FAST, SCHEMA, Schema, SchemaError, _accept, decode, validate
+from .schema import SCHEMA, Schema, SchemaError, decode, validate
 from .service import Pending, Service
 
 __all__ = ["Group", "LocalClient", "LocalCall", "Received", "VALIDATE"]
@@ -260,10 +260,6 @@ class LocalClient:
         self.timeout_s = timeout_s
         self.schema = schema
         self._seq = itertools.count(1)
-        #: the compiled check's arguments by message type (`bridge.schema.validate`'s
-        #: fast path), and the cache of attached bytes decoded, for the default schema only
-        self._fast = _FAST if schema is SCHEMA else {}
-        self._decoded = _DECODED if schema is SCHEMA else {}
 
     def send_request(self, msg_type: str, timeout_s: float | None | str = "default", attach: list | None = None,
                      **fields) -> LocalCall:
@@ -287,18 +283,10 @@ class LocalClient:
         seq = next(self._seq)
         msg = {"type": msg_type, "seq": seq, **fields}
         if VALIDATE:
-            # `bridge.schema.validate`'s usual case inline (the compiled check of the
-            # message as it is; `_fast` is empty for another schema): one call fewer
-            fast = self._fast.get(msg_type)
-            if fast is None or not _accept(msg, *fast):
-                msg = validate(msg, self.schema)
+            msg = validate(msg, self.schema)
         call = LocalCall(msg_type, seq, self.timeout_s if timeout_s == "default" else timeout_s)
-        names = _LISTS.get(msg_type)
-        if names is not None:           # `_own_lists`, inline: one frame fewer a tick (the sonar)
-            for k in names:
-                v = msg.get(k)
-                if type(v) is list:
-                    msg[k] = v.copy()
+        if msg_type in _LISTS:
+            msg = _own_lists(msg)
         svc = self.service
         attached = ()
         if attach:
@@ -312,15 +300,12 @@ class LocalClient:
                 if tm is Received:
                     m = m.msg.copy()
                 elif tm is bytes:
-                    d = self._decoded.get(m)     # `_decoded`'s cache first: one call fewer
-                    if d is None:
-                        try:
-                            d = _decoded(m, self.schema)
-                        except SchemaError as exc:
-                            if bad_msg is None:
-                                bad_msg = (f"attached message: {exc.reason}", exc.field)
-                            continue
-                    m = d.copy()
+                    try:
+                        m = _decoded(m, self.schema).copy()
+                    except SchemaError as exc:
+                        if bad_msg is None:
+                            bad_msg = (f"attached message: {exc.reason}", exc.field)
+                        continue
                 else:
                     m = dict(m)
                     m["seq"] = seq

@@ -29,7 +29,7 @@ from typing import Callable
 import zmq
 
 from . import wire
-from .schema import _FAST, SCHEMA, Schema, SchemaError, _accept, decode, encode, error_reply, validate
+from .schema import SCHEMA, Schema, SchemaError, decode, encode, error_reply, validate
 
 #: Default bind address: loopback only, port chosen by the OS.
 DEFAULT_BIND = "tcp://127.0.0.1:*"
@@ -97,9 +97,6 @@ class Service:
         self.handlers: dict[str, Callable[[dict, Pending], object]] = {}
         #: the schema's reply type of each request type (`Schema.reply_type`), looked up once
         self._reply_of = {t: spec.get("reply") for t, spec in schema.types.items()}
-        #: the compiled schema check's arguments by message type (`bridge.schema.validate`'s
-        #: usual case, called inline on the in-process replies); empty for another schema
-        self._fast = _FAST if schema is SCHEMA else {}
         #: per request type, the message types it may carry attached (`on`)
         self.attachable: dict[str, frozenset] = {}
         self.rejected = 0          # requests refused with an error reply
@@ -163,24 +160,15 @@ class Service:
         local = pending.local
         if local is not None:                  # a caller in this process (bridge.inproc)
             attached = None
-            fast = self._fast
             try:
-                rtype = reply.get("type")
-                if rtype != expected:
-                    self._check_answers(pending, reply, expected)
-                # `validate`'s usual case inline (its compiled check; a type that is
-                # neither the expected one nor error was refused above)
-                f = fast.get(rtype)
-                if f is None or not _accept(reply, *f):
-                    reply = validate(reply, self.schema)
+                self._check_answers(pending, reply, expected)
+                reply = validate(reply, self.schema)
                 if attach:
                     attached = []
                     for m in attach:
                         m = dict(m)
                         m["seq"] = seq
-                        mtype = m.get("type")
-                        f = fast.get(mtype) if type(mtype) is str else None
-                        attached.append(m if f is not None and _accept(m, *f) else validate(m, self.schema))
+                        attached.append(validate(m, self.schema))
             except SchemaError as exc:
                 reply, attached = self._internal_error(pending, exc), None
             if attached:

@@ -88,12 +88,6 @@ _NAV_NUMBERS = operator.itemgetter("t", "X_com", "Y_com", "psi_com", "depth_com"
 #: The numbers of a sensors message (`ExecutionLevel.on_sensors`).
 _SENSORS_NUMBERS = operator.itemgetter("t", "psi", "r", "depth")
 _FLOAT_ONLY = {float}
-#: The fields of on_sensors' reply (the ``actuators`` message less its
-#: ``type`` and ``phase``), in order: the template each reply is copied from.
-_ACTUATORS = dict.fromkeys(("t", "v_ls", "v_rs", "v_blr", "v_slr", "v_vert", "X_hat", "Y_hat",
-                            "u_hat", "v_hat", "X_com", "Y_com", "psi_com", "surf_x", "surf_y",
-                            "surf_psi", "mode", "fault", "P_X", "P_Y", "P_u", "P_v", "cX_hat",
-                            "cY_hat", "current_on"))
 
 
 def _nav_numbers_python(msg):
@@ -414,28 +408,19 @@ class ExecutionLevel:
         self._volts = (v_ls, v_rs, v_blr, v_slr)
         self._ctrl = (ux, ublr, uslr)
         self._v_vert = v_vert
-        # the reply: a copy of the template (its keys in their order) filled
-        # in, which costs two thirds of a dict display of 25 keys
-        reply = _ACTUATORS.copy()
-        reply["t"] = t
-        reply["v_ls"] = v_ls
-        reply["v_rs"] = v_rs
-        reply["v_blr"] = v_blr
-        reply["v_slr"] = v_slr
-        reply["v_vert"] = v_vert
-        reply["X_hat"] = X
-        reply["Y_hat"] = Y
-        reply["u_hat"] = u
-        reply["v_hat"] = v
-        reply["X_com"], reply["Y_com"], reply["psi_com"] = z_com
-        reply["surf_x"] = sx
-        reply["surf_y"] = sy
-        reply["surf_psi"] = sp
-        reply["mode"] = mode
-        reply["fault"] = fault
-        reply["P_X"], reply["P_Y"], reply["P_u"], reply["P_v"] = pred.variances
-        reply["cX_hat"], reply["cY_hat"] = current
-        reply["current_on"] = 1 if holding else 0
+        P_X, P_Y, P_u, P_v = pred.variances
+        reply = {
+            "t": t,
+            "v_ls": v_ls, "v_rs": v_rs,
+            "v_blr": v_blr, "v_slr": v_slr, "v_vert": v_vert,
+            "X_hat": X, "Y_hat": Y, "u_hat": u, "v_hat": v,
+            "X_com": z_com[0], "Y_com": z_com[1], "psi_com": z_com[2],
+            "surf_x": sx, "surf_y": sy, "surf_psi": sp,
+            "mode": mode, "fault": fault,
+            "P_X": P_X, "P_Y": P_Y, "P_u": P_u, "P_v": P_v,
+            "cX_hat": current[0], "cY_hat": current[1],
+            "current_on": 1 if holding else 0,
+        }
         self._last_reply = reply
         return reply.copy()
 
