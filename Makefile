@@ -41,6 +41,11 @@ LAW := execution/_law.so
 # without it, or with PHOENIX_TACT_COMPILED=0); the same flags, the same bits
 # (tests/test_tactical_compiled.py).
 TACT := tactical/_tact.so
+# The in-process engine's usual lockstep tick in one call (engine/_fused.c:
+# the world service's tick, the bridge's two requests and replies, the
+# handlers around the levels; engine.fused runs the Python lines without it,
+# or with PHOENIX_ENGINE_COMPILED=0: the same bytes, tests/test_engine_fused.py).
+FUSED := engine/_fused.so
 PYINC    = $$($(PY) -c 'import sysconfig; print(sysconfig.get_paths()["include"])')
 
 MISSION  ?= five_pose
@@ -81,7 +86,7 @@ export PHOENIX_ROOT := $(CURDIR)
 
 .PHONY: setup lib test test-fast test-prolog test-python test-python-fast mission console bench regress campaign envelope clean replay
 
-setup: $(STAMP) $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT)
+setup: $(STAMP) $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FUSED)
 
 $(STAMP): tools/setup.sh requirements.txt
 	bash tools/setup.sh
@@ -118,7 +123,10 @@ $(LAW): execution/_law.c common/_capi.h $(STAMP)
 $(TACT): tactical/_tact.c common/_capi.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ tactical/_tact.c -I"$(PYINC)" -lm
 
-lib: $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT)
+$(FUSED): engine/_fused.c $(STAMP)
+	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ engine/_fused.c -I"$(PYINC)" -lm
+
+lib: $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FUSED)
 
 # Everything: the plunit suites and every Python test (pyproject.toml
 # configures pytest: markers, per-test timeout). tests/shards.py runs the
@@ -172,4 +180,4 @@ envelope: setup
 	  $(if $(WORKERS),--workers $(WORKERS)) $(if $(ENGINE),--engine $(ENGINE))
 
 clean:
-	rm -rf bridge/lib $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) runs .pytest_cache
+	rm -rf bridge/lib $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FUSED) runs .pytest_cache

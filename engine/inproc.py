@@ -33,6 +33,7 @@ import argparse
 import sys
 
 from bridge.inproc import Group
+from engine import fused
 from bridge.service import DEFAULT_BIND, Service
 from execution.service import make_level, serve_level
 from sim.scenario import load_scenario, parse_overrides
@@ -90,6 +91,8 @@ class Engine:
         ts.execution = self.group.client(self.execution, owner=ts.svc, timeout_s=execution_timeout_s)
         for svc in (ss.svc, ts.svc):
             svc.on("peers", self._on_peers)
+        #: what runs the usual tick: the compiled one (engine.fused), or why not
+        self.tick_path = fused.attach(self)
 
     @staticmethod
     def _on_peers(msg, pending):

@@ -107,6 +107,10 @@ class SimService:
         self.wall_last = 0.0
         #: pings dropped because the gyro heading at their time was not finite
         self.dropped_pings = 0
+        #: the in-process engine's compiled tick (`engine.fused`): ``fused()`` does
+        #: the usual tick and returns True, or returns False having changed nothing
+        #: and `step` runs its Python lines; None: always the Python lines
+        self.fused = None
         # the per-tick logs take lines made in one call (sim/csvrow.py: the same
         # text as CsvLog), each handed to the OS as it is written (once per tick)
         self.telemetry = LineLog(os.path.join(run_dir, "telemetry.csv"), TELEMETRY_COLUMNS)
@@ -160,6 +164,9 @@ class SimService:
     # -- one tick -------------------------------------------------------
     def step(self) -> None:
         """Tick k: sonar -> tactical, sensors -> execution, integrate, log."""
+        fused = self.fused
+        if fused is not None and fused():
+            return                      # the usual in-process tick, compiled (engine/_fused.c)
         w = self.world
         t = w.t_s
         pings = self.pings
@@ -226,11 +233,7 @@ class SimService:
                 rows.append((p[0], p[1], p[2], 1 if p[2] > 0 else 0))
             self.sonar_log.write(csv_lines(rows))
         if w.contact_log:               # rare: the world touched a wall or the cylinder
-            for c in w.take_contacts():
-                self.contact_log.write(c.as_dict())
-                self.tactical.wait_reply(self.tactical.send_request(
-                    "contact", t=c.t_s, body=c.body, obstacle=c.obstacle, speed=c.speed_m_per_s,
-                    impulse=c.impulse_N_s, X=c.X_m, Y=c.Y_m), serve=self.svc)
+            self.report_contacts()
         if self.view is not None:
             cells = (t, act["phase"], *_truth_cells(truth), *_report_cells(act))
             self.view.tick(self.tick, dict(zip(TELEMETRY_COLUMNS, cells)), head, self.pings)
@@ -241,9 +244,23 @@ class SimService:
         cost["tactical"] += c3 - c2
         cost["world"] += c4 - c3 + c1 - c0
         self.tick += 1
+        self.check_end(head)
+
+    def report_contacts(self) -> None:
+        """The contact onsets of the tick just integrated: each one logged and
+        sent to the tactical level (answered ``ok``)."""
+        for c in self.world.take_contacts():
+            self.contact_log.write(c.as_dict())
+            self.tactical.wait_reply(self.tactical.send_request(
+                "contact", t=c.t_s, body=c.body, obstacle=c.obstacle, speed=c.speed_m_per_s,
+                impulse=c.impulse_N_s, X=c.X_m, Y=c.Y_m), serve=self.svc)
+
+    def check_end(self, head: dict) -> None:
+        """After a tick: stop when the head command says the mission is over, or
+        at the run's time cap."""
         if head["end"]:
             self.stop("mission ended")
-        elif self.max_sim_time_s is not None and w.t_s >= self.max_sim_time_s:
+        elif self.max_sim_time_s is not None and self.world.t_s >= self.max_sim_time_s:
             self.stop(f"max_sim_time_s {self.max_sim_time_s} reached")
 
     def stop(self, reason: str) -> None:

@@ -1,0 +1,1235 @@
+/*  engine/_fused.c: the in-process engine's usual lockstep tick in one call.
+
+    What one call of `Tick()` does is what these Python lines do for one tick
+    of the in-process engine (engine.inproc), in the same order and with the
+    same calls of the levels:
+
+      - sim.service.SimService.step (its relay branch: sensors with the
+        handed nav and the estimate query, then sonar with the estimate);
+      - bridge.inproc.LocalClient.send_request / wait_reply,
+        bridge.service.Service.dispatch and Service.reply (the two requests,
+        their replies and the attached messages);
+      - the execution service's `sensors` handler (execution/service.py
+        serve_level: on_sensors, with take_attached_nav);
+      - the tactical service's `on_sonar` (tactical/service.py).
+
+    The levels' own calls stay calls of their methods (World.sensors, truth,
+    set_head, step; ExecutionLevel.on_nav, on_sensors, estimate;
+    TacticalNavigator.on_sonar, on_estimate), looked up on the object at each
+    call, so engine.bench.levels_timed still times them.  Everything that is
+    not the usual tick is left to the Python code:
+
+      - before anything has changed, `Tick()` returns False and
+        SimService.step runs its Python lines: no relay, a view, a queued
+        request, a held reply or a held nav, a nav attached that the
+        execution level would refuse, a ping without a finite heading, a
+        depth that is not a finite float, a value of an unusual type, a
+        handler re-registered;
+      - once something has changed, the rare parts are the Python code's own
+        functions, called: a fix's nav (TacticalService's execution client),
+        events (TacticalService._deliver), a held tick (the group's
+        wait_reply), the loss and plan records, a reply that the compiled
+        schema check does not accept as it is (Service.reply, which
+        normalises it or answers an internal error), a handler's failure
+        (Service.dispatch's own refusal, engine.fused.dispatch_failed), the
+        contacts (SimService.report_contacts) and the end of the run
+        (SimService.check_end).
+
+    Checks of the messages that cross.  The Python path checks each request
+    where it is sent and each reply and attached message where it is made.
+    The replies and the attached messages (actuators, estimate,
+    head_command, nav) are made by the levels: each goes through the
+    schema's compiled check (bridge._schemacheck.accept_spec) here too.  The
+    two requests are made here, from values whose types are checked as
+    they are read: sensors' tick is the world service's int, t an exact
+    finite float, psi and r exact finite floats (or 0.0 with gyro_valid
+    False, as the Python sets them), depth an exact finite float, gyro_valid
+    a bool; sonar's four lists are made here of the pings' exact finite
+    floats, at most the schema's max_list of them.  So the compiled check of
+    either request could only say True; anything else has made the call
+    return False before anything changed.
+
+    Copies.  On the wire, and in the Python in-process bridge, every message
+    that crosses is a copy, so that no level holds a reference into
+    another's data.  Here the dicts the levels return are fresh (their
+    methods make a new dict each call and keep none: actuators is
+    on_sensors' copy of its reply, estimate a new dict, the head command a
+    new dict) and nobody else holds them, so each is passed on as it is,
+    with its `type` and `seq` set as the Python reply's copy has them; the
+    nav handed back with the head command is copied (the tactical level
+    made it), once, as the receiver's own.
+
+    Bits: no arithmetic on the levels' numbers is done here, only the cost
+    clock's differences (SimService.cost_s), as the Python does them.
+    PHOENIX_ENGINE_COMPILED=0 runs the Python path (engine/fused.py). */
+
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <stddef.h>
+
+/* -- references held by a Tick ----------------------------------------- */
+
+/* The objects a tick works on, read once from the dict given to Tick()
+   (engine/fused.py builds it); the names are the dict's keys. */
+#define REFS(X) \
+  X(ss) X(world) X(sim_svc) X(tact_client) X(exec_client) X(group) X(queue) \
+  X(exec_svc) X(exec_handlers) X(exec_handler) X(level) X(phase) X(last_t) \
+  X(waiting) X(release_navs) \
+  X(ts) X(tact_svc) X(tact_handlers) X(tact_handler) X(nav) X(nav_key) X(t_eps) \
+  X(accept) X(spec_act) X(spec_est) X(spec_head) X(spec_nav) \
+  X(telemetry) X(sonar_log) X(csv_mapped) X(csv_lines) X(truth_cols) X(report_cols) \
+  X(clock) X(received) X(local_call) X(pending) X(dispatch_failed) \
+  X(max_list) X(max_attached)
+
+#define ENUM(n) R_##n,
+enum { REFS(ENUM) N_REFS };
+#undef ENUM
+#define NAME(n) #n,
+static const char *ref_names[N_REFS] = { REFS(NAME) };
+#undef NAME
+
+typedef struct
+{ PyObject_HEAD
+  PyObject *r[N_REFS];
+  Py_ssize_t max_list, max_attached;
+  double t_eps;
+  unsigned long long fused_ticks;	/* ticks this object did (saturates) */
+  unsigned long long python_ticks;	/* ticks it left to the Python (saturates) */
+} Tick;
+
+/* -- interned names ---------------------------------------------------- */
+
+#define STRS(X) \
+  X(relay) X(view) X(tick) X(pings) X(_handed) X(wall_first) X(wall_last) X(cost_s) \
+  X(max_sim_time_s) X(t_s) X(contact_log) X(sensors) X(truth) X(set_head) X(step) \
+  X(psi) X(r) X(depth) X(type) X(seq) X(t) X(gyro_valid) X(ping_t) X(ping_bearing) \
+  X(ping_range) X(ping_psi) X(_seq) X(held_tick) X(awaiting_ack) X(execution) X(mode) \
+  X(end) X(phase) X(name) X(on_nav) X(on_sensors) X(estimate) X(actuators) X(on_sonar) \
+  X(on_estimate) X(fix) X(_last_nav_key) X(_ticks_since_nav) X(_last_est) \
+  X(nav_period_ticks) X(losses) X(plans) X(_write_losses) X(events) X(extend) \
+  X(pending_directive) X(_deliver) X(handled) X(head_command) X(center) X(width) \
+  X(write) X(v_ls) X(v_rs) X(v_blr) X(v_slr) X(v_vert) X(report_contacts) X(check_end) \
+  X(nav) X(msg) X(lockstep) X(sonar) X(request) X(wait_reply) X(attached) X(timeout_s) \
+  X(tactical) X(world) X(run_one) X(deliver) X(serve) X(reply) X(empty_)
+
+#define SDECL(n) static PyObject *s_##n;
+STRS(SDECL)
+#undef SDECL
+
+static PyObject *kw_reply;		/* ("reply",) */
+static PyObject *kw_serve;		/* ("serve",) */
+static PyObject *kw_attach;		/* ("attach",) */
+static PyObject *zero_int, *one_int, *nan_float, *zero_float, *float_00;
+
+/* -- small helpers ------------------------------------------------------ */
+
+#define XDEC(o) do { Py_XDECREF(o); (o) = NULL; } while (0)
+
+static PyObject *
+call0(PyObject *obj, PyObject *name)
+{ PyObject *a[1] = { obj };
+  return PyObject_VectorcallMethod(name, a, 1, NULL);
+}
+
+static PyObject *
+call1(PyObject *obj, PyObject *name, PyObject *x)
+{ PyObject *a[2] = { obj, x };
+  return PyObject_VectorcallMethod(name, a, 2, NULL);
+}
+
+/* obj.name is the object `want` (0 / 1; -1 with an error) */
+static int
+attr_is(PyObject *obj, PyObject *name, PyObject *want)
+{ PyObject *v = PyObject_GetAttr(obj, name);
+  if ( v == NULL )
+    return -1;
+  int is = v == want;
+  Py_DECREF(v);
+  return is;
+}
+
+/* truth of obj.name (as Python's `if obj.name`) */
+static int
+attr_true(PyObject *obj, PyObject *name)
+{ PyObject *v = PyObject_GetAttr(obj, name);
+  if ( v == NULL )
+    return -1;
+  int b = PyObject_IsTrue(v);
+  Py_DECREF(v);
+  return b;
+}
+
+/* a dict's value that must be an exact finite float: new reference, or NULL
+   without an error set when it is absent or not one */
+static PyObject *
+finite_item(PyObject *d, PyObject *key)
+{ PyObject *v = PyDict_GetItemWithError(d, key);	/* borrowed */
+  if ( v == NULL || !PyFloat_CheckExact(v) || !isfinite(PyFloat_AS_DOUBLE(v)) )
+    return NULL;
+  Py_INCREF(v);
+  return v;
+}
+
+/* next(client._seq): the client's next sequence number (new reference) */
+static PyObject *
+next_seq(PyObject *client)
+{ PyObject *it = PyObject_GetAttr(client, s__seq);
+  if ( it == NULL )
+    return NULL;
+  PyObject *n = PyIter_Next(it);
+  Py_DECREF(it);
+  if ( n == NULL && !PyErr_Occurred() )
+    PyErr_SetNone(PyExc_StopIteration);
+  return n;
+}
+
+/* obj.handled += 1 (a Service's counter, a Python int: it cannot wrap) */
+static int
+count_handled(PyObject *svc)
+{ PyObject *v = PyObject_GetAttr(svc, s_handled);
+  if ( v == NULL )
+    return -1;
+  PyObject *w = PyNumber_Add(v, one_int);
+  Py_DECREF(v);
+  if ( w == NULL )
+    return -1;
+  int rc = PyObject_SetAttr(svc, s_handled, w);
+  Py_DECREF(w);
+  return rc;
+}
+
+/* the compiled schema check of msg (1 accepted as it is, 0 not, -1 error) */
+static int
+accepted(Tick *self, PyObject *msg, PyObject *spec)
+{ PyObject *a[2] = { msg, spec };
+  PyObject *ok = PyObject_Vectorcall(self->r[R_accept], a, 2, NULL);
+  if ( ok == NULL )
+    return -1;
+  int b = ok == Py_True;
+  Py_DECREF(ok);
+  return b;
+}
+
+/* perf_counter(), the cost clock of SimService.step (-1.0 with an error) */
+static double
+clock_s(Tick *self)
+{ PyObject *v = PyObject_CallNoArgs(self->r[R_clock]);
+  if ( v == NULL )
+    return -1.0;
+  double x = PyFloat_AsDouble(v);
+  Py_DECREF(v);
+  return x;
+}
+
+/* A LocalCall and its Pending, as LocalClient.send_request makes them, for
+   the paths that hand the request to Python code (a held reply, a reply the
+   compiled check declined, a handler's failure).  *call and *pending: new
+   references; attached: the handler's list. */
+static int
+make_call(Tick *self, PyObject *client, PyObject *msg_type, PyObject *seq, PyObject *attached,
+	  PyObject **call, PyObject **pending)
+{ *call = *pending = NULL;
+  PyObject *timeout = PyObject_GetAttr(client, s_timeout_s);
+  if ( timeout == NULL )
+    return -1;
+  PyObject *a[3] = { msg_type, seq, timeout };
+  *call = PyObject_Vectorcall(self->r[R_local_call], a, 3, NULL);
+  Py_DECREF(timeout);
+  if ( *call == NULL )
+    return -1;
+  PyObject *deliver = PyObject_GetAttr(*call, s_deliver);
+  if ( deliver == NULL )
+  { XDEC(*call);
+    return -1;
+  }
+  PyObject *b[6] = { Py_None, seq, msg_type, float_00, deliver, attached };
+  *pending = PyObject_Vectorcall(self->r[R_pending], b, 6, NULL);
+  Py_DECREF(deliver);
+  if ( *pending == NULL )
+  { XDEC(*call);
+    return -1;
+  }
+  return 0;
+}
+
+/* client.wait_reply(call, serve=<the world's service>): the reply (new
+   reference), or NULL with its BridgeRefused, BridgeTimeout, ... */
+static PyObject *
+wait_reply(Tick *self, PyObject *client, PyObject *call)
+{ PyObject *a[3] = { client, call, self->r[R_sim_svc] };
+  return PyObject_VectorcallMethod(s_wait_reply, a, 2, kw_serve);
+}
+
+/* The handler of a request raised (the error set): Service.dispatch's own
+   answer (engine.fused.dispatch_failed: a refusal, or an internal error
+   logged), delivered to a call made for it; then the world's wait for that
+   call, which raises the BridgeRefused of the Python path.  An exception
+   that is not an Exception (SystemExit of a signal, KeyboardInterrupt)
+   passes, as it passes Service.dispatch.  Always returns NULL. */
+static PyObject *
+handler_failed(Tick *self, PyObject *svc, PyObject *client, PyObject *msg, PyObject *msg_type,
+	       PyObject *seq, PyObject *attached)
+{ PyObject *et, *ev, *tb;
+
+  PyErr_Fetch(&et, &ev, &tb);
+  PyErr_NormalizeException(&et, &ev, &tb);
+  if ( ev == NULL || !PyObject_TypeCheck(ev, (PyTypeObject *)PyExc_Exception) )
+  { PyErr_Restore(et, ev, tb);
+    return NULL;
+  }
+  if ( tb != NULL )
+    PyException_SetTraceback(ev, tb);
+  Py_XDECREF(et);
+  Py_XDECREF(tb);
+  PyObject *call, *pending, *res = NULL;
+  if ( make_call(self, client, msg_type, seq, attached, &call, &pending) == 0 )
+  { PyObject *a[4] = { svc, msg, pending, ev };
+    PyObject *done = PyObject_Vectorcall(self->r[R_dispatch_failed], a, 4, NULL);
+    if ( done != NULL )
+    { Py_DECREF(done);
+      res = wait_reply(self, client, call);	/* raises BridgeRefused */
+      if ( res != NULL )			/* cannot happen: an error reply */
+      { Py_DECREF(res);
+	res = NULL;
+	PyErr_SetString(PyExc_RuntimeError, "engine._fused: a failed handler's call was answered");
+      }
+    }
+    Py_DECREF(call);
+    Py_DECREF(pending);
+  }
+  Py_DECREF(ev);
+  return res;
+}
+
+/* -- the tick ------------------------------------------------------------ */
+
+/* The preconditions of the usual tick, read before anything changes.
+   Returns 1 (usual), 0 (the Python path must run) or -1 (error). */
+static int
+usual(Tick *self, PyObject *ss)
+{ PyObject **r = self->r;
+  int b;
+
+  if ( (b = attr_is(ss, s_relay, Py_True)) != 1 ) return b;
+  if ( (b = attr_is(ss, s_view, Py_None)) != 1 ) return b;
+  if ( (b = attr_is(ss, s_tactical, r[R_tact_client])) != 1 ) return b;
+  if ( (b = attr_is(ss, s_execution, r[R_exec_client])) != 1 ) return b;
+  Py_ssize_t nq = PyObject_Size(r[R_queue]);
+  if ( nq != 0 ) return nq < 0 ? -1 : 0;
+  /* the handlers this code stands for are still the registered ones */
+  PyObject *h = PyDict_GetItemWithError(r[R_exec_handlers], s_sensors);
+  if ( h != r[R_exec_handler] ) return PyErr_Occurred() ? -1 : 0;
+  h = PyDict_GetItemWithError(r[R_tact_handlers], s_sonar);
+  if ( h != r[R_tact_handler] ) return PyErr_Occurred() ? -1 : 0;
+  if ( !PyList_CheckExact(r[R_waiting]) || PyList_GET_SIZE(r[R_waiting]) != 0 ) return 0;
+  PyObject *ts = r[R_ts];
+  if ( (b = attr_is(ts, s_held_tick, Py_None)) != 1 ) return b;
+  if ( (b = attr_true(ts, s_awaiting_ack)) != 0 ) return b < 0 ? -1 : 0;
+  if ( (b = attr_is(ts, s_execution, Py_None)) != 0 ) return b < 0 ? -1 : 0;
+  return 1;
+}
+
+/* The navs handed over last tick (SimService._handed): a new list of their
+   dicts when each is a Received of a nav whose t the execution level takes
+   (execution/service.py on_sensors: not after the last sensors' t), and
+   with the query no more than the bridge's limit; else None (new
+   reference) for the Python path, or NULL with an error. */
+static PyObject *
+handed_navs(Tick *self, PyObject *ss)
+{ PyObject *handed = PyObject_GetAttr(ss, s__handed), *out = NULL;
+  if ( handed == NULL )
+    return NULL;
+  if ( !PyList_CheckExact(handed) || PyList_GET_SIZE(handed) + 1 > self->max_attached )
+    goto python;
+  PyObject *last = PyList_CheckExact(self->r[R_last_t]) && PyList_GET_SIZE(self->r[R_last_t]) == 1
+		   ? PyList_GET_ITEM(self->r[R_last_t], 0) : NULL;
+  Py_ssize_t n = PyList_GET_SIZE(handed);
+  if ( (out = PyList_New(n)) == NULL )
+    goto error;
+  for(Py_ssize_t i = 0; i < n; i++)
+  { PyObject *rec = PyList_GET_ITEM(handed, i);
+    if ( Py_TYPE(rec) != (PyTypeObject *)self->r[R_received] )
+      goto python;
+    PyObject *m = PyObject_GetAttr(rec, s_msg);
+    if ( m == NULL )
+      goto error;
+    PyList_SET_ITEM(out, i, m);
+    if ( !PyDict_CheckExact(m) )
+      goto python;
+    PyObject *mt = PyDict_GetItemWithError(m, s_type);
+    if ( mt == NULL || !PyUnicode_CheckExact(mt) || PyUnicode_Compare(mt, s_nav) != 0 )
+      goto python_or_error;
+    PyObject *t = PyDict_GetItemWithError(m, s_t);
+    if ( t == NULL || !PyFloat_CheckExact(t) || last == NULL || !PyFloat_CheckExact(last) ||
+	 PyFloat_AS_DOUBLE(t) > PyFloat_AS_DOUBLE(last) + self->t_eps )
+      goto python_or_error;
+  }
+  Py_DECREF(handed);
+  return out;
+python_or_error:
+  if ( PyErr_Occurred() )
+    goto error;
+python:
+  Py_DECREF(handed);
+  Py_XDECREF(out);
+  Py_RETURN_NONE;
+error:
+  Py_DECREF(handed);
+  Py_XDECREF(out);
+  return NULL;
+}
+
+/* The pings' four columns (SimService.step's lists), each an exact finite
+   float, at most max_list of them: *cols set (four new lists) and 1; 0 for
+   the Python path (a ping without a finite heading is dropped there, with
+   its count); -1 on error. */
+static int
+ping_columns(Tick *self, PyObject *ss, PyObject *cols[4])
+{ PyObject *pings = PyObject_GetAttr(ss, s_pings);
+  int rc = 0;
+  cols[0] = cols[1] = cols[2] = cols[3] = NULL;
+  if ( pings == NULL )
+    return -1;
+  if ( !PyList_CheckExact(pings) || PyList_GET_SIZE(pings) > self->max_list )
+    goto out;
+  Py_ssize_t n = PyList_GET_SIZE(pings);
+  for(int j = 0; j < 4; j++)
+    if ( (cols[j] = PyList_New(n)) == NULL )
+    { rc = -1;
+      goto out;
+    }
+  for(Py_ssize_t i = 0; i < n; i++)
+  { PyObject *p = PyList_GET_ITEM(pings, i);
+    if ( !PyTuple_CheckExact(p) || PyTuple_GET_SIZE(p) != 4 )
+      goto out;
+    for(int j = 0; j < 4; j++)
+    { PyObject *v = PyTuple_GET_ITEM(p, j);
+      if ( !PyFloat_CheckExact(v) || !isfinite(PyFloat_AS_DOUBLE(v)) )
+	goto out;
+      Py_INCREF(v);
+      PyList_SET_ITEM(cols[j], i, v);
+    }
+  }
+  rc = 1;
+out:
+  Py_DECREF(pings);
+  if ( rc != 1 )
+    for(int j = 0; j < 4; j++)
+      XDEC(cols[j]);
+  return rc;
+}
+
+/* a dict made of (key, value) pairs, in this order (new reference) */
+static PyObject *
+dict_of(PyObject *const *kv, int n)
+{ PyObject *d = _PyDict_NewPresized(n);
+  if ( d == NULL )
+    return NULL;
+  for(int i = 0; i < n; i++)
+    if ( PyDict_SetItem(d, kv[2*i], kv[2*i+1]) < 0 )
+    { Py_DECREF(d);
+      return NULL;
+    }
+  return d;
+}
+
+static PyObject *
+Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
+{ PyObject **r = self->r;
+  PyObject *ss = r[R_ss], *w = r[R_world], *ts = r[R_ts];
+  PyObject *handed = NULL, *cols[4] = { NULL, NULL, NULL, NULL };
+  PyObject *t = NULL, *tick = NULL, *sens = NULL, *psi = NULL, *yaw = NULL, *depth = NULL;
+  PyObject *seq_e = NULL, *msg = NULL, *lmsg = NULL, *act = NULL, *est = NULL;
+  PyObject *seq_s = NULL, *smsg = NULL, *nav_req = NULL, *key = NULL, *est_t = NULL;
+  PyObject *handed_new = NULL, *res = NULL, *head = NULL, *events = NULL, *handed_out = NULL;
+  PyObject *head_reply = NULL, *call = NULL, *pending = NULL, *truth = NULL, *tmp = NULL;
+  PyObject *result = NULL;
+  int b, gyro_ok;
+  double c0, c1, c2, c3, c4;
+
+  /* -- the preconditions: nothing changes before the tick is known usual */
+  if ( (b = usual(self, ss)) != 1 )
+    goto python_or_error;
+  if ( (handed = handed_navs(self, ss)) == NULL )
+    goto error;
+  if ( handed == Py_None )
+    goto python;
+  if ( (b = ping_columns(self, ss, cols)) != 1 )
+    goto python_or_error;
+  if ( (t = PyObject_GetAttr(w, s_t_s)) == NULL )
+    goto error;
+  if ( !PyFloat_CheckExact(t) || !isfinite(PyFloat_AS_DOUBLE(t)) )
+    goto python;
+  if ( (tick = PyObject_GetAttr(ss, s_tick)) == NULL )
+    goto error;
+  if ( !PyLong_CheckExact(tick) )
+    goto python;
+
+  /* -- the world's sensors (World.sensors: made once a tick, the same
+     values at a second call, so the Python path may still run after it) */
+  if ( (c0 = clock_s(self)) == -1.0 && PyErr_Occurred() )
+    goto error;
+  if ( (sens = call0(w, s_sensors)) == NULL )
+    goto error;
+  if ( !PyDict_CheckExact(sens) )
+    goto python;
+  psi = PyDict_GetItemWithError(sens, s_psi);
+  yaw = PyDict_GetItemWithError(sens, s_r);
+  if ( psi == NULL || yaw == NULL || !PyFloat_CheckExact(psi) || !PyFloat_CheckExact(yaw) )
+    goto python_or_error;
+  Py_INCREF(psi);
+  Py_INCREF(yaw);
+  if ( (depth = finite_item(sens, s_depth)) == NULL )
+    goto python_or_error;
+  /* a driver cannot put a non-finite reading on the wire: it flags it */
+  gyro_ok = isfinite(PyFloat_AS_DOUBLE(psi)) && isfinite(PyFloat_AS_DOUBLE(yaw));
+  if ( !gyro_ok )
+  { Py_SETREF(psi, Py_NewRef(zero_float));
+    Py_SETREF(yaw, Py_NewRef(zero_float));
+  }
+
+  /* -- sensors -> the execution level: LocalClient.send_request's message */
+  if ( (seq_e = next_seq(r[R_exec_client])) == NULL )
+    goto error;
+  { PyObject *kv[] = { s_type, s_sensors, s_seq, seq_e, s_tick, tick, s_t, t, s_psi, psi,
+		       s_r, yaw, s_depth, depth, s_gyro_valid, gyro_ok ? Py_True : Py_False };
+    if ( (msg = dict_of(kv, 8)) == NULL )
+      goto error;
+  }
+  /* the handler's attached messages: the navs, then the estimate query */
+  if ( (c1 = clock_s(self)) == -1.0 && PyErr_Occurred() )
+    goto error;
+
+  /* execution/service.py on_sensors: the handed navs first, each as
+     take_attached_nav takes it (its t was checked above) */
+  for(Py_ssize_t i = 0; i < PyList_GET_SIZE(handed); i++)
+  { PyObject *m = PyList_GET_ITEM(handed, i);
+    PyObject *ph = PyDict_GetItemWithError(m, s_phase);
+    if ( ph == NULL && PyErr_Occurred() )
+      goto exec_failed;
+    if ( PyDict_SetItem(r[R_phase], s_name, ph ? ph : s_empty_) < 0 )
+      goto exec_failed;
+    PyObject *a[3] = { r[R_level], m, Py_False };
+    if ( (tmp = PyObject_VectorcallMethod(s_on_nav, a, 2, kw_reply)) == NULL )
+      goto exec_failed;
+    XDEC(tmp);
+  }
+  if ( gyro_ok )
+    lmsg = Py_NewRef(msg);
+  else
+  { /* the driver flagged a non-finite gyro reading: the level is handed
+       what it stands for, so that its gyro watchdog trips */
+    if ( (lmsg = PyDict_Copy(msg)) == NULL || PyDict_SetItem(lmsg, s_psi, nan_float) < 0 ||
+	 PyDict_SetItem(lmsg, s_r, nan_float) < 0 )
+      goto exec_failed;
+  }
+  if ( (act = call1(r[R_level], s_on_sensors, lmsg)) == NULL )
+    goto exec_failed;
+  if ( PyObject_SetItem(act, s_type, s_actuators) < 0 )
+    goto exec_failed;
+  if ( (tmp = PyObject_GetItem(r[R_phase], s_name)) == NULL || PyObject_SetItem(act, s_phase, tmp) < 0 )
+    goto exec_failed;
+  XDEC(tmp);
+  if ( PyObject_SetItem(r[R_last_t], zero_int, t) < 0 )	/* last_sensors_t[0] = msg["t"] */
+    goto exec_failed;
+  if ( (est = call0(r[R_level], s_estimate)) == NULL )
+    goto exec_failed;
+  if ( PyObject_SetItem(est, s_type, s_estimate) < 0 )
+    goto exec_failed;
+  /* Service.reply(pending, act, attach=[est]): each checked; accepted as it
+     is, each is the message its receiver gets (see the file's head) */
+  if ( PyDict_CheckExact(act) && PyDict_CheckExact(est) )
+  { if ( PyDict_SetItem(act, s_seq, seq_e) < 0 || PyDict_SetItem(est, s_seq, seq_e) < 0 )
+      goto error;
+    if ( (b = accepted(self, act, r[R_spec_act])) < 0 )
+      goto error;
+    if ( b && (b = accepted(self, est, r[R_spec_est])) < 0 )
+      goto error;
+  } else
+    b = 0;
+  if ( !b )
+  { /* Service.reply itself, inside the handler: it normalises, or answers
+       an internal error */
+    if ( make_call(self, r[R_exec_client], s_sensors, seq_e, handed, &call, &pending) < 0 )
+      goto error;
+    PyObject *lst = PyList_New(1);
+    if ( lst == NULL )
+      goto error;
+    PyList_SET_ITEM(lst, 0, Py_NewRef(est));
+    PyObject *a[4] = { r[R_exec_svc], pending, act, lst };
+    tmp = PyObject_VectorcallMethod(s_reply, a, 3, kw_attach);
+    Py_DECREF(lst);
+    if ( tmp == NULL )
+      goto exec_failed;
+    XDEC(tmp);
+  }
+  if ( PyList_GET_SIZE(r[R_waiting]) > 0 )		/* held navs now due (none, usually) */
+  { if ( (tmp = PyObject_CallNoArgs(r[R_release_navs])) == NULL )
+      goto exec_failed;
+    XDEC(tmp);
+  }
+  if ( count_handled(r[R_exec_svc]) < 0 )		/* Service.dispatch's count */
+    goto error;
+  if ( b )
+    est_t = Py_NewRef(est);
+  else
+  { Py_SETREF(act, wait_reply(self, r[R_exec_client], call));	/* raises on an error reply */
+    if ( act == NULL )
+      goto error;
+    PyObject *got = PyObject_GetAttr(call, s_attached);
+    if ( got == NULL )
+      goto error;
+    if ( !PyList_CheckExact(got) || PyList_GET_SIZE(got) != 1 )
+    { Py_DECREF(got);
+      PyErr_SetString(PyExc_RuntimeError, "engine._fused: the actuators came without the estimate");
+      goto error;
+    }
+    PyObject *m = PyObject_GetAttr(PyList_GET_ITEM(got, 0), s_msg);
+    Py_DECREF(got);
+    if ( m == NULL )
+      goto error;
+    est_t = PyDict_Copy(m);		/* the sonar's copy of a Received */
+    Py_DECREF(m);
+    if ( est_t == NULL )
+      goto error;
+    XDEC(call);
+    XDEC(pending);
+  }
+  if ( (c2 = clock_s(self)) == -1.0 && PyErr_Occurred() )
+    goto error;
+
+  /* -- sonar -> the tactical level, the estimate attached */
+  if ( (seq_s = next_seq(r[R_tact_client])) == NULL )
+    goto error;
+  { PyObject *kv[] = { s_type, s_sonar, s_seq, seq_s, s_tick, tick, s_t, t, s_ping_t, cols[0],
+		       s_ping_bearing, cols[1], s_ping_range, cols[2], s_ping_psi, cols[3] };
+    if ( (smsg = dict_of(kv, 8)) == NULL )
+      goto error;
+  }
+  /* requests the execution handler queued run first, as wait_reply runs them */
+  while ( (b = PyObject_IsTrue(r[R_queue])) == 1 )
+  { if ( (tmp = call0(r[R_group], s_run_one)) == NULL )
+      goto error;
+    XDEC(tmp);
+  }
+  if ( b < 0 )
+    goto error;
+
+  /* tactical/service.py TacticalService.on_sonar */
+  if ( (nav_req = call1(r[R_nav], s_on_sonar, smsg)) == NULL )
+    goto tact_failed;
+  if ( (tmp = PyObject_GetAttr(ts, s_phase)) == NULL || PyObject_SetItem(nav_req, s_phase, tmp) < 0 )
+    goto tact_failed;
+  XDEC(tmp);
+  if ( (key = PyObject_CallOneArg(r[R_nav_key], nav_req)) == NULL )
+    goto tact_failed;
+  { PyObject *n = PyObject_GetAttr(ts, s__ticks_since_nav);
+    if ( n == NULL )
+      goto tact_failed;
+    tmp = PyNumber_Add(n, one_int);
+    Py_DECREF(n);
+    if ( tmp == NULL || PyObject_SetAttr(ts, s__ticks_since_nav, tmp) < 0 )
+      goto tact_failed;
+    XDEC(tmp);
+  }
+  { int fix, send;
+    if ( (tmp = PyObject_GetItem(nav_req, s_fix)) == NULL || (fix = PyObject_IsTrue(tmp)) < 0 )
+      goto tact_failed;
+    XDEC(tmp);
+    send = fix;
+    if ( !send )
+    { if ( (tmp = PyObject_GetAttr(ts, s__last_nav_key)) == NULL ||
+	   (send = PyObject_RichCompareBool(key, tmp, Py_NE)) < 0 )
+	goto tact_failed;
+      XDEC(tmp);
+    }
+    if ( !send && (send = attr_is(ts, s__last_est, Py_None)) < 0 )
+      goto tact_failed;
+    if ( !send )
+    { PyObject *n = PyObject_GetAttr(ts, s__ticks_since_nav), *p = NULL;
+      if ( n == NULL || (p = PyObject_GetAttr(ts, s_nav_period_ticks)) == NULL )
+      { Py_XDECREF(n);
+	goto tact_failed;
+      }
+      send = PyObject_RichCompareBool(n, p, Py_GE);
+      Py_DECREF(n);
+      Py_DECREF(p);
+      if ( send < 0 )
+	goto tact_failed;
+    }
+    if ( send )
+    { if ( !fix )
+      { /* the estimate the world brought stands for the nav's answer; the
+	   nav goes back with the head command */
+	if ( PyObject_SetAttr(ts, s__last_est, est_t) < 0 ||
+	     PyObject_SetItem(nav_req, s_type, s_nav) < 0 )
+	  goto tact_failed;
+	if ( (handed_new = PyList_New(1)) == NULL )
+	  goto tact_failed;
+	PyList_SET_ITEM(handed_new, 0, Py_NewRef(nav_req));
+      } else
+      { /* a fix: the nav goes to the execution level at once (Python) */
+	PyObject *client = PyObject_GetAttr(ts, s_execution), *fn = NULL;
+	if ( client == NULL || (fn = PyObject_GetAttr(client, s_request)) == NULL )
+	{ Py_XDECREF(client);
+	  goto tact_failed;
+	}
+	Py_DECREF(client);
+	PyObject *args = PyTuple_Pack(1, s_nav);
+	if ( args == NULL )
+	{ Py_DECREF(fn);
+	  goto tact_failed;
+	}
+	tmp = PyObject_Call(fn, args, nav_req);
+	Py_DECREF(args);
+	Py_DECREF(fn);
+	if ( tmp == NULL || PyObject_SetAttr(ts, s__last_est, tmp) < 0 )
+	  goto tact_failed;
+	XDEC(tmp);
+      }
+      if ( PyObject_SetAttr(ts, s__last_nav_key, key) < 0 ||
+	   PyObject_SetAttr(ts, s__ticks_since_nav, zero_int) < 0 )
+	goto tact_failed;
+    }
+  }
+  { PyObject *e = PyObject_GetAttr(ts, s__last_est);
+    if ( e == NULL )
+      goto tact_failed;
+    res = call1(r[R_nav], s_on_estimate, e);
+    Py_DECREF(e);
+    if ( res == NULL )
+      goto tact_failed;
+    if ( PyTuple_CheckExact(res) && PyTuple_GET_SIZE(res) == 2 )
+    { head = Py_NewRef(PyTuple_GET_ITEM(res, 0));
+      events = Py_NewRef(PyTuple_GET_ITEM(res, 1));
+    } else
+    { PyObject *seqv = PySequence_Tuple(res);	/* head, events = ... of any iterable */
+      if ( seqv == NULL )
+	goto tact_failed;
+      if ( PyTuple_GET_SIZE(seqv) != 2 )
+      { if ( PyTuple_GET_SIZE(seqv) > 2 )
+	  PyErr_SetString(PyExc_ValueError, "too many values to unpack (expected 2)");
+	else
+	  PyErr_Format(PyExc_ValueError, "not enough values to unpack (expected 2, got %zd)",
+		       PyTuple_GET_SIZE(seqv));
+	Py_DECREF(seqv);
+	goto tact_failed;
+      }
+      head = Py_NewRef(PyTuple_GET_ITEM(seqv, 0));
+      events = Py_NewRef(PyTuple_GET_ITEM(seqv, 1));
+      Py_DECREF(seqv);
+    }
+  }
+  if ( (b = attr_true(r[R_nav], s_losses)) < 0 )
+    goto tact_failed;
+  if ( !b && (b = attr_true(r[R_nav], s_plans)) < 0 )
+    goto tact_failed;
+  if ( b )
+  { if ( (tmp = call0(ts, s__write_losses)) == NULL )
+      goto tact_failed;
+    XDEC(tmp);
+  }
+  if ( PyObject_SetItem(head, s_type, s_head_command) < 0 )
+    goto tact_failed;
+  if ( !(PyList_CheckExact(events) && PyList_GET_SIZE(events) == 0) )
+  { PyObject *evq = PyObject_GetAttr(ts, s_events);
+    if ( evq == NULL )
+      goto tact_failed;
+    tmp = call1(evq, s_extend, events);
+    Py_DECREF(evq);
+    if ( tmp == NULL )
+      goto tact_failed;
+    XDEC(tmp);
+  }
+  if ( (b = attr_is(ts, s_pending_directive, Py_None)) < 0 )
+    goto tact_failed;
+  if ( !b && (b = attr_true(ts, s_events)) != 0 )
+  { if ( b < 0 || (tmp = call0(ts, s__deliver)) == NULL )
+      goto tact_failed;
+    XDEC(tmp);
+  }
+  { /* held in lockstep while the strategic level has an event to answer */
+    int held = 0;
+    PyObject *mode = PyObject_GetAttr(ts, s_mode);
+    if ( mode == NULL )
+      goto tact_failed;
+    held = PyObject_RichCompareBool(mode, s_lockstep, Py_EQ);
+    Py_DECREF(mode);
+    if ( held > 0 )
+      held = attr_true(ts, s_awaiting_ack);
+    if ( held > 0 )
+    { held = attr_true(ts, s_end);
+      held = held < 0 ? -1 : !held;
+    }
+    if ( held < 0 )
+      goto tact_failed;
+    if ( held )
+    { /* the Python path from here: the held tick is released by the
+	 tactical level's own reply, the world's wait_reply serves meanwhile */
+      PyObject *lst = PyList_New(1);
+      if ( lst == NULL )
+	goto error;
+      PyList_SET_ITEM(lst, 0, Py_NewRef(est_t));
+      b = make_call(self, r[R_tact_client], s_sonar, seq_s, lst, &call, &pending);
+      Py_DECREF(lst);
+      if ( b < 0 )
+	goto error;
+      PyObject *hd = PyTuple_Pack(3, pending, head, handed_new ? handed_new : Py_None);
+      if ( hd == NULL )
+	goto error;
+      b = PyObject_SetAttr(ts, s_held_tick, hd);
+      Py_DECREF(hd);
+      if ( b < 0 || count_handled(r[R_tact_svc]) < 0 )
+	goto error;
+      if ( (head_reply = wait_reply(self, r[R_tact_client], call)) == NULL )
+	goto error;
+      if ( (handed_out = PyObject_GetAttr(call, s_attached)) == NULL )
+	goto error;
+      goto tact_replied;
+    }
+  }
+  if ( (tmp = PyObject_GetAttr(ts, s_end)) == NULL || PyObject_SetItem(head, s_end, tmp) < 0 )
+    goto tact_failed;
+  XDEC(tmp);
+  /* Service.reply(pending, head[, attach=[nav]]): checked; the nav copied */
+  b = PyDict_CheckExact(head) && (handed_new == NULL || PyDict_CheckExact(nav_req));
+  if ( b )
+  { if ( PyDict_SetItem(head, s_seq, seq_s) < 0 )
+      goto error;
+    if ( (b = accepted(self, head, r[R_spec_head])) < 0 )
+      goto error;
+  }
+  if ( b && handed_new != NULL )
+  { PyObject *nc = PyDict_Copy(nav_req);
+    if ( nc == NULL )
+      goto error;
+    if ( PyDict_SetItem(nc, s_seq, seq_s) < 0 || (b = accepted(self, nc, r[R_spec_nav])) < 0 )
+    { Py_DECREF(nc);
+      goto error;
+    }
+    if ( b )
+    { PyObject *rec = PyObject_CallOneArg(r[R_received], nc);
+      if ( rec == NULL || (handed_out = PyList_New(1)) == NULL )
+      { Py_XDECREF(rec);
+	Py_DECREF(nc);
+	goto error;
+      }
+      PyList_SET_ITEM(handed_out, 0, rec);
+    }
+    Py_DECREF(nc);
+  } else if ( b && (handed_out = PyList_New(0)) == NULL )
+    goto error;
+  if ( b )
+  { head_reply = Py_NewRef(head);
+    if ( count_handled(r[R_tact_svc]) < 0 )
+      goto error;
+  } else
+  { /* Service.reply itself (normalises, or answers an internal error) */
+    PyObject *lst = PyList_New(1);
+    if ( lst == NULL )
+      goto error;
+    PyList_SET_ITEM(lst, 0, Py_NewRef(est_t));
+    b = make_call(self, r[R_tact_client], s_sonar, seq_s, lst, &call, &pending);
+    Py_DECREF(lst);
+    if ( b < 0 )
+      goto error;
+    XDEC(handed_out);
+    if ( handed_new != NULL )
+    { PyObject *a[4] = { r[R_tact_svc], pending, head, handed_new };
+      tmp = PyObject_VectorcallMethod(s_reply, a, 3, kw_attach);	/* inside the handler */
+      if ( tmp == NULL )
+	goto tact_failed;
+      if ( count_handled(r[R_tact_svc]) < 0 )
+	goto error;
+    } else
+    { if ( count_handled(r[R_tact_svc]) < 0 )
+	goto error;
+      PyObject *a[3] = { r[R_tact_svc], pending, head };
+      if ( (tmp = PyObject_VectorcallMethod(s_reply, a, 3, NULL)) == NULL )
+	goto error;
+    }
+    XDEC(tmp);
+    if ( (head_reply = wait_reply(self, r[R_tact_client], call)) == NULL )
+      goto error;
+    if ( (handed_out = PyObject_GetAttr(call, s_attached)) == NULL )
+      goto error;
+  }
+tact_replied:
+  if ( PyObject_SetAttr(ss, s__handed, handed_out) < 0 )
+    goto error;
+
+  /* -- the world's rest of SimService.step */
+  if ( (c3 = clock_s(self)) == -1.0 && PyErr_Occurred() )
+    goto error;
+  if ( (b = attr_is(ss, s_wall_first, Py_None)) < 0 )
+    goto error;
+  if ( b )
+  { if ( (tmp = PyFloat_FromDouble(c3)) == NULL || PyObject_SetAttr(ss, s_wall_first, tmp) < 0 )
+      goto error;
+    XDEC(tmp);
+  }
+  { PyObject *hv[5] = { w, NULL, NULL, NULL, NULL };
+    PyObject *hk[4] = { s_mode, s_center, s_width, s_step };
+    int ok = 1;
+    for(int i = 0; i < 4 && ok; i++)
+      ok = (hv[i+1] = PyObject_GetItem(head_reply, hk[i])) != NULL;
+    if ( ok )
+      tmp = PyObject_VectorcallMethod(s_set_head, hv, 5, NULL);
+    for(int i = 1; i < 5; i++)
+      Py_XDECREF(hv[i]);
+    if ( !ok || tmp == NULL )
+      goto error;
+    XDEC(tmp);
+  }
+  if ( (truth = call0(w, s_truth)) == NULL )
+    goto error;
+  { /* the telemetry row: t, phase, the truth's cells, the report's */
+    PyObject *ph = PyObject_GetItem(act, s_phase), *h2, *p1, *p2, *parts, *line;
+    if ( ph == NULL )
+      goto error;
+    h2 = PyTuple_Pack(2, t, ph);
+    Py_DECREF(ph);
+    p1 = PyTuple_Pack(2, truth, r[R_truth_cols]);
+    p2 = PyTuple_Pack(2, act, r[R_report_cols]);
+    parts = p1 && p2 ? PyTuple_Pack(2, p1, p2) : NULL;
+    Py_XDECREF(p1);
+    Py_XDECREF(p2);
+    if ( h2 == NULL || parts == NULL )
+    { Py_XDECREF(h2);
+      Py_XDECREF(parts);
+      goto error;
+    }
+    PyObject *a[2] = { h2, parts };
+    line = PyObject_Vectorcall(r[R_csv_mapped], a, 2, NULL);
+    Py_DECREF(h2);
+    Py_DECREF(parts);
+    if ( line == NULL )
+      goto error;
+    tmp = call1(r[R_telemetry], s_write, line);
+    Py_DECREF(line);
+    if ( tmp == NULL )
+      goto error;
+    XDEC(tmp);
+  }
+  { PyObject *vk[5] = { s_v_ls, s_v_rs, s_v_blr, s_v_slr, s_v_vert };
+    PyObject *volts = PyTuple_New(5), *pings;
+    if ( volts == NULL )
+      goto error;
+    for(int i = 0; i < 5; i++)
+    { PyObject *v = PyObject_GetItem(act, vk[i]);
+      if ( v == NULL )
+      { Py_DECREF(volts);
+	goto error;
+      }
+      PyTuple_SET_ITEM(volts, i, v);
+    }
+    pings = call1(w, s_step, volts);
+    Py_DECREF(volts);
+    if ( pings == NULL )
+      goto error;
+    b = PyObject_SetAttr(ss, s_pings, pings);
+    if ( b == 0 && (b = PyObject_IsTrue(pings)) > 0 )
+    { /* the tick's sonar lines (t, bearing, range, valid) in one write */
+      PyObject *rows = PySequence_List(pings), *text;
+      b = rows == NULL ? -1 : 0;
+      for(Py_ssize_t i = 0; b == 0 && i < PyList_GET_SIZE(rows); i++)
+      { PyObject *p = PyList_GET_ITEM(rows, i), *row = PyTuple_New(4);
+	PyObject *p2 = NULL;
+	int valid;
+	if ( row == NULL )
+	{ b = -1;
+	  break;
+	}
+	for(int j = 0; j < 3; j++)
+	{ PyObject *v = PySequence_GetItem(p, j);
+	  if ( v == NULL )
+	  { b = -1;
+	    break;
+	  }
+	  PyTuple_SET_ITEM(row, j, v);
+	  if ( j == 2 )
+	    p2 = v;
+	}
+	if ( b == 0 && (valid = PyObject_RichCompareBool(p2, zero_int, Py_GT)) < 0 )
+	  b = -1;
+	if ( b < 0 )
+	{ Py_DECREF(row);
+	  break;
+	}
+	PyTuple_SET_ITEM(row, 3, Py_NewRef(valid ? one_int : zero_int));
+	PyList_SetItem(rows, i, row);			/* steals row, frees the ping's ref */
+      }
+      if ( b == 0 )
+      { PyObject *a[1] = { rows };
+	text = PyObject_Vectorcall(r[R_csv_lines], a, 1, NULL);
+	if ( text == NULL )
+	  b = -1;
+	else
+	{ tmp = call1(r[R_sonar_log], s_write, text);
+	  Py_DECREF(text);
+	  if ( tmp == NULL )
+	    b = -1;
+	  XDEC(tmp);
+	}
+      }
+      Py_XDECREF(rows);
+    }
+    Py_DECREF(pings);
+    if ( b < 0 )
+      goto error;
+  }
+  if ( (b = attr_true(w, s_contact_log)) < 0 )
+    goto error;
+  if ( b )				/* rare: the world touched a wall or the cylinder */
+  { if ( (tmp = call0(ss, s_report_contacts)) == NULL )
+      goto error;
+    XDEC(tmp);
+  }
+  if ( (c4 = clock_s(self)) == -1.0 && PyErr_Occurred() )
+    goto error;
+  if ( (tmp = PyFloat_FromDouble(c4)) == NULL || PyObject_SetAttr(ss, s_wall_last, tmp) < 0 )
+    goto error;
+  XDEC(tmp);
+  { /* SimService.cost_s, as the Python adds them */
+    PyObject *cost = PyObject_GetAttr(ss, s_cost_s);
+    PyObject *ck[3] = { s_execution, s_tactical, s_world };
+    double dv[3] = { c2 - c1, c3 - c2, c4 - c3 + c1 - c0 };
+    if ( cost == NULL )
+      goto error;
+    for(int i = 0; i < 3; i++)
+    { PyObject *old = PyObject_GetItem(cost, ck[i]), *d = NULL, *nw = NULL;
+      if ( old != NULL && (d = PyFloat_FromDouble(dv[i])) != NULL )
+	nw = PyNumber_Add(old, d);
+      Py_XDECREF(old);
+      Py_XDECREF(d);
+      if ( nw == NULL || PyObject_SetItem(cost, ck[i], nw) < 0 )
+      { Py_XDECREF(nw);
+	Py_DECREF(cost);
+	goto error;
+      }
+      Py_DECREF(nw);
+    }
+    Py_DECREF(cost);
+  }
+  if ( (tmp = PyNumber_Add(tick, one_int)) == NULL || PyObject_SetAttr(ss, s_tick, tmp) < 0 )
+    goto error;
+  XDEC(tmp);
+  { /* the run's end: SimService.check_end, called when it has something to do */
+    int end;
+    if ( (tmp = PyObject_GetItem(head_reply, s_end)) == NULL || (end = PyObject_IsTrue(tmp)) < 0 )
+      goto error;
+    XDEC(tmp);
+    if ( !end )
+    { PyObject *cap = PyObject_GetAttr(ss, s_max_sim_time_s), *now = NULL;
+      if ( cap == NULL )
+	goto error;
+      if ( cap != Py_None )
+      { if ( (now = PyObject_GetAttr(w, s_t_s)) == NULL )
+	  end = -1;
+	else
+	  end = PyObject_RichCompareBool(now, cap, Py_GE);
+      }
+      Py_XDECREF(now);
+      Py_DECREF(cap);
+      if ( end < 0 )
+	goto error;
+    }
+    if ( end )
+    { if ( (tmp = call1(ss, s_check_end, head_reply)) == NULL )
+	goto error;
+      XDEC(tmp);
+    }
+  }
+  if ( self->fused_ticks < ULLONG_MAX )
+    self->fused_ticks++;
+  result = Py_NewRef(Py_True);
+  goto out;
+
+exec_failed:
+  /* a level's call or a step of the execution handler raised: the handler's
+     attached list, as it saw it, for the refusal's Pending */
+  { PyObject *lst = PyList_New(PyList_GET_SIZE(handed));
+    if ( lst == NULL )
+      goto error;
+    for(Py_ssize_t i = 0; i < PyList_GET_SIZE(handed); i++)
+      PyList_SET_ITEM(lst, i, Py_NewRef(PyList_GET_ITEM(handed, i)));
+    handler_failed(self, r[R_exec_svc], r[R_exec_client], msg, s_sensors, seq_e, lst);
+    Py_DECREF(lst);
+  }
+  goto error;
+tact_failed:
+  { PyObject *lst = PyList_New(1);
+    if ( lst == NULL )
+      goto error;
+    PyList_SET_ITEM(lst, 0, Py_NewRef(est_t));
+    handler_failed(self, r[R_tact_svc], r[R_tact_client], smsg, s_sonar, seq_s, lst);
+    Py_DECREF(lst);
+  }
+  goto error;
+
+python_or_error:
+  if ( PyErr_Occurred() )
+    goto error;
+python:
+  if ( self->python_ticks < ULLONG_MAX )
+    self->python_ticks++;
+  result = Py_NewRef(Py_False);
+  goto out;
+error:
+  result = NULL;
+out:
+  Py_XDECREF(handed);
+  for(int j = 0; j < 4; j++)
+    Py_XDECREF(cols[j]);
+  Py_XDECREF(t); Py_XDECREF(tick); Py_XDECREF(sens); Py_XDECREF(psi); Py_XDECREF(yaw);
+  Py_XDECREF(depth); Py_XDECREF(seq_e); Py_XDECREF(msg); Py_XDECREF(lmsg);
+  Py_XDECREF(act); Py_XDECREF(est); Py_XDECREF(seq_s); Py_XDECREF(smsg); Py_XDECREF(nav_req);
+  Py_XDECREF(key); Py_XDECREF(est_t); Py_XDECREF(handed_new); Py_XDECREF(res); Py_XDECREF(head);
+  Py_XDECREF(events); Py_XDECREF(handed_out); Py_XDECREF(head_reply); Py_XDECREF(call);
+  Py_XDECREF(pending); Py_XDECREF(truth); Py_XDECREF(tmp);
+  return result;
+}
+
+/* -- the type ------------------------------------------------------------ */
+
+static int
+Tick_init(Tick *self, PyObject *args, PyObject *kwds)
+{ PyObject *refs;
+  static char *kwlist[] = { "refs", NULL };
+
+  if ( !PyArg_ParseTupleAndKeywords(args, kwds, "O!:Tick", kwlist, &PyDict_Type, &refs) )
+    return -1;
+  for(int i = 0; i < N_REFS; i++)
+  { PyObject *v = PyDict_GetItemString(refs, ref_names[i]);	/* borrowed */
+    if ( v == NULL )
+    { PyErr_Format(PyExc_KeyError, "Tick: refs lacks %s", ref_names[i]);
+      return -1;
+    }
+    Py_XSETREF(self->r[i], Py_NewRef(v));
+  }
+  if ( !PyDict_CheckExact(self->r[R_exec_handlers]) || !PyDict_CheckExact(self->r[R_tact_handlers]) ||
+       !PyDict_CheckExact(self->r[R_phase]) || !PyType_Check(self->r[R_received]) )
+  { PyErr_SetString(PyExc_TypeError, "Tick: handlers and phase must be dicts, received a type");
+    return -1;
+  }
+  self->max_list = PyLong_AsSsize_t(self->r[R_max_list]);
+  self->max_attached = PyLong_AsSsize_t(self->r[R_max_attached]);
+  self->t_eps = PyFloat_AsDouble(self->r[R_t_eps]);
+  if ( PyErr_Occurred() )
+    return -1;
+  return 0;
+}
+
+static int
+Tick_traverse(Tick *self, visitproc visit, void *arg)
+{ for(int i = 0; i < N_REFS; i++)
+    Py_VISIT(self->r[i]);
+  return 0;
+}
+
+static int
+Tick_clear(Tick *self)
+{ for(int i = 0; i < N_REFS; i++)
+    Py_CLEAR(self->r[i]);
+  return 0;
+}
+
+static void
+Tick_dealloc(Tick *self)
+{ PyObject_GC_UnTrack(self);
+  Tick_clear(self);
+  Py_TYPE(self)->tp_free((PyObject *)self);
+}
+
+static PyObject *
+Tick_get_counts(Tick *self, void *closure)
+{ (void)closure;
+  return Py_BuildValue("(KK)", self->fused_ticks, self->python_ticks);
+}
+
+static PyGetSetDef Tick_getset[] =
+{ { "counts", (getter)Tick_get_counts, NULL,
+    "(ticks done here, ticks left to the Python path), each saturating", NULL },
+  { NULL, NULL, NULL, NULL, NULL }
+};
+
+static PyObject *
+Tick_vcall(PyObject *self, PyObject *const *args, size_t nargsf, PyObject *kwnames)
+{ if ( PyVectorcall_NARGS(nargsf) != 0 || (kwnames && PyTuple_GET_SIZE(kwnames)) )
+  { PyErr_SetString(PyExc_TypeError, "Tick() takes no arguments");
+    return NULL;
+  }
+  (void)args;
+  return Tick_call((Tick *)self, NULL);
+}
+
+static PyObject *
+Tick_tp_call(PyObject *self, PyObject *args, PyObject *kwds)
+{ if ( PyTuple_GET_SIZE(args) != 0 || (kwds && PyDict_GET_SIZE(kwds)) )
+  { PyErr_SetString(PyExc_TypeError, "Tick() takes no arguments");
+    return NULL;
+  }
+  return Tick_call((Tick *)self, NULL);
+}
+
+typedef struct { Tick base; vectorcallfunc vc; } TickV;
+
+static PyObject *
+Tick_new(PyTypeObject *type, PyObject *args, PyObject *kwds)
+{ (void)args; (void)kwds;
+  TickV *self = (TickV *)type->tp_alloc(type, 0);
+  if ( self != NULL )
+    self->vc = Tick_vcall;
+  return (PyObject *)self;
+}
+
+static PyTypeObject TickType =
+{ PyVarObject_HEAD_INIT(NULL, 0)
+  .tp_name = "engine._fused.Tick",
+  .tp_basicsize = sizeof(TickV),
+  .tp_flags = Py_TPFLAGS_DEFAULT | Py_TPFLAGS_HAVE_GC | Py_TPFLAGS_HAVE_VECTORCALL,
+  .tp_doc = "Tick(refs): the in-process engine's usual lockstep tick; call it with no "
+	    "argument: True when it did the tick, False when the Python path must "
+	    "(nothing changed). See engine/_fused.c and engine/fused.py.",
+  .tp_new = Tick_new,
+  .tp_init = (initproc)Tick_init,
+  .tp_dealloc = (destructor)Tick_dealloc,
+  .tp_traverse = (traverseproc)Tick_traverse,
+  .tp_clear = (inquiry)Tick_clear,
+  .tp_call = Tick_tp_call,
+  .tp_vectorcall_offset = offsetof(TickV, vc),
+  .tp_getset = Tick_getset,
+};
+
+static struct PyModuleDef module =
+{ PyModuleDef_HEAD_INIT, "engine._fused",
+  "The in-process engine's usual lockstep tick in one call (engine/_fused.c, engine.fused).",
+  -1, NULL, NULL, NULL, NULL, NULL
+};
+
+PyMODINIT_FUNC
+PyInit__fused(void)
+{
+#define SINIT(n) if ( !(s_##n = PyUnicode_InternFromString(#n)) ) return NULL;
+  STRS(SINIT)
+#undef SINIT
+  Py_SETREF(s_empty_, PyUnicode_InternFromString(""));
+  if ( !s_empty_ ||
+       !(kw_reply = PyTuple_Pack(1, s_reply)) || !(kw_serve = PyTuple_Pack(1, s_serve)) ||
+       !(kw_attach = Py_BuildValue("(s)", "attach")) ||
+       !(zero_int = PyLong_FromLong(0)) || !(one_int = PyLong_FromLong(1)) ||
+       !(nan_float = PyFloat_FromDouble(Py_NAN)) || !(zero_float = PyFloat_FromDouble(0.0)) ||
+       !(float_00 = PyFloat_FromDouble(0.0)) )
+    return NULL;
+  if ( PyType_Ready(&TickType) < 0 )
+    return NULL;
+  PyObject *m = PyModule_Create(&module);
+  if ( m == NULL )
+    return NULL;
+  if ( PyModule_AddObjectRef(m, "Tick", (PyObject *)&TickType) < 0 )
+  { Py_DECREF(m);
+    return NULL;
+  }
+  return m;
+}

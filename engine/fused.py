@@ -1,0 +1,112 @@
+"""The in-process engine's usual lockstep tick as one compiled call (engine/_fused.c).
+
+`attach` gives an `engine.inproc.Engine`'s world service a ``fused`` tick:
+`sim.service.SimService.step` calls it first, and it either does the whole
+usual tick (the world's sensors, the sensors request and the execution
+service's handler with its reply, the sonar request and the tactical
+service's ``on_sonar`` with its reply, the world's head, truth, logs and
+integration, the cost accounting) and returns True, or returns False having
+changed nothing, and `step` runs its Python lines. What it leaves to Python,
+and why its messages need no other check, is in engine/_fused.c's head.
+
+The Python lines are the reference: ``PHOENIX_ENGINE_COMPILED=0`` (or the
+extension not built) runs them alone. tests/test_engine_fused.py checks that
+both give the same bytes, replies and counters.
+"""
+
+from __future__ import annotations
+
+import os
+
+__all__ = ["COMPILED", "COMPILED_REASON", "ENV_COMPILED", "attach", "dispatch_failed"]
+
+#: The switch: ``PHOENIX_ENGINE_COMPILED=0`` runs the Python tick alone.
+ENV_COMPILED = "PHOENIX_ENGINE_COMPILED"
+
+try:
+    if os.environ.get(ENV_COMPILED, "1") == "0":
+        raise ImportError(f"{ENV_COMPILED}=0")
+    from engine import _fused
+    COMPILED_REASON = "engine/_fused.c"
+except ImportError as _exc:         # not built (``make setup`` builds it), or switched off
+    _fused = None
+    COMPILED_REASON = f"Python ({_exc})"
+COMPILED = _fused is not None
+
+#: The names the execution service's ``sensors`` handler closes over
+#: (execution/service.py serve_level) that the compiled tick works on.
+_EXEC_CELLS = ("level", "phase", "last_sensors_t", "waiting_navs", "release_navs")
+
+
+def dispatch_failed(svc, msg: dict, pending, exc: Exception) -> None:
+    """`bridge.service.Service.dispatch`'s answer to a handler that raised
+    ``exc`` (a refusal, or an internal error logged), given by ``dispatch``
+    itself: the compiled tick ran the handler's lines, so ``dispatch`` is
+    handed a stand-in handler that raises what they raised."""
+    def raise_it(_msg, _pending):
+        raise exc
+    handlers = svc.handlers
+    kind = msg["type"]
+    own = handlers[kind]
+    handlers[kind] = raise_it
+    try:
+        svc.dispatch(msg, pending)
+    finally:
+        handlers[kind] = own
+
+
+def _closure(fn) -> dict:
+    """``fn``'s free variables by name (their current values)."""
+    code = getattr(fn, "__code__", None)
+    cells = getattr(fn, "__closure__", None) or ()
+    return dict(zip(code.co_freevars, (c.cell_contents for c in cells))) if code is not None else {}
+
+
+def attach(engine) -> str:
+    """Give ``engine.sim`` the compiled tick when it can take the engine's
+    ticks; returns what runs them (for the log): the compiled tick, or why
+    the Python lines run alone."""
+    if _fused is None:
+        return COMPILED_REASON
+    from bridge import wire
+    from bridge.inproc import LocalCall, Received
+    from bridge.schema import _FAST, _accept_spec, SCHEMA
+    from bridge.service import Pending
+    from execution.service import T_EPS_S
+    from sim import service as sim_service
+    from sim.csvrow import csv_line_mapped, csv_lines
+    from tactical.service import _nav_key
+
+    ss, ts, ex = engine.sim, engine.tactical, engine.execution
+    handler = ex.handlers.get("sensors")
+    cells = _closure(handler)
+    missing = [n for n in _EXEC_CELLS if n not in cells]
+    if missing or getattr(handler, "__qualname__", "") != "serve_level.<locals>.on_sensors":
+        return f"Python (the execution service's sensors handler is not serve_level's: {missing})"
+    if cells["level"] is not engine.level:
+        return "Python (the sensors handler serves another level)"
+    if not ({"nav", "estimate_query"} <= ex.attachable.get("sensors", frozenset())
+            and "estimate" in ts.svc.attachable.get("sonar", ())):
+        return "Python (the services do not take the lockstep relay's attached messages)"
+    if _accept_spec is None or not all(t in _FAST for t in ("actuators", "estimate", "head_command", "nav")):
+        return "Python (the schema's compiled check is not built)"
+    refs = {
+        "ss": ss, "world": ss.world, "sim_svc": ss.svc, "tact_client": ss.tactical,
+        "exec_client": ss.execution, "group": engine.group, "queue": engine.group.queue,
+        "exec_svc": ex, "exec_handlers": ex.handlers, "exec_handler": handler,
+        "level": cells["level"], "phase": cells["phase"], "last_t": cells["last_sensors_t"],
+        "waiting": cells["waiting_navs"], "release_navs": cells["release_navs"],
+        "ts": ts, "tact_svc": ts.svc, "tact_handlers": ts.svc.handlers,
+        "tact_handler": ts.svc.handlers.get("sonar"), "nav": ts.nav, "nav_key": _nav_key,
+        "t_eps": float(T_EPS_S), "accept": _accept_spec,
+        "spec_act": _FAST["actuators"], "spec_est": _FAST["estimate"],
+        "spec_head": _FAST["head_command"], "spec_nav": _FAST["nav"],
+        "telemetry": ss.telemetry, "sonar_log": ss.sonar_log,
+        "csv_mapped": csv_line_mapped, "csv_lines": csv_lines,
+        "truth_cols": sim_service._TRUTH_COLUMNS, "report_cols": sim_service._REPORT_COLUMNS,
+        "clock": sim_service._clock, "received": Received, "local_call": LocalCall,
+        "pending": Pending, "dispatch_failed": dispatch_failed,
+        "max_list": SCHEMA.max_list, "max_attached": wire.MAX_ATTACHED,
+    }
+    ss.fused = _fused.Tick(refs)
+    return COMPILED_REASON

@@ -1,0 +1,253 @@
+"""The in-process engine's compiled tick (engine/_fused.c, engine.fused) against
+its Python reference (`sim.service.SimService.step` through the in-process
+bridge and the services' handlers, ``PHOENIX_ENGINE_COMPILED=0``).
+
+Each case runs the same ticks twice, once each way, and compares everything
+that crosses or is counted: the logs' bytes, every message each level's
+methods are handed (with its ``seq`` and ``type``, by ``repr``, so that a NaN
+compares) and what they return, the services' counters, the tactical level's
+events and counters, the world service's state after the run, and how a run
+that a level breaks ends. The compiled run must also have done its ticks
+itself (`Tick.counts`), so a case cannot pass by falling back everywhere.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+
+import pytest
+
+from bridge.client import BridgeRefused
+from engine import bench, fused, scripted
+from execution.level import ExecutionLevel
+from sim.world import World
+from tactical.navigator import TacticalNavigator
+
+pytestmark = pytest.mark.skipif(not fused.COMPILED, reason=f"engine/_fused.so not built ({fused.COMPILED_REASON})")
+
+DIRECTIVES = os.path.join(os.path.dirname(__file__), "data", "five_pose_seed1_directives.json")
+LOGS = ("telemetry.csv", "sonar.csv", "fixes.csv", "contacts.csv")
+
+#: the levels' methods whose arguments and results are recorded (engine.bench.LEVEL_CALLS)
+CALLS = [(cls, name) for cls, names in bench.LEVEL_CALLS.values() for name in names]
+
+
+@pytest.fixture
+def recorder(monkeypatch):
+    """Every call of `CALLS`, in order: (method, repr of args and kwargs, repr of the result)."""
+    seen: list = []
+
+    def wrap(cls, name):
+        fn = cls.__dict__[name]
+
+        def call(*args, **kwargs):
+            out = fn(*args, **kwargs)
+            seen.append((name, repr(args[1:]), repr(sorted(kwargs.items())), repr(out)))
+            return out
+        return call
+    for cls, name in CALLS:
+        monkeypatch.setattr(cls, name, wrap(cls, name))
+    return seen
+
+
+def _state(eng) -> dict:
+    """What the engine's services and levels count and hold after a run."""
+    ss, ts = eng.sim, eng.tactical
+    return {
+        "tick": ss.tick, "ended": ss.ended, "reason": ss.reason, "dropped": ss.dropped_pings,
+        "handed": repr([r.msg for r in ss._handed]), "pings": repr(ss.pings),
+        "wall_first_set": ss.wall_first is not None, "cost_keys": sorted(ss.cost_s),
+        "counters": [(s.name, s.handled, s.rejected) for s in (ss.svc, ts.svc, eng.execution)],
+        "ts": repr((ts._last_nav_key, ts._ticks_since_nav, ts._last_est, list(ts.events), ts.awaiting_ack,
+                    ts.held_tick is None, ts.end, ts.phase, ts.last_event)),
+        "nav_state": repr(ts.nav.state()),
+        "queue": len(eng.group.queue),
+    }
+
+
+def _logs(run_dir: str) -> dict:
+    out = {}
+    for name in LOGS:
+        path = os.path.join(run_dir, name)
+        if os.path.exists(path):
+            with open(path, "rb") as fh:
+                out[name] = fh.read()
+    return out
+
+
+def _run(tmp_path, label, compiled, ticks, scenario="paper_tank", overrides=None, seed=1, mix=None,
+         before_tick=None):
+    """``ticks`` ticks of an engine held on the paper's first pose (`engine.bench`'s
+    acknowledger answers every event at once); returns (logs, state, outcome, counts).
+
+    ``compiled``: the compiled tick attached; ``mix``: a random.Random that
+    detaches it on about half of the ticks; ``before_tick(k, eng)``: called
+    before tick k."""
+    from engine.inproc import Engine
+    from sim.scenario import load_scenario
+    run_dir = str(tmp_path / label)
+    os.makedirs(run_dir)
+    sc = load_scenario(scenario, {"run.max_sim_time_s": 1e6, **(overrides or {})})
+    saved = fused._fused
+    if not compiled:
+        fused._fused = None
+    try:
+        eng = Engine(World(sc, seed), run_dir)
+    finally:
+        fused._fused = saved
+    tick_c = eng.sim.fused
+    assert (tick_c is not None) == compiled, eng.tick_path
+    outcome = None
+    try:
+        eng.sim.on_start({"mode": "lockstep", "warp": 1.0, "max_sim_time_s": 1e6}, None)
+        ack = bench._Acknowledger(eng)
+        ack.send(bench.HOLD)
+        for k in range(ticks):
+            if before_tick is not None:
+                before_tick(k, eng)
+            if mix is not None and tick_c is not None:
+                eng.sim.fused = tick_c if mix.random() < 0.5 else None
+            eng.sim.svc.poll(0)
+            try:
+                eng.sim.step()
+            except BridgeRefused as exc:
+                outcome = ("refused", exc.reason, exc.field, k)
+                break
+        state = _state(eng)
+        state["acks"] = ack.events
+    finally:
+        eng.close()
+    return _logs(run_dir), state, outcome, (tick_c.counts if tick_c is not None else None)
+
+
+def _both(tmp_path, recorder, ticks, **kw):
+    """The Python run and the compiled run of the same ticks; asserts they agree."""
+    py = _run(tmp_path, "py", False, ticks, **kw)
+    calls_py = list(recorder)
+    recorder.clear()
+    c = _run(tmp_path, "c", True, ticks, **{k: (random.Random(v) if k == "mix" else v) for k, v in kw.items()})
+    calls_c = list(recorder)
+    assert c[0].keys() == py[0].keys()
+    for name in py[0]:
+        assert c[0][name] == py[0][name], name
+    assert len(calls_c) == len(calls_py)
+    for i, (a, b) in enumerate(zip(calls_c, calls_py)):
+        assert a == b, f"level call {i}"
+    assert c[1] == py[1]
+    assert c[2] == py[2]
+    return py, c
+
+
+def test_held_pose_gives_the_python_ticks_bytes_calls_and_counters(tmp_path, recorder):
+    py, c = _both(tmp_path, recorder, 700)
+    fused_n, python_n = c[3]
+    assert fused_n == 700 and python_n == 0          # every tick was the compiled one's
+    assert py[1]["acks"] > 0                          # events came (the held ticks' path)
+    assert b"\n" in py[0]["sonar.csv"] and py[0]["fixes.csv"].count(b"\n") > 5
+
+
+def test_random_ticks_each_way_give_the_same_run(tmp_path, recorder):
+    """Ticks of either path at random: each hands the other its state."""
+    py, c = _both(tmp_path, recorder, 600, mix=20261216)
+    assert 200 < c[3][0] < 400
+
+
+@pytest.mark.parametrize("overrides", [
+    {"sensors.gyro_fail_mode": "nan", "sensors.gyro_fail_at_s": 20.0},
+    {"sensors.gyro_fail_mode": "frozen", "sensors.gyro_fail_at_s": 20.0},
+    {"sonar.fail_mode": "garbage", "sonar.fail_at_s": 25.0},
+], ids=["gyro_nan", "gyro_frozen", "sonar_garbage"])
+def test_a_fault_gives_the_same_run(tmp_path, recorder, overrides):
+    py, c = _both(tmp_path, recorder, 400, overrides=overrides)
+    assert c[3][0] > 0
+
+
+@pytest.mark.parametrize("scenario", ["sonar_fail", "current"])
+def test_other_scenarios_give_the_same_run(tmp_path, recorder, scenario):
+    py, c = _both(tmp_path, recorder, 600, scenario=scenario)
+    assert c[3][0] > 0
+
+
+def test_contacts_give_the_same_run(tmp_path, recorder, monkeypatch):
+    """A hold by the wall: the contacts' messages and log."""
+    monkeypatch.setattr(bench, "HOLD", {**bench.HOLD, "X_com": 2.85, "Y_com": 2.8, "psi_com": 0.7})
+    py, c = _both(tmp_path, recorder, 900)
+    assert py[0]["contacts.csv"].count(b"\n") > 1, "no contact: the case tests nothing"
+
+
+def test_a_level_refusing_sensors_ends_the_run_the_same_way(tmp_path, recorder, monkeypatch):
+    orig = ExecutionLevel.__dict__["on_sensors"]
+    calls = [0]
+
+    def on_sensors(self, msg):
+        calls[0] += 1
+        if calls[0] == 150:
+            from execution.errors import ExecutionInputError
+            raise ExecutionInputError("made to fail", "t")
+        return orig(self, msg)
+    monkeypatch.setattr(ExecutionLevel, "on_sensors", on_sensors)
+    # the count restarts with each run: the 150th call is in tick 149 of both
+    py, c = _both(tmp_path, recorder, 300, before_tick=lambda k, eng: calls.__setitem__(0, k))
+    assert py[2][:3] == ("refused", "sensors refused: t: made to fail", "t")
+    assert py[1]["counters"][2][2] == 1              # the execution service counted the refusal
+
+
+def test_a_level_failing_in_the_tactical_handler_ends_the_run_the_same_way(tmp_path, recorder, monkeypatch):
+    orig = TacticalNavigator.__dict__["on_estimate"]
+
+    def on_estimate(self, est):
+        if est["t"] >= 12.0:
+            raise RuntimeError("broken on purpose")
+        return orig(self, est)
+    monkeypatch.setattr(TacticalNavigator, "on_estimate", on_estimate)
+    py, c = _both(tmp_path, recorder, 300)
+    assert py[2][:2] == ("refused", "internal error: RuntimeError: broken on purpose")
+
+
+def test_a_reply_the_compiled_check_declines_is_normalised_the_same_way(tmp_path, recorder, monkeypatch):
+    """An int in a float field of the actuators: Service.reply makes it a float."""
+    orig = ExecutionLevel.__dict__["on_sensors"]
+
+    made = [0]
+
+    def on_sensors(self, msg):
+        act = orig(self, msg)
+        if msg["t"] >= 5.0:
+            act["v_vert"] = int(act["v_vert"])     # the same voltage both ways
+            made[0] += 1
+        return act
+    monkeypatch.setattr(ExecutionLevel, "on_sensors", on_sensors)
+    py, c = _both(tmp_path, recorder, 200)
+    assert made[0] > 200 and py[2] is None
+
+
+def test_a_bad_reply_gets_the_same_internal_error(tmp_path, recorder, monkeypatch):
+    orig = TacticalNavigator.__dict__["on_estimate"]
+
+    def on_estimate(self, est):
+        head, events = orig(self, est)
+        if est["t"] >= 8.0:
+            head["mode"] = "spinning"
+        return head, events
+    monkeypatch.setattr(TacticalNavigator, "on_estimate", on_estimate)
+    py, c = _both(tmp_path, recorder, 200)
+    assert py[2][0] == "refused" and py[2][1].startswith("internal error:")
+
+
+def test_a_handler_registered_anew_takes_the_python_path(tmp_path):
+    logs, state, outcome, counts = _run(
+        tmp_path, "c", True, 60,
+        before_tick=lambda k, eng: k == 30 and eng.execution.on(
+            "sensors", lambda m, p, h=eng.execution.handlers["sensors"]: h(m, p),
+            attached=("nav", "estimate_query")))
+    assert outcome is None
+    assert counts == (30, 30)                       # the last 30 ticks left to the Python path
+
+
+def test_five_pose_playback_is_the_recorded_run_either_way(tmp_path, monkeypatch):
+    on = scripted.run(DIRECTIVES, str(tmp_path / "on"))
+    monkeypatch.setattr(fused, "_fused", None)
+    off = scripted.run(DIRECTIVES, str(tmp_path / "off"))
+    assert on == off
+    assert on["md5"]["telemetry.csv"].startswith("4566aaa0")
