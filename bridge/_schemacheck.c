@@ -143,20 +143,214 @@ no:
   Py_RETURN_FALSE;
 }
 
+/* -- learned layouts -------------------------------------------------------
+
+   Most messages of a type are made the same way every time (a compiled
+   level fills a template dict; a Python dict display), so their keys come
+   in the same order, as the same (interned) objects.  accept_spec learns,
+   from the first message of a spec that accept() takes, its keys in order
+   and the check each key's value gets; a later message with exactly that
+   many keys, the same key objects in the same places, is then checked in
+   one pass over the dict, without a lookup per field.  Same keys in the
+   same places is the same key set as a message that accept() took, so the
+   answer is accept()'s: each value gets the very check accept() gives it
+   (a miss anywhere, key or value, asks accept() itself).  Counts in
+   docs/PERFORMANCE.md 16.fused. */
+
+enum { K_SKIP, K_SEQ, K_FLOAT, K_INT, K_BOOL, K_STR, K_ENUM, K_LIST };
+
+typedef struct
+{ PyObject *spec;			/* the spec tuple (strong reference) */
+  Py_ssize_t n, max_string, max_list;
+  PyObject **keys;			/* n keys, in order (strong references) */
+  unsigned char *kind;			/* K_* of each */
+  PyObject **set;			/* the enum's frozenset, or NULL (borrowed from spec) */
+} Layout;
+
+#define N_LAYOUTS 64			/* specs: one per message type of a schema */
+static Layout layouts[N_LAYOUTS];
+static int n_layouts;
+
+static PyObject *type_key;		/* "type", interned at import */
+
+static Layout *
+layout_of(PyObject *spec)
+{ for(int i = 0; i < n_layouts; i++)
+    if ( layouts[i].spec == spec )
+      return &layouts[i];
+  return NULL;
+}
+
+/* the kind of field `key` in spec (K_SKIP for "type"); -1 when not declared */
+static int
+kind_in_spec(PyObject *spec, PyObject *key, PyObject **set)
+{ static const int tuple_kind[] = { -1, -1, K_FLOAT, K_INT, K_BOOL, K_STR, -1, K_ENUM, K_LIST };
+  int eq;
+
+  *set = NULL;
+  if ( (eq = PyObject_RichCompareBool(key, type_key, Py_EQ)) != 0 )
+    return eq < 0 ? -2 : K_SKIP;
+  if ( (eq = PyObject_RichCompareBool(key, seq_key, Py_EQ)) != 0 )
+    return eq < 0 ? -2 : K_SEQ;
+  for(int t = 2; t <= 8; t++)
+  { PyObject *names = PyTuple_GET_ITEM(spec, t - 1);	/* spec = accept's args after msg */
+    if ( tuple_kind[t] < 0 || !PyTuple_Check(names) )
+      continue;
+    for(Py_ssize_t i = 0; i < PyTuple_GET_SIZE(names); i++)
+    { PyObject *name = PyTuple_GET_ITEM(names, i);
+      if ( t == 7 )			/* enums: (name, frozenset) */
+      { if ( !PyTuple_Check(name) || PyTuple_GET_SIZE(name) != 2 )
+	  return -1;
+	*set = PyTuple_GET_ITEM(name, 1);
+	name = PyTuple_GET_ITEM(name, 0);
+      }
+      if ( (eq = PyObject_RichCompareBool(key, name, Py_EQ)) != 0 )
+	return eq < 0 ? -2 : tuple_kind[t];
+    }
+  }
+  *set = NULL;
+  return -1;
+}
+
+/* learn msg's layout for spec (msg was accepted); quietly nothing when the
+   table is full or something is odd */
+static void
+learn(PyObject *msg, PyObject *spec)
+{ Py_ssize_t n = PyDict_GET_SIZE(msg), pos = 0, i = 0;
+  PyObject *k, *v;
+  Layout L;
+
+  if ( n_layouts >= N_LAYOUTS || layout_of(spec) != NULL )
+    return;
+  L.spec = spec;
+  L.n = n;
+  L.max_string = PyLong_AsSsize_t(PyTuple_GET_ITEM(spec, 5));
+  L.max_list = PyLong_AsSsize_t(PyTuple_GET_ITEM(spec, 8));
+  L.keys = PyMem_Calloc(n ? n : 1, sizeof(PyObject *));
+  L.kind = PyMem_Calloc(n ? n : 1, 1);
+  L.set = PyMem_Calloc(n ? n : 1, sizeof(PyObject *));
+  if ( PyErr_Occurred() || !L.keys || !L.kind || !L.set )
+    goto fail;
+  while ( PyDict_Next(msg, &pos, &k, &v) )
+  { int kd;
+    if ( i >= n || !PyUnicode_CheckExact(k) || (kd = kind_in_spec(spec, k, &L.set[i])) < 0 )
+      goto fail;
+    L.kind[i] = (unsigned char)kd;
+    L.keys[i++] = k;
+  }
+  if ( i != n )
+    goto fail;
+  for(i = 0; i < n; i++)
+    Py_INCREF(L.keys[i]);
+  Py_INCREF(spec);
+  layouts[n_layouts++] = L;
+  return;
+fail:
+  PyErr_Clear();
+  PyMem_Free(L.keys);
+  PyMem_Free(L.kind);
+  PyMem_Free(L.set);
+}
+
+/* 1: msg has L's layout and every value passes its check; 0: ask accept() */
+static int
+layout_accepts(const Layout *L, PyObject *msg)
+{ Py_ssize_t pos = 0, i = 0;
+  PyObject *k, *v;
+
+  if ( PyDict_GET_SIZE(msg) != L->n )
+    return 0;
+  while ( PyDict_Next(msg, &pos, &k, &v) )
+  { if ( i >= L->n || k != L->keys[i] )
+      return 0;
+    switch(L->kind[i++])
+    { case K_SKIP:
+	break;
+      case K_SEQ:
+      { int overflow;
+	long long x;
+	if ( !PyLong_CheckExact(v) )
+	  return 0;
+	x = PyLong_AsLongLongAndOverflow(v, &overflow);
+	if ( !(overflow > 0 || (overflow == 0 && x >= 0)) )
+	  return 0;
+	break;
+      }
+      case K_FLOAT:
+	if ( !finite_float(v) )
+	  return 0;
+	break;
+      case K_INT:
+	if ( !PyLong_CheckExact(v) )
+	  return 0;
+	break;
+      case K_BOOL:
+	if ( !PyBool_Check(v) )
+	  return 0;
+	break;
+      case K_STR:
+	if ( !PyUnicode_CheckExact(v) || PyUnicode_GET_LENGTH(v) > L->max_string )
+	  return 0;
+	break;
+      case K_ENUM:
+      { int in;
+	if ( !PyUnicode_CheckExact(v) || (in = PySet_Contains(L->set[i-1], v)) != 1 )
+	{ PyErr_Clear();
+	  return 0;
+	}
+	break;
+      }
+      case K_LIST:
+      { Py_ssize_t m;
+	if ( !PyList_CheckExact(v) || (m = PyList_GET_SIZE(v)) > L->max_list )
+	  return 0;
+	for(Py_ssize_t j = 0; j < m; j++)
+	  if ( !finite_float(PyList_GET_ITEM(v, j)) )
+	    return 0;
+	break;
+      }
+      default:
+	return 0;
+    }
+  }
+  return i == L->n;
+}
+
 /* accept_spec(msg, spec): accept(msg, *spec) without building the call's
-   argument tuple in Python (bridge.schema keeps one spec tuple per type) */
+   argument tuple in Python (bridge.schema keeps one spec tuple per type),
+   through spec's learned layout when msg has it */
 static PyObject *
 accept_spec(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
-{ PyObject *all[10];
+{ PyObject *all[10], *res;
 
   if ( nargs != 2 || !PyTuple_CheckExact(args[1]) || PyTuple_GET_SIZE(args[1]) != 9 )
   { PyErr_SetString(PyExc_TypeError, "accept_spec() takes a message and a tuple of accept()'s 9 other arguments");
     return NULL;
   }
+  if ( PyDict_CheckExact(args[0]) )
+  { const Layout *L = layout_of(args[1]);
+    if ( L != NULL && layout_accepts(L, args[0]) )
+      Py_RETURN_TRUE;
+  }
   all[0] = args[0];
   for(Py_ssize_t i = 0; i < 9; i++)
     all[i + 1] = PyTuple_GET_ITEM(args[1], i);
-  return accept(self, all, 10);
+  res = accept(self, all, 10);
+  if ( res == Py_True )
+    learn(args[0], args[1]);
+  return res;
+}
+
+/* learned_layouts() -> list: the specs that have a learned layout (tests) */
+static PyObject *
+learned_layouts(PyObject *self, PyObject *unused)
+{ PyObject *out = PyList_New(n_layouts);
+  (void)self; (void)unused;
+  if ( out == NULL )
+    return NULL;
+  for(int i = 0; i < n_layouts; i++)
+    PyList_SET_ITEM(out, i, Py_NewRef(layouts[i].spec));
+  return out;
 }
 
 static PyMethodDef methods[] =
@@ -164,7 +358,9 @@ static PyMethodDef methods[] =
     "accept(msg, n_keys, floats, ints, bools, strings, max_string, enums, lists, max_list) -> bool\n\n"
     "True when msg conforms to the schema as it is (see bridge/_schemacheck.c)." },
   { "accept_spec", (PyCFunction)(void(*)(void))accept_spec, METH_FASTCALL,
-    "accept_spec(msg, spec) -> bool: accept(msg, *spec)." },
+    "accept_spec(msg, spec) -> bool: accept(msg, *spec) (through a learned layout, see bridge/_schemacheck.c)." },
+  { "learned_layouts", learned_layouts, METH_NOARGS,
+    "learned_layouts() -> list: the specs accept_spec has learned a layout of." },
   { NULL, NULL, 0, NULL }
 };
 
@@ -176,7 +372,7 @@ static struct PyModuleDef module =
 
 PyMODINIT_FUNC
 PyInit__schemacheck(void)
-{ if ( !(seq_key = PyUnicode_InternFromString("seq")) )
+{ if ( !(seq_key = PyUnicode_InternFromString("seq")) || !(type_key = PyUnicode_InternFromString("type")) )
     return NULL;
   return PyModule_Create(&module);
 }

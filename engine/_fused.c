@@ -420,7 +420,9 @@ out:
   return rc;
 }
 
-/* a dict made of (key, value) pairs, in this order (new reference) */
+/* a dict made of (key, value) pairs, in this order (new reference), sized
+   for them at once (a plain PyDict_New, resized on the sixth key, counted
+   2 000 instructions a tick more) */
 static PyObject *
 dict_of(PyObject *const *kv, int n)
 { PyObject *d = _PyDict_NewPresized(n);

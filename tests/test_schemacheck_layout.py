@@ -1,0 +1,71 @@
+"""bridge/_schemacheck.c's learned layouts: ``accept_spec`` through a layout it
+learned gives what ``accept`` itself gives, on messages with the learned keys
+in the learned order and on messages that differ from them in every way
+(a value of each wrong kind, a key missing, extra, renamed, moved, the same
+name as another string object)."""
+
+from __future__ import annotations
+
+import math
+import random
+
+import pytest
+
+from bridge import schema
+
+pytestmark = pytest.mark.skipif(schema._accept_spec is None, reason="bridge/_schemacheck.so not built")
+
+BAD_VALUES = [None, True, False, 0, 1, -1, 2 ** 70, 0.5, math.nan, math.inf, -math.inf, "", "x" * 5000,
+              "hold", "sector", [], [0.1, 0.2], [1], [math.nan], ["a"], (0.1,), {}, b"x"]
+
+
+def _valid(mtype: str, rng: random.Random) -> dict:
+    """A message of ``mtype`` that conforms as it is, fields in the schema's order."""
+    msg = {"type": mtype, "seq": rng.randrange(0, 10 ** 6)}
+    for name, f in schema.SCHEMA.fields(mtype).items():
+        kind = f["type"]
+        msg[name] = (rng.uniform(-5, 5) if kind == "float" else rng.randrange(-3, 3) if kind == "int"
+                     else rng.random() < 0.5 if kind == "bool" else "ok" if kind == "string"
+                     else rng.choice(f["values"]) if kind == "enum"
+                     else [rng.uniform(-1, 1) for _ in range(rng.randrange(4))])
+    return msg
+
+
+def _variants(msg: dict, rng: random.Random):
+    keys = [k for k in msg if k != "type"]
+    for k in keys:                          # each value of each wrong kind
+        for v in BAD_VALUES:
+            yield {**msg, k: v}
+    yield {k: v for k, v in msg.items() if k != keys[-1]}          # a key missing
+    yield {**msg, "extra": 1.0}                                    # one too many
+    d = dict(msg)
+    d[keys[0]] = d.pop(keys[0])                                    # a key moved to the end
+    yield d
+    if len(keys) > 2:
+        a, b = rng.sample(keys, 2)                                 # two keys in each other's places
+        yield {(b if k == a else a if k == b else k): v for k, v in msg.items()}
+    d = {}
+    for k, v in msg.items():                                       # equal names, other string objects
+        d["".join(list(k))] = v
+    yield d
+    yield {**msg, "seq": -1}
+
+
+@pytest.mark.parametrize("mtype", sorted(schema.SCHEMA.types))
+def test_a_learned_layout_answers_as_accept_does(mtype):
+    from bridge import _schemacheck
+    rng = random.Random(f"layout-{mtype}")
+    spec = schema._FAST[mtype]
+    first = _valid(mtype, rng)
+    assert _schemacheck.accept_spec(first, spec) is True
+    n = len(_schemacheck.learned_layouts())
+    assert any(s is spec for s in _schemacheck.learned_layouts())
+    checked = 0
+    for _ in range(20):
+        msg = _valid(mtype, rng)
+        assert _schemacheck.accept_spec(msg, spec) is _schemacheck.accept(msg, *spec) is True
+        for m in _variants(msg, rng):
+            assert _schemacheck.accept_spec(m, spec) is _schemacheck.accept(m, *spec), m
+            checked += 1
+    assert len(_schemacheck.learned_layouts()) == n   # nothing more learned, nothing forgotten
+    assert checked > 100
