@@ -340,10 +340,12 @@ handed_navs(Tick *self, PyObject *ss)
 { PyObject *handed = PyObject_GetAttr(ss, s__handed), *out = NULL;
   if ( handed == NULL )
     return NULL;
+  PyObject *last = NULL;
   if ( !PyList_CheckExact(handed) || PyList_GET_SIZE(handed) + 1 > self->max_attached )
     goto python;
-  PyObject *last = PyList_CheckExact(self->r[R_last_t]) && PyList_GET_SIZE(self->r[R_last_t]) == 1
-		   ? PyList_GET_ITEM(self->r[R_last_t], 0) : NULL;
+  /* a strong reference: a key's __eq__ in the lookups below may run Python */
+  last = PyList_CheckExact(self->r[R_last_t]) && PyList_GET_SIZE(self->r[R_last_t]) == 1
+		   ? Py_NewRef(PyList_GET_ITEM(self->r[R_last_t], 0)) : NULL;
   Py_ssize_t n = PyList_GET_SIZE(handed);
   if ( (out = PyList_New(n)) == NULL )
     goto error;
@@ -366,6 +368,7 @@ handed_navs(Tick *self, PyObject *ss)
       goto python_or_error;
   }
   Py_DECREF(handed);
+  Py_XDECREF(last);
   return out;
 python_or_error:
   if ( PyErr_Occurred() )
@@ -373,10 +376,12 @@ python_or_error:
 python:
   Py_DECREF(handed);
   Py_XDECREF(out);
+  Py_XDECREF(last);
   Py_RETURN_NONE;
 error:
   Py_DECREF(handed);
   Py_XDECREF(out);
+  Py_XDECREF(last);
   return NULL;
 }
 
@@ -476,12 +481,12 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
     goto error;
   if ( !PyDict_CheckExact(sens) )
     goto python;
-  psi = PyDict_GetItemWithError(sens, s_psi);
-  yaw = PyDict_GetItemWithError(sens, s_r);
+  /* each held at once: a key's __eq__ in the next lookup may run Python */
+  psi = Py_XNewRef(PyDict_GetItemWithError(sens, s_psi));
+  if ( psi != NULL )
+    yaw = Py_XNewRef(PyDict_GetItemWithError(sens, s_r));
   if ( psi == NULL || yaw == NULL || !PyFloat_CheckExact(psi) || !PyFloat_CheckExact(yaw) )
     goto python_or_error;
-  Py_INCREF(psi);
-  Py_INCREF(yaw);
   if ( (depth = finite_item(sens, s_depth)) == NULL )
     goto python_or_error;
   /* a driver cannot put a non-finite reading on the wire: it flags it */
@@ -507,10 +512,12 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
      take_attached_nav takes it (its t was checked above) */
   for(Py_ssize_t i = 0; i < PyList_GET_SIZE(handed); i++)
   { PyObject *m = PyList_GET_ITEM(handed, i);
-    PyObject *ph = PyDict_GetItemWithError(m, s_phase);
+    PyObject *ph = Py_XNewRef(PyDict_GetItemWithError(m, s_phase));	/* msg.get("phase", "") */
     if ( ph == NULL && PyErr_Occurred() )
       goto exec_failed;
-    if ( PyDict_SetItem(r[R_phase], s_name, ph ? ph : s_empty_) < 0 )
+    b = PyDict_SetItem(r[R_phase], s_name, ph ? ph : s_empty_);
+    Py_XDECREF(ph);
+    if ( b < 0 )
       goto exec_failed;
     PyObject *a[3] = { r[R_level], m, Py_False };
     if ( (tmp = PyObject_VectorcallMethod(s_on_nav, a, 2, kw_reply)) == NULL )
