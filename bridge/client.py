@@ -220,3 +220,95 @@ class Client:
 
     def __exit__(self, *exc):
         self.close()
+
+
+class RingTimeout(BridgeTimeout):
+    """The lockstep ring did not come back to its owner in time (`Sender`)."""
+
+    def __init__(self, detail: str, msg_type: str = "sensors"):
+        TimeoutError.__init__(self, detail)
+        self.endpoint = ""
+        self.tries = 1
+        self.msg_type = msg_type
+
+
+class Sender:
+    """One-way messages to one service's ROUTER: a DEALER socket, linger 0.
+
+    The lockstep ring's hops (docs/INTERFACES.md, "The lockstep ring") send
+    with it: no reply comes, so there is nothing to retry (the ring's owner,
+    the world, waits for the ring to come back, with its timeout, and a
+    refusal comes to it as a one-way ``error``). Each message's frames are
+    ``[wire.ONEWAY, message, wire.ATTACHED, attached..., wire.PASSED,
+    passed...]`` (the two markers only when something follows them).
+
+    Parameters
+    ----------
+    endpoint : str
+        The receiving service's endpoint.
+    context : zmq.Context, optional
+        The process's context (default: a context of its own, closed with it).
+
+    Every message a `Sender` builds gets the next of its sequence numbers
+    unless the caller gives ``seq`` (a hop that carries a message of the
+    ring's owner on gives the owner's, so that the owner can match it).
+    A send never blocks: with the peer's queue full it raises `zmq.Again`.
+    """
+
+    def __init__(self, endpoint: str, schema: Schema = SCHEMA, context: zmq.Context | None = None):
+        self.endpoint = endpoint
+        self.schema = schema
+        self._own_ctx = context is None
+        self.ctx = context or zmq.Context()
+        self._seq = itertools.count(1)
+        #: the highest seq sent so far (`bridge.service.Service.ring_error` sends above it)
+        self.last_seq = 0
+        self.sock = self.ctx.socket(zmq.DEALER)
+        self.sock.setsockopt(zmq.LINGER, 0)
+        self.sock.connect(endpoint)
+
+    def next_seq(self) -> int:
+        """The next sequence number of this sender (taken)."""
+        return next(self._seq)
+
+    def send(self, msg: dict, seq: int | None = None, attach=(), passed=()) -> int:
+        """Send ``msg`` (a dict with its ``type``; validated and encoded, with
+        ``seq``, by default the next of this sender's) one way; ``attach``:
+        messages for the receiver, ``passed``: messages it passes on, each a
+        dict (validated, given ``seq``) or bytes (a received message passed on
+        as it is). Return the seq.
+
+        Raises
+        ------
+        SchemaError
+            A message does not conform (nothing is sent).
+        """
+        if seq is None:
+            seq = next(self._seq)
+        self.send_bytes(encode({**msg, "seq": seq}, self.schema), seq, attach, passed)
+        return seq
+
+    def send_bytes(self, data: bytes, seq: int, attach=(), passed=()) -> None:
+        """`send` of a message already encoded (``data``: bytes received,
+        passed on as they are; ``seq`` is given to the dicts among ``attach``
+        and ``passed``)."""
+        frames = [wire.ONEWAY, data]
+        if attach or passed:
+            schema = self.schema
+            frames.append(wire.ATTACHED)
+            for m in attach:
+                frames.append(m if type(m) is bytes else encode({**m, "seq": seq}, schema))
+            if passed:
+                frames.append(wire.PASSED)
+                for m in passed:
+                    frames.append(m if type(m) is bytes else encode({**m, "seq": seq}, schema))
+        wire.send_frames(self.sock, frames)
+        if seq > self.last_seq:
+            self.last_seq = seq
+
+    def close(self) -> None:
+        """Close the socket (linger 0) and, if owned, the context."""
+        if not self.sock.closed:
+            self.sock.close(linger=0)
+        if self._own_ctx and not self.ctx.closed:
+            self.ctx.term()

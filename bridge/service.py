@@ -48,18 +48,24 @@ class Pending:
     the socket, ``local(reply, attached)`` when messages are attached to it
     (validated copies, in order); ``envelope`` is then unused. ``attached``: the messages the
     request carried attached (validated dicts, in order; docs/INTERFACES.md).
+    ``oneway``: the message came one way (`bridge.client.Sender`, the lockstep
+    ring): no reply is awaited; the handler sends on along `Service.ring`.
+    ``passed``: the messages it carried to be passed on (bytes, not decoded).
     """
 
-    __slots__ = ("envelope", "seq", "request_type", "received_at", "local", "attached")
+    __slots__ = ("envelope", "seq", "request_type", "received_at", "local", "attached", "oneway", "passed")
 
     def __init__(self, envelope: list, seq: int, request_type: str, received_at: float | None = None,
-                 local: Callable[[dict], None] | None = None, attached: list = ()):
+                 local: Callable[[dict], None] | None = None, attached: list = (), oneway: bool = False,
+                 passed: list = ()):
         self.envelope = envelope
         self.seq = seq
         self.request_type = request_type
         self.received_at = time.monotonic() if received_at is None else received_at
         self.local = local
         self.attached = attached
+        self.oneway = oneway
+        self.passed = passed
 
 
 class Service:
@@ -112,6 +118,15 @@ class Service:
         #: Set when several services share one process and one thread (the
         #: in-process engine, `bridge.inproc.Group`): `poll` then serves all of them.
         self.group = None
+        #: the lockstep ring (`open_ring`): the `bridge.client.Sender` to the next
+        #: hop, and the one to the ring's owner (the world), where a refused
+        #: one-way message's ``error`` goes; None without a ring
+        self.ring = None
+        self.ring_owner = None
+        #: ``refused_oneway(error)``: where the ``error`` of a refused one-way
+        #: message goes instead of back to its sender's socket (a ring's owner
+        #: sets it to stop its run; `open_ring` sets it to send to the owner)
+        self.refused_oneway: Callable[[dict], None] | None = None
 
     # -- registration ---------------------------------------------------
     def on(self, msg_type: str, handler: Callable[[dict, Pending], object], attached: tuple = ()) -> None:
@@ -210,6 +225,11 @@ class Service:
     def _refuse(self, envelope: list, seq: int, reason: str, field_name: str = "") -> None:
         self.rejected += 1
         self.log(f"refused: {reason}" + (f" (field {field_name})" if field_name else ""))
+        if self.refused_oneway is not None and envelope[-1] == wire.ONEWAY:
+            # a one-way message has no caller waiting: the error goes where the
+            # ring's owner wants it (docs/INTERFACES.md, "The lockstep ring")
+            self.refused_oneway(error_reply(seq, reason, field_name))
+            return
         data = encode(error_reply(seq, reason, field_name), self.schema)
         try:
             wire.send_frames(self.sock, envelope + [data])
@@ -230,9 +250,13 @@ class Service:
             seq = _salvage_seq(payload)
             self._refuse(envelope, seq, exc.reason, exc.field)
             return
-        attached = ()
+        attached = passed = ()
+        # [identity, ONEWAY, message, ...]: a one-way message (bridge.client.Sender)
+        oneway = i == 2 and envelope[1] == wire.ONEWAY
         if extra:
-            if len(extra) > wire.MAX_ATTACHED:
+            if oneway:
+                extra, passed = wire.split_passed(extra)
+            if len(extra) + len(passed) > wire.MAX_ATTACHED:
                 self._refuse(envelope, msg["seq"], f"more than {wire.MAX_ATTACHED} attached messages")
                 return
             try:
@@ -255,7 +279,11 @@ class Service:
         if last is None and len(self._last_seq) >= SEQ_MEMORY_PEERS:
             self._last_seq.pop(next(iter(self._last_seq)))
         self._last_seq[peer] = msg["seq"]
-        self.dispatch(msg, Pending(envelope, msg["seq"], msg["type"], attached=attached))
+        if oneway:
+            self.dispatch(msg, Pending(envelope, msg["seq"], msg["type"], attached=attached, oneway=True,
+                                       passed=passed))
+        else:
+            self.dispatch(msg, Pending(envelope, msg["seq"], msg["type"], attached=attached))
 
     def attached_refusal(self, msg_type: str, attached: list) -> str | None:
         """Why a request of ``msg_type`` may not carry the (valid) messages
@@ -334,6 +362,40 @@ class Service:
                 idle()
         self.close()
 
+    # -- the lockstep ring ----------------------------------------------
+    def open_ring(self, next_endpoint: str, owner_endpoint: str) -> None:
+        """Send on along the lockstep ring (docs/INTERFACES.md): `ring`, a
+        `bridge.client.Sender` to ``next_endpoint``, and `ring_owner`, one to
+        the ring's owner (the same one when the next hop is the owner), where
+        the ``error`` of every refused one-way message goes from now on
+        (`refused_oneway`). Opening it again replaces both."""
+        from .client import Sender
+        self.close_ring()
+        self.ring = Sender(next_endpoint, self.schema, context=self.ctx)
+        self.ring_owner = self.ring if owner_endpoint == next_endpoint else Sender(
+            owner_endpoint, self.schema, context=self.ctx)
+        self.refused_oneway = self.ring_error
+
+    def ring_error(self, error: dict) -> None:
+        """Send ``error`` (an ``error`` message) one way to the ring's owner;
+        a send that cannot go is logged (the owner's wait times out). Its seq
+        is the refused message's, raised above every seq this sender sent (so
+        that the owner's check of growing seqs never refuses it: a refused
+        message's seq may be unknown, 0, or replayed)."""
+        owner = self.ring_owner
+        try:
+            owner.send(error, seq=max(error["seq"], owner.last_seq + 1))
+        except (SchemaError, zmq.ZMQError) as exc:
+            self.log(f"error not sent to the ring's owner: {exc}")
+
+    def close_ring(self) -> None:
+        """Close the ring's senders (no ring from now on)."""
+        for s in {id(x): x for x in (self.ring, self.ring_owner) if x is not None}.values():
+            s.close()
+        self.ring = self.ring_owner = None
+        if self.refused_oneway == self.ring_error:
+            self.refused_oneway = None
+
     def _on_shutdown(self, msg: dict, pending: Pending) -> dict:
         self.stopping = True
         if self.on_shutdown is not None:
@@ -343,6 +405,7 @@ class Service:
     def close(self) -> None:
         """Close the socket (linger 0) and, if owned, the context with every
         socket still open on it (clients that share the context, see `Client`)."""
+        self.close_ring()
         if not self.sock.closed:
             self.sock.close(linger=0)
         if self._own_ctx and not self.ctx.closed:

@@ -25,7 +25,7 @@ from zmq.backend import Socket as _RawSocket
 from zmq.backend import zmq_poll
 
 __all__ = ["send", "recv", "send_frames", "send_parts", "recv_frames", "has_input", "readable", "NOBLOCK",
-           "ATTACHED", "MAX_ATTACHED", "split_attached", "COMPILED", "COMPILED_ENV", "COMPILED_REASON", "POLLIN", "zmq_poll"]
+           "ATTACHED", "MAX_ATTACHED", "split_attached", "ONEWAY", "PASSED", "split_passed", "COMPILED", "COMPILED_ENV", "COMPILED_REASON", "POLLIN", "zmq_poll"]
 
 _send, _recv = _RawSocket.send, _RawSocket.recv
 NOBLOCK = int(zmq.NOBLOCK)
@@ -41,6 +41,16 @@ POLLIN = _POLLIN
 ATTACHED = b"phoenix/attached"
 #: Most messages one message may carry attached (more: the request is refused).
 MAX_ATTACHED = 4
+#: The first frame of a one-way message (`bridge.client.Sender`, a DEALER
+#: socket): ``[ONEWAY, message, ...]``, which a service's ROUTER receives as
+#: ``[identity, ONEWAY, message, ...]``. It is answered by no reply: the
+#: lockstep ring's messages (docs/INTERFACES.md, "The lockstep ring").
+ONEWAY = b"phoenix/oneway"
+#: Among the frames after `ATTACHED`, the frame after which the messages are
+#: not for the receiver but to be passed on (as bytes, not decoded: their own
+#: receiver validates them): ``[message, ATTACHED, a_1, ..., PASSED, p_1, ...]``.
+#: Attached and passed messages together are at most `MAX_ATTACHED`.
+PASSED = b"phoenix/passed"
 
 
 #: ``send(sock, data, flags=0)``: send one frame (``flags``: 0 or `NOBLOCK`);
@@ -143,6 +153,15 @@ def split_attached(parts: list) -> tuple[int, list]:
             return n - 1, []
         return i - 1, parts[i + 1:]
     return n - 1, []
+
+
+def split_passed(extra: list) -> tuple[list, list]:
+    """``(attached, passed)``: the frames after `ATTACHED` (``extra``, from
+    `split_attached`) split at the first `PASSED` (none: all are attached)."""
+    if PASSED in extra:
+        i = extra.index(PASSED)
+        return extra[:i], extra[i + 1:]
+    return extra, []
 
 
 def recv_frames(sock) -> list:

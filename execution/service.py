@@ -200,6 +200,15 @@ def serve_level(svc: Service, level: ExecutionLevel, mode: str):
 
     def on_sensors(msg, pending):
         query = False
+        if pending.oneway:
+            # the lockstep ring (docs/INTERFACES.md): the world's sonar is passed
+            # on to the tactical level with the estimate after these sensors and
+            # the actuators; checked before the level is touched
+            if svc.ring is None:
+                raise ValueError("sensors came one way, but no ring is open (send ring first)")
+            if len(pending.passed) != 1:
+                raise ValueError(f"sensors on the ring pass on one message (the sonar), "
+                                 f"not {len(pending.passed)}")
         for att in pending.attached:
             # lockstep (docs/INTERFACES.md): the navs of the previous tick that the
             # tactical level handed to the world come first, as if right after
@@ -220,7 +229,11 @@ def serve_level(svc: Service, level: ExecutionLevel, mode: str):
         act["type"] = "actuators"
         act["phase"] = phase["name"]
         last_sensors_t[0] = msg["t"]
-        if query:
+        if pending.oneway:
+            est = level.estimate()
+            est["type"] = "estimate"
+            svc.ring.send_bytes(pending.passed[0], pending.seq, attach=[est], passed=[act])
+        elif query:
             est = level.estimate()
             est["type"] = "estimate"
             svc.reply(pending, act, attach=[est])
@@ -230,8 +243,14 @@ def serve_level(svc: Service, level: ExecutionLevel, mode: str):
             release_navs()
         return DEFER                 # already answered, before the held navs
 
+    def on_ring(msg, pending):
+        # the world opens the lockstep ring at its start: on to the tactical level
+        svc.open_ring(msg["next"], msg["owner"])
+        return {"type": "ok"}
+
     svc.on("nav", on_nav)
     svc.on("sensors", on_sensors, attached=("nav", "estimate_query"))
+    svc.on("ring", on_ring)
 
     def idle():
         release_navs(force_older_than_s=NAV_HOLD_MAX_S)     # no sensors are coming

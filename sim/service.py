@@ -34,10 +34,11 @@ import time
 from math import isfinite
 from operator import itemgetter
 
-from bridge.client import BridgeAborted, BridgeRefused, BridgeTimeout, Client
-from bridge.schema import encode
+from bridge import wire
+from bridge.client import SERVE_SLICE_MS, BridgeAborted, BridgeRefused, BridgeTimeout, Client, RingTimeout, Sender
+from bridge.schema import SchemaError, encode
 from run.runlog import CsvLog
-from bridge.service import DEFAULT_BIND, Service
+from bridge.service import DEFAULT_BIND, DEFER, Service
 
 from . import dynamics
 from .csvrow import LineLog, csv_line_mapped, csv_lines
@@ -72,6 +73,12 @@ _clock = time.perf_counter
 
 #: Default time to wait for a level's answer to one tick before declaring it dead, s.
 PEER_TIMEOUT_S = 5.0
+#: ``PHOENIX_RING=0``: a lockstep world over sockets ticks with two round trips
+#: (the relay) instead of the ring of three one-way messages (docs/INTERFACES.md).
+RING_ENV = "PHOENIX_RING"
+#: When the ring has not come back within the peer timeout, each level is asked
+#: for a ``ping`` with this timeout, s, to name the one that stopped answering.
+RING_PING_S = 0.5
 
 
 class SimService:
@@ -99,6 +106,14 @@ class SimService:
         self.relay = False
         #: the nav frames the tactical level handed over with the last head command
         self._handed: list = []
+        #: the lockstep ring over sockets (`on_start`, docs/INTERFACES.md): the
+        #: `bridge.client.Sender` to the execution level; None: requests and replies
+        self.ring: Sender | None = None
+        #: the seq of this tick's ring message, and what came back: (head_command,
+        #: actuators), or the ``error`` of a refusal on the ring (the first one)
+        self._ring_seq = 0
+        self._ring_got = None
+        self._ring_error = None
         #: wall seconds spent per tick waiting for each level and in the world itself
         self.cost_s = {"tactical": 0.0, "execution": 0.0, "world": 0.0}
         #: perf_counter when tick 0 was released (both levels answered) and at the end
@@ -116,6 +131,8 @@ class SimService:
         s.on("peers", self.on_peers)
         s.on("start", self.on_start)
         s.on("status", self.on_status)
+        s.on("head_command", self._on_ring_head, attached=("actuators",))
+        s.on("error", self._on_ring_error)
         s.on_shutdown = self.finish
         #: the operator's view (``--publish``): a PUB socket, None when no view was asked for
         self.view = ViewPublisher(self.svc.ctx, publish) if publish else None
@@ -140,6 +157,7 @@ class SimService:
         self.relay = (self.mode == "lockstep" and getattr(self.tactical, "attaches", False)
                       and getattr(self.execution, "attaches", False))
         self._handed = []
+        self._open_ring()
         # the launcher's cap is the run's (run/supervisor.py: the mission's budget plus
         # the safe state's time, or the user's cap); the world adopts it
         self.max_sim_time_s = msg["max_sim_time_s"]
@@ -150,6 +168,114 @@ class SimService:
                         "in Python (sim/_plant.so not built, or PHOENIX_SIM_COMPILED=0)"))
         self.running = True
         return {"type": "ok"}
+
+    # -- the lockstep ring (docs/INTERFACES.md, "The lockstep ring") -------
+    def _open_ring(self) -> None:
+        """In lockstep with both levels over sockets (and `RING_ENV` not 0),
+        tell the execution level to send on to the tactical level and the
+        tactical level to send on to this world (``ring`` requests; refusals
+        to this world), and open `ring`. A level that refuses ``ring`` leaves
+        the relay's requests and replies in force."""
+        self._close_ring()
+        if not (self.relay and os.environ.get(RING_ENV, "1") != "0"
+                and type(self.execution) is Client and type(self.tactical) is Client):
+            return
+        own = self.svc.endpoint
+        try:
+            self.execution.request("ring", next=self.tactical.endpoint, owner=own)
+            self.tactical.request("ring", next=own, owner=own)
+        except BridgeRefused as exc:
+            self.svc.log(f"no ring, requests and replies ({exc})")
+            return
+        self.ring = Sender(self.execution.endpoint, context=self.svc.ctx)
+        self.svc.refused_oneway = self._on_ring_refused
+        self._ring_got = self._ring_error = None
+        self.cost_s.setdefault("ring", 0.0)
+
+    def _close_ring(self) -> None:
+        if self.ring is not None:
+            self.ring.close()
+            self.ring = None
+        self.svc.refused_oneway = None
+
+    def _on_ring_head(self, msg, pending):
+        """The ring's last message: this tick's head command, with the
+        execution level's actuators and, passed on, the nav for the next sensors."""
+        if not pending.oneway:
+            raise ValueError("head_command comes one way, on the ring, not as a request")
+        if msg["seq"] != self._ring_seq:
+            raise SchemaError(f"head_command of seq {msg['seq']} does not answer this tick's sensors "
+                              f"(seq {self._ring_seq})", "seq")
+        if len(pending.attached) != 1:
+            raise ValueError(f"head_command on the ring carries the actuators, not {len(pending.attached)} "
+                             "messages")
+        self._ring_got = (msg, pending.attached[0], pending.passed)
+        return DEFER
+
+    def _on_ring_error(self, msg, pending):
+        """A level refused a message of the ring: this tick stops with it."""
+        if not pending.oneway:
+            raise ValueError("error is a reply, not a request")
+        if self._ring_error is None:
+            self._ring_error = msg
+        return DEFER
+
+    def _on_ring_refused(self, error: dict) -> None:
+        """This world refused a one-way message (the ring's last): as a level's refusal."""
+        if self._ring_error is None:
+            self._ring_error = error
+
+    def _ring_wait(self, seq: int):
+        """Serve this world's socket until the ring's message of ``seq`` comes
+        back: ``(head_command, actuators, nav frames)``.
+
+        Raises
+        ------
+        BridgeRefused
+            A level (or this world) refused a message of the ring.
+        RingTimeout
+            Nothing came back within ``peer_timeout_s`` (`_ring_silent`).
+        BridgeAborted
+            This world is stopping (``shutdown``).
+        """
+        svc = self.svc
+        sock, pollin = svc.sock, svc._pollin
+        self._ring_seq = seq
+        timeout = self.peer_timeout_s
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:
+            got = self._ring_got
+            if got is not None:
+                self._ring_got = None
+                return got
+            err = self._ring_error
+            if err is not None:
+                self._ring_error = None
+                raise BridgeRefused(err["reason"], err["field"])
+            if svc.stopping:
+                raise BridgeAborted(f"{svc.name} is stopping")
+            wait_ms = SERVE_SLICE_MS
+            if deadline is not None:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise self._ring_silent()
+                wait_ms = min(wait_ms, int(left * 1000) + 1)
+            # one message a turn (as Service.run): the ring's, or a status, ping, ...
+            if wire.zmq_poll(pollin, wait_ms) and not sock.closed:
+                svc.handle_frames(wire.recv_frames(sock))
+
+    def _ring_silent(self) -> RingTimeout:
+        """The ring did not come back: ask each level for a ``ping`` (`RING_PING_S`)
+        to name the one that stopped answering."""
+        silent = []
+        for name, client in (("execution", self.execution), ("tactical", self.tactical)):
+            try:
+                client.request("ping", timeout_s=RING_PING_S)
+            except (BridgeTimeout, BridgeRefused):
+                silent.append(name)
+        who = (" and ".join(silent) + " did not answer a ping") if silent else "both levels answer a ping"
+        return RingTimeout(f"no head_command came back on the ring for tick {self.tick} within "
+                           f"{self.peer_timeout_s} s of its sensors to {self.execution.endpoint} ({who})")
 
     def on_status(self, msg, pending):
         loop = self.wall_last - self.wall_first if self.wall_first is not None else 0.0
@@ -184,7 +310,21 @@ class SimService:
         # in the messages' field order: sensors (tick, t, psi, r, depth,
         # gyro_valid), sonar (tick, t, ping_t, ping_bearing, ping_range, ping_psi)
         execution, svc = self.execution, self.svc
-        if self.relay:
+        ring = self.ring
+        if ring is not None and self.relay:
+            # lockstep over sockets, the ring (docs/INTERFACES.md): one message out to
+            # the execution level, carrying the nav the tactical level handed over last
+            # tick and, to pass on to the tactical level, the sonar; one back from the
+            # tactical level: the head command with the actuators and the next nav
+            seq = ring.send({"type": "sensors", "tick": tick, "t": t, "psi": psi, "r": r, "depth": sens["depth"],
+                             "gyro_valid": gyro_ok}, attach=self._handed,
+                            passed=({"type": "sonar", "tick": tick, "t": t, "ping_t": ping_t,
+                                     "ping_bearing": ping_bearing, "ping_range": ping_range,
+                                     "ping_psi": ping_psi},))
+            c1 = clock()
+            head, act, self._handed = self._ring_wait(seq)
+            c2 = None
+        elif self.relay:
             # lockstep (docs/INTERFACES.md): sensors first, carrying the nav the
             # tactical level handed over last tick and asking for the estimate;
             # then the sonar, carrying that estimate; the head command comes back
@@ -237,8 +377,11 @@ class SimService:
         c4 = clock()
         self.wall_last = c4
         cost = self.cost_s
-        cost["execution"] += c2 - c1
-        cost["tactical"] += c3 - c2
+        if c2 is None:                  # the ring: one wait for both levels
+            cost["ring"] += c3 - c1
+        else:
+            cost["execution"] += c2 - c1
+            cost["tactical"] += c3 - c2
         cost["world"] += c4 - c3 + c1 - c0
         self.tick += 1
         if head["end"]:
@@ -284,6 +427,7 @@ class SimService:
     def finish(self) -> None:
         """Stop ticking (the world's thrusters are not driven any more) and flush every log."""
         self.running = False
+        self._close_ring()
         self.telemetry.close()
         self.sonar_log.close()
         self.contact_log.close()

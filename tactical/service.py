@@ -39,6 +39,7 @@ import os
 import time
 
 from bridge.client import Client
+from bridge.schema import SchemaError, error_reply
 from bridge.service import DEFAULT_BIND, DEFER, Service
 from bridge.viewpub import ViewPub
 from common.config import parse_assignment
@@ -111,6 +112,7 @@ class TacticalService:
         s.on("directive", self.on_directive)
         s.on("state_query", self.on_state_query)
         s.on("contact", self.on_contact)
+        s.on("ring", self.on_ring)
         s.on_shutdown = self.close
 
     # -- handlers -------------------------------------------------------
@@ -123,6 +125,15 @@ class TacticalService:
     def on_sonar(self, msg, pending):
         if self.execution is None:
             raise ValueError("no execution peer yet (send peers first)")
+        if pending.oneway:
+            # the lockstep ring (docs/INTERFACES.md): the sonar comes from the
+            # execution level with its estimate after this tick's sensors and its
+            # actuators to pass on to the world; checked before the level is touched
+            if self.svc.ring is None:
+                raise ValueError("sonar came one way, but no ring is open (send ring first)")
+            if len(pending.attached) != 1 or len(pending.passed) != 1:
+                raise ValueError("sonar on the ring carries the estimate and passes on the actuators, "
+                                 f"not {len(pending.attached)} and {len(pending.passed)} messages")
         nav_req = self.nav.on_sonar(msg)
         nav_req["phase"] = self.phase
         key = _nav_key(nav_req)
@@ -155,10 +166,29 @@ class TacticalService:
             self.held_tick = (pending, head, handed)
             return DEFER
         head["end"] = self.end
+        if pending.oneway:
+            self._send_on_ring(pending, head, handed)
+            return DEFER                 # sent on
         if handed is not None:
             self.svc.reply(pending, head, attach=handed)
             return DEFER                 # answered
         return head
+
+    def _send_on_ring(self, pending, head, handed) -> None:
+        """The lockstep ring's last hop (docs/INTERFACES.md): the head command
+        to the world, with the seq of the world's tick, the execution level's
+        actuators as they came, and the nav (if any) for the world to pass on
+        with the next sensors."""
+        try:
+            self.svc.ring.send(head, seq=pending.seq, attach=pending.passed, passed=handed or ())
+        except SchemaError as exc:       # a bug of this level: the world stops with it
+            self.svc.log(f"internal: invalid head_command on the ring: {exc}")
+            self.svc.ring_error(error_reply(pending.seq, f"internal error: {exc.reason}", exc.field))
+
+    def on_ring(self, msg, pending):
+        # the world opens the lockstep ring at its start: on to the world itself
+        self.svc.open_ring(msg["next"], msg["owner"])
+        return {"type": "ok"}
 
     def on_directive(self, msg, pending):
         if self.pending_directive is not None:
@@ -236,7 +266,10 @@ class TacticalService:
             pending, head, handed = self.held_tick
             self.held_tick = None
             head["end"] = self.end
-            self.svc.reply(pending, head, attach=handed)
+            if pending.oneway:
+                self._send_on_ring(pending, head, handed)
+            else:
+                self.svc.reply(pending, head, attach=handed)
 
     def idle(self) -> None:
         """Heartbeat towards a waiting strategic level (wall clock)."""
