@@ -11,6 +11,10 @@ and replayed and out-of-order sequence numbers. Every request must get an
 answered normally), each service's ``rejected`` counter must count them, and
 the mission, let go at the end, must still complete.
 
+The gate holds the world's tick at its ``sensors`` request, so the world
+ticks with requests and replies here (``PHOENIX_RING=0``): the lockstep
+ring's one-way messages are fuzzed in tests/test_ring.py.
+
 The examples are the same every run (``derandomize``) and a failure is
 reported as found, without shrinking, so that a failing run ends soon.
 """
@@ -28,7 +32,9 @@ import zmq
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
+from run.children import child_env
 from run.launcher import Launcher
+from sim.service import RING_ENV
 from bridge.schema import SCHEMA, SchemaError, validate
 from bridge.service import DEFAULT_BIND
 from run.supervisor import EXIT_SUCCESS, resolve_mission, strategic_argv, tank_arg
@@ -155,7 +161,8 @@ def live_mission(tmp_path_factory):
     loopback TCP, not pinned."""
     from sim.scenario import load_scenario
     run_dir = str(tmp_path_factory.mktemp("held_run"))
-    launcher = Launcher(run_dir, zygote=None)
+    # the world's requests and replies, which the gate holds (module docstring)
+    launcher = Launcher(run_dir, zygote=None, env={**child_env(), RING_ENV: "0"})
     ctx = zmq.Context()
     gate = None
     socks = {}
