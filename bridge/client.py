@@ -7,6 +7,9 @@ sequence number; a reply whose ``seq`` does not match is discarded (a stale
 answer to an earlier try). Replies are validated against the schema. An
 ``error`` reply raises `BridgeRefused`.
 
+`Sender` sends one-way messages (no reply, nothing to retry): the lockstep
+ring's (docs/INTERFACES.md), whose owner waits for the ring with a timeout.
+
 One client per thread: ZeroMQ sockets are not thread-safe.
 """
 

@@ -11,6 +11,11 @@ type, NaN/infinity, oversize) gets an ``error`` reply naming the problem and is
 counted in `Service.rejected`; the service goes on. A handler that raises gets
 an ``error`` reply too. Nothing received is evaluated.
 
+A message may also come one way (`bridge.client.Sender`, the lockstep ring
+of docs/INTERFACES.md): the same checks, no reply; the handler sends on
+along `Service.ring` (`open_ring`), and a refusal's ``error`` goes to the
+ring's owner (`refused_oneway`) instead of back to the sender.
+
 ``ping``, ``stats`` and ``shutdown`` are answered by the framework itself.
 Each peer's sequence numbers must increase: a replayed or out-of-order
 request is refused (and counted). SIGTERM and

@@ -6,7 +6,10 @@ sensors are always handled first: a nav stamped with a tick whose sensors have
 not come yet is held until they have (see docs/INTERFACES.md). In lockstep
 the world's ``sensors`` may carry attached the navs of the previous tick
 (handled before these sensors) and an ``estimate_query`` (answered after them
-by the estimate, attached to the ``actuators``). Writes ``fixes.csv``.
+by the estimate, attached to the ``actuators``). On the lockstep ring
+(docs/INTERFACES.md, "The lockstep ring") the sensors come one way with the
+sonar to pass on, and the execution level sends the sonar on to the tactical
+level with its estimate and actuators (``ring`` opens it). Writes ``fixes.csv``.
 
 Parameters: ``config/vehicle.toml`` and the defaults of
 `execution.params.ExecutionParams`, changed by ``--param NAME=VALUE``

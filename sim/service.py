@@ -12,11 +12,14 @@ tactical level as a ``contact`` message (answered ``ok``) right after the tick
 in which it happened, before the next tick's ``sonar``.
 
 lockstep: the next tick starts when both levels have answered (the tactical
-level may hold its answer while the strategic level decides). With socket
-peers the tick's messages go one after the other and carry the execution
-level's estimate to the tactical level and the tactical level's nav back to
-the execution level (attached messages, docs/INTERFACES.md), so that a tick is
-two round trips.
+level may hold its answer while the strategic level decides). The tick's
+messages carry the execution level's estimate to the tactical level and the
+tactical level's nav back to the execution level (attached messages,
+docs/INTERFACES.md). With socket peers they go round a ring of three one-way
+messages (sensors to the execution level, which sends the sonar on to the
+tactical level, which sends the head command and the actuators back here;
+"The lockstep ring"); with in-process peers, or ``PHOENIX_RING=0``, a tick
+is two round trips, one after the other.
 realtime: ticks are paced by the wall clock, ``dt / warp`` apart.
 
 Control requests (from the launcher): ``peers``, ``start``, ``status``,

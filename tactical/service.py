@@ -16,6 +16,9 @@ stands). When the world's ``sonar`` carries the execution level's estimate
 attached (lockstep, docs/INTERFACES.md), a nav without a fix is not sent: that
 estimate is its answer, and the nav goes back attached to the
 ``head_command``, for the world to pass on with the next ``sensors``.
+On the lockstep ring (docs/INTERFACES.md, "The lockstep ring") the sonar
+comes one way from the execution level, with the estimate and the actuators,
+and the head command goes one way to the world (``ring`` opens it).
 
 Lockstep (docs/INTERFACES.md): while the strategic level has an event it has
 not answered with its next directive, the reply to the world's tick is held,

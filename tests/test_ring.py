@@ -206,7 +206,7 @@ class Levels:
     wires them. The tactical level does not wait for a strategic level (no
     directive: its ticks are not held)."""
 
-    def __init__(self, run_dir: str, peer_timeout_s: float = 5.0):
+    def __init__(self, run_dir: str, peer_timeout_s: float = 5.0, poll_ms: int = 20):
         from execution.service import make_level, serve_level
         from sim.scenario import load_scenario
         from sim.service import SimService
@@ -224,8 +224,8 @@ class Levels:
         self.ts.phase = HOLD["phase"]
         self.ts.awaiting_ack = False
         self.ts.on_peers({"execution": self.exec_svc.endpoint, "tactical": self.ts.svc.endpoint}, None)
-        self.threads = [threading.Thread(target=self.exec_svc.run, kwargs={"idle": self.exec_idle, "poll_ms": 20}),
-                        threading.Thread(target=self.ts.svc.run, kwargs={"idle": self.ts.idle, "poll_ms": 20})]
+        self.threads = [threading.Thread(target=self.exec_svc.run, kwargs={"idle": self.exec_idle, "poll_ms": poll_ms}),
+                        threading.Thread(target=self.ts.svc.run, kwargs={"idle": self.ts.idle, "poll_ms": poll_ms})]
         for th in self.threads:
             th.start()
         self.ss = SimService(World(load_scenario("paper_tank"), 1), run_dir, peer_timeout_s=peer_timeout_s)

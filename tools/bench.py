@@ -58,6 +58,9 @@ Writes ``runs/bench/bench.json`` and prints a table. Keys:
     CPU: before the strategic level starts (``_before``) and after it has
     ended (``_after``); ``bridge_rtt_ratio_in_run_echo`` its ratio to
     ``bridge_rtt_us_python_python`` (the echo service on loopback TCP).
+  - ``tick_services_lockstep``: how those services runs' world ticked:
+    ``ring`` (three one-way messages, docs/INTERFACES.md "The lockstep
+    ring"; every run) or ``round trips`` (``PHOENIX_RING=0``; any run).
   - ``loop_tick_us_services_mission`` / ``loop_tick_us_inproc_mission``: the
     same runs' tick loop per tick (as the real-time factor counts it, held
     ticks included): comparable with ``loop_tick_us_services`` /
@@ -480,11 +483,13 @@ def _tick_run(engine: str, cpus: set[int], run_dir: str, split: dict | None = No
                 pids["world"] = os.getpid()
                 cpu0 = {n: _cpu_ns(pid) for n, pid in pids.items()}
                 cpu1: dict = {}
+                ring = ss.ring is not None         # the lockstep ring opened at the start
                 ss.run()                           # the world's own loop
                 strat.wait(60)
                 if info is not None:
                     info["loop_s"] = (ss.wall_last - ss.wall_first) if ss.wall_first is not None else 0.0
                     info["ticks"] = ss.tick
+                    info["ring"] = ring
                     info["threads"] = threads
                     # CPU a tick of each process's threads over the loop, us
                     # (the tick loop's start and end included: about 1 % of it)
@@ -540,6 +545,7 @@ def bench_ticks(results: dict) -> None:
     # ``make mission`` runs it (the goal's keys, ``*_mission``, ``*_in_run``)
     meds: dict = {"services": [], "services_tcp": [], "inproc": []}
     loops: dict = {"services": [], "inproc": []}
+    rings: list = []                   # per services run: its world ticked over the ring
     run_rtts: dict = {"before": [], "after": []}
     run_cpu: dict = {}                 # (process, "main" / "zmq") -> CPU us a tick, per services run
     computes, computes_pertick, computes_apart, hot, alone = [], [], [], [], []
@@ -575,6 +581,7 @@ def bench_ticks(results: dict) -> None:
             for k, v in rtt.items():
                 run_rtts[k].extend(v)
             if kind == "services":
+                rings.append(info["ring"])
                 for proc, threads in info["cpu_us_per_tick"].items():
                     run_cpu.setdefault((proc, "main"), []).append(threads.get("main", 0.0))
                     run_cpu.setdefault((proc, "zmq"), []).append(
@@ -592,6 +599,7 @@ def bench_ticks(results: dict) -> None:
     results["tick_us_services_mission_range"] = f"{min(meds['services']):.1f}-{max(meds['services']):.1f}"
     results["tick_us_inproc"] = statistics.median(meds["inproc"])
     results["loop_tick_us_services_mission"] = statistics.median(loops["services"])
+    results["tick_services_lockstep"] = "ring" if all(rings) else "round trips"
     results["loop_tick_us_inproc_mission"] = statistics.median(loops["inproc"])
     for (proc, part), v in sorted(run_cpu.items()):
         results[f"cpu_us_per_tick_{proc}_{part}"] = statistics.median(v)
