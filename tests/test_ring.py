@@ -401,3 +401,24 @@ def test_a_lockstep_run_over_the_ring_writes_the_same_bytes(tmp_path):
         assert ring["stats"][n]["rejected"] == relay["stats"][n]["rejected"] == 0
     # the levels handled the same messages (the ring's request each, one way or not)
     assert ring["stats"]["execution"]["handled"] == relay["stats"]["execution"]["handled"]
+
+
+def test_real_time_and_the_in_process_engine_keep_their_requests(tmp_path):
+    """The ring is the lockstep services engine's: a real-time start, or a
+    world with in-process peers, opens none (and sends no ``ring``)."""
+    os.makedirs(tmp_path / "rt")
+    lv = Levels(str(tmp_path / "rt"))
+    try:
+        lv.ss.on_start({"mode": "realtime", "warp": 1.0, "max_sim_time_s": 3000.0}, None)
+        assert lv.ss.ring is None and not lv.ss.relay
+        assert lv.exec_svc.ring is None and lv.ts.svc.ring is None
+    finally:
+        lv.close()
+    from engine.bench import make_engine
+    os.makedirs(tmp_path / "inproc")
+    eng, _ack = make_engine(str(tmp_path / "inproc"))
+    try:
+        assert eng.sim.relay and eng.sim.ring is None
+        assert eng.execution.ring is None and eng.tactical.svc.ring is None
+    finally:
+        eng.close()
