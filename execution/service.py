@@ -6,7 +6,10 @@ sensors are always handled first: a nav stamped with a tick whose sensors have
 not come yet is held until they have (see docs/INTERFACES.md). In lockstep
 the world's ``sensors`` may carry attached the navs of the previous tick
 (handled before these sensors) and an ``estimate_query`` (answered after them
-by the estimate, attached to the ``actuators``). Writes ``fixes.csv``.
+by the estimate, attached to the ``actuators``). On the lockstep ring
+(docs/INTERFACES.md, "The lockstep ring") the sensors come one way with the
+sonar to pass on, and the execution level sends the sonar on to the tactical
+level with its estimate and actuators (``ring`` opens it). Writes ``fixes.csv``.
 
 Parameters: ``config/vehicle.toml`` and the defaults of
 `execution.params.ExecutionParams`, changed by ``--param NAME=VALUE``
@@ -200,6 +203,15 @@ def serve_level(svc: Service, level: ExecutionLevel, mode: str):
 
     def on_sensors(msg, pending):
         query = False
+        if pending.oneway:
+            # the lockstep ring (docs/INTERFACES.md): the world's sonar is passed
+            # on to the tactical level with the estimate after these sensors and
+            # the actuators; checked before the level is touched
+            if svc.ring is None:
+                raise ValueError("sensors came one way, but no ring is open (send ring first)")
+            if len(pending.passed) != 1:
+                raise ValueError(f"sensors on the ring pass on one message (the sonar), "
+                                 f"not {len(pending.passed)}")
         for att in pending.attached:
             # lockstep (docs/INTERFACES.md): the navs of the previous tick that the
             # tactical level handed to the world come first, as if right after
@@ -220,7 +232,11 @@ def serve_level(svc: Service, level: ExecutionLevel, mode: str):
         act["type"] = "actuators"
         act["phase"] = phase["name"]
         last_sensors_t[0] = msg["t"]
-        if query:
+        if pending.oneway:
+            est = level.estimate()
+            est["type"] = "estimate"
+            svc.ring.send_bytes(pending.passed[0], pending.seq, attach=[est], passed=[act])
+        elif query:
             est = level.estimate()
             est["type"] = "estimate"
             svc.reply(pending, act, attach=[est])
@@ -230,8 +246,14 @@ def serve_level(svc: Service, level: ExecutionLevel, mode: str):
             release_navs()
         return DEFER                 # already answered, before the held navs
 
+    def on_ring(msg, pending):
+        # the world opens the lockstep ring at its start: on to the tactical level
+        svc.open_ring(msg["next"], msg["owner"])
+        return {"type": "ok"}
+
     svc.on("nav", on_nav)
     svc.on("sensors", on_sensors, attached=("nav", "estimate_query"))
+    svc.on("ring", on_ring)
 
     def idle():
         release_navs(force_older_than_s=NAV_HOLD_MAX_S)     # no sensors are coming
