@@ -41,6 +41,13 @@ LAW := execution/_law.so
 # without it, or with PHOENIX_TACT_COMPILED=0); the same flags, the same bits
 # (tests/test_tactical_compiled.py).
 TACT := tactical/_tact.so
+# The tactical level's slow-tick numerics (tactical/_fit.c: the cylinder fit's
+# Gauss-Newton loop, the planner's two sampling loops, with CPython's own
+# math.hypot and math.atan2 from common/_pymath.h; tactical.relpos and
+# tactical.guidance run the Python references without it, or with
+# PHOENIX_TACT_COMPILED=0); the same flags, the same bits
+# (tests/test_fit_compiled.py).
+FIT := tactical/_fit.so
 PYINC    = $$($(PY) -c 'import sysconfig; print(sysconfig.get_paths()["include"])')
 
 MISSION  ?= five_pose
@@ -81,7 +88,7 @@ export PHOENIX_ROOT := $(CURDIR)
 
 .PHONY: setup lib test test-fast test-prolog test-python test-python-fast mission console bench regress campaign envelope clean replay
 
-setup: $(STAMP) $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT)
+setup: $(STAMP) $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT)
 
 $(STAMP): tools/setup.sh requirements.txt
 	bash tools/setup.sh
@@ -118,7 +125,10 @@ $(LAW): execution/_law.c common/_capi.h $(STAMP)
 $(TACT): tactical/_tact.c common/_capi.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ tactical/_tact.c -I"$(PYINC)" -lm
 
-lib: $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT)
+$(FIT): tactical/_fit.c common/_capi.h common/_pymath.h $(STAMP)
+	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ tactical/_fit.c -I"$(PYINC)" -lm
+
+lib: $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT)
 
 # Everything: the plunit suites and every Python test (pyproject.toml
 # configures pytest: markers, per-test timeout). tests/shards.py runs the
@@ -172,4 +182,4 @@ envelope: setup
 	  $(if $(WORKERS),--workers $(WORKERS)) $(if $(ENGINE),--engine $(ENGINE))
 
 clean:
-	rm -rf bridge/lib $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) runs .pytest_cache
+	rm -rf bridge/lib $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) runs .pytest_cache

@@ -1,4 +1,4 @@
-"""The tactical level's compiled twins (tactical/_tact.c), and the switch.
+"""The tactical level's compiled twins (tactical/_tact.c, tactical/_fit.c), and the switch.
 
 `tactical/_tact.c` (a CPython extension, built by ``make lib``) holds the
 compiled twins of three per-tick pieces of the level: the sonar head
@@ -9,16 +9,24 @@ same bits as its Python reference (tests/test_tactical_compiled.py); where
 the Python code would raise or take a path of its own, the compiled sample
 and pose decline (return None) and the Python code runs.
 
-The level uses them when the module is built and the environment variable
+`tactical/_fit.c` holds the numeric cores of the slow ticks: the cylinder
+fit's Gauss-Newton loop (`tactical.relpos.fit_position`) and the planner's
+two sampling loops (`tactical.guidance._cruise_speed`, `_worst_points`),
+with math.hypot and math.atan2 computed as CPython computes them
+(common/_pymath.h). They decline by returning NotImplemented, and the
+Python references run (tests/test_fit_compiled.py).
+
+The level uses them when the modules are built and the environment variable
 ``PHOENIX_TACT_COMPILED`` is not ``0`` (read once, at import); with ``0``,
-or without the module, every piece runs its Python reference.
+or without a module, every piece of it runs its Python reference.
 """
 
 from __future__ import annotations
 
 import os
 
-__all__ = ["COMPILED", "COMPILED_ENV", "SonarManager", "estimate", "pose_now", "sample", "sonar"]
+__all__ = ["COMPILED", "COMPILED_ENV", "FIT_COMPILED", "SonarManager", "cruise_speed", "estimate", "fit",
+           "pose_now", "sample", "sonar", "worst_points"]
 
 #: The environment variable that selects the Python references (``0``).
 COMPILED_ENV = "PHOENIX_TACT_COMPILED"
@@ -27,9 +35,16 @@ try:
     from tactical import _tact
 except ImportError:          # not built (``make lib``): the Python references
     _tact = None
+try:
+    from tactical import _fit
+except ImportError:
+    _fit = None
 
 #: Whether the tactical level uses tactical/_tact.c.
 COMPILED = _tact is not None and os.environ.get(COMPILED_ENV, "1") != "0"
+
+#: Whether the tactical level uses tactical/_fit.c (the same switch).
+FIT_COMPILED = _fit is not None and os.environ.get(COMPILED_ENV, "1") != "0"
 
 #: The compiled twins, or None where the Python references run.
 SonarManager = _tact.SonarManager if COMPILED else None
@@ -37,6 +52,9 @@ sample = _tact.sample if COMPILED else None
 pose_now = _tact.pose_now if COMPILED else None
 estimate = _tact.estimate if COMPILED else None
 sonar = _tact.sonar if COMPILED else None
+fit = _fit.fit if FIT_COMPILED else None
+cruise_speed = _fit.cruise_speed if FIT_COMPILED else None
+worst_points = _fit.worst_points if FIT_COMPILED else None
 #: The packed trajectory's layout (guidance.Trajectory._packed): doubles before the pieces, per piece.
 PACKED_HEAD = _tact.PACKED_HEAD if _tact is not None else None
 PIECE = _tact.PIECE if _tact is not None else None

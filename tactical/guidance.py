@@ -65,6 +65,9 @@ from tactical import compiled
 _TWO_PI = 2.0 * math.pi
 #: the compiled `Trajectory.sample` (tactical/_tact.c), or None
 _sample_c = compiled.sample
+#: the compiled planner loops (tactical/_fit.c: `_cruise_speed_python`, `_worst_points_python`), or None
+_cruise_c = compiled.cruise_speed
+_worst_c = compiled.worst_points
 
 
 @dataclass(frozen=True)
@@ -483,8 +486,39 @@ def clearances(lim: GuidanceLimits, X: float, Y: float, psi: float) -> tuple[flo
     return cw, hw, math.hypot(X, Y) - lim.r_cyl_m, math.hypot(hx, hy) - lim.r_cyl_m
 
 
+def _path_packed(path: Path) -> bytes | None:
+    """The path's pieces as tactical/_fit.c reads them (per piece: 0, x0, y0,
+    x1, y1, L for a line; 1, R, theta0, dtheta, L, 0 for an arc), or None
+    when a number is not an exact float (the Python code keeps an int's
+    arithmetic)."""
+    vals = []
+    for pc in path.pieces:
+        if pc[0] == "line":
+            vals += (0.0, *pc[1], *pc[2], pc[3])
+        else:
+            vals += (1.0, *pc[1:], 0.0)
+    if len(vals) != 6 * len(path.pieces) or not all(type(v) is float for v in vals):
+        return None
+    return struct.pack(f"{len(vals)}d", *vals)
+
+
 def _cruise_speed(lim: GuidanceLimits, path: Path, psi_travel: float, face: bool) -> float:
-    """Least allowed speed over the path (ellipse, line of sight, arc), sampled every 2 cm."""
+    """Least allowed speed over the path (ellipse, line of sight, arc), sampled every 2 cm.
+    Compiled (tactical/_fit.c, the same bits) where it is built; it declines
+    where `_cruise_speed_python` would raise or keep another type."""
+    if _cruise_c is not None:
+        packed = _path_packed(path)
+        if packed is not None:
+            v = _cruise_c(packed, path.length, psi_travel, face,
+                          (lim.surge_max_m_s, lim.sway_max_m_s, lim.los_rate_max_rad_s, lim.yaw_rate_max_rad_s,
+                           lim.accel_max_m_s2, lim.x_s_m, lim.y_s_m))
+            if v is not NotImplemented:
+                return v
+    return _cruise_speed_python(lim, path, psi_travel, face)
+
+
+def _cruise_speed_python(lim: GuidanceLimits, path: Path, psi_travel: float, face: bool) -> float:
+    """`_cruise_speed` in Python (the reference)."""
     v = math.inf
     n = max(2, int(path.length / 0.02) + 1)
     for i in range(n):
@@ -547,7 +581,23 @@ def _worst(lim: GuidanceLimits, traj: Trajectory, need: tuple, dt: float = 0.2, 
 
 def _worst_points(lim: GuidanceLimits, traj: Trajectory, need: tuple, dt: float, unc_m: float,
                   floor: tuple | None) -> float:
-    """`_worst` for the centre of mass and the head."""
+    """`_worst` for the centre of mass and the head. Compiled
+    (tactical/_fit.c, the same bits; the samples are still `Trajectory.sample`'s)
+    where it is built; it declines where `_worst_points_python` would raise
+    or keep another type."""
+    if _worst_c is not None and type(traj) is Trajectory:
+        x0, x1, y0, y1 = lim.walls
+        w = _worst_c(_sample_c, traj._packed, traj.sample_python, traj.t0, traj.duration, dt, unc_m, need, floor,
+                     (x0, x1, y0, y1, lim.x_s_m, lim.y_s_m, lim.r_cyl_m, lim.unc_sigmas, lim.unc_fix_m,
+                      lim.unc_rate_m_s, lim.unc_per_m))
+        if w is not NotImplemented:
+            return w
+    return _worst_points_python(lim, traj, need, dt, unc_m, floor)
+
+
+def _worst_points_python(lim: GuidanceLimits, traj: Trajectory, need: tuple, dt: float, unc_m: float,
+                         floor: tuple | None) -> float:
+    """`_worst_points` in Python (the reference)."""
     worst = math.inf
     n = int(traj.duration / dt) + 2
     grow = lim.unc_sigmas > 0.0

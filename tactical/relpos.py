@@ -12,9 +12,13 @@ from __future__ import annotations
 import math
 
 from common.angles import wrap_pi
+from tactical import compiled
 from tactical.cylinder import apparent_width
 from tactical.params import TacticalParams
 from tactical.segmentation import Segment
+
+#: the compiled fit's loop (tactical/_fit.c), or None (the Python reference runs)
+_fit_c = compiled.fit
 
 #: Outcomes of :func:`cylinder_fix`.
 FIX_OUTCOMES = ("fit", "eq20", "unfit", "partial")
@@ -345,13 +349,35 @@ def fit_position(seg: Segment, T_s: float, X0_m: float, Y0_m: float, vel: tuple[
     if len(pix) < n_min:
         return None
     hb = 0.5 * beam_width_rad
+    bear = None
     if bearing is not None:
         pT = psi_T_rad if psi_T_rad is not None else seg.pings[len(seg.pings) // 2][3]
         cT, sT = math.cos(pT), math.sin(pT)
         hox, hoy = cT * x_s_m - sT * y_s_m, sT * x_s_m + cT * y_s_m
         a_b, var_b = bearing
-        w_b = sigma_r_m * sigma_r_m / max(var_b, 1e-12)
+        bear = (a_b, sigma_r_m * sigma_r_m / max(var_b, 1e-12), hox, hoy)
+    if _fit_c is not None:
+        f = _fit_c(pix, X0_m, Y0_m, hb, r_cyl_m, n_min, outlier_m, iterations, bear)
+        if f is not NotImplemented:
+            return f
+    return _fit_core_python(pix, X0_m, Y0_m, hb, r_cyl_m, n_min, outlier_m, iterations, bear)
+
+
+def _fit_core_python(pix: list, X0_m: float, Y0_m: float, hb: float, r_cyl_m: float, n_min: int,
+                     outlier_m: float, iterations: int, bear: tuple | None):
+    """The Gauss-Newton loop of :func:`fit_position` (the Python reference of
+    its compiled twin, tactical/_fit.c ``fit``).
+
+    ``pix``: the used pixels, each (ox, oy, a, r): the head's offset from the
+    vehicle's position at T, m, the beam's nav-frame direction, rad, the
+    range, m; ``hb``: the half beam width, rad; ``n_min``: the fewest pixels
+    a fit needs; ``bear``: None, or the edge bearing's term (a_b, rad, its
+    weight w_b, the head's offset at T hox, hoy, m). Returns what
+    :func:`fit_position` returns.
+    """
     h = 1e-5
+    if bear is not None:
+        a_b, w_b, hox, hoy = bear
 
     def terms(X: float, Y: float, use: list):
         """Normal equations, the range SSR and the cost at (X, Y)."""
@@ -376,7 +402,7 @@ def fit_position(seg: Segment, T_s: float, X0_m: float, Y0_m: float, vel: tuple[
             ssr += res * res
             used += 1
         cost = ssr
-        if bearing is not None:
+        if bear is not None:
             # direction from the head at T to the cylinder's centre (at the origin)
             def ang(x: float, y: float) -> float:
                 return math.atan2(-(y + hoy), -(x + hox))

@@ -1,0 +1,731 @@
+/*  tactical/_fit.c: the numeric cores of the tactical level's slow ticks.
+
+    The ticks that end a sonar pass with a cylinder fit, and the ticks that
+    plan a trajectory, cost ten to a hundred usual ticks each in Python; their
+    loops are here. Each function is the compiled twin of a Python reference
+    that stays (PHOENIX_TACT_COMPILED=0 selects the references,
+    tactical/compiled.py; tests/test_fit_compiled.py compares the two bit for
+    bit):
+
+      model_range(hx, hy, a, half_beam, r_cyl)
+          tactical.relpos.model_range: the first return of a beam from the
+          cylinder, continued past its edge;
+      fit(pix, X0, Y0, half_beam, r_cyl, n_min, outlier, iterations, bearing)
+          tactical.relpos._fit_core_python: the Gauss-Newton fit of the
+          vehicle's position at T to a segment's pixels (eqs 19-20 applied
+          to every pixel), with the edge bearing's term and the rejection of
+          outlying pixels;
+      cruise_speed(pieces, length, psi_travel, face, limits)
+          tactical.guidance._cruise_speed_python: the least allowed speed
+          over a path, sampled every 2 cm;
+      worst_points(sample, packed, sample_python, ...)
+          tactical.guidance._worst_points_python: the least clearance margin
+          of a trajectory's samples every dt;
+      hypot(x, y), atan2(y, x)
+          math.hypot and math.atan2 as common/_pymath.h computes them (for
+          the tests).
+
+    Same bits: every expression is the Python one with the same
+    parenthesisation and order; cos, sin, sqrt and fmod are the C library's
+    (what math.cos, ... call for finite arguments); math.hypot and
+    math.atan2 are CPython's own algorithms (common/_pymath.h); min(a, b) is
+    written as Python evaluates it (a unless b < a); the build passes
+    -ffp-contract=off (no fused multiply-add).
+
+    Where the Python code would raise (math.fmod or math.cos of an infinity,
+    a division by zero, math.sqrt of a negative number, int() of an
+    infinity) or would keep a value of another type than a float, the
+    function declines: it returns NotImplemented before it has returned
+    anything else, and the caller runs the Python reference from the start
+    (all four are pure functions: nothing has changed). */
+
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <string.h>
+
+#include "../common/_capi.h"
+#include "../common/_pymath.h"
+
+/* a declined computation (the Python reference runs) */
+#define DECLINE 2
+
+static PyObject *
+declined(void)
+{ Py_RETURN_NOTIMPLEMENTED;
+}
+
+/* an exact float's value; 0 when o is not an exact float */
+static int
+exact_float(PyObject *o, double *out)
+{ if ( !PyFloat_CheckExact(o) )
+    return 0;
+  *out = PyFloat_AS_DOUBLE(o);
+  return 1;
+}
+
+
+/* ------------------------------------------------------------------ */
+/* relpos.model_range                                                  */
+
+/* tactical.relpos.model_range; 0 with *rho set, 1 for its None (the head
+   at or inside the cylinder's radius), DECLINE where the Python raises
+   (wrap_pi of an infinite angle) */
+static int
+model_range(double hx, double hy, double a, double hb, double r_cyl, double *rho)
+{ double dx = -hx, dy = -hy;
+  double D = phx_hypot(dx, dy);
+  if ( D <= r_cyl )
+    return 1;
+  double w = a - phx_atan2(dy, dx);
+  if ( isinf(w) )
+    return DECLINE;			/* math.fmod: ValueError */
+  double d = phx_wrap_finite(w);
+  double al = fabs(d) <= hb ? 0.0 : d - copysign(hb, d);
+  if ( fabs(al) >= 0.5 * M_PI )
+  { *rho = D + (D - r_cyl);		/* pointing away */
+    return 0;
+  }
+  if ( isinf(al) )
+    return DECLINE;			/* math.sin: ValueError (hb infinite) */
+  double s = D * sin(al);
+  double q = r_cyl * r_cyl - s * s;
+  if ( q >= 0.0 )
+    *rho = D * cos(al) - sqrt(q);
+  else
+    *rho = D * cos(al) + (fabs(s) - r_cyl);
+  return 0;
+}
+
+static PyObject *
+py_model_range(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ double v[5];
+  (void)self;
+  if ( nargs != 5 )
+  { PyErr_SetString(PyExc_TypeError, "model_range: 5 arguments (hx, hy, a, half_beam, r_cyl)");
+    return NULL;
+  }
+  for(int i = 0; i < 5; i++)
+    if ( !exact_float(args[i], &v[i]) )
+      return declined();
+  double rho = 0.0;
+  int rc = model_range(v[0], v[1], v[2], v[3], v[4], &rho);
+  if ( rc == DECLINE )
+    return declined();
+  if ( rc == 1 )
+    Py_RETURN_NONE;
+  return PyFloat_FromDouble(rho);
+}
+
+
+/* ------------------------------------------------------------------ */
+/* relpos._fit_core_python: Gauss-Newton on the range residuals         */
+
+typedef struct
+{ double ox, oy, a, r;		/* a pixel: head offset at T, nav direction, range */
+} Pixel;
+
+typedef struct
+{ const Pixel *pix;
+  double hb, r_cyl;
+  int bearing;			/* the edge bearing's term is in the cost */
+  double a_b, w_b, hox, hoy;	/* its direction, weight, the head's offset at T */
+} Fit;
+
+typedef struct
+{ double jtj00, jtj01, jtj11, jtr0, jtr1, ssr, cost;
+  Py_ssize_t used;
+} Terms;
+
+/* the finite-difference step of the derivatives, m (relpos: h) */
+static const double FD_STEP = 1e-5;
+
+/* the head-at-T-to-centre direction (relpos: ang) */
+static double
+ang(const Fit *f, double x, double y)
+{ return phx_atan2(-(y + f->hoy), -(x + f->hox));
+}
+
+/* the normal equations, the range SSR and the cost at (X, Y) over the
+   pixels use[0..nuse); 0, or DECLINE */
+static int
+terms(const Fit *f, double X, double Y, const Py_ssize_t *use, Py_ssize_t nuse, Terms *t)
+{ double jtj00 = 0.0, jtj01 = 0.0, jtj11 = 0.0, jtr0 = 0.0, jtr1 = 0.0, ssr = 0.0;
+  Py_ssize_t used = 0;
+  const double h = FD_STEP;
+  for(Py_ssize_t i = 0; i < nuse; i++)
+  { const Pixel *p = &f->pix[use[i]];
+    double rho, rx, ry;
+    int rc = model_range(X + p->ox, Y + p->oy, p->a, f->hb, f->r_cyl, &rho);
+    if ( rc == DECLINE )
+      return DECLINE;
+    if ( rc == 1 )
+      continue;
+    int rcx = model_range(X + h + p->ox, Y + p->oy, p->a, f->hb, f->r_cyl, &rx);
+    if ( rcx == DECLINE )
+      return DECLINE;
+    int rcy = model_range(X + p->ox, Y + h + p->oy, p->a, f->hb, f->r_cyl, &ry);
+    if ( rcy == DECLINE )
+      return DECLINE;
+    if ( rcx == 1 || rcy == 1 )
+      continue;
+    double res = p->r - rho;
+    double gx = (rx - rho) / h, gy = (ry - rho) / h;
+    jtj00 += gx * gx;
+    jtj01 += gx * gy;
+    jtj11 += gy * gy;
+    jtr0 += gx * res;
+    jtr1 += gy * res;
+    ssr += res * res;
+    used += 1;
+  }
+  double cost = ssr;
+  if ( f->bearing )
+  { double a0 = ang(f, X, Y);
+    double w0 = f->a_b - a0, wx = ang(f, X + h, Y) - a0, wy = ang(f, X, Y + h) - a0;
+    if ( isinf(w0) || isinf(wx) || isinf(wy) )
+      return DECLINE;			/* math.fmod: ValueError */
+    double res = phx_wrap_finite(w0);
+    double gx = phx_wrap_finite(wx) / h;
+    double gy = phx_wrap_finite(wy) / h;
+    double w = f->w_b;
+    jtj00 += w * gx * gx;
+    jtj01 += w * gx * gy;
+    jtj11 += w * gy * gy;
+    jtr0 += w * gx * res;
+    jtr1 += w * gy * res;
+    cost += w * res * res;
+  }
+  t->jtj00 = jtj00; t->jtj01 = jtj01; t->jtj11 = jtj11; t->jtr0 = jtr0; t->jtr1 = jtr1;
+  t->ssr = ssr; t->used = used; t->cost = cost;
+  return 0;
+}
+
+/* The fit; 0 with out[] (X, Y, ssr, gdop) and *used set, 1 for the
+   Python's None (too few pixels, a singular system, not settled), or
+   DECLINE. use[] (npix entries) is the working list of pixels. */
+static int
+fit_run(const Fit *f, Py_ssize_t npix, double X, double Y, Py_ssize_t n_min, double outlier,
+	long iterations, Py_ssize_t *use, double out[4], Py_ssize_t *used_out)
+{ Py_ssize_t nuse = npix;
+  Terms t, tt;
+  for(Py_ssize_t i = 0; i < npix; i++)
+    use[i] = i;
+  for(;;)
+  { int settled = 0;
+    long its = 0;
+    while ( its < iterations )
+    { its += 1;
+      if ( terms(f, X, Y, use, nuse, &t) == DECLINE )
+	return DECLINE;
+      double det = t.jtj00 * t.jtj11 - t.jtj01 * t.jtj01;
+      if ( t.used < n_min || det <= 1e-12 )
+	return 1;
+      double dX = (t.jtj11 * t.jtr0 - t.jtj01 * t.jtr1) / det;
+      double dY = (t.jtj00 * t.jtr1 - t.jtj01 * t.jtr0) / det;
+      double lam = 1.0;
+      int lowered = 0;
+      for(int k = 0; k < 6; k++)
+      { if ( terms(f, X + lam * dX, Y + lam * dY, use, nuse, &tt) == DECLINE )
+	  return DECLINE;
+	if ( tt.cost <= t.cost )
+	{ lowered = 1;
+	  break;
+	}
+	lam *= 0.5;
+      }
+      if ( !lowered )
+      { settled = 1;			/* at the minimum (the model's kinks) */
+	break;
+      }
+      X += lam * dX;
+      Y += lam * dY;
+      if ( phx_hypot(lam * dX, lam * dY) < 1e-4 )
+      { settled = 1;
+	break;
+      }
+    }
+    if ( !settled )
+      return 1;
+    /* the worst residual: max() of (|r - rho|, k), ties to the later pixel,
+       a NaN never taken over (nor replaced) */
+    Py_ssize_t worst = -1;
+    double wres = 0.0;
+    for(Py_ssize_t i = 0; i < nuse; i++)
+    { const Pixel *p = &f->pix[use[i]];
+      double rho;
+      int rc = model_range(X + p->ox, Y + p->oy, p->a, f->hb, f->r_cyl, &rho);
+      if ( rc == DECLINE )
+	return DECLINE;
+      if ( rc == 1 )
+	continue;
+      double e = fabs(p->r - rho);
+      if ( worst < 0 || e >= wres )
+      { worst = i;
+	wres = e;
+      }
+    }
+    if ( worst < 0 || wres <= outlier || nuse <= n_min )
+      break;
+    /* use.remove(k): drop the worst pixel, keep the order */
+    memmove(use + worst, use + worst + 1, (size_t)(nuse - worst - 1) * sizeof *use);
+    nuse -= 1;
+  }
+  if ( terms(f, X, Y, use, nuse, &t) == DECLINE )
+    return DECLINE;
+  double det = t.jtj00 * t.jtj11 - t.jtj01 * t.jtj01;
+  if ( t.used < n_min || det <= 1e-12 )
+    return 1;
+  out[0] = X;
+  out[1] = Y;
+  out[2] = t.ssr;
+  out[3] = 0.5 * (t.jtj00 + t.jtj11) / det;
+  *used_out = t.used;
+  return 0;
+}
+
+/* an exact int in [lo, hi]; 0 when o is not one */
+static int
+exact_int(PyObject *o, long lo, long hi, long *out)
+{ if ( !PyLong_CheckExact(o) )
+    return 0;
+  int overflow = 0;
+  long v = PyLong_AsLongAndOverflow(o, &overflow);
+  if ( overflow || (v == -1 && PyErr_Occurred()) )
+  { PyErr_Clear();
+    return 0;
+  }
+  if ( v < lo || v > hi )
+    return 0;
+  *out = v;
+  return 1;
+}
+
+static PyObject *
+py_fit(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 9 )
+  { PyErr_SetString(PyExc_TypeError, "fit: 9 arguments (pix, X0, Y0, half_beam, r_cyl, n_min, outlier, "
+		    "iterations, bearing)");
+    return NULL;
+  }
+  PyObject *pixl = args[0], *bear = args[8];
+  double X0, Y0, hb, r_cyl, outlier;
+  long n_min, iterations;
+  Fit f;
+  if ( !PyList_CheckExact(pixl) || !exact_float(args[1], &X0) || !exact_float(args[2], &Y0) ||
+       !exact_float(args[3], &hb) || !exact_float(args[4], &r_cyl) ||
+       !exact_int(args[5], 0, 1000000, &n_min) || !exact_float(args[6], &outlier) ||
+       !exact_int(args[7], LONG_MIN, LONG_MAX, &iterations) )
+    return declined();
+  f.bearing = 0;
+  f.a_b = f.w_b = f.hox = f.hoy = 0.0;
+  if ( bear != Py_None )
+  { if ( !PyTuple_CheckExact(bear) || PyTuple_GET_SIZE(bear) != 4 ||
+	 !exact_float(PyTuple_GET_ITEM(bear, 0), &f.a_b) || !exact_float(PyTuple_GET_ITEM(bear, 1), &f.w_b) ||
+	 !exact_float(PyTuple_GET_ITEM(bear, 2), &f.hox) || !exact_float(PyTuple_GET_ITEM(bear, 3), &f.hoy) )
+      return declined();
+    f.bearing = 1;
+  }
+  /* the pixels, copied out of the list (nothing below runs Python code) */
+  Py_ssize_t npix = PyList_GET_SIZE(pixl);
+  if ( npix > 100000 )
+    return declined();
+  Pixel *pix = PyMem_Malloc((size_t)(npix > 0 ? npix : 1) * sizeof *pix);
+  Py_ssize_t *use = PyMem_Malloc((size_t)(npix > 0 ? npix : 1) * sizeof *use);
+  if ( pix == NULL || use == NULL )
+  { PyMem_Free(pix);
+    PyMem_Free(use);
+    return PyErr_NoMemory();
+  }
+  PyObject *res = NULL;
+  for(Py_ssize_t i = 0; i < npix; i++)
+  { PyObject *q = PyList_GET_ITEM(pixl, i);
+    if ( !PyTuple_CheckExact(q) || PyTuple_GET_SIZE(q) != 4 ||
+	 !exact_float(PyTuple_GET_ITEM(q, 0), &pix[i].ox) || !exact_float(PyTuple_GET_ITEM(q, 1), &pix[i].oy) ||
+	 !exact_float(PyTuple_GET_ITEM(q, 2), &pix[i].a) || !exact_float(PyTuple_GET_ITEM(q, 3), &pix[i].r) )
+    { res = declined();
+      goto out;
+    }
+  }
+  f.pix = pix;
+  f.hb = hb;
+  f.r_cyl = r_cyl;
+  if ( npix < n_min )
+  { res = Py_NewRef(Py_None);		/* the Python checks this before it fits */
+    goto out;
+  }
+  double o[4];
+  Py_ssize_t used = 0;
+  int rc = fit_run(&f, npix, X0, Y0, (Py_ssize_t)n_min, outlier, iterations, use, o, &used);
+  if ( rc == DECLINE )
+    res = declined();
+  else if ( rc == 1 )
+    res = Py_NewRef(Py_None);
+  else
+    res = Py_BuildValue("(ddndd)", o[0], o[1], used, o[2], o[3]);
+out:
+  PyMem_Free(pix);
+  PyMem_Free(use);
+  return res;
+}
+
+
+/* ------------------------------------------------------------------ */
+/* guidance: a path's points (Path.at on the packed pieces)            */
+
+/* a path piece: kind (0 line, 1 arc), then x0, y0, x1, y1, L or
+   R, theta0, dtheta, L, 0 (guidance.Path.packed) */
+#define PIECE 6
+
+/* guidance._piece_at; DECLINE where the Python raises */
+static int
+piece_at(const double *p, double s, double out[6])
+{ if ( p[0] == 0.0 )
+  { double x0 = p[1], y0 = p[2], L = p[5];
+    if ( L == 0.0 )
+      return DECLINE;			/* ZeroDivisionError */
+    double tx = (p[3] - x0) / L, ty = (p[4] - y0) / L;
+    out[0] = x0 + tx * s; out[1] = y0 + ty * s; out[2] = tx; out[3] = ty; out[4] = 0.0; out[5] = 0.0;
+    return 0;
+  }
+  double R = p[1], th0 = p[2], dth = p[3];
+  if ( R == 0.0 )
+    return DECLINE;			/* ZeroDivisionError */
+  double sgn = dth > 0 ? 1.0 : -1.0;
+  double th = th0 + sgn * s / R;
+  if ( isinf(th) )
+    return DECLINE;			/* math.cos: ValueError */
+  double c = cos(th), si = sin(th);
+  out[0] = R * c; out[1] = R * si; out[2] = -sgn * si; out[3] = sgn * c; out[4] = -c / R; out[5] = -si / R;
+  return 0;
+}
+
+/* guidance.Path.at */
+static int
+path_at(const double *pieces, Py_ssize_t npieces, double length, double s, double out[6])
+{ if ( npieces == 0 )
+    return DECLINE;			/* ValueError: empty path */
+  if ( 0.0 > s )
+    s = 0.0;
+  if ( length < s )
+    s = length;
+  for(Py_ssize_t i = 0; i < npieces; i++)
+  { const double *p = pieces + i * PIECE;
+    double L = p[0] == 0.0 ? p[5] : p[4];	/* a line's length is its last number, an arc's the one before */
+    if ( s <= L || i == npieces - 1 )
+      return piece_at(p, L < s ? L : s, out);
+    s -= L;
+  }
+  return DECLINE;			/* unreachable */
+}
+
+/* the pieces of a packed path: a bytes object of a whole number of pieces */
+static int
+packed_pieces(PyObject *b, const double **pieces, Py_ssize_t *n)
+{ if ( !PyBytes_CheckExact(b) || PyBytes_GET_SIZE(b) % (Py_ssize_t)(PIECE * sizeof(double)) != 0 )
+    return 0;
+  *pieces = (const double *)PyBytes_AS_STRING(b);
+  *n = PyBytes_GET_SIZE(b) / (Py_ssize_t)(PIECE * sizeof(double));
+  return 1;
+}
+
+
+/* ------------------------------------------------------------------ */
+/* guidance._cruise_speed_python                                       */
+
+/* the limits it reads, in guidance.CRUISE_LIMITS' order */
+enum { C_SURGE, C_SWAY, C_LOS, C_YAW, C_ACCEL, C_XS, C_YS, C_NLIM };
+
+/* the body-relative head position, guidance._head */
+static void
+head(double X, double Y, double psi, double x_s, double y_s, double *hx, double *hy)
+{ double c = cos(psi), s = sin(psi);
+  *hx = X + c * x_s - s * y_s;
+  *hy = Y + s * x_s + c * y_s;
+}
+
+static PyObject *
+py_cruise_speed(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 5 )
+  { PyErr_SetString(PyExc_TypeError, "cruise_speed: 5 arguments (pieces, length, psi_travel, face, limits)");
+    return NULL;
+  }
+  const double *pieces;
+  Py_ssize_t npieces;
+  double length, psi_travel, lim[C_NLIM];
+  PyObject *limt = args[4];
+  if ( !packed_pieces(args[0], &pieces, &npieces) || !exact_float(args[1], &length) ||
+       !exact_float(args[2], &psi_travel) || !PyBool_Check(args[3]) ||
+       !PyTuple_CheckExact(limt) || PyTuple_GET_SIZE(limt) != C_NLIM )
+    return declined();
+  for(int i = 0; i < C_NLIM; i++)
+    if ( !exact_float(PyTuple_GET_ITEM(limt, i), &lim[i]) )
+      return declined();
+  int face = args[3] == Py_True;
+  /* n = max(2, int(length / 0.02) + 1) */
+  double q = length / 0.02;
+  if ( !(fabs(q) < 1e9) )
+    return declined();			/* int() of a NaN or an infinity raises; a huge n: Python's own loop */
+  long n = (long)q + 1;			/* int() truncates toward zero, as the cast */
+  if ( n < 2 )
+    n = 2;
+  if ( !face && isinf(psi_travel) )
+    return declined();			/* math.cos: ValueError */
+  double v = INFINITY;
+  for(long i = 0; i < n; i++)
+  { double s = length * (double)i / (double)(n - 1);
+    double pt[6];
+    if ( path_at(pieces, npieces, length, s, pt) == DECLINE )
+      return declined();
+    double x = pt[0], y = pt[1], tx = pt[2], ty = pt[3], kx = pt[4], ky = pt[5];
+    double psi = face ? phx_atan2(-y, -x) : psi_travel;
+    double c = cos(psi), si = sin(psi);
+    double ub = c * tx + si * ty, vb = -si * tx + c * ty;
+    if ( lim[C_SURGE] == 0.0 || lim[C_SWAY] == 0.0 )
+      return declined();		/* ZeroDivisionError */
+    double e = phx_hypot(ub / lim[C_SURGE], vb / lim[C_SWAY]);
+    if ( e == 0.0 )
+      return declined();
+    double w = 1.0 / e;
+    if ( w < v )
+      v = w;
+    double hx, hy;
+    head(x, y, psi, lim[C_XS], lim[C_YS], &hx, &hy);
+    double D = phx_hypot(hx, hy);
+    if ( D > 1e-6 )
+    { double cross = fabs(hx * ty - hy * tx) / D;
+      if ( cross > 1e-9 )
+      { w = lim[C_LOS] * D / cross;
+	if ( w < v )
+	  v = w;
+      }
+      if ( face )
+      { double rc = phx_hypot(x, y);
+	if ( rc == 0.0 )
+	  return declined();		/* ZeroDivisionError */
+	double cc = fabs(x * ty - y * tx) / rc;
+	if ( cc > 1e-9 )
+	{ w = lim[C_YAW] * rc / cc;
+	  if ( w < v )
+	    v = w;
+	}
+      }
+    }
+    double k = phx_hypot(kx, ky);
+    if ( k > 1e-9 )
+    { double a = lim[C_ACCEL] / k;
+      if ( a < 0.0 )
+	return declined();		/* math.sqrt: ValueError */
+      w = sqrt(a);
+      if ( w < v )
+	v = w;
+    }
+  }
+  return PyFloat_FromDouble(v);
+}
+
+
+/* ------------------------------------------------------------------ */
+/* guidance._worst_points_python                                       */
+
+/* the limits it reads, in guidance.WORST_LIMITS' order */
+enum { W_X0, W_X1, W_Y0, W_Y1, W_XS, W_YS, W_RCYL, W_SIGMAS, W_FIX, W_RATE, W_PER, W_NLIM };
+
+/* the four clearances at (X, Y, psi), guidance.clearances; DECLINE for an
+   infinite psi (math.cos raises) */
+static int
+clearances(const double *lim, double X, double Y, double psi, double cl[4])
+{ if ( isinf(psi) )
+    return DECLINE;
+  double hx, hy;
+  head(X, Y, psi, lim[W_XS], lim[W_YS], &hx, &hy);
+  double x0 = lim[W_X0], x1 = lim[W_X1], y0 = lim[W_Y0], y1 = lim[W_Y1];
+  double cw = X - x0, w;
+  if ( (w = x1 - X) < cw ) cw = w;
+  if ( (w = Y - y0) < cw ) cw = w;
+  if ( (w = y1 - Y) < cw ) cw = w;
+  double hw = hx - x0;
+  if ( (w = x1 - hx) < hw ) hw = w;
+  if ( (w = hy - y0) < hw ) hw = w;
+  if ( (w = y1 - hy) < hw ) hw = w;
+  cl[0] = cw;
+  cl[1] = hw;
+  cl[2] = phx_hypot(X, Y) - lim[W_RCYL];
+  cl[3] = phx_hypot(hx, hy) - lim[W_RCYL];
+  return 0;
+}
+
+/* four exact floats of a tuple */
+static int
+four_floats(PyObject *t, double out[4])
+{ if ( !PyTuple_CheckExact(t) || PyTuple_GET_SIZE(t) != 4 )
+    return 0;
+  for(int i = 0; i < 4; i++)
+    if ( !exact_float(PyTuple_GET_ITEM(t, i), &out[i]) )
+      return 0;
+  return 1;
+}
+
+/* the trajectory's pose (X, Y, psi) at t: sample_c(packed, t), or
+   sample_python(t) where there is no packed data or compiled sample, or
+   where the compiled sample declines (as Trajectory.sample does); 0,
+   DECLINE (not three exact floats), or -1 with the error set. Both may run
+   Python code: the caller's arguments, which hold them, stay alive. */
+static int
+pose_at(PyObject *sample_c, PyObject *packed, PyObject *sample_py, double t, double pose[3])
+{ PyObject *tt = PyFloat_FromDouble(t);
+  if ( tt == NULL )
+    return -1;
+  PyObject *q = NULL;
+  if ( packed != Py_None && sample_c != Py_None )
+  { PyObject *a[2] = { packed, tt };
+    q = PyObject_Vectorcall(sample_c, a, 2, NULL);
+    if ( q == NULL )
+    { Py_DECREF(tt);
+      return -1;
+    }
+    if ( q == Py_None )
+      Py_CLEAR(q);
+  }
+  if ( q == NULL )
+    q = PyObject_Vectorcall(sample_py, &tt, 1, NULL);
+  Py_DECREF(tt);
+  if ( q == NULL )
+    return -1;
+  int rc = 0;
+  if ( !PyTuple_CheckExact(q) || PyTuple_GET_SIZE(q) < 3 ||
+       !exact_float(PyTuple_GET_ITEM(q, 0), &pose[0]) || !exact_float(PyTuple_GET_ITEM(q, 1), &pose[1]) ||
+       !exact_float(PyTuple_GET_ITEM(q, 2), &pose[2]) )
+    rc = DECLINE;
+  Py_DECREF(q);
+  return rc;
+}
+
+static PyObject *
+py_worst_points(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 10 )
+  { PyErr_SetString(PyExc_TypeError, "worst_points: 10 arguments (sample_c, packed, sample_python, t0, "
+		    "duration, dt, unc_m, need, floor, limits)");
+    return NULL;
+  }
+  PyObject *sample_c = args[0], *packed = args[1], *sample_py = args[2], *limt = args[9];
+  double t0, duration, dt, unc, need[4], floor_[4], lim[W_NLIM];
+  int has_floor = args[8] != Py_None;
+  if ( !exact_float(args[3], &t0) || !exact_float(args[4], &duration) || !exact_float(args[5], &dt) ||
+       !exact_float(args[6], &unc) || !four_floats(args[7], need) ||
+       (has_floor && !four_floats(args[8], floor_)) ||
+       !PyTuple_CheckExact(limt) || PyTuple_GET_SIZE(limt) != W_NLIM ||
+       (packed != Py_None && !PyBytes_CheckExact(packed)) )
+    return declined();
+  for(int i = 0; i < W_NLIM; i++)
+    if ( !exact_float(PyTuple_GET_ITEM(limt, i), &lim[i]) )
+      return declined();
+  if ( dt == 0.0 )
+    return declined();			/* ZeroDivisionError */
+  /* n = int(duration / dt) + 2 */
+  double qn = duration / dt;
+  if ( !(fabs(qn) < 1e9) )
+    return declined();
+  long n = (long)qn + 2;
+  int grow = lim[W_SIGMAS] > 0.0;
+  double worst = INFINITY, Xp = 0.0, Yp = 0.0, s = 0.0;
+  int has_prev = 0;
+  for(long i = 0; i < n; i++)
+  { double ti = (double)i * dt;
+    double t = ti < duration ? ti : duration;	/* min(duration, i * dt) */
+    double pose[3], cl[4], req[4];
+    int rc = pose_at(sample_c, packed, sample_py, t0 + t, pose);
+    if ( rc < 0 )
+      return NULL;
+    if ( rc == DECLINE || clearances(lim, pose[0], pose[1], pose[2], cl) == DECLINE )
+      return declined();
+    double X = pose[0], Y = pose[1];
+    if ( grow )
+    { if ( has_prev )
+	s += phx_hypot(X - Xp, Y - Yp);
+      Xp = X; Yp = Y; has_prev = 1;
+      /* GuidanceLimits.margin_m(unc, t, s) */
+      double g = unc + lim[W_RATE] * t + lim[W_PER] * s - lim[W_FIX];
+      double m = lim[W_SIGMAS] * (g > 0.0 ? g : 0.0);
+      for(int j = 0; j < 4; j++)
+      { double w = need[j] + m;
+	req[j] = has_floor && floor_[j] < w ? floor_[j] : w;
+      }
+    }
+    else
+      memcpy(req, need, sizeof req);
+    for(int j = 0; j < 4; j++)
+    { double w = cl[j] - req[j];
+      if ( w < worst )
+	worst = w;
+    }
+  }
+  return PyFloat_FromDouble(worst);
+}
+
+
+/* ------------------------------------------------------------------ */
+/* for the tests: the math of common/_pymath.h                         */
+
+static PyObject *
+py_hypot2(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ double x, y;
+  (void)self;
+  if ( nargs != 2 || !exact_float(args[0], &x) || !exact_float(args[1], &y) )
+  { PyErr_SetString(PyExc_TypeError, "hypot: two floats");
+    return NULL;
+  }
+  return PyFloat_FromDouble(phx_hypot(x, y));
+}
+
+static PyObject *
+py_atan2(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ double y, x;
+  (void)self;
+  if ( nargs != 2 || !exact_float(args[0], &y) || !exact_float(args[1], &x) )
+  { PyErr_SetString(PyExc_TypeError, "atan2: two floats");
+    return NULL;
+  }
+  return PyFloat_FromDouble(phx_atan2(y, x));
+}
+
+static PyMethodDef methods[] =
+{ { "model_range", (PyCFunction)(void(*)(void))py_model_range, METH_FASTCALL,
+    "model_range(hx, hy, a, half_beam, r_cyl) -> float, None or NotImplemented: relpos.model_range." },
+  { "fit", (PyCFunction)(void(*)(void))py_fit, METH_FASTCALL,
+    "fit(pix, X0, Y0, half_beam, r_cyl, n_min, outlier, iterations, bearing) -> (X, Y, used, ssr, gdop), "
+    "None or NotImplemented: relpos._fit_core_python." },
+  { "cruise_speed", (PyCFunction)(void(*)(void))py_cruise_speed, METH_FASTCALL,
+    "cruise_speed(pieces, length, psi_travel, face, limits) -> float or NotImplemented: "
+    "guidance._cruise_speed_python." },
+  { "worst_points", (PyCFunction)(void(*)(void))py_worst_points, METH_FASTCALL,
+    "worst_points(sample_c, packed, sample_python, t0, duration, dt, unc_m, need, floor, limits) -> float "
+    "or NotImplemented: guidance._worst_points_python." },
+  { "hypot", (PyCFunction)(void(*)(void))py_hypot2, METH_FASTCALL,
+    "hypot(x, y) -> float: math.hypot as common/_pymath.h computes it." },
+  { "atan2", (PyCFunction)(void(*)(void))py_atan2, METH_FASTCALL,
+    "atan2(y, x) -> float: math.atan2 as common/_pymath.h computes it." },
+  { NULL, NULL, 0, NULL }
+};
+
+static struct PyModuleDef module =
+{ PyModuleDef_HEAD_INIT, "tactical._fit",
+  "The tactical level's slow-tick numerics (the cylinder fit, the planner's loops), compiled.",
+  -1, methods, NULL, NULL, NULL, NULL
+};
+
+PyMODINIT_FUNC
+PyInit__fit(void)
+{ PyObject *m = PyModule_Create(&module);
+  if ( m == NULL )
+    return NULL;
+  if ( PyModule_AddIntConstant(m, "PIECE", PIECE) < 0 || PyModule_AddIntConstant(m, "CRUISE_LIMITS", C_NLIM) < 0 ||
+       PyModule_AddIntConstant(m, "WORST_LIMITS", W_NLIM) < 0 )
+  { Py_DECREF(m);
+    return NULL;
+  }
+  return m;
+}
