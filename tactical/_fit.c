@@ -351,10 +351,6 @@ py_fit(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   f.pix = pix;
   f.hb = hb;
   f.r_cyl = r_cyl;
-  if ( npix < n_min )
-  { res = Py_NewRef(Py_None);		/* the Python checks this before it fits */
-    goto out;
-  }
   double o[4];
   Py_ssize_t used = 0;
   int rc = fit_run(&f, npix, X0, Y0, (Py_ssize_t)n_min, outlier, iterations, use, o, &used);
