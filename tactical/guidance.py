@@ -384,15 +384,10 @@ class Trajectory:
                 self.turn1[0], self.turn1[1], *prof(self.turn1[2]), self.turn2[0], self.turn2[1],
                 *prof(self.turn2[2]), *(prof(mv) if mv is not None else (0.0,) * 6),
                 self.path.length if self.path.pieces else 0.0, float(len(self.path.pieces)))
-        pieces = []
-        for pc in self.path.pieces:
-            if pc[0] == "line":
-                pieces += (0.0, *pc[1], *pc[2], pc[3])
-            else:
-                pieces += (1.0, *pc[1:], 0.0)
+        pieces = _piece_values(self.path)
         vals = head + tuple(pieces)
         if len(head) != compiled.PACKED_HEAD or len(pieces) != compiled.PIECE * len(self.path.pieces) \
-                or not all(type(v) is float for v in vals):
+                or not _all_floats(vals):
             return None
         return struct.pack(f"{len(vals)}d", *vals)
 
@@ -486,18 +481,33 @@ def clearances(lim: GuidanceLimits, X: float, Y: float, psi: float) -> tuple[flo
     return cw, hw, math.hypot(X, Y) - lim.r_cyl_m, math.hypot(hx, hy) - lim.r_cyl_m
 
 
-def _path_packed(path: Path) -> bytes | None:
-    """The path's pieces as tactical/_fit.c reads them (per piece: 0, x0, y0,
-    x1, y1, L for a line; 1, R, theta0, dtheta, L, 0 for an arc), or None
-    when a number is not an exact float (the Python code keeps an int's
-    arithmetic)."""
+def _piece_values(path: Path) -> list:
+    """The path's pieces as numbers, six a piece (tactical/_tact.c's and
+    tactical/_fit.c's layout): 0, x0, y0, x1, y1, L for a line; 1, R,
+    theta0, dtheta, L, 0 for an arc."""
     vals = []
     for pc in path.pieces:
         if pc[0] == "line":
             vals += (0.0, *pc[1], *pc[2], pc[3])
         else:
             vals += (1.0, *pc[1:], 0.0)
-    if len(vals) != 6 * len(path.pieces) or not all(type(v) is float for v in vals):
+    return vals
+
+
+def _all_floats(vals) -> bool:
+    """Whether every value is an exact float (``type(v) is float``; True for none)."""
+    return set(map(type, vals)) <= _FLOAT_ONLY
+
+
+_FLOAT_ONLY = frozenset((float,))
+
+
+def _path_packed(path: Path) -> bytes | None:
+    """The path's pieces packed for tactical/_fit.c (`_piece_values`), or
+    None when a number is not an exact float (the Python code keeps an
+    int's arithmetic)."""
+    vals = _piece_values(path)
+    if len(vals) != 6 * len(path.pieces) or not _all_floats(vals):
         return None
     return struct.pack(f"{len(vals)}d", *vals)
 
