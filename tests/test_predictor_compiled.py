@@ -260,6 +260,7 @@ def test_the_bench_names_the_compiled_paths_in_use():
     """``make bench`` records which compiled helpers it ran with (its key
     ``compiled``): the predictor is named exactly when it is in use."""
     from bridge import wire
+    from engine import fused
     from execution import law
     from sim import world
     from tactical import compiled as tact
@@ -270,3 +271,5 @@ def test_the_bench_names_the_compiled_paths_in_use():
     assert ("world" in names) == world.COMPILED
     assert ("tact" in names) == tact.COMPILED
     assert ("wire" in names) == wire.COMPILED
+    assert ("fit" in names) == tact.FIT_COMPILED
+    assert ("fused" in names) == fused.COMPILED

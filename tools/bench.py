@@ -3,7 +3,7 @@
 Writes ``runs/bench/bench.json`` and prints a table. Keys:
 
 - ``date``, ``load_average``, ``compiled`` (the compiled helpers in use,
-  `compiled_paths`: ``plant,world,csvrow,predictor,law,wire`` when ``make lib`` built
+  `compiled_paths`: ``plant,world,csvrow,predictor,law,tact,fit,wire,fused`` when ``make lib`` built
   them all and no ``PHOENIX_*_COMPILED=0`` switch is set).
 
 - ``bridge_rtt_us_prolog_python`` / ``bridge_rtt_us_python_python`` (median and
@@ -746,16 +746,19 @@ def compiled_paths() -> str:
     sim/_world.c), ``csvrow`` (sim/_csvrow.cc), ``predictor``
     (execution/_predictor.c), ``law`` (the execution tick's control law,
     execution/_law.c), ``tact`` (the tactical level's usual tick,
-    tactical/_tact.c), ``wire`` (a whole message sent or received in one call,
-    bridge/_zmqio.c); a bench without one is slower for that reason alone
+    tactical/_tact.c), ``fit`` (the tactical level's slow-tick loops: the
+    cylinder fit, the planner's sampling, tactical/_fit.c), ``wire`` (a whole
+    message sent or received in one call, bridge/_zmqio.c), ``fused`` (the
+    in-process engine's usual tick in one call, engine/_fused.c); a bench without one is slower for that reason alone
     (the results are the same)."""
     from bridge import wire
+    from engine import fused
     from execution import law, predictor_c
     from sim import csvrow, dynamics, world
     from tactical import compiled as tact
     on = [n for n, c in (("plant", dynamics.COMPILED), ("world", world.COMPILED), ("csvrow", csvrow.COMPILED),
                          ("predictor", predictor_c.COMPILED), ("law", law.COMPILED), ("tact", tact.COMPILED),
-                         ("wire", wire.COMPILED)) if c]
+                         ("fit", tact.FIT_COMPILED), ("wire", wire.COMPILED), ("fused", fused.COMPILED)) if c]
     return ",".join(on) or "none"
 
 
