@@ -35,6 +35,9 @@ State is a dict exec{...} with these keys:
     phase), surfacing, safe (the failure safe state), ending (end
     directive sent), done (the `ended` event arrived)
   - phase: the current phase name (a terminal once the mission ended)
+  - phase_def: the mission's phase dict of `phase` while a phase of the
+    mission is in force (mission:mission_phase/3 of it, looked up once
+    when the phase is entered rather than at every event), else none
   - entered: simulated time the phase was entered (s)
   - t: the executive's clock, the latest event time seen (s; a fix's t
     is its detection time and may be earlier); start_t: of `started`
@@ -116,7 +119,7 @@ event_kind(heartbeat).
 
 executive_init(Mission, State) :-
     must_be(dict, Mission),
-    State = exec{mission: Mission, stage: waiting, phase: none,
+    State = exec{mission: Mission, stage: waiting, phase: none, phase_def: none,
                  entered: 0.0, t: 0.0, start_t: 0.0, depth: 0.0,
                  setpoint: sp(0.0, 0.0, 0.0), dwell: 0, last_fix: none,
                  sigma: none, best: inf, best_sigma: none, progress_t: 0.0,
@@ -337,8 +340,12 @@ pose_of(station(X, Y, P, _), pose(X, Y, P)).
 
 command_kind(C, K) :- ( atom(C) -> K = C ; functor(C, K, _) ).
 
+%   current_phase(+S, -Ph): the mission's phase in force; fails before the
+%   start and once a terminal is entered (as mission_phase/3 of the phase
+%   name then does)
 current_phase(S, Ph) :-
-    mission_phase(S.mission, S.phase, Ph).
+    get_dict(phase_def, S, Ph),
+    Ph \== none.
 
                  /*******************************
                  *          DEADLINES           *
@@ -431,7 +438,7 @@ enter_phase(S0, Name, S, D, [Enter]) :-
     T = S0.t,
     mission_phase(S0.mission, Name, Ph),
     enter_log(T, Name, Ph, Enter),
-    S1 = S0.put(_{stage: phase, phase: Name, entered: T, dwell: 0,
+    S1 = S0.put(_{stage: phase, phase: Name, phase_def: Ph, entered: T, dwell: 0,
                   sigma: none, best: inf, best_sigma: none, progress_t: T}),
     command_directive(Ph.command, S1, S, D).
 
@@ -454,13 +461,13 @@ command_directive(wait(_), S, S, D) :-
 
 enter_terminal(S0, success, Cause, S, D, [_{event: phase_enter, t: T, phase: success}]) :- !,
     T = S0.t,
-    S = S0.put(_{stage: ending, phase: success, outcome: success, cause: Cause,
+    S = S0.put(_{stage: ending, phase: success, phase_def: none, outcome: success, cause: Cause,
                  stage_deadline: none}),
     directive(S, end, D).
 enter_terminal(S0, failure, Cause, S, D,
                [ _{event: phase_enter, t: T, phase: failure} | Logs ]) :- !,
     T = S0.t,
-    S1 = S0.put(_{phase: failure, outcome: failure, cause: Cause}),
+    S1 = S0.put(_{phase: failure, phase_def: none, outcome: failure, cause: Cause}),
     (   S0.surfaced == true                 % already at the surface
     ->  to_safe(S1, S, D, Logs)
     ;   Dl is T + S0.mission.surface_time_limit,
@@ -506,7 +513,7 @@ directive(S, Action, D) :-
 %   when no mission phase is in force); sent with every directive so that
 %   the operator's view shows the mission's own thresholds
 directive_completion(S, C) :-
-    (   S.phase \== none, mission_phase(S.mission, S.phase, Ph)
+    (   current_phase(S, Ph)
     ->  C = Ph.completion
     ;   C = S.mission.completion
     ).

@@ -48,6 +48,7 @@ duplicate keys; the Prolog side refuses the message).
 :- dynamic
     msg_type/2,                 % Type, ReplyType or none
     type_fields/3,              % Type, [Name-Spec], NKeys (fields+2)
+    type_plan/4,                % Type, Template, Seq, [field(Name, Spec, Var, Prefix)]
     limit/2.                    % Name, Value
 
 schema_file(File) :-
@@ -69,6 +70,7 @@ load_schema(File) :-
                        close(In)),
     retractall(msg_type(_, _)),
     retractall(type_fields(_, _, _)),
+    retractall(type_plan(_, _, _, _)),
     retractall(limit(_, _)),
     forall(member(L, [max_message_bytes, max_string, max_list]),
            ( get_dict(L, Schema, V), integer(V), V > 0
@@ -85,7 +87,22 @@ assert_type(Type, Spec) :-
     length(Fields, N0),
     N is N0 + 2,
     assertz(msg_type(Type, Reply)),
-    assertz(type_fields(Type, Fields, N)).
+    assertz(type_fields(Type, Fields, N)),
+    assert_plan(Type, Fields).
+
+%   assert_plan(+Type, +Fields): the type_plan/4 fact of Type, which the
+%   usual message takes in encode_usual/2 and decode_usual/2: Template a
+%   dict with exactly the keys of Type (type: Type, seq: Seq, a variable
+%   per field), so that one unification with a message checks its keys
+%   and gives its values; the fields in schema order, each with the text
+%   `,"Name":` that precedes its value in an encoded message.
+assert_plan(Type, Fields) :-
+    maplist(plan_field, Fields, Plan, Pairs),
+    dict_pairs(Template, _, [type-Type, seq-Seq|Pairs]),
+    assertz(type_plan(Type, Template, Seq, Plan)).
+
+plan_field(Name-Spec, field(Name, Spec, V, Prefix), Name-V) :-
+    atomics_to_string([",\"", Name, "\":"], Prefix).
 
 field_spec(Type, Name-FSpec, Name-Spec) :-
     get_dict(type, FSpec, Kind),
@@ -315,6 +332,77 @@ value_kind(V, Kind) :-
 %   the text is longer than max_message_bytes.
 
 schema_encode(Dict, Bytes) :-
+    (   encode_usual(Dict, Bytes0)
+    ->  Bytes = Bytes0
+    ;   encode_checked(Dict, Bytes)
+    ).
+
+%   encode_usual(+Dict, -Bytes) is semidet: the usual message (every
+%   value already in the form the message carries: floats finite floats,
+%   enums and the type atoms, strings strings, within the limits) encoded
+%   with one dict unification for its keys and values; fails, having
+%   changed nothing, for anything else, which encode_checked/2 then
+%   converts or refuses with the error that names what is wrong.  The same
+%   bytes as encode_checked/2 (the same pieces, the key texts joined).
+encode_usual(Dict, Bytes) :-
+    is_dict(Dict),
+    get_dict(type, Dict, Type),
+    atom(Type),
+    type_plan(Type, Template, Seq, Plan),
+    Template = Dict,
+    integer(Seq), Seq >= 0,
+    usual_pieces(Plan, Pieces, ["}"]),
+    atomics_to_string(["{\"type\":\"", Type, "\",\"seq\":", Seq|Pieces], Bytes),
+    string_length(Bytes, Len),
+    limit(max_message_bytes, Max),
+    Len =< Max.
+
+usual_pieces([], P, P).
+usual_pieces([field(_, Spec, V, Prefix)|Fs], [Prefix|P0], P) :-
+    usual_value(Spec, V, P0, P1),
+    usual_pieces(Fs, P1, P).
+
+%   usual_value(+Spec, +Value, -Pieces, ?Tail) is semidet: Value as it is
+%   written (json_value/4) when it needs no conversion and is valid (the
+%   tests of check_value/5 in encode mode)
+usual_value(float, X, [X|P], P) :-
+    finite_float(X).
+usual_value(int, X, [X|P], P) :-
+    integer(X).
+usual_value(bool, X, [X|P], P) :-
+    ( X == true -> true ; X == false ).
+usual_value(enum(Values), X, ["\"", X, "\""|P], P) :-
+    atom(X),
+    memberchk(X, Values).
+usual_value(string, S, ["\"", E, "\""|P], P) :-
+    usual_string(S),
+    json_escape(S, E).
+usual_value(float_list, L, ["["|P0], P) :-
+    usual_float_list(L),
+    list_items(L, P0, ["]"|P]).
+
+finite_float(X) :-
+    float(X),
+    float_class(X, C),
+    C \== nan, C \== infinite.
+
+usual_string(S) :-
+    string(S),
+    string_length(S, Len),
+    limit(max_string, Max),
+    Len =< Max.
+
+usual_float_list(L) :-
+    is_list(L),
+    length(L, N),
+    limit(max_list, Max),
+    N =< Max,
+    maplist(finite_float, L).
+
+%   encode_checked(+Dict, -Bytes): every check of schema_check/1, the
+%   values converted (ints in float fields, atoms in string fields,
+%   strings in enum fields), or the error that names what is wrong
+encode_checked(Dict, Bytes) :-
     envelope(Dict, Fields, encode),
     get_dict(type, Dict, Type),
     get_dict(seq, Dict, Seq),
@@ -414,6 +502,48 @@ schema_decode(Bytes, Dict) :-
     check_length(Bytes),
     catch(zmq_json_parse(Bytes, Raw), error(syntax_error(json(Why)), _),
           not_json(Why)),
+    (   decode_usual(Raw, Dict0)
+    ->  Dict = Dict0
+    ;   decode_checked(Raw, Dict)
+    ).
+
+%   decode_usual(+Raw, -Dict) is semidet: the usual received message
+%   (every key of its type, floats finite floats, within the limits)
+%   checked with one dict unification for its keys and values, the type
+%   and enum values made atoms; fails for anything else, which
+%   decode_checked/2 then converts (ints in float fields) or refuses with
+%   the error that names what is wrong.  The same dict as decode_checked/2.
+decode_usual(Raw, Dict) :-
+    is_dict(Raw),
+    get_dict(type, Raw, TypeS),
+    string(TypeS),
+    atom_string(Type, TypeS),
+    type_plan(Type, Template, Seq, Plan),
+    put_dict(type, Raw, Type, Raw1),
+    Template = Raw1,
+    integer(Seq), Seq >= 0,
+    type_plan(Type, Dict, Seq, Out),
+    maplist(usual_received, Plan, Out).
+
+%   usual_received(+Field, +OutField): the received value of Field needs no
+%   conversion but the enum's (a string made an atom) and is valid (the
+%   tests of check_value/5 in decode mode); OutField's variable is the value
+usual_received(field(_, Spec, V, _), field(_, _, X, _)) :-
+    usual_received_value(Spec, V, X).
+
+usual_received_value(float, X, X) :- finite_float(X).
+usual_received_value(int, X, X) :- integer(X).
+usual_received_value(bool, X, X) :- ( X == true -> true ; X == false ).
+usual_received_value(string, X, X) :- usual_string(X).
+usual_received_value(enum(Values), S, A) :-
+    string(S),
+    atom_string(A, S),
+    memberchk(A, Values).
+usual_received_value(float_list, X, X) :- usual_float_list(X).
+
+%   decode_checked(+Raw, -Dict): every check and conversion of a received
+%   message, or the error that names what is wrong
+decode_checked(Raw, Dict) :-
     envelope(Raw, Fields, decode),
     get_dict(type, Raw, TypeS),
     atom_string(Type, TypeS),
