@@ -1,0 +1,172 @@
+/*  The usual-message paths of bridge/prolog/schema.pl (encode_usual/2,
+    decode_usual/2) against the checked paths they stand in for
+    (encode_checked/2, decode_checked/2): on random messages of every
+    schema type, valid and not, the usual path either fails (and the
+    checked path decides) or gives exactly what the checked path gives:
+    the same bytes, the same dict.  And schema_encode/2 and
+    schema_decode/2 throw the checked path's own errors.
+*/
+:- module(test_schema_usual, []).
+:- use_module(library(plunit)).
+:- use_module(library(lists)).
+:- use_module(library(apply)).
+:- use_module(library(random)).
+:- use_module(library(time)).
+:- use_module('../../bridge/prolog/schema').
+
+:- begin_tests(schema_usual).
+
+%   a random value for a field of Spec: usually a valid one in the form the
+%   usual path takes, sometimes one the checked path must convert (an int
+%   in a float field, an atom in a string field, a string enum) or refuse
+%   (NaN, infinity, a wrong type, a long string, an unknown enum value)
+value(float, V) :-
+    random_between(0, 19, K),
+    (   K < 12 -> random(R), random_between(-8, 8, E), V is (R - 0.5) * 10.0 ** E
+    ;   K < 14 -> random_between(-5, 5, V)
+    ;   K == 14 -> V is nan
+    ;   K == 15 -> V is inf
+    ;   K == 16 -> V = "1.5"
+    ;   K == 17 -> V = -0.0
+    ;   K == 18 -> V = 0.0
+    ;   V = 1.0e308
+    ).
+value(int, V) :-
+    random_between(0, 9, K),
+    (   K < 8 -> random_between(-1000000, 1000000, V)
+    ;   K == 8 -> V = 1.0
+    ;   V = true
+    ).
+value(bool, V) :-
+    random_member(V, [true, false, true, false, 1, "true"]).
+value(string, V) :-
+    random_between(0, 9, K),
+    (   K < 5 -> random_member(V, ["", "plain", "with \"quotes\" and \\", "tab\there", "caf\u00e9 \u2603"])
+    ;   K < 7 -> random_member(V, [plain_atom, 'caf\u00e9'])
+    ;   K == 7 -> schema_limit(max_string, M), N is M + 1, length(Cs, N), maplist(=(0'a), Cs),
+                  string_codes(V, Cs)
+    ;   K == 8 -> V = 42
+    ;   V = "\U0001F600 astral"
+    ).
+value(enum(Values), V) :-
+    random_between(0, 9, K),
+    (   K < 7 -> random_member(V, Values)
+    ;   K < 9 -> random_member(A, Values), atom_string(A, V)
+    ;   V = not_a_value
+    ).
+value(float_list, V) :-
+    random_between(0, 9, K),
+    (   K < 7 -> random_between(0, 6, N), length(V, N), maplist([X]>>(random(R), X is R * 3.0), V)
+    ;   K == 7 -> V = [1.0, 2, 3.5]
+    ;   K == 8 -> V = [1.0, "x"]
+    ;   V = 3.0
+    ).
+
+%   a random message of Type: every field, sometimes one left out or one
+%   more, sometimes a bad seq
+message(Type, Dict) :-
+    schema_fields(Type, Fields),
+    maplist([Name-Spec, Name-V]>>value(Spec, V), Fields, Pairs0),
+    random_between(0, 19, K),
+    (   K == 0, Pairs0 = [_|Rest] -> Pairs = Rest
+    ;   K == 1 -> Pairs = [extra-1.0|Pairs0]
+    ;   Pairs = Pairs0
+    ),
+    (   K == 2 -> Seq = -1 ; K == 3 -> Seq = 1.0 ; random_between(0, 1000000, Seq) ),
+    dict_pairs(Dict, _, [type-Type, seq-Seq|Pairs]).
+
+outcome(Goal, Out) :-
+    catch(( call(Goal, X) -> Out = ok(X) ; Out = failed ), E, Out = thrown(E)).
+
+same_dict(D1, D2) :-
+    dict_pairs(D1, _, P1),
+    dict_pairs(D2, _, P2),
+    P1 == P2.
+
+test(encode_usual_is_encode_checked, [forall(between(1, 40, _))]) :-
+    call_with_time_limit(60, encode_round).      % a hang guard
+
+encode_round :-
+    forall(schema_type(Type),
+           ( message(Type, Dict),
+             outcome(schema:encode_checked(Dict), Checked),
+             outcome(schema:encode_usual(Dict), Usual),
+             (   Usual == failed
+             ->  true
+             ;   assertion(Usual == Checked)
+             ),
+             outcome(schema_encode(Dict), Public),
+             assertion(Public =@= Checked)
+           )).
+
+%   the received text of a message: the checked encoding of a valid one,
+%   or of one with an int in a float field (as another sender may write it)
+test(decode_usual_is_decode_checked, [forall(between(1, 40, _))]) :-
+    call_with_time_limit(60, decode_round).      % a hang guard
+
+decode_round :-
+    forall(schema_type(Type),
+           ( message(Type, Dict),
+             (   catch(schema:encode_checked(Dict, Bytes), _, fail)
+             ->  schema:zmq_json_parse(Bytes, Raw),
+                 outcome(schema:decode_checked(Raw), Checked),
+                 outcome(schema:decode_usual(Raw), Usual),
+                 (   Usual == failed
+                 ->  true
+                 ;   Usual = ok(DU), Checked = ok(DC)
+                 ->  assertion(same_dict(DU, DC))
+                 ;   assertion(Usual == Checked)
+                 ),
+                 outcome(schema_decode(Bytes), Public),
+                 (   Public = ok(DP), Checked = ok(DC2)
+                 ->  assertion(same_dict(DP, DC2))
+                 ;   assertion(Public =@= Checked)
+                 )
+             ;   true
+             )
+           )).
+
+%   a received dict as the JSON reader could give it (atoms as strings),
+%   straight from a random message: also a float in an int field, NaN,
+%   a missing key and the rest that no encoder would have sent
+as_received(V, R) :-
+    (   atom(V), V \== true, V \== false -> atom_string(V, R)
+    ;   is_list(V) -> maplist(as_received, V, R)
+    ;   R = V
+    ).
+
+test(decode_usual_is_decode_checked_on_any_dict, [forall(between(1, 40, _))]) :-
+    call_with_time_limit(60, raw_round).      % a hang guard
+
+raw_round :-
+    forall(schema_type(Type),
+           ( message(Type, Dict),
+             dict_pairs(Dict, _, Pairs),
+             maplist([K-V, K-R]>>as_received(V, R), Pairs, RPairs),
+             dict_pairs(Raw, _, RPairs),
+             outcome(schema:decode_checked(Raw), Checked),
+             outcome(schema:decode_usual(Raw), Usual),
+             (   Usual == failed
+             ->  true
+             ;   Usual = ok(DU), Checked = ok(DC)
+             ->  assertion(same_dict(DU, DC))
+             ;   assertion(Usual == Checked)
+             )
+           )).
+
+%   the usual paths take the usual messages (else they would only cost)
+test(usual_paths_take_the_usual_messages) :-
+    D = _{type: directive, seq: 3, action: hold, 'X_com': 1.0, 'Y_com': -2.0,
+          psi_com: 0.5, depth_com: 0.4, wake_at: -1.0, phase: "pose1",
+          sigma_o_x: 0.08, sigma_o_y: 0.08, sigma_o_psi: 0.1, w_e: 1.0, w_edot: 1.0},
+    assertion(schema:encode_usual(D, _)),
+    schema:encode_checked(D, B),
+    schema:zmq_json_parse(B, Raw),
+    assertion(schema:decode_usual(Raw, _)),
+    E = _{type: event, seq: 4, kind: fix, t: 17.6, 'X_v': -2.0, 'Y_v': -2.0, 'Xdot': 0.0,
+          'Ydot': 0.0, psi: 0.0, r: 0.0, depth: 0.4, detail: ""},
+    schema:encode_checked(E, BE),
+    schema:zmq_json_parse(BE, RawE),
+    assertion(schema:decode_usual(RawE, _)).
+
+:- end_tests(schema_usual).
