@@ -647,6 +647,147 @@ py_replay(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   return PyLong_FromSsize_t(m);
 }
 
+/* ---- the fix's Kalman update (execution.predictor.kalman_update) ------ */
+
+/* The n exact floats of a tuple t of length n into v; 0, or -1 (no error
+   set) when t is not such a tuple. */
+static int
+float_tuple(PyObject *t, int n, double *v)
+{ if ( !PyTuple_CheckExact(t) || PyTuple_GET_SIZE(t) != n )
+    return -1;
+  for(int i = 0; i < n; i++)
+  { PyObject *o = PyTuple_GET_ITEM(t, i);
+    if ( !PyFloat_CheckExact(o) )
+      return -1;
+    v[i] = PyFloat_AS_DOUBLE(o);
+  }
+  return 0;
+}
+
+static PyObject *
+float_tuple_new(const double *v, int n)
+{ PyObject *t = PyTuple_New(n);
+  if ( t == NULL )
+    return NULL;
+  for(int i = 0; i < n; i++)
+  { PyObject *f = PyFloat_FromDouble(v[i]);
+    if ( f == NULL )
+    { Py_DECREF(t);
+      return NULL;
+    }
+    PyTuple_SET_ITEM(t, i, f);
+  }
+  return t;
+}
+
+/* kalman_update(x, C, z, r, position_only) -> (x, C) or None: the position
+   fix's update of (X, Y, u, v) and its covariance (eqs 22-24 as a Kalman
+   filter), execution.predictor.kalman_update and its _joseph with the same
+   expressions in the same order, so the same bits: its sums of four
+   products are Python's sum() (left to right from 0, CPython 3.11) and so
+   are these.  None (nothing done) where the Python code must run: x, C, z
+   not tuples of exact floats (4, 16, 2), r not an exact float,
+   position_only not True or False, or S singular (det == 0, where the
+   Python code raises ZeroDivisionError). */
+static PyObject *
+py_kalman_update(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  double x[4], C[16], z[2];
+  if ( nargs != 5 )
+  { PyErr_SetString(PyExc_TypeError, "kalman_update(x, C, z, r, position_only)");
+    return NULL;
+  }
+  if ( float_tuple(args[0], 4, x) < 0 || float_tuple(args[1], 16, C) < 0 ||
+       float_tuple(args[2], 2, z) < 0 || !PyFloat_CheckExact(args[3]) ||
+       (args[4] != Py_True && args[4] != Py_False) )
+    Py_RETURN_NONE;
+  double r = PyFloat_AS_DOUBLE(args[3]);
+  int position_only = args[4] == Py_True;
+  double s00 = C[0] + r, s01 = C[1], s10 = C[4], s11 = C[5] + r;
+  double det = s00 * s11 - s01 * s10;
+  if ( det == 0.0 )
+    Py_RETURN_NONE;
+  double i00 = s11 / det, i01 = -s01 / det, i10 = -s10 / det, i11 = s00 / det;
+  double K[4][2];				/* K = C[:, 0:2] S^-1 */
+  for(int i = 0; i < 4; i++)
+  { K[i][0] = C[4 * i] * i00 + C[4 * i + 1] * i10;
+    K[i][1] = C[4 * i] * i01 + C[4 * i + 1] * i11;
+  }
+  double e0 = z[0] - x[0], e1 = z[1] - x[1];
+  double out[16];
+  PyObject *xn;
+  if ( position_only )
+  { /* the velocity rows of K zero; the Joseph form (_joseph) */
+    K[2][0] = K[2][1] = K[3][0] = K[3][1] = 0.0;
+    double A[4][4], AC[4][4];
+    for(int i = 0; i < 4; i++)
+      for(int j = 0; j < 4; j++)
+	A[i][j] = (i == j ? 1.0 : 0.0) - (j < 2 ? K[i][j] : 0.0);
+    for(int i = 0; i < 4; i++)
+      for(int j = 0; j < 4; j++)
+      { double s = 0.0;
+	for(int k = 0; k < 4; k++)
+	  s += A[i][k] * C[4 * k + j];
+	AC[i][j] = s;
+      }
+    for(int i = 0; i < 4; i++)
+      for(int j = i; j < 4; j++)
+      { double s = 0.0;
+	for(int k = 0; k < 4; k++)
+	  s += AC[i][k] * A[j][k];
+	double y = s + r * (K[i][0] * K[j][0] + K[i][1] * K[j][1]);
+	out[4 * i + j] = y;
+	out[4 * j + i] = y;
+      }
+    /* (X, Y) updated; u, v the same objects, as the Python tuple has them */
+    double xy[2] = { x[0] + K[0][0] * e0 + K[0][1] * e1,
+		     x[1] + K[1][0] * e0 + K[1][1] * e1 };
+    xn = PyTuple_New(4);
+    if ( xn == NULL )
+      return NULL;
+    for(int i = 0; i < 2; i++)
+    { PyObject *f = PyFloat_FromDouble(xy[i]);
+      if ( f == NULL )
+      { Py_DECREF(xn);
+	return NULL;
+      }
+      PyTuple_SET_ITEM(xn, i, f);
+    }
+    for(int i = 2; i < 4; i++)
+    { PyObject *o = PyTuple_GET_ITEM(args[0], i);
+      Py_INCREF(o);
+      PyTuple_SET_ITEM(xn, i, o);
+    }
+  } else
+  { double xv[4];
+    for(int i = 0; i < 4; i++)
+      xv[i] = x[i] + K[i][0] * e0 + K[i][1] * e1;
+    /* C - K (H C), H C = rows 0, 1 of C */
+    for(int i = 0; i < 4; i++)
+      for(int j = i; j < 4; j++)
+      { double y = C[4 * i + j] - K[i][0] * C[j] - K[i][1] * C[4 + j];
+	out[4 * i + j] = y;
+	out[4 * j + i] = y;
+      }
+    if ( (xn = float_tuple_new(xv, 4)) == NULL )
+      return NULL;
+  }
+  PyObject *Cn = float_tuple_new(out, 16);
+  if ( Cn == NULL )
+  { Py_DECREF(xn);
+    return NULL;
+  }
+  PyObject *res = PyTuple_New(2);
+  if ( res == NULL )
+  { Py_DECREF(xn);
+    Py_DECREF(Cn);
+    return NULL;
+  }
+  PyTuple_SET_ITEM(res, 0, xn);
+  PyTuple_SET_ITEM(res, 1, Cn);
+  return res;
+}
+
 /* What execution/_law.c's compiled tick takes from this module (the capsule
    "execution._predictor.STEP_API"): the sizes it checks its arguments by,
    and step_record. */
@@ -671,6 +812,9 @@ static PyMethodDef methods[] =
   { "replay", (PyCFunction)(void(*)(void))py_replay, METH_FASTCALL,
     "replay(k, hist, m, end, te, grace) -> m: the stored ticks of a fix's replay before te "
     "carried in one call (execution.predictor.Predictor._replay_fix)." },
+  { "kalman_update", (PyCFunction)(void(*)(void))py_kalman_update, METH_FASTCALL,
+    "kalman_update(x, C, z, r, position_only) -> (x, C) or None: a position fix's Kalman "
+    "update (execution.predictor.kalman_update)." },
   { "adv", (PyCFunction)(void(*)(void))py_adv, METH_FASTCALL,
     "adv(k, X, Y, u, v, P, cX, cY, o1, o2, o3, o4, C, w1, w2, w3, w4, t0, t1, ta, psia, kpsi, "
     "bu, bv, station) -> 25-tuple or None: one predictor interval (execution.predictor_c)." },

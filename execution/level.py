@@ -85,6 +85,10 @@ def _num(msg, key, finite=True):
 _NAV_NUMBERS = operator.itemgetter("t", "X_com", "Y_com", "psi_com", "depth_com",
                                    "Xdot_com", "Ydot_com", "psidot_com",
                                    "Xddot_com", "Yddot_com", "psiddot_com")
+#: The numbers of a nav's fix (`ExecutionLevel.on_nav`).
+_FIX_NUMBERS = operator.itemgetter("fix_t", "fix_X", "fix_Y", "fix_var")
+#: A fix record's values in `FIX_FIELDS` order (`ExecutionLevel._log`).
+_FIX_ROW = operator.itemgetter(*FIX_FIELDS)
 #: The numbers of a sensors message (`ExecutionLevel.on_sensors`).
 _SENSORS_NUMBERS = operator.itemgetter("t", "psi", "r", "depth")
 _FLOAT_ONLY = {float}
@@ -246,10 +250,14 @@ class ExecutionLevel:
         if not isinstance(fix, bool):
             raise ExecutionInputError("must be true or false", "fix")
         if fix:
-            T = _num(msg, "fix_t")
-            Xv = _num(msg, "fix_X")
-            Yv = _num(msg, "fix_Y")
-            Rv = _num(msg, "fix_var")
+            fv = _floats(msg, _FIX_NUMBERS)
+            if fv is not None:       # the usual fix: four finite floats
+                T, Xv, Yv, Rv = fv
+            else:                    # field by field, naming the first wrong one
+                T = _num(msg, "fix_t")
+                Xv = _num(msg, "fix_X")
+                Yv = _num(msg, "fix_Y")
+                Rv = _num(msg, "fix_var")
             if Rv < 0:
                 raise ExecutionInputError(f"must be >= 0, got {Rv!r}", "fix_var")
         if mode != self.mode or z_com != self.z_com:
@@ -498,4 +506,4 @@ class ExecutionLevel:
 
     def _log(self, rec):
         if self.fix_log is not None:
-            self.fix_log({k: rec[k] for k in FIX_FIELDS})
+            self.fix_log(dict(zip(FIX_FIELDS, _FIX_ROW(rec))))

@@ -1524,10 +1524,14 @@ class Predictor:
         if self._mode == "kalman":
             # an innovation that updated the current is the current's, not a
             # velocity error: position-only gain (module doc)
-            (X, Y, u, v), C = kalman_update((X, Y, u, v), C, (Xv, Yv),
-                                            self.fix_var(var) * r_scale,
-                                            position_only=new_c is not None or (
-                                                station and self.p.kf_station_position_only))
+            args = ((X, Y, u, v), C, (Xv, Yv), self.fix_var(var) * r_scale,
+                    new_c is not None or (station and self.p.kf_station_position_only))
+            # compiled (execution/_predictor.c, the same bits) with the
+            # compiled interval, or where it is not used or declines, the
+            # Python reference
+            kc = predictor_c.KALMAN_UPDATE if self._cint is not None else None
+            out = kc(*args) if kc is not None else None
+            (X, Y, u, v), C = out if out is not None else kalman_update(*args)
             return (X, Y, u, v, P, cX, cY, T, True, o1, o2, o3, o4, C), bias
         if self._mode == "reset":
             return (Xv, Yv, u, v, P, cX, cY, T, True, o1, o2, o3, o4,

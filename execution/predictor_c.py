@@ -27,7 +27,7 @@ import importlib.util
 import os
 import struct
 
-__all__ = ["COMPILED", "COMPILED_ENV", "LIBRARY", "LOAD_ERROR", "STEP_API", "Interval"]
+__all__ = ["COMPILED", "COMPILED_ENV", "KALMAN_UPDATE", "LIBRARY", "LOAD_ERROR", "STEP_API", "Interval"]
 
 #: Environment variable: ``0`` makes the predictor use the Python reference
 #: even when the compiled interval is built (the results are the same).
@@ -76,20 +76,27 @@ def _entry():
                                                       loader=loader)
         mod = importlib.util.module_from_spec(spec)
         loader.exec_module(mod)
-        return mod.adv, mod.step, getattr(mod, "replay", None), getattr(mod, "STEP_API", None)
+        return (mod.adv, mod.step, getattr(mod, "replay", None), getattr(mod, "STEP_API", None),
+                getattr(mod, "kalman_update", None))
     except (ImportError, AttributeError):
-        return None, None, None, None
+        return None, None, None, None, None
 
 
 _FN, LOAD_ERROR = _load()
 #: STEP_API: the capsule through which execution/_law.c's compiled tick makes
 #: the record step (`Interval.step`'s work); None without the library's entries
-_ADV, _STEP, _REPLAY, STEP_API = _entry() if _FN is not None else (None, None, None, None)
+_ADV, _STEP, _REPLAY, STEP_API, _KALMAN = _entry() if _FN is not None else (None,) * 5
 
 #: Whether `Interval` may be used: the library is built and loads, and
 #: ``PHOENIX_EXEC_COMPILED`` is not ``0``. `LOAD_ERROR` says why not, when
 #: the library is the reason.
 COMPILED = _FN is not None and os.environ.get(COMPILED_ENV, "1") != "0"
+
+#: ``kalman_update(x, C, z, r, position_only)``: a position fix's Kalman
+#: update compiled (`execution.predictor.kalman_update`, the same bits; None
+#: where the Python code must run it: not exact floats, or S singular);
+#: None itself without `COMPILED` or a library built without it
+KALMAN_UPDATE = _KALMAN if COMPILED else None
 
 
 #: Index of ``q_thrust`` in the constants array (the order `Interval` packs
