@@ -381,10 +381,20 @@ phase_deadline(S, Ph, reached, T) :-
 %   by the priority order of deadlines/2).
 due_deadline(S, Kind) :-
     deadlines(S, Ds),
-    include([_-T]>>(S.t >= T), Ds, Due),
-    Due = [_|_],
-    foldl([K-T, K0-T0, K1-T1]>>( T < T0 -> K1-T1 = K-T ; K1-T1 = K0-T0 ),
-          Due, none-inf, Kind-_).
+    earliest_due(Ds, S.t, none-inf, Kind-_),
+    Kind \== none.
+
+%   earliest_due(+Pairs, +Now, +Best0, -Best): the first Kind-Time of Pairs
+%   with Now >= Time whose Time is below every earlier one's (none-inf when
+%   none is due).  A plain recursion, not include/3 and foldl/4 with
+%   lambdas: those copy the lambda, the state with the whole mission in it,
+%   at every call.
+earliest_due([], _, Best, Best).
+earliest_due([K-T|Ds], Now, K0-T0, Best) :-
+    (   Now >= T, T < T0
+    ->  earliest_due(Ds, Now, K-T, Best)
+    ;   earliest_due(Ds, Now, K0-T0, Best)
+    ).
 
 deadline_outcome(budget, S0, S, D, [Exit|Logs]) :- !,
     exit_log(S0, timeout, Exit0),
