@@ -162,6 +162,7 @@ from __future__ import annotations
 import bisect
 import collections
 import math
+import operator
 
 from common.angles import wrap_pi
 from execution import innovation_test
@@ -193,6 +194,10 @@ __all__ = ["Predictor", "advance", "propagate_cov", "kalman_update",
  _BU, _BV, _CA,
  _W1, _W2, _W3, _W4, _PSI, _R, _QT, _DR, _ST) = range(29)
 _S_END = _CA + 1
+#: A record's time and an event's first item, as sort and bisect keys (a C
+#: callable: no Python frame for every comparison)
+_REC_T = operator.itemgetter(_T)
+_FIRST = operator.itemgetter(0)
 
 #: Largest h * (linearised shaft rate 2 a |Omega|) per RK4 step; more
 #: substeps are taken when a fast shaft needs them (RK4's stability limit
@@ -1585,7 +1590,7 @@ class Predictor:
 
     def _index(self, T):
         """j with t_j <= T (< t_{j+1} when j is not the last)."""
-        return bisect.bisect_right(self._hist, T, key=lambda r: r[_T]) - 1
+        return bisect.bisect_right(self._hist, T, key=_REC_T) - 1
 
     def _state_at(self, T):
         """The stored estimate carried to T (no change), X, Y in m."""
@@ -1609,7 +1614,7 @@ class Predictor:
         del self._applied[k:]
         # (T, X, Y, var, R factor) re-applied as they were; the new fix (no
         # factor yet) judged by the gates on the state carried to its T
-        events = sorted(redo + [(T, Xv, Yv, var, None)], key=lambda e: e[0])
+        events = sorted(redo + [(T, Xv, Yv, var, None)], key=_FIRST)
         out = []
 
         def apply(e, state, rec):
@@ -1755,7 +1760,7 @@ class Predictor:
         hist = self._hist
         t_min = hist[-1][_T] - self.p.history_s
         if len(hist) > 8 and hist[len(hist) // 8][_T] < t_min:
-            k = bisect.bisect_left(hist, t_min, key=lambda r: r[_T])
+            k = bisect.bisect_left(hist, t_min, key=_REC_T)
             del hist[:max(0, k - 1)]
             t0 = hist[0][_T]
             ka = bisect.bisect_left(self._applied, (t0,))
