@@ -353,29 +353,41 @@ current_phase(S, Ph) :-
 
 %   deadlines(+State, -Pairs): Kind-Time of every pending deadline, in the
 %   priority order used for ties: budget, timeout, no_progress, reached.
+%   (These run twice an event, for the due deadline and the directive's
+%   wake_at: the keys are read with get_dict/3 and :</2, one builtin call
+%   each, rather than the functional notation's ./3.)
 deadlines(S, Ds) :-
-    (   S.stage == phase
+    get_dict(stage, S, Stage),
+    (   Stage == phase
     ->  current_phase(S, Ph),
         findall(K-T, phase_deadline(S, Ph, K, T), Ds)
-    ;   memberchk(S.stage, [surfacing, safe]), S.stage_deadline \== none
-    ->  Ds = [stage-S.stage_deadline]
+    ;   memberchk(Stage, [surfacing, safe]),
+        get_dict(stage_deadline, S, Dl), Dl \== none
+    ->  Ds = [stage-Dl]
     ;   Ds = []
     ).
 
 phase_deadline(S, _, budget, T) :-
-    B = S.mission.budget, B \== none,
-    T is S.start_t + B.
+    _{mission: M, start_t: T0} :< S,
+    get_dict(budget, M, B), B \== none,
+    T is T0 + B.
 phase_deadline(S, Ph, timeout, T) :-
-    memberchk(time_limit(L), Ph.options),
-    T is S.entered + L.
+    get_dict(options, Ph, Os),
+    memberchk(time_limit(L), Os),
+    get_dict(entered, S, E),
+    T is E + L.
 phase_deadline(S, Ph, no_progress, T) :-
-    memberchk(no_progress(L), Ph.options),
-    T is S.progress_t + L.
+    get_dict(options, Ph, Os),
+    memberchk(no_progress(L), Os),
+    get_dict(progress_t, S, P0),
+    T is P0 + L.
 phase_deadline(S, Ph, reached, T) :-
-    (   Ph.command = station(_, _, _, Dur)
-    ;   Ph.command = wait(Dur)
+    get_dict(command, Ph, Cmd),
+    (   Cmd = station(_, _, _, Dur)
+    ;   Cmd = wait(Dur)
     ),
-    T is S.entered + Dur.
+    get_dict(entered, S, E),
+    T is E + Dur.
 
 %   due_deadline(+S, -Kind): the earliest deadline that has passed (ties
 %   by the priority order of deadlines/2).
@@ -505,16 +517,17 @@ cause(History, Cause) :-
 idle(S, D) :- directive(S, idle, D).
 
 directive(S, Action, D) :-
-    S.setpoint = sp(X, Y, P),
+    _{setpoint: sp(X, Y, P), depth: Depth0, phase: Name} :< S,
     (   surface_depth(S, Action)
     ->  Depth = 0.0
-    ;   Depth = S.depth
+    ;   Depth = Depth0
     ),
     wake_at(S, W),
-    (   S.phase == none -> Phase = "" ; atom_string(S.phase, Phase) ),
+    (   Name == none -> Phase = "" ; atom_string(Name, Phase) ),
     directive_completion(S, C),
-    Sx is float(C.sigma_x), Sy is float(C.sigma_y), Sp is float(C.sigma_psi),
-    We is float(C.w_e), Wd is float(C.w_edot),
+    _{sigma_x: Sx0, sigma_y: Sy0, sigma_psi: Sp0, w_e: We0, w_edot: Wd0} :< C,
+    Sx is float(Sx0), Sy is float(Sy0), Sp is float(Sp0),
+    We is float(We0), Wd is float(Wd0),
     D = _{type: directive, action: Action, 'X_com': X, 'Y_com': Y,
           psi_com: P, depth_com: Depth, wake_at: W, phase: Phase,
           sigma_o_x: Sx, sigma_o_y: Sy, sigma_o_psi: Sp, w_e: We, w_edot: Wd}.
@@ -531,7 +544,7 @@ directive_completion(S, C) :-
 %   the depth set-point is 0 when surfacing or in the safe state, also in
 %   the idle directives that carry such a state on
 surface_depth(_, Action) :- memberchk(Action, [surface, safe, end]), !.
-surface_depth(S, _) :- memberchk(S.stage, [surfacing, safe, ending, done]), !.
+surface_depth(S, _) :- get_dict(stage, S, St), memberchk(St, [surfacing, safe, ending, done]), !.
 surface_depth(S, _) :-
     S.stage == phase,
     current_phase(S, Ph),
