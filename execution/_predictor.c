@@ -788,6 +788,83 @@ py_kalman_update(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   return res;
 }
 
+/* ---- the fixes' innovation test (execution.innovation_test) ---------- */
+
+/* t_statistic of xs[0..n-1] (innovation_test.t_statistic): Student's t of a
+   zero mean, with Python's sum() (left to right from 0, CPython 3.11) and
+   its float ** 2 (the C library's pow, as float_pow calls it); 0, or -1
+   where the Python code raises (a square overflows: OverflowError). */
+static int
+t_statistic(const double *xs, int n, double *t)
+{ double sum = 0.0;
+  for(int i = 0; i < n; i++)
+    sum += xs[i];
+  double m = sum / (double)n;
+  double ss = 0.0;
+  for(int i = 0; i < n; i++)
+  { double d = xs[i] - m;
+    double sq = pow(fabs(d), 2.0);		/* float_pow takes |d| for a negative d */
+    if ( isinf(sq) && isfinite(d) )
+      return -1;
+    ss += sq;
+  }
+  if ( ss <= 0.0 )
+    *t = m == 0.0 ? 0.0 : INFINITY;
+  else
+    *t = m / sqrt(ss / (double)(n - 1) / (double)n);
+  return 0;
+}
+
+/* noise_limited(innov, n, threshold) -> True, False or None:
+   innovation_test.noise_limited(innov, n, alpha, threshold) with the
+   threshold given, the same comparisons on the same numbers.  None (the
+   Python code runs) where it must: innov not a tuple of 2-tuples of exact
+   floats, n not an int in [2, 1024], threshold not an exact float, or a
+   square that overflows. */
+#define NOISE_N_MAX 1024
+static PyObject *
+py_noise_limited(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 3 )
+  { PyErr_SetString(PyExc_TypeError, "noise_limited(innov, n, threshold)");
+    return NULL;
+  }
+  PyObject *innov = args[0];
+  if ( !PyTuple_CheckExact(innov) || !PyLong_CheckExact(args[1]) ||
+       !PyFloat_CheckExact(args[2]) )
+    Py_RETURN_NONE;
+  int overflow = 0;
+  long n = PyLong_AsLongAndOverflow(args[1], &overflow);
+  if ( overflow || n < 2 || n > NOISE_N_MAX )
+  { PyErr_Clear();
+    Py_RETURN_NONE;
+  }
+  double thr = PyFloat_AS_DOUBLE(args[2]);
+  Py_ssize_t len = PyTuple_GET_SIZE(innov);
+  if ( len < n )
+    Py_RETURN_FALSE;
+  double ex[NOISE_N_MAX], ey[NOISE_N_MAX];
+  for(long i = 0; i < n; i++)		/* innov[-n:] */
+  { PyObject *e = PyTuple_GET_ITEM(innov, len - n + i);
+    if ( !PyTuple_CheckExact(e) || PyTuple_GET_SIZE(e) != 2 ||
+	 !PyFloat_CheckExact(PyTuple_GET_ITEM(e, 0)) ||
+	 !PyFloat_CheckExact(PyTuple_GET_ITEM(e, 1)) )
+      Py_RETURN_NONE;
+    ex[i] = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(e, 0));
+    ey[i] = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(e, 1));
+  }
+  double tx, ty;
+  if ( t_statistic(ex, (int)n, &tx) < 0 )
+    Py_RETURN_NONE;
+  if ( !(fabs(tx) <= thr) )		/* Python's and: the y axis not tested */
+    Py_RETURN_FALSE;
+  if ( t_statistic(ey, (int)n, &ty) < 0 )
+    Py_RETURN_NONE;
+  if ( fabs(ty) <= thr )
+    Py_RETURN_TRUE;
+  Py_RETURN_FALSE;
+}
+
 /* What execution/_law.c's compiled tick takes from this module (the capsule
    "execution._predictor.STEP_API"): the sizes it checks its arguments by,
    and step_record. */
@@ -815,6 +892,9 @@ static PyMethodDef methods[] =
   { "kalman_update", (PyCFunction)(void(*)(void))py_kalman_update, METH_FASTCALL,
     "kalman_update(x, C, z, r, position_only) -> (x, C) or None: a position fix's Kalman "
     "update (execution.predictor.kalman_update)." },
+  { "noise_limited", (PyCFunction)(void(*)(void))py_noise_limited, METH_FASTCALL,
+    "noise_limited(innov, n, threshold) -> bool or None: the zero-mean t test of the last n "
+    "innovations (execution.innovation_test.noise_limited)." },
   { "adv", (PyCFunction)(void(*)(void))py_adv, METH_FASTCALL,
     "adv(k, X, Y, u, v, P, cX, cY, o1, o2, o3, o4, C, w1, w2, w3, w4, t0, t1, ta, psia, kpsi, "
     "bu, bv, station) -> 25-tuple or None: one predictor interval (execution.predictor_c)." },

@@ -47,7 +47,7 @@ import math
 import operator
 import time
 
-from execution import depth as depth_mod, innovation_test, law
+from execution import depth as depth_mod, innovation_test, law, predictor_c
 from execution.errors import ExecutionInputError
 from execution.params import ExecutionParams, load_params
 from execution.predictor import Predictor
@@ -487,9 +487,15 @@ class ExecutionLevel:
         n = self.predictor.innovations_added
         if self._noise_test[0] != n:
             p = self.p
-            self._noise_test = (n, innovation_test.noise_limited(
-                self.predictor.innovations, p.station_lambda_test_fixes,
-                p.station_lambda_test_alpha, self._t_thr))
+            inn = self.predictor.innovations
+            # compiled (execution/_predictor.c, the same result) with the
+            # compiled predictor, or the Python reference
+            fast = predictor_c.NOISE_LIMITED if self.predictor.compiled_step is not None else None
+            got = fast(inn, p.station_lambda_test_fixes, self._t_thr) if fast is not None else None
+            if got is None:
+                got = innovation_test.noise_limited(inn, p.station_lambda_test_fixes,
+                                                    p.station_lambda_test_alpha, self._t_thr)
+            self._noise_test = (n, got)
         return self._noise_test[1]
 
     def _settled(self, t):

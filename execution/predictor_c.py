@@ -26,8 +26,10 @@ import importlib.machinery
 import importlib.util
 import os
 import struct
+import sys
 
-__all__ = ["COMPILED", "COMPILED_ENV", "KALMAN_UPDATE", "LIBRARY", "LOAD_ERROR", "STEP_API", "Interval"]
+__all__ = ["COMPILED", "COMPILED_ENV", "KALMAN_UPDATE", "LIBRARY", "LOAD_ERROR", "NOISE_LIMITED",
+           "STEP_API", "Interval"]
 
 #: Environment variable: ``0`` makes the predictor use the Python reference
 #: even when the compiled interval is built (the results are the same).
@@ -77,26 +79,37 @@ def _entry():
         mod = importlib.util.module_from_spec(spec)
         loader.exec_module(mod)
         return (mod.adv, mod.step, getattr(mod, "replay", None), getattr(mod, "STEP_API", None),
-                getattr(mod, "kalman_update", None))
+                getattr(mod, "kalman_update", None), getattr(mod, "noise_limited", None))
     except (ImportError, AttributeError):
-        return None, None, None, None, None
+        return None, None, None, None, None, None
 
 
 _FN, LOAD_ERROR = _load()
 #: STEP_API: the capsule through which execution/_law.c's compiled tick makes
 #: the record step (`Interval.step`'s work); None without the library's entries
-_ADV, _STEP, _REPLAY, STEP_API, _KALMAN = _entry() if _FN is not None else (None,) * 5
+_ADV, _STEP, _REPLAY, STEP_API, _KALMAN, _NOISE = _entry() if _FN is not None else (None,) * 6
 
 #: Whether `Interval` may be used: the library is built and loads, and
 #: ``PHOENIX_EXEC_COMPILED`` is not ``0``. `LOAD_ERROR` says why not, when
 #: the library is the reason.
 COMPILED = _FN is not None and os.environ.get(COMPILED_ENV, "1") != "0"
 
+#: The Python references below sum with ``sum()``, which adds floats left to
+#: right up to CPython 3.11 (the compiled twins do the same) and with a
+#: compensated sum from 3.12 on: there the twins are not used.
+_SUM_LEFT_TO_RIGHT = sys.version_info < (3, 12)
+
 #: ``kalman_update(x, C, z, r, position_only)``: a position fix's Kalman
 #: update compiled (`execution.predictor.kalman_update`, the same bits; None
 #: where the Python code must run it: not exact floats, or S singular);
 #: None itself without `COMPILED` or a library built without it
-KALMAN_UPDATE = _KALMAN if COMPILED else None
+KALMAN_UPDATE = _KALMAN if COMPILED and _SUM_LEFT_TO_RIGHT else None
+
+#: ``noise_limited(innov, n, threshold)``: the innovations' zero-mean test
+#: compiled (`execution.innovation_test.noise_limited` with the threshold
+#: given, the same result; None where the Python code must run it); None
+#: itself as `KALMAN_UPDATE` is
+NOISE_LIMITED = _NOISE if COMPILED and _SUM_LEFT_TO_RIGHT else None
 
 
 #: Index of ``q_thrust`` in the constants array (the order `Interval` packs

@@ -1,9 +1,12 @@
-"""The compiled Kalman fix update (execution/_predictor.c ``kalman_update``,
-`execution.predictor_c.KALMAN_UPDATE`) against the Python reference
-(`execution.predictor.kalman_update` with its Joseph form): the same bits on
-random and hand-built cases, None where the Python code must run (it raises,
-or a value is of another type), and the fix path of whole levels the same
-with and without it."""
+"""The fix path's compiled parts (execution/_predictor.c) against their Python
+references: the Kalman fix update (``kalman_update``,
+`execution.predictor_c.KALMAN_UPDATE`, against
+`execution.predictor.kalman_update` with its Joseph form) and the
+innovations' zero-mean test (``noise_limited``, against
+`execution.innovation_test.noise_limited`): the same bits on random and
+hand-built cases, None where the Python code must run (it raises, or a value
+is of another type), and the fix path of whole levels the same with and
+without them."""
 
 from __future__ import annotations
 
@@ -169,3 +172,48 @@ def test_a_fixs_malformed_field_is_still_named():
     # an int is taken as its float, as before
     lvl.on_nav(dict(base, fix_t=0, fix_X=0, fix_Y=0))
     assert lvl.predictor.fixes == 1
+
+
+# -- the innovations' zero-mean test (execution/_predictor.c noise_limited) --
+
+from execution import innovation_test  # noqa: E402
+
+NL = predictor_c.NOISE_LIMITED
+
+
+def test_the_compiled_noise_test_is_in_use():
+    assert NL is not None
+
+
+def test_random_noise_tests_give_the_python_result():
+    rng = random.Random(23)
+    n_true = n_false = 0
+    for _ in range(20000):
+        n = rng.randint(2, 12)
+        k = rng.randint(max(0, n - 2), n + 4)
+        bias = rng.choice([0.0, 0.0, 0.5, 2.0])
+        innov = tuple((rng.gauss(bias, 1.0), rng.gauss(0.0, 1.0)) for _ in range(k))
+        if rng.random() < 0.05 and k:            # equal samples: s = 0
+            innov = ((1.0, 0.0),) * k if rng.random() < 0.5 else ((0.0, 0.0),) * k
+        alpha = rng.choice([0.01, 0.05, 0.2])
+        thr = innovation_test.t_threshold(n, alpha)
+        want = innovation_test.noise_limited(innov, n, alpha, thr)
+        got = NL(innov, n, thr)
+        assert got is want, (innov, n, thr)
+        n_true += want
+        n_false += not want
+    assert n_true > 3000 and n_false > 3000
+
+
+def test_where_python_must_run_the_compiled_noise_test_declines():
+    inn = ((0.1, 0.2), (0.3, -0.1), (-0.2, 0.0))
+    assert NL(list(inn), 3, 2.0) is None                 # not a tuple
+    assert NL(((0.1, 0.2), (1, 0.0), (0.0, 0.0)), 3, 2.0) is None     # an int
+    assert NL(((0.1, 0.2), [0.3, 0.0], (0.0, 0.0)), 3, 2.0) is None   # a list
+    assert NL(inn, 3.0, 2.0) is None and NL(inn, 1, 2.0) is None and NL(inn, 3, 2) is None
+    assert NL(((1e300, 0.0), (-1e300, 0.0)), 2, 2.0) is None          # the square overflows
+    with pytest.raises(OverflowError):
+        innovation_test.noise_limited(((1e300, 0.0), (-1e300, 0.0)), 2, 0.05, 2.0)
+    assert NL(inn, 4, 2.0) is False                      # too few: False, as the Python
+    with pytest.raises(TypeError):
+        NL(inn, 3)
