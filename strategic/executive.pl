@@ -399,8 +399,8 @@ due_deadline(S, Kind) :-
 %   earliest_due(+Pairs, +Now, +Best0, -Best): the first Kind-Time of Pairs
 %   with Now >= Time whose Time is below every earlier one's (none-inf when
 %   none is due).  A plain recursion, not include/3 and foldl/4 with
-%   lambdas: those copy the lambda, the state with the whole mission in it,
-%   at every call.
+%   lambdas: library(yall) copies a lambda term at every call, here with
+%   the state (and the whole mission) it names.
 earliest_due([], _, Best, Best).
 earliest_due([K-T|Ds], Now, K0-T0, Best) :-
     (   Now >= T, T < T0
