@@ -35,6 +35,9 @@ State is a dict exec{...} with these keys:
     phase), surfacing, safe (the failure safe state), ending (end
     directive sent), done (the `ended` event arrived)
   - phase: the current phase name (a terminal once the mission ended)
+  - phase_def: the mission's phase dict of `phase` while a phase of the
+    mission is in force (mission:mission_phase/3 of it, looked up once
+    when the phase is entered rather than at every event), else none
   - entered: simulated time the phase was entered (s)
   - t: the executive's clock, the latest event time seen (s; a fix's t
     is its detection time and may be earlier); start_t: of `started`
@@ -116,7 +119,7 @@ event_kind(heartbeat).
 
 executive_init(Mission, State) :-
     must_be(dict, Mission),
-    State = exec{mission: Mission, stage: waiting, phase: none,
+    State = exec{mission: Mission, stage: waiting, phase: none, phase_def: none,
                  entered: 0.0, t: 0.0, start_t: 0.0, depth: 0.0,
                  setpoint: sp(0.0, 0.0, 0.0), dwell: 0, last_fix: none,
                  sigma: none, best: inf, best_sigma: none, progress_t: 0.0,
@@ -337,8 +340,12 @@ pose_of(station(X, Y, P, _), pose(X, Y, P)).
 
 command_kind(C, K) :- ( atom(C) -> K = C ; functor(C, K, _) ).
 
+%   current_phase(+S, -Ph): the mission's phase in force; fails before the
+%   start and once a terminal is entered (as mission_phase/3 of the phase
+%   name then does)
 current_phase(S, Ph) :-
-    mission_phase(S.mission, S.phase, Ph).
+    get_dict(phase_def, S, Ph),
+    Ph \== none.
 
                  /*******************************
                  *          DEADLINES           *
@@ -346,38 +353,60 @@ current_phase(S, Ph) :-
 
 %   deadlines(+State, -Pairs): Kind-Time of every pending deadline, in the
 %   priority order used for ties: budget, timeout, no_progress, reached.
+%   (These run twice an event, for the due deadline and the directive's
+%   wake_at: the keys are read with get_dict/3 and :</2, one builtin call
+%   each, rather than the functional notation's ./3.)
 deadlines(S, Ds) :-
-    (   S.stage == phase
+    get_dict(stage, S, Stage),
+    (   Stage == phase
     ->  current_phase(S, Ph),
         findall(K-T, phase_deadline(S, Ph, K, T), Ds)
-    ;   memberchk(S.stage, [surfacing, safe]), S.stage_deadline \== none
-    ->  Ds = [stage-S.stage_deadline]
+    ;   memberchk(Stage, [surfacing, safe]),
+        get_dict(stage_deadline, S, Dl), Dl \== none
+    ->  Ds = [stage-Dl]
     ;   Ds = []
     ).
 
 phase_deadline(S, _, budget, T) :-
-    B = S.mission.budget, B \== none,
-    T is S.start_t + B.
+    _{mission: M, start_t: T0} :< S,
+    get_dict(budget, M, B), B \== none,
+    T is T0 + B.
 phase_deadline(S, Ph, timeout, T) :-
-    memberchk(time_limit(L), Ph.options),
-    T is S.entered + L.
+    get_dict(options, Ph, Os),
+    memberchk(time_limit(L), Os),
+    get_dict(entered, S, E),
+    T is E + L.
 phase_deadline(S, Ph, no_progress, T) :-
-    memberchk(no_progress(L), Ph.options),
-    T is S.progress_t + L.
+    get_dict(options, Ph, Os),
+    memberchk(no_progress(L), Os),
+    get_dict(progress_t, S, P0),
+    T is P0 + L.
 phase_deadline(S, Ph, reached, T) :-
-    (   Ph.command = station(_, _, _, Dur)
-    ;   Ph.command = wait(Dur)
+    get_dict(command, Ph, Cmd),
+    (   Cmd = station(_, _, _, Dur)
+    ;   Cmd = wait(Dur)
     ),
-    T is S.entered + Dur.
+    get_dict(entered, S, E),
+    T is E + Dur.
 
 %   due_deadline(+S, -Kind): the earliest deadline that has passed (ties
 %   by the priority order of deadlines/2).
 due_deadline(S, Kind) :-
     deadlines(S, Ds),
-    include([_-T]>>(S.t >= T), Ds, Due),
-    Due = [_|_],
-    foldl([K-T, K0-T0, K1-T1]>>( T < T0 -> K1-T1 = K-T ; K1-T1 = K0-T0 ),
-          Due, none-inf, Kind-_).
+    earliest_due(Ds, S.t, none-inf, Kind-_),
+    Kind \== none.
+
+%   earliest_due(+Pairs, +Now, +Best0, -Best): the first Kind-Time of Pairs
+%   with Now >= Time whose Time is below every earlier one's (none-inf when
+%   none is due).  A plain recursion, not include/3 and foldl/4 with
+%   lambdas: library(yall) copies a lambda term at every call, here with
+%   the state (and the whole mission) it names.
+earliest_due([], _, Best, Best).
+earliest_due([K-T|Ds], Now, K0-T0, Best) :-
+    (   Now >= T, T < T0
+    ->  earliest_due(Ds, Now, K-T, Best)
+    ;   earliest_due(Ds, Now, K0-T0, Best)
+    ).
 
 deadline_outcome(budget, S0, S, D, [Exit|Logs]) :- !,
     exit_log(S0, timeout, Exit0),
@@ -431,7 +460,7 @@ enter_phase(S0, Name, S, D, [Enter]) :-
     T = S0.t,
     mission_phase(S0.mission, Name, Ph),
     enter_log(T, Name, Ph, Enter),
-    S1 = S0.put(_{stage: phase, phase: Name, entered: T, dwell: 0,
+    S1 = S0.put(_{stage: phase, phase: Name, phase_def: Ph, entered: T, dwell: 0,
                   sigma: none, best: inf, best_sigma: none, progress_t: T}),
     command_directive(Ph.command, S1, S, D).
 
@@ -454,13 +483,13 @@ command_directive(wait(_), S, S, D) :-
 
 enter_terminal(S0, success, Cause, S, D, [_{event: phase_enter, t: T, phase: success}]) :- !,
     T = S0.t,
-    S = S0.put(_{stage: ending, phase: success, outcome: success, cause: Cause,
+    S = S0.put(_{stage: ending, phase: success, phase_def: none, outcome: success, cause: Cause,
                  stage_deadline: none}),
     directive(S, end, D).
 enter_terminal(S0, failure, Cause, S, D,
                [ _{event: phase_enter, t: T, phase: failure} | Logs ]) :- !,
     T = S0.t,
-    S1 = S0.put(_{phase: failure, outcome: failure, cause: Cause}),
+    S1 = S0.put(_{phase: failure, phase_def: none, outcome: failure, cause: Cause}),
     (   S0.surfaced == true                 % already at the surface
     ->  to_safe(S1, S, D, Logs)
     ;   Dl is T + S0.mission.surface_time_limit,
@@ -488,16 +517,17 @@ cause(History, Cause) :-
 idle(S, D) :- directive(S, idle, D).
 
 directive(S, Action, D) :-
-    S.setpoint = sp(X, Y, P),
+    _{setpoint: sp(X, Y, P), depth: Depth0, phase: Name} :< S,
     (   surface_depth(S, Action)
     ->  Depth = 0.0
-    ;   Depth = S.depth
+    ;   Depth = Depth0
     ),
     wake_at(S, W),
-    (   S.phase == none -> Phase = "" ; atom_string(S.phase, Phase) ),
+    (   Name == none -> Phase = "" ; atom_string(Name, Phase) ),
     directive_completion(S, C),
-    Sx is float(C.sigma_x), Sy is float(C.sigma_y), Sp is float(C.sigma_psi),
-    We is float(C.w_e), Wd is float(C.w_edot),
+    _{sigma_x: Sx0, sigma_y: Sy0, sigma_psi: Sp0, w_e: We0, w_edot: Wd0} :< C,
+    Sx is float(Sx0), Sy is float(Sy0), Sp is float(Sp0),
+    We is float(We0), Wd is float(Wd0),
     D = _{type: directive, action: Action, 'X_com': X, 'Y_com': Y,
           psi_com: P, depth_com: Depth, wake_at: W, phase: Phase,
           sigma_o_x: Sx, sigma_o_y: Sy, sigma_o_psi: Sp, w_e: We, w_edot: Wd}.
@@ -506,7 +536,7 @@ directive(S, Action, D) :-
 %   when no mission phase is in force); sent with every directive so that
 %   the operator's view shows the mission's own thresholds
 directive_completion(S, C) :-
-    (   S.phase \== none, mission_phase(S.mission, S.phase, Ph)
+    (   current_phase(S, Ph)
     ->  C = Ph.completion
     ;   C = S.mission.completion
     ).
@@ -514,7 +544,7 @@ directive_completion(S, C) :-
 %   the depth set-point is 0 when surfacing or in the safe state, also in
 %   the idle directives that carry such a state on
 surface_depth(_, Action) :- memberchk(Action, [surface, safe, end]), !.
-surface_depth(S, _) :- memberchk(S.stage, [surfacing, safe, ending, done]), !.
+surface_depth(S, _) :- get_dict(stage, S, St), memberchk(St, [surfacing, safe, ending, done]), !.
 surface_depth(S, _) :-
     S.stage == phase,
     current_phase(S, Ph),
