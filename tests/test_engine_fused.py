@@ -28,6 +28,8 @@ pytestmark = pytest.mark.skipif(not fused.COMPILED, reason=f"engine/_fused.so no
 
 DIRECTIVES = os.path.join(os.path.dirname(__file__), "data", "five_pose_seed1_directives.json")
 LOGS = ("telemetry.csv", "sonar.csv", "fixes.csv", "contacts.csv")
+#: The tactical level's heartbeat period in these runs, s: never (see `_run`).
+NO_HEARTBEAT_S = float("inf")
 
 #: the levels' methods whose arguments and results are recorded (engine.bench.LEVEL_CALLS)
 CALLS = [(cls, name) for cls, names in bench.LEVEL_CALLS.values() for name in names]
@@ -93,7 +95,9 @@ def _run(tmp_path, label, compiled, ticks, scenario="paper_tank", overrides=None
     if not compiled:
         fused._fused = None
     try:
-        eng = Engine(World(sc, seed), run_dir)
+        # no wall-clock heartbeat: one would come in one run and not the other
+        # on a loaded machine (a held tick waiting 0.5 s), and change the run
+        eng = Engine(World(sc, seed), run_dir, heartbeat_s=NO_HEARTBEAT_S)
     finally:
         fused._fused = saved
     tick_c = eng.sim.fused
