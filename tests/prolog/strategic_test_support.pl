@@ -31,7 +31,10 @@ with_fake_tactical(Events, Ep, Rec, Goal) :-
     directory_file_path(Root, '.venv/bin/python', Py),
     directory_file_path(Root, 'strategic/testing/fake_tactical.py', Peer),
     setup_call_cleanup(
-        process_create(Py, [Peer, '--script', Script, '--record', Rec],
+        % a long linger: the peer is killed below when the goal is done, and a
+        % driver started as a new process may take seconds to load on a busy
+        % machine (the peer's default of 3 s without a request could pass first)
+        process_create(Py, [Peer, '--script', Script, '--record', Rec, '--linger-s', '120'],
                        [stdout(pipe(Out)), process(PID)]),
         ( read_line_to_string(Out, Line),
           split_string(Line, " ", "", ["READY", EpS]),
