@@ -127,7 +127,7 @@ $(PREDICTOR): execution/_predictor.c common/_capi.h $(STAMP)
 $(LAW): execution/_law.c common/_capi.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ execution/_law.c -I"$(PYINC)" -lm
 
-$(TACT): tactical/_tact.c common/_capi.h $(STAMP)
+$(TACT): tactical/_tact.c common/_capi.h common/_pymath.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ tactical/_tact.c -I"$(PYINC)" -lm
 
 $(FUSED): engine/_fused.c $(STAMP)

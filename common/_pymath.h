@@ -1,6 +1,7 @@
 /* math.hypot and math.atan2 of two doubles as CPython 3.11 computes them,
    for the project's CPython extensions that must give the Python code's
-   bits without calling back into Python (tactical/_fit.c).
+   bits without calling back into Python (tactical/_fit.c; tactical/_tact.c
+   takes its atan2).
 
    math.hypot is not the C library's hypot: CPython scales both values by
    the power of two that brings the larger into [0.5, 1), splits each into

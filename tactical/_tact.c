@@ -41,6 +41,7 @@
 #include <string.h>
 
 #include "../common/_capi.h"
+#include "../common/_pymath.h"	/* phx_atan2: math.atan2 as CPython computes it */
 
 static PyObject *hypot_fn;		/* math.hypot */
 static PyObject *str_mode[4];		/* "off", "init", "continuous", "sector" (MODES) */
@@ -71,21 +72,6 @@ py_hypot(double x, double y, double *out)
   return 0;
 }
 
-/* math.atan2 as CPython computes it (m_atan2: its own answers for NaNs,
-   infinities and zero y, the C library's atan2 otherwise) */
-static double
-py_atan2(double y, double x)
-{ if ( isnan(x) || isnan(y) )
-    return NAN;
-  if ( isinf(y) )
-  { if ( isinf(x) )
-      return copysign(copysign(1.0, x) == 1.0 ? 0.25 * M_PI : 0.75 * M_PI, y);
-    return copysign(0.5 * M_PI, y);
-  }
-  if ( isinf(x) || y == 0.0 )
-    return copysign(copysign(1.0, x) == 1.0 ? 0.0 : M_PI, y);
-  return atan2(y, x);
-}
 
 static PyObject *
 tuple_of(const double *v, int n)
@@ -394,7 +380,7 @@ aim_sector(Manager *self, double t_s, double X, double Y, double psi, PyObject *
   double hx = X + self->x_s * c - self->y_s * s;
   double hy = Y + self->x_s * s + self->y_s * c;
   double psi_sd, D, width;
-  if ( phx_wrap_pi(py_atan2(-hy, -hx) - psi, &psi_sd) < 0 || py_hypot(hx, hy, &D) < 0 )
+  if ( phx_wrap_pi(phx_atan2(-hy, -hx) - psi, &psi_sd) < 0 || py_hypot(hx, hy, &D) < 0 )
     return -1;
   self->predicted_rad = psi_sd;
   self->range_m = D;
@@ -742,7 +728,7 @@ raw_sample(const double *d, Py_ssize_t npieces, double t, double q[9])
       double r2 = x * x + y * y;
       if ( r2 == 0.0 || !isfinite(r2) )
 	return -1;			/* ZeroDivisionError, or not finite */
-      psi = py_atan2(-y, -x);
+      psi = phx_atan2(-y, -x);
       double n = x * Yd - y * Xd;
       double dn = x * Ydd - y * Xdd;
       double dr2 = 2.0 * (x * Xd + y * Yd);

@@ -24,6 +24,7 @@ or without a module, every piece of it runs its Python reference.
 from __future__ import annotations
 
 import os
+import sys
 
 __all__ = ["COMPILED", "COMPILED_ENV", "FIT_COMPILED", "SonarManager", "cruise_speed", "estimate", "fit",
            "pose_now", "sample", "sonar", "worst_points"]
@@ -43,8 +44,11 @@ except ImportError:
 #: Whether the tactical level uses tactical/_tact.c.
 COMPILED = _tact is not None and os.environ.get(COMPILED_ENV, "1") != "0"
 
-#: Whether the tactical level uses tactical/_fit.c (the same switch).
-FIT_COMPILED = _fit is not None and os.environ.get(COMPILED_ENV, "1") != "0"
+#: Whether the tactical level uses tactical/_fit.c (the same switch). Its
+#: math.hypot is CPython 3.11's algorithm written out (common/_pymath.h), so
+#: on another CPython the Python references run.
+FIT_COMPILED = (_fit is not None and os.environ.get(COMPILED_ENV, "1") != "0"
+                and sys.version_info[:2] == (3, 11))
 
 #: The compiled twins, or None where the Python references run.
 SonarManager = _tact.SonarManager if COMPILED else None
