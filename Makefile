@@ -118,7 +118,7 @@ $(SCHEMACHECK): bridge/_schemacheck.c $(STAMP)
 $(ZMQIO): bridge/_zmqio.c $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ bridge/_zmqio.c -I"$(PYINC)" -ldl
 
-$(CSVROW): sim/_csvrow.cc $(STAMP)
+$(CSVROW): sim/_csvrow.cc sim/_csvrow_api.h $(STAMP)
 	c++ -O2 -g -Wall -Wextra -std=c++17 -fPIC -shared -o $@ sim/_csvrow.cc -I"$(PYINC)"
 
 $(PREDICTOR): execution/_predictor.c common/_capi.h $(STAMP)
@@ -130,7 +130,7 @@ $(LAW): execution/_law.c common/_capi.h $(STAMP)
 $(TACT): tactical/_tact.c common/_capi.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ tactical/_tact.c -I"$(PYINC)" -lm
 
-$(FUSED): engine/_fused.c $(STAMP)
+$(FUSED): engine/_fused.c sim/_csvrow_api.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ engine/_fused.c -I"$(PYINC)" -lm
 
 $(FIT): tactical/_fit.c common/_capi.h common/_pymath.h $(STAMP)

@@ -68,6 +68,8 @@
 #include <math.h>
 #include <stddef.h>
 
+#include "../sim/_csvrow_api.h"
+
 /* -- references held by a Tick ----------------------------------------- */
 
 /* The objects a tick works on, read once from the dict given to Tick()
@@ -79,6 +81,7 @@
   X(ts) X(tact_svc) X(tact_handlers) X(tact_handler) X(nav) X(nav_key) X(t_eps) \
   X(accept) X(spec_act) X(spec_est) X(spec_head) X(spec_nav) \
   X(telemetry) X(sonar_log) X(csv_mapped) X(csv_lines) X(truth_cols) X(report_cols) \
+  X(csv_api) X(tel_raw) X(sonar_raw) \
   X(clock) X(received) X(local_call) X(pending) X(dispatch_failed) \
   X(max_list) X(max_attached)
 
@@ -94,6 +97,7 @@ typedef struct
   PyObject *r[N_REFS];
   Py_ssize_t max_list, max_attached;
   double t_eps;
+  const csvrow_api *csv;		/* sim/_csvrow.cc's C API, or NULL (see Tick_init) */
   unsigned long long fused_ticks;	/* ticks this object did (saturates) */
   unsigned long long python_ticks;	/* ticks it left to the Python (saturates) */
 } Tick;
@@ -136,6 +140,43 @@ static PyObject *
 call1(PyObject *obj, PyObject *name, PyObject *x)
 { PyObject *a[2] = { obj, x };
   return PyObject_VectorcallMethod(name, a, 2, NULL);
+}
+
+/* sim.csvrow.LineLog.write's lines for text already encoded: `data` (bytes)
+   handed to the file's raw write (its `_raw_write`, FileIO.write), the rest
+   again after a short write, until it returns None or all is written.
+   0, or -1 with the write's exception. */
+static int
+write_all(PyObject *raw_write, PyObject *data)
+{ PyObject *chunk = Py_NewRef(data);
+  for(;;)
+  { PyObject *n = PyObject_CallOneArg(raw_write, chunk);
+    Py_ssize_t len = PyBytes_GET_SIZE(chunk), k;
+    if ( n == NULL )
+    { Py_DECREF(chunk);
+      return -1;
+    }
+    if ( n == Py_None )				/* `while n is not None and ...` */
+    { Py_DECREF(n);
+      break;
+    }
+    k = PyLong_AsSsize_t(n);
+    Py_DECREF(n);
+    if ( k == -1 && PyErr_Occurred() )
+    { Py_DECREF(chunk);
+      return -1;
+    }
+    if ( k >= len )
+      break;
+    PyObject *rest = PyBytes_FromStringAndSize(PyBytes_AS_STRING(chunk) + (k > 0 ? k : 0),
+					       len - (k > 0 ? k : 0));
+    Py_DECREF(chunk);
+    if ( rest == NULL )
+      return -1;
+    chunk = rest;
+  }
+  Py_DECREF(chunk);
+  return 0;
 }
 
 /* obj.name is the object `want` (0 / 1; -1 with an error) */
@@ -894,32 +935,49 @@ tact_replied:
   if ( (truth = call0(w, s_truth)) == NULL )
     goto error;
   { /* the telemetry row: t, phase, the truth's cells, the report's */
-    PyObject *ph = PyObject_GetItem(act, s_phase), *h2, *p1, *p2, *parts, *line;
+    PyObject *ph = PyObject_GetItem(act, s_phase), *line;
     if ( ph == NULL )
       goto error;
-    h2 = PyTuple_Pack(2, t, ph);
-    Py_DECREF(ph);
-    p1 = PyTuple_Pack(2, truth, r[R_truth_cols]);
-    p2 = PyTuple_Pack(2, act, r[R_report_cols]);
-    parts = p1 && p2 ? PyTuple_Pack(2, p1, p2) : NULL;
-    Py_XDECREF(p1);
-    Py_XDECREF(p2);
-    if ( h2 == NULL || parts == NULL )
-    { Py_XDECREF(h2);
-      Py_XDECREF(parts);
-      goto error;
+    if ( self->csv != NULL )
+    { /* the line's bytes, formatted by sim/_csvrow.cc from the cells where
+	 they are (t, phase and the two dicts, each held by this call), and
+	 written as LineLog.write writes its text's UTF-8 */
+      PyObject *head2[2] = { t, ph };
+      PyObject *pairs[4] = { truth, r[R_truth_cols], act, r[R_report_cols] };
+      line = self->csv->mapped_bytes(head2, 2, pairs, 2);
+      Py_DECREF(ph);
+      if ( line == NULL )
+	goto error;
+      b = write_all(r[R_tel_raw], line);
+      Py_DECREF(line);
+      if ( b < 0 )
+	goto error;
+    } else
+    { PyObject *h2, *p1, *p2, *parts;
+      h2 = PyTuple_Pack(2, t, ph);
+      Py_DECREF(ph);
+      p1 = PyTuple_Pack(2, truth, r[R_truth_cols]);
+      p2 = PyTuple_Pack(2, act, r[R_report_cols]);
+      parts = p1 && p2 ? PyTuple_Pack(2, p1, p2) : NULL;
+      Py_XDECREF(p1);
+      Py_XDECREF(p2);
+      if ( h2 == NULL || parts == NULL )
+      { Py_XDECREF(h2);
+	Py_XDECREF(parts);
+	goto error;
+      }
+      PyObject *a[2] = { h2, parts };
+      line = PyObject_Vectorcall(r[R_csv_mapped], a, 2, NULL);
+      Py_DECREF(h2);
+      Py_DECREF(parts);
+      if ( line == NULL )
+	goto error;
+      tmp = call1(r[R_telemetry], s_write, line);
+      Py_DECREF(line);
+      if ( tmp == NULL )
+	goto error;
+      XDEC(tmp);
     }
-    PyObject *a[2] = { h2, parts };
-    line = PyObject_Vectorcall(r[R_csv_mapped], a, 2, NULL);
-    Py_DECREF(h2);
-    Py_DECREF(parts);
-    if ( line == NULL )
-      goto error;
-    tmp = call1(r[R_telemetry], s_write, line);
-    Py_DECREF(line);
-    if ( tmp == NULL )
-      goto error;
-    XDEC(tmp);
   }
   { PyObject *vk[5] = { s_v_ls, s_v_rs, s_v_blr, s_v_slr, s_v_vert };
     PyObject *volts = PyTuple_New(5), *pings;
@@ -969,7 +1027,14 @@ tact_replied:
 	PyTuple_SET_ITEM(row, 3, Py_NewRef(valid ? one_int : zero_int));
 	PyList_SetItem(rows, i, row);			/* steals row, frees the ping's ref */
       }
-      if ( b == 0 )
+      if ( b == 0 && self->csv != NULL )
+      { if ( (text = self->csv->lines_bytes(rows)) == NULL )
+	  b = -1;
+	else
+	{ b = write_all(r[R_sonar_raw], text);
+	  Py_DECREF(text);
+	}
+      } else if ( b == 0 )
       { PyObject *a[1] = { rows };
 	text = PyObject_Vectorcall(r[R_csv_lines], a, 1, NULL);
 	if ( text == NULL )
@@ -1121,6 +1186,16 @@ Tick_init(Tick *self, PyObject *args, PyObject *kwds)
        !PyDict_CheckExact(self->r[R_phase]) || !PyType_Check(self->r[R_received]) )
   { PyErr_SetString(PyExc_TypeError, "Tick: handlers and phase must be dicts, received a type");
     return -1;
+  }
+  /* the logs written from here: sim/_csvrow.cc's bytes handed to each
+     LineLog's own raw write (engine/fused.py gives the capsule and the two
+     bound writes only when both logs are plain LineLogs); else None, and
+     the lines go through csv_line_mapped / csv_lines and LineLog.write */
+  self->csv = NULL;
+  if ( self->r[R_csv_api] != Py_None && self->r[R_tel_raw] != Py_None && self->r[R_sonar_raw] != Py_None )
+  { self->csv = PyCapsule_GetPointer(self->r[R_csv_api], CSVROW_API_NAME);
+    if ( self->csv == NULL )
+      return -1;
   }
   self->max_list = PyLong_AsSsize_t(self->r[R_max_list]);
   self->max_attached = PyLong_AsSsize_t(self->r[R_max_attached]);

@@ -62,6 +62,28 @@ def _closure(fn) -> dict:
     return dict(zip(code.co_freevars, (c.cell_contents for c in cells))) if code is not None else {}
 
 
+def _log_writes(ss) -> dict:
+    """The compiled tick's way to the world's two logs: sim/_csvrow.cc's C API
+    (the same text, as bytes) and each `LineLog`'s raw write, when the
+    formatting is compiled and both logs are plain LineLogs whose ``write``
+    is the class's; else None each, and the tick calls ``csv_line_mapped`` /
+    ``csv_lines`` and ``LineLog.write`` as `SimService.step` does.
+
+    Safe to hold: ``_raw_write`` is the file's own bound ``write``, set once in
+    ``LineLog.__init__`` and written by nobody after; a closed file raises
+    from it as from ``LineLog.write``."""
+    from sim import csvrow
+    none = {"csv_api": None, "tel_raw": None, "sonar_raw": None}
+    if not csvrow.COMPILED:
+        return none
+    from sim import _csvrow
+    logs = (ss.telemetry, ss.sonar_log)
+    if not all(type(g) is csvrow.LineLog and "write" not in vars(g) for g in logs):
+        return none
+    return {"csv_api": _csvrow.C_API, "tel_raw": ss.telemetry._raw_write,
+            "sonar_raw": ss.sonar_log._raw_write}
+
+
 def attach(engine) -> str:
     """Give ``engine.sim`` the compiled tick when it can take the engine's
     ticks; returns what runs them (for the log): the compiled tick, or why
@@ -108,5 +130,6 @@ def attach(engine) -> str:
         "pending": Pending, "dispatch_failed": dispatch_failed,
         "max_list": SCHEMA.max_list, "max_attached": wire.MAX_ATTACHED,
     }
+    refs.update(_log_writes(ss))
     ss.fused = _fused.Tick(refs)
     return COMPILED_REASON

@@ -25,6 +25,8 @@
 #include <cstring>
 #include <string>
 
+#include "_csvrow_api.h"
+
 namespace {
 
 // Write repr(x) of a finite or non-finite double at w (room for 32 chars);
@@ -46,60 +48,48 @@ char *write_float(char *w, double x) {
     }
     char buf[40];
     std::to_chars_result r = std::to_chars(buf, buf + sizeof buf, x, std::chars_format::scientific);
-    // buf: [-]d[.ddd]e[+-]XX[X]
+    // buf: [-]d[.ddd]e[+-]XX[X], the exponent two or three digits (a double's
+    // is at most 324); read in place, no copy of the digits
     const char *p = buf, *end = r.ptr;
     if (*p == '-') {
         *w++ = '-';
         ++p;
     }
-    char digits[24];
-    int nd = 0;
-    digits[nd++] = *p++;                 // the leading digit
-    if (*p == '.')
-        for (++p; *p != 'e'; ++p) digits[nd++] = *p;
-    ++p;                                 // 'e'
-    bool eneg = *p++ == '-';
+    const char *ep = end[-4] == 'e' ? end - 4 : end - 5;    // the 'e'
     int exp10 = 0;
-    while (p < end) exp10 = exp10 * 10 + (*p++ - '0');
-    if (eneg) exp10 = -exp10;
+    for (const char *q = ep + 2; q < end; ++q) exp10 = exp10 * 10 + (*q - '0');
+    if (ep[1] == '-') exp10 = -exp10;
     int decpt = exp10 + 1;               // digits d1 d2 ... with the point after decpt of them
-    if (decpt > -4 && decpt <= 16) {
-        if (decpt <= 0) {                // 0.000ddd
-            *w++ = '0';
-            *w++ = '.';
-            for (int i = 0; i < -decpt; ++i) *w++ = '0';
-            std::memcpy(w, digits, nd);
-            return w + nd;
-        }
-        if (decpt >= nd) {               // ddd000.0
-            std::memcpy(w, digits, nd);
-            w += nd;
-            for (int i = 0; i < decpt - nd; ++i) *w++ = '0';
-            *w++ = '.';
-            *w++ = '0';
-            return w;
-        }
-        std::memcpy(w, digits, decpt);   // dd.ddd
-        w += decpt;
-        *w++ = '.';
-        std::memcpy(w, digits + decpt, nd - decpt);
-        return w + (nd - decpt);
+    if (!(decpt > -4 && decpt <= 16)) {  // d.ddde[+-]XX: to_chars' own layout ("%02d" exponent)
+        std::memcpy(w, p, end - p);
+        return w + (end - p);
     }
-    *w++ = digits[0];                    // d.ddde[+-]XX
-    if (nd > 1) {
+    const char d0 = p[0];                // the leading digit, then the rest frac[0..nf)
+    const char *frac = p + 2;
+    const int nf = p[1] == '.' ? int(ep - frac) : 0;
+    const int nd = 1 + nf;
+    if (decpt <= 0) {                    // 0.000ddd
+        *w++ = '0';
         *w++ = '.';
-        std::memcpy(w, digits + 1, nd - 1);
-        w += nd - 1;
+        for (int i = 0; i < -decpt; ++i) *w++ = '0';
+        *w++ = d0;
+        std::memcpy(w, frac, nf);
+        return w + nf;
     }
-    int e = decpt - 1;
-    *w++ = 'e';
-    *w++ = e < 0 ? '-' : '+';
-    if (e < 0) e = -e;
-    // at least two exponent digits ("%02d"), at most three for a double
-    if (e >= 100) *w++ = char('0' + e / 100);
-    *w++ = char('0' + e / 10 % 10);
-    *w++ = char('0' + e % 10);
-    return w;
+    *w++ = d0;
+    if (decpt >= nd) {                   // ddd000.0
+        std::memcpy(w, frac, nf);
+        w += nf;
+        for (int i = 0; i < decpt - nd; ++i) *w++ = '0';
+        *w++ = '.';
+        *w++ = '0';
+        return w;
+    }
+    std::memcpy(w, frac, decpt - 1);     // dd.ddd
+    w += decpt - 1;
+    *w++ = '.';
+    std::memcpy(w, frac + decpt - 1, nf - (decpt - 1));
+    return w + (nf - (decpt - 1));
 }
 
 // Append repr(x) of a finite or non-finite double.
@@ -230,6 +220,22 @@ bool append_mapped(std::string &out, PyObject *m, PyObject *keys) {
     return true;
 }
 
+// The head's cells into out, comma-separated (the start of a mapped line).
+bool append_head(std::string &out, PyObject *const *hs, Py_ssize_t nh) {
+    bool ok = true;
+    for (Py_ssize_t i = 0; i < nh && ok; ++i) {
+        if (i) out += ',';
+        ok = append_cell(out, hs[i]);
+    }
+    return ok;
+}
+
+// The end of a mapped line: no leading comma when there was no head, the newline.
+void end_mapped(std::string &out, Py_ssize_t nh) {
+    if (nh == 0 && out.size() && out[0] == ',') out.erase(0, 1);
+    out += '\n';
+}
+
 // csv_line_mapped(head, parts): the line of (*head, *(m[k] for m, keys in parts for k in keys)).
 PyObject *csv_line_mapped(PyObject *, PyObject *const *args, Py_ssize_t nargs) {
     if (nargs != 2) {
@@ -245,13 +251,8 @@ PyObject *csv_line_mapped(PyObject *, PyObject *const *args, Py_ssize_t nargs) {
     }
     std::string out;
     out.reserve(640);
-    bool ok = true;
     Py_ssize_t nh = PySequence_Fast_GET_SIZE(head);
-    PyObject **hs = PySequence_Fast_ITEMS(head);
-    for (Py_ssize_t i = 0; i < nh && ok; ++i) {
-        if (i) out += ',';
-        ok = append_cell(out, hs[i]);
-    }
+    bool ok = append_head(out, PySequence_Fast_ITEMS(head), nh);
     Py_ssize_t np = PySequence_Fast_GET_SIZE(parts);
     PyObject **ps = PySequence_Fast_ITEMS(parts);
     for (Py_ssize_t i = 0; i < np && ok; ++i) {
@@ -265,8 +266,7 @@ PyObject *csv_line_mapped(PyObject *, PyObject *const *args, Py_ssize_t nargs) {
     Py_DECREF(head);
     Py_DECREF(parts);
     if (!ok) return nullptr;
-    if (nh == 0 && out.size() && out[0] == ',') out.erase(0, 1);   // no head: no leading comma
-    out += '\n';
+    end_mapped(out, nh);
     return to_str(out);
 }
 
@@ -299,12 +299,84 @@ PyObject *float_repr(PyObject *, PyObject *v) {
     return to_str(out);
 }
 
+// -- the C API (sim/_csvrow_api.h): the same text as bytes ---------------
+
+PyObject *to_bytes(const std::string &out) {
+    return PyBytes_FromStringAndSize(out.data(), (Py_ssize_t)out.size());
+}
+
+// csv_line_mapped's line of head[0..nh-1] and the (mapping, keys) pairs laid
+// out flat, as bytes; formatted by the same functions in the same order.
+PyObject *mapped_bytes(PyObject *const *head, Py_ssize_t nh, PyObject *const *pairs, Py_ssize_t np) {
+    std::string out;
+    out.reserve(640);
+    bool ok = append_head(out, head, nh);
+    for (Py_ssize_t i = 0; i < np && ok; ++i) ok = append_mapped(out, pairs[2 * i], pairs[2 * i + 1]);
+    if (!ok) return nullptr;
+    end_mapped(out, nh);
+    return to_bytes(out);
+}
+
+// csv_lines(rows) as bytes.
+PyObject *lines_bytes(PyObject *rows) {
+    PyObject *seq = PySequence_Fast(rows, "rows must be a sequence");
+    if (seq == nullptr) return nullptr;
+    Py_ssize_t n = PySequence_Fast_GET_SIZE(seq);
+    PyObject **items = PySequence_Fast_ITEMS(seq);
+    std::string out;
+    out.reserve(80 * (size_t)(n > 0 ? n : 1));
+    bool ok = true;
+    for (Py_ssize_t i = 0; i < n && ok; ++i) ok = append_line(out, items[i]);
+    Py_DECREF(seq);
+    if (!ok) return nullptr;
+    return to_bytes(out);
+}
+
+const csvrow_api C_API = {mapped_bytes, lines_bytes};
+
+// For the tests: the C API's two functions called from Python (csv_line_mapped's
+// and csv_lines' arguments), so that their bytes can be compared with the text's.
+PyObject *py_mapped_bytes(PyObject *, PyObject *const *args, Py_ssize_t nargs) {
+    if (nargs != 2) {
+        PyErr_Format(PyExc_TypeError, "mapped_bytes(head, parts) takes 2 arguments, got %zd", nargs);
+        return nullptr;
+    }
+    PyObject *head = PySequence_Tuple(args[0]);
+    if (head == nullptr) return nullptr;
+    PyObject *parts = PySequence_Tuple(args[1]);
+    PyObject *flat = parts == nullptr ? nullptr : PyTuple_New(2 * PyTuple_GET_SIZE(parts));
+    PyObject *res = nullptr;
+    bool ok = flat != nullptr;
+    for (Py_ssize_t i = 0; ok && i < PyTuple_GET_SIZE(parts); ++i) {
+        PyObject *pr = PyTuple_GET_ITEM(parts, i);
+        if (!PyTuple_Check(pr) || PyTuple_GET_SIZE(pr) != 2) {
+            PyErr_SetString(PyExc_TypeError, "parts must be a sequence of (mapping, keys) pairs");
+            ok = false;
+            break;
+        }
+        PyTuple_SET_ITEM(flat, 2 * i, Py_NewRef(PyTuple_GET_ITEM(pr, 0)));
+        PyTuple_SET_ITEM(flat, 2 * i + 1, Py_NewRef(PyTuple_GET_ITEM(pr, 1)));
+    }
+    if (ok)
+        res = C_API.mapped_bytes(&PyTuple_GET_ITEM(head, 0), PyTuple_GET_SIZE(head), &PyTuple_GET_ITEM(flat, 0),
+                                 PyTuple_GET_SIZE(parts));
+    Py_DECREF(head);
+    Py_XDECREF(parts);
+    Py_XDECREF(flat);
+    return res;
+}
+
+PyObject *py_lines_bytes(PyObject *, PyObject *rows) { return C_API.lines_bytes(rows); }
+
 PyMethodDef methods[] = {
     {"csv_line", csv_line, METH_O, "csv_line(row) -> one CSV line (newline included) of a sequence of cells"},
     {"csv_lines", csv_lines, METH_O, "csv_lines(rows) -> the CSV lines of a sequence of rows, joined"},
     {"csv_line_mapped", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)(void)>(csv_line_mapped)),
      METH_FASTCALL,
      "csv_line_mapped(head, parts) -> the line of (*head, *(m[k] for m, keys in parts for k in keys))"},
+    {"mapped_bytes", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)(void)>(py_mapped_bytes)),
+     METH_FASTCALL, "mapped_bytes(head, parts) -> the C API's bytes of csv_line_mapped's line, for the tests"},
+    {"lines_bytes", py_lines_bytes, METH_O, "lines_bytes(rows) -> the C API's bytes of csv_lines' text, for the tests"},
     {"float_repr", float_repr, METH_O, "float_repr(x) -> repr(float(x)), for the tests"},
     {nullptr, nullptr, 0, nullptr},
 };
@@ -314,4 +386,14 @@ PyModuleDef module = {PyModuleDef_HEAD_INIT, "_csvrow", "CSV lines of log rows (
 
 }  // namespace
 
-PyMODINIT_FUNC PyInit__csvrow(void) { return PyModule_Create(&module); }
+PyMODINIT_FUNC PyInit__csvrow(void) {
+    PyObject *m = PyModule_Create(&module);
+    if (m == nullptr) return nullptr;
+    PyObject *cap = PyCapsule_New(const_cast<csvrow_api *>(&C_API), CSVROW_API_NAME, nullptr);
+    if (cap == nullptr || PyModule_AddObject(m, "C_API", cap) < 0) {
+        Py_XDECREF(cap);
+        Py_DECREF(m);
+        return nullptr;
+    }
+    return m;
+}

@@ -149,3 +149,35 @@ def test_line_log_hands_each_write_to_the_os(tmp_path):
     assert path.read_bytes() == "a,b\n1.0,ünï\n".encode("utf-8")
     log.close()
     log.close()
+
+
+@pytest.mark.skipif(not BUILT, reason="sim/_csvrow.so not built")
+def test_the_c_api_bytes_are_the_utf8_of_the_text():
+    """The C API engine/_fused.c writes the logs with (sim/_csvrow_api.h,
+    reached from Python as ``mapped_bytes`` / ``lines_bytes``) gives the UTF-8
+    bytes of the Python formatter's text (what ``LineLog.write`` writes), for
+    every kind of cell, non-ASCII text, empty heads; and the same errors."""
+    from sim import _csvrow
+    rnd = random.Random(21)
+    cells = [c for r in ROWS for c in r] + EDGES + list(_random_doubles(30, seed=5)) + [2 ** 63, -2 ** 63 - 1]
+    for _ in range(300):
+        row = [rnd.choice(cells) for _ in range(rnd.randint(0, 40))]
+        cut = sorted(rnd.randint(0, len(row)) for _ in range(2))
+        head, a, b = row[:cut[0]], row[cut[0]:cut[1]], row[cut[1]:]
+        da = {f"a{i}": v for i, v in enumerate(a)}
+        db = {f"b{i}": v for i, v in enumerate(b)}
+        ka, kb = tuple(da)[::-1], tuple(db)
+        want = csvrow.csv_line_python([*head, *[da[k] for k in ka], *b]).encode("utf-8")
+        assert _csvrow.mapped_bytes(tuple(head), ((da, ka), (db, kb))) == want
+        rows = [row[:cut[0]], row[cut[0]:], row]
+        assert _csvrow.lines_bytes(rows) == csvrow.csv_lines_python(rows).encode("utf-8")
+    with pytest.raises(KeyError, match="'nope'"):
+        _csvrow.mapped_bytes((1.0,), (({"x": 1.0}, ("x", "nope")),))
+    with pytest.raises(TypeError, match="keys must be a tuple"):
+        _csvrow.mapped_bytes((1.0,), (({"x": 1.0}, ["x"]),))
+    with pytest.raises(TypeError):
+        _csvrow.lines_bytes([1.0])
+    with pytest.raises(UnicodeEncodeError):          # a lone surrogate: as str.encode("utf-8")
+        _csvrow.lines_bytes([["\ud800"]])
+    with pytest.raises(UnicodeEncodeError):
+        "\ud800".encode("utf-8")

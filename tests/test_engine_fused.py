@@ -251,3 +251,51 @@ def test_five_pose_playback_is_the_recorded_run_either_way(tmp_path, monkeypatch
     off = scripted.run(DIRECTIVES, str(tmp_path / "off"))
     assert on == off
     assert on["md5"]["telemetry.csv"].startswith("4566aaa0")
+
+
+@pytest.mark.parametrize("how", ["short_writes", "instance_write"])
+def test_the_logs_written_from_c_are_linelogs_bytes(tmp_path, recorder, monkeypatch, how):
+    """The compiled tick writes the telemetry and sonar lines itself (sim/_csvrow.cc's
+    bytes handed to each LineLog's raw write, engine.fused._log_writes): the same
+    bytes as LineLog.write, also when the file takes only a few bytes a call
+    (the rest written again); a log whose ``write`` is replaced on the instance
+    gets its lines through that ``write`` (the Python way), every one of them."""
+    from sim import csvrow
+    init, write = csvrow.LineLog.__init__, csvrow.LineLog.write
+    seen = {"class_write": 0, "instance_write": 0, "raw": 0}
+
+    def chopped_init(self, path, columns):
+        init(self, path, columns)
+        raw = self._raw_write
+
+        def short(data):                            # at most 7 bytes a call, as a short write
+            seen["raw"] += 1
+            return raw(bytes(data)[:7])
+        self._raw_write = short
+        if how == "instance_write" and path.endswith("telemetry.csv"):
+            def own(text):
+                seen["instance_write"] += 1
+                return write(self, text)
+            self.write = own
+
+    def counted_write(self, text):
+        seen["class_write"] += 1
+        return write(self, text)
+    monkeypatch.setattr(csvrow.LineLog, "__init__", chopped_init)
+    monkeypatch.setattr(csvrow.LineLog, "write", counted_write)
+    py = _run(tmp_path, "py", False, 300)
+    n_py = dict(seen)
+    seen.update({k: 0 for k in seen})
+    recorder.clear()
+    c = _run(tmp_path, "c", True, 300)
+    for name in py[0]:
+        assert c[0][name] == py[0][name], name
+    assert c[1] == py[1] and c[3] == (300, 0)
+    lines = py[0]["telemetry.csv"].count(b"\n") - 1
+    assert lines == 300 and n_py["raw"] > 10 * lines  # the short writes did cut every line
+    if how == "short_writes":
+        assert seen["class_write"] == 2               # the headers only: no line went through LineLog.write
+        assert n_py["class_write"] > 300 + 2
+        assert seen["raw"] == n_py["raw"]
+    else:
+        assert seen == n_py and seen["instance_write"] == 300   # the telemetry's own write took every line
