@@ -132,6 +132,9 @@ class Service:
         #: message goes instead of back to its sender's socket (a ring's owner
         #: sets it to stop its run; `open_ring` sets it to send to the owner)
         self.refused_oneway: Callable[[dict], None] | None = None
+        #: one-way messages through `_handle_oneway` (fewer calls); False: through
+        #: the general path of `handle_frames`, the reference it must agree with
+        self.oneway_shortcut = True
 
     # -- registration ---------------------------------------------------
     def on(self, msg_type: str, handler: Callable[[dict, Pending], object], attached: tuple = ()) -> None:
@@ -244,6 +247,15 @@ class Service:
     # -- the loop -------------------------------------------------------
     def handle_frames(self, frames: list) -> None:
         """Validate and dispatch one received multipart message."""
+        n = len(frames)
+        if n > 2 and frames[1] == wire.ONEWAY and frames[2] != wire.ATTACHED and (
+                n == 3 or frames[3] == wire.ATTACHED) and self.oneway_shortcut:
+            # the usual one-way message of the lockstep ring, [identity, ONEWAY,
+            # message, ATTACHED, ...]: what `wire.split_attached` would find,
+            # without its call (a ping never comes this way)
+            self._handle_oneway(frames, frames[4:])
+            return
+        # any other message (and every one with `oneway_shortcut` off: the reference)
         i, extra = wire.split_attached(frames)
         if i < 1:
             self.rejected += 1
@@ -289,6 +301,49 @@ class Service:
                                        passed=passed))
         else:
             self.dispatch(msg, Pending(envelope, msg["seq"], msg["type"], attached=attached))
+
+    def _handle_oneway(self, frames: list, extra: list) -> None:
+        """`handle_frames` of a one-way message ``[identity, ONEWAY, message,
+        ATTACHED, *extra]`` (``extra`` empty: nothing attached): the same checks
+        in the same order, the same refusals, fewer calls (the ring's three
+        messages a tick come this way; docs/PERFORMANCE.md 16.svc2)."""
+        envelope, payload = frames[:2], frames[2]
+        schema = self.schema
+        try:
+            msg = decode(payload, schema)
+        except SchemaError as exc:
+            self._refuse(envelope, _salvage_seq(payload), exc.reason, exc.field)
+            return
+        seq = msg["seq"]
+        attached = passed = ()
+        if extra:
+            if wire.PASSED in extra:
+                k = extra.index(wire.PASSED)
+                extra, passed = extra[:k], extra[k + 1:]
+            if len(extra) + len(passed) > wire.MAX_ATTACHED:
+                self._refuse(envelope, seq, f"more than {wire.MAX_ATTACHED} attached messages")
+                return
+            attached = []
+            try:
+                for a in extra:
+                    attached.append(decode(a, schema))
+            except SchemaError as exc:
+                self._refuse(envelope, seq, f"attached message: {exc.reason}", exc.field)
+                return
+            if attached:
+                reason = self.attached_refusal(msg["type"], attached)
+                if reason is not None:
+                    self._refuse(envelope, seq, reason, "type")
+                    return
+        peer = frames[0]
+        last = self._last_seq.get(peer)
+        if last is not None and seq <= last:
+            self._refuse(envelope, seq, f"replayed or out-of-order seq {seq} (last was {last})", "seq")
+            return
+        if last is None and len(self._last_seq) >= SEQ_MEMORY_PEERS:
+            self._last_seq.pop(next(iter(self._last_seq)))
+        self._last_seq[peer] = seq
+        self.dispatch(msg, Pending(envelope, seq, msg["type"], None, None, attached, True, passed))
 
     def attached_refusal(self, msg_type: str, attached: list) -> str | None:
         """Why a request of ``msg_type`` may not carry the (valid) messages

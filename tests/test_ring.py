@@ -422,3 +422,62 @@ def test_real_time_and_the_in_process_engine_keep_their_requests(tmp_path):
         assert eng.execution.ring is None and eng.tactical.svc.ring is None
     finally:
         eng.close()
+
+
+# -- the one-way shortcut of Service.handle_frames -------------------------------
+
+def _recording_service(shortcut: bool):
+    """A service whose handler, refusals and log are recorded, with the one-way
+    shortcut (`Service._handle_oneway`) on or off (the general path)."""
+    rec = []
+    svc = Service("execution", log=lambda s: rec.append(("log", s)))
+    svc.oneway_shortcut = shortcut
+
+    def on_sensors(msg, pending):
+        if msg["tick"] < 0:
+            raise ValueError("negative tick")
+        rec.append(("got", msg, pending.seq, pending.request_type, pending.envelope, pending.oneway,
+                    list(pending.attached), list(pending.passed), pending.local))
+        return DEFER
+    svc.on("sensors", on_sensors, attached=("nav", "estimate_query"))
+    svc.refused_oneway = lambda err: rec.append(("refused", err))
+    return svc, rec
+
+
+def test_the_oneway_shortcut_dispatches_and_refuses_as_the_general_path():
+    """Random multipart messages (markers anywhere, good and bad messages,
+    too many attached, replayed seqs, two peers) through `handle_frames` with the
+    shortcut and without it: the same handler calls, refusals, log lines, counts
+    and remembered seqs."""
+    import random
+    rnd = random.Random(20261216)
+    nav = _nav()
+    pieces = [wire.ONEWAY, wire.ATTACHED, wire.PASSED, b"\xff garbage", b"{}", b"not json",
+              encode({"type": "estimate_query", "seq": 0}), encode({"type": "ping", "seq": 3})]
+    a, rec_a = _recording_service(True)
+    b, rec_b = _recording_service(False)
+    try:
+        for i in range(3000):
+            seq = rnd.choice([i + 10, i + 10, 5, 0])
+            tick = rnd.choice([1, 2, -1])
+            msgs = [encode({**sensors_msg(tick), "seq": seq}), encode({**nav, "seq": seq}),
+                    encode({"type": "contact", "seq": seq, "t": 0.0, "body": "com", "obstacle": "cylinder",
+                            "speed": 0.0, "impulse": 0.0, "X": 0.0, "Y": 0.0})]
+            body = [rnd.choice(msgs + pieces) for _ in range(rnd.randint(0, 8))]
+            if rnd.random() < 0.3:            # well formed: [ONEWAY, sensors, ATTACHED, a..., PASSED, p...]
+                body = [wire.ONEWAY, msgs[0], wire.ATTACHED,
+                        *rnd.sample([msgs[1], pieces[6]], rnd.randint(0, 2)), wire.PASSED,
+                        *[b"passed"] * rnd.randint(0, 2)]
+            elif rnd.random() < 0.8:
+                body = [wire.ONEWAY, msgs[0]] + ([wire.ATTACHED] if rnd.random() < 0.7 else []) + body
+            frames = [rnd.choice([b"peer-1", b"peer-2"])] + body
+            a.handle_frames(list(frames))
+            b.handle_frames(list(frames))
+            assert rec_a == rec_b, (i, frames)
+            assert (a.rejected, a.handled, a._last_seq) == (b.rejected, b.handled, b._last_seq), (i, frames)
+        kinds = {r[0] for r in rec_a}
+        assert kinds == {"got", "refused", "log"}       # every outcome was exercised
+        assert sum(1 for r in rec_a if r[0] == "got" and r[6] and r[7]) > 10
+    finally:
+        a.close()
+        b.close()
