@@ -96,6 +96,7 @@ typedef struct
   double t_eps;
   unsigned long long fused_ticks;	/* ticks this object did (saturates) */
   unsigned long long python_ticks;	/* ticks it left to the Python (saturates) */
+  int ready;				/* Tick_init has filled every reference */
 } Tick;
 
 /* -- interned names ---------------------------------------------------- */
@@ -443,7 +444,11 @@ dict_of(PyObject *const *kv, int n)
 
 static PyObject *
 Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
-{ PyObject **r = self->r;
+{ if ( !self->ready )			/* Tick.__new__ alone, or its __init__ failed */
+  { PyErr_SetString(PyExc_TypeError, "engine._fused.Tick: not initialised (call Tick(refs))");
+    return NULL;
+  }
+  PyObject **r = self->r;
   PyObject *ss = r[R_ss], *w = r[R_world], *ts = r[R_ts];
   PyObject *handed = NULL, *cols[4] = { NULL, NULL, NULL, NULL };
   PyObject *t = NULL, *tick = NULL, *sens = NULL, *psi = NULL, *yaw = NULL, *depth = NULL;
@@ -1107,6 +1112,7 @@ Tick_init(Tick *self, PyObject *args, PyObject *kwds)
 { PyObject *refs;
   static char *kwlist[] = { "refs", NULL };
 
+  self->ready = 0;			/* until every reference below is in */
   if ( !PyArg_ParseTupleAndKeywords(args, kwds, "O!:Tick", kwlist, &PyDict_Type, &refs) )
     return -1;
   for(int i = 0; i < N_REFS; i++)
@@ -1127,6 +1133,7 @@ Tick_init(Tick *self, PyObject *args, PyObject *kwds)
   self->t_eps = PyFloat_AsDouble(self->r[R_t_eps]);
   if ( PyErr_Occurred() )
     return -1;
+  self->ready = 1;
   return 0;
 }
 
@@ -1139,7 +1146,8 @@ Tick_traverse(Tick *self, visitproc visit, void *arg)
 
 static int
 Tick_clear(Tick *self)
-{ for(int i = 0; i < N_REFS; i++)
+{ self->ready = 0;			/* a cycle's clearing: a later call must not crash */
+  for(int i = 0; i < N_REFS; i++)
     Py_CLEAR(self->r[i]);
   return 0;
 }
