@@ -303,6 +303,33 @@ handler_failed(Tick *self, PyObject *svc, PyObject *client, PyObject *msg, PyObj
   return res;
 }
 
+/* The keywords of fn(**m), as the interpreter makes them: m itself when it
+   is a dict (PyObject_Call takes nothing else), else a dict merged from the
+   mapping (its keys(), then each item), with the interpreter's TypeError
+   for an object that is no mapping.  New reference, or NULL with an error. */
+static PyObject *
+keywords_of(PyObject *fn, PyObject *m)
+{ if ( PyDict_CheckExact(m) )
+    return Py_NewRef(m);
+  PyObject *d = PyDict_New();
+  if ( d == NULL )
+    return NULL;
+  if ( PyDict_Update(d, m) < 0 )
+  { Py_DECREF(d);
+    if ( PyErr_ExceptionMatches(PyExc_AttributeError) )	/* no keys(): not a mapping */
+    { PyErr_Clear();
+      PyObject *fs = _PyObject_FunctionStr(fn);
+      if ( fs != NULL )
+      { PyErr_Format(PyExc_TypeError, "%U argument after ** must be a mapping, not %.200s",
+		     fs, Py_TYPE(m)->tp_name);
+	Py_DECREF(fs);
+      }
+    }
+    return NULL;
+  }
+  return d;
+}
+
 /* -- the tick ------------------------------------------------------------ */
 
 /* The preconditions of the usual tick, read before anything changes.
@@ -690,13 +717,16 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
 	  goto tact_failed;
 	}
 	Py_DECREF(client);
-	PyObject *args = PyTuple_Pack(1, s_nav);
-	if ( args == NULL )
-	{ Py_DECREF(fn);
+	PyObject *args = PyTuple_Pack(1, s_nav), *kw = keywords_of(fn, nav_req);
+	if ( args == NULL || kw == NULL )
+	{ Py_XDECREF(args);
+	  Py_XDECREF(kw);
+	  Py_DECREF(fn);
 	  goto tact_failed;
 	}
-	tmp = PyObject_Call(fn, args, nav_req);
+	tmp = PyObject_Call(fn, args, kw);	/* request("nav", **nav_req) */
 	Py_DECREF(args);
+	Py_DECREF(kw);
 	Py_DECREF(fn);
 	if ( tmp == NULL || PyObject_SetAttr(ts, s__last_est, tmp) < 0 )
 	  goto tact_failed;

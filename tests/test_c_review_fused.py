@@ -59,3 +59,49 @@ def test_a_tick_not_initialised_raises_instead_of_crashing():
     assert r.returncode == 0, r.stderr[-2000:]
     assert "raised engine._fused.Tick: not initialised" in r.stdout
     assert "init refused" in r.stdout and "raised again" in r.stdout
+
+
+@needs_fused
+def test_a_nav_of_another_mapping_type_with_a_fix_gives_the_python_run(tmp_path, recorder, monkeypatch):
+    """The tactical service sends a fix's nav as ``request("nav", **nav_req)``:
+    any mapping. The compiled tick handed a non-dict to PyObject_Call as its
+    keywords (undefined behaviour: a crash or garbage keywords)."""
+    orig = TacticalNavigator.__dict__["on_sonar"]
+    fixes = [0]
+
+    def on_sonar(self, msg):
+        nav = orig(self, msg)
+        fixes[0] += bool(nav["fix"])
+        return collections.UserDict(nav)
+    monkeypatch.setattr(TacticalNavigator, "on_sonar", on_sonar)
+    py, c = _both(tmp_path, recorder, 700)
+    assert fixes[0] > 10, "no fix: the case tests nothing"
+    assert py[2] is None and c[3][0] == 700
+
+
+class _NotAMapping:
+    """Items by key, no keys(): ``**`` of it is the interpreter's TypeError."""
+
+    def __init__(self, d):
+        self.d = d
+
+    def __getitem__(self, k):
+        return self.d[k]
+
+    def __setitem__(self, k, v):
+        self.d[k] = v
+
+    def __repr__(self):
+        return repr(self.d)
+
+
+@needs_fused
+def test_a_fix_nav_that_is_no_mapping_gets_the_python_refusal(tmp_path, recorder, monkeypatch):
+    orig = TacticalNavigator.__dict__["on_sonar"]
+
+    def on_sonar(self, msg):
+        nav = orig(self, msg)
+        return _NotAMapping(nav) if nav["fix"] else nav
+    monkeypatch.setattr(TacticalNavigator, "on_sonar", on_sonar)
+    py, c = _both(tmp_path, recorder, 700)
+    assert py[2][0] == "refused" and "argument after ** must be a mapping, not _NotAMapping" in py[2][1]
