@@ -330,6 +330,52 @@ keywords_of(PyObject *fn, PyObject *m)
   return d;
 }
 
+/* `a, b = obj` as the interpreter does it (3.11's UNPACK_SEQUENCE): a
+   tuple or list of two, else at most three items drawn from its iterator,
+   with the interpreter's own errors.  0 with *a, *b (new references), or -1
+   with an error. */
+static int
+unpack2(PyObject *obj, PyObject **a, PyObject **b)
+{ *a = *b = NULL;
+  if ( (PyTuple_CheckExact(obj) && PyTuple_GET_SIZE(obj) == 2) ||
+       (PyList_CheckExact(obj) && PyList_GET_SIZE(obj) == 2) )
+  { PyObject **items = PySequence_Fast_ITEMS(obj);
+    *a = Py_NewRef(items[0]);
+    *b = Py_NewRef(items[1]);
+    return 0;
+  }
+  PyObject *it = PyObject_GetIter(obj);
+  if ( it == NULL )
+  { if ( PyErr_ExceptionMatches(PyExc_TypeError) && Py_TYPE(obj)->tp_iter == NULL && !PySequence_Check(obj) )
+    { PyErr_Clear();
+      PyErr_Format(PyExc_TypeError, "cannot unpack non-iterable %.200s object", Py_TYPE(obj)->tp_name);
+    }
+    return -1;
+  }
+  PyObject **out[2] = { a, b };
+  for(int i = 0; i < 2; i++)
+    if ( (*out[i] = PyIter_Next(it)) == NULL )
+    { if ( !PyErr_Occurred() )
+	PyErr_Format(PyExc_ValueError, "not enough values to unpack (expected 2, got %d)", i);
+      goto fail;
+    }
+  PyObject *more = PyIter_Next(it);		/* the iterator must be done */
+  if ( more != NULL )
+  { Py_DECREF(more);
+    PyErr_SetString(PyExc_ValueError, "too many values to unpack (expected 2)");
+    goto fail;
+  }
+  if ( PyErr_Occurred() )
+    goto fail;
+  Py_DECREF(it);
+  return 0;
+fail:
+  Py_DECREF(it);
+  XDEC(*a);
+  XDEC(*b);
+  return -1;
+}
+
 /* -- the tick ------------------------------------------------------------ */
 
 /* The preconditions of the usual tick, read before anything changes.
@@ -744,26 +790,8 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
     Py_DECREF(e);
     if ( res == NULL )
       goto tact_failed;
-    if ( PyTuple_CheckExact(res) && PyTuple_GET_SIZE(res) == 2 )
-    { head = Py_NewRef(PyTuple_GET_ITEM(res, 0));
-      events = Py_NewRef(PyTuple_GET_ITEM(res, 1));
-    } else
-    { PyObject *seqv = PySequence_Tuple(res);	/* head, events = ... of any iterable */
-      if ( seqv == NULL )
-	goto tact_failed;
-      if ( PyTuple_GET_SIZE(seqv) != 2 )
-      { if ( PyTuple_GET_SIZE(seqv) > 2 )
-	  PyErr_SetString(PyExc_ValueError, "too many values to unpack (expected 2)");
-	else
-	  PyErr_Format(PyExc_ValueError, "not enough values to unpack (expected 2, got %zd)",
-		       PyTuple_GET_SIZE(seqv));
-	Py_DECREF(seqv);
-	goto tact_failed;
-      }
-      head = Py_NewRef(PyTuple_GET_ITEM(seqv, 0));
-      events = Py_NewRef(PyTuple_GET_ITEM(seqv, 1));
-      Py_DECREF(seqv);
-    }
+    if ( unpack2(res, &head, &events) < 0 )	/* head, events = res */
+      goto tact_failed;
   }
   if ( (b = attr_true(r[R_nav], s_losses)) < 0 )
     goto tact_failed;

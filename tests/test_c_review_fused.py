@@ -105,3 +105,32 @@ def test_a_fix_nav_that_is_no_mapping_gets_the_python_refusal(tmp_path, recorder
     monkeypatch.setattr(TacticalNavigator, "on_sonar", on_sonar)
     py, c = _both(tmp_path, recorder, 700)
     assert py[2][0] == "refused" and "argument after ** must be a mapping, not _NotAMapping" in py[2][1]
+
+
+@needs_fused
+@pytest.mark.parametrize("kind", ["not_iterable", "three_items", "one_item"])
+def test_an_estimate_answer_that_is_no_pair_gets_the_python_error(tmp_path, recorder, monkeypatch, kind):
+    """``head, events = self.nav.on_estimate(est)``: the compiled tick made a
+    tuple of the whole answer (every item drawn: an endless iterator never
+    returned) and named a non-iterable in other words than the interpreter."""
+    orig = TacticalNavigator.__dict__["on_estimate"]
+    draws: list = []
+
+    def items(head, events):
+        draws.append(0)
+        for x in ((head, events, None, None, None, None, None) if kind == "three_items" else (head,)):
+            draws[-1] += 1
+            yield x
+
+    def on_estimate(self, est):
+        head, events = orig(self, est)
+        if est["t"] < 8.0:
+            return head, events
+        return 42 if kind == "not_iterable" else items(head, events)
+    monkeypatch.setattr(TacticalNavigator, "on_estimate", on_estimate)
+    py, c = _both(tmp_path, recorder, 200)
+    want = {"not_iterable": "cannot unpack non-iterable int object",
+            "three_items": "too many values to unpack (expected 2)",
+            "one_item": "not enough values to unpack (expected 2, got 1)"}[kind]
+    assert py[2][:2] == ("refused", f"sonar refused: {want}")
+    assert draws == ([] if kind == "not_iterable" else [3, 3] if kind == "three_items" else [1, 1])
