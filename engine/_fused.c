@@ -420,6 +420,11 @@ handed_navs(Tick *self, PyObject *ss)
   /* a strong reference: a key's __eq__ in the lookups below may run Python */
   last = PyList_CheckExact(self->r[R_last_t]) && PyList_GET_SIZE(self->r[R_last_t]) == 1
 		   ? Py_NewRef(PyList_GET_ITEM(self->r[R_last_t], 0)) : NULL;
+  /* a copy to walk (as the Python's `self._handed + ...` is): a key's __eq__
+     in the lookups below may change SimService._handed under the loop */
+  Py_SETREF(handed, PyList_GetSlice(handed, 0, PyList_GET_SIZE(handed)));
+  if ( handed == NULL )
+    goto error_nolist;
   Py_ssize_t n = PyList_GET_SIZE(handed);
   if ( (out = PyList_New(n)) == NULL )
     goto error;
@@ -454,6 +459,7 @@ python:
   Py_RETURN_NONE;
 error:
   Py_DECREF(handed);
+error_nolist:
   Py_XDECREF(out);
   Py_XDECREF(last);
   return NULL;

@@ -134,3 +134,58 @@ def test_an_estimate_answer_that_is_no_pair_gets_the_python_error(tmp_path, reco
             "one_item": "not enough values to unpack (expected 2, got 1)"}[kind]
     assert py[2][:2] == ("refused", f"sonar refused: {want}")
     assert draws == ([] if kind == "not_iterable" else [3, 3] if kind == "three_items" else [1, 1])
+
+
+@needs_fused
+@pytest.mark.process
+def test_a_handed_nav_whose_key_lookup_changes_the_list_does_not_crash():
+    """The handed navs (SimService._handed) were walked by index up to the
+    length read before the loop, while each nav's lookups could run a key's
+    __eq__ that empties the list: a read past its end (SIGSEGV)."""
+    r = _child("import tempfile\n" + _ENGINE_CHILD)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "stepped" in r.stdout
+
+
+#: a child's engine held on the first pose, 50 ticks in, with two handed
+#: navs, the first of which has a key whose __eq__ empties the list
+_ENGINE_CHILD = '''
+from bridge.inproc import Received
+from engine import bench
+from engine.inproc import Engine
+from sim.scenario import load_scenario
+from sim.world import World
+
+run_dir = tempfile.mkdtemp()
+eng = Engine(World(load_scenario("paper_tank", {"run.max_sim_time_s": 1e6}), 1), run_dir)
+assert eng.sim.fused is not None
+eng.sim.on_start({"mode": "lockstep", "warp": 1.0, "max_sim_time_s": 1e6}, None)
+ack = bench._Acknowledger(eng)
+ack.send(bench.HOLD)
+for k in range(50):
+    eng.sim.svc.poll(0)
+    eng.sim.step()
+    if eng.sim._handed:
+        nav = dict(eng.sim._handed[0].msg)
+        break
+
+class Evil:
+    def __hash__(self):
+        return hash("type")
+    def __eq__(self, other):
+        eng.sim._handed.clear()
+        return False
+
+bad = dict(nav)
+del bad["type"]
+bad[Evil()] = 0
+bad["type"] = "nav"
+eng.sim._handed = [Received(bad), Received(dict(nav))]
+try:
+    eng.sim.svc.poll(0)
+    eng.sim.step()
+except Exception as exc:
+    print("raised", type(exc).__name__, exc)
+print("stepped")
+eng.close()
+'''
