@@ -46,6 +46,13 @@ TACT := tactical/_tact.so
 # handlers around the levels; engine.fused runs the Python lines without it,
 # or with PHOENIX_ENGINE_COMPILED=0: the same bytes, tests/test_engine_fused.py).
 FUSED := engine/_fused.so
+# The tactical level's slow-tick numerics (tactical/_fit.c: the cylinder fit's
+# Gauss-Newton loop, the planner's two sampling loops, with CPython's own
+# math.hypot and math.atan2 from common/_pymath.h; tactical.relpos and
+# tactical.guidance run the Python references without it, or with
+# PHOENIX_TACT_COMPILED=0); the same flags, the same bits
+# (tests/test_fit_compiled.py).
+FIT := tactical/_fit.so
 PYINC    = $$($(PY) -c 'import sysconfig; print(sysconfig.get_paths()["include"])')
 
 MISSION  ?= five_pose
@@ -86,7 +93,7 @@ export PHOENIX_ROOT := $(CURDIR)
 
 .PHONY: setup lib test test-fast test-prolog test-python test-python-fast mission console bench regress campaign envelope clean replay
 
-setup: $(STAMP) $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FUSED)
+setup: $(STAMP) $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED)
 
 $(STAMP): tools/setup.sh requirements.txt
 	bash tools/setup.sh
@@ -126,7 +133,10 @@ $(TACT): tactical/_tact.c common/_capi.h $(STAMP)
 $(FUSED): engine/_fused.c $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ engine/_fused.c -I"$(PYINC)" -lm
 
-lib: $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FUSED)
+$(FIT): tactical/_fit.c common/_capi.h common/_pymath.h $(STAMP)
+	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ tactical/_fit.c -I"$(PYINC)" -lm
+
+lib: $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED)
 
 # Everything: the plunit suites and every Python test (pyproject.toml
 # configures pytest: markers, per-test timeout). tests/shards.py runs the
@@ -180,4 +190,4 @@ envelope: setup
 	  $(if $(WORKERS),--workers $(WORKERS)) $(if $(ENGINE),--engine $(ENGINE))
 
 clean:
-	rm -rf bridge/lib $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FUSED) runs .pytest_cache
+	rm -rf bridge/lib $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED) runs .pytest_cache
