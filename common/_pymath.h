@@ -1,4 +1,6 @@
-/* math.hypot and math.atan2 of two doubles as CPython 3.11 computes them,
+/* math.hypot and math.atan2 of two doubles as CPython 3.11 (and 3.10)
+   computes them (3.12 changed math.hypot's algorithm for subnormal
+   arguments: tactical/compiled.py uses tactical/_fit.c only before 3.12),
    for the project's CPython extensions that must give the Python code's
    bits without calling back into Python (tactical/_fit.c).
 

@@ -24,6 +24,7 @@ or without a module, every piece of it runs its Python reference.
 from __future__ import annotations
 
 import os
+import sys
 
 __all__ = ["COMPILED", "COMPILED_ENV", "FIT_COMPILED", "SonarManager", "cruise_speed", "estimate", "fit",
            "pose_now", "sample", "sonar", "worst_points"]
@@ -43,8 +44,15 @@ except ImportError:
 #: Whether the tactical level uses tactical/_tact.c.
 COMPILED = _tact is not None and os.environ.get(COMPILED_ENV, "1") != "0"
 
-#: Whether the tactical level uses tactical/_fit.c (the same switch).
-FIT_COMPILED = _fit is not None and os.environ.get(COMPILED_ENV, "1") != "0"
+#: Whether this interpreter's math.hypot is the algorithm common/_pymath.h
+#: reproduces (CPython up to 3.11; from 3.12 on it differs for subnormal
+#: arguments, docs/PERFORMANCE.md 16.review), so that tactical/_fit.c gives
+#: the Python references' bits.
+PYMATH_MATCHES = sys.version_info < (3, 12)
+
+#: Whether the tactical level uses tactical/_fit.c (the same switch; only
+#: where `PYMATH_MATCHES`).
+FIT_COMPILED = _fit is not None and os.environ.get(COMPILED_ENV, "1") != "0" and PYMATH_MATCHES
 
 #: The compiled twins, or None where the Python references run.
 SonarManager = _tact.SonarManager if COMPILED else None

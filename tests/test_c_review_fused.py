@@ -189,3 +189,19 @@ except Exception as exc:
 print("stepped")
 eng.close()
 '''
+
+
+@pytest.mark.process
+def test_the_fit_twins_are_not_used_where_math_hypot_is_another_algorithm():
+    """common/_pymath.h is CPython 3.11's math.hypot; 3.12 and 3.13 answer
+    otherwise for subnormal arguments (966 of 200 000 such cases differ,
+    docs/PERFORMANCE.md 16.review), so tactical/_fit.c would not give the
+    Python references' bits there: it is used only before 3.12."""
+    code = ("import sys; sys.version_info = (3, 12, 1, 'final', 0)\n"
+            "from tactical import compiled\n"
+            "print(compiled.FIT_COMPILED, compiled.fit is None, compiled.cruise_speed is None)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=ROOT,
+                       env=dict(os.environ, PYTHONPATH=ROOT, PHOENIX_ROOT=ROOT))
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.split() == ["False", "True", "True"]
+    from tactical import _fit  # noqa: F401  (built here: the guard, not a missing module, decides)
