@@ -162,6 +162,7 @@ from __future__ import annotations
 import bisect
 import collections
 import math
+import operator
 
 from common.angles import wrap_pi
 from execution import innovation_test
@@ -193,6 +194,10 @@ __all__ = ["Predictor", "advance", "propagate_cov", "kalman_update",
  _BU, _BV, _CA,
  _W1, _W2, _W3, _W4, _PSI, _R, _QT, _DR, _ST) = range(29)
 _S_END = _CA + 1
+#: A record's time and an event's first item, as sort and bisect keys (a C
+#: callable: no Python frame for every comparison)
+_REC_T = operator.itemgetter(_T)
+_FIRST = operator.itemgetter(0)
 
 #: Largest h * (linearised shaft rate 2 a |Omega|) per RK4 step; more
 #: substeps are taken when a fast shaft needs them (RK4's stability limit
@@ -794,9 +799,17 @@ class CurrentLatch:
             if innov is None:
                 raise ValueError("CurrentLatch with mean_alpha > 0 needs innov")
             self._innov.append(innov)
-            drift = (len(self._innov) == self._innov.maxlen and not
-                     innovation_test.noise_limited(tuple(self._innov), self._innov.maxlen,
-                                                   self._alpha, self._t_thr))
+            drift = len(self._innov) == self._innov.maxlen
+            if drift:
+                # the test compiled (execution/_predictor.c, the same result), or
+                # where it is not used or declines, the Python reference
+                got = predictor_c.NOISE_LIMITED
+                inn = tuple(self._innov)
+                got = got(inn, self._innov.maxlen, self._t_thr) if got is not None else None
+                if got is None:
+                    got = innovation_test.noise_limited(inn, self._innov.maxlen, self._alpha,
+                                                        self._t_thr)
+                drift = not got
         if drift and len(self._win) == self._win.maxlen and \
                 math.fsum(self._win) / len(self._win) > self._nis:
             self._run += 1
@@ -1524,10 +1537,14 @@ class Predictor:
         if self._mode == "kalman":
             # an innovation that updated the current is the current's, not a
             # velocity error: position-only gain (module doc)
-            (X, Y, u, v), C = kalman_update((X, Y, u, v), C, (Xv, Yv),
-                                            self.fix_var(var) * r_scale,
-                                            position_only=new_c is not None or (
-                                                station and self.p.kf_station_position_only))
+            args = ((X, Y, u, v), C, (Xv, Yv), self.fix_var(var) * r_scale,
+                    new_c is not None or (station and self.p.kf_station_position_only))
+            # compiled (execution/_predictor.c, the same bits) with the
+            # compiled interval, or where it is not used or declines, the
+            # Python reference
+            kc = predictor_c.KALMAN_UPDATE if self._cint is not None else None
+            out = kc(*args) if kc is not None else None
+            (X, Y, u, v), C = out if out is not None else kalman_update(*args)
             return (X, Y, u, v, P, cX, cY, T, True, o1, o2, o3, o4, C), bias
         if self._mode == "reset":
             return (Xv, Yv, u, v, P, cX, cY, T, True, o1, o2, o3, o4,
@@ -1581,7 +1598,7 @@ class Predictor:
 
     def _index(self, T):
         """j with t_j <= T (< t_{j+1} when j is not the last)."""
-        return bisect.bisect_right(self._hist, T, key=lambda r: r[_T]) - 1
+        return bisect.bisect_right(self._hist, T, key=_REC_T) - 1
 
     def _state_at(self, T):
         """The stored estimate carried to T (no change), X, Y in m."""
@@ -1605,7 +1622,7 @@ class Predictor:
         del self._applied[k:]
         # (T, X, Y, var, R factor) re-applied as they were; the new fix (no
         # factor yet) judged by the gates on the state carried to its T
-        events = sorted(redo + [(T, Xv, Yv, var, None)], key=lambda e: e[0])
+        events = sorted(redo + [(T, Xv, Yv, var, None)], key=_FIRST)
         out = []
 
         def apply(e, state, rec):
@@ -1751,7 +1768,7 @@ class Predictor:
         hist = self._hist
         t_min = hist[-1][_T] - self.p.history_s
         if len(hist) > 8 and hist[len(hist) // 8][_T] < t_min:
-            k = bisect.bisect_left(hist, t_min, key=lambda r: r[_T])
+            k = bisect.bisect_left(hist, t_min, key=_REC_T)
             del hist[:max(0, k - 1)]
             t0 = hist[0][_T]
             ka = bisect.bisect_left(self._applied, (t0,))
