@@ -793,7 +793,8 @@ py_kalman_update(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 /* t_statistic of xs[0..n-1] (innovation_test.t_statistic): Student's t of a
    zero mean, with Python's sum() (left to right from 0, CPython 3.11) and
    its float ** 2 (the C library's pow, as float_pow calls it); 0, or -1
-   where the Python code raises (a square overflows: OverflowError). */
+   where the Python code raises (a square overflows: OverflowError; ss > 0
+   whose ss / (n - 1) / n underflows to 0: ZeroDivisionError). */
 static int
 t_statistic(const double *xs, int n, double *t)
 { double sum = 0.0;
@@ -809,9 +810,13 @@ t_statistic(const double *xs, int n, double *t)
     ss += sq;
   }
   if ( ss <= 0.0 )
-    *t = m == 0.0 ? 0.0 : INFINITY;
-  else
-    *t = m / sqrt(ss / (double)(n - 1) / (double)n);
+  { *t = m == 0.0 ? 0.0 : INFINITY;
+    return 0;
+  }
+  double var = ss / (double)(n - 1) / (double)n;
+  if ( var == 0.0 )
+    return -1;				/* underflowed: m / 0.0, ZeroDivisionError */
+  *t = m / sqrt(var);
   return 0;
 }
 
@@ -819,8 +824,8 @@ t_statistic(const double *xs, int n, double *t)
    innovation_test.noise_limited(innov, n, alpha, threshold) with the
    threshold given, the same comparisons on the same numbers.  None (the
    Python code runs) where it must: innov not a tuple of 2-tuples of exact
-   floats, n not an int in [2, 1024], threshold not an exact float, or a
-   square that overflows. */
+   floats, n not an int in [2, 1024], threshold not an exact float, a
+   square that overflows, or a variance that underflows to zero. */
 #define NOISE_N_MAX 1024
 static PyObject *
 py_noise_limited(PyObject *self, PyObject *const *args, Py_ssize_t nargs)

@@ -205,3 +205,41 @@ def test_the_fit_twins_are_not_used_where_math_hypot_is_another_algorithm():
     assert r.returncode == 0, r.stderr[-2000:]
     assert r.stdout.split() == ["False", "True", "True"]
     from tactical import _fit  # noqa: F401  (built here: the guard, not a missing module, decides)
+
+
+def _noise_compiled():
+    from execution import predictor_c
+    return predictor_c.NOISE_LIMITED
+
+
+@pytest.mark.skipif(_noise_compiled() is None, reason="execution/_predictor.c's noise_limited not built or not used")
+def test_the_compiled_noise_test_declines_where_the_variance_underflows():
+    """t_statistic: ss > 0 but ss / (n - 1) / n rounds to 0 for innovations
+    near 1e-162, and the Python reference's m / sqrt(0.0) raises
+    ZeroDivisionError; the compiled test answered False (240 of 200 000
+    random cases at such scales). It must decline (None: the Python runs)."""
+    import random
+    from execution import innovation_test
+    fast = _noise_compiled()
+    innov = ((0.0, 0.1), (0.0, -0.1), (3e-162, 0.05))
+    with pytest.raises(ZeroDivisionError):
+        innovation_test.noise_limited(innov, 3, 0.01, 5.0)
+    assert fast(innov, 3, 5.0) is None
+    rng = random.Random(1916)
+    answered = 0
+    for _ in range(20000):
+        scale = 10.0 ** rng.uniform(-170, 2)
+        n = rng.randrange(2, 8)
+        inn = tuple((rng.choice([0.0, rng.uniform(-scale, scale)]), rng.uniform(-scale, scale))
+                    for _ in range(rng.randrange(0, 10)))
+        thr = rng.uniform(0.0, 6.0)
+        got = fast(inn, n, thr)
+        try:
+            want = innovation_test.noise_limited(inn, n, 0.01, thr)
+        except (ZeroDivisionError, OverflowError):
+            assert got is None, (inn, n, thr)
+            continue
+        if got is not None:
+            answered += 1
+            assert got is want, (inn, n, thr)
+    assert answered > 15000
