@@ -13,6 +13,7 @@ itself (`Tick.counts`), so a case cannot pass by falling back everywhere.
 
 from __future__ import annotations
 
+import math
 import os
 import random
 
@@ -96,6 +97,9 @@ def _run(tmp_path, label, compiled, ticks, scenario="paper_tank", overrides=None
         eng = Engine(World(sc, seed), run_dir)
     finally:
         fused._fused = saved
+    # no wall-clock heartbeat event (TacticalService.heartbeat_s): on a loaded
+    # machine one run could get one more than the other
+    eng.tactical.heartbeat_s = math.inf
     tick_c = eng.sim.fused
     assert (tick_c is not None) == compiled, eng.tick_path
     outcome = None
