@@ -100,6 +100,7 @@ typedef struct
   const csvrow_api *csv;		/* sim/_csvrow.cc's C API, or NULL (see Tick_init) */
   unsigned long long fused_ticks;	/* ticks this object did (saturates) */
   unsigned long long python_ticks;	/* ticks it left to the Python (saturates) */
+  int ready;				/* Tick_init has filled every reference */
 } Tick;
 
 /* -- interned names ---------------------------------------------------- */
@@ -343,6 +344,79 @@ handler_failed(Tick *self, PyObject *svc, PyObject *client, PyObject *msg, PyObj
   return res;
 }
 
+/* The keywords of fn(**m), as the interpreter makes them: m itself when it
+   is a dict (PyObject_Call takes nothing else), else a dict merged from the
+   mapping (its keys(), then each item), with the interpreter's TypeError
+   for an object that is no mapping.  New reference, or NULL with an error. */
+static PyObject *
+keywords_of(PyObject *fn, PyObject *m)
+{ if ( PyDict_CheckExact(m) )
+    return Py_NewRef(m);
+  PyObject *d = PyDict_New();
+  if ( d == NULL )
+    return NULL;
+  if ( PyDict_Update(d, m) < 0 )
+  { Py_DECREF(d);
+    if ( PyErr_ExceptionMatches(PyExc_AttributeError) )	/* no keys(): not a mapping */
+    { PyErr_Clear();
+      PyObject *fs = _PyObject_FunctionStr(fn);
+      if ( fs != NULL )
+      { PyErr_Format(PyExc_TypeError, "%U argument after ** must be a mapping, not %.200s",
+		     fs, Py_TYPE(m)->tp_name);
+	Py_DECREF(fs);
+      }
+    }
+    return NULL;
+  }
+  return d;
+}
+
+/* `a, b = obj` as the interpreter does it (3.11's UNPACK_SEQUENCE): a
+   tuple or list of two, else at most three items drawn from its iterator,
+   with the interpreter's own errors.  0 with *a, *b (new references), or -1
+   with an error. */
+static int
+unpack2(PyObject *obj, PyObject **a, PyObject **b)
+{ *a = *b = NULL;
+  if ( (PyTuple_CheckExact(obj) && PyTuple_GET_SIZE(obj) == 2) ||
+       (PyList_CheckExact(obj) && PyList_GET_SIZE(obj) == 2) )
+  { PyObject **items = PySequence_Fast_ITEMS(obj);
+    *a = Py_NewRef(items[0]);
+    *b = Py_NewRef(items[1]);
+    return 0;
+  }
+  PyObject *it = PyObject_GetIter(obj);
+  if ( it == NULL )
+  { if ( PyErr_ExceptionMatches(PyExc_TypeError) && Py_TYPE(obj)->tp_iter == NULL && !PySequence_Check(obj) )
+    { PyErr_Clear();
+      PyErr_Format(PyExc_TypeError, "cannot unpack non-iterable %.200s object", Py_TYPE(obj)->tp_name);
+    }
+    return -1;
+  }
+  PyObject **out[2] = { a, b };
+  for(int i = 0; i < 2; i++)
+    if ( (*out[i] = PyIter_Next(it)) == NULL )
+    { if ( !PyErr_Occurred() )
+	PyErr_Format(PyExc_ValueError, "not enough values to unpack (expected 2, got %d)", i);
+      goto fail;
+    }
+  PyObject *more = PyIter_Next(it);		/* the iterator must be done */
+  if ( more != NULL )
+  { Py_DECREF(more);
+    PyErr_SetString(PyExc_ValueError, "too many values to unpack (expected 2)");
+    goto fail;
+  }
+  if ( PyErr_Occurred() )
+    goto fail;
+  Py_DECREF(it);
+  return 0;
+fail:
+  Py_DECREF(it);
+  XDEC(*a);
+  XDEC(*b);
+  return -1;
+}
+
 /* -- the tick ------------------------------------------------------------ */
 
 /* The preconditions of the usual tick, read before anything changes.
@@ -387,6 +461,11 @@ handed_navs(Tick *self, PyObject *ss)
   /* a strong reference: a key's __eq__ in the lookups below may run Python */
   last = PyList_CheckExact(self->r[R_last_t]) && PyList_GET_SIZE(self->r[R_last_t]) == 1
 		   ? Py_NewRef(PyList_GET_ITEM(self->r[R_last_t], 0)) : NULL;
+  /* a copy to walk (as the Python's `self._handed + ...` is): a key's __eq__
+     in the lookups below may change SimService._handed under the loop */
+  Py_SETREF(handed, PyList_GetSlice(handed, 0, PyList_GET_SIZE(handed)));
+  if ( handed == NULL )
+    goto error_nolist;
   Py_ssize_t n = PyList_GET_SIZE(handed);
   if ( (out = PyList_New(n)) == NULL )
     goto error;
@@ -421,6 +500,7 @@ python:
   Py_RETURN_NONE;
 error:
   Py_DECREF(handed);
+error_nolist:
   Py_XDECREF(out);
   Py_XDECREF(last);
   return NULL;
@@ -484,7 +564,11 @@ dict_of(PyObject *const *kv, int n)
 
 static PyObject *
 Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
-{ PyObject **r = self->r;
+{ if ( !self->ready )			/* Tick.__new__ alone, or its __init__ failed */
+  { PyErr_SetString(PyExc_TypeError, "engine._fused.Tick: not initialised (call Tick(refs))");
+    return NULL;
+  }
+  PyObject **r = self->r;
   PyObject *ss = r[R_ss], *w = r[R_world], *ts = r[R_ts];
   PyObject *handed = NULL, *cols[4] = { NULL, NULL, NULL, NULL };
   PyObject *t = NULL, *tick = NULL, *sens = NULL, *psi = NULL, *yaw = NULL, *depth = NULL;
@@ -726,13 +810,16 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
 	  goto tact_failed;
 	}
 	Py_DECREF(client);
-	PyObject *args = PyTuple_Pack(1, s_nav);
-	if ( args == NULL )
-	{ Py_DECREF(fn);
+	PyObject *args = PyTuple_Pack(1, s_nav), *kw = keywords_of(fn, nav_req);
+	if ( args == NULL || kw == NULL )
+	{ Py_XDECREF(args);
+	  Py_XDECREF(kw);
+	  Py_DECREF(fn);
 	  goto tact_failed;
 	}
-	tmp = PyObject_Call(fn, args, nav_req);
+	tmp = PyObject_Call(fn, args, kw);	/* request("nav", **nav_req) */
 	Py_DECREF(args);
+	Py_DECREF(kw);
 	Py_DECREF(fn);
 	if ( tmp == NULL || PyObject_SetAttr(ts, s__last_est, tmp) < 0 )
 	  goto tact_failed;
@@ -750,26 +837,8 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
     Py_DECREF(e);
     if ( res == NULL )
       goto tact_failed;
-    if ( PyTuple_CheckExact(res) && PyTuple_GET_SIZE(res) == 2 )
-    { head = Py_NewRef(PyTuple_GET_ITEM(res, 0));
-      events = Py_NewRef(PyTuple_GET_ITEM(res, 1));
-    } else
-    { PyObject *seqv = PySequence_Tuple(res);	/* head, events = ... of any iterable */
-      if ( seqv == NULL )
-	goto tact_failed;
-      if ( PyTuple_GET_SIZE(seqv) != 2 )
-      { if ( PyTuple_GET_SIZE(seqv) > 2 )
-	  PyErr_SetString(PyExc_ValueError, "too many values to unpack (expected 2)");
-	else
-	  PyErr_Format(PyExc_ValueError, "not enough values to unpack (expected 2, got %zd)",
-		       PyTuple_GET_SIZE(seqv));
-	Py_DECREF(seqv);
-	goto tact_failed;
-      }
-      head = Py_NewRef(PyTuple_GET_ITEM(seqv, 0));
-      events = Py_NewRef(PyTuple_GET_ITEM(seqv, 1));
-      Py_DECREF(seqv);
-    }
+    if ( unpack2(res, &head, &events) < 0 )	/* head, events = res */
+      goto tact_failed;
   }
   if ( (b = attr_true(r[R_nav], s_losses)) < 0 )
     goto tact_failed;
@@ -1172,6 +1241,7 @@ Tick_init(Tick *self, PyObject *args, PyObject *kwds)
 { PyObject *refs;
   static char *kwlist[] = { "refs", NULL };
 
+  self->ready = 0;			/* until every reference below is in */
   if ( !PyArg_ParseTupleAndKeywords(args, kwds, "O!:Tick", kwlist, &PyDict_Type, &refs) )
     return -1;
   for(int i = 0; i < N_REFS; i++)
@@ -1202,6 +1272,7 @@ Tick_init(Tick *self, PyObject *args, PyObject *kwds)
   self->t_eps = PyFloat_AsDouble(self->r[R_t_eps]);
   if ( PyErr_Occurred() )
     return -1;
+  self->ready = 1;
   return 0;
 }
 
@@ -1214,7 +1285,8 @@ Tick_traverse(Tick *self, visitproc visit, void *arg)
 
 static int
 Tick_clear(Tick *self)
-{ for(int i = 0; i < N_REFS; i++)
+{ self->ready = 0;			/* a cycle's clearing: a later call must not crash */
+  for(int i = 0; i < N_REFS; i++)
     Py_CLEAR(self->r[i]);
   return 0;
 }
