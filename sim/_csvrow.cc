@@ -277,17 +277,22 @@ PyObject *csv_line(PyObject *, PyObject *row) {
     return to_str(out);
 }
 
-PyObject *csv_lines(PyObject *, PyObject *rows) {
+// The text of csv_lines(rows) into out; false with the Python error set.
+static bool lines_text(PyObject *rows, std::string &out) {
     PyObject *seq = PySequence_Fast(rows, "rows must be a sequence");
-    if (seq == nullptr) return nullptr;
+    if (seq == nullptr) return false;
     Py_ssize_t n = PySequence_Fast_GET_SIZE(seq);
     PyObject **items = PySequence_Fast_ITEMS(seq);
-    std::string out;
     out.reserve(80 * (size_t)(n > 0 ? n : 1));
     bool ok = true;
     for (Py_ssize_t i = 0; i < n && ok; ++i) ok = append_line(out, items[i]);
     Py_DECREF(seq);
-    if (!ok) return nullptr;
+    return ok;
+}
+
+PyObject *csv_lines(PyObject *, PyObject *rows) {
+    std::string out;
+    if (!lines_text(rows, out)) return nullptr;
     return to_str(out);
 }
 
@@ -319,16 +324,8 @@ PyObject *mapped_bytes(PyObject *const *head, Py_ssize_t nh, PyObject *const *pa
 
 // csv_lines(rows) as bytes.
 PyObject *lines_bytes(PyObject *rows) {
-    PyObject *seq = PySequence_Fast(rows, "rows must be a sequence");
-    if (seq == nullptr) return nullptr;
-    Py_ssize_t n = PySequence_Fast_GET_SIZE(seq);
-    PyObject **items = PySequence_Fast_ITEMS(seq);
     std::string out;
-    out.reserve(80 * (size_t)(n > 0 ? n : 1));
-    bool ok = true;
-    for (Py_ssize_t i = 0; i < n && ok; ++i) ok = append_line(out, items[i]);
-    Py_DECREF(seq);
-    if (!ok) return nullptr;
+    if (!lines_text(rows, out)) return nullptr;
     return to_bytes(out);
 }
 
