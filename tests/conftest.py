@@ -254,3 +254,59 @@ def pytest_collection_modifyitems(config, items):
     if drop:
         config.hook.pytest_deselected(items=drop)
     items[:] = keep
+
+
+#: The logs a lockstep five_pose writes, whose bytes `lockstep_world_run` returns the md5 of.
+LOCKSTEP_LOGS = ("telemetry.csv", "sonar.csv", "fixes.csv", "events.jsonl")
+
+
+def lockstep_world_run(run_dir: str, configure) -> dict:
+    """five_pose on paper_tank, seed 1, lockstep: the world in this process,
+    the tactical and execution levels and the strategic level as processes
+    (as `tools/bench.py` runs its tick benchmark). ``configure(ss)`` is
+    called on the started `sim.service.SimService` before its first tick.
+
+    Returns ``{"md5": {log: md5}, "stats": {level: its stats reply},
+    "ticks": ticks, "world_handled": requests the world's socket handled}``."""
+    import hashlib
+    import subprocess
+    from run.launcher import Launcher
+    from run.supervisor import PY, resolve_mission, strategic_argv, tank_arg
+    from sim.scenario import load_scenario
+    from sim.service import SimService
+    from sim.world import World
+    os.makedirs(run_dir)
+    sc = load_scenario("paper_tank")
+    launcher = Launcher(run_dir, zygote=None)
+    try:
+        eps = launcher.start_services({
+            "execution": [PY, "-m", "execution.service", "--run-dir", run_dir],
+            "tactical": [PY, "-m", "tactical.service", "--run-dir", run_dir]})
+        launcher.request("tactical", "peers", execution=eps["execution"], tactical=eps["tactical"])
+        ss = SimService(World(sc, 1), run_dir, peer_timeout_s=120.0)
+        ss.on_peers({"tactical": eps["tactical"], "execution": eps["execution"]}, None)
+        strat = launcher.spawn("strategic", strategic_argv(resolve_mission("five_pose"), tank_arg(sc),
+                                                           "--tactical", eps["tactical"], "--run-dir", run_dir),
+                               stdout=subprocess.DEVNULL)
+        ss.on_start({"mode": "lockstep", "warp": 1.0, "max_sim_time_s": 3000.0}, None)
+        configure(ss)
+        step = ss.step
+
+        def one():
+            step()
+            if ss.ended:
+                ss.svc.stopping = True
+        ss.step = one
+        ss.run()
+        assert ss.reason == "mission ended"
+        assert strat.wait(120) == 0
+        stats = {n: launcher.request(n, "stats") for n in ("execution", "tactical")}
+        world_handled = ss.svc.handled
+        ticks = ss.tick
+    finally:
+        launcher.stop_all()
+    md5 = {}
+    for name in LOCKSTEP_LOGS:
+        with open(os.path.join(run_dir, name), "rb") as fh:
+            md5[name] = hashlib.md5(fh.read()).hexdigest()
+    return {"md5": md5, "stats": stats, "ticks": ticks, "world_handled": world_handled}

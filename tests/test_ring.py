@@ -25,11 +25,11 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import subprocess
 import threading
 import time
 
 import pytest
+from conftest import lockstep_world_run
 import zmq
 
 from bridge import wire
@@ -338,51 +338,13 @@ def test_status_is_answered_while_the_world_waits_for_the_ring(tmp_path):
 # -- a whole lockstep run over sockets ------------------------------------------------
 
 def _lockstep_run(run_dir: str, ring: bool) -> dict:
-    """five_pose on paper_tank, seed 1, lockstep: the world in this process,
-    the levels and the strategic level as processes (as `tools/bench.py` runs
-    its tick benchmark). Returns the md5 of each log and the two levels' counts."""
-    from run.launcher import Launcher
-    from run.supervisor import PY, resolve_mission, strategic_argv, tank_arg
-    from sim.scenario import load_scenario
-    from sim.service import SimService
-    from sim.world import World
-    os.makedirs(run_dir)
-    sc = load_scenario("paper_tank")
-    launcher = Launcher(run_dir, zygote=None)
-    try:
-        eps = launcher.start_services({
-            "execution": [PY, "-m", "execution.service", "--run-dir", run_dir],
-            "tactical": [PY, "-m", "tactical.service", "--run-dir", run_dir]})
-        launcher.request("tactical", "peers", execution=eps["execution"], tactical=eps["tactical"])
-        ss = SimService(World(sc, 1), run_dir, peer_timeout_s=120.0)
-        ss.on_peers({"tactical": eps["tactical"], "execution": eps["execution"]}, None)
-        strat = launcher.spawn("strategic", strategic_argv(resolve_mission("five_pose"), tank_arg(sc),
-                                                           "--tactical", eps["tactical"], "--run-dir", run_dir),
-                               stdout=subprocess.DEVNULL)
-        ss.on_start({"mode": "lockstep", "warp": 1.0, "max_sim_time_s": 3000.0}, None)
+    """`conftest.lockstep_world_run` over the ring, or (``ring`` False) with
+    the ring closed at the start: the two round trips."""
+    def configure(ss):
         assert ss.ring is not None, "a lockstep world with socket peers runs the ring"
         if not ring:
             ss._close_ring()
-        step = ss.step
-
-        def one():
-            step()
-            if ss.ended:
-                ss.svc.stopping = True
-        ss.step = one
-        ss.run()
-        assert ss.reason == "mission ended"
-        assert strat.wait(120) == 0
-        stats = {n: launcher.request(n, "stats") for n in ("execution", "tactical")}
-        world_handled = ss.svc.handled
-        ticks = ss.tick
-    finally:
-        launcher.stop_all()
-    md5 = {}
-    for name in LOGS + ("events.jsonl",):
-        with open(os.path.join(run_dir, name), "rb") as fh:
-            md5[name] = hashlib.md5(fh.read()).hexdigest()
-    return {"md5": md5, "stats": stats, "ticks": ticks, "world_handled": world_handled}
+    return lockstep_world_run(run_dir, configure)
 
 
 @pytest.mark.process

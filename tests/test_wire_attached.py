@@ -16,12 +16,11 @@
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
-import subprocess
 
 import pytest
+from conftest import lockstep_world_run
 
 from bridge import wire
 from bridge.client import BridgeRefused, Client
@@ -29,7 +28,6 @@ from bridge.schema import encode
 from bridge.service import DEFER, Service
 from execution.service import serve_level
 
-LOGS = ("telemetry.csv", "sonar.csv", "fixes.csv", "events.jsonl")
 #: Longest wait for one reply in these tests, ms.
 WAIT_MS = 10000
 
@@ -174,53 +172,19 @@ def test_the_execution_service_handles_attached_navs_first_and_the_query_last():
 
 
 def _lockstep_run(run_dir: str, relay: bool) -> dict:
-    """five_pose on paper_tank, seed 1, lockstep: the world in this process,
-    the tactical and execution levels and the strategic level as processes
-    (as `tools/bench.py` runs its tick benchmark); ``relay`` False forces the
-    direct nav requests. Returns the md5 of each log and the execution
-    service's counts."""
-    from run.launcher import Launcher
-    from sim.scenario import load_scenario
-    from sim.service import SimService
-    from sim.world import World
-    from run.supervisor import PY, resolve_mission, strategic_argv, tank_arg
-    os.makedirs(run_dir)
-    sc = load_scenario("paper_tank")
-    launcher = Launcher(run_dir, zygote=None)
-    try:
-        eps = launcher.start_services({
-            "execution": [PY, "-m", "execution.service", "--run-dir", run_dir],
-            "tactical": [PY, "-m", "tactical.service", "--run-dir", run_dir]})
-        launcher.request("tactical", "peers", execution=eps["execution"], tactical=eps["tactical"])
-        ss = SimService(World(sc, 1), run_dir, peer_timeout_s=120.0)
-        ss.on_peers({"tactical": eps["tactical"], "execution": eps["execution"]}, None)
-        strat = launcher.spawn("strategic", strategic_argv(resolve_mission("five_pose"), tank_arg(sc),
-                                                           "--tactical", eps["tactical"], "--run-dir", run_dir),
-                               stdout=subprocess.DEVNULL)
-        ss.on_start({"mode": "lockstep", "warp": 1.0, "max_sim_time_s": 3000.0}, None)
+    """`conftest.lockstep_world_run` with the two round trips (the ring
+    closed); ``relay`` False forces the direct nav requests. Returns the md5
+    of each log, the execution service's handled count, the ticks and the fixes."""
+    def configure(ss):
         assert ss.relay, "a lockstep world with socket peers relays"
+        if ss.ring is not None:
+            ss._close_ring()
         ss.relay = relay
-        step = ss.step
-
-        def one():
-            step()
-            if ss.ended:
-                ss.svc.stopping = True
-        ss.step = one
-        ss.run()
-        assert ss.reason == "mission ended"
-        assert strat.wait(120) == 0
-        stats = launcher.request("execution", "stats")
-        ticks = ss.tick
-    finally:
-        launcher.stop_all()
-    md5 = {}
-    for name in LOGS:
-        with open(os.path.join(run_dir, name), "rb") as fh:
-            md5[name] = hashlib.md5(fh.read()).hexdigest()
+    out = lockstep_world_run(run_dir, configure)
     with open(os.path.join(run_dir, "fixes.csv"), encoding="utf-8") as fh:
         fixes = sum(1 for _ in fh) - 1
-    return {"md5": md5, "handled": stats["handled"], "ticks": ticks, "fixes": fixes}
+    return {"md5": out["md5"], "handled": out["stats"]["execution"]["handled"], "ticks": out["ticks"],
+            "fixes": fixes}
 
 
 @pytest.mark.process
