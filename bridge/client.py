@@ -270,10 +270,6 @@ class Sender:
         self.sock.setsockopt(zmq.LINGER, 0)
         self.sock.connect(endpoint)
 
-    def next_seq(self) -> int:
-        """The next sequence number of this sender (taken)."""
-        return next(self._seq)
-
     def send(self, msg: dict, seq: int | None = None, attach=(), passed=()) -> int:
         """Send ``msg`` (a dict with its ``type``; validated and encoded, with
         ``seq``, by default the next of this sender's) one way; ``attach``:

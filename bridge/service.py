@@ -296,11 +296,8 @@ class Service:
         if last is None and len(self._last_seq) >= SEQ_MEMORY_PEERS:
             self._last_seq.pop(next(iter(self._last_seq)))
         self._last_seq[peer] = msg["seq"]
-        if oneway:
-            self.dispatch(msg, Pending(envelope, msg["seq"], msg["type"], attached=attached, oneway=True,
-                                       passed=passed))
-        else:
-            self.dispatch(msg, Pending(envelope, msg["seq"], msg["type"], attached=attached))
+        self.dispatch(msg, Pending(envelope, msg["seq"], msg["type"], attached=attached, oneway=oneway,
+                                   passed=passed))
 
     def _handle_oneway(self, frames: list, extra: list) -> None:
         """`handle_frames` of a one-way message ``[identity, ONEWAY, message,
@@ -317,9 +314,7 @@ class Service:
         seq = msg["seq"]
         attached = passed = ()
         if extra:
-            if wire.PASSED in extra:
-                k = extra.index(wire.PASSED)
-                extra, passed = extra[:k], extra[k + 1:]
+            extra, passed = wire.split_passed(extra)
             if len(extra) + len(passed) > wire.MAX_ATTACHED:
                 self._refuse(envelope, seq, f"more than {wire.MAX_ATTACHED} attached messages")
                 return
@@ -436,6 +431,12 @@ class Service:
             owner_endpoint, self.schema, context=self.ctx)
         self.refused_oneway = self.ring_error
 
+    def on_ring(self, msg: dict, pending: Pending) -> dict:
+        """The handler of a ``ring`` request (the world opens the lockstep ring
+        at its start): `open_ring` to its ``next`` and ``owner``; ``ok``."""
+        self.open_ring(msg["next"], msg["owner"])
+        return {"type": "ok"}
+
     def ring_error(self, error: dict) -> None:
         """Send ``error`` (an ``error`` message) one way to the ring's owner;
         a send that cannot go is logged (the owner's wait times out). Its seq
@@ -450,8 +451,9 @@ class Service:
 
     def close_ring(self) -> None:
         """Close the ring's senders (no ring from now on)."""
-        for s in {id(x): x for x in (self.ring, self.ring_owner) if x is not None}.values():
-            s.close()
+        for s in (self.ring, self.ring_owner):      # the same one twice is fine: close is idempotent
+            if s is not None:
+                s.close()
         self.ring = self.ring_owner = None
         if self.refused_oneway == self.ring_error:
             self.refused_oneway = None

@@ -1,8 +1,8 @@
 /* Small helpers shared by the project's CPython extensions (sim/_world.c,
-   execution/_law.c, execution/_predictor.c, tactical/_tact.c): one home for
-   the number conversion and the angle wrap that each of them needs, so that
-   all four do them as the Python code does.  Include after <Python.h> and
-   <math.h>; everything here is static inline. */
+   execution/_law.c, execution/_predictor.c, tactical/_tact.c, tactical/_fit.c):
+   one home for the number conversion and the angle wrap that each of them
+   needs, so that all of them do them as the Python code does.  Include
+   after <Python.h> and <math.h>; everything here is static inline. */
 
 #ifndef PHOENIX_CAPI_H
 #define PHOENIX_CAPI_H
@@ -49,6 +49,29 @@ phx_num(PyObject *o, double *out)
     return 0;
   }
   double v = PyFloat_AsDouble(o);
+  if ( v == -1.0 && PyErr_Occurred() )
+    return -1;
+  *out = v;
+  return 0;
+}
+
+/* fn(x, y) of a Python function of two floats that answers a float (the
+   extensions call math.hypot so, where its bits must be CPython's on any
+   version): 0 and *out, or -1 with the exception set. */
+static inline int
+phx_call_float2(PyObject *fn, double x, double y, double *out)
+{ PyObject *a[2];
+  a[0] = PyFloat_FromDouble(x);
+  a[1] = PyFloat_FromDouble(y);
+  PyObject *r = NULL;
+  if ( a[0] && a[1] )
+    r = PyObject_Vectorcall(fn, a, 2, NULL);
+  Py_XDECREF(a[0]);
+  Py_XDECREF(a[1]);
+  if ( r == NULL )
+    return -1;
+  double v = PyFloat_AsDouble(r);
+  Py_DECREF(r);
   if ( v == -1.0 && PyErr_Occurred() )
     return -1;
   *out = v;

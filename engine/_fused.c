@@ -125,7 +125,7 @@ STRS(SDECL)
 static PyObject *kw_reply;		/* ("reply",) */
 static PyObject *kw_serve;		/* ("serve",) */
 static PyObject *kw_attach;		/* ("attach",) */
-static PyObject *zero_int, *one_int, *nan_float, *zero_float, *float_00;
+static PyObject *zero_int, *one_int, *nan_float, *zero_float;
 
 /* -- small helpers ------------------------------------------------------ */
 
@@ -285,7 +285,7 @@ make_call(Tick *self, PyObject *client, PyObject *msg_type, PyObject *seq, PyObj
   { XDEC(*call);
     return -1;
   }
-  PyObject *b[6] = { Py_None, seq, msg_type, float_00, deliver, attached };
+  PyObject *b[6] = { Py_None, seq, msg_type, zero_float, deliver, attached };
   *pending = PyObject_Vectorcall(self->r[R_pending], b, 6, NULL);
   Py_DECREF(deliver);
   if ( *pending == NULL )
@@ -1320,15 +1320,6 @@ Tick_vcall(PyObject *self, PyObject *const *args, size_t nargsf, PyObject *kwnam
   return Tick_call((Tick *)self, NULL);
 }
 
-static PyObject *
-Tick_tp_call(PyObject *self, PyObject *args, PyObject *kwds)
-{ if ( PyTuple_GET_SIZE(args) != 0 || (kwds && PyDict_GET_SIZE(kwds)) )
-  { PyErr_SetString(PyExc_TypeError, "Tick() takes no arguments");
-    return NULL;
-  }
-  return Tick_call((Tick *)self, NULL);
-}
-
 typedef struct { Tick base; vectorcallfunc vc; } TickV;
 
 static PyObject *
@@ -1353,7 +1344,7 @@ static PyTypeObject TickType =
   .tp_dealloc = (destructor)Tick_dealloc,
   .tp_traverse = (traverseproc)Tick_traverse,
   .tp_clear = (inquiry)Tick_clear,
-  .tp_call = Tick_tp_call,
+  .tp_call = PyVectorcall_Call,		/* a call through tp_call goes to Tick_vcall */
   .tp_vectorcall_offset = offsetof(TickV, vc),
   .tp_getset = Tick_getset,
 };
@@ -1375,8 +1366,7 @@ PyInit__fused(void)
        !(kw_reply = PyTuple_Pack(1, s_reply)) || !(kw_serve = PyTuple_Pack(1, s_serve)) ||
        !(kw_attach = Py_BuildValue("(s)", "attach")) ||
        !(zero_int = PyLong_FromLong(0)) || !(one_int = PyLong_FromLong(1)) ||
-       !(nan_float = PyFloat_FromDouble(Py_NAN)) || !(zero_float = PyFloat_FromDouble(0.0)) ||
-       !(float_00 = PyFloat_FromDouble(0.0)) )
+       !(nan_float = PyFloat_FromDouble(Py_NAN)) || !(zero_float = PyFloat_FromDouble(0.0)) )
     return NULL;
   if ( PyType_Ready(&TickType) < 0 )
     return NULL;

@@ -395,18 +395,6 @@ enum
   R_N
 };
 
-/* common.angles.wrap_pi: fmod by the float 2 pi, one correction (exact) */
-static double
-wrap_pi(double a_rad)
-{ double two_pi = 2.0 * M_PI;
-  double a = fmod(a_rad, two_pi);
-  if ( a <= -M_PI )
-    a += two_pi;
-  else if ( a > M_PI )
-    a -= two_pi;
-  return a;
-}
-
 /* A record's float at i, or -1 when it is not a float (the caller declines). */
 static inline int
 rec_float(PyObject *rec, int i, double *out)
@@ -473,7 +461,7 @@ record_advance(const double *k, PyObject *a, double t, double psi, double grace,
   in[I_T1] = t;
   in[I_TA] = t0;
   in[I_PSIA] = psia;
-  in[I_KPSI] = wrap_pi(psi - psia) / (t - t0);
+  in[I_KPSI] = phx_wrap_finite(psi - psia) / (t - t0);
   in[I_STATION] = station ? 1.0 : 0.0;
   if ( phoenix_predictor_adv(k, in, out) != 0 )
     return 1;
@@ -618,20 +606,20 @@ py_replay(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
       }
       PyTuple_SET_ITEM(Cn, i, f);
     }
-    PyObject *phx_num[9] = {NULL};
+    PyObject *made[9] = {NULL};
     static const int at[9] = {R_X, R_Y, R_U, R_V, R_P, R_O1, R_O2, R_O3, R_O4};
     static const int of[9] = {O_X, O_Y, O_U, O_V, O_P, O_O1, O_O2, O_O3, O_O4};
     for(int i = 0; i < 9; i++)
-    { if ( (phx_num[i] = PyFloat_FromDouble(out[of[i]])) == NULL )
+    { if ( (made[i] = PyFloat_FromDouble(out[of[i]])) == NULL )
       { for(int j = 0; j < i; j++)
-	  Py_DECREF(phx_num[j]);
+	  Py_DECREF(made[j]);
 	Py_DECREF(Cn);
 	return NULL;
       }
     }
     /* from here nothing fails: b is written whole */
     for(int i = 0; i < 9; i++)
-      PyList_SetItem(b, at[i], phx_num[i]);
+      PyList_SetItem(b, at[i], made[i]);
     PyList_SetItem(b, R_C, Cn);
     static const int same[] = {R_CX, R_CY, R_TF, R_JX, R_JY, R_BU, R_BV};
     for(int i = 0; i < 7; i++)

@@ -487,14 +487,10 @@ class ExecutionLevel:
         n = self.predictor.innovations_added
         if self._noise_test[0] != n:
             p = self.p
-            inn = self.predictor.innovations
-            # compiled (execution/_predictor.c, the same result) with the
-            # compiled predictor, or the Python reference
-            fast = predictor_c.NOISE_LIMITED if self.predictor.compiled_step is not None else None
-            got = fast(inn, p.station_lambda_test_fixes, self._t_thr) if fast is not None else None
-            if got is None:
-                got = innovation_test.noise_limited(inn, p.station_lambda_test_fixes,
-                                                    p.station_lambda_test_alpha, self._t_thr)
+            # compiled with the compiled predictor (the same result), or the Python reference
+            got = predictor_c.noise_limited(self.predictor.innovations, p.station_lambda_test_fixes,
+                                            p.station_lambda_test_alpha, self._t_thr,
+                                            compiled=self.predictor.compiled_step is not None)
             self._noise_test = (n, got)
         return self._noise_test[1]
 

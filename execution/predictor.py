@@ -801,15 +801,8 @@ class CurrentLatch:
             self._innov.append(innov)
             drift = len(self._innov) == self._innov.maxlen
             if drift:
-                # the test compiled (execution/_predictor.c, the same result), or
-                # where it is not used or declines, the Python reference
-                got = predictor_c.NOISE_LIMITED
-                inn = tuple(self._innov)
-                got = got(inn, self._innov.maxlen, self._t_thr) if got is not None else None
-                if got is None:
-                    got = innovation_test.noise_limited(inn, self._innov.maxlen, self._alpha,
-                                                        self._t_thr)
-                drift = not got
+                drift = not predictor_c.noise_limited(tuple(self._innov), self._innov.maxlen,
+                                                      self._alpha, self._t_thr)
         if drift and len(self._win) == self._win.maxlen and \
                 math.fsum(self._win) / len(self._win) > self._nis:
             self._run += 1

@@ -29,7 +29,7 @@ import struct
 import sys
 
 __all__ = ["COMPILED", "COMPILED_ENV", "KALMAN_UPDATE", "LIBRARY", "LOAD_ERROR", "NOISE_LIMITED",
-           "STEP_API", "Interval"]
+           "STEP_API", "Interval", "noise_limited"]
 
 #: Environment variable: ``0`` makes the predictor use the Python reference
 #: even when the compiled interval is built (the results are the same).
@@ -110,6 +110,18 @@ KALMAN_UPDATE = _KALMAN if COMPILED and _SUM_LEFT_TO_RIGHT else None
 #: given, the same result; None where the Python code must run it); None
 #: itself as `KALMAN_UPDATE` is
 NOISE_LIMITED = _NOISE if COMPILED and _SUM_LEFT_TO_RIGHT else None
+
+
+def noise_limited(innov, n: int, alpha: float, threshold: float, compiled: bool = True) -> bool:
+    """`execution.innovation_test.noise_limited` with its ``threshold`` given:
+    `NOISE_LIMITED` where it is used (and ``compiled``) and takes the case,
+    else the Python reference (the same result)."""
+    fast = NOISE_LIMITED if compiled else None
+    got = fast(innov, n, threshold) if fast is not None else None
+    if got is None:
+        from execution import innovation_test
+        got = innovation_test.noise_limited(innov, n, alpha, threshold)
+    return got
 
 
 #: Index of ``q_thrust`` in the constants array (the order `Interval` packs

@@ -232,28 +232,22 @@ def serve_level(svc: Service, level: ExecutionLevel, mode: str):
         act["type"] = "actuators"
         act["phase"] = phase["name"]
         last_sensors_t[0] = msg["t"]
-        if pending.oneway:
+        if pending.oneway or query:
             est = level.estimate()
             est["type"] = "estimate"
-            svc.ring.send_bytes(pending.passed[0], pending.seq, attach=[est], passed=[act])
-        elif query:
-            est = level.estimate()
-            est["type"] = "estimate"
-            svc.reply(pending, act, attach=[est])
+            if pending.oneway:
+                svc.ring.send_bytes(pending.passed[0], pending.seq, attach=[est], passed=[act])
+            else:
+                svc.reply(pending, act, attach=[est])
         else:
             svc.reply(pending, act)
         if waiting_navs:             # held navs now due (none, the usual case)
             release_navs()
         return DEFER                 # already answered, before the held navs
 
-    def on_ring(msg, pending):
-        # the world opens the lockstep ring at its start: on to the tactical level
-        svc.open_ring(msg["next"], msg["owner"])
-        return {"type": "ok"}
-
     svc.on("nav", on_nav)
     svc.on("sensors", on_sensors, attached=("nav", "estimate_query"))
-    svc.on("ring", on_ring)
+    svc.on("ring", svc.on_ring)         # the world opens the ring: on to the tactical level
 
     def idle():
         release_navs(force_older_than_s=NAV_HOLD_MAX_S)     # no sensors are coming

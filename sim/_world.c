@@ -116,24 +116,6 @@ static double math_nan;		/* math.nan */
 static inline double py_max(double a, double b) { return b > a ? b : a; }
 static inline double py_min(double a, double b) { return b < a ? b : a; }
 
-/* math.hypot(x, y) through Python: 0 and *out, or -1 with an exception. */
-static int
-hypot_py(double x, double y, double *out)
-{ PyObject *args[2];
-  args[0] = PyFloat_FromDouble(x);
-  args[1] = PyFloat_FromDouble(y);
-  PyObject *res = NULL;
-  if ( args[0] && args[1] )
-    res = PyObject_Vectorcall(py_hypot, args, 2, NULL);
-  Py_XDECREF(args[0]);
-  Py_XDECREF(args[1]);
-  if ( !res )
-    return -1;
-  *out = PyFloat_AsDouble(res);
-  Py_DECREF(res);
-  return 0;
-}
-
 /* Hits of one sub-step: the first speed of each pair (pairs.setdefault). */
 typedef struct
 { unsigned mask;
@@ -221,7 +203,7 @@ cylinder_contact(const double *cfg, double y[RK4_N_STATE], hits *hs)
     double px = X + ox, py = Y + oy;
     double d, nx, ny;
 
-    if ( hypot_py(px, py, &d) < 0 )
+    if ( phx_call_float2(py_hypot, px, py, &d) < 0 )
       return -1;
     if ( d >= rc )
       continue;

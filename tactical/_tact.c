@@ -52,26 +52,10 @@ static PyObject *k_t, *k_psi, *k_fixes, *k_X_hat, *k_Y_hat, *k_u_hat, *k_v_hat;
 enum { M_OFF, M_INIT, M_CONTINUOUS, M_SECTOR };
 
 /* math.hypot(x, y), CPython's own (not the C library's hypot); -1 on error */
-static int
+static inline int
 py_hypot(double x, double y, double *out)
-{ PyObject *a[2];
-  a[0] = PyFloat_FromDouble(x);
-  a[1] = PyFloat_FromDouble(y);
-  if ( a[0] == NULL || a[1] == NULL )
-  { Py_XDECREF(a[0]);
-    Py_XDECREF(a[1]);
-    return -1;
-  }
-  PyObject *r = PyObject_Vectorcall(hypot_fn, a, 2, NULL);
-  Py_DECREF(a[0]);
-  Py_DECREF(a[1]);
-  if ( r == NULL )
-    return -1;
-  *out = PyFloat_AS_DOUBLE(r);
-  Py_DECREF(r);
-  return 0;
+{ return phx_call_float2(hypot_fn, x, y, out);
 }
-
 
 static PyObject *
 tuple_of(const double *v, int n)

@@ -115,7 +115,7 @@ class TacticalService:
         s.on("directive", self.on_directive)
         s.on("state_query", self.on_state_query)
         s.on("contact", self.on_contact)
-        s.on("ring", self.on_ring)
+        s.on("ring", s.on_ring)             # the world opens the ring: on to the world itself
         s.on_shutdown = self.close
 
     # -- handlers -------------------------------------------------------
@@ -187,11 +187,6 @@ class TacticalService:
         except SchemaError as exc:       # a bug of this level: the world stops with it
             self.svc.log(f"internal: invalid head_command on the ring: {exc}")
             self.svc.ring_error(error_reply(pending.seq, f"internal error: {exc.reason}", exc.field))
-
-    def on_ring(self, msg, pending):
-        # the world opens the lockstep ring at its start: on to the world itself
-        self.svc.open_ring(msg["next"], msg["owner"])
-        return {"type": "ok"}
 
     def on_directive(self, msg, pending):
         if self.pending_directive is not None:

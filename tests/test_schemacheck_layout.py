@@ -55,7 +55,12 @@ def _variants(msg: dict, rng: random.Random):
 def test_a_learned_layout_answers_as_accept_does(mtype):
     from bridge import _schemacheck
     rng = random.Random(f"layout-{mtype}")
-    spec = schema._FAST[mtype]
+    # a spec of its own (the same values, another tuple): the layouts are
+    # learned per spec object, once, and the engine's runs earlier in the
+    # session may have taught the shared spec another key order, which
+    # these messages would never match (accept_spec would then only ever ask
+    # accept itself, and the comparisons below could not fail)
+    spec = tuple(schema._FAST[mtype])
     first = _valid(mtype, rng)
     assert _schemacheck.accept_spec(first, spec) is True
     n = len(_schemacheck.learned_layouts())

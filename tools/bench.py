@@ -137,6 +137,7 @@ import subprocess
 import sys
 import time
 
+from run.spec import TRANSPORTS
 from run.supervisor import PY, ROOT
 
 BENCH_DIR = os.path.join(ROOT, "runs", "bench")
@@ -343,7 +344,7 @@ def bench_five_pose(results: dict) -> None:
 #: ``_tick_run(transport=)``: how the run's sockets listen, as ``make mission
 #: TRANSPORT=`` (`run.supervisor.bind_endpoint`): ``auto`` is a Unix socket in the
 #: run folder for a lockstep run, what ``make mission`` binds; ``tcp`` loopback TCP.
-TICK_TRANSPORTS = ("auto", "ipc", "tcp")
+TICK_TRANSPORTS = TRANSPORTS
 #: ``_tick_run(pin=)``: ``all``: this process (the world's) on the run's CPUs
 #: before its ZeroMQ context is made, so its I/O threads are there too, as a
 #: service forked on them is; ``main``: the main thread pinned only once the
@@ -432,7 +433,7 @@ def _tick_run(engine: str, cpus: set[int], run_dir: str, split: dict | None = No
     from engine.tickprof import world_with_services
     from sim.scenario import load_scenario
     from sim.world import World
-    from run.supervisor import bind_endpoint, resolve_mission, strategic_argv, tank_arg
+    from run.supervisor import bind_endpoint, resolve_mission, stop, strategic_argv, tank_arg
     if transport not in TICK_TRANSPORTS or pin not in TICK_PINS:
         raise ValueError(f"transport {transport!r} / pin {pin!r}: expected one of {TICK_TRANSPORTS} / {TICK_PINS}")
     os.makedirs(run_dir)
@@ -510,11 +511,7 @@ def _tick_run(engine: str, cpus: set[int], run_dir: str, split: dict | None = No
             finally:
                 if eng is not None:
                     eng.close()
-                launcher.stop_all()
-                for ep in bind.values():           # the ipc sockets, as run.supervisor.stop removes them
-                    if ep.startswith("ipc://"):
-                        with contextlib.suppress(OSError):
-                            os.unlink(ep[len("ipc://"):])
+                stop(launcher, bind)              # every process, then the ipc sockets
     finally:
         os.sched_setaffinity(0, mine)
     if len(samples) < 100:
