@@ -246,9 +246,10 @@ def test_ctrl_c_or_sigterm_to_the_mission_stops_cleanly(fault_runs, request, sig
     r = job_result(fault_runs, request.node.name)
     assert r["returncode"] == 1, r["out"] + r["err"]
     s = r["summary"]
-    assert s["outcome"] == "failure" and "interrupted" in s["cause"]
+    assert s is not None, r["out"] + r["err"]
+    assert s["outcome"] == "failure" and "interrupted" in s["cause"], (s, r["out"] + r["err"])
     events = assert_logs_parse(r["run_dir"])
-    assert [e["outcome"] for e in events if e.get("event") == "mission_end"] == ["failure"]
+    assert [e["outcome"] for e in events if e.get("event") == "mission_end"] == ["failure"], events[-3:]
     assert not r["left"], f"processes left behind: {r['left']}"
 
 
