@@ -21,6 +21,12 @@ SCHEMACHECK := bridge/_schemacheck.so
 # the libzmq pyzmq loaded; bridge.wire sends frame by frame through pyzmq
 # without it, or with PHOENIX_WIRE_COMPILED=0: the same frames).
 ZMQIO := bridge/_zmqio.so
+# The lockstep ring's usual one-way message received (decode, check, seq,
+# dispatch) and sent (encode, frames, send) in one call each (bridge/_oneway.c,
+# sending through bridge/_zmqio.c's C API; bridge.service and bridge.client
+# run their Python paths without it, or with PHOENIX_RING_COMPILED=0: the
+# same messages, refusals and bytes, tests/test_oneway_compiled.py).
+ONEWAY := bridge/_oneway.so
 # The world's log lines in one call (sim/_csvrow.cc, C++17 for std::to_chars;
 # sim/csvrow.py writes the same text in Python without it).
 CSVROW  := sim/_csvrow.so
@@ -93,7 +99,7 @@ export PHOENIX_ROOT := $(CURDIR)
 
 .PHONY: setup lib test test-fast test-prolog test-python test-python-fast mission console bench regress campaign envelope clean replay
 
-setup: $(STAMP) $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED)
+setup: $(STAMP) $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED)
 
 $(STAMP): tools/setup.sh requirements.txt
 	bash tools/setup.sh
@@ -115,8 +121,11 @@ $(WORLD): sim/_world.c sim/_rk4.h common/_capi.h $(STAMP)
 $(SCHEMACHECK): bridge/_schemacheck.c $(STAMP)
 	cc -O2 -g -Wall -Wextra -fPIC -shared -o $@ bridge/_schemacheck.c -I"$(PYINC)"
 
-$(ZMQIO): bridge/_zmqio.c $(STAMP)
+$(ZMQIO): bridge/_zmqio.c bridge/_zmqio_api.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ bridge/_zmqio.c -I"$(PYINC)" -ldl
+
+$(ONEWAY): bridge/_oneway.c bridge/_zmqio_api.h $(STAMP)
+	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ bridge/_oneway.c -I"$(PYINC)"
 
 $(CSVROW): sim/_csvrow.cc sim/_csvrow_api.h $(STAMP)
 	c++ -O2 -g -Wall -Wextra -std=c++17 -fPIC -shared -o $@ sim/_csvrow.cc -I"$(PYINC)"
@@ -136,7 +145,7 @@ $(FUSED): engine/_fused.c sim/_csvrow_api.h $(STAMP)
 $(FIT): tactical/_fit.c common/_capi.h common/_pymath.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ tactical/_fit.c -I"$(PYINC)" -lm
 
-lib: $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED)
+lib: $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED)
 
 # Everything: the plunit suites and every Python test (pyproject.toml
 # configures pytest: markers, per-test timeout). tests/shards.py runs the
@@ -190,4 +199,4 @@ envelope: setup
 	  $(if $(WORKERS),--workers $(WORKERS)) $(if $(ENGINE),--engine $(ENGINE))
 
 clean:
-	rm -rf bridge/lib $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED) runs .pytest_cache
+	rm -rf bridge/lib $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED) runs .pytest_cache

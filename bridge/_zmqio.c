@@ -39,6 +39,10 @@
     cannot be found, and refuses to be bound again to another file.  No
     libzmq headers or link are needed.  zmq_msg_t is declared with libzmq's
     layout: 64 bytes, aligned as a pointer.
+
+    C code sends through the same functions by the capsule C_API
+    (bridge/_zmqio_api.h): bridge/_oneway.c, the lockstep ring's one-way
+    messages.
 */
 
 #define _GNU_SOURCE			/* dladdr */
@@ -49,6 +53,8 @@
 #include <string.h>
 #include <errno.h>
 #include <stddef.h>
+
+#include "_zmqio_api.h"
 
 #define ZMQ_DONTWAIT 1
 #define ZMQ_SNDMORE 2
@@ -269,6 +275,30 @@ send_held(void *sock, PyObject *const *frames, Py_ssize_t n, int flags)
   Py_RETURN_NONE;
 }
 
+/* -- the C API (bridge/_zmqio_api.h) ------------------------------------ */
+
+static int
+api_bound(void)
+{ return p_send != NULL;
+}
+
+static int
+api_handle(PyObject *underlying, void **handle)
+{ return get_handle(underlying, handle) ? 0 : -1;
+}
+
+static int
+api_send(void *handle, PyObject *const *frames, Py_ssize_t n, int dontwait)
+{ PyObject *r = send_held(handle, frames, n, dontwait ? ZMQ_DONTWAIT : 0);
+
+  if ( !r )
+    return -1;
+  Py_DECREF(r);
+  return 0;
+}
+
+static const zmqio_api c_api = { api_bound, api_handle, api_send };
+
 static PyMethodDef methods[] = {
   {"init", init, METH_VARARGS, "init(libzmq_path, error): bind to the libzmq pyzmq loaded"},
   {"recv_frames", recv_frames, METH_O, "recv_frames(handle) -> list of bytes (a waiting message)"},
@@ -284,5 +314,14 @@ static struct PyModuleDef module = {
 
 PyMODINIT_FUNC
 PyInit__zmqio(void)
-{ return PyModule_Create(&module);
+{ PyObject *m = PyModule_Create(&module), *cap;
+
+  if ( !m )
+    return NULL;
+  if ( !(cap = PyCapsule_New((void *)&c_api, ZMQIO_API_NAME, NULL)) || PyModule_AddObject(m, "C_API", cap) < 0 )
+  { Py_XDECREF(cap);
+    Py_DECREF(m);
+    return NULL;
+  }
+  return m;
 }

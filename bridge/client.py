@@ -20,6 +20,7 @@ import time
 
 import zmq
 
+from . import oneway as _oneway
 from . import wire
 from .schema import SCHEMA, Schema, SchemaError, decode, encode
 
@@ -284,13 +285,21 @@ class Sender:
         """
         if seq is None:
             seq = next(self._seq)
-        self.send_bytes(encode({**msg, "seq": seq}, self.schema), seq, attach, passed)
+        send = _oneway.send             # one C call (bridge/_oneway.c), unless declined: then Python
+        if send is None or send(self, msg, seq, attach, passed) is NotImplemented:
+            self.send_bytes_python(encode({**msg, "seq": seq}, self.schema), seq, attach, passed)
         return seq
 
     def send_bytes(self, data: bytes, seq: int, attach=(), passed=()) -> None:
         """`send` of a message already encoded (``data``: bytes received,
         passed on as they are; ``seq`` is given to the dicts among ``attach``
         and ``passed``)."""
+        send = _oneway.send
+        if send is None or send(self, data, seq, attach, passed) is NotImplemented:
+            self.send_bytes_python(data, seq, attach, passed)
+
+    def send_bytes_python(self, data: bytes, seq: int, attach=(), passed=()) -> None:
+        """`send_bytes` in Python (the reference of `bridge.oneway.send`)."""
         frames = [wire.ONEWAY, data]
         if attach or passed:
             schema = self.schema

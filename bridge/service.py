@@ -33,6 +33,7 @@ from typing import Callable
 
 import zmq
 
+from . import oneway as _oneway
 from . import wire
 from .schema import SCHEMA, Schema, SchemaError, decode, encode, error_reply, validate
 
@@ -135,6 +136,9 @@ class Service:
         #: one-way messages through `_handle_oneway` (fewer calls); False: through
         #: the general path of `handle_frames`, the reference it must agree with
         self.oneway_shortcut = True
+        #: the shortcut's usual case in one C call (`bridge.oneway.receive`, when
+        #: built and not switched off); False: `_handle_oneway`, its reference
+        self.oneway_compiled = True
 
     # -- registration ---------------------------------------------------
     def on(self, msg_type: str, handler: Callable[[dict, Pending], object], attached: tuple = ()) -> None:
@@ -252,8 +256,11 @@ class Service:
                 n == 3 or frames[3] == wire.ATTACHED) and self.oneway_shortcut:
             # the usual one-way message of the lockstep ring, [identity, ONEWAY,
             # message, ATTACHED, ...]: what `wire.split_attached` would find,
-            # without its call (a ping never comes this way)
-            self._handle_oneway(frames, frames[4:])
+            # without its call (a ping never comes this way); compiled, unless
+            # it is not usual (declined before anything changed: then in Python)
+            receive = _oneway.receive
+            if receive is None or not self.oneway_compiled or receive(self, frames) is NotImplemented:
+                self._handle_oneway(frames, frames[4:])
             return
         # any other message (and every one with `oneway_shortcut` off: the reference)
         i, extra = wire.split_attached(frames)
@@ -358,16 +365,29 @@ class Service:
             return
         try:
             result = handler(msg, pending)
-        except (SchemaError, ValueError, KeyError, TypeError) as exc:
-            self._refuse_pending(pending, f"{msg['type']} refused: {exc}", getattr(exc, "field", ""))
-            return
         except Exception as exc:  # noqa: BLE001 - the service must go on
-            self.log(f"handler for {msg['type']} failed:\n{traceback.format_exc()}")
-            self._refuse_pending(pending, f"internal error: {type(exc).__name__}: {exc}")
+            # the traceback from the handler's frame on, as `bridge.oneway.receive` gives it
+            self._handler_failed(msg, pending, exc, exc.__traceback__.tb_next)
             return
         self.handled += 1
         if result is not DEFER:
             self.reply(pending, result)
+
+    def _handler_failed(self, msg: dict, pending: Pending, exc: Exception, tb="handler") -> None:
+        """`dispatch`'s answer to a handler that raised ``exc`` (also called by
+        `bridge.oneway.receive`): a refusal for a bad request (`SchemaError`,
+        `ValueError`, `KeyError`, `TypeError`), else an internal error, logged
+        with its traceback (``tb``: from the handler's frame on; by default
+        ``exc.__traceback__``, where the compiled path's starts); an ``error``
+        either way."""
+        if isinstance(exc, (SchemaError, ValueError, KeyError, TypeError)):
+            self._refuse_pending(pending, f"{msg['type']} refused: {exc}", getattr(exc, "field", ""))
+            return
+        if tb == "handler":
+            tb = exc.__traceback__
+        tb = "".join(traceback.format_exception(type(exc), exc, tb))
+        self.log(f"handler for {msg['type']} failed:\n{tb}")
+        self._refuse_pending(pending, f"internal error: {type(exc).__name__}: {exc}")
 
     def _refuse_pending(self, pending: Pending, reason: str, field_name: str = "") -> None:
         if pending.local is None:
@@ -476,6 +496,9 @@ class Service:
     def announce(self) -> None:
         """Print ``READY <endpoint>`` on stdout for the launcher."""
         print(f"READY {self.endpoint}", flush=True)
+
+
+_oneway.load(Pending, DEFER, SEQ_MEMORY_PEERS)
 
 
 def _salvage_seq(payload: bytes) -> int:

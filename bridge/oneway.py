@@ -1,0 +1,62 @@
+"""The lockstep ring's usual one-way message in one compiled call each way.
+
+``bridge/_oneway.c`` (built by ``make lib``) receives a one-way message
+(`bridge.service.Service._handle_oneway`: decode, the schema check, the
+attached and passed messages, the peer's seq, the `Pending` and the
+handler) and sends one (`bridge.client.Sender.send` / ``send_bytes``:
+encode, the frames, the send) in one C call, where the Python paths make
+some ten calls each (docs/PERFORMANCE.md 17.svc). Whatever is not usual
+(a message the compiled schema check does not take as it is, any refusal,
+a closed or uncompiled wire) is declined before anything changed, and the
+Python path, the reference, runs as before: the same handler calls, the
+same refusals and errors to the ring's owner, the same bytes on the wire.
+
+`receive` and `send` are the C functions, or None: not built, switched off
+with ``PHOENIX_RING_COMPILED=0``, orjson or the compiled schema check
+missing. `COMPILED_REASON` says which.
+"""
+
+from __future__ import annotations
+
+import os
+
+from . import schema as _schema
+from . import wire
+
+#: ``PHOENIX_RING_COMPILED=0``: the ring's one-way messages through the
+#: Python paths (the reference) even when ``bridge/_oneway.so`` is built.
+COMPILED_ENV = "PHOENIX_RING_COMPILED"
+
+receive = None
+send = None
+COMPILED_REASON = "not loaded"
+
+
+def load(pending_type, defer, seq_memory: int) -> None:
+    """Bind the C functions to bridge.service's `Pending`, `DEFER` and
+    `SEQ_MEMORY_PEERS` (``seq_memory``; called once, by bridge.service at its
+    import); sets `receive`, `send` and `COMPILED_REASON`."""
+    global receive, send, COMPILED_REASON
+    if receive is not None:
+        return
+    if os.environ.get(COMPILED_ENV, "1") == "0":
+        COMPILED_REASON = f"Python ({COMPILED_ENV}=0)"
+        return
+    try:
+        from bridge import _oneway
+    except ImportError as exc:
+        COMPILED_REASON = f"Python (bridge/_oneway.so not importable: {exc}; `make lib` builds it)"
+        return
+    if _schema._orjson is None or _schema._accept_spec is None:
+        COMPILED_REASON = "Python (orjson or bridge/_schemacheck.so missing)"
+        return
+    # sends go through bridge/_zmqio.c when the wire is compiled (else send declines)
+    api = wire._zmqio.C_API if wire._zmqio is not None else None
+    _oneway.init(loads=_schema._orjson.loads, dumps=_schema._orjson.dumps,
+                 accept_spec=_schema._accept_spec, fast=_schema._FAST, schema=_schema.SCHEMA,
+                 pending_type=pending_type, defer=defer, oneway=wire.ONEWAY, attached=wire.ATTACHED,
+                 passed=wire.PASSED, max_bytes=_schema.SCHEMA.max_message_bytes,
+                 max_attached=wire.MAX_ATTACHED, seq_memory=seq_memory, zmqio_api=api)
+    receive, send = _oneway.receive, _oneway.send
+    COMPILED_REASON = "bridge/_oneway.c" + ("" if api is not None else " (receive only: the wire is not compiled)")
+
