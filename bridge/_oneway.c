@@ -45,6 +45,8 @@
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <string.h>
+#include <time.h>
+#include <structmember.h>
 
 #include "_zmqio_api.h"
 
@@ -57,7 +59,16 @@ static struct
   Py_ssize_t max_bytes, max_attached, seq_memory;
   const zmqio_api *zmq;			/* bridge/_zmqio.c's C API, or NULL: send declines */
   int ready;
+  /* where Pending's slots are in its instances (offsets of its member
+     descriptors, in __init__'s order), or pending_slots 0: Pending is
+     called instead (its __slots__ are not the eight of bridge.service) */
+  Py_ssize_t pending_off[8];
+  int pending_slots;
 } G;
+
+/* Pending's slots, in the order of its __init__'s arguments */
+static const char *pending_names[8] =
+{ "envelope", "seq", "request_type", "received_at", "local", "attached", "oneway", "passed" };
 
 /* interned attribute and key names */
 static PyObject *one;			/* 1 */
@@ -303,6 +314,89 @@ recv_check(PyObject *service, PyObject *frames, Recv *r)
   return 1;
 }
 
+/* time.monotonic(): the same clock, the same conversion to seconds
+   (CPython's _PyTime_AsSecondsDouble) */
+static PyObject *
+monotonic_s(void)
+{ struct timespec ts;
+  long long ns;
+  double d;
+
+  if ( clock_gettime(CLOCK_MONOTONIC, &ts) != 0 )
+    return PyErr_SetFromErrno(PyExc_OSError);
+  ns = (long long)ts.tv_sec * 1000000000LL + ts.tv_nsec;
+  if ( ns % 1000000000LL == 0 )
+    d = (double)(ns / 1000000000LL);
+  else
+    d = (double)ns / 1e9;
+  return PyFloat_FromDouble(d);
+}
+
+/* Pending(envelope, seq, request_type, None, None, attached, True, passed),
+   as its __init__ makes it (received_at = time.monotonic()), without the
+   Python call: an instance of Pending with its eight slots set */
+static PyObject *
+new_pending(PyObject *envelope, PyObject *seq, PyObject *type, PyObject *attached, PyObject *passed)
+{ PyTypeObject *t = (PyTypeObject *)G.pending_type;
+  PyObject *o, *now, *v[8];
+
+  if ( !G.pending_slots )
+  { PyObject *pa[8] = { envelope, seq, type, Py_None, Py_None, attached, Py_True, passed };
+    return PyObject_Vectorcall(G.pending_type, pa, 8, NULL);
+  }
+  if ( !(now = monotonic_s()) )
+    return NULL;
+  if ( !(o = t->tp_alloc(t, 0)) )
+  { Py_DECREF(now);
+    return NULL;
+  }
+  v[0] = envelope; v[1] = seq; v[2] = type; v[3] = now; v[4] = Py_None; v[5] = attached; v[6] = Py_True;
+  v[7] = passed;
+  for(int i = 0; i < 8; i++)
+  { Py_INCREF(v[i]);
+    *(PyObject **)((char *)o + G.pending_off[i]) = v[i];
+  }
+  Py_DECREF(now);
+  return o;
+}
+
+/* G.pending_off from Pending's member descriptors: 1, or 0 (then Pending is
+   called) when the type is not a plain class with exactly those slots */
+static int
+find_pending_slots(PyObject *type)
+{ PyTypeObject *t;
+  PyObject *slots;
+
+  if ( !PyType_Check(type) )
+    return 0;
+  t = (PyTypeObject *)type;
+  if ( t->tp_alloc != PyType_GenericAlloc || t->tp_dictoffset != 0 )
+    return 0;
+  if ( !(slots = PyObject_GetAttrString(type, "__slots__")) )
+  { PyErr_Clear();
+    return 0;
+  }
+  int n = PyTuple_Check(slots) ? (int)PyTuple_GET_SIZE(slots) : -1;
+  Py_DECREF(slots);
+  if ( n != 8 )
+    return 0;
+  for(int i = 0; i < 8; i++)
+  { PyObject *d = PyObject_GetAttrString(type, pending_names[i]);
+    int ok = d && Py_IS_TYPE(d, &PyMemberDescr_Type)
+	     && ((PyMemberDescrObject *)d)->d_member->type == T_OBJECT_EX
+	     && !(((PyMemberDescrObject *)d)->d_member->flags & READONLY)
+	     && ((PyMemberDescrObject *)d)->d_common.d_type == t;
+    if ( ok )
+      G.pending_off[i] = ((PyMemberDescrObject *)d)->d_member->offset;
+    Py_XDECREF(d);
+    if ( !ok )
+    { PyErr_Clear();
+      return 0;
+    }
+  }
+  return 1;
+}
+
 static PyObject *
 receive(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 { Recv r;
@@ -346,11 +440,8 @@ receive(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     Py_INCREF(e);
     PyList_SET_ITEM(r.envelope, i, e);
   }
-  { /* Pending(envelope, seq, type, None, None, attached, True, passed) */
-    PyObject *pa[8] = { r.envelope, r.seq, r.type, Py_None, Py_None, r.attached, Py_True, r.passed };
-    if ( !(r.pending = PyObject_Vectorcall(G.pending_type, pa, 8, NULL)) )
-      goto error;
-  }
+  if ( !(r.pending = new_pending(r.envelope, r.seq, r.type, r.attached, r.passed)) )
+    goto error;
   { PyObject *ha[2] = { r.msg, r.pending };
     r.result = PyObject_Vectorcall(r.handler, ha, 2, NULL);
   }
@@ -544,14 +635,23 @@ init(PyObject *self, PyObject *args, PyObject *kw)
   G.loads = o[0]; G.dumps = o[1]; G.accept_spec = o[2]; G.fast = o[3]; G.schema = o[4];
   G.pending_type = o[5]; G.defer = o[6]; G.oneway = o[7]; G.attached = o[8]; G.passed = o[9];
   G.max_bytes = mb; G.max_attached = ma; G.seq_memory = sm;
+  G.pending_slots = find_pending_slots(G.pending_type);
   G.ready = 1;
   Py_RETURN_NONE;
+}
+
+static PyObject *
+pending_slots(PyObject *self, PyObject *unused)
+{ (void)self; (void)unused;
+  return PyBool_FromLong(G.pending_slots);
 }
 
 static PyMethodDef methods[] = {
   {"init", (PyCFunction)(void (*)(void))init, METH_VARARGS | METH_KEYWORDS,
    "init(loads=, dumps=, accept_spec=, fast=, schema=, pending_type=, defer=, oneway=, attached=, passed=, "
    "max_bytes=, max_attached=, seq_memory=, zmqio_api=): the objects receive and send use (once)"},
+  {"pending_slots", pending_slots, METH_NOARGS,
+   "pending_slots() -> bool: Pending is made without its __init__ (its eight slots found)"},
   {"receive", (PyCFunction)(void (*)(void))receive, METH_FASTCALL,
    "receive(service, frames) -> True (handled), or NotImplemented (nothing changed: the Python path)"},
   {"send", (PyCFunction)(void (*)(void))send, METH_FASTCALL,

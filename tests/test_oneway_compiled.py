@@ -339,3 +339,28 @@ def test_a_lockstep_five_pose_writes_the_same_logs_compiled_and_in_python(tmp_pa
     for level in ("execution", "tactical"):
         assert compiled["stats"][level]["rejected"] == python["stats"][level]["rejected"] == 0
         assert compiled["stats"][level]["handled"] == python["stats"][level]["handled"]
+
+
+def test_the_compiled_pending_is_what_pendings_init_makes():
+    import time
+    from bridge import _oneway
+    from bridge.service import Pending
+    assert _oneway.pending_slots()
+    got = []
+    svc = Service("execution", log=lambda s: None)
+    svc.on("sensors", lambda msg, p: got.append(p) or DEFER, attached=("nav",))
+    try:
+        t0 = time.monotonic()
+        frames = [b"peer", wire.ONEWAY, encode(_sensors(1, 4)), wire.ATTACHED, encode({**_nav(), "seq": 4}),
+                  wire.PASSED, b"sonar"]
+        assert oneway.receive(svc, frames) is True
+        t1 = time.monotonic()
+        p = got[0]
+        assert type(p) is Pending
+        ref = Pending([b"peer", wire.ONEWAY], 4, "sensors", None, None, [_nav(seq=4)], True, [b"sonar"])
+        for name in Pending.__slots__:
+            if name != "received_at":
+                assert getattr(p, name) == getattr(ref, name), name
+        assert type(p.received_at) is float and t0 <= p.received_at <= t1
+    finally:
+        svc.close()

@@ -273,3 +273,5 @@ def test_the_bench_names_the_compiled_paths_in_use():
     assert ("wire" in names) == wire.COMPILED
     assert ("fit" in names) == tact.FIT_COMPILED
     assert ("fused" in names) == fused.COMPILED
+    from bridge import oneway
+    assert ("oneway" in names) == (oneway.receive is not None)

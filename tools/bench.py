@@ -746,16 +746,19 @@ def compiled_paths() -> str:
     tactical/_tact.c), ``fit`` (the tactical level's slow-tick loops: the
     cylinder fit, the planner's sampling, tactical/_fit.c), ``wire`` (a whole
     message sent or received in one call, bridge/_zmqio.c), ``fused`` (the
-    in-process engine's usual tick in one call, engine/_fused.c); a bench without one is slower for that reason alone
+    in-process engine's usual tick in one call, engine/_fused.c), ``oneway``
+    (the lockstep ring's one-way message received and sent in one call each,
+    bridge/_oneway.c); a bench without one is slower for that reason alone
     (the results are the same)."""
-    from bridge import wire
+    from bridge import oneway, service, wire  # noqa: F401 - bridge.service binds bridge.oneway
     from engine import fused
     from execution import law, predictor_c
     from sim import csvrow, dynamics, world
     from tactical import compiled as tact
     on = [n for n, c in (("plant", dynamics.COMPILED), ("world", world.COMPILED), ("csvrow", csvrow.COMPILED),
                          ("predictor", predictor_c.COMPILED), ("law", law.COMPILED), ("tact", tact.COMPILED),
-                         ("fit", tact.FIT_COMPILED), ("wire", wire.COMPILED), ("fused", fused.COMPILED)) if c]
+                         ("fit", tact.FIT_COMPILED), ("wire", wire.COMPILED), ("fused", fused.COMPILED),
+                         ("oneway", oneway.receive is not None)) if c]
     return ",".join(on) or "none"
 
 
