@@ -286,7 +286,7 @@ class Sender:
         if seq is None:
             seq = next(self._seq)
         send = _oneway.send             # one C call (bridge/_oneway.c), unless declined: then Python
-        if send is None or send(self, msg, seq, attach, passed) is NotImplemented:
+        if send is None or type(msg) is not dict or send(self, msg, seq, attach, passed) is NotImplemented:
             self.send_bytes_python(encode({**msg, "seq": seq}, self.schema), seq, attach, passed)
         return seq
 
@@ -295,7 +295,7 @@ class Sender:
         passed on as they are; ``seq`` is given to the dicts among ``attach``
         and ``passed``)."""
         send = _oneway.send
-        if send is None or send(self, data, seq, attach, passed) is NotImplemented:
+        if send is None or type(data) is not bytes or send(self, data, seq, attach, passed) is NotImplemented:
             self.send_bytes_python(data, seq, attach, passed)
 
     def send_bytes_python(self, data: bytes, seq: int, attach=(), passed=()) -> None:

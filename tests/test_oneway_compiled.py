@@ -199,7 +199,7 @@ def _random_send(rnd: random.Random, sender: Sender, i: int):
     bad = [{"type": "sensors", "tick": 1, "t": 1, "psi": 0.0, "r": 0.0, "depth": 0.4, "gyro_valid": True},
            {"type": "sensors", "tick": 1}, {"type": "nope"}, {"type": "nav", "seq": 1}, {"seq": 2},
            {**_nav(), "t": float("nan")}, {**_nav(), "phase": "x" * 5000}, {**_nav(), "seq": 99},
-           "not a dict", 5]
+           "not a dict", 5, b"bytes where a dict goes", None]
     pick = lambda: rnd.choice(good + good + bad + [b"raw bytes", encode({**_nav(), "seq": 4})])
     attach = [pick() for _ in range(rnd.choice([0, 0, 1, 2]))]
     passed = [pick() for _ in range(rnd.choice([0, 0, 1, 2]))]
@@ -208,7 +208,8 @@ def _random_send(rnd: random.Random, sender: Sender, i: int):
     seq = rnd.choice([None, i + 1, 3, 0]) if rnd.random() < 0.8 else None
     try:
         if rnd.random() < 0.3:
-            sender.send_bytes(rnd.choice([b"payload", encode({**_nav(), "seq": 1})]), seq or 1, attach, passed)
+            sender.send_bytes(rnd.choice([b"payload", encode({**_nav(), "seq": 1}), _nav(), bytearray(b"x")]),
+                              seq or 1, attach, passed)
             return ("ok", sender.last_seq)
         first = rnd.choice(good + good + bad)
         return ("ok", sender.send(first, seq, attach, passed), sender.last_seq)
@@ -364,3 +365,88 @@ def test_the_compiled_pending_is_what_pendings_init_makes():
         assert type(p.received_at) is float and t0 <= p.received_at <= t1
     finally:
         svc.close()
+
+
+def _exec_service(run_dir: str, hop: bool, tactical_ep: str, world_ep: str):
+    """An execution service with its real level and its ring opened to
+    ``tactical_ep`` (owner ``world_ep``): through its own ``ring`` handler
+    (the compiled hop, execution/_ringhop.c) or `Service.on_ring` (the Python
+    handler alone)."""
+    from execution.service import make_level, serve_level
+    os.makedirs(run_dir)
+    rec = []
+    svc = Service("execution", log=lambda s: rec.append(s.replace(__file__, "F")))
+    level, fixes = make_level(run_dir, "lockstep")
+    serve_level(svc, level, "lockstep")
+    ring = {"type": "ring", "seq": 1, "next": tactical_ep, "owner": world_ep}
+    if hop:
+        svc.handlers["ring"](ring, None)
+        assert type(svc.handlers["sensors"]).__name__ == "SensorsHop"
+    else:
+        svc.on_ring(ring, None)
+    return svc, level, fixes, rec
+
+
+@pytest.mark.timeout(300)
+def test_the_execution_hop_compiled_does_what_its_python_handler_does(tmp_path):
+    rnd = random.Random(101)
+    tact, tact_ep = _router()
+    world, world_ep = _router()
+    a = _exec_service(str(tmp_path / "a"), True, tact_ep, world_ep)
+    b = _exec_service(str(tmp_path / "b"), False, tact_ep, world_ep)
+    assert type(b[0].handlers["sensors"]).__name__ == "function"
+    est_q = encode({"type": "estimate_query", "seq": 0})
+    try:
+        seq = 0
+        last_ok = 0.0                  # the time of the last sensors handled
+        for i in range(1500):
+            seq += 1
+            t = 0.1 * i
+            # a gyro flagged invalid now and then (the level's gyro watchdog trips)
+            sensors = _sensors(i, seq, t=t, psi=0.01 * (i % 50), r=0.001 * (i % 7),
+                               gyro_valid=rnd.random() > 0.05)
+            data = encode(sensors)
+            navs = []
+            for _ in range(rnd.choice([0, 0, 1, 2])):
+                # a nav of the last tick sensed, or one before; now and then one of a tick to come: refused
+                nav_t = max(0.0, last_ok + rnd.choice([0.0, 0.0, 0.0, -0.1, 0.05]))
+                navs.append(encode({**_nav(t=nav_t, mode=rnd.choice(["hold", "depth"]),
+                                           X_com=rnd.uniform(-1, 1), phase=rnd.choice(["p", "q"])), "seq": seq}))
+            if rnd.random() < 0.1:
+                navs.append(est_q)
+            passed = [b"sonar %d" % i] * rnd.choice([1] * 20 + [0, 2])
+            frames = [b"world", wire.ONEWAY, data, wire.ATTACHED, *navs, wire.PASSED, *passed]
+            request = rnd.random() < 0.03
+            if request:                        # a request, not one way: answered to its (absent) sender
+                frames = [b"client", encode(sensors)]
+            for svc, _level, _fixes, _rec in (a, b):
+                svc.handle_frames(list(frames))
+            # each sent one message: on to the tactical level, or its error to the world;
+            # both the same frames
+            got = {tact: [], world: []}
+            poller = zmq.Poller()
+            poller.register(tact, zmq.POLLIN)
+            poller.register(world, zmq.POLLIN)
+            while not request and sum(map(len, got.values())) < 2:
+                ready = dict(poller.poll(WAIT_MS))
+                assert ready, i
+                for sock in ready:
+                    got[sock].append(sock.recv_multipart()[1:])
+            for sock, msgs in got.items():
+                assert len(msgs) in (0, 2), (i, msgs)
+                if msgs:
+                    assert msgs[0] == msgs[1], i
+            assert a[3] == b[3], i
+            assert (a[0].handled, a[0].rejected) == (b[0].handled, b[0].rejected), i
+            if got[tact]:
+                last_ok = t
+        assert a[0].handled > 1000 and a[0].rejected > 20, a[3][-5:]
+        assert a[1].estimate() == b[1].estimate()
+    finally:
+        for svc, _level, fixes, _rec in (a, b):
+            fixes.close()
+            svc.close()
+        tact.close()
+        world.close()
+    with open(tmp_path / "a" / "fixes.csv", "rb") as fa, open(tmp_path / "b" / "fixes.csv", "rb") as fb:
+        assert fa.read() == fb.read()
