@@ -27,11 +27,6 @@ ZMQIO := bridge/_zmqio.so
 # run their Python paths without it, or with PHOENIX_RING_COMPILED=0: the
 # same messages, refusals and bytes, tests/test_oneway_compiled.py).
 ONEWAY := bridge/_oneway.so
-# The execution level's hop of the lockstep ring in one call (execution/_ringhop.c:
-# its sensors handler's one-way case; execution/service.py's handler runs
-# without it, or with PHOENIX_RING_COMPILED=0: the same calls and bytes,
-# tests/test_oneway_compiled.py).
-RINGHOP := execution/_ringhop.so
 # The world's log lines in one call (sim/_csvrow.cc, C++17 for std::to_chars;
 # sim/csvrow.py writes the same text in Python without it).
 CSVROW  := sim/_csvrow.so
@@ -104,7 +99,7 @@ export PHOENIX_ROOT := $(CURDIR)
 
 .PHONY: setup lib test test-fast test-prolog test-python test-python-fast mission console bench regress campaign envelope clean replay
 
-setup: $(STAMP) $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(RINGHOP) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED)
+setup: $(STAMP) $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED)
 
 $(STAMP): tools/setup.sh requirements.txt
 	bash tools/setup.sh
@@ -132,9 +127,6 @@ $(ZMQIO): bridge/_zmqio.c bridge/_zmqio_api.h $(STAMP)
 $(ONEWAY): bridge/_oneway.c bridge/_zmqio_api.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ bridge/_oneway.c -I"$(PYINC)"
 
-$(RINGHOP): execution/_ringhop.c $(STAMP)
-	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ execution/_ringhop.c -I"$(PYINC)"
-
 $(CSVROW): sim/_csvrow.cc sim/_csvrow_api.h $(STAMP)
 	c++ -O2 -g -Wall -Wextra -std=c++17 -fPIC -shared -o $@ sim/_csvrow.cc -I"$(PYINC)"
 
@@ -153,7 +145,7 @@ $(FUSED): engine/_fused.c sim/_csvrow_api.h $(STAMP)
 $(FIT): tactical/_fit.c common/_capi.h common/_pymath.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ tactical/_fit.c -I"$(PYINC)" -lm
 
-lib: $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(RINGHOP) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED)
+lib: $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED)
 
 # Everything: the plunit suites and every Python test (pyproject.toml
 # configures pytest: markers, per-test timeout). tests/shards.py runs the
@@ -207,4 +199,4 @@ envelope: setup
 	  $(if $(WORKERS),--workers $(WORKERS)) $(if $(ENGINE),--engine $(ENGINE))
 
 clean:
-	rm -rf bridge/lib $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(RINGHOP) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED) runs .pytest_cache
+	rm -rf bridge/lib $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED) runs .pytest_cache

@@ -245,43 +245,15 @@ def serve_level(svc: Service, level: ExecutionLevel, mode: str):
             release_navs()
         return DEFER                 # already answered, before the held navs
 
-    def on_ring(msg, pending):
-        # the world opens the ring: on to the tactical level; from now on the
-        # sensors handler's one-way case is one compiled call (execution/_ringhop.c),
-        # with on_sensors for everything else (and as the reference)
-        reply = svc.on_ring(msg, pending)
-        hop = _ring_hop(on_sensors, level, phase, last_sensors_t, waiting_navs, release_navs,
-                        take_attached_nav, svc)
-        if hop is not None:
-            svc.handlers["sensors"] = hop
-        return reply
-
     svc.on("nav", on_nav)
     svc.on("sensors", on_sensors, attached=("nav", "estimate_query"))
-    svc.on("ring", on_ring)
+    svc.on("ring", svc.on_ring)         # the world opens the ring: on to the tactical level
 
     def idle():
         release_navs(force_older_than_s=NAV_HOLD_MAX_S)     # no sensors are coming
         if mode == "realtime":
             level.check_watchdog(time.monotonic())
     return idle
-
-
-def _ring_hop(on_sensors, level, phase, last_sensors_t, waiting_navs, release_navs, take_attached_nav, svc):
-    """`on_sensors`'s one-way case as one call (``execution/_ringhop.c``'s
-    ``SensorsHop``, which hands every other case to ``on_sensors`` before
-    anything changed), or None: not built, or the ring's compiled paths off
-    (``PHOENIX_RING_COMPILED=0``, `bridge.oneway`)."""
-    from bridge import oneway
-    if oneway.receive is None:
-        return None
-    try:
-        from execution import _ringhop
-    except ImportError:
-        return None
-    _ringhop.set_t_eps(T_EPS_S)
-    return _ringhop.SensorsHop(on_sensors, level, phase, last_sensors_t, waiting_navs, release_navs,
-                               take_attached_nav, svc, oneway.send, DEFER)
 
 
 if __name__ == "__main__":
