@@ -53,6 +53,7 @@
 static struct
 { PyObject *loads, *dumps;		/* orjson's */
   PyObject *accept_spec, *fast;		/* bridge._schemacheck.accept_spec, bridge.schema._FAST */
+  PyObject *fast_received;		/* the same checks, other spec objects: see decode_usual */
   PyObject *schema;			/* bridge.schema.SCHEMA */
   PyObject *pending_type, *defer;	/* bridge.service.Pending, DEFER */
   PyObject *oneway, *attached, *passed;	/* bridge.wire's marker frames (bytes) */
@@ -84,11 +85,11 @@ bytes_eq(PyObject *a, PyObject *b)
 }
 
 /* 1 when msg (a dict) passes bridge.schema.validate's compiled check as it
-   is, as `validate` asks it: its "type" a str with an entry in _FAST, and
-   accept_spec(msg, that entry) True; else 0 (any error cleared: the Python
-   path asks again and raises it) */
+   is, as `validate` asks it: its "type" a str with an entry in `table`
+   (_FAST, or a copy of it), and accept_spec(msg, that entry) True; else 0
+   (any error cleared: the Python path asks again and raises it) */
 static int
-accepted(PyObject *msg)
+accepted(PyObject *msg, PyObject *table)
 { PyObject *t, *spec, *r, *args[2];
   int ok;
 
@@ -99,7 +100,7 @@ accepted(PyObject *msg)
     return 0;
   }
   Py_INCREF(t);
-  spec = PyDict_GetItemWithError(G.fast, t);	/* str keys, an exact str: no Python code */
+  spec = PyDict_GetItemWithError(table, t);	/* str keys, an exact str: no Python code */
   Py_DECREF(t);
   if ( !spec )
   { PyErr_Clear();
@@ -122,7 +123,12 @@ accepted(PyObject *msg)
 /* bridge.schema.decode(data) when it takes its usual way (orjson, then the
    compiled check answers True): the message (a new reference); else NULL,
    no exception set (the Python path decodes again and refuses or
-   normalises) */
+   normalises).  The check's entries are copies of _FAST's (equal tuples,
+   other objects): accept_spec learns one key layout per spec object, and
+   the keys of a decoded message (orjson's cached str objects) are not the
+   interned ones of the dicts the levels make, whose layouts _FAST's own
+   entries learn; with one table both would miss, and every decoded message
+   would take accept()'s lookups (docs/PERFORMANCE.md 17.svc). */
 static PyObject *
 decode_usual(PyObject *data)
 { PyObject *msg;
@@ -133,7 +139,7 @@ decode_usual(PyObject *data)
   { PyErr_Clear();
     return NULL;
   }
-  if ( !accepted(msg) )
+  if ( !accepted(msg, G.fast_received) )
   { Py_DECREF(msg);
     return NULL;
   }
@@ -150,7 +156,7 @@ encode_usual(PyObject *m, PyObject *seq)
   { PyErr_Clear();
     return NULL;
   }
-  if ( PyDict_SetItem(c, s_seq, seq) < 0 || !accepted(c) )
+  if ( PyDict_SetItem(c, s_seq, seq) < 0 || !accepted(c, G.fast) )
   { PyErr_Clear();
     Py_DECREF(c);
     return NULL;
@@ -609,10 +615,10 @@ done:
 
 static PyObject *
 init(PyObject *self, PyObject *args, PyObject *kw)
-{ static char *names[] = { "loads", "dumps", "accept_spec", "fast", "schema", "pending_type", "defer",
-			   "oneway", "attached", "passed", "max_bytes", "max_attached", "seq_memory",
+{ static char *names[] = { "loads", "dumps", "accept_spec", "fast", "fast_received", "schema", "pending_type",
+			   "defer", "oneway", "attached", "passed", "max_bytes", "max_attached", "seq_memory",
 			   "zmqio_api", NULL };
-  PyObject *o[10], *cap;
+  PyObject *o[11], *cap;
   Py_ssize_t mb, ma, sm;
 
   (void)self;
@@ -620,9 +626,9 @@ init(PyObject *self, PyObject *args, PyObject *kw)
   { PyErr_SetString(PyExc_RuntimeError, "bridge._oneway: init() was called already");
     return NULL;
   }
-  if ( !PyArg_ParseTupleAndKeywords(args, kw, "OOOO!OOOSSSnnnO:init", names, &o[0], &o[1], &o[2],
-				    &PyDict_Type, &o[3], &o[4], &o[5], &o[6], &o[7], &o[8], &o[9],
-				    &mb, &ma, &sm, &cap) )
+  if ( !PyArg_ParseTupleAndKeywords(args, kw, "OOOO!O!OOOSSSnnnO:init", names, &o[0], &o[1], &o[2],
+				    &PyDict_Type, &o[3], &PyDict_Type, &o[10], &o[4], &o[5], &o[6], &o[7],
+				    &o[8], &o[9], &mb, &ma, &sm, &cap) )
     return NULL;
   if ( mb < 0 || ma < 0 || sm < 1 )
   { PyErr_SetString(PyExc_ValueError, "bridge._oneway: init() limits must be positive");
@@ -630,10 +636,11 @@ init(PyObject *self, PyObject *args, PyObject *kw)
   }
   if ( cap != Py_None && !(G.zmq = PyCapsule_GetPointer(cap, ZMQIO_API_NAME)) )
     return NULL;
-  for(int i = 0; i < 10; i++)
+  for(int i = 0; i < 11; i++)
     Py_INCREF(o[i]);
   G.loads = o[0]; G.dumps = o[1]; G.accept_spec = o[2]; G.fast = o[3]; G.schema = o[4];
   G.pending_type = o[5]; G.defer = o[6]; G.oneway = o[7]; G.attached = o[8]; G.passed = o[9];
+  G.fast_received = o[10];
   G.max_bytes = mb; G.max_attached = ma; G.seq_memory = sm;
   G.pending_slots = find_pending_slots(G.pending_type);
   G.ready = 1;
@@ -648,7 +655,7 @@ pending_slots(PyObject *self, PyObject *unused)
 
 static PyMethodDef methods[] = {
   {"init", (PyCFunction)(void (*)(void))init, METH_VARARGS | METH_KEYWORDS,
-   "init(loads=, dumps=, accept_spec=, fast=, schema=, pending_type=, defer=, oneway=, attached=, passed=, "
+   "init(loads=, dumps=, accept_spec=, fast=, fast_received=, schema=, pending_type=, defer=, oneway=, attached=, passed=, "
    "max_bytes=, max_attached=, seq_memory=, zmqio_api=): the objects receive and send use (once)"},
   {"pending_slots", pending_slots, METH_NOARGS,
    "pending_slots() -> bool: Pending is made without its __init__ (its eight slots found)"},

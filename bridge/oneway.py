@@ -30,6 +30,10 @@ COMPILED_ENV = "PHOENIX_RING_COMPILED"
 receive = None
 send = None
 COMPILED_REASON = "not loaded"
+#: The compiled check's entries for received messages (`bridge.schema._FAST`'s,
+#: copied: the same checks, spec objects whose learned key layout is that of
+#: decoded messages; bridge/_schemacheck.c learns one per spec object).
+FAST_RECEIVED: dict = {}
 
 
 def load(pending_type, defer, seq_memory: int) -> None:
@@ -50,10 +54,14 @@ def load(pending_type, defer, seq_memory: int) -> None:
     if _schema._orjson is None or _schema._accept_spec is None:
         COMPILED_REASON = "Python (orjson or bridge/_schemacheck.so missing)"
         return
+    # received messages are checked with copies of the entries (other objects,
+    # the same checks), so that they learn a key layout of their own (bridge/_oneway.c)
+    FAST_RECEIVED.update({t: tuple(list(spec)) for t, spec in _schema._FAST.items()})
     # sends go through bridge/_zmqio.c when the wire is compiled (else send declines)
     api = wire._zmqio.C_API if wire._zmqio is not None else None
     _oneway.init(loads=_schema._orjson.loads, dumps=_schema._orjson.dumps,
-                 accept_spec=_schema._accept_spec, fast=_schema._FAST, schema=_schema.SCHEMA,
+                 accept_spec=_schema._accept_spec, fast=_schema._FAST, fast_received=FAST_RECEIVED,
+                 schema=_schema.SCHEMA,
                  pending_type=pending_type, defer=defer, oneway=wire.ONEWAY, attached=wire.ATTACHED,
                  passed=wire.PASSED, max_bytes=_schema.SCHEMA.max_message_bytes,
                  max_attached=wire.MAX_ATTACHED, seq_memory=seq_memory, zmqio_api=api)

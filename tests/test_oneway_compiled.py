@@ -366,3 +366,24 @@ def test_the_compiled_pending_is_what_pendings_init_makes():
     finally:
         svc.close()
 
+
+
+def test_received_messages_are_checked_through_a_layout_of_their_own():
+    """The compiled receive checks decoded messages with copies of the schema
+    check's entries (`oneway.FAST_RECEIVED`: equal tuples, other objects), so
+    that accept_spec learns their key layout apart from that of the dicts the
+    levels make: after one receive, the copy's layout is learned."""
+    from bridge import _schemacheck
+    from bridge.schema import _FAST
+    for t, spec in _FAST.items():
+        assert oneway.FAST_RECEIVED[t] == spec and oneway.FAST_RECEIVED[t] is not spec
+    learned = _schemacheck.learned_layouts()
+    if len(learned) >= 64 and not any(s is oneway.FAST_RECEIVED["sensors"] for s in learned):
+        pytest.skip("bridge/_schemacheck.c's table of 64 layouts was filled by earlier tests")
+    svc, rec = _recording_service("compiled")
+    try:
+        svc.handle_frames([b"p", wire.ONEWAY, encode(_sensors(1, 9))])
+        assert rec and rec[0][0] == "got"
+        assert any(s is oneway.FAST_RECEIVED["sensors"] for s in _schemacheck.learned_layouts())
+    finally:
+        svc.close()
