@@ -137,8 +137,10 @@ class Service:
         #: the general path of `handle_frames`, the reference it must agree with
         self.oneway_shortcut = True
         #: the shortcut's usual case in one C call (`bridge.oneway.receive`, when
-        #: built and not switched off); False: `_handle_oneway`, its reference
-        self.oneway_compiled = True
+        #: built and not switched off); False: `_handle_oneway`, its reference.
+        #: The C call hands the message to its handler as `dispatch` does, so a
+        #: subclass with a `dispatch` of its own keeps the Python path
+        self.oneway_compiled = type(self).dispatch is Service.dispatch
 
     # -- registration ---------------------------------------------------
     def on(self, msg_type: str, handler: Callable[[dict, Pending], object], attached: tuple = ()) -> None:

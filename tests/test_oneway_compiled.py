@@ -387,3 +387,48 @@ def test_received_messages_are_checked_through_a_layout_of_their_own():
         assert any(s is oneway.FAST_RECEIVED["sensors"] for s in _schemacheck.learned_layouts())
     finally:
         svc.close()
+
+
+def test_a_service_with_a_dispatch_of_its_own_keeps_the_python_path():
+    seen = []
+
+    class Own(Service):
+        def dispatch(self, msg, pending):
+            seen.append(msg["type"])
+            super().dispatch(msg, pending)
+    svc = Own("execution", log=lambda s: None)
+    svc.on("sensors", lambda msg, p: DEFER)
+    counts, undo = _count_declines()
+    try:
+        assert not svc.oneway_compiled
+        svc.handle_frames([b"p", wire.ONEWAY, encode(_sensors(1, 2))])
+        assert seen == ["sensors"] and svc.handled == 1
+        assert counts == {"handled": 0, "declined": 0}
+    finally:
+        undo()
+        svc.close()
+
+
+def test_a_handler_that_changes_the_service_under_the_compiled_call():
+    """The compiled receive holds what it uses: a handler that replaces the
+    service's tables and empties the frames it was given changes nothing of the
+    call in progress, and the next message sees the new tables."""
+    svc = Service("execution", log=lambda s: None)
+    frames = [b"p", wire.ONEWAY, encode(_sensors(1, 2)), wire.ATTACHED, encode({**_nav(), "seq": 2}),
+              wire.PASSED, b"sonar"]
+    got = []
+
+    def rude(msg, pending):
+        frames.clear()
+        svc._last_seq = {}
+        svc.handlers = {"sensors": lambda m, p: got.append(("second", m["seq"])) or DEFER}
+        got.append((msg["seq"], pending.attached[0]["type"], pending.passed, pending.envelope))
+        return DEFER
+    svc.on("sensors", rude, attached=("nav",))
+    try:
+        assert oneway.receive(svc, frames) is True
+        assert got == [(2, "nav", [b"sonar"], [b"p", wire.ONEWAY])] and svc.handled == 1
+        assert oneway.receive(svc, [b"p", wire.ONEWAY, encode(_sensors(1, 2))]) is True
+        assert got[-1] == ("second", 2)            # the new, empty seq memory took seq 2 again
+    finally:
+        svc.close()
