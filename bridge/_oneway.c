@@ -292,9 +292,11 @@ recv_check(PyObject *service, PyObject *frames, Recv *r)
       return 0;
     }
   }
-  /* a handler for the type (else dispatch refuses it) */
-  if ( !(r->handler = PyDict_GetItemWithError(r->handlers, r->type)) )
+  /* a handler for the type (else dispatch refuses it: `handlers.get(type)`
+     None, which a handler registered as None is too) */
+  if ( !(r->handler = PyDict_GetItemWithError(r->handlers, r->type)) || r->handler == Py_None )
   { PyErr_Clear();
+    r->handler = NULL;
     return 0;
   }
   Py_INCREF(r->handler);

@@ -1,0 +1,76 @@
+"""Review findings in session 11's compiled code (bridge/_oneway.c with its
+wrappers, and the compiled code merged later): each test fails on the code
+before its fix (docs/PERFORMANCE.md 17.review). Whatever the Python
+reference does with a state it can be given, the compiled path does too, or
+declines to it before anything changed."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+from bridge import oneway, wire
+from bridge.schema import encode
+from bridge.service import DEFER, Service
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+needs_oneway = pytest.mark.skipif(oneway.receive is None, reason=f"not compiled: {oneway.COMPILED_REASON}")
+
+
+def _child(code: str, **env) -> subprocess.CompletedProcess:
+    """Run code in a fresh interpreter (a crash there is a failed test here)."""
+    return subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True,
+                          timeout=300, cwd=ROOT, env=dict(os.environ, PYTHONPATH=ROOT, PHOENIX_ROOT=ROOT, **env))
+
+
+def _sensors(seq: int) -> bytes:
+    return encode({"type": "sensors", "seq": seq, "tick": 1, "t": 0.1, "psi": 0.0, "r": 0.0, "depth": 0.4,
+                   "gyro_valid": True})
+
+
+def _ring_service(compiled: bool, cls=Service):
+    """A service with a sensors handler, its refusals and log recorded;
+    ``compiled``: one-way messages through bridge/_oneway.c (else the
+    Python shortcut, the reference)."""
+    rec = []
+    svc = cls("execution", log=lambda s: rec.append(("log", s)))
+    svc.oneway_compiled = compiled and svc.oneway_compiled
+    svc.refused_oneway = lambda err: rec.append(("refused", err))
+    svc.on("sensors", lambda msg, p: rec.append(("got", msg, p.attached, p.passed)) or DEFER,
+           attached=("estimate_query",))
+    return svc, rec
+
+
+def _both(frames_list, prepare=lambda svc: None, cls=Service):
+    """What the compiled receive and the Python shortcut make of the same
+    messages: (record, handled, rejected, remembered seqs) of each."""
+    out = []
+    for compiled in (True, False):
+        svc, rec = _ring_service(compiled, cls)
+        prepare(svc)
+        try:
+            for frames in frames_list:
+                svc.handle_frames(list(frames))
+            out.append((rec, svc.handled, svc.rejected, dict(svc._last_seq)))
+        finally:
+            svc.sock.close(linger=0)
+            svc.ctx.term()
+    return out
+
+
+@needs_oneway
+def test_a_handler_registered_as_none_is_refused_as_dispatch_refuses_it():
+    """`dispatch` takes ``handlers.get(type)`` None as no handler ("... does
+    not handle sensors", field type); the compiled receive called None and
+    refused with "sensors refused: 'NoneType' object is not callable"."""
+    def unregister(svc):
+        svc.handlers["sensors"] = None
+    c, p = _both([[b"peer", wire.ONEWAY, _sensors(1)], [b"peer", wire.ONEWAY, _sensors(2)]], unregister)
+    assert p[0][1] == ("refused", {"type": "error", "seq": 1, "reason": "execution does not handle sensors",
+                                   "field": "type"})
+    assert c == p
