@@ -138,9 +138,12 @@ class Service:
         self.oneway_shortcut = True
         #: the shortcut's usual case in one C call (`bridge.oneway.receive`, when
         #: built and not switched off); False: `_handle_oneway`, its reference.
-        #: The C call hands the message to its handler as `dispatch` does, so a
-        #: subclass with a `dispatch` of its own keeps the Python path
-        self.oneway_compiled = type(self).dispatch is Service.dispatch
+        #: The C call checks the attached types and hands the message to its
+        #: handler as `attached_refusal` and `dispatch` do, so a subclass with
+        #: one of those (or a `_handle_oneway`) of its own keeps the Python path
+        cls = type(self)
+        self.oneway_compiled = (cls.dispatch is Service.dispatch and cls.attached_refusal is Service.attached_refusal
+                                and cls._handle_oneway is Service._handle_oneway)
 
     # -- registration ---------------------------------------------------
     def on(self, msg_type: str, handler: Callable[[dict, Pending], object], attached: tuple = ()) -> None:

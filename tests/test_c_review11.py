@@ -74,3 +74,46 @@ def test_a_handler_registered_as_none_is_refused_as_dispatch_refuses_it():
     assert p[0][1] == ("refused", {"type": "error", "seq": 1, "reason": "execution does not handle sensors",
                                    "field": "type"})
     assert c == p
+
+
+class _StrictService(Service):
+    """A service whose requests may carry nothing attached, whatever `on` says."""
+
+    def attached_refusal(self, msg_type, attached):
+        return f"{msg_type} carries nothing here" if attached else None
+
+
+class _CountingService(Service):
+    """A service that counts its one-way messages in its own `_handle_oneway`."""
+
+    def _handle_oneway(self, frames, extra):
+        self.counted = getattr(self, "counted", 0) + 1
+        Service._handle_oneway(self, frames, extra)
+
+
+@needs_oneway
+def test_a_subclass_with_its_own_attached_refusal_or_handle_oneway_keeps_the_python_path():
+    """`oneway_compiled` looked at `dispatch` alone: the compiled receive
+    checked the attached types against `attachable` itself, so a subclass's
+    `attached_refusal` was skipped (the message handled where the Python
+    path refuses it), and a subclass's `_handle_oneway` never ran."""
+    q = encode({"type": "estimate_query", "seq": 1})
+    frames = [[b"peer", wire.ONEWAY, _sensors(1), wire.ATTACHED, q], [b"peer", wire.ONEWAY, _sensors(2)]]
+    c, p = _both(frames, cls=_StrictService)
+    assert p[0][0] == ("log", "refused: sensors carries nothing here (field type)")
+    assert c == p
+    svc = _CountingService("x")
+    try:
+        assert not svc.oneway_compiled
+        svc.on("sensors", lambda msg, p: DEFER)
+        svc.handle_frames([b"peer", wire.ONEWAY, _sensors(1)])
+        assert svc.counted == 1 and svc.handled == 1
+    finally:
+        svc.sock.close(linger=0)
+        svc.ctx.term()
+    plain = Service("y")
+    try:
+        assert plain.oneway_compiled       # the usual service keeps the compiled path
+    finally:
+        plain.sock.close(linger=0)
+        plain.ctx.term()
