@@ -37,6 +37,7 @@ from engine import fused
 from bridge.service import DEFAULT_BIND, Service
 from execution.service import make_level, serve_level
 from sim.scenario import load_scenario, parse_overrides
+from sim.csvrow import COMPILED as CSV_COMPILED, csv_line_mapped
 from sim.service import PEER_TIMEOUT_S, SimService
 from sim.world import World
 from tactical.service import (EXECUTION_TIMEOUT_S, HEARTBEAT_S, NAV_PERIOD_TICKS, TacticalService,
@@ -74,8 +75,11 @@ class Engine:
         bind = {"sim": DEFAULT_BIND, "tactical": DEFAULT_BIND, "execution": DEFAULT_BIND, **(bind or {})}
         mode = "lockstep"
         self.execution = Service("execution", bind=bind["execution"])
+        # fixes.csv's rows formatted by the world's compiled formatter when it is
+        # built (the same text as run.runlog.fmt; PHOENIX_CSV_COMPILED=0: Python)
         self.level, self.fixes = make_level(run_dir, mode, execution_params, log=self.execution.log,
-                                            publish=publish, ctx=self.execution.ctx)
+                                            publish=publish, ctx=self.execution.ctx,
+                                            line_mapped=csv_line_mapped if CSV_COMPILED else None)
         exec_idle = serve_level(self.execution, self.level, mode)
         self.tactical = TacticalService(mode=mode, bind=bind["tactical"], heartbeat_s=heartbeat_s,
                                         execution_timeout_s=execution_timeout_s,

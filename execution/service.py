@@ -124,7 +124,8 @@ def main(argv=None) -> None:
         fixes.close()
 
 
-def make_level(run_dir: str, mode: str, param_items=(), log=None, publish: str | None = None, ctx=None):
+def make_level(run_dir: str, mode: str, param_items=(), log=None, publish: str | None = None, ctx=None,
+               line_mapped=None):
     """The `ExecutionLevel` of a run and its ``fixes.csv`` log (close it at the end).
 
     ``param_items``: ``NAME=VALUE`` changes of `ExecutionParams` fields
@@ -132,7 +133,10 @@ def make_level(run_dir: str, mode: str, param_items=(), log=None, publish: str |
     environment variable `PARAMS_ENV` (blank-separated, for tools that run
     whole missions with a changed execution level, tools/calibrate_lag.py); ``log(text)`` is told
     which fields differ from their defaults; ``publish``: the view endpoints
-    each fix is also published to (`_published`, on the ZeroMQ context ``ctx``).
+    each fix is also published to (`_published`, on the ZeroMQ context ``ctx``);
+    ``line_mapped``: the compiled row formatter for fixes.csv
+    (`run.runlog.CsvLog`'s parameter; the same text), from a caller that
+    may import it (the in-process engine).
     """
     overrides = parse_params(os.environ.get(PARAMS_ENV, "").split() + list(param_items))
     # the nav watchdog runs on simulated time in lockstep and on the clock in real time
@@ -141,7 +145,7 @@ def make_level(run_dir: str, mode: str, param_items=(), log=None, publish: str |
         params = load_params(overrides=overrides)
     except (ParamsError, TypeError) as exc:
         raise SystemExit(f"execution.service: {exc}") from None
-    fixes = CsvLog(os.path.join(run_dir, "fixes.csv"), FIX_COLUMNS)
+    fixes = CsvLog(os.path.join(run_dir, "fixes.csv"), FIX_COLUMNS, line_mapped=line_mapped)
     fix_log = fixes.write
     if publish:
         fix_log = _published(fixes.write, ctx, publish)

@@ -65,17 +65,42 @@ class CsvLog:
         Column names, in order; `write` takes a mapping with at least these keys.
     flush_every : int
         Flush after this many rows (1: every row).
+    line_mapped : callable, optional
+        A compiled formatter of the same text as `fmt` cell by cell,
+        ``line_mapped(head, ((row, columns),))`` -> the row's line (the
+        signature of ``sim.csvrow.csv_line_mapped``, which a caller that may
+        import it hands in: this module imports nothing of the project). One
+        call a row instead of the Python lines below (about 62 000
+        instructions a fixes.csv row; docs/PERFORMANCE.md 17.held). None:
+        the Python lines.
     """
 
-    def __init__(self, path: str, columns, flush_every: int = 1):
+    def __init__(self, path: str, columns, flush_every: int = 1, line_mapped=None):
         self.columns = list(columns)
         self.fh = open(path, "w", encoding="utf-8", newline="")
         self.fh.write(",".join(self.columns) + "\n")
         self.fh.flush()
         self.flush_every = max(1, int(flush_every))
         self._n = 0
+        self._line_mapped = line_mapped
+        #: the columns as a tuple, as `line_mapped` takes them
+        self._cols = tuple(self.columns)
 
     def write(self, row) -> None:
+        if self._line_mapped is not None:
+            # one compiled call (a KeyError names a missing column, as below).
+            # A line with an "n" in it may hold a non-finite float, which the
+            # formatter writes as repr does ("inf", "nan") and the lines below
+            # as orjson does ("null"): such a row is written by the lines
+            # below, so the file is the same either way (a string cell with
+            # an "n" only costs the second way's time)
+            text = self._line_mapped((), ((row, self._cols),))
+            if "n" not in text:
+                self.fh.write(text)
+                self._n += 1
+                if self._n % self.flush_every == 0:
+                    self.fh.flush()
+                return
         # floats (nearly every cell) take the short way; the same text as fmt()
         values = list(map(row.__getitem__, self.columns))
         cells = _float_cells([v for v in values if type(v) is float])
