@@ -46,6 +46,9 @@ TACT := tactical/_tact.so
 # handlers around the levels; engine.fused runs the Python lines without it,
 # or with PHOENIX_ENGINE_COMPILED=0: the same bytes, tests/test_engine_fused.py).
 FUSED := engine/_fused.so
+# The in-process engine's nav request with a fix in one call (engine/_held.c;
+# engine/held.py keeps the Python request without it, or PHOENIX_HELD_COMPILED=0).
+HELD  := engine/_held.so
 # The tactical level's slow-tick numerics (tactical/_fit.c: the cylinder fit's
 # Gauss-Newton loop, the planner's two sampling loops, with CPython's own
 # math.hypot and math.atan2 from common/_pymath.h; tactical.relpos and
@@ -93,7 +96,7 @@ export PHOENIX_ROOT := $(CURDIR)
 
 .PHONY: setup lib test test-fast test-prolog test-python test-python-fast mission console bench regress campaign envelope clean replay
 
-setup: $(STAMP) $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED)
+setup: $(STAMP) $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED) $(HELD)
 
 $(STAMP): tools/setup.sh requirements.txt
 	bash tools/setup.sh
@@ -133,10 +136,13 @@ $(TACT): tactical/_tact.c common/_capi.h common/_pymath.h $(STAMP)
 $(FUSED): engine/_fused.c sim/_csvrow_api.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ engine/_fused.c -I"$(PYINC)" -lm
 
+$(HELD): engine/_held.c $(STAMP)
+	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ engine/_held.c -I"$(PYINC)" -lm
+
 $(FIT): tactical/_fit.c common/_capi.h common/_pymath.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ tactical/_fit.c -I"$(PYINC)" -lm
 
-lib: $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED)
+lib: $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED) $(HELD)
 
 # Everything: the plunit suites and every Python test (pyproject.toml
 # configures pytest: markers, per-test timeout). tests/shards.py runs the
@@ -190,4 +196,4 @@ envelope: setup
 	  $(if $(WORKERS),--workers $(WORKERS)) $(if $(ENGINE),--engine $(ENGINE))
 
 clean:
-	rm -rf bridge/lib $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED) runs .pytest_cache
+	rm -rf bridge/lib $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED) $(HELD) runs .pytest_cache

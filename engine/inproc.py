@@ -33,7 +33,7 @@ import argparse
 import sys
 
 from bridge.inproc import Group
-from engine import fused
+from engine import fused, held
 from bridge.service import DEFAULT_BIND, Service
 from execution.service import make_level, serve_level
 from sim.scenario import load_scenario, parse_overrides
@@ -97,6 +97,8 @@ class Engine:
             svc.on("peers", self._on_peers)
         #: what runs the usual tick: the compiled one (engine.fused), or why not
         self.tick_path = fused.attach(self)
+        #: what makes a fix's nav request: the compiled one (engine.held), or why not
+        self.fix_path = held.attach(self)
 
     @staticmethod
     def _on_peers(msg, pending):
