@@ -457,9 +457,24 @@ FixNav_get_counts(FixNav *self, void *closure)
   return Py_BuildValue("(KK)", self->done, self->python);
 }
 
+/* __qualname__ and __module__: the Python request's (a bound
+   LocalClient.request), so that the interpreter's messages that name the
+   callable (`f(**x)` of a non-mapping: "bridge.inproc.LocalClient.request()
+   argument after ** must be a mapping, ...") are the same words */
+static PyObject *
+FixNav_get_orig_attr(FixNav *self, void *closure)
+{ if ( !self->ready )
+  { PyErr_SetString(PyExc_AttributeError, (const char *)closure);
+    return NULL;
+  }
+  return PyObject_GetAttrString(self->r[R_orig], (const char *)closure);
+}
+
 static PyGetSetDef FixNav_getset[] =
 { { "counts", (getter)FixNav_get_counts, NULL,
     "(requests done here, requests left to the Python request), each saturating", NULL },
+  { "__qualname__", (getter)FixNav_get_orig_attr, NULL, "the Python request's", "__qualname__" },
+  { "__module__", (getter)FixNav_get_orig_attr, NULL, "the Python request's", "__module__" },
   { NULL, NULL, NULL, NULL, NULL }
 };
 

@@ -209,6 +209,16 @@ def test_compiled_nav_request_gives_the_python_requests_replies_errors_and_count
                     assert (after[0] - before[0], after[1] - before[1]) == ((1, 0) if compiled else (0, 1)), name
                 vars(level).pop("on_nav", None)
             assert got[True] == got[False], name
+        # the interpreter names the callable in a `**` of a non-mapping: the Python request's words
+        class NotAMapping:
+            pass
+        msgs = []
+        for eng in engines.values():
+            with pytest.raises(TypeError) as exc:
+                eng.tactical.execution.request("nav", **NotAMapping())
+            msgs.append(str(exc.value))
+        assert msgs[0] == msgs[1] == ("bridge.inproc.LocalClient.request() argument after ** must be a mapping, "
+                                      "not NotAMapping")
         # a handler registered anew: the Python request, whatever it is
         for c, eng in engines.items():
             eng.execution.on("nav", lambda msg, pending: {"type": "estimate", **eng.level.estimate()})
