@@ -249,17 +249,8 @@ usual(FixNav *self, PyObject *args, PyObject *kwargs)
     return 0;
   if ( kwargs == NULL || !PyDict_CheckExact(kwargs) )
     return 0;
-  { Py_ssize_t pos = 0;
-    PyObject *k, *v;
-    while ( PyDict_Next(kwargs, &pos, &k, &v) )	/* type checks only: no Python runs */
-      if ( !PyUnicode_CheckExact(k) )
-	return 0;
-  }
-  /* exact str keys: these lookups run no Python code */
-  PyObject *own[] = { s_timeout_s, s_serve, s_attach, s_type, s_seq };
-  for(size_t i = 0; i < sizeof(own)/sizeof(own[0]); i++)
-    if ( (b = PyDict_Contains(kwargs, own[i])) != 0 )
-      return b < 0 ? -1 : 0;
+  /* first what may run Python code (attribute reads, a lookup in the
+     handlers' dict), then the fields, which nothing changes after */
   PyObject *client = r[R_client];
   if ( (b = attr_is(client, s_service, r[R_exec_svc])) != 1 ) return b;
   if ( (b = attr_is(client, s_group, r[R_group])) != 1 ) return b;
@@ -276,6 +267,18 @@ usual(FixNav *self, PyObject *args, PyObject *kwargs)
   PyObject *h = PyDict_GetItemWithError(r[R_exec_handlers], s_nav);
   if ( h != r[R_nav_handler] )
     return PyErr_Occurred() ? -1 : 0;
+  { Py_ssize_t pos = 0;
+    PyObject *k, *v;
+    while ( PyDict_Next(kwargs, &pos, &k, &v) )	/* type checks only: no Python runs */
+      if ( !PyUnicode_CheckExact(k) )
+	return 0;
+  }
+  /* exact str keys: these lookups, and the merge into the message, run no
+     Python code */
+  PyObject *own[] = { s_timeout_s, s_serve, s_attach, s_type, s_seq };
+  for(size_t i = 0; i < sizeof(own)/sizeof(own[0]); i++)
+    if ( (b = PyDict_Contains(kwargs, own[i])) != 0 )
+      return b < 0 ? -1 : 0;
   /* on_nav answers at once only when the tick's sensors have come:
      `t_last is None or msg["t"] > t_last + T_EPS_S` holds the nav */
   PyObject *last_t = r[R_last_t];
