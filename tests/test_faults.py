@@ -1,7 +1,8 @@
 """Every failure ends safe and loses nothing: a process killed or frozen
 mid-mission, Ctrl-C and SIGTERM to the mission, a launcher killed with SIGKILL.
 
-Each test has its own run of ``python -m tools.mission`` on five_pose, which
+Each test has its own run of ``python -m tools.mission`` on a mission that
+lasts (`LONG_MISSION`: reach a pose, then keep station on it for 3000 s), which
 waits until the run is well under way (telemetry rows written) and injects
 the fault, and checks: the mission exits non-zero, the cause names the
 process, ``events.jsonl`` records it, every log parses up to its last row,
@@ -32,6 +33,12 @@ pytestmark = [pytest.mark.process, pytest.mark.mission, pytest.mark.timeout(1800
 
 #: Rows of telemetry to wait for before injecting (a few simulated seconds in).
 WARM_ROWS = 300
+#: The mission the faults are injected into: about 30 000 ticks, so that it is
+#: still running when the fault lands however long the machine took to let
+#: this process see the rows (five_pose's remaining 1 500 ticks last about
+#: 0.1 s of wall time in the in-process engine: a fault sent then could find
+#: the mission already ended, seen at load 8).
+LONG_MISSION = os.path.join(ROOT, "tests", "missions", "long_station.pl")
 #: Upper bound on detection plus shutdown, wall seconds: the launcher waits
 #: up to STALL_TIMEOUT_S for the world's status, then pings each service for
 #: up to half that (run/supervisor.py), and stops every process; loose, so that
@@ -40,7 +47,9 @@ DETECT_S = 3 * STALL_TIMEOUT_S + 20.0
 
 
 def start_mission(runs: str, *extra: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "tools.mission", "--runs", runs, "--no-figures", *extra],
+    """`LONG_MISSION` started with ``extra`` options, its output piped."""
+    return subprocess.Popen([sys.executable, "-m", "tools.mission", "--runs", runs, "--no-figures",
+                             "--mission", LONG_MISSION, *extra],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
                             env=child_env())
 

@@ -310,7 +310,10 @@ def _wait_under_way(run_dir: str, running, timeout_s: float = 60.0) -> dict:
 @pytest.mark.parametrize("victim, how", [("execution", "kill"), ("tactical", "kill"), ("sim", "kill"),
                                          ("sim", "freeze"), ("execution", "freeze")])
 def test_a_killed_or_frozen_forked_service_is_named_and_the_next_run_is_clean(tmp_path, victim, how):
-    spec = {"mission": "five_pose", "scenario": "paper_tank", "seed": 1, "overrides": []}
+    # a mission that is still running when the fault lands (tests/missions/long_station.pl:
+    # five_pose's last 1 500 ticks can end before a busy machine lets this thread see its rows)
+    spec = {"mission": os.path.join(ROOT, "tests", "missions", "long_station.pl"), "scenario": "paper_tank",
+            "seed": 1, "overrides": []}
     run_dir = str(tmp_path / "faulty")
     with installed() as z:
         th, out = _run_in_thread(spec, run_dir)
