@@ -109,7 +109,7 @@ $(LIB): bridge/c/zmq4pl.c $(STAMP)
 $(PLANT): sim/_plant.c sim/_rk4.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -ffp-contract=off -fPIC -shared -o $@ sim/_plant.c -I"$(PYINC)"
 
-$(WORLD): sim/_world.c sim/_rk4.h common/_capi.h $(STAMP)
+$(WORLD): sim/_world.c sim/_rk4.h common/_capi.h common/_pymath.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -ffp-contract=off -fPIC -shared -o $@ sim/_world.c -I"$(PYINC)"
 
 $(SCHEMACHECK): bridge/_schemacheck.c $(STAMP)

@@ -15,6 +15,11 @@
    and NaN arguments. math.atan2 answers NaNs, infinities and a zero y
    itself and calls the C library's atan2 otherwise.
 
+   Also round(x, nd) of a float for the common case (phx_round_dec, used by
+   sim/_world.c for the world's times and tactical/_fit.c for the plan's
+   polyline); that one does not depend on the interpreter's version
+   (CPython's round has rounded correctly since 2.7 and 3.1).
+
    Include after <Python.h> and <math.h>; everything here is static inline.
    Build with -ffp-contract=off: a fused multiply-add would change the
    split's and the sums' roundings. */
@@ -89,6 +94,49 @@ phx_atan2(double y, double x)
   if ( isinf(x) || y == 0.0 )
     return copysign(copysign(1.0, x) == 1.0 ? 0.0 : M_PI, y);
   return atan2(y, x);
+}
+
+static const double PHX_POW10[10] = { 1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9 };
+
+/* round(x, nd) as CPython computes it, without its decimal string: 1 with
+   *out set, 0 where the caller must ask Python's round.
+
+   CPython rounds x (its exact binary value) to nd decimals, ties to even
+   (dtoa mode 3), and reads that decimal back with a correctly rounded
+   strtod.  Here, for 0 < x, 2^-500 <= x, nd <= 9 and p = fl(x 10^nd) < 2^52:
+   - e = fma(x, 10^nd, -p) is exact (10^nd is exact; the error of a product
+     is a double away from underflow), so x 10^nd = p + e exactly;
+   - with n = floor(p), t = (p - n) - 0.5 is exact when p - n >= 0.25
+     (Sterbenz), and when it is not exact it is at most -0.25 while
+     |e| <= ulp(p) / 2 < 0.25; the sign of t + e (a rounded sum has the sign of
+     the exact one) then says whether x 10^nd is below, at or above n + 1/2;
+   - the integer m so chosen (ties: the even one) is below 2^53, and m / 10^nd,
+     one correctly rounded division of two exact doubles, is the double
+     nearest m 10^-nd: what strtod gives for the decimal string.
+   round(+-0.0, nd) is x itself.  Anything else (a negative, huge, tiny or
+   non-finite x, nd outside 0..9) is left to the caller.
+   tests/test_sim_tick_compiled.py checks every tick and ping time of long
+   runs and a million random doubles against round; tests/test_fit_compiled.py
+   the plan's polylines. */
+static inline int
+phx_round_dec(double x, int nd, double *out)
+{ if ( x == 0.0 && nd >= 0 )
+  { *out = x;
+    return 1;
+  }
+  if ( nd >= 0 && nd <= 9 && x >= 0x1p-500 && x < 0x1p52 )
+  { double P = PHX_POW10[nd];
+    double p = x * P;
+    if ( p < 0x1p52 )
+    { double e = fma(x, P, -p);
+      double n = floor(p);
+      double s = ((p - n) - 0.5) + e;
+      double m = s < 0.0 ? n : (s > 0.0 ? n + 1.0 : (fmod(n, 2.0) == 0.0 ? n : n + 1.0));
+      *out = m / P;
+      return 1;
+    }
+  }
+  return 0;
 }
 
 #endif /* PHOENIX_PYMATH_H */

@@ -57,6 +57,7 @@
 #include <structmember.h>
 
 #include "../common/_capi.h"
+#include "../common/_pymath.h"
 
 #include "_rk4.h"
 
@@ -386,43 +387,13 @@ onset_record(long long sub_k, const double y1[RK4_N_STATE], const double yc[RK4_
 /* ------------------------------------------------------------------ times */
 
 static PyObject *py_round;	/* builtins.round */
-static const double POW10[10] = { 1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9 };
-
-/* round(x, nd) as CPython computes it, without its decimal string.
-
-   CPython rounds x (its exact binary value) to nd decimals, ties to even
-   (dtoa mode 3), and reads that decimal back with a correctly rounded
-   strtod.  Here, for 0 < x, 2^-500 <= x, nd <= 9 and p = fl(x 10^nd) < 2^52:
-   - e = fma(x, 10^nd, -p) is exact (10^nd is exact; the error of a product
-     is a double away from underflow), so x 10^nd = p + e exactly;
-   - with n = floor(p), t = (p - n) - 0.5 is exact when p - n >= 0.25
-     (Sterbenz), and when it is not exact it is at most -0.25 while
-     |e| <= ulp(p) / 2 < 0.25; the sign of t + e (a rounded sum has the sign of
-     the exact one) then says whether x 10^nd is below, at or above n + 1/2;
-   - the integer m so chosen (ties: the even one) is below 2^53, and m / 10^nd,
-     one correctly rounded division of two exact doubles, is the double
-     nearest m 10^-nd: what strtod gives for the decimal string.
-   Anything else (0, a negative, huge, tiny or non-finite x) is left to
-   Python's round.  tests/test_sim_tick_compiled.py checks every tick and
-   ping time of long runs and a million random doubles against round. */
+/* round(x, nd) as CPython computes it: common/_pymath.h's phx_round_dec
+   where it applies (0 < x, 2^-500 <= x, nd <= 9, x 10^nd < 2^52), Python's
+   round for anything else */
 static int
 round_dec(double x, int nd, double *out)
-{ if ( x == 0.0 && nd >= 0 )
-  { *out = x;				/* round(+-0.0, nd) is x itself */
+{ if ( phx_round_dec(x, nd, out) )
     return 0;
-  }
-  if ( nd >= 0 && nd <= 9 && x >= 0x1p-500 && x < 0x1p52 )
-  { double P = POW10[nd];
-    double p = x * P;
-    if ( p < 0x1p52 )
-    { double e = fma(x, P, -p);
-      double n = floor(p);
-      double s = ((p - n) - 0.5) + e;
-      double m = s < 0.0 ? n : (s > 0.0 ? n + 1.0 : (fmod(n, 2.0) == 0.0 ? n : n + 1.0));
-      *out = m / P;
-      return 0;
-    }
-  }
   PyObject *r = PyObject_CallFunction(py_round, "di", x, nd);
   if ( !r )
     return -1;

@@ -15,6 +15,13 @@
           vehicle's position at T to a segment's pixels (eqs 19-20 applied
           to every pixel), with the edge bearing's term and the rejection of
           outlying pixels;
+      edge_walk(raw, k, step, r_seg, dr, r_max, beyond)
+          tactical.relpos._edge_python: one side of the edge bearing's
+          bracket, the walk through a pass's raw pings;
+      polyline(pieces, length, n)
+          tactical.guidance.Path._polyline_python: the planned path's
+          points for the plan's record, rounded as round(x, 4) does
+          (common/_pymath.h's phx_round_dec);
       cruise_speed(pieces, length, psi_travel, face, limits)
           tactical.guidance._cruise_speed_python: the least allowed speed
           over a path, sampled every 2 cm;
@@ -37,7 +44,7 @@
     infinity) or would keep a value of another type than a float, the
     function declines: it returns NotImplemented before it has returned
     anything else, and the caller runs the Python reference from the start
-    (all four are pure functions: nothing has changed). */
+    (all are pure functions: nothing has changed). */
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -368,6 +375,92 @@ out:
 
 
 /* ------------------------------------------------------------------ */
+/* relpos._edge_python: one side of the edge bearing's bracket          */
+
+/* what a raw ping saw, relpos._edge_python's kind(q): 1 the segment's
+   object, -1 past it, 0 neither */
+static int
+edge_kind(double r, double r_seg, double dr, double r_max, double beyond)
+{ if ( 0.0 < r && r <= r_max && fabs(r - r_seg) <= dr )
+    return 1;
+  if ( r_seg + beyond < r && r <= r_max )
+    return -1;
+  return 0;
+}
+
+/* edge_walk(raw, k, step, r_seg, dr, r_max, beyond) -> (on, pending), None
+   or NotImplemented: relpos._edge_python, the walk from raw[k] by step
+   (+1 or -1) on the kinds of every raw ping; on and pending are raw's own
+   tuples. Declines unless raw is a list of tuples of at least three items
+   whose third (the range) is an exact float, the numbers exact floats and
+   0 <= k < len(raw) (the Python raises or indexes from the end). */
+static PyObject *
+py_edge_walk(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 7 )
+  { PyErr_SetString(PyExc_TypeError, "edge_walk: 7 arguments (raw, k, step, r_seg, dr, r_max, beyond)");
+    return NULL;
+  }
+  PyObject *raw = args[0];
+  long k, step;
+  double r_seg, dr, r_max, beyond;
+  if ( !PyList_CheckExact(raw) || !exact_int(args[1], 0, PY_SSIZE_T_MAX, &k) ||
+       !exact_int(args[2], -1, 1, &step) || step == 0 || !exact_float(args[3], &r_seg) ||
+       !exact_float(args[4], &dr) || !exact_float(args[5], &r_max) || !exact_float(args[6], &beyond) )
+    return declined();
+  Py_ssize_t n = PyList_GET_SIZE(raw);
+  if ( k >= n )
+    return declined();			/* raw[k]: IndexError */
+  /* every ping's kind first, as the Python does (nothing here runs Python
+     code: exact tuples and floats only) */
+  signed char kbuf[256];
+  signed char *kinds = n <= (Py_ssize_t)sizeof kbuf ? kbuf : PyMem_Malloc((size_t)n);
+  if ( kinds == NULL )
+    return PyErr_NoMemory();
+  for(Py_ssize_t i = 0; i < n; i++)
+  { PyObject *q = PyList_GET_ITEM(raw, i);
+    double r;
+    if ( !PyTuple_CheckExact(q) || PyTuple_GET_SIZE(q) < 3 || !exact_float(PyTuple_GET_ITEM(q, 2), &r) )
+    { if ( kinds != kbuf )
+	PyMem_Free(kinds);
+      return declined();
+    }
+    kinds[i] = (signed char)edge_kind(r, r_seg, dr, r_max, beyond);
+  }
+  Py_ssize_t on = k, pending = -1, found_on = -1, found_off = -1;
+  for(Py_ssize_t i = k + step; 0 <= i && i < n; i += step)
+  { int c = kinds[i];
+    if ( c == 1 )
+    { on = i;
+      pending = -1;
+    } else if ( c == -1 )
+    { if ( pending < 0 )
+	pending = i;
+      else
+      { /* two returns from beyond: the edge is passed, unless two agreeing
+	   returns follow (then these were two false ranges on the object) */
+	int seen[2], ns = 0;
+	for(Py_ssize_t m = i + step; 0 <= m && m < n && ns < 2; m += step)
+	  if ( kinds[m] != 0 )
+	    seen[ns++] = kinds[m];
+	if ( !(ns == 2 && seen[0] == 1 && seen[1] == 1) )
+	{ found_on = on;
+	  found_off = pending;
+	  break;
+	}
+	pending = -1;
+      }
+    }
+  }
+  if ( kinds != kbuf )
+    PyMem_Free(kinds);
+  if ( found_on < 0 )
+    Py_RETURN_NONE;
+  return PyTuple_Pack(2, PyList_GET_ITEM(raw, found_on), PyList_GET_ITEM(raw, found_off));
+}
+
+
+/* ------------------------------------------------------------------ */
 /* guidance: a path's points (Path.at on the packed pieces)            */
 
 /* a path piece: kind (0 line, 1 arc), then x0, y0, x1, y1, L or
@@ -427,6 +520,74 @@ packed_pieces(PyObject *b, const double **pieces, Py_ssize_t *n)
 }
 
 
+/* round(v, 4) as Python gives it (common/_pymath.h; a negative v is
+   rounded as -round(-v, 4): CPython rounds the magnitude and keeps the
+   sign); 0 where phx_round_dec does not apply */
+static int
+round4(double v, double *out)
+{ if ( v < 0.0 )
+  { if ( !phx_round_dec(-v, 4, out) )
+      return 0;
+    *out = -*out;
+    return 1;
+  }
+  return phx_round_dec(v, 4, out);
+}
+
+/* polyline(pieces, length, n) -> (xs, ys) or NotImplemented:
+   guidance.Path._polyline_python, the path at n points equally spaced in
+   arc length, each coordinate rounded to 4 decimals. Declines where a
+   point's rounding is not phx_round_dec's (a non-finite, huge or tiny
+   value) or where the Python raises (n < 2 divides by zero) */
+static PyObject *
+py_polyline(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 3 )
+  { PyErr_SetString(PyExc_TypeError, "polyline: 3 arguments (pieces, length, n)");
+    return NULL;
+  }
+  const double *pieces;
+  Py_ssize_t npieces;
+  double length;
+  long n;
+  if ( !packed_pieces(args[0], &pieces, &npieces) || !exact_float(args[1], &length) ||
+       !exact_int(args[2], 2, 1000000, &n) )
+    return declined();
+  double *xy = PyMem_Malloc((size_t)n * 2 * sizeof(double));
+  if ( xy == NULL )
+    return PyErr_NoMemory();
+  for(long i = 0; i < n; i++)
+  { double pt[6];
+    double s = length * (double)i / (double)(n - 1);
+    if ( path_at(pieces, npieces, length, s, pt) == DECLINE ||
+	 !round4(pt[0], &xy[2 * i]) || !round4(pt[1], &xy[2 * i + 1]) )
+    { PyMem_Free(xy);
+      return declined();
+    }
+  }
+  PyObject *xs = PyList_New(n), *ys = PyList_New(n);
+  if ( xs == NULL || ys == NULL )
+    goto fail;
+  for(long i = 0; i < n; i++)
+  { PyObject *x = PyFloat_FromDouble(xy[2 * i]), *y = PyFloat_FromDouble(xy[2 * i + 1]);
+    if ( x == NULL || y == NULL )
+    { Py_XDECREF(x);
+      Py_XDECREF(y);
+      goto fail;
+    }
+    PyList_SET_ITEM(xs, i, x);
+    PyList_SET_ITEM(ys, i, y);
+  }
+  PyMem_Free(xy);
+  return Py_BuildValue("(NN)", xs, ys);
+fail:
+  PyMem_Free(xy);
+  Py_XDECREF(xs);
+  Py_XDECREF(ys);
+  return NULL;
+}
+
+
 /* ------------------------------------------------------------------ */
 /* guidance._cruise_speed_python                                       */
 
@@ -435,10 +596,14 @@ enum { C_SURGE, C_SWAY, C_LOS, C_YAW, C_ACCEL, C_XS, C_YS, C_NLIM };
 
 /* the body-relative head position, guidance._head */
 static void
-head(double X, double Y, double psi, double x_s, double y_s, double *hx, double *hy)
-{ double c = cos(psi), s = sin(psi);
-  *hx = X + c * x_s - s * y_s;
+head_cs(double X, double Y, double c, double s, double x_s, double y_s, double *hx, double *hy)
+{ *hx = X + c * x_s - s * y_s;
   *hy = Y + s * x_s + c * y_s;
+}
+
+static void
+head(double X, double Y, double psi, double x_s, double y_s, double *hx, double *hy)
+{ head_cs(X, Y, cos(psi), sin(psi), x_s, y_s, hx, hy);
 }
 
 static PyObject *
@@ -470,6 +635,10 @@ py_cruise_speed(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   if ( !face && isinf(psi_travel) )
     return declined();			/* math.cos: ValueError */
   double v = INFINITY;
+  /* the heading's cosine and sine, which the Python takes twice a sample
+     (here and in _head): once a call for a fixed heading, once a sample
+     when facing (cos and sin are functions: the same values) */
+  double c_fixed = face ? 0.0 : cos(psi_travel), s_fixed = face ? 0.0 : sin(psi_travel);
   for(long i = 0; i < n; i++)
   { double s = length * (double)i / (double)(n - 1);
     double pt[6];
@@ -477,7 +646,7 @@ py_cruise_speed(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
       return declined();
     double x = pt[0], y = pt[1], tx = pt[2], ty = pt[3], kx = pt[4], ky = pt[5];
     double psi = face ? phx_atan2(-y, -x) : psi_travel;
-    double c = cos(psi), si = sin(psi);
+    double c = face ? cos(psi) : c_fixed, si = face ? sin(psi) : s_fixed;
     double ub = c * tx + si * ty, vb = -si * tx + c * ty;
     if ( lim[C_SURGE] == 0.0 || lim[C_SWAY] == 0.0 )
       return declined();		/* ZeroDivisionError */
@@ -488,7 +657,7 @@ py_cruise_speed(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     if ( w < v )
       v = w;
     double hx, hy;
-    head(x, y, psi, lim[C_XS], lim[C_YS], &hx, &hy);
+    head_cs(x, y, c, si, lim[C_XS], lim[C_YS], &hx, &hy);
     double D = phx_hypot(hx, hy);
     if ( D > 1e-6 )
     { double cross = fabs(hx * ty - hy * tx) / D;
@@ -694,6 +863,11 @@ static PyMethodDef methods[] =
   { "fit", (PyCFunction)(void(*)(void))py_fit, METH_FASTCALL,
     "fit(pix, X0, Y0, half_beam, r_cyl, n_min, outlier, iterations, bearing) -> (X, Y, used, ssr, gdop), "
     "None or NotImplemented: relpos._fit_core_python." },
+  { "edge_walk", (PyCFunction)(void(*)(void))py_edge_walk, METH_FASTCALL,
+    "edge_walk(raw, k, step, r_seg, dr, r_max, beyond) -> (on, pending), None or NotImplemented: "
+    "relpos._edge_python." },
+  { "polyline", (PyCFunction)(void(*)(void))py_polyline, METH_FASTCALL,
+    "polyline(pieces, length, n) -> (xs, ys) or NotImplemented: guidance.Path._polyline_python." },
   { "cruise_speed", (PyCFunction)(void(*)(void))py_cruise_speed, METH_FASTCALL,
     "cruise_speed(pieces, length, psi_travel, face, limits) -> float or NotImplemented: "
     "guidance._cruise_speed_python." },

@@ -10,8 +10,10 @@ the Python code would raise or take a path of its own, the compiled sample
 and pose decline (return None) and the Python code runs.
 
 `tactical/_fit.c` holds the numeric cores of the slow ticks: the cylinder
-fit's Gauss-Newton loop (`tactical.relpos.fit_position`) and the planner's
-two sampling loops (`tactical.guidance._cruise_speed`, `_worst_points`),
+fit's Gauss-Newton loop (`tactical.relpos.fit_position`), the edge
+bearing's walks through a pass's raw pings (`tactical.relpos._edge`), the
+planner's two sampling loops (`tactical.guidance._cruise_speed`,
+`_worst_points`) and the plan record's polyline (`guidance.Path.polyline`),
 with math.hypot and math.atan2 computed as CPython computes them
 (common/_pymath.h). They decline by returning NotImplemented, and the
 Python references run (tests/test_fit_compiled.py).
@@ -26,8 +28,8 @@ from __future__ import annotations
 import os
 import sys
 
-__all__ = ["COMPILED", "COMPILED_ENV", "FIT_COMPILED", "SonarManager", "cruise_speed", "estimate", "fit",
-           "pose_now", "sample", "sonar", "worst_points"]
+__all__ = ["COMPILED", "COMPILED_ENV", "FIT_COMPILED", "SonarManager", "cruise_speed", "edge_walk", "estimate",
+           "fit", "polyline", "pose_now", "sample", "sonar", "worst_points"]
 
 #: The environment variable that selects the Python references (``0``).
 COMPILED_ENV = "PHOENIX_TACT_COMPILED"
@@ -63,6 +65,8 @@ sonar = _tact.sonar if COMPILED else None
 fit = _fit.fit if FIT_COMPILED else None
 cruise_speed = _fit.cruise_speed if FIT_COMPILED else None
 worst_points = _fit.worst_points if FIT_COMPILED else None
+edge_walk = _fit.edge_walk if FIT_COMPILED else None
+polyline = _fit.polyline if FIT_COMPILED else None
 #: The packed trajectory's layout (guidance.Trajectory._packed): doubles before the pieces, per piece.
 PACKED_HEAD = _tact.PACKED_HEAD if _tact is not None else None
 PIECE = _tact.PIECE if _tact is not None else None

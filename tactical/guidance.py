@@ -68,6 +68,8 @@ _sample_c = compiled.sample
 #: the compiled planner loops (tactical/_fit.c: `_cruise_speed_python`, `_worst_points_python`), or None
 _cruise_c = compiled.cruise_speed
 _worst_c = compiled.worst_points
+#: the compiled polyline of `Path.polyline` (tactical/_fit.c), or None
+_polyline_c = compiled.polyline
 
 
 @dataclass(frozen=True)
@@ -276,6 +278,16 @@ class Path:
         if not self.pieces:
             raise ValueError("Path.polyline: empty path")
         n = min(max_points, max(2, math.ceil(self.length / step_m) + 1))
+        if _polyline_c is not None:      # compiled (tactical/_fit.c, the same bits) where it applies
+            packed = _path_packed(self)
+            if packed is not None:
+                got = _polyline_c(packed, self.length, n)
+                if got is not NotImplemented:
+                    return got
+        return self._polyline_python(n)
+
+    def _polyline_python(self, n: int) -> tuple[list, list]:
+        """`polyline` at ``n`` points in Python (the reference)."""
         pts = [self.at(self.length * i / (n - 1))[:2] for i in range(n)]
         return [round(x, 4) for x, _ in pts], [round(y, 4) for _, y in pts]
 
@@ -369,8 +381,19 @@ class Trajectory:
         self.t2 = self.t1 + (move.duration if move is not None else 0.0)
         self.duration = self.t2 + turn2[2].duration
         self.min_clearance_m = math.inf
-        #: the numbers `sample` needs, packed for its compiled twin (None: the Python code samples)
-        self._packed = self._pack() if _sample_c is not None else None
+        # ``_packed``, the numbers `sample` needs packed for its compiled twin
+        # (None: the Python code samples), is made on first use (`__getattr__`):
+        # a plan builds twelve candidates and samples one or two of them
+
+    def __getattr__(self, name: str):
+        # called only while the instance has no such attribute: ``_packed``
+        # is packed once and then stored as a plain attribute, so a tick's
+        # sample reads it as any other
+        if name != "_packed":
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        packed = self._pack() if _sample_c is not None else None
+        self._packed = packed
+        return packed
 
     def _pack(self) -> bytes | None:
         """The trajectory's numbers in tactical/_tact.c's layout (its enum
@@ -679,10 +702,12 @@ def plan(t0: float, start: tuple, goal: tuple, lim: GuidanceLimits, unc_m: float
         for kind, h_a, h_b, face in options:
             v = _cruise_speed(lim, path, h_a, face)
             move = RestToRest(path.length, v, lim.accel_max_m_s2)
-            for lw1 in (False, True):
-                for lw2 in (False, True):
-                    cands.append(Trajectory(t0, start, goal, path, h_a, _turn(p0, h_a, lim, lw1),
-                                            _turn(h_b, p1, lim, lw2), move, kind, face, snap))
+            # each turn once, shared by the two candidates that make it (pure values)
+            firsts = [_turn(p0, h_a, lim, lw1) for lw1 in (False, True)]
+            seconds = [_turn(h_b, p1, lim, lw2) for lw2 in (False, True)]
+            for turn1 in firsts:
+                for turn2 in seconds:
+                    cands.append(Trajectory(t0, start, goal, path, h_a, turn1, turn2, move, kind, face, snap))
     # fastest feasible, ties to the order above (short turns first)
     best, best_bad = None, None
     for tr in sorted(cands, key=lambda c: c.duration):

@@ -19,6 +19,8 @@ from tactical.segmentation import Segment
 
 #: the compiled fit's loop (tactical/_fit.c), or None (the Python reference runs)
 _fit_c = compiled.fit
+#: the compiled edge walk (tactical/_fit.c: `_edge_python`), or None
+_edge_c = compiled.edge_walk
 
 #: Outcomes of :func:`cylinder_fix`.
 FIX_OUTCOMES = ("fit", "eq20", "unfit", "partial")
@@ -194,7 +196,18 @@ def model_range(hx: float, hy: float, a_rad: float, half_beam_rad: float, r_cyl_
 def _edge(raw: list, k: int, step: int, r_seg_m: float, dr_m: float, r_max_m: float, beyond_m: float):
     """One side of :func:`edge_bearing`, walking from raw[k] by ``step``:
     (outermost ping that saw the segment's object, first of two pings that
-    saw past it) or None."""
+    saw past it) or None. Compiled (tactical/_fit.c ``edge_walk``, the same
+    answer) where it is built; it declines where `_edge_python` would raise
+    or compare another type than a float."""
+    if _edge_c is not None:
+        got = _edge_c(raw, k, step, r_seg_m, dr_m, r_max_m, beyond_m)
+        if got is not NotImplemented:
+            return got
+    return _edge_python(raw, k, step, r_seg_m, dr_m, r_max_m, beyond_m)
+
+
+def _edge_python(raw: list, k: int, step: int, r_seg_m: float, dr_m: float, r_max_m: float, beyond_m: float):
+    """`_edge` in Python (the reference)."""
     def kind(q: tuple) -> int:
         r = q[2]
         if 0.0 < r <= r_max_m and abs(r - r_seg_m) <= dr_m:
