@@ -32,6 +32,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import math
+import operator
 from typing import Callable
 
 from tactical import guidance
@@ -106,6 +107,8 @@ def _opt_num(v) -> float:
 
 #: A nav's fix fields (fix_t, fix_X, fix_Y, fix_var) on a tick without a fix.
 _NO_FIX = (0.0, 0.0, 0.0, 0.0)
+#: the two items of a recent fit's (ssr, dof) (`TacticalNavigator._range_var`)
+_FIRST, _SECOND = operator.itemgetter(0), operator.itemgetter(1)
 #: The estimate's required number fields, in the order they are checked.
 _EST_NUMS = ("t", "X_hat", "Y_hat", "psi", "r", "depth")
 
@@ -286,8 +289,10 @@ class TacticalNavigator:
         c = self.counters
         c["segments"] += 1
         p = self.p
-        why = classify(seg, p.n_cyl_min, p.n_max, p.front_margin_m, p.centre_margin_m, p,
-                       math.sqrt(self._range_var()))
+        # the pooled range noise, m: the Figure 4 test's and the fit's (nothing
+        # between the two changes it)
+        noise_m = math.sqrt(self._range_var())
+        why = classify(seg, p.n_cyl_min, p.n_max, p.front_margin_m, p.centre_margin_m, p, noise_m)
         if seg.pings:
             T0, b0, _, psi0 = seg.pings[len(seg.pings) // 2]
             self._seg_log.append((round(T0, 2), seg.n, round(central_range(seg.ranges), 3),
@@ -306,7 +311,7 @@ class TacticalNavigator:
             vel = (ce * u - se * v, se * u + ce * v)
         else:
             vel = (0.0, 0.0)
-        outcome, T, X, Y, psi, f, wb = cylinder_fix(seg, p, vel, math.sqrt(self._range_var()))
+        outcome, T, X, Y, psi, f, wb = cylinder_fix(seg, p, vel, noise_m)
         if outcome == "partial":
             # the segment saw part of the cylinder only: its bearing is off
             c["partial_fixes"] += 1
@@ -366,10 +371,11 @@ class TacticalNavigator:
         """The pooled range noise s^2 of the recent fits, m^2
         (``TacticalParams.fix_var_pool_fixes``); ``fix_var_default_m2``
         before any fit."""
-        dof = sum(d for _, d in self._fit_resid)
+        # sums in the list's order, as a generator over it would add them
+        dof = sum(map(_SECOND, self._fit_resid))
         if dof <= 0:
             return self.p.fix_var_default_m2
-        return sum(q for q, _ in self._fit_resid) / dof
+        return sum(map(_FIRST, self._fit_resid)) / dof
 
     def _fix_var(self, gdop: float | None) -> float:
         """Variance per axis of a fix, m^2 (``TacticalParams.fix_var_*``):
