@@ -127,13 +127,13 @@ $(PREDICTOR): execution/_predictor.c common/_capi.h $(STAMP)
 $(LAW): execution/_law.c common/_capi.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ execution/_law.c -I"$(PYINC)" -lm
 
-$(TACT): tactical/_tact.c common/_capi.h common/_pymath.h $(STAMP)
+$(TACT): tactical/_tact.c tactical/_sample_api.h common/_capi.h common/_pymath.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ tactical/_tact.c -I"$(PYINC)" -lm
 
 $(FUSED): engine/_fused.c sim/_csvrow_api.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ engine/_fused.c -I"$(PYINC)" -lm
 
-$(FIT): tactical/_fit.c common/_capi.h common/_pymath.h $(STAMP)
+$(FIT): tactical/_fit.c tactical/_sample_api.h common/_capi.h common/_pymath.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ tactical/_fit.c -I"$(PYINC)" -lm
 
 lib: $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED)

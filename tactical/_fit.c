@@ -27,7 +27,8 @@
           over a path, sampled every 2 cm;
       worst_points(sample, packed, sample_python, ...)
           tactical.guidance._worst_points_python: the least clearance margin
-          of a trajectory's samples every dt;
+          of a trajectory's samples every dt (when sample is _tact.sample,
+          its core is called directly: tactical/_sample_api.h);
       hypot(x, y), atan2(y, x)
           math.hypot and math.atan2 as common/_pymath.h computes them (for
           the tests).
@@ -53,6 +54,7 @@
 
 #include "../common/_capi.h"
 #include "../common/_pymath.h"
+#include "_sample_api.h"
 
 /* a declined computation (the Python reference runs) */
 #define DECLINE 2
@@ -738,13 +740,36 @@ four_floats(PyObject *t, double out[4])
    where the compiled sample declines (as Trajectory.sample does); 0,
    DECLINE (not three exact floats), or -1 with the error set. Both may run
    Python code: the caller's arguments, which hold them, stay alive. */
+static PyObject *tact_sample;		/* tactical._tact.sample, or NULL */
+static const PhxSampleApi *tact_api;	/* its core (tactical/_sample_api.h), or NULL */
+
 static int
 pose_at(PyObject *sample_c, PyObject *packed, PyObject *sample_py, double t, double pose[3])
-{ PyObject *tt = PyFloat_FromDouble(t);
+{ int compiled = packed != Py_None && sample_c != Py_None;
+  if ( compiled && sample_c == tact_sample && tact_api != NULL )
+  { /* _tact.sample itself, its core called without the Python call (the
+       same answer): its q at a finite t; at a non-finite t its None (or
+       its TypeError for data that are not bytes) */
+    compiled = 0;			/* declined: sample_python below */
+    if ( isfinite(t) )
+    { double q[9];
+      int rc = tact_api->sample_core(packed, t, q);
+      if ( rc < 0 )
+	return -1;
+      if ( rc == 0 )
+      { pose[0] = q[0]; pose[1] = q[1]; pose[2] = q[2];
+	return 0;
+      }
+    } else if ( !PyBytes_CheckExact(packed) )
+    { PyErr_SetString(PyExc_TypeError, "sample: data must be a trajectory's packed bytes");
+      return -1;
+    }
+  }
+  PyObject *tt = PyFloat_FromDouble(t);
   if ( tt == NULL )
     return -1;
   PyObject *q = NULL;
-  if ( packed != Py_None && sample_c != Py_None )
+  if ( compiled )
   { PyObject *a[2] = { packed, tt };
     q = PyObject_Vectorcall(sample_c, a, 2, NULL);
     if ( q == NULL )
@@ -889,7 +914,19 @@ static struct PyModuleDef module =
 
 PyMODINIT_FUNC
 PyInit__fit(void)
-{ PyObject *m = PyModule_Create(&module);
+{ /* _tact.sample and its core, when _tact is built (else worst_points calls
+     whatever sample it is handed) */
+  PyObject *tact = PyImport_ImportModule("tactical._tact");
+  if ( tact != NULL )
+  { tact_sample = PyObject_GetAttrString(tact, "sample");
+    Py_DECREF(tact);
+    tact_api = tact_sample != NULL ? PyCapsule_Import(PHX_SAMPLE_API_NAME, 0) : NULL;
+  }
+  if ( tact_api == NULL )
+  { Py_CLEAR(tact_sample);
+    PyErr_Clear();
+  }
+  PyObject *m = PyModule_Create(&module);
   if ( m == NULL )
     return NULL;
   if ( PyModule_AddIntConstant(m, "PIECE", PIECE) < 0 || PyModule_AddIntConstant(m, "CRUISE_LIMITS", C_NLIM) < 0 ||

@@ -12,7 +12,8 @@
       sample(data, t)
           tactical.guidance.Trajectory.sample: the trajectory's commanded
           pose, rates and accelerations at t, from the trajectory's numbers
-          packed once (guidance.Trajectory._packed);
+          packed once (guidance.Trajectory._packed); its core also as the
+          capsule _sample_api (tactical/_sample_api.h) for tactical/_fit.c;
       pose_now(est, t, ping_psi, cand, fixes)
           the common case of tactical.navigator.TacticalNavigator._pose_now:
           the estimate advanced to t by its velocity, and the newest gyro
@@ -40,6 +41,7 @@
 #include <math.h>
 #include <string.h>
 
+#include "_sample_api.h"
 #include "../common/_capi.h"
 #include "../common/_pymath.h"	/* phx_atan2: math.atan2 as CPython computes it */
 
@@ -766,6 +768,9 @@ bad:
   PyErr_SetString(PyExc_TypeError, "sample: data must be a trajectory's packed bytes");
   return -1;
 }
+
+/* sample_core for tactical/_fit.c (tactical/_sample_api.h) */
+static PhxSampleApi sample_api = { sample_core };
 
 /* sample(data, t) -> 9-tuple or None: guidance.Trajectory.sample */
 static PyObject *
@@ -1867,6 +1872,12 @@ PyInit__tact(void)
        PyModule_AddIntConstant(m, "PACKED_HEAD", PACKED_HEAD) < 0 ||
        PyModule_AddIntConstant(m, "PIECE", PIECE) < 0 )
   { Py_DECREF(&ManagerType);
+    Py_DECREF(m);
+    return NULL;
+  }
+  PyObject *api = PyCapsule_New(&sample_api, PHX_SAMPLE_API_NAME, NULL);
+  if ( api == NULL || PyModule_AddObject(m, "_sample_api", api) < 0 )
+  { Py_XDECREF(api);
     Py_DECREF(m);
     return NULL;
   }
