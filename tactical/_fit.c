@@ -930,7 +930,8 @@ PyInit__fit(void)
   if ( m == NULL )
     return NULL;
   if ( PyModule_AddIntConstant(m, "PIECE", PIECE) < 0 || PyModule_AddIntConstant(m, "CRUISE_LIMITS", C_NLIM) < 0 ||
-       PyModule_AddIntConstant(m, "WORST_LIMITS", W_NLIM) < 0 )
+       PyModule_AddIntConstant(m, "WORST_LIMITS", W_NLIM) < 0 ||
+       PyModule_AddIntConstant(m, "SAMPLE_CORE", tact_api != NULL) < 0 )
   { Py_DECREF(m);
     return NULL;
   }

@@ -251,6 +251,7 @@ def test_worst_points_through_the_sample_core_is_the_python_calls_answer():
     """_tact.sample itself (its core called directly) against a Python-level
     wrapper of it (the call made as before) and the Python reference, on
     random plans, time steps and a start time that is not finite."""
+    assert _fit.SAMPLE_CORE == 1             # _tact is built: worst_points has its sample's core
     rng = random.Random(43)
 
     def sample_wrapped(packed, t):       # not _tact.sample: worst_points calls it
