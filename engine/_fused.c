@@ -67,6 +67,8 @@
 #include <Python.h>
 #include <math.h>
 #include <stddef.h>
+#include <stdint.h>
+#include <string.h>
 
 #include "../sim/_csvrow_api.h"
 
@@ -92,6 +94,28 @@ enum { REFS(ENUM) N_REFS };
 static const char *ref_names[N_REFS] = { REFS(NAME) };
 #undef NAME
 
+#if PY_VERSION_HEX >= 0x030B0000 && PY_VERSION_HEX < 0x030C0000
+#define FAST_ATTRS 1
+#else
+#define FAST_ATTRS 0
+#endif
+
+#define MAX_NAV_KEY 16			/* fields of the nav key read without its tuple (nav_key_values) */
+
+#define N_PLAIN 64			/* names per object (a power of two); ~30 used */
+
+typedef struct
+{ PyObject *obj;			/* the object looked at (borrowed: one of the Tick's refs) */
+  PyTypeObject *type;			/* strong reference, or NULL: not yet looked at */
+  unsigned int version;			/* type->tp_version_tag when looked at */
+  int ok;				/* generic getattro/setattro and a dict: names may be plain */
+  PyObject **dictptr;			/* where the object keeps its dict */
+  struct { PyObject *name; int plain; } names[N_PLAIN];	/* borrowed interned names */
+} AttrGuard;
+
+/* the engine's objects whose attributes go through an AttrGuard */
+enum { G_SS, G_TS, G_EXEC_SVC, G_TACT_SVC, G_EXEC_CLIENT, G_TACT_CLIENT, N_GUARDS };
+
 typedef struct
 { PyObject_HEAD
   PyObject *r[N_REFS];
@@ -101,6 +125,9 @@ typedef struct
   unsigned long long fused_ticks;	/* ticks this object did (saturates) */
   unsigned long long python_ticks;	/* ticks it left to the Python (saturates) */
   int ready;				/* Tick_init has filled every reference */
+  int clock_native;			/* the clock is time.perf_counter (see clock_s) */
+  PyObject *nav_fields;			/* the nav key itemgetter's fields (a tuple of str), or NULL */
+  AttrGuard g[N_GUARDS];		/* see "the engine's own objects' attributes" */
 } Tick;
 
 /* -- interned names ---------------------------------------------------- */
@@ -126,6 +153,118 @@ static PyObject *kw_reply;		/* ("reply",) */
 static PyObject *kw_serve;		/* ("serve",) */
 static PyObject *kw_attach;		/* ("attach",) */
 static PyObject *zero_int, *one_int, *nan_float, *zero_float;
+
+/* -- the engine's own objects' attributes, read from their dicts -------- */
+
+/* The world service, the tactical service, the two levels' Services and the
+   world's two clients (not the levels' objects: their dicts are left as the
+   interpreter keeps them) are plain Python objects whose attributes the
+   tick reads and writes about forty times.  PyObject_GetAttr on such an
+   object looks the name up on its type (for a descriptor), then in the
+   instance's values; this reads the instance's dict at once, only where
+   that is what PyObject_GetAttr / PyObject_SetAttr would do:
+
+     - the type's getattro and setattro are the generic ones (no
+       __getattribute__, __getattr__ is only asked on a miss, which goes to
+       PyObject_GetAttr here too; no __setattr__);
+     - the name is not a data descriptor of the type (a property, a slot):
+       looked up once per version of the type (tp_version_tag, which the
+       interpreter changes whenever the type or a base is modified);
+     - the object's class and its type's version are checked at every
+       access, and its dict pointer read at every access (an assigned
+       __dict__ or __class__ is seen at once).
+
+   Any other case, a name missing from the dict included, is PyObject_GetAttr
+   / PyObject_SetAttr itself.  The instance's values become a dict object
+   once (_PyObject_GetDictPtr, CPython 3.11); the Python code reads the same
+   attributes either way.  Elsewhere (another CPython) this is
+   PyObject_GetAttr / PyObject_SetAttr. */
+
+
+/* the guard of obj as it is now (type, version): 1 when its dict may be
+   read for plain names, 0 not */
+static int
+guard_ready(AttrGuard *g, PyObject *obj)
+{
+#if FAST_ATTRS
+  PyTypeObject *tp = Py_TYPE(obj);
+  if ( g->type == tp && g->obj == obj && tp->tp_version_tag == g->version &&
+       (tp->tp_flags & Py_TPFLAGS_VALID_VERSION_TAG) )
+    return g->ok;
+  /* look again: a new type or version */
+  Py_XSETREF(g->type, (PyTypeObject *)Py_NewRef(tp));
+  memset(g->names, 0, sizeof g->names);
+  g->obj = obj;
+  g->ok = 0;
+  (void)_PyType_Lookup(tp, s_tick);	/* gives the type a version tag if it has none */
+  if ( PyErr_Occurred() )
+    PyErr_Clear();			/* (_PyType_Lookup sets none; be sure) */
+  g->version = tp->tp_version_tag;
+  if ( !(tp->tp_flags & Py_TPFLAGS_VALID_VERSION_TAG) ||
+       tp->tp_getattro != PyObject_GenericGetAttr || tp->tp_setattro != PyObject_GenericSetAttr )
+    return 0;
+  g->dictptr = _PyObject_GetDictPtr(obj);	/* the instance's values made a dict, once */
+  if ( g->dictptr == NULL )
+  { PyErr_Clear();
+    return 0;
+  }
+  g->ok = 1;
+  return 1;
+#else
+  (void)g; (void)obj;
+  return 0;
+#endif
+}
+
+/* name is not a data descriptor of g's type (under g's version) */
+static int
+name_plain(AttrGuard *g, PyObject *name)
+{ size_t h = ((size_t)(uintptr_t)name >> 4) & (N_PLAIN - 1);
+  for(int probe = 0; probe < N_PLAIN; probe++, h = (h + 1) & (N_PLAIN - 1))
+  { if ( g->names[h].name == name )
+      return g->names[h].plain;
+    if ( g->names[h].name == NULL )
+    { PyObject *d = _PyType_Lookup(g->type, name);	/* borrowed; runs no Python code */
+      int plain = d == NULL || Py_TYPE(d)->tp_descr_set == NULL;
+      g->names[h].name = name;
+      g->names[h].plain = plain;
+      return plain;
+    }
+  }
+  return 0;				/* table full: the generic way */
+}
+
+/* obj's dict when obj.name may be read or written there (borrowed), else NULL */
+static PyObject *
+plain_dict(AttrGuard *g, PyObject *obj, PyObject *name)
+{ if ( !guard_ready(g, obj) || !name_plain(g, name) )
+    return NULL;
+  PyObject *d = *g->dictptr;
+  return d != NULL && PyDict_CheckExact(d) ? d : NULL;
+}
+
+/* obj.name (new reference), as PyObject_GetAttr */
+static PyObject *
+aget(AttrGuard *g, PyObject *obj, PyObject *name)
+{ PyObject *d = g != NULL ? plain_dict(g, obj, name) : NULL;
+  if ( d != NULL )
+  { PyObject *v = PyDict_GetItemWithError(d, name);	/* str keys: no Python code */
+    if ( v != NULL )
+      return Py_NewRef(v);
+    if ( PyErr_Occurred() )
+      return NULL;
+  }
+  return PyObject_GetAttr(obj, name);
+}
+
+/* obj.name = v, as PyObject_SetAttr */
+static int
+aset(AttrGuard *g, PyObject *obj, PyObject *name, PyObject *v)
+{ PyObject *d = g != NULL ? plain_dict(g, obj, name) : NULL;
+  if ( d != NULL )
+    return PyDict_SetItem(d, name, v);
+  return PyObject_SetAttr(obj, name, v);
+}
 
 /* -- small helpers ------------------------------------------------------ */
 
@@ -180,10 +319,10 @@ write_all(PyObject *raw_write, PyObject *data)
   return 0;
 }
 
-/* obj.name is the object `want` (0 / 1; -1 with an error) */
+/* obj.name is the object `want` (0 / 1; -1 with an error); g: obj's guard or NULL */
 static int
-attr_is(PyObject *obj, PyObject *name, PyObject *want)
-{ PyObject *v = PyObject_GetAttr(obj, name);
+attr_is(AttrGuard *g, PyObject *obj, PyObject *name, PyObject *want)
+{ PyObject *v = aget(g, obj, name);
   if ( v == NULL )
     return -1;
   int is = v == want;
@@ -193,8 +332,8 @@ attr_is(PyObject *obj, PyObject *name, PyObject *want)
 
 /* truth of obj.name (as Python's `if obj.name`) */
 static int
-attr_true(PyObject *obj, PyObject *name)
-{ PyObject *v = PyObject_GetAttr(obj, name);
+attr_true(AttrGuard *g, PyObject *obj, PyObject *name)
+{ PyObject *v = aget(g, obj, name);
   if ( v == NULL )
     return -1;
   int b = PyObject_IsTrue(v);
@@ -215,8 +354,8 @@ finite_item(PyObject *d, PyObject *key)
 
 /* next(client._seq): the client's next sequence number (new reference) */
 static PyObject *
-next_seq(PyObject *client)
-{ PyObject *it = PyObject_GetAttr(client, s__seq);
+next_seq(AttrGuard *g, PyObject *client)
+{ PyObject *it = aget(g, client, s__seq);
   if ( it == NULL )
     return NULL;
   PyObject *n = PyIter_Next(it);
@@ -228,15 +367,15 @@ next_seq(PyObject *client)
 
 /* obj.handled += 1 (a Service's counter, a Python int: it cannot wrap) */
 static int
-count_handled(PyObject *svc)
-{ PyObject *v = PyObject_GetAttr(svc, s_handled);
+count_handled(AttrGuard *g, PyObject *svc)
+{ PyObject *v = aget(g, svc, s_handled);
   if ( v == NULL )
     return -1;
   PyObject *w = PyNumber_Add(v, one_int);
   Py_DECREF(v);
   if ( w == NULL )
     return -1;
-  int rc = PyObject_SetAttr(svc, s_handled, w);
+  int rc = aset(g, svc, s_handled, w);
   Py_DECREF(w);
   return rc;
 }
@@ -253,10 +392,17 @@ accepted(Tick *self, PyObject *msg, PyObject *spec)
   return b;
 }
 
-/* perf_counter(), the cost clock of SimService.step (-1.0 with an error) */
+/* perf_counter(), the cost clock of SimService.step (-1.0 with an error).
+   When the clock is time.perf_counter itself, its value is read as that
+   function reads it (CPython's _PyTime_GetPerfCounter, then
+   _PyTime_AsSecondsDouble: the same double), without the call and the float
+   object; the values are used only as doubles (cost_s's differences, the
+   wall_first / wall_last floats made of them). */
 static double
 clock_s(Tick *self)
-{ PyObject *v = PyObject_CallNoArgs(self->r[R_clock]);
+{ if ( self->clock_native )
+    return _PyTime_AsSecondsDouble(_PyTime_GetPerfCounter());
+  PyObject *v = PyObject_CallNoArgs(self->r[R_clock]);
   if ( v == NULL )
     return -1.0;
   double x = PyFloat_AsDouble(v);
@@ -426,10 +572,10 @@ usual(Tick *self, PyObject *ss)
 { PyObject **r = self->r;
   int b;
 
-  if ( (b = attr_is(ss, s_relay, Py_True)) != 1 ) return b;
-  if ( (b = attr_is(ss, s_view, Py_None)) != 1 ) return b;
-  if ( (b = attr_is(ss, s_tactical, r[R_tact_client])) != 1 ) return b;
-  if ( (b = attr_is(ss, s_execution, r[R_exec_client])) != 1 ) return b;
+  if ( (b = attr_is(&self->g[G_SS], ss, s_relay, Py_True)) != 1 ) return b;
+  if ( (b = attr_is(&self->g[G_SS], ss, s_view, Py_None)) != 1 ) return b;
+  if ( (b = attr_is(&self->g[G_SS], ss, s_tactical, r[R_tact_client])) != 1 ) return b;
+  if ( (b = attr_is(&self->g[G_SS], ss, s_execution, r[R_exec_client])) != 1 ) return b;
   Py_ssize_t nq = PyObject_Size(r[R_queue]);
   if ( nq != 0 ) return nq < 0 ? -1 : 0;
   /* the handlers this code stands for are still the registered ones */
@@ -439,9 +585,9 @@ usual(Tick *self, PyObject *ss)
   if ( h != r[R_tact_handler] ) return PyErr_Occurred() ? -1 : 0;
   if ( !PyList_CheckExact(r[R_waiting]) || PyList_GET_SIZE(r[R_waiting]) != 0 ) return 0;
   PyObject *ts = r[R_ts];
-  if ( (b = attr_is(ts, s_held_tick, Py_None)) != 1 ) return b;
-  if ( (b = attr_true(ts, s_awaiting_ack)) != 0 ) return b < 0 ? -1 : 0;
-  if ( (b = attr_is(ts, s_execution, Py_None)) != 0 ) return b < 0 ? -1 : 0;
+  if ( (b = attr_is(&self->g[G_TS], ts, s_held_tick, Py_None)) != 1 ) return b;
+  if ( (b = attr_true(&self->g[G_TS], ts, s_awaiting_ack)) != 0 ) return b < 0 ? -1 : 0;
+  if ( (b = attr_is(&self->g[G_TS], ts, s_execution, Py_None)) != 0 ) return b < 0 ? -1 : 0;
   return 1;
 }
 
@@ -452,7 +598,7 @@ usual(Tick *self, PyObject *ss)
    reference) for the Python path, or NULL with an error. */
 static PyObject *
 handed_navs(Tick *self, PyObject *ss)
-{ PyObject *handed = PyObject_GetAttr(ss, s__handed), *out = NULL;
+{ PyObject *handed = aget(&self->g[G_SS], ss, s__handed), *out = NULL;
   if ( handed == NULL )
     return NULL;
   PyObject *last = NULL;
@@ -512,7 +658,7 @@ error_nolist:
    its count); -1 on error. */
 static int
 ping_columns(Tick *self, PyObject *ss, PyObject *cols[4])
-{ PyObject *pings = PyObject_GetAttr(ss, s_pings);
+{ PyObject *pings = aget(&self->g[G_SS], ss, s_pings);
   int rc = 0;
   cols[0] = cols[1] = cols[2] = cols[3] = NULL;
   if ( pings == NULL )
@@ -546,6 +692,16 @@ out:
   return rc;
 }
 
+/* a tuple of vals[0..n-1] (new reference) */
+static PyObject *
+tuple_of(PyObject *const *vals, int n)
+{ PyObject *t = PyTuple_New(n);
+  if ( t != NULL )
+    for(int i = 0; i < n; i++)
+      PyTuple_SET_ITEM(t, i, Py_NewRef(vals[i]));
+  return t;
+}
+
 /* a dict made of (key, value) pairs, in this order (new reference), sized
    for them at once (a plain PyDict_New, resized on the sixth key, counted
    2 000 instructions a tick more) */
@@ -560,6 +716,59 @@ dict_of(PyObject *const *kv, int n)
       return NULL;
     }
   return d;
+}
+
+/* The nav key (tactical.service._nav_key, an operator.itemgetter of the
+   fields whose change sends a nav at once) without its tuple.  When the
+   itemgetter's fields are known (Tick_init: self->nav_fields) and nav_req
+   is a dict holding each, vals gets nav_req[f] for each field f in order
+   (new references), *key stays NULL, and the count is returned; else *key
+   is the itemgetter's own tuple (its call, with its own KeyError) and 0 is
+   returned; -1 with an error. */
+static int
+nav_key_values(Tick *self, PyObject *nav_req, PyObject **vals, PyObject **key)
+{ *key = NULL;
+  if ( self->nav_fields != NULL && PyDict_CheckExact(nav_req) )
+  { Py_ssize_t n = PyTuple_GET_SIZE(self->nav_fields);
+    int i;
+    for(i = 0; i < n; i++)
+    { PyObject *v = PyDict_GetItemWithError(nav_req, PyTuple_GET_ITEM(self->nav_fields, i));
+      if ( v == NULL )
+	break;
+      vals[i] = Py_NewRef(v);
+    }
+    if ( i == n )
+      return (int)n;
+    while ( --i >= 0 )
+      Py_DECREF(vals[i]);
+    if ( PyErr_Occurred() )
+      return -1;
+  }
+  *key = PyObject_CallOneArg(self->r[R_nav_key], nav_req);	/* raises as the Python */
+  return *key == NULL ? -1 : 0;
+}
+
+/* `key != last` for the key of nav_key_values: a tuple's != against a tuple
+   of as many items is True at the first pair that is not == (each compared
+   with PyObject_RichCompareBool(.., Py_EQ) in order, as tuple_richcompare
+   does), False when none; anything else compares the made tuple.  1, 0, or
+   -1 with an error.  *key may be made here (new reference). */
+static int
+nav_key_ne(PyObject *key, PyObject **vals, int n, PyObject *last)
+{ if ( key == NULL && PyTuple_CheckExact(last) && PyTuple_GET_SIZE(last) == n )
+  { for(int i = 0; i < n; i++)
+    { int eq = PyObject_RichCompareBool(vals[i], PyTuple_GET_ITEM(last, i), Py_EQ);
+      if ( eq <= 0 )
+	return eq < 0 ? -1 : 1;
+    }
+    return 0;
+  }
+  PyObject *k = key != NULL ? Py_NewRef(key) : tuple_of(vals, n);
+  if ( k == NULL )
+    return -1;
+  int ne = PyObject_RichCompareBool(k, last, Py_NE);
+  Py_DECREF(k);
+  return ne;
 }
 
 static PyObject *
@@ -577,7 +786,8 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
   PyObject *handed_new = NULL, *res = NULL, *head = NULL, *events = NULL, *handed_out = NULL;
   PyObject *head_reply = NULL, *call = NULL, *pending = NULL, *truth = NULL, *tmp = NULL;
   PyObject *result = NULL;
-  int b, gyro_ok;
+  PyObject *kvals[MAX_NAV_KEY];		/* the nav key's values (nkv of them) */
+  int b, gyro_ok, nkv = 0;
   double c0, c1, c2, c3, c4;
 
   /* -- the preconditions: nothing changes before the tick is known usual */
@@ -593,7 +803,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
     goto error;
   if ( !PyFloat_CheckExact(t) || !isfinite(PyFloat_AS_DOUBLE(t)) )
     goto python;
-  if ( (tick = PyObject_GetAttr(ss, s_tick)) == NULL )
+  if ( (tick = aget(&self->g[G_SS], ss, s_tick)) == NULL )
     goto error;
   if ( !PyLong_CheckExact(tick) )
     goto python;
@@ -622,7 +832,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
   }
 
   /* -- sensors -> the execution level: LocalClient.send_request's message */
-  if ( (seq_e = next_seq(r[R_exec_client])) == NULL )
+  if ( (seq_e = next_seq(&self->g[G_EXEC_CLIENT], r[R_exec_client])) == NULL )
     goto error;
   { PyObject *kv[] = { s_type, s_sensors, s_seq, seq_e, s_tick, tick, s_t, t, s_psi, psi,
 		       s_r, yaw, s_depth, depth, s_gyro_valid, gyro_ok ? Py_True : Py_False };
@@ -703,7 +913,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
       goto exec_failed;
     XDEC(tmp);
   }
-  if ( count_handled(r[R_exec_svc]) < 0 )		/* Service.dispatch's count */
+  if ( count_handled(&self->g[G_EXEC_SVC], r[R_exec_svc]) < 0 )		/* Service.dispatch's count */
     goto error;
   if ( b )
     est_t = Py_NewRef(est);
@@ -734,7 +944,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
     goto error;
 
   /* -- sonar -> the tactical level, the estimate attached */
-  if ( (seq_s = next_seq(r[R_tact_client])) == NULL )
+  if ( (seq_s = next_seq(&self->g[G_TACT_CLIENT], r[R_tact_client])) == NULL )
     goto error;
   { PyObject *kv[] = { s_type, s_sonar, s_seq, seq_s, s_tick, tick, s_t, t, s_ping_t, cols[0],
 		       s_ping_bearing, cols[1], s_ping_range, cols[2], s_ping_psi, cols[3] };
@@ -753,17 +963,20 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
   /* tactical/service.py TacticalService.on_sonar */
   if ( (nav_req = call1(r[R_nav], s_on_sonar, smsg)) == NULL )
     goto tact_failed;
-  if ( (tmp = PyObject_GetAttr(ts, s_phase)) == NULL || PyObject_SetItem(nav_req, s_phase, tmp) < 0 )
+  if ( (tmp = aget(&self->g[G_TS], ts, s_phase)) == NULL || PyObject_SetItem(nav_req, s_phase, tmp) < 0 )
     goto tact_failed;
   XDEC(tmp);
-  if ( (key = PyObject_CallOneArg(r[R_nav_key], nav_req)) == NULL )
+  /* key = _nav_key(nav_req): its values, as the itemgetter reads them
+     (each nav_req[f] in order); the tuple is made only when it is kept */
+  if ( (b = nav_key_values(self, nav_req, kvals, &key)) < 0 )
     goto tact_failed;
-  { PyObject *n = PyObject_GetAttr(ts, s__ticks_since_nav);
+  nkv = b;
+  { PyObject *n = aget(&self->g[G_TS], ts, s__ticks_since_nav);
     if ( n == NULL )
       goto tact_failed;
     tmp = PyNumber_Add(n, one_int);
     Py_DECREF(n);
-    if ( tmp == NULL || PyObject_SetAttr(ts, s__ticks_since_nav, tmp) < 0 )
+    if ( tmp == NULL || aset(&self->g[G_TS], ts, s__ticks_since_nav, tmp) < 0 )
       goto tact_failed;
     XDEC(tmp);
   }
@@ -773,16 +986,16 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
     XDEC(tmp);
     send = fix;
     if ( !send )
-    { if ( (tmp = PyObject_GetAttr(ts, s__last_nav_key)) == NULL ||
-	   (send = PyObject_RichCompareBool(key, tmp, Py_NE)) < 0 )
+    { if ( (tmp = aget(&self->g[G_TS], ts, s__last_nav_key)) == NULL ||
+	   (send = nav_key_ne(key, kvals, nkv, tmp)) < 0 )
 	goto tact_failed;
       XDEC(tmp);
     }
-    if ( !send && (send = attr_is(ts, s__last_est, Py_None)) < 0 )
+    if ( !send && (send = attr_is(&self->g[G_TS], ts, s__last_est, Py_None)) < 0 )
       goto tact_failed;
     if ( !send )
-    { PyObject *n = PyObject_GetAttr(ts, s__ticks_since_nav), *p = NULL;
-      if ( n == NULL || (p = PyObject_GetAttr(ts, s_nav_period_ticks)) == NULL )
+    { PyObject *n = aget(&self->g[G_TS], ts, s__ticks_since_nav), *p = NULL;
+      if ( n == NULL || (p = aget(&self->g[G_TS], ts, s_nav_period_ticks)) == NULL )
       { Py_XDECREF(n);
 	goto tact_failed;
       }
@@ -796,7 +1009,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
     { if ( !fix )
       { /* the estimate the world brought stands for the nav's answer; the
 	   nav goes back with the head command */
-	if ( PyObject_SetAttr(ts, s__last_est, est_t) < 0 ||
+	if ( aset(&self->g[G_TS], ts, s__last_est, est_t) < 0 ||
 	     PyObject_SetItem(nav_req, s_type, s_nav) < 0 )
 	  goto tact_failed;
 	if ( (handed_new = PyList_New(1)) == NULL )
@@ -804,7 +1017,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
 	PyList_SET_ITEM(handed_new, 0, Py_NewRef(nav_req));
       } else
       { /* a fix: the nav goes to the execution level at once (Python) */
-	PyObject *client = PyObject_GetAttr(ts, s_execution), *fn = NULL;
+	PyObject *client = aget(&self->g[G_TS], ts, s_execution), *fn = NULL;
 	if ( client == NULL || (fn = PyObject_GetAttr(client, s_request)) == NULL )
 	{ Py_XDECREF(client);
 	  goto tact_failed;
@@ -821,16 +1034,18 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
 	Py_DECREF(args);
 	Py_DECREF(kw);
 	Py_DECREF(fn);
-	if ( tmp == NULL || PyObject_SetAttr(ts, s__last_est, tmp) < 0 )
+	if ( tmp == NULL || aset(&self->g[G_TS], ts, s__last_est, tmp) < 0 )
 	  goto tact_failed;
 	XDEC(tmp);
       }
-      if ( PyObject_SetAttr(ts, s__last_nav_key, key) < 0 ||
-	   PyObject_SetAttr(ts, s__ticks_since_nav, zero_int) < 0 )
+      if ( key == NULL && (key = tuple_of(kvals, nkv)) == NULL )
+	goto tact_failed;
+      if ( aset(&self->g[G_TS], ts, s__last_nav_key, key) < 0 ||
+	   aset(&self->g[G_TS], ts, s__ticks_since_nav, zero_int) < 0 )
 	goto tact_failed;
     }
   }
-  { PyObject *e = PyObject_GetAttr(ts, s__last_est);
+  { PyObject *e = aget(&self->g[G_TS], ts, s__last_est);
     if ( e == NULL )
       goto tact_failed;
     res = call1(r[R_nav], s_on_estimate, e);
@@ -840,9 +1055,9 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
     if ( unpack2(res, &head, &events) < 0 )	/* head, events = res */
       goto tact_failed;
   }
-  if ( (b = attr_true(r[R_nav], s_losses)) < 0 )
+  if ( (b = attr_true(NULL, r[R_nav], s_losses)) < 0 )
     goto tact_failed;
-  if ( !b && (b = attr_true(r[R_nav], s_plans)) < 0 )
+  if ( !b && (b = attr_true(NULL, r[R_nav], s_plans)) < 0 )
     goto tact_failed;
   if ( b )
   { if ( (tmp = call0(ts, s__write_losses)) == NULL )
@@ -852,7 +1067,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
   if ( PyObject_SetItem(head, s_type, s_head_command) < 0 )
     goto tact_failed;
   if ( !(PyList_CheckExact(events) && PyList_GET_SIZE(events) == 0) )
-  { PyObject *evq = PyObject_GetAttr(ts, s_events);
+  { PyObject *evq = aget(&self->g[G_TS], ts, s_events);
     if ( evq == NULL )
       goto tact_failed;
     tmp = call1(evq, s_extend, events);
@@ -861,24 +1076,24 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
       goto tact_failed;
     XDEC(tmp);
   }
-  if ( (b = attr_is(ts, s_pending_directive, Py_None)) < 0 )
+  if ( (b = attr_is(&self->g[G_TS], ts, s_pending_directive, Py_None)) < 0 )
     goto tact_failed;
-  if ( !b && (b = attr_true(ts, s_events)) != 0 )
+  if ( !b && (b = attr_true(&self->g[G_TS], ts, s_events)) != 0 )
   { if ( b < 0 || (tmp = call0(ts, s__deliver)) == NULL )
       goto tact_failed;
     XDEC(tmp);
   }
   { /* held in lockstep while the strategic level has an event to answer */
     int held = 0;
-    PyObject *mode = PyObject_GetAttr(ts, s_mode);
+    PyObject *mode = aget(&self->g[G_TS], ts, s_mode);
     if ( mode == NULL )
       goto tact_failed;
     held = PyObject_RichCompareBool(mode, s_lockstep, Py_EQ);
     Py_DECREF(mode);
     if ( held > 0 )
-      held = attr_true(ts, s_awaiting_ack);
+      held = attr_true(&self->g[G_TS], ts, s_awaiting_ack);
     if ( held > 0 )
-    { held = attr_true(ts, s_end);
+    { held = attr_true(&self->g[G_TS], ts, s_end);
       held = held < 0 ? -1 : !held;
     }
     if ( held < 0 )
@@ -897,9 +1112,9 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
       PyObject *hd = PyTuple_Pack(3, pending, head, handed_new ? handed_new : Py_None);
       if ( hd == NULL )
 	goto error;
-      b = PyObject_SetAttr(ts, s_held_tick, hd);
+      b = aset(&self->g[G_TS], ts, s_held_tick, hd);
       Py_DECREF(hd);
-      if ( b < 0 || count_handled(r[R_tact_svc]) < 0 )
+      if ( b < 0 || count_handled(&self->g[G_TACT_SVC], r[R_tact_svc]) < 0 )
 	goto error;
       if ( (head_reply = wait_reply(self, r[R_tact_client], call)) == NULL )
 	goto error;
@@ -908,7 +1123,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
       goto tact_replied;
     }
   }
-  if ( (tmp = PyObject_GetAttr(ts, s_end)) == NULL || PyObject_SetItem(head, s_end, tmp) < 0 )
+  if ( (tmp = aget(&self->g[G_TS], ts, s_end)) == NULL || PyObject_SetItem(head, s_end, tmp) < 0 )
     goto tact_failed;
   XDEC(tmp);
   /* Service.reply(pending, head[, attach=[nav]]): checked; the nav copied */
@@ -941,7 +1156,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
     goto error;
   if ( b )
   { head_reply = Py_NewRef(head);
-    if ( count_handled(r[R_tact_svc]) < 0 )
+    if ( count_handled(&self->g[G_TACT_SVC], r[R_tact_svc]) < 0 )
       goto error;
   } else
   { /* Service.reply itself (normalises, or answers an internal error) */
@@ -959,10 +1174,10 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
       tmp = PyObject_VectorcallMethod(s_reply, a, 3, kw_attach);	/* inside the handler */
       if ( tmp == NULL )
 	goto tact_failed;
-      if ( count_handled(r[R_tact_svc]) < 0 )
+      if ( count_handled(&self->g[G_TACT_SVC], r[R_tact_svc]) < 0 )
 	goto error;
     } else
-    { if ( count_handled(r[R_tact_svc]) < 0 )
+    { if ( count_handled(&self->g[G_TACT_SVC], r[R_tact_svc]) < 0 )
 	goto error;
       PyObject *a[3] = { r[R_tact_svc], pending, head };
       if ( (tmp = PyObject_VectorcallMethod(s_reply, a, 3, NULL)) == NULL )
@@ -975,16 +1190,16 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
       goto error;
   }
 tact_replied:
-  if ( PyObject_SetAttr(ss, s__handed, handed_out) < 0 )
+  if ( aset(&self->g[G_SS], ss, s__handed, handed_out) < 0 )
     goto error;
 
   /* -- the world's rest of SimService.step */
   if ( (c3 = clock_s(self)) == -1.0 && PyErr_Occurred() )
     goto error;
-  if ( (b = attr_is(ss, s_wall_first, Py_None)) < 0 )
+  if ( (b = attr_is(&self->g[G_SS], ss, s_wall_first, Py_None)) < 0 )
     goto error;
   if ( b )
-  { if ( (tmp = PyFloat_FromDouble(c3)) == NULL || PyObject_SetAttr(ss, s_wall_first, tmp) < 0 )
+  { if ( (tmp = PyFloat_FromDouble(c3)) == NULL || aset(&self->g[G_SS], ss, s_wall_first, tmp) < 0 )
       goto error;
     XDEC(tmp);
   }
@@ -1064,7 +1279,7 @@ tact_replied:
     Py_DECREF(volts);
     if ( pings == NULL )
       goto error;
-    b = PyObject_SetAttr(ss, s_pings, pings);
+    b = aset(&self->g[G_SS], ss, s_pings, pings);
     if ( b == 0 && (b = PyObject_IsTrue(pings)) > 0 )
     { /* the tick's sonar lines (t, bearing, range, valid) in one write */
       PyObject *rows = PySequence_List(pings), *text;
@@ -1122,7 +1337,7 @@ tact_replied:
     if ( b < 0 )
       goto error;
   }
-  if ( (b = attr_true(w, s_contact_log)) < 0 )
+  if ( (b = attr_true(NULL, w, s_contact_log)) < 0 )
     goto error;
   if ( b )				/* rare: the world touched a wall or the cylinder */
   { if ( (tmp = call0(ss, s_report_contacts)) == NULL )
@@ -1131,11 +1346,11 @@ tact_replied:
   }
   if ( (c4 = clock_s(self)) == -1.0 && PyErr_Occurred() )
     goto error;
-  if ( (tmp = PyFloat_FromDouble(c4)) == NULL || PyObject_SetAttr(ss, s_wall_last, tmp) < 0 )
+  if ( (tmp = PyFloat_FromDouble(c4)) == NULL || aset(&self->g[G_SS], ss, s_wall_last, tmp) < 0 )
     goto error;
   XDEC(tmp);
   { /* SimService.cost_s, as the Python adds them */
-    PyObject *cost = PyObject_GetAttr(ss, s_cost_s);
+    PyObject *cost = aget(&self->g[G_SS], ss, s_cost_s);
     PyObject *ck[3] = { s_execution, s_tactical, s_world };
     double dv[3] = { c2 - c1, c3 - c2, c4 - c3 + c1 - c0 };
     if ( cost == NULL )
@@ -1155,7 +1370,7 @@ tact_replied:
     }
     Py_DECREF(cost);
   }
-  if ( (tmp = PyNumber_Add(tick, one_int)) == NULL || PyObject_SetAttr(ss, s_tick, tmp) < 0 )
+  if ( (tmp = PyNumber_Add(tick, one_int)) == NULL || aset(&self->g[G_SS], ss, s_tick, tmp) < 0 )
     goto error;
   XDEC(tmp);
   { /* the run's end: SimService.check_end, called when it has something to do */
@@ -1164,7 +1379,7 @@ tact_replied:
       goto error;
     XDEC(tmp);
     if ( !end )
-    { PyObject *cap = PyObject_GetAttr(ss, s_max_sim_time_s), *now = NULL;
+    { PyObject *cap = aget(&self->g[G_SS], ss, s_max_sim_time_s), *now = NULL;
       if ( cap == NULL )
 	goto error;
       if ( cap != Py_None )
@@ -1231,6 +1446,8 @@ out:
   Py_XDECREF(key); Py_XDECREF(est_t); Py_XDECREF(handed_new); Py_XDECREF(res); Py_XDECREF(head);
   Py_XDECREF(events); Py_XDECREF(handed_out); Py_XDECREF(head_reply); Py_XDECREF(call);
   Py_XDECREF(pending); Py_XDECREF(truth); Py_XDECREF(tmp);
+  for(int i = 0; i < nkv; i++)
+    Py_DECREF(kvals[i]);
   return result;
 }
 
@@ -1242,6 +1459,10 @@ Tick_init(Tick *self, PyObject *args, PyObject *kwds)
   static char *kwlist[] = { "refs", NULL };
 
   self->ready = 0;			/* until every reference below is in */
+  for(int i = 0; i < N_GUARDS; i++)	/* the objects may be others: look again */
+  { Py_CLEAR(self->g[i].type);
+    self->g[i].obj = NULL;
+  }
   if ( !PyArg_ParseTupleAndKeywords(args, kwds, "O!:Tick", kwlist, &PyDict_Type, &refs) )
     return -1;
   for(int i = 0; i < N_REFS; i++)
@@ -1267,6 +1488,40 @@ Tick_init(Tick *self, PyObject *args, PyObject *kwds)
     if ( self->csv == NULL )
       return -1;
   }
+  { PyObject *time = PyImport_ImportModule("time"), *pc = NULL;
+    if ( time == NULL || (pc = PyObject_GetAttrString(time, "perf_counter")) == NULL )
+    { Py_XDECREF(time);
+      return -1;
+    }
+    self->clock_native = self->r[R_clock] == pc;
+    Py_DECREF(pc);
+    Py_DECREF(time);
+  }
+  /* the nav key's fields, when it is an operator.itemgetter of 2 to
+     MAX_NAV_KEY str (it then makes a tuple of them; see nav_key_values) */
+  Py_CLEAR(self->nav_fields);
+  { PyObject *op = PyImport_ImportModule("operator"), *ig = NULL, *red = NULL;
+    if ( op == NULL || (ig = PyObject_GetAttrString(op, "itemgetter")) == NULL )
+    { Py_XDECREF(op);
+      return -1;
+    }
+    if ( Py_TYPE(self->r[R_nav_key]) == (PyTypeObject *)ig &&
+	 (red = PyObject_CallMethod(self->r[R_nav_key], "__reduce__", NULL)) != NULL &&
+	 PyTuple_CheckExact(red) && PyTuple_GET_SIZE(red) == 2 && PyTuple_CheckExact(PyTuple_GET_ITEM(red, 1)) )
+    { PyObject *f = PyTuple_GET_ITEM(red, 1);
+      Py_ssize_t n = PyTuple_GET_SIZE(f);
+      int ok = n >= 2 && n <= MAX_NAV_KEY;
+      for(Py_ssize_t i = 0; ok && i < n; i++)
+	ok = PyUnicode_CheckExact(PyTuple_GET_ITEM(f, i));
+      if ( ok )
+	self->nav_fields = Py_NewRef(f);
+    }
+    Py_XDECREF(red);
+    Py_DECREF(ig);
+    Py_DECREF(op);
+    if ( PyErr_Occurred() )
+      return -1;
+  }
   self->max_list = PyLong_AsSsize_t(self->r[R_max_list]);
   self->max_attached = PyLong_AsSsize_t(self->r[R_max_attached]);
   self->t_eps = PyFloat_AsDouble(self->r[R_t_eps]);
@@ -1280,6 +1535,8 @@ static int
 Tick_traverse(Tick *self, visitproc visit, void *arg)
 { for(int i = 0; i < N_REFS; i++)
     Py_VISIT(self->r[i]);
+  for(int i = 0; i < N_GUARDS; i++)
+    Py_VISIT(self->g[i].type);
   return 0;
 }
 
@@ -1288,6 +1545,11 @@ Tick_clear(Tick *self)
 { self->ready = 0;			/* a cycle's clearing: a later call must not crash */
   for(int i = 0; i < N_REFS; i++)
     Py_CLEAR(self->r[i]);
+  for(int i = 0; i < N_GUARDS; i++)
+  { Py_CLEAR(self->g[i].type);
+    self->g[i].obj = NULL;
+  }
+  Py_CLEAR(self->nav_fields);
   return 0;
 }
 
