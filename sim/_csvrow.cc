@@ -22,7 +22,6 @@
 
 #include <charconv>
 #include <cmath>
-#include <cstdint>
 #include <cstring>
 #include <string>
 
@@ -93,30 +92,10 @@ char *write_float(char *w, double x) {
     return w + (nf - (decpt - 1));
 }
 
-// The last double append_float formatted (its bits) and its text: a line's
-// cells often repeat the one before (the telemetry's v_ls and v_rs, v_blr and
-// v_slr are one value each while the vehicle holds its heading), and the same
-// bits have the same text. Module state, used with the GIL held.
-uint64_t last_bits = 0x7ff8dead00000000ULL;   // a NaN payload write_float never caches
-char last_text[32];
-int last_len = -1;
-
 // Append repr(x) of a finite or non-finite double.
 void append_float(std::string &out, double x) {
-    uint64_t bits;
-    std::memcpy(&bits, &x, sizeof bits);
-    if (bits == last_bits && last_len >= 0) {
-        out.append(last_text, last_len);
-        return;
-    }
     char buf[32];
-    int n = int(write_float(buf, x) - buf);
-    out.append(buf, n);
-    if (x != 0.0 && std::isfinite(x)) {     // the cheap cases are not worth the copy
-        std::memcpy(last_text, buf, n);
-        last_len = n;
-        last_bits = bits;
-    }
+    out.append(buf, write_float(buf, x) - buf);
 }
 
 // Append the text of a str object, quoted if it must be; false on error.

@@ -303,3 +303,101 @@ def test_the_logs_written_from_c_are_linelogs_bytes(tmp_path, recorder, monkeypa
         assert seen["raw"] == n_py["raw"]
     else:
         assert seen == n_py and seen["instance_write"] == 300   # the telemetry's own write took every line
+
+
+def test_attributes_changed_under_the_compiled_tick_are_seen(tmp_path, recorder):
+    """engine/_fused.c reads the engine's own objects' attributes from their
+    dicts under a guard (the type's version, the class, the dict pointer):
+    a dict replaced on the instance, a class assigned anew, and a property put
+    on the class mid-run (a data descriptor, which the instance's dict must not
+    shadow) are each seen at once. The property answers what the instance
+    holds (and its setter stores there, for the next run's start), so both
+    runs are the same run; its getter must have been called by the compiled
+    tick on every tick after it came."""
+    from sim.service import SimService
+    from tactical.service import TacticalService
+    got = {"view": 0}
+
+    class Tactical(TacticalService):
+        """the same class under another name (a new type for the guard)"""
+
+    def view(self):
+        got["view"] += 1
+        return self.__dict__["view"]
+
+    def before_tick(k, eng):
+        if k == 0:
+            got["view"] = 0
+            if "view" in SimService.__dict__:
+                delattr(SimService, "view")
+        elif k == 100:
+            eng.tactical.__dict__ = dict(vars(eng.tactical))
+            eng.sim.__dict__ = dict(vars(eng.sim))
+        elif k == 200:
+            eng.tactical.__class__ = Tactical
+        elif k == 300:
+            SimService.view = property(view, lambda self, v: self.__dict__.__setitem__("view", v))
+    try:
+        py, c = _both(tmp_path, recorder, 500, before_tick=before_tick)
+        assert c[3] == (500, 0)
+        assert got["view"] >= 200                    # the compiled run's ticks 300-499 read it
+    finally:
+        if "view" in SimService.__dict__:
+            delattr(SimService, "view")
+
+
+def test_the_nav_key_compared_item_by_item_is_the_tuples_comparison(tmp_path, recorder, monkeypatch):
+    """The compiled tick compares the nav's key fields one by one with the last
+    key instead of making the key tuple (tactical.service._nav_key): the same
+    navs go out with a last key that is not a tuple, with a field that
+    compares equal but is another object (an int for a float) and with a
+    field that is missing (the itemgetter's KeyError: the sonar refused)."""
+    orig = TacticalNavigator.__dict__["on_sonar"]
+
+    def on_sonar(self, msg):
+        nav = orig(self, msg)
+        k = msg["tick"]
+        if k % 7 == 3 and nav["X_com"] == int(nav["X_com"]):
+            nav["X_com"] = int(nav["X_com"])        # == the float it stands for
+        if k == 250:
+            del nav["Xdot_com"]
+        return nav
+    monkeypatch.setattr(TacticalNavigator, "on_sonar", on_sonar)
+
+    def before_tick(k, eng):
+        ts = eng.tactical
+        if k % 50 == 10 and ts._last_nav_key is not None:
+            ts._last_nav_key = list(ts._last_nav_key)   # != a tuple: the nav goes out
+    py, c = _both(tmp_path, recorder, 300, before_tick=before_tick)
+    assert py[2][:2] == ("refused", "sonar refused: 'Xdot_com'")   # Service.dispatch's KeyError
+    assert c[3][0] == 250
+
+
+def test_the_tick_reads_the_cost_clock_as_perf_counter(tmp_path):
+    """The compiled tick reads time.perf_counter's clock itself (engine/_fused.c
+    clock_s): the world's wall_last of each tick lies between perf_counter()
+    read just before and just after it (wall_first: of the first tick), and
+    the costs grow."""
+    import time
+    from engine.inproc import Engine
+    from sim.scenario import load_scenario
+    run_dir = str(tmp_path / "c")
+    os.makedirs(run_dir)
+    eng = Engine(World(load_scenario("paper_tank", {"run.max_sim_time_s": 1e6}), 1), run_dir,
+                 heartbeat_s=NO_HEARTBEAT_S)
+    try:
+        eng.sim.on_start({"mode": "lockstep", "warp": 1.0, "max_sim_time_s": 1e6}, None)
+        bench._Acknowledger(eng).send(bench.HOLD)
+        spans = []
+        for _ in range(50):
+            eng.sim.svc.poll(0)
+            before = time.perf_counter()
+            eng.sim.step()
+            after = time.perf_counter()
+            assert before <= eng.sim.wall_last <= after
+            spans.append((before, after))
+        assert spans[0][0] <= eng.sim.wall_first <= spans[0][1]     # set by the first tick
+        assert eng.sim.fused.counts == (50, 0)
+        assert all(v > 0.0 for v in eng.sim.cost_s.values())
+    finally:
+        eng.close()
