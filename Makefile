@@ -118,7 +118,7 @@ $(SCHEMACHECK): bridge/_schemacheck.c $(STAMP)
 $(ZMQIO): bridge/_zmqio.c $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ bridge/_zmqio.c -I"$(PYINC)" -ldl
 
-$(CSVROW): sim/_csvrow.cc sim/_csvrow_api.h $(STAMP)
+$(CSVROW): sim/_csvrow.cc sim/_csvrow_api.h sim/_shortest.h sim/_ryu_tables.h $(STAMP)
 	c++ -O2 -g -Wall -Wextra -std=c++17 -fPIC -shared -o $@ sim/_csvrow.cc -I"$(PYINC)"
 
 $(PREDICTOR): execution/_predictor.c common/_capi.h $(STAMP)

@@ -10,11 +10,12 @@
 //   - a float subclass: repr(value) (its own __repr__);
 //   - anything else: str(value) (a str as it is), in double quotes with inner
 //     quotes doubled when it holds a comma, a quote, CR or LF (RFC 4180).
-// The shortest digits come from std::to_chars (C++17; GCC's is Ryu-based),
-// Python's from David Gay's dtoa in mode 0: both give the shortest digit
-// string that reads back as the double and, among those, the one nearest to
-// it, so the same digits (tests/test_csvrow.py compares them with repr on
-// millions of doubles). The world service calls this for every telemetry
+// The shortest digits come from sim/_shortest.h (Ryu's algorithm, written
+// out with its tables, sim/_ryu_tables.h), Python's from David Gay's dtoa in
+// mode 0: both give the shortest digit string that reads back as the double
+// and, among those, the one nearest to it, so the same digits
+// (tests/test_csvrow.py compares them with repr on millions of doubles, and
+// with std::to_chars', which these lines used before: float_repr_tochars). The world service calls this for every telemetry
 // and sonar row (docs/PERFORMANCE.md section 12).
 
 #define PY_SSIZE_T_CLEAN
@@ -26,12 +27,17 @@
 #include <string>
 
 #include "_csvrow_api.h"
+#include "_shortest.h"
 
 namespace {
 
 // Write repr(x) of a finite or non-finite double at w (room for 32 chars);
 // returns the end.
-char *write_float(char *w, double x) {
+char *write_float(char *w, double x) { return phx_write_repr(w, x); }
+
+// write_float as it was written before sim/_shortest.h, on std::to_chars'
+// digits (a second method for the tests: float_repr_tochars).
+char *write_float_tochars(char *w, double x) {
     if (std::isnan(x)) {
         std::memcpy(w, "nan", 3);
         return w + 3;
@@ -304,6 +310,37 @@ PyObject *float_repr(PyObject *, PyObject *v) {
     return to_str(out);
 }
 
+PyObject *float_repr_tochars(PyObject *, PyObject *v) {
+    double x = PyFloat_AsDouble(v);
+    if (x == -1.0 && PyErr_Occurred()) return nullptr;
+    char buf[32];
+    std::string out(buf, write_float_tochars(buf, x) - buf);
+    return to_str(out);
+}
+
+// floats_differ(xs): the indices of the doubles of the buffer xs (native
+// doubles, e.g. array('d')) whose write_float text is not repr's, for the
+// tests (millions of doubles without a Python call each); repr is Python's
+// own (float.__repr__), called only for the ones whose text is not the
+// to_chars one's, so a difference from either is found.
+PyObject *floats_differ(PyObject *, PyObject *buf) {
+    Py_buffer view;
+    if (PyObject_GetBuffer(buf, &view, PyBUF_CONTIG_RO) < 0) return nullptr;
+    PyObject *out = PyList_New(0);
+    const double *xs = static_cast<const double *>(view.buf);
+    Py_ssize_t n = view.len / (Py_ssize_t)sizeof(double);
+    for (Py_ssize_t i = 0; out != nullptr && i < n; ++i) {
+        char a[32], b[32];
+        size_t na = size_t(write_float(a, xs[i]) - a), nb = size_t(write_float_tochars(b, xs[i]) - b);
+        if (na == nb && std::memcmp(a, b, na) == 0) continue;
+        PyObject *ix = PyLong_FromSsize_t(i);
+        if (ix == nullptr || PyList_Append(out, ix) < 0) Py_CLEAR(out);
+        Py_XDECREF(ix);
+    }
+    PyBuffer_Release(&view);
+    return out;
+}
+
 // -- the C API (sim/_csvrow_api.h): the same text as bytes ---------------
 
 PyObject *to_bytes(const std::string &out) {
@@ -375,6 +412,10 @@ PyMethodDef methods[] = {
      METH_FASTCALL, "mapped_bytes(head, parts) -> the C API's bytes of csv_line_mapped's line, for the tests"},
     {"lines_bytes", py_lines_bytes, METH_O, "lines_bytes(rows) -> the C API's bytes of csv_lines' text, for the tests"},
     {"float_repr", float_repr, METH_O, "float_repr(x) -> repr(float(x)), for the tests"},
+    {"float_repr_tochars", float_repr_tochars, METH_O,
+     "float_repr_tochars(x) -> repr(float(x)) from std::to_chars' digits (the former way), for the tests"},
+    {"floats_differ", floats_differ, METH_O,
+     "floats_differ(doubles) -> indices where the text is not std::to_chars' (a buffer of doubles), for the tests"},
     {nullptr, nullptr, 0, nullptr},
 };
 

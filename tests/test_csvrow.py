@@ -64,6 +64,55 @@ def test_the_compiled_formatter_is_used_and_writes_floats_as_repr():
     assert not bad, [(repr(x), float_repr(x)) for x in bad[:5]]
 
 
+def _edge_doubles():
+    """Doubles where shortest digits are hard: each power of two from the
+    smallest subnormal up with its neighbours (the bounds' asymmetry at a
+    power of two), each power of ten and its neighbours, integers around
+    2**53, short decimals, the extremes."""
+    for e in range(-1075, 1024):
+        for k in (-2, -1, 0, 1, 2):
+            yield math.ldexp(1.0 + k * 2.0 ** -52, e) if e > -1075 or k >= 0 else 0.0
+    for p in range(-325, 309):
+        v = float(f"1e{p}")
+        yield from (v, math.nextafter(v, 0.0), math.nextafter(v, math.inf))
+    for i in range(1, 100_000):
+        yield from (float(i), i / 1000, float(2 ** 53 + i), i * 1e-300, i * 1e300 if i < 1700 else 1.0)
+    yield from (5e-324, 2.2250738585072014e-308, 2.225073858507201e-308, 1.7976931348623157e308)
+
+
+@pytest.mark.skipif(not BUILT, reason="sim/_csvrow.so not built (make setup builds it)")
+def test_the_shortest_digits_are_repr_and_to_chars_on_millions_of_doubles():
+    """sim/_shortest.h (Ryu's algorithm) against two other methods: repr itself
+    (David Gay's dtoa) on 1.5 million doubles of every bit pattern, of the
+    logs' magnitudes and of the hard cases, and std::to_chars' digits (the way
+    these lines were written before) on 6 million more, compared in C."""
+    import array
+    from sim._csvrow import float_repr, float_repr_tochars, floats_differ
+    edges = [x for x in _edge_doubles() if math.isfinite(x)]
+    rnd = random.Random(20261216)
+    for x in EDGES:
+        assert float_repr_tochars(x) == repr(x), x                # the second method itself
+    bad = [x for x in edges if float_repr(x) != repr(x)]
+    bad += [x for x in _random_doubles(350_000, seed=29) if float_repr(x) != repr(x)]
+    assert not bad, [(repr(x), float_repr(x)) for x in bad[:5]]
+    bits = array.array("Q", (rnd.getrandbits(64) for _ in range(4_000_000)))
+    xs = array.array("d")
+    xs.frombytes(bits.tobytes())                                  # every bit pattern
+    xs.extend(rnd.uniform(-10.0, 10.0) * 10.0 ** rnd.randint(-12, 18) for _ in range(2_000_000))
+    xs.extend(edges)
+    assert len(xs) > 6_000_000
+    differ = floats_differ(xs)
+    assert not differ, [(repr(xs[i]), float_repr(xs[i]), float_repr_tochars(xs[i])) for i in differ[:5]]
+
+
+def test_the_shortest_digits_tables_are_their_generators_text():
+    """sim/_ryu_tables.h is what sim/ryu_tables.py makes of exact integers."""
+    from sim import ryu_tables
+    with open(ryu_tables.HEADER, encoding="ascii") as fh:
+        assert fh.read() == ryu_tables.table_text()
+    assert ryu_tables.pow5_inv_split(0) == 1 << 125 | 1 and ryu_tables.pow5_split(1) == 5 << 122
+
+
 @pytest.mark.parametrize("impl", ["compiled", "python"])
 def test_lines_are_the_bytes_of_csvlog(tmp_path, impl):
     if impl == "compiled" and not BUILT:

@@ -1,0 +1,279 @@
+/* sim/_shortest.h: the shortest decimal digits of a double, and repr()'s text of it.
+
+   phx_shortest(bits) gives the shortest digit string d (an integer of 1 to 17
+   digits) and exponent e with d * 10**e reading back as the double, and among
+   those the nearest to it (ties to an even last digit): Ryu's algorithm (Ulf
+   Adams, "Ryu: fast float-to-string conversion", PLDI 2018, its reference
+   d2s.c's steps 1-4, written out again here), the same digits as Python's
+   repr (David Gay's dtoa, mode 0) and std::to_chars.  phx_write_repr lays
+   them out as float_repr does.  tests/test_csvrow.py compares the text with
+   repr on millions of random and edge doubles, and with std::to_chars'
+   digits.  The multipliers are exact integers of sim/_ryu_tables.h (made by
+   sim/ryu_tables.py).  Needs a compiler with unsigned __int128 (GCC, Clang). */
+
+#ifndef PHX_SHORTEST_H
+#define PHX_SHORTEST_H
+
+#include <stdint.h>
+#include <string.h>
+
+#include "_ryu_tables.h"
+
+typedef unsigned __int128 phx_u128;
+
+/* ceil(log2(5**e)) for 1 <= e <= 3528 (and 1 for e = 0) */
+static inline int32_t phx_pow5bits(int32_t e) { return (int32_t)(((uint32_t)e * 1217359u) >> 19) + 1; }
+/* floor(log10(2**e)) for 0 <= e <= 1650 */
+static inline uint32_t phx_log10pow2(int32_t e) { return ((uint32_t)e * 78913u) >> 18; }
+/* floor(log10(5**e)) for 0 <= e <= 2620 */
+static inline uint32_t phx_log10pow5(int32_t e) { return ((uint32_t)e * 732923u) >> 20; }
+
+static inline uint32_t phx_pow5factor(uint64_t v)
+{ uint32_t n = 0;
+  while ( v % 5 == 0 )		/* v > 0 here */
+  { v /= 5;
+    n++;
+  }
+  return n;
+}
+
+/* (m * mul) >> j, mul a 128-bit multiplier, j >= 64 */
+static inline uint64_t phx_mulshift64(uint64_t m, const uint64_t *mul, int32_t j)
+{ phx_u128 b0 = (phx_u128)m * mul[0];
+  phx_u128 b2 = (phx_u128)m * mul[1];
+  return (uint64_t)(((b0 >> 64) + b2) >> (j - 64));
+}
+
+/* the shortest digits of a finite, non-zero double's bits: *digits, *exp10 */
+static inline void phx_shortest(uint64_t bits, uint64_t *digits, int32_t *exp10)
+{ const uint64_t mant = bits & ((1ull << 52) - 1);
+  const uint32_t bexp = (uint32_t)((bits >> 52) & 0x7ffu);
+  int32_t e2;
+  uint64_t m2;
+
+  /* step 1: the double as m2 * 2**e2, two more bits for the bounds */
+  if ( bexp == 0 )
+  { e2 = 1 - 1023 - 52 - 2;
+    m2 = mant;
+  } else
+  { e2 = (int32_t)bexp - 1023 - 52 - 2;
+    m2 = (1ull << 52) | mant;
+  }
+  const int accept_bounds = (m2 & 1) == 0;	/* even: the bounds read back to it */
+
+  /* step 2: the interval (mm, mp) around mv, all times 4 */
+  const uint64_t mv = 4 * m2;
+  const uint32_t mm_shift = mant != 0 || bexp <= 1;
+
+  /* step 3: the interval in a decimal power, with 128-bit multipliers */
+  uint64_t vr, vp, vm;
+  int32_t e10;
+  int vm_zeros = 0, vr_zeros = 0;	/* whether the digits cut off below are all zero */
+  if ( e2 >= 0 )
+  { const uint32_t q = phx_log10pow2(e2) - (e2 > 3);
+    const int32_t k = PHX_POW5_INV_BITCOUNT + phx_pow5bits((int32_t)q) - 1;
+    const int32_t i = -e2 + (int32_t)q + k;
+    e10 = (int32_t)q;
+    vr = phx_mulshift64(4 * m2, PHX_POW5_INV_SPLIT[q], i);
+    vp = phx_mulshift64(4 * m2 + 2, PHX_POW5_INV_SPLIT[q], i);
+    vm = phx_mulshift64(4 * m2 - 1 - mm_shift, PHX_POW5_INV_SPLIT[q], i);
+    if ( q <= 21 )
+    { /* only one of mp, mv and mm can be a multiple of 5 */
+      if ( mv % 5 == 0 )
+	vr_zeros = phx_pow5factor(mv) >= q;
+      else if ( accept_bounds )
+	vm_zeros = phx_pow5factor(mv - 1 - mm_shift) >= q;
+      else
+	vp -= phx_pow5factor(mv + 2) >= q;
+    }
+  } else
+  { const uint32_t q = phx_log10pow5(-e2) - (-e2 > 1);
+    const int32_t i = -e2 - (int32_t)q;
+    const int32_t k = phx_pow5bits(i) - PHX_POW5_BITCOUNT;
+    const int32_t j = (int32_t)q - k;
+    e10 = (int32_t)q + e2;
+    vr = phx_mulshift64(4 * m2, PHX_POW5_SPLIT[i], j);
+    vp = phx_mulshift64(4 * m2 + 2, PHX_POW5_SPLIT[i], j);
+    vm = phx_mulshift64(4 * m2 - 1 - mm_shift, PHX_POW5_SPLIT[i], j);
+    if ( q <= 1 )
+    { /* mv = 4 m2 has at least two trailing zero bits */
+      vr_zeros = 1;
+      if ( accept_bounds )
+	vm_zeros = mm_shift == 1;	/* mm = mv - 1 - mm_shift */
+      else
+	--vp;				/* mp = mv + 2 */
+    } else if ( q < 63 )
+      vr_zeros = (mv & ((1ull << q) - 1)) == 0;	/* mv has at least q trailing zero bits */
+  }
+
+  /* step 4: the shortest digits in the interval */
+  int32_t removed = 0;
+  uint64_t out;
+  if ( vm_zeros || vr_zeros )
+  { /* the general case (rare) */
+    uint32_t last = 0;
+    for(;;)
+    { uint64_t vp10 = vp / 10, vm10 = vm / 10;
+      if ( vp10 <= vm10 )
+	break;
+      uint32_t vm_mod = (uint32_t)(vm - 10 * vm10);
+      uint64_t vr10 = vr / 10;
+      uint32_t vr_mod = (uint32_t)(vr - 10 * vr10);
+      vm_zeros &= vm_mod == 0;
+      vr_zeros &= last == 0;
+      last = vr_mod;
+      vr = vr10; vp = vp10; vm = vm10;
+      removed++;
+    }
+    if ( vm_zeros )
+      for(;;)
+      { uint64_t vm10 = vm / 10;
+	uint32_t vm_mod = (uint32_t)(vm - 10 * vm10);
+	if ( vm_mod != 0 )
+	  break;
+	uint64_t vp10 = vp / 10, vr10 = vr / 10;
+	uint32_t vr_mod = (uint32_t)(vr - 10 * vr10);
+	vr_zeros &= last == 0;
+	last = vr_mod;
+	vr = vr10; vp = vp10; vm = vm10;
+	removed++;
+      }
+    if ( vr_zeros && last == 5 && vr % 2 == 0 )
+      last = 4;				/* exactly ...50...0: to the even digit */
+    out = vr + ((vr == vm && (!accept_bounds || !vm_zeros)) || last >= 5);
+  } else
+  { /* the common case */
+    int round_up = 0;
+    uint64_t vp100 = vp / 100, vm100 = vm / 100;
+    if ( vp100 > vm100 )		/* two digits at a time first */
+    { uint64_t vr100 = vr / 100;
+      round_up = (uint32_t)(vr - 100 * vr100) >= 50;
+      vr = vr100; vp = vp100; vm = vm100;
+      removed += 2;
+    }
+    for(;;)
+    { uint64_t vp10 = vp / 10, vm10 = vm / 10;
+      if ( vp10 <= vm10 )
+	break;
+      uint64_t vr10 = vr / 10;
+      round_up = (uint32_t)(vr - 10 * vr10) >= 5;
+      vr = vr10; vp = vp10; vm = vm10;
+      removed++;
+    }
+    out = vr + (vr == vm || round_up);
+  }
+  *digits = out;
+  *exp10 = e10 + removed;
+}
+
+/* "00" "01" ... "99" */
+static const char PHX_DIGIT_PAIRS[201] =
+  "00010203040506070809101112131415161718192021222324252627282930313233343536373839"
+  "40414243444546474849505152535455565758596061626364656667686970717273747576777879"
+  "8081828384858687888990919293949596979899";
+
+static const uint64_t PHX_POW10[18] =
+{ 1ull, 10ull, 100ull, 1000ull, 10000ull, 100000ull, 1000000ull, 10000000ull, 100000000ull,
+  1000000000ull, 10000000000ull, 100000000000ull, 1000000000000ull, 10000000000000ull,
+  100000000000000ull, 1000000000000000ull, 10000000000000000ull, 100000000000000000ull };
+
+/* the number of decimal digits of v, 1 <= v < 10**17: about log10(2) times
+   its bit length (1233 / 4096), one more when v reaches the next power */
+static inline int phx_decimal_length(uint64_t v)
+{ int t = ((64 - __builtin_clzll(v)) * 1233) >> 12;
+  return t + (v >= PHX_POW10[t]);
+}
+
+/* the n decimal digits of v (v < 10**n, leading zeros written) ending at end */
+static inline void phx_digits_back(char *end, uint64_t v, int n)
+{ while ( n >= 2 )
+  { uint64_t v100 = v / 100;
+    end -= 2;
+    memcpy(end, PHX_DIGIT_PAIRS + 2 * (v - 100 * v100), 2);
+    v = v100;
+    n -= 2;
+  }
+  if ( n == 1 )
+    end[-1] = (char)('0' + (int)v);
+}
+
+/* repr(x) of a double at w (room for 32 chars); returns the end.  The layout
+   is float_repr's ('r' format): fixed point when the decimal point falls
+   after -4 < decpt <= 16 of the digits, with ".0" when there is no
+   fraction; else d[.ddd]e[+-]XX with at least two exponent digits; "nan",
+   "inf", "-inf", "0.0", "-0.0".  The digits are written where they go. */
+static inline char *phx_write_repr(char *w, double x)
+{ uint64_t bits;
+  memcpy(&bits, &x, sizeof bits);
+  const int neg = (int)(bits >> 63);
+  const uint64_t mag = bits & ~(1ull << 63);
+  if ( mag >= 0x7ff0000000000000ull )
+  { if ( mag > 0x7ff0000000000000ull )
+    { memcpy(w, "nan", 3);
+      return w + 3;
+    }
+    if ( neg )
+      *w++ = '-';
+    memcpy(w, "inf", 3);
+    return w + 3;
+  }
+  if ( neg )
+    *w++ = '-';
+  if ( mag == 0 )
+  { memcpy(w, "0.0", 3);
+    return w + 3;
+  }
+  uint64_t d;
+  int32_t e;
+  phx_shortest(mag, &d, &e);
+  const int nd = phx_decimal_length(d);
+  const int decpt = e + nd;		/* the point after decpt of the nd digits */
+  if ( !(decpt > -4 && decpt <= 16) )
+  { int x10 = decpt - 1;		/* d[.ddd]e[+-]XX */
+    if ( nd > 1 )
+    { uint64_t lead = d / PHX_POW10[nd - 1];
+      w[0] = (char)('0' + (int)lead);
+      w[1] = '.';
+      phx_digits_back(w + nd + 1, d - lead * PHX_POW10[nd - 1], nd - 1);
+      w += nd + 1;
+    } else
+      *w++ = (char)('0' + (int)d);
+    *w++ = 'e';
+    *w++ = x10 < 0 ? '-' : '+';
+    if ( x10 < 0 )
+      x10 = -x10;
+    if ( x10 >= 100 )
+    { *w++ = (char)('0' + x10 / 100);
+      x10 %= 100;
+    }
+    memcpy(w, PHX_DIGIT_PAIRS + 2 * x10, 2);
+    return w + 2;
+  }
+  if ( decpt <= 0 )			/* 0.000ddd */
+  { w[0] = '0';
+    w[1] = '.';
+    w += 2;
+    for(int i = 0; i < -decpt; i++)
+      *w++ = '0';
+    phx_digits_back(w + nd, d, nd);
+    return w + nd;
+  }
+  if ( decpt >= nd )			/* ddd000.0 */
+  { phx_digits_back(w + nd, d, nd);
+    w += nd;
+    for(int i = 0; i < decpt - nd; i++)
+      *w++ = '0';
+    w[0] = '.';
+    w[1] = '0';
+    return w + 2;
+  }
+  { const int nf = nd - decpt;		/* dd.ddd */
+    const uint64_t ip = d / PHX_POW10[nf];
+    phx_digits_back(w + decpt, ip, decpt);
+    w[decpt] = '.';
+    phx_digits_back(w + nd + 1, d - ip * PHX_POW10[nf], nf);
+    return w + nd + 1;
+  }
+}
+
+#endif
