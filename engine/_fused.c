@@ -1357,7 +1357,9 @@ tact_replied:
       goto error;
     for(int i = 0; i < 3; i++)
     { PyObject *old = PyObject_GetItem(cost, ck[i]), *d = NULL, *nw = NULL;
-      if ( old != NULL && (d = PyFloat_FromDouble(dv[i])) != NULL )
+      if ( old != NULL && PyFloat_CheckExact(old) )	/* float + float: the same IEEE sum */
+	nw = PyFloat_FromDouble(PyFloat_AS_DOUBLE(old) + dv[i]);
+      else if ( old != NULL && (d = PyFloat_FromDouble(dv[i])) != NULL )
 	nw = PyNumber_Add(old, d);
       Py_XDECREF(old);
       Py_XDECREF(d);

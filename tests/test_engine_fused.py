@@ -15,12 +15,14 @@ from __future__ import annotations
 
 import os
 import random
+import time
 
 import pytest
 
 from bridge.client import BridgeRefused
 from engine import bench, fused, scripted
 from execution.level import ExecutionLevel
+from sim import service as sim_service
 from sim.world import World
 from tactical.navigator import TacticalNavigator
 
@@ -60,6 +62,8 @@ def _state(eng) -> dict:
         "tick": ss.tick, "ended": ss.ended, "reason": ss.reason, "dropped": ss.dropped_pings,
         "handed": repr([r.msg for r in ss._handed]), "pings": repr(ss.pings),
         "wall_first_set": ss.wall_first is not None, "cost_keys": sorted(ss.cost_s),
+        # the costs themselves when the clock is not the wall's (a test's own)
+        "cost": repr(ss.cost_s) if sim_service._clock is not time.perf_counter else None,
         "counters": [(s.name, s.handled, s.rejected) for s in (ss.svc, ts.svc, eng.execution)],
         "ts": repr((ts._last_nav_key, ts._ticks_since_nav, ts._last_est, list(ts.events), ts.awaiting_ack,
                     ts.held_tick is None, ts.end, ts.phase, ts.last_event)),
@@ -401,3 +405,17 @@ def test_the_tick_reads_the_cost_clock_as_perf_counter(tmp_path):
         assert all(v > 0.0 for v in eng.sim.cost_s.values())
     finally:
         eng.close()
+
+
+def test_the_costs_are_the_pythons_sums_bit_for_bit(tmp_path, recorder, monkeypatch):
+    """With a clock of its own (not time.perf_counter, so the compiled tick calls
+    it as the Python does), each tick's cost_s sums are the Python's to the
+    last bit: the same five clock reads, differences and float additions."""
+    k = [0]
+
+    def clock():
+        k[0] += 1
+        return 1000.0 + k[0] * 1.2345678901234567e-4 + (k[0] % 7) * 3.3e-9
+    monkeypatch.setattr(sim_service, "_clock", clock)
+    py, c = _both(tmp_path, recorder, 300, before_tick=lambda t, eng: t == 0 and k.__setitem__(0, 0))
+    assert c[3] == (300, 0) and py[1]["cost"] is not None and "e" not in py[1]["cost"][:3]
