@@ -67,8 +67,6 @@
 #include <Python.h>
 #include <math.h>
 #include <stddef.h>
-#include <stdint.h>
-#include <string.h>
 
 #include "../sim/_csvrow_api.h"
 
@@ -94,27 +92,7 @@ enum { REFS(ENUM) N_REFS };
 static const char *ref_names[N_REFS] = { REFS(NAME) };
 #undef NAME
 
-#if PY_VERSION_HEX >= 0x030B0000 && PY_VERSION_HEX < 0x030C0000
-#define FAST_ATTRS 1
-#else
-#define FAST_ATTRS 0
-#endif
-
 #define MAX_NAV_KEY 16			/* fields of the nav key read without its tuple (nav_key_values) */
-
-#define N_PLAIN 64			/* names per object (a power of two); ~30 used */
-
-typedef struct
-{ PyObject *obj;			/* the object looked at (borrowed: one of the Tick's refs) */
-  PyTypeObject *type;			/* strong reference, or NULL: not yet looked at */
-  unsigned int version;			/* type->tp_version_tag when looked at */
-  int ok;				/* generic getattro/setattro and a dict: names may be plain */
-  PyObject **dictptr;			/* where the object keeps its dict */
-  struct { PyObject *name; int plain; } names[N_PLAIN];	/* borrowed interned names */
-} AttrGuard;
-
-/* the engine's objects whose attributes go through an AttrGuard */
-enum { G_SS, G_TS, G_EXEC_SVC, G_TACT_SVC, G_EXEC_CLIENT, G_TACT_CLIENT, N_GUARDS };
 
 typedef struct
 { PyObject_HEAD
@@ -127,7 +105,6 @@ typedef struct
   int ready;				/* Tick_init has filled every reference */
   int clock_native;			/* the clock is time.perf_counter (see clock_s) */
   PyObject *nav_fields;			/* the nav key itemgetter's fields (a tuple of str), or NULL */
-  AttrGuard g[N_GUARDS];		/* see "the engine's own objects' attributes" */
 } Tick;
 
 /* -- interned names ---------------------------------------------------- */
@@ -153,118 +130,6 @@ static PyObject *kw_reply;		/* ("reply",) */
 static PyObject *kw_serve;		/* ("serve",) */
 static PyObject *kw_attach;		/* ("attach",) */
 static PyObject *zero_int, *one_int, *nan_float, *zero_float;
-
-/* -- the engine's own objects' attributes, read from their dicts -------- */
-
-/* The world service, the tactical service, the two levels' Services and the
-   world's two clients (not the levels' objects: their dicts are left as the
-   interpreter keeps them) are plain Python objects whose attributes the
-   tick reads and writes about forty times.  PyObject_GetAttr on such an
-   object looks the name up on its type (for a descriptor), then in the
-   instance's values; this reads the instance's dict at once, only where
-   that is what PyObject_GetAttr / PyObject_SetAttr would do:
-
-     - the type's getattro and setattro are the generic ones (no
-       __getattribute__, __getattr__ is only asked on a miss, which goes to
-       PyObject_GetAttr here too; no __setattr__);
-     - the name is not a data descriptor of the type (a property, a slot):
-       looked up once per version of the type (tp_version_tag, which the
-       interpreter changes whenever the type or a base is modified);
-     - the object's class and its type's version are checked at every
-       access, and its dict pointer read at every access (an assigned
-       __dict__ or __class__ is seen at once).
-
-   Any other case, a name missing from the dict included, is PyObject_GetAttr
-   / PyObject_SetAttr itself.  The instance's values become a dict object
-   once (_PyObject_GetDictPtr, CPython 3.11); the Python code reads the same
-   attributes either way.  Elsewhere (another CPython) this is
-   PyObject_GetAttr / PyObject_SetAttr. */
-
-
-/* the guard of obj as it is now (type, version): 1 when its dict may be
-   read for plain names, 0 not */
-static int
-guard_ready(AttrGuard *g, PyObject *obj)
-{
-#if FAST_ATTRS
-  PyTypeObject *tp = Py_TYPE(obj);
-  if ( g->type == tp && g->obj == obj && tp->tp_version_tag == g->version &&
-       (tp->tp_flags & Py_TPFLAGS_VALID_VERSION_TAG) )
-    return g->ok;
-  /* look again: a new type or version */
-  Py_XSETREF(g->type, (PyTypeObject *)Py_NewRef(tp));
-  memset(g->names, 0, sizeof g->names);
-  g->obj = obj;
-  g->ok = 0;
-  (void)_PyType_Lookup(tp, s_tick);	/* gives the type a version tag if it has none */
-  if ( PyErr_Occurred() )
-    PyErr_Clear();			/* (_PyType_Lookup sets none; be sure) */
-  g->version = tp->tp_version_tag;
-  if ( !(tp->tp_flags & Py_TPFLAGS_VALID_VERSION_TAG) ||
-       tp->tp_getattro != PyObject_GenericGetAttr || tp->tp_setattro != PyObject_GenericSetAttr )
-    return 0;
-  g->dictptr = _PyObject_GetDictPtr(obj);	/* the instance's values made a dict, once */
-  if ( g->dictptr == NULL )
-  { PyErr_Clear();
-    return 0;
-  }
-  g->ok = 1;
-  return 1;
-#else
-  (void)g; (void)obj;
-  return 0;
-#endif
-}
-
-/* name is not a data descriptor of g's type (under g's version) */
-static int
-name_plain(AttrGuard *g, PyObject *name)
-{ size_t h = ((size_t)(uintptr_t)name >> 4) & (N_PLAIN - 1);
-  for(int probe = 0; probe < N_PLAIN; probe++, h = (h + 1) & (N_PLAIN - 1))
-  { if ( g->names[h].name == name )
-      return g->names[h].plain;
-    if ( g->names[h].name == NULL )
-    { PyObject *d = _PyType_Lookup(g->type, name);	/* borrowed; runs no Python code */
-      int plain = d == NULL || Py_TYPE(d)->tp_descr_set == NULL;
-      g->names[h].name = name;
-      g->names[h].plain = plain;
-      return plain;
-    }
-  }
-  return 0;				/* table full: the generic way */
-}
-
-/* obj's dict when obj.name may be read or written there (borrowed), else NULL */
-static PyObject *
-plain_dict(AttrGuard *g, PyObject *obj, PyObject *name)
-{ if ( !guard_ready(g, obj) || !name_plain(g, name) )
-    return NULL;
-  PyObject *d = *g->dictptr;
-  return d != NULL && PyDict_CheckExact(d) ? d : NULL;
-}
-
-/* obj.name (new reference), as PyObject_GetAttr */
-static PyObject *
-aget(AttrGuard *g, PyObject *obj, PyObject *name)
-{ PyObject *d = g != NULL ? plain_dict(g, obj, name) : NULL;
-  if ( d != NULL )
-  { PyObject *v = PyDict_GetItemWithError(d, name);	/* str keys: no Python code */
-    if ( v != NULL )
-      return Py_NewRef(v);
-    if ( PyErr_Occurred() )
-      return NULL;
-  }
-  return PyObject_GetAttr(obj, name);
-}
-
-/* obj.name = v, as PyObject_SetAttr */
-static int
-aset(AttrGuard *g, PyObject *obj, PyObject *name, PyObject *v)
-{ PyObject *d = g != NULL ? plain_dict(g, obj, name) : NULL;
-  if ( d != NULL )
-    return PyDict_SetItem(d, name, v);
-  return PyObject_SetAttr(obj, name, v);
-}
 
 /* -- small helpers ------------------------------------------------------ */
 
@@ -319,10 +184,10 @@ write_all(PyObject *raw_write, PyObject *data)
   return 0;
 }
 
-/* obj.name is the object `want` (0 / 1; -1 with an error); g: obj's guard or NULL */
+/* obj.name is the object `want` (0 / 1; -1 with an error) */
 static int
-attr_is(AttrGuard *g, PyObject *obj, PyObject *name, PyObject *want)
-{ PyObject *v = aget(g, obj, name);
+attr_is(PyObject *obj, PyObject *name, PyObject *want)
+{ PyObject *v = PyObject_GetAttr(obj, name);
   if ( v == NULL )
     return -1;
   int is = v == want;
@@ -332,8 +197,8 @@ attr_is(AttrGuard *g, PyObject *obj, PyObject *name, PyObject *want)
 
 /* truth of obj.name (as Python's `if obj.name`) */
 static int
-attr_true(AttrGuard *g, PyObject *obj, PyObject *name)
-{ PyObject *v = aget(g, obj, name);
+attr_true(PyObject *obj, PyObject *name)
+{ PyObject *v = PyObject_GetAttr(obj, name);
   if ( v == NULL )
     return -1;
   int b = PyObject_IsTrue(v);
@@ -354,8 +219,8 @@ finite_item(PyObject *d, PyObject *key)
 
 /* next(client._seq): the client's next sequence number (new reference) */
 static PyObject *
-next_seq(AttrGuard *g, PyObject *client)
-{ PyObject *it = aget(g, client, s__seq);
+next_seq(PyObject *client)
+{ PyObject *it = PyObject_GetAttr(client, s__seq);
   if ( it == NULL )
     return NULL;
   PyObject *n = PyIter_Next(it);
@@ -367,15 +232,15 @@ next_seq(AttrGuard *g, PyObject *client)
 
 /* obj.handled += 1 (a Service's counter, a Python int: it cannot wrap) */
 static int
-count_handled(AttrGuard *g, PyObject *svc)
-{ PyObject *v = aget(g, svc, s_handled);
+count_handled(PyObject *svc)
+{ PyObject *v = PyObject_GetAttr(svc, s_handled);
   if ( v == NULL )
     return -1;
   PyObject *w = PyNumber_Add(v, one_int);
   Py_DECREF(v);
   if ( w == NULL )
     return -1;
-  int rc = aset(g, svc, s_handled, w);
+  int rc = PyObject_SetAttr(svc, s_handled, w);
   Py_DECREF(w);
   return rc;
 }
@@ -572,10 +437,10 @@ usual(Tick *self, PyObject *ss)
 { PyObject **r = self->r;
   int b;
 
-  if ( (b = attr_is(&self->g[G_SS], ss, s_relay, Py_True)) != 1 ) return b;
-  if ( (b = attr_is(&self->g[G_SS], ss, s_view, Py_None)) != 1 ) return b;
-  if ( (b = attr_is(&self->g[G_SS], ss, s_tactical, r[R_tact_client])) != 1 ) return b;
-  if ( (b = attr_is(&self->g[G_SS], ss, s_execution, r[R_exec_client])) != 1 ) return b;
+  if ( (b = attr_is(ss, s_relay, Py_True)) != 1 ) return b;
+  if ( (b = attr_is(ss, s_view, Py_None)) != 1 ) return b;
+  if ( (b = attr_is(ss, s_tactical, r[R_tact_client])) != 1 ) return b;
+  if ( (b = attr_is(ss, s_execution, r[R_exec_client])) != 1 ) return b;
   Py_ssize_t nq = PyObject_Size(r[R_queue]);
   if ( nq != 0 ) return nq < 0 ? -1 : 0;
   /* the handlers this code stands for are still the registered ones */
@@ -585,9 +450,9 @@ usual(Tick *self, PyObject *ss)
   if ( h != r[R_tact_handler] ) return PyErr_Occurred() ? -1 : 0;
   if ( !PyList_CheckExact(r[R_waiting]) || PyList_GET_SIZE(r[R_waiting]) != 0 ) return 0;
   PyObject *ts = r[R_ts];
-  if ( (b = attr_is(&self->g[G_TS], ts, s_held_tick, Py_None)) != 1 ) return b;
-  if ( (b = attr_true(&self->g[G_TS], ts, s_awaiting_ack)) != 0 ) return b < 0 ? -1 : 0;
-  if ( (b = attr_is(&self->g[G_TS], ts, s_execution, Py_None)) != 0 ) return b < 0 ? -1 : 0;
+  if ( (b = attr_is(ts, s_held_tick, Py_None)) != 1 ) return b;
+  if ( (b = attr_true(ts, s_awaiting_ack)) != 0 ) return b < 0 ? -1 : 0;
+  if ( (b = attr_is(ts, s_execution, Py_None)) != 0 ) return b < 0 ? -1 : 0;
   return 1;
 }
 
@@ -598,7 +463,7 @@ usual(Tick *self, PyObject *ss)
    reference) for the Python path, or NULL with an error. */
 static PyObject *
 handed_navs(Tick *self, PyObject *ss)
-{ PyObject *handed = aget(&self->g[G_SS], ss, s__handed), *out = NULL;
+{ PyObject *handed = PyObject_GetAttr(ss, s__handed), *out = NULL;
   if ( handed == NULL )
     return NULL;
   PyObject *last = NULL;
@@ -658,7 +523,7 @@ error_nolist:
    its count); -1 on error. */
 static int
 ping_columns(Tick *self, PyObject *ss, PyObject *cols[4])
-{ PyObject *pings = aget(&self->g[G_SS], ss, s_pings);
+{ PyObject *pings = PyObject_GetAttr(ss, s_pings);
   int rc = 0;
   cols[0] = cols[1] = cols[2] = cols[3] = NULL;
   if ( pings == NULL )
@@ -803,7 +668,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
     goto error;
   if ( !PyFloat_CheckExact(t) || !isfinite(PyFloat_AS_DOUBLE(t)) )
     goto python;
-  if ( (tick = aget(&self->g[G_SS], ss, s_tick)) == NULL )
+  if ( (tick = PyObject_GetAttr(ss, s_tick)) == NULL )
     goto error;
   if ( !PyLong_CheckExact(tick) )
     goto python;
@@ -832,7 +697,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
   }
 
   /* -- sensors -> the execution level: LocalClient.send_request's message */
-  if ( (seq_e = next_seq(&self->g[G_EXEC_CLIENT], r[R_exec_client])) == NULL )
+  if ( (seq_e = next_seq(r[R_exec_client])) == NULL )
     goto error;
   { PyObject *kv[] = { s_type, s_sensors, s_seq, seq_e, s_tick, tick, s_t, t, s_psi, psi,
 		       s_r, yaw, s_depth, depth, s_gyro_valid, gyro_ok ? Py_True : Py_False };
@@ -913,7 +778,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
       goto exec_failed;
     XDEC(tmp);
   }
-  if ( count_handled(&self->g[G_EXEC_SVC], r[R_exec_svc]) < 0 )		/* Service.dispatch's count */
+  if ( count_handled(r[R_exec_svc]) < 0 )		/* Service.dispatch's count */
     goto error;
   if ( b )
     est_t = Py_NewRef(est);
@@ -944,7 +809,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
     goto error;
 
   /* -- sonar -> the tactical level, the estimate attached */
-  if ( (seq_s = next_seq(&self->g[G_TACT_CLIENT], r[R_tact_client])) == NULL )
+  if ( (seq_s = next_seq(r[R_tact_client])) == NULL )
     goto error;
   { PyObject *kv[] = { s_type, s_sonar, s_seq, seq_s, s_tick, tick, s_t, t, s_ping_t, cols[0],
 		       s_ping_bearing, cols[1], s_ping_range, cols[2], s_ping_psi, cols[3] };
@@ -963,7 +828,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
   /* tactical/service.py TacticalService.on_sonar */
   if ( (nav_req = call1(r[R_nav], s_on_sonar, smsg)) == NULL )
     goto tact_failed;
-  if ( (tmp = aget(&self->g[G_TS], ts, s_phase)) == NULL || PyObject_SetItem(nav_req, s_phase, tmp) < 0 )
+  if ( (tmp = PyObject_GetAttr(ts, s_phase)) == NULL || PyObject_SetItem(nav_req, s_phase, tmp) < 0 )
     goto tact_failed;
   XDEC(tmp);
   /* key = _nav_key(nav_req): its values, as the itemgetter reads them
@@ -971,12 +836,12 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
   if ( (b = nav_key_values(self, nav_req, kvals, &key)) < 0 )
     goto tact_failed;
   nkv = b;
-  { PyObject *n = aget(&self->g[G_TS], ts, s__ticks_since_nav);
+  { PyObject *n = PyObject_GetAttr(ts, s__ticks_since_nav);
     if ( n == NULL )
       goto tact_failed;
     tmp = PyNumber_Add(n, one_int);
     Py_DECREF(n);
-    if ( tmp == NULL || aset(&self->g[G_TS], ts, s__ticks_since_nav, tmp) < 0 )
+    if ( tmp == NULL || PyObject_SetAttr(ts, s__ticks_since_nav, tmp) < 0 )
       goto tact_failed;
     XDEC(tmp);
   }
@@ -986,16 +851,16 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
     XDEC(tmp);
     send = fix;
     if ( !send )
-    { if ( (tmp = aget(&self->g[G_TS], ts, s__last_nav_key)) == NULL ||
+    { if ( (tmp = PyObject_GetAttr(ts, s__last_nav_key)) == NULL ||
 	   (send = nav_key_ne(key, kvals, nkv, tmp)) < 0 )
 	goto tact_failed;
       XDEC(tmp);
     }
-    if ( !send && (send = attr_is(&self->g[G_TS], ts, s__last_est, Py_None)) < 0 )
+    if ( !send && (send = attr_is(ts, s__last_est, Py_None)) < 0 )
       goto tact_failed;
     if ( !send )
-    { PyObject *n = aget(&self->g[G_TS], ts, s__ticks_since_nav), *p = NULL;
-      if ( n == NULL || (p = aget(&self->g[G_TS], ts, s_nav_period_ticks)) == NULL )
+    { PyObject *n = PyObject_GetAttr(ts, s__ticks_since_nav), *p = NULL;
+      if ( n == NULL || (p = PyObject_GetAttr(ts, s_nav_period_ticks)) == NULL )
       { Py_XDECREF(n);
 	goto tact_failed;
       }
@@ -1009,7 +874,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
     { if ( !fix )
       { /* the estimate the world brought stands for the nav's answer; the
 	   nav goes back with the head command */
-	if ( aset(&self->g[G_TS], ts, s__last_est, est_t) < 0 ||
+	if ( PyObject_SetAttr(ts, s__last_est, est_t) < 0 ||
 	     PyObject_SetItem(nav_req, s_type, s_nav) < 0 )
 	  goto tact_failed;
 	if ( (handed_new = PyList_New(1)) == NULL )
@@ -1017,7 +882,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
 	PyList_SET_ITEM(handed_new, 0, Py_NewRef(nav_req));
       } else
       { /* a fix: the nav goes to the execution level at once (Python) */
-	PyObject *client = aget(&self->g[G_TS], ts, s_execution), *fn = NULL;
+	PyObject *client = PyObject_GetAttr(ts, s_execution), *fn = NULL;
 	if ( client == NULL || (fn = PyObject_GetAttr(client, s_request)) == NULL )
 	{ Py_XDECREF(client);
 	  goto tact_failed;
@@ -1034,18 +899,18 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
 	Py_DECREF(args);
 	Py_DECREF(kw);
 	Py_DECREF(fn);
-	if ( tmp == NULL || aset(&self->g[G_TS], ts, s__last_est, tmp) < 0 )
+	if ( tmp == NULL || PyObject_SetAttr(ts, s__last_est, tmp) < 0 )
 	  goto tact_failed;
 	XDEC(tmp);
       }
       if ( key == NULL && (key = tuple_of(kvals, nkv)) == NULL )
 	goto tact_failed;
-      if ( aset(&self->g[G_TS], ts, s__last_nav_key, key) < 0 ||
-	   aset(&self->g[G_TS], ts, s__ticks_since_nav, zero_int) < 0 )
+      if ( PyObject_SetAttr(ts, s__last_nav_key, key) < 0 ||
+	   PyObject_SetAttr(ts, s__ticks_since_nav, zero_int) < 0 )
 	goto tact_failed;
     }
   }
-  { PyObject *e = aget(&self->g[G_TS], ts, s__last_est);
+  { PyObject *e = PyObject_GetAttr(ts, s__last_est);
     if ( e == NULL )
       goto tact_failed;
     res = call1(r[R_nav], s_on_estimate, e);
@@ -1055,9 +920,9 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
     if ( unpack2(res, &head, &events) < 0 )	/* head, events = res */
       goto tact_failed;
   }
-  if ( (b = attr_true(NULL, r[R_nav], s_losses)) < 0 )
+  if ( (b = attr_true(r[R_nav], s_losses)) < 0 )
     goto tact_failed;
-  if ( !b && (b = attr_true(NULL, r[R_nav], s_plans)) < 0 )
+  if ( !b && (b = attr_true(r[R_nav], s_plans)) < 0 )
     goto tact_failed;
   if ( b )
   { if ( (tmp = call0(ts, s__write_losses)) == NULL )
@@ -1067,7 +932,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
   if ( PyObject_SetItem(head, s_type, s_head_command) < 0 )
     goto tact_failed;
   if ( !(PyList_CheckExact(events) && PyList_GET_SIZE(events) == 0) )
-  { PyObject *evq = aget(&self->g[G_TS], ts, s_events);
+  { PyObject *evq = PyObject_GetAttr(ts, s_events);
     if ( evq == NULL )
       goto tact_failed;
     tmp = call1(evq, s_extend, events);
@@ -1076,24 +941,24 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
       goto tact_failed;
     XDEC(tmp);
   }
-  if ( (b = attr_is(&self->g[G_TS], ts, s_pending_directive, Py_None)) < 0 )
+  if ( (b = attr_is(ts, s_pending_directive, Py_None)) < 0 )
     goto tact_failed;
-  if ( !b && (b = attr_true(&self->g[G_TS], ts, s_events)) != 0 )
+  if ( !b && (b = attr_true(ts, s_events)) != 0 )
   { if ( b < 0 || (tmp = call0(ts, s__deliver)) == NULL )
       goto tact_failed;
     XDEC(tmp);
   }
   { /* held in lockstep while the strategic level has an event to answer */
     int held = 0;
-    PyObject *mode = aget(&self->g[G_TS], ts, s_mode);
+    PyObject *mode = PyObject_GetAttr(ts, s_mode);
     if ( mode == NULL )
       goto tact_failed;
     held = PyObject_RichCompareBool(mode, s_lockstep, Py_EQ);
     Py_DECREF(mode);
     if ( held > 0 )
-      held = attr_true(&self->g[G_TS], ts, s_awaiting_ack);
+      held = attr_true(ts, s_awaiting_ack);
     if ( held > 0 )
-    { held = attr_true(&self->g[G_TS], ts, s_end);
+    { held = attr_true(ts, s_end);
       held = held < 0 ? -1 : !held;
     }
     if ( held < 0 )
@@ -1112,9 +977,9 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
       PyObject *hd = PyTuple_Pack(3, pending, head, handed_new ? handed_new : Py_None);
       if ( hd == NULL )
 	goto error;
-      b = aset(&self->g[G_TS], ts, s_held_tick, hd);
+      b = PyObject_SetAttr(ts, s_held_tick, hd);
       Py_DECREF(hd);
-      if ( b < 0 || count_handled(&self->g[G_TACT_SVC], r[R_tact_svc]) < 0 )
+      if ( b < 0 || count_handled(r[R_tact_svc]) < 0 )
 	goto error;
       if ( (head_reply = wait_reply(self, r[R_tact_client], call)) == NULL )
 	goto error;
@@ -1123,7 +988,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
       goto tact_replied;
     }
   }
-  if ( (tmp = aget(&self->g[G_TS], ts, s_end)) == NULL || PyObject_SetItem(head, s_end, tmp) < 0 )
+  if ( (tmp = PyObject_GetAttr(ts, s_end)) == NULL || PyObject_SetItem(head, s_end, tmp) < 0 )
     goto tact_failed;
   XDEC(tmp);
   /* Service.reply(pending, head[, attach=[nav]]): checked; the nav copied */
@@ -1156,7 +1021,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
     goto error;
   if ( b )
   { head_reply = Py_NewRef(head);
-    if ( count_handled(&self->g[G_TACT_SVC], r[R_tact_svc]) < 0 )
+    if ( count_handled(r[R_tact_svc]) < 0 )
       goto error;
   } else
   { /* Service.reply itself (normalises, or answers an internal error) */
@@ -1174,10 +1039,10 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
       tmp = PyObject_VectorcallMethod(s_reply, a, 3, kw_attach);	/* inside the handler */
       if ( tmp == NULL )
 	goto tact_failed;
-      if ( count_handled(&self->g[G_TACT_SVC], r[R_tact_svc]) < 0 )
+      if ( count_handled(r[R_tact_svc]) < 0 )
 	goto error;
     } else
-    { if ( count_handled(&self->g[G_TACT_SVC], r[R_tact_svc]) < 0 )
+    { if ( count_handled(r[R_tact_svc]) < 0 )
 	goto error;
       PyObject *a[3] = { r[R_tact_svc], pending, head };
       if ( (tmp = PyObject_VectorcallMethod(s_reply, a, 3, NULL)) == NULL )
@@ -1190,16 +1055,16 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
       goto error;
   }
 tact_replied:
-  if ( aset(&self->g[G_SS], ss, s__handed, handed_out) < 0 )
+  if ( PyObject_SetAttr(ss, s__handed, handed_out) < 0 )
     goto error;
 
   /* -- the world's rest of SimService.step */
   if ( (c3 = clock_s(self)) == -1.0 && PyErr_Occurred() )
     goto error;
-  if ( (b = attr_is(&self->g[G_SS], ss, s_wall_first, Py_None)) < 0 )
+  if ( (b = attr_is(ss, s_wall_first, Py_None)) < 0 )
     goto error;
   if ( b )
-  { if ( (tmp = PyFloat_FromDouble(c3)) == NULL || aset(&self->g[G_SS], ss, s_wall_first, tmp) < 0 )
+  { if ( (tmp = PyFloat_FromDouble(c3)) == NULL || PyObject_SetAttr(ss, s_wall_first, tmp) < 0 )
       goto error;
     XDEC(tmp);
   }
@@ -1279,7 +1144,7 @@ tact_replied:
     Py_DECREF(volts);
     if ( pings == NULL )
       goto error;
-    b = aset(&self->g[G_SS], ss, s_pings, pings);
+    b = PyObject_SetAttr(ss, s_pings, pings);
     if ( b == 0 && (b = PyObject_IsTrue(pings)) > 0 )
     { /* the tick's sonar lines (t, bearing, range, valid) in one write */
       PyObject *rows = PySequence_List(pings), *text;
@@ -1337,7 +1202,7 @@ tact_replied:
     if ( b < 0 )
       goto error;
   }
-  if ( (b = attr_true(NULL, w, s_contact_log)) < 0 )
+  if ( (b = attr_true(w, s_contact_log)) < 0 )
     goto error;
   if ( b )				/* rare: the world touched a wall or the cylinder */
   { if ( (tmp = call0(ss, s_report_contacts)) == NULL )
@@ -1346,11 +1211,11 @@ tact_replied:
   }
   if ( (c4 = clock_s(self)) == -1.0 && PyErr_Occurred() )
     goto error;
-  if ( (tmp = PyFloat_FromDouble(c4)) == NULL || aset(&self->g[G_SS], ss, s_wall_last, tmp) < 0 )
+  if ( (tmp = PyFloat_FromDouble(c4)) == NULL || PyObject_SetAttr(ss, s_wall_last, tmp) < 0 )
     goto error;
   XDEC(tmp);
   { /* SimService.cost_s, as the Python adds them */
-    PyObject *cost = aget(&self->g[G_SS], ss, s_cost_s);
+    PyObject *cost = PyObject_GetAttr(ss, s_cost_s);
     PyObject *ck[3] = { s_execution, s_tactical, s_world };
     double dv[3] = { c2 - c1, c3 - c2, c4 - c3 + c1 - c0 };
     if ( cost == NULL )
@@ -1372,7 +1237,7 @@ tact_replied:
     }
     Py_DECREF(cost);
   }
-  if ( (tmp = PyNumber_Add(tick, one_int)) == NULL || aset(&self->g[G_SS], ss, s_tick, tmp) < 0 )
+  if ( (tmp = PyNumber_Add(tick, one_int)) == NULL || PyObject_SetAttr(ss, s_tick, tmp) < 0 )
     goto error;
   XDEC(tmp);
   { /* the run's end: SimService.check_end, called when it has something to do */
@@ -1381,7 +1246,7 @@ tact_replied:
       goto error;
     XDEC(tmp);
     if ( !end )
-    { PyObject *cap = aget(&self->g[G_SS], ss, s_max_sim_time_s), *now = NULL;
+    { PyObject *cap = PyObject_GetAttr(ss, s_max_sim_time_s), *now = NULL;
       if ( cap == NULL )
 	goto error;
       if ( cap != Py_None )
@@ -1461,10 +1326,6 @@ Tick_init(Tick *self, PyObject *args, PyObject *kwds)
   static char *kwlist[] = { "refs", NULL };
 
   self->ready = 0;			/* until every reference below is in */
-  for(int i = 0; i < N_GUARDS; i++)	/* the objects may be others: look again */
-  { Py_CLEAR(self->g[i].type);
-    self->g[i].obj = NULL;
-  }
   if ( !PyArg_ParseTupleAndKeywords(args, kwds, "O!:Tick", kwlist, &PyDict_Type, &refs) )
     return -1;
   for(int i = 0; i < N_REFS; i++)
@@ -1537,8 +1398,6 @@ static int
 Tick_traverse(Tick *self, visitproc visit, void *arg)
 { for(int i = 0; i < N_REFS; i++)
     Py_VISIT(self->r[i]);
-  for(int i = 0; i < N_GUARDS; i++)
-    Py_VISIT(self->g[i].type);
   return 0;
 }
 
@@ -1547,10 +1406,6 @@ Tick_clear(Tick *self)
 { self->ready = 0;			/* a cycle's clearing: a later call must not crash */
   for(int i = 0; i < N_REFS; i++)
     Py_CLEAR(self->r[i]);
-  for(int i = 0; i < N_GUARDS; i++)
-  { Py_CLEAR(self->g[i].type);
-    self->g[i].obj = NULL;
-  }
   Py_CLEAR(self->nav_fields);
   return 0;
 }

@@ -310,11 +310,11 @@ def test_the_logs_written_from_c_are_linelogs_bytes(tmp_path, recorder, monkeypa
 
 
 def test_attributes_changed_under_the_compiled_tick_are_seen(tmp_path, recorder):
-    """engine/_fused.c reads the engine's own objects' attributes from their
-    dicts under a guard (the type's version, the class, the dict pointer):
-    a dict replaced on the instance, a class assigned anew, and a property put
-    on the class mid-run (a data descriptor, which the instance's dict must not
-    shadow) are each seen at once. The property answers what the instance
+    """The compiled tick reads the engine's own objects' attributes each tick
+    as the Python lines do (a cache of them was tried, docs/PERFORMANCE.md
+    17.eng): a dict replaced on the instance, a class assigned anew, and a
+    property put on the class mid-run (a data descriptor, which the
+    instance's dict must not shadow) are each seen at once. The property answers what the instance
     holds (and its setter stores there, for the next run's start), so both
     runs are the same run; its getter must have been called by the compiled
     tick on every tick after it came."""
