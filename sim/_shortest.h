@@ -19,7 +19,7 @@
 
 #include "_ryu_tables.h"
 
-typedef unsigned __int128 phx_u128;
+__extension__ typedef unsigned __int128 phx_u128;	/* GCC, Clang */
 
 /* ceil(log2(5**e)) for 1 <= e <= 3528 (and 1 for e = 0) */
 static inline int32_t phx_pow5bits(int32_t e) { return (int32_t)(((uint32_t)e * 1217359u) >> 19) + 1; }
