@@ -184,17 +184,39 @@ static inline int phx_decimal_length(uint64_t v)
   return t + (v >= PHX_POW10[t]);
 }
 
-/* the n decimal digits of v (v < 10**n, leading zeros written) ending at end */
+/* the two digits of v < 100 at w */
+static inline void phx_pair(char *w, uint32_t v) { memcpy(w, PHX_DIGIT_PAIRS + 2 * v, 2); }
+
+/* the 8 digits of v < 10**8 at w (leading zeros written), in 32-bit steps */
+static inline void phx_digits8(char *w, uint32_t v)
+{ uint32_t a = v / 10000, b = v - 10000 * a;
+  uint32_t a1 = a / 100, b1 = b / 100;
+  phx_pair(w, a1);
+  phx_pair(w + 2, a - 100 * a1);
+  phx_pair(w + 4, b1);
+  phx_pair(w + 6, b - 100 * b1);
+}
+
+/* the n decimal digits of v (v < 10**n, n <= 17, leading zeros written)
+   ending at end: 8 at a time from the end, then the rest two at a time */
 static inline void phx_digits_back(char *end, uint64_t v, int n)
-{ while ( n >= 2 )
-  { uint64_t v100 = v / 100;
+{ while ( n >= 8 )
+  { uint64_t q = v / 100000000u;
+    end -= 8;
+    phx_digits8(end, (uint32_t)(v - 100000000u * q));
+    v = q;
+    n -= 8;
+  }
+  uint32_t u = (uint32_t)v;		/* < 10**7 now */
+  while ( n >= 2 )
+  { uint32_t u100 = u / 100;
     end -= 2;
-    memcpy(end, PHX_DIGIT_PAIRS + 2 * (v - 100 * v100), 2);
-    v = v100;
+    phx_pair(end, u - 100 * u100);
+    u = u100;
     n -= 2;
   }
   if ( n == 1 )
-    end[-1] = (char)('0' + (int)v);
+    end[-1] = (char)('0' + (int)u);
 }
 
 /* repr(x) of a double at w (room for 32 chars); returns the end.  The layout
