@@ -23,6 +23,7 @@
 
 #include <charconv>
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
 #include <string>
 
@@ -98,14 +99,73 @@ char *write_float_tochars(char *w, double x) {
     return w + (nf - (decpt - 1));
 }
 
-// Append repr(x) of a finite or non-finite double.
-void append_float(std::string &out, double x) {
-    char buf[32];
-    out.append(buf, write_float(buf, x) - buf);
+// The text of a line or of a tick's lines, built in place: what these
+// functions used of std::string (append, +=, data, size, reserve, erase of
+// the first char), on a buffer of 1 KiB on the stack that moves to the heap
+// when a text outgrows it, and `tail` / `commit` to write a cell's
+// characters where they go (no copy through a second buffer). A failed
+// allocation is remembered; `failed()` then makes the caller raise
+// MemoryError (std::string would have thrown).
+class Text {
+  public:
+    Text() : b_(local_), n_(0), cap_(sizeof local_), failed_(false) {}
+    ~Text() {
+        if (b_ != local_) std::free(b_);
+    }
+    Text(const Text &) = delete;
+    Text &operator=(const Text &) = delete;
+
+    const char *data() const { return b_; }
+    size_t size() const { return n_; }
+    bool failed() const { return failed_; }
+    char operator[](size_t i) const { return b_[i]; }
+    void reserve(size_t k) { room(k > n_ ? k - n_ : 0); }
+    void append(const char *s, size_t k) {
+        if (!room(k)) return;
+        std::memcpy(b_ + n_, s, k);
+        n_ += k;
+    }
+    Text &operator+=(char c) {
+        if (room(1)) b_[n_++] = c;
+        return *this;
+    }
+    void erase_first() {            // erase(0, 1)
+        if (n_ == 0) return;
+        std::memmove(b_, b_ + 1, --n_);
+    }
+    // room for k more chars at the end: where to write them, or nullptr
+    char *tail(size_t k) { return room(k) ? b_ + n_ : nullptr; }
+    void commit(const char *end) { n_ = size_t(end - b_); }
+
+  private:
+    bool room(size_t k) {
+        if (n_ + k <= cap_) return !failed_;
+        if (failed_) return false;
+        size_t cap = cap_ * 2 > n_ + k ? cap_ * 2 : n_ + k;
+        char *b = static_cast<char *>(b_ == local_ ? std::malloc(cap) : std::realloc(b_, cap));
+        if (b == nullptr) {
+            failed_ = true;
+            return false;
+        }
+        if (b_ == local_) std::memcpy(b, local_, n_);
+        b_ = b;
+        cap_ = cap;
+        return true;
+    }
+    char local_[1024];
+    char *b_;
+    size_t n_, cap_;
+    bool failed_;
+};
+
+// Append repr(x) of a finite or non-finite double (at most 24 chars).
+void append_float(Text &out, double x) {
+    char *w = out.tail(32);
+    if (w != nullptr) out.commit(write_float(w, x));
 }
 
 // Append the text of a str object, quoted if it must be; false on error.
-bool append_text(std::string &out, PyObject *s) {
+bool append_text(Text &out, PyObject *s) {
     Py_ssize_t n;
     const char *u = PyUnicode_AsUTF8AndSize(s, &n);
     if (u == nullptr) return false;
@@ -131,7 +191,7 @@ bool append_text(std::string &out, PyObject *s) {
 }
 
 // Append one cell; false on error (a Python exception is set).
-bool append_cell(std::string &out, PyObject *v) {
+bool append_cell(Text &out, PyObject *v) {
     if (PyFloat_CheckExact(v)) {
         append_float(out, PyFloat_AS_DOUBLE(v));
         return true;
@@ -168,7 +228,7 @@ bool append_cell(std::string &out, PyObject *v) {
     return ok;
 }
 
-bool append_line(std::string &out, PyObject *row) {
+bool append_line(Text &out, PyObject *row) {
     PyObject *seq = PySequence_Fast(row, "a row must be a sequence");
     if (seq == nullptr) return false;
     Py_ssize_t n = PySequence_Fast_GET_SIZE(seq);
@@ -183,7 +243,8 @@ bool append_line(std::string &out, PyObject *row) {
     return ok;
 }
 
-PyObject *to_str(const std::string &out) {
+PyObject *to_str(const Text &out) {
+    if (out.failed()) return PyErr_NoMemory();
     // the usual line is ASCII: copied into a str of one byte per character
     // (the same str object as the decoder would give, without decoding)
     const unsigned char *p = reinterpret_cast<const unsigned char *>(out.data());
@@ -198,7 +259,7 @@ PyObject *to_str(const std::string &out) {
 
 // Append the cells m[k] for the keys k of `keys` (a tuple), each after a
 // comma; false on error (a KeyError names a missing key, as m[k] would).
-bool append_mapped(std::string &out, PyObject *m, PyObject *keys) {
+bool append_mapped(Text &out, PyObject *m, PyObject *keys) {
     if (!PyTuple_Check(keys)) {
         PyErr_SetString(PyExc_TypeError, "the keys must be a tuple");
         return false;
@@ -227,7 +288,7 @@ bool append_mapped(std::string &out, PyObject *m, PyObject *keys) {
 }
 
 // The head's cells into out, comma-separated (the start of a mapped line).
-bool append_head(std::string &out, PyObject *const *hs, Py_ssize_t nh) {
+bool append_head(Text &out, PyObject *const *hs, Py_ssize_t nh) {
     bool ok = true;
     for (Py_ssize_t i = 0; i < nh && ok; ++i) {
         if (i) out += ',';
@@ -237,8 +298,8 @@ bool append_head(std::string &out, PyObject *const *hs, Py_ssize_t nh) {
 }
 
 // The end of a mapped line: no leading comma when there was no head, the newline.
-void end_mapped(std::string &out, Py_ssize_t nh) {
-    if (nh == 0 && out.size() && out[0] == ',') out.erase(0, 1);
+void end_mapped(Text &out, Py_ssize_t nh) {
+    if (nh == 0 && out.size() && out[0] == ',') out.erase_first();
     out += '\n';
 }
 
@@ -255,8 +316,7 @@ PyObject *csv_line_mapped(PyObject *, PyObject *const *args, Py_ssize_t nargs) {
         Py_DECREF(head);
         return nullptr;
     }
-    std::string out;
-    out.reserve(640);
+    Text out;
     Py_ssize_t nh = PySequence_Fast_GET_SIZE(head);
     bool ok = append_head(out, PySequence_Fast_ITEMS(head), nh);
     Py_ssize_t np = PySequence_Fast_GET_SIZE(parts);
@@ -277,14 +337,13 @@ PyObject *csv_line_mapped(PyObject *, PyObject *const *args, Py_ssize_t nargs) {
 }
 
 PyObject *csv_line(PyObject *, PyObject *row) {
-    std::string out;
-    out.reserve(640);
+    Text out;
     if (!append_line(out, row)) return nullptr;
     return to_str(out);
 }
 
 // The text of csv_lines(rows) into out; false with the Python error set.
-static bool lines_text(PyObject *rows, std::string &out) {
+static bool lines_text(PyObject *rows, Text &out) {
     PyObject *seq = PySequence_Fast(rows, "rows must be a sequence");
     if (seq == nullptr) return false;
     Py_ssize_t n = PySequence_Fast_GET_SIZE(seq);
@@ -297,7 +356,7 @@ static bool lines_text(PyObject *rows, std::string &out) {
 }
 
 PyObject *csv_lines(PyObject *, PyObject *rows) {
-    std::string out;
+    Text out;
     if (!lines_text(rows, out)) return nullptr;
     return to_str(out);
 }
@@ -305,7 +364,7 @@ PyObject *csv_lines(PyObject *, PyObject *rows) {
 PyObject *float_repr(PyObject *, PyObject *v) {
     double x = PyFloat_AsDouble(v);
     if (x == -1.0 && PyErr_Occurred()) return nullptr;
-    std::string out;
+    Text out;
     append_float(out, x);
     return to_str(out);
 }
@@ -314,7 +373,8 @@ PyObject *float_repr_tochars(PyObject *, PyObject *v) {
     double x = PyFloat_AsDouble(v);
     if (x == -1.0 && PyErr_Occurred()) return nullptr;
     char buf[32];
-    std::string out(buf, write_float_tochars(buf, x) - buf);
+    Text out;
+    out.append(buf, size_t(write_float_tochars(buf, x) - buf));
     return to_str(out);
 }
 
@@ -343,15 +403,15 @@ PyObject *floats_differ(PyObject *, PyObject *buf) {
 
 // -- the C API (sim/_csvrow_api.h): the same text as bytes ---------------
 
-PyObject *to_bytes(const std::string &out) {
+PyObject *to_bytes(const Text &out) {
+    if (out.failed()) return PyErr_NoMemory();
     return PyBytes_FromStringAndSize(out.data(), (Py_ssize_t)out.size());
 }
 
 // csv_line_mapped's line of head[0..nh-1] and the (mapping, keys) pairs laid
 // out flat, as bytes; formatted by the same functions in the same order.
 PyObject *mapped_bytes(PyObject *const *head, Py_ssize_t nh, PyObject *const *pairs, Py_ssize_t np) {
-    std::string out;
-    out.reserve(640);
+    Text out;
     bool ok = append_head(out, head, nh);
     for (Py_ssize_t i = 0; i < np && ok; ++i) ok = append_mapped(out, pairs[2 * i], pairs[2 * i + 1]);
     if (!ok) return nullptr;
@@ -361,7 +421,7 @@ PyObject *mapped_bytes(PyObject *const *head, Py_ssize_t nh, PyObject *const *pa
 
 // csv_lines(rows) as bytes.
 PyObject *lines_bytes(PyObject *rows) {
-    std::string out;
+    Text out;
     if (!lines_text(rows, out)) return nullptr;
     return to_bytes(out);
 }

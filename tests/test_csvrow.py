@@ -230,3 +230,24 @@ def test_the_c_api_bytes_are_the_utf8_of_the_text():
         _csvrow.lines_bytes([["\ud800"]])
     with pytest.raises(UnicodeEncodeError):
         "\ud800".encode("utf-8")
+
+
+@pytest.mark.skipif(not BUILT, reason="sim/_csvrow.so not built (make setup builds it)")
+def test_texts_longer_than_the_stack_buffer_are_whole():
+    """sim/_csvrow.cc builds each text in a 1 KiB buffer on the stack that moves
+    to the heap when it outgrows it: lines and runs of lines far beyond it
+    (long quoted cells, hundreds of floats, thousands of rows, the first
+    cell's comma dropped after the move) are the Python formatter's text."""
+    from sim._csvrow import csv_line_mapped as c_mapped, csv_lines as c_lines, csv_line as c_line
+    rnd = random.Random(1216)
+    long_cell = 'a,"b"\n' * 700 + "ü" * 300
+    row = [long_cell] + list(_random_doubles(150, seed=3)) + ["x" * 2000]
+    assert len(csvrow.csv_line_python(row)) > 8000
+    assert c_line(row) == csvrow.csv_line_python(row)
+    rows = [[rnd.random(), rnd.choice(["", "p,q", "r"]), rnd.getrandbits(70), long_cell[: rnd.randint(0, 900)]]
+            for _ in range(3000)]
+    assert c_lines(rows) == csvrow.csv_lines_python(rows)
+    keys = tuple(f"k{i}" for i in range(400))
+    m = {k: rnd.uniform(-1e6, 1e6) for k in keys}
+    for head in ((), (long_cell,), (1.5, "x")):
+        assert c_mapped(head, ((m, keys),)) == csvrow.csv_line_mapped_python(head, ((m, keys),))
