@@ -257,19 +257,131 @@ PyObject *to_str(const Text &out) {
     return s;
 }
 
-// Append the cells m[k] for the keys k of `keys` (a tuple), each after a
-// comma; false on error (a KeyError names a missing key, as m[k] would).
-bool append_mapped(Text &out, PyObject *m, PyObject *keys) {
+// A dict's layout learned for a keys tuple (append_mapped): the dict's keys
+// in its order (the very objects), and for each of the tuple's keys its
+// place among them. A dict of the same size with the same key objects in the
+// same places holds each of the tuple's keys at its learned place, so one
+// walk over it (PyDict_Next) finds every cell's value without a lookup each.
+// Learned from the first exact dict with all the keys, for at most
+// N_MAPPED keys tuples (the world's two); anything else is looked up.
+struct Mapped {
+    PyObject *keys;               // the keys tuple (strong reference)
+    Py_ssize_t n;                 // the dict's size
+    PyObject **dict_keys;         // its n keys in order (strong references)
+    Py_ssize_t *at;               // the place of keys[i] among them
+};
+constexpr int N_MAPPED = 8;
+constexpr Py_ssize_t MAX_MAPPED_DICT = 64;
+Mapped mapped[N_MAPPED];
+int n_mapped = 0;
+
+const Mapped *mapped_of(PyObject *keys) {
+    for (int i = 0; i < n_mapped; ++i)
+        if (mapped[i].keys == keys) return &mapped[i];
+    return nullptr;
+}
+
+// learn m's layout for keys (m an exact dict holding every key); quietly
+// nothing when the table is full or something does not fit
+void learn_mapped(PyObject *m, PyObject *keys) {
+    Py_ssize_t n = PyDict_GET_SIZE(m), nk = PyTuple_GET_SIZE(keys), pos = 0, j = 0;
+    if (n_mapped >= N_MAPPED || n > MAX_MAPPED_DICT || mapped_of(keys) != nullptr) return;
+    PyObject **dk = static_cast<PyObject **>(PyMem_Malloc(sizeof(PyObject *) * (n ? n : 1)));
+    Py_ssize_t *at = static_cast<Py_ssize_t *>(PyMem_Malloc(sizeof(Py_ssize_t) * (nk ? nk : 1)));
+    PyObject *k, *v;
+    if (dk == nullptr || at == nullptr) goto fail;
+    while (j < n && PyDict_Next(m, &pos, &k, &v)) dk[j++] = k;
+    if (j != n) goto fail;
+    for (Py_ssize_t i = 0; i < nk; ++i) {     // each key of the tuple by identity among them
+        at[i] = -1;
+        for (Py_ssize_t q = 0; q < n && at[i] < 0; ++q)
+            if (dk[q] == PyTuple_GET_ITEM(keys, i)) at[i] = q;
+        if (at[i] < 0) goto fail;              // an equal key of another object: look it up
+    }
+    for (Py_ssize_t q = 0; q < n; ++q) Py_INCREF(dk[q]);
+    Py_INCREF(keys);
+    mapped[n_mapped++] = Mapped{keys, n, dk, at};
+    return;
+fail:
+    PyMem_Free(dk);
+    PyMem_Free(at);
+}
+
+// The cells of a line, gathered before any is formatted (as the Python
+// formatter makes the row first): new references, in order.
+class Cells {
+  public:
+    Cells() : v_(local_), n_(0), cap_(sizeof local_ / sizeof local_[0]) {}
+    ~Cells() {
+        for (Py_ssize_t i = 0; i < n_; ++i) Py_DECREF(v_[i]);
+        if (v_ != local_) PyMem_Free(v_);
+    }
+    Cells(const Cells &) = delete;
+    Cells &operator=(const Cells &) = delete;
+    Py_ssize_t size() const { return n_; }
+    PyObject *operator[](Py_ssize_t i) const { return v_[i]; }
+    // take a new reference (false, with MemoryError, when there is no room)
+    bool push(PyObject *o) {
+        if (n_ == cap_) {
+            Py_ssize_t cap = 2 * cap_;
+            PyObject **v = static_cast<PyObject **>(v_ == local_ ? PyMem_Malloc(sizeof(PyObject *) * cap)
+                                                                 : PyMem_Realloc(v_, sizeof(PyObject *) * cap));
+            if (v == nullptr) {
+                Py_DECREF(o);
+                PyErr_NoMemory();
+                return false;
+            }
+            if (v_ == local_) std::memcpy(v, local_, sizeof local_);
+            v_ = v;
+            cap_ = cap;
+        }
+        v_[n_++] = o;
+        return true;
+    }
+
+  private:
+    PyObject *local_[64];
+    PyObject **v_;
+    Py_ssize_t n_, cap_;
+};
+
+// m's cells for keys through its learned layout L: true when m has it (the
+// values pushed), false when not (nothing pushed); -1 on error.
+int gather_walk(Cells &cells, const Mapped *L, PyObject *m) {
+    PyObject *vals[MAX_MAPPED_DICT];
+    Py_ssize_t pos = 0, q = 0;
+    PyObject *k, *v;
+    if (PyDict_GET_SIZE(m) != L->n) return 0;
+    while (PyDict_Next(m, &pos, &k, &v)) {      // no Python code runs in the walk
+        if (q >= L->n || k != L->dict_keys[q]) return 0;
+        vals[q++] = v;
+    }
+    if (q != L->n) return 0;
+    Py_ssize_t nk = PyTuple_GET_SIZE(L->keys);
+    for (Py_ssize_t i = 0; i < nk; ++i)
+        if (!cells.push(Py_NewRef(vals[L->at[i]]))) return -1;
+    return 1;
+}
+
+// Gather the cells m[k] for the keys k of `keys` (a tuple); false on error
+// (a KeyError names a missing key, as m[k] would).
+bool gather_mapped(Cells &cells, PyObject *m, PyObject *keys) {
     if (!PyTuple_Check(keys)) {
         PyErr_SetString(PyExc_TypeError, "the keys must be a tuple");
         return false;
     }
     Py_ssize_t n = PyTuple_GET_SIZE(keys);
+    bool exact = PyDict_CheckExact(m) && PyTuple_CheckExact(keys);
+    const Mapped *L = exact ? mapped_of(keys) : nullptr;
+    if (L != nullptr) {
+        int got = gather_walk(cells, L, m);
+        if (got != 0) return got > 0;
+    }
     for (Py_ssize_t i = 0; i < n; ++i) {
         PyObject *k = PyTuple_GET_ITEM(keys, i);
         PyObject *v;
         if (PyDict_CheckExact(m)) {
-            v = PyDict_GetItemWithError(m, k);     // borrowed
+            v = PyDict_GetItemWithError(m, k);     // borrowed, held at once
             if (v == nullptr) {
                 if (!PyErr_Occurred()) PyErr_SetObject(PyExc_KeyError, k);
                 return false;
@@ -279,28 +391,27 @@ bool append_mapped(Text &out, PyObject *m, PyObject *keys) {
             v = PyObject_GetItem(m, k);
             if (v == nullptr) return false;
         }
-        out += ',';
-        bool ok = append_cell(out, v);
-        Py_DECREF(v);
-        if (!ok) return false;
+        if (!cells.push(v)) return false;
     }
+    if (exact && L == nullptr && n > 0) learn_mapped(m, keys);   // every key was found: learn where
     return true;
 }
 
-// The head's cells into out, comma-separated (the start of a mapped line).
-bool append_head(Text &out, PyObject *const *hs, Py_ssize_t nh) {
-    bool ok = true;
-    for (Py_ssize_t i = 0; i < nh && ok; ++i) {
+// The mapped line of head[0..nh-1] and the (mapping, keys) pairs laid out
+// flat: every cell gathered first, then each formatted, comma-separated, and
+// the newline.
+bool mapped_text(Text &out, PyObject *const *head, Py_ssize_t nh, PyObject *const *pairs, Py_ssize_t np) {
+    Cells cells;
+    for (Py_ssize_t i = 0; i < nh; ++i)
+        if (!cells.push(Py_NewRef(head[i]))) return false;
+    for (Py_ssize_t i = 0; i < np; ++i)
+        if (!gather_mapped(cells, pairs[2 * i], pairs[2 * i + 1])) return false;
+    for (Py_ssize_t i = 0; i < cells.size(); ++i) {
         if (i) out += ',';
-        ok = append_cell(out, hs[i]);
+        if (!append_cell(out, cells[i])) return false;
     }
-    return ok;
-}
-
-// The end of a mapped line: no leading comma when there was no head, the newline.
-void end_mapped(Text &out, Py_ssize_t nh) {
-    if (nh == 0 && out.size() && out[0] == ',') out.erase_first();
     out += '\n';
+    return true;
 }
 
 // csv_line_mapped(head, parts): the line of (*head, *(m[k] for m, keys in parts for k in keys)).
@@ -316,23 +427,26 @@ PyObject *csv_line_mapped(PyObject *, PyObject *const *args, Py_ssize_t nargs) {
         Py_DECREF(head);
         return nullptr;
     }
-    Text out;
-    Py_ssize_t nh = PySequence_Fast_GET_SIZE(head);
-    bool ok = append_head(out, PySequence_Fast_ITEMS(head), nh);
-    Py_ssize_t np = PySequence_Fast_GET_SIZE(parts);
+    Py_ssize_t nh = PySequence_Fast_GET_SIZE(head), np = PySequence_Fast_GET_SIZE(parts);
     PyObject **ps = PySequence_Fast_ITEMS(parts);
+    PyObject **flat = static_cast<PyObject **>(PyMem_Malloc(sizeof(PyObject *) * (2 * np + 1)));
+    bool ok = flat != nullptr;
+    if (!ok) PyErr_NoMemory();
     for (Py_ssize_t i = 0; i < np && ok; ++i) {
         if (!PyTuple_Check(ps[i]) || PyTuple_GET_SIZE(ps[i]) != 2) {
             PyErr_SetString(PyExc_TypeError, "parts must be a sequence of (mapping, keys) pairs");
             ok = false;
             break;
         }
-        ok = append_mapped(out, PyTuple_GET_ITEM(ps[i], 0), PyTuple_GET_ITEM(ps[i], 1));
+        flat[2 * i] = PyTuple_GET_ITEM(ps[i], 0);        // held by parts (held here)
+        flat[2 * i + 1] = PyTuple_GET_ITEM(ps[i], 1);
     }
+    Text out;
+    ok = ok && mapped_text(out, PySequence_Fast_ITEMS(head), nh, flat, np);
+    PyMem_Free(flat);
     Py_DECREF(head);
     Py_DECREF(parts);
     if (!ok) return nullptr;
-    end_mapped(out, nh);
     return to_str(out);
 }
 
@@ -412,10 +526,7 @@ PyObject *to_bytes(const Text &out) {
 // out flat, as bytes; formatted by the same functions in the same order.
 PyObject *mapped_bytes(PyObject *const *head, Py_ssize_t nh, PyObject *const *pairs, Py_ssize_t np) {
     Text out;
-    bool ok = append_head(out, head, nh);
-    for (Py_ssize_t i = 0; i < np && ok; ++i) ok = append_mapped(out, pairs[2 * i], pairs[2 * i + 1]);
-    if (!ok) return nullptr;
-    end_mapped(out, nh);
+    if (!mapped_text(out, head, nh, pairs, np)) return nullptr;
     return to_bytes(out);
 }
 

@@ -251,3 +251,61 @@ def test_texts_longer_than_the_stack_buffer_are_whole():
     m = {k: rnd.uniform(-1e6, 1e6) for k in keys}
     for head in ((), (long_cell,), (1.5, "x")):
         assert c_mapped(head, ((m, keys),)) == csvrow.csv_line_mapped_python(head, ((m, keys),))
+
+
+@pytest.mark.skipif(not BUILT, reason="sim/_csvrow.so not built (make setup builds it)")
+def test_mapped_cells_found_by_a_learned_walk_are_the_lookups_cells():
+    """sim/_csvrow.cc learns, per keys tuple, where its keys sit in the first
+    dict it formats, and then finds a dict's cells in one walk when the dict
+    has the same key objects in the same places. Against the Python
+    formatter: dicts of the learned layout, with the keys moved, one more or
+    one less, equal keys of other objects, a key missing, and a cell whose
+    repr changes the dict while the line is made (every cell is gathered
+    before any is formatted, as the Python formatter makes its row first)."""
+    from sim._csvrow import csv_line_mapped as c_mapped
+    rnd = random.Random(77)
+    names = [f"c{i}" for i in range(30)]
+    keys = tuple(rnd.sample(names, 20))                 # a tuple of its own: learned here
+
+    def cell():
+        return rnd.choice([rnd.uniform(-9, 9), rnd.randint(-5, 5), "s,t", "", True, 2 ** 80, -0.0])
+
+    target = {}
+
+    class Meddler(float):
+        def __repr__(self):
+            d = target["d"]
+            d.pop(keys[-1], None)                        # the dict changes under the line
+            d[keys[-1]] = 123.25
+            return "meddled"
+
+    for case in range(600):
+        order = list(names)
+        kind = case % 6
+        if kind == 1:
+            rnd.shuffle(order)
+        m = {k: cell() for k in order}
+        if kind == 2:
+            m["extra"] = 1.0
+        elif kind == 3:
+            del m[rnd.choice(keys)]
+        elif kind == 4:
+            k = rnd.choice(keys)
+            v = m.pop(k)
+            m["".join(list(k))] = v                      # equal key, another object, at the end
+        if kind == 5:                                    # the same dict twice, each with its meddler
+            m1, m2 = dict(m), dict(m)
+            m1[keys[0]] = m2[keys[0]] = Meddler(1.0)
+            target["d"] = m1
+            want = csvrow.csv_line_mapped_python((1.0,), ((m1, keys),))
+            target["d"] = m2
+            assert c_mapped((1.0,), ((m2, keys),)) == want, case
+            assert "123.25" not in want and m2[keys[-1]] == 123.25   # gathered before it meddled
+            continue
+        try:
+            want = csvrow.csv_line_mapped_python((1.0,), ((dict(m), keys),))
+        except KeyError:
+            with pytest.raises(KeyError):
+                c_mapped((1.0,), ((m, keys),))
+            continue
+        assert c_mapped((1.0,), ((m, keys),)) == want, case
