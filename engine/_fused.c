@@ -184,6 +184,28 @@ write_all(PyObject *raw_write, PyObject *data)
   return 0;
 }
 
+/* d[k] (new reference) as PyObject_GetItem gives it: for an exact dict its
+   lookup, with the KeyError(k) dict_subscript raises for a missing str key
+   (an exact dict has no __missing__); anything else PyObject_GetItem */
+static PyObject *
+item(PyObject *d, PyObject *k)
+{ if ( PyDict_CheckExact(d) && PyUnicode_CheckExact(k) )
+  { PyObject *v = PyDict_GetItemWithError(d, k);
+    if ( v != NULL )
+      return Py_NewRef(v);
+    if ( !PyErr_Occurred() )
+      PyErr_SetObject(PyExc_KeyError, k);
+    return NULL;
+  }
+  return PyObject_GetItem(d, k);
+}
+
+/* d[k] = v as PyObject_SetItem does it (an exact dict's store at once) */
+static int
+set_item(PyObject *d, PyObject *k, PyObject *v)
+{ return PyDict_CheckExact(d) ? PyDict_SetItem(d, k, v) : PyObject_SetItem(d, k, v);
+}
+
 /* obj.name is the object `want` (0 / 1; -1 with an error) */
 static int
 attr_is(PyObject *obj, PyObject *name, PyObject *want)
@@ -735,16 +757,16 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
   }
   if ( (act = call1(r[R_level], s_on_sensors, lmsg)) == NULL )
     goto exec_failed;
-  if ( PyObject_SetItem(act, s_type, s_actuators) < 0 )
+  if ( set_item(act, s_type, s_actuators) < 0 )
     goto exec_failed;
-  if ( (tmp = PyObject_GetItem(r[R_phase], s_name)) == NULL || PyObject_SetItem(act, s_phase, tmp) < 0 )
+  if ( (tmp = item(r[R_phase], s_name)) == NULL || set_item(act, s_phase, tmp) < 0 )
     goto exec_failed;
   XDEC(tmp);
   if ( PyObject_SetItem(r[R_last_t], zero_int, t) < 0 )	/* last_sensors_t[0] = msg["t"] */
     goto exec_failed;
   if ( (est = call0(r[R_level], s_estimate)) == NULL )
     goto exec_failed;
-  if ( PyObject_SetItem(est, s_type, s_estimate) < 0 )
+  if ( set_item(est, s_type, s_estimate) < 0 )
     goto exec_failed;
   /* Service.reply(pending, act, attach=[est]): each checked; accepted as it
      is, each is the message its receiver gets (see the file's head) */
@@ -828,7 +850,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
   /* tactical/service.py TacticalService.on_sonar */
   if ( (nav_req = call1(r[R_nav], s_on_sonar, smsg)) == NULL )
     goto tact_failed;
-  if ( (tmp = PyObject_GetAttr(ts, s_phase)) == NULL || PyObject_SetItem(nav_req, s_phase, tmp) < 0 )
+  if ( (tmp = PyObject_GetAttr(ts, s_phase)) == NULL || set_item(nav_req, s_phase, tmp) < 0 )
     goto tact_failed;
   XDEC(tmp);
   /* key = _nav_key(nav_req): its values, as the itemgetter reads them
@@ -846,7 +868,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
     XDEC(tmp);
   }
   { int fix, send;
-    if ( (tmp = PyObject_GetItem(nav_req, s_fix)) == NULL || (fix = PyObject_IsTrue(tmp)) < 0 )
+    if ( (tmp = item(nav_req, s_fix)) == NULL || (fix = PyObject_IsTrue(tmp)) < 0 )
       goto tact_failed;
     XDEC(tmp);
     send = fix;
@@ -875,7 +897,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
       { /* the estimate the world brought stands for the nav's answer; the
 	   nav goes back with the head command */
 	if ( PyObject_SetAttr(ts, s__last_est, est_t) < 0 ||
-	     PyObject_SetItem(nav_req, s_type, s_nav) < 0 )
+	     set_item(nav_req, s_type, s_nav) < 0 )
 	  goto tact_failed;
 	if ( (handed_new = PyList_New(1)) == NULL )
 	  goto tact_failed;
@@ -929,7 +951,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
       goto tact_failed;
     XDEC(tmp);
   }
-  if ( PyObject_SetItem(head, s_type, s_head_command) < 0 )
+  if ( set_item(head, s_type, s_head_command) < 0 )
     goto tact_failed;
   if ( !(PyList_CheckExact(events) && PyList_GET_SIZE(events) == 0) )
   { PyObject *evq = PyObject_GetAttr(ts, s_events);
@@ -988,7 +1010,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
       goto tact_replied;
     }
   }
-  if ( (tmp = PyObject_GetAttr(ts, s_end)) == NULL || PyObject_SetItem(head, s_end, tmp) < 0 )
+  if ( (tmp = PyObject_GetAttr(ts, s_end)) == NULL || set_item(head, s_end, tmp) < 0 )
     goto tact_failed;
   XDEC(tmp);
   /* Service.reply(pending, head[, attach=[nav]]): checked; the nav copied */
@@ -1072,7 +1094,7 @@ tact_replied:
     PyObject *hk[4] = { s_mode, s_center, s_width, s_step };
     int ok = 1;
     for(int i = 0; i < 4 && ok; i++)
-      ok = (hv[i+1] = PyObject_GetItem(head_reply, hk[i])) != NULL;
+      ok = (hv[i+1] = item(head_reply, hk[i])) != NULL;
     if ( ok )
       tmp = PyObject_VectorcallMethod(s_set_head, hv, 5, NULL);
     for(int i = 1; i < 5; i++)
@@ -1084,7 +1106,7 @@ tact_replied:
   if ( (truth = call0(w, s_truth)) == NULL )
     goto error;
   { /* the telemetry row: t, phase, the truth's cells, the report's */
-    PyObject *ph = PyObject_GetItem(act, s_phase), *line;
+    PyObject *ph = item(act, s_phase), *line;
     if ( ph == NULL )
       goto error;
     if ( self->csv != NULL )
@@ -1133,7 +1155,7 @@ tact_replied:
     if ( volts == NULL )
       goto error;
     for(int i = 0; i < 5; i++)
-    { PyObject *v = PyObject_GetItem(act, vk[i]);
+    { PyObject *v = item(act, vk[i]);
       if ( v == NULL )
       { Py_DECREF(volts);
 	goto error;
@@ -1221,14 +1243,14 @@ tact_replied:
     if ( cost == NULL )
       goto error;
     for(int i = 0; i < 3; i++)
-    { PyObject *old = PyObject_GetItem(cost, ck[i]), *d = NULL, *nw = NULL;
+    { PyObject *old = item(cost, ck[i]), *d = NULL, *nw = NULL;
       if ( old != NULL && PyFloat_CheckExact(old) )	/* float + float: the same IEEE sum */
 	nw = PyFloat_FromDouble(PyFloat_AS_DOUBLE(old) + dv[i]);
       else if ( old != NULL && (d = PyFloat_FromDouble(dv[i])) != NULL )
 	nw = PyNumber_Add(old, d);
       Py_XDECREF(old);
       Py_XDECREF(d);
-      if ( nw == NULL || PyObject_SetItem(cost, ck[i], nw) < 0 )
+      if ( nw == NULL || set_item(cost, ck[i], nw) < 0 )
       { Py_XDECREF(nw);
 	Py_DECREF(cost);
 	goto error;
@@ -1242,7 +1264,7 @@ tact_replied:
   XDEC(tmp);
   { /* the run's end: SimService.check_end, called when it has something to do */
     int end;
-    if ( (tmp = PyObject_GetItem(head_reply, s_end)) == NULL || (end = PyObject_IsTrue(tmp)) < 0 )
+    if ( (tmp = item(head_reply, s_end)) == NULL || (end = PyObject_IsTrue(tmp)) < 0 )
       goto error;
     XDEC(tmp);
     if ( !end )
