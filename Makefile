@@ -130,7 +130,7 @@ $(ZMQIO): bridge/_zmqio.c bridge/_zmqio_api.h $(STAMP)
 $(ONEWAY): bridge/_oneway.c bridge/_zmqio_api.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ bridge/_oneway.c -I"$(PYINC)"
 
-$(CSVROW): sim/_csvrow.cc sim/_csvrow_api.h $(STAMP)
+$(CSVROW): sim/_csvrow.cc sim/_csvrow_api.h sim/_shortest.h sim/_ryu_tables.h $(STAMP)
 	c++ -O2 -g -Wall -Wextra -std=c++17 -fPIC -shared -o $@ sim/_csvrow.cc -I"$(PYINC)"
 
 $(PREDICTOR): execution/_predictor.c common/_capi.h $(STAMP)

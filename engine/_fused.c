@@ -92,6 +92,8 @@ enum { REFS(ENUM) N_REFS };
 static const char *ref_names[N_REFS] = { REFS(NAME) };
 #undef NAME
 
+#define MAX_NAV_KEY 16			/* fields of the nav key read without its tuple (nav_key_values) */
+
 typedef struct
 { PyObject_HEAD
   PyObject *r[N_REFS];
@@ -101,6 +103,8 @@ typedef struct
   unsigned long long fused_ticks;	/* ticks this object did (saturates) */
   unsigned long long python_ticks;	/* ticks it left to the Python (saturates) */
   int ready;				/* Tick_init has filled every reference */
+  int clock_native;			/* the clock is time.perf_counter (see clock_s) */
+  PyObject *nav_fields;			/* the nav key itemgetter's fields (a tuple of str), or NULL */
 } Tick;
 
 /* -- interned names ---------------------------------------------------- */
@@ -180,6 +184,28 @@ write_all(PyObject *raw_write, PyObject *data)
   return 0;
 }
 
+/* d[k] (new reference) as PyObject_GetItem gives it: for an exact dict its
+   lookup, with the KeyError(k) dict_subscript raises for a missing str key
+   (an exact dict has no __missing__); anything else PyObject_GetItem */
+static PyObject *
+item(PyObject *d, PyObject *k)
+{ if ( PyDict_CheckExact(d) && PyUnicode_CheckExact(k) )
+  { PyObject *v = PyDict_GetItemWithError(d, k);
+    if ( v != NULL )
+      return Py_NewRef(v);
+    if ( !PyErr_Occurred() )
+      PyErr_SetObject(PyExc_KeyError, k);
+    return NULL;
+  }
+  return PyObject_GetItem(d, k);
+}
+
+/* d[k] = v as PyObject_SetItem does it (an exact dict's store at once) */
+static int
+set_item(PyObject *d, PyObject *k, PyObject *v)
+{ return PyDict_CheckExact(d) ? PyDict_SetItem(d, k, v) : PyObject_SetItem(d, k, v);
+}
+
 /* obj.name is the object `want` (0 / 1; -1 with an error) */
 static int
 attr_is(PyObject *obj, PyObject *name, PyObject *want)
@@ -253,10 +279,17 @@ accepted(Tick *self, PyObject *msg, PyObject *spec)
   return b;
 }
 
-/* perf_counter(), the cost clock of SimService.step (-1.0 with an error) */
+/* perf_counter(), the cost clock of SimService.step (-1.0 with an error).
+   When the clock is time.perf_counter itself, its value is read as that
+   function reads it (CPython's _PyTime_GetPerfCounter, then
+   _PyTime_AsSecondsDouble: the same double), without the call and the float
+   object; the values are used only as doubles (cost_s's differences, the
+   wall_first / wall_last floats made of them). */
 static double
 clock_s(Tick *self)
-{ PyObject *v = PyObject_CallNoArgs(self->r[R_clock]);
+{ if ( self->clock_native )
+    return _PyTime_AsSecondsDouble(_PyTime_GetPerfCounter());
+  PyObject *v = PyObject_CallNoArgs(self->r[R_clock]);
   if ( v == NULL )
     return -1.0;
   double x = PyFloat_AsDouble(v);
@@ -546,6 +579,16 @@ out:
   return rc;
 }
 
+/* a tuple of vals[0..n-1] (new reference) */
+static PyObject *
+tuple_of(PyObject *const *vals, int n)
+{ PyObject *t = PyTuple_New(n);
+  if ( t != NULL )
+    for(int i = 0; i < n; i++)
+      PyTuple_SET_ITEM(t, i, Py_NewRef(vals[i]));
+  return t;
+}
+
 /* a dict made of (key, value) pairs, in this order (new reference), sized
    for them at once (a plain PyDict_New, resized on the sixth key, counted
    2 000 instructions a tick more) */
@@ -560,6 +603,59 @@ dict_of(PyObject *const *kv, int n)
       return NULL;
     }
   return d;
+}
+
+/* The nav key (tactical.service._nav_key, an operator.itemgetter of the
+   fields whose change sends a nav at once) without its tuple.  When the
+   itemgetter's fields are known (Tick_init: self->nav_fields) and nav_req
+   is a dict holding each, vals gets nav_req[f] for each field f in order
+   (new references), *key stays NULL, and the count is returned; else *key
+   is the itemgetter's own tuple (its call, with its own KeyError) and 0 is
+   returned; -1 with an error. */
+static int
+nav_key_values(Tick *self, PyObject *nav_req, PyObject **vals, PyObject **key)
+{ *key = NULL;
+  if ( self->nav_fields != NULL && PyDict_CheckExact(nav_req) )
+  { Py_ssize_t n = PyTuple_GET_SIZE(self->nav_fields);
+    int i;
+    for(i = 0; i < n; i++)
+    { PyObject *v = PyDict_GetItemWithError(nav_req, PyTuple_GET_ITEM(self->nav_fields, i));
+      if ( v == NULL )
+	break;
+      vals[i] = Py_NewRef(v);
+    }
+    if ( i == n )
+      return (int)n;
+    while ( --i >= 0 )
+      Py_DECREF(vals[i]);
+    if ( PyErr_Occurred() )
+      return -1;
+  }
+  *key = PyObject_CallOneArg(self->r[R_nav_key], nav_req);	/* raises as the Python */
+  return *key == NULL ? -1 : 0;
+}
+
+/* `key != last` for the key of nav_key_values: a tuple's != against a tuple
+   of as many items is True at the first pair that is not == (each compared
+   with PyObject_RichCompareBool(.., Py_EQ) in order, as tuple_richcompare
+   does), False when none; anything else compares the made tuple.  1, 0, or
+   -1 with an error.  *key may be made here (new reference). */
+static int
+nav_key_ne(PyObject *key, PyObject **vals, int n, PyObject *last)
+{ if ( key == NULL && PyTuple_CheckExact(last) && PyTuple_GET_SIZE(last) == n )
+  { for(int i = 0; i < n; i++)
+    { int eq = PyObject_RichCompareBool(vals[i], PyTuple_GET_ITEM(last, i), Py_EQ);
+      if ( eq <= 0 )
+	return eq < 0 ? -1 : 1;
+    }
+    return 0;
+  }
+  PyObject *k = key != NULL ? Py_NewRef(key) : tuple_of(vals, n);
+  if ( k == NULL )
+    return -1;
+  int ne = PyObject_RichCompareBool(k, last, Py_NE);
+  Py_DECREF(k);
+  return ne;
 }
 
 static PyObject *
@@ -577,7 +673,8 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
   PyObject *handed_new = NULL, *res = NULL, *head = NULL, *events = NULL, *handed_out = NULL;
   PyObject *head_reply = NULL, *call = NULL, *pending = NULL, *truth = NULL, *tmp = NULL;
   PyObject *result = NULL;
-  int b, gyro_ok;
+  PyObject *kvals[MAX_NAV_KEY];		/* the nav key's values (nkv of them) */
+  int b, gyro_ok, nkv = 0;
   double c0, c1, c2, c3, c4;
 
   /* -- the preconditions: nothing changes before the tick is known usual */
@@ -660,16 +757,16 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
   }
   if ( (act = call1(r[R_level], s_on_sensors, lmsg)) == NULL )
     goto exec_failed;
-  if ( PyObject_SetItem(act, s_type, s_actuators) < 0 )
+  if ( set_item(act, s_type, s_actuators) < 0 )
     goto exec_failed;
-  if ( (tmp = PyObject_GetItem(r[R_phase], s_name)) == NULL || PyObject_SetItem(act, s_phase, tmp) < 0 )
+  if ( (tmp = item(r[R_phase], s_name)) == NULL || set_item(act, s_phase, tmp) < 0 )
     goto exec_failed;
   XDEC(tmp);
   if ( PyObject_SetItem(r[R_last_t], zero_int, t) < 0 )	/* last_sensors_t[0] = msg["t"] */
     goto exec_failed;
   if ( (est = call0(r[R_level], s_estimate)) == NULL )
     goto exec_failed;
-  if ( PyObject_SetItem(est, s_type, s_estimate) < 0 )
+  if ( set_item(est, s_type, s_estimate) < 0 )
     goto exec_failed;
   /* Service.reply(pending, act, attach=[est]): each checked; accepted as it
      is, each is the message its receiver gets (see the file's head) */
@@ -753,11 +850,14 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
   /* tactical/service.py TacticalService.on_sonar */
   if ( (nav_req = call1(r[R_nav], s_on_sonar, smsg)) == NULL )
     goto tact_failed;
-  if ( (tmp = PyObject_GetAttr(ts, s_phase)) == NULL || PyObject_SetItem(nav_req, s_phase, tmp) < 0 )
+  if ( (tmp = PyObject_GetAttr(ts, s_phase)) == NULL || set_item(nav_req, s_phase, tmp) < 0 )
     goto tact_failed;
   XDEC(tmp);
-  if ( (key = PyObject_CallOneArg(r[R_nav_key], nav_req)) == NULL )
+  /* key = _nav_key(nav_req): its values, as the itemgetter reads them
+     (each nav_req[f] in order); the tuple is made only when it is kept */
+  if ( (b = nav_key_values(self, nav_req, kvals, &key)) < 0 )
     goto tact_failed;
+  nkv = b;
   { PyObject *n = PyObject_GetAttr(ts, s__ticks_since_nav);
     if ( n == NULL )
       goto tact_failed;
@@ -768,13 +868,13 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
     XDEC(tmp);
   }
   { int fix, send;
-    if ( (tmp = PyObject_GetItem(nav_req, s_fix)) == NULL || (fix = PyObject_IsTrue(tmp)) < 0 )
+    if ( (tmp = item(nav_req, s_fix)) == NULL || (fix = PyObject_IsTrue(tmp)) < 0 )
       goto tact_failed;
     XDEC(tmp);
     send = fix;
     if ( !send )
     { if ( (tmp = PyObject_GetAttr(ts, s__last_nav_key)) == NULL ||
-	   (send = PyObject_RichCompareBool(key, tmp, Py_NE)) < 0 )
+	   (send = nav_key_ne(key, kvals, nkv, tmp)) < 0 )
 	goto tact_failed;
       XDEC(tmp);
     }
@@ -797,7 +897,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
       { /* the estimate the world brought stands for the nav's answer; the
 	   nav goes back with the head command */
 	if ( PyObject_SetAttr(ts, s__last_est, est_t) < 0 ||
-	     PyObject_SetItem(nav_req, s_type, s_nav) < 0 )
+	     set_item(nav_req, s_type, s_nav) < 0 )
 	  goto tact_failed;
 	if ( (handed_new = PyList_New(1)) == NULL )
 	  goto tact_failed;
@@ -825,6 +925,8 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
 	  goto tact_failed;
 	XDEC(tmp);
       }
+      if ( key == NULL && (key = tuple_of(kvals, nkv)) == NULL )
+	goto tact_failed;
       if ( PyObject_SetAttr(ts, s__last_nav_key, key) < 0 ||
 	   PyObject_SetAttr(ts, s__ticks_since_nav, zero_int) < 0 )
 	goto tact_failed;
@@ -849,7 +951,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
       goto tact_failed;
     XDEC(tmp);
   }
-  if ( PyObject_SetItem(head, s_type, s_head_command) < 0 )
+  if ( set_item(head, s_type, s_head_command) < 0 )
     goto tact_failed;
   if ( !(PyList_CheckExact(events) && PyList_GET_SIZE(events) == 0) )
   { PyObject *evq = PyObject_GetAttr(ts, s_events);
@@ -908,7 +1010,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
       goto tact_replied;
     }
   }
-  if ( (tmp = PyObject_GetAttr(ts, s_end)) == NULL || PyObject_SetItem(head, s_end, tmp) < 0 )
+  if ( (tmp = PyObject_GetAttr(ts, s_end)) == NULL || set_item(head, s_end, tmp) < 0 )
     goto tact_failed;
   XDEC(tmp);
   /* Service.reply(pending, head[, attach=[nav]]): checked; the nav copied */
@@ -992,7 +1094,7 @@ tact_replied:
     PyObject *hk[4] = { s_mode, s_center, s_width, s_step };
     int ok = 1;
     for(int i = 0; i < 4 && ok; i++)
-      ok = (hv[i+1] = PyObject_GetItem(head_reply, hk[i])) != NULL;
+      ok = (hv[i+1] = item(head_reply, hk[i])) != NULL;
     if ( ok )
       tmp = PyObject_VectorcallMethod(s_set_head, hv, 5, NULL);
     for(int i = 1; i < 5; i++)
@@ -1004,7 +1106,7 @@ tact_replied:
   if ( (truth = call0(w, s_truth)) == NULL )
     goto error;
   { /* the telemetry row: t, phase, the truth's cells, the report's */
-    PyObject *ph = PyObject_GetItem(act, s_phase), *line;
+    PyObject *ph = item(act, s_phase), *line;
     if ( ph == NULL )
       goto error;
     if ( self->csv != NULL )
@@ -1053,7 +1155,7 @@ tact_replied:
     if ( volts == NULL )
       goto error;
     for(int i = 0; i < 5; i++)
-    { PyObject *v = PyObject_GetItem(act, vk[i]);
+    { PyObject *v = item(act, vk[i]);
       if ( v == NULL )
       { Py_DECREF(volts);
 	goto error;
@@ -1141,12 +1243,14 @@ tact_replied:
     if ( cost == NULL )
       goto error;
     for(int i = 0; i < 3; i++)
-    { PyObject *old = PyObject_GetItem(cost, ck[i]), *d = NULL, *nw = NULL;
-      if ( old != NULL && (d = PyFloat_FromDouble(dv[i])) != NULL )
+    { PyObject *old = item(cost, ck[i]), *d = NULL, *nw = NULL;
+      if ( old != NULL && PyFloat_CheckExact(old) )	/* float + float: the same IEEE sum */
+	nw = PyFloat_FromDouble(PyFloat_AS_DOUBLE(old) + dv[i]);
+      else if ( old != NULL && (d = PyFloat_FromDouble(dv[i])) != NULL )
 	nw = PyNumber_Add(old, d);
       Py_XDECREF(old);
       Py_XDECREF(d);
-      if ( nw == NULL || PyObject_SetItem(cost, ck[i], nw) < 0 )
+      if ( nw == NULL || set_item(cost, ck[i], nw) < 0 )
       { Py_XDECREF(nw);
 	Py_DECREF(cost);
 	goto error;
@@ -1160,7 +1264,7 @@ tact_replied:
   XDEC(tmp);
   { /* the run's end: SimService.check_end, called when it has something to do */
     int end;
-    if ( (tmp = PyObject_GetItem(head_reply, s_end)) == NULL || (end = PyObject_IsTrue(tmp)) < 0 )
+    if ( (tmp = item(head_reply, s_end)) == NULL || (end = PyObject_IsTrue(tmp)) < 0 )
       goto error;
     XDEC(tmp);
     if ( !end )
@@ -1231,6 +1335,8 @@ out:
   Py_XDECREF(key); Py_XDECREF(est_t); Py_XDECREF(handed_new); Py_XDECREF(res); Py_XDECREF(head);
   Py_XDECREF(events); Py_XDECREF(handed_out); Py_XDECREF(head_reply); Py_XDECREF(call);
   Py_XDECREF(pending); Py_XDECREF(truth); Py_XDECREF(tmp);
+  for(int i = 0; i < nkv; i++)
+    Py_DECREF(kvals[i]);
   return result;
 }
 
@@ -1267,6 +1373,40 @@ Tick_init(Tick *self, PyObject *args, PyObject *kwds)
     if ( self->csv == NULL )
       return -1;
   }
+  { PyObject *time = PyImport_ImportModule("time"), *pc = NULL;
+    if ( time == NULL || (pc = PyObject_GetAttrString(time, "perf_counter")) == NULL )
+    { Py_XDECREF(time);
+      return -1;
+    }
+    self->clock_native = self->r[R_clock] == pc;
+    Py_DECREF(pc);
+    Py_DECREF(time);
+  }
+  /* the nav key's fields, when it is an operator.itemgetter of 2 to
+     MAX_NAV_KEY str (it then makes a tuple of them; see nav_key_values) */
+  Py_CLEAR(self->nav_fields);
+  { PyObject *op = PyImport_ImportModule("operator"), *ig = NULL, *red = NULL;
+    if ( op == NULL || (ig = PyObject_GetAttrString(op, "itemgetter")) == NULL )
+    { Py_XDECREF(op);
+      return -1;
+    }
+    if ( Py_TYPE(self->r[R_nav_key]) == (PyTypeObject *)ig &&
+	 (red = PyObject_CallMethod(self->r[R_nav_key], "__reduce__", NULL)) != NULL &&
+	 PyTuple_CheckExact(red) && PyTuple_GET_SIZE(red) == 2 && PyTuple_CheckExact(PyTuple_GET_ITEM(red, 1)) )
+    { PyObject *f = PyTuple_GET_ITEM(red, 1);
+      Py_ssize_t n = PyTuple_GET_SIZE(f);
+      int ok = n >= 2 && n <= MAX_NAV_KEY;
+      for(Py_ssize_t i = 0; ok && i < n; i++)
+	ok = PyUnicode_CheckExact(PyTuple_GET_ITEM(f, i));
+      if ( ok )
+	self->nav_fields = Py_NewRef(f);
+    }
+    Py_XDECREF(red);
+    Py_DECREF(ig);
+    Py_DECREF(op);
+    if ( PyErr_Occurred() )
+      return -1;
+  }
   self->max_list = PyLong_AsSsize_t(self->r[R_max_list]);
   self->max_attached = PyLong_AsSsize_t(self->r[R_max_attached]);
   self->t_eps = PyFloat_AsDouble(self->r[R_t_eps]);
@@ -1288,6 +1428,7 @@ Tick_clear(Tick *self)
 { self->ready = 0;			/* a cycle's clearing: a later call must not crash */
   for(int i = 0; i < N_REFS; i++)
     Py_CLEAR(self->r[i]);
+  Py_CLEAR(self->nav_fields);
   return 0;
 }
 
