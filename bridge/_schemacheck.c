@@ -167,7 +167,12 @@ typedef struct
   PyObject **set;			/* the enum's frozenset, or NULL (borrowed from spec) */
 } Layout;
 
-#define N_LAYOUTS 64			/* specs: one per message type of a schema */
+/* specs with a layout: one per message type for the checks of the messages
+   the levels make (bridge.schema._FAST) and one per type for those decoded
+   from the wire (bridge.oneway.FAST_RECEIVED), 62 with today's schema; a
+   spec beyond it is checked by accept alone (the same answers, slower).
+   Exported as the module's N_LAYOUTS. */
+#define N_LAYOUTS 128
 static Layout layouts[N_LAYOUTS];
 static int n_layouts;
 
@@ -374,5 +379,8 @@ PyMODINIT_FUNC
 PyInit__schemacheck(void)
 { if ( !(seq_key = PyUnicode_InternFromString("seq")) || !(type_key = PyUnicode_InternFromString("type")) )
     return NULL;
-  return PyModule_Create(&module);
+  PyObject *m = PyModule_Create(&module);
+  if ( m != NULL && PyModule_AddIntConstant(m, "N_LAYOUTS", N_LAYOUTS) < 0 )
+    Py_CLEAR(m);
+  return m;
 }

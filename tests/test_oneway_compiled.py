@@ -378,8 +378,8 @@ def test_received_messages_are_checked_through_a_layout_of_their_own():
     for t, spec in _FAST.items():
         assert oneway.FAST_RECEIVED[t] == spec and oneway.FAST_RECEIVED[t] is not spec
     learned = _schemacheck.learned_layouts()
-    if len(learned) >= 64 and not any(s is oneway.FAST_RECEIVED["sensors"] for s in learned):
-        pytest.skip("bridge/_schemacheck.c's table of 64 layouts was filled by earlier tests")
+    assert len(learned) < _schemacheck.N_LAYOUTS or any(s is oneway.FAST_RECEIVED["sensors"] for s in learned), \
+        "bridge/_schemacheck.c's table of layouts is full"
     svc, rec = _recording_service("compiled")
     try:
         svc.handle_frames([b"p", wire.ONEWAY, encode(_sensors(1, 9))])

@@ -55,12 +55,15 @@ def _variants(msg: dict, rng: random.Random):
 def test_a_learned_layout_answers_as_accept_does(mtype):
     from bridge import _schemacheck
     rng = random.Random(f"layout-{mtype}")
-    # a spec of its own (the same values, another tuple): the layouts are
-    # learned per spec object, once, and the engine's runs earlier in the
-    # session may have taught the shared spec another key order, which
-    # these messages would never match (accept_spec would then only ever ask
-    # accept itself, and the comparisons below could not fail)
-    spec = tuple(schema._FAST[mtype])
+    # a spec of its own (the same values, another tuple; tuple(t) would be t
+    # itself): the layouts are learned per spec object, once, and the
+    # engine's runs earlier in the session may have taught the shared spec
+    # another key order, which these messages would never match (accept_spec
+    # would then only ever ask accept itself, and the comparisons below could
+    # not fail)
+    spec = tuple(list(schema._FAST[mtype]))
+    assert spec == schema._FAST[mtype] and spec is not schema._FAST[mtype]
+    assert len(_schemacheck.learned_layouts()) < _schemacheck.N_LAYOUTS, "no room left to learn this spec's layout"
     first = _valid(mtype, rng)
     assert _schemacheck.accept_spec(first, spec) is True
     n = len(_schemacheck.learned_layouts())
