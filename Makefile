@@ -52,6 +52,9 @@ TACT := tactical/_tact.so
 # handlers around the levels; engine.fused runs the Python lines without it,
 # or with PHOENIX_ENGINE_COMPILED=0: the same bytes, tests/test_engine_fused.py).
 FUSED := engine/_fused.so
+# The in-process engine's nav request with a fix in one call (engine/_held.c;
+# engine/held.py keeps the Python request without it, or PHOENIX_HELD_COMPILED=0).
+HELD  := engine/_held.so
 # The tactical level's slow-tick numerics (tactical/_fit.c: the cylinder fit's
 # Gauss-Newton loop, the planner's two sampling loops, with CPython's own
 # math.hypot and math.atan2 from common/_pymath.h; tactical.relpos and
@@ -99,7 +102,7 @@ export PHOENIX_ROOT := $(CURDIR)
 
 .PHONY: setup lib test test-fast test-prolog test-python test-python-fast mission console bench regress campaign envelope clean replay
 
-setup: $(STAMP) $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED)
+setup: $(STAMP) $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED) $(HELD)
 
 $(STAMP): tools/setup.sh requirements.txt
 	bash tools/setup.sh
@@ -115,7 +118,7 @@ $(LIB): bridge/c/zmq4pl.c $(STAMP)
 $(PLANT): sim/_plant.c sim/_rk4.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -ffp-contract=off -fPIC -shared -o $@ sim/_plant.c -I"$(PYINC)"
 
-$(WORLD): sim/_world.c sim/_rk4.h common/_capi.h $(STAMP)
+$(WORLD): sim/_world.c sim/_rk4.h common/_capi.h common/_pymath.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -ffp-contract=off -fPIC -shared -o $@ sim/_world.c -I"$(PYINC)"
 
 $(SCHEMACHECK): bridge/_schemacheck.c $(STAMP)
@@ -127,7 +130,7 @@ $(ZMQIO): bridge/_zmqio.c bridge/_zmqio_api.h $(STAMP)
 $(ONEWAY): bridge/_oneway.c bridge/_zmqio_api.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ bridge/_oneway.c -I"$(PYINC)"
 
-$(CSVROW): sim/_csvrow.cc sim/_csvrow_api.h $(STAMP)
+$(CSVROW): sim/_csvrow.cc sim/_csvrow_api.h sim/_shortest.h sim/_ryu_tables.h $(STAMP)
 	c++ -O2 -g -Wall -Wextra -std=c++17 -fPIC -shared -o $@ sim/_csvrow.cc -I"$(PYINC)"
 
 $(PREDICTOR): execution/_predictor.c common/_capi.h $(STAMP)
@@ -136,16 +139,19 @@ $(PREDICTOR): execution/_predictor.c common/_capi.h $(STAMP)
 $(LAW): execution/_law.c common/_capi.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ execution/_law.c -I"$(PYINC)" -lm
 
-$(TACT): tactical/_tact.c common/_capi.h common/_pymath.h $(STAMP)
+$(TACT): tactical/_tact.c tactical/_sample_api.h common/_capi.h common/_pymath.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ tactical/_tact.c -I"$(PYINC)" -lm
 
 $(FUSED): engine/_fused.c sim/_csvrow_api.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ engine/_fused.c -I"$(PYINC)" -lm
 
-$(FIT): tactical/_fit.c common/_capi.h common/_pymath.h $(STAMP)
+$(HELD): engine/_held.c $(STAMP)
+	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ engine/_held.c -I"$(PYINC)" -lm
+
+$(FIT): tactical/_fit.c tactical/_sample_api.h common/_capi.h common/_pymath.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ tactical/_fit.c -I"$(PYINC)" -lm
 
-lib: $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED)
+lib: $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED) $(HELD)
 
 # Everything: the plunit suites and every Python test (pyproject.toml
 # configures pytest: markers, per-test timeout). tests/shards.py runs the
@@ -199,4 +205,4 @@ envelope: setup
 	  $(if $(WORKERS),--workers $(WORKERS)) $(if $(ENGINE),--engine $(ENGINE))
 
 clean:
-	rm -rf bridge/lib $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED) runs .pytest_cache
+	rm -rf bridge/lib $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED) $(HELD) runs .pytest_cache

@@ -10,11 +10,12 @@
 //   - a float subclass: repr(value) (its own __repr__);
 //   - anything else: str(value) (a str as it is), in double quotes with inner
 //     quotes doubled when it holds a comma, a quote, CR or LF (RFC 4180).
-// The shortest digits come from std::to_chars (C++17; GCC's is Ryu-based),
-// Python's from David Gay's dtoa in mode 0: both give the shortest digit
-// string that reads back as the double and, among those, the one nearest to
-// it, so the same digits (tests/test_csvrow.py compares them with repr on
-// millions of doubles). The world service calls this for every telemetry
+// The shortest digits come from sim/_shortest.h (Ryu's algorithm, written
+// out with its tables, sim/_ryu_tables.h), Python's from David Gay's dtoa in
+// mode 0: both give the shortest digit string that reads back as the double
+// and, among those, the one nearest to it, so the same digits
+// (tests/test_csvrow.py compares them with repr on millions of doubles, and
+// with std::to_chars', which these lines used before: float_repr_tochars). The world service calls this for every telemetry
 // and sonar row (docs/PERFORMANCE.md section 12).
 
 #define PY_SSIZE_T_CLEAN
@@ -22,16 +23,22 @@
 
 #include <charconv>
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
 #include <string>
 
 #include "_csvrow_api.h"
+#include "_shortest.h"
 
 namespace {
 
 // Write repr(x) of a finite or non-finite double at w (room for 32 chars);
 // returns the end.
-char *write_float(char *w, double x) {
+char *write_float(char *w, double x) { return phx_write_repr(w, x); }
+
+// write_float as it was written before sim/_shortest.h, on std::to_chars'
+// digits (a second method for the tests: float_repr_tochars).
+char *write_float_tochars(char *w, double x) {
     if (std::isnan(x)) {
         std::memcpy(w, "nan", 3);
         return w + 3;
@@ -92,14 +99,73 @@ char *write_float(char *w, double x) {
     return w + (nf - (decpt - 1));
 }
 
-// Append repr(x) of a finite or non-finite double.
-void append_float(std::string &out, double x) {
-    char buf[32];
-    out.append(buf, write_float(buf, x) - buf);
+// The text of a line or of a tick's lines, built in place: what these
+// functions used of std::string (append, +=, data, size, reserve, erase of
+// the first char), on a buffer of 1 KiB on the stack that moves to the heap
+// when a text outgrows it, and `tail` / `commit` to write a cell's
+// characters where they go (no copy through a second buffer). A failed
+// allocation is remembered; `failed()` then makes the caller raise
+// MemoryError (std::string would have thrown).
+class Text {
+  public:
+    Text() : b_(local_), n_(0), cap_(sizeof local_), failed_(false) {}
+    ~Text() {
+        if (b_ != local_) std::free(b_);
+    }
+    Text(const Text &) = delete;
+    Text &operator=(const Text &) = delete;
+
+    const char *data() const { return b_; }
+    size_t size() const { return n_; }
+    bool failed() const { return failed_; }
+    char operator[](size_t i) const { return b_[i]; }
+    void reserve(size_t k) { room(k > n_ ? k - n_ : 0); }
+    void append(const char *s, size_t k) {
+        if (!room(k)) return;
+        std::memcpy(b_ + n_, s, k);
+        n_ += k;
+    }
+    Text &operator+=(char c) {
+        if (room(1)) b_[n_++] = c;
+        return *this;
+    }
+    void erase_first() {            // erase(0, 1)
+        if (n_ == 0) return;
+        std::memmove(b_, b_ + 1, --n_);
+    }
+    // room for k more chars at the end: where to write them, or nullptr
+    char *tail(size_t k) { return room(k) ? b_ + n_ : nullptr; }
+    void commit(const char *end) { n_ = size_t(end - b_); }
+
+  private:
+    bool room(size_t k) {
+        if (n_ + k <= cap_) return !failed_;
+        if (failed_) return false;
+        size_t cap = cap_ * 2 > n_ + k ? cap_ * 2 : n_ + k;
+        char *b = static_cast<char *>(b_ == local_ ? std::malloc(cap) : std::realloc(b_, cap));
+        if (b == nullptr) {
+            failed_ = true;
+            return false;
+        }
+        if (b_ == local_) std::memcpy(b, local_, n_);
+        b_ = b;
+        cap_ = cap;
+        return true;
+    }
+    char local_[1024];
+    char *b_;
+    size_t n_, cap_;
+    bool failed_;
+};
+
+// Append repr(x) of a finite or non-finite double (at most 24 chars).
+void append_float(Text &out, double x) {
+    char *w = out.tail(32);
+    if (w != nullptr) out.commit(write_float(w, x));
 }
 
 // Append the text of a str object, quoted if it must be; false on error.
-bool append_text(std::string &out, PyObject *s) {
+bool append_text(Text &out, PyObject *s) {
     Py_ssize_t n;
     const char *u = PyUnicode_AsUTF8AndSize(s, &n);
     if (u == nullptr) return false;
@@ -125,7 +191,7 @@ bool append_text(std::string &out, PyObject *s) {
 }
 
 // Append one cell; false on error (a Python exception is set).
-bool append_cell(std::string &out, PyObject *v) {
+bool append_cell(Text &out, PyObject *v) {
     if (PyFloat_CheckExact(v)) {
         append_float(out, PyFloat_AS_DOUBLE(v));
         return true;
@@ -162,7 +228,7 @@ bool append_cell(std::string &out, PyObject *v) {
     return ok;
 }
 
-bool append_line(std::string &out, PyObject *row) {
+bool append_line(Text &out, PyObject *row) {
     PyObject *seq = PySequence_Fast(row, "a row must be a sequence");
     if (seq == nullptr) return false;
     Py_ssize_t n = PySequence_Fast_GET_SIZE(seq);
@@ -177,7 +243,8 @@ bool append_line(std::string &out, PyObject *row) {
     return ok;
 }
 
-PyObject *to_str(const std::string &out) {
+PyObject *to_str(const Text &out) {
+    if (out.failed()) return PyErr_NoMemory();
     // the usual line is ASCII: copied into a str of one byte per character
     // (the same str object as the decoder would give, without decoding)
     const unsigned char *p = reinterpret_cast<const unsigned char *>(out.data());
@@ -190,19 +257,131 @@ PyObject *to_str(const std::string &out) {
     return s;
 }
 
-// Append the cells m[k] for the keys k of `keys` (a tuple), each after a
-// comma; false on error (a KeyError names a missing key, as m[k] would).
-bool append_mapped(std::string &out, PyObject *m, PyObject *keys) {
+// A dict's layout learned for a keys tuple (append_mapped): the dict's keys
+// in its order (the very objects), and for each of the tuple's keys its
+// place among them. A dict of the same size with the same key objects in the
+// same places holds each of the tuple's keys at its learned place, so one
+// walk over it (PyDict_Next) finds every cell's value without a lookup each.
+// Learned from the first exact dict with all the keys, for at most
+// N_MAPPED keys tuples (the world's two); anything else is looked up.
+struct Mapped {
+    PyObject *keys;               // the keys tuple (strong reference)
+    Py_ssize_t n;                 // the dict's size
+    PyObject **dict_keys;         // its n keys in order (strong references)
+    Py_ssize_t *at;               // the place of keys[i] among them
+};
+constexpr int N_MAPPED = 8;
+constexpr Py_ssize_t MAX_MAPPED_DICT = 64;
+Mapped mapped[N_MAPPED];
+int n_mapped = 0;
+
+const Mapped *mapped_of(PyObject *keys) {
+    for (int i = 0; i < n_mapped; ++i)
+        if (mapped[i].keys == keys) return &mapped[i];
+    return nullptr;
+}
+
+// learn m's layout for keys (m an exact dict holding every key); quietly
+// nothing when the table is full or something does not fit
+void learn_mapped(PyObject *m, PyObject *keys) {
+    Py_ssize_t n = PyDict_GET_SIZE(m), nk = PyTuple_GET_SIZE(keys), pos = 0, j = 0;
+    if (n_mapped >= N_MAPPED || n > MAX_MAPPED_DICT || mapped_of(keys) != nullptr) return;
+    PyObject **dk = static_cast<PyObject **>(PyMem_Malloc(sizeof(PyObject *) * (n ? n : 1)));
+    Py_ssize_t *at = static_cast<Py_ssize_t *>(PyMem_Malloc(sizeof(Py_ssize_t) * (nk ? nk : 1)));
+    PyObject *k, *v;
+    if (dk == nullptr || at == nullptr) goto fail;
+    while (j < n && PyDict_Next(m, &pos, &k, &v)) dk[j++] = k;
+    if (j != n) goto fail;
+    for (Py_ssize_t i = 0; i < nk; ++i) {     // each key of the tuple by identity among them
+        at[i] = -1;
+        for (Py_ssize_t q = 0; q < n && at[i] < 0; ++q)
+            if (dk[q] == PyTuple_GET_ITEM(keys, i)) at[i] = q;
+        if (at[i] < 0) goto fail;              // an equal key of another object: look it up
+    }
+    for (Py_ssize_t q = 0; q < n; ++q) Py_INCREF(dk[q]);
+    Py_INCREF(keys);
+    mapped[n_mapped++] = Mapped{keys, n, dk, at};
+    return;
+fail:
+    PyMem_Free(dk);
+    PyMem_Free(at);
+}
+
+// The cells of a line, gathered before any is formatted (as the Python
+// formatter makes the row first): new references, in order.
+class Cells {
+  public:
+    Cells() : v_(local_), n_(0), cap_(sizeof local_ / sizeof local_[0]) {}
+    ~Cells() {
+        for (Py_ssize_t i = 0; i < n_; ++i) Py_DECREF(v_[i]);
+        if (v_ != local_) PyMem_Free(v_);
+    }
+    Cells(const Cells &) = delete;
+    Cells &operator=(const Cells &) = delete;
+    Py_ssize_t size() const { return n_; }
+    PyObject *operator[](Py_ssize_t i) const { return v_[i]; }
+    // take a new reference (false, with MemoryError, when there is no room)
+    bool push(PyObject *o) {
+        if (n_ == cap_) {
+            Py_ssize_t cap = 2 * cap_;
+            PyObject **v = static_cast<PyObject **>(v_ == local_ ? PyMem_Malloc(sizeof(PyObject *) * cap)
+                                                                 : PyMem_Realloc(v_, sizeof(PyObject *) * cap));
+            if (v == nullptr) {
+                Py_DECREF(o);
+                PyErr_NoMemory();
+                return false;
+            }
+            if (v_ == local_) std::memcpy(v, local_, sizeof local_);
+            v_ = v;
+            cap_ = cap;
+        }
+        v_[n_++] = o;
+        return true;
+    }
+
+  private:
+    PyObject *local_[64];
+    PyObject **v_;
+    Py_ssize_t n_, cap_;
+};
+
+// m's cells for keys through its learned layout L: true when m has it (the
+// values pushed), false when not (nothing pushed); -1 on error.
+int gather_walk(Cells &cells, const Mapped *L, PyObject *m) {
+    PyObject *vals[MAX_MAPPED_DICT];
+    Py_ssize_t pos = 0, q = 0;
+    PyObject *k, *v;
+    if (PyDict_GET_SIZE(m) != L->n) return 0;
+    while (PyDict_Next(m, &pos, &k, &v)) {      // no Python code runs in the walk
+        if (q >= L->n || k != L->dict_keys[q]) return 0;
+        vals[q++] = v;
+    }
+    if (q != L->n) return 0;
+    Py_ssize_t nk = PyTuple_GET_SIZE(L->keys);
+    for (Py_ssize_t i = 0; i < nk; ++i)
+        if (!cells.push(Py_NewRef(vals[L->at[i]]))) return -1;
+    return 1;
+}
+
+// Gather the cells m[k] for the keys k of `keys` (a tuple); false on error
+// (a KeyError names a missing key, as m[k] would).
+bool gather_mapped(Cells &cells, PyObject *m, PyObject *keys) {
     if (!PyTuple_Check(keys)) {
         PyErr_SetString(PyExc_TypeError, "the keys must be a tuple");
         return false;
     }
     Py_ssize_t n = PyTuple_GET_SIZE(keys);
+    bool exact = PyDict_CheckExact(m) && PyTuple_CheckExact(keys);
+    const Mapped *L = exact ? mapped_of(keys) : nullptr;
+    if (L != nullptr) {
+        int got = gather_walk(cells, L, m);
+        if (got != 0) return got > 0;
+    }
     for (Py_ssize_t i = 0; i < n; ++i) {
         PyObject *k = PyTuple_GET_ITEM(keys, i);
         PyObject *v;
         if (PyDict_CheckExact(m)) {
-            v = PyDict_GetItemWithError(m, k);     // borrowed
+            v = PyDict_GetItemWithError(m, k);     // borrowed, held at once
             if (v == nullptr) {
                 if (!PyErr_Occurred()) PyErr_SetObject(PyExc_KeyError, k);
                 return false;
@@ -212,28 +391,27 @@ bool append_mapped(std::string &out, PyObject *m, PyObject *keys) {
             v = PyObject_GetItem(m, k);
             if (v == nullptr) return false;
         }
-        out += ',';
-        bool ok = append_cell(out, v);
-        Py_DECREF(v);
-        if (!ok) return false;
+        if (!cells.push(v)) return false;
     }
+    if (exact && L == nullptr && n > 0) learn_mapped(m, keys);   // every key was found: learn where
     return true;
 }
 
-// The head's cells into out, comma-separated (the start of a mapped line).
-bool append_head(std::string &out, PyObject *const *hs, Py_ssize_t nh) {
-    bool ok = true;
-    for (Py_ssize_t i = 0; i < nh && ok; ++i) {
+// The mapped line of head[0..nh-1] and the (mapping, keys) pairs laid out
+// flat: every cell gathered first, then each formatted, comma-separated, and
+// the newline.
+bool mapped_text(Text &out, PyObject *const *head, Py_ssize_t nh, PyObject *const *pairs, Py_ssize_t np) {
+    Cells cells;
+    for (Py_ssize_t i = 0; i < nh; ++i)
+        if (!cells.push(Py_NewRef(head[i]))) return false;
+    for (Py_ssize_t i = 0; i < np; ++i)
+        if (!gather_mapped(cells, pairs[2 * i], pairs[2 * i + 1])) return false;
+    for (Py_ssize_t i = 0; i < cells.size(); ++i) {
         if (i) out += ',';
-        ok = append_cell(out, hs[i]);
+        if (!append_cell(out, cells[i])) return false;
     }
-    return ok;
-}
-
-// The end of a mapped line: no leading comma when there was no head, the newline.
-void end_mapped(std::string &out, Py_ssize_t nh) {
-    if (nh == 0 && out.size() && out[0] == ',') out.erase(0, 1);
     out += '\n';
+    return true;
 }
 
 // csv_line_mapped(head, parts): the line of (*head, *(m[k] for m, keys in parts for k in keys)).
@@ -249,36 +427,37 @@ PyObject *csv_line_mapped(PyObject *, PyObject *const *args, Py_ssize_t nargs) {
         Py_DECREF(head);
         return nullptr;
     }
-    std::string out;
-    out.reserve(640);
-    Py_ssize_t nh = PySequence_Fast_GET_SIZE(head);
-    bool ok = append_head(out, PySequence_Fast_ITEMS(head), nh);
-    Py_ssize_t np = PySequence_Fast_GET_SIZE(parts);
+    Py_ssize_t nh = PySequence_Fast_GET_SIZE(head), np = PySequence_Fast_GET_SIZE(parts);
     PyObject **ps = PySequence_Fast_ITEMS(parts);
+    PyObject **flat = static_cast<PyObject **>(PyMem_Malloc(sizeof(PyObject *) * (2 * np + 1)));
+    bool ok = flat != nullptr;
+    if (!ok) PyErr_NoMemory();
     for (Py_ssize_t i = 0; i < np && ok; ++i) {
         if (!PyTuple_Check(ps[i]) || PyTuple_GET_SIZE(ps[i]) != 2) {
             PyErr_SetString(PyExc_TypeError, "parts must be a sequence of (mapping, keys) pairs");
             ok = false;
             break;
         }
-        ok = append_mapped(out, PyTuple_GET_ITEM(ps[i], 0), PyTuple_GET_ITEM(ps[i], 1));
+        flat[2 * i] = PyTuple_GET_ITEM(ps[i], 0);        // held by parts (held here)
+        flat[2 * i + 1] = PyTuple_GET_ITEM(ps[i], 1);
     }
+    Text out;
+    ok = ok && mapped_text(out, PySequence_Fast_ITEMS(head), nh, flat, np);
+    PyMem_Free(flat);
     Py_DECREF(head);
     Py_DECREF(parts);
     if (!ok) return nullptr;
-    end_mapped(out, nh);
     return to_str(out);
 }
 
 PyObject *csv_line(PyObject *, PyObject *row) {
-    std::string out;
-    out.reserve(640);
+    Text out;
     if (!append_line(out, row)) return nullptr;
     return to_str(out);
 }
 
 // The text of csv_lines(rows) into out; false with the Python error set.
-static bool lines_text(PyObject *rows, std::string &out) {
+static bool lines_text(PyObject *rows, Text &out) {
     PyObject *seq = PySequence_Fast(rows, "rows must be a sequence");
     if (seq == nullptr) return false;
     Py_ssize_t n = PySequence_Fast_GET_SIZE(seq);
@@ -291,7 +470,7 @@ static bool lines_text(PyObject *rows, std::string &out) {
 }
 
 PyObject *csv_lines(PyObject *, PyObject *rows) {
-    std::string out;
+    Text out;
     if (!lines_text(rows, out)) return nullptr;
     return to_str(out);
 }
@@ -299,32 +478,61 @@ PyObject *csv_lines(PyObject *, PyObject *rows) {
 PyObject *float_repr(PyObject *, PyObject *v) {
     double x = PyFloat_AsDouble(v);
     if (x == -1.0 && PyErr_Occurred()) return nullptr;
-    std::string out;
+    Text out;
     append_float(out, x);
     return to_str(out);
 }
 
+PyObject *float_repr_tochars(PyObject *, PyObject *v) {
+    double x = PyFloat_AsDouble(v);
+    if (x == -1.0 && PyErr_Occurred()) return nullptr;
+    char buf[32];
+    Text out;
+    out.append(buf, size_t(write_float_tochars(buf, x) - buf));
+    return to_str(out);
+}
+
+// floats_differ(xs): the indices of the doubles of the buffer xs (native
+// doubles, e.g. array('d')) whose write_float text is not repr's, for the
+// tests (millions of doubles without a Python call each); repr is Python's
+// own (float.__repr__), called only for the ones whose text is not the
+// to_chars one's, so a difference from either is found.
+PyObject *floats_differ(PyObject *, PyObject *buf) {
+    Py_buffer view;
+    if (PyObject_GetBuffer(buf, &view, PyBUF_CONTIG_RO) < 0) return nullptr;
+    PyObject *out = PyList_New(0);
+    const double *xs = static_cast<const double *>(view.buf);
+    Py_ssize_t n = view.len / (Py_ssize_t)sizeof(double);
+    for (Py_ssize_t i = 0; out != nullptr && i < n; ++i) {
+        char a[32], b[32];
+        size_t na = size_t(write_float(a, xs[i]) - a), nb = size_t(write_float_tochars(b, xs[i]) - b);
+        if (na == nb && std::memcmp(a, b, na) == 0) continue;
+        PyObject *ix = PyLong_FromSsize_t(i);
+        if (ix == nullptr || PyList_Append(out, ix) < 0) Py_CLEAR(out);
+        Py_XDECREF(ix);
+    }
+    PyBuffer_Release(&view);
+    return out;
+}
+
 // -- the C API (sim/_csvrow_api.h): the same text as bytes ---------------
 
-PyObject *to_bytes(const std::string &out) {
+PyObject *to_bytes(const Text &out) {
+    if (out.failed()) return PyErr_NoMemory();
     return PyBytes_FromStringAndSize(out.data(), (Py_ssize_t)out.size());
 }
 
 // csv_line_mapped's line of head[0..nh-1] and the (mapping, keys) pairs laid
 // out flat, as bytes; formatted by the same functions in the same order.
 PyObject *mapped_bytes(PyObject *const *head, Py_ssize_t nh, PyObject *const *pairs, Py_ssize_t np) {
-    std::string out;
-    out.reserve(640);
-    bool ok = append_head(out, head, nh);
-    for (Py_ssize_t i = 0; i < np && ok; ++i) ok = append_mapped(out, pairs[2 * i], pairs[2 * i + 1]);
-    if (!ok) return nullptr;
-    end_mapped(out, nh);
+    Text out;
+    if (!mapped_text(out, head, nh, pairs, np)) return nullptr;
     return to_bytes(out);
 }
 
 // csv_lines(rows) as bytes.
 PyObject *lines_bytes(PyObject *rows) {
-    std::string out;
+    Text out;
     if (!lines_text(rows, out)) return nullptr;
     return to_bytes(out);
 }
@@ -375,6 +583,10 @@ PyMethodDef methods[] = {
      METH_FASTCALL, "mapped_bytes(head, parts) -> the C API's bytes of csv_line_mapped's line, for the tests"},
     {"lines_bytes", py_lines_bytes, METH_O, "lines_bytes(rows) -> the C API's bytes of csv_lines' text, for the tests"},
     {"float_repr", float_repr, METH_O, "float_repr(x) -> repr(float(x)), for the tests"},
+    {"float_repr_tochars", float_repr_tochars, METH_O,
+     "float_repr_tochars(x) -> repr(float(x)) from std::to_chars' digits (the former way), for the tests"},
+    {"floats_differ", floats_differ, METH_O,
+     "floats_differ(doubles) -> indices where the text is not std::to_chars' (a buffer of doubles), for the tests"},
     {nullptr, nullptr, 0, nullptr},
 };
 

@@ -64,6 +64,55 @@ def test_the_compiled_formatter_is_used_and_writes_floats_as_repr():
     assert not bad, [(repr(x), float_repr(x)) for x in bad[:5]]
 
 
+def _edge_doubles():
+    """Doubles where shortest digits are hard: each power of two from the
+    smallest subnormal up with its neighbours (the bounds' asymmetry at a
+    power of two), each power of ten and its neighbours, integers around
+    2**53, short decimals, the extremes."""
+    for e in range(-1075, 1024):
+        for k in (-2, -1, 0, 1, 2):
+            yield math.ldexp(1.0 + k * 2.0 ** -52, e) if e > -1075 or k >= 0 else 0.0
+    for p in range(-325, 309):
+        v = float(f"1e{p}")
+        yield from (v, math.nextafter(v, 0.0), math.nextafter(v, math.inf))
+    for i in range(1, 100_000):
+        yield from (float(i), i / 1000, float(2 ** 53 + i), i * 1e-300, i * 1e300 if i < 1700 else 1.0)
+    yield from (5e-324, 2.2250738585072014e-308, 2.225073858507201e-308, 1.7976931348623157e308)
+
+
+@pytest.mark.skipif(not BUILT, reason="sim/_csvrow.so not built (make setup builds it)")
+def test_the_shortest_digits_are_repr_and_to_chars_on_millions_of_doubles():
+    """sim/_shortest.h (Ryu's algorithm) against two other methods: repr itself
+    (David Gay's dtoa) on 1.5 million doubles of every bit pattern, of the
+    logs' magnitudes and of the hard cases, and std::to_chars' digits (the way
+    these lines were written before) on 6 million more, compared in C."""
+    import array
+    from sim._csvrow import float_repr, float_repr_tochars, floats_differ
+    edges = [x for x in _edge_doubles() if math.isfinite(x)]
+    rnd = random.Random(20261216)
+    for x in EDGES:
+        assert float_repr_tochars(x) == repr(x), x                # the second method itself
+    bad = [x for x in edges if float_repr(x) != repr(x)]
+    bad += [x for x in _random_doubles(350_000, seed=29) if float_repr(x) != repr(x)]
+    assert not bad, [(repr(x), float_repr(x)) for x in bad[:5]]
+    bits = array.array("Q", (rnd.getrandbits(64) for _ in range(4_000_000)))
+    xs = array.array("d")
+    xs.frombytes(bits.tobytes())                                  # every bit pattern
+    xs.extend(rnd.uniform(-10.0, 10.0) * 10.0 ** rnd.randint(-12, 18) for _ in range(2_000_000))
+    xs.extend(edges)
+    assert len(xs) > 6_000_000
+    differ = floats_differ(xs)
+    assert not differ, [(repr(xs[i]), float_repr(xs[i]), float_repr_tochars(xs[i])) for i in differ[:5]]
+
+
+def test_the_shortest_digits_tables_are_their_generators_text():
+    """sim/_ryu_tables.h is what sim/ryu_tables.py makes of exact integers."""
+    from sim import ryu_tables
+    with open(ryu_tables.HEADER, encoding="ascii") as fh:
+        assert fh.read() == ryu_tables.table_text()
+    assert ryu_tables.pow5_inv_split(0) == 1 << 125 | 1 and ryu_tables.pow5_split(1) == 5 << 122
+
+
 @pytest.mark.parametrize("impl", ["compiled", "python"])
 def test_lines_are_the_bytes_of_csvlog(tmp_path, impl):
     if impl == "compiled" and not BUILT:
@@ -181,3 +230,82 @@ def test_the_c_api_bytes_are_the_utf8_of_the_text():
         _csvrow.lines_bytes([["\ud800"]])
     with pytest.raises(UnicodeEncodeError):
         "\ud800".encode("utf-8")
+
+
+@pytest.mark.skipif(not BUILT, reason="sim/_csvrow.so not built (make setup builds it)")
+def test_texts_longer_than_the_stack_buffer_are_whole():
+    """sim/_csvrow.cc builds each text in a 1 KiB buffer on the stack that moves
+    to the heap when it outgrows it: lines and runs of lines far beyond it
+    (long quoted cells, hundreds of floats, thousands of rows, the first
+    cell's comma dropped after the move) are the Python formatter's text."""
+    from sim._csvrow import csv_line_mapped as c_mapped, csv_lines as c_lines, csv_line as c_line
+    rnd = random.Random(1216)
+    long_cell = 'a,"b"\n' * 700 + "ü" * 300
+    row = [long_cell] + list(_random_doubles(150, seed=3)) + ["x" * 2000]
+    assert len(csvrow.csv_line_python(row)) > 8000
+    assert c_line(row) == csvrow.csv_line_python(row)
+    rows = [[rnd.random(), rnd.choice(["", "p,q", "r"]), rnd.getrandbits(70), long_cell[: rnd.randint(0, 900)]]
+            for _ in range(3000)]
+    assert c_lines(rows) == csvrow.csv_lines_python(rows)
+    keys = tuple(f"k{i}" for i in range(400))
+    m = {k: rnd.uniform(-1e6, 1e6) for k in keys}
+    for head in ((), (long_cell,), (1.5, "x")):
+        assert c_mapped(head, ((m, keys),)) == csvrow.csv_line_mapped_python(head, ((m, keys),))
+
+
+@pytest.mark.skipif(not BUILT, reason="sim/_csvrow.so not built (make setup builds it)")
+def test_mapped_cells_found_by_a_learned_walk_are_the_lookups_cells():
+    """sim/_csvrow.cc learns, per keys tuple, where its keys sit in the first
+    dict it formats, and then finds a dict's cells in one walk when the dict
+    has the same key objects in the same places. Against the Python
+    formatter: dicts of the learned layout, with the keys moved, one more or
+    one less, equal keys of other objects, a key missing, and a cell whose
+    repr changes the dict while the line is made (every cell is gathered
+    before any is formatted, as the Python formatter makes its row first)."""
+    from sim._csvrow import csv_line_mapped as c_mapped
+    rnd = random.Random(77)
+    names = [f"c{i}" for i in range(30)]
+    keys = tuple(rnd.sample(names, 20))                 # a tuple of its own: learned here
+
+    def cell():
+        return rnd.choice([rnd.uniform(-9, 9), rnd.randint(-5, 5), "s,t", "", True, 2 ** 80, -0.0])
+
+    target = {}
+
+    class Meddler(float):
+        def __repr__(self):
+            d = target["d"]
+            d.pop(keys[-1], None)                        # the dict changes under the line
+            d[keys[-1]] = 123.25
+            return "meddled"
+
+    for case in range(600):
+        order = list(names)
+        kind = case % 6
+        if kind == 1:
+            rnd.shuffle(order)
+        m = {k: cell() for k in order}
+        if kind == 2:
+            m["extra"] = 1.0
+        elif kind == 3:
+            del m[rnd.choice(keys)]
+        elif kind == 4:
+            k = rnd.choice(keys)
+            v = m.pop(k)
+            m["".join(list(k))] = v                      # equal key, another object, at the end
+        if kind == 5:                                    # the same dict twice, each with its meddler
+            m1, m2 = dict(m), dict(m)
+            m1[keys[0]] = m2[keys[0]] = Meddler(1.0)
+            target["d"] = m1
+            want = csvrow.csv_line_mapped_python((1.0,), ((m1, keys),))
+            target["d"] = m2
+            assert c_mapped((1.0,), ((m2, keys),)) == want, case
+            assert "123.25" not in want and m2[keys[-1]] == 123.25   # gathered before it meddled
+            continue
+        try:
+            want = csvrow.csv_line_mapped_python((1.0,), ((dict(m), keys),))
+        except KeyError:
+            with pytest.raises(KeyError):
+                c_mapped((1.0,), ((m, keys),))
+            continue
+        assert c_mapped((1.0,), ((m, keys),)) == want, case
