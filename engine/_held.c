@@ -29,7 +29,8 @@
       - the client, its group, its service or schema, or the execution
         service's `nav` handler not the ones engine/held.py found;
         bridge.inproc.VALIDATE off; a request already queued (the Python
-        wait hands the queue over in order);
+        wait hands the queue over in order); the client's _seq not an
+        iterator;
       - a nav the handler would hold for its tick's sensors (its t not an
         exact float, or after the last sensors' t by more than T_EPS_S);
       - a message the schema's compiled check does not take as it is.
@@ -323,10 +324,18 @@ FixNav_call(FixNav *self, PyObject *args, PyObject *kwargs)
     goto python;
   }
 
-  /* -- from here on the request is made: LocalClient.send_request's seq */
+  /* -- from here on the request is made: LocalClient.send_request's seq
+     (`next(self._seq)`; PyIter_Next calls tp_iternext unchecked, so a _seq
+     that is not an iterator goes to the Python request, whose next raises
+     its TypeError) */
   { PyObject *it = PyObject_GetAttr(r[R_client], s__seq);
     if ( it == NULL )
       goto error;
+    if ( !PyIter_Check(it) )
+    { Py_DECREF(it);
+      XDEC(msg);
+      goto python;
+    }
     seq = PyIter_Next(it);
     Py_DECREF(it);
     if ( seq == NULL )

@@ -117,3 +117,45 @@ def test_a_subclass_with_its_own_attached_refusal_or_handle_oneway_keeps_the_pyt
     finally:
         plain.sock.close(linger=0)
         plain.ctx.term()
+
+
+# -- engine/_held.c (the nav request with a fix in one call) -----------------
+
+@pytest.mark.process
+def test_a_client_seq_that_is_not_an_iterator_raises_as_the_python_request():
+    """FixNav drew the request's seq with PyIter_Next(client._seq), which
+    calls the type's tp_iternext unchecked: a `_seq` that is not an iterator
+    (an int, a list) crashed the interpreter (SIGSEGV) where the Python
+    request's ``next(self._seq)`` raises TypeError "'int' object is not an
+    iterator"."""
+    from engine import held
+    if not held.COMPILED:
+        pytest.skip(f"engine/_held.so not built ({held.COMPILED_REASON})")
+    r = _child("""
+        import tempfile
+        from tests.test_held_tick import _engine_at, _outcome
+        fields = None
+        out = {}
+        with tempfile.TemporaryDirectory() as d:
+            for compiled in (True, False):
+                eng = _engine_at(d + "/" + str(compiled), 130, compiled)
+                try:
+                    t = eng.sim.world.t_s - 0.1
+                    fields = {"t": t, "mode": "hold", "X_com": -2.0, "Y_com": -2.0, "psi_com": 0.0,
+                              "depth_com": 0.4, "Xdot_com": 0.0, "Ydot_com": 0.0, "psidot_com": 0.0,
+                              "Xddot_com": 0.0, "Yddot_com": 0.0, "psiddot_com": 0.0, "fix": False,
+                              "fix_t": 0.0, "fix_X": 0.0, "fix_Y": 0.0, "fix_var": 0.0, "phase": "p"}
+                    for bad in (5, [1, 2]):
+                        eng.tactical.execution._seq = bad
+                        out.setdefault(compiled, []).append(_outcome(eng, fields))
+                    if compiled:
+                        print("counts", vars(eng.tactical.execution)["request"].counts)
+                finally:
+                    eng.close()
+        print("same", out[True] == out[False])
+        print(out[True][0][0], out[True][1][0])
+    """)
+    assert r.returncode == 0, (r.returncode, r.stderr[-2000:])
+    assert "same True" in r.stdout, r.stdout
+    assert "('raised', 'TypeError', \"'int' object is not an iterator\")" in r.stdout
+    assert "counts (0, 2)" in r.stdout          # both left to the Python request
