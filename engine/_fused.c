@@ -239,12 +239,19 @@ finite_item(PyObject *d, PyObject *key)
   return v;
 }
 
-/* next(client._seq): the client's next sequence number (new reference) */
+/* next(client._seq): the client's next sequence number (new reference);
+   a _seq that is not an iterator raises next()'s TypeError (PyIter_Next
+   calls tp_iternext unchecked) */
 static PyObject *
 next_seq(PyObject *client)
 { PyObject *it = PyObject_GetAttr(client, s__seq);
   if ( it == NULL )
     return NULL;
+  if ( !PyIter_Check(it) )
+  { PyErr_Format(PyExc_TypeError, "'%.200s' object is not an iterator", Py_TYPE(it)->tp_name);
+    Py_DECREF(it);
+    return NULL;
+  }
   PyObject *n = PyIter_Next(it);
   Py_DECREF(it);
   if ( n == NULL && !PyErr_Occurred() )

@@ -159,3 +159,38 @@ def test_a_client_seq_that_is_not_an_iterator_raises_as_the_python_request():
     assert "same True" in r.stdout, r.stdout
     assert "('raised', 'TypeError', \"'int' object is not an iterator\")" in r.stdout
     assert "counts (0, 2)" in r.stdout          # both left to the Python request
+
+
+# -- engine/_fused.c (the in-process usual tick) -------------------------------
+
+@pytest.mark.process
+def test_a_fused_tick_with_a_client_seq_that_is_not_an_iterator_raises_as_the_python_tick():
+    """The same PyIter_Next in engine/_fused.c's next_seq (session 10's code,
+    found with the one above): the world's client of a level with a `_seq`
+    that is not an iterator crashed the compiled tick (SIGSEGV) where the
+    Python tick's ``next(self._seq)`` raises TypeError."""
+    from engine import fused
+    if not fused.COMPILED:
+        pytest.skip(f"engine/_fused.so not built ({fused.COMPILED_REASON})")
+    r = _child("""
+        import pathlib, tempfile
+        from tests.test_engine_fused import _run
+        def spoil(client):
+            def before(k, eng):
+                if k == 40:
+                    setattr(getattr(eng.sim, client), "_seq", 7)
+            return before
+        with tempfile.TemporaryDirectory() as d:
+            for client in ("execution", "tactical"):
+                got = []
+                for compiled in (False, True):
+                    try:
+                        _run(pathlib.Path(d), f"{client}{compiled}", compiled, 60, before_tick=spoil(client))
+                        got.append("ran")
+                    except TypeError as exc:
+                        got.append(("raised", str(exc)))
+                print(client, got[0] == got[1], got[1])
+    """)
+    assert r.returncode == 0, (r.returncode, r.stderr[-2000:])
+    for client in ("execution", "tactical"):
+        assert f"{client} True ('raised', \"'int' object is not an iterator\")" in r.stdout, r.stdout
