@@ -1,8 +1,9 @@
 """Review findings in session 11's compiled code (bridge/_oneway.c with its
-wrappers, and the compiled code merged later): each test fails on the code
-before its fix (docs/PERFORMANCE.md 17.review). Whatever the Python
-reference does with a state it can be given, the compiled path does too, or
-declines to it before anything changed."""
+callers in bridge/service.py, engine/_held.c, and the same unchecked
+PyIter_Next in engine/_fused.c): each test fails on the code before its fix
+(docs/PERFORMANCE.md 17.review; the two crashes in a child process).
+Whatever the Python reference does with a state it can be given, the
+compiled path does too, or declines to it before anything changed."""
 
 from __future__ import annotations
 
