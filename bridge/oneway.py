@@ -13,7 +13,8 @@ same refusals and errors to the ring's owner, the same bytes on the wire.
 
 `receive` and `send` are the C functions, or None: not built, switched off
 with ``PHOENIX_RING_COMPILED=0``, orjson or the compiled schema check
-missing. `COMPILED_REASON` says which.
+missing (and `send` alone when the wire is not compiled, bridge/_zmqio.c).
+`COMPILED_REASON` says which.
 """
 
 from __future__ import annotations
@@ -65,6 +66,7 @@ def load(pending_type, defer, seq_memory: int) -> None:
                  pending_type=pending_type, defer=defer, oneway=wire.ONEWAY, attached=wire.ATTACHED,
                  passed=wire.PASSED, max_bytes=_schema.SCHEMA.max_message_bytes,
                  max_attached=wire.MAX_ATTACHED, seq_memory=seq_memory, zmqio_api=api)
-    receive, send = _oneway.receive, _oneway.send
+    # without the compiled wire every send would decline at once: Python only, no C call first
+    receive, send = _oneway.receive, (_oneway.send if api is not None else None)
     COMPILED_REASON = "bridge/_oneway.c" + ("" if api is not None else " (receive only: the wire is not compiled)")
 

@@ -35,12 +35,6 @@ except ImportError as _exc:         # not built (``make setup`` builds it), or s
 COMPILED = _held is not None
 
 
-def _closure(fn) -> dict:
-    """``fn``'s free variables by name (their current values)."""
-    code = getattr(fn, "__code__", None)
-    cells = getattr(fn, "__closure__", None) or ()
-    return dict(zip(code.co_freevars, (c.cell_contents for c in cells))) if code is not None else {}
-
 
 def attach(engine) -> str:
     """Give the tactical service's client of the execution level (of an
@@ -51,7 +45,7 @@ def attach(engine) -> str:
         return COMPILED_REASON
     from bridge import inproc
     from bridge.schema import _FAST, _accept_spec, SCHEMA, validate
-    from engine.fused import dispatch_failed
+    from engine.fused import _closure, dispatch_failed
     from execution.service import T_EPS_S
 
     client, ex = engine.tactical.execution, engine.execution

@@ -87,29 +87,28 @@ class CsvLog:
         self._cols = tuple(self.columns)
 
     def write(self, row) -> None:
+        line = None
         if self._line_mapped is not None:
             # one compiled call (a KeyError names a missing column, as below).
             # A line with an "n" in it may hold a non-finite float, which the
             # formatter writes as repr does ("inf", "nan") and the lines below
-            # as orjson does ("null"): such a row is written by the lines
-            # below, so the file is the same either way (a string cell with
-            # an "n" only costs the second way's time)
-            text = self._line_mapped((), ((row, self._cols),))
-            if "n" not in text:
-                self.fh.write(text)
-                self._n += 1
-                if self._n % self.flush_every == 0:
-                    self.fh.flush()
-                return
-        # floats (nearly every cell) take the short way; the same text as fmt()
-        values = list(map(row.__getitem__, self.columns))
-        cells = _float_cells([v for v in values if type(v) is float])
-        if cells is None:
-            text = [_repr(v) if type(v) is float else fmt(v) for v in values]
-        else:
-            floats = iter(cells)
-            text = [next(floats) if type(v) is float else fmt(v) for v in values]
-        self.fh.write(",".join(text) + "\n")
+            # as orjson does ("null"): such a row is made by the lines below,
+            # so the file is the same either way (a string cell with an "n"
+            # only costs the second way's time)
+            line = self._line_mapped((), ((row, self._cols),))
+            if "n" in line:
+                line = None
+        if line is None:
+            # floats (nearly every cell) take the short way; the same text as fmt()
+            values = list(map(row.__getitem__, self.columns))
+            cells = _float_cells([v for v in values if type(v) is float])
+            if cells is None:
+                text = [_repr(v) if type(v) is float else fmt(v) for v in values]
+            else:
+                floats = iter(cells)
+                text = [next(floats) if type(v) is float else fmt(v) for v in values]
+            line = ",".join(text) + "\n"
+        self.fh.write(line)
         self._n += 1
         if self._n % self.flush_every == 0:
             self.fh.flush()

@@ -54,6 +54,7 @@ from the centre of mass.
 
 from __future__ import annotations
 
+import functools
 import math
 import struct
 from dataclasses import dataclass
@@ -381,19 +382,14 @@ class Trajectory:
         self.t2 = self.t1 + (move.duration if move is not None else 0.0)
         self.duration = self.t2 + turn2[2].duration
         self.min_clearance_m = math.inf
-        # ``_packed``, the numbers `sample` needs packed for its compiled twin
-        # (None: the Python code samples), is made on first use (`__getattr__`):
-        # a plan builds twelve candidates and samples one or two of them
 
-    def __getattr__(self, name: str):
-        # called only while the instance has no such attribute: ``_packed``
-        # is packed once and then stored as a plain attribute, so a tick's
-        # sample reads it as any other
-        if name != "_packed":
-            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
-        packed = self._pack() if _sample_c is not None else None
-        self._packed = packed
-        return packed
+    @functools.cached_property
+    def _packed(self) -> bytes | None:
+        """The numbers `sample` needs packed for its compiled twin (None: the
+        Python code samples), made on first use (a plan builds twelve
+        candidates and samples one or two of them) and then kept in the
+        instance's dict, where a tick's sample, and tactical/_tact.c, read it."""
+        return self._pack() if _sample_c is not None else None
 
     def _pack(self) -> bytes | None:
         """The trajectory's numbers in tactical/_tact.c's layout (its enum

@@ -32,7 +32,6 @@ from __future__ import annotations
 import collections
 import dataclasses
 import math
-import operator
 from typing import Callable
 
 from tactical import guidance
@@ -107,8 +106,6 @@ def _opt_num(v) -> float:
 
 #: A nav's fix fields (fix_t, fix_X, fix_Y, fix_var) on a tick without a fix.
 _NO_FIX = (0.0, 0.0, 0.0, 0.0)
-#: the two items of a recent fit's (ssr, dof) (`TacticalNavigator._range_var`)
-_FIRST, _SECOND = operator.itemgetter(0), operator.itemgetter(1)
 #: The estimate's required number fields, in the order they are checked.
 _EST_NUMS = ("t", "X_hat", "Y_hat", "psi", "r", "depth")
 
@@ -371,11 +368,10 @@ class TacticalNavigator:
         """The pooled range noise s^2 of the recent fits, m^2
         (``TacticalParams.fix_var_pool_fixes``); ``fix_var_default_m2``
         before any fit."""
-        # sums in the list's order, as a generator over it would add them
-        dof = sum(map(_SECOND, self._fit_resid))
+        dof = sum(d for _, d in self._fit_resid)
         if dof <= 0:
             return self.p.fix_var_default_m2
-        return sum(map(_FIRST, self._fit_resid)) / dof
+        return sum(q for q, _ in self._fit_resid) / dof
 
     def _fix_var(self, gdop: float | None) -> float:
         """Variance per axis of a fix, m^2 (``TacticalParams.fix_var_*``):

@@ -259,6 +259,12 @@ def pytest_collection_modifyitems(config, items):
 #: The logs a lockstep five_pose writes, whose bytes `lockstep_world_run` returns the md5 of.
 LOCKSTEP_LOGS = ("telemetry.csv", "sonar.csv", "fixes.csv", "events.jsonl")
 
+#: A mission that lasts (a pose, then 3000 s of station keeping, about 30 000
+#: ticks), for the fault runs: the fault must land while the run is going, and
+#: five_pose's last 1 500 ticks after the 300 rows they wait for last only
+#: about 0.1 s in the in-process engine (tests/README.md).
+LONG_MISSION = os.path.join(ROOT, "tests", "missions", "long_station.pl")
+
 
 def lockstep_world_run(run_dir: str, configure) -> dict:
     """five_pose on paper_tank, seed 1, lockstep: the world in this process,

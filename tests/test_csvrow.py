@@ -69,14 +69,15 @@ def _edge_doubles():
     smallest subnormal up with its neighbours (the bounds' asymmetry at a
     power of two), each power of ten and its neighbours, integers around
     2**53, short decimals, the extremes."""
-    for e in range(-1075, 1024):
-        for k in (-2, -1, 0, 1, 2):
-            yield math.ldexp(1.0 + k * 2.0 ** -52, e) if e > -1075 or k >= 0 else 0.0
+    for e in range(-1074, 1024):
+        v = math.ldexp(1.0, e)
+        below, above = math.nextafter(v, 0.0), math.nextafter(v, math.inf)
+        yield from (v, below, math.nextafter(below, 0.0), above, math.nextafter(above, math.inf))
     for p in range(-325, 309):
         v = float(f"1e{p}")
         yield from (v, math.nextafter(v, 0.0), math.nextafter(v, math.inf))
     for i in range(1, 100_000):
-        yield from (float(i), i / 1000, float(2 ** 53 + i), i * 1e-300, i * 1e300 if i < 1700 else 1.0)
+        yield from (float(i), i / 1000, float(2 ** 53 + i), i * 1e-300, i * 1e300)
     yield from (5e-324, 2.2250738585072014e-308, 2.225073858507201e-308, 1.7976931348623157e308)
 
 

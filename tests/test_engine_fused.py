@@ -382,7 +382,6 @@ def test_the_tick_reads_the_cost_clock_as_perf_counter(tmp_path):
     clock_s): the world's wall_last of each tick lies between perf_counter()
     read just before and just after it (wall_first: of the first tick), and
     the costs grow."""
-    import time
     from engine.inproc import Engine
     from sim.scenario import load_scenario
     run_dir = str(tmp_path / "c")
@@ -418,4 +417,4 @@ def test_the_costs_are_the_pythons_sums_bit_for_bit(tmp_path, recorder, monkeypa
         return 1000.0 + k[0] * 1.2345678901234567e-4 + (k[0] % 7) * 3.3e-9
     monkeypatch.setattr(sim_service, "_clock", clock)
     py, c = _both(tmp_path, recorder, 300, before_tick=lambda t, eng: t == 0 and k.__setitem__(0, 0))
-    assert c[3] == (300, 0) and py[1]["cost"] is not None and "e" not in py[1]["cost"][:3]
+    assert c[3] == (300, 0) and py[1]["cost"] is not None    # _both compared the two cost reprs

@@ -23,7 +23,7 @@ import time
 import pytest
 
 from run.testing import ROOT, child_env
-from conftest import job_result, run_concurrently, run_progress
+from conftest import LONG_MISSION, job_result, run_concurrently, run_progress
 from run.spec import MAX_WALL_TIME_S, STALL_TIMEOUT_S
 from run.report import read_csv, read_events
 
@@ -33,12 +33,7 @@ pytestmark = [pytest.mark.process, pytest.mark.mission, pytest.mark.timeout(1800
 
 #: Rows of telemetry to wait for before injecting (a few simulated seconds in).
 WARM_ROWS = 300
-#: The mission the faults are injected into: about 30 000 ticks, so that it is
-#: still running when the fault lands however long the machine took to let
-#: this process see the rows (five_pose's remaining 1 500 ticks last about
-#: 0.1 s of wall time in the in-process engine: a fault sent then could find
-#: the mission already ended, seen at load 8).
-LONG_MISSION = os.path.join(ROOT, "tests", "missions", "long_station.pl")
+
 #: Upper bound on detection plus shutdown, wall seconds: the launcher waits
 #: up to STALL_TIMEOUT_S for the world's status, then pings each service for
 #: up to half that (run/supervisor.py), and stops every process; loose, so that

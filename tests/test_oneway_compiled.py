@@ -84,19 +84,20 @@ def _recording_service(mode: str):
     return svc, rec
 
 
-def _count_declines():
-    """Wrap `oneway.receive` to count its answers; returns (counts, undo)."""
-    real = oneway.receive
+def _count_declines(name: str = "receive"):
+    """Wrap `oneway.receive` (or `oneway.send`) to count its answers;
+    returns (counts, undo)."""
+    real = getattr(oneway, name)
     counts = {"handled": 0, "declined": 0}
 
-    def counted(svc, frames):
-        r = real(svc, frames)
+    def counted(*args):
+        r = real(*args)
         counts["declined" if r is NotImplemented else "handled"] += 1
         return r
-    oneway.receive = counted
+    setattr(oneway, name, counted)
 
     def undo():
-        oneway.receive = real
+        setattr(oneway, name, real)
     return counts, undo
 
 
@@ -218,9 +219,12 @@ def _random_send(rnd: random.Random, sender: Sender, i: int):
 
 
 def test_send_compiled_puts_the_same_frames_on_the_wire_as_python():
+    if oneway.send is None:
+        pytest.skip(f"no compiled send: {oneway.COMPILED_REASON}")
     rnd = random.Random(77)
     router, ep = _router()
     compiled, python = Sender(ep), Sender(ep)
+    counts, undo = _count_declines("send")
     real = oneway.send
     got = {"c": [], "p": []}
     try:
@@ -242,8 +246,12 @@ def test_send_compiled_puts_the_same_frames_on_the_wire_as_python():
             assert not router.poll(0)
         assert sum(1 for _ in got["c"]) > 500
         assert any(len(f) > 4 and wire.PASSED in f for f in got["c"])
+        # the compiled send did send (a send that declined everything would
+        # give the Python frames too)
+        assert counts["handled"] > 500, counts
     finally:
         oneway.send = real
+        undo()
         compiled.close()
         python.close()
         router.close()
@@ -310,10 +318,13 @@ def _levels_md5(tmp_path, name: str, ticks: int) -> tuple[dict, dict]:
 @pytest.mark.timeout(600)
 def test_the_world_ticks_the_same_bytes_compiled_and_in_python(tmp_path):
     counts, undo = _count_declines()
+    compiled_send = oneway.send is not None        # not without the compiled wire
+    sends, undo_sends = _count_declines("send") if compiled_send else ({}, lambda: None)
     try:
         md5_c, handled_c = _levels_md5(tmp_path, "compiled", 600)
     finally:
         undo()
+        undo_sends()
     real_r, real_s = oneway.receive, oneway.send
     oneway.receive = oneway.send = None
     try:
@@ -322,8 +333,10 @@ def test_the_world_ticks_the_same_bytes_compiled_and_in_python(tmp_path):
         oneway.receive, oneway.send = real_r, real_s
     assert md5_c == md5_p
     assert handled_c == handled_p
-    # three one-way messages a tick, every one of them compiled
+    # three one-way messages a tick, every one of them received and sent compiled
     assert counts == {"handled": 3 * 600, "declined": 0}
+    if compiled_send:
+        assert sends == {"handled": 3 * 600, "declined": 0}
 
 
 @pytest.mark.process

@@ -26,7 +26,7 @@ import pytest
 from run.launcher import Launcher, child_env, installed_zygote, use_zygote
 from run.placement import allowed_cpus, cpu_for_slot
 from run.testing import ROOT
-from conftest import run_progress
+from conftest import LONG_MISSION, run_progress
 from run.zygote import LOST_STATUS, PRELOAD, Zygote, ZygoteChild
 from run import batch
 from run.report import read_csv
@@ -310,10 +310,8 @@ def _wait_under_way(run_dir: str, running, timeout_s: float = 60.0) -> dict:
 @pytest.mark.parametrize("victim, how", [("execution", "kill"), ("tactical", "kill"), ("sim", "kill"),
                                          ("sim", "freeze"), ("execution", "freeze")])
 def test_a_killed_or_frozen_forked_service_is_named_and_the_next_run_is_clean(tmp_path, victim, how):
-    # a mission that is still running when the fault lands (tests/missions/long_station.pl:
-    # five_pose's last 1 500 ticks can end before a busy machine lets this thread see its rows)
-    spec = {"mission": os.path.join(ROOT, "tests", "missions", "long_station.pl"), "scenario": "paper_tank",
-            "seed": 1, "overrides": []}
+    # a mission that is still running when the fault lands (conftest.LONG_MISSION)
+    spec = {"mission": LONG_MISSION, "scenario": "paper_tank", "seed": 1, "overrides": []}
     run_dir = str(tmp_path / "faulty")
     with installed() as z:
         th, out = _run_in_thread(spec, run_dir)
