@@ -292,10 +292,21 @@ accepted(Tick *self, PyObject *msg, PyObject *spec)
    _PyTime_AsSecondsDouble: the same double), without the call and the float
    object; the values are used only as doubles (cost_s's differences, the
    wall_first / wall_last floats made of them). */
+/* CPython 3.11's private clock functions (cpython/pytime.h); later versions
+   renamed them, and there every clock is called as a function */
+#if PY_VERSION_HEX < 0x030C0000
+#define PHX_NATIVE_PERF_COUNTER 1
+#else
+#define PHX_NATIVE_PERF_COUNTER 0
+#endif
+
 static double
 clock_s(Tick *self)
-{ if ( self->clock_native )
+{
+#if PHX_NATIVE_PERF_COUNTER
+  if ( self->clock_native )
     return _PyTime_AsSecondsDouble(_PyTime_GetPerfCounter());
+#endif
   PyObject *v = PyObject_CallNoArgs(self->r[R_clock]);
   if ( v == NULL )
     return -1.0;
@@ -1385,7 +1396,7 @@ Tick_init(Tick *self, PyObject *args, PyObject *kwds)
     { Py_XDECREF(time);
       return -1;
     }
-    self->clock_native = self->r[R_clock] == pc;
+    self->clock_native = PHX_NATIVE_PERF_COUNTER && self->r[R_clock] == pc;
     Py_DECREF(pc);
     Py_DECREF(time);
   }
