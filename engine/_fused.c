@@ -69,6 +69,7 @@
 #include <stddef.h>
 
 #include "../sim/_csvrow_api.h"
+#include "_inproc_capi.h"
 
 /* -- references held by a Tick ----------------------------------------- */
 
@@ -85,12 +86,8 @@
   X(clock) X(received) X(local_call) X(pending) X(dispatch_failed) \
   X(max_list) X(max_attached)
 
-#define ENUM(n) R_##n,
-enum { REFS(ENUM) N_REFS };
-#undef ENUM
-#define NAME(n) #n,
-static const char *ref_names[N_REFS] = { REFS(NAME) };
-#undef NAME
+enum { REFS(PHX_REF_ENUM) N_REFS };
+static const char *ref_names[N_REFS] = { REFS(PHX_REF_NAME) };
 
 #define MAX_NAV_KEY 16			/* fields of the nav key read without its tuple (nav_key_values) */
 
@@ -206,17 +203,6 @@ set_item(PyObject *d, PyObject *k, PyObject *v)
 { return PyDict_CheckExact(d) ? PyDict_SetItem(d, k, v) : PyObject_SetItem(d, k, v);
 }
 
-/* obj.name is the object `want` (0 / 1; -1 with an error) */
-static int
-attr_is(PyObject *obj, PyObject *name, PyObject *want)
-{ PyObject *v = PyObject_GetAttr(obj, name);
-  if ( v == NULL )
-    return -1;
-  int is = v == want;
-  Py_DECREF(v);
-  return is;
-}
-
 /* truth of obj.name (as Python's `if obj.name`) */
 static int
 attr_true(PyObject *obj, PyObject *name)
@@ -259,33 +245,6 @@ next_seq(PyObject *client)
   return n;
 }
 
-/* obj.handled += 1 (a Service's counter, a Python int: it cannot wrap) */
-static int
-count_handled(PyObject *svc)
-{ PyObject *v = PyObject_GetAttr(svc, s_handled);
-  if ( v == NULL )
-    return -1;
-  PyObject *w = PyNumber_Add(v, one_int);
-  Py_DECREF(v);
-  if ( w == NULL )
-    return -1;
-  int rc = PyObject_SetAttr(svc, s_handled, w);
-  Py_DECREF(w);
-  return rc;
-}
-
-/* the compiled schema check of msg (1 accepted as it is, 0 not, -1 error) */
-static int
-accepted(Tick *self, PyObject *msg, PyObject *spec)
-{ PyObject *a[2] = { msg, spec };
-  PyObject *ok = PyObject_Vectorcall(self->r[R_accept], a, 2, NULL);
-  if ( ok == NULL )
-    return -1;
-  int b = ok == Py_True;
-  Py_DECREF(ok);
-  return b;
-}
-
 /* perf_counter(), the cost clock of SimService.step (-1.0 with an error).
    When the clock is time.perf_counter itself, its value is read as that
    function reads it (CPython's _PyTime_GetPerfCounter, then
@@ -315,37 +274,6 @@ clock_s(Tick *self)
   return x;
 }
 
-/* A LocalCall and its Pending, as LocalClient.send_request makes them, for
-   the paths that hand the request to Python code (a held reply, a reply the
-   compiled check declined, a handler's failure).  *call and *pending: new
-   references; attached: the handler's list. */
-static int
-make_call(Tick *self, PyObject *client, PyObject *msg_type, PyObject *seq, PyObject *attached,
-	  PyObject **call, PyObject **pending)
-{ *call = *pending = NULL;
-  PyObject *timeout = PyObject_GetAttr(client, s_timeout_s);
-  if ( timeout == NULL )
-    return -1;
-  PyObject *a[3] = { msg_type, seq, timeout };
-  *call = PyObject_Vectorcall(self->r[R_local_call], a, 3, NULL);
-  Py_DECREF(timeout);
-  if ( *call == NULL )
-    return -1;
-  PyObject *deliver = PyObject_GetAttr(*call, s_deliver);
-  if ( deliver == NULL )
-  { XDEC(*call);
-    return -1;
-  }
-  PyObject *b[6] = { Py_None, seq, msg_type, zero_float, deliver, attached };
-  *pending = PyObject_Vectorcall(self->r[R_pending], b, 6, NULL);
-  Py_DECREF(deliver);
-  if ( *pending == NULL )
-  { XDEC(*call);
-    return -1;
-  }
-  return 0;
-}
-
 /* client.wait_reply(call, serve=<the world's service>): the reply (new
    reference), or NULL with its BridgeRefused, BridgeTimeout, ... */
 static PyObject *
@@ -354,45 +282,38 @@ wait_reply(Tick *self, PyObject *client, PyObject *call)
   return PyObject_VectorcallMethod(s_wait_reply, a, 2, kw_serve);
 }
 
-/* The handler of a request raised (the error set): Service.dispatch's own
-   answer (engine.fused.dispatch_failed: a refusal, or an internal error
-   logged), delivered to a call made for it; then the world's wait for that
-   call, which raises the BridgeRefused of the Python path.  An exception
-   that is not an Exception (SystemExit of a signal, KeyboardInterrupt)
-   passes, as it passes Service.dispatch.  Always returns NULL. */
+static PyObject *
+wait_of(void *owner, PyObject *client, PyObject *call)
+{ return wait_reply((Tick *)owner, client, call);
+}
+
+/* what this tick's calls handed to the Python code are made with, and the
+   world's wait for them */
+static phx_inproc
+inproc_of(Tick *self)
+{ phx_inproc ip = { self->r[R_local_call], self->r[R_pending], self->r[R_dispatch_failed],
+		    s_timeout_s, s_deliver, zero_float, wait_of, self, "engine._fused" };
+  return ip;
+}
+
+/* A LocalCall and its Pending (phx_make_call), for the paths that hand the
+   request to Python code (a held reply, a reply the compiled check
+   declined, a handler's failure).  *call and *pending: new references;
+   attached: the handler's list. */
+static int
+make_call(Tick *self, PyObject *client, PyObject *msg_type, PyObject *seq, PyObject *attached,
+	  PyObject **call, PyObject **pending)
+{ phx_inproc ip = inproc_of(self);
+  return phx_make_call(&ip, client, msg_type, seq, attached, call, pending);
+}
+
+/* The handler of a request raised (the error set): phx_handler_failed,
+   the wait the world's.  Always returns NULL. */
 static PyObject *
 handler_failed(Tick *self, PyObject *svc, PyObject *client, PyObject *msg, PyObject *msg_type,
 	       PyObject *seq, PyObject *attached)
-{ PyObject *et, *ev, *tb;
-
-  PyErr_Fetch(&et, &ev, &tb);
-  PyErr_NormalizeException(&et, &ev, &tb);
-  if ( ev == NULL || !PyObject_TypeCheck(ev, (PyTypeObject *)PyExc_Exception) )
-  { PyErr_Restore(et, ev, tb);
-    return NULL;
-  }
-  if ( tb != NULL )
-    PyException_SetTraceback(ev, tb);
-  Py_XDECREF(et);
-  Py_XDECREF(tb);
-  PyObject *call, *pending, *res = NULL;
-  if ( make_call(self, client, msg_type, seq, attached, &call, &pending) == 0 )
-  { PyObject *a[4] = { svc, msg, pending, ev };
-    PyObject *done = PyObject_Vectorcall(self->r[R_dispatch_failed], a, 4, NULL);
-    if ( done != NULL )
-    { Py_DECREF(done);
-      res = wait_reply(self, client, call);	/* raises BridgeRefused */
-      if ( res != NULL )			/* cannot happen: an error reply */
-      { Py_DECREF(res);
-	res = NULL;
-	PyErr_SetString(PyExc_RuntimeError, "engine._fused: a failed handler's call was answered");
-      }
-    }
-    Py_DECREF(call);
-    Py_DECREF(pending);
-  }
-  Py_DECREF(ev);
-  return res;
+{ phx_inproc ip = inproc_of(self);
+  return phx_handler_failed(&ip, svc, client, msg, msg_type, seq, attached);
 }
 
 /* The keywords of fn(**m), as the interpreter makes them: m itself when it
@@ -477,10 +398,10 @@ usual(Tick *self, PyObject *ss)
 { PyObject **r = self->r;
   int b;
 
-  if ( (b = attr_is(ss, s_relay, Py_True)) != 1 ) return b;
-  if ( (b = attr_is(ss, s_view, Py_None)) != 1 ) return b;
-  if ( (b = attr_is(ss, s_tactical, r[R_tact_client])) != 1 ) return b;
-  if ( (b = attr_is(ss, s_execution, r[R_exec_client])) != 1 ) return b;
+  if ( (b = phx_attr_is(ss, s_relay, Py_True)) != 1 ) return b;
+  if ( (b = phx_attr_is(ss, s_view, Py_None)) != 1 ) return b;
+  if ( (b = phx_attr_is(ss, s_tactical, r[R_tact_client])) != 1 ) return b;
+  if ( (b = phx_attr_is(ss, s_execution, r[R_exec_client])) != 1 ) return b;
   Py_ssize_t nq = PyObject_Size(r[R_queue]);
   if ( nq != 0 ) return nq < 0 ? -1 : 0;
   /* the handlers this code stands for are still the registered ones */
@@ -490,9 +411,9 @@ usual(Tick *self, PyObject *ss)
   if ( h != r[R_tact_handler] ) return PyErr_Occurred() ? -1 : 0;
   if ( !PyList_CheckExact(r[R_waiting]) || PyList_GET_SIZE(r[R_waiting]) != 0 ) return 0;
   PyObject *ts = r[R_ts];
-  if ( (b = attr_is(ts, s_held_tick, Py_None)) != 1 ) return b;
+  if ( (b = phx_attr_is(ts, s_held_tick, Py_None)) != 1 ) return b;
   if ( (b = attr_true(ts, s_awaiting_ack)) != 0 ) return b < 0 ? -1 : 0;
-  if ( (b = attr_is(ts, s_execution, Py_None)) != 0 ) return b < 0 ? -1 : 0;
+  if ( (b = phx_attr_is(ts, s_execution, Py_None)) != 0 ) return b < 0 ? -1 : 0;
   return 1;
 }
 
@@ -791,9 +712,9 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
   if ( PyDict_CheckExact(act) && PyDict_CheckExact(est) )
   { if ( PyDict_SetItem(act, s_seq, seq_e) < 0 || PyDict_SetItem(est, s_seq, seq_e) < 0 )
       goto error;
-    if ( (b = accepted(self, act, r[R_spec_act])) < 0 )
+    if ( (b = phx_accepted(r[R_accept], act, r[R_spec_act])) < 0 )
       goto error;
-    if ( b && (b = accepted(self, est, r[R_spec_est])) < 0 )
+    if ( b && (b = phx_accepted(r[R_accept], est, r[R_spec_est])) < 0 )
       goto error;
   } else
     b = 0;
@@ -818,7 +739,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
       goto exec_failed;
     XDEC(tmp);
   }
-  if ( count_handled(r[R_exec_svc]) < 0 )		/* Service.dispatch's count */
+  if ( phx_count_handled(r[R_exec_svc], s_handled, one_int) < 0 )	/* Service.dispatch's count */
     goto error;
   if ( b )
     est_t = Py_NewRef(est);
@@ -896,7 +817,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
 	goto tact_failed;
       XDEC(tmp);
     }
-    if ( !send && (send = attr_is(ts, s__last_est, Py_None)) < 0 )
+    if ( !send && (send = phx_attr_is(ts, s__last_est, Py_None)) < 0 )
       goto tact_failed;
     if ( !send )
     { PyObject *n = PyObject_GetAttr(ts, s__ticks_since_nav), *p = NULL;
@@ -981,7 +902,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
       goto tact_failed;
     XDEC(tmp);
   }
-  if ( (b = attr_is(ts, s_pending_directive, Py_None)) < 0 )
+  if ( (b = phx_attr_is(ts, s_pending_directive, Py_None)) < 0 )
     goto tact_failed;
   if ( !b && (b = attr_true(ts, s_events)) != 0 )
   { if ( b < 0 || (tmp = call0(ts, s__deliver)) == NULL )
@@ -1019,7 +940,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
 	goto error;
       b = PyObject_SetAttr(ts, s_held_tick, hd);
       Py_DECREF(hd);
-      if ( b < 0 || count_handled(r[R_tact_svc]) < 0 )
+      if ( b < 0 || phx_count_handled(r[R_tact_svc], s_handled, one_int) < 0 )
 	goto error;
       if ( (head_reply = wait_reply(self, r[R_tact_client], call)) == NULL )
 	goto error;
@@ -1036,14 +957,14 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
   if ( b )
   { if ( PyDict_SetItem(head, s_seq, seq_s) < 0 )
       goto error;
-    if ( (b = accepted(self, head, r[R_spec_head])) < 0 )
+    if ( (b = phx_accepted(r[R_accept], head, r[R_spec_head])) < 0 )
       goto error;
   }
   if ( b && handed_new != NULL )
   { PyObject *nc = PyDict_Copy(nav_req);
     if ( nc == NULL )
       goto error;
-    if ( PyDict_SetItem(nc, s_seq, seq_s) < 0 || (b = accepted(self, nc, r[R_spec_nav])) < 0 )
+    if ( PyDict_SetItem(nc, s_seq, seq_s) < 0 || (b = phx_accepted(r[R_accept], nc, r[R_spec_nav])) < 0 )
     { Py_DECREF(nc);
       goto error;
     }
@@ -1061,7 +982,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
     goto error;
   if ( b )
   { head_reply = Py_NewRef(head);
-    if ( count_handled(r[R_tact_svc]) < 0 )
+    if ( phx_count_handled(r[R_tact_svc], s_handled, one_int) < 0 )
       goto error;
   } else
   { /* Service.reply itself (normalises, or answers an internal error) */
@@ -1079,10 +1000,10 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
       tmp = PyObject_VectorcallMethod(s_reply, a, 3, kw_attach);	/* inside the handler */
       if ( tmp == NULL )
 	goto tact_failed;
-      if ( count_handled(r[R_tact_svc]) < 0 )
+      if ( phx_count_handled(r[R_tact_svc], s_handled, one_int) < 0 )
 	goto error;
     } else
-    { if ( count_handled(r[R_tact_svc]) < 0 )
+    { if ( phx_count_handled(r[R_tact_svc], s_handled, one_int) < 0 )
 	goto error;
       PyObject *a[3] = { r[R_tact_svc], pending, head };
       if ( (tmp = PyObject_VectorcallMethod(s_reply, a, 3, NULL)) == NULL )
@@ -1101,7 +1022,7 @@ tact_replied:
   /* -- the world's rest of SimService.step */
   if ( (c3 = clock_s(self)) == -1.0 && PyErr_Occurred() )
     goto error;
-  if ( (b = attr_is(ss, s_wall_first, Py_None)) < 0 )
+  if ( (b = phx_attr_is(ss, s_wall_first, Py_None)) < 0 )
     goto error;
   if ( b )
   { if ( (tmp = PyFloat_FromDouble(c3)) == NULL || PyObject_SetAttr(ss, s_wall_first, tmp) < 0 )
@@ -1368,14 +1289,8 @@ Tick_init(Tick *self, PyObject *args, PyObject *kwds)
   self->ready = 0;			/* until every reference below is in */
   if ( !PyArg_ParseTupleAndKeywords(args, kwds, "O!:Tick", kwlist, &PyDict_Type, &refs) )
     return -1;
-  for(int i = 0; i < N_REFS; i++)
-  { PyObject *v = PyDict_GetItemString(refs, ref_names[i]);	/* borrowed */
-    if ( v == NULL )
-    { PyErr_Format(PyExc_KeyError, "Tick: refs lacks %s", ref_names[i]);
-      return -1;
-    }
-    Py_XSETREF(self->r[i], Py_NewRef(v));
-  }
+  if ( phx_read_refs(refs, ref_names, N_REFS, self->r, "Tick") < 0 )
+    return -1;
   if ( !PyDict_CheckExact(self->r[R_exec_handlers]) || !PyDict_CheckExact(self->r[R_tact_handlers]) ||
        !PyDict_CheckExact(self->r[R_phase]) || !PyType_Check(self->r[R_received]) )
   { PyErr_SetString(PyExc_TypeError, "Tick: handlers and phase must be dicts, received a type");
@@ -1436,16 +1351,13 @@ Tick_init(Tick *self, PyObject *args, PyObject *kwds)
 
 static int
 Tick_traverse(Tick *self, visitproc visit, void *arg)
-{ for(int i = 0; i < N_REFS; i++)
-    Py_VISIT(self->r[i]);
-  return 0;
+{ return phx_visit_refs(self->r, N_REFS, visit, arg);
 }
 
 static int
 Tick_clear(Tick *self)
 { self->ready = 0;			/* a cycle's clearing: a later call must not crash */
-  for(int i = 0; i < N_REFS; i++)
-    Py_CLEAR(self->r[i]);
+  phx_clear_refs(self->r, N_REFS);
   Py_CLEAR(self->nav_fields);
   return 0;
 }

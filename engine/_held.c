@@ -51,6 +51,8 @@
 #include <limits.h>
 #include <stddef.h>
 
+#include "_inproc_capi.h"
+
 /* -- references held by a FixNav ---------------------------------------- */
 
 /* The objects the request works on, read once from the dict given to
@@ -60,12 +62,8 @@
   X(level) X(phase) X(last_t) X(t_eps) X(schema) X(inproc) \
   X(accept) X(spec_nav) X(spec_est) X(local_call) X(pending) X(dispatch_failed) X(validate)
 
-#define ENUM(n) R_##n,
-enum { REFS(ENUM) N_REFS };
-#undef ENUM
-#define NAME(n) #n,
-static const char *ref_names[N_REFS] = { REFS(NAME) };
-#undef NAME
+enum { REFS(PHX_REF_ENUM) N_REFS };
+static const char *ref_names[N_REFS] = { REFS(PHX_REF_NAME) };
 
 typedef struct
 { PyObject_HEAD
@@ -87,78 +85,11 @@ typedef struct
 STRS(SDECL)
 #undef SDECL
 
-static PyObject *one_int, *zero_int, *zero_float;
+static PyObject *one_int, *zero_int, *zero_float, *empty_tuple;
 
 #define XDEC(o) do { Py_XDECREF(o); (o) = NULL; } while (0)
 
 /* -- small helpers ------------------------------------------------------ */
-
-/* obj.name is the object `want` (0 / 1; -1 with an error) */
-static int
-attr_is(PyObject *obj, PyObject *name, PyObject *want)
-{ PyObject *v = PyObject_GetAttr(obj, name);
-  if ( v == NULL )
-    return -1;
-  int is = v == want;
-  Py_DECREF(v);
-  return is;
-}
-
-/* the compiled schema check of msg (1 accepted as it is, 0 not, -1 error) */
-static int
-accepted(FixNav *self, PyObject *msg, PyObject *spec)
-{ PyObject *a[2] = { msg, spec };
-  PyObject *ok = PyObject_Vectorcall(self->r[R_accept], a, 2, NULL);
-  if ( ok == NULL )
-    return -1;
-  int b = ok == Py_True;
-  Py_DECREF(ok);
-  return b;
-}
-
-/* obj.handled += 1 (a Service's counter, a Python int: it cannot wrap) */
-static int
-count_handled(PyObject *svc)
-{ PyObject *v = PyObject_GetAttr(svc, s_handled);
-  if ( v == NULL )
-    return -1;
-  PyObject *w = PyNumber_Add(v, one_int);
-  Py_DECREF(v);
-  if ( w == NULL )
-    return -1;
-  int rc = PyObject_SetAttr(svc, s_handled, w);
-  Py_DECREF(w);
-  return rc;
-}
-
-/* A LocalCall and its Pending, as LocalClient.send_request makes them:
-   LocalCall("nav", seq, client.timeout_s) and Pending(None, seq, "nav",
-   0.0, call.deliver, ()).  0 with *call, *pending (new references), or -1. */
-static int
-make_call(FixNav *self, PyObject *seq, PyObject **call, PyObject **pending)
-{ *call = *pending = NULL;
-  PyObject *timeout = PyObject_GetAttr(self->r[R_client], s_timeout_s);
-  if ( timeout == NULL )
-    return -1;
-  PyObject *a[3] = { s_nav, seq, timeout };
-  *call = PyObject_Vectorcall(self->r[R_local_call], a, 3, NULL);
-  Py_DECREF(timeout);
-  if ( *call == NULL )
-    return -1;
-  PyObject *deliver = PyObject_GetAttr(*call, s_deliver);
-  PyObject *none = PyTuple_New(0);
-  if ( deliver != NULL && none != NULL )
-  { PyObject *b[6] = { Py_None, seq, s_nav, zero_float, deliver, none };
-    *pending = PyObject_Vectorcall(self->r[R_pending], b, 6, NULL);
-  }
-  Py_XDECREF(deliver);
-  Py_XDECREF(none);
-  if ( *pending == NULL )
-  { XDEC(*call);
-    return -1;
-  }
-  return 0;
-}
 
 /* client.wait_reply(call): the reply (new reference), or NULL with its
    BridgeRefused, BridgeTimeout, ... */
@@ -166,6 +97,30 @@ static PyObject *
 wait_reply(FixNav *self, PyObject *call)
 { PyObject *a[2] = { self->r[R_client], call };
   return PyObject_VectorcallMethod(s_wait_reply, a, 2, NULL);
+}
+
+static PyObject *
+wait_of(void *owner, PyObject *client, PyObject *call)
+{ (void)client;				/* the one client, r[R_client] */
+  return wait_reply((FixNav *)owner, call);
+}
+
+/* what this request's calls handed to the Python code are made with, and
+   the client's own wait for them */
+static phx_inproc
+inproc_of(FixNav *self)
+{ phx_inproc ip = { self->r[R_local_call], self->r[R_pending], self->r[R_dispatch_failed],
+		    s_timeout_s, s_deliver, zero_float, wait_of, self, "engine._held" };
+  return ip;
+}
+
+/* A LocalCall and its Pending, as LocalClient.send_request makes them:
+   LocalCall("nav", seq, client.timeout_s) and Pending(None, seq, "nav",
+   0.0, call.deliver, ()).  0 with *call, *pending (new references), or -1. */
+static int
+make_call(FixNav *self, PyObject *seq, PyObject **call, PyObject **pending)
+{ phx_inproc ip = inproc_of(self);
+  return phx_make_call(&ip, self->r[R_client], s_nav, seq, empty_tuple, call, pending);
 }
 
 /* The rest of LocalClient.send_request and wait_reply for a message the
@@ -193,44 +148,14 @@ queue_and_wait(FixNav *self, PyObject *msg, PyObject *seq)
   return res;
 }
 
-/* The handler raised (the error set): Service.dispatch's own answer
-   (engine.fused.dispatch_failed: a refusal, or an internal error logged),
-   delivered to a call made for it, then the client's wait, which raises
-   the BridgeRefused of the Python path.  An exception that is not an
-   Exception (SystemExit, KeyboardInterrupt) passes, as it passes
-   Service.dispatch.  Always returns NULL. */
+/* The handler raised (the error set): phx_handler_failed, the wait the
+   client's own, which raises the BridgeRefused of the Python path.
+   Always returns NULL. */
 static PyObject *
 handler_failed(FixNav *self, PyObject *msg, PyObject *seq)
-{ PyObject *et, *ev, *tb;
-
-  PyErr_Fetch(&et, &ev, &tb);
-  PyErr_NormalizeException(&et, &ev, &tb);
-  if ( ev == NULL || !PyObject_TypeCheck(ev, (PyTypeObject *)PyExc_Exception) )
-  { PyErr_Restore(et, ev, tb);
-    return NULL;
-  }
-  if ( tb != NULL )
-    PyException_SetTraceback(ev, tb);
-  Py_XDECREF(et);
-  Py_XDECREF(tb);
-  PyObject *call, *pending, *res = NULL;
-  if ( make_call(self, seq, &call, &pending) == 0 )
-  { PyObject *a[4] = { self->r[R_exec_svc], msg, pending, ev };
-    PyObject *done = PyObject_Vectorcall(self->r[R_dispatch_failed], a, 4, NULL);
-    if ( done != NULL )
-    { Py_DECREF(done);
-      res = wait_reply(self, call);		/* raises BridgeRefused */
-      if ( res != NULL )			/* cannot happen: an error reply */
-      { Py_DECREF(res);
-	res = NULL;
-	PyErr_SetString(PyExc_RuntimeError, "engine._held: a failed handler's call was answered");
-      }
-    }
-    Py_DECREF(call);
-    Py_DECREF(pending);
-  }
-  Py_DECREF(ev);
-  return res;
+{ phx_inproc ip = inproc_of(self);
+  return phx_handler_failed(&ip, self->r[R_exec_svc], self->r[R_client], msg, s_nav, seq,
+			    empty_tuple);
 }
 
 /* -- the request --------------------------------------------------------- */
@@ -253,10 +178,10 @@ usual(FixNav *self, PyObject *args, PyObject *kwargs)
   /* first what may run Python code (attribute reads, a lookup in the
      handlers' dict), then the fields, which nothing changes after */
   PyObject *client = r[R_client];
-  if ( (b = attr_is(client, s_service, r[R_exec_svc])) != 1 ) return b;
-  if ( (b = attr_is(client, s_group, r[R_group])) != 1 ) return b;
-  if ( (b = attr_is(client, s_schema, r[R_schema])) != 1 ) return b;
-  if ( (b = attr_is(r[R_inproc], s_VALIDATE, Py_True)) != 1 ) return b;
+  if ( (b = phx_attr_is(client, s_service, r[R_exec_svc])) != 1 ) return b;
+  if ( (b = phx_attr_is(client, s_group, r[R_group])) != 1 ) return b;
+  if ( (b = phx_attr_is(client, s_schema, r[R_schema])) != 1 ) return b;
+  if ( (b = phx_attr_is(r[R_inproc], s_VALIDATE, Py_True)) != 1 ) return b;
   { PyObject *q = PyObject_GetAttr(r[R_group], s_queue);
     if ( q == NULL )
       return -1;
@@ -317,7 +242,7 @@ FixNav_call(FixNav *self, PyObject *args, PyObject *kwargs)
        PyDict_SetItem(msg, s_type, s_nav) < 0 || PyDict_SetItem(msg, s_seq, zero_int) < 0 ||
        PyDict_Merge(msg, kwargs, 1) < 0 )
     goto error;
-  if ( (b = accepted(self, msg, r[R_spec_nav])) != 1 )
+  if ( (b = phx_accepted(r[R_accept], msg, r[R_spec_nav])) != 1 )
   { if ( b < 0 )
       goto error;
     XDEC(msg);
@@ -370,14 +295,14 @@ FixNav_call(FixNav *self, PyObject *args, PyObject *kwargs)
   }
   if ( PyObject_SetItem(est, s_type, s_estimate) < 0 )
     goto handler_error;
-  if ( count_handled(r[R_exec_svc]) < 0 )		/* Service.dispatch's count */
+  if ( phx_count_handled(r[R_exec_svc], s_handled, one_int) < 0 )	/* Service.dispatch's count */
     goto error;
 
   /* -- Service.reply(pending, est): a copy with the seq, checked */
   if ( PyDict_CheckExact(est) )
   { if ( (reply = PyDict_Copy(est)) == NULL || PyDict_SetItem(reply, s_seq, seq) < 0 )
       goto error;
-    if ( (b = accepted(self, reply, r[R_spec_est])) < 0 )
+    if ( (b = phx_accepted(r[R_accept], reply, r[R_spec_est])) < 0 )
       goto error;
   } else
     b = 0;
@@ -422,14 +347,8 @@ FixNav_init(FixNav *self, PyObject *args, PyObject *kwds)
   self->ready = 0;			/* until every reference below is in */
   if ( !PyArg_ParseTupleAndKeywords(args, kwds, "O!:FixNav", kwlist, &PyDict_Type, &refs) )
     return -1;
-  for(int i = 0; i < N_REFS; i++)
-  { PyObject *v = PyDict_GetItemString(refs, ref_names[i]);	/* borrowed */
-    if ( v == NULL )
-    { PyErr_Format(PyExc_KeyError, "FixNav: refs lacks %s", ref_names[i]);
-      return -1;
-    }
-    Py_XSETREF(self->r[i], Py_NewRef(v));
-  }
+  if ( phx_read_refs(refs, ref_names, N_REFS, self->r, "FixNav") < 0 )
+    return -1;
   if ( !PyDict_CheckExact(self->r[R_exec_handlers]) || !PyDict_CheckExact(self->r[R_phase]) )
   { PyErr_SetString(PyExc_TypeError, "FixNav: exec_handlers and phase must be dicts");
     return -1;
@@ -443,16 +362,13 @@ FixNav_init(FixNav *self, PyObject *args, PyObject *kwds)
 
 static int
 FixNav_traverse(FixNav *self, visitproc visit, void *arg)
-{ for(int i = 0; i < N_REFS; i++)
-    Py_VISIT(self->r[i]);
-  return 0;
+{ return phx_visit_refs(self->r, N_REFS, visit, arg);
 }
 
 static int
 FixNav_clear(FixNav *self)
 { self->ready = 0;			/* a cycle's clearing: a later call must not crash */
-  for(int i = 0; i < N_REFS; i++)
-    Py_CLEAR(self->r[i]);
+  phx_clear_refs(self->r, N_REFS);
   return 0;
 }
 
@@ -521,7 +437,7 @@ PyInit__held(void)
 #undef SINIT
   Py_SETREF(s_empty_, PyUnicode_InternFromString(""));
   if ( !s_empty_ || !(one_int = PyLong_FromLong(1)) || !(zero_int = PyLong_FromLong(0)) ||
-       !(zero_float = PyFloat_FromDouble(0.0)) )
+       !(zero_float = PyFloat_FromDouble(0.0)) || !(empty_tuple = PyTuple_New(0)) )
     return NULL;
   if ( PyType_Ready(&FixNavType) < 0 )
     return NULL;
