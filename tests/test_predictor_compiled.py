@@ -275,3 +275,5 @@ def test_the_bench_names_the_compiled_paths_in_use():
     assert ("fused" in names) == fused.COMPILED
     from bridge import oneway
     assert ("oneway" in names) == (oneway.receive is not None)
+    from engine import held
+    assert ("held" in names) == held.COMPILED
