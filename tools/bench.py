@@ -3,7 +3,7 @@
 Writes ``runs/bench/bench.json`` and prints a table. Keys:
 
 - ``date``, ``load_average``, ``compiled`` (the compiled helpers in use,
-  `compiled_paths`: ``plant,world,csvrow,predictor,law,tact,fit,wire,fused`` when ``make lib`` built
+  `compiled_paths`: ``plant,world,csvrow,predictor,law,tact,fit,wire,fused,oneway,held`` when ``make lib`` built
   them all and no ``PHOENIX_*_COMPILED=0`` switch is set).
 
 - ``bridge_rtt_us_prolog_python`` / ``bridge_rtt_us_python_python`` (median and
