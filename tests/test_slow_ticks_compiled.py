@@ -230,20 +230,7 @@ def test_polyline_declines_where_the_python_raises_or_rounds_its_own_way():
 # ----------------------------------------------------------------------
 # worst_points through _tact.sample's core; the lazy pack
 
-def _random_limits(rng):
-    return guidance.GuidanceLimits(
-        surge_max_m_s=rng.uniform(0.05, 0.5), sway_max_m_s=rng.uniform(0.05, 0.3),
-        accel_max_m_s2=rng.uniform(0.005, 0.1), yaw_rate_max_rad_s=rng.uniform(0.05, 0.4),
-        los_rate_max_rad_s=rng.uniform(0.05, 0.4), x_s_m=rng.uniform(0.0, 0.8), y_s_m=rng.uniform(-0.2, 0.2),
-        unc_fix_m=rng.choice((0.0, 0.1)), unc_rate_m_s=rng.choice((0.0, 0.003)), unc_per_m=rng.choice((0.0, 0.02)),
-        unc_sigmas=rng.choice((0.0, 1.0, 2.0)))
-
-
-def _random_pose(rng):
-    while True:
-        X, Y = rng.uniform(-2.7, 2.6), rng.uniform(-2.7, 2.7)
-        if math.hypot(X, Y) > 1.0:
-            return (X, Y, rng.uniform(-math.pi, math.pi))
+from test_fit_compiled import _random_limits, _random_pose  # noqa: E402 - the same random cases
 
 
 @pytest.mark.skipif(compiled.sample is None, reason="tactical/_tact.c not built or switched off")
