@@ -139,7 +139,7 @@ $(PREDICTOR): execution/_predictor.c common/_capi.h $(STAMP)
 $(LAW): execution/_law.c common/_capi.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ execution/_law.c -I"$(PYINC)" -lm
 
-$(TACT): tactical/_tact.c tactical/_sample_api.h common/_capi.h common/_pymath.h $(STAMP)
+$(TACT): tactical/_tact.c tactical/_sample_api.h tactical/_path.h common/_capi.h common/_pymath.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ tactical/_tact.c -I"$(PYINC)" -lm
 
 $(FUSED): engine/_fused.c engine/_inproc_capi.h sim/_csvrow_api.h $(STAMP)
@@ -148,7 +148,7 @@ $(FUSED): engine/_fused.c engine/_inproc_capi.h sim/_csvrow_api.h $(STAMP)
 $(HELD): engine/_held.c engine/_inproc_capi.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ engine/_held.c -I"$(PYINC)" -lm
 
-$(FIT): tactical/_fit.c tactical/_sample_api.h common/_capi.h common/_pymath.h $(STAMP)
+$(FIT): tactical/_fit.c tactical/_sample_api.h tactical/_path.h common/_capi.h common/_pymath.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ tactical/_fit.c -I"$(PYINC)" -lm
 
 lib: $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED) $(HELD)

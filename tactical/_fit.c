@@ -55,6 +55,7 @@
 #include "../common/_capi.h"
 #include "../common/_pymath.h"
 #include "_sample_api.h"
+#include "_path.h"
 
 /* a declined computation (the Python reference runs) */
 #define DECLINE 2
@@ -465,50 +466,13 @@ py_edge_walk(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 /* ------------------------------------------------------------------ */
 /* guidance: a path's points (Path.at on the packed pieces)            */
 
-/* a path piece: kind (0 line, 1 arc), then x0, y0, x1, y1, L or
-   R, theta0, dtheta, L, 0 (guidance.Path.packed) */
-#define PIECE 6
+/* a path piece's doubles (guidance.Path.packed; tactical/_path.h) */
+#define PIECE PHX_PATH_PIECE
 
-/* guidance._piece_at; DECLINE where the Python raises */
-static int
-piece_at(const double *p, double s, double out[6])
-{ if ( p[0] == 0.0 )
-  { double x0 = p[1], y0 = p[2], L = p[5];
-    if ( L == 0.0 )
-      return DECLINE;			/* ZeroDivisionError */
-    double tx = (p[3] - x0) / L, ty = (p[4] - y0) / L;
-    out[0] = x0 + tx * s; out[1] = y0 + ty * s; out[2] = tx; out[3] = ty; out[4] = 0.0; out[5] = 0.0;
-    return 0;
-  }
-  double R = p[1], th0 = p[2], dth = p[3];
-  if ( R == 0.0 )
-    return DECLINE;			/* ZeroDivisionError */
-  double sgn = dth > 0 ? 1.0 : -1.0;
-  double th = th0 + sgn * s / R;
-  if ( isinf(th) )
-    return DECLINE;			/* math.cos: ValueError */
-  double c = cos(th), si = sin(th);
-  out[0] = R * c; out[1] = R * si; out[2] = -sgn * si; out[3] = sgn * c; out[4] = -c / R; out[5] = -si / R;
-  return 0;
-}
-
-/* guidance.Path.at */
+/* guidance.Path.at (tactical/_path.h); DECLINE where the Python raises */
 static int
 path_at(const double *pieces, Py_ssize_t npieces, double length, double s, double out[6])
-{ if ( npieces == 0 )
-    return DECLINE;			/* ValueError: empty path */
-  if ( 0.0 > s )
-    s = 0.0;
-  if ( length < s )
-    s = length;
-  for(Py_ssize_t i = 0; i < npieces; i++)
-  { const double *p = pieces + i * PIECE;
-    double L = p[0] == 0.0 ? p[5] : p[4];	/* a line's length is its last number, an arc's the one before */
-    if ( s <= L || i == npieces - 1 )
-      return piece_at(p, L < s ? L : s, out);
-    s -= L;
-  }
-  return DECLINE;			/* unreachable */
+{ return phx_path_at(pieces, npieces, length, s, out) < 0 ? DECLINE : 0;
 }
 
 /* the pieces of a packed path: a bytes object of a whole number of pieces */

@@ -44,6 +44,7 @@
 #include "_sample_api.h"
 #include "../common/_capi.h"
 #include "../common/_pymath.h"	/* phx_atan2: math.atan2 as CPython computes it */
+#include "_path.h"
 
 static PyObject *hypot_fn;		/* math.hypot */
 static PyObject *str_mode[4];		/* "off", "init", "continuous", "sector" (MODES) */
@@ -609,8 +610,8 @@ enum
 };
 /* a RestToRest: L, a, v, t_acc, t_cruise, duration */
 enum { R_L, R_A, R_V, R_TA, R_TC, R_DUR };
-/* a path piece: kind (0 line, 1 arc), then x0, y0, x1, y1, L or R, theta0, dtheta, L, 0 */
-#define PIECE 6
+/* a path piece's doubles (tactical/_path.h) */
+#define PIECE PHX_PATH_PIECE
 
 /* RestToRest.at */
 static void
@@ -637,46 +638,10 @@ profile_at(const double *r, double t, double out[3])
   out[0] = r[R_L]; out[1] = 0.0; out[2] = 0.0;
 }
 
-/* guidance._piece_at; -1: Python would raise or take another way (declined) */
-static int
-piece_at(const double *p, double s, double out[6])
-{ if ( p[0] == 0.0 )
-  { double x0 = p[1], y0 = p[2], L = p[5];
-    double tx = (p[3] - x0) / L, ty = (p[4] - y0) / L;
-    out[0] = x0 + tx * s; out[1] = y0 + ty * s; out[2] = tx; out[3] = ty; out[4] = 0.0; out[5] = 0.0;
-    return 0;
-  }
-  double R = p[1], th0 = p[2], dth = p[3];
-  if ( R == 0.0 )
-    return -1;				/* ZeroDivisionError */
-  double sgn = dth > 0 ? 1.0 : -1.0;
-  double th = th0 + sgn * s / R;
-  if ( !isfinite(th) )
-    return -1;
-  double c = cos(th), si = sin(th);
-  out[0] = R * c; out[1] = R * si; out[2] = -sgn * si; out[3] = sgn * c; out[4] = -c / R; out[5] = -si / R;
-  return 0;
-}
-
-/* Path.at */
+/* Path.at on a packed trajectory's pieces (tactical/_path.h) */
 static int
 path_at(const double *d, Py_ssize_t npieces, double s, double out[6])
-{ const double *pieces = d + PACKED_HEAD;
-  double length = d[P_LENGTH];
-  if ( npieces == 0 )
-    return -1;				/* ValueError: empty path */
-  if ( 0.0 > s )
-    s = 0.0;
-  if ( length < s )
-    s = length;
-  for(Py_ssize_t i = 0; i < npieces; i++)
-  { const double *p = pieces + i * PIECE;
-    double L = p[0] == 0.0 ? p[5] : p[4];
-    if ( s <= L || i == npieces - 1 )
-      return piece_at(p, L < s ? L : s, out);
-    s -= L;
-  }
-  return -1;
+{ return phx_path_at(d + PACKED_HEAD, npieces, d[P_LENGTH], s, out);
 }
 
 /* the turn phases of Trajectory.raw_sample */
