@@ -500,10 +500,15 @@ def clearances(lim: GuidanceLimits, X: float, Y: float, psi: float) -> tuple[flo
     return cw, hw, math.hypot(X, Y) - lim.r_cyl_m, math.hypot(hx, hy) - lim.r_cyl_m
 
 
+#: Numbers a packed path piece takes (`_piece_values`; tactical/_path.h's
+#: PHX_PATH_PIECE, which tests/test_fit_compiled.py checks it against).
+PIECE_NUMBERS = 6
+
+
 def _piece_values(path: Path) -> list:
-    """The path's pieces as numbers, six a piece (tactical/_tact.c's and
-    tactical/_fit.c's layout): 0, x0, y0, x1, y1, L for a line; 1, R,
-    theta0, dtheta, L, 0 for an arc."""
+    """The path's pieces as numbers, `PIECE_NUMBERS` a piece (tactical/_tact.c's
+    and tactical/_fit.c's layout, tactical/_path.h): 0, x0, y0, x1, y1, L for
+    a line; 1, R, theta0, dtheta, L, 0 for an arc."""
     vals = []
     for pc in path.pieces:
         if pc[0] == "line":
@@ -526,7 +531,7 @@ def _path_packed(path: Path) -> bytes | None:
     None when a number is not an exact float (the Python code keeps an
     int's arithmetic)."""
     vals = _piece_values(path)
-    if len(vals) != 6 * len(path.pieces) or not _all_floats(vals):
+    if len(vals) != PIECE_NUMBERS * len(path.pieces) or not _all_floats(vals):
         return None
     return struct.pack(f"{len(vals)}d", *vals)
 

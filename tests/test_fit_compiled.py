@@ -265,6 +265,16 @@ def _cruise_args(lim, path, h, face):
              lim.accel_max_m_s2, lim.x_s_m, lim.y_s_m))
 
 
+@pytest.mark.skipif(compiled.PIECE is None, reason="tactical/_tact.c not built or switched off")
+def test_the_pieces_are_packed_in_the_compiled_layout():
+    """guidance's packed piece (`PIECE_NUMBERS` numbers, `_piece_values`) is
+    tactical/_path.h's PHX_PATH_PIECE, which _tact.c exports as PIECE; and a
+    line and an arc are packed in that many numbers each."""
+    assert guidance.PIECE_NUMBERS == compiled.PIECE == 6
+    path = guidance.Path([("line", (0.0, 0.0), (1.0, 0.0), 1.0), ("arc", 2.0, 0.0, 0.5, 1.0)])
+    assert len(guidance._piece_values(path)) == 2 * guidance.PIECE_NUMBERS
+
+
 def test_the_cruise_speed_is_bit_identical():
     rng = random.Random(13)
     n_arcs = 0
