@@ -307,6 +307,19 @@ make_call(Tick *self, PyObject *client, PyObject *msg_type, PyObject *seq, PyObj
   return phx_make_call(&ip, client, msg_type, seq, attached, call, pending);
 }
 
+/* make_call for the tick's sonar request to the tactical level, whose
+   handler's attached list is the one estimate (est_t) */
+static int
+make_sonar_call(Tick *self, PyObject *seq, PyObject *est_t, PyObject **call, PyObject **pending)
+{ PyObject *lst = PyList_New(1);
+  if ( lst == NULL )
+    return -1;
+  PyList_SET_ITEM(lst, 0, Py_NewRef(est_t));
+  int rc = make_call(self, self->r[R_tact_client], s_sonar, seq, lst, call, pending);
+  Py_DECREF(lst);
+  return rc;
+}
+
 /* The handler of a request raised (the error set): phx_handler_failed,
    the wait the world's.  Always returns NULL. */
 static PyObject *
@@ -927,13 +940,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
     if ( held )
     { /* the Python path from here: the held tick is released by the
 	 tactical level's own reply, the world's wait_reply serves meanwhile */
-      PyObject *lst = PyList_New(1);
-      if ( lst == NULL )
-	goto error;
-      PyList_SET_ITEM(lst, 0, Py_NewRef(est_t));
-      b = make_call(self, r[R_tact_client], s_sonar, seq_s, lst, &call, &pending);
-      Py_DECREF(lst);
-      if ( b < 0 )
+      if ( make_sonar_call(self, seq_s, est_t, &call, &pending) < 0 )
 	goto error;
       PyObject *hd = PyTuple_Pack(3, pending, head, handed_new ? handed_new : Py_None);
       if ( hd == NULL )
@@ -986,13 +993,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
       goto error;
   } else
   { /* Service.reply itself (normalises, or answers an internal error) */
-    PyObject *lst = PyList_New(1);
-    if ( lst == NULL )
-      goto error;
-    PyList_SET_ITEM(lst, 0, Py_NewRef(est_t));
-    b = make_call(self, r[R_tact_client], s_sonar, seq_s, lst, &call, &pending);
-    Py_DECREF(lst);
-    if ( b < 0 )
+    if ( make_sonar_call(self, seq_s, est_t, &call, &pending) < 0 )
       goto error;
     XDEC(handed_out);
     if ( handed_new != NULL )
