@@ -84,7 +84,8 @@
   X(telemetry) X(sonar_log) X(csv_mapped) X(csv_lines) X(truth_cols) X(report_cols) \
   X(csv_api) X(tel_raw) X(sonar_raw) \
   X(clock) X(received) X(local_call) X(pending) X(dispatch_failed) \
-  X(max_list) X(max_attached)
+  X(max_list) X(max_attached) \
+  X(monotonic) X(step_fn) X(svc_poll_fn) X(group_poll_fn)
 
 enum { REFS(PHX_REF_ENUM) N_REFS };
 static const char *ref_names[N_REFS] = { REFS(PHX_REF_NAME) };
@@ -101,6 +102,7 @@ typedef struct
   unsigned long long python_ticks;	/* ticks it left to the Python (saturates) */
   int ready;				/* Tick_init has filled every reference */
   int clock_native;			/* the clock is time.perf_counter (see clock_s) */
+  int monotonic_native;			/* the group's clock is time.monotonic (see monotonic_s) */
   PyObject *nav_fields;			/* the nav key itemgetter's fields (a tuple of str), or NULL */
 } Tick;
 
@@ -117,7 +119,8 @@ typedef struct
   X(pending_directive) X(_deliver) X(handled) X(head_command) X(center) X(width) \
   X(write) X(v_ls) X(v_rs) X(v_blr) X(v_slr) X(v_vert) X(report_contacts) X(check_end) \
   X(nav) X(msg) X(lockstep) X(sonar) X(request) X(wait_reply) X(attached) X(timeout_s) \
-  X(tactical) X(world) X(run_one) X(deliver) X(serve) X(reply) X(empty_)
+  X(tactical) X(world) X(run_one) X(deliver) X(serve) X(reply) X(empty_) \
+  X(stopping) X(running) X(realtime) X(_next_zero_poll) X(fused) X(group) X(poll)
 
 #define SDECL(n) static PyObject *s_##n;
 STRS(SDECL)
@@ -267,6 +270,25 @@ clock_s(Tick *self)
     return _PyTime_AsSecondsDouble(_PyTime_GetPerfCounter());
 #endif
   PyObject *v = PyObject_CallNoArgs(self->r[R_clock]);
+  if ( v == NULL )
+    return -1.0;
+  double x = PyFloat_AsDouble(v);
+  Py_DECREF(v);
+  return x;
+}
+
+/* time.monotonic(), the clock of bridge.inproc.Group.poll's zero-timeout
+   rule (-1.0 with an error): read as that function reads it on CPython 3.11
+   (_PyTime_GetMonotonicClock, then _PyTime_AsSecondsDouble: the same double)
+   when the group's clock is time.monotonic itself; else called. */
+static double
+monotonic_s(Tick *self)
+{
+#if PHX_NATIVE_PERF_COUNTER
+  if ( self->monotonic_native )
+    return _PyTime_AsSecondsDouble(_PyTime_GetMonotonicClock());
+#endif
+  PyObject *v = PyObject_CallNoArgs(self->r[R_monotonic]);
   if ( v == NULL )
     return -1.0;
   double x = PyFloat_AsDouble(v);
@@ -1280,6 +1302,161 @@ out:
   return result;
 }
 
+/* -- the world's loop around the tick ----------------------------------- */
+
+/* obj.name is a method bound to obj whose function is `fn` (0 / 1; -1 with
+   an error): nobody has put a callable of their own in its place (on the
+   instance, or on a subclass) */
+static int
+bound_to(PyObject *obj, PyObject *name, PyObject *fn)
+{ PyObject *m = PyObject_GetAttr(obj, name);
+  if ( m == NULL )
+    return -1;
+  int is = PyMethod_Check(m) && PyMethod_GET_FUNCTION(m) == fn && PyMethod_GET_SELF(m) == obj;
+  Py_DECREF(m);
+  return is;
+}
+
+/* Whether SimService.run's loop, about to start another turn, would only
+   make a zero-timeout poll that does nothing and then call step(): 1 (yes),
+   0 (it would do more: return to it), -1 (error).  The turn is
+
+       while not self.svc.stopping:
+           if not self.running: ...          (the run is over)
+           self.svc.poll(0)                  (Group.poll: the queue, then the
+                                              sockets and idles when due)
+           if self.mode == "realtime": ...
+           self.step()                       (self.fused(), this Tick)
+
+   so it is read as those lines read it, each time: the world service not
+   stopping, the run running, the group's queue empty and its next look at
+   the sockets not yet due (Group.poll returns at once when
+   time.monotonic() < _next_zero_poll), lockstep, and this Tick still the
+   world's `fused`.  A signal's Python handler runs here first (its
+   exception, SystemExit for the engine's SIGTERM and SIGINT, ends the
+   loop as it would end the Python one). */
+static int
+quiet_turn(Tick *self, PyObject *ss)
+{ PyObject **r = self->r;
+  int b;
+
+  if ( PyErr_CheckSignals() < 0 )
+    return -1;
+  if ( (b = attr_true(r[R_sim_svc], s_stopping)) != 0 ) return b < 0 ? -1 : 0;
+  if ( (b = attr_true(ss, s_running)) != 1 ) return b;
+  Py_ssize_t nq = PyObject_Size(r[R_queue]);
+  if ( nq != 0 ) return nq < 0 ? -1 : 0;
+  { PyObject *next = PyObject_GetAttr(r[R_group], s__next_zero_poll);
+    if ( next == NULL )
+      return -1;
+    double due = PyFloat_CheckExact(next) ? PyFloat_AS_DOUBLE(next) : PyFloat_AsDouble(next);
+    Py_DECREF(next);
+    if ( due == -1.0 && PyErr_Occurred() )
+      return -1;
+    double now = monotonic_s(self);
+    if ( now == -1.0 && PyErr_Occurred() )
+      return -1;
+    if ( !(now < due) )
+      return 0;
+  }
+  { PyObject *mode = PyObject_GetAttr(ss, s_mode);
+    if ( mode == NULL )
+      return -1;
+    if ( PyUnicode_CheckExact(mode) )	/* str == str: the same text */
+      b = PyUnicode_GET_LENGTH(mode) == PyUnicode_GET_LENGTH(s_realtime) &&
+	  PyUnicode_Compare(mode, s_realtime) == 0;
+    else
+      b = PyObject_RichCompareBool(mode, s_realtime, Py_EQ);
+    Py_DECREF(mode);
+    if ( b != 0 ) return b < 0 ? -1 : 0;
+  }
+  return phx_attr_is(ss, s_fused, (PyObject *)self);
+}
+
+/* Tick.run(until=None): the ticks SimService.run's loop would make, in one
+   call, for as long as its turns between them would do nothing but the
+   zero-timeout poll that returns at once (quiet_turn).  Called by the loop
+   in place of its step() right after its poll(0): the first tick is made
+   at once; it returns the number of ticks made, 0 when the first one is
+   the Python path's (this call then changed nothing and counted nothing:
+   the loop calls step(), whose own call of this Tick declines and counts
+   it), when the world service's `step`, its `poll` or the group's `poll`
+   are not the classes' own (a caller's wrapper must see every tick), or
+   when the world's loop is not the group's.  It returns to the loop after
+   a tick when the next turn would do more (a request queued, the sockets'
+   and idles' look due, the run stopped or ended, a signal's handler, real
+   time), when the next tick is the Python path's, or once ss.tick reaches
+   `until` (an int; the measurement harnesses' limit).  An exception of a
+   tick or a signal's handler propagates, as out of the loop's step(). */
+static PyObject *
+Tick_run(Tick *self, PyObject *args, PyObject *kwds)
+{ static char *kwlist[] = { "until", NULL };
+  PyObject *until = Py_None;
+
+  if ( !PyArg_ParseTupleAndKeywords(args, kwds, "|O:run", kwlist, &until) )
+    return NULL;
+  if ( !self->ready )
+  { PyErr_SetString(PyExc_TypeError, "engine._fused.Tick: not initialised (call Tick(refs))");
+    return NULL;
+  }
+  if ( until != Py_None && !PyLong_Check(until) )
+  { PyErr_SetString(PyExc_TypeError, "Tick.run: until must be an int or None");
+    return NULL;
+  }
+  PyObject **r = self->r, *ss = r[R_ss];
+  int b;
+  /* the loop's own calls are the classes': nobody watches them */
+  if ( (b = bound_to(ss, s_step, r[R_step_fn])) != 1 ||
+       (b = bound_to(r[R_sim_svc], s_poll, r[R_svc_poll_fn])) != 1 ||
+       (b = bound_to(r[R_group], s_poll, r[R_group_poll_fn])) != 1 ||
+       (b = phx_attr_is(r[R_sim_svc], s_group, r[R_group])) != 1 ||
+       (b = phx_attr_is(ss, s_fused, (PyObject *)self)) != 1 )
+    return b < 0 ? NULL : PyLong_FromLong(0);
+
+  unsigned long long declined = self->python_ticks;
+  long n = 0;
+  for(;;)
+  { PyObject *done = Tick_call(self, NULL);
+    if ( done == NULL )
+      return NULL;
+    Py_DECREF(done);
+    if ( done != Py_True )
+    { if ( n == 0 )			/* step() counts it when it runs it */
+	self->python_ticks = declined;
+      break;
+    }
+    if ( n < LONG_MAX )
+      n++;
+    if ( until != Py_None )
+    { PyObject *tick = PyObject_GetAttr(ss, s_tick);
+      if ( tick == NULL )
+	return NULL;
+      b = PyObject_RichCompareBool(tick, until, Py_GE);
+      Py_DECREF(tick);
+      if ( b != 0 )
+      { if ( b < 0 )
+	  return NULL;
+	break;
+      }
+    }
+    if ( (b = quiet_turn(self, ss)) != 1 )
+    { if ( b < 0 )
+	return NULL;
+      break;
+    }
+    declined = self->python_ticks;
+  }
+  return PyLong_FromLong(n);
+}
+
+static PyMethodDef Tick_methods[] =
+{ { "run", (PyCFunction)(void (*)(void))Tick_run, METH_VARARGS | METH_KEYWORDS,
+    "run(until=None): the ticks the world's loop would make while its turns between "
+    "them do nothing (see engine/_fused.c, Tick_run); returns how many, 0 when the first "
+    "is the Python path's" },
+  { NULL, NULL, 0, NULL }
+};
+
 /* -- the type ------------------------------------------------------------ */
 
 static int
@@ -1313,6 +1490,12 @@ Tick_init(Tick *self, PyObject *args, PyObject *kwds)
       return -1;
     }
     self->clock_native = PHX_NATIVE_PERF_COUNTER && self->r[R_clock] == pc;
+    Py_DECREF(pc);
+    if ( (pc = PyObject_GetAttrString(time, "monotonic")) == NULL )
+    { Py_DECREF(time);
+      return -1;
+    }
+    self->monotonic_native = PHX_NATIVE_PERF_COUNTER && self->r[R_monotonic] == pc;
     Py_DECREF(pc);
     Py_DECREF(time);
   }
@@ -1419,6 +1602,7 @@ static PyTypeObject TickType =
   .tp_call = PyVectorcall_Call,		/* a call through tp_call goes to Tick_vcall */
   .tp_vectorcall_offset = offsetof(TickV, vc),
   .tp_getset = Tick_getset,
+  .tp_methods = Tick_methods,
 };
 
 static struct PyModuleDef module =

@@ -9,19 +9,32 @@ integration, the cost accounting) and returns True, or returns False having
 changed nothing, and `step` runs its Python lines. What it leaves to Python,
 and why its messages need no other check, is in engine/_fused.c's head.
 
+It also gives the world service a ``fused_run``, the tick's `run`
+method: `SimService.run`'s loop calls it in place of `step`, and it makes
+ticks one after the other for as long as the loop's turns between them
+would do nothing (its zero-timeout poll returning at once: no request
+queued, the look at the sockets not due; not stopping, still running),
+so that those turns cost no Python (engine/_fused.c, ``Tick_run``).
+
 The Python lines are the reference: ``PHOENIX_ENGINE_COMPILED=0`` (or the
-extension not built) runs them alone. tests/test_engine_fused.py checks that
-both give the same bytes, replies and counters.
+extension not built) runs them alone; ``PHOENIX_LOOP_COMPILED=0`` keeps the
+compiled tick and runs the world's loop in Python. tests/test_engine_fused.py
+and tests/test_fused_loop.py check that every way gives the same bytes,
+replies and counters.
 """
 
 from __future__ import annotations
 
 import os
 
-__all__ = ["COMPILED", "COMPILED_REASON", "ENV_COMPILED", "attach", "dispatch_failed"]
+__all__ = ["COMPILED", "COMPILED_REASON", "ENV_COMPILED", "ENV_LOOP", "LOOP_COMPILED", "attach",
+           "dispatch_failed"]
 
 #: The switch: ``PHOENIX_ENGINE_COMPILED=0`` runs the Python tick alone.
 ENV_COMPILED = "PHOENIX_ENGINE_COMPILED"
+#: The loop's switch: ``PHOENIX_LOOP_COMPILED=0`` runs the world's loop in
+#: Python (`SimService.run`'s turns), each tick still the compiled one.
+ENV_LOOP = "PHOENIX_LOOP_COMPILED"
 
 try:
     if os.environ.get(ENV_COMPILED, "1") == "0":
@@ -32,6 +45,8 @@ except ImportError as _exc:         # not built (``make setup`` builds it), or s
     _fused = None
     COMPILED_REASON = f"Python ({_exc})"
 COMPILED = _fused is not None
+#: The world's loop runs its quiet turns in C (`Tick.run`) when the tick does.
+LOOP_COMPILED = COMPILED and os.environ.get(ENV_LOOP, "1") != "0"
 
 #: The names the execution service's ``sensors`` handler closes over
 #: (execution/service.py serve_level) that the compiled tick works on.
@@ -90,10 +105,10 @@ def attach(engine) -> str:
     the Python lines run alone."""
     if _fused is None:
         return COMPILED_REASON
-    from bridge import wire
-    from bridge.inproc import LocalCall, Received
+    from bridge import inproc, wire
+    from bridge.inproc import Group, LocalCall, Received
     from bridge.schema import _FAST, _accept_spec, SCHEMA
-    from bridge.service import Pending
+    from bridge.service import Pending, Service
     from execution.service import T_EPS_S
     from sim import service as sim_service
     from sim.csvrow import csv_line_mapped, csv_lines
@@ -129,7 +144,13 @@ def attach(engine) -> str:
         "clock": sim_service._clock, "received": Received, "local_call": LocalCall,
         "pending": Pending, "dispatch_failed": dispatch_failed,
         "max_list": SCHEMA.max_list, "max_attached": wire.MAX_ATTACHED,
+        # the world's loop around the tick (`Tick.run`): the group's clock and the
+        # loop's own calls, which must be the classes' for the loop to be skipped
+        "monotonic": inproc.time.monotonic, "step_fn": sim_service.SimService.step,
+        "svc_poll_fn": Service.poll, "group_poll_fn": Group.poll,
     }
     refs.update(_log_writes(ss))
     ss.fused = _fused.Tick(refs)
+    if LOOP_COMPILED:
+        ss.fused_run = ss.fused.run
     return COMPILED_REASON

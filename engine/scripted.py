@@ -119,12 +119,15 @@ def run(path: str, run_dir: str, ticks: int | None = None, window: tuple | None 
         eng.sim.on_start({"mode": "lockstep", "warp": 1.0, "max_sim_time_s": cap}, None)
         player.send()
         ss = eng.sim
-        poll, step = ss.svc.poll, ss.step
+        poll, step, fused_run = ss.svc.poll, ss.step, ss.fused_run
 
         def loop(stop):
+            # SimService.run's turns: poll(0), then the compiled loop's ticks (as
+            # many as come before the next turn that would do something) or step
             while not ss.ended and (stop is None or ss.tick < stop):
-                poll(0)                 # as SimService.run does before every tick
-                step()
+                poll(0)
+                if fused_run is None or not fused_run(until=stop):
+                    step()
         if window is not None:
             loop(window[0])
             functools.reduce(lambda _a, _b: loop(window[1]), (None,), None)
