@@ -45,6 +45,16 @@ except ImportError as _exc:         # not built (``make setup`` builds it), or s
     _fused = None
     COMPILED_REASON = f"Python ({_exc})"
 COMPILED = _fused is not None
+
+from bridge.inproc import Group as _Group       # noqa: E402 - after the switch, as the rest
+from bridge.service import Service as _Service  # noqa: E402
+from sim.service import SimService as _SimService  # noqa: E402
+
+#: The world loop's own calls as this module found them when imported: the
+#: compiled loop (`Tick.run`) stands for the loop's turns only while the
+#: world service's ``step``, its service's ``poll`` and the group's ``poll``
+#: are these (a wrapper put in place later, a profiler's, sees every turn).
+_LOOP_CALLS = {"step_fn": _SimService.step, "svc_poll_fn": _Service.poll, "group_poll_fn": _Group.poll}
 #: The world's loop runs its quiet turns in C (`Tick.run`) when the tick does.
 LOOP_COMPILED = COMPILED and os.environ.get(ENV_LOOP, "1") != "0"
 
@@ -106,9 +116,9 @@ def attach(engine) -> str:
     if _fused is None:
         return COMPILED_REASON
     from bridge import inproc, wire
-    from bridge.inproc import Group, LocalCall, Received
+    from bridge.inproc import LocalCall, Received
     from bridge.schema import _FAST, _accept_spec, SCHEMA
-    from bridge.service import Pending, Service
+    from bridge.service import Pending
     from execution.service import T_EPS_S
     from sim import service as sim_service
     from sim.csvrow import csv_line_mapped, csv_lines
@@ -145,9 +155,8 @@ def attach(engine) -> str:
         "pending": Pending, "dispatch_failed": dispatch_failed,
         "max_list": SCHEMA.max_list, "max_attached": wire.MAX_ATTACHED,
         # the world's loop around the tick (`Tick.run`): the group's clock and the
-        # loop's own calls, which must be the classes' for the loop to be skipped
-        "monotonic": inproc.time.monotonic, "step_fn": sim_service.SimService.step,
-        "svc_poll_fn": Service.poll, "group_poll_fn": Group.poll,
+        # loop's own calls (`_LOOP_CALLS`)
+        "monotonic": inproc.time.monotonic, **_LOOP_CALLS,
     }
     refs.update(_log_writes(ss))
     ss.fused = _fused.Tick(refs)

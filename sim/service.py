@@ -430,6 +430,8 @@ class SimService:
                 next_wall = None
                 continue
             self.svc.poll(0)
+            if not self.running:        # the poll stopped the run (a shutdown request): no tick more
+                continue
             if self.mode == "realtime":
                 now = time.monotonic()
                 if next_wall is None:
