@@ -30,6 +30,7 @@ execution level), the same bytes as the services engine writes.
 from __future__ import annotations
 
 import argparse
+import gc
 import sys
 
 from bridge.inproc import Group
@@ -45,6 +46,30 @@ from tactical.service import (EXECUTION_TIMEOUT_S, HEARTBEAT_S, NAV_PERIOD_TICKS
 
 #: The one mode the engine runs (see the module docstring).
 MODES = ("lockstep",)
+#: The collector's young-generation threshold in the engine's own process
+#: while it runs (`prepare_gc`; CPython's default is 700): the number of
+#: container objects made and not yet freed that starts a young pass. The
+#: lockstep loop keeps few (five_pose about 1 400 in 1 792 ticks, a
+#: 30 000-tick station run fewer), so at 700 a run paid one or two passes of
+#: the young generation for nothing (none has found garbage); cyclic garbage
+#: still goes within this many objects. Dated figures: docs/PERFORMANCE.md 18.loop.
+GC_YOUNG_THRESHOLD = 5000
+
+
+def prepare_gc(young_threshold: int = GC_YOUNG_THRESHOLD) -> None:
+    """Before the run, in the engine's own process: collect once (the
+    set-up's garbage; a few hundred objects after a fork server's freeze,
+    `run.zygote.FREEZE_GC`), move what is left into the collector's
+    permanent generation (the set-up lives as long as the run: no pass needs
+    to walk it again) and raise the young generation's threshold to
+    ``young_threshold`` (never lower it). Not for a process that goes on
+    after the run (a test's): what it freezes stays."""
+    if young_threshold < 1:
+        raise ValueError(f"young_threshold must be >= 1, got {young_threshold}")
+    gc.collect()
+    gc.freeze()
+    young, *older = gc.get_threshold()
+    gc.set_threshold(max(young, young_threshold), *older)
 
 
 class Engine:
@@ -162,6 +187,7 @@ def main(argv=None) -> int:
                  execution_params=args.execution_param, publish=args.publish)
     # SIGTERM/SIGINT: stop at once (out of any wait); the finally flushes the logs
     eng.sim.svc.install_signal_handlers(interrupt=True)
+    prepare_gc()
     eng.announce()
     eng.run()
     return 0

@@ -63,15 +63,26 @@ GC_CHOICES = ("zygote", "setup", "none")
 BINS_US = (100, 125, 150, 175, 200, 250, 300, 400, 500, 750, 1000, 2000, 5000, 10000)
 
 
+#: Per-tick records made before the run (`_Tick`), so that recording a tick
+#: allocates no container the collector counts: the run's collector passes
+#: are the engine's own (a record and two lists a tick made 7 of a live
+#: five_pose's 9 passes, docs/PERFORMANCE.md 18.loop). A longer run makes more.
+POOL_TICKS = 20_000
+
+
 class _Tick:
     __slots__ = ("wall", "cpu", "gap", "wait", "events", "strategic", "gc_n", "gc_ns", "tick", "compute")
 
     def __init__(self, tick):
+        self.reset(tick)
+
+    def reset(self, tick):
         self.tick = tick
         self.wall = self.cpu = self.gap = self.wait = self.gc_ns = self.compute = 0
         self.gc_n = 0
-        self.events: list = []
-        self.strategic: list = []
+        # tuples, made only for a tick that has some (no container a usual tick)
+        self.events: tuple = ()
+        self.strategic: tuple = ()
 
 
 def world_with_services(launcher, world, run_dir: str, bind: dict, timeout_s: float = 5.0):
@@ -173,6 +184,7 @@ def profile_run(engine: str = "inproc", seed: int = 1, mission: str = "five_pose
     bind = {n: bind_endpoint(run_dir, n, transport) for n in ("execution", "tactical", "sim")}
     mine = os.sched_getaffinity(0)
     eng = None
+    pool = [_Tick(0) for _ in range(POOL_TICKS)]
     if gc_freeze != "none":
         gc.collect()
         gc.freeze()
@@ -202,7 +214,7 @@ def profile_run(engine: str = "inproc", seed: int = 1, mission: str = "five_pose
                             if before is not None and ts.pending_directive is None:
                                 pending_events.append((perf(), kind))
                                 if cur[0] is not None:
-                                    cur[0].events.append(kind)
+                                    cur[0].events += (kind,)
                                 else:
                                     between.append(kind)
                         return _deliver
@@ -211,7 +223,10 @@ def profile_run(engine: str = "inproc", seed: int = 1, mission: str = "five_pose
                         def on_directive(msg, pending):
                             if pending_events:
                                 sent, kind = pending_events.popleft()
-                                (cur[0].strategic if cur[0] is not None else between_ns).append(perf() - sent)
+                                if cur[0] is not None:
+                                    cur[0].strategic += (perf() - sent,)
+                                else:
+                                    between_ns.append(perf() - sent)
                             return orig(msg, pending)
                         return on_directive
                     hook(ts, "_deliver", deliver)
@@ -234,7 +249,12 @@ def profile_run(engine: str = "inproc", seed: int = 1, mission: str = "five_pose
                 last_end = [None]
 
                 def timed_step():
-                    r = _Tick(ss.tick)
+                    n = len(records)
+                    if n < len(pool):
+                        r = pool[n]
+                        r.reset(ss.tick)
+                    else:
+                        r = _Tick(ss.tick)
                     cur[0] = r
                     if acc is not None:
                         for k in acc:
@@ -274,7 +294,7 @@ def profile_run(engine: str = "inproc", seed: int = 1, mission: str = "five_pose
         if tmp is not None:
             tmp.cleanup()
     ticks = [{"tick": r.tick, "wall_ns": r.wall, "cpu_ns": r.cpu, "gap_ns": r.gap, "wait_ns": r.wait,
-              "events": r.events, "strategic_ns": r.strategic, "gc_n": r.gc_n, "gc_ns": r.gc_ns, "compute_ns": r.compute}
+              "events": list(r.events), "strategic_ns": list(r.strategic), "gc_n": r.gc_n, "gc_ns": r.gc_ns, "compute_ns": r.compute}
              for r in records]
     return {"engine": engine, "ticks": ticks, "loop_wall_s": loop, "sim_s": sim_s,
             "rtf": sim_s / loop if loop > 0 else 0.0, "load": load, "gc_freeze": gc_freeze,
