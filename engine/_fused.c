@@ -85,7 +85,7 @@
   X(csv_api) X(tel_raw) X(sonar_raw) \
   X(clock) X(received) X(local_call) X(pending) X(dispatch_failed) \
   X(max_list) X(max_attached) \
-  X(monotonic) X(step_fn) X(svc_poll_fn) X(group_poll_fn)
+  X(monotonic) X(step_fn) X(svc_poll_fn) X(group_poll_fn) X(t_s_prop)
 
 enum { REFS(PHX_REF_ENUM) N_REFS };
 static const char *ref_names[N_REFS] = { REFS(PHX_REF_NAME) };
@@ -120,7 +120,8 @@ typedef struct
   X(write) X(v_ls) X(v_rs) X(v_blr) X(v_slr) X(v_vert) X(report_contacts) X(check_end) \
   X(nav) X(msg) X(lockstep) X(sonar) X(request) X(wait_reply) X(attached) X(timeout_s) \
   X(tactical) X(world) X(run_one) X(deliver) X(serve) X(reply) X(empty_) \
-  X(stopping) X(running) X(realtime) X(_next_zero_poll) X(fused) X(group) X(poll)
+  X(stopping) X(running) X(realtime) X(_next_zero_poll) X(fused) X(group) X(poll) \
+  X(_core) X(_t_now) X(t_now)
 
 #define SDECL(n) static PyObject *s_##n;
 STRS(SDECL)
@@ -294,6 +295,25 @@ monotonic_s(Tick *self)
   double x = PyFloat_AsDouble(v);
   Py_DECREF(v);
   return x;
+}
+
+/* world.t_s (new reference): sim.world.World.t_s is a property whose
+   getter reads `self._t_now if self._core is None else self._core.t_now`;
+   when the world's type still has that property (r[R_t_s_prop], the one
+   engine/fused.py found on World; a property is a data descriptor, so no
+   instance attribute can hide it), the same two reads are made here without
+   the getter's Python frame; anything else is read as world.t_s. */
+static PyObject *
+world_t_s(Tick *self, PyObject *w)
+{ PyObject *prop = self->r[R_t_s_prop];
+  if ( prop == Py_None || _PyType_Lookup(Py_TYPE(w), s_t_s) != prop )
+    return PyObject_GetAttr(w, s_t_s);
+  PyObject *core = PyObject_GetAttr(w, s__core);
+  if ( core == NULL )
+    return NULL;
+  PyObject *t = core == Py_None ? PyObject_GetAttr(w, s__t_now) : PyObject_GetAttr(core, s_t_now);
+  Py_DECREF(core);
+  return t;
 }
 
 /* client.wait_reply(call, serve=<the world's service>): the reply (new
@@ -660,7 +680,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
     goto python;
   if ( (b = ping_columns(self, ss, cols)) != 1 )
     goto python_or_error;
-  if ( (t = PyObject_GetAttr(w, s_t_s)) == NULL )
+  if ( (t = world_t_s(self, w)) == NULL )
     goto error;
   if ( !PyFloat_CheckExact(t) || !isfinite(PyFloat_AS_DOUBLE(t)) )
     goto python;
@@ -1234,7 +1254,7 @@ tact_replied:
       if ( cap == NULL )
 	goto error;
       if ( cap != Py_None )
-      { if ( (now = PyObject_GetAttr(w, s_t_s)) == NULL )
+      { if ( (now = world_t_s(self, w)) == NULL )
 	  end = -1;
 	else
 	  end = PyObject_RichCompareBool(now, cap, Py_GE);

@@ -109,6 +109,31 @@ def _log_writes(ss) -> dict:
             "sonar_raw": ss.sonar_log._raw_write}
 
 
+def _t_s_reads(self):
+    """What engine/_fused.c's ``world_t_s`` reads in place of `World.t_s`'s getter."""
+    return self._t_now if self._core is None else self._core.t_now
+
+
+def _world_t_s():
+    """`sim.world.World.t_s` when it is a read-only property whose getter
+    does what engine/_fused.c's ``world_t_s`` does without calling it (the
+    same instructions as `_t_s_reads`); else None, and the tick reads
+    ``world.t_s``."""
+    import dis
+    from sim.world import World
+    prop = World.__dict__.get("t_s")
+    if type(prop) is not property or prop.fset is not None or prop.fdel is not None:
+        return None
+
+    def steps(fn):
+        return [(i.opname, i.argval) for i in dis.get_instructions(fn) if i.opname not in ("RESUME", "NOP")]
+    try:
+        same = steps(prop.fget) == steps(_t_s_reads)
+    except TypeError:                   # a getter that is not a Python function
+        same = False
+    return prop if same else None
+
+
 def attach(engine) -> str:
     """Give ``engine.sim`` the compiled tick when it can take the engine's
     ticks; returns what runs them (for the log): the compiled tick, or why
@@ -157,6 +182,8 @@ def attach(engine) -> str:
         # the world's loop around the tick (`Tick.run`): the group's clock and the
         # loop's own calls (`_LOOP_CALLS`)
         "monotonic": inproc.time.monotonic, **_LOOP_CALLS,
+        # World.t_s, whose two reads the tick makes without its getter (world_t_s)
+        "t_s_prop": _world_t_s(),
     }
     refs.update(_log_writes(ss))
     ss.fused = _fused.Tick(refs)

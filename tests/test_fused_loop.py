@@ -313,3 +313,29 @@ def test_run_refuses_a_bad_limit_and_an_uninitialised_tick(tmp_path):
             tick_type.__new__(tick_type).run()
     finally:
         eng.close()
+
+
+def test_the_world_time_is_read_as_its_getter_reads_it(tmp_path, quiet_sockets, monkeypatch):
+    """The tick reads World.t_s's two attributes itself only while World.t_s
+    is the property whose getter makes those reads (engine.fused._world_t_s);
+    a world type with another t_s is read through it, and either way the
+    run is the same."""
+    assert fused._world_t_s() is World.__dict__["t_s"]
+    plain = _loop(tmp_path, "plain", True)
+    original = World.__dict__["t_s"]
+    got = {"n": 0}
+
+    def t_s(self):
+        got["n"] += 1
+        return original.fget(self)
+    monkeypatch.setattr(World, "t_s", property(t_s))
+    assert fused._world_t_s() is None           # another getter: not read without it
+    read = _loop(tmp_path, "read", True)
+    assert read[0] == plain[0] and read[1] == plain[1] and read[2] == plain[2]
+    assert read[2][0] == TICKS and got["n"] >= 2 * TICKS    # every tick, through the property
+    # put in after the engine was made: seen by the tick's check of the type
+    monkeypatch.setattr(World, "t_s", original)
+    got["n"] = 0
+    late = _loop(tmp_path, "late", True, lambda eng: monkeypatch.setattr(World, "t_s", property(t_s)))
+    assert late[0] == plain[0] and late[1] == plain[1] and late[2] == plain[2]
+    assert got["n"] >= 2 * TICKS
