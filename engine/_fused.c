@@ -65,6 +65,7 @@
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
+#include <structmember.h>
 #include <math.h>
 #include <stddef.h>
 
@@ -104,6 +105,7 @@ typedef struct
   int clock_native;			/* the clock is time.perf_counter (see clock_s) */
   int monotonic_native;			/* the group's clock is time.monotonic (see monotonic_s) */
   PyObject *nav_fields;			/* the nav key itemgetter's fields (a tuple of str), or NULL */
+  PyObject *loop;			/* Tick.loop: what the world's loop calls in place of step (None, or run) */
 } Tick;
 
 /* -- interned names ---------------------------------------------------- */
@@ -1469,6 +1471,13 @@ Tick_run(Tick *self, PyObject *args, PyObject *kwds)
   return PyLong_FromLong(n);
 }
 
+static PyMemberDef Tick_members[] =
+{ { "loop", T_OBJECT, offsetof(Tick, loop), 0,
+    "what sim.service.SimService.run calls in place of step() (engine.fused sets it to this "
+    "Tick's run; None: the Python loop's step())" },
+  { NULL, 0, 0, 0, NULL }
+};
+
 static PyMethodDef Tick_methods[] =
 { { "run", (PyCFunction)(void (*)(void))Tick_run, METH_VARARGS | METH_KEYWORDS,
     "run(until=None): the ticks the world's loop would make while its turns between "
@@ -1555,7 +1564,8 @@ Tick_init(Tick *self, PyObject *args, PyObject *kwds)
 
 static int
 Tick_traverse(Tick *self, visitproc visit, void *arg)
-{ return phx_visit_refs(self->r, N_REFS, visit, arg);
+{ Py_VISIT(self->loop);
+  return phx_visit_refs(self->r, N_REFS, visit, arg);
 }
 
 static int
@@ -1563,6 +1573,7 @@ Tick_clear(Tick *self)
 { self->ready = 0;			/* a cycle's clearing: a later call must not crash */
   phx_clear_refs(self->r, N_REFS);
   Py_CLEAR(self->nav_fields);
+  Py_CLEAR(self->loop);
   return 0;
 }
 
@@ -1623,6 +1634,7 @@ static PyTypeObject TickType =
   .tp_vectorcall_offset = offsetof(TickV, vc),
   .tp_getset = Tick_getset,
   .tp_methods = Tick_methods,
+  .tp_members = Tick_members,
 };
 
 static struct PyModuleDef module =

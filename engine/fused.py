@@ -9,8 +9,8 @@ integration, the cost accounting) and returns True, or returns False having
 changed nothing, and `step` runs its Python lines. What it leaves to Python,
 and why its messages need no other check, is in engine/_fused.c's head.
 
-It also gives the world service a ``fused_run``, the tick's `run`
-method: `SimService.run`'s loop calls it in place of `step`, and it makes
+It also gives the tick a ``loop``, its own `run` method:
+`SimService.run`'s loop calls it in place of `step`, and it makes
 ticks one after the other for as long as the loop's turns between them
 would do nothing (its zero-timeout poll returning at once: no request
 queued, the look at the sockets not due; not stopping, still running),
@@ -186,7 +186,7 @@ def attach(engine) -> str:
         "t_s_prop": _world_t_s(),
     }
     refs.update(_log_writes(ss))
-    ss.fused = _fused.Tick(refs)
+    tick = ss.fused = _fused.Tick(refs)
     if LOOP_COMPILED:
-        ss.fused_run = ss.fused.run
+        tick.loop = tick.run            # on the Tick, not the world service (see SimService.run)
     return COMPILED_REASON

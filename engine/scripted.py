@@ -119,7 +119,8 @@ def run(path: str, run_dir: str, ticks: int | None = None, window: tuple | None 
         eng.sim.on_start({"mode": "lockstep", "warp": 1.0, "max_sim_time_s": cap}, None)
         player.send()
         ss = eng.sim
-        poll, step, fused_run = ss.svc.poll, ss.step, ss.fused_run
+        poll, step = ss.svc.poll, ss.step
+        fused_run = None if ss.fused is None else ss.fused.loop
 
         def loop(stop):
             # SimService.run's turns: poll(0), then the compiled loop's ticks (as

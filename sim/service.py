@@ -127,13 +127,12 @@ class SimService:
         self.dropped_pings = 0
         #: the in-process engine's compiled tick (`engine.fused`): ``fused()`` does
         #: the usual tick and returns True, or returns False having changed nothing
-        #: and `step` runs its Python lines; None: always the Python lines
+        #: and `step` runs its Python lines; None: always the Python lines. Its
+        #: ``loop`` (None, or its ``run``) is what `run` calls in place of `step`.
+        #: (No attribute is added for the loop: this object's 29 keep CPython's
+        #: shared-key layout, whose 30th made every attribute read of a tick
+        #: slower, docs/PERFORMANCE.md 18.loop.)
         self.fused = None
-        #: the in-process engine's compiled loop (`engine.fused`, the tick's
-        #: ``run``): ``fused_run()`` makes the ticks `run`'s loop would make while
-        #: its turns between them would do nothing (see `run`), and returns how
-        #: many, 0 having changed nothing; None: `run` calls `step` each turn
-        self.fused_run = None
         # the per-tick logs take lines made in one call (sim/csvrow.py: the same
         # text as CsvLog), each handed to the OS as it is written (once per tick)
         self.telemetry = LineLog(os.path.join(run_dir, "telemetry.csv"), TELEMETRY_COLUMNS)
@@ -441,10 +440,12 @@ class SimService:
                     continue
                 next_wall += self.world.dt_s / self.warp
             try:
-                # the compiled loop makes this turn's tick and every next one whose
-                # turn would only poll(0) to no effect; 0: it made none, step does
-                fused_run = self.fused_run
-                if fused_run is None or not fused_run():
+                # the compiled loop (the tick's ``loop``) makes this turn's tick and
+                # every next one whose turn would only poll(0) to no effect; 0: it
+                # made none, step does
+                fused = self.fused
+                loop = None if fused is None else getattr(fused, "loop", None)
+                if loop is None or not loop():
                     self.step()
             except (BridgeTimeout, BridgeRefused) as exc:
                 self.stop(f"level stopped answering: {exc}")

@@ -1,7 +1,7 @@
 """The world's loop around the compiled tick (engine/_fused.c ``Tick.run``,
-`sim.service.SimService.fused_run`) against the Python loop it stands for
-(`SimService.run`'s turns: ``poll(0)`` then ``step()``; ``fused_run`` None,
-as ``PHOENIX_LOOP_COMPILED=0`` leaves it).
+the tick's ``loop`` that `sim.service.SimService.run` calls) against the
+Python loop it stands for (`SimService.run`'s turns: ``poll(0)`` then
+``step()``; ``loop`` None, as ``PHOENIX_LOOP_COMPILED=0`` leaves it).
 
 Each case runs the same engine both ways and compares the logs' bytes, the
 services' and levels' state (tests/test_engine_fused.py's `_state`), the
@@ -37,17 +37,17 @@ WAIT_S = 60.0
 
 
 class _Calls:
-    """Wraps the world service's ``fused_run``: the number of ticks each call made."""
+    """Wraps the tick's ``loop``: the number of ticks each call made."""
 
     def __init__(self, ss):
         self.made: list = []
-        inner = ss.fused_run
+        inner = ss.fused.loop
 
         def fused_run(until=None):
             n = inner() if until is None else inner(until=until)
             self.made.append(n)
             return n
-        ss.fused_run = fused_run
+        ss.fused.loop = fused_run
 
 
 def _engine(tmp_path, label, cap_s=TICKS * 0.1, scenario="paper_tank"):
@@ -59,7 +59,8 @@ def _engine(tmp_path, label, cap_s=TICKS * 0.1, scenario="paper_tank"):
     os.makedirs(run_dir)
     sc = load_scenario(scenario, {"run.max_sim_time_s": 1e6})
     eng = Engine(World(sc, 1), run_dir, heartbeat_s=NO_HEARTBEAT_S)
-    assert eng.sim.fused is not None and eng.sim.fused_run is not None, eng.tick_path
+    assert eng.sim.fused is not None and eng.sim.fused.loop is not None, eng.tick_path
+    assert len(vars(eng.sim)) <= 29      # CPython's shared-key layout (sim.service: SimService.fused)
     eng.sim.on_start({"mode": "lockstep", "warp": 1.0, "max_sim_time_s": cap_s}, None)
     ack = bench._Acknowledger(eng)
     ack.send(bench.HOLD)
@@ -79,7 +80,7 @@ def _loop(tmp_path, label, compiled_loop, setup=None, expect=None):
     eng, ack = _engine(tmp_path, label)
     tick_c = eng.sim.fused
     if not compiled_loop:
-        eng.sim.fused_run = None
+        eng.sim.fused.loop = None
     calls = _Calls(eng.sim) if compiled_loop else None
     if setup is not None:
         setup(eng)
@@ -220,7 +221,7 @@ def test_a_wrapped_step_sees_every_tick(tmp_path, quiet_sockets):
     def setup(eng):
         ss = eng.sim
         step = ss.step
-        key = "c" if ss.fused_run is not None else "py"
+        key = "c" if ss.fused.loop is not None else "py"
         counted[key] = 0
 
         def timed_step():
