@@ -129,9 +129,9 @@ class SimService:
         #: the usual tick and returns True, or returns False having changed nothing
         #: and `step` runs its Python lines; None: always the Python lines. Its
         #: ``loop`` (None, or its ``run``) is what `run` calls in place of `step`.
-        #: (No attribute is added for the loop: this object's 29 keep CPython's
-        #: shared-key layout, whose 30th made every attribute read of a tick
-        #: slower, docs/PERFORMANCE.md 18.loop.)
+        #: (No attribute is added for the loop: with a 30th attribute of this
+        #: object a tick cost about 1 000 instructions more, CPython 3.11's
+        #: shared keys of a class holding at most 30 names; docs/PERFORMANCE.md 18.loop.)
         self.fused = None
         # the per-tick logs take lines made in one call (sim/csvrow.py: the same
         # text as CsvLog), each handed to the OS as it is written (once per tick)
