@@ -127,7 +127,11 @@ class SimService:
         self.dropped_pings = 0
         #: the in-process engine's compiled tick (`engine.fused`): ``fused()`` does
         #: the usual tick and returns True, or returns False having changed nothing
-        #: and `step` runs its Python lines; None: always the Python lines
+        #: and `step` runs its Python lines; None: always the Python lines. Its
+        #: ``loop`` (None, or its ``run``) is what `run` calls in place of `step`.
+        #: (No attribute is added for the loop: with a 30th attribute of this
+        #: object a tick cost about 1 000 instructions more, CPython 3.11's
+        #: shared keys of a class holding at most 30 names; docs/PERFORMANCE.md 18.loop.)
         self.fused = None
         # the per-tick logs take lines made in one call (sim/csvrow.py: the same
         # text as CsvLog), each handed to the OS as it is written (once per tick)
@@ -425,6 +429,8 @@ class SimService:
                 next_wall = None
                 continue
             self.svc.poll(0)
+            if not self.running:        # the poll stopped the run (a shutdown request): no tick more
+                continue
             if self.mode == "realtime":
                 now = time.monotonic()
                 if next_wall is None:
@@ -434,7 +440,13 @@ class SimService:
                     continue
                 next_wall += self.world.dt_s / self.warp
             try:
-                self.step()
+                # the compiled loop (the tick's ``loop``) makes this turn's tick and
+                # every next one whose turn would only poll(0) to no effect; 0: it
+                # made none, step does
+                fused = self.fused
+                loop = None if fused is None else getattr(fused, "loop", None)
+                if loop is None or not loop():
+                    self.step()
             except (BridgeTimeout, BridgeRefused) as exc:
                 self.stop(f"level stopped answering: {exc}")
             except WorldEnded as exc:
