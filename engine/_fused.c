@@ -1443,8 +1443,9 @@ Tick_run(Tick *self, PyObject *args, PyObject *kwds)
       return NULL;
     Py_DECREF(done);
     if ( done != Py_True )
-    { if ( n == 0 )			/* step() counts it when it runs it */
-	self->python_ticks = declined;
+    { /* not made: counted by step() when it runs it (at once when n is 0,
+	 else after the loop's next turn, whose own call declines it again) */
+      self->python_ticks = declined;
       break;
     }
     if ( n < LONG_MAX )
