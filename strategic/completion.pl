@@ -41,6 +41,12 @@
 :- use_module(library(http/json)).
 :- use_module(search_paths).
 
+% Arithmetic compiled to virtual-machine instructions rather than calls of
+% is/2 and the comparisons: they run on every event.  The flag holds for
+% this file only; the results are the same (the same C functions, in the
+% same order).
+:- set_prolog_flag(optimise, true).
+
 /** <module> Eq 27 completion test
 
 A Completion is a dict

@@ -125,9 +125,99 @@ loop(C, Log, Obs, Stop, S0, D0, S) :-
 
 %!  write_log_line(+Stream, +Dict) is det.
 %
-%   Write Dict as one line of JSON on Stream and flush it.
+%   Write Dict as one line of JSON on Stream and flush it: the text of
+%   json_write_dict(Stream, Dict, [width(0)]).  A record of numbers,
+%   atoms, strings and dicts of these, on a UTF-8 stream at the start of a
+%   line, is built as one string and written at once (log_line_text/2:
+%   json_write_dict/3 writes each piece with its own call); any other goes
+%   through json_write_dict/3 itself.
 
 write_log_line(Stream, Dict) :-
-    json_write_dict(Stream, Dict, [width(0)]),
+    (   fast_log_stream(Stream),
+        log_line_text(Dict, Text)
+    ->  write(Stream, Text)
+    ;   json_write_dict(Stream, Dict, [width(0)])
+    ),
     nl(Stream),
     flush_output(Stream).
+
+% A UTF-8 stream (every character is written as it is, so a text's JSON
+% does not depend on the stream) at the start of a line: json_write_dict/3
+% writes a space before an object that does not start its line
+% (library(http/json), space_if_not_at_left_margin/2).  Not when
+% library(http/json)'s hooks are defined, which could change the text.
+fast_log_stream(Stream) :-
+    stream_pair(Stream, _, Out),
+    line_position(Out, 0),
+    stream_property(Out, encoding(utf8)),
+    \+ json_hooks_defined.
+
+json_hooks_defined :-
+    (   predicate_property(json:json_write_hook(_, _, _, _), number_of_clauses(N)), N > 0
+    ->  true
+    ;   predicate_property(json:json_dict_pairs(_, _), number_of_clauses(N)), N > 0
+    ).
+
+%   log_line_text(+Dict, -Text) is semidet: Text is what json_write_dict/3
+%   with width(0) writes for Dict at the start of a line on a UTF-8
+%   stream: the keys in standard order, ", " between pairs, a space before
+%   a nested object, numbers as write/2 writes them, the atoms true, false
+%   and null as they are, other text as json_write_string/2 writes it.
+%   Fails for anything else (a list, a compound, a rational, a non-finite
+%   float), which json_write_dict/3 then writes or refuses itself.
+log_line_text(Dict, Text) :-
+    is_dict(Dict),
+    object_pieces(Dict, Pieces, []),
+    atomics_to_string(Pieces, Text).
+
+object_pieces(Dict, ["{"|P0], P) :-
+    dict_pairs(Dict, _, Pairs),
+    pair_pieces(Pairs, P0, ["}"|P]).
+
+pair_pieces([], P, P).
+pair_pieces([K-V|KVs], [KT, ":"|P0], P) :-
+    atom_json_text(K, KT),
+    value_pieces(V, P0, P1),
+    (   KVs == []
+    ->  P1 = P
+    ;   P1 = [", "|P2],
+        pair_pieces(KVs, P2, P)
+    ).
+
+value_pieces(V, [V|P], P) :-
+    (   integer(V)
+    ->  true
+    ;   float(V)
+    ->  V =:= V, abs(V) =< 1.7976931348623157e308        % finite
+    ), !.
+value_pieces(V, [T|P], P) :-
+    atom(V), !,
+    (   memberchk(V, [true, false, null])
+    ->  T = V
+    ;   atom_json_text(V, T)
+    ).
+value_pieces(V, [T|P], P) :-
+    string(V), !,
+    json_text(V, T).
+value_pieces(V, [" "|P0], P) :-
+    is_dict(V),
+    object_pieces(V, P0, P).
+
+%   atom_json_text(+Atom, -Text): the JSON string of Atom (a key, a phase
+%   or outcome name), kept once made: a run logs few distinct atoms, the
+%   same ones line after line.
+:- dynamic json_atom_text/2.
+
+atom_json_text(A, T) :-
+    (   json_atom_text(A, T0)
+    ->  T = T0
+    ;   json_text(A, T),
+        assertz(json_atom_text(A, T))
+    ).
+
+%   json_text(+Text, -JSON) is semidet: fails for a text that a string
+%   stream cannot hold (a lone surrogate), which json_write_dict/3 then
+%   writes or refuses itself.
+json_text(Text, JSON) :-
+    catch(with_output_to(string(JSON), json:json_write_string(current_output, Text)),
+          error(_, _), fail).

@@ -26,6 +26,12 @@
 :- use_module(completion).
 :- use_module(mission).
 
+% Arithmetic compiled to virtual-machine instructions rather than calls of
+% is/2 and the comparisons: they run on every event.  The flag holds for
+% this file only; the results are the same (the same C functions, in the
+% same order).
+:- set_prolog_flag(optimise, true).
+
 /** <module> Mission executive (phase machine)
 
 State is a dict exec{...} with these keys:
@@ -353,41 +359,62 @@ current_phase(S, Ph) :-
 
 %   deadlines(+State, -Pairs): Kind-Time of every pending deadline, in the
 %   priority order used for ties: budget, timeout, no_progress, reached.
-%   (These run twice an event, for the due deadline and the directive's
-%   wake_at: the keys are read with get_dict/3 and :</2, one builtin call
-%   each, rather than the functional notation's ./3.)
+%   (They are needed for the due deadline and for the directive's wake_at:
+%   the list is built by one clause per kind, each adding at most one
+%   pair, rather than by findall/3, which copied every answer; the keys
+%   are read with get_dict/3 and :</2, one builtin call each, rather than
+%   the functional notation's ./3.)
 deadlines(S, Ds) :-
     get_dict(stage, S, Stage),
     (   Stage == phase
     ->  current_phase(S, Ph),
-        findall(K-T, phase_deadline(S, Ph, K, T), Ds)
+        budget_deadline(S, Ds, Ds1),
+        timeout_deadline(S, Ph, Ds1, Ds2),
+        no_progress_deadline(S, Ph, Ds2, Ds3),
+        reached_deadline(S, Ph, Ds3, [])
     ;   memberchk(Stage, [surfacing, safe]),
         get_dict(stage_deadline, S, Dl), Dl \== none
     ->  Ds = [stage-Dl]
     ;   Ds = []
     ).
 
-phase_deadline(S, _, budget, T) :-
-    _{mission: M, start_t: T0} :< S,
-    get_dict(budget, M, B), B \== none,
-    T is T0 + B.
-phase_deadline(S, Ph, timeout, T) :-
-    get_dict(options, Ph, Os),
-    memberchk(time_limit(L), Os),
-    get_dict(entered, S, E),
-    T is E + L.
-phase_deadline(S, Ph, no_progress, T) :-
-    get_dict(options, Ph, Os),
-    memberchk(no_progress(L), Os),
-    get_dict(progress_t, S, P0),
-    T is P0 + L.
-phase_deadline(S, Ph, reached, T) :-
-    get_dict(command, Ph, Cmd),
-    (   Cmd = station(_, _, _, Dur)
-    ;   Cmd = wait(Dur)
-    ),
-    get_dict(entered, S, E),
-    T is E + Dur.
+budget_deadline(S, Ds0, Ds) :-
+    (   _{mission: M, start_t: T0} :< S,
+        get_dict(budget, M, B), B \== none
+    ->  T is T0 + B,
+        Ds0 = [budget-T|Ds]
+    ;   Ds0 = Ds
+    ).
+
+timeout_deadline(S, Ph, Ds0, Ds) :-
+    (   get_dict(options, Ph, Os),
+        memberchk(time_limit(L), Os),
+        get_dict(entered, S, E)
+    ->  T is E + L,
+        Ds0 = [timeout-T|Ds]
+    ;   Ds0 = Ds
+    ).
+
+no_progress_deadline(S, Ph, Ds0, Ds) :-
+    (   get_dict(options, Ph, Os),
+        memberchk(no_progress(L), Os),
+        get_dict(progress_t, S, P0)
+    ->  T is P0 + L,
+        Ds0 = [no_progress-T|Ds]
+    ;   Ds0 = Ds
+    ).
+
+reached_deadline(S, Ph, Ds0, Ds) :-
+    (   get_dict(command, Ph, Cmd),
+        (   Cmd = station(_, _, _, Dur)
+        ->  true
+        ;   Cmd = wait(Dur)
+        ),
+        get_dict(entered, S, E)
+    ->  T is E + Dur,
+        Ds0 = [reached-T|Ds]
+    ;   Ds0 = Ds
+    ).
 
 %   due_deadline(+S, -Kind): the earliest deadline that has passed (ties
 %   by the priority order of deadlines/2).
