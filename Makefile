@@ -109,7 +109,7 @@ $(STAMP): tools/setup.sh requirements.txt
 	touch $@
 
 # The SWI-Prolog foreign library on libzmq (bridge/c/zmq4pl.c).
-$(LIB): bridge/c/zmq4pl.c $(STAMP)
+$(LIB): bridge/c/zmq4pl.c sim/_shortest.h sim/_ryu_tables.h $(STAMP)
 	mkdir -p bridge/lib
 	cc -O2 -g -Wall -Wextra -fPIC -shared -o $@ bridge/c/zmq4pl.c \
 	  -I"$$(swipl --dump-runtime-variables | sed -n 's/^PLBASE="\(.*\)";/\1/p')/include" \

@@ -18,6 +18,7 @@
 :- use_module(error_text).
 :- use_module(executive).
 :- use_module(phoenix(bridge/prolog/bridge_client)).
+:- use_module(phoenix(bridge/prolog/zmq), [zmq_float_text/2]).
 
 /** <module> Mission driver (transport and logging)
 
@@ -163,6 +164,7 @@ json_hooks_defined :-
 %   stream: the keys in standard order, ", " between pairs, a space before
 %   a nested object, numbers as write/2 writes them, the atoms true, false
 %   and null as they are, other text as json_write_string/2 writes it.
+%   (A float's text, write/2's, is made in C: zmq_float_text/2.)
 %   Fails for anything else (a list, a compound, a rational, a non-finite
 %   float), which json_write_dict/3 then writes or refuses itself.
 log_line_text(Dict, Text) :-
@@ -184,11 +186,11 @@ pair_pieces([K-V|KVs], [KT, ":"|P0], P) :-
         pair_pieces(KVs, P2, P)
     ).
 
-value_pieces(V, [V|P], P) :-
+value_pieces(V, [T|P], P) :-
     (   integer(V)
-    ->  true
+    ->  T = V
     ;   float(V)
-    ->  V =:= V, abs(V) =< 1.7976931348623157e308        % finite
+    ->  zmq_float_text(V, T)            % write/2's text of a finite float, in C
     ), !.
 value_pieces(V, [T|P], P) :-
     atom(V), !,

@@ -42,9 +42,14 @@
 #include <errno.h>
 #include <pthread.h>
 #include <stdint.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
+
+/* Ryu's shortest digits of a double (sim/_shortest.h, tested there against
+   David Gay's dtoa mode 0, which SWI-Prolog's float writer uses). */
+#include "../../sim/_shortest.h"
 
 /** Length in milliseconds of one wait slice: the longest time a blocked
     send, receive or poll goes without checking for signals (Ctrl-C,
@@ -1411,6 +1416,107 @@ pl_json_parse(term_t tbytes, term_t tterm)
 		 *		POLL		*
 		 *******************************/
 
+		 /*******************************
+		 *	   FLOAT TEXT		*
+		 *******************************/
+
+/* SWI-Prolog's text of a finite double with the default float_format ('',
+   the shortest digits that read back: pl-fmt.c's format_float() with
+   dtoa mode 0): the digits d1..dn and the point position decpt (the value
+   is 0.d1..dn * 10**decpt) laid out as
+     decpt <= -4            d1.d2..dne-X  (X = 1 - decpt; d1.0e-X for one digit)
+     -4 < decpt <= 0        0.000d1..dn
+     0 < decpt < n          d1..d<decpt>.d..dn  (however large decpt)
+     n <= decpt <= 15       d1..dn000.0
+     decpt > 15, decpt >= n d1.d2..dne+Y  (Y = decpt - 1)
+   with a leading '-' for a negative number (-0.0 too).  w has room for 32
+   chars; returns the end. */
+static char *
+swi_float_text(char *w, double x)
+{ uint64_t bits;
+  memcpy(&bits, &x, sizeof bits);
+  const uint64_t mag = bits & ~(1ull << 63);
+
+  if ( bits >> 63 )
+    *w++ = '-';
+  if ( mag == 0 )
+  { memcpy(w, "0.0", 3);
+    return w + 3;
+  }
+  uint64_t d;
+  int32_t e;
+  phx_shortest(mag, &d, &e);
+  const int nd = phx_decimal_length(d);
+  const int decpt = e + nd;
+
+  if ( decpt <= -4 || (decpt > 15 && decpt >= nd) )	/* d1.d2..dne[+-]X */
+  { if ( nd > 1 )
+    { uint64_t lead = d / PHX_POW10[nd - 1];
+      w[0] = (char)('0' + (int)lead);
+      w[1] = '.';
+      phx_digits_back(w + nd + 1, d - lead * PHX_POW10[nd - 1], nd - 1);
+      w += nd + 1;
+    } else
+    { w[0] = (char)('0' + (int)d);
+      w[1] = '.';
+      w[2] = '0';
+      w += 3;
+    }
+    return w + sprintf(w, "e%+d", decpt - 1);
+  }
+  if ( decpt <= 0 )			/* 0.000ddd */
+  { w[0] = '0';
+    w[1] = '.';
+    w += 2;
+    for(int i = 0; i < -decpt; i++)
+      *w++ = '0';
+    phx_digits_back(w + nd, d, nd);
+    return w + nd;
+  }
+  if ( decpt >= nd )			/* ddd000.0 */
+  { phx_digits_back(w + nd, d, nd);
+    w += nd;
+    for(int i = 0; i < decpt - nd; i++)
+      *w++ = '0';
+    w[0] = '.';
+    w[1] = '0';
+    return w + 2;
+  }
+  { const int nf = nd - decpt;		/* dd.ddd */
+    const uint64_t ip = d / PHX_POW10[nf];
+    phx_digits_back(w + decpt, ip, decpt);
+    w[decpt] = '.';
+    phx_digits_back(w + nd + 1, d - ip * PHX_POW10[nf], nf);
+    return w + nd + 1;
+  }
+}
+
+static atom_t ATOM_float_format;
+
+/* zmq_float_text(+Float, -Text) is semidet.
+   Text (a string) is what write/2 writes for Float, a finite float, unless
+   the flag float_format is set to something other than '' (SWI-Prolog
+   9.0.4 has no such flag by default); fails otherwise (an integer, a
+   non-finite float, a user's float_format), so that the caller writes it
+   the Prolog way. */
+static foreign_t
+pl_float_text(term_t tf, term_t ttext)
+{ double x;
+  atom_t fmt;
+  char buf[40];
+
+  if ( !PL_is_float(tf) || !PL_get_float(tf, &x) )
+    return FALSE;
+  if ( x != x || x > 1.7976931348623157e308 || x < -1.7976931348623157e308 )
+    return FALSE;
+  if ( PL_current_prolog_flag(ATOM_float_format, PL_ATOM, &fmt) &&
+       PL_atom_chars(fmt)[0] != '\0' )
+    return FALSE;			/* a user's float_format: not ours */
+  char *end = swi_float_text(buf, x);
+  return PL_unify_chars(ttext, PL_STRING, (size_t)(end - buf), buf);
+}
+
+
 /* zmq_poll_readable(+Sockets, +TimeoutMs, -Readable) is det.
    Readable is the sublist of Sockets with a message waiting; [] if
    none became readable within TimeoutMs. */
@@ -1501,7 +1607,8 @@ pl_zmq_version(term_t major, term_t minor, term_t patch)
 
 install_t
 install_zmq4pl(void)
-{ PL_register_foreign("zmq_context_new",     1, pl_context_new,     0);
+{ ATOM_float_format = PL_new_atom("float_format");
+  PL_register_foreign("zmq_context_new",     1, pl_context_new,     0);
   PL_register_foreign("zmq_context_close",   1, pl_context_close,   0);
   PL_register_foreign("zmq_socket_new",      3, pl_socket_new,      0);
   PL_register_foreign("zmq_socket_close",    1, pl_socket_close,    0);
@@ -1514,6 +1621,7 @@ install_zmq4pl(void)
   PL_register_foreign("zmq_send_multipart",  3, pl_send_multipart,  0);
   PL_register_foreign("zmq_recv_multipart",  4, pl_recv_multipart,  0);
   PL_register_foreign("zmq_poll_readable",   3, pl_poll_readable,   0);
+  PL_register_foreign("zmq_float_text",      2, pl_float_text,      0);
   PL_register_foreign("zmq_version",         3, pl_zmq_version,     0);
   PL_register_foreign("zmq_utf8_text",       2, pl_utf8_text,       0);
   PL_register_foreign("zmq_json_parse",      2, pl_json_parse,      0);

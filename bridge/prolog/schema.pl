@@ -11,7 +11,13 @@
 :- use_module(library(error)).
 :- use_module(library(lists)).
 :- use_module(library(apply)).
-:- use_module(zmq, [zmq_json_parse/2]).
+:- use_module(zmq, [zmq_json_parse/2, zmq_float_text/2]).
+
+% Arithmetic and comparisons compiled to virtual-machine instructions
+% rather than calls of is/2, =</2, ... (the per-character checks of a
+% message's strings run on every message).  The flag holds for this file
+% only; the results and errors are the same.
+:- set_prolog_flag(optimise, true).
 
 /** <module> The message schema, Prolog side
 
@@ -364,9 +370,16 @@ usual_pieces([field(_, Spec, V, Prefix)|Fs], [Prefix|P0], P) :-
 
 %   usual_value(+Spec, +Value, -Pieces, ?Tail) is semidet: Value as it is
 %   written (json_value/4) when it needs no conversion and is valid (the
-%   tests of check_value/5 in encode mode)
-usual_value(float, X, [X|P], P) :-
-    finite_float(X).
+%   tests of check_value/5 in encode mode).  A finite float is given as
+%   its text, made in C (zmq_float_text/2: the text atomics_to_string/2
+%   would make of it, the digits' conversion being most of a message's
+%   encoding).
+usual_value(float, X, [T|P], P) :-
+    (   zmq_float_text(X, T0)
+    ->  T = T0
+    ;   finite_float(X),
+        T = X
+    ).
 usual_value(int, X, [X|P], P) :-
     integer(X).
 usual_value(bool, X, [X|P], P) :-

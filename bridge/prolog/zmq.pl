@@ -19,6 +19,7 @@
             zmq_with_socket/4,        % +Type, -Socket, +Options, :Goal
             zmq_utf8_text/2,          % +Bytes, -Text (strict UTF-8 decoding)
             zmq_json_parse/2,         % +Bytes, -Term (strict JSON reader)
+            zmq_float_text/2,         % +Float, -Text (write/2's text, in C)
             zmq_version/3             % -Major, -Minor, -Patch
           ]).
 :- use_module(library(error)).
@@ -165,6 +166,15 @@ Rules:
 %   UTF-16 surrogates, numbers beyond the float range, duplicate keys,
 %   trailing text and nesting deeper than 64.  Used by schema_decode/2
 %   for the bridge's message payloads.
+
+%!  zmq_float_text(+Float, -Text) is semidet.
+%
+%   Text is the string write/2 writes for Float, a finite float, while the
+%   flag float_format has its default '' (the shortest digits that read
+%   back; Ryu's algorithm in C, sim/_shortest.h).  Fails for anything else
+%   (an integer, a non-finite float, another float_format): the caller
+%   then writes the number the Prolog way.  The JSON writers of the
+%   bridge and the strategic level's log lines use it.
 
 %!  zmq_version(-Major, -Minor, -Patch) is det.
 %

@@ -1,4 +1,5 @@
-/*  The driver's log lines (strategic/driver.pl write_log_line/2) against
+/*  zmq_float_text/2 (bridge/c/zmq4pl.c) against write/2 and
+    atomics_to_string/2 on random and edge doubles.  The driver's log lines (strategic/driver.pl write_log_line/2) against
     library(http/json)'s json_write_dict/3 with width(0), which wrote them
     before: the same bytes for the records of a recorded five_pose and for
     random records; the same error for a record it refuses.  And the
@@ -13,6 +14,7 @@
 :- use_module(library(http/json)).
 :- use_module('../../strategic/driver').
 :- use_module('../../strategic/testing/event_replay').
+:- use_module('../../bridge/prolog/zmq', [zmq_float_text/2]).
 
 :- use_module(bridge_test_support, [repo_root/1]).
 
@@ -160,3 +162,40 @@ test(replay_detects_a_changed_directive, [throws(error(replay_mismatch(_), _))])
     call_cleanup(replay_recording(Evs, [D0, D1b|Ds], Null), close(Null)).
 
 :- end_tests(strategic_loglines).
+
+:- begin_tests(zmq_float_text).
+
+float_same(F) :-
+    zmq_float_text(F, T),
+    format(string(W), "~w", [F]),
+    atomics_to_string([F], A),
+    (   T == W, T == A -> true ; format(user_error, "~q: ~q ~q ~q~n", [F, T, W, A]), fail ).
+
+test(random_bit_patterns) :-
+    set_random(seed(11235)),
+    forall(between(1, 200000, _),
+           (   random_between(0, 0xffffffffffffffff, B),
+               bits_float(B, F),
+               (   float(F), F =:= F, abs(F) =< 1.7976931348623157e308
+               ->  assertion(float_same(F))
+               ;   true
+               )
+           )).
+
+test(decades_and_layout_edges) :-
+    forall(( between(-325, 308, E), catch(X is 10.0**E, _, fail), float(X),
+             member(M, [1.0, 1.5, 2.9424899719028926, 9.999999999999998, 3.3]),
+             catch(F0 is X*M, _, fail), float(F0), abs(F0) =< 1.7976931348623157e308,
+             NF0 is -F0, member(F, [F0, NF0]) ),
+           assertion(float_same(F))),
+    forall(member(F, [0.0, -0.0, 5.0e-324, 2.2250738585072014e-308, 1.7976931348623157e308,
+                      0.1, 0.0001, 1.0e-5, 123456789012345.0, 1.0e15, 1234567890123456.8,
+                      1.2345678901234568e17, 9007199254740993.0, 166.35000000000002]),
+           assertion(float_same(F))).
+
+test(declines_what_is_not_a_finite_float) :-
+    Inf is inf, NaN is nan, NInf is -inf,
+    forall(member(X, [1, 0, 123456789012345678901234567890, Inf, NInf, NaN, a, "1.5", _]),
+           assertion(\+ zmq_float_text(X, _))).
+
+:- end_tests(zmq_float_text).
