@@ -47,6 +47,11 @@
 % same order).
 :- set_prolog_flag(optimise, true).
 
+% The dicts' keys are read with :</2 and get_dict/3 on the path every fix
+% takes (one builtin call each, where the functional notation's ./3 is two
+% calls); when a key is missing, the functional notation's reads run, so
+% that the error is the one they raise.
+
 /** <module> Eq 27 completion test
 
 A Completion is a dict
@@ -161,7 +166,10 @@ pose_sigma(pose(Xc, Yc, Pc), Fix, C, sigma{x: Sx, y: Sy, psi: Sp}) :-
     Edx is 0.0 - Xd,                    % Xdot_com = 0: constant set-point
     Edy is 0.0 - Yd,
     Edp is 0.0 - R,
-    We = C.w_e, Wd = C.w_edot,
+    (   _{w_e: We0, w_edot: Wd0} :< C
+    ->  We = We0, Wd = Wd0
+    ;   We = C.w_e, Wd = C.w_edot       % a key missing: ./3's error
+    ),
     Sx is We*abs(Ex) + Wd*abs(Edx),     % eq 27, X
     Sy is We*abs(Ey) + Wd*abs(Edy),     % eq 27, Y
     Sp is We*abs(Ep) + Wd*abs(Edp).     % eq 27, psi
@@ -182,9 +190,15 @@ fix_number(Fix, Key, V) :-
 %   sigma_oX, sigma_oY, sigma_opsi (section 7, after eq 27).
 
 sigma_below(S, C) :-
-    S.x < C.sigma_x,
-    S.y < C.sigma_y,
-    S.psi < C.sigma_psi.
+    (   _{x: X, y: Y, psi: P} :< S,
+        _{sigma_x: Sx, sigma_y: Sy, sigma_psi: Sp} :< C
+    ->  X < Sx,
+        Y < Sy,
+        P < Sp
+    ;   S.x < C.sigma_x,                % a key missing: ./3's error
+        S.y < C.sigma_y,
+        S.psi < C.sigma_psi
+    ).
 
 %!  completion_update(+Completion, +Sigma, +Dwell0, -Dwell, -Reached) is det.
 %
@@ -197,7 +211,8 @@ completion_update(C, S, D0, D, Reached) :-
     ->  D is D0 + 1
     ;   D = 0
     ),
-    (   D >= C.dwell
+    (   get_dict(dwell, C, N0) -> N = N0 ; N = C.dwell ),
+    (   D >= N
     ->  Reached = true
     ;   Reached = false
     ).
@@ -211,7 +226,11 @@ completion_update(C, S, D0, D, Reached) :-
 %   no_progress(S) fires when it has not improved for S seconds.
 
 progress_measure(S, C, M) :-
-    M is max(S.x/C.sigma_x, max(S.y/C.sigma_y, S.psi/C.sigma_psi)).
+    (   _{x: X, y: Y, psi: P} :< S,
+        _{sigma_x: Sx, sigma_y: Sy, sigma_psi: Sp} :< C
+    ->  M is max(X/Sx, max(Y/Sy, P/Sp))
+    ;   M is max(S.x/C.sigma_x, max(S.y/C.sigma_y, S.psi/C.sigma_psi))
+    ).
 
 %!  wrap_angle(+Angle:number, -Wrapped:float) is det.
 %

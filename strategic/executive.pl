@@ -144,7 +144,7 @@ executive_initial_directive(State, D) :-
 %   True once the `ended` event has been processed: nothing more to send.
 
 executive_finished(State) :-
-    State.stage == done.
+    get_dict(stage, State, done).
 
 %!  executive_running(+State) is semidet.
 %
@@ -152,7 +152,8 @@ executive_finished(State) :-
 %   phase): a stop request is then meaningful.
 
 executive_running(State) :-
-    memberchk(State.stage, [waiting, phase]).
+    get_dict(stage, State, Stage),
+    memberchk(Stage, [waiting, phase]).
 
 %!  executive_outcome(+State, -Outcome) is det.
 %
@@ -183,12 +184,20 @@ executive_step(S0, Ev, S, D, Logs) :-
     % The clock is the latest event time seen: a fix carries its detection
     % time T (the central ping's, eq 19), which may lie before the time of
     % an event already processed.
-    (   S0.stage == waiting -> T is float(T0) ; T is max(S0.t, float(T0)) ),
-    (   K == surfaced
-    ->  S1 = S0.put(_{t: T, surfaced: true})
-    ;   S1 = S0.put(t, T)
+    % (the state's keys, all set by executive_init/2, are read with
+    % get_dict/3 and :</2 and written with put_dict/3,4 on the path every
+    % event takes, rather than by the functional notation's ./3)
+    (   is_dict(S0), _{stage: Stage0, t: T10} :< S0
+    ->  Stage = Stage0, T1 = T10
+    ;   Stage = S0.stage,               % not a state: ./3's error
+        ( Stage == waiting -> true ; T1 = S0.t )
     ),
-    step(S1.stage, K, Ev, S1, S, D, Logs).
+    (   Stage == waiting -> T is float(T0) ; T is max(T1, float(T0)) ),
+    (   K == surfaced
+    ->  put_dict(_{t: T, surfaced: true}, S0, S1)
+    ;   put_dict(t, S0, T, S1)
+    ),
+    step(Stage, K, Ev, S1, S, D, Logs).
 
 event_field(Ev, Key, V) :-
     (   get_dict(Key, Ev, V) -> true ; existence_error(event_field, Key) ).
@@ -287,7 +296,8 @@ to_safe(S0, S, D, [_{event: safe_state, t: S0.t, stage: safe}]) :-
 
 phase_event(K, Ev, S0, S, D, Logs) :-
     current_phase(S0, Ph),
-    command_kind(Ph.command, CK),
+    get_dict(command, Ph, Cmd),
+    command_kind(Cmd, CK),
     phase_event(K, CK, Ev, S0, S, D, Logs).
 
 %   phase_event(+Kind, +CommandKind, +Event, +S0, -S, -D, -Logs)
@@ -317,26 +327,37 @@ phase_event(target_lost, CK, _, S0, S, D, Logs) :-
     transition(S0, target_lost, S, D, Logs).
 phase_event(fix, CK, Ev, S0, S, D, Logs) :-
     memberchk(CK, [pose, station]),
-    Ev.t >= S0.entered, !,              % detected while this phase was on
+    get_dict(t, Ev, Tf),
+    (   _{entered: Entered0, dwell: Dwell00, best: Best00, t: T0, progress_t: PT00,
+          best_sigma: BestSigma00} :< S0
+    ->  Entered = Entered0, Dwell0 = Dwell00, Best0 = Best00, T = T0, PT0 = PT00,
+        BestSigma0 = BestSigma00
+    ;   Entered = S0.entered, Dwell0 = S0.dwell, Best0 = S0.best,  % ./3's error
+        T = S0.t, PT0 = S0.progress_t, BestSigma0 = S0.best_sigma
+    ),
+    Tf >= Entered, !,                   % detected while this phase was on
     current_phase(S0, Ph),
-    pose_of(Ph.command, Pose),
-    C = Ph.completion,
+    (   _{command: Cmd0, completion: C0} :< Ph
+    ->  Cmd = Cmd0, C = C0
+    ;   Cmd = Ph.command, C = Ph.completion
+    ),
+    pose_of(Cmd, Pose),
     pose_sigma(Pose, Ev, C, Sigma),                     % eq 27
-    completion_update(C, Sigma, S0.dwell, Dwell, Reached),
+    completion_update(C, Sigma, Dwell0, Dwell, Reached),
     progress_measure(Sigma, C, M),
     executive_parameter(progress_min_improvement, Imp),
-    (   ( S0.best == inf ; M < S0.best*(1 - Imp) )
-    ->  Best = M, PT = S0.t, BestSigma = Sigma
-    ;   Best = S0.best, PT = S0.progress_t, BestSigma = S0.best_sigma
+    (   ( Best0 == inf ; M < Best0*(1 - Imp) )
+    ->  Best = M, PT = T, BestSigma = Sigma
+    ;   Best = Best0, PT = PT0, BestSigma = BestSigma0
     ),
-    S1 = S0.put(_{last_fix: Ev, sigma: Sigma, dwell: Dwell,
-                  best: Best, progress_t: PT, best_sigma: BestSigma}),
+    put_dict(_{last_fix: Ev, sigma: Sigma, dwell: Dwell,
+               best: Best, progress_t: PT, best_sigma: BestSigma}, S0, S1),
     (   Reached == true, CK == pose
     ->  transition(S1, reached, S, D, Logs)
     ;   S = S1, idle(S, D), Logs = []
     ).
 phase_event(fix, _, Ev, S0, S, D, []) :- !,     % other phases; stale fixes
-    S = S0.put(last_fix, Ev),
+    put_dict(last_fix, S0, Ev, S),
     idle(S, D).
 phase_event(_, _, _, S, S, D, []) :-     % heartbeat, timer, reacquired, ...
     idle(S, D).
@@ -420,7 +441,8 @@ reached_deadline(S, Ph, Ds0, Ds) :-
 %   by the priority order of deadlines/2).
 due_deadline(S, Kind) :-
     deadlines(S, Ds),
-    earliest_due(Ds, S.t, none-inf, Kind-_),
+    get_dict(t, S, Now),
+    earliest_due(Ds, Now, none-inf, Kind-_),
     Kind \== none.
 
 %   earliest_due(+Pairs, +Now, +Best0, -Best): the first Kind-Time of Pairs
@@ -564,7 +586,7 @@ directive(S, Action, D) :-
 %   the operator's view shows the mission's own thresholds
 directive_completion(S, C) :-
     (   current_phase(S, Ph)
-    ->  C = Ph.completion
+    ->  get_dict(completion, Ph, C)
     ;   C = S.mission.completion
     ).
 
@@ -573,9 +595,9 @@ directive_completion(S, C) :-
 surface_depth(_, Action) :- memberchk(Action, [surface, safe, end]), !.
 surface_depth(S, _) :- get_dict(stage, S, St), memberchk(St, [surfacing, safe, ending, done]), !.
 surface_depth(S, _) :-
-    S.stage == phase,
+    get_dict(stage, S, phase),
     current_phase(S, Ph),
-    Ph.command == surface.
+    get_dict(command, Ph, surface).
 
 %   enter_log(+T, +Name, +Phase, -Log): phase_enter, and for pose/station
 %   phases the eq 27 completion in force (thresholds, weights, dwell)
