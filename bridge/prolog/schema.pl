@@ -55,6 +55,7 @@ duplicate keys; the Prolog side refuses the message).
     msg_type/2,                 % Type, ReplyType or none
     type_fields/3,              % Type, [Name-Spec], NKeys (fields+2)
     type_plan/4,                % Type, Template, Seq, [field(Name, Spec, Var, Prefix)]
+    decode_plan/5,              % Type, Received, Seq, Decoded, [check(Spec, In, Out)]
     limit/2.                    % Name, Value
 
 schema_file(File) :-
@@ -77,6 +78,7 @@ load_schema(File) :-
     retractall(msg_type(_, _)),
     retractall(type_fields(_, _, _)),
     retractall(type_plan(_, _, _, _)),
+    retractall(decode_plan(_, _, _, _, _)),
     retractall(limit(_, _)),
     forall(member(L, [max_message_bytes, max_string, max_list]),
            ( get_dict(L, Schema, V), integer(V), V > 0
@@ -102,10 +104,23 @@ assert_type(Type, Spec) :-
 %   per field), so that one unification with a message checks its keys
 %   and gives its values; the fields in schema order, each with the text
 %   `,"Name":` that precedes its value in an encoded message.
+%   Also the decode_plan/5 fact that decode_usual/2 takes: Received a
+%   dict with the keys of Type (type a variable: the received string),
+%   Decoded the dict it decodes to (type: Type), and a check(Spec, In, Out)
+%   per field in schema order, In the field's variable in Received and Out
+%   in Decoded: the same variable but for an enum (a string received, an
+%   atom decoded).
 assert_plan(Type, Fields) :-
     maplist(plan_field, Fields, Plan, Pairs),
     dict_pairs(Template, _, [type-Type, seq-Seq|Pairs]),
-    assertz(type_plan(Type, Template, Seq, Plan)).
+    assertz(type_plan(Type, Template, Seq, Plan)),
+    maplist(decode_field_plan, Fields, Checks, InPairs, OutPairs),
+    dict_pairs(Received, _, [type-_, seq-DSeq|InPairs]),
+    dict_pairs(Decoded, _, [type-Type, seq-DSeq|OutPairs]),
+    assertz(decode_plan(Type, Received, DSeq, Decoded, Checks)).
+
+decode_field_plan(Name-Spec, check(Spec, In, Out), Name-In, Name-Out) :-
+    (   Spec = enum(_) -> true ; Out = In ).
 
 plan_field(Name-Spec, field(Name, Spec, V, Prefix), Name-V) :-
     atomics_to_string([",\"", Name, "\":"], Prefix).
@@ -531,18 +546,19 @@ decode_usual(Raw, Dict) :-
     get_dict(type, Raw, TypeS),
     string(TypeS),
     atom_string(Type, TypeS),
-    type_plan(Type, Template, Seq, Plan),
-    put_dict(type, Raw, Type, Raw1),
-    Template = Raw1,
+    decode_plan(Type, Received, Seq, Dict0, Checks),
+    Received = Raw,
     integer(Seq), Seq >= 0,
-    type_plan(Type, Dict, Seq, Out),
-    maplist(usual_received, Plan, Out).
+    usual_received(Checks),
+    Dict = Dict0.
 
-%   usual_received(+Field, +OutField): the received value of Field needs no
-%   conversion but the enum's (a string made an atom) and is valid (the
-%   tests of check_value/5 in decode mode); OutField's variable is the value
-usual_received(field(_, Spec, V, _), field(_, _, X, _)) :-
-    usual_received_value(Spec, V, X).
+%   usual_received(+Checks): every received value needs no conversion but
+%   the enum's (a string made an atom) and is valid (the tests of
+%   check_value/5 in decode mode); each check's Out is the decoded value
+usual_received([]).
+usual_received([check(Spec, V, X)|Cs]) :-
+    usual_received_value(Spec, V, X),
+    usual_received(Cs).
 
 usual_received_value(float, X, X) :- finite_float(X).
 usual_received_value(int, X, X) :- integer(X).
