@@ -259,6 +259,15 @@ def pytest_collection_modifyitems(config, items):
 #: The logs a lockstep five_pose writes, whose bytes `lockstep_world_run` returns the md5 of.
 LOCKSTEP_LOGS = ("telemetry.csv", "sonar.csv", "fixes.csv", "events.jsonl")
 
+#: The tactical level's heartbeat period in `lockstep_world_run`, s (its
+#: default is 0.5). A heartbeat is a directive more for the tactical level to
+#: handle, sent when no event came for that long of wall time: on a busy
+#: machine 0.5 s without an event happens in one run and not in the other, and
+#: the tests that compare the levels' `handled` counts of two runs would see
+#: it. 4 s stays under the strategic level's 5 s wait for an event
+#: (strategic/driver.pl event_timeout_s), which a heartbeat must beat.
+LOCKSTEP_HEARTBEAT_S = 4.0
+
 #: A mission that lasts (a pose, then 3000 s of station keeping, about 30 000
 #: ticks), for the fault runs: the fault must land while the run is going, and
 #: five_pose's last 1 500 ticks after the 300 rows they wait for last only
@@ -287,7 +296,8 @@ def lockstep_world_run(run_dir: str, configure) -> dict:
     try:
         eps = launcher.start_services({
             "execution": [PY, "-m", "execution.service", "--run-dir", run_dir],
-            "tactical": [PY, "-m", "tactical.service", "--run-dir", run_dir]})
+            "tactical": [PY, "-m", "tactical.service", "--run-dir", run_dir,
+                         "--heartbeat-s", str(LOCKSTEP_HEARTBEAT_S)]})
         launcher.request("tactical", "peers", execution=eps["execution"], tactical=eps["tactical"])
         ss = SimService(World(sc, 1), run_dir, peer_timeout_s=120.0)
         ss.on_peers({"tactical": eps["tactical"], "execution": eps["execution"]}, None)

@@ -13,13 +13,18 @@ from run.testing import start_service, stop
 pytestmark = pytest.mark.process
 
 HOLD_PROBE_S = 0.4
+#: The tactical service's heartbeat period here, s: none within a test. The
+#: test is the strategic level, so no watchdog needs one, and a heartbeat
+#: answering the waiting directive would be an event the test did not make
+#: (on a busy machine the held test's ticks can take the default 0.5 s).
+NO_HEARTBEAT_S = "3600"
 
 
 @pytest.fixture
 def levels(tmp_path, request):
     mode = request.param
     ex, ex_ep = start_service("execution.service", "--run-dir", str(tmp_path), "--mode", mode)
-    ta, ta_ep = start_service("tactical.service", "--mode", mode)
+    ta, ta_ep = start_service("tactical.service", "--mode", mode, "--heartbeat-s", NO_HEARTBEAT_S)
     with Client(ta_ep) as c:
         c.request("peers", execution=ex_ep, tactical=ta_ep)
     yield ex_ep, ta_ep
