@@ -11,7 +11,13 @@
 :- use_module(library(error)).
 :- use_module(library(lists)).
 :- use_module(library(apply)).
-:- use_module(zmq, [zmq_json_parse/2]).
+:- use_module(zmq, [zmq_json_parse/2, zmq_float_text/2]).
+
+% Arithmetic and comparisons compiled to virtual-machine instructions
+% rather than calls of is/2, =</2, ... (the per-character checks of a
+% message's strings run on every message).  The flag holds for this file
+% only; the results and errors are the same.
+:- set_prolog_flag(optimise, true).
 
 /** <module> The message schema, Prolog side
 
@@ -49,6 +55,7 @@ duplicate keys; the Prolog side refuses the message).
     msg_type/2,                 % Type, ReplyType or none
     type_fields/3,              % Type, [Name-Spec], NKeys (fields+2)
     type_plan/4,                % Type, Template, Seq, [field(Name, Spec, Var, Prefix)]
+    decode_plan/5,              % Type, Received, Seq, Decoded, [check(Spec, In, Out)]
     limit/2.                    % Name, Value
 
 schema_file(File) :-
@@ -71,6 +78,7 @@ load_schema(File) :-
     retractall(msg_type(_, _)),
     retractall(type_fields(_, _, _)),
     retractall(type_plan(_, _, _, _)),
+    retractall(decode_plan(_, _, _, _, _)),
     retractall(limit(_, _)),
     forall(member(L, [max_message_bytes, max_string, max_list]),
            ( get_dict(L, Schema, V), integer(V), V > 0
@@ -96,10 +104,23 @@ assert_type(Type, Spec) :-
 %   per field), so that one unification with a message checks its keys
 %   and gives its values; the fields in schema order, each with the text
 %   `,"Name":` that precedes its value in an encoded message.
+%   Also the decode_plan/5 fact that decode_usual/2 takes: Received a
+%   dict with the keys of Type (type a variable: the received string),
+%   Decoded the dict it decodes to (type: Type), and a check(Spec, In, Out)
+%   per field in schema order, In the field's variable in Received and Out
+%   in Decoded: the same variable but for an enum (a string received, an
+%   atom decoded).
 assert_plan(Type, Fields) :-
     maplist(plan_field, Fields, Plan, Pairs),
     dict_pairs(Template, _, [type-Type, seq-Seq|Pairs]),
-    assertz(type_plan(Type, Template, Seq, Plan)).
+    assertz(type_plan(Type, Template, Seq, Plan)),
+    maplist(decode_field_plan, Fields, Checks, InPairs, OutPairs),
+    dict_pairs(Received, _, [type-_, seq-DSeq|InPairs]),
+    dict_pairs(Decoded, _, [type-Type, seq-DSeq|OutPairs]),
+    assertz(decode_plan(Type, Received, DSeq, Decoded, Checks)).
+
+decode_field_plan(Name-Spec, check(Spec, In, Out), Name-In, Name-Out) :-
+    (   Spec = enum(_) -> true ; Out = In ).
 
 plan_field(Name-Spec, field(Name, Spec, V, Prefix), Name-V) :-
     atomics_to_string([",\"", Name, "\":"], Prefix).
@@ -364,9 +385,16 @@ usual_pieces([field(_, Spec, V, Prefix)|Fs], [Prefix|P0], P) :-
 
 %   usual_value(+Spec, +Value, -Pieces, ?Tail) is semidet: Value as it is
 %   written (json_value/4) when it needs no conversion and is valid (the
-%   tests of check_value/5 in encode mode)
-usual_value(float, X, [X|P], P) :-
-    finite_float(X).
+%   tests of check_value/5 in encode mode).  A finite float is given as
+%   its text, made in C (zmq_float_text/2: the text atomics_to_string/2
+%   would make of it, the digits' conversion being most of a message's
+%   encoding).
+usual_value(float, X, [T|P], P) :-
+    (   zmq_float_text(X, T0)
+    ->  T = T0
+    ;   finite_float(X),
+        T = X
+    ).
 usual_value(int, X, [X|P], P) :-
     integer(X).
 usual_value(bool, X, [X|P], P) :-
@@ -518,18 +546,19 @@ decode_usual(Raw, Dict) :-
     get_dict(type, Raw, TypeS),
     string(TypeS),
     atom_string(Type, TypeS),
-    type_plan(Type, Template, Seq, Plan),
-    put_dict(type, Raw, Type, Raw1),
-    Template = Raw1,
+    decode_plan(Type, Received, Seq, Dict0, Checks),
+    Received = Raw,
     integer(Seq), Seq >= 0,
-    type_plan(Type, Dict, Seq, Out),
-    maplist(usual_received, Plan, Out).
+    usual_received(Checks),
+    Dict = Dict0.
 
-%   usual_received(+Field, +OutField): the received value of Field needs no
-%   conversion but the enum's (a string made an atom) and is valid (the
-%   tests of check_value/5 in decode mode); OutField's variable is the value
-usual_received(field(_, Spec, V, _), field(_, _, X, _)) :-
-    usual_received_value(Spec, V, X).
+%   usual_received(+Checks): every received value needs no conversion but
+%   the enum's (a string made an atom) and is valid (the tests of
+%   check_value/5 in decode mode); each check's Out is the decoded value
+usual_received([]).
+usual_received([check(Spec, V, X)|Cs]) :-
+    usual_received_value(Spec, V, X),
+    usual_received(Cs).
 
 usual_received_value(float, X, X) :- finite_float(X).
 usual_received_value(int, X, X) :- integer(X).
