@@ -109,7 +109,7 @@ $(STAMP): tools/setup.sh requirements.txt
 	touch $@
 
 # The SWI-Prolog foreign library on libzmq (bridge/c/zmq4pl.c).
-$(LIB): bridge/c/zmq4pl.c sim/_shortest.h sim/_ryu_tables.h $(STAMP)
+$(LIB): bridge/c/zmq4pl.c common/_shortest.h common/_ryu_tables.h $(STAMP)
 	mkdir -p bridge/lib
 	cc -O2 -g -Wall -Wextra -fPIC -shared -o $@ bridge/c/zmq4pl.c \
 	  -I"$$(swipl --dump-runtime-variables | sed -n 's/^PLBASE="\(.*\)";/\1/p')/include" \
@@ -130,7 +130,7 @@ $(ZMQIO): bridge/_zmqio.c bridge/_zmqio_api.h $(STAMP)
 $(ONEWAY): bridge/_oneway.c bridge/_zmqio_api.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ bridge/_oneway.c -I"$(PYINC)"
 
-$(CSVROW): sim/_csvrow.cc sim/_csvrow_api.h sim/_shortest.h sim/_ryu_tables.h $(STAMP)
+$(CSVROW): sim/_csvrow.cc sim/_csvrow_api.h common/_shortest.h common/_ryu_tables.h $(STAMP)
 	c++ -O2 -g -Wall -Wextra -std=c++17 -fPIC -shared -o $@ sim/_csvrow.cc -I"$(PYINC)"
 
 $(PREDICTOR): execution/_predictor.c common/_capi.h $(STAMP)

@@ -10,8 +10,8 @@
 //   - a float subclass: repr(value) (its own __repr__);
 //   - anything else: str(value) (a str as it is), in double quotes with inner
 //     quotes doubled when it holds a comma, a quote, CR or LF (RFC 4180).
-// The shortest digits come from sim/_shortest.h (Ryu's algorithm, written
-// out with its tables, sim/_ryu_tables.h), Python's from David Gay's dtoa in
+// The shortest digits come from common/_shortest.h (Ryu's algorithm, written
+// out with its tables, common/_ryu_tables.h), Python's from David Gay's dtoa in
 // mode 0: both give the shortest digit string that reads back as the double
 // and, among those, the one nearest to it, so the same digits
 // (tests/test_csvrow.py compares them with repr on millions of doubles, and
@@ -28,7 +28,7 @@
 #include <string>
 
 #include "_csvrow_api.h"
-#include "_shortest.h"
+#include "../common/_shortest.h"
 
 namespace {
 
@@ -36,7 +36,7 @@ namespace {
 // returns the end.
 char *write_float(char *w, double x) { return phx_write_repr(w, x); }
 
-// write_float as it was written before sim/_shortest.h, on std::to_chars'
+// write_float as it was written before common/_shortest.h, on std::to_chars'
 // digits (a second method for the tests: float_repr_tochars).
 char *write_float_tochars(char *w, double x) {
     if (std::isnan(x)) {

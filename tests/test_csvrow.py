@@ -83,7 +83,7 @@ def _edge_doubles():
 
 @pytest.mark.skipif(not BUILT, reason="sim/_csvrow.so not built (make setup builds it)")
 def test_the_shortest_digits_are_repr_and_to_chars_on_millions_of_doubles():
-    """sim/_shortest.h (Ryu's algorithm) against two other methods: repr itself
+    """common/_shortest.h (Ryu's algorithm) against two other methods: repr itself
     (David Gay's dtoa) on 1.5 million doubles of every bit pattern, of the
     logs' magnitudes and of the hard cases, and std::to_chars' digits (the way
     these lines were written before) on 6 million more, compared in C."""
@@ -107,8 +107,8 @@ def test_the_shortest_digits_are_repr_and_to_chars_on_millions_of_doubles():
 
 
 def test_the_shortest_digits_tables_are_their_generators_text():
-    """sim/_ryu_tables.h is what sim/ryu_tables.py makes of exact integers."""
-    from sim import ryu_tables
+    """common/_ryu_tables.h is what common/ryu_tables.py makes of exact integers."""
+    from common import ryu_tables
     with open(ryu_tables.HEADER, encoding="ascii") as fh:
         assert fh.read() == ryu_tables.table_text()
     assert ryu_tables.pow5_inv_split(0) == 1 << 125 | 1 and ryu_tables.pow5_split(1) == 5 << 122

@@ -47,9 +47,9 @@
 #include <string.h>
 #include <time.h>
 
-/* Ryu's shortest digits of a double (sim/_shortest.h, tested there against
+/* Ryu's shortest digits of a double (common/_shortest.h, tested there against
    David Gay's dtoa mode 0, which SWI-Prolog's float writer uses). */
-#include "../../sim/_shortest.h"
+#include "../../common/_shortest.h"
 
 /** Length in milliseconds of one wait slice: the longest time a blocked
     send, receive or poll goes without checking for signals (Ctrl-C,

@@ -171,7 +171,7 @@ Rules:
 %
 %   Text is the string write/2 writes for Float, a finite float, while the
 %   flag float_format has its default '' (the shortest digits that read
-%   back; Ryu's algorithm in C, sim/_shortest.h).  Fails for anything else
+%   back; Ryu's algorithm in C, common/_shortest.h).  Fails for anything else
 %   (an integer, a non-finite float, another float_format): the caller
 %   then writes the number the Prolog way.  The JSON writers of the
 %   bridge and the strategic level's log lines use it.

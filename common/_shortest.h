@@ -1,4 +1,4 @@
-/* sim/_shortest.h: the shortest decimal digits of a double, and repr()'s text of it.
+/* common/_shortest.h: the shortest decimal digits of a double, and repr()'s text of it.
 
    phx_shortest(bits) gives the shortest digit string d (an integer of 1 to 17
    digits) and exponent e with d * 10**e reading back as the double, and among
@@ -8,8 +8,8 @@
    repr (David Gay's dtoa, mode 0) and std::to_chars.  phx_write_repr lays
    them out as float_repr does.  tests/test_csvrow.py compares the text with
    repr on millions of random and edge doubles, and with std::to_chars'
-   digits.  The multipliers are exact integers of sim/_ryu_tables.h (made by
-   sim/ryu_tables.py).  Needs a compiler with unsigned __int128 (GCC, Clang). */
+   digits.  The multipliers are exact integers of common/_ryu_tables.h (made by
+   common/ryu_tables.py).  Needs a compiler with unsigned __int128 (GCC, Clang). */
 
 #ifndef PHX_SHORTEST_H
 #define PHX_SHORTEST_H

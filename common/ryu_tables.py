@@ -1,6 +1,6 @@
-"""The tables of sim/_shortest.h (Ryu's shortest digits of a double), made
-exactly with Python's integers: ``python -m sim.ryu_tables`` writes
-sim/_ryu_tables.h; tests/test_csvrow.py checks that the header is this
+"""The tables of common/_shortest.h (Ryu's shortest digits of a double), made
+exactly with Python's integers: ``python -m common.ryu_tables`` writes
+common/_ryu_tables.h; tests/test_csvrow.py checks that the header is this
 module's text.
 
 For each power 5**i (i = 0..325) its 125 leading bits, and for each power
@@ -48,8 +48,8 @@ def _rows(values) -> str:
 def table_text() -> str:
     """The header's text."""
     return (
-        "/* sim/_ryu_tables.h: made by `python -m sim.ryu_tables` (sim/ryu_tables.py); do not edit.\n"
-        "   Ryu's multipliers for sim/_shortest.h, each { low 64 bits, high 64 bits }. */\n\n"
+        "/* common/_ryu_tables.h: made by `python -m common.ryu_tables` (common/ryu_tables.py); do not edit.\n"
+        "   Ryu's multipliers for common/_shortest.h, each { low 64 bits, high 64 bits }. */\n\n"
         "#ifndef PHX_RYU_TABLES_H\n#define PHX_RYU_TABLES_H\n\n"
         f"#define PHX_POW5_BITCOUNT {POW5_BITCOUNT}\n"
         f"#define PHX_POW5_INV_BITCOUNT {POW5_INV_BITCOUNT}\n\n"

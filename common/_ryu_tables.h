@@ -1,5 +1,5 @@
-/* sim/_ryu_tables.h: made by `python -m sim.ryu_tables` (sim/ryu_tables.py); do not edit.
-   Ryu's multipliers for sim/_shortest.h, each { low 64 bits, high 64 bits }. */
+/* common/_ryu_tables.h: made by `python -m common.ryu_tables` (common/ryu_tables.py); do not edit.
+   Ryu's multipliers for common/_shortest.h, each { low 64 bits, high 64 bits }. */
 
 #ifndef PHX_RYU_TABLES_H
 #define PHX_RYU_TABLES_H
