@@ -384,10 +384,18 @@ item_float(PyObject *rec, int i, double *out)
   return 0;
 }
 
-/* set a record item to a new float (the old one released); -1 on no memory */
+/* set a record item to v: the float there rewritten when the record is its
+   one holder (a float nothing else can see; execution/_predictor.c, "the
+   history's records recycled"), else a new float (the old one released); -1
+   on no memory */
 static inline int
 set_float(PyObject *rec, int i, double v)
-{ PyObject *f = PyFloat_FromDouble(v);
+{ PyObject *o = PyList_GET_ITEM(rec, i);
+  if ( o != NULL && PyFloat_CheckExact(o) && Py_REFCNT(o) == 1 )
+  { ((PyFloatObject *)o)->ob_fval = v;
+    return 0;
+  }
+  PyObject *f = PyFloat_FromDouble(v);
   if ( f == NULL )
     return -1;
   return PyList_SetItem(rec, i, f);

@@ -480,6 +480,221 @@ record_advance(const double *k, PyObject *a, double t, double psi, double grace,
 }
 
 
+/* The n exact floats of a tuple t of length n into v; 0, or -1 (no error
+   set) when t is not such a tuple. */
+static int
+float_tuple(PyObject *t, int n, double *v)
+{ if ( !PyTuple_CheckExact(t) || PyTuple_GET_SIZE(t) != n )
+    return -1;
+  for(int i = 0; i < n; i++)
+  { PyObject *o = PyTuple_GET_ITEM(t, i);
+    if ( !PyFloat_CheckExact(o) )
+      return -1;
+    v[i] = PyFloat_AS_DOUBLE(o);
+  }
+  return 0;
+}
+
+static PyObject *
+float_tuple_new(const double *v, int n)
+{ PyObject *t = PyTuple_New(n);
+  if ( t == NULL )
+    return NULL;
+  for(int i = 0; i < n; i++)
+  { PyObject *f = PyFloat_FromDouble(v[i]);
+    if ( f == NULL )
+    { Py_DECREF(t);
+      return NULL;
+    }
+    PyTuple_SET_ITEM(t, i, f);
+  }
+  return t;
+}
+
+/* ---- the history's records recycled (Predictor._trim, the record step) ----
+
+   Predictor._trim drops about 43 records of the 30 s history at once, every
+   4.4 s of a run; freeing them (a list, 25 floats and a 16-tuple of floats
+   each) was nearly all of a trim's cost.  `trim` (below) takes the dropped
+   records off the history as `del hist[:n]` does and keeps up to POOL_MAX of them
+   here; the record step (step_record) then builds its next record in a kept
+   list instead of a new one, and every float it writes goes into a float
+   object of that list that nothing else holds.  The history is the same list
+   of the same values either way: only which objects carry them differs.
+
+   The rule that makes it safe: an object is rewritten only while the list (or
+   tuple) being written is its one holder (its reference count is 1), so no
+   Python code can ever see a number change; a kept record anything else
+   still holds (its count above 1 when it is taken) is let go, not reused. */
+#define POOL_MAX 64
+static PyObject *pool[POOL_MAX];	/* strong references, lists of R_N */
+static int pool_n;
+
+/* A kept record that only the pool holds (a new reference), or NULL. */
+static PyObject *
+pool_take(void)
+{ while ( pool_n > 0 )
+  { PyObject *r = pool[--pool_n];
+    if ( Py_REFCNT(r) == 1 )
+      return r;
+    Py_DECREF(r);			/* someone holds it (gc.get_objects): not ours */
+  }
+  return NULL;
+}
+
+/* 1 when o is an exact float that only its container holds. */
+static inline int
+sole_float(PyObject *o)
+{ return o != NULL && PyFloat_CheckExact(o) && Py_REFCNT(o) == 1;
+}
+
+/* rec[i] = v (rec a list only the caller holds): the float there rewritten
+   when rec is its one holder, else a new float (the old item released).
+   0, or -1 with no memory. */
+static int
+put_float(PyObject *rec, Py_ssize_t i, double v)
+{ PyObject *o = PyList_GET_ITEM(rec, i);
+  if ( sole_float(o) )
+  { ((PyFloatObject *)o)->ob_fval = v;
+    return 0;
+  }
+  PyObject *f = PyFloat_FromDouble(v);
+  if ( f == NULL )
+    return -1;
+  PyList_SET_ITEM(rec, i, f);
+  Py_XDECREF(o);
+  return 0;
+}
+
+/* rec[i] = o (a new reference taken), the old item released. */
+static void
+put_obj(PyObject *rec, Py_ssize_t i, PyObject *o)
+{ PyObject *old = PyList_GET_ITEM(rec, i);
+  Py_INCREF(o);
+  PyList_SET_ITEM(rec, i, o);
+  Py_XDECREF(old);
+}
+
+/* 1 when t is an exact 16-tuple of floats that only its holder holds, and
+   so are its floats: it may be rewritten in place. */
+static int
+sole_cov(PyObject *t)
+{ if ( t == NULL || !PyTuple_CheckExact(t) || PyTuple_GET_SIZE(t) != 16 || Py_REFCNT(t) != 1 )
+    return 0;
+  for(int i = 0; i < 16; i++)
+  { if ( !sole_float(PyTuple_GET_ITEM(t, i)) )
+      return 0;
+  }
+  return 1;
+}
+
+/* The 16 numbers c written into the covariance tuple t (sole_cov(t)). */
+static void
+cov_rewrite(PyObject *t, const double *c)
+{ for(int i = 0; i < 16; i++)
+    ((PyFloatObject *)PyTuple_GET_ITEM(t, i))->ob_fval = c[i];
+}
+
+/* del hist[:n] (0 < n <= len(hist)), the records kept for the record step
+   where there is room and nothing else holds them; 0, or -1 with an error. */
+static int
+retire(PyObject *hist, Py_ssize_t n)
+{ PyObject *keep[POOL_MAX];
+  int nk = 0;
+  for(Py_ssize_t i = 0; i < n && pool_n + nk < POOL_MAX; i++)
+  { PyObject *r = PyList_GET_ITEM(hist, i);
+    if ( PyList_CheckExact(r) && PyList_GET_SIZE(r) == R_N )
+    { Py_INCREF(r);
+      keep[nk++] = r;
+    }
+  }
+  int rc = PyList_SetSlice(hist, 0, n, NULL);
+  for(int i = 0; i < nk; i++)
+  { if ( rc == 0 && Py_REFCNT(keep[i]) == 1 && pool_n < POOL_MAX )
+      pool[pool_n++] = keep[i];
+    else
+      Py_DECREF(keep[i]);
+  }
+  return rc;
+}
+
+/* The time of a record (item 0 of an exact list) into *t; 0, or -1 (no
+   error set) when it is not an exact float. */
+static inline int
+rec_time(PyObject *r, double *t)
+{ if ( !PyList_CheckExact(r) || PyList_GET_SIZE(r) < 1 )
+    return -1;
+  return rec_float(r, 0, t);
+}
+
+/* The Python entry trim(hist, applied, history_s) -> True, False or None:
+   execution.predictor.Predictor._trim on the history and its applied fixes
+   (records older than history_s dropped, keeping the one at or before the
+   cut, and the applied fixes before the oldest kept record), the same
+   binary searches on the same numbers (every probed time an exact float, so
+   the comparisons are C's on the same doubles).  True: it trimmed; False:
+   nothing to trim; None (nothing changed) where the Python code must do it:
+   an item that is not an exact float time, an applied fix that is not a
+   tuple. */
+static PyObject *
+py_trim(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 3 )
+  { PyErr_Format(PyExc_TypeError, "trim takes 3 arguments, got %zd", nargs);
+    return NULL;
+  }
+  PyObject *hist = args[0], *applied = args[1];
+  if ( !PyList_CheckExact(hist) || !PyList_CheckExact(applied) || !PyFloat_CheckExact(args[2]) )
+    Py_RETURN_NONE;
+  Py_ssize_t len = PyList_GET_SIZE(hist);
+  double t_last, t8;
+  if ( len < 1 || rec_time(PyList_GET_ITEM(hist, len - 1), &t_last) < 0 )
+    Py_RETURN_NONE;
+  double t_min = t_last - PyFloat_AS_DOUBLE(args[2]);
+  if ( len <= 8 )
+    Py_RETURN_FALSE;
+  if ( rec_time(PyList_GET_ITEM(hist, len / 8), &t8) < 0 )
+    Py_RETURN_NONE;
+  if ( !(t8 < t_min) )
+    Py_RETURN_FALSE;
+  /* k = bisect.bisect_left(hist, t_min, key=_REC_T) */
+  Py_ssize_t lo = 0, hi = len;
+  while ( lo < hi )
+  { Py_ssize_t mid = (lo + hi) / 2;
+    double tm;
+    if ( rec_time(PyList_GET_ITEM(hist, mid), &tm) < 0 )
+      Py_RETURN_NONE;
+    if ( tm < t_min )
+      lo = mid + 1;
+    else
+      hi = mid;
+  }
+  Py_ssize_t cut = lo - 1 > 0 ? lo - 1 : 0;
+  /* the oldest kept record's time and ka = bisect_left(applied, (t0,)),
+     found before anything changes: (T, ...) < (t0,) is T < t0 for exact
+     floats (equal firsts: the longer tuple is not the smaller) */
+  double t0;
+  if ( rec_time(PyList_GET_ITEM(hist, cut), &t0) < 0 )
+    Py_RETURN_NONE;
+  Py_ssize_t alo = 0, ahi = PyList_GET_SIZE(applied);
+  while ( alo < ahi )
+  { Py_ssize_t mid = (alo + ahi) / 2;
+    PyObject *e = PyList_GET_ITEM(applied, mid);
+    if ( !PyTuple_CheckExact(e) || PyTuple_GET_SIZE(e) < 1 ||
+	 !PyFloat_CheckExact(PyTuple_GET_ITEM(e, 0)) )
+      Py_RETURN_NONE;
+    if ( PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(e, 0)) < t0 )
+      alo = mid + 1;
+    else
+      ahi = mid;
+  }
+  if ( cut > 0 && retire(hist, cut) < 0 )
+    return NULL;
+  if ( alo > 0 && PyList_SetSlice(applied, 0, alo, NULL) < 0 )
+    return NULL;
+  Py_RETURN_TRUE;
+}
+
 /* The record step's work, for py_step and for execution/_law.c's compiled
    tick (through the capsule `step_record`, see PyInit__predictor): the
    constants k (a bytearray of K_N doubles, checked by the caller), the last
@@ -498,13 +713,15 @@ step_record(PyObject *kb, PyObject *a, PyObject *pt, PyObject *ppsi, PyObject *p
   if ( record_advance(k, a, t, PyFloat_AS_DOUBLE(ppsi), PyFloat_AS_DOUBLE(pgrace), out, &qflag) )
     Py_RETURN_NONE;
 
-  PyObject *rec = PyList_New(R_N);
-  if ( rec == NULL )
+  /* a kept record of the pool (every item rewritten below), or a new list */
+  PyObject *rec = pool_take();
+  if ( rec == NULL && (rec = PyList_New(R_N)) == NULL )
     return NULL;
-#define SETF(i, v) do { PyObject *f_ = PyFloat_FromDouble(v);		\
-			 if ( f_ == NULL ) { goto fail; }		\
-			 PyList_SET_ITEM(rec, i, f_); } while(0)
-#define SETO(i, o) do { PyObject *o_ = (o); Py_INCREF(o_); PyList_SET_ITEM(rec, i, o_); } while(0)
+  /* the items taken from a are put into rec: a held for the call (releasing
+     an old item of rec runs no Python code, but keep a alive regardless) */
+  Py_INCREF(a);
+#define SETF(i, v) do { if ( put_float(rec, i, v) < 0 ) goto fail; } while(0)
+#define SETO(i, o) put_obj(rec, i, o)
   SETO(R_T, pt);
   SETF(R_X, out[O_X]); SETF(R_Y, out[O_Y]); SETF(R_U, out[O_U]); SETF(R_V, out[O_V]);
   SETF(R_P, out[O_P]);
@@ -512,15 +729,15 @@ step_record(PyObject *kb, PyObject *a, PyObject *pt, PyObject *ppsi, PyObject *p
   SETO(R_TF, PyList_GET_ITEM(a, R_TF));
   SETO(R_Q, qflag);
   SETF(R_O1, out[O_O1]); SETF(R_O2, out[O_O2]); SETF(R_O3, out[O_O3]); SETF(R_O4, out[O_O4]);
-  { PyObject *Cn = PyTuple_New(16);
-    if ( Cn == NULL )
-      goto fail;
-    PyList_SET_ITEM(rec, R_C, Cn);
-    for(int i = 0; i < 16; i++)
-    { PyObject *f = PyFloat_FromDouble(out[O_C + i]);
-      if ( f == NULL )
+  { PyObject *Cold = PyList_GET_ITEM(rec, R_C);
+    if ( sole_cov(Cold) )
+      cov_rewrite(Cold, out + O_C);
+    else
+    { PyObject *Cn = float_tuple_new(out + O_C, 16);
+      if ( Cn == NULL )
 	goto fail;
-      PyTuple_SET_ITEM(Cn, i, f);
+      PyList_SET_ITEM(rec, R_C, Cn);
+      Py_XDECREF(Cold);
     }
   }
   SETO(R_JX, PyList_GET_ITEM(a, R_JX)); SETO(R_JY, PyList_GET_ITEM(a, R_JY));
@@ -531,8 +748,10 @@ step_record(PyObject *kb, PyObject *a, PyObject *pt, PyObject *ppsi, PyObject *p
   SETO(R_QT, Py_False); SETO(R_DR, Py_False); SETO(R_ST, Py_False);
 #undef SETF
 #undef SETO
+  Py_DECREF(a);
   return rec;
 fail:
+  Py_DECREF(a);
   Py_DECREF(rec);
   return NULL;
 }
@@ -594,33 +813,36 @@ py_replay(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 	 rec_float(b, R_T, &t) < 0 || rec_float(b, R_PSI, &psi) < 0 || !(t < te) ||
 	 record_advance(k, a, t, psi, grace, out, &qflag) )
       break;
-    /* b[X:CA + 1] = (X, Y, u, v, P, cX, cY, tf, q, o1 .. o4, C, jX, jY, bu, bv, None) */
-    PyObject *Cn = PyTuple_New(16);
-    if ( Cn == NULL )
-      return NULL;
-    for(int i = 0; i < 16; i++)
-    { PyObject *f = PyFloat_FromDouble(out[O_C + i]);
-      if ( f == NULL )
-      { Py_DECREF(Cn);
-	return NULL;
-      }
-      PyTuple_SET_ITEM(Cn, i, f);
-    }
-    PyObject *made[9] = {NULL};
+    /* b[X:CA + 1] = (X, Y, u, v, P, cX, cY, tf, q, o1 .. o4, C, jX, jY, bu, bv, None).
+       A float (and the covariance tuple) that only b holds is rewritten in
+       place (see "the history's records recycled"); the others are made new,
+       all of them before b is touched, so b is written whole or not at all. */
     static const int at[9] = {R_X, R_Y, R_U, R_V, R_P, R_O1, R_O2, R_O3, R_O4};
     static const int of[9] = {O_X, O_Y, O_U, O_V, O_P, O_O1, O_O2, O_O3, O_O4};
+    PyObject *made[9] = {NULL}, *Cn = NULL;
+    int cov_sole = sole_cov(PyList_GET_ITEM(b, R_C));
+    if ( !cov_sole && (Cn = float_tuple_new(out + O_C, 16)) == NULL )
+      return NULL;
     for(int i = 0; i < 9; i++)
-    { if ( (made[i] = PyFloat_FromDouble(out[of[i]])) == NULL )
+    { if ( !sole_float(PyList_GET_ITEM(b, at[i])) &&
+	   (made[i] = PyFloat_FromDouble(out[of[i]])) == NULL )
       { for(int j = 0; j < i; j++)
-	  Py_DECREF(made[j]);
-	Py_DECREF(Cn);
+	  Py_XDECREF(made[j]);
+	Py_XDECREF(Cn);
 	return NULL;
       }
     }
     /* from here nothing fails: b is written whole */
     for(int i = 0; i < 9; i++)
-      PyList_SetItem(b, at[i], made[i]);
-    PyList_SetItem(b, R_C, Cn);
+    { if ( made[i] != NULL )
+	PyList_SetItem(b, at[i], made[i]);
+      else
+	((PyFloatObject *)PyList_GET_ITEM(b, at[i]))->ob_fval = out[of[i]];
+    }
+    if ( cov_sole )
+      cov_rewrite(PyList_GET_ITEM(b, R_C), out + O_C);
+    else
+      PyList_SetItem(b, R_C, Cn);
     static const int same[] = {R_CX, R_CY, R_TF, R_JX, R_JY, R_BU, R_BV};
     for(int i = 0; i < 7; i++)
     { PyObject *o = PyList_GET_ITEM(a, same[i]);
@@ -636,37 +858,6 @@ py_replay(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 }
 
 /* ---- the fix's Kalman update (execution.predictor.kalman_update) ------ */
-
-/* The n exact floats of a tuple t of length n into v; 0, or -1 (no error
-   set) when t is not such a tuple. */
-static int
-float_tuple(PyObject *t, int n, double *v)
-{ if ( !PyTuple_CheckExact(t) || PyTuple_GET_SIZE(t) != n )
-    return -1;
-  for(int i = 0; i < n; i++)
-  { PyObject *o = PyTuple_GET_ITEM(t, i);
-    if ( !PyFloat_CheckExact(o) )
-      return -1;
-    v[i] = PyFloat_AS_DOUBLE(o);
-  }
-  return 0;
-}
-
-static PyObject *
-float_tuple_new(const double *v, int n)
-{ PyObject *t = PyTuple_New(n);
-  if ( t == NULL )
-    return NULL;
-  for(int i = 0; i < n; i++)
-  { PyObject *f = PyFloat_FromDouble(v[i]);
-    if ( f == NULL )
-    { Py_DECREF(t);
-      return NULL;
-    }
-    PyTuple_SET_ITEM(t, i, f);
-  }
-  return t;
-}
 
 /* kalman_update(x, C, z, r, position_only) -> (x, C) or None: the position
    fix's update of (X, Y, u, v) and its covariance (eqs 22-24 as a Kalman
@@ -888,6 +1079,9 @@ static PyMethodDef methods[] =
   { "noise_limited", (PyCFunction)(void(*)(void))py_noise_limited, METH_FASTCALL,
     "noise_limited(innov, n, threshold) -> bool or None: the zero-mean t test of the last n "
     "innovations (execution.innovation_test.noise_limited)." },
+  { "trim", (PyCFunction)(void(*)(void))py_trim, METH_FASTCALL,
+    "trim(hist, applied, history_s) -> True, False or None: the history's trim "
+    "(execution.predictor.Predictor._trim), the dropped records kept for the record step." },
   { "adv", (PyCFunction)(void(*)(void))py_adv, METH_FASTCALL,
     "adv(k, X, Y, u, v, P, cX, cY, o1, o2, o3, o4, C, w1, w2, w3, w4, t0, t1, ta, psia, kpsi, "
     "bu, bv, station) -> 25-tuple or None: one predictor interval (execution.predictor_c)." },

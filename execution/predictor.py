@@ -1759,6 +1759,13 @@ class Predictor:
 
     def _trim(self):
         hist = self._hist
+        # compiled with the compiled interval (predictor_c.TRIM: the same
+        # cut, the dropped records kept for the compiled record step to
+        # reuse), or where it declines, the lines below
+        cint = self._cint
+        if cint is not None and cint.trim is not None and \
+                cint.trim(hist, self._applied, self.p.history_s) is not None:
+            return
         t_min = hist[-1][_T] - self.p.history_s
         if len(hist) > 8 and hist[len(hist) // 8][_T] < t_min:
             k = bisect.bisect_left(hist, t_min, key=_REC_T)

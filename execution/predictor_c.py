@@ -29,7 +29,7 @@ import struct
 import sys
 
 __all__ = ["COMPILED", "COMPILED_ENV", "KALMAN_UPDATE", "LIBRARY", "LOAD_ERROR", "NOISE_LIMITED",
-           "STEP_API", "Interval", "noise_limited"]
+           "TRIM", "STEP_API", "Interval", "noise_limited"]
 
 #: Environment variable: ``0`` makes the predictor use the Python reference
 #: even when the compiled interval is built (the results are the same).
@@ -79,15 +79,16 @@ def _entry():
         mod = importlib.util.module_from_spec(spec)
         loader.exec_module(mod)
         return (mod.adv, mod.step, getattr(mod, "replay", None), getattr(mod, "STEP_API", None),
-                getattr(mod, "kalman_update", None), getattr(mod, "noise_limited", None))
+                getattr(mod, "kalman_update", None), getattr(mod, "noise_limited", None),
+                getattr(mod, "trim", None))
     except (ImportError, AttributeError):
-        return None, None, None, None, None, None
+        return None, None, None, None, None, None, None
 
 
 _FN, LOAD_ERROR = _load()
 #: STEP_API: the capsule through which execution/_law.c's compiled tick makes
 #: the record step (`Interval.step`'s work); None without the library's entries
-_ADV, _STEP, _REPLAY, STEP_API, _KALMAN, _NOISE = _entry() if _FN is not None else (None,) * 6
+_ADV, _STEP, _REPLAY, STEP_API, _KALMAN, _NOISE, _TRIM = _entry() if _FN is not None else (None,) * 7
 
 #: Whether `Interval` may be used: the library is built and loads, and
 #: ``PHOENIX_EXEC_COMPILED`` is not ``0``. `LOAD_ERROR` says why not, when
@@ -110,6 +111,13 @@ KALMAN_UPDATE = _KALMAN if COMPILED and _SUM_LEFT_TO_RIGHT else None
 #: given, the same result; None where the Python code must run it); None
 #: itself as `KALMAN_UPDATE` is
 NOISE_LIMITED = _NOISE if COMPILED and _SUM_LEFT_TO_RIGHT else None
+
+#: ``trim(hist, applied, history_s)``: `execution.predictor.Predictor._trim`
+#: compiled (True: trimmed, False: nothing to trim, None: the Python code must
+#: do it), the dropped history records kept for the compiled record step to
+#: build its next record in: the same history in fewer new objects (a trim
+#: no longer frees some 43 records at once); None without `COMPILED`
+TRIM = _TRIM if COMPILED else None
 
 
 def noise_limited(innov, n: int, alpha: float, threshold: float, compiled: bool = True) -> bool:
@@ -159,7 +167,7 @@ class Interval:
     """
 
     __slots__ = ("_k", "_kb", "_in", "_out", "_kp", "_ip", "_op", "_fn", "run", "step",
-                 "replay", "constants")
+                 "replay", "trim", "constants")
 
     def __init__(self, vp, lag, substeps, var_rate, q, qp, q_station, qp_station, q_thrust,
                  shaft_step_max):
@@ -199,6 +207,9 @@ class Interval:
         # on, up to where a fix falls or the Python code must go on; None
         # without the library's Python entry
         self.replay = functools.partial(_REPLAY, self._kb) if _REPLAY is not None else None
+        # trim(hist, applied, history_s): `TRIM` (`Predictor._trim`), None
+        # without it
+        self.trim = TRIM
 
     def set_q_thrust(self, q_thrust):
         """Set ``q_thrust`` (s) for the calls that follow: the force term's
