@@ -40,6 +40,7 @@
 #include <string.h>
 
 #include "../common/_capi.h"
+#include "../common/_pymath.h"
 
 /* k: the constants (execution/predictor_c.py packs them once per predictor) */
 enum
@@ -857,6 +858,115 @@ py_replay(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   return PyLong_FromSsize_t(m);
 }
 
+/* ---- the interval on a state tuple (Predictor._adv) -------------------- */
+
+/* The layout of a state tuple (a record's items X .. CA, R_X .. R_CA). */
+enum
+{ S_X, S_Y, S_U, S_V, S_P, S_CX, S_CY, S_TF, S_Q, S_O1, S_O2, S_O3, S_O4, S_C, S_JX, S_JY,
+  S_BU, S_BV, S_CA, S_N
+};
+
+/* The Python entry adv_state(k, state, a, t0, t1, kpsi, grace) -> the
+   state tuple at t1 or None: execution.predictor.Predictor._adv of a state
+   whose covariance is the 4 x 4 one (state[CA] None) over [t0, t1] with the
+   inputs of the history record a (its applied V|V|, its gyro heading model
+   a[T], a[PSI] and kpsi, its drift and station flags), without kf_lag_gain
+   (the bias enters eq 4 as bu * 1.0, bv * 1.0, the Python products): the
+   25 numbers of the compiled interval (phoenix_predictor_adv), with cX, cY,
+   t_fix, jX, jY, bu, bv and CA the state's own objects and the quiet flag
+   q and (quiet or t1 <= t0 or t1 - t_fix <= grace) as Python's and/or
+   gives it.  None (nothing done; the Python lines run) where they must: a
+   number that is not an exact float, a flag that is not a bool, an
+   augmented state, the interval declining. */
+static PyObject *
+py_adv_state(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 7 )
+  { PyErr_Format(PyExc_TypeError, "adv_state takes 7 arguments, got %zd", nargs);
+    return NULL;
+  }
+  if ( !PyByteArray_Check(args[0]) ||
+       PyByteArray_GET_SIZE(args[0]) != K_N * (Py_ssize_t)sizeof(double) )
+  { PyErr_Format(PyExc_TypeError, "k must be a bytearray of %d doubles", K_N);
+    return NULL;
+  }
+  PyObject *st = args[1], *a = args[2];
+  if ( !PyTuple_CheckExact(st) || PyTuple_GET_SIZE(st) != S_N || !PyList_CheckExact(a) ||
+       PyList_GET_SIZE(a) != R_N || PyTuple_GET_ITEM(st, S_CA) != Py_None ||
+       !PyFloat_CheckExact(args[3]) || !PyFloat_CheckExact(args[4]) ||
+       !PyFloat_CheckExact(args[5]) || !PyFloat_CheckExact(args[6]) )
+    Py_RETURN_NONE;
+  PyObject *q = PyTuple_GET_ITEM(st, S_Q), *qt = PyList_GET_ITEM(a, R_QT);
+  PyObject *pdr = PyList_GET_ITEM(a, R_DR), *pst = PyList_GET_ITEM(a, R_ST);
+  if ( !PyBool_Check(q) || !PyBool_Check(qt) || !PyBool_Check(pdr) || !PyBool_Check(pst) )
+    Py_RETURN_NONE;
+  double in[I_N], out[O_N], kbuf[K_N], tf, bu, bv;
+  static const int from[11] = {S_X, S_Y, S_U, S_V, S_P, S_CX, S_CY, S_O1, S_O2, S_O3, S_O4};
+  for(int i = 0; i < 11; i++)
+  { PyObject *o = PyTuple_GET_ITEM(st, from[i]);
+    if ( !PyFloat_CheckExact(o) )
+      Py_RETURN_NONE;
+    in[i] = PyFloat_AS_DOUBLE(o);
+  }
+  PyObject *ptf = PyTuple_GET_ITEM(st, S_TF), *pbu = PyTuple_GET_ITEM(st, S_BU),
+	   *pbv = PyTuple_GET_ITEM(st, S_BV);
+  if ( !PyFloat_CheckExact(ptf) || !PyFloat_CheckExact(pbu) || !PyFloat_CheckExact(pbv) )
+    Py_RETURN_NONE;
+  tf = PyFloat_AS_DOUBLE(ptf);
+  bu = PyFloat_AS_DOUBLE(pbu);
+  bv = PyFloat_AS_DOUBLE(pbv);
+  if ( pdr != Py_True )			/* the current enters eq 5 only on drift ticks */
+    in[I_CX] = in[I_CY] = 0.0;
+  if ( float_tuple(PyTuple_GET_ITEM(st, S_C), 16, in + I_C) < 0 )
+    Py_RETURN_NONE;
+  if ( rec_float(a, R_W1, in + I_W1) < 0 || rec_float(a, R_W2, in + I_W2) < 0 ||
+       rec_float(a, R_W3, in + I_W3) < 0 || rec_float(a, R_W4, in + I_W4) < 0 ||
+       rec_float(a, R_T, in + I_TA) < 0 || rec_float(a, R_PSI, in + I_PSIA) < 0 )
+    Py_RETURN_NONE;
+  double t0 = PyFloat_AS_DOUBLE(args[3]), t1 = PyFloat_AS_DOUBLE(args[4]);
+  double grace = PyFloat_AS_DOUBLE(args[6]);
+  in[I_T0] = t0;
+  in[I_T1] = t1;
+  in[I_KPSI] = PyFloat_AS_DOUBLE(args[5]);
+  in[I_BU] = bu * 1.0;			/* bu * su, su = 1.0 without kf_lag_gain */
+  in[I_BV] = bv * 1.0;
+  in[I_STATION] = pst == Py_True ? 1.0 : 0.0;
+  memcpy(kbuf, PyByteArray_AS_STRING(args[0]), sizeof kbuf);
+  if ( phoenix_predictor_adv(kbuf, in, out) != 0 )
+    Py_RETURN_NONE;
+  /* q and (quiet or t1 <= t0 or t1 - tf <= grace): the operand objects */
+  PyObject *qflag = q != Py_True ? q : qt == Py_True ? qt
+		  : (t1 <= t0 || t1 - tf <= grace) ? Py_True : Py_False;
+  PyObject *res = PyTuple_New(S_N);
+  if ( res == NULL )
+    return NULL;
+  static const int at[9] = {S_X, S_Y, S_U, S_V, S_P, S_O1, S_O2, S_O3, S_O4};
+  static const int of[9] = {O_X, O_Y, O_U, O_V, O_P, O_O1, O_O2, O_O3, O_O4};
+  for(int i = 0; i < 9; i++)
+  { PyObject *f = PyFloat_FromDouble(out[of[i]]);
+    if ( f == NULL )
+    { Py_DECREF(res);
+      return NULL;
+    }
+    PyTuple_SET_ITEM(res, at[i], f);
+  }
+  PyObject *Cn = float_tuple_new(out + O_C, 16);
+  if ( Cn == NULL )
+  { Py_DECREF(res);
+    return NULL;
+  }
+  PyTuple_SET_ITEM(res, S_C, Cn);
+  static const int same[8] = {S_CX, S_CY, S_TF, S_JX, S_JY, S_BU, S_BV, S_CA};
+  for(int i = 0; i < 8; i++)
+  { PyObject *o = PyTuple_GET_ITEM(st, same[i]);
+    Py_INCREF(o);
+    PyTuple_SET_ITEM(res, same[i], o);
+  }
+  Py_INCREF(qflag);
+  PyTuple_SET_ITEM(res, S_Q, qflag);
+  return res;
+}
+
 /* ---- the fix's Kalman update (execution.predictor.kalman_update) ------ */
 
 /* kalman_update(x, C, z, r, position_only) -> (x, C) or None: the position
@@ -1049,6 +1159,126 @@ py_noise_limited(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   Py_RETURN_FALSE;
 }
 
+/* ---- the fix gates' searches (execution.predictor.Predictor._gate,
+   _index) ------------------------------------------------------------ */
+
+/* xs[0..n-1] sorted in place, stably (sorted() of floats without NaNs gives
+   the same order: -0.0 and 0.0 are equal and keep their order). */
+static void
+stable_sort(double *xs, int n)
+{ for(int i = 1; i < n; i++)
+  { double x = xs[i];
+    int j = i;
+    while ( j > 0 && x < xs[j - 1] )
+    { xs[j] = xs[j - 1];
+      j--;
+    }
+    xs[j] = x;
+  }
+}
+
+/* execution.predictor._median of xs[0..n-1] (n >= 1, no NaN), sorting xs. */
+static double
+median_of(double *xs, int n)
+{ stable_sort(xs, n);
+  return n % 2 ? xs[n / 2] : 0.5 * (xs[n / 2 - 1] + xs[n / 2]);
+}
+
+#define CONS_FIXES_MAX 64
+
+/* The Python entry consistency(cons, lo, T, nfix, nmin, oX, oY) -> float or
+   None: the consistency gate's distance (Predictor._gate without
+   kf_consistency_follow_last): of the recent fixes' offsets cons (a list of
+   (T, oX, oY, accepted) tuples) those with lo <= T_i <= T, the last nfix of
+   them; with at least nmin, hypot(oX - median of their oX, oY - median of
+   their oY), the Python expressions (math.hypot as CPython 3.11 computes
+   it, common/_pymath.h); with fewer, -1.0 (not judged; a distance is never
+   negative).  None (the Python lines run) where they must: an item that is
+   not an exact tuple of exact floats, a NaN offset (sorted's order), nfix
+   outside [1, 64], no offsets to judge on. */
+static PyObject *
+py_consistency(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 7 )
+  { PyErr_Format(PyExc_TypeError, "consistency takes 7 arguments, got %zd", nargs);
+    return NULL;
+  }
+  PyObject *cons = args[0];
+  if ( !PyList_CheckExact(cons) || !PyFloat_CheckExact(args[1]) || !PyFloat_CheckExact(args[2]) ||
+       !PyLong_CheckExact(args[3]) || !PyLong_CheckExact(args[4]) ||
+       !PyFloat_CheckExact(args[5]) || !PyFloat_CheckExact(args[6]) )
+    Py_RETURN_NONE;
+  int overflow = 0;
+  long nfix = PyLong_AsLongAndOverflow(args[3], &overflow);
+  long nmin = overflow ? 0 : PyLong_AsLongAndOverflow(args[4], &overflow);
+  if ( overflow || nfix < 1 || nfix > CONS_FIXES_MAX )
+  { PyErr_Clear();
+    Py_RETURN_NONE;
+  }
+  double lo = PyFloat_AS_DOUBLE(args[1]), T = PyFloat_AS_DOUBLE(args[2]);
+  /* the last nfix matching offsets, in a ring */
+  double rx[CONS_FIXES_MAX], ry[CONS_FIXES_MAX];
+  long seen = 0;
+  for(Py_ssize_t i = 0; i < PyList_GET_SIZE(cons); i++)
+  { PyObject *c = PyList_GET_ITEM(cons, i);
+    if ( !PyTuple_CheckExact(c) || PyTuple_GET_SIZE(c) < 3 ||
+	 !PyFloat_CheckExact(PyTuple_GET_ITEM(c, 0)) || !PyFloat_CheckExact(PyTuple_GET_ITEM(c, 1)) ||
+	 !PyFloat_CheckExact(PyTuple_GET_ITEM(c, 2)) )
+      Py_RETURN_NONE;
+    double t = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(c, 0));
+    if ( lo <= t && t <= T )
+    { rx[seen % nfix] = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(c, 1));
+      ry[seen % nfix] = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(c, 2));
+      seen++;
+    }
+  }
+  int n = (int)(seen < nfix ? seen : nfix);
+  if ( n < nmin )
+    return PyFloat_FromDouble(-1.0);
+  if ( n == 0 )
+    Py_RETURN_NONE;			/* _median([]) raises: the Python lines' */
+  /* oldest first (the ring's order is the list's) */
+  double xs[CONS_FIXES_MAX], ys[CONS_FIXES_MAX];
+  for(int i = 0; i < n; i++)
+  { long at = (seen - n + i) % nfix;
+    xs[i] = rx[at];
+    ys[i] = ry[at];
+    if ( isnan(xs[i]) || isnan(ys[i]) )
+      Py_RETURN_NONE;
+  }
+  double mX = median_of(xs, n), mY = median_of(ys, n);
+  return PyFloat_FromDouble(phx_hypot(PyFloat_AS_DOUBLE(args[5]) - mX,
+				      PyFloat_AS_DOUBLE(args[6]) - mY));
+}
+
+/* The Python entry find(hist, T) -> j or None: bisect.bisect_right(hist, T,
+   key=record time) - 1 (Predictor._index), the same probes compared as
+   doubles; None where a probed time or T is not an exact float. */
+static PyObject *
+py_find(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 2 || !PyList_CheckExact(args[0]) )
+  { PyErr_SetString(PyExc_TypeError, "find(hist, T): a list and a time");
+    return NULL;
+  }
+  if ( !PyFloat_CheckExact(args[1]) )
+    Py_RETURN_NONE;
+  PyObject *hist = args[0];
+  double T = PyFloat_AS_DOUBLE(args[1]);
+  Py_ssize_t lo = 0, hi = PyList_GET_SIZE(hist);
+  while ( lo < hi )
+  { Py_ssize_t mid = (lo + hi) / 2;
+    double tm;
+    if ( rec_time(PyList_GET_ITEM(hist, mid), &tm) < 0 )
+      Py_RETURN_NONE;
+    if ( T < tm )
+      hi = mid;
+    else
+      lo = mid + 1;
+  }
+  return PyLong_FromSsize_t(lo - 1);
+}
+
 /* What execution/_law.c's compiled tick takes from this module (the capsule
    "execution._predictor.STEP_API"): the sizes it checks its arguments by,
    and step_record. */
@@ -1082,6 +1312,15 @@ static PyMethodDef methods[] =
   { "trim", (PyCFunction)(void(*)(void))py_trim, METH_FASTCALL,
     "trim(hist, applied, history_s) -> True, False or None: the history's trim "
     "(execution.predictor.Predictor._trim), the dropped records kept for the record step." },
+  { "consistency", (PyCFunction)(void(*)(void))py_consistency, METH_FASTCALL,
+    "consistency(cons, lo, T, nfix, nmin, oX, oY) -> float or None: the consistency gate's "
+    "distance from the recent fixes' median (execution.predictor.Predictor._gate)." },
+  { "find", (PyCFunction)(void(*)(void))py_find, METH_FASTCALL,
+    "find(hist, T) -> j or None: the history record at or before T "
+    "(execution.predictor.Predictor._index)." },
+  { "adv_state", (PyCFunction)(void(*)(void))py_adv_state, METH_FASTCALL,
+    "adv_state(k, state, a, t0, t1, kpsi, grace) -> the state tuple at t1 or None: one "
+    "interval of a 4 x 4 state (execution.predictor.Predictor._adv)." },
   { "adv", (PyCFunction)(void(*)(void))py_adv, METH_FASTCALL,
     "adv(k, X, Y, u, v, P, cX, cY, o1, o2, o3, o4, C, w1, w2, w3, w4, t0, t1, ta, psia, kpsi, "
     "bu, bv, station) -> 25-tuple or None: one predictor interval (execution.predictor_c)." },

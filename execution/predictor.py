@@ -1012,6 +1012,9 @@ class Predictor:
             self.vp, self._lag, self._sub, self._var_rate, self._q, self._qp,
             self._q_st, self._qp_st, self._q_f, _SHAFT_STEP_MAX)
             if predictor_c.COMPILED else None)
+        # a delayed fix with none applied after it takes _replay_new (False:
+        # the general lines of _replay_fix, the same result; for the tests)
+        self._one_fix_path = True
         self._hist = []            # records, oldest first
         self._applied = []         # (T_eff, X_v, Y_v, var), sorted by T_eff
         self._pending = []         # (T, X_v, Y_v, var), sorted, T > t_last
@@ -1394,6 +1397,13 @@ class Predictor:
 
     # -- internals -----------------------------------------------------
     def _adv(self, state, rec, t0, t1, kpsi):
+        cint = self._cint
+        if cint is not None and cint.adv_state is not None and not self._gain:
+            # the 4 x 4 state in one compiled call (the lines below, the same
+            # bits; None where they must run)
+            out = cint.adv_state(state, rec, t0, t1, kpsi, self._grace)
+            if out is not None:
+                return out
         X, Y, u, v, P, cX, cY, tf, q, o1, o2, o3, o4, C, jX, jY, bu, bv, CA = state
         quiet = rec[_QT]
         w = (rec[_W1], rec[_W2], rec[_W3], rec[_W4])
@@ -1591,6 +1601,10 @@ class Predictor:
 
     def _index(self, T):
         """j with t_j <= T (< t_{j+1} when j is not the last)."""
+        if self._cint is not None and predictor_c.FIND is not None:
+            j = predictor_c.FIND(self._hist, T)     # compiled, the same search
+            if j is not None:
+                return j
         return bisect.bisect_right(self._hist, T, key=_REC_T) - 1
 
     def _state_at(self, T):
@@ -1611,6 +1625,13 @@ class Predictor:
         a = hist[j]
         # earlier-applied fixes inside the replayed span (t_j, now]
         k = bisect.bisect_right(self._applied, (a[_T], math.inf, math.inf))
+        cint = self._cint
+        if (k == len(self._applied) and T > a[_T] and cint is not None
+                and cint.replay is not None and not self._gain and self._one_fix_path):
+            # the usual delayed fix: none applied after t_j, and T inside the
+            # tick j -> j + 1 (j < the last, T <= t_now being its time):
+            # what the lines below do with the one event, without them
+            return self._replay_new(hist, j, a, T, Xv, Yv, t_now, var, cint.replay)
         redo = self._applied[k:]
         del self._applied[k:]
         # (T, X, Y, var, R factor) re-applied as they were; the new fix (no
@@ -1670,6 +1691,46 @@ class Predictor:
             b[_X:_S_END] = state
         return out[0]
 
+    def _replay_new(self, hist, j, a, T, Xv, Yv, t_now, var, replay):
+        """`_replay_fix` of a new fix at T in (t_j, t_{j+1}) with no fix
+        applied after t_j (the compiled replay in use): the tick j -> j + 1
+        carried to T, the fix judged (`_gate`) and applied (`_update`) there,
+        the tick finished, and the stored ticks after it replayed; the fix's
+        record as `_fix_at` makes it (the same keys in the same order)."""
+        b = hist[j + 1]
+        kpsi = self._kpsi(j)
+        station = a[_ST]
+        state = self._adv(tuple(a[_X:_S_END]), a, a[_T], T, kpsi)
+        g = self._gate(state, T, Xv, Yv, var, station)
+        new = state
+        if g[0]:
+            new = self._update(state, Xv, Yv, T, var, g[1], station)
+            self.fixes += 1
+            self._applied.append((T, Xv, Yv, var, g[1]))
+        rec = FixRecord(t_detect=T, t_applied=t_now, X_v=Xv, Y_v=Yv,
+                        X_hat_before=state[0], Y_hat_before=state[1],
+                        R_m2=self._r_used(var) * g[1], u_hat_before=state[2],
+                        v_hat_before=state[3], X_hat_after=new[0],
+                        Y_hat_after=new[1], u_hat_after=new[2], v_hat_after=new[3],
+                        accepted=g[0], nis=g[2], gate_dist_m=g[3])
+        state = self._adv(new, a, T, b[_T], kpsi)
+        b[_X:_S_END] = state
+        # the ticks after it (the general loop of _replay_fix, no event left)
+        m, end = j + 1, len(hist) - 1
+        grace = self._grace
+        while m < end:
+            m2 = replay(hist, m, end, math.inf, grace)
+            if m2 != m:
+                m = m2
+                state = tuple(hist[m][_X:_S_END])
+                continue
+            a = hist[m]
+            b = hist[m + 1]
+            m += 1
+            state = self._adv(state, a, a[_T], b[_T], self._kpsi(m - 1))
+            b[_X:_S_END] = state
+        return rec
+
     def _gate(self, state, T, Xv, Yv, var, station):
         """Judge a new fix at T against the prior state carried to T.
 
@@ -1720,23 +1781,34 @@ class Predictor:
         oY = eY + state[_JY - 1]
         cons = self._cons
         lo = T - p.kf_consistency_window_s
-        recent = [c for c in cons if lo <= c[0] <= T][-p.kf_consistency_fixes:]
         dist = -1.0
         fail_c = False
-        if (len(recent) >= p.kf_consistency_min_fixes
-                and (station or p.kf_consistency_scope == "always")):
-            mX = _median([c[1] for c in recent])
-            mY = _median([c[2] for c in recent])
-            dist = math.hypot(oX - mX, oY - mY)
-            # with kf_consistency_follow_last, a fix that agrees with the last
-            # accepted one is kept though far from the median (a truth
-            # drifting off the model's track, a current not yet learnt,
-            # moves every fix a little)
-            last = (next((c for c in reversed(recent) if c[3]), None)
-                    if p.kf_consistency_follow_last else None)
-            fail_c = dist > p.kf_consistency_gate_m and (
-                last is None or math.hypot(oX - last[1], oY - last[2])
-                > p.kf_consistency_gate_m)
+        judged = station or p.kf_consistency_scope == "always"
+        cc = (predictor_c.CONSISTENCY if self._cint is not None and judged
+              and not p.kf_consistency_follow_last else None)
+        # compiled (the distance, -1.0 when too few fixes to judge; None where
+        # the lines below must run)
+        got = cc(cons, lo, T, p.kf_consistency_fixes, p.kf_consistency_min_fixes,
+                 oX, oY) if cc is not None else None
+        if got is not None:
+            if got != -1.0:
+                dist = got
+                fail_c = dist > p.kf_consistency_gate_m
+        else:
+            recent = [c for c in cons if lo <= c[0] <= T][-p.kf_consistency_fixes:]
+            if len(recent) >= p.kf_consistency_min_fixes and judged:
+                mX = _median([c[1] for c in recent])
+                mY = _median([c[2] for c in recent])
+                dist = math.hypot(oX - mX, oY - mY)
+                # with kf_consistency_follow_last, a fix that agrees with the
+                # last accepted one is kept though far from the median (a
+                # truth drifting off the model's track, a current not yet
+                # learnt, moves every fix a little)
+                last = (next((c for c in reversed(recent) if c[3]), None)
+                        if p.kf_consistency_follow_last else None)
+                fail_c = dist > p.kf_consistency_gate_m and (
+                    last is None or math.hypot(oX - last[1], oY - last[2])
+                    > p.kf_consistency_gate_m)
         fail_n = nis > p.kf_gate_nis_chi2
         code, f = 1, 1.0
         if fail_n or fail_c:

@@ -29,7 +29,7 @@ import struct
 import sys
 
 __all__ = ["COMPILED", "COMPILED_ENV", "KALMAN_UPDATE", "LIBRARY", "LOAD_ERROR", "NOISE_LIMITED",
-           "TRIM", "STEP_API", "Interval", "noise_limited"]
+           "TRIM", "FIND", "CONSISTENCY", "STEP_API", "Interval", "noise_limited"]
 
 #: Environment variable: ``0`` makes the predictor use the Python reference
 #: even when the compiled interval is built (the results are the same).
@@ -44,6 +44,7 @@ _I_N = 39
 _O_N = 25
 _PACK_IN = struct.Struct(f"<{_I_N}d")
 _UNPACK_OUT = struct.Struct(f"<{_O_N}d")
+_PACK_D = struct.Struct("=d")     # a native double, as ctypes lays them out
 
 
 def _load():
@@ -80,15 +81,17 @@ def _entry():
         loader.exec_module(mod)
         return (mod.adv, mod.step, getattr(mod, "replay", None), getattr(mod, "STEP_API", None),
                 getattr(mod, "kalman_update", None), getattr(mod, "noise_limited", None),
-                getattr(mod, "trim", None))
+                getattr(mod, "trim", None), getattr(mod, "adv_state", None),
+                getattr(mod, "consistency", None), getattr(mod, "find", None))
     except (ImportError, AttributeError):
-        return None, None, None, None, None, None, None
+        return (None,) * 10
 
 
 _FN, LOAD_ERROR = _load()
 #: STEP_API: the capsule through which execution/_law.c's compiled tick makes
 #: the record step (`Interval.step`'s work); None without the library's entries
-_ADV, _STEP, _REPLAY, STEP_API, _KALMAN, _NOISE, _TRIM = _entry() if _FN is not None else (None,) * 7
+_ADV, _STEP, _REPLAY, STEP_API, _KALMAN, _NOISE, _TRIM, _ADV_STATE, _CONS, _FIND = (
+    _entry() if _FN is not None else (None,) * 10)
 
 #: Whether `Interval` may be used: the library is built and loads, and
 #: ``PHOENIX_EXEC_COMPILED`` is not ``0``. `LOAD_ERROR` says why not, when
@@ -118,6 +121,18 @@ NOISE_LIMITED = _NOISE if COMPILED and _SUM_LEFT_TO_RIGHT else None
 #: build its next record in: the same history in fewer new objects (a trim
 #: no longer frees some 43 records at once); None without `COMPILED`
 TRIM = _TRIM if COMPILED else None
+
+#: ``find(hist, T)``: `execution.predictor.Predictor._index` compiled (the
+#: record at or before T, None where the Python code must search); None
+#: without `COMPILED`
+FIND = _FIND if COMPILED else None
+
+#: ``consistency(cons, lo, T, nfix, nmin, oX, oY)``: the consistency gate's
+#: distance compiled (`execution.predictor.Predictor._gate`, the same float;
+#: -1.0 when not judged, None where the Python code must run); it computes
+#: math.hypot as CPython up to 3.11 does (common/_pymath.h), so None itself
+#: as `KALMAN_UPDATE` is
+CONSISTENCY = _CONS if COMPILED and _SUM_LEFT_TO_RIGHT else None
 
 
 def noise_limited(innov, n: int, alpha: float, threshold: float, compiled: bool = True) -> bool:
@@ -167,7 +182,7 @@ class Interval:
     """
 
     __slots__ = ("_k", "_kb", "_in", "_out", "_kp", "_ip", "_op", "_fn", "run", "step",
-                 "replay", "trim", "constants")
+                 "replay", "trim", "adv_state", "constants")
 
     def __init__(self, vp, lag, substeps, var_rate, q, qp, q_station, qp_station, q_thrust,
                  shaft_step_max):
@@ -210,14 +225,20 @@ class Interval:
         # trim(hist, applied, history_s): `TRIM` (`Predictor._trim`), None
         # without it
         self.trim = TRIM
+        # adv_state(state, a, t0, t1, kpsi, grace): `Predictor._adv` of a 4 x 4
+        # state without kf_lag_gain, the state tuple at t1 or None (the Python
+        # lines); None without the library's entry
+        self.adv_state = (functools.partial(_ADV_STATE, self._kb) if _ADV_STATE is not None
+                          else None)
 
     def set_q_thrust(self, q_thrust):
         """Set ``q_thrust`` (s) for the calls that follow: the force term's
         density after the predictor's NIS scale (``kf_thrust_adapt_*``),
         ``kf_thrust_accel_s`` times the scale, the same product the Python
         reference forms."""
-        self._k[_K_QF] = float(q_thrust)
-        self._kb[:] = bytes(self._k)
+        q = float(q_thrust)
+        self._k[_K_QF] = q                              # what the ctypes call reads
+        _PACK_D.pack_into(self._kb, 8 * _K_QF, q)       # and the Python entries
 
     def _run_ctypes(self, X, Y, u, v, P, cX, cY, o1, o2, o3, o4, C, w1, w2, w3, w4,
                     t0, t1, ta, psia, kpsi, bu, bv, station):

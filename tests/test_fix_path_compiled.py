@@ -1,0 +1,217 @@
+"""The execution level's fix path, compiled parts (execution/_predictor.c
+``adv_state``, ``consistency``, ``find``; `execution.predictor.Predictor.
+_replay_new`) against the Python lines they stand for: the same bits on
+random cases, None where the Python lines must run, and the fix path of
+whole levels the same with and without them."""
+
+from __future__ import annotations
+
+import bisect
+import dataclasses
+import math
+import random
+import struct
+
+import pytest
+
+from execution import predictor_c
+from execution import predictor as pm
+from execution.level import ExecutionLevel
+from execution.params import load_params
+from execution.predictor import Predictor
+from tests.test_predictor_compiled import random_interval
+
+DEFAULT = load_params()
+
+
+def bits(x):
+    """A nested value as exact bits (floats by their bytes, the rest as is)."""
+    if isinstance(x, (list, tuple)):
+        return type(x)(bits(v) for v in x)
+    if isinstance(x, dict):
+        return {k: bits(v) for k, v in x.items()}
+    if isinstance(x, float):
+        return struct.pack("<d", x)
+    return x
+
+
+def test_the_compiled_parts_are_in_use():
+    p = Predictor(DEFAULT)
+    assert p._cint.adv_state is not None
+    assert predictor_c.CONSISTENCY is not None and predictor_c.FIND is not None
+
+
+def test_a_state_interval_is_the_python_one_with_the_same_objects():
+    """adv_state against Predictor._adv on the Python code, 20 000 random
+    intervals: the same bits, the state's current, t_fix, corrections and
+    bias the very objects, the quiet flag the object Python's and/or gives;
+    where the interval declines (a non-finite number) None."""
+    a, b = Predictor(DEFAULT), Predictor(DEFAULT)
+    b._cint = None
+    rng = random.Random(23)
+    answered = 0
+    for _ in range(20000):
+        state, rec, t0, t1, kpsi = random_interval(rng)
+        got = a._cint.adv_state(state, rec, t0, t1, kpsi, a._grace)
+        want = b._adv(state, rec, t0, t1, kpsi)
+        if got is None:
+            continue
+        answered += 1
+        assert bits(got) == bits(want)
+        for i in (pm._CX - 1, pm._CY - 1, pm._TF - 1, pm._JX - 1, pm._JY - 1, pm._BU - 1,
+                  pm._BV - 1, pm._CA - 1, pm._Q - 1):
+            assert got[i] is want[i], i
+    assert answered > 19000
+
+
+def test_a_state_interval_declines_what_the_python_lines_take():
+    """An augmented state, an int, a flag that is not a bool, a short
+    tuple: None (the Python lines run, and give their answer)."""
+    p = Predictor(DEFAULT)
+    rng = random.Random(5)
+    state, rec, t0, t1, kpsi = random_interval(rng)
+    adv = p._cint.adv_state
+    assert adv(state, rec, t0, t1, kpsi, p._grace) is not None
+    bad_states = [state[:-1] + ((0.0,) * 36,), (1,) + state[1:], state[:8] + (1,) + state[9:],
+                  state[:-1]]
+    for st in bad_states:
+        assert adv(st, rec, t0, t1, kpsi, p._grace) is None
+    for i, v in ((pm._QT, 1), (pm._DR, None), (pm._W1, 2), (pm._T, 1)):
+        r = list(rec)
+        r[i] = v
+        assert adv(state, r, t0, t1, kpsi, p._grace) is None
+    assert adv(state, rec, 1, t1, kpsi, p._grace) is None
+    with pytest.raises(TypeError):
+        adv(state, rec, t0, t1, kpsi)
+
+
+def python_distance(cons, lo, T, nfix, nmin, oX, oY):
+    """The consistency gate's distance as Predictor._gate's Python lines
+    compute it (-1.0 when not judged)."""
+    recent = [c for c in cons if lo <= c[0] <= T][-nfix:]
+    if len(recent) < nmin:
+        return -1.0
+    mX = pm._median([c[1] for c in recent])
+    mY = pm._median([c[2] for c in recent])
+    return math.hypot(oX - mX, oY - mY)
+
+
+def test_the_consistency_distance_is_the_python_one():
+    """40 000 random offset histories (0-20 offsets, equal times and
+    values, both zeros, tiny and large values, windows that take none, some
+    or all): the same distance bit for bit, -1.0 where too few to judge."""
+    cc = predictor_c.CONSISTENCY
+    rng = random.Random(31)
+    judged = 0
+    for _ in range(40000):
+        n = rng.randint(0, 20)
+        t = rng.uniform(0.0, 100.0)
+        cons = []
+        for _ in range(n):
+            t += rng.choice([0.0, 1.0, 4.4, rng.uniform(0.0, 8.0)])
+            v = lambda: rng.choice([0.0, -0.0, rng.gauss(0.0, 10.0 ** rng.uniform(-6, 1)),
+                                    1e-300, 5e-324, 1e300])
+            cons.append((t, v(), v(), rng.random() < 0.5))
+        cons.sort()
+        T = t + rng.choice([0.0, 0.5, -3.0])
+        lo = T - rng.choice([13.0, 0.0, 100.0, 4.0])
+        nfix, nmin = rng.choice([(4, 3), (1, 1), (6, 2), (4, 0), (64, 3)])
+        oX, oY = rng.gauss(0.0, 1.0), rng.choice([0.0, -0.0, rng.gauss(0.0, 1.0)])
+        try:
+            want = python_distance(cons, lo, T, nfix, nmin, oX, oY)
+        except IndexError:
+            want = IndexError
+        got = cc(cons, lo, T, nfix, nmin, oX, oY)
+        if want is IndexError:
+            assert got is None
+            continue
+        assert got is not None
+        assert bits(got) == bits(want), (cons, lo, T, nfix, nmin)
+        judged += want != -1.0
+    assert judged > 15000
+
+
+def test_the_consistency_distance_declines_what_the_python_lines_take():
+    cc = predictor_c.CONSISTENCY
+    good = [(1.0, 0.1, 0.2, True), (2.0, 0.3, 0.1, False), (3.0, 0.2, 0.2, True)]
+    assert cc(good, 0.0, 5.0, 4, 3, 0.1, 0.1) is not None
+    for cons in ([(1, 0.1, 0.2, True)] + good, [[1.0, 0.1, 0.2, True]] + good,
+                 [(1.0, math.nan, 0.2, True)] + good, [(1.0, 0.1)] + good):
+        assert cc(cons, 0.0, 5.0, 4, 3, 0.1, 0.1) is None, cons
+    assert cc(good, 0.0, 5.0, 0, 3, 0.1, 0.1) is None      # [-0:] takes them all: Python's
+    assert cc(good, 0.0, 5.0, 65, 3, 0.1, 0.1) is None
+    assert cc(good, 0.0, 5.0, 4, 3, 1, 0.1) is None
+    assert cc(good, 0.0, 5.0, 4, 3, 0.1, 0.1) == python_distance(good, 0.0, 5.0, 4, 3, 0.1, 0.1)
+
+
+def test_the_record_search_is_bisect():
+    """find against bisect.bisect_right(hist, T, key) - 1 on 20 000 random
+    histories (ties, T before, at and after every record), None where a time
+    is not a float."""
+    rng = random.Random(3)
+    for _ in range(20000):
+        ts = sorted(rng.choice([0.0, 0.1, 0.2, 0.3, rng.uniform(-1.0, 2.0)])
+                    for _ in range(rng.randint(0, 40)))
+        hist = [[t, 0.0] for t in ts]
+        T = rng.choice(ts + [-5.0, 5.0, rng.uniform(-1.0, 2.0)])
+        assert predictor_c.FIND(hist, T) == bisect.bisect_right(hist, T, key=pm._REC_T) - 1
+    assert predictor_c.FIND([[0.0], [1]], 0.5) is None
+    assert predictor_c.FIND([[0.0], [1.0]], 1) is None
+
+
+GATED = dataclasses.replace(DEFAULT, kf_gate_nis_chi2=9.21, kf_consistency_gate_m=0.3)
+
+
+@pytest.mark.parametrize("seed, params", [(7, DEFAULT), (13, GATED), (77, GATED)])
+def test_levels_on_the_one_fix_path_and_the_general_one_agree(seed, params):
+    """Two compiled levels, one taking a delayed fix through _replay_new and
+    one through _replay_fix's general lines, and a third on the Python code,
+    over 2 500 ticks with fixes on time, delayed, bunched (a second delayed
+    fix before the first's tick: the general lines), rejected (outliers) and
+    ahead: every reply, estimate, fix record and the history the same bits,
+    the counters the same."""
+    p = params
+    logs = ([], [], [])
+    lv = [ExecutionLevel(p, fix_log=logs[i].append, clock=lambda: 0.0) for i in range(3)]
+    lv[1].predictor._one_fix_path = False
+    c = lv[2]
+    c._law.k = c._law.compiled = None
+    c.predictor._cint = None
+    c._tick_c = c._estimate_c = None
+    calls = [0]
+    orig = lv[0].predictor._replay_new
+
+    def counted(*args):
+        calls[0] += 1
+        return orig(*args)
+    lv[0].predictor._replay_new = counted
+    rng = random.Random(seed)
+    nav = {"t": 0.0, "mode": "hold", "X_com": 1.0, "Y_com": -0.5, "psi_com": 0.4,
+           "depth_com": 0.4, "fix": False}
+    psi = 0.3
+    for k in range(1, 2500):
+        t = round(0.1 * k, 10)
+        psi += rng.uniform(-0.02, 0.02)
+        nav["t"] = t
+        if k % 20 == 3 or (k % 20 == 5 and rng.random() < 0.3):
+            X = rng.gauss(1.0, 0.05) if rng.random() < 0.9 else rng.uniform(-5.0, 5.0)
+            nav.update(fix=True, fix_t=t - rng.choice([0.0, 0.05, 0.4, 1.3, 3.0, -0.05]),
+                       fix_X=X, fix_Y=rng.gauss(-0.5, 0.05), fix_var=rng.choice([1e-3, 4e-4]))
+        if k == 1200:
+            nav.update(X_com=1.5, Y_com=0.0)
+        outs = [lvl.on_nav(dict(nav)) for lvl in lv]
+        assert bits(outs[0]) == bits(outs[1]) == bits(outs[2]), k
+        nav["fix"] = False
+        s = {"t": t, "psi": psi, "r": 0.0, "depth": 0.4}
+        outs = [lvl.on_sensors(dict(s)) for lvl in lv]
+        assert bits(outs[0]) == bits(outs[1]) == bits(outs[2]), k
+    hs = [bits(lvl.predictor._hist) for lvl in lv]
+    assert hs[0] == hs[1] == hs[2]
+    assert bits(logs[0]) == bits(logs[1]) == bits(logs[2]) and len(logs[0]) > 100
+    counters = [(q.fixes, q.rejected_fixes, q.stale_fixes, q.current_updates, q.innovations_added,
+                 q._q_f_scale, q._rejects, bits(q._cons), q._applied)
+                for q in (lvl.predictor for lvl in lv)]
+    assert counters[0] == counters[1] == counters[2]
+    assert calls[0] > 5         # the one-fix path taken (the others: a fix applied after t_j)
+    if params is GATED:
+        assert counters[0][1] > 5         # rejected fixes
