@@ -978,24 +978,17 @@ py_adv_state(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
    not tuples of exact floats (4, 16, 2), r not an exact float,
    position_only not True or False, or S singular (det == 0, where the
    Python code raises ZeroDivisionError). */
-static PyObject *
-py_kalman_update(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
-{ (void)self;
-  double x[4], C[16], z[2];
-  if ( nargs != 5 )
-  { PyErr_SetString(PyExc_TypeError, "kalman_update(x, C, z, r, position_only)");
-    return NULL;
-  }
-  if ( float_tuple(args[0], 4, x) < 0 || float_tuple(args[1], 16, C) < 0 ||
-       float_tuple(args[2], 2, z) < 0 || !PyFloat_CheckExact(args[3]) ||
-       (args[4] != Py_True && args[4] != Py_False) )
-    Py_RETURN_NONE;
-  double r = PyFloat_AS_DOUBLE(args[3]);
-  int position_only = args[4] == Py_True;
-  double s00 = C[0] + r, s01 = C[1], s10 = C[4], s11 = C[5] + r;
+/* The update's numbers: x (4), C (16), z (2), r into xn (4) and Cn (16); 0,
+   or -1 (nothing written) when S is singular (det == 0: the Python code
+   raises ZeroDivisionError).  With position_only the velocity rows of K are
+   zero and xn[2], xn[3] are x[2], x[3] (the caller passes those objects). */
+static int
+kalman_core(const double x[4], const double C[16], const double z[2], double r,
+	    int position_only, double xn[4], double out[16])
+{ double s00 = C[0] + r, s01 = C[1], s10 = C[4], s11 = C[5] + r;
   double det = s00 * s11 - s01 * s10;
   if ( det == 0.0 )
-    Py_RETURN_NONE;
+    return -1;
   double i00 = s11 / det, i01 = -s01 / det, i10 = -s10 / det, i11 = s00 / det;
   double K[4][2];				/* K = C[:, 0:2] S^-1 */
   for(int i = 0; i < 4; i++)
@@ -1003,8 +996,6 @@ py_kalman_update(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     K[i][1] = C[4 * i] * i01 + C[4 * i + 1] * i11;
   }
   double e0 = z[0] - x[0], e1 = z[1] - x[1];
-  double out[16];
-  PyObject *xn;
   if ( position_only )
   { /* the velocity rows of K zero; the Joseph form (_joseph) */
     K[2][0] = K[2][1] = K[3][0] = K[3][1] = 0.0;
@@ -1028,14 +1019,47 @@ py_kalman_update(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 	out[4 * i + j] = y;
 	out[4 * j + i] = y;
       }
-    /* (X, Y) updated; u, v the same objects, as the Python tuple has them */
-    double xy[2] = { x[0] + K[0][0] * e0 + K[0][1] * e1,
-		     x[1] + K[1][0] * e0 + K[1][1] * e1 };
+    xn[0] = x[0] + K[0][0] * e0 + K[0][1] * e1;
+    xn[1] = x[1] + K[1][0] * e0 + K[1][1] * e1;
+    xn[2] = x[2];
+    xn[3] = x[3];
+  } else
+  { for(int i = 0; i < 4; i++)
+      xn[i] = x[i] + K[i][0] * e0 + K[i][1] * e1;
+    /* C - K (H C), H C = rows 0, 1 of C */
+    for(int i = 0; i < 4; i++)
+      for(int j = i; j < 4; j++)
+      { double y = C[4 * i + j] - K[i][0] * C[j] - K[i][1] * C[4 + j];
+	out[4 * i + j] = y;
+	out[4 * j + i] = y;
+      }
+  }
+  return 0;
+}
+
+static PyObject *
+py_kalman_update(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  double x[4], C[16], z[2], xv[4], out[16];
+  if ( nargs != 5 )
+  { PyErr_SetString(PyExc_TypeError, "kalman_update(x, C, z, r, position_only)");
+    return NULL;
+  }
+  if ( float_tuple(args[0], 4, x) < 0 || float_tuple(args[1], 16, C) < 0 ||
+       float_tuple(args[2], 2, z) < 0 || !PyFloat_CheckExact(args[3]) ||
+       (args[4] != Py_True && args[4] != Py_False) )
+    Py_RETURN_NONE;
+  int position_only = args[4] == Py_True;
+  if ( kalman_core(x, C, z, PyFloat_AS_DOUBLE(args[3]), position_only, xv, out) < 0 )
+    Py_RETURN_NONE;
+  PyObject *xn;
+  if ( position_only )
+  { /* (X, Y) updated; u, v the same objects, as the Python tuple has them */
     xn = PyTuple_New(4);
     if ( xn == NULL )
       return NULL;
     for(int i = 0; i < 2; i++)
-    { PyObject *f = PyFloat_FromDouble(xy[i]);
+    { PyObject *f = PyFloat_FromDouble(xv[i]);
       if ( f == NULL )
       { Py_DECREF(xn);
 	return NULL;
@@ -1047,20 +1071,8 @@ py_kalman_update(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
       Py_INCREF(o);
       PyTuple_SET_ITEM(xn, i, o);
     }
-  } else
-  { double xv[4];
-    for(int i = 0; i < 4; i++)
-      xv[i] = x[i] + K[i][0] * e0 + K[i][1] * e1;
-    /* C - K (H C), H C = rows 0, 1 of C */
-    for(int i = 0; i < 4; i++)
-      for(int j = i; j < 4; j++)
-      { double y = C[4 * i + j] - K[i][0] * C[j] - K[i][1] * C[4 + j];
-	out[4 * i + j] = y;
-	out[4 * j + i] = y;
-      }
-    if ( (xn = float_tuple_new(xv, 4)) == NULL )
-      return NULL;
-  }
+  } else if ( (xn = float_tuple_new(xv, 4)) == NULL )
+    return NULL;
   PyObject *Cn = float_tuple_new(out, 16);
   if ( Cn == NULL )
   { Py_DECREF(xn);
@@ -1075,6 +1087,84 @@ py_kalman_update(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   PyTuple_SET_ITEM(res, 0, xn);
   PyTuple_SET_ITEM(res, 1, Cn);
   return res;
+}
+
+/* The Python entry fix_update(state, Xv, Yv, T, r, position_only) -> the
+   state tuple after the fix, or None: execution.predictor.Predictor._update
+   in 'kalman' mode on a 4 x 4 state whose fix does not update the current
+   estimate (the caller's test): kalman_update on (X, Y, u, v) and C with
+   the fix (Xv, Yv) of variance r (eqs 22-24 as a Kalman filter), t_fix = T
+   and the interval's quiet flag True, the corrections' sum (JX, JY) grown
+   by the position change as (JX + X') - X; P, the current, the shafts, the
+   bias and CA the state's own objects (u, v too with position_only).  None
+   (nothing done) where the Python lines must run: a number that is not an
+   exact float, an augmented state, position_only not a bool, S singular. */
+static PyObject *
+py_fix_update(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 6 )
+  { PyErr_Format(PyExc_TypeError, "fix_update takes 6 arguments, got %zd", nargs);
+    return NULL;
+  }
+  PyObject *st = args[0];
+  if ( !PyTuple_CheckExact(st) || PyTuple_GET_SIZE(st) != S_N ||
+       PyTuple_GET_ITEM(st, S_CA) != Py_None || !PyFloat_CheckExact(args[1]) ||
+       !PyFloat_CheckExact(args[2]) || !PyFloat_CheckExact(args[3]) ||
+       !PyFloat_CheckExact(args[4]) || (args[5] != Py_True && args[5] != Py_False) )
+    Py_RETURN_NONE;
+  double x[4], C[16], xn[4], Cn[16], jx, jy;
+  for(int i = 0; i < 4; i++)
+  { PyObject *o = PyTuple_GET_ITEM(st, S_X + i);
+    if ( !PyFloat_CheckExact(o) )
+      Py_RETURN_NONE;
+    x[i] = PyFloat_AS_DOUBLE(o);
+  }
+  PyObject *pjx = PyTuple_GET_ITEM(st, S_JX), *pjy = PyTuple_GET_ITEM(st, S_JY);
+  if ( float_tuple(PyTuple_GET_ITEM(st, S_C), 16, C) < 0 || !PyFloat_CheckExact(pjx) ||
+       !PyFloat_CheckExact(pjy) )
+    Py_RETURN_NONE;
+  jx = PyFloat_AS_DOUBLE(pjx);
+  jy = PyFloat_AS_DOUBLE(pjy);
+  double z[2] = {PyFloat_AS_DOUBLE(args[1]), PyFloat_AS_DOUBLE(args[2])};
+  int position_only = args[5] == Py_True;
+  if ( kalman_core(x, C, z, PyFloat_AS_DOUBLE(args[4]), position_only, xn, Cn) < 0 )
+    Py_RETURN_NONE;
+  PyObject *res = PyTuple_New(S_N);
+  if ( res == NULL )
+    return NULL;
+  /* the new numbers: X', Y' (u', v' unless position_only), C', JX', JY' */
+  double jn[2] = {jx + xn[0] - x[0], jy + xn[1] - x[1]};
+  int nf = position_only ? 2 : 4;
+  for(int i = 0; i < nf; i++)
+  { PyObject *f = PyFloat_FromDouble(xn[i]);
+    if ( f == NULL )
+      goto fail;
+    PyTuple_SET_ITEM(res, S_X + i, f);
+  }
+  for(int i = 0; i < 2; i++)
+  { PyObject *f = PyFloat_FromDouble(jn[i]);
+    if ( f == NULL )
+      goto fail;
+    PyTuple_SET_ITEM(res, S_JX + i, f);
+  }
+  { PyObject *t = float_tuple_new(Cn, 16);
+    if ( t == NULL )
+      goto fail;
+    PyTuple_SET_ITEM(res, S_C, t);
+  }
+  /* the state's own objects; T and True for t_fix and the quiet flag */
+  for(int i = 0; i < S_N; i++)
+  { PyObject *o;
+    if ( PyTuple_GET_ITEM(res, i) != NULL )
+      continue;
+    o = i == S_TF ? args[3] : i == S_Q ? Py_True : PyTuple_GET_ITEM(st, i);
+    Py_INCREF(o);
+    PyTuple_SET_ITEM(res, i, o);
+  }
+  return res;
+fail:
+  Py_DECREF(res);
+  return NULL;
 }
 
 /* ---- the fixes' innovation test (execution.innovation_test) ---------- */
@@ -1303,6 +1393,9 @@ static PyMethodDef methods[] =
   { "replay", (PyCFunction)(void(*)(void))py_replay, METH_FASTCALL,
     "replay(k, hist, m, end, te, grace) -> m: the stored ticks of a fix's replay before te "
     "carried in one call (execution.predictor.Predictor._replay_fix)." },
+  { "fix_update", (PyCFunction)(void(*)(void))py_fix_update, METH_FASTCALL,
+    "fix_update(state, Xv, Yv, T, r, position_only) -> the state after the fix or None: "
+    "execution.predictor.Predictor._update in 'kalman' mode on a 4 x 4 state." },
   { "kalman_update", (PyCFunction)(void(*)(void))py_kalman_update, METH_FASTCALL,
     "kalman_update(x, C, z, r, position_only) -> (x, C) or None: a position fix's Kalman "
     "update (execution.predictor.kalman_update)." },

@@ -1479,6 +1479,16 @@ class Predictor:
         ``r_scale``: the fix variance multiplied by it (the 'inflate'
         gate action). ``station``: T falls in a station tick (with
         ``kf_station_position_only`` the gain's velocity rows are zero)."""
+        fu = predictor_c.FIX_UPDATE
+        if (fu is not None and self._cint is not None and self._mode == "kalman"
+                and not self._cstate and not (self._cur_on and state[_Q - 1])
+                and state[_CA - 1] is None):
+            # compiled: the 'kalman' branch of _update_core and the lines
+            # below in one call (the same bits; None where they must run)
+            out = fu(state, Xv, Yv, T, self.fix_var(var) * r_scale,
+                     station and self.p.kf_station_position_only)
+            if out is not None:
+                return out
         new, bias = self._update_core(state[:_C], Xv, Yv, T, var, r_scale,
                                       station, state[_BU - 1:])
         return (*new, state[_JX - 1] + new[0] - state[0],

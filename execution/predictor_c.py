@@ -29,7 +29,7 @@ import struct
 import sys
 
 __all__ = ["COMPILED", "COMPILED_ENV", "KALMAN_UPDATE", "LIBRARY", "LOAD_ERROR", "NOISE_LIMITED",
-           "TRIM", "FIND", "CONSISTENCY", "STEP_API", "Interval", "noise_limited"]
+           "TRIM", "FIND", "CONSISTENCY", "FIX_UPDATE", "STEP_API", "Interval", "noise_limited"]
 
 #: Environment variable: ``0`` makes the predictor use the Python reference
 #: even when the compiled interval is built (the results are the same).
@@ -82,16 +82,17 @@ def _entry():
         return (mod.adv, mod.step, getattr(mod, "replay", None), getattr(mod, "STEP_API", None),
                 getattr(mod, "kalman_update", None), getattr(mod, "noise_limited", None),
                 getattr(mod, "trim", None), getattr(mod, "adv_state", None),
-                getattr(mod, "consistency", None), getattr(mod, "find", None))
+                getattr(mod, "consistency", None), getattr(mod, "find", None),
+                getattr(mod, "fix_update", None))
     except (ImportError, AttributeError):
-        return (None,) * 10
+        return (None,) * 11
 
 
 _FN, LOAD_ERROR = _load()
 #: STEP_API: the capsule through which execution/_law.c's compiled tick makes
 #: the record step (`Interval.step`'s work); None without the library's entries
-_ADV, _STEP, _REPLAY, STEP_API, _KALMAN, _NOISE, _TRIM, _ADV_STATE, _CONS, _FIND = (
-    _entry() if _FN is not None else (None,) * 10)
+_ADV, _STEP, _REPLAY, STEP_API, _KALMAN, _NOISE, _TRIM, _ADV_STATE, _CONS, _FIND, _FIX_UPDATE = (
+    _entry() if _FN is not None else (None,) * 11)
 
 #: Whether `Interval` may be used: the library is built and loads, and
 #: ``PHOENIX_EXEC_COMPILED`` is not ``0``. `LOAD_ERROR` says why not, when
@@ -133,6 +134,12 @@ FIND = _FIND if COMPILED else None
 #: math.hypot as CPython up to 3.11 does (common/_pymath.h), so None itself
 #: as `KALMAN_UPDATE` is
 CONSISTENCY = _CONS if COMPILED and _SUM_LEFT_TO_RIGHT else None
+
+#: ``fix_update(state, Xv, Yv, T, r, position_only)``: `Predictor._update` in
+#: 'kalman' mode on a 4 x 4 state whose fix does not update the current (the
+#: state after the fix, None where the Python code must run): `KALMAN_UPDATE`
+#: with the state around it, so None itself as that is
+FIX_UPDATE = _FIX_UPDATE if COMPILED and _SUM_LEFT_TO_RIGHT else None
 
 
 def noise_limited(innov, n: int, alpha: float, threshold: float, compiled: bool = True) -> bool:

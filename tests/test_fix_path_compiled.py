@@ -215,3 +215,41 @@ def test_levels_on_the_one_fix_path_and_the_general_one_agree(seed, params):
     assert calls[0] > 5         # the one-fix path taken (the others: a fix applied after t_j)
     if params is GATED:
         assert counters[0][1] > 5         # rejected fixes
+
+
+@pytest.mark.parametrize("position_only", [False, True])
+def test_a_fix_update_is_the_python_one(position_only):
+    """fix_update against Predictor._update on the Python code (its 'kalman'
+    branch with the current not updated), 20 000 random states and fixes:
+    the same bits, T and True in t_fix and the quiet flag, the state's P,
+    current, shafts, bias and CA the very objects; S singular: None."""
+    p = dataclasses.replace(DEFAULT, kf_station_position_only=position_only)
+    a, b = Predictor(p), Predictor(p)
+    b._cint = None
+    rng = random.Random(61 + position_only)
+    fu = predictor_c.FIX_UPDATE
+    for _ in range(20000):
+        state, _rec, t0, _t1, _k = random_interval(rng)
+        state = state[:pm._Q - 1] + (False,) + state[pm._Q:]     # the current not updated
+        T = t0 + 0.05
+        Xv, Yv = state[0] + rng.gauss(0.0, 0.1), state[1] + rng.gauss(0.0, 0.1)
+        var = rng.choice([None, 1e-3, 0.0, 4e-4])
+        scale = rng.choice([1.0, 2.5])
+        station = rng.random() < 0.5
+        want = b._update(state, Xv, Yv, T, var, scale, station)
+        got = a._update(state, Xv, Yv, T, var, scale, station)
+        assert bits(got) == bits(want)
+        direct = fu(state, Xv, Yv, T, a.fix_var(var) * scale, station and position_only)
+        assert bits(direct) == bits(want)
+        assert direct[pm._TF - 1] is T and direct[pm._Q - 1] is True
+        same = [pm._P, pm._CX, pm._CY, pm._O1, pm._O2, pm._O3, pm._O4, pm._BU, pm._BV, pm._CA]
+        if station and position_only:
+            same += [pm._U, pm._V]
+        for i in same:
+            assert direct[i - 1] is state[i - 1], i
+    C0 = (0.0,) * 16
+    st = (0.0,) * 13 + (C0, 0.0, 0.0, 0.0, 0.0, None)
+    assert fu(st, 1.0, 1.0, 1.0, 0.0, False) is None                 # S singular
+    assert fu(st[:-1] + ((0.0,) * 36,), 1.0, 1.0, 1.0, 1e-3, False) is None
+    assert fu(st, 1, 1.0, 1.0, 1e-3, False) is None
+    assert fu(st, 1.0, 1.0, 1.0, 1e-3, 0) is None
