@@ -508,4 +508,7 @@ class ExecutionLevel:
 
     def _log(self, rec):
         if self.fix_log is not None:
-            self.fix_log(dict(zip(FIX_FIELDS, _FIX_ROW(rec))))
+            # the predictor's records have exactly these keys in this order:
+            # a copy is the row (a third of the cost of building it key by key)
+            self.fix_log(dict(rec) if tuple(rec) == FIX_FIELDS
+                         else dict(zip(FIX_FIELDS, _FIX_ROW(rec))))

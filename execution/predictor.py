@@ -941,7 +941,9 @@ class FixRecord(dict):
     u_hat_before, v_hat_before (its body rates, m/s), X_hat_after,
     Y_hat_after, u_hat_after, v_hat_after (the estimate just after the fix),
     R_m2 (the fix variance the update used, m^2: ``Predictor.fix_var`` in
-    'kalman' mode, ``sonar_var_m2`` otherwise).
+    'kalman' mode, ``sonar_var_m2`` otherwise), and the gates' accepted, nis,
+    gate_dist_m; a returned record has them in the order of
+    ``execution.level.FIX_FIELDS``.
     """
 
 
@@ -963,13 +965,15 @@ def _gated(rec, g):
 def _after(rec, before, after, r_used=None):
     """Fill a FixRecord's rate and after-the-fix fields from state tuples,
     and R_m2 (the fix variance the update used, m^2)."""
-    rec["R_m2"] = r_used
-    rec["u_hat_before"] = before[2]
-    rec["v_hat_before"] = before[3]
+    # in the order of execution.level.FIX_FIELDS (the level's fix log then
+    # copies the record as it is)
     rec["X_hat_after"] = after[0]
     rec["Y_hat_after"] = after[1]
+    rec["u_hat_before"] = before[2]
+    rec["v_hat_before"] = before[3]
     rec["u_hat_after"] = after[2]
     rec["v_hat_after"] = after[3]
+    rec["R_m2"] = r_used
     return rec
 
 
@@ -1706,7 +1710,8 @@ class Predictor:
         applied after t_j (the compiled replay in use): the tick j -> j + 1
         carried to T, the fix judged (`_gate`) and applied (`_update`) there,
         the tick finished, and the stored ticks after it replayed; the fix's
-        record as `_fix_at` makes it (the same keys in the same order)."""
+        record as `_fix_at` makes it (the same keys in the same order, that
+        of execution.level.FIX_FIELDS)."""
         b = hist[j + 1]
         kpsi = self._kpsi(j)
         station = a[_ST]
@@ -1719,9 +1724,10 @@ class Predictor:
             self._applied.append((T, Xv, Yv, var, g[1]))
         rec = FixRecord(t_detect=T, t_applied=t_now, X_v=Xv, Y_v=Yv,
                         X_hat_before=state[0], Y_hat_before=state[1],
-                        R_m2=self._r_used(var) * g[1], u_hat_before=state[2],
-                        v_hat_before=state[3], X_hat_after=new[0],
-                        Y_hat_after=new[1], u_hat_after=new[2], v_hat_after=new[3],
+                        X_hat_after=new[0], Y_hat_after=new[1],
+                        u_hat_before=state[2], v_hat_before=state[3],
+                        u_hat_after=new[2], v_hat_after=new[3],
+                        R_m2=self._r_used(var) * g[1],
                         accepted=g[0], nis=g[2], gate_dist_m=g[3])
         state = self._adv(new, a, T, b[_T], kpsi)
         b[_X:_S_END] = state

@@ -253,3 +253,48 @@ def test_a_fix_update_is_the_python_one(position_only):
     assert fu(st[:-1] + ((0.0,) * 36,), 1.0, 1.0, 1.0, 1e-3, False) is None
     assert fu(st, 1, 1.0, 1.0, 1e-3, False) is None
     assert fu(st, 1.0, 1.0, 1.0, 1e-3, 0) is None
+
+
+@pytest.mark.parametrize("arrival", [False, True])
+def test_every_fix_record_has_the_log_fields_in_their_order(arrival):
+    """Every record the predictor gives (a fix before the first tick, on
+    time, ahead of the last tick, delayed with and without a fix after it,
+    older than the history, and with apply_at_arrival) has exactly
+    FIX_FIELDS in that order, so the level's fix log copies it; the rows
+    logged are the rows built key by key."""
+    from execution.level import FIX_FIELDS, _FIX_ROW
+    p = dataclasses.replace(DEFAULT, apply_at_arrival=arrival)
+    recs = []
+    lvl = ExecutionLevel(p, fix_log=recs.append, clock=lambda: 0.0)
+    pred = lvl.predictor
+    seen = []
+    for name in ("add_fix", "step"):
+        fn = getattr(pred, name)
+
+        def spy(*a, _fn=fn, **k):
+            out = _fn(*a, **k)
+            for r in (out if isinstance(out, list) else [out]):
+                if r is not None:
+                    seen.append(r)
+            return out
+        setattr(pred, name, spy)
+    nav = {"t": 0.0, "mode": "hold", "X_com": 1.0, "Y_com": -0.5, "psi_com": 0.4,
+           "depth_com": 0.4, "fix": True, "fix_t": 0.0, "fix_X": 0.9, "fix_Y": -0.4,
+           "fix_var": 1e-3}
+    lvl.on_nav(dict(nav))                       # before the first tick
+    rng = random.Random(9)
+    for k in range(1, 700):
+        t = round(0.1 * k, 10)
+        nav["t"] = t
+        nav["fix"] = k % 7 == 0
+        delay = rng.choice([0.05, 0.35, 1.1, 2.5]) if k != 500 else 45.0   # ahead .. stale
+        nav.update(fix_t=t - delay, fix_X=rng.gauss(1.0, 0.05), fix_Y=rng.gauss(-0.5, 0.05))
+        lvl.on_nav(dict(nav))
+        lvl.on_sensors({"t": t, "psi": 0.4, "r": 0.0, "depth": 0.4})
+    assert len(seen) > 90 and pred.stale_fixes >= (0 if arrival else 1)
+    for r in seen:
+        assert tuple(r) == FIX_FIELDS, tuple(r)
+    assert len(recs) == len(seen)
+    for row, r in zip(recs, seen):
+        want = dict(zip(FIX_FIELDS, _FIX_ROW(r)))
+        assert type(row) is dict and tuple(row) == FIX_FIELDS and bits(row) == bits(want)
