@@ -40,6 +40,7 @@
 #include <string.h>
 
 #include "../common/_capi.h"
+#include "../common/_pymath.h"
 
 /* k: the constants (execution/predictor_c.py packs them once per predictor) */
 enum
@@ -480,6 +481,221 @@ record_advance(const double *k, PyObject *a, double t, double psi, double grace,
 }
 
 
+/* The n exact floats of a tuple t of length n into v; 0, or -1 (no error
+   set) when t is not such a tuple. */
+static int
+float_tuple(PyObject *t, int n, double *v)
+{ if ( !PyTuple_CheckExact(t) || PyTuple_GET_SIZE(t) != n )
+    return -1;
+  for(int i = 0; i < n; i++)
+  { PyObject *o = PyTuple_GET_ITEM(t, i);
+    if ( !PyFloat_CheckExact(o) )
+      return -1;
+    v[i] = PyFloat_AS_DOUBLE(o);
+  }
+  return 0;
+}
+
+static PyObject *
+float_tuple_new(const double *v, int n)
+{ PyObject *t = PyTuple_New(n);
+  if ( t == NULL )
+    return NULL;
+  for(int i = 0; i < n; i++)
+  { PyObject *f = PyFloat_FromDouble(v[i]);
+    if ( f == NULL )
+    { Py_DECREF(t);
+      return NULL;
+    }
+    PyTuple_SET_ITEM(t, i, f);
+  }
+  return t;
+}
+
+/* ---- the history's records recycled (Predictor._trim, the record step) ----
+
+   Predictor._trim drops about 43 records of the 30 s history at once, every
+   4.4 s of a run; freeing them (a list, 25 floats and a 16-tuple of floats
+   each) was nearly all of a trim's cost.  `trim` (below) takes the dropped
+   records off the history as `del hist[:n]` does and keeps up to POOL_MAX of them
+   here; the record step (step_record) then builds its next record in a kept
+   list instead of a new one, and every float it writes goes into a float
+   object of that list that nothing else holds.  The history is the same list
+   of the same values either way: only which objects carry them differs.
+
+   The rule that makes it safe: an object is rewritten only while the list (or
+   tuple) being written is its one holder (its reference count is 1), so no
+   Python code can ever see a number change; a kept record anything else
+   still holds (its count above 1 when it is taken) is let go, not reused. */
+#define POOL_MAX 64
+static PyObject *pool[POOL_MAX];	/* strong references, lists of R_N */
+static int pool_n;
+
+/* A kept record that only the pool holds (a new reference), or NULL. */
+static PyObject *
+pool_take(void)
+{ while ( pool_n > 0 )
+  { PyObject *r = pool[--pool_n];
+    if ( Py_REFCNT(r) == 1 )
+      return r;
+    Py_DECREF(r);			/* someone holds it (gc.get_objects): not ours */
+  }
+  return NULL;
+}
+
+/* 1 when o is an exact float that only its container holds. */
+static inline int
+sole_float(PyObject *o)
+{ return o != NULL && PyFloat_CheckExact(o) && Py_REFCNT(o) == 1;
+}
+
+/* rec[i] = v (rec a list only the caller holds): the float there rewritten
+   when rec is its one holder, else a new float (the old item released).
+   0, or -1 with no memory. */
+static int
+put_float(PyObject *rec, Py_ssize_t i, double v)
+{ PyObject *o = PyList_GET_ITEM(rec, i);
+  if ( sole_float(o) )
+  { ((PyFloatObject *)o)->ob_fval = v;
+    return 0;
+  }
+  PyObject *f = PyFloat_FromDouble(v);
+  if ( f == NULL )
+    return -1;
+  PyList_SET_ITEM(rec, i, f);
+  Py_XDECREF(o);
+  return 0;
+}
+
+/* rec[i] = o (a new reference taken), the old item released. */
+static void
+put_obj(PyObject *rec, Py_ssize_t i, PyObject *o)
+{ PyObject *old = PyList_GET_ITEM(rec, i);
+  Py_INCREF(o);
+  PyList_SET_ITEM(rec, i, o);
+  Py_XDECREF(old);
+}
+
+/* 1 when t is an exact 16-tuple of floats that only its holder holds, and
+   so are its floats: it may be rewritten in place. */
+static int
+sole_cov(PyObject *t)
+{ if ( t == NULL || !PyTuple_CheckExact(t) || PyTuple_GET_SIZE(t) != 16 || Py_REFCNT(t) != 1 )
+    return 0;
+  for(int i = 0; i < 16; i++)
+  { if ( !sole_float(PyTuple_GET_ITEM(t, i)) )
+      return 0;
+  }
+  return 1;
+}
+
+/* The 16 numbers c written into the covariance tuple t (sole_cov(t)). */
+static void
+cov_rewrite(PyObject *t, const double *c)
+{ for(int i = 0; i < 16; i++)
+    ((PyFloatObject *)PyTuple_GET_ITEM(t, i))->ob_fval = c[i];
+}
+
+/* del hist[:n] (0 < n <= len(hist)), the records kept for the record step
+   where there is room and nothing else holds them; 0, or -1 with an error. */
+static int
+retire(PyObject *hist, Py_ssize_t n)
+{ PyObject *keep[POOL_MAX];
+  int nk = 0;
+  for(Py_ssize_t i = 0; i < n && pool_n + nk < POOL_MAX; i++)
+  { PyObject *r = PyList_GET_ITEM(hist, i);
+    if ( PyList_CheckExact(r) && PyList_GET_SIZE(r) == R_N )
+    { Py_INCREF(r);
+      keep[nk++] = r;
+    }
+  }
+  int rc = PyList_SetSlice(hist, 0, n, NULL);
+  for(int i = 0; i < nk; i++)
+  { if ( rc == 0 && Py_REFCNT(keep[i]) == 1 && pool_n < POOL_MAX )
+      pool[pool_n++] = keep[i];
+    else
+      Py_DECREF(keep[i]);
+  }
+  return rc;
+}
+
+/* The time of a record (item 0 of an exact list) into *t; 0, or -1 (no
+   error set) when it is not an exact float. */
+static inline int
+rec_time(PyObject *r, double *t)
+{ if ( !PyList_CheckExact(r) || PyList_GET_SIZE(r) < 1 )
+    return -1;
+  return rec_float(r, 0, t);
+}
+
+/* The Python entry trim(hist, applied, history_s) -> True, False or None:
+   execution.predictor.Predictor._trim on the history and its applied fixes
+   (records older than history_s dropped, keeping the one at or before the
+   cut, and the applied fixes before the oldest kept record), the same
+   binary searches on the same numbers (every probed time an exact float, so
+   the comparisons are C's on the same doubles).  True: it trimmed; False:
+   nothing to trim; None (nothing changed) where the Python code must do it:
+   an item that is not an exact float time, an applied fix that is not a
+   tuple. */
+static PyObject *
+py_trim(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 3 )
+  { PyErr_Format(PyExc_TypeError, "trim takes 3 arguments, got %zd", nargs);
+    return NULL;
+  }
+  PyObject *hist = args[0], *applied = args[1];
+  if ( !PyList_CheckExact(hist) || !PyList_CheckExact(applied) || !PyFloat_CheckExact(args[2]) )
+    Py_RETURN_NONE;
+  Py_ssize_t len = PyList_GET_SIZE(hist);
+  double t_last, t8;
+  if ( len < 1 || rec_time(PyList_GET_ITEM(hist, len - 1), &t_last) < 0 )
+    Py_RETURN_NONE;
+  double t_min = t_last - PyFloat_AS_DOUBLE(args[2]);
+  if ( len <= 8 )
+    Py_RETURN_FALSE;
+  if ( rec_time(PyList_GET_ITEM(hist, len / 8), &t8) < 0 )
+    Py_RETURN_NONE;
+  if ( !(t8 < t_min) )
+    Py_RETURN_FALSE;
+  /* k = bisect.bisect_left(hist, t_min, key=_REC_T) */
+  Py_ssize_t lo = 0, hi = len;
+  while ( lo < hi )
+  { Py_ssize_t mid = (lo + hi) / 2;
+    double tm;
+    if ( rec_time(PyList_GET_ITEM(hist, mid), &tm) < 0 )
+      Py_RETURN_NONE;
+    if ( tm < t_min )
+      lo = mid + 1;
+    else
+      hi = mid;
+  }
+  Py_ssize_t cut = lo - 1 > 0 ? lo - 1 : 0;
+  /* the oldest kept record's time and ka = bisect_left(applied, (t0,)),
+     found before anything changes: (T, ...) < (t0,) is T < t0 for exact
+     floats (equal firsts: the longer tuple is not the smaller) */
+  double t0;
+  if ( rec_time(PyList_GET_ITEM(hist, cut), &t0) < 0 )
+    Py_RETURN_NONE;
+  Py_ssize_t alo = 0, ahi = PyList_GET_SIZE(applied);
+  while ( alo < ahi )
+  { Py_ssize_t mid = (alo + ahi) / 2;
+    PyObject *e = PyList_GET_ITEM(applied, mid);
+    if ( !PyTuple_CheckExact(e) || PyTuple_GET_SIZE(e) < 1 ||
+	 !PyFloat_CheckExact(PyTuple_GET_ITEM(e, 0)) )
+      Py_RETURN_NONE;
+    if ( PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(e, 0)) < t0 )
+      alo = mid + 1;
+    else
+      ahi = mid;
+  }
+  if ( cut > 0 && retire(hist, cut) < 0 )
+    return NULL;
+  if ( alo > 0 && PyList_SetSlice(applied, 0, alo, NULL) < 0 )
+    return NULL;
+  Py_RETURN_TRUE;
+}
+
 /* The record step's work, for py_step and for execution/_law.c's compiled
    tick (through the capsule `step_record`, see PyInit__predictor): the
    constants k (a bytearray of K_N doubles, checked by the caller), the last
@@ -498,13 +714,15 @@ step_record(PyObject *kb, PyObject *a, PyObject *pt, PyObject *ppsi, PyObject *p
   if ( record_advance(k, a, t, PyFloat_AS_DOUBLE(ppsi), PyFloat_AS_DOUBLE(pgrace), out, &qflag) )
     Py_RETURN_NONE;
 
-  PyObject *rec = PyList_New(R_N);
-  if ( rec == NULL )
+  /* a kept record of the pool (every item rewritten below), or a new list */
+  PyObject *rec = pool_take();
+  if ( rec == NULL && (rec = PyList_New(R_N)) == NULL )
     return NULL;
-#define SETF(i, v) do { PyObject *f_ = PyFloat_FromDouble(v);		\
-			 if ( f_ == NULL ) { goto fail; }		\
-			 PyList_SET_ITEM(rec, i, f_); } while(0)
-#define SETO(i, o) do { PyObject *o_ = (o); Py_INCREF(o_); PyList_SET_ITEM(rec, i, o_); } while(0)
+  /* the items taken from a are put into rec: a held for the call (releasing
+     an old item of rec runs no Python code, but keep a alive regardless) */
+  Py_INCREF(a);
+#define SETF(i, v) do { if ( put_float(rec, i, v) < 0 ) goto fail; } while(0)
+#define SETO(i, o) put_obj(rec, i, o)
   SETO(R_T, pt);
   SETF(R_X, out[O_X]); SETF(R_Y, out[O_Y]); SETF(R_U, out[O_U]); SETF(R_V, out[O_V]);
   SETF(R_P, out[O_P]);
@@ -512,15 +730,15 @@ step_record(PyObject *kb, PyObject *a, PyObject *pt, PyObject *ppsi, PyObject *p
   SETO(R_TF, PyList_GET_ITEM(a, R_TF));
   SETO(R_Q, qflag);
   SETF(R_O1, out[O_O1]); SETF(R_O2, out[O_O2]); SETF(R_O3, out[O_O3]); SETF(R_O4, out[O_O4]);
-  { PyObject *Cn = PyTuple_New(16);
-    if ( Cn == NULL )
-      goto fail;
-    PyList_SET_ITEM(rec, R_C, Cn);
-    for(int i = 0; i < 16; i++)
-    { PyObject *f = PyFloat_FromDouble(out[O_C + i]);
-      if ( f == NULL )
+  { PyObject *Cold = PyList_GET_ITEM(rec, R_C);
+    if ( sole_cov(Cold) )
+      cov_rewrite(Cold, out + O_C);
+    else
+    { PyObject *Cn = float_tuple_new(out + O_C, 16);
+      if ( Cn == NULL )
 	goto fail;
-      PyTuple_SET_ITEM(Cn, i, f);
+      PyList_SET_ITEM(rec, R_C, Cn);
+      Py_XDECREF(Cold);
     }
   }
   SETO(R_JX, PyList_GET_ITEM(a, R_JX)); SETO(R_JY, PyList_GET_ITEM(a, R_JY));
@@ -531,8 +749,10 @@ step_record(PyObject *kb, PyObject *a, PyObject *pt, PyObject *ppsi, PyObject *p
   SETO(R_QT, Py_False); SETO(R_DR, Py_False); SETO(R_ST, Py_False);
 #undef SETF
 #undef SETO
+  Py_DECREF(a);
   return rec;
 fail:
+  Py_DECREF(a);
   Py_DECREF(rec);
   return NULL;
 }
@@ -594,33 +814,36 @@ py_replay(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 	 rec_float(b, R_T, &t) < 0 || rec_float(b, R_PSI, &psi) < 0 || !(t < te) ||
 	 record_advance(k, a, t, psi, grace, out, &qflag) )
       break;
-    /* b[X:CA + 1] = (X, Y, u, v, P, cX, cY, tf, q, o1 .. o4, C, jX, jY, bu, bv, None) */
-    PyObject *Cn = PyTuple_New(16);
-    if ( Cn == NULL )
-      return NULL;
-    for(int i = 0; i < 16; i++)
-    { PyObject *f = PyFloat_FromDouble(out[O_C + i]);
-      if ( f == NULL )
-      { Py_DECREF(Cn);
-	return NULL;
-      }
-      PyTuple_SET_ITEM(Cn, i, f);
-    }
-    PyObject *made[9] = {NULL};
+    /* b[X:CA + 1] = (X, Y, u, v, P, cX, cY, tf, q, o1 .. o4, C, jX, jY, bu, bv, None).
+       A float (and the covariance tuple) that only b holds is rewritten in
+       place (see "the history's records recycled"); the others are made new,
+       all of them before b is touched, so b is written whole or not at all. */
     static const int at[9] = {R_X, R_Y, R_U, R_V, R_P, R_O1, R_O2, R_O3, R_O4};
     static const int of[9] = {O_X, O_Y, O_U, O_V, O_P, O_O1, O_O2, O_O3, O_O4};
+    PyObject *made[9] = {NULL}, *Cn = NULL;
+    int cov_sole = sole_cov(PyList_GET_ITEM(b, R_C));
+    if ( !cov_sole && (Cn = float_tuple_new(out + O_C, 16)) == NULL )
+      return NULL;
     for(int i = 0; i < 9; i++)
-    { if ( (made[i] = PyFloat_FromDouble(out[of[i]])) == NULL )
+    { if ( !sole_float(PyList_GET_ITEM(b, at[i])) &&
+	   (made[i] = PyFloat_FromDouble(out[of[i]])) == NULL )
       { for(int j = 0; j < i; j++)
-	  Py_DECREF(made[j]);
-	Py_DECREF(Cn);
+	  Py_XDECREF(made[j]);
+	Py_XDECREF(Cn);
 	return NULL;
       }
     }
     /* from here nothing fails: b is written whole */
     for(int i = 0; i < 9; i++)
-      PyList_SetItem(b, at[i], made[i]);
-    PyList_SetItem(b, R_C, Cn);
+    { if ( made[i] != NULL )
+	PyList_SetItem(b, at[i], made[i]);
+      else
+	((PyFloatObject *)PyList_GET_ITEM(b, at[i]))->ob_fval = out[of[i]];
+    }
+    if ( cov_sole )
+      cov_rewrite(PyList_GET_ITEM(b, R_C), out + O_C);
+    else
+      PyList_SetItem(b, R_C, Cn);
     static const int same[] = {R_CX, R_CY, R_TF, R_JX, R_JY, R_BU, R_BV};
     for(int i = 0; i < 7; i++)
     { PyObject *o = PyList_GET_ITEM(a, same[i]);
@@ -635,38 +858,116 @@ py_replay(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   return PyLong_FromSsize_t(m);
 }
 
-/* ---- the fix's Kalman update (execution.predictor.kalman_update) ------ */
+/* ---- the interval on a state tuple (Predictor._adv) -------------------- */
 
-/* The n exact floats of a tuple t of length n into v; 0, or -1 (no error
-   set) when t is not such a tuple. */
-static int
-float_tuple(PyObject *t, int n, double *v)
-{ if ( !PyTuple_CheckExact(t) || PyTuple_GET_SIZE(t) != n )
-    return -1;
-  for(int i = 0; i < n; i++)
-  { PyObject *o = PyTuple_GET_ITEM(t, i);
-    if ( !PyFloat_CheckExact(o) )
-      return -1;
-    v[i] = PyFloat_AS_DOUBLE(o);
-  }
-  return 0;
-}
+/* The layout of a state tuple (a record's items X .. CA, R_X .. R_CA). */
+enum
+{ S_X, S_Y, S_U, S_V, S_P, S_CX, S_CY, S_TF, S_Q, S_O1, S_O2, S_O3, S_O4, S_C, S_JX, S_JY,
+  S_BU, S_BV, S_CA, S_N
+};
 
+/* The Python entry adv_state(k, state, a, t0, t1, kpsi, grace) -> the
+   state tuple at t1 or None: execution.predictor.Predictor._adv of a state
+   whose covariance is the 4 x 4 one (state[CA] None) over [t0, t1] with the
+   inputs of the history record a (its applied V|V|, its gyro heading model
+   a[T], a[PSI] and kpsi, its drift and station flags), without kf_lag_gain
+   (the bias enters eq 4 as bu * 1.0, bv * 1.0, the Python products): the
+   25 numbers of the compiled interval (phoenix_predictor_adv), with cX, cY,
+   t_fix, jX, jY, bu, bv and CA the state's own objects and the quiet flag
+   q and (quiet or t1 <= t0 or t1 - t_fix <= grace) as Python's and/or
+   gives it.  None (nothing done; the Python lines run) where they must: a
+   number that is not an exact float, a flag that is not a bool, an
+   augmented state, the interval declining. */
 static PyObject *
-float_tuple_new(const double *v, int n)
-{ PyObject *t = PyTuple_New(n);
-  if ( t == NULL )
+py_adv_state(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 7 )
+  { PyErr_Format(PyExc_TypeError, "adv_state takes 7 arguments, got %zd", nargs);
     return NULL;
-  for(int i = 0; i < n; i++)
-  { PyObject *f = PyFloat_FromDouble(v[i]);
+  }
+  if ( !PyByteArray_Check(args[0]) ||
+       PyByteArray_GET_SIZE(args[0]) != K_N * (Py_ssize_t)sizeof(double) )
+  { PyErr_Format(PyExc_TypeError, "k must be a bytearray of %d doubles", K_N);
+    return NULL;
+  }
+  PyObject *st = args[1], *a = args[2];
+  if ( !PyTuple_CheckExact(st) || PyTuple_GET_SIZE(st) != S_N || !PyList_CheckExact(a) ||
+       PyList_GET_SIZE(a) != R_N || PyTuple_GET_ITEM(st, S_CA) != Py_None ||
+       !PyFloat_CheckExact(args[3]) || !PyFloat_CheckExact(args[4]) ||
+       !PyFloat_CheckExact(args[5]) || !PyFloat_CheckExact(args[6]) )
+    Py_RETURN_NONE;
+  PyObject *q = PyTuple_GET_ITEM(st, S_Q), *qt = PyList_GET_ITEM(a, R_QT);
+  PyObject *pdr = PyList_GET_ITEM(a, R_DR), *pst = PyList_GET_ITEM(a, R_ST);
+  if ( !PyBool_Check(q) || !PyBool_Check(qt) || !PyBool_Check(pdr) || !PyBool_Check(pst) )
+    Py_RETURN_NONE;
+  double in[I_N], out[O_N], kbuf[K_N], tf, bu, bv;
+  static const int from[11] = {S_X, S_Y, S_U, S_V, S_P, S_CX, S_CY, S_O1, S_O2, S_O3, S_O4};
+  for(int i = 0; i < 11; i++)
+  { PyObject *o = PyTuple_GET_ITEM(st, from[i]);
+    if ( !PyFloat_CheckExact(o) )
+      Py_RETURN_NONE;
+    in[i] = PyFloat_AS_DOUBLE(o);
+  }
+  PyObject *ptf = PyTuple_GET_ITEM(st, S_TF), *pbu = PyTuple_GET_ITEM(st, S_BU),
+	   *pbv = PyTuple_GET_ITEM(st, S_BV);
+  if ( !PyFloat_CheckExact(ptf) || !PyFloat_CheckExact(pbu) || !PyFloat_CheckExact(pbv) )
+    Py_RETURN_NONE;
+  tf = PyFloat_AS_DOUBLE(ptf);
+  bu = PyFloat_AS_DOUBLE(pbu);
+  bv = PyFloat_AS_DOUBLE(pbv);
+  if ( pdr != Py_True )			/* the current enters eq 5 only on drift ticks */
+    in[I_CX] = in[I_CY] = 0.0;
+  if ( float_tuple(PyTuple_GET_ITEM(st, S_C), 16, in + I_C) < 0 )
+    Py_RETURN_NONE;
+  if ( rec_float(a, R_W1, in + I_W1) < 0 || rec_float(a, R_W2, in + I_W2) < 0 ||
+       rec_float(a, R_W3, in + I_W3) < 0 || rec_float(a, R_W4, in + I_W4) < 0 ||
+       rec_float(a, R_T, in + I_TA) < 0 || rec_float(a, R_PSI, in + I_PSIA) < 0 )
+    Py_RETURN_NONE;
+  double t0 = PyFloat_AS_DOUBLE(args[3]), t1 = PyFloat_AS_DOUBLE(args[4]);
+  double grace = PyFloat_AS_DOUBLE(args[6]);
+  in[I_T0] = t0;
+  in[I_T1] = t1;
+  in[I_KPSI] = PyFloat_AS_DOUBLE(args[5]);
+  in[I_BU] = bu * 1.0;			/* bu * su, su = 1.0 without kf_lag_gain */
+  in[I_BV] = bv * 1.0;
+  in[I_STATION] = pst == Py_True ? 1.0 : 0.0;
+  memcpy(kbuf, PyByteArray_AS_STRING(args[0]), sizeof kbuf);
+  if ( phoenix_predictor_adv(kbuf, in, out) != 0 )
+    Py_RETURN_NONE;
+  /* q and (quiet or t1 <= t0 or t1 - tf <= grace): the operand objects */
+  PyObject *qflag = q != Py_True ? q : qt == Py_True ? qt
+		  : (t1 <= t0 || t1 - tf <= grace) ? Py_True : Py_False;
+  PyObject *res = PyTuple_New(S_N);
+  if ( res == NULL )
+    return NULL;
+  static const int at[9] = {S_X, S_Y, S_U, S_V, S_P, S_O1, S_O2, S_O3, S_O4};
+  static const int of[9] = {O_X, O_Y, O_U, O_V, O_P, O_O1, O_O2, O_O3, O_O4};
+  for(int i = 0; i < 9; i++)
+  { PyObject *f = PyFloat_FromDouble(out[of[i]]);
     if ( f == NULL )
-    { Py_DECREF(t);
+    { Py_DECREF(res);
       return NULL;
     }
-    PyTuple_SET_ITEM(t, i, f);
+    PyTuple_SET_ITEM(res, at[i], f);
   }
-  return t;
+  PyObject *Cn = float_tuple_new(out + O_C, 16);
+  if ( Cn == NULL )
+  { Py_DECREF(res);
+    return NULL;
+  }
+  PyTuple_SET_ITEM(res, S_C, Cn);
+  static const int same[8] = {S_CX, S_CY, S_TF, S_JX, S_JY, S_BU, S_BV, S_CA};
+  for(int i = 0; i < 8; i++)
+  { PyObject *o = PyTuple_GET_ITEM(st, same[i]);
+    Py_INCREF(o);
+    PyTuple_SET_ITEM(res, same[i], o);
+  }
+  Py_INCREF(qflag);
+  PyTuple_SET_ITEM(res, S_Q, qflag);
+  return res;
 }
+
+/* ---- the fix's Kalman update (execution.predictor.kalman_update) ------ */
 
 /* kalman_update(x, C, z, r, position_only) -> (x, C) or None: the position
    fix's update of (X, Y, u, v) and its covariance (eqs 22-24 as a Kalman
@@ -677,24 +978,17 @@ float_tuple_new(const double *v, int n)
    not tuples of exact floats (4, 16, 2), r not an exact float,
    position_only not True or False, or S singular (det == 0, where the
    Python code raises ZeroDivisionError). */
-static PyObject *
-py_kalman_update(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
-{ (void)self;
-  double x[4], C[16], z[2];
-  if ( nargs != 5 )
-  { PyErr_SetString(PyExc_TypeError, "kalman_update(x, C, z, r, position_only)");
-    return NULL;
-  }
-  if ( float_tuple(args[0], 4, x) < 0 || float_tuple(args[1], 16, C) < 0 ||
-       float_tuple(args[2], 2, z) < 0 || !PyFloat_CheckExact(args[3]) ||
-       (args[4] != Py_True && args[4] != Py_False) )
-    Py_RETURN_NONE;
-  double r = PyFloat_AS_DOUBLE(args[3]);
-  int position_only = args[4] == Py_True;
-  double s00 = C[0] + r, s01 = C[1], s10 = C[4], s11 = C[5] + r;
+/* The update's numbers: x (4), C (16), z (2), r into xn (4) and Cn (16); 0,
+   or -1 (nothing written) when S is singular (det == 0: the Python code
+   raises ZeroDivisionError).  With position_only the velocity rows of K are
+   zero and xn[2], xn[3] are x[2], x[3] (the caller passes those objects). */
+static int
+kalman_core(const double x[4], const double C[16], const double z[2], double r,
+	    int position_only, double xn[4], double out[16])
+{ double s00 = C[0] + r, s01 = C[1], s10 = C[4], s11 = C[5] + r;
   double det = s00 * s11 - s01 * s10;
   if ( det == 0.0 )
-    Py_RETURN_NONE;
+    return -1;
   double i00 = s11 / det, i01 = -s01 / det, i10 = -s10 / det, i11 = s00 / det;
   double K[4][2];				/* K = C[:, 0:2] S^-1 */
   for(int i = 0; i < 4; i++)
@@ -702,8 +996,6 @@ py_kalman_update(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     K[i][1] = C[4 * i] * i01 + C[4 * i + 1] * i11;
   }
   double e0 = z[0] - x[0], e1 = z[1] - x[1];
-  double out[16];
-  PyObject *xn;
   if ( position_only )
   { /* the velocity rows of K zero; the Joseph form (_joseph) */
     K[2][0] = K[2][1] = K[3][0] = K[3][1] = 0.0;
@@ -727,14 +1019,47 @@ py_kalman_update(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 	out[4 * i + j] = y;
 	out[4 * j + i] = y;
       }
-    /* (X, Y) updated; u, v the same objects, as the Python tuple has them */
-    double xy[2] = { x[0] + K[0][0] * e0 + K[0][1] * e1,
-		     x[1] + K[1][0] * e0 + K[1][1] * e1 };
+    xn[0] = x[0] + K[0][0] * e0 + K[0][1] * e1;
+    xn[1] = x[1] + K[1][0] * e0 + K[1][1] * e1;
+    xn[2] = x[2];
+    xn[3] = x[3];
+  } else
+  { for(int i = 0; i < 4; i++)
+      xn[i] = x[i] + K[i][0] * e0 + K[i][1] * e1;
+    /* C - K (H C), H C = rows 0, 1 of C */
+    for(int i = 0; i < 4; i++)
+      for(int j = i; j < 4; j++)
+      { double y = C[4 * i + j] - K[i][0] * C[j] - K[i][1] * C[4 + j];
+	out[4 * i + j] = y;
+	out[4 * j + i] = y;
+      }
+  }
+  return 0;
+}
+
+static PyObject *
+py_kalman_update(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  double x[4], C[16], z[2], xv[4], out[16];
+  if ( nargs != 5 )
+  { PyErr_SetString(PyExc_TypeError, "kalman_update(x, C, z, r, position_only)");
+    return NULL;
+  }
+  if ( float_tuple(args[0], 4, x) < 0 || float_tuple(args[1], 16, C) < 0 ||
+       float_tuple(args[2], 2, z) < 0 || !PyFloat_CheckExact(args[3]) ||
+       (args[4] != Py_True && args[4] != Py_False) )
+    Py_RETURN_NONE;
+  int position_only = args[4] == Py_True;
+  if ( kalman_core(x, C, z, PyFloat_AS_DOUBLE(args[3]), position_only, xv, out) < 0 )
+    Py_RETURN_NONE;
+  PyObject *xn;
+  if ( position_only )
+  { /* (X, Y) updated; u, v the same objects, as the Python tuple has them */
     xn = PyTuple_New(4);
     if ( xn == NULL )
       return NULL;
     for(int i = 0; i < 2; i++)
-    { PyObject *f = PyFloat_FromDouble(xy[i]);
+    { PyObject *f = PyFloat_FromDouble(xv[i]);
       if ( f == NULL )
       { Py_DECREF(xn);
 	return NULL;
@@ -746,20 +1071,8 @@ py_kalman_update(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
       Py_INCREF(o);
       PyTuple_SET_ITEM(xn, i, o);
     }
-  } else
-  { double xv[4];
-    for(int i = 0; i < 4; i++)
-      xv[i] = x[i] + K[i][0] * e0 + K[i][1] * e1;
-    /* C - K (H C), H C = rows 0, 1 of C */
-    for(int i = 0; i < 4; i++)
-      for(int j = i; j < 4; j++)
-      { double y = C[4 * i + j] - K[i][0] * C[j] - K[i][1] * C[4 + j];
-	out[4 * i + j] = y;
-	out[4 * j + i] = y;
-      }
-    if ( (xn = float_tuple_new(xv, 4)) == NULL )
-      return NULL;
-  }
+  } else if ( (xn = float_tuple_new(xv, 4)) == NULL )
+    return NULL;
   PyObject *Cn = float_tuple_new(out, 16);
   if ( Cn == NULL )
   { Py_DECREF(xn);
@@ -774,6 +1087,84 @@ py_kalman_update(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   PyTuple_SET_ITEM(res, 0, xn);
   PyTuple_SET_ITEM(res, 1, Cn);
   return res;
+}
+
+/* The Python entry fix_update(state, Xv, Yv, T, r, position_only) -> the
+   state tuple after the fix, or None: execution.predictor.Predictor._update
+   in 'kalman' mode on a 4 x 4 state whose fix does not update the current
+   estimate (the caller's test): kalman_update on (X, Y, u, v) and C with
+   the fix (Xv, Yv) of variance r (eqs 22-24 as a Kalman filter), t_fix = T
+   and the interval's quiet flag True, the corrections' sum (JX, JY) grown
+   by the position change as (JX + X') - X; P, the current, the shafts, the
+   bias and CA the state's own objects (u, v too with position_only).  None
+   (nothing done) where the Python lines must run: a number that is not an
+   exact float, an augmented state, position_only not a bool, S singular. */
+static PyObject *
+py_fix_update(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 6 )
+  { PyErr_Format(PyExc_TypeError, "fix_update takes 6 arguments, got %zd", nargs);
+    return NULL;
+  }
+  PyObject *st = args[0];
+  if ( !PyTuple_CheckExact(st) || PyTuple_GET_SIZE(st) != S_N ||
+       PyTuple_GET_ITEM(st, S_CA) != Py_None || !PyFloat_CheckExact(args[1]) ||
+       !PyFloat_CheckExact(args[2]) || !PyFloat_CheckExact(args[3]) ||
+       !PyFloat_CheckExact(args[4]) || (args[5] != Py_True && args[5] != Py_False) )
+    Py_RETURN_NONE;
+  double x[4], C[16], xn[4], Cn[16], jx, jy;
+  for(int i = 0; i < 4; i++)
+  { PyObject *o = PyTuple_GET_ITEM(st, S_X + i);
+    if ( !PyFloat_CheckExact(o) )
+      Py_RETURN_NONE;
+    x[i] = PyFloat_AS_DOUBLE(o);
+  }
+  PyObject *pjx = PyTuple_GET_ITEM(st, S_JX), *pjy = PyTuple_GET_ITEM(st, S_JY);
+  if ( float_tuple(PyTuple_GET_ITEM(st, S_C), 16, C) < 0 || !PyFloat_CheckExact(pjx) ||
+       !PyFloat_CheckExact(pjy) )
+    Py_RETURN_NONE;
+  jx = PyFloat_AS_DOUBLE(pjx);
+  jy = PyFloat_AS_DOUBLE(pjy);
+  double z[2] = {PyFloat_AS_DOUBLE(args[1]), PyFloat_AS_DOUBLE(args[2])};
+  int position_only = args[5] == Py_True;
+  if ( kalman_core(x, C, z, PyFloat_AS_DOUBLE(args[4]), position_only, xn, Cn) < 0 )
+    Py_RETURN_NONE;
+  PyObject *res = PyTuple_New(S_N);
+  if ( res == NULL )
+    return NULL;
+  /* the new numbers: X', Y' (u', v' unless position_only), C', JX', JY' */
+  double jn[2] = {jx + xn[0] - x[0], jy + xn[1] - x[1]};
+  int nf = position_only ? 2 : 4;
+  for(int i = 0; i < nf; i++)
+  { PyObject *f = PyFloat_FromDouble(xn[i]);
+    if ( f == NULL )
+      goto fail;
+    PyTuple_SET_ITEM(res, S_X + i, f);
+  }
+  for(int i = 0; i < 2; i++)
+  { PyObject *f = PyFloat_FromDouble(jn[i]);
+    if ( f == NULL )
+      goto fail;
+    PyTuple_SET_ITEM(res, S_JX + i, f);
+  }
+  { PyObject *t = float_tuple_new(Cn, 16);
+    if ( t == NULL )
+      goto fail;
+    PyTuple_SET_ITEM(res, S_C, t);
+  }
+  /* the state's own objects; T and True for t_fix and the quiet flag */
+  for(int i = 0; i < S_N; i++)
+  { PyObject *o;
+    if ( PyTuple_GET_ITEM(res, i) != NULL )
+      continue;
+    o = i == S_TF ? args[3] : i == S_Q ? Py_True : PyTuple_GET_ITEM(st, i);
+    Py_INCREF(o);
+    PyTuple_SET_ITEM(res, i, o);
+  }
+  return res;
+fail:
+  Py_DECREF(res);
+  return NULL;
 }
 
 /* ---- the fixes' innovation test (execution.innovation_test) ---------- */
@@ -858,6 +1249,126 @@ py_noise_limited(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   Py_RETURN_FALSE;
 }
 
+/* ---- the fix gates' searches (execution.predictor.Predictor._gate,
+   _index) ------------------------------------------------------------ */
+
+/* xs[0..n-1] sorted in place, stably (sorted() of floats without NaNs gives
+   the same order: -0.0 and 0.0 are equal and keep their order). */
+static void
+stable_sort(double *xs, int n)
+{ for(int i = 1; i < n; i++)
+  { double x = xs[i];
+    int j = i;
+    while ( j > 0 && x < xs[j - 1] )
+    { xs[j] = xs[j - 1];
+      j--;
+    }
+    xs[j] = x;
+  }
+}
+
+/* execution.predictor._median of xs[0..n-1] (n >= 1, no NaN), sorting xs. */
+static double
+median_of(double *xs, int n)
+{ stable_sort(xs, n);
+  return n % 2 ? xs[n / 2] : 0.5 * (xs[n / 2 - 1] + xs[n / 2]);
+}
+
+#define CONS_FIXES_MAX 64
+
+/* The Python entry consistency(cons, lo, T, nfix, nmin, oX, oY) -> float or
+   None: the consistency gate's distance (Predictor._gate without
+   kf_consistency_follow_last): of the recent fixes' offsets cons (a list of
+   (T, oX, oY, accepted) tuples) those with lo <= T_i <= T, the last nfix of
+   them; with at least nmin, hypot(oX - median of their oX, oY - median of
+   their oY), the Python expressions (math.hypot as CPython 3.11 computes
+   it, common/_pymath.h); with fewer, -1.0 (not judged; a distance is never
+   negative).  None (the Python lines run) where they must: an item that is
+   not an exact tuple of exact floats, a NaN offset (sorted's order), nfix
+   outside [1, 64], no offsets to judge on. */
+static PyObject *
+py_consistency(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 7 )
+  { PyErr_Format(PyExc_TypeError, "consistency takes 7 arguments, got %zd", nargs);
+    return NULL;
+  }
+  PyObject *cons = args[0];
+  if ( !PyList_CheckExact(cons) || !PyFloat_CheckExact(args[1]) || !PyFloat_CheckExact(args[2]) ||
+       !PyLong_CheckExact(args[3]) || !PyLong_CheckExact(args[4]) ||
+       !PyFloat_CheckExact(args[5]) || !PyFloat_CheckExact(args[6]) )
+    Py_RETURN_NONE;
+  int overflow = 0;
+  long nfix = PyLong_AsLongAndOverflow(args[3], &overflow);
+  long nmin = overflow ? 0 : PyLong_AsLongAndOverflow(args[4], &overflow);
+  if ( overflow || nfix < 1 || nfix > CONS_FIXES_MAX )
+  { PyErr_Clear();
+    Py_RETURN_NONE;
+  }
+  double lo = PyFloat_AS_DOUBLE(args[1]), T = PyFloat_AS_DOUBLE(args[2]);
+  /* the last nfix matching offsets, in a ring */
+  double rx[CONS_FIXES_MAX], ry[CONS_FIXES_MAX];
+  long seen = 0;
+  for(Py_ssize_t i = 0; i < PyList_GET_SIZE(cons); i++)
+  { PyObject *c = PyList_GET_ITEM(cons, i);
+    if ( !PyTuple_CheckExact(c) || PyTuple_GET_SIZE(c) < 3 ||
+	 !PyFloat_CheckExact(PyTuple_GET_ITEM(c, 0)) || !PyFloat_CheckExact(PyTuple_GET_ITEM(c, 1)) ||
+	 !PyFloat_CheckExact(PyTuple_GET_ITEM(c, 2)) )
+      Py_RETURN_NONE;
+    double t = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(c, 0));
+    if ( lo <= t && t <= T )
+    { rx[seen % nfix] = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(c, 1));
+      ry[seen % nfix] = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(c, 2));
+      seen++;
+    }
+  }
+  int n = (int)(seen < nfix ? seen : nfix);
+  if ( n < nmin )
+    return PyFloat_FromDouble(-1.0);
+  if ( n == 0 )
+    Py_RETURN_NONE;			/* _median([]) raises: the Python lines' */
+  /* oldest first (the ring's order is the list's) */
+  double xs[CONS_FIXES_MAX], ys[CONS_FIXES_MAX];
+  for(int i = 0; i < n; i++)
+  { long at = (seen - n + i) % nfix;
+    xs[i] = rx[at];
+    ys[i] = ry[at];
+    if ( isnan(xs[i]) || isnan(ys[i]) )
+      Py_RETURN_NONE;
+  }
+  double mX = median_of(xs, n), mY = median_of(ys, n);
+  return PyFloat_FromDouble(phx_hypot(PyFloat_AS_DOUBLE(args[5]) - mX,
+				      PyFloat_AS_DOUBLE(args[6]) - mY));
+}
+
+/* The Python entry find(hist, T) -> j or None: bisect.bisect_right(hist, T,
+   key=record time) - 1 (Predictor._index), the same probes compared as
+   doubles; None where a probed time or T is not an exact float. */
+static PyObject *
+py_find(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 2 || !PyList_CheckExact(args[0]) )
+  { PyErr_SetString(PyExc_TypeError, "find(hist, T): a list and a time");
+    return NULL;
+  }
+  if ( !PyFloat_CheckExact(args[1]) )
+    Py_RETURN_NONE;
+  PyObject *hist = args[0];
+  double T = PyFloat_AS_DOUBLE(args[1]);
+  Py_ssize_t lo = 0, hi = PyList_GET_SIZE(hist);
+  while ( lo < hi )
+  { Py_ssize_t mid = (lo + hi) / 2;
+    double tm;
+    if ( rec_time(PyList_GET_ITEM(hist, mid), &tm) < 0 )
+      Py_RETURN_NONE;
+    if ( T < tm )
+      hi = mid;
+    else
+      lo = mid + 1;
+  }
+  return PyLong_FromSsize_t(lo - 1);
+}
+
 /* What execution/_law.c's compiled tick takes from this module (the capsule
    "execution._predictor.STEP_API"): the sizes it checks its arguments by,
    and step_record. */
@@ -882,12 +1393,27 @@ static PyMethodDef methods[] =
   { "replay", (PyCFunction)(void(*)(void))py_replay, METH_FASTCALL,
     "replay(k, hist, m, end, te, grace) -> m: the stored ticks of a fix's replay before te "
     "carried in one call (execution.predictor.Predictor._replay_fix)." },
+  { "fix_update", (PyCFunction)(void(*)(void))py_fix_update, METH_FASTCALL,
+    "fix_update(state, Xv, Yv, T, r, position_only) -> the state after the fix or None: "
+    "execution.predictor.Predictor._update in 'kalman' mode on a 4 x 4 state." },
   { "kalman_update", (PyCFunction)(void(*)(void))py_kalman_update, METH_FASTCALL,
     "kalman_update(x, C, z, r, position_only) -> (x, C) or None: a position fix's Kalman "
     "update (execution.predictor.kalman_update)." },
   { "noise_limited", (PyCFunction)(void(*)(void))py_noise_limited, METH_FASTCALL,
     "noise_limited(innov, n, threshold) -> bool or None: the zero-mean t test of the last n "
     "innovations (execution.innovation_test.noise_limited)." },
+  { "trim", (PyCFunction)(void(*)(void))py_trim, METH_FASTCALL,
+    "trim(hist, applied, history_s) -> True, False or None: the history's trim "
+    "(execution.predictor.Predictor._trim), the dropped records kept for the record step." },
+  { "consistency", (PyCFunction)(void(*)(void))py_consistency, METH_FASTCALL,
+    "consistency(cons, lo, T, nfix, nmin, oX, oY) -> float or None: the consistency gate's "
+    "distance from the recent fixes' median (execution.predictor.Predictor._gate)." },
+  { "find", (PyCFunction)(void(*)(void))py_find, METH_FASTCALL,
+    "find(hist, T) -> j or None: the history record at or before T "
+    "(execution.predictor.Predictor._index)." },
+  { "adv_state", (PyCFunction)(void(*)(void))py_adv_state, METH_FASTCALL,
+    "adv_state(k, state, a, t0, t1, kpsi, grace) -> the state tuple at t1 or None: one "
+    "interval of a 4 x 4 state (execution.predictor.Predictor._adv)." },
   { "adv", (PyCFunction)(void(*)(void))py_adv, METH_FASTCALL,
     "adv(k, X, Y, u, v, P, cX, cY, o1, o2, o3, o4, C, w1, w2, w3, w4, t0, t1, ta, psia, kpsi, "
     "bu, bv, station) -> 25-tuple or None: one predictor interval (execution.predictor_c)." },
