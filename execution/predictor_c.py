@@ -29,7 +29,7 @@ import struct
 import sys
 
 __all__ = ["COMPILED", "COMPILED_ENV", "KALMAN_UPDATE", "LIBRARY", "LOAD_ERROR", "NOISE_LIMITED",
-           "STEP_API", "Interval", "noise_limited"]
+           "TRIM", "FIND", "CONSISTENCY", "FIX_UPDATE", "STEP_API", "Interval", "noise_limited"]
 
 #: Environment variable: ``0`` makes the predictor use the Python reference
 #: even when the compiled interval is built (the results are the same).
@@ -44,6 +44,7 @@ _I_N = 39
 _O_N = 25
 _PACK_IN = struct.Struct(f"<{_I_N}d")
 _UNPACK_OUT = struct.Struct(f"<{_O_N}d")
+_PACK_D = struct.Struct("=d")     # a native double, as ctypes lays them out
 
 
 def _load():
@@ -79,15 +80,19 @@ def _entry():
         mod = importlib.util.module_from_spec(spec)
         loader.exec_module(mod)
         return (mod.adv, mod.step, getattr(mod, "replay", None), getattr(mod, "STEP_API", None),
-                getattr(mod, "kalman_update", None), getattr(mod, "noise_limited", None))
+                getattr(mod, "kalman_update", None), getattr(mod, "noise_limited", None),
+                getattr(mod, "trim", None), getattr(mod, "adv_state", None),
+                getattr(mod, "consistency", None), getattr(mod, "find", None),
+                getattr(mod, "fix_update", None))
     except (ImportError, AttributeError):
-        return None, None, None, None, None, None
+        return (None,) * 11
 
 
 _FN, LOAD_ERROR = _load()
 #: STEP_API: the capsule through which execution/_law.c's compiled tick makes
 #: the record step (`Interval.step`'s work); None without the library's entries
-_ADV, _STEP, _REPLAY, STEP_API, _KALMAN, _NOISE = _entry() if _FN is not None else (None,) * 6
+_ADV, _STEP, _REPLAY, STEP_API, _KALMAN, _NOISE, _TRIM, _ADV_STATE, _CONS, _FIND, _FIX_UPDATE = (
+    _entry() if _FN is not None else (None,) * 11)
 
 #: Whether `Interval` may be used: the library is built and loads, and
 #: ``PHOENIX_EXEC_COMPILED`` is not ``0``. `LOAD_ERROR` says why not, when
@@ -110,6 +115,31 @@ KALMAN_UPDATE = _KALMAN if COMPILED and _SUM_LEFT_TO_RIGHT else None
 #: given, the same result; None where the Python code must run it); None
 #: itself as `KALMAN_UPDATE` is
 NOISE_LIMITED = _NOISE if COMPILED and _SUM_LEFT_TO_RIGHT else None
+
+#: ``trim(hist, applied, history_s)``: `execution.predictor.Predictor._trim`
+#: compiled (True: trimmed, False: nothing to trim, None: the Python code must
+#: do it), the dropped history records kept for the compiled record step to
+#: build its next record in: the same history in fewer new objects (a trim
+#: no longer frees some 43 records at once); None without `COMPILED`
+TRIM = _TRIM if COMPILED else None
+
+#: ``find(hist, T)``: `execution.predictor.Predictor._index` compiled (the
+#: record at or before T, None where the Python code must search); None
+#: without `COMPILED`
+FIND = _FIND if COMPILED else None
+
+#: ``consistency(cons, lo, T, nfix, nmin, oX, oY)``: the consistency gate's
+#: distance compiled (`execution.predictor.Predictor._gate`, the same float;
+#: -1.0 when not judged, None where the Python code must run); it computes
+#: math.hypot as CPython up to 3.11 does (common/_pymath.h), so None itself
+#: as `KALMAN_UPDATE` is
+CONSISTENCY = _CONS if COMPILED and _SUM_LEFT_TO_RIGHT else None
+
+#: ``fix_update(state, Xv, Yv, T, r, position_only)``: `Predictor._update` in
+#: 'kalman' mode on a 4 x 4 state whose fix does not update the current (the
+#: state after the fix, None where the Python code must run): `KALMAN_UPDATE`
+#: with the state around it, so None itself as that is
+FIX_UPDATE = _FIX_UPDATE if COMPILED and _SUM_LEFT_TO_RIGHT else None
 
 
 def noise_limited(innov, n: int, alpha: float, threshold: float, compiled: bool = True) -> bool:
@@ -159,7 +189,7 @@ class Interval:
     """
 
     __slots__ = ("_k", "_kb", "_in", "_out", "_kp", "_ip", "_op", "_fn", "run", "step",
-                 "replay", "constants")
+                 "replay", "trim", "adv_state", "constants")
 
     def __init__(self, vp, lag, substeps, var_rate, q, qp, q_station, qp_station, q_thrust,
                  shaft_step_max):
@@ -199,14 +229,23 @@ class Interval:
         # on, up to where a fix falls or the Python code must go on; None
         # without the library's Python entry
         self.replay = functools.partial(_REPLAY, self._kb) if _REPLAY is not None else None
+        # trim(hist, applied, history_s): `TRIM` (`Predictor._trim`), None
+        # without it
+        self.trim = TRIM
+        # adv_state(state, a, t0, t1, kpsi, grace): `Predictor._adv` of a 4 x 4
+        # state without kf_lag_gain, the state tuple at t1 or None (the Python
+        # lines); None without the library's entry
+        self.adv_state = (functools.partial(_ADV_STATE, self._kb) if _ADV_STATE is not None
+                          else None)
 
     def set_q_thrust(self, q_thrust):
         """Set ``q_thrust`` (s) for the calls that follow: the force term's
         density after the predictor's NIS scale (``kf_thrust_adapt_*``),
         ``kf_thrust_accel_s`` times the scale, the same product the Python
         reference forms."""
-        self._k[_K_QF] = float(q_thrust)
-        self._kb[:] = bytes(self._k)
+        q = float(q_thrust)
+        self._k[_K_QF] = q                              # what the ctypes call reads
+        _PACK_D.pack_into(self._kb, 8 * _K_QF, q)       # and the Python entries
 
     def _run_ctypes(self, X, Y, u, v, P, cX, cY, o1, o2, o3, o4, C, w1, w2, w3, w4,
                     t0, t1, ta, psia, kpsi, bu, bv, station):
