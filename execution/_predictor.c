@@ -531,14 +531,17 @@ float_tuple_new(const double *v, int n)
 static PyObject *pool[POOL_MAX];	/* strong references, lists of R_N */
 static int pool_n;
 
-/* A kept record that only the pool holds (a new reference), or NULL. */
+/* A kept record that only the pool holds, still a list of R_N (a new
+   reference), or NULL.  A kept list can be reached from Python code while
+   it waits here (gc.get_objects(), gc.get_referrers()), which may change its
+   length: such a list is let go, as one someone holds. */
 static PyObject *
 pool_take(void)
 { while ( pool_n > 0 )
   { PyObject *r = pool[--pool_n];
-    if ( Py_REFCNT(r) == 1 )
+    if ( Py_REFCNT(r) == 1 && PyList_GET_SIZE(r) == R_N )
       return r;
-    Py_DECREF(r);			/* someone holds it (gc.get_objects): not ours */
+    Py_DECREF(r);			/* someone holds it or changed it: not ours */
   }
   return NULL;
 }

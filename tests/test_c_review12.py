@@ -1,16 +1,24 @@
 """Review findings in session 12's compiled code (engine/_fused.c's world
-loop `Tick.run`, tactical/_xchg.c, bridge/_reqrep.c): each test fails on
-the code before its fix (docs/PERFORMANCE.md 18.review). Whatever the
+loop `Tick.run`, execution/_predictor.c's record pool, tactical/_xchg.c,
+bridge/_reqrep.c): each test fails on the code before its fix
+(docs/PERFORMANCE.md 18.review; the crash in a child process). Whatever the
 Python reference does with a state it can be given, the compiled path does
 too, or declines to it before anything changed, counting nothing."""
 
 from __future__ import annotations
 
 import math
+import os
+import subprocess
+import sys
+import textwrap
 
 import pytest
 
 from engine import fused
+from execution import predictor_c
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 LOOP = getattr(fused, "LOOP_COMPILED", False)
 needs_loop = pytest.mark.skipif(not LOOP, reason=f"the world's loop not compiled ({fused.COMPILED_REASON})")
@@ -53,3 +61,40 @@ def test_a_python_tick_after_compiled_ones_in_one_call_is_counted_once(tmp_path,
     assert py[2] == (TICKS - 1, 1)
     assert c[2] == py[2]
     assert sum(c[3].made) + c[2][1] == TICKS
+
+
+def _child(code: str) -> subprocess.CompletedProcess:
+    """Run code in a fresh interpreter (a crash there is a failed test here)."""
+    return subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True,
+                          timeout=300, cwd=ROOT, env=dict(os.environ, PYTHONPATH=ROOT, PHOENIX_ROOT=ROOT))
+
+
+@pytest.mark.skipif(getattr(predictor_c, "TRIM", None) is None, reason="execution/_predictor.c's trim not there")
+@pytest.mark.process
+def test_a_kept_record_emptied_through_the_collector_is_not_written_past_its_end():
+    """The history's trim keeps the dropped records for the record step to
+    build in (execution/_predictor.c's pool); a kept list is still reachable
+    from Python (gc.get_objects()), and one emptied there was taken by the
+    step, which wrote its 29 items past the end of the list: SIGSEGV. A
+    kept list whose length changed is let go, as one someone holds."""
+    out = _child("""
+        import gc, sys
+        from tests.test_predictor_compiled import pair, VARIANTS
+        a, b = pair(VARIANTS["default"])
+        t = 0.0
+        for k in range(400):               # 40 s: past the 30 s history, so the trims keep records
+            t += 0.1
+            a.step(t, 0.3, 0.01)
+        live = {id(r) for p in (a, b) for r in p._hist}
+        n = 0
+        for o in gc.get_objects():         # the kept lists: held by the pool alone (+ these three)
+            if type(o) is list and len(o) == 29 and sys.getrefcount(o) == 4 and id(o) not in live:
+                o.clear()
+                n += 1
+        for k in range(50):
+            t += 0.1
+            a.step(t, 0.3, 0.01)
+        print(n > 0, len(a._hist[-1]), all(len(r) == 29 for r in a._hist))
+    """)
+    assert out.returncode == 0, (out.returncode, out.stderr[-2000:])
+    assert out.stdout.split() == ["True", "29", "True"], out.stdout
