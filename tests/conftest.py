@@ -281,7 +281,9 @@ def lockstep_world_run(run_dir: str, configure) -> dict:
     (as `tools/bench.py` runs its tick benchmark). ``configure(ss)`` is
     called on the started `sim.service.SimService` before its first tick.
 
-    Returns ``{"md5": {log: md5}, "stats": {level: its stats reply},
+    Returns ``{"md5": {log: md5}, "stats": {level: its stats reply, its
+    "handled" the requests handled after the launcher's set-up (the ring's
+    opening, the ticks' messages, the navs, the directives)},
     "ticks": ticks, "world_handled": requests the world's socket handled}``."""
     import hashlib
     import subprocess
@@ -301,6 +303,9 @@ def lockstep_world_run(run_dir: str, configure) -> dict:
         launcher.request("tactical", "peers", execution=eps["execution"], tactical=eps["tactical"])
         ss = SimService(World(sc, 1), run_dir, peer_timeout_s=120.0)
         ss.on_peers({"tactical": eps["tactical"], "execution": eps["execution"]}, None)
+        # the levels' counts so far: the launcher's pings and peers, which a busy
+        # machine may retry (Lazy Pirate), so that "handled" below is the run's own
+        base = {n: launcher.request(n, "stats")["handled"] for n in ("execution", "tactical")}
         strat = launcher.spawn("strategic", strategic_argv(resolve_mission("five_pose"), tank_arg(sc),
                                                            "--tactical", eps["tactical"], "--run-dir", run_dir),
                                stdout=subprocess.DEVNULL)
@@ -317,6 +322,8 @@ def lockstep_world_run(run_dir: str, configure) -> dict:
         assert ss.reason == "mission ended"
         assert strat.wait(120) == 0
         stats = {n: launcher.request(n, "stats") for n in ("execution", "tactical")}
+        for n, st in stats.items():      # from the first stats request on (it counts once)
+            st["handled"] -= base[n] + 1
         world_handled = ss.svc.handled
         ticks = ss.tick
     finally:
