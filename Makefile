@@ -27,6 +27,13 @@ ZMQIO := bridge/_zmqio.so
 # run their Python paths without it, or with PHOENIX_RING_COMPILED=0: the
 # same messages, refusals and bytes, tests/test_oneway_compiled.py).
 ONEWAY := bridge/_oneway.so
+# A service's usual request received (decode, check, seq, the handler) and
+# its usual reply sent (checked copy, then the caller in this process or the
+# encoded frames on the socket) in one call each (bridge/_reqrep.c, sending
+# through bridge/_zmqio.c's C API; bridge.service runs its Python paths
+# without it, or with PHOENIX_REQREP_COMPILED=0: the same messages, refusals
+# and bytes, tests/test_reqrep_compiled.py).
+REQREP := bridge/_reqrep.so
 # The world's log lines in one call (sim/_csvrow.cc, C++17 for std::to_chars;
 # sim/csvrow.py writes the same text in Python without it).
 CSVROW  := sim/_csvrow.so
@@ -102,7 +109,7 @@ export PHOENIX_ROOT := $(CURDIR)
 
 .PHONY: setup lib test test-fast test-prolog test-python test-python-fast mission console bench regress campaign envelope clean replay
 
-setup: $(STAMP) $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED) $(HELD)
+setup: $(STAMP) $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(REQREP) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED) $(HELD)
 
 $(STAMP): tools/setup.sh requirements.txt
 	bash tools/setup.sh
@@ -130,6 +137,9 @@ $(ZMQIO): bridge/_zmqio.c bridge/_zmqio_api.h $(STAMP)
 $(ONEWAY): bridge/_oneway.c bridge/_zmqio_api.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ bridge/_oneway.c -I"$(PYINC)"
 
+$(REQREP): bridge/_reqrep.c bridge/_zmqio_api.h $(STAMP)
+	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ bridge/_reqrep.c -I"$(PYINC)"
+
 $(CSVROW): sim/_csvrow.cc sim/_csvrow_api.h sim/_shortest.h sim/_ryu_tables.h $(STAMP)
 	c++ -O2 -g -Wall -Wextra -std=c++17 -fPIC -shared -o $@ sim/_csvrow.cc -I"$(PYINC)"
 
@@ -151,7 +161,7 @@ $(HELD): engine/_held.c engine/_inproc_capi.h $(STAMP)
 $(FIT): tactical/_fit.c tactical/_sample_api.h tactical/_path.h common/_capi.h common/_pymath.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ tactical/_fit.c -I"$(PYINC)" -lm
 
-lib: $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED) $(HELD)
+lib: $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(REQREP) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED) $(HELD)
 
 # Everything: the plunit suites and every Python test (pyproject.toml
 # configures pytest: markers, per-test timeout). tests/shards.py runs the
@@ -205,4 +215,4 @@ envelope: setup
 	  $(if $(WORKERS),--workers $(WORKERS)) $(if $(ENGINE),--engine $(ENGINE))
 
 clean:
-	rm -rf bridge/lib $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED) $(HELD) runs .pytest_cache
+	rm -rf bridge/lib $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(REQREP) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED) $(HELD) runs .pytest_cache

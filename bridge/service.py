@@ -34,6 +34,7 @@ from typing import Callable
 import zmq
 
 from . import oneway as _oneway
+from . import reqrep as _reqrep
 from . import wire
 from .schema import SCHEMA, Schema, SchemaError, decode, encode, error_reply, validate
 
@@ -144,6 +145,12 @@ class Service:
         cls = type(self)
         self.oneway_compiled = (cls.dispatch is Service.dispatch and cls.attached_refusal is Service.attached_refusal
                                 and cls._handle_oneway is Service._handle_oneway)
+        #: a request from the socket and a reply in one C call each
+        #: (`bridge.reqrep`, when built and not switched off); False: the
+        #: Python paths, their reference. The C receive hands the request to
+        #: its handler as `dispatch` does, so a subclass with a `dispatch` of
+        #: its own keeps the Python path
+        self.reqrep_compiled = _reqrep.receive is not None and cls.dispatch is Service.dispatch
 
     # -- registration ---------------------------------------------------
     def on(self, msg_type: str, handler: Callable[[dict, Pending], object], attached: tuple = ()) -> None:
@@ -186,6 +193,8 @@ class Service:
         request's) sent attached to the reply, each validated too; a caller in
         this process (`Pending.local`) gets them as validated copies.
         """
+        if self.reqrep_compiled and _reqrep.reply(self, pending, reply, attach) is None:
+            return                             # the usual reply, in one C call (bridge/_reqrep.c)
         reply = dict(reply)
         seq = reply["seq"] = pending.seq
         expected = self._reply_of.get(pending.request_type)
@@ -267,7 +276,10 @@ class Service:
             if receive is None or not self.oneway_compiled or receive(self, frames) is NotImplemented:
                 self._handle_oneway(frames, frames[4:])
             return
-        # any other message (and every one with `oneway_shortcut` off: the reference)
+        # any other message (and every one with `oneway_shortcut` off: the reference);
+        # a usual request in one C call (declined before anything changed: then in Python)
+        if self.reqrep_compiled and _reqrep.receive(self, frames) is True:
+            return
         i, extra = wire.split_attached(frames)
         if i < 1:
             self.rejected += 1
@@ -504,6 +516,7 @@ class Service:
 
 
 _oneway.load(Pending, DEFER, SEQ_MEMORY_PEERS)
+_reqrep.load(Pending, DEFER, SEQ_MEMORY_PEERS)
 
 
 def _salvage_seq(payload: bytes) -> int:

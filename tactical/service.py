@@ -68,6 +68,10 @@ PLANS_FILE = "tactical_plans.jsonl"
 #: ``--param``; the command line wins), for tools that start runs through run/supervisor.py.
 PARAMS_ENV = "PHOENIX_TACTICAL_PARAMS"
 
+#: The vehicle's state in an event (docs/INTERFACES.md), which a heartbeat
+#: and the end repeat from the last event handed over.
+_EVENT_STATE = ("t", "X_v", "Y_v", "Xdot", "Ydot", "psi", "r", "depth")
+
 #: The fields of a nav whose change sends it at once (the set-point, mode and
 #: phase): one C call makes the key tuple.
 _nav_key = operator.itemgetter("mode", "X_com", "Y_com", "psi_com", "depth_com", "phase", "Xdot_com",
@@ -243,9 +247,10 @@ class TacticalService:
 
     # -- event flow -----------------------------------------------------
     def _event(self, kind: str, detail: str = "") -> dict:
-        ev = dict(self.last_event) if self.last_event else {
-            "t": 0.0, "X_v": 0.0, "Y_v": 0.0, "Xdot": 0.0, "Ydot": 0.0,
-            "psi": 0.0, "r": 0.0, "depth": 0.0}
+        """An event of ``kind`` (a heartbeat, the end) at the vehicle's state
+        of the last event handed over (zeros before the first)."""
+        last = self.last_event
+        ev = {k: last[k] for k in _EVENT_STATE} if last else dict.fromkeys(_EVENT_STATE, 0.0)
         ev.update(type="event", kind=kind, detail=detail)
         return ev
 
@@ -253,7 +258,9 @@ class TacticalService:
         if self.pending_directive is not None and self.events:
             ev = dict(self.events.popleft())
             ev["type"] = "event"
-            self.last_event = {k: ev[k] for k in ("t", "X_v", "Y_v", "Xdot", "Ydot", "psi", "r", "depth")}
+            # the event as handed over (`Service.reply` sends a copy of it); `_event`
+            # takes the vehicle's state from it when a heartbeat or the end needs it
+            self.last_event = ev
             self.svc.reply(self.pending_directive, ev)
             self.pending_directive = None
             self.awaiting_ack = True
