@@ -40,7 +40,9 @@ import math
 import operator
 import os
 import time
+import types
 
+from bridge import reqrep as _reqrep
 from bridge.client import Client
 from bridge.schema import SchemaError, error_reply
 from bridge.service import DEFAULT_BIND, DEFER, Service
@@ -67,6 +69,10 @@ PLANS_FILE = "tactical_plans.jsonl"
 #: Environment variable with TacticalParams changes, ``NAME=VALUE`` separated by spaces (as
 #: ``--param``; the command line wins), for tools that start runs through run/supervisor.py.
 PARAMS_ENV = "PHOENIX_TACTICAL_PARAMS"
+
+#: ``PHOENIX_XCHG_COMPILED=0``: the event handed over and the directive handled
+#: by the Python methods (the reference) even when ``tactical/_xchg.so`` is built.
+XCHG_ENV = "PHOENIX_XCHG_COMPILED"
 
 #: The vehicle's state in an event (docs/INTERFACES.md), which a heartbeat
 #: and the end repeat from the last event handed over.
@@ -116,7 +122,15 @@ class TacticalService:
         s = self.svc
         s.on("peers", self.on_peers)
         s.on("sonar", self.on_sonar, attached=("estimate",))
-        s.on("directive", self.on_directive)
+        # the exchange with the strategic level in one C call each way (tactical/_xchg.c)
+        # when built, for this class as it is; else the Python methods
+        compiled = _xchg is not None and type(self) is TacticalService and _PYTHON_XCHG == (
+            TacticalService._deliver, TacticalService.on_directive, TacticalService._release_tick)
+        #: what hands the events over and handles the directive: the compiled calls, or why not
+        self.xchg_path = "tactical/_xchg.c" if compiled else XCHG_REASON if _xchg is None else "Python"
+        if compiled:
+            self._deliver = types.MethodType(_xchg.deliver, self)
+        s.on("directive", types.MethodType(_xchg.directive, self) if compiled else self.on_directive)
         s.on("state_query", self.on_state_query)
         s.on("contact", self.on_contact)
         s.on("ring", s.on_ring)             # the world opens the ring: on to the world itself
@@ -266,6 +280,10 @@ class TacticalService:
             self.awaiting_ack = True
             self.last_event_wall = time.monotonic()
 
+    #: the Python `_deliver` (the reference), which the compiled one calls for
+    #: an event that is not a plain dict (tactical/_xchg.c)
+    _deliver_python = _deliver
+
     def _release_tick(self) -> None:
         if self.held_tick is not None and (not self.awaiting_ack or self.end):
             pending, head, handed = self.held_tick
@@ -290,6 +308,21 @@ class TacticalService:
         if self.view is not None:
             self.view.close()
             self.view = None
+
+
+#: The Python methods the compiled exchange stands for (tactical/_xchg.c): a
+#: class whose methods were replaced since (a recorder, a test) keeps them.
+_PYTHON_XCHG = (TacticalService._deliver, TacticalService.on_directive, TacticalService._release_tick)
+
+try:
+    if os.environ.get(XCHG_ENV, "1") == "0":
+        raise ImportError(f"{XCHG_ENV}=0")
+    from tactical import _xchg
+    _xchg.init(defer=DEFER, reply=_reqrep.reply, deque_type=collections.deque)
+    XCHG_REASON = "tactical/_xchg.c"
+except ImportError as _exc:         # not built (``make setup`` builds it), or switched off
+    _xchg = None
+    XCHG_REASON = f"Python ({_exc})"
 
 
 def parse_params(items: list[str]) -> dict:
