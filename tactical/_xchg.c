@@ -35,8 +35,8 @@
     reads them (the console's state, tests, engine.tickprof's hooks of
     _deliver and of the handler table) sees what the Python path leaves.
     Only an exact TacticalService is given these (tactical/service.py);
-    a _deliver or _release_tick set on the instance is called as a method,
-    as the Python would.  Counts and timings: docs/PERFORMANCE.md 18.xchg. */
+    a _release_tick or a service's reply set on the instance is called as
+    a method, as the Python would.  Counts and timings: docs/PERFORMANCE.md 18.xchg. */
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -46,6 +46,8 @@ static struct
 { PyObject *defer;			/* bridge.service.DEFER */
   PyObject *reply;			/* bridge.reqrep.reply (bridge/_reqrep.c), or None */
   PyObject *deque_type;			/* collections.deque */
+  PyObject *service_reply;		/* bridge.service.Service.reply (the function) */
+  PyObject *release_tick;		/* TacticalService._release_tick (the function) */
   int ready;
 } G;
 
@@ -105,18 +107,20 @@ call_method0(PyObject *obj, PyObject *name)
   return r ? 0 : -1;
 }
 
-/* 1 when ts's own __dict__ has `name` (a method set on the instance: then
-   called as a method, as the Python would), 0 when not, -1 on error */
+/* 1 when obj.name is obj's bound method of `func` (the class's, not one
+   set on the instance or a subclass's), 0 when not, -1 on error.  Read as
+   the attribute (no look at obj's __dict__ itself: on CPython 3.11 asking
+   for it turns the instance's inline attribute values into a dict, which
+   makes every later attribute read of the object slower). */
 static int
-own_attr(PyObject *ts, PyObject *name)
-{ PyObject **dp = _PyObject_GetDictPtr(ts), *d;
+is_method_of(PyObject *obj, PyObject *name, PyObject *func)
+{ PyObject *v = PyObject_GetAttr(obj, name);
 
-  if ( !dp || !(d = *dp) )
-    return 0;
-  PyObject *v = PyDict_GetItemWithError(d, name);	/* str keys: no Python code */
-  if ( v )
-    return 1;
-  return PyErr_Occurred() ? -1 : 0;
+  if ( !v )
+    return -1;
+  int r = PyMethod_Check(v) && PyMethod_GET_FUNCTION(v) == func && PyMethod_GET_SELF(v) == obj;
+  Py_DECREF(v);
+  return r;
 }
 
 /* svc.reply(pending, msg, attach=attach): bridge/_reqrep.c's reply when the
@@ -128,10 +132,9 @@ service_reply(PyObject *svc, PyObject *pending, PyObject *msg, PyObject *attach)
   int b;
 
   if ( G.reply != Py_None )
-  { if ( (b = own_attr(svc, s_reply)) == 0 )
-      b = attr_true(svc, s_reqrep_compiled) == 1 ? 1 : (PyErr_Occurred() ? -1 : 0);
-    else if ( b > 0 )
-      b = 0;				/* a reply of the instance's own: called below */
+  { /* Service.reply itself (not one set on the instance), on the compiled way */
+    if ( (b = is_method_of(svc, s_reply, G.service_reply)) == 1 )
+      b = attr_true(svc, s_reqrep_compiled);
     if ( b < 0 )
       return -1;
     if ( b )
@@ -228,8 +231,8 @@ release_tick(PyObject *ts)
 { PyObject *held, *pending = NULL, *head = NULL, *handed = NULL, *end = NULL, *svc = NULL;
   int rc = -1, b;
 
-  if ( (b = own_attr(ts, s_release_tick)) != 0 )
-    return b < 0 ? -1 : call_method0(ts, s_release_tick);
+  if ( (b = is_method_of(ts, s_release_tick, G.release_tick)) != 1 )
+    return b < 0 ? -1 : call_method0(ts, s_release_tick);	/* one of the instance's own */
   if ( !(held = PyObject_GetAttr(ts, s_held_tick)) )
     return -1;
   if ( held == Py_None )
@@ -351,15 +354,16 @@ directive(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 
 static PyObject *
 init(PyObject *self, PyObject *args, PyObject *kw)
-{ static char *names[] = { "defer", "reply", "deque_type", NULL };
-  PyObject *defer, *reply, *deque_type;
+{ static char *names[] = { "defer", "reply", "deque_type", "service_reply", "release_tick", NULL };
+  PyObject *defer, *reply, *deque_type, *service_reply, *release_tick;
 
   (void)self;
   if ( G.ready )
   { PyErr_SetString(PyExc_RuntimeError, "tactical._xchg: init() was called already");
     return NULL;
   }
-  if ( !PyArg_ParseTupleAndKeywords(args, kw, "OOO!:init", names, &defer, &reply, &PyType_Type, &deque_type) )
+  if ( !PyArg_ParseTupleAndKeywords(args, kw, "OOO!O!O!:init", names, &defer, &reply, &PyType_Type, &deque_type,
+				    &PyFunction_Type, &service_reply, &PyFunction_Type, &release_tick) )
     return NULL;
   if ( reply != Py_None && !PyCallable_Check(reply) )
   { PyErr_SetString(PyExc_TypeError, "tactical._xchg: reply must be callable or None");
@@ -368,13 +372,16 @@ init(PyObject *self, PyObject *args, PyObject *kw)
   G.defer = Py_NewRef(defer);
   G.reply = Py_NewRef(reply);
   G.deque_type = Py_NewRef(deque_type);
+  G.service_reply = Py_NewRef(service_reply);
+  G.release_tick = Py_NewRef(release_tick);
   G.ready = 1;
   Py_RETURN_NONE;
 }
 
 static PyMethodDef methods[] = {
   {"init", (PyCFunction)(void (*)(void))init, METH_VARARGS | METH_KEYWORDS,
-   "init(defer=, reply=, deque_type=): bridge.service.DEFER, bridge.reqrep.reply (or None), collections.deque (once)"},
+   "init(defer=, reply=, deque_type=, service_reply=, release_tick=): bridge.service.DEFER, bridge.reqrep.reply "
+   "(or None), collections.deque, Service.reply, TacticalService._release_tick (once)"},
   {"deliver", deliver, METH_O, "deliver(ts): TacticalService._deliver of ts"},
   {"directive", (PyCFunction)(void (*)(void))directive, METH_FASTCALL,
    "directive(ts, msg, pending) -> DEFER: TacticalService.on_directive of ts (declined to it when not usual)"},

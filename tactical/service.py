@@ -318,7 +318,8 @@ try:
     if os.environ.get(XCHG_ENV, "1") == "0":
         raise ImportError(f"{XCHG_ENV}=0")
     from tactical import _xchg
-    _xchg.init(defer=DEFER, reply=_reqrep.reply, deque_type=collections.deque)
+    _xchg.init(defer=DEFER, reply=_reqrep.reply, deque_type=collections.deque, service_reply=Service.reply,
+               release_tick=TacticalService._release_tick)
     XCHG_REASON = "tactical/_xchg.c"
 except ImportError as _exc:         # not built (``make setup`` builds it), or switched off
     _xchg = None

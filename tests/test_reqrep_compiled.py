@@ -396,3 +396,10 @@ def test_five_pose_played_back_the_same_with_and_without_the_compiled_exchange(t
         res[name] = json.loads(out.stdout.strip().splitlines()[-1])
     assert res["compiled"] == res["python"]
     assert res["compiled"]["md5"]["telemetry.csv"].startswith("4566aaa0")
+
+
+def test_the_bench_names_the_compiled_exchange():
+    from tools.bench import compiled_paths
+    names = compiled_paths().split(",")
+    assert ("reqrep" in names) == (reqrep.receive is not None)
+    assert ("xchg" in names) == (tservice._xchg is not None)

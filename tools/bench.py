@@ -749,17 +749,22 @@ def compiled_paths() -> str:
     in-process engine's usual tick in one call, engine/_fused.c), ``oneway``
     (the lockstep ring's one-way message received and sent in one call each,
     bridge/_oneway.c), ``held`` (the in-process engine's nav request with a
-    fix in one call, engine/_held.c); a bench without one is slower for that
+    fix in one call, engine/_held.c), ``reqrep`` (a service's request received
+    and its reply sent in one call each, bridge/_reqrep.c), ``xchg`` (the
+    tactical service's event handed over and directive handled in one call
+    each, tactical/_xchg.c); a bench without one is slower for that
     reason alone (the results are the same)."""
-    from bridge import oneway, service, wire  # noqa: F401 - bridge.service binds bridge.oneway
+    from bridge import oneway, reqrep, service, wire  # noqa: F401 - bridge.service binds oneway and reqrep
     from engine import fused, held
     from execution import law, predictor_c
     from sim import csvrow, dynamics, world
     from tactical import compiled as tact
+    from tactical import service as tservice
     on = [n for n, c in (("plant", dynamics.COMPILED), ("world", world.COMPILED), ("csvrow", csvrow.COMPILED),
                          ("predictor", predictor_c.COMPILED), ("law", law.COMPILED), ("tact", tact.COMPILED),
                          ("fit", tact.FIT_COMPILED), ("wire", wire.COMPILED), ("fused", fused.COMPILED),
-                         ("oneway", oneway.receive is not None), ("held", held.COMPILED)) if c]
+                         ("oneway", oneway.receive is not None), ("held", held.COMPILED),
+                         ("reqrep", reqrep.receive is not None), ("xchg", tservice._xchg is not None)) if c]
     return ",".join(on) or "none"
 
 
