@@ -403,3 +403,27 @@ def test_the_bench_names_the_compiled_exchange():
     names = compiled_paths().split(",")
     assert ("reqrep" in names) == (reqrep.receive is not None)
     assert ("xchg" in names) == (tservice._xchg is not None)
+
+
+@needs_xchg
+def test_tactical_compiled_calls_a_reply_or_release_set_on_the_instance():
+    """A reply (or `_release_tick`) set on the instance is what the Python
+    calls (``self.svc.reply``), so the compiled way calls it too."""
+    ts = tservice.TacticalService(heartbeat_s=1e9)
+    got = []
+    try:
+        ts.svc.reply = lambda pending, msg, attach=None: got.append(("reply", msg["type"], attach))
+        ts.held_tick = (Pending(None, 5, "sonar", 0.0, local=print), _head(0.5), None)
+        with open(DIRECTIVES, encoding="utf-8") as fh:
+            d = json.load(fh)["directives"][0]
+        ts.svc.handlers["directive"]({"type": "directive", "seq": 1, **d}, Pending(None, 1, "directive", 0.0, local=print))
+        ts.events.append({"kind": "fix", "t": 0.5, "X_v": 1.0, "Y_v": 2.0, "Xdot": 0.0, "Ydot": 0.0, "psi": 0.1,
+                          "r": 0.0, "depth": 0.4, "detail": ""})
+        ts._deliver()
+        assert got == [("reply", "head_command", None), ("reply", "event", None)]
+        ts._release_tick = lambda: got.append("release")
+        ts.svc.handlers["directive"]({"type": "directive", "seq": 2, **d}, Pending(None, 2, "directive", 0.0, local=print))
+        assert got[-1] == "release"
+    finally:
+        ts.close()
+        ts.svc.close()
