@@ -358,10 +358,6 @@ init(PyObject *self, PyObject *args, PyObject *kw)
   PyObject *defer, *reply, *deque_type, *service_reply, *release_tick;
 
   (void)self;
-  if ( G.ready )
-  { PyErr_SetString(PyExc_RuntimeError, "tactical._xchg: init() was called already");
-    return NULL;
-  }
   if ( !PyArg_ParseTupleAndKeywords(args, kw, "OOO!O!O!:init", names, &defer, &reply, &PyType_Type, &deque_type,
 				    &PyFunction_Type, &service_reply, &PyFunction_Type, &release_tick) )
     return NULL;
@@ -369,11 +365,15 @@ init(PyObject *self, PyObject *args, PyObject *kw)
   { PyErr_SetString(PyExc_TypeError, "tactical._xchg: reply must be callable or None");
     return NULL;
   }
-  G.defer = Py_NewRef(defer);
-  G.reply = Py_NewRef(reply);
-  G.deque_type = Py_NewRef(deque_type);
-  G.service_reply = Py_NewRef(service_reply);
-  G.release_tick = Py_NewRef(release_tick);
+  /* called again when tactical/service.py runs a second time in the process
+     (``python -m tactical.service`` forked from the fork server, which had
+     imported it): the last one's objects are used (an instance of the other
+     class then finds its own _release_tick is not G's, and calls it) */
+  Py_XSETREF(G.defer, Py_NewRef(defer));
+  Py_XSETREF(G.reply, Py_NewRef(reply));
+  Py_XSETREF(G.deque_type, Py_NewRef(deque_type));
+  Py_XSETREF(G.service_reply, Py_NewRef(service_reply));
+  Py_XSETREF(G.release_tick, Py_NewRef(release_tick));
   G.ready = 1;
   Py_RETURN_NONE;
 }
@@ -381,7 +381,7 @@ init(PyObject *self, PyObject *args, PyObject *kw)
 static PyMethodDef methods[] = {
   {"init", (PyCFunction)(void (*)(void))init, METH_VARARGS | METH_KEYWORDS,
    "init(defer=, reply=, deque_type=, service_reply=, release_tick=): bridge.service.DEFER, bridge.reqrep.reply "
-   "(or None), collections.deque, Service.reply, TacticalService._release_tick (once)"},
+   "(or None), collections.deque, Service.reply, TacticalService._release_tick (the last call's are used)"},
   {"deliver", deliver, METH_O, "deliver(ts): TacticalService._deliver of ts"},
   {"directive", (PyCFunction)(void (*)(void))directive, METH_FASTCALL,
    "directive(ts, msg, pending) -> DEFER: TacticalService.on_directive of ts (declined to it when not usual)"},

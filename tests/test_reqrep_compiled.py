@@ -427,3 +427,32 @@ def test_tactical_compiled_calls_a_reply_or_release_set_on_the_instance():
     finally:
         ts.close()
         ts.svc.close()
+
+
+@needs_xchg
+@pytest.mark.filterwarnings("ignore:.tactical.service. found in sys.modules")
+def test_tactical_service_runs_again_in_a_process_that_imported_it():
+    """The fork server imports tactical.service, then a child runs it afresh
+    as ``__main__`` (run/zygote.py): the second run's class takes the
+    compiled way too, and the first one's instances still release their
+    held ticks (through the Python ``_release_tick``)."""
+    import runpy
+    ns = runpy.run_module("tactical.service", run_name="tactical_again")
+    with open(DIRECTIVES, encoding="utf-8") as fh:
+        d = json.load(fh)["directives"][0]
+    try:
+        for cls in (ns["TacticalService"], tservice.TacticalService):
+            ts = cls(heartbeat_s=1e9)
+            got = []
+            try:
+                assert ts.xchg_path == "tactical/_xchg.c"
+                ts.held_tick = (Pending(None, 5, "sonar", 0.0, local=lambda *a: got.append(a)), _head(0.5), None)
+                r = ts.svc.handlers["directive"]({"type": "directive", "seq": 1, **d},
+                                                 Pending(None, 1, "directive", 0.0, local=print))
+                assert r is DEFER and ts.held_tick is None and got[0][0]["end"] is False
+            finally:
+                ts.close()
+                ts.svc.close()
+    finally:   # this module's objects again, for the tests after this one
+        tservice._xchg.init(defer=DEFER, reply=reqrep.reply, deque_type=collections.deque,
+                            service_reply=Service.reply, release_tick=tservice.TacticalService._release_tick)
