@@ -9,19 +9,32 @@ integration, the cost accounting) and returns True, or returns False having
 changed nothing, and `step` runs its Python lines. What it leaves to Python,
 and why its messages need no other check, is in engine/_fused.c's head.
 
+It also gives the tick a ``loop``, its own `run` method:
+`SimService.run`'s loop calls it in place of `step`, and it makes
+ticks one after the other for as long as the loop's turns between them
+would do nothing (its zero-timeout poll returning at once: no request
+queued, the look at the sockets not due; not stopping, still running),
+so that those turns cost no Python (engine/_fused.c, ``Tick_run``).
+
 The Python lines are the reference: ``PHOENIX_ENGINE_COMPILED=0`` (or the
-extension not built) runs them alone. tests/test_engine_fused.py checks that
-both give the same bytes, replies and counters.
+extension not built) runs them alone; ``PHOENIX_LOOP_COMPILED=0`` keeps the
+compiled tick and runs the world's loop in Python. tests/test_engine_fused.py
+and tests/test_fused_loop.py check that every way gives the same bytes,
+replies and counters.
 """
 
 from __future__ import annotations
 
 import os
 
-__all__ = ["COMPILED", "COMPILED_REASON", "ENV_COMPILED", "attach", "dispatch_failed"]
+__all__ = ["COMPILED", "COMPILED_REASON", "ENV_COMPILED", "ENV_LOOP", "LOOP_COMPILED", "attach",
+           "dispatch_failed"]
 
 #: The switch: ``PHOENIX_ENGINE_COMPILED=0`` runs the Python tick alone.
 ENV_COMPILED = "PHOENIX_ENGINE_COMPILED"
+#: The loop's switch: ``PHOENIX_LOOP_COMPILED=0`` runs the world's loop in
+#: Python (`SimService.run`'s turns), each tick still the compiled one.
+ENV_LOOP = "PHOENIX_LOOP_COMPILED"
 
 try:
     if os.environ.get(ENV_COMPILED, "1") == "0":
@@ -32,6 +45,18 @@ except ImportError as _exc:         # not built (``make setup`` builds it), or s
     _fused = None
     COMPILED_REASON = f"Python ({_exc})"
 COMPILED = _fused is not None
+
+from bridge.inproc import Group as _Group       # noqa: E402 - after the switch, as the rest
+from bridge.service import Service as _Service  # noqa: E402
+from sim.service import SimService as _SimService  # noqa: E402
+
+#: The world loop's own calls as this module found them when imported: the
+#: compiled loop (`Tick.run`) stands for the loop's turns only while the
+#: world service's ``step``, its service's ``poll`` and the group's ``poll``
+#: are these (a wrapper put in place later, a profiler's, sees every turn).
+_LOOP_CALLS = {"step_fn": _SimService.step, "svc_poll_fn": _Service.poll, "group_poll_fn": _Group.poll}
+#: The world's loop runs its quiet turns in C (`Tick.run`) when the tick does.
+LOOP_COMPILED = COMPILED and os.environ.get(ENV_LOOP, "1") != "0"
 
 #: The names the execution service's ``sensors`` handler closes over
 #: (execution/service.py serve_level) that the compiled tick works on.
@@ -84,13 +109,38 @@ def _log_writes(ss) -> dict:
             "sonar_raw": ss.sonar_log._raw_write}
 
 
+def _t_s_reads(self):
+    """What engine/_fused.c's ``world_t_s`` reads in place of `World.t_s`'s getter."""
+    return self._t_now if self._core is None else self._core.t_now
+
+
+def _world_t_s():
+    """`sim.world.World.t_s` when it is a read-only property whose getter
+    does what engine/_fused.c's ``world_t_s`` does without calling it (the
+    same instructions as `_t_s_reads`); else None, and the tick reads
+    ``world.t_s``."""
+    import dis
+    from sim.world import World
+    prop = World.__dict__.get("t_s")
+    if type(prop) is not property or prop.fset is not None or prop.fdel is not None:
+        return None
+
+    def steps(fn):
+        return [(i.opname, i.argval) for i in dis.get_instructions(fn) if i.opname not in ("RESUME", "NOP")]
+    try:
+        same = steps(prop.fget) == steps(_t_s_reads)
+    except TypeError:                   # a getter that is not a Python function
+        same = False
+    return prop if same else None
+
+
 def attach(engine) -> str:
     """Give ``engine.sim`` the compiled tick when it can take the engine's
     ticks; returns what runs them (for the log): the compiled tick, or why
     the Python lines run alone."""
     if _fused is None:
         return COMPILED_REASON
-    from bridge import wire
+    from bridge import inproc, wire
     from bridge.inproc import LocalCall, Received
     from bridge.schema import _FAST, _accept_spec, SCHEMA
     from bridge.service import Pending
@@ -129,7 +179,14 @@ def attach(engine) -> str:
         "clock": sim_service._clock, "received": Received, "local_call": LocalCall,
         "pending": Pending, "dispatch_failed": dispatch_failed,
         "max_list": SCHEMA.max_list, "max_attached": wire.MAX_ATTACHED,
+        # the world's loop around the tick (`Tick.run`): the group's clock and the
+        # loop's own calls (`_LOOP_CALLS`)
+        "monotonic": inproc.time.monotonic, **_LOOP_CALLS,
+        # World.t_s, whose two reads the tick makes without its getter (world_t_s)
+        "t_s_prop": _world_t_s(),
     }
     refs.update(_log_writes(ss))
-    ss.fused = _fused.Tick(refs)
+    tick = ss.fused = _fused.Tick(refs)
+    if LOOP_COMPILED:
+        tick.loop = tick.run            # on the Tick, not the world service (see SimService.run)
     return COMPILED_REASON
