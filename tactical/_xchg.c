@@ -341,9 +341,11 @@ directive(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   }
   if ( PyObject_SetAttr(ts, s_awaiting_ack, Py_False) < 0 || PyObject_SetAttr(ts, s_pending_directive, pending) < 0 )
     return NULL;
-  /* self._deliver(): an event already waiting answers at once (the method:
-     engine.tickprof and tests may have set their own on the instance) */
-  if ( (b = attr_true(ts, s_events)) < 0 || (b && call_method0(ts, s_deliver) < 0) )
+  /* self._deliver(): an event already waiting answers at once.  Called as
+     the method, whether or not an event waits, as the Python calls it: a
+     _deliver set on the instance (engine.tickprof's, a test's) sees every
+     call */
+  if ( call_method0(ts, s_deliver) < 0 )
     return NULL;
   if ( release_tick(ts) < 0 )
     return NULL;

@@ -7,6 +7,7 @@ too, or declines to it before anything changed, counting nothing."""
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import subprocess
@@ -15,13 +16,17 @@ import textwrap
 
 import pytest
 
+from bridge.service import DEFER, Pending
 from engine import fused
 from execution import predictor_c
+from tactical import service as tservice
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 LOOP = getattr(fused, "LOOP_COMPILED", False)
 needs_loop = pytest.mark.skipif(not LOOP, reason=f"the world's loop not compiled ({fused.COMPILED_REASON})")
+
+needs_xchg = pytest.mark.skipif(tservice._xchg is None, reason=f"not compiled: {tservice.XCHG_REASON}")
 
 if LOOP:
     from tests.test_fused_loop import TICKS, _loop, quiet_sockets  # noqa: F401 - a fixture
@@ -98,3 +103,33 @@ def test_a_kept_record_emptied_through_the_collector_is_not_written_past_its_end
     """)
     assert out.returncode == 0, (out.returncode, out.stderr[-2000:])
     assert out.stdout.split() == ["True", "29", "True"], out.stdout
+
+
+@needs_xchg
+def test_the_compiled_directive_calls_the_instances_deliver_with_no_event_waiting():
+    """on_directive calls ``self._deliver()`` whether or not an event waits;
+    tactical/_xchg.c called it only when one did, so a `_deliver` set on the
+    instance (a profiler's, a test's) missed the calls with none: 0 calls
+    where the Python method makes 1."""
+    from tests.test_reqrep_compiled import DIRECTIVES, _twins
+    with open(DIRECTIVES, encoding="utf-8") as fh:
+        d = next(x for x in json.load(fh)["directives"] if x["action"] != "end")
+    calls = []
+    for ts in _twins():                 # the compiled service, then the Python one
+        try:
+            n = [0]
+            inner = ts._deliver
+
+            def hooked(inner=inner, n=n):
+                n[0] += 1
+                inner()
+            ts._deliver = hooked
+            assert not ts.events
+            r = ts.svc.handlers["directive"]({"type": "directive", "seq": 1, **d},
+                                              Pending(None, 1, "directive", 0.0, local=lambda *a: None))
+            assert r is DEFER and ts.pending_directive is not None
+            calls.append(n[0])
+        finally:
+            ts.close()
+            ts.svc.close()
+    assert calls == [1, 1]
