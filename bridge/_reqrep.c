@@ -268,7 +268,9 @@ recv_check(PyObject *service, PyObject *frames, Recv *r)
     return 0;
   /* the frames as they are now: the list is not ours, and the handler runs later */
   if ( !(r->fr = PyList_AsTuple(frames)) )
+  { PyErr_Clear();			/* declined: the Python path asks again (and raises) */
     return 0;
+  }
   f = &PyTuple_GET_ITEM(r->fr, 0);
   for(i = 0; i < n; i++)
     if ( !PyBytes_CheckExact(f[i]) || (i > 0 && bytes_eq(f[i], G.attached)) )

@@ -16,6 +16,7 @@ import textwrap
 
 import pytest
 
+from bridge import reqrep
 from bridge.service import DEFER, Pending
 from engine import fused
 from execution import predictor_c
@@ -27,6 +28,8 @@ LOOP = getattr(fused, "LOOP_COMPILED", False)
 needs_loop = pytest.mark.skipif(not LOOP, reason=f"the world's loop not compiled ({fused.COMPILED_REASON})")
 
 needs_xchg = pytest.mark.skipif(tservice._xchg is None, reason=f"not compiled: {tservice.XCHG_REASON}")
+
+needs_reqrep = pytest.mark.skipif(reqrep.receive is None, reason=f"not compiled: {reqrep.COMPILED_REASON}")
 
 if LOOP:
     from tests.test_fused_loop import TICKS, _loop, quiet_sockets  # noqa: F401 - a fixture
@@ -133,3 +136,40 @@ def test_the_compiled_directive_calls_the_instances_deliver_with_no_event_waitin
             ts.close()
             ts.svc.close()
     assert calls == [1, 1]
+
+
+@needs_reqrep
+@pytest.mark.process
+def test_a_request_whose_frames_cannot_be_copied_is_declined_with_no_error_set():
+    """receive() copies the frame list into a tuple first; a list of 20
+    frames or more is a new allocation (no free list), and when it failed
+    the old code declined (NotImplemented) with the MemoryError still set:
+    the interpreter's SystemError "returned a result with an exception set".
+    Declined, the error cleared, the Python path asks again."""
+    testcapi = pytest.importorskip("_testcapi", reason="CPython's _testcapi (its allocation hooks) not installed")
+    if not hasattr(testcapi, "set_nomemory"):
+        pytest.skip("_testcapi.set_nomemory not there")
+    out = _child("""
+        import _testcapi
+        from bridge import reqrep
+        from bridge.schema import SCHEMA, encode
+        from bridge.service import Service
+        svc = Service("tactical", log=lambda s: None)
+        svc.on("contact", lambda m, p: {"type": "ok"})
+        msg = {"type": "contact", "seq": 1}
+        for name, f in SCHEMA.types["contact"]["fields"].items():
+            msg[name] = {"float": 0.0, "int": 0, "bool": False, "string": "",
+                         "float_list": []}.get(f["type"], f.get("values", [""])[0])
+        frames = [b"peer"] + [b"hop"] * 23 + [b"", encode(msg)]
+        _testcapi.set_nomemory(0, 1)          # the call's first allocation fails
+        try:
+            out = repr(reqrep.receive(svc, frames))
+        except BaseException as exc:
+            out = type(exc).__name__
+        finally:
+            _testcapi.remove_mem_hooks()
+        print(out, reqrep.receive(svc, frames), svc.handled)
+        svc.sock.close(0)
+    """)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split() == ["NotImplemented", "True", "1"], out.stdout
