@@ -28,6 +28,8 @@
 #define PHOENIX_PYMATH_H
 
 #include <float.h>
+#include <stdint.h>
+#include <string.h>
 
 /* math.hypot(x, y) */
 static inline double
@@ -41,7 +43,18 @@ phx_hypot(double x, double y)
   if ( mx == 0.0 )
     return mx;
   int e;
-  (void)frexp(mx, &e);
+  /* frexp(mx, &e), and below ldexp(1.0, -e), from the bits where both are
+     plain (mx normal and 2**-e normal): e is mx's biased exponent - 1022,
+     2**-e the double of biased exponent 2045 - that; the C library's calls
+     elsewhere (a subnormal mx, mx >= 2**1021) */
+  uint64_t mb;
+  memcpy(&mb, &mx, sizeof mb);
+  int be = (int)((mb >> 52) & 0x7ff);
+  int fast = be >= 1 && be <= 2044;
+  if ( fast )
+    e = be - 1022;
+  else
+    (void)frexp(mx, &e);
   double csum = 1.0, f1 = 0.0, f2 = 0.0, f3 = 0.0, old, v;
   if ( e < -1023 )
   { /* the largest is below 2**-1024 (subnormal): scaling by 2**-e would
@@ -53,7 +66,12 @@ phx_hypot(double x, double y)
     }
     return mx * sqrt(csum - 1.0 + f1);
   }
-  double scale = ldexp(1.0, -e);	/* exact: brings the largest into [0.5, 1) */
+  double scale;				/* 2**-e, exact: brings the largest into [0.5, 1) */
+  if ( fast )
+  { uint64_t sb = (uint64_t)(2045 - be) << 52;
+    memcpy(&scale, &sb, sizeof scale);
+  } else
+    scale = ldexp(1.0, -e);
   const double split = 134217729.0;	/* 2**27 + 1 */
   double vals[2] = { ax * scale, ay * scale };
   for(int i = 0; i < 2; i++)
