@@ -56,6 +56,7 @@ from __future__ import annotations
 
 import functools
 import math
+import operator
 import struct
 from dataclasses import dataclass
 
@@ -654,6 +655,10 @@ def _worst_points_python(lim: GuidanceLimits, traj: Trajectory, need: tuple, dt:
     return worst
 
 
+#: a candidate's duration (`plan`'s candidate tuples), its sort key
+_DURATION = operator.itemgetter(0)
+
+
 def plan(t0: float, start: tuple, goal: tuple, lim: GuidanceLimits, unc_m: float = 0.0) -> Trajectory:
     """Plan the pose change from ``start`` to ``goal`` beginning at ``t0``.
 
@@ -689,11 +694,15 @@ def plan(t0: float, start: tuple, goal: tuple, lim: GuidanceLimits, unc_m: float
     R = min(R_keep, math.hypot(X0, Y0) - 1e-6, math.hypot(X1, Y1) - 1e-6)
     snap = (lim.snap_m, lim.snap_rad)
     path = plan_path((X0, Y0), (X1, Y1), R)
+    # the candidates as (duration, psi_travel, turn1, turn2, move, kind, face):
+    # a Trajectory is built only for those the choice below samples (one or
+    # two of the twelve); the duration is Trajectory's own sum, in its order
     cands = []
     if path.length < 1e-6:
+        first = _turn(p0, p0, lim, False)
         for lw in (False, True):
-            cands.append(Trajectory(t0, start, goal, path, p0, _turn(p0, p0, lim, False), _turn(p0, p1, lim, lw),
-                                    None, "turn", False, snap))
+            second = _turn(p0, p1, lim, lw)
+            cands.append((first[2].duration + 0.0 + second[2].duration, p0, first, second, None, "turn", False))
     else:
         x_a, y_a = path.at(0.0)[:2]
         x_b, y_b = path.at(path.length)[:2]
@@ -707,11 +716,13 @@ def plan(t0: float, start: tuple, goal: tuple, lim: GuidanceLimits, unc_m: float
             firsts = [_turn(p0, h_a, lim, lw1) for lw1 in (False, True)]
             seconds = [_turn(h_b, p1, lim, lw2) for lw2 in (False, True)]
             for turn1 in firsts:
+                t2 = turn1[2].duration + move.duration
                 for turn2 in seconds:
-                    cands.append(Trajectory(t0, start, goal, path, h_a, turn1, turn2, move, kind, face, snap))
+                    cands.append((t2 + turn2[2].duration, h_a, turn1, turn2, move, kind, face))
     # fastest feasible, ties to the order above (short turns first)
     best, best_bad = None, None
-    for tr in sorted(cands, key=lambda c: c.duration):
+    for _, h_a, turn1, turn2, move, kind, face in sorted(cands, key=_DURATION):
+        tr = Trajectory(t0, start, goal, path, h_a, turn1, turn2, move, kind, face, snap)
         w = _worst(lim, tr, need, unc_m=unc_m, floor=floor, hull_need_m=hull_need)
         tr.min_clearance_m = w
         if w >= -1e-6:
