@@ -99,6 +99,22 @@ phx_hypot(double x, double y)
   return (h + v / (2.0 * h)) / scale;
 }
 
+/* A lower bound of phx_hypot(x, y) (= math.hypot) for finite x and y:
+   the exact value is at least the larger magnitude, and CPython's result
+   (3.10 and 3.11: the correction step's) is within one ulp of the exact
+   value, a relative 2**-52; 1 - 2**-40 leaves a margin far beyond that.
+   0 for a larger magnitude below 2**-1000 (subnormal products). A caller
+   that needs only to know whether the hypot is above some value (or
+   whether a quantity monotone in it can change a minimum) tests this bound
+   first and computes the hypot only where the bound does not decide;
+   tests/test_plan_compiled.py checks the bound against math.hypot. */
+static inline double
+phx_hypot_low(double x, double y)
+{ double ax = fabs(x), ay = fabs(y);
+  double mx = ay > ax ? ay : ax;
+  return mx > 0x1p-1000 ? mx * (1.0 - 0x1p-40) : 0.0;
+}
+
 /* math.atan2(y, x) */
 static inline double
 phx_atan2(double y, double x)

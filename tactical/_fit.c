@@ -567,9 +567,28 @@ head_cs(double X, double Y, double c, double s, double x_s, double y_s, double *
   *hy = Y + s * x_s + c * y_s;
 }
 
-static void
-head(double X, double Y, double psi, double x_s, double y_s, double *hx, double *hy)
-{ head_cs(X, Y, cos(psi), sin(psi), x_s, y_s, hx, hy);
+
+/* whether two doubles have the same bits (NaN: never a number here) */
+static inline int
+same_bits(double a, double b)
+{ return memcmp(&a, &b, sizeof a) == 0;
+}
+
+/* an upper bound of phx_hypot(a, b) for finite a, b: the exact value is at
+   most |a| + |b|, the result within an ulp of it (common/_pymath.h) */
+static inline double
+hypot_high(double a, double b)
+{ return (fabs(a) + fabs(b)) * (1.0 + 0x1p-40);
+}
+
+/* a lower bound of 1 / phx_hypot(a, b), where that is not zero; NaN where
+   both are zero (the exact path then declines) or a bound is not finite */
+static inline double
+upper_inv(double a, double b)
+{ if ( a == 0.0 && b == 0.0 )
+    return NAN;
+  double h = hypot_high(a, b);
+  return isfinite(h) && h > 0x1p-1000 ? 1.0 / h : NAN;	/* no bound among subnormals */
 }
 
 static PyObject *
@@ -605,6 +624,21 @@ py_cruise_speed(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
      (here and in _head): once a call for a fixed heading, once a sample
      when facing (cos and sin are functions: the same values) */
   double c_fixed = face ? 0.0 : cos(psi_travel), s_fixed = face ? 0.0 : sin(psi_travel);
+  if ( lim[C_SURGE] == 0.0 || lim[C_SWAY] == 0.0 )
+    return declined();			/* ZeroDivisionError (at every sample: n >= 2) */
+  /* Each sample lowers v by up to four terms (the ellipse, the line of
+     sight, the turn rate when facing, the arc). A term is computed exactly
+     unless it cannot lower v, which is shown without its hypot:
+     - the ellipse's operands the same bits as the last sample's (a fixed
+       heading on a line): the same term, already in v;
+     - a bound: phx_hypot_low (common/_pymath.h) below each hypot, and
+       (|a| + |b|)(1 + 2**-40) above it; every operation after it is a
+       rounded division, product or square root, monotone in the hypot, so
+       the term from the bound is on the right side of the exact one, and
+       where the bound does not lower v the exact term does not either.
+     The branches (D > 1e-6, cross > 1e-9, ...) are decided from the
+     bounds only where the bounds decide them; otherwise the hypot. */
+  double ea = NAN, eb = NAN;		/* the ellipse's last operands (NaN: none) */
   for(long i = 0; i < n; i++)
   { double s = length * (double)i / (double)(n - 1);
     double pt[6];
@@ -614,29 +648,53 @@ py_cruise_speed(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     double psi = face ? phx_atan2(-y, -x) : psi_travel;
     double c = face ? cos(psi) : c_fixed, si = face ? sin(psi) : s_fixed;
     double ub = c * tx + si * ty, vb = -si * tx + c * ty;
-    if ( lim[C_SURGE] == 0.0 || lim[C_SWAY] == 0.0 )
-      return declined();		/* ZeroDivisionError */
-    double e = phx_hypot(ub / lim[C_SURGE], vb / lim[C_SWAY]);
-    if ( e == 0.0 )
-      return declined();
-    double w = 1.0 / e;
-    if ( w < v )
-      v = w;
+    double a = ub / lim[C_SURGE], b = vb / lim[C_SWAY], w;
+    if ( !(same_bits(a, ea) && same_bits(b, eb)) && !(upper_inv(a, b) >= v) )
+    { double e = phx_hypot(a, b);
+      if ( e == 0.0 )
+	return declined();		/* ZeroDivisionError */
+      w = 1.0 / e;
+      if ( w < v )
+	v = w;
+      ea = a; eb = b;
+    }
     double hx, hy;
     head_cs(x, y, c, si, lim[C_XS], lim[C_YS], &hx, &hy);
-    double D = phx_hypot(hx, hy);
-    if ( D > 1e-6 )
-    { double cross = fabs(hx * ty - hy * tx) / D;
-      if ( cross > 1e-9 )
-      { w = lim[C_LOS] * D / cross;
-	if ( w < v )
-	  v = w;
+    double num = fabs(hx * ty - hy * tx);
+    double DL = phx_hypot_low(hx, hy);
+    int far_ = DL > 1e-6;		/* then D > 1e-6 */
+    if ( far_ && lim[C_LOS] >= 0.0 )
+    { double crossU = num / DL;		/* >= cross */
+      if ( !(crossU <= 1e-9) && !(lim[C_LOS] * DL / crossU >= v) )
+      { double D = phx_hypot(hx, hy);
+	double cross = num / D;
+	if ( cross > 1e-9 )
+	{ w = lim[C_LOS] * D / cross;
+	  if ( w < v )
+	    v = w;
+	}
       }
-      if ( face )
+    } else
+    { double D = phx_hypot(hx, hy);
+      far_ = D > 1e-6;
+      if ( far_ )
+      { double cross = num / D;
+	if ( cross > 1e-9 )
+	{ w = lim[C_LOS] * D / cross;
+	  if ( w < v )
+	    v = w;
+	}
+      }
+    }
+    if ( far_ && face )
+    { /* the heading turns with the CoM's line of sight */
+      double num2 = fabs(x * ty - y * tx);
+      double rL = phx_hypot_low(x, y);
+      if ( !(rL > 0.0 && lim[C_YAW] >= 0.0 && (num2 / rL <= 1e-9 || lim[C_YAW] * rL / (num2 / rL) >= v)) )
       { double rc = phx_hypot(x, y);
 	if ( rc == 0.0 )
 	  return declined();		/* ZeroDivisionError */
-	double cc = fabs(x * ty - y * tx) / rc;
+	double cc = num2 / rc;
 	if ( cc > 1e-9 )
 	{ w = lim[C_YAW] * rc / cc;
 	  if ( w < v )
@@ -644,14 +702,20 @@ py_cruise_speed(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 	}
       }
     }
-    double k = phx_hypot(kx, ky);
-    if ( k > 1e-9 )
-    { double a = lim[C_ACCEL] / k;
-      if ( a < 0.0 )
-	return declined();		/* math.sqrt: ValueError */
-      w = sqrt(a);
-      if ( w < v )
-	v = w;
+    if ( kx != 0.0 || ky != 0.0 )	/* else k = 0: no term */
+    { double kL = phx_hypot_low(kx, ky), kU = hypot_high(kx, ky);
+      if ( !(kU <= 1e-9) &&
+	   !(kL > 1e-9 && lim[C_ACCEL] >= 0.0 && sqrt(lim[C_ACCEL] / kU) >= v) )
+      { double k = phx_hypot(kx, ky);
+	if ( k > 1e-9 )
+	{ double q = lim[C_ACCEL] / k;
+	  if ( q < 0.0 )
+	    return declined();		/* math.sqrt: ValueError */
+	  w = sqrt(q);
+	  if ( w < v )
+	    v = w;
+	}
+      }
     }
   }
   return PyFloat_FromDouble(v);
@@ -664,14 +728,38 @@ py_cruise_speed(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 /* the limits it reads, in guidance.WORST_LIMITS' order */
 enum { W_X0, W_X1, W_Y0, W_Y1, W_XS, W_YS, W_RCYL, W_SIGMAS, W_FIX, W_RATE, W_PER, W_NLIM };
 
-/* the four clearances at (X, Y, psi), guidance.clearances; DECLINE for an
-   infinite psi (math.cos raises) */
+/* The heading's cosine and sine, kept from the last sample: the same psi
+   (the same bits) gives the same values (a fixed travel heading, a turn's
+   ends). */
+typedef struct { uint64_t psi_bits; int have; double c, s; } CosSin;
+
+static void
+cos_sin(CosSin *k, double psi)
+{ uint64_t b;
+  memcpy(&b, &psi, sizeof b);
+  if ( !k->have || b != k->psi_bits )
+  { k->psi_bits = b; k->have = 1;
+    k->c = cos(psi); k->s = sin(psi);
+  }
+}
+
+/* guidance.clearances at (X, Y, psi), each less its required value req[j],
+   taken into the running minimum *worst in the order of the four
+   (CoM-wall, head-wall, CoM-cylinder surface, head-cylinder surface), as
+   min(worst, *(c - q ...)) does; DECLINE for an infinite psi (math.cos
+   raises). The two cylinder clearances need a hypot each: it is computed
+   only where the bound phx_hypot_low (common/_pymath.h) does not already
+   show that the margin cannot lower the minimum (the rounded operations
+   are monotone, so the margin from the bound is at most the margin from
+   the hypot: the same minimum). */
 static int
-clearances(const double *lim, double X, double Y, double psi, double cl[4])
+clearances_into(const double *lim, double X, double Y, double psi, CosSin *k, const double req[4],
+		double *worst)
 { if ( isinf(psi) )
     return DECLINE;
   double hx, hy;
-  head(X, Y, psi, lim[W_XS], lim[W_YS], &hx, &hy);
+  cos_sin(k, psi);
+  head_cs(X, Y, k->c, k->s, lim[W_XS], lim[W_YS], &hx, &hy);
   double x0 = lim[W_X0], x1 = lim[W_X1], y0 = lim[W_Y0], y1 = lim[W_Y1];
   double cw = X - x0, w;
   if ( (w = x1 - X) < cw ) cw = w;
@@ -681,10 +769,14 @@ clearances(const double *lim, double X, double Y, double psi, double cl[4])
   if ( (w = x1 - hx) < hw ) hw = w;
   if ( (w = hy - y0) < hw ) hw = w;
   if ( (w = y1 - hy) < hw ) hw = w;
-  cl[0] = cw;
-  cl[1] = hw;
-  cl[2] = phx_hypot(X, Y) - lim[W_RCYL];
-  cl[3] = phx_hypot(hx, hy) - lim[W_RCYL];
+  if ( (w = cw - req[0]) < *worst ) *worst = w;
+  if ( (w = hw - req[1]) < *worst ) *worst = w;
+  if ( !((phx_hypot_low(X, Y) - lim[W_RCYL]) - req[2] >= *worst) &&
+       (w = (phx_hypot(X, Y) - lim[W_RCYL]) - req[2]) < *worst )
+    *worst = w;
+  if ( !((phx_hypot_low(hx, hy) - lim[W_RCYL]) - req[3] >= *worst) &&
+       (w = (phx_hypot(hx, hy) - lim[W_RCYL]) - req[3]) < *worst )
+    *worst = w;
   return 0;
 }
 
@@ -717,7 +809,7 @@ pose_at(PyObject *sample_c, PyObject *packed, PyObject *sample_py, double t, dou
     compiled = 0;			/* declined: sample_python below */
     if ( isfinite(t) )
     { double q[9];
-      int rc = tact_api->sample_core(packed, t, q);
+      int rc = tact_api->sample_core_bounded(packed, t, q);
       if ( rc < 0 )
 	return -1;
       if ( rc == 0 )
@@ -787,15 +879,16 @@ py_worst_points(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   int grow = lim[W_SIGMAS] > 0.0;
   double worst = INFINITY, Xp = 0.0, Yp = 0.0, s = 0.0;
   int has_prev = 0;
+  CosSin cs = { 0, 0, 0.0, 0.0 };
   for(long i = 0; i < n; i++)
   { double ti = (double)i * dt;
     double t = ti < duration ? ti : duration;	/* min(duration, i * dt) */
-    double pose[3], cl[4], req[4];
+    double pose[3], req[4];
     int rc = pose_at(sample_c, packed, sample_py, t0 + t, pose);
     if ( rc < 0 )
       return NULL;
-    if ( rc == DECLINE || clearances(lim, pose[0], pose[1], pose[2], cl) == DECLINE )
-      return declined();
+    if ( rc == DECLINE || isinf(pose[2]) )
+      return declined();		/* math.cos of an infinity: ValueError */
     double X = pose[0], Y = pose[1];
     if ( grow )
     { if ( has_prev )
@@ -811,11 +904,7 @@ py_worst_points(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     }
     else
       memcpy(req, need, sizeof req);
-    for(int j = 0; j < 4; j++)
-    { double w = cl[j] - req[j];
-      if ( w < worst )
-	worst = w;
-    }
+    (void)clearances_into(lim, X, Y, pose[2], &cs, req, &worst);
   }
   return PyFloat_FromDouble(worst);
 }
@@ -833,6 +922,17 @@ py_hypot2(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     return NULL;
   }
   return PyFloat_FromDouble(phx_hypot(x, y));
+}
+
+static PyObject *
+py_hypot_bounds(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ double x, y;
+  (void)self;
+  if ( nargs != 2 || !exact_float(args[0], &x) || !exact_float(args[1], &y) )
+  { PyErr_SetString(PyExc_TypeError, "hypot_bounds: two floats");
+    return NULL;
+  }
+  return Py_BuildValue("(dd)", phx_hypot_low(x, y), hypot_high(x, y));
 }
 
 static PyObject *
@@ -865,6 +965,9 @@ static PyMethodDef methods[] =
     "or NotImplemented: guidance._worst_points_python." },
   { "hypot", (PyCFunction)(void(*)(void))py_hypot2, METH_FASTCALL,
     "hypot(x, y) -> float: math.hypot as common/_pymath.h computes it." },
+  { "hypot_bounds", (PyCFunction)(void(*)(void))py_hypot_bounds, METH_FASTCALL,
+    "hypot_bounds(x, y) -> (low, high): the bounds of math.hypot the planner's loops prune with "
+    "(common/_pymath.h's phx_hypot_low, _fit.c's hypot_high)." },
   { "atan2", (PyCFunction)(void(*)(void))py_atan2, METH_FASTCALL,
     "atan2(y, x) -> float: math.atan2 as common/_pymath.h computes it." },
   { NULL, NULL, 0, NULL }

@@ -697,7 +697,7 @@ raw_sample(const double *d, Py_ssize_t npieces, double t, double q[9])
 /* Trajectory.sample into q from a trajectory's packed bytes at a finite t:
    0, 1 declined (the Python code samples), -1 on an error */
 static int
-sample_core(PyObject *data, double t, double q[9])
+sample_core_ex(PyObject *data, double t, double q[9], int bounded)
 { if ( !PyBytes_CheckExact(data) || PyBytes_GET_SIZE(data) < PACKED_HEAD * (Py_ssize_t)sizeof(double) )
     goto bad;
   const double *d = (const double *)PyBytes_AS_STRING(data);
@@ -718,9 +718,13 @@ sample_core(PyObject *data, double t, double q[9])
       return 1;
   }
   if ( t > d[P_T0] )
-  { /* within snap of the goal: the goal itself, with zero rates */
-    double h;
-    if ( py_hypot(q[0] - d[P_X1], q[1] - d[P_Y1], &h) < 0 )
+  { /* within snap of the goal: the goal itself, with zero rates
+       (bounded: not where the hypot's lower bound is beyond snap already,
+       common/_pymath.h's phx_hypot_low, the same answer) */
+    double h, dx = q[0] - d[P_X1], dy = q[1] - d[P_Y1];
+    if ( bounded && phx_hypot_low(dx, dy) > d[P_SNAPM] )
+      return 0;
+    if ( py_hypot(dx, dy, &h) < 0 )
       return -1;
     if ( h <= d[P_SNAPM] && fabs(phx_wrap_finite(q[2] - d[P_P1])) <= d[P_SNAPR] )
     { q[0] = d[P_X1]; q[1] = d[P_Y1]; q[2] = d[P_P1];
@@ -734,8 +738,18 @@ bad:
   return -1;
 }
 
+static int
+sample_core(PyObject *data, double t, double q[9])
+{ return sample_core_ex(data, t, q, 0);
+}
+
+static int
+sample_core_bounded(PyObject *data, double t, double q[9])
+{ return sample_core_ex(data, t, q, 1);
+}
+
 /* sample_core for tactical/_fit.c (tactical/_sample_api.h) */
-static PhxSampleApi sample_api = { sample_core };
+static PhxSampleApi sample_api = { sample_core, sample_core_bounded };
 
 /* sample(data, t) -> 9-tuple or None: guidance.Trajectory.sample */
 static PyObject *
