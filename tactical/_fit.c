@@ -911,6 +911,96 @@ py_worst_points(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 
 
 /* ------------------------------------------------------------------ */
+/* guidance.RestToRest and guidance._turn: a candidate's numbers       */
+
+/* RestToRest.__init__'s six numbers (L, a, v, t_acc, t_cruise, duration)
+   for finite exact floats: 0 with r set, DECLINE where the Python raises
+   (ValueError) or a number is not finite (the Python keeps its own
+   arithmetic of infinities). ``t_acc ** 2`` is CPython's float_pow, which
+   for a positive base calls the C library's pow (a zero base: 0.0, as
+   pow(0, 2) gives): pow here too, not the product. */
+/* the C library's pow itself: the compiler would make pow(x, 2.0) x * x,
+   which is not always the bits of pow's (nor of CPython's x ** 2) */
+static double (*volatile libm_pow)(double, double) = pow;
+
+static int
+rest_numbers(double L, double v_max, double a_max, double r[6])
+{ if ( !(v_max > 0 && a_max > 0) || L < 0 )
+    return DECLINE;
+  if ( !isfinite(L) || !isfinite(v_max) || !isfinite(a_max) )
+    return DECLINE;
+  double a = a_max, v = v_max, q = sqrt(a * L);
+  if ( q < v )
+    v = q;				/* min(float(v_max), math.sqrt(a L)) */
+  double t_acc = v > 0 ? v / a : 0.0;
+  double d_acc = 0.5 * a * libm_pow(t_acc, 2.0);
+  double t_cruise = v > 0 ? (L - 2.0 * d_acc) / v : 0.0;
+  r[0] = L; r[1] = a; r[2] = v; r[3] = t_acc; r[4] = t_cruise; r[5] = 2.0 * t_acc + t_cruise;
+  for(int i = 0; i < 6; i++)
+    if ( !isfinite(r[i]) )
+      return DECLINE;
+  return 0;
+}
+
+static PyObject *
+numbers_tuple(const double *v, int n)
+{ PyObject *t = PyTuple_New(n);
+  if ( t == NULL )
+    return NULL;
+  for(int i = 0; i < n; i++)
+  { PyObject *f = PyFloat_FromDouble(v[i]);
+    if ( f == NULL )
+    { Py_DECREF(t);
+      return NULL;
+    }
+    PyTuple_SET_ITEM(t, i, f);
+  }
+  return t;
+}
+
+static PyObject *
+py_rest_numbers(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 3 )
+  { PyErr_SetString(PyExc_TypeError, "rest_numbers: 3 arguments (length, v_max, a_max)");
+    return NULL;
+  }
+  double L, v, a, r[6];
+  if ( !exact_float(args[0], &L) || !exact_float(args[1], &v) || !exact_float(args[2], &a) ||
+       rest_numbers(L, v, a, r) == DECLINE )
+    return declined();
+  return numbers_tuple(r, 6);
+}
+
+/* guidance._turn's signed angle and its profile's numbers: (d, L, a, v,
+   t_acc, t_cruise, duration); declined for a non-finite difference of
+   headings (math.fmod raises for an infinity) and where rest_numbers
+   declines */
+static PyObject *
+py_turn_numbers(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 5 )
+  { PyErr_SetString(PyExc_TypeError, "turn_numbers: 5 arguments (psi_from, psi_to, v_max, a_max, long_way)");
+    return NULL;
+  }
+  double from, to, v, a, out[7];
+  if ( !exact_float(args[0], &from) || !exact_float(args[1], &to) || !exact_float(args[2], &v) ||
+       !exact_float(args[3], &a) || !PyBool_Check(args[4]) )
+    return declined();
+  double x = to - from;
+  if ( !isfinite(x) )
+    return declined();
+  double d = phx_wrap_finite(x);	/* common.angles.wrap_pi */
+  if ( args[4] == Py_True && fabs(d) > 1e-9 )
+    d = d - copysign(PHX_TWO_PI, d);
+  out[0] = d;
+  if ( rest_numbers(fabs(d), v, a, out + 1) == DECLINE )
+    return declined();
+  return numbers_tuple(out, 7);
+}
+
+
+/* ------------------------------------------------------------------ */
 /* for the tests: the math of common/_pymath.h                         */
 
 static PyObject *
@@ -965,6 +1055,12 @@ static PyMethodDef methods[] =
     "or NotImplemented: guidance._worst_points_python." },
   { "hypot", (PyCFunction)(void(*)(void))py_hypot2, METH_FASTCALL,
     "hypot(x, y) -> float: math.hypot as common/_pymath.h computes it." },
+  { "rest_numbers", (PyCFunction)(void(*)(void))py_rest_numbers, METH_FASTCALL,
+    "rest_numbers(length, v_max, a_max) -> (L, a, v, t_acc, t_cruise, duration) or NotImplemented: "
+    "guidance.RestToRest's numbers." },
+  { "turn_numbers", (PyCFunction)(void(*)(void))py_turn_numbers, METH_FASTCALL,
+    "turn_numbers(psi_from, psi_to, v_max, a_max, long_way) -> (d, L, a, v, t_acc, t_cruise, duration) or "
+    "NotImplemented: guidance._turn's angle and profile." },
   { "hypot_bounds", (PyCFunction)(void(*)(void))py_hypot_bounds, METH_FASTCALL,
     "hypot_bounds(x, y) -> (low, high): the bounds of math.hypot the planner's loops prune with "
     "(common/_pymath.h's phx_hypot_low, _fit.c's hypot_high)." },

@@ -13,7 +13,9 @@ and pose decline (return None) and the Python code runs.
 fit's Gauss-Newton loop (`tactical.relpos.fit_position`), the edge
 bearing's walks through a pass's raw pings (`tactical.relpos._edge`), the
 planner's two sampling loops (`tactical.guidance._cruise_speed`,
-`_worst_points`) and the plan record's polyline (`guidance.Path.polyline`),
+`_worst_points`), the numbers of its candidates' profiles and turns
+(`guidance.RestToRest`, `guidance._turn`) and the plan record's polyline
+(`guidance.Path.polyline`),
 with math.hypot and math.atan2 computed as CPython computes them
 (common/_pymath.h). They decline by returning NotImplemented, and the
 Python references run (tests/test_fit_compiled.py).
@@ -29,7 +31,7 @@ import os
 import sys
 
 __all__ = ["COMPILED", "COMPILED_ENV", "FIT_COMPILED", "SonarManager", "cruise_speed", "edge_walk", "estimate",
-           "fit", "polyline", "pose_now", "sample", "sonar", "worst_points"]
+           "fit", "polyline", "pose_now", "rest_numbers", "sample", "sonar", "turn_numbers", "worst_points"]
 
 #: The environment variable that selects the Python references (``0``).
 COMPILED_ENV = "PHOENIX_TACT_COMPILED"
@@ -67,6 +69,8 @@ cruise_speed = _fit.cruise_speed if FIT_COMPILED else None
 worst_points = _fit.worst_points if FIT_COMPILED else None
 edge_walk = _fit.edge_walk if FIT_COMPILED else None
 polyline = _fit.polyline if FIT_COMPILED else None
+rest_numbers = _fit.rest_numbers if FIT_COMPILED else None
+turn_numbers = _fit.turn_numbers if FIT_COMPILED else None
 #: The packed trajectory's layout (guidance.Trajectory._packed): doubles before the pieces, per piece.
 PACKED_HEAD = _tact.PACKED_HEAD if _tact is not None else None
 PIECE = _tact.PIECE if _tact is not None else None

@@ -72,6 +72,9 @@ _cruise_c = compiled.cruise_speed
 _worst_c = compiled.worst_points
 #: the compiled polyline of `Path.polyline` (tactical/_fit.c), or None
 _polyline_c = compiled.polyline
+#: the compiled numbers of a `RestToRest` and of a `_turn` (tactical/_fit.c), or None
+_rest_c = compiled.rest_numbers
+_turn_c = compiled.turn_numbers
 
 
 @dataclass(frozen=True)
@@ -209,6 +212,14 @@ class RestToRest:
         d_acc = 0.5 * self.a * self.t_acc ** 2
         self.t_cruise = (self.L - 2 * d_acc) / v if v > 0 else 0.0
         self.duration = 2 * self.t_acc + self.t_cruise
+
+    @classmethod
+    def _of(cls, numbers: tuple) -> "RestToRest":
+        """The profile whose (L, a, v, t_acc, t_cruise, duration) are
+        ``numbers`` (`_rest_numbers`: what ``__init__`` computes)."""
+        r = cls.__new__(cls)
+        r.L, r.a, r.v, r.t_acc, r.t_cruise, r.duration = numbers
+        return r
 
     def at(self, t: float) -> tuple[float, float, float]:
         """(s, sdot, sddot) at time t from the start (clamped to the ends)."""
@@ -589,6 +600,45 @@ def _turn(psi_from: float, psi_to: float, lim: GuidanceLimits, long_way: bool):
     return (psi_from, d, RestToRest(abs(d), lim.yaw_rate_max_rad_s, lim.yaw_accel_max_rad_s2))
 
 
+def _rest_numbers(length: float, v_max: float, a_max: float) -> tuple:
+    """A `RestToRest`'s (L, a, v, t_acc, t_cruise, duration) without the
+    object (`plan` builds one for the candidates it samples only); compiled
+    (tactical/_fit.c, the same bits) where it applies, else from the
+    object itself (and its ValueError)."""
+    if _rest_c is not None:
+        got = _rest_c(length, v_max, a_max)
+        if got is not NotImplemented:
+            return got
+    r = RestToRest(length, v_max, a_max)
+    return (r.L, r.a, r.v, r.t_acc, r.t_cruise, r.duration)
+
+
+def _turn_spec(psi_from: float, psi_to: float, lim: GuidanceLimits, long_way: bool) -> tuple:
+    """`_turn` as (psi_from, signed angle, its profile's `_rest_numbers`);
+    compiled where it applies, else `_turn` itself (and its exceptions)."""
+    if _turn_c is not None:
+        got = _turn_c(psi_from, psi_to, lim.yaw_rate_max_rad_s, lim.yaw_accel_max_rad_s2, long_way)
+        if got is not NotImplemented:
+            return (psi_from, got[0], got[1:])
+    psi, d, r = _turn(psi_from, psi_to, lim, long_way)
+    return (psi, d, (r.L, r.a, r.v, r.t_acc, r.t_cruise, r.duration))
+
+
+def _turn_of(spec: tuple) -> tuple:
+    """The `_turn` of a `_turn_spec`: (psi_from, signed angle, RestToRest)."""
+    return (spec[0], spec[1], RestToRest._of(spec[2]))
+
+
+def _turn_pair(psi_from: float, psi_to: float, lim: GuidanceLimits) -> tuple:
+    """(`_turn_spec` the short way, the long way); the one turn twice where
+    the long way is the short one (a turn of at most 1e-9 rad, or NaN: the
+    same value)."""
+    short = _turn_spec(psi_from, psi_to, lim, False)
+    if not abs(short[1]) > 1e-9:
+        return short, short
+    return short, _turn_spec(psi_from, psi_to, lim, True)
+
+
 def _hull_worst(lim: GuidanceLimits, traj: Trajectory, need_m: float) -> float:
     """Least margin of the hull outline's clearance over ``need_m`` along
     the trajectory (sampled every ``lim.hull_step_s`` and at its end), m."""
@@ -694,35 +744,47 @@ def plan(t0: float, start: tuple, goal: tuple, lim: GuidanceLimits, unc_m: float
     R = min(R_keep, math.hypot(X0, Y0) - 1e-6, math.hypot(X1, Y1) - 1e-6)
     snap = (lim.snap_m, lim.snap_rad)
     path = plan_path((X0, Y0), (X1, Y1), R)
-    # the candidates as (duration, psi_travel, turn1, turn2, move, kind, face):
-    # a Trajectory is built only for those the choice below samples (one or
-    # two of the twelve); the duration is Trajectory's own sum, in its order
+    # the candidates as (duration, psi_travel, turn1, turn2, move, kind, face),
+    # the turns as `_turn_spec`s and the move as `_rest_numbers` (element 5 of
+    # each the duration): a Trajectory, its turns and its move are built only
+    # for those the choice below samples (one or two of the twelve); the
+    # duration is Trajectory's own sum, in its order
     cands = []
     if path.length < 1e-6:
-        first = _turn(p0, p0, lim, False)
+        first = _turn_spec(p0, p0, lim, False)
         for lw in (False, True):
-            second = _turn(p0, p1, lim, lw)
-            cands.append((first[2].duration + 0.0 + second[2].duration, p0, first, second, None, "turn", False))
+            second = _turn_spec(p0, p1, lim, lw)
+            cands.append((first[2][5] + 0.0 + second[2][5], p0, first, second, None, "turn", False))
     else:
         x_a, y_a = path.at(0.0)[:2]
         x_b, y_b = path.at(path.length)[:2]
         face0, face1 = math.atan2(-y_a, -x_a), math.atan2(-y_b, -x_b)
         options = [("goal_heading", p1, p1, False), ("start_heading", p0, p0, False),
                    ("face", face0, face1, True)]
+        direct = None
         for kind, h_a, h_b, face in options:
             v = _cruise_speed(lim, path, h_a, face)
-            move = RestToRest(path.length, v, lim.accel_max_m_s2)
-            # each turn once, shared by the two candidates that make it (pure values)
-            firsts = [_turn(p0, h_a, lim, lw1) for lw1 in (False, True)]
-            seconds = [_turn(h_b, p1, lim, lw2) for lw2 in (False, True)]
+            move = _rest_numbers(path.length, v, lim.accel_max_m_s2)
+            # each turn once, shared by the candidates that make it (pure
+            # values), in the order they were first made (the same first
+            # exception): the turn from the start to the goal heading is the
+            # goal-heading candidates' first and the start-heading ones' second
+            if kind == "goal_heading":
+                firsts = direct = _turn_pair(p0, p1, lim)
+                seconds = _turn_pair(p1, p1, lim)
+            elif kind == "start_heading":
+                firsts, seconds = _turn_pair(p0, p0, lim), direct
+            else:
+                firsts, seconds = _turn_pair(p0, h_a, lim), _turn_pair(h_b, p1, lim)
             for turn1 in firsts:
-                t2 = turn1[2].duration + move.duration
+                t2 = turn1[2][5] + move[5]
                 for turn2 in seconds:
-                    cands.append((t2 + turn2[2].duration, h_a, turn1, turn2, move, kind, face))
+                    cands.append((t2 + turn2[2][5], h_a, turn1, turn2, move, kind, face))
     # fastest feasible, ties to the order above (short turns first)
     best, best_bad = None, None
     for _, h_a, turn1, turn2, move, kind, face in sorted(cands, key=_DURATION):
-        tr = Trajectory(t0, start, goal, path, h_a, turn1, turn2, move, kind, face, snap)
+        tr = Trajectory(t0, start, goal, path, h_a, _turn_of(turn1), _turn_of(turn2),
+                        None if move is None else RestToRest._of(move), kind, face, snap)
         w = _worst(lim, tr, need, unc_m=unc_m, floor=floor, hull_need_m=hull_need)
         tr.min_clearance_m = w
         if w >= -1e-6:

@@ -378,3 +378,69 @@ def test_the_bounded_sample_snaps_exactly_where_the_python_does():
             assert bits(got) == bits(want), eps
             n += 1
     assert n == 150 * len(_EPS) and 0 < n_snapped < n
+
+
+# ----------------------------------------------------------------------
+# the candidates' numbers: RestToRest and _turn
+
+def _rest_tuple(r):
+    return tuple(bits(v) for v in (r.L, r.a, r.v, r.t_acc, r.t_cruise, r.duration))
+
+
+def test_rest_numbers_are_rest_to_rests():
+    rng = random.Random(1815)
+    for _ in range(40_000):
+        L = rng.choice((0.0, -0.0, 5e-324, 1e-12, rng.uniform(0, 1e-3), rng.uniform(0, 10), _logu(rng, 1e-9, 1e6)))
+        v = _logu(rng, 1e-6, 1e3)
+        a = _logu(rng, 1e-6, 1e3)
+        got = _fit.rest_numbers(L, v, a)
+        assert got is not NotImplemented
+        assert tuple(bits(x) for x in got) == _rest_tuple(guidance.RestToRest(L, v, a))
+        assert _rest_tuple(guidance.RestToRest._of(got)) == _rest_tuple(guidance.RestToRest(L, v, a))
+
+
+def test_rest_numbers_decline_where_the_python_raises_or_keeps_its_own_arithmetic():
+    for args in ((1.0, 0.0, 1.0), (1.0, 1.0, -1.0), (-1.0, 1.0, 1.0), (1.0, math.nan, 1.0),
+                 (math.inf, 1.0, 1.0), (1.0, math.inf, 1.0), (1, 1.0, 1.0), (1.0, True, 1.0), (math.nan, 1.0, 1.0)):
+        assert _fit.rest_numbers(*args) is NotImplemented
+        want = outcome(lambda *a: guidance.RestToRest(*a).duration, *args)
+        assert outcome(lambda *a: guidance._rest_numbers(*a)[5], *args) == want
+
+
+def test_turn_numbers_are_turns():
+    rng = random.Random(1816)
+    lim = guidance.GuidanceLimits()
+    for _ in range(30_000):
+        a = rng.uniform(-math.pi, math.pi)
+        b = rng.choice((a, -a, a + math.pi, a - math.pi, math.nextafter(a + math.pi, 9.0), a + 1e-10, a + 2e-9,
+                        rng.uniform(-math.pi, math.pi), rng.uniform(-40, 40), math.pi, -math.pi, 0.0, -0.0))
+        lim = dataclasses.replace(lim, yaw_rate_max_rad_s=_logu(rng, 1e-3, 10), yaw_accel_max_rad_s2=_logu(rng, 1e-3, 10))
+        for lw in (False, True):
+            got = _fit.turn_numbers(a, b, lim.yaw_rate_max_rad_s, lim.yaw_accel_max_rad_s2, lw)
+            psi, d, r = guidance._turn(a, b, lim, lw)
+            assert got is not NotImplemented
+            assert (bits(got[0]),) + tuple(bits(x) for x in got[1:]) == (bits(d),) + _rest_tuple(r)
+            spec = guidance._turn_spec(a, b, lim, lw)
+            assert spec[0] is a and bits(spec[1]) == bits(d)
+            assert _rest_tuple(guidance._turn_of(spec)[2]) == _rest_tuple(r)
+
+
+def test_turn_numbers_decline_and_the_spec_gives_the_turns_exception(monkeypatch):
+    lim = guidance.GuidanceLimits()
+    for a, b in ((0.0, math.inf), (math.nan, 0.0), (-math.inf, 1.0), (0, 1.0)):
+        assert _fit.turn_numbers(a, b, 0.15, 0.03, False) is NotImplemented
+        want = outcome(lambda: guidance._turn(a, b, lim, False)[1])
+        assert outcome(lambda: guidance._turn_spec(a, b, lim, False)[1]) == want
+    assert _fit.turn_numbers(0.0, 1.0, 0.15, 0.03, 1) is NotImplemented       # an int for the bool
+    bad = dataclasses.replace(lim, yaw_rate_max_rad_s=0.0)
+    with pytest.raises(ValueError):
+        guidance._turn_spec(0.0, 1.0, bad, False)
+    # the Python path (no compiled numbers) gives the same specs
+    rng = random.Random(1817)
+    cases = [(rng.uniform(-4, 4), rng.uniform(-4, 4), rng.random() < 0.5) for _ in range(300)]
+    got = [guidance._turn_spec(a, b, lim, lw) for a, b, lw in cases]
+    monkeypatch.setattr(guidance, "_turn_c", None)
+    monkeypatch.setattr(guidance, "_rest_c", None)
+    for (a, b, lw), spec in zip(cases, got):
+        ref = guidance._turn_spec(a, b, lim, lw)
+        assert (bits(ref[1]),) + tuple(map(bits, ref[2])) == (bits(spec[1]),) + tuple(map(bits, spec[2]))
