@@ -750,6 +750,7 @@ def plan(t0: float, start: tuple, goal: tuple, lim: GuidanceLimits, unc_m: float
     # for those the choice below samples (one or two of the twelve); the
     # duration is Trajectory's own sum, in its order
     cands = []
+    deferred = None
     if path.length < 1e-6:
         first = _turn_spec(p0, p0, lim, False)
         for lw in (False, True):
@@ -763,6 +764,11 @@ def plan(t0: float, start: tuple, goal: tuple, lim: GuidanceLimits, unc_m: float
                    ("face", face0, face1, True)]
         direct = None
         for kind, h_a, h_b, face in options:
+            if face and _face_deferrable(lim, R):
+                # its cruise speed (the dearest of the three) only if a
+                # candidate facing the cylinder could come first (below)
+                deferred = (_turn_pair(p0, h_a, lim), _turn_pair(h_b, p1, lim))
+                continue
             v = _cruise_speed(lim, path, h_a, face)
             move = _rest_numbers(path.length, v, lim.accel_max_m_s2)
             # each turn once, shared by the candidates that make it (pure
@@ -780,16 +786,55 @@ def plan(t0: float, start: tuple, goal: tuple, lim: GuidanceLimits, unc_m: float
                 t2 = turn1[2][5] + move[5]
                 for turn2 in seconds:
                     cands.append((t2 + turn2[2][5], h_a, turn1, turn2, move, kind, face))
-    # fastest feasible, ties to the order above (short turns first)
-    best, best_bad = None, None
-    for _, h_a, turn1, turn2, move, kind, face in sorted(cands, key=_DURATION):
-        tr = Trajectory(t0, start, goal, path, h_a, _turn_of(turn1), _turn_of(turn2),
-                        None if move is None else RestToRest._of(move), kind, face, snap)
-        w = _worst(lim, tr, need, unc_m=unc_m, floor=floor, hull_need_m=hull_need)
-        tr.min_clearance_m = w
-        if w >= -1e-6:
-            best = tr
-            break
-        if best_bad is None or w > best_bad.min_clearance_m:
-            best_bad = tr
-    return best if best is not None else best_bad
+    def choose(bound):
+        """The fastest feasible candidate, ties to the order above (short
+        turns first); else the one that came closest. With a ``bound`` (s),
+        None where the choice needs a candidate of that duration or more."""
+        best, best_bad = None, None
+        for dur, h_a, turn1, turn2, move, kind, face in sorted(cands, key=_DURATION):
+            if bound is not None and not dur < bound:
+                return None
+            tr = Trajectory(t0, start, goal, path, h_a, _turn_of(turn1), _turn_of(turn2),
+                            None if move is None else RestToRest._of(move), kind, face, snap)
+            w = _worst(lim, tr, need, unc_m=unc_m, floor=floor, hull_need_m=hull_need)
+            tr.min_clearance_m = w
+            if w >= -1e-6:
+                best = tr
+                break
+            if best_bad is None or w > best_bad.min_clearance_m:
+                best_bad = tr
+        if best is None and bound is not None:
+            return None
+        return best if best is not None else best_bad
+
+    if deferred is not None:
+        # a candidate facing the cylinder takes at least its turns and the
+        # move at the largest speed the ellipse allows (its cruise speed is
+        # at most max(surge, sway): the move's duration falls as the speed
+        # rises); a candidate shorter than that, with a margin far beyond the
+        # roundings, sorts before every facing one, and if one of those is
+        # feasible it is the choice the full list makes
+        firsts, seconds = deferred
+        v_hi = max(lim.surge_max_m_s, lim.sway_max_m_s) * (1.0 + 1e-9)
+        bound = (min(f[2][5] for f in firsts) + _rest_numbers(path.length, v_hi, lim.accel_max_m_s2)[5]
+                 + min(f[2][5] for f in seconds)) * (1.0 - 1e-9)
+        tr = choose(bound)
+        if tr is not None:
+            return tr
+        # otherwise the facing candidates too, after the others (their order)
+        move = _rest_numbers(path.length, _cruise_speed(lim, path, face0, True), lim.accel_max_m_s2)
+        for turn1 in firsts:
+            t2 = turn1[2][5] + move[5]
+            for turn2 in seconds:
+                cands.append((t2 + turn2[2][5], face0, turn1, turn2, move, "face", True))
+    return choose(None)
+
+
+def _face_deferrable(lim: GuidanceLimits, R: float) -> bool:
+    """Whether `plan` may leave the facing candidates' cruise speed until it
+    knows it needs them: it cannot raise and is positive (every limit it
+    reads positive and finite, and the path at least ``R`` > 1e-5 m from
+    the cylinder's centre: the line of sight's distance never zero)."""
+    vals = (lim.surge_max_m_s, lim.sway_max_m_s, lim.los_rate_max_rad_s, lim.yaw_rate_max_rad_s,
+            lim.accel_max_m_s2)
+    return R > 1e-5 and all(type(v) is float and 0.0 < v < math.inf for v in vals)

@@ -444,3 +444,49 @@ def test_turn_numbers_decline_and_the_spec_gives_the_turns_exception(monkeypatch
     for (a, b, lw), spec in zip(cases, got):
         ref = guidance._turn_spec(a, b, lim, lw)
         assert (bits(ref[1]),) + tuple(map(bits, ref[2])) == (bits(spec[1]),) + tuple(map(bits, spec[2]))
+
+
+def test_plan_leaves_the_facing_cruise_speed_until_needed_and_chooses_as_the_reference(monkeypatch):
+    """The facing candidates' cruise speed is computed only where one of them
+    could come first; the choice is the reference's (every candidate built)
+    either way, facing candidates chosen among them, and none feasible."""
+    from tests.test_slow_ticks_compiled import _plan_reference
+    rng = random.Random(1818)
+    faced = []
+    orig = guidance._cruise_speed
+
+    def counting(lim, path, h, face):
+        faced[-1] += face
+        return orig(lim, path, h, face)
+    monkeypatch.setattr(guidance, "_cruise_speed", counting)
+    kinds = {}
+    for i in range(300):
+        lim = _random_plan_limits(rng)
+        start, goal = _pose(rng, 1.0), _pose(rng, 1.0)
+        unc = rng.choice((0.0, 0.1))
+        t0 = rng.uniform(0, 50)
+        faced.append(0)
+        tr = guidance.plan(t0, start, goal, lim, unc)
+        ref = _plan_reference(t0, start, goal, lim, unc)
+        assert (tr.kind, bits(tr.duration), bits(tr.min_clearance_m), bits(tr.turn1[1]), bits(tr.turn2[1])) == \
+            (ref.kind, bits(ref.duration), bits(ref.min_clearance_m), bits(ref.turn1[1]), bits(ref.turn2[1]))
+        assert tr._packed == ref._packed
+        key = (tr.kind == "face", faced[-1] > 0, tr.min_clearance_m >= -1e-6)
+        kinds[key] = kinds.get(key, 0) + 1
+    assert kinds.get((False, False, True), 0) > 20          # facing never computed
+    assert kinds.get((True, True, True), 0) > 5             # computed, and a facing candidate chosen
+    assert kinds.get((False, True, True), 0) > 5            # computed, another chosen
+    assert sum(n for (f, c, ok), n in kinds.items() if not ok) > 0       # none feasible: every candidate
+
+
+def _random_plan_limits(rng):
+    """Limits from tests/test_fit_compiled.py's range, with fast turns
+    sometimes (so that facing the cylinder can be the fastest) and large
+    clearances sometimes (so that no candidate keeps them)."""
+    lim = _wide_limits(rng)
+    if rng.random() < 0.4:
+        lim = dataclasses.replace(lim, yaw_rate_max_rad_s=_logu(rng, 1.0, 20.0),
+                                  yaw_accel_max_rad_s2=_logu(rng, 1.0, 20.0))
+    if rng.random() < 0.1:
+        lim = dataclasses.replace(lim, wall_com_m=2.0, wall_head_m=2.0)
+    return lim
