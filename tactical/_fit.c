@@ -1001,6 +1001,37 @@ py_turn_numbers(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 
 
 /* ------------------------------------------------------------------ */
+/* round(x, nd) for the level's log records (tactical.navigator)       */
+
+static PyObject *builtin_round;		/* builtins.round */
+
+/* round_dec(x, nd): round(x, nd), the same object type and bits; a float
+   and an int nd in 0..9 by phx_round_dec (common/_pymath.h; a negative x
+   as -round(-x, nd): CPython rounds the magnitude and keeps the sign),
+   anything else (or a value phx_round_dec leaves) by round itself, with its
+   answer or exception */
+static PyObject *
+py_round_dec(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs == 2 && PyFloat_CheckExact(args[0]) && PyLong_CheckExact(args[1]) )
+  { int overflow;
+    long nd = PyLong_AsLongAndOverflow(args[1], &overflow);
+    if ( !overflow && nd >= 0 && nd <= 9 )
+    { double x = PyFloat_AS_DOUBLE(args[0]), r;
+      if ( x < 0.0 )
+      { if ( phx_round_dec(-x, (int)nd, &r) )
+	  return PyFloat_FromDouble(-r);
+      } else if ( phx_round_dec(x, (int)nd, &r) )
+	return PyFloat_FromDouble(r);
+    }
+    if ( PyErr_Occurred() )
+      return NULL;
+  }
+  return PyObject_Vectorcall(builtin_round, args, (size_t)nargs, NULL);
+}
+
+
+/* ------------------------------------------------------------------ */
 /* for the tests: the math of common/_pymath.h                         */
 
 static PyObject *
@@ -1061,6 +1092,8 @@ static PyMethodDef methods[] =
   { "turn_numbers", (PyCFunction)(void(*)(void))py_turn_numbers, METH_FASTCALL,
     "turn_numbers(psi_from, psi_to, v_max, a_max, long_way) -> (d, L, a, v, t_acc, t_cruise, duration) or "
     "NotImplemented: guidance._turn's angle and profile." },
+  { "round_dec", (PyCFunction)(void(*)(void))py_round_dec, METH_FASTCALL,
+    "round_dec(x, nd) -> round(x, nd): the same answer, a float's by common/_pymath.h's phx_round_dec." },
   { "hypot_bounds", (PyCFunction)(void(*)(void))py_hypot_bounds, METH_FASTCALL,
     "hypot_bounds(x, y) -> (low, high): the bounds of math.hypot the planner's loops prune with "
     "(common/_pymath.h's phx_hypot_low, _fit.c's hypot_high)." },
@@ -1089,6 +1122,13 @@ PyInit__fit(void)
   { Py_CLEAR(tact_sample);
     PyErr_Clear();
   }
+  PyObject *bi = PyImport_ImportModule("builtins");
+  if ( bi == NULL )
+    return NULL;
+  builtin_round = PyObject_GetAttrString(bi, "round");
+  Py_DECREF(bi);
+  if ( builtin_round == NULL )
+    return NULL;
   PyObject *m = PyModule_Create(&module);
   if ( m == NULL )
     return NULL;

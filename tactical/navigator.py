@@ -64,6 +64,9 @@ _pose_c = compiled.pose_now
 _estimate_c = compiled.estimate
 #: the compiled tick of `TacticalNavigator.on_sonar` with valid pings, or None
 _sonar_c = compiled.sonar
+#: round(x, n) for the log records: tactical/_fit.c's round_dec (the same
+#: answers, without CPython's decimal string) where it is built, else round
+_round = compiled.round_dec or round
 
 
 def guidance_limits(p: TacticalParams) -> guidance.GuidanceLimits:
@@ -292,8 +295,8 @@ class TacticalNavigator:
         why = classify(seg, p.n_cyl_min, p.n_max, p.front_margin_m, p.centre_margin_m, p, noise_m)
         if seg.pings:
             T0, b0, _, psi0 = seg.pings[len(seg.pings) // 2]
-            self._seg_log.append((round(T0, 2), seg.n, round(central_range(seg.ranges), 3),
-                                  round(math.degrees(wrap_pi(psi0 + b0)), 1), why))
+            self._seg_log.append((_round(T0, 2), seg.n, _round(central_range(seg.ranges), 3),
+                                  _round(math.degrees(wrap_pi(psi0 + b0)), 1), why))
             del self._seg_log[:-LOSS_SEGMENTS_KEPT]
         if why != "cylinder":
             nc = c["not_cylinder"]
@@ -729,9 +732,9 @@ class TacticalNavigator:
         """Record a new sector command (for the account of a lost target);
         ``psi`` is the heading the sector was aimed from, rad."""
         man = self.manager
-        self._sector_log.append((round(t, 2), round(math.degrees(man.center_rad), 1),
-                                 round(math.degrees(wrap_pi(man.center_rad + psi)), 1),
-                                 round(math.degrees(man.width_rad), 1)))
+        self._sector_log.append((_round(t, 2), _round(math.degrees(man.center_rad), 1),
+                                 _round(math.degrees(wrap_pi(man.center_rad + psi)), 1),
+                                 _round(math.degrees(man.width_rad), 1)))
         del self._sector_log[:-LOSS_SECTORS_KEPT]
 
     def on_estimate(self, est: dict) -> tuple[dict, list]:

@@ -490,3 +490,29 @@ def _random_plan_limits(rng):
     if rng.random() < 0.1:
         lim = dataclasses.replace(lim, wall_com_m=2.0, wall_head_m=2.0)
     return lim
+
+
+# ----------------------------------------------------------------------
+# round(x, n) for the navigator's log records
+
+def test_round_dec_is_round():
+    rng = random.Random(1819)
+    for _ in range(100_000):
+        x = rng.choice((rng.uniform(-400, 400), rng.uniform(-1, 1), _logu(rng, 1e-8, 1e6) * rng.choice((1, -1)),
+                        round(rng.uniform(-100, 100), rng.randint(0, 4)) + rng.choice((0.0, 5e-5, -5e-5, 5e-4))))
+        n = rng.randint(0, 4)
+        assert bits(_fit.round_dec(x, n)) == bits(round(x, n)), (x, n)
+    # ties of the last place and their neighbours, zeros, what round itself answers
+    for k in range(-2000, 2000):
+        for n in (1, 2, 3):
+            x = (k + 0.5) / 10 ** n
+            for y in (x, math.nextafter(x, -math.inf), math.nextafter(x, math.inf)):
+                assert bits(_fit.round_dec(y, n)) == bits(round(y, n)), (y, n)
+    for x, n in ((0.0, 2), (-0.0, 1), (-1e-9, 2), (1e300, 2), (math.inf, 1), (math.nan, 2), (5e-324, 3),
+                 (2.5, 0), (2.675, 12), (2.5, -1)):
+        a, b = _fit.round_dec(x, n), round(x, n)
+        assert type(a) is type(b) and (bits(a) == bits(b) or (math.isnan(a) and math.isnan(b)))
+    assert _fit.round_dec(7, 2) == 7 and type(_fit.round_dec(7, 2)) is int
+    assert _fit.round_dec(2.5) == round(2.5) and type(_fit.round_dec(2.5)) is int
+    for args in (("a", 1), (1.5, 1.5), (1.5, 2 ** 70)):
+        assert outcome(lambda: _fit.round_dec(*args)) == outcome(lambda: round(*args))
