@@ -1001,6 +1001,67 @@ py_turn_numbers(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 
 
 /* ------------------------------------------------------------------ */
+/* relpos.fit_position's pixels                                        */
+
+/* pixels(pings, measured, T, vel, x_s, y_s) -> list or NotImplemented:
+   relpos._pixels_python, each measured ping (t, b, r, psi) as the head's
+   offset at T and its beam: (c x_s - s y_s + vx (t - T), s x_s + c y_s +
+   vy (t - T), psi + b, r) with c, s the heading's cosine and sine (the C
+   library's, as math.cos and math.sin). Declined (the Python runs) unless
+   pings is a list of 4-tuples of finite floats, measured a list of bools
+   at least as long (zip stops at the shorter: here the pings' length), and
+   the numbers floats. */
+static PyObject *
+py_pixels(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 6 )
+  { PyErr_SetString(PyExc_TypeError, "pixels: 6 arguments (pings, measured, T, vel, x_s, y_s)");
+    return NULL;
+  }
+  PyObject *pings = args[0], *meas = args[1], *vel = args[3];
+  double T, vx, vy, xs, ys;
+  if ( !PyList_CheckExact(pings) || !PyList_CheckExact(meas) || PyList_GET_SIZE(meas) < PyList_GET_SIZE(pings) ||
+       !exact_float(args[2], &T) || !PyTuple_CheckExact(vel) || PyTuple_GET_SIZE(vel) != 2 ||
+       !exact_float(PyTuple_GET_ITEM(vel, 0), &vx) || !exact_float(PyTuple_GET_ITEM(vel, 1), &vy) ||
+       !exact_float(args[4], &xs) || !exact_float(args[5], &ys) )
+    return declined();
+  Py_ssize_t n = PyList_GET_SIZE(pings);
+  /* check everything first: nothing is built where the Python must run */
+  for(Py_ssize_t i = 0; i < n; i++)
+  { PyObject *p = PyList_GET_ITEM(pings, i), *m = PyList_GET_ITEM(meas, i);
+    if ( !PyBool_Check(m) || !PyTuple_CheckExact(p) || PyTuple_GET_SIZE(p) != 4 )
+      return declined();
+    for(int j = 0; j < 4; j++)
+    { PyObject *v = PyTuple_GET_ITEM(p, j);
+      if ( !PyFloat_CheckExact(v) || !isfinite(PyFloat_AS_DOUBLE(v)) )
+	return declined();
+    }
+  }
+  PyObject *out = PyList_New(0);
+  if ( out == NULL )
+    return NULL;
+  /* nothing below runs Python code: the lists and tuples read above stay as they are */
+  for(Py_ssize_t i = 0; i < n; i++)
+  { if ( PyList_GET_ITEM(meas, i) != Py_True )
+      continue;
+    PyObject *p = PyList_GET_ITEM(pings, i);
+    double t = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(p, 0)), b = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(p, 1));
+    double r = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(p, 2)), psi = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(p, 3));
+    double c = cos(psi), s = sin(psi);
+    double v[4] = { c * xs - s * ys + vx * (t - T), s * xs + c * ys + vy * (t - T), psi + b, r };
+    PyObject *q = numbers_tuple(v, 4);
+    if ( q == NULL || PyList_Append(out, q) < 0 )
+    { Py_XDECREF(q);
+      Py_DECREF(out);
+      return NULL;
+    }
+    Py_DECREF(q);
+  }
+  return out;
+}
+
+
+/* ------------------------------------------------------------------ */
 /* round(x, nd) for the level's log records (tactical.navigator)       */
 
 static PyObject *builtin_round;		/* builtins.round */
@@ -1092,6 +1153,8 @@ static PyMethodDef methods[] =
   { "turn_numbers", (PyCFunction)(void(*)(void))py_turn_numbers, METH_FASTCALL,
     "turn_numbers(psi_from, psi_to, v_max, a_max, long_way) -> (d, L, a, v, t_acc, t_cruise, duration) or "
     "NotImplemented: guidance._turn's angle and profile." },
+  { "pixels", (PyCFunction)(void(*)(void))py_pixels, METH_FASTCALL,
+    "pixels(pings, measured, T, vel, x_s, y_s) -> list or NotImplemented: relpos._pixels_python." },
   { "round_dec", (PyCFunction)(void(*)(void))py_round_dec, METH_FASTCALL,
     "round_dec(x, nd) -> round(x, nd): the same answer, a float's by common/_pymath.h's phx_round_dec." },
   { "hypot_bounds", (PyCFunction)(void(*)(void))py_hypot_bounds, METH_FASTCALL,

@@ -10,16 +10,17 @@ the Python code would raise or take a path of its own, the compiled sample
 and pose decline (return None) and the Python code runs.
 
 `tactical/_fit.c` holds the numeric cores of the slow ticks: the cylinder
-fit's Gauss-Newton loop (`tactical.relpos.fit_position`), the edge
-bearing's walks through a pass's raw pings (`tactical.relpos._edge`), the
-planner's two sampling loops (`tactical.guidance._cruise_speed`,
-`_worst_points`), the numbers of its candidates' profiles and turns
-(`guidance.RestToRest`, `guidance._turn`), the plan record's polyline
-(`guidance.Path.polyline`) and ``round(x, n)`` for the navigator's log
-records (`round_dec`),
-with math.hypot and math.atan2 computed as CPython computes them
-(common/_pymath.h). They decline by returning NotImplemented, and the
-Python references run (tests/test_fit_compiled.py).
+fit's Gauss-Newton loop and its pixels (`tactical.relpos.fit_position`),
+the edge bearing's walks through a pass's raw pings
+(`tactical.relpos._edge`), the planner's two sampling loops
+(`tactical.guidance._cruise_speed`, `_worst_points`), the numbers of its
+candidates' profiles and turns (`guidance.RestToRest`, `guidance._turn`),
+the plan record's polyline (`guidance.Path.polyline`) and ``round(x, n)``
+for the navigator's log records (`round_dec`), with math.hypot and
+math.atan2 computed as CPython computes them (common/_pymath.h). They
+decline by returning NotImplemented, and the Python references run
+(tests/test_fit_compiled.py, tests/test_slow_ticks_compiled.py,
+tests/test_plan_compiled.py).
 
 The level uses them when the modules are built and the environment variable
 ``PHOENIX_TACT_COMPILED`` is not ``0`` (read once, at import); with ``0``,
@@ -32,7 +33,7 @@ import os
 import sys
 
 __all__ = ["COMPILED", "COMPILED_ENV", "FIT_COMPILED", "SonarManager", "cruise_speed", "edge_walk", "estimate",
-           "fit", "polyline", "pose_now", "rest_numbers", "round_dec", "sample", "sonar", "turn_numbers", "worst_points"]
+           "fit", "pixels", "polyline", "pose_now", "rest_numbers", "round_dec", "sample", "sonar", "turn_numbers", "worst_points"]
 
 #: The environment variable that selects the Python references (``0``).
 COMPILED_ENV = "PHOENIX_TACT_COMPILED"
@@ -73,6 +74,7 @@ polyline = _fit.polyline if FIT_COMPILED else None
 rest_numbers = _fit.rest_numbers if FIT_COMPILED else None
 turn_numbers = _fit.turn_numbers if FIT_COMPILED else None
 round_dec = _fit.round_dec if FIT_COMPILED else None
+pixels = _fit.pixels if FIT_COMPILED else None
 #: The packed trajectory's layout (guidance.Trajectory._packed): doubles before the pieces, per piece.
 PACKED_HEAD = _tact.PACKED_HEAD if _tact is not None else None
 PIECE = _tact.PIECE if _tact is not None else None

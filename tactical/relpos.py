@@ -19,6 +19,8 @@ from tactical.segmentation import Segment
 
 #: the compiled fit's loop (tactical/_fit.c), or None (the Python reference runs)
 _fit_c = compiled.fit
+#: the compiled pixels of `fit_position` (tactical/_fit.c), or None
+_pixels_c = compiled.pixels
 #: the compiled edge walk (tactical/_fit.c: `_edge_python`), or None
 _edge_c = compiled.edge_walk
 
@@ -350,14 +352,9 @@ def fit_position(seg: Segment, T_s: float, X0_m: float, Y0_m: float, vel: tuple[
         used or the solution does not settle within ``iterations`` steps;
         the caller then keeps the eq 20 fix.
     """
-    pix = []
-    for (t, b, r, psi), m in zip(seg.pings, seg.measured):
-        if not m:
-            continue
-        c, s = math.cos(psi), math.sin(psi)
-        ox = c * x_s_m - s * y_s_m + vel[0] * (t - T_s)
-        oy = s * x_s_m + c * y_s_m + vel[1] * (t - T_s)
-        pix.append((ox, oy, psi + b, r))
+    pix = _pixels_c(seg.pings, seg.measured, T_s, vel, x_s_m, y_s_m) if _pixels_c is not None else NotImplemented
+    if pix is NotImplemented:
+        pix = _pixels_python(seg, T_s, vel, x_s_m, y_s_m)
     n_min = 2 if bearing is not None else 3
     if len(pix) < n_min:
         return None
@@ -374,6 +371,21 @@ def fit_position(seg: Segment, T_s: float, X0_m: float, Y0_m: float, vel: tuple[
         if f is not NotImplemented:
             return f
     return _fit_core_python(pix, X0_m, Y0_m, hb, r_cyl_m, n_min, outlier_m, iterations, bear)
+
+
+def _pixels_python(seg: Segment, T_s: float, vel: tuple, x_s_m: float, y_s_m: float) -> list:
+    """`fit_position`'s pixels in Python (the reference; compiled:
+    tactical/_fit.c ``pixels``): each measured ping as (the head's offset at
+    T in X and Y, m, its beam's nav direction, rad, its range, m)."""
+    pix = []
+    for (t, b, r, psi), m in zip(seg.pings, seg.measured):
+        if not m:
+            continue
+        c, s = math.cos(psi), math.sin(psi)
+        ox = c * x_s_m - s * y_s_m + vel[0] * (t - T_s)
+        oy = s * x_s_m + c * y_s_m + vel[1] * (t - T_s)
+        pix.append((ox, oy, psi + b, r))
+    return pix
 
 
 def _fit_core_python(pix: list, X0_m: float, Y0_m: float, hb: float, r_cyl_m: float, n_min: int,

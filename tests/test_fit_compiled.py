@@ -400,7 +400,9 @@ def recorded_calls(tmp_path_factory):
 
 
 def test_the_recorded_runs_calls_give_the_same_bits(recorded_calls):
-    assert len(recorded_calls["fit"]) == 42 and len(recorded_calls["cruise"]) == 15
+    # two cruise speeds a plan: none of the five plans needs the facing
+    # candidates' (guidance.plan leaves it until one could come first)
+    assert len(recorded_calls["fit"]) == 42 and len(recorded_calls["cruise"]) == 10
     assert len(recorded_calls["worst"]) >= 5
     for a in recorded_calls["fit"]:
         got = _fit.fit(*a)

@@ -516,3 +516,42 @@ def test_round_dec_is_round():
     assert _fit.round_dec(2.5) == round(2.5) and type(_fit.round_dec(2.5)) is int
     for args in (("a", 1), (1.5, 1.5), (1.5, 2 ** 70)):
         assert outcome(lambda: _fit.round_dec(*args)) == outcome(lambda: round(*args))
+
+
+# ----------------------------------------------------------------------
+# the fit's pixels
+
+class _Seg:
+    def __init__(self, pings, measured):
+        self.pings, self.measured = pings, measured
+
+
+def test_the_pixels_are_the_pythons():
+    from tactical import relpos
+    rng = random.Random(1820)
+    for _ in range(3000):
+        n = rng.randint(0, 30)
+        t0 = rng.uniform(0, 500)
+        pings = [(t0 + 0.1 * i, rng.uniform(-math.pi, math.pi), rng.choice((0.0, rng.uniform(0, 6))),
+                  rng.uniform(-4, 4)) for i in range(n)]
+        measured = [rng.random() < 0.8 for _ in range(n + rng.choice((0, 0, 2)))]
+        T = t0 + rng.uniform(0, 3)
+        vel = (rng.uniform(-0.3, 0.3), rng.choice((0.0, -0.0, rng.uniform(-0.3, 0.3))))
+        xs, ys = rng.uniform(0, 0.8), rng.uniform(-0.2, 0.2)
+        got = _fit.pixels(pings, measured, T, vel, xs, ys)
+        want = relpos._pixels_python(_Seg(pings, measured), T, vel, xs, ys)
+        assert [tuple(map(bits, p)) for p in got] == [tuple(map(bits, p)) for p in want]
+
+
+def test_the_pixels_decline_where_the_python_keeps_other_types():
+    from tactical import relpos
+    good = [(1.0, 0.1, 2.0, 0.3), (1.1, 0.2, 2.1, 0.3)]
+    for pings, measured, vel in (([(1.0, 0.1, 2.0, 0)], [True], (0.0, 0.0)),        # an int heading
+                                 (good, [True], (0.0, 0.0)),                       # measured shorter
+                                 (good, [True, 1], (0.0, 0.0)),                    # not a bool
+                                 (good, [True, True], (0, 0.0)),                   # an int velocity
+                                 ([(1.0, 0.1, math.inf, 0.3)], [True], (0.0, 0.0)),
+                                 ([[1.0, 0.1, 2.0, 0.3]], [True], (0.0, 0.0)),     # a list for the tuple
+                                 (tuple(good), [True, True], (0.0, 0.0))):
+        assert _fit.pixels(pings, measured, 1.0, vel, 0.5, 0.0) is NotImplemented
+        relpos._pixels_python(_Seg(list(pings), measured), 1.0, vel, 0.5, 0.0)      # the Python's own answer
