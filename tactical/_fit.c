@@ -1037,10 +1037,13 @@ py_pixels(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 	return declined();
     }
   }
-  PyObject *out = PyList_New(0);
-  if ( out == NULL )
-    return NULL;
-  /* nothing below runs Python code: the lists and tuples read above stay as they are */
+  /* the pixels' numbers first, into a buffer: making the tuples below may
+     run a collection (and a finalizer that changes the lists), so nothing
+     of the lists is read after the first allocation of an object */
+  double *buf = PyMem_Malloc((size_t)(n > 0 ? n : 1) * 4 * sizeof(double));
+  if ( buf == NULL )
+    return PyErr_NoMemory();
+  Py_ssize_t k = 0;
   for(Py_ssize_t i = 0; i < n; i++)
   { if ( PyList_GET_ITEM(meas, i) != Py_True )
       continue;
@@ -1048,15 +1051,27 @@ py_pixels(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     double t = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(p, 0)), b = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(p, 1));
     double r = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(p, 2)), psi = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(p, 3));
     double c = cos(psi), s = sin(psi);
-    double v[4] = { c * xs - s * ys + vx * (t - T), s * xs + c * ys + vy * (t - T), psi + b, r };
-    PyObject *q = numbers_tuple(v, 4);
-    if ( q == NULL || PyList_Append(out, q) < 0 )
-    { Py_XDECREF(q);
+    double *v = buf + 4 * k++;
+    v[0] = c * xs - s * ys + vx * (t - T);
+    v[1] = s * xs + c * ys + vy * (t - T);
+    v[2] = psi + b;
+    v[3] = r;
+  }
+  PyObject *out = PyList_New(k);
+  if ( out == NULL )
+  { PyMem_Free(buf);
+    return NULL;
+  }
+  for(Py_ssize_t i = 0; i < k; i++)
+  { PyObject *q = numbers_tuple(buf + 4 * i, 4);
+    if ( q == NULL )
+    { PyMem_Free(buf);
       Py_DECREF(out);
       return NULL;
     }
-    Py_DECREF(q);
+    PyList_SET_ITEM(out, i, q);
   }
+  PyMem_Free(buf);
   return out;
 }
 
