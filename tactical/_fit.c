@@ -1001,6 +1001,50 @@ py_turn_numbers(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 
 
 /* ------------------------------------------------------------------ */
+/* TacticalNavigator._range_var                                        */
+
+/* range_var(resid, default) -> float, default or NotImplemented:
+   TacticalNavigator._range_var_python, the pooled range noise of the
+   recent fits: sum(q) / sum(dof) over the (q, dof) pairs, default where
+   the dofs sum to 0 or less. CPython up to 3.11 sums floats one after
+   the other from 0 (3.12 compensates: tactical.compiled.PYMATH_MATCHES
+   keeps this module to the interpreters this holds for), and divides by
+   the int as a double. Declined unless resid is a list of (float, int)
+   tuples whose dofs stay far from overflow. */
+static PyObject *
+py_range_var(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 2 )
+  { PyErr_SetString(PyExc_TypeError, "range_var: 2 arguments (resid, default)");
+    return NULL;
+  }
+  PyObject *resid = args[0];
+  if ( !PyList_CheckExact(resid) )
+    return declined();
+  Py_ssize_t n = PyList_GET_SIZE(resid);
+  long long dof = 0;
+  double q = 0.0;
+  for(Py_ssize_t i = 0; i < n; i++)
+  { PyObject *e = PyList_GET_ITEM(resid, i);
+    if ( !PyTuple_CheckExact(e) || PyTuple_GET_SIZE(e) != 2 || !PyFloat_CheckExact(PyTuple_GET_ITEM(e, 0)) ||
+	 !PyLong_CheckExact(PyTuple_GET_ITEM(e, 1)) )
+      return declined();
+    int overflow;
+    long d = PyLong_AsLongAndOverflow(PyTuple_GET_ITEM(e, 1), &overflow);
+    if ( overflow || d > (1L << 40) || d < -(1L << 40) )
+      return declined();
+    dof += d;
+    q += PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(e, 0));	/* the sums' own order */
+  }
+  if ( dof <= 0 )
+  { Py_INCREF(args[1]);
+    return args[1];
+  }
+  return PyFloat_FromDouble(q / (double)dof);
+}
+
+
+/* ------------------------------------------------------------------ */
 /* relpos.fit_position's pixels                                        */
 
 /* pixels(pings, measured, T, vel, x_s, y_s) -> list or NotImplemented:
@@ -1168,6 +1212,8 @@ static PyMethodDef methods[] =
   { "turn_numbers", (PyCFunction)(void(*)(void))py_turn_numbers, METH_FASTCALL,
     "turn_numbers(psi_from, psi_to, v_max, a_max, long_way) -> (d, L, a, v, t_acc, t_cruise, duration) or "
     "NotImplemented: guidance._turn's angle and profile." },
+  { "range_var", (PyCFunction)(void(*)(void))py_range_var, METH_FASTCALL,
+    "range_var(resid, default) -> float, default or NotImplemented: TacticalNavigator._range_var_python." },
   { "pixels", (PyCFunction)(void(*)(void))py_pixels, METH_FASTCALL,
     "pixels(pings, measured, T, vel, x_s, y_s) -> list or NotImplemented: relpos._pixels_python." },
   { "round_dec", (PyCFunction)(void(*)(void))py_round_dec, METH_FASTCALL,

@@ -67,6 +67,8 @@ _sonar_c = compiled.sonar
 #: round(x, n) for the log records: tactical/_fit.c's round_dec (the same
 #: answers, without CPython's decimal string) where it is built, else round
 _round = compiled.round_dec or round
+#: the compiled pooled range noise (`TacticalNavigator._range_var`), or None
+_range_var_c = compiled.range_var
 
 
 def guidance_limits(p: TacticalParams) -> guidance.GuidanceLimits:
@@ -370,7 +372,16 @@ class TacticalNavigator:
     def _range_var(self) -> float:
         """The pooled range noise s^2 of the recent fits, m^2
         (``TacticalParams.fix_var_pool_fixes``); ``fix_var_default_m2``
-        before any fit."""
+        before any fit. Compiled (tactical/_fit.c ``range_var``, the same
+        bits) where it applies."""
+        if _range_var_c is not None:
+            v = _range_var_c(self._fit_resid, self.p.fix_var_default_m2)
+            if v is not NotImplemented:
+                return v
+        return self._range_var_python()
+
+    def _range_var_python(self) -> float:
+        """`_range_var` in Python (the reference)."""
         dof = sum(d for _, d in self._fit_resid)
         if dof <= 0:
             return self.p.fix_var_default_m2

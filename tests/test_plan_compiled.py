@@ -555,3 +555,27 @@ def test_the_pixels_decline_where_the_python_keeps_other_types():
                                  (tuple(good), [True, True], (0.0, 0.0))):
         assert _fit.pixels(pings, measured, 1.0, vel, 0.5, 0.0) is NotImplemented
         relpos._pixels_python(_Seg(list(pings), measured), 1.0, vel, 0.5, 0.0)      # the Python's own answer
+
+
+# ----------------------------------------------------------------------
+# the pooled range noise
+
+def test_range_var_is_the_pythons():
+    from tactical.navigator import TacticalNavigator
+    nav = TacticalNavigator()
+    rng = random.Random(1821)
+    for _ in range(20_000):
+        n = rng.randint(0, 12)
+        nav._fit_resid = [(rng.choice((_logu(rng, 1e-8, 10.0), 0.0, -0.0, 1e-300)), rng.randint(-2, 40))
+                          for _ in range(n)]
+        got = _fit.range_var(nav._fit_resid, nav.p.fix_var_default_m2)
+        want = nav._range_var_python()
+        assert type(got) is type(want) and bits(got) == bits(want)
+        assert bits(nav._range_var()) == bits(want)
+    nav._fit_resid = []
+    default = nav.p.fix_var_default_m2
+    assert _fit.range_var([], default) is default and nav._range_var() is nav._range_var_python()
+    for resid in ([(1.0, True)], [(1, 2)], [[1.0, 2]], [(1.0, 2, 3)], [(1.0, 2 ** 70)], ((1.0, 2),)):
+        assert _fit.range_var(resid, default) is NotImplemented
+        nav._fit_resid = resid
+        assert outcome(nav._range_var) == outcome(nav._range_var_python)
