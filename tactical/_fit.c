@@ -567,9 +567,28 @@ head_cs(double X, double Y, double c, double s, double x_s, double y_s, double *
   *hy = Y + s * x_s + c * y_s;
 }
 
-static void
-head(double X, double Y, double psi, double x_s, double y_s, double *hx, double *hy)
-{ head_cs(X, Y, cos(psi), sin(psi), x_s, y_s, hx, hy);
+
+/* whether two doubles have the same bits (NaN: never a number here) */
+static inline int
+same_bits(double a, double b)
+{ return memcmp(&a, &b, sizeof a) == 0;
+}
+
+/* an upper bound of phx_hypot(a, b) for finite a, b: the exact value is at
+   most |a| + |b|, the result within an ulp of it (common/_pymath.h) */
+static inline double
+hypot_high(double a, double b)
+{ return (fabs(a) + fabs(b)) * (1.0 + 0x1p-40);
+}
+
+/* a lower bound of 1 / phx_hypot(a, b), where that is not zero; NaN where
+   both are zero (the exact path then declines) or a bound is not finite */
+static inline double
+upper_inv(double a, double b)
+{ if ( a == 0.0 && b == 0.0 )
+    return NAN;
+  double h = hypot_high(a, b);
+  return isfinite(h) && h > 0x1p-1000 ? 1.0 / h : NAN;	/* no bound among subnormals */
 }
 
 static PyObject *
@@ -605,6 +624,21 @@ py_cruise_speed(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
      (here and in _head): once a call for a fixed heading, once a sample
      when facing (cos and sin are functions: the same values) */
   double c_fixed = face ? 0.0 : cos(psi_travel), s_fixed = face ? 0.0 : sin(psi_travel);
+  if ( lim[C_SURGE] == 0.0 || lim[C_SWAY] == 0.0 )
+    return declined();			/* ZeroDivisionError (at every sample: n >= 2) */
+  /* Each sample lowers v by up to four terms (the ellipse, the line of
+     sight, the turn rate when facing, the arc). A term is computed exactly
+     unless it cannot lower v, which is shown without its hypot:
+     - the ellipse's operands the same bits as the last sample's (a fixed
+       heading on a line): the same term, already in v;
+     - a bound: phx_hypot_low (common/_pymath.h) below each hypot, and
+       (|a| + |b|)(1 + 2**-40) above it; every operation after it is a
+       rounded division, product or square root, monotone in the hypot, so
+       the term from the bound is on the right side of the exact one, and
+       where the bound does not lower v the exact term does not either.
+     The branches (D > 1e-6, cross > 1e-9, ...) are decided from the
+     bounds only where the bounds decide them; otherwise the hypot. */
+  double ea = NAN, eb = NAN;		/* the ellipse's last operands (NaN: none) */
   for(long i = 0; i < n; i++)
   { double s = length * (double)i / (double)(n - 1);
     double pt[6];
@@ -614,29 +648,53 @@ py_cruise_speed(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     double psi = face ? phx_atan2(-y, -x) : psi_travel;
     double c = face ? cos(psi) : c_fixed, si = face ? sin(psi) : s_fixed;
     double ub = c * tx + si * ty, vb = -si * tx + c * ty;
-    if ( lim[C_SURGE] == 0.0 || lim[C_SWAY] == 0.0 )
-      return declined();		/* ZeroDivisionError */
-    double e = phx_hypot(ub / lim[C_SURGE], vb / lim[C_SWAY]);
-    if ( e == 0.0 )
-      return declined();
-    double w = 1.0 / e;
-    if ( w < v )
-      v = w;
+    double a = ub / lim[C_SURGE], b = vb / lim[C_SWAY], w;
+    if ( !(same_bits(a, ea) && same_bits(b, eb)) && !(upper_inv(a, b) >= v) )
+    { double e = phx_hypot(a, b);
+      if ( e == 0.0 )
+	return declined();		/* ZeroDivisionError */
+      w = 1.0 / e;
+      if ( w < v )
+	v = w;
+      ea = a; eb = b;
+    }
     double hx, hy;
     head_cs(x, y, c, si, lim[C_XS], lim[C_YS], &hx, &hy);
-    double D = phx_hypot(hx, hy);
-    if ( D > 1e-6 )
-    { double cross = fabs(hx * ty - hy * tx) / D;
-      if ( cross > 1e-9 )
-      { w = lim[C_LOS] * D / cross;
-	if ( w < v )
-	  v = w;
+    double num = fabs(hx * ty - hy * tx);
+    double DL = phx_hypot_low(hx, hy);
+    int far_ = DL > 1e-6;		/* then D > 1e-6 */
+    if ( far_ && lim[C_LOS] >= 0.0 )
+    { double crossU = num / DL;		/* >= cross */
+      if ( !(crossU <= 1e-9) && !(lim[C_LOS] * DL / crossU >= v) )
+      { double D = phx_hypot(hx, hy);
+	double cross = num / D;
+	if ( cross > 1e-9 )
+	{ w = lim[C_LOS] * D / cross;
+	  if ( w < v )
+	    v = w;
+	}
       }
-      if ( face )
+    } else
+    { double D = phx_hypot(hx, hy);
+      far_ = D > 1e-6;
+      if ( far_ )
+      { double cross = num / D;
+	if ( cross > 1e-9 )
+	{ w = lim[C_LOS] * D / cross;
+	  if ( w < v )
+	    v = w;
+	}
+      }
+    }
+    if ( far_ && face )
+    { /* the heading turns with the CoM's line of sight */
+      double num2 = fabs(x * ty - y * tx);
+      double rL = phx_hypot_low(x, y);
+      if ( !(rL > 0.0 && lim[C_YAW] >= 0.0 && (num2 / rL <= 1e-9 || lim[C_YAW] * rL / (num2 / rL) >= v)) )
       { double rc = phx_hypot(x, y);
 	if ( rc == 0.0 )
 	  return declined();		/* ZeroDivisionError */
-	double cc = fabs(x * ty - y * tx) / rc;
+	double cc = num2 / rc;
 	if ( cc > 1e-9 )
 	{ w = lim[C_YAW] * rc / cc;
 	  if ( w < v )
@@ -644,14 +702,20 @@ py_cruise_speed(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 	}
       }
     }
-    double k = phx_hypot(kx, ky);
-    if ( k > 1e-9 )
-    { double a = lim[C_ACCEL] / k;
-      if ( a < 0.0 )
-	return declined();		/* math.sqrt: ValueError */
-      w = sqrt(a);
-      if ( w < v )
-	v = w;
+    if ( kx != 0.0 || ky != 0.0 )	/* else k = 0: no term */
+    { double kL = phx_hypot_low(kx, ky), kU = hypot_high(kx, ky);
+      if ( !(kU <= 1e-9) &&
+	   !(kL > 1e-9 && lim[C_ACCEL] >= 0.0 && sqrt(lim[C_ACCEL] / kU) >= v) )
+      { double k = phx_hypot(kx, ky);
+	if ( k > 1e-9 )
+	{ double q = lim[C_ACCEL] / k;
+	  if ( q < 0.0 )
+	    return declined();		/* math.sqrt: ValueError */
+	  w = sqrt(q);
+	  if ( w < v )
+	    v = w;
+	}
+      }
     }
   }
   return PyFloat_FromDouble(v);
@@ -664,14 +728,38 @@ py_cruise_speed(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 /* the limits it reads, in guidance.WORST_LIMITS' order */
 enum { W_X0, W_X1, W_Y0, W_Y1, W_XS, W_YS, W_RCYL, W_SIGMAS, W_FIX, W_RATE, W_PER, W_NLIM };
 
-/* the four clearances at (X, Y, psi), guidance.clearances; DECLINE for an
-   infinite psi (math.cos raises) */
+/* The heading's cosine and sine, kept from the last sample: the same psi
+   (the same bits) gives the same values (a fixed travel heading, a turn's
+   ends). */
+typedef struct { uint64_t psi_bits; int have; double c, s; } CosSin;
+
+static void
+cos_sin(CosSin *k, double psi)
+{ uint64_t b;
+  memcpy(&b, &psi, sizeof b);
+  if ( !k->have || b != k->psi_bits )
+  { k->psi_bits = b; k->have = 1;
+    k->c = cos(psi); k->s = sin(psi);
+  }
+}
+
+/* guidance.clearances at (X, Y, psi), each less its required value req[j],
+   taken into the running minimum *worst in the order of the four
+   (CoM-wall, head-wall, CoM-cylinder surface, head-cylinder surface), as
+   min(worst, *(c - q ...)) does; DECLINE for an infinite psi (math.cos
+   raises). The two cylinder clearances need a hypot each: it is computed
+   only where the bound phx_hypot_low (common/_pymath.h) does not already
+   show that the margin cannot lower the minimum (the rounded operations
+   are monotone, so the margin from the bound is at most the margin from
+   the hypot: the same minimum). */
 static int
-clearances(const double *lim, double X, double Y, double psi, double cl[4])
+clearances_into(const double *lim, double X, double Y, double psi, CosSin *k, const double req[4],
+		double *worst)
 { if ( isinf(psi) )
     return DECLINE;
   double hx, hy;
-  head(X, Y, psi, lim[W_XS], lim[W_YS], &hx, &hy);
+  cos_sin(k, psi);
+  head_cs(X, Y, k->c, k->s, lim[W_XS], lim[W_YS], &hx, &hy);
   double x0 = lim[W_X0], x1 = lim[W_X1], y0 = lim[W_Y0], y1 = lim[W_Y1];
   double cw = X - x0, w;
   if ( (w = x1 - X) < cw ) cw = w;
@@ -681,10 +769,14 @@ clearances(const double *lim, double X, double Y, double psi, double cl[4])
   if ( (w = x1 - hx) < hw ) hw = w;
   if ( (w = hy - y0) < hw ) hw = w;
   if ( (w = y1 - hy) < hw ) hw = w;
-  cl[0] = cw;
-  cl[1] = hw;
-  cl[2] = phx_hypot(X, Y) - lim[W_RCYL];
-  cl[3] = phx_hypot(hx, hy) - lim[W_RCYL];
+  if ( (w = cw - req[0]) < *worst ) *worst = w;
+  if ( (w = hw - req[1]) < *worst ) *worst = w;
+  if ( !((phx_hypot_low(X, Y) - lim[W_RCYL]) - req[2] >= *worst) &&
+       (w = (phx_hypot(X, Y) - lim[W_RCYL]) - req[2]) < *worst )
+    *worst = w;
+  if ( !((phx_hypot_low(hx, hy) - lim[W_RCYL]) - req[3] >= *worst) &&
+       (w = (phx_hypot(hx, hy) - lim[W_RCYL]) - req[3]) < *worst )
+    *worst = w;
   return 0;
 }
 
@@ -717,7 +809,7 @@ pose_at(PyObject *sample_c, PyObject *packed, PyObject *sample_py, double t, dou
     compiled = 0;			/* declined: sample_python below */
     if ( isfinite(t) )
     { double q[9];
-      int rc = tact_api->sample_core(packed, t, q);
+      int rc = tact_api->sample_core_bounded(packed, t, q);
       if ( rc < 0 )
 	return -1;
       if ( rc == 0 )
@@ -787,15 +879,16 @@ py_worst_points(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   int grow = lim[W_SIGMAS] > 0.0;
   double worst = INFINITY, Xp = 0.0, Yp = 0.0, s = 0.0;
   int has_prev = 0;
+  CosSin cs = { 0, 0, 0.0, 0.0 };
   for(long i = 0; i < n; i++)
   { double ti = (double)i * dt;
     double t = ti < duration ? ti : duration;	/* min(duration, i * dt) */
-    double pose[3], cl[4], req[4];
+    double pose[3], req[4];
     int rc = pose_at(sample_c, packed, sample_py, t0 + t, pose);
     if ( rc < 0 )
       return NULL;
-    if ( rc == DECLINE || clearances(lim, pose[0], pose[1], pose[2], cl) == DECLINE )
-      return declined();
+    if ( rc == DECLINE || isinf(pose[2]) )
+      return declined();		/* math.cos of an infinity: ValueError */
     double X = pose[0], Y = pose[1];
     if ( grow )
     { if ( has_prev )
@@ -811,13 +904,250 @@ py_worst_points(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     }
     else
       memcpy(req, need, sizeof req);
-    for(int j = 0; j < 4; j++)
-    { double w = cl[j] - req[j];
-      if ( w < worst )
-	worst = w;
-    }
+    (void)clearances_into(lim, X, Y, pose[2], &cs, req, &worst);
   }
   return PyFloat_FromDouble(worst);
+}
+
+
+/* ------------------------------------------------------------------ */
+/* guidance.RestToRest and guidance._turn: a candidate's numbers       */
+
+/* RestToRest.__init__'s six numbers (L, a, v, t_acc, t_cruise, duration)
+   for finite exact floats: 0 with r set, DECLINE where the Python raises
+   (ValueError) or a number is not finite (the Python keeps its own
+   arithmetic of infinities). ``t_acc ** 2`` is CPython's float_pow, which
+   for a positive base calls the C library's pow (a zero base: 0.0, as
+   pow(0, 2) gives): pow here too, not the product. */
+/* the C library's pow itself: the compiler would make pow(x, 2.0) x * x,
+   which is not always the bits of pow's (nor of CPython's x ** 2) */
+static double (*volatile libm_pow)(double, double) = pow;
+
+static int
+rest_numbers(double L, double v_max, double a_max, double r[6])
+{ if ( !(v_max > 0 && a_max > 0) || L < 0 )
+    return DECLINE;
+  if ( !isfinite(L) || !isfinite(v_max) || !isfinite(a_max) )
+    return DECLINE;
+  double a = a_max, v = v_max, q = sqrt(a * L);
+  if ( q < v )
+    v = q;				/* min(float(v_max), math.sqrt(a L)) */
+  double t_acc = v > 0 ? v / a : 0.0;
+  double d_acc = 0.5 * a * libm_pow(t_acc, 2.0);
+  double t_cruise = v > 0 ? (L - 2.0 * d_acc) / v : 0.0;
+  r[0] = L; r[1] = a; r[2] = v; r[3] = t_acc; r[4] = t_cruise; r[5] = 2.0 * t_acc + t_cruise;
+  for(int i = 0; i < 6; i++)
+    if ( !isfinite(r[i]) )
+      return DECLINE;
+  return 0;
+}
+
+static PyObject *
+numbers_tuple(const double *v, int n)
+{ PyObject *t = PyTuple_New(n);
+  if ( t == NULL )
+    return NULL;
+  for(int i = 0; i < n; i++)
+  { PyObject *f = PyFloat_FromDouble(v[i]);
+    if ( f == NULL )
+    { Py_DECREF(t);
+      return NULL;
+    }
+    PyTuple_SET_ITEM(t, i, f);
+  }
+  return t;
+}
+
+static PyObject *
+py_rest_numbers(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 3 )
+  { PyErr_SetString(PyExc_TypeError, "rest_numbers: 3 arguments (length, v_max, a_max)");
+    return NULL;
+  }
+  double L, v, a, r[6];
+  if ( !exact_float(args[0], &L) || !exact_float(args[1], &v) || !exact_float(args[2], &a) ||
+       rest_numbers(L, v, a, r) == DECLINE )
+    return declined();
+  return numbers_tuple(r, 6);
+}
+
+/* guidance._turn's signed angle and its profile's numbers: (d, L, a, v,
+   t_acc, t_cruise, duration); declined for a non-finite difference of
+   headings (math.fmod raises for an infinity) and where rest_numbers
+   declines */
+static PyObject *
+py_turn_numbers(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 5 )
+  { PyErr_SetString(PyExc_TypeError, "turn_numbers: 5 arguments (psi_from, psi_to, v_max, a_max, long_way)");
+    return NULL;
+  }
+  double from, to, v, a, out[7];
+  if ( !exact_float(args[0], &from) || !exact_float(args[1], &to) || !exact_float(args[2], &v) ||
+       !exact_float(args[3], &a) || !PyBool_Check(args[4]) )
+    return declined();
+  double x = to - from;
+  if ( !isfinite(x) )
+    return declined();
+  double d = phx_wrap_finite(x);	/* common.angles.wrap_pi */
+  if ( args[4] == Py_True && fabs(d) > 1e-9 )
+    d = d - copysign(PHX_TWO_PI, d);
+  out[0] = d;
+  if ( rest_numbers(fabs(d), v, a, out + 1) == DECLINE )
+    return declined();
+  return numbers_tuple(out, 7);
+}
+
+
+/* ------------------------------------------------------------------ */
+/* TacticalNavigator._range_var                                        */
+
+/* range_var(resid, default) -> float, default or NotImplemented:
+   TacticalNavigator._range_var_python, the pooled range noise of the
+   recent fits: sum(q) / sum(dof) over the (q, dof) pairs, default where
+   the dofs sum to 0 or less. CPython up to 3.11 sums floats one after
+   the other from 0 (3.12 compensates: tactical.compiled.PYMATH_MATCHES
+   keeps this module to the interpreters this holds for), and divides by
+   the int as a double. Declined unless resid is a list of (float, int)
+   tuples whose dofs stay far from overflow. */
+static PyObject *
+py_range_var(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 2 )
+  { PyErr_SetString(PyExc_TypeError, "range_var: 2 arguments (resid, default)");
+    return NULL;
+  }
+  PyObject *resid = args[0];
+  if ( !PyList_CheckExact(resid) )
+    return declined();
+  Py_ssize_t n = PyList_GET_SIZE(resid);
+  long long dof = 0;
+  double q = 0.0;
+  for(Py_ssize_t i = 0; i < n; i++)
+  { PyObject *e = PyList_GET_ITEM(resid, i);
+    if ( !PyTuple_CheckExact(e) || PyTuple_GET_SIZE(e) != 2 || !PyFloat_CheckExact(PyTuple_GET_ITEM(e, 0)) ||
+	 !PyLong_CheckExact(PyTuple_GET_ITEM(e, 1)) )
+      return declined();
+    int overflow;
+    long d = PyLong_AsLongAndOverflow(PyTuple_GET_ITEM(e, 1), &overflow);
+    if ( overflow || d > (1L << 40) || d < -(1L << 40) )
+      return declined();
+    dof += d;
+    q += PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(e, 0));	/* the sums' own order */
+  }
+  if ( dof <= 0 )
+  { Py_INCREF(args[1]);
+    return args[1];
+  }
+  return PyFloat_FromDouble(q / (double)dof);
+}
+
+
+/* ------------------------------------------------------------------ */
+/* relpos.fit_position's pixels                                        */
+
+/* pixels(pings, measured, T, vel, x_s, y_s) -> list or NotImplemented:
+   relpos._pixels_python, each measured ping (t, b, r, psi) as the head's
+   offset at T and its beam: (c x_s - s y_s + vx (t - T), s x_s + c y_s +
+   vy (t - T), psi + b, r) with c, s the heading's cosine and sine (the C
+   library's, as math.cos and math.sin). Declined (the Python runs) unless
+   pings is a list of 4-tuples of finite floats, measured a list of bools
+   at least as long (zip stops at the shorter: here the pings' length), and
+   the numbers floats. */
+static PyObject *
+py_pixels(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 6 )
+  { PyErr_SetString(PyExc_TypeError, "pixels: 6 arguments (pings, measured, T, vel, x_s, y_s)");
+    return NULL;
+  }
+  PyObject *pings = args[0], *meas = args[1], *vel = args[3];
+  double T, vx, vy, xs, ys;
+  if ( !PyList_CheckExact(pings) || !PyList_CheckExact(meas) || PyList_GET_SIZE(meas) < PyList_GET_SIZE(pings) ||
+       !exact_float(args[2], &T) || !PyTuple_CheckExact(vel) || PyTuple_GET_SIZE(vel) != 2 ||
+       !exact_float(PyTuple_GET_ITEM(vel, 0), &vx) || !exact_float(PyTuple_GET_ITEM(vel, 1), &vy) ||
+       !exact_float(args[4], &xs) || !exact_float(args[5], &ys) )
+    return declined();
+  Py_ssize_t n = PyList_GET_SIZE(pings);
+  /* check everything first: nothing is built where the Python must run */
+  for(Py_ssize_t i = 0; i < n; i++)
+  { PyObject *p = PyList_GET_ITEM(pings, i), *m = PyList_GET_ITEM(meas, i);
+    if ( !PyBool_Check(m) || !PyTuple_CheckExact(p) || PyTuple_GET_SIZE(p) != 4 )
+      return declined();
+    for(int j = 0; j < 4; j++)
+    { PyObject *v = PyTuple_GET_ITEM(p, j);
+      if ( !PyFloat_CheckExact(v) || !isfinite(PyFloat_AS_DOUBLE(v)) )
+	return declined();
+    }
+  }
+  /* the pixels' numbers first, into a buffer: making the tuples below may
+     run a collection (and a finalizer that changes the lists), so nothing
+     of the lists is read after the first allocation of an object */
+  double *buf = PyMem_Malloc((size_t)(n > 0 ? n : 1) * 4 * sizeof(double));
+  if ( buf == NULL )
+    return PyErr_NoMemory();
+  Py_ssize_t k = 0;
+  for(Py_ssize_t i = 0; i < n; i++)
+  { if ( PyList_GET_ITEM(meas, i) != Py_True )
+      continue;
+    PyObject *p = PyList_GET_ITEM(pings, i);
+    double t = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(p, 0)), b = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(p, 1));
+    double r = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(p, 2)), psi = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(p, 3));
+    double c = cos(psi), s = sin(psi);
+    double *v = buf + 4 * k++;
+    v[0] = c * xs - s * ys + vx * (t - T);
+    v[1] = s * xs + c * ys + vy * (t - T);
+    v[2] = psi + b;
+    v[3] = r;
+  }
+  PyObject *out = PyList_New(k);
+  if ( out == NULL )
+  { PyMem_Free(buf);
+    return NULL;
+  }
+  for(Py_ssize_t i = 0; i < k; i++)
+  { PyObject *q = numbers_tuple(buf + 4 * i, 4);
+    if ( q == NULL )
+    { PyMem_Free(buf);
+      Py_DECREF(out);
+      return NULL;
+    }
+    PyList_SET_ITEM(out, i, q);
+  }
+  PyMem_Free(buf);
+  return out;
+}
+
+
+/* ------------------------------------------------------------------ */
+/* round(x, nd) for the level's log records (tactical.navigator)       */
+
+static PyObject *builtin_round;		/* builtins.round */
+
+/* round_dec(x, nd): round(x, nd), the same object type and bits; a float
+   and an int nd in 0..9 by phx_round_dec (common/_pymath.h; a negative x
+   as -round(-x, nd): CPython rounds the magnitude and keeps the sign),
+   anything else (or a value phx_round_dec leaves) by round itself, with its
+   answer or exception */
+static PyObject *
+py_round_dec(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs == 2 && PyFloat_CheckExact(args[0]) && PyLong_CheckExact(args[1]) )
+  { int overflow;
+    long nd = PyLong_AsLongAndOverflow(args[1], &overflow);
+    if ( !overflow && nd >= 0 && nd <= 9 )
+    { double x = PyFloat_AS_DOUBLE(args[0]), r;
+      if ( x < 0.0 )
+      { if ( phx_round_dec(-x, (int)nd, &r) )
+	  return PyFloat_FromDouble(-r);
+      } else if ( phx_round_dec(x, (int)nd, &r) )
+	return PyFloat_FromDouble(r);
+    }
+    if ( PyErr_Occurred() )
+      return NULL;
+  }
+  return PyObject_Vectorcall(builtin_round, args, (size_t)nargs, NULL);
 }
 
 
@@ -833,6 +1163,17 @@ py_hypot2(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     return NULL;
   }
   return PyFloat_FromDouble(phx_hypot(x, y));
+}
+
+static PyObject *
+py_hypot_bounds(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ double x, y;
+  (void)self;
+  if ( nargs != 2 || !exact_float(args[0], &x) || !exact_float(args[1], &y) )
+  { PyErr_SetString(PyExc_TypeError, "hypot_bounds: two floats");
+    return NULL;
+  }
+  return Py_BuildValue("(dd)", phx_hypot_low(x, y), hypot_high(x, y));
 }
 
 static PyObject *
@@ -865,6 +1206,21 @@ static PyMethodDef methods[] =
     "or NotImplemented: guidance._worst_points_python." },
   { "hypot", (PyCFunction)(void(*)(void))py_hypot2, METH_FASTCALL,
     "hypot(x, y) -> float: math.hypot as common/_pymath.h computes it." },
+  { "rest_numbers", (PyCFunction)(void(*)(void))py_rest_numbers, METH_FASTCALL,
+    "rest_numbers(length, v_max, a_max) -> (L, a, v, t_acc, t_cruise, duration) or NotImplemented: "
+    "guidance.RestToRest's numbers." },
+  { "turn_numbers", (PyCFunction)(void(*)(void))py_turn_numbers, METH_FASTCALL,
+    "turn_numbers(psi_from, psi_to, v_max, a_max, long_way) -> (d, L, a, v, t_acc, t_cruise, duration) or "
+    "NotImplemented: guidance._turn's angle and profile." },
+  { "range_var", (PyCFunction)(void(*)(void))py_range_var, METH_FASTCALL,
+    "range_var(resid, default) -> float, default or NotImplemented: TacticalNavigator._range_var_python." },
+  { "pixels", (PyCFunction)(void(*)(void))py_pixels, METH_FASTCALL,
+    "pixels(pings, measured, T, vel, x_s, y_s) -> list or NotImplemented: relpos._pixels_python." },
+  { "round_dec", (PyCFunction)(void(*)(void))py_round_dec, METH_FASTCALL,
+    "round_dec(x, nd) -> round(x, nd): the same answer, a float's by common/_pymath.h's phx_round_dec." },
+  { "hypot_bounds", (PyCFunction)(void(*)(void))py_hypot_bounds, METH_FASTCALL,
+    "hypot_bounds(x, y) -> (low, high): the bounds of math.hypot the planner's loops prune with "
+    "(common/_pymath.h's phx_hypot_low, _fit.c's hypot_high)." },
   { "atan2", (PyCFunction)(void(*)(void))py_atan2, METH_FASTCALL,
     "atan2(y, x) -> float: math.atan2 as common/_pymath.h computes it." },
   { NULL, NULL, 0, NULL }
@@ -890,6 +1246,13 @@ PyInit__fit(void)
   { Py_CLEAR(tact_sample);
     PyErr_Clear();
   }
+  PyObject *bi = PyImport_ImportModule("builtins");
+  if ( bi == NULL )
+    return NULL;
+  builtin_round = PyObject_GetAttrString(bi, "round");
+  Py_DECREF(bi);
+  if ( builtin_round == NULL )
+    return NULL;
   PyObject *m = PyModule_Create(&module);
   if ( m == NULL )
     return NULL;
