@@ -1010,7 +1010,8 @@ py_turn_numbers(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
    the other from 0 (3.12 compensates: tactical.compiled.PYMATH_MATCHES
    keeps this module to the interpreters this holds for), and divides by
    the int as a double. Declined unless resid is a list of (float, int)
-   tuples whose dofs stay far from overflow. */
+   tuples whose dofs (each within 2**40, their running sum within 2**62)
+   stay far from overflow. */
 static PyObject *
 py_range_var(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 { (void)self;
@@ -1034,6 +1035,8 @@ py_range_var(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     if ( overflow || d > (1L << 40) || d < -(1L << 40) )
       return declined();
     dof += d;
+    if ( dof > (1LL << 62) || dof < -(1LL << 62) )
+      return declined();		/* a next dof could overflow the sum: Python's ints */
     q += PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(e, 0));	/* the sums' own order */
   }
   if ( dof <= 0 )

@@ -1,6 +1,6 @@
 """Review findings in session 12's compiled code (engine/_fused.c's world
 loop `Tick.run`, execution/_predictor.c's record pool, tactical/_xchg.c,
-bridge/_reqrep.c): each test fails on the code before its fix
+bridge/_reqrep.c, tactical/_fit.c's range_var): each test fails on the code before its fix
 (docs/PERFORMANCE.md 18.review; the crash in a child process). Whatever the
 Python reference does with a state it can be given, the compiled path does
 too, or declines to it before anything changed, counting nothing."""
@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import struct
 import subprocess
 import sys
 import textwrap
@@ -20,6 +21,7 @@ from bridge import reqrep
 from bridge.service import DEFER, Pending
 from engine import fused
 from execution import predictor_c
+from tactical import compiled as tcompiled
 from tactical import service as tservice
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -173,3 +175,19 @@ def test_a_request_whose_frames_cannot_be_copied_is_declined_with_no_error_set()
     """)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.split() == ["NotImplemented", "True", "1"], out.stdout
+
+
+@pytest.mark.skipif(getattr(tcompiled, "range_var", None) is None, reason="tactical/_fit.c's range_var not in use")
+def test_the_pooled_range_noise_does_not_wrap_its_sum_of_dofs():
+    """range_var summed the dofs in a C long long, each within 2**40 but the
+    sum unbounded: 2**23 of them made 2**63, which wrapped negative, and the
+    default came back (7.0) where the Python's sum(q) / sum(dof) is
+    9.09e-13. A running sum beyond 2**62 declines (Python's ints)."""
+    resid = [(1.0, 2 ** 40)] * 2 ** 23
+    want = sum(q for q, _ in resid) / sum(d for _, d in resid)     # _range_var_python's lines
+    got = tcompiled.range_var(resid, 7.0)
+    assert got is NotImplemented or struct.pack("<d", got) == struct.pack("<d", want), (got, want)
+    # below the bound the compiled sum still answers, with the same bits
+    small = [(0.25, 2 ** 40)] * 2 ** 10 + [(1e-3, -(2 ** 40))] * 3
+    want = sum(q for q, _ in small) / sum(d for _, d in small)
+    assert struct.pack("<d", tcompiled.range_var(small, 7.0)) == struct.pack("<d", want)
