@@ -387,10 +387,16 @@ item_float(PyObject *rec, int i, double *out)
 /* set a record item to v: the float there rewritten when the record is its
    one holder (a float nothing else can see; execution/_predictor.c, "the
    history's records recycled"), else a new float (the old one released); -1
-   on no memory */
+   on no memory, or with PyList_SetItem's IndexError if the record is no longer
+   that long (read without PyList_SetItem's own check otherwise) */
 static inline int
 set_float(PyObject *rec, int i, double v)
-{ PyObject *o = PyList_GET_ITEM(rec, i);
+{ PyObject *o;
+  if ( i < 0 || i >= PyList_GET_SIZE(rec) )	/* as PyList_SetItem checks it: the record shrank */
+  { PyErr_SetString(PyExc_IndexError, "list assignment index out of range");
+    return -1;
+  }
+  o = PyList_GET_ITEM(rec, i);
   if ( o != NULL && PyFloat_CheckExact(o) && Py_REFCNT(o) == 1 )
   { ((PyFloatObject *)o)->ob_fval = v;
     return 0;
