@@ -139,10 +139,10 @@ $(SCHEMACHECK): bridge/_schemacheck.c $(STAMP)
 $(ZMQIO): bridge/_zmqio.c bridge/_zmqio_api.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ bridge/_zmqio.c -I"$(PYINC)" -ldl
 
-$(ONEWAY): bridge/_oneway.c bridge/_zmqio_api.h $(STAMP)
+$(ONEWAY): bridge/_oneway.c bridge/_zmqio_api.h bridge/_service_capi.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ bridge/_oneway.c -I"$(PYINC)"
 
-$(REQREP): bridge/_reqrep.c bridge/_zmqio_api.h $(STAMP)
+$(REQREP): bridge/_reqrep.c bridge/_zmqio_api.h bridge/_service_capi.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ bridge/_reqrep.c -I"$(PYINC)"
 
 $(CSVROW): sim/_csvrow.cc sim/_csvrow_api.h common/_shortest.h common/_ryu_tables.h $(STAMP)
@@ -166,7 +166,7 @@ $(HELD): engine/_held.c engine/_inproc_capi.h $(STAMP)
 $(FIT): tactical/_fit.c tactical/_sample_api.h tactical/_path.h common/_capi.h common/_pymath.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ tactical/_fit.c -I"$(PYINC)" -lm
 
-$(XCHG): tactical/_xchg.c $(STAMP)
+$(XCHG): tactical/_xchg.c bridge/_service_capi.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ tactical/_xchg.c -I"$(PYINC)"
 
 lib: $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(REQREP) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED) $(HELD) $(XCHG)

@@ -44,11 +44,8 @@
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
-#include <string.h>
-#include <time.h>
-#include <structmember.h>
-
 #include "_zmqio_api.h"
+#include "_service_capi.h"
 
 static struct
 { PyObject *loads, *dumps;		/* orjson's */
@@ -63,13 +60,9 @@ static struct
   /* where Pending's slots are in its instances (offsets of its member
      descriptors, in __init__'s order), or pending_slots 0: Pending is
      called instead (its __slots__ are not the eight of bridge.service) */
-  Py_ssize_t pending_off[8];
+  Py_ssize_t pending_off[P_SLOTS];
   int pending_slots;
 } G;
-
-/* Pending's slots, in the order of its __init__'s arguments */
-static const char *pending_names[8] =
-{ "envelope", "seq", "request_type", "received_at", "local", "attached", "oneway", "passed" };
 
 /* interned attribute and key names */
 static PyObject *one;			/* 1 */
@@ -78,110 +71,25 @@ static PyObject *s_type, *s_seq, *s_schema, *s_handlers, *s_attachable, *s_last_
 
 #define DECLINE() do { Py_INCREF(Py_NotImplemented); return Py_NotImplemented; } while (0)
 
-static int
-bytes_eq(PyObject *a, PyObject *b)
-{ Py_ssize_t n = PyBytes_GET_SIZE(a);
-  return n == PyBytes_GET_SIZE(b) && memcmp(PyBytes_AS_STRING(a), PyBytes_AS_STRING(b), (size_t)n) == 0;
-}
-
-/* 1 when msg (a dict) passes bridge.schema.validate's compiled check as it
-   is, as `validate` asks it: its "type" a str with an entry in `table`
-   (_FAST, or a copy of it), and accept_spec(msg, that entry) True; else 0
-   (any error cleared: the Python path asks again and raises it) */
-static int
-accepted(PyObject *msg, PyObject *table)
-{ PyObject *t, *spec, *r, *args[2];
-  int ok;
-
-  if ( !PyDict_CheckExact(msg) )
-    return 0;
-  if ( !(t = PyDict_GetItemWithError(msg, s_type)) || !PyUnicode_CheckExact(t) )
-  { PyErr_Clear();
-    return 0;
-  }
-  Py_INCREF(t);
-  spec = PyDict_GetItemWithError(table, t);	/* str keys, an exact str: no Python code */
-  Py_DECREF(t);
-  if ( !spec )
-  { PyErr_Clear();
-    return 0;
-  }
-  Py_INCREF(spec);
-  args[0] = msg;
-  args[1] = spec;
-  r = PyObject_Vectorcall(G.accept_spec, args, 2, NULL);
-  Py_DECREF(spec);
-  if ( !r )
-  { PyErr_Clear();
-    return 0;
-  }
-  ok = r == Py_True;
-  Py_DECREF(r);
-  return ok;
-}
-
-/* bridge.schema.decode(data) when it takes its usual way (orjson, then the
-   compiled check answers True): the message (a new reference); else NULL,
-   no exception set (the Python path decodes again and refuses or
-   normalises).  The check's entries are copies of _FAST's (equal tuples,
-   other objects): accept_spec learns one key layout per spec object, and
-   the keys of a decoded message (orjson's cached str objects) are not the
-   interned ones of the dicts the levels make, whose layouts _FAST's own
-   entries learn; with one table both would miss, and every decoded message
-   would take accept()'s lookups (docs/PERFORMANCE.md 17.svc). */
+/* bridge.schema.decode(data) when it takes its usual way: the message, else
+   NULL, no exception set (bridge/_service_capi.h, svc_decode_usual, says
+   why the check's entries are G.fast_received, copies of _FAST's) */
 static PyObject *
 decode_usual(PyObject *data)
-{ PyObject *msg;
-
-  if ( PyBytes_GET_SIZE(data) > G.max_bytes )
-    return NULL;
-  if ( !(msg = PyObject_Vectorcall(G.loads, &data, 1, NULL)) )
-  { PyErr_Clear();
-    return NULL;
-  }
-  if ( !accepted(msg, G.fast_received) )
-  { Py_DECREF(msg);
-    return NULL;
-  }
-  return msg;
+{ return svc_decode_usual(data, G.max_bytes, G.loads, G.fast_received, G.accept_spec, s_type);
 }
 
 /* bridge.schema.encode({**m, "seq": seq}) when it takes its usual way: the
    bytes (a new reference), else NULL, no exception set */
 static PyObject *
 encode_usual(PyObject *m, PyObject *seq)
-{ PyObject *c, *data;
+{ PyObject *c = svc_checked_copy(m, seq, G.fast, G.accept_spec, s_type, s_seq), *data;
 
-  if ( !PyDict_CheckExact(m) || !(c = PyDict_Copy(m)) )
-  { PyErr_Clear();
+  if ( !c )
     return NULL;
-  }
-  if ( PyDict_SetItem(c, s_seq, seq) < 0 || !accepted(c, G.fast) )
-  { PyErr_Clear();
-    Py_DECREF(c);
-    return NULL;
-  }
-  data = PyObject_Vectorcall(G.dumps, &c, 1, NULL);
+  data = svc_dumps_usual(c, G.dumps, G.max_bytes);
   Py_DECREF(c);
-  if ( !data || !PyBytes_CheckExact(data) || PyBytes_GET_SIZE(data) > G.max_bytes )
-  { PyErr_Clear();
-    Py_XDECREF(data);
-    return NULL;
-  }
   return data;
-}
-
-/* an attribute of `obj` that must be an exact dict: a new reference, or
-   NULL, no exception set */
-static PyObject *
-dict_attr(PyObject *obj, PyObject *name)
-{ PyObject *d = PyObject_GetAttr(obj, name);
-
-  if ( d && PyDict_CheckExact(d) )
-    return d;
-  PyErr_Clear();
-  Py_XDECREF(d);
-  return NULL;
 }
 
 /* -- receive --------------------------------------------------------------- */
@@ -218,18 +126,12 @@ recv_check(PyObject *service, PyObject *frames, Recv *r)
     if ( !PyBytes_CheckExact(f[i]) )
       return 0;
   /* the usual frames: [identity, ONEWAY, message] or [identity, ONEWAY, message, ATTACHED, ...] */
-  if ( !bytes_eq(f[1], G.oneway) || bytes_eq(f[2], G.attached) || (n > 3 && !bytes_eq(f[3], G.attached)) )
+  if ( !svc_bytes_eq(f[1], G.oneway) || svc_bytes_eq(f[2], G.attached) || (n > 3 && !svc_bytes_eq(f[3], G.attached)) )
     return 0;
-  {  PyObject *schema = PyObject_GetAttr(service, s_schema);
-     int same = schema == G.schema;
-     Py_XDECREF(schema);
-     if ( !same )
-     { PyErr_Clear();
-       return 0;
-     }
-  }
-  if ( !(r->handlers = dict_attr(service, s_handlers)) || !(r->attachable = dict_attr(service, s_attachable))
-       || !(r->last_seq = dict_attr(service, s_last_seq_map)) )
+  if ( !svc_usual_schema(service, s_schema, G.schema) )
+    return 0;
+  if ( !(r->handlers = svc_dict_attr(service, s_handlers)) || !(r->attachable = svc_dict_attr(service, s_attachable))
+       || !(r->last_seq = svc_dict_attr(service, s_last_seq_map)) )
     return 0;
   if ( !(r->msg = decode_usual(f[2])) )
     return 0;
@@ -244,7 +146,7 @@ recv_check(PyObject *service, PyObject *frames, Recv *r)
   Py_INCREF(r->seq);
   if ( n > 4 )				/* extra frames: attached ones, then PASSED and passed ones */
   { Py_ssize_t na, np;
-    for(ip = 4; ip < n && !bytes_eq(f[ip], G.passed); ip++)
+    for(ip = 4; ip < n && !svc_bytes_eq(f[ip], G.passed); ip++)
       ;
     na = ip - 4;
     np = ip < n ? n - ip - 1 : 0;
@@ -294,115 +196,23 @@ recv_check(PyObject *service, PyObject *frames, Recv *r)
   }
   /* a handler for the type (else dispatch refuses it: `handlers.get(type)`
      None, which a handler registered as None is too) */
-  if ( !(r->handler = PyDict_GetItemWithError(r->handlers, r->type)) || r->handler == Py_None )
-  { PyErr_Clear();
-    r->handler = NULL;
+  if ( !(r->handler = svc_handler_for(r->handlers, r->type)) )
     return 0;
-  }
-  Py_INCREF(r->handler);
   /* the peer's seqs must grow (else refused) */
-  { PyObject *last = PyDict_GetItemWithError(r->last_seq, f[0]);	/* bytes keys: no Python code */
-    if ( last )
-    { int le;
-      if ( !PyLong_CheckExact(last) )
-	return 0;
-      r->known = 1;
-      Py_INCREF(last);
-      le = PyObject_RichCompareBool(r->seq, last, Py_LE);	/* two ints */
-      Py_DECREF(last);
-      if ( le != 0 )
-      { PyErr_Clear();
-	return 0;
-      }
-    } else if ( PyErr_Occurred() )
-    { PyErr_Clear();
-      return 0;
-    }
-  }
-  return 1;
-}
-
-/* time.monotonic(): the same clock, the same conversion to seconds
-   (CPython's _PyTime_AsSecondsDouble) */
-static PyObject *
-monotonic_s(void)
-{ struct timespec ts;
-  long long ns;
-  double d;
-
-  if ( clock_gettime(CLOCK_MONOTONIC, &ts) != 0 )
-    return PyErr_SetFromErrno(PyExc_OSError);
-  ns = (long long)ts.tv_sec * 1000000000LL + ts.tv_nsec;
-  if ( ns % 1000000000LL == 0 )
-    d = (double)(ns / 1000000000LL);
-  else
-    d = (double)ns / 1e9;
-  return PyFloat_FromDouble(d);
+  return svc_seq_grows(r->last_seq, f[0], r->seq, &r->known);
 }
 
 /* Pending(envelope, seq, request_type, None, None, attached, True, passed),
    as its __init__ makes it (received_at = time.monotonic()), without the
-   Python call: an instance of Pending with its eight slots set */
+   Python call when its eight slots were found */
 static PyObject *
 new_pending(PyObject *envelope, PyObject *seq, PyObject *type, PyObject *attached, PyObject *passed)
-{ PyTypeObject *t = (PyTypeObject *)G.pending_type;
-  PyObject *o, *now, *v[8];
-
-  if ( !G.pending_slots )
+{ if ( !G.pending_slots )
   { PyObject *pa[8] = { envelope, seq, type, Py_None, Py_None, attached, Py_True, passed };
     return PyObject_Vectorcall(G.pending_type, pa, 8, NULL);
   }
-  if ( !(now = monotonic_s()) )
-    return NULL;
-  if ( !(o = t->tp_alloc(t, 0)) )
-  { Py_DECREF(now);
-    return NULL;
-  }
-  v[0] = envelope; v[1] = seq; v[2] = type; v[3] = now; v[4] = Py_None; v[5] = attached; v[6] = Py_True;
-  v[7] = passed;
-  for(int i = 0; i < 8; i++)
-  { Py_INCREF(v[i]);
-    *(PyObject **)((char *)o + G.pending_off[i]) = v[i];
-  }
-  Py_DECREF(now);
-  return o;
-}
-
-/* G.pending_off from Pending's member descriptors: 1, or 0 (then Pending is
-   called) when the type is not a plain class with exactly those slots */
-static int
-find_pending_slots(PyObject *type)
-{ PyTypeObject *t;
-  PyObject *slots;
-
-  if ( !PyType_Check(type) )
-    return 0;
-  t = (PyTypeObject *)type;
-  if ( t->tp_alloc != PyType_GenericAlloc || t->tp_dictoffset != 0 )
-    return 0;
-  if ( !(slots = PyObject_GetAttrString(type, "__slots__")) )
-  { PyErr_Clear();
-    return 0;
-  }
-  int n = PyTuple_Check(slots) ? (int)PyTuple_GET_SIZE(slots) : -1;
-  Py_DECREF(slots);
-  if ( n != 8 )
-    return 0;
-  for(int i = 0; i < 8; i++)
-  { PyObject *d = PyObject_GetAttrString(type, pending_names[i]);
-    int ok = d && Py_IS_TYPE(d, &PyMemberDescr_Type)
-	     && ((PyMemberDescrObject *)d)->d_member->type == T_OBJECT_EX
-	     && !(((PyMemberDescrObject *)d)->d_member->flags & READONLY)
-	     && ((PyMemberDescrObject *)d)->d_common.d_type == t;
-    if ( ok )
-      G.pending_off[i] = ((PyMemberDescrObject *)d)->d_member->offset;
-    Py_XDECREF(d);
-    if ( !ok )
-    { PyErr_Clear();
-      return 0;
-    }
-  }
-  return 1;
+  PyObject *v[P_SLOTS] = { envelope, seq, type, NULL, Py_None, attached, Py_True, passed };
+  return svc_new_pending(G.pending_type, G.pending_off, v);
 }
 
 static PyObject *
@@ -428,18 +238,7 @@ receive(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   /* from here on it is this message's: remember the peer's seq (the oldest
      peer forgotten first), then Pending and the handler, as dispatch does */
   peer = PyTuple_GET_ITEM(r.fr, 0);
-  if ( !r.known && PyDict_GET_SIZE(r.last_seq) >= G.seq_memory )
-  { Py_ssize_t pos = 0;
-    PyObject *k, *v;
-    if ( PyDict_Next(r.last_seq, &pos, &k, &v) )
-    { Py_INCREF(k);
-      int rc = PyDict_DelItem(r.last_seq, k);
-      Py_DECREF(k);
-      if ( rc < 0 )
-	goto error;
-    }
-  }
-  if ( PyDict_SetItem(r.last_seq, peer, r.seq) < 0 )
+  if ( svc_remember_seq(r.last_seq, peer, r.seq, r.known, G.seq_memory) < 0 )
     goto error;
   if ( !(r.envelope = PyList_New(2)) )
     goto error;
@@ -454,45 +253,13 @@ receive(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     r.result = PyObject_Vectorcall(r.handler, ha, 2, NULL);
   }
   if ( !r.result )
-  { PyObject *et, *ev, *tb, *out;
-    if ( !PyErr_ExceptionMatches(PyExc_Exception) )	/* SystemExit, KeyboardInterrupt: on up */
+  { if ( svc_handler_failed(service, s_handler_failed, r.msg, r.pending) < 0 )
       goto error;
-    PyErr_Fetch(&et, &ev, &tb);
-    PyErr_NormalizeException(&et, &ev, &tb);
-    if ( tb && ev )
-      PyException_SetTraceback(ev, tb);
-    { PyObject *fa[4] = { service, r.msg, r.pending, ev ? ev : Py_None };
-      out = PyObject_VectorcallMethod(s_handler_failed, fa, 4 | PY_VECTORCALL_ARGUMENTS_OFFSET, NULL);
-    }
-    Py_XDECREF(et);
-    Py_XDECREF(ev);
-    Py_XDECREF(tb);
-    if ( !out )
-      goto error;
-    Py_DECREF(out);
     recv_clear(&r);
     Py_RETURN_TRUE;
   }
-  { /* self.handled += 1 */
-    PyObject *h = PyObject_GetAttr(service, s_handled), *h1;
-    if ( !h )
-      goto error;
-    h1 = PyNumber_Add(h, one);
-    Py_DECREF(h);
-    if ( !h1 )
-      goto error;
-    int rc = PyObject_SetAttr(service, s_handled, h1);
-    Py_DECREF(h1);
-    if ( rc < 0 )
-      goto error;
-  }
-  if ( r.result != G.defer )
-  { PyObject *ra[3] = { service, r.pending, r.result };
-    PyObject *out = PyObject_VectorcallMethod(s_reply, ra, 3 | PY_VECTORCALL_ARGUMENTS_OFFSET, NULL);
-    if ( !out )
-      goto error;
-    Py_DECREF(out);
-  }
+  if ( svc_handled(service, r.pending, r.result, G.defer, s_handled, one, s_reply) < 0 )
+    goto error;
   recv_clear(&r);
   Py_RETURN_TRUE;
 
@@ -554,14 +321,8 @@ send(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
        || !(PyList_CheckExact(attach) || PyTuple_CheckExact(attach))
        || !(PyList_CheckExact(passed) || PyTuple_CheckExact(passed)) )
     DECLINE();
-  { PyObject *schema = PyObject_GetAttr(sender, s_schema);
-    int same = schema == G.schema;
-    Py_XDECREF(schema);
-    if ( !same )
-    { PyErr_Clear();
-      DECLINE();
-    }
-  }
+  if ( !svc_usual_schema(sender, s_schema, G.schema) )
+    DECLINE();
   if ( PyBytes_CheckExact(first) )
   { Py_INCREF(first);
     data = first;
@@ -644,7 +405,7 @@ init(PyObject *self, PyObject *args, PyObject *kw)
   G.pending_type = o[5]; G.defer = o[6]; G.oneway = o[7]; G.attached = o[8]; G.passed = o[9];
   G.fast_received = o[10];
   G.max_bytes = mb; G.max_attached = ma; G.seq_memory = sm;
-  G.pending_slots = find_pending_slots(G.pending_type);
+  G.pending_slots = svc_find_pending_slots(G.pending_type, G.pending_off);
   G.ready = 1;
   Py_RETURN_NONE;
 }
@@ -675,15 +436,14 @@ static struct PyModuleDef module = {
 
 PyMODINIT_FUNC
 PyInit__oneway(void)
-{ struct { PyObject **p; const char *s; } in[] = {
+{ static const svc_name in[] = {
     { &s_type, "type" }, { &s_seq, "seq" }, { &s_schema, "schema" }, { &s_handlers, "handlers" },
     { &s_attachable, "attachable" }, { &s_last_seq_map, "_last_seq" }, { &s_handled, "handled" },
     { &s_reply, "reply" }, { &s_handler_failed, "_handler_failed" }, { &s_sock, "sock" },
     { &s_underlying, "underlying" }, { &s_last_seq, "last_seq" } };
 
-  for(size_t i = 0; i < sizeof in / sizeof in[0]; i++)
-    if ( !*in[i].p && !(*in[i].p = PyUnicode_InternFromString(in[i].s)) )
-      return NULL;
+  if ( svc_intern(in, sizeof in / sizeof in[0]) < 0 )
+    return NULL;
   if ( !one && !(one = PyLong_FromLong(1)) )
     return NULL;
   return PyModule_Create(&module);

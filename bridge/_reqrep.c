@@ -53,11 +53,8 @@
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
-#include <string.h>
-#include <time.h>
-#include <structmember.h>
-
 #include "_zmqio_api.h"
+#include "_service_capi.h"
 
 static struct
 { PyObject *loads, *dumps;		/* orjson's */
@@ -72,15 +69,9 @@ static struct
   int ready;
   /* where Pending's slots are in its instances (offsets of its member
      descriptors, in __init__'s order); 0 slots found: everything declines */
-  Py_ssize_t off[8];
+  Py_ssize_t off[P_SLOTS];
   int slots;
 } G;
-
-enum { P_ENVELOPE, P_SEQ, P_REQUEST_TYPE, P_RECEIVED_AT, P_LOCAL, P_ATTACHED, P_ONEWAY, P_PASSED };
-
-/* Pending's slots, in the order of its __init__'s arguments */
-static const char *pending_names[8] =
-{ "envelope", "seq", "request_type", "received_at", "local", "attached", "oneway", "passed" };
 
 /* interned attribute and key names */
 static PyObject *one, *empty_tuple, *s_error;
@@ -89,143 +80,33 @@ static PyObject *s_type, *s_seq, *s_schema, *s_handlers, *s_last_seq_map, *s_han
 
 #define DECLINE() do { Py_INCREF(Py_NotImplemented); return Py_NotImplemented; } while (0)
 
-static int
-bytes_eq(PyObject *a, PyObject *b)
-{ Py_ssize_t n = PyBytes_GET_SIZE(a);
-  return n == PyBytes_GET_SIZE(b) && memcmp(PyBytes_AS_STRING(a), PyBytes_AS_STRING(b), (size_t)n) == 0;
-}
-
-/* 1 when msg (an exact dict) passes bridge.schema.validate's compiled check
-   as it is: its "type" an exact str with an entry in `table`, and
-   accept_spec(msg, entry) True; else 0 (any error cleared: the Python path
-   asks again and raises it) */
-static int
-accepted(PyObject *msg, PyObject *table)
-{ PyObject *t, *spec, *r, *args[2];
-  int ok;
-
-  if ( !PyDict_CheckExact(msg) )
-    return 0;
-  if ( !(t = PyDict_GetItemWithError(msg, s_type)) || !PyUnicode_CheckExact(t) )
-  { PyErr_Clear();
-    return 0;
-  }
-  Py_INCREF(t);
-  spec = PyDict_GetItemWithError(table, t);	/* str keys, an exact str: no Python code */
-  Py_DECREF(t);
-  if ( !spec )
-  { PyErr_Clear();
-    return 0;
-  }
-  Py_INCREF(spec);
-  args[0] = msg;
-  args[1] = spec;
-  r = PyObject_Vectorcall(G.accept_spec, args, 2, NULL);
-  Py_DECREF(spec);
-  if ( !r )
-  { PyErr_Clear();
-    return 0;
-  }
-  ok = r == Py_True;
-  Py_DECREF(r);
-  return ok;
-}
-
-/* bridge.schema.decode(data) when it takes its usual way (orjson, then the
-   compiled check answers True): the message (a new reference); else NULL,
-   no exception set.  Checked with bridge.oneway's copies of the entries,
-   whose learned key layout is that of decoded messages (bridge/_oneway.c
-   says why). */
+/* bridge.schema.decode(data) when it takes its usual way: the message, else
+   NULL, no exception set.  Checked with bridge.oneway's copies of the
+   entries, whose learned key layout is that of decoded messages
+   (bridge/_service_capi.h, svc_decode_usual, says why). */
 static PyObject *
 decode_usual(PyObject *data)
-{ PyObject *msg;
-
-  if ( PyBytes_GET_SIZE(data) > G.max_bytes )
-    return NULL;
-  if ( !(msg = PyObject_Vectorcall(G.loads, &data, 1, NULL)) )
-  { PyErr_Clear();
-    return NULL;
-  }
-  if ( !accepted(msg, G.fast_received) )
-  { Py_DECREF(msg);
-    return NULL;
-  }
-  return msg;
+{ return svc_decode_usual(data, G.max_bytes, G.loads, G.fast_received, G.accept_spec, s_type);
 }
 
 /* {**m, "seq": seq} when m is an exact dict and the copy passes the
    compiled check as it is: a new reference; else NULL, no exception set */
 static PyObject *
 checked_copy(PyObject *m, PyObject *seq)
-{ PyObject *c;
-
-  if ( !PyDict_CheckExact(m) || !(c = PyDict_Copy(m)) )
-  { PyErr_Clear();
-    return NULL;
-  }
-  if ( PyDict_SetItem(c, s_seq, seq) < 0 || !accepted(c, G.fast) )
-  { PyErr_Clear();
-    Py_DECREF(c);
-    return NULL;
-  }
-  return c;
+{ return svc_checked_copy(m, seq, G.fast, G.accept_spec, s_type, s_seq);
 }
 
 /* orjson.dumps(m) within the size limit: the bytes, or NULL, no exception
    set (bridge.schema.encode then takes its other way, or refuses) */
 static PyObject *
 dumps_usual(PyObject *m)
-{ PyObject *data = PyObject_Vectorcall(G.dumps, &m, 1, NULL);
-
-  if ( !data || !PyBytes_CheckExact(data) || PyBytes_GET_SIZE(data) > G.max_bytes )
-  { PyErr_Clear();
-    Py_XDECREF(data);
-    return NULL;
-  }
-  return data;
-}
-
-/* an attribute of `obj` that must be an exact dict: a new reference, or
-   NULL, no exception set */
-static PyObject *
-dict_attr(PyObject *obj, PyObject *name)
-{ PyObject *d = PyObject_GetAttr(obj, name);
-
-  if ( d && PyDict_CheckExact(d) )
-    return d;
-  PyErr_Clear();
-  Py_XDECREF(d);
-  return NULL;
+{ return svc_dumps_usual(m, G.dumps, G.max_bytes);
 }
 
 /* 1 when service.schema is bridge.schema.SCHEMA, else 0 (no exception) */
 static int
 usual_schema(PyObject *service)
-{ PyObject *schema = PyObject_GetAttr(service, s_schema);
-  int same = schema == G.schema;
-
-  Py_XDECREF(schema);
-  if ( !schema )
-    PyErr_Clear();
-  return same;
-}
-
-/* time.monotonic(): the same clock, the same conversion to seconds
-   (CPython's _PyTime_AsSecondsDouble) */
-static PyObject *
-monotonic_s(void)
-{ struct timespec ts;
-  long long ns;
-  double d;
-
-  if ( clock_gettime(CLOCK_MONOTONIC, &ts) != 0 )
-    return PyErr_SetFromErrno(PyExc_OSError);
-  ns = (long long)ts.tv_sec * 1000000000LL + ts.tv_nsec;
-  if ( ns % 1000000000LL == 0 )
-    d = (double)(ns / 1000000000LL);
-  else
-    d = (double)ns / 1e9;
-  return PyFloat_FromDouble(d);
+{ return svc_usual_schema(service, s_schema, G.schema);
 }
 
 /* a Pending's slot (a new reference), or NULL with AttributeError set when
@@ -235,7 +116,7 @@ slot(PyObject *pending, int i)
 { PyObject *v = *(PyObject **)((char *)pending + G.off[i]);
 
   if ( !v )
-  { PyErr_Format(PyExc_AttributeError, "'Pending' object has no attribute '%s'", pending_names[i]);
+  { PyErr_Format(PyExc_AttributeError, "'Pending' object has no attribute '%s'", svc_pending_name(i));
     return NULL;
   }
   return Py_NewRef(v);
@@ -271,13 +152,13 @@ recv_check(PyObject *service, PyObject *frames, Recv *r)
     return 0;
   f = &PyTuple_GET_ITEM(r->fr, 0);
   for(i = 0; i < n; i++)
-    if ( !PyBytes_CheckExact(f[i]) || (i > 0 && bytes_eq(f[i], G.attached)) )
+    if ( !PyBytes_CheckExact(f[i]) || (i > 0 && svc_bytes_eq(f[i], G.attached)) )
       return 0;				/* not bytes; attached messages (wire.split_attached) */
-  if ( n == 3 && bytes_eq(f[1], G.oneway) )
+  if ( n == 3 && svc_bytes_eq(f[1], G.oneway) )
     return 0;				/* one way: Pending.oneway, no reply */
   if ( !usual_schema(service) )
     return 0;
-  if ( !(r->handlers = dict_attr(service, s_handlers)) || !(r->last_seq = dict_attr(service, s_last_seq_map)) )
+  if ( !(r->handlers = svc_dict_attr(service, s_handlers)) || !(r->last_seq = svc_dict_attr(service, s_last_seq_map)) )
     return 0;
   if ( !(r->msg = decode_usual(f[n - 1])) )
     return 0;
@@ -291,32 +172,12 @@ recv_check(PyObject *service, PyObject *frames, Recv *r)
   Py_INCREF(r->type);
   Py_INCREF(r->seq);
   /* the peer's seqs must grow (else refused) */
-  { PyObject *last = PyDict_GetItemWithError(r->last_seq, f[0]);	/* bytes keys: no Python code */
-    if ( last )
-    { int le;
-      if ( !PyLong_CheckExact(last) )
-	return 0;
-      r->known = 1;
-      Py_INCREF(last);
-      le = PyObject_RichCompareBool(r->seq, last, Py_LE);	/* two ints */
-      Py_DECREF(last);
-      if ( le != 0 )
-      { PyErr_Clear();
-	return 0;
-      }
-    } else if ( PyErr_Occurred() )
-    { PyErr_Clear();
-      return 0;
-    }
-  }
+  if ( !svc_seq_grows(r->last_seq, f[0], r->seq, &r->known) )
+    return 0;
   /* a handler for the type (else dispatch refuses it: `handlers.get(type)`
      None, which a handler registered as None is too) */
-  if ( !(r->handler = PyDict_GetItemWithError(r->handlers, r->type)) || r->handler == Py_None )
-  { PyErr_Clear();
-    r->handler = NULL;
+  if ( !(r->handler = svc_handler_for(r->handlers, r->type)) )
     return 0;
-  }
-  Py_INCREF(r->handler);
   return 1;
 }
 
@@ -325,40 +186,9 @@ recv_check(PyObject *service, PyObject *frames, Recv *r)
    passed ()), without the Python call */
 static PyObject *
 new_pending(PyObject *envelope, PyObject *seq, PyObject *type)
-{ PyTypeObject *t = (PyTypeObject *)G.pending_type;
-  PyObject *o, *now, *v[8];
+{ PyObject *v[P_SLOTS] = { envelope, seq, type, NULL, Py_None, empty_tuple, Py_False, empty_tuple };
 
-  if ( !(now = monotonic_s()) )
-    return NULL;
-  if ( !(o = t->tp_alloc(t, 0)) )
-  { Py_DECREF(now);
-    return NULL;
-  }
-  v[P_ENVELOPE] = envelope; v[P_SEQ] = seq; v[P_REQUEST_TYPE] = type; v[P_RECEIVED_AT] = now;
-  v[P_LOCAL] = Py_None; v[P_ATTACHED] = empty_tuple; v[P_ONEWAY] = Py_False; v[P_PASSED] = empty_tuple;
-  for(int i = 0; i < 8; i++)
-  { Py_INCREF(v[i]);
-    *(PyObject **)((char *)o + G.off[i]) = v[i];
-  }
-  Py_DECREF(now);
-  return o;
-}
-
-/* self.handled += 1 */
-static int
-count_handled(PyObject *service)
-{ PyObject *h = PyObject_GetAttr(service, s_handled), *h1;
-  int rc;
-
-  if ( !h )
-    return -1;
-  h1 = PyNumber_Add(h, one);
-  Py_DECREF(h);
-  if ( !h1 )
-    return -1;
-  rc = PyObject_SetAttr(service, s_handled, h1);
-  Py_DECREF(h1);
-  return rc;
+  return svc_new_pending(G.pending_type, G.off, v);
 }
 
 static PyObject *
@@ -386,18 +216,7 @@ receive(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
      peer forgotten first), then Pending and the handler, as dispatch does */
   n = PyTuple_GET_SIZE(r.fr);
   peer = PyTuple_GET_ITEM(r.fr, 0);
-  if ( !r.known && PyDict_GET_SIZE(r.last_seq) >= G.seq_memory )
-  { Py_ssize_t pos = 0;
-    PyObject *k, *v;
-    if ( PyDict_Next(r.last_seq, &pos, &k, &v) )
-    { Py_INCREF(k);
-      int rc = PyDict_DelItem(r.last_seq, k);
-      Py_DECREF(k);
-      if ( rc < 0 )
-	goto error;
-    }
-  }
-  if ( PyDict_SetItem(r.last_seq, peer, r.seq) < 0 )
+  if ( svc_remember_seq(r.last_seq, peer, r.seq, r.known, G.seq_memory) < 0 )
     goto error;
   if ( !(r.envelope = PyTuple_GetSlice(r.fr, 0, n - 1)) )
     goto error;
@@ -410,34 +229,13 @@ receive(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     r.result = PyObject_Vectorcall(r.handler, ha, 2, NULL);
   }
   if ( !r.result )
-  { PyObject *et, *ev, *tb, *out;
-    if ( !PyErr_ExceptionMatches(PyExc_Exception) )	/* SystemExit, KeyboardInterrupt: on up */
+  { if ( svc_handler_failed(service, s_handler_failed, r.msg, r.pending) < 0 )
       goto error;
-    PyErr_Fetch(&et, &ev, &tb);
-    PyErr_NormalizeException(&et, &ev, &tb);
-    if ( tb && ev )
-      PyException_SetTraceback(ev, tb);
-    { PyObject *fa[4] = { service, r.msg, r.pending, ev ? ev : Py_None };
-      out = PyObject_VectorcallMethod(s_handler_failed, fa, 4 | PY_VECTORCALL_ARGUMENTS_OFFSET, NULL);
-    }
-    Py_XDECREF(et);
-    Py_XDECREF(ev);
-    Py_XDECREF(tb);
-    if ( !out )
-      goto error;
-    Py_DECREF(out);
     recv_clear(&r);
     Py_RETURN_TRUE;
   }
-  if ( count_handled(service) < 0 )
+  if ( svc_handled(service, r.pending, r.result, G.defer, s_handled, one, s_reply) < 0 )
     goto error;
-  if ( r.result != G.defer )
-  { PyObject *ra[3] = { service, r.pending, r.result };
-    PyObject *out = PyObject_VectorcallMethod(s_reply, ra, 3 | PY_VECTORCALL_ARGUMENTS_OFFSET, NULL);
-    if ( !out )
-      goto error;
-    Py_DECREF(out);
-  }
   recv_clear(&r);
   Py_RETURN_TRUE;
 
@@ -543,7 +341,7 @@ reply(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   if ( !PyLong_CheckExact(p.seq) || !PyUnicode_CheckExact(p.request_type) || !usual_schema(service) )
     goto decline;
   /* the schema's reply type of the request (Service._reply_of) */
-  if ( !(p.reply_of = dict_attr(service, s_reply_of)) )
+  if ( !(p.reply_of = svc_dict_attr(service, s_reply_of)) )
     goto decline;
   if ( !(p.expected = PyDict_GetItemWithError(p.reply_of, p.request_type)) )	/* str keys: no Python code */
     goto decline;
@@ -628,43 +426,6 @@ done:
 
 /* -- init ------------------------------------------------------------------ */
 
-/* G.off from Pending's member descriptors: 1, or 0 (then everything
-   declines) when the type is not a plain class with exactly those slots */
-static int
-find_pending_slots(PyObject *type)
-{ PyTypeObject *t;
-  PyObject *slots;
-
-  if ( !PyType_Check(type) )
-    return 0;
-  t = (PyTypeObject *)type;
-  if ( t->tp_alloc != PyType_GenericAlloc || t->tp_dictoffset != 0 )
-    return 0;
-  if ( !(slots = PyObject_GetAttrString(type, "__slots__")) )
-  { PyErr_Clear();
-    return 0;
-  }
-  int n = PyTuple_Check(slots) ? (int)PyTuple_GET_SIZE(slots) : -1;
-  Py_DECREF(slots);
-  if ( n != 8 )
-    return 0;
-  for(int i = 0; i < 8; i++)
-  { PyObject *d = PyObject_GetAttrString(type, pending_names[i]);
-    int ok = d && Py_IS_TYPE(d, &PyMemberDescr_Type)
-	     && ((PyMemberDescrObject *)d)->d_member->type == T_OBJECT_EX
-	     && !(((PyMemberDescrObject *)d)->d_member->flags & READONLY)
-	     && ((PyMemberDescrObject *)d)->d_common.d_type == t;
-    if ( ok )
-      G.off[i] = ((PyMemberDescrObject *)d)->d_member->offset;
-    Py_XDECREF(d);
-    if ( !ok )
-    { PyErr_Clear();
-      return 0;
-    }
-  }
-  return 1;
-}
-
 static PyObject *
 init(PyObject *self, PyObject *args, PyObject *kw)
 { static char *names[] = { "loads", "dumps", "accept_spec", "fast", "fast_received", "schema", "pending_type",
@@ -697,7 +458,7 @@ init(PyObject *self, PyObject *args, PyObject *kw)
   G.schema = o[5]; G.pending_type = o[6]; G.defer = o[7]; G.oneway = o[8]; G.attached = o[9];
   G.zmq_error = o[10];
   G.max_bytes = mb; G.seq_memory = sm;
-  G.slots = find_pending_slots(G.pending_type);
+  G.slots = svc_find_pending_slots(G.pending_type, G.off);	/* 0: everything declines */
   G.ready = 1;
   Py_RETURN_NONE;
 }
@@ -728,15 +489,14 @@ static struct PyModuleDef module = {
 
 PyMODINIT_FUNC
 PyInit__reqrep(void)
-{ struct { PyObject **p; const char *s; } in[] = {
+{ static const svc_name in[] = {
     { &s_type, "type" }, { &s_seq, "seq" }, { &s_schema, "schema" }, { &s_handlers, "handlers" },
     { &s_last_seq_map, "_last_seq" }, { &s_handled, "handled" }, { &s_reply, "reply" },
     { &s_handler_failed, "_handler_failed" }, { &s_reply_of, "_reply_of" }, { &s_sock, "sock" },
     { &s_underlying, "underlying" }, { &s_log, "log" }, { &s_error, "error" } };
 
-  for(size_t i = 0; i < sizeof in / sizeof in[0]; i++)
-    if ( !*in[i].p && !(*in[i].p = PyUnicode_InternFromString(in[i].s)) )
-      return NULL;
+  if ( svc_intern(in, sizeof in / sizeof in[0]) < 0 )
+    return NULL;
   if ( !one && !(one = PyLong_FromLong(1)) )
     return NULL;
   if ( !empty_tuple && !(empty_tuple = PyTuple_New(0)) )

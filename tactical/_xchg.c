@@ -40,7 +40,8 @@
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
-#include <time.h>
+
+#include "../bridge/_service_capi.h"	/* svc_monotonic_s, svc_intern */
 
 static struct
 { PyObject *defer;			/* bridge.service.DEFER */
@@ -55,24 +56,6 @@ static PyObject *s_pending_directive, *s_phase, *s_view, *s_nav, *s_on_directive
 		*s_deliver, *s_release_tick, *s_held_tick, *s_end, *s_svc, *s_send_on_ring, *s_last_event,
 		*s_last_event_wall, *s_reply, *s_reqrep_compiled, *s_action, *s_type, *s_event, *s_popleft,
 		*s_attach, *s_deliver_python, *s_oneway, *kw_attach;
-
-/* time.monotonic(): the same clock, the same conversion to seconds
-   (CPython's _PyTime_AsSecondsDouble) */
-static PyObject *
-monotonic_s(void)
-{ struct timespec ts;
-  long long ns;
-  double d;
-
-  if ( clock_gettime(CLOCK_MONOTONIC, &ts) != 0 )
-    return PyErr_SetFromErrno(PyExc_OSError);
-  ns = (long long)ts.tv_sec * 1000000000LL + ts.tv_nsec;
-  if ( ns % 1000000000LL == 0 )
-    d = (double)(ns / 1000000000LL);
-  else
-    d = (double)ns / 1e9;
-  return PyFloat_FromDouble(d);
-}
 
 /* 1 when obj.name is None, 0 when not, -1 with the error set */
 static int
@@ -199,7 +182,7 @@ do_deliver(PyObject *ts)
     goto done;
   if ( PyObject_SetAttr(ts, s_pending_directive, Py_None) < 0 || PyObject_SetAttr(ts, s_awaiting_ack, Py_True) < 0 )
     goto done;
-  if ( !(now = monotonic_s()) || PyObject_SetAttr(ts, s_last_event_wall, now) < 0 )
+  if ( !(now = svc_monotonic_s()) || PyObject_SetAttr(ts, s_last_event_wall, now) < 0 )
     goto done;
   rc = 0;
   goto done;
@@ -395,7 +378,7 @@ static struct PyModuleDef module = {
 
 PyMODINIT_FUNC
 PyInit__xchg(void)
-{ struct { PyObject **p; const char *s; } in[] = {
+{ static const svc_name in[] = {
     { &s_pending_directive, "pending_directive" }, { &s_phase, "phase" }, { &s_view, "view" }, { &s_nav, "nav" },
     { &s_on_directive, "on_directive" }, { &s_awaiting_ack, "awaiting_ack" }, { &s_events, "events" },
     { &s_deliver, "_deliver" }, { &s_release_tick, "_release_tick" }, { &s_held_tick, "held_tick" },
@@ -404,9 +387,8 @@ PyInit__xchg(void)
     { &s_action, "action" }, { &s_type, "type" }, { &s_event, "event" }, { &s_popleft, "popleft" },
     { &s_attach, "attach" }, { &s_deliver_python, "_deliver_python" }, { &s_oneway, "oneway" } };
 
-  for(size_t i = 0; i < sizeof in / sizeof in[0]; i++)
-    if ( !*in[i].p && !(*in[i].p = PyUnicode_InternFromString(in[i].s)) )
-      return NULL;
+  if ( svc_intern(in, sizeof in / sizeof in[0]) < 0 )
+    return NULL;
   if ( !kw_attach && !(kw_attach = PyTuple_Pack(1, s_attach)) )
     return NULL;
   return PyModule_Create(&module);
