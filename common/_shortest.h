@@ -6,7 +6,8 @@
    Adams, "Ryu: fast float-to-string conversion", PLDI 2018, its reference
    d2s.c's steps 1-4, written out again here), the same digits as Python's
    repr (David Gay's dtoa, mode 0) and std::to_chars.  phx_write_repr lays
-   them out as float_repr does.  tests/test_csvrow.py compares the text with
+   them out as float_repr does, phx_write_swi as SWI-Prolog's write/2 does
+   (bridge/c/zmq4pl.c's zmq_float_text).  tests/test_csvrow.py compares the text with
    repr on millions of random and edge doubles, and with std::to_chars'
    digits.  The multipliers are exact integers of common/_ryu_tables.h (made by
    common/ryu_tables.py).  Needs a compiler with unsigned __int128 (GCC, Clang). */
@@ -219,6 +220,52 @@ static inline void phx_digits_back(char *end, uint64_t v, int n)
     end[-1] = (char)('0' + (int)u);
 }
 
+/* the nd digits of d (d < 10**nd) in fixed point, the decimal point after
+   decpt of them: 0.000ddd (decpt <= 0), ddd000.0 (decpt >= nd), dd.ddd
+   (0 < decpt < nd), however large decpt.  The fixed layout repr and
+   SWI-Prolog's write/2 share; w has room for it.  Returns the end. */
+static inline char *phx_write_fixed(char *w, uint64_t d, int nd, int decpt)
+{ if ( decpt <= 0 )			/* 0.000ddd */
+  { w[0] = '0';
+    w[1] = '.';
+    w += 2;
+    for(int i = 0; i < -decpt; i++)
+      *w++ = '0';
+    phx_digits_back(w + nd, d, nd);
+    return w + nd;
+  }
+  if ( decpt >= nd )			/* ddd000.0 */
+  { phx_digits_back(w + nd, d, nd);
+    w += nd;
+    for(int i = 0; i < decpt - nd; i++)
+      *w++ = '0';
+    w[0] = '.';
+    w[1] = '0';
+    return w + 2;
+  }
+  { const int nf = nd - decpt;		/* dd.ddd */
+    const uint64_t ip = d / PHX_POW10[nf];
+    phx_digits_back(w + decpt, ip, decpt);
+    w[decpt] = '.';
+    phx_digits_back(w + nd + 1, d - ip * PHX_POW10[nf], nf);
+    return w + nd + 1;
+  }
+}
+
+/* the mantissa of the exponent layout: d1.d2..dn of the nd digits of d
+   when nd > 1, the one digit d1 alone when nd is 1.  Returns the end. */
+static inline char *phx_write_mantissa(char *w, uint64_t d, int nd)
+{ if ( nd > 1 )
+  { uint64_t lead = d / PHX_POW10[nd - 1];
+    w[0] = (char)('0' + (int)lead);
+    w[1] = '.';
+    phx_digits_back(w + nd + 1, d - lead * PHX_POW10[nd - 1], nd - 1);
+    return w + nd + 1;
+  }
+  *w++ = (char)('0' + (int)d);
+  return w;
+}
+
 /* repr(x) of a double at w (room for 32 chars); returns the end.  The layout
    is float_repr's ('r' format): fixed point when the decimal point falls
    after -4 < decpt <= 16 of the digits, with ".0" when there is no
@@ -252,14 +299,7 @@ static inline char *phx_write_repr(char *w, double x)
   const int decpt = e + nd;		/* the point after decpt of the nd digits */
   if ( !(decpt > -4 && decpt <= 16) )
   { int x10 = decpt - 1;		/* d[.ddd]e[+-]XX */
-    if ( nd > 1 )
-    { uint64_t lead = d / PHX_POW10[nd - 1];
-      w[0] = (char)('0' + (int)lead);
-      w[1] = '.';
-      phx_digits_back(w + nd + 1, d - lead * PHX_POW10[nd - 1], nd - 1);
-      w += nd + 1;
-    } else
-      *w++ = (char)('0' + (int)d);
+    w = phx_write_mantissa(w, d, nd);
     *w++ = 'e';
     *w++ = x10 < 0 ? '-' : '+';
     if ( x10 < 0 )
@@ -271,31 +311,66 @@ static inline char *phx_write_repr(char *w, double x)
     memcpy(w, PHX_DIGIT_PAIRS + 2 * x10, 2);
     return w + 2;
   }
-  if ( decpt <= 0 )			/* 0.000ddd */
-  { w[0] = '0';
-    w[1] = '.';
-    w += 2;
-    for(int i = 0; i < -decpt; i++)
-      *w++ = '0';
-    phx_digits_back(w + nd, d, nd);
-    return w + nd;
+  return phx_write_fixed(w, d, nd, decpt);
+}
+
+/* SWI-Prolog's text of a finite double with the default float_format ('',
+   the shortest digits that read back: pl-fmt.c's format_float() with dtoa
+   mode 0), as write/2 writes it (SWI-Prolog 9.0.4): the digits d1..dn and
+   the point position decpt (the value is 0.d1..dn * 10**decpt) laid out as
+     decpt <= -4            d1.d2..dne-X  (X = 1 - decpt; d1.0e-X for one digit)
+     -4 < decpt <= 0        0.000d1..dn
+     0 < decpt < n          d1..d<decpt>.d..dn  (however large decpt)
+     n <= decpt <= 15       d1..dn000.0
+     decpt > 15, decpt >= n d1.d2..dne+Y  (Y = decpt - 1)
+   with a leading '-' for a negative number (-0.0 too), the exponent's
+   digits as few as it needs (printf's %+d).  It differs from repr's layout
+   (phx_write_repr) in the exponent form's bounds, its ".0" after one digit
+   and its exponent digits; the fixed layout is the same.  x finite; w has
+   room for 32 chars; returns the end. */
+static inline char *phx_write_swi(char *w, double x)
+{ uint64_t bits;
+  memcpy(&bits, &x, sizeof bits);
+  const uint64_t mag = bits & ~(1ull << 63);
+
+  if ( bits >> 63 )
+    *w++ = '-';
+  if ( mag == 0 )
+  { memcpy(w, "0.0", 3);
+    return w + 3;
   }
-  if ( decpt >= nd )			/* ddd000.0 */
-  { phx_digits_back(w + nd, d, nd);
-    w += nd;
-    for(int i = 0; i < decpt - nd; i++)
-      *w++ = '0';
-    w[0] = '.';
-    w[1] = '0';
-    return w + 2;
+  uint64_t d;
+  int32_t e;
+  phx_shortest(mag, &d, &e);
+  const int nd = phx_decimal_length(d);
+  const int decpt = e + nd;
+
+  if ( decpt <= -4 || (decpt > 15 && decpt >= nd) )	/* d1.d2..dne[+-]X */
+  { int x10 = decpt - 1;
+    w = phx_write_mantissa(w, d, nd);
+    if ( nd == 1 )
+    { w[0] = '.';
+      w[1] = '0';
+      w += 2;
+    }
+    *w++ = 'e';
+    *w++ = x10 < 0 ? '-' : '+';
+    if ( x10 < 0 )
+      x10 = -x10;
+    if ( x10 >= 100 )
+    { *w++ = (char)('0' + x10 / 100);
+      x10 %= 100;
+      memcpy(w, PHX_DIGIT_PAIRS + 2 * x10, 2);
+      return w + 2;
+    }
+    if ( x10 >= 10 )
+    { memcpy(w, PHX_DIGIT_PAIRS + 2 * x10, 2);
+      return w + 2;
+    }
+    *w++ = (char)('0' + x10);
+    return w;
   }
-  { const int nf = nd - decpt;		/* dd.ddd */
-    const uint64_t ip = d / PHX_POW10[nf];
-    phx_digits_back(w + decpt, ip, decpt);
-    w[decpt] = '.';
-    phx_digits_back(w + nd + 1, d - ip * PHX_POW10[nf], nf);
-    return w + nd + 1;
-  }
+  return phx_write_fixed(w, d, nd, decpt);
 }
 
 #endif

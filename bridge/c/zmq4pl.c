@@ -1420,76 +1420,8 @@ pl_json_parse(term_t tbytes, term_t tterm)
 		 *	   FLOAT TEXT		*
 		 *******************************/
 
-/* SWI-Prolog's text of a finite double with the default float_format ('',
-   the shortest digits that read back: pl-fmt.c's format_float() with
-   dtoa mode 0): the digits d1..dn and the point position decpt (the value
-   is 0.d1..dn * 10**decpt) laid out as
-     decpt <= -4            d1.d2..dne-X  (X = 1 - decpt; d1.0e-X for one digit)
-     -4 < decpt <= 0        0.000d1..dn
-     0 < decpt < n          d1..d<decpt>.d..dn  (however large decpt)
-     n <= decpt <= 15       d1..dn000.0
-     decpt > 15, decpt >= n d1.d2..dne+Y  (Y = decpt - 1)
-   with a leading '-' for a negative number (-0.0 too).  w has room for 32
-   chars; returns the end. */
-static char *
-swi_float_text(char *w, double x)
-{ uint64_t bits;
-  memcpy(&bits, &x, sizeof bits);
-  const uint64_t mag = bits & ~(1ull << 63);
-
-  if ( bits >> 63 )
-    *w++ = '-';
-  if ( mag == 0 )
-  { memcpy(w, "0.0", 3);
-    return w + 3;
-  }
-  uint64_t d;
-  int32_t e;
-  phx_shortest(mag, &d, &e);
-  const int nd = phx_decimal_length(d);
-  const int decpt = e + nd;
-
-  if ( decpt <= -4 || (decpt > 15 && decpt >= nd) )	/* d1.d2..dne[+-]X */
-  { if ( nd > 1 )
-    { uint64_t lead = d / PHX_POW10[nd - 1];
-      w[0] = (char)('0' + (int)lead);
-      w[1] = '.';
-      phx_digits_back(w + nd + 1, d - lead * PHX_POW10[nd - 1], nd - 1);
-      w += nd + 1;
-    } else
-    { w[0] = (char)('0' + (int)d);
-      w[1] = '.';
-      w[2] = '0';
-      w += 3;
-    }
-    return w + sprintf(w, "e%+d", decpt - 1);
-  }
-  if ( decpt <= 0 )			/* 0.000ddd */
-  { w[0] = '0';
-    w[1] = '.';
-    w += 2;
-    for(int i = 0; i < -decpt; i++)
-      *w++ = '0';
-    phx_digits_back(w + nd, d, nd);
-    return w + nd;
-  }
-  if ( decpt >= nd )			/* ddd000.0 */
-  { phx_digits_back(w + nd, d, nd);
-    w += nd;
-    for(int i = 0; i < decpt - nd; i++)
-      *w++ = '0';
-    w[0] = '.';
-    w[1] = '0';
-    return w + 2;
-  }
-  { const int nf = nd - decpt;		/* dd.ddd */
-    const uint64_t ip = d / PHX_POW10[nf];
-    phx_digits_back(w + decpt, ip, decpt);
-    w[decpt] = '.';
-    phx_digits_back(w + nd + 1, d - ip * PHX_POW10[nf], nf);
-    return w + nd + 1;
-  }
-}
+/* the text itself: common/_shortest.h's phx_write_swi (Ryu's digits laid
+   out as write/2 lays them out) */
 
 static atom_t ATOM_float_format;
 
@@ -1512,7 +1444,7 @@ pl_float_text(term_t tf, term_t ttext)
   if ( PL_current_prolog_flag(ATOM_float_format, PL_ATOM, &fmt) &&
        PL_atom_chars(fmt)[0] != '\0' )
     return FALSE;			/* a user's float_format: not ours */
-  char *end = swi_float_text(buf, x);
+  char *end = phx_write_swi(buf, x);
   return PL_unify_chars(ttext, PL_STRING, (size_t)(end - buf), buf);
 }
 
