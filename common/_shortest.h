@@ -266,6 +266,25 @@ static inline char *phx_write_mantissa(char *w, uint64_t d, int nd)
   return w;
 }
 
+/* the exponent of the exponent layout: 'e', its sign, and |x10| (below
+   1000) with at least min_digits digits (2: repr's e+05; 1: SWI-Prolog's
+   e+5, as printf's %+d).  Returns the end. */
+static inline char *phx_write_exponent(char *w, int x10, int min_digits)
+{ *w++ = 'e';
+  *w++ = x10 < 0 ? '-' : '+';
+  if ( x10 < 0 )
+    x10 = -x10;
+  if ( x10 >= 100 )
+  { *w++ = (char)('0' + x10 / 100);
+    x10 %= 100;
+  } else if ( x10 < 10 && min_digits < 2 )
+  { *w++ = (char)('0' + x10);
+    return w;
+  }
+  memcpy(w, PHX_DIGIT_PAIRS + 2 * x10, 2);
+  return w + 2;
+}
+
 /* repr(x) of a double at w (room for 32 chars); returns the end.  The layout
    is float_repr's ('r' format): fixed point when the decimal point falls
    after -4 < decpt <= 16 of the digits, with ".0" when there is no
@@ -300,16 +319,7 @@ static inline char *phx_write_repr(char *w, double x)
   if ( !(decpt > -4 && decpt <= 16) )
   { int x10 = decpt - 1;		/* d[.ddd]e[+-]XX */
     w = phx_write_mantissa(w, d, nd);
-    *w++ = 'e';
-    *w++ = x10 < 0 ? '-' : '+';
-    if ( x10 < 0 )
-      x10 = -x10;
-    if ( x10 >= 100 )
-    { *w++ = (char)('0' + x10 / 100);
-      x10 %= 100;
-    }
-    memcpy(w, PHX_DIGIT_PAIRS + 2 * x10, 2);
-    return w + 2;
+    return phx_write_exponent(w, x10, 2);
   }
   return phx_write_fixed(w, d, nd, decpt);
 }
@@ -353,22 +363,7 @@ static inline char *phx_write_swi(char *w, double x)
       w[1] = '0';
       w += 2;
     }
-    *w++ = 'e';
-    *w++ = x10 < 0 ? '-' : '+';
-    if ( x10 < 0 )
-      x10 = -x10;
-    if ( x10 >= 100 )
-    { *w++ = (char)('0' + x10 / 100);
-      x10 %= 100;
-      memcpy(w, PHX_DIGIT_PAIRS + 2 * x10, 2);
-      return w + 2;
-    }
-    if ( x10 >= 10 )
-    { memcpy(w, PHX_DIGIT_PAIRS + 2 * x10, 2);
-      return w + 2;
-    }
-    *w++ = (char)('0' + x10);
-    return w;
+    return phx_write_exponent(w, x10, 1);
   }
   return phx_write_fixed(w, d, nd, decpt);
 }
