@@ -19,6 +19,7 @@ missing (and `send` alone when the wire is not compiled, bridge/_zmqio.c).
 
 from __future__ import annotations
 
+import importlib
 import os
 
 from . import schema as _schema
@@ -37,6 +38,23 @@ COMPILED_REASON = "not loaded"
 FAST_RECEIVED: dict = {}
 
 
+def compiled_module(env: str, name: str):
+    """``(bridge.<name>, None)``: the compiled module a service's usual path
+    may use; or ``(None, why not)``: switched off with ``<env>=0``,
+    ``bridge/<name>.so`` not importable, orjson or the compiled schema
+    check (``bridge/_schemacheck.so``) missing. Shared by this module and
+    `bridge.reqrep`, whose C modules both decode and check with those."""
+    if os.environ.get(env, "1") == "0":
+        return None, f"Python ({env}=0)"
+    try:
+        module = importlib.import_module(f"bridge.{name}")
+    except ImportError as exc:
+        return None, f"Python (bridge/{name}.so not importable: {exc}; `make lib` builds it)"
+    if _schema._orjson is None or _schema._accept_spec is None:
+        return None, "Python (orjson or bridge/_schemacheck.so missing)"
+    return module, None
+
+
 def load(pending_type, defer, seq_memory: int) -> None:
     """Bind the C functions to bridge.service's `Pending`, `DEFER` and
     `SEQ_MEMORY_PEERS` (``seq_memory``; called once, by bridge.service at its
@@ -44,16 +62,9 @@ def load(pending_type, defer, seq_memory: int) -> None:
     global receive, send, COMPILED_REASON
     if receive is not None:
         return
-    if os.environ.get(COMPILED_ENV, "1") == "0":
-        COMPILED_REASON = f"Python ({COMPILED_ENV}=0)"
-        return
-    try:
-        from bridge import _oneway
-    except ImportError as exc:
-        COMPILED_REASON = f"Python (bridge/_oneway.so not importable: {exc}; `make lib` builds it)"
-        return
-    if _schema._orjson is None or _schema._accept_spec is None:
-        COMPILED_REASON = "Python (orjson or bridge/_schemacheck.so missing)"
+    _oneway, why_not = compiled_module(COMPILED_ENV, "_oneway")
+    if _oneway is None:
+        COMPILED_REASON = why_not
         return
     # received messages are checked with copies of the entries (other objects,
     # the same checks), so that they learn a key layout of their own (bridge/_oneway.c)

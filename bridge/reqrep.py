@@ -22,8 +22,6 @@ missing. `COMPILED_REASON` says which.
 
 from __future__ import annotations
 
-import os
-
 import zmq
 
 from . import oneway as _oneway
@@ -47,16 +45,9 @@ def load(pending_type, defer, seq_memory: int) -> None:
     global receive, reply, COMPILED_REASON
     if receive is not None:
         return
-    if os.environ.get(COMPILED_ENV, "1") == "0":
-        COMPILED_REASON = f"Python ({COMPILED_ENV}=0)"
-        return
-    try:
-        from bridge import _reqrep
-    except ImportError as exc:
-        COMPILED_REASON = f"Python (bridge/_reqrep.so not importable: {exc}; `make lib` builds it)"
-        return
-    if _schema._orjson is None or _schema._accept_spec is None:
-        COMPILED_REASON = "Python (orjson or bridge/_schemacheck.so missing)"
+    _reqrep, why_not = _oneway.compiled_module(COMPILED_ENV, "_reqrep")
+    if _reqrep is None:
+        COMPILED_REASON = why_not
         return
     # decoded messages are checked with the one-way path's copies of the
     # entries (their own learned key layout, bridge/_oneway.c says why)
