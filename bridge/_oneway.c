@@ -249,16 +249,8 @@ receive(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   }
   if ( !(r.pending = new_pending(r.envelope, r.seq, r.type, r.attached, r.passed)) )
     goto error;
-  { PyObject *ha[2] = { r.msg, r.pending };
-    r.result = PyObject_Vectorcall(r.handler, ha, 2, NULL);
-  }
-  if ( !r.result )
-  { if ( svc_handler_failed(service, s_handler_failed, r.msg, r.pending) < 0 )
-      goto error;
-    recv_clear(&r);
-    Py_RETURN_TRUE;
-  }
-  if ( svc_handled(service, r.pending, r.result, G.defer, s_handled, one, s_reply) < 0 )
+  if ( svc_run_handler(service, r.handler, r.msg, r.pending, G.defer, s_handler_failed, s_handled, one, s_reply,
+		       &r.result) < 0 )
     goto error;
   recv_clear(&r);
   Py_RETURN_TRUE;

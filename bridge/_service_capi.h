@@ -376,4 +376,19 @@ svc_handled(PyObject *service, PyObject *pending, PyObject *result, PyObject *de
   return 0;
 }
 
+/* the handler's call as Service.dispatch makes it, handler(msg, pending),
+   and what follows it: its answer in *result (a new reference, the
+   caller's to release), counted and replied to by svc_handled; or, when it
+   raised, *result NULL and svc_handler_failed's answer.  0, or -1 with the
+   error set. */
+static inline int
+svc_run_handler(PyObject *service, PyObject *handler, PyObject *msg, PyObject *pending, PyObject *defer,
+		PyObject *s_handler_failed, PyObject *s_handled, PyObject *one, PyObject *s_reply, PyObject **result)
+{ PyObject *ha[2] = { msg, pending };
+
+  if ( !(*result = PyObject_Vectorcall(handler, ha, 2, NULL)) )
+    return svc_handler_failed(service, s_handler_failed, msg, pending);
+  return svc_handled(service, pending, *result, defer, s_handled, one, s_reply);
+}
+
 #endif

@@ -220,6 +220,16 @@ static inline void phx_digits_back(char *end, uint64_t v, int n)
     end[-1] = (char)('0' + (int)u);
 }
 
+/* the shortest digits of a finite nonzero magnitude `mag` (a double's bits
+   without the sign): *d of *nd digits; returns decpt, the value being
+   0.d1..dn * 10**decpt */
+static inline int phx_shortest_decpt(uint64_t mag, uint64_t *d, int *nd)
+{ int32_t e;
+  phx_shortest(mag, d, &e);
+  *nd = phx_decimal_length(*d);
+  return e + *nd;
+}
+
 /* the nd digits of d (d < 10**nd) in fixed point, the decimal point after
    decpt of them: 0.000ddd (decpt <= 0), ddd000.0 (decpt >= nd), dd.ddd
    (0 < decpt < nd), however large decpt.  The fixed layout repr and
@@ -312,10 +322,8 @@ static inline char *phx_write_repr(char *w, double x)
     return w + 3;
   }
   uint64_t d;
-  int32_t e;
-  phx_shortest(mag, &d, &e);
-  const int nd = phx_decimal_length(d);
-  const int decpt = e + nd;		/* the point after decpt of the nd digits */
+  int nd;
+  const int decpt = phx_shortest_decpt(mag, &d, &nd);	/* the point after decpt of the nd digits */
   if ( !(decpt > -4 && decpt <= 16) )
   { int x10 = decpt - 1;		/* d[.ddd]e[+-]XX */
     w = phx_write_mantissa(w, d, nd);
@@ -350,10 +358,8 @@ static inline char *phx_write_swi(char *w, double x)
     return w + 3;
   }
   uint64_t d;
-  int32_t e;
-  phx_shortest(mag, &d, &e);
-  const int nd = phx_decimal_length(d);
-  const int decpt = e + nd;
+  int nd;
+  const int decpt = phx_shortest_decpt(mag, &d, &nd);	/* the point after decpt of the nd digits */
 
   if ( decpt <= -4 || (decpt > 15 && decpt >= nd) )	/* d1.d2..dne[+-]X */
   { int x10 = decpt - 1;
