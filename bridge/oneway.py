@@ -67,7 +67,7 @@ def load(pending_type, defer, seq_memory: int) -> None:
         COMPILED_REASON = why_not
         return
     # received messages are checked with copies of the entries (other objects,
-    # the same checks), so that they learn a key layout of their own (bridge/_oneway.c)
+    # the same checks), so that they learn a key layout of their own (bridge/_service_capi.h, svc_decode_usual)
     FAST_RECEIVED.update({t: tuple(list(spec)) for t, spec in _schema._FAST.items()})
     # sends go through bridge/_zmqio.c when the wire is compiled (else send declines)
     api = wire._zmqio.C_API if wire._zmqio is not None else None

@@ -50,7 +50,7 @@ def load(pending_type, defer, seq_memory: int) -> None:
         COMPILED_REASON = why_not
         return
     # decoded messages are checked with the one-way path's copies of the
-    # entries (their own learned key layout, bridge/_oneway.c says why)
+    # entries (their own learned key layout, bridge/_service_capi.h says why)
     received = _oneway.FAST_RECEIVED or {t: tuple(list(spec)) for t, spec in _schema._FAST.items()}
     # a reply to a socket goes through bridge/_zmqio.c when the wire is
     # compiled; without it such a reply declines (the caller in this process
