@@ -22,8 +22,6 @@ missing. `COMPILED_REASON` says which.
 
 from __future__ import annotations
 
-import os
-
 import zmq
 
 from . import oneway as _oneway
@@ -47,19 +45,12 @@ def load(pending_type, defer, seq_memory: int) -> None:
     global receive, reply, COMPILED_REASON
     if receive is not None:
         return
-    if os.environ.get(COMPILED_ENV, "1") == "0":
-        COMPILED_REASON = f"Python ({COMPILED_ENV}=0)"
-        return
-    try:
-        from bridge import _reqrep
-    except ImportError as exc:
-        COMPILED_REASON = f"Python (bridge/_reqrep.so not importable: {exc}; `make lib` builds it)"
-        return
-    if _schema._orjson is None or _schema._accept_spec is None:
-        COMPILED_REASON = "Python (orjson or bridge/_schemacheck.so missing)"
+    _reqrep, why_not = _oneway.compiled_module(COMPILED_ENV, "_reqrep")
+    if _reqrep is None:
+        COMPILED_REASON = why_not
         return
     # decoded messages are checked with the one-way path's copies of the
-    # entries (their own learned key layout, bridge/_oneway.c says why)
+    # entries (their own learned key layout, bridge/_service_capi.h says why)
     received = _oneway.FAST_RECEIVED or {t: tuple(list(spec)) for t, spec in _schema._FAST.items()}
     # a reply to a socket goes through bridge/_zmqio.c when the wire is
     # compiled; without it such a reply declines (the caller in this process
