@@ -39,6 +39,24 @@ phx_wrap_pi(double a_rad, double *out)
   return 0;
 }
 
+/* A new tuple of n floats made from v[0..n-1] (a new reference), or NULL
+   with the exception set. */
+static inline PyObject *
+phx_float_tuple(const double *v, Py_ssize_t n)
+{ PyObject *t = PyTuple_New(n);
+  if ( t == NULL )
+    return NULL;
+  for(Py_ssize_t i = 0; i < n; i++)
+  { PyObject *f = PyFloat_FromDouble(v[i]);
+    if ( f == NULL )
+    { Py_DECREF(t);
+      return NULL;
+    }
+    PyTuple_SET_ITEM(t, i, f);
+  }
+  return t;
+}
+
 /* A number argument: an exact float read directly, anything else through
    PyFloat_AsDouble (its __float__ or __index__); -1 with the error set when
    that fails, else 0 and *out set. */

@@ -282,18 +282,7 @@ tick(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   law(k, run_depth, run_pose, gentle, x[A_T], x[A_DEP], x[A_VVERT], x[A_DET], x[A_DED],
       x[A_DEW], x[A_DCOM], x[A_X], x[A_Y], psi, x[A_U], x[A_V], x[A_R], zc, zd, zdd, cur, om,
       out);
-  PyObject *res = PyTuple_New(14);
-  if ( res == NULL )
-    return NULL;
-  for(int i = 0; i < 14; i++)
-  { PyObject *f = PyFloat_FromDouble(out[i]);
-    if ( f == NULL )
-    { Py_DECREF(res);
-      return NULL;
-    }
-    PyTuple_SET_ITEM(res, i, f);
-  }
-  return res;
+  return phx_float_tuple(out, 14);
 }
 
 /* -- The usual sensors tick in one call ---------------------------------

@@ -496,22 +496,6 @@ float_tuple(PyObject *t, int n, double *v)
   return 0;
 }
 
-static PyObject *
-float_tuple_new(const double *v, int n)
-{ PyObject *t = PyTuple_New(n);
-  if ( t == NULL )
-    return NULL;
-  for(int i = 0; i < n; i++)
-  { PyObject *f = PyFloat_FromDouble(v[i]);
-    if ( f == NULL )
-    { Py_DECREF(t);
-      return NULL;
-    }
-    PyTuple_SET_ITEM(t, i, f);
-  }
-  return t;
-}
-
 /* ---- the history's records recycled (Predictor._trim, the record step) ----
 
    Predictor._trim drops about 43 records of the 30 s history at once, every
@@ -737,7 +721,7 @@ step_record(PyObject *kb, PyObject *a, PyObject *pt, PyObject *ppsi, PyObject *p
     if ( sole_cov(Cold) )
       cov_rewrite(Cold, out + O_C);
     else
-    { PyObject *Cn = float_tuple_new(out + O_C, 16);
+    { PyObject *Cn = phx_float_tuple(out + O_C, 16);
       if ( Cn == NULL )
 	goto fail;
       PyList_SET_ITEM(rec, R_C, Cn);
@@ -825,7 +809,7 @@ py_replay(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     static const int of[9] = {O_X, O_Y, O_U, O_V, O_P, O_O1, O_O2, O_O3, O_O4};
     PyObject *made[9] = {NULL}, *Cn = NULL;
     int cov_sole = sole_cov(PyList_GET_ITEM(b, R_C));
-    if ( !cov_sole && (Cn = float_tuple_new(out + O_C, 16)) == NULL )
+    if ( !cov_sole && (Cn = phx_float_tuple(out + O_C, 16)) == NULL )
       return NULL;
     for(int i = 0; i < 9; i++)
     { if ( !sole_float(PyList_GET_ITEM(b, at[i])) &&
@@ -953,7 +937,7 @@ py_adv_state(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     }
     PyTuple_SET_ITEM(res, at[i], f);
   }
-  PyObject *Cn = float_tuple_new(out + O_C, 16);
+  PyObject *Cn = phx_float_tuple(out + O_C, 16);
   if ( Cn == NULL )
   { Py_DECREF(res);
     return NULL;
@@ -1074,9 +1058,9 @@ py_kalman_update(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
       Py_INCREF(o);
       PyTuple_SET_ITEM(xn, i, o);
     }
-  } else if ( (xn = float_tuple_new(xv, 4)) == NULL )
+  } else if ( (xn = phx_float_tuple(xv, 4)) == NULL )
     return NULL;
-  PyObject *Cn = float_tuple_new(out, 16);
+  PyObject *Cn = phx_float_tuple(out, 16);
   if ( Cn == NULL )
   { Py_DECREF(xn);
     return NULL;
@@ -1150,7 +1134,7 @@ py_fix_update(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
       goto fail;
     PyTuple_SET_ITEM(res, S_JX + i, f);
   }
-  { PyObject *t = float_tuple_new(Cn, 16);
+  { PyObject *t = phx_float_tuple(Cn, 16);
     if ( t == NULL )
       goto fail;
     PyTuple_SET_ITEM(res, S_C, t);

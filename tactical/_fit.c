@@ -942,21 +942,6 @@ rest_numbers(double L, double v_max, double a_max, double r[6])
   return 0;
 }
 
-static PyObject *
-numbers_tuple(const double *v, int n)
-{ PyObject *t = PyTuple_New(n);
-  if ( t == NULL )
-    return NULL;
-  for(int i = 0; i < n; i++)
-  { PyObject *f = PyFloat_FromDouble(v[i]);
-    if ( f == NULL )
-    { Py_DECREF(t);
-      return NULL;
-    }
-    PyTuple_SET_ITEM(t, i, f);
-  }
-  return t;
-}
 
 static PyObject *
 py_rest_numbers(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
@@ -969,7 +954,7 @@ py_rest_numbers(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   if ( !exact_float(args[0], &L) || !exact_float(args[1], &v) || !exact_float(args[2], &a) ||
        rest_numbers(L, v, a, r) == DECLINE )
     return declined();
-  return numbers_tuple(r, 6);
+  return phx_float_tuple(r, 6);
 }
 
 /* guidance._turn's signed angle and its profile's numbers: (d, L, a, v,
@@ -996,7 +981,7 @@ py_turn_numbers(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   out[0] = d;
   if ( rest_numbers(fabs(d), v, a, out + 1) == DECLINE )
     return declined();
-  return numbers_tuple(out, 7);
+  return phx_float_tuple(out, 7);
 }
 
 
@@ -1110,7 +1095,7 @@ py_pixels(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     return NULL;
   }
   for(Py_ssize_t i = 0; i < k; i++)
-  { PyObject *q = numbers_tuple(buf + 4 * i, 4);
+  { PyObject *q = phx_float_tuple(buf + 4 * i, 4);
     if ( q == NULL )
     { PyMem_Free(buf);
       Py_DECREF(out);

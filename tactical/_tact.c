@@ -60,21 +60,6 @@ py_hypot(double x, double y, double *out)
 { return phx_call_float2(hypot_fn, x, y, out);
 }
 
-static PyObject *
-tuple_of(const double *v, int n)
-{ PyObject *res = PyTuple_New(n);
-  if ( res == NULL )
-    return NULL;
-  for(int i = 0; i < n; i++)
-  { PyObject *f = PyFloat_FromDouble(v[i]);
-    if ( f == NULL )
-    { Py_DECREF(res);
-      return NULL;
-    }
-    PyTuple_SET_ITEM(res, i, f);
-  }
-  return res;
-}
 
 
 /* ------------------------------------------------------------------ */
@@ -772,7 +757,7 @@ sample(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     return NULL;
   if ( rc > 0 )
     Py_RETURN_NONE;
-  return tuple_of(q, 9);
+  return phx_float_tuple(q, 9);
 }
 
 
