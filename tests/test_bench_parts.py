@@ -77,6 +77,34 @@ def test_spread_check_and_replay_compute_by_hand():
     assert abs(pertick - 11.5) < 1e-9          # per-tick sums 11, 12, 14, 3: median 11.5
 
 
+def test_round_ratios_and_rtts_by_hand():
+    # the goal ratios of the tick bench, round by round: each run over the mean
+    # of the replays right before and right after it, then the median of the rounds
+    import statistics
+    from tools import bench
+    before, after = [20.0, 30.0, 18.0], [22.0, 34.0, 18.0]
+    assert bench.bracketed(before, after) == [21.0, 32.0, 18.0]
+    ticks = [31.5, 40.0, 36.0]
+    ratios = bench.round_ratios(ticks, before, after)
+    assert ratios == pytest.approx([1.5, 1.25, 2.0])             # 31.5/21, 40/32, 36/18
+    assert statistics.median(ratios) == pytest.approx(1.5)
+    # one slow replay (the second round's) or one slow run (the third's) moves
+    # its own round alone: the median is the first round's
+    assert statistics.median(bench.round_ratios([31.5, 31.5, 63.0], [20.0, 40.0, 21.0],
+                                                [22.0, 22.0, 21.0])) == pytest.approx(1.5)
+    # against the old estimator, the median tick over the median of other replays
+    assert 36.0 / statistics.median([30.0, 20.0, 18.0]) == pytest.approx(1.8)
+    # (S - C) / r with each round's own round trip: (140-20)/40, (130-10)/30, (200-20)/60
+    rtts = bench.round_rtts([140.0, 130.0, 200.0], [19.0, 12.0, 20.0], [21.0, 8.0, 20.0], [40.0, 30.0, 60.0])
+    assert rtts == pytest.approx([3.0, 4.0, 3.0])
+    assert statistics.median(rtts) == pytest.approx(3.0)
+    with pytest.raises(ValueError):                                # a round without its second replay
+        bench.round_ratios([30.0, 31.0], [20.0, 20.0], [20.0])
+    with pytest.raises(ValueError):
+        bench.round_rtts([140.0], [20.0], [20.0], [])
+    assert bench.BRACKET_ORDER == ("services", "inproc")
+
+
 @pytest.mark.process
 def test_tick_run_as_make_mission_runs_it(tmp_path, monkeypatch):
     # the services tick run binds the run folder's Unix sockets, pins every

@@ -39,11 +39,23 @@ Writes ``runs/bench/bench.json`` and prints a table. Keys:
   ``loop_tick_us_inproc``: the tick loop's wall time per tick of the same runs
   (the strategic level's decisions, about 60 held ticks a run, included).
 - The tick benchmark (`bench_ticks`): `TICK_RUNS` rounds, each of a services
-  run, a services run of the old set-up and an in-process run, five_pose
-  (paper_tank, seed 1) with the world in this process (`_tick_run`).
+  run, an in-process run and a services run of the old set-up, five_pose
+  (paper_tank, seed 1) with the world in this process (`_tick_run`). The
+  first two run between replays of the levels' compute on one CPU
+  (`BRACKET_ORDER`: C, services, C, inproc, C; `_compute_now`), so that each
+  goal ratio compares a run with the compute of the same seconds: the machine
+  has slow spells of a fraction of a second to some seconds that hit
+  whatever runs then (docs/PERFORMANCE.md 19.bench).
   **The goal of issue 17 for the services engine reads
-  ``tick_rtts_services_in_run``** = ``(tick_us_services_mission -
-  compute_us_per_tick) / bridge_rtt_us_in_run``, at most 2.5 round trips:
+  ``tick_rtts_services_in_run``** = the median over the rounds of
+  ``(S - C) / r``: S the round's ``tick_us_services_mission``, C the mean of
+  the replays right before and right after that run (`bracketed`), r that
+  run's own in-run round trip (`round_rtts`); at most 2.5 round trips.
+  ``_rounds``: the rounds' values; ``compute_us_per_tick_around_services``
+  the median of the rounds' C. ``tick_rtts_services_in_run_medians`` is the
+  estimator before 2026-12-17, kept for the history: ``(tick_us_services_mission -
+  compute_us_per_tick) / bridge_rtt_us_in_run`` (medians over all rounds, C
+  from the rounds' starts, seconds before the run):
 
   - ``tick_us_services_mission``: the median wall time of one tick
     (`sim.service.SimService.step`) of the services engine as ``make
@@ -86,12 +98,22 @@ Writes ``runs/bench/bench.json`` and prints a table. Keys:
     ticks, not in the median).
 
   Against the levels' own compute, ``compute_us_per_tick`` = ``tick_us_sim +
-  tick_us_execution + ping_us_tactical`` replayed again before each round
+  tick_us_execution + ping_us_tactical`` replayed again at each round's start
   (median of the sums; ``compute_us_per_tick_range`` their range,
   ``*_in_ticks_bench`` each level's median, ``compute_us_per_tick_median_of_sums``
-  the median of the per-tick sums):
-  ``tick_ratio_inproc_compute`` = ``tick_us_inproc / compute_us_per_tick``,
-  goal <= 1.5. The same with each level replayed alone
+  the median of the per-tick sums). **The goal** ``tick_ratio_inproc_compute``
+  (<= 1.5) is the in-process tick over the levels' compute measured in the
+  same run, round by round: the median over the rounds of I / C, I the
+  round's in-process median tick, C the mean of the replays right before and
+  right after it on its CPU (`round_ratios`); ``_rounds`` the rounds' ratios,
+  ``compute_us_per_tick_around_inproc`` the median of the rounds' C and
+  ``compute_us_per_tick_bracket_range`` the range of every bracket replay.
+  ``tick_ratio_inproc_compute_medians`` is the estimator before 2026-12-17,
+  kept for the history: ``tick_us_inproc / compute_us_per_tick`` (the median
+  of the three ticks over the median of the rounds' start replays, which ran
+  seconds to half a minute before the in-process runs). ``ticks_bench_wall_s``:
+  the tick benchmark's wall time, ``ticks_bench_bracket_replays_s`` the part
+  of it the bracket replays took. The same with each level replayed alone
   (``compute_replay_alone_us_per_tick``, ``tick_ratio_inproc_compute_replay_alone``,
   ``tick_rtts_services_compute_replay_alone``) and with the hot loops:
   ``compute_hot_us_per_tick`` (measured
@@ -527,6 +549,36 @@ def _spread_check(a: list, b: list) -> str:
             f"in tick {min(b):.1f}-{max(b):.1f} us)")
 
 
+#: The runs of a round that the goal's figures read, in the order they run,
+#: each between two replays of the levels' compute (`_compute_now`) on the
+#: same CPU: C, services, C, inproc, C (the middle replay closes the services
+#: run's bracket and opens the in-process run's).
+BRACKET_ORDER = ("services", "inproc")
+
+
+def _compute_now(cpus: set | None) -> float:
+    """The levels' compute per tick replayed now on ``cpus`` (``engine.replay
+    all``): the sum of the levels' per-tick medians, us (as ``compute_us_per_tick``)."""
+    return _replay_compute(replay_levels(cpus, alone=False)[0])[0]
+
+
+def bracketed(before: list, after: list) -> list:
+    """Per round, the compute around a run: the mean of the replay right
+    before it and the replay right after it."""
+    return [(b + a) / 2.0 for b, a in zip(before, after, strict=True)]
+
+
+def round_ratios(ticks: list, before: list, after: list) -> list:
+    """Per round, a run's median tick over the compute around it (`bracketed`)."""
+    return [t / c for t, c in zip(ticks, bracketed(before, after), strict=True)]
+
+
+def round_rtts(ticks: list, before: list, after: list, rtts: list) -> list:
+    """Per round, (a run's median tick - the compute around it) / that run's
+    own median round trip."""
+    return [(t - c) / r for t, c, r in zip(ticks, bracketed(before, after), rtts, strict=True)]
+
+
 def bench_ticks(results: dict) -> None:
     """`TICK_RUNS` interleaved runs per engine of `_tick_run` (see the module docstring)."""
     import shutil
@@ -549,6 +601,30 @@ def bench_ticks(results: dict) -> None:
     replay_levels_us: dict = {level: [] for level in REPLAY_KEYS}
     split_ticks, split_computes, split_rests = [], [], []
     split_levels: dict = {level: [] for level in LEVEL_CALLS}
+    brackets: dict = {kind: ([], []) for kind in BRACKET_ORDER}   # kind -> (C before, C after) per round
+    round_rtt: list = []               # per services run: its median in-run round trip
+    bracket_replays_s = 0.0            # the bracket replays' wall time (what the per-round figures cost)
+    bench_t0 = time.monotonic()
+
+    def one_run(kind: str, cpus: set, i: int) -> None:
+        """One `_tick_run` of ``kind`` (``services``, ``services_tcp``, ``inproc``) on ``cpus``, booked."""
+        engine, rtt, info = kind.split("_")[0], {}, {}
+        opts = {"transport": "tcp", "pin": "main"} if kind == "services_tcp" else {}
+        s = _tick_run(engine, cpus, os.path.join(root, f"{kind}-{i}"), info=info,
+                      rtt=rtt if kind == "services" else None, **opts)
+        meds[kind].append(1e6 * statistics.median(s))
+        if kind in loops:
+            loops[kind].append(1e6 * info["loop_s"] / max(1, info["ticks"]))
+        for k, v in rtt.items():
+            run_rtts[k].extend(v)
+        if kind == "services":
+            round_rtt.append(statistics.median(rtt["before"] + rtt["after"]))
+            rings.append(info["ring"])
+            for proc, threads in info["cpu_us_per_tick"].items():
+                run_cpu.setdefault((proc, "main"), []).append(threads.get("main", 0.0))
+                run_cpu.setdefault((proc, "zmq"), []).append(
+                    sum(v for t, v in threads.items() if t.startswith("ZMQbg")))
+
     record_five_pose()
     for i in range(TICK_RUNS):
         # the levels' own compute again just before each pair of runs, so the
@@ -566,23 +642,23 @@ def bench_ticks(results: dict) -> None:
         hot.append(sim_tick(1000) + exec_tick(1000) + bench_ping(1000))
         alone.append(engine_tick(1500))
         hot.append(sim_tick(1000) + exec_tick(1000) + bench_ping(1000))
-        for kind in meds:
-            engine, rtt, info = kind.split("_")[0], {}, {}
-            opts = {"transport": "tcp", "pin": "main"} if kind == "services_tcp" else {}
-            with place("auto") as p:
-                s = _tick_run(engine, p.cpus, os.path.join(root, f"{kind}-{i}"), info=info,
-                              rtt=rtt if kind == "services" else None, **opts)
-            meds[kind].append(1e6 * statistics.median(s))
-            if kind in loops:
-                loops[kind].append(1e6 * info["loop_s"] / max(1, info["ticks"]))
-            for k, v in rtt.items():
-                run_rtts[k].extend(v)
-            if kind == "services":
-                rings.append(info["ring"])
-                for proc, threads in info["cpu_us_per_tick"].items():
-                    run_cpu.setdefault((proc, "main"), []).append(threads.get("main", 0.0))
-                    run_cpu.setdefault((proc, "zmq"), []).append(
-                        sum(v for t, v in threads.items() if t.startswith("ZMQbg")))
+        # the goal's runs, each between two replays of the levels' compute on
+        # the same CPU (`BRACKET_ORDER`): C, services, C, inproc, C; the old
+        # set-up's services run after them
+        with place("auto") as p:
+            t0 = time.monotonic()
+            around = [_compute_now(p.cpus)]
+            bracket_replays_s += time.monotonic() - t0
+            for kind in BRACKET_ORDER:
+                one_run(kind, p.cpus, i)
+                t0 = time.monotonic()
+                around.append(_compute_now(p.cpus))
+                bracket_replays_s += time.monotonic() - t0
+        for j, kind in enumerate(BRACKET_ORDER):
+            brackets[kind][0].append(around[j])
+            brackets[kind][1].append(around[j + 1])
+        with place("auto") as p:
+            one_run("services_tcp", p.cpus, i)
         # the in-process engine again, its levels' own calls timed in every tick
         with place("auto") as p, levels_timed() as acc:
             s = _tick_run("inproc", p.cpus, os.path.join(root, f"inproc-split-{i}"), split=acc)
@@ -613,7 +689,15 @@ def bench_ticks(results: dict) -> None:
     results["compute_replay_alone_us_per_tick"] = statistics.median(computes_apart)
     results["tick_ratio_inproc_compute_replay_alone"] = (results["tick_us_inproc"]
                                                          / results["compute_replay_alone_us_per_tick"])
-    results["tick_ratio_inproc_compute"] = results["tick_us_inproc"] / compute
+    # the goal: per round, the in-process tick over the compute replayed right
+    # before and right after it on its CPU; the median of the rounds' ratios
+    inproc_ratios = round_ratios(meds["inproc"], *brackets["inproc"])
+    results["tick_ratio_inproc_compute"] = statistics.median(inproc_ratios)
+    results["tick_ratio_inproc_compute_rounds"] = " ".join(f"{x:.3f}" for x in inproc_ratios)
+    results["compute_us_per_tick_around_inproc"] = statistics.median(bracketed(*brackets["inproc"]))
+    # the estimator before 2026-12-17 (the median tick over the median of the
+    # replays at the rounds' starts), kept for the history
+    results["tick_ratio_inproc_compute_medians"] = results["tick_us_inproc"] / compute
     results["compute_hot_us_per_tick"] = statistics.median(hot)
     results["tick_ratio_inproc_compute_hot"] = results["tick_us_inproc"] / results["compute_hot_us_per_tick"]
     results["tick_us_inproc_alone"] = statistics.median(alone)
@@ -630,7 +714,11 @@ def bench_ticks(results: dict) -> None:
     results["tick_ratio_services_inproc"] = results["tick_us_services"] / results["tick_us_inproc"]
     # the goal's figures: the services tick as make mission runs it, in round
     # trips of the same runs' own sockets, processes and CPU
-    results["tick_rtts_services_in_run"] = (results["tick_us_services_mission"] - compute) / r_run
+    services_rtts = round_rtts(meds["services"], *brackets["services"], round_rtt)
+    results["tick_rtts_services_in_run"] = statistics.median(services_rtts)
+    results["tick_rtts_services_in_run_rounds"] = " ".join(f"{x:.3f}" for x in services_rtts)
+    results["compute_us_per_tick_around_services"] = statistics.median(bracketed(*brackets["services"]))
+    results["tick_rtts_services_in_run_medians"] = (results["tick_us_services_mission"] - compute) / r_run
     results["tick_ratio_services_compute_mission"] = results["tick_us_services_mission"] / compute
     results["tick_ratio_services_inproc_mission"] = results["tick_us_services_mission"] / results["tick_us_inproc"]
     if "bridge_rtt_us_python_python" in results:
@@ -647,6 +735,10 @@ def bench_ticks(results: dict) -> None:
     # the replays' total against the same levels' calls timed inside real ticks
     results["compute_ratio_replay_in_tick"] = compute / results["compute_in_tick_us_inproc"]
     results["compute_check_replay_in_tick"] = _spread_check(computes, split_computes)
+    around = brackets["services"][0] + brackets["inproc"][0] + brackets["inproc"][1]
+    results["compute_us_per_tick_bracket_range"] = f"{min(around):.1f}-{max(around):.1f}"
+    results["ticks_bench_wall_s"] = time.monotonic() - bench_t0
+    results["ticks_bench_bracket_replays_s"] = bracket_replays_s
 
 
 def bench_campaign(results: dict) -> None:
