@@ -55,7 +55,7 @@ Writes ``runs/bench/bench.json`` and prints a table. Keys:
   the median of the rounds' C. ``tick_rtts_services_in_run_medians`` is the
   estimator before 2026-12-17, kept for the history: ``(tick_us_services_mission -
   compute_us_per_tick) / bridge_rtt_us_in_run`` (medians over all rounds, C
-  from the rounds' starts, seconds before the run):
+  the rounds' first replays, right before their services runs):
 
   - ``tick_us_services_mission``: the median wall time of one tick
     (`sim.service.SimService.step`) of the services engine as ``make
@@ -98,8 +98,9 @@ Writes ``runs/bench/bench.json`` and prints a table. Keys:
     ticks, not in the median).
 
   Against the levels' own compute, ``compute_us_per_tick`` = ``tick_us_sim +
-  tick_us_execution + ping_us_tactical`` replayed again at each round's start
-  (median of the sums; ``compute_us_per_tick_range`` their range,
+  tick_us_execution + ping_us_tactical`` replayed again in each round, right
+  before its services run (the first replay of the round's bracket; before
+  2026-12-17 at the round's start, before the hot loops) (median of the sums; ``compute_us_per_tick_range`` their range,
   ``*_in_ticks_bench`` each level's median, ``compute_us_per_tick_median_of_sums``
   the median of the per-tick sums). **The goal** ``tick_ratio_inproc_compute``
   (<= 1.5) is the in-process tick over the levels' compute measured in the
@@ -107,13 +108,16 @@ Writes ``runs/bench/bench.json`` and prints a table. Keys:
   round's in-process median tick, C the mean of the replays right before and
   right after it on its CPU (`round_ratios`); ``_rounds`` the rounds' ratios,
   ``compute_us_per_tick_around_inproc`` the median of the rounds' C and
-  ``compute_us_per_tick_bracket_range`` the range of every bracket replay.
+  ``compute_us_per_tick_bracket_range`` the range of every bracket replay,
+  ``tick_bracket_rounds`` each round's bracket as it ran (C S C I C, us).
   ``tick_ratio_inproc_compute_medians`` is the estimator before 2026-12-17,
   kept for the history: ``tick_us_inproc / compute_us_per_tick`` (the median
-  of the three ticks over the median of the rounds' start replays, which ran
-  seconds to half a minute before the in-process runs). ``ticks_bench_wall_s``:
+  of the rounds' ticks over the median of the rounds' first replays, each a
+  services run and a replay, some 5 s, before its in-process run; before
+  2026-12-17, some 10 s before it). ``ticks_bench_wall_s``:
   the tick benchmark's wall time, ``ticks_bench_bracket_replays_s`` the part
-  of it the bracket replays took. The same with each level replayed alone
+  of it that the replays after the bracketed runs took (what the per-round
+  figures added to the bench). The same with each level replayed alone
   (``compute_replay_alone_us_per_tick``, ``tick_ratio_inproc_compute_replay_alone``,
   ``tick_rtts_services_compute_replay_alone``) and with the hot loops:
   ``compute_hot_us_per_tick`` (measured
@@ -275,13 +279,13 @@ def _replay(what: str, path: str, cpus: set | None) -> dict:
     return out
 
 
-def replay_levels(cpus: set | None = None, alone: bool = True) -> tuple[dict, dict]:
-    """The recording (`record_five_pose`) replayed on ``cpus``: the three levels
-    together in one process, in the run's order (``python -m engine.replay
-    all``), and (``alone``) each level alone in a process of its own;
-    ``({level: result}, {level: result alone})``."""
+def replay_levels(cpus: set | None = None, alone: bool = True, together: bool = True) -> tuple[dict, dict]:
+    """The recording (`record_five_pose`) replayed on ``cpus``: (``together``)
+    the three levels together in one process, in the run's order (``python -m
+    engine.replay all``), and (``alone``) each level alone in a process of its
+    own; ``({level: result}, {level: result alone})`` (``{}`` for what was not asked)."""
     path = record_five_pose()
-    together = _replay("all", path, cpus)
+    together = _replay("all", path, cpus) if together else {}
     apart = {level: _replay(level, path, cpus)[level] for level in REPLAY_KEYS} if alone else {}
     return together, apart
 
@@ -603,7 +607,7 @@ def bench_ticks(results: dict) -> None:
     split_levels: dict = {level: [] for level in LEVEL_CALLS}
     brackets: dict = {kind: ([], []) for kind in BRACKET_ORDER}   # kind -> (C before, C after) per round
     round_rtt: list = []               # per services run: its median in-run round trip
-    bracket_replays_s = 0.0            # the bracket replays' wall time (what the per-round figures cost)
+    bracket_replays_s = 0.0            # the replays after the bracketed runs: what the per-round figures add
     bench_t0 = time.monotonic()
 
     def one_run(kind: str, cpus: set, i: int) -> None:
@@ -627,28 +631,27 @@ def bench_ticks(results: dict) -> None:
 
     record_five_pose()
     for i in range(TICK_RUNS):
-        # the levels' own compute again just before each pair of runs, so the
-        # ratios compare figures of the same minutes: replayed (the compute)
-        # and hot loops (``*_hot``), the engine's whole tick in a hot loop
-        # between them
+        # the levels' own compute again in each round, so the ratios compare
+        # figures of the same minutes: each level replayed alone and the hot
+        # loops (``*_hot``), the engine's whole tick in a hot loop between them
         with place("auto") as p:
-            reps, apart = replay_levels(p.cpus)
-        total, pertick = _replay_compute(reps)
-        computes.append(total)
-        computes_pertick.append(pertick)
+            _, apart = replay_levels(p.cpus, together=False)
         computes_apart.append(_replay_compute(apart)[0])
-        for level, r in reps.items():
-            replay_levels_us[level].append(r["median_us"])
         hot.append(sim_tick(1000) + exec_tick(1000) + bench_ping(1000))
         alone.append(engine_tick(1500))
         hot.append(sim_tick(1000) + exec_tick(1000) + bench_ping(1000))
-        # the goal's runs, each between two replays of the levels' compute on
-        # the same CPU (`BRACKET_ORDER`): C, services, C, inproc, C; the old
-        # set-up's services run after them
+        # then the goal's runs, each between two replays of the three levels
+        # together on one CPU (`BRACKET_ORDER`): C, services, C, inproc, C. The
+        # first C is the round's ``compute_us_per_tick`` too; the old set-up's
+        # services run comes after them
         with place("auto") as p:
-            t0 = time.monotonic()
-            around = [_compute_now(p.cpus)]
-            bracket_replays_s += time.monotonic() - t0
+            reps, _ = replay_levels(p.cpus, alone=False)
+            total, pertick = _replay_compute(reps)
+            computes.append(total)
+            computes_pertick.append(pertick)
+            for level, r in reps.items():
+                replay_levels_us[level].append(r["median_us"])
+            around = [total]
             for kind in BRACKET_ORDER:
                 one_run(kind, p.cpus, i)
                 t0 = time.monotonic()
@@ -737,6 +740,10 @@ def bench_ticks(results: dict) -> None:
     results["compute_check_replay_in_tick"] = _spread_check(computes, split_computes)
     around = brackets["services"][0] + brackets["inproc"][0] + brackets["inproc"][1]
     results["compute_us_per_tick_bracket_range"] = f"{min(around):.1f}-{max(around):.1f}"
+    # every round's bracket in the order it ran: C S C I C, us
+    results["tick_bracket_rounds"] = " / ".join(
+        f"{cs0:.1f} {s_:.1f} {cs1:.1f} {i_:.1f} {ci1:.1f}" for cs0, s_, cs1, i_, ci1 in zip(
+            brackets["services"][0], meds["services"], brackets["inproc"][0], meds["inproc"], brackets["inproc"][1]))
     results["ticks_bench_wall_s"] = time.monotonic() - bench_t0
     results["ticks_bench_bracket_replays_s"] = bracket_replays_s
 
