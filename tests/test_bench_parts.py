@@ -105,6 +105,90 @@ def test_round_ratios_and_rtts_by_hand():
     assert bench.BRACKET_ORDER == ("services", "inproc")
 
 
+def test_bench_ticks_brackets_each_goal_run_by_hand(tmp_path, monkeypatch):
+    # bench_ticks with every run and replay faked (no process, no timing): the
+    # rounds run C, services, C, inproc, C on one placement, and the goal keys
+    # are the medians of the rounds' figures against the replays around each run
+    import contextlib
+    import statistics
+    import engine.bench
+    import execution.bench
+    import run.placement
+    import sim.bench
+    import tactical.bench
+    from tools import bench
+    C = [[20.0, 22.0, 24.0], [30.0, 40.0, 20.0], [21.0, 21.0, 21.0]]   # per round: C0, C1, C2
+    S = [140.0, 150.0, 160.0]                                          # services median ticks
+    R = [40.0, 50.0, 46.5]                                             # their in-run round trips
+    I = [34.5, 45.0, 63.0]                                             # in-process median ticks
+    log, left = [], {"C": [c for rnd in C for c in rnd], "S": list(S), "R": list(R), "I": list(I)}
+
+    def replay_levels(cpus=None, alone=True, together=True):
+        log.append(("C", tuple(cpus)) if together else ("apart", tuple(cpus)))
+        lv = lambda us: {"ticks": [0, 1], "tick_s": [us * 1e-6] * 2, "median_us": us, "calls": 2}
+        reps = {}
+        if together:
+            c = left["C"].pop(0)
+            reps = {"world": lv(c / 2), "execution": lv(c / 4), "tactical": lv(c / 4)}
+        return reps, ({k: lv(1.0) for k in bench.REPLAY_KEYS} if alone else {})
+
+    def tick_run(engine_, cpus, run_dir, split=None, record=None, transport="auto", pin="all", rtt=None,
+                 info=None):
+        kind = "split" if split is not None else ("services_tcp" if transport == "tcp" else engine_)
+        log.append((kind, tuple(cpus)))
+        if info is not None:
+            info.update(loop_s=0.1, ticks=1000, ring=True, cpu_us_per_tick={"world": {"main": 1.0}})
+        if split is not None:
+            return [(30e-6, 5e-6, 10e-6, 5e-6)] * 200
+        if rtt is not None:
+            r = left["R"].pop(0)
+            rtt["before"], rtt["after"] = [r - 1.0, r], [r, r + 1.0]
+        us = {"services": left["S"].pop(0) if kind == "services" else 0.0, "services_tcp": 300.0,
+              "inproc": left["I"].pop(0) if kind == "inproc" else 0.0}[kind]
+        return [us * 1e-6] * 200
+
+    cpus = iter(range(100))
+
+    @contextlib.contextmanager
+    def place(option):
+        yield type("P", (), {"cpus": {next(cpus)}})()
+    monkeypatch.setattr(bench, "BENCH_DIR", str(tmp_path))
+    monkeypatch.setattr(bench, "record_five_pose", lambda: "unused")
+    monkeypatch.setattr(bench, "replay_levels", replay_levels)
+    monkeypatch.setattr(bench, "_tick_run", tick_run)
+    monkeypatch.setattr(run.placement, "place", place)
+    for mod, name in ((sim.bench, "bench_tick"), (execution.bench, "bench_tick"),
+                      (tactical.bench, "bench_ping"), (engine.bench, "bench_tick")):
+        monkeypatch.setattr(mod, name, lambda n: 1.0)
+    results = {}
+    bench.bench_ticks(results)
+    kinds = [k for k, _ in log]
+    assert kinds == ["apart", "C", "services", "C", "inproc", "C", "services_tcp", "split"] * 3
+    # the five steps of a bracket share one placement (one CPU)
+    for rnd in range(3):
+        bracket = log[8 * rnd + 1: 8 * rnd + 6]
+        assert len({c for _, c in bracket}) == 1, bracket
+    # by hand: I/C per round 34.5/23, 45/30, 63/21 = 1.5, 1.5, 3.0;
+    # (S - C)/r per round (140-21)/40, (150-35)/50, (160-21)/46.5 = 2.975, 2.3, 2.989...
+    assert results["tick_ratio_inproc_compute"] == pytest.approx(1.5)
+    assert results["tick_ratio_inproc_compute_rounds"] == "1.500 1.500 3.000"
+    assert results["compute_us_per_tick_around_inproc"] == pytest.approx(23.0)     # of 23, 30, 21
+    assert results["tick_rtts_services_in_run"] == pytest.approx(2.975)
+    assert results["tick_rtts_services_in_run_rounds"] == "2.975 2.300 2.989"
+    assert results["compute_us_per_tick_around_services"] == pytest.approx(21.0)   # of 21, 35, 21
+    # the old estimators: medians over the rounds, C the rounds' first replays (20, 30, 21)
+    assert results["compute_us_per_tick"] == pytest.approx(21.0)
+    assert results["tick_us_inproc"] == pytest.approx(45.0)
+    assert results["tick_ratio_inproc_compute_medians"] == pytest.approx(45.0 / 21.0)
+    r_run = statistics.median([39.0, 40.0, 40.0, 41.0, 49.0, 50.0, 50.0, 51.0, 45.5, 46.5, 46.5, 47.5])
+    assert results["bridge_rtt_us_in_run"] == pytest.approx(r_run)
+    assert results["tick_rtts_services_in_run_medians"] == pytest.approx((150.0 - 21.0) / r_run)
+    assert results["compute_us_per_tick_bracket_range"] == "20.0-40.0"
+    assert results["tick_bracket_rounds"] == ("20.0 140.0 22.0 34.5 24.0 / 30.0 150.0 40.0 45.0 20.0 / "
+                                              "21.0 160.0 21.0 63.0 21.0")
+    assert results["ticks_bench_wall_s"] >= results["ticks_bench_bracket_replays_s"] >= 0.0
+
+
 @pytest.mark.process
 def test_tick_run_as_make_mission_runs_it(tmp_path, monkeypatch):
     # the services tick run binds the run folder's Unix sockets, pins every
