@@ -44,6 +44,8 @@
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
+#include <math.h>
+#include <stdint.h>
 #include "_zmqio_api.h"
 #include "_service_capi.h"
 
@@ -62,30 +64,469 @@ static struct
      called instead (its __slots__ are not the eight of bridge.service) */
   Py_ssize_t pending_off[P_SLOTS];
   int pending_slots;
+  Py_ssize_t max_string, max_list;	/* bridge.schema.SCHEMA's, for the binary frames */
 } G;
 
 /* interned attribute and key names */
 static PyObject *one;			/* 1 */
 static PyObject *s_type, *s_seq, *s_schema, *s_handlers, *s_attachable, *s_last_seq_map, *s_handled,
-		*s_reply, *s_handler_failed, *s_sock, *s_underlying, *s_last_seq;
+		*s_reply, *s_handler_failed, *s_sock, *s_underlying, *s_last_seq, *s_layout;
 
 #define DECLINE() do { Py_INCREF(Py_NotImplemented); return Py_NotImplemented; } while (0)
+
+/* -- the binary frames (bridge/ringframe.py, the reference) ---------------- */
+
+/* The layouts of the ring's usual messages, given by init() from
+   bridge.ringframe.LAYOUTS (derived from bridge/schema.json at start-up):
+   [MARKER 0x00, kind, seq: 8 bytes LE signed, the keys' order: a byte per
+   key, the fields in the schema's order].  rf_decode builds the dict the JSON path builds from the same
+   message (keys type, the fields, seq, in that order; the same values and
+   float bits); rf_encode makes the frame of {**m, "seq": seq}.  Both answer
+   NULL, no exception set, for anything they do not take as it is: the
+   caller then takes the JSON path (encode) or the Python path (decode,
+   which refuses the frame naming the field). */
+
+enum { FK_FLOAT, FK_INT, FK_BOOL, FK_ENUM, FK_STRING, FK_LIST, FK_N };
+#define RF_MAX_TYPES 16
+#define RF_MAX_FIELDS 64		/* and RF_MAX_FIELDS + 2 keys fit a byte each */
+#define RF_MAX_ENUM 32
+#define RF_HEAD 10			/* marker, kind, seq */
+
+typedef struct
+{ PyObject *name;			/* interned */
+  int kind;
+  Py_ssize_t nvalues;
+  PyObject *values[RF_MAX_ENUM];	/* an enum's values, the schema's order */
+  PyObject *last;			/* a string field's last decoded value (ASCII), reused when the same */
+} rf_field;
+
+typedef struct
+{ PyObject *type;			/* interned */
+  Py_ssize_t nf;
+  rf_field f[RF_MAX_FIELDS];
+} rf_layout;
+
+static rf_layout RF[RF_MAX_TYPES];	/* RF[kind - 1] */
+static int RF_N;			/* 0: no binary frames (not given, or a big-endian host) */
+static unsigned char *RF_BUF;		/* max_bytes, for rf_encode */
+
+static PyObject *
+rf_decode(PyObject *data)
+{ const unsigned char *p = (const unsigned char *)PyBytes_AS_STRING(data), *order;
+  Py_ssize_t n = PyBytes_GET_SIZE(data), pos, nk;
+  const rf_layout *L;
+  PyObject *d = NULL, *v, *got[RF_MAX_FIELDS + 2] = { NULL };
+  unsigned char seen[RF_MAX_FIELDS + 2] = { 0 };
+  int64_t seq;
+
+  if ( n > G.max_bytes || n < RF_HEAD || p[0] != 0 || p[1] < 1 || p[1] > RF_N )
+    return NULL;
+  L = &RF[p[1] - 1];
+  nk = L->nf + 2;
+  memcpy(&seq, p + 2, 8);
+  if ( seq < 0 || n < RF_HEAD + nk )
+    return NULL;
+  order = p + RF_HEAD;			/* each key once: type 0, the fields 1..nf, seq nf + 1 */
+  for(Py_ssize_t i = 0; i < nk; i++)
+  { if ( order[i] >= nk || seen[order[i]] )
+      return NULL;
+    seen[order[i]] = 1;
+  }
+  pos = RF_HEAD + nk;
+  got[0] = Py_NewRef(L->type);
+  for(Py_ssize_t i = 0; i < L->nf; i++)
+  { rf_field *f = (rf_field *)&L->f[i];
+    switch(f->kind)
+    { case FK_FLOAT:
+      case FK_INT:
+      { if ( pos + 8 > n )
+	  goto fail;
+	if ( f->kind == FK_FLOAT )
+	{ double x;
+	  memcpy(&x, p + pos, 8);
+	  if ( !isfinite(x) )
+	    goto fail;
+	  v = PyFloat_FromDouble(x);
+	} else
+	{ int64_t x;
+	  memcpy(&x, p + pos, 8);
+	  v = PyLong_FromLongLong((long long)x);
+	}
+	pos += 8;
+	break;
+      }
+      case FK_BOOL:
+      case FK_ENUM:
+      { unsigned b;
+	if ( pos + 1 > n )
+	  goto fail;
+	b = p[pos++];
+	if ( f->kind == FK_BOOL )
+	{ if ( b > 1 )
+	    goto fail;
+	  v = Py_NewRef(b ? Py_True : Py_False);
+	} else
+	{ if ( (Py_ssize_t)b >= f->nvalues )
+	    goto fail;
+	  v = Py_NewRef(f->values[b]);
+	}
+	break;
+      }
+      case FK_STRING:
+      { Py_ssize_t len;
+	if ( pos + 2 > n )
+	  goto fail;
+	len = p[pos] | (p[pos + 1] << 8);
+	pos += 2;
+	if ( pos + len > n )
+	  goto fail;
+	if ( f->last && PyUnicode_GET_LENGTH(f->last) == len
+	     && memcmp(PyUnicode_DATA(f->last), p + pos, (size_t)len) == 0 )
+	  v = Py_NewRef(f->last);		/* the same text as last time (ASCII) */
+	else
+	{ if ( !(v = PyUnicode_DecodeUTF8((const char *)p + pos, len, NULL)) )
+	    goto fail;
+	  if ( PyUnicode_GET_LENGTH(v) > G.max_string )
+	  { Py_DECREF(v);
+	    goto fail;
+	  }
+	  if ( PyUnicode_IS_COMPACT_ASCII(v) )
+	    Py_XSETREF(f->last, Py_NewRef(v));
+	}
+	pos += len;
+	break;
+      }
+      default:				/* FK_LIST */
+      { Py_ssize_t count;
+	if ( pos + 2 > n )
+	  goto fail;
+	count = p[pos] | (p[pos + 1] << 8);
+	pos += 2;
+	if ( count > G.max_list || pos + 8 * count > n )
+	  goto fail;
+	if ( !(v = PyList_New(count)) )
+	  goto fail;
+	for(Py_ssize_t j = 0; j < count; j++)
+	{ double x;
+	  PyObject *o;
+	  memcpy(&x, p + pos + 8 * j, 8);
+	  if ( !isfinite(x) || !(o = PyFloat_FromDouble(x)) )
+	  { Py_DECREF(v);
+	    goto fail;
+	  }
+	  PyList_SET_ITEM(v, j, o);
+	}
+	pos += 8 * count;
+      }
+    }
+    if ( !(got[i + 1] = v) )
+      goto fail;
+  }
+  if ( pos != n || !(got[nk - 1] = PyLong_FromLongLong((long long)seq)) )
+    goto fail;
+  /* the dict, its keys in the sender's order */
+  if ( !(d = _PyDict_NewPresized(nk)) )
+    goto fail;
+  for(Py_ssize_t i = 0; i < nk; i++)
+  { unsigned k = order[i];
+    PyObject *key = k == 0 ? s_type : (Py_ssize_t)k == nk - 1 ? s_seq : L->f[k - 1].name;
+    if ( PyDict_SetItem(d, key, got[k]) < 0 )
+      goto fail;
+  }
+  for(Py_ssize_t i = 0; i < nk; i++)
+    Py_DECREF(got[i]);
+  return d;
+
+fail:
+  PyErr_Clear();
+  for(Py_ssize_t i = 0; i < RF_MAX_FIELDS + 2; i++)
+    Py_XDECREF(got[i]);
+  Py_XDECREF(d);
+  return NULL;
+}
+
+/* the layout of a message's type t (an exact str), or NULL */
+static const rf_layout *
+rf_layout_of(PyObject *t)
+{ for(int i = 0; i < RF_N; i++)
+    if ( RF[i].type == t )
+      return &RF[i];
+  for(int i = 0; i < RF_N; i++)
+    if ( PyUnicode_Compare(t, RF[i].type) == 0 )
+      return &RF[i];
+  return NULL;
+}
+
+#define RF_ROOM(k) do { if ( pos + (k) > G.max_bytes ) return NULL; } while (0)
+
+/* the index of dict key k in L's keys' order (type 0, the fields 1..nf, seq
+   nf + 1), trying `guess` first (the levels' dicts mostly follow the schema),
+   or -1: not an exact str that is one of them */
+static Py_ssize_t
+rf_key_index(const rf_layout *L, PyObject *k, Py_ssize_t guess)
+{ Py_ssize_t nk = L->nf + 2;
+
+  if ( guess > 0 && guess <= L->nf && L->f[guess - 1].name == k )
+    return guess;
+  if ( k == s_type )
+    return 0;
+  if ( k == s_seq )
+    return nk - 1;
+  for(Py_ssize_t i = 0; i < L->nf; i++)
+    if ( L->f[i].name == k )
+      return i + 1;
+  if ( !PyUnicode_CheckExact(k) )
+    return -1;
+  if ( PyUnicode_Compare(k, s_type) == 0 )
+    return 0;
+  if ( PyUnicode_Compare(k, s_seq) == 0 )
+    return nk - 1;
+  for(Py_ssize_t i = 0; i < L->nf; i++)
+    if ( PyUnicode_Compare(k, L->f[i].name) == 0 )
+      return i + 1;
+  return -1;
+}
+
+static PyObject *
+rf_encode(PyObject *m, PyObject *seqo)
+{ const rf_layout *L;
+  PyObject *t, *k, *v, *out, *val[RF_MAX_FIELDS + 2] = { NULL };
+  Py_ssize_t it = 0, pos, nk, nkeys = 0, prev = 0;
+  unsigned char *b = RF_BUF;
+  long long seq;
+  int overflow, has_seq = 0;
+
+  if ( !RF_N || !PyDict_CheckExact(m) )
+    return NULL;
+  if ( !(t = PyDict_GetItemWithError(m, s_type)) || !PyUnicode_CheckExact(t) || !(L = rf_layout_of(t)) )
+  { PyErr_Clear();
+    return NULL;
+  }
+  nk = L->nf + 2;
+  seq = PyLong_AsLongLongAndOverflow(seqo, &overflow);
+  if ( overflow || seq < 0 || PyDict_GET_SIZE(m) < nk - 1 || PyDict_GET_SIZE(m) > nk )
+  { PyErr_Clear();
+    return NULL;
+  }
+  b[0] = 0;
+  b[1] = (unsigned char)(L - RF + 1);
+  { int64_t s = seq; memcpy(b + 2, &s, 8); }
+  /* the keys' order of {**m, "seq": seq}, and each field's value (dict keys are
+     unique: nk - 1 or nk known keys are each of them once) */
+  while ( PyDict_Next(m, &it, &k, &v) )
+  { Py_ssize_t x = rf_key_index(L, k, prev + 1);
+    if ( x < 0 )
+      return NULL;
+    if ( x == nk - 1 )
+      has_seq = 1;
+    b[RF_HEAD + nkeys++] = (unsigned char)x;
+    val[x] = v;
+    prev = x;
+  }
+  if ( !has_seq )
+    b[RF_HEAD + nkeys++] = (unsigned char)(nk - 1);
+  if ( nkeys != nk )
+    return NULL;
+  pos = RF_HEAD + nk;
+  /* the fields in the layout's order (no Python code runs below: exact types only) */
+  for(Py_ssize_t i = 0; i < L->nf; i++)
+  { const rf_field *f = &L->f[i];
+    v = val[i + 1];
+    switch(f->kind)
+    { case FK_FLOAT:
+      { double x;
+	if ( !PyFloat_CheckExact(v) || !isfinite(x = PyFloat_AS_DOUBLE(v)) )
+	  return NULL;
+	RF_ROOM(8);
+	memcpy(b + pos, &x, 8);
+	pos += 8;
+	break;
+      }
+      case FK_INT:
+      { int64_t x;
+	if ( !PyLong_CheckExact(v) )
+	  return NULL;
+	x = PyLong_AsLongLongAndOverflow(v, &overflow);
+	if ( overflow || (x == -1 && PyErr_Occurred()) )
+	{ PyErr_Clear();
+	  return NULL;
+	}
+	RF_ROOM(8);
+	memcpy(b + pos, &x, 8);
+	pos += 8;
+	break;
+      }
+      case FK_BOOL:
+	if ( v != Py_True && v != Py_False )
+	  return NULL;
+	RF_ROOM(1);
+	b[pos++] = v == Py_True;
+	break;
+      case FK_ENUM:
+      { Py_ssize_t j;
+	if ( !PyUnicode_CheckExact(v) )
+	  return NULL;
+	for(j = 0; j < f->nvalues && f->values[j] != v; j++)
+	  ;
+	if ( j == f->nvalues )
+	  for(j = 0; j < f->nvalues && PyUnicode_Compare(v, f->values[j]) != 0; j++)
+	    ;
+	if ( j == f->nvalues )
+	  return NULL;
+	RF_ROOM(1);
+	b[pos++] = (unsigned char)j;
+	break;
+      }
+      case FK_STRING:
+      { const char *u;
+	Py_ssize_t len;
+	if ( !PyUnicode_CheckExact(v) || PyUnicode_GET_LENGTH(v) > G.max_string )
+	  return NULL;
+	if ( !(u = PyUnicode_AsUTF8AndSize(v, &len)) )
+	{ PyErr_Clear();			/* a lone surrogate: JSON's encoder decides */
+	  return NULL;
+	}
+	if ( len > 0xffff )
+	  return NULL;
+	RF_ROOM(2 + len);
+	b[pos] = (unsigned char)(len & 0xff);
+	b[pos + 1] = (unsigned char)(len >> 8);
+	memcpy(b + pos + 2, u, (size_t)len);
+	pos += 2 + len;
+	break;
+      }
+      default:				/* FK_LIST */
+      { Py_ssize_t count;
+	if ( !PyList_CheckExact(v) || (count = PyList_GET_SIZE(v)) > G.max_list || count > 0xffff )
+	  return NULL;
+	RF_ROOM(2 + 8 * count);
+	b[pos] = (unsigned char)(count & 0xff);
+	b[pos + 1] = (unsigned char)(count >> 8);
+	pos += 2;
+	for(Py_ssize_t j = 0; j < count; j++)
+	{ PyObject *o = PyList_GET_ITEM(v, j);
+	  double x;
+	  if ( !PyFloat_CheckExact(o) || !isfinite(x = PyFloat_AS_DOUBLE(o)) )
+	    return NULL;
+	  memcpy(b + pos, &x, 8);
+	  pos += 8;
+	}
+      }
+    }
+  }
+  if ( pos > G.max_bytes )
+    return NULL;
+  if ( !(out = PyBytes_FromStringAndSize((const char *)b, pos)) )
+    PyErr_Clear();
+  return out;
+}
+
+/* init()'s layouts: a tuple of (kind, type, ((name, field kind, values), ...)),
+   kinds 1, 2, ... in order; 0, or -1 with the error set */
+static int
+rf_init(PyObject *layouts)
+{ Py_ssize_t nt;
+
+  if ( !PyTuple_Check(layouts) || (nt = PyTuple_GET_SIZE(layouts)) > RF_MAX_TYPES )
+    goto bad;
+  for(Py_ssize_t i = 0; i < nt; i++)
+  { PyObject *l = PyTuple_GET_ITEM(layouts, i), *fields;
+    rf_layout *L = &RF[i];
+    if ( !PyTuple_Check(l) || PyTuple_GET_SIZE(l) != 3 || PyLong_AsLong(PyTuple_GET_ITEM(l, 0)) != i + 1
+	 || !PyUnicode_CheckExact(PyTuple_GET_ITEM(l, 1)) || !PyTuple_Check(fields = PyTuple_GET_ITEM(l, 2))
+	 || (L->nf = PyTuple_GET_SIZE(fields)) > RF_MAX_FIELDS )
+      goto bad;
+    L->type = Py_NewRef(PyTuple_GET_ITEM(l, 1));
+    for(Py_ssize_t j = 0; j < L->nf; j++)
+    { PyObject *fd = PyTuple_GET_ITEM(fields, j), *vals;
+      rf_field *f = &L->f[j];
+      long kind;
+      if ( !PyTuple_Check(fd) || PyTuple_GET_SIZE(fd) != 3 || !PyUnicode_CheckExact(PyTuple_GET_ITEM(fd, 0))
+	   || (kind = PyLong_AsLong(PyTuple_GET_ITEM(fd, 1))) < 0 || kind >= FK_N
+	   || !PyTuple_Check(vals = PyTuple_GET_ITEM(fd, 2)) || (f->nvalues = PyTuple_GET_SIZE(vals)) > RF_MAX_ENUM
+	   || (kind == FK_ENUM) != (f->nvalues > 0) )
+	goto bad;
+      f->name = Py_NewRef(PyTuple_GET_ITEM(fd, 0));
+      f->kind = (int)kind;
+      for(Py_ssize_t k = 0; k < f->nvalues; k++)
+      { if ( !PyUnicode_CheckExact(PyTuple_GET_ITEM(vals, k)) )
+	  goto bad;
+	f->values[k] = Py_NewRef(PyTuple_GET_ITEM(vals, k));
+      }
+    }
+  }
+  /* room for the header and the keys' order even when max_bytes is smaller
+     (the frame is then declined by its size) */
+  if ( !(RF_BUF = PyMem_RawMalloc((size_t)G.max_bytes + RF_HEAD + RF_MAX_FIELDS + 2)) )
+  { PyErr_NoMemory();
+    return -1;
+  }
+#if defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
+  RF_N = (int)nt;			/* the frames are little-endian: the host's own order */
+#else
+  RF_N = 0;				/* no binary frames on another host (bridge.oneway.FRAMES says so) */
+#endif
+  return 0;
+
+bad:
+  if ( !PyErr_Occurred() )
+    PyErr_SetString(PyExc_ValueError, "bridge._oneway: init() layouts are not bridge.ringframe.LAYOUTS");
+  return -1;
+}
+
+/* frame_encode(msg, seq) -> bytes or None; frame_decode(data) -> dict or None:
+   the compiled codec alone, for tests/test_ringframe.py */
+static PyObject *
+frame_encode(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ PyObject *r;
+  (void)self;
+  if ( nargs != 2 || !PyLong_CheckExact(args[1]) )
+  { PyErr_SetString(PyExc_TypeError, "frame_encode(msg, seq: int)");
+    return NULL;
+  }
+  if ( !(r = rf_encode(args[0], args[1])) )
+    Py_RETURN_NONE;
+  return r;
+}
+
+static PyObject *
+frame_decode(PyObject *self, PyObject *data)
+{ PyObject *r;
+  (void)self;
+  if ( !PyBytes_CheckExact(data) )
+  { PyErr_SetString(PyExc_TypeError, "frame_decode(data: bytes)");
+    return NULL;
+  }
+  if ( !(r = rf_decode(data)) )
+    Py_RETURN_NONE;
+  return r;
+}
+
+static PyObject *
+frames_on(PyObject *self, PyObject *unused)
+{ (void)self; (void)unused;
+  return PyBool_FromLong(RF_N > 0);
+}
 
 /* bridge.schema.decode(data) when it takes its usual way: the message, else
    NULL, no exception set (bridge/_service_capi.h, svc_decode_usual, says
    why the check's entries are G.fast_received, copies of _FAST's) */
 static PyObject *
 decode_usual(PyObject *data)
-{ return svc_decode_usual(data, G.max_bytes, G.loads, G.fast_received, G.accept_spec, s_type);
+{ if ( PyBytes_GET_SIZE(data) > 0 && PyBytes_AS_STRING(data)[0] == 0 )
+    return rf_decode(data);		/* a binary frame (bridge/ringframe.py) */
+  return svc_decode_usual(data, G.max_bytes, G.loads, G.fast_received, G.accept_spec, s_type);
 }
 
 /* bridge.schema.encode({**m, "seq": seq}) when it takes its usual way: the
    bytes (a new reference), else NULL, no exception set */
 static PyObject *
-encode_usual(PyObject *m, PyObject *seq)
-{ PyObject *c = svc_checked_copy(m, seq, G.fast, G.accept_spec, s_type, s_seq), *data;
+encode_usual(PyObject *m, PyObject *seq, int binary)
+{ PyObject *c, *data;
 
-  if ( !c )
+  if ( binary && (data = rf_encode(m, seq)) )
+    return data;			/* the binary frame (the sender's `layout` is on) */
+  if ( !(c = svc_checked_copy(m, seq, G.fast, G.accept_spec, s_type, s_seq)) )
     return NULL;
   data = svc_dumps_usual(c, G.dumps, G.max_bytes);
   Py_DECREF(c);
@@ -265,7 +706,7 @@ error:
 /* append the frames of `ms` (an exact list or tuple: bytes as they are,
    dicts encoded with seq) to out: 1, or 0 to decline (no exception) */
 static int
-append_messages(PyObject *out, PyObject *ms, PyObject *seq)
+append_messages(PyObject *out, PyObject *ms, PyObject *seq, int binary)
 { Py_ssize_t n = PySequence_Fast_GET_SIZE(ms);
 
   for(Py_ssize_t i = 0; i < n; i++)
@@ -276,7 +717,7 @@ append_messages(PyObject *out, PyObject *ms, PyObject *seq)
       data = m;
     } else
     { Py_INCREF(m);			/* the list is not ours: encode may run Python code */
-      data = encode_usual(m, seq);
+      data = encode_usual(m, seq, binary);
       Py_DECREF(m);
       if ( !data )
 	return 0;
@@ -297,7 +738,7 @@ static PyObject *
 send(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 { PyObject *sender, *first, *seq, *attach, *passed, *frames = NULL, *data = NULL, *sock = NULL, *und = NULL;
   void *handle;
-  int rc;
+  int rc, binary;
 
   (void)self;
   if ( nargs != 5 )
@@ -315,18 +756,25 @@ send(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     DECLINE();
   if ( !svc_usual_schema(sender, s_schema, G.schema) )
     DECLINE();
+  { /* sender.layout: the ring's services agreed on binary frames (ring_frames) */
+    PyObject *lay = RF_N ? PyObject_GetAttr(sender, s_layout) : NULL;
+    if ( !lay )
+      PyErr_Clear();
+    binary = lay == Py_True;
+    Py_XDECREF(lay);
+  }
   if ( PyBytes_CheckExact(first) )
   { Py_INCREF(first);
     data = first;
-  } else if ( !(data = encode_usual(first, seq)) )
+  } else if ( !(data = encode_usual(first, seq, binary)) )
     DECLINE();
   if ( !(frames = PyList_New(0)) || PyList_Append(frames, G.oneway) < 0 || PyList_Append(frames, data) < 0 )
     goto decline;
   if ( PySequence_Fast_GET_SIZE(attach) || PySequence_Fast_GET_SIZE(passed) )
-  { if ( PyList_Append(frames, G.attached) < 0 || !append_messages(frames, attach, seq) )
+  { if ( PyList_Append(frames, G.attached) < 0 || !append_messages(frames, attach, seq, binary) )
       goto decline;
     if ( PySequence_Fast_GET_SIZE(passed) )
-    { if ( PyList_Append(frames, G.passed) < 0 || !append_messages(frames, passed, seq) )
+    { if ( PyList_Append(frames, G.passed) < 0 || !append_messages(frames, passed, seq, binary) )
 	goto decline;
     }
   }
@@ -372,20 +820,20 @@ static PyObject *
 init(PyObject *self, PyObject *args, PyObject *kw)
 { static char *names[] = { "loads", "dumps", "accept_spec", "fast", "fast_received", "schema", "pending_type",
 			   "defer", "oneway", "attached", "passed", "max_bytes", "max_attached", "seq_memory",
-			   "zmqio_api", NULL };
-  PyObject *o[11], *cap;
-  Py_ssize_t mb, ma, sm;
+			   "zmqio_api", "layouts", "max_string", "max_list", NULL };
+  PyObject *o[11], *cap, *layouts = NULL;
+  Py_ssize_t mb, ma, sm, ms = 0, ml = 0;
 
   (void)self;
   if ( G.ready )
   { PyErr_SetString(PyExc_RuntimeError, "bridge._oneway: init() was called already");
     return NULL;
   }
-  if ( !PyArg_ParseTupleAndKeywords(args, kw, "OOOO!O!OOOSSSnnnO:init", names, &o[0], &o[1], &o[2],
-				    &PyDict_Type, &o[3], &PyDict_Type, &o[10], &o[4], &o[5], &o[6], &o[7],
-				    &o[8], &o[9], &mb, &ma, &sm, &cap) )
+  if ( !PyArg_ParseTupleAndKeywords(args, kw, "OOOO!O!OOOSSSnnnO|O!nn:init", names, &o[0], &o[1],
+				    &o[2], &PyDict_Type, &o[3], &PyDict_Type, &o[10], &o[4], &o[5], &o[6],
+				    &o[7], &o[8], &o[9], &mb, &ma, &sm, &cap, &PyTuple_Type, &layouts, &ms, &ml) )
     return NULL;
-  if ( mb < 0 || ma < 0 || sm < 1 )
+  if ( mb < 0 || ma < 0 || sm < 1 || ms < 0 || ml < 0 )
   { PyErr_SetString(PyExc_ValueError, "bridge._oneway: init() limits must be positive");
     return NULL;
   }
@@ -397,6 +845,9 @@ init(PyObject *self, PyObject *args, PyObject *kw)
   G.pending_type = o[5]; G.defer = o[6]; G.oneway = o[7]; G.attached = o[8]; G.passed = o[9];
   G.fast_received = o[10];
   G.max_bytes = mb; G.max_attached = ma; G.seq_memory = sm;
+  G.max_string = ms; G.max_list = ml;
+  if ( layouts && rf_init(layouts) < 0 )
+    return NULL;
   G.pending_slots = svc_find_pending_slots(G.pending_type, G.pending_off);
   G.ready = 1;
   Py_RETURN_NONE;
@@ -411,9 +862,15 @@ pending_slots(PyObject *self, PyObject *unused)
 static PyMethodDef methods[] = {
   {"init", (PyCFunction)(void (*)(void))init, METH_VARARGS | METH_KEYWORDS,
    "init(loads=, dumps=, accept_spec=, fast=, fast_received=, schema=, pending_type=, defer=, oneway=, attached=, passed=, "
-   "max_bytes=, max_attached=, seq_memory=, zmqio_api=): the objects receive and send use (once)"},
+   "max_bytes=, max_attached=, seq_memory=, zmqio_api=[, layouts=, max_string=, max_list=]): the objects receive and send use (once)"},
   {"pending_slots", pending_slots, METH_NOARGS,
    "pending_slots() -> bool: Pending is made without its __init__ (its eight slots found)"},
+  {"frame_encode", (PyCFunction)(void (*)(void))frame_encode, METH_FASTCALL,
+   "frame_encode(msg, seq) -> the binary frame of {**msg, 'seq': seq} (bytes), or None (not its layout's usual)"},
+  {"frame_decode", frame_decode, METH_O,
+   "frame_decode(data) -> the message of a binary frame (dict), or None (the Python path refuses it)"},
+  {"frames_on", frames_on, METH_NOARGS,
+   "frames_on() -> bool: init() was given the layouts (and the host is little-endian)"},
   {"receive", (PyCFunction)(void (*)(void))receive, METH_FASTCALL,
    "receive(service, frames) -> True (handled), or NotImplemented (nothing changed: the Python path)"},
   {"send", (PyCFunction)(void (*)(void))send, METH_FASTCALL,
@@ -432,7 +889,7 @@ PyInit__oneway(void)
     { &s_type, "type" }, { &s_seq, "seq" }, { &s_schema, "schema" }, { &s_handlers, "handlers" },
     { &s_attachable, "attachable" }, { &s_last_seq_map, "_last_seq" }, { &s_handled, "handled" },
     { &s_reply, "reply" }, { &s_handler_failed, "_handler_failed" }, { &s_sock, "sock" },
-    { &s_underlying, "underlying" }, { &s_last_seq, "last_seq" } };
+    { &s_underlying, "underlying" }, { &s_last_seq, "last_seq" }, { &s_layout, "layout" } };
 
   if ( svc_intern(in, sizeof in / sizeof in[0]) < 0 )
     return NULL;

@@ -21,6 +21,7 @@ import time
 import zmq
 
 from . import oneway as _oneway
+from . import ringframe
 from . import wire
 from .schema import SCHEMA, Schema, SchemaError, decode, encode
 
@@ -267,6 +268,10 @@ class Sender:
         self._seq = itertools.count(1)
         #: the highest seq sent so far (`bridge.service.Service.ring_error` sends above it)
         self.last_seq = 0
+        #: True once the ring's services agreed on binary frames (``ring_frames``):
+        #: the ring's usual messages made here go in bridge/ringframe.py's layout
+        #: (any other message, or one it does not take as it is, as JSON)
+        self.layout = False
         self.sock = self.ctx.socket(zmq.DEALER)
         self.sock.setsockopt(zmq.LINGER, 0)
         self.sock.connect(endpoint)
@@ -287,8 +292,17 @@ class Sender:
             seq = next(self._seq)
         send = _oneway.send             # one C call (bridge/_oneway.c), unless declined: then Python
         if send is None or type(msg) is not dict or send(self, msg, seq, attach, passed) is NotImplemented:
-            self.send_bytes_python(encode({**msg, "seq": seq}, self.schema), seq, attach, passed)
+            self.send_bytes_python(self._encode(msg, seq), seq, attach, passed)
         return seq
+
+    def _encode(self, m: dict, seq: int) -> bytes:
+        """``m`` with ``seq``, encoded: its binary frame when `layout` is on and
+        `bridge.ringframe.encode` takes it, else JSON (`bridge.schema.encode`)."""
+        if self.layout:
+            data = ringframe.encode(m, seq, self.schema)
+            if data is not None:
+                return data
+        return encode({**m, "seq": seq}, self.schema)
 
     def send_bytes(self, data: bytes, seq: int, attach=(), passed=()) -> None:
         """`send` of a message already encoded (``data``: bytes received,
@@ -302,14 +316,13 @@ class Sender:
         """`send_bytes` in Python (the reference of `bridge.oneway.send`)."""
         frames = [wire.ONEWAY, data]
         if attach or passed:
-            schema = self.schema
             frames.append(wire.ATTACHED)
             for m in attach:
-                frames.append(m if type(m) is bytes else encode({**m, "seq": seq}, schema))
+                frames.append(m if type(m) is bytes else self._encode(m, seq))
             if passed:
                 frames.append(wire.PASSED)
                 for m in passed:
-                    frames.append(m if type(m) is bytes else encode({**m, "seq": seq}, schema))
+                    frames.append(m if type(m) is bytes else self._encode(m, seq))
         wire.send_frames(self.sock, frames)
         if seq > self.last_seq:
             self.last_seq = seq

@@ -15,6 +15,11 @@ same refusals and errors to the ring's owner, the same bytes on the wire.
 with ``PHOENIX_RING_COMPILED=0``, orjson or the compiled schema check
 missing (and `send` alone when the wire is not compiled, bridge/_zmqio.c).
 `COMPILED_REASON` says which.
+
+`FRAMES` is what this process offers at the ring's set-up (the ``ring_frames``
+request, docs/INTERFACES.md): `bridge.ringframe.DIGEST` when both C functions
+are there (they then encode and decode the binary frames of
+bridge/ringframe.py), else ``""``: JSON frames only, today's bytes.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ from __future__ import annotations
 import importlib
 import os
 
+from . import ringframe
 from . import schema as _schema
 from . import wire
 
@@ -32,6 +38,14 @@ COMPILED_ENV = "PHOENIX_RING_COMPILED"
 receive = None
 send = None
 COMPILED_REASON = "not loaded"
+#: ``PHOENIX_RING_FRAMES=0``: no binary frames offered or taken (JSON frames, today's
+#: bytes), the compiled receive and send kept (``PHOENIX_RING_COMPILED=0`` turns off both).
+FRAMES_ENV = "PHOENIX_RING_FRAMES"
+#: The binary frames' layout this process takes and sends (`bridge.ringframe.DIGEST`),
+#: or "" (not compiled, ``PHOENIX_RING_COMPILED=0`` or ``PHOENIX_RING_FRAMES=0``): JSON frames only.
+FRAMES = ""
+#: Why `FRAMES` is what it is.
+FRAMES_REASON = "not loaded"
 #: The compiled check's entries for received messages (`bridge.schema._FAST`'s,
 #: copied: the same checks, spec objects whose learned key layout is that of
 #: decoded messages; bridge/_schemacheck.c learns one per spec object).
@@ -59,12 +73,12 @@ def load(pending_type, defer, seq_memory: int) -> None:
     """Bind the C functions to bridge.service's `Pending`, `DEFER` and
     `SEQ_MEMORY_PEERS` (``seq_memory``; called once, by bridge.service at its
     import); sets `receive`, `send` and `COMPILED_REASON`."""
-    global receive, send, COMPILED_REASON
+    global receive, send, COMPILED_REASON, FRAMES, FRAMES_REASON
     if receive is not None:
         return
     _oneway, why_not = compiled_module(COMPILED_ENV, "_oneway")
     if _oneway is None:
-        COMPILED_REASON = why_not
+        COMPILED_REASON = FRAMES_REASON = why_not
         return
     # received messages are checked with copies of the entries (other objects,
     # the same checks), so that they learn a key layout of their own (bridge/_service_capi.h, svc_decode_usual)
@@ -76,8 +90,17 @@ def load(pending_type, defer, seq_memory: int) -> None:
                  schema=_schema.SCHEMA,
                  pending_type=pending_type, defer=defer, oneway=wire.ONEWAY, attached=wire.ATTACHED,
                  passed=wire.PASSED, max_bytes=_schema.SCHEMA.max_message_bytes,
-                 max_attached=wire.MAX_ATTACHED, seq_memory=seq_memory, zmqio_api=api)
+                 max_attached=wire.MAX_ATTACHED, seq_memory=seq_memory, zmqio_api=api,
+                 layouts=tuple(ringframe.LAYOUTS.values()), max_string=_schema.SCHEMA.max_string,
+                 max_list=_schema.SCHEMA.max_list)
     # without the compiled wire every send would decline at once: Python only, no C call first
     receive, send = _oneway.receive, (_oneway.send if api is not None else None)
     COMPILED_REASON = "bridge/_oneway.c" + ("" if api is not None else " (receive only: the wire is not compiled)")
+    # binary frames only when this process both sends and receives them compiled
+    if os.environ.get(FRAMES_ENV, "1") == "0":
+        FRAMES_REASON = f"JSON ({FRAMES_ENV}=0)"
+    elif send is None or not _oneway.frames_on():
+        FRAMES_REASON = "JSON (" + ("the wire is not compiled" if send is None else "not a little-endian host") + ")"
+    else:
+        FRAMES, FRAMES_REASON = ringframe.DIGEST, f"binary ({ringframe.DIGEST}, bridge/ringframe.py)"
 

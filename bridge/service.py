@@ -35,6 +35,7 @@ import zmq
 
 from . import oneway as _oneway
 from . import reqrep as _reqrep
+from . import ringframe
 from . import wire
 from .schema import SCHEMA, Schema, SchemaError, decode, encode, error_reply, validate
 
@@ -285,15 +286,17 @@ class Service:
             self.rejected += 1
             return                      # no envelope: nowhere to reply
         envelope, payload = frames[:i], frames[i]
+        # [identity, ONEWAY, message, ...]: a one-way message (bridge.client.Sender),
+        # whose frames may be binary (bridge/ringframe.py)
+        oneway = i == 2 and envelope[1] == wire.ONEWAY
+        dec = _decode_oneway if oneway else decode
         try:
-            msg = decode(payload, self.schema)
+            msg = dec(payload, self.schema)
         except SchemaError as exc:
-            seq = _salvage_seq(payload)
+            seq = _salvage_seq(payload, oneway)
             self._refuse(envelope, seq, exc.reason, exc.field)
             return
         attached = passed = ()
-        # [identity, ONEWAY, message, ...]: a one-way message (bridge.client.Sender)
-        oneway = i == 2 and envelope[1] == wire.ONEWAY
         if extra:
             if oneway:
                 extra, passed = wire.split_passed(extra)
@@ -301,7 +304,7 @@ class Service:
                 self._refuse(envelope, msg["seq"], f"more than {wire.MAX_ATTACHED} attached messages")
                 return
             try:
-                attached = [decode(a, self.schema) for a in extra]
+                attached = [dec(a, self.schema) for a in extra]
             except SchemaError as exc:
                 self._refuse(envelope, msg["seq"], f"attached message: {exc.reason}", exc.field)
                 return
@@ -331,9 +334,9 @@ class Service:
         envelope, payload = frames[:2], frames[2]
         schema = self.schema
         try:
-            msg = decode(payload, schema)
+            msg = _decode_oneway(payload, schema)
         except SchemaError as exc:
-            self._refuse(envelope, _salvage_seq(payload), exc.reason, exc.field)
+            self._refuse(envelope, _salvage_seq(payload, True), exc.reason, exc.field)
             return
         seq = msg["seq"]
         attached = passed = ()
@@ -345,7 +348,7 @@ class Service:
             attached = []
             try:
                 for a in extra:
-                    attached.append(decode(a, schema))
+                    attached.append(_decode_oneway(a, schema))
             except SchemaError as exc:
                 self._refuse(envelope, seq, f"attached message: {exc.reason}", exc.field)
                 return
@@ -474,6 +477,22 @@ class Service:
         self.open_ring(msg["next"], msg["owner"])
         return {"type": "ok"}
 
+    def on_ring_frames(self, msg: dict, pending: Pending) -> dict:
+        """The handler of a ``ring_frames`` request (the world, after `on_ring`):
+        its ``layout`` "" sends the ring's messages as JSON, the layout this
+        process takes too (`bridge.oneway.FRAMES`, bridge/ringframe.py's
+        `DIGEST`) as binary frames; any other layout, or binary frames asked
+        of a process without them (not compiled, ``PHOENIX_RING_COMPILED=0``),
+        is refused, and the world keeps JSON. ``ok``."""
+        layout = msg["layout"]
+        if self.ring is None:
+            raise ValueError("ring_frames before ring")
+        if layout and layout != _oneway.FRAMES:
+            raise ValueError(f"binary ring frames {layout!r} not taken here "
+                             f"({_oneway.FRAMES or _oneway.FRAMES_REASON})")
+        self.ring.layout = bool(layout)
+        return {"type": "ok"}
+
     def ring_error(self, error: dict) -> None:
         """Send ``error`` (an ``error`` message) one way to the ring's owner;
         a send that cannot go is logged (the owner's wait times out). Its seq
@@ -519,8 +538,21 @@ _oneway.load(Pending, DEFER, SEQ_MEMORY_PEERS)
 _reqrep.load(Pending, DEFER, SEQ_MEMORY_PEERS)
 
 
-def _salvage_seq(payload: bytes) -> int:
-    """Best-effort seq of a refused request so that the client can match the error."""
+def _decode_oneway(data: bytes, schema=SCHEMA) -> dict:
+    """`bridge.schema.decode` of a one-way message's frame, which may also be a
+    binary frame of the ring (`bridge.ringframe.decode`)."""
+    if data[:1] == b"\x00":
+        return ringframe.decode(data, schema)
+    return decode(data, schema)
+
+
+def _salvage_seq(payload: bytes, oneway: bool = False) -> int:
+    """Best-effort seq of a refused request so that the client can match the
+    error (of a one-way message's binary frame: the seq it holds)."""
+    if oneway:
+        seq = ringframe.salvage_seq(payload)
+        if seq is not None:
+            return seq
     import json
     try:
         obj = json.loads(payload.decode("utf-8"), parse_constant=lambda t: None)

@@ -252,6 +252,7 @@ def serve_level(svc: Service, level: ExecutionLevel, mode: str):
     svc.on("nav", on_nav)
     svc.on("sensors", on_sensors, attached=("nav", "estimate_query"))
     svc.on("ring", svc.on_ring)         # the world opens the ring: on to the tactical level
+    svc.on("ring_frames", svc.on_ring_frames)   # and says how its messages travel (JSON or binary)
 
     def idle():
         release_navs(force_older_than_s=NAV_HOLD_MAX_S)     # no sensors are coming

@@ -37,6 +37,7 @@ import time
 from math import isfinite
 from operator import itemgetter
 
+from bridge import oneway as _oneway
 from bridge import wire
 from bridge.client import SERVE_SLICE_MS, BridgeAborted, BridgeRefused, BridgeTimeout, Client, RingTimeout, Sender
 from bridge.schema import SchemaError, encode
@@ -199,9 +200,33 @@ class SimService:
             self.svc.log(f"no ring, requests and replies ({exc})")
             return
         self.ring = Sender(self.execution.endpoint, context=self.svc.ctx)
+        self.ring.layout = self._ring_frames()
         self.svc.refused_oneway = self._on_ring_refused
         self._ring_got = self._ring_error = None
         self.cost_s.setdefault("ring", 0.0)
+
+    def _ring_frames(self) -> bool:
+        """Binary frames on the ring (bridge/ringframe.py) when this world and
+        both levels take the same layout (``ring_frames``, docs/INTERFACES.md):
+        True; else the ring stays JSON (a level that does not know
+        ``ring_frames``, or has ``PHOENIX_RING_COMPILED=0``, refuses it; the
+        execution level, if it took it first, is told "" again). Not asked
+        at all when this world has no binary frames (`bridge.oneway.FRAMES`)."""
+        offer = _oneway.FRAMES
+        if not offer:
+            return False
+        try:
+            self.execution.request("ring_frames", layout=offer)
+        except BridgeRefused as exc:
+            self.svc.log(f"ring frames: JSON ({exc})")
+            return False
+        try:
+            self.tactical.request("ring_frames", layout=offer)
+        except BridgeRefused as exc:
+            self.svc.log(f"ring frames: JSON ({exc})")
+            self.execution.request("ring_frames", layout="")
+            return False
+        return True
 
     def _close_ring(self) -> None:
         if self.ring is not None:

@@ -134,6 +134,7 @@ class TacticalService:
         s.on("state_query", self.on_state_query)
         s.on("contact", self.on_contact)
         s.on("ring", s.on_ring)             # the world opens the ring: on to the world itself
+        s.on("ring_frames", s.on_ring_frames)   # and says how its messages travel (JSON or binary)
         s.on_shutdown = self.close
 
     # -- handlers -------------------------------------------------------

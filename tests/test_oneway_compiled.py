@@ -344,15 +344,17 @@ def test_the_world_ticks_the_same_bytes_compiled_and_in_python(tmp_path):
 def test_a_lockstep_five_pose_writes_the_same_logs_compiled_and_in_python(tmp_path, monkeypatch):
     from conftest import lockstep_world_run
     compiled = lockstep_world_run(str(tmp_path / "c"), lambda ss: None)
+    offered = 1 if oneway.FRAMES else 0                  # the compiled run's ring_frames request
     monkeypatch.setenv(oneway.COMPILED_ENV, "0")       # the levels' processes
     monkeypatch.setattr(oneway, "receive", None)         # and the world here
     monkeypatch.setattr(oneway, "send", None)
+    monkeypatch.setattr(oneway, "FRAMES", "")            # and its offer of binary frames (=0's)
     python = lockstep_world_run(str(tmp_path / "p"), lambda ss: None)
     assert compiled["md5"] == python["md5"]
     assert compiled["ticks"] == python["ticks"]
     for level in ("execution", "tactical"):
         assert compiled["stats"][level]["rejected"] == python["stats"][level]["rejected"] == 0
-        assert compiled["stats"][level]["handled"] == python["stats"][level]["handled"]
+        assert compiled["stats"][level]["handled"] == python["stats"][level]["handled"] + offered
 
 
 def test_the_compiled_pending_is_what_pendings_init_makes():

@@ -32,6 +32,7 @@ import pytest
 from conftest import lockstep_world_run
 import zmq
 
+from bridge import oneway as _oneway
 from bridge import wire
 from bridge.client import BridgeRefused, BridgeTimeout, Client, RingTimeout, Sender
 from bridge.schema import decode, encode
@@ -276,8 +277,10 @@ def test_the_ring_makes_the_same_bytes_as_the_two_round_trips(tmp_path):
     assert ring["md5"] == relay["md5"]
     with open(tmp_path / "ring" / "fixes.csv", encoding="utf-8") as fh:
         assert sum(1 for _ in fh) - 1 > 3            # the fixes' nav requests ran in the ring too
-    # the execution service handled the ring request, one sensors a tick, and the navs with a fix
-    assert ring["handled"] == relay["handled"] + 1
+    # the execution service handled the ring request (and the ring_frames request
+    # when this process has binary frames, bridge.oneway.FRAMES), one sensors a
+    # tick, and the navs with a fix
+    assert ring["handled"] == relay["handled"] + 1 + (1 if _oneway.FRAMES else 0)
 
 
 def test_a_refusal_on_the_ring_stops_the_tick_with_its_reason(tmp_path):
