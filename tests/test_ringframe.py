@@ -416,3 +416,58 @@ def test_either_switch_keeps_json_frames(env):
                        env={**os.environ, env: "0"}, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert r.stdout.startswith("'' ") and env in r.stdout
+
+
+@compiled
+def test_receive_takes_binary_frames_as_the_python_paths_do():
+    """bridge/_oneway.c's receive of binary frames (good, broken, mixed with
+    JSON ones) against `Service._handle_oneway` and the general path: the
+    same handler calls, refusals, log lines, counts and seqs."""
+    from test_oneway_compiled import _count_declines, _nav, _recording_service, _sensors
+    rnd = random.Random(1712)
+
+    def frame(m):
+        seq = m.pop("seq", 0)
+        return ringframe.encode(m, seq)
+
+    def broken(data):
+        # a broken frame, its seq left as it was unless made negative (a valid
+        # frame with a flipped seq byte would put the peer's seq out of reach)
+        b = _broken(rnd, data)
+        if len(b) >= 10 and struct.unpack_from("<q", b, 2)[0] >= 0:
+            b = b[:2] + data[2:10] + b[10:]
+        return b
+    svcs = [_recording_service(m) for m in ("compiled", "shortcut", "general")]
+    counts, undo = _count_declines()
+    try:
+        for i in range(3000):
+            seq = rnd.choice([i + 10, i + 10, i + 10, 5, 0])
+            tick = rnd.choice([1, 2, 2, 2, -1, 7, 8])
+            sensors = frame(_sensors(tick, seq))
+            nav = frame({**_nav(), "seq": seq})
+            good = [sensors, sensors, nav, frame(_sensors(tick, seq, gyro_valid=False))]
+            bad = [broken(sensors), broken(nav), sensors[:-1], b"\0", b"\0\x01",
+                   frame({"type": "estimate", **{n: 0.0 for n in SCHEMA.types["estimate"]["fields"]},
+                          "fixes": 0, "fault": "", "seq": seq})]
+            first = rnd.choice(good + bad[:2])
+            att = rnd.sample([nav, nav, rnd.choice(bad), orjson.dumps({**_nav(), "seq": seq})],
+                             rnd.randint(0, 3))
+            body = [wire.ONEWAY, first]
+            if att or rnd.random() < 0.5:
+                body += [wire.ATTACHED, *att]
+                if rnd.random() < 0.5:
+                    body += [wire.PASSED, *[rnd.choice([b"passed", sensors])] * rnd.randint(0, 2)]
+            frames = [rnd.choice([b"peer-1", b"peer-2"])] + body
+            for svc, _rec in svcs:
+                svc.handle_frames(list(frames))
+            (a, ra), (b, rb), (c, rc) = svcs
+            assert ra == rb == rc, (i, frames)
+            assert ((a.rejected, a.handled, a._last_seq) == (b.rejected, b.handled, b._last_seq)
+                    == (c.rejected, c.handled, c._last_seq)), (i, frames)
+        rec = svcs[0][1]
+        assert {r[0] for r in rec} >= {"got", "refused"}
+        assert counts["handled"] > 300 and counts["declined"] > 300, counts
+    finally:
+        undo()
+        for svc, _rec in svcs:
+            svc.close()
