@@ -37,10 +37,21 @@
           it is over the size limit, or the wire is not compiled.  A libzmq
           error raises pyzmq's exception, as wire.send_frames does.
 
+    Either way a message frame may be a binary frame of bridge/ringframe.py
+    (first byte 0x00): receive decodes it with rf_decode, without orjson or
+    the separate schema check, into the dict the JSON path builds (the same
+    keys in the same order, values and float bits); send makes one with
+    rf_encode when sender.layout is True (the ring's services agreed on it,
+    the ring_frames request) and the message is its layout's usual, else
+    JSON as before.  A frame rf_decode does not take is declined, and the
+    Python path refuses it naming the field.  frame_encode / frame_decode
+    expose the codec to tests/test_ringframe.py, which compares it with the
+    Python reference.
+
     init(...) is given, once, the Python objects these use
-    (bridge/oneway.py).  Every object read from a dict is held (a strong
+    (bridge/oneway.py), and the layouts (bridge.ringframe.LAYOUTS).  Every object read from a dict is held (a strong
     reference) across any call that could run Python code.  Counts and
-    timings: docs/PERFORMANCE.md 17.svc. */
+    timings: docs/PERFORMANCE.md 17.svc and 19.ring. */
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
