@@ -275,5 +275,6 @@ def test_the_bench_names_the_compiled_paths_in_use():
     assert ("fused" in names) == fused.COMPILED
     from bridge import oneway
     assert ("oneway" in names) == (oneway.receive is not None)
+    assert ("frames" in names) == bool(oneway.FRAMES)
     from engine import held
     assert ("held" in names) == held.COMPILED
