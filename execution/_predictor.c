@@ -1273,6 +1273,51 @@ median_of(double *xs, int n)
    negative).  None (the Python lines run) where they must: an item that is
    not an exact tuple of exact floats, a NaN offset (sorted's order), nfix
    outside [1, 64], no offsets to judge on. */
+/* The consistency distance of cons (see py_consistency below): 1 with *out
+   set (-1.0: fewer than nmin offsets, not judged), 0 where the Python lines
+   must run; nothing is raised. */
+static int
+consistency_core(PyObject *cons, double lo, double T, long nfix, long nmin, double oX, double oY,
+		 double *out)
+{ if ( nfix < 1 || nfix > CONS_FIXES_MAX )
+    return 0;
+  /* the last nfix matching offsets, in a ring */
+  double rx[CONS_FIXES_MAX], ry[CONS_FIXES_MAX];
+  long seen = 0;
+  for(Py_ssize_t i = 0; i < PyList_GET_SIZE(cons); i++)
+  { PyObject *c = PyList_GET_ITEM(cons, i);
+    if ( !PyTuple_CheckExact(c) || PyTuple_GET_SIZE(c) < 3 ||
+	 !PyFloat_CheckExact(PyTuple_GET_ITEM(c, 0)) || !PyFloat_CheckExact(PyTuple_GET_ITEM(c, 1)) ||
+	 !PyFloat_CheckExact(PyTuple_GET_ITEM(c, 2)) )
+      return 0;
+    double t = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(c, 0));
+    if ( lo <= t && t <= T )
+    { rx[seen % nfix] = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(c, 1));
+      ry[seen % nfix] = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(c, 2));
+      seen++;
+    }
+  }
+  int n = (int)(seen < nfix ? seen : nfix);
+  if ( n < nmin )
+  { *out = -1.0;
+    return 1;
+  }
+  if ( n == 0 )
+    return 0;				/* _median([]) raises: the Python lines' */
+  /* oldest first (the ring's order is the list's) */
+  double xs[CONS_FIXES_MAX], ys[CONS_FIXES_MAX];
+  for(int i = 0; i < n; i++)
+  { long at = (seen - n + i) % nfix;
+    xs[i] = rx[at];
+    ys[i] = ry[at];
+    if ( isnan(xs[i]) || isnan(ys[i]) )
+      return 0;
+  }
+  double mX = median_of(xs, n), mY = median_of(ys, n);
+  *out = phx_hypot(oX - mX, oY - mY);
+  return 1;
+}
+
 static PyObject *
 py_consistency(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 { (void)self;
@@ -1288,44 +1333,15 @@ py_consistency(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   int overflow = 0;
   long nfix = PyLong_AsLongAndOverflow(args[3], &overflow);
   long nmin = overflow ? 0 : PyLong_AsLongAndOverflow(args[4], &overflow);
-  if ( overflow || nfix < 1 || nfix > CONS_FIXES_MAX )
+  if ( overflow )
   { PyErr_Clear();
     Py_RETURN_NONE;
   }
-  double lo = PyFloat_AS_DOUBLE(args[1]), T = PyFloat_AS_DOUBLE(args[2]);
-  /* the last nfix matching offsets, in a ring */
-  double rx[CONS_FIXES_MAX], ry[CONS_FIXES_MAX];
-  long seen = 0;
-  for(Py_ssize_t i = 0; i < PyList_GET_SIZE(cons); i++)
-  { PyObject *c = PyList_GET_ITEM(cons, i);
-    if ( !PyTuple_CheckExact(c) || PyTuple_GET_SIZE(c) < 3 ||
-	 !PyFloat_CheckExact(PyTuple_GET_ITEM(c, 0)) || !PyFloat_CheckExact(PyTuple_GET_ITEM(c, 1)) ||
-	 !PyFloat_CheckExact(PyTuple_GET_ITEM(c, 2)) )
-      Py_RETURN_NONE;
-    double t = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(c, 0));
-    if ( lo <= t && t <= T )
-    { rx[seen % nfix] = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(c, 1));
-      ry[seen % nfix] = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(c, 2));
-      seen++;
-    }
-  }
-  int n = (int)(seen < nfix ? seen : nfix);
-  if ( n < nmin )
-    return PyFloat_FromDouble(-1.0);
-  if ( n == 0 )
-    Py_RETURN_NONE;			/* _median([]) raises: the Python lines' */
-  /* oldest first (the ring's order is the list's) */
-  double xs[CONS_FIXES_MAX], ys[CONS_FIXES_MAX];
-  for(int i = 0; i < n; i++)
-  { long at = (seen - n + i) % nfix;
-    xs[i] = rx[at];
-    ys[i] = ry[at];
-    if ( isnan(xs[i]) || isnan(ys[i]) )
-      Py_RETURN_NONE;
-  }
-  double mX = median_of(xs, n), mY = median_of(ys, n);
-  return PyFloat_FromDouble(phx_hypot(PyFloat_AS_DOUBLE(args[5]) - mX,
-				      PyFloat_AS_DOUBLE(args[6]) - mY));
+  double d;
+  if ( !consistency_core(cons, PyFloat_AS_DOUBLE(args[1]), PyFloat_AS_DOUBLE(args[2]), nfix, nmin,
+			 PyFloat_AS_DOUBLE(args[5]), PyFloat_AS_DOUBLE(args[6]), &d) )
+    Py_RETURN_NONE;
+  return PyFloat_FromDouble(d);
 }
 
 /* The Python entry find(hist, T) -> j or None: bisect.bisect_right(hist, T,
@@ -1354,6 +1370,394 @@ py_find(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
       lo = mid + 1;
   }
   return PyLong_FromSsize_t(lo - 1);
+}
+
+/* ---- the fix gates with their state (execution.predictor.Predictor._gate)
+   -------------------------------------------------------------------- */
+
+/* The names gate() reads and writes (interned once). */
+static const char *const GATE_NAME[] =
+{ "p", "_innov", "innovations_added", "fixes", "_nis", "_q_f_scale", "_q_f", "_cint", "_latch",
+  "_engage", "_cons", "_rejects", "rejected_fixes", "append", "set_q_thrust", "on", "update",
+  "kf_thrust_adapt_fixes", "kf_thrust_adapt_min_fixes", "kf_thrust_adapt_nis_lo",
+  "kf_thrust_adapt_nis", "kf_consistency_window_s", "kf_consistency_scope",
+  "kf_consistency_follow_last", "kf_consistency_fixes", "kf_consistency_min_fixes",
+  "kf_consistency_gate_m", "kf_gate_nis_chi2", "kf_gate_action", "kf_gate_max_rejects",
+  "always", "fsum" };
+enum
+{ G_P, G_INNOV, G_INNOV_ADDED, G_FIXES, G_NIS, G_QF_SCALE, G_QF, G_CINT, G_LATCH, G_ENGAGE, G_CONS,
+  G_REJECTS, G_REJECTED, G_APPEND, G_SET_QT, G_ON, G_UPDATE,
+  G_TA_FIXES, G_TA_MIN, G_TA_LO, G_TA_NIS, G_CW, G_CSCOPE, G_CFOLLOW, G_CFIXES, G_CMIN, G_CGATE,
+  G_CHI2, G_ACTION, G_MAXREJ, G_ALWAYS, G_FSUM, G_NNAMES
+};
+static PyObject *gate_name[G_NNAMES];
+static PyObject *gate_fsum;			/* math.fsum */
+static PyObject *gate_zero;			/* 0 */
+
+static int
+gate_names(void)
+{ if ( gate_fsum != NULL )
+    return 0;
+  for(int i = 0; i < G_NNAMES; i++)
+  { if ( gate_name[i] == NULL && (gate_name[i] = PyUnicode_InternFromString(GATE_NAME[i])) == NULL )
+      return -1;
+  }
+  if ( gate_zero == NULL && (gate_zero = PyLong_FromLong(0)) == NULL )
+    return -1;
+  PyObject *math = PyImport_ImportModule("math");
+  if ( math == NULL )
+    return -1;
+  gate_fsum = PyObject_GetAttr(math, gate_name[G_FSUM]);
+  Py_DECREF(math);
+  return gate_fsum == NULL ? -1 : 0;
+}
+
+/* d[name] borrowed, or NULL: 0 with *o set, 1 absent, -1 error. */
+static int
+gate_item(PyObject *d, int name, PyObject **o)
+{ *o = PyDict_GetItemWithError(d, gate_name[name]);
+  if ( *o == NULL )
+    return PyErr_Occurred() ? -1 : 1;
+  return 0;
+}
+
+/* An attribute of the parameters, a new reference (NULL: error). */
+static PyObject *
+gate_param(PyObject *p, int name)
+{ return PyObject_GetAttr(p, gate_name[name]);
+}
+
+/* An exact int's value as a long: 0, 1 not an exact int in long's range. */
+static int
+exact_long(PyObject *o, long *v)
+{ if ( !PyLong_CheckExact(o) )
+    return 1;
+  int overflow = 0;
+  *v = PyLong_AsLongAndOverflow(o, &overflow);
+  return overflow ? 1 : 0;
+}
+
+/* d[name] += 1 as Python's int does it: 0, -1 error. */
+static int
+gate_incr(PyObject *d, int name)
+{ PyObject *o;
+  int rc = gate_item(d, name, &o);
+  if ( rc != 0 )
+  { if ( rc > 0 )
+      PyErr_SetObject(PyExc_AttributeError, gate_name[name]);
+    return -1;
+  }
+  PyObject *one = PyLong_FromLong(1);
+  if ( one == NULL )
+    return -1;
+  PyObject *n = PyNumber_Add(o, one);
+  Py_DECREF(one);
+  if ( n == NULL )
+    return -1;
+  rc = PyDict_SetItem(d, gate_name[name], n);
+  Py_DECREF(n);
+  return rc;
+}
+
+/* obj.name(a[, b]) -> new reference or NULL */
+static PyObject *
+gate_call(PyObject *obj, int name, PyObject *a, PyObject *b)
+{ PyObject *argv[3] = {obj, a, b};
+  return PyObject_VectorcallMethod(gate_name[name], argv, (b == NULL ? 2 : 3) | PY_VECTORCALL_ARGUMENTS_OFFSET,
+				   NULL);
+}
+
+/* The Python entry gate(pred, state, T, Xv, Yv, r, station) -> (accepted,
+   r_scale, nis, dist_m) or None: Predictor._gate of a new fix at T on the
+   prior state (a tuple, the record's state part), with r the fix variance
+   the update uses (Predictor._r_used) and station the record's flag, the
+   predictor's state read and written where the Python lines keep it (its
+   innovations' and NIS deques, the thrust scale and the compiled
+   interval's copy of it, the current latch, the consistency history, the
+   reject counters), the same objects in the same order.  The thrust scale
+   is math.fsum's (called), the latch's update and the interval's
+   set_q_thrust are called as the lines call them.  None before anything
+   changed where the Python lines must run: a number that is not an exact
+   float (an int where the parameters give ints), kf_consistency_follow_last,
+   kf_gate_action 'inflate', the predictor without its compiled interval, a
+   consistency history the compiled distance declines, kf_thrust_adapt_nis
+   equal to its _lo (a ZeroDivisionError). */
+static PyObject *
+py_gate(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 7 )
+  { PyErr_Format(PyExc_TypeError, "gate takes 7 arguments, got %zd", nargs);
+    return NULL;
+  }
+  if ( gate_names() < 0 )
+    return NULL;
+  PyObject *pred = args[0], *state = args[1];
+  PyObject *d = NULL, *p = NULL, *res = NULL, *pv[G_MAXREJ + 1 - G_TA_FIXES] = {NULL};
+  PyObject *innov, *fixes, *nis_q, *qf, *cint, *latch, *cons, *rejects, *o;
+  PyObject *held[4] = {NULL, NULL, NULL, NULL};	/* innov, nis_q, cint, cons: the callbacks run Python code */
+  for(int i = 2; i < 6; i++)
+  { if ( !PyFloat_CheckExact(args[i]) )
+      Py_RETURN_NONE;
+  }
+  if ( !PyBool_Check(args[6]) || !PyTuple_CheckExact(state) || PyTuple_GET_SIZE(state) < R_C + 2 )
+    Py_RETURN_NONE;
+  double T = PyFloat_AS_DOUBLE(args[2]), Xv = PyFloat_AS_DOUBLE(args[3]), Yv = PyFloat_AS_DOUBLE(args[4]),
+	 r = PyFloat_AS_DOUBLE(args[5]);
+  int station = args[6] == Py_True;
+  /* the state: X, Y, C (16 floats), JX, JY (record items R_X.. less R_X) */
+  PyObject *oX0 = PyTuple_GET_ITEM(state, 0), *oY0 = PyTuple_GET_ITEM(state, 1),
+	   *oC = PyTuple_GET_ITEM(state, R_C - R_X), *oJX = PyTuple_GET_ITEM(state, R_C - R_X + 1),
+	   *oJY = PyTuple_GET_ITEM(state, R_C - R_X + 2);
+  if ( !PyFloat_CheckExact(oX0) || !PyFloat_CheckExact(oY0) || !PyFloat_CheckExact(oJX) ||
+       !PyFloat_CheckExact(oJY) || !PyTuple_CheckExact(oC) || PyTuple_GET_SIZE(oC) != 16 ||
+       !PyFloat_CheckExact(PyTuple_GET_ITEM(oC, 0)) || !PyFloat_CheckExact(PyTuple_GET_ITEM(oC, 1)) ||
+       !PyFloat_CheckExact(PyTuple_GET_ITEM(oC, 5)) )
+    Py_RETURN_NONE;
+  if ( (d = PyObject_GenericGetDict(pred, NULL)) == NULL )
+    return NULL;
+  int rc;
+#define GET(name, var) do { if ( (rc = gate_item(d, name, &var)) != 0 ) goto rc_out; } while ( 0 )
+  GET(G_P, p);
+  Py_INCREF(p);				/* held: the callbacks run Python code */
+  GET(G_INNOV, innov);
+  GET(G_FIXES, fixes);
+  GET(G_NIS, nis_q);
+  GET(G_QF, qf);
+  GET(G_CINT, cint);
+  GET(G_LATCH, latch);
+  GET(G_CONS, cons);
+  GET(G_REJECTS, rejects);
+  if ( (rc = gate_item(d, G_INNOV_ADDED, &o)) != 0 || (rc = gate_item(d, G_REJECTED, &o)) != 0 )
+    goto rc_out;
+  held[0] = Py_NewRef(innov);
+  held[1] = Py_NewRef(nis_q);
+  held[2] = Py_NewRef(cint);
+  held[3] = Py_NewRef(cons);
+  long nfixes, nrej;
+  if ( cint == Py_None || !PyList_CheckExact(cons) || exact_long(fixes, &nfixes) ||
+       exact_long(rejects, &nrej) || !PyFloat_CheckExact(qf) )
+    goto decline;
+  /* the parameters */
+  for(int i = G_TA_FIXES; i <= G_MAXREJ; i++)
+  { if ( (pv[i - G_TA_FIXES] = gate_param(p, i)) == NULL )
+      goto error;
+  }
+#define PV(name) pv[(name) - G_TA_FIXES]
+  long ta_fixes, ta_min, cfixes, cmin, maxrej;
+  if ( exact_long(PV(G_TA_FIXES), &ta_fixes) || exact_long(PV(G_TA_MIN), &ta_min) ||
+       exact_long(PV(G_CFIXES), &cfixes) || exact_long(PV(G_CMIN), &cmin) ||
+       exact_long(PV(G_MAXREJ), &maxrej) || !PyFloat_CheckExact(PV(G_TA_LO)) ||
+       !PyFloat_CheckExact(PV(G_TA_NIS)) || !PyFloat_CheckExact(PV(G_CW)) ||
+       !PyFloat_CheckExact(PV(G_CGATE)) || !PyFloat_CheckExact(PV(G_CHI2)) ||
+       PV(G_CFOLLOW) != Py_False || !PyUnicode_CheckExact(PV(G_CSCOPE)) ||
+       !PyUnicode_CheckExact(PV(G_ACTION)) )
+    goto decline;
+  int inflate = PyUnicode_CompareWithASCIIString(PV(G_ACTION), "inflate") == 0;
+  int judged = station || PyUnicode_Compare(PV(G_CSCOPE), gate_name[G_ALWAYS]) == 0;
+  if ( PyErr_Occurred() )
+    goto error;
+  double ta_lo = PyFloat_AS_DOUBLE(PV(G_TA_LO)), ta_nis = PyFloat_AS_DOUBLE(PV(G_TA_NIS));
+  if ( inflate || ta_nis - ta_lo == 0.0 )
+    goto decline;
+
+  /* the innovation and its NIS (the Python expressions) */
+  double c0 = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(oC, 0)), c1 = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(oC, 1)),
+	 c5 = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(oC, 5));
+  double eX = Xv - PyFloat_AS_DOUBLE(oX0), eY = Yv - PyFloat_AS_DOUBLE(oY0);
+  double s00 = c0 + r, s01 = c1, s11 = c5 + r;
+  double det = s00 * s11 - s01 * s01;
+  double nis = det > 0.0 ? (s11 * eX * eX - 2.0 * s01 * eX * eY + s00 * eY * eY) / det : -1.0;
+  double oX = eX + PyFloat_AS_DOUBLE(oJX), oY = eY + PyFloat_AS_DOUBLE(oJY);
+  double lo = T - PyFloat_AS_DOUBLE(PV(G_CW));
+  /* the consistency distance first: it reads the history only, and may
+     decline before anything changed */
+  double dist = -1.0;
+  int fail_c = 0;
+  if ( judged )
+  { double got;
+    if ( !consistency_core(cons, lo, T, cfixes, cmin, oX, oY, &got) )
+      goto decline;
+    if ( got != -1.0 )
+    { dist = got;
+      fail_c = dist > PyFloat_AS_DOUBLE(PV(G_CGATE));
+    }
+  }
+
+  /* from here on, the Python lines' changes in their order */
+  PyObject *z = NULL, *onis = PyFloat_FromDouble(nis);
+  if ( onis == NULL )
+    goto error;
+  if ( s00 > 0.0 && s11 > 0.0 )
+  { if ( (z = phx_float_tuple((const double[2]){eX / sqrt(s00), eY / sqrt(s11)}, 2)) == NULL )
+      goto error_nis;
+    PyObject *x = gate_call(innov, G_APPEND, z, NULL);
+    if ( x == NULL )
+      goto error_nis;
+    Py_DECREF(x);
+    if ( gate_incr(d, G_INNOV_ADDED) < 0 )
+      goto error_nis;
+  }
+  if ( ta_fixes != 0 && nis >= 0.0 && nfixes > 0 )
+  { PyObject *x = gate_call(nis_q, G_APPEND, onis, NULL);
+    if ( x == NULL )
+      goto error_nis;
+    Py_DECREF(x);
+    Py_ssize_t n = PyObject_Length(nis_q);
+    if ( n < 0 )
+      goto error_nis;
+    if ( n >= ta_min )
+    { PyObject *s = PyObject_CallOneArg(gate_fsum, nis_q);
+      if ( s == NULL )
+	goto error_nis;
+      if ( !PyFloat_CheckExact(s) )
+      { Py_DECREF(s);
+	PyErr_SetString(PyExc_TypeError, "execution._predictor.gate: math.fsum gave no float");
+	goto error_nis;
+      }
+      /* thrust_noise_scale: min(1.0, max(0.0, (m - lo) / (ref - lo))) */
+      double m = PyFloat_AS_DOUBLE(s) / (double)n;
+      Py_DECREF(s);
+      double q = (m - ta_lo) / (ta_nis - ta_lo);
+      double sc = q > 0.0 ? q : 0.0;
+      sc = sc < 1.0 ? sc : 1.0;
+      PyObject *osc = PyFloat_FromDouble(sc);
+      if ( osc == NULL )
+	goto error_nis;
+      rc = PyDict_SetItem(d, gate_name[G_QF_SCALE], osc);
+      Py_DECREF(osc);
+      if ( rc < 0 )
+	goto error_nis;
+      PyObject *oq = PyFloat_FromDouble(PyFloat_AS_DOUBLE(qf) * sc);
+      if ( oq == NULL )
+	goto error_nis;
+      x = gate_call(cint, G_SET_QT, oq, NULL);
+      Py_DECREF(oq);
+      if ( x == NULL )
+	goto error_nis;
+      Py_DECREF(x);
+    }
+  }
+  if ( latch != Py_None && nis >= 0.0 && z != NULL )
+  { /* self.fixes > 0 and not self._latch.on and self._latch.update(nis, z), read as the line reads them */
+    PyObject *f, *l;
+    if ( gate_item(d, G_FIXES, &f) != 0 || gate_item(d, G_LATCH, &l) != 0 )
+    { if ( !PyErr_Occurred() )
+	PyErr_SetString(PyExc_AttributeError, "execution._predictor.gate: the predictor lost its fixes or latch");
+      goto error_nis;
+    }
+    Py_INCREF(l);
+    int go = PyObject_RichCompareBool(f, gate_zero, Py_GT);
+    if ( go > 0 )
+    { PyObject *on = PyObject_GetAttr(l, gate_name[G_ON]);
+      go = on == NULL ? -1 : !PyObject_IsTrue(on) ? 1 : 0;
+      if ( on != NULL && PyErr_Occurred() )
+	go = -1;
+      Py_XDECREF(on);
+    }
+    if ( go > 0 )
+    { PyObject *u = gate_call(l, G_UPDATE, onis, z);
+      go = u == NULL ? -1 : PyObject_IsTrue(u);
+      Py_XDECREF(u);
+      if ( go > 0 && PyDict_SetItem(d, gate_name[G_ENGAGE], Py_True) < 0 )
+	go = -1;
+    }
+    Py_DECREF(l);
+    if ( go < 0 )
+      goto error_nis;
+  }
+  int fail_n = nis > PyFloat_AS_DOUBLE(PV(G_CHI2));
+  long code = 1;
+  if ( fail_n || fail_c )
+    code = nrej >= maxrej ? 2 : 0;
+  /* bisect.insort(cons, (T, oX, oY, code != 0)) and the trim */
+  { PyObject *item = PyTuple_New(4);
+    if ( item == NULL )
+      goto error_nis;
+    PyObject *a = PyFloat_FromDouble(oX), *b = PyFloat_FromDouble(oY);
+    if ( a == NULL || b == NULL )
+    { Py_XDECREF(a);
+      Py_XDECREF(b);
+      Py_DECREF(item);
+      goto error_nis;
+    }
+    Py_INCREF(args[2]);
+    PyTuple_SET_ITEM(item, 0, args[2]);
+    PyTuple_SET_ITEM(item, 1, a);
+    PyTuple_SET_ITEM(item, 2, b);
+    PyObject *acc = code != 0 ? Py_True : Py_False;
+    Py_INCREF(acc);
+    PyTuple_SET_ITEM(item, 3, acc);
+    Py_ssize_t l = 0, h = PyList_GET_SIZE(cons);
+    int bad = 0;
+    while ( l < h )			/* _bisect's insort_right: item < cons[mid] */
+    { Py_ssize_t mid = (l + h) / 2;
+      PyObject *at = PyList_GET_ITEM(cons, mid);
+      Py_INCREF(at);
+      int lt = PyObject_RichCompareBool(item, at, Py_LT);
+      Py_DECREF(at);
+      if ( lt < 0 )
+      { bad = 1;
+	break;
+      }
+      if ( lt )
+	h = mid;
+      else
+	l = mid + 1;
+      if ( h > PyList_GET_SIZE(cons) )
+	h = PyList_GET_SIZE(cons);
+    }
+    if ( !bad && PyList_Insert(cons, l, item) < 0 )
+      bad = 1;
+    Py_DECREF(item);
+    if ( !bad )
+    { Py_ssize_t drop = PyList_GET_SIZE(cons) - 4 * cfixes;
+      if ( drop > 0 && PyList_SetSlice(cons, 0, drop, NULL) < 0 )
+	bad = 1;
+    }
+    if ( bad )
+      goto error_nis;
+  }
+  if ( code )
+  { PyObject *zero = PyLong_FromLong(0);
+    if ( zero == NULL )
+      goto error_nis;
+    rc = PyDict_SetItem(d, gate_name[G_REJECTS], zero);
+    Py_DECREF(zero);
+    if ( rc < 0 )
+      goto error_nis;
+  }
+  else if ( gate_incr(d, G_REJECTS) < 0 || gate_incr(d, G_REJECTED) < 0 )
+    goto error_nis;
+  { PyObject *ocode = PyLong_FromLong(code), *of = PyFloat_FromDouble(1.0), *od = PyFloat_FromDouble(dist);
+    if ( ocode != NULL && of != NULL && od != NULL )
+      res = PyTuple_Pack(4, ocode, of, onis, od);
+    Py_XDECREF(ocode);
+    Py_XDECREF(of);
+    Py_XDECREF(od);
+  }
+error_nis:
+  Py_DECREF(onis);
+  Py_XDECREF(z);
+  goto out;
+rc_out:
+  if ( rc < 0 )
+    goto error;
+decline:
+  res = Py_None;
+  Py_INCREF(res);
+  goto out;
+error:
+  res = NULL;
+out:
+  for(int i = 0; i <= G_MAXREJ - G_TA_FIXES; i++)
+    Py_XDECREF(pv[i]);
+  for(int i = 0; i < 4; i++)
+    Py_XDECREF(held[i]);
+  Py_XDECREF(p);
+  Py_DECREF(d);
+  return res;
+#undef GET
+#undef PV
 }
 
 /* What execution/_law.c's compiled tick takes from this module (the capsule
@@ -1395,6 +1799,9 @@ static PyMethodDef methods[] =
   { "consistency", (PyCFunction)(void(*)(void))py_consistency, METH_FASTCALL,
     "consistency(cons, lo, T, nfix, nmin, oX, oY) -> float or None: the consistency gate's "
     "distance from the recent fixes' median (execution.predictor.Predictor._gate)." },
+  { "gate", (PyCFunction)(void(*)(void))py_gate, METH_FASTCALL,
+    "gate(pred, state, T, Xv, Yv, r, station) -> (accepted, r_scale, nis, dist_m) or None: "
+    "a new fix's gates with the predictor's state (execution.predictor.Predictor._gate)." },
   { "find", (PyCFunction)(void(*)(void))py_find, METH_FASTCALL,
     "find(hist, T) -> j or None: the history record at or before T "
     "(execution.predictor.Predictor._index)." },

@@ -1764,6 +1764,16 @@ class Predictor:
             innovation squared (-1 when S is singular); dist_m the
             distance from the recent fixes' median, m (-1 when not judged).
         """
+        if self._cint is not None and predictor_c.GATE is not None:
+            # compiled, the predictor's state changed as the lines below change
+            # it (execution/_predictor.c gate; None where they must run)
+            got = predictor_c.GATE(self, state, T, Xv, Yv, self._r_used(var), station)
+            if got is not None:
+                return got
+        return self._gate_python(state, T, Xv, Yv, var, station)
+
+    def _gate_python(self, state, T, Xv, Yv, var, station):
+        """`_gate` in Python (the reference)."""
         p = self.p
         eX = Xv - state[0]
         eY = Yv - state[1]

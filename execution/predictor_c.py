@@ -29,7 +29,7 @@ import struct
 import sys
 
 __all__ = ["COMPILED", "COMPILED_ENV", "KALMAN_UPDATE", "LIBRARY", "LOAD_ERROR", "NOISE_LIMITED",
-           "TRIM", "FIND", "CONSISTENCY", "FIX_UPDATE", "STEP_API", "Interval", "noise_limited"]
+           "TRIM", "FIND", "CONSISTENCY", "FIX_UPDATE", "GATE", "STEP_API", "Interval", "noise_limited"]
 
 #: Environment variable: ``0`` makes the predictor use the Python reference
 #: even when the compiled interval is built (the results are the same).
@@ -83,16 +83,16 @@ def _entry():
                 getattr(mod, "kalman_update", None), getattr(mod, "noise_limited", None),
                 getattr(mod, "trim", None), getattr(mod, "adv_state", None),
                 getattr(mod, "consistency", None), getattr(mod, "find", None),
-                getattr(mod, "fix_update", None))
+                getattr(mod, "fix_update", None), getattr(mod, "gate", None))
     except (ImportError, AttributeError):
-        return (None,) * 11
+        return (None,) * 12
 
 
 _FN, LOAD_ERROR = _load()
 #: STEP_API: the capsule through which execution/_law.c's compiled tick makes
 #: the record step (`Interval.step`'s work); None without the library's entries
-_ADV, _STEP, _REPLAY, STEP_API, _KALMAN, _NOISE, _TRIM, _ADV_STATE, _CONS, _FIND, _FIX_UPDATE = (
-    _entry() if _FN is not None else (None,) * 11)
+_ADV, _STEP, _REPLAY, STEP_API, _KALMAN, _NOISE, _TRIM, _ADV_STATE, _CONS, _FIND, _FIX_UPDATE, _GATE = (
+    _entry() if _FN is not None else (None,) * 12)
 
 #: Whether `Interval` may be used: the library is built and loads, and
 #: ``PHOENIX_EXEC_COMPILED`` is not ``0``. `LOAD_ERROR` says why not, when
@@ -140,6 +140,15 @@ CONSISTENCY = _CONS if COMPILED and _SUM_LEFT_TO_RIGHT else None
 #: state after the fix, None where the Python code must run): `KALMAN_UPDATE`
 #: with the state around it, so None itself as that is
 FIX_UPDATE = _FIX_UPDATE if COMPILED and _SUM_LEFT_TO_RIGHT else None
+
+#: ``gate(pred, state, T, Xv, Yv, r, station)``: `Predictor._gate` compiled
+#: with the predictor's state where the Python lines keep it (the innovations'
+#: and NIS deques, the thrust scale, the latch, the consistency history, the
+#: reject counters: the same objects changed in the same order; the latch's
+#: update, math.fsum and `Interval.set_q_thrust` called as the lines call
+#: them); None where the Python lines must run. Its consistency distance is
+#: `CONSISTENCY`'s, so None itself as that is
+GATE = _GATE if COMPILED and _SUM_LEFT_TO_RIGHT else None
 
 
 def noise_limited(innov, n: int, alpha: float, threshold: float, compiled: bool = True) -> bool:
