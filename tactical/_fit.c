@@ -29,6 +29,9 @@
           tactical.guidance._worst_points_python: the least clearance margin
           of a trajectory's samples every dt (when sample is _tact.sample,
           its core is called directly: tactical/_sample_api.h);
+      classify(seg, n_cyl_min, n_max, front, centre, p, noise)
+          tactical.cylinder._classify_python with the "range" test: Figure
+          4's test of a closed segment;
       hypot(x, y), atan2(y, x)
           math.hypot and math.atan2 as common/_pymath.h computes them (for
           the tests).
@@ -1175,8 +1178,256 @@ py_atan2(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   return PyFloat_FromDouble(phx_atan2(y, x));
 }
 
+/* ------------------------------------------------------------------ */
+/* cylinder.classify, the "range" test                                 */
+
+#define CLASSIFY_PIX_MAX 4096
+
+static const char *const CL_NAME[] =
+{ "n", "pings", "measured", "prev_r_m", "next_r_m", "cylinder_test", "head_step_rad", "r_cyl_m",
+  "beam_width_rad", "n_cyl_min", "cyl_count_tol_lo", "cyl_count_tol_hi", "cyl_count_slack",
+  "convex_end_sigmas", "convex_tol_m", "range",
+  "cylinder", "too_few", "too_many", "no_neighbour", "behind_neighbour", "not_convex" };
+enum
+{ CL_N, CL_PINGS, CL_MEASURED, CL_PREV, CL_NEXT, CL_TEST, CL_STEP, CL_RCYL, CL_BEAM, CL_NMIN, CL_TOLLO,
+  CL_TOLHI, CL_SLACK, CL_SIGMAS, CL_CONVTOL, CL_RANGE,
+  CL_CYLINDER, CL_TOO_FEW, CL_TOO_MANY, CL_NO_NEIGHBOUR, CL_BEHIND, CL_NOT_CONVEX, CL_NNAMES
+};
+static PyObject *cl_name[CL_NNAMES];
+
+static PyObject *
+cl_reason(int which)
+{ Py_INCREF(cl_name[which]);
+  return cl_name[which];
+}
+
+/* xs[0..n-1] sorted in place, stably (sorted() of floats without NaNs) */
+static void
+cl_sort(double *xs, Py_ssize_t n)
+{ for(Py_ssize_t i = 1; i < n; i++)
+  { double x = xs[i];
+    Py_ssize_t j = i;
+    while ( j > 0 && x < xs[j - 1] )
+    { xs[j] = xs[j - 1];
+      j--;
+    }
+    xs[j] = x;
+  }
+}
+
+/* classify(seg, n_cyl_min, n_max, front_margin_m, centre_margin_m, p, noise_m)
+   -> reason or NotImplemented: tactical.cylinder.classify with p given and
+   p.cylinder_test "range" (the navigator's call), the same comparisons on
+   the same numbers: the count bounds of count_bounds (apparent_width over
+   nav_step), the central range, the neighbours, the convex end test
+   (statistics.median of the measured ranges) and _edge_means (sum from 0
+   left to right, CPython up to 3.11).  NotImplemented where the Python
+   code must run: another test, a number that is not an exact float (an int
+   where the parameters give ints), a ping that is not a tuple of four exact
+   floats, a measured flag that is not a bool, a non-finite or NaN value
+   where Python would raise or sort differently. */
+static PyObject *
+py_classify(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 7 )
+  { PyErr_SetString(PyExc_TypeError, "classify: 7 arguments (seg, n_cyl_min, n_max, front, centre, p, noise)");
+    return NULL;
+  }
+  for(int i = 0; i < CL_NNAMES; i++)
+  { if ( cl_name[i] == NULL && (cl_name[i] = PyUnicode_InternFromString(CL_NAME[i])) == NULL )
+      return NULL;
+  }
+  PyObject *seg = args[0], *p = args[5];
+  double front, centre, noise;
+  if ( p == Py_None || !exact_float(args[3], &front) || !exact_float(args[4], &centre) ||
+       !exact_float(args[6], &noise) )
+    return declined();
+  PyObject *o[CL_RANGE] = {NULL};
+  PyObject *res = NULL;
+  static double rs[CLASSIFY_PIX_MAX], meas[CLASSIFY_PIX_MAX], srt[CLASSIFY_PIX_MAX];
+  for(int i = 0; i < CL_RANGE; i++)
+  { if ( (o[i] = PyObject_GetAttr(i < CL_TEST ? seg : p, cl_name[i])) == NULL )
+      goto out;
+  }
+  int ov = 0;
+  if ( !PyLong_CheckExact(o[CL_N]) || !PyList_CheckExact(o[CL_PINGS]) || !PyList_CheckExact(o[CL_MEASURED]) ||
+       !PyUnicode_CheckExact(o[CL_TEST]) || PyUnicode_Compare(o[CL_TEST], cl_name[CL_RANGE]) != 0 ||
+       !PyLong_CheckExact(o[CL_NMIN]) || !PyLong_CheckExact(o[CL_SLACK]) )
+  { if ( PyErr_Occurred() )
+      goto out;
+    res = declined();
+    goto out;
+  }
+  long n = PyLong_AsLongAndOverflow(o[CL_N], &ov);
+  long nmin = ov ? 0 : PyLong_AsLongAndOverflow(o[CL_NMIN], &ov);
+  long slack = ov ? 0 : PyLong_AsLongAndOverflow(o[CL_SLACK], &ov);
+  double hstep, rcyl, beam, tollo, tolhi, sigmas, convtol;
+  if ( ov || labs(nmin) > (1L << 40) || labs(slack) > (1L << 40) || labs(n) > (1L << 40) ||
+       !exact_float(o[CL_STEP], &hstep) || !exact_float(o[CL_RCYL], &rcyl) ||
+       !exact_float(o[CL_BEAM], &beam) || !exact_float(o[CL_TOLLO], &tollo) ||
+       !exact_float(o[CL_TOLHI], &tolhi) || !exact_float(o[CL_SIGMAS], &sigmas) ||
+       !exact_float(o[CL_CONVTOL], &convtol) )
+  { res = declined();
+    goto out;
+  }
+  PyObject *pings = o[CL_PINGS], *mflags = o[CL_MEASURED];
+  Py_ssize_t np = PyList_GET_SIZE(pings);
+  if ( n < 1 || np == 0 )
+  { res = cl_reason(CL_TOO_FEW);
+    goto out;
+  }
+  if ( n > np )
+  { res = cl_reason(CL_TOO_MANY);
+    goto out;
+  }
+  if ( np > CLASSIFY_PIX_MAX )
+  { res = declined();
+    goto out;
+  }
+  /* the pings' numbers: (t, bearing, range, psi) */
+  double b0 = 0.0, psi0 = 0.0, b1 = 0.0, psi1 = 0.0;
+  for(Py_ssize_t i = 0; i < np; i++)
+  { PyObject *q = PyList_GET_ITEM(pings, i);
+    if ( !PyTuple_CheckExact(q) || PyTuple_GET_SIZE(q) < 4 || !exact_float(PyTuple_GET_ITEM(q, 2), &rs[i]) ||
+	 isnan(rs[i]) )
+    { res = declined();
+      goto out;
+    }
+    if ( i == 0 || i == np - 1 )
+    { double b, ps;
+      if ( !exact_float(PyTuple_GET_ITEM(q, 1), &b) || !exact_float(PyTuple_GET_ITEM(q, 3), &ps) )
+      { res = declined();
+	goto out;
+      }
+      if ( i == 0 )
+      { b0 = b;
+	psi0 = ps;
+      }
+      if ( i == np - 1 )
+      { b1 = b;
+	psi1 = ps;
+      }
+    }
+  }
+  /* central_range of the pings' ranges, nav_step, count_bounds */
+  Py_ssize_t h = np / 2;
+  double rc = np % 2 ? rs[h] : 0.5 * (rs[h - 1] + rs[h]);
+  double step = hstep;
+  if ( np >= 2 )
+  { double w = (psi1 + b1) - (psi0 + b0);
+    if ( !isfinite(w) )
+    { res = declined();		/* math.fmod of an infinity raises */
+      goto out;
+    }
+    double s = fabs(phx_wrap_finite(w)) / (double)(np - 1);
+    double qs = 0.25 * hstep;
+    step = qs > s ? qs : s;		/* max(step, 0.25 head_step) */
+  }
+  double D = rc + rcyl, width;
+  if ( D <= rcyl )
+    width = M_PI + beam;
+  else
+  { double x = rcyl / D;
+    if ( !(x >= -1.0 && x <= 1.0) )
+    { res = declined();		/* math.asin's domain */
+      goto out;
+    }
+    width = 2.0 * asin(x) + beam;
+  }
+  if ( step == 0.0 )
+  { res = declined();			/* ZeroDivisionError */
+    goto out;
+  }
+  double n_exp = width / step;
+  double flo = n_exp * (1.0 - tollo), fhi = n_exp * (1.0 + tolhi);
+  if ( !(fabs(flo) < 4503599627370496.0) || !(fabs(fhi) < 4503599627370496.0) )
+  { res = declined();			/* math.floor of an infinity raises; ints beyond 2**52 */
+    goto out;
+  }
+  double lo_f = floor(flo);
+  double n_lo = lo_f > (double)nmin ? lo_f : (double)nmin;	/* max(n_cyl_min, int(floor(..))) */
+  double n_hi = ceil(fhi) + (double)slack;
+  if ( n_lo > n_hi )
+    n_hi = n_lo;
+  if ( (double)n < n_lo )
+  { res = cl_reason(CL_TOO_FEW);
+    goto out;
+  }
+  if ( (double)n > n_hi )
+  { res = cl_reason(CL_TOO_MANY);
+    goto out;
+  }
+  h = n / 2;
+  rc = n % 2 ? rs[h] : 0.5 * (rs[h - 1] + rs[h]);
+  double prev, next;
+  if ( o[CL_PREV] == Py_None || o[CL_NEXT] == Py_None )
+  { res = cl_reason(CL_NO_NEIGHBOUR);
+    goto out;
+  }
+  if ( !exact_float(o[CL_PREV], &prev) || !exact_float(o[CL_NEXT], &next) )
+  { res = declined();
+    goto out;
+  }
+  if ( !(rc + front < prev && rc + front < next) )
+  { res = cl_reason(CL_BEHIND);
+    goto out;
+  }
+  /* the measured ranges (zip: the shorter of the two lists) */
+  Py_ssize_t nm = PyList_GET_SIZE(mflags), k = 0;
+  if ( nm > np )
+    nm = np;
+  for(Py_ssize_t i = 0; i < nm; i++)
+  { PyObject *m = PyList_GET_ITEM(mflags, i);
+    if ( !PyBool_Check(m) )
+    { res = declined();
+      goto out;
+    }
+    if ( m == Py_True )
+      meas[k++] = rs[i];
+  }
+  if ( k >= 4 )
+  { double mn = meas[0];
+    for(Py_ssize_t i = 1; i < k; i++)
+    { if ( meas[i] < mn )
+	mn = meas[i];
+    }
+    if ( mn == meas[0] || mn == meas[k - 1] )
+    { memcpy(srt, meas, (size_t)k * sizeof(double));
+      cl_sort(srt, k);
+      double med = k % 2 ? srt[k / 2] : (srt[k / 2 - 1] + srt[k / 2]) / 2.0;
+      if ( mn < med - sigmas * noise )
+      { res = cl_reason(CL_NOT_CONVEX);
+	goto out;
+      }
+    }
+  }
+  if ( k == 0 )
+  { res = cl_reason(CL_NOT_CONVEX);	/* _edge_means None */
+    goto out;
+  }
+  Py_ssize_t ke = k / 5 > 1 ? k / 5 : 1;
+  double s0 = 0.0, s1 = 0.0;
+  for(Py_ssize_t i = 0; i < ke; i++)
+    s0 += meas[i];
+  for(Py_ssize_t i = k - ke; i < k; i++)
+    s1 += meas[i];
+  double e0 = s0 / (double)ke, e1 = s1 / (double)ke;
+  double margin = centre - convtol;
+  if ( !(rc + margin < e0 && rc + margin < e1) )
+    res = cl_reason(CL_NOT_CONVEX);
+  else
+    res = cl_reason(CL_CYLINDER);
+out:
+  for(int i = 0; i < CL_RANGE; i++)
+    Py_XDECREF(o[i]);
+  return res;
+}
+
 static PyMethodDef methods[] =
-{ { "model_range", (PyCFunction)(void(*)(void))py_model_range, METH_FASTCALL,
+{ { "classify", (PyCFunction)(void(*)(void))py_classify, METH_FASTCALL,
+    "classify(seg, n_cyl_min, n_max, front, centre, p, noise) -> reason or NotImplemented: "
+    "tactical.cylinder.classify's \"range\" test (the Python reference: _classify_python)." },
+  { "model_range", (PyCFunction)(void(*)(void))py_model_range, METH_FASTCALL,
     "model_range(hx, hy, a, half_beam, r_cyl) -> float, None or NotImplemented: relpos.model_range." },
   { "fit", (PyCFunction)(void(*)(void))py_fit, METH_FASTCALL,
     "fit(pix, X0, Y0, half_beam, r_cyl, n_min, outlier, iterations, bearing) -> (X, Y, used, ssr, gdop), "

@@ -42,12 +42,18 @@ from __future__ import annotations
 import math
 import statistics
 
+from tactical import compiled
 from tactical.params import TacticalParams
 from common.angles import wrap_pi
 from tactical.segmentation import Segment
 
 #: Reasons :func:`classify` gives; "cylinder" means the test passed.
 REASONS = ("cylinder", "too_few", "too_many", "no_neighbour", "behind_neighbour", "not_convex")
+
+#: `classify` with the "range" test compiled (tactical/_fit.c ``classify``, the
+#: same comparisons on the same numbers; NotImplemented where this module's
+#: lines must run), or None (`compiled.FIT_COMPILED` off): the Python lines
+_classify_c = compiled.classify
 
 
 def _edges(seg: Segment) -> tuple[float, float] | None:
@@ -195,6 +201,16 @@ def classify(seg: Segment, n_cyl_min: int, n_max: int, front_margin_m: float,
     str
         One of :data:`REASONS`: ``"cylinder"`` or why it is not one.
     """
+    if _classify_c is not None and p is not None:
+        why = _classify_c(seg, n_cyl_min, n_max, front_margin_m, centre_margin_m, p, noise_m)
+        if why is not NotImplemented:
+            return why
+    return _classify_python(seg, n_cyl_min, n_max, front_margin_m, centre_margin_m, p, noise_m)
+
+
+def _classify_python(seg: Segment, n_cyl_min: int, n_max: int, front_margin_m: float,
+                     centre_margin_m: float, p: TacticalParams | None = None, noise_m: float = 0.0) -> str:
+    """`classify` in Python (the reference)."""
     n = seg.n
     pings = seg.pings
     if n < 1 or not pings:
