@@ -83,7 +83,7 @@
   X(ts) X(tact_svc) X(tact_handlers) X(tact_handler) X(nav) X(nav_key) X(t_eps) \
   X(accept) X(spec_act) X(spec_est) X(spec_head) X(spec_nav) \
   X(telemetry) X(sonar_log) X(csv_mapped) X(csv_lines) X(truth_cols) X(report_cols) \
-  X(csv_api) X(tel_raw) X(sonar_raw) \
+  X(csv_api) X(tel_raw) X(sonar_raw) X(tel_buf) X(sonar_buf) \
   X(clock) X(received) X(local_call) X(pending) X(dispatch_failed) \
   X(max_list) X(max_attached) \
   X(monotonic) X(step_fn) X(svc_poll_fn) X(group_poll_fn) X(t_s_prop)
@@ -148,43 +148,6 @@ static PyObject *
 call1(PyObject *obj, PyObject *name, PyObject *x)
 { PyObject *a[2] = { obj, x };
   return PyObject_VectorcallMethod(name, a, 2, NULL);
-}
-
-/* sim.csvrow.LineLog.write's lines for text already encoded: `data` (bytes)
-   handed to the file's raw write (its `_raw_write`, FileIO.write), the rest
-   again after a short write, until it returns None or all is written.
-   0, or -1 with the write's exception. */
-static int
-write_all(PyObject *raw_write, PyObject *data)
-{ PyObject *chunk = Py_NewRef(data);
-  for(;;)
-  { PyObject *n = PyObject_CallOneArg(raw_write, chunk);
-    Py_ssize_t len = PyBytes_GET_SIZE(chunk), k;
-    if ( n == NULL )
-    { Py_DECREF(chunk);
-      return -1;
-    }
-    if ( n == Py_None )				/* `while n is not None and ...` */
-    { Py_DECREF(n);
-      break;
-    }
-    k = PyLong_AsSsize_t(n);
-    Py_DECREF(n);
-    if ( k == -1 && PyErr_Occurred() )
-    { Py_DECREF(chunk);
-      return -1;
-    }
-    if ( k >= len )
-      break;
-    PyObject *rest = PyBytes_FromStringAndSize(PyBytes_AS_STRING(chunk) + (k > 0 ? k : 0),
-					       len - (k > 0 ? k : 0));
-    Py_DECREF(chunk);
-    if ( rest == NULL )
-      return -1;
-    chunk = rest;
-  }
-  Py_DECREF(chunk);
-  return 0;
 }
 
 /* d[k] (new reference) as PyObject_GetItem gives it: for an exact dict its
@@ -1094,17 +1057,16 @@ tact_replied:
     if ( ph == NULL )
       goto error;
     if ( self->csv != NULL )
-    { /* the line's bytes, formatted by sim/_csvrow.cc from the cells where
-	 they are (t, phase and the two dicts, each held by this call), and
-	 written as LineLog.write writes its text's UTF-8 */
+    { /* the line, formatted by sim/_csvrow.cc from the cells where they
+	 are (t, phase and the two dicts, each held by this call) straight
+	 into the log's pending lines, and those handed to the file's raw
+	 write when due: what LineLog.write does with its text's UTF-8 */
       PyObject *head2[2] = { t, ph };
       PyObject *pairs[4] = { truth, r[R_truth_cols], act, r[R_report_cols] };
-      line = self->csv->mapped_bytes(head2, 2, pairs, 2);
+      b = self->csv->buffer_mapped(r[R_tel_buf], head2, 2, pairs, 2);
       Py_DECREF(ph);
-      if ( line == NULL )
-	goto error;
-      b = write_all(r[R_tel_raw], line);
-      Py_DECREF(line);
+      if ( b > 0 )
+	b = self->csv->buffer_write_to(r[R_tel_buf], r[R_tel_raw]);
       if ( b < 0 )
 	goto error;
     } else
@@ -1183,12 +1145,8 @@ tact_replied:
 	PyList_SetItem(rows, i, row);			/* steals row, frees the ping's ref */
       }
       if ( b == 0 && self->csv != NULL )
-      { if ( (text = self->csv->lines_bytes(rows)) == NULL )
-	  b = -1;
-	else
-	{ b = write_all(r[R_sonar_raw], text);
-	  Py_DECREF(text);
-	}
+      { if ( (b = self->csv->buffer_lines(r[R_sonar_buf], rows)) > 0 )
+	  b = self->csv->buffer_write_to(r[R_sonar_buf], r[R_sonar_raw]);
       } else if ( b == 0 )
       { PyObject *a[1] = { rows };
 	text = PyObject_Vectorcall(r[R_csv_lines], a, 1, NULL);
@@ -1504,15 +1462,24 @@ Tick_init(Tick *self, PyObject *args, PyObject *kwds)
   { PyErr_SetString(PyExc_TypeError, "Tick: handlers and phase must be dicts, received a type");
     return -1;
   }
-  /* the logs written from here: sim/_csvrow.cc's bytes handed to each
-     LineLog's own raw write (engine/fused.py gives the capsule and the two
-     bound writes only when both logs are plain LineLogs); else None, and
-     the lines go through csv_line_mapped / csv_lines and LineLog.write */
+  /* the logs written from here: sim/_csvrow.cc's lines added to each
+     LineLog's own pending lines (its `_lines`, a sim._csvrow.LineBuffer)
+     and handed to its own raw write when due (engine/fused.py gives the
+     capsule, the two buffers and the two bound writes only when both logs
+     are plain LineLogs); else None, and the lines go through
+     csv_line_mapped / csv_lines and LineLog.write */
   self->csv = NULL;
-  if ( self->r[R_csv_api] != Py_None && self->r[R_tel_raw] != Py_None && self->r[R_sonar_raw] != Py_None )
-  { self->csv = PyCapsule_GetPointer(self->r[R_csv_api], CSVROW_API_NAME);
-    if ( self->csv == NULL )
+  if ( self->r[R_csv_api] != Py_None && self->r[R_tel_raw] != Py_None && self->r[R_sonar_raw] != Py_None &&
+       self->r[R_tel_buf] != Py_None && self->r[R_sonar_buf] != Py_None )
+  { const csvrow_api *api = PyCapsule_GetPointer(self->r[R_csv_api], CSVROW_API_NAME);
+    if ( api == NULL )
       return -1;
+    if ( api->buffer_type == NULL || !Py_IS_TYPE(self->r[R_tel_buf], api->buffer_type) ||
+	 !Py_IS_TYPE(self->r[R_sonar_buf], api->buffer_type) )
+    { PyErr_SetString(PyExc_TypeError, "Tick: tel_buf and sonar_buf must be sim._csvrow.LineBuffer objects");
+      return -1;
+    }
+    self->csv = api;
   }
   { PyObject *time = PyImport_ImportModule("time"), *pc = NULL;
     if ( time == NULL || (pc = PyObject_GetAttrString(time, "perf_counter")) == NULL )

@@ -89,24 +89,29 @@ def _closure(fn) -> dict:
 
 def _log_writes(ss) -> dict:
     """The compiled tick's way to the world's two logs: sim/_csvrow.cc's C API
-    (the same text, as bytes) and each `LineLog`'s raw write, when the
-    formatting is compiled and both logs are plain LineLogs whose ``write``
-    is the class's; else None each, and the tick calls ``csv_line_mapped`` /
+    (the same text, added straight to each `LineLog`'s pending lines, its
+    ``_lines``) and each LineLog's raw write (for when they are due), when
+    the formatting is compiled and both logs are plain LineLogs whose
+    ``write`` and ``flush`` are the class's, each with a compiled
+    ``LineBuffer``; else None each, and the tick calls ``csv_line_mapped`` /
     ``csv_lines`` and ``LineLog.write`` as `SimService.step` does.
 
-    Safe to hold: ``_raw_write`` is the file's own bound ``write``, set once in
-    ``LineLog.__init__`` and written by nobody after; a closed file raises
-    from it as from ``LineLog.write``."""
+    Safe to hold: ``_raw_write`` is the file's own bound ``write`` and
+    ``_lines`` its buffer, each set once in ``LineLog.__init__`` and written
+    by nobody after; a closed log raises from them as from ``LineLog.write``
+    (the buffer's ValueError)."""
     from sim import csvrow
-    none = {"csv_api": None, "tel_raw": None, "sonar_raw": None}
+    none = {"csv_api": None, "tel_raw": None, "sonar_raw": None, "tel_buf": None, "sonar_buf": None}
     if not csvrow.COMPILED:
         return none
     from sim import _csvrow
     logs = (ss.telemetry, ss.sonar_log)
-    if not all(type(g) is csvrow.LineLog and "write" not in vars(g) for g in logs):
+    if not all(type(g) is csvrow.LineLog and "write" not in vars(g) and "flush" not in vars(g)
+               and type(vars(g).get("_lines")) is _csvrow.LineBuffer for g in logs):
         return none
     return {"csv_api": _csvrow.C_API, "tel_raw": ss.telemetry._raw_write,
-            "sonar_raw": ss.sonar_log._raw_write}
+            "sonar_raw": ss.sonar_log._raw_write, "tel_buf": ss.telemetry._lines,
+            "sonar_buf": ss.sonar_log._lines}
 
 
 def _t_s_reads(self):

@@ -515,6 +515,227 @@ PyObject *floats_differ(PyObject *, PyObject *buf) {
     return out;
 }
 
+// -- LineBuffer: a log's lines not yet handed to the OS -----------------
+//
+// sim.csvrow.LineLog's pending lines (its policy is there): `add` appends the
+// bytes of one write and says whether the log is due (`flush_every` writes
+// pending); `write_to(raw_write)` hands every pending byte to the file's raw
+// write (FileIO.write), the rest again after a short write, and drops from
+// the front only what the write took, so an exception (a signal's handler
+// raising inside the write) leaves the unwritten lines pending for the next
+// flush. Only whole writes are added, so the file holds whole lines between
+// flushes. The C API (sim/_csvrow_api.h) formats a line straight into it.
+// The reference is csvrow.LineBufferPython (PHOENIX_CSV_COMPILED=0).
+
+struct LineBuffer {
+    PyObject_HEAD
+    char *data;                 // PyMem_Malloc'd, cap bytes, len used
+    Py_ssize_t len, cap;
+    Py_ssize_t pending;         // writes added since the last complete write_to
+    Py_ssize_t flush_every;     // >= 1
+    int closed;
+};
+
+
+// Room for k more bytes; false with MemoryError.
+bool buffer_room(LineBuffer *b, Py_ssize_t k) {
+    if (k <= b->cap - b->len) return true;
+    if (k > PY_SSIZE_T_MAX / 2 - b->len) {
+        PyErr_NoMemory();
+        return false;
+    }
+    Py_ssize_t cap = b->cap * 2 > b->len + k ? b->cap * 2 : b->len + k;
+    if (cap < 4096) cap = 4096;
+    char *d = static_cast<char *>(PyMem_Realloc(b->data, (size_t)cap));
+    if (d == nullptr) {
+        PyErr_NoMemory();
+        return false;
+    }
+    b->data = d;
+    b->cap = cap;
+    return true;
+}
+
+// Append one write's bytes: 1 when flush_every writes are now pending, 0 if
+// not, -1 with an exception (a closed buffer: ValueError, as a closed file).
+int buffer_add(LineBuffer *b, const char *s, Py_ssize_t n) {
+    if (b->closed) {
+        PyErr_SetString(PyExc_ValueError, "I/O operation on closed file.");
+        return -1;
+    }
+    if (!buffer_room(b, n)) return -1;
+    std::memcpy(b->data + b->len, s, (size_t)n);
+    b->len += n;
+    if (b->pending < PY_SSIZE_T_MAX) b->pending++;
+    return b->pending >= b->flush_every;
+}
+
+int buffer_add_text(PyObject *buf, const Text &out) {
+    if (out.failed()) {
+        PyErr_NoMemory();
+        return -1;
+    }
+    return buffer_add(reinterpret_cast<LineBuffer *>(buf), out.data(), (Py_ssize_t)out.size());
+}
+
+// Every pending byte to raw_write (LineLog's `_raw_write`), as LineLog.write
+// wrote its text before: the rest again after a short write, until the write
+// returns None (a non-blocking file that would block: the rest is dropped, as
+// then) or all is written. 0, or -1 with the write's exception, what it did
+// not take still pending.
+int buffer_write_to(PyObject *self, PyObject *raw_write) {
+    LineBuffer *b = reinterpret_cast<LineBuffer *>(self);
+    while (b->len > 0) {
+        PyObject *chunk = PyBytes_FromStringAndSize(b->data, b->len);
+        if (chunk == nullptr) return -1;
+        PyObject *n = PyObject_CallOneArg(raw_write, chunk);
+        Py_DECREF(chunk);
+        if (n == nullptr) return -1;
+        if (n == Py_None) {         // `while n is not None and ...`
+            Py_DECREF(n);
+            b->len = 0;
+            break;
+        }
+        Py_ssize_t k = PyLong_AsSsize_t(n);
+        Py_DECREF(n);
+        if (k == -1 && PyErr_Occurred()) return -1;
+        if (k >= b->len) {
+            b->len = 0;
+            break;
+        }
+        if (k > 0) {
+            std::memmove(b->data, b->data + k, (size_t)(b->len - k));
+            b->len -= k;
+        }
+    }
+    b->pending = 0;
+    return 0;
+}
+
+// The C API's: one mapped line (csv_line_mapped's text) added.
+int buffer_mapped(PyObject *buf, PyObject *const *head, Py_ssize_t nh, PyObject *const *pairs, Py_ssize_t np) {
+    Text out;
+    if (!mapped_text(out, head, nh, pairs, np)) return -1;
+    return buffer_add_text(buf, out);
+}
+
+// The C API's: csv_lines(rows)' text added as one write.
+int buffer_lines(PyObject *buf, PyObject *rows) {
+    Text out;
+    if (!lines_text(rows, out)) return -1;
+    return buffer_add_text(buf, out);
+}
+
+PyObject *LineBuffer_new(PyTypeObject *type, PyObject *args, PyObject *kwds) {
+    static const char *kwlist[] = {"flush_every", nullptr};
+    Py_ssize_t every = 1;
+    if (!PyArg_ParseTupleAndKeywords(args, kwds, "|n:LineBuffer", const_cast<char **>(kwlist), &every))
+        return nullptr;
+    if (every < 1) {
+        PyErr_Format(PyExc_ValueError, "flush_every must be >= 1, got %zd", every);
+        return nullptr;
+    }
+    LineBuffer *b = reinterpret_cast<LineBuffer *>(type->tp_alloc(type, 0));
+    if (b == nullptr) return nullptr;
+    b->data = nullptr;
+    b->len = b->cap = b->pending = 0;
+    b->flush_every = every;
+    b->closed = 0;
+    return reinterpret_cast<PyObject *>(b);
+}
+
+void LineBuffer_dealloc(PyObject *self) {
+    LineBuffer *b = reinterpret_cast<LineBuffer *>(self);
+    PyMem_Free(b->data);
+    Py_TYPE(self)->tp_free(self);
+}
+
+PyObject *LineBuffer_add(PyObject *self, PyObject *data) {
+    if (!PyBytes_Check(data)) {
+        PyErr_Format(PyExc_TypeError, "add() takes bytes, not %.100s", Py_TYPE(data)->tp_name);
+        return nullptr;
+    }
+    int due = buffer_add(reinterpret_cast<LineBuffer *>(self), PyBytes_AS_STRING(data), PyBytes_GET_SIZE(data));
+    if (due < 0) return nullptr;
+    return PyBool_FromLong(due);
+}
+
+PyObject *LineBuffer_write_to(PyObject *self, PyObject *raw_write) {
+    if (buffer_write_to(self, raw_write) < 0) return nullptr;
+    Py_RETURN_NONE;
+}
+
+PyObject *LineBuffer_close(PyObject *self, PyObject *) {
+    reinterpret_cast<LineBuffer *>(self)->closed = 1;
+    Py_RETURN_NONE;
+}
+
+PyObject *LineBuffer_pending_bytes(PyObject *self, PyObject *) {
+    LineBuffer *b = reinterpret_cast<LineBuffer *>(self);
+    return PyBytes_FromStringAndSize(b->data, b->len);
+}
+
+PyObject *LineBuffer_get_every(PyObject *self, void *) {
+    return PyLong_FromSsize_t(reinterpret_cast<LineBuffer *>(self)->flush_every);
+}
+
+int LineBuffer_set_every(PyObject *self, PyObject *v, void *) {
+    if (v == nullptr) {
+        PyErr_SetString(PyExc_AttributeError, "flush_every cannot be deleted");
+        return -1;
+    }
+    Py_ssize_t every = PyNumber_AsSsize_t(v, PyExc_OverflowError);
+    if (every == -1 && PyErr_Occurred()) return -1;
+    if (every < 1) {
+        PyErr_Format(PyExc_ValueError, "flush_every must be >= 1, got %zd", every);
+        return -1;
+    }
+    reinterpret_cast<LineBuffer *>(self)->flush_every = every;
+    return 0;
+}
+
+PyObject *LineBuffer_get_pending(PyObject *self, void *) {
+    return PyLong_FromSsize_t(reinterpret_cast<LineBuffer *>(self)->pending);
+}
+
+PyObject *LineBuffer_get_closed(PyObject *self, void *) {
+    return PyBool_FromLong(reinterpret_cast<LineBuffer *>(self)->closed);
+}
+
+PyMethodDef LineBuffer_methods[] = {
+    {"add", LineBuffer_add, METH_O,
+     "add(data) -> True when flush_every writes are pending: one write's bytes appended"},
+    {"write_to", LineBuffer_write_to, METH_O,
+     "write_to(raw_write): every pending byte handed to raw_write (short writes: the rest again)"},
+    {"close", LineBuffer_close, METH_NOARGS, "close(): later adds raise ValueError"},
+    {"pending_bytes", LineBuffer_pending_bytes, METH_NOARGS, "pending_bytes() -> the bytes not yet written"},
+    {nullptr, nullptr, 0, nullptr},
+};
+
+PyGetSetDef LineBuffer_getset[] = {
+    {"flush_every", LineBuffer_get_every, LineBuffer_set_every,
+     "writes pending that make the log due (>= 1; 1: each write at once)", nullptr},
+    {"pending", LineBuffer_get_pending, nullptr, "writes added since the last write_to", nullptr},
+    {"closed", LineBuffer_get_closed, nullptr, "whether close() was called", nullptr},
+    {nullptr, nullptr, nullptr, nullptr, nullptr},
+};
+
+PyType_Slot LineBuffer_slots[] = {
+    {Py_tp_doc, const_cast<char *>("LineBuffer(flush_every=1): a log's lines not yet handed to the OS "
+                                   "(sim.csvrow.LineLog's)")},
+    {Py_tp_new, reinterpret_cast<void *>(LineBuffer_new)},
+    {Py_tp_dealloc, reinterpret_cast<void *>(LineBuffer_dealloc)},
+    {Py_tp_methods, LineBuffer_methods},
+    {Py_tp_getset, LineBuffer_getset},
+    {0, nullptr},
+};
+
+PyType_Spec LineBuffer_spec = {"sim._csvrow.LineBuffer", sizeof(LineBuffer), 0, Py_TPFLAGS_DEFAULT, LineBuffer_slots};
+
+// the type, made once by the module's init (a heap type, never freed: the
+// module holds it and C_API points to it)
+PyTypeObject *LineBufferType = nullptr;
+
 // -- the C API (sim/_csvrow_api.h): the same text as bytes ---------------
 
 PyObject *to_bytes(const Text &out) {
@@ -537,7 +758,8 @@ PyObject *lines_bytes(PyObject *rows) {
     return to_bytes(out);
 }
 
-const csvrow_api C_API = {mapped_bytes, lines_bytes};
+// buffer_type is set by the module's init, before the capsule is made
+csvrow_api C_API = {mapped_bytes, lines_bytes, nullptr, buffer_mapped, buffer_lines, buffer_write_to};
 
 // For the tests: the C API's two functions called from Python (csv_line_mapped's
 // and csv_lines' arguments), so that their bytes can be compared with the text's.
@@ -596,9 +818,18 @@ PyModuleDef module = {PyModuleDef_HEAD_INIT, "_csvrow", "CSV lines of log rows (
 }  // namespace
 
 PyMODINIT_FUNC PyInit__csvrow(void) {
+    if (LineBufferType == nullptr) {
+        LineBufferType = reinterpret_cast<PyTypeObject *>(PyType_FromSpec(&LineBuffer_spec));
+        if (LineBufferType == nullptr) return nullptr;
+        C_API.buffer_type = LineBufferType;
+    }
     PyObject *m = PyModule_Create(&module);
     if (m == nullptr) return nullptr;
-    PyObject *cap = PyCapsule_New(const_cast<csvrow_api *>(&C_API), CSVROW_API_NAME, nullptr);
+    if (PyModule_AddObjectRef(m, "LineBuffer", reinterpret_cast<PyObject *>(LineBufferType)) < 0) {
+        Py_DECREF(m);
+        return nullptr;
+    }
+    PyObject *cap = PyCapsule_New(&C_API, CSVROW_API_NAME, nullptr);
     if (cap == nullptr || PyModule_AddObject(m, "C_API", cap) < 0) {
         Py_XDECREF(cap);
         Py_DECREF(m);

@@ -5,7 +5,8 @@
     the formatting: sim/_csvrow.cc), handed back as its UTF-8 bytes, the
     bytes `sim.csvrow.LineLog.write` would write for that text: no str is
     made and encoded again, and the caller passes its cells as an array,
-    not as tuples made for the call. */
+    not as tuples made for the call.  Or added straight to a log's
+    LineBuffer (the lines not yet written), and that buffer written. */
 
 #ifndef PHOENIX_CSVROW_API_H
 #define PHOENIX_CSVROW_API_H
@@ -24,6 +25,21 @@ typedef struct
 			    PyObject *const *pairs, Py_ssize_t npairs);
   /* csv_lines(rows) as bytes (rows: a sequence of sequences of cells) */
   PyObject *(*lines_bytes)(PyObject *rows);
+  /* sim._csvrow.LineBuffer, the pending lines of a sim.csvrow.LineLog
+     (its `_lines`); the three functions below take one (checked by the
+     caller: Py_IS_TYPE(buf, buffer_type)) */
+  PyTypeObject *buffer_type;
+  /* mapped_bytes' line added to buf as one write: 1 when buf is then due
+     (flush_every writes pending), 0 if not, -1 with an exception (nothing
+     added; ValueError for a closed buffer) */
+  int (*buffer_mapped)(PyObject *buf, PyObject *const *head, Py_ssize_t nhead,
+		       PyObject *const *pairs, Py_ssize_t npairs);
+  /* lines_bytes' text added to buf as one write: as buffer_mapped */
+  int (*buffer_lines)(PyObject *buf, PyObject *rows);
+  /* every pending byte of buf handed to raw_write (a file's raw write:
+     the rest again after a short write); 0, or -1 with its exception, the
+     bytes it did not take still pending */
+  int (*buffer_write_to)(PyObject *buf, PyObject *raw_write);
 } csvrow_api;
 
 #endif

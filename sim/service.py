@@ -44,7 +44,7 @@ from run.runlog import CsvLog
 from bridge.service import DEFAULT_BIND, DEFER, Service
 
 from . import dynamics
-from .csvrow import LineLog, csv_line_mapped, csv_lines
+from .csvrow import LOCKSTEP_FLUSH_EVERY, LineLog, csv_line_mapped, csv_lines
 from .scenario import load_scenario, parse_overrides
 from .world import World, WorldEnded
 
@@ -163,6 +163,10 @@ class SimService:
             raise ValueError("warp must be positive")
         self.mode = msg["mode"]
         self.warp = msg["warp"]
+        # lockstep: the logs' lines go to the OS every LOCKSTEP_FLUSH_EVERY ticks (and
+        # at stop and close); real time: each tick's at once
+        every = LOCKSTEP_FLUSH_EVERY if self.mode == "lockstep" else 1
+        self.telemetry.flush_every = self.sonar_log.flush_every = every
         # the lockstep relay of the estimate and the nav (docs/INTERFACES.md), when
         # both peers' clients can attach (the sockets' and the in-process engine's)
         self.relay = (self.mode == "lockstep" and getattr(self.tactical, "attaches", False)
@@ -417,6 +421,8 @@ class SimService:
         self.running = False
         self.ended = True
         self.reason = reason
+        self.telemetry.flush()          # the run's last lines on disk now, not at close
+        self.sonar_log.flush()
         n = max(1, self.tick)
         self.svc.log(f"stopped at t={self.world.t_s:.1f} s after {self.tick} ticks: {reason}; "
                      + ", ".join(f"{k} {1e6 * v / n:.0f} us/tick" for k, v in self.cost_s.items()))

@@ -310,3 +310,112 @@ def test_mapped_cells_found_by_a_learned_walk_are_the_lookups_cells():
                 c_mapped((1.0,), ((m, keys),))
             continue
         assert c_mapped((1.0,), ((m, keys),)) == want, case
+
+
+def _buffer_kinds():
+    kinds = [csvrow.LineBufferPython]
+    if BUILT:
+        from sim import _csvrow
+        kinds.append(_csvrow.LineBuffer)
+    return kinds
+
+
+def test_the_compiled_line_buffer_is_the_python_ones():
+    """sim/_csvrow.cc's LineBuffer against csvrow.LineBufferPython on random
+    adds and writes to raw writes that take all, a few bytes, nothing (0),
+    None (a file that would block) or raise part-way: the same answers of
+    `add`, the same bytes handed over in the same calls, the same pending
+    writes and bytes after every step, the same errors."""
+    if not BUILT:
+        pytest.skip("sim/_csvrow.so not built")
+    rnd = random.Random(19)
+    for case in range(300):
+        every = rnd.randint(1, 6)
+        bufs = [kind(every) for kind in _buffer_kinds()]
+        calls = [[] for _ in bufs]
+        plan = []                                   # the raw write's answers, the same for both
+        for step in range(rnd.randint(1, 40)):
+            if rnd.random() < 0.7:
+                data = bytes(rnd.randrange(256) for _ in range(rnd.randint(0, 30)))
+                got = [b.add(data) for b in bufs]
+                assert got[0] == got[1] and type(got[1]) is bool
+            else:
+                plan = [rnd.choice(["all", "all", "few", "zero", "none", "raise"]) for _ in range(200)]
+                outs = []
+                for b, seen in zip(bufs, calls):
+                    answers = iter(plan + ["all"] * 1000)
+
+                    def raw(d, seen=seen, answers=answers):
+                        a = next(answers)
+                        seen.append((a, bytes(d)))
+                        if a == "raise":
+                            raise OSError("disk")
+                        return {"all": len(d), "few": min(len(d), 3), "zero": 0, "none": None}[a]
+                    try:
+                        b.write_to(raw)
+                        outs.append(None)
+                    except OSError as exc:
+                        outs.append(str(exc))
+                assert outs[0] == outs[1]
+                assert calls[0] == calls[1]
+            assert bufs[0].pending == bufs[1].pending
+            assert bufs[0].pending_bytes() == bufs[1].pending_bytes()
+        for b in bufs:
+            b.close()
+            assert b.closed
+            with pytest.raises(ValueError, match="closed file"):
+                b.add(b"x\n")
+            with pytest.raises(TypeError):
+                type(b)(1).add("text, not bytes")
+            for bad in (0, -3):
+                with pytest.raises(ValueError, match="flush_every"):
+                    type(b)(bad)
+                with pytest.raises(ValueError, match="flush_every"):
+                    b.flush_every = bad
+            b.flush_every = 7
+            assert b.flush_every == 7
+
+
+@pytest.mark.parametrize("kind", _buffer_kinds(), ids=lambda k: k.__name__)
+def test_a_buffered_line_log_holds_whole_lines_and_writes_every_kth(tmp_path, monkeypatch, kind):
+    """With ``flush_every`` K a LineLog's file holds its header and a multiple
+    of K writes at any moment, always whole lines (each write handed over in
+    one raw write every K writes), the rest at `flush` and `close`; a write
+    after close raises as a closed file does; flush_every 1 is the
+    unbuffered log's (each write at once)."""
+    monkeypatch.setattr(csvrow, "LineBuffer", kind)
+    path = tmp_path / "t.csv"
+    log = csvrow.LineLog(str(path), ["a", "b"])
+    assert type(log._lines) is kind and log.flush_every == 1
+    log.write("0.0,x\n")
+    assert path.read_bytes() == b"a,b\n0.0,x\n"
+    log.flush_every = 4
+    raws = []
+    raw = log._raw_write
+
+    def counted(d):
+        raws.append(len(d))
+        return raw(d)
+    log._raw_write = counted
+    lines = ["a,b\n", "0.0,x\n"]
+    for i in range(1, 23):
+        text = "".join(f"{i}.5,ü{j}\n" for j in range(i % 3))     # a write of 0 to 2 lines
+        log.write(text)
+        lines.append(text)
+        on_disk = path.read_bytes().decode("utf-8")
+        assert on_disk == "".join(lines[:2 + 4 * (i // 4)])
+    assert len(raws) == 5
+    log.flush()
+    assert path.read_bytes().decode("utf-8") == "".join(lines)
+    log.write("9.0,y\n")
+    log.flush_every = 1                 # pending writes as many as the new K: handed over now
+    assert path.read_bytes().decode("utf-8").endswith("9.0,y\n")
+    log.write("9.5,z\n")
+    assert path.read_bytes().decode("utf-8").endswith("9.5,z\n")
+    log.flush_every = 8
+    log.write("10.0,w\n")
+    log.close()
+    assert path.read_bytes().decode("utf-8").endswith("9.5,z\n10.0,w\n")
+    with pytest.raises(ValueError):
+        log.write("11.0,v\n")
+    log.close()

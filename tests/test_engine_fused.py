@@ -418,3 +418,92 @@ def test_the_costs_are_the_pythons_sums_bit_for_bit(tmp_path, recorder, monkeypa
     monkeypatch.setattr(sim_service, "_clock", clock)
     py, c = _both(tmp_path, recorder, 300, before_tick=lambda t, eng: t == 0 and k.__setitem__(0, 0))
     assert c[3] == (300, 0) and py[1]["cost"] is not None    # _both compared the two cost reprs
+
+
+def test_the_logs_lines_wait_and_go_to_the_os_at_the_same_writes_either_way(tmp_path, recorder, monkeypatch):
+    """In lockstep the world's two logs hand their lines to the OS every
+    `sim.csvrow.LOCKSTEP_FLUSH_EVERY` writes (the compiled tick adds its lines
+    to each LineLog's own buffer, engine/_fused.c): the Python run, the
+    compiled run and a run that mixes them make the same raw writes of the
+    same sizes, and before every tick each file on disk is its final bytes
+    cut after a whole line, at most K - 1 writes behind."""
+    from sim import csvrow
+    every = csvrow.LOCKSTEP_FLUSH_EVERY
+    assert every > 1
+    init = csvrow.LineLog.__init__
+    writes: dict = {}
+
+    def counted_init(self, path, columns):
+        init(self, path, columns)
+        raw, name = self._raw_write, os.path.basename(path)
+
+        def counted(data):
+            writes.setdefault(name, []).append(len(data))
+            return raw(data)
+        self._raw_write = counted
+    monkeypatch.setattr(csvrow.LineLog, "__init__", counted_init)
+    disk: list = []
+
+    def look(k, eng):
+        seen = {}
+        for name, log in (("telemetry.csv", eng.sim.telemetry), ("sonar.csv", eng.sim.sonar_log)):
+            with open(log.fh.name, "rb") as fh:
+                seen[name] = fh.read()
+        disk.append(seen)
+    runs = {}
+    for label, compiled, mix in (("py", False, None), ("c", True, None), ("mix", True, random.Random(5))):
+        writes.clear()
+        disk.clear()
+        recorder.clear()
+        logs, state, outcome, counts = _run(tmp_path, label, compiled, 300, mix=mix, before_tick=look)
+        runs[label] = (logs, state, dict(writes), list(disk))
+        for k, seen in enumerate(disk):
+            for name, data in seen.items():
+                assert logs[name].startswith(data) and data.endswith(b"\n"), (label, k, name)
+            behind = logs["telemetry.csv"][len(seen["telemetry.csv"]):].count(b"\n")
+            assert (300 - k) <= behind < (300 - k) + every, (label, k, behind)
+        if compiled:
+            assert counts[0] > 100, counts
+    assert runs["py"][0] == runs["c"][0] == runs["mix"][0]
+    assert runs["py"][2] == runs["c"][2] == runs["mix"][2]
+    assert runs["py"][3] == runs["c"][3] == runs["mix"][3]
+    assert len(runs["py"][2]["telemetry.csv"]) == 300 // every + 1      # every K ticks, and the rest at close
+
+
+@pytest.mark.parametrize("where", ["between_ticks", "inside_the_world_step"])
+def test_sigterm_leaves_every_line_written_either_way(tmp_path, monkeypatch, where):
+    """SIGTERM with the engine's handlers (``install_signal_handlers(interrupt=True)``,
+    as `engine.inproc.main` installs them) raises SystemExit wherever the run
+    is, and the engine's ``finally`` (its close) hands the lines still waiting
+    to the OS: the telemetry has a line for every tick that made one, the
+    same bytes from the Python and the compiled tick."""
+    import signal
+    from sim.world import World as W
+    step = W.step
+    state = {"eng": None, "k": 0}
+
+    def stepping(self, volts):
+        if where == "inside_the_world_step" and state["k"] == 100:
+            signal.raise_signal(signal.SIGTERM)
+        return step(self, volts)
+    monkeypatch.setattr(W, "step", stepping)
+
+    def before(k, eng):
+        state["k"] = k
+        if k == 0:
+            eng.sim.svc.install_signal_handlers(interrupt=True)
+        if where == "between_ticks" and k == 100:
+            signal.raise_signal(signal.SIGTERM)
+    got = {}
+    saved = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        for label, compiled in (("py", False), ("c", True)):
+            with pytest.raises(SystemExit):
+                _run(tmp_path, label, compiled, 300, before_tick=before)
+            with open(tmp_path / label / "telemetry.csv", "rb") as fh:
+                got[label] = fh.read()
+    finally:
+        for s, h in saved.items():
+            signal.signal(s, h)
+    assert got["py"] == got["c"]
+    assert got["c"].count(b"\n") == 1 + (100 if where == "between_ticks" else 101)
