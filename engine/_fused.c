@@ -1113,7 +1113,13 @@ tact_replied:
     if ( pings == NULL )
       goto error;
     b = PyObject_SetAttr(ss, s_pings, pings);
-    if ( b == 0 && (b = PyObject_IsTrue(pings)) > 0 )
+    if ( b == 0 && (b = PyObject_IsTrue(pings)) > 0 && self->csv != NULL &&
+	 (b = self->csv->buffer_pings(r[R_sonar_buf], pings)) != -2 )
+    { /* the usual pings (a list of tuples of floats): their sonar lines made
+	 from them straight into the log's pending lines, no rows made */
+      if ( b > 0 )
+	b = self->csv->buffer_write_to(r[R_sonar_buf], r[R_sonar_raw]);
+    } else if ( b == -2 || b > 0 )
     { /* the tick's sonar lines (t, bearing, range, valid) in one write */
       PyObject *rows = PySequence_List(pings), *text;
       b = rows == NULL ? -1 : 0;

@@ -626,6 +626,38 @@ int buffer_lines(PyObject *buf, PyObject *rows) {
     return buffer_add_text(buf, out);
 }
 
+// The C API's: the sonar lines of a tick's pings, csv_lines of
+// [(p[0], p[1], p[2], 1 if p[2] > 0 else 0) for p in pings] (what
+// sim.service.SimService.step writes), added as one write without the rows
+// made, when pings is a non-empty exact list of exact tuples whose first three
+// items are exact floats: then nothing here can run Python code, and the
+// cells' text is the rows'. 1 or 0 as buffer_add, -1 with an exception, -2
+// (nothing added, no exception) for pings of any other shape: the caller
+// makes the rows and calls buffer_lines.
+int buffer_pings(PyObject *buf, PyObject *pings) {
+    if (!PyList_CheckExact(pings) || PyList_GET_SIZE(pings) == 0) return -2;
+    const Py_ssize_t n = PyList_GET_SIZE(pings);
+    for (Py_ssize_t i = 0; i < n; ++i) {
+        PyObject *p = PyList_GET_ITEM(pings, i);
+        if (!PyTuple_CheckExact(p) || PyTuple_GET_SIZE(p) < 3) return -2;
+        for (int j = 0; j < 3; ++j)
+            if (!PyFloat_CheckExact(PyTuple_GET_ITEM(p, j))) return -2;
+    }
+    Text out;
+    out.reserve(80 * (size_t)n);
+    for (Py_ssize_t i = 0; i < n; ++i) {
+        PyObject *p = PyList_GET_ITEM(pings, i);
+        const double range = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(p, 2));
+        for (int j = 0; j < 3; ++j) {
+            append_float(out, PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(p, j)));
+            out += ',';
+        }
+        out += range > 0 ? '1' : '0';           // a NaN: not > 0, as in Python
+        out += '\n';
+    }
+    return buffer_add_text(buf, out);
+}
+
 PyObject *LineBuffer_new(PyTypeObject *type, PyObject *args, PyObject *kwds) {
     static const char *kwlist[] = {"flush_every", nullptr};
     Py_ssize_t every = 1;
@@ -759,7 +791,8 @@ PyObject *lines_bytes(PyObject *rows) {
 }
 
 // buffer_type is set by the module's init, before the capsule is made
-csvrow_api C_API = {mapped_bytes, lines_bytes, nullptr, buffer_mapped, buffer_lines, buffer_write_to};
+csvrow_api C_API = {mapped_bytes, lines_bytes, nullptr, buffer_mapped, buffer_lines, buffer_write_to,
+                     buffer_pings};
 
 // For the tests: the C API's two functions called from Python (csv_line_mapped's
 // and csv_lines' arguments), so that their bytes can be compared with the text's.
@@ -794,6 +827,19 @@ PyObject *py_mapped_bytes(PyObject *, PyObject *const *args, Py_ssize_t nargs) {
 }
 
 PyObject *py_lines_bytes(PyObject *, PyObject *rows) { return C_API.lines_bytes(rows); }
+// For the tests: buffer_pings(buf, pings) -> True / False (added; due or not),
+// None (not the usual shape: nothing added).
+PyObject *py_buffer_pings(PyObject *, PyObject *const *args, Py_ssize_t nargs) {
+    if (nargs != 2 || !Py_IS_TYPE(args[0], LineBufferType)) {
+        PyErr_SetString(PyExc_TypeError, "buffer_pings(buf, pings) takes a LineBuffer and the pings");
+        return nullptr;
+    }
+    int r = buffer_pings(args[0], args[1]);
+    if (r == -1) return nullptr;
+    if (r == -2) Py_RETURN_NONE;
+    return PyBool_FromLong(r);
+}
+
 
 PyMethodDef methods[] = {
     {"csv_line", csv_line, METH_O, "csv_line(row) -> one CSV line (newline included) of a sequence of cells"},
@@ -804,6 +850,8 @@ PyMethodDef methods[] = {
     {"mapped_bytes", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)(void)>(py_mapped_bytes)),
      METH_FASTCALL, "mapped_bytes(head, parts) -> the C API's bytes of csv_line_mapped's line, for the tests"},
     {"lines_bytes", py_lines_bytes, METH_O, "lines_bytes(rows) -> the C API's bytes of csv_lines' text, for the tests"},
+    {"buffer_pings", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)(void)>(py_buffer_pings)),
+     METH_FASTCALL, "buffer_pings(buf, pings) -> the C API's sonar lines added (True/False: due), None: not usual"},
     {"float_repr", float_repr, METH_O, "float_repr(x) -> repr(float(x)), for the tests"},
     {"float_repr_tochars", float_repr_tochars, METH_O,
      "float_repr_tochars(x) -> repr(float(x)) from std::to_chars' digits (the former way), for the tests"},

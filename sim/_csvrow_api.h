@@ -40,6 +40,13 @@ typedef struct
      the rest again after a short write); 0, or -1 with its exception, the
      bytes it did not take still pending */
   int (*buffer_write_to)(PyObject *buf, PyObject *raw_write);
+  /* the sonar lines of a tick's pings, csv_lines of
+     [(p[0], p[1], p[2], 1 if p[2] > 0 else 0) for p in pings], added to buf
+     as one write without the rows made, when pings is a non-empty exact
+     list of exact tuples whose first three items are exact floats: 1 or 0
+     as buffer_mapped, -1 with an exception; -2 (nothing added, no
+     exception) for pings of any other shape */
+  int (*buffer_pings)(PyObject *buf, PyObject *pings);
 } csvrow_api;
 
 #endif

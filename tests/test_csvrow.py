@@ -419,3 +419,41 @@ def test_a_buffered_line_log_holds_whole_lines_and_writes_every_kth(tmp_path, mo
     with pytest.raises(ValueError):
         log.write("11.0,v\n")
     log.close()
+
+
+@pytest.mark.skipif(not BUILT, reason="sim/_csvrow.so not built")
+def test_the_pings_sonar_lines_are_the_rows_lines():
+    """sim/_csvrow.cc's sonar lines made from a tick's pings (the C API's
+    ``buffer_pings``, engine/_fused.c's usual way) are csv_lines of the rows
+    SimService.step makes, ``(p[0], p[1], p[2], 1 if p[2] > 0 else 0)``, on
+    random and edge floats (NaN, -0.0, the infinities, negative ranges),
+    3- and 4-tuples; pings of any other shape are left alone (None, nothing
+    added) for the rows' way."""
+    from sim import _csvrow
+    rnd = random.Random(23)
+    pool = EDGES + list(_random_doubles(200, seed=9)) + [-1.0, -0.5, 1e-300, -1e-300]
+    for case in range(500):
+        pings = [tuple(rnd.choice(pool) for _ in range(rnd.choice((3, 4)))) for _ in range(rnd.randint(1, 5))]
+        buf = _csvrow.LineBuffer(2)
+        assert _csvrow.buffer_pings(buf, pings) is False
+        rows = [(p[0], p[1], p[2], 1 if p[2] > 0 else 0) for p in pings]
+        assert buf.pending_bytes() == csvrow.csv_lines_python(rows).encode()
+        assert _csvrow.buffer_pings(buf, pings) is True and buf.pending == 2
+
+    class L(list):
+        pass
+
+    class T(tuple):
+        pass
+
+    class F(float):
+        pass
+    for odd in ([], L([(1.0, 2.0, 3.0)]), [T((1.0, 2.0, 3.0))], [(1.0, 2.0)], [(1.0, 2.0, 3)],
+                [(F(1.0), 2.0, 3.0)], [(1.0, 2.0, 3.0), [1.0, 2.0, 3.0]], ((1.0, 2.0, 3.0),)):
+        buf = _csvrow.LineBuffer()
+        assert _csvrow.buffer_pings(buf, odd) is None, odd
+        assert buf.pending == 0 and buf.pending_bytes() == b""
+    closed = _csvrow.LineBuffer()
+    closed.close()
+    with pytest.raises(ValueError, match="closed"):
+        _csvrow.buffer_pings(closed, [(1.0, 2.0, 3.0)])

@@ -507,3 +507,41 @@ def test_sigterm_leaves_every_line_written_either_way(tmp_path, monkeypatch, whe
             signal.signal(s, h)
     assert got["py"] == got["c"]
     assert got["c"].count(b"\n") == 1 + (100 if where == "between_ticks" else 101)
+
+
+def test_pings_of_other_shapes_give_the_python_ticks_sonar_lines(tmp_path, recorder, monkeypatch):
+    """The compiled tick makes the usual pings' sonar lines straight from them
+    (a list of tuples of floats: sim/_csvrow.cc ``buffer_pings``); pings of
+    any other shape (lists for tuples, a tuple of pings, a tuple subclass, a
+    range that is a float subclass) take the rows' way, and every way gives the Python
+    tick's bytes."""
+    from sim.world import World as W
+    step = W.step
+    n = {"k": 0}
+
+    class T(tuple):
+        pass
+
+    class F(float):
+        pass
+
+    def stepping(self, volts):
+        pings = step(self, volts)
+        n["k"] += 1
+        shape = n["k"] % 5
+        if pings and shape == 1:
+            return [list(p) for p in pings]
+        if pings and shape == 2:
+            return tuple(pings)
+        if pings and shape == 3:
+            return [T(p) for p in pings]
+        if pings and shape == 4:
+            return [(p[0], p[1], F(p[2]), *p[3:]) for p in pings]
+        return pings
+    monkeypatch.setattr(W, "step", stepping)
+    py, c = _both(tmp_path, recorder, 300)
+    assert py[0]["sonar.csv"].count(b"\n") > 100
+    # an odd shape's pings make the next tick's sonar request the Python tick's;
+    # the compiled ticks are those after the usual pings, whose own step's pings
+    # are each of the odd shapes in turn
+    assert c[3][0] > 40, c[3]
