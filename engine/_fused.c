@@ -87,7 +87,8 @@
   X(csv_api) X(tel_raw) X(sonar_raw) X(tel_buf) X(sonar_buf) \
   X(clock) X(received) X(local_call) X(pending) X(dispatch_failed) \
   X(max_list) X(max_attached) \
-  X(monotonic) X(step_fn) X(svc_poll_fn) X(group_poll_fn) X(t_s_prop)
+  X(monotonic) X(step_fn) X(svc_poll_fn) X(group_poll_fn) X(t_s_prop) \
+  X(received_init) X(received_code) X(received_new) X(received_slot)
 
 enum { REFS(PHX_REF_ENUM) N_REFS };
 static const char *ref_names[N_REFS] = { REFS(PHX_REF_NAME) };
@@ -107,6 +108,7 @@ typedef struct
   int monotonic_native;			/* the group's clock is time.monotonic (see monotonic_s) */
   PyObject *nav_fields;			/* the nav key itemgetter's fields (a tuple of str), or NULL */
   PyObject *loop;			/* Tick.loop: what the world's loop calls in place of step (None, or run) */
+  unsigned int received_tag;		/* Received's version tag when found plain, or 0 (see received_new) */
 } Tick;
 
 /* -- interned names ---------------------------------------------------- */
@@ -124,7 +126,7 @@ typedef struct
   X(nav) X(msg) X(lockstep) X(sonar) X(request) X(wait_reply) X(attached) X(timeout_s) \
   X(tactical) X(world) X(run_one) X(deliver) X(serve) X(reply) X(empty_) \
   X(stopping) X(running) X(realtime) X(_next_zero_poll) X(fused) X(group) X(poll) \
-  X(_core) X(_t_now) X(t_now)
+  X(_core) X(_t_now) X(t_now) X(__new__) X(__init__)
 
 #define SDECL(n) static PyObject *s_##n;
 STRS(SDECL)
@@ -280,6 +282,37 @@ world_t_s(Tick *self, PyObject *w)
   PyObject *t = core == Py_None ? PyObject_GetAttr(w, s__t_now) : PyObject_GetAttr(core, s_t_now);
   Py_DECREF(core);
   return t;
+}
+
+/* bridge.inproc.Received(msg) (new reference).  When engine/fused.py found
+   the class plain (r[R_received_slot] not None: its metaclass `type`,
+   object's __new__, an __init__ whose instructions are `self.msg = msg`,
+   the slot `msg`; Tick_init checked that the class has these and recorded
+   its version tag, self->received_tag) and the class is unchanged since (the
+   same valid version tag: CPython gives a type a new one whenever its dict
+   or a base's changes, so an assignment of __init__, __new__ or msg is seen
+   at once; and __init__'s code the same), the object is made as the
+   class's call makes it, without __init__'s Python frame: allocated by the
+   type, its slot set through the slot's own descriptor.  Else the class is
+   called. */
+static PyObject *
+received_new(Tick *self, PyObject *msg)
+{ PyObject **r = self->r;
+  PyTypeObject *tp = (PyTypeObject *)r[R_received];
+  PyObject *slot = r[R_received_slot];
+  if ( self->received_tag != 0 && PyType_HasFeature(tp, Py_TPFLAGS_VALID_VERSION_TAG) &&
+       tp->tp_version_tag == self->received_tag && Py_IS_TYPE(tp, &PyType_Type) &&
+       PyFunction_GET_CODE(r[R_received_init]) == r[R_received_code] )
+  { PyObject *rec = tp->tp_alloc(tp, 0);
+    if ( rec == NULL )
+      return NULL;
+    if ( Py_TYPE(slot)->tp_descr_set(slot, rec, msg) < 0 )
+    { Py_DECREF(rec);
+      return NULL;
+    }
+    return rec;
+  }
+  return PyObject_CallOneArg((PyObject *)tp, msg);
 }
 
 /* client.wait_reply(call, serve=<the world's service>): the reply (new
@@ -984,7 +1017,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
       goto error;
     }
     if ( b )
-    { PyObject *rec = PyObject_CallOneArg(r[R_received], nc);
+    { PyObject *rec = received_new(self, nc);
       if ( rec == NULL || (handed_out = PyList_New(1)) == NULL )
       { Py_XDECREF(rec);
 	Py_DECREF(nc);
@@ -1487,6 +1520,19 @@ Tick_init(Tick *self, PyObject *args, PyObject *kwds)
       return -1;
     }
     self->csv = api;
+  }
+  /* Received made without its call (received_new): the parts engine/fused.py
+     found are still the class's now; its version tag (a lookup assigns one) */
+  self->received_tag = 0;
+  if ( self->r[R_received_slot] != Py_None )
+  { PyTypeObject *tp = (PyTypeObject *)self->r[R_received];
+    PyObject *init = self->r[R_received_init], *slot = self->r[R_received_slot];
+    if ( Py_IS_TYPE(tp, &PyType_Type) && PyFunction_Check(init) &&
+	 PyFunction_GET_CODE(init) == self->r[R_received_code] &&
+	 _PyType_Lookup(tp, s___init__) == init && _PyType_Lookup(tp, s___new__) == self->r[R_received_new] &&
+	 _PyType_Lookup(tp, s_msg) == slot && Py_TYPE(slot)->tp_descr_set != NULL &&
+	 PyType_HasFeature(tp, Py_TPFLAGS_VALID_VERSION_TAG) )
+      self->received_tag = tp->tp_version_tag;
   }
   { PyObject *time = PyImport_ImportModule("time"), *pc = NULL;
     if ( time == NULL || (pc = PyObject_GetAttrString(time, "perf_counter")) == NULL )

@@ -151,6 +151,36 @@ def _world_t_s():
     return prop if same else None
 
 
+def _received_init(self, msg):
+    """What engine/_fused.c's ``received_new`` does in place of `bridge.inproc.Received.__init__`."""
+    self.msg = msg
+
+
+def _received_plain() -> dict:
+    """`bridge.inproc.Received`'s parts that engine/_fused.c's ``received_new``
+    checks each time it makes one without calling the class: its ``__init__``
+    (a Python function whose instructions are `_received_init`'s) and its
+    code, the ``__new__`` it finds (object's), the ``msg`` slot; when the
+    class's metaclass is ``type``, its ``__new__`` is object's and its slots
+    are ``("msg",)``. Else None each, and the tick calls the class."""
+    import dis
+    import types
+    from bridge.inproc import Received
+    none = {"received_init": None, "received_code": None, "received_new": None, "received_slot": None}
+    init, slot = Received.__dict__.get("__init__"), Received.__dict__.get("msg")
+    if (type(Received) is not type or Received.__new__ is not object.__new__
+            or Received.__dict__.get("__slots__") != ("msg",)
+            or type(init) is not types.FunctionType or type(slot) is not types.MemberDescriptorType):
+        return none
+
+    def steps(fn):
+        return [(i.opname, i.argval) for i in dis.get_instructions(fn) if i.opname not in ("RESUME", "NOP")]
+    if steps(init) != steps(_received_init):
+        return none
+    return {"received_init": init, "received_code": init.__code__, "received_new": object.__dict__["__new__"],
+            "received_slot": slot}
+
+
 def attach(engine) -> str:
     """Give ``engine.sim`` the compiled tick when it can take the engine's
     ticks; returns what runs them (for the log): the compiled tick, or why
@@ -203,6 +233,7 @@ def attach(engine) -> str:
         "t_s_prop": _world_t_s(),
     }
     refs.update(_log_writes(ss))
+    refs.update(_received_plain())
     tick = ss.fused = _fused.Tick(refs)
     if STACK_CHUNKS and _fused.stack_chunks()["limit"] < STACK_CHUNKS_KEPT:
         _fused.keep_stack_chunks(STACK_CHUNKS_KEPT)     # for the process's life (never lowered here)

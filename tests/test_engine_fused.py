@@ -545,3 +545,79 @@ def test_pings_of_other_shapes_give_the_python_ticks_sonar_lines(tmp_path, recor
     # the compiled ticks are those after the usual pings, whose own step's pings
     # are each of the odd shapes in turn
     assert c[3][0] > 40, c[3]
+
+
+def test_a_received_made_without_its_call_is_the_calls_and_a_changed_class_is_called(tmp_path, recorder,
+                                                                                      monkeypatch):
+    """The compiled tick makes the nav's `bridge.inproc.Received` without calling
+    the class while the class is the one engine.fused found plain
+    (engine/_fused.c ``received_new``: the same object, its ``msg`` the copy);
+    an ``__init__`` put on the class mid-run is called for every later one
+    (the class's version tag changed), and both runs are the Python run."""
+    from bridge.inproc import Received
+    assert fused._received_plain()["received_slot"] is Received.__dict__["msg"]
+    calls = {"n": 0}
+    plain_init = Received.__init__
+
+    def counted_init(self, msg):
+        calls["n"] += 1
+        plain_init(self, msg)
+
+    starts = []
+
+    def before(k, eng):
+        if k == 0:
+            monkeypatch.setattr(Received, "__init__", plain_init)
+            starts.append(calls["n"])
+        if k == 150:
+            monkeypatch.setattr(Received, "__init__", counted_init)
+    py, c = _both(tmp_path, recorder, 300, before_tick=before)
+    n_py, n_c = starts[1] - starts[0], calls["n"] - starts[1]
+    # after tick 150 every Received goes through the new __init__ either way (the
+    # Python path makes one for the estimate too, the compiled tick for the nav alone)
+    assert n_py > 20 and n_c > 20
+    assert c[3][0] > 250, c[3]
+
+
+def test_a_received_class_that_is_not_plain_is_called():
+    """`engine.fused._received_plain` finds nothing (the tick then calls the
+    class) for a Received whose ``__init__`` does more, whose metaclass or
+    ``__new__`` is another, or whose slot is not ``msg``."""
+    from bridge import inproc
+    orig = inproc.Received
+
+    class Meta(type):
+        pass
+    others = []
+
+    class MoreInit:
+        __slots__ = ("msg",)
+
+        def __init__(self, msg):
+            self.msg = dict(msg)
+    others.append(MoreInit)
+
+    class OwnNew:
+        __slots__ = ("msg",)
+
+        def __new__(cls, msg):
+            return object.__new__(cls)
+
+        def __init__(self, msg):
+            self.msg = msg
+    others.append(OwnNew)
+    others.append(Meta("WithMeta", (), {"__slots__": ("msg",), "__init__": orig.__init__}))
+
+    class OtherSlot:
+        __slots__ = ("message",)
+
+        def __init__(self, msg):
+            self.msg = msg
+    others.append(OtherSlot)
+    try:
+        for cls in others:
+            inproc.Received = cls
+            assert all(v is None for v in fused._received_plain().values()), cls
+    finally:
+        inproc.Received = orig
+    assert fused._received_plain()["received_init"] is orig.__dict__["__init__"]
