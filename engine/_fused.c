@@ -68,6 +68,7 @@
 #include <structmember.h>
 #include <math.h>
 #include <stddef.h>
+#include <limits.h>
 
 #include "../sim/_csvrow_api.h"
 #include "_inproc_capi.h"
@@ -83,10 +84,11 @@
   X(ts) X(tact_svc) X(tact_handlers) X(tact_handler) X(nav) X(nav_key) X(t_eps) \
   X(accept) X(spec_act) X(spec_est) X(spec_head) X(spec_nav) \
   X(telemetry) X(sonar_log) X(csv_mapped) X(csv_lines) X(truth_cols) X(report_cols) \
-  X(csv_api) X(tel_raw) X(sonar_raw) \
+  X(csv_api) X(tel_raw) X(sonar_raw) X(tel_buf) X(sonar_buf) \
   X(clock) X(received) X(local_call) X(pending) X(dispatch_failed) \
   X(max_list) X(max_attached) \
-  X(monotonic) X(step_fn) X(svc_poll_fn) X(group_poll_fn) X(t_s_prop)
+  X(monotonic) X(step_fn) X(svc_poll_fn) X(group_poll_fn) X(t_s_prop) \
+  X(received_init) X(received_code) X(received_new) X(received_slot)
 
 enum { REFS(PHX_REF_ENUM) N_REFS };
 static const char *ref_names[N_REFS] = { REFS(PHX_REF_NAME) };
@@ -106,6 +108,7 @@ typedef struct
   int monotonic_native;			/* the group's clock is time.monotonic (see monotonic_s) */
   PyObject *nav_fields;			/* the nav key itemgetter's fields (a tuple of str), or NULL */
   PyObject *loop;			/* Tick.loop: what the world's loop calls in place of step (None, or run) */
+  unsigned int received_tag;		/* Received's version tag when found plain, or 0 (see received_new) */
 } Tick;
 
 /* -- interned names ---------------------------------------------------- */
@@ -123,7 +126,7 @@ typedef struct
   X(nav) X(msg) X(lockstep) X(sonar) X(request) X(wait_reply) X(attached) X(timeout_s) \
   X(tactical) X(world) X(run_one) X(deliver) X(serve) X(reply) X(empty_) \
   X(stopping) X(running) X(realtime) X(_next_zero_poll) X(fused) X(group) X(poll) \
-  X(_core) X(_t_now) X(t_now)
+  X(_core) X(_t_now) X(t_now) X(__new__) X(__init__)
 
 #define SDECL(n) static PyObject *s_##n;
 STRS(SDECL)
@@ -148,43 +151,6 @@ static PyObject *
 call1(PyObject *obj, PyObject *name, PyObject *x)
 { PyObject *a[2] = { obj, x };
   return PyObject_VectorcallMethod(name, a, 2, NULL);
-}
-
-/* sim.csvrow.LineLog.write's lines for text already encoded: `data` (bytes)
-   handed to the file's raw write (its `_raw_write`, FileIO.write), the rest
-   again after a short write, until it returns None or all is written.
-   0, or -1 with the write's exception. */
-static int
-write_all(PyObject *raw_write, PyObject *data)
-{ PyObject *chunk = Py_NewRef(data);
-  for(;;)
-  { PyObject *n = PyObject_CallOneArg(raw_write, chunk);
-    Py_ssize_t len = PyBytes_GET_SIZE(chunk), k;
-    if ( n == NULL )
-    { Py_DECREF(chunk);
-      return -1;
-    }
-    if ( n == Py_None )				/* `while n is not None and ...` */
-    { Py_DECREF(n);
-      break;
-    }
-    k = PyLong_AsSsize_t(n);
-    Py_DECREF(n);
-    if ( k == -1 && PyErr_Occurred() )
-    { Py_DECREF(chunk);
-      return -1;
-    }
-    if ( k >= len )
-      break;
-    PyObject *rest = PyBytes_FromStringAndSize(PyBytes_AS_STRING(chunk) + (k > 0 ? k : 0),
-					       len - (k > 0 ? k : 0));
-    Py_DECREF(chunk);
-    if ( rest == NULL )
-      return -1;
-    chunk = rest;
-  }
-  Py_DECREF(chunk);
-  return 0;
 }
 
 /* d[k] (new reference) as PyObject_GetItem gives it: for an exact dict its
@@ -316,6 +282,37 @@ world_t_s(Tick *self, PyObject *w)
   PyObject *t = core == Py_None ? PyObject_GetAttr(w, s__t_now) : PyObject_GetAttr(core, s_t_now);
   Py_DECREF(core);
   return t;
+}
+
+/* bridge.inproc.Received(msg) (new reference).  When engine/fused.py found
+   the class plain (r[R_received_slot] not None: its metaclass `type`,
+   object's __new__, an __init__ whose instructions are `self.msg = msg`,
+   the slot `msg`; Tick_init checked that the class has these and recorded
+   its version tag, self->received_tag) and the class is unchanged since (the
+   same valid version tag: CPython gives a type a new one whenever its dict
+   or a base's changes, so an assignment of __init__, __new__ or msg is seen
+   at once; and __init__'s code the same), the object is made as the
+   class's call makes it, without __init__'s Python frame: allocated by the
+   type, its slot set through the slot's own descriptor.  Else the class is
+   called. */
+static PyObject *
+received_new(Tick *self, PyObject *msg)
+{ PyObject **r = self->r;
+  PyTypeObject *tp = (PyTypeObject *)r[R_received];
+  PyObject *slot = r[R_received_slot];
+  if ( self->received_tag != 0 && PyType_HasFeature(tp, Py_TPFLAGS_VALID_VERSION_TAG) &&
+       tp->tp_version_tag == self->received_tag && Py_IS_TYPE(tp, &PyType_Type) &&
+       PyFunction_GET_CODE(r[R_received_init]) == r[R_received_code] )
+  { PyObject *rec = tp->tp_alloc(tp, 0);
+    if ( rec == NULL )
+      return NULL;
+    if ( Py_TYPE(slot)->tp_descr_set(slot, rec, msg) < 0 )
+    { Py_DECREF(rec);
+      return NULL;
+    }
+    return rec;
+  }
+  return PyObject_CallOneArg((PyObject *)tp, msg);
 }
 
 /* client.wait_reply(call, serve=<the world's service>): the reply (new
@@ -1020,7 +1017,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
       goto error;
     }
     if ( b )
-    { PyObject *rec = PyObject_CallOneArg(r[R_received], nc);
+    { PyObject *rec = received_new(self, nc);
       if ( rec == NULL || (handed_out = PyList_New(1)) == NULL )
       { Py_XDECREF(rec);
 	Py_DECREF(nc);
@@ -1094,17 +1091,16 @@ tact_replied:
     if ( ph == NULL )
       goto error;
     if ( self->csv != NULL )
-    { /* the line's bytes, formatted by sim/_csvrow.cc from the cells where
-	 they are (t, phase and the two dicts, each held by this call), and
-	 written as LineLog.write writes its text's UTF-8 */
+    { /* the line, formatted by sim/_csvrow.cc from the cells where they
+	 are (t, phase and the two dicts, each held by this call) straight
+	 into the log's pending lines, and those handed to the file's raw
+	 write when due: what LineLog.write does with its text's UTF-8 */
       PyObject *head2[2] = { t, ph };
       PyObject *pairs[4] = { truth, r[R_truth_cols], act, r[R_report_cols] };
-      line = self->csv->mapped_bytes(head2, 2, pairs, 2);
+      b = self->csv->buffer_mapped(r[R_tel_buf], head2, 2, pairs, 2);
       Py_DECREF(ph);
-      if ( line == NULL )
-	goto error;
-      b = write_all(r[R_tel_raw], line);
-      Py_DECREF(line);
+      if ( b > 0 )
+	b = self->csv->buffer_write_to(r[R_tel_buf], r[R_tel_raw]);
       if ( b < 0 )
 	goto error;
     } else
@@ -1151,7 +1147,13 @@ tact_replied:
     if ( pings == NULL )
       goto error;
     b = PyObject_SetAttr(ss, s_pings, pings);
-    if ( b == 0 && (b = PyObject_IsTrue(pings)) > 0 )
+    if ( b == 0 && (b = PyObject_IsTrue(pings)) > 0 && self->csv != NULL &&
+	 (b = self->csv->buffer_pings(r[R_sonar_buf], pings)) != -2 )
+    { /* the usual pings (a list of tuples of floats): their sonar lines made
+	 from them straight into the log's pending lines, no rows made */
+      if ( b > 0 )
+	b = self->csv->buffer_write_to(r[R_sonar_buf], r[R_sonar_raw]);
+    } else if ( b == -2 || b > 0 )
     { /* the tick's sonar lines (t, bearing, range, valid) in one write */
       PyObject *rows = PySequence_List(pings), *text;
       b = rows == NULL ? -1 : 0;
@@ -1183,12 +1185,8 @@ tact_replied:
 	PyList_SetItem(rows, i, row);			/* steals row, frees the ping's ref */
       }
       if ( b == 0 && self->csv != NULL )
-      { if ( (text = self->csv->lines_bytes(rows)) == NULL )
-	  b = -1;
-	else
-	{ b = write_all(r[R_sonar_raw], text);
-	  Py_DECREF(text);
-	}
+      { if ( (b = self->csv->buffer_lines(r[R_sonar_buf], rows)) > 0 )
+	  b = self->csv->buffer_write_to(r[R_sonar_buf], r[R_sonar_raw]);
       } else if ( b == 0 )
       { PyObject *a[1] = { rows };
 	text = PyObject_Vectorcall(r[R_csv_lines], a, 1, NULL);
@@ -1504,15 +1502,37 @@ Tick_init(Tick *self, PyObject *args, PyObject *kwds)
   { PyErr_SetString(PyExc_TypeError, "Tick: handlers and phase must be dicts, received a type");
     return -1;
   }
-  /* the logs written from here: sim/_csvrow.cc's bytes handed to each
-     LineLog's own raw write (engine/fused.py gives the capsule and the two
-     bound writes only when both logs are plain LineLogs); else None, and
-     the lines go through csv_line_mapped / csv_lines and LineLog.write */
+  /* the logs written from here: sim/_csvrow.cc's lines added to each
+     LineLog's own pending lines (its `_lines`, a sim._csvrow.LineBuffer)
+     and handed to its own raw write when due (engine/fused.py gives the
+     capsule, the two buffers and the two bound writes only when both logs
+     are plain LineLogs); else None, and the lines go through
+     csv_line_mapped / csv_lines and LineLog.write */
   self->csv = NULL;
-  if ( self->r[R_csv_api] != Py_None && self->r[R_tel_raw] != Py_None && self->r[R_sonar_raw] != Py_None )
-  { self->csv = PyCapsule_GetPointer(self->r[R_csv_api], CSVROW_API_NAME);
-    if ( self->csv == NULL )
+  if ( self->r[R_csv_api] != Py_None && self->r[R_tel_raw] != Py_None && self->r[R_sonar_raw] != Py_None &&
+       self->r[R_tel_buf] != Py_None && self->r[R_sonar_buf] != Py_None )
+  { const csvrow_api *api = PyCapsule_GetPointer(self->r[R_csv_api], CSVROW_API_NAME);
+    if ( api == NULL )
       return -1;
+    if ( api->buffer_type == NULL || !Py_IS_TYPE(self->r[R_tel_buf], api->buffer_type) ||
+	 !Py_IS_TYPE(self->r[R_sonar_buf], api->buffer_type) )
+    { PyErr_SetString(PyExc_TypeError, "Tick: tel_buf and sonar_buf must be sim._csvrow.LineBuffer objects");
+      return -1;
+    }
+    self->csv = api;
+  }
+  /* Received made without its call (received_new): the parts engine/fused.py
+     found are still the class's now; its version tag (a lookup assigns one) */
+  self->received_tag = 0;
+  if ( self->r[R_received_slot] != Py_None )
+  { PyTypeObject *tp = (PyTypeObject *)self->r[R_received];
+    PyObject *init = self->r[R_received_init], *slot = self->r[R_received_slot];
+    if ( Py_IS_TYPE(tp, &PyType_Type) && PyFunction_Check(init) &&
+	 PyFunction_GET_CODE(init) == self->r[R_received_code] &&
+	 _PyType_Lookup(tp, s___init__) == init && _PyType_Lookup(tp, s___new__) == self->r[R_received_new] &&
+	 _PyType_Lookup(tp, s_msg) == slot && Py_TYPE(slot)->tp_descr_set != NULL &&
+	 PyType_HasFeature(tp, Py_TPFLAGS_VALID_VERSION_TAG) )
+      self->received_tag = tp->tp_version_tag;
   }
   { PyObject *time = PyImport_ImportModule("time"), *pc = NULL;
     if ( time == NULL || (pc = PyObject_GetAttrString(time, "perf_counter")) == NULL )
@@ -1638,10 +1658,113 @@ static PyTypeObject TickType =
   .tp_members = Tick_members,
 };
 
+/* -- the frames' data-stack chunks kept (keep_stack_chunks) ------------- */
+
+/* CPython 3.11 keeps the frames of Python calls on a data stack of chunks
+   (Python/pystate.c, DATA_STACK_CHUNK_SIZE: 16 KiB), each made with
+   _PyObject_VirtualAlloc, i.e. the object arena allocator (an mmap), when a
+   call's frame does not fit in the current one, and freed (a munmap) as soon
+   as the frame at its base returns.  When the engine's tick makes its calls
+   at a depth where one of them crosses a chunk's end, every tick pays an
+   mmap, a munmap and the new pages' faults (a five_pose under `make mission`:
+   about 3 500 of each in 1 792 ticks, docs/PERFORMANCE.md 19.rest).  So the
+   arena allocator is wrapped (PyObject_SetArenaAllocator, the documented way
+   to customise it): a block of exactly that size that is freed is kept (at
+   most `chunk_limit` of them) and handed out again by the next allocation of
+   that size; every other block, and every one beyond the limit, goes to the
+   allocator found before as it did.  The blocks are the same mmap'ed memory
+   either way, nothing assumes a chunk is zeroed, and the GIL is held in both
+   calls (as for any arena), so the data stack works exactly as before, only
+   without the system calls. */
+#define PHX_STACK_CHUNK_BYTES ((size_t)16 * 1024)	/* Python/pystate.c's DATA_STACK_CHUNK_SIZE */
+#define PHX_STACK_CHUNKS_MAX 8
+
+static PyObjectArenaAllocator prev_arena;	/* the allocator found (valid once chunk_wrapped) */
+static int chunk_wrapped;
+static int chunk_limit;				/* blocks kept at most (0: none) */
+static int chunk_n;				/* blocks kept now */
+static void *chunk_kept[PHX_STACK_CHUNKS_MAX];
+static unsigned long long chunk_reused, chunk_made, chunk_freed;	/* counters (saturate) */
+
+#define SAT_INC(c) do { if ( (c) < ULLONG_MAX ) (c)++; } while (0)
+
+static void *
+chunk_alloc(void *ctx, size_t size)
+{ (void)ctx;
+  if ( size == PHX_STACK_CHUNK_BYTES )
+  { if ( chunk_n > 0 )
+    { SAT_INC(chunk_reused);
+      return chunk_kept[--chunk_n];
+    }
+    SAT_INC(chunk_made);
+  }
+  return prev_arena.alloc(prev_arena.ctx, size);
+}
+
+static void
+chunk_free(void *ctx, void *ptr, size_t size)
+{ (void)ctx;
+  if ( ptr != NULL && size == PHX_STACK_CHUNK_BYTES )
+  { if ( chunk_n < chunk_limit )
+    { chunk_kept[chunk_n++] = ptr;
+      return;
+    }
+    SAT_INC(chunk_freed);
+  }
+  prev_arena.free(prev_arena.ctx, ptr, size);
+}
+
+/* keep_stack_chunks(n): keep up to n (0..8) freed data-stack chunks for
+   the next ones (n = 0: keep none, the kept ones freed); the wrapper is put
+   in at the first call and stays (the blocks it kept or handed out must be
+   freed through it).  Returns the limit before. */
+static PyObject *
+keep_stack_chunks(PyObject *mod, PyObject *arg)
+{ (void)mod;
+  long n = PyLong_AsLong(arg);
+  if ( n == -1 && PyErr_Occurred() )
+    return NULL;
+  if ( n < 0 || n > PHX_STACK_CHUNKS_MAX )
+  { PyErr_Format(PyExc_ValueError, "keep_stack_chunks: n must be in 0..%d, got %ld", PHX_STACK_CHUNKS_MAX, n);
+    return NULL;
+  }
+  int before = chunk_limit;
+  if ( !chunk_wrapped )
+  { PyObjectArenaAllocator mine = { NULL, chunk_alloc, chunk_free };
+    PyObject_GetArenaAllocator(&prev_arena);
+    PyObject_SetArenaAllocator(&mine);
+    chunk_wrapped = 1;
+  }
+  chunk_limit = (int)n;
+  while ( chunk_n > chunk_limit )
+  { SAT_INC(chunk_freed);
+    prev_arena.free(prev_arena.ctx, chunk_kept[--chunk_n], PHX_STACK_CHUNK_BYTES);
+  }
+  return PyLong_FromLong(before);
+}
+
+/* stack_chunks() -> {"limit", "kept", "reused", "made", "freed"}: the
+   limit, the blocks kept now, and how many allocations of a chunk's size
+   were handed a kept block, went to the allocator, and frees went to it */
+static PyObject *
+stack_chunks(PyObject *mod, PyObject *unused)
+{ (void)mod; (void)unused;
+  return Py_BuildValue("{s:i,s:i,s:K,s:K,s:K}", "limit", chunk_limit, "kept", chunk_n,
+		       "reused", chunk_reused, "made", chunk_made, "freed", chunk_freed);
+}
+
+static PyMethodDef module_methods[] =
+{ { "keep_stack_chunks", keep_stack_chunks, METH_O,
+    "keep_stack_chunks(n) -> the limit before: keep up to n (0..8) freed data-stack chunks of the frames for the next" },
+  { "stack_chunks", stack_chunks, METH_NOARGS,
+    "stack_chunks() -> the kept chunks' limit and counters" },
+  { NULL, NULL, 0, NULL }
+};
+
 static struct PyModuleDef module =
 { PyModuleDef_HEAD_INIT, "engine._fused",
   "The in-process engine's usual lockstep tick in one call (engine/_fused.c, engine.fused).",
-  -1, NULL, NULL, NULL, NULL, NULL
+  -1, module_methods, NULL, NULL, NULL, NULL
 };
 
 PyMODINIT_FUNC

@@ -27,8 +27,8 @@ from __future__ import annotations
 
 import os
 
-__all__ = ["COMPILED", "COMPILED_REASON", "ENV_COMPILED", "ENV_LOOP", "LOOP_COMPILED", "attach",
-           "dispatch_failed"]
+__all__ = ["COMPILED", "COMPILED_REASON", "ENV_COMPILED", "ENV_LOOP", "ENV_STACK", "LOOP_COMPILED",
+           "STACK_CHUNKS", "STACK_CHUNKS_KEPT", "attach", "dispatch_failed"]
 
 #: The switch: ``PHOENIX_ENGINE_COMPILED=0`` runs the Python tick alone.
 ENV_COMPILED = "PHOENIX_ENGINE_COMPILED"
@@ -57,6 +57,18 @@ from sim.service import SimService as _SimService  # noqa: E402
 _LOOP_CALLS = {"step_fn": _SimService.step, "svc_poll_fn": _Service.poll, "group_poll_fn": _Group.poll}
 #: The world's loop runs its quiet turns in C (`Tick.run`) when the tick does.
 LOOP_COMPILED = COMPILED and os.environ.get(ENV_LOOP, "1") != "0"
+
+#: Freed data-stack chunks of the frames (CPython's 16 KiB blocks for the
+#: Python calls' frames) kept for the next ones once an engine has the
+#: compiled tick (`attach`; engine/_fused.c ``keep_stack_chunks``): when the
+#: tick's calls cross a chunk's end, CPython 3.11 maps a new chunk and unmaps
+#: it again at every crossing, an mmap, a munmap and the page faults, one or
+#: two a tick (docs/PERFORMANCE.md 19.rest). 2: a tick that crosses twice
+#: keeps both. At most 32 KiB held.
+STACK_CHUNKS_KEPT = 2
+#: The chunks' switch: ``PHOENIX_STACK_CHUNKS=0`` keeps none (CPython's own way).
+ENV_STACK = "PHOENIX_STACK_CHUNKS"
+STACK_CHUNKS = COMPILED and os.environ.get(ENV_STACK, "1") != "0"
 
 #: The names the execution service's ``sensors`` handler closes over
 #: (execution/service.py serve_level) that the compiled tick works on.
@@ -89,24 +101,29 @@ def _closure(fn) -> dict:
 
 def _log_writes(ss) -> dict:
     """The compiled tick's way to the world's two logs: sim/_csvrow.cc's C API
-    (the same text, as bytes) and each `LineLog`'s raw write, when the
-    formatting is compiled and both logs are plain LineLogs whose ``write``
-    is the class's; else None each, and the tick calls ``csv_line_mapped`` /
+    (the same text, added straight to each `LineLog`'s pending lines, its
+    ``_lines``) and each LineLog's raw write (for when they are due), when
+    the formatting is compiled and both logs are plain LineLogs whose
+    ``write`` and ``flush`` are the class's, each with a compiled
+    ``LineBuffer``; else None each, and the tick calls ``csv_line_mapped`` /
     ``csv_lines`` and ``LineLog.write`` as `SimService.step` does.
 
-    Safe to hold: ``_raw_write`` is the file's own bound ``write``, set once in
-    ``LineLog.__init__`` and written by nobody after; a closed file raises
-    from it as from ``LineLog.write``."""
+    Safe to hold: ``_raw_write`` is the file's own bound ``write`` and
+    ``_lines`` its buffer, each set once in ``LineLog.__init__`` and written
+    by nobody after; a closed log raises from them as from ``LineLog.write``
+    (the buffer's ValueError)."""
     from sim import csvrow
-    none = {"csv_api": None, "tel_raw": None, "sonar_raw": None}
+    none = {"csv_api": None, "tel_raw": None, "sonar_raw": None, "tel_buf": None, "sonar_buf": None}
     if not csvrow.COMPILED:
         return none
     from sim import _csvrow
     logs = (ss.telemetry, ss.sonar_log)
-    if not all(type(g) is csvrow.LineLog and "write" not in vars(g) for g in logs):
+    if not all(type(g) is csvrow.LineLog and "write" not in vars(g) and "flush" not in vars(g)
+               and type(vars(g).get("_lines")) is _csvrow.LineBuffer for g in logs):
         return none
     return {"csv_api": _csvrow.C_API, "tel_raw": ss.telemetry._raw_write,
-            "sonar_raw": ss.sonar_log._raw_write}
+            "sonar_raw": ss.sonar_log._raw_write, "tel_buf": ss.telemetry._lines,
+            "sonar_buf": ss.sonar_log._lines}
 
 
 def _t_s_reads(self):
@@ -132,6 +149,36 @@ def _world_t_s():
     except TypeError:                   # a getter that is not a Python function
         same = False
     return prop if same else None
+
+
+def _received_init(self, msg):
+    """What engine/_fused.c's ``received_new`` does in place of `bridge.inproc.Received.__init__`."""
+    self.msg = msg
+
+
+def _received_plain() -> dict:
+    """`bridge.inproc.Received`'s parts that engine/_fused.c's ``received_new``
+    checks each time it makes one without calling the class: its ``__init__``
+    (a Python function whose instructions are `_received_init`'s) and its
+    code, the ``__new__`` it finds (object's), the ``msg`` slot; when the
+    class's metaclass is ``type``, its ``__new__`` is object's and its slots
+    are ``("msg",)``. Else None each, and the tick calls the class."""
+    import dis
+    import types
+    from bridge.inproc import Received
+    none = {"received_init": None, "received_code": None, "received_new": None, "received_slot": None}
+    init, slot = Received.__dict__.get("__init__"), Received.__dict__.get("msg")
+    if (type(Received) is not type or Received.__new__ is not object.__new__
+            or Received.__dict__.get("__slots__") != ("msg",)
+            or type(init) is not types.FunctionType or type(slot) is not types.MemberDescriptorType):
+        return none
+
+    def steps(fn):
+        return [(i.opname, i.argval) for i in dis.get_instructions(fn) if i.opname not in ("RESUME", "NOP")]
+    if steps(init) != steps(_received_init):
+        return none
+    return {"received_init": init, "received_code": init.__code__, "received_new": object.__dict__["__new__"],
+            "received_slot": slot}
 
 
 def attach(engine) -> str:
@@ -186,7 +233,10 @@ def attach(engine) -> str:
         "t_s_prop": _world_t_s(),
     }
     refs.update(_log_writes(ss))
+    refs.update(_received_plain())
     tick = ss.fused = _fused.Tick(refs)
+    if STACK_CHUNKS and _fused.stack_chunks()["limit"] < STACK_CHUNKS_KEPT:
+        _fused.keep_stack_chunks(STACK_CHUNKS_KEPT)     # for the process's life (never lowered here)
     if LOOP_COMPILED:
         tick.loop = tick.run            # on the Tick, not the world service (see SimService.run)
     return COMPILED_REASON

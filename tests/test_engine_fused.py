@@ -418,3 +418,206 @@ def test_the_costs_are_the_pythons_sums_bit_for_bit(tmp_path, recorder, monkeypa
     monkeypatch.setattr(sim_service, "_clock", clock)
     py, c = _both(tmp_path, recorder, 300, before_tick=lambda t, eng: t == 0 and k.__setitem__(0, 0))
     assert c[3] == (300, 0) and py[1]["cost"] is not None    # _both compared the two cost reprs
+
+
+def test_the_logs_lines_wait_and_go_to_the_os_at_the_same_writes_either_way(tmp_path, recorder, monkeypatch):
+    """In lockstep the world's two logs hand their lines to the OS every
+    `sim.csvrow.LOCKSTEP_FLUSH_EVERY` writes (the compiled tick adds its lines
+    to each LineLog's own buffer, engine/_fused.c): the Python run, the
+    compiled run and a run that mixes them make the same raw writes of the
+    same sizes, and before every tick each file on disk is its final bytes
+    cut after a whole line, at most K - 1 writes behind."""
+    from sim import csvrow
+    every = csvrow.LOCKSTEP_FLUSH_EVERY
+    assert every > 1
+    init = csvrow.LineLog.__init__
+    writes: dict = {}
+
+    def counted_init(self, path, columns):
+        init(self, path, columns)
+        raw, name = self._raw_write, os.path.basename(path)
+
+        def counted(data):
+            writes.setdefault(name, []).append(len(data))
+            return raw(data)
+        self._raw_write = counted
+    monkeypatch.setattr(csvrow.LineLog, "__init__", counted_init)
+    disk: list = []
+
+    def look(k, eng):
+        seen = {}
+        for name, log in (("telemetry.csv", eng.sim.telemetry), ("sonar.csv", eng.sim.sonar_log)):
+            with open(log.fh.name, "rb") as fh:
+                seen[name] = fh.read()
+        disk.append(seen)
+    runs = {}
+    for label, compiled, mix in (("py", False, None), ("c", True, None), ("mix", True, random.Random(5))):
+        writes.clear()
+        disk.clear()
+        recorder.clear()
+        logs, state, outcome, counts = _run(tmp_path, label, compiled, 300, mix=mix, before_tick=look)
+        runs[label] = (logs, state, dict(writes), list(disk))
+        for k, seen in enumerate(disk):
+            for name, data in seen.items():
+                assert logs[name].startswith(data) and data.endswith(b"\n"), (label, k, name)
+            behind = logs["telemetry.csv"][len(seen["telemetry.csv"]):].count(b"\n")
+            assert (300 - k) <= behind < (300 - k) + every, (label, k, behind)
+        if compiled:
+            assert counts[0] > 100, counts
+    assert runs["py"][0] == runs["c"][0] == runs["mix"][0]
+    assert runs["py"][2] == runs["c"][2] == runs["mix"][2]
+    assert runs["py"][3] == runs["c"][3] == runs["mix"][3]
+    assert len(runs["py"][2]["telemetry.csv"]) == 300 // every + 1      # every K ticks, and the rest at close
+
+
+@pytest.mark.parametrize("where", ["between_ticks", "inside_the_world_step"])
+def test_sigterm_leaves_every_line_written_either_way(tmp_path, monkeypatch, where):
+    """SIGTERM with the engine's handlers (``install_signal_handlers(interrupt=True)``,
+    as `engine.inproc.main` installs them) raises SystemExit wherever the run
+    is, and the engine's ``finally`` (its close) hands the lines still waiting
+    to the OS: the telemetry has a line for every tick that made one, the
+    same bytes from the Python and the compiled tick."""
+    import signal
+    from sim.world import World as W
+    step = W.step
+    state = {"eng": None, "k": 0}
+
+    def stepping(self, volts):
+        if where == "inside_the_world_step" and state["k"] == 100:
+            signal.raise_signal(signal.SIGTERM)
+        return step(self, volts)
+    monkeypatch.setattr(W, "step", stepping)
+
+    def before(k, eng):
+        state["k"] = k
+        if k == 0:
+            eng.sim.svc.install_signal_handlers(interrupt=True)
+        if where == "between_ticks" and k == 100:
+            signal.raise_signal(signal.SIGTERM)
+    got = {}
+    saved = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        for label, compiled in (("py", False), ("c", True)):
+            with pytest.raises(SystemExit):
+                _run(tmp_path, label, compiled, 300, before_tick=before)
+            with open(tmp_path / label / "telemetry.csv", "rb") as fh:
+                got[label] = fh.read()
+    finally:
+        for s, h in saved.items():
+            signal.signal(s, h)
+    assert got["py"] == got["c"]
+    assert got["c"].count(b"\n") == 1 + (100 if where == "between_ticks" else 101)
+
+
+def test_pings_of_other_shapes_give_the_python_ticks_sonar_lines(tmp_path, recorder, monkeypatch):
+    """The compiled tick makes the usual pings' sonar lines straight from them
+    (a list of tuples of floats: sim/_csvrow.cc ``buffer_pings``); pings of
+    any other shape (lists for tuples, a tuple of pings, a tuple subclass, a
+    range that is a float subclass) take the rows' way, and every way gives the Python
+    tick's bytes."""
+    from sim.world import World as W
+    step = W.step
+    n = {"k": 0}
+
+    class T(tuple):
+        pass
+
+    class F(float):
+        pass
+
+    def stepping(self, volts):
+        pings = step(self, volts)
+        n["k"] += 1
+        shape = n["k"] % 5
+        if pings and shape == 1:
+            return [list(p) for p in pings]
+        if pings and shape == 2:
+            return tuple(pings)
+        if pings and shape == 3:
+            return [T(p) for p in pings]
+        if pings and shape == 4:
+            return [(p[0], p[1], F(p[2]), *p[3:]) for p in pings]
+        return pings
+    monkeypatch.setattr(W, "step", stepping)
+    py, c = _both(tmp_path, recorder, 300)
+    assert py[0]["sonar.csv"].count(b"\n") > 100
+    # an odd shape's pings make the next tick's sonar request the Python tick's;
+    # the compiled ticks are those after the usual pings, whose own step's pings
+    # are each of the odd shapes in turn
+    assert c[3][0] > 40, c[3]
+
+
+def test_a_received_made_without_its_call_is_the_calls_and_a_changed_class_is_called(tmp_path, recorder,
+                                                                                      monkeypatch):
+    """The compiled tick makes the nav's `bridge.inproc.Received` without calling
+    the class while the class is the one engine.fused found plain
+    (engine/_fused.c ``received_new``: the same object, its ``msg`` the copy);
+    an ``__init__`` put on the class mid-run is called for every later one
+    (the class's version tag changed), and both runs are the Python run."""
+    from bridge.inproc import Received
+    assert fused._received_plain()["received_slot"] is Received.__dict__["msg"]
+    calls = {"n": 0}
+    plain_init = Received.__init__
+
+    def counted_init(self, msg):
+        calls["n"] += 1
+        plain_init(self, msg)
+
+    starts = []
+
+    def before(k, eng):
+        if k == 0:
+            monkeypatch.setattr(Received, "__init__", plain_init)
+            starts.append(calls["n"])
+        if k == 150:
+            monkeypatch.setattr(Received, "__init__", counted_init)
+    py, c = _both(tmp_path, recorder, 300, before_tick=before)
+    n_py, n_c = starts[1] - starts[0], calls["n"] - starts[1]
+    # after tick 150 every Received goes through the new __init__ either way (the
+    # Python path makes one for the estimate too, the compiled tick for the nav alone)
+    assert n_py > 20 and n_c > 20
+    assert c[3][0] > 250, c[3]
+
+
+def test_a_received_class_that_is_not_plain_is_called():
+    """`engine.fused._received_plain` finds nothing (the tick then calls the
+    class) for a Received whose ``__init__`` does more, whose metaclass or
+    ``__new__`` is another, or whose slot is not ``msg``."""
+    from bridge import inproc
+    orig = inproc.Received
+
+    class Meta(type):
+        pass
+    others = []
+
+    class MoreInit:
+        __slots__ = ("msg",)
+
+        def __init__(self, msg):
+            self.msg = dict(msg)
+    others.append(MoreInit)
+
+    class OwnNew:
+        __slots__ = ("msg",)
+
+        def __new__(cls, msg):
+            return object.__new__(cls)
+
+        def __init__(self, msg):
+            self.msg = msg
+    others.append(OwnNew)
+    others.append(Meta("WithMeta", (), {"__slots__": ("msg",), "__init__": orig.__init__}))
+
+    class OtherSlot:
+        __slots__ = ("message",)
+
+        def __init__(self, msg):
+            self.msg = msg
+    others.append(OtherSlot)
+    try:
+        for cls in others:
+            inproc.Received = cls
+            assert all(v is None for v in fused._received_plain().values()), cls
+    finally:
+        inproc.Received = orig
+    assert fused._received_plain()["received_init"] is orig.__dict__["__init__"]
