@@ -68,7 +68,6 @@
 #include <structmember.h>
 #include <math.h>
 #include <stddef.h>
-#include <limits.h>
 
 #include "../sim/_csvrow_api.h"
 #include "_inproc_capi.h"
@@ -1658,113 +1657,10 @@ static PyTypeObject TickType =
   .tp_members = Tick_members,
 };
 
-/* -- the frames' data-stack chunks kept (keep_stack_chunks) ------------- */
-
-/* CPython 3.11 keeps the frames of Python calls on a data stack of chunks
-   (Python/pystate.c, DATA_STACK_CHUNK_SIZE: 16 KiB), each made with
-   _PyObject_VirtualAlloc, i.e. the object arena allocator (an mmap), when a
-   call's frame does not fit in the current one, and freed (a munmap) as soon
-   as the frame at its base returns.  When the engine's tick makes its calls
-   at a depth where one of them crosses a chunk's end, every tick pays an
-   mmap, a munmap and the new pages' faults (a five_pose under `make mission`:
-   about 3 500 of each in 1 792 ticks, docs/PERFORMANCE.md 19.rest).  So the
-   arena allocator is wrapped (PyObject_SetArenaAllocator, the documented way
-   to customise it): a block of exactly that size that is freed is kept (at
-   most `chunk_limit` of them) and handed out again by the next allocation of
-   that size; every other block, and every one beyond the limit, goes to the
-   allocator found before as it did.  The blocks are the same mmap'ed memory
-   either way, nothing assumes a chunk is zeroed, and the GIL is held in both
-   calls (as for any arena), so the data stack works exactly as before, only
-   without the system calls. */
-#define PHX_STACK_CHUNK_BYTES ((size_t)16 * 1024)	/* Python/pystate.c's DATA_STACK_CHUNK_SIZE */
-#define PHX_STACK_CHUNKS_MAX 8
-
-static PyObjectArenaAllocator prev_arena;	/* the allocator found (valid once chunk_wrapped) */
-static int chunk_wrapped;
-static int chunk_limit;				/* blocks kept at most (0: none) */
-static int chunk_n;				/* blocks kept now */
-static void *chunk_kept[PHX_STACK_CHUNKS_MAX];
-static unsigned long long chunk_reused, chunk_made, chunk_freed;	/* counters (saturate) */
-
-#define SAT_INC(c) do { if ( (c) < ULLONG_MAX ) (c)++; } while (0)
-
-static void *
-chunk_alloc(void *ctx, size_t size)
-{ (void)ctx;
-  if ( size == PHX_STACK_CHUNK_BYTES )
-  { if ( chunk_n > 0 )
-    { SAT_INC(chunk_reused);
-      return chunk_kept[--chunk_n];
-    }
-    SAT_INC(chunk_made);
-  }
-  return prev_arena.alloc(prev_arena.ctx, size);
-}
-
-static void
-chunk_free(void *ctx, void *ptr, size_t size)
-{ (void)ctx;
-  if ( ptr != NULL && size == PHX_STACK_CHUNK_BYTES )
-  { if ( chunk_n < chunk_limit )
-    { chunk_kept[chunk_n++] = ptr;
-      return;
-    }
-    SAT_INC(chunk_freed);
-  }
-  prev_arena.free(prev_arena.ctx, ptr, size);
-}
-
-/* keep_stack_chunks(n): keep up to n (0..8) freed data-stack chunks for
-   the next ones (n = 0: keep none, the kept ones freed); the wrapper is put
-   in at the first call and stays (the blocks it kept or handed out must be
-   freed through it).  Returns the limit before. */
-static PyObject *
-keep_stack_chunks(PyObject *mod, PyObject *arg)
-{ (void)mod;
-  long n = PyLong_AsLong(arg);
-  if ( n == -1 && PyErr_Occurred() )
-    return NULL;
-  if ( n < 0 || n > PHX_STACK_CHUNKS_MAX )
-  { PyErr_Format(PyExc_ValueError, "keep_stack_chunks: n must be in 0..%d, got %ld", PHX_STACK_CHUNKS_MAX, n);
-    return NULL;
-  }
-  int before = chunk_limit;
-  if ( !chunk_wrapped )
-  { PyObjectArenaAllocator mine = { NULL, chunk_alloc, chunk_free };
-    PyObject_GetArenaAllocator(&prev_arena);
-    PyObject_SetArenaAllocator(&mine);
-    chunk_wrapped = 1;
-  }
-  chunk_limit = (int)n;
-  while ( chunk_n > chunk_limit )
-  { SAT_INC(chunk_freed);
-    prev_arena.free(prev_arena.ctx, chunk_kept[--chunk_n], PHX_STACK_CHUNK_BYTES);
-  }
-  return PyLong_FromLong(before);
-}
-
-/* stack_chunks() -> {"limit", "kept", "reused", "made", "freed"}: the
-   limit, the blocks kept now, and how many allocations of a chunk's size
-   were handed a kept block, went to the allocator, and frees went to it */
-static PyObject *
-stack_chunks(PyObject *mod, PyObject *unused)
-{ (void)mod; (void)unused;
-  return Py_BuildValue("{s:i,s:i,s:K,s:K,s:K}", "limit", chunk_limit, "kept", chunk_n,
-		       "reused", chunk_reused, "made", chunk_made, "freed", chunk_freed);
-}
-
-static PyMethodDef module_methods[] =
-{ { "keep_stack_chunks", keep_stack_chunks, METH_O,
-    "keep_stack_chunks(n) -> the limit before: keep up to n (0..8) freed data-stack chunks of the frames for the next" },
-  { "stack_chunks", stack_chunks, METH_NOARGS,
-    "stack_chunks() -> the kept chunks' limit and counters" },
-  { NULL, NULL, 0, NULL }
-};
-
 static struct PyModuleDef module =
 { PyModuleDef_HEAD_INIT, "engine._fused",
   "The in-process engine's usual lockstep tick in one call (engine/_fused.c, engine.fused).",
-  -1, module_methods, NULL, NULL, NULL, NULL
+  -1, NULL, NULL, NULL, NULL, NULL
 };
 
 PyMODINIT_FUNC

@@ -27,8 +27,8 @@ from __future__ import annotations
 
 import os
 
-__all__ = ["COMPILED", "COMPILED_REASON", "ENV_COMPILED", "ENV_LOOP", "ENV_STACK", "LOOP_COMPILED",
-           "STACK_CHUNKS", "STACK_CHUNKS_KEPT", "attach", "dispatch_failed"]
+__all__ = ["COMPILED", "COMPILED_REASON", "ENV_COMPILED", "ENV_LOOP", "LOOP_COMPILED", "attach",
+           "dispatch_failed"]
 
 #: The switch: ``PHOENIX_ENGINE_COMPILED=0`` runs the Python tick alone.
 ENV_COMPILED = "PHOENIX_ENGINE_COMPILED"
@@ -57,18 +57,6 @@ from sim.service import SimService as _SimService  # noqa: E402
 _LOOP_CALLS = {"step_fn": _SimService.step, "svc_poll_fn": _Service.poll, "group_poll_fn": _Group.poll}
 #: The world's loop runs its quiet turns in C (`Tick.run`) when the tick does.
 LOOP_COMPILED = COMPILED and os.environ.get(ENV_LOOP, "1") != "0"
-
-#: Freed data-stack chunks of the frames (CPython's 16 KiB blocks for the
-#: Python calls' frames) kept for the next ones once an engine has the
-#: compiled tick (`attach`; engine/_fused.c ``keep_stack_chunks``): when the
-#: tick's calls cross a chunk's end, CPython 3.11 maps a new chunk and unmaps
-#: it again at every crossing, an mmap, a munmap and the page faults, one or
-#: two a tick (docs/PERFORMANCE.md 19.rest). 2: a tick that crosses twice
-#: keeps both. At most 32 KiB held.
-STACK_CHUNKS_KEPT = 2
-#: The chunks' switch: ``PHOENIX_STACK_CHUNKS=0`` keeps none (CPython's own way).
-ENV_STACK = "PHOENIX_STACK_CHUNKS"
-STACK_CHUNKS = COMPILED and os.environ.get(ENV_STACK, "1") != "0"
 
 #: The names the execution service's ``sensors`` handler closes over
 #: (execution/service.py serve_level) that the compiled tick works on.
@@ -235,8 +223,6 @@ def attach(engine) -> str:
     refs.update(_log_writes(ss))
     refs.update(_received_plain())
     tick = ss.fused = _fused.Tick(refs)
-    if STACK_CHUNKS and _fused.stack_chunks()["limit"] < STACK_CHUNKS_KEPT:
-        _fused.keep_stack_chunks(STACK_CHUNKS_KEPT)     # for the process's life (never lowered here)
     if LOOP_COMPILED:
         tick.loop = tick.run            # on the Tick, not the world service (see SimService.run)
     return COMPILED_REASON
