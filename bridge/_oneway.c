@@ -118,7 +118,7 @@ typedef struct
 } rf_layout;
 
 static rf_layout RF[RF_MAX_TYPES];	/* RF[kind - 1] */
-static int RF_N;			/* 0: no binary frames (not given, or a big-endian host) */
+static int RF_N;			/* 0: no binary frames (not given, beyond the limits, or a big-endian host) */
 static unsigned char *RF_BUF;		/* max_bytes, for rf_encode */
 
 static PyObject *
@@ -432,21 +432,45 @@ rf_encode(PyObject *m, PyObject *seqo)
   return out;
 }
 
+/* drop the layouts' references (RF is zeroed: every slot, given or not) */
+static void
+rf_clear(void)
+{ for(int i = 0; i < RF_MAX_TYPES; i++)
+  { Py_CLEAR(RF[i].type);
+    for(int j = 0; j < RF_MAX_FIELDS; j++)
+    { rf_field *f = &RF[i].f[j];
+      Py_CLEAR(f->name);
+      Py_CLEAR(f->last);
+      for(int k = 0; k < RF_MAX_ENUM; k++)
+	Py_CLEAR(f->values[k]);
+      f->nvalues = 0;
+    }
+    RF[i].nf = 0;
+  }
+}
+
 /* init()'s layouts: a tuple of (kind, type, ((name, field kind, values), ...)),
-   kinds 1, 2, ... in order; 0, or -1 with the error set */
+   kinds 1, 2, ... in order; 0, or -1 with the error set.  Layouts beyond
+   RF_MAX_TYPES, RF_MAX_FIELDS or RF_MAX_ENUM (a schema that grew) are not an
+   error: 0 with RF_N 0, no binary frames (frames_on() False, the ring stays
+   JSON), as on a big-endian host; the compiled receive and send are kept. */
 static int
 rf_init(PyObject *layouts)
 { Py_ssize_t nt;
 
-  if ( !PyTuple_Check(layouts) || (nt = PyTuple_GET_SIZE(layouts)) > RF_MAX_TYPES )
+  if ( !PyTuple_Check(layouts) )
     goto bad;
+  if ( (nt = PyTuple_GET_SIZE(layouts)) > RF_MAX_TYPES )
+    goto beyond;
   for(Py_ssize_t i = 0; i < nt; i++)
   { PyObject *l = PyTuple_GET_ITEM(layouts, i), *fields;
     rf_layout *L = &RF[i];
     if ( !PyTuple_Check(l) || PyTuple_GET_SIZE(l) != 3 || PyLong_AsLong(PyTuple_GET_ITEM(l, 0)) != i + 1
-	 || !PyUnicode_CheckExact(PyTuple_GET_ITEM(l, 1)) || !PyTuple_Check(fields = PyTuple_GET_ITEM(l, 2))
-	 || (L->nf = PyTuple_GET_SIZE(fields)) > RF_MAX_FIELDS )
+	 || !PyUnicode_CheckExact(PyTuple_GET_ITEM(l, 1)) || !PyTuple_Check(fields = PyTuple_GET_ITEM(l, 2)) )
       goto bad;
+    if ( PyTuple_GET_SIZE(fields) > RF_MAX_FIELDS )
+      goto beyond;
+    L->nf = PyTuple_GET_SIZE(fields);
     L->type = Py_NewRef(PyTuple_GET_ITEM(l, 1));
     for(Py_ssize_t j = 0; j < L->nf; j++)
     { PyObject *fd = PyTuple_GET_ITEM(fields, j), *vals;
@@ -454,8 +478,11 @@ rf_init(PyObject *layouts)
       long kind;
       if ( !PyTuple_Check(fd) || PyTuple_GET_SIZE(fd) != 3 || !PyUnicode_CheckExact(PyTuple_GET_ITEM(fd, 0))
 	   || (kind = PyLong_AsLong(PyTuple_GET_ITEM(fd, 1))) < 0 || kind >= FK_N
-	   || !PyTuple_Check(vals = PyTuple_GET_ITEM(fd, 2)) || (f->nvalues = PyTuple_GET_SIZE(vals)) > RF_MAX_ENUM
-	   || (kind == FK_ENUM) != (f->nvalues > 0) )
+	   || !PyTuple_Check(vals = PyTuple_GET_ITEM(fd, 2)) )
+	goto bad;
+      if ( PyTuple_GET_SIZE(vals) > RF_MAX_ENUM )
+	goto beyond;
+      if ( (kind == FK_ENUM) != ((f->nvalues = PyTuple_GET_SIZE(vals)) > 0) )
 	goto bad;
       f->name = Py_NewRef(PyTuple_GET_ITEM(fd, 0));
       f->kind = (int)kind;
@@ -479,7 +506,13 @@ rf_init(PyObject *layouts)
 #endif
   return 0;
 
+beyond:
+  rf_clear();
+  RF_N = 0;
+  return 0;
+
 bad:
+  rf_clear();
   if ( !PyErr_Occurred() )
     PyErr_SetString(PyExc_ValueError, "bridge._oneway: init() layouts are not bridge.ringframe.LAYOUTS");
   return -1;

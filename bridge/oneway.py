@@ -100,7 +100,9 @@ def load(pending_type, defer, seq_memory: int) -> None:
     if os.environ.get(FRAMES_ENV, "1") == "0":
         FRAMES_REASON = f"JSON ({FRAMES_ENV}=0)"
     elif send is None or not _oneway.frames_on():
-        FRAMES_REASON = "JSON (" + ("the wire is not compiled" if send is None else "not a little-endian host") + ")"
+        FRAMES_REASON = "JSON (" + ("the wire is not compiled" if send is None else
+                                    "not a little-endian host, or a ring type beyond bridge/_oneway.c's "
+                                    "limits: RF_MAX_TYPES, RF_MAX_FIELDS, RF_MAX_ENUM") + ")"
     else:
         FRAMES, FRAMES_REASON = ringframe.DIGEST, f"binary ({ringframe.DIGEST}, bridge/ringframe.py)"
 
