@@ -38,8 +38,11 @@ COMPILED_ENV = "PHOENIX_RING_COMPILED"
 receive = None
 send = None
 COMPILED_REASON = "not loaded"
-#: ``PHOENIX_RING_FRAMES=0``: no binary frames offered or taken (JSON frames, today's
-#: bytes), the compiled receive and send kept (``PHOENIX_RING_COMPILED=0`` turns off both).
+#: ``PHOENIX_RING_FRAMES=0``: no binary frames offered at the ring's set-up, so none are
+#: sent to or by this process's peers (JSON frames, today's bytes); the compiled receive
+#: and send kept (``PHOENIX_RING_COMPILED=0`` turns off both). A binary frame that
+#: arrives anyway is still decoded: the layout is this checkout's, and only the
+#: negotiation (`bridge.ringframe.DIGEST`) keeps a peer of another layout from sending one.
 FRAMES_ENV = "PHOENIX_RING_FRAMES"
 #: The binary frames' layout this process takes and sends (`bridge.ringframe.DIGEST`),
 #: or "" (not compiled, ``PHOENIX_RING_COMPILED=0`` or ``PHOENIX_RING_FRAMES=0``): JSON frames only.
