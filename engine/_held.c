@@ -52,6 +52,7 @@
 #include <stddef.h>
 
 #include "_inproc_capi.h"
+#include "../bridge/_zmqio_api.h"
 
 /* -- references held by a FixNav ---------------------------------------- */
 
@@ -423,6 +424,792 @@ static PyTypeObject FixNavType =
   .tp_getset = FixNav_getset,
 };
 
+/* == HeldWait: the world's wait for a reply its tick is held for ========== */
+
+/*  LocalClient.wait_reply(call, serve=svc) (bridge/inproc.py) of the world's
+    client of the tactical level.  On a held tick (the tactical level has
+    handed an event to the strategic level and holds the head command until
+    its directive comes) the wait is the Python loop
+
+      while call.reply is None:
+          the group's queued requests dispatched, first queued first;
+          the group stopping (serve given): BridgeAborted;
+          the deadline (now + call.timeout, set at the first turn that waits)
+          passed: BridgeTimeout;
+          group.poll(wait_ms): the queue again, zmq_poll of the group's
+          sockets for up to wait_ms (SERVE_SLICE_MS, or what is left of the
+          deadline), every message waiting on a ready socket handed to its
+          service's handle_frames, then the group's idle work;
+      an `error` reply raised as BridgeRefused;
+
+    which a HeldWait makes in one call, with the same reads of the same
+    attributes and module globals at the same points, the same Python calls
+    (dispatch, handle_frames, the idles, time.monotonic, the exceptions'
+    classes), and the same libzmq calls: the poll is pyzmq's zmq_poll's
+    (bridge/_zmqio.c's C API: the same wait without the GIL, the same
+    signal check and EINTR rule), the receive bridge/_zmqio.c's recv_frames.
+    It hands the call to the Python wait_reply itself, before anything
+    changed, when:
+
+      - it is not called as wait_reply(call, serve=<not None>), or `call` is
+        not a bridge.inproc.LocalCall, or the client's group is not the one
+        engine/held.py found;
+      - the stopping group (the Python raises its BridgeAborted) or the
+        reply an `error` (the Python raises its BridgeRefused): the Python
+        loop, given the call as it is then, does nothing else first.
+
+    and it calls the Python function in place of its own part, for one turn,
+    when that part is not the one engine/held.py found: Group.poll,
+    Group.run_one or Group.stopping replaced on the class, bridge.wire's
+    zmq_poll, recv_frames or has_input replaced (a profiler's wrapper sees
+    every call), a zero timeout (Group.poll's 2 ms rule), a socket that is
+    not a zmq.Socket or is closed, more than ZMQIO_POLL_MAX sockets.
+    PHOENIX_HELD_COMPILED=0 (engine/held.py) keeps the Python wait. */
+
+#define WREFS(X) \
+  X(client) X(orig) X(group) X(group_type) X(poll_fn) X(run_one_fn) X(stopping_fn) \
+  X(local_call) X(wire) X(zmq_poll) X(recv_frames) X(has_input) X(zrecv) X(socket_type) \
+  X(inproc)
+
+#define W_REF_ENUM(n) W_##n,
+enum { WREFS(W_REF_ENUM) N_WREFS };
+static const char *wref_names[N_WREFS] = { WREFS(PHX_REF_NAME) };
+
+typedef struct
+{ PyObject_HEAD
+  PyObject *r[N_WREFS];
+  const zmqio_api *zmq;			/* bridge._zmqio's C API */
+  unsigned long long done;		/* waits made here (saturates) */
+  unsigned long long python;		/* waits left to the Python wait_reply (saturates) */
+  unsigned long long python_turns;	/* turns of a wait made by a Python function (saturates) */
+  int ready;
+} HeldWait;
+
+#define W_STRS(X) \
+  X(reply) X(popleft) X(dispatch) X(stopping) X(services) X(monotonic) X(timeout) \
+  X(endpoint) X(msg_type) X(SERVE_SLICE_MS) X(poll) X(_socks) X(_by_sock) X(closed) \
+  X(underlying) X(handle_frames) X(idles) X(run_one) X(skip) X(error) \
+  X(has_input) X(zmq_poll) X(recv_frames) X(time) X(BridgeTimeout)
+
+#define WSDECL(n) static PyObject *w_##n;
+W_STRS(WSDECL)
+#undef WSDECL
+
+static PyObject *kw_skip, *thousand_int;
+
+static void
+count_sat(unsigned long long *c)
+{ if ( *c < ULLONG_MAX )
+    (*c)++;
+}
+
+/* module.name is still the function engine/held.py found (1, 0; -1 error) */
+static int
+still(PyObject *module, PyObject *name, PyObject *want)
+{ return phx_attr_is(module, name, want);
+}
+
+/* the class's attribute `name` is still `want` (a function of the class
+   found by engine/held.py): 1, 0 */
+static int
+class_still(HeldWait *self, PyObject *name, PyObject *want)
+{ PyObject *v = _PyType_Lookup((PyTypeObject *)self->r[W_group_type], name);	/* borrowed, no Python runs */
+  return v == want;
+}
+
+/* Group.run_one's body (`svc, msg, pending = self.queue.popleft();
+   svc.dispatch(msg, pending)`), or the method itself when it was replaced:
+   0, or -1 with the error */
+static int
+run_one(HeldWait *self, PyObject *group, PyObject *queue)
+{ if ( !class_still(self, w_run_one, self->r[W_run_one_fn]) )
+  { PyObject *a[1] = { group };
+    PyObject *v = PyObject_VectorcallMethod(w_run_one, a, 1 | PY_VECTORCALL_ARGUMENTS_OFFSET, NULL);
+    count_sat(&self->python_turns);
+    if ( v == NULL )
+      return -1;
+    Py_DECREF(v);
+    return 0;
+  }
+  PyObject *a[1] = { queue };
+  PyObject *item = PyObject_VectorcallMethod(w_popleft, a, 1 | PY_VECTORCALL_ARGUMENTS_OFFSET, NULL);
+  if ( item == NULL )
+    return -1;
+  PyObject *svc, *msg, *pending;
+  if ( PyTuple_CheckExact(item) && PyTuple_GET_SIZE(item) == 3 )
+  { svc = PyTuple_GET_ITEM(item, 0);
+    msg = PyTuple_GET_ITEM(item, 1);
+    pending = PyTuple_GET_ITEM(item, 2);
+  } else
+  { /* the Python unpacking's error (a queued item is always a 3-tuple) */
+    PyErr_Format(PyExc_ValueError, "engine._held.HeldWait: a queued item is not a (service, msg, pending) tuple");
+    Py_DECREF(item);
+    return -1;
+  }
+  PyObject *b[3] = { svc, msg, pending };
+  PyObject *v = PyObject_VectorcallMethod(w_dispatch, b, 3 | PY_VECTORCALL_ARGUMENTS_OFFSET, NULL);
+  Py_DECREF(item);
+  if ( v == NULL )
+    return -1;
+  Py_DECREF(v);
+  return 0;
+}
+
+/* `while self.queue: self.run_one()`: 0, or -1 */
+static int
+run_queue(HeldWait *self, PyObject *group)
+{ for(;;)
+  { PyObject *queue = PyObject_GetAttr(group, s_queue);
+    if ( queue == NULL )
+      return -1;
+    int t = PyObject_IsTrue(queue);
+    if ( t <= 0 )
+    { Py_DECREF(queue);
+      return t;
+    }
+    t = run_one(self, group, queue);
+    Py_DECREF(queue);
+    if ( t < 0 )
+      return -1;
+  }
+}
+
+/* group.stopping(): `any(s.stopping for s in self.services)`, or the
+   method when it was replaced (1, 0; -1 error) */
+static int
+group_stopping(HeldWait *self, PyObject *group)
+{ if ( !class_still(self, w_stopping, self->r[W_stopping_fn]) )
+  { PyObject *a[1] = { group };
+    PyObject *v = PyObject_VectorcallMethod(w_stopping, a, 1 | PY_VECTORCALL_ARGUMENTS_OFFSET, NULL);
+    count_sat(&self->python_turns);
+    if ( v == NULL )
+      return -1;
+    int t = PyObject_IsTrue(v);
+    Py_DECREF(v);
+    return t;
+  }
+  PyObject *services = PyObject_GetAttr(group, w_services);
+  if ( services == NULL )
+    return -1;
+  PyObject *it = PyObject_GetIter(services);
+  Py_DECREF(services);
+  if ( it == NULL )
+    return -1;
+  int found = 0;
+  PyObject *s;
+  while ( (s = PyIter_Next(it)) != NULL )
+  { PyObject *v = PyObject_GetAttr(s, w_stopping);
+    Py_DECREF(s);
+    if ( v == NULL )
+    { found = -1;
+      break;
+    }
+    found = PyObject_IsTrue(v);
+    Py_DECREF(v);
+    if ( found != 0 )
+      break;
+  }
+  Py_DECREF(it);
+  if ( found == 0 && PyErr_Occurred() )
+    return -1;
+  return found;
+}
+
+/* The libzmq handle of `sock` when it is an open zmq.Socket: 1 with *h,
+   0 (not one: the Python function polls it), -1 error */
+static int
+sock_handle(HeldWait *self, PyObject *sock, void **h)
+{ int b = PyObject_IsInstance(sock, self->r[W_socket_type]);
+  if ( b <= 0 )
+    return b;
+  PyObject *u = PyObject_GetAttr(sock, w_underlying);
+  if ( u == NULL )
+    return -1;
+  size_t v = PyLong_Check(u) ? PyLong_AsSize_t(u) : 0;
+  Py_DECREF(u);
+  if ( v == (size_t)-1 && PyErr_Occurred() )
+  { PyErr_Clear();			/* the Python function meets what this is */
+    return 0;
+  }
+  *h = (void *)v;
+  return v != 0;
+}
+
+/* wire.has_input(sock): a zero-timeout poll of the one socket, compiled
+   when wire's has_input and zmq_poll are the ones found (1, 0; -1 error) */
+static int
+has_input(HeldWait *self, PyObject *sock)
+{ PyObject **r = self->r;
+  int b = still(r[W_wire], w_has_input, r[W_has_input]);
+  if ( b > 0 )
+    b = still(r[W_wire], w_zmq_poll, r[W_zmq_poll]);
+  void *h = NULL;
+  if ( b > 0 )
+    b = sock_handle(self, sock, &h);
+  if ( b < 0 )
+    return -1;
+  if ( b == 0 )
+  { PyObject *fn = PyObject_GetAttr(r[W_wire], w_has_input);
+    if ( fn == NULL )
+      return -1;
+    PyObject *v = PyObject_CallOneArg(fn, sock);
+    Py_DECREF(fn);
+    count_sat(&self->python_turns);
+    if ( v == NULL )
+      return -1;
+    int t = PyObject_IsTrue(v);
+    Py_DECREF(v);
+    return t;
+  }
+  short ev = 1, rev = 0;		/* ZMQ_POLLIN */
+  if ( self->zmq->poll(&h, &ev, &rev, 1, 0) < 0 )
+    return -1;
+  return rev > 0;			/* bool(the list of the items with events) */
+}
+
+/* `a, b = obj` of a for loop's item: a sequence of 2 (new reference, read
+   with PySequence_Fast_GET_ITEM), or NULL with the unpacking's ValueError
+   or TypeError */
+static PyObject *
+unpack2(PyObject *obj)
+{ PyObject *seq = PySequence_Fast(obj, "cannot unpack non-iterable object");
+  if ( seq == NULL )
+    return NULL;
+  Py_ssize_t n = PySequence_Fast_GET_SIZE(seq);
+  if ( n != 2 )
+  { if ( n > 2 )
+      PyErr_SetString(PyExc_ValueError, "too many values to unpack (expected 2)");
+    else
+      PyErr_Format(PyExc_ValueError, "not enough values to unpack (expected 2, got %zd)", n);
+    Py_DECREF(seq);
+    return NULL;
+  }
+  return seq;
+}
+
+/* wire.recv_frames(sock): bridge/_zmqio.c's recv_frames(sock.underlying)
+   when wire's recv_frames is the one found and it is compiled, else the
+   Python function (new reference, or NULL) */
+static PyObject *
+recv_frames(HeldWait *self, PyObject *sock)
+{ PyObject **r = self->r;
+  int b = r[W_zrecv] != Py_None ? still(r[W_wire], w_recv_frames, r[W_recv_frames]) : 0;
+  if ( b < 0 )
+    return NULL;
+  if ( b )
+  { PyObject *u = PyObject_GetAttr(sock, w_underlying);	/* wire.recv_frames: sock.underlying */
+    if ( u == NULL )
+      return NULL;
+    PyObject *v = PyObject_CallOneArg(r[W_zrecv], u);
+    Py_DECREF(u);
+    return v;
+  }
+  PyObject *fn = PyObject_GetAttr(r[W_wire], w_recv_frames);
+  if ( fn == NULL )
+    return NULL;
+  PyObject *v = PyObject_CallOneArg(fn, sock);
+  Py_DECREF(fn);
+  count_sat(&self->python_turns);
+  return v;
+}
+
+/* The ready sockets of `socks` (the group's [(sock, POLLIN), ...]) within
+   timeout_ms: wire.zmq_poll(socks, timeout_ms)'s list, made by the C API's
+   poll when wire.zmq_poll is the one found and every item is an open
+   zmq.Socket with an int's events (new reference, or NULL) */
+static PyObject *
+ready_socks(HeldWait *self, PyObject *socks, PyObject *timeout)
+{ PyObject **r = self->r;
+  void *h[ZMQIO_POLL_MAX];
+  short ev[ZMQIO_POLL_MAX], rev[ZMQIO_POLL_MAX];
+  long tmo = 0;
+  Py_ssize_t n = 0;
+  int b = still(r[W_wire], w_zmq_poll, r[W_zmq_poll]);
+
+  if ( b > 0 )
+    b = PyList_CheckExact(socks) && PyList_GET_SIZE(socks) >= 1 && PyList_GET_SIZE(socks) <= ZMQIO_POLL_MAX;
+  if ( b > 0 )
+  { tmo = PyLong_AsLong(timeout);
+    if ( tmo == -1 && PyErr_Occurred() )
+      return NULL;
+    b = tmo > 0 && tmo <= INT_MAX;	/* pyzmq's C int timeout */
+  }
+  if ( b > 0 )
+  { n = PyList_GET_SIZE(socks);
+    for(Py_ssize_t i = 0; i < n && b > 0; i++)
+    { PyObject *it = PyList_GET_ITEM(socks, i);
+      if ( !PyTuple_CheckExact(it) || PyTuple_GET_SIZE(it) != 2 || !PyLong_CheckExact(PyTuple_GET_ITEM(it, 1)) )
+      { b = 0;
+	break;
+      }
+      long e = PyLong_AsLong(PyTuple_GET_ITEM(it, 1));
+      if ( e == -1 && PyErr_Occurred() )
+      { PyErr_Clear();
+	b = 0;
+	break;
+      }
+      if ( e < SHRT_MIN || e > SHRT_MAX )
+      { b = 0;
+	break;
+      }
+      ev[i] = (short)e;
+      Py_INCREF(it);			/* sock_handle can run Python code */
+      b = sock_handle(self, PyTuple_GET_ITEM(it, 0), &h[i]);
+      Py_DECREF(it);
+    }
+    /* the list must be the same one, unchanged, after the reads above */
+    if ( b > 0 && PyList_GET_SIZE(socks) != n )
+      b = 0;
+  }
+  if ( b < 0 )
+    return NULL;
+  if ( b == 0 )
+  { PyObject *fn = PyObject_GetAttr(r[W_wire], w_zmq_poll);
+    if ( fn == NULL )
+      return NULL;
+    PyObject *a[2] = { socks, timeout };
+    PyObject *v = PyObject_Vectorcall(fn, a, 2, NULL);
+    Py_DECREF(fn);
+    count_sat(&self->python_turns);
+    return v;
+  }
+  if ( self->zmq->poll(h, ev, rev, (int)n, tmo) < 0 )
+    return NULL;
+  PyObject *out = PyList_New(0);
+  for(Py_ssize_t i = 0; out != NULL && i < n; i++)
+  { if ( rev[i] > 0 )			/* pyzmq: only the items with events, (socket, revents) */
+    { PyObject *it = PyList_GET_ITEM(socks, i);
+      PyObject *pair = Py_BuildValue("(Oi)", PyTuple_GET_ITEM(it, 0), (int)rev[i]);
+      if ( pair == NULL || PyList_Append(out, pair) < 0 )
+	Py_CLEAR(out);
+      Py_XDECREF(pair);
+    }
+  }
+  return out;
+}
+
+/* group.poll(timeout, skip=None) with timeout an int > 0: Group.poll's
+   body, or the method itself (replaced on the class, or another timeout):
+   0, or -1 with the error */
+static int
+group_poll(HeldWait *self, PyObject *group, PyObject *timeout)
+{ int b = class_still(self, w_poll, self->r[W_poll_fn]);
+  if ( b )
+  { long t = PyLong_CheckExact(timeout) ? PyLong_AsLong(timeout) : 0;
+    if ( t == -1 && PyErr_Occurred() )
+      return -1;
+    b = t > 0;
+  }
+  if ( !b )
+  { PyObject *a[3] = { group, timeout, Py_None };
+    PyObject *v = PyObject_VectorcallMethod(w_poll, a, 2 | PY_VECTORCALL_ARGUMENTS_OFFSET, kw_skip);
+    count_sat(&self->python_turns);
+    if ( v == NULL )
+      return -1;
+    Py_DECREF(v);
+    return 0;
+  }
+  if ( run_queue(self, group) < 0 )
+    return -1;
+  /* (a timeout > 0: no zero-timeout rule) */
+  PyObject *socks = PyObject_GetAttr(group, w__socks);
+  if ( socks == NULL )
+    return -1;
+  PyObject *ready = NULL;
+  int t = PyObject_IsTrue(socks);	/* `... if socks else []` */
+  if ( t > 0 )
+    ready = ready_socks(self, socks, timeout);
+  else if ( t == 0 )
+    ready = PyList_New(0);
+  Py_DECREF(socks);
+  if ( ready == NULL )
+    return -1;
+  PyObject *it = PyObject_GetIter(ready);
+  Py_DECREF(ready);
+  if ( it == NULL )
+    return -1;
+  PyObject *pair, *by = NULL;
+  int rc = 0;
+  while ( rc == 0 && (pair = PyIter_Next(it)) != NULL )
+  { PyObject *sock = NULL, *svc = NULL;
+    PyObject *ps = unpack2(pair);
+    if ( ps == NULL )
+      rc = -1;
+    else
+    { sock = Py_NewRef(PySequence_Fast_GET_ITEM(ps, 0));
+      Py_DECREF(ps);
+      if ( (by = PyObject_GetAttr(group, w__by_sock)) == NULL || (svc = PyObject_GetItem(by, sock)) == NULL )
+	rc = -1;
+      Py_CLEAR(by);
+    }
+    Py_DECREF(pair);
+    while ( rc == 0 )			/* while not sock.closed: */
+    { PyObject *c = PyObject_GetAttr(sock, w_closed);
+      int closed = c ? PyObject_IsTrue(c) : -1;
+      Py_XDECREF(c);
+      if ( closed != 0 )
+      { rc = closed < 0 ? -1 : 0;
+	break;
+      }
+      PyObject *frames = recv_frames(self, sock);
+      if ( frames == NULL )
+      { rc = -1;
+	break;
+      }
+      PyObject *a[2] = { svc, frames };
+      PyObject *v = PyObject_VectorcallMethod(w_handle_frames, a, 2 | PY_VECTORCALL_ARGUMENTS_OFFSET, NULL);
+      Py_DECREF(frames);
+      if ( v == NULL )
+      { rc = -1;
+	break;
+      }
+      Py_DECREF(v);
+      /* if sock.closed or not wire.has_input(sock): break */
+      c = PyObject_GetAttr(sock, w_closed);
+      closed = c ? PyObject_IsTrue(c) : -1;
+      Py_XDECREF(c);
+      if ( closed != 0 )
+      { rc = closed < 0 ? -1 : 0;
+	break;
+      }
+      int more = has_input(self, sock);
+      if ( more <= 0 )
+      { rc = more;
+	break;
+      }
+    }
+    Py_XDECREF(sock);
+    Py_XDECREF(svc);
+    if ( rc < 0 )
+      break;
+  }
+  Py_DECREF(it);
+  if ( rc < 0 || PyErr_Occurred() )
+    return -1;
+  /* for svc, idle in self.idles: if svc is not skip: idle() */
+  PyObject *idles = PyObject_GetAttr(group, w_idles);
+  if ( idles == NULL )
+    return -1;
+  it = PyObject_GetIter(idles);
+  Py_DECREF(idles);
+  if ( it == NULL )
+    return -1;
+  PyObject *pr;
+  while ( rc == 0 && (pr = PyIter_Next(it)) != NULL )
+  { PyObject *seq = unpack2(pr);
+    Py_DECREF(pr);
+    if ( seq == NULL )
+    { rc = -1;
+      break;
+    }
+    if ( PySequence_Fast_GET_ITEM(seq, 0) == Py_None )	/* `svc is not skip`, skip None */
+    { Py_DECREF(seq);
+      continue;
+    }
+    PyObject *idle = Py_NewRef(PySequence_Fast_GET_ITEM(seq, 1));
+    Py_DECREF(seq);
+    PyObject *v = PyObject_CallNoArgs(idle);
+    Py_DECREF(idle);
+    if ( v == NULL )
+      rc = -1;
+    Py_XDECREF(v);
+  }
+  Py_DECREF(it);
+  return rc < 0 || PyErr_Occurred() ? -1 : 0;
+}
+
+/* `now + call.timeout`'s and the wait's arithmetic, on Python objects as
+   the Python line makes it:
+   max(0, min(SERVE_SLICE_MS, int((deadline - now) * 1000))) (new
+   reference, or NULL) */
+static PyObject *
+slice_left(PyObject *slice, PyObject *deadline, PyObject *now)
+{ PyObject *d = PyNumber_Subtract(deadline, now);
+  PyObject *ms = d ? PyNumber_Multiply(d, thousand_int) : NULL;
+  Py_XDECREF(d);
+  PyObject *i = ms ? PyNumber_Long(ms) : NULL;
+  Py_XDECREF(ms);
+  if ( i == NULL )
+    return NULL;
+  /* min(a, b): b if b < a else a; max(0, c): c if c > 0 else 0 */
+  int lt = PyObject_RichCompareBool(i, slice, Py_LT);
+  if ( lt < 0 )
+  { Py_DECREF(i);
+    return NULL;
+  }
+  PyObject *m = lt ? i : slice;
+  int gt = PyObject_RichCompareBool(m, zero_int, Py_GT);
+  PyObject *out = gt < 0 ? NULL : Py_NewRef(gt ? m : zero_int);
+  Py_DECREF(i);
+  return out;
+}
+
+static PyObject *
+HeldWait_call(HeldWait *self, PyObject *args, PyObject *kwargs)
+{ if ( !self->ready )
+  { PyErr_SetString(PyExc_TypeError, "engine._held.HeldWait: not initialised (call HeldWait(refs))");
+    return NULL;
+  }
+  PyObject **r = self->r;
+  PyObject *call, *serve = NULL;
+  /* wait_reply(call, serve=<not None>) only */
+  if ( !PyTuple_CheckExact(args) || PyTuple_GET_SIZE(args) != 1 || kwargs == NULL ||
+       !PyDict_CheckExact(kwargs) || PyDict_GET_SIZE(kwargs) != 1 )
+    goto python;
+  call = PyTuple_GET_ITEM(args, 0);
+  serve = PyDict_GetItemWithError(kwargs, s_serve);
+  if ( serve == NULL )
+  { if ( PyErr_Occurred() )
+      return NULL;
+    goto python;
+  }
+  if ( serve == Py_None || Py_TYPE(call) != (PyTypeObject *)r[W_local_call] )
+    goto python;
+  { int b = phx_attr_is(r[W_client], s_group, r[W_group]);
+    if ( b < 0 )
+      return NULL;
+    if ( !b )
+      goto python;
+  }
+
+  PyObject *group = r[W_group];
+  PyObject *deadline = NULL, *reply = NULL, *result = NULL;
+  Py_INCREF(call);
+  Py_INCREF(serve);
+  count_sat(&self->done);
+  for(;;)
+  { /* while call.reply is None: */
+    if ( (reply = PyObject_GetAttr(call, w_reply)) == NULL )
+      goto error;
+    if ( reply != Py_None )
+      break;
+    Py_CLEAR(reply);
+    /* if queue: svc, msg, pending = queue.popleft(); svc.dispatch(...); continue */
+    { PyObject *queue = PyObject_GetAttr(group, s_queue);
+      if ( queue == NULL )
+	goto error;
+      int t = PyObject_IsTrue(queue);
+      if ( t > 0 )
+      { PyObject *a[1] = { queue };
+	PyObject *item = PyObject_VectorcallMethod(w_popleft, a, 1 | PY_VECTORCALL_ARGUMENTS_OFFSET, NULL);
+	Py_DECREF(queue);
+	if ( item == NULL )
+	  goto error;
+	PyObject *seq = PySequence_Fast(item, "cannot unpack non-iterable object");
+	Py_DECREF(item);
+	if ( seq == NULL )
+	  goto error;
+	if ( PySequence_Fast_GET_SIZE(seq) != 3 )
+	{ if ( PySequence_Fast_GET_SIZE(seq) > 3 )
+	    PyErr_SetString(PyExc_ValueError, "too many values to unpack (expected 3)");
+	  else
+	    PyErr_Format(PyExc_ValueError, "not enough values to unpack (expected 3, got %zd)",
+			 PySequence_Fast_GET_SIZE(seq));
+	  Py_DECREF(seq);
+	  goto error;
+	}
+	PyObject *b[3] = { PySequence_Fast_GET_ITEM(seq, 0), PySequence_Fast_GET_ITEM(seq, 1),
+			   PySequence_Fast_GET_ITEM(seq, 2) };
+	PyObject *v = PyObject_VectorcallMethod(w_dispatch, b, 3 | PY_VECTORCALL_ARGUMENTS_OFFSET, NULL);
+	Py_DECREF(seq);
+	if ( v == NULL )
+	  goto error;
+	Py_DECREF(v);
+	continue;
+      }
+      Py_DECREF(queue);
+      if ( t < 0 )
+	goto error;
+    }
+    /* if serve is not None and group.stopping(): the Python raises BridgeAborted */
+    { int t = group_stopping(self, group);
+      if ( t < 0 )
+	goto error;
+      if ( t )
+	goto python_now;
+    }
+    /* now = time.monotonic(); the deadline; the timeout */
+    PyObject *now;
+    { PyObject *tm = PyObject_GetAttr(r[W_inproc], w_time);	/* bridge.inproc's `time` */
+      PyObject *fn = tm ? PyObject_GetAttr(tm, w_monotonic) : NULL;
+      Py_XDECREF(tm);
+      if ( fn == NULL )
+	goto error;
+      now = PyObject_CallNoArgs(fn);
+      Py_DECREF(fn);
+      if ( now == NULL )
+	goto error;
+    }
+    if ( deadline == NULL )
+    { PyObject *tmo = PyObject_GetAttr(call, w_timeout);
+      if ( tmo == NULL )
+      { Py_DECREF(now);
+	goto error;
+      }
+      if ( tmo != Py_None )
+      { deadline = PyNumber_Add(now, tmo);
+	if ( deadline == NULL )
+	{ Py_DECREF(tmo);
+	  Py_DECREF(now);
+	  goto error;
+	}
+      }
+      Py_DECREF(tmo);
+    }
+    if ( deadline != NULL )
+    { int ge = PyObject_RichCompareBool(now, deadline, Py_GE);
+      if ( ge != 0 )
+      { Py_DECREF(now);
+	if ( ge > 0 )
+	{ /* raise BridgeTimeout(self.endpoint, 1, call.msg_type) */
+	  PyObject *ep = PyObject_GetAttr(r[W_client], w_endpoint);
+	  PyObject *mt = ep ? PyObject_GetAttr(call, w_msg_type) : NULL;
+	  PyObject *cls = mt ? PyObject_GetAttr(r[W_inproc], w_BridgeTimeout) : NULL;
+	  PyObject *exc = cls ? PyObject_CallFunction(cls, "OiO", ep, 1, mt) : NULL;
+	  Py_XDECREF(cls);
+	  if ( exc != NULL )
+	  { PyErr_SetObject((PyObject *)Py_TYPE(exc), exc);
+	    Py_DECREF(exc);
+	  }
+	  Py_XDECREF(ep);
+	  Py_XDECREF(mt);
+	}
+	goto error;
+      }
+    }
+    /* wait_ms = SERVE_SLICE_MS if deadline is None else max(0, min(SERVE_SLICE_MS, ...)) */
+    PyObject *slice = PyObject_GetAttr(r[W_inproc], w_SERVE_SLICE_MS);
+    PyObject *wait_ms = slice == NULL ? NULL : deadline == NULL ? Py_NewRef(slice)
+		      : slice_left(slice, deadline, now);
+    Py_XDECREF(slice);
+    Py_DECREF(now);
+    if ( wait_ms == NULL )
+      goto error;
+    /* group.poll(wait_ms, skip=None): serve is given */
+    int rc = group_poll(self, group, wait_ms);
+    Py_DECREF(wait_ms);
+    if ( rc < 0 )
+      goto error;
+  }
+  /* an error reply: the Python raises its BridgeRefused */
+  { PyObject *ty = PyDict_CheckExact(reply) ? PyDict_GetItemWithError(reply, s_type) : NULL;
+    if ( ty == NULL && PyErr_Occurred() )
+      goto error;
+    if ( ty == NULL || !PyUnicode_CheckExact(ty) || PyUnicode_Compare(ty, w_error) == 0 )
+    { Py_CLEAR(reply);
+      goto python_now;
+    }
+  }
+  result = reply;
+  reply = NULL;
+  goto out;
+
+python_now:				/* the Python wait from here: it does nothing else first */
+  result = PyObject_Call(r[W_orig], args, kwargs);
+  goto out;
+error:
+  result = NULL;
+out:
+  Py_XDECREF(reply);
+  Py_XDECREF(deadline);
+  Py_DECREF(call);
+  Py_DECREF(serve);
+  return result;
+
+python:
+  count_sat(&self->python);
+  return PyObject_Call(r[W_orig], args, kwargs);
+}
+
+/* -- the type ------------------------------------------------------------ */
+
+static int
+HeldWait_init(HeldWait *self, PyObject *args, PyObject *kwds)
+{ PyObject *refs;
+  static char *kwlist[] = { "refs", NULL };
+
+  self->ready = 0;
+  if ( !PyArg_ParseTupleAndKeywords(args, kwds, "O!:HeldWait", kwlist, &PyDict_Type, &refs) )
+    return -1;
+  const zmqio_api *api = (const zmqio_api *)PyCapsule_Import(ZMQIO_API_NAME, 0);
+  if ( api == NULL )
+    return -1;
+  if ( !api->bound() || api->poll == NULL )
+  { PyErr_SetString(PyExc_ImportError, "HeldWait: bridge._zmqio is not bound to libzmq (bridge.wire.COMPILED)");
+    return -1;
+  }
+  if ( phx_read_refs(refs, wref_names, N_WREFS, self->r, "HeldWait") < 0 )
+    return -1;
+  if ( !PyType_Check(self->r[W_group_type]) || !PyType_Check(self->r[W_local_call]) ||
+       !PyType_Check(self->r[W_socket_type]) )
+  { PyErr_SetString(PyExc_TypeError, "HeldWait: group_type, local_call and socket_type must be classes");
+    return -1;
+  }
+  self->zmq = api;
+  self->ready = 1;
+  return 0;
+}
+
+static int
+HeldWait_traverse(HeldWait *self, visitproc visit, void *arg)
+{ return phx_visit_refs(self->r, N_WREFS, visit, arg);
+}
+
+static int
+HeldWait_clear(HeldWait *self)
+{ self->ready = 0;
+  phx_clear_refs(self->r, N_WREFS);
+  return 0;
+}
+
+static void
+HeldWait_dealloc(HeldWait *self)
+{ PyObject_GC_UnTrack(self);
+  HeldWait_clear(self);
+  Py_TYPE(self)->tp_free((PyObject *)self);
+}
+
+static PyObject *
+HeldWait_get_counts(HeldWait *self, void *closure)
+{ (void)closure;
+  return Py_BuildValue("(KKK)", self->done, self->python, self->python_turns);
+}
+
+static PyObject *
+HeldWait_get_orig_attr(HeldWait *self, void *closure)
+{ if ( !self->ready )
+  { PyErr_SetString(PyExc_AttributeError, (const char *)closure);
+    return NULL;
+  }
+  return PyObject_GetAttrString(self->r[W_orig], (const char *)closure);
+}
+
+static PyGetSetDef HeldWait_getset[] =
+{ { "counts", (getter)HeldWait_get_counts, NULL,
+    "(waits made here, waits left to the Python wait_reply, turns made by a Python function), "
+    "each saturating", NULL },
+  { "__qualname__", (getter)HeldWait_get_orig_attr, NULL, "the Python wait's", "__qualname__" },
+  { "__module__", (getter)HeldWait_get_orig_attr, NULL, "the Python wait's", "__module__" },
+  { NULL, NULL, NULL, NULL, NULL }
+};
+
+static PyTypeObject HeldWaitType =
+{ PyVarObject_HEAD_INIT(NULL, 0)
+  .tp_name = "engine._held.HeldWait",
+  .tp_basicsize = sizeof(HeldWait),
+  .tp_flags = Py_TPFLAGS_DEFAULT | Py_TPFLAGS_HAVE_GC,
+  .tp_doc = "HeldWait(refs): an in-process LocalClient's wait_reply(call, serve=svc) in one call "
+	    "(the held tick's wait), the Python wait_reply for anything else. See engine/_held.c "
+	    "and engine/held.py.",
+  .tp_new = PyType_GenericNew,
+  .tp_init = (initproc)HeldWait_init,
+  .tp_dealloc = (destructor)HeldWait_dealloc,
+  .tp_traverse = (traverseproc)HeldWait_traverse,
+  .tp_clear = (inquiry)HeldWait_clear,
+  .tp_call = (ternaryfunc)HeldWait_call,
+  .tp_getset = HeldWait_getset,
+};
+
 static struct PyModuleDef module =
 { PyModuleDef_HEAD_INIT, "engine._held",
   "The in-process engine's nav request with a fix in one call (engine/_held.c, engine.held).",
@@ -439,12 +1226,18 @@ PyInit__held(void)
   if ( !s_empty_ || !(one_int = PyLong_FromLong(1)) || !(zero_int = PyLong_FromLong(0)) ||
        !(zero_float = PyFloat_FromDouble(0.0)) || !(empty_tuple = PyTuple_New(0)) )
     return NULL;
-  if ( PyType_Ready(&FixNavType) < 0 )
+  if ( PyType_Ready(&FixNavType) < 0 || PyType_Ready(&HeldWaitType) < 0 )
+    return NULL;
+#define WSINIT(n) if ( !(w_##n = PyUnicode_InternFromString(#n)) ) return NULL;
+  W_STRS(WSINIT)
+#undef WSINIT
+  if ( !(kw_skip = Py_BuildValue("(O)", w_skip)) || !(thousand_int = PyLong_FromLong(1000)) )
     return NULL;
   PyObject *m = PyModule_Create(&module);
   if ( m == NULL )
     return NULL;
-  if ( PyModule_AddObjectRef(m, "FixNav", (PyObject *)&FixNavType) < 0 )
+  if ( PyModule_AddObjectRef(m, "FixNav", (PyObject *)&FixNavType) < 0 ||
+       PyModule_AddObjectRef(m, "HeldWait", (PyObject *)&HeldWaitType) < 0 )
   { Py_DECREF(m);
     return NULL;
   }
