@@ -468,7 +468,7 @@ static PyTypeObject FixNavType =
 
 #define WREFS(X) \
   X(client) X(orig) X(group) X(group_type) X(poll_fn) X(run_one_fn) X(stopping_fn) \
-  X(local_call) X(wire) X(zmq_poll) X(recv_frames) X(has_input) X(zrecv) X(socket_type) \
+  X(local_call) X(wire) X(zmq_poll) X(recv_frames) X(has_input) X(zmqio) X(zrecv) X(socket_type) \
   X(inproc)
 
 #define W_REF_ENUM(n) W_##n,
@@ -488,7 +488,7 @@ typedef struct
 #define W_STRS(X) \
   X(reply) X(popleft) X(dispatch) X(stopping) X(services) X(monotonic) X(timeout) \
   X(endpoint) X(msg_type) X(SERVE_SLICE_MS) X(poll) X(_socks) X(_by_sock) X(closed) \
-  X(underlying) X(handle_frames) X(idles) X(run_one) X(skip) X(error) \
+  X(underlying) X(handle_frames) X(idles) X(run_one) X(skip) X(error) X(_zmqio) \
   X(has_input) X(zmq_poll) X(recv_frames) X(time) X(BridgeTimeout)
 
 #define WSDECL(n) static PyObject *w_##n;
@@ -517,6 +517,32 @@ class_still(HeldWait *self, PyObject *name, PyObject *want)
   return v == want;
 }
 
+/* `svc, msg, pending = item; svc.dispatch(msg, pending)`, the unpacking's
+   errors as Python's: 0, or -1 */
+static int
+dispatch_item(PyObject *item)
+{ PyObject *seq = PySequence_Fast(item, "cannot unpack non-iterable object");
+  if ( seq == NULL )
+    return -1;
+  Py_ssize_t n = PySequence_Fast_GET_SIZE(seq);
+  if ( n != 3 )
+  { if ( n > 3 )
+      PyErr_SetString(PyExc_ValueError, "too many values to unpack (expected 3)");
+    else
+      PyErr_Format(PyExc_ValueError, "not enough values to unpack (expected 3, got %zd)", n);
+    Py_DECREF(seq);
+    return -1;
+  }
+  PyObject *b[3] = { PySequence_Fast_GET_ITEM(seq, 0), PySequence_Fast_GET_ITEM(seq, 1),
+		     PySequence_Fast_GET_ITEM(seq, 2) };
+  PyObject *v = PyObject_VectorcallMethod(w_dispatch, b, 3 | PY_VECTORCALL_ARGUMENTS_OFFSET, NULL);
+  Py_DECREF(seq);				/* it held the three */
+  if ( v == NULL )
+    return -1;
+  Py_DECREF(v);
+  return 0;
+}
+
 /* Group.run_one's body (`svc, msg, pending = self.queue.popleft();
    svc.dispatch(msg, pending)`), or the method itself when it was replaced:
    0, or -1 with the error */
@@ -535,24 +561,9 @@ run_one(HeldWait *self, PyObject *group, PyObject *queue)
   PyObject *item = PyObject_VectorcallMethod(w_popleft, a, 1 | PY_VECTORCALL_ARGUMENTS_OFFSET, NULL);
   if ( item == NULL )
     return -1;
-  PyObject *svc, *msg, *pending;
-  if ( PyTuple_CheckExact(item) && PyTuple_GET_SIZE(item) == 3 )
-  { svc = PyTuple_GET_ITEM(item, 0);
-    msg = PyTuple_GET_ITEM(item, 1);
-    pending = PyTuple_GET_ITEM(item, 2);
-  } else
-  { /* the Python unpacking's error (a queued item is always a 3-tuple) */
-    PyErr_Format(PyExc_ValueError, "engine._held.HeldWait: a queued item is not a (service, msg, pending) tuple");
-    Py_DECREF(item);
-    return -1;
-  }
-  PyObject *b[3] = { svc, msg, pending };
-  PyObject *v = PyObject_VectorcallMethod(w_dispatch, b, 3 | PY_VECTORCALL_ARGUMENTS_OFFSET, NULL);
+  int rc = dispatch_item(item);
   Py_DECREF(item);
-  if ( v == NULL )
-    return -1;
-  Py_DECREF(v);
-  return 0;
+  return rc;
 }
 
 /* `while self.queue: self.run_one()`: 0, or -1 */
@@ -693,7 +704,9 @@ unpack2(PyObject *obj)
 static PyObject *
 recv_frames(HeldWait *self, PyObject *sock)
 { PyObject **r = self->r;
-  int b = r[W_zrecv] != Py_None ? still(r[W_wire], w_recv_frames, r[W_recv_frames]) : 0;
+  int b = still(r[W_wire], w_recv_frames, r[W_recv_frames]);
+  if ( b > 0 )				/* recv_frames' own `if _zmqio is not None` */
+    b = still(r[W_wire], w__zmqio, r[W_zmqio]);
   if ( b < 0 )
     return NULL;
   if ( b )
@@ -721,9 +734,11 @@ static PyObject *
 ready_socks(HeldWait *self, PyObject *socks, PyObject *timeout)
 { PyObject **r = self->r;
   void *h[ZMQIO_POLL_MAX];
+  PyObject *sk[ZMQIO_POLL_MAX];		/* the sockets, held from their read to the result */
   short ev[ZMQIO_POLL_MAX], rev[ZMQIO_POLL_MAX];
   long tmo = 0;
-  Py_ssize_t n = 0;
+  Py_ssize_t n = 0, held_n = 0;
+  PyObject *out = NULL;
   int b = still(r[W_wire], w_zmq_poll, r[W_zmq_poll]);
 
   if ( b > 0 )
@@ -753,38 +768,40 @@ ready_socks(HeldWait *self, PyObject *socks, PyObject *timeout)
 	break;
       }
       ev[i] = (short)e;
-      Py_INCREF(it);			/* sock_handle can run Python code */
-      b = sock_handle(self, PyTuple_GET_ITEM(it, 0), &h[i]);
-      Py_DECREF(it);
+      sk[i] = Py_NewRef(PyTuple_GET_ITEM(it, 0));	/* sock_handle can run Python code */
+      held_n = i + 1;
+      b = sock_handle(self, sk[i], &h[i]);
     }
-    /* the list must be the same one, unchanged, after the reads above */
+    /* the list must be the same length after the reads above */
     if ( b > 0 && PyList_GET_SIZE(socks) != n )
       b = 0;
   }
   if ( b < 0 )
-    return NULL;
+    goto done;
   if ( b == 0 )
   { PyObject *fn = PyObject_GetAttr(r[W_wire], w_zmq_poll);
-    if ( fn == NULL )
-      return NULL;
-    PyObject *a[2] = { socks, timeout };
-    PyObject *v = PyObject_Vectorcall(fn, a, 2, NULL);
-    Py_DECREF(fn);
-    count_sat(&self->python_turns);
-    return v;
+    if ( fn != NULL )
+    { PyObject *a[2] = { socks, timeout };
+      out = PyObject_Vectorcall(fn, a, 2, NULL);
+      Py_DECREF(fn);
+      count_sat(&self->python_turns);
+    }
+    goto done;
   }
   if ( self->zmq->poll(h, ev, rev, (int)n, tmo) < 0 )
-    return NULL;
-  PyObject *out = PyList_New(0);
+    goto done;
+  out = PyList_New(0);
   for(Py_ssize_t i = 0; out != NULL && i < n; i++)
   { if ( rev[i] > 0 )			/* pyzmq: only the items with events, (socket, revents) */
-    { PyObject *it = PyList_GET_ITEM(socks, i);
-      PyObject *pair = Py_BuildValue("(Oi)", PyTuple_GET_ITEM(it, 0), (int)rev[i]);
+    { PyObject *pair = Py_BuildValue("(Oi)", sk[i], (int)rev[i]);
       if ( pair == NULL || PyList_Append(out, pair) < 0 )
 	Py_CLEAR(out);
       Py_XDECREF(pair);
     }
   }
+done:
+  for(Py_ssize_t i = 0; i < held_n; i++)
+    Py_DECREF(sk[i]);
   return out;
 }
 
@@ -851,13 +868,15 @@ group_poll(HeldWait *self, PyObject *group, PyObject *timeout)
       { rc = closed < 0 ? -1 : 0;
 	break;
       }
-      PyObject *frames = recv_frames(self, sock);
+      PyObject *hf = PyObject_GetAttr(svc, w_handle_frames);	/* looked up before the receive */
+      PyObject *frames = hf ? recv_frames(self, sock) : NULL;
       if ( frames == NULL )
-      { rc = -1;
+      { Py_XDECREF(hf);
+	rc = -1;
 	break;
       }
-      PyObject *a[2] = { svc, frames };
-      PyObject *v = PyObject_VectorcallMethod(w_handle_frames, a, 2 | PY_VECTORCALL_ARGUMENTS_OFFSET, NULL);
+      PyObject *v = PyObject_CallOneArg(hf, frames);
+      Py_DECREF(hf);
       Py_DECREF(frames);
       if ( v == NULL )
       { rc = -1;
@@ -974,6 +993,9 @@ HeldWait_call(HeldWait *self, PyObject *args, PyObject *kwargs)
 
   PyObject *group = r[W_group];
   PyObject *deadline = NULL, *reply = NULL, *result = NULL;
+  PyObject *queue = PyObject_GetAttr(group, s_queue);	/* `queue = group.queue`, once */
+  if ( queue == NULL )
+    return NULL;
   Py_INCREF(call);
   Py_INCREF(serve);
   count_sat(&self->done);
@@ -985,41 +1007,20 @@ HeldWait_call(HeldWait *self, PyObject *args, PyObject *kwargs)
       break;
     Py_CLEAR(reply);
     /* if queue: svc, msg, pending = queue.popleft(); svc.dispatch(...); continue */
-    { PyObject *queue = PyObject_GetAttr(group, s_queue);
-      if ( queue == NULL )
+    { int t = PyObject_IsTrue(queue);
+      if ( t < 0 )
 	goto error;
-      int t = PyObject_IsTrue(queue);
       if ( t > 0 )
       { PyObject *a[1] = { queue };
 	PyObject *item = PyObject_VectorcallMethod(w_popleft, a, 1 | PY_VECTORCALL_ARGUMENTS_OFFSET, NULL);
-	Py_DECREF(queue);
 	if ( item == NULL )
 	  goto error;
-	PyObject *seq = PySequence_Fast(item, "cannot unpack non-iterable object");
+	t = dispatch_item(item);
 	Py_DECREF(item);
-	if ( seq == NULL )
+	if ( t < 0 )
 	  goto error;
-	if ( PySequence_Fast_GET_SIZE(seq) != 3 )
-	{ if ( PySequence_Fast_GET_SIZE(seq) > 3 )
-	    PyErr_SetString(PyExc_ValueError, "too many values to unpack (expected 3)");
-	  else
-	    PyErr_Format(PyExc_ValueError, "not enough values to unpack (expected 3, got %zd)",
-			 PySequence_Fast_GET_SIZE(seq));
-	  Py_DECREF(seq);
-	  goto error;
-	}
-	PyObject *b[3] = { PySequence_Fast_GET_ITEM(seq, 0), PySequence_Fast_GET_ITEM(seq, 1),
-			   PySequence_Fast_GET_ITEM(seq, 2) };
-	PyObject *v = PyObject_VectorcallMethod(w_dispatch, b, 3 | PY_VECTORCALL_ARGUMENTS_OFFSET, NULL);
-	Py_DECREF(seq);
-	if ( v == NULL )
-	  goto error;
-	Py_DECREF(v);
 	continue;
       }
-      Py_DECREF(queue);
-      if ( t < 0 )
-	goto error;
     }
     /* if serve is not None and group.stopping(): the Python raises BridgeAborted */
     { int t = group_stopping(self, group);
@@ -1112,6 +1113,7 @@ error:
 out:
   Py_XDECREF(reply);
   Py_XDECREF(deadline);
+  Py_DECREF(queue);
   Py_DECREF(call);
   Py_DECREF(serve);
   return result;

@@ -118,7 +118,7 @@ def held_wait(client):
         "group_type": inproc.Group, "poll_fn": g["poll"], "run_one_fn": g["run_one"],
         "stopping_fn": g["stopping"], "local_call": inproc.LocalCall, "wire": wire,
         "zmq_poll": wire.zmq_poll, "recv_frames": wire.recv_frames, "has_input": wire.has_input,
-        "zrecv": wire._zmqio.recv_frames, "socket_type": zmq.Socket, "inproc": inproc,
+        "zmqio": wire._zmqio, "zrecv": wire._zmqio.recv_frames, "socket_type": zmq.Socket, "inproc": inproc,
     }
     try:
         return _held.HeldWait(refs)

@@ -298,6 +298,16 @@ def test_replaced_functions_are_called_each_turn():
 
     plain = both(case_with([]))
     assert plain["counts"] == (1, 0, 0) and plain[True][0][0] == "ok"
+
+    def no_zmqio(rig):                  # wire's Python receive (as tests of the wire's Python path set it)
+        saved = wire._zmqio
+        wire._zmqio = None
+        try:
+            return case_with([])(rig)
+        finally:
+            wire._zmqio = saved
+    got = both(no_zmqio)
+    assert got[True] == plain[True] and got["counts"][2] >= 1
     for targets in ([(wire, "zmq_poll")], [(wire, "recv_frames")], [(wire, "has_input")],
                     [(Group, "poll")], [(Group, "stopping")]):
         name = targets[0][1]
