@@ -42,8 +42,7 @@
 
     C code sends through the same functions by the capsule C_API
     (bridge/_zmqio_api.h): bridge/_oneway.c, the lockstep ring's one-way
-    messages; and polls, as pyzmq's zmq_poll does: engine/_held.c, the
-    in-process engine's held wait.
+    messages.
 */
 
 #define _GNU_SOURCE			/* dladdr */
@@ -54,7 +53,6 @@
 #include <string.h>
 #include <errno.h>
 #include <stddef.h>
-#include <time.h>
 
 #include "_zmqio_api.h"
 
@@ -71,7 +69,6 @@ static size_t (*p_msg_size)(const zmq_msg_t *);
 static int (*p_msg_more)(const zmq_msg_t *);
 static int (*p_send)(void *, const void *, size_t, int);
 static int (*p_errno)(void);
-static int (*p_poll)(void *, int, long);	/* zmq_poll(zmq_pollitem_t *, int, long) */
 static void (*p_version)(int *, int *, int *);
 static char *bound_file;		/* the file the functions above are in */
 
@@ -111,10 +108,10 @@ static PyObject *
 init(PyObject *self, PyObject *args)
 { const char *path;
   PyObject *factory;
-  void *lib, *f[10];
-  static const char *names[10] =
+  void *lib, *f[9];
+  static const char *names[9] =
   { "zmq_msg_init", "zmq_msg_close", "zmq_msg_recv", "zmq_msg_data", "zmq_msg_size", "zmq_msg_more",
-    "zmq_errno", "zmq_send", "zmq_version", "zmq_poll" };
+    "zmq_errno", "zmq_send", "zmq_version" };
   Dl_info info;
   int major = 0, minor = 0, patch = 0;
 
@@ -126,7 +123,7 @@ init(PyObject *self, PyObject *args)
   { PyErr_Format(PyExc_ImportError, "bridge._zmqio: %s is not loaded", path);
     return NULL;
   }
-  for(int i = 0; i < 10; i++)		/* all found, or nothing changes */
+  for(int i = 0; i < 9; i++)		/* all found, or nothing changes */
   { if ( !(f[i] = dlsym(lib, names[i])) )
     { PyErr_Format(PyExc_ImportError, "bridge._zmqio: %s and the libraries it needs export no %s "
 		   "(libzmq linked in without its symbols?)", path, names[i]);
@@ -157,7 +154,6 @@ init(PyObject *self, PyObject *args)
   *(void **)&p_msg_more = f[5];
   *(void **)&p_errno = f[6];
   *(void **)&p_version = f[8];
-  *(void **)&p_poll = f[9];
   *(void **)&p_send = f[7];
   p_version(&major, &minor, &patch);
   Py_INCREF(factory);
@@ -301,71 +297,7 @@ api_send(void *handle, PyObject *const *frames, Py_ssize_t n, int dontwait)
   return 0;
 }
 
-/* libzmq's zmq_pollitem_t on POSIX: the socket, an fd (not used here), the
-   events asked for and those that came */
-typedef struct { void *socket; int fd; short events; short revents; } zmq_pollitem;
-
-/* CLOCK_MONOTONIC's whole seconds: what pyzmq's zmq_poll keeps of
-   time.monotonic() (its `start: C.int = monotonic()`) */
-static long
-monotonic_whole_s(void)
-{ struct timespec ts;
-  return clock_gettime(CLOCK_MONOTONIC, &ts) == 0 ? (long)ts.tv_sec : 0;
-}
-
-/* pyzmq 27's zmq_poll (zmq/backend/cython/_zmq.py) for libzmq sockets: the
-   wait without the GIL, then _check_rc's PyErr_CheckSignals, then on EINTR
-   the wait again with `timeout - ms_passed`, ms_passed reckoned from whole
-   seconds as pyzmq reckons it (a negative one, which pyzmq warns about,
-   cannot come from CLOCK_MONOTONIC) */
-static int
-api_poll(void *const *handles, const short *events, short *revents, int n, long timeout_ms)
-{ zmq_pollitem items[ZMQIO_POLL_MAX];
-  int rc, err;
-
-  if ( !p_poll )
-  { PyErr_SetString(PyExc_RuntimeError, "bridge._zmqio: init() was not called");
-    return -1;
-  }
-  if ( n < 1 || n > ZMQIO_POLL_MAX )
-  { PyErr_Format(PyExc_ValueError, "bridge._zmqio: %d poll items (1 to %d)", n, ZMQIO_POLL_MAX);
-    return -1;
-  }
-  for(int i = 0; i < n; i++)
-  { items[i].socket = handles[i];
-    items[i].fd = 0;
-    items[i].events = events[i];
-    items[i].revents = 0;
-  }
-  for(;;)
-  { long start = monotonic_whole_s();
-    Py_BEGIN_ALLOW_THREADS
-    rc = p_poll(items, n, timeout_ms);
-    Py_END_ALLOW_THREADS
-    err = p_errno();
-    if ( PyErr_CheckSignals() < 0 )
-      return -1;
-    if ( rc == -1 && err == EINTR )
-    { if ( timeout_ms > 0 )
-      { long ms_passed = 1000 * (monotonic_whole_s() - start);
-	if ( ms_passed < 0 )
-	  ms_passed = 0;
-	timeout_ms = timeout_ms - ms_passed > 0 ? timeout_ms - ms_passed : 0;
-      }
-      continue;
-    }
-    if ( rc == -1 && err != 0 )
-    { raise_errno(err);
-      return -1;
-    }
-    break;
-  }
-  for(int i = 0; i < n; i++)
-    revents[i] = items[i].revents;
-  return rc < 0 ? 0 : rc;
-}
-
-static const zmqio_api c_api = { api_bound, api_handle, api_send, api_poll };
+static const zmqio_api c_api = { api_bound, api_handle, api_send };
 
 static PyMethodDef methods[] = {
   {"init", init, METH_VARARGS, "init(libzmq_path, error): bind to the libzmq pyzmq loaded"},

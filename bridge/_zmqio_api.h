@@ -23,16 +23,6 @@ typedef struct
      all but the last, `dontwait` (0 or 1) on each; 0, or -1 with the
      exception set (zmq.Again when the peer's queue is full and dontwait) */
   int (*send)(void *handle, PyObject *const *frames, Py_ssize_t n, int dontwait);
-  /* pyzmq's zmq_poll(sockets, timeout) of n (1..ZMQIO_POLL_MAX) libzmq
-     sockets: handles[i] polled for events[i], what came in revents[i]; the
-     GIL released during the wait, signal handlers run after each wait
-     (their exception ends the call), a wait interrupted by a signal (EINTR)
-     made again with the rest of its timeout as pyzmq reckons it.  The number
-     of items with events, or -1 with the exception set (the one the error
-     factory makes for libzmq's errno) */
-  int (*poll)(void *const *handles, const short *events, short *revents, int n, long timeout_ms);
 } zmqio_api;
-
-#define ZMQIO_POLL_MAX 16
 
 #endif

@@ -10,30 +10,19 @@ LocalClient's send and wait, the execution service's ``nav`` handler with
 anything else to the client's own Python ``request`` before anything
 changed (engine/_held.c's head says what, and why the result is the same).
 
-`attach_wait` sets the world's client of the tactical level's
-``wait_reply`` to an `engine._held.HeldWait`: the wait a held tick makes
-for the strategic level's directive (the group's queue, the poll of its
-sockets, the messages handed to their services, the idle work, the
-deadline) in one C call, with the Python functions it stands for called
-where they were replaced (engine/_held.c's HeldWait head says when).
-
 ``PHOENIX_HELD_COMPILED=0`` (or the extension not built) leaves the Python
-request and wait alone: the reference; ``PHOENIX_HELD_WAIT_COMPILED=0``
-the Python wait only. tests/test_held_tick.py and tests/test_held_wait.py
-check both give the same replies, errors, counters and logs.
+request alone: the reference. tests/test_held_tick.py checks both give the
+same replies, errors, counters and logs.
 """
 
 from __future__ import annotations
 
 import os
 
-__all__ = ["COMPILED", "COMPILED_REASON", "ENV_COMPILED", "ENV_WAIT_COMPILED", "attach", "attach_wait",
-           "held_wait"]
+__all__ = ["COMPILED", "COMPILED_REASON", "ENV_COMPILED", "attach"]
 
 #: The switch: ``PHOENIX_HELD_COMPILED=0`` keeps the Python request.
 ENV_COMPILED = "PHOENIX_HELD_COMPILED"
-#: The held wait's own switch: ``PHOENIX_HELD_WAIT_COMPILED=0`` keeps the Python wait_reply.
-ENV_WAIT_COMPILED = "PHOENIX_HELD_WAIT_COMPILED"
 
 try:
     if os.environ.get(ENV_COMPILED, "1") == "0":
@@ -87,52 +76,3 @@ def attach(engine) -> str:
     }
     client.request = _held.FixNav(refs)
     return COMPILED_REASON
-
-
-def held_wait(client):
-    """An `engine._held.HeldWait` standing for ``client.wait_reply`` (a
-    `bridge.inproc.LocalClient` of a plain `bridge.inproc.Group`), or a str
-    saying why the Python wait stays (the switches, the extension, the wire
-    not compiled)."""
-    if _held is None:
-        return COMPILED_REASON
-    if os.environ.get(ENV_WAIT_COMPILED, "1") == "0":
-        return f"Python ({ENV_WAIT_COMPILED}=0)"
-    import zmq
-    from bridge import inproc, wire
-    if type(client) is not inproc.LocalClient or type(client.group) is not inproc.Group:
-        return "Python (not a LocalClient of a bridge.inproc.Group)"
-    if wire._zmqio is None:
-        return f"Python (the wire is not compiled: {wire.COMPILED_REASON})"
-    import zmq.backend
-    if (wire.zmq_poll is not zmq.backend.zmq_poll
-            or any(getattr(getattr(wire, n), "__module__", None) != "bridge.wire"
-                   or getattr(getattr(wire, n), "__qualname__", None) != n for n in ("recv_frames", "has_input"))):
-        return "Python (bridge.wire's zmq_poll, recv_frames or has_input replaced)"
-    for n in ("poll", "run_one", "stopping"):
-        if getattr(inproc.Group.__dict__.get(n), "__module__", None) != "bridge.inproc":
-            return f"Python (bridge.inproc.Group.{n} replaced)"
-    g = inproc.Group.__dict__
-    refs = {
-        "client": client, "orig": inproc.LocalClient.wait_reply.__get__(client), "group": client.group,
-        "group_type": inproc.Group, "poll_fn": g["poll"], "run_one_fn": g["run_one"],
-        "stopping_fn": g["stopping"], "local_call": inproc.LocalCall, "wire": wire,
-        "zmq_poll": wire.zmq_poll, "recv_frames": wire.recv_frames, "has_input": wire.has_input,
-        "zmqio": wire._zmqio, "zrecv": wire._zmqio.recv_frames, "socket_type": zmq.Socket, "inproc": inproc,
-    }
-    try:
-        return _held.HeldWait(refs)
-    except ImportError as exc:          # bridge._zmqio's C API not bound
-        return f"Python ({exc})"
-
-
-def attach_wait(engine) -> str:
-    """Give the world's client of the tactical level (of an
-    `engine.inproc.Engine`) the compiled held wait (`held_wait`); returns
-    what makes the wait (for the log): the compiled one, or why the Python
-    wait stays."""
-    w = held_wait(engine.sim.tactical)
-    if isinstance(w, str):
-        return w
-    engine.sim.tactical.wait_reply = w
-    return "engine/_held.c HeldWait"

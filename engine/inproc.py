@@ -124,9 +124,6 @@ class Engine:
         self.tick_path = fused.attach(self)
         #: what makes a fix's nav request: the compiled one (engine.held), or why not
         self.fix_path = held.attach(self)
-        #: what makes the world's wait for a held tick's reply: the compiled
-        #: one (engine.held.attach_wait), or why not
-        self.wait_path = held.attach_wait(self)
 
     @staticmethod
     def _on_peers(msg, pending):
