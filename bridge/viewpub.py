@@ -20,10 +20,13 @@ class ViewPub:
 
     #: messages queued for a slow view before newer ones are dropped
     SNDHWM = 2000
-    #: at close, how long the last queued messages may still take to leave, ms
-    #: (the run's last ticks reach a view; bounded, so a view that is gone
-    #: delays a level's exit by at most this)
-    LINGER_MS = 500
+    #: at close, how long the last queued messages may still take to leave, ms:
+    #: a run's last ticks reach a view that is behind (under load the view
+    #: server may not read for a second while a lockstep run ends; with 500 ms
+    #: a run lost its last 64 of 791 ticks when the server was held 3 s).
+    #: Bounded, so a view that is gone delays a level's exit by at most this;
+    #: below the launcher's grace before SIGTERM (`run.launcher.STOP_GRACE_S`)
+    LINGER_MS = 1500
 
     def __init__(self, ctx, endpoints: str):
         self.sock = ctx.socket(zmq.PUB)
@@ -31,6 +34,8 @@ class ViewPub:
         self.sock.setsockopt(zmq.SNDHWM, self.SNDHWM)
         for ep in endpoints.split(","):
             self.sock.connect(ep)
+        #: messages handed to the socket / dropped (view behind, or refused by the schema)
+        self.sent = self.dropped = 0
 
     def publish(self, msg: dict) -> bool:
         """Send ``msg`` (``seq`` added when missing); False when it was dropped
@@ -39,7 +44,9 @@ class ViewPub:
         try:
             wire.send(self.sock, encode(msg), wire.NOBLOCK)
         except (zmq.Again, SchemaError):
+            self.dropped += 1
             return False
+        self.sent += 1
         return True
 
     def close(self) -> None:

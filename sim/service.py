@@ -493,6 +493,8 @@ class SimService:
                 c.close()
         self.tactical = self.execution = None
         if self.view is not None:
+            pub = self.view.pub
+            self.svc.log(f"view: {pub.sent} ticks published, {pub.dropped} dropped")
             self.view.close()
             self.view = None
 

@@ -348,6 +348,63 @@ def replay_server(viewed_run):
         proc.wait(timeout=30)
 
 
+def test_the_servers_end_waits_for_its_publishers_not_for_a_quiet_gap():
+    """At SIGTERM the live server reads its SUB socket until every publisher has
+    gone, then sends each page its last batch: a message that comes after a
+    quiet gap longer than DRAIN_QUIET_S (a loaded machine: the server behind the
+    run, a publisher still lingering) reaches the page, and the page is told the
+    run ended. (With the old quiet-gap drain the late plan was lost.)"""
+    import zmq
+    from websockets.sync.client import connect
+
+    from bridge.viewpub import ViewPub
+    from view.server import DRAIN_QUIET_S
+    proc, q = _start("view.server", "live")
+    ctx = zmq.Context()
+    try:
+        fields = dict(f.split("=", 1) for f in _wait_line(q, "VIEW url=", 60).split()[1:])
+        pub = ViewPub(ctx, fields["sub"])
+        plan = {"type": "view_plan", "t": 1.0, "phase": "pose1", "kind": "goal_heading", "duration_s": 2.0,
+                "replan": False, "path_X": [0.0, 0.1], "path_Y": [1.0, 1.1]}
+        with connect(fields["url"].replace("http://", "ws://") + "ws", open_timeout=30, max_size=None) as ws:
+            # a PUB drops what it sends before the server's subscription reached it:
+            # the first plan again until the page has it
+            deadline, seen = time.monotonic() + 60, []
+            while not seen:
+                assert time.monotonic() < deadline, "the first plan never reached the page"
+                pub.publish(dict(plan))
+                try:
+                    m = json.loads(ws.recv(timeout=0.5))
+                except TimeoutError:
+                    continue
+                seen = m.get("plans", [])
+            proc.terminate()                        # the server's end begins ...
+            time.sleep(3 * DRAIN_QUIET_S)           # ... a quiet gap ...
+            assert pub.publish(dict(plan, t=2.0))   # ... the publisher's last message ...
+            pub.close()                             # ... and it goes
+            msgs = _until_closed(ws)
+        assert proc.wait(timeout=60) == 0
+    finally:
+        ctx.term()
+        if proc.poll() is None:
+            proc.kill()
+    plans = [p for m in msgs if m["kind"] == "data" for p in m["plans"]]
+    assert plans and plans[-1][0] == 2.0, plans
+    assert msgs[-1]["kind"] == "data" and msgs[-1]["ended"] is True
+
+
+def test_the_view_end_bounds_fit_together():
+    """A level's view socket lingers less than the launcher's grace before
+    SIGTERM; the view's launcher waits for the server longer than the server's
+    own end takes at most (its drain and its pages' last batches)."""
+    from bridge.viewpub import ViewPub
+    from run.launcher import STOP_GRACE_S
+    from view.launch import STOP_TIMEOUT_S
+    from view.server import DRAIN_MAX_S, DRAIN_QUIET_S, FINAL_MAX_S
+    assert ViewPub.LINGER_MS / 1000 < STOP_GRACE_S
+    assert DRAIN_QUIET_S < DRAIN_MAX_S and DRAIN_MAX_S + FINAL_MAX_S < STOP_TIMEOUT_S
+
+
 def test_server_is_loopback_and_serves_only_its_page(replay_server):
     url = replay_server
     assert url.startswith("http://127.0.0.1:")

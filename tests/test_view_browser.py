@@ -10,6 +10,7 @@ of each goes to the run folder. Every wait is for a condition, with a timeout.""
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import subprocess
 import sys
@@ -17,7 +18,7 @@ import sys
 import pytest
 
 from run.testing import ROOT, child_env
-from test_view import OWN, OWN_THRESHOLDS, _start, _wait_line
+from test_view import OWN, OWN_THRESHOLDS, _start, _wait_line, load_csv_rows
 from view.browser import Browser, find_chromium
 
 pytestmark = [pytest.mark.process, pytest.mark.mission,
@@ -79,7 +80,18 @@ def _assert_pose_thresholds_are_the_missions(rec):
 
 def test_live_page_follows_a_lockstep_run(live_run):
     rec, run_dir = live_run
-    assert rec["mode"] == "live" and rec["ticks"] > 700
+    # the page got the run's end and every tick the server took; the server
+    # took what the world published (its log: the whole run, none dropped at
+    # its socket) unless the world's socket had to give up its last ones at
+    # close (`ViewPub.LINGER_MS`, a server held up for seconds)
+    with open(os.path.join(run_dir, "view.log"), encoding="utf-8") as fh:
+        end = [line for line in fh if line.startswith("view: run end")]
+    assert len(end) == 1 and rec["ended"] is True, (end, rec)
+    taken = json.loads(end[0].split("taken ", 1)[1].rsplit("}", 1)[0] + "}")
+    assert rec["mode"] == "live" and rec["ticks"] == taken["view_tick"] > 700, (end, rec["ticks"])
+    ticks = len(load_csv_rows(run_dir, "telemetry.csv"))
+    with open(os.path.join(run_dir, "sim.log"), encoding="utf-8") as fh:
+        assert f"view: {ticks} ticks published, 0 dropped" in fh.read()
     # a lockstep run does not wait for the page's frames: on a loaded machine
     # the page may draw only a few while the run goes (4 were seen), so the
     # test asks that the marker moved, not how often

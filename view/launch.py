@@ -18,6 +18,10 @@ START_TIMEOUT_S = 30.0
 #: Wall seconds a lockstep run waits for a page to open before it starts
 #: anyway (a lockstep run is over in seconds: the page should see it from t = 0).
 VIEWER_WAIT_S = 120.0
+#: Wall seconds `LiveView.stop` waits for the server to exit after SIGTERM
+#: before it kills it: above the server's own bounds at the end (its drain,
+#: `view.server.DRAIN_MAX_S`, and its pages' last batches, `FINAL_MAX_S`).
+STOP_TIMEOUT_S = 20.0
 
 
 class ViewError(RuntimeError):
@@ -73,7 +77,7 @@ class LiveView:
         if self.proc.poll() is None:
             self.proc.terminate()
             try:
-                self.proc.wait(timeout=5)
+                self.proc.wait(timeout=STOP_TIMEOUT_S)
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait(timeout=5)

@@ -43,11 +43,21 @@ FILES = {"/": ("index.html", "text/html; charset=utf-8"),
 VIEW_TYPES = ("view_tick", "view_fix", "view_plan", "view_phase")
 #: Period of the batches sent to each page, s.
 BATCH_S = 0.1
-#: At the end (SIGTERM), the SUB socket is read until it has been quiet this
-#: long, wall s, so that the run's last messages reach the pages...
+#: At the end (SIGTERM), the SUB socket is read until every publisher of the
+#: run has disconnected (the run's own end: a level's PUB socket closes after
+#: its last message left it, `bridge.viewpub.ViewPub.LINGER_MS`) and the socket
+#: has then been quiet this long, wall s, so that the run's last messages reach
+#: the pages; a quiet gap while a publisher is still connected does not end it
+#: (under load the server may be behind the run by seconds)...
 DRAIN_QUIET_S = 0.3
-#: ...but for no longer than this, wall s.
-DRAIN_MAX_S = 3.0
+#: ...but for no longer than this in all, wall s (a publisher that stays
+#: connected, e.g. a level still running when the view is stopped).
+#: `view.launch.STOP_TIMEOUT_S` is above this plus `FINAL_MAX_S`.
+DRAIN_MAX_S = 10.0
+#: After the drain, how long each connected page has to be sent its last batch
+#: (the run's end, ``ended``) before the server closes, wall s. A page that
+#: reads slowly (a loaded machine) still gets the whole run.
+FINAL_MAX_S = 5.0
 #: Window over which the live real-time factor is measured, wall s.
 RTF_WINDOW_S = 2.0
 #: Default address the page is served on: loopback only.
@@ -69,6 +79,12 @@ class ViewServer:
         self.rtf: float | None = None
         self._rate: list[tuple[float, float]] = []    # (wall s, sim s) of recent ticks
         self.viewers = 0                # pages connected so far
+        #: messages taken from the run, by type (printed at the end, view.log)
+        self.received: dict[str, int] = {}
+        #: publishers connected to the SUB socket now (its monitor, `_watch_peers`)
+        self.peers = 0
+        #: one future per connected live page, done once its last batch (``ended``) was sent
+        self._finals: set = set()
         self.on_first_viewer = None     # callable, once
         self._files = {}
         for path, (name, ctype) in FILES.items():
@@ -78,6 +94,7 @@ class ViewServer:
     # -- live input ------------------------------------------------------------
     def take(self, msg: dict) -> None:
         """One message from the run (``view_tick``, ``view_fix``, ``view_plan``, ``view_phase``)."""
+        self.received[msg["type"]] = self.received.get(msg["type"], 0) + 1
         if msg["type"] == "view_tick":
             if self.model.ticks and msg["t"] < self.model.ticks[-1][0]:
                 self.model = RunModel(self.scene)          # time went back: a new run
@@ -128,6 +145,8 @@ class ViewServer:
             async for _ in ws:          # read-only: nothing a page sends is acted on
                 pass
         drainer = asyncio.ensure_future(drain())
+        final = asyncio.get_running_loop().create_future()
+        self._finals.add(final)
         try:
             await ws.send(json.dumps(hello(self.scene, self.mode, self.source)))
             run_no, cursor = -1, RunModel.START
@@ -137,8 +156,11 @@ class ViewServer:
                     await ws.send('{"kind":"reset"}')
                 data, cursor = self.model.since(cursor)
                 if self.model.news(data) or self.ended:
-                    data.update(kind="data", rtf=self.rtf, ended=self.ended)
+                    ended = self.ended
+                    data.update(kind="data", rtf=self.rtf, ended=ended)
                     await ws.send(json.dumps(data, allow_nan=False))
+                    if ended and not final.done():
+                        final.set_result(None)      # the page has the whole run
                 if self.ended and self.mode == "replay":
                     await drainer
                     break
@@ -147,6 +169,16 @@ class ViewServer:
             pass
         finally:
             drainer.cancel()
+            if not final.done():
+                final.set_result(None)              # gone: nothing to wait for
+            self._finals.discard(final)
+
+    async def send_finals(self, max_s: float = FINAL_MAX_S) -> None:
+        """Mark the run ended and wait (at most ``max_s``, wall s) until every
+        connected page has been sent its last batch."""
+        self.ended = True
+        if self._finals:
+            await asyncio.wait(set(self._finals), timeout=max_s)
 
 
 async def _sub_loop(server: ViewServer, sock) -> None:
@@ -162,12 +194,33 @@ async def _sub_loop(server: ViewServer, sock) -> None:
             server.take(msg)
 
 
-async def _drain(server: ViewServer, sock, quiet_s: float = DRAIN_QUIET_S, max_s: float = DRAIN_MAX_S) -> None:
-    """Take what the SUB socket still holds or receives until it has been quiet
-    for ``quiet_s`` (at most ``max_s`` in all), wall s."""
+async def _watch_peers(server: ViewServer, mon) -> None:
+    """Keep ``server.peers``: the publishers connected to the SUB socket, from
+    its monitor socket ``mon``."""
+    import zmq
+    from zmq.utils.monitor import parse_monitor_message
+    while True:
+        event = parse_monitor_message(await mon.recv_multipart())["event"]
+        if event == zmq.EVENT_ACCEPTED:
+            server.peers += 1
+        elif event == zmq.EVENT_DISCONNECTED:
+            server.peers = max(0, server.peers - 1)
+
+
+async def _drain(server: ViewServer, sock, quiet_s: float = DRAIN_QUIET_S, max_s: float = DRAIN_MAX_S) -> str:
+    """Take what the SUB socket still holds or receives until every publisher
+    has disconnected and it has then been quiet for ``quiet_s`` (at most
+    ``max_s`` in all), wall s. Returns how it ended: "end" or "max"."""
     from bridge.schema import SchemaError, decode
     deadline = time.monotonic() + max_s
-    while time.monotonic() < deadline and await sock.poll(int(quiet_s * 1000)):
+    while True:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            return "max"
+        if not await sock.poll(max(1, int(min(quiet_s, left) * 1000))):
+            if server.peers == 0:       # the publishers are gone and left nothing more
+                return "end"
+            continue
         try:
             msg = decode(await sock.recv())
         except SchemaError:
@@ -194,9 +247,11 @@ async def serve(server: ViewServer, host: str = HOST, port: int = 0, sub: str | 
         sock.setsockopt(zmq.LINGER, 0)
         sock.setsockopt(zmq.RCVHWM, 0)
         sock.setsockopt(zmq.SUBSCRIBE, b"")
+        mon = sock.get_monitor_socket(zmq.EVENT_ACCEPTED | zmq.EVENT_DISCONNECTED)
         sock.bind(sub)
         sub_ep = sock.getsockopt_string(zmq.LAST_ENDPOINT)
         tasks.append(asyncio.ensure_future(_sub_loop(server, sock)))
+        watcher = asyncio.ensure_future(_watch_peers(server, mon))
     async with ws_serve(server.page, host, port, process_request=server.process_request,
                         compression=None, max_size=2 ** 16) as ws:
         sockname = next(iter(ws.sockets)).getsockname()
@@ -206,10 +261,16 @@ async def serve(server: ViewServer, host: str = HOST, port: int = 0, sub: str | 
         for t in tasks:
             t.cancel()
         if sock is not None:            # the run's last messages, already on their way
-            await _drain(server, sock)
-        server.ended = True
-        await asyncio.sleep(2 * BATCH_S)    # each page's loop sends its last batch
+            t0 = time.monotonic()
+            how = await _drain(server, sock)
+            watcher.cancel()
+            print(f"view: run end ({how}, drained in {time.monotonic() - t0:.2f} s, {server.peers} publishers "
+                  f"left): taken {json.dumps(server.received, sort_keys=True)}, {len(server.model.ticks)} ticks "
+                  f"in the last run", file=sys.stderr, flush=True)
+        await server.send_finals()      # each page's loop sends its last batch
     if sock is not None:
+        sock.disable_monitor()
+        mon.close(0)
         sock.close(0)
         ctx.term()
 

@@ -27,7 +27,8 @@
   // plansDrawn/stepsDrawn: frames with a planned path / a set-point step drawn; planPoints: most
   // points of a path drawn; spOffPath: farthest the set-point was from the path drawn (m);
   // thresholds: the eq 27 thresholds shown, by phase ([x m, y m, psi rad, "mission" or "defaults"])
-  const rec = { phases: [], markerMoves: 0, marker: null, frames: 0, ticks: 0, mode: null,
+  // ended: the server sent the run's end (its last batch: every tick it took is in `ticks`)
+  const rec = { phases: [], markerMoves: 0, marker: null, frames: 0, ticks: 0, mode: null, ended: false,
                 plansDrawn: 0, stepsDrawn: 0, planPoints: 0, spOffPath: 0, thresholds: {},
                 drawnFrames: 0, maxGapMs: 0, maxStepS: 0, gapsMs: [], stepsS: [] };
   // drawnFrames, maxGapMs, maxStepS: frames drawn with data, the longest wall time between two
@@ -69,7 +70,7 @@
       for (const r of m.plans) plans.push(r);
       if (m.thresholds) phaseTh = m.thresholds;
       rec.plans = plans.length;
-      rtf = m.rtf; ended = m.ended;
+      rtf = m.rtf; ended = m.ended; rec.ended = ended;
       rec.ticks = ticks.length;
       if (hello && hello.mode === "replay" && ticks.length) {
         $("slider").max = ticks[ticks.length - 1][C.t];
