@@ -1,7 +1,7 @@
 /* Small helpers shared by the project's CPython extensions (sim/_world.c,
    execution/_law.c, execution/_predictor.c, tactical/_tact.c, tactical/_fit.c):
-   one home for the number conversion and the angle wrap that each of them
-   needs, so that all of them do them as the Python code does.  Include
+   one home for the number conversion, the angle wrap and the small sort that
+   they need, so that all of them do them as the Python code does.  Include
    after <Python.h> and <math.h>; everything here is static inline. */
 
 #ifndef PHOENIX_CAPI_H
@@ -94,6 +94,25 @@ phx_call_float2(PyObject *fn, double x, double y, double *out)
     return -1;
   *out = v;
   return 0;
+}
+
+/* xs[0..n-1] sorted in place, stably, ascending: the order sorted() gives a
+   list of floats without NaNs (-0.0 and 0.0 compare equal and keep their
+   order). An insertion sort: the callers sort a handful of values (the
+   cylinder test's ranges in tactical/_fit.c, the consistency gate's at most
+   64 offsets in execution/_predictor.c). No NaN in xs: its order would not
+   be sorted()'s. */
+static inline void
+phx_sort_doubles(double *xs, Py_ssize_t n)
+{ for(Py_ssize_t i = 1; i < n; i++)
+  { double x = xs[i];
+    Py_ssize_t j = i;
+    while ( j > 0 && x < xs[j - 1] )
+    { xs[j] = xs[j - 1];
+      j--;
+    }
+    xs[j] = x;
+  }
 }
 
 #endif /* PHOENIX_CAPI_H */

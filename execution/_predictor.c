@@ -1239,25 +1239,11 @@ py_noise_limited(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 /* ---- the fix gates' searches (execution.predictor.Predictor._gate,
    _index) ------------------------------------------------------------ */
 
-/* xs[0..n-1] sorted in place, stably (sorted() of floats without NaNs gives
-   the same order: -0.0 and 0.0 are equal and keep their order). */
-static void
-stable_sort(double *xs, int n)
-{ for(int i = 1; i < n; i++)
-  { double x = xs[i];
-    int j = i;
-    while ( j > 0 && x < xs[j - 1] )
-    { xs[j] = xs[j - 1];
-      j--;
-    }
-    xs[j] = x;
-  }
-}
-
-/* execution.predictor._median of xs[0..n-1] (n >= 1, no NaN), sorting xs. */
+/* execution.predictor._median of xs[0..n-1] (n >= 1, no NaN), sorting xs
+   (sorted()'s order, phx_sort_doubles of common/_capi.h). */
 static double
 median_of(double *xs, int n)
-{ stable_sort(xs, n);
+{ phx_sort_doubles(xs, n);
   return n % 2 ? xs[n / 2] : 0.5 * (xs[n / 2 - 1] + xs[n / 2]);
 }
 

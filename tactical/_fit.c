@@ -1201,20 +1201,6 @@ cl_reason(int which)
   return cl_name[which];
 }
 
-/* xs[0..n-1] sorted in place, stably (sorted() of floats without NaNs) */
-static void
-cl_sort(double *xs, Py_ssize_t n)
-{ for(Py_ssize_t i = 1; i < n; i++)
-  { double x = xs[i];
-    Py_ssize_t j = i;
-    while ( j > 0 && x < xs[j - 1] )
-    { xs[j] = xs[j - 1];
-      j--;
-    }
-    xs[j] = x;
-  }
-}
-
 /* classify(seg, n_cyl_min, n_max, front_margin_m, centre_margin_m, p, noise_m)
    -> reason or NotImplemented: tactical.cylinder.classify with p given and
    p.cylinder_test "range" (the navigator's call), the same comparisons on
@@ -1393,7 +1379,7 @@ py_classify(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     }
     if ( mn == meas[0] || mn == meas[k - 1] )
     { memcpy(srt, meas, (size_t)k * sizeof(double));
-      cl_sort(srt, k);
+      phx_sort_doubles(srt, k);	/* sorted(), common/_capi.h */
       double med = k % 2 ? srt[k / 2] : (srt[k / 2 - 1] + srt[k / 2]) / 2.0;
       if ( mn < med - sigmas * noise )
       { res = cl_reason(CL_NOT_CONVEX);
