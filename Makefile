@@ -148,7 +148,7 @@ $(REQREP): bridge/_reqrep.c bridge/_zmqio_api.h bridge/_service_capi.h $(STAMP)
 $(CSVROW): sim/_csvrow.cc sim/_csvrow_api.h common/_shortest.h common/_ryu_tables.h $(STAMP)
 	c++ -O2 -g -Wall -Wextra -std=c++17 -fPIC -shared -o $@ sim/_csvrow.cc -I"$(PYINC)"
 
-$(PREDICTOR): execution/_predictor.c common/_capi.h $(STAMP)
+$(PREDICTOR): execution/_predictor.c common/_capi.h common/_pymath.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ execution/_predictor.c -I"$(PYINC)" -lm
 
 $(LAW): execution/_law.c common/_capi.h $(STAMP)
