@@ -24,20 +24,12 @@ import pytest
 
 from tactical import compiled, guidance, relpos
 
+from compiled_helpers import exact_form as bits  # floats by their bytes, NaNs alike
+
 _fit = pytest.importorskip("tactical._fit", reason="tactical/_fit.c not built")
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RECORDED = os.path.join(ROOT, "tests", "data", "five_pose_seed1_directives.json")
-
-
-def bits(v):
-    """A value's exact form: floats by their bytes (-0.0 and 0.0 differ; every
-    NaN alike), containers item by item, anything else by repr."""
-    if type(v) is float:
-        return ("f", b"nan" if math.isnan(v) else struct.pack("<d", v))
-    if isinstance(v, (tuple, list)):
-        return (type(v).__name__, tuple(bits(x) for x in v))
-    return ("r", type(v).__name__, repr(v))
 
 
 def outcome(fn, *args):

@@ -12,7 +12,6 @@ from __future__ import annotations
 import copy
 import dataclasses
 import random
-import struct
 
 import pytest
 
@@ -21,19 +20,12 @@ from execution import predictor as pm
 from execution.params import load_params
 from execution.predictor import Predictor
 
+from compiled_helpers import float_bytes as bits  # floats by their bytes
+
 DEFAULT = load_params()
 GATE = predictor_c.GATE
 
 pytestmark = pytest.mark.skipif(GATE is None, reason="the compiled gate is not in use here")
-
-
-def bits(x):
-    """A nested value as exact bits (floats by their bytes, the rest as is)."""
-    if isinstance(x, (list, tuple)):
-        return type(x)(bits(v) for v in x)
-    if isinstance(x, float):
-        return struct.pack("<d", x)
-    return x
 
 
 def gate_state(q):

@@ -11,7 +11,6 @@ from __future__ import annotations
 import copy
 import math
 import random
-import struct
 
 import pytest
 
@@ -21,16 +20,9 @@ from execution.level import ExecutionLevel
 from execution.params import load_params
 from execution.predictor import Predictor
 
+from compiled_helpers import float_bytes as bits  # floats by their bytes
+
 TRIM = predictor_c.TRIM
-
-
-def bits(x):
-    """A nested value as exact bits (floats by their bytes, the rest as is)."""
-    if isinstance(x, (list, tuple)):
-        return type(x)(bits(v) for v in x)
-    if isinstance(x, float):
-        return struct.pack("<d", x)
-    return x
 
 
 _REF = Predictor(load_params())
