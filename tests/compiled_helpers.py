@@ -8,10 +8,14 @@ sys.path, as for conftest's helpers).
   0.0 differ) and not by ``==``. Two forms, as the tests had them: the
   other tests' own ``bits`` differ in what they do (NaNs by payload, dicts
   item by item, only floats allowed) and stay where they are.
+- `assert_no_objects_left`: a leak check of a compiled call by the live
+  object count (tests/test_classify_compiled.py,
+  tests/test_gate_compiled.py).
 """
 
 from __future__ import annotations
 
+import gc
 import math
 import struct
 
@@ -38,3 +42,20 @@ def float_bytes(x):
         return struct.pack("<d", x)
     return x
 
+
+
+def assert_no_objects_left(run, calls: int, warm_up: int = 2000, slack: int = 100) -> None:
+    """``run(warm_up)``, then ``run(calls)``: after the second the live
+    object count (gc.get_objects after a collection: the objects the
+    collector tracks, containers such as tuples, lists and dicts, not
+    floats) has grown by fewer than ``slack``, so the calls leave no
+    references behind. The warm-up makes what a first call makes once
+    (caches, interned names). Counts objects, not time: holds on a loaded
+    machine."""
+    run(warm_up)
+    gc.collect()
+    n0 = len(gc.get_objects())
+    run(calls)
+    gc.collect()
+    grown = len(gc.get_objects()) - n0
+    assert grown < slack, f"{grown} live objects more after {calls} more calls (slack {slack})"

@@ -17,6 +17,8 @@ from tactical import cylinder
 from tactical.params import TacticalParams
 from tactical.segmentation import Segment
 
+from compiled_helpers import assert_no_objects_left
+
 CLASSIFY = compiled.classify
 
 pytestmark = pytest.mark.skipif(CLASSIFY is None, reason="tactical/_fit.c is not in use here")
@@ -184,7 +186,6 @@ def test_classify_declines_what_the_python_lines_take():
 
 def test_classify_leaves_no_references_behind():
     """200 000 calls (answered and declined): the live object count flat."""
-    import gc
     rng = random.Random(11)
     segs = [random_segment(rng, P) for _ in range(100)]
     fixed = dataclasses.replace(P, cylinder_test="fixed")
@@ -194,9 +195,4 @@ def test_classify_leaves_no_references_behind():
             s = segs[i % 100]
             CLASSIFY(s, 3, 10, 0.1, 0.02, P, 0.01)
             CLASSIFY(s, 3, 10, 0.1, 0.02, fixed, 0.01)
-    run(2000)
-    gc.collect()
-    n0 = len(gc.get_objects())
-    run(100000)
-    gc.collect()
-    assert len(gc.get_objects()) - n0 < 100
+    assert_no_objects_left(run, 100000)

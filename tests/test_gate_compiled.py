@@ -20,6 +20,7 @@ from execution import predictor as pm
 from execution.params import load_params
 from execution.predictor import Predictor
 
+from compiled_helpers import assert_no_objects_left
 from compiled_helpers import float_bytes as bits  # floats by their bytes
 
 DEFAULT = load_params()
@@ -161,7 +162,6 @@ def test_the_gate_declines_before_it_changes_anything(change):
 def test_the_gate_leaves_no_references_behind():
     """100 000 gate calls (answered and declined): the objects it makes are
     freed (the live object count flat)."""
-    import gc
     q = Predictor(DEFAULT)
     rng = random.Random(9)
     states = [random_state(rng) for _ in range(50)]
@@ -172,9 +172,4 @@ def test_the_gate_leaves_no_references_behind():
             GATE(q, st, 10.0 + 0.1 * i, st[0] + 0.01, st[1], 1e-3, i % 3 == 0)
             GATE(q, st, 10, st[0], st[1], 1e-3, False)          # declined
             q._engage = False
-    run(2000)
-    gc.collect()
-    n0 = len(gc.get_objects())
-    run(50000)
-    gc.collect()
-    assert len(gc.get_objects()) - n0 < 100
+    assert_no_objects_left(run, 50000)
