@@ -101,6 +101,19 @@ def _count_declines(name: str = "receive"):
     return counts, undo
 
 
+def handled_alike(svcs, frames, i):
+    """The same frames handed to each of three `_recording_service`s
+    (compiled, shortcut, general): the same records, and the same counts and
+    sequence memory after (tests/test_ringframe.py too). ``i`` names the
+    round in a failure."""
+    for svc, _rec in svcs:
+        svc.handle_frames(list(frames))
+    (a, ra), (b, rb), (c, rc) = svcs
+    assert ra == rb == rc, (i, frames)
+    assert ((a.rejected, a.handled, a._last_seq) == (b.rejected, b.handled, b._last_seq)
+            == (c.rejected, c.handled, c._last_seq)), (i, frames)
+
+
 def test_receive_compiled_dispatches_and_refuses_as_the_python_paths():
     rnd = random.Random(20261217)
     pieces = [wire.ONEWAY, wire.ATTACHED, wire.PASSED, b"\xff garbage", b"{}", b"not json", b"[1, 2]",
@@ -135,12 +148,7 @@ def test_receive_compiled_dispatches_and_refuses_as_the_python_paths():
             elif rnd.random() < 0.8:
                 body = [wire.ONEWAY, rnd.choice(msgs)] + ([wire.ATTACHED] if rnd.random() < 0.7 else []) + body
             frames = [rnd.choice([b"peer-1", b"peer-2"])] + body
-            for svc, _rec in svcs:
-                svc.handle_frames(list(frames))
-            (a, ra), (b, rb), (c, rc) = svcs
-            assert ra == rb == rc, (i, frames)
-            assert ((a.rejected, a.handled, a._last_seq) == (b.rejected, b.handled, b._last_seq)
-                    == (c.rejected, c.handled, c._last_seq)), (i, frames)
+            handled_alike(svcs, frames, i)
         rec = svcs[0][1]
         kinds = {r[0] for r in rec}
         assert kinds == {"got", "refused", "log", "contact"}     # every outcome was exercised

@@ -423,7 +423,7 @@ def test_receive_takes_binary_frames_as_the_python_paths_do():
     """bridge/_oneway.c's receive of binary frames (good, broken, mixed with
     JSON ones) against `Service._handle_oneway` and the general path: the
     same handler calls, refusals, log lines, counts and seqs."""
-    from test_oneway_compiled import _count_declines, _nav, _recording_service, _sensors
+    from test_oneway_compiled import _count_declines, _nav, _recording_service, _sensors, handled_alike
     rnd = random.Random(1712)
 
     def frame(m):
@@ -458,12 +458,7 @@ def test_receive_takes_binary_frames_as_the_python_paths_do():
                 if rnd.random() < 0.5:
                     body += [wire.PASSED, *[rnd.choice([b"passed", sensors])] * rnd.randint(0, 2)]
             frames = [rnd.choice([b"peer-1", b"peer-2"])] + body
-            for svc, _rec in svcs:
-                svc.handle_frames(list(frames))
-            (a, ra), (b, rb), (c, rc) = svcs
-            assert ra == rb == rc, (i, frames)
-            assert ((a.rejected, a.handled, a._last_seq) == (b.rejected, b.handled, b._last_seq)
-                    == (c.rejected, c.handled, c._last_seq)), (i, frames)
+            handled_alike(svcs, frames, i)
         rec = svcs[0][1]
         assert {r[0] for r in rec} >= {"got", "refused"}
         assert counts["handled"] > 300 and counts["declined"] > 300, counts
