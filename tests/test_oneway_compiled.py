@@ -22,6 +22,7 @@ against their Python references.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import random
@@ -101,6 +102,22 @@ def _count_declines(name: str = "receive"):
     return counts, undo
 
 
+@contextlib.contextmanager
+def three_services():
+    """Three `_recording_service`s (compiled, shortcut, general) and the
+    counts of `oneway.receive`'s answers (`_count_declines`): yields
+    (svcs, counts); after, the wrap undone and the services closed
+    (tests/test_ringframe.py too)."""
+    svcs = [_recording_service(m) for m in ("compiled", "shortcut", "general")]
+    counts, undo = _count_declines()
+    try:
+        yield svcs, counts
+    finally:
+        undo()
+        for svc, _rec in svcs:
+            svc.close()
+
+
 def handled_alike(svcs, frames, i):
     """The same frames handed to each of three `_recording_service`s
     (compiled, shortcut, general): the same records, and the same counts and
@@ -120,9 +137,7 @@ def test_receive_compiled_dispatches_and_refuses_as_the_python_paths():
               b'{"type": "sensors", "seq": 1, "tick": 1, "t": NaN, "psi": 0.0, "r": 0.0, "depth": 0.4, '
               b'"gyro_valid": true}',
               encode({"type": "estimate_query", "seq": 0}), encode({"type": "ping", "seq": 3})]
-    svcs = [_recording_service(m) for m in ("compiled", "shortcut", "general")]
-    counts, undo = _count_declines()
-    try:
+    with three_services() as (svcs, counts):
         for i in range(4000):
             seq = rnd.choice([i + 10, i + 10, i + 10, 5, 0])
             tick = rnd.choice([1, 2, 2, 2, -1, 7, 8])
@@ -157,10 +172,6 @@ def test_receive_compiled_dispatches_and_refuses_as_the_python_paths():
         assert sum(1 for r in rec if r[0] == "got" and r[2] is float and r[1]["t"] == 1.0) > 10
         # the compiled path took the usual messages and left the rest to Python
         assert counts["handled"] > 500 and counts["declined"] > 500, counts
-    finally:
-        undo()
-        for svc, _rec in svcs:
-            svc.close()
 
 
 def test_receive_compiled_forgets_the_oldest_peer_as_python():

@@ -423,7 +423,7 @@ def test_receive_takes_binary_frames_as_the_python_paths_do():
     """bridge/_oneway.c's receive of binary frames (good, broken, mixed with
     JSON ones) against `Service._handle_oneway` and the general path: the
     same handler calls, refusals, log lines, counts and seqs."""
-    from test_oneway_compiled import _count_declines, _nav, _recording_service, _sensors, handled_alike
+    from test_oneway_compiled import _nav, _sensors, handled_alike, three_services
     rnd = random.Random(1712)
 
     def frame(m):
@@ -437,9 +437,7 @@ def test_receive_takes_binary_frames_as_the_python_paths_do():
         if len(b) >= 10 and struct.unpack_from("<q", b, 2)[0] >= 0:
             b = b[:2] + data[2:10] + b[10:]
         return b
-    svcs = [_recording_service(m) for m in ("compiled", "shortcut", "general")]
-    counts, undo = _count_declines()
-    try:
+    with three_services() as (svcs, counts):
         for i in range(3000):
             seq = rnd.choice([i + 10, i + 10, i + 10, 5, 0])
             tick = rnd.choice([1, 2, 2, 2, -1, 7, 8])
@@ -462,7 +460,3 @@ def test_receive_takes_binary_frames_as_the_python_paths_do():
         rec = svcs[0][1]
         assert {r[0] for r in rec} >= {"got", "refused"}
         assert counts["handled"] > 300 and counts["declined"] > 300, counts
-    finally:
-        undo()
-        for svc, _rec in svcs:
-            svc.close()
