@@ -101,17 +101,21 @@ phx_call_float2(PyObject *fn, double x, double y, double *out)
    order). An insertion sort: the callers sort a handful of values (the
    cylinder test's ranges in tactical/_fit.c, the consistency gate's at most
    64 offsets in execution/_predictor.c). No NaN in xs: its order would not
-   be sorted()'s. */
+   be sorted()'s. Walked by pointers: the same comparisons and moves as the
+   indexed loop the two files had, in fewer instructions (callgrind,
+   docs/PERFORMANCE.md 19.dedup13). */
 static inline void
 phx_sort_doubles(double *xs, Py_ssize_t n)
-{ for(Py_ssize_t i = 1; i < n; i++)
-  { double x = xs[i];
-    Py_ssize_t j = i;
-    while ( j > 0 && x < xs[j - 1] )
-    { xs[j] = xs[j - 1];
-      j--;
+{ if ( n < 2 )
+    return;
+  for(double *p = xs + 1; p < xs + n; p++)
+  { double x = *p;
+    double *q = p;
+    while ( q > xs && x < q[-1] )
+    { *q = q[-1];
+      q--;
     }
-    xs[j] = x;
+    *q = x;
   }
 }
 
