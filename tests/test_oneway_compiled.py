@@ -22,6 +22,7 @@ against their Python references.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import random
@@ -101,15 +102,42 @@ def _count_declines(name: str = "receive"):
     return counts, undo
 
 
+@contextlib.contextmanager
+def three_services():
+    """Three `_recording_service`s (compiled, shortcut, general) and the
+    counts of `oneway.receive`'s answers (`_count_declines`): yields
+    (svcs, counts); after, the wrap undone and the services closed
+    (tests/test_ringframe.py too)."""
+    svcs = [_recording_service(m) for m in ("compiled", "shortcut", "general")]
+    counts, undo = _count_declines()
+    try:
+        yield svcs, counts
+    finally:
+        undo()
+        for svc, _rec in svcs:
+            svc.close()
+
+
+def handled_alike(svcs, frames, i):
+    """The same frames handed to each of three `_recording_service`s
+    (compiled, shortcut, general): the same records, and the same counts and
+    sequence memory after (tests/test_ringframe.py too). ``i`` names the
+    round in a failure."""
+    for svc, _rec in svcs:
+        svc.handle_frames(list(frames))
+    (a, ra), (b, rb), (c, rc) = svcs
+    assert ra == rb == rc, (i, frames)
+    assert ((a.rejected, a.handled, a._last_seq) == (b.rejected, b.handled, b._last_seq)
+            == (c.rejected, c.handled, c._last_seq)), (i, frames)
+
+
 def test_receive_compiled_dispatches_and_refuses_as_the_python_paths():
     rnd = random.Random(20261217)
     pieces = [wire.ONEWAY, wire.ATTACHED, wire.PASSED, b"\xff garbage", b"{}", b"not json", b"[1, 2]",
               b'{"type": "sensors", "seq": 1, "tick": 1, "t": NaN, "psi": 0.0, "r": 0.0, "depth": 0.4, '
               b'"gyro_valid": true}',
               encode({"type": "estimate_query", "seq": 0}), encode({"type": "ping", "seq": 3})]
-    svcs = [_recording_service(m) for m in ("compiled", "shortcut", "general")]
-    counts, undo = _count_declines()
-    try:
+    with three_services() as (svcs, counts):
         for i in range(4000):
             seq = rnd.choice([i + 10, i + 10, i + 10, 5, 0])
             tick = rnd.choice([1, 2, 2, 2, -1, 7, 8])
@@ -135,12 +163,7 @@ def test_receive_compiled_dispatches_and_refuses_as_the_python_paths():
             elif rnd.random() < 0.8:
                 body = [wire.ONEWAY, rnd.choice(msgs)] + ([wire.ATTACHED] if rnd.random() < 0.7 else []) + body
             frames = [rnd.choice([b"peer-1", b"peer-2"])] + body
-            for svc, _rec in svcs:
-                svc.handle_frames(list(frames))
-            (a, ra), (b, rb), (c, rc) = svcs
-            assert ra == rb == rc, (i, frames)
-            assert ((a.rejected, a.handled, a._last_seq) == (b.rejected, b.handled, b._last_seq)
-                    == (c.rejected, c.handled, c._last_seq)), (i, frames)
+            handled_alike(svcs, frames, i)
         rec = svcs[0][1]
         kinds = {r[0] for r in rec}
         assert kinds == {"got", "refused", "log", "contact"}     # every outcome was exercised
@@ -149,10 +172,6 @@ def test_receive_compiled_dispatches_and_refuses_as_the_python_paths():
         assert sum(1 for r in rec if r[0] == "got" and r[2] is float and r[1]["t"] == 1.0) > 10
         # the compiled path took the usual messages and left the rest to Python
         assert counts["handled"] > 500 and counts["declined"] > 500, counts
-    finally:
-        undo()
-        for svc, _rec in svcs:
-            svc.close()
 
 
 def test_receive_compiled_forgets_the_oldest_peer_as_python():

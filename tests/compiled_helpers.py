@@ -1,0 +1,61 @@
+"""Helpers of the tests that hold a compiled path against its Python
+reference (tests/test_*_compiled.py): one home for what several of them
+did alike. Imported as ``from compiled_helpers import ...`` (tests/ is on
+sys.path, as for conftest's helpers).
+
+- `exact_form` and `float_bytes`: a result as exact bits, so that a
+  differential test compares the two paths' answers bit for bit (-0.0 and
+  0.0 differ) and not by ``==``. Two forms, as the tests had them: the
+  other tests' own ``bits`` differ in what they do (NaNs by payload, dicts
+  item by item, only floats allowed) and stay where they are.
+- `assert_no_objects_left`: a leak check of a compiled call by the live
+  object count (tests/test_classify_compiled.py,
+  tests/test_gate_compiled.py).
+"""
+
+from __future__ import annotations
+
+import gc
+import math
+import struct
+
+
+def exact_form(v):
+    """A value's exact form: floats by their bytes (-0.0 and 0.0 differ;
+    every NaN alike), tuples and lists item by item (tagged with their type),
+    anything else by its type and repr (tests/test_fit_compiled.py,
+    tests/test_slow_ticks_compiled.py)."""
+    if type(v) is float:
+        return ("f", b"nan" if math.isnan(v) else struct.pack("<d", v))
+    if isinstance(v, (tuple, list)):
+        return (type(v).__name__, tuple(exact_form(x) for x in v))
+    return ("r", type(v).__name__, repr(v))
+
+
+def float_bytes(x):
+    """A nested value as exact bits: floats by their bytes (NaNs by payload),
+    lists and tuples item by item into the same type, the rest as is
+    (tests/test_gate_compiled.py, tests/test_history_trim_compiled.py)."""
+    if isinstance(x, (list, tuple)):
+        return type(x)(float_bytes(v) for v in x)
+    if isinstance(x, float):
+        return struct.pack("<d", x)
+    return x
+
+
+
+def assert_no_objects_left(run, calls: int, warm_up: int = 2000, slack: int = 100) -> None:
+    """``run(warm_up)``, then ``run(calls)``: after the second the live
+    object count (gc.get_objects after a collection: the objects the
+    collector tracks, containers such as tuples, lists and dicts, not
+    floats) has grown by fewer than ``slack``, so the calls leave no
+    references behind. The warm-up makes what a first call makes once
+    (caches, interned names). Counts objects, not time: holds on a loaded
+    machine."""
+    run(warm_up)
+    gc.collect()
+    n0 = len(gc.get_objects())
+    run(calls)
+    gc.collect()
+    grown = len(gc.get_objects()) - n0
+    assert grown < slack, f"{grown} live objects more after {calls} more calls (slack {slack})"
