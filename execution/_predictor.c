@@ -1710,7 +1710,11 @@ py_gate(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
       bad = 1;
     Py_DECREF(item);
     if ( !bad )
-    { Py_ssize_t drop = PyList_GET_SIZE(cons) - 4 * cfixes;
+    { /* len(cons) - 4 * kf_consistency_fixes as Python's ints give it: 4 *
+	 cfixes in a long overflows beyond LONG_MAX / 4 (all kept) and below
+	 -(LONG_MAX / 4) (all dropped) */
+      Py_ssize_t size = PyList_GET_SIZE(cons);
+      Py_ssize_t drop = cfixes >= LONG_MAX / 4 ? 0 : cfixes <= -(LONG_MAX / 4) ? size : size - 4 * cfixes;
       if ( drop > 0 && PyList_SetSlice(cons, 0, drop, NULL) < 0 )
 	bad = 1;
     }

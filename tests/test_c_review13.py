@@ -61,3 +61,37 @@ def test_a_ring_type_with_more_fields_than_the_c_takes_keeps_json_frames():
     r = _beyond_the_c_limits(_BEYOND["fields"])
     assert r.returncode == 0, r.stderr[-2000:]
     assert r.stdout.startswith("'' 'bridge/_oneway.c") and "limits" in r.stdout, r.stdout
+
+
+# ---- execution/_predictor.c gate (Predictor._gate) -------------------------
+
+def _gate_pair(p, **kw):
+    from execution.predictor import Predictor
+    return Predictor(p, **kw), Predictor(p, **kw)
+
+
+def test_the_compiled_gate_keeps_the_history_when_four_times_the_fixes_overflows():
+    """`del cons[:max(0, len(cons) - 4 * p.kf_consistency_fixes)]` with
+    Python's ints: a kf_consistency_fixes of 2**62 trims nothing. Not judged
+    (scope 'station', no station fix), the gate used to compute
+    4 * kf_consistency_fixes in a C long (undefined; it wrapped to 0) and
+    dropped the whole consistency history every fix."""
+    import dataclasses
+    import random
+
+    from execution import predictor_c
+    from execution.params import load_params
+    if predictor_c.GATE is None:
+        pytest.skip("the compiled gate is not in use here")
+    from tests.test_gate_compiled import bits, gate_state, random_state
+    p = dataclasses.replace(load_params(), kf_consistency_fixes=2 ** 62, kf_consistency_scope="station")
+    a, b = _gate_pair(p)
+    rng = random.Random(3)
+    for k in range(12):
+        st = random_state(rng)
+        T = 2.0 + k
+        got = predictor_c.GATE(a, st, T, st[0] + 0.01, st[1], a._r_used(1e-3), False)
+        want = b._gate_python(st, T, st[0] + 0.01, st[1], 1e-3, False)
+        assert got is not None and bits(got) == bits(want), k
+        assert len(a._cons) == len(b._cons) == k + 1
+        assert gate_state(a) == gate_state(b), k
