@@ -1624,17 +1624,38 @@ py_gate(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
       if ( osc == NULL )
 	goto error_nis;
       rc = PyDict_SetItem(d, gate_name[G_QF_SCALE], osc);
-      Py_DECREF(osc);
       if ( rc < 0 )
+      { Py_DECREF(osc);
 	goto error_nis;
-      PyObject *oq = PyFloat_FromDouble(PyFloat_AS_DOUBLE(qf) * sc);
-      if ( oq == NULL )
+      }
+      /* if self._cint is not None: self._cint.set_q_thrust(self._q_f *
+	 self._q_f_scale), both read here as the line reads them: the appends
+	 and math.fsum above may have run Python code (qf, read first and
+	 borrowed, may be gone) */
+      PyObject *ci, *qf_now = NULL;
+      if ( (rc = gate_item(d, G_CINT, &ci)) != 0 ||
+	   (ci != Py_None && (rc = gate_item(d, G_QF, &qf_now)) != 0) )
+      { Py_DECREF(osc);
+	if ( rc > 0 )
+	  PyErr_SetObject(PyExc_AttributeError, gate_name[qf_now == NULL && ci != NULL && ci != Py_None ? G_QF : G_CINT]);
 	goto error_nis;
-      x = gate_call(cint, G_SET_QT, oq, NULL);
-      Py_DECREF(oq);
-      if ( x == NULL )
-	goto error_nis;
-      Py_DECREF(x);
+      }
+      if ( ci == Py_None )
+	Py_DECREF(osc);
+      else
+      { Py_INCREF(ci);
+	Py_INCREF(qf_now);
+	PyObject *oq = PyFloat_CheckExact(qf_now) ? PyFloat_FromDouble(PyFloat_AS_DOUBLE(qf_now) * sc)
+						   : PyNumber_Multiply(qf_now, osc);
+	Py_DECREF(qf_now);
+	Py_DECREF(osc);
+	x = oq == NULL ? NULL : gate_call(ci, G_SET_QT, oq, NULL);
+	Py_XDECREF(oq);
+	Py_DECREF(ci);
+	if ( x == NULL )
+	  goto error_nis;
+	Py_DECREF(x);
+      }
     }
   }
   if ( latch != Py_None && nis >= 0.0 && z != NULL )

@@ -95,3 +95,48 @@ def test_the_compiled_gate_keeps_the_history_when_four_times_the_fixes_overflows
         assert got is not None and bits(got) == bits(want), k
         assert len(a._cons) == len(b._cons) == k + 1
         assert gate_state(a) == gate_state(b), k
+
+
+def test_the_compiled_gate_reads_q_f_where_the_line_reads_it():
+    """`self._cint.set_q_thrust(self._q_f * self._q_f_scale)` reads self._q_f
+    after the innovation's append ran. The gate read _q_f first, borrowed, and
+    used it after the append (and math.fsum) had run: Python code there that
+    rebinds _q_f freed the float the gate then read (a use after free; the
+    density given was not the line's)."""
+    import collections
+    import random
+
+    from execution import predictor_c
+    from execution.params import load_params
+    from execution.predictor import Predictor
+    if predictor_c.GATE is None:
+        pytest.skip("the compiled gate is not in use here")
+    from tests.test_gate_compiled import random_state
+
+    def run(compiled):
+        q = Predictor(load_params())
+        given, cint = [], q._cint
+
+        class Interval:                  # the compiled interval, its density recorded
+            def set_q_thrust(self, v):
+                given.append(v)
+                cint.set_q_thrust(v)
+
+        class Innovations(collections.deque):
+            def append(self, z):
+                q._q_f = q._q_f * 2.0 + 1e-9      # a new float: the one before is freed
+                super().append(z)
+        q._cint = Interval()
+        q._innov = Innovations(q._innov, maxlen=q._innov.maxlen)
+        rng = random.Random(5)
+        for k in range(40):
+            q.fixes += 1
+            st = random_state(rng)
+            if compiled:
+                assert predictor_c.GATE(q, st, 2.0 + k, st[0] + 0.3, st[1], q._r_used(1e-3), False) is not None
+            else:
+                q._gate_python(st, 2.0 + k, st[0] + 0.3, st[1], 1e-3, False)
+        return given, q._q_f
+    got, want = run(True), run(False)
+    assert len(want[0]) > 10
+    assert got == want
