@@ -678,8 +678,10 @@ PyObject *LineBuffer_new(PyTypeObject *type, PyObject *args, PyObject *kwds) {
 
 void LineBuffer_dealloc(PyObject *self) {
     LineBuffer *b = reinterpret_cast<LineBuffer *>(self);
+    PyTypeObject *tp = Py_TYPE(self);
     PyMem_Free(b->data);
-    Py_TYPE(self)->tp_free(self);
+    tp->tp_free(self);
+    Py_DECREF(tp);              // a heap type: each instance holds a reference to it
 }
 
 PyObject *LineBuffer_add(PyObject *self, PyObject *data) {

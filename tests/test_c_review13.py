@@ -140,3 +140,18 @@ def test_the_compiled_gate_reads_q_f_where_the_line_reads_it():
     got, want = run(True), run(False)
     assert len(want[0]) > 10
     assert got == want
+
+
+# ---- sim/_csvrow.cc LineBuffer ---------------------------------------------
+
+def test_a_line_buffer_gives_back_its_type_reference():
+    """LineBuffer is a heap type (PyType_FromSpec): each instance holds a
+    reference to it (tp_alloc takes it), which its dealloc must give back.
+    It did not, so every LineBuffer made (two a LineLog) left one behind."""
+    from sim import _csvrow
+    before = sys.getrefcount(_csvrow.LineBuffer)
+    for _ in range(1000):
+        b = _csvrow.LineBuffer(3)
+        b.add(b"x\n")
+        del b
+    assert sys.getrefcount(_csvrow.LineBuffer) - before < 10
