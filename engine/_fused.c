@@ -1530,6 +1530,7 @@ Tick_init(Tick *self, PyObject *args, PyObject *kwds)
 	 PyFunction_GET_CODE(init) == self->r[R_received_code] &&
 	 _PyType_Lookup(tp, s___init__) == init && _PyType_Lookup(tp, s___new__) == self->r[R_received_new] &&
 	 _PyType_Lookup(tp, s_msg) == slot && Py_TYPE(slot)->tp_descr_set != NULL &&
+	 tp->tp_setattro == PyObject_GenericSetAttr &&
 	 PyType_HasFeature(tp, Py_TPFLAGS_VALID_VERSION_TAG) )
       self->received_tag = tp->tp_version_tag;
   }

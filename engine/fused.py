@@ -149,14 +149,16 @@ def _received_plain() -> dict:
     checks each time it makes one without calling the class: its ``__init__``
     (a Python function whose instructions are `_received_init`'s) and its
     code, the ``__new__`` it finds (object's), the ``msg`` slot; when the
-    class's metaclass is ``type``, its ``__new__`` is object's and its slots
-    are ``("msg",)``. Else None each, and the tick calls the class."""
+    class's metaclass is ``type``, its ``__new__`` and ``__setattr__`` are
+    object's and its slots are ``("msg",)``. Else None each, and the tick calls the class."""
     import dis
     import types
     from bridge.inproc import Received
     none = {"received_init": None, "received_code": None, "received_new": None, "received_slot": None}
     init, slot = Received.__dict__.get("__init__"), Received.__dict__.get("msg")
+    # (its __setattr__ object's: `self.msg = msg` goes through it, the C sets the slot's descriptor)
     if (type(Received) is not type or Received.__new__ is not object.__new__
+            or Received.__setattr__ is not object.__setattr__
             or Received.__dict__.get("__slots__") != ("msg",)
             or type(init) is not types.FunctionType or type(slot) is not types.MemberDescriptorType):
         return none

@@ -155,3 +155,34 @@ def test_a_line_buffer_gives_back_its_type_reference():
         b.add(b"x\n")
         del b
     assert sys.getrefcount(_csvrow.LineBuffer) - before < 10
+
+
+# ---- engine/_fused.c received_new (engine.fused._received_plain) -----------
+
+def test_a_received_class_with_its_own_setattr_is_called():
+    """`self.msg = msg` in Received.__init__ goes through the class's
+    __setattr__; engine/_fused.c received_new sets the slot through its
+    descriptor, which is the same only while __setattr__ is object's. A
+    Received with its own __setattr__ (the rest plain: metaclass, __new__,
+    __init__'s instructions, the slot) was found plain, so the compiled
+    tick made the nav's Received without calling it."""
+    from bridge import inproc
+    from engine import fused
+    orig = inproc.Received
+    seen = []
+
+    class OwnSetattr:
+        __slots__ = ("msg",)
+
+        def __init__(self, msg):
+            self.msg = msg
+
+        def __setattr__(self, name, value):
+            seen.append(name)
+            object.__setattr__(self, name, value)
+    try:
+        inproc.Received = OwnSetattr
+        assert all(v is None for v in fused._received_plain().values())
+    finally:
+        inproc.Received = orig
+    assert fused._received_plain()["received_init"] is orig.__dict__["__init__"]
