@@ -1658,8 +1658,10 @@ py_gate(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
       }
     }
   }
-  if ( latch != Py_None && nis >= 0.0 && z != NULL )
-  { /* self.fixes > 0 and not self._latch.on and self._latch.update(nis, z), read as the line reads them */
+  if ( nis >= 0.0 && z != NULL )
+  { /* self._latch is not None and self.fixes > 0 and not self._latch.on and
+       self._latch.update(nis, z), read as the line reads them (latch, read
+       first, may be another by now: the calls above may run Python code) */
     PyObject *f, *l;
     if ( gate_item(d, G_FIXES, &f) != 0 || gate_item(d, G_LATCH, &l) != 0 )
     { if ( !PyErr_Occurred() )
@@ -1667,7 +1669,7 @@ py_gate(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
       goto error_nis;
     }
     Py_INCREF(l);
-    int go = PyObject_RichCompareBool(f, gate_zero, Py_GT);
+    int go = l == Py_None ? 0 : PyObject_RichCompareBool(f, gate_zero, Py_GT);
     if ( go > 0 )
     { PyObject *on = PyObject_GetAttr(l, gate_name[G_ON]);
       go = on == NULL ? -1 : !PyObject_IsTrue(on) ? 1 : 0;

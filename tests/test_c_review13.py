@@ -186,3 +186,43 @@ def test_a_received_class_with_its_own_setattr_is_called():
     finally:
         inproc.Received = orig
     assert fused._received_plain()["received_init"] is orig.__dict__["__init__"]
+
+
+def test_the_compiled_gate_reads_the_latch_where_the_line_reads_it():
+    """`if self._latch is not None and ... and self._latch.update(nis, z)`
+    reads self._latch after the innovation's append and the thrust scale ran.
+    The gate tested the latch it had read first: Python code there that set
+    _latch to None made it call None.on (AttributeError) where the line skips
+    the latch."""
+    import collections
+    import random
+
+    from execution import predictor_c
+    from execution.params import load_params
+    from execution.predictor import Predictor
+    if predictor_c.GATE is None:
+        pytest.skip("the compiled gate is not in use here")
+    from tests.test_gate_compiled import bits, random_state
+
+    def run(compiled):
+        q = Predictor(load_params())
+        assert q._latch is not None
+
+        class Innovations(collections.deque):
+            def append(self, z):
+                q._latch = None
+                super().append(z)
+        q._innov = Innovations(q._innov, maxlen=q._innov.maxlen)
+        rng = random.Random(7)
+        out = []
+        for k in range(20):
+            q.fixes += 1
+            st = random_state(rng)
+            if compiled:
+                got = predictor_c.GATE(q, st, 2.0 + k, st[0] + 0.02, st[1], q._r_used(1e-3), False)
+                assert got is not None
+            else:
+                got = q._gate_python(st, 2.0 + k, st[0] + 0.02, st[1], 1e-3, False)
+            out.append(bits(got))
+        return out, q._engage
+    assert run(True) == run(False)
