@@ -564,8 +564,10 @@ int buffer_add(LineBuffer *b, const char *s, Py_ssize_t n) {
         return -1;
     }
     if (!buffer_room(b, n)) return -1;
-    std::memcpy(b->data + b->len, s, (size_t)n);
-    b->len += n;
+    if (n > 0) {                // (an empty write into a buffer with no storage yet: data is null)
+        std::memcpy(b->data + b->len, s, (size_t)n);
+        b->len += n;
+    }
     if (b->pending < PY_SSIZE_T_MAX) b->pending++;
     return b->pending >= b->flush_every;
 }

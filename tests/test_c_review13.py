@@ -226,3 +226,47 @@ def test_the_compiled_gate_reads_the_latch_where_the_line_reads_it():
             out.append(bits(got))
         return out, q._engage
     assert run(True) == run(False)
+
+
+# ---- undefined behaviour, seen by a -fsanitize=undefined build -------------
+
+def _ubsan_child(tmp_path, src: str, name: str, code: str) -> subprocess.CompletedProcess:
+    """Build src with -fsanitize=undefined (any report aborts) into tmp_path,
+    and run code in a child with the module loaded as `mod` (its own name,
+    not the tree's build)."""
+    import shutil
+    import sysconfig
+    cxx = src.endswith(".cc")
+    compiler = shutil.which("c++" if cxx else "cc")
+    if compiler is None:
+        pytest.skip("no compiler")
+    so = str(tmp_path / (name.rsplit(".", 1)[1] + ".so"))
+    cmd = [compiler, "-O1", "-g", "-std=c++17" if cxx else "-std=c99", "-fsanitize=undefined",
+           "-fno-sanitize-recover=undefined", "-static-libubsan", "-fno-fast-math", "-ffp-contract=off",
+           "-fPIC", "-shared", "-o", so, os.path.join(ROOT, src), "-I" + sysconfig.get_paths()["include"], "-lm"]
+    b = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    if b.returncode != 0:
+        pytest.skip(f"no -fsanitize=undefined build here: {b.stderr[-300:]}")
+    return _child(textwrap.dedent(f"""
+        import importlib.util
+        spec = importlib.util.spec_from_file_location({name!r}, {so!r})
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+        """) + textwrap.dedent(code))
+
+
+@pytest.mark.process
+def test_a_line_buffer_takes_an_empty_write_with_no_undefined_behaviour(tmp_path):
+    """buffer_add copied n bytes with memcpy(b->data + b->len, s, n) also for
+    n 0 into a buffer with no storage yet: memcpy of a null pointer, undefined
+    even for 0 bytes (UBSan: 'null pointer passed as argument 1'). An empty
+    line write (LineLog.write('')) on a fresh log is one."""
+    r = _ubsan_child(tmp_path, "sim/_csvrow.cc", "sim._csvrow", """
+        b = mod.LineBuffer(2)
+        assert b.add(b"") is False and b.pending == 1 and b.pending_bytes() == b""
+        assert b.add(b"") is True
+        b.write_to(lambda data: len(data))
+        print("ok")
+        """)
+    assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr[-2000:]
+
