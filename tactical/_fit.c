@@ -1262,7 +1262,9 @@ py_classify(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   long nmin = ov ? 0 : PyLong_AsLongAndOverflow(o[CL_NMIN], &ov);
   long slack = ov ? 0 : PyLong_AsLongAndOverflow(o[CL_SLACK], &ov);
   double hstep, rcyl, beam, tollo, tolhi, sigmas, convtol;
-  if ( ov || labs(nmin) > (1L << 40) || labs(slack) > (1L << 40) || labs(n) > (1L << 40) ||
+  /* |x| > 2**40 without labs(), which overflows for LONG_MIN */
+#define CL_BEYOND(x) ((x) > (1L << 40) || (x) < -(1L << 40))
+  if ( ov || CL_BEYOND(nmin) || CL_BEYOND(slack) || CL_BEYOND(n) ||
        !exact_float(o[CL_STEP], &hstep) || !exact_float(o[CL_RCYL], &rcyl) ||
        !exact_float(o[CL_BEAM], &beam) || !exact_float(o[CL_TOLLO], &tollo) ||
        !exact_float(o[CL_TOLHI], &tolhi) || !exact_float(o[CL_SIGMAS], &sigmas) ||

@@ -270,3 +270,29 @@ def test_a_line_buffer_takes_an_empty_write_with_no_undefined_behaviour(tmp_path
         """)
     assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr[-2000:]
 
+
+
+@pytest.mark.process
+def test_classify_takes_the_least_long_with_no_undefined_behaviour(tmp_path):
+    """The count bounds' guard took labs() of n_cyl_min, cyl_count_slack and
+    the segment's n: labs(LONG_MIN) overflows (undefined; UBSan: 'negation of
+    -9223372036854775808 cannot be represented'). Python's ints take -2**63."""
+    r = _ubsan_child(tmp_path, "tactical/_fit.c", "tactical._fit", """
+        import math
+        from types import SimpleNamespace as NS
+        from tactical import cylinder
+        from tactical.params import TacticalParams
+        p0 = TacticalParams()
+        pings = [(0.1 * i, 0.05 * i, 1.0 + 0.01 * (i - 4) ** 2, 0.0) for i in range(9)]
+        for field, v in (("n_cyl_min", -2 ** 63), ("cyl_count_slack", -2 ** 63), ("n", -2 ** 63)):
+            p = NS(**{k: getattr(p0, k) for k in ("cylinder_test", "head_step_rad", "r_cyl_m", "beam_width_rad",
+                                                    "n_cyl_min", "cyl_count_tol_lo", "cyl_count_tol_hi",
+                                                    "cyl_count_slack", "convex_end_sigmas", "convex_tol_m")})
+            seg = NS(n=9, pings=pings, measured=[True] * 9, prev_r_m=3.0, next_r_m=3.0)
+            setattr(seg if field == "n" else p, field, v)
+            got = mod.classify(seg, p.n_cyl_min, 10, 0.05, 0.05, p, 0.01)
+            want = cylinder._classify_python(seg, p.n_cyl_min, 10, 0.05, 0.05, p, 0.01)
+            assert got is NotImplemented or got == want, (field, got, want)
+        print("ok")
+        """)
+    assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr[-2000:]
