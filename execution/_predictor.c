@@ -1610,21 +1610,44 @@ py_gate(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
       if ( osc == NULL )
 	goto error_nis;
       rc = PyDict_SetItem(d, gate_name[G_QF_SCALE], osc);
-      Py_DECREF(osc);
       if ( rc < 0 )
+      { Py_DECREF(osc);
 	goto error_nis;
-      PyObject *oq = PyFloat_FromDouble(PyFloat_AS_DOUBLE(qf) * sc);
-      if ( oq == NULL )
+      }
+      /* if self._cint is not None: self._cint.set_q_thrust(self._q_f *
+	 self._q_f_scale), both read here as the line reads them: the appends
+	 and math.fsum above may have run Python code (qf, read first and
+	 borrowed, may be gone) */
+      PyObject *ci, *qf_now = NULL;
+      if ( (rc = gate_item(d, G_CINT, &ci)) != 0 ||
+	   (ci != Py_None && (rc = gate_item(d, G_QF, &qf_now)) != 0) )
+      { Py_DECREF(osc);
+	if ( rc > 0 )
+	  PyErr_SetObject(PyExc_AttributeError, gate_name[qf_now == NULL && ci != NULL && ci != Py_None ? G_QF : G_CINT]);
 	goto error_nis;
-      x = gate_call(cint, G_SET_QT, oq, NULL);
-      Py_DECREF(oq);
-      if ( x == NULL )
-	goto error_nis;
-      Py_DECREF(x);
+      }
+      if ( ci == Py_None )
+	Py_DECREF(osc);
+      else
+      { Py_INCREF(ci);
+	Py_INCREF(qf_now);
+	PyObject *oq = PyFloat_CheckExact(qf_now) ? PyFloat_FromDouble(PyFloat_AS_DOUBLE(qf_now) * sc)
+						   : PyNumber_Multiply(qf_now, osc);
+	Py_DECREF(qf_now);
+	Py_DECREF(osc);
+	x = oq == NULL ? NULL : gate_call(ci, G_SET_QT, oq, NULL);
+	Py_XDECREF(oq);
+	Py_DECREF(ci);
+	if ( x == NULL )
+	  goto error_nis;
+	Py_DECREF(x);
+      }
     }
   }
-  if ( latch != Py_None && nis >= 0.0 && z != NULL )
-  { /* self.fixes > 0 and not self._latch.on and self._latch.update(nis, z), read as the line reads them */
+  if ( nis >= 0.0 && z != NULL )
+  { /* self._latch is not None and self.fixes > 0 and not self._latch.on and
+       self._latch.update(nis, z), read as the line reads them (latch, read
+       first, may be another by now: the calls above may run Python code) */
     PyObject *f, *l;
     if ( gate_item(d, G_FIXES, &f) != 0 || gate_item(d, G_LATCH, &l) != 0 )
     { if ( !PyErr_Occurred() )
@@ -1632,7 +1655,7 @@ py_gate(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
       goto error_nis;
     }
     Py_INCREF(l);
-    int go = PyObject_RichCompareBool(f, gate_zero, Py_GT);
+    int go = l == Py_None ? 0 : PyObject_RichCompareBool(f, gate_zero, Py_GT);
     if ( go > 0 )
     { PyObject *on = PyObject_GetAttr(l, gate_name[G_ON]);
       go = on == NULL ? -1 : !PyObject_IsTrue(on) ? 1 : 0;
@@ -1696,7 +1719,11 @@ py_gate(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
       bad = 1;
     Py_DECREF(item);
     if ( !bad )
-    { Py_ssize_t drop = PyList_GET_SIZE(cons) - 4 * cfixes;
+    { /* len(cons) - 4 * kf_consistency_fixes as Python's ints give it: 4 *
+	 cfixes in a long overflows beyond LONG_MAX / 4 (all kept) and below
+	 -(LONG_MAX / 4) (all dropped) */
+      Py_ssize_t size = PyList_GET_SIZE(cons);
+      Py_ssize_t drop = cfixes >= LONG_MAX / 4 ? 0 : cfixes <= -(LONG_MAX / 4) ? size : size - 4 * cfixes;
       if ( drop > 0 && PyList_SetSlice(cons, 0, drop, NULL) < 0 )
 	bad = 1;
     }

@@ -564,8 +564,10 @@ int buffer_add(LineBuffer *b, const char *s, Py_ssize_t n) {
         return -1;
     }
     if (!buffer_room(b, n)) return -1;
-    std::memcpy(b->data + b->len, s, (size_t)n);
-    b->len += n;
+    if (n > 0) {                // (an empty write into a buffer with no storage yet: data is null)
+        std::memcpy(b->data + b->len, s, (size_t)n);
+        b->len += n;
+    }
     if (b->pending < PY_SSIZE_T_MAX) b->pending++;
     return b->pending >= b->flush_every;
 }
@@ -678,8 +680,10 @@ PyObject *LineBuffer_new(PyTypeObject *type, PyObject *args, PyObject *kwds) {
 
 void LineBuffer_dealloc(PyObject *self) {
     LineBuffer *b = reinterpret_cast<LineBuffer *>(self);
+    PyTypeObject *tp = Py_TYPE(self);
     PyMem_Free(b->data);
-    Py_TYPE(self)->tp_free(self);
+    tp->tp_free(self);
+    Py_DECREF(tp);              // a heap type: each instance holds a reference to it
 }
 
 PyObject *LineBuffer_add(PyObject *self, PyObject *data) {
