@@ -55,6 +55,12 @@ def live_run(tmp_path_factory):
         with Browser(timeout_s=WAIT_S) as b:
             b.open(url)           # the run starts when this page is connected
             b.wait_for("document.getElementById('status').textContent.startsWith('run over')", WAIT_S)
+            # a lockstep run may end before the live picture, which runs behind
+            # the newest tick, has left its first phase (a run of 0.5 s wall);
+            # once the run is over the picture goes on to its last tick, so
+            # wait for that rather than read what the page drew by a moment
+            b.wait_for("window.phoenixView.lastT !== undefined && "
+                       "window.phoenixView.shownT >= window.phoenixView.lastT - 0.05", WAIT_S)
             rec = b.eval("window.phoenixView")
             run_dir = os.path.join(runs, next(d for d in os.listdir(runs) if d.startswith("view_thresholds-")))
             b.screenshot(os.path.join(run_dir, "view_live.png"))
@@ -93,8 +99,10 @@ def test_live_page_follows_a_lockstep_run(live_run):
     with open(os.path.join(run_dir, "sim.log"), encoding="utf-8") as fh:
         assert f"view: {ticks} ticks published, 0 dropped" in fh.read()
     # a lockstep run does not wait for the page's frames: on a loaded machine
-    # the page may draw only a few while the run goes (4 were seen), so the
-    # test asks that the marker moved, not how often
+    # the page may draw only a few while the run goes (4 were seen), and a
+    # fast run may end while the picture is still in its first phase, so the
+    # fixture waits for the picture to reach the run's last tick and the test
+    # asks that the marker moved, not how often
     assert rec["markerMoves"] >= 2, rec
     assert len(set(_real_phases(rec))) >= 2, rec
     # the page showed at least one of the two pose phases (it follows a fast

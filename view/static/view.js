@@ -117,6 +117,7 @@
         $("slider").value = tDisp;
       }
       tDisp = Math.min(Math.max(tDisp, t0), tEnd);
+      rec.shownT = tDisp; rec.lastT = tEnd;   // the picture's time and the newest tick's, sim s
       if (tPrevFrame !== null && tDisp > tPrevFrame) {
         rec.maxStepS = Math.max(rec.maxStepS, tDisp - tPrevFrame);
         if (rec.stepsS.length < REC_FRAMES) rec.stepsS.push(+(tDisp - tPrevFrame).toFixed(3));
