@@ -219,17 +219,16 @@ class SimService:
         offer = _oneway.FRAMES
         if not offer:
             return False
-        try:
-            self.execution.request("ring_frames", layout=offer)
-        except BridgeRefused as exc:
-            self.svc.log(f"ring frames: JSON ({exc})")
-            return False
-        try:
-            self.tactical.request("ring_frames", layout=offer)
-        except BridgeRefused as exc:
-            self.svc.log(f"ring frames: JSON ({exc})")
-            self.execution.request("ring_frames", layout="")
-            return False
+        took = []                       # the levels that took the layout so far
+        for level in (self.execution, self.tactical):
+            try:
+                level.request("ring_frames", layout=offer)
+            except BridgeRefused as exc:
+                self.svc.log(f"ring frames: JSON ({exc})")
+                for other in took:
+                    other.request("ring_frames", layout="")
+                return False
+            took.append(level)
         return True
 
     def _close_ring(self) -> None:
