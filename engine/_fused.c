@@ -71,6 +71,7 @@
 
 #include "../sim/_csvrow_api.h"
 #include "_inproc_capi.h"
+#include "_attrcache.h"
 
 /* -- references held by a Tick ----------------------------------------- */
 
@@ -90,6 +91,22 @@
   X(received_init) X(received_code) X(received_new) X(received_slot)
 
 enum { REFS(PHX_REF_ENUM) N_REFS };
+
+/* The attribute reads and writes of the usual tick and of the loop's turn,
+   each a site of engine/_attrcache.h (obj.name as the interpreter's
+   specialised bytecode reads it); the names are the object's and the
+   attribute's. */
+#define SITES(X) \
+  X(ss_relay) X(ss_view) X(ss_tactical) X(ss_execution) X(ss__handed) X(ss_pings) X(ss_tick) \
+  X(ss_wall_first) X(ss_wall_last) X(ss_cost_s) X(ss_max_sim_time_s) X(ss_running) X(ss_mode) \
+  X(ss_fused) X(w__core) X(w__t_now) X(w_contact_log) X(exec_seq) X(tact_seq) X(exec_handled) \
+  X(tact_handled) X(ts_held_tick) X(ts_awaiting_ack) X(ts_execution) X(ts_phase) \
+  X(ts__ticks_since_nav) X(ts__last_nav_key) X(ts__last_est) X(ts_nav_period_ticks) \
+  X(ts_events) X(ts_pending_directive) X(ts_mode) X(ts_end) X(nav_losses) X(nav_plans) \
+  X(svc_stopping) X(svc_group) X(group__next_zero_poll)
+#define SITE_ENUM(n) S_##n,
+enum { SITES(SITE_ENUM) N_SITES };
+#undef SITE_ENUM
 static const char *ref_names[N_REFS] = { REFS(PHX_REF_NAME) };
 
 #define MAX_NAV_KEY 16			/* fields of the nav key read without its tuple (nav_key_values) */
@@ -108,7 +125,14 @@ typedef struct
   PyObject *nav_fields;			/* the nav key itemgetter's fields (a tuple of str), or NULL */
   PyObject *loop;			/* Tick.loop: what the world's loop calls in place of step (None, or run) */
   unsigned int received_tag;		/* Received's version tag when found plain, or 0 (see received_new) */
+  phx_attr_site at[N_SITES];		/* the attribute sites (SITES) */
 } Tick;
+
+/* obj.name, obj.name = v, its truth, `obj.name is want` through the site S_<site> */
+#define GA(site, obj, name) phx_ga(&self->at[S_##site], (obj), (name))
+#define SA(site, obj, name, v) phx_sa(&self->at[S_##site], (obj), (name), (v))
+#define GA_TRUE(site, obj, name) phx_ga_true(&self->at[S_##site], (obj), (name))
+#define GA_IS(site, obj, name, want) phx_ga_is(&self->at[S_##site], (obj), (name), (want))
 
 /* -- interned names ---------------------------------------------------- */
 
@@ -174,17 +198,6 @@ set_item(PyObject *d, PyObject *k, PyObject *v)
 { return PyDict_CheckExact(d) ? PyDict_SetItem(d, k, v) : PyObject_SetItem(d, k, v);
 }
 
-/* truth of obj.name (as Python's `if obj.name`) */
-static int
-attr_true(PyObject *obj, PyObject *name)
-{ PyObject *v = PyObject_GetAttr(obj, name);
-  if ( v == NULL )
-    return -1;
-  int b = PyObject_IsTrue(v);
-  Py_DECREF(v);
-  return b;
-}
-
 /* a dict's value that must be an exact finite float: new reference, or NULL
    without an error set when it is absent or not one */
 static PyObject *
@@ -200,8 +213,8 @@ finite_item(PyObject *d, PyObject *key)
    a _seq that is not an iterator raises next()'s TypeError (PyIter_Next
    calls tp_iternext unchecked) */
 static PyObject *
-next_seq(PyObject *client)
-{ PyObject *it = PyObject_GetAttr(client, s__seq);
+next_seq(phx_attr_site *site, PyObject *client)
+{ PyObject *it = phx_ga(site, client, s__seq);
   if ( it == NULL )
     return NULL;
   if ( !PyIter_Check(it) )
@@ -214,6 +227,21 @@ next_seq(PyObject *client)
   if ( n == NULL && !PyErr_Occurred() )
     PyErr_SetNone(PyExc_StopIteration);
   return n;
+}
+
+/* svc.handled += 1 (phx_count_handled), its read and write through a site */
+static int
+count_handled(phx_attr_site *site, PyObject *svc)
+{ PyObject *v = phx_ga(site, svc, s_handled);
+  if ( v == NULL )
+    return -1;
+  PyObject *w = PyNumber_Add(v, one_int);
+  Py_DECREF(v);
+  if ( w == NULL )
+    return -1;
+  int rc = phx_sa(site, svc, s_handled, w);
+  Py_DECREF(w);
+  return rc;
 }
 
 /* perf_counter(), the cost clock of SimService.step (-1.0 with an error).
@@ -275,10 +303,10 @@ world_t_s(Tick *self, PyObject *w)
 { PyObject *prop = self->r[R_t_s_prop];
   if ( prop == Py_None || _PyType_Lookup(Py_TYPE(w), s_t_s) != prop )
     return PyObject_GetAttr(w, s_t_s);
-  PyObject *core = PyObject_GetAttr(w, s__core);
+  PyObject *core = GA(w__core, w, s__core);
   if ( core == NULL )
     return NULL;
-  PyObject *t = core == Py_None ? PyObject_GetAttr(w, s__t_now) : PyObject_GetAttr(core, s_t_now);
+  PyObject *t = core == Py_None ? GA(w__t_now, w, s__t_now) : PyObject_GetAttr(core, s_t_now);
   Py_DECREF(core);
   return t;
 }
@@ -451,10 +479,10 @@ usual(Tick *self, PyObject *ss)
 { PyObject **r = self->r;
   int b;
 
-  if ( (b = phx_attr_is(ss, s_relay, Py_True)) != 1 ) return b;
-  if ( (b = phx_attr_is(ss, s_view, Py_None)) != 1 ) return b;
-  if ( (b = phx_attr_is(ss, s_tactical, r[R_tact_client])) != 1 ) return b;
-  if ( (b = phx_attr_is(ss, s_execution, r[R_exec_client])) != 1 ) return b;
+  if ( (b = GA_IS(ss_relay, ss, s_relay, Py_True)) != 1 ) return b;
+  if ( (b = GA_IS(ss_view, ss, s_view, Py_None)) != 1 ) return b;
+  if ( (b = GA_IS(ss_tactical, ss, s_tactical, r[R_tact_client])) != 1 ) return b;
+  if ( (b = GA_IS(ss_execution, ss, s_execution, r[R_exec_client])) != 1 ) return b;
   Py_ssize_t nq = PyObject_Size(r[R_queue]);
   if ( nq != 0 ) return nq < 0 ? -1 : 0;
   /* the handlers this code stands for are still the registered ones */
@@ -464,9 +492,9 @@ usual(Tick *self, PyObject *ss)
   if ( h != r[R_tact_handler] ) return PyErr_Occurred() ? -1 : 0;
   if ( !PyList_CheckExact(r[R_waiting]) || PyList_GET_SIZE(r[R_waiting]) != 0 ) return 0;
   PyObject *ts = r[R_ts];
-  if ( (b = phx_attr_is(ts, s_held_tick, Py_None)) != 1 ) return b;
-  if ( (b = attr_true(ts, s_awaiting_ack)) != 0 ) return b < 0 ? -1 : 0;
-  if ( (b = phx_attr_is(ts, s_execution, Py_None)) != 0 ) return b < 0 ? -1 : 0;
+  if ( (b = GA_IS(ts_held_tick, ts, s_held_tick, Py_None)) != 1 ) return b;
+  if ( (b = GA_TRUE(ts_awaiting_ack, ts, s_awaiting_ack)) != 0 ) return b < 0 ? -1 : 0;
+  if ( (b = GA_IS(ts_execution, ts, s_execution, Py_None)) != 0 ) return b < 0 ? -1 : 0;
   return 1;
 }
 
@@ -477,7 +505,7 @@ usual(Tick *self, PyObject *ss)
    reference) for the Python path, or NULL with an error. */
 static PyObject *
 handed_navs(Tick *self, PyObject *ss)
-{ PyObject *handed = PyObject_GetAttr(ss, s__handed), *out = NULL;
+{ PyObject *handed = GA(ss__handed, ss, s__handed), *out = NULL;
   if ( handed == NULL )
     return NULL;
   PyObject *last = NULL;
@@ -537,7 +565,7 @@ error_nolist:
    its count); -1 on error. */
 static int
 ping_columns(Tick *self, PyObject *ss, PyObject *cols[4])
-{ PyObject *pings = PyObject_GetAttr(ss, s_pings);
+{ PyObject *pings = GA(ss_pings, ss, s_pings);
   int rc = 0;
   cols[0] = cols[1] = cols[2] = cols[3] = NULL;
   if ( pings == NULL )
@@ -682,7 +710,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
     goto error;
   if ( !PyFloat_CheckExact(t) || !isfinite(PyFloat_AS_DOUBLE(t)) )
     goto python;
-  if ( (tick = PyObject_GetAttr(ss, s_tick)) == NULL )
+  if ( (tick = GA(ss_tick, ss, s_tick)) == NULL )
     goto error;
   if ( !PyLong_CheckExact(tick) )
     goto python;
@@ -711,7 +739,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
   }
 
   /* -- sensors -> the execution level: LocalClient.send_request's message */
-  if ( (seq_e = next_seq(r[R_exec_client])) == NULL )
+  if ( (seq_e = next_seq(&self->at[S_exec_seq], r[R_exec_client])) == NULL )
     goto error;
   { PyObject *kv[] = { s_type, s_sensors, s_seq, seq_e, s_tick, tick, s_t, t, s_psi, psi,
 		       s_r, yaw, s_depth, depth, s_gyro_valid, gyro_ok ? Py_True : Py_False };
@@ -792,7 +820,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
       goto exec_failed;
     XDEC(tmp);
   }
-  if ( phx_count_handled(r[R_exec_svc], s_handled, one_int) < 0 )	/* Service.dispatch's count */
+  if ( count_handled(&self->at[S_exec_handled], r[R_exec_svc]) < 0 )	/* Service.dispatch's count */
     goto error;
   if ( b )
     est_t = Py_NewRef(est);
@@ -823,7 +851,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
     goto error;
 
   /* -- sonar -> the tactical level, the estimate attached */
-  if ( (seq_s = next_seq(r[R_tact_client])) == NULL )
+  if ( (seq_s = next_seq(&self->at[S_tact_seq], r[R_tact_client])) == NULL )
     goto error;
   { PyObject *kv[] = { s_type, s_sonar, s_seq, seq_s, s_tick, tick, s_t, t, s_ping_t, cols[0],
 		       s_ping_bearing, cols[1], s_ping_range, cols[2], s_ping_psi, cols[3] };
@@ -842,7 +870,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
   /* tactical/service.py TacticalService.on_sonar */
   if ( (nav_req = call1(r[R_nav], s_on_sonar, smsg)) == NULL )
     goto tact_failed;
-  if ( (tmp = PyObject_GetAttr(ts, s_phase)) == NULL || set_item(nav_req, s_phase, tmp) < 0 )
+  if ( (tmp = GA(ts_phase, ts, s_phase)) == NULL || set_item(nav_req, s_phase, tmp) < 0 )
     goto tact_failed;
   XDEC(tmp);
   /* key = _nav_key(nav_req): its values, as the itemgetter reads them
@@ -850,12 +878,12 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
   if ( (b = nav_key_values(self, nav_req, kvals, &key)) < 0 )
     goto tact_failed;
   nkv = b;
-  { PyObject *n = PyObject_GetAttr(ts, s__ticks_since_nav);
+  { PyObject *n = GA(ts__ticks_since_nav, ts, s__ticks_since_nav);
     if ( n == NULL )
       goto tact_failed;
     tmp = PyNumber_Add(n, one_int);
     Py_DECREF(n);
-    if ( tmp == NULL || PyObject_SetAttr(ts, s__ticks_since_nav, tmp) < 0 )
+    if ( tmp == NULL || SA(ts__ticks_since_nav, ts, s__ticks_since_nav, tmp) < 0 )
       goto tact_failed;
     XDEC(tmp);
   }
@@ -865,16 +893,16 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
     XDEC(tmp);
     send = fix;
     if ( !send )
-    { if ( (tmp = PyObject_GetAttr(ts, s__last_nav_key)) == NULL ||
+    { if ( (tmp = GA(ts__last_nav_key, ts, s__last_nav_key)) == NULL ||
 	   (send = nav_key_ne(key, kvals, nkv, tmp)) < 0 )
 	goto tact_failed;
       XDEC(tmp);
     }
-    if ( !send && (send = phx_attr_is(ts, s__last_est, Py_None)) < 0 )
+    if ( !send && (send = GA_IS(ts__last_est, ts, s__last_est, Py_None)) < 0 )
       goto tact_failed;
     if ( !send )
-    { PyObject *n = PyObject_GetAttr(ts, s__ticks_since_nav), *p = NULL;
-      if ( n == NULL || (p = PyObject_GetAttr(ts, s_nav_period_ticks)) == NULL )
+    { PyObject *n = GA(ts__ticks_since_nav, ts, s__ticks_since_nav), *p = NULL;
+      if ( n == NULL || (p = GA(ts_nav_period_ticks, ts, s_nav_period_ticks)) == NULL )
       { Py_XDECREF(n);
 	goto tact_failed;
       }
@@ -888,7 +916,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
     { if ( !fix )
       { /* the estimate the world brought stands for the nav's answer; the
 	   nav goes back with the head command */
-	if ( PyObject_SetAttr(ts, s__last_est, est_t) < 0 ||
+	if ( SA(ts__last_est, ts, s__last_est, est_t) < 0 ||
 	     set_item(nav_req, s_type, s_nav) < 0 )
 	  goto tact_failed;
 	if ( (handed_new = PyList_New(1)) == NULL )
@@ -913,18 +941,18 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
 	Py_DECREF(args);
 	Py_DECREF(kw);
 	Py_DECREF(fn);
-	if ( tmp == NULL || PyObject_SetAttr(ts, s__last_est, tmp) < 0 )
+	if ( tmp == NULL || SA(ts__last_est, ts, s__last_est, tmp) < 0 )
 	  goto tact_failed;
 	XDEC(tmp);
       }
       if ( key == NULL && (key = tuple_of(kvals, nkv)) == NULL )
 	goto tact_failed;
-      if ( PyObject_SetAttr(ts, s__last_nav_key, key) < 0 ||
-	   PyObject_SetAttr(ts, s__ticks_since_nav, zero_int) < 0 )
+      if ( SA(ts__last_nav_key, ts, s__last_nav_key, key) < 0 ||
+	   SA(ts__ticks_since_nav, ts, s__ticks_since_nav, zero_int) < 0 )
 	goto tact_failed;
     }
   }
-  { PyObject *e = PyObject_GetAttr(ts, s__last_est);
+  { PyObject *e = GA(ts__last_est, ts, s__last_est);
     if ( e == NULL )
       goto tact_failed;
     res = call1(r[R_nav], s_on_estimate, e);
@@ -934,9 +962,9 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
     if ( unpack2(res, &head, &events) < 0 )	/* head, events = res */
       goto tact_failed;
   }
-  if ( (b = attr_true(r[R_nav], s_losses)) < 0 )
+  if ( (b = GA_TRUE(nav_losses, r[R_nav], s_losses)) < 0 )
     goto tact_failed;
-  if ( !b && (b = attr_true(r[R_nav], s_plans)) < 0 )
+  if ( !b && (b = GA_TRUE(nav_plans, r[R_nav], s_plans)) < 0 )
     goto tact_failed;
   if ( b )
   { if ( (tmp = call0(ts, s__write_losses)) == NULL )
@@ -946,7 +974,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
   if ( set_item(head, s_type, s_head_command) < 0 )
     goto tact_failed;
   if ( !(PyList_CheckExact(events) && PyList_GET_SIZE(events) == 0) )
-  { PyObject *evq = PyObject_GetAttr(ts, s_events);
+  { PyObject *evq = GA(ts_events, ts, s_events);
     if ( evq == NULL )
       goto tact_failed;
     tmp = call1(evq, s_extend, events);
@@ -955,24 +983,24 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
       goto tact_failed;
     XDEC(tmp);
   }
-  if ( (b = phx_attr_is(ts, s_pending_directive, Py_None)) < 0 )
+  if ( (b = GA_IS(ts_pending_directive, ts, s_pending_directive, Py_None)) < 0 )
     goto tact_failed;
-  if ( !b && (b = attr_true(ts, s_events)) != 0 )
+  if ( !b && (b = GA_TRUE(ts_events, ts, s_events)) != 0 )
   { if ( b < 0 || (tmp = call0(ts, s__deliver)) == NULL )
       goto tact_failed;
     XDEC(tmp);
   }
   { /* held in lockstep while the strategic level has an event to answer */
     int held = 0;
-    PyObject *mode = PyObject_GetAttr(ts, s_mode);
+    PyObject *mode = GA(ts_mode, ts, s_mode);
     if ( mode == NULL )
       goto tact_failed;
     held = PyObject_RichCompareBool(mode, s_lockstep, Py_EQ);
     Py_DECREF(mode);
     if ( held > 0 )
-      held = attr_true(ts, s_awaiting_ack);
+      held = GA_TRUE(ts_awaiting_ack, ts, s_awaiting_ack);
     if ( held > 0 )
-    { held = attr_true(ts, s_end);
+    { held = GA_TRUE(ts_end, ts, s_end);
       held = held < 0 ? -1 : !held;
     }
     if ( held < 0 )
@@ -987,7 +1015,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
 	goto error;
       b = PyObject_SetAttr(ts, s_held_tick, hd);
       Py_DECREF(hd);
-      if ( b < 0 || phx_count_handled(r[R_tact_svc], s_handled, one_int) < 0 )
+      if ( b < 0 || count_handled(&self->at[S_tact_handled], r[R_tact_svc]) < 0 )
 	goto error;
       if ( (head_reply = wait_reply(self, r[R_tact_client], call)) == NULL )
 	goto error;
@@ -996,7 +1024,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
       goto tact_replied;
     }
   }
-  if ( (tmp = PyObject_GetAttr(ts, s_end)) == NULL || set_item(head, s_end, tmp) < 0 )
+  if ( (tmp = GA(ts_end, ts, s_end)) == NULL || set_item(head, s_end, tmp) < 0 )
     goto tact_failed;
   XDEC(tmp);
   /* Service.reply(pending, head[, attach=[nav]]): checked; the nav copied */
@@ -1029,7 +1057,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
     goto error;
   if ( b )
   { head_reply = Py_NewRef(head);
-    if ( phx_count_handled(r[R_tact_svc], s_handled, one_int) < 0 )
+    if ( count_handled(&self->at[S_tact_handled], r[R_tact_svc]) < 0 )
       goto error;
   } else
   { /* Service.reply itself (normalises, or answers an internal error) */
@@ -1041,10 +1069,10 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
       tmp = PyObject_VectorcallMethod(s_reply, a, 3, kw_attach);	/* inside the handler */
       if ( tmp == NULL )
 	goto tact_failed;
-      if ( phx_count_handled(r[R_tact_svc], s_handled, one_int) < 0 )
+      if ( count_handled(&self->at[S_tact_handled], r[R_tact_svc]) < 0 )
 	goto error;
     } else
-    { if ( phx_count_handled(r[R_tact_svc], s_handled, one_int) < 0 )
+    { if ( count_handled(&self->at[S_tact_handled], r[R_tact_svc]) < 0 )
 	goto error;
       PyObject *a[3] = { r[R_tact_svc], pending, head };
       if ( (tmp = PyObject_VectorcallMethod(s_reply, a, 3, NULL)) == NULL )
@@ -1057,16 +1085,16 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
       goto error;
   }
 tact_replied:
-  if ( PyObject_SetAttr(ss, s__handed, handed_out) < 0 )
+  if ( SA(ss__handed, ss, s__handed, handed_out) < 0 )
     goto error;
 
   /* -- the world's rest of SimService.step */
   if ( (c3 = clock_s(self)) == -1.0 && PyErr_Occurred() )
     goto error;
-  if ( (b = phx_attr_is(ss, s_wall_first, Py_None)) < 0 )
+  if ( (b = GA_IS(ss_wall_first, ss, s_wall_first, Py_None)) < 0 )
     goto error;
   if ( b )
-  { if ( (tmp = PyFloat_FromDouble(c3)) == NULL || PyObject_SetAttr(ss, s_wall_first, tmp) < 0 )
+  { if ( (tmp = PyFloat_FromDouble(c3)) == NULL || SA(ss_wall_first, ss, s_wall_first, tmp) < 0 )
       goto error;
     XDEC(tmp);
   }
@@ -1145,7 +1173,7 @@ tact_replied:
     Py_DECREF(volts);
     if ( pings == NULL )
       goto error;
-    b = PyObject_SetAttr(ss, s_pings, pings);
+    b = SA(ss_pings, ss, s_pings, pings);
     if ( b == 0 && (b = PyObject_IsTrue(pings)) > 0 && self->csv != NULL &&
 	 (b = self->csv->buffer_pings(r[R_sonar_buf], pings)) != -2 )
     { /* the usual pings (a list of tuples of floats): their sonar lines made
@@ -1205,7 +1233,7 @@ tact_replied:
     if ( b < 0 )
       goto error;
   }
-  if ( (b = attr_true(w, s_contact_log)) < 0 )
+  if ( (b = GA_TRUE(w_contact_log, w, s_contact_log)) < 0 )
     goto error;
   if ( b )				/* rare: the world touched a wall or the cylinder */
   { if ( (tmp = call0(ss, s_report_contacts)) == NULL )
@@ -1214,11 +1242,11 @@ tact_replied:
   }
   if ( (c4 = clock_s(self)) == -1.0 && PyErr_Occurred() )
     goto error;
-  if ( (tmp = PyFloat_FromDouble(c4)) == NULL || PyObject_SetAttr(ss, s_wall_last, tmp) < 0 )
+  if ( (tmp = PyFloat_FromDouble(c4)) == NULL || SA(ss_wall_last, ss, s_wall_last, tmp) < 0 )
     goto error;
   XDEC(tmp);
   { /* SimService.cost_s, as the Python adds them */
-    PyObject *cost = PyObject_GetAttr(ss, s_cost_s);
+    PyObject *cost = GA(ss_cost_s, ss, s_cost_s);
     PyObject *ck[3] = { s_execution, s_tactical, s_world };
     double dv[3] = { c2 - c1, c3 - c2, c4 - c3 + c1 - c0 };
     if ( cost == NULL )
@@ -1240,7 +1268,7 @@ tact_replied:
     }
     Py_DECREF(cost);
   }
-  if ( (tmp = PyNumber_Add(tick, one_int)) == NULL || PyObject_SetAttr(ss, s_tick, tmp) < 0 )
+  if ( (tmp = PyNumber_Add(tick, one_int)) == NULL || SA(ss_tick, ss, s_tick, tmp) < 0 )
     goto error;
   XDEC(tmp);
   { /* the run's end: SimService.check_end, called when it has something to do */
@@ -1249,7 +1277,7 @@ tact_replied:
       goto error;
     XDEC(tmp);
     if ( !end )
-    { PyObject *cap = PyObject_GetAttr(ss, s_max_sim_time_s), *now = NULL;
+    { PyObject *cap = GA(ss_max_sim_time_s, ss, s_max_sim_time_s), *now = NULL;
       if ( cap == NULL )
 	goto error;
       if ( cap != Py_None )
@@ -1361,11 +1389,11 @@ quiet_turn(Tick *self, PyObject *ss)
 
   if ( PyErr_CheckSignals() < 0 )
     return -1;
-  if ( (b = attr_true(r[R_sim_svc], s_stopping)) != 0 ) return b < 0 ? -1 : 0;
-  if ( (b = attr_true(ss, s_running)) != 1 ) return b;
+  if ( (b = GA_TRUE(svc_stopping, r[R_sim_svc], s_stopping)) != 0 ) return b < 0 ? -1 : 0;
+  if ( (b = GA_TRUE(ss_running, ss, s_running)) != 1 ) return b;
   Py_ssize_t nq = PyObject_Size(r[R_queue]);
   if ( nq != 0 ) return nq < 0 ? -1 : 0;
-  { PyObject *next = PyObject_GetAttr(r[R_group], s__next_zero_poll);
+  { PyObject *next = GA(group__next_zero_poll, r[R_group], s__next_zero_poll);
     if ( next == NULL )
       return -1;
     double due = PyFloat_CheckExact(next) ? PyFloat_AS_DOUBLE(next) : PyFloat_AsDouble(next);
@@ -1378,10 +1406,12 @@ quiet_turn(Tick *self, PyObject *ss)
     if ( !(now < due) )
       return 0;
   }
-  { PyObject *mode = PyObject_GetAttr(ss, s_mode);
+  { PyObject *mode = GA(ss_mode, ss, s_mode);
     if ( mode == NULL )
       return -1;
-    if ( PyUnicode_CheckExact(mode) )	/* str == str: the same text */
+    if ( mode == s_lockstep )		/* the interned "lockstep" itself: not "realtime" */
+      b = 0;
+    else if ( PyUnicode_CheckExact(mode) )	/* str == str: the same text */
       b = PyUnicode_GET_LENGTH(mode) == PyUnicode_GET_LENGTH(s_realtime) &&
 	  PyUnicode_Compare(mode, s_realtime) == 0;
     else
@@ -1389,7 +1419,7 @@ quiet_turn(Tick *self, PyObject *ss)
     Py_DECREF(mode);
     if ( b != 0 ) return b < 0 ? -1 : 0;
   }
-  return phx_attr_is(ss, s_fused, (PyObject *)self);
+  return GA_IS(ss_fused, ss, s_fused, (PyObject *)self);
 }
 
 /* Tick.run(until=None): the ticks SimService.run's loop would make, in one
@@ -1428,8 +1458,8 @@ Tick_run(Tick *self, PyObject *args, PyObject *kwds)
   if ( (b = bound_to(ss, s_step, r[R_step_fn])) != 1 ||
        (b = bound_to(r[R_sim_svc], s_poll, r[R_svc_poll_fn])) != 1 ||
        (b = bound_to(r[R_group], s_poll, r[R_group_poll_fn])) != 1 ||
-       (b = phx_attr_is(r[R_sim_svc], s_group, r[R_group])) != 1 ||
-       (b = phx_attr_is(ss, s_fused, (PyObject *)self)) != 1 )
+       (b = GA_IS(svc_group, r[R_sim_svc], s_group, r[R_group])) != 1 ||
+       (b = GA_IS(ss_fused, ss, s_fused, (PyObject *)self)) != 1 )
     return b < 0 ? NULL : PyLong_FromLong(0);
 
   unsigned long long declined = self->python_ticks;
@@ -1448,7 +1478,7 @@ Tick_run(Tick *self, PyObject *args, PyObject *kwds)
     if ( n < LONG_MAX )
       n++;
     if ( until != Py_None )
-    { PyObject *tick = PyObject_GetAttr(ss, s_tick);
+    { PyObject *tick = GA(ss_tick, ss, s_tick);
       if ( tick == NULL )
 	return NULL;
       b = PyObject_RichCompareBool(tick, until, Py_GE);
@@ -1492,6 +1522,7 @@ Tick_init(Tick *self, PyObject *args, PyObject *kwds)
   static char *kwlist[] = { "refs", NULL };
 
   self->ready = 0;			/* until every reference below is in */
+  memset(self->at, 0, sizeof self->at);	/* every attribute site learns afresh */
   if ( !PyArg_ParseTupleAndKeywords(args, kwds, "O!:Tick", kwlist, &PyDict_Type, &refs) )
     return -1;
   if ( phx_read_refs(refs, ref_names, N_REFS, self->r, "Tick") < 0 )
@@ -1658,10 +1689,89 @@ static PyTypeObject TickType =
   .tp_members = Tick_members,
 };
 
+/* attr_cache(on=None): whether the ticks' attribute sites are used
+   (engine/_attrcache.h); sets it when on is given; returns the setting
+   before.  False: every read and write is PyObject_GetAttr / SetAttr, the
+   reference the tests compare the sites with. */
+static PyObject *
+attr_cache(PyObject *Py_UNUSED(module), PyObject *const *args, Py_ssize_t nargs)
+{ int was = PHX_ATTRCACHE && phx_attrcache_on;
+  if ( nargs > 1 )
+  { PyErr_Format(PyExc_TypeError, "attr_cache(on=None) takes at most 1 argument, got %zd", nargs);
+    return NULL;
+  }
+  if ( nargs == 1 && args[0] != Py_None )
+  { int on = PyObject_IsTrue(args[0]);
+    if ( on < 0 )
+      return NULL;
+    phx_attrcache_on = on;
+  }
+  return PyBool_FromLong(was);
+}
+
+/* attr_get(obj, name), attr_set(obj, name, v): getattr and setattr through
+   one site each (the tests hold them against the builtins on every kind of
+   object); attr_sites(): those sites' (tag, no_tag, ix).  A site stands for
+   one name, as each of the tick's does: a call with another name than the
+   last one's starts its site afresh (the name held, so that its address
+   cannot be another str's). */
+static phx_attr_site test_get_site, test_set_site;
+static PyObject *test_get_name, *test_set_name;
+
+static void
+test_site_for(phx_attr_site *site, PyObject **held, PyObject *name)
+{ if ( *held != name )
+  { memset(site, 0, sizeof *site);
+    Py_XSETREF(*held, Py_NewRef(name));
+  }
+}
+
+static PyObject *
+attr_get(PyObject *Py_UNUSED(module), PyObject *const *args, Py_ssize_t nargs)
+{ if ( nargs != 2 || !PyUnicode_Check(args[1]) )
+  { PyErr_SetString(PyExc_TypeError, "attr_get(obj, name): name a str");
+    return NULL;
+  }
+  test_site_for(&test_get_site, &test_get_name, args[1]);
+  return phx_ga(&test_get_site, args[0], args[1]);
+}
+
+static PyObject *
+attr_set(PyObject *Py_UNUSED(module), PyObject *const *args, Py_ssize_t nargs)
+{ if ( nargs != 3 || !PyUnicode_Check(args[1]) )
+  { PyErr_SetString(PyExc_TypeError, "attr_set(obj, name, v): name a str");
+    return NULL;
+  }
+  test_site_for(&test_set_site, &test_set_name, args[1]);
+  if ( phx_sa(&test_set_site, args[0], args[1], args[2]) < 0 )
+    return NULL;
+  Py_RETURN_NONE;
+}
+
+static PyObject *
+attr_sites(PyObject *Py_UNUSED(module), PyObject *Py_UNUSED(ignored))
+{ return Py_BuildValue("((IIn)(IIn))", test_get_site.tag, test_get_site.no_tag, test_get_site.ix,
+		       test_set_site.tag, test_set_site.no_tag, test_set_site.ix);
+}
+
+static PyMethodDef module_methods[] =
+{ { "attr_cache", (PyCFunction)(void (*)(void))attr_cache, METH_FASTCALL,
+    "attr_cache(on=None): whether the ticks read and write the levels' attributes where "
+    "the interpreter's specialised bytecode does (engine/_attrcache.h); sets it when on "
+    "is given; returns the setting before" },
+  { "attr_get", (PyCFunction)(void (*)(void))attr_get, METH_FASTCALL,
+    "attr_get(obj, name): getattr(obj, name) through one attribute site (for the tests)" },
+  { "attr_set", (PyCFunction)(void (*)(void))attr_set, METH_FASTCALL,
+    "attr_set(obj, name, v): setattr(obj, name, v) through one attribute site (for the tests)" },
+  { "attr_sites", (PyCFunction)attr_sites, METH_NOARGS,
+    "attr_sites(): the test sites' (tag, no_tag, ix), get's then set's" },
+  { NULL, NULL, 0, NULL }
+};
+
 static struct PyModuleDef module =
 { PyModuleDef_HEAD_INIT, "engine._fused",
   "The in-process engine's usual lockstep tick in one call (engine/_fused.c, engine.fused).",
-  -1, NULL, NULL, NULL, NULL, NULL
+  -1, module_methods, NULL, NULL, NULL, NULL
 };
 
 PyMODINIT_FUNC

@@ -1,0 +1,190 @@
+/*  engine/_attrcache.h: an instance attribute read and written where the
+    interpreter's specialised LOAD_ATTR / STORE_ATTR read and write it.
+
+    CPython 3.11 keeps the attributes of an instance of a Python class
+    without __slots__ (Py_TPFLAGS_MANAGED_DICT) as an array of values,
+    `PyDictValues`, just before the object, indexed as the class's shared
+    keys (`ht_cached_keys`) are; the instance's dict is only made when some
+    code asks for it (`__dict__`, vars()).  The bytecode `obj.name` is then
+    specialised (LOAD_ATTR_INSTANCE_VALUE, STORE_ATTR_INSTANCE_VALUE, Python
+    /ceval.c) to a check of the type's version tag and the array read or
+    write at the index found once, where a C extension's PyObject_GetAttr
+    makes the whole generic lookup each time (the type's MRO cache, the
+    descriptor test, the shared keys' hash lookup: about 190 instructions a
+    read, docs/PERFORMANCE.md 20.gap).
+
+    phx_ga(site, obj, name) and phx_sa(site, obj, name, v) are that for one
+    call site (a phx_attr_site, zero at first): the first call learns, for
+    obj's type, the index of `name` in its shared keys, when
+
+      - the type has a valid version tag (CPython gives a type a new one, or
+        0, whenever its dict or a base's changes, so everything learned from
+        the type below is known unchanged while the tag is the same: the
+        getattr and setattr slots, the MRO's attributes),
+      - its instances keep their values inline (Py_TPFLAGS_MANAGED_DICT) and
+        its tp_getattro / tp_setattro are the generic ones (no
+        __getattribute__, __getattr__, __setattr__),
+      - no class in its MRO has a data descriptor of that name (a property,
+        a slot: the generic lookup would call it before the instance's
+        value), and
+      - the name is one of the shared keys (the same str object: attribute
+        names are interned);
+
+    later calls on an object of a type with that tag read (or replace) the
+    value at that index when the object still has its inline values and
+    the value is there, exactly what the generic lookup finds then (the
+    instance's value comes before a class attribute that is not a data
+    descriptor).  Anything else - another type, the values turned into a
+    dict, the attribute missing (so that AttributeError, __getattr__ and the
+    class attribute come from the generic code), the store of a new
+    attribute - is PyObject_GetAttr / PyObject_SetAttr, unchanged.
+
+    Other CPython versions (their layouts differ), or phx_attrcache_on set
+    to 0 (engine._fused.attr_cache(False), for the tests that compare it),
+    call PyObject_GetAttr / PyObject_SetAttr always. */
+
+#ifndef PHX_ATTRCACHE_H
+#define PHX_ATTRCACHE_H
+
+#include <Python.h>
+
+#if PY_VERSION_HEX >= 0x030B0000 && PY_VERSION_HEX < 0x030C0000
+#define PHX_ATTRCACHE 1
+#else
+#define PHX_ATTRCACHE 0
+#endif
+
+typedef struct
+{ unsigned int tag;			/* the type's version tag learned, or 0 */
+  unsigned int no_tag;			/* a type's tag found not cacheable, or 0 */
+  Py_ssize_t ix;			/* the value's index in the inline values */
+} phx_attr_site;
+
+/* 1: the sites are used; 0: every read and write is the generic one */
+static int phx_attrcache_on = 1;
+
+#if PHX_ATTRCACHE
+/* CPython 3.11's Include/internal/pycore_dict.h: the keys' header (the
+   entries follow the dk_indices bytes), a str-keyed entry, the values */
+typedef struct
+{ Py_ssize_t dk_refcnt;
+  uint8_t dk_log2_size;
+  uint8_t dk_log2_index_bytes;
+  uint8_t dk_kind;
+  uint32_t dk_version;
+  Py_ssize_t dk_usable;
+  Py_ssize_t dk_nentries;
+  char dk_indices[];
+} phx_dictkeys;
+
+typedef struct { PyObject *me_key; PyObject *me_value; } phx_ukey_entry;
+typedef struct { PyObject *values[1]; } phx_dictvalues;
+
+#define PHX_DICT_KEYS_SPLIT 2		/* pycore_dict.h DICT_KEYS_SPLIT */
+
+/* pycore_object.h _PyObject_ValuesPointer: the inline values' pointer */
+static inline phx_dictvalues *
+phx_inline_values(PyObject *obj)
+{ return ((phx_dictvalues **)obj)[-4];
+}
+
+/* The site learns obj's type (see the file's head); 1 learned, 0 not. */
+static int
+phx_attr_learn(phx_attr_site *c, PyObject *obj, PyObject *name)
+{ PyTypeObject *tp = Py_TYPE(obj);
+
+  if ( !PyUnicode_CheckExact(name) || !PyType_HasFeature(tp, Py_TPFLAGS_MANAGED_DICT) ||
+       !PyType_HasFeature(tp, Py_TPFLAGS_HEAPTYPE) ||
+       tp->tp_getattro != PyObject_GenericGetAttr || tp->tp_setattro != PyObject_GenericSetAttr )
+    goto no;
+  PyObject *descr = _PyType_Lookup(tp, name);	/* borrowed; assigns a version tag */
+  if ( !PyType_HasFeature(tp, Py_TPFLAGS_VALID_VERSION_TAG) || tp->tp_version_tag == 0 )
+    return 0;				/* no tag to guard with: not learned, not refused */
+  if ( descr != NULL && Py_TYPE(descr)->tp_descr_set != NULL )
+    goto no;				/* a data descriptor: the generic code calls it */
+  const phx_dictkeys *keys = (const phx_dictkeys *)((PyHeapTypeObject *)tp)->ht_cached_keys;
+  if ( keys == NULL || keys->dk_kind != PHX_DICT_KEYS_SPLIT )
+    goto no;
+  const phx_ukey_entry *ent =
+    (const phx_ukey_entry *)(keys->dk_indices + ((size_t)1 << keys->dk_log2_index_bytes));
+  for(Py_ssize_t i = 0; i < keys->dk_nentries; i++)
+    if ( ent[i].me_key == name )
+    { c->tag = tp->tp_version_tag;
+      c->ix = i;
+      return 1;
+    }
+no:
+  if ( PyType_HasFeature(tp, Py_TPFLAGS_VALID_VERSION_TAG) )
+    c->no_tag = tp->tp_version_tag;
+  return 0;
+}
+
+/* obj.name (new reference, or NULL with the error) */
+static inline PyObject *
+phx_ga(phx_attr_site *c, PyObject *obj, PyObject *name)
+{ unsigned int tag = Py_TYPE(obj)->tp_version_tag;
+
+  if ( phx_attrcache_on && tag != 0 && tag != c->no_tag &&
+       (tag == c->tag || phx_attr_learn(c, obj, name)) )
+  { phx_dictvalues *vals = phx_inline_values(obj);
+    PyObject *v;
+    if ( vals != NULL && (v = vals->values[c->ix]) != NULL )
+      return Py_NewRef(v);
+  }
+  return PyObject_GetAttr(obj, name);
+}
+
+/* obj.name = v (0, or -1 with the error) */
+static inline int
+phx_sa(phx_attr_site *c, PyObject *obj, PyObject *name, PyObject *v)
+{ unsigned int tag = Py_TYPE(obj)->tp_version_tag;
+
+  if ( phx_attrcache_on && tag != 0 && tag != c->no_tag &&
+       (tag == c->tag || phx_attr_learn(c, obj, name)) )
+  { phx_dictvalues *vals = phx_inline_values(obj);
+    PyObject *old;
+    if ( vals != NULL && (old = vals->values[c->ix]) != NULL )
+    { vals->values[c->ix] = Py_NewRef(v);	/* STORE_ATTR_INSTANCE_VALUE's replace */
+      Py_DECREF(old);
+      return 0;
+    }
+  }
+  return PyObject_SetAttr(obj, name, v);
+}
+#else
+static inline PyObject *
+phx_ga(phx_attr_site *c, PyObject *obj, PyObject *name)
+{ (void)c;
+  return PyObject_GetAttr(obj, name);
+}
+
+static inline int
+phx_sa(phx_attr_site *c, PyObject *obj, PyObject *name, PyObject *v)
+{ (void)c;
+  return PyObject_SetAttr(obj, name, v);
+}
+#endif
+
+/* truth of obj.name (as Python's `if obj.name`), through a site */
+static inline int
+phx_ga_true(phx_attr_site *c, PyObject *obj, PyObject *name)
+{ PyObject *v = phx_ga(c, obj, name);
+  if ( v == NULL )
+    return -1;
+  int b = PyObject_IsTrue(v);
+  Py_DECREF(v);
+  return b;
+}
+
+/* obj.name is want (1, 0; -1 with the error), through a site */
+static inline int
+phx_ga_is(phx_attr_site *c, PyObject *obj, PyObject *name, PyObject *want)
+{ PyObject *v = phx_ga(c, obj, name);
+  if ( v == NULL )
+    return -1;
+  int is = v == want;
+  Py_DECREF(v);
+  return is;
+}
+
+#endif /* PHX_ATTRCACHE_H */
