@@ -34,7 +34,10 @@
     value at that index when the object still has its inline values and
     the value is there, exactly what the generic lookup finds then (the
     instance's value comes before a class attribute that is not a data
-    descriptor).  Anything else - another type, the values turned into a
+    descriptor).  An object whose values were turned into a dict (more
+    attributes than the shared keys hold, or a vars()) is read from the
+    dict's entry at the site's last index when that entry's key is the name
+    (LOAD_ATTR_WITH_HINT's way); it is written by the generic code.  Anything else - another type, the values turned into a
     dict, the attribute missing (so that AttributeError, __getattr__ and the
     class attribute come from the generic code), the store of a new
     attribute - is PyObject_GetAttr / PyObject_SetAttr, unchanged.
@@ -57,7 +60,8 @@
 typedef struct
 { unsigned int tag;			/* the type's version tag learned, or 0 */
   unsigned int no_tag;			/* a type's tag found not cacheable, or 0 */
-  Py_ssize_t ix;			/* the value's index in the inline values */
+  Py_ssize_t ix;			/* the value's index in the inline values, or -1 */
+  Py_ssize_t hint;			/* the key's last index in the instance's dict, or -1 */
 } phx_attr_site;
 
 /* 1: the sites are used; 0: every read and write is the generic one */
@@ -80,12 +84,54 @@ typedef struct
 typedef struct { PyObject *me_key; PyObject *me_value; } phx_ukey_entry;
 typedef struct { PyObject *values[1]; } phx_dictvalues;
 
+#define PHX_DICT_KEYS_GENERAL 0	/* pycore_dict.h DICT_KEYS_GENERAL (any keys) */
 #define PHX_DICT_KEYS_SPLIT 2		/* pycore_dict.h DICT_KEYS_SPLIT */
 
 /* pycore_object.h _PyObject_ValuesPointer: the inline values' pointer */
 static inline phx_dictvalues *
 phx_inline_values(PyObject *obj)
 { return ((phx_dictvalues **)obj)[-4];
+}
+
+/* pycore_object.h _PyObject_ManagedDictPointer: the instance's dict, once made */
+static inline PyObject *
+phx_managed_dict(PyObject *obj)
+{ return ((PyObject **)obj)[-3];
+}
+
+/* pycore_dict.h DK_UNICODE_ENTRIES */
+static inline const phx_ukey_entry *
+phx_ukey_entries(const phx_dictkeys *keys)
+{ return (const phx_ukey_entry *)(keys->dk_indices + ((size_t)1 << keys->dk_log2_index_bytes));
+}
+
+/* The value of key `name` in an instance's exact dict of str keys, found
+   at the site's hint (the entry's index last time; the entries are looked
+   through again when the key is not there), as 3.11's LOAD_ATTR_WITH_HINT
+   finds it; borrowed, or NULL (no error set) for the generic lookup: a
+   dict with other keys than str, the key not in it (the hint is then -1,
+   and the site's later reads are the generic ones), a split dict's value
+   deleted.  A key is in a dict at most once, so the entry whose key is
+   this very str holds its value. */
+static inline PyObject *
+phx_dict_hinted(phx_attr_site *c, PyObject *dict, PyObject *name)
+{ const PyDictObject *mp = (const PyDictObject *)dict;
+  const phx_dictkeys *keys = (const phx_dictkeys *)mp->ma_keys;
+  Py_ssize_t h = c->hint, n = keys->dk_nentries;
+
+  if ( h < 0 || keys->dk_kind == PHX_DICT_KEYS_GENERAL )
+    return NULL;
+  const phx_ukey_entry *ent = phx_ukey_entries(keys);
+  if ( h >= n || ent[h].me_key != name )
+  { for(h = 0; h < n && ent[h].me_key != name; h++)
+      ;
+    if ( h == n )
+    { c->hint = -1;
+      return NULL;
+    }
+    c->hint = h;
+  }
+  return mp->ma_values != NULL ? ((phx_dictvalues *)mp->ma_values)->values[h] : ent[h].me_value;
 }
 
 /* The site learns obj's type (see the file's head); 1 learned, 0 not. */
@@ -102,17 +148,19 @@ phx_attr_learn(phx_attr_site *c, PyObject *obj, PyObject *name)
     return 0;				/* no tag to guard with: not learned, not refused */
   if ( descr != NULL && Py_TYPE(descr)->tp_descr_set != NULL )
     goto no;				/* a data descriptor: the generic code calls it */
+  c->tag = tp->tp_version_tag;
+  c->ix = -1;				/* not among the shared keys (yet): the generic code */
+  c->hint = 0;
   const phx_dictkeys *keys = (const phx_dictkeys *)((PyHeapTypeObject *)tp)->ht_cached_keys;
-  if ( keys == NULL || keys->dk_kind != PHX_DICT_KEYS_SPLIT )
-    goto no;
-  const phx_ukey_entry *ent =
-    (const phx_ukey_entry *)(keys->dk_indices + ((size_t)1 << keys->dk_log2_index_bytes));
-  for(Py_ssize_t i = 0; i < keys->dk_nentries; i++)
-    if ( ent[i].me_key == name )
-    { c->tag = tp->tp_version_tag;
-      c->ix = i;
-      return 1;
-    }
+  if ( keys != NULL && keys->dk_kind == PHX_DICT_KEYS_SPLIT )
+  { const phx_ukey_entry *ent = phx_ukey_entries(keys);
+    for(Py_ssize_t i = 0; i < keys->dk_nentries; i++)
+      if ( ent[i].me_key == name )
+      { c->ix = i;
+	break;
+      }
+  }
+  return 1;
 no:
   if ( PyType_HasFeature(tp, Py_TPFLAGS_VALID_VERSION_TAG) )
     c->no_tag = tp->tp_version_tag;
@@ -127,8 +175,12 @@ phx_ga(phx_attr_site *c, PyObject *obj, PyObject *name)
   if ( phx_attrcache_on && tag != 0 && tag != c->no_tag &&
        (tag == c->tag || phx_attr_learn(c, obj, name)) )
   { phx_dictvalues *vals = phx_inline_values(obj);
-    PyObject *v;
-    if ( vals != NULL && (v = vals->values[c->ix]) != NULL )
+    PyObject *v, *d;
+    if ( vals != NULL )
+    { if ( c->ix >= 0 && (v = vals->values[c->ix]) != NULL )
+	return Py_NewRef(v);
+    } else if ( (d = phx_managed_dict(obj)) != NULL && PyDict_CheckExact(d) &&
+		(v = phx_dict_hinted(c, d, name)) != NULL )
       return Py_NewRef(v);
   }
   return PyObject_GetAttr(obj, name);
@@ -143,7 +195,7 @@ phx_sa(phx_attr_site *c, PyObject *obj, PyObject *name, PyObject *v)
        (tag == c->tag || phx_attr_learn(c, obj, name)) )
   { phx_dictvalues *vals = phx_inline_values(obj);
     PyObject *old;
-    if ( vals != NULL && (old = vals->values[c->ix]) != NULL )
+    if ( vals != NULL && c->ix >= 0 && (old = vals->values[c->ix]) != NULL )
     { vals->values[c->ix] = Py_NewRef(v);	/* STORE_ATTR_INSTANCE_VALUE's replace */
       Py_DECREF(old);
       return 0;

@@ -129,12 +129,15 @@ def test_a_data_descriptor_is_called_and_is_never_learned():
             return "property"
 
     p = Prop()
+    other = Plain()
+    other.x = 1
+    _same_get(other, "x")                   # the site learns Plain's x first
     before = F.attr_sites()[0]
     assert _same_get(p, "x")[1] == "property"
     assert seen == ["get", "get"]
     if CACHED:
-        assert F.attr_sites()[0][0] == before[0]   # not learned for this type
-        assert F.attr_sites()[0][1] != 0           # refused once, remembered
+        assert before[0] != 0 and F.attr_sites()[0][0] == before[0]   # still Plain's: Prop not learned
+        assert F.attr_sites()[0][1] != 0           # Prop refused once, remembered
 
 
 def test_a_class_changed_after_the_site_learned_is_seen_at_once():
@@ -182,6 +185,47 @@ def test_a_materialised_or_replaced_dict_and_a_new_class_are_read_as_python_read
     q.__class__ = Other
     assert _same_get(q, "c")[1] == 2.5     # q's own values, now read for Other's type
     _same_get(q, "kind")                    # Other has no class default
+
+
+def test_an_instance_with_a_dict_is_read_from_its_entry_at_the_hint():
+    """More attributes than the shared keys hold (30): the values become a
+    dict, read at the entry's index; keys added, deleted, the dict
+    resized, a non-str key and a dict subclass put in its place."""
+    class Many:
+        def __init__(self):
+            for i in range(40):
+                setattr(self, f"a{i}", i)
+
+    m = Many()
+    for name in ("a0", "a35", "a39", "a35"):
+        assert _same_get(m, name)[1] == int(name[1:])
+    for i in range(40, 200):                # resized: the entries move
+        setattr(m, f"a{i}", i)
+    assert _same_get(m, "a35")[1] == 35
+    del m.a3
+    del m.a35
+    _same_get(m, "a35")                     # AttributeError
+    m.a35 = "back"
+    assert _same_get(m, "a35")[1] == "back"
+    _same_get(m, "a199")
+    vars(m)[1] = "an int key"               # a dict of any keys: the generic code
+    assert _same_get(m, "a199")[1] == 199
+
+    class D(dict):
+        def __getitem__(self, k):
+            return "never asked"
+
+    m.__dict__ = D(a199="in the subclass")
+    assert _same_get(m, "a199")[1] == "in the subclass"
+    n = Many()
+    vars(n)                                 # a split dict (the shared keys and values)
+    n.a39 = 39.5
+    assert _same_get(n, "a39")[1] == 39.5
+    p = Plain()
+    vars(p)
+    assert _same_get(p, "c")[1] == 2.5
+    del p.c
+    _same_get(p, "c")
 
 
 def test_getattr_getattribute_slots_and_builtins_are_the_generic_codes():
