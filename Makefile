@@ -160,7 +160,7 @@ $(TACT): tactical/_tact.c tactical/_sample_api.h tactical/_path.h common/_capi.h
 $(FUSED): engine/_fused.c engine/_inproc_capi.h engine/_attrcache.h sim/_csvrow_api.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ engine/_fused.c -I"$(PYINC)" -lm
 
-$(HELD): engine/_held.c engine/_inproc_capi.h $(STAMP)
+$(HELD): engine/_held.c engine/_inproc_capi.h engine/_attrcache.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ engine/_held.c -I"$(PYINC)" -lm
 
 $(FIT): tactical/_fit.c tactical/_sample_api.h tactical/_path.h common/_capi.h common/_pymath.h $(STAMP)

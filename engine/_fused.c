@@ -70,8 +70,7 @@
 #include <stddef.h>
 
 #include "../sim/_csvrow_api.h"
-#include "_inproc_capi.h"
-#include "_attrcache.h"
+#include "_inproc_capi.h"	/* and _attrcache.h */
 
 /* -- references held by a Tick ----------------------------------------- */
 
@@ -227,21 +226,6 @@ next_seq(phx_attr_site *site, PyObject *client)
   if ( n == NULL && !PyErr_Occurred() )
     PyErr_SetNone(PyExc_StopIteration);
   return n;
-}
-
-/* svc.handled += 1 (phx_count_handled), its read and write through a site */
-static int
-count_handled(phx_attr_site *site, PyObject *svc)
-{ PyObject *v = phx_ga(site, svc, s_handled);
-  if ( v == NULL )
-    return -1;
-  PyObject *w = PyNumber_Add(v, one_int);
-  Py_DECREF(v);
-  if ( w == NULL )
-    return -1;
-  int rc = phx_sa(site, svc, s_handled, w);
-  Py_DECREF(w);
-  return rc;
 }
 
 /* perf_counter(), the cost clock of SimService.step (-1.0 with an error).
@@ -820,7 +804,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
       goto exec_failed;
     XDEC(tmp);
   }
-  if ( count_handled(&self->at[S_exec_handled], r[R_exec_svc]) < 0 )	/* Service.dispatch's count */
+  if ( phx_count_handled(&self->at[S_exec_handled], r[R_exec_svc], s_handled, one_int) < 0 )	/* Service.dispatch's count */
     goto error;
   if ( b )
     est_t = Py_NewRef(est);
@@ -1015,7 +999,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
 	goto error;
       b = PyObject_SetAttr(ts, s_held_tick, hd);
       Py_DECREF(hd);
-      if ( b < 0 || count_handled(&self->at[S_tact_handled], r[R_tact_svc]) < 0 )
+      if ( b < 0 || phx_count_handled(&self->at[S_tact_handled], r[R_tact_svc], s_handled, one_int) < 0 )
 	goto error;
       if ( (head_reply = wait_reply(self, r[R_tact_client], call)) == NULL )
 	goto error;
@@ -1057,7 +1041,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
     goto error;
   if ( b )
   { head_reply = Py_NewRef(head);
-    if ( count_handled(&self->at[S_tact_handled], r[R_tact_svc]) < 0 )
+    if ( phx_count_handled(&self->at[S_tact_handled], r[R_tact_svc], s_handled, one_int) < 0 )
       goto error;
   } else
   { /* Service.reply itself (normalises, or answers an internal error) */
@@ -1069,10 +1053,10 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
       tmp = PyObject_VectorcallMethod(s_reply, a, 3, kw_attach);	/* inside the handler */
       if ( tmp == NULL )
 	goto tact_failed;
-      if ( count_handled(&self->at[S_tact_handled], r[R_tact_svc]) < 0 )
+      if ( phx_count_handled(&self->at[S_tact_handled], r[R_tact_svc], s_handled, one_int) < 0 )
 	goto error;
     } else
-    { if ( count_handled(&self->at[S_tact_handled], r[R_tact_svc]) < 0 )
+    { if ( phx_count_handled(&self->at[S_tact_handled], r[R_tact_svc], s_handled, one_int) < 0 )
 	goto error;
       PyObject *a[3] = { r[R_tact_svc], pending, head };
       if ( (tmp = PyObject_VectorcallMethod(s_reply, a, 3, NULL)) == NULL )

@@ -53,6 +53,9 @@
 
 #include "_inproc_capi.h"
 
+/* the execution service's `handled` count's read and write (engine/_attrcache.h) */
+static phx_attr_site handled_site;
+
 /* -- references held by a FixNav ---------------------------------------- */
 
 /* The objects the request works on, read once from the dict given to
@@ -295,7 +298,7 @@ FixNav_call(FixNav *self, PyObject *args, PyObject *kwargs)
   }
   if ( PyObject_SetItem(est, s_type, s_estimate) < 0 )
     goto handler_error;
-  if ( phx_count_handled(r[R_exec_svc], s_handled, one_int) < 0 )	/* Service.dispatch's count */
+  if ( phx_count_handled(&handled_site, r[R_exec_svc], s_handled, one_int) < 0 )	/* Service.dispatch's count */
     goto error;
 
   /* -- Service.reply(pending, est): a copy with the seq, checked */

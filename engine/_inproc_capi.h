@@ -11,6 +11,8 @@
 #ifndef PHOENIX_INPROC_CAPI_H
 #define PHOENIX_INPROC_CAPI_H
 
+#include "_attrcache.h"
+
 /* A type's references are named once, in a list macro REFS(X) of X(name):
    enum { REFS(PHX_REF_ENUM) N_REFS } gives their indices R_name, and
    { REFS(PHX_REF_NAME) } the refs dict's keys (see phx_read_refs). */
@@ -44,15 +46,15 @@ phx_accepted(PyObject *accept, PyObject *msg, PyObject *spec)
 /* svc.handled += 1 (a Service's counter, a Python int: it cannot wrap);
    s_handled is the interned "handled", one the int 1 */
 static inline int
-phx_count_handled(PyObject *svc, PyObject *s_handled, PyObject *one)
-{ PyObject *v = PyObject_GetAttr(svc, s_handled);
+phx_count_handled(phx_attr_site *site, PyObject *svc, PyObject *s_handled, PyObject *one)
+{ PyObject *v = phx_ga(site, svc, s_handled);
   if ( v == NULL )
     return -1;
   PyObject *w = PyNumber_Add(v, one);
   Py_DECREF(v);
   if ( w == NULL )
     return -1;
-  int rc = PyObject_SetAttr(svc, s_handled, w);
+  int rc = phx_sa(site, svc, s_handled, w);
   Py_DECREF(w);
   return rc;
 }
