@@ -754,6 +754,180 @@ estimate_reply(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   return d;
 }
 
+/* -- The whole usual on_sensors ------------------------------------------
+
+   ExecutionLevel.on_sensors on a usual tick, the Python method being the
+   reference: the sensors' numbers checked, the time after the last one,
+   the yaw moment in force, the watchdog's tick when it finds no fault
+   (execution.watchdog.Watchdog.on_sensors), the predictor's usual-tick test
+   (Predictor.usual_tick) and the level's compiled tick (its ``_tick_c``,
+   sensors_tick above, or whatever the level holds there).  The level hands
+   its state over as arguments and stores what comes back (an attribute
+   read or written in Python costs less than a dict lookup in C).
+   Everything that takes another path (a field missing or not a float, a
+   non-finite reading, a retried or earlier time, real time, the first
+   tick, a fault, a pending fix, a value of another type) is decided before
+   anything changes, and the call returns None: the Python lines then do
+   the whole tick.  When the level's tick declines, nothing has changed
+   either (the Python lines ask the clock again).  When it raises, the
+   watchdog's and the gyro's state are set first, as the Python lines had
+   set them before that call. */
+
+static PyObject *SU_EMPTY;		/* "" */
+static PyObject *SU_MSG[4];		/* the sensors' t, psi, r, depth */
+static PyObject *SU_ATTR[5];		/* set on the tick's error */
+static const char *const SU_ATTR_NAMES[5] =
+{ "sensors_wall", "wall_fault", "_same", "_last_gyro", "_gyro_ok" };
+
+enum
+{ U_WK, U_MSG, U_TICK, U_CLOCK, U_WD, U_LEVEL, U_LAST_T, U_CTRL, U_ALPHA,
+  U_REALTIME, U_STAMP, U_FROZEN, U_SAME, U_LAST_GYRO,
+  U_PENDING, U_ENGAGE, U_CINT, U_CSTATE, U_HIST,
+  U_MODE, U_FIXES, U_HOLDING, U_VOLTS, U_VVERT, U_DET, U_DED, U_DEW, U_DCOM, U_ZCOM, U_ZDOT, U_ZDDOT,
+  U_N
+};
+
+/* sensors_usual(wk, msg, tick, clock, watchdog, level, last_t, ctrl,
+		 alpha_psi, realtime, nav_stamp, frozen, same, last_gyro,
+		 pending, engage, cint, cstate, hist, mode, fixes, holding,
+		 volts, v_vert, de_t, de_d, de_w, d_com, z_com, zdot_com,
+		 zddot_com)
+   -> (reply copy, reply, t, psi, r, depth, wall, same, last_gyro, gyro_ok,
+       de_t, de_d, de_w, v_vert, volts, ctrl, holding, trim) or None.
+   wk: the watchdog's nav_timeout_s, gyro_frozen_min_yaw_Nm and
+   gyro_frozen_ticks as doubles (bytes); then the message, the level's
+   tick and clock, the watchdog and the level (set on the tick's error
+   only), the level's, the watchdog's and the predictor's state the Python
+   lines read, and the tick's own arguments from the level's state. */
+static PyObject *
+sensors_usual(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != U_N )
+  { PyErr_Format(PyExc_TypeError, "sensors_usual takes %d arguments, got %zd", U_N, nargs);
+    return NULL;
+  }
+  if ( !PyBytes_Check(args[U_WK]) || PyBytes_GET_SIZE(args[U_WK]) != 3 * (Py_ssize_t)sizeof(double) )
+  { PyErr_SetString(PyExc_TypeError, "wk must be the bytes of 3 doubles");
+    return NULL;
+  }
+  double wk[3];
+  memcpy(wk, PyBytes_AS_STRING(args[U_WK]), sizeof wk);
+  PyObject *msg = args[U_MSG];
+  if ( !PyDict_CheckExact(msg) )
+    Py_RETURN_NONE;
+  /* the sensors' numbers: four floats, all finite (a reading that is not
+     is a fault: the Python lines) */
+  PyObject *m[4];
+  for(int i = 0; i < 4; i++)
+  { if ( (m[i] = PyDict_GetItemWithError(msg, SU_MSG[i])) == NULL )
+      return PyErr_Occurred() ? NULL : Py_NewRef(Py_None);
+    if ( !PyFloat_CheckExact(m[i]) || !isfinite(PyFloat_AS_DOUBLE(m[i])) )
+      Py_RETURN_NONE;
+  }
+  double t = PyFloat_AS_DOUBLE(m[0]), psi = PyFloat_AS_DOUBLE(m[1]), r = PyFloat_AS_DOUBLE(m[2]);
+  /* after the last sensors time (a retry or an earlier time: the Python lines) */
+  PyObject *last_t = args[U_LAST_T];
+  if ( last_t != Py_None && (!PyFloat_CheckExact(last_t) || !(t > PyFloat_AS_DOUBLE(last_t))) )
+    Py_RETURN_NONE;
+  /* the yaw moment commanded over the interval that ends now */
+  PyObject *ctrl = args[U_CTRL], *alpha = args[U_ALPHA];
+  if ( !PyFloat_CheckExact(alpha) || !PyTuple_CheckExact(ctrl) || PyTuple_GET_SIZE(ctrl) != 3 ||
+       !PyFloat_CheckExact(PyTuple_GET_ITEM(ctrl, 1)) || !PyFloat_CheckExact(PyTuple_GET_ITEM(ctrl, 2)) )
+    Py_RETURN_NONE;
+  double yaw_prev = PyFloat_AS_DOUBLE(alpha) * (PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(ctrl, 1)) -
+						 PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(ctrl, 2)));
+  /* the watchdog in lockstep, its nav timer running, not frozen, within the nav timeout */
+  PyObject *stamp = args[U_STAMP], *pg = args[U_LAST_GYRO], *psame = args[U_SAME];
+  if ( args[U_REALTIME] != Py_False || args[U_FROZEN] != Py_False || !PyFloat_CheckExact(stamp) ||
+       !PyLong_CheckExact(psame) || t - PyFloat_AS_DOUBLE(stamp) > wk[0] )
+    Py_RETURN_NONE;
+  int overflow;
+  long same = PyLong_AsLongAndOverflow(psame, &overflow);
+  if ( same == -1 && PyErr_Occurred() )
+    return NULL;
+  if ( overflow || same < 0 || same > (1L << 30) )
+    Py_RETURN_NONE;
+  if ( pg != Py_None )
+  { if ( !PyTuple_CheckExact(pg) || PyTuple_GET_SIZE(pg) != 2 ||
+	 !PyFloat_CheckExact(PyTuple_GET_ITEM(pg, 0)) || !PyFloat_CheckExact(PyTuple_GET_ITEM(pg, 1)) )
+      Py_RETURN_NONE;
+    same = psi == PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(pg, 0)) &&
+	   r == PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(pg, 1)) && fabs(yaw_prev) >= wk[1] ? same + 1 : 0;
+  } else
+    same = 0;
+  if ( (double)same >= wk[2] )
+    Py_RETURN_NONE;			/* the gyro frozen: a fault */
+  /* Predictor.usual_tick, and the level's compiled tick there */
+  PyObject *pend = args[U_PENDING], *hist = args[U_HIST];
+  if ( !PyList_CheckExact(pend) || PyList_GET_SIZE(pend) != 0 || args[U_ENGAGE] != Py_False ||
+       args[U_CINT] == Py_None || args[U_CSTATE] != Py_False || !PyList_CheckExact(hist) ||
+       PyList_GET_SIZE(hist) == 0 || args[U_TICK] == Py_None )
+    Py_RETURN_NONE;
+
+  /* held from here on: the clock and the tick may run Python code */
+  PyObject *hold[4] = {m[0], m[1], m[2], m[3]};
+  for(int i = 0; i < 4; i++)
+    Py_INCREF(hold[i]);
+  PyObject *wall = NULL, *out = NULL, *res = NULL, *nsame = NULL, *g1 = NULL, *g2 = NULL;
+  if ( (wall = PyObject_CallNoArgs(args[U_CLOCK])) == NULL ||
+       (nsame = PyLong_FromLong(same)) == NULL || (g1 = PyTuple_Pack(2, m[1], m[2])) == NULL ||
+       (g2 = PyTuple_Pack(2, m[1], m[2])) == NULL )
+    goto done;
+  PyObject *targ[17] = {
+    m[0], m[1], m[2], m[3], SU_EMPTY, args[U_MODE], args[U_FIXES], args[U_HOLDING], args[U_VOLTS],
+    args[U_VVERT], args[U_DET], args[U_DED], args[U_DEW], args[U_DCOM], args[U_ZCOM], args[U_ZDOT],
+    args[U_ZDDOT] };
+  out = PyObject_Vectorcall(args[U_TICK], targ, 17, NULL);
+  if ( out == NULL )
+  { /* the state the Python lines had set before the tick */
+    PyObject *et, *ev, *tb;
+    PyErr_Fetch(&et, &ev, &tb);
+    PyObject *wd = args[U_WD];
+    if ( PyObject_SetAttr(wd, SU_ATTR[0], wall) < 0 || PyObject_SetAttr(wd, SU_ATTR[1], SU_EMPTY) < 0 ||
+	 PyObject_SetAttr(wd, SU_ATTR[2], nsame) < 0 || PyObject_SetAttr(wd, SU_ATTR[3], g1) < 0 ||
+	 PyObject_SetAttr(args[U_LEVEL], SU_ATTR[4], g2) < 0 )
+    { Py_XDECREF(et);			/* that error, then */
+      Py_XDECREF(ev);
+      Py_XDECREF(tb);
+    } else
+      PyErr_Restore(et, ev, tb);
+    goto done;
+  }
+  if ( out == Py_None )
+  { res = Py_NewRef(Py_None);		/* declined: nothing changed */
+    goto done;
+  }
+  if ( !PyTuple_CheckExact(out) || PyTuple_GET_SIZE(out) != 9 || !PyDict_CheckExact(PyTuple_GET_ITEM(out, 0)) )
+  { PyErr_SetString(PyExc_SystemError, "sensors_usual: the level's tick gave no (reply, ...) 9-tuple");
+    goto done;
+  }
+  PyObject *copy = PyDict_Copy(PyTuple_GET_ITEM(out, 0));
+  if ( copy == NULL || (res = PyTuple_New(18)) == NULL )
+  { Py_XDECREF(copy);
+    goto done;
+  }
+  PyObject *items[18] = {
+    copy, PyTuple_GET_ITEM(out, 0), m[0], m[1], m[2], m[3], wall, nsame, g1, g2,
+    PyTuple_GET_ITEM(out, 1), PyTuple_GET_ITEM(out, 2), PyTuple_GET_ITEM(out, 3),
+    PyTuple_GET_ITEM(out, 4), PyTuple_GET_ITEM(out, 5), PyTuple_GET_ITEM(out, 6),
+    PyTuple_GET_ITEM(out, 7), PyTuple_GET_ITEM(out, 8) };
+  for(int i = 0; i < 18; i++)
+  { if ( i != 0 )
+      Py_INCREF(items[i]);
+    PyTuple_SET_ITEM(res, i, items[i]);
+  }
+
+done:
+  for(int i = 0; i < 4; i++)
+    Py_DECREF(hold[i]);
+  Py_XDECREF(wall);
+  Py_XDECREF(nsame);
+  Py_XDECREF(g1);
+  Py_XDECREF(g2);
+  Py_XDECREF(out);
+  return res;
+}
+
 static PyMethodDef methods[] =
 { { "tick", (PyCFunction)(void(*)(void))tick, METH_FASTCALL,
     "tick(k, run_depth, run_pose, gentle, t, dep, v_vert_prev, de_t, de_d, de_w, d_com, X, Y, "
@@ -767,6 +941,13 @@ static PyMethodDef methods[] =
   { "estimate_reply", (PyCFunction)(void(*)(void))estimate_reply, METH_FASTCALL,
     "estimate_reply(api, hist, t, psi, r, depth, fixes, fault, wall_fault) -> dict or None: "
     "ExecutionLevel.estimate's fields, compiled." },
+  { "sensors_usual", (PyCFunction)(void(*)(void))sensors_usual, METH_FASTCALL,
+    "sensors_usual(wk, msg, tick, clock, watchdog, level, last_t, ctrl, alpha_psi, realtime, "
+    "nav_stamp, frozen, same, last_gyro, pending, engage, cint, cstate, hist, mode, fixes, "
+    "holding, volts, v_vert, de_t, de_d, de_w, d_com, z_com, zdot_com, zddot_com) -> (reply "
+    "copy, reply, t, psi, r, depth, wall, same, last_gyro, gyro_ok, de_t, de_d, de_w, v_vert, "
+    "volts, ctrl, holding, trim) or None: ExecutionLevel.on_sensors' whole usual tick, its "
+    "watchdog's check included, compiled." },
   { "nav_numbers", (PyCFunction)nav_numbers, METH_O,
     "nav_numbers(msg) -> (t, z_com, depth_com, zdot_com, zddot_com) or None: a nav's numbers "
     "when all are there, floats and finite (ExecutionLevel.on_nav)." },
@@ -810,6 +991,17 @@ PyInit__law(void)
   { if ( NAV_KEY[i] == NULL && (NAV_KEY[i] = PyUnicode_InternFromString(NAV_KEY_NAMES[i])) == NULL )
       return NULL;
   }
+  for(int i = 0; i < 4; i++)
+  { static const char *const names[4] = { "t", "psi", "r", "depth" };
+    if ( SU_MSG[i] == NULL && (SU_MSG[i] = PyUnicode_InternFromString(names[i])) == NULL )
+      return NULL;
+  }
+  for(int i = 0; i < 5; i++)
+  { if ( SU_ATTR[i] == NULL && (SU_ATTR[i] = PyUnicode_InternFromString(SU_ATTR_NAMES[i])) == NULL )
+      return NULL;
+  }
+  if ( SU_EMPTY == NULL && (SU_EMPTY = PyUnicode_FromStringAndSize("", 0)) == NULL )
+    return NULL;
   if ( math_hypot == NULL )
   { PyObject *math = PyImport_ImportModule("math");
     if ( math == NULL )

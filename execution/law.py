@@ -23,8 +23,10 @@ Python code, so even the exceptions are the same.
 `LawConstants.sensors_tick` is the level's whole usual sensors tick in one
 compiled call (the predictor's record step, the level's decisions, this
 law, the reply: `execution.level.ExecutionLevel.on_sensors`'s lines, the
-reference); `nav_numbers` and `estimate_reply` are the level's other
-compiled entries. All of them follow the same switch.
+reference); `sensors_usual` is the whole of that method on a usual tick
+(its checks and the watchdog's around `sensors_tick`); `nav_numbers` and
+`estimate_reply` are the level's other compiled entries. All of them follow
+the same switch.
 """
 
 from __future__ import annotations
@@ -36,13 +38,15 @@ import struct
 
 from execution import allocation, depth as depth_mod, lag as lag_mod, predictor_c, sliding_mode
 
-__all__ = ["COMPILED", "LawConstants", "estimate_reply", "nav_numbers", "tick", "tick_python"]
+__all__ = ["COMPILED", "LawConstants", "estimate_reply", "nav_numbers", "sensors_usual", "tick",
+           "tick_python"]
 
 try:
     from execution._law import (estimate_reply as _estimate_reply, nav_numbers as _nav_numbers,
-                                sensors_tick as _sensors_tick, tick as _tick_compiled)
+                                sensors_tick as _sensors_tick, sensors_usual as _sensors_usual,
+                                tick as _tick_compiled)
 except ImportError:          # not built (``make lib``): the Python reference
-    _tick_compiled = _sensors_tick = _estimate_reply = _nav_numbers = None
+    _tick_compiled = _sensors_tick = _estimate_reply = _nav_numbers = _sensors_usual = None
 
 #: Whether `tick` may use execution/_law.c (built, and ``PHOENIX_EXEC_COMPILED``
 #: is not ``0``).
@@ -55,6 +59,10 @@ COMPILED = _tick_compiled is not None and os.environ.get(predictor_c.COMPILED_EN
 #: (`execution.level.ExecutionLevel.estimate`), the predictor's record
 #: layout bound.
 nav_numbers = _nav_numbers if COMPILED else None
+#: ``sensors_usual(wk, msg, ...)``: the level's whole usual ``on_sensors``
+#: (`execution.level.ExecutionLevel.on_sensors`, the watchdog's check
+#: included; its arguments in execution/_law.c), or None where `COMPILED` is not
+sensors_usual = _sensors_usual if COMPILED else None
 estimate_reply = (functools.partial(_estimate_reply, predictor_c.STEP_API)
                   if COMPILED and predictor_c.STEP_API is not None else None)
 

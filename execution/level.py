@@ -45,6 +45,7 @@ import dataclasses
 import functools
 import math
 import operator
+import struct
 import time
 
 from execution import depth as depth_mod, innovation_test, law, predictor_c
@@ -212,6 +213,15 @@ class ExecutionLevel:
                             if fast is not None and law.estimate_reply is not None else None)
         self._alpha_psi = params.vehicle.alpha_psi_Nm_V2
         self._settle_fixes = []    # (T, X_v, Y_v) of the fixes since the set-point was given
+        # the whole usual on_sensors in one compiled call (execution/_law.c
+        # sensors_usual: the lines of on_sensors and of the watchdog's check
+        # around the compiled tick `_tick_c`), the watchdog's limits bound as
+        # doubles where that changes no comparison; None: the Python lines
+        wl = (params.nav_timeout_s, params.gyro_frozen_min_yaw_Nm, params.gyro_frozen_ticks)
+        self._sensors_c = (functools.partial(law.sensors_usual, struct.pack("<3d", *map(float, wl)))
+                           if law.sensors_usual is not None and self._tick_c is not None
+                           and all(type(x) is float or (type(x) is int and float(x) == x) for x in wl)
+                           else None)
 
     # -- messages -----------------------------------------------------------
     def on_nav(self, msg, reply=True):
@@ -289,6 +299,29 @@ class ExecutionLevel:
             A field is missing or malformed, or t is earlier than the
             previous sensors time.
         """
+        if self._sensors_c is not None:
+            # a usual tick, whole, in one compiled call: these lines with the
+            # watchdog's (None: they do the tick, nothing has changed)
+            wd, pred, de = self.watchdog, self.predictor, self.depth_est
+            out = self._sensors_c(msg, self._tick_c, self.clock, wd, self, self._last_t, self._ctrl,
+                                  self._alpha_psi, wd.realtime, wd.nav_stamp, wd.frozen, wd._same,
+                                  wd._last_gyro, pred._pending, pred._engage, pred._cint,
+                                  pred._cstate, pred._hist, self.mode, pred.fixes, self._holding,
+                                  self._volts, self._v_vert, de.t, de.d, de.w, self.depth_com,
+                                  self.z_com, self.zdot_com, self.zddot_com)
+            if out is not None:
+                (copy, reply, t, psi, r, dep, wd.sensors_wall, wd._same, wd._last_gyro,
+                 self._gyro_ok, de.t, de.d, de.w, self._v_vert, self._volts, self._ctrl,
+                 self._holding, trim) = out
+                wd.wall_fault = ""
+                if trim:
+                    pred.trim_history()
+                self._depth = dep
+                self._psi, self._r = psi, r
+                self._last_t = t
+                self.fault = ""
+                self._last_reply = reply
+                return copy
         if not isinstance(msg, dict):
             raise ExecutionInputError("sensors must be a dict")
         try:
