@@ -1237,7 +1237,8 @@ class Predictor:
         """True when the next :meth:`step` would be the compiled record step
         alone (a history, no pending fix, no current state to engage, the 4 x
         4 covariance): the level may then make it in its compiled tick and
-        call :meth:`trim_history` when that says so."""
+        call :meth:`trim_history` when that says so. execution/_law.c
+        ``sensors_usual`` makes the same test on the attributes it is handed."""
         return (not self._pending and not self._engage and self._cint is not None
                 and not self._cstate and bool(self._hist))
 

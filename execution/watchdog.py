@@ -56,6 +56,11 @@ class Watchdog:
     def on_sensors(self, t, wall_s, psi, r, depth, yaw_moment_prev_Nm):
         """Evaluate the tick's checks.
 
+        A lockstep tick that finds no fault is also made by execution/_law.c
+        ``sensors_usual`` (the level's whole usual tick), this method being
+        its reference: a change here is a change there
+        (tests/test_sensors_usual_compiled.py).
+
         Parameters
         ----------
         t : float
