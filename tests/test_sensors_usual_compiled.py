@@ -261,6 +261,28 @@ def test_no_reference_is_left_behind():
             lvl.on_nav(nav(k[0]), reply=False)
             lvl.on_sensors(sensors(k[0], 0.3 + 1e-3 * (k[0] % 7), 0.01, 0.4))
     assert_no_objects_left(run, 3000, warm_up=3000)
+    # declined calls and a tick that raises leave nothing either
+    good = lvl._tick_c
+
+    def boom(*args):
+        raise RuntimeError("tick")
+
+    def odd(n):
+        for i in range(n):
+            k[0] = round(k[0] + 0.1, 10)
+            lvl.on_nav(nav(k[0]), reply=False)
+            lvl._tick_c = boom if i % 2 else good
+            try:
+                lvl.on_sensors(sensors(k[0], 0.3, 0.01, 0.4))
+            except RuntimeError:
+                pass
+            lvl._tick_c = good
+            try:                         # earlier: declined, then refused by the Python lines
+                lvl.on_sensors(sensors(k[0] - 0.05, 0.3, 0.01, 0.4))
+            except ExecutionInputError:
+                pass
+            lvl.on_sensors(sensors(k[0], 0.3, 0.01, 0.4))              # the tick, after the raise
+    assert_no_objects_left(odd, 2000, warm_up=1000)
 
 
 @pytest.mark.process
