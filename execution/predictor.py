@@ -1640,12 +1640,12 @@ class Predictor:
         # earlier-applied fixes inside the replayed span (t_j, now]
         k = bisect.bisect_right(self._applied, (a[_T], math.inf, math.inf))
         cint = self._cint
-        if (k == len(self._applied) and T > a[_T] and cint is not None
+        if (k == len(self._applied) and cint is not None
                 and cint.replay is not None and not self._gain and self._one_fix_path):
-            # the usual delayed fix: none applied after t_j, and T inside the
-            # tick j -> j + 1 (j < the last, T <= t_now being its time):
-            # what the lines below do with the one event, without them
-            return self._replay_new(hist, j, a, T, Xv, Yv, t_now, var, cint.replay)
+            # the usual delayed fix: none applied after t_j (T in [t_j, t_{j+1}),
+            # or T = t_j the last): what the lines below do with the one
+            # event, without them
+            return self._replay_new(hist, j, a, T, Xv, Yv, t_now, var)
         redo = self._applied[k:]
         del self._applied[k:]
         # (T, X, Y, var, R factor) re-applied as they were; the new fix (no
@@ -1677,12 +1677,11 @@ class Predictor:
         cint = self._cint
         replay = cint.replay if cint is not None and not self._gain else None
         m, end = j, len(hist) - 1
-        while m < end:
+        while m < end and ei < len(events):      # then the ticks after the last event
             if replay is not None:
                 # the ticks before the next fix in one compiled call (the
                 # lines below on each, the same bits), up to where it stops
-                m2 = replay(hist, m, end, events[ei][0] if ei < len(events) else math.inf,
-                            self._grace)
+                m2 = replay(hist, m, end, events[ei][0], self._grace)
                 if m2 != m:
                     m = m2
                     state = tuple(hist[m][_X:_S_END])
@@ -1703,19 +1702,43 @@ class Predictor:
                 state = apply(events[ei], state, a)
                 ei += 1
             b[_X:_S_END] = state
+        self._replay_rest(hist, m, replay)
         return out[0]
 
-    def _replay_new(self, hist, j, a, T, Xv, Yv, t_now, var, replay):
-        """`_replay_fix` of a new fix at T in (t_j, t_{j+1}) with no fix
-        applied after t_j (the compiled replay in use): the tick j -> j + 1
-        carried to T, the fix judged (`_gate`) and applied (`_update`) there,
-        the tick finished, and the stored ticks after it replayed; the fix's
-        record as `_fix_at` makes it (the same keys in the same order, that
-        of execution.level.FIX_FIELDS)."""
-        b = hist[j + 1]
-        kpsi = self._kpsi(j)
+    def _replay_rest(self, hist, m, replay):
+        """The stored ticks after record m carried again to the last, with
+        no fix left to apply: each record's state (items X .. CA) becomes the
+        one carried from the record before it over its tick (`_adv`), in one
+        compiled call (``replay``, the compiled interval's; None: the Python
+        lines) up to where it stops. The state carried into a tick is the
+        record's own (the same objects), so none is passed along."""
+        end = len(hist) - 1
+        while m < end:
+            if replay is not None:
+                m2 = replay(hist, m, end, math.inf, self._grace)
+                if m2 != m:
+                    m = m2
+                    continue
+            a = hist[m]
+            b = hist[m + 1]
+            m += 1
+            b[_X:_S_END] = self._adv(tuple(a[_X:_S_END]), a, a[_T], b[_T], self._kpsi(m - 1))
+
+    def _replay_new(self, hist, j, a, T, Xv, Yv, t_now, var):
+        """`_replay_fix` of a new fix at T, t_j <= T < t_{j+1} (or T = t_j
+        the last record's time), with no fix applied after t_j and the
+        compiled replay in use: the state carried to T (at T = t_j it is
+        record j's own), the fix judged (`_gate`) and applied (`_update`)
+        there, the tick j -> j + 1 finished (at T = t_j the fix's state is
+        record j's), and the stored ticks after it replayed
+        (`_replay_rest`); the fix's record as `_fix_at` makes it (the same
+        keys in the same order, that of execution.level.FIX_FIELDS)."""
         station = a[_ST]
-        state = self._adv(tuple(a[_X:_S_END]), a, a[_T], T, kpsi)
+        at_tick = T == a[_T]
+        state = tuple(a[_X:_S_END])
+        if not at_tick:
+            kpsi = self._kpsi(j)
+            state = self._adv(state, a, a[_T], T, kpsi)
         g = self._gate(state, T, Xv, Yv, var, station)
         new = state
         if g[0]:
@@ -1729,22 +1752,14 @@ class Predictor:
                         u_hat_after=new[2], v_hat_after=new[3],
                         R_m2=self._r_used(var) * g[1],
                         accepted=g[0], nis=g[2], gate_dist_m=g[3])
-        state = self._adv(new, a, T, b[_T], kpsi)
-        b[_X:_S_END] = state
-        # the ticks after it (the general loop of _replay_fix, no event left)
-        m, end = j + 1, len(hist) - 1
-        grace = self._grace
-        while m < end:
-            m2 = replay(hist, m, end, math.inf, grace)
-            if m2 != m:
-                m = m2
-                state = tuple(hist[m][_X:_S_END])
-                continue
-            a = hist[m]
-            b = hist[m + 1]
-            m += 1
-            state = self._adv(state, a, a[_T], b[_T], self._kpsi(m - 1))
-            b[_X:_S_END] = state
+        if at_tick:
+            # a fix exactly at t_j acts on the stored record j
+            a[_X:_S_END] = new
+            self._replay_rest(hist, j, self._cint.replay)
+        else:
+            b = hist[j + 1]
+            b[_X:_S_END] = self._adv(new, a, T, b[_T], kpsi)
+            self._replay_rest(hist, j + 1, self._cint.replay)
         return rec
 
     def _gate(self, state, T, Xv, Yv, var, station):

@@ -217,6 +217,60 @@ def test_levels_on_the_one_fix_path_and_the_general_one_agree(seed, params):
         assert counters[0][1] > 5         # rejected fixes
 
 
+@pytest.mark.parametrize("seed, params", [(5, DEFAULT), (17, GATED)])
+def test_fixes_at_a_stored_ticks_time_agree_on_the_three_paths(seed, params):
+    """Fixes stamped exactly at a stored tick's time (the tactical level's
+    fixes at a ping's time, five_pose's usual case), among others between
+    ticks, at the last tick and two in one tick (the general lines): the
+    one-fix path (it takes T = t_j too), the general lines and the Python
+    code give the same replies, fix records, history and counters, bit for
+    bit, and the one-fix path takes the fixes at a tick's time."""
+    p = params
+    logs = ([], [], [])
+    lv = [ExecutionLevel(p, fix_log=logs[i].append, clock=lambda: 0.0) for i in range(3)]
+    lv[1].predictor._one_fix_path = False
+    c = lv[2]
+    c._law.k = c._law.compiled = None
+    c.predictor._cint = None
+    c._tick_c = c._estimate_c = None
+    at_tick = [0]
+    pred = lv[0].predictor
+    orig = pred._replay_new
+
+    def counted(hist, j, a, T, *rest):
+        at_tick[0] += T == a[0]
+        return orig(hist, j, a, T, *rest)
+    pred._replay_new = counted
+    rng = random.Random(seed)
+    nav = {"t": 0.0, "mode": "hold", "X_com": 1.0, "Y_com": -0.5, "psi_com": 0.4,
+           "depth_com": 0.4, "fix": False}
+    psi = 0.3
+    for k in range(1, 1500):
+        t = round(0.1 * k, 10)
+        psi += rng.uniform(-0.02, 0.02)
+        nav["t"] = t
+        if k > 20 and (k % 9 == 4 or (k % 9 == 6 and rng.random() < 0.3)):
+            back = rng.choice([1, 1, 3, 8, 12])
+            fix_t = round(0.1 * (k - back), 10) if rng.random() < 0.8 else t - 0.1 * back + 0.03
+            X = rng.gauss(1.0, 0.05) if rng.random() < 0.9 else rng.uniform(-5.0, 5.0)
+            nav.update(fix=True, fix_t=fix_t, fix_X=X, fix_Y=rng.gauss(-0.5, 0.05),
+                       fix_var=rng.choice([1e-3, 4e-4]))
+        outs = [lvl.on_nav(dict(nav)) for lvl in lv]
+        assert bits(outs[0]) == bits(outs[1]) == bits(outs[2]), k
+        nav["fix"] = False
+        s = {"t": t, "psi": psi, "r": 0.0, "depth": 0.4}
+        outs = [lvl.on_sensors(dict(s)) for lvl in lv]
+        assert bits(outs[0]) == bits(outs[1]) == bits(outs[2]), k
+    hs = [bits(lvl.predictor._hist) for lvl in lv]
+    assert hs[0] == hs[1] == hs[2]
+    assert bits(logs[0]) == bits(logs[1]) == bits(logs[2]) and len(logs[0]) > 100
+    counters = [(q.fixes, q.rejected_fixes, q.stale_fixes, q.current_updates, q.innovations_added,
+                 q._q_f_scale, q._rejects, bits(q._cons), q._applied)
+                for q in (lvl.predictor for lvl in lv)]
+    assert counters[0] == counters[1] == counters[2]
+    assert at_tick[0] > 50, at_tick
+
+
 @pytest.mark.parametrize("position_only", [False, True])
 def test_a_fix_update_is_the_python_one(position_only):
     """fix_update against Predictor._update on the Python code (its 'kalman'
