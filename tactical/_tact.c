@@ -846,8 +846,9 @@ static PyObject *a_started, *a_contacts, *a_fault_seen, *a_action, *a_surface_ho
 		*a_depth_com, *a_surfaced_sent, *a_tick_fix, *a_manager, *a_target_found_sent, *a_cand,
 		*a_est_t_prev, *a_last_fix_t, *a_moved_m, *a_unc_m, *a_ping_psi, *a_seg, *a_initialised,
 		*a_fixes_list, *a_p, *a_t, *a_est, *a_have_est, *a_tick_new_track, *a_log_sector,
-		*k_r, *k_depth, *k_fault,
-		*s_sweep, *s_hold, *s_surface, *s_dive, *s_gyro;
+		*a_lost, *a_event, *k_r, *k_depth, *k_fault,
+		*s_sweep, *s_hold, *s_surface, *s_dive, *s_gyro, *s_fix,
+		*kw_psi;			/* ("psi",): _event's keyword */
 
 /* The navigator's attributes are read from and written to its instance
    dict (TacticalNavigator defines no descriptor of these names; the dict
@@ -936,21 +937,24 @@ set_float(PyObject *d, PyObject *name, double x)
 
 #define TRY(expr) do { int rc_ = (expr); if ( rc_ < 0 ) goto error; if ( rc_ > 0 ) goto decline; } while(0)
 
-/* estimate(nav, est, ping_period_s) -> (head_command, []) or None.
+/* estimate(nav, est, ping_period_s) -> (head_command, events) or None.
 
-   TacticalNavigator.on_estimate for a tick that produces no event and has
-   no fix and no candidate to handle: the estimate's fields checked as the
-   Python fast check takes them, stored into the navigator's estimate, the
-   sonar's health, the position uncertainty (TacticalParams.unc_*), the
-   heading expected at the next ping ("gyro" tracking) and the sonar
-   manager's update (eq 21), the new sector's record
-   (TacticalNavigator._log_sector, called back) and the head command.
-   Everything that would make an event (the first tick, a contact, a new
-   fault, the sonar's silence, the timer, depth reached, surfaced, a fix,
-   the target found or lost), a field the Python code would convert or
-   refuse, a candidate, or a value of another type than the Python code
-   leaves there is decided first, before anything changes: the call then
-   returns None and the Python code does the whole tick. */
+   TacticalNavigator.on_estimate for a tick that produces no event but a
+   fix's, and has no candidate to handle: the estimate's fields checked as
+   the Python fast check takes them, stored into the navigator's estimate,
+   the sonar's health, the tick's fix taken (in "hold" its "fix" event,
+   made by TacticalNavigator._event, called back where the Python code
+   calls it; events is [] or that one event), the position uncertainty
+   (TacticalParams.unc_*), the heading expected at the next ping ("gyro"
+   tracking) and the sonar manager's update (eq 21), the new sector's
+   record (TacticalNavigator._log_sector, called back) and the head
+   command.  Everything that would make another event (the first tick, a
+   contact, a new fault, the sonar's silence, the timer, depth reached,
+   surfaced, a track started again after a loss, the target found or
+   lost), a field the Python code would convert or refuse, a candidate, or
+   a value of another type than the Python code leaves there is decided
+   first, before anything changes: the call then returns None and the
+   Python code does the whole tick. */
 static PyObject *
 estimate(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
 { (void)self_;
@@ -961,6 +965,7 @@ estimate(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
   PyObject *nav = args[0], *est = args[1];
   double ping_period = PyFloat_AS_DOUBLE(args[2]);
   PyObject *nd = NULL, *nfix_o = NULL, *res = NULL, *held_man = NULL, *held_t = NULL;
+  PyObject *held_fix = NULL, *ev = NULL;	/* the tick's fix (held), its event */
   int held_est = 0;			/* f[], o_u, o_v and fault held */
   /* borrowed from the navigator's dict (nd, held for the call) or from est */
   PyObject *o_t, *fault_seen, *action, *man_o, *p, *e, *pp, *contacts, *fixes, *seg, *o_init;
@@ -1088,10 +1093,24 @@ estimate(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
     if ( !sent && depth < man->surface_tol )
       goto decline;				/* surfaced */
   }
+  /* the tick's fix (TacticalNavigator._nav_reply set it): taken below, and
+     in "hold" its event made from fix[0] and fix[3] */
+  PyObject *fix;
+  TRY(get_obj(nd, a_tick_fix, &fix));
+  if ( fix != Py_None )
+  { int new_track, lost;
+    TRY(get_bool(nd, a_tick_new_track, &new_track));
+    if ( new_track )
+    { TRY(get_bool(nd, a_lost, &lost));
+      if ( lost )
+	goto decline;				/* the reacquired event */
+    }
+    if ( is_hold && !(PyTuple_CheckExact(fix) && PyTuple_GET_SIZE(fix) >= 4) )
+      goto decline;				/* the Python code's indexing of another object */
+    Py_INCREF(fix);			/* held: the dict's reference is replaced below */
+    held_fix = fix;
+  }
   int none;
-  TRY(get_is_none(nd, a_tick_fix, &none));
-  if ( !none )
-    goto decline;				/* a fix: reacquired, fix, target_found events */
   TRY(get_is_none(nd, a_cand, &none));
   if ( !none )
     goto decline;				/* a candidate: its timeout, the aim at it */
@@ -1184,6 +1203,16 @@ estimate(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
   } else if ( PyDict_SetItem(nd, a_sonar_on_since, Py_None) < 0 ||
 	      PyDict_SetItem(nd, a_sonar_fault, Py_False) < 0 )
     goto error;
+  if ( held_fix != NULL )
+  { /* the fix taken; in "hold": self._event("fix", fix[0], psi=fix[3]) */
+    if ( PyDict_SetItem(nd, a_tick_fix, Py_None) < 0 )
+      goto error;
+    if ( is_hold )
+    { PyObject *cargs[4] = {nav, s_fix, PyTuple_GET_ITEM(held_fix, 0), PyTuple_GET_ITEM(held_fix, 3)};
+      if ( (ev = PyObject_VectorcallMethod(a_event, cargs, 3 | PY_VECTORCALL_ARGUMENTS_OFFSET, kw_psi)) == NULL )
+	goto error;
+    }
+  }
   if ( PyDict_SetItem(nd, a_tick_new_track, Py_False) < 0 ||
        (moved_changed && set_float(nd, a_moved_m, moved) < 0) ||
        PyDict_SetItem(nd, a_est_t_prev, o_t) < 0 || set_float(nd, a_unc_m, unc) < 0 )
@@ -1210,10 +1239,14 @@ estimate(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
   PyObject *head = Manager_head_command(man, NULL);
   if ( head == NULL )
     goto error;
-  PyObject *events = PyList_New(0);
+  PyObject *events = PyList_New(ev != NULL ? 1 : 0);
   if ( events == NULL )
   { Py_DECREF(head);
     goto error;
+  }
+  if ( ev != NULL )
+  { PyList_SET_ITEM(events, 0, ev);	/* the list takes the reference */
+    ev = NULL;
   }
   res = PyTuple_Pack(2, head, events);
   Py_DECREF(head);
@@ -1239,6 +1272,8 @@ done:
   }
   Py_XDECREF(held_t);
   Py_XDECREF(held_man);
+  Py_XDECREF(held_fix);
+  Py_XDECREF(ev);
   Py_XDECREF(nd);
   Py_XDECREF(nfix_o);
   return res;
@@ -1801,12 +1836,16 @@ PyInit__tact(void)
     {&a_unc_m, "_unc_m"}, {&a_ping_psi, "_ping_psi"}, {&a_seg, "seg"}, {&a_initialised, "initialised"},
     {&a_fixes_list, "_fixes"}, {&a_p, "p"}, {&a_t, "t"}, {&a_est, "_est"}, {&a_have_est, "_have_est"},
     {&a_tick_new_track, "_tick_new_track"}, {&a_log_sector, "_log_sector"},
+    {&a_lost, "_lost"}, {&a_event, "_event"},
     {&k_r, "r"}, {&k_depth, "depth"}, {&k_fault, "fault"},
-    {&s_sweep, "sweep"}, {&s_hold, "hold"}, {&s_surface, "surface"}, {&s_dive, "dive"}, {&s_gyro, "gyro"} };
+    {&s_sweep, "sweep"}, {&s_hold, "hold"}, {&s_surface, "surface"}, {&s_dive, "dive"}, {&s_gyro, "gyro"},
+    {&s_fix, "fix"} };
   for(size_t i = 0; i < sizeof names / sizeof names[0]; i++)
   { if ( (*names[i].slot = intern(names[i].name)) == NULL )
       return NULL;
   }
+  if ( (kw_psi = PyTuple_Pack(1, k_psi)) == NULL )
+    return NULL;
   struct { PyObject **slot; const char *name; } names2[] =
   { {&a_last_ping_t, "_last_ping_t"}, {&a_ping_dt, "_ping_dt"}, {&a_pings_since_fix, "_pings_since_fix"},
     {&a_counters, "counters"}, {&a_traj, "_traj"}, {&a_X_com, "X_com"}, {&a_Y_com, "Y_com"},

@@ -771,8 +771,9 @@ class TacticalNavigator:
             If a number field is missing or not finite.
         """
         if _estimate_c is not None:
-            # a tick with no event, no fix and no candidate, compiled (the same
-            # bits); None: this tick needs the Python code
+            # a tick with no event but a fix's and no candidate, compiled (the
+            # same bits; the fix event made by _event, called back); None:
+            # this tick needs the Python code
             out = _estimate_c(self, est, PING_PERIOD_S)
             if out is not None:
                 return out
