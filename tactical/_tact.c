@@ -47,6 +47,7 @@
 #include "_path.h"
 
 static PyObject *hypot_fn;		/* math.hypot */
+static PyObject *one_int;		/* 1 */
 static PyObject *str_mode[4];		/* "off", "init", "continuous", "sector" (MODES) */
 static PyObject *str_sector, *str_continuous, *str_off;
 static PyObject *k_mode, *k_center, *k_width, *k_step, *k_end;
@@ -1285,7 +1286,7 @@ done:
 static PyObject *a_last_ping_t, *a_ping_dt, *a_pings_since_fix, *a_counters, *a_traj, *a_X_com, *a_Y_com,
 		*a_psi_com, *a_goal, *a_t0, *a_duration, *a_packed, *a_guided, *a_nav_reply, *a_on_segment,
 		*a_end_pass, *a_add, *a_append, *k_pings, *k_ignored, *k_ping_t, *k_ping_bearing, *k_ping_range,
-		*k_ping_psi, *s_depth, *nav_template;
+		*k_ping_psi, *s_depth, *nav_template, *a_seg_log, *a_sector_log, *a_confirm_detections;
 
 /* the nav message's keys, in the order of TacticalNavigator._nav_reply's */
 enum
@@ -1436,9 +1437,13 @@ out:
    bearing in (-pi, pi], times not backwards): each ping's bookkeeping, the
    manager's pass test (compiled) and the segmentation (Segmenter.add and
    end_pass, TacticalNavigator._on_segment: called back, they stay Python);
-   then, without a fix, the mode, the set-point (the trajectory's sample,
-   or TacticalNavigator._guided called back when it plans) and the nav
-   message; with a fix, TacticalNavigator._nav_reply called back. A message
+   then the tick's fix taken (TacticalNavigator._nav_reply's: the fixes
+   kept, the count, the manager's on_fix, the logs since the last fix
+   cleared), the mode, the set-point (the trajectory's sample, or
+   TacticalNavigator._guided called back when it plans) and the nav
+   message; a fix that waits for confirmation (TacticalParams.confirm_*),
+   or a state the compiled reply does not take, has _nav_reply called
+   back instead. A message
    with a bad field or ping is declined (None) before anything changes, and
    the Python code counts, logs or refuses it. */
 static PyObject *
@@ -1450,7 +1455,7 @@ sonar(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
   }
   PyObject *nav = args[0], *msg = args[1];
   PyObject *nd = NULL, *res = NULL, *held = NULL, *held_seg = NULL, *held_c = NULL, *held_dt = NULL,
-	   *held_depth = NULL, *pl[4] = {NULL, NULL, NULL, NULL}, *held_t = NULL;
+	   *held_depth = NULL, *pl[4] = {NULL, NULL, NULL, NULL}, *held_t = NULL, *held_fix = NULL;
   int held_pl = 0;			/* pl[] and o_t held (from the loop on) */
   PyObject *o_t, *p, *man_o, *seg, *c, *ping_dt, *action, *fixes, *depth_com;
   if ( !PyDict_CheckExact(msg) )
@@ -1636,11 +1641,34 @@ sonar(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
      never back to the whole Python tick (that would take the pings twice) */
 #undef TRY
 #define TRY(expr) do { int rc_ = (expr); if ( rc_ < 0 ) goto error; if ( rc_ > 0 ) goto call_python_reply; } while(0)
-  int none;
-  TRY(get_is_none(nd, a_tick_fix, &none));
-  if ( !none )
-  { res = call_method(a_nav_reply, nav, o_t, NULL, NULL, NULL);	/* a fix: the Python code */
-    goto done;
+  /* the tick's fix (TacticalNavigator._on_segment made it): everything its
+     taking reads is checked before anything changes */
+  PyObject *fix, *seg_log = NULL, *sector_log = NULL;
+  TRY(get_obj(nd, a_tick_fix, &fix));
+  int has_fix = fix != Py_None;
+  if ( has_fix )
+  { PyObject *p_now, *cand, *cd;
+    if ( !PyTuple_CheckExact(fix) || PyTuple_GET_SIZE(fix) < 5 )
+      goto call_python_reply;			/* fix[0] .. fix[4]: the Python code's indexing */
+    TRY(get_obj(nd, a_p, &p_now));		/* p as it is now (the callbacks ran Python code) */
+    if ( (cd = PyObject_GetAttr(p_now, a_confirm_detections)) == NULL )
+      goto error;
+    int confirm = !PyLong_CheckExact(cd) ? -1 : PyObject_RichCompareBool(cd, one_int, Py_GT);
+    Py_DECREF(cd);
+    if ( confirm < 0 )
+    { PyErr_Clear();
+      goto call_python_reply;			/* not an exact int: Python's > */
+    }
+    TRY(get_obj(nd, a_cand, &cand));
+    if ( confirm && (!man->tracking || cand != Py_None) )
+      goto call_python_reply;			/* the fix waits for an agreeing one: _confirm */
+    TRY(get_obj(nd, a_seg_log, &seg_log));
+    TRY(get_obj(nd, a_sector_log, &sector_log));
+    if ( !PyList_CheckExact(seg_log) || !PyList_CheckExact(sector_log) )
+      goto call_python_reply;
+    TRY(small_int(c, k_fixes));
+    Py_INCREF(fix);			/* held: its items go into the message after _guided */
+    held_fix = fix;
   }
   if ( PyDict_SetItem(nd, a_tick_new_track, Py_False) < 0 )
     goto error;
@@ -1653,6 +1681,29 @@ sonar(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
   TRY(get_bool(nd, a_surface_hold, &surface_hold));
   if ( !PyUnicode_CheckExact(action) || !PyList_CheckExact(fixes) )
     goto call_python_reply;
+  if ( has_fix )
+  { /* the fix taken, as _nav_reply takes it (nothing below declines) */
+    PyObject *zero = NULL, *zf = NULL;
+    int was = man->tracking;
+    if ( PyList_Append(fixes, fix) < 0 ||
+	 (PyList_GET_SIZE(fixes) > 2 && PyList_SetSlice(fixes, 0, 1, NULL) < 0) ||
+	 incr(c, k_fixes) < 0 )
+      goto error;
+    man->tracking = 1;			/* SonarManager.on_fix(t) */
+    man->track_t = t;
+    if ( PyDict_SetItem(nd, a_tick_new_track, was ? Py_False : Py_True) < 0 ||
+	 PyDict_SetItem(nd, a_last_fix_t, PyTuple_GET_ITEM(fix, 0)) < 0 ||
+	 (zf = PyFloat_FromDouble(0.0)) == NULL || PyDict_SetItem(nd, a_moved_m, zf) < 0 ||
+	 PyList_SetSlice(seg_log, 0, PyList_GET_SIZE(seg_log), NULL) < 0 ||
+	 PyList_SetSlice(sector_log, 0, PyList_GET_SIZE(sector_log), NULL) < 0 ||
+	 (zero = PyLong_FromLong(0)) == NULL || PyDict_SetItem(nd, a_pings_since_fix, zero) < 0 )
+    { Py_XDECREF(zf);
+      Py_XDECREF(zero);
+      goto error;
+    }
+    Py_DECREF(zf);
+    Py_DECREF(zero);
+  }
   int is_surface = PyUnicode_Compare(action, s_surface) == 0;
   PyObject *mode;
   if ( is_surface && surface_hold )
@@ -1726,8 +1777,16 @@ sonar(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
     vals[N_XC + (i < 3 ? i : i + 1)] = v;
   }
   vals[N_DEPTHC] = is_surface ? (made[nmade++] = PyFloat_FromDouble(0.0)) : depth_com;
-  vals[N_FIX] = Py_False;
-  vals[N_FIXT] = vals[N_FIXX] = vals[N_FIXY] = vals[N_FIXVAR] = made[nmade++] = PyFloat_FromDouble(0.0);
+  if ( has_fix )
+  { vals[N_FIX] = Py_True;
+    vals[N_FIXT] = PyTuple_GET_ITEM(fix, 0);
+    vals[N_FIXX] = PyTuple_GET_ITEM(fix, 1);
+    vals[N_FIXY] = PyTuple_GET_ITEM(fix, 2);
+    vals[N_FIXVAR] = PyTuple_GET_ITEM(fix, 4);
+  } else
+  { vals[N_FIX] = Py_False;
+    vals[N_FIXT] = vals[N_FIXX] = vals[N_FIXY] = vals[N_FIXVAR] = made[nmade++] = PyFloat_FromDouble(0.0);
+  }
   for(int i = 0; i < N_KEYS && !bad; i++)
   { if ( vals[i] == NULL || PyDict_SetItem(nm, nav_key[i], vals[i]) < 0 )
       bad = 1;
@@ -1765,6 +1824,7 @@ done:
   Py_XDECREF(held_dt);
   Py_XDECREF(held_depth);
   Py_XDECREF(held_t);
+  Py_XDECREF(held_fix);
   if ( held_pl )
   { for(int j = 0; j < 4; j++)
       Py_DECREF(pl[j]);
@@ -1844,7 +1904,7 @@ PyInit__tact(void)
   { if ( (*names[i].slot = intern(names[i].name)) == NULL )
       return NULL;
   }
-  if ( (kw_psi = PyTuple_Pack(1, k_psi)) == NULL )
+  if ( (kw_psi = PyTuple_Pack(1, k_psi)) == NULL || (one_int = PyLong_FromLong(1)) == NULL )
     return NULL;
   struct { PyObject **slot; const char *name; } names2[] =
   { {&a_last_ping_t, "_last_ping_t"}, {&a_ping_dt, "_ping_dt"}, {&a_pings_since_fix, "_pings_since_fix"},
@@ -1854,7 +1914,8 @@ PyInit__tact(void)
     {&a_on_segment, "_on_segment"}, {&a_end_pass, "end_pass"}, {&a_add, "add"}, {&a_append, "append"},
     {&k_pings, "pings"}, {&k_ignored, "ignored_pings"}, {&k_ping_t, "ping_t"},
     {&k_ping_bearing, "ping_bearing"}, {&k_ping_range, "ping_range"}, {&k_ping_psi, "ping_psi"},
-    {&s_depth, "depth"} };
+    {&s_depth, "depth"}, {&a_seg_log, "_seg_log"}, {&a_sector_log, "_sector_log"},
+    {&a_confirm_detections, "confirm_detections"} };
   for(size_t i = 0; i < sizeof names2 / sizeof names2[0]; i++)
   { if ( (*names2[i].slot = intern(names2[i].name)) == NULL )
       return NULL;

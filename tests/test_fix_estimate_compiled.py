@@ -10,6 +10,7 @@ ticks compiled with the same logs."""
 from __future__ import annotations
 
 import copy
+import math
 import os
 import random
 
@@ -233,3 +234,121 @@ def test_a_played_back_five_pose_answers_its_fix_ticks_compiled(tmp_path):
     # the first fix comes in the sweep and finds the target (its
     # target_found event: the Python code); the other 40 in "hold"
     assert n["fix"] == 41 and n["compiled"] == 40, n
+
+
+@pytest.mark.parametrize("variant", ["default", "single", "paper"])
+def test_fix_ticks_of_the_sonar_give_the_same_bits_on_both_paths(variant):
+    """The fix's part of on_sonar (_tact.c sonar taking the tick's fix, as
+    _nav_reply does): random pings in "hold" and "sweep", and a fix made
+    from some of the segments that close (a tuple, a list, a short tuple;
+    with a candidate or not, confirmations asked or not): every result,
+    exception, log line and the whole state the same on the compiled and
+    the Python paths, after every call; most fixes taken by the compiled
+    reply, the others by _nav_reply."""
+    p = {"default": TacticalParams(), "single": TacticalParams(confirm_detections=1),
+         "paper": TacticalParams(sector_tracking="paper", guidance="step")}[variant]
+    rng = random.Random(f"fix-sonar-{variant}")
+    orig_seg, orig_reply = TacticalNavigator._on_segment, TacticalNavigator._nav_reply
+    made = {"fixes": 0, "python_reply": 0}
+
+    def on_segment(self, seg):
+        orig_seg(self, seg)
+        T = seg.pings[0][0] if seg.pings else self.t
+        k = int(round(T * 10))
+        if k % 3 == 0:
+            fix = (T, 0.3 + 0.01 * (k % 7), -0.2, 0.1 * (k % 5), 1e-3 * (1 + k % 2))
+            self._tick_fix = [tuple, tuple, tuple, tuple, list, lambda f: f[:4]][(k // 3) % 6](fix)
+            if self is navs[0]:
+                made["fixes"] += 1
+
+    def nav_reply(self, t):
+        if self is navs[0] and self._tick_fix is not None:
+            made["python_reply"] += 1
+        return orig_reply(self, t)
+    TacticalNavigator._on_segment, TacticalNavigator._nav_reply = on_segment, nav_reply
+    try:
+        for _run in range(4):
+            logs_c, logs_p = [], []
+            nav_c = TacticalNavigator(p, log=logs_c.append)
+            with python_paths():
+                nav_p = TacticalNavigator(p, log=logs_p.append)
+                nav_p.manager = SonarManager(p)
+            navs = (nav_c, nav_p)
+            action = rng.choice(["hold", "hold", "sweep"])
+            X, Y, psi, t = rng.uniform(-2, 2), rng.uniform(-2, 2), rng.uniform(-3, 3), 0.0
+            d = {"action": action, "X_com": X, "Y_com": Y, "psi_com": psi, "depth_com": 0.4, "wake_at": -1.0,
+                 "phase": "p"}
+            for nv in navs:
+                nv.on_directive(dict(d))
+            for k in range(400):
+                t = round(t + 0.1, 10)
+                n = rng.choice([1, 1, 2])
+                pings = [(t - 0.05 * (n - 1 - j), rng.choice([rng.uniform(-3.1, 3.1), 0.0, math.pi]),
+                          rng.choice([0.0, rng.uniform(0.3, 3.0), rng.uniform(1.0, 1.1)]), psi) for j in range(n)]
+                msg = {"t": t, "ping_t": [q[0] for q in pings], "ping_bearing": [q[1] for q in pings],
+                       "ping_range": [q[2] for q in pings], "ping_psi": [q[3] for q in pings]}
+                if rng.random() < 0.05:
+                    cand = None if rng.random() < 0.5 else {"t0": t, "X": X, "Y": Y, "n": 1}
+                    for nv in navs:
+                        nv._cand = copy.deepcopy(cand)
+                got_c = outcome(nav_c.on_sonar, copy.deepcopy(msg))
+                with python_paths():
+                    got_p = outcome(nav_p.on_sonar, copy.deepcopy(msg))
+                assert got_c == got_p, (k, "sonar")
+                assert nav_state(nav_c) == nav_state(nav_p), (k, "sonar")
+                est = _est(rng, t, X, Y, psi)
+                got_c = outcome(nav_c.on_estimate, copy.deepcopy(est))
+                with python_paths():
+                    got_p = outcome(nav_p.on_estimate, copy.deepcopy(est))
+                assert got_c == got_p, (k, "estimate")
+                assert nav_state(nav_c) == nav_state(nav_p), (k, "estimate")
+                for nv in navs:
+                    nv.losses, nv.plans = [], []
+            assert logs_c == logs_p
+            assert nav_c.counters == nav_p.counters
+    finally:
+        TacticalNavigator._on_segment, TacticalNavigator._nav_reply = orig_seg, orig_reply
+    assert made["fixes"] > 60 and 10 < made["python_reply"] < made["fixes"] * 0.7, made
+
+
+class _OneSegmentEachPing:
+    """A segmenter whose every ping closes a segment (for the leak check)."""
+    initialised = True
+
+    def add(self, t, b, r, psi):
+        return self
+
+    def end_pass(self):
+        return None
+
+
+def test_fix_ticks_of_the_sonar_leave_no_objects_behind():
+    nav = _hold_nav()
+    nav.on_estimate(_est(random.Random(1), 0.1, 0.5, -0.5, 0.2, 3))
+    nav.seg = _OneSegmentEachPing()
+    orig = TacticalNavigator._on_segment
+
+    def on_segment(self, seg):
+        self._tick_fix = (self.t - 0.1, 0.5, -0.5, 0.2, 1e-3)
+    clock = [0.2]
+    compiled_replies = [0]
+    b = nav.p.init_bearing_rad               # a ping the head's first mode takes
+
+    def run(n):
+        for _ in range(n):
+            t = clock[0] = round(clock[0] + 0.1, 10)
+            msg = {"t": t, "ping_t": [t], "ping_bearing": [b], "ping_range": [1.0], "ping_psi": [0.2]}
+            out = navigator._sonar_c(nav, msg)
+            assert out is not None and out["fix"] is True
+            compiled_replies[0] += 1
+            del nav._fixes[:]
+    def no_python_reply(self, t):
+        raise AssertionError("the fix went to _nav_reply")
+    orig_reply = TacticalNavigator._nav_reply
+    TacticalNavigator._on_segment, TacticalNavigator._nav_reply = on_segment, no_python_reply
+    try:
+        nav.manager.on_fix(0.1)              # tracking: the fix is taken at once
+        assert_no_objects_left(run, 20000)
+    finally:
+        TacticalNavigator._on_segment, TacticalNavigator._nav_reply = orig, orig_reply
+    assert nav.counters["fixes"] == compiled_replies[0]
