@@ -1455,7 +1455,8 @@ sonar(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
   }
   PyObject *nav = args[0], *msg = args[1];
   PyObject *nd = NULL, *res = NULL, *held = NULL, *held_seg = NULL, *held_c = NULL, *held_dt = NULL,
-	   *held_depth = NULL, *pl[4] = {NULL, NULL, NULL, NULL}, *held_t = NULL, *held_fix = NULL;
+	   *held_depth = NULL, *pl[4] = {NULL, NULL, NULL, NULL}, *held_t = NULL, *held_fix = NULL,
+	   *held_fx[4] = {NULL, NULL, NULL, NULL};	/* action, fixes and the two logs on a fix tick */
   int held_pl = 0;			/* pl[] and o_t held (from the loop on) */
   PyObject *o_t, *p, *man_o, *seg, *c, *ping_dt, *action, *fixes, *depth_com;
   if ( !PyDict_CheckExact(msg) )
@@ -1682,8 +1683,16 @@ sonar(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
   if ( !PyUnicode_CheckExact(action) || !PyList_CheckExact(fixes) )
     goto call_python_reply;
   if ( has_fix )
-  { /* the fix taken, as _nav_reply takes it (nothing below declines) */
+  { /* the fix taken, as _nav_reply takes it (nothing below declines).  The
+       items replaced below are released, which may run Python code: what is
+       read after them is held */
     PyObject *zero = NULL, *zf = NULL;
+    held_fx[0] = action;
+    held_fx[1] = fixes;
+    held_fx[2] = seg_log;
+    held_fx[3] = sector_log;
+    for(int j = 0; j < 4; j++)
+      Py_INCREF(held_fx[j]);
     int was = man->tracking;
     if ( PyList_Append(fixes, fix) < 0 ||
 	 (PyList_GET_SIZE(fixes) > 2 && PyList_SetSlice(fixes, 0, 1, NULL) < 0) ||
@@ -1825,6 +1834,8 @@ done:
   Py_XDECREF(held_depth);
   Py_XDECREF(held_t);
   Py_XDECREF(held_fix);
+  for(int j = 0; j < 4; j++)
+    Py_XDECREF(held_fx[j]);
   if ( held_pl )
   { for(int j = 0; j < 4; j++)
       Py_DECREF(pl[j]);
