@@ -21,7 +21,7 @@ from tactical import navigator
 from tactical.navigator import TacticalNavigator
 from tactical.params import TacticalParams
 from tactical.sonar_manager import SonarManager
-from tests.test_tactical_compiled import nav_state, outcome, python_paths
+from tests.test_tactical_compiled import nav_state, outcome, python_paths, twin_navigators
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -69,11 +69,7 @@ def test_fix_ticks_give_the_same_bits_on_both_paths(variant):
         return out
     try:
         for _run in range(6):
-            logs_c, logs_p = [], []
-            nav_c = TacticalNavigator(p, log=logs_c.append)
-            with python_paths():
-                nav_p = TacticalNavigator(p, log=logs_p.append)
-                nav_p.manager = SonarManager(p)
+            nav_c, nav_p, logs_c, logs_p = twin_navigators(p)
             action = rng.choice(["hold", "hold", "sweep"])
             X, Y, psi, t = rng.uniform(-2, 2), rng.uniform(-2, 2), rng.uniform(-3, 3), 0.0
             d = {"action": action, "X_com": X, "Y_com": Y, "psi_com": psi, "depth_com": 0.4, "wake_at": -1.0,
@@ -268,11 +264,7 @@ def test_fix_ticks_of_the_sonar_give_the_same_bits_on_both_paths(variant):
     TacticalNavigator._on_segment, TacticalNavigator._nav_reply = on_segment, nav_reply
     try:
         for _run in range(4):
-            logs_c, logs_p = [], []
-            nav_c = TacticalNavigator(p, log=logs_c.append)
-            with python_paths():
-                nav_p = TacticalNavigator(p, log=logs_p.append)
-                nav_p.manager = SonarManager(p)
+            nav_c, nav_p, logs_c, logs_p = twin_navigators(p)
             navs = (nav_c, nav_p)
             action = rng.choice(["hold", "hold", "sweep"])
             X, Y, psi, t = rng.uniform(-2, 2), rng.uniform(-2, 2), rng.uniform(-3, 3), 0.0

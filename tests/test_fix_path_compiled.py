@@ -162,6 +162,56 @@ def test_the_record_search_is_bisect():
 GATED = dataclasses.replace(DEFAULT, kf_gate_nis_chi2=9.21, kf_consistency_gate_m=0.3)
 
 
+def _three_levels(p):
+    """Two compiled levels, the second with the one-fix path off (the general
+    lines of _replay_fix), and a third on the Python code; their fix logs."""
+    logs = ([], [], [])
+    lv = [ExecutionLevel(p, fix_log=logs[i].append, clock=lambda: 0.0) for i in range(3)]
+    lv[1].predictor._one_fix_path = False
+    c = lv[2]
+    c._law.k = c._law.compiled = None
+    c.predictor._cint = None
+    c._tick_c = c._estimate_c = None
+    return lv, logs
+
+
+def _nav_ticks(rng, n):
+    """Ticks 1 .. n - 1 of a level holding a set-point: (k, t, the gyro
+    heading, the nav message with its t set), one nav message throughout."""
+    nav = {"t": 0.0, "mode": "hold", "X_com": 1.0, "Y_com": -0.5, "psi_com": 0.4,
+           "depth_com": 0.4, "fix": False}
+    psi = 0.3
+    for k in range(1, n):
+        t = round(0.1 * k, 10)
+        psi += rng.uniform(-0.02, 0.02)
+        nav["t"] = t
+        yield k, t, psi, nav
+
+
+def _tick_the_three(lv, nav, t, psi, k):
+    """One tick of the three levels: the nav (then its fix cleared), the
+    sensors; the same reply bits from each."""
+    outs = [lvl.on_nav(dict(nav)) for lvl in lv]
+    assert bits(outs[0]) == bits(outs[1]) == bits(outs[2]), k
+    nav["fix"] = False
+    s = {"t": t, "psi": psi, "r": 0.0, "depth": 0.4}
+    outs = [lvl.on_sensors(dict(s)) for lvl in lv]
+    assert bits(outs[0]) == bits(outs[1]) == bits(outs[2]), k
+
+
+def _assert_the_three_agree(lv, logs):
+    """The three levels' history, fix logs (more than 100 fixes) and
+    predictor counters the same bits; returns the counters."""
+    hs = [bits(lvl.predictor._hist) for lvl in lv]
+    assert hs[0] == hs[1] == hs[2]
+    assert bits(logs[0]) == bits(logs[1]) == bits(logs[2]) and len(logs[0]) > 100
+    counters = [(q.fixes, q.rejected_fixes, q.stale_fixes, q.current_updates, q.innovations_added,
+                 q._q_f_scale, q._rejects, bits(q._cons), q._applied)
+                for q in (lvl.predictor for lvl in lv)]
+    assert counters[0] == counters[1] == counters[2]
+    return counters
+
+
 @pytest.mark.parametrize("seed, params", [(7, DEFAULT), (13, GATED), (77, GATED)])
 def test_levels_on_the_one_fix_path_and_the_general_one_agree(seed, params):
     """Two compiled levels, one taking a delayed fix through _replay_new and
@@ -170,14 +220,7 @@ def test_levels_on_the_one_fix_path_and_the_general_one_agree(seed, params):
     fix before the first's tick: the general lines), rejected (outliers) and
     ahead: every reply, estimate, fix record and the history the same bits,
     the counters the same."""
-    p = params
-    logs = ([], [], [])
-    lv = [ExecutionLevel(p, fix_log=logs[i].append, clock=lambda: 0.0) for i in range(3)]
-    lv[1].predictor._one_fix_path = False
-    c = lv[2]
-    c._law.k = c._law.compiled = None
-    c.predictor._cint = None
-    c._tick_c = c._estimate_c = None
+    lv, logs = _three_levels(params)
     calls = [0]
     orig = lv[0].predictor._replay_new
 
@@ -186,32 +229,15 @@ def test_levels_on_the_one_fix_path_and_the_general_one_agree(seed, params):
         return orig(*args)
     lv[0].predictor._replay_new = counted
     rng = random.Random(seed)
-    nav = {"t": 0.0, "mode": "hold", "X_com": 1.0, "Y_com": -0.5, "psi_com": 0.4,
-           "depth_com": 0.4, "fix": False}
-    psi = 0.3
-    for k in range(1, 2500):
-        t = round(0.1 * k, 10)
-        psi += rng.uniform(-0.02, 0.02)
-        nav["t"] = t
+    for k, t, psi, nav in _nav_ticks(rng, 2500):
         if k % 20 == 3 or (k % 20 == 5 and rng.random() < 0.3):
             X = rng.gauss(1.0, 0.05) if rng.random() < 0.9 else rng.uniform(-5.0, 5.0)
             nav.update(fix=True, fix_t=t - rng.choice([0.0, 0.05, 0.4, 1.3, 3.0, -0.05]),
                        fix_X=X, fix_Y=rng.gauss(-0.5, 0.05), fix_var=rng.choice([1e-3, 4e-4]))
         if k == 1200:
             nav.update(X_com=1.5, Y_com=0.0)
-        outs = [lvl.on_nav(dict(nav)) for lvl in lv]
-        assert bits(outs[0]) == bits(outs[1]) == bits(outs[2]), k
-        nav["fix"] = False
-        s = {"t": t, "psi": psi, "r": 0.0, "depth": 0.4}
-        outs = [lvl.on_sensors(dict(s)) for lvl in lv]
-        assert bits(outs[0]) == bits(outs[1]) == bits(outs[2]), k
-    hs = [bits(lvl.predictor._hist) for lvl in lv]
-    assert hs[0] == hs[1] == hs[2]
-    assert bits(logs[0]) == bits(logs[1]) == bits(logs[2]) and len(logs[0]) > 100
-    counters = [(q.fixes, q.rejected_fixes, q.stale_fixes, q.current_updates, q.innovations_added,
-                 q._q_f_scale, q._rejects, bits(q._cons), q._applied)
-                for q in (lvl.predictor for lvl in lv)]
-    assert counters[0] == counters[1] == counters[2]
+        _tick_the_three(lv, nav, t, psi, k)
+    counters = _assert_the_three_agree(lv, logs)
     assert calls[0] > 5         # the one-fix path taken (the others: a fix applied after t_j)
     if params is GATED:
         assert counters[0][1] > 5         # rejected fixes
@@ -225,14 +251,7 @@ def test_fixes_at_a_stored_ticks_time_agree_on_the_three_paths(seed, params):
     one-fix path (it takes T = t_j too), the general lines and the Python
     code give the same replies, fix records, history and counters, bit for
     bit, and the one-fix path takes the fixes at a tick's time."""
-    p = params
-    logs = ([], [], [])
-    lv = [ExecutionLevel(p, fix_log=logs[i].append, clock=lambda: 0.0) for i in range(3)]
-    lv[1].predictor._one_fix_path = False
-    c = lv[2]
-    c._law.k = c._law.compiled = None
-    c.predictor._cint = None
-    c._tick_c = c._estimate_c = None
+    lv, logs = _three_levels(params)
     at_tick = [0]
     pred = lv[0].predictor
     orig = pred._replay_new
@@ -242,32 +261,15 @@ def test_fixes_at_a_stored_ticks_time_agree_on_the_three_paths(seed, params):
         return orig(hist, j, a, T, *rest)
     pred._replay_new = counted
     rng = random.Random(seed)
-    nav = {"t": 0.0, "mode": "hold", "X_com": 1.0, "Y_com": -0.5, "psi_com": 0.4,
-           "depth_com": 0.4, "fix": False}
-    psi = 0.3
-    for k in range(1, 1500):
-        t = round(0.1 * k, 10)
-        psi += rng.uniform(-0.02, 0.02)
-        nav["t"] = t
+    for k, t, psi, nav in _nav_ticks(rng, 1500):
         if k > 20 and (k % 9 == 4 or (k % 9 == 6 and rng.random() < 0.3)):
             back = rng.choice([1, 1, 3, 8, 12])
             fix_t = round(0.1 * (k - back), 10) if rng.random() < 0.8 else t - 0.1 * back + 0.03
             X = rng.gauss(1.0, 0.05) if rng.random() < 0.9 else rng.uniform(-5.0, 5.0)
             nav.update(fix=True, fix_t=fix_t, fix_X=X, fix_Y=rng.gauss(-0.5, 0.05),
                        fix_var=rng.choice([1e-3, 4e-4]))
-        outs = [lvl.on_nav(dict(nav)) for lvl in lv]
-        assert bits(outs[0]) == bits(outs[1]) == bits(outs[2]), k
-        nav["fix"] = False
-        s = {"t": t, "psi": psi, "r": 0.0, "depth": 0.4}
-        outs = [lvl.on_sensors(dict(s)) for lvl in lv]
-        assert bits(outs[0]) == bits(outs[1]) == bits(outs[2]), k
-    hs = [bits(lvl.predictor._hist) for lvl in lv]
-    assert hs[0] == hs[1] == hs[2]
-    assert bits(logs[0]) == bits(logs[1]) == bits(logs[2]) and len(logs[0]) > 100
-    counters = [(q.fixes, q.rejected_fixes, q.stale_fixes, q.current_updates, q.innovations_added,
-                 q._q_f_scale, q._rejects, bits(q._cons), q._applied)
-                for q in (lvl.predictor for lvl in lv)]
-    assert counters[0] == counters[1] == counters[2]
+        _tick_the_three(lv, nav, t, psi, k)
+    counters = _assert_the_three_agree(lv, logs)
     assert at_tick[0] > 50, at_tick
 
 

@@ -269,6 +269,18 @@ def python_paths():
         navigator._estimate_c, navigator._sonar_c, navigator._pose_c, guidance._sample_c = saved
 
 
+def twin_navigators(p):
+    """A navigator on the compiled paths and one on the Python references
+    (its manager the Python SonarManager), with parameters p; their log
+    lines: (nav_c, nav_p, logs_c, logs_p)."""
+    logs_c, logs_p = [], []
+    nav_c = TacticalNavigator(p, log=logs_c.append)
+    with python_paths():
+        nav_p = TacticalNavigator(p, log=logs_p.append)
+        nav_p.manager = SonarManager(p)
+    return nav_c, nav_p, logs_c, logs_p
+
+
 def nav_state(nav):
     """Everything of a navigator's state, exactly."""
     out = []
@@ -395,11 +407,7 @@ def test_random_ticks_give_the_same_bits_on_both_paths(variant):
          "surface_hold": TacticalParams(surface_mode="hold")}[variant]
     rng = random.Random(f"ticks-{variant}")
     for _run in range(4):
-        logs_c, logs_p = [], []
-        nav_c = TacticalNavigator(p, log=logs_c.append)
-        with python_paths():
-            nav_p = TacticalNavigator(p, log=logs_p.append)
-            nav_p.manager = SonarManager(p)
+        nav_c, nav_p, logs_c, logs_p = twin_navigators(p)
         t, X, Y, psi, depth, nfix = 0.0, rng.uniform(-2, 2), rng.uniform(-2, 2), 0.0, 0.0, 0
         calls = [("on_directive", _directive(rng, t))]
         for k in range(500):
