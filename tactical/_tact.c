@@ -47,6 +47,7 @@
 #include "_path.h"
 
 static PyObject *hypot_fn;		/* math.hypot */
+static PyObject *one_int;		/* 1 */
 static PyObject *str_mode[4];		/* "off", "init", "continuous", "sector" (MODES) */
 static PyObject *str_sector, *str_continuous, *str_off;
 static PyObject *k_mode, *k_center, *k_width, *k_step, *k_end;
@@ -846,8 +847,9 @@ static PyObject *a_started, *a_contacts, *a_fault_seen, *a_action, *a_surface_ho
 		*a_depth_com, *a_surfaced_sent, *a_tick_fix, *a_manager, *a_target_found_sent, *a_cand,
 		*a_est_t_prev, *a_last_fix_t, *a_moved_m, *a_unc_m, *a_ping_psi, *a_seg, *a_initialised,
 		*a_fixes_list, *a_p, *a_t, *a_est, *a_have_est, *a_tick_new_track, *a_log_sector,
-		*k_r, *k_depth, *k_fault,
-		*s_sweep, *s_hold, *s_surface, *s_dive, *s_gyro;
+		*a_lost, *a_event, *k_r, *k_depth, *k_fault,
+		*s_sweep, *s_hold, *s_surface, *s_dive, *s_gyro, *s_fix,
+		*kw_psi;			/* ("psi",): _event's keyword */
 
 /* The navigator's attributes are read from and written to its instance
    dict (TacticalNavigator defines no descriptor of these names; the dict
@@ -936,21 +938,24 @@ set_float(PyObject *d, PyObject *name, double x)
 
 #define TRY(expr) do { int rc_ = (expr); if ( rc_ < 0 ) goto error; if ( rc_ > 0 ) goto decline; } while(0)
 
-/* estimate(nav, est, ping_period_s) -> (head_command, []) or None.
+/* estimate(nav, est, ping_period_s) -> (head_command, events) or None.
 
-   TacticalNavigator.on_estimate for a tick that produces no event and has
-   no fix and no candidate to handle: the estimate's fields checked as the
-   Python fast check takes them, stored into the navigator's estimate, the
-   sonar's health, the position uncertainty (TacticalParams.unc_*), the
-   heading expected at the next ping ("gyro" tracking) and the sonar
-   manager's update (eq 21), the new sector's record
-   (TacticalNavigator._log_sector, called back) and the head command.
-   Everything that would make an event (the first tick, a contact, a new
-   fault, the sonar's silence, the timer, depth reached, surfaced, a fix,
-   the target found or lost), a field the Python code would convert or
-   refuse, a candidate, or a value of another type than the Python code
-   leaves there is decided first, before anything changes: the call then
-   returns None and the Python code does the whole tick. */
+   TacticalNavigator.on_estimate for a tick that produces no event but a
+   fix's, and has no candidate to handle: the estimate's fields checked as
+   the Python fast check takes them, stored into the navigator's estimate,
+   the sonar's health, the tick's fix taken (in "hold" its "fix" event,
+   made by TacticalNavigator._event, called back where the Python code
+   calls it; events is [] or that one event), the position uncertainty
+   (TacticalParams.unc_*), the heading expected at the next ping ("gyro"
+   tracking) and the sonar manager's update (eq 21), the new sector's
+   record (TacticalNavigator._log_sector, called back) and the head
+   command.  Everything that would make another event (the first tick, a
+   contact, a new fault, the sonar's silence, the timer, depth reached,
+   surfaced, a track started again after a loss, the target found or
+   lost), a field the Python code would convert or refuse, a candidate, or
+   a value of another type than the Python code leaves there is decided
+   first, before anything changes: the call then returns None and the
+   Python code does the whole tick. */
 static PyObject *
 estimate(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
 { (void)self_;
@@ -961,6 +966,7 @@ estimate(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
   PyObject *nav = args[0], *est = args[1];
   double ping_period = PyFloat_AS_DOUBLE(args[2]);
   PyObject *nd = NULL, *nfix_o = NULL, *res = NULL, *held_man = NULL, *held_t = NULL;
+  PyObject *held_fix = NULL, *ev = NULL;	/* the tick's fix (held), its event */
   int held_est = 0;			/* f[], o_u, o_v and fault held */
   /* borrowed from the navigator's dict (nd, held for the call) or from est */
   PyObject *o_t, *fault_seen, *action, *man_o, *p, *e, *pp, *contacts, *fixes, *seg, *o_init;
@@ -1088,10 +1094,24 @@ estimate(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
     if ( !sent && depth < man->surface_tol )
       goto decline;				/* surfaced */
   }
+  /* the tick's fix (TacticalNavigator._nav_reply set it): taken below, and
+     in "hold" its event made from fix[0] and fix[3] */
+  PyObject *fix;
+  TRY(get_obj(nd, a_tick_fix, &fix));
+  if ( fix != Py_None )
+  { int new_track, lost;
+    TRY(get_bool(nd, a_tick_new_track, &new_track));
+    if ( new_track )
+    { TRY(get_bool(nd, a_lost, &lost));
+      if ( lost )
+	goto decline;				/* the reacquired event */
+    }
+    if ( is_hold && !(PyTuple_CheckExact(fix) && PyTuple_GET_SIZE(fix) >= 4) )
+      goto decline;				/* the Python code's indexing of another object */
+    Py_INCREF(fix);			/* held: the dict's reference is replaced below */
+    held_fix = fix;
+  }
   int none;
-  TRY(get_is_none(nd, a_tick_fix, &none));
-  if ( !none )
-    goto decline;				/* a fix: reacquired, fix, target_found events */
   TRY(get_is_none(nd, a_cand, &none));
   if ( !none )
     goto decline;				/* a candidate: its timeout, the aim at it */
@@ -1184,6 +1204,16 @@ estimate(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
   } else if ( PyDict_SetItem(nd, a_sonar_on_since, Py_None) < 0 ||
 	      PyDict_SetItem(nd, a_sonar_fault, Py_False) < 0 )
     goto error;
+  if ( held_fix != NULL )
+  { /* the fix taken; in "hold": self._event("fix", fix[0], psi=fix[3]) */
+    if ( PyDict_SetItem(nd, a_tick_fix, Py_None) < 0 )
+      goto error;
+    if ( is_hold )
+    { PyObject *cargs[4] = {nav, s_fix, PyTuple_GET_ITEM(held_fix, 0), PyTuple_GET_ITEM(held_fix, 3)};
+      if ( (ev = PyObject_VectorcallMethod(a_event, cargs, 3 | PY_VECTORCALL_ARGUMENTS_OFFSET, kw_psi)) == NULL )
+	goto error;
+    }
+  }
   if ( PyDict_SetItem(nd, a_tick_new_track, Py_False) < 0 ||
        (moved_changed && set_float(nd, a_moved_m, moved) < 0) ||
        PyDict_SetItem(nd, a_est_t_prev, o_t) < 0 || set_float(nd, a_unc_m, unc) < 0 )
@@ -1210,10 +1240,14 @@ estimate(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
   PyObject *head = Manager_head_command(man, NULL);
   if ( head == NULL )
     goto error;
-  PyObject *events = PyList_New(0);
+  PyObject *events = PyList_New(ev != NULL ? 1 : 0);
   if ( events == NULL )
   { Py_DECREF(head);
     goto error;
+  }
+  if ( ev != NULL )
+  { PyList_SET_ITEM(events, 0, ev);	/* the list takes the reference */
+    ev = NULL;
   }
   res = PyTuple_Pack(2, head, events);
   Py_DECREF(head);
@@ -1239,6 +1273,8 @@ done:
   }
   Py_XDECREF(held_t);
   Py_XDECREF(held_man);
+  Py_XDECREF(held_fix);
+  Py_XDECREF(ev);
   Py_XDECREF(nd);
   Py_XDECREF(nfix_o);
   return res;
@@ -1250,7 +1286,7 @@ done:
 static PyObject *a_last_ping_t, *a_ping_dt, *a_pings_since_fix, *a_counters, *a_traj, *a_X_com, *a_Y_com,
 		*a_psi_com, *a_goal, *a_t0, *a_duration, *a_packed, *a_guided, *a_nav_reply, *a_on_segment,
 		*a_end_pass, *a_add, *a_append, *k_pings, *k_ignored, *k_ping_t, *k_ping_bearing, *k_ping_range,
-		*k_ping_psi, *s_depth, *nav_template;
+		*k_ping_psi, *s_depth, *nav_template, *a_seg_log, *a_sector_log, *a_confirm_detections;
 
 /* the nav message's keys, in the order of TacticalNavigator._nav_reply's */
 enum
@@ -1401,9 +1437,13 @@ out:
    bearing in (-pi, pi], times not backwards): each ping's bookkeeping, the
    manager's pass test (compiled) and the segmentation (Segmenter.add and
    end_pass, TacticalNavigator._on_segment: called back, they stay Python);
-   then, without a fix, the mode, the set-point (the trajectory's sample,
-   or TacticalNavigator._guided called back when it plans) and the nav
-   message; with a fix, TacticalNavigator._nav_reply called back. A message
+   then the tick's fix taken (TacticalNavigator._nav_reply's: the fixes
+   kept, the count, the manager's on_fix, the logs since the last fix
+   cleared), the mode, the set-point (the trajectory's sample, or
+   TacticalNavigator._guided called back when it plans) and the nav
+   message; a fix that waits for confirmation (TacticalParams.confirm_*),
+   or a state the compiled reply does not take, has _nav_reply called
+   back instead. A message
    with a bad field or ping is declined (None) before anything changes, and
    the Python code counts, logs or refuses it. */
 static PyObject *
@@ -1415,7 +1455,8 @@ sonar(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
   }
   PyObject *nav = args[0], *msg = args[1];
   PyObject *nd = NULL, *res = NULL, *held = NULL, *held_seg = NULL, *held_c = NULL, *held_dt = NULL,
-	   *held_depth = NULL, *pl[4] = {NULL, NULL, NULL, NULL}, *held_t = NULL;
+	   *held_depth = NULL, *pl[4] = {NULL, NULL, NULL, NULL}, *held_t = NULL, *held_fix = NULL,
+	   *held_fx[4] = {NULL, NULL, NULL, NULL};	/* action, fixes and the two logs on a fix tick */
   int held_pl = 0;			/* pl[] and o_t held (from the loop on) */
   PyObject *o_t, *p, *man_o, *seg, *c, *ping_dt, *action, *fixes, *depth_com;
   if ( !PyDict_CheckExact(msg) )
@@ -1601,11 +1642,34 @@ sonar(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
      never back to the whole Python tick (that would take the pings twice) */
 #undef TRY
 #define TRY(expr) do { int rc_ = (expr); if ( rc_ < 0 ) goto error; if ( rc_ > 0 ) goto call_python_reply; } while(0)
-  int none;
-  TRY(get_is_none(nd, a_tick_fix, &none));
-  if ( !none )
-  { res = call_method(a_nav_reply, nav, o_t, NULL, NULL, NULL);	/* a fix: the Python code */
-    goto done;
+  /* the tick's fix (TacticalNavigator._on_segment made it): everything its
+     taking reads is checked before anything changes */
+  PyObject *fix, *seg_log = NULL, *sector_log = NULL;
+  TRY(get_obj(nd, a_tick_fix, &fix));
+  int has_fix = fix != Py_None;
+  if ( has_fix )
+  { PyObject *p_now, *cand, *cd;
+    if ( !PyTuple_CheckExact(fix) || PyTuple_GET_SIZE(fix) < 5 )
+      goto call_python_reply;			/* fix[0] .. fix[4]: the Python code's indexing */
+    TRY(get_obj(nd, a_p, &p_now));		/* p as it is now (the callbacks ran Python code) */
+    if ( (cd = PyObject_GetAttr(p_now, a_confirm_detections)) == NULL )
+      goto error;
+    int confirm = !PyLong_CheckExact(cd) ? -1 : PyObject_RichCompareBool(cd, one_int, Py_GT);
+    Py_DECREF(cd);
+    if ( confirm < 0 )
+    { PyErr_Clear();
+      goto call_python_reply;			/* not an exact int: Python's > */
+    }
+    TRY(get_obj(nd, a_cand, &cand));
+    if ( confirm && (!man->tracking || cand != Py_None) )
+      goto call_python_reply;			/* the fix waits for an agreeing one: _confirm */
+    TRY(get_obj(nd, a_seg_log, &seg_log));
+    TRY(get_obj(nd, a_sector_log, &sector_log));
+    if ( !PyList_CheckExact(seg_log) || !PyList_CheckExact(sector_log) )
+      goto call_python_reply;
+    TRY(small_int(c, k_fixes));
+    Py_INCREF(fix);			/* held: its items go into the message after _guided */
+    held_fix = fix;
   }
   if ( PyDict_SetItem(nd, a_tick_new_track, Py_False) < 0 )
     goto error;
@@ -1618,6 +1682,37 @@ sonar(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
   TRY(get_bool(nd, a_surface_hold, &surface_hold));
   if ( !PyUnicode_CheckExact(action) || !PyList_CheckExact(fixes) )
     goto call_python_reply;
+  if ( has_fix )
+  { /* the fix taken, as _nav_reply takes it (nothing below declines).  The
+       items replaced below are released, which may run Python code: what is
+       read after them is held */
+    PyObject *zero = NULL, *zf = NULL;
+    held_fx[0] = action;
+    held_fx[1] = fixes;
+    held_fx[2] = seg_log;
+    held_fx[3] = sector_log;
+    for(int j = 0; j < 4; j++)
+      Py_INCREF(held_fx[j]);
+    int was = man->tracking;
+    if ( PyList_Append(fixes, fix) < 0 ||
+	 (PyList_GET_SIZE(fixes) > 2 && PyList_SetSlice(fixes, 0, 1, NULL) < 0) ||
+	 incr(c, k_fixes) < 0 )
+      goto error;
+    man->tracking = 1;			/* SonarManager.on_fix(t) */
+    man->track_t = t;
+    if ( PyDict_SetItem(nd, a_tick_new_track, was ? Py_False : Py_True) < 0 ||
+	 PyDict_SetItem(nd, a_last_fix_t, PyTuple_GET_ITEM(fix, 0)) < 0 ||
+	 (zf = PyFloat_FromDouble(0.0)) == NULL || PyDict_SetItem(nd, a_moved_m, zf) < 0 ||
+	 PyList_SetSlice(seg_log, 0, PyList_GET_SIZE(seg_log), NULL) < 0 ||
+	 PyList_SetSlice(sector_log, 0, PyList_GET_SIZE(sector_log), NULL) < 0 ||
+	 (zero = PyLong_FromLong(0)) == NULL || PyDict_SetItem(nd, a_pings_since_fix, zero) < 0 )
+    { Py_XDECREF(zf);
+      Py_XDECREF(zero);
+      goto error;
+    }
+    Py_DECREF(zf);
+    Py_DECREF(zero);
+  }
   int is_surface = PyUnicode_Compare(action, s_surface) == 0;
   PyObject *mode;
   if ( is_surface && surface_hold )
@@ -1691,8 +1786,16 @@ sonar(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
     vals[N_XC + (i < 3 ? i : i + 1)] = v;
   }
   vals[N_DEPTHC] = is_surface ? (made[nmade++] = PyFloat_FromDouble(0.0)) : depth_com;
-  vals[N_FIX] = Py_False;
-  vals[N_FIXT] = vals[N_FIXX] = vals[N_FIXY] = vals[N_FIXVAR] = made[nmade++] = PyFloat_FromDouble(0.0);
+  if ( has_fix )
+  { vals[N_FIX] = Py_True;
+    vals[N_FIXT] = PyTuple_GET_ITEM(fix, 0);
+    vals[N_FIXX] = PyTuple_GET_ITEM(fix, 1);
+    vals[N_FIXY] = PyTuple_GET_ITEM(fix, 2);
+    vals[N_FIXVAR] = PyTuple_GET_ITEM(fix, 4);
+  } else
+  { vals[N_FIX] = Py_False;
+    vals[N_FIXT] = vals[N_FIXX] = vals[N_FIXY] = vals[N_FIXVAR] = made[nmade++] = PyFloat_FromDouble(0.0);
+  }
   for(int i = 0; i < N_KEYS && !bad; i++)
   { if ( vals[i] == NULL || PyDict_SetItem(nm, nav_key[i], vals[i]) < 0 )
       bad = 1;
@@ -1730,6 +1833,9 @@ done:
   Py_XDECREF(held_dt);
   Py_XDECREF(held_depth);
   Py_XDECREF(held_t);
+  Py_XDECREF(held_fix);
+  for(int j = 0; j < 4; j++)
+    Py_XDECREF(held_fx[j]);
   if ( held_pl )
   { for(int j = 0; j < 4; j++)
       Py_DECREF(pl[j]);
@@ -1801,12 +1907,16 @@ PyInit__tact(void)
     {&a_unc_m, "_unc_m"}, {&a_ping_psi, "_ping_psi"}, {&a_seg, "seg"}, {&a_initialised, "initialised"},
     {&a_fixes_list, "_fixes"}, {&a_p, "p"}, {&a_t, "t"}, {&a_est, "_est"}, {&a_have_est, "_have_est"},
     {&a_tick_new_track, "_tick_new_track"}, {&a_log_sector, "_log_sector"},
+    {&a_lost, "_lost"}, {&a_event, "_event"},
     {&k_r, "r"}, {&k_depth, "depth"}, {&k_fault, "fault"},
-    {&s_sweep, "sweep"}, {&s_hold, "hold"}, {&s_surface, "surface"}, {&s_dive, "dive"}, {&s_gyro, "gyro"} };
+    {&s_sweep, "sweep"}, {&s_hold, "hold"}, {&s_surface, "surface"}, {&s_dive, "dive"}, {&s_gyro, "gyro"},
+    {&s_fix, "fix"} };
   for(size_t i = 0; i < sizeof names / sizeof names[0]; i++)
   { if ( (*names[i].slot = intern(names[i].name)) == NULL )
       return NULL;
   }
+  if ( (kw_psi = PyTuple_Pack(1, k_psi)) == NULL || (one_int = PyLong_FromLong(1)) == NULL )
+    return NULL;
   struct { PyObject **slot; const char *name; } names2[] =
   { {&a_last_ping_t, "_last_ping_t"}, {&a_ping_dt, "_ping_dt"}, {&a_pings_since_fix, "_pings_since_fix"},
     {&a_counters, "counters"}, {&a_traj, "_traj"}, {&a_X_com, "X_com"}, {&a_Y_com, "Y_com"},
@@ -1815,7 +1925,8 @@ PyInit__tact(void)
     {&a_on_segment, "_on_segment"}, {&a_end_pass, "end_pass"}, {&a_add, "add"}, {&a_append, "append"},
     {&k_pings, "pings"}, {&k_ignored, "ignored_pings"}, {&k_ping_t, "ping_t"},
     {&k_ping_bearing, "ping_bearing"}, {&k_ping_range, "ping_range"}, {&k_ping_psi, "ping_psi"},
-    {&s_depth, "depth"} };
+    {&s_depth, "depth"}, {&a_seg_log, "_seg_log"}, {&a_sector_log, "_sector_log"},
+    {&a_confirm_detections, "confirm_detections"} };
   for(size_t i = 0; i < sizeof names2 / sizeof names2[0]; i++)
   { if ( (*names2[i].slot = intern(names2[i].name)) == NULL )
       return NULL;
