@@ -37,6 +37,10 @@ REQREP := bridge/_reqrep.so
 # The world's log lines in one call (sim/_csvrow.cc, C++17 for std::to_chars;
 # sim/csvrow.py writes the same text in Python without it).
 CSVROW  := sim/_csvrow.so
+# The world's usual tick on the services' lockstep ring in one call
+# (sim/_ringtick.c; PHOENIX_RING_COMPILED=0 runs SimService.step's Python lines,
+# the same messages and bytes, tests/test_ringtick.py).
+RINGTICK := sim/_ringtick.so
 # The execution predictor's interval (eqs 4, 5, the lag, the covariance) in one
 # call (execution/_predictor.c, plain C whose layout execution/predictor_c.py
 # checks with ctypes before it calls the interval's Python entry; execution.predictor runs the Python reference
@@ -114,7 +118,7 @@ export PHOENIX_ROOT := $(CURDIR)
 
 .PHONY: setup lib test test-fast test-prolog test-python test-python-fast mission console bench regress campaign envelope clean replay
 
-setup: $(STAMP) $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(REQREP) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED) $(HELD) $(XCHG)
+setup: $(STAMP) $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(REQREP) $(CSVROW) $(RINGTICK) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED) $(HELD) $(XCHG)
 
 $(STAMP): tools/setup.sh requirements.txt
 	bash tools/setup.sh
@@ -145,6 +149,9 @@ $(ONEWAY): bridge/_oneway.c bridge/_zmqio_api.h bridge/_service_capi.h $(STAMP)
 $(REQREP): bridge/_reqrep.c bridge/_zmqio_api.h bridge/_service_capi.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ bridge/_reqrep.c -I"$(PYINC)"
 
+$(RINGTICK): sim/_ringtick.c sim/_csvrow_api.h $(STAMP)
+	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ sim/_ringtick.c -I"$(PYINC)"
+
 $(CSVROW): sim/_csvrow.cc sim/_csvrow_api.h common/_shortest.h common/_ryu_tables.h $(STAMP)
 	c++ -O2 -g -Wall -Wextra -std=c++17 -fPIC -shared -o $@ sim/_csvrow.cc -I"$(PYINC)"
 
@@ -169,7 +176,7 @@ $(FIT): tactical/_fit.c tactical/_sample_api.h tactical/_path.h common/_capi.h c
 $(XCHG): tactical/_xchg.c bridge/_service_capi.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ tactical/_xchg.c -I"$(PYINC)"
 
-lib: $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(REQREP) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED) $(HELD) $(XCHG)
+lib: $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(REQREP) $(CSVROW) $(RINGTICK) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED) $(HELD) $(XCHG)
 
 # Everything: the plunit suites and every Python test (pyproject.toml
 # configures pytest: markers, per-test timeout). tests/shards.py runs the
@@ -223,4 +230,4 @@ envelope: setup
 	  $(if $(WORKERS),--workers $(WORKERS)) $(if $(ENGINE),--engine $(ENGINE))
 
 clean:
-	rm -rf bridge/lib $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(REQREP) $(CSVROW) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED) $(HELD) $(XCHG) runs .pytest_cache
+	rm -rf bridge/lib $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(REQREP) $(CSVROW) $(RINGTICK) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED) $(HELD) $(XCHG) runs .pytest_cache

@@ -264,9 +264,11 @@ class SimService:
         if self._ring_error is None:
             self._ring_error = error
 
-    def _ring_wait(self, seq: int):
+    def _ring_wait(self, seq: int, deadline=None, *, _started: bool = False):
         """Serve this world's socket until the ring's message of ``seq`` comes
-        back: ``(head_command, actuators, nav frames)``.
+        back: ``(head_command, actuators, nav frames)``. (``deadline`` with
+        ``_started``: the wait's ``time.monotonic()`` deadline, or None for
+        none, when sim/_ringtick.c began it and hands over what is not usual.)
 
         Raises
         ------
@@ -280,8 +282,9 @@ class SimService:
         svc = self.svc
         sock, pollin = svc.sock, svc._pollin
         self._ring_seq = seq
-        timeout = self.peer_timeout_s
-        deadline = None if timeout is None else time.monotonic() + timeout
+        if not _started:
+            timeout = self.peer_timeout_s
+            deadline = None if timeout is None else time.monotonic() + timeout
         while True:
             got = self._ring_got
             if got is not None:
@@ -328,6 +331,9 @@ class SimService:
         fused = self.fused
         if fused is not None and fused():
             return                      # the usual in-process tick, compiled (engine/_fused.c)
+        ring_step = _ring_step
+        if ring_step is not None and self.ring is not None and ring_step(self):
+            return                      # the usual tick on the ring, compiled (sim/_ringtick.c)
         w = self.world
         t = w.t_s
         pings = self.pings
@@ -528,6 +534,45 @@ class ViewPublisher:
     def close(self) -> None:
         """Close the socket; its last ticks may take `ViewPub.LINGER_MS` to leave."""
         self.pub.close()
+
+
+def _sonar_lines(ss: SimService, pings) -> None:
+    """`SimService.step`'s sonar lines of pings of an unusual shape, for
+    sim/_ringtick.c (which writes the usual ones itself)."""
+    rows = []
+    for p in pings:
+        rows.append((p[0], p[1], p[2], 1 if p[2] > 0 else 0))
+    ss.sonar_log.write(csv_lines(rows))
+
+
+def _load_ring_step():
+    """`sim._ringtick.step` bound to this module's objects: the ring's usual
+    tick of `SimService.step` in one C call; None (the Python lines) when
+    not built, with ``PHOENIX_RING_COMPILED=0``, or without the compiled
+    receive (bridge/oneway.py) or the compiled log lines (sim/csvrow.py)."""
+    from . import csvrow
+    if os.environ.get(_oneway.COMPILED_ENV, "1") == "0" or _oneway.receive is None or not csvrow.COMPILED:
+        return None
+    try:
+        from . import _csvrow, _ringtick
+    except ImportError:
+        return None
+    import math
+    from bridge import client
+    from bridge.service import Service as _Service
+    _ringtick.init(sim_type=SimService, ring_wait=SimService._ring_wait, sender_type=Sender,
+                   sender_send=Sender.send, service_type=_Service, handle_frames=_Service.handle_frames,
+                   linelog_type=csvrow.LineLog, clock=_clock, monotonic=time.monotonic, isfinite=math.isfinite,
+                   zmq_poll=wire.zmq_poll, recv=wire.recv_frames,
+                   recv_c=wire._zmqio.recv_frames if wire._zmqio is not None else None,
+                   oneway=_oneway, truth_cols=_TRUTH_COLUMNS,
+                   report_cols=_REPORT_COLUMNS, sonar_lines=_sonar_lines, slice_ms=client.SERVE_SLICE_MS,
+                   csv_api=_csvrow.C_API)
+    return _ringtick.step
+
+
+#: `SimService.step`'s ring branch in one C call (`_load_ring_step`), or None
+_ring_step = _load_ring_step()
 
 
 def main(argv=None) -> None:

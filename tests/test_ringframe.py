@@ -411,9 +411,11 @@ def test_a_sender_with_frames_sends_the_same_bytes_compiled_and_in_python():
 def test_either_switch_keeps_json_frames(env):
     import subprocess
     import sys
+    # the other switch not inherited from this process's environment: the reason names this one
+    others = {k: v for k, v in os.environ.items() if k not in ("PHOENIX_RING_FRAMES", "PHOENIX_RING_COMPILED")}
     r = subprocess.run([sys.executable, "-c", "import bridge.service; from bridge import oneway; "
                         "print(repr(oneway.FRAMES), oneway.FRAMES_REASON)"],
-                       env={**os.environ, env: "0"}, capture_output=True, text=True, timeout=120)
+                       env={**others, env: "0"}, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert r.stdout.startswith("'' ") and env in r.stdout
 

@@ -1,0 +1,288 @@
+"""The world's usual tick on the services' lockstep ring in one C call
+(sim/_ringtick.c, `sim.service._ring_step`) against `SimService.step`'s
+Python lines, its reference:
+
+- 600 ring ticks of tests/test_ring.py's `Levels` (the real execution and
+  tactical services in threads): the same telemetry, sonar and fixes bytes,
+  the same frames received by each level, the same counters, every tick
+  taken by the compiled call;
+- what is not usual is left to the Python lines before anything changed
+  (a view, a ping without a finite heading, no relay, the in-process
+  engine's tick, a subclass, a replaced send or handle_frames, a log that
+  is not a plain LineLog, the compiled receive off), and what is rare after
+  the sensors were asked for is handed to the Python code's own functions:
+  a refusal, the timeout (with the deadline the compiled wait set) and a
+  shutdown to `_ring_wait`, pings of another shape to `_sonar_lines`,
+  contacts to `report_contacts`, the run's end to `check_end`;
+- no references left behind; ``PHOENIX_RING_COMPILED=0`` loads none.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import subprocess
+import sys
+
+import pytest
+from compiled_helpers import assert_no_objects_left
+from test_ring import Levels
+
+import sim.service as sim_service
+from bridge.client import BridgeAborted, BridgeRefused, RingTimeout
+
+needs_ringtick = pytest.mark.skipif(sim_service._ring_step is None,
+                                    reason="sim/_ringtick.so not built or switched off")
+
+LOGS = ("telemetry.csv", "sonar.csv", "fixes.csv")
+
+
+@pytest.fixture
+def python_lines(monkeypatch):
+    """A function that runs the world's ticks in Python (``_ring_step`` None) or compiled."""
+    real = sim_service._ring_step
+
+    def use(compiled: bool):
+        monkeypatch.setattr(sim_service, "_ring_step", real if compiled else None)
+    return use
+
+
+def _recording(svc, got: list) -> None:
+    """Every multipart message ``svc`` receives but the ring's set-up, without
+    its sender's identity, into ``got``."""
+    handle = svc.handle_frames
+
+    def rec(frames):
+        if not frames[-1].startswith(b'{"type":"ring"'):       # the set-up names the run's endpoints
+            got.append(list(frames[1:]))
+        return handle(frames)
+    svc.handle_frames = rec
+
+
+def _ticks(run_dir: str, compiled: bool, ticks: int, use) -> dict:
+    os.makedirs(run_dir)
+    use(compiled)
+    taken = [0]
+    if compiled:
+        real = sim_service._ring_step
+
+        def counting(ss):
+            done = real(ss)
+            taken[0] += done
+            return done
+        sim_service._ring_step = counting
+    lv = Levels(run_dir)
+    seen_exec, seen_tact = [], []
+    _recording(lv.exec_svc, seen_exec)
+    _recording(lv.ts.svc, seen_tact)
+    try:
+        lv.start()
+        for _ in range(ticks):
+            lv.ss.step()
+        ss = lv.ss
+        out = {"tick": ss.tick, "ring_seq": ss._ring_seq, "handed": ss._handed, "pings": ss.pings,
+               "cost": sorted(ss.cost_s), "wall": ss.wall_first is not None and ss.wall_last >= ss.wall_first,
+               "counts": [(s.handled, s.rejected) for s in (ss.svc, lv.exec_svc, lv.ts.svc)],
+               "last_seq": ss.ring.last_seq, "dropped": ss.dropped_pings,
+               "exec": seen_exec, "tact": seen_tact}
+    finally:
+        lv.close()
+    for name in LOGS:
+        with open(os.path.join(run_dir, name), "rb") as fh:
+            out[name] = hashlib.md5(fh.read()).hexdigest()
+    return out, taken[0]
+
+
+@needs_ringtick
+@pytest.mark.timeout(600)
+def test_the_compiled_ring_tick_gives_the_python_ticks_bytes_messages_and_counters(tmp_path, python_lines):
+    compiled, taken = _ticks(str(tmp_path / "c"), True, 600, python_lines)
+    python, none = _ticks(str(tmp_path / "p"), False, 600, python_lines)
+    assert taken == 600 and none == 0
+    assert len(compiled["exec"]) > 600 and len(compiled["tact"]) >= 600     # the sensors, sonar, the fixes' navs
+    for k in compiled:
+        assert compiled[k] == python[k], k
+
+
+def _started(tmp_path, **kw) -> Levels:
+    lv = Levels(str(tmp_path), **kw)
+    lv.start()
+    lv.ss.step()
+    return lv
+
+
+def _state(ss) -> tuple:
+    return (ss.tick, ss.ring.last_seq, ss._ring_seq, list(ss.pings), list(ss._handed), ss.dropped_pings,
+            ss.svc.handled, dict(ss.cost_s), ss.wall_last)
+
+
+class _World(sim_service.SimService):
+    pass
+
+
+def _unusual(what: str, lv: Levels):
+    """Make ``lv``'s next tick one the compiled call must leave to the Python lines."""
+    ss = lv.ss
+    if what == "view":
+        ss.view = object()
+    elif what == "nan heading":
+        ss.pings = ss.pings + [(ss.world.t_s, 0.1, 1.0, math.nan)]
+    elif what == "ping of 5":
+        ss.pings = ss.pings + [(ss.world.t_s, 0.1, 1.0, 0.0, 0.0)]
+    elif what == "pings a tuple":
+        ss.pings = tuple(ss.pings)
+    elif what == "no relay":
+        ss.relay = False
+    elif what == "fused":
+        ss.fused = lambda: False
+    elif what == "subclass":
+        ss.__class__ = _World
+    elif what == "send replaced":
+        ss.ring.send = ss.ring.send
+    elif what == "handle_frames replaced":
+        ss.svc.handle_frames = ss.svc.handle_frames
+    elif what == "telemetry write replaced":
+        ss.telemetry.write = ss.telemetry.write
+    elif what == "receive in Python":
+        ss.svc.oneway_compiled = False
+    elif what == "shortcut off":
+        ss.svc.oneway_shortcut = False
+    else:
+        raise AssertionError(what)
+
+
+UNUSUAL = ["view", "nan heading", "ping of 5", "pings a tuple", "no relay", "fused", "subclass", "send replaced",
+           "handle_frames replaced", "telemetry write replaced", "receive in Python", "shortcut off"]
+
+
+@needs_ringtick
+@pytest.mark.parametrize("what", UNUSUAL)
+def test_an_unusual_tick_is_left_to_the_python_lines_before_anything_changed(tmp_path, what):
+    lv = _started(tmp_path)
+    try:
+        _unusual(what, lv)
+        before = _state(lv.ss)
+        assert sim_service._ring_step(lv.ss) is False
+        assert _state(lv.ss) == before
+    finally:
+        lv.ss.view = None                        # the stand-in has no socket to close
+        lv.close()
+
+
+@needs_ringtick
+def test_a_ping_without_heading_is_dropped_by_the_python_lines_then_the_ticks_are_compiled(tmp_path):
+    lv = _started(tmp_path)
+    try:
+        ss = lv.ss
+        ss.pings = ss.pings + [(ss.world.t_s, 0.1, 1.0, math.nan)]
+        ss.step()
+        assert ss.dropped_pings == 1 and ss.tick == 2
+        assert sim_service._ring_step(ss) is True and ss.tick == 3
+    finally:
+        lv.close()
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
+def test_a_refusal_on_the_ring_stops_the_tick_as_in_python(tmp_path, compiled, python_lines):
+    if compiled and sim_service._ring_step is None:
+        pytest.skip("sim/_ringtick.so not built or switched off")
+    python_lines(compiled)
+    lv = _started(tmp_path)
+    try:
+        lv.ss._handed = [b"{not json"]
+        with pytest.raises(BridgeRefused) as exc:
+            lv.ss.step()
+        assert exc.value.reason.startswith("attached message") and exc.value.field == ""
+        assert lv.ss._ring_error is None and lv.ss.tick == 1
+    finally:
+        lv.close()
+
+
+@needs_ringtick
+def test_the_timeout_and_a_shutdown_go_to_the_python_wait_with_the_compiled_deadline(tmp_path):
+    lv = _started(tmp_path, peer_timeout_s=0.5)
+    calls = []
+    try:
+        ss = lv.ss
+        wait = ss._ring_wait
+
+        def recorded(seq, deadline=None, **kw):
+            calls.append((seq, deadline, kw))
+            return wait(seq, deadline, **kw)
+        ss._ring_wait = recorded                 # an instance's attribute: the compiled wait calls it
+        lv.ts.svc.stopping = True
+        lv.threads[1].join(10)
+        with pytest.raises(RingTimeout, match="tactical did not answer a ping"):
+            ss.step()
+        (seq, deadline, kw), = calls
+        assert seq == ss._ring_seq and kw == {"_started": True} and isinstance(deadline, float)
+        ss.svc.stopping = True
+        with pytest.raises(BridgeAborted):
+            ss.step()
+        assert len(calls) == 2 and calls[1][2] == {"_started": True}
+    finally:
+        lv.close()
+
+
+@needs_ringtick
+def test_pings_of_another_shape_and_contacts_go_to_the_python_code(tmp_path):
+    lv = _started(tmp_path)
+    try:
+        ss = lv.ss
+        step = ss.world.step
+
+        def listed(volts):                       # lists, not tuples: sim.service._sonar_lines writes them
+            return [list(p) for p in step(volts)] + [[ss.world.t_s, 0.5, -1.0, 0.0]]
+        ss.world.step = listed
+        assert sim_service._ring_step(ss) is True
+        ss.world.step = step
+        assert sim_service._ring_step(ss) is False     # pings that are lists: the next tick in Python
+        ss.step()
+        contacts = []
+        ss.report_contacts = lambda: contacts.append(ss.tick)
+        ss.world.contact_log.append(object())
+        try:
+            assert sim_service._ring_step(ss) is True
+        finally:
+            ss.world.contact_log.pop()
+        assert contacts == [3]
+        ss.sonar_log.flush()
+        with open(os.path.join(str(tmp_path), "sonar.csv"), encoding="utf-8") as fh:
+            rows = fh.read().splitlines()
+        assert sum(r.endswith(",0.5,-1.0,0") for r in rows) == 1      # written by _sonar_lines
+    finally:
+        lv.close()
+
+
+@needs_ringtick
+def test_the_run_ends_through_check_end(tmp_path):
+    lv = _started(tmp_path)
+    try:
+        lv.ss.max_sim_time_s = lv.ss.world.t_s + 0.05
+        assert sim_service._ring_step(lv.ss) is True
+        assert lv.ss.ended and lv.ss.reason.startswith("max_sim_time_s")
+    finally:
+        lv.close()
+
+
+@needs_ringtick
+def test_the_compiled_ring_tick_leaves_no_references(tmp_path):
+    lv = _started(tmp_path)
+    try:
+        def run(n):
+            for _ in range(n):
+                assert sim_service._ring_step(lv.ss) is True
+        assert_no_objects_left(run, 2000, warm_up=500, slack=200)
+    finally:
+        lv.close()
+
+
+@pytest.mark.process
+def test_phoenix_ring_compiled_0_runs_the_python_lines():
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PHOENIX_")}
+    code = "import sim.service as s; print(s._ring_step is None)"
+    for switch, want in (("0", "True"), ("1", str(sim_service._ring_step is None))):
+        out = subprocess.run([sys.executable, "-c", code], env={**env, "PHOENIX_RING_COMPILED": switch},
+                             capture_output=True, text=True, timeout=120, check=True)
+        assert out.stdout.strip() == want
