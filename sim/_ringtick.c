@@ -616,15 +616,12 @@ init(PyObject *self, PyObject *args, PyObject *kw)
   long ms;
 
   (void)self;
-  if ( G.ready )
-  { PyErr_SetString(PyExc_RuntimeError, "sim._ringtick: init() was called already");
-    return NULL;
-  }
   if ( !PyArg_ParseTupleAndKeywords(args, kw, "OOOOOOOOOOOOOOO!O!OlO:init", kwlist, &v[0], &v[1], &v[2], &v[3],
 				    &v[4], &v[5], &v[6], &v[7], &v[8], &v[9], &v[10], &v[11], &v[12], &v[13],
 				    &PyTuple_Type, &v[14], &PyTuple_Type, &v[15], &v[16], &ms, &cap) )
     return NULL;
-  if ( !(G.csv = PyCapsule_GetPointer(cap, CSVROW_API_NAME)) )
+  const csvrow_api *csv = PyCapsule_GetPointer(cap, CSVROW_API_NAME);
+  if ( csv == NULL )
     return NULL;
   if ( ms < 0 )
   { PyErr_SetString(PyExc_ValueError, "sim._ringtick: init() slice_ms must not be negative");
@@ -633,8 +630,11 @@ init(PyObject *self, PyObject *args, PyObject *kw)
   PyObject **dst[17] = { &G.sim_type, &G.ring_wait, &G.sender_type, &G.sender_send, &G.service_type,
 			 &G.handle_frames, &G.linelog_type, &G.clock, &G.monotonic, &G.isfinite, &G.zmq_poll,
 			 &G.recv, &G.recv_c, &G.oneway, &G.truth_cols, &G.report_cols, &G.sonar_lines };
+  /* a module executed again (the fork server preloads sim.service, then its
+     child runs it as __main__) binds its own objects: the last one wins */
   for(int i = 0; i < 17; i++)
-    *dst[i] = Py_NewRef(v[i]);
+    Py_XSETREF(*dst[i], Py_NewRef(v[i]));
+  G.csv = csv;
   G.slice_ms = ms;
   G.ready = 1;
   Py_RETURN_NONE;
@@ -644,7 +644,7 @@ static PyMethodDef methods[] = {
   {"init", (PyCFunction)(void (*)(void))init, METH_VARARGS | METH_KEYWORDS,
    "init(sim_type=, ring_wait=, sender_type=, sender_send=, service_type=, handle_frames=, linelog_type=, "
    "clock=, monotonic=, isfinite=, zmq_poll=, recv=, recv_c=, oneway=, truth_cols=, report_cols=, "
-   "sonar_lines=, slice_ms=, csv_api=): the objects step uses (once)"},
+   "sonar_lines=, slice_ms=, csv_api=): the objects step uses (called again: the new ones)"},
   {"step", step, METH_O,
    "step(sim_service) -> True (the ring's usual tick done), or False (nothing changed: the Python lines)"},
   {NULL, NULL, 0, NULL}

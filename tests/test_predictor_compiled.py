@@ -276,7 +276,5 @@ def test_the_bench_names_the_compiled_paths_in_use():
     from bridge import oneway
     assert ("oneway" in names) == (oneway.receive is not None)
     assert ("frames" in names) == bool(oneway.FRAMES)
-    from sim import service as sservice
-    assert ("ringtick" in names) == (sservice._ring_step is not None)
     from engine import held
     assert ("held" in names) == held.COMPILED

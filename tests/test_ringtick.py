@@ -286,3 +286,26 @@ def test_phoenix_ring_compiled_0_runs_the_python_lines():
         out = subprocess.run([sys.executable, "-c", code], env={**env, "PHOENIX_RING_COMPILED": switch},
                              capture_output=True, text=True, timeout=120, check=True)
         assert out.stdout.strip() == want
+
+
+@needs_ringtick
+def test_a_module_executed_again_binds_its_own_objects(tmp_path):
+    """The fork server imports sim.service, forgets it, and its child runs it
+    again as ``__main__`` (run/zygote.py): the last execution's classes are
+    the compiled tick's, and a world of an earlier one gets the Python lines."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("sim._service_again", sim_service.__file__)
+    again = importlib.util.module_from_spec(spec)
+    lv = _started(tmp_path)
+    try:
+        spec.loader.exec_module(again)
+        assert again._ring_step is sim_service._ring_step        # one C function, bound anew
+        before = _state(lv.ss)
+        assert sim_service._ring_step(lv.ss) is False            # a world of the earlier class
+        assert _state(lv.ss) == before
+    finally:
+        sim_service._load_ring_step()                            # this module's objects again
+        try:
+            assert sim_service._ring_step(lv.ss) is True
+        finally:
+            lv.close()

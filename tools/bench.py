@@ -3,7 +3,7 @@
 Writes ``runs/bench/bench.json`` and prints a table. Keys:
 
 - ``date``, ``load_average``, ``compiled`` (the compiled helpers in use,
-  `compiled_paths`: ``plant,world,csvrow,predictor,law,tact,fit,wire,fused,oneway,frames,ringtick,held,reqrep,xchg`` when ``make lib`` built
+  `compiled_paths`: ``plant,world,csvrow,predictor,law,tact,fit,wire,fused,oneway,frames,held,reqrep,xchg`` when ``make lib`` built
   them all and no ``PHOENIX_*_COMPILED=0`` switch is set).
 
 - ``bridge_rtt_us_prolog_python`` / ``bridge_rtt_us_python_python`` (median and
@@ -848,8 +848,7 @@ def compiled_paths() -> str:
     in-process engine's usual tick in one call, engine/_fused.c), ``oneway``
     (the lockstep ring's one-way message received and sent in one call each,
     bridge/_oneway.c), ``frames`` (the ring's usual messages in binary
-    frames, bridge/ringframe.py; off with ``PHOENIX_RING_FRAMES=0``), ``ringtick`` (the world's usual
-    tick on the ring in one call, sim/_ringtick.c), ``held`` (the in-process engine's nav request with a
+    frames, bridge/ringframe.py; off with ``PHOENIX_RING_FRAMES=0``), ``held`` (the in-process engine's nav request with a
     fix in one call, engine/_held.c), ``reqrep`` (a service's request received
     and its reply sent in one call each, bridge/_reqrep.c), ``xchg`` (the
     tactical service's event handed over and directive handled in one call
@@ -859,14 +858,13 @@ def compiled_paths() -> str:
     from engine import fused, held
     from execution import law, predictor_c
     from sim import csvrow, dynamics, world
-    from sim import service as sservice
     from tactical import compiled as tact
     from tactical import service as tservice
     on = [n for n, c in (("plant", dynamics.COMPILED), ("world", world.COMPILED), ("csvrow", csvrow.COMPILED),
                          ("predictor", predictor_c.COMPILED), ("law", law.COMPILED), ("tact", tact.COMPILED),
                          ("fit", tact.FIT_COMPILED), ("wire", wire.COMPILED), ("fused", fused.COMPILED),
                          ("oneway", oneway.receive is not None), ("frames", bool(oneway.FRAMES)),
-                         ("ringtick", sservice._ring_step is not None), ("held", held.COMPILED),
+                         ("held", held.COMPILED),
                          ("reqrep", reqrep.receive is not None), ("xchg", tservice._xchg is not None)) if c]
     return ",".join(on) or "none"
 
