@@ -26,7 +26,10 @@
         __getattribute__, __getattr__, __setattr__),
       - no class in its MRO has a data descriptor of that name (a property,
         a slot: the generic lookup would call it before the instance's
-        value), and
+        value), nor a class attribute of that name whose own class is
+        mutable (a Python class: it could gain a __set__ later, which
+        changes its tag, not tp's; specialize.c refuses these too, MUTABLE),
+        and
       - the name is one of the shared keys (the same str object: attribute
         names are interned);
 
@@ -146,8 +149,11 @@ phx_attr_learn(phx_attr_site *c, PyObject *obj, PyObject *name)
   PyObject *descr = _PyType_Lookup(tp, name);	/* borrowed; assigns a version tag */
   if ( !PyType_HasFeature(tp, Py_TPFLAGS_VALID_VERSION_TAG) || tp->tp_version_tag == 0 )
     return 0;				/* no tag to guard with: not learned, not refused */
-  if ( descr != NULL && Py_TYPE(descr)->tp_descr_set != NULL )
-    goto no;				/* a data descriptor: the generic code calls it */
+  if ( descr != NULL && (Py_TYPE(descr)->tp_descr_set != NULL ||
+			 !PyType_HasFeature(Py_TYPE(descr), Py_TPFLAGS_IMMUTABLETYPE)) )
+    goto no;				/* a data descriptor: the generic code calls it; or one of
+					   a class that can become one (gain __set__) without a
+					   new tag for tp (specialize.c's MUTABLE) */
   c->tag = tp->tp_version_tag;
   c->ix = -1;				/* not among the shared keys (yet): the generic code */
   c->hint = 0;

@@ -168,6 +168,30 @@ def test_a_class_changed_after_the_site_learned_is_seen_at_once():
     assert _same_get(s, "w")[1] == "base's property"
 
 
+def test_a_class_attribute_whose_own_class_gains_a_setter_is_seen_at_once():
+    # The class attribute's class is a Python class: giving it __set__ later makes
+    # the attribute a data descriptor without a new tag for the class holding it
+    # (specialize.c's MUTABLE: the interpreter never specialises such a name).
+    class Descr:
+        def __get__(self, obj, tp=None):
+            return "from the descriptor"
+
+    class Holder:
+        x = Descr()
+
+        def __init__(self):
+            self.x = "own"
+
+    h = Holder()
+    for _ in range(2):
+        assert _same_get(h, "x")[1] == "own"
+    set_seen = []
+    Descr.__set__ = lambda self, obj, v: set_seen.append(v)
+    assert _same_get(h, "x")[1] == "from the descriptor"
+    out = _set_both(Holder, "x", "stored")
+    assert out[1] == ("ok", "from the descriptor") and set_seen == ["own", "stored"] * 2
+
+
 def test_a_materialised_or_replaced_dict_and_a_new_class_are_read_as_python_reads():
     p = Plain()
     _same_get(p, "c")
