@@ -787,6 +787,14 @@ enum
   U_N
 };
 
+/* the sensors' numbers held by sensors_usual released; ret returned */
+static PyObject *
+su_drop(PyObject **m, PyObject *ret)
+{ for(int i = 0; i < 4; i++)
+    Py_XDECREF(m[i]);
+  return ret;
+}
+
 /* sensors_usual(wk, msg, tick, clock, watchdog, level, last_t, ctrl,
 		 alpha_psi, realtime, nav_stamp, frozen, same, last_gyro,
 		 pending, engage, cint, cstate, hist, mode, fixes, holding,
@@ -817,57 +825,55 @@ sensors_usual(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     Py_RETURN_NONE;
   /* the sensors' numbers: four floats, all finite (a reading that is not
      is a fault: the Python lines) */
-  PyObject *m[4];
+  PyObject *m[4] = { NULL, NULL, NULL, NULL };	/* held: a key's __eq__ may change msg */
   for(int i = 0; i < 4; i++)
   { if ( (m[i] = PyDict_GetItemWithError(msg, SU_MSG[i])) == NULL )
-      return PyErr_Occurred() ? NULL : Py_NewRef(Py_None);
+      return su_drop(m, PyErr_Occurred() ? NULL : Py_NewRef(Py_None));
+    Py_INCREF(m[i]);
     if ( !PyFloat_CheckExact(m[i]) || !isfinite(PyFloat_AS_DOUBLE(m[i])) )
-      Py_RETURN_NONE;
+      return su_drop(m, Py_NewRef(Py_None));
   }
   double t = PyFloat_AS_DOUBLE(m[0]), psi = PyFloat_AS_DOUBLE(m[1]), r = PyFloat_AS_DOUBLE(m[2]);
   /* after the last sensors time (a retry or an earlier time: the Python lines) */
   PyObject *last_t = args[U_LAST_T];
   if ( last_t != Py_None && (!PyFloat_CheckExact(last_t) || !(t > PyFloat_AS_DOUBLE(last_t))) )
-    Py_RETURN_NONE;
+    return su_drop(m, Py_NewRef(Py_None));
   /* the yaw moment commanded over the interval that ends now */
   PyObject *ctrl = args[U_CTRL], *alpha = args[U_ALPHA];
   if ( !PyFloat_CheckExact(alpha) || !PyTuple_CheckExact(ctrl) || PyTuple_GET_SIZE(ctrl) != 3 ||
        !PyFloat_CheckExact(PyTuple_GET_ITEM(ctrl, 1)) || !PyFloat_CheckExact(PyTuple_GET_ITEM(ctrl, 2)) )
-    Py_RETURN_NONE;
+    return su_drop(m, Py_NewRef(Py_None));
   double yaw_prev = PyFloat_AS_DOUBLE(alpha) * (PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(ctrl, 1)) -
 						 PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(ctrl, 2)));
   /* the watchdog in lockstep, its nav timer running, not frozen, within the nav timeout */
   PyObject *stamp = args[U_STAMP], *pg = args[U_LAST_GYRO], *psame = args[U_SAME];
   if ( args[U_REALTIME] != Py_False || args[U_FROZEN] != Py_False || !PyFloat_CheckExact(stamp) ||
        !PyLong_CheckExact(psame) || t - PyFloat_AS_DOUBLE(stamp) > wk[0] )
-    Py_RETURN_NONE;
+    return su_drop(m, Py_NewRef(Py_None));
   int overflow;
   long same = PyLong_AsLongAndOverflow(psame, &overflow);
   if ( same == -1 && PyErr_Occurred() )
-    return NULL;
+    return su_drop(m, NULL);
   if ( overflow || same < 0 || same > (1L << 30) )
-    Py_RETURN_NONE;
+    return su_drop(m, Py_NewRef(Py_None));
   if ( pg != Py_None )
   { if ( !PyTuple_CheckExact(pg) || PyTuple_GET_SIZE(pg) != 2 ||
 	 !PyFloat_CheckExact(PyTuple_GET_ITEM(pg, 0)) || !PyFloat_CheckExact(PyTuple_GET_ITEM(pg, 1)) )
-      Py_RETURN_NONE;
+      return su_drop(m, Py_NewRef(Py_None));
     same = psi == PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(pg, 0)) &&
 	   r == PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(pg, 1)) && fabs(yaw_prev) >= wk[1] ? same + 1 : 0;
   } else
     same = 0;
   if ( (double)same >= wk[2] )
-    Py_RETURN_NONE;			/* the gyro frozen: a fault */
+    return su_drop(m, Py_NewRef(Py_None));	/* the gyro frozen: a fault */
   /* Predictor.usual_tick, and the level's compiled tick there */
   PyObject *pend = args[U_PENDING], *hist = args[U_HIST];
   if ( !PyList_CheckExact(pend) || PyList_GET_SIZE(pend) != 0 || args[U_ENGAGE] != Py_False ||
        args[U_CINT] == Py_None || args[U_CSTATE] != Py_False || !PyList_CheckExact(hist) ||
        PyList_GET_SIZE(hist) == 0 || args[U_TICK] == Py_None )
-    Py_RETURN_NONE;
+    return su_drop(m, Py_NewRef(Py_None));
 
-  /* held from here on: the clock and the tick may run Python code */
-  PyObject *hold[4] = {m[0], m[1], m[2], m[3]};
-  for(int i = 0; i < 4; i++)
-    Py_INCREF(hold[i]);
+  /* from here on the clock and the tick may run Python code */
   PyObject *wall = NULL, *out = NULL, *res = NULL, *nsame = NULL, *g1 = NULL, *g2 = NULL;
   if ( (wall = PyObject_CallNoArgs(args[U_CLOCK])) == NULL ||
        (nsame = PyLong_FromLong(same)) == NULL || (g1 = PyTuple_Pack(2, m[1], m[2])) == NULL ||
@@ -918,8 +924,7 @@ sensors_usual(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   }
 
 done:
-  for(int i = 0; i < 4; i++)
-    Py_DECREF(hold[i]);
+  su_drop(m, NULL);
   Py_XDECREF(wall);
   Py_XDECREF(nsame);
   Py_XDECREF(g1);

@@ -293,3 +293,43 @@ def test_the_switch_leaves_the_python_lines():
     off = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
                          timeout=120, cwd=ROOT)
     assert off.returncode == 0 and off.stdout.split() == ["True"], off.stderr
+
+
+def test_a_key_whose_comparison_changes_the_message_leaves_the_values_read():
+    """A message key that compares as Python code (its hash that of "psi")
+    and deletes the message's t while the later fields are looked up: the
+    time read is still the message's (the Python lines hold what they got),
+    not whatever float took the freed one's place."""
+    a, b = pair()
+    for lvl in (a, b):
+        for k in range(1, 6):
+            lvl.on_nav(nav(0.1 * k), reply=False)
+            lvl.on_sensors(sensors(0.1 * k, 0.3, 0.01 * k, 0.4))
+        lvl.on_nav(nav(0.6), reply=False)
+    junk = []
+
+    class Meddler:
+        def __init__(self, msg):
+            self.msg, self.done = msg, True        # armed once the message is made
+
+        def __hash__(self):
+            return hash("psi")
+
+        def __eq__(self, other):
+            if not self.done:
+                self.done = True
+                del self.msg["t"]                  # the last reference to the time
+                junk.append(self.msg["depth"] + 0.25)   # a new float: the freed one's memory
+            return False
+
+    def message():
+        m = {}
+        m[Meddler(m)] = 0                          # first in "psi"'s probe sequence
+        m.update(type="sensors", seq=2, tick=6, t=float("0.6"), psi=0.31, r=0.02, depth=0.41)
+        next(iter(m)).done = False
+        return m
+
+    out = [lvl.on_sensors(message()) for lvl in (a, b)]
+    assert float_bytes(out[0]) == float_bytes(out[1])
+    assert state(a) == state(b)
+    assert a._last_t == 0.6
