@@ -662,27 +662,33 @@ nav_numbers(PyObject *self, PyObject *msg)
 { (void)self;
   if ( !PyDict_CheckExact(msg) )	/* a subclass may look up otherwise */
     Py_RETURN_NONE;
-  PyObject *v[11];
-  for(int i = 0; i < 11; i++)
-  { PyObject *o = PyDict_GetItemWithError(msg, NAV_KEY[i]);	/* borrowed */
+  PyObject *v[11];			/* held: a later lookup may run a key's __eq__ */
+  PyObject *res = NULL;
+  int n = 0;
+  for(; n < 11; n++)
+  { PyObject *o = PyDict_GetItemWithError(msg, NAV_KEY[n]);	/* borrowed */
     if ( o == NULL )
-    { if ( PyErr_Occurred() )
-	return NULL;
-      Py_RETURN_NONE;
+    { if ( !PyErr_Occurred() )
+	res = Py_NewRef(Py_None);
+      goto out;
     }
     if ( !PyFloat_CheckExact(o) || !isfinite(PyFloat_AS_DOUBLE(o)) )
-      Py_RETURN_NONE;
-    v[i] = o;
+    { res = Py_NewRef(Py_None);
+      goto out;
+    }
+    v[n] = Py_NewRef(o);
   }
   PyObject *z = PyTuple_Pack(3, v[1], v[2], v[3]);
   PyObject *zd = PyTuple_Pack(3, v[5], v[6], v[7]);
   PyObject *zdd = PyTuple_Pack(3, v[8], v[9], v[10]);
-  PyObject *res = NULL;
   if ( z != NULL && zd != NULL && zdd != NULL )
     res = PyTuple_Pack(5, v[0], z, v[4], zd, zdd);
   Py_XDECREF(z);
   Py_XDECREF(zd);
   Py_XDECREF(zdd);
+out:
+  while ( n > 0 )
+    Py_DECREF(v[--n]);
   return res;
 }
 
