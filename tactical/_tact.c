@@ -1646,13 +1646,20 @@ sonar(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
      taking reads is checked before anything changes */
   PyObject *fix, *seg_log = NULL, *sector_log = NULL;
   TRY(get_obj(nd, a_tick_fix, &fix));
+  Py_INCREF(fix);			/* held: reading p below may run Python code; its items go into the message */
+  held_fix = fix;
+  if ( PyDict_SetItem(nd, a_tick_new_track, Py_False) < 0 )	/* before p is read, as _nav_reply */
+    goto error;
   int has_fix = fix != Py_None;
   if ( has_fix )
   { PyObject *p_now, *cand, *cd;
     if ( !PyTuple_CheckExact(fix) || PyTuple_GET_SIZE(fix) < 5 )
       goto call_python_reply;			/* fix[0] .. fix[4]: the Python code's indexing */
     TRY(get_obj(nd, a_p, &p_now));		/* p as it is now (the callbacks ran Python code) */
-    if ( (cd = PyObject_GetAttr(p_now, a_confirm_detections)) == NULL )
+    Py_INCREF(p_now);
+    cd = PyObject_GetAttr(p_now, a_confirm_detections);
+    Py_DECREF(p_now);
+    if ( cd == NULL )
       goto error;
     int confirm = !PyLong_CheckExact(cd) ? -1 : PyObject_RichCompareBool(cd, one_int, Py_GT);
     Py_DECREF(cd);
@@ -1668,11 +1675,7 @@ sonar(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
     if ( !PyList_CheckExact(seg_log) || !PyList_CheckExact(sector_log) )
       goto call_python_reply;
     TRY(small_int(c, k_fixes));
-    Py_INCREF(fix);			/* held: its items go into the message after _guided */
-    held_fix = fix;
   }
-  if ( PyDict_SetItem(nd, a_tick_new_track, Py_False) < 0 )
-    goto error;
   int surface_hold;
   TRY(get_obj(nd, a_action, &action));
   TRY(get_obj(nd, a_fixes_list, &fixes));

@@ -344,3 +344,88 @@ def test_fix_ticks_of_the_sonar_leave_no_objects_behind():
     finally:
         TacticalNavigator._on_segment, TacticalNavigator._nav_reply = orig, orig_reply
     assert nav.counters["fixes"] == compiled_replies[0]
+
+
+
+_armed = {"hook": None}
+
+
+class _HookedParams(TacticalParams):
+    """Parameters whose confirm_detections, read while the hook is armed,
+    runs Python code first (as a subclass's property could)."""
+
+    def __getattribute__(self, name):
+        hook = _armed["hook"]
+        if name == "confirm_detections" and hook is not None:
+            hook(name)
+        return object.__getattribute__(self, name)
+
+
+def _sonar_fix_tick_on_both_paths(hook_for):
+    """One fix tick of the sonar in "hold" (the manager tracking) on a
+    compiled and a Python navigator, with _HookedParams' hook armed while
+    they take it: the two outcomes, the two states and the Python reply."""
+    p = _HookedParams()
+    nav_c, nav_p, _logs_c, _logs_p = twin_navigators(p)
+    navs = (nav_c, nav_p)
+    orig = TacticalNavigator._on_segment
+
+    def on_segment(self, seg):
+        # a fix only the dict's entry references
+        self._tick_fix = tuple([round(self.t - 0.1, 10), 0.5, -0.5, 0.2, 1e-3])
+    b = p.init_bearing_rad
+    msg = {"t": 0.2, "ping_t": [0.2], "ping_bearing": [b], "ping_range": [1.0], "ping_psi": [0.2]}
+    outs, replies = [], []
+    seg_of = {}
+    for nv, paths in ((nav_c, False), (nav_p, True)):
+        with python_paths() if paths else _nothing():
+            nv.on_directive({"action": "hold", "X_com": 0.5, "Y_com": -0.5, "psi_com": 0.2, "depth_com": 0.4,
+                             "wake_at": -1.0, "phase": "p"})
+            nv.on_estimate(_est(random.Random(1), 0.1, 0.5, -0.5, 0.2, 3))
+        seg_of[nv] = nv.seg
+        nv.seg = _OneSegmentEachPing()
+        nv.manager.on_fix(0.1)
+        nv._tick_new_track = True
+    TacticalNavigator._on_segment = on_segment
+    try:
+        for nv, paths in ((nav_c, False), (nav_p, True)):
+            _armed["hook"] = hook_for(nv)
+            try:
+                with python_paths() if paths else _nothing():
+                    outs.append(outcome(lambda nv=nv: replies.append(nv.on_sonar(copy.deepcopy(msg))) or replies[-1]))
+            finally:
+                _armed["hook"] = None
+    finally:
+        TacticalNavigator._on_segment = orig
+    for nv in navs:
+        nv.seg = seg_of[nv]                  # nav_state reads the real one's fields
+    return outs, (nav_state(nav_c), nav_state(nav_p)), replies
+
+
+def test_a_fix_replaced_while_the_reply_reads_the_parameters_is_the_one_taken():
+    """The sonar's compiled reply reads p.confirm_detections (Python code
+    can run there) after it took the tick's fix: the fix it takes and puts
+    in the message is the one the Python code took, not what the dict holds
+    after (the fix is held across the read)."""
+    def hook_for(nv):
+        def hook(_name):
+            nv._tick_fix = None              # the fix read first is released...
+            nv._tick_fix = tuple([9.0, 9.0, 9.0, 9.0, 9.0])       # ...and another made
+        return hook
+    outs, states, replies = _sonar_fix_tick_on_both_paths(hook_for)
+    assert outs[1][0] == "ok" and replies[-1]["fix"] is True and replies[-1]["fix_t"] == 0.1
+    assert outs[0] == outs[1]
+    assert states[0] == states[1]
+
+
+def test_parameters_that_raise_in_the_reply_leave_the_python_codes_state():
+    """p.confirm_detections raising in the sonar's reply: the same error,
+    and the state the Python code leaves (its _tick_new_track already
+    False)."""
+    def hook_for(_nv):
+        def hook(_name):
+            raise RuntimeError("confirm_detections")
+        return hook
+    outs, states, _replies = _sonar_fix_tick_on_both_paths(hook_for)
+    assert outs[1][0] == "raised" and outs[0] == outs[1]
+    assert states[0] == states[1]
