@@ -847,7 +847,7 @@ static PyObject *a_started, *a_contacts, *a_fault_seen, *a_action, *a_surface_ho
 		*a_depth_com, *a_surfaced_sent, *a_tick_fix, *a_manager, *a_target_found_sent, *a_cand,
 		*a_est_t_prev, *a_last_fix_t, *a_moved_m, *a_unc_m, *a_ping_psi, *a_seg, *a_initialised,
 		*a_fixes_list, *a_p, *a_t, *a_est, *a_have_est, *a_tick_new_track, *a_log_sector,
-		*a_lost, *a_event, *k_r, *k_depth, *k_fault,
+		*a_lost, *a_event, *a_on_estimate, *k_r, *k_depth, *k_fault,
 		*s_sweep, *s_hold, *s_surface, *s_dive, *s_gyro, *s_fix,
 		*kw_psi;			/* ("psi",): _event's keyword */
 
@@ -937,6 +937,37 @@ set_float(PyObject *d, PyObject *name, double x)
 }
 
 #define TRY(expr) do { int rc_ = (expr); if ( rc_ < 0 ) goto error; if ( rc_ > 0 ) goto decline; } while(0)
+
+/* the type in tp's MRO whose dict defines name (borrowed), or NULL: none
+   (or an error, set) */
+static PyTypeObject *
+defining_type(PyTypeObject *tp, PyObject *name)
+{ PyObject *mro = tp->tp_mro;
+  if ( mro == NULL || !PyTuple_Check(mro) )
+    return NULL;
+  for(Py_ssize_t i = 0; i < PyTuple_GET_SIZE(mro); i++)
+  { PyTypeObject *b = (PyTypeObject *)PyTuple_GET_ITEM(mro, i);
+    if ( b->tp_dict != NULL && PyDict_GetItemWithError(b->tp_dict, name) != NULL )
+      return b;
+    if ( PyErr_Occurred() )
+      return NULL;
+  }
+  return NULL;
+}
+
+/* 1 if nav's method name is defined by the class that defines
+   on_estimate (TacticalNavigator's own, not a subclass's), 0 if not, -1
+   on an error */
+static int
+own_method(PyObject *nav, PyObject *name)
+{ PyTypeObject *m = defining_type(Py_TYPE(nav), name);
+  if ( m == NULL )
+    return PyErr_Occurred() ? -1 : 0;
+  PyTypeObject *o = defining_type(Py_TYPE(nav), a_on_estimate);
+  if ( o == NULL )
+    return PyErr_Occurred() ? -1 : 0;
+  return m == o;
+}
 
 /* estimate(nav, est, ping_period_s) -> (head_command, events) or None.
 
@@ -1108,6 +1139,17 @@ estimate(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
     }
     if ( is_hold && !(PyTuple_CheckExact(fix) && PyTuple_GET_SIZE(fix) >= 4) )
       goto decline;				/* the Python code's indexing of another object */
+    if ( is_hold )
+    { /* the fix event: an _event of the instance's or a subclass's may
+	 change what the Python code reads after it */
+      int own;
+      if ( dget(nd, a_event) != NULL )
+	goto decline;
+      if ( PyErr_Occurred() || (own = own_method(nav, a_event)) < 0 )
+	goto error;
+      if ( !own )
+	goto decline;
+    }
     Py_INCREF(fix);			/* held: the dict's reference is replaced below */
     held_fix = fix;
   }
@@ -1910,7 +1952,7 @@ PyInit__tact(void)
     {&a_unc_m, "_unc_m"}, {&a_ping_psi, "_ping_psi"}, {&a_seg, "seg"}, {&a_initialised, "initialised"},
     {&a_fixes_list, "_fixes"}, {&a_p, "p"}, {&a_t, "t"}, {&a_est, "_est"}, {&a_have_est, "_have_est"},
     {&a_tick_new_track, "_tick_new_track"}, {&a_log_sector, "_log_sector"},
-    {&a_lost, "_lost"}, {&a_event, "_event"},
+    {&a_lost, "_lost"}, {&a_event, "_event"}, {&a_on_estimate, "on_estimate"},
     {&k_r, "r"}, {&k_depth, "depth"}, {&k_fault, "fault"},
     {&s_sweep, "sweep"}, {&s_hold, "hold"}, {&s_surface, "surface"}, {&s_dive, "dive"}, {&s_gyro, "gyro"},
     {&s_fix, "fix"} };

@@ -429,3 +429,46 @@ def test_parameters_that_raise_in_the_reply_leave_the_python_codes_state():
     outs, states, _replies = _sonar_fix_tick_on_both_paths(hook_for)
     assert outs[1][0] == "raised" and outs[0] == outs[1]
     assert states[0] == states[1]
+
+
+class _EventMovesOn(TacticalNavigator):
+    """A navigator whose _event changes what on_estimate reads after it."""
+
+    def _event(self, kind, t, detail="", psi=None):
+        self._moved_m += 1.0
+        return super()._event(kind, t, detail, psi)
+
+
+def test_an_overridden_event_is_called_where_the_python_code_calls_it():
+    """In "hold" the fix's event is made by the navigator's _event; one
+    overridden by a subclass, or set on the instance, may change what
+    on_estimate reads after it (here the distance moved, hence the
+    uncertainty): the compiled tick declines it, and the Python code gives
+    the same result and state on both paths."""
+    def on_instance(nv):
+        def event(kind, t, detail="", psi=None):
+            nv._moved_m += 1.0
+            return TacticalNavigator._event(nv, kind, t, detail, psi)
+        nv._event = event
+    for cls, patch in ((_EventMovesOn, None), (TacticalNavigator, on_instance)):
+        runs = []
+        for paths in (False, True):
+            with python_paths() if paths else _nothing():
+                nv = cls(log=lambda _line: None)
+                if paths:
+                    nv.manager = SonarManager(nv.p)
+                nv.on_directive({"action": "hold", "X_com": 0.5, "Y_com": -0.5, "psi_com": 0.2, "depth_com": 0.4,
+                                 "wake_at": -1.0, "phase": "p"})
+                nv.on_estimate(_est(random.Random(1), 0.1, 0.5, -0.5, 0.2, 3))
+                _give_fix(nv, (0.15, 0.51, -0.49, 0.21, 1e-3), 0.2, False, False, tuple)
+                nv.t = 0.2
+                if patch is not None:
+                    patch(nv)
+                est = _est(random.Random(3), 0.2, 0.5, -0.5, 0.2, 3)
+                if not paths:
+                    assert navigator._estimate_c(nv, copy.deepcopy(est), navigator.PING_PERIOD_S) is None, cls
+                runs.append((outcome(nv.on_estimate, est), nv))
+        assert runs[0][0] == runs[1][0], cls
+        for _out, nv in runs:
+            vars(nv).pop("_event", None)
+        assert nav_state(runs[0][1]) == nav_state(runs[1][1]), cls
