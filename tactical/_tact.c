@@ -983,8 +983,9 @@ own_method(PyObject *nav, PyObject *name)
    command.  Everything that would make another event (the first tick, a
    contact, a new fault, the sonar's silence, the timer, depth reached,
    surfaced, a track started again after a loss, the target found or
-   lost), a field the Python code would convert or refuse, a candidate, or
-   a value of another type than the Python code leaves there is decided
+   lost), a field the Python code would convert or refuse, a candidate, an
+   _event of a subclass's or the instance's (in "hold" with a fix), or a
+   value of another type than the Python code leaves there is decided
    first, before anything changes: the call then returns None and the
    Python code does the whole tick. */
 static PyObject *
