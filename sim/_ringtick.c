@@ -352,10 +352,20 @@ usual(PyObject *ss, PyObject **o)
   return 1;
 }
 
-/* pings by column: four new lists (a new tuple of them) */
+/* pings by column: four new lists (a new tuple of them).  The list was
+   checked before the world's sensors were asked for, which may run any code:
+   an item that is no longer a 4-tuple raises ValueError, as the Python
+   lines' unpacking of its columns does */
 static PyObject *
 columns(PyObject *pings)
 { Py_ssize_t n = PyList_GET_SIZE(pings);
+  for(Py_ssize_t i = 0; i < n; i++)
+  { PyObject *p = PyList_GET_ITEM(pings, i);
+    if ( !PyTuple_CheckExact(p) || PyTuple_GET_SIZE(p) != 4 )
+    { PyErr_SetString(PyExc_ValueError, "sim._ringtick: a ping is no longer a 4-tuple");
+      return NULL;
+    }
+  }
   PyObject *cols = PyTuple_New(4);
   if ( cols == NULL )
     return NULL;

@@ -309,3 +309,74 @@ def test_a_module_executed_again_binds_its_own_objects(tmp_path):
             assert sim_service._ring_step(lv.ss) is True
         finally:
             lv.close()
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
+@pytest.mark.timeout(120)
+def test_a_signal_during_the_wait_runs_its_handler_before_the_deadline(tmp_path, compiled, python_lines):
+    """A signal that comes while the world waits on a silent ring, delivered
+    to another thread (no poll of this one interrupted): its handler runs at
+    the wait's next turn, as in the Python loop, so a SIGTERM's shutdown
+    stops the tick at once, not at the peer timeout."""
+    import signal
+    import threading
+    import time
+    if compiled and sim_service._ring_step is None:
+        pytest.skip("sim/_ringtick.so not built or switched off")
+    python_lines(compiled)
+    lv = _started(tmp_path, peer_timeout_s=30.0)
+    ss = lv.ss
+    calls = []
+    old = signal.signal(signal.SIGUSR1, lambda signum, frame: setattr(ss.svc, "stopping", True))
+    try:
+        lv.ts.svc.stopping = True                # the tactical level gone: nothing comes back
+        lv.threads[1].join(10)
+        handle = lv.exec_svc.handle_frames
+
+        def on_sensors(frames):                  # in the execution level's thread: this world waits
+            os.kill(os.getpid(), signal.SIGUSR1)
+            lv.exec_svc.handle_frames = handle
+            return handle(frames)
+        lv.exec_svc.handle_frames = on_sensors
+        wait = ss._ring_wait
+
+        def recorded(seq, deadline=None, **kw):
+            calls.append(deadline is None or time.monotonic() < deadline)
+            return wait(seq, deadline, **kw)
+        ss._ring_wait = recorded
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGUSR1})    # delivered to another thread
+        try:
+            with pytest.raises(BridgeAborted):
+                ss.step()
+        finally:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGUSR1})
+        assert threading.current_thread() is threading.main_thread()
+        assert calls in ([True], []) and ss.svc.stopping      # stopped before the deadline
+    finally:
+        signal.signal(signal.SIGUSR1, old)
+        lv.close()
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
+def test_pings_changed_by_the_worlds_sensors_raise_as_in_python(tmp_path, compiled, python_lines):
+    """The pings' list, checked before the world is asked for its sensors,
+    read again after: an item that is no longer a ping (a world's call may
+    run any code) raises ValueError as the Python lines' unpacking does,
+    never a read of what is not there."""
+    if compiled and sim_service._ring_step is None:
+        pytest.skip("sim/_ringtick.so not built or switched off")
+    python_lines(compiled)
+    lv = _started(tmp_path)
+    try:
+        ss = lv.ss
+        sensors = ss.world.sensors
+
+        def changing():
+            ss.pings.append((ss.world.t_s,))
+            return sensors()
+        ss.world.sensors = changing
+        with pytest.raises(ValueError):
+            ss.step()
+        assert ss.tick == 1
+    finally:
+        lv.close()
