@@ -1,13 +1,26 @@
 /* Small helpers shared by the project's CPython extensions (sim/_world.c,
-   execution/_law.c, execution/_predictor.c, tactical/_tact.c, tactical/_fit.c):
-   one home for the number conversion, the angle wrap and the small sort that
-   they need, so that all of them do them as the Python code does.  Include
-   after <Python.h> and <math.h>; everything here is static inline. */
+   sim/_ringtick.c, execution/_law.c, execution/_predictor.c, tactical/_tact.c,
+   tactical/_fit.c, engine/_fused.c and engine/_held.c): one home for the
+   number conversion, the angle wrap, the small sort and an attribute's
+   identity check that they need, so that all of them do them as the Python
+   code does.  Include after <Python.h> and <math.h>; everything here is
+   static inline. */
 
 #ifndef PHOENIX_CAPI_H
 #define PHOENIX_CAPI_H
 
 #define PHX_TWO_PI (2.0 * M_PI)
+
+/* obj.name is the object `want` (0 / 1; -1 with an error) */
+static inline int
+phx_attr_is(PyObject *obj, PyObject *name, PyObject *want)
+{ PyObject *v = PyObject_GetAttr(obj, name);
+  if ( v == NULL )
+    return -1;
+  int is = v == want;
+  Py_DECREF(v);
+  return is;
+}
 
 /* math's error for a domain fault (math.fmod of an infinity, math.cos of
    one): ValueError("math domain error"); returns -1. */

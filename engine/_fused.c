@@ -70,6 +70,7 @@
 #include <stddef.h>
 
 #include "../sim/_csvrow_api.h"
+#include "../sim/_steptail.h"	/* item, set_item and the world's rest of the tick */
 #include "_inproc_capi.h"	/* and _attrcache.h */
 
 /* -- references held by a Tick ----------------------------------------- */
@@ -173,28 +174,6 @@ static PyObject *
 call1(PyObject *obj, PyObject *name, PyObject *x)
 { PyObject *a[2] = { obj, x };
   return PyObject_VectorcallMethod(name, a, 2, NULL);
-}
-
-/* d[k] (new reference) as PyObject_GetItem gives it: for an exact dict its
-   lookup, with the KeyError(k) dict_subscript raises for a missing str key
-   (an exact dict has no __missing__); anything else PyObject_GetItem */
-static PyObject *
-item(PyObject *d, PyObject *k)
-{ if ( PyDict_CheckExact(d) && PyUnicode_CheckExact(k) )
-  { PyObject *v = PyDict_GetItemWithError(d, k);
-    if ( v != NULL )
-      return Py_NewRef(v);
-    if ( !PyErr_Occurred() )
-      PyErr_SetObject(PyExc_KeyError, k);
-    return NULL;
-  }
-  return PyObject_GetItem(d, k);
-}
-
-/* d[k] = v as PyObject_SetItem does it (an exact dict's store at once) */
-static int
-set_item(PyObject *d, PyObject *k, PyObject *v)
-{ return PyDict_CheckExact(d) ? PyDict_SetItem(d, k, v) : PyObject_SetItem(d, k, v);
 }
 
 /* a dict's value that must be an exact finite float: new reference, or NULL
@@ -1082,18 +1061,9 @@ tact_replied:
       goto error;
     XDEC(tmp);
   }
-  { PyObject *hv[5] = { w, NULL, NULL, NULL, NULL };
-    PyObject *hk[4] = { s_mode, s_center, s_width, s_step };
-    int ok = 1;
-    for(int i = 0; i < 4 && ok; i++)
-      ok = (hv[i+1] = item(head_reply, hk[i])) != NULL;
-    if ( ok )
-      tmp = PyObject_VectorcallMethod(s_set_head, hv, 5, NULL);
-    for(int i = 1; i < 5; i++)
-      Py_XDECREF(hv[i]);
-    if ( !ok || tmp == NULL )
+  { PyObject *hk[5] = { s_mode, s_center, s_width, s_step, s_set_head };
+    if ( tail_set_head(w, head_reply, hk) < 0 )
       goto error;
-    XDEC(tmp);
   }
   if ( (truth = call0(w, s_truth)) == NULL )
     goto error;
@@ -1102,16 +1072,11 @@ tact_replied:
     if ( ph == NULL )
       goto error;
     if ( self->csv != NULL )
-    { /* the line, formatted by sim/_csvrow.cc from the cells where they
-	 are (t, phase and the two dicts, each held by this call) straight
-	 into the log's pending lines, and those handed to the file's raw
-	 write when due: what LineLog.write does with its text's UTF-8 */
-      PyObject *head2[2] = { t, ph };
-      PyObject *pairs[4] = { truth, r[R_truth_cols], act, r[R_report_cols] };
-      b = self->csv->buffer_mapped(r[R_tel_buf], head2, 2, pairs, 2);
+    { /* the line from the cells where they are (t, phase and the two
+	 dicts, each held by this call) */
+      b = tail_telemetry(self->csv, r[R_tel_buf], r[R_tel_raw], t, ph, truth, r[R_truth_cols], act,
+			 r[R_report_cols]);
       Py_DECREF(ph);
-      if ( b > 0 )
-	b = self->csv->buffer_write_to(r[R_tel_buf], r[R_tel_raw]);
       if ( b < 0 )
 	goto error;
     } else
@@ -1142,17 +1107,9 @@ tact_replied:
     }
   }
   { PyObject *vk[5] = { s_v_ls, s_v_rs, s_v_blr, s_v_slr, s_v_vert };
-    PyObject *volts = PyTuple_New(5), *pings;
+    PyObject *volts = tail_volts(act, vk), *pings;
     if ( volts == NULL )
       goto error;
-    for(int i = 0; i < 5; i++)
-    { PyObject *v = item(act, vk[i]);
-      if ( v == NULL )
-      { Py_DECREF(volts);
-	goto error;
-      }
-      PyTuple_SET_ITEM(volts, i, v);
-    }
     pings = call1(w, s_step, volts);
     Py_DECREF(volts);
     if ( pings == NULL )
@@ -1236,20 +1193,10 @@ tact_replied:
     if ( cost == NULL )
       goto error;
     for(int i = 0; i < 3; i++)
-    { PyObject *old = item(cost, ck[i]), *d = NULL, *nw = NULL;
-      if ( old != NULL && PyFloat_CheckExact(old) )	/* float + float: the same IEEE sum */
-	nw = PyFloat_FromDouble(PyFloat_AS_DOUBLE(old) + dv[i]);
-      else if ( old != NULL && (d = PyFloat_FromDouble(dv[i])) != NULL )
-	nw = PyNumber_Add(old, d);
-      Py_XDECREF(old);
-      Py_XDECREF(d);
-      if ( nw == NULL || set_item(cost, ck[i], nw) < 0 )
-      { Py_XDECREF(nw);
-	Py_DECREF(cost);
+      if ( tail_add_cost(cost, ck[i], dv[i]) < 0 )
+      { Py_DECREF(cost);
 	goto error;
       }
-      Py_DECREF(nw);
-    }
     Py_DECREF(cost);
   }
   if ( (tmp = PyNumber_Add(tick, one_int)) == NULL || SA(ss_tick, ss, s_tick, tmp) < 0 )

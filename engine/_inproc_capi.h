@@ -11,6 +11,7 @@
 #ifndef PHOENIX_INPROC_CAPI_H
 #define PHOENIX_INPROC_CAPI_H
 
+#include "../common/_capi.h"	/* phx_attr_is */
 #include "_attrcache.h"
 
 /* A type's references are named once, in a list macro REFS(X) of X(name):
@@ -18,17 +19,6 @@
    { REFS(PHX_REF_NAME) } the refs dict's keys (see phx_read_refs). */
 #define PHX_REF_ENUM(n) R_##n,
 #define PHX_REF_NAME(n) #n,
-
-/* obj.name is the object `want` (0 / 1; -1 with an error) */
-static inline int
-phx_attr_is(PyObject *obj, PyObject *name, PyObject *want)
-{ PyObject *v = PyObject_GetAttr(obj, name);
-  if ( v == NULL )
-    return -1;
-  int is = v == want;
-  Py_DECREF(v);
-  return is;
-}
 
 /* the compiled schema check accept(msg, spec) (1 accepted as it is, 0 not,
    -1 error) */

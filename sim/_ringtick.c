@@ -46,7 +46,9 @@
 #include <Python.h>
 #include <math.h>
 
+#include "../common/_capi.h"
 #include "_csvrow_api.h"
+#include "_steptail.h"
 
 /* what init() is given, once (sim/service.py) */
 static struct
@@ -91,17 +93,6 @@ attr_true(PyObject *obj, PyObject *name)
   if ( v == NULL )
     return -1;
   int b = PyObject_IsTrue(v);
-  Py_DECREF(v);
-  return b;
-}
-
-/* obj.name is the object `want` (1 / 0; -1 with an error) */
-static int
-attr_is(PyObject *obj, PyObject *name, PyObject *want)
-{ PyObject *v = PyObject_GetAttr(obj, name);
-  if ( v == NULL )
-    return -1;
-  int b = v == want;
   Py_DECREF(v);
   return b;
 }
@@ -222,7 +213,7 @@ ring_wait(PyObject *ss, PyObject *svc, PyObject *seq, PyObject *receive)
     }
     XDEC(got);
     /* a refusal, a shutdown or the timeout: the Python wait raises it */
-    if ( (b = attr_is(ss, s__ring_error, Py_None)) <= 0 || (b = attr_true(svc, s_stopping)) != 0 )
+    if ( (b = phx_attr_is(ss, s__ring_error, Py_None)) <= 0 || (b = attr_true(svc, s_stopping)) != 0 )
     { if ( b >= 0 )
 	got = python_wait(ss, seq, deadline);
       goto out;
@@ -301,8 +292,8 @@ usual(PyObject *ss, PyObject **o)
 
   if ( (PyObject *)Py_TYPE(ss) != G.sim_type || !type_has(ss, s__ring_wait, G.ring_wait) )
     return 0;
-  if ( (b = attr_true(ss, s_relay)) <= 0 || (b = attr_is(ss, s_fused, Py_None)) <= 0
-       || (b = attr_is(ss, s_view, Py_None)) <= 0 )
+  if ( (b = attr_true(ss, s_relay)) <= 0 || (b = phx_attr_is(ss, s_fused, Py_None)) <= 0
+       || (b = phx_attr_is(ss, s_view, Py_None)) <= 0 )
     return b;
   if ( (o[O_RING] = PyObject_GetAttr(ss, s_ring)) == NULL )
     return -1;
@@ -380,24 +371,6 @@ columns(PyObject *pings)
     PyTuple_SET_ITEM(cols, j, c);
   }
   return cols;
-}
-
-/* d[key] += x, as the Python adds a float to it (0, or -1 with an error) */
-static int
-add_cost(PyObject *d, PyObject *key, double x)
-{ PyObject *old = PyObject_GetItem(d, key), *nw = NULL, *f;
-  if ( old == NULL )
-    return -1;
-  if ( PyFloat_CheckExact(old) )
-    nw = PyFloat_FromDouble(PyFloat_AS_DOUBLE(old) + x);
-  else if ( (f = PyFloat_FromDouble(x)) != NULL )
-  { nw = PyNumber_Add(old, f);
-    Py_DECREF(f);
-  }
-  Py_DECREF(old);
-  int rc = nw == NULL ? -1 : PyObject_SetItem(d, key, nw);
-  Py_XDECREF(nw);
-  return rc;
 }
 
 static PyObject *
@@ -498,50 +471,31 @@ step(PyObject *self, PyObject *ss)
     goto out;
   if ( (c3 = clock_of(G.clock)) == -1.0 && PyErr_Occurred() )
     goto out;
-  if ( (b = attr_is(ss, s_wall_first, Py_None)) < 0 )
+  if ( (b = phx_attr_is(ss, s_wall_first, Py_None)) < 0 )
     goto out;
   if ( b && ((tmp = PyFloat_FromDouble(c3)) == NULL || PyObject_SetAttr(ss, s_wall_first, tmp) < 0) )
     goto out;
   XDEC(tmp);
 
   /* -- the world's rest of the tick */
-  { PyObject *hv[5] = { w, NULL, NULL, NULL, NULL }, *hk[4] = { s_mode, s_center, s_width, s_step };
-    int ok = 1;
-    for(int i = 0; i < 4 && ok; i++)
-      ok = (hv[i + 1] = PyObject_GetItem(head, hk[i])) != NULL;
-    if ( ok )
-      tmp = PyObject_VectorcallMethod(s_set_head, hv, 5, NULL);
-    for(int i = 1; i < 5; i++)
-      Py_XDECREF(hv[i]);
-    if ( !ok || tmp == NULL )
+  { PyObject *hk[5] = { s_mode, s_center, s_width, s_step, s_set_head };
+    if ( tail_set_head(w, head, hk) < 0 )
       goto out;
-    XDEC(tmp);
   }
   if ( (truth = PyObject_CallMethodNoArgs(w, s_truth)) == NULL )
     goto out;
   { /* the telemetry row (t, phase, the truth's cells, the report's) into the log's pending lines */
-    PyObject *ph = PyObject_GetItem(act, s_phase);
+    PyObject *ph = item(act, s_phase);
     if ( ph == NULL )
       goto out;
-    PyObject *h2[2] = { t, ph }, *pairs[4] = { truth, G.truth_cols, act, G.report_cols };
-    b = G.csv->buffer_mapped(o[O_TBUF], h2, 2, pairs, 2);
+    b = tail_telemetry(G.csv, o[O_TBUF], o[O_TRAW], t, ph, truth, G.truth_cols, act, G.report_cols);
     Py_DECREF(ph);
-    if ( b > 0 )
-      b = G.csv->buffer_write_to(o[O_TBUF], o[O_TRAW]);
     if ( b < 0 )
       goto out;
   }
-  { PyObject *vk[5] = { s_v_ls, s_v_rs, s_v_blr, s_v_slr, s_v_vert }, *volts = PyTuple_New(5);
+  { PyObject *vk[5] = { s_v_ls, s_v_rs, s_v_blr, s_v_slr, s_v_vert }, *volts = tail_volts(act, vk);
     if ( volts == NULL )
       goto out;
-    for(int i = 0; i < 5; i++)
-    { PyObject *v = PyObject_GetItem(act, vk[i]);
-      if ( v == NULL )
-      { Py_DECREF(volts);
-	goto out;
-      }
-      PyTuple_SET_ITEM(volts, i, v);
-    }
     pings = PyObject_CallMethodOneArg(w, s_step, volts);
     Py_DECREF(volts);
     if ( pings == NULL || PyObject_SetAttr(ss, s_pings, pings) < 0 )
@@ -573,7 +527,7 @@ step(PyObject *self, PyObject *ss)
   { PyObject *cost = PyObject_GetAttr(ss, s_cost_s);
     if ( cost == NULL )
       goto out;
-    b = add_cost(cost, s_ring, c3 - c1) < 0 || add_cost(cost, s_world, c4 - c3 + c1 - c0) < 0 ? -1 : 0;
+    b = tail_add_cost(cost, s_ring, c3 - c1) < 0 || tail_add_cost(cost, s_world, c4 - c3 + c1 - c0) < 0 ? -1 : 0;
     Py_DECREF(cost);
     if ( b < 0 )
       goto out;

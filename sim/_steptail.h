@@ -1,0 +1,100 @@
+/*  sim/_steptail.h: the world's part of sim.service.SimService.step after
+    the levels answered, as the two compiled ticks that run it do it
+    (engine/_fused.c, the in-process engine's; sim/_ringtick.c, the
+    services' ring's): the head command applied, the telemetry row into the
+    log's pending lines, the plant's voltages, a cost added, and the dict
+    look-ups they use.  Include after <Python.h> and sim/_csvrow_api.h;
+    everything here is static inline. */
+
+#ifndef PHOENIX_STEPTAIL_H
+#define PHOENIX_STEPTAIL_H
+
+/* d[k] as PyObject_GetItem gives it (a new reference), an exact dict's
+   look-up with a str key at once (an exact dict has no __missing__) */
+static inline PyObject *
+item(PyObject *d, PyObject *k)
+{ if ( PyDict_CheckExact(d) && PyUnicode_CheckExact(k) )
+  { PyObject *v = PyDict_GetItemWithError(d, k);
+    if ( v != NULL )
+      return Py_NewRef(v);
+    if ( !PyErr_Occurred() )
+      PyErr_SetObject(PyExc_KeyError, k);
+    return NULL;
+  }
+  return PyObject_GetItem(d, k);
+}
+
+/* d[k] = v as PyObject_SetItem does it (an exact dict's store at once) */
+static inline int
+set_item(PyObject *d, PyObject *k, PyObject *v)
+{ return PyDict_CheckExact(d) ? PyDict_SetItem(d, k, v) : PyObject_SetItem(d, k, v);
+}
+
+/* w.set_head(head["mode"], head["center"], head["width"], head["step"]);
+   names: the interned mode, center, width, step and set_head (0, or -1
+   with an error) */
+static inline int
+tail_set_head(PyObject *w, PyObject *head, PyObject *const names[5])
+{ PyObject *hv[5] = { w, NULL, NULL, NULL, NULL }, *tmp = NULL;
+  int ok = 1;
+  for(int i = 0; i < 4 && ok; i++)
+    ok = (hv[i+1] = item(head, names[i])) != NULL;
+  if ( ok )
+    tmp = PyObject_VectorcallMethod(names[4], hv, 5, NULL);
+  for(int i = 1; i < 5; i++)
+    Py_XDECREF(hv[i]);
+  if ( !ok || tmp == NULL )
+    return -1;
+  Py_DECREF(tmp);
+  return 0;
+}
+
+/* the telemetry row (t, phase, the truth's cells, the report's), formatted
+   by sim/_csvrow.cc from the cells where they are straight into the log's
+   pending lines, and those handed to the file's raw write when due: what
+   LineLog.write does with csv_line_mapped's text (0, or -1 with an error) */
+static inline int
+tail_telemetry(const csvrow_api *csv, PyObject *buf, PyObject *raw, PyObject *t, PyObject *phase,
+	       PyObject *truth, PyObject *truth_cols, PyObject *act, PyObject *report_cols)
+{ PyObject *head2[2] = { t, phase };
+  PyObject *pairs[4] = { truth, truth_cols, act, report_cols };
+  int b = csv->buffer_mapped(buf, head2, 2, pairs, 2);
+  if ( b > 0 )
+    b = csv->buffer_write_to(buf, raw);
+  return b < 0 ? -1 : 0;
+}
+
+/* (act["v_ls"], act["v_rs"], act["v_blr"], act["v_slr"], act["v_vert"]),
+   the plant's voltages; names: those five interned (a new tuple) */
+static inline PyObject *
+tail_volts(PyObject *act, PyObject *const names[5])
+{ PyObject *volts = PyTuple_New(5);
+  if ( volts == NULL )
+    return NULL;
+  for(int i = 0; i < 5; i++)
+  { PyObject *v = item(act, names[i]);
+    if ( v == NULL )
+    { Py_DECREF(volts);
+      return NULL;
+    }
+    PyTuple_SET_ITEM(volts, i, v);
+  }
+  return volts;
+}
+
+/* cost[key] += x, as the Python adds a float to it (0, or -1 with an error) */
+static inline int
+tail_add_cost(PyObject *cost, PyObject *key, double x)
+{ PyObject *old = item(cost, key), *d = NULL, *nw = NULL;
+  if ( old != NULL && PyFloat_CheckExact(old) )	/* float + float: the same IEEE sum */
+    nw = PyFloat_FromDouble(PyFloat_AS_DOUBLE(old) + x);
+  else if ( old != NULL && (d = PyFloat_FromDouble(x)) != NULL )
+    nw = PyNumber_Add(old, d);
+  Py_XDECREF(old);
+  Py_XDECREF(d);
+  int rc = nw == NULL ? -1 : set_item(cost, key, nw);
+  Py_XDECREF(nw);
+  return rc;
+}
+
+#endif /*PHOENIX_STEPTAIL_H*/
