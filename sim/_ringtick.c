@@ -407,9 +407,9 @@ step(PyObject *self, PyObject *ss)
     goto out;
   if ( !b )
   { Py_SETREF(psi, PyFloat_FromDouble(0.0));
-    Py_SETREF(r, Py_NewRef(psi));
     if ( psi == NULL )
       goto out;
+    Py_SETREF(r, Py_NewRef(psi));
   }
   if ( (tick = PyObject_GetAttr(ss, s_tick)) == NULL || (cols = columns(o[O_PINGS])) == NULL
        || (depth = PyObject_GetItem(sens, s_depth)) == NULL )
