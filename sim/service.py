@@ -409,10 +409,7 @@ class SimService:
         self.telemetry.write(csv_line_mapped((t, act["phase"]), ((truth, _TRUTH_COLUMNS), (act, _REPORT_COLUMNS))))
         self.pings = w.step((act["v_ls"], act["v_rs"], act["v_blr"], act["v_slr"], act["v_vert"]))
         if self.pings:                  # the tick's sonar lines in one write
-            rows = []                   # a loop, not a comprehension: no frame a tick
-            for p in self.pings:
-                rows.append((p[0], p[1], p[2], 1 if p[2] > 0 else 0))
-            self.sonar_log.write(csv_lines(rows))
+            _sonar_lines(self, self.pings)
         if w.contact_log:               # rare: the world touched a wall or the cylinder
             self.report_contacts()
         if self.view is not None:
@@ -537,9 +534,10 @@ class ViewPublisher:
 
 
 def _sonar_lines(ss: SimService, pings) -> None:
-    """`SimService.step`'s sonar lines of pings of an unusual shape, for
-    sim/_ringtick.c (which writes the usual ones itself)."""
-    rows = []
+    """The tick's sonar lines in one write: `SimService.step`'s, and
+    sim/_ringtick.c's for pings of an unusual shape (it writes the usual
+    ones itself)."""
+    rows = []                           # a loop, not a comprehension: no frame a tick
     for p in pings:
         rows.append((p[0], p[1], p[2], 1 if p[2] > 0 else 0))
     ss.sonar_log.write(csv_lines(rows))
