@@ -59,3 +59,34 @@ def assert_no_objects_left(run, calls: int, warm_up: int = 2000, slack: int = 10
     gc.collect()
     grown = len(gc.get_objects()) - n0
     assert grown < slack, f"{grown} live objects more after {calls} more calls (slack {slack})"
+
+
+def meddled_message(probe: str, victim: str, source: str, **fields) -> dict:
+    """A dict of ``fields`` whose first key hashes as ``probe`` and, the first
+    time it is compared (a lookup of ``probe`` or of a key after it in the
+    probe sequence), deletes ``fields[victim]`` (its last reference) and makes
+    a new float from ``fields[source]``, which may take the freed one's
+    memory. A C reader that borrowed ``victim``'s value across the later
+    lookups then reads whatever took its place; one that holds what it read
+    does not. The float made stays alive with the key, in the dict."""
+
+    class Meddler:
+        def __init__(self, msg):
+            self.msg, self.done, self.junk = msg, True, []   # armed once the message is made
+
+        def __hash__(self):
+            return hash(probe)
+
+        def __eq__(self, other):
+            if not self.done:
+                self.done = True
+                del self.msg[victim]
+                self.junk.append(self.msg[source] + 0.25)   # a new float: the freed one's memory
+            return False
+
+    m: dict = {}
+    m[Meddler(m)] = 0                              # first in the probe's sequence
+    m.update(fields)
+    next(iter(m)).done = False
+    return m
+

@@ -21,6 +21,7 @@ import sys
 
 import pytest
 
+from compiled_helpers import meddled_message
 from execution import law, predictor_c
 from execution.errors import ExecutionInputError
 from execution.level import ExecutionLevel
@@ -550,29 +551,10 @@ def test_the_compiled_nav_reader_holds_the_numbers_it_read():
     time given is still the message's 0.6 (the Python reader holds what it
     got), not whatever float took the freed one's memory."""
     from execution import level as level_mod
-    junk = []
-
-    class Meddler:
-        def __init__(self, msg):
-            self.msg, self.done = msg, True        # armed once the message is made
-
-        def __hash__(self):
-            return hash("depth_com")
-
-        def __eq__(self, other):
-            if not self.done:
-                self.done = True
-                del self.msg["t"]                  # the last reference to the time
-                junk.append(self.msg["X_com"] + 0.25)   # a new float: the freed one's memory
-            return False
-
     def message():
-        m = {}
-        m[Meddler(m)] = 0                          # first in "depth_com"'s probe sequence
-        m.update(t=float("0.6"), X_com=1.0, Y_com=-0.5, psi_com=0.4, depth_com=0.4, Xdot_com=0.0,
-                 Ydot_com=0.0, psidot_com=0.0, Xddot_com=0.0, Yddot_com=0.0, psiddot_com=0.0)
-        next(iter(m)).done = False
-        return m
+        return meddled_message("depth_com", "t", "X_com", t=float("0.6"), X_com=1.0, Y_com=-0.5,
+                               psi_com=0.4, depth_com=0.4, Xdot_com=0.0, Ydot_com=0.0, psidot_com=0.0,
+                               Xddot_com=0.0, Yddot_com=0.0, psiddot_com=0.0)
 
     got, want = law.nav_numbers(message()), level_mod._nav_numbers_python(message())
     assert got[0] == want[0] == 0.6

@@ -20,7 +20,7 @@ import sys
 
 import pytest
 
-from compiled_helpers import assert_no_objects_left, float_bytes
+from compiled_helpers import assert_no_objects_left, float_bytes, meddled_message
 from execution import law
 from execution.errors import ExecutionInputError
 from execution.level import ExecutionLevel
@@ -306,28 +306,9 @@ def test_a_key_whose_comparison_changes_the_message_leaves_the_values_read():
             lvl.on_nav(nav(0.1 * k), reply=False)
             lvl.on_sensors(sensors(0.1 * k, 0.3, 0.01 * k, 0.4))
         lvl.on_nav(nav(0.6), reply=False)
-    junk = []
-
-    class Meddler:
-        def __init__(self, msg):
-            self.msg, self.done = msg, True        # armed once the message is made
-
-        def __hash__(self):
-            return hash("psi")
-
-        def __eq__(self, other):
-            if not self.done:
-                self.done = True
-                del self.msg["t"]                  # the last reference to the time
-                junk.append(self.msg["depth"] + 0.25)   # a new float: the freed one's memory
-            return False
-
     def message():
-        m = {}
-        m[Meddler(m)] = 0                          # first in "psi"'s probe sequence
-        m.update(type="sensors", seq=2, tick=6, t=float("0.6"), psi=0.31, r=0.02, depth=0.41)
-        next(iter(m)).done = False
-        return m
+        return meddled_message("psi", "t", "depth", type="sensors", seq=2, tick=6, t=float("0.6"),
+                               psi=0.31, r=0.02, depth=0.41)
 
     out = [lvl.on_sensors(message()) for lvl in (a, b)]
     assert float_bytes(out[0]) == float_bytes(out[1])
