@@ -13,7 +13,12 @@ Per tick it records:
 - ``wall`` and ``cpu``: `SimService.step`'s wall time and this thread's CPU
   time in it (`time.perf_counter_ns`, `time.thread_time_ns`);
 - ``gap``: the wall time from the end of the previous step to this one's
-  start (the world's loop: its zero-timeout poll, the status requests);
+  start (the world's loop: its zero-timeout poll, the status requests).
+  Wrapping ``step`` makes the world's compiled loop (``fused.loop``)
+  decline, so every turn here is the Python loop plus the wrappers: about
+  12 800 instructions a tick more than the product's loop turn of about
+  550 (callgrind, docs/PERFORMANCE.md 20.gap). The gaps, and the loop's
+  total, are therefore larger than in a product run;
 - ``wait``: the part of the step spent in blocking polls, i.e. waiting for
   a message from another process: with the in-process engine, a reply held
   for the strategic level's next directive (`bridge.inproc.Group.poll` with
