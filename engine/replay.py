@@ -189,6 +189,24 @@ def replay(levels: dict, calls: dict) -> dict:
     return out
 
 
+def interned(obj):
+    """``obj`` with every str key of its dicts, at any depth in dicts, lists
+    and tuples, replaced by the interned string: the keys of the messages a
+    level gets in a run are the interned names of the decoders and of the
+    levels' own code, found by identity in a dict lookup, while a pickle
+    gives each key back as a new string, which a lookup must compare by
+    content (about 1 000 instructions a tick more per level, docs/PERFORMANCE.md
+    20.xtick). Other objects are returned as they are."""
+    t = type(obj)
+    if t is dict:
+        return {(sys.intern(k) if type(k) is str else k): interned(v) for k, v in obj.items()}
+    if t is list:
+        return [interned(v) for v in obj]
+    if t is tuple:
+        return tuple(interned(v) for v in obj)
+    return obj
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("level", choices=sorted(LEVEL_MODULES) + ["all"],
@@ -197,6 +215,10 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     with open(args.recording, "rb") as fh:
         data = pickle.load(fh)
+    # the calls' arguments as the run's messages were: their keys interned
+    for level_calls in data["calls"].values():
+        for entry in level_calls:
+            entry[2], entry[3] = interned(entry[2]), interned(entry[3])
     names = LEVELS if args.level == "all" else (args.level,)
     levels = {level: importlib.import_module(LEVEL_MODULES[level]).replay_level(data["meta"])
               for level in names}

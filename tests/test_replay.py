@@ -105,3 +105,31 @@ def test_levels_timed_counts_a_nested_call_once(monkeypatch, tmp_path):
         assert acc["execution"] == 1.0
         level.estimate()
         assert acc["execution"] == 2.0
+
+
+def test_interned_keys_are_the_codes_own_strings_and_nothing_else_changes(recorded):
+    """A pickle gives a message's keys back as new strings; `interned` makes
+    them the interned ones (the very objects of the levels' code, as in the
+    run) and leaves everything else equal: order, values, types. The
+    replay of the interned calls still returns what the run returned."""
+    import pickle
+    import sys
+
+    from engine.replay import interned
+    msg = {"type": "sensors", "t": 0.5, "psi": -0.0, "nested": [{"psi": 1}, ({"r": 2.0},)], 7: "x"}
+    back = pickle.loads(pickle.dumps(msg))
+    psi = "".join(["p", "si"])                    # made at run time: not the interned one
+    assert psi is not sys.intern("psi") and psi in back
+    got = interned(back)
+    assert got == msg and list(got) == list(msg)
+    assert repr(got) == repr(msg)                 # -0.0, the tuple and the int key as they were
+    assert all(k is sys.intern(k) for k in got if isinstance(k, str))
+    assert next(iter(got["nested"][0])) is sys.intern("psi")
+    assert next(iter(got["nested"][1][0])) is sys.intern("r")
+    calls = pickle.loads(pickle.dumps(recorded.calls))
+    for level_calls in calls.values():
+        for entry in level_calls:
+            entry[2], entry[3] = interned(entry[2]), interned(entry[3])
+    levels = {lv: _build(lv, recorded.meta) for lv in LEVELS}
+    out = replay(levels, calls)
+    assert all(out[lv]["mismatches"] == 0 for lv in LEVELS), {lv: out[lv]["first_mismatch"] for lv in LEVELS}
