@@ -52,6 +52,11 @@ PREDICTOR := execution/_predictor.so
 # the Python reference without it); the same flags, the same bits
 # (tests/test_law_compiled.py).
 LAW := execution/_law.so
+# The execution service's usual sensors turn on the lockstep ring in one call
+# (execution/_ringturn.c: serve_level's handler and Sender.send_bytes without
+# their Python frames; PHOENIX_RING_COMPILED=0 keeps the Python handler, the
+# reference, tests/test_ringturn_compiled.py).
+RINGTURN := execution/_ringturn.so
 # The tactical level's per-tick numerics (tactical/_tact.c: the sonar head
 # manager, a trajectory's sample, the pose at the tick, a tick of
 # on_estimate without events; tactical.compiled runs the Python references
@@ -118,7 +123,7 @@ export PHOENIX_ROOT := $(CURDIR)
 
 .PHONY: setup lib test test-fast test-prolog test-python test-python-fast mission console bench regress campaign envelope clean replay
 
-setup: $(STAMP) $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(REQREP) $(CSVROW) $(RINGTICK) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED) $(HELD) $(XCHG)
+setup: $(STAMP) $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(REQREP) $(CSVROW) $(RINGTICK) $(PREDICTOR) $(LAW) $(RINGTURN) $(TACT) $(FIT) $(FUSED) $(HELD) $(XCHG)
 
 $(STAMP): tools/setup.sh requirements.txt
 	bash tools/setup.sh
@@ -161,6 +166,9 @@ $(PREDICTOR): execution/_predictor.c common/_capi.h common/_pymath.h $(STAMP)
 $(LAW): execution/_law.c common/_capi.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ execution/_law.c -I"$(PYINC)" -lm
 
+$(RINGTURN): execution/_ringturn.c bridge/_service_capi.h $(STAMP)
+	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ execution/_ringturn.c -I"$(PYINC)"
+
 $(TACT): tactical/_tact.c tactical/_sample_api.h tactical/_path.h common/_capi.h common/_pymath.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ tactical/_tact.c -I"$(PYINC)" -lm
 
@@ -176,7 +184,7 @@ $(FIT): tactical/_fit.c tactical/_sample_api.h tactical/_path.h common/_capi.h c
 $(XCHG): tactical/_xchg.c bridge/_service_capi.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ tactical/_xchg.c -I"$(PYINC)"
 
-lib: $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(REQREP) $(CSVROW) $(RINGTICK) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED) $(HELD) $(XCHG)
+lib: $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(REQREP) $(CSVROW) $(RINGTICK) $(PREDICTOR) $(LAW) $(RINGTURN) $(TACT) $(FIT) $(FUSED) $(HELD) $(XCHG)
 
 # Everything: the plunit suites and every Python test (pyproject.toml
 # configures pytest: markers, per-test timeout). tests/shards.py runs the
@@ -230,4 +238,4 @@ envelope: setup
 	  $(if $(WORKERS),--workers $(WORKERS)) $(if $(ENGINE),--engine $(ENGINE))
 
 clean:
-	rm -rf bridge/lib $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(REQREP) $(CSVROW) $(RINGTICK) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED) $(HELD) $(XCHG) runs .pytest_cache
+	rm -rf bridge/lib $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(REQREP) $(CSVROW) $(RINGTICK) $(PREDICTOR) $(LAW) $(RINGTURN) $(TACT) $(FIT) $(FUSED) $(HELD) $(XCHG) runs .pytest_cache

@@ -32,7 +32,9 @@ import os
 import time
 
 from run.runlog import CsvLog
-from bridge.service import DEFAULT_BIND, DEFER, Service
+from bridge import oneway as _oneway
+from bridge.client import Sender
+from bridge.service import DEFAULT_BIND, DEFER, Pending, Service
 from common.config import parse_assignment
 
 from .level import FIX_FIELDS, ExecutionLevel
@@ -45,6 +47,16 @@ T_EPS_S = 1e-9
 NAV_HOLD_MAX_S = 0.5
 
 FIX_COLUMNS = list(FIX_FIELDS)
+
+try:
+    from execution._ringturn import SensorsTurn as _SensorsTurn
+except ImportError:              # not built (``make lib``): the Python handler
+    _SensorsTurn = None
+#: The usual ``sensors`` turn on the lockstep ring in one compiled call
+#: (execution/_ringturn.c, `serve_level`'s handler the reference), or None: not
+#: built, or switched off with the ring's other compiled paths
+#: (``PHOENIX_RING_COMPILED=0``, `bridge.oneway.COMPILED_ENV`).
+SENSORS_TURN = _SensorsTurn if os.environ.get(_oneway.COMPILED_ENV, "1") != "0" else None
 
 
 #: Environment variable with execution parameter changes (module doc).
@@ -249,9 +261,21 @@ def serve_level(svc: Service, level: ExecutionLevel, mode: str):
             release_navs()
         return DEFER                 # already answered, before the held navs
 
+    def on_ring(msg, pending):
+        # the world opens the ring: on to the tactical level; its usual sensors
+        # turn compiled from now on (`SENSORS_TURN`, this handler its fall-back
+        # for anything unusual), unless the handler was replaced
+        reply = svc.on_ring(msg, pending)
+        if SENSORS_TURN is not None and svc.handlers.get("sensors") is on_sensors:
+            svc.handlers["sensors"] = SENSORS_TURN(
+                python=on_sensors, service=svc, level=level, phase=phase, last_t=last_sensors_t,
+                waiting=waiting_navs, release=release_navs, defer=DEFER, pending_type=Pending,
+                send_bytes=Sender.send_bytes, oneway=_oneway, t_eps=T_EPS_S)
+        return reply
+
     svc.on("nav", on_nav)
     svc.on("sensors", on_sensors, attached=("nav", "estimate_query"))
-    svc.on("ring", svc.on_ring)         # the world opens the ring: on to the tactical level
+    svc.on("ring", on_ring)
     svc.on("ring_frames", svc.on_ring_frames)   # and says how its messages travel (JSON or binary)
 
     def idle():
