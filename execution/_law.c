@@ -297,8 +297,10 @@ tick(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
    on_sensors being the reference (tests/test_law_compiled.py: whole runs
    of a level on this path against one on the Python code, every reply and
    record the same bits).  The two tests that read the level's own lists
-   (ExecutionLevel._settled, _innovations_noise_limited) are called back,
-   when the Python and/or would call them and only then; the distance tests
+   are made when the Python and/or would make them and only then: the
+   settle test (ExecutionLevel._settled) here, on the list and limits the
+   level binds (settled_now), else called back, and
+   _innovations_noise_limited called back; the distance tests
    call Python's math.hypot (its rounding is its own).  It returns None
    before anything has changed wherever the Python lines must run: a value
    of an unexpected type, or the record step declining. */
@@ -357,6 +359,85 @@ called_truth(PyObject *fn, PyObject *arg)
   return b;
 }
 
+/* ExecutionLevel._settled(t) (the position settled on the set-point in
+   force, judged on the sonar's fixes), the Python method the reference:
+   spec is (the bound method, the level's _settle_fixes list,
+   current_settle_fixes, current_settle_window_s, current_settle_spread_m,
+   the two as exact doubles), bound by the level when its class's _settled
+   is ExecutionLevel's.  Python's max and min of floats are its comparisons
+   in its order (a later item replaces the kept one only when greater, or
+   less), the same for NaNs; fixes that are not (float, float, float, ...)
+   tuples, and a spec that is not that tuple (the method itself), are
+   called back.  1, 0, or -1 with an error set. */
+static int
+settled_now(PyObject *spec, PyObject *pt)
+{ PyObject *fx, *pn, *o[3];
+  Py_ssize_t n, i;
+  long need;
+  int overflow;
+  double t, window, spread, lo[2], hi[2];
+
+  if ( !PyTuple_CheckExact(spec) )
+    return called_truth(spec, pt);
+  if ( PyTuple_GET_SIZE(spec) != 5 || !PyList_CheckExact(fx = PyTuple_GET_ITEM(spec, 1)) ||
+       !PyLong_CheckExact(pn = PyTuple_GET_ITEM(spec, 2)) || !PyFloat_CheckExact(PyTuple_GET_ITEM(spec, 3)) ||
+       !PyFloat_CheckExact(PyTuple_GET_ITEM(spec, 4)) || !PyFloat_CheckExact(pt) )
+    goto python;
+  need = PyLong_AsLongAndOverflow(pn, &overflow);
+  if ( overflow || (need == -1 && PyErr_Occurred()) )
+  { PyErr_Clear();
+    goto python;
+  }
+  n = PyList_GET_SIZE(fx);
+  if ( n < need )
+    return 0;
+  for(i = 0; i < n; i++)		/* (T, X_v, Y_v) floats, as on_nav stores them */
+  { PyObject *f = PyList_GET_ITEM(fx, i);
+    if ( !PyTuple_CheckExact(f) || PyTuple_GET_SIZE(f) < 3 )
+      goto python;
+    for(int j = 0; j < 3; j++)
+      if ( !PyFloat_CheckExact(o[j] = PyTuple_GET_ITEM(f, j)) )
+	goto python;
+  }
+  t = PyFloat_AS_DOUBLE(pt);
+  window = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(spec, 3));
+  spread = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(spec, 4));
+  if ( t - PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(PyList_GET_ITEM(fx, 0), 0)) > window )
+    return 0;
+  for(i = 0; i < n; i++)
+  { PyObject *f = PyList_GET_ITEM(fx, i);
+    for(int j = 0; j < 2; j++)
+    { double x = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(f, j + 1));
+      if ( i == 0 )
+	lo[j] = hi[j] = x;
+      else
+      { if ( x > hi[j] )
+	  hi[j] = x;
+	if ( x < lo[j] )
+	  lo[j] = x;
+      }
+    }
+  }
+  return hi[0] - lo[0] <= spread && hi[1] - lo[1] <= spread;
+
+python:
+  return called_truth(PyTuple_GET_ITEM(spec, 0), pt);
+}
+
+/* settled(spec, t) -> bool: settled_now, for the tests */
+static PyObject *
+settled(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 2 || !PyTuple_CheckExact(args[0]) || PyTuple_GET_SIZE(args[0]) < 1 )
+  { PyErr_SetString(PyExc_TypeError, "settled(spec: tuple, t)");
+    return NULL;
+  }
+  int b = settled_now(args[0], args[1]);
+  if ( b < 0 )
+    return NULL;
+  return PyBool_FromLong(b);
+}
+
 /* a str equal to an ASCII word (mode), the str checked exact by the caller */
 static inline int
 is_word(PyObject *s, const char *w)
@@ -409,7 +490,8 @@ enum
    -> (reply, de_t, de_d, de_w, v_vert, volts, ctrl, holding, trim) or None.
    k, kd: the law's and the decisions' constants; api: _predictor's
    STEP_API; hist, kp, grace: the predictor's history list, constants and
-   current_quiet_grace_s; settled(t), noise_limited(): the level's tests;
+   current_quiet_grace_s; settled, noise_limited(): the level's tests
+   (settled: settled_now's spec, or the method settled(t));
    then the tick (t, the gyro reading psi, r to use, the depth reading, the
    watchdog's fault) and the level's state (mode, the predictor's fixes, the
    holding latch, the voltages in force, v_vert, the depth filter, the
@@ -508,7 +590,7 @@ sensors_tick(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   int slow = 0;
   if ( kd[D_CUREST] != 0.0 && hold && fixes_pos && fabs(u) <= kd[D_QSPEED] &&
        fabs(v) <= kd[D_QSPEED] )
-  { if ( (slow = called_truth(args[S_SETTLED], pt)) < 0 )
+  { if ( (slow = settled_now(args[S_SETTLED], pt)) < 0 )
       goto fail;
   }
   int latch = platch == Py_True || slow;
@@ -959,6 +1041,9 @@ static PyMethodDef methods[] =
     "copy, reply, t, psi, r, depth, wall, same, last_gyro, gyro_ok, de_t, de_d, de_w, v_vert, "
     "volts, ctrl, holding, trim) or None: ExecutionLevel.on_sensors' whole usual tick, its "
     "watchdog's check included, compiled." },
+  { "settled", (PyCFunction)(void(*)(void))settled, METH_FASTCALL,
+    "settled(spec, t) -> bool: ExecutionLevel._settled(t) as sensors_tick makes it, spec (method, "
+    "fixes, current_settle_fixes, window_s, spread_m) or (method,)." },
   { "nav_numbers", (PyCFunction)nav_numbers, METH_O,
     "nav_numbers(msg) -> (t, z_com, depth_com, zdot_com, zddot_com) or None: a nav's numbers "
     "when all are there, floats and finite (ExecutionLevel.on_nav)." },

@@ -80,14 +80,17 @@ is_text(PyObject *s, PyObject *w)
 static int
 send_on(Turn *self, PyObject *data, PyObject *seq, PyObject *est, PyObject *act)
 { PyObject *ring = NULL, *m = NULL, *attach = NULL, *passed = NULL, *r = NULL, *send = NULL;
-  int rc = -1;
+  int rc = -1, unbound;
 
-  if ( !(ring = PyObject_GetAttr(self->svc, s_ring)) || !(m = PyObject_GetAttr(ring, s_send_bytes)) ||
-       !(attach = PyList_New(1)) || !(passed = PyList_New(1)) )
+  if ( !(ring = PyObject_GetAttr(self->svc, s_ring)) )
+    goto out;
+  /* ring.send_bytes, without its bound method when it is the class's function */
+  unbound = _PyObject_GetMethod(ring, s_send_bytes, &m);
+  if ( !m || !(attach = PyList_New(1)) || !(passed = PyList_New(1)) )
     goto out;
   PyList_SET_ITEM(attach, 0, Py_NewRef(est));
   PyList_SET_ITEM(passed, 0, Py_NewRef(act));
-  if ( PyMethod_Check(m) && PyMethod_GET_FUNCTION(m) == self->send_bytes && PyMethod_GET_SELF(m) == ring )
+  if ( unbound && m == self->send_bytes )
   { /* Sender.send_bytes: the compiled send, unless it declines: send_bytes_python */
     if ( !(send = PyObject_GetAttr(self->oneway, s_send)) )
       goto out;
@@ -105,8 +108,10 @@ send_on(Turn *self, PyObject *data, PyObject *seq, PyObject *est, PyObject *act)
       r = PyObject_VectorcallMethod(s_send_bytes_python, a, 5 | PY_VECTORCALL_ARGUMENTS_OFFSET, NULL);
     }
   } else
-  { PyObject *a[5] = { NULL, data, seq, attach, passed };
-    r = PyObject_Vectorcall(m, a + 1, 2 | PY_VECTORCALL_ARGUMENTS_OFFSET, k_attach_passed);
+  { /* another send_bytes: called as the handler calls it */
+    PyObject *a[6] = { NULL, ring, data, seq, attach, passed };
+    r = unbound ? PyObject_Vectorcall(m, a + 1, 3, k_attach_passed)
+		: PyObject_Vectorcall(m, a + 2, 2 | PY_VECTORCALL_ARGUMENTS_OFFSET, k_attach_passed);
   }
   rc = r ? 0 : -1;
 out:

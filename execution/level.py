@@ -204,7 +204,16 @@ class ExecutionLevel:
         # arguments bound: the predictor's history, constants and grace and
         # the level's two tests; None: the Python lines
         fast = self.predictor.compiled_step
-        self._tick_c = (functools.partial(self._law.sensors_tick, *fast, self._settled,
+        self._settle_fixes = []    # (T, X_v, Y_v) of the fixes since the set-point was given
+        # the settle test (_settled) made by the compiled tick itself when it
+        # is this class's: its list and limits bound (the limits as doubles
+        # where that changes no comparison); else the method, called back
+        sw = (params.current_settle_window_s, params.current_settle_spread_m)
+        settled = ((self._settled, self._settle_fixes, params.current_settle_fixes, *map(float, sw))
+                   if type(self)._settled is ExecutionLevel._settled
+                   and all(type(x) is float or (type(x) is int and float(x) == x) for x in sw)
+                   else self._settled)
+        self._tick_c = (functools.partial(self._law.sensors_tick, *fast, settled,
                                           self._innovations_noise_limited)
                         if fast is not None and self._law.sensors_tick is not None else None)
         # the estimate's dict in one compiled call (estimate), the
@@ -212,7 +221,6 @@ class ExecutionLevel:
         self._estimate_c = (functools.partial(law.estimate_reply, fast[0])
                             if fast is not None and law.estimate_reply is not None else None)
         self._alpha_psi = params.vehicle.alpha_psi_Nm_V2
-        self._settle_fixes = []    # (T, X_v, Y_v) of the fixes since the set-point was given
         # the whole usual on_sensors in one compiled call (execution/_law.c
         # sensors_usual: the lines of on_sensors and of the watchdog's check
         # around the compiled tick `_tick_c`), the watchdog's limits bound as
