@@ -10,7 +10,6 @@ the same logs; ``PHOENIX_RING_COMPILED=0`` keeps the Python handler."""
 
 from __future__ import annotations
 
-import hashlib
 import os
 import random
 import subprocess
@@ -299,34 +298,20 @@ def test_no_reference_is_left_behind(tmp_path, monkeypatch):
         h.close()
 
 
-def _ring_run(tmp_path, monkeypatch, compiled: bool, ticks: int) -> dict:
-    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-    from test_ring import LOGS, Levels
-    d = str(tmp_path / ("c" if compiled else "p"))
-    os.makedirs(d)
-    monkeypatch.setenv("PHOENIX_RING", "1")
-    if not compiled:
-        monkeypatch.setattr(exsvc, "SENSORS_TURN", None)
-    lv = Levels(d)
-    try:
-        lv.start()
-        assert type(lv.exec_svc.handlers["sensors"]) is (exsvc._SensorsTurn if compiled else type(lambda: 0))
-        for _ in range(ticks):
-            lv.ss.step()
-        counts = (lv.exec_svc.handled, lv.exec_svc.rejected)
-    finally:
-        lv.close()
-        monkeypatch.undo()
-    md5 = {}
-    for name in LOGS:
-        with open(os.path.join(d, name), "rb") as fh:
-            md5[name] = hashlib.md5(fh.read()).hexdigest()
-    return {"md5": md5, "counts": counts}
-
-
 @pytest.mark.timeout(600)
 def test_a_ring_run_writes_the_same_logs(tmp_path, monkeypatch):
-    assert _ring_run(tmp_path, monkeypatch, True, 300) == _ring_run(tmp_path, monkeypatch, False, 300)
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from test_ring import _ticks
+    real, made = exsvc.SENSORS_TURN, []
+
+    def turn(**kw):
+        made.append(real(**kw))
+        return made[-1]
+    monkeypatch.setattr(exsvc, "SENSORS_TURN", turn)
+    compiled = _ticks(str(tmp_path / "c"), True, 300)
+    assert len(made) == 1                          # put in place when the ring opened
+    monkeypatch.setattr(exsvc, "SENSORS_TURN", None)
+    assert compiled == _ticks(str(tmp_path / "p"), True, 300)
 
 
 @pytest.mark.process
