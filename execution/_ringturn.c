@@ -75,18 +75,25 @@ is_text(PyObject *s, PyObject *w)
 { return s == w || (s && PyUnicode_CheckExact(s) && PyUnicode_Compare(s, w) == 0);
 }
 
-/* the ring's send of the sonar on: svc.ring.send_bytes(data, seq, attach=[est],
+static PyObject *slot(Turn *self, PyObject *pending, int i);
+
+/* the ring's send of the sonar on, in the handler's order:
+   svc.ring.send_bytes(pending.passed[0], pending.seq, attach=[est],
    passed=[act]); Sender.send_bytes' own lines when it is that method */
 static int
-send_on(Turn *self, PyObject *data, PyObject *seq, PyObject *est, PyObject *act)
+send_on(Turn *self, PyObject *pending, PyObject *est, PyObject *act)
 { PyObject *ring = NULL, *m = NULL, *attach = NULL, *passed = NULL, *r = NULL, *send = NULL;
+  PyObject *data = NULL, *seq = NULL, *o;
   int rc = -1, unbound;
 
   if ( !(ring = PyObject_GetAttr(self->svc, s_ring)) )
     goto out;
   /* ring.send_bytes, without its bound method when it is the class's function */
   unbound = _PyObject_GetMethod(ring, s_send_bytes, &m);
-  if ( !m || !(attach = PyList_New(1)) || !(passed = PyList_New(1)) )
+  if ( !m || !(o = slot(self, pending, P_PASSED)) || !(data = PySequence_GetItem(o, 0)) )
+    goto out;
+  if ( !(seq = Py_XNewRef(slot(self, pending, P_SEQ))) || !(attach = PyList_New(1))
+       || !(passed = PyList_New(1)) )
     goto out;
   PyList_SET_ITEM(attach, 0, Py_NewRef(est));
   PyList_SET_ITEM(passed, 0, Py_NewRef(act));
@@ -115,6 +122,8 @@ send_on(Turn *self, PyObject *data, PyObject *seq, PyObject *est, PyObject *act)
   }
   rc = r ? 0 : -1;
 out:
+  Py_XDECREF(seq);
+  Py_XDECREF(data);
   Py_XDECREF(r);
   Py_XDECREF(send);
   Py_XDECREF(passed);
@@ -165,22 +174,20 @@ turn_call(PyObject *op, PyObject *const *args, size_t nargsf, PyObject *kwnames)
        || PySequence_Fast_GET_SIZE(attached) > 1 )
     goto python;
   if ( PySequence_Fast_GET_SIZE(attached) == 1 )
-  { /* one nav, for a tick already sensed (else the handler raises) */
-    PyObject *a = PySequence_Fast_GET_ITEM(attached, 0), *at, *tl;
-    if ( !PyDict_CheckExact(a) || !is_text(item(a, s_type), v_nav) || !PyList_CheckExact(self->last_t)
-	 || PyList_GET_SIZE(self->last_t) < 1 )
-      goto python;
-    at = item(a, s_t);
-    tl = PyList_GET_ITEM(self->last_t, 0);
-    if ( !at || !PyFloat_CheckExact(at) || !PyFloat_CheckExact(tl)
+  { /* one nav, for a tick already sensed (else the handler raises); held:
+       a key's comparison in a lookup may change the list */
+    PyObject *at, *tl;
+    att = Py_NewRef(PySequence_Fast_GET_ITEM(attached, 0));
+    if ( !PyDict_CheckExact(att) || !is_text(item(att, s_type), v_nav) )
+      goto python_att;
+    at = item(att, s_t);
+    if ( !at || !PyFloat_CheckExact(at) || !PyList_CheckExact(self->last_t) || PyList_GET_SIZE(self->last_t) < 1
+	 || !PyFloat_CheckExact(tl = PyList_GET_ITEM(self->last_t, 0))
 	 || PyFloat_AS_DOUBLE(at) > PyFloat_AS_DOUBLE(tl) + self->t_eps )
-      goto python;
-    att = Py_NewRef(a);
+      goto python_att;
   }
   if ( item(msg, s_gyro_valid) != Py_True || !PyList_CheckExact(self->waiting) || PyList_GET_SIZE(self->waiting) )
-  { Py_XDECREF(att);
-    goto python;
-  }
+    goto python_att;
 
   Py_INCREF(msg);			/* held: the level's calls may run any code */
   Py_INCREF(pending);
@@ -223,19 +230,7 @@ turn_call(PyObject *op, PyObject *const *args, size_t nargsf, PyObject *kwnames)
     if ( !(o = slot(self, pending, P_ONEWAY)) || (t = PyObject_IsTrue(o)) < 0 )
       goto done;
     if ( t )
-    { PyObject *data, *seq;
-      int rc;
-      if ( !(o = slot(self, pending, P_PASSED)) || !(data = PySequence_GetItem(o, 0)) )
-	goto done;
-      if ( !(seq = slot(self, pending, P_SEQ)) )
-      { Py_DECREF(data);
-	goto done;
-      }
-      Py_INCREF(seq);
-      rc = send_on(self, data, seq, est, act);
-      Py_DECREF(data);
-      Py_DECREF(seq);
-      if ( rc < 0 )
+    { if ( send_on(self, pending, est, act) < 0 )
 	goto done;
     } else
     { PyObject *lst = PyList_New(1);
@@ -265,6 +260,8 @@ done:
   Py_DECREF(msg);
   return res;
 
+python_att:
+  Py_XDECREF(att);
 python:
   return PyObject_Vectorcall(self->py, args, nargsf, kwnames);
 }

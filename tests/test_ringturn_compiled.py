@@ -320,3 +320,30 @@ def test_the_switch_keeps_the_python_handler():
     env = dict(os.environ, PHOENIX_RING_COMPILED="0", PYTHONPATH=ROOT)
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60)
     assert out.stdout.strip() == "None", out.stderr
+
+
+@pytest.mark.parametrize("where", ["nav", "sensors"])
+def test_a_key_whose_comparison_changes_a_message_is_met_as_in_python(tmp_path, monkeypatch, where):
+    from compiled_helpers import meddled_message
+    a = Hop(str(tmp_path / "a"), True, monkeypatch)
+    b = Hop(str(tmp_path / "b"), False, monkeypatch)
+    try:
+        for msg, att, seq in random_turns(10, 5, malformed=False):
+            assert call(a, dict(msg), pending(seq, att)) == call(b, dict(msg), pending(seq, att)) == "DEFER"
+        got = []
+        for h in (a, b):
+            t = h.level._last_t
+            if where == "nav":
+                n = meddled_message("type", "t", "X_com", **nav(t))
+                got.append(call(h, sensors(t + 0.1, 0.1, 0.0, 0.4, 9), pending(20, [n])))
+            else:
+                m = meddled_message("gyro_valid", "depth", "t", **sensors(t + 0.1, 0.1, 0.0, 0.4, 9))
+                got.append(call(h, m, pending(20, [nav(t)])))
+        assert got[0] == got[1]
+        assert state(a) == state(b)
+        a.drain()
+        b.drain()
+        assert a.got == b.got
+    finally:
+        a.close()
+        b.close()
