@@ -78,6 +78,11 @@ FIT := tactical/_fit.so
 # released) in one call each (tactical/_xchg.c; tactical/service.py runs its
 # Python methods without it, or with PHOENIX_XCHG_COMPILED=0).
 XCHG := tactical/_xchg.so
+# The tactical level's usual turn on the lockstep ring in one call
+# (tactical/_ringturn.c: TacticalService.on_sonar with the navigator's
+# compiled ticks and the head command's send; tactical/service.py registers
+# the Python on_sonar without it, or with PHOENIX_RING_COMPILED=0).
+RINGTURN := tactical/_ringturn.so
 PYINC    = $$($(PY) -c 'import sysconfig; print(sysconfig.get_paths()["include"])')
 
 MISSION  ?= five_pose
@@ -118,7 +123,7 @@ export PHOENIX_ROOT := $(CURDIR)
 
 .PHONY: setup lib test test-fast test-prolog test-python test-python-fast mission console bench regress campaign envelope clean replay
 
-setup: $(STAMP) $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(REQREP) $(CSVROW) $(RINGTICK) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED) $(HELD) $(XCHG)
+setup: $(STAMP) $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(REQREP) $(CSVROW) $(RINGTICK) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED) $(HELD) $(XCHG) $(RINGTURN)
 
 $(STAMP): tools/setup.sh requirements.txt
 	bash tools/setup.sh
@@ -176,7 +181,10 @@ $(FIT): tactical/_fit.c tactical/_sample_api.h tactical/_path.h common/_capi.h c
 $(XCHG): tactical/_xchg.c bridge/_service_capi.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ tactical/_xchg.c -I"$(PYINC)"
 
-lib: $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(REQREP) $(CSVROW) $(RINGTICK) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED) $(HELD) $(XCHG)
+$(RINGTURN): tactical/_ringturn.c bridge/_service_capi.h engine/_attrcache.h $(STAMP)
+	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ tactical/_ringturn.c -I"$(PYINC)"
+
+lib: $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(REQREP) $(CSVROW) $(RINGTICK) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED) $(HELD) $(XCHG) $(RINGTURN)
 
 # Everything: the plunit suites and every Python test (pyproject.toml
 # configures pytest: markers, per-test timeout). tests/shards.py runs the

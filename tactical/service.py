@@ -42,6 +42,7 @@ import os
 import time
 import types
 
+from bridge import oneway as _oneway
 from bridge import reqrep as _reqrep
 from bridge.client import Client
 from bridge.schema import SchemaError, error_reply
@@ -121,7 +122,12 @@ class TacticalService:
         self.last_event = None
         s = self.svc
         s.on("peers", self.on_peers)
-        s.on("sonar", self.on_sonar, attached=("estimate",))
+        # the ring's usual turn in one C call (tactical/_ringturn.c) when built, for
+        # this class as it is; else (and for what is not that turn) the Python on_sonar
+        turn = _ringturn is not None and type(self) is TacticalService and TacticalService.on_sonar is _PYTHON_ON_SONAR
+        #: what handles the ring's sonar: the compiled turn, or why not
+        self.sonar_path = "tactical/_ringturn.c" if turn else RINGTURN_REASON if _ringturn is None else "Python"
+        s.on("sonar", types.MethodType(_ringturn.on_sonar, self) if turn else self.on_sonar, attached=("estimate",))
         # the exchange with the strategic level in one C call each way (tactical/_xchg.c)
         # when built, for this class as it is; else the Python methods
         compiled = _xchg is not None and type(self) is TacticalService and _PYTHON_XCHG == (
@@ -325,6 +331,29 @@ try:
 except ImportError as _exc:         # not built (``make setup`` builds it), or switched off
     _xchg = None
     XCHG_REASON = f"Python ({_exc})"
+
+
+#: The Python on_sonar the compiled turn stands for (tactical/_ringturn.c): a
+#: class whose on_sonar was replaced since keeps it.
+_PYTHON_ON_SONAR = TacticalService.on_sonar
+
+try:
+    if os.environ.get(_oneway.COMPILED_ENV, "1") == "0":
+        raise ImportError(f"{_oneway.COMPILED_ENV}=0")
+    from tactical import _ringturn
+    from bridge.client import Sender as _Sender
+    from bridge.service import Pending as _Pending
+    from tactical import navigator as _navigator
+    _ringturn.init(defer=DEFER, ts_type=TacticalService, python=TacticalService.on_sonar,
+                   send_on_ring=TacticalService._send_on_ring, ts_globals=globals(), nav_key=_nav_key,
+                   nav_fields=_nav_key.__reduce__()[1], nav_type=TacticalNavigator,
+                   nav_on_sonar=TacticalNavigator.on_sonar, nav_on_estimate=TacticalNavigator.on_estimate,
+                   nav_globals=vars(_navigator), pending_type=_Pending, sender_type=_Sender,
+                   sender_send=_Sender.send, oneway=_oneway, deque_type=collections.deque)
+    RINGTURN_REASON = "tactical/_ringturn.c"
+except ImportError as _exc:         # not built (``make lib`` builds it), or switched off
+    _ringturn = None
+    RINGTURN_REASON = f"Python ({_exc})"
 
 
 def parse_params(items: list[str]) -> dict:
