@@ -102,8 +102,7 @@ static PyObject STRS(STR_DECL) *s_end_of_names_;
 #define SITES(X) \
   X(ts_execution) X(ts_svc) X(ts_nav) X(ts_phase) X(ts__ticks_since_nav) X(ts__last_nav_key) \
   X(ts__last_est) X(ts_nav_period_ticks) X(ts_events) X(ts_pending_directive) X(ts_mode) \
-  X(ts_awaiting_ack) X(ts_end) X(ts_held_tick) X(svc_ring) X(nav_losses) X(nav_plans) \
-  X(own_send_on_ring) X(own_on_sonar) X(own_on_estimate) X(own_send)
+  X(ts_awaiting_ack) X(ts_end) X(ts_held_tick) X(svc_ring) X(nav_losses) X(nav_plans)
 #define SITE_ENUM(n) S_##n,
 enum { SITES(SITE_ENUM) N_SITES };
 #undef SITE_ENUM
@@ -148,19 +147,31 @@ ga_is_none(phx_attr_site *c, PyObject *obj, PyObject *name)
    inline or in their managed dict) has no attribute `name` of its own, so
    that obj.name is what its class gives; 0 when it has one, or when that
    cannot be told without asking for its __dict__ (which would turn its
-   inline values into a dict): the caller then calls obj.name */
+   inline values into a dict): the caller then calls obj.name.  The inline
+   values are looked for among the class's shared keys as they are now (a
+   new attribute may have been added to them since the type's tag was
+   given); an attribute's name is interned when it is set, so the key is
+   that very str. */
 static int
-no_own_attr(phx_attr_site *c, PyObject *obj, PyObject *name)
+no_own_attr(PyObject *obj, PyObject *name)
 {
 #if PHX_ATTRCACHE
   PyTypeObject *tp = Py_TYPE(obj);
-  unsigned int tag = tp->tp_version_tag;
 
-  if ( !phx_attrcache_on || tag == 0 || tag == c->no_tag || (tag != c->tag && !phx_attr_learn(c, obj, name)) )
+  if ( !phx_attrcache_on || !PyType_HasFeature(tp, Py_TPFLAGS_MANAGED_DICT) ||
+       !PyType_HasFeature(tp, Py_TPFLAGS_HEAPTYPE) || tp->tp_getattro != PyObject_GenericGetAttr )
     return 0;
   phx_dictvalues *vals = phx_inline_values(obj);
   if ( vals )				/* every attribute is one of the shared keys */
-    return c->ix < 0 || vals->values[c->ix] == NULL;
+  { const phx_dictkeys *keys = (const phx_dictkeys *)((PyHeapTypeObject *)tp)->ht_cached_keys;
+    if ( !keys || keys->dk_kind != PHX_DICT_KEYS_SPLIT )
+      return 0;
+    const phx_ukey_entry *ent = phx_ukey_entries(keys);
+    for(Py_ssize_t i = 0; i < keys->dk_nentries; i++)
+      if ( ent[i].me_key == name )
+	return vals->values[i] == NULL;
+    return 1;
+  }
   PyObject *d = phx_managed_dict(obj);
   if ( !d )
     return 1;
@@ -173,7 +184,7 @@ no_own_attr(phx_attr_site *c, PyObject *obj, PyObject *name)
   }
   return v == NULL;
 #else
-  (void)c; (void)obj; (void)name;
+  (void)obj; (void)name;
   return 0;
 #endif
 }
@@ -182,9 +193,9 @@ no_own_attr(phx_attr_site *c, PyObject *obj, PyObject *name)
    dict (or a base's) gives the function `fn` for `name`, and none of its
    own */
 static int
-plain_method(phx_attr_site *c, PyObject *obj, PyObject *type, PyObject *name, PyObject *fn)
+plain_method(PyObject *obj, PyObject *type, PyObject *name, PyObject *fn)
 { return (PyObject *)Py_TYPE(obj) == type && _PyType_Lookup((PyTypeObject *)type, name) == fn
-	 && no_own_attr(c, obj, name);
+	 && no_own_attr(obj, name);
 }
 
 /* obj.name(args...) as Python calls it */
@@ -210,8 +221,7 @@ static PyObject *
 nav_call(PyObject *nav, PyObject *arg, int estimate)
 { PyObject *name = estimate ? s_on_estimate : s_on_sonar;
 
-  if ( plain_method(&at[estimate ? S_own_on_estimate : S_own_on_sonar], nav, G.nav_type, name,
-		    estimate ? G.nav_on_estimate : G.nav_on_sonar) )
+  if ( plain_method(nav, G.nav_type, name, estimate ? G.nav_on_estimate : G.nav_on_sonar) )
   { PyObject *c = global(G.nav_globals, estimate ? s__estimate_c : s__sonar_c), *pp = NULL, *out;
     if ( !c )
     { if ( PyErr_Occurred() )
@@ -373,7 +383,7 @@ static int
 send_on_ring(PyObject *ts, PyObject *pending, PyObject *head, PyObject *handed)
 { PyObject *hd = handed ? handed : Py_None, *r;
 
-  if ( (PyObject *)Py_TYPE(ts) == G.ts_type && no_own_attr(&at[S_own_send_on_ring], ts, s__send_on_ring)
+  if ( (PyObject *)Py_TYPE(ts) == G.ts_type && no_own_attr(ts, s__send_on_ring)
        && _PyType_Lookup((PyTypeObject *)G.ts_type, s__send_on_ring) == G.send_on_ring )
   { PyObject *svc = GA(ts_svc, ts, svc), *ring = NULL, *send = NULL;
     int done = 0;
@@ -381,7 +391,7 @@ send_on_ring(PyObject *ts, PyObject *pending, PyObject *head, PyObject *handed)
     { Py_XDECREF(svc);
       return -1;
     }
-    if ( plain_method(&at[S_own_send], ring, G.sender_type, s_send, G.sender_send) && PyDict_CheckExact(head) )
+    if ( plain_method(ring, G.sender_type, s_send, G.sender_send) && PyDict_CheckExact(head) )
     { if ( !(send = PyObject_GetAttr(G.oneway, s_send)) )
       { Py_DECREF(svc);
 	Py_DECREF(ring);

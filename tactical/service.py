@@ -337,23 +337,38 @@ except ImportError as _exc:         # not built (``make setup`` builds it), or s
 #: class whose on_sonar was replaced since keeps it.
 _PYTHON_ON_SONAR = TacticalService.on_sonar
 
-try:
-    if os.environ.get(_oneway.COMPILED_ENV, "1") == "0":
-        raise ImportError(f"{_oneway.COMPILED_ENV}=0")
-    from tactical import _ringturn
-    from bridge.client import Sender as _Sender
-    from bridge.service import Pending as _Pending
-    from tactical import navigator as _navigator
-    _ringturn.init(defer=DEFER, ts_type=TacticalService, python=TacticalService.on_sonar,
-                   send_on_ring=TacticalService._send_on_ring, ts_globals=globals(), nav_key=_nav_key,
-                   nav_fields=_nav_key.__reduce__()[1], nav_type=TacticalNavigator,
-                   nav_on_sonar=TacticalNavigator.on_sonar, nav_on_estimate=TacticalNavigator.on_estimate,
-                   nav_globals=vars(_navigator), pending_type=_Pending, sender_type=_Sender,
-                   sender_send=_Sender.send, oneway=_oneway, deque_type=collections.deque)
-    RINGTURN_REASON = "tactical/_ringturn.c"
-except ImportError as _exc:         # not built (``make lib`` builds it), or switched off
-    _ringturn = None
-    RINGTURN_REASON = f"Python ({_exc})"
+_ringturn = None
+RINGTURN_REASON = "not loaded"
+
+
+def _load_ringturn() -> None:
+    """Bind tactical/_ringturn.c to this module's objects (at import; a module
+    executed again, as the fork server's child runs it as ``__main__``, binds
+    its own, and a service of an earlier one gets its class's Python
+    on_sonar); `_ringturn` None and `RINGTURN_REASON` saying why when it is
+    not built or ``PHOENIX_RING_COMPILED=0`` (`bridge.oneway.COMPILED_ENV`:
+    the ring's compiled paths, off together)."""
+    global _ringturn, RINGTURN_REASON
+    try:
+        if os.environ.get(_oneway.COMPILED_ENV, "1") == "0":
+            raise ImportError(f"{_oneway.COMPILED_ENV}=0")
+        from tactical import _ringturn as module
+    except ImportError as exc:      # not built (``make lib`` builds it), or switched off
+        _ringturn, RINGTURN_REASON = None, f"Python ({exc})"
+        return
+    from bridge.client import Sender
+    from bridge.service import Pending
+    from tactical import navigator
+    module.init(defer=DEFER, ts_type=TacticalService, python=TacticalService.on_sonar,
+                send_on_ring=TacticalService._send_on_ring, ts_globals=globals(), nav_key=_nav_key,
+                nav_fields=_nav_key.__reduce__()[1], nav_type=TacticalNavigator,
+                nav_on_sonar=TacticalNavigator.on_sonar, nav_on_estimate=TacticalNavigator.on_estimate,
+                nav_globals=vars(navigator), pending_type=Pending, sender_type=Sender,
+                sender_send=Sender.send, oneway=_oneway, deque_type=collections.deque)
+    _ringturn, RINGTURN_REASON = module, "tactical/_ringturn.c"
+
+
+_load_ringturn()
 
 
 def parse_params(items: list[str]) -> dict:
