@@ -291,17 +291,30 @@ nav_key_values(PyObject *nav_req, PyObject **vals, PyObject **key)
     return -1;
   }
   if ( g == G.nav_key && PyDict_CheckExact(nav_req) )
-  { Py_ssize_t n = PyTuple_GET_SIZE(G.nav_fields), i;
+  { /* nav_req[f] for each field: the dict's entries looked through once,
+       each key matched by identity (the fields and the dict's keys are
+       interned); a field not found so goes to the lookups */
+    Py_ssize_t n = PyTuple_GET_SIZE(G.nav_fields), pos = 0, found = 0, i;
+    PyObject *const *f = &PyTuple_GET_ITEM(G.nav_fields, 0), *k, *v;
     for(i = 0; i < n; i++)
-    { PyObject *v = PyDict_GetItemWithError(nav_req, PyTuple_GET_ITEM(G.nav_fields, i));
-      if ( !v )
+      vals[i] = NULL;
+    while ( found < n && PyDict_Next(nav_req, &pos, &k, &v) )
+      for(i = 0; i < n; i++)
+	if ( f[i] == k )
+	{ if ( !vals[i] )
+	  { vals[i] = v;
+	    found++;
+	  }
+	  break;
+	}
+    for(i = 0; i < n && found < n; i++)
+      if ( !vals[i] && !(vals[i] = PyDict_GetItemWithError(nav_req, f[i])) )
 	break;
-      vals[i] = Py_NewRef(v);
-    }
-    if ( i == n )
+    if ( i == n || found == n )
+    { for(i = 0; i < n; i++)
+	Py_INCREF(vals[i]);
       return (int)n;
-    while ( --i >= 0 )
-      Py_DECREF(vals[i]);
+    }
     if ( PyErr_Occurred() )
       return -1;
   }
@@ -323,13 +336,18 @@ tuple_of(PyObject *const *vals, int n)
 
 /* `key != last`: a tuple's != against an exact tuple of as many items is
    True at the first pair that is not == (PyObject_RichCompareBool(.., Py_EQ)
-   in order, as tuple_richcompare compares them), else False; anything else
-   compares the made tuple.  1, 0, or -1 with the error. */
+   in order, as tuple_richcompare compares them: the same object is equal,
+   two exact floats compare their values, as float_richcompare does),
+   else False; anything else compares the made tuple.  1, 0, or -1 with
+   the error. */
 static int
 nav_key_ne(PyObject *key, PyObject **vals, int n, PyObject *last)
 { if ( !key && PyTuple_CheckExact(last) && PyTuple_GET_SIZE(last) == n )
   { for(int i = 0; i < n; i++)
-    { int eq = PyObject_RichCompareBool(vals[i], PyTuple_GET_ITEM(last, i), Py_EQ);
+    { PyObject *x = vals[i], *y = PyTuple_GET_ITEM(last, i);
+      int eq = x == y ? 1 : PyFloat_CheckExact(x) && PyFloat_CheckExact(y)
+		? PyFloat_AS_DOUBLE(x) == PyFloat_AS_DOUBLE(y)	/* float_richcompare of two floats */
+		: PyObject_RichCompareBool(x, y, Py_EQ);
       if ( eq <= 0 )
 	return eq < 0 ? -1 : 1;
     }
