@@ -499,3 +499,29 @@ def test_a_module_executed_again_binds_its_own_objects(turns):
     finally:
         tservice._load_ringturn()                    # this module's objects again
         _close(ts)
+
+
+@needs_turn
+@pytest.mark.parametrize("change", ["mode missing", "keys not interned", "a list"])
+def test_a_nav_of_another_shape_gives_the_python_s_key_or_error(turns, change):
+    (a, la), (b, lb) = _twins()
+    try:
+        for ts in (a, b):
+            on_sonar = ts.nav.on_sonar
+
+            def other(msg, f=on_sonar):
+                nav = f(msg)
+                if change == "mode missing":
+                    del nav["mode"]
+                elif change == "keys not interned":
+                    nav = {"".join(list(k)): v for k, v in nav.items()}
+                else:
+                    nav = list(nav.items())
+                return nav
+            ts.nav.on_sonar = other
+        got = _play(a, la, turns[:12], _compiled)
+        want = _play(b, lb, turns[:12], _python)
+        assert got == want
+        assert got[0][0][0] == ("raised" if change != "keys not interned" else "ok")
+    finally:
+        _close(a, b)
