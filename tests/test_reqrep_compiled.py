@@ -456,3 +456,5 @@ def test_tactical_service_runs_again_in_a_process_that_imported_it():
     finally:   # this module's objects again, for the tests after this one
         tservice._xchg.init(defer=DEFER, reply=reqrep.reply, deque_type=collections.deque,
                             service_reply=Service.reply, release_tick=tservice.TacticalService._release_tick)
+        if tservice._ringturn is not None:                  # and the ring turn's (tactical/_ringturn.c)
+            tservice._load_ringturn()

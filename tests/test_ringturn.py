@@ -45,6 +45,14 @@ from tactical.service import TacticalService
 needs_turn = pytest.mark.skipif(tservice._ringturn is None, reason=f"not compiled: {tservice.RINGTURN_REASON}")
 
 
+@pytest.fixture(autouse=True)
+def _this_module_bound():
+    """The compiled turn bound to this module's objects (a test elsewhere may
+    have run tactical.service again, whose classes it then serves)."""
+    if tservice._ringturn is not None:
+        tservice._load_ringturn()
+
+
 def _bits(v):
     """A value as exact bits: floats by their bytes, dicts item by item in
     their order, lists, tuples and deques item by item (tagged), bytes as
@@ -87,6 +95,16 @@ def _recording(svc, got: list) -> None:
     svc.handle_frames = rec
 
 
+def _run(lv, ticks: int) -> None:
+    """``ticks`` ring ticks of ``lv``, closed after."""
+    try:
+        lv.start()
+        for _ in range(ticks):
+            lv.ss.step()
+    finally:
+        lv.close()
+
+
 def _ring_ticks(run_dir: str, compiled: bool, ticks: int, monkeypatch) -> dict:
     os.makedirs(run_dir)
     lv = Levels(run_dir)
@@ -105,11 +123,8 @@ def _ring_ticks(run_dir: str, compiled: bool, ticks: int, monkeypatch) -> dict:
     _recording(lv.ts.svc, seen_tact)
     before = tservice._ringturn.counts() if tservice._ringturn else (0, 0)
     try:
-        lv.start()
-        for _ in range(ticks):
-            lv.ss.step()
+        _run(lv, ticks)
     finally:
-        lv.close()
         monkeypatch.setattr(oneway, "send", real_send)
     after = tservice._ringturn.counts() if tservice._ringturn else (0, 0)
     out = {"sent": sent, "exec": seen_exec, "tact": seen_tact, "state": _service_state(lv.ts),
@@ -179,12 +194,7 @@ def _recorded_turns(tmp_path, ticks: int) -> list:
         turns.append((copy.deepcopy(msg), copy.deepcopy(list(pending.attached)), list(pending.passed), pending.seq))
         return python(msg, pending)
     lv.ts.svc.on("sonar", rec, attached=("estimate",))
-    try:
-        lv.start()
-        for _ in range(ticks):
-            lv.ss.step()
-    finally:
-        lv.close()
+    _run(lv, ticks)
     return turns
 
 
