@@ -149,7 +149,7 @@ $(ONEWAY): bridge/_oneway.c bridge/_zmqio_api.h bridge/_service_capi.h $(STAMP)
 $(REQREP): bridge/_reqrep.c bridge/_zmqio_api.h bridge/_service_capi.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ bridge/_reqrep.c -I"$(PYINC)"
 
-$(RINGTICK): sim/_ringtick.c sim/_csvrow_api.h sim/_steptail.h common/_capi.h $(STAMP)
+$(RINGTICK): sim/_ringtick.c sim/_csvrow_api.h sim/_steptail.h common/_capi.h common/_attrcache.h common/_dictlayout.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ sim/_ringtick.c -I"$(PYINC)"
 
 $(CSVROW): sim/_csvrow.cc sim/_csvrow_api.h common/_shortest.h common/_ryu_tables.h $(STAMP)
@@ -164,10 +164,10 @@ $(LAW): execution/_law.c common/_capi.h $(STAMP)
 $(TACT): tactical/_tact.c tactical/_sample_api.h tactical/_path.h common/_capi.h common/_pymath.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ tactical/_tact.c -I"$(PYINC)" -lm
 
-$(FUSED): engine/_fused.c engine/_inproc_capi.h engine/_attrcache.h common/_capi.h sim/_csvrow_api.h sim/_steptail.h $(STAMP)
+$(FUSED): engine/_fused.c engine/_inproc_capi.h common/_attrcache.h common/_dictlayout.h common/_capi.h sim/_csvrow_api.h sim/_steptail.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ engine/_fused.c -I"$(PYINC)" -lm
 
-$(HELD): engine/_held.c engine/_inproc_capi.h engine/_attrcache.h common/_capi.h $(STAMP)
+$(HELD): engine/_held.c engine/_inproc_capi.h common/_attrcache.h common/_dictlayout.h common/_capi.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ engine/_held.c -I"$(PYINC)" -lm
 
 $(FIT): tactical/_fit.c tactical/_sample_api.h tactical/_path.h common/_capi.h common/_pymath.h $(STAMP)

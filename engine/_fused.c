@@ -93,7 +93,7 @@
 enum { REFS(PHX_REF_ENUM) N_REFS };
 
 /* The attribute reads and writes of the usual tick and of the loop's turn,
-   each a site of engine/_attrcache.h (obj.name as the interpreter's
+   each a site of common/_attrcache.h (obj.name as the interpreter's
    specialised bytecode reads it); the names are the object's and the
    attribute's. */
 #define SITES(X) \
@@ -1621,23 +1621,12 @@ static PyTypeObject TickType =
 };
 
 /* attr_cache(on=None): whether the ticks' attribute sites are used
-   (engine/_attrcache.h); sets it when on is given; returns the setting
+   (common/_attrcache.h); sets it when on is given; returns the setting
    before.  False: every read and write is PyObject_GetAttr / SetAttr, the
    reference the tests compare the sites with. */
 static PyObject *
 attr_cache(PyObject *Py_UNUSED(module), PyObject *const *args, Py_ssize_t nargs)
-{ int was = PHX_ATTRCACHE && phx_attrcache_on;
-  if ( nargs > 1 )
-  { PyErr_Format(PyExc_TypeError, "attr_cache(on=None) takes at most 1 argument, got %zd", nargs);
-    return NULL;
-  }
-  if ( nargs == 1 && args[0] != Py_None )
-  { int on = PyObject_IsTrue(args[0]);
-    if ( on < 0 )
-      return NULL;
-    phx_attrcache_on = on;
-  }
-  return PyBool_FromLong(was);
+{ return phx_attr_cache_switch(args, nargs);
 }
 
 /* attr_get(obj, name), attr_set(obj, name, v): getattr and setattr through
@@ -1688,7 +1677,7 @@ attr_sites(PyObject *Py_UNUSED(module), PyObject *Py_UNUSED(ignored))
 static PyMethodDef module_methods[] =
 { { "attr_cache", (PyCFunction)(void (*)(void))attr_cache, METH_FASTCALL,
     "attr_cache(on=None): whether the ticks read and write the levels' attributes where "
-    "the interpreter's specialised bytecode does (engine/_attrcache.h); sets it when on "
+    "the interpreter's specialised bytecode does (common/_attrcache.h); sets it when on "
     "is given; returns the setting before" },
   { "attr_get", (PyCFunction)(void (*)(void))attr_get, METH_FASTCALL,
     "attr_get(obj, name): getattr(obj, name) through one attribute site (for the tests)" },

@@ -53,7 +53,7 @@
 
 #include "_inproc_capi.h"
 
-/* the execution service's `handled` count's read and write (engine/_attrcache.h) */
+/* the execution service's `handled` count's read and write (common/_attrcache.h) */
 static phx_attr_site handled_site;
 
 /* -- references held by a FixNav ---------------------------------------- */

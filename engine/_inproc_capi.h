@@ -12,7 +12,7 @@
 #define PHOENIX_INPROC_CAPI_H
 
 #include "../common/_capi.h"	/* phx_attr_is */
-#include "_attrcache.h"
+#include "../common/_attrcache.h"
 
 /* A type's references are named once, in a list macro REFS(X) of X(name):
    enum { REFS(PHX_REF_ENUM) N_REFS } gives their indices R_name, and

@@ -47,6 +47,7 @@
 #include <math.h>
 
 #include "../common/_capi.h"
+#include "../common/_attrcache.h"
 #include "_csvrow_api.h"
 #include "_steptail.h"
 
@@ -86,15 +87,39 @@ static PyObject *one_int, *kw_started;		/* 1, ("_started",) */
 
 #define XDEC(o) do { Py_XDECREF(o); (o) = NULL; } while (0)
 
-/* obj.name is true (1 / 0; -1 with an error) */
-static int
-attr_true(PyObject *obj, PyObject *name)
-{ PyObject *v = PyObject_GetAttr(obj, name);
-  if ( v == NULL )
-    return -1;
-  int b = PyObject_IsTrue(v);
-  Py_DECREF(v);
-  return b;
+/* The attribute reads and writes of the tick, each a site of
+   common/_attrcache.h (obj.name as the interpreter's specialised bytecode
+   reads and writes it, the generic lookup for anything else); the names
+   are the object's and the attribute's. */
+#define SITES(X) \
+  X(ss_relay) X(ss_fused) X(ss_view) X(ss_ring) X(ss_svc) X(ss_telemetry) X(ss_sonar_log) X(ss_pings) \
+  X(ss_world) X(ss_tick) X(ss__handed) X(ss__ring_seq) X(ss_peer_timeout_s) X(ss__ring_got) \
+  X(ss__ring_error) X(ss_wall_first) X(ss_wall_last) X(ss_cost_s) X(ss_max_sim_time_s) \
+  X(svc_oneway_shortcut) X(svc_oneway_compiled) X(svc_sock) X(svc__pollin) X(svc_stopping) \
+  X(sock_closed) X(sock_underlying) X(ring__seq) X(log__lines) X(log__raw_write) X(w_contact_log)
+#define SITE_ENUM(n) S_##n,
+enum { SITES(SITE_ENUM) N_SITES };
+#undef SITE_ENUM
+static phx_attr_site at[N_SITES];
+
+#define GA(site, obj, name) phx_ga(&at[S_##site], (obj), (name))
+#define SA(site, obj, name, v) phx_sa(&at[S_##site], (obj), (name), (v))
+#define GA_TRUE(site, obj, name) phx_ga_true(&at[S_##site], (obj), (name))
+#define GA_IS(site, obj, name, want) phx_ga_is(&at[S_##site], (obj), (name), (want))
+
+/* mod.name for a plain module: its dict's entry when its type has no
+   attribute of that name (what the generic lookup then finds), else the
+   generic lookup (a module's __getattr__, a missing name's error) */
+static PyObject *
+module_attr(PyObject *mod, PyObject *name)
+{ if ( PyModule_CheckExact(mod) && _PyType_Lookup(Py_TYPE(mod), name) == NULL )
+  { PyObject *v = PyDict_GetItemWithError(PyModule_GetDict(mod), name);
+    if ( v != NULL )
+      return Py_NewRef(v);
+    if ( PyErr_Occurred() )
+      return NULL;
+  }
+  return PyObject_GetAttr(mod, name);
 }
 
 /* obj's instance dict has `name` (1 / 0) */
@@ -142,13 +167,13 @@ static int
 plain_log(PyObject *g, PyObject **buf, PyObject **raw)
 { if ( (PyObject *)Py_TYPE(g) != G.linelog_type || own_attr(g, s_write) || own_attr(g, s_flush) )
     return PyErr_Occurred() ? -1 : 0;
-  if ( (*buf = PyObject_GetAttr(g, s__lines)) == NULL )
+  if ( (*buf = GA(log__lines, g, s__lines)) == NULL )
     return -1;
   if ( (PyTypeObject *)Py_TYPE(*buf) != G.csv->buffer_type )
   { XDEC(*buf);
     return 0;
   }
-  if ( (*raw = PyObject_GetAttr(g, s__raw_write)) == NULL )
+  if ( (*raw = GA(log__raw_write, g, s__raw_write)) == NULL )
   { XDEC(*buf);
     return -1;
   }
@@ -184,10 +209,10 @@ ring_wait(PyObject *ss, PyObject *svc, PyObject *seq, PyObject *receive)
 { PyObject *sock = NULL, *pollin = NULL, *timeout = NULL, *deadline = NULL, *got = NULL;
   double dl = 0.0;
 
-  if ( PyObject_SetAttr(ss, s__ring_seq, seq) < 0 )
+  if ( SA(ss__ring_seq, ss, s__ring_seq, seq) < 0 )
     return NULL;
-  if ( (sock = PyObject_GetAttr(svc, s_sock)) == NULL || (pollin = PyObject_GetAttr(svc, s__pollin)) == NULL
-       || (timeout = PyObject_GetAttr(ss, s_peer_timeout_s)) == NULL )
+  if ( (sock = GA(svc_sock, svc, s_sock)) == NULL || (pollin = GA(svc__pollin, svc, s__pollin)) == NULL
+       || (timeout = GA(ss_peer_timeout_s, ss, s_peer_timeout_s)) == NULL )
     goto out;
   if ( timeout == Py_None )
     deadline = Py_NewRef(Py_None);
@@ -204,16 +229,16 @@ ring_wait(PyObject *ss, PyObject *svc, PyObject *seq, PyObject *receive)
   { PyObject *ready, *frames, *res;
     long wait_ms;
     int b;
-    if ( (got = PyObject_GetAttr(ss, s__ring_got)) == NULL )
+    if ( (got = GA(ss__ring_got, ss, s__ring_got)) == NULL )
       goto out;
     if ( got != Py_None )
-    { if ( PyObject_SetAttr(ss, s__ring_got, Py_None) < 0 )
+    { if ( SA(ss__ring_got, ss, s__ring_got, Py_None) < 0 )
 	XDEC(got);
       goto out;
     }
     XDEC(got);
     /* a refusal, a shutdown or the timeout: the Python wait raises it */
-    if ( (b = phx_attr_is(ss, s__ring_error, Py_None)) <= 0 || (b = attr_true(svc, s_stopping)) != 0 )
+    if ( (b = GA_IS(ss__ring_error, ss, s__ring_error, Py_None)) <= 0 || (b = GA_TRUE(svc_stopping, svc, s_stopping)) != 0 )
     { if ( b >= 0 )
 	got = python_wait(ss, seq, deadline);
       goto out;
@@ -242,19 +267,20 @@ ring_wait(PyObject *ss, PyObject *svc, PyObject *seq, PyObject *receive)
       goto out;
     b = PyObject_IsTrue(ready);
     Py_DECREF(ready);
-    if ( b > 0 && (b = attr_true(sock, s_closed)) == 0 )
+    if ( b > 0 && (b = GA_TRUE(sock_closed, sock, s_closed)) == 0 )
     { /* one message a turn (as Service.run): the ring's, taken by the
 	 compiled receive, or anything else by Service.handle_frames */
       int taken = 0;
       if ( G.recv_c != Py_None )
-      { PyObject *und = PyObject_GetAttr(sock, s_underlying);
+      { PyObject *und = GA(sock_underlying, sock, s_underlying);
 	frames = und ? PyObject_CallOneArg(G.recv_c, und) : NULL;
 	Py_XDECREF(und);
       } else
 	frames = PyObject_CallOneArg(G.recv, sock);
       if ( frames == NULL )
 	goto out;
-      if ( (b = attr_true(svc, s_oneway_shortcut)) > 0 && (b = attr_true(svc, s_oneway_compiled)) > 0 )
+      if ( (b = GA_TRUE(svc_oneway_shortcut, svc, s_oneway_shortcut)) > 0
+	   && (b = GA_TRUE(svc_oneway_compiled, svc, s_oneway_compiled)) > 0 )
       { PyObject *a[2] = { svc, frames };
 	if ( (res = PyObject_Vectorcall(receive, a, 2, NULL)) == NULL )
 	  b = -1;
@@ -292,34 +318,35 @@ usual(PyObject *ss, PyObject **o)
 
   if ( (PyObject *)Py_TYPE(ss) != G.sim_type || !type_has(ss, s__ring_wait, G.ring_wait) )
     return 0;
-  if ( (b = attr_true(ss, s_relay)) <= 0 || (b = phx_attr_is(ss, s_fused, Py_None)) <= 0
-       || (b = phx_attr_is(ss, s_view, Py_None)) <= 0 )
+  if ( (b = GA_TRUE(ss_relay, ss, s_relay)) <= 0 || (b = GA_IS(ss_fused, ss, s_fused, Py_None)) <= 0
+       || (b = GA_IS(ss_view, ss, s_view, Py_None)) <= 0 )
     return b;
-  if ( (o[O_RING] = PyObject_GetAttr(ss, s_ring)) == NULL )
+  if ( (o[O_RING] = GA(ss_ring, ss, s_ring)) == NULL )
     return -1;
   if ( (PyObject *)Py_TYPE(o[O_RING]) != G.sender_type || !type_has(o[O_RING], s_send, G.sender_send)
        || own_attr(o[O_RING], s_send) )
     return PyErr_Occurred() ? -1 : 0;
-  if ( (o[O_SVC] = PyObject_GetAttr(ss, s_svc)) == NULL )
+  if ( (o[O_SVC] = GA(ss_svc, ss, s_svc)) == NULL )
     return -1;
   if ( (PyObject *)Py_TYPE(o[O_SVC]) != G.service_type || !type_has(o[O_SVC], s_handle_frames, G.handle_frames)
        || own_attr(o[O_SVC], s_handle_frames) )
     return PyErr_Occurred() ? -1 : 0;
-  if ( (b = attr_true(o[O_SVC], s_oneway_shortcut)) <= 0 || (b = attr_true(o[O_SVC], s_oneway_compiled)) <= 0 )
+  if ( (b = GA_TRUE(svc_oneway_shortcut, o[O_SVC], s_oneway_shortcut)) <= 0
+       || (b = GA_TRUE(svc_oneway_compiled, o[O_SVC], s_oneway_compiled)) <= 0 )
     return b;
   /* bridge.oneway's compiled receive (None: the Python paths) and send */
-  if ( (o[O_RECV] = PyObject_GetAttr(G.oneway, s_receive)) == NULL || (o[O_SEND] = PyObject_GetAttr(G.oneway, s_send)) == NULL )
+  if ( (o[O_RECV] = module_attr(G.oneway, s_receive)) == NULL || (o[O_SEND] = module_attr(G.oneway, s_send)) == NULL )
     return -1;
   if ( o[O_RECV] == Py_None )
     return 0;
-  { PyObject *tel = PyObject_GetAttr(ss, s_telemetry), *son;
+  { PyObject *tel = GA(ss_telemetry, ss, s_telemetry), *son;
     if ( tel == NULL )
       return -1;
     b = plain_log(tel, &o[O_TBUF], &o[O_TRAW]);
     Py_DECREF(tel);
     if ( b <= 0 )
       return b;
-    if ( (son = PyObject_GetAttr(ss, s_sonar_log)) == NULL )
+    if ( (son = GA(ss_sonar_log, ss, s_sonar_log)) == NULL )
       return -1;
     b = plain_log(son, &o[O_SBUF], &o[O_SRAW]);
     Py_DECREF(son);
@@ -328,7 +355,7 @@ usual(PyObject *ss, PyObject **o)
   }
   /* the pings: an exact list of 4-tuples, each heading a finite float (a
      ping without one is dropped by the Python lines) */
-  if ( (o[O_PINGS] = PyObject_GetAttr(ss, s_pings)) == NULL )
+  if ( (o[O_PINGS] = GA(ss_pings, ss, s_pings)) == NULL )
     return -1;
   if ( !PyList_CheckExact(o[O_PINGS]) )
     return 0;
@@ -338,7 +365,7 @@ usual(PyObject *ss, PyObject **o)
 	 || !isfinite(PyFloat_AS_DOUBLE(h)) )
       return 0;
   }
-  if ( (o[O_WORLD] = PyObject_GetAttr(ss, s_world)) == NULL || (o[O_T] = PyObject_GetAttr(o[O_WORLD], s_t_s)) == NULL )
+  if ( (o[O_WORLD] = GA(ss_world, ss, s_world)) == NULL || (o[O_T] = PyObject_GetAttr(o[O_WORLD], s_t_s)) == NULL )
     return -1;
   return 1;
 }
@@ -411,7 +438,7 @@ step(PyObject *self, PyObject *ss)
       goto out;
     Py_SETREF(r, Py_NewRef(psi));
   }
-  if ( (tick = PyObject_GetAttr(ss, s_tick)) == NULL || (cols = columns(o[O_PINGS])) == NULL
+  if ( (tick = GA(ss_tick, ss, s_tick)) == NULL || (cols = columns(o[O_PINGS])) == NULL
        || (depth = PyObject_GetItem(sens, s_depth)) == NULL )
     goto out;
   { PyObject *k[7] = { s_type, s_tick, s_t, s_psi, s_r, s_depth, s_gyro_valid };
@@ -425,11 +452,11 @@ step(PyObject *self, PyObject *ss)
     if ( (sonar = dict_of(k, v, 7)) == NULL || (passed = PyTuple_Pack(1, sonar)) == NULL )
       goto out;
   }
-  if ( (handed = PyObject_GetAttr(ss, s__handed)) == NULL )
+  if ( (handed = GA(ss__handed, ss, s__handed)) == NULL )
     goto out;
   { /* Sender.send(sensors, attach=handed, passed=(sonar,)): the next seq, then
        one compiled call, or the Python encode and send when it declines */
-    PyObject *it = PyObject_GetAttr(ring, s__seq);
+    PyObject *it = GA(ring__seq, ring, s__seq);
     seq = it ? PyIter_Next(it) : NULL;
     Py_XDECREF(it);
     if ( seq == NULL )
@@ -467,13 +494,13 @@ step(PyObject *self, PyObject *ss)
   }
   head = Py_NewRef(PyTuple_GET_ITEM(got, 0));
   act = Py_NewRef(PyTuple_GET_ITEM(got, 1));
-  if ( PyObject_SetAttr(ss, s__handed, PyTuple_GET_ITEM(got, 2)) < 0 )
+  if ( SA(ss__handed, ss, s__handed, PyTuple_GET_ITEM(got, 2)) < 0 )
     goto out;
   if ( (c3 = clock_of(G.clock)) == -1.0 && PyErr_Occurred() )
     goto out;
-  if ( (b = phx_attr_is(ss, s_wall_first, Py_None)) < 0 )
+  if ( (b = GA_IS(ss_wall_first, ss, s_wall_first, Py_None)) < 0 )
     goto out;
-  if ( b && ((tmp = PyFloat_FromDouble(c3)) == NULL || PyObject_SetAttr(ss, s_wall_first, tmp) < 0) )
+  if ( b && ((tmp = PyFloat_FromDouble(c3)) == NULL || SA(ss_wall_first, ss, s_wall_first, tmp) < 0) )
     goto out;
   XDEC(tmp);
 
@@ -498,7 +525,7 @@ step(PyObject *self, PyObject *ss)
       goto out;
     pings = PyObject_CallMethodOneArg(w, s_step, volts);
     Py_DECREF(volts);
-    if ( pings == NULL || PyObject_SetAttr(ss, s_pings, pings) < 0 )
+    if ( pings == NULL || SA(ss_pings, ss, s_pings, pings) < 0 )
       goto out;
   }
   if ( (b = PyObject_IsTrue(pings)) > 0 )
@@ -514,17 +541,17 @@ step(PyObject *self, PyObject *ss)
   }
   if ( b < 0 )
     goto out;
-  if ( (b = attr_true(w, s_contact_log)) < 0 )
+  if ( (b = GA_TRUE(w_contact_log, w, s_contact_log)) < 0 )
     goto out;
   if ( b && (tmp = PyObject_CallMethodNoArgs(ss, s_report_contacts)) == NULL )
     goto out;
   XDEC(tmp);
   if ( (c4 = clock_of(G.clock)) == -1.0 && PyErr_Occurred() )
     goto out;
-  if ( (tmp = PyFloat_FromDouble(c4)) == NULL || PyObject_SetAttr(ss, s_wall_last, tmp) < 0 )
+  if ( (tmp = PyFloat_FromDouble(c4)) == NULL || SA(ss_wall_last, ss, s_wall_last, tmp) < 0 )
     goto out;
   XDEC(tmp);
-  { PyObject *cost = PyObject_GetAttr(ss, s_cost_s);
+  { PyObject *cost = GA(ss_cost_s, ss, s_cost_s);
     if ( cost == NULL )
       goto out;
     b = tail_add_cost(cost, s_ring, c3 - c1) < 0 || tail_add_cost(cost, s_world, c4 - c3 + c1 - c0) < 0 ? -1 : 0;
@@ -533,8 +560,8 @@ step(PyObject *self, PyObject *ss)
       goto out;
   }
   XDEC(tick);
-  if ( (tick = PyObject_GetAttr(ss, s_tick)) == NULL || (tmp = PyNumber_Add(tick, one_int)) == NULL
-       || PyObject_SetAttr(ss, s_tick, tmp) < 0 )
+  if ( (tick = GA(ss_tick, ss, s_tick)) == NULL || (tmp = PyNumber_Add(tick, one_int)) == NULL
+       || SA(ss_tick, ss, s_tick, tmp) < 0 )
     goto out;
   XDEC(tmp);
   { /* SimService.check_end, called when it has something to do */
@@ -543,7 +570,7 @@ step(PyObject *self, PyObject *ss)
       goto out;
     XDEC(tmp);
     if ( !end )
-    { PyObject *cap = PyObject_GetAttr(ss, s_max_sim_time_s), *now = NULL;
+    { PyObject *cap = GA(ss_max_sim_time_s, ss, s_max_sim_time_s), *now = NULL;
       if ( cap == NULL )
 	goto out;
       if ( cap != Py_None )
@@ -604,7 +631,19 @@ init(PyObject *self, PyObject *args, PyObject *kw)
   Py_RETURN_NONE;
 }
 
+/* attr_cache(on=None): whether the tick's attribute sites are used
+   (common/_attrcache.h); sets it when on is given; returns the setting
+   before.  False: every read and write is PyObject_GetAttr / SetAttr. */
+static PyObject *
+attr_cache(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  return phx_attr_cache_switch(args, nargs);
+}
+
 static PyMethodDef methods[] = {
+  {"attr_cache", (PyCFunction)(void (*)(void))attr_cache, METH_FASTCALL,
+   "attr_cache(on=None) -> bool: the tick's attribute reads and writes use their sites (common/_attrcache.h); "
+   "sets it when on is given; returns the setting before"},
   {"init", (PyCFunction)(void (*)(void))init, METH_VARARGS | METH_KEYWORDS,
    "init(sim_type=, ring_wait=, sender_type=, sender_send=, service_type=, handle_frames=, linelog_type=, "
    "clock=, monotonic=, isfinite=, zmq_poll=, recv=, recv_c=, oneway=, truth_cols=, report_cols=, "

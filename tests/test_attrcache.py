@@ -1,4 +1,4 @@
-"""The compiled tick's attribute sites (engine/_attrcache.h: an instance's
+"""The compiled tick's attribute sites (common/_attrcache.h: an instance's
 attribute read and written at the index the interpreter's specialised
 bytecode uses) against Python's own getattr and setattr.
 

@@ -1,4 +1,4 @@
-/*  engine/_attrcache.h: an instance attribute read and written where the
+/*  common/_attrcache.h: an instance attribute read and written where the
     interpreter's specialised LOAD_ATTR / STORE_ATTR read and write it.
 
     CPython 3.11 keeps the attributes of an instance of a Python class
@@ -46,19 +46,18 @@
     attribute - is PyObject_GetAttr / PyObject_SetAttr, unchanged.
 
     Other CPython versions (their layouts differ), or phx_attrcache_on set
-    to 0 (engine._fused.attr_cache(False), for the tests that compare it),
-    call PyObject_GetAttr / PyObject_SetAttr always. */
+    to 0 (each module that includes this header has its own: its
+    attr_cache(False), phx_attr_cache_switch, for the tests that compare
+    it), call PyObject_GetAttr / PyObject_SetAttr always. */
 
 #ifndef PHX_ATTRCACHE_H
 #define PHX_ATTRCACHE_H
 
 #include <Python.h>
 
-#if PY_VERSION_HEX >= 0x030B0000 && PY_VERSION_HEX < 0x030C0000
-#define PHX_ATTRCACHE 1
-#else
-#define PHX_ATTRCACHE 0
-#endif
+#include "_dictlayout.h"
+
+#define PHX_ATTRCACHE PHX_DICTLAYOUT
 
 typedef struct
 { unsigned int tag;			/* the type's version tag learned, or 0 */
@@ -71,25 +70,6 @@ typedef struct
 static int phx_attrcache_on = 1;
 
 #if PHX_ATTRCACHE
-/* CPython 3.11's Include/internal/pycore_dict.h: the keys' header (the
-   entries follow the dk_indices bytes), a str-keyed entry, the values */
-typedef struct
-{ Py_ssize_t dk_refcnt;
-  uint8_t dk_log2_size;
-  uint8_t dk_log2_index_bytes;
-  uint8_t dk_kind;
-  uint32_t dk_version;
-  Py_ssize_t dk_usable;
-  Py_ssize_t dk_nentries;
-  char dk_indices[];
-} phx_dictkeys;
-
-typedef struct { PyObject *me_key; PyObject *me_value; } phx_ukey_entry;
-typedef struct { PyObject *values[1]; } phx_dictvalues;
-
-#define PHX_DICT_KEYS_GENERAL 0	/* pycore_dict.h DICT_KEYS_GENERAL (any keys) */
-#define PHX_DICT_KEYS_SPLIT 2		/* pycore_dict.h DICT_KEYS_SPLIT */
-
 /* pycore_object.h _PyObject_ValuesPointer: the inline values' pointer */
 static inline phx_dictvalues *
 phx_inline_values(PyObject *obj)
@@ -100,12 +80,6 @@ phx_inline_values(PyObject *obj)
 static inline PyObject *
 phx_managed_dict(PyObject *obj)
 { return ((PyObject **)obj)[-3];
-}
-
-/* pycore_dict.h DK_UNICODE_ENTRIES */
-static inline const phx_ukey_entry *
-phx_ukey_entries(const phx_dictkeys *keys)
-{ return (const phx_ukey_entry *)(keys->dk_indices + ((size_t)1 << keys->dk_log2_index_bytes));
 }
 
 /* The value of key `name` in an instance's exact dict of str keys, found
@@ -243,6 +217,24 @@ phx_ga_is(phx_attr_site *c, PyObject *obj, PyObject *name, PyObject *want)
   int is = v == want;
   Py_DECREF(v);
   return is;
+}
+
+/* a module's attr_cache(on=None): whether its sites are used; sets it when
+   on is given (not None); returns the setting before (a bool) */
+static inline PyObject *
+phx_attr_cache_switch(PyObject *const *args, Py_ssize_t nargs)
+{ int was = PHX_ATTRCACHE && phx_attrcache_on;
+  if ( nargs > 1 )
+  { PyErr_Format(PyExc_TypeError, "attr_cache(on=None) takes at most 1 argument, got %zd", nargs);
+    return NULL;
+  }
+  if ( nargs == 1 && args[0] != Py_None )
+  { int on = PyObject_IsTrue(args[0]);
+    if ( on < 0 )
+      return NULL;
+    phx_attrcache_on = on;
+  }
+  return PyBool_FromLong(was);
 }
 
 #endif /* PHX_ATTRCACHE_H */
