@@ -143,7 +143,7 @@ $(SCHEMACHECK): bridge/_schemacheck.c $(STAMP)
 $(ZMQIO): bridge/_zmqio.c bridge/_zmqio_api.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ bridge/_zmqio.c -I"$(PYINC)" -ldl
 
-$(ONEWAY): bridge/_oneway.c bridge/_zmqio_api.h bridge/_service_capi.h $(STAMP)
+$(ONEWAY): bridge/_oneway.c bridge/_zmqio_api.h bridge/_service_capi.h common/_dictlayout.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ bridge/_oneway.c -I"$(PYINC)"
 
 $(REQREP): bridge/_reqrep.c bridge/_zmqio_api.h bridge/_service_capi.h $(STAMP)

@@ -59,6 +59,7 @@
 #include <stdint.h>
 #include "_zmqio_api.h"
 #include "_service_capi.h"
+#include "../common/_dictlayout.h"
 
 static struct
 { PyObject *loads, *dumps;		/* orjson's */
@@ -120,6 +121,8 @@ typedef struct
 static rf_layout RF[RF_MAX_TYPES];	/* RF[kind - 1] */
 static int RF_N;			/* 0: no binary frames (not given, beyond the limits, or a big-endian host) */
 static unsigned char *RF_BUF;		/* max_bytes, for rf_encode */
+
+static PyObject *rf_dict(const rf_layout *L, const unsigned char *order, PyObject *const *got);
 
 static PyObject *
 rf_decode(PyObject *data)
@@ -236,14 +239,8 @@ rf_decode(PyObject *data)
   if ( pos != n || !(got[nk - 1] = PyLong_FromLongLong((long long)seq)) )
     goto fail;
   /* the dict, its keys in the sender's order */
-  if ( !(d = _PyDict_NewPresized(nk)) )
+  if ( !(d = rf_dict(L, order, got)) )
     goto fail;
-  for(Py_ssize_t i = 0; i < nk; i++)
-  { unsigned k = order[i];
-    PyObject *key = k == 0 ? s_type : (Py_ssize_t)k == nk - 1 ? s_seq : L->f[k - 1].name;
-    if ( PyDict_SetItem(d, key, got[k]) < 0 )
-      goto fail;
-  }
   for(Py_ssize_t i = 0; i < nk; i++)
     Py_DECREF(got[i]);
   return d;
@@ -940,4 +937,55 @@ PyInit__oneway(void)
   if ( !one && !(one = PyLong_FromLong(1)) )
     return NULL;
   return PyModule_Create(&module);
+}
+
+
+/* -- the decoded frame's dict ---------------------------------------------- */
+
+/* per layout: the keys' order of the last frame decoded and the template
+   of its dicts (common/_dictlayout.h), or NULL */
+static struct
+{ unsigned char order[RF_MAX_FIELDS + 2];
+  PyObject *tmpl;
+} RF_DICT[RF_MAX_TYPES];
+
+/* rf_decode's dict of got[] (type 0, the fields 1..nf, seq nf + 1) with
+   its keys in `order`, the frame's: a copy of the layout's template filled
+   in when the order is the last frame's (the senders keep theirs), else
+   made by insertion, and its template made for the next one.  A new
+   reference, or NULL with the error set. */
+static PyObject *
+rf_dict(const rf_layout *L, const unsigned char *order, PyObject *const *got)
+{ Py_ssize_t nk = L->nf + 2, kind = L - RF;
+  PyObject *vals[RF_MAX_FIELDS + 2], *keys[RF_MAX_FIELDS + 2], *d = NULL;
+
+  for(Py_ssize_t i = 0; i < nk; i++)
+  { unsigned k = order[i];
+    keys[i] = k == 0 ? s_type : (Py_ssize_t)k == nk - 1 ? s_seq : L->f[k - 1].name;
+    vals[i] = got[k];
+  }
+  if ( RF_DICT[kind].tmpl && memcmp(RF_DICT[kind].order, order, (size_t)nk) == 0 )
+  { PyObject *t = Py_NewRef(RF_DICT[kind].tmpl);	/* held: another thread may replace it */
+    int rc = phx_dict_like(t, vals, nk, &d);
+    Py_DECREF(t);
+    if ( rc != 0 )
+      return d;
+  }
+  if ( !(d = _PyDict_NewPresized(nk)) )
+    return NULL;
+  for(Py_ssize_t i = 0; i < nk; i++)
+    if ( PyDict_SetItem(d, keys[i], vals[i]) < 0 )
+    { Py_DECREF(d);
+      return NULL;
+    }
+  if ( PHX_DICTLAYOUT )
+  { PyObject *t = phx_dict_template(keys, nk);
+    if ( !t )
+    { Py_DECREF(d);
+      return NULL;
+    }
+    memcpy(RF_DICT[kind].order, order, (size_t)nk);
+    Py_XSETREF(RF_DICT[kind].tmpl, t);
+  }
+  return d;
 }

@@ -67,6 +67,7 @@ static struct
   PyObject *sonar_lines;		/* sim.service._sonar_lines */
   long slice_ms;			/* bridge.client.SERVE_SLICE_MS */
   const csvrow_api *csv;
+  PyObject *sensors_tmpl, *sonar_tmpl;	/* their dicts' templates (common/_dictlayout.h), or NULL */
   int ready;
 } G;
 
@@ -84,6 +85,8 @@ static struct
 NAMES(DECL)
 #undef DECL
 static PyObject *one_int, *kw_started;		/* 1, ("_started",) */
+/* the sensors' and the sonar's keys, in the Python lines' order */
+static PyObject *sensors_keys[7], *sonar_keys[7];
 
 #define XDEC(o) do { Py_XDECREF(o); (o) = NULL; } while (0)
 
@@ -180,11 +183,17 @@ plain_log(PyObject *g, PyObject **buf, PyObject **raw)
   return 1;
 }
 
-/* the dict {keys[i]: vals[i]} in that order (a new reference) */
+/* the dict {keys[i]: vals[i]} in that order (a new reference): a copy of
+   tmpl (phx_dict_template of those keys, or NULL) filled in, or made by
+   insertion (common/_dictlayout.h) */
 static PyObject *
-dict_of(PyObject *const *keys, PyObject *const *vals, int n)
-{ PyObject *d = _PyDict_NewPresized(n);
-  if ( d == NULL )
+dict_of(PyObject *tmpl, PyObject *const *keys, PyObject *const *vals, int n)
+{ PyObject *d;
+  int rc = tmpl ? phx_dict_like(tmpl, vals, n, &d) : 0;
+
+  if ( rc != 0 )
+    return d;
+  if ( (d = _PyDict_NewPresized(n)) == NULL )
     return NULL;
   for(int i = 0; i < n; i++)
     if ( PyDict_SetItem(d, keys[i], vals[i]) < 0 )
@@ -441,15 +450,13 @@ step(PyObject *self, PyObject *ss)
   if ( (tick = GA(ss_tick, ss, s_tick)) == NULL || (cols = columns(o[O_PINGS])) == NULL
        || (depth = PyObject_GetItem(sens, s_depth)) == NULL )
     goto out;
-  { PyObject *k[7] = { s_type, s_tick, s_t, s_psi, s_r, s_depth, s_gyro_valid };
-    PyObject *v[7] = { s_sensors, tick, t, psi, r, depth, b ? Py_True : Py_False };
-    if ( (sensors = dict_of(k, v, 7)) == NULL )
+  { PyObject *v[7] = { s_sensors, tick, t, psi, r, depth, b ? Py_True : Py_False };
+    if ( (sensors = dict_of(G.sensors_tmpl, sensors_keys, v, 7)) == NULL )
       goto out;
   }
-  { PyObject *k[7] = { s_type, s_tick, s_t, s_ping_t, s_ping_bearing, s_ping_range, s_ping_psi };
-    PyObject *v[7] = { s_sonar, tick, t, PyTuple_GET_ITEM(cols, 0), PyTuple_GET_ITEM(cols, 1),
+  { PyObject *v[7] = { s_sonar, tick, t, PyTuple_GET_ITEM(cols, 0), PyTuple_GET_ITEM(cols, 1),
 		       PyTuple_GET_ITEM(cols, 2), PyTuple_GET_ITEM(cols, 3) };
-    if ( (sonar = dict_of(k, v, 7)) == NULL || (passed = PyTuple_Pack(1, sonar)) == NULL )
+    if ( (sonar = dict_of(G.sonar_tmpl, sonar_keys, v, 7)) == NULL || (passed = PyTuple_Pack(1, sonar)) == NULL )
       goto out;
   }
   if ( (handed = GA(ss__handed, ss, s__handed)) == NULL )
@@ -667,6 +674,14 @@ PyInit__ringtick(void)
   if ( !kw_started && !(kw_started = Py_BuildValue("(s)", "_started")) )
     return NULL;
   if ( !one_int && !(one_int = PyLong_FromLong(1)) )
+    return NULL;
+  { PyObject *sk[7] = { s_type, s_tick, s_t, s_psi, s_r, s_depth, s_gyro_valid };
+    PyObject *ok[7] = { s_type, s_tick, s_t, s_ping_t, s_ping_bearing, s_ping_range, s_ping_psi };
+    memcpy(sensors_keys, sk, sizeof sk);
+    memcpy(sonar_keys, ok, sizeof ok);
+  }
+  if ( PHX_DICTLAYOUT && !G.sensors_tmpl
+       && (!(G.sensors_tmpl = phx_dict_template(sensors_keys, 7)) || !(G.sonar_tmpl = phx_dict_template(sonar_keys, 7))) )
     return NULL;
   return PyModule_Create(&module);
 }

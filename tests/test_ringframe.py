@@ -10,6 +10,7 @@ import math
 import os
 import random
 import struct
+import sys
 
 import orjson
 import pytest
@@ -462,3 +463,53 @@ def test_receive_takes_binary_frames_as_the_python_paths_do():
         rec = svcs[0][1]
         assert {r[0] for r in rec} >= {"got", "refused"}
         assert counts["handled"] > 300 and counts["declined"] > 300, counts
+
+
+@compiled
+def test_frames_decoded_again_are_new_dicts_the_same_as_the_python():
+    """A frame's dict is a copy of its layout's template filled in when its
+    keys' order is the last frame's (common/_dictlayout.h): each decode of
+    the same frame, and of frames whose orders change and come back, gives a
+    dict of its own, the same as the reference's (keys' order, values' types
+    and bits), held by the collector exactly when the reference is (a list
+    among its values)."""
+    import gc
+    rng = random.Random(2117)
+    frames = []
+    for t in ringframe.RING_TYPES:
+        m = valid(rng, t)
+        frames += [ringframe.encode(m, 3), ringframe.encode(shuffled(rng, m), 4)]
+    frames += [ringframe.encode({**m, "seq": 7}, 5) for m in [valid(rng, "sensors")]]
+    seen = []
+    for i in range(4000):
+        data = frames[i % len(frames)] if i < 2000 else rng.choice(frames)
+        d, py = C.frame_decode(data), ringframe.decode(data)
+        assert _same(d, py), data
+        assert gc.is_tracked(d) == gc.is_tracked(py), data
+        assert all(d is not s for s in seen)
+        d["type"] = "changed"                           # a dict of its own: the next is not
+        d["extra"] = 1
+        seen = seen[-3:] + [d]
+    again = C.frame_decode(frames[0])
+    assert again["type"] == ringframe.decode(frames[0])["type"] and "extra" not in again
+
+
+@compiled
+def test_decoded_frames_leave_no_references():
+    import gc
+    from compiled_helpers import assert_no_objects_left
+    rng = random.Random(4)
+    frames = [ringframe.encode(valid(rng, t), 1) for t in ringframe.RING_TYPES]
+    frames += [ringframe.encode(shuffled(rng, valid(rng, t)), 2) for t in ringframe.RING_TYPES]
+    names = {n for t in ringframe.RING_TYPES for n in SCHEMA.types[t]["fields"]} | {"type", "seq"}
+    names = [sys.intern(n) for n in names]
+
+    def run(n):
+        for i in range(n):
+            C.frame_decode(frames[i % len(frames)])
+            C.frame_decode(frames[(i * 7) % len(frames)])
+    run(100)
+    gc.collect()
+    refs = [sys.getrefcount(n) for n in names]
+    assert_no_objects_left(run, 3000)
+    assert [sys.getrefcount(n) for n in names] == refs
