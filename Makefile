@@ -143,13 +143,13 @@ $(SCHEMACHECK): bridge/_schemacheck.c $(STAMP)
 $(ZMQIO): bridge/_zmqio.c bridge/_zmqio_api.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ bridge/_zmqio.c -I"$(PYINC)" -ldl
 
-$(ONEWAY): bridge/_oneway.c bridge/_zmqio_api.h bridge/_service_capi.h common/_dictlayout.h $(STAMP)
+$(ONEWAY): bridge/_oneway.c bridge/_zmqio_api.h bridge/_service_capi.h common/_attrcache.h common/_dictlayout.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ bridge/_oneway.c -I"$(PYINC)"
 
-$(REQREP): bridge/_reqrep.c bridge/_zmqio_api.h bridge/_service_capi.h $(STAMP)
+$(REQREP): bridge/_reqrep.c bridge/_zmqio_api.h bridge/_service_capi.h common/_attrcache.h common/_dictlayout.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ bridge/_reqrep.c -I"$(PYINC)"
 
-$(RINGTICK): sim/_ringtick.c sim/_csvrow_api.h sim/_steptail.h common/_capi.h common/_attrcache.h common/_dictlayout.h $(STAMP)
+$(RINGTICK): sim/_ringtick.c sim/_csvrow_api.h sim/_steptail.h sim/_worldtime.h common/_capi.h common/_attrcache.h common/_dictlayout.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ sim/_ringtick.c -I"$(PYINC)"
 
 $(CSVROW): sim/_csvrow.cc sim/_csvrow_api.h common/_shortest.h common/_ryu_tables.h $(STAMP)
@@ -164,7 +164,7 @@ $(LAW): execution/_law.c common/_capi.h $(STAMP)
 $(TACT): tactical/_tact.c tactical/_sample_api.h tactical/_path.h common/_capi.h common/_pymath.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ tactical/_tact.c -I"$(PYINC)" -lm
 
-$(FUSED): engine/_fused.c engine/_inproc_capi.h common/_attrcache.h common/_dictlayout.h common/_capi.h sim/_csvrow_api.h sim/_steptail.h $(STAMP)
+$(FUSED): engine/_fused.c engine/_inproc_capi.h sim/_worldtime.h common/_attrcache.h common/_dictlayout.h common/_capi.h sim/_csvrow_api.h sim/_steptail.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ engine/_fused.c -I"$(PYINC)" -lm
 
 $(HELD): engine/_held.c engine/_inproc_capi.h common/_attrcache.h common/_dictlayout.h common/_capi.h $(STAMP)
@@ -173,7 +173,7 @@ $(HELD): engine/_held.c engine/_inproc_capi.h common/_attrcache.h common/_dictla
 $(FIT): tactical/_fit.c tactical/_sample_api.h tactical/_path.h common/_capi.h common/_pymath.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ tactical/_fit.c -I"$(PYINC)" -lm
 
-$(XCHG): tactical/_xchg.c bridge/_service_capi.h $(STAMP)
+$(XCHG): tactical/_xchg.c bridge/_service_capi.h common/_attrcache.h common/_dictlayout.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ tactical/_xchg.c -I"$(PYINC)"
 
 lib: $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(REQREP) $(CSVROW) $(RINGTICK) $(PREDICTOR) $(LAW) $(TACT) $(FIT) $(FUSED) $(HELD) $(XCHG)

@@ -124,6 +124,13 @@ static unsigned char *RF_BUF;		/* max_bytes, for rf_encode */
 
 static PyObject *rf_dict(const rf_layout *L, const unsigned char *order, PyObject *const *got);
 
+/* the attribute reads and writes of receive and send, each a site of
+   common/_attrcache.h (obj.name as the interpreter's specialised bytecode
+   reads it; the generic lookup for anything else) */
+enum { AT_SVC_SCHEMA, AT_SVC_HANDLERS, AT_SVC_ATTACHABLE, AT_SVC_LAST_SEQ, AT_SVC_HANDLED, AT_SVC_HANDLED_SET,
+       AT_SND_SCHEMA, AT_SND_LAYOUT, AT_SND_SOCK, AT_SOCK_UNDERLYING, AT_SND_LAST_SEQ, AT_SND_LAST_SEQ_SET, AT_N };
+static phx_attr_site AT[AT_N];
+
 static PyObject *
 rf_decode(PyObject *data)
 { const unsigned char *p = (const unsigned char *)PyBytes_AS_STRING(data), *order;
@@ -610,10 +617,11 @@ recv_check(PyObject *service, PyObject *frames, Recv *r)
   /* the usual frames: [identity, ONEWAY, message] or [identity, ONEWAY, message, ATTACHED, ...] */
   if ( !svc_bytes_eq(f[1], G.oneway) || svc_bytes_eq(f[2], G.attached) || (n > 3 && !svc_bytes_eq(f[3], G.attached)) )
     return 0;
-  if ( !svc_usual_schema(service, s_schema, G.schema) )
+  if ( !svc_usual_schema_at(&AT[AT_SVC_SCHEMA], service, s_schema, G.schema) )
     return 0;
-  if ( !(r->handlers = svc_dict_attr(service, s_handlers)) || !(r->attachable = svc_dict_attr(service, s_attachable))
-       || !(r->last_seq = svc_dict_attr(service, s_last_seq_map)) )
+  if ( !(r->handlers = svc_dict_attr_at(&AT[AT_SVC_HANDLERS], service, s_handlers))
+       || !(r->attachable = svc_dict_attr_at(&AT[AT_SVC_ATTACHABLE], service, s_attachable))
+       || !(r->last_seq = svc_dict_attr_at(&AT[AT_SVC_LAST_SEQ], service, s_last_seq_map)) )
     return 0;
   if ( !(r->msg = decode_usual(f[2])) )
     return 0;
@@ -731,8 +739,8 @@ receive(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   }
   if ( !(r.pending = new_pending(r.envelope, r.seq, r.type, r.attached, r.passed)) )
     goto error;
-  if ( svc_run_handler(service, r.handler, r.msg, r.pending, G.defer, s_handler_failed, s_handled, one, s_reply,
-		       &r.result) < 0 )
+  if ( svc_run_handler_at(&AT[AT_SVC_HANDLED], service, r.handler, r.msg, r.pending, G.defer, s_handler_failed,
+			  s_handled, one, s_reply, &r.result) < 0 )
     goto error;
   recv_clear(&r);
   Py_RETURN_TRUE;
@@ -795,10 +803,10 @@ send(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
        || !(PyList_CheckExact(attach) || PyTuple_CheckExact(attach))
        || !(PyList_CheckExact(passed) || PyTuple_CheckExact(passed)) )
     DECLINE();
-  if ( !svc_usual_schema(sender, s_schema, G.schema) )
+  if ( !svc_usual_schema_at(&AT[AT_SND_SCHEMA], sender, s_schema, G.schema) )
     DECLINE();
   { /* sender.layout: the ring's services agreed on binary frames (ring_frames) */
-    PyObject *lay = RF_N ? PyObject_GetAttr(sender, s_layout) : NULL;
+    PyObject *lay = RF_N ? phx_ga(&AT[AT_SND_LAYOUT], sender, s_layout) : NULL;
     if ( !lay )
       PyErr_Clear();
     binary = lay == Py_True;
@@ -820,19 +828,19 @@ send(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     }
   }
   /* everything made: send as wire.send_frames does (errors are pyzmq's) */
-  if ( !(sock = PyObject_GetAttr(sender, s_sock)) || !(und = PyObject_GetAttr(sock, s_underlying))
+  if ( !(sock = phx_ga(&AT[AT_SND_SOCK], sender, s_sock)) || !(und = phx_ga(&AT[AT_SOCK_UNDERLYING], sock, s_underlying))
        || G.zmq->handle(und, &handle) < 0 )
     goto error;
   if ( G.zmq->send(handle, &PyList_GET_ITEM(frames, 0), PyList_GET_SIZE(frames), 1) < 0 )
     goto error;
   { /* if seq > self.last_seq: self.last_seq = seq */
-    PyObject *last = PyObject_GetAttr(sender, s_last_seq);
+    PyObject *last = phx_ga(&AT[AT_SND_LAST_SEQ], sender, s_last_seq);
     int gt;
     if ( !last )
       goto error;
     gt = PyObject_RichCompareBool(seq, last, Py_GT);
     Py_DECREF(last);
-    if ( gt < 0 || (gt && PyObject_SetAttr(sender, s_last_seq, seq) < 0) )
+    if ( gt < 0 || (gt && phx_sa(&AT[AT_SND_LAST_SEQ_SET], sender, s_last_seq, seq) < 0) )
       goto error;
   }
   rc = 0;

@@ -19,6 +19,7 @@
 #include <string.h>
 #include <time.h>
 #include <structmember.h>
+#include "../common/_attrcache.h"
 
 /* Interned names, made once at module init: each module lists its own. */
 typedef struct { PyObject **p; const char *s; } svc_name;
@@ -158,11 +159,26 @@ svc_dumps_usual(PyObject *m, PyObject *dumps, Py_ssize_t max_bytes)
   return data;
 }
 
+/* obj.name (a new reference, or NULL with the error) and obj.name = v (0,
+   or -1 with the error) through an attribute site (common/_attrcache.h),
+   or the generic lookup when site is NULL.  The *_at functions below take
+   a site for each read or write (bridge/_oneway.c's); the functions without
+   one are theirs with NULL (bridge/_reqrep.c's). */
+static inline PyObject *
+svc_ga(phx_attr_site *site, PyObject *obj, PyObject *name)
+{ return site != NULL ? phx_ga(site, obj, name) : PyObject_GetAttr(obj, name);
+}
+
+static inline int
+svc_sa(phx_attr_site *site, PyObject *obj, PyObject *name, PyObject *v)
+{ return site != NULL ? phx_sa(site, obj, name, v) : PyObject_SetAttr(obj, name, v);
+}
+
 /* an attribute of `obj` that must be an exact dict: a new reference, or
    NULL, no exception set */
 static inline PyObject *
-svc_dict_attr(PyObject *obj, PyObject *name)
-{ PyObject *d = PyObject_GetAttr(obj, name);
+svc_dict_attr_at(phx_attr_site *site, PyObject *obj, PyObject *name)
+{ PyObject *d = svc_ga(site, obj, name);
 
   if ( d && PyDict_CheckExact(d) )
     return d;
@@ -171,17 +187,27 @@ svc_dict_attr(PyObject *obj, PyObject *name)
   return NULL;
 }
 
+static inline PyObject *
+svc_dict_attr(PyObject *obj, PyObject *name)
+{ return svc_dict_attr_at(NULL, obj, name);
+}
+
 /* 1 when obj.schema (s_schema) is `schema` (bridge.schema.SCHEMA), else 0
    (no exception) */
 static inline int
-svc_usual_schema(PyObject *obj, PyObject *s_schema, PyObject *schema)
-{ PyObject *s = PyObject_GetAttr(obj, s_schema);
+svc_usual_schema_at(phx_attr_site *site, PyObject *obj, PyObject *s_schema, PyObject *schema)
+{ PyObject *s = svc_ga(site, obj, s_schema);
   int same = s == schema;
 
   Py_XDECREF(s);
   if ( !s )
     PyErr_Clear();
   return same;
+}
+
+static inline int
+svc_usual_schema(PyObject *obj, PyObject *s_schema, PyObject *schema)
+{ return svc_usual_schema_at(NULL, obj, s_schema, schema);
 }
 
 /* -- Pending --------------------------------------------------------------- */
@@ -351,9 +377,9 @@ svc_handler_failed(PyObject *service, PyObject *s_handler_failed, PyObject *msg,
    (`one` is the int 1), then service.reply(pending, result) (s_reply)
    unless it is `defer` (DEFER); 0, or -1 with the error set */
 static inline int
-svc_handled(PyObject *service, PyObject *pending, PyObject *result, PyObject *defer, PyObject *s_handled,
-	    PyObject *one, PyObject *s_reply)
-{ PyObject *h = PyObject_GetAttr(service, s_handled), *h1;
+svc_handled_at(phx_attr_site handled[2], PyObject *service, PyObject *pending, PyObject *result, PyObject *defer,
+	       PyObject *s_handled, PyObject *one, PyObject *s_reply)
+{ PyObject *h = svc_ga(handled ? &handled[0] : NULL, service, s_handled), *h1;
   int rc;
 
   if ( !h )
@@ -362,7 +388,7 @@ svc_handled(PyObject *service, PyObject *pending, PyObject *result, PyObject *de
   Py_DECREF(h);
   if ( !h1 )
     return -1;
-  rc = PyObject_SetAttr(service, s_handled, h1);
+  rc = svc_sa(handled ? &handled[1] : NULL, service, s_handled, h1);
   Py_DECREF(h1);
   if ( rc < 0 )
     return -1;
@@ -380,15 +406,23 @@ svc_handled(PyObject *service, PyObject *pending, PyObject *result, PyObject *de
    and what follows it: its answer in *result (a new reference, the
    caller's to release), counted and replied to by svc_handled; or, when it
    raised, *result NULL and svc_handler_failed's answer.  0, or -1 with the
-   error set. */
+   error set.  handled: the sites of service.handled's read and write, or NULL. */
 static inline int
-svc_run_handler(PyObject *service, PyObject *handler, PyObject *msg, PyObject *pending, PyObject *defer,
-		PyObject *s_handler_failed, PyObject *s_handled, PyObject *one, PyObject *s_reply, PyObject **result)
+svc_run_handler_at(phx_attr_site handled[2], PyObject *service, PyObject *handler, PyObject *msg, PyObject *pending,
+		   PyObject *defer, PyObject *s_handler_failed, PyObject *s_handled, PyObject *one, PyObject *s_reply,
+		   PyObject **result)
 { PyObject *ha[2] = { msg, pending };
 
   if ( !(*result = PyObject_Vectorcall(handler, ha, 2, NULL)) )
     return svc_handler_failed(service, s_handler_failed, msg, pending);
-  return svc_handled(service, pending, *result, defer, s_handled, one, s_reply);
+  return svc_handled_at(handled, service, pending, *result, defer, s_handled, one, s_reply);
+}
+
+static inline int
+svc_run_handler(PyObject *service, PyObject *handler, PyObject *msg, PyObject *pending, PyObject *defer,
+		PyObject *s_handler_failed, PyObject *s_handled, PyObject *one, PyObject *s_reply, PyObject **result)
+{ return svc_run_handler_at(NULL, service, handler, msg, pending, defer, s_handler_failed, s_handled, one, s_reply,
+			    result);
 }
 
 #endif

@@ -1,8 +1,8 @@
 /* Small helpers shared by the project's CPython extensions (sim/_world.c,
    sim/_ringtick.c, execution/_law.c, execution/_predictor.c, tactical/_tact.c,
    tactical/_fit.c, engine/_fused.c and engine/_held.c): one home for the
-   number conversion, the angle wrap, the small sort and an attribute's
-   identity check that they need, so that all of them do them as the Python
+   number conversion, the angle wrap, the small sort, an attribute's
+   identity check and the cost clocks that they need, so that all of them do them as the Python
    code does.  Include after <Python.h> and <math.h>; everything here is
    static inline. */
 
@@ -20,6 +20,59 @@ phx_attr_is(PyObject *obj, PyObject *name, PyObject *want)
   int is = v == want;
   Py_DECREF(v);
   return is;
+}
+
+/* The cost clocks: time.perf_counter() and time.monotonic() read as those
+   functions read them on CPython 3.11 (_PyTime_GetPerfCounter or
+   _PyTime_GetMonotonicClock, then _PyTime_AsSecondsDouble: the same
+   double), without the call and the float object, when the clock a module
+   was given is that function itself (phx_clock_kind); any other clock, or
+   another version (its private clock functions were renamed), is called. */
+#if PY_VERSION_HEX < 0x030C0000
+#define PHX_NATIVE_PERF_COUNTER 1
+#else
+#define PHX_NATIVE_PERF_COUNTER 0
+#endif
+
+enum { PHX_CLOCK_CALL, PHX_CLOCK_PERF_COUNTER, PHX_CLOCK_MONOTONIC };
+
+/* how fn is read: PHX_CLOCK_PERF_COUNTER or _MONOTONIC when it is
+   time.perf_counter or time.monotonic (and they can be read natively),
+   else PHX_CLOCK_CALL; -1 with an error */
+static inline int
+phx_clock_kind(PyObject *fn)
+{ PyObject *time = PyImport_ImportModule("time"), *pc, *mo;
+  int kind;
+
+  if ( time == NULL )
+    return -1;
+  pc = PyObject_GetAttrString(time, "perf_counter");
+  mo = pc ? PyObject_GetAttrString(time, "monotonic") : NULL;
+  Py_DECREF(time);
+  kind = mo == NULL ? -1 : !PHX_NATIVE_PERF_COUNTER ? PHX_CLOCK_CALL : fn == pc ? PHX_CLOCK_PERF_COUNTER
+       : fn == mo ? PHX_CLOCK_MONOTONIC : PHX_CLOCK_CALL;
+  Py_XDECREF(pc);
+  Py_XDECREF(mo);
+  return kind;
+}
+
+/* fn() as a double, fn read as phx_clock_kind said (-1.0 with an error) */
+static inline double
+phx_clock_s(PyObject *fn, int kind)
+{
+#if PHX_NATIVE_PERF_COUNTER
+  if ( kind == PHX_CLOCK_PERF_COUNTER )
+    return _PyTime_AsSecondsDouble(_PyTime_GetPerfCounter());
+  if ( kind == PHX_CLOCK_MONOTONIC )
+    return _PyTime_AsSecondsDouble(_PyTime_GetMonotonicClock());
+#endif
+  (void)kind;
+  PyObject *v = PyObject_CallNoArgs(fn);
+  if ( v == NULL )
+    return -1.0;
+  double x = PyFloat_AsDouble(v);
+  Py_DECREF(v);
+  return x;
 }
 
 /* math's error for a domain fault (math.fmod of an infinity, math.cos of

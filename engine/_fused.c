@@ -72,6 +72,7 @@
 #include "../sim/_csvrow_api.h"
 #include "../sim/_steptail.h"	/* item, set_item and the world's rest of the tick */
 #include "_inproc_capi.h"	/* and _attrcache.h */
+#include "../sim/_worldtime.h"
 
 /* -- references held by a Tick ----------------------------------------- */
 
@@ -120,8 +121,8 @@ typedef struct
   unsigned long long fused_ticks;	/* ticks this object did (saturates) */
   unsigned long long python_ticks;	/* ticks it left to the Python (saturates) */
   int ready;				/* Tick_init has filled every reference */
-  int clock_native;			/* the clock is time.perf_counter (see clock_s) */
-  int monotonic_native;			/* the group's clock is time.monotonic (see monotonic_s) */
+  int clock_native;			/* how the clock is read (phx_clock_kind, common/_capi.h) */
+  int monotonic_native;			/* how the group's clock is read (phx_clock_kind) */
   PyObject *nav_fields;			/* the nav key itemgetter's fields (a tuple of str), or NULL */
   PyObject *loop;			/* Tick.loop: what the world's loop calls in place of step (None, or run) */
   unsigned int received_tag;		/* Received's version tag when found plain, or 0 (see received_new) */
@@ -213,27 +214,9 @@ next_seq(phx_attr_site *site, PyObject *client)
    _PyTime_AsSecondsDouble: the same double), without the call and the float
    object; the values are used only as doubles (cost_s's differences, the
    wall_first / wall_last floats made of them). */
-/* CPython 3.11's private clock functions (cpython/pytime.h); later versions
-   renamed them, and there every clock is called as a function */
-#if PY_VERSION_HEX < 0x030C0000
-#define PHX_NATIVE_PERF_COUNTER 1
-#else
-#define PHX_NATIVE_PERF_COUNTER 0
-#endif
-
 static double
 clock_s(Tick *self)
-{
-#if PHX_NATIVE_PERF_COUNTER
-  if ( self->clock_native )
-    return _PyTime_AsSecondsDouble(_PyTime_GetPerfCounter());
-#endif
-  PyObject *v = PyObject_CallNoArgs(self->r[R_clock]);
-  if ( v == NULL )
-    return -1.0;
-  double x = PyFloat_AsDouble(v);
-  Py_DECREF(v);
-  return x;
+{ return phx_clock_s(self->r[R_clock], self->clock_native);
 }
 
 /* time.monotonic(), the clock of bridge.inproc.Group.poll's zero-timeout
@@ -242,36 +225,15 @@ clock_s(Tick *self)
    when the group's clock is time.monotonic itself; else called. */
 static double
 monotonic_s(Tick *self)
-{
-#if PHX_NATIVE_PERF_COUNTER
-  if ( self->monotonic_native )
-    return _PyTime_AsSecondsDouble(_PyTime_GetMonotonicClock());
-#endif
-  PyObject *v = PyObject_CallNoArgs(self->r[R_monotonic]);
-  if ( v == NULL )
-    return -1.0;
-  double x = PyFloat_AsDouble(v);
-  Py_DECREF(v);
-  return x;
+{ return phx_clock_s(self->r[R_monotonic], self->monotonic_native);
 }
 
-/* world.t_s (new reference): sim.world.World.t_s is a property whose
-   getter reads `self._t_now if self._core is None else self._core.t_now`;
-   when the world's type still has that property (r[R_t_s_prop], the one
-   engine/fused.py found on World; a property is a data descriptor, so no
-   instance attribute can hide it), the same two reads are made here without
-   the getter's Python frame; anything else is read as world.t_s. */
+/* world.t_s (new reference): without the getter's frame while World.t_s is
+   the property engine/fused.py found plain (r[R_t_s_prop]; sim/_worldtime.h) */
 static PyObject *
 world_t_s(Tick *self, PyObject *w)
-{ PyObject *prop = self->r[R_t_s_prop];
-  if ( prop == Py_None || _PyType_Lookup(Py_TYPE(w), s_t_s) != prop )
-    return PyObject_GetAttr(w, s_t_s);
-  PyObject *core = GA(w__core, w, s__core);
-  if ( core == NULL )
-    return NULL;
-  PyObject *t = core == Py_None ? GA(w__t_now, w, s__t_now) : PyObject_GetAttr(core, s_t_now);
-  Py_DECREF(core);
-  return t;
+{ PyObject *names[WT_NAMES] = { s_t_s, s__core, s__t_now, s_t_now };
+  return sim_world_t_s(w, self->r[R_t_s_prop], &self->at[S_w__core], &self->at[S_w__t_now], names);
 }
 
 /* bridge.inproc.Received(msg) (new reference).  When engine/fused.py found
@@ -1496,21 +1458,9 @@ Tick_init(Tick *self, PyObject *args, PyObject *kwds)
 	 PyType_HasFeature(tp, Py_TPFLAGS_VALID_VERSION_TAG) )
       self->received_tag = tp->tp_version_tag;
   }
-  { PyObject *time = PyImport_ImportModule("time"), *pc = NULL;
-    if ( time == NULL || (pc = PyObject_GetAttrString(time, "perf_counter")) == NULL )
-    { Py_XDECREF(time);
-      return -1;
-    }
-    self->clock_native = PHX_NATIVE_PERF_COUNTER && self->r[R_clock] == pc;
-    Py_DECREF(pc);
-    if ( (pc = PyObject_GetAttrString(time, "monotonic")) == NULL )
-    { Py_DECREF(time);
-      return -1;
-    }
-    self->monotonic_native = PHX_NATIVE_PERF_COUNTER && self->r[R_monotonic] == pc;
-    Py_DECREF(pc);
-    Py_DECREF(time);
-  }
+  if ( (self->clock_native = phx_clock_kind(self->r[R_clock])) < 0
+       || (self->monotonic_native = phx_clock_kind(self->r[R_monotonic])) < 0 )
+    return -1;
   /* the nav key's fields, when it is an operator.itemgetter of 2 to
      MAX_NAV_KEY str (it then makes a tuple of them; see nav_key_values) */
   Py_CLEAR(self->nav_fields);

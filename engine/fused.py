@@ -114,29 +114,11 @@ def _log_writes(ss) -> dict:
             "sonar_buf": ss.sonar_log._lines}
 
 
-def _t_s_reads(self):
-    """What engine/_fused.c's ``world_t_s`` reads in place of `World.t_s`'s getter."""
-    return self._t_now if self._core is None else self._core.t_now
-
-
 def _world_t_s():
-    """`sim.world.World.t_s` when it is a read-only property whose getter
-    does what engine/_fused.c's ``world_t_s`` does without calling it (the
-    same instructions as `_t_s_reads`); else None, and the tick reads
-    ``world.t_s``."""
-    import dis
-    from sim.world import World
-    prop = World.__dict__.get("t_s")
-    if type(prop) is not property or prop.fset is not None or prop.fdel is not None:
-        return None
-
-    def steps(fn):
-        return [(i.opname, i.argval) for i in dis.get_instructions(fn) if i.opname not in ("RESUME", "NOP")]
-    try:
-        same = steps(prop.fget) == steps(_t_s_reads)
-    except TypeError:                   # a getter that is not a Python function
-        same = False
-    return prop if same else None
+    """`sim.world.World.t_s` when engine/_fused.c's ``world_t_s`` may read it
+    without its getter (`sim.world.plain_t_s`), else None."""
+    from sim.world import plain_t_s
+    return plain_t_s()
 
 
 def _received_init(self, msg):

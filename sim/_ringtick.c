@@ -50,6 +50,7 @@
 #include "../common/_attrcache.h"
 #include "_csvrow_api.h"
 #include "_steptail.h"
+#include "_worldtime.h"
 
 /* what init() is given, once (sim/service.py) */
 static struct
@@ -59,12 +60,14 @@ static struct
   PyObject *service_type, *handle_frames;	/* bridge.service.Service and its handle_frames */
   PyObject *linelog_type;		/* sim.csvrow.LineLog */
   PyObject *clock, *monotonic;		/* time.perf_counter (sim.service._clock), time.monotonic */
+  int clock_kind, monotonic_kind;	/* how each is read (phx_clock_kind, common/_capi.h) */
   PyObject *isfinite;			/* math.isfinite */
   PyObject *zmq_poll, *recv;		/* bridge.wire.zmq_poll, bridge.wire.recv_frames */
   PyObject *recv_c;			/* bridge._zmqio.recv_frames (of sock.underlying), or None */
   PyObject *oneway;			/* bridge.oneway: its receive and send, read at each tick (None: Python) */
   PyObject *truth_cols, *report_cols;	/* sim.service._TRUTH_COLUMNS, _REPORT_COLUMNS */
   PyObject *sonar_lines;		/* sim.service._sonar_lines */
+  PyObject *t_s_prop;			/* World.t_s when sim.world.plain_t_s() found it plain, or None */
   long slice_ms;			/* bridge.client.SERVE_SLICE_MS */
   const csvrow_api *csv;
   PyObject *sensors_tmpl, *sonar_tmpl;	/* their dicts' templates (common/_dictlayout.h), or NULL */
@@ -79,7 +82,8 @@ static struct
   X(_encode) X(_ring_seq) X(peer_timeout_s) X(_ring_got) X(_ring_error) X(stopping) X(sock) \
   X(_pollin) X(closed) X(underlying) X(_ring_wait) X(wall_first) X(set_head) X(mode) X(center) X(width) \
   X(step) X(truth) X(phase) X(v_ls) X(v_rs) X(v_blr) X(v_slr) X(v_vert) X(contact_log) \
-  X(report_contacts) X(send) X(receive) X(wall_last) X(cost_s) X(end) X(max_sim_time_s) X(check_end)
+  X(report_contacts) X(send) X(receive) X(wall_last) X(cost_s) X(end) X(max_sim_time_s) X(check_end) \
+  X(_core) X(_t_now) X(t_now)
 
 #define DECL(n) static PyObject *s_##n;
 NAMES(DECL)
@@ -99,7 +103,8 @@ static PyObject *sensors_keys[7], *sonar_keys[7];
   X(ss_world) X(ss_tick) X(ss__handed) X(ss__ring_seq) X(ss_peer_timeout_s) X(ss__ring_got) \
   X(ss__ring_error) X(ss_wall_first) X(ss_wall_last) X(ss_cost_s) X(ss_max_sim_time_s) \
   X(svc_oneway_shortcut) X(svc_oneway_compiled) X(svc_sock) X(svc__pollin) X(svc_stopping) \
-  X(sock_closed) X(sock_underlying) X(ring__seq) X(log__lines) X(log__raw_write) X(w_contact_log)
+  X(sock_closed) X(sock_underlying) X(ring__seq) X(log__lines) X(log__raw_write) X(w_contact_log) \
+  X(w__core) X(w__t_now)
 #define SITE_ENUM(n) S_##n,
 enum { SITES(SITE_ENUM) N_SITES };
 #undef SITE_ENUM
@@ -109,6 +114,14 @@ static phx_attr_site at[N_SITES];
 #define SA(site, obj, name, v) phx_sa(&at[S_##site], (obj), (name), (v))
 #define GA_TRUE(site, obj, name) phx_ga_true(&at[S_##site], (obj), (name))
 #define GA_IS(site, obj, name, want) phx_ga_is(&at[S_##site], (obj), (name), (want))
+
+/* world.t_s (new reference): without the getter's frame while World.t_s is
+   G.t_s_prop (sim/_worldtime.h) */
+static PyObject *
+world_t_s(PyObject *w)
+{ PyObject *names[WT_NAMES] = { s_t_s, s__core, s__t_now, s_t_now };
+  return sim_world_t_s(w, G.t_s_prop, &at[S_w__core], &at[S_w__t_now], names);
+}
 
 /* mod.name for a plain module: its dict's entry when its type has no
    attribute of that name (what the generic lookup then finds), else the
@@ -125,13 +138,34 @@ module_attr(PyObject *mod, PyObject *name)
   return PyObject_GetAttr(mod, name);
 }
 
-/* obj's instance dict has `name` (1 / 0) */
+/* obj's instance dict has `name` (1 / 0; an error is left set).  A site
+   remembers the dict last found without it and that dict's version tag
+   (3.11's ma_version_tag: a new one, from one counter, at each change of
+   any dict and for each new dict), so that the same dict unchanged is
+   answered 0 without the look-up. */
+typedef struct
+{ PyObject *dict;			/* only compared, never read through */
+  uint64_t version;
+} own_site;
+
+static own_site own_sites[6];		/* the two logs' write and flush, the ring's send, handle_frames */
+
 static int
-own_attr(PyObject *obj, PyObject *name)
+own_attr(own_site *c, PyObject *obj, PyObject *name)
 { PyObject **dp = _PyObject_GetDictPtr(obj);
   if ( dp == NULL || *dp == NULL )
     return 0;
-  return PyDict_GetItemWithError(*dp, name) != NULL;
+#if PHX_DICTLAYOUT
+  if ( *dp == c->dict && ((PyDictObject *)*dp)->ma_version_tag == c->version )
+    return 0;
+#endif
+  if ( PyDict_GetItemWithError(*dp, name) != NULL )
+    return 1;
+  if ( !PyErr_Occurred() )
+  { c->dict = *dp;
+    c->version = ((PyDictObject *)*dp)->ma_version_tag;
+  }
+  return 0;
 }
 
 /* the type's attribute `name` is `want` (no instance attribute hides a
@@ -139,16 +173,6 @@ own_attr(PyObject *obj, PyObject *name)
 static int
 type_has(PyObject *obj, PyObject *name, PyObject *want)
 { return _PyType_Lookup(Py_TYPE(obj), name) == want;
-}
-
-static double
-clock_of(PyObject *fn)
-{ PyObject *v = PyObject_CallNoArgs(fn);
-  if ( v == NULL )
-    return -1.0;
-  double x = PyFloat_AsDouble(v);
-  Py_DECREF(v);
-  return x;
 }
 
 /* math.isfinite(x) (1 / 0; -1 with its error) */
@@ -167,8 +191,8 @@ is_finite(PyObject *x)
 /* a plain LineLog with its compiled buffer (engine.fused's csv_refs asks the
    same): its buffer and raw write as new references, 1; 0 if not (-1 error) */
 static int
-plain_log(PyObject *g, PyObject **buf, PyObject **raw)
-{ if ( (PyObject *)Py_TYPE(g) != G.linelog_type || own_attr(g, s_write) || own_attr(g, s_flush) )
+plain_log(PyObject *g, own_site *sites, PyObject **buf, PyObject **raw)
+{ if ( (PyObject *)Py_TYPE(g) != G.linelog_type || own_attr(&sites[0], g, s_write) || own_attr(&sites[1], g, s_flush) )
     return PyErr_Occurred() ? -1 : 0;
   if ( (*buf = GA(log__lines, g, s__lines)) == NULL )
     return -1;
@@ -226,7 +250,8 @@ ring_wait(PyObject *ss, PyObject *svc, PyObject *seq, PyObject *receive)
   if ( timeout == Py_None )
     deadline = Py_NewRef(Py_None);
   else					/* time.monotonic() + timeout, as the Python adds them */
-  { PyObject *now = PyObject_CallNoArgs(G.monotonic);
+  { double m = phx_clock_s(G.monotonic, G.monotonic_kind);
+    PyObject *now = m == -1.0 && PyErr_Occurred() ? NULL : PyFloat_FromDouble(m);
     if ( now == NULL )
       goto out;
     deadline = PyNumber_Add(now, timeout);
@@ -254,7 +279,7 @@ ring_wait(PyObject *ss, PyObject *svc, PyObject *seq, PyObject *receive)
     }
     wait_ms = G.slice_ms;
     if ( deadline != Py_None )
-    { double now = clock_of(G.monotonic), left;
+    { double now = phx_clock_s(G.monotonic, G.monotonic_kind), left;
       if ( now == -1.0 && PyErr_Occurred() )
 	goto out;
       left = dl - now;
@@ -333,12 +358,12 @@ usual(PyObject *ss, PyObject **o)
   if ( (o[O_RING] = GA(ss_ring, ss, s_ring)) == NULL )
     return -1;
   if ( (PyObject *)Py_TYPE(o[O_RING]) != G.sender_type || !type_has(o[O_RING], s_send, G.sender_send)
-       || own_attr(o[O_RING], s_send) )
+       || own_attr(&own_sites[4], o[O_RING], s_send) )
     return PyErr_Occurred() ? -1 : 0;
   if ( (o[O_SVC] = GA(ss_svc, ss, s_svc)) == NULL )
     return -1;
   if ( (PyObject *)Py_TYPE(o[O_SVC]) != G.service_type || !type_has(o[O_SVC], s_handle_frames, G.handle_frames)
-       || own_attr(o[O_SVC], s_handle_frames) )
+       || own_attr(&own_sites[5], o[O_SVC], s_handle_frames) )
     return PyErr_Occurred() ? -1 : 0;
   if ( (b = GA_TRUE(svc_oneway_shortcut, o[O_SVC], s_oneway_shortcut)) <= 0
        || (b = GA_TRUE(svc_oneway_compiled, o[O_SVC], s_oneway_compiled)) <= 0 )
@@ -351,13 +376,13 @@ usual(PyObject *ss, PyObject **o)
   { PyObject *tel = GA(ss_telemetry, ss, s_telemetry), *son;
     if ( tel == NULL )
       return -1;
-    b = plain_log(tel, &o[O_TBUF], &o[O_TRAW]);
+    b = plain_log(tel, &own_sites[0], &o[O_TBUF], &o[O_TRAW]);
     Py_DECREF(tel);
     if ( b <= 0 )
       return b;
     if ( (son = GA(ss_sonar_log, ss, s_sonar_log)) == NULL )
       return -1;
-    b = plain_log(son, &o[O_SBUF], &o[O_SRAW]);
+    b = plain_log(son, &own_sites[2], &o[O_SBUF], &o[O_SRAW]);
     Py_DECREF(son);
     if ( b <= 0 )
       return b;
@@ -374,7 +399,7 @@ usual(PyObject *ss, PyObject **o)
 	 || !isfinite(PyFloat_AS_DOUBLE(h)) )
       return 0;
   }
-  if ( (o[O_WORLD] = GA(ss_world, ss, s_world)) == NULL || (o[O_T] = PyObject_GetAttr(o[O_WORLD], s_t_s)) == NULL )
+  if ( (o[O_WORLD] = GA(ss_world, ss, s_world)) == NULL || (o[O_T] = world_t_s(o[O_WORLD])) == NULL )
     return -1;
   return 1;
 }
@@ -430,11 +455,11 @@ step(PyObject *self, PyObject *ss)
   PyObject *w = o[O_WORLD], *t = o[O_T], *svc = o[O_SVC], *ring = o[O_RING];
 
   /* -- the sensors and the sonar, one way to the execution level */
-  if ( (c0 = clock_of(G.clock)) == -1.0 && PyErr_Occurred() )
+  if ( (c0 = phx_clock_s(G.clock, G.clock_kind)) == -1.0 && PyErr_Occurred() )
     goto out;
   if ( (sens = PyObject_CallMethodNoArgs(w, s_sensors)) == NULL )
     goto out;
-  if ( (psi = PyObject_GetItem(sens, s_psi)) == NULL || (r = PyObject_GetItem(sens, s_r)) == NULL )
+  if ( (psi = item(sens, s_psi)) == NULL || (r = item(sens, s_r)) == NULL )
     goto out;
   /* a driver cannot put a non-finite reading on the wire: it flags it */
   if ( (b = is_finite(psi)) > 0 )
@@ -448,7 +473,7 @@ step(PyObject *self, PyObject *ss)
     Py_SETREF(r, Py_NewRef(psi));
   }
   if ( (tick = GA(ss_tick, ss, s_tick)) == NULL || (cols = columns(o[O_PINGS])) == NULL
-       || (depth = PyObject_GetItem(sens, s_depth)) == NULL )
+       || (depth = item(sens, s_depth)) == NULL )
     goto out;
   { PyObject *v[7] = { s_sensors, tick, t, psi, r, depth, b ? Py_True : Py_False };
     if ( (sensors = dict_of(G.sensors_tmpl, sensors_keys, v, 7)) == NULL )
@@ -489,7 +514,7 @@ step(PyObject *self, PyObject *ss)
     }
     XDEC(tmp);
   }
-  if ( (c1 = clock_of(G.clock)) == -1.0 && PyErr_Occurred() )
+  if ( (c1 = phx_clock_s(G.clock, G.clock_kind)) == -1.0 && PyErr_Occurred() )
     goto out;
 
   /* -- the head command back, with the actuators and the next nav */
@@ -503,7 +528,7 @@ step(PyObject *self, PyObject *ss)
   act = Py_NewRef(PyTuple_GET_ITEM(got, 1));
   if ( SA(ss__handed, ss, s__handed, PyTuple_GET_ITEM(got, 2)) < 0 )
     goto out;
-  if ( (c3 = clock_of(G.clock)) == -1.0 && PyErr_Occurred() )
+  if ( (c3 = phx_clock_s(G.clock, G.clock_kind)) == -1.0 && PyErr_Occurred() )
     goto out;
   if ( (b = GA_IS(ss_wall_first, ss, s_wall_first, Py_None)) < 0 )
     goto out;
@@ -553,7 +578,7 @@ step(PyObject *self, PyObject *ss)
   if ( b && (tmp = PyObject_CallMethodNoArgs(ss, s_report_contacts)) == NULL )
     goto out;
   XDEC(tmp);
-  if ( (c4 = clock_of(G.clock)) == -1.0 && PyErr_Occurred() )
+  if ( (c4 = phx_clock_s(G.clock, G.clock_kind)) == -1.0 && PyErr_Occurred() )
     goto out;
   if ( (tmp = PyFloat_FromDouble(c4)) == NULL || SA(ss_wall_last, ss, s_wall_last, tmp) < 0 )
     goto out;
@@ -573,7 +598,7 @@ step(PyObject *self, PyObject *ss)
   XDEC(tmp);
   { /* SimService.check_end, called when it has something to do */
     int end;
-    if ( (tmp = PyObject_GetItem(head, s_end)) == NULL || (end = PyObject_IsTrue(tmp)) < 0 )
+    if ( (tmp = item(head, s_end)) == NULL || (end = PyObject_IsTrue(tmp)) < 0 )
       goto out;
     XDEC(tmp);
     if ( !end )
@@ -581,7 +606,7 @@ step(PyObject *self, PyObject *ss)
       if ( cap == NULL )
 	goto out;
       if ( cap != Py_None )
-	end = (now = PyObject_GetAttr(w, s_t_s)) == NULL ? -1 : PyObject_RichCompareBool(now, cap, Py_GE);
+	end = (now = world_t_s(w)) == NULL ? -1 : PyObject_RichCompareBool(now, cap, Py_GE);
       Py_XDECREF(now);
       Py_DECREF(cap);
       if ( end < 0 )
@@ -609,14 +634,14 @@ init(PyObject *self, PyObject *args, PyObject *kw)
 { static char *kwlist[] = { "sim_type", "ring_wait", "sender_type", "sender_send", "service_type",
 			    "handle_frames", "linelog_type", "clock", "monotonic", "isfinite", "zmq_poll",
 			    "recv", "recv_c", "oneway", "truth_cols", "report_cols", "sonar_lines",
-			    "slice_ms", "csv_api", NULL };
-  PyObject *v[17], *cap;
+			    "slice_ms", "csv_api", "t_s_prop", NULL };
+  PyObject *v[17], *cap, *t_s_prop = Py_None;
   long ms;
 
   (void)self;
-  if ( !PyArg_ParseTupleAndKeywords(args, kw, "OOOOOOOOOOOOOOO!O!OlO:init", kwlist, &v[0], &v[1], &v[2], &v[3],
+  if ( !PyArg_ParseTupleAndKeywords(args, kw, "OOOOOOOOOOOOOOO!O!OlO|O:init", kwlist, &v[0], &v[1], &v[2], &v[3],
 				    &v[4], &v[5], &v[6], &v[7], &v[8], &v[9], &v[10], &v[11], &v[12], &v[13],
-				    &PyTuple_Type, &v[14], &PyTuple_Type, &v[15], &v[16], &ms, &cap) )
+				    &PyTuple_Type, &v[14], &PyTuple_Type, &v[15], &v[16], &ms, &cap, &t_s_prop) )
     return NULL;
   const csvrow_api *csv = PyCapsule_GetPointer(cap, CSVROW_API_NAME);
   if ( csv == NULL )
@@ -625,6 +650,9 @@ init(PyObject *self, PyObject *args, PyObject *kw)
   { PyErr_SetString(PyExc_ValueError, "sim._ringtick: init() slice_ms must not be negative");
     return NULL;
   }
+  int ck = phx_clock_kind(v[7]), mk = ck < 0 ? -1 : phx_clock_kind(v[8]);
+  if ( mk < 0 )
+    return NULL;
   PyObject **dst[17] = { &G.sim_type, &G.ring_wait, &G.sender_type, &G.sender_send, &G.service_type,
 			 &G.handle_frames, &G.linelog_type, &G.clock, &G.monotonic, &G.isfinite, &G.zmq_poll,
 			 &G.recv, &G.recv_c, &G.oneway, &G.truth_cols, &G.report_cols, &G.sonar_lines };
@@ -632,7 +660,10 @@ init(PyObject *self, PyObject *args, PyObject *kw)
      child runs it as __main__) binds its own objects: the last one wins */
   for(int i = 0; i < 17; i++)
     Py_XSETREF(*dst[i], Py_NewRef(v[i]));
+  Py_XSETREF(G.t_s_prop, Py_NewRef(t_s_prop));
   G.csv = csv;
+  G.clock_kind = ck;
+  G.monotonic_kind = mk;
   G.slice_ms = ms;
   G.ready = 1;
   Py_RETURN_NONE;
@@ -654,7 +685,7 @@ static PyMethodDef methods[] = {
   {"init", (PyCFunction)(void (*)(void))init, METH_VARARGS | METH_KEYWORDS,
    "init(sim_type=, ring_wait=, sender_type=, sender_send=, service_type=, handle_frames=, linelog_type=, "
    "clock=, monotonic=, isfinite=, zmq_poll=, recv=, recv_c=, oneway=, truth_cols=, report_cols=, "
-   "sonar_lines=, slice_ms=, csv_api=): the objects step uses (called again: the new ones)"},
+   "sonar_lines=, slice_ms=, csv_api=[, t_s_prop=]): the objects step uses (called again: the new ones)"},
   {"step", step, METH_O,
    "step(sim_service) -> True (the ring's usual tick done), or False (nothing changed: the Python lines)"},
   {NULL, NULL, 0, NULL}

@@ -797,3 +797,27 @@ class World:
             psi_meas = math.nan if self._gyro_fail_mode == "nan" else self._gyro_last[0]
         head.advance()
         return (t, bearing, rng_m, psi_meas)
+
+
+def _t_s_reads(self):
+    """What the compiled ticks read in place of `World.t_s`'s getter (sim/_worldtime.h)."""
+    return self._t_now if self._core is None else self._core.t_now
+
+
+def plain_t_s():
+    """`World.t_s` when it is a read-only property whose getter does what
+    sim/_worldtime.h's ``sim_world_t_s`` does without calling it (the same
+    instructions as `_t_s_reads`), for the compiled ticks (engine/_fused.c,
+    sim/_ringtick.c); else None, and they read ``world.t_s``."""
+    import dis
+    prop = World.__dict__.get("t_s")
+    if type(prop) is not property or prop.fset is not None or prop.fdel is not None:
+        return None
+
+    def steps(fn):
+        return [(i.opname, i.argval) for i in dis.get_instructions(fn) if i.opname not in ("RESUME", "NOP")]
+    try:
+        same = steps(prop.fget) == steps(_t_s_reads)
+    except TypeError:                   # a getter that is not a Python function
+        same = False
+    return prop if same else None
