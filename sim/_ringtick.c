@@ -17,9 +17,16 @@
         or, when that declines, to Service.handle_frames (a status, a ping,
         anything not usual).
 
-    The world's own calls stay calls of its methods (World.sensors, t_s,
-    set_head, truth, step, contact_log), looked up on the object at each
-    call, so engine.replay still records them.  step(ss) returns False,
+    The world's own calls stay calls of its methods (World.sensors,
+    set_head, truth, step), looked up on the object at each call, so
+    engine.replay still records them; World.t_s is read without its
+    getter's frame while it is the plain property (sim/_worldtime.h).  The
+    tick's attribute reads and writes go through sites of
+    common/_attrcache.h (what the interpreter's specialised bytecode reads,
+    with the generic lookup for anything else), its cost clocks are read as
+    time.perf_counter and time.monotonic read them (common/_capi.h), and
+    the sensors' and sonar's dicts are copies of a template filled in
+    (common/_dictlayout.h).  step(ss) returns False,
     having changed nothing, and SimService.step runs its Python lines, when
     the tick is not usual: no ring, no relay, a view, the in-process engine's
     compiled tick, a ping without a finite heading (the Python drops it) or

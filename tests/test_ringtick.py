@@ -144,6 +144,8 @@ def _unusual(what: str, lv: Levels):
         ss.svc.handle_frames = ss.svc.handle_frames
     elif what == "telemetry write replaced":
         ss.telemetry.write = ss.telemetry.write
+    elif what == "sonar flush replaced":
+        ss.sonar_log.flush = ss.sonar_log.flush
     elif what == "receive in Python":
         ss.svc.oneway_compiled = False
     elif what == "shortcut off":
@@ -153,7 +155,8 @@ def _unusual(what: str, lv: Levels):
 
 
 UNUSUAL = ["view", "nan heading", "ping of 5", "pings a tuple", "no relay", "fused", "subclass", "send replaced",
-           "handle_frames replaced", "telemetry write replaced", "receive in Python", "shortcut off"]
+           "handle_frames replaced", "telemetry write replaced", "sonar flush replaced", "receive in Python",
+           "shortcut off"]
 
 
 @needs_ringtick
@@ -380,3 +383,46 @@ def test_pings_changed_by_the_worlds_sensors_raise_as_in_python(tmp_path, compil
         assert ss.tick == 1
     finally:
         lv.close()
+
+
+@needs_ringtick
+@pytest.mark.timeout(600)
+def test_the_attribute_sites_read_and_write_as_the_generic_lookup(tmp_path, python_lines):
+    """sim/_ringtick.c's attribute sites (common/_attrcache.h) against every
+    read and write made by the generic lookup (``attr_cache(False)``): the
+    same bytes, messages and counters."""
+    from sim import _ringtick
+    was = _ringtick.attr_cache(False)
+    try:
+        generic, taken_g = _ticks(str(tmp_path / "g"), True, 300, python_lines)
+    finally:
+        _ringtick.attr_cache(was)
+    assert was is True
+    sited, taken_s = _ticks(str(tmp_path / "s"), True, 300, python_lines)
+    assert taken_g == taken_s == 300
+    for k in sited:
+        assert sited[k] == generic[k], k
+
+
+@needs_ringtick
+@pytest.mark.timeout(600)
+def test_the_world_time_is_read_as_its_getter_reads_it(tmp_path, python_lines, monkeypatch):
+    """The compiled tick reads World.t_s's two attributes itself only while
+    World.t_s is the property sim.world.plain_t_s() found; a World.t_s put
+    in later is read through it, every tick, and the ticks are the same."""
+    from sim import world as sim_world
+    assert sim_world.plain_t_s() is sim_world.World.__dict__["t_s"]
+    plain, taken_p = _ticks(str(tmp_path / "p"), True, 200, python_lines)
+    original = sim_world.World.__dict__["t_s"]
+    got = {"n": 0}
+
+    def t_s(self):
+        got["n"] += 1
+        return original.fget(self)
+    monkeypatch.setattr(sim_world.World, "t_s", property(t_s))
+    assert sim_world.plain_t_s() is None
+    read, taken_r = _ticks(str(tmp_path / "r"), True, 200, python_lines)
+    assert taken_p == taken_r == 200
+    assert got["n"] >= 2 * 200
+    for k in plain:
+        assert read[k] == plain[k], k
