@@ -132,13 +132,32 @@ world_t_s(PyObject *w)
 
 /* mod.name for a plain module: its dict's entry when its type has no
    attribute of that name (what the generic lookup then finds), else the
-   generic lookup (a module's __getattr__, a missing name's error) */
+   generic lookup (a module's __getattr__, a missing name's error).  A site
+   remembers the entry found, with the dict's version tag (3.11's
+   ma_version_tag, new at each change of any dict): the same dict unchanged
+   still holds that value. */
+typedef struct
+{ PyObject *dict;			/* only compared, never read through */
+  uint64_t version;
+  PyObject *value;			/* borrowed: the dict's, while it is unchanged */
+} mod_site;
+
+static mod_site mod_sites[2];		/* bridge.oneway's receive and send */
+
 static PyObject *
-module_attr(PyObject *mod, PyObject *name)
+module_attr(mod_site *c, PyObject *mod, PyObject *name)
 { if ( PyModule_CheckExact(mod) && _PyType_Lookup(Py_TYPE(mod), name) == NULL )
-  { PyObject *v = PyDict_GetItemWithError(PyModule_GetDict(mod), name);
-    if ( v != NULL )
+  { PyObject *d = PyModule_GetDict(mod), *v;
+#if PHX_DICTLAYOUT
+    if ( d == c->dict && ((PyDictObject *)d)->ma_version_tag == c->version )
+      return Py_NewRef(c->value);
+#endif
+    if ( (v = PyDict_GetItemWithError(d, name)) != NULL )
+    { c->dict = d;
+      c->version = ((PyDictObject *)d)->ma_version_tag;
+      c->value = v;
       return Py_NewRef(v);
+    }
     if ( PyErr_Occurred() )
       return NULL;
   }
@@ -376,7 +395,8 @@ usual(PyObject *ss, PyObject **o)
        || (b = GA_TRUE(svc_oneway_compiled, o[O_SVC], s_oneway_compiled)) <= 0 )
     return b;
   /* bridge.oneway's compiled receive (None: the Python paths) and send */
-  if ( (o[O_RECV] = module_attr(G.oneway, s_receive)) == NULL || (o[O_SEND] = module_attr(G.oneway, s_send)) == NULL )
+  if ( (o[O_RECV] = module_attr(&mod_sites[0], G.oneway, s_receive)) == NULL
+       || (o[O_SEND] = module_attr(&mod_sites[1], G.oneway, s_send)) == NULL )
     return -1;
   if ( o[O_RECV] == Py_None )
     return 0;
