@@ -17,9 +17,16 @@
         or, when that declines, to Service.handle_frames (a status, a ping,
         anything not usual).
 
-    The world's own calls stay calls of its methods (World.sensors, t_s,
-    set_head, truth, step, contact_log), looked up on the object at each
-    call, so engine.replay still records them.  step(ss) returns False,
+    The world's own calls stay calls of its methods (World.sensors,
+    set_head, truth, step), looked up on the object at each call, so
+    engine.replay still records them; World.t_s is read without its
+    getter's frame while it is the plain property (sim/_worldtime.h).  The
+    tick's attribute reads and writes go through sites of
+    common/_attrcache.h (what the interpreter's specialised bytecode reads,
+    with the generic lookup for anything else), its cost clocks are read as
+    time.perf_counter and time.monotonic read them (common/_capi.h), and
+    the sensors' and sonar's dicts are copies of a template filled in
+    (common/_dictlayout.h).  step(ss) returns False,
     having changed nothing, and SimService.step runs its Python lines, when
     the tick is not usual: no ring, no relay, a view, the in-process engine's
     compiled tick, a ping without a finite heading (the Python drops it) or
@@ -47,8 +54,10 @@
 #include <math.h>
 
 #include "../common/_capi.h"
+#include "../common/_attrcache.h"
 #include "_csvrow_api.h"
 #include "_steptail.h"
+#include "_worldtime.h"
 
 /* what init() is given, once (sim/service.py) */
 static struct
@@ -58,14 +67,17 @@ static struct
   PyObject *service_type, *handle_frames;	/* bridge.service.Service and its handle_frames */
   PyObject *linelog_type;		/* sim.csvrow.LineLog */
   PyObject *clock, *monotonic;		/* time.perf_counter (sim.service._clock), time.monotonic */
+  int clock_kind, monotonic_kind;	/* how each is read (phx_clock_kind, common/_capi.h) */
   PyObject *isfinite;			/* math.isfinite */
   PyObject *zmq_poll, *recv;		/* bridge.wire.zmq_poll, bridge.wire.recv_frames */
   PyObject *recv_c;			/* bridge._zmqio.recv_frames (of sock.underlying), or None */
   PyObject *oneway;			/* bridge.oneway: its receive and send, read at each tick (None: Python) */
   PyObject *truth_cols, *report_cols;	/* sim.service._TRUTH_COLUMNS, _REPORT_COLUMNS */
   PyObject *sonar_lines;		/* sim.service._sonar_lines */
+  PyObject *t_s_prop;			/* World.t_s when sim.world.plain_t_s() found it plain, or None */
   long slice_ms;			/* bridge.client.SERVE_SLICE_MS */
   const csvrow_api *csv;
+  PyObject *sensors_tmpl, *sonar_tmpl;	/* their dicts' templates (common/_dictlayout.h), or NULL */
   int ready;
 } G;
 
@@ -77,33 +89,109 @@ static struct
   X(_encode) X(_ring_seq) X(peer_timeout_s) X(_ring_got) X(_ring_error) X(stopping) X(sock) \
   X(_pollin) X(closed) X(underlying) X(_ring_wait) X(wall_first) X(set_head) X(mode) X(center) X(width) \
   X(step) X(truth) X(phase) X(v_ls) X(v_rs) X(v_blr) X(v_slr) X(v_vert) X(contact_log) \
-  X(report_contacts) X(send) X(receive) X(wall_last) X(cost_s) X(end) X(max_sim_time_s) X(check_end)
+  X(report_contacts) X(send) X(receive) X(wall_last) X(cost_s) X(end) X(max_sim_time_s) X(check_end) \
+  X(_core) X(_t_now) X(t_now)
 
 #define DECL(n) static PyObject *s_##n;
 NAMES(DECL)
 #undef DECL
 static PyObject *one_int, *kw_started;		/* 1, ("_started",) */
+/* the sensors' and the sonar's keys, in the Python lines' order */
+static PyObject *sensors_keys[7], *sonar_keys[7];
 
 #define XDEC(o) do { Py_XDECREF(o); (o) = NULL; } while (0)
 
-/* obj.name is true (1 / 0; -1 with an error) */
-static int
-attr_true(PyObject *obj, PyObject *name)
-{ PyObject *v = PyObject_GetAttr(obj, name);
-  if ( v == NULL )
-    return -1;
-  int b = PyObject_IsTrue(v);
-  Py_DECREF(v);
-  return b;
+/* The attribute reads and writes of the tick, each a site of
+   common/_attrcache.h (obj.name as the interpreter's specialised bytecode
+   reads and writes it, the generic lookup for anything else); the names
+   are the object's and the attribute's. */
+#define SITES(X) \
+  X(ss_relay) X(ss_fused) X(ss_view) X(ss_ring) X(ss_svc) X(ss_telemetry) X(ss_sonar_log) X(ss_pings) \
+  X(ss_world) X(ss_tick) X(ss__handed) X(ss__ring_seq) X(ss_peer_timeout_s) X(ss__ring_got) \
+  X(ss__ring_error) X(ss_wall_first) X(ss_wall_last) X(ss_cost_s) X(ss_max_sim_time_s) \
+  X(svc_oneway_shortcut) X(svc_oneway_compiled) X(svc_sock) X(svc__pollin) X(svc_stopping) \
+  X(sock_closed) X(sock_underlying) X(ring__seq) X(log__lines) X(log__raw_write) X(w_contact_log) \
+  X(w__core) X(w__t_now)
+#define SITE_ENUM(n) S_##n,
+enum { SITES(SITE_ENUM) N_SITES };
+#undef SITE_ENUM
+static phx_attr_site at[N_SITES];
+
+#define GA(site, obj, name) phx_ga(&at[S_##site], (obj), (name))
+#define SA(site, obj, name, v) phx_sa(&at[S_##site], (obj), (name), (v))
+#define GA_TRUE(site, obj, name) phx_ga_true(&at[S_##site], (obj), (name))
+#define GA_IS(site, obj, name, want) phx_ga_is(&at[S_##site], (obj), (name), (want))
+
+/* world.t_s (new reference): without the getter's frame while World.t_s is
+   G.t_s_prop (sim/_worldtime.h) */
+static PyObject *
+world_t_s(PyObject *w)
+{ PyObject *names[WT_NAMES] = { s_t_s, s__core, s__t_now, s_t_now };
+  return sim_world_t_s(w, G.t_s_prop, &at[S_w__core], &at[S_w__t_now], names);
 }
 
-/* obj's instance dict has `name` (1 / 0) */
+/* mod.name for a plain module: its dict's entry when its type has no
+   attribute of that name (what the generic lookup then finds), else the
+   generic lookup (a module's __getattr__, a missing name's error).  A site
+   remembers the entry found, with the dict's version tag (3.11's
+   ma_version_tag, new at each change of any dict): the same dict unchanged
+   still holds that value. */
+typedef struct
+{ PyObject *dict;			/* only compared, never read through */
+  uint64_t version;
+  PyObject *value;			/* borrowed: the dict's, while it is unchanged */
+} mod_site;
+
+static mod_site mod_sites[2];		/* bridge.oneway's receive and send */
+
+static PyObject *
+module_attr(mod_site *c, PyObject *mod, PyObject *name)
+{ if ( PyModule_CheckExact(mod) && _PyType_Lookup(Py_TYPE(mod), name) == NULL )
+  { PyObject *d = PyModule_GetDict(mod), *v;
+#if PHX_DICTLAYOUT
+    if ( d == c->dict && ((PyDictObject *)d)->ma_version_tag == c->version )
+      return Py_NewRef(c->value);
+#endif
+    if ( (v = PyDict_GetItemWithError(d, name)) != NULL )
+    { c->dict = d;
+      c->version = ((PyDictObject *)d)->ma_version_tag;
+      c->value = v;
+      return Py_NewRef(v);
+    }
+    if ( PyErr_Occurred() )
+      return NULL;
+  }
+  return PyObject_GetAttr(mod, name);
+}
+
+/* obj's instance dict has `name` (1 / 0; an error is left set).  A site
+   remembers the dict last found without it and that dict's version tag
+   (3.11's ma_version_tag: a new one, from one counter, at each change of
+   any dict and for each new dict), so that the same dict unchanged is
+   answered 0 without the look-up. */
+typedef struct
+{ PyObject *dict;			/* only compared, never read through */
+  uint64_t version;
+} own_site;
+
+static own_site own_sites[6];		/* the two logs' write and flush, the ring's send, handle_frames */
+
 static int
-own_attr(PyObject *obj, PyObject *name)
+own_attr(own_site *c, PyObject *obj, PyObject *name)
 { PyObject **dp = _PyObject_GetDictPtr(obj);
   if ( dp == NULL || *dp == NULL )
     return 0;
-  return PyDict_GetItemWithError(*dp, name) != NULL;
+#if PHX_DICTLAYOUT
+  if ( *dp == c->dict && ((PyDictObject *)*dp)->ma_version_tag == c->version )
+    return 0;
+#endif
+  if ( PyDict_GetItemWithError(*dp, name) != NULL )
+    return 1;
+  if ( !PyErr_Occurred() )
+  { c->dict = *dp;
+    c->version = ((PyDictObject *)*dp)->ma_version_tag;
+  }
+  return 0;
 }
 
 /* the type's attribute `name` is `want` (no instance attribute hides a
@@ -111,16 +199,6 @@ own_attr(PyObject *obj, PyObject *name)
 static int
 type_has(PyObject *obj, PyObject *name, PyObject *want)
 { return _PyType_Lookup(Py_TYPE(obj), name) == want;
-}
-
-static double
-clock_of(PyObject *fn)
-{ PyObject *v = PyObject_CallNoArgs(fn);
-  if ( v == NULL )
-    return -1.0;
-  double x = PyFloat_AsDouble(v);
-  Py_DECREF(v);
-  return x;
 }
 
 /* math.isfinite(x) (1 / 0; -1 with its error) */
@@ -139,27 +217,33 @@ is_finite(PyObject *x)
 /* a plain LineLog with its compiled buffer (engine.fused's csv_refs asks the
    same): its buffer and raw write as new references, 1; 0 if not (-1 error) */
 static int
-plain_log(PyObject *g, PyObject **buf, PyObject **raw)
-{ if ( (PyObject *)Py_TYPE(g) != G.linelog_type || own_attr(g, s_write) || own_attr(g, s_flush) )
+plain_log(PyObject *g, own_site *sites, PyObject **buf, PyObject **raw)
+{ if ( (PyObject *)Py_TYPE(g) != G.linelog_type || own_attr(&sites[0], g, s_write) || own_attr(&sites[1], g, s_flush) )
     return PyErr_Occurred() ? -1 : 0;
-  if ( (*buf = PyObject_GetAttr(g, s__lines)) == NULL )
+  if ( (*buf = GA(log__lines, g, s__lines)) == NULL )
     return -1;
   if ( (PyTypeObject *)Py_TYPE(*buf) != G.csv->buffer_type )
   { XDEC(*buf);
     return 0;
   }
-  if ( (*raw = PyObject_GetAttr(g, s__raw_write)) == NULL )
+  if ( (*raw = GA(log__raw_write, g, s__raw_write)) == NULL )
   { XDEC(*buf);
     return -1;
   }
   return 1;
 }
 
-/* the dict {keys[i]: vals[i]} in that order (a new reference) */
+/* the dict {keys[i]: vals[i]} in that order (a new reference): a copy of
+   tmpl (phx_dict_template of those keys, or NULL) filled in, or made by
+   insertion (common/_dictlayout.h) */
 static PyObject *
-dict_of(PyObject *const *keys, PyObject *const *vals, int n)
-{ PyObject *d = _PyDict_NewPresized(n);
-  if ( d == NULL )
+dict_of(PyObject *tmpl, PyObject *const *keys, PyObject *const *vals, int n)
+{ PyObject *d;
+  int rc = tmpl ? phx_dict_like(tmpl, vals, n, &d) : 0;
+
+  if ( rc != 0 )
+    return d;
+  if ( (d = _PyDict_NewPresized(n)) == NULL )
     return NULL;
   for(int i = 0; i < n; i++)
     if ( PyDict_SetItem(d, keys[i], vals[i]) < 0 )
@@ -184,15 +268,16 @@ ring_wait(PyObject *ss, PyObject *svc, PyObject *seq, PyObject *receive)
 { PyObject *sock = NULL, *pollin = NULL, *timeout = NULL, *deadline = NULL, *got = NULL;
   double dl = 0.0;
 
-  if ( PyObject_SetAttr(ss, s__ring_seq, seq) < 0 )
+  if ( SA(ss__ring_seq, ss, s__ring_seq, seq) < 0 )
     return NULL;
-  if ( (sock = PyObject_GetAttr(svc, s_sock)) == NULL || (pollin = PyObject_GetAttr(svc, s__pollin)) == NULL
-       || (timeout = PyObject_GetAttr(ss, s_peer_timeout_s)) == NULL )
+  if ( (sock = GA(svc_sock, svc, s_sock)) == NULL || (pollin = GA(svc__pollin, svc, s__pollin)) == NULL
+       || (timeout = GA(ss_peer_timeout_s, ss, s_peer_timeout_s)) == NULL )
     goto out;
   if ( timeout == Py_None )
     deadline = Py_NewRef(Py_None);
   else					/* time.monotonic() + timeout, as the Python adds them */
-  { PyObject *now = PyObject_CallNoArgs(G.monotonic);
+  { double m = phx_clock_s(G.monotonic, G.monotonic_kind);
+    PyObject *now = m == -1.0 && PyErr_Occurred() ? NULL : PyFloat_FromDouble(m);
     if ( now == NULL )
       goto out;
     deadline = PyNumber_Add(now, timeout);
@@ -204,23 +289,23 @@ ring_wait(PyObject *ss, PyObject *svc, PyObject *seq, PyObject *receive)
   { PyObject *ready, *frames, *res;
     long wait_ms;
     int b;
-    if ( (got = PyObject_GetAttr(ss, s__ring_got)) == NULL )
+    if ( (got = GA(ss__ring_got, ss, s__ring_got)) == NULL )
       goto out;
     if ( got != Py_None )
-    { if ( PyObject_SetAttr(ss, s__ring_got, Py_None) < 0 )
+    { if ( SA(ss__ring_got, ss, s__ring_got, Py_None) < 0 )
 	XDEC(got);
       goto out;
     }
     XDEC(got);
     /* a refusal, a shutdown or the timeout: the Python wait raises it */
-    if ( (b = phx_attr_is(ss, s__ring_error, Py_None)) <= 0 || (b = attr_true(svc, s_stopping)) != 0 )
+    if ( (b = GA_IS(ss__ring_error, ss, s__ring_error, Py_None)) <= 0 || (b = GA_TRUE(svc_stopping, svc, s_stopping)) != 0 )
     { if ( b >= 0 )
 	got = python_wait(ss, seq, deadline);
       goto out;
     }
     wait_ms = G.slice_ms;
     if ( deadline != Py_None )
-    { double now = clock_of(G.monotonic), left;
+    { double now = phx_clock_s(G.monotonic, G.monotonic_kind), left;
       if ( now == -1.0 && PyErr_Occurred() )
 	goto out;
       left = dl - now;
@@ -242,19 +327,20 @@ ring_wait(PyObject *ss, PyObject *svc, PyObject *seq, PyObject *receive)
       goto out;
     b = PyObject_IsTrue(ready);
     Py_DECREF(ready);
-    if ( b > 0 && (b = attr_true(sock, s_closed)) == 0 )
+    if ( b > 0 && (b = GA_TRUE(sock_closed, sock, s_closed)) == 0 )
     { /* one message a turn (as Service.run): the ring's, taken by the
 	 compiled receive, or anything else by Service.handle_frames */
       int taken = 0;
       if ( G.recv_c != Py_None )
-      { PyObject *und = PyObject_GetAttr(sock, s_underlying);
+      { PyObject *und = GA(sock_underlying, sock, s_underlying);
 	frames = und ? PyObject_CallOneArg(G.recv_c, und) : NULL;
 	Py_XDECREF(und);
       } else
 	frames = PyObject_CallOneArg(G.recv, sock);
       if ( frames == NULL )
 	goto out;
-      if ( (b = attr_true(svc, s_oneway_shortcut)) > 0 && (b = attr_true(svc, s_oneway_compiled)) > 0 )
+      if ( (b = GA_TRUE(svc_oneway_shortcut, svc, s_oneway_shortcut)) > 0
+	   && (b = GA_TRUE(svc_oneway_compiled, svc, s_oneway_compiled)) > 0 )
       { PyObject *a[2] = { svc, frames };
 	if ( (res = PyObject_Vectorcall(receive, a, 2, NULL)) == NULL )
 	  b = -1;
@@ -292,43 +378,45 @@ usual(PyObject *ss, PyObject **o)
 
   if ( (PyObject *)Py_TYPE(ss) != G.sim_type || !type_has(ss, s__ring_wait, G.ring_wait) )
     return 0;
-  if ( (b = attr_true(ss, s_relay)) <= 0 || (b = phx_attr_is(ss, s_fused, Py_None)) <= 0
-       || (b = phx_attr_is(ss, s_view, Py_None)) <= 0 )
+  if ( (b = GA_TRUE(ss_relay, ss, s_relay)) <= 0 || (b = GA_IS(ss_fused, ss, s_fused, Py_None)) <= 0
+       || (b = GA_IS(ss_view, ss, s_view, Py_None)) <= 0 )
     return b;
-  if ( (o[O_RING] = PyObject_GetAttr(ss, s_ring)) == NULL )
+  if ( (o[O_RING] = GA(ss_ring, ss, s_ring)) == NULL )
     return -1;
   if ( (PyObject *)Py_TYPE(o[O_RING]) != G.sender_type || !type_has(o[O_RING], s_send, G.sender_send)
-       || own_attr(o[O_RING], s_send) )
+       || own_attr(&own_sites[4], o[O_RING], s_send) )
     return PyErr_Occurred() ? -1 : 0;
-  if ( (o[O_SVC] = PyObject_GetAttr(ss, s_svc)) == NULL )
+  if ( (o[O_SVC] = GA(ss_svc, ss, s_svc)) == NULL )
     return -1;
   if ( (PyObject *)Py_TYPE(o[O_SVC]) != G.service_type || !type_has(o[O_SVC], s_handle_frames, G.handle_frames)
-       || own_attr(o[O_SVC], s_handle_frames) )
+       || own_attr(&own_sites[5], o[O_SVC], s_handle_frames) )
     return PyErr_Occurred() ? -1 : 0;
-  if ( (b = attr_true(o[O_SVC], s_oneway_shortcut)) <= 0 || (b = attr_true(o[O_SVC], s_oneway_compiled)) <= 0 )
+  if ( (b = GA_TRUE(svc_oneway_shortcut, o[O_SVC], s_oneway_shortcut)) <= 0
+       || (b = GA_TRUE(svc_oneway_compiled, o[O_SVC], s_oneway_compiled)) <= 0 )
     return b;
   /* bridge.oneway's compiled receive (None: the Python paths) and send */
-  if ( (o[O_RECV] = PyObject_GetAttr(G.oneway, s_receive)) == NULL || (o[O_SEND] = PyObject_GetAttr(G.oneway, s_send)) == NULL )
+  if ( (o[O_RECV] = module_attr(&mod_sites[0], G.oneway, s_receive)) == NULL
+       || (o[O_SEND] = module_attr(&mod_sites[1], G.oneway, s_send)) == NULL )
     return -1;
   if ( o[O_RECV] == Py_None )
     return 0;
-  { PyObject *tel = PyObject_GetAttr(ss, s_telemetry), *son;
+  { PyObject *tel = GA(ss_telemetry, ss, s_telemetry), *son;
     if ( tel == NULL )
       return -1;
-    b = plain_log(tel, &o[O_TBUF], &o[O_TRAW]);
+    b = plain_log(tel, &own_sites[0], &o[O_TBUF], &o[O_TRAW]);
     Py_DECREF(tel);
     if ( b <= 0 )
       return b;
-    if ( (son = PyObject_GetAttr(ss, s_sonar_log)) == NULL )
+    if ( (son = GA(ss_sonar_log, ss, s_sonar_log)) == NULL )
       return -1;
-    b = plain_log(son, &o[O_SBUF], &o[O_SRAW]);
+    b = plain_log(son, &own_sites[2], &o[O_SBUF], &o[O_SRAW]);
     Py_DECREF(son);
     if ( b <= 0 )
       return b;
   }
   /* the pings: an exact list of 4-tuples, each heading a finite float (a
      ping without one is dropped by the Python lines) */
-  if ( (o[O_PINGS] = PyObject_GetAttr(ss, s_pings)) == NULL )
+  if ( (o[O_PINGS] = GA(ss_pings, ss, s_pings)) == NULL )
     return -1;
   if ( !PyList_CheckExact(o[O_PINGS]) )
     return 0;
@@ -338,7 +426,7 @@ usual(PyObject *ss, PyObject **o)
 	 || !isfinite(PyFloat_AS_DOUBLE(h)) )
       return 0;
   }
-  if ( (o[O_WORLD] = PyObject_GetAttr(ss, s_world)) == NULL || (o[O_T] = PyObject_GetAttr(o[O_WORLD], s_t_s)) == NULL )
+  if ( (o[O_WORLD] = GA(ss_world, ss, s_world)) == NULL || (o[O_T] = world_t_s(o[O_WORLD])) == NULL )
     return -1;
   return 1;
 }
@@ -394,11 +482,11 @@ step(PyObject *self, PyObject *ss)
   PyObject *w = o[O_WORLD], *t = o[O_T], *svc = o[O_SVC], *ring = o[O_RING];
 
   /* -- the sensors and the sonar, one way to the execution level */
-  if ( (c0 = clock_of(G.clock)) == -1.0 && PyErr_Occurred() )
+  if ( (c0 = phx_clock_s(G.clock, G.clock_kind)) == -1.0 && PyErr_Occurred() )
     goto out;
   if ( (sens = PyObject_CallMethodNoArgs(w, s_sensors)) == NULL )
     goto out;
-  if ( (psi = PyObject_GetItem(sens, s_psi)) == NULL || (r = PyObject_GetItem(sens, s_r)) == NULL )
+  if ( (psi = item(sens, s_psi)) == NULL || (r = item(sens, s_r)) == NULL )
     goto out;
   /* a driver cannot put a non-finite reading on the wire: it flags it */
   if ( (b = is_finite(psi)) > 0 )
@@ -411,25 +499,23 @@ step(PyObject *self, PyObject *ss)
       goto out;
     Py_SETREF(r, Py_NewRef(psi));
   }
-  if ( (tick = PyObject_GetAttr(ss, s_tick)) == NULL || (cols = columns(o[O_PINGS])) == NULL
-       || (depth = PyObject_GetItem(sens, s_depth)) == NULL )
+  if ( (tick = GA(ss_tick, ss, s_tick)) == NULL || (cols = columns(o[O_PINGS])) == NULL
+       || (depth = item(sens, s_depth)) == NULL )
     goto out;
-  { PyObject *k[7] = { s_type, s_tick, s_t, s_psi, s_r, s_depth, s_gyro_valid };
-    PyObject *v[7] = { s_sensors, tick, t, psi, r, depth, b ? Py_True : Py_False };
-    if ( (sensors = dict_of(k, v, 7)) == NULL )
+  { PyObject *v[7] = { s_sensors, tick, t, psi, r, depth, b ? Py_True : Py_False };
+    if ( (sensors = dict_of(G.sensors_tmpl, sensors_keys, v, 7)) == NULL )
       goto out;
   }
-  { PyObject *k[7] = { s_type, s_tick, s_t, s_ping_t, s_ping_bearing, s_ping_range, s_ping_psi };
-    PyObject *v[7] = { s_sonar, tick, t, PyTuple_GET_ITEM(cols, 0), PyTuple_GET_ITEM(cols, 1),
+  { PyObject *v[7] = { s_sonar, tick, t, PyTuple_GET_ITEM(cols, 0), PyTuple_GET_ITEM(cols, 1),
 		       PyTuple_GET_ITEM(cols, 2), PyTuple_GET_ITEM(cols, 3) };
-    if ( (sonar = dict_of(k, v, 7)) == NULL || (passed = PyTuple_Pack(1, sonar)) == NULL )
+    if ( (sonar = dict_of(G.sonar_tmpl, sonar_keys, v, 7)) == NULL || (passed = PyTuple_Pack(1, sonar)) == NULL )
       goto out;
   }
-  if ( (handed = PyObject_GetAttr(ss, s__handed)) == NULL )
+  if ( (handed = GA(ss__handed, ss, s__handed)) == NULL )
     goto out;
   { /* Sender.send(sensors, attach=handed, passed=(sonar,)): the next seq, then
        one compiled call, or the Python encode and send when it declines */
-    PyObject *it = PyObject_GetAttr(ring, s__seq);
+    PyObject *it = GA(ring__seq, ring, s__seq);
     seq = it ? PyIter_Next(it) : NULL;
     Py_XDECREF(it);
     if ( seq == NULL )
@@ -455,7 +541,7 @@ step(PyObject *self, PyObject *ss)
     }
     XDEC(tmp);
   }
-  if ( (c1 = clock_of(G.clock)) == -1.0 && PyErr_Occurred() )
+  if ( (c1 = phx_clock_s(G.clock, G.clock_kind)) == -1.0 && PyErr_Occurred() )
     goto out;
 
   /* -- the head command back, with the actuators and the next nav */
@@ -467,13 +553,13 @@ step(PyObject *self, PyObject *ss)
   }
   head = Py_NewRef(PyTuple_GET_ITEM(got, 0));
   act = Py_NewRef(PyTuple_GET_ITEM(got, 1));
-  if ( PyObject_SetAttr(ss, s__handed, PyTuple_GET_ITEM(got, 2)) < 0 )
+  if ( SA(ss__handed, ss, s__handed, PyTuple_GET_ITEM(got, 2)) < 0 )
     goto out;
-  if ( (c3 = clock_of(G.clock)) == -1.0 && PyErr_Occurred() )
+  if ( (c3 = phx_clock_s(G.clock, G.clock_kind)) == -1.0 && PyErr_Occurred() )
     goto out;
-  if ( (b = phx_attr_is(ss, s_wall_first, Py_None)) < 0 )
+  if ( (b = GA_IS(ss_wall_first, ss, s_wall_first, Py_None)) < 0 )
     goto out;
-  if ( b && ((tmp = PyFloat_FromDouble(c3)) == NULL || PyObject_SetAttr(ss, s_wall_first, tmp) < 0) )
+  if ( b && ((tmp = PyFloat_FromDouble(c3)) == NULL || SA(ss_wall_first, ss, s_wall_first, tmp) < 0) )
     goto out;
   XDEC(tmp);
 
@@ -498,7 +584,7 @@ step(PyObject *self, PyObject *ss)
       goto out;
     pings = PyObject_CallMethodOneArg(w, s_step, volts);
     Py_DECREF(volts);
-    if ( pings == NULL || PyObject_SetAttr(ss, s_pings, pings) < 0 )
+    if ( pings == NULL || SA(ss_pings, ss, s_pings, pings) < 0 )
       goto out;
   }
   if ( (b = PyObject_IsTrue(pings)) > 0 )
@@ -514,17 +600,17 @@ step(PyObject *self, PyObject *ss)
   }
   if ( b < 0 )
     goto out;
-  if ( (b = attr_true(w, s_contact_log)) < 0 )
+  if ( (b = GA_TRUE(w_contact_log, w, s_contact_log)) < 0 )
     goto out;
   if ( b && (tmp = PyObject_CallMethodNoArgs(ss, s_report_contacts)) == NULL )
     goto out;
   XDEC(tmp);
-  if ( (c4 = clock_of(G.clock)) == -1.0 && PyErr_Occurred() )
+  if ( (c4 = phx_clock_s(G.clock, G.clock_kind)) == -1.0 && PyErr_Occurred() )
     goto out;
-  if ( (tmp = PyFloat_FromDouble(c4)) == NULL || PyObject_SetAttr(ss, s_wall_last, tmp) < 0 )
+  if ( (tmp = PyFloat_FromDouble(c4)) == NULL || SA(ss_wall_last, ss, s_wall_last, tmp) < 0 )
     goto out;
   XDEC(tmp);
-  { PyObject *cost = PyObject_GetAttr(ss, s_cost_s);
+  { PyObject *cost = GA(ss_cost_s, ss, s_cost_s);
     if ( cost == NULL )
       goto out;
     b = tail_add_cost(cost, s_ring, c3 - c1) < 0 || tail_add_cost(cost, s_world, c4 - c3 + c1 - c0) < 0 ? -1 : 0;
@@ -533,21 +619,21 @@ step(PyObject *self, PyObject *ss)
       goto out;
   }
   XDEC(tick);
-  if ( (tick = PyObject_GetAttr(ss, s_tick)) == NULL || (tmp = PyNumber_Add(tick, one_int)) == NULL
-       || PyObject_SetAttr(ss, s_tick, tmp) < 0 )
+  if ( (tick = GA(ss_tick, ss, s_tick)) == NULL || (tmp = PyNumber_Add(tick, one_int)) == NULL
+       || SA(ss_tick, ss, s_tick, tmp) < 0 )
     goto out;
   XDEC(tmp);
   { /* SimService.check_end, called when it has something to do */
     int end;
-    if ( (tmp = PyObject_GetItem(head, s_end)) == NULL || (end = PyObject_IsTrue(tmp)) < 0 )
+    if ( (tmp = item(head, s_end)) == NULL || (end = PyObject_IsTrue(tmp)) < 0 )
       goto out;
     XDEC(tmp);
     if ( !end )
-    { PyObject *cap = PyObject_GetAttr(ss, s_max_sim_time_s), *now = NULL;
+    { PyObject *cap = GA(ss_max_sim_time_s, ss, s_max_sim_time_s), *now = NULL;
       if ( cap == NULL )
 	goto out;
       if ( cap != Py_None )
-	end = (now = PyObject_GetAttr(w, s_t_s)) == NULL ? -1 : PyObject_RichCompareBool(now, cap, Py_GE);
+	end = (now = world_t_s(w)) == NULL ? -1 : PyObject_RichCompareBool(now, cap, Py_GE);
       Py_XDECREF(now);
       Py_DECREF(cap);
       if ( end < 0 )
@@ -575,14 +661,14 @@ init(PyObject *self, PyObject *args, PyObject *kw)
 { static char *kwlist[] = { "sim_type", "ring_wait", "sender_type", "sender_send", "service_type",
 			    "handle_frames", "linelog_type", "clock", "monotonic", "isfinite", "zmq_poll",
 			    "recv", "recv_c", "oneway", "truth_cols", "report_cols", "sonar_lines",
-			    "slice_ms", "csv_api", NULL };
-  PyObject *v[17], *cap;
+			    "slice_ms", "csv_api", "t_s_prop", NULL };
+  PyObject *v[17], *cap, *t_s_prop = Py_None;
   long ms;
 
   (void)self;
-  if ( !PyArg_ParseTupleAndKeywords(args, kw, "OOOOOOOOOOOOOOO!O!OlO:init", kwlist, &v[0], &v[1], &v[2], &v[3],
+  if ( !PyArg_ParseTupleAndKeywords(args, kw, "OOOOOOOOOOOOOOO!O!OlO|O:init", kwlist, &v[0], &v[1], &v[2], &v[3],
 				    &v[4], &v[5], &v[6], &v[7], &v[8], &v[9], &v[10], &v[11], &v[12], &v[13],
-				    &PyTuple_Type, &v[14], &PyTuple_Type, &v[15], &v[16], &ms, &cap) )
+				    &PyTuple_Type, &v[14], &PyTuple_Type, &v[15], &v[16], &ms, &cap, &t_s_prop) )
     return NULL;
   const csvrow_api *csv = PyCapsule_GetPointer(cap, CSVROW_API_NAME);
   if ( csv == NULL )
@@ -591,6 +677,9 @@ init(PyObject *self, PyObject *args, PyObject *kw)
   { PyErr_SetString(PyExc_ValueError, "sim._ringtick: init() slice_ms must not be negative");
     return NULL;
   }
+  int ck = phx_clock_kind(v[7]), mk = ck < 0 ? -1 : phx_clock_kind(v[8]);
+  if ( mk < 0 )
+    return NULL;
   PyObject **dst[17] = { &G.sim_type, &G.ring_wait, &G.sender_type, &G.sender_send, &G.service_type,
 			 &G.handle_frames, &G.linelog_type, &G.clock, &G.monotonic, &G.isfinite, &G.zmq_poll,
 			 &G.recv, &G.recv_c, &G.oneway, &G.truth_cols, &G.report_cols, &G.sonar_lines };
@@ -598,17 +687,32 @@ init(PyObject *self, PyObject *args, PyObject *kw)
      child runs it as __main__) binds its own objects: the last one wins */
   for(int i = 0; i < 17; i++)
     Py_XSETREF(*dst[i], Py_NewRef(v[i]));
+  Py_XSETREF(G.t_s_prop, Py_NewRef(t_s_prop));
   G.csv = csv;
+  G.clock_kind = ck;
+  G.monotonic_kind = mk;
   G.slice_ms = ms;
   G.ready = 1;
   Py_RETURN_NONE;
 }
 
+/* attr_cache(on=None): whether the tick's attribute sites are used
+   (common/_attrcache.h); sets it when on is given; returns the setting
+   before.  False: every read and write is PyObject_GetAttr / SetAttr. */
+static PyObject *
+attr_cache(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  return phx_attr_cache_switch(args, nargs);
+}
+
 static PyMethodDef methods[] = {
+  {"attr_cache", (PyCFunction)(void (*)(void))attr_cache, METH_FASTCALL,
+   "attr_cache(on=None) -> bool: the tick's attribute reads and writes use their sites (common/_attrcache.h); "
+   "sets it when on is given; returns the setting before"},
   {"init", (PyCFunction)(void (*)(void))init, METH_VARARGS | METH_KEYWORDS,
    "init(sim_type=, ring_wait=, sender_type=, sender_send=, service_type=, handle_frames=, linelog_type=, "
    "clock=, monotonic=, isfinite=, zmq_poll=, recv=, recv_c=, oneway=, truth_cols=, report_cols=, "
-   "sonar_lines=, slice_ms=, csv_api=): the objects step uses (called again: the new ones)"},
+   "sonar_lines=, slice_ms=, csv_api=[, t_s_prop=]): the objects step uses (called again: the new ones)"},
   {"step", step, METH_O,
    "step(sim_service) -> True (the ring's usual tick done), or False (nothing changed: the Python lines)"},
   {NULL, NULL, 0, NULL}
@@ -628,6 +732,14 @@ PyInit__ringtick(void)
   if ( !kw_started && !(kw_started = Py_BuildValue("(s)", "_started")) )
     return NULL;
   if ( !one_int && !(one_int = PyLong_FromLong(1)) )
+    return NULL;
+  { PyObject *sk[7] = { s_type, s_tick, s_t, s_psi, s_r, s_depth, s_gyro_valid };
+    PyObject *ok[7] = { s_type, s_tick, s_t, s_ping_t, s_ping_bearing, s_ping_range, s_ping_psi };
+    memcpy(sensors_keys, sk, sizeof sk);
+    memcpy(sonar_keys, ok, sizeof ok);
+  }
+  if ( PHX_DICTLAYOUT && !G.sensors_tmpl
+       && (!(G.sensors_tmpl = phx_dict_template(sensors_keys, 7)) || !(G.sonar_tmpl = phx_dict_template(sonar_keys, 7))) )
     return NULL;
   return PyModule_Create(&module);
 }

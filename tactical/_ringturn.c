@@ -27,7 +27,7 @@
           class than init's (a module executed again binds its own).
           After that each line of the Python is made here, as it makes it:
           the attributes read on the service and the navigator at each use
-          (through engine/_attrcache.h's sites, what the specialised
+          (through common/_attrcache.h's sites, what the specialised
           bytecode reads), the navigator's methods and the service's own
           (_write_losses, _deliver, the execution client's request with a
           fix) called as Python calls them.
@@ -62,7 +62,7 @@
 #include <Python.h>
 
 #include "../bridge/_service_capi.h"	/* Pending's slots, svc_intern */
-#include "../engine/_attrcache.h"	/* phx_ga, phx_sa */
+#include "../common/_attrcache.h"	/* phx_ga, phx_sa */
 
 #define NAV_KEY_MAX 16			/* the nav key's fields read without its tuple */
 
@@ -98,7 +98,7 @@ static PyObject *zero_int, *one_int, *empty_tuple;
 static PyObject STRS(STR_DECL) *s_end_of_names_;
 #undef STR_DECL
 
-/* the attribute sites (engine/_attrcache.h), by object and attribute */
+/* the attribute sites (common/_attrcache.h), by object and attribute */
 #define SITES(X) \
   X(ts_execution) X(ts_svc) X(ts_nav) X(ts_phase) X(ts__ticks_since_nav) X(ts__last_nav_key) \
   X(ts__last_est) X(ts_nav_period_ticks) X(ts_events) X(ts_pending_directive) X(ts_mode) \
