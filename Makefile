@@ -17,6 +17,9 @@ WORLD   := sim/_world.so
 # The schema's compiled fast check (bridge/_schemacheck.c; bridge.schema checks
 # field by field in Python without it, with the same results).
 SCHEMACHECK := bridge/_schemacheck.so
+# An exact dict's pairs read as CPython 3.11's entries (common/_dictwalk.h, on
+# _attrcache.h's layout): _schemacheck's and _csvrow's walks.
+DICTWALK := common/_dictwalk.h
 # A whole multipart message sent or received in one call (bridge/_zmqio.c, on
 # the libzmq pyzmq loaded; bridge.wire sends frame by frame through pyzmq
 # without it, or with PHOENIX_WIRE_COMPILED=0: the same frames).
@@ -137,7 +140,7 @@ $(PLANT): sim/_plant.c sim/_rk4.h $(STAMP)
 $(WORLD): sim/_world.c sim/_rk4.h common/_capi.h common/_pymath.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -ffp-contract=off -fPIC -shared -o $@ sim/_world.c -I"$(PYINC)"
 
-$(SCHEMACHECK): bridge/_schemacheck.c $(STAMP)
+$(SCHEMACHECK): bridge/_schemacheck.c $(DICTWALK) $(STAMP)
 	cc -O2 -g -Wall -Wextra -fPIC -shared -o $@ bridge/_schemacheck.c -I"$(PYINC)"
 
 $(ZMQIO): bridge/_zmqio.c bridge/_zmqio_api.h $(STAMP)
@@ -152,7 +155,7 @@ $(REQREP): bridge/_reqrep.c bridge/_zmqio_api.h bridge/_service_capi.h $(STAMP)
 $(RINGTICK): sim/_ringtick.c sim/_csvrow_api.h sim/_steptail.h common/_capi.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ sim/_ringtick.c -I"$(PYINC)"
 
-$(CSVROW): sim/_csvrow.cc sim/_csvrow_api.h common/_shortest.h common/_ryu_tables.h $(STAMP)
+$(CSVROW): sim/_csvrow.cc sim/_csvrow_api.h $(DICTWALK) common/_shortest.h common/_ryu_tables.h $(STAMP)
 	c++ -O2 -g -Wall -Wextra -std=c++17 -fPIC -shared -o $@ sim/_csvrow.cc -I"$(PYINC)"
 
 $(PREDICTOR): execution/_predictor.c common/_capi.h common/_pymath.h $(STAMP)

@@ -33,6 +33,8 @@
 #include <Python.h>
 #include <math.h>
 
+#include "../common/_dictwalk.h"
+
 static int
 finite_float(PyObject *v)
 { return PyFloat_CheckExact(v) && isfinite(PyFloat_AS_DOUBLE(v));
@@ -257,68 +259,86 @@ fail:
   PyMem_Free(L.set);
 }
 
-/* 1: msg has L's layout and every value passes its check; 0: ask accept() */
+/* 1: v passes the check of L's field i; 0: ask accept() */
+static int
+value_accepted(const Layout *L, Py_ssize_t i, PyObject *v)
+{ switch(L->kind[i])
+  { case K_SKIP:
+      break;
+    case K_SEQ:
+    { int overflow;
+      long long x;
+      if ( !PyLong_CheckExact(v) )
+        return 0;
+      x = PyLong_AsLongLongAndOverflow(v, &overflow);
+      if ( !(overflow > 0 || (overflow == 0 && x >= 0)) )
+        return 0;
+      break;
+    }
+    case K_FLOAT:
+      if ( !finite_float(v) )
+        return 0;
+      break;
+    case K_INT:
+      if ( !PyLong_CheckExact(v) )
+        return 0;
+      break;
+    case K_BOOL:
+      if ( !PyBool_Check(v) )
+        return 0;
+      break;
+    case K_STR:
+      if ( !PyUnicode_CheckExact(v) || PyUnicode_GET_LENGTH(v) > L->max_string )
+        return 0;
+      break;
+    case K_ENUM:
+    { int in;
+      if ( !PyUnicode_CheckExact(v) || (in = PySet_Contains(L->set[i], v)) != 1 )
+      { PyErr_Clear();
+        return 0;
+      }
+      break;
+    }
+    case K_LIST:
+    { Py_ssize_t m;
+      if ( !PyList_CheckExact(v) || (m = PyList_GET_SIZE(v)) > L->max_list )
+        return 0;
+      for(Py_ssize_t j = 0; j < m; j++)
+        if ( !finite_float(PyList_GET_ITEM(v, j)) )
+          return 0;
+      break;
+    }
+    default:
+      return 0;
+  }
+  return 1;
+}
+
+/* 1: msg has L's layout and every value passes its check; 0: ask accept().
+   The pairs are read as the dict's entries where it has that shape
+   (common/_dictwalk.h), else with PyDict_Next: the same pairs in the same
+   order. */
 static int
 layout_accepts(const Layout *L, PyObject *msg)
-{ Py_ssize_t pos = 0, i = 0;
+{ Py_ssize_t pos = 0, i = 0, n = L->n;
   PyObject *k, *v;
+  const phx_dw_entry *ent;
 
-  if ( PyDict_GET_SIZE(msg) != L->n )
+  if ( PyDict_GET_SIZE(msg) != n )
     return 0;
-  while ( PyDict_Next(msg, &pos, &k, &v) )
-  { if ( i >= L->n || k != L->keys[i] )
-      return 0;
-    switch(L->kind[i++])
-    { case K_SKIP:
-	break;
-      case K_SEQ:
-      { int overflow;
-	long long x;
-	if ( !PyLong_CheckExact(v) )
-	  return 0;
-	x = PyLong_AsLongLongAndOverflow(v, &overflow);
-	if ( !(overflow > 0 || (overflow == 0 && x >= 0)) )
-	  return 0;
-	break;
-      }
-      case K_FLOAT:
-	if ( !finite_float(v) )
-	  return 0;
-	break;
-      case K_INT:
-	if ( !PyLong_CheckExact(v) )
-	  return 0;
-	break;
-      case K_BOOL:
-	if ( !PyBool_Check(v) )
-	  return 0;
-	break;
-      case K_STR:
-	if ( !PyUnicode_CheckExact(v) || PyUnicode_GET_LENGTH(v) > L->max_string )
-	  return 0;
-	break;
-      case K_ENUM:
-      { int in;
-	if ( !PyUnicode_CheckExact(v) || (in = PySet_Contains(L->set[i-1], v)) != 1 )
-	{ PyErr_Clear();
-	  return 0;
-	}
-	break;
-      }
-      case K_LIST:
-      { Py_ssize_t m;
-	if ( !PyList_CheckExact(v) || (m = PyList_GET_SIZE(v)) > L->max_list )
-	  return 0;
-	for(Py_ssize_t j = 0; j < m; j++)
-	  if ( !finite_float(PyList_GET_ITEM(v, j)) )
-	    return 0;
-	break;
-      }
-      default:
+  if ( (ent = phx_dict_entries(msg, n)) != NULL )
+  { for(i = 0; i < n; i++)
+    { if ( ent[i].me_key != L->keys[i] || !value_accepted(L, i, ent[i].me_value) )
 	return 0;
     }
+    return 1;
   }
-  return i == L->n;
+  while ( PyDict_Next(msg, &pos, &k, &v) )
+  { if ( i >= n || k != L->keys[i] || !value_accepted(L, i, v) )
+      return 0;
+    i++;
+  }
+  return i == n;
 }
 
 /* accept_spec(msg, spec): accept(msg, *spec) without building the call's

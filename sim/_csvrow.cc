@@ -28,6 +28,7 @@
 #include <string>
 
 #include "_csvrow_api.h"
+#include "../common/_dictwalk.h"
 #include "../common/_shortest.h"
 
 namespace {
@@ -346,18 +347,27 @@ class Cells {
 };
 
 // m's cells for keys through its learned layout L: true when m has it (the
-// values pushed), false when not (nothing pushed); -1 on error.
+// values pushed), false when not (nothing pushed); -1 on error. The pairs
+// are read as the dict's entries where it has that shape
+// (common/_dictwalk.h), else with PyDict_Next: the same pairs in order.
 int gather_walk(Cells &cells, const Mapped *L, PyObject *m) {
     PyObject *vals[MAX_MAPPED_DICT];
     Py_ssize_t pos = 0, q = 0;
     PyObject *k, *v;
     if (PyDict_GET_SIZE(m) != L->n) return 0;
+    Py_ssize_t nk = PyTuple_GET_SIZE(L->keys);
+    if (const phx_dw_entry *ent = phx_dict_entries(m, L->n)) {
+        for (q = 0; q < L->n; ++q)
+            if (ent[q].me_key != L->dict_keys[q]) return 0;
+        for (Py_ssize_t i = 0; i < nk; ++i)
+            if (!cells.push(Py_NewRef(ent[L->at[i]].me_value))) return -1;
+        return 1;
+    }
     while (PyDict_Next(m, &pos, &k, &v)) {      // no Python code runs in the walk
         if (q >= L->n || k != L->dict_keys[q]) return 0;
         vals[q++] = v;
     }
     if (q != L->n) return 0;
-    Py_ssize_t nk = PyTuple_GET_SIZE(L->keys);
     for (Py_ssize_t i = 0; i < nk; ++i)
         if (!cells.push(Py_NewRef(vals[L->at[i]]))) return -1;
     return 1;

@@ -90,3 +90,40 @@ def meddled_message(probe: str, victim: str, source: str, **fields) -> dict:
     next(iter(m)).done = False
     return m
 
+
+
+def dict_shapes(items: dict) -> list:
+    """Dicts of ``items``' pairs in the same order, in each table shape
+    CPython 3.11 keeps (common/_dictwalk.h reads one of them as an array and
+    walks the others with PyDict_Next): a fresh dict, one with a hole left
+    by a deleted key (the front, the middle, the end), one whose keys table
+    has non-str keys' entries (a non-str key added and deleted), and an
+    instance's split dict (its values apart from the class's shared keys)."""
+    shapes = [dict(items)]
+    keys = list(items)
+    for at in (0, len(keys) // 2, len(keys)):
+        d = {}
+        for i, k in enumerate(keys):
+            if i == at:
+                d["__gone__"] = None
+            d[k] = items[k]
+        if at == len(keys):
+            d["__gone__"] = None
+        del d["__gone__"]
+        shapes.append(d)
+    d = {0: None}
+    d.update(items)
+    del d[0]
+    shapes.append(d)
+    if all(isinstance(k, str) and k.isidentifier() for k in keys):
+        cls = type("Shaped", (), {})
+        first = cls()
+        for k in keys:
+            setattr(first, k, None)
+        o = cls()
+        for k in keys:
+            setattr(o, k, items[k])
+        shapes.append(o.__dict__)
+    for s in shapes:
+        assert type(s) is dict and list(s.items()) == list(items.items())
+    return shapes

@@ -312,6 +312,23 @@ def test_mapped_cells_found_by_a_learned_walk_are_the_lookups_cells():
         assert c_mapped((1.0,), ((m, keys),)) == want, case
 
 
+def test_mapped_cells_are_read_the_same_from_every_table_shape():
+    """The learned walk reads a dict of str keys with no hole as its entries
+    (common/_dictwalk.h) and any other table with PyDict_Next: the same line
+    as the Python formatter's from every shape of the same pairs."""
+    from sim._csvrow import csv_line_mapped as c_mapped
+    from tests.compiled_helpers import dict_shapes
+    rnd = random.Random(78)
+    names = [f"c{i}" for i in range(25)]
+    keys = tuple(rnd.sample(names, 18))                 # a tuple of its own: learned here
+    assert c_mapped((0.5,), (({k: 1.0 for k in names}, keys),)) == "0.5," + ",".join(["1.0"] * 18) + "\n"
+    for case in range(100):
+        m = {k: rnd.choice([rnd.uniform(-9, 9), rnd.randint(-5, 5), "a,b", True, -0.0]) for k in names}
+        want = csvrow.csv_line_mapped_python((case,), ((dict(m), keys),))
+        for shaped in dict_shapes(m):
+            assert c_mapped((case,), ((shaped, keys),)) == want, case
+
+
 def _buffer_kinds():
     kinds = [csvrow.LineBufferPython]
     if BUILT:

@@ -77,3 +77,24 @@ def test_a_learned_layout_answers_as_accept_does(mtype):
             checked += 1
     assert len(_schemacheck.learned_layouts()) == n   # nothing more learned, nothing forgotten
     assert checked > 100
+
+
+@pytest.mark.parametrize("mtype", sorted(schema.SCHEMA.types))
+def test_a_layout_is_read_the_same_from_every_table_shape(mtype):
+    """The learned layout's walk reads a dict of str keys with no hole as its
+    entries (common/_dictwalk.h) and any other table with PyDict_Next: the
+    same answer, accept()'s, for the same pairs in every shape, a value
+    wrong or not."""
+    from bridge import _schemacheck
+    from tests.compiled_helpers import dict_shapes
+    rng = random.Random(f"shapes-{mtype}")
+    spec = tuple(list(schema._FAST[mtype]))
+    assert len(_schemacheck.learned_layouts()) < _schemacheck.N_LAYOUTS, "no room left to learn this spec's layout"
+    assert _schemacheck.accept_spec(_valid(mtype, rng), spec) is True
+    assert any(s is spec for s in _schemacheck.learned_layouts())
+    for _ in range(10):
+        msg = _valid(mtype, rng)
+        for m in [msg] + [{**msg, k: v} for k in rng.sample(list(msg), 2) for v in rng.sample(BAD_VALUES, 4)]:
+            want = _schemacheck.accept(m, *spec)
+            for shaped in dict_shapes(m):
+                assert _schemacheck.accept_spec(shaped, spec) is want, (m, shaped)
