@@ -167,7 +167,7 @@ $(LAW): execution/_law.c common/_capi.h $(STAMP)
 $(TACT): tactical/_tact.c tactical/_sample_api.h tactical/_path.h common/_capi.h common/_pymath.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ tactical/_tact.c -I"$(PYINC)" -lm
 
-$(FUSED): engine/_fused.c engine/_inproc_capi.h engine/_attrcache.h common/_capi.h sim/_csvrow_api.h sim/_steptail.h $(STAMP)
+$(FUSED): engine/_fused.c engine/_inproc_capi.h engine/_attrcache.h common/_capi.h sim/_csvrow_api.h sim/_steptail.h $(DICTWALK) $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ engine/_fused.c -I"$(PYINC)" -lm
 
 $(HELD): engine/_held.c engine/_inproc_capi.h engine/_attrcache.h common/_capi.h $(STAMP)

@@ -322,13 +322,14 @@ static int
 layout_accepts(const Layout *L, PyObject *msg)
 { Py_ssize_t pos = 0, i = 0, n = L->n;
   PyObject *k, *v;
-  const phx_dw_entry *ent;
+  PyObject **e;
+  int stride;
 
   if ( PyDict_GET_SIZE(msg) != n )
     return 0;
-  if ( (ent = phx_dict_entries(msg, n)) != NULL )
-  { for(i = 0; i < n; i++)
-    { if ( ent[i].me_key != L->keys[i] || !value_accepted(L, i, ent[i].me_value) )
+  if ( (e = phx_dict_pairs(msg, n, &stride)) != NULL )
+  { for(i = 0; i < n; i++, e += stride)
+    { if ( e[0] != L->keys[i] || !value_accepted(L, i, e[1]) )
 	return 0;
     }
     return 1;

@@ -72,6 +72,7 @@
 #include "../sim/_csvrow_api.h"
 #include "../sim/_steptail.h"	/* item, set_item and the world's rest of the tick */
 #include "_inproc_capi.h"	/* and _attrcache.h */
+#include "../common/_dictwalk.h"
 
 /* -- references held by a Tick ----------------------------------------- */
 
@@ -155,6 +156,7 @@ typedef struct
 STRS(SDECL)
 #undef SDECL
 
+static PyObject *tmpl_sensors, *tmpl_sonar;	/* the two requests' dict_from templates */
 static PyObject *kw_reply;		/* ("reply",) */
 static PyObject *kw_serve;		/* ("serve",) */
 static PyObject *kw_attach;		/* ("attach",) */
@@ -575,6 +577,8 @@ tuple_of(PyObject *const *vals, int n)
 /* a dict made of (key, value) pairs, in this order (new reference), sized
    for them at once (a plain PyDict_New, resized on the sixth key, counted
    2 000 instructions a tick more) */
+#define MAX_PAIRS 8			/* pairs of a dict_from template */
+
 static PyObject *
 dict_of(PyObject *const *kv, int n)
 { PyObject *d = _PyDict_NewPresized(n);
@@ -585,6 +589,59 @@ dict_of(PyObject *const *kv, int n)
     { Py_DECREF(d);
       return NULL;
     }
+  return d;
+}
+
+/* 1: dict_from copies its template; 0: every dict is dict_of's (the tests'
+   reference, message_templates(False)) */
+static int templates_on = 1;
+
+/* dict_of(kv, n) made as a copy of *tmpl, a dict of the same keys in the
+   same order (each None), made by dict_of at the first call (new
+   reference).  PyDict_Copy clones a combined table at once (its keys and
+   index copied, every key and value increfed), and each value is then put
+   in its entry in place of the None: the same keys, order, table size and
+   values as dict_of's, without a lookup and an insert a pair (about 1 300
+   instructions less for 8 pairs, docs/PERFORMANCE.md 21.eng).  The copy is
+   tracked by the GC, as dict_of's inserts make it, when a value may be
+   (_PyObject_GC_MAY_BE_TRACKED); the template is untracked.  Anything
+   unusual (another CPython: common/_dictwalk.h, a copy not of the
+   template's shape, a key not the template's) is dict_of. */
+static PyObject *
+dict_from(PyObject **tmpl, PyObject *const *kv, int n)
+{ if ( !templates_on )
+    return dict_of(kv, n);
+  if ( *tmpl == NULL )
+  { PyObject *nk[2 * MAX_PAIRS];
+    if ( n > MAX_PAIRS )
+      return dict_of(kv, n);
+    for(int i = 0; i < n; i++)
+    { nk[2*i] = kv[2*i];
+      nk[2*i+1] = Py_None;
+    }
+    if ( (*tmpl = dict_of(nk, n)) == NULL )
+      return NULL;
+  }
+  PyObject *d = PyDict_Copy(*tmpl);
+  if ( d == NULL )
+    return NULL;
+  int stride, gc = 0;
+  PyObject **e = phx_dict_pairs(d, n, &stride);
+  for(int i = 0; e != NULL && i < n; i++)
+    if ( e[i*stride] != kv[2*i] || e[i*stride+1] != Py_None )
+      e = NULL;
+  if ( e == NULL )
+  { Py_DECREF(d);
+    return dict_of(kv, n);
+  }
+  for(int i = 0; i < n; i++, e += stride)
+  { PyObject *v = kv[2*i+1];
+    e[1] = Py_NewRef(v);
+    Py_DECREF(Py_None);			/* the template's value, held by it too */
+    gc |= PyObject_IS_GC(v) && (!PyTuple_CheckExact(v) || PyObject_GC_IsTracked(v));
+  }
+  if ( gc && !PyObject_GC_IsTracked(d) )
+    PyObject_GC_Track(d);
   return d;
 }
 
@@ -706,7 +763,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
     goto error;
   { PyObject *kv[] = { s_type, s_sensors, s_seq, seq_e, s_tick, tick, s_t, t, s_psi, psi,
 		       s_r, yaw, s_depth, depth, s_gyro_valid, gyro_ok ? Py_True : Py_False };
-    if ( (msg = dict_of(kv, 8)) == NULL )
+    if ( (msg = dict_from(&tmpl_sensors, kv, 8)) == NULL )
       goto error;
   }
   /* the handler's attached messages: the navs, then the estimate query */
@@ -818,7 +875,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
     goto error;
   { PyObject *kv[] = { s_type, s_sonar, s_seq, seq_s, s_tick, tick, s_t, t, s_ping_t, cols[0],
 		       s_ping_bearing, cols[1], s_ping_range, cols[2], s_ping_psi, cols[3] };
-    if ( (smsg = dict_of(kv, 8)) == NULL )
+    if ( (smsg = dict_from(&tmpl_sonar, kv, 8)) == NULL )
       goto error;
   }
   /* requests the execution handler queued run first, as wait_reply runs them */
@@ -1685,8 +1742,62 @@ attr_sites(PyObject *Py_UNUSED(module), PyObject *Py_UNUSED(ignored))
 		       test_set_site.tag, test_set_site.no_tag, test_set_site.ix);
 }
 
+/* message_templates(on=None): whether the tick's two requests are made as
+   copies of their templates (dict_from); sets it when on is given; returns
+   the setting before.  False: dict_of, the reference of the tests. */
+static PyObject *
+message_templates(PyObject *Py_UNUSED(module), PyObject *const *args, Py_ssize_t nargs)
+{ int was = templates_on;
+  if ( nargs > 1 )
+  { PyErr_SetString(PyExc_TypeError, "message_templates(on=None)");
+    return NULL;
+  }
+  if ( nargs == 1 && args[0] != Py_None )
+  { int on = PyObject_IsTrue(args[0]);
+    if ( on < 0 )
+      return NULL;
+    templates_on = on;
+  }
+  return PyBool_FromLong(was);
+}
+
+/* message_dict(keys, values): dict_from's dict of keys[i]: values[i] (a
+   tuple of at most MAX_PAIRS str each, the same length) through a template
+   of its own, made afresh when the keys are not the last call's (for the
+   tests) */
+static PyObject *test_tmpl, *test_tmpl_keys;
+
+static PyObject *
+message_dict(PyObject *Py_UNUSED(module), PyObject *const *args, Py_ssize_t nargs)
+{ PyObject *kv[2 * MAX_PAIRS];
+  if ( nargs != 2 || !PyTuple_CheckExact(args[0]) || !PyTuple_CheckExact(args[1]) ||
+       PyTuple_GET_SIZE(args[0]) != PyTuple_GET_SIZE(args[1]) || PyTuple_GET_SIZE(args[0]) > MAX_PAIRS )
+  { PyErr_SetString(PyExc_TypeError, "message_dict(keys, values): two tuples of the same length, at most 8");
+    return NULL;
+  }
+  int n = (int)PyTuple_GET_SIZE(args[0]);
+  for(int i = 0; i < n; i++)
+  { if ( !PyUnicode_CheckExact(PyTuple_GET_ITEM(args[0], i)) )
+    { PyErr_SetString(PyExc_TypeError, "message_dict(keys, values): the keys must be str");
+      return NULL;
+    }
+    kv[2*i] = PyTuple_GET_ITEM(args[0], i);
+    kv[2*i+1] = PyTuple_GET_ITEM(args[1], i);
+  }
+  if ( test_tmpl_keys != args[0] )
+  { Py_CLEAR(test_tmpl);
+    Py_XSETREF(test_tmpl_keys, Py_NewRef(args[0]));
+  }
+  return dict_from(&test_tmpl, kv, n);
+}
+
 static PyMethodDef module_methods[] =
-{ { "attr_cache", (PyCFunction)(void (*)(void))attr_cache, METH_FASTCALL,
+{ { "message_templates", (PyCFunction)(void (*)(void))message_templates, METH_FASTCALL,
+    "message_templates(on=None): whether the tick's requests are copies of their templates "
+    "(see dict_from); sets it when on is given; returns the setting before" },
+  { "message_dict", (PyCFunction)(void (*)(void))message_dict, METH_FASTCALL,
+    "message_dict(keys, values): the dict of those pairs as the tick makes its requests (for the tests)" },
+ { "attr_cache", (PyCFunction)(void (*)(void))attr_cache, METH_FASTCALL,
     "attr_cache(on=None): whether the ticks read and write the levels' attributes where "
     "the interpreter's specialised bytecode does (engine/_attrcache.h); sets it when on "
     "is given; returns the setting before" },

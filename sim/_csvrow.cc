@@ -356,11 +356,12 @@ int gather_walk(Cells &cells, const Mapped *L, PyObject *m) {
     PyObject *k, *v;
     if (PyDict_GET_SIZE(m) != L->n) return 0;
     Py_ssize_t nk = PyTuple_GET_SIZE(L->keys);
-    if (const phx_dw_entry *ent = phx_dict_entries(m, L->n)) {
+    int stride;
+    if (PyObject *const *e = phx_dict_pairs(m, L->n, &stride)) {
         for (q = 0; q < L->n; ++q)
-            if (ent[q].me_key != L->dict_keys[q]) return 0;
+            if (e[q * stride] != L->dict_keys[q]) return 0;
         for (Py_ssize_t i = 0; i < nk; ++i)
-            if (!cells.push(Py_NewRef(ent[L->at[i]].me_value))) return -1;
+            if (!cells.push(Py_NewRef(e[L->at[i] * stride + 1]))) return -1;
         return 1;
     }
     while (PyDict_Next(m, &pos, &k, &v)) {      // no Python code runs in the walk

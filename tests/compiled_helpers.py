@@ -96,8 +96,9 @@ def dict_shapes(items: dict) -> list:
     """Dicts of ``items``' pairs in the same order, in each table shape
     CPython 3.11 keeps (common/_dictwalk.h reads one of them as an array and
     walks the others with PyDict_Next): a fresh dict, one with a hole left
-    by a deleted key (the front, the middle, the end), one whose keys table
-    has non-str keys' entries (a non-str key added and deleted), and an
+    by a deleted key (the front, the middle, the end), two whose keys table
+    has non-str keys' entries (a non-str key added and deleted; then copied,
+    without the hole), and an
     instance's split dict (its values apart from the class's shared keys)."""
     shapes = [dict(items)]
     keys = list(items)
@@ -114,7 +115,8 @@ def dict_shapes(items: dict) -> list:
     d = {0: None}
     d.update(items)
     del d[0]
-    shapes.append(d)
+    shapes.append(d)                        # (hash, key, value) entries, a hole
+    shapes.append(dict(d))                  # (hash, key, value) entries, none
     if all(isinstance(k, str) and k.isidentifier() for k in keys):
         cls = type("Shaped", (), {})
         first = cls()
