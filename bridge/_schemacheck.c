@@ -167,6 +167,7 @@ typedef struct
   PyObject **keys;			/* n keys, in order (strong references) */
   unsigned char *kind;			/* K_* of each */
   PyObject **set;			/* the enum's frozenset, or NULL (borrowed from spec) */
+  PyObject **member;			/* an enum's str last found in its set, or NULL (strong references) */
 } Layout;
 
 /* specs with a layout: one per message type for the checks of the messages
@@ -236,7 +237,8 @@ learn(PyObject *msg, PyObject *spec)
   L.keys = PyMem_Calloc(n ? n : 1, sizeof(PyObject *));
   L.kind = PyMem_Calloc(n ? n : 1, 1);
   L.set = PyMem_Calloc(n ? n : 1, sizeof(PyObject *));
-  if ( PyErr_Occurred() || !L.keys || !L.kind || !L.set )
+  L.member = PyMem_Calloc(n ? n : 1, sizeof(PyObject *));
+  if ( PyErr_Occurred() || !L.keys || !L.kind || !L.set || !L.member )
     goto fail;
   while ( PyDict_Next(msg, &pos, &k, &v) )
   { int kd;
@@ -257,11 +259,13 @@ fail:
   PyMem_Free(L.keys);
   PyMem_Free(L.kind);
   PyMem_Free(L.set);
+  PyMem_Free(L.member);
 }
 
-/* 1: v passes the check of L's field i; 0: ask accept() */
-static int
-value_accepted(const Layout *L, Py_ssize_t i, PyObject *v)
+/* 1: v passes the check of L's field i; 0: ask accept() (inlined in the
+   walks: a call a field was about a third of their cost) */
+static inline __attribute__((always_inline)) int
+value_accepted(Layout *L, Py_ssize_t i, PyObject *v)
 { switch(L->kind[i])
   { case K_SKIP:
       break;
@@ -291,12 +295,15 @@ value_accepted(const Layout *L, Py_ssize_t i, PyObject *v)
       if ( !PyUnicode_CheckExact(v) || PyUnicode_GET_LENGTH(v) > L->max_string )
         return 0;
       break;
-    case K_ENUM:
+    case K_ENUM:			/* the same str as last time is in the same frozenset */
     { int in;
+      if ( v == L->member[i] )
+        break;
       if ( !PyUnicode_CheckExact(v) || (in = PySet_Contains(L->set[i], v)) != 1 )
       { PyErr_Clear();
         return 0;
       }
+      Py_XSETREF(L->member[i], Py_NewRef(v));
       break;
     }
     case K_LIST:
@@ -319,7 +326,7 @@ value_accepted(const Layout *L, Py_ssize_t i, PyObject *v)
    (common/_dictwalk.h), else with PyDict_Next: the same pairs in the same
    order. */
 static int
-layout_accepts(const Layout *L, PyObject *msg)
+layout_accepts(Layout *L, PyObject *msg)
 { Py_ssize_t pos = 0, i = 0, n = L->n;
   PyObject *k, *v;
   PyObject **e;
@@ -354,7 +361,7 @@ accept_spec(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     return NULL;
   }
   if ( PyDict_CheckExact(args[0]) )
-  { const Layout *L = layout_of(args[1]);
+  { Layout *L = layout_of(args[1]);
     if ( L != NULL && layout_accepts(L, args[0]) )
       Py_RETURN_TRUE;
   }

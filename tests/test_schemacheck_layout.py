@@ -98,3 +98,30 @@ def test_a_layout_is_read_the_same_from_every_table_shape(mtype):
             want = _schemacheck.accept(m, *spec)
             for shaped in dict_shapes(m):
                 assert _schemacheck.accept_spec(shaped, spec) is want, (m, shaped)
+
+
+def test_an_enum_s_member_found_once_is_known_by_identity():
+    """The walk keeps, per enum field, the str it last found in the field's
+    frozenset, and takes that very object without the set's look-up: each
+    answer is still accept()'s, for that object, an equal str of another
+    object, a str not in the set, and a str subclass."""
+    from bridge import _schemacheck
+    rng = random.Random("enum-members")
+
+    class S(str):
+        pass
+
+    checked = 0
+    for mtype in sorted(schema.SCHEMA.types):
+        enums = [(n, f["values"]) for n, f in schema.SCHEMA.fields(mtype).items() if f["type"] == "enum"]
+        if not enums:
+            continue
+        spec = tuple(list(schema._FAST[mtype]))
+        assert _schemacheck.accept_spec(_valid(mtype, rng), spec) is True
+        for name, values in enums:
+            for v in list(values) + ["".join(list(v)) for v in values] + ["nope", S(values[0]), ""]:
+                for _ in range(2):
+                    m = {**_valid(mtype, rng), name: v}
+                    assert _schemacheck.accept_spec(m, spec) is _schemacheck.accept(m, *spec), (mtype, name, v)
+                    checked += 1
+    assert checked > 10
