@@ -16,9 +16,11 @@
     phx_dict_pairs(d, n, &stride) is that array when d (an exact dict) holds
     n pairs and has that shape, else NULL: any other dict, and every dict on
     other CPython versions (PHX_DICTWALK: the layout is 3.11's), is walked
-    with PyDict_Next as before.  Reading the array runs no Python code; the
-    caller holds d for as long as it uses the entries' borrowed keys and
-    values. */
+    with PyDict_Next as before.  phx_dict_get_hinted(d, k, &hint) reads
+    d[k] at the entry where k was found last time (LOAD_ATTR_WITH_HINT's way
+    with an instance's dict), else looks it up.  Reading the array runs no
+    Python code; the caller holds d for as long as it uses the entries'
+    borrowed keys and values. */
 
 #ifndef PHX_DICTWALK_H
 #define PHX_DICTWALK_H
@@ -48,29 +50,66 @@ typedef struct
 #define PHX_DICTWALK 0
 #endif
 
-/* The pairs of d (an exact dict) when it holds n and has one of those
-   shapes: the first entry's key, its value just after it, the next entry's
-   key *stride pointers on (2: a (key, value) entry; 3: (hash, key, value)).
-   NULL: walk d with PyDict_Next. */
+/* d's entries (d an exact dict), holes included: the first one's key, its
+   value just after it, the next entry's key *stride pointers on (2: a
+   (key, value) entry; 3: (hash, key, value)), *n of them (a hole: no key,
+   no value).  NULL: d is split, or the layout is not known here. */
 static inline PyObject **
-phx_dict_pairs(PyObject *d, Py_ssize_t n, int *stride)
+phx_dict_table(PyObject *d, Py_ssize_t *n, int *stride)
 {
 #if PHX_DICTWALK
   const PyDictObject *mp = (const PyDictObject *)d;
   phx_dw_keys *keys = (phx_dw_keys *)mp->ma_keys;
 
-  if ( mp->ma_values == NULL && mp->ma_used == n && keys->dk_nentries == n &&
-       (keys->dk_kind == PHX_DW_KEYS_UNICODE || keys->dk_kind == PHX_DW_KEYS_GENERAL) )
+  if ( mp->ma_values == NULL && (keys->dk_kind == PHX_DW_KEYS_UNICODE || keys->dk_kind == PHX_DW_KEYS_GENERAL) )
   { PyObject **e = (PyObject **)(keys->dk_indices + ((size_t)1 << keys->dk_log2_index_bytes));
+    *n = keys->dk_nentries;
     *stride = keys->dk_kind == PHX_DW_KEYS_UNICODE ? 2 : 3;	/* DK_UNICODE_ENTRIES, DK_ENTRIES */
     return keys->dk_kind == PHX_DW_KEYS_UNICODE ? e : e + 1;	/* past me_hash */
   }
 #else
   (void)d;
-  (void)n;
 #endif
+  *n = 0;
   *stride = 0;
   return NULL;
+}
+
+/* The pairs of d (an exact dict) when it holds n and its table has no
+   hole: PyDict_Next's i-th pair is entry i.  NULL: walk d with PyDict_Next. */
+static inline PyObject **
+phx_dict_pairs(PyObject *d, Py_ssize_t n, int *stride)
+{ Py_ssize_t ne;
+  PyObject **e = phx_dict_table(d, &ne, stride);
+  return e != NULL && ne == n && PyDict_GET_SIZE(d) == n ? e : NULL;
+}
+
+/* d[k] (borrowed), d an exact dict and k an exact str, read from the entry
+   of index *hint when that entry's key is k itself and it has a value (a
+   dict holds a key once, so that entry is k's), in a table of exact str
+   keys only (stride 2): its look-up of k compares str with str alone and
+   runs no Python code, so skipping it skips nothing but the work.  Else
+   PyDict_GetItemWithError's answer (a table with other keys: one of them
+   could have k's hash and an __eq__ that the look-up calls), and *hint is
+   learned: the index of k's entry (the table read again, as the look-up
+   may have run such an __eq__), or -1.  NULL: not there, or an error set
+   (PyDict_GetItemWithError's). */
+static inline PyObject *
+phx_dict_get_hinted(PyObject *d, PyObject *k, Py_ssize_t *hint)
+{ Py_ssize_t n, h = *hint;
+  int stride;
+  PyObject **e = phx_dict_table(d, &n, &stride);
+
+  if ( e != NULL && stride == 2 && h >= 0 && h < n && e[h*stride] == k && e[h*stride+1] != NULL &&
+       PyUnicode_CheckExact(k) )
+    return e[h*stride+1];
+  PyObject *v = PyDict_GetItemWithError(d, k);
+  if ( v != NULL && (e = phx_dict_table(d, &n, &stride)) != NULL )
+  { for(h = 0; h < n && e[h*stride] != k; h++)
+      ;
+    *hint = h < n ? h : -1;
+  }
+  return v;
 }
 
 #endif /*PHX_DICTWALK_H*/

@@ -108,9 +108,33 @@ enum { REFS(PHX_REF_ENUM) N_REFS };
 #define SITE_ENUM(n) S_##n,
 enum { SITES(SITE_ENUM) N_SITES };
 #undef SITE_ENUM
-static const char *ref_names[N_REFS] = { REFS(PHX_REF_NAME) };
 
 #define MAX_NAV_KEY 16			/* fields of the nav key read without its tuple (nav_key_values) */
+
+/* The dict look-ups of the usual tick, each read at a hint of its own
+   (common/_dictwalk.h phx_dict_get_hinted: the entry where its key was
+   last time); named by the dict and the key.  H_nav_key is the first of
+   MAX_NAV_KEY, the nav key's fields in order; H_head the first of four
+   (tail_set_head_at's), H_volts of five, H_cost of three. */
+#define HINTS(X) \
+  X(exec_handlers) X(tact_handlers) X(handed_type) X(handed_t) X(handed_phase) X(sens_psi) \
+  X(sens_r) X(sens_depth) X(phase_name) X(nav_fix) X(act_phase) X(reply_end)
+#define HINT_ENUM(n) H_##n,
+enum { HINTS(HINT_ENUM) H_nav_key, H_head = H_nav_key + MAX_NAV_KEY, H_volts = H_head + 4, H_cost = H_volts + 5,
+       N_HINTS = H_cost + 3 };
+#undef HINT_ENUM
+static const char *ref_names[N_REFS] = { REFS(PHX_REF_NAME) };
+
+
+/* a C type's member read at once (member_get): the type (borrowed: its
+   tag, which a freed type's successor cannot have, is checked too), its
+   version tag then, the name learned (a strong reference), the member */
+typedef struct
+{ PyTypeObject *tp;
+  unsigned int tag;
+  PyObject *name;
+  PyMemberDef *def;
+} phx_member_site;
 
 typedef struct
 { PyObject_HEAD
@@ -127,7 +151,13 @@ typedef struct
   PyObject *loop;			/* Tick.loop: what the world's loop calls in place of step (None, or run) */
   unsigned int received_tag;		/* Received's version tag when found plain, or 0 (see received_new) */
   phx_attr_site at[N_SITES];		/* the attribute sites (SITES) */
+  Py_ssize_t hint[N_HINTS];		/* the look-ups' hints (HINTS) */
+  phx_member_site core_t_now;		/* world._core.t_now (member_get) */
 } Tick;
+
+/* d[key] through the hint H_<h> (an exact dict, a str key; borrowed) */
+#define HGET(h, d, key) phx_dict_get_hinted((d), (key), &self->hint[H_##h])
+#define HITEM(h, d, key) item_at((d), (key), &self->hint[H_##h])
 
 /* obj.name, obj.name = v, its truth, `obj.name is want` through the site S_<site> */
 #define GA(site, obj, name) phx_ga(&self->at[S_##site], (obj), (name))
@@ -181,8 +211,8 @@ call1(PyObject *obj, PyObject *name, PyObject *x)
 /* a dict's value that must be an exact finite float: new reference, or NULL
    without an error set when it is absent or not one */
 static PyObject *
-finite_item(PyObject *d, PyObject *key)
-{ PyObject *v = PyDict_GetItemWithError(d, key);	/* borrowed */
+finite_item(PyObject *d, PyObject *key, Py_ssize_t *hint)
+{ PyObject *v = phx_dict_get_hinted(d, key, hint);	/* borrowed */
   if ( v == NULL || !PyFloat_CheckExact(v) || !isfinite(PyFloat_AS_DOUBLE(v)) )
     return NULL;
   Py_INCREF(v);
@@ -257,6 +287,42 @@ monotonic_s(Tick *self)
   return x;
 }
 
+/* obj.name for an attribute that obj's type (a C type: sim/_world.c's Core)
+   declares as a member (PyMemberDef, e.g. T_DOUBLE), read as
+   PyObject_GenericGetAttr reads it then: a member descriptor is a data
+   descriptor, so what the type's MRO gives for the name is called before
+   any instance attribute, and its __get__ is PyMember_GetOne on the
+   object.  The site learns, for obj's type, that member, when the type has
+   the generic getattro and a valid version tag and the name's attribute in
+   its MRO is a member descriptor of that type or a base without an audit
+   on reads; later objects of that type, with the same tag (any change of
+   the type's or a base's dict gives it a new one), are read with
+   PyMember_GetOne at once.  Anything else is PyObject_GetAttr. */
+static PyObject *
+member_get(phx_member_site *site, PyObject *obj, PyObject *name)
+{ PyTypeObject *tp = Py_TYPE(obj);
+  if ( !phx_attrcache_on )
+    return PyObject_GetAttr(obj, name);
+  if ( site->tp == tp && site->name == name && site->tag != 0 && tp->tp_version_tag == site->tag &&
+       PyType_HasFeature(tp, Py_TPFLAGS_VALID_VERSION_TAG) )
+    return PyMember_GetOne((const char *)obj, site->def);
+  site->tp = NULL;
+  Py_CLEAR(site->name);
+  if ( tp->tp_getattro == PyObject_GenericGetAttr )
+  { PyObject *descr = _PyType_Lookup(tp, name);	/* borrowed; assigns a version tag */
+    if ( descr != NULL && Py_IS_TYPE(descr, &PyMemberDescr_Type) &&
+	 PyType_IsSubtype(tp, PyDescr_TYPE(descr)) &&
+	 !(((PyMemberDescrObject *)descr)->d_member->flags & PY_AUDIT_READ) &&
+	 PyType_HasFeature(tp, Py_TPFLAGS_VALID_VERSION_TAG) && tp->tp_version_tag != 0 )
+    { site->tp = tp;
+      site->tag = tp->tp_version_tag;
+      site->name = Py_NewRef(name);
+      site->def = ((PyMemberDescrObject *)descr)->d_member;
+    }
+  }
+  return PyObject_GetAttr(obj, name);
+}
+
 /* world.t_s (new reference): sim.world.World.t_s is a property whose
    getter reads `self._t_now if self._core is None else self._core.t_now`;
    when the world's type still has that property (r[R_t_s_prop], the one
@@ -271,7 +337,7 @@ world_t_s(Tick *self, PyObject *w)
   PyObject *core = GA(w__core, w, s__core);
   if ( core == NULL )
     return NULL;
-  PyObject *t = core == Py_None ? GA(w__t_now, w, s__t_now) : PyObject_GetAttr(core, s_t_now);
+  PyObject *t = core == Py_None ? GA(w__t_now, w, s__t_now) : member_get(&self->core_t_now, core, s_t_now);
   Py_DECREF(core);
   return t;
 }
@@ -451,9 +517,9 @@ usual(Tick *self, PyObject *ss)
   Py_ssize_t nq = PyObject_Size(r[R_queue]);
   if ( nq != 0 ) return nq < 0 ? -1 : 0;
   /* the handlers this code stands for are still the registered ones */
-  PyObject *h = PyDict_GetItemWithError(r[R_exec_handlers], s_sensors);
+  PyObject *h = HGET(exec_handlers, r[R_exec_handlers], s_sensors);
   if ( h != r[R_exec_handler] ) return PyErr_Occurred() ? -1 : 0;
-  h = PyDict_GetItemWithError(r[R_tact_handlers], s_sonar);
+  h = HGET(tact_handlers, r[R_tact_handlers], s_sonar);
   if ( h != r[R_tact_handler] ) return PyErr_Occurred() ? -1 : 0;
   if ( !PyList_CheckExact(r[R_waiting]) || PyList_GET_SIZE(r[R_waiting]) != 0 ) return 0;
   PyObject *ts = r[R_ts];
@@ -497,10 +563,10 @@ handed_navs(Tick *self, PyObject *ss)
     PyList_SET_ITEM(out, i, m);
     if ( !PyDict_CheckExact(m) )
       goto python;
-    PyObject *mt = PyDict_GetItemWithError(m, s_type);
+    PyObject *mt = HGET(handed_type, m, s_type);
     if ( mt == NULL || !PyUnicode_CheckExact(mt) || PyUnicode_Compare(mt, s_nav) != 0 )
       goto python_or_error;
-    PyObject *t = PyDict_GetItemWithError(m, s_t);
+    PyObject *t = HGET(handed_t, m, s_t);
     if ( t == NULL || !PyFloat_CheckExact(t) || last == NULL || !PyFloat_CheckExact(last) ||
 	 PyFloat_AS_DOUBLE(t) > PyFloat_AS_DOUBLE(last) + self->t_eps )
       goto python_or_error;
@@ -659,7 +725,8 @@ nav_key_values(Tick *self, PyObject *nav_req, PyObject **vals, PyObject **key)
   { Py_ssize_t n = PyTuple_GET_SIZE(self->nav_fields);
     int i;
     for(i = 0; i < n; i++)
-    { PyObject *v = PyDict_GetItemWithError(nav_req, PyTuple_GET_ITEM(self->nav_fields, i));
+    { PyObject *v = phx_dict_get_hinted(nav_req, PyTuple_GET_ITEM(self->nav_fields, i),
+					  &self->hint[H_nav_key + i]);
       if ( v == NULL )
 	break;
       vals[i] = Py_NewRef(v);
@@ -744,12 +811,12 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
   if ( !PyDict_CheckExact(sens) )
     goto python;
   /* each held at once: a key's __eq__ in the next lookup may run Python */
-  psi = Py_XNewRef(PyDict_GetItemWithError(sens, s_psi));
+  psi = Py_XNewRef(HGET(sens_psi, sens, s_psi));
   if ( psi != NULL )
-    yaw = Py_XNewRef(PyDict_GetItemWithError(sens, s_r));
+    yaw = Py_XNewRef(HGET(sens_r, sens, s_r));
   if ( psi == NULL || yaw == NULL || !PyFloat_CheckExact(psi) || !PyFloat_CheckExact(yaw) )
     goto python_or_error;
-  if ( (depth = finite_item(sens, s_depth)) == NULL )
+  if ( (depth = finite_item(sens, s_depth, &self->hint[H_sens_depth])) == NULL )
     goto python_or_error;
   /* a driver cannot put a non-finite reading on the wire: it flags it */
   gyro_ok = isfinite(PyFloat_AS_DOUBLE(psi)) && isfinite(PyFloat_AS_DOUBLE(yaw));
@@ -774,7 +841,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
      take_attached_nav takes it (its t was checked above) */
   for(Py_ssize_t i = 0; i < PyList_GET_SIZE(handed); i++)
   { PyObject *m = PyList_GET_ITEM(handed, i);
-    PyObject *ph = Py_XNewRef(PyDict_GetItemWithError(m, s_phase));	/* msg.get("phase", "") */
+    PyObject *ph = Py_XNewRef(HGET(handed_phase, m, s_phase));	/* msg.get("phase", "") */
     if ( ph == NULL && PyErr_Occurred() )
       goto exec_failed;
     b = PyDict_SetItem(r[R_phase], s_name, ph ? ph : s_empty_);
@@ -799,7 +866,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
     goto exec_failed;
   if ( set_item(act, s_type, s_actuators) < 0 )
     goto exec_failed;
-  if ( (tmp = item(r[R_phase], s_name)) == NULL || set_item(act, s_phase, tmp) < 0 )
+  if ( (tmp = HITEM(phase_name, r[R_phase], s_name)) == NULL || set_item(act, s_phase, tmp) < 0 )
     goto exec_failed;
   XDEC(tmp);
   if ( PyObject_SetItem(r[R_last_t], zero_int, t) < 0 )	/* last_sensors_t[0] = msg["t"] */
@@ -908,7 +975,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
     XDEC(tmp);
   }
   { int fix, send;
-    if ( (tmp = item(nav_req, s_fix)) == NULL || (fix = PyObject_IsTrue(tmp)) < 0 )
+    if ( (tmp = HITEM(nav_fix, nav_req, s_fix)) == NULL || (fix = PyObject_IsTrue(tmp)) < 0 )
       goto tact_failed;
     XDEC(tmp);
     send = fix;
@@ -1119,13 +1186,13 @@ tact_replied:
     XDEC(tmp);
   }
   { PyObject *hk[5] = { s_mode, s_center, s_width, s_step, s_set_head };
-    if ( tail_set_head(w, head_reply, hk) < 0 )
+    if ( tail_set_head_at(w, head_reply, hk, &self->hint[H_head]) < 0 )
       goto error;
   }
   if ( (truth = call0(w, s_truth)) == NULL )
     goto error;
   { /* the telemetry row: t, phase, the truth's cells, the report's */
-    PyObject *ph = item(act, s_phase), *line;
+    PyObject *ph = HITEM(act_phase, act, s_phase), *line;
     if ( ph == NULL )
       goto error;
     if ( self->csv != NULL )
@@ -1164,7 +1231,7 @@ tact_replied:
     }
   }
   { PyObject *vk[5] = { s_v_ls, s_v_rs, s_v_blr, s_v_slr, s_v_vert };
-    PyObject *volts = tail_volts(act, vk), *pings;
+    PyObject *volts = tail_volts_at(act, vk, &self->hint[H_volts]), *pings;
     if ( volts == NULL )
       goto error;
     pings = call1(w, s_step, volts);
@@ -1250,7 +1317,7 @@ tact_replied:
     if ( cost == NULL )
       goto error;
     for(int i = 0; i < 3; i++)
-      if ( tail_add_cost(cost, ck[i], dv[i]) < 0 )
+      if ( tail_add_cost_at(cost, ck[i], dv[i], &self->hint[H_cost + i]) < 0 )
       { Py_DECREF(cost);
 	goto error;
       }
@@ -1261,7 +1328,7 @@ tact_replied:
   XDEC(tmp);
   { /* the run's end: SimService.check_end, called when it has something to do */
     int end;
-    if ( (tmp = item(head_reply, s_end)) == NULL || (end = PyObject_IsTrue(tmp)) < 0 )
+    if ( (tmp = HITEM(reply_end, head_reply, s_end)) == NULL || (end = PyObject_IsTrue(tmp)) < 0 )
       goto error;
     XDEC(tmp);
     if ( !end )
@@ -1511,6 +1578,9 @@ Tick_init(Tick *self, PyObject *args, PyObject *kwds)
 
   self->ready = 0;			/* until every reference below is in */
   memset(self->at, 0, sizeof self->at);	/* every attribute site learns afresh */
+  memset(self->hint, 0, sizeof self->hint);	/* a hint is only ever a guess: any will do */
+  Py_CLEAR(self->core_t_now.name);
+  memset(&self->core_t_now, 0, sizeof self->core_t_now);
   if ( !PyArg_ParseTupleAndKeywords(args, kwds, "O!:Tick", kwlist, &PyDict_Type, &refs) )
     return -1;
   if ( phx_read_refs(refs, ref_names, N_REFS, self->r, "Tick") < 0 )
@@ -1614,6 +1684,8 @@ Tick_clear(Tick *self)
   phx_clear_refs(self->r, N_REFS);
   Py_CLEAR(self->nav_fields);
   Py_CLEAR(self->loop);
+  Py_CLEAR(self->core_t_now.name);
+  self->core_t_now.tp = NULL;
   return 0;
 }
 
@@ -1791,8 +1863,45 @@ message_dict(PyObject *Py_UNUSED(module), PyObject *const *args, Py_ssize_t narg
   return dict_from(&test_tmpl, kv, n);
 }
 
+/* member_read(obj, name): obj.name as the tick reads world._core.t_now
+   (member_get), through one site for every call (for the tests) */
+static phx_member_site test_member_site;
+
+static PyObject *
+member_read(PyObject *Py_UNUSED(module), PyObject *const *args, Py_ssize_t nargs)
+{ if ( nargs != 2 || !PyUnicode_CheckExact(args[1]) )
+  { PyErr_SetString(PyExc_TypeError, "member_read(obj, name): name a str");
+    return NULL;
+  }
+  return member_get(&test_member_site, args[0], args[1]);
+}
+
+/* hinted_item(d, k): d[k] as the tick reads it at a hint (item_at, one hint
+   for every call: the tests change the dict between calls); hinted_hint():
+   that hint */
+static Py_ssize_t test_hint;
+
+static PyObject *
+hinted_item(PyObject *Py_UNUSED(module), PyObject *const *args, Py_ssize_t nargs)
+{ if ( nargs != 2 )
+  { PyErr_SetString(PyExc_TypeError, "hinted_item(d, k)");
+    return NULL;
+  }
+  return item_at(args[0], args[1], &test_hint);
+}
+
+static PyObject *
+hinted_hint(PyObject *Py_UNUSED(module), PyObject *Py_UNUSED(ignored))
+{ return PyLong_FromSsize_t(test_hint);
+}
+
 static PyMethodDef module_methods[] =
-{ { "message_templates", (PyCFunction)(void (*)(void))message_templates, METH_FASTCALL,
+{ { "member_read", (PyCFunction)(void (*)(void))member_read, METH_FASTCALL,
+    "member_read(obj, name): obj.name as the tick reads a C type's member (for the tests)" },
+  { "hinted_item", (PyCFunction)(void (*)(void))hinted_item, METH_FASTCALL,
+    "hinted_item(d, k): d[k] read as the tick's look-ups read it, at a hint (for the tests)" },
+  { "hinted_hint", (PyCFunction)hinted_hint, METH_NOARGS,
+    "hinted_hint(): hinted_item's hint (for the tests)" }, { "message_templates", (PyCFunction)(void (*)(void))message_templates, METH_FASTCALL,
     "message_templates(on=None): whether the tick's requests are copies of their templates "
     "(see dict_from); sets it when on is given; returns the setting before" },
   { "message_dict", (PyCFunction)(void (*)(void))message_dict, METH_FASTCALL,

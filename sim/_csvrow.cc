@@ -408,9 +408,49 @@ bool gather_mapped(Cells &cells, PyObject *m, PyObject *keys) {
     return true;
 }
 
+// The text of the double last written in each of the first N_MEMO cells of
+// the mapped lines: repr is a function of the double's bits, so a cell whose
+// double has the bits of the one above it (the last line's, in that cell) or
+// of the cell just before it is copied from here, not formatted again (the
+// telemetry row's heading command, the second thruster's volts, the
+// current's zeros: docs/PERFORMANCE.md 21.eng). Any line's cells may be
+// kept here (a cell holds the bits and their text, whichever line wrote
+// it): the same bits always have the same text. Used under the GIL.
+struct FloatMemo {
+    uint64_t bits;
+    unsigned char n;          // the text's length; 0: nothing kept
+    char text[32];
+};
+constexpr Py_ssize_t N_MEMO = 64;
+FloatMemo memo_mapped[N_MEMO];
+
+// Append repr(x) for cell i of a mapped line, through memo_mapped (i < N_MEMO).
+void append_float_memo(Text &out, double x, Py_ssize_t i) {
+    uint64_t bits;
+    std::memcpy(&bits, &x, sizeof bits);
+    FloatMemo &m = memo_mapped[i];
+    const FloatMemo *from = m.n != 0 && m.bits == bits ? &m
+                            : i > 0 && memo_mapped[i - 1].n != 0 && memo_mapped[i - 1].bits == bits ? &memo_mapped[i - 1]
+                                                                                                 : nullptr;
+    char *w = out.tail(32);
+    if (w == nullptr) return;
+    if (from != nullptr) {
+        std::memcpy(w, from->text, sizeof from->text);      // (the 32 bytes at once: room was made)
+        out.commit(w + from->n);
+        if (from != &m) m = *from;
+        return;
+    }
+    char *end = write_float(w, x);
+    out.commit(end);
+    m.bits = bits;
+    m.n = (unsigned char)(end - w);
+    std::memcpy(m.text, w, sizeof m.text);                  // (32 bytes at once: the text and what follows)
+}
+
 // The mapped line of head[0..nh-1] and the (mapping, keys) pairs laid out
 // flat: every cell gathered first, then each formatted, comma-separated, and
-// the newline.
+// the newline. A cell that is not an exact float forgets its memo_mapped
+// text (so that a later cell does not take it for its left neighbour's).
 bool mapped_text(Text &out, PyObject *const *head, Py_ssize_t nh, PyObject *const *pairs, Py_ssize_t np) {
     Cells cells;
     for (Py_ssize_t i = 0; i < nh; ++i)
@@ -419,7 +459,13 @@ bool mapped_text(Text &out, PyObject *const *head, Py_ssize_t nh, PyObject *cons
         if (!gather_mapped(cells, pairs[2 * i], pairs[2 * i + 1])) return false;
     for (Py_ssize_t i = 0; i < cells.size(); ++i) {
         if (i) out += ',';
-        if (!append_cell(out, cells[i])) return false;
+        PyObject *v = cells[i];
+        if (i < N_MEMO && PyFloat_CheckExact(v)) {
+            append_float_memo(out, PyFloat_AS_DOUBLE(v), i);
+            continue;
+        }
+        if (i < N_MEMO) memo_mapped[i].n = 0;
+        if (!append_cell(out, v)) return false;
     }
     out += '\n';
     return true;

@@ -4,10 +4,14 @@
     services' ring's): the head command applied, the telemetry row into the
     log's pending lines, the plant's voltages, a cost added, and the dict
     look-ups they use.  Include after <Python.h> and sim/_csvrow_api.h;
-    everything here is static inline. */
+    everything here is static inline.  The `_at` forms read each look-up's
+    dict at a hint of their caller's (common/_dictwalk.h: the entry where
+    the key was last time); a NULL hint is the plain look-up. */
 
 #ifndef PHOENIX_STEPTAIL_H
 #define PHOENIX_STEPTAIL_H
+
+#include "../common/_dictwalk.h"
 
 /* d[k] as PyObject_GetItem gives it (a new reference), an exact dict's
    look-up with a str key at once (an exact dict has no __missing__) */
@@ -24,6 +28,20 @@ item(PyObject *d, PyObject *k)
   return PyObject_GetItem(d, k);
 }
 
+/* item(d, k), read at *hint when hint is not NULL (phx_dict_get_hinted) */
+static inline PyObject *
+item_at(PyObject *d, PyObject *k, Py_ssize_t *hint)
+{ if ( hint != NULL && PyDict_CheckExact(d) && PyUnicode_CheckExact(k) )
+  { PyObject *v = phx_dict_get_hinted(d, k, hint);
+    if ( v != NULL )
+      return Py_NewRef(v);
+    if ( !PyErr_Occurred() )
+      PyErr_SetObject(PyExc_KeyError, k);
+    return NULL;
+  }
+  return item(d, k);
+}
+
 /* d[k] = v as PyObject_SetItem does it (an exact dict's store at once) */
 static inline int
 set_item(PyObject *d, PyObject *k, PyObject *v)
@@ -31,14 +49,14 @@ set_item(PyObject *d, PyObject *k, PyObject *v)
 }
 
 /* w.set_head(head["mode"], head["center"], head["width"], head["step"]);
-   names: the interned mode, center, width, step and set_head (0, or -1
-   with an error) */
+   names: the interned mode, center, width, step and set_head; hints: the
+   four look-ups' hints, or NULL (0, or -1 with an error) */
 static inline int
-tail_set_head(PyObject *w, PyObject *head, PyObject *const names[5])
+tail_set_head_at(PyObject *w, PyObject *head, PyObject *const names[5], Py_ssize_t *hints)
 { PyObject *hv[5] = { w, NULL, NULL, NULL, NULL }, *tmp = NULL;
   int ok = 1;
   for(int i = 0; i < 4 && ok; i++)
-    ok = (hv[i+1] = item(head, names[i])) != NULL;
+    ok = (hv[i+1] = item_at(head, names[i], hints ? &hints[i] : NULL)) != NULL;
   if ( ok )
     tmp = PyObject_VectorcallMethod(names[4], hv, 5, NULL);
   for(int i = 1; i < 5; i++)
@@ -47,6 +65,11 @@ tail_set_head(PyObject *w, PyObject *head, PyObject *const names[5])
     return -1;
   Py_DECREF(tmp);
   return 0;
+}
+
+static inline int
+tail_set_head(PyObject *w, PyObject *head, PyObject *const names[5])
+{ return tail_set_head_at(w, head, names, NULL);
 }
 
 /* the telemetry row (t, phase, the truth's cells, the report's), formatted
@@ -65,14 +88,15 @@ tail_telemetry(const csvrow_api *csv, PyObject *buf, PyObject *raw, PyObject *t,
 }
 
 /* (act["v_ls"], act["v_rs"], act["v_blr"], act["v_slr"], act["v_vert"]),
-   the plant's voltages; names: those five interned (a new tuple) */
+   the plant's voltages; names: those five interned; hints: the five
+   look-ups' hints, or NULL (a new tuple) */
 static inline PyObject *
-tail_volts(PyObject *act, PyObject *const names[5])
+tail_volts_at(PyObject *act, PyObject *const names[5], Py_ssize_t *hints)
 { PyObject *volts = PyTuple_New(5);
   if ( volts == NULL )
     return NULL;
   for(int i = 0; i < 5; i++)
-  { PyObject *v = item(act, names[i]);
+  { PyObject *v = item_at(act, names[i], hints ? &hints[i] : NULL);
     if ( v == NULL )
     { Py_DECREF(volts);
       return NULL;
@@ -82,10 +106,16 @@ tail_volts(PyObject *act, PyObject *const names[5])
   return volts;
 }
 
-/* cost[key] += x, as the Python adds a float to it (0, or -1 with an error) */
+static inline PyObject *
+tail_volts(PyObject *act, PyObject *const names[5])
+{ return tail_volts_at(act, names, NULL);
+}
+
+/* cost[key] += x, as the Python adds a float to it, its read at *hint
+   (or plain: NULL) (0, or -1 with an error) */
 static inline int
-tail_add_cost(PyObject *cost, PyObject *key, double x)
-{ PyObject *old = item(cost, key), *d = NULL, *nw = NULL;
+tail_add_cost_at(PyObject *cost, PyObject *key, double x, Py_ssize_t *hint)
+{ PyObject *old = item_at(cost, key, hint), *d = NULL, *nw = NULL;
   if ( old != NULL && PyFloat_CheckExact(old) )	/* float + float: the same IEEE sum */
     nw = PyFloat_FromDouble(PyFloat_AS_DOUBLE(old) + x);
   else if ( old != NULL && (d = PyFloat_FromDouble(x)) != NULL )
@@ -95,6 +125,11 @@ tail_add_cost(PyObject *cost, PyObject *key, double x)
   int rc = nw == NULL ? -1 : set_item(cost, key, nw);
   Py_XDECREF(nw);
   return rc;
+}
+
+static inline int
+tail_add_cost(PyObject *cost, PyObject *key, double x)
+{ return tail_add_cost_at(cost, key, x, NULL);
 }
 
 #endif /*PHOENIX_STEPTAIL_H*/

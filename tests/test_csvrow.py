@@ -329,6 +329,48 @@ def test_mapped_cells_are_read_the_same_from_every_table_shape():
             assert c_mapped((case,), ((shaped, keys),)) == want, case
 
 
+@pytest.mark.skipif(not BUILT, reason="sim/_csvrow.so not built (make setup builds it)")
+def test_a_repeated_double_s_kept_text_is_its_repr():
+    """sim/_csvrow.cc keeps the text of the double last written in each of a
+    mapped line's first cells and copies it for a cell whose double has the
+    same bits as the one above it or as its left neighbour: against the
+    Python formatter on lines of every width (more cells than are kept too)
+    whose doubles repeat above and to the left, mixed with other cells and
+    lines of other shapes: edge doubles, every bit pattern (NaNs of other
+    payloads, the two zeros), floats that are equal but not the same bits."""
+    from sim._csvrow import csv_line_mapped as c_mapped
+    rnd = random.Random(99)
+    pool = EDGES + list(_random_doubles(40, 7)) + [struct.unpack("<d", struct.pack("<Q", 0x7ff8000000000001))[0],
+                                                   struct.unpack("<d", struct.pack("<Q", 0xfff0000000000001))[0]]
+    others = ["pose1", "", True, 3, Sub(2.0), None, "a,b"]
+    shapes = {}
+    for line in range(3000):
+        width = rnd.choice((1, 3, 29, 63, 64, 65, 90))
+        names = shapes.setdefault(width, tuple(f"w{width}c{i}" for i in range(width)))
+        last = shapes.get(("last", width))
+        row = {}
+        for i, k in enumerate(names):
+            op = rnd.random()
+            if last is not None and op < 0.4:
+                v = last[k]                                  # the cell above
+            elif i and op < 0.55:
+                v = row[names[i - 1]]                        # the left neighbour
+            elif op < 0.6:
+                v = rnd.choice(others)
+            else:
+                v = rnd.choice(pool)
+            row[k] = v
+        shapes[("last", width)] = row
+        head = (rnd.choice(pool),) if rnd.random() < 0.5 else ()
+        want = csvrow.csv_line_mapped_python(head, ((dict(row), names),))
+        assert c_mapped(head, ((row, names),)) == want, line
+    for x in pool:                                           # the same double in every cell, then another
+        for y in pool[:5]:
+            row = {"a": x, "b": x, "c": y, "d": x}
+            want = csvrow.csv_line_mapped_python((), ((row, ("a", "b", "c", "d")),))
+            assert c_mapped((), ((row, ("a", "b", "c", "d")),)) == want
+
+
 def _buffer_kinds():
     kinds = [csvrow.LineBufferPython]
     if BUILT:

@@ -119,3 +119,148 @@ def test_five_pose_playback_gives_the_same_logs_with_the_templates_off(tmp_path)
         F.message_templates(was)
     assert got[0] == got[1]
     assert got[0]["telemetry.csv"].startswith("4566aaa0")
+
+
+def test_a_hinted_read_is_the_look_up_s_answer():
+    """The tick's dict reads at a hint (common/_dictwalk.h
+    phx_dict_get_hinted, through _steptail.h's item_at) against d[k], on
+    dicts changed between the reads in every way: keys deleted, moved,
+    re-added, equal keys of other objects, non-str keys, a split dict, a
+    dict subclass, a key whose __eq__ changes the dict during the look-up."""
+    rnd = random.Random(11)
+    names = [f"k{i}" for i in range(12)]
+
+    class Meddling:
+        def __init__(self, d, h):
+            self.d, self.h, self.armed = d, h, True
+
+        def __hash__(self):
+            return self.h
+
+        def __eq__(self, other):
+            if self.armed:                       # once: the dict changes under the look-up
+                self.armed = False
+                self.d.pop(names[0], None)
+                self.d[names[0]] = "moved"
+            return False
+
+    class Sub(dict):
+        def __missing__(self, k):
+            return "missing"
+
+    def same(d, k):
+        try:
+            want = ("ok", d[k])
+        except KeyError as e:
+            want = ("KeyError", e.args)
+        try:
+            got = ("ok", F.hinted_item(d, k))
+        except KeyError as e:
+            got = ("KeyError", e.args)
+        assert got[0] == want[0] and (got[1] is want[1] or got[1] == want[1]), (k, got, want)
+
+    d = {k: i for i, k in enumerate(names)}
+    for step in range(4000):
+        op = rnd.random()
+        k = rnd.choice(names)
+        if op < 0.15:
+            d.pop(k, None)
+        elif op < 0.3:
+            d[k] = rnd.random()
+        elif op < 0.35:
+            v = d.pop(k, 0)
+            d["".join(list(k))] = v             # an equal key, another object
+        elif op < 0.4:
+            d[rnd.randrange(5)] = step          # a non-str key: (hash, key, value) entries
+        elif op < 0.42:
+            d = dict(d)
+        elif op < 0.44:
+            d = {kk: i for i, kk in enumerate(names)}
+        elif op < 0.45:                         # twins, each with a key whose __eq__ runs in
+            twins = []                           # the look-up of names[0] (a hash collision)
+            for _ in range(2):
+                t = {kk: i for i, kk in enumerate(names[1:])}
+                t[Meddling(t, hash(names[0]))] = 1
+                t[names[0]] = "first"
+                twins.append(t)
+            got = F.hinted_item(twins[0], names[0])
+            assert got == twins[1][names[0]], got
+            assert list(twins[0].items())[-1] == list(twins[1].items())[-1]
+            same(twins[0], names[0])
+        same(d, k)
+        same(d, names[0])
+    o = type("O", (), {})()
+    for i, k in enumerate(names):
+        setattr(o, k, i)
+    for k in names:
+        same(o.__dict__, k)                      # a split dict
+    s = Sub(a=1)
+    same(s, "a")
+    same(s, "b")                                 # its __missing__, as d[k]
+    with pytest.raises(TypeError):
+        F.hinted_item({"a": 1}, ["unhashable"])
+
+
+def test_a_c_type_s_member_read_at_once_is_getattr_s_answer():
+    """The tick reads world._core.t_now (sim/_world.c's Core, a T_DOUBLE
+    member) with PyMember_GetOne once the site has seen the member
+    descriptor on the type (member_get): against getattr on the Core, on
+    objects of other types through the same site, a Python subclass that
+    hides the member with a property or adds a __getattr__, members of
+    other kinds, and with the sites off (attr_cache(False))."""
+    import datetime
+    from sim.scenario import load_scenario
+    from sim.world import World
+    w = World(load_scenario("paper_tank", {}), 1)
+    core = w._core
+    if core is None:
+        pytest.skip("the world's compiled core is not built")
+    Core = type(core)
+
+    def same(obj, name):
+        try:
+            want = ("ok", getattr(obj, name))
+        except AttributeError as e:
+            want = ("AttributeError", str(e))
+        try:
+            got = ("ok", F.member_read(obj, name))
+        except AttributeError as e:
+            got = ("AttributeError", str(e))
+        assert got == want or (got[0] == want[0] == "ok" and math.isnan(got[1]) and math.isnan(want[1])), \
+            (obj, name, got, want)
+
+    for _ in range(3):
+        same(core, "t_now")
+    w.step((0.0, 0.0, 0.0, 0.0, 0.0))
+    same(core, "t_now")
+    assert F.member_read(core, "t_now") == w.t_s
+    same(datetime.timedelta(days=2), "days")    # another type's member through the same site
+    same(core, "t_now")
+    same(object(), "t_now")
+    same(1.5, "real")                            # a getset, not a member
+    td = datetime.timedelta                      # a C type with members that can be subclassed
+
+    class Hiding(td):
+        @property
+        def days(self):
+            return "hidden"
+
+    class Getattr(td):
+        def __getattr__(self, name):
+            return "missing " + name
+
+    class Plain(td):
+        pass
+
+    for o in (td(3), Hiding(4), Getattr(5), Plain(6), td(7), Plain(8), Hiding(9)):
+        same(o, "days")
+        same(o, "nothing")
+    same(core, "t_now")
+    Plain.days = property(lambda self: "late")  # the subclass changed: its tag too
+    same(Plain(10), "days")
+    was = F.attr_cache(False)
+    try:
+        same(core, "t_now")
+    finally:
+        F.attr_cache(was)
+    same(core, "t_now")
