@@ -140,7 +140,7 @@ $(PLANT): sim/_plant.c sim/_rk4.h $(STAMP)
 $(WORLD): sim/_world.c sim/_rk4.h common/_capi.h common/_pymath.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -ffp-contract=off -fPIC -shared -o $@ sim/_world.c -I"$(PYINC)"
 
-$(SCHEMACHECK): bridge/_schemacheck.c $(DICTWALK) $(STAMP)
+$(SCHEMACHECK): bridge/_schemacheck.c bridge/_schemacheck_api.h $(DICTWALK) $(STAMP)
 	cc -O2 -g -Wall -Wextra -fPIC -shared -o $@ bridge/_schemacheck.c -I"$(PYINC)"
 
 $(ZMQIO): bridge/_zmqio.c bridge/_zmqio_api.h $(STAMP)
@@ -152,7 +152,7 @@ $(ONEWAY): bridge/_oneway.c bridge/_zmqio_api.h bridge/_service_capi.h $(STAMP)
 $(REQREP): bridge/_reqrep.c bridge/_zmqio_api.h bridge/_service_capi.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ bridge/_reqrep.c -I"$(PYINC)"
 
-$(RINGTICK): sim/_ringtick.c sim/_csvrow_api.h sim/_steptail.h common/_capi.h $(STAMP)
+$(RINGTICK): sim/_ringtick.c sim/_csvrow_api.h sim/_steptail.h $(DICTWALK) common/_capi.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ sim/_ringtick.c -I"$(PYINC)"
 
 $(CSVROW): sim/_csvrow.cc sim/_csvrow_api.h $(DICTWALK) common/_shortest.h common/_ryu_tables.h $(STAMP)
@@ -167,7 +167,7 @@ $(LAW): execution/_law.c common/_capi.h $(STAMP)
 $(TACT): tactical/_tact.c tactical/_sample_api.h tactical/_path.h common/_capi.h common/_pymath.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ tactical/_tact.c -I"$(PYINC)" -lm
 
-$(FUSED): engine/_fused.c engine/_inproc_capi.h engine/_attrcache.h common/_capi.h sim/_csvrow_api.h sim/_steptail.h $(DICTWALK) $(STAMP)
+$(FUSED): engine/_fused.c engine/_inproc_capi.h engine/_attrcache.h common/_capi.h sim/_csvrow_api.h sim/_steptail.h bridge/_schemacheck_api.h $(DICTWALK) $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ engine/_fused.c -I"$(PYINC)" -lm
 
 $(HELD): engine/_held.c engine/_inproc_capi.h engine/_attrcache.h common/_capi.h $(STAMP)

@@ -34,6 +34,7 @@
 #include <math.h>
 
 #include "../common/_dictwalk.h"
+#include "_schemacheck_api.h"
 
 static int
 finite_float(PyObject *v)
@@ -349,29 +350,52 @@ layout_accepts(Layout *L, PyObject *msg)
   return i == n;
 }
 
+/* accept_spec(msg, spec) as C: 1 True, 0 False, -1 with an error (its
+   TypeError included); the module's C_ACCEPT capsule points to it, for a
+   compiled caller (engine/_fused.c) that would call accept_spec */
+static int
+accept_spec_c(PyObject *msg, PyObject *spec)
+{ PyObject *all[10], *res;
+  int b;
+
+  if ( !PyTuple_CheckExact(spec) || PyTuple_GET_SIZE(spec) != 9 )
+  { PyErr_SetString(PyExc_TypeError, "accept_spec() takes a message and a tuple of accept()'s 9 other arguments");
+    return -1;
+  }
+  if ( PyDict_CheckExact(msg) )
+  { Layout *L = layout_of(spec);
+    if ( L != NULL && layout_accepts(L, msg) )
+      return 1;
+  }
+  all[0] = msg;
+  for(Py_ssize_t i = 0; i < 9; i++)
+    all[i + 1] = PyTuple_GET_ITEM(spec, i);
+  if ( (res = accept(NULL, all, 10)) == NULL )
+    return -1;
+  b = res == Py_True;
+  Py_DECREF(res);
+  if ( b )
+    learn(msg, spec);
+  return b;
+}
+
+static const phx_schema_api C_ACCEPT = { accept_spec_c };
+
 /* accept_spec(msg, spec): accept(msg, *spec) without building the call's
    argument tuple in Python (bridge.schema keeps one spec tuple per type),
    through spec's learned layout when msg has it */
 static PyObject *
 accept_spec(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
-{ PyObject *all[10], *res;
+{ int b;
 
-  if ( nargs != 2 || !PyTuple_CheckExact(args[1]) || PyTuple_GET_SIZE(args[1]) != 9 )
+  (void)self;
+  if ( nargs != 2 )
   { PyErr_SetString(PyExc_TypeError, "accept_spec() takes a message and a tuple of accept()'s 9 other arguments");
     return NULL;
   }
-  if ( PyDict_CheckExact(args[0]) )
-  { Layout *L = layout_of(args[1]);
-    if ( L != NULL && layout_accepts(L, args[0]) )
-      Py_RETURN_TRUE;
-  }
-  all[0] = args[0];
-  for(Py_ssize_t i = 0; i < 9; i++)
-    all[i + 1] = PyTuple_GET_ITEM(args[1], i);
-  res = accept(self, all, 10);
-  if ( res == Py_True )
-    learn(args[0], args[1]);
-  return res;
+  if ( (b = accept_spec_c(args[0], args[1])) < 0 )
+    return NULL;
+  return PyBool_FromLong(b);
 }
 
 /* learned_layouts() -> list: the specs that have a learned layout (tests) */
@@ -410,5 +434,12 @@ PyInit__schemacheck(void)
   PyObject *m = PyModule_Create(&module);
   if ( m != NULL && PyModule_AddIntConstant(m, "N_LAYOUTS", N_LAYOUTS) < 0 )
     Py_CLEAR(m);
+  if ( m != NULL )
+  { PyObject *cap = PyCapsule_New((void *)&C_ACCEPT, PHX_SCHEMA_API_NAME, NULL);
+    if ( cap == NULL || PyModule_AddObject(m, "C_ACCEPT", cap) < 0 )
+    { Py_XDECREF(cap);
+      Py_CLEAR(m);
+    }
+  }
   return m;
 }

@@ -73,6 +73,7 @@
 #include "../sim/_steptail.h"	/* item, set_item and the world's rest of the tick */
 #include "_inproc_capi.h"	/* and _attrcache.h */
 #include "../common/_dictwalk.h"
+#include "../bridge/_schemacheck_api.h"
 
 /* -- references held by a Tick ----------------------------------------- */
 
@@ -153,7 +154,15 @@ typedef struct
   phx_attr_site at[N_SITES];		/* the attribute sites (SITES) */
   Py_ssize_t hint[N_HINTS];		/* the look-ups' hints (HINTS) */
   phx_member_site core_t_now;		/* world._core.t_now (member_get) */
+  int (*accept_c)(PyObject *, PyObject *);	/* r[R_accept] as C (Tick_init), or NULL */
 } Tick;
+
+/* accept(msg, spec) (r[R_accept], the compiled schema check): through its
+   C API when it is bridge._schemacheck.accept_spec, else called (1, 0, -1) */
+static inline int
+accepted(Tick *self, PyObject *msg, PyObject *spec)
+{ return self->accept_c != NULL ? self->accept_c(msg, spec) : phx_accepted(self->r[R_accept], msg, spec);
+}
 
 /* d[key] through the hint H_<h> (an exact dict, a str key; borrowed) */
 #define HGET(h, d, key) phx_dict_get_hinted((d), (key), &self->hint[H_##h])
@@ -880,9 +889,9 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
   if ( PyDict_CheckExact(act) && PyDict_CheckExact(est) )
   { if ( PyDict_SetItem(act, s_seq, seq_e) < 0 || PyDict_SetItem(est, s_seq, seq_e) < 0 )
       goto error;
-    if ( (b = phx_accepted(r[R_accept], act, r[R_spec_act])) < 0 )
+    if ( (b = accepted(self, act, r[R_spec_act])) < 0 )
       goto error;
-    if ( b && (b = phx_accepted(r[R_accept], est, r[R_spec_est])) < 0 )
+    if ( b && (b = accepted(self, est, r[R_spec_est])) < 0 )
       goto error;
   } else
     b = 0;
@@ -1119,14 +1128,14 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
   if ( b )
   { if ( PyDict_SetItem(head, s_seq, seq_s) < 0 )
       goto error;
-    if ( (b = phx_accepted(r[R_accept], head, r[R_spec_head])) < 0 )
+    if ( (b = accepted(self, head, r[R_spec_head])) < 0 )
       goto error;
   }
   if ( b && handed_new != NULL )
   { PyObject *nc = PyDict_Copy(nav_req);
     if ( nc == NULL )
       goto error;
-    if ( PyDict_SetItem(nc, s_seq, seq_s) < 0 || (b = phx_accepted(r[R_accept], nc, r[R_spec_nav])) < 0 )
+    if ( PyDict_SetItem(nc, s_seq, seq_s) < 0 || (b = accepted(self, nc, r[R_spec_nav])) < 0 )
     { Py_DECREF(nc);
       goto error;
     }
@@ -1662,6 +1671,21 @@ Tick_init(Tick *self, PyObject *args, PyObject *kwds)
     Py_DECREF(op);
     if ( PyErr_Occurred() )
       return -1;
+  }
+  /* the schema check through its C API when it is bridge._schemacheck's
+     accept_spec itself (the same answers, without the call's objects) */
+  self->accept_c = NULL;
+  { PyObject *sc = PyImport_ImportModule("bridge._schemacheck"), *fn = NULL, *cap = NULL;
+    if ( sc != NULL && (fn = PyObject_GetAttrString(sc, "accept_spec")) != NULL && fn == self->r[R_accept] &&
+	 (cap = PyObject_GetAttrString(sc, "C_ACCEPT")) != NULL )
+    { const phx_schema_api *api = PyCapsule_GetPointer(cap, PHX_SCHEMA_API_NAME);
+      if ( api != NULL )
+	self->accept_c = api->accept_spec;
+    }
+    Py_XDECREF(cap);
+    Py_XDECREF(fn);
+    Py_XDECREF(sc);
+    PyErr_Clear();			/* not built, or another check: it is called */
   }
   self->max_list = PyLong_AsSsize_t(self->r[R_max_list]);
   self->max_attached = PyLong_AsSsize_t(self->r[R_max_attached]);

@@ -264,3 +264,26 @@ def test_a_c_type_s_member_read_at_once_is_getattr_s_answer():
     finally:
         F.attr_cache(was)
     same(core, "t_now")
+
+
+def test_a_schema_check_of_its_own_is_called_and_the_logs_are_the_same(tmp_path, monkeypatch):
+    """The tick calls bridge._schemacheck's accept_spec through its C API
+    (C_ACCEPT) only when that very function is the check it is given
+    (engine/fused.py's "accept"); another check (here a counting wrapper of
+    it) is called, for the same answers and logs."""
+    from bridge import schema
+    from engine import scripted
+    if schema._accept_spec is None:
+        pytest.skip("bridge/_schemacheck.so not built")
+    real, calls = schema._accept_spec, [0]
+
+    def counting(msg, spec):
+        calls[0] += 1
+        return real(msg, spec)
+
+    path = os.path.join(os.path.dirname(__file__), "data", "five_pose_seed1_directives.json")
+    want = scripted.run(path, str(tmp_path / "c"))["md5"]
+    monkeypatch.setattr(schema, "_accept_spec", counting)
+    got = scripted.run(path, str(tmp_path / "py"))["md5"]
+    assert got == want
+    assert calls[0] > 4 * 1500                   # each usual tick's four checks, at least

@@ -125,3 +125,17 @@ def test_an_enum_s_member_found_once_is_known_by_identity():
                     assert _schemacheck.accept_spec(m, spec) is _schemacheck.accept(m, *spec), (mtype, name, v)
                     checked += 1
     assert checked > 10
+
+
+def test_the_c_api_is_accept_spec():
+    """bridge._schemacheck.C_ACCEPT, the capsule engine/_fused.c calls
+    accept_spec through (bridge/_schemacheck_api.h): the module's own
+    accept_spec is that C function, so the Python call and the C one give
+    the same answers; the engine takes it only for that very function."""
+    from bridge import _schemacheck
+    assert type(_schemacheck.C_ACCEPT).__name__ == "PyCapsule"
+    assert "bridge._schemacheck.C_ACCEPT" in repr(_schemacheck.C_ACCEPT)
+    with pytest.raises(TypeError):
+        _schemacheck.accept_spec({}, (1, 2))
+    with pytest.raises(TypeError):
+        _schemacheck.accept_spec({})
