@@ -33,6 +33,9 @@
 #include <Python.h>
 #include <math.h>
 
+#include "../common/_dictwalk.h"
+#include "_schemacheck_api.h"
+
 static int
 finite_float(PyObject *v)
 { return PyFloat_CheckExact(v) && isfinite(PyFloat_AS_DOUBLE(v));
@@ -165,6 +168,7 @@ typedef struct
   PyObject **keys;			/* n keys, in order (strong references) */
   unsigned char *kind;			/* K_* of each */
   PyObject **set;			/* the enum's frozenset, or NULL (borrowed from spec) */
+  PyObject **member;			/* an enum's str last found in its set, or NULL (strong references) */
 } Layout;
 
 /* specs with a layout: one per message type for the checks of the messages
@@ -234,7 +238,8 @@ learn(PyObject *msg, PyObject *spec)
   L.keys = PyMem_Calloc(n ? n : 1, sizeof(PyObject *));
   L.kind = PyMem_Calloc(n ? n : 1, 1);
   L.set = PyMem_Calloc(n ? n : 1, sizeof(PyObject *));
-  if ( PyErr_Occurred() || !L.keys || !L.kind || !L.set )
+  L.member = PyMem_Calloc(n ? n : 1, sizeof(PyObject *));
+  if ( PyErr_Occurred() || !L.keys || !L.kind || !L.set || !L.member )
     goto fail;
   while ( PyDict_Next(msg, &pos, &k, &v) )
   { int kd;
@@ -255,95 +260,142 @@ fail:
   PyMem_Free(L.keys);
   PyMem_Free(L.kind);
   PyMem_Free(L.set);
+  PyMem_Free(L.member);
 }
 
-/* 1: msg has L's layout and every value passes its check; 0: ask accept() */
-static int
-layout_accepts(const Layout *L, PyObject *msg)
-{ Py_ssize_t pos = 0, i = 0;
-  PyObject *k, *v;
-
-  if ( PyDict_GET_SIZE(msg) != L->n )
-    return 0;
-  while ( PyDict_Next(msg, &pos, &k, &v) )
-  { if ( i >= L->n || k != L->keys[i] )
+/* 1: v passes the check of L's field i; 0: ask accept() (inlined in the
+   walks: a call a field was about a third of their cost) */
+static inline __attribute__((always_inline)) int
+value_accepted(Layout *L, Py_ssize_t i, PyObject *v)
+{ switch(L->kind[i])
+  { case K_SKIP:
+      break;
+    case K_SEQ:
+    { int overflow;
+      long long x;
+      if ( !PyLong_CheckExact(v) )
+        return 0;
+      x = PyLong_AsLongLongAndOverflow(v, &overflow);
+      if ( !(overflow > 0 || (overflow == 0 && x >= 0)) )
+        return 0;
+      break;
+    }
+    case K_FLOAT:
+      if ( !finite_float(v) )
+        return 0;
+      break;
+    case K_INT:
+      if ( !PyLong_CheckExact(v) )
+        return 0;
+      break;
+    case K_BOOL:
+      if ( !PyBool_Check(v) )
+        return 0;
+      break;
+    case K_STR:
+      if ( !PyUnicode_CheckExact(v) || PyUnicode_GET_LENGTH(v) > L->max_string )
+        return 0;
+      break;
+    case K_ENUM:			/* the same str as last time is in the same frozenset */
+    { int in;
+      if ( v == L->member[i] )
+        break;
+      if ( !PyUnicode_CheckExact(v) || (in = PySet_Contains(L->set[i], v)) != 1 )
+      { PyErr_Clear();
+        return 0;
+      }
+      Py_XSETREF(L->member[i], Py_NewRef(v));
+      break;
+    }
+    case K_LIST:
+    { Py_ssize_t m;
+      if ( !PyList_CheckExact(v) || (m = PyList_GET_SIZE(v)) > L->max_list )
+        return 0;
+      for(Py_ssize_t j = 0; j < m; j++)
+        if ( !finite_float(PyList_GET_ITEM(v, j)) )
+          return 0;
+      break;
+    }
+    default:
       return 0;
-    switch(L->kind[i++])
-    { case K_SKIP:
-	break;
-      case K_SEQ:
-      { int overflow;
-	long long x;
-	if ( !PyLong_CheckExact(v) )
-	  return 0;
-	x = PyLong_AsLongLongAndOverflow(v, &overflow);
-	if ( !(overflow > 0 || (overflow == 0 && x >= 0)) )
-	  return 0;
-	break;
-      }
-      case K_FLOAT:
-	if ( !finite_float(v) )
-	  return 0;
-	break;
-      case K_INT:
-	if ( !PyLong_CheckExact(v) )
-	  return 0;
-	break;
-      case K_BOOL:
-	if ( !PyBool_Check(v) )
-	  return 0;
-	break;
-      case K_STR:
-	if ( !PyUnicode_CheckExact(v) || PyUnicode_GET_LENGTH(v) > L->max_string )
-	  return 0;
-	break;
-      case K_ENUM:
-      { int in;
-	if ( !PyUnicode_CheckExact(v) || (in = PySet_Contains(L->set[i-1], v)) != 1 )
-	{ PyErr_Clear();
-	  return 0;
-	}
-	break;
-      }
-      case K_LIST:
-      { Py_ssize_t m;
-	if ( !PyList_CheckExact(v) || (m = PyList_GET_SIZE(v)) > L->max_list )
-	  return 0;
-	for(Py_ssize_t j = 0; j < m; j++)
-	  if ( !finite_float(PyList_GET_ITEM(v, j)) )
-	    return 0;
-	break;
-      }
-      default:
+  }
+  return 1;
+}
+
+/* 1: msg has L's layout and every value passes its check; 0: ask accept().
+   The pairs are read as the dict's entries where it has that shape
+   (common/_dictwalk.h), else with PyDict_Next: the same pairs in the same
+   order. */
+static int
+layout_accepts(Layout *L, PyObject *msg)
+{ Py_ssize_t pos = 0, i = 0, n = L->n;
+  PyObject *k, *v;
+  PyObject **e;
+  int stride;
+
+  if ( PyDict_GET_SIZE(msg) != n )
+    return 0;
+  if ( (e = phx_dict_pairs(msg, n, &stride)) != NULL )
+  { for(i = 0; i < n; i++, e += stride)
+    { if ( e[0] != L->keys[i] || !value_accepted(L, i, e[1]) )
 	return 0;
     }
+    return 1;
   }
-  return i == L->n;
+  while ( PyDict_Next(msg, &pos, &k, &v) )
+  { if ( i >= n || k != L->keys[i] || !value_accepted(L, i, v) )
+      return 0;
+    i++;
+  }
+  return i == n;
 }
+
+/* accept_spec(msg, spec) as C: 1 True, 0 False, -1 with an error (its
+   TypeError included); the module's C_ACCEPT capsule points to it, for a
+   compiled caller (engine/_fused.c) that would call accept_spec */
+static int
+accept_spec_c(PyObject *msg, PyObject *spec)
+{ PyObject *all[10], *res;
+  int b;
+
+  if ( !PyTuple_CheckExact(spec) || PyTuple_GET_SIZE(spec) != 9 )
+  { PyErr_SetString(PyExc_TypeError, "accept_spec() takes a message and a tuple of accept()'s 9 other arguments");
+    return -1;
+  }
+  if ( PyDict_CheckExact(msg) )
+  { Layout *L = layout_of(spec);
+    if ( L != NULL && layout_accepts(L, msg) )
+      return 1;
+  }
+  all[0] = msg;
+  for(Py_ssize_t i = 0; i < 9; i++)
+    all[i + 1] = PyTuple_GET_ITEM(spec, i);
+  if ( (res = accept(NULL, all, 10)) == NULL )
+    return -1;
+  b = res == Py_True;
+  Py_DECREF(res);
+  if ( b )
+    learn(msg, spec);
+  return b;
+}
+
+static const phx_schema_api C_ACCEPT = { accept_spec_c };
 
 /* accept_spec(msg, spec): accept(msg, *spec) without building the call's
    argument tuple in Python (bridge.schema keeps one spec tuple per type),
    through spec's learned layout when msg has it */
 static PyObject *
 accept_spec(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
-{ PyObject *all[10], *res;
+{ int b;
 
-  if ( nargs != 2 || !PyTuple_CheckExact(args[1]) || PyTuple_GET_SIZE(args[1]) != 9 )
+  (void)self;
+  if ( nargs != 2 )
   { PyErr_SetString(PyExc_TypeError, "accept_spec() takes a message and a tuple of accept()'s 9 other arguments");
     return NULL;
   }
-  if ( PyDict_CheckExact(args[0]) )
-  { const Layout *L = layout_of(args[1]);
-    if ( L != NULL && layout_accepts(L, args[0]) )
-      Py_RETURN_TRUE;
-  }
-  all[0] = args[0];
-  for(Py_ssize_t i = 0; i < 9; i++)
-    all[i + 1] = PyTuple_GET_ITEM(args[1], i);
-  res = accept(self, all, 10);
-  if ( res == Py_True )
-    learn(args[0], args[1]);
-  return res;
+  if ( (b = accept_spec_c(args[0], args[1])) < 0 )
+    return NULL;
+  return PyBool_FromLong(b);
 }
 
 /* learned_layouts() -> list: the specs that have a learned layout (tests) */
@@ -382,5 +434,12 @@ PyInit__schemacheck(void)
   PyObject *m = PyModule_Create(&module);
   if ( m != NULL && PyModule_AddIntConstant(m, "N_LAYOUTS", N_LAYOUTS) < 0 )
     Py_CLEAR(m);
+  if ( m != NULL )
+  { PyObject *cap = PyCapsule_New((void *)&C_ACCEPT, PHX_SCHEMA_API_NAME, NULL);
+    if ( cap == NULL || PyModule_AddObject(m, "C_ACCEPT", cap) < 0 )
+    { Py_XDECREF(cap);
+      Py_CLEAR(m);
+    }
+  }
   return m;
 }

@@ -54,6 +54,7 @@
 #define PHX_ATTRCACHE_H
 
 #include <Python.h>
+#include <structmember.h>	/* PyMemberDef, PyMember_GetOne, PY_AUDIT_READ (phx_member_get) */
 
 #include "_dictlayout.h"
 
@@ -235,6 +236,52 @@ phx_attr_cache_switch(PyObject *const *args, Py_ssize_t nargs)
     phx_attrcache_on = on;
   }
   return PyBool_FromLong(was);
+}
+
+/* a C type's member read at once (phx_member_get): the type (borrowed: its
+   tag, which a freed type's successor cannot have, is checked too), its
+   version tag then, the name learned (a strong reference), the member */
+typedef struct
+{ PyTypeObject *tp;
+  unsigned int tag;
+  PyObject *name;
+  PyMemberDef *def;
+} phx_member_site;
+
+/* obj.name for an attribute that obj's type (a C type: sim/_world.c's Core)
+   declares as a member (PyMemberDef, e.g. T_DOUBLE), read as
+   PyObject_GenericGetAttr reads it then: a member descriptor is a data
+   descriptor, so what the type's MRO gives for the name is called before
+   any instance attribute, and its __get__ is PyMember_GetOne on the
+   object.  The site learns, for obj's type, that member, when the type has
+   the generic getattro and a valid version tag and the name's attribute in
+   its MRO is a member descriptor of that type or a base without an audit
+   on reads; later objects of that type, with the same tag (any change of
+   the type's or a base's dict gives it a new one), are read with
+   PyMember_GetOne at once.  Anything else is PyObject_GetAttr. */
+static inline PyObject *
+phx_member_get(phx_member_site *site, PyObject *obj, PyObject *name)
+{ PyTypeObject *tp = Py_TYPE(obj);
+  if ( !phx_attrcache_on )
+    return PyObject_GetAttr(obj, name);
+  if ( site->tp == tp && site->name == name && site->tag != 0 && tp->tp_version_tag == site->tag &&
+       PyType_HasFeature(tp, Py_TPFLAGS_VALID_VERSION_TAG) )
+    return PyMember_GetOne((const char *)obj, site->def);
+  site->tp = NULL;
+  Py_CLEAR(site->name);
+  if ( tp->tp_getattro == PyObject_GenericGetAttr )
+  { PyObject *descr = _PyType_Lookup(tp, name);	/* borrowed; assigns a version tag */
+    if ( descr != NULL && Py_IS_TYPE(descr, &PyMemberDescr_Type) &&
+	 PyType_IsSubtype(tp, PyDescr_TYPE(descr)) &&
+	 !(((PyMemberDescrObject *)descr)->d_member->flags & PY_AUDIT_READ) &&
+	 PyType_HasFeature(tp, Py_TPFLAGS_VALID_VERSION_TAG) && tp->tp_version_tag != 0 )
+    { site->tp = tp;
+      site->tag = tp->tp_version_tag;
+      site->name = Py_NewRef(name);
+      site->def = ((PyMemberDescrObject *)descr)->d_member;
+    }
+  }
+  return PyObject_GetAttr(obj, name);
 }
 
 #endif /* PHX_ATTRCACHE_H */

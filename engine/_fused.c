@@ -73,6 +73,8 @@
 #include "../sim/_steptail.h"	/* item, set_item and the world's rest of the tick */
 #include "_inproc_capi.h"	/* and _attrcache.h */
 #include "../sim/_worldtime.h"
+#include "../common/_dictwalk.h"
+#include "../bridge/_schemacheck_api.h"
 
 /* -- references held by a Tick ----------------------------------------- */
 
@@ -108,9 +110,23 @@ enum { REFS(PHX_REF_ENUM) N_REFS };
 #define SITE_ENUM(n) S_##n,
 enum { SITES(SITE_ENUM) N_SITES };
 #undef SITE_ENUM
-static const char *ref_names[N_REFS] = { REFS(PHX_REF_NAME) };
 
 #define MAX_NAV_KEY 16			/* fields of the nav key read without its tuple (nav_key_values) */
+
+/* The dict look-ups of the usual tick, each read at a hint of its own
+   (common/_dictwalk.h phx_dict_get_hinted: the entry where its key was
+   last time); named by the dict and the key.  H_nav_key is the first of
+   MAX_NAV_KEY, the nav key's fields in order; H_head the first of four
+   (tail_set_head_at's), H_volts of five, H_cost of three. */
+#define HINTS(X) \
+  X(exec_handlers) X(tact_handlers) X(handed_type) X(handed_t) X(handed_phase) X(sens_psi) \
+  X(sens_r) X(sens_depth) X(phase_name) X(nav_fix) X(act_phase) X(reply_end)
+#define HINT_ENUM(n) H_##n,
+enum { HINTS(HINT_ENUM) H_nav_key, H_head = H_nav_key + MAX_NAV_KEY, H_volts = H_head + 4, H_cost = H_volts + 5,
+       N_HINTS = H_cost + 3 };
+#undef HINT_ENUM
+static const char *ref_names[N_REFS] = { REFS(PHX_REF_NAME) };
+
 
 typedef struct
 { PyObject_HEAD
@@ -127,7 +143,21 @@ typedef struct
   PyObject *loop;			/* Tick.loop: what the world's loop calls in place of step (None, or run) */
   unsigned int received_tag;		/* Received's version tag when found plain, or 0 (see received_new) */
   phx_attr_site at[N_SITES];		/* the attribute sites (SITES) */
+  Py_ssize_t hint[N_HINTS];		/* the look-ups' hints (HINTS) */
+  phx_member_site core_t_now;		/* world._core.t_now (phx_member_get) */
+  int (*accept_c)(PyObject *, PyObject *);	/* r[R_accept] as C (Tick_init), or NULL */
 } Tick;
+
+/* accept(msg, spec) (r[R_accept], the compiled schema check): through its
+   C API when it is bridge._schemacheck.accept_spec, else called (1, 0, -1) */
+static inline int
+accepted(Tick *self, PyObject *msg, PyObject *spec)
+{ return self->accept_c != NULL ? self->accept_c(msg, spec) : phx_accepted(self->r[R_accept], msg, spec);
+}
+
+/* d[key] through the hint H_<h> (an exact dict, a str key; borrowed) */
+#define HGET(h, d, key) phx_dict_get_hinted((d), (key), &self->hint[H_##h])
+#define HITEM(h, d, key) item_at((d), (key), &self->hint[H_##h])
 
 /* obj.name, obj.name = v, its truth, `obj.name is want` through the site S_<site> */
 #define GA(site, obj, name) phx_ga(&self->at[S_##site], (obj), (name))
@@ -156,6 +186,7 @@ typedef struct
 STRS(SDECL)
 #undef SDECL
 
+static PyObject *tmpl_sensors, *tmpl_sonar;	/* the two requests' dict_from templates */
 static PyObject *kw_reply;		/* ("reply",) */
 static PyObject *kw_serve;		/* ("serve",) */
 static PyObject *kw_attach;		/* ("attach",) */
@@ -180,8 +211,8 @@ call1(PyObject *obj, PyObject *name, PyObject *x)
 /* a dict's value that must be an exact finite float: new reference, or NULL
    without an error set when it is absent or not one */
 static PyObject *
-finite_item(PyObject *d, PyObject *key)
-{ PyObject *v = PyDict_GetItemWithError(d, key);	/* borrowed */
+finite_item(PyObject *d, PyObject *key, Py_ssize_t *hint)
+{ PyObject *v = phx_dict_get_hinted(d, key, hint);	/* borrowed */
   if ( v == NULL || !PyFloat_CheckExact(v) || !isfinite(PyFloat_AS_DOUBLE(v)) )
     return NULL;
   Py_INCREF(v);
@@ -233,7 +264,7 @@ monotonic_s(Tick *self)
 static PyObject *
 world_t_s(Tick *self, PyObject *w)
 { PyObject *names[WT_NAMES] = { s_t_s, s__core, s__t_now, s_t_now };
-  return sim_world_t_s(w, self->r[R_t_s_prop], &self->at[S_w__core], &self->at[S_w__t_now], names);
+  return sim_world_t_s(w, self->r[R_t_s_prop], &self->at[S_w__core], &self->at[S_w__t_now], &self->core_t_now, names);
 }
 
 /* bridge.inproc.Received(msg) (new reference).  When engine/fused.py found
@@ -411,9 +442,9 @@ usual(Tick *self, PyObject *ss)
   Py_ssize_t nq = PyObject_Size(r[R_queue]);
   if ( nq != 0 ) return nq < 0 ? -1 : 0;
   /* the handlers this code stands for are still the registered ones */
-  PyObject *h = PyDict_GetItemWithError(r[R_exec_handlers], s_sensors);
+  PyObject *h = HGET(exec_handlers, r[R_exec_handlers], s_sensors);
   if ( h != r[R_exec_handler] ) return PyErr_Occurred() ? -1 : 0;
-  h = PyDict_GetItemWithError(r[R_tact_handlers], s_sonar);
+  h = HGET(tact_handlers, r[R_tact_handlers], s_sonar);
   if ( h != r[R_tact_handler] ) return PyErr_Occurred() ? -1 : 0;
   if ( !PyList_CheckExact(r[R_waiting]) || PyList_GET_SIZE(r[R_waiting]) != 0 ) return 0;
   PyObject *ts = r[R_ts];
@@ -457,10 +488,10 @@ handed_navs(Tick *self, PyObject *ss)
     PyList_SET_ITEM(out, i, m);
     if ( !PyDict_CheckExact(m) )
       goto python;
-    PyObject *mt = PyDict_GetItemWithError(m, s_type);
+    PyObject *mt = HGET(handed_type, m, s_type);
     if ( mt == NULL || !PyUnicode_CheckExact(mt) || PyUnicode_Compare(mt, s_nav) != 0 )
       goto python_or_error;
-    PyObject *t = PyDict_GetItemWithError(m, s_t);
+    PyObject *t = HGET(handed_t, m, s_t);
     if ( t == NULL || !PyFloat_CheckExact(t) || last == NULL || !PyFloat_CheckExact(last) ||
 	 PyFloat_AS_DOUBLE(t) > PyFloat_AS_DOUBLE(last) + self->t_eps )
       goto python_or_error;
@@ -537,6 +568,8 @@ tuple_of(PyObject *const *vals, int n)
 /* a dict made of (key, value) pairs, in this order (new reference), sized
    for them at once (a plain PyDict_New, resized on the sixth key, counted
    2 000 instructions a tick more) */
+#define MAX_PAIRS 8			/* pairs of a dict_from template */
+
 static PyObject *
 dict_of(PyObject *const *kv, int n)
 { PyObject *d = _PyDict_NewPresized(n);
@@ -547,6 +580,59 @@ dict_of(PyObject *const *kv, int n)
     { Py_DECREF(d);
       return NULL;
     }
+  return d;
+}
+
+/* 1: dict_from copies its template; 0: every dict is dict_of's (the tests'
+   reference, message_templates(False)) */
+static int templates_on = 1;
+
+/* dict_of(kv, n) made as a copy of *tmpl, a dict of the same keys in the
+   same order (each None), made by dict_of at the first call (new
+   reference).  PyDict_Copy clones a combined table at once (its keys and
+   index copied, every key and value increfed), and each value is then put
+   in its entry in place of the None: the same keys, order, table size and
+   values as dict_of's, without a lookup and an insert a pair (about 1 300
+   instructions less for 8 pairs, docs/PERFORMANCE.md 21.eng).  The copy is
+   tracked by the GC, as dict_of's inserts make it, when a value may be
+   (_PyObject_GC_MAY_BE_TRACKED); the template is untracked.  Anything
+   unusual (another CPython: common/_dictwalk.h, a copy not of the
+   template's shape, a key not the template's) is dict_of. */
+static PyObject *
+dict_from(PyObject **tmpl, PyObject *const *kv, int n)
+{ if ( !templates_on )
+    return dict_of(kv, n);
+  if ( *tmpl == NULL )
+  { PyObject *nk[2 * MAX_PAIRS];
+    if ( n > MAX_PAIRS )
+      return dict_of(kv, n);
+    for(int i = 0; i < n; i++)
+    { nk[2*i] = kv[2*i];
+      nk[2*i+1] = Py_None;
+    }
+    if ( (*tmpl = dict_of(nk, n)) == NULL )
+      return NULL;
+  }
+  PyObject *d = PyDict_Copy(*tmpl);
+  if ( d == NULL )
+    return NULL;
+  int stride, gc = 0;
+  PyObject **e = phx_dict_pairs(d, n, &stride);
+  for(int i = 0; e != NULL && i < n; i++)
+    if ( e[i*stride] != kv[2*i] || e[i*stride+1] != Py_None )
+      e = NULL;
+  if ( e == NULL )
+  { Py_DECREF(d);
+    return dict_of(kv, n);
+  }
+  for(int i = 0; i < n; i++, e += stride)
+  { PyObject *v = kv[2*i+1];
+    e[1] = Py_NewRef(v);
+    Py_DECREF(Py_None);			/* the template's value, held by it too */
+    gc |= PyObject_IS_GC(v) && (!PyTuple_CheckExact(v) || PyObject_GC_IsTracked(v));
+  }
+  if ( gc && !PyObject_GC_IsTracked(d) )
+    PyObject_GC_Track(d);
   return d;
 }
 
@@ -564,7 +650,8 @@ nav_key_values(Tick *self, PyObject *nav_req, PyObject **vals, PyObject **key)
   { Py_ssize_t n = PyTuple_GET_SIZE(self->nav_fields);
     int i;
     for(i = 0; i < n; i++)
-    { PyObject *v = PyDict_GetItemWithError(nav_req, PyTuple_GET_ITEM(self->nav_fields, i));
+    { PyObject *v = phx_dict_get_hinted(nav_req, PyTuple_GET_ITEM(self->nav_fields, i),
+					  &self->hint[H_nav_key + i]);
       if ( v == NULL )
 	break;
       vals[i] = Py_NewRef(v);
@@ -649,12 +736,12 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
   if ( !PyDict_CheckExact(sens) )
     goto python;
   /* each held at once: a key's __eq__ in the next lookup may run Python */
-  psi = Py_XNewRef(PyDict_GetItemWithError(sens, s_psi));
+  psi = Py_XNewRef(HGET(sens_psi, sens, s_psi));
   if ( psi != NULL )
-    yaw = Py_XNewRef(PyDict_GetItemWithError(sens, s_r));
+    yaw = Py_XNewRef(HGET(sens_r, sens, s_r));
   if ( psi == NULL || yaw == NULL || !PyFloat_CheckExact(psi) || !PyFloat_CheckExact(yaw) )
     goto python_or_error;
-  if ( (depth = finite_item(sens, s_depth)) == NULL )
+  if ( (depth = finite_item(sens, s_depth, &self->hint[H_sens_depth])) == NULL )
     goto python_or_error;
   /* a driver cannot put a non-finite reading on the wire: it flags it */
   gyro_ok = isfinite(PyFloat_AS_DOUBLE(psi)) && isfinite(PyFloat_AS_DOUBLE(yaw));
@@ -668,7 +755,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
     goto error;
   { PyObject *kv[] = { s_type, s_sensors, s_seq, seq_e, s_tick, tick, s_t, t, s_psi, psi,
 		       s_r, yaw, s_depth, depth, s_gyro_valid, gyro_ok ? Py_True : Py_False };
-    if ( (msg = dict_of(kv, 8)) == NULL )
+    if ( (msg = dict_from(&tmpl_sensors, kv, 8)) == NULL )
       goto error;
   }
   /* the handler's attached messages: the navs, then the estimate query */
@@ -679,7 +766,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
      take_attached_nav takes it (its t was checked above) */
   for(Py_ssize_t i = 0; i < PyList_GET_SIZE(handed); i++)
   { PyObject *m = PyList_GET_ITEM(handed, i);
-    PyObject *ph = Py_XNewRef(PyDict_GetItemWithError(m, s_phase));	/* msg.get("phase", "") */
+    PyObject *ph = Py_XNewRef(HGET(handed_phase, m, s_phase));	/* msg.get("phase", "") */
     if ( ph == NULL && PyErr_Occurred() )
       goto exec_failed;
     b = PyDict_SetItem(r[R_phase], s_name, ph ? ph : s_empty_);
@@ -704,7 +791,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
     goto exec_failed;
   if ( set_item(act, s_type, s_actuators) < 0 )
     goto exec_failed;
-  if ( (tmp = item(r[R_phase], s_name)) == NULL || set_item(act, s_phase, tmp) < 0 )
+  if ( (tmp = HITEM(phase_name, r[R_phase], s_name)) == NULL || set_item(act, s_phase, tmp) < 0 )
     goto exec_failed;
   XDEC(tmp);
   if ( PyObject_SetItem(r[R_last_t], zero_int, t) < 0 )	/* last_sensors_t[0] = msg["t"] */
@@ -718,9 +805,9 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
   if ( PyDict_CheckExact(act) && PyDict_CheckExact(est) )
   { if ( PyDict_SetItem(act, s_seq, seq_e) < 0 || PyDict_SetItem(est, s_seq, seq_e) < 0 )
       goto error;
-    if ( (b = phx_accepted(r[R_accept], act, r[R_spec_act])) < 0 )
+    if ( (b = accepted(self, act, r[R_spec_act])) < 0 )
       goto error;
-    if ( b && (b = phx_accepted(r[R_accept], est, r[R_spec_est])) < 0 )
+    if ( b && (b = accepted(self, est, r[R_spec_est])) < 0 )
       goto error;
   } else
     b = 0;
@@ -780,7 +867,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
     goto error;
   { PyObject *kv[] = { s_type, s_sonar, s_seq, seq_s, s_tick, tick, s_t, t, s_ping_t, cols[0],
 		       s_ping_bearing, cols[1], s_ping_range, cols[2], s_ping_psi, cols[3] };
-    if ( (smsg = dict_of(kv, 8)) == NULL )
+    if ( (smsg = dict_from(&tmpl_sonar, kv, 8)) == NULL )
       goto error;
   }
   /* requests the execution handler queued run first, as wait_reply runs them */
@@ -813,7 +900,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
     XDEC(tmp);
   }
   { int fix, send;
-    if ( (tmp = item(nav_req, s_fix)) == NULL || (fix = PyObject_IsTrue(tmp)) < 0 )
+    if ( (tmp = HITEM(nav_fix, nav_req, s_fix)) == NULL || (fix = PyObject_IsTrue(tmp)) < 0 )
       goto tact_failed;
     XDEC(tmp);
     send = fix;
@@ -957,14 +1044,14 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
   if ( b )
   { if ( PyDict_SetItem(head, s_seq, seq_s) < 0 )
       goto error;
-    if ( (b = phx_accepted(r[R_accept], head, r[R_spec_head])) < 0 )
+    if ( (b = accepted(self, head, r[R_spec_head])) < 0 )
       goto error;
   }
   if ( b && handed_new != NULL )
   { PyObject *nc = PyDict_Copy(nav_req);
     if ( nc == NULL )
       goto error;
-    if ( PyDict_SetItem(nc, s_seq, seq_s) < 0 || (b = phx_accepted(r[R_accept], nc, r[R_spec_nav])) < 0 )
+    if ( PyDict_SetItem(nc, s_seq, seq_s) < 0 || (b = accepted(self, nc, r[R_spec_nav])) < 0 )
     { Py_DECREF(nc);
       goto error;
     }
@@ -1024,13 +1111,13 @@ tact_replied:
     XDEC(tmp);
   }
   { PyObject *hk[5] = { s_mode, s_center, s_width, s_step, s_set_head };
-    if ( tail_set_head(w, head_reply, hk) < 0 )
+    if ( tail_set_head_at(w, head_reply, hk, &self->hint[H_head]) < 0 )
       goto error;
   }
   if ( (truth = call0(w, s_truth)) == NULL )
     goto error;
   { /* the telemetry row: t, phase, the truth's cells, the report's */
-    PyObject *ph = item(act, s_phase), *line;
+    PyObject *ph = HITEM(act_phase, act, s_phase), *line;
     if ( ph == NULL )
       goto error;
     if ( self->csv != NULL )
@@ -1069,7 +1156,7 @@ tact_replied:
     }
   }
   { PyObject *vk[5] = { s_v_ls, s_v_rs, s_v_blr, s_v_slr, s_v_vert };
-    PyObject *volts = tail_volts(act, vk), *pings;
+    PyObject *volts = tail_volts_at(act, vk, &self->hint[H_volts]), *pings;
     if ( volts == NULL )
       goto error;
     pings = call1(w, s_step, volts);
@@ -1155,7 +1242,7 @@ tact_replied:
     if ( cost == NULL )
       goto error;
     for(int i = 0; i < 3; i++)
-      if ( tail_add_cost(cost, ck[i], dv[i]) < 0 )
+      if ( tail_add_cost_at(cost, ck[i], dv[i], &self->hint[H_cost + i]) < 0 )
       { Py_DECREF(cost);
 	goto error;
       }
@@ -1166,7 +1253,7 @@ tact_replied:
   XDEC(tmp);
   { /* the run's end: SimService.check_end, called when it has something to do */
     int end;
-    if ( (tmp = item(head_reply, s_end)) == NULL || (end = PyObject_IsTrue(tmp)) < 0 )
+    if ( (tmp = HITEM(reply_end, head_reply, s_end)) == NULL || (end = PyObject_IsTrue(tmp)) < 0 )
       goto error;
     XDEC(tmp);
     if ( !end )
@@ -1416,6 +1503,9 @@ Tick_init(Tick *self, PyObject *args, PyObject *kwds)
 
   self->ready = 0;			/* until every reference below is in */
   memset(self->at, 0, sizeof self->at);	/* every attribute site learns afresh */
+  memset(self->hint, 0, sizeof self->hint);	/* a hint is only ever a guess: any will do */
+  Py_CLEAR(self->core_t_now.name);
+  memset(&self->core_t_now, 0, sizeof self->core_t_now);
   if ( !PyArg_ParseTupleAndKeywords(args, kwds, "O!:Tick", kwlist, &PyDict_Type, &refs) )
     return -1;
   if ( phx_read_refs(refs, ref_names, N_REFS, self->r, "Tick") < 0 )
@@ -1486,6 +1576,21 @@ Tick_init(Tick *self, PyObject *args, PyObject *kwds)
     if ( PyErr_Occurred() )
       return -1;
   }
+  /* the schema check through its C API when it is bridge._schemacheck's
+     accept_spec itself (the same answers, without the call's objects) */
+  self->accept_c = NULL;
+  { PyObject *sc = PyImport_ImportModule("bridge._schemacheck"), *fn = NULL, *cap = NULL;
+    if ( sc != NULL && (fn = PyObject_GetAttrString(sc, "accept_spec")) != NULL && fn == self->r[R_accept] &&
+	 (cap = PyObject_GetAttrString(sc, "C_ACCEPT")) != NULL )
+    { const phx_schema_api *api = PyCapsule_GetPointer(cap, PHX_SCHEMA_API_NAME);
+      if ( api != NULL )
+	self->accept_c = api->accept_spec;
+    }
+    Py_XDECREF(cap);
+    Py_XDECREF(fn);
+    Py_XDECREF(sc);
+    PyErr_Clear();			/* not built, or another check: it is called */
+  }
   self->max_list = PyLong_AsSsize_t(self->r[R_max_list]);
   self->max_attached = PyLong_AsSsize_t(self->r[R_max_attached]);
   self->t_eps = PyFloat_AsDouble(self->r[R_t_eps]);
@@ -1507,6 +1612,8 @@ Tick_clear(Tick *self)
   phx_clear_refs(self->r, N_REFS);
   Py_CLEAR(self->nav_fields);
   Py_CLEAR(self->loop);
+  Py_CLEAR(self->core_t_now.name);
+  self->core_t_now.tp = NULL;
   return 0;
 }
 
@@ -1624,8 +1731,99 @@ attr_sites(PyObject *Py_UNUSED(module), PyObject *Py_UNUSED(ignored))
 		       test_set_site.tag, test_set_site.no_tag, test_set_site.ix);
 }
 
+/* message_templates(on=None): whether the tick's two requests are made as
+   copies of their templates (dict_from); sets it when on is given; returns
+   the setting before.  False: dict_of, the reference of the tests. */
+static PyObject *
+message_templates(PyObject *Py_UNUSED(module), PyObject *const *args, Py_ssize_t nargs)
+{ int was = templates_on;
+  if ( nargs > 1 )
+  { PyErr_SetString(PyExc_TypeError, "message_templates(on=None)");
+    return NULL;
+  }
+  if ( nargs == 1 && args[0] != Py_None )
+  { int on = PyObject_IsTrue(args[0]);
+    if ( on < 0 )
+      return NULL;
+    templates_on = on;
+  }
+  return PyBool_FromLong(was);
+}
+
+/* message_dict(keys, values): dict_from's dict of keys[i]: values[i] (a
+   tuple of at most MAX_PAIRS str each, the same length) through a template
+   of its own, made afresh when the keys are not the last call's (for the
+   tests) */
+static PyObject *test_tmpl, *test_tmpl_keys;
+
+static PyObject *
+message_dict(PyObject *Py_UNUSED(module), PyObject *const *args, Py_ssize_t nargs)
+{ PyObject *kv[2 * MAX_PAIRS];
+  if ( nargs != 2 || !PyTuple_CheckExact(args[0]) || !PyTuple_CheckExact(args[1]) ||
+       PyTuple_GET_SIZE(args[0]) != PyTuple_GET_SIZE(args[1]) || PyTuple_GET_SIZE(args[0]) > MAX_PAIRS )
+  { PyErr_SetString(PyExc_TypeError, "message_dict(keys, values): two tuples of the same length, at most 8");
+    return NULL;
+  }
+  int n = (int)PyTuple_GET_SIZE(args[0]);
+  for(int i = 0; i < n; i++)
+  { if ( !PyUnicode_CheckExact(PyTuple_GET_ITEM(args[0], i)) )
+    { PyErr_SetString(PyExc_TypeError, "message_dict(keys, values): the keys must be str");
+      return NULL;
+    }
+    kv[2*i] = PyTuple_GET_ITEM(args[0], i);
+    kv[2*i+1] = PyTuple_GET_ITEM(args[1], i);
+  }
+  if ( test_tmpl_keys != args[0] )
+  { Py_CLEAR(test_tmpl);
+    Py_XSETREF(test_tmpl_keys, Py_NewRef(args[0]));
+  }
+  return dict_from(&test_tmpl, kv, n);
+}
+
+/* member_read(obj, name): obj.name as the tick reads world._core.t_now
+   (member_get), through one site for every call (for the tests) */
+static phx_member_site test_member_site;
+
+static PyObject *
+member_read(PyObject *Py_UNUSED(module), PyObject *const *args, Py_ssize_t nargs)
+{ if ( nargs != 2 || !PyUnicode_CheckExact(args[1]) )
+  { PyErr_SetString(PyExc_TypeError, "member_read(obj, name): name a str");
+    return NULL;
+  }
+  return phx_member_get(&test_member_site, args[0], args[1]);
+}
+
+/* hinted_item(d, k): d[k] as the tick reads it at a hint (item_at, one hint
+   for every call: the tests change the dict between calls); hinted_hint():
+   that hint */
+static Py_ssize_t test_hint;
+
+static PyObject *
+hinted_item(PyObject *Py_UNUSED(module), PyObject *const *args, Py_ssize_t nargs)
+{ if ( nargs != 2 )
+  { PyErr_SetString(PyExc_TypeError, "hinted_item(d, k)");
+    return NULL;
+  }
+  return item_at(args[0], args[1], &test_hint);
+}
+
+static PyObject *
+hinted_hint(PyObject *Py_UNUSED(module), PyObject *Py_UNUSED(ignored))
+{ return PyLong_FromSsize_t(test_hint);
+}
+
 static PyMethodDef module_methods[] =
-{ { "attr_cache", (PyCFunction)(void (*)(void))attr_cache, METH_FASTCALL,
+{ { "member_read", (PyCFunction)(void (*)(void))member_read, METH_FASTCALL,
+    "member_read(obj, name): obj.name as the tick reads a C type's member (for the tests)" },
+  { "hinted_item", (PyCFunction)(void (*)(void))hinted_item, METH_FASTCALL,
+    "hinted_item(d, k): d[k] read as the tick's look-ups read it, at a hint (for the tests)" },
+  { "hinted_hint", (PyCFunction)hinted_hint, METH_NOARGS,
+    "hinted_hint(): hinted_item's hint (for the tests)" }, { "message_templates", (PyCFunction)(void (*)(void))message_templates, METH_FASTCALL,
+    "message_templates(on=None): whether the tick's requests are copies of their templates "
+    "(see dict_from); sets it when on is given; returns the setting before" },
+  { "message_dict", (PyCFunction)(void (*)(void))message_dict, METH_FASTCALL,
+    "message_dict(keys, values): the dict of those pairs as the tick makes its requests (for the tests)" },
+ { "attr_cache", (PyCFunction)(void (*)(void))attr_cache, METH_FASTCALL,
     "attr_cache(on=None): whether the ticks read and write the levels' attributes where "
     "the interpreter's specialised bytecode does (common/_attrcache.h); sets it when on "
     "is given; returns the setting before" },

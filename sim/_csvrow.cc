@@ -28,6 +28,7 @@
 #include <string>
 
 #include "_csvrow_api.h"
+#include "../common/_dictwalk.h"
 #include "../common/_shortest.h"
 
 namespace {
@@ -346,18 +347,28 @@ class Cells {
 };
 
 // m's cells for keys through its learned layout L: true when m has it (the
-// values pushed), false when not (nothing pushed); -1 on error.
+// values pushed), false when not (nothing pushed); -1 on error. The pairs
+// are read as the dict's entries where it has that shape
+// (common/_dictwalk.h), else with PyDict_Next: the same pairs in order.
 int gather_walk(Cells &cells, const Mapped *L, PyObject *m) {
     PyObject *vals[MAX_MAPPED_DICT];
     Py_ssize_t pos = 0, q = 0;
     PyObject *k, *v;
     if (PyDict_GET_SIZE(m) != L->n) return 0;
+    Py_ssize_t nk = PyTuple_GET_SIZE(L->keys);
+    int stride;
+    if (PyObject *const *e = phx_dict_pairs(m, L->n, &stride)) {
+        for (q = 0; q < L->n; ++q)
+            if (e[q * stride] != L->dict_keys[q]) return 0;
+        for (Py_ssize_t i = 0; i < nk; ++i)
+            if (!cells.push(Py_NewRef(e[L->at[i] * stride + 1]))) return -1;
+        return 1;
+    }
     while (PyDict_Next(m, &pos, &k, &v)) {      // no Python code runs in the walk
         if (q >= L->n || k != L->dict_keys[q]) return 0;
         vals[q++] = v;
     }
     if (q != L->n) return 0;
-    Py_ssize_t nk = PyTuple_GET_SIZE(L->keys);
     for (Py_ssize_t i = 0; i < nk; ++i)
         if (!cells.push(Py_NewRef(vals[L->at[i]]))) return -1;
     return 1;
@@ -397,9 +408,49 @@ bool gather_mapped(Cells &cells, PyObject *m, PyObject *keys) {
     return true;
 }
 
+// The text of the double last written in each of the first N_MEMO cells of
+// the mapped lines: repr is a function of the double's bits, so a cell whose
+// double has the bits of the one above it (the last line's, in that cell) or
+// of the cell just before it is copied from here, not formatted again (the
+// telemetry row's heading command, the second thruster's volts, the
+// current's zeros: docs/PERFORMANCE.md 21.eng). Any line's cells may be
+// kept here (a cell holds the bits and their text, whichever line wrote
+// it): the same bits always have the same text. Used under the GIL.
+struct FloatMemo {
+    uint64_t bits;
+    unsigned char n;          // the text's length; 0: nothing kept
+    char text[32];
+};
+constexpr Py_ssize_t N_MEMO = 64;
+FloatMemo memo_mapped[N_MEMO];
+
+// Append repr(x) for cell i of a mapped line, through memo_mapped (i < N_MEMO).
+void append_float_memo(Text &out, double x, Py_ssize_t i) {
+    uint64_t bits;
+    std::memcpy(&bits, &x, sizeof bits);
+    FloatMemo &m = memo_mapped[i];
+    const FloatMemo *from = m.n != 0 && m.bits == bits ? &m
+                            : i > 0 && memo_mapped[i - 1].n != 0 && memo_mapped[i - 1].bits == bits ? &memo_mapped[i - 1]
+                                                                                                 : nullptr;
+    char *w = out.tail(32);
+    if (w == nullptr) return;
+    if (from != nullptr) {
+        std::memcpy(w, from->text, sizeof from->text);      // (the 32 bytes at once: room was made)
+        out.commit(w + from->n);
+        if (from != &m) m = *from;
+        return;
+    }
+    char *end = write_float(w, x);
+    out.commit(end);
+    m.bits = bits;
+    m.n = (unsigned char)(end - w);
+    std::memcpy(m.text, w, sizeof m.text);                  // (32 bytes at once: the text and what follows)
+}
+
 // The mapped line of head[0..nh-1] and the (mapping, keys) pairs laid out
 // flat: every cell gathered first, then each formatted, comma-separated, and
-// the newline.
+// the newline. A cell that is not an exact float forgets its memo_mapped
+// text (so that a later cell does not take it for its left neighbour's).
 bool mapped_text(Text &out, PyObject *const *head, Py_ssize_t nh, PyObject *const *pairs, Py_ssize_t np) {
     Cells cells;
     for (Py_ssize_t i = 0; i < nh; ++i)
@@ -408,7 +459,13 @@ bool mapped_text(Text &out, PyObject *const *head, Py_ssize_t nh, PyObject *cons
         if (!gather_mapped(cells, pairs[2 * i], pairs[2 * i + 1])) return false;
     for (Py_ssize_t i = 0; i < cells.size(); ++i) {
         if (i) out += ',';
-        if (!append_cell(out, cells[i])) return false;
+        PyObject *v = cells[i];
+        if (i < N_MEMO && PyFloat_CheckExact(v)) {
+            append_float_memo(out, PyFloat_AS_DOUBLE(v), i);
+            continue;
+        }
+        if (i < N_MEMO) memo_mapped[i].n = 0;
+        if (!append_cell(out, v)) return false;
     }
     out += '\n';
     return true;

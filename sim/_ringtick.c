@@ -116,6 +116,7 @@ static PyObject *sensors_keys[7], *sonar_keys[7];
 enum { SITES(SITE_ENUM) N_SITES };
 #undef SITE_ENUM
 static phx_attr_site at[N_SITES];
+static phx_member_site core_t_now;	/* world._core.t_now (sim/_worldtime.h) */
 
 #define GA(site, obj, name) phx_ga(&at[S_##site], (obj), (name))
 #define SA(site, obj, name, v) phx_sa(&at[S_##site], (obj), (name), (v))
@@ -127,7 +128,7 @@ static phx_attr_site at[N_SITES];
 static PyObject *
 world_t_s(PyObject *w)
 { PyObject *names[WT_NAMES] = { s_t_s, s__core, s__t_now, s_t_now };
-  return sim_world_t_s(w, G.t_s_prop, &at[S_w__core], &at[S_w__t_now], names);
+  return sim_world_t_s(w, G.t_s_prop, &at[S_w__core], &at[S_w__t_now], &core_t_now, names);
 }
 
 /* mod.name for a plain module: its dict's entry when its type has no

@@ -7,7 +7,8 @@
     sim.world._t_s_reads), else None; while the world's type still has it
     (a property is a data descriptor: no instance attribute can hide it),
     the same two reads are made here, `_core` and `_t_now` through the
-    caller's attribute sites (common/_attrcache.h, included first); anything
+    caller's attribute sites and `_core.t_now` through its member site
+    (common/_attrcache.h, included first); anything
     else is read as world.t_s.  names: t_s, _core, _t_now, t_now (interned). */
 
 #ifndef SIM_WORLDTIME_H
@@ -18,13 +19,14 @@ enum { WT_T_S, WT__CORE, WT__T_NOW, WT_T_NOW, WT_NAMES };
 /* world.t_s (new reference, or NULL with the error) */
 static inline PyObject *
 sim_world_t_s(PyObject *w, PyObject *prop, phx_attr_site *core_site, phx_attr_site *t_now_site,
+	      phx_member_site *core_t_now,
 	      PyObject *const names[WT_NAMES])
 { if ( prop == Py_None || _PyType_Lookup(Py_TYPE(w), names[WT_T_S]) != prop )
     return PyObject_GetAttr(w, names[WT_T_S]);
   PyObject *core = phx_ga(core_site, w, names[WT__CORE]);
   if ( core == NULL )
     return NULL;
-  PyObject *t = core == Py_None ? phx_ga(t_now_site, w, names[WT__T_NOW]) : PyObject_GetAttr(core, names[WT_T_NOW]);
+  PyObject *t = core == Py_None ? phx_ga(t_now_site, w, names[WT__T_NOW]) : phx_member_get(core_t_now, core, names[WT_T_NOW]);
   Py_DECREF(core);
   return t;
 }

@@ -77,3 +77,65 @@ def test_a_learned_layout_answers_as_accept_does(mtype):
             checked += 1
     assert len(_schemacheck.learned_layouts()) == n   # nothing more learned, nothing forgotten
     assert checked > 100
+
+
+@pytest.mark.parametrize("mtype", sorted(schema.SCHEMA.types))
+def test_a_layout_is_read_the_same_from_every_table_shape(mtype):
+    """The learned layout's walk reads a dict of str keys with no hole as its
+    entries (common/_dictwalk.h) and any other table with PyDict_Next: the
+    same answer, accept()'s, for the same pairs in every shape, a value
+    wrong or not."""
+    from bridge import _schemacheck
+    from tests.compiled_helpers import dict_shapes
+    rng = random.Random(f"shapes-{mtype}")
+    spec = tuple(list(schema._FAST[mtype]))
+    assert len(_schemacheck.learned_layouts()) < _schemacheck.N_LAYOUTS, "no room left to learn this spec's layout"
+    assert _schemacheck.accept_spec(_valid(mtype, rng), spec) is True
+    assert any(s is spec for s in _schemacheck.learned_layouts())
+    for _ in range(10):
+        msg = _valid(mtype, rng)
+        for m in [msg] + [{**msg, k: v} for k in rng.sample(list(msg), 2) for v in rng.sample(BAD_VALUES, 4)]:
+            want = _schemacheck.accept(m, *spec)
+            for shaped in dict_shapes(m):
+                assert _schemacheck.accept_spec(shaped, spec) is want, (m, shaped)
+
+
+def test_an_enum_s_member_found_once_is_known_by_identity():
+    """The walk keeps, per enum field, the str it last found in the field's
+    frozenset, and takes that very object without the set's look-up: each
+    answer is still accept()'s, for that object, an equal str of another
+    object, a str not in the set, and a str subclass."""
+    from bridge import _schemacheck
+    rng = random.Random("enum-members")
+
+    class S(str):
+        pass
+
+    checked = 0
+    for mtype in sorted(schema.SCHEMA.types):
+        enums = [(n, f["values"]) for n, f in schema.SCHEMA.fields(mtype).items() if f["type"] == "enum"]
+        if not enums:
+            continue
+        spec = tuple(list(schema._FAST[mtype]))
+        assert _schemacheck.accept_spec(_valid(mtype, rng), spec) is True
+        for name, values in enums:
+            for v in list(values) + ["".join(list(v)) for v in values] + ["nope", S(values[0]), ""]:
+                for _ in range(2):
+                    m = {**_valid(mtype, rng), name: v}
+                    assert _schemacheck.accept_spec(m, spec) is _schemacheck.accept(m, *spec), (mtype, name, v)
+                    checked += 1
+    assert checked > 10
+
+
+def test_the_c_api_is_accept_spec():
+    """bridge._schemacheck.C_ACCEPT, the capsule engine/_fused.c calls
+    accept_spec through (bridge/_schemacheck_api.h): the module's own
+    accept_spec is that C function, so the Python call and the C one give
+    the same answers; the engine takes it only for that very function."""
+    from bridge import _schemacheck
+    assert type(_schemacheck.C_ACCEPT).__name__ == "PyCapsule"
+    assert "bridge._schemacheck.C_ACCEPT" in repr(_schemacheck.C_ACCEPT)
+    with pytest.raises(TypeError):
+        _schemacheck.accept_spec({}, (1, 2))
+    with pytest.raises(TypeError):
+        _schemacheck.accept_spec({})
