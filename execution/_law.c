@@ -391,6 +391,8 @@ settled_now(PyObject *spec, PyObject *pt)
   n = PyList_GET_SIZE(fx);
   if ( n < need )
     return 0;
+  if ( n == 0 )				/* none needed (below 1): the Python's IndexError */
+    goto python;
   for(i = 0; i < n; i++)		/* (T, X_v, Y_v) floats, as on_nav stores them */
   { PyObject *f = PyList_GET_ITEM(fx, i);
     if ( !PyTuple_CheckExact(f) || PyTuple_GET_SIZE(f) < 3 )

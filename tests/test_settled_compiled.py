@@ -92,3 +92,21 @@ def test_a_raising_test_raises():
         raise ZeroDivisionError("settle")
     with pytest.raises(ZeroDivisionError, match="settle"):
         _law.settled((boom, [[0.0]] * 3, 3, 15.0, 0.05), 1.0)
+
+
+def test_no_fixes_and_none_needed_is_the_pythons_error():
+    # current_settle_fixes below 1 (ExecutionParams refuses it; the spec does
+    # not): the Python indexes the empty list and raises, the compiled test
+    # must not read a first fix that is not there
+    p = dataclasses.replace(P)
+    object.__setattr__(p, "current_settle_fixes", 0)
+    lvl = ExecutionLevel(p, clock=lambda: 0.0)
+    spec = spec_of(lvl)
+    assert type(spec) is tuple and spec[2] == 0 and lvl._settle_fixes == []
+    with pytest.raises(IndexError):
+        lvl._settled(1.0)
+    with pytest.raises(IndexError):
+        _law.settled(spec, 1.0)
+    lvl._settle_fixes[:] = [(0.5, 0.0, 0.0)]
+    assert _law.settled(spec, 1.0) is lvl._settled(1.0) is True
+
