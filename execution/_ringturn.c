@@ -18,10 +18,13 @@
     changed: a Pending that is not bridge.service's or not one way, no ring
     open, other than one message passed (as bytes), attached messages other
     than none or one nav (an estimate_query, two navs), a nav that is not for
-    a tick already sensed (the Python handler raises its error), gyro_valid
-    not True (the handler makes the message it stands for), held navs
-    waiting, a message or nav that is not an exact dict, a time that is not
-    a float.  After the first change (the nav taken, or the sensors) an
+    a tick already sensed (the Python handler raises its error), no nav and
+    gyro_valid not True (the handler makes the message it stands for), held
+    navs waiting, a message or nav that is not an exact dict, a time that is
+    not a float.  With a nav, gyro_valid is read after the nav is taken, as
+    the handler reads it (what the taking did to the message is met), and a
+    false one made into the NaNs it stands for here.  After the first
+    change (the nav taken, or the sensors) an
     exception goes up as the handler's would (its refusal or internal error
     is dispatch's, bridge/_oneway.c); the traceback of an internal error
     then starts at the level's frame, one frame below the Python handler's.
@@ -56,7 +59,8 @@ typedef struct
 
 static PyObject *s_ring, *s_type, *s_t, *s_gyro_valid, *s_name, *s_phase, *s_send_bytes, *s_send,
 		*s_send_bytes_python, *s_on_sensors, *s_on_nav, *s_estimate, *s_reply, *s_attach, *s_passed,
-		*v_nav, *v_actuators, *v_estimate, *v_empty, *k_reply, *k_attach, *k_attach_passed, *zero;
+		*s_nan, *s_psi, *s_r, *v_nav, *v_actuators, *v_estimate, *v_empty, *k_reply, *k_attach,
+		*k_attach_passed, *k_psi_r, *zero, *math;
 
 #define SLOT(p, i) (*(PyObject **)((char *)(p) + self->poff[i]))
 
@@ -76,6 +80,19 @@ is_text(PyObject *s, PyObject *w)
 }
 
 static PyObject *slot(Turn *self, PyObject *pending, int i);
+
+/* the sensors an invalid gyro stands for: dict(msg, psi=math.nan, r=math.nan),
+   the handler's line (a new reference, or NULL with the error set) */
+static PyObject *
+gyro_nans(PyObject *msg)
+{ PyObject *a[3] = { msg, NULL, NULL }, *r = NULL;
+
+  if ( (a[1] = PyObject_GetAttr(math, s_nan)) && (a[2] = PyObject_GetAttr(math, s_nan)) )
+    r = PyObject_Vectorcall((PyObject *)&PyDict_Type, a, 1, k_psi_r);
+  Py_XDECREF(a[2]);
+  Py_XDECREF(a[1]);
+  return r;
+}
 
 /* the ring's send of the sonar on, in the handler's order:
    svc.ring.send_bytes(pending.passed[0], pending.seq, attach=[est],
@@ -186,20 +203,34 @@ turn_call(PyObject *op, PyObject *const *args, size_t nargsf, PyObject *kwnames)
 	 || PyFloat_AS_DOUBLE(at) > PyFloat_AS_DOUBLE(tl) + self->t_eps )
       goto python_att;
   }
-  if ( item(msg, s_gyro_valid) != Py_True || !PyList_CheckExact(self->waiting) || PyList_GET_SIZE(self->waiting) )
+  /* the gyro's flag here when no nav is taken first (else after it, below) */
+  if ( (!att && item(msg, s_gyro_valid) != Py_True) || !PyList_CheckExact(self->waiting)
+       || PyList_GET_SIZE(self->waiting) )
     goto python_att;
 
   Py_INCREF(msg);			/* held: the level's calls may run any code */
   Py_INCREF(pending);
   /* from here on the handler's lines: the nav taken (take_attached_nav: not answered) */
   if ( att )
-  { ph = Py_XNewRef(item(att, s_phase));
+  { /* msg.get("phase", ""): what the lookup raises, raised */
+    if ( !(ph = Py_XNewRef(PyDict_GetItemWithError(att, s_phase))) && PyErr_Occurred() )
+      goto done;
     if ( PyObject_SetItem(self->phase, s_name, ph ? ph : v_empty) < 0 )
       goto done;
     PyObject *a[3] = { self->level, att, Py_False };
     if ( !(v = PyObject_VectorcallMethod(s_on_nav, a, 2 | PY_VECTORCALL_ARGUMENTS_OFFSET, k_reply)) )
       goto done;
     Py_CLEAR(v);
+    /* `if not msg["gyro_valid"]`: the sensors it stands for */
+    if ( !(v = PyObject_GetItem(msg, s_gyro_valid)) || (t = PyObject_IsTrue(v)) < 0 )
+      goto done;
+    Py_CLEAR(v);
+    if ( !t )
+    { if ( !(v = gyro_nans(msg)) )
+	goto done;
+      Py_SETREF(msg, v);		/* held as the message was */
+      v = NULL;
+    }
   }
   /* the sensors; the actuators' type and phase; the time handled */
   { PyObject *a[2] = { self->level, msg };
@@ -360,7 +391,8 @@ PyInit__ringturn(void)
     { &s_name, "name" }, { &s_phase, "phase" }, { &s_send_bytes, "send_bytes" }, { &s_send, "send" },
     { &s_send_bytes_python, "send_bytes_python" }, { &s_on_sensors, "on_sensors" }, { &s_on_nav, "on_nav" },
     { &s_estimate, "estimate" }, { &s_reply, "reply" }, { &s_attach, "attach" }, { &s_passed, "passed" },
-    { &v_nav, "nav" }, { &v_actuators, "actuators" }, { &v_empty, "" } };
+    { &s_nan, "nan" }, { &s_psi, "psi" }, { &s_r, "r" }, { &v_nav, "nav" }, { &v_actuators, "actuators" },
+    { &v_empty, "" } };
   PyObject *m;
 
   if ( svc_intern(in, sizeof in / sizeof in[0]) < 0 )
@@ -373,6 +405,10 @@ PyInit__ringturn(void)
   if ( !k_attach && !(k_attach = PyTuple_Pack(1, s_attach)) )
     return NULL;
   if ( !k_attach_passed && !(k_attach_passed = PyTuple_Pack(2, s_attach, s_passed)) )
+    return NULL;
+  if ( !k_psi_r && !(k_psi_r = PyTuple_Pack(2, s_psi, s_r)) )
+    return NULL;
+  if ( !math && !(math = PyImport_ImportModule("math")) )	/* execution.service's `math` */
     return NULL;
   if ( PyType_Ready(&TurnType) < 0 || !(m = PyModule_Create(&module)) )
     return NULL;

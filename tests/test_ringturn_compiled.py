@@ -204,8 +204,10 @@ DECLINED = {
     "an estimate_query": lambda m, a, s: (m, pending(s, [{"type": "estimate_query", "seq": 0}])),
     "a nav of a later tick": lambda m, a, s: (m, pending(s, [nav(0.9)])),
     "a nav of an int time": lambda m, a, s: (m, pending(s, [dict(nav(0.3), t=0)])),
-    "gyro not valid": lambda m, a, s: (dict(m, gyro_valid=False), pending(s, a)),
-    "gyro_valid 1": lambda m, a, s: (dict(m, gyro_valid=1), pending(s, a)),
+    # with no nav (with one the flag is read after it, as the handler reads it:
+    # test_the_gyro_flag_is_read_after_the_attached_nav_as_in_python)
+    "gyro not valid": lambda m, a, s: (dict(m, gyro_valid=False), pending(s)),
+    "gyro_valid 1": lambda m, a, s: (dict(m, gyro_valid=1), pending(s)),
     "a dict subclass": lambda m, a, s: (type("D", (dict,), {})(m), pending(s, a)),
     "a nav dict subclass": lambda m, a, s: (m, pending(s, [type("D", (dict,), {})(nav(0.3))])),
 }
@@ -347,3 +349,99 @@ def test_a_key_whose_comparison_changes_a_message_is_met_as_in_python(tmp_path, 
     finally:
         a.close()
         b.close()
+
+
+class Raiser:
+    """A key that hashes as ``probe`` and, once armed, raises when compared
+    (a lookup of ``probe`` meets it: it is first in the probe's sequence)."""
+
+    def __init__(self, probe):
+        self.probe, self.armed = probe, False
+
+    def __hash__(self):
+        return hash(self.probe)
+
+    def __eq__(self, other):
+        if self.armed:
+            raise RuntimeError(f"compared with {other!r}")
+        return False
+
+
+def raising_message(probe, **fields):
+    key = Raiser(probe)
+    m = {key: 0}
+    m.update(fields)
+    key.armed = True
+    return m
+
+
+def test_a_nav_whose_phase_lookup_raises_raises_as_in_python(tmp_path, monkeypatch):
+    # take_attached_nav's msg.get("phase", "") raises what the lookup raises
+    a = Hop(str(tmp_path / "a"), True, monkeypatch)
+    b = Hop(str(tmp_path / "b"), False, monkeypatch)
+    try:
+        for msg, att, seq in random_turns(11, 5, malformed=False):
+            assert call(a, dict(msg), pending(seq, att)) == call(b, dict(msg), pending(seq, att)) == "DEFER"
+        got = []
+        for h in (a, b):
+            t = h.level._last_t
+            n = raising_message("phase", **nav(t))
+            got.append(call(h, sensors(t + 0.1, 0.1, 0.0, 0.4, 9), pending(20, [n])))
+        assert got[0] == got[1] and got[1][0] == "raised"
+        assert state(a) == state(b)
+    finally:
+        a.close()
+        b.close()
+
+
+@pytest.mark.parametrize("gyro", [False, 0, None, 1, "missing", "by on_nav"])
+def test_the_gyro_flag_is_read_after_the_attached_nav_as_in_python(tmp_path, monkeypatch, gyro):
+    # the handler reads msg["gyro_valid"] after the nav is taken: what the nav's
+    # taking did to the message is what it meets (here a replaced on_nav that
+    # flags the gyro), and an invalid gyro then stands for NaNs
+    a = Hop(str(tmp_path / "a"), True, monkeypatch)
+    b = Hop(str(tmp_path / "b"), False, monkeypatch)
+    try:
+        turns = random_turns(12, 8, malformed=False)
+        for msg, att, seq in turns[:5]:
+            assert call(a, dict(msg), pending(seq, att)) == call(b, dict(msg), pending(seq, att)) == "DEFER"
+        got = []
+        for h in (a, b):
+            t = h.level._last_t
+            m = sensors(t + 0.1, 0.1, 0.0, 0.4, 9)
+            if gyro == "missing":
+                del m["gyro_valid"]
+            elif gyro == "by on_nav":
+                real = h.level.on_nav
+                h.level.on_nav = lambda msg, reply=True: m.update(gyro_valid=False) or real(msg, reply=reply)
+            else:
+                m["gyro_valid"] = gyro
+            got.append(call(h, m, pending(20, [nav(t)])))
+            h.level.__dict__.pop("on_nav", None)
+            got.append(m)
+            for msg, att, seq in turns[5:]:
+                got.append(call(h, dict(msg, t=msg["t"] + 1.0), pending(seq + 20, att)))
+        assert got[:len(got) // 2] == got[len(got) // 2:]
+        assert state(a) == state(b)
+        a.drain()
+        b.drain()
+        assert a.got == b.got
+    finally:
+        a.close()
+        b.close()
+
+
+def test_an_invalid_gyro_after_a_nav_leaves_no_reference_behind(tmp_path, monkeypatch):
+    h = Hop(str(tmp_path / "a"), True, monkeypatch)
+    turns = [(dict(msg, gyro_valid=False), att, seq) for msg, att, seq in random_turns(13, 4200, malformed=False)]
+    pos = [0]
+    try:
+        def run(n):
+            for msg, att, seq in turns[pos[0]:pos[0] + n]:
+                call(h, msg, pending(seq, att))
+            pos[0] += n
+            h.drain()
+            h.got.clear()
+        assert_no_objects_left(run, 2000, warm_up=2000)
+    finally:
+        h.close()
