@@ -285,8 +285,11 @@ def test_the_python_send_when_the_compiled_one_is_off(tmp_path, monkeypatch):
 
 
 def test_no_reference_is_left_behind(tmp_path, monkeypatch):
+    assert_turns_leave_nothing(tmp_path, monkeypatch, random_turns(9, 4200))
+
+
+def assert_turns_leave_nothing(tmp_path, monkeypatch, turns):
     h = Hop(str(tmp_path / "a"), True, monkeypatch)
-    turns = random_turns(9, 4200)
     pos = [0]
     try:
         def run(n):
@@ -324,31 +327,38 @@ def test_the_switch_keeps_the_python_handler():
     assert out.stdout.strip() == "None", out.stderr
 
 
-@pytest.mark.parametrize("where", ["nav", "sensors"])
-def test_a_key_whose_comparison_changes_a_message_is_met_as_in_python(tmp_path, monkeypatch, where):
-    from compiled_helpers import meddled_message
+def odd_turn_both_ways(tmp_path, monkeypatch, seed, odd):
+    """Some usual turns on both handlers, then ``odd(h)`` on each (its turns'
+    outcomes): the same outcomes, state and frames sent; the outcomes."""
     a = Hop(str(tmp_path / "a"), True, monkeypatch)
     b = Hop(str(tmp_path / "b"), False, monkeypatch)
     try:
-        for msg, att, seq in random_turns(10, 5, malformed=False):
+        for msg, att, seq in random_turns(seed, 5, malformed=False):
             assert call(a, dict(msg), pending(seq, att)) == call(b, dict(msg), pending(seq, att)) == "DEFER"
-        got = []
-        for h in (a, b):
-            t = h.level._last_t
-            if where == "nav":
-                n = meddled_message("type", "t", "X_com", **nav(t))
-                got.append(call(h, sensors(t + 0.1, 0.1, 0.0, 0.4, 9), pending(20, [n])))
-            else:
-                m = meddled_message("gyro_valid", "depth", "t", **sensors(t + 0.1, 0.1, 0.0, 0.4, 9))
-                got.append(call(h, m, pending(20, [nav(t)])))
+        got = [odd(h) for h in (a, b)]
         assert got[0] == got[1]
         assert state(a) == state(b)
         a.drain()
         b.drain()
         assert a.got == b.got
+        return got[0]
     finally:
         a.close()
         b.close()
+
+
+@pytest.mark.parametrize("where", ["nav", "sensors"])
+def test_a_key_whose_comparison_changes_a_message_is_met_as_in_python(tmp_path, monkeypatch, where):
+    from compiled_helpers import meddled_message
+
+    def odd(h):
+        t = h.level._last_t
+        if where == "nav":
+            n = meddled_message("type", "t", "X_com", **nav(t))
+            return call(h, sensors(t + 0.1, 0.1, 0.0, 0.4, 9), pending(20, [n]))
+        m = meddled_message("gyro_valid", "depth", "t", **sensors(t + 0.1, 0.1, 0.0, 0.4, 9))
+        return call(h, m, pending(20, [nav(t)]))
+    odd_turn_both_ways(tmp_path, monkeypatch, 10, odd)
 
 
 class Raiser:
@@ -377,21 +387,10 @@ def raising_message(probe, **fields):
 
 def test_a_nav_whose_phase_lookup_raises_raises_as_in_python(tmp_path, monkeypatch):
     # take_attached_nav's msg.get("phase", "") raises what the lookup raises
-    a = Hop(str(tmp_path / "a"), True, monkeypatch)
-    b = Hop(str(tmp_path / "b"), False, monkeypatch)
-    try:
-        for msg, att, seq in random_turns(11, 5, malformed=False):
-            assert call(a, dict(msg), pending(seq, att)) == call(b, dict(msg), pending(seq, att)) == "DEFER"
-        got = []
-        for h in (a, b):
-            t = h.level._last_t
-            n = raising_message("phase", **nav(t))
-            got.append(call(h, sensors(t + 0.1, 0.1, 0.0, 0.4, 9), pending(20, [n])))
-        assert got[0] == got[1] and got[1][0] == "raised"
-        assert state(a) == state(b)
-    finally:
-        a.close()
-        b.close()
+    def odd(h):
+        t = h.level._last_t
+        return call(h, sensors(t + 0.1, 0.1, 0.0, 0.4, 9), pending(20, [raising_message("phase", **nav(t))]))
+    assert odd_turn_both_ways(tmp_path, monkeypatch, 11, odd)[0] == "raised"
 
 
 @pytest.mark.parametrize("gyro", [False, 0, None, 1, "missing", "by on_nav"])
@@ -399,49 +398,24 @@ def test_the_gyro_flag_is_read_after_the_attached_nav_as_in_python(tmp_path, mon
     # the handler reads msg["gyro_valid"] after the nav is taken: what the nav's
     # taking did to the message is what it meets (here a replaced on_nav that
     # flags the gyro), and an invalid gyro then stands for NaNs
-    a = Hop(str(tmp_path / "a"), True, monkeypatch)
-    b = Hop(str(tmp_path / "b"), False, monkeypatch)
-    try:
-        turns = random_turns(12, 8, malformed=False)
-        for msg, att, seq in turns[:5]:
-            assert call(a, dict(msg), pending(seq, att)) == call(b, dict(msg), pending(seq, att)) == "DEFER"
-        got = []
-        for h in (a, b):
-            t = h.level._last_t
-            m = sensors(t + 0.1, 0.1, 0.0, 0.4, 9)
-            if gyro == "missing":
-                del m["gyro_valid"]
-            elif gyro == "by on_nav":
-                real = h.level.on_nav
-                h.level.on_nav = lambda msg, reply=True: m.update(gyro_valid=False) or real(msg, reply=reply)
-            else:
-                m["gyro_valid"] = gyro
-            got.append(call(h, m, pending(20, [nav(t)])))
-            h.level.__dict__.pop("on_nav", None)
-            got.append(m)
-            for msg, att, seq in turns[5:]:
-                got.append(call(h, dict(msg, t=msg["t"] + 1.0), pending(seq + 20, att)))
-        assert got[:len(got) // 2] == got[len(got) // 2:]
-        assert state(a) == state(b)
-        a.drain()
-        b.drain()
-        assert a.got == b.got
-    finally:
-        a.close()
-        b.close()
+    def odd(h):
+        t = h.level._last_t
+        m = sensors(t + 0.1, 0.1, 0.0, 0.4, 9)
+        if gyro == "missing":
+            del m["gyro_valid"]
+        elif gyro == "by on_nav":
+            real = h.level.on_nav
+            h.level.on_nav = lambda msg, reply=True: m.update(gyro_valid=False) or real(msg, reply=reply)
+        else:
+            m["gyro_valid"] = gyro
+        got = [call(h, m, pending(20, [nav(t)])), m]
+        h.level.__dict__.pop("on_nav", None)
+        for msg, att, seq in random_turns(12, 8, malformed=False)[5:]:
+            got.append(call(h, dict(msg, t=msg["t"] + 1.0), pending(seq + 20, att)))
+        return got
+    odd_turn_both_ways(tmp_path, monkeypatch, 12, odd)
 
 
 def test_an_invalid_gyro_after_a_nav_leaves_no_reference_behind(tmp_path, monkeypatch):
-    h = Hop(str(tmp_path / "a"), True, monkeypatch)
-    turns = [(dict(msg, gyro_valid=False), att, seq) for msg, att, seq in random_turns(13, 4200, malformed=False)]
-    pos = [0]
-    try:
-        def run(n):
-            for msg, att, seq in turns[pos[0]:pos[0] + n]:
-                call(h, msg, pending(seq, att))
-            pos[0] += n
-            h.drain()
-            h.got.clear()
-        assert_no_objects_left(run, 2000, warm_up=2000)
-    finally:
-        h.close()
+    assert_turns_leave_nothing(tmp_path, monkeypatch, [(dict(msg, gyro_valid=False), att, seq)
+                                                       for msg, att, seq in random_turns(13, 4200, malformed=False)])
