@@ -204,8 +204,10 @@ DECLINED = {
     "an estimate_query": lambda m, a, s: (m, pending(s, [{"type": "estimate_query", "seq": 0}])),
     "a nav of a later tick": lambda m, a, s: (m, pending(s, [nav(0.9)])),
     "a nav of an int time": lambda m, a, s: (m, pending(s, [dict(nav(0.3), t=0)])),
-    "gyro not valid": lambda m, a, s: (dict(m, gyro_valid=False), pending(s, a)),
-    "gyro_valid 1": lambda m, a, s: (dict(m, gyro_valid=1), pending(s, a)),
+    # with no nav (with one the flag is read after it, as the handler reads it:
+    # test_the_gyro_flag_is_read_after_the_attached_nav_as_in_python)
+    "gyro not valid": lambda m, a, s: (dict(m, gyro_valid=False), pending(s)),
+    "gyro_valid 1": lambda m, a, s: (dict(m, gyro_valid=1), pending(s)),
     "a dict subclass": lambda m, a, s: (type("D", (dict,), {})(m), pending(s, a)),
     "a nav dict subclass": lambda m, a, s: (m, pending(s, [type("D", (dict,), {})(nav(0.3))])),
 }
@@ -283,8 +285,11 @@ def test_the_python_send_when_the_compiled_one_is_off(tmp_path, monkeypatch):
 
 
 def test_no_reference_is_left_behind(tmp_path, monkeypatch):
+    assert_turns_leave_nothing(tmp_path, monkeypatch, random_turns(9, 4200))
+
+
+def assert_turns_leave_nothing(tmp_path, monkeypatch, turns):
     h = Hop(str(tmp_path / "a"), True, monkeypatch)
-    turns = random_turns(9, 4200)
     pos = [0]
     try:
         def run(n):
@@ -322,28 +327,95 @@ def test_the_switch_keeps_the_python_handler():
     assert out.stdout.strip() == "None", out.stderr
 
 
-@pytest.mark.parametrize("where", ["nav", "sensors"])
-def test_a_key_whose_comparison_changes_a_message_is_met_as_in_python(tmp_path, monkeypatch, where):
-    from compiled_helpers import meddled_message
+def odd_turn_both_ways(tmp_path, monkeypatch, seed, odd):
+    """Some usual turns on both handlers, then ``odd(h)`` on each (its turns'
+    outcomes): the same outcomes, state and frames sent; the outcomes."""
     a = Hop(str(tmp_path / "a"), True, monkeypatch)
     b = Hop(str(tmp_path / "b"), False, monkeypatch)
     try:
-        for msg, att, seq in random_turns(10, 5, malformed=False):
+        for msg, att, seq in random_turns(seed, 5, malformed=False):
             assert call(a, dict(msg), pending(seq, att)) == call(b, dict(msg), pending(seq, att)) == "DEFER"
-        got = []
-        for h in (a, b):
-            t = h.level._last_t
-            if where == "nav":
-                n = meddled_message("type", "t", "X_com", **nav(t))
-                got.append(call(h, sensors(t + 0.1, 0.1, 0.0, 0.4, 9), pending(20, [n])))
-            else:
-                m = meddled_message("gyro_valid", "depth", "t", **sensors(t + 0.1, 0.1, 0.0, 0.4, 9))
-                got.append(call(h, m, pending(20, [nav(t)])))
+        got = [odd(h) for h in (a, b)]
         assert got[0] == got[1]
         assert state(a) == state(b)
         a.drain()
         b.drain()
         assert a.got == b.got
+        return got[0]
     finally:
         a.close()
         b.close()
+
+
+@pytest.mark.parametrize("where", ["nav", "sensors"])
+def test_a_key_whose_comparison_changes_a_message_is_met_as_in_python(tmp_path, monkeypatch, where):
+    from compiled_helpers import meddled_message
+
+    def odd(h):
+        t = h.level._last_t
+        if where == "nav":
+            n = meddled_message("type", "t", "X_com", **nav(t))
+            return call(h, sensors(t + 0.1, 0.1, 0.0, 0.4, 9), pending(20, [n]))
+        m = meddled_message("gyro_valid", "depth", "t", **sensors(t + 0.1, 0.1, 0.0, 0.4, 9))
+        return call(h, m, pending(20, [nav(t)]))
+    odd_turn_both_ways(tmp_path, monkeypatch, 10, odd)
+
+
+class Raiser:
+    """A key that hashes as ``probe`` and, once armed, raises when compared
+    (a lookup of ``probe`` meets it: it is first in the probe's sequence)."""
+
+    def __init__(self, probe):
+        self.probe, self.armed = probe, False
+
+    def __hash__(self):
+        return hash(self.probe)
+
+    def __eq__(self, other):
+        if self.armed:
+            raise RuntimeError(f"compared with {other!r}")
+        return False
+
+
+def raising_message(probe, **fields):
+    key = Raiser(probe)
+    m = {key: 0}
+    m.update(fields)
+    key.armed = True
+    return m
+
+
+def test_a_nav_whose_phase_lookup_raises_raises_as_in_python(tmp_path, monkeypatch):
+    # take_attached_nav's msg.get("phase", "") raises what the lookup raises
+    def odd(h):
+        t = h.level._last_t
+        return call(h, sensors(t + 0.1, 0.1, 0.0, 0.4, 9), pending(20, [raising_message("phase", **nav(t))]))
+    assert odd_turn_both_ways(tmp_path, monkeypatch, 11, odd)[0] == "raised"
+
+
+@pytest.mark.parametrize("gyro", [False, 0, None, 1, "missing", "by on_nav"])
+def test_the_gyro_flag_is_read_after_the_attached_nav_as_in_python(tmp_path, monkeypatch, gyro):
+    # the handler reads msg["gyro_valid"] after the nav is taken: what the nav's
+    # taking did to the message is what it meets (here a replaced on_nav that
+    # flags the gyro), and an invalid gyro then stands for NaNs
+    def odd(h):
+        t = h.level._last_t
+        m = sensors(t + 0.1, 0.1, 0.0, 0.4, 9)
+        if gyro == "missing":
+            del m["gyro_valid"]
+        elif gyro == "by on_nav":
+            real = h.level.on_nav
+            h.level.on_nav = lambda msg, reply=True: m.update(gyro_valid=False) or real(msg, reply=reply)
+        else:
+            m["gyro_valid"] = gyro
+        got = [call(h, m, pending(20, [nav(t)])), m]
+        h.level.__dict__.pop("on_nav", None)
+        for msg, att, seq in random_turns(12, 8, malformed=False)[5:]:
+            got.append(call(h, dict(msg, t=msg["t"] + 1.0), pending(seq + 20, att)))
+        return got
+    odd_turn_both_ways(tmp_path, monkeypatch, 12, odd)
+
+
+def test_an_invalid_gyro_after_a_nav_leaves_no_reference_behind(tmp_path, monkeypatch):
+    assert_turns_leave_nothing(tmp_path, monkeypatch, [(dict(msg, gyro_valid=False), att, seq)
+                                                       for msg, att, seq in random_turns(13, 4200, malformed=False)])
