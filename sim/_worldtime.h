@@ -5,8 +5,11 @@
     is None else self._core.t_now`.  `prop` is that property when
     sim.world.plain_t_s() found it so (its getter's instructions those of
     sim.world._t_s_reads), else None; while the world's type still has it
-    (a property is a data descriptor: no instance attribute can hide it),
-    the same two reads are made here, `_core` and `_t_now` through the
+    (a property is a data descriptor: no instance attribute can hide it)
+    and reads its attributes with the generic lookup (no __getattribute__
+    or __getattr__ of a subclass, which would see world.t_s asked for, or
+    be asked for it when the getter raises AttributeError), the same two
+    reads are made here, `_core` and `_t_now` through the
     caller's attribute sites (common/_attrcache.h, included first); anything
     else is read as world.t_s.  names: t_s, _core, _t_now, t_now (interned). */
 
@@ -19,7 +22,8 @@ enum { WT_T_S, WT__CORE, WT__T_NOW, WT_T_NOW, WT_NAMES };
 static inline PyObject *
 sim_world_t_s(PyObject *w, PyObject *prop, phx_attr_site *core_site, phx_attr_site *t_now_site,
 	      PyObject *const names[WT_NAMES])
-{ if ( prop == Py_None || _PyType_Lookup(Py_TYPE(w), names[WT_T_S]) != prop )
+{ if ( prop == Py_None || Py_TYPE(w)->tp_getattro != PyObject_GenericGetAttr
+       || _PyType_Lookup(Py_TYPE(w), names[WT_T_S]) != prop )
     return PyObject_GetAttr(w, names[WT_T_S]);
   PyObject *core = phx_ga(core_site, w, names[WT__CORE]);
   if ( core == NULL )

@@ -426,3 +426,40 @@ def test_the_world_time_is_read_as_its_getter_reads_it(tmp_path, python_lines, m
     assert got["n"] >= 2 * 200
     for k in plain:
         assert read[k] == plain[k], k
+
+
+def _t_s_reads_with_getattribute(run_dir: str, compiled: bool, ticks: int, use) -> int:
+    """How often ``world.t_s`` is asked of a world whose class (a World
+    subclass) has its own __getattribute__, over ``ticks`` ring ticks."""
+    from sim.world import World
+    asked = [0]
+
+    class Counting(World):
+        def __getattribute__(self, name):
+            if name == "t_s":
+                asked[0] += 1
+            return super().__getattribute__(name)
+
+    os.makedirs(run_dir)
+    use(compiled)
+    lv = Levels(run_dir)
+    try:
+        lv.ss.world.__class__ = Counting
+        lv.start()
+        for _ in range(ticks):
+            lv.ss.step()
+    finally:
+        lv.close()
+    return asked[0]
+
+
+@needs_ringtick
+@pytest.mark.timeout(600)
+def test_a_world_with_its_own_getattribute_is_asked_for_t_s_as_in_python(tmp_path, python_lines):
+    """World.t_s is read without its getter only through the generic
+    attribute lookup: a world's class with a __getattribute__ (or a
+    __getattr__) sees every read of t_s, as the Python lines make them."""
+    python = _t_s_reads_with_getattribute(str(tmp_path / "p"), False, 30, python_lines)
+    compiled = _t_s_reads_with_getattribute(str(tmp_path / "c"), True, 30, python_lines)
+    assert python >= 30
+    assert compiled == python
