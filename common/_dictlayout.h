@@ -30,10 +30,12 @@
 #include <Python.h>
 #include <stdint.h>
 
+#ifndef PHX_DICTLAYOUT			/* -DPHX_DICTLAYOUT=0: the other versions' code, for a test */
 #if PY_VERSION_HEX >= 0x030B0000 && PY_VERSION_HEX < 0x030C0000
 #define PHX_DICTLAYOUT 1
 #else
 #define PHX_DICTLAYOUT 0
+#endif
 #endif
 
 #if PHX_DICTLAYOUT

@@ -153,9 +153,14 @@ module_attr(mod_site *c, PyObject *mod, PyObject *name)
       return Py_NewRef(c->value);
 #endif
     if ( (v = PyDict_GetItemWithError(d, name)) != NULL )
-    { c->dict = d;
+    {
+#if PHX_DICTLAYOUT
+      c->dict = d;
       c->version = ((PyDictObject *)d)->ma_version_tag;
       c->value = v;
+#else
+      (void)c;
+#endif
       return Py_NewRef(v);
     }
     if ( PyErr_Occurred() )
@@ -178,20 +183,29 @@ static own_site own_sites[6];		/* the two logs' write and flush, the ring's send
 
 static int
 own_attr(own_site *c, PyObject *obj, PyObject *name)
-{ PyObject **dp = _PyObject_GetDictPtr(obj);
+{ PyObject **dp = _PyObject_GetDictPtr(obj), *d;
+  int has;
   if ( dp == NULL || *dp == NULL )
     return 0;
+  d = Py_NewRef(*dp);			/* held: a key's __eq__ may replace obj.__dict__ */
 #if PHX_DICTLAYOUT
-  if ( *dp == c->dict && ((PyDictObject *)*dp)->ma_version_tag == c->version )
+  uint64_t version = ((PyDictObject *)d)->ma_version_tag;	/* before: a change the look-up makes gives a new one */
+  if ( d == c->dict && version == c->version )
+  { Py_DECREF(d);
     return 0;
-#endif
-  if ( PyDict_GetItemWithError(*dp, name) != NULL )
-    return 1;
-  if ( !PyErr_Occurred() )
-  { c->dict = *dp;
-    c->version = ((PyDictObject *)*dp)->ma_version_tag;
   }
-  return 0;
+#endif
+  has = PyDict_GetItemWithError(d, name) != NULL;
+#if PHX_DICTLAYOUT
+  if ( !has && !PyErr_Occurred() )
+  { c->dict = d;
+    c->version = version;
+  }
+#else
+  (void)c;
+#endif
+  Py_DECREF(d);
+  return has;
 }
 
 /* the type's attribute `name` is `want` (no instance attribute hides a

@@ -463,3 +463,25 @@ def test_a_world_with_its_own_getattribute_is_asked_for_t_s_as_in_python(tmp_pat
     compiled = _t_s_reads_with_getattribute(str(tmp_path / "c"), True, 30, python_lines)
     assert python >= 30
     assert compiled == python
+
+
+@pytest.mark.process
+@pytest.mark.timeout(300)
+@pytest.mark.parametrize("src", ["sim/_ringtick.c", "bridge/_oneway.c", "bridge/_reqrep.c", "engine/_fused.c",
+                                 "engine/_held.c"])
+def test_the_code_for_other_versions_compiles_without_the_dicts_version_tag(tmp_path, src):
+    """With common/_dictlayout.h's 3.11 layout off (``-DPHX_DICTLAYOUT=0``,
+    the code CPython 3.12+ builds) nothing reads PyDictObject.ma_version_tag,
+    deprecated in 3.12 and gone in 3.14: the file compiles with the field's
+    name taken away after <Python.h>."""
+    import shutil
+    import sysconfig
+    if shutil.which("cc") is None:
+        pytest.skip("no C compiler")
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    pre = tmp_path / "no_version_tag.h"
+    pre.write_text("#include <Python.h>\n#define ma_version_tag ma_version_tag_is_not_in_3_14\n")
+    run = subprocess.run(["cc", "-fsyntax-only", "-std=c99", "-DPHX_DICTLAYOUT=0", "-include", str(pre),
+                          "-I" + sysconfig.get_paths()["include"], os.path.join(root, src)],
+                         capture_output=True, text=True, timeout=240)
+    assert run.returncode == 0, run.stderr
