@@ -485,3 +485,57 @@ def test_the_code_for_other_versions_compiles_without_the_dicts_version_tag(tmp_
                           "-I" + sysconfig.get_paths()["include"], os.path.join(root, src)],
                          capture_output=True, text=True, timeout=240)
     assert run.returncode == 0, run.stderr
+
+
+def _own_write_after_a_meddling_key(run_dir: str, compiled: bool, ticks: int, use) -> int:
+    """How often the telemetry log's own ``write`` is called over ``ticks``
+    ring ticks, when a key of its instance dict that hashes as "write" puts
+    a new dict with its own write in place of the dict, the first time it
+    is compared."""
+    from sim.csvrow import LineLog
+    calls = [0]
+
+    os.makedirs(run_dir)
+    use(compiled)
+    lv = Levels(run_dir)
+    tel = lv.ss.telemetry
+
+    def write(text):
+        calls[0] += 1
+        LineLog.write(tel, text)
+
+    class Meddling:
+        done = False
+
+        def __hash__(self):
+            return hash("write")
+
+        def __eq__(self, other):
+            if not Meddling.done:
+                Meddling.done = True
+                tel.__dict__ = {**{k: v for k, v in tel.__dict__.items() if k is not self}, "write": write}
+            return False
+
+    try:
+        tel.__dict__[Meddling()] = 1
+        lv.start()
+        for _ in range(ticks):
+            lv.ss.step()
+    finally:
+        lv.close()
+    assert Meddling.done
+    return calls[0]
+
+
+@needs_ringtick
+@pytest.mark.timeout(600)
+def test_an_instance_dict_put_in_by_a_meddling_key_is_looked_into(tmp_path, python_lines):
+    """The plain-log check (own_attr) remembers a dict found without
+    ``write`` only for the dict it looked into: a key's __eq__ that puts
+    another dict (with its own write) in its place during the look-up does
+    not make the new dict's write pass unseen; its write is called as in
+    the Python lines."""
+    python = _own_write_after_a_meddling_key(str(tmp_path / "p"), False, 6, python_lines)
+    compiled = _own_write_after_a_meddling_key(str(tmp_path / "c"), True, 6, python_lines)
+    assert python >= 4
+    assert compiled == python
