@@ -908,7 +908,20 @@ pending_slots(PyObject *self, PyObject *unused)
   return PyBool_FromLong(G.pending_slots);
 }
 
+/* attr_cache(on=None): whether receive's and send's attribute sites are
+   used (common/_attrcache.h); sets it when on is given; returns the setting
+   before.  False: every read and write is PyObject_GetAttr / SetAttr, the
+   reference the tests compare the sites with. */
+static PyObject *
+attr_cache(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  return phx_attr_cache_switch(args, nargs);
+}
+
 static PyMethodDef methods[] = {
+  {"attr_cache", (PyCFunction)(void (*)(void))attr_cache, METH_FASTCALL,
+   "attr_cache(on=None) -> bool: receive and send read and write the services' attributes through their sites "
+   "(common/_attrcache.h); sets it when on is given; returns the setting before"},
   {"init", (PyCFunction)(void (*)(void))init, METH_VARARGS | METH_KEYWORDS,
    "init(loads=, dumps=, accept_spec=, fast=, fast_received=, schema=, pending_type=, defer=, oneway=, attached=, passed=, "
    "max_bytes=, max_attached=, seq_memory=, zmqio_api=[, layouts=, max_string=, max_list=]): the objects receive and send use (once)"},

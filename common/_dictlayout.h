@@ -93,7 +93,10 @@ phx_dict_template(PyObject *const *keys, Py_ssize_t n)
 /* *out = the dict of tmpl's n keys (phx_dict_template's) to vals[0..n-1],
    in the keys' order: 1; 0, *out NULL and no error, when this is not a
    3.11 table of that shape (the caller makes the dict itself); -1 with the
-   error set (no memory).  No Python code runs. */
+   error set (no memory).  Python code can run only in PyDict_Copy, before
+   anything is written: 3.11 may start a collection when it allocates a
+   tracked object, and a collection runs finalizers (__del__, weakref
+   callbacks); tmpl and vals must be held by the caller over it. */
 static inline int
 phx_dict_like(PyObject *tmpl, PyObject *const *vals, Py_ssize_t n, PyObject **out)
 { *out = NULL;

@@ -406,6 +406,27 @@ def test_the_attribute_sites_read_and_write_as_the_generic_lookup(tmp_path, pyth
 
 @needs_ringtick
 @pytest.mark.timeout(600)
+def test_the_oneway_sites_read_and_write_as_the_generic_lookup(tmp_path, python_lines):
+    """bridge/_oneway.c's attribute sites (receive's and send's, in the
+    three services) against every read and write made by the generic
+    lookup (``bridge._oneway.attr_cache(False)``): the same bytes, messages
+    and counters."""
+    from bridge import _oneway
+    was = _oneway.attr_cache(False)
+    try:
+        generic, taken_g = _ticks(str(tmp_path / "g"), True, 300, python_lines)
+    finally:
+        _oneway.attr_cache(was)
+    assert was is True
+    assert _oneway.attr_cache() is True
+    sited, taken_s = _ticks(str(tmp_path / "s"), True, 300, python_lines)
+    assert taken_g == taken_s == 300
+    for k in sited:
+        assert sited[k] == generic[k], k
+
+
+@needs_ringtick
+@pytest.mark.timeout(600)
 def test_the_world_time_is_read_as_its_getter_reads_it(tmp_path, python_lines, monkeypatch):
     """The compiled tick reads World.t_s's two attributes itself only while
     World.t_s is the property sim.world.plain_t_s() found; a World.t_s put
