@@ -560,3 +560,23 @@ def test_an_instance_dict_put_in_by_a_meddling_key_is_looked_into(tmp_path, pyth
     compiled = _own_write_after_a_meddling_key(str(tmp_path / "c"), True, 6, python_lines)
     assert python >= 4
     assert compiled == python
+
+
+@needs_ringtick
+def test_bridge_oneway_receive_put_to_none_after_compiled_ticks_is_seen(tmp_path, monkeypatch):
+    """The tick's reads of bridge.oneway.receive and send are remembered
+    while the module's dict is unchanged (its version tag): a receive set
+    to None after compiled ticks leaves the next tick to the Python lines,
+    before anything changed; put back, the ticks are compiled again."""
+    from bridge import oneway
+    lv = _started(tmp_path)
+    try:
+        assert sim_service._ring_step(lv.ss) is True
+        monkeypatch.setattr(oneway, "receive", None)
+        before = _state(lv.ss)
+        assert sim_service._ring_step(lv.ss) is False
+        assert _state(lv.ss) == before
+        monkeypatch.undo()
+        assert sim_service._ring_step(lv.ss) is True
+    finally:
+        lv.close()
