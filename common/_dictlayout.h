@@ -30,10 +30,12 @@
 #include <Python.h>
 #include <stdint.h>
 
+#ifndef PHX_DICTLAYOUT			/* -DPHX_DICTLAYOUT=0: the other versions' code, for a test */
 #if PY_VERSION_HEX >= 0x030B0000 && PY_VERSION_HEX < 0x030C0000
 #define PHX_DICTLAYOUT 1
 #else
 #define PHX_DICTLAYOUT 0
+#endif
 #endif
 
 #if PHX_DICTLAYOUT
@@ -91,7 +93,10 @@ phx_dict_template(PyObject *const *keys, Py_ssize_t n)
 /* *out = the dict of tmpl's n keys (phx_dict_template's) to vals[0..n-1],
    in the keys' order: 1; 0, *out NULL and no error, when this is not a
    3.11 table of that shape (the caller makes the dict itself); -1 with the
-   error set (no memory).  No Python code runs. */
+   error set (no memory).  Python code can run only in PyDict_Copy, before
+   anything is written: 3.11 may start a collection when it allocates a
+   tracked object, and a collection runs finalizers (__del__, weakref
+   callbacks); tmpl and vals must be held by the caller over it. */
 static inline int
 phx_dict_like(PyObject *tmpl, PyObject *const *vals, Py_ssize_t n, PyObject **out)
 { *out = NULL;

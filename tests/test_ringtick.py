@@ -406,6 +406,27 @@ def test_the_attribute_sites_read_and_write_as_the_generic_lookup(tmp_path, pyth
 
 @needs_ringtick
 @pytest.mark.timeout(600)
+def test_the_oneway_sites_read_and_write_as_the_generic_lookup(tmp_path, python_lines):
+    """bridge/_oneway.c's attribute sites (receive's and send's, in the
+    three services) against every read and write made by the generic
+    lookup (``bridge._oneway.attr_cache(False)``): the same bytes, messages
+    and counters."""
+    from bridge import _oneway
+    was = _oneway.attr_cache(False)
+    try:
+        generic, taken_g = _ticks(str(tmp_path / "g"), True, 300, python_lines)
+    finally:
+        _oneway.attr_cache(was)
+    assert was is True
+    assert _oneway.attr_cache() is True
+    sited, taken_s = _ticks(str(tmp_path / "s"), True, 300, python_lines)
+    assert taken_g == taken_s == 300
+    for k in sited:
+        assert sited[k] == generic[k], k
+
+
+@needs_ringtick
+@pytest.mark.timeout(600)
 def test_the_world_time_is_read_as_its_getter_reads_it(tmp_path, python_lines, monkeypatch):
     """The compiled tick reads World.t_s's two attributes itself only while
     World.t_s is the property sim.world.plain_t_s() found; a World.t_s put
@@ -426,3 +447,136 @@ def test_the_world_time_is_read_as_its_getter_reads_it(tmp_path, python_lines, m
     assert got["n"] >= 2 * 200
     for k in plain:
         assert read[k] == plain[k], k
+
+
+def _t_s_reads_with_getattribute(run_dir: str, compiled: bool, ticks: int, use) -> int:
+    """How often ``world.t_s`` is asked of a world whose class (a World
+    subclass) has its own __getattribute__, over ``ticks`` ring ticks."""
+    from sim.world import World
+    asked = [0]
+
+    class Counting(World):
+        def __getattribute__(self, name):
+            if name == "t_s":
+                asked[0] += 1
+            return super().__getattribute__(name)
+
+    os.makedirs(run_dir)
+    use(compiled)
+    lv = Levels(run_dir)
+    try:
+        lv.ss.world.__class__ = Counting
+        lv.start()
+        for _ in range(ticks):
+            lv.ss.step()
+    finally:
+        lv.close()
+    return asked[0]
+
+
+@needs_ringtick
+@pytest.mark.timeout(600)
+def test_a_world_with_its_own_getattribute_is_asked_for_t_s_as_in_python(tmp_path, python_lines):
+    """World.t_s is read without its getter only through the generic
+    attribute lookup: a world's class with a __getattribute__ (or a
+    __getattr__) sees every read of t_s, as the Python lines make them."""
+    python = _t_s_reads_with_getattribute(str(tmp_path / "p"), False, 30, python_lines)
+    compiled = _t_s_reads_with_getattribute(str(tmp_path / "c"), True, 30, python_lines)
+    assert python >= 30
+    assert compiled == python
+
+
+@pytest.mark.process
+@pytest.mark.timeout(300)
+@pytest.mark.parametrize("src", ["sim/_ringtick.c", "bridge/_oneway.c", "bridge/_reqrep.c", "engine/_fused.c",
+                                 "engine/_held.c"])
+def test_the_code_for_other_versions_compiles_without_the_dicts_version_tag(tmp_path, src):
+    """With common/_dictlayout.h's 3.11 layout off (``-DPHX_DICTLAYOUT=0``,
+    the code CPython 3.12+ builds) nothing reads PyDictObject.ma_version_tag,
+    deprecated in 3.12 and gone in 3.14: the file compiles with the field's
+    name taken away after <Python.h>."""
+    import shutil
+    import sysconfig
+    if shutil.which("cc") is None:
+        pytest.skip("no C compiler")
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    pre = tmp_path / "no_version_tag.h"
+    pre.write_text("#include <Python.h>\n#define ma_version_tag ma_version_tag_is_not_in_3_14\n")
+    run = subprocess.run(["cc", "-fsyntax-only", "-std=c99", "-DPHX_DICTLAYOUT=0", "-include", str(pre),
+                          "-I" + sysconfig.get_paths()["include"], os.path.join(root, src)],
+                         capture_output=True, text=True, timeout=240)
+    assert run.returncode == 0, run.stderr
+
+
+def _own_write_after_a_meddling_key(run_dir: str, compiled: bool, ticks: int, use) -> int:
+    """How often the telemetry log's own ``write`` is called over ``ticks``
+    ring ticks, when a key of its instance dict that hashes as "write" puts
+    a new dict with its own write in place of the dict, the first time it
+    is compared."""
+    from sim.csvrow import LineLog
+    calls = [0]
+
+    os.makedirs(run_dir)
+    use(compiled)
+    lv = Levels(run_dir)
+    tel = lv.ss.telemetry
+
+    def write(text):
+        calls[0] += 1
+        LineLog.write(tel, text)
+
+    class Meddling:
+        done = False
+
+        def __hash__(self):
+            return hash("write")
+
+        def __eq__(self, other):
+            if not Meddling.done:
+                Meddling.done = True
+                tel.__dict__ = {**{k: v for k, v in tel.__dict__.items() if k is not self}, "write": write}
+            return False
+
+    try:
+        tel.__dict__[Meddling()] = 1
+        lv.start()
+        for _ in range(ticks):
+            lv.ss.step()
+    finally:
+        lv.close()
+    assert Meddling.done
+    return calls[0]
+
+
+@needs_ringtick
+@pytest.mark.timeout(600)
+def test_an_instance_dict_put_in_by_a_meddling_key_is_looked_into(tmp_path, python_lines):
+    """The plain-log check (own_attr) remembers a dict found without
+    ``write`` only for the dict it looked into: a key's __eq__ that puts
+    another dict (with its own write) in its place during the look-up does
+    not make the new dict's write pass unseen; its write is called as in
+    the Python lines."""
+    python = _own_write_after_a_meddling_key(str(tmp_path / "p"), False, 6, python_lines)
+    compiled = _own_write_after_a_meddling_key(str(tmp_path / "c"), True, 6, python_lines)
+    assert python >= 4
+    assert compiled == python
+
+
+@needs_ringtick
+def test_bridge_oneway_receive_put_to_none_after_compiled_ticks_is_seen(tmp_path, monkeypatch):
+    """The tick's reads of bridge.oneway.receive and send are remembered
+    while the module's dict is unchanged (its version tag): a receive set
+    to None after compiled ticks leaves the next tick to the Python lines,
+    before anything changed; put back, the ticks are compiled again."""
+    from bridge import oneway
+    lv = _started(tmp_path)
+    try:
+        assert sim_service._ring_step(lv.ss) is True
+        monkeypatch.setattr(oneway, "receive", None)
+        before = _state(lv.ss)
+        assert sim_service._ring_step(lv.ss) is False
+        assert _state(lv.ss) == before
+        monkeypatch.undo()
+        assert sim_service._ring_step(lv.ss) is True
+    finally:
+        lv.close()
