@@ -535,3 +535,133 @@ def test_a_nav_of_another_shape_gives_the_python_s_key_or_error(turns, change):
         assert got[0][0][0] == ("raised" if change != "keys not interned" else "ok")
     finally:
         _close(a, b)
+
+
+# -- review15t: what the review of the compiled turn found -------------------
+
+class _PlainRing:
+    """A stand-in ring that keeps only the nav key's fields it was given
+    (a nav with a meddling key is neither copied nor compared)."""
+
+    def __init__(self):
+        self.sent = []
+
+    def send(self, msg, seq=None, attach=(), passed=()):
+        self.sent.append([[(k, _bits(v)) for k, v in p.items() if type(k) is str] for p in passed])
+        return seq
+
+
+@needs_turn
+@pytest.mark.parametrize("probe", ["interned", "not interned"])
+def test_a_nav_whose_key_meddles_gives_the_python_s_key(turns, probe):
+    """A nav with a key hashing as "psi_com" whose first comparison deletes
+    "X_com" (its value's last reference) and makes a new float: the Python's
+    itemgetter compares it (looking up "psi_com") after it took "X_com"'s
+    value, so its key holds that value and the nav has no "X_com" after.
+    The compiled key read every field by identity without a lookup (the
+    meddler never compared), or, with "psi_com" a key equal but not
+    identical, borrowed "X_com"'s value across the lookup that freed it."""
+    from compiled_helpers import meddled_message
+    out = []
+    for handler in (_compiled, _python):
+        ts, log = _stand_in_service()
+        ts.svc.ring = ring = _PlainRing()
+        navs = []
+        on_sonar = ts.nav.on_sonar
+
+        def other(msg, f=on_sonar):
+            nav = f(msg)
+            nav["X_com"] = nav["X_com"] * 1.0       # a float of its own (the same bits)
+            fields = dict(nav)
+            if probe == "not interned":
+                fields["".join(list("psi_com"))] = fields.pop("psi_com")
+            del nav
+            m = meddled_message("psi_com", "X_com", "Y_com", **fields)
+            navs.append(m)
+            return m
+        ts.nav.on_sonar = other
+        try:
+            msg, attached, passed, seq = turns[3]
+            ts.execution.est = attached[0]
+            try:
+                r = handler(ts, copy.deepcopy(msg), _pending(seq, copy.deepcopy(attached), list(passed)))
+                res = ("ok", r is DEFER)
+            except Exception as exc:          # noqa: BLE001 - compared
+                res = ("raised", type(exc).__name__, str(exc))
+            out.append((res, _bits(ts._last_nav_key), ts._ticks_since_nav, "X_com" in navs[0],
+                        next(iter(navs[0])).done, ring.sent))
+        finally:
+            _close(ts)
+    assert out[0] == out[1]
+    assert out[1][3] is False                  # the Python's lookup deleted it
+
+
+@needs_turn
+@pytest.mark.parametrize("result", ["None", "an iterator of four", "a list of three"])
+def test_on_estimate_s_result_is_unpacked_as_the_python_unpacks_it(turns, result):
+    """``head, events = self.nav.on_estimate(est)``: what is not two values
+    raises the Python's error (``cannot unpack non-iterable NoneType object``),
+    and an iterator is read as far as the unpacking reads it (three items)."""
+    out = []
+    for handler in (_compiled, _python):
+        ts, log = _stand_in_service()
+        taken = []
+        on_estimate = ts.nav.on_estimate
+
+        def other(est, f=on_estimate):
+            head, events = f(est)
+            if result == "None":
+                return None
+            if result == "a list of three":
+                return [head, events, None]
+
+            def items():
+                for x in (head, events, None, None):
+                    taken.append(1)
+                    yield x
+            return items()
+        ts.nav.on_estimate = other
+        try:
+            msg, attached, passed, seq = turns[3]
+            ts.execution.est = attached[0]
+            try:
+                handler(ts, copy.deepcopy(msg), _pending(seq, copy.deepcopy(attached), list(passed)))
+                res = ("ok",)
+            except Exception as exc:          # noqa: BLE001 - compared
+                res = ("raised", type(exc).__name__, str(exc))
+            out.append((res, len(taken), _service_state(ts)))
+        finally:
+            _close(ts)
+    assert out[0] == out[1]
+    assert out[1][0][0] == "raised"
+
+
+class _NeverEqual:
+    """A nav key unequal to everything, itself too (``!=`` always True)."""
+
+    def __eq__(self, other):
+        return False
+
+    def __ne__(self, other):
+        return True
+
+    __hash__ = object.__hash__
+
+
+@needs_turn
+def test_a_key_unequal_to_itself_sends_the_nav_as_the_python_does(turns, monkeypatch):
+    """``key != self._last_nav_key`` is the key's own ``!=``, also when the two
+    are one object (no identity shortcut as in PyObject_RichCompareBool)."""
+    key = _NeverEqual()
+    monkeypatch.setattr(tservice, "_nav_key", lambda nav: key)
+    (a, la), (b, lb) = _twins()
+    try:
+        for ts in (a, b):
+            ts.nav_period_ticks = 1000
+        got = _play(a, la, turns[:8], _compiled)
+        want = _play(b, lb, turns[:8], _python)
+        assert got == want
+        assert all(t[1] for t in want)             # every turn sent its nav (or asked for the fix)
+        assert a._last_nav_key is key
+    finally:
+        _close(a, b)
