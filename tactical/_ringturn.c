@@ -229,12 +229,13 @@ nav_call(PyObject *nav, PyObject *arg, int estimate)
       goto method;			/* the method raises its NameError */
     }
     if ( c != Py_None )
-    { if ( estimate && !(pp = global(G.nav_globals, s_PING_PERIOD_S)) )
-      { if ( PyErr_Occurred() )
+    { Py_INCREF(c);			/* held: the next lookup may run Python code */
+      if ( estimate && !(pp = global(G.nav_globals, s_PING_PERIOD_S)) )
+      { Py_DECREF(c);
+	if ( PyErr_Occurred() )
 	  return NULL;
 	goto method;
       }
-      Py_INCREF(c);
       Py_XINCREF(pp);
       PyObject *a[3] = { nav, arg, pp };
       out = PyObject_Vectorcall(c, a, estimate ? 3 : 2, NULL);
@@ -278,8 +279,8 @@ item_true(PyObject *m, PyObject *k)
 
 /* key = _nav_key(nav_req): its values in vals (new references; the count
    returned) when _nav_key is init's itemgetter and nav_req an exact dict
-   with every field, the tuple made only when kept; else *key, the tuple the
-   global _nav_key makes (0 returned), or -1 with the error */
+   whose keys are all exact str, the tuple made only when kept; else *key,
+   the tuple the global _nav_key makes (0 returned), or -1 with the error */
 static int
 nav_key_values(PyObject *nav_req, PyObject **vals, PyObject **key)
 { PyObject *g = global(G.ts_globals, s__nav_key);
@@ -293,30 +294,43 @@ nav_key_values(PyObject *nav_req, PyObject **vals, PyObject **key)
   if ( g == G.nav_key && PyDict_CheckExact(nav_req) )
   { /* nav_req[f] for each field: the dict's entries looked through once,
        each key matched by identity (the fields and the dict's keys are
-       interned); a field not found so goes to the lookups */
+       interned); a field not found so is looked up.  Only when every key is
+       an exact str: a lookup then compares str with str and runs no Python
+       code, so that skipping it, or holding a value borrowed across it,
+       is what the itemgetter's lookups give.  A key of another type (its
+       __eq__ may change the dict) goes to the itemgetter. */
     Py_ssize_t n = PyTuple_GET_SIZE(G.nav_fields), pos = 0, found = 0, i;
     PyObject *const *f = &PyTuple_GET_ITEM(G.nav_fields, 0), *k, *v;
+    int plain = 1;
     for(i = 0; i < n; i++)
       vals[i] = NULL;
-    while ( found < n && PyDict_Next(nav_req, &pos, &k, &v) )
-      for(i = 0; i < n; i++)
-	if ( f[i] == k )
-	{ if ( !vals[i] )
-	  { vals[i] = v;
-	    found++;
-	  }
-	  break;
-	}
-    for(i = 0; i < n && found < n; i++)
-      if ( !vals[i] && !(vals[i] = PyDict_GetItemWithError(nav_req, f[i])) )
+    while ( PyDict_Next(nav_req, &pos, &k, &v) )
+    { if ( !PyUnicode_CheckExact(k) )
+      { plain = 0;
 	break;
-    if ( i == n || found == n )
-    { for(i = 0; i < n; i++)
-	Py_INCREF(vals[i]);
-      return (int)n;
+      }
+      if ( found < n )
+	for(i = 0; i < n; i++)
+	  if ( f[i] == k )
+	  { if ( !vals[i] )
+	    { vals[i] = v;
+	      found++;
+	    }
+	    break;
+	  }
     }
-    if ( PyErr_Occurred() )
-      return -1;
+    if ( plain )
+    { for(i = 0; i < n && found < n; i++)
+	if ( !vals[i] && !(vals[i] = PyDict_GetItemWithError(nav_req, f[i])) )
+	  break;
+      if ( i == n || found == n )
+      { for(i = 0; i < n; i++)
+	  Py_INCREF(vals[i]);
+	return (int)n;
+      }
+      if ( PyErr_Occurred() )
+	return -1;
+    }
   }
   Py_INCREF(g);
   *key = PyObject_CallOneArg(g, nav_req);	/* raises as the Python */
@@ -338,8 +352,8 @@ tuple_of(PyObject *const *vals, int n)
    True at the first pair that is not == (PyObject_RichCompareBool(.., Py_EQ)
    in order, as tuple_richcompare compares them: the same object is equal,
    two exact floats compare their values, as float_richcompare does),
-   else False; anything else compares the made tuple.  1, 0, or -1 with
-   the error. */
+   else False; anything else is `key != last` (the made tuple's), its
+   truth as Python tests it.  1, 0, or -1 with the error. */
 static int
 nav_key_ne(PyObject *key, PyObject **vals, int n, PyObject *last)
 { if ( !key && PyTuple_CheckExact(last) && PyTuple_GET_SIZE(last) == n )
@@ -353,33 +367,55 @@ nav_key_ne(PyObject *key, PyObject **vals, int n, PyObject *last)
     }
     return 0;
   }
-  PyObject *k = key ? Py_NewRef(key) : tuple_of(vals, n);
+  PyObject *k = key ? Py_NewRef(key) : tuple_of(vals, n), *r;
   if ( !k )
     return -1;
-  int ne = PyObject_RichCompareBool(k, last, Py_NE);
+  r = PyObject_RichCompare(k, last, Py_NE);	/* `!=` and its truth: no identity shortcut */
   Py_DECREF(k);
+  if ( !r )
+    return -1;
+  int ne = PyObject_IsTrue(r);
+  Py_DECREF(r);
   return ne;
 }
 
-/* head, events = res (new references), as Python unpacks two */
+/* head, events = res (new references), as Python 3.11's UNPACK_SEQUENCE
+   unpacks two: an exact tuple or list of two at once, anything else
+   iterated (unpack_iterable: three items at most, its errors) */
 static int
 unpack2(PyObject *res, PyObject **a, PyObject **b)
-{ PyObject *t = PyTuple_CheckExact(res) ? Py_NewRef(res) : PySequence_Tuple(res);
+{ PyObject *it, *w[3];
+  int i;
 
-  if ( !t )
-    return -1;
-  if ( PyTuple_GET_SIZE(t) != 2 )
-  { if ( PyTuple_GET_SIZE(t) > 2 )
-      PyErr_SetString(PyExc_ValueError, "too many values to unpack (expected 2)");
-    else
-      PyErr_Format(PyExc_ValueError, "not enough values to unpack (expected 2, got %zd)", PyTuple_GET_SIZE(t));
-    Py_DECREF(t);
+  if ( (PyTuple_CheckExact(res) || PyList_CheckExact(res)) && Py_SIZE(res) == 2 )
+  { PyObject **items = PyTuple_CheckExact(res) ? &PyTuple_GET_ITEM(res, 0) : &PyList_GET_ITEM(res, 0);
+    *a = Py_NewRef(items[0]);
+    *b = Py_NewRef(items[1]);
+    return 0;
+  }
+  if ( !(it = PyObject_GetIter(res)) )
+  { if ( PyErr_ExceptionMatches(PyExc_TypeError) && Py_TYPE(res)->tp_iter == NULL && !PySequence_Check(res) )
+      PyErr_Format(PyExc_TypeError, "cannot unpack non-iterable %.200s object", Py_TYPE(res)->tp_name);
     return -1;
   }
-  *a = Py_NewRef(PyTuple_GET_ITEM(t, 0));
-  *b = Py_NewRef(PyTuple_GET_ITEM(t, 1));
-  Py_DECREF(t);
-  return 0;
+  for(i = 0; i < 3 && (w[i] = PyIter_Next(it)); i++)
+    ;
+  if ( i == 2 && !PyErr_Occurred() )
+  { Py_DECREF(it);
+    *a = w[0];
+    *b = w[1];
+    return 0;
+  }
+  if ( i == 3 )
+  { Py_DECREF(w[2]);
+    PyErr_SetString(PyExc_ValueError, "too many values to unpack (expected 2)");
+    i = 2;
+  } else if ( !PyErr_Occurred() )
+    PyErr_Format(PyExc_ValueError, "not enough values to unpack (expected 2, got %d)", i);
+  while ( i-- > 0 )			/* the items, then the iterator, as unpack_iterable */
+    Py_DECREF(w[i]);
+  Py_DECREF(it);
+  return -1;
 }
 
 /* a Pending's slot (borrowed; the Pending is held by the caller) */
@@ -559,11 +595,14 @@ on_sonar(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     { /* relayed = pending.attached[0] if pending.attached else None */
       PyObject *att = Py_NewRef(slot(pending, P_ATTACHED)), *relayed = NULL;
       int fix;
-      if ( (b = PyObject_IsTrue(att)) > 0 )
-	relayed = PySequence_GetItem(att, 0);
-      else if ( b == 0 )
-	relayed = Py_NewRef(Py_None);
+      b = PyObject_IsTrue(att);
       Py_DECREF(att);
+      if ( b > 0 )			/* pending.attached read again, as Python reads it */
+      { att = Py_NewRef(slot(pending, P_ATTACHED));
+	relayed = PyObject_GetItem(att, zero_int);
+	Py_DECREF(att);
+      } else if ( b == 0 )
+	relayed = Py_NewRef(Py_None);
       if ( !relayed )
 	goto error;
       fix = relayed == Py_None ? 1 : item_true(nav_req, s_fix);
@@ -677,7 +716,10 @@ on_sonar(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   if ( !(tmp = GA(ts_end, ts, end)) || PyObject_SetItem(head, s_end, tmp) < 0 )
     goto error;
   Py_CLEAR(tmp);
-  if ( (b = PyObject_IsTrue(slot(pending, P_ONEWAY))) < 0 )
+  tmp = Py_NewRef(slot(pending, P_ONEWAY));	/* held while its truth is asked */
+  b = PyObject_IsTrue(tmp);
+  Py_CLEAR(tmp);
+  if ( b < 0 )
     goto error;
   if ( b )
   { if ( send_on_ring(ts, pending, head, handed) < 0 )

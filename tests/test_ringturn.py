@@ -665,3 +665,83 @@ def test_a_key_unequal_to_itself_sends_the_nav_as_the_python_does(turns, monkeyp
         assert a._last_nav_key is key
     finally:
         _close(a, b)
+
+
+@needs_turn
+def test_pending_attached_is_read_again_and_indexed_as_the_python_indexes_it(turns):
+    """``pending.attached[0] if pending.attached else None``: the attribute
+    read at each use and subscripted (a mapping set there by the navigator's
+    replaced on_sonar answers [0] as in Python)."""
+    out = []
+    for handler in (_compiled, _python):
+        ts, log = _stand_in_service()
+        msg, attached, passed, seq = turns[3]
+        ts.execution.est = attached[0]
+        p = _pending(seq, copy.deepcopy(attached), list(passed))
+        on_sonar = ts.nav.on_sonar
+
+        def other(m, f=on_sonar, p=p, est=copy.deepcopy(attached[0])):
+            p.attached = {0: est}
+            return f(m)
+        ts.nav.on_sonar = other
+        try:
+            try:
+                r = handler(ts, copy.deepcopy(msg), p)
+                res = ("ok", r is DEFER)
+            except Exception as exc:          # noqa: BLE001 - compared
+                res = ("raised", type(exc).__name__, str(exc))
+            out.append((res, list(log), _service_state(ts)))
+        finally:
+            _close(ts)
+    assert out[0] == out[1]
+    assert out[1][0] == ("ok", True)
+
+
+@needs_turn
+def test_the_compiled_estimate_read_is_held_across_the_ping_period_s_lookup(turns, monkeypatch):
+    """``_estimate_c(self, est, PING_PERIOD_S)``: the function read first and
+    held while PING_PERIOD_S is looked up, which may run Python code (here a
+    key of the navigator's globals hashing as it, whose comparison rebinds
+    _estimate_c and frees the function read: the Python calls that one)."""
+    g = vars(navigator)
+    real = navigator._estimate_c
+    if real is None:
+        pytest.skip("tactical/_tact.c not built")
+    calls = []
+
+    class Rebinder:
+        armed = False
+
+        def __hash__(self):
+            return hash("PING_PERIOD_S")
+
+        def __eq__(self, other):
+            if self.armed:
+                self.armed = False
+                g["_estimate_c"] = lambda *a: calls.append("new") or real(*a)   # frees the one read
+                self.junk = [(lambda *a: calls.append("junk") or real(*a)) for _ in range(4)]
+            return False
+
+    out = []
+    (a, la), (b, lb) = _twins()
+    pp = g["PING_PERIOD_S"]
+    meddler = Rebinder()
+    try:
+        monkeypatch.setitem(g, "_estimate_c", real)
+        del g["PING_PERIOD_S"]
+        g[meddler] = 0                           # in PING_PERIOD_S's slot: compared by its lookups
+        g["PING_PERIOD_S"] = pp
+        for ts, handler in ((a, _compiled), (b, _python)):
+            msg, attached, passed, seq = turns[3]
+            ts.execution.est = attached[0]
+            g["_estimate_c"] = lambda *a: calls.append("old") or real(*a)
+            meddler.armed = True
+            handler(ts, copy.deepcopy(msg), _pending(seq, copy.deepcopy(attached), list(passed)))
+            out.append((list(calls), _service_state(ts)))
+            calls.clear()
+    finally:
+        del g[meddler]
+        g["PING_PERIOD_S"] = pp
+        _close(a, b)
+    assert out[0] == out[1]
+    assert out[1][0] == ["old"]
