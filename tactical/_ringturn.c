@@ -150,8 +150,8 @@ ga_is_none(phx_attr_site *c, PyObject *obj, PyObject *name)
    inline values into a dict): the caller then calls obj.name.  The inline
    values are looked for among the class's shared keys as they are now (a
    new attribute may have been added to them since the type's tag was
-   given); an attribute's name is interned when it is set, so the key is
-   that very str. */
+   given), by identity or else as an equal str: `obj.x = v` interns the
+   name, but object.__setattr__ keeps the str it is given. */
 static int
 no_own_attr(PyObject *obj, PyObject *name)
 {
@@ -167,9 +167,12 @@ no_own_attr(PyObject *obj, PyObject *name)
     if ( !keys || keys->dk_kind != PHX_DICT_KEYS_SPLIT )
       return 0;
     const phx_ukey_entry *ent = phx_ukey_entries(keys);
+    Py_ssize_t len = PyUnicode_GET_LENGTH(name);
     for(Py_ssize_t i = 0; i < keys->dk_nentries; i++)
-      if ( ent[i].me_key == name )
+    { PyObject *k = ent[i].me_key;	/* an exact str: compared without Python code */
+      if ( k == name || (PyUnicode_GET_LENGTH(k) == len && PyUnicode_Compare(k, name) == 0) )
 	return vals->values[i] == NULL;
+    }
     return 1;
   }
   PyObject *d = phx_managed_dict(obj);

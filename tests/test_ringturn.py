@@ -745,3 +745,46 @@ def test_the_compiled_estimate_read_is_held_across_the_ping_period_s_lookup(turn
         _close(a, b)
     assert out[0] == out[1]
     assert out[1][0] == ["old"]
+
+
+@needs_turn
+@pytest.mark.parametrize("method", ["on_sonar", "on_estimate"])
+def test_a_method_set_on_the_navigator_under_a_name_not_interned_is_called(turns, method):
+    """``object.__setattr__`` does not intern the name it is given: the
+    instance's attribute is then a key equal to the method's name but not
+    the interned str, and ``self.nav.on_sonar`` still finds it."""
+    (a, la), (b, lb) = _twins()
+    try:
+        calls = []
+        for ts in (a, b):
+            real = getattr(ts.nav, method)
+            name = "".join(list(method))
+            assert name == method and name is not method
+            object.__setattr__(ts.nav, name, lambda x, f=real: calls.append(method) or f(x))
+        got = _play(a, la, turns[:10], _compiled)
+        n = len(calls)
+        want = _play(b, lb, turns[:10], _python)
+        assert got == want and n == len(calls) - n == 10
+    finally:
+        _close(a, b)
+
+
+@needs_turn
+def test_the_ring_s_sender_replaced_under_a_name_not_interned_is_called(tmp_path):
+    """As the test above for the ring's Sender, whose few attributes are kept
+    inline: the shared keys then hold the name not interned."""
+    lv = Levels(str(tmp_path))
+    try:
+        lv.start()
+        lv.ss.step()
+        ring = lv.ts.svc.ring
+        calls = []
+        send = ring.send
+        name = "".join(list("send"))
+        assert name == "send" and name is not sys.intern(name)
+        object.__setattr__(ring, name, lambda *a, **kw: calls.append(kw["seq"]) or send(*a, **kw))
+        for _ in range(5):
+            lv.ss.step()
+        assert len(calls) == 5
+    finally:
+        lv.close()
