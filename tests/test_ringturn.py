@@ -409,7 +409,11 @@ def test_replaced_methods_and_a_switched_off_tick_are_called_as_the_python_calls
 
 
 @needs_turn
-def test_the_ring_s_sender_replaced_on_the_instance_is_called(tmp_path):
+@pytest.mark.parametrize("how", ["set", "object.__setattr__, a name not interned"])
+def test_the_ring_s_sender_replaced_on_the_instance_is_called(tmp_path, how):
+    """The Sender's few attributes are kept inline: ``ring.send = f`` interns
+    the name; object.__setattr__ keeps the str it is given, so the shared
+    keys then hold a "send" that is not the interned one."""
     lv = Levels(str(tmp_path))
     try:
         lv.start()
@@ -417,7 +421,13 @@ def test_the_ring_s_sender_replaced_on_the_instance_is_called(tmp_path):
         ring = lv.ts.svc.ring
         calls = []
         send = ring.send
-        ring.send = lambda *a, **kw: calls.append(kw["seq"]) or send(*a, **kw)
+        replaced = lambda *a, **kw: calls.append(kw["seq"]) or send(*a, **kw)   # noqa: E731
+        if how == "set":
+            ring.send = replaced
+        else:
+            name = "".join(list("send"))
+            assert name == "send" and name is not sys.intern(name)
+            object.__setattr__(ring, name, replaced)
         for _ in range(5):
             lv.ss.step()
         assert len(calls) == 5
@@ -767,24 +777,3 @@ def test_a_method_set_on_the_navigator_under_a_name_not_interned_is_called(turns
         assert got == want and n == len(calls) - n == 10
     finally:
         _close(a, b)
-
-
-@needs_turn
-def test_the_ring_s_sender_replaced_under_a_name_not_interned_is_called(tmp_path):
-    """As the test above for the ring's Sender, whose few attributes are kept
-    inline: the shared keys then hold the name not interned."""
-    lv = Levels(str(tmp_path))
-    try:
-        lv.start()
-        lv.ss.step()
-        ring = lv.ts.svc.ring
-        calls = []
-        send = ring.send
-        name = "".join(list("send"))
-        assert name == "send" and name is not sys.intern(name)
-        object.__setattr__(ring, name, lambda *a, **kw: calls.append(kw["seq"]) or send(*a, **kw))
-        for _ in range(5):
-            lv.ss.step()
-        assert len(calls) == 5
-    finally:
-        lv.close()
