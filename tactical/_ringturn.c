@@ -304,11 +304,17 @@ nav_key_values(PyObject *nav_req, PyObject **vals, PyObject **key)
        __eq__ may change the dict) goes to the itemgetter. */
     Py_ssize_t n = PyTuple_GET_SIZE(G.nav_fields), pos = 0, found = 0, i;
     PyObject *const *f = &PyTuple_GET_ITEM(G.nav_fields, 0), *k, *v;
-    int plain = 1;
+#if PHX_ATTRCACHE
+    /* a dict's keys of other kinds than "general" are exact str only (3.11's
+       insertdict makes them general for any other key) */
+    int plain = ((const phx_dictkeys *)((PyDictObject *)nav_req)->ma_keys)->dk_kind != PHX_DICT_KEYS_GENERAL;
+#else
+    int plain = -1;			/* each key looked at */
+#endif
     for(i = 0; i < n; i++)
       vals[i] = NULL;
-    while ( PyDict_Next(nav_req, &pos, &k, &v) )
-    { if ( !PyUnicode_CheckExact(k) )
+    while ( plain && (plain < 0 || found < n) && PyDict_Next(nav_req, &pos, &k, &v) )
+    { if ( plain < 0 && !PyUnicode_CheckExact(k) )
       { plain = 0;
 	break;
       }
