@@ -549,6 +549,14 @@ def test_a_nav_of_another_shape_gives_the_python_s_key_or_error(turns, change):
 
 # -- review15t: what the review of the compiled turn found -------------------
 
+def _outcome(handler, ts, msg, pending) -> tuple:
+    """``handler(ts, msg, pending)``: ("ok", whether DEFER), or ("raised",
+    the exception's type name and text)."""
+    try:
+        return ("ok", handler(ts, msg, pending) is DEFER)
+    except Exception as exc:          # noqa: BLE001 - compared
+        return ("raised", type(exc).__name__, str(exc))
+
 class _PlainRing:
     """A stand-in ring that keeps only the nav key's fields it was given
     (a nav with a meddling key is neither copied nor compared)."""
@@ -593,11 +601,7 @@ def test_a_nav_whose_key_meddles_gives_the_python_s_key(turns, probe):
         try:
             msg, attached, passed, seq = turns[3]
             ts.execution.est = attached[0]
-            try:
-                r = handler(ts, copy.deepcopy(msg), _pending(seq, copy.deepcopy(attached), list(passed)))
-                res = ("ok", r is DEFER)
-            except Exception as exc:          # noqa: BLE001 - compared
-                res = ("raised", type(exc).__name__, str(exc))
+            res = _outcome(handler, ts, copy.deepcopy(msg), _pending(seq, copy.deepcopy(attached), list(passed)))
             out.append((res, _bits(ts._last_nav_key), ts._ticks_since_nav, "X_com" in navs[0],
                         next(iter(navs[0])).done, ring.sent))
         finally:
@@ -634,11 +638,7 @@ def test_on_estimate_s_result_is_unpacked_as_the_python_unpacks_it(turns, result
         try:
             msg, attached, passed, seq = turns[3]
             ts.execution.est = attached[0]
-            try:
-                handler(ts, copy.deepcopy(msg), _pending(seq, copy.deepcopy(attached), list(passed)))
-                res = ("ok",)
-            except Exception as exc:          # noqa: BLE001 - compared
-                res = ("raised", type(exc).__name__, str(exc))
+            res = _outcome(handler, ts, copy.deepcopy(msg), _pending(seq, copy.deepcopy(attached), list(passed)))
             out.append((res, len(taken), _service_state(ts)))
         finally:
             _close(ts)
@@ -695,12 +695,7 @@ def test_pending_attached_is_read_again_and_indexed_as_the_python_indexes_it(tur
             return f(m)
         ts.nav.on_sonar = other
         try:
-            try:
-                r = handler(ts, copy.deepcopy(msg), p)
-                res = ("ok", r is DEFER)
-            except Exception as exc:          # noqa: BLE001 - compared
-                res = ("raised", type(exc).__name__, str(exc))
-            out.append((res, list(log), _service_state(ts)))
+            out.append((_outcome(handler, ts, copy.deepcopy(msg), p), list(log), _service_state(ts)))
         finally:
             _close(ts)
     assert out[0] == out[1]
