@@ -409,7 +409,11 @@ def test_replaced_methods_and_a_switched_off_tick_are_called_as_the_python_calls
 
 
 @needs_turn
-def test_the_ring_s_sender_replaced_on_the_instance_is_called(tmp_path):
+@pytest.mark.parametrize("how", ["set", "object.__setattr__, a name not interned"])
+def test_the_ring_s_sender_replaced_on_the_instance_is_called(tmp_path, how):
+    """The Sender's few attributes are kept inline: ``ring.send = f`` interns
+    the name; object.__setattr__ keeps the str it is given, so the shared
+    keys then hold a "send" that is not the interned one."""
     lv = Levels(str(tmp_path))
     try:
         lv.start()
@@ -417,7 +421,13 @@ def test_the_ring_s_sender_replaced_on_the_instance_is_called(tmp_path):
         ring = lv.ts.svc.ring
         calls = []
         send = ring.send
-        ring.send = lambda *a, **kw: calls.append(kw["seq"]) or send(*a, **kw)
+        replaced = lambda *a, **kw: calls.append(kw["seq"]) or send(*a, **kw)   # noqa: E731
+        if how == "set":
+            ring.send = replaced
+        else:
+            name = "".join(list("send"))
+            assert name == "send" and name is not sys.intern(name)
+            object.__setattr__(ring, name, replaced)
         for _ in range(5):
             lv.ss.step()
         assert len(calls) == 5
@@ -533,5 +543,232 @@ def test_a_nav_of_another_shape_gives_the_python_s_key_or_error(turns, change):
         want = _play(b, lb, turns[:12], _python)
         assert got == want
         assert got[0][0][0] == ("raised" if change != "keys not interned" else "ok")
+    finally:
+        _close(a, b)
+
+
+# -- review15t: what the review of the compiled turn found -------------------
+
+def _outcome(handler, ts, msg, pending) -> tuple:
+    """``handler(ts, msg, pending)``: ("ok", whether DEFER), or ("raised",
+    the exception's type name and text)."""
+    try:
+        return ("ok", handler(ts, msg, pending) is DEFER)
+    except Exception as exc:          # noqa: BLE001 - compared
+        return ("raised", type(exc).__name__, str(exc))
+
+class _PlainRing:
+    """A stand-in ring that keeps only the nav key's fields it was given
+    (a nav with a meddling key is neither copied nor compared)."""
+
+    def __init__(self):
+        self.sent = []
+
+    def send(self, msg, seq=None, attach=(), passed=()):
+        self.sent.append([[(k, _bits(v)) for k, v in p.items() if type(k) is str] for p in passed])
+        return seq
+
+
+@needs_turn
+@pytest.mark.parametrize("probe", ["interned", "not interned"])
+def test_a_nav_whose_key_meddles_gives_the_python_s_key(turns, probe):
+    """A nav with a key hashing as "psi_com" whose first comparison deletes
+    "X_com" (its value's last reference) and makes a new float: the Python's
+    itemgetter compares it (looking up "psi_com") after it took "X_com"'s
+    value, so its key holds that value and the nav has no "X_com" after.
+    The compiled key read every field by identity without a lookup (the
+    meddler never compared), or, with "psi_com" a key equal but not
+    identical, borrowed "X_com"'s value across the lookup that freed it."""
+    from compiled_helpers import meddled_message
+    out = []
+    for handler in (_compiled, _python):
+        ts, log = _stand_in_service()
+        ts.svc.ring = ring = _PlainRing()
+        navs = []
+        on_sonar = ts.nav.on_sonar
+
+        def other(msg, f=on_sonar):
+            nav = f(msg)
+            nav["X_com"] = nav["X_com"] * 1.0       # a float of its own (the same bits)
+            fields = dict(nav)
+            if probe == "not interned":
+                fields["".join(list("psi_com"))] = fields.pop("psi_com")
+            del nav
+            m = meddled_message("psi_com", "X_com", "Y_com", **fields)
+            navs.append(m)
+            return m
+        ts.nav.on_sonar = other
+        try:
+            msg, attached, passed, seq = turns[3]
+            ts.execution.est = attached[0]
+            res = _outcome(handler, ts, copy.deepcopy(msg), _pending(seq, copy.deepcopy(attached), list(passed)))
+            out.append((res, _bits(ts._last_nav_key), ts._ticks_since_nav, "X_com" in navs[0],
+                        next(iter(navs[0])).done, ring.sent))
+        finally:
+            _close(ts)
+    assert out[0] == out[1]
+    assert out[1][3] is False                  # the Python's lookup deleted it
+
+
+@needs_turn
+@pytest.mark.parametrize("result", ["None", "an iterator of four", "a list of three"])
+def test_on_estimate_s_result_is_unpacked_as_the_python_unpacks_it(turns, result):
+    """``head, events = self.nav.on_estimate(est)``: what is not two values
+    raises the Python's error (``cannot unpack non-iterable NoneType object``),
+    and an iterator is read as far as the unpacking reads it (three items)."""
+    out = []
+    for handler in (_compiled, _python):
+        ts, log = _stand_in_service()
+        taken = []
+        on_estimate = ts.nav.on_estimate
+
+        def other(est, f=on_estimate):
+            head, events = f(est)
+            if result == "None":
+                return None
+            if result == "a list of three":
+                return [head, events, None]
+
+            def items():
+                for x in (head, events, None, None):
+                    taken.append(1)
+                    yield x
+            return items()
+        ts.nav.on_estimate = other
+        try:
+            msg, attached, passed, seq = turns[3]
+            ts.execution.est = attached[0]
+            res = _outcome(handler, ts, copy.deepcopy(msg), _pending(seq, copy.deepcopy(attached), list(passed)))
+            out.append((res, len(taken), _service_state(ts)))
+        finally:
+            _close(ts)
+    assert out[0] == out[1]
+    assert out[1][0][0] == "raised"
+
+
+class _NeverEqual:
+    """A nav key unequal to everything, itself too (``!=`` always True)."""
+
+    def __eq__(self, other):
+        return False
+
+    def __ne__(self, other):
+        return True
+
+    __hash__ = object.__hash__
+
+
+@needs_turn
+def test_a_key_unequal_to_itself_sends_the_nav_as_the_python_does(turns, monkeypatch):
+    """``key != self._last_nav_key`` is the key's own ``!=``, also when the two
+    are one object (no identity shortcut as in PyObject_RichCompareBool)."""
+    key = _NeverEqual()
+    monkeypatch.setattr(tservice, "_nav_key", lambda nav: key)
+    (a, la), (b, lb) = _twins()
+    try:
+        for ts in (a, b):
+            ts.nav_period_ticks = 1000
+        got = _play(a, la, turns[:8], _compiled)
+        want = _play(b, lb, turns[:8], _python)
+        assert got == want
+        assert all(t[1] for t in want)             # every turn sent its nav (or asked for the fix)
+        assert a._last_nav_key is key
+    finally:
+        _close(a, b)
+
+
+@needs_turn
+def test_pending_attached_is_read_again_and_indexed_as_the_python_indexes_it(turns):
+    """``pending.attached[0] if pending.attached else None``: the attribute
+    read at each use and subscripted (a mapping set there by the navigator's
+    replaced on_sonar answers [0] as in Python)."""
+    out = []
+    for handler in (_compiled, _python):
+        ts, log = _stand_in_service()
+        msg, attached, passed, seq = turns[3]
+        ts.execution.est = attached[0]
+        p = _pending(seq, copy.deepcopy(attached), list(passed))
+        on_sonar = ts.nav.on_sonar
+
+        def other(m, f=on_sonar, p=p, est=copy.deepcopy(attached[0])):
+            p.attached = {0: est}
+            return f(m)
+        ts.nav.on_sonar = other
+        try:
+            out.append((_outcome(handler, ts, copy.deepcopy(msg), p), list(log), _service_state(ts)))
+        finally:
+            _close(ts)
+    assert out[0] == out[1]
+    assert out[1][0] == ("ok", True)
+
+
+@needs_turn
+def test_the_compiled_estimate_read_is_held_across_the_ping_period_s_lookup(turns, monkeypatch):
+    """``_estimate_c(self, est, PING_PERIOD_S)``: the function read first and
+    held while PING_PERIOD_S is looked up, which may run Python code (here a
+    key of the navigator's globals hashing as it, whose comparison rebinds
+    _estimate_c and frees the function read: the Python calls that one)."""
+    g = vars(navigator)
+    real = navigator._estimate_c
+    if real is None:
+        pytest.skip("tactical/_tact.c not built")
+    calls = []
+
+    class Rebinder:
+        armed = False
+
+        def __hash__(self):
+            return hash("PING_PERIOD_S")
+
+        def __eq__(self, other):
+            if self.armed:
+                self.armed = False
+                g["_estimate_c"] = lambda *a: calls.append("new") or real(*a)   # frees the one read
+                self.junk = [(lambda *a: calls.append("junk") or real(*a)) for _ in range(4)]
+            return False
+
+    out = []
+    (a, la), (b, lb) = _twins()
+    pp = g["PING_PERIOD_S"]
+    meddler = Rebinder()
+    try:
+        monkeypatch.setitem(g, "_estimate_c", real)
+        del g["PING_PERIOD_S"]
+        g[meddler] = 0                           # in PING_PERIOD_S's slot: compared by its lookups
+        g["PING_PERIOD_S"] = pp
+        for ts, handler in ((a, _compiled), (b, _python)):
+            msg, attached, passed, seq = turns[3]
+            ts.execution.est = attached[0]
+            g["_estimate_c"] = lambda *a: calls.append("old") or real(*a)
+            meddler.armed = True
+            handler(ts, copy.deepcopy(msg), _pending(seq, copy.deepcopy(attached), list(passed)))
+            out.append((list(calls), _service_state(ts)))
+            calls.clear()
+    finally:
+        del g[meddler]
+        g["PING_PERIOD_S"] = pp
+        _close(a, b)
+    assert out[0] == out[1]
+    assert out[1][0] == ["old"]
+
+
+@needs_turn
+@pytest.mark.parametrize("method", ["on_sonar", "on_estimate"])
+def test_a_method_set_on_the_navigator_under_a_name_not_interned_is_called(turns, method):
+    """``object.__setattr__`` does not intern the name it is given: the
+    instance's attribute is then a key equal to the method's name but not
+    the interned str, and ``self.nav.on_sonar`` still finds it."""
+    (a, la), (b, lb) = _twins()
+    try:
+        calls = []
+        for ts in (a, b):
+            real = getattr(ts.nav, method)
+            name = "".join(list(method))
+            assert name == method and name is not method
+            object.__setattr__(ts.nav, name, lambda x, f=real: calls.append(method) or f(x))
+        got = _play(a, la, turns[:10], _compiled)
+        n = len(calls)
+        want = _play(b, lb, turns[:10], _python)
+        assert got == want and n == len(calls) - n == 10
     finally:
         _close(a, b)
