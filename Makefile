@@ -19,7 +19,7 @@ WORLD   := sim/_world.so
 SCHEMACHECK := bridge/_schemacheck.so
 # An exact dict's pairs read as CPython 3.11's entries (common/_dictwalk.h, on
 # _attrcache.h's layout): _schemacheck's and _csvrow's walks.
-DICTWALK := common/_dictwalk.h
+DICTWALK := common/_dictwalk.h common/_dictkeys.h
 # A whole multipart message sent or received in one call (bridge/_zmqio.c, on
 # the libzmq pyzmq loaded; bridge.wire sends frame by frame through pyzmq
 # without it, or with PHOENIX_WIRE_COMPILED=0: the same frames).
@@ -156,13 +156,13 @@ $(SCHEMACHECK): bridge/_schemacheck.c bridge/_schemacheck_api.h $(DICTWALK) $(ST
 $(ZMQIO): bridge/_zmqio.c bridge/_zmqio_api.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ bridge/_zmqio.c -I"$(PYINC)" -ldl
 
-$(ONEWAY): bridge/_oneway.c bridge/_zmqio_api.h bridge/_service_capi.h common/_attrcache.h common/_dictlayout.h $(STAMP)
+$(ONEWAY): bridge/_oneway.c bridge/_zmqio_api.h bridge/_service_capi.h common/_attrcache.h common/_dictlayout.h common/_dictkeys.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ bridge/_oneway.c -I"$(PYINC)"
 
-$(REQREP): bridge/_reqrep.c bridge/_zmqio_api.h bridge/_service_capi.h common/_attrcache.h common/_dictlayout.h $(STAMP)
+$(REQREP): bridge/_reqrep.c bridge/_zmqio_api.h bridge/_service_capi.h common/_attrcache.h common/_dictlayout.h common/_dictkeys.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ bridge/_reqrep.c -I"$(PYINC)"
 
-$(RINGTICK): sim/_ringtick.c sim/_csvrow_api.h sim/_steptail.h sim/_worldtime.h common/_capi.h common/_attrcache.h common/_dictlayout.h $(DICTWALK) $(STAMP)
+$(RINGTICK): sim/_ringtick.c sim/_csvrow_api.h sim/_steptail.h sim/_worldtime.h common/_capi.h common/_attrcache.h common/_dictlayout.h common/_dictkeys.h $(DICTWALK) $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ sim/_ringtick.c -I"$(PYINC)"
 
 $(CSVROW): sim/_csvrow.cc sim/_csvrow_api.h $(DICTWALK) common/_shortest.h common/_ryu_tables.h $(STAMP)
@@ -180,19 +180,19 @@ $(XTURN): execution/_ringturn.c bridge/_service_capi.h $(STAMP)
 $(TACT): tactical/_tact.c tactical/_sample_api.h tactical/_path.h common/_capi.h common/_pymath.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ tactical/_tact.c -I"$(PYINC)" -lm
 
-$(FUSED): engine/_fused.c engine/_inproc_capi.h sim/_worldtime.h common/_attrcache.h common/_dictlayout.h bridge/_schemacheck_api.h $(DICTWALK) common/_capi.h sim/_csvrow_api.h sim/_steptail.h $(STAMP)
+$(FUSED): engine/_fused.c engine/_inproc_capi.h sim/_worldtime.h common/_attrcache.h common/_dictlayout.h common/_dictkeys.h bridge/_schemacheck_api.h $(DICTWALK) common/_capi.h sim/_csvrow_api.h sim/_steptail.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ engine/_fused.c -I"$(PYINC)" -lm
 
-$(HELD): engine/_held.c engine/_inproc_capi.h common/_attrcache.h common/_dictlayout.h common/_capi.h $(STAMP)
+$(HELD): engine/_held.c engine/_inproc_capi.h common/_attrcache.h common/_dictlayout.h common/_dictkeys.h common/_capi.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ engine/_held.c -I"$(PYINC)" -lm
 
 $(FIT): tactical/_fit.c tactical/_sample_api.h tactical/_path.h common/_capi.h common/_pymath.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ tactical/_fit.c -I"$(PYINC)" -lm
 
-$(XCHG): tactical/_xchg.c bridge/_service_capi.h common/_attrcache.h common/_dictlayout.h $(STAMP)
+$(XCHG): tactical/_xchg.c bridge/_service_capi.h common/_attrcache.h common/_dictlayout.h common/_dictkeys.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ tactical/_xchg.c -I"$(PYINC)"
 
-$(TTURN): tactical/_ringturn.c bridge/_service_capi.h common/_attrcache.h $(STAMP)
+$(TTURN): tactical/_ringturn.c bridge/_service_capi.h common/_attrcache.h common/_dictlayout.h common/_dictkeys.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ tactical/_ringturn.c -I"$(PYINC)"
 
 lib: $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(REQREP) $(CSVROW) $(RINGTICK) $(PREDICTOR) $(LAW) $(XTURN) $(TTURN) $(TACT) $(FIT) $(FUSED) $(HELD) $(XCHG)

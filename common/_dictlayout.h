@@ -2,9 +2,8 @@
     filling in a copy of a template.
 
     PHX_DICTLAYOUT is 1 on CPython 3.11, whose Include/internal/
-    pycore_dict.h the structs below copy (the keys' header, whose entries
-    follow the dk_indices bytes; a str-keyed entry; a split table's
-    values); other versions have other layouts and get 0, and nothing here
+    pycore_dict.h the structs below copy (a str-keyed entry; a split
+    table's values; the keys' header is common/_dictkeys.h's); other versions have other layouts and get 0, and nothing here
     reads a dict's insides there.
 
     phx_dict_template(keys, n) and phx_dict_like(tmpl, vals, n, &d) make the
@@ -30,6 +29,8 @@
 #include <Python.h>
 #include <stdint.h>
 
+#include "_dictkeys.h"	/* phx_dictkeys, the kinds of table */
+
 #ifndef PHX_DICTLAYOUT			/* -DPHX_DICTLAYOUT=0: the other versions' code, for a test */
 #if PY_VERSION_HEX >= 0x030B0000 && PY_VERSION_HEX < 0x030C0000
 #define PHX_DICTLAYOUT 1
@@ -38,24 +39,13 @@
 #endif
 #endif
 
-#if PHX_DICTLAYOUT
-typedef struct
-{ Py_ssize_t dk_refcnt;
-  uint8_t dk_log2_size;
-  uint8_t dk_log2_index_bytes;
-  uint8_t dk_kind;
-  uint32_t dk_version;
-  Py_ssize_t dk_usable;
-  Py_ssize_t dk_nentries;
-  char dk_indices[];
-} phx_dictkeys;
+#if PHX_DICTLAYOUT && !PHX_DICTKEYS
+#error "PHX_DICTLAYOUT needs CPython 3.11's layout (common/_dictkeys.h)"
+#endif
 
+#if PHX_DICTLAYOUT
 typedef struct { PyObject *me_key; PyObject *me_value; } phx_ukey_entry;
 typedef struct { PyObject *values[1]; } phx_dictvalues;
-
-#define PHX_DICT_KEYS_GENERAL 0	/* pycore_dict.h DICT_KEYS_GENERAL (any keys) */
-#define PHX_DICT_KEYS_UNICODE 1	/* pycore_dict.h DICT_KEYS_UNICODE (str keys, no hashes stored) */
-#define PHX_DICT_KEYS_SPLIT 2		/* pycore_dict.h DICT_KEYS_SPLIT */
 
 /* pycore_dict.h DK_UNICODE_ENTRIES */
 static inline const phx_ukey_entry *
