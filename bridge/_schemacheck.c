@@ -221,8 +221,29 @@ kind_in_spec(PyObject *spec, PyObject *key, PyObject **set)
   return -1;
 }
 
+/* 1: every element of the frozenset s is an exact str, so that an exact
+   str's look-up in it compares str with str alone: it runs no Python code
+   (an element's __eq__ could change the message under the walks, which
+   read its table in place) and gives the same answer every time (the
+   walk's member kept by identity) */
+static int
+plain_str_set(PyObject *s)
+{ Py_ssize_t pos = 0;
+  PyObject *x;
+  Py_hash_t h;
+
+  if ( s == NULL || !PyAnySet_Check(s) )
+    return 0;
+  while ( _PySet_NextEntry(s, &pos, &x, &h) )
+  { if ( !PyUnicode_CheckExact(x) )
+      return 0;
+  }
+  return 1;
+}
+
 /* learn msg's layout for spec (msg was accepted); quietly nothing when the
-   table is full or something is odd */
+   table is full or something is odd (an enum's set not of exact str alone:
+   plain_str_set) */
 static void
 learn(PyObject *msg, PyObject *spec)
 { Py_ssize_t n = PyDict_GET_SIZE(msg), pos = 0, i = 0;
@@ -243,7 +264,8 @@ learn(PyObject *msg, PyObject *spec)
     goto fail;
   while ( PyDict_Next(msg, &pos, &k, &v) )
   { int kd;
-    if ( i >= n || !PyUnicode_CheckExact(k) || (kd = kind_in_spec(spec, k, &L.set[i])) < 0 )
+    if ( i >= n || !PyUnicode_CheckExact(k) || (kd = kind_in_spec(spec, k, &L.set[i])) < 0 ||
+	 (kd == K_ENUM && !plain_str_set(L.set[i])) )
       goto fail;
     L.kind[i] = (unsigned char)kd;
     L.keys[i++] = k;

@@ -139,3 +139,42 @@ def test_the_c_api_is_accept_spec():
         _schemacheck.accept_spec({}, (1, 2))
     with pytest.raises(TypeError):
         _schemacheck.accept_spec({})
+
+
+def test_a_meddling_enum_set_is_not_learned():
+    """An enum's frozenset holding a str subclass: the set's look-up of an
+    equal str calls that element's __eq__, which can change the message
+    under the walk (here: its table resized, a later value replaced).  The
+    learned walk reads the dict's table in place (common/_dictwalk.h), so
+    it must not run Python code: a spec whose sets are not of exact str
+    alone is not learned, and accept() answers every time (here False: it
+    checks the lists after the enums and sees the replaced value)."""
+    from bridge import _schemacheck
+    state = {"msg": None}
+
+    class S(str):
+        __hash__ = str.__hash__
+
+        def __eq__(self, other):
+            m, state["msg"] = state["msg"], None
+            if m is not None:
+                m.update({f"x{i}": 0.0 for i in range(20)})
+                m["vals"] = [math.nan]
+            return str.__eq__(self, other)
+
+    spec = (4, (), (), (), (), 64, (("mode", frozenset({S("idle")})),), ("vals",), 8)
+
+    def make():
+        return {"type": "t", "seq": 1, "mode": "".join(["id", "le"]), "vals": [1.0]}
+
+    assert _schemacheck.accept_spec(make(), spec) is _schemacheck.accept(make(), *spec) is True
+    keep = []                               # the replaced lists stay alive: a stale table reads them
+    for _ in range(3):
+        m, ref = make(), make()
+        keep += [m["vals"], ref["vals"]]
+        state["msg"] = ref
+        want = _schemacheck.accept(ref, *spec)
+        state["msg"] = m
+        assert _schemacheck.accept_spec(m, spec) is want is False
+        assert len(m) == len(ref) == 24 and m["vals"][0] != m["vals"][0]
+    assert not any(s is spec for s in _schemacheck.learned_layouts())
