@@ -31,7 +31,7 @@
 #define PHX_DICTWALK 1
 /* CPython 3.11's Include/internal/pycore_dict.h: the keys' header (the
    entries follow the dk_indices bytes).  The same layout as
-   engine/_attrcache.h's phx_dictkeys, spelled here so that C++
+   common/_dictlayout.h's, spelled here so that C++
    (sim/_csvrow.cc) can include it: that header's C is not C++. */
 typedef struct
 { Py_ssize_t dk_refcnt;
@@ -90,8 +90,9 @@ phx_dict_pairs(PyObject *d, Py_ssize_t n, int *stride)
    keys only (stride 2): its look-up of k compares str with str alone and
    runs no Python code, so skipping it skips nothing but the work.  Else
    PyDict_GetItemWithError's answer (a table with other keys: one of them
-   could have k's hash and an __eq__ that the look-up calls), and *hint is
-   learned: the index of k's entry (the table read again, as the look-up
+   could have k's hash and an __eq__ that the look-up calls), and, when the
+   table is then one of str keys only (the only kind read at a hint), *hint
+   is learned: the index of k's entry (the table read again, as the look-up
    may have run such an __eq__), or -1.  NULL: not there, or an error set
    (PyDict_GetItemWithError's). */
 static inline PyObject *
@@ -104,7 +105,7 @@ phx_dict_get_hinted(PyObject *d, PyObject *k, Py_ssize_t *hint)
        PyUnicode_CheckExact(k) )
     return e[h*stride+1];
   PyObject *v = PyDict_GetItemWithError(d, k);
-  if ( v != NULL && (e = phx_dict_table(d, &n, &stride)) != NULL )
+  if ( v != NULL && (e = phx_dict_table(d, &n, &stride)) != NULL && stride == 2 )
   { for(h = 0; h < n && e[h*stride] != k; h++)
       ;
     *hint = h < n ? h : -1;

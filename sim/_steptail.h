@@ -14,11 +14,12 @@
 #include "../common/_dictwalk.h"
 
 /* d[k] as PyObject_GetItem gives it (a new reference), an exact dict's
-   look-up with a str key at once (an exact dict has no __missing__) */
+   look-up with a str key at once (an exact dict has no __missing__), read
+   at *hint when hint is not NULL (phx_dict_get_hinted) */
 static inline PyObject *
-item(PyObject *d, PyObject *k)
+item_at(PyObject *d, PyObject *k, Py_ssize_t *hint)
 { if ( PyDict_CheckExact(d) && PyUnicode_CheckExact(k) )
-  { PyObject *v = PyDict_GetItemWithError(d, k);
+  { PyObject *v = hint != NULL ? phx_dict_get_hinted(d, k, hint) : PyDict_GetItemWithError(d, k);
     if ( v != NULL )
       return Py_NewRef(v);
     if ( !PyErr_Occurred() )
@@ -28,18 +29,9 @@ item(PyObject *d, PyObject *k)
   return PyObject_GetItem(d, k);
 }
 
-/* item(d, k), read at *hint when hint is not NULL (phx_dict_get_hinted) */
 static inline PyObject *
-item_at(PyObject *d, PyObject *k, Py_ssize_t *hint)
-{ if ( hint != NULL && PyDict_CheckExact(d) && PyUnicode_CheckExact(k) )
-  { PyObject *v = phx_dict_get_hinted(d, k, hint);
-    if ( v != NULL )
-      return Py_NewRef(v);
-    if ( !PyErr_Occurred() )
-      PyErr_SetObject(PyExc_KeyError, k);
-    return NULL;
-  }
-  return item(d, k);
+item(PyObject *d, PyObject *k)
+{ return item_at(d, k, NULL);
 }
 
 /* d[k] = v as PyObject_SetItem does it (an exact dict's store at once) */

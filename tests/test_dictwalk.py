@@ -65,12 +65,17 @@ def test_a_copy_of_the_template_is_dict_of_s_dict(both):
 
 def test_the_copies_keep_no_reference_and_lose_none():
     vals = (1.5, [1.0], "s", (2, 3), 10 ** 30, 2.5, True, 0)
-    before = [sys.getrefcount(v) for v in vals]
-    nones = sys.getrefcount(None)                # the template's values: each copy's put back
-    ds = [F.message_dict(KEYS, vals) for _ in range(1000)]
-    assert [sys.getrefcount(v) for v in vals] == [r + 1000 for r in before]
-    del ds
-    assert [sys.getrefcount(v) for v in vals] == before
+    gc.collect()                                 # no collection of others' garbage (holding
+    gc.disable()                                 # True, 0, ...) in the middle of the counts
+    try:
+        before = [sys.getrefcount(v) for v in vals]
+        nones = sys.getrefcount(None)            # the template's values: each copy's put back
+        ds = [F.message_dict(KEYS, vals) for _ in range(1000)]
+        assert [sys.getrefcount(v) for v in vals] == [r + 1000 for r in before]
+        del ds
+        assert [sys.getrefcount(v) for v in vals] == before
+    finally:
+        gc.enable()
     assert abs(sys.getrefcount(None) - nones) < 100     # others' None come and go; a copy's would be 8000
 
     def run(k):
