@@ -27,25 +27,10 @@
 
 #include <Python.h>
 
-#if PY_VERSION_HEX >= 0x030B0000 && PY_VERSION_HEX < 0x030C0000 && SIZEOF_VOID_P == SIZEOF_PY_HASH_T
-#define PHX_DICTWALK 1
-/* CPython 3.11's Include/internal/pycore_dict.h: the keys' header (the
-   entries follow the dk_indices bytes).  The same layout as
-   common/_dictlayout.h's, spelled here so that C++
-   (sim/_csvrow.cc) can include it: that header's C is not C++. */
-typedef struct
-{ Py_ssize_t dk_refcnt;
-  uint8_t dk_log2_size;
-  uint8_t dk_log2_index_bytes;
-  uint8_t dk_kind;
-  uint32_t dk_version;
-  Py_ssize_t dk_usable;
-  Py_ssize_t dk_nentries;
-  char dk_indices[1];			/* [] in CPython; only its address is used */
-} phx_dw_keys;
+#include "_dictkeys.h"	/* phx_dictkeys, the kinds of table */
 
-#define PHX_DW_KEYS_GENERAL 0		/* pycore_dict.h DICT_KEYS_GENERAL: (hash, key, value) entries */
-#define PHX_DW_KEYS_UNICODE 1		/* DICT_KEYS_UNICODE: (key, value) entries, str keys only */
+#if PHX_DICTKEYS && SIZEOF_VOID_P == SIZEOF_PY_HASH_T
+#define PHX_DICTWALK 1
 #else
 #define PHX_DICTWALK 0
 #endif
@@ -59,13 +44,13 @@ phx_dict_table(PyObject *d, Py_ssize_t *n, int *stride)
 {
 #if PHX_DICTWALK
   const PyDictObject *mp = (const PyDictObject *)d;
-  phx_dw_keys *keys = (phx_dw_keys *)mp->ma_keys;
+  phx_dictkeys *keys = (phx_dictkeys *)mp->ma_keys;
 
-  if ( mp->ma_values == NULL && (keys->dk_kind == PHX_DW_KEYS_UNICODE || keys->dk_kind == PHX_DW_KEYS_GENERAL) )
+  if ( mp->ma_values == NULL && (keys->dk_kind == PHX_DICT_KEYS_UNICODE || keys->dk_kind == PHX_DICT_KEYS_GENERAL) )
   { PyObject **e = (PyObject **)(keys->dk_indices + ((size_t)1 << keys->dk_log2_index_bytes));
     *n = keys->dk_nentries;
-    *stride = keys->dk_kind == PHX_DW_KEYS_UNICODE ? 2 : 3;	/* DK_UNICODE_ENTRIES, DK_ENTRIES */
-    return keys->dk_kind == PHX_DW_KEYS_UNICODE ? e : e + 1;	/* past me_hash */
+    *stride = keys->dk_kind == PHX_DICT_KEYS_UNICODE ? 2 : 3;	/* DK_UNICODE_ENTRIES, DK_ENTRIES */
+    return keys->dk_kind == PHX_DICT_KEYS_UNICODE ? e : e + 1;	/* past me_hash */
   }
 #else
   (void)d;
