@@ -387,38 +387,21 @@ def test_pings_changed_by_the_worlds_sensors_raise_as_in_python(tmp_path, compil
 
 @needs_ringtick
 @pytest.mark.timeout(600)
-def test_the_attribute_sites_read_and_write_as_the_generic_lookup(tmp_path, python_lines):
-    """sim/_ringtick.c's attribute sites (common/_attrcache.h) against every
-    read and write made by the generic lookup (``attr_cache(False)``): the
-    same bytes, messages and counters."""
-    from sim import _ringtick
-    was = _ringtick.attr_cache(False)
+@pytest.mark.parametrize("module", ["sim._ringtick", "bridge._oneway"])
+def test_the_attribute_sites_read_and_write_as_the_generic_lookup(tmp_path, python_lines, module):
+    """The attribute sites (common/_attrcache.h) of sim/_ringtick.c and of
+    bridge/_oneway.c (receive's and send's, in the three services) against
+    every read and write made by the generic lookup (the module's
+    ``attr_cache(False)``): the same bytes, messages and counters."""
+    import importlib
+    mod = importlib.import_module(module)
+    was = mod.attr_cache(False)
     try:
         generic, taken_g = _ticks(str(tmp_path / "g"), True, 300, python_lines)
     finally:
-        _ringtick.attr_cache(was)
+        mod.attr_cache(was)
     assert was is True
-    sited, taken_s = _ticks(str(tmp_path / "s"), True, 300, python_lines)
-    assert taken_g == taken_s == 300
-    for k in sited:
-        assert sited[k] == generic[k], k
-
-
-@needs_ringtick
-@pytest.mark.timeout(600)
-def test_the_oneway_sites_read_and_write_as_the_generic_lookup(tmp_path, python_lines):
-    """bridge/_oneway.c's attribute sites (receive's and send's, in the
-    three services) against every read and write made by the generic
-    lookup (``bridge._oneway.attr_cache(False)``): the same bytes, messages
-    and counters."""
-    from bridge import _oneway
-    was = _oneway.attr_cache(False)
-    try:
-        generic, taken_g = _ticks(str(tmp_path / "g"), True, 300, python_lines)
-    finally:
-        _oneway.attr_cache(was)
-    assert was is True
-    assert _oneway.attr_cache() is True
+    assert mod.attr_cache() is True
     sited, taken_s = _ticks(str(tmp_path / "s"), True, 300, python_lines)
     assert taken_g == taken_s == 300
     for k in sited:
