@@ -180,7 +180,7 @@ $(XTURN): execution/_ringturn.c bridge/_service_capi.h $(STAMP)
 $(TACT): tactical/_tact.c tactical/_sample_api.h tactical/_path.h common/_capi.h common/_pymath.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ tactical/_tact.c -I"$(PYINC)" -lm
 
-$(FUSED): engine/_fused.c engine/_inproc_capi.h sim/_worldtime.h common/_attrcache.h common/_dictlayout.h common/_dictkeys.h bridge/_schemacheck_api.h $(DICTWALK) common/_capi.h sim/_csvrow_api.h sim/_steptail.h $(STAMP)
+$(FUSED): engine/_fused.c engine/_inproc_capi.h tactical/_navkey.h sim/_worldtime.h common/_attrcache.h common/_dictlayout.h common/_dictkeys.h bridge/_schemacheck_api.h $(DICTWALK) common/_capi.h sim/_csvrow_api.h sim/_steptail.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ engine/_fused.c -I"$(PYINC)" -lm
 
 $(HELD): engine/_held.c engine/_inproc_capi.h common/_attrcache.h common/_dictlayout.h common/_dictkeys.h common/_capi.h $(STAMP)
@@ -192,7 +192,7 @@ $(FIT): tactical/_fit.c tactical/_sample_api.h tactical/_path.h common/_capi.h c
 $(XCHG): tactical/_xchg.c bridge/_service_capi.h common/_attrcache.h common/_dictlayout.h common/_dictkeys.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ tactical/_xchg.c -I"$(PYINC)"
 
-$(TTURN): tactical/_ringturn.c bridge/_service_capi.h common/_attrcache.h common/_dictlayout.h common/_dictkeys.h $(STAMP)
+$(TTURN): tactical/_ringturn.c tactical/_navkey.h bridge/_service_capi.h common/_attrcache.h common/_dictlayout.h common/_dictkeys.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ tactical/_ringturn.c -I"$(PYINC)"
 
 lib: $(LIB) $(PLANT) $(WORLD) $(SCHEMACHECK) $(ZMQIO) $(ONEWAY) $(REQREP) $(CSVROW) $(RINGTICK) $(PREDICTOR) $(LAW) $(XTURN) $(TTURN) $(TACT) $(FIT) $(FUSED) $(HELD) $(XCHG)

@@ -75,6 +75,7 @@
 #include "../sim/_worldtime.h"
 #include "../common/_dictwalk.h"
 #include "../bridge/_schemacheck_api.h"
+#include "../tactical/_navkey.h"	/* phx_nav_key_ne, phx_tuple_of */
 
 /* -- references held by a Tick ----------------------------------------- */
 
@@ -555,16 +556,6 @@ out:
   return rc;
 }
 
-/* a tuple of vals[0..n-1] (new reference) */
-static PyObject *
-tuple_of(PyObject *const *vals, int n)
-{ PyObject *t = PyTuple_New(n);
-  if ( t != NULL )
-    for(int i = 0; i < n; i++)
-      PyTuple_SET_ITEM(t, i, Py_NewRef(vals[i]));
-  return t;
-}
-
 /* a dict made of (key, value) pairs, in this order (new reference), sized
    for them at once (a plain PyDict_New, resized on the sixth key, counted
    2 000 instructions a tick more) */
@@ -665,29 +656,6 @@ nav_key_values(Tick *self, PyObject *nav_req, PyObject **vals, PyObject **key)
   }
   *key = PyObject_CallOneArg(self->r[R_nav_key], nav_req);	/* raises as the Python */
   return *key == NULL ? -1 : 0;
-}
-
-/* `key != last` for the key of nav_key_values: a tuple's != against a tuple
-   of as many items is True at the first pair that is not == (each compared
-   with PyObject_RichCompareBool(.., Py_EQ) in order, as tuple_richcompare
-   does), False when none; anything else compares the made tuple.  1, 0, or
-   -1 with an error.  *key may be made here (new reference). */
-static int
-nav_key_ne(PyObject *key, PyObject **vals, int n, PyObject *last)
-{ if ( key == NULL && PyTuple_CheckExact(last) && PyTuple_GET_SIZE(last) == n )
-  { for(int i = 0; i < n; i++)
-    { int eq = PyObject_RichCompareBool(vals[i], PyTuple_GET_ITEM(last, i), Py_EQ);
-      if ( eq <= 0 )
-	return eq < 0 ? -1 : 1;
-    }
-    return 0;
-  }
-  PyObject *k = key != NULL ? Py_NewRef(key) : tuple_of(vals, n);
-  if ( k == NULL )
-    return -1;
-  int ne = PyObject_RichCompareBool(k, last, Py_NE);
-  Py_DECREF(k);
-  return ne;
 }
 
 static PyObject *
@@ -906,7 +874,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
     send = fix;
     if ( !send )
     { if ( (tmp = GA(ts__last_nav_key, ts, s__last_nav_key)) == NULL ||
-	   (send = nav_key_ne(key, kvals, nkv, tmp)) < 0 )
+	   (send = phx_nav_key_ne(key, kvals, nkv, tmp)) < 0 )
 	goto tact_failed;
       XDEC(tmp);
     }
@@ -957,7 +925,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
 	  goto tact_failed;
 	XDEC(tmp);
       }
-      if ( key == NULL && (key = tuple_of(kvals, nkv)) == NULL )
+      if ( key == NULL && (key = phx_tuple_of(kvals, nkv)) == NULL )
 	goto tact_failed;
       if ( SA(ts__last_nav_key, ts, s__last_nav_key, key) < 0 ||
 	   SA(ts__ticks_since_nav, ts, s__ticks_since_nav, zero_int) < 0 )

@@ -63,6 +63,7 @@
 
 #include "../bridge/_service_capi.h"	/* Pending's slots, svc_intern */
 #include "../common/_attrcache.h"	/* phx_ga, phx_sa */
+#include "_navkey.h"		/* phx_nav_key_ne, phx_tuple_of */
 
 #define NAV_KEY_MAX 16			/* the nav key's fields read without its tuple */
 
@@ -347,47 +348,6 @@ nav_key_values(PyObject *nav_req, PyObject **vals, PyObject **key)
   return *key ? 0 : -1;
 }
 
-static PyObject *
-tuple_of(PyObject *const *vals, int n)
-{ PyObject *t = PyTuple_New(n);
-
-  if ( t )
-    for(int i = 0; i < n; i++)
-      PyTuple_SET_ITEM(t, i, Py_NewRef(vals[i]));
-  return t;
-}
-
-/* `key != last`: a tuple's != against an exact tuple of as many items is
-   True at the first pair that is not == (PyObject_RichCompareBool(.., Py_EQ)
-   in order, as tuple_richcompare compares them: the same object is equal,
-   two exact floats compare their values, as float_richcompare does),
-   else False; anything else is `key != last` (the made tuple's), its
-   truth as Python tests it.  1, 0, or -1 with the error. */
-static int
-nav_key_ne(PyObject *key, PyObject **vals, int n, PyObject *last)
-{ if ( !key && PyTuple_CheckExact(last) && PyTuple_GET_SIZE(last) == n )
-  { for(int i = 0; i < n; i++)
-    { PyObject *x = vals[i], *y = PyTuple_GET_ITEM(last, i);
-      int eq = x == y ? 1 : PyFloat_CheckExact(x) && PyFloat_CheckExact(y)
-		? PyFloat_AS_DOUBLE(x) == PyFloat_AS_DOUBLE(y)	/* float_richcompare of two floats */
-		: PyObject_RichCompareBool(x, y, Py_EQ);
-      if ( eq <= 0 )
-	return eq < 0 ? -1 : 1;
-    }
-    return 0;
-  }
-  PyObject *k = key ? Py_NewRef(key) : tuple_of(vals, n), *r;
-  if ( !k )
-    return -1;
-  r = PyObject_RichCompare(k, last, Py_NE);	/* `!=` and its truth: no identity shortcut */
-  Py_DECREF(k);
-  if ( !r )
-    return -1;
-  int ne = PyObject_IsTrue(r);
-  Py_DECREF(r);
-  return ne;
-}
-
 /* head, events = res (new references), as Python 3.11's UNPACK_SEQUENCE
    unpacks two: an exact tuple or list of two at once, anything else
    iterated (unpack_iterable: three items at most, its errors) */
@@ -582,7 +542,7 @@ on_sonar(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     if ( (send = item_true(nav_req, s_fix)) < 0 )
       goto error;
     if ( !send )
-    { if ( !(tmp = GA(ts__last_nav_key, ts, _last_nav_key)) || (send = nav_key_ne(key, kvals, nkv, tmp)) < 0 )
+    { if ( !(tmp = GA(ts__last_nav_key, ts, _last_nav_key)) || (send = phx_nav_key_ne(key, kvals, nkv, tmp)) < 0 )
 	goto error;
       Py_CLEAR(tmp);
     }
@@ -645,7 +605,7 @@ on_sonar(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 	Py_CLEAR(tmp);
       }
       /* self._last_nav_key = key; self._ticks_since_nav = 0 */
-      if ( !key && !(key = tuple_of(kvals, nkv)) )
+      if ( !key && !(key = phx_tuple_of(kvals, nkv)) )
 	goto error;
       if ( SA(ts__last_nav_key, ts, _last_nav_key, key) < 0 || SA(ts__ticks_since_nav, ts, _ticks_since_nav, zero_int) < 0 )
 	goto error;

@@ -129,3 +129,17 @@ def dict_shapes(items: dict) -> list:
     for s in shapes:
         assert type(s) is dict and list(s.items()) == list(items.items())
     return shapes
+
+
+class NeverEqual:
+    """A value unequal to everything, itself too (``==`` always False, ``!=``
+    always True): where C code takes the identity shortcut of
+    PyObject_RichCompareBool and the Python's ``!=`` does not."""
+
+    def __eq__(self, other):
+        return False
+
+    def __ne__(self, other):
+        return True
+
+    __hash__ = object.__hash__

@@ -18,6 +18,7 @@ import random
 import time
 
 import pytest
+from compiled_helpers import NeverEqual
 
 from bridge.client import BridgeRefused
 from engine import bench, fused, scripted
@@ -375,6 +376,27 @@ def test_the_nav_key_compared_item_by_item_is_the_tuples_comparison(tmp_path, re
     py, c = _both(tmp_path, recorder, 300, before_tick=before_tick)
     assert py[2][:2] == ("refused", "sonar refused: 'Xdot_com'")   # Service.dispatch's KeyError
     assert c[3][0] == 250
+
+
+def test_a_key_unequal_to_itself_sends_the_nav_each_tick_as_the_python_does(tmp_path, recorder, monkeypatch):
+    """``key != self._last_nav_key`` is the key's own ``!=`` also when the two
+    are one object (a replaced ``_nav_key`` returning the key it returned
+    last): no identity shortcut, so every tick sends its nav, as the Python
+    does (tactical/_navkey.h, shared with the services' ring turn)."""
+    from tactical import service as tservice
+    key = NeverEqual()
+    monkeypatch.setattr(tservice, "_nav_key", lambda nav: key)
+    sent = []
+    orig = ExecutionLevel.__dict__["on_nav"]
+
+    def on_nav(self, msg, reply=True):
+        sent.append(msg["t"])
+        return orig(self, msg, reply)
+    monkeypatch.setattr(ExecutionLevel, "on_nav", on_nav)
+    py, c = _both(tmp_path, recorder, 60)
+    # _both ran both ways and found the same calls and logs; each way sent a
+    # nav on each of the 60 ticks but the first (the nav of tick k goes with tick k + 1)
+    assert len(sent) == 2 * 59, len(sent)
 
 
 def test_the_tick_reads_the_cost_clock_as_perf_counter(tmp_path):

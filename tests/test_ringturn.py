@@ -31,7 +31,7 @@ import subprocess
 import sys
 
 import pytest
-from compiled_helpers import assert_no_objects_left
+from compiled_helpers import NeverEqual, assert_no_objects_left
 from test_ring import Levels
 
 import tactical.navigator as navigator
@@ -646,23 +646,11 @@ def test_on_estimate_s_result_is_unpacked_as_the_python_unpacks_it(turns, result
     assert out[1][0][0] == "raised"
 
 
-class _NeverEqual:
-    """A nav key unequal to everything, itself too (``!=`` always True)."""
-
-    def __eq__(self, other):
-        return False
-
-    def __ne__(self, other):
-        return True
-
-    __hash__ = object.__hash__
-
-
 @needs_turn
 def test_a_key_unequal_to_itself_sends_the_nav_as_the_python_does(turns, monkeypatch):
     """``key != self._last_nav_key`` is the key's own ``!=``, also when the two
     are one object (no identity shortcut as in PyObject_RichCompareBool)."""
-    key = _NeverEqual()
+    key = NeverEqual()
     monkeypatch.setattr(tservice, "_nav_key", lambda nav: key)
     (a, la), (b, lb) = _twins()
     try:
