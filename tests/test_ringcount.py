@@ -17,7 +17,8 @@ def _write(folder, name, total):
 
 
 def test_thread_totals_name_each_file_by_its_thread(tmp_path):
-    _write(tmp_path, "cg.out.4242", 1000)          # the main thread's file has no suffix
+    (tmp_path / "cg.out.4242").write_text("")      # --separate-threads leaves it empty
+    _write(tmp_path, "cg.out.4242-01", 1000)
     _write(tmp_path, "cg.out.4242-06", 250)
     _write(tmp_path, "cg.out.4242-07", 300)
     (tmp_path / "other.txt").write_text("summary: 9\n")

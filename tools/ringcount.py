@@ -67,12 +67,16 @@ def ticks(n: int) -> None:
 
 def thread_totals(folder: str) -> dict[int, int]:
     """Thread number -> total instructions, from the callgrind files of one run
-    (``cg.out.<pid>-<thread>``; a file without the suffix is thread 1)."""
+    (``cg.out.<pid>-<thread>``, thread 1 the main one; with
+    ``--separate-threads=yes`` callgrind also leaves an empty
+    ``cg.out.<pid>``, which is skipped)."""
     out = {}
     for name in sorted(os.listdir(folder)):
         if not name.startswith("cg.out."):
             continue
         m = re.search(r"-(\d+)$", name)
+        if m is None and os.path.getsize(os.path.join(folder, name)) == 0:
+            continue
         tid = int(m.group(1)) if m else 1
         total = None
         with open(os.path.join(folder, name), encoding="utf-8", errors="replace") as fh:
