@@ -1449,6 +1449,602 @@ pl_float_text(term_t tf, term_t ttext)
 }
 
 
+		 /*******************************
+		 *	  USUAL MESSAGES	*
+		 *******************************/
+
+/* The usual message of a type encoded, and received, in one call each:
+   what bridge/prolog/schema.pl's Prolog usual paths do (encode_usual/2;
+   zmq_json_parse/2 and decode_usual/2), for the message whose every value
+   is already in the form the message carries.  Both are semidet and fail,
+   having bound nothing, for anything else (a missing, extra or repeated
+   key, an int in a float field, an atom in a string field, a big integer,
+   a value beyond the limits, a float_format flag of the user's, text that
+   is not such a message): schema.pl then takes its Prolog paths, whose
+   errors name what is wrong.
+
+   The types' plans are registered once, when schema.pl reads
+   bridge/schema.json (zmq_usual_plan/1): a plan is the term
+     zplan(NKeys, Type, MaxBytes, MaxString, MaxList, Fields)
+   NKeys the type's keys with type and seq, Fields a list of
+   f(Name, Kind, Values) in schema order, Kind one of float, int, bool,
+   string, enum, float_list and Values the enum's atoms ([] otherwise).
+   Registered plans are kept for the process (a type registered again is
+   looked up in its newest plan); their atoms are registered. */
+
+enum { K_FLOAT, K_INT, K_BOOL, K_STRING, K_ENUM, K_FLOAT_LIST };
+
+static atom_t ATOM_float, ATOM_int, ATOM_bool, ATOM_string, ATOM_enum,
+	      ATOM_float_list, ATOM_true, ATOM_false, ATOM_type, ATOM_seq;
+static functor_t FUNCTOR_f3;
+
+typedef struct
+{ atom_t	name;
+  const char   *text;			/* the name's text (printable ASCII) */
+  size_t	len;
+  int		kind;			/* K_* */
+  size_t	nvalues;		/* an enum's values */
+  atom_t       *values;
+} zfield;
+
+typedef struct zplan
+{ atom_t	type;
+  const char   *text;			/* the type's text (printable ASCII) */
+  size_t	len;
+  int64_t	max_bytes, max_string, max_list;
+  size_t	nfields;
+  zfield       *fields;
+  struct zplan *next;
+} zplan;
+
+static zplan *usual_plans;		/* newest first; read without a lock */
+static pthread_mutex_t plans_mutex = PTHREAD_MUTEX_INITIALIZER;
+
+/* the text of an atom of printable ASCII (a schema's type, key or enum
+   name); FALSE for any other */
+static int
+ascii_atom(atom_t a, const char **s, size_t *len)
+{ size_t i;
+
+  if ( !(*s = PL_atom_nchars(a, len)) )
+    return FALSE;
+  for(i = 0; i < *len; i++)
+  { unsigned char c = (unsigned char)(*s)[i];
+    if ( c < 0x20 || c > 0x7e || c == '"' || c == '\\' )
+      return FALSE;
+  }
+  return TRUE;
+}
+
+static int
+get_arg_atom(size_t n, term_t t, atom_t *a)
+{ term_t x = PL_new_term_ref();
+  return PL_get_arg(n, t, x) && PL_get_atom_ex(x, a);
+}
+
+static int
+get_arg_int64(size_t n, term_t t, int64_t *i)
+{ term_t x = PL_new_term_ref();
+  return PL_get_arg(n, t, x) && PL_get_int64_ex(x, i);
+}
+
+static int
+plan_error(term_t t)
+{ return PL_domain_error("zmq_usual_plan", t);
+}
+
+/* zmq_usual_plan(+Plan) is det: register Plan (see above).  A plan whose
+   names are not all printable ASCII (without " and \) is not
+   registered: that type's messages take the Prolog way. */
+static foreign_t
+pl_usual_plan(term_t tplan)
+{ term_t fields = PL_new_term_ref(), tail, f = PL_new_term_ref(), x = PL_new_term_ref();
+  atom_t name, kind;
+  size_t arity, n = 0, i;
+  int64_t nkeys;
+  zplan *p;
+  int ascii;
+
+  if ( !PL_get_name_arity(tplan, &name, &arity) || arity != 6 ||
+       strcmp(PL_atom_chars(name), "zplan") != 0 )
+    return plan_error(tplan);
+  if ( !(p = calloc(1, sizeof *p)) )
+    return PL_resource_error("memory");
+  if ( !get_arg_int64(1, tplan, &nkeys) || !get_arg_atom(2, tplan, &p->type) ||
+       !get_arg_int64(3, tplan, &p->max_bytes) || !get_arg_int64(4, tplan, &p->max_string) ||
+       !get_arg_int64(5, tplan, &p->max_list) || !PL_get_arg(6, tplan, fields) ||
+       PL_skip_list(fields, 0, &n) != PL_LIST || (int64_t)n + 2 != nkeys ||
+       !(p->fields = calloc(n ? n : 1, sizeof *p->fields)) )
+  { free(p);
+    return PL_exception(0) ? FALSE : plan_error(tplan);
+  }
+  ascii = ascii_atom(p->type, &p->text, &p->len);
+  tail = PL_copy_term_ref(fields);
+  for(i = 0; i < n && PL_get_list(tail, f, tail); i++)
+  { zfield *z = &p->fields[i];
+    size_t nv = 0, k;
+
+    if ( !PL_is_functor(f, FUNCTOR_f3) ||
+	 !get_arg_atom(1, f, &z->name) || !get_arg_atom(2, f, &kind) ||
+	 !PL_get_arg(3, f, x) || PL_skip_list(x, 0, &nv) != PL_LIST )
+      goto bad;
+    ascii = ascii && ascii_atom(z->name, &z->text, &z->len);
+    if ( kind == ATOM_float ) z->kind = K_FLOAT;
+    else if ( kind == ATOM_int ) z->kind = K_INT;
+    else if ( kind == ATOM_bool ) z->kind = K_BOOL;
+    else if ( kind == ATOM_string ) z->kind = K_STRING;
+    else if ( kind == ATOM_enum ) z->kind = K_ENUM;
+    else if ( kind == ATOM_float_list ) z->kind = K_FLOAT_LIST;
+    else goto bad;
+    if ( nv && !(z->values = calloc(nv, sizeof *z->values)) )
+      goto bad;
+    z->nvalues = nv;
+    { term_t vt = PL_copy_term_ref(x), v = PL_new_term_ref();
+      for(k = 0; k < nv && PL_get_list(vt, v, vt); k++)
+      { const char *vs;
+	size_t vl;
+	if ( !PL_get_atom_ex(v, &z->values[k]) )
+	  goto bad;
+	ascii = ascii && ascii_atom(z->values[k], &vs, &vl);
+      }
+    }
+  }
+  if ( !ascii )				/* the Prolog way for this type */
+    goto bad_quiet;
+  p->nfields = n;
+  PL_register_atom(p->type);
+  for(i = 0; i < n; i++)
+  { PL_register_atom(p->fields[i].name);
+    for(size_t k = 0; k < p->fields[i].nvalues; k++)
+      PL_register_atom(p->fields[i].values[k]);
+  }
+  pthread_mutex_lock(&plans_mutex);
+  p->next = usual_plans;
+  __atomic_store_n(&usual_plans, p, __ATOMIC_RELEASE);
+  pthread_mutex_unlock(&plans_mutex);
+  return TRUE;
+
+bad:
+  if ( !PL_exception(0) )
+    plan_error(tplan);
+  ascii = TRUE;				/* an error: fail with it */
+bad_quiet:
+  for(i = 0; i < n; i++)
+    free(p->fields[i].values);
+  free(p->fields);
+  free(p);
+  return !ascii;
+}
+
+static const zplan *
+plan_of_type(atom_t type)
+{ const zplan *p;
+
+  for(p = __atomic_load_n(&usual_plans, __ATOMIC_ACQUIRE); p; p = p->next)
+  { if ( p->type == type )
+      return p;
+  }
+  return NULL;
+}
+
+static const zplan *
+plan_of_text(const char *s, size_t len)
+{ const zplan *p;
+
+  for(p = __atomic_load_n(&usual_plans, __ATOMIC_ACQUIRE); p; p = p->next)
+  { if ( p->len == len && memcmp(p->text, s, len) == 0 )
+      return p;
+  }
+  return NULL;
+}
+
+static int
+enum_value(const zfield *z, atom_t a)
+{ size_t k;
+
+  for(k = 0; k < z->nvalues; k++)
+  { if ( z->values[k] == a )
+      return TRUE;
+  }
+  return FALSE;
+}
+
+static int
+finite(double x)
+{ return x == x && x <= 1.7976931348623157e308 && x >= -1.7976931348623157e308;
+}
+
+/* -- encode ---------------------------------------------------------- */
+
+typedef struct
+{ char  *s;				/* the text, s == fixed or malloc'd */
+  size_t len, cap;
+  int    oom;				/* set when growing failed */
+  char   fixed[1024];
+} zbuf;
+
+static void
+zb_init(zbuf *b)
+{ b->s = b->fixed;
+  b->len = 0;
+  b->cap = sizeof b->fixed;
+  b->oom = FALSE;
+}
+
+static void
+zb_free(zbuf *b)
+{ if ( b->s != b->fixed )
+    free(b->s);
+}
+
+/* room for n more bytes at b->s + b->len */
+static int
+zb_room(zbuf *b, size_t n)
+{ if ( b->len + n > b->cap )
+  { size_t nc = b->cap;
+    char *ns;
+    while( nc < b->len + n )
+      nc *= 2;
+    if ( !(ns = b->s == b->fixed ? malloc(nc) : realloc(b->s, nc)) )
+    { b->oom = TRUE;
+      return FALSE;
+    }
+    if ( b->s == b->fixed )
+      memcpy(ns, b->fixed, b->len);
+    b->s = ns;
+    b->cap = nc;
+  }
+  return TRUE;
+}
+
+static int
+zb_put(zbuf *b, const char *s, size_t n)
+{ if ( !zb_room(b, n) )
+    return FALSE;
+  memcpy(b->s + b->len, s, n);
+  b->len += n;
+  return TRUE;
+}
+
+static int
+zb_putc(zbuf *b, char c)
+{ if ( !zb_room(b, 1) )
+    return FALSE;
+  b->s[b->len++] = c;
+  return TRUE;
+}
+
+/* a non-negative integer in decimal */
+static int
+zb_uint(zbuf *b, uint64_t v)
+{ char d[24];
+  int n = 0;
+
+  do { d[n++] = (char)('0' + v % 10); v /= 10; } while( v );
+  if ( !zb_room(b, (size_t)n) )
+    return FALSE;
+  while( n )
+    b->s[b->len++] = d[--n];
+  return TRUE;
+}
+
+/* an integer within 64 bits in decimal */
+static int
+zb_int(zbuf *b, term_t t)
+{ int64_t i;
+
+  if ( !PL_is_integer(t) || !PL_get_int64(t, &i) )
+    return FALSE;
+  if ( i < 0 )
+    return zb_putc(b, '-') && zb_uint(b, (uint64_t)0 - (uint64_t)i);
+  return zb_uint(b, (uint64_t)i);
+}
+
+/* a finite float as write/2 writes it (zmq_float_text/2's text) */
+static int
+zb_float(zbuf *b, term_t t)
+{ double x;
+
+  if ( !PL_is_float(t) || !PL_get_float(t, &x) || !finite(x) || !zb_room(b, 40) )
+    return FALSE;
+  b->len = (size_t)(phx_write_swi(b->s + b->len, x) - b->s);
+  return TRUE;
+}
+
+static int
+zb_hex4(zbuf *b, unsigned c)
+{ static const char hex[] = "0123456789abcdef";
+  char u[6] = { '\\', 'u', hex[(c>>12)&0xf], hex[(c>>8)&0xf], hex[(c>>4)&0xf], hex[c&0xf] };
+
+  return zb_put(b, u, 6);
+}
+
+/* a string of at most max characters, quoted and escaped as schema.pl's
+   json_escape/2 escapes it: ", \, newline, tab and return by their
+   escapes, other printable ASCII as it is, every other character as
+   \uXXXX (lower-case hex; above U+FFFF a UTF-16 surrogate pair) */
+static int
+zb_string(zbuf *b, term_t t, int64_t max)
+{ size_t len, i;
+  pl_wchar_t *w;
+
+  if ( !PL_is_string(t) || !PL_get_wchars(t, &len, &w, CVT_STRING|BUF_STACK) ||
+       (int64_t)len > max || !zb_putc(b, '"') )
+    return FALSE;
+  for(i = 0; i < len; i++)
+  { unsigned c = (unsigned)w[i];
+    int ok;
+
+    switch(c)
+    { case '"':  ok = zb_put(b, "\\\"", 2); break;
+      case '\\': ok = zb_put(b, "\\\\", 2); break;
+      case '\n': ok = zb_put(b, "\\n", 2); break;
+      case '\t': ok = zb_put(b, "\\t", 2); break;
+      case '\r': ok = zb_put(b, "\\r", 2); break;
+      default:
+	if ( c >= 0x20 && c <= 0x7e )
+	  ok = zb_putc(b, (char)c);
+	else if ( c > 0xffff )
+	  ok = zb_hex4(b, 0xd800 + ((c - 0x10000) >> 10)) &&
+	       zb_hex4(b, 0xdc00 + ((c - 0x10000) & 0x3ff));
+	else
+	  ok = zb_hex4(b, c);
+    }
+    if ( !ok )
+      return FALSE;
+  }
+  return zb_putc(b, '"');
+}
+
+/* a list of at most max finite floats.  With b, written as [x,y,...]
+   (each as write/2 writes it) */
+static int
+float_list(zbuf *b, term_t t, int64_t max)
+{ term_t tail = PL_copy_term_ref(t), head = PL_new_term_ref();
+  int64_t n = 0;
+  double x;
+
+  if ( b && !zb_putc(b, '[') )
+    return FALSE;
+  while( PL_get_list(tail, head, tail) )
+  { if ( ++n > max )
+      return FALSE;
+    if ( b )
+    { if ( (n > 1 && !zb_putc(b, ',')) || !zb_float(b, head) )
+	return FALSE;
+    } else if ( !PL_is_float(head) || !PL_get_float(head, &x) || !finite(x) )
+      return FALSE;
+  }
+  if ( !PL_get_nil(tail) )
+    return FALSE;
+  return b ? zb_putc(b, ']') : TRUE;
+}
+
+/* TRUE when t is a dict of exactly n keys (a dict is the compound
+   dict(Tag, V1, K1, ...)) */
+static int
+dict_of(term_t t, size_t n)
+{ atom_t name;
+  size_t arity;
+
+  return PL_is_dict(t) && PL_get_name_arity(t, &name, &arity) && arity == 2*n + 1;
+}
+
+/* zmq_json_usual(+Dict, -Bytes) is semidet.
+   Bytes is schema.pl's usual encoding of Dict, the usual message of its
+   type: {"type":"T","seq":N, then ,"Name":Value for each field in schema
+   order}, at most the schema's max_message_bytes long. */
+static foreign_t
+pl_json_usual(term_t tdict, term_t tbytes)
+{ const zplan *p;
+  zbuf b;
+  term_t v = PL_new_term_ref();
+  atom_t type, a, fmt;
+  int64_t seq;
+  size_t i;
+  int rc = FALSE;
+
+  if ( !PL_is_dict(tdict) || !PL_get_dict_key(ATOM_type, tdict, v) || !PL_get_atom(v, &type) ||
+       !(p = plan_of_type(type)) || !dict_of(tdict, p->nfields + 2) ||
+       !PL_get_dict_key(ATOM_seq, tdict, v) || !PL_is_integer(v) || !PL_get_int64(v, &seq) || seq < 0 )
+    return FALSE;
+  if ( PL_current_prolog_flag(ATOM_float_format, PL_ATOM, &fmt) &&
+       PL_atom_chars(fmt)[0] != '\0' )
+    return FALSE;			/* a user's float_format: the Prolog way */
+  zb_init(&b);
+  if ( !zb_put(&b, "{\"type\":\"", 9) || !zb_put(&b, p->text, p->len) ||
+       !zb_put(&b, "\",\"seq\":", 8) || !zb_uint(&b, (uint64_t)seq) )
+    goto out;
+  for(i = 0; i < p->nfields; i++)
+  { const zfield *z = &p->fields[i];
+    int ok;
+
+    if ( !zb_put(&b, ",\"", 2) || !zb_put(&b, z->text, z->len) || !zb_put(&b, "\":", 2) ||
+	 !PL_get_dict_key(z->name, tdict, v) )
+      goto out;
+    switch(z->kind)
+    { case K_FLOAT:  ok = zb_float(&b, v); break;
+      case K_INT:    ok = zb_int(&b, v); break;
+      case K_BOOL:   ok = PL_get_atom(v, &a) && (a == ATOM_true || a == ATOM_false) &&
+			  zb_put(&b, a == ATOM_true ? "true" : "false", a == ATOM_true ? 4 : 5);
+		     break;
+      case K_ENUM:
+      { const char *s;
+	size_t len;
+	ok = PL_get_atom(v, &a) && enum_value(z, a) && (s = PL_atom_nchars(a, &len)) &&
+	     zb_putc(&b, '"') && zb_put(&b, s, len) && zb_putc(&b, '"');
+	break;
+      }
+      case K_STRING: ok = zb_string(&b, v, p->max_string); break;
+      default:	     ok = float_list(&b, v, p->max_list);
+    }
+    if ( !ok )
+      goto out;
+  }
+  if ( !zb_putc(&b, '}') || (int64_t)b.len > p->max_bytes )
+    goto out;
+  rc = PL_unify_chars(tbytes, PL_STRING, b.len, b.s);
+out:
+  zb_free(&b);
+  if ( b.oom && !rc )
+    return PL_resource_error("memory");
+  return rc;
+}
+
+/* -- receive --------------------------------------------------------- */
+
+/* zmq_json_usual_decode(+Bytes, -Dict) is semidet.
+   Bytes (text whose characters are bytes, as an octet frame gives them)
+   is the JSON of a usual message: one object (whitespace around it), UTF-8,
+   exactly the keys of its type, each once, the type a string naming a
+   registered type, seq a non-negative integer within 64 bits, every field
+   valid as it came.  Dict is what zmq_json_parse/2 and schema.pl's
+   decode_usual/2 make of it: type the atom, each enum value the atom of
+   its string, every other value as zmq_json_parse/2 reads it. */
+
+#define USUAL_MAX_KEYS 64
+
+static foreign_t
+pl_json_usual_decode(term_t tbytes, term_t tdict)
+{ char *data;
+  size_t len, n = 0, i, k;
+  jreader r = {0};
+  zbuf kt;				/* the keys' texts, one after another */
+  size_t koff[USUAL_MAX_KEYS+1];
+  term_t vals, out = 0;
+  atom_t keys[USUAL_MAX_KEYS];
+  term_t dvals = 0;
+  const zplan *p = NULL;
+  int rc = FALSE;
+
+  if ( !PL_get_nchars(tbytes, &len, &data, CVT_STRING|REP_ISO_LATIN_1|BUF_STACK) ||
+       !valid_utf8((const unsigned char*)data, len) ||
+       !(vals = PL_new_term_refs(USUAL_MAX_KEYS)) )
+    return FALSE;
+  r.s = data;
+  r.len = len;
+  zb_init(&kt);
+  koff[0] = 0;
+  jws(&r);
+  if ( r.i >= r.len || r.s[r.i] != '{' )
+    goto out;
+  r.i++;
+  jws(&r);
+  if ( r.i < r.len && r.s[r.i] == '}' )
+    goto out;				/* {}: no type */
+  for(;;)
+  { size_t klen;
+
+    jws(&r);
+    if ( n == USUAL_MAX_KEYS || r.i >= r.len || r.s[r.i] != '"' || !jstring(&r, &klen) ||
+	 !zb_put(&kt, r.buf ? r.buf : "", klen) )
+      goto out;
+    koff[n+1] = kt.len;
+    for(i = 0; i < n; i++)		/* a repeated key */
+    { if ( koff[i+1] - koff[i] == klen && memcmp(kt.s + koff[i], kt.s + koff[n], klen) == 0 )
+	goto out;
+    }
+    jws(&r);
+    if ( r.i >= r.len || r.s[r.i] != ':' )
+      goto out;
+    r.i++;
+    if ( !jvalue(&r, vals+n, 1) )
+      goto out;
+    n++;
+    jws(&r);
+    if ( r.i < r.len && r.s[r.i] == ',' ) { r.i++; continue; }
+    if ( r.i < r.len && r.s[r.i] == '}' ) { r.i++; break; }
+    goto out;
+  }
+  jws(&r);
+  if ( r.i < r.len )
+    goto out;				/* text after the object */
+  /* the type, then every key of its plan */
+  for(i = 0; i < n; i++)
+  { if ( koff[i+1] - koff[i] == 4 && memcmp(kt.s + koff[i], "type", 4) == 0 )
+    { size_t tl;
+      char *ts;
+      if ( PL_is_string(vals+i) && PL_get_nchars(vals+i, &tl, &ts, CVT_STRING|REP_UTF8|BUF_STACK) )
+	p = plan_of_text(ts, tl);
+      break;
+    }
+  }
+  if ( !p || n != p->nfields + 2 || !(dvals = PL_new_term_refs(n)) || !(out = PL_new_term_ref()) )
+    goto out;
+  for(k = 0; k < n; k++)		/* k: 0 type, 1 seq, 2.. the fields */
+  { const char *name = k == 0 ? "type" : k == 1 ? "seq" : p->fields[k-2].text;
+    size_t nlen = k == 0 ? 4 : k == 1 ? 3 : p->fields[k-2].len;
+    term_t x;
+    atom_t a;
+    double d;
+    int ok;
+
+    for(i = 0; i < n; i++)
+    { if ( koff[i+1] - koff[i] == nlen && memcmp(kt.s + koff[i], name, nlen) == 0 )
+	break;
+    }
+    if ( i == n )
+      goto out;				/* a key of the type is missing */
+    x = vals+i;
+    if ( k == 0 )
+    { keys[0] = ATOM_type;
+      PL_put_atom(dvals, p->type);
+      continue;
+    }
+    if ( k == 1 )
+    { int64_t seq;
+      keys[1] = ATOM_seq;
+      if ( !PL_is_integer(x) || !PL_get_int64(x, &seq) || seq < 0 || !PL_put_term(dvals+1, x) )
+	goto out;
+      continue;
+    }
+    const zfield *z = &p->fields[k-2];
+    keys[k] = z->name;
+    switch(z->kind)
+    { case K_FLOAT:  ok = PL_is_float(x) && PL_get_float(x, &d) && finite(d); break;
+      case K_INT:    ok = PL_is_integer(x); break;
+      case K_BOOL:   ok = PL_get_atom(x, &a) && (a == ATOM_true || a == ATOM_false); break;
+      case K_STRING:
+      { size_t sl;
+	pl_wchar_t *w;
+	ok = PL_is_string(x) && PL_get_wchars(x, &sl, &w, CVT_STRING|BUF_STACK) &&
+	     (int64_t)sl <= p->max_string;
+	break;
+      }
+      case K_ENUM:
+      { size_t sl;
+	char *s;
+	ok = PL_is_string(x) && PL_get_nchars(x, &sl, &s, CVT_STRING|REP_UTF8|BUF_STACK);
+	if ( ok )
+	{ a = PL_new_atom_mbchars(REP_UTF8, sl, s);
+	  ok = enum_value(z, a);	/* the plan's atom: registered */
+	  PL_unregister_atom(a);
+	  if ( ok )
+	    PL_put_atom(x, a);
+	}
+	break;
+      }
+      default:	     ok = float_list(NULL, x, p->max_list);
+    }
+    if ( !ok || !PL_put_term(dvals+k, x) )
+      goto out;
+  }
+  rc = PL_put_dict(out, 0, n, keys, dvals) && PL_unify(tdict, out);
+out:
+  free(r.buf);
+  zb_free(&kt);
+  if ( PL_exception(0) && !rc )
+  { if ( r.error || kt.oom )		/* the parser's or the buffer's: not an error here */
+      PL_clear_exception();
+    else
+      return FALSE;
+  }
+  if ( kt.oom && !rc )
+    return PL_resource_error("memory");
+  return rc;
+}
+
+
 /* zmq_poll_readable(+Sockets, +TimeoutMs, -Readable) is det.
    Readable is the sublist of Sockets with a message waiting; [] if
    none became readable within TimeoutMs. */
@@ -1540,6 +2136,17 @@ pl_zmq_version(term_t major, term_t minor, term_t patch)
 install_t
 install_zmq4pl(void)
 { ATOM_float_format = PL_new_atom("float_format");
+  ATOM_float = PL_new_atom("float");
+  ATOM_int = PL_new_atom("int");
+  ATOM_bool = PL_new_atom("bool");
+  ATOM_string = PL_new_atom("string");
+  ATOM_enum = PL_new_atom("enum");
+  ATOM_float_list = PL_new_atom("float_list");
+  ATOM_true = PL_new_atom("true");
+  ATOM_false = PL_new_atom("false");
+  ATOM_type = PL_new_atom("type");
+  ATOM_seq = PL_new_atom("seq");
+  FUNCTOR_f3 = PL_new_functor(PL_new_atom("f"), 3);
   PL_register_foreign("zmq_context_new",     1, pl_context_new,     0);
   PL_register_foreign("zmq_context_close",   1, pl_context_close,   0);
   PL_register_foreign("zmq_socket_new",      3, pl_socket_new,      0);
@@ -1557,4 +2164,7 @@ install_zmq4pl(void)
   PL_register_foreign("zmq_version",         3, pl_zmq_version,     0);
   PL_register_foreign("zmq_utf8_text",       2, pl_utf8_text,       0);
   PL_register_foreign("zmq_json_parse",      2, pl_json_parse,      0);
+  PL_register_foreign("zmq_usual_plan",      1, pl_usual_plan,      0);
+  PL_register_foreign("zmq_json_usual",      2, pl_json_usual,      0);
+  PL_register_foreign("zmq_json_usual_decode", 2, pl_json_usual_decode, 0);
 }

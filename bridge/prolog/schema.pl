@@ -11,7 +11,8 @@
 :- use_module(library(error)).
 :- use_module(library(lists)).
 :- use_module(library(apply)).
-:- use_module(zmq, [zmq_json_parse/2, zmq_float_text/2]).
+:- use_module(zmq, [zmq_json_parse/2, zmq_float_text/2, zmq_usual_plan/1,
+                    zmq_json_usual/2, zmq_json_usual_decode/2]).
 
 % Arithmetic and comparisons compiled to virtual-machine instructions
 % rather than calls of is/2, =</2, ... (the per-character checks of a
@@ -56,7 +57,21 @@ duplicate keys; the Prolog side refuses the message).
     type_fields/3,              % Type, [Name-Spec], NKeys (fields+2)
     type_plan/4,                % Type, Template, Seq, [field(Name, Spec, Var, Prefix)]
     decode_plan/5,              % Type, Received, Seq, Decoded, [check(Spec, In, Out)]
+    usual_plan/2,               % Type, zplan(NKeys, Type, MaxBytes, MaxString, MaxList, Fields)
     limit/2.                    % Name, Value
+
+%   usual_compiled: the usual message is encoded, and received, in C
+%   (zmq_json_usual/2, zmq_json_usual_decode/2 of bridge/c/zmq4pl.c, with
+%   the plans of usual_plan/2), the Prolog paths taking what the C
+%   declines; not when the environment has PHOENIX_PROLOG_COMPILED=0 (read
+%   once, when this file loads), which leaves the Prolog paths alone (the
+%   reference: the same bytes and dicts, tests/prolog/test_schema_usual.pl)
+:- dynamic usual_compiled/0.
+:- retractall(usual_compiled),
+   (   getenv('PHOENIX_PROLOG_COMPILED', '0')
+   ->  true
+   ;   assertz(usual_compiled)
+   ).
 
 schema_file(File) :-
     prolog_load_context(directory, Dir),
@@ -79,6 +94,7 @@ load_schema(File) :-
     retractall(type_fields(_, _, _)),
     retractall(type_plan(_, _, _, _)),
     retractall(decode_plan(_, _, _, _, _)),
+    retractall(usual_plan(_, _)),
     retractall(limit(_, _)),
     forall(member(L, [max_message_bytes, max_string, max_list]),
            ( get_dict(L, Schema, V), integer(V), V > 0
@@ -86,7 +102,8 @@ load_schema(File) :-
            ;   domain_error(schema_limit, L)
            )),
     dict_pairs(Schema.types, _, Types),
-    forall(member(Type-Spec, Types), assert_type(Type, Spec)).
+    forall(member(Type-Spec, Types), assert_type(Type, Spec)),
+    forall(usual_plan(_, Plan), zmq_usual_plan(Plan)).
 
 assert_type(Type, Spec) :-
     (   get_dict(reply, Spec, Reply) -> true ; Reply = none ),
@@ -117,7 +134,16 @@ assert_plan(Type, Fields) :-
     maplist(decode_field_plan, Fields, Checks, InPairs, OutPairs),
     dict_pairs(Received, _, [type-_, seq-DSeq|InPairs]),
     dict_pairs(Decoded, _, [type-Type, seq-DSeq|OutPairs]),
-    assertz(decode_plan(Type, Received, DSeq, Decoded, Checks)).
+    assertz(decode_plan(Type, Received, DSeq, Decoded, Checks)),
+    length(Fields, N0),
+    N is N0 + 2,
+    maplist(c_field, Fields, CFields),
+    maplist(limit, [max_message_bytes, max_string, max_list], [MaxB, MaxS, MaxL]),
+    assertz(usual_plan(Type, zplan(N, Type, MaxB, MaxS, MaxL, CFields))).
+
+%   the plan's f(Name, Kind, Values) of a field (zmq_usual_plan/1)
+c_field(Name-enum(Values), f(Name, enum, Values)) :- !.
+c_field(Name-Kind, f(Name, Kind, [])).
 
 decode_field_plan(Name-Spec, check(Spec, In, Out), Name-In, Name-Out) :-
     (   Spec = enum(_) -> true ; Out = In ).
@@ -366,6 +392,16 @@ schema_encode(Dict, Bytes) :-
 %   converts or refuses with the error that names what is wrong.  The same
 %   bytes as encode_checked/2 (the same pieces, the key texts joined).
 encode_usual(Dict, Bytes) :-
+    (   usual_compiled,
+        zmq_json_usual(Dict, Bytes0)
+    ->  Bytes = Bytes0
+    ;   encode_usual_prolog(Dict, Bytes)
+    ).
+
+%   encode_usual_prolog(+Dict, -Bytes) is semidet: encode_usual/2 in
+%   Prolog (the reference of zmq_json_usual/2, and what takes the usual
+%   messages the C declines: a big integer, a user's float_format)
+encode_usual_prolog(Dict, Bytes) :-
     is_dict(Dict),
     get_dict(type, Dict, Type),
     atom(Type),
@@ -528,11 +564,15 @@ hex4(C) -->
 schema_decode(Bytes, Dict) :-
     (   string(Bytes) -> true ; must_be(text, Bytes) ),
     check_length(Bytes),
-    catch(zmq_json_parse(Bytes, Raw), error(syntax_error(json(Why)), _),
-          not_json(Why)),
-    (   decode_usual(Raw, Dict0)
+    (   usual_compiled,
+        zmq_json_usual_decode(Bytes, Dict0)     % the usual message, in one call
     ->  Dict = Dict0
-    ;   decode_checked(Raw, Dict)
+    ;   catch(zmq_json_parse(Bytes, Raw), error(syntax_error(json(Why)), _),
+              not_json(Why)),
+        (   decode_usual(Raw, Dict0)
+        ->  Dict = Dict0
+        ;   decode_checked(Raw, Dict)
+        )
     ).
 
 %   decode_usual(+Raw, -Dict) is semidet: the usual received message

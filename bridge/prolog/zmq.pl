@@ -20,6 +20,9 @@
             zmq_utf8_text/2,          % +Bytes, -Text (strict UTF-8 decoding)
             zmq_json_parse/2,         % +Bytes, -Term (strict JSON reader)
             zmq_float_text/2,         % +Float, -Text (write/2's text, in C)
+            zmq_usual_plan/1,         % +Plan (a message type's, for the two below)
+            zmq_json_usual/2,         % +Dict, -Bytes (a usual message's JSON)
+            zmq_json_usual_decode/2,  % +Bytes, -Dict (a usual message received)
             zmq_version/3             % -Major, -Minor, -Patch
           ]).
 :- use_module(library(error)).
@@ -175,6 +178,38 @@ Rules:
 %   (an integer, a non-finite float, another float_format): the caller
 %   then writes the number the Prolog way.  The JSON writers of the
 %   bridge and the strategic level's log lines use it.
+
+%!  zmq_usual_plan(+Plan) is det.
+%
+%   Register the plan of a message type for zmq_json_usual/2 and
+%   zmq_json_usual_decode/2 (bridge/prolog/schema.pl registers every
+%   type's when it reads bridge/schema.json): zplan(NKeys, Type, MaxBytes,
+%   MaxString, MaxList, Fields), NKeys the type's keys with type and seq,
+%   Fields f(Name, Kind, Values) in schema order (Kind float, int, bool,
+%   string, enum or float_list; Values the enum's atoms, else []).  Kept
+%   for the process; a type registered again is looked up in its newest
+%   plan.  A plan with a name that is not printable ASCII (or has " or \)
+%   is not registered: its messages take the Prolog way.
+
+%!  zmq_json_usual(+Dict, -Bytes) is semidet.
+%
+%   Bytes is the compact JSON of Dict, the usual message of a registered
+%   type, as schema.pl's Prolog usual encoder writes it: type and seq
+%   first, the fields in schema order, floats as write/2 writes them,
+%   strings escaped to ASCII.  Fails, binding nothing, for any other Dict
+%   (a missing or extra key, a value not already of its field's form, a
+%   big integer, a value beyond the limits, a float_format flag set): the
+%   caller then takes the Prolog way.
+
+%!  zmq_json_usual_decode(+Bytes, -Dict) is semidet.
+%
+%   Bytes (an octet frame's text) is the JSON of the usual message of a
+%   registered type (one object, exactly its keys, each once, every value
+%   valid as it came, a non-negative seq within 64 bits); Dict is what
+%   zmq_json_parse/2 and schema.pl's Prolog usual decoder make of it, type
+%   and the enum values atoms.  Fails for anything else, binding nothing
+%   (text that is not JSON included: the caller's Prolog way then names
+%   what is wrong).
 
 %!  zmq_version(-Major, -Minor, -Patch) is det.
 %

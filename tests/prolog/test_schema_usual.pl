@@ -4,7 +4,11 @@
     schema type, valid and not, the usual path either fails (and the
     checked path decides) or gives exactly what the checked path gives:
     the same bytes, the same dict.  And schema_encode/2 and
-    schema_decode/2 throw the checked path's own errors.
+    schema_decode/2 throw the checked path's own errors.  The compiled
+    usual paths (zmq_json_usual/2, zmq_json_usual_decode/2, bridge/c/zmq4pl.c)
+    against the Prolog ones (encode_usual_prolog/2; zmq_json_parse/2 with
+    decode_usual/2 or decode_checked/2): where the C succeeds, the same
+    bytes, the same dict.
 */
 :- module(test_schema_usual, []).
 :- use_module(library(plunit)).
@@ -13,6 +17,8 @@
 :- use_module(library(random)).
 :- use_module(library(time)).
 :- use_module('../../bridge/prolog/schema').
+:- use_module(library(http/json)).
+:- use_module('../../bridge/prolog/zmq', [zmq_json_usual/2, zmq_json_usual_decode/2]).
 
 :- begin_tests(schema_usual).
 
@@ -168,5 +174,161 @@ test(usual_paths_take_the_usual_messages) :-
     schema:encode_checked(E, BE),
     schema:zmq_json_parse(BE, RawE),
     assertion(schema:decode_usual(RawE, _)).
+
+
+%   the C encoder gives the Prolog usual encoder's bytes, or fails
+test(compiled_encode_is_prolog_encode, [forall(between(1, 40, _))]) :-
+    call_with_time_limit(60, compiled_encode_round).      % a hang guard
+
+compiled_encode_round :-
+    forall(schema_type(Type),
+           ( message(Type, Dict),
+             outcome(zmq_json_usual(Dict), C),
+             outcome(schema:encode_usual_prolog(Dict), P),
+             (   C == failed
+             ->  true
+             ;   assertion(C == P)
+             )
+           )).
+
+%   the Prolog way of a received message: the reader, then the usual or
+%   the checked path
+prolog_decode(Bytes, Dict) :-
+    catch(schema:zmq_json_parse(Bytes, Raw), error(syntax_error(json(Why)), _),
+          schema:not_json(Why)),
+    (   schema:decode_usual(Raw, D0)
+    ->  Dict = D0
+    ;   schema:decode_checked(Raw, Dict)
+    ).
+
+%   the JSON text of Raw's pairs in a random order with random white space
+%   (as another sender may write it), sometimes a pair twice
+shuffled_text(Raw, Text) :-
+    dict_pairs(Raw, _, Pairs0),
+    random_permutation(Pairs0, Pairs1),
+    random_between(0, 9, K),
+    (   K == 0, Pairs1 = [P|_] -> Pairs = [P|Pairs1] ; Pairs = Pairs1 ),
+    maplist([Key-V, Key=V]>>true, Pairs, Eqs),
+    with_output_to(string(T0), json_write(current_output, json(Eqs), [width(0)])),
+    random_member(Pre, ["", " ", "\n\t"]),
+    random_member(Post, ["", " ", "\r\n", " x"]),
+    string_concat(Pre, T0, T1),
+    string_concat(T1, Post, T2),
+    string_codes(T2, Cs),
+    phrase(utf8_codes(Cs), Bs),
+    string_codes(Text, Bs).
+
+utf8_codes([]) --> [].
+utf8_codes([C|Cs]) --> { C < 0x80 }, !, [C], utf8_codes(Cs).
+utf8_codes([C|Cs]) --> { C < 0x800 }, !,
+    { B1 is 0xC0 \/ (C >> 6), B2 is 0x80 \/ (C /\ 0x3F) }, [B1, B2], utf8_codes(Cs).
+utf8_codes([C|Cs]) --> { C < 0x10000 }, !,
+    { B1 is 0xE0 \/ (C >> 12), B2 is 0x80 \/ ((C >> 6) /\ 0x3F), B3 is 0x80 \/ (C /\ 0x3F) },
+    [B1, B2, B3], utf8_codes(Cs).
+utf8_codes([C|Cs]) -->
+    { B1 is 0xF0 \/ (C >> 18), B2 is 0x80 \/ ((C >> 12) /\ 0x3F),
+      B3 is 0x80 \/ ((C >> 6) /\ 0x3F), B4 is 0x80 \/ (C /\ 0x3F) },
+    [B1, B2, B3, B4], utf8_codes(Cs).
+
+%   the C receive gives the Prolog way's dict, or fails: on the checked
+%   encoding of random messages and on the same pairs reordered, repeated,
+%   with white space or text after them
+test(compiled_decode_is_prolog_decode, [forall(between(1, 40, _))]) :-
+    call_with_time_limit(60, compiled_decode_round).      % a hang guard
+
+compiled_decode_round :-
+    forall(schema_type(Type),
+           ( message(Type, Dict),
+             (   catch(schema:encode_checked(Dict, Bytes0), _, fail)
+             ->  schema:zmq_json_parse(Bytes0, Raw),
+                 shuffled_text(Raw, Bytes1),
+                 forall(member(Bytes, [Bytes0, Bytes1]), same_decode(Bytes))
+             ;   true
+             )
+           )).
+
+same_decode(Bytes) :-
+    outcome(zmq_json_usual_decode(Bytes), C),
+    outcome(prolog_decode(Bytes), P),
+    (   C == failed
+    ->  true
+    ;   C = ok(DC), P = ok(DP)
+    ->  assertion(same_dict(DC, DP))
+    ;   assertion(C == P)
+    ).
+
+%   received texts that are not usual messages: the C fails on each, and
+%   schema_decode/2 gives the Prolog way's result or error
+test(compiled_decode_declines) :-
+    E = "\"kind\":\"fix\",\"t\":1.5,\"X_v\":0.0,\"Y_v\":0.0,\"Xdot\":0.0,\"Ydot\":0.0,\"psi\":0.0,\"r\":0.0,\"depth\":0.4,\"detail\":\"\"",
+    forall(member(T, ["{~s,\"type\":\"event\",\"seq\":1,\"seq\":1}",     % a repeated key
+                      "{~s,\"type\":\"event\",\"seq\":1} {}",          % text after
+                      "{~s,\"type\":\"event\",\"seq\":-1}",            % a negative seq
+                      "{~s,\"type\":\"event\",\"seq\":1.0}",
+                      "{~s,\"type\":\"event\",\"seq\":123456789012345678901234567890}",
+                      "{~s,\"type\":\"evento\",\"seq\":1}",
+                      "{~s,\"type\":event,\"seq\":1}",
+                      "{~s,\"type\":[\"event\"],\"seq\":1}",
+                      "{~s,\"seq\":1}",
+                      "{~s,\"type\":\"event\",\"seq\":1,\"more\":1}",
+                      "{~s,\"type\":\"event\"}",
+                      "[{~s,\"type\":\"event\",\"seq\":1}]",
+                      "{~s,\"type\":\"event\",\"seq\":1",
+                      "{~s,\"type\":\"event\",\"seq\":01}",
+                      "{~s,\"type\":\"event\",\"seq\":1,}",
+                      "{~s,\"type\":\"event\",\"seq\":1}\u00ff",       % not UTF-8
+                      "{}", "", "   "]),
+           ( (   sub_string(T, _, _, _, "~s") -> format(string(Text), T, [E]) ; Text = T ),
+             assertion(\+ zmq_json_usual_decode(Text, _)),
+             outcome(schema_decode(Text), Pub),
+             outcome(prolog_decode(Text), P),
+             (   Pub = ok(D1), P = ok(D2)
+             ->  assertion(same_dict(D1, D2))
+             ;   assertion(Pub =@= P)
+             )
+           )),
+    format(string(Big), "{~s,\"type\":\"event\",\"seq\":123456789012345678901234567890}", [E]),
+    assertion(schema_decode(Big, _{type: event, seq: 123456789012345678901234567890, kind: fix,
+                                   t: 1.5, 'X_v': 0.0, 'Y_v': 0.0, 'Xdot': 0.0, 'Ydot': 0.0,
+                                   psi: 0.0, r: 0.0, depth: 0.4, detail: ""})).
+
+%   what the C encoder declines goes the Prolog way: a big seq, a user's
+%   float_format
+test(compiled_encode_declines) :-
+    D = _{type: directive, seq: 3, action: hold, 'X_com': 1.0, 'Y_com': -2.0,
+          psi_com: 0.5, depth_com: 0.4, wake_at: -1.0, phase: "pose1",
+          sigma_o_x: 0.08, sigma_o_y: 0.08, sigma_o_psi: 0.1, w_e: 1.0, w_edot: 1.0},
+    assertion(zmq_json_usual(D, _)),
+    Big = D.put(seq, 123456789012345678901234567890),
+    assertion(\+ zmq_json_usual(Big, _)),
+    schema:encode_usual_prolog(Big, BB),
+    assertion(schema_encode(Big, BB)),
+    assertion(\+ zmq_json_usual(D.put(extra, 1), _)),
+    assertion(\+ zmq_json_usual(D.put(seq, -1), _)),
+    assertion(\+ zmq_json_usual(D.put(type, nothing_of_the_schema), _)),
+    assertion(\+ zmq_json_usual(D.put('X_com', 1), _)),
+    assertion(\+ zmq_json_usual(D.put(phase, pose1), _)),
+    assertion(\+ zmq_json_usual(D.put(action, "hold"), _)),
+    assertion(\+ zmq_json_usual(D.put(action, jump), _)),
+    assertion(\+ zmq_json_usual(42, _)),
+    (   current_prolog_flag(float_format, F0) -> true ; F0 = '' ),
+    setup_call_cleanup(set_prolog_flag(float_format, '~15g|'),
+                       assertion(\+ zmq_json_usual(D, _)),
+                       set_prolog_flag(float_format, F0)).
+
+%   the usual paths take the usual messages (else they would only cost)
+test(compiled_paths_take_the_usual_messages) :-
+    D = _{type: directive, seq: 3, action: hold, 'X_com': 1.0, 'Y_com': -2.0,
+          psi_com: 0.5, depth_com: 0.4, wake_at: -1.0, phase: "pose1",
+          sigma_o_x: 0.08, sigma_o_y: 0.08, sigma_o_psi: 0.1, w_e: 1.0, w_edot: 1.0},
+    zmq_json_usual(D, B),
+    schema:encode_usual_prolog(D, BP),
+    assertion(B == BP),
+    E = "{\"kind\":\"fix\",\"t\":21.6,\"X_v\":-1.8712978166265422,\"Y_v\":-2.0074292597295917,\"Xdot\":0.033658159213306504,\"Ydot\":-0.0004774809156661286,\"psi\":0.0,\"r\":0.0,\"depth\":0.3940782594313773,\"detail\":\"caf\\u00e9 \u00e9\",\"type\":\"event\",\"seq\":4}",
+    string_codes(E, Cs), phrase(utf8_codes(Cs), Bs), string_codes(EB, Bs),
+    zmq_json_usual_decode(EB, DE),
+    prolog_decode(EB, DP),
+    assertion(same_dict(DE, DP)),
+    assertion(DE.detail == "caf\u00e9 \u00e9").
 
 :- end_tests(schema_usual).
