@@ -50,6 +50,13 @@ received is ever called.  It refuses NaN, Infinity, numbers beyond the float
 range, leading zeros, raw control characters in strings, lone surrogates,
 trailing text and duplicate keys (Python's json.loads keeps the last of
 duplicate keys; the Prolog side refuses the message).
+
+The usual message (every value already in its field's form) is encoded,
+and received (read and checked), in one C call each (zmq_json_usual/2,
+zmq_json_usual_decode/2, with the types' plans usual_plan/2 registered
+when the schema is read): the same bytes and dicts as the Prolog usual
+paths, which take whatever the C declines (and everything with
+PHOENIX_PROLOG_COMPILED=0); the checked paths then name what is wrong.
 */
 
 :- dynamic
