@@ -18,6 +18,7 @@
 :- use_module(library(time)).
 :- use_module('../../bridge/prolog/schema').
 :- use_module(library(http/json)).
+:- use_module(library(utf8), [utf8_codes//1]).
 :- use_module('../../bridge/prolog/zmq', [zmq_json_usual/2, zmq_json_usual_decode/2]).
 
 :- begin_tests(schema_usual).
@@ -111,23 +112,31 @@ test(decode_usual_is_decode_checked, [forall(between(1, 40, _))]) :-
     call_with_time_limit(60, decode_round).      % a hang guard
 
 decode_round :-
+    forall_encoded(decode_one).
+
+decode_one(Bytes, Raw) :-
+    outcome(schema:decode_checked(Raw), Checked),
+    outcome(schema:decode_usual(Raw), Usual),
+    (   Usual == failed
+    ->  true
+    ;   Usual = ok(DU), Checked = ok(DC)
+    ->  assertion(same_dict(DU, DC))
+    ;   assertion(Usual == Checked)
+    ),
+    outcome(schema_decode(Bytes), Public),
+    (   Public = ok(DP), Checked = ok(DC2)
+    ->  assertion(same_dict(DP, DC2))
+    ;   assertion(Public =@= Checked)
+    ).
+
+%   call(Goal, Bytes, Raw) for a random message of every type that the
+%   checked encoder takes: its bytes, and what the JSON reader makes of them
+forall_encoded(Goal) :-
     forall(schema_type(Type),
            ( message(Type, Dict),
              (   catch(schema:encode_checked(Dict, Bytes), _, fail)
              ->  schema:zmq_json_parse(Bytes, Raw),
-                 outcome(schema:decode_checked(Raw), Checked),
-                 outcome(schema:decode_usual(Raw), Usual),
-                 (   Usual == failed
-                 ->  true
-                 ;   Usual = ok(DU), Checked = ok(DC)
-                 ->  assertion(same_dict(DU, DC))
-                 ;   assertion(Usual == Checked)
-                 ),
-                 outcome(schema_decode(Bytes), Public),
-                 (   Public = ok(DP), Checked = ok(DC2)
-                 ->  assertion(same_dict(DP, DC2))
-                 ;   assertion(Public =@= Checked)
-                 )
+                 call(Goal, Bytes, Raw)
              ;   true
              )
            )).
@@ -218,18 +227,6 @@ shuffled_text(Raw, Text) :-
     phrase(utf8_codes(Cs), Bs),
     string_codes(Text, Bs).
 
-utf8_codes([]) --> [].
-utf8_codes([C|Cs]) --> { C < 0x80 }, !, [C], utf8_codes(Cs).
-utf8_codes([C|Cs]) --> { C < 0x800 }, !,
-    { B1 is 0xC0 \/ (C >> 6), B2 is 0x80 \/ (C /\ 0x3F) }, [B1, B2], utf8_codes(Cs).
-utf8_codes([C|Cs]) --> { C < 0x10000 }, !,
-    { B1 is 0xE0 \/ (C >> 12), B2 is 0x80 \/ ((C >> 6) /\ 0x3F), B3 is 0x80 \/ (C /\ 0x3F) },
-    [B1, B2, B3], utf8_codes(Cs).
-utf8_codes([C|Cs]) -->
-    { B1 is 0xF0 \/ (C >> 18), B2 is 0x80 \/ ((C >> 12) /\ 0x3F),
-      B3 is 0x80 \/ ((C >> 6) /\ 0x3F), B4 is 0x80 \/ (C /\ 0x3F) },
-    [B1, B2, B3, B4], utf8_codes(Cs).
-
 %   the C receive gives the Prolog way's dict, or fails: on the checked
 %   encoding of random messages and on the same pairs reordered, repeated,
 %   with white space or text after them
@@ -237,15 +234,11 @@ test(compiled_decode_is_prolog_decode, [forall(between(1, 40, _))]) :-
     call_with_time_limit(60, compiled_decode_round).      % a hang guard
 
 compiled_decode_round :-
-    forall(schema_type(Type),
-           ( message(Type, Dict),
-             (   catch(schema:encode_checked(Dict, Bytes0), _, fail)
-             ->  schema:zmq_json_parse(Bytes0, Raw),
-                 shuffled_text(Raw, Bytes1),
-                 forall(member(Bytes, [Bytes0, Bytes1]), same_decode(Bytes))
-             ;   true
-             )
-           )).
+    forall_encoded(compiled_decode_one).
+
+compiled_decode_one(Bytes0, Raw) :-
+    shuffled_text(Raw, Bytes1),
+    forall(member(Bytes, [Bytes0, Bytes1]), same_decode(Bytes)).
 
 same_decode(Bytes) :-
     outcome(zmq_json_usual_decode(Bytes), C),
