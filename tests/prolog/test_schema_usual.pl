@@ -115,14 +115,7 @@ decode_round :-
     forall_encoded(decode_one).
 
 decode_one(Bytes, Raw) :-
-    outcome(schema:decode_checked(Raw), Checked),
-    outcome(schema:decode_usual(Raw), Usual),
-    (   Usual == failed
-    ->  true
-    ;   Usual = ok(DU), Checked = ok(DC)
-    ->  assertion(same_dict(DU, DC))
-    ;   assertion(Usual == Checked)
-    ),
+    usual_as_checked(Raw, Checked),
     outcome(schema_decode(Bytes), Public),
     (   Public = ok(DP), Checked = ok(DC2)
     ->  assertion(same_dict(DP, DC2))
@@ -159,15 +152,20 @@ raw_round :-
              dict_pairs(Dict, _, Pairs),
              maplist([K-V, K-R]>>as_received(V, R), Pairs, RPairs),
              dict_pairs(Raw, _, RPairs),
-             outcome(schema:decode_checked(Raw), Checked),
-             outcome(schema:decode_usual(Raw), Usual),
-             (   Usual == failed
-             ->  true
-             ;   Usual = ok(DU), Checked = ok(DC)
-             ->  assertion(same_dict(DU, DC))
-             ;   assertion(Usual == Checked)
-             )
+             usual_as_checked(Raw, _)
            )).
+
+%   decode_usual/2 of Raw fails or gives what decode_checked/2 gives;
+%   Checked is decode_checked/2's outcome
+usual_as_checked(Raw, Checked) :-
+    outcome(schema:decode_checked(Raw), Checked),
+    outcome(schema:decode_usual(Raw), Usual),
+    (   Usual == failed
+    ->  true
+    ;   Usual = ok(DU), Checked = ok(DC)
+    ->  assertion(same_dict(DU, DC))
+    ;   assertion(Usual == Checked)
+    ).
 
 %   the usual paths take the usual messages (else they would only cost)
 test(usual_paths_take_the_usual_messages) :-
