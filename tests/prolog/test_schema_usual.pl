@@ -109,10 +109,7 @@ encode_round :-
 %   the received text of a message: the checked encoding of a valid one,
 %   or of one with an int in a float field (as another sender may write it)
 test(decode_usual_is_decode_checked, [forall(between(1, 40, _))]) :-
-    call_with_time_limit(60, decode_round).      % a hang guard
-
-decode_round :-
-    forall_encoded(decode_one).
+    call_with_time_limit(60, forall_encoded(decode_one)).      % a hang guard
 
 decode_one(Bytes, Raw) :-
     usual_as_checked(Raw, Checked),
@@ -229,10 +226,7 @@ shuffled_text(Raw, Text) :-
 %   encoding of random messages and on the same pairs reordered, repeated,
 %   with white space or text after them
 test(compiled_decode_is_prolog_decode, [forall(between(1, 40, _))]) :-
-    call_with_time_limit(60, compiled_decode_round).      % a hang guard
-
-compiled_decode_round :-
-    forall_encoded(compiled_decode_one).
+    call_with_time_limit(60, forall_encoded(compiled_decode_one)).      % a hang guard
 
 compiled_decode_one(Bytes0, Raw) :-
     shuffled_text(Raw, Bytes1),
