@@ -1773,6 +1773,700 @@ out:
 #undef PV
 }
 
+/* ---- a new delayed fix, whole (Predictor.add_fix -> _replay_fix ->
+   _replay_new) ---------------------------------------------------------- */
+
+/* The predictor's methods whose lines fix_new makes (checked to be the
+   class's own, and not replaced on the instance, at each call), then the
+   names it reads and calls. */
+static const char *const FN_NAME[] =
+{ "add_fix", "_replay_fix", "_index", "_replay_new", "_kpsi", "_adv", "_gate", "_update",
+  "_r_used", "fix_var", "_replay_rest",
+  "_engage", "_hist", "_applied", "_cint", "_gain", "_one_fix_path", "_grace", "_mode",
+  "_cstate", "_cur_on", "p", "fixes", "replay", "adv_state", "apply_at_arrival",
+  "fix_var_source", "kf_fix_var_m2", "kf_fix_var_scale", "kf_fix_var_floor_m2",
+  "sonar_var_m2", "kf_station_position_only", "kalman", "fixed", "FIND", "GATE", "FIX_UPDATE",
+  "_gate_python", "_update_python", "_adv_python", "append",
+  "t_detect", "t_applied", "X_v", "Y_v", "X_hat_before", "Y_hat_before", "X_hat_after",
+  "Y_hat_after", "u_hat_before", "v_hat_before", "u_hat_after", "v_hat_after", "R_m2",
+  "accepted", "nis", "gate_dist_m" };
+enum
+{ F_ADD_FIX, F_REPLAY_FIX, F_INDEX, F_REPLAY_NEW, F_KPSI, F_ADV, F_GATE, F_UPDATE, F_R_USED,
+  F_FIX_VAR, F_REPLAY_REST, F_NMETHODS,
+  F_ENGAGE = F_NMETHODS, F_HIST, F_APPLIED, F_CINT, F_GAIN, F_ONE_FIX, F_GRACE, F_MODE,
+  F_CSTATE, F_CUR_ON, F_P, F_FIXES, F_REPLAY, F_ADV_STATE, F_AT_ARRIVAL,
+  F_VAR_SOURCE, F_VAR_M2, F_VAR_SCALE, F_VAR_FLOOR, F_SONAR_VAR, F_POS_ONLY, F_KALMAN, F_FIXED,
+  F_PC_FIND, F_PC_GATE, F_PC_FIX_UPDATE, F_GATE_PY, F_UPDATE_PY, F_ADV_PY, F_APPEND,
+  F_REC0, F_NNAMES = F_REC0 + 16
+};
+static PyObject *fn_name[F_NNAMES];
+static PyObject *fn_one, *fn_inf;		/* 1 and math.inf */
+
+static int
+fn_names(void)
+{ if ( fn_inf != NULL )
+    return 0;
+  for(int i = 0; i < F_NNAMES; i++)
+  { if ( fn_name[i] == NULL && (fn_name[i] = PyUnicode_InternFromString(FN_NAME[i])) == NULL )
+      return -1;
+  }
+  if ( fn_one == NULL && (fn_one = PyLong_FromLong(1)) == NULL )
+    return -1;
+  return (fn_inf = PyFloat_FromDouble(INFINITY)) == NULL ? -1 : 0;
+}
+
+/* What a call works with: the predictor, its dict, execution.predictor_c's
+   dict (its FIND, GATE and FIX_UPDATE read where the Python lines read
+   them), the fix. */
+typedef struct
+{ PyObject *pred, *d, *pc;
+  PyObject *T, *Xv, *Yv, *var;
+} fix_call;
+
+/* d[name] as a new reference: 0 with *o, 1 absent, -1 error */
+static int
+fn_get(PyObject *d, int name, PyObject **o)
+{ *o = PyDict_GetItemWithError(d, fn_name[name]);
+  if ( *o == NULL )
+    return PyErr_Occurred() ? -1 : 1;
+  Py_INCREF(*o);
+  return 0;
+}
+
+/* self.name (the instance's dict, as the lines read it): a new reference or
+   NULL with an AttributeError where it has gone */
+static PyObject *
+fn_attr(fix_call *c, int name)
+{ PyObject *o;
+  int rc = fn_get(c->d, name, &o);
+  if ( rc > 0 )
+    PyErr_SetObject(PyExc_AttributeError, fn_name[name]);
+  return rc == 0 ? o : NULL;
+}
+
+/* self.name(args...): a new reference or NULL */
+static PyObject *
+fn_method(fix_call *c, int name, PyObject **argv, size_t n)
+{ PyObject *a[9];
+  a[0] = c->pred;
+  for(size_t i = 0; i < n; i++)
+    a[i + 1] = argv[i];
+  return PyObject_VectorcallMethod(fn_name[name], a, n + 1, NULL);
+}
+
+/* self.fix_var(var): `var is None or p.fix_var_source == "fixed"`:
+   p.kf_fix_var_m2, else max(p.kf_fix_var_scale * var, p.kf_fix_var_floor_m2),
+   Python's operations on the objects; a new reference or NULL */
+static PyObject *
+fn_fix_var(fix_call *c)
+{ PyObject *p = PyObject_GetAttr(c->pred, fn_name[F_P]), *res = NULL;
+  if ( p == NULL )
+    return NULL;
+  int fixed = 1;
+  if ( c->var != Py_None )
+  { PyObject *src = PyObject_GetAttr(p, fn_name[F_VAR_SOURCE]);
+    fixed = src == NULL ? -1 : PyObject_RichCompareBool(src, fn_name[F_FIXED], Py_EQ);
+    Py_XDECREF(src);
+  }
+  if ( fixed > 0 )
+    res = PyObject_GetAttr(p, fn_name[F_VAR_M2]);
+  else if ( fixed == 0 )
+  { PyObject *sc = PyObject_GetAttr(p, fn_name[F_VAR_SCALE]);
+    PyObject *a = sc ? PyNumber_Multiply(sc, c->var) : NULL;
+    PyObject *b = a ? PyObject_GetAttr(p, fn_name[F_VAR_FLOOR]) : NULL;
+    if ( b != NULL )
+    { int gt = PyObject_RichCompareBool(b, a, Py_GT);	/* max(a, b): b only when b > a */
+      res = gt < 0 ? NULL : Py_NewRef(gt ? b : a);
+    }
+    Py_XDECREF(sc);
+    Py_XDECREF(a);
+    Py_XDECREF(b);
+  }
+  Py_DECREF(p);
+  return res;
+}
+
+/* self._r_used(var): self.fix_var(var) if self._mode == "kalman" else
+   self.p.sonar_var_m2; a new reference or NULL */
+static PyObject *
+fn_r_used(fix_call *c)
+{ PyObject *mode = fn_attr(c, F_MODE);
+  if ( mode == NULL )
+    return NULL;
+  int kalman = PyObject_RichCompareBool(mode, fn_name[F_KALMAN], Py_EQ);
+  Py_DECREF(mode);
+  if ( kalman != 0 )
+    return kalman < 0 ? NULL : fn_fix_var(c);
+  PyObject *p = PyObject_GetAttr(c->pred, fn_name[F_P]);
+  if ( p == NULL )
+    return NULL;
+  PyObject *res = PyObject_GetAttr(p, fn_name[F_SONAR_VAR]);
+  Py_DECREF(p);
+  return res;
+}
+
+/* Predictor._adv(state, rec, t0, t1, kpsi): the compiled interval's
+   adv_state (self._cint's, when it has one and not self._gain), where it
+   answers None the method _adv_python (the lines). A new reference or NULL. */
+static PyObject *
+fn_adv(fix_call *c, PyObject *state, PyObject *rec, PyObject *t0, PyObject *t1, PyObject *kpsi)
+{ PyObject *cint = fn_attr(c, F_CINT), *out = NULL;
+  if ( cint == NULL )
+    return NULL;
+  if ( cint != Py_None )
+  { PyObject *adv = PyObject_GetAttr(cint, fn_name[F_ADV_STATE]);
+    int go = adv == NULL ? -1 : adv != Py_None;
+    if ( go > 0 )
+    { PyObject *gain = fn_attr(c, F_GAIN);
+      go = gain == NULL ? -1 : !PyObject_IsTrue(gain);
+      if ( gain != NULL && PyErr_Occurred() )
+	go = -1;
+      Py_XDECREF(gain);
+    }
+    if ( go > 0 )
+    { PyObject *grace = fn_attr(c, F_GRACE);
+      PyObject *a[6] = {state, rec, t0, t1, kpsi, grace};
+      out = grace ? PyObject_Vectorcall(adv, a, 6, NULL) : NULL;
+      Py_XDECREF(grace);
+      if ( out == Py_None )
+	Py_CLEAR(out);
+      else if ( out == NULL )
+	go = -1;
+    }
+    Py_XDECREF(adv);
+    if ( go < 0 )
+    { Py_DECREF(cint);
+      return NULL;
+    }
+  }
+  Py_DECREF(cint);
+  if ( out != NULL )
+    return out;
+  PyObject *a[5] = {state, rec, t0, t1, kpsi};
+  return fn_method(c, F_ADV_PY, a, 5);
+}
+
+/* `self._kpsi(m)` with the history's records m and m + 1 (exact lists of
+   R_N, their times and headings exact floats): wrap_pi(b[PSI] - a[PSI]) /
+   (b[T] - a[T]); NULL with no error set where the lines would raise or the
+   items are not such (the caller then calls the method), else a new float. */
+static PyObject *
+fn_kpsi_of(PyObject *a, PyObject *b)
+{ double ta, tb, pa, pb;
+  if ( !PyList_CheckExact(a) || PyList_GET_SIZE(a) != R_N || !PyList_CheckExact(b) ||
+       PyList_GET_SIZE(b) != R_N || rec_float(a, R_T, &ta) < 0 || rec_float(b, R_T, &tb) < 0 ||
+       rec_float(a, R_PSI, &pa) < 0 || rec_float(b, R_PSI, &pb) < 0 )
+    return NULL;
+  double dpsi = pb - pa, dt = tb - ta;
+  if ( !isfinite(dpsi) || dt == 0.0 )		/* fmod of an infinity raises, and / 0.0 */
+    return NULL;
+  return PyFloat_FromDouble(phx_wrap_finite(dpsi) / dt);
+}
+
+/* self._kpsi(m): new reference or NULL */
+static PyObject *
+fn_kpsi(fix_call *c, Py_ssize_t m)
+{ PyObject *hist = fn_attr(c, F_HIST), *res = NULL;
+  if ( hist == NULL )
+    return NULL;
+  if ( PyList_CheckExact(hist) && m >= 0 && m + 1 < PyList_GET_SIZE(hist) )
+    res = fn_kpsi_of(PyList_GET_ITEM(hist, m), PyList_GET_ITEM(hist, m + 1));
+  Py_DECREF(hist);
+  if ( res != NULL || PyErr_Occurred() )
+    return res;
+  PyObject *om = PyLong_FromSsize_t(m);
+  if ( om == NULL )
+    return NULL;
+  res = fn_method(c, F_KPSI, &om, 1);
+  Py_DECREF(om);
+  return res;
+}
+
+/* rec[X:S_END] = value (the lines' slice assignment): 0 or -1 */
+static int
+fn_set_state(PyObject *rec, PyObject *value)
+{ if ( PyList_CheckExact(rec) )
+    return PyList_SetSlice(rec, R_X, R_CA + 1, value);
+  PyObject *lo = PyLong_FromLong(R_X), *hi = PyLong_FromLong(R_CA + 1);
+  PyObject *sl = lo && hi ? PySlice_New(lo, hi, NULL) : NULL;
+  int rc = sl ? PyObject_SetItem(rec, sl, value) : -1;
+  Py_XDECREF(lo);
+  Py_XDECREF(hi);
+  Py_XDECREF(sl);
+  return rc;
+}
+
+/* tuple(rec[X:S_END]): a new reference or NULL */
+static PyObject *
+fn_state_of(PyObject *rec)
+{ PyObject *s = PySequence_GetSlice(rec, R_X, R_CA + 1);
+  if ( s == NULL )
+    return NULL;
+  PyObject *t = PySequence_Tuple(s);
+  Py_DECREF(s);
+  return t;
+}
+
+/* seq[i] for a Python int index: a new reference or NULL */
+static PyObject *
+fn_item(PyObject *seq, Py_ssize_t i)
+{ return PySequence_GetItem(seq, i);
+}
+
+/* Predictor._gate(state, T, Xv, Yv, var, station): predictor_c.GATE(self,
+   state, T, Xv, Yv, self._r_used(var), station) when self._cint and GATE
+   are not None, where it answers None the method _gate_python; a new
+   reference or NULL */
+static PyObject *
+fn_gate(fix_call *c, PyObject *state, PyObject *station)
+{ PyObject *cint = fn_attr(c, F_CINT), *got = NULL;
+  if ( cint == NULL )
+    return NULL;
+  int go = cint != Py_None;
+  Py_DECREF(cint);
+  if ( go )
+  { PyObject *gate = PyDict_GetItemWithError(c->pc, fn_name[F_PC_GATE]);
+    if ( gate == NULL )
+    { if ( !PyErr_Occurred() )
+	PyErr_SetObject(PyExc_AttributeError, fn_name[F_PC_GATE]);
+      return NULL;
+    }
+    if ( gate != Py_None )
+    { Py_INCREF(gate);
+      PyObject *r = fn_r_used(c);
+      if ( r != NULL )
+      { PyObject *a[7] = {c->pred, state, c->T, c->Xv, c->Yv, r, station};
+	got = PyObject_Vectorcall(gate, a, 7, NULL);
+	Py_DECREF(r);
+      }
+      Py_DECREF(gate);
+      if ( got == NULL )
+	return NULL;
+      if ( got != Py_None )
+	return got;
+      Py_DECREF(got);
+    }
+  }
+  PyObject *a[6] = {state, c->T, c->Xv, c->Yv, c->var, station};
+  return fn_method(c, F_GATE_PY, a, 6);
+}
+
+/* the truth of a bool-like attribute self.name: 1, 0, -1 error */
+static int
+fn_truth(fix_call *c, int name)
+{ PyObject *o = fn_attr(c, name);
+  if ( o == NULL )
+    return -1;
+  int b = PyObject_IsTrue(o);
+  Py_DECREF(o);
+  return b;
+}
+
+/* Predictor._update(state, Xv, Yv, T, var, r_scale, station): predictor_c.
+   FIX_UPDATE(state, Xv, Yv, T, self.fix_var(var) * r_scale, station and
+   self.p.kf_station_position_only) where the lines' test holds, where it
+   does not or the call answers None the method _update_python; a new
+   reference or NULL */
+static PyObject *
+fn_update(fix_call *c, PyObject *state, PyObject *r_scale, PyObject *station)
+{ PyObject *fu = PyDict_GetItemWithError(c->pc, fn_name[F_PC_FIX_UPDATE]), *out = NULL;
+  if ( fu == NULL )
+  { if ( !PyErr_Occurred() )
+      PyErr_SetObject(PyExc_AttributeError, fn_name[F_PC_FIX_UPDATE]);
+    return NULL;
+  }
+  Py_INCREF(fu);
+  /* fu is not None and self._cint is not None and self._mode == "kalman"
+     and not self._cstate and not (self._cur_on and state[Q]) and
+     state[CA] is None, evaluated as `and` does, left to right */
+  int go = fu != Py_None;
+  if ( go > 0 )
+  { PyObject *cint = fn_attr(c, F_CINT);
+    go = cint == NULL ? -1 : cint != Py_None;
+    Py_XDECREF(cint);
+  }
+  if ( go > 0 )
+  { PyObject *mode = fn_attr(c, F_MODE);
+    go = mode == NULL ? -1 : PyObject_RichCompareBool(mode, fn_name[F_KALMAN], Py_EQ);
+    Py_XDECREF(mode);
+  }
+  if ( go > 0 )
+  { int b = fn_truth(c, F_CSTATE);
+    go = b < 0 ? -1 : !b;
+  }
+  if ( go > 0 )
+  { int b = fn_truth(c, F_CUR_ON);
+    if ( b > 0 )
+    { PyObject *q = fn_item(state, S_Q);
+      b = q == NULL ? -1 : PyObject_IsTrue(q);
+      Py_XDECREF(q);
+    }
+    go = b < 0 ? -1 : !b;
+  }
+  if ( go > 0 )
+  { PyObject *ca = fn_item(state, S_CA);
+    go = ca == NULL ? -1 : ca == Py_None;
+    Py_XDECREF(ca);
+  }
+  if ( go > 0 )
+  { PyObject *fv = fn_fix_var(c), *r = fv ? PyNumber_Multiply(fv, r_scale) : NULL, *po = NULL;
+    Py_XDECREF(fv);
+    if ( r != NULL )
+    { int st = PyObject_IsTrue(station);
+      if ( st == 0 )
+	po = Py_NewRef(station);
+      else if ( st > 0 )
+      { PyObject *p = PyObject_GetAttr(c->pred, fn_name[F_P]);
+	po = p ? PyObject_GetAttr(p, fn_name[F_POS_ONLY]) : NULL;
+	Py_XDECREF(p);
+      }
+    }
+    if ( po != NULL )
+    { PyObject *a[6] = {state, c->Xv, c->Yv, c->T, r, po};
+      out = PyObject_Vectorcall(fu, a, 6, NULL);
+      Py_DECREF(po);
+    }
+    Py_XDECREF(r);
+    if ( out == NULL )
+      go = -1;
+    else if ( out == Py_None )
+      Py_CLEAR(out);
+  }
+  Py_DECREF(fu);
+  if ( go < 0 )
+    return NULL;
+  if ( out != NULL )
+    return out;
+  PyObject *a[7] = {state, c->Xv, c->Yv, c->T, c->var, r_scale, station};
+  return fn_method(c, F_UPDATE_PY, a, 7);
+}
+
+/* Predictor._replay_rest(hist, m, replay): 0, or -1 with an error */
+static int
+fn_replay_rest(fix_call *c, PyObject *hist, Py_ssize_t m, PyObject *replay)
+{ Py_ssize_t end = PyObject_Length(hist);
+  if ( end < 0 )
+    return -1;
+  end -= 1;
+  while ( m < end )
+  { if ( replay != Py_None )
+    { PyObject *grace = fn_attr(c, F_GRACE), *om = PyLong_FromSsize_t(m),
+	       *oend = PyLong_FromSsize_t(end), *m2 = NULL;
+      if ( grace != NULL && om != NULL && oend != NULL )
+      { PyObject *a[5] = {hist, om, oend, fn_inf, grace};
+	m2 = PyObject_Vectorcall(replay, a, 5, NULL);
+      }
+      int ne = m2 == NULL ? -1 : PyObject_RichCompareBool(m2, om, Py_NE);
+      Py_ssize_t mv = ne > 0 ? PyNumber_AsSsize_t(m2, PyExc_OverflowError) : m;
+      Py_XDECREF(grace);
+      Py_XDECREF(om);
+      Py_XDECREF(oend);
+      Py_XDECREF(m2);
+      if ( ne < 0 || (mv == -1 && PyErr_Occurred()) )
+	return -1;
+      if ( ne > 0 )
+      { m = mv;
+	continue;
+      }
+    }
+    /* the Python lines' tick: b[X:S_END] = self._adv(tuple(a[X:S_END]), a,
+       a[T], b[T], self._kpsi(m - 1)) */
+    PyObject *a = fn_item(hist, m), *b = a ? fn_item(hist, m + 1) : NULL;
+    PyObject *st = NULL, *t0 = NULL, *t1 = NULL, *kpsi = NULL, *nw = NULL;
+    m += 1;
+    int rc = -1;
+    if ( b != NULL && (st = fn_state_of(a)) != NULL && (t0 = fn_item(a, R_T)) != NULL &&
+	 (t1 = fn_item(b, R_T)) != NULL && (kpsi = fn_kpsi(c, m - 1)) != NULL &&
+	 (nw = fn_adv(c, st, a, t0, t1, kpsi)) != NULL )
+      rc = fn_set_state(b, nw);
+    Py_XDECREF(a);
+    Py_XDECREF(b);
+    Py_XDECREF(st);
+    Py_XDECREF(t0);
+    Py_XDECREF(t1);
+    Py_XDECREF(kpsi);
+    Py_XDECREF(nw);
+    if ( rc < 0 )
+      return -1;
+  }
+  return 0;
+}
+
+/* self.replay's value of the compiled interval (self._cint.replay): a new
+   reference or NULL */
+static PyObject *
+fn_cint_replay(fix_call *c)
+{ PyObject *cint = fn_attr(c, F_CINT);
+  if ( cint == NULL )
+    return NULL;
+  PyObject *r = PyObject_GetAttr(cint, fn_name[F_REPLAY]);
+  Py_DECREF(cint);
+  return r;
+}
+
+/* The Python entry fix_new(spec, pred, T, Xv, Yv, var) -> the fix's record
+   or None: Predictor.add_fix(T, Xv, Yv, var) of a new fix delayed into the
+   stored history with none applied after the record before it, the usual
+   delayed fix: the lines of add_fix, _replay_fix, _index, _replay_new,
+   _kpsi, _adv, _gate, _update, _r_used, fix_var and _replay_rest made here
+   in their order, calling what they call (the compiled interval's
+   adv_state and replay, predictor_c's FIND, GATE and FIX_UPDATE, read where
+   the lines read them), and where one of those answers None the method that
+   stands for the rest of the lines (_adv_python, _gate_python,
+   _update_python).  spec: (the Predictor class, FixRecord, the class's own
+   functions of those eleven names in that order, execution.predictor_c's
+   dict).  None, before anything changed, where add_fix's own lines must
+   run: pred not of that class exactly or one of the eleven replaced (on
+   the class or the instance), T, Xv, Yv not exact finite floats or var not
+   one or None, a current state to engage, no history, apply_at_arrival, a
+   fix after the last tick or older than the history, a fix applied after
+   the record before T, the one-fix path off, kf_lag_gain, no compiled
+   interval or replay, FIND declining, a record or item not of the types
+   the Python code makes. */
+static PyObject *
+py_fix_new(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 6 )
+  { PyErr_Format(PyExc_TypeError, "fix_new takes 6 arguments, got %zd", nargs);
+    return NULL;
+  }
+  PyObject *spec = args[0], *pred = args[1];
+  if ( !PyTuple_CheckExact(spec) || PyTuple_GET_SIZE(spec) != 4 ||
+       !PyType_Check(PyTuple_GET_ITEM(spec, 0)) || !PyType_Check(PyTuple_GET_ITEM(spec, 1)) ||
+       !PyTuple_CheckExact(PyTuple_GET_ITEM(spec, 2)) ||
+       PyTuple_GET_SIZE(PyTuple_GET_ITEM(spec, 2)) != F_NMETHODS ||
+       !PyDict_CheckExact(PyTuple_GET_ITEM(spec, 3)) )
+  { PyErr_SetString(PyExc_TypeError, "fix_new: spec must be (class, record type, methods, dict)");
+    return NULL;
+  }
+  if ( fn_names() < 0 )
+    return NULL;
+  PyTypeObject *cls = (PyTypeObject *)PyTuple_GET_ITEM(spec, 0);
+  PyTypeObject *rtype = (PyTypeObject *)PyTuple_GET_ITEM(spec, 1);
+  PyObject *meths = PyTuple_GET_ITEM(spec, 2);
+  PyObject *oT = args[2], *oXv = args[3], *oYv = args[4], *ovar = args[5];
+  if ( Py_TYPE(pred) != cls || !PyType_IsSubtype(rtype, &PyDict_Type) ||
+       rtype->tp_init != PyDict_Type.tp_init || rtype->tp_new != PyDict_Type.tp_new ||
+       !PyFloat_CheckExact(oT) || !PyFloat_CheckExact(oXv) || !PyFloat_CheckExact(oYv) ||
+       (ovar != Py_None && !PyFloat_CheckExact(ovar)) )
+    Py_RETURN_NONE;
+  double T = PyFloat_AS_DOUBLE(oT);
+  if ( !isfinite(T) || !isfinite(PyFloat_AS_DOUBLE(oXv)) || !isfinite(PyFloat_AS_DOUBLE(oYv)) )
+    Py_RETURN_NONE;
+  for(int i = 0; i < F_NMETHODS; i++)	/* the lines made here are the class's */
+  { if ( _PyType_Lookup(cls, fn_name[i]) != PyTuple_GET_ITEM(meths, i) )
+      Py_RETURN_NONE;
+  }
+  PyObject *d = PyObject_GenericGetDict(pred, NULL);
+  if ( d == NULL )
+    return NULL;
+  fix_call c = { pred, d, PyTuple_GET_ITEM(spec, 3), oT, oXv, oYv, ovar };
+  PyObject *hist = NULL, *last = NULL, *first = NULL, *p = NULL, *cint = NULL, *jo = NULL;
+  PyObject *a = NULL, *applied = NULL, *replay = NULL, *station = NULL, *state = NULL;
+  PyObject *kpsi = NULL, *g = NULL, *nw = NULL, *rec = NULL, *res = NULL, *o = NULL;
+  PyObject *g0 = NULL, *g1 = NULL, *g2 = NULL, *g3 = NULL, *r = NULL, *R = NULL, *ot_now = NULL;
+  int rc;
+#define FGET(name, var) do { if ( (rc = fn_get(d, name, &var)) != 0 ) goto rc_out; } while ( 0 )
+#define DECLINE_UNLESS(cond) do { if ( !(cond) ) goto decline; } while ( 0 )
+  for(int i = 0; i < F_NMETHODS; i++)	/* nor replaced on the instance */
+  { if ( PyDict_GetItemWithError(d, fn_name[i]) != NULL )
+      goto decline;
+    if ( PyErr_Occurred() )
+      goto error;
+  }
+  /* add_fix: `if self._engage` (no), `if not self._hist` (a history),
+     t_last, `if self.p.apply_at_arrival` (no), T > t_last (no), T older
+     than the history (no) */
+  FGET(F_ENGAGE, o);
+  DECLINE_UNLESS(o == Py_False);
+  Py_CLEAR(o);
+  FGET(F_HIST, hist);
+  DECLINE_UNLESS(PyList_CheckExact(hist) && PyList_GET_SIZE(hist) > 0);
+  last = Py_NewRef(PyList_GET_ITEM(hist, PyList_GET_SIZE(hist) - 1));
+  first = Py_NewRef(PyList_GET_ITEM(hist, 0));
+  DECLINE_UNLESS(PyList_CheckExact(last) && PyList_GET_SIZE(last) == R_N &&
+		 PyFloat_CheckExact(PyList_GET_ITEM(last, R_T)) && PyList_CheckExact(first) &&
+		 PyList_GET_SIZE(first) == R_N && PyFloat_CheckExact(PyList_GET_ITEM(first, R_T)));
+  ot_now = Py_NewRef(PyList_GET_ITEM(last, R_T));
+  FGET(F_P, p);
+  if ( (o = PyObject_GetAttr(p, fn_name[F_AT_ARRIVAL])) == NULL )
+    goto error;
+  DECLINE_UNLESS(o == Py_False);
+  Py_CLEAR(o);
+  DECLINE_UNLESS(T <= PyFloat_AS_DOUBLE(ot_now) &&
+		 !(T < PyFloat_AS_DOUBLE(PyList_GET_ITEM(first, R_T))));
+  /* _replay_fix: j = self._index(T) (FIND, with self._cint), a = hist[j] */
+  FGET(F_CINT, cint);
+  DECLINE_UNLESS(cint != Py_None);
+  { PyObject *find = PyDict_GetItemWithError(c.pc, fn_name[F_PC_FIND]);
+    if ( find == NULL && PyErr_Occurred() )
+      goto error;
+    DECLINE_UNLESS(find != NULL && find != Py_None);
+    Py_INCREF(find);
+    PyObject *fa[2] = {hist, oT};
+    jo = PyObject_Vectorcall(find, fa, 2, NULL);
+    Py_DECREF(find);
+    if ( jo == NULL )
+      goto error;
+  }
+  DECLINE_UNLESS(PyLong_CheckExact(jo));
+  Py_ssize_t j = PyLong_AsSsize_t(jo);
+  if ( j == -1 && PyErr_Occurred() )
+    goto error;
+  /* the history may have been changed by a FIND that is not the compiled one */
+  DECLINE_UNLESS(j >= 0 && j < PyList_GET_SIZE(hist));
+  a = Py_NewRef(PyList_GET_ITEM(hist, j));
+  DECLINE_UNLESS(PyList_CheckExact(a) && PyList_GET_SIZE(a) == R_N &&
+		 PyFloat_CheckExact(PyList_GET_ITEM(a, R_T)));
+  PyObject *oaT = PyList_GET_ITEM(a, R_T);		/* held by a until a is written */
+  double aT = PyFloat_AS_DOUBLE(oaT);
+  /* k = bisect.bisect_right(self._applied, (a[T], inf, inf)) == len: the
+     same probes; (aT, inf, inf) < e is aT < e[0] for exact floats that
+     differ (equal ones, or a NaN, go to the Python lines) */
+  FGET(F_APPLIED, applied);
+  DECLINE_UNLESS(PyList_CheckExact(applied));
+  { Py_ssize_t lo = 0, hi = PyList_GET_SIZE(applied);
+    while ( lo < hi )
+    { Py_ssize_t mid = (lo + hi) / 2;
+      PyObject *e = PyList_GET_ITEM(applied, mid);
+      DECLINE_UNLESS(PyTuple_CheckExact(e) && PyTuple_GET_SIZE(e) >= 1 &&
+		     PyFloat_CheckExact(PyTuple_GET_ITEM(e, 0)));
+      double e0 = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(e, 0));
+      DECLINE_UNLESS(aT < e0 || aT > e0);
+      if ( aT < e0 )
+	hi = mid;
+      else
+	lo = mid + 1;
+    }
+    DECLINE_UNLESS(lo == PyList_GET_SIZE(applied));
+  }
+  /* cint.replay is not None and not self._gain and self._one_fix_path */
+  if ( (replay = PyObject_GetAttr(cint, fn_name[F_REPLAY])) == NULL )
+    goto error;
+  DECLINE_UNLESS(replay != Py_None);
+  Py_CLEAR(replay);
+  FGET(F_GAIN, o);
+  DECLINE_UNLESS(o == Py_False);
+  Py_CLEAR(o);
+  FGET(F_ONE_FIX, o);
+  DECLINE_UNLESS(o == Py_True);
+  Py_CLEAR(o);
+
+  /* _replay_new: the state carried to T (record j's own at T = t_j) */
+  station = Py_NewRef(PyList_GET_ITEM(a, R_ST));
+  int at_tick = T == aT;
+  if ( (state = PyList_GetSlice(a, R_X, R_CA + 1)) == NULL )
+    goto error;
+  Py_SETREF(state, PyList_AsTuple(state));
+  if ( state == NULL )
+    goto error;
+  if ( !at_tick )
+  { if ( (kpsi = fn_kpsi(&c, j)) == NULL )
+      goto error;
+    Py_INCREF(oaT);
+    PyObject *s2 = fn_adv(&c, state, a, oaT, oT, kpsi);
+    Py_DECREF(oaT);
+    if ( s2 == NULL )
+      goto error;
+    Py_SETREF(state, s2);
+  }
+  /* from here on, the lines' changes in their order: the gates, the update
+     and its counters, the record, the replay */
+  if ( (g = fn_gate(&c, state, station)) == NULL ||
+       (g0 = PySequence_GetItem(g, 0)) == NULL || (g1 = PySequence_GetItem(g, 1)) == NULL ||
+       (g2 = PySequence_GetItem(g, 2)) == NULL || (g3 = PySequence_GetItem(g, 3)) == NULL )
+    goto error;
+  nw = Py_NewRef(state);
+  if ( (rc = PyObject_IsTrue(g0)) < 0 )
+    goto error;
+  if ( rc )
+  { Py_SETREF(nw, fn_update(&c, state, g1, station));
+    if ( nw == NULL )
+      goto error;
+    /* self.fixes += 1 */
+    PyObject *f = PyObject_GetAttr(pred, fn_name[F_FIXES]), *f1 = f ? PyNumber_InPlaceAdd(f, fn_one) : NULL;
+    Py_XDECREF(f);
+    rc = f1 ? PyObject_SetAttr(pred, fn_name[F_FIXES], f1) : -1;
+    Py_XDECREF(f1);
+    if ( rc < 0 )
+      goto error;
+    /* self._applied.append((T, Xv, Yv, var, g[1])) */
+    PyObject *ap = PyObject_GetAttr(pred, fn_name[F_APPLIED]);
+    PyObject *e = ap ? PyTuple_Pack(5, oT, oXv, oYv, ovar, g1) : NULL;
+    PyObject *x = NULL;
+    if ( e != NULL )
+    { PyObject *aa[2] = {ap, e};
+      x = PyObject_VectorcallMethod(fn_name[F_APPEND], aa, 2, NULL);
+    }
+    Py_XDECREF(ap);
+    Py_XDECREF(e);
+    if ( x == NULL )
+      goto error;
+    Py_DECREF(x);
+  }
+  /* FixRecord(t_detect=T, ..., gate_dist_m=g[3]): the keys in their order */
+  if ( (r = fn_r_used(&c)) == NULL || (R = PyNumber_Multiply(r, g1)) == NULL )
+    goto error;
+  { PyObject *s[4] = {NULL, NULL, NULL, NULL}, *n[4] = {NULL, NULL, NULL, NULL};
+    int ok = 1;
+    for(int i = 0; i < 4 && ok; i++)
+      ok = (s[i] = PySequence_GetItem(state, i)) != NULL && (n[i] = PySequence_GetItem(nw, i)) != NULL;
+    if ( ok )
+    { PyObject *v[16] = {oT, ot_now, oXv, oYv, s[0], s[1], n[0], n[1], s[2], s[3], n[2], n[3],
+			 R, g0, g2, g3};
+      ok = (rec = PyObject_CallNoArgs((PyObject *)rtype)) != NULL && PyDict_Check(rec);
+      for(int i = 0; i < 16 && ok; i++)
+	ok = PyDict_SetItem(rec, fn_name[F_REC0 + i], v[i]) == 0;
+      if ( rec != NULL && !PyDict_Check(rec) )
+	PyErr_SetString(PyExc_TypeError, "fix_new: the record type made no dict");
+    }
+    for(int i = 0; i < 4; i++)
+    { Py_XDECREF(s[i]);
+      Py_XDECREF(n[i]);
+    }
+    if ( !ok )
+      goto error;
+  }
+  if ( at_tick )
+  { /* a fix exactly at t_j acts on the stored record j */
+    if ( fn_set_state(a, nw) < 0 || (replay = fn_cint_replay(&c)) == NULL ||
+	 fn_replay_rest(&c, hist, j, replay) < 0 )
+      goto error;
+  } else
+  { PyObject *b = fn_item(hist, j + 1), *tb = b ? fn_item(b, R_T) : NULL, *s2 = NULL;
+    if ( tb != NULL )
+      s2 = fn_adv(&c, nw, a, oT, tb, kpsi);
+    rc = s2 ? fn_set_state(b, s2) : -1;
+    Py_XDECREF(b);
+    Py_XDECREF(tb);
+    Py_XDECREF(s2);
+    if ( rc < 0 || (replay = fn_cint_replay(&c)) == NULL ||
+	 fn_replay_rest(&c, hist, j + 1, replay) < 0 )
+      goto error;
+  }
+  res = rec;
+  rec = NULL;
+  goto out;
+rc_out:
+  if ( rc < 0 )
+    goto error;
+decline:
+  res = Py_NewRef(Py_None);
+  goto out;
+error:
+  res = NULL;
+out:
+  Py_XDECREF(hist); Py_XDECREF(last); Py_XDECREF(first); Py_XDECREF(p); Py_XDECREF(cint);
+  Py_XDECREF(jo); Py_XDECREF(a); Py_XDECREF(applied); Py_XDECREF(replay); Py_XDECREF(station);
+  Py_XDECREF(state); Py_XDECREF(kpsi); Py_XDECREF(g); Py_XDECREF(nw); Py_XDECREF(rec);
+  Py_XDECREF(o); Py_XDECREF(g0); Py_XDECREF(g1); Py_XDECREF(g2); Py_XDECREF(g3);
+  Py_XDECREF(r); Py_XDECREF(R); Py_XDECREF(ot_now);
+  Py_DECREF(d);
+  return res;
+#undef FGET
+#undef DECLINE_UNLESS
+}
+
 /* What execution/_law.c's compiled tick takes from this module (the capsule
    "execution._predictor.STEP_API"): the sizes it checks its arguments by,
    and step_record. */
@@ -1815,6 +2509,9 @@ static PyMethodDef methods[] =
   { "gate", (PyCFunction)(void(*)(void))py_gate, METH_FASTCALL,
     "gate(pred, state, T, Xv, Yv, r, station) -> (accepted, r_scale, nis, dist_m) or None: "
     "a new fix's gates with the predictor's state (execution.predictor.Predictor._gate)." },
+  { "fix_new", (PyCFunction)(void(*)(void))py_fix_new, METH_FASTCALL,
+    "fix_new(spec, pred, T, Xv, Yv, var) -> the fix's record or None: a new delayed fix "
+    "(execution.predictor.Predictor.add_fix's usual case) in one call." },
   { "find", (PyCFunction)(void(*)(void))py_find, METH_FASTCALL,
     "find(hist, T) -> j or None: the history record at or before T "
     "(execution.predictor.Predictor._index)." },

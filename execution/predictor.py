@@ -161,6 +161,7 @@ from __future__ import annotations
 
 import bisect
 import collections
+import functools
 import math
 import operator
 
@@ -1361,6 +1362,13 @@ class Predictor:
             The applied fix, or None when it was kept pending (T after the
             last tick; :meth:`step` applies it and returns its record).
         """
+        if _FIX_NEW is not None:
+            # the usual delayed fix in one compiled call (these lines and
+            # those of _replay_fix and _replay_new; None: nothing changed,
+            # the lines below run)
+            rec = _FIX_NEW(self, T, Xv, Yv, var)
+            if rec is not None:
+                return rec
         if self._engage:
             self._engage_current()
         if not self._hist:
@@ -1409,6 +1417,10 @@ class Predictor:
             out = cint.adv_state(state, rec, t0, t1, kpsi, self._grace)
             if out is not None:
                 return out
+        return self._adv_python(state, rec, t0, t1, kpsi)
+
+    def _adv_python(self, state, rec, t0, t1, kpsi):
+        """`_adv`'s lines after the compiled interval's ``adv_state``."""
         X, Y, u, v, P, cX, cY, tf, q, o1, o2, o3, o4, C, jX, jY, bu, bv, CA = state
         quiet = rec[_QT]
         w = (rec[_W1], rec[_W2], rec[_W3], rec[_W4])
@@ -1494,6 +1506,10 @@ class Predictor:
                      station and self.p.kf_station_position_only)
             if out is not None:
                 return out
+        return self._update_python(state, Xv, Yv, T, var, r_scale, station)
+
+    def _update_python(self, state, Xv, Yv, T, var=None, r_scale=1.0, station=False):
+        """`_update`'s lines after the compiled ``FIX_UPDATE``."""
         new, bias = self._update_core(state[:_C], Xv, Yv, T, var, r_scale,
                                       station, state[_BU - 1:])
         return (*new, state[_JX - 1] + new[0] - state[0],
@@ -1887,3 +1903,16 @@ class Predictor:
             t0 = hist[0][_T]
             ka = bisect.bisect_left(self._applied, (t0,))
             del self._applied[:ka]
+
+
+#: `Predictor.add_fix`'s usual delayed fix in one compiled call
+#: (`predictor_c.FIX_NEW`, its spec bound: the class, the record type, the
+#: class's own functions of the lines it makes, which it checks at each call,
+#: and predictor_c's dict, whose FIND, GATE and FIX_UPDATE it reads where the
+#: lines read them); None: the Python lines (``PHOENIX_EXEC_COMPILED=0``)
+_FIX_NEW = (functools.partial(predictor_c.FIX_NEW, (
+    Predictor, FixRecord,
+    tuple(Predictor.__dict__[n] for n in ("add_fix", "_replay_fix", "_index", "_replay_new",
+                                          "_kpsi", "_adv", "_gate", "_update", "_r_used",
+                                          "fix_var", "_replay_rest")),
+    vars(predictor_c))) if predictor_c.FIX_NEW is not None else None)

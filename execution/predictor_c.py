@@ -29,7 +29,7 @@ import struct
 import sys
 
 __all__ = ["COMPILED", "COMPILED_ENV", "KALMAN_UPDATE", "LIBRARY", "LOAD_ERROR", "NOISE_LIMITED",
-           "TRIM", "FIND", "CONSISTENCY", "FIX_UPDATE", "GATE", "STEP_API", "Interval", "noise_limited"]
+           "TRIM", "FIND", "CONSISTENCY", "FIX_UPDATE", "GATE", "FIX_NEW", "STEP_API", "Interval", "noise_limited"]
 
 #: Environment variable: ``0`` makes the predictor use the Python reference
 #: even when the compiled interval is built (the results are the same).
@@ -83,16 +83,17 @@ def _entry():
                 getattr(mod, "kalman_update", None), getattr(mod, "noise_limited", None),
                 getattr(mod, "trim", None), getattr(mod, "adv_state", None),
                 getattr(mod, "consistency", None), getattr(mod, "find", None),
-                getattr(mod, "fix_update", None), getattr(mod, "gate", None))
+                getattr(mod, "fix_update", None), getattr(mod, "gate", None),
+                getattr(mod, "fix_new", None))
     except (ImportError, AttributeError):
-        return (None,) * 12
+        return (None,) * 13
 
 
 _FN, LOAD_ERROR = _load()
 #: STEP_API: the capsule through which execution/_law.c's compiled tick makes
 #: the record step (`Interval.step`'s work); None without the library's entries
-_ADV, _STEP, _REPLAY, STEP_API, _KALMAN, _NOISE, _TRIM, _ADV_STATE, _CONS, _FIND, _FIX_UPDATE, _GATE = (
-    _entry() if _FN is not None else (None,) * 12)
+(_ADV, _STEP, _REPLAY, STEP_API, _KALMAN, _NOISE, _TRIM, _ADV_STATE, _CONS, _FIND, _FIX_UPDATE, _GATE,
+ _FIX_NEW) = _entry() if _FN is not None else (None,) * 13
 
 #: Whether `Interval` may be used: the library is built and loads, and
 #: ``PHOENIX_EXEC_COMPILED`` is not ``0``. `LOAD_ERROR` says why not, when
@@ -149,6 +150,18 @@ FIX_UPDATE = _FIX_UPDATE if COMPILED and _SUM_LEFT_TO_RIGHT else None
 #: them); None where the Python lines must run. Its consistency distance is
 #: `CONSISTENCY`'s, so None itself as that is
 GATE = _GATE if COMPILED and _SUM_LEFT_TO_RIGHT else None
+
+#: ``fix_new(spec, pred, T, Xv, Yv, var)``: `Predictor.add_fix` of the usual
+#: delayed fix (into the stored history, none applied after the record
+#: before it) in one call: the lines of add_fix, _replay_fix, _index,
+#: _replay_new, _kpsi, _adv, _gate, _update, _r_used, fix_var and
+#: _replay_rest made in C in their order, calling what they call (the
+#: compiled interval's adv_state and replay, `FIND`, `GATE`, `FIX_UPDATE`,
+#: read where the lines read them; where one answers None, the method with
+#: the rest of the lines); the fix's record, or None before anything changed
+#: where add_fix's lines must run (execution/_predictor.c says when). None
+#: itself as `GATE` is
+FIX_NEW = _FIX_NEW if COMPILED and _SUM_LEFT_TO_RIGHT else None
 
 
 def noise_limited(innov, n: int, alpha: float, threshold: float, compiled: bool = True) -> bool:
