@@ -776,6 +776,335 @@ out:
   return res;
 }
 
+/* -- The nav whole ---------------------------------------------------------
+
+   ExecutionLevel.on_nav's lines in one call when the nav is the usual one:
+   every number there, a finite float (nav_numbers), the mode one of MODES,
+   fix a bool and, with a fix, its four numbers finite floats and fix_var
+   >= 0.  The level's attributes are read and written as the lines read and
+   write them (attribute access, in their order); the watchdog's on_nav,
+   the level's _log and estimate are made here when they are the classes'
+   own functions (the spec says which), else called; the predictor's add_fix
+   is called.  NotImplemented, before anything changed, where the lines must
+   run (they raise, or take the field-by-field path). */
+
+static const char *const NA_NAMES[] =
+{ "mode", "fix", "fix_t", "fix_X", "fix_Y", "fix_var", "off", "depth", "hold", "_holding",
+  "_settle_fixes", "z_com", "depth_com", "zdot_com", "zddot_com", "watchdog", "_last_t",
+  "clock", "on_nav", "p", "current_settle_fixes", "predictor", "add_fix", "_log", "estimate",
+  "t_default", "clear", "append", "nav_stamp", "nav_wall", "frozen", "_same", "fix_log",
+  "_estimate_c", "_psi", "_r", "_depth", "fixes", "fault", "wall_fault", "_estimate_python" };
+enum
+{ NA_MODE, NA_FIX, NA_FIX_T, NA_FIX_X, NA_FIX_Y, NA_FIX_VAR, NA_OFF, NA_DEPTH, NA_HOLD,
+  NA_HOLDING, NA_SETTLE, NA_Z_COM, NA_DEPTH_COM, NA_ZDOT, NA_ZDDOT, NA_WATCHDOG, NA_LAST_T,
+  NA_CLOCK, NA_ON_NAV, NA_P, NA_SETTLE_N, NA_PREDICTOR, NA_ADD_FIX, NA_LOG, NA_ESTIMATE,
+  NA_T_DEFAULT, NA_CLEAR, NA_APPEND, NA_NAV_STAMP, NA_NAV_WALL, NA_FROZEN, NA_SAME, NA_FIX_LOG,
+  NA_ESTIMATE_C, NA_PSI, NA_R, NA_DEPTH_V, NA_FIXES, NA_FAULT, NA_WALL_FAULT, NA_ESTIMATE_PY, NA_N
+};
+static PyObject *NA[NA_N];
+static PyObject *na_zero, *na_kw_t_default;	/* 0 and ("t_default",) */
+
+static int
+na_names(void)
+{ if ( na_kw_t_default != NULL )
+    return 0;
+  for(int i = 0; i < NA_N; i++)
+  { if ( NA[i] == NULL && (NA[i] = PyUnicode_InternFromString(NA_NAMES[i])) == NULL )
+      return -1;
+  }
+  if ( na_zero == NULL && (na_zero = PyLong_FromLong(0)) == NULL )
+    return -1;
+  return (na_kw_t_default = PyTuple_Pack(1, NA[NA_T_DEFAULT])) == NULL ? -1 : 0;
+}
+
+/* obj's method `name` is the class's function `fn`, not replaced on the
+   instance: 1, 0, -1 error */
+static int
+na_own(PyObject *obj, int name, PyObject *fn)
+{ if ( _PyType_Lookup(Py_TYPE(obj), NA[name]) != fn )
+    return 0;
+  PyObject **dp = _PyObject_GetDictPtr(obj);
+  if ( dp == NULL || *dp == NULL )
+    return 1;
+  PyObject *o = PyDict_GetItemWithError(*dp, NA[name]);
+  return o != NULL ? 0 : PyErr_Occurred() ? -1 : 1;
+}
+
+/* obj.name = v: 0 or -1 */
+static inline int
+na_set(PyObject *obj, int name, PyObject *v)
+{ return PyObject_SetAttr(obj, NA[name], v);
+}
+
+/* obj.name(args) (nargs after obj): a new reference or NULL */
+static PyObject *
+na_call(PyObject *obj, int name, PyObject **argv, size_t n)
+{ PyObject *a[5];
+  a[0] = obj;
+  for(size_t i = 0; i < n; i++)
+    a[i + 1] = argv[i];
+  return PyObject_VectorcallMethod(NA[name], a, n + 1, NULL);
+}
+
+/* Watchdog.on_nav(t_sensors_last, wall_s, mode) on wd: its lines when it is
+   the class's own (fn), else the method called; 0 or -1 */
+static int
+na_watchdog(PyObject *wd, PyObject *fn, PyObject *last_t, PyObject *now, PyObject *mode)
+{ int own = na_own(wd, NA_ON_NAV, fn);
+  if ( own < 0 )
+    return -1;
+  if ( !own )
+  { PyObject *a[3] = {last_t, now, mode};
+    PyObject *r = na_call(wd, NA_ON_NAV, a, 3);
+    Py_XDECREF(r);
+    return r == NULL ? -1 : 0;
+  }
+  if ( na_set(wd, NA_NAV_STAMP, last_t) < 0 || na_set(wd, NA_NAV_WALL, now) < 0 )
+    return -1;
+  int off = PyObject_RichCompareBool(mode, NA[NA_OFF], Py_EQ);
+  if ( off < 0 )
+    return -1;
+  if ( off && (na_set(wd, NA_FROZEN, Py_False) < 0 || na_set(wd, NA_SAME, na_zero) < 0) )
+    return -1;
+  return 0;
+}
+
+/* ExecutionLevel._log(rec) on level: its lines when it is the class's own
+   (fn) and the record's keys are FIX_FIELDS in order (fields), else the
+   method called; 0 or -1 */
+static int
+na_log(PyObject *level, PyObject *fn, PyObject *fields, PyObject *rec)
+{ int own = na_own(level, NA_LOG, fn);
+  if ( own < 0 )
+    return -1;
+  if ( own )				/* tuple(rec) == FIX_FIELDS, for a dict of dict's iteration */
+  { own = PyDict_Check(rec) && Py_TYPE(rec)->tp_iter == PyDict_Type.tp_iter &&
+	  PyTuple_CheckExact(fields) && PyDict_GET_SIZE(rec) == PyTuple_GET_SIZE(fields);
+    Py_ssize_t pos = 0, i = 0;
+    PyObject *k, *v;
+    while ( own && PyDict_Next(rec, &pos, &k, &v) )
+    { PyObject *f = PyTuple_GET_ITEM(fields, i++);
+      own = PyUnicode_CheckExact(k) && PyUnicode_CheckExact(f) && PyUnicode_Compare(k, f) == 0;
+    }
+  }
+  if ( !own )
+  { PyObject *r = na_call(level, NA_LOG, &rec, 1);
+    Py_XDECREF(r);
+    return r == NULL ? -1 : 0;
+  }
+  PyObject *fl = PyObject_GetAttr(level, NA[NA_FIX_LOG]);
+  if ( fl == NULL )
+    return -1;
+  int rc = 0;
+  if ( fl != Py_None )
+  { PyObject *row = PyDict_New(), *r = NULL;	/* dict(rec) */
+    if ( row != NULL && PyDict_Merge(row, rec, 1) == 0 )
+      r = PyObject_CallOneArg(fl, row);
+    rc = r == NULL ? -1 : 0;
+    Py_XDECREF(r);
+    Py_XDECREF(row);
+  }
+  Py_DECREF(fl);
+  return rc;
+}
+
+/* ExecutionLevel.estimate(t_default=t) on level: its compiled call
+   (self._estimate_c(self._last_t, self._psi, self._r, self._depth,
+   self.predictor.fixes, self.fault, self.watchdog.wall_fault)) when the
+   method is the class's own (fn) and that answers, where it answers None
+   the method _estimate_python (the lines after it), else the method called;
+   a new reference or NULL */
+static PyObject *
+na_estimate(PyObject *level, PyObject *fn, PyObject *t)
+{ int own = na_own(level, NA_ESTIMATE, fn);
+  if ( own < 0 )
+    return NULL;
+  if ( own )
+  { PyObject *ec = PyObject_GetAttr(level, NA[NA_ESTIMATE_C]), *est = NULL;
+    if ( ec == NULL )
+      return NULL;
+    if ( ec != Py_None )
+    { PyObject *a[7] = {NULL};
+      static const int from[4] = {NA_LAST_T, NA_PSI, NA_R, NA_DEPTH_V};
+      int ok = 1;
+      for(int i = 0; i < 4 && ok; i++)
+	ok = (a[i] = PyObject_GetAttr(level, NA[from[i]])) != NULL;
+      PyObject *pred = ok ? PyObject_GetAttr(level, NA[NA_PREDICTOR]) : NULL;
+      ok = pred != NULL && (a[4] = PyObject_GetAttr(pred, NA[NA_FIXES])) != NULL &&
+	   (a[5] = PyObject_GetAttr(level, NA[NA_FAULT])) != NULL;
+      PyObject *wd = ok ? PyObject_GetAttr(level, NA[NA_WATCHDOG]) : NULL;
+      ok = wd != NULL && (a[6] = PyObject_GetAttr(wd, NA[NA_WALL_FAULT])) != NULL;
+      if ( ok )
+	est = PyObject_Vectorcall(ec, a, 7, NULL);
+      Py_XDECREF(pred);
+      Py_XDECREF(wd);
+      for(int i = 0; i < 7; i++)
+	Py_XDECREF(a[i]);
+      Py_DECREF(ec);
+      if ( !ok || est == NULL )
+	return NULL;
+      if ( est != Py_None )
+	return est;
+      Py_DECREF(est);
+    } else
+      Py_DECREF(ec);
+  }
+  PyObject *a[2] = {level, t};
+  if ( own )				/* the compiled call declined: the lines after it */
+    return PyObject_VectorcallMethod(NA[NA_ESTIMATE_PY], a, 2, NULL);
+  return PyObject_VectorcallMethod(NA[NA_ESTIMATE], a, 1, na_kw_t_default);
+}
+
+/* nav_apply(spec, level, msg, reply) -> the estimate (reply true), None, or
+   NotImplemented (nothing done: the Python lines run).  spec: (Watchdog.
+   on_nav, ExecutionLevel._log, ExecutionLevel.estimate, FIX_FIELDS). */
+static PyObject *
+nav_apply(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 4 || !PyTuple_CheckExact(args[0]) || PyTuple_GET_SIZE(args[0]) != 4 )
+  { PyErr_SetString(PyExc_TypeError, "nav_apply(spec, level, msg, reply): spec a 4-tuple");
+    return NULL;
+  }
+  if ( na_names() < 0 )
+    return NULL;
+  PyObject *spec = args[0], *level = args[1], *msg = args[2], *reply = args[3];
+  PyObject *mode = NULL, *vals = NULL, *fix = NULL, *fv[4] = {NULL, NULL, NULL, NULL};
+  PyObject *res = NULL, *o = NULL, *o2 = NULL;
+  int rc;
+  if ( !PyDict_CheckExact(msg) )
+    Py_RETURN_NOTIMPLEMENTED;
+  /* mode = msg.get("mode"), one of MODES */
+  if ( (mode = Py_XNewRef(PyDict_GetItemWithError(msg, NA[NA_MODE]))) == NULL )
+  { if ( PyErr_Occurred() )
+      return NULL;
+    Py_RETURN_NOTIMPLEMENTED;
+  }
+  if ( !PyUnicode_CheckExact(mode) ||
+       !(PyUnicode_Compare(mode, NA[NA_OFF]) == 0 || PyUnicode_Compare(mode, NA[NA_DEPTH]) == 0 ||
+	 PyUnicode_Compare(mode, NA[NA_HOLD]) == 0) )
+    goto decline;
+  if ( (vals = nav_numbers(NULL, msg)) == NULL )
+    goto error;
+  if ( vals == Py_None )
+    goto decline;
+  /* fix = msg.get("fix", False), a bool; its four numbers finite floats, fix_var >= 0 */
+  if ( (fix = Py_XNewRef(PyDict_GetItemWithError(msg, NA[NA_FIX]))) == NULL )
+  { if ( PyErr_Occurred() )
+      goto error;
+    fix = Py_NewRef(Py_False);
+  }
+  if ( !PyBool_Check(fix) )
+    goto decline;
+  if ( fix == Py_True )
+  { for(int i = 0; i < 4; i++)
+    { if ( (fv[i] = Py_XNewRef(PyDict_GetItemWithError(msg, NA[NA_FIX_T + i]))) == NULL )
+      { if ( PyErr_Occurred() )
+	  goto error;
+	goto decline;
+      }
+      if ( !PyFloat_CheckExact(fv[i]) || !isfinite(PyFloat_AS_DOUBLE(fv[i])) )
+	goto decline;
+    }
+    if ( PyFloat_AS_DOUBLE(fv[3]) < 0.0 )
+      goto decline;
+  }
+  PyObject *t = PyTuple_GET_ITEM(vals, 0), *z_com = PyTuple_GET_ITEM(vals, 1);	/* held by vals */
+
+  /* from here on the lines' changes, in their order */
+  if ( (o = PyObject_GetAttr(level, NA[NA_MODE])) == NULL )
+    goto error;
+  int ne = PyObject_RichCompareBool(mode, o, Py_NE);
+  Py_CLEAR(o);
+  if ( ne == 0 )
+  { if ( (o = PyObject_GetAttr(level, NA[NA_Z_COM])) == NULL )
+      goto error;
+    ne = PyObject_RichCompareBool(z_com, o, Py_NE);
+    Py_CLEAR(o);
+  }
+  if ( ne < 0 )
+    goto error;
+  if ( ne )
+  { if ( na_set(level, NA_HOLDING, Py_False) < 0 ||
+	 (o = PyObject_GetAttr(level, NA[NA_SETTLE])) == NULL ||
+	 (o2 = na_call(o, NA_CLEAR, NULL, 0)) == NULL )
+      goto error;
+    Py_CLEAR(o);
+    Py_CLEAR(o2);
+  }
+  if ( na_set(level, NA_MODE, mode) < 0 || na_set(level, NA_Z_COM, z_com) < 0 ||
+       na_set(level, NA_DEPTH_COM, PyTuple_GET_ITEM(vals, 2)) < 0 ||
+       na_set(level, NA_ZDOT, PyTuple_GET_ITEM(vals, 3)) < 0 ||
+       na_set(level, NA_ZDDOT, PyTuple_GET_ITEM(vals, 4)) < 0 )
+    goto error;
+  /* self.watchdog.on_nav(self._last_t, self.clock(), mode) */
+  { PyObject *wd = PyObject_GetAttr(level, NA[NA_WATCHDOG]), *lt = NULL, *clock = NULL, *now = NULL;
+    rc = -1;
+    if ( wd != NULL && (lt = PyObject_GetAttr(level, NA[NA_LAST_T])) != NULL &&
+	 (clock = PyObject_GetAttr(level, NA[NA_CLOCK])) != NULL &&
+	 (now = PyObject_CallNoArgs(clock)) != NULL )
+      rc = na_watchdog(wd, PyTuple_GET_ITEM(spec, 0), lt, now, mode);
+    Py_XDECREF(wd);
+    Py_XDECREF(lt);
+    Py_XDECREF(clock);
+    Py_XDECREF(now);
+    if ( rc < 0 )
+      goto error;
+  }
+  if ( fix == Py_True )
+  { /* self._settle_fixes.append((T, Xv, Yv)); del self._settle_fixes[:-self.p.current_settle_fixes] */
+    PyObject *tup = PyTuple_Pack(3, fv[0], fv[1], fv[2]);
+    if ( tup == NULL || (o = PyObject_GetAttr(level, NA[NA_SETTLE])) == NULL ||
+	 (o2 = na_call(o, NA_APPEND, &tup, 1)) == NULL )
+    { Py_XDECREF(tup);
+      goto error;
+    }
+    Py_DECREF(tup);
+    Py_CLEAR(o);
+    Py_CLEAR(o2);
+    { PyObject *sf = PyObject_GetAttr(level, NA[NA_SETTLE]), *p = NULL, *n = NULL, *neg = NULL, *sl = NULL;
+      rc = -1;
+      if ( sf != NULL && (p = PyObject_GetAttr(level, NA[NA_P])) != NULL &&
+	   (n = PyObject_GetAttr(p, NA[NA_SETTLE_N])) != NULL && (neg = PyNumber_Negative(n)) != NULL &&
+	   (sl = PySlice_New(NULL, neg, NULL)) != NULL )
+	rc = PyObject_DelItem(sf, sl);
+      Py_XDECREF(sf);
+      Py_XDECREF(p);
+      Py_XDECREF(n);
+      Py_XDECREF(neg);
+      Py_XDECREF(sl);
+      if ( rc < 0 )
+	goto error;
+    }
+    /* rec = self.predictor.add_fix(T, Xv, Yv, Rv); if rec is not None: self._log(rec) */
+    if ( (o = PyObject_GetAttr(level, NA[NA_PREDICTOR])) == NULL ||
+	 (o2 = na_call(o, NA_ADD_FIX, fv, 4)) == NULL )
+      goto error;
+    Py_CLEAR(o);
+    if ( o2 != Py_None && na_log(level, PyTuple_GET_ITEM(spec, 1), PyTuple_GET_ITEM(spec, 3), o2) < 0 )
+      goto error;
+    Py_CLEAR(o2);
+  }
+  /* self.estimate(t_default=t) if reply else None */
+  if ( (rc = PyObject_IsTrue(reply)) < 0 )
+    goto error;
+  res = rc ? na_estimate(level, PyTuple_GET_ITEM(spec, 2), t) : Py_NewRef(Py_None);
+  goto out;
+decline:
+  res = Py_NewRef(Py_NotImplemented);
+  goto out;
+error:
+  res = NULL;
+out:
+  Py_XDECREF(mode);
+  Py_XDECREF(vals);
+  Py_XDECREF(fix);
+  for(int i = 0; i < 4; i++)
+    Py_XDECREF(fv[i]);
+  Py_XDECREF(o);
+  Py_XDECREF(o2);
+  return res;
+}
+
 /* -- The estimate reply --------------------------------------------------
 
    ExecutionLevel.estimate's dict (the ``estimate`` message's fields) made
@@ -1046,6 +1375,9 @@ static PyMethodDef methods[] =
   { "settled", (PyCFunction)(void(*)(void))settled, METH_FASTCALL,
     "settled(spec, t) -> bool: ExecutionLevel._settled(t) as sensors_tick makes it, spec (method, "
     "fixes, current_settle_fixes, window_s, spread_m) or (method,)." },
+  { "nav_apply", (PyCFunction)(void(*)(void))nav_apply, METH_FASTCALL,
+    "nav_apply(spec, level, msg, reply) -> the estimate, None, or NotImplemented: the usual nav "
+    "whole (ExecutionLevel.on_nav)." },
   { "nav_numbers", (PyCFunction)nav_numbers, METH_O,
     "nav_numbers(msg) -> (t, z_com, depth_com, zdot_com, zddot_com) or None: a nav's numbers "
     "when all are there, floats and finite (ExecutionLevel.on_nav)." },
