@@ -818,16 +818,18 @@ na_names(void)
 }
 
 /* obj's method `name` is the class's function `fn`, not replaced on the
-   instance: 1, 0, -1 error */
+   instance (obj.name is fn bound to obj; read as an attribute, so that an
+   instance's inline attribute values stay as they are): 1, 0, -1 error */
 static int
 na_own(PyObject *obj, int name, PyObject *fn)
 { if ( _PyType_Lookup(Py_TYPE(obj), NA[name]) != fn )
     return 0;
-  PyObject **dp = _PyObject_GetDictPtr(obj);
-  if ( dp == NULL || *dp == NULL )
-    return 1;
-  PyObject *o = PyDict_GetItemWithError(*dp, NA[name]);
-  return o != NULL ? 0 : PyErr_Occurred() ? -1 : 1;
+  PyObject *m = PyObject_GetAttr(obj, NA[name]);
+  if ( m == NULL )
+    return -1;
+  int own = PyMethod_Check(m) && PyMethod_GET_FUNCTION(m) == fn && PyMethod_GET_SELF(m) == obj;
+  Py_DECREF(m);
+  return own;
 }
 
 /* obj.name = v: 0 or -1 */
