@@ -38,16 +38,15 @@ import struct
 
 from execution import allocation, depth as depth_mod, lag as lag_mod, predictor_c, sliding_mode
 
-__all__ = ["COMPILED", "LawConstants", "estimate_reply", "nav_apply", "nav_numbers", "sensors_usual",
-           "tick", "tick_python"]
+__all__ = ["COMPILED", "LawConstants", "estimate_reply", "nav_numbers", "sensors_usual", "tick",
+           "tick_python"]
 
 try:
     from execution._law import (estimate_reply as _estimate_reply, nav_numbers as _nav_numbers,
                                 sensors_tick as _sensors_tick, sensors_usual as _sensors_usual,
-                                tick as _tick_compiled, nav_apply as _nav_apply)
+                                tick as _tick_compiled)
 except ImportError:          # not built (``make lib``): the Python reference
     _tick_compiled = _sensors_tick = _estimate_reply = _nav_numbers = _sensors_usual = None
-    _nav_apply = None
 
 #: Whether `tick` may use execution/_law.c (built, and ``PHOENIX_EXEC_COMPILED``
 #: is not ``0``).
@@ -64,11 +63,6 @@ nav_numbers = _nav_numbers if COMPILED else None
 #: (`execution.level.ExecutionLevel.on_sensors`, the watchdog's check
 #: included; its arguments in execution/_law.c), or None where `COMPILED` is not
 sensors_usual = _sensors_usual if COMPILED else None
-#: ``nav_apply(spec, level, msg, reply)``: the level's whole ``on_nav`` of a
-#: usual nav (`execution.level.ExecutionLevel.on_nav`; NotImplemented where
-#: its lines must run, execution/_law.c says when), or None where `COMPILED`
-#: is not
-nav_apply = _nav_apply if COMPILED else None
 estimate_reply = (functools.partial(_estimate_reply, predictor_c.STEP_API)
                   if COMPILED and predictor_c.STEP_API is not None else None)
 

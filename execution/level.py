@@ -225,13 +225,6 @@ class ExecutionLevel:
         # sensors_usual: the lines of on_sensors and of the watchdog's check
         # around the compiled tick `_tick_c`), the watchdog's limits bound as
         # doubles where that changes no comparison; None: the Python lines
-        # the whole usual on_nav in one compiled call (execution/_law.c
-        # nav_apply), with the functions whose lines it makes when they are
-        # the ones called (the watchdog's on_nav, _log, estimate); None: the
-        # Python lines
-        self._nav_c = (functools.partial(law.nav_apply, (Watchdog.on_nav, ExecutionLevel._log,
-                                                         ExecutionLevel.estimate, FIX_FIELDS))
-                       if law.nav_apply is not None else None)
         wl = (params.nav_timeout_s, params.gyro_frozen_min_yaw_Nm, params.gyro_frozen_ticks)
         self._sensors_c = (functools.partial(law.sensors_usual, struct.pack("<3d", *map(float, wl)))
                            if law.sensors_usual is not None and self._tick_c is not None
@@ -252,12 +245,6 @@ class ExecutionLevel:
         ExecutionInputError
             A field is missing or malformed (named in ``.field``).
         """
-        if self._nav_c is not None:
-            # the usual nav, whole, in one compiled call (NotImplemented:
-            # nothing done, the lines below run)
-            out = self._nav_c(self, msg, reply)
-            if out is not NotImplemented:
-                return out
         if not isinstance(msg, dict):
             raise ExecutionInputError("nav must be a dict")
         mode = msg.get("mode")
@@ -522,10 +509,6 @@ class ExecutionLevel:
                                    self.predictor.fixes, self.fault, self.watchdog.wall_fault)
             if est is not None:
                 return est
-        return self._estimate_python(t_default)
-
-    def _estimate_python(self, t_default=0.0):
-        """`estimate`'s lines after its compiled call."""
         X, Y, u, v = self.predictor.estimate()
         started = self._last_t is not None
         return {

@@ -140,7 +140,7 @@ def test_levels_fix_logs_are_the_python_ones(monkeypatch):
     c = lv[2]
     c._law.k = c._law.compiled = None
     c.predictor._cint = None
-    c._tick_c = c._estimate_c = c._sensors_c = c._nav_c = None
+    c._tick_c = c._estimate_c = c._sensors_c = None
     rng = random.Random(9)
     psi = 0.3
     for k in range(1, 2000):
@@ -287,7 +287,6 @@ def test_no_references_are_left_behind():
     gc.collect()
 
 
-@pytest.mark.process
 def test_the_five_pose_playback_takes_it():
     """The five_pose seed-1 playback (engine.scripted, no SWI-Prolog) with
     fix_new and with PHOENIX_EXEC_COMPILED=0: the same fixes.csv, and fix_new
@@ -303,95 +302,3 @@ def test_the_five_pose_playback_takes_it():
         with open(os.path.join(run_dir, "fixes.csv"), encoding="utf-8") as fh:
             texts.append(fh.read())
     assert texts[0] == texts[1] and texts[0].count("\n") > 30
-
-
-def level_state(lvl):
-    """What ExecutionLevel.on_nav writes, as exact bits."""
-    wd = lvl.watchdog
-    return float_bytes((lvl.mode, lvl.z_com, lvl.depth_com, lvl.zdot_com, lvl.zddot_com,
-                        lvl._holding, list(lvl._settle_fixes), wd.nav_stamp, wd.nav_wall,
-                        wd.frozen, wd._same, lvl.predictor.fixes))
-
-
-def nav_outcome(lvl, msg, reply):
-    try:
-        out = lvl.on_nav(msg, reply=reply)
-        return ("ok", None if out is None else float_bytes(list(out.items())))
-    except Exception as exc:           # noqa: BLE001 - the same error from both is the test
-        return ("error", type(exc).__name__, str(exc), getattr(exc, "field", None))
-
-
-def test_the_compiled_nav_is_the_python_lines():
-    """ExecutionLevel.on_nav through execution/_law.c nav_apply and through
-    its Python lines (``_nav_c`` None), 3 000 random navs: usual ones with
-    and without a fix, replies or not, mode and set-point changes, and
-    malformed ones (a missing, non-float, non-finite field, a bad mode, a
-    fix that is not a bool, a negative fix_var, an int field, a dict
-    subclass): the same replies, errors, level and watchdog state and fix
-    logs; nav_apply made the usual ones."""
-    logs = ([], [])
-    a, b = (ExecutionLevel(GATED, fix_log=logs[i].append, clock=lambda: 0.5) for i in range(2))
-    b._nav_c = None
-    made = [0]
-    fn = a._nav_c
-
-    def counted(*args):
-        out = fn(*args)
-        made[0] += out is not NotImplemented
-        return out
-    a._nav_c = counted
-    rng = random.Random(21)
-    psi = 0.2
-    for k in range(1, 3000):
-        t = round(0.1 * k, 10)
-        psi += rng.uniform(-0.02, 0.02)
-        nav = {"type": "nav", "seq": k, "t": t, "mode": rng.choice(["hold"] * 8 + ["depth", "off"]),
-               "X_com": rng.choice([1.0, 1.0, 1.5]), "Y_com": -0.5, "psi_com": 0.4,
-               "depth_com": 0.4, "Xdot_com": 0.0, "Ydot_com": 0.0, "psidot_com": 0.0,
-               "Xddot_com": 0.0, "Yddot_com": 0.0, "psiddot_com": 0.0, "fix": False}
-        if k > 3 and k % 3 == 0:
-            nav.update(fix=True, fix_t=round(t - 0.1 * rng.choice([0, 1, 2]), 10),
-                       fix_X=rng.gauss(1.0, 0.05), fix_Y=rng.gauss(-0.5, 0.05),
-                       fix_var=rng.choice([1e-3, 0.0]))
-        if rng.random() < 0.15:
-            key = rng.choice(["t", "mode", "X_com", "depth_com", "psiddot_com", "fix", "fix_t",
-                              "fix_var", "fix_X"])
-            nav[key] = rng.choice([None, "1", math.nan, math.inf, 1, True, -1e-3, "hover"])
-        if rng.random() < 0.02:
-            del nav[rng.choice(["t", "mode", "X_com", "fix"])]
-        reply = rng.random() < 0.5
-        msgs = (dict(nav), dict(nav))
-        if rng.random() < 0.02:
-            class Sub(dict):
-                pass
-            msgs = (Sub(nav), Sub(nav))
-        got = [nav_outcome(lvl, m, reply) for lvl, m in zip((a, b), msgs)]
-        assert got[0] == got[1], (k, nav, got)
-        assert level_state(a) == level_state(b), k
-        s = {"t": t, "psi": psi, "r": 0.0, "depth": 0.4}
-        assert float_bytes(list(a.on_sensors(dict(s)).items())) == \
-            float_bytes(list(b.on_sensors(dict(s)).items())), k
-    assert float_bytes(logs[0]) == float_bytes(logs[1]) and len(logs[0]) > 300
-    assert made[0] > 2000, made
-
-
-def test_the_compiled_nav_calls_what_is_replaced():
-    """A watchdog whose on_nav, and a level whose _log and estimate, are
-    replaced on the instance: nav_apply calls them (the lines' calls), as
-    the Python lines do."""
-    seen = []
-    a, b = ExecutionLevel(DEFAULT, clock=lambda: 0.5), ExecutionLevel(DEFAULT, clock=lambda: 0.5)
-    b._nav_c = None
-    for lvl in (a, b):
-        tag = "a" if lvl is a else "b"
-        lvl.watchdog.on_nav = lambda *args, tag=tag: seen.append((tag, "wd") + args)
-        lvl._log = lambda rec, tag=tag: seen.append((tag, "log", rec["t_detect"]))
-        lvl.estimate = lambda t_default=0.0, tag=tag: seen.append((tag, "est", t_default)) or {}
-        lvl.on_sensors({"t": 0.1, "psi": 0.0, "r": 0.0, "depth": 0.4})
-        lvl.on_sensors({"t": 0.2, "psi": 0.0, "r": 0.0, "depth": 0.4})
-    nav = {"t": 0.2, "mode": "off", "X_com": 0.0, "Y_com": 0.0, "psi_com": 0.0, "depth_com": 0.4,
-           "fix": True, "fix_t": 0.1, "fix_X": 0.0, "fix_Y": 0.0, "fix_var": 1e-3}
-    assert a.on_nav(dict(nav)) == b.on_nav(dict(nav)) == {}
-    ours = [x[1:] for x in seen if x[0] == "a"]
-    theirs = [x[1:] for x in seen if x[0] == "b"]
-    assert ours == theirs and [x[0] for x in ours] == ["wd", "log", "est"]
