@@ -1,7 +1,7 @@
 /* Small helpers shared by the project's CPython extensions (sim/_world.c,
    sim/_ringtick.c, execution/_law.c, execution/_predictor.c, tactical/_tact.c,
    tactical/_fit.c, engine/_fused.c and engine/_held.c): one home for the
-   number conversion, the angle wrap, the small sort, an attribute's
+   number conversion, the angle wrap, the small sort, the interning of a table of names, an attribute's
    identity check and the cost clocks that they need, so that all of them do them as the Python
    code does.  Include after <Python.h> and <math.h>; everything here is
    static inline. */
@@ -10,6 +10,17 @@
 #define PHOENIX_CAPI_H
 
 #define PHX_TWO_PI (2.0 * M_PI)
+
+/* The n names interned into out[0..n-1] (those not yet made): 0, or -1
+   with the error set (the ones made stay, a later call makes the rest). */
+static inline int
+phx_intern_names(const char *const *names, int n, PyObject **out)
+{ for(int i = 0; i < n; i++)
+  { if ( out[i] == NULL && (out[i] = PyUnicode_InternFromString(names[i])) == NULL )
+      return -1;
+  }
+  return 0;
+}
 
 /* obj.name is the object `want` (0 / 1; -1 with an error) */
 static inline int

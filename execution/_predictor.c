@@ -1384,10 +1384,8 @@ static int
 gate_names(void)
 { if ( gate_fsum != NULL )
     return 0;
-  for(int i = 0; i < G_NNAMES; i++)
-  { if ( gate_name[i] == NULL && (gate_name[i] = PyUnicode_InternFromString(GATE_NAME[i])) == NULL )
-      return -1;
-  }
+  if ( phx_intern_names(GATE_NAME, G_NNAMES, gate_name) < 0 )
+    return -1;
   if ( gate_zero == NULL && (gate_zero = PyLong_FromLong(0)) == NULL )
     return -1;
   PyObject *math = PyImport_ImportModule("math");
@@ -1806,10 +1804,8 @@ static int
 fn_names(void)
 { if ( fn_inf != NULL )
     return 0;
-  for(int i = 0; i < F_NNAMES; i++)
-  { if ( fn_name[i] == NULL && (fn_name[i] = PyUnicode_InternFromString(FN_NAME[i])) == NULL )
-      return -1;
-  }
+  if ( phx_intern_names(FN_NAME, F_NNAMES, fn_name) < 0 )
+    return -1;
   if ( fn_one == NULL && (fn_one = PyLong_FromLong(1)) == NULL )
     return -1;
   return (fn_inf = PyFloat_FromDouble(INFINITY)) == NULL ? -1 : 0;
