@@ -4,6 +4,7 @@
             stop_peer/1,              % +Peer
             with_peer/3,              % +Args, -Endpoint, :Goal
             fd_count/1,               % -N
+            fd_count_settled/4,       % +Fd0, +Slack, +TimeoutS, -Fd1
             vm_rss_kb/1,              % -KB
             within/2                  % +Seconds, :Goal
           ]).
@@ -66,6 +67,30 @@ fd_count(N) :-
     directory_files('/proc/self/fd', Es),
     exclude([E]>>memberchk(E, ['.', '..']), Es, Fds),
     length(Fds, N).
+
+%!  fd_count_settled(+Fd0, +Slack, +TimeoutS, -Fd1) is det.
+%
+%   Fd1 is this process's open descriptor count once it is below Fd0 +
+%   Slack, looked at every 50 ms; or the last count when TimeoutS seconds
+%   have passed first.  Descriptors of sockets that were closed or
+%   collected go away when libzmq's reaper thread gets to them, which on a
+%   loaded machine may take longer than any fixed sleep: a leak shows as a
+%   count that never settles.
+fd_count_settled(Fd0, Slack, TimeoutS, Fd1) :-
+    get_time(T0),
+    Deadline is T0 + TimeoutS,
+    fd_settle_(Fd0, Slack, Deadline, Fd1).
+
+fd_settle_(Fd0, Slack, Deadline, Fd1) :-
+    fd_count(N),
+    (   N - Fd0 < Slack
+    ->  Fd1 = N
+    ;   get_time(Now),
+        Now >= Deadline
+    ->  Fd1 = N
+    ;   sleep(0.05),
+        fd_settle_(Fd0, Slack, Deadline, Fd1)
+    ).
 
 %!  vm_rss_kb(-KB) is det.
 %

@@ -254,10 +254,9 @@ test(gc_of_unclosed_sockets_does_not_block_or_leak) :-
       within(60, ( forall(between(1, 300, _), make_garbage_socket(Ep)),
                    garbage_collect, garbage_collect_atoms,
                    garbage_collect, garbage_collect_atoms ))),
-    sleep(0.2),
-    fd_count(Fd1),
     % each open socket holds at least one fd (its mailbox); 300 leaked
-    % sockets would show as >= 300 extra descriptors
+    % sockets would show as >= 300 extra descriptors, however long we wait
+    fd_count_settled(Fd0, 30, 20, Fd1),
     assertion(Fd1 - Fd0 < 30).
 
 test(gc_of_unclosed_context) :-
@@ -268,8 +267,7 @@ test(gc_of_unclosed_context) :-
                  garbage_collect, garbage_collect_atoms )),
     sleep(0.5),
     garbage_collect_atoms,
-    sleep(0.2),
-    fd_count(Fd1),
+    fd_count_settled(Fd0, 30, 20, Fd1),
     assertion(Fd1 - Fd0 < 30).
 
 test(version) :-
