@@ -14,7 +14,11 @@
           tactical.relpos._fit_core_python: the Gauss-Newton fit of the
           vehicle's position at T to a segment's pixels (eqs 19-20 applied
           to every pixel), with the edge bearing's term and the rejection of
-          outlying pixels;
+          outlying pixels (each model range computed once per point: a
+          range the line search found at its accepted trial point is the
+          next iteration's, and the trial points' cost needs no
+          derivatives); fit_cost(pix, X, Y, half_beam, r_cyl, bearing)
+          gives that cost for the tests;
       edge_walk(raw, k, step, r_seg, dr, r_max, beyond)
           tactical.relpos._edge_python: one side of the edge bearing's
           bracket, the walk through a pass's raw pings;
@@ -159,31 +163,60 @@ ang(const Fit *f, double x, double y)
 { return phx_atan2(-(y + f->hoy), -(x + f->hox));
 }
 
-/* the normal equations, the range SSR and the cost at (X, Y) over the
-   pixels use[0..nuse); 0, or DECLINE */
+/* What terms() and cost() know of one pixel at the fit's current point:
+   the model range (rc: -1 not yet known, else model_range's 0 or 1 with
+   rho) and its two shifted ranges (drc: -1 not yet known, 0 both are
+   ranges rx, ry, 1 one of them is the Python's None). Each value is the
+   one model_range gives for the very same arguments, so taking it from
+   here instead of computing it again keeps every bit. */
+typedef struct
+{ signed char rc, drc;
+  double rho, rx, ry;
+} Known;
+
+/* the model range of pixel p at (X, Y) into k (when not yet known);
+   model_range's 0, 1 or DECLINE */
 static int
-terms(const Fit *f, double X, double Y, const Py_ssize_t *use, Py_ssize_t nuse, Terms *t)
+known_rho(const Fit *f, const Pixel *p, double X, double Y, Known *k)
+{ if ( k->rc < 0 )
+  { int rc = model_range(X + p->ox, Y + p->oy, p->a, f->hb, f->r_cyl, &k->rho);
+    if ( rc == DECLINE )
+      return DECLINE;
+    k->rc = (signed char)rc;
+  }
+  return k->rc;
+}
+
+/* the normal equations, the range SSR and the cost at (X, Y), the current
+   point, over the pixels use[0..nuse) (relpos: terms); know[] holds what
+   is known of each pixel there and gets what is computed; 0, or DECLINE */
+static int
+terms(const Fit *f, double X, double Y, const Py_ssize_t *use, Py_ssize_t nuse, Known *know, Terms *t)
 { double jtj00 = 0.0, jtj01 = 0.0, jtj11 = 0.0, jtr0 = 0.0, jtr1 = 0.0, ssr = 0.0;
   Py_ssize_t used = 0;
   const double h = FD_STEP;
   for(Py_ssize_t i = 0; i < nuse; i++)
   { const Pixel *p = &f->pix[use[i]];
-    double rho, rx, ry;
-    int rc = model_range(X + p->ox, Y + p->oy, p->a, f->hb, f->r_cyl, &rho);
+    Known *k = &know[use[i]];
+    int rc = known_rho(f, p, X, Y, k);
     if ( rc == DECLINE )
       return DECLINE;
     if ( rc == 1 )
       continue;
-    int rcx = model_range(X + h + p->ox, Y + p->oy, p->a, f->hb, f->r_cyl, &rx);
-    if ( rcx == DECLINE )
-      return DECLINE;
-    int rcy = model_range(X + p->ox, Y + h + p->oy, p->a, f->hb, f->r_cyl, &ry);
-    if ( rcy == DECLINE )
-      return DECLINE;
-    if ( rcx == 1 || rcy == 1 )
+    if ( k->drc < 0 )
+    { int rcx = model_range(X + h + p->ox, Y + p->oy, p->a, f->hb, f->r_cyl, &k->rx);
+      if ( rcx == DECLINE )
+	return DECLINE;
+      int rcy = model_range(X + p->ox, Y + h + p->oy, p->a, f->hb, f->r_cyl, &k->ry);
+      if ( rcy == DECLINE )
+	return DECLINE;
+      k->drc = (signed char)(rcx == 1 || rcy == 1);
+    }
+    if ( k->drc )
       continue;
+    double rho = k->rho;
     double res = p->r - rho;
-    double gx = (rx - rho) / h, gy = (ry - rho) / h;
+    double gx = (k->rx - rho) / h, gy = (k->ry - rho) / h;
     jtj00 += gx * gx;
     jtj01 += gx * gy;
     jtj11 += gy * gy;
@@ -214,22 +247,69 @@ terms(const Fit *f, double X, double Y, const Py_ssize_t *use, Py_ssize_t nuse, 
   return 0;
 }
 
+/* terms()'s cost alone at a trial point (X, Y) of the line search, the
+   same bits: a pixel counts when its range and both shifted ranges are
+   not None, and a shifted range is None exactly when its head is at or
+   inside the cylinder's radius (model_range's first test). It cannot
+   raise where the range did not (the beam's direction and half width are
+   the same, the shift only moves the head), so the shifted ranges
+   themselves are not needed; nor the bearing's derivatives, which are
+   never infinite (atan2 is bounded). know[] gets the trial point's model
+   ranges (rc < 0 on entry); 0 with *cost, or DECLINE. */
+static int
+cost_at(const Fit *f, double X, double Y, const Py_ssize_t *use, Py_ssize_t nuse, Known *know, double *cost)
+{ double ssr = 0.0;
+  const double h = FD_STEP;
+  for(Py_ssize_t i = 0; i < nuse; i++)
+  { const Pixel *p = &f->pix[use[i]];
+    int rc = known_rho(f, p, X, Y, &know[use[i]]);
+    if ( rc == DECLINE )
+      return DECLINE;
+    if ( rc == 1 )
+      continue;
+    if ( phx_hypot(-(X + h + p->ox), -(Y + p->oy)) <= f->r_cyl ||
+	 phx_hypot(-(X + p->ox), -(Y + h + p->oy)) <= f->r_cyl )
+      continue;
+    double res = p->r - know[use[i]].rho;
+    ssr += res * res;
+  }
+  double c = ssr;
+  if ( f->bearing )
+  { double w0 = f->a_b - ang(f, X, Y);
+    if ( isinf(w0) )
+      return DECLINE;			/* math.fmod: ValueError */
+    double res = phx_wrap_finite(w0);
+    c += f->w_b * res * res;
+  }
+  *cost = c;
+  return 0;
+}
+
+static void
+forget(Known *know, Py_ssize_t npix)
+{ for(Py_ssize_t i = 0; i < npix; i++)
+    know[i].rc = know[i].drc = -1;
+}
+
 /* The fit; 0 with out[] (X, Y, ssr, gdop) and *used set, 1 for the
    Python's None (too few pixels, a singular system, not settled), or
-   DECLINE. use[] (npix entries) is the working list of pixels. */
+   DECLINE. use[] (npix entries) is the working list of pixels; know[]
+   and trial[] (npix entries each) what is known of each pixel at the
+   current point and at the line search's trial point. */
 static int
 fit_run(const Fit *f, Py_ssize_t npix, double X, double Y, Py_ssize_t n_min, double outlier,
-	long iterations, Py_ssize_t *use, double out[4], Py_ssize_t *used_out)
+	long iterations, Py_ssize_t *use, Known *know, Known *trial, double out[4], Py_ssize_t *used_out)
 { Py_ssize_t nuse = npix;
-  Terms t, tt;
+  Terms t;
   for(Py_ssize_t i = 0; i < npix; i++)
     use[i] = i;
+  forget(know, npix);
   for(;;)
   { int settled = 0;
     long its = 0;
     while ( its < iterations )
     { its += 1;
-      if ( terms(f, X, Y, use, nuse, &t) == DECLINE )
+      if ( terms(f, X, Y, use, nuse, know, &t) == DECLINE )
 	return DECLINE;
       double det = t.jtj00 * t.jtj11 - t.jtj01 * t.jtj01;
       if ( t.used < n_min || det <= 1e-12 )
@@ -239,9 +319,11 @@ fit_run(const Fit *f, Py_ssize_t npix, double X, double Y, Py_ssize_t n_min, dou
       double lam = 1.0;
       int lowered = 0;
       for(int k = 0; k < 6; k++)
-      { if ( terms(f, X + lam * dX, Y + lam * dY, use, nuse, &tt) == DECLINE )
+      { double c;
+	forget(trial, npix);
+	if ( cost_at(f, X + lam * dX, Y + lam * dY, use, nuse, trial, &c) == DECLINE )
 	  return DECLINE;
-	if ( tt.cost <= t.cost )
+	if ( c <= t.cost )
 	{ lowered = 1;
 	  break;
 	}
@@ -251,8 +333,9 @@ fit_run(const Fit *f, Py_ssize_t npix, double X, double Y, Py_ssize_t n_min, dou
       { settled = 1;			/* at the minimum (the model's kinks) */
 	break;
       }
-      X += lam * dX;
+      X += lam * dX;			/* the trial point's very bits */
       Y += lam * dY;
+      memcpy(know, trial, (size_t)npix * sizeof *know);
       if ( phx_hypot(lam * dX, lam * dY) < 1e-4 )
       { settled = 1;
 	break;
@@ -266,13 +349,12 @@ fit_run(const Fit *f, Py_ssize_t npix, double X, double Y, Py_ssize_t n_min, dou
     double wres = 0.0;
     for(Py_ssize_t i = 0; i < nuse; i++)
     { const Pixel *p = &f->pix[use[i]];
-      double rho;
-      int rc = model_range(X + p->ox, Y + p->oy, p->a, f->hb, f->r_cyl, &rho);
+      int rc = known_rho(f, p, X, Y, &know[use[i]]);
       if ( rc == DECLINE )
 	return DECLINE;
       if ( rc == 1 )
 	continue;
-      double e = fabs(p->r - rho);
+      double e = fabs(p->r - know[use[i]].rho);
       if ( worst < 0 || e >= wres )
       { worst = i;
 	wres = e;
@@ -284,7 +366,7 @@ fit_run(const Fit *f, Py_ssize_t npix, double X, double Y, Py_ssize_t n_min, dou
     memmove(use + worst, use + worst + 1, (size_t)(nuse - worst - 1) * sizeof *use);
     nuse -= 1;
   }
-  if ( terms(f, X, Y, use, nuse, &t) == DECLINE )
+  if ( terms(f, X, Y, use, nuse, know, &t) == DECLINE )
     return DECLINE;
   double det = t.jtj00 * t.jtj11 - t.jtj01 * t.jtj01;
   if ( t.used < n_min || det <= 1e-12 )
@@ -314,6 +396,58 @@ exact_int(PyObject *o, long lo, long hi, long *out)
   return 1;
 }
 
+/* The pixels (a list of (ox, oy, a, r)) and the bearing (None or
+   (a_b, w_b, hox, hoy)) of fit() and fit_cost(), copied out of the Python
+   objects (nothing after this runs Python code) into f, with the working
+   buffers: f->pix and *use npix entries, *know 2 npix (the current
+   point's and the trial point's); 0 (free them with PyMem_Free), DECLINE
+   (nothing allocated), or -1 with an error set. */
+static int
+fit_args(PyObject *pixl, PyObject *bear, double hb, double r_cyl, Fit *f, Py_ssize_t *npix_out,
+	 Py_ssize_t **use, Known **know)
+{ f->hb = hb;
+  f->r_cyl = r_cyl;
+  f->bearing = 0;
+  f->a_b = f->w_b = f->hox = f->hoy = 0.0;
+  if ( !PyList_CheckExact(pixl) )
+    return DECLINE;
+  if ( bear != Py_None )
+  { if ( !PyTuple_CheckExact(bear) || PyTuple_GET_SIZE(bear) != 4 ||
+	 !exact_float(PyTuple_GET_ITEM(bear, 0), &f->a_b) || !exact_float(PyTuple_GET_ITEM(bear, 1), &f->w_b) ||
+	 !exact_float(PyTuple_GET_ITEM(bear, 2), &f->hox) || !exact_float(PyTuple_GET_ITEM(bear, 3), &f->hoy) )
+      return DECLINE;
+    f->bearing = 1;
+  }
+  Py_ssize_t npix = PyList_GET_SIZE(pixl);
+  if ( npix > 100000 )
+    return DECLINE;
+  size_t n = (size_t)(npix > 0 ? npix : 1);
+  Pixel *pix = PyMem_Malloc(n * sizeof *pix);
+  *use = PyMem_Malloc(n * sizeof **use);
+  *know = PyMem_Malloc(2 * n * sizeof **know);
+  if ( pix == NULL || *use == NULL || *know == NULL )
+  { PyMem_Free(pix);
+    PyMem_Free(*use);
+    PyMem_Free(*know);
+    PyErr_NoMemory();
+    return -1;
+  }
+  for(Py_ssize_t i = 0; i < npix; i++)
+  { PyObject *q = PyList_GET_ITEM(pixl, i);
+    if ( !PyTuple_CheckExact(q) || PyTuple_GET_SIZE(q) != 4 ||
+	 !exact_float(PyTuple_GET_ITEM(q, 0), &pix[i].ox) || !exact_float(PyTuple_GET_ITEM(q, 1), &pix[i].oy) ||
+	 !exact_float(PyTuple_GET_ITEM(q, 2), &pix[i].a) || !exact_float(PyTuple_GET_ITEM(q, 3), &pix[i].r) )
+    { PyMem_Free(pix);
+      PyMem_Free(*use);
+      PyMem_Free(*know);
+      return DECLINE;
+    }
+  }
+  f->pix = pix;
+  *npix_out = npix;
+  return 0;
+}
+
 static PyObject *
 py_fit(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 { (void)self;
@@ -322,60 +456,69 @@ py_fit(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 		    "iterations, bearing)");
     return NULL;
   }
-  PyObject *pixl = args[0], *bear = args[8];
   double X0, Y0, hb, r_cyl, outlier;
   long n_min, iterations;
   Fit f;
-  if ( !PyList_CheckExact(pixl) || !exact_float(args[1], &X0) || !exact_float(args[2], &Y0) ||
+  Py_ssize_t npix, *use;
+  Known *know;
+  if ( !exact_float(args[1], &X0) || !exact_float(args[2], &Y0) ||
        !exact_float(args[3], &hb) || !exact_float(args[4], &r_cyl) ||
        !exact_int(args[5], 0, 1000000, &n_min) || !exact_float(args[6], &outlier) ||
        !exact_int(args[7], LONG_MIN, LONG_MAX, &iterations) )
     return declined();
-  f.bearing = 0;
-  f.a_b = f.w_b = f.hox = f.hoy = 0.0;
-  if ( bear != Py_None )
-  { if ( !PyTuple_CheckExact(bear) || PyTuple_GET_SIZE(bear) != 4 ||
-	 !exact_float(PyTuple_GET_ITEM(bear, 0), &f.a_b) || !exact_float(PyTuple_GET_ITEM(bear, 1), &f.w_b) ||
-	 !exact_float(PyTuple_GET_ITEM(bear, 2), &f.hox) || !exact_float(PyTuple_GET_ITEM(bear, 3), &f.hoy) )
-      return declined();
-    f.bearing = 1;
-  }
-  /* the pixels, copied out of the list (nothing below runs Python code) */
-  Py_ssize_t npix = PyList_GET_SIZE(pixl);
-  if ( npix > 100000 )
-    return declined();
-  Pixel *pix = PyMem_Malloc((size_t)(npix > 0 ? npix : 1) * sizeof *pix);
-  Py_ssize_t *use = PyMem_Malloc((size_t)(npix > 0 ? npix : 1) * sizeof *use);
-  if ( pix == NULL || use == NULL )
-  { PyMem_Free(pix);
-    PyMem_Free(use);
-    return PyErr_NoMemory();
-  }
-  PyObject *res = NULL;
-  for(Py_ssize_t i = 0; i < npix; i++)
-  { PyObject *q = PyList_GET_ITEM(pixl, i);
-    if ( !PyTuple_CheckExact(q) || PyTuple_GET_SIZE(q) != 4 ||
-	 !exact_float(PyTuple_GET_ITEM(q, 0), &pix[i].ox) || !exact_float(PyTuple_GET_ITEM(q, 1), &pix[i].oy) ||
-	 !exact_float(PyTuple_GET_ITEM(q, 2), &pix[i].a) || !exact_float(PyTuple_GET_ITEM(q, 3), &pix[i].r) )
-    { res = declined();
-      goto out;
-    }
-  }
-  f.pix = pix;
-  f.hb = hb;
-  f.r_cyl = r_cyl;
+  int rc = fit_args(args[0], args[8], hb, r_cyl, &f, &npix, &use, &know);
+  if ( rc != 0 )
+    return rc == DECLINE ? declined() : NULL;
   double o[4];
   Py_ssize_t used = 0;
-  int rc = fit_run(&f, npix, X0, Y0, (Py_ssize_t)n_min, outlier, iterations, use, o, &used);
+  PyObject *res;
+  rc = fit_run(&f, npix, X0, Y0, (Py_ssize_t)n_min, outlier, iterations, use, know, know + npix, o, &used);
   if ( rc == DECLINE )
     res = declined();
   else if ( rc == 1 )
     res = Py_NewRef(Py_None);
   else
     res = Py_BuildValue("(ddndd)", o[0], o[1], used, o[2], o[3]);
-out:
-  PyMem_Free(pix);
+  PyMem_Free((void *)f.pix);
   PyMem_Free(use);
+  PyMem_Free(know);
+  return res;
+}
+
+/* fit_cost(pix, X, Y, half_beam, r_cyl, bearing): the cost at (X, Y) of
+   every pixel as the line search computes it (cost_at) and as terms()
+   does, for the tests */
+static PyObject *
+py_fit_cost(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 6 )
+  { PyErr_SetString(PyExc_TypeError, "fit_cost: 6 arguments (pix, X, Y, half_beam, r_cyl, bearing)");
+    return NULL;
+  }
+  double X, Y, hb, r_cyl;
+  Fit f;
+  Py_ssize_t npix, *use;
+  Known *know;
+  if ( !exact_float(args[1], &X) || !exact_float(args[2], &Y) || !exact_float(args[3], &hb) ||
+       !exact_float(args[4], &r_cyl) )
+    return declined();
+  int rc = fit_args(args[0], args[5], hb, r_cyl, &f, &npix, &use, &know);
+  if ( rc != 0 )
+    return rc == DECLINE ? declined() : NULL;
+  for(Py_ssize_t i = 0; i < npix; i++)
+    use[i] = i;
+  forget(know, 2 * npix);
+  double c = 0.0;
+  Terms t;
+  PyObject *res;
+  if ( cost_at(&f, X, Y, use, npix, know, &c) == DECLINE ||
+       terms(&f, X, Y, use, npix, know + npix, &t) == DECLINE )
+    res = declined();
+  else
+    res = Py_BuildValue("(dd)", c, t.cost);
+  PyMem_Free((void *)f.pix);
+  PyMem_Free(use);
+  PyMem_Free(know);
   return res;
 }
 
@@ -1420,6 +1563,9 @@ static PyMethodDef methods[] =
   { "fit", (PyCFunction)(void(*)(void))py_fit, METH_FASTCALL,
     "fit(pix, X0, Y0, half_beam, r_cyl, n_min, outlier, iterations, bearing) -> (X, Y, used, ssr, gdop), "
     "None or NotImplemented: relpos._fit_core_python." },
+  { "fit_cost", (PyCFunction)(void(*)(void))py_fit_cost, METH_FASTCALL,
+    "fit_cost(pix, X, Y, half_beam, r_cyl, bearing) -> (the line search's cost, the full terms' cost) or "
+    "NotImplemented, for the tests." },
   { "edge_walk", (PyCFunction)(void(*)(void))py_edge_walk, METH_FASTCALL,
     "edge_walk(raw, k, step, r_seg, dr, r_max, beyond) -> (on, pending), None or NotImplemented: "
     "relpos._edge_python." },

@@ -24,6 +24,7 @@ import pytest
 
 from tactical import compiled, guidance, relpos
 
+from compiled_helpers import assert_no_objects_left
 from compiled_helpers import exact_form as bits  # floats by their bytes, NaNs alike
 
 _fit = pytest.importorskip("tactical._fit", reason="tactical/_fit.c not built")
@@ -175,6 +176,126 @@ def test_the_fit_is_bit_identical_on_random_segments():
         assert not declined
         kinds.add("none" if relpos._fit_core_python(*args) is None else "fit")
     assert kinds == {"none", "fit"}
+
+
+def _cost_python(pix, X, Y, hb, r_cyl, bear):
+    """relpos._fit_core_python's terms(X, Y, every pixel)[7], the cost, and
+    how many pixels have a range but a shifted range None."""
+    h = 1e-5
+    ssr, shifted_none = 0.0, 0
+    for ox, oy, a, r in pix:
+        rho = relpos.model_range(X + ox, Y + oy, a, hb, r_cyl)
+        if rho is None:
+            continue
+        rx = relpos.model_range(X + h + ox, Y + oy, a, hb, r_cyl)
+        ry = relpos.model_range(X + ox, Y + h + oy, a, hb, r_cyl)
+        if rx is None or ry is None:
+            shifted_none += 1
+            continue
+        res = r - rho
+        ssr += res * res
+    cost = ssr
+    if bear is not None:
+        a_b, w_b, hox, hoy = bear
+        res = relpos.wrap_pi(a_b - math.atan2(-(Y + hoy), -(X + hox)))
+        cost += w_b * res * res
+    return cost, shifted_none
+
+
+def test_the_line_searchs_cost_is_the_full_terms_cost():
+    """The line search's cost (tactical/_fit.c cost_at: the shifted ranges'
+    None told from the shifted head's distance alone, no derivatives) is
+    the full terms' cost, bit for bit, with heads within a few
+    finite-difference steps of the cylinder's radius."""
+    rng = random.Random(2026_12_17)
+    h = 1e-5
+    n_shifted = 0
+    for i in range(4000):
+        args = _random_fit(rng)
+        pix, hb, r_cyl, bear = args[0], args[3], args[4], args[8]
+        if not pix:
+            continue
+        ox, oy = pix[rng.randrange(len(pix))][:2]
+        th = rng.uniform(-math.pi, math.pi)
+        d = r_cyl + rng.uniform(-2 * h, 2 * h) if i % 4 else rng.uniform(0.0, 3 * r_cyl)
+        X, Y = d * math.cos(th) - ox, d * math.sin(th) - oy
+        if i % 7 == 0 and pix:                  # odd values: the same, or a decline where the Python raises
+            k = rng.randrange(len(pix))
+            q = list(pix[k])
+            q[rng.randrange(4)] = rng.choice((math.nan, math.inf, -math.inf, 0.0))
+            pix[k] = tuple(q)
+        want = outcome(_cost_python, pix, X, Y, hb, r_cyl, bear)
+        got = _fit.fit_cost(pix, X, Y, hb, r_cyl, bear)
+        if got is NotImplemented:
+            assert want[0] == "raised", (pix, X, Y, bear)
+            continue
+        cost, shifted_none = _cost_python(pix, X, Y, hb, r_cyl, bear)
+        assert bits(got[0]) == bits(got[1]) == bits(cost), (pix, X, Y, bear)
+        n_shifted += shifted_none
+    assert n_shifted > 200
+    assert _fit.fit_cost(pix, 1, Y, hb, r_cyl, bear) is NotImplemented
+    assert _fit.fit_cost([(0.0, 0.0, 0.0, 1)], X, Y, hb, r_cyl, None) is NotImplemented
+
+
+def test_the_fit_and_its_cost_leave_nothing_behind():
+    """fit and fit_cost, with results, Nones and declines, free their
+    buffers (tracemalloc sees PyMem_Malloc) and keep no references."""
+    import tracemalloc
+    rng = random.Random(3)
+    cases = [_random_fit(rng) for _ in range(40)]
+    cases[0][0] = cases[0][0] + [(0.0, 0.0, 0.0, 1)]          # a declined pixel, after the buffers' allocation
+
+    def run(n):
+        for i in range(n):
+            a = cases[i % len(cases)]
+            _fit.fit(*a)
+            _fit.fit_cost(a[0], a[1], a[2], a[3], a[4], a[8])
+    assert_no_objects_left(run, 4000, warm_up=400)
+    run(400)
+    tracemalloc.start()
+    try:
+        before = tracemalloc.get_traced_memory()[0]
+        run(2000)
+        grown = tracemalloc.get_traced_memory()[0] - before
+    finally:
+        tracemalloc.stop()
+    assert grown < 4096, grown
+
+
+def test_the_fit_with_heads_at_the_cylinders_radius(monkeypatch):
+    """Pixels whose head is within a few finite-difference steps of the
+    cylinder's radius: the range is a number and a shifted range None (the
+    compiled line search tells a shifted range's None from its head's
+    distance alone), at the start and at the line search's trial points."""
+    rng = random.Random(2026_12_17)
+    h = 1e-5
+    nones = {"rho": 0, "shifted": 0}
+    model_range = relpos.model_range
+
+    def counted(hx, hy, a, hb, r_cyl):
+        rho = model_range(hx, hy, a, hb, r_cyl)
+        if rho is None:
+            nones["rho"] += 1
+            if math.hypot(hx, hy) > r_cyl - 2 * h:
+                nones["shifted"] += 1
+        return rho
+    for i in range(1500):
+        args = _random_fit(rng)
+        pix, r_cyl = args[0], args[4]
+        if not pix:
+            continue
+        ox, oy = pix[rng.randrange(len(pix))][:2]
+        th = rng.uniform(-math.pi, math.pi)
+        d = r_cyl + rng.uniform(-3 * h, 3 * h) if i % 2 else rng.uniform(0.0, 3 * r_cyl)
+        args[1], args[2] = d * math.cos(th) - ox, d * math.sin(th) - oy
+        args[6] = rng.choice((0.02, 1.0))
+        monkeypatch.setattr(relpos, "model_range", counted)
+        want = outcome(relpos._fit_core_python, *args)
+        monkeypatch.setattr(relpos, "model_range", model_range)
+        got = _fit.fit(*args)
+        assert got is not NotImplemented
+        assert ("ok", bits(got)) == want, args
+    assert nones["shifted"] > 100 and nones["rho"] > nones["shifted"]
 
 
 def test_the_fit_with_odd_values():
