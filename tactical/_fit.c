@@ -537,6 +537,40 @@ edge_kind(double r, double r_seg, double dr, double r_max, double beyond)
   return 0;
 }
 
+/* relpos._edge_python's walk on the kinds of n raw pings, from k by step
+   (+1 or -1): 1 with *on, *off the indices of the outermost ping that saw
+   the segment's object and the first of two that saw past it, 0 for the
+   Python's None */
+static int
+edge_walk(const signed char *kinds, Py_ssize_t n, Py_ssize_t k, long step, Py_ssize_t *on_out, Py_ssize_t *off_out)
+{ Py_ssize_t on = k, pending = -1;
+  for(Py_ssize_t i = k + step; 0 <= i && i < n; i += step)
+  { int c = kinds[i];
+    if ( c == 1 )
+    { on = i;
+      pending = -1;
+    } else if ( c == -1 )
+    { if ( pending < 0 )
+	pending = i;
+      else
+      { /* two returns from beyond: the edge is passed, unless two agreeing
+	   returns follow (then these were two false ranges on the object) */
+	int seen[2], ns = 0;
+	for(Py_ssize_t m = i + step; 0 <= m && m < n && ns < 2; m += step)
+	  if ( kinds[m] != 0 )
+	    seen[ns++] = kinds[m];
+	if ( !(ns == 2 && seen[0] == 1 && seen[1] == 1) )
+	{ *on_out = on;
+	  *off_out = pending;
+	  return 1;
+	}
+	pending = -1;
+      }
+    }
+  }
+  return 0;
+}
+
 /* edge_walk(raw, k, step, r_seg, dr, r_max, beyond) -> (on, pending), None
    or NotImplemented: relpos._edge_python, the walk from raw[k] by step
    (+1 or -1) on the kinds of every raw ping; on and pending are raw's own
@@ -576,34 +610,11 @@ py_edge_walk(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     }
     kinds[i] = (signed char)edge_kind(r, r_seg, dr, r_max, beyond);
   }
-  Py_ssize_t on = k, pending = -1, found_on = -1, found_off = -1;
-  for(Py_ssize_t i = k + step; 0 <= i && i < n; i += step)
-  { int c = kinds[i];
-    if ( c == 1 )
-    { on = i;
-      pending = -1;
-    } else if ( c == -1 )
-    { if ( pending < 0 )
-	pending = i;
-      else
-      { /* two returns from beyond: the edge is passed, unless two agreeing
-	   returns follow (then these were two false ranges on the object) */
-	int seen[2], ns = 0;
-	for(Py_ssize_t m = i + step; 0 <= m && m < n && ns < 2; m += step)
-	  if ( kinds[m] != 0 )
-	    seen[ns++] = kinds[m];
-	if ( !(ns == 2 && seen[0] == 1 && seen[1] == 1) )
-	{ found_on = on;
-	  found_off = pending;
-	  break;
-	}
-	pending = -1;
-      }
-    }
-  }
+  Py_ssize_t found_on, found_off;
+  int found = edge_walk(kinds, n, k, step, &found_on, &found_off);
   if ( kinds != kbuf )
     PyMem_Free(kinds);
-  if ( found_on < 0 )
+  if ( !found )
     Py_RETURN_NONE;
   return PyTuple_Pack(2, PyList_GET_ITEM(raw, found_on), PyList_GET_ITEM(raw, found_off));
 }
@@ -1181,6 +1192,19 @@ py_range_var(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 /* ------------------------------------------------------------------ */
 /* relpos.fit_position's pixels                                        */
 
+/* relpos._pixels_python's pixel of the ping (t, b, r, psi) into v[4]: the
+   head's offset at T (heading psi's cosine and sine, the C library's as
+   math.cos and math.sin), the beam's direction and the range */
+static inline void
+pixel_of(double t, double b, double r, double psi, double T, double vx, double vy, double xs, double ys,
+	 double v[4])
+{ double c = cos(psi), s = sin(psi);
+  v[0] = c * xs - s * ys + vx * (t - T);
+  v[1] = s * xs + c * ys + vy * (t - T);
+  v[2] = psi + b;
+  v[3] = r;
+}
+
 /* pixels(pings, measured, T, vel, x_s, y_s) -> list or NotImplemented:
    relpos._pixels_python, each measured ping (t, b, r, psi) as the head's
    offset at T and its beam: (c x_s - s y_s + vx (t - T), s x_s + c y_s +
@@ -1228,12 +1252,7 @@ py_pixels(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     PyObject *p = PyList_GET_ITEM(pings, i);
     double t = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(p, 0)), b = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(p, 1));
     double r = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(p, 2)), psi = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(p, 3));
-    double c = cos(psi), s = sin(psi);
-    double *v = buf + 4 * k++;
-    v[0] = c * xs - s * ys + vx * (t - T);
-    v[1] = s * xs + c * ys + vy * (t - T);
-    v[2] = psi + b;
-    v[3] = r;
+    pixel_of(t, b, r, psi, T, vx, vy, xs, ys, buf + 4 * k++);
   }
   PyObject *out = PyList_New(k);
   if ( out == NULL )
@@ -1554,6 +1573,361 @@ out:
   return res;
 }
 
+/* ------------------------------------------------------------------ */
+/* relpos._cylinder_fix_python: a cylinder segment's fix               */
+
+/* the attributes cylinder_fix reads: the segment's, then the parameters' */
+enum
+{ CF_PINGS, CF_MEASURED, CF_RAW, CF_RAW_FIRST, CF_R_MEAN, CF_NSEG,
+  CF_FROM_EDGES = CF_NSEG, CF_XS, CF_YS, CF_RCYL, CF_METHOD, CF_PRIOR, CF_DR, CF_RMAX, CF_BEAM, CF_EXTENT,
+  CF_OUTLIER, CF_ITERATIONS, CF_MAX_SHIFT, CF_NATTR
+};
+
+static const char *const CF_ATTR[CF_NATTR] =
+{ "pings", "measured", "raw", "raw_first", "r_mean_m",
+  "bearing_from_edges", "x_s_m", "y_s_m", "r_cyl_m", "fix_method", "fit_bearing_prior", "dr_m", "r_max_m",
+  "beam_width_rad", "fix_extent_min_frac", "fit_outlier_m", "fit_iterations", "fit_max_shift_m"
+};
+
+static PyObject *cf_attr[CF_NATTR];	/* their interned names */
+
+/* the outcomes (relpos.FIX_OUTCOMES) */
+enum { CF_FIT, CF_EQ20, CF_UNFIT, CF_PARTIAL, CF_NOUT };
+static const char *const CF_OUT[CF_NOUT] = { "fit", "eq20", "unfit", "partial" };
+static PyObject *cf_out[CF_NOUT];
+
+/* The largest magnitude of a ping's number the compiled fix takes: every
+   sum of two of them is finite, so no angle wrapped (math.fmod) and no
+   argument of math.cos or math.sin is infinite where the Python would
+   raise; larger ones are declined. */
+#define CF_BIG 1e15
+
+/* n tuples of list l (an exact list) as their first 4 numbers into v[4 n]
+   (exact floats, finite, |x| <= CF_BIG); 0 when one is not */
+static int
+cf_numbers(PyObject *l, Py_ssize_t n, double *v)
+{ for(Py_ssize_t i = 0; i < n; i++)
+  { PyObject *q = PyList_GET_ITEM(l, i);
+    if ( !PyTuple_CheckExact(q) || PyTuple_GET_SIZE(q) != 4 )
+      return 0;
+    for(int j = 0; j < 4; j++)
+    { double x;
+      if ( !exact_float(PyTuple_GET_ITEM(q, j), &x) || !(fabs(x) <= CF_BIG) )
+	return 0;
+      v[4 * i + j] = x;
+    }
+  }
+  return 1;
+}
+
+/* the fix's numbers, from the segment's and the parameters' numbers */
+typedef struct
+{ const double *pings, *raw;		/* (t, b, r, psi) each: pings np, raw nraw */
+  const unsigned char *measured;	/* np flags */
+  Py_ssize_t np, nraw, raw_first;
+  double r_mean;
+  int from_edges, method_fit, prior;
+  double xs, ys, r_cyl, dr, r_max, beam, extent, outlier, max_shift;
+  long iterations;
+  double vx, vy, sigma_r;
+} CylFix;
+
+/* relpos.segment_centre (np >= 1): T, R, psi_s, psi */
+static void
+cf_centre(const CylFix *c, double out[4])
+{ const double *pg = c->pings;
+  Py_ssize_t n = c->np, h = n / 2;
+  double T, b, R, psi;
+  if ( n % 2 )
+  { T = pg[4 * h];
+    b = pg[4 * h + 1];
+    R = pg[4 * h + 2];
+    psi = pg[4 * h + 3];
+  } else
+  { const double *q0 = pg + 4 * (h - 1), *q1 = pg + 4 * h;
+    T = 0.5 * (q0[0] + q1[0]);
+    R = 0.5 * (q0[2] + q1[2]);
+    psi = phx_wrap_finite(q0[3] + 0.5 * phx_wrap_finite(q1[3] - q0[3]));
+    b = phx_wrap_finite(q0[1] + 0.5 * phx_wrap_finite(q1[1] - q0[1]));
+  }
+  if ( c->from_edges )
+  { const double *qf = pg, *ql = pg + 4 * (n - 1);
+    double af = qf[3] + qf[1];
+    double al = ql[3] + ql[1];
+    double mid = af + 0.5 * phx_wrap_finite(al - af);
+    b = phx_wrap_finite(mid - psi);
+  }
+  out[0] = T;
+  out[1] = R;
+  out[2] = b;
+  out[3] = psi;
+}
+
+/* relpos.edge_bearing(seg, dr, r_max, r_cyl): 1 with e[4] (a, var, width,
+   slack), 0 for its None, -1 out of memory */
+static int
+cf_edge_bearing(const CylFix *c, double e[4])
+{ Py_ssize_t n = c->nraw;
+  if ( n == 0 )
+    return 0;
+  Py_ssize_t k = c->raw_first + c->np / 2;
+  if ( k >= n )
+    return 0;
+  double beyond = c->r_cyl + c->dr;
+  signed char kbuf[256];
+  signed char *kinds = n <= (Py_ssize_t)sizeof kbuf ? kbuf : PyMem_Malloc((size_t)n);
+  if ( kinds == NULL )
+  { PyErr_NoMemory();
+    return -1;
+  }
+  for(Py_ssize_t i = 0; i < n; i++)
+    kinds[i] = (signed char)edge_kind(c->raw[4 * i + 2], c->r_mean, c->dr, c->r_max, beyond);
+  Py_ssize_t on1, off1, on2, off2;
+  int found = edge_walk(kinds, n, k, -1, &on1, &off1) && edge_walk(kinds, n, k, 1, &on2, &off2);
+  if ( kinds != kbuf )
+    PyMem_Free(kinds);
+  if ( !found )
+    return 0;
+  const double *r = c->raw;
+  double a_on1 = r[4 * on1 + 3] + r[4 * on1 + 1], a_off1 = r[4 * off1 + 3] + r[4 * off1 + 1];
+  double a_on2 = r[4 * on2 + 3] + r[4 * on2 + 1], a_off2 = r[4 * off2 + 3] + r[4 * off2 + 1];
+  double d1 = phx_wrap_finite(a_off1 - a_on1);
+  double d2 = phx_wrap_finite(a_off2 - a_on2);
+  double e1 = a_on1 + 0.5 * d1;
+  double e2 = a_on2 + 0.5 * d2;
+  double de = phx_wrap_finite(e2 - e1);
+  e[0] = phx_wrap_finite(e1 + 0.5 * de);
+  e[1] = (d1 * d1 + d2 * d2) / 48.0;
+  e[2] = fabs(de);
+  e[3] = 0.5 * (fabs(d1) + fabs(d2));
+  return 1;
+}
+
+/* relpos._cylinder_fix_python on the numbers: 0 with the outcome *outc
+   (CF_*), o[4] (T, X, Y, psi), *wb, and for a fit f[4] (X, Y, ssr, gdop)
+   and *used (*has_f); or DECLINE, or -1 with an error */
+static int
+cf_run(const CylFix *c, int *outc, double o[4], int *wb, int *has_f, double f[4], Py_ssize_t *used)
+{ double ctr[4];
+  cf_centre(c, ctr);
+  double T = ctr[0], R = ctr[1], psi_s = ctr[2], psi = ctr[3];
+  /* relpos.vehicle_position: eqs 19 and 20 */
+  double cs = cos(psi), sn = sin(psi);
+  double rs_x = cs * c->xs - sn * c->ys;
+  double rs_y = sn * c->xs + cs * c->ys;
+  double d = R + c->r_cyl;
+  double a = psi + psi_s;
+  double X = -(rs_x + d * cos(a)), Y = -(rs_y + d * sin(a));
+  o[0] = T;
+  o[1] = X;
+  o[2] = Y;
+  o[3] = psi;
+  *wb = 0;
+  *has_f = 0;
+  *outc = CF_EQ20;
+  if ( !c->method_fit )
+    return 0;
+  int bearing = 0;
+  double a_b = 0.0, var_b = 0.0;
+  if ( c->prior )
+  { double eb[4];
+    *wb = 1;
+    int rc = cf_edge_bearing(c, eb);
+    if ( rc < 0 )
+      return -1;
+    *outc = CF_PARTIAL;
+    if ( rc == 0 )
+      return 0;
+    /* tactical.cylinder.apparent_width(R + r_cyl, r_cyl, beam) */
+    double D = R + c->r_cyl, w_exp;
+    if ( D <= c->r_cyl )
+      w_exp = M_PI + c->beam;
+    else
+    { double q = c->r_cyl / D;
+      if ( !(fabs(q) <= 1.0) )
+	return DECLINE;			/* math.asin: ValueError (a NaN cannot come) */
+      w_exp = 2.0 * asin(q) + c->beam;
+    }
+    if ( eb[2] + eb[3] < c->extent * w_exp )
+      return 0;
+    *outc = CF_EQ20;
+    double x = fabs(eb[2] - w_exp) - eb[3];
+    x = x > 0.0 ? x : 0.0;		/* max(0.0, x) */
+    bearing = 1;
+    a_b = eb[0];
+    var_b = eb[1] + 0.25 * x * x;
+  }
+  /* relpos.fit_position */
+  Py_ssize_t n = c->np, npix = 0;
+  Pixel *pix = PyMem_Malloc((size_t)(n > 0 ? n : 1) * sizeof *pix);
+  Py_ssize_t *use = PyMem_Malloc((size_t)(n > 0 ? n : 1) * sizeof *use);
+  Known *know = PyMem_Malloc((size_t)(n > 0 ? 2 * n : 1) * sizeof *know);
+  int rc;
+  if ( pix == NULL || use == NULL || know == NULL )
+  { PyErr_NoMemory();
+    rc = -1;
+    goto out;
+  }
+  for(Py_ssize_t i = 0; i < n; i++)
+  { if ( c->measured[i] )
+    { const double *q = c->pings + 4 * i;
+      double v[4];
+      pixel_of(q[0], q[1], q[2], q[3], T, c->vx, c->vy, c->xs, c->ys, v);
+      pix[npix].ox = v[0];
+      pix[npix].oy = v[1];
+      pix[npix].a = v[2];
+      pix[npix].r = v[3];
+      npix++;
+    }
+  }
+  Py_ssize_t n_min = bearing ? 2 : 3;
+  rc = 0;				/* CF_EQ20 */
+  if ( npix < n_min )
+    goto out;
+  Fit fit;
+  fit.pix = pix;
+  fit.hb = 0.5 * c->beam;
+  fit.r_cyl = c->r_cyl;
+  fit.bearing = bearing;
+  fit.a_b = fit.w_b = fit.hox = fit.hoy = 0.0;
+  if ( bearing )
+  { double cT = cos(psi), sT = sin(psi);
+    fit.hox = cT * c->xs - sT * c->ys;
+    fit.hoy = sT * c->xs + cT * c->ys;
+    fit.a_b = a_b;
+    fit.w_b = c->sigma_r * c->sigma_r / (1e-12 > var_b ? 1e-12 : var_b);	/* max(var_b, 1e-12) */
+  }
+  int frc = fit_run(&fit, npix, X, Y, n_min, c->outlier, c->iterations, use, know, know + npix, f, used);
+  if ( frc == DECLINE )
+  { rc = DECLINE;
+    goto out;
+  }
+  if ( frc == 1 )
+    goto out;				/* CF_EQ20: the eq 20 fix stands */
+  *has_f = 1;
+  o[1] = f[0];
+  o[2] = f[1];
+  *outc = phx_hypot(f[0] - X, f[1] - Y) > c->max_shift ? CF_UNFIT : CF_FIT;
+out:
+  PyMem_Free(pix);
+  PyMem_Free(use);
+  PyMem_Free(know);
+  return rc;
+}
+
+/* an attribute that is an exact finite float */
+static int
+cf_float(PyObject *o, double *out)
+{ return exact_float(o, out) && isfinite(*out);
+}
+
+/* cylinder_fix(seg, p, vel, sigma_r) -> (outcome, T, X, Y, psi, fit, with_bearing)
+   or NotImplemented: relpos._cylinder_fix_python, the whole of it
+   (segment_centre, vehicle_position, edge_bearing, apparent_width,
+   fit_position's pixels and fit) on numbers copied out of the segment and
+   the parameters first. Declined unless the attributes read are of the
+   types the level gives them (lists of 4-tuples of exact floats, finite
+   and not beyond CF_BIG; bools, an exact int, exact finite floats, a str),
+   the segment has a ping, and the measured flags are bools, at least as
+   many as the pings; or where a piece would decline (the fit, math.asin's
+   domain). */
+static PyObject *
+py_cylinder_fix(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 4 )
+  { PyErr_SetString(PyExc_TypeError, "cylinder_fix: 4 arguments (seg, p, vel, sigma_r)");
+    return NULL;
+  }
+  for(int i = 0; i < CF_NATTR; i++)
+  { if ( cf_attr[i] == NULL && (cf_attr[i] = PyUnicode_InternFromString(CF_ATTR[i])) == NULL )
+      return NULL;
+  }
+  for(int i = 0; i < CF_NOUT; i++)
+  { if ( cf_out[i] == NULL && (cf_out[i] = PyUnicode_InternFromString(CF_OUT[i])) == NULL )
+      return NULL;
+  }
+  PyObject *o[CF_NATTR] = {NULL}, *res = NULL, *vel = args[2];
+  double *num = NULL;
+  unsigned char *meas = NULL;
+  CylFix c;
+  if ( !PyTuple_CheckExact(vel) || PyTuple_GET_SIZE(vel) != 2 || !cf_float(PyTuple_GET_ITEM(vel, 0), &c.vx) ||
+       !cf_float(PyTuple_GET_ITEM(vel, 1), &c.vy) || !cf_float(args[3], &c.sigma_r) )
+    return declined();
+  /* every attribute first (a getattr may run Python code: nothing is
+     taken from them before all are read and held) */
+  for(int i = 0; i < CF_NATTR; i++)
+  { if ( (o[i] = PyObject_GetAttr(args[i < CF_NSEG ? 0 : 1], cf_attr[i])) == NULL )
+    { PyErr_Clear();			/* the Python raises its own error, where it reads it */
+      res = declined();
+      goto out;
+    }
+  }
+  PyObject *pings = o[CF_PINGS], *mflags = o[CF_MEASURED], *raw = o[CF_RAW];
+  long raw_first;
+  if ( !PyList_CheckExact(pings) || !PyList_CheckExact(mflags) || !PyList_CheckExact(raw) ||
+       !exact_int(o[CF_RAW_FIRST], 0, 1L << 40, &raw_first) || !cf_float(o[CF_R_MEAN], &c.r_mean) ||
+       !PyBool_Check(o[CF_FROM_EDGES]) || !PyBool_Check(o[CF_PRIOR]) || !PyUnicode_CheckExact(o[CF_METHOD]) ||
+       !cf_float(o[CF_XS], &c.xs) || !cf_float(o[CF_YS], &c.ys) || !cf_float(o[CF_RCYL], &c.r_cyl) ||
+       !cf_float(o[CF_DR], &c.dr) || !cf_float(o[CF_RMAX], &c.r_max) || !cf_float(o[CF_BEAM], &c.beam) ||
+       !cf_float(o[CF_EXTENT], &c.extent) || !cf_float(o[CF_OUTLIER], &c.outlier) ||
+       !exact_int(o[CF_ITERATIONS], LONG_MIN, LONG_MAX, &c.iterations) || !cf_float(o[CF_MAX_SHIFT], &c.max_shift) )
+  { res = declined();
+    goto out;
+  }
+  c.np = PyList_GET_SIZE(pings);
+  c.nraw = PyList_GET_SIZE(raw);
+  c.raw_first = (Py_ssize_t)raw_first;
+  if ( c.np == 0 || c.np > 100000 || c.nraw > 100000 || PyList_GET_SIZE(mflags) < c.np )
+  { res = declined();			/* segment_centre: ValueError; or unusually long */
+    goto out;
+  }
+  c.from_edges = o[CF_FROM_EDGES] == Py_True;
+  c.prior = o[CF_PRIOR] == Py_True;
+  int cmp = PyUnicode_CompareWithASCIIString(o[CF_METHOD], "fit");
+  c.method_fit = cmp == 0;
+  /* the numbers, copied out (nothing below runs Python code until the
+     result is built) */
+  num = PyMem_Malloc((size_t)(4 * (c.np + c.nraw) + 1) * sizeof *num);
+  meas = PyMem_Malloc((size_t)c.np);
+  if ( num == NULL || meas == NULL )
+  { PyErr_NoMemory();
+    goto out;
+  }
+  if ( !cf_numbers(pings, c.np, num) || !cf_numbers(raw, c.nraw, num + 4 * c.np) )
+  { res = declined();
+    goto out;
+  }
+  for(Py_ssize_t i = 0; i < c.np; i++)
+  { PyObject *m = PyList_GET_ITEM(mflags, i);
+    if ( !PyBool_Check(m) )
+    { res = declined();
+      goto out;
+    }
+    meas[i] = m == Py_True;
+  }
+  c.pings = num;
+  c.raw = num + 4 * c.np;
+  c.measured = meas;
+  double v[4], f[4];
+  int outc, wb, has_f;
+  Py_ssize_t used = 0;
+  int rc = cf_run(&c, &outc, v, &wb, &has_f, f, &used);
+  if ( rc == DECLINE )
+    res = declined();
+  else if ( rc == 0 )
+  { PyObject *fo = has_f ? Py_BuildValue("(ddndd)", f[0], f[1], used, f[2], f[3]) : Py_NewRef(Py_None);
+    if ( fo != NULL )
+      res = Py_BuildValue("(OddddNO)", cf_out[outc], v[0], v[1], v[2], v[3], fo, wb ? Py_True : Py_False);
+  }
+out:
+  PyMem_Free(num);
+  PyMem_Free(meas);
+  for(int i = 0; i < CF_NATTR; i++)
+    Py_XDECREF(o[i]);
+  return res;
+}
+
+
 static PyMethodDef methods[] =
 { { "classify", (PyCFunction)(void(*)(void))py_classify, METH_FASTCALL,
     "classify(seg, n_cyl_min, n_max, front, centre, p, noise) -> reason or NotImplemented: "
@@ -1563,6 +1937,9 @@ static PyMethodDef methods[] =
   { "fit", (PyCFunction)(void(*)(void))py_fit, METH_FASTCALL,
     "fit(pix, X0, Y0, half_beam, r_cyl, n_min, outlier, iterations, bearing) -> (X, Y, used, ssr, gdop), "
     "None or NotImplemented: relpos._fit_core_python." },
+  { "cylinder_fix", (PyCFunction)(void(*)(void))py_cylinder_fix, METH_FASTCALL,
+    "cylinder_fix(seg, p, vel, sigma_r) -> (outcome, T, X, Y, psi, fit, with_bearing) or NotImplemented: "
+    "relpos._cylinder_fix_python." },
   { "fit_cost", (PyCFunction)(void(*)(void))py_fit_cost, METH_FASTCALL,
     "fit_cost(pix, X, Y, half_beam, r_cyl, bearing) -> (the line search's cost, the full terms' cost) or "
     "NotImplemented, for the tests." },

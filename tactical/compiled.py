@@ -17,7 +17,8 @@ the edge bearing's walks through a pass's raw pings
 candidates' profiles and turns (`guidance.RestToRest`, `guidance._turn`),
 the plan record's polyline (`guidance.Path.polyline`) and ``round(x, n)``
 for the navigator's log records (`round_dec`), its pooled range noise
-(`range_var`) and Figure 4's "range" test (`tactical.cylinder.classify`), with math.hypot and
+(`range_var`), Figure 4's "range" test (`tactical.cylinder.classify`) and a cylinder
+segment's whole fix (`tactical.relpos.cylinder_fix`), with math.hypot and
 math.atan2 computed as CPython computes them (common/_pymath.h). They
 decline by returning NotImplemented, and the Python references run
 (tests/test_fit_compiled.py, tests/test_slow_ticks_compiled.py,
@@ -33,7 +34,7 @@ from __future__ import annotations
 import os
 import sys
 
-__all__ = ["COMPILED", "COMPILED_ENV", "FIT_COMPILED", "SonarManager", "classify", "cruise_speed", "edge_walk", "estimate",
+__all__ = ["COMPILED", "COMPILED_ENV", "FIT_COMPILED", "SonarManager", "classify", "cruise_speed", "cylinder_fix", "edge_walk", "estimate",
            "fit", "pixels", "polyline", "pose_now", "range_var", "rest_numbers", "round_dec", "sample", "sonar", "turn_numbers", "worst_points"]
 
 #: The environment variable that selects the Python references (``0``).
@@ -78,6 +79,7 @@ round_dec = _fit.round_dec if FIT_COMPILED else None
 pixels = _fit.pixels if FIT_COMPILED else None
 range_var = _fit.range_var if FIT_COMPILED else None
 classify = _fit.classify if FIT_COMPILED else None
+cylinder_fix = _fit.cylinder_fix if FIT_COMPILED else None
 #: The packed trajectory's layout (guidance.Trajectory._packed): doubles before the pieces, per piece.
 PACKED_HEAD = _tact.PACKED_HEAD if _tact is not None else None
 PIECE = _tact.PIECE if _tact is not None else None

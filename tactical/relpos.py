@@ -23,6 +23,8 @@ _fit_c = compiled.fit
 _pixels_c = compiled.pixels
 #: the compiled edge walk (tactical/_fit.c: `_edge_python`), or None
 _edge_c = compiled.edge_walk
+#: the compiled `cylinder_fix` (tactical/_fit.c: `_cylinder_fix_python`), or None
+_cylinder_fix_c = compiled.cylinder_fix
 
 #: Outcomes of :func:`cylinder_fix`.
 FIX_OUTCOMES = ("fit", "eq20", "unfit", "partial")
@@ -495,6 +497,21 @@ def _fit_core_python(pix: list, X0_m: float, Y0_m: float, hb: float, r_cyl_m: fl
 
 def cylinder_fix(seg: Segment, p: TacticalParams, vel: tuple[float, float] = (0.0, 0.0),
                  sigma_r_m: float = 0.05):
+    """The fix of a cylinder segment, as the tactical level takes it
+    (:func:`_cylinder_fix_python`, the reference). Compiled
+    (tactical/_fit.c ``cylinder_fix``, the same bits: the whole of it on the
+    segment's and the parameters' numbers) where it is built; it declines
+    where the reference would raise or meets a value of another type than
+    the level gives it, and the reference runs."""
+    if _cylinder_fix_c is not None:
+        got = _cylinder_fix_c(seg, p, vel, sigma_r_m)
+        if got is not NotImplemented:
+            return got
+    return _cylinder_fix_python(seg, p, vel, sigma_r_m)
+
+
+def _cylinder_fix_python(seg: Segment, p: TacticalParams, vel: tuple[float, float] = (0.0, 0.0),
+                         sigma_r_m: float = 0.05):
     """The fix of a cylinder segment, as the tactical level takes it.
 
     Eqs 19-20 from the central ping (``segment_centre``); with

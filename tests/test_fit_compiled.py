@@ -498,6 +498,7 @@ def recorded_calls(tmp_path_factory):
         got["worst"].append(a)
         return orig[2](*a)
     mp = pytest.MonkeyPatch()
+    mp.setattr(relpos, "_cylinder_fix_c", None)       # the fix in Python, so that its fits are seen
     mp.setattr(relpos, "_fit_c", None)
     mp.setattr(guidance, "_cruise_c", None)
     mp.setattr(guidance, "_worst_c", None)
