@@ -18,6 +18,13 @@
           the common case of tactical.navigator.TacticalNavigator._pose_now:
           the estimate advanced to t by its velocity, and the newest gyro
           heading.
+      segment_add(segmenter, t, b, r, psi)
+          tactical.segmentation.Segmenter.add for the pings that close no
+          segment (Figure 3: a return joins the segment, opens or adds to
+          a candidate), on the slots of the classes registered by
+          segmenter(Segmenter, add, Segment) at their offsets; the sonar
+          tick calls its core, seg_add, and the Python add for the rest
+          (tests/test_segment_add_compiled.py).
 
     Same bits: every expression is the Python one with the same
     parenthesisation and order; cos, sin, asin, atan2 and fmod are the C
@@ -1390,6 +1397,322 @@ call_method(PyObject *name, PyObject *obj, PyObject *a1, PyObject *a2, PyObject 
   return PyObject_VectorcallMethod(name, args, n | PY_VECTORCALL_ARGUMENTS_OFFSET, NULL);
 }
 
+/* ------------------------------------------------------------------ */
+/* tactical.segmentation.Segmenter.add: the common pings              */
+
+/* The slots read and written, of a Segmenter and of its Segment */
+enum
+{ SG_INITIALISED, SG_R_BAR, SG_DR, SG_R_MAX, SG_RAW, SG_CAND, SG_CAND_MEAS, SG_CAND_OK, SG_R_NEW, SG_REPLACED,
+  SG_N_MIN, SG_SEG, SG_K, SG_STORE_MAX, SG_NSLOT,
+  SE_PINGS = 0, SE_MEASURED, SE_N, SE_N_REPLACED, SE_NSLOT
+};
+static const char *const SG_SLOT[SG_NSLOT] =
+{ "initialised", "r_bar", "dr", "r_max", "_raw", "_cand", "_cand_meas", "_cand_ok", "_r_new", "replaced",
+  "n_min", "_seg", "_k", "store_max" };
+static const char *const SE_SLOT[SE_NSLOT] = { "pings", "measured", "n", "n_replaced" };
+
+/* a class whose instances' slots are read at their offsets: the class, its
+   version tag when it was learned (0: not learned, or not learnable), the
+   slots' offsets */
+typedef struct
+{ PyTypeObject *tp;			/* a strong reference, or NULL */
+  unsigned int tag;
+  Py_ssize_t off[SG_NSLOT];
+} SlotClass;
+
+static SlotClass sg_class, se_class;
+static PyObject *sg_add;		/* the genuine Segmenter.add (a strong reference) */
+static PyObject *deque_type;		/* collections.deque */
+static PyObject *a_deque_append;	/* "append" */
+
+/* learn cl's slots (names[0..n)) for cl->tp as it is now: each one a
+   T_OBJECT_EX member of the class itself, the instances without a dict,
+   and (with add_name) that attribute still want; 1 learned, 0 not */
+static int
+slots_learn(SlotClass *cl, const char *const *names, int n, const char *add_name, PyObject *want)
+{ PyTypeObject *tp = cl->tp;
+  cl->tag = 0;
+  if ( tp == NULL || tp->tp_dictoffset != 0 || tp->tp_getattro != PyObject_GenericGetAttr ||
+       tp->tp_setattro != PyObject_GenericSetAttr )
+    return 0;
+  for(int i = 0; i < n; i++)
+  { PyObject *name = PyUnicode_InternFromString(names[i]);
+    if ( name == NULL )
+    { PyErr_Clear();
+      return 0;
+    }
+    PyObject *d = _PyType_Lookup(tp, name);	/* borrowed; assigns a version tag */
+    Py_DECREF(name);
+    if ( d == NULL || !Py_IS_TYPE(d, &PyMemberDescr_Type) || PyDescr_TYPE(d) != tp ||
+	 ((PyMemberDescrObject *)d)->d_member->type != T_OBJECT_EX ||
+	 (((PyMemberDescrObject *)d)->d_member->flags & READONLY) )
+      return 0;
+    cl->off[i] = ((PyMemberDescrObject *)d)->d_member->offset;
+  }
+  if ( add_name != NULL )
+  { PyObject *name = PyUnicode_InternFromString(add_name);
+    if ( name == NULL )
+    { PyErr_Clear();
+      return 0;
+    }
+    PyObject *d = _PyType_Lookup(tp, name);
+    Py_DECREF(name);
+    if ( d != want )
+      return 0;
+  }
+  if ( !PyType_HasFeature(tp, Py_TPFLAGS_VALID_VERSION_TAG) || tp->tp_version_tag == 0 )
+    return 0;
+  cl->tag = tp->tp_version_tag;
+  return 1;
+}
+
+/* o is an instance of cl's class as learned (learning it again when the
+   class changed since) */
+static int
+slots_ok(SlotClass *cl, PyObject *o, const char *const *names, int n, const char *add_name, PyObject *want)
+{ PyTypeObject *tp = Py_TYPE(o);
+  if ( tp != cl->tp )
+    return 0;
+  if ( cl->tag != 0 && tp->tp_version_tag == cl->tag && PyType_HasFeature(tp, Py_TPFLAGS_VALID_VERSION_TAG) )
+    return 1;
+  return slots_learn(cl, names, n, add_name, want);
+}
+
+/* the slot's value (borrowed; NULL when unset) */
+static inline PyObject *
+slot(PyObject *o, const SlotClass *cl, int i)
+{ return *(PyObject **)((char *)o + cl->off[i]);
+}
+
+/* the slot set to v (a new reference, stolen); the old value goes to
+   *old (decref'ed by the caller once everything is written) */
+static inline void
+slot_put(PyObject *o, const SlotClass *cl, int i, PyObject *v, PyObject **old)
+{ PyObject **p = (PyObject **)((char *)o + cl->off[i]);
+  *old = *p;
+  *p = v;
+}
+
+/* an exact int in [0, 2**40] (a count) */
+static int
+count_of(PyObject *o, long *out)
+{ if ( o == NULL || !PyLong_CheckExact(o) )
+    return 0;
+  int ov = 0;
+  long v = PyLong_AsLongAndOverflow(o, &ov);
+  if ( ov || v < 0 || v > (1L << 40) )
+  { PyErr_Clear();
+    return 0;
+  }
+  *out = v;
+  return 1;
+}
+
+/* _tact.segmenter(Segmenter, Segmenter.add, Segment): the classes whose
+   add seg_add compiles (tactical/compiled.py, at import) */
+static PyObject *
+py_segmenter(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 3 || !PyType_Check(args[0]) || !PyType_Check(args[2]) )
+  { PyErr_SetString(PyExc_TypeError, "segmenter(Segmenter, add, Segment)");
+    return NULL;
+  }
+  if ( deque_type == NULL )
+  { PyObject *col = PyImport_ImportModule("collections");
+    if ( col == NULL )
+      return NULL;
+    deque_type = PyObject_GetAttrString(col, "deque");
+    Py_DECREF(col);
+    if ( deque_type == NULL || (a_deque_append = PyUnicode_InternFromString("append")) == NULL )
+      return NULL;
+  }
+  Py_XSETREF(sg_class.tp, (PyTypeObject *)Py_NewRef(args[0]));
+  Py_XSETREF(se_class.tp, (PyTypeObject *)Py_NewRef(args[2]));
+  Py_XSETREF(sg_add, Py_NewRef(args[1]));
+  int ok = slots_learn(&sg_class, SG_SLOT, SG_NSLOT, "add", sg_add) &&
+	   slots_learn(&se_class, SE_SLOT, SE_NSLOT, NULL, NULL);
+  return PyBool_FromLong(ok);
+}
+
+/* Segmenter.add(t, b, r, psi) for the pings that close no segment, as
+   the Python does it: an initialised segmenter, a ping that joins the
+   segment (a feasible return within dr of r_bar, or an infeasible one
+   taken at r_bar), opens a candidate, or adds to the open candidate
+   without confirming it. 0 done (add's None), 1 declined (nothing
+   changed: the Python add runs: not initialised, a false alarm absorbed,
+   a segment closed, a class or a slot not as learned), -1 on an error.
+   t, b, r, psi are exact floats. */
+static int
+seg_add(PyObject *sg, PyObject *ot, PyObject *ob, PyObject *orng, PyObject *opsi)
+{ if ( sg_add == NULL || !slots_ok(&sg_class, sg, SG_SLOT, SG_NSLOT, "add", sg_add) )
+    return 1;
+  PyObject *v[SG_NSLOT];
+  for(int i = 0; i < SG_NSLOT; i++)
+    if ( (v[i] = slot(sg, &sg_class, i)) == NULL )
+      return 1;
+  double dr, r_max, r_bar, r_new = 0.0;
+  long cand_ok = 0, replaced, n_min, k, store_max;
+  PyObject *cand = v[SG_CAND], *seg = v[SG_SEG], *raw = v[SG_RAW];
+  if ( v[SG_INITIALISED] != Py_True || !PyFloat_CheckExact(v[SG_R_BAR]) || !PyFloat_CheckExact(v[SG_DR]) ||
+       !PyFloat_CheckExact(v[SG_R_MAX]) || !Py_IS_TYPE(raw, (PyTypeObject *)deque_type) ||
+       !count_of(v[SG_REPLACED], &replaced) || !count_of(v[SG_N_MIN], &n_min) || !count_of(v[SG_K], &k) ||
+       !count_of(v[SG_STORE_MAX], &store_max) || !slots_ok(&se_class, seg, SE_SLOT, SE_NSLOT, NULL, NULL) )
+    return 1;
+  if ( cand != Py_None && (!PyList_CheckExact(cand) || !PyList_CheckExact(v[SG_CAND_MEAS]) ||
+			   !count_of(v[SG_CAND_OK], &cand_ok) || !PyFloat_CheckExact(v[SG_R_NEW])) )
+    return 1;
+  PyObject *sv[SE_NSLOT];
+  for(int i = 0; i < SE_NSLOT; i++)
+    if ( (sv[i] = slot(seg, &se_class, i)) == NULL )
+      return 1;
+  long seg_n, seg_rep;
+  if ( !PyList_CheckExact(sv[SE_PINGS]) || !PyList_CheckExact(sv[SE_MEASURED]) || !count_of(sv[SE_N], &seg_n) ||
+       !count_of(sv[SE_N_REPLACED], &seg_rep) )
+    return 1;
+  dr = PyFloat_AS_DOUBLE(v[SG_DR]);
+  r_max = PyFloat_AS_DOUBLE(v[SG_R_MAX]);
+  r_bar = PyFloat_AS_DOUBLE(v[SG_R_BAR]);
+  if ( cand != Py_None )
+    r_new = PyFloat_AS_DOUBLE(v[SG_R_NEW]);
+  double rng = PyFloat_AS_DOUBLE(orng);
+  int ok = 0.0 < rng && rng <= r_max;
+  /* which path, before anything changes */
+  enum { P_CAND_FILL, P_JOIN, P_OPEN, P_CAND_ADD } path;
+  PyObject *orr = orng;			/* the pixel's range: the measured one or r_bar */
+  if ( !ok && cand != Py_None )
+    path = P_CAND_FILL;
+  else
+  { if ( !ok )
+    { orr = v[SG_R_BAR];
+      rng = r_bar;
+    }
+    if ( cand == Py_None )
+      path = fabs(rng - r_bar) <= dr ? P_JOIN : P_OPEN;
+    else if ( fabs(rng - r_new) <= dr && cand_ok + 1 <= n_min )
+      path = P_CAND_ADD;
+    else
+      return 1;				/* a segment closed, or a false alarm absorbed: the Python */
+  }
+  /* the new objects first, then the writes (none can run Python code; the
+     old values are released at the end) */
+  PyObject *raw_ping = PyTuple_Pack(4, ot, ob, orng, opsi), *ping = NULL, *n1 = NULL, *n2 = NULL, *n3 = NULL,
+	   *n4 = NULL, *old[6] = {NULL, NULL, NULL, NULL, NULL, NULL};
+  int rc = -1;
+  if ( raw_ping == NULL )
+    return -1;
+  PyObject *r = PyObject_CallMethodOneArg(raw, a_deque_append, raw_ping);	/* self._raw.append(ping) */
+  if ( r == NULL )
+    goto out;
+  Py_DECREF(r);
+  switch ( path )
+  { case P_CAND_FILL:			/* an infeasible return while a candidate is examined */
+      if ( (n1 = PyLong_FromLong(replaced + 1)) == NULL ||
+	   (ping = PyTuple_Pack(4, ot, ob, v[SG_R_NEW], opsi)) == NULL )
+	goto out;
+      slot_put(sg, &sg_class, SG_REPLACED, n1, &old[0]);
+      n1 = NULL;
+      if ( PyList_Append(cand, ping) < 0 || PyList_Append(v[SG_CAND_MEAS], Py_False) < 0 )
+	goto out;
+      break;
+    case P_JOIN:			/* Segmenter._join */
+    { if ( !ok )
+      { if ( (n1 = PyLong_FromLong(replaced + 1)) == NULL ||
+	     (ping = PyTuple_Pack(4, ot, ob, orr, opsi)) == NULL )
+	  goto out;
+      } else
+	ping = Py_NewRef(raw_ping);
+      if ( (n2 = PyLong_FromLong(seg_n + 1)) == NULL )
+	goto out;
+      if ( ok )
+      { if ( (n3 = PyLong_FromLong(k + 1)) == NULL ||
+	     (n4 = PyFloat_FromDouble(r_bar + (rng - r_bar) / (double)(k + 1))) == NULL )
+	  goto out;
+      } else if ( (n3 = PyLong_FromLong(seg_rep + 1)) == NULL )
+	goto out;
+      if ( n1 != NULL )
+      { slot_put(sg, &sg_class, SG_REPLACED, n1, &old[0]);
+	n1 = NULL;
+      }
+      if ( seg_n < store_max &&
+	   (PyList_Append(sv[SE_PINGS], ping) < 0 || PyList_Append(sv[SE_MEASURED], ok ? Py_True : Py_False) < 0) )
+	goto out;
+      slot_put(seg, &se_class, SE_N, n2, &old[1]);
+      n2 = NULL;
+      if ( ok )
+      { slot_put(sg, &sg_class, SG_K, n3, &old[2]);
+	slot_put(sg, &sg_class, SG_R_BAR, n4, &old[3]);
+	n3 = n4 = NULL;
+      } else
+      { slot_put(seg, &se_class, SE_N_REPLACED, n3, &old[2]);
+	n3 = NULL;
+      }
+      break;
+    }
+    case P_OPEN:			/* a return that opens a candidate */
+    { PyObject *cl = NULL, *ml = NULL;
+      if ( !ok && (n1 = PyLong_FromLong(replaced + 1)) == NULL )
+	goto out;
+      ping = ok ? Py_NewRef(raw_ping) : PyTuple_Pack(4, ot, ob, orr, opsi);
+      if ( ping == NULL || (cl = PyList_New(1)) == NULL || (ml = PyList_New(1)) == NULL )
+      { Py_XDECREF(cl);
+	goto out;
+      }
+      PyList_SET_ITEM(cl, 0, Py_NewRef(ping));
+      PyList_SET_ITEM(ml, 0, Py_NewRef(Py_True));
+      if ( n1 != NULL )
+      { slot_put(sg, &sg_class, SG_REPLACED, n1, &old[0]);
+	n1 = NULL;
+      }
+      slot_put(sg, &sg_class, SG_CAND, cl, &old[1]);
+      slot_put(sg, &sg_class, SG_CAND_OK, Py_NewRef(one_int), &old[2]);
+      slot_put(sg, &sg_class, SG_CAND_MEAS, ml, &old[3]);
+      slot_put(sg, &sg_class, SG_R_NEW, Py_NewRef(orr), &old[4]);
+      break;
+    }
+    case P_CAND_ADD:			/* a return that agrees with the candidate, not yet confirming it */
+      if ( (n2 = PyLong_FromLong(cand_ok + 1)) == NULL ||
+	   (n4 = PyFloat_FromDouble(r_new + (rng - r_new) / (double)(cand_ok + 1))) == NULL )
+	goto out;
+      if ( PyList_Append(cand, raw_ping) < 0 || PyList_Append(v[SG_CAND_MEAS], Py_True) < 0 )
+	goto out;
+      slot_put(sg, &sg_class, SG_CAND_OK, n2, &old[0]);
+      slot_put(sg, &sg_class, SG_R_NEW, n4, &old[1]);
+      n2 = n4 = NULL;
+      break;
+  }
+  rc = 0;
+out:
+  Py_DECREF(raw_ping);
+  Py_XDECREF(ping);
+  Py_XDECREF(n1);
+  Py_XDECREF(n2);
+  Py_XDECREF(n3);
+  Py_XDECREF(n4);
+  for(int i = 0; i < 6; i++)
+    Py_XDECREF(old[i]);
+  return rc;
+}
+
+/* segment_add(segmenter, t, b, r, psi) -> None or NotImplemented: seg_add
+   (for the tests; the compiled sonar tick calls it directly) */
+static PyObject *
+py_segment_add(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{ (void)self;
+  if ( nargs != 5 )
+  { PyErr_SetString(PyExc_TypeError, "segment_add(segmenter, t, b, r, psi)");
+    return NULL;
+  }
+  for(int i = 1; i < 5; i++)
+    if ( !PyFloat_CheckExact(args[i]) )
+      Py_RETURN_NOTIMPLEMENTED;
+  int rc = seg_add(args[0], args[1], args[2], args[3], args[4]);
+  if ( rc < 0 )
+    return NULL;
+  if ( rc > 0 )
+    Py_RETURN_NOTIMPLEMENTED;
+  Py_RETURN_NONE;
+}
+
 /* nav._on_segment(closed) for a segment, nothing for None; -1 on an error */
 static int
 on_segment(PyObject *nav, PyObject *closed)
@@ -1478,8 +1801,9 @@ out:
    checks take as it is (t a finite float, four lists of one length) and
    whose pings are all valid (exact floats, finite, a range >= 0, a
    bearing in (-pi, pi], times not backwards): each ping's bookkeeping, the
-   manager's pass test (compiled) and the segmentation (Segmenter.add and
-   end_pass, TacticalNavigator._on_segment: called back, they stay Python);
+   manager's pass test (compiled) and the segmentation (Segmenter.add
+   compiled for the pings that close no segment, seg_add; the others' add,
+   end_pass and TacticalNavigator._on_segment called back, Python);
    then the tick's fix taken (TacticalNavigator._nav_reply's: the fixes
    kept, the count, the manager's on_fix, the logs since the last fix
    cleared), the mode, the set-point (the trajectory's sample, or
@@ -1671,7 +1995,11 @@ sonar(PyObject *self_, PyObject *const *args, Py_ssize_t nargs)
       if ( rc < 0 )
 	goto error;
     }
-    PyObject *closed = call_method(a_add, seg, oti, obi, ori, opsi);
+    /* seg.add(...): compiled for the pings that close no segment */
+    int arc = seg_add(seg, oti, obi, ori, opsi);
+    if ( arc < 0 )
+      goto error;
+    PyObject *closed = arc == 0 ? Py_NewRef(Py_None) : call_method(a_add, seg, oti, obi, ori, opsi);
     if ( closed == NULL )
       goto error;
     rc = on_segment(nav, closed);
@@ -1903,6 +2231,12 @@ static PyMethodDef methods[] =
   { "sonar", (PyCFunction)(void(*)(void))sonar, METH_FASTCALL,
     "sonar(nav, msg) -> nav message or None: TacticalNavigator.on_sonar for a tick whose pings are all "
     "valid, compiled (the same bits); None: the tick needs the Python code." },
+  { "segmenter", (PyCFunction)(void(*)(void))py_segmenter, METH_FASTCALL,
+    "segmenter(Segmenter, add, Segment) -> bool: the classes whose add the compiled sonar tick runs "
+    "(tactical/compiled.py); whether their slots were learned." },
+  { "segment_add", (PyCFunction)(void(*)(void))py_segment_add, METH_FASTCALL,
+    "segment_add(segmenter, t, b, r, psi) -> None or NotImplemented: Segmenter.add for a ping that closes "
+    "no segment, compiled (the same state); NotImplemented: the Python add must run." },
   { "pose_now", (PyCFunction)(void(*)(void))pose_now, METH_FASTCALL,
     "pose_now(est, t, ping_psi, cand, fixes) -> (X, Y, psi) or None: the common case of "
     "TacticalNavigator._pose_now, compiled (the same bits)." },

@@ -1,10 +1,13 @@
 """The tactical level's compiled twins (tactical/_tact.c, tactical/_fit.c), and the switch.
 
 `tactical/_tact.c` (a CPython extension, built by ``make lib``) holds the
-compiled twins of three per-tick pieces of the level: the sonar head
+compiled twins of the per-tick pieces of the level: the sonar head
 manager (`tactical.sonar_manager.SonarManager`), a trajectory's sample
-(`tactical.guidance.Trajectory.sample`) and the common case of the
-navigator's pose at the tick (`TacticalNavigator._pose_now`). Each gives the
+(`tactical.guidance.Trajectory.sample`), the common case of the
+navigator's pose at the tick (`TacticalNavigator._pose_now`) and
+`tactical.segmentation.Segmenter.add` for the pings that close no segment
+(run by the compiled sonar tick for the classes registered below;
+tests/test_segment_add_compiled.py). Each gives the
 same bits as its Python reference (tests/test_tactical_compiled.py); where
 the Python code would raise or take a path of its own, the compiled sample
 and pose decline (return None) and the Python code runs.
@@ -80,6 +83,10 @@ pixels = _fit.pixels if FIT_COMPILED else None
 range_var = _fit.range_var if FIT_COMPILED else None
 classify = _fit.classify if FIT_COMPILED else None
 cylinder_fix = _fit.cylinder_fix if FIT_COMPILED else None
+if COMPILED:
+    # the classes whose Segmenter.add the compiled sonar tick runs (tactical/_tact.c seg_add)
+    from tactical.segmentation import Segment as _Segment, Segmenter as _Segmenter
+    _tact.segmenter(_Segmenter, _Segmenter.add, _Segment)
 #: The packed trajectory's layout (guidance.Trajectory._packed): doubles before the pieces, per piece.
 PACKED_HEAD = _tact.PACKED_HEAD if _tact is not None else None
 PIECE = _tact.PIECE if _tact is not None else None
