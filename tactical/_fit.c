@@ -72,6 +72,16 @@ declined(void)
 { Py_RETURN_NOTIMPLEMENTED;
 }
 
+/* names[0..n) interned into slot[] where not yet done; -1 with an error */
+static int
+intern_names(PyObject **slot, const char *const *names, int n)
+{ for(int i = 0; i < n; i++)
+  { if ( slot[i] == NULL && (slot[i] = PyUnicode_InternFromString(names[i])) == NULL )
+      return -1;
+  }
+  return 0;
+}
+
 /* an exact float's value; 0 when o is not an exact float */
 static int
 exact_float(PyObject *o, double *out)
@@ -1381,10 +1391,8 @@ py_classify(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   { PyErr_SetString(PyExc_TypeError, "classify: 7 arguments (seg, n_cyl_min, n_max, front, centre, p, noise)");
     return NULL;
   }
-  for(int i = 0; i < CL_NNAMES; i++)
-  { if ( cl_name[i] == NULL && (cl_name[i] = PyUnicode_InternFromString(CL_NAME[i])) == NULL )
-      return NULL;
-  }
+  if ( intern_names(cl_name, CL_NAME, CL_NNAMES) < 0 )
+    return NULL;
   PyObject *seg = args[0], *p = args[5];
   double front, centre, noise;
   if ( p == Py_None || !exact_float(args[3], &front) || !exact_float(args[4], &centre) ||
@@ -1838,14 +1846,8 @@ py_cylinder_fix(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   { PyErr_SetString(PyExc_TypeError, "cylinder_fix: 4 arguments (seg, p, vel, sigma_r)");
     return NULL;
   }
-  for(int i = 0; i < CF_NATTR; i++)
-  { if ( cf_attr[i] == NULL && (cf_attr[i] = PyUnicode_InternFromString(CF_ATTR[i])) == NULL )
-      return NULL;
-  }
-  for(int i = 0; i < CF_NOUT; i++)
-  { if ( cf_out[i] == NULL && (cf_out[i] = PyUnicode_InternFromString(CF_OUT[i])) == NULL )
-      return NULL;
-  }
+  if ( intern_names(cf_attr, CF_ATTR, CF_NATTR) < 0 || intern_names(cf_out, CF_OUT, CF_NOUT) < 0 )
+    return NULL;
   PyObject *o[CF_NATTR] = {NULL}, *res = NULL, *vel = args[2];
   double *num = NULL;
   unsigned char *meas = NULL;

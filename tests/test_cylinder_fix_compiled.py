@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 import random
 import tracemalloc
 
@@ -28,16 +27,7 @@ from test_tactical_fix_integrity import POSES, one_pass
 
 _fit = pytest.importorskip("tactical._fit", reason="tactical/_fit.c not built")
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-RECORDED = os.path.join(ROOT, "tests", "data", "five_pose_seed1_directives.json")
-
-
-def outcome(fn, *args):
-    try:
-        return ("ok", bits(fn(*args)))
-    except Exception as exc:  # noqa: BLE001 - compared between the twins
-        return ("raised", type(exc).__name__, str(exc))
-
+from test_fit_compiled import RECORDED, outcome  # noqa: E402 - the recorded run; a call's result or exception, as bits
 
 def same_or_declined(*args):
     """The compiled fix gives the reference's bits, or declines; where the
