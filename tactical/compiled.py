@@ -1,10 +1,13 @@
 """The tactical level's compiled twins (tactical/_tact.c, tactical/_fit.c), and the switch.
 
 `tactical/_tact.c` (a CPython extension, built by ``make lib``) holds the
-compiled twins of three per-tick pieces of the level: the sonar head
+compiled twins of the per-tick pieces of the level: the sonar head
 manager (`tactical.sonar_manager.SonarManager`), a trajectory's sample
-(`tactical.guidance.Trajectory.sample`) and the common case of the
-navigator's pose at the tick (`TacticalNavigator._pose_now`). Each gives the
+(`tactical.guidance.Trajectory.sample`), the common case of the
+navigator's pose at the tick (`TacticalNavigator._pose_now`) and
+`tactical.segmentation.Segmenter.add` for the pings that close no segment
+(run by the compiled sonar tick for the classes registered below;
+tests/test_segment_add_compiled.py). Each gives the
 same bits as its Python reference (tests/test_tactical_compiled.py); where
 the Python code would raise or take a path of its own, the compiled sample
 and pose decline (return None) and the Python code runs.
@@ -17,7 +20,8 @@ the edge bearing's walks through a pass's raw pings
 candidates' profiles and turns (`guidance.RestToRest`, `guidance._turn`),
 the plan record's polyline (`guidance.Path.polyline`) and ``round(x, n)``
 for the navigator's log records (`round_dec`), its pooled range noise
-(`range_var`) and Figure 4's "range" test (`tactical.cylinder.classify`), with math.hypot and
+(`range_var`), Figure 4's "range" test (`tactical.cylinder.classify`) and a cylinder
+segment's whole fix (`tactical.relpos.cylinder_fix`), with math.hypot and
 math.atan2 computed as CPython computes them (common/_pymath.h). They
 decline by returning NotImplemented, and the Python references run
 (tests/test_fit_compiled.py, tests/test_slow_ticks_compiled.py,
@@ -33,7 +37,7 @@ from __future__ import annotations
 import os
 import sys
 
-__all__ = ["COMPILED", "COMPILED_ENV", "FIT_COMPILED", "SonarManager", "classify", "cruise_speed", "edge_walk", "estimate",
+__all__ = ["COMPILED", "COMPILED_ENV", "FIT_COMPILED", "SonarManager", "classify", "cruise_speed", "cylinder_fix", "edge_walk", "estimate",
            "fit", "pixels", "polyline", "pose_now", "range_var", "rest_numbers", "round_dec", "sample", "sonar", "turn_numbers", "worst_points"]
 
 #: The environment variable that selects the Python references (``0``).
@@ -78,6 +82,11 @@ round_dec = _fit.round_dec if FIT_COMPILED else None
 pixels = _fit.pixels if FIT_COMPILED else None
 range_var = _fit.range_var if FIT_COMPILED else None
 classify = _fit.classify if FIT_COMPILED else None
+cylinder_fix = _fit.cylinder_fix if FIT_COMPILED else None
+if COMPILED:
+    # the classes whose Segmenter.add the compiled sonar tick runs (tactical/_tact.c seg_add)
+    from tactical.segmentation import Segment as _Segment, Segmenter as _Segmenter
+    _tact.segmenter(_Segmenter, _Segmenter.add, _Segment)
 #: The packed trajectory's layout (guidance.Trajectory._packed): doubles before the pieces, per piece.
 PACKED_HEAD = _tact.PACKED_HEAD if _tact is not None else None
 PIECE = _tact.PIECE if _tact is not None else None
