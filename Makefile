@@ -147,7 +147,7 @@ $(LIB): bridge/c/zmq4pl.c common/_shortest.h common/_ryu_tables.h $(STAMP)
 $(PLANT): sim/_plant.c sim/_rk4.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -ffp-contract=off -fPIC -shared -o $@ sim/_plant.c -I"$(PYINC)"
 
-$(WORLD): sim/_world.c sim/_rk4.h common/_capi.h common/_pymath.h $(STAMP)
+$(WORLD): sim/_world.c sim/_world_api.h sim/_rk4.h common/_capi.h common/_dictlayout.h common/_dictkeys.h common/_pymath.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -ffp-contract=off -fPIC -shared -o $@ sim/_world.c -I"$(PYINC)"
 
 $(SCHEMACHECK): bridge/_schemacheck.c bridge/_schemacheck_api.h $(DICTWALK) $(STAMP)
@@ -162,7 +162,7 @@ $(ONEWAY): bridge/_oneway.c bridge/_zmqio_api.h bridge/_service_capi.h common/_a
 $(REQREP): bridge/_reqrep.c bridge/_zmqio_api.h bridge/_service_capi.h common/_attrcache.h common/_dictlayout.h common/_dictkeys.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ bridge/_reqrep.c -I"$(PYINC)"
 
-$(RINGTICK): sim/_ringtick.c sim/_csvrow_api.h sim/_steptail.h sim/_worldtime.h common/_capi.h common/_attrcache.h common/_dictlayout.h common/_dictkeys.h $(DICTWALK) $(STAMP)
+$(RINGTICK): sim/_ringtick.c sim/_csvrow_api.h sim/_steptail.h sim/_worldcall.h sim/_world_api.h sim/_worldtime.h common/_capi.h common/_attrcache.h common/_dictlayout.h common/_dictkeys.h $(DICTWALK) $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fPIC -shared -o $@ sim/_ringtick.c -I"$(PYINC)"
 
 $(CSVROW): sim/_csvrow.cc sim/_csvrow_api.h $(DICTWALK) common/_shortest.h common/_ryu_tables.h $(STAMP)
@@ -180,7 +180,7 @@ $(XTURN): execution/_ringturn.c bridge/_service_capi.h $(STAMP)
 $(TACT): tactical/_tact.c tactical/_sample_api.h tactical/_path.h common/_capi.h common/_pymath.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ tactical/_tact.c -I"$(PYINC)" -lm
 
-$(FUSED): engine/_fused.c engine/_inproc_capi.h sim/_worldtime.h common/_attrcache.h common/_dictlayout.h common/_dictkeys.h bridge/_schemacheck_api.h $(DICTWALK) common/_capi.h sim/_csvrow_api.h sim/_steptail.h $(STAMP)
+$(FUSED): engine/_fused.c engine/_inproc_capi.h sim/_worldtime.h sim/_worldcall.h sim/_world_api.h common/_attrcache.h common/_dictlayout.h common/_dictkeys.h bridge/_schemacheck_api.h $(DICTWALK) common/_capi.h sim/_csvrow_api.h sim/_steptail.h $(STAMP)
 	cc -O2 -g -Wall -Wextra -std=c99 -fno-fast-math -ffp-contract=off -fPIC -shared -o $@ engine/_fused.c -I"$(PYINC)" -lm
 
 $(HELD): engine/_held.c engine/_inproc_capi.h common/_attrcache.h common/_dictlayout.h common/_dictkeys.h common/_capi.h $(STAMP)

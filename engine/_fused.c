@@ -16,7 +16,9 @@
     The levels' own calls stay calls of their methods (World.sensors, truth,
     set_head, step; ExecutionLevel.on_nav, on_sensors, estimate;
     TacticalNavigator.on_sonar, on_estimate), looked up on the object at each
-    call, so engine.bench.levels_timed still times them.  Everything that is
+    call, so engine.bench.levels_timed still times them (World's own
+    functions' compiled branch is made without their frames:
+    sim/_worldcall.h).  Everything that is
     not the usual tick is left to the Python code:
 
       - before anything has changed, `Tick()` returns False and
@@ -91,7 +93,7 @@
   X(clock) X(received) X(local_call) X(pending) X(dispatch_failed) \
   X(max_list) X(max_attached) \
   X(monotonic) X(step_fn) X(svc_poll_fn) X(group_poll_fn) X(t_s_prop) \
-  X(received_init) X(received_code) X(received_new) X(received_slot)
+  X(received_init) X(received_code) X(received_new) X(received_slot) X(world_calls)
 
 enum { REFS(PHX_REF_ENUM) N_REFS };
 
@@ -146,7 +148,11 @@ typedef struct
   Py_ssize_t hint[N_HINTS];		/* the look-ups' hints (HINTS) */
   phx_member_site core_t_now;		/* world._core.t_now (phx_member_get) */
   int (*accept_c)(PyObject *, PyObject *);	/* r[R_accept] as C (Tick_init), or NULL */
+  sim_world_calls wc;			/* World's calls (sim/_worldcall.h; r[R_world_calls]) */
 } Tick;
+
+/* w.<which>(*args) of World's four calls (sim/_worldcall.h) */
+#define WCALL(which, w, args, n) sim_world_call(&self->wc, &self->at[S_w__core], (which), (w), (args), (n))
 
 /* accept(msg, spec) (r[R_accept], the compiled schema check): through its
    C API when it is bridge._schemacheck.accept_spec, else called (1, 0, -1) */
@@ -731,7 +737,7 @@ Tick_call(Tick *self, PyObject *Py_UNUSED(ignored))
      values at a second call, so the Python path may still run after it) */
   if ( (c0 = clock_s(self)) == -1.0 && PyErr_Occurred() )
     goto error;
-  if ( (sens = call0(w, s_sensors)) == NULL )
+  if ( (sens = WCALL(WC_SENSORS, w, NULL, 0)) == NULL )
     goto error;
   if ( !PyDict_CheckExact(sens) )
     goto python;
@@ -1111,10 +1117,10 @@ tact_replied:
     XDEC(tmp);
   }
   { PyObject *hk[5] = { s_mode, s_center, s_width, s_step, s_set_head };
-    if ( tail_set_head_at(w, head_reply, hk, &self->hint[H_head]) < 0 )
+    if ( tail_set_head_at(w, head_reply, hk, &self->hint[H_head], &self->wc, &self->at[S_w__core]) < 0 )
       goto error;
   }
-  if ( (truth = call0(w, s_truth)) == NULL )
+  if ( (truth = WCALL(WC_TRUTH, w, NULL, 0)) == NULL )
     goto error;
   { /* the telemetry row: t, phase, the truth's cells, the report's */
     PyObject *ph = HITEM(act_phase, act, s_phase), *line;
@@ -1159,7 +1165,7 @@ tact_replied:
     PyObject *volts = tail_volts_at(act, vk, &self->hint[H_volts]), *pings;
     if ( volts == NULL )
       goto error;
-    pings = call1(w, s_step, volts);
+    pings = WCALL(WC_STEP, w, &volts, 1);
     Py_DECREF(volts);
     if ( pings == NULL )
       goto error;
@@ -1591,6 +1597,8 @@ Tick_init(Tick *self, PyObject *args, PyObject *kwds)
     Py_XDECREF(sc);
     PyErr_Clear();			/* not built, or another check: it is called */
   }
+  if ( sim_world_calls_set(&self->wc, self->r[R_world_calls]) < 0 )
+    return -1;
   self->max_list = PyLong_AsSsize_t(self->r[R_max_list]);
   self->max_attached = PyLong_AsSsize_t(self->r[R_max_attached]);
   self->t_eps = PyFloat_AsDouble(self->r[R_t_eps]);
@@ -1603,6 +1611,11 @@ Tick_init(Tick *self, PyObject *args, PyObject *kwds)
 static int
 Tick_traverse(Tick *self, visitproc visit, void *arg)
 { Py_VISIT(self->loop);
+  Py_VISIT(self->wc.world_type);
+  for(int i = 0; i < WC_N; i++)
+  { Py_VISIT(self->wc.fn[i]);
+    Py_VISIT(self->wc.code[i]);
+  }
   return phx_visit_refs(self->r, N_REFS, visit, arg);
 }
 
@@ -1614,6 +1627,7 @@ Tick_clear(Tick *self)
   Py_CLEAR(self->loop);
   Py_CLEAR(self->core_t_now.name);
   self->core_t_now.tp = NULL;
+  sim_world_calls_clear(&self->wc);
   return 0;
 }
 
@@ -1812,8 +1826,35 @@ hinted_hint(PyObject *Py_UNUSED(module), PyObject *Py_UNUSED(ignored))
 { return PyLong_FromSsize_t(test_hint);
 }
 
+/* world_call(calls, world, which, args): the tick's call of World's method
+   `which` (0 sensors, 1 truth, 2 set_head, 3 step; sim/_worldcall.h) with
+   the tuple args, calls being sim.world.compiled_calls()'s tuple or None,
+   through one `_core` site for every call (for the tests) */
+static sim_world_calls test_wc;
+static phx_attr_site test_core_site;
+
+static PyObject *
+world_call(PyObject *Py_UNUSED(module), PyObject *const *args, Py_ssize_t nargs)
+{ static const Py_ssize_t n_args[WC_N] = { 0, 0, 4, 1 };
+  long which = nargs == 4 ? PyLong_AsLong(args[2]) : -1;
+  if ( which == -1 && PyErr_Occurred() )
+    return NULL;
+  if ( which < 0 || which >= WC_N || !PyTuple_CheckExact(args[3]) || PyTuple_GET_SIZE(args[3]) != n_args[which] )
+  { PyErr_SetString(PyExc_TypeError, "world_call(calls, world, which, args): which 0-3, args a tuple of 0, 0, 4, 1");
+    return NULL;
+  }
+  if ( sim_world_calls_set(&test_wc, args[0]) < 0 )
+    return NULL;
+  PyObject *res = sim_world_call(&test_wc, &test_core_site, (int)which, args[1], &PyTuple_GET_ITEM(args[3], 0),
+				 n_args[which]);
+  sim_world_calls_clear(&test_wc);
+  return res;
+}
+
 static PyMethodDef module_methods[] =
-{ { "member_read", (PyCFunction)(void (*)(void))member_read, METH_FASTCALL,
+{ { "world_call", (PyCFunction)(void (*)(void))world_call, METH_FASTCALL,
+    "world_call(calls, world, which, args): the tick's call of World's method which (for the tests)" },
+  { "member_read", (PyCFunction)(void (*)(void))member_read, METH_FASTCALL,
     "member_read(obj, name): obj.name as the tick reads a C type's member (for the tests)" },
   { "hinted_item", (PyCFunction)(void (*)(void))hinted_item, METH_FASTCALL,
     "hinted_item(d, k): d[k] read as the tick's look-ups read it, at a hint (for the tests)" },

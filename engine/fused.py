@@ -121,6 +121,14 @@ def _world_t_s():
     return plain_t_s()
 
 
+def _world_calls():
+    """What engine/_fused.c calls World's four methods of the tick with
+    (`sim.world.compiled_calls`: their compiled branch without the frame when
+    the method found is World's own), or None: the methods' calls."""
+    from sim.world import compiled_calls
+    return compiled_calls()
+
+
 def _received_init(self, msg):
     """What engine/_fused.c's ``received_new`` does in place of `bridge.inproc.Received.__init__`."""
     self.msg = msg
@@ -203,6 +211,8 @@ def attach(engine) -> str:
         "monotonic": inproc.time.monotonic, **_LOOP_CALLS,
         # World.t_s, whose two reads the tick makes without its getter (world_t_s)
         "t_s_prop": _world_t_s(),
+        # World's four calls of the tick without their frames (sim/_worldcall.h)
+        "world_calls": _world_calls(),
     }
     refs.update(_log_writes(ss))
     refs.update(_received_plain())

@@ -19,7 +19,8 @@
 
     The world's own calls stay calls of its methods (World.sensors,
     set_head, truth, step), looked up on the object at each call, so
-    engine.replay still records them; World.t_s is read without its
+    engine.replay still records them (World's own functions' compiled
+    branch made without their frames: sim/_worldcall.h); World.t_s is read without its
     getter's frame while it is the plain property (sim/_worldtime.h).  The
     tick's attribute reads and writes go through sites of
     common/_attrcache.h (what the interpreter's specialised bytecode reads,
@@ -78,6 +79,7 @@ static struct
   long slice_ms;			/* bridge.client.SERVE_SLICE_MS */
   const csvrow_api *csv;
   PyObject *sensors_tmpl, *sonar_tmpl;	/* their dicts' templates (common/_dictlayout.h), or NULL */
+  sim_world_calls wc;			/* World's calls (sim/_worldcall.h: init's world_calls) */
   int ready;
 } G;
 
@@ -499,7 +501,7 @@ step(PyObject *self, PyObject *ss)
   /* -- the sensors and the sonar, one way to the execution level */
   if ( (c0 = phx_clock_s(G.clock, G.clock_kind)) == -1.0 && PyErr_Occurred() )
     goto out;
-  if ( (sens = PyObject_CallMethodNoArgs(w, s_sensors)) == NULL )
+  if ( (sens = sim_world_call(&G.wc, &at[S_w__core], WC_SENSORS, w, NULL, 0)) == NULL )
     goto out;
   if ( (psi = item(sens, s_psi)) == NULL || (r = item(sens, s_r)) == NULL )
     goto out;
@@ -580,10 +582,10 @@ step(PyObject *self, PyObject *ss)
 
   /* -- the world's rest of the tick */
   { PyObject *hk[5] = { s_mode, s_center, s_width, s_step, s_set_head };
-    if ( tail_set_head(w, head, hk) < 0 )
+    if ( tail_set_head(w, head, hk, &G.wc, &at[S_w__core]) < 0 )
       goto out;
   }
-  if ( (truth = PyObject_CallMethodNoArgs(w, s_truth)) == NULL )
+  if ( (truth = sim_world_call(&G.wc, &at[S_w__core], WC_TRUTH, w, NULL, 0)) == NULL )
     goto out;
   { /* the telemetry row (t, phase, the truth's cells, the report's) into the log's pending lines */
     PyObject *ph = item(act, s_phase);
@@ -597,7 +599,7 @@ step(PyObject *self, PyObject *ss)
   { PyObject *vk[5] = { s_v_ls, s_v_rs, s_v_blr, s_v_slr, s_v_vert }, *volts = tail_volts(act, vk);
     if ( volts == NULL )
       goto out;
-    pings = PyObject_CallMethodOneArg(w, s_step, volts);
+    pings = sim_world_call(&G.wc, &at[S_w__core], WC_STEP, w, &volts, 1);
     Py_DECREF(volts);
     if ( pings == NULL || SA(ss_pings, ss, s_pings, pings) < 0 )
       goto out;
@@ -676,14 +678,14 @@ init(PyObject *self, PyObject *args, PyObject *kw)
 { static char *kwlist[] = { "sim_type", "ring_wait", "sender_type", "sender_send", "service_type",
 			    "handle_frames", "linelog_type", "clock", "monotonic", "isfinite", "zmq_poll",
 			    "recv", "recv_c", "oneway", "truth_cols", "report_cols", "sonar_lines",
-			    "slice_ms", "csv_api", "t_s_prop", NULL };
-  PyObject *v[17], *cap, *t_s_prop = Py_None;
+			    "slice_ms", "csv_api", "t_s_prop", "world_calls", NULL };
+  PyObject *v[17], *cap, *t_s_prop = Py_None, *world_calls = Py_None;
   long ms;
 
   (void)self;
-  if ( !PyArg_ParseTupleAndKeywords(args, kw, "OOOOOOOOOOOOOOO!O!OlO|O:init", kwlist, &v[0], &v[1], &v[2], &v[3],
+  if ( !PyArg_ParseTupleAndKeywords(args, kw, "OOOOOOOOOOOOOOO!O!OlO|OO:init", kwlist, &v[0], &v[1], &v[2], &v[3],
 				    &v[4], &v[5], &v[6], &v[7], &v[8], &v[9], &v[10], &v[11], &v[12], &v[13],
-				    &PyTuple_Type, &v[14], &PyTuple_Type, &v[15], &v[16], &ms, &cap, &t_s_prop) )
+				    &PyTuple_Type, &v[14], &PyTuple_Type, &v[15], &v[16], &ms, &cap, &t_s_prop, &world_calls) )
     return NULL;
   const csvrow_api *csv = PyCapsule_GetPointer(cap, CSVROW_API_NAME);
   if ( csv == NULL )
@@ -693,7 +695,7 @@ init(PyObject *self, PyObject *args, PyObject *kw)
     return NULL;
   }
   int ck = phx_clock_kind(v[7]), mk = ck < 0 ? -1 : phx_clock_kind(v[8]);
-  if ( mk < 0 )
+  if ( mk < 0 || sim_world_calls_set(&G.wc, world_calls) < 0 )
     return NULL;
   PyObject **dst[17] = { &G.sim_type, &G.ring_wait, &G.sender_type, &G.sender_send, &G.service_type,
 			 &G.handle_frames, &G.linelog_type, &G.clock, &G.monotonic, &G.isfinite, &G.zmq_poll,
@@ -727,7 +729,7 @@ static PyMethodDef methods[] = {
   {"init", (PyCFunction)(void (*)(void))init, METH_VARARGS | METH_KEYWORDS,
    "init(sim_type=, ring_wait=, sender_type=, sender_send=, service_type=, handle_frames=, linelog_type=, "
    "clock=, monotonic=, isfinite=, zmq_poll=, recv=, recv_c=, oneway=, truth_cols=, report_cols=, "
-   "sonar_lines=, slice_ms=, csv_api=[, t_s_prop=]): the objects step uses (called again: the new ones)"},
+   "sonar_lines=, slice_ms=, csv_api=[, t_s_prop=, world_calls=]): the objects step uses (called again: the new ones)"},
   {"step", step, METH_O,
    "step(sim_service) -> True (the ring's usual tick done), or False (nothing changed: the Python lines)"},
   {NULL, NULL, 0, NULL}

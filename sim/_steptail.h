@@ -12,6 +12,8 @@
 #define PHOENIX_STEPTAIL_H
 
 #include "../common/_dictwalk.h"
+#include "../common/_attrcache.h"
+#include "_worldcall.h"		/* World's methods of the tick */
 
 /* d[k] as PyObject_GetItem gives it (a new reference), an exact dict's
    look-up with a str key at once (an exact dict has no __missing__), read
@@ -42,15 +44,19 @@ set_item(PyObject *d, PyObject *k, PyObject *v)
 
 /* w.set_head(head["mode"], head["center"], head["width"], head["step"]);
    names: the interned mode, center, width, step and set_head; hints: the
-   four look-ups' hints, or NULL (0, or -1 with an error) */
+   four look-ups' hints, or NULL; wc and core_site: the call made by
+   sim/_worldcall.h (the world's `_core` read through core_site), or NULL:
+   the method's call (0, or -1 with an error) */
 static inline int
-tail_set_head_at(PyObject *w, PyObject *head, PyObject *const names[5], Py_ssize_t *hints)
+tail_set_head_at(PyObject *w, PyObject *head, PyObject *const names[5], Py_ssize_t *hints,
+		 sim_world_calls *wc, phx_attr_site *core_site)
 { PyObject *hv[5] = { w, NULL, NULL, NULL, NULL }, *tmp = NULL;
   int ok = 1;
   for(int i = 0; i < 4 && ok; i++)
     ok = (hv[i+1] = item_at(head, names[i], hints ? &hints[i] : NULL)) != NULL;
   if ( ok )
-    tmp = PyObject_VectorcallMethod(names[4], hv, 5, NULL);
+    tmp = wc != NULL ? sim_world_call(wc, core_site, WC_SET_HEAD, w, hv + 1, 4)
+		     : PyObject_VectorcallMethod(names[4], hv, 5, NULL);
   for(int i = 1; i < 5; i++)
     Py_XDECREF(hv[i]);
   if ( !ok || tmp == NULL )
@@ -60,8 +66,8 @@ tail_set_head_at(PyObject *w, PyObject *head, PyObject *const names[5], Py_ssize
 }
 
 static inline int
-tail_set_head(PyObject *w, PyObject *head, PyObject *const names[5])
-{ return tail_set_head_at(w, head, names, NULL);
+tail_set_head(PyObject *w, PyObject *head, PyObject *const names[5], sim_world_calls *wc, phx_attr_site *core_site)
+{ return tail_set_head_at(w, head, names, NULL, wc, core_site);
 }
 
 /* the telemetry row (t, phase, the truth's cells, the report's), formatted

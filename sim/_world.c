@@ -28,7 +28,11 @@
           round(x, ndigits) as the world's times use it (round_dec below);
       beam_range(px, py, theta, offsets, bounds, r_cyl, max_range_m)
           sim.sonar.beam_range: the beam's rays cast against the cylinder
-          and the walls, the nearest return.
+          and the walls, the nearest return;
+      C_API
+          Core's step, sensors, truth and same_head as C functions, for the
+          compiled ticks' calls of World's methods (sim/_world_api.h,
+          sim/_worldcall.h).
 
     Same bits: every expression is the Python one with the same
     parenthesisation and order; cos, sin and sqrt are the C library's (what
@@ -57,9 +61,11 @@
 #include <structmember.h>
 
 #include "../common/_capi.h"
+#include "../common/_dictlayout.h"
 #include "../common/_pymath.h"
 
 #include "_rk4.h"
+#include "_world_api.h"
 
 /* The layout of `cfg` (sim.world._tick_config packs it; the wrapper checks
    CONFIG_DOUBLES): doubles, in this order. */
@@ -765,23 +771,28 @@ error:
   return NULL;
 }
 
+#define MAX_DICT_OF 10		/* the truth's keys */
+
 /* A new dict of the template's keys (in its order) and these values: a copy
-   of the template (its keys table cloned, no resizing) with each value set. */
+   of the template (its keys table cloned, no resizing) with each value put
+   in its entry (common/_dictlayout.h phx_dict_like), or, where that
+   declines, set. */
 static PyObject *
 dict_of(PyObject *template, PyObject *const *keys, const double *vals, int n)
-{ PyObject *m = PyDict_Copy(template);
-  if ( !m )
-    return NULL;
-  for(int i = 0; i < n; i++)
-  { PyObject *f = PyFloat_FromDouble(vals[i]);
-    if ( !f || PyDict_SetItem(m, keys[i], f) < 0 )
-    { Py_XDECREF(f);
-      Py_DECREF(m);
-      return NULL;
-    }
-    Py_DECREF(f);
+{ PyObject *f[MAX_DICT_OF], *m = NULL;
+  int i, rc = -1;
+  for(i = 0; i < n; i++)
+    if ( (f[i] = PyFloat_FromDouble(vals[i])) == NULL )
+      goto out;
+  if ( (rc = phx_dict_like(template, f, n, &m)) == 0 && (m = PyDict_Copy(template)) != NULL )
+  { for(int j = 0; j < n && m != NULL; j++)
+      if ( PyDict_SetItem(m, keys[j], f[j]) < 0 )
+	Py_CLEAR(m);
   }
-  return m;
+out:
+  while ( i-- > 0 )
+    Py_DECREF(f[i]);
+  return rc < 0 ? NULL : m;
 }
 
 /* Core.sensors(): World.sensors (gyro heading and rate, depth), made once a tick. */
@@ -840,23 +851,28 @@ core_truth(Core *c, PyObject *unused)
 
 /* Core.same_head(mode, center, width, step): True when SonarHead.set would
    return at once (the last command again, as exact str and floats). */
+static int
+same_head(PyObject *core, PyObject *const *args)
+{ PyObject *last = ((Core *)core)->head_cmd;
+  if ( !PyUnicode_CheckExact(args[0]) || !PyTuple_Check(last) || PyTuple_GET_SIZE(last) != 4 ||
+       !PyUnicode_CheckExact(PyTuple_GET_ITEM(last, 0)) ||
+       PyUnicode_Compare(args[0], PyTuple_GET_ITEM(last, 0)) != 0 )	/* two exact str: no error */
+    return 0;
+  for(int i = 1; i < 4; i++)
+  { PyObject *a = args[i], *b = PyTuple_GET_ITEM(last, i);
+    if ( !PyFloat_CheckExact(a) || !PyFloat_CheckExact(b) || PyFloat_AS_DOUBLE(a) != PyFloat_AS_DOUBLE(b) )
+      return 0;
+  }
+  return 1;
+}
+
 static PyObject *
 core_same_head(Core *c, PyObject *const *args, Py_ssize_t nargs)
 { if ( nargs != 4 )
   { PyErr_SetString(PyExc_TypeError, "same_head(mode, center_rad, width_rad, step_rad) takes 4 arguments");
     return NULL;
   }
-  PyObject *last = c->head_cmd;
-  if ( !PyUnicode_CheckExact(args[0]) || !PyTuple_Check(last) || PyTuple_GET_SIZE(last) != 4 ||
-       !PyUnicode_CheckExact(PyTuple_GET_ITEM(last, 0)) ||
-       PyUnicode_Compare(args[0], PyTuple_GET_ITEM(last, 0)) != 0 )
-    Py_RETURN_FALSE;
-  for(int i = 1; i < 4; i++)
-  { PyObject *a = args[i], *b = PyTuple_GET_ITEM(last, i);
-    if ( !PyFloat_CheckExact(a) || !PyFloat_CheckExact(b) || PyFloat_AS_DOUBLE(a) != PyFloat_AS_DOUBLE(b) )
-      Py_RETURN_FALSE;
-  }
-  Py_RETURN_TRUE;
+  return PyBool_FromLong(same_head((PyObject *)c, args));
 }
 
 static int
@@ -1076,6 +1092,13 @@ static PyTypeObject CoreType =
   .tp_getset = core_getset,
 };
 
+/* the C API (sim/_world_api.h): the methods above as C functions */
+static PyObject *api_sensors(PyObject *core) { return core_sensors((Core *)core, NULL); }
+static PyObject *api_truth(PyObject *core) { return core_truth((Core *)core, NULL); }
+static PyObject *api_step(PyObject *core, PyObject *voltages) { return core_step((Core *)core, &voltages, 1); }
+
+static world_api C_API = { &CoreType, api_sensors, api_truth, same_head, api_step };
+
 static PyMethodDef methods[] =
 { { "round_decimals", (PyCFunction)(void(*)(void))round_decimals, METH_FASTCALL,
     "round_decimals(x, ndigits) -> float\n\nround(x, ndigits), as the world's times use it (see sim/_world.c)." },
@@ -1128,14 +1151,8 @@ PyInit__world(void)
   sensors_key[0] = k_psi; sensors_key[1] = k_r; sensors_key[2] = k_depth;
   PyObject *const tk[10] = { k_t, k_X, k_Y, k_psi, k_u, k_v, k_r, k_depth, k_uc, k_vc };
   memcpy(truth_key, tk, sizeof tk);
-  if ( !(sensors_keys = PyDict_New()) || !(truth_keys = PyDict_New()) )
+  if ( !(sensors_keys = phx_dict_template(sensors_key, 3)) || !(truth_keys = phx_dict_template(truth_key, 10)) )
     return NULL;
-  for(int i = 0; i < 3; i++)
-    if ( PyDict_SetItem(sensors_keys, sensors_key[i], Py_None) < 0 )
-      return NULL;
-  for(int i = 0; i < 10; i++)
-    if ( PyDict_SetItem(truth_keys, truth_key[i], Py_None) < 0 )
-      return NULL;
   if ( PyType_Ready(&CoreType) < 0 )
     return NULL;
   PyObject *m = PyModule_Create(&module);
@@ -1145,6 +1162,12 @@ PyInit__world(void)
   if ( PyModule_AddIntConstant(m, "CONFIG_DOUBLES", CONFIG_DOUBLES) < 0 ||
        PyModule_AddObject(m, "Core", (PyObject *)&CoreType) < 0 )
   { Py_DECREF(&CoreType);
+    Py_DECREF(m);
+    return NULL;
+  }
+  PyObject *cap = PyCapsule_New(&C_API, WORLD_API_NAME, NULL);
+  if ( cap == NULL || PyModule_AddObject(m, "C_API", cap) < 0 )
+  { Py_XDECREF(cap);
     Py_DECREF(m);
     return NULL;
   }

@@ -47,7 +47,7 @@ from bridge.service import DEFAULT_BIND, DEFER, Service
 from . import dynamics
 from .csvrow import LOCKSTEP_FLUSH_EVERY, LineLog, csv_line_mapped, csv_lines
 from .scenario import load_scenario, parse_overrides
-from .world import World, WorldEnded, plain_t_s
+from .world import World, WorldEnded, compiled_calls, plain_t_s
 
 TELEMETRY_COLUMNS = [
     "t", "phase", "X", "Y", "psi", "u", "v", "r", "depth",
@@ -565,7 +565,7 @@ def _load_ring_step():
                    recv_c=wire._zmqio.recv_frames if wire._zmqio is not None else None,
                    oneway=_oneway, truth_cols=_TRUTH_COLUMNS,
                    report_cols=_REPORT_COLUMNS, sonar_lines=_sonar_lines, slice_ms=client.SERVE_SLICE_MS,
-                   csv_api=_csvrow.C_API, t_s_prop=plain_t_s())
+                   csv_api=_csvrow.C_API, t_s_prop=plain_t_s(), world_calls=compiled_calls())
     return _ringtick.step
 
 

@@ -821,3 +821,20 @@ def plain_t_s():
     except TypeError:                   # a getter that is not a Python function
         same = False
     return prop if same else None
+
+
+#: World's own functions of the tick's four calls, as this module defined them
+#: (a class's method replaced later, e.g. by engine.bench.levels_timed, is not one).
+_OWN_CALLS = tuple(World.__dict__[name] for name in ("sensors", "truth", "set_head", "step"))
+
+
+def compiled_calls():
+    """What the compiled ticks (engine/_fused.c, sim/_ringtick.c; sim/_worldcall.h)
+    need to make `World.sensors`, `truth`, `set_head` and `step`'s compiled
+    branch without the function's frame when the method a world's call finds
+    is World's own: ``(World, sensors, truth, set_head, step, sim._world.C_API)``
+    (`_OWN_CALLS`); None when the compiled world is not used (`COMPILED`), and
+    every call is the method's."""
+    if not COMPILED:
+        return None
+    return (World, *_OWN_CALLS, _cworld.C_API)
