@@ -295,12 +295,50 @@ static inline char *phx_write_exponent(char *w, int x10, int min_digits)
   return w + 2;
 }
 
+/* The shortest digits of a magnitude y (y >= 0) that is the double nearest
+   n / 1000 for an integer n, with 0.001 <= y < 1e9 (a time of the ticks or
+   the pings: 31.4, 12.25): *d of *nd digits, and the point after decpt of
+   them, as phx_shortest_decpt gives them, and 1; else 0.  Below 1e9 the
+   doubles are less than 2**-22 apart, so the rounding interval of y holds
+   one multiple of 1/1000 at most: n / 1000 (it reads back as y, and is not
+   on the interval's edge: it is y itself, or not a dyadic number).  A
+   decimal of fewer digits is such a multiple too, so the shortest digits
+   are n's with its trailing zeros cut.  fl(n / 1000) is the division's
+   correctly rounded quotient (n < 2**53 is exact as a double). */
+static inline int phx_thousandths(double y, uint64_t *d, int *nd, int *decpt)
+{ if ( !(y >= 0.001 && y < 1e9) )
+    return 0;
+  uint64_t n = (uint64_t)(y * 1000.0 + 0.5);	/* a guess, checked */
+  if ( (double)n / 1000.0 != y )
+    return 0;
+  int e = -3;
+  while ( n % 10 == 0 )			/* n >= 1 */
+  { n /= 10;
+    e++;
+  }
+  *d = n;
+  *nd = phx_decimal_length(n);
+  *decpt = e + *nd;
+  return 1;
+}
+
+/* repr's text of the nd digits of d with the point after decpt of them:
+   fixed point when -4 < decpt <= 16, with ".0" when there is no fraction;
+   else d[.ddd]e[+-]XX with at least two exponent digits.  Returns the end. */
+static inline char *phx_write_repr_digits(char *w, uint64_t d, int nd, int decpt)
+{ if ( !(decpt > -4 && decpt <= 16) )
+  { int x10 = decpt - 1;		/* d[.ddd]e[+-]XX */
+    w = phx_write_mantissa(w, d, nd);
+    return phx_write_exponent(w, x10, 2);
+  }
+  return phx_write_fixed(w, d, nd, decpt);
+}
+
 /* repr(x) of a double at w (room for 32 chars); returns the end.  The layout
-   is float_repr's ('r' format): fixed point when the decimal point falls
-   after -4 < decpt <= 16 of the digits, with ".0" when there is no
-   fraction; else d[.ddd]e[+-]XX with at least two exponent digits; "nan",
-   "inf", "-inf", "0.0", "-0.0".  The digits are written where they go. */
-static inline char *phx_write_repr(char *w, double x)
+   is float_repr's ('r' format, phx_write_repr_digits); "nan", "inf",
+   "-inf", "0.0", "-0.0".  The digits are written where they go.  times:
+   nonzero when x is likely a time (phx_thousandths is tried first). */
+static inline char *phx_write_repr_as(char *w, double x, int times)
 { uint64_t bits;
   memcpy(&bits, &x, sizeof bits);
   const int neg = (int)(bits >> 63);
@@ -322,14 +360,19 @@ static inline char *phx_write_repr(char *w, double x)
     return w + 3;
   }
   uint64_t d;
-  int nd;
-  const int decpt = phx_shortest_decpt(mag, &d, &nd);	/* the point after decpt of the nd digits */
-  if ( !(decpt > -4 && decpt <= 16) )
-  { int x10 = decpt - 1;		/* d[.ddd]e[+-]XX */
-    w = phx_write_mantissa(w, d, nd);
-    return phx_write_exponent(w, x10, 2);
-  }
-  return phx_write_fixed(w, d, nd, decpt);
+  int nd, decpt;
+  if ( !times || !phx_thousandths(neg ? -x : x, &d, &nd, &decpt) )
+    decpt = phx_shortest_decpt(mag, &d, &nd);	/* the point after decpt of the nd digits */
+  return phx_write_repr_digits(w, d, nd, decpt);
+}
+
+static inline char *phx_write_repr(char *w, double x)
+{ return phx_write_repr_as(w, x, 0);
+}
+
+/* repr(x) for a cell that is usually a time (phx_thousandths first) */
+static inline char *phx_write_repr_time(char *w, double x)
+{ return phx_write_repr_as(w, x, 1);
 }
 
 /* SWI-Prolog's text of a finite double with the default float_format ('',

@@ -34,8 +34,11 @@
 namespace {
 
 // Write repr(x) of a finite or non-finite double at w (room for 32 chars);
-// returns the end.
+// returns the end.  write_time: the same text, for a cell that is usually a
+// time (a line's first cell, a ping's t: their digits found as thousandths
+// first, common/_shortest.h phx_thousandths).
 char *write_float(char *w, double x) { return phx_write_repr(w, x); }
+char *write_time(char *w, double x) { return phx_write_repr_time(w, x); }
 
 // write_float as it was written before common/_shortest.h, on std::to_chars'
 // digits (a second method for the tests: float_repr_tochars).
@@ -159,10 +162,16 @@ class Text {
     bool failed_;
 };
 
-// Append repr(x) of a finite or non-finite double (at most 24 chars).
+// Append repr(x) of a finite or non-finite double (at most 24 chars);
+// append_time: for a cell that is usually a time (write_time).
 void append_float(Text &out, double x) {
     char *w = out.tail(32);
     if (w != nullptr) out.commit(write_float(w, x));
+}
+
+void append_time(Text &out, double x) {
+    char *w = out.tail(32);
+    if (w != nullptr) out.commit(write_time(w, x));
 }
 
 // Append the text of a str object, quoted if it must be; false on error.
@@ -440,7 +449,7 @@ void append_float_memo(Text &out, double x, Py_ssize_t i) {
         if (from != &m) m = *from;
         return;
     }
-    char *end = write_float(w, x);
+    char *end = i == 0 ? write_time(w, x) : write_float(w, x);     // a line's first cell: its time
     out.commit(end);
     m.bits = bits;
     m.n = (unsigned char)(end - w);
@@ -554,7 +563,9 @@ PyObject *float_repr_tochars(PyObject *, PyObject *v) {
 // tests (millions of doubles without a Python call each); repr is Python's
 // own (float.__repr__), called only for the ones whose text is not the
 // to_chars one's, so a difference from either is found.
-PyObject *floats_differ(PyObject *, PyObject *buf) {
+// times_differ(xs): the same for write_time against write_float (the
+// thousandths' digits against Ryu's).
+PyObject *texts_differ(PyObject *buf, char *(*one)(char *, double), char *(*other)(char *, double)) {
     Py_buffer view;
     if (PyObject_GetBuffer(buf, &view, PyBUF_CONTIG_RO) < 0) return nullptr;
     PyObject *out = PyList_New(0);
@@ -562,7 +573,7 @@ PyObject *floats_differ(PyObject *, PyObject *buf) {
     Py_ssize_t n = view.len / (Py_ssize_t)sizeof(double);
     for (Py_ssize_t i = 0; out != nullptr && i < n; ++i) {
         char a[32], b[32];
-        size_t na = size_t(write_float(a, xs[i]) - a), nb = size_t(write_float_tochars(b, xs[i]) - b);
+        size_t na = size_t(one(a, xs[i]) - a), nb = size_t(other(b, xs[i]) - b);
         if (na == nb && std::memcmp(a, b, na) == 0) continue;
         PyObject *ix = PyLong_FromSsize_t(i);
         if (ix == nullptr || PyList_Append(out, ix) < 0) Py_CLEAR(out);
@@ -571,6 +582,9 @@ PyObject *floats_differ(PyObject *, PyObject *buf) {
     PyBuffer_Release(&view);
     return out;
 }
+
+PyObject *floats_differ(PyObject *, PyObject *buf) { return texts_differ(buf, write_float, write_float_tochars); }
+PyObject *times_differ(PyObject *, PyObject *buf) { return texts_differ(buf, write_time, write_float); }
 
 // -- LineBuffer: a log's lines not yet handed to the OS -----------------
 //
@@ -707,10 +721,12 @@ int buffer_pings(PyObject *buf, PyObject *pings) {
     for (Py_ssize_t i = 0; i < n; ++i) {
         PyObject *p = PyList_GET_ITEM(pings, i);
         const double range = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(p, 2));
-        for (int j = 0; j < 3; ++j) {
-            append_float(out, PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(p, j)));
+        append_time(out, PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(p, 0)));      // the ping's t
+        for (int j = 1; j < 3; ++j) {
             out += ',';
+            append_float(out, PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(p, j)));
         }
+        out += ',';
         out += range > 0 ? '1' : '0';           // a NaN: not > 0, as in Python
         out += '\n';
     }
@@ -918,6 +934,8 @@ PyMethodDef methods[] = {
      "float_repr_tochars(x) -> repr(float(x)) from std::to_chars' digits (the former way), for the tests"},
     {"floats_differ", floats_differ, METH_O,
      "floats_differ(doubles) -> indices where the text is not std::to_chars' (a buffer of doubles), for the tests"},
+    {"times_differ", times_differ, METH_O,
+     "times_differ(doubles) -> indices where a time's text is not float_repr's (a buffer of doubles), for the tests"},
     {nullptr, nullptr, 0, nullptr},
 };
 

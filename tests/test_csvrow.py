@@ -106,6 +106,37 @@ def test_the_shortest_digits_are_repr_and_to_chars_on_millions_of_doubles():
     assert not differ, [(repr(xs[i]), float_repr(xs[i]), float_repr_tochars(xs[i])) for i in differ[:5]]
 
 
+def test_a_time_s_thousandths_digits_are_repr():
+    """A line's first cell and a ping's t (usually a time) have their digits
+    found as thousandths first (common/_shortest.h phx_thousandths): that text
+    against the Ryu text (itself repr, above) on every n / 1000 below 2000,
+    random ones below 1e9 with their neighbours (which are not), the bounds
+    0.001 and 1e9, both signs, every bit pattern; and against repr itself in
+    the lines."""
+    import array
+    from sim._csvrow import buffer_pings, csv_line_mapped as c_mapped, LineBuffer, times_differ
+    rnd = random.Random(20261217)
+    xs = array.array("d")
+    for n in range(2_000_000):
+        xs.append(n / 1000)
+    for _ in range(300_000):
+        x = rnd.randrange(1, 10 ** 12) / rnd.choice((10, 100, 1000))
+        xs.extend((x, math.nextafter(x, 0.0), math.nextafter(x, math.inf), rnd.uniform(0.0, 1e9)))
+    xs.extend((0.001, math.nextafter(0.001, 0.0), 0.0005, 0.0015, 1e9, math.nextafter(1e9, 0.0), 999999999.999,
+               1 / 3, 2.0 ** -10, 1e15, 123456789012.5))
+    xs.extend([-x for x in xs])
+    bits = array.array("Q", (rnd.getrandbits(64) for _ in range(500_000)))
+    xs.frombytes(bits.tobytes())
+    xs.extend(x for x in EDGES)
+    differ = times_differ(xs)
+    assert not differ, [repr(xs[i]) for i in differ[:5]]
+    for t in (31.4, 0.001, 12.25, 179.1, -0.5, 1e9, 0.0, 5e-4, float("nan"), 100.0, 2.675):
+        assert c_mapped((t, "pose1"), ()) == f"{t!r},pose1\n"
+        buf = LineBuffer()
+        buffer_pings(buf, [(t, 0.5, 2.0)])
+        assert buf.pending_bytes() == f"{t!r},0.5,2.0,1\n".encode()
+
+
 def test_the_shortest_digits_tables_are_their_generators_text():
     """common/_ryu_tables.h is what common/ryu_tables.py makes of exact integers."""
     from common import ryu_tables
