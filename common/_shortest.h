@@ -45,8 +45,16 @@ static inline uint64_t phx_mulshift64(uint64_t m, const uint64_t *mul, int32_t j
   return (uint64_t)(((b0 >> 64) + b2) >> (j - 64));
 }
 
+/* the steps below inlined where they are called (one copy in each text
+   function, as the compiler made of it before the layout had two callers) */
+#if defined(__GNUC__)
+#define PHX_INLINE static inline __attribute__((always_inline))
+#else
+#define PHX_INLINE static inline
+#endif
+
 /* the shortest digits of a finite, non-zero double's bits: *digits, *exp10 */
-static inline void phx_shortest(uint64_t bits, uint64_t *digits, int32_t *exp10)
+PHX_INLINE void phx_shortest(uint64_t bits, uint64_t *digits, int32_t *exp10)
 { const uint64_t mant = bits & ((1ull << 52) - 1);
   const uint32_t bexp = (uint32_t)((bits >> 52) & 0x7ffu);
   int32_t e2;
@@ -223,7 +231,7 @@ static inline void phx_digits_back(char *end, uint64_t v, int n)
 /* the shortest digits of a finite nonzero magnitude `mag` (a double's bits
    without the sign): *d of *nd digits; returns decpt, the value being
    0.d1..dn * 10**decpt */
-static inline int phx_shortest_decpt(uint64_t mag, uint64_t *d, int *nd)
+PHX_INLINE int phx_shortest_decpt(uint64_t mag, uint64_t *d, int *nd)
 { int32_t e;
   phx_shortest(mag, d, &e);
   *nd = phx_decimal_length(*d);
@@ -325,7 +333,7 @@ static inline int phx_thousandths(double y, uint64_t *d, int *nd, int *decpt)
 /* repr's text of the nd digits of d with the point after decpt of them:
    fixed point when -4 < decpt <= 16, with ".0" when there is no fraction;
    else d[.ddd]e[+-]XX with at least two exponent digits.  Returns the end. */
-static inline char *phx_write_repr_digits(char *w, uint64_t d, int nd, int decpt)
+PHX_INLINE char *phx_write_repr_digits(char *w, uint64_t d, int nd, int decpt)
 { if ( !(decpt > -4 && decpt <= 16) )
   { int x10 = decpt - 1;		/* d[.ddd]e[+-]XX */
     w = phx_write_mantissa(w, d, nd);
@@ -338,7 +346,7 @@ static inline char *phx_write_repr_digits(char *w, uint64_t d, int nd, int decpt
    is float_repr's ('r' format, phx_write_repr_digits); "nan", "inf",
    "-inf", "0.0", "-0.0".  The digits are written where they go.  times:
    nonzero when x is likely a time (phx_thousandths is tried first). */
-static inline char *phx_write_repr_as(char *w, double x, int times)
+PHX_INLINE char *phx_write_repr_as(char *w, double x, int times)
 { uint64_t bits;
   memcpy(&bits, &x, sizeof bits);
   const int neg = (int)(bits >> 63);
@@ -368,11 +376,6 @@ static inline char *phx_write_repr_as(char *w, double x, int times)
 
 static inline char *phx_write_repr(char *w, double x)
 { return phx_write_repr_as(w, x, 0);
-}
-
-/* repr(x) for a cell that is usually a time (phx_thousandths first) */
-static inline char *phx_write_repr_time(char *w, double x)
-{ return phx_write_repr_as(w, x, 1);
 }
 
 /* SWI-Prolog's text of a finite double with the default float_format ('',

@@ -37,8 +37,8 @@ namespace {
 // returns the end.  write_time: the same text, for a cell that is usually a
 // time (a line's first cell, a ping's t: their digits found as thousandths
 // first, common/_shortest.h phx_thousandths).
-char *write_float(char *w, double x) { return phx_write_repr(w, x); }
-char *write_time(char *w, double x) { return phx_write_repr_time(w, x); }
+char *write_float(char *w, double x) { return phx_write_repr_as(w, x, 0); }
+char *write_time(char *w, double x) { return phx_write_repr_as(w, x, 1); }
 
 // write_float as it was written before common/_shortest.h, on std::to_chars'
 // digits (a second method for the tests: float_repr_tochars).
