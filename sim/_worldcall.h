@@ -29,7 +29,8 @@
 
     Anything else - another method, another world, a world without its
     Core (PHOENIX_SIM_COMPILED=0), the calls switched off (None given for
-    compiled_calls()) - is the method's call. */
+    compiled_calls()), a CPython from 3.13 on (whose _PyObject_GetMethod
+    is not exported) - is the method's call. */
 
 #ifndef SIM_WORLDCALL_H
 #define SIM_WORLDCALL_H
@@ -115,6 +116,13 @@ static inline PyObject *
 sim_world_call(sim_world_calls *wc, phx_attr_site *core_site, int which, PyObject *w,
 	       PyObject *const *args, Py_ssize_t nargs)
 { PyObject *meth = NULL, *core = NULL, *res = NULL;
+#if PY_VERSION_HEX >= 0x030D0000		/* _PyObject_GetMethod is not exported: the method's call */
+  PyObject *a[1 + 4] = { w };
+  for(Py_ssize_t i = 0; i < nargs; i++)
+    a[1 + i] = args[i];
+  (void)core_site; (void)meth; (void)core; (void)res;
+  return PyObject_VectorcallMethod(wc->name[which], a, (size_t)nargs + 1, NULL);
+#else
   int unbound = _PyObject_GetMethod(w, wc->name[which], &meth);
 
   if ( meth == NULL )
@@ -154,6 +162,7 @@ sim_world_call(sim_world_calls *wc, phx_attr_site *core_site, int which, PyObjec
   Py_XDECREF(core);
   Py_DECREF(meth);
   return res;
+#endif
 }
 
 #endif /* SIM_WORLDCALL_H */
