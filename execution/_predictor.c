@@ -2257,7 +2257,7 @@ py_fix_new(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   if ( d == NULL )
     return NULL;
   fix_call c = { pred, d, PyTuple_GET_ITEM(spec, 3), oT, oXv, oYv, ovar };
-  PyObject *hist = NULL, *last = NULL, *first = NULL, *p = NULL, *cint = NULL, *jo = NULL;
+  PyObject *hist = NULL, *last = NULL, *p = NULL, *cint = NULL, *jo = NULL, *oaT = NULL;
   PyObject *a = NULL, *applied = NULL, *replay = NULL, *station = NULL, *state = NULL;
   PyObject *kpsi = NULL, *g = NULL, *nw = NULL, *rec = NULL, *res = NULL, *o = NULL;
   PyObject *g0 = NULL, *g1 = NULL, *g2 = NULL, *g3 = NULL, *r = NULL, *R = NULL, *ot_now = NULL;
@@ -2279,18 +2279,23 @@ py_fix_new(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   FGET(F_HIST, hist);
   DECLINE_UNLESS(PyList_CheckExact(hist) && PyList_GET_SIZE(hist) > 0);
   last = Py_NewRef(PyList_GET_ITEM(hist, PyList_GET_SIZE(hist) - 1));
-  first = Py_NewRef(PyList_GET_ITEM(hist, 0));
   DECLINE_UNLESS(PyList_CheckExact(last) && PyList_GET_SIZE(last) == R_N &&
-		 PyFloat_CheckExact(PyList_GET_ITEM(last, R_T)) && PyList_CheckExact(first) &&
-		 PyList_GET_SIZE(first) == R_N && PyFloat_CheckExact(PyList_GET_ITEM(first, R_T)));
+		 PyFloat_CheckExact(PyList_GET_ITEM(last, R_T)));
   ot_now = Py_NewRef(PyList_GET_ITEM(last, R_T));
   FGET(F_P, p);
   if ( (o = PyObject_GetAttr(p, fn_name[F_AT_ARRIVAL])) == NULL )
     goto error;
   DECLINE_UNLESS(o == Py_False);
   Py_CLEAR(o);
-  DECLINE_UNLESS(T <= PyFloat_AS_DOUBLE(ot_now) &&
-		 !(T < PyFloat_AS_DOUBLE(PyList_GET_ITEM(first, R_T))));
+  DECLINE_UNLESS(T <= PyFloat_AS_DOUBLE(ot_now));
+  /* self._hist[0][T] as the lines read it, after self.p (whose lookup may
+     have run Python code that changed the history) */
+  DECLINE_UNLESS(PyList_GET_SIZE(hist) > 0);
+  { PyObject *first = PyList_GET_ITEM(hist, 0);
+    DECLINE_UNLESS(PyList_CheckExact(first) && PyList_GET_SIZE(first) == R_N &&
+		   PyFloat_CheckExact(PyList_GET_ITEM(first, R_T)) &&
+		   !(T < PyFloat_AS_DOUBLE(PyList_GET_ITEM(first, R_T))));
+  }
   /* _replay_fix: j = self._index(T) (FIND, with self._cint), a = hist[j] */
   FGET(F_CINT, cint);
   DECLINE_UNLESS(cint != Py_None);
@@ -2308,13 +2313,17 @@ py_fix_new(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   DECLINE_UNLESS(PyLong_CheckExact(jo));
   Py_ssize_t j = PyLong_AsSsize_t(jo);
   if ( j == -1 && PyErr_Occurred() )
-    goto error;
+  { if ( !PyErr_ExceptionMatches(PyExc_OverflowError) )
+      goto error;
+    PyErr_Clear();			/* no list has it: the lines' hist[j] raises */
+    goto decline;
+  }
   /* the history may have been changed by a FIND that is not the compiled one */
   DECLINE_UNLESS(j >= 0 && j < PyList_GET_SIZE(hist));
   a = Py_NewRef(PyList_GET_ITEM(hist, j));
   DECLINE_UNLESS(PyList_CheckExact(a) && PyList_GET_SIZE(a) == R_N &&
 		 PyFloat_CheckExact(PyList_GET_ITEM(a, R_T)));
-  PyObject *oaT = PyList_GET_ITEM(a, R_T);		/* held by a until a is written */
+  oaT = Py_NewRef(PyList_GET_ITEM(a, R_T));	/* held: a lookup below may replace it */
   double aT = PyFloat_AS_DOUBLE(oaT);
   /* k = bisect.bisect_right(self._applied, (a[T], inf, inf)) == len: the
      same probes; (aT, inf, inf) < e is aT < e[0] for exact floats that
@@ -2359,9 +2368,7 @@ py_fix_new(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   if ( !at_tick )
   { if ( (kpsi = fn_kpsi(&c, j)) == NULL )
       goto error;
-    Py_INCREF(oaT);
     PyObject *s2 = fn_adv(&c, state, a, oaT, oT, kpsi);
-    Py_DECREF(oaT);
     if ( s2 == NULL )
       goto error;
     Py_SETREF(state, s2);
@@ -2369,8 +2376,7 @@ py_fix_new(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   /* from here on, the lines' changes in their order: the gates, the update
      and its counters, the record, the replay */
   if ( (g = fn_gate(&c, state, station)) == NULL ||
-       (g0 = PySequence_GetItem(g, 0)) == NULL || (g1 = PySequence_GetItem(g, 1)) == NULL ||
-       (g2 = PySequence_GetItem(g, 2)) == NULL || (g3 = PySequence_GetItem(g, 3)) == NULL )
+       (g0 = PySequence_GetItem(g, 0)) == NULL || (g1 = PySequence_GetItem(g, 1)) == NULL )
     goto error;
   nw = Py_NewRef(state);
   if ( (rc = PyObject_IsTrue(g0)) < 0 )
@@ -2401,7 +2407,9 @@ py_fix_new(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     Py_DECREF(x);
   }
   /* FixRecord(t_detect=T, ..., gate_dist_m=g[3]): the keys in their order */
-  if ( (r = fn_r_used(&c)) == NULL || (R = PyNumber_Multiply(r, g1)) == NULL )
+  /* g[2], g[3] read where the record's arguments read them, after the update */
+  if ( (r = fn_r_used(&c)) == NULL || (R = PyNumber_Multiply(r, g1)) == NULL ||
+       (g2 = PySequence_GetItem(g, 2)) == NULL || (g3 = PySequence_GetItem(g, 3)) == NULL )
     goto error;
   { PyObject *s[4] = {NULL, NULL, NULL, NULL}, *n[4] = {NULL, NULL, NULL, NULL};
     int ok = 1;
@@ -2452,7 +2460,7 @@ decline:
 error:
   res = NULL;
 out:
-  Py_XDECREF(hist); Py_XDECREF(last); Py_XDECREF(first); Py_XDECREF(p); Py_XDECREF(cint);
+  Py_XDECREF(hist); Py_XDECREF(last); Py_XDECREF(oaT); Py_XDECREF(p); Py_XDECREF(cint);
   Py_XDECREF(jo); Py_XDECREF(a); Py_XDECREF(applied); Py_XDECREF(replay); Py_XDECREF(station);
   Py_XDECREF(state); Py_XDECREF(kpsi); Py_XDECREF(g); Py_XDECREF(nw); Py_XDECREF(rec);
   Py_XDECREF(o); Py_XDECREF(g0); Py_XDECREF(g1); Py_XDECREF(g2); Py_XDECREF(g3);

@@ -287,6 +287,7 @@ def test_no_references_are_left_behind():
     gc.collect()
 
 
+@pytest.mark.process
 def test_the_five_pose_playback_takes_it():
     """The five_pose seed-1 playback (engine.scripted, no SWI-Prolog) with
     fix_new and with PHOENIX_EXEC_COMPILED=0: the same fixes.csv, and fix_new
@@ -302,3 +303,94 @@ def test_the_five_pose_playback_takes_it():
         with open(os.path.join(run_dir, "fixes.csv"), encoding="utf-8") as fh:
             texts.append(fh.read())
     assert texts[0] == texts[1] and texts[0].count("\n") > 30
+
+
+def _meddle(pred, probe, action):
+    """pred's dict remade with a key first in ``probe``'s probe sequence
+    that, the first time it is compared (a lookup of ``probe``), runs
+    ``action``: Python code run inside a dict lookup, as a meddling
+    ``__eq__`` does."""
+
+    class Meddler:
+        armed = False
+
+        def __hash__(self):
+            return hash(probe)
+
+        def __eq__(self, other):
+            if self.armed:
+                self.armed = False
+                action()
+            return False
+    m = Meddler()
+    d = {m: 0}
+    d.update(pred.__dict__)
+    pred.__dict__ = d
+    m.armed = True
+
+
+def _twins(params=DEFAULT):
+    """Two ready predictors: fix_new's, and one whose fix_new declines (the
+    lines, with the other compiled parts)."""
+    a, b = _ready(params), _ready(params)
+    b._replay_new = b._replay_new
+    return a, b
+
+
+def test_a_record_time_replaced_inside_a_lookup():
+    """Record j's time replaced by an equal new float inside a lookup after
+    fix_new read it (the old one freed, its memory taken by another float):
+    the state carried to T from the time the record had, as the lines do."""
+    got = []
+    for p in _twins():
+        j = len(p._hist) - 4
+        rec = p._hist[j]
+        rec[0] = float(repr(rec[0]))            # only the record holds it
+        T = rec[0] + 0.03
+        junk, base = [], rec[0] + 0.25
+
+        def action(rec=rec, junk=junk, base=base):
+            rec[0] = float(repr(rec[0]))        # the same time, the old float freed
+            junk.append(base * 1.0)             # a new float: the freed one's memory
+        _meddle(p, "_gain", action)
+        got.append((outcome(p.add_fix, T, 0.1, 0.2, 1e-3), state_of(p)[:-1]))
+    assert got[0] == got[1]
+
+
+def test_the_first_record_time_replaced_inside_a_lookup():
+    """The first record's time replaced by an int inside the lookup of
+    self.p: the fix is then older than the history (stale), as the lines
+    see it, not the history's."""
+    got = []
+    for p in _twins():
+        hist = p._hist
+        T = hist[-1][0] - 0.35
+
+        def action(hist=hist):
+            hist[0][0] = 10 ** 6
+        _meddle(p, "p", action)
+        got.append((outcome(p.add_fix, T, 0.1, 0.2, 1e-3), p.stale_fixes,
+                    float_bytes(p._hist[1:]), float_bytes(p._applied)))
+    assert got[0] == got[1] and got[0][1] == 1
+
+
+def test_a_replaced_gate_answering_short(monkeypatch):
+    """A replaced GATE answering (accepted, r_scale) only: the update, its
+    counter and the applied fix made before the record's g[2] raises, as in
+    the lines."""
+    monkeypatch.setattr(predictor_c, "GATE", lambda *a: (1, 1.0))
+    got = []
+    for p in _twins():
+        T = p._hist[-1][0] - 0.35
+        got.append((outcome(p.add_fix, T, 0.1, 0.2, 1e-3), state_of(p)[:-1]))
+    assert got[0] == got[1] and got[0][0][1] == "IndexError"
+
+
+def test_a_replaced_find_answering_a_huge_index(monkeypatch):
+    """A replaced FIND answering an index no list has: the lines' IndexError."""
+    monkeypatch.setattr(predictor_c, "FIND", lambda hist, T: 10 ** 30)
+    got = []
+    for p in _twins():
+        T = p._hist[-1][0] - 0.35
+        got.append((outcome(p.add_fix, T, 0.1, 0.2, 1e-3), state_of(p)[:-1]))
+    assert got[0] == got[1] and got[0][0][1] == "IndexError"
