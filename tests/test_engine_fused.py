@@ -18,7 +18,6 @@ import random
 import time
 
 import pytest
-from compiled_helpers import NeverEqual
 
 from bridge.client import BridgeRefused
 from engine import bench, fused, scripted
@@ -383,6 +382,7 @@ def test_a_key_unequal_to_itself_sends_the_nav_each_tick_as_the_python_does(tmp_
     are one object (a replaced ``_nav_key`` returning the key it returned
     last): no identity shortcut, so every tick sends its nav, as the Python
     does (tactical/_navkey.h, shared with the services' ring turn)."""
+    from compiled_helpers import NeverEqual     # here: tests/test_c_review11.py's child imports this module as tests.test_engine_fused
     from tactical import service as tservice
     key = NeverEqual()
     monkeypatch.setattr(tservice, "_nav_key", lambda nav: key)

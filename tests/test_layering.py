@@ -103,12 +103,13 @@ def test_nothing_outside_sim_starts_the_world_to_parse_overrides():
     """Override parsing lives with the scenario (sim.scenario.parse_overrides):
     outside sim/ only the in-process engine (which hosts the world service,
     and whose compiled tick, `engine.fused`, reads its log columns and cost
-    clock) and the profiler that times a run's ticks (which hosts it too, for the
-    benchmark's tick runs as well: `engine.tickprof.world_with_services`)
-    import sim.service."""
+    clock), the profiler that times a run's ticks (which hosts it too, for the
+    benchmark's tick runs as well: `engine.tickprof.world_with_services`) and
+    the services as threads of one process that the ring's tests and
+    ``tools.ringcount`` run (`engine.threaded`) import sim.service."""
     users = sorted(str(p.relative_to(ROOT)) for pkg in PACKAGES if pkg != "sim" for p in files_of(pkg)
                    if any(m == "sim.service" for _, m in project_imports(p)))
-    assert users == ["engine/fused.py", "engine/inproc.py", "engine/tickprof.py"], users
+    assert users == ["engine/fused.py", "engine/inproc.py", "engine/threaded.py", "engine/tickprof.py"], users
 
 
 def test_the_checker_sees_a_forbidden_import(tmp_path):
