@@ -1463,20 +1463,22 @@ pl_float_text(term_t tf, term_t ttext)
    is not such a message): schema.pl then takes its Prolog paths, whose
    errors name what is wrong.
 
-   The types' plans are registered once, when schema.pl reads
-   bridge/schema.json (zmq_usual_plan/1): a plan is the term
+   The types' plans are registered when schema.pl reads
+   bridge/schema.json (zmq_usual_plans/1), all at once: a plan is the term
      zplan(NKeys, Type, MaxBytes, MaxString, MaxList, Fields)
    NKeys the type's keys with type and seq, Fields a list of
    f(Name, Kind, Values) in schema order, Kind one of float, int, bool,
    string, enum, float_list and Values the enum's atoms ([] otherwise).
-   Registered plans are kept for the process (a type registered again is
-   looked up in its newest plan); their atoms are registered. */
+   The plans registered replace all those registered before (a schema read
+   again: a type it no longer has, or whose names are no longer ASCII, is
+   no longer taken here).  A replaced set is kept, never freed, since
+   another thread may be reading it; the plans' atoms are registered. */
 
 enum { K_FLOAT, K_INT, K_BOOL, K_STRING, K_ENUM, K_FLOAT_LIST };
 
 static atom_t ATOM_float, ATOM_int, ATOM_bool, ATOM_string, ATOM_enum,
 	      ATOM_float_list, ATOM_true, ATOM_false, ATOM_type, ATOM_seq;
-static functor_t FUNCTOR_f3;
+static functor_t FUNCTOR_f3, FUNCTOR_zplan6;
 
 typedef struct
 { atom_t	name;
@@ -1497,7 +1499,12 @@ typedef struct zplan
   struct zplan *next;
 } zplan;
 
-static zplan *usual_plans;		/* newest first; read without a lock */
+typedef struct zplanset
+{ zplan	       *first;			/* the plans, a list by next */
+  struct zplanset *older;		/* the set this one replaced */
+} zplanset;
+
+static zplanset *usual_plans;		/* the current set; read without a lock */
 static pthread_mutex_t plans_mutex = PTHREAD_MUTEX_INITIALIZER;
 
 /* the text of an atom of printable ASCII (a schema's type, key or enum
@@ -1517,56 +1524,60 @@ ascii_atom(atom_t a, const char **s, size_t *len)
 }
 
 static int
-get_arg_atom(size_t n, term_t t, atom_t *a)
-{ term_t x = PL_new_term_ref();
-  return PL_get_arg(n, t, x) && PL_get_atom_ex(x, a);
+get_arg_atom(size_t n, term_t t, term_t x, atom_t *a)
+{ return PL_get_arg(n, t, x) && PL_get_atom_ex(x, a);
 }
 
 static int
-get_arg_int64(size_t n, term_t t, int64_t *i)
-{ term_t x = PL_new_term_ref();
-  return PL_get_arg(n, t, x) && PL_get_int64_ex(x, i);
+get_arg_int64(size_t n, term_t t, term_t x, int64_t *i)
+{ return PL_get_arg(n, t, x) && PL_get_int64_ex(x, i);
 }
 
+static void
+plan_free(zplan *p)
+{ size_t i;
+
+  if ( p->fields )
+  { for(i = 0; i < p->nfields; i++)
+      free(p->fields[i].values);
+    free(p->fields);
+  }
+  free(p);
+}
+
+/* the plan of the term tplan: TRUE with *pp the plan, or NULL when a name
+   is not printable ASCII (without " and \: that type takes the Prolog
+   way); FALSE with an exception for a term that is not a plan */
 static int
-plan_error(term_t t)
-{ return PL_domain_error("zmq_usual_plan", t);
-}
-
-/* zmq_usual_plan(+Plan) is det: register Plan (see above).  A plan whose
-   names are not all printable ASCII (without " and \) is not
-   registered: that type's messages take the Prolog way. */
-static foreign_t
-pl_usual_plan(term_t tplan)
-{ term_t fields = PL_new_term_ref(), tail, f = PL_new_term_ref(), x = PL_new_term_ref();
-  atom_t name, kind;
-  size_t arity, n = 0, i;
+usual_plan(term_t tplan, zplan **pp)
+{ term_t fields = PL_new_term_ref(), f = PL_new_term_ref(),
+	 x = PL_new_term_ref(), vt = PL_new_term_ref(), v = PL_new_term_ref();
+  atom_t kind;
+  size_t n = 0, i;
   int64_t nkeys;
   zplan *p;
   int ascii;
 
-  if ( !PL_get_name_arity(tplan, &name, &arity) || arity != 6 ||
-       strcmp(PL_atom_chars(name), "zplan") != 0 )
-    return plan_error(tplan);
+  *pp = NULL;
+  if ( !PL_is_functor(tplan, FUNCTOR_zplan6) )
+    return PL_domain_error("zmq_usual_plan", tplan);
   if ( !(p = calloc(1, sizeof *p)) )
     return PL_resource_error("memory");
-  if ( !get_arg_int64(1, tplan, &nkeys) || !get_arg_atom(2, tplan, &p->type) ||
-       !get_arg_int64(3, tplan, &p->max_bytes) || !get_arg_int64(4, tplan, &p->max_string) ||
-       !get_arg_int64(5, tplan, &p->max_list) || !PL_get_arg(6, tplan, fields) ||
+  if ( !get_arg_int64(1, tplan, x, &nkeys) || !get_arg_atom(2, tplan, x, &p->type) ||
+       !get_arg_int64(3, tplan, x, &p->max_bytes) || !get_arg_int64(4, tplan, x, &p->max_string) ||
+       !get_arg_int64(5, tplan, x, &p->max_list) || !PL_get_arg(6, tplan, fields) ||
        PL_skip_list(fields, 0, &n) != PL_LIST || (int64_t)n + 2 != nkeys ||
        !(p->fields = calloc(n ? n : 1, sizeof *p->fields)) )
-  { free(p);
-    return PL_exception(0) ? FALSE : plan_error(tplan);
-  }
+    goto bad;
+  p->nfields = n;
   ascii = ascii_atom(p->type, &p->text, &p->len);
-  tail = PL_copy_term_ref(fields);
-  for(i = 0; i < n && PL_get_list(tail, f, tail); i++)
+  for(i = 0; i < n && PL_get_list(fields, f, fields); i++)
   { zfield *z = &p->fields[i];
     size_t nv = 0, k;
 
     if ( !PL_is_functor(f, FUNCTOR_f3) ||
-	 !get_arg_atom(1, f, &z->name) || !get_arg_atom(2, f, &kind) ||
-	 !PL_get_arg(3, f, x) || PL_skip_list(x, 0, &nv) != PL_LIST )
+	 !get_arg_atom(1, f, x, &z->name) || !get_arg_atom(2, f, x, &kind) ||
+	 !PL_get_arg(3, f, vt) || PL_skip_list(vt, 0, &nv) != PL_LIST )
       goto bad;
     ascii = ascii && ascii_atom(z->name, &z->text, &z->len);
     if ( kind == ATOM_float ) z->kind = K_FLOAT;
@@ -1579,48 +1590,83 @@ pl_usual_plan(term_t tplan)
     if ( nv && !(z->values = calloc(nv, sizeof *z->values)) )
       goto bad;
     z->nvalues = nv;
-    { term_t vt = PL_copy_term_ref(x), v = PL_new_term_ref();
-      for(k = 0; k < nv && PL_get_list(vt, v, vt); k++)
-      { const char *vs;
-	size_t vl;
-	if ( !PL_get_atom_ex(v, &z->values[k]) )
-	  goto bad;
-	ascii = ascii && ascii_atom(z->values[k], &vs, &vl);
-      }
+    for(k = 0; k < nv && PL_get_list(vt, v, vt); k++)
+    { const char *vs;
+      size_t vl;
+      if ( !PL_get_atom_ex(v, &z->values[k]) )
+	goto bad;
+      ascii = ascii && ascii_atom(z->values[k], &vs, &vl);
     }
   }
-  if ( !ascii )				/* the Prolog way for this type */
-    goto bad_quiet;
-  p->nfields = n;
-  PL_register_atom(p->type);
-  for(i = 0; i < n; i++)
-  { PL_register_atom(p->fields[i].name);
-    for(size_t k = 0; k < p->fields[i].nvalues; k++)
-      PL_register_atom(p->fields[i].values[k]);
-  }
-  pthread_mutex_lock(&plans_mutex);
-  p->next = usual_plans;
-  __atomic_store_n(&usual_plans, p, __ATOMIC_RELEASE);
-  pthread_mutex_unlock(&plans_mutex);
+  if ( ascii )
+    *pp = p;
+  else
+    plan_free(p);			/* the Prolog way for this type */
   return TRUE;
 
 bad:
-  if ( !PL_exception(0) )
-    plan_error(tplan);
-  ascii = TRUE;				/* an error: fail with it */
-bad_quiet:
-  for(i = 0; i < n; i++)
-    free(p->fields[i].values);
-  free(p->fields);
-  free(p);
-  return !ascii;
+  plan_free(p);
+  return PL_exception(0) ? FALSE : PL_domain_error("zmq_usual_plan", tplan);
+}
+
+/* zmq_usual_plans(+Plans) is det: register the list Plans (see above),
+   replacing the plans registered before. */
+static foreign_t
+pl_usual_plans(term_t tplans)
+{ term_t tail = PL_copy_term_ref(tplans), head = PL_new_term_ref();
+  zplanset *set;
+  zplan *p, **last;
+  size_t n;
+
+  switch(PL_skip_list(tplans, 0, &n))
+  { case PL_LIST: break;
+    case PL_PARTIAL_LIST: return PL_instantiation_error(tplans);
+    default: return PL_type_error("list", tplans);
+  }
+  if ( !(set = calloc(1, sizeof *set)) )
+    return PL_resource_error("memory");
+  last = &set->first;
+  while( PL_get_list(tail, head, tail) )
+  { if ( !usual_plan(head, &p) )
+    { while( (p = set->first) )
+      { set->first = p->next;
+	plan_free(p);
+      }
+      free(set);
+      return FALSE;
+    }
+    if ( p )
+    { *last = p;
+      last = &p->next;
+    }
+  }
+  for(p = set->first; p; p = p->next)
+  { PL_register_atom(p->type);
+    for(size_t i = 0; i < p->nfields; i++)
+    { PL_register_atom(p->fields[i].name);
+      for(size_t k = 0; k < p->fields[i].nvalues; k++)
+	PL_register_atom(p->fields[i].values[k]);
+    }
+  }
+  pthread_mutex_lock(&plans_mutex);
+  set->older = usual_plans;
+  __atomic_store_n(&usual_plans, set, __ATOMIC_RELEASE);
+  pthread_mutex_unlock(&plans_mutex);
+  return TRUE;
+}
+
+static const zplan *
+plans_now(void)
+{ const zplanset *set = __atomic_load_n(&usual_plans, __ATOMIC_ACQUIRE);
+
+  return set ? set->first : NULL;
 }
 
 static const zplan *
 plan_of_type(atom_t type)
 { const zplan *p;
 
-  for(p = __atomic_load_n(&usual_plans, __ATOMIC_ACQUIRE); p; p = p->next)
+  for(p = plans_now(); p; p = p->next)
   { if ( p->type == type )
       return p;
   }
@@ -1631,7 +1677,7 @@ static const zplan *
 plan_of_text(const char *s, size_t len)
 { const zplan *p;
 
-  for(p = __atomic_load_n(&usual_plans, __ATOMIC_ACQUIRE); p; p = p->next)
+  for(p = plans_now(); p; p = p->next)
   { if ( p->len == len && memcmp(p->text, s, len) == 0 )
       return p;
   }
@@ -2147,6 +2193,7 @@ install_zmq4pl(void)
   ATOM_type = PL_new_atom("type");
   ATOM_seq = PL_new_atom("seq");
   FUNCTOR_f3 = PL_new_functor(PL_new_atom("f"), 3);
+  FUNCTOR_zplan6 = PL_new_functor(PL_new_atom("zplan"), 6);
   PL_register_foreign("zmq_context_new",     1, pl_context_new,     0);
   PL_register_foreign("zmq_context_close",   1, pl_context_close,   0);
   PL_register_foreign("zmq_socket_new",      3, pl_socket_new,      0);
@@ -2164,7 +2211,7 @@ install_zmq4pl(void)
   PL_register_foreign("zmq_version",         3, pl_zmq_version,     0);
   PL_register_foreign("zmq_utf8_text",       2, pl_utf8_text,       0);
   PL_register_foreign("zmq_json_parse",      2, pl_json_parse,      0);
-  PL_register_foreign("zmq_usual_plan",      1, pl_usual_plan,      0);
+  PL_register_foreign("zmq_usual_plans",     1, pl_usual_plans,     0);
   PL_register_foreign("zmq_json_usual",      2, pl_json_usual,      0);
   PL_register_foreign("zmq_json_usual_decode", 2, pl_json_usual_decode, 0);
 }

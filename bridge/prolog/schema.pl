@@ -11,7 +11,7 @@
 :- use_module(library(error)).
 :- use_module(library(lists)).
 :- use_module(library(apply)).
-:- use_module(zmq, [zmq_json_parse/2, zmq_float_text/2, zmq_usual_plan/1,
+:- use_module(zmq, [zmq_json_parse/2, zmq_float_text/2, zmq_usual_plans/1,
                     zmq_json_usual/2, zmq_json_usual_decode/2]).
 
 % Arithmetic and comparisons compiled to virtual-machine instructions
@@ -110,7 +110,8 @@ load_schema(File) :-
            )),
     dict_pairs(Schema.types, _, Types),
     forall(member(Type-Spec, Types), assert_type(Type, Spec)),
-    forall(usual_plan(_, Plan), zmq_usual_plan(Plan)).
+    findall(Plan, usual_plan(_, Plan), Plans),
+    zmq_usual_plans(Plans).
 
 assert_type(Type, Spec) :-
     (   get_dict(reply, Spec, Reply) -> true ; Reply = none ),
@@ -148,7 +149,7 @@ assert_plan(Type, Fields) :-
     maplist(limit, [max_message_bytes, max_string, max_list], [MaxB, MaxS, MaxL]),
     assertz(usual_plan(Type, zplan(N, Type, MaxB, MaxS, MaxL, CFields))).
 
-%   the plan's f(Name, Kind, Values) of a field (zmq_usual_plan/1)
+%   the plan's f(Name, Kind, Values) of a field (zmq_usual_plans/1)
 c_field(Name-enum(Values), f(Name, enum, Values)) :- !.
 c_field(Name-Kind, f(Name, Kind, [])).
 

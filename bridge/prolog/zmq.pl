@@ -20,7 +20,7 @@
             zmq_utf8_text/2,          % +Bytes, -Text (strict UTF-8 decoding)
             zmq_json_parse/2,         % +Bytes, -Term (strict JSON reader)
             zmq_float_text/2,         % +Float, -Text (write/2's text, in C)
-            zmq_usual_plan/1,         % +Plan (a message type's, for the two below)
+            zmq_usual_plans/1,        % +Plans (the message types', for the two below)
             zmq_json_usual/2,         % +Dict, -Bytes (a usual message's JSON)
             zmq_json_usual_decode/2,  % +Bytes, -Dict (a usual message received)
             zmq_version/3             % -Major, -Minor, -Patch
@@ -179,17 +179,17 @@ Rules:
 %   then writes the number the Prolog way.  The JSON writers of the
 %   bridge and the strategic level's log lines use it.
 
-%!  zmq_usual_plan(+Plan) is det.
+%!  zmq_usual_plans(+Plans) is det.
 %
-%   Register the plan of a message type for zmq_json_usual/2 and
-%   zmq_json_usual_decode/2 (bridge/prolog/schema.pl registers every
-%   type's when it reads bridge/schema.json): zplan(NKeys, Type, MaxBytes,
-%   MaxString, MaxList, Fields), NKeys the type's keys with type and seq,
-%   Fields f(Name, Kind, Values) in schema order (Kind float, int, bool,
-%   string, enum or float_list; Values the enum's atoms, else []).  Kept
-%   for the process; a type registered again is looked up in its newest
-%   plan.  A plan with a name that is not printable ASCII (or has " or \)
-%   is not registered: its messages take the Prolog way.
+%   Register the plans of the message types for zmq_json_usual/2 and
+%   zmq_json_usual_decode/2, replacing those registered before
+%   (bridge/prolog/schema.pl registers every type's when it reads
+%   bridge/schema.json): each zplan(NKeys, Type, MaxBytes, MaxString,
+%   MaxList, Fields), NKeys the type's keys with type and seq, Fields
+%   f(Name, Kind, Values) in schema order (Kind float, int, bool, string,
+%   enum or float_list; Values the enum's atoms, else []).  A type not in
+%   Plans, or whose plan has a name that is not printable ASCII (or has "
+%   or \), is not taken by the two: its messages take the Prolog way.
 
 %!  zmq_json_usual(+Dict, -Bytes) is semidet.
 %

@@ -19,7 +19,8 @@
 :- use_module('../../bridge/prolog/schema').
 :- use_module(library(http/json)).
 :- use_module(library(utf8), [utf8_codes//1]).
-:- use_module('../../bridge/prolog/zmq', [zmq_json_usual/2, zmq_json_usual_decode/2]).
+:- use_module('../../bridge/prolog/zmq', [zmq_json_usual/2, zmq_json_usual_decode/2,
+                                          zmq_usual_plans/1]).
 
 :- begin_tests(schema_usual).
 
@@ -315,5 +316,51 @@ test(compiled_paths_take_the_usual_messages) :-
     prolog_decode(EB, DP),
     assertion(same_dict(DE, DP)),
     assertion(DE.detail == "caf\u00e9 \u00e9").
+
+%   the plans registered in C are the schema's as it is now: after a schema
+%   read again without a type (ping) and with a type whose field name is not
+%   ASCII (pong's service), the C takes neither (the Prolog paths refuse both)
+test(compiled_plans_follow_the_schema, [cleanup(reload_schema)]) :-
+    schema_json(File),
+    setup_call_cleanup(open(File, read, In, [encoding(utf8)]),
+                       json_read_dict(In, S0),
+                       close(In)),
+    Types0 = S0.types,
+    del_dict(ping, Types0, _, Types1),
+    Pong = Types1.pong.put(fields, _{'s\u00e9rvice': _{type: "string"}, pid: _{type: "int"}}),
+    S = S0.put(types, Types1.put(pong, Pong)),
+    tmp_file_stream(text, Tmp, Out),
+    json_write_dict(Out, S),
+    close(Out),
+    schema:load_schema(Tmp),
+    delete_file(Tmp),
+    assertion(\+ zmq_json_usual(_{type: ping, seq: 1}, _)),
+    assertion(\+ zmq_json_usual_decode("{\"type\":\"ping\",\"seq\":1}", _)),
+    assertion(\+ zmq_json_usual(_{type: pong, seq: 1, service: "a", pid: 1}, _)),
+    assertion(\+ zmq_json_usual_decode("{\"type\":\"pong\",\"seq\":1,\"service\":\"a\",\"pid\":1}", _)),
+    catch(schema_encode(_{type: ping, seq: 1}, _), error(E, _), true),
+    assertion(E == bridge_error("unknown message type ping", type)).
+
+reload_schema :-
+    schema_json(File),
+    schema:load_schema(File).
+
+schema_json(File) :-
+    module_property(schema, file(F)),
+    file_directory_name(F, Dir),
+    directory_file_path(Dir, '../schema.json', File0),
+    absolute_file_name(File0, File).
+
+%   zmq_usual_plans/1's errors; a list it refuses leaves the plans as they were
+test(compiled_plans_errors) :-
+    catch(zmq_usual_plans(_), error(E1, _), true),
+    assertion(E1 == instantiation_error),
+    catch(zmq_usual_plans(foo), error(E2, _), true),
+    assertion(E2 == type_error(list, foo)),
+    catch(zmq_usual_plans([zplan(2, ping, 1, 1, 1, []), x]), error(E3, _), true),
+    assertion(E3 == domain_error(zmq_usual_plan, x)),
+    catch(zmq_usual_plans([zplan(3, ping, 1, 1, 1, [])]), error(E4, _), true),
+    assertion(E4 = domain_error(zmq_usual_plan, _)),
+    assertion(zmq_json_usual(_{type: ping, seq: 1}, "{\"type\":\"ping\",\"seq\":1}")).
 
 :- end_tests(schema_usual).
