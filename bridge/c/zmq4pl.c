@@ -1546,8 +1546,9 @@ plan_free(zplan *p)
 }
 
 /* the plan of the term tplan: TRUE with *pp the plan, or NULL when a name
-   is not printable ASCII (without " and \: that type takes the Prolog
-   way); FALSE with an exception for a term that is not a plan */
+   is not printable ASCII (without " and \) or an enum's value is not an
+   atom (that type takes the Prolog way); FALSE with an exception for a
+   term that is not a plan */
 static int
 usual_plan(term_t tplan, zplan **pp)
 { term_t fields = PL_new_term_ref(), f = PL_new_term_ref(),
@@ -1593,9 +1594,8 @@ usual_plan(term_t tplan, zplan **pp)
     for(k = 0; k < nv && PL_get_list(vt, v, vt); k++)
     { const char *vs;
       size_t vl;
-      if ( !PL_get_atom_ex(v, &z->values[k]) )
-	goto bad;
-      ascii = ascii && ascii_atom(z->values[k], &vs, &vl);
+      ascii = ascii && PL_get_atom(v, &z->values[k]) &&	/* else no message */
+	      ascii_atom(z->values[k], &vs, &vl);		/* is usual */
     }
   }
   if ( ascii )

@@ -341,6 +341,25 @@ test(compiled_plans_follow_the_schema, [cleanup(reload_schema)]) :-
     catch(schema_encode(_{type: ping, seq: 1}, _), error(E, _), true),
     assertion(E == bridge_error("unknown message type ping", type)).
 
+%   an enum value that is not an atom (a number in the schema's values): the
+%   schema loads as it did before the C (the Prolog paths keep that type)
+test(compiled_plans_enum_of_numbers, [cleanup(reload_schema)]) :-
+    schema_json(File),
+    setup_call_cleanup(open(File, read, In, [encoding(utf8)]),
+                       json_read_dict(In, S0),
+                       close(In)),
+    Start = S0.types.start.put(fields, S0.types.start.fields.put(mode, _{type: "enum", values: [1, "lockstep"]})),
+    S = S0.put(types, S0.types.put(start, Start)),
+    tmp_file_stream(text, Tmp, Out),
+    json_write_dict(Out, S),
+    close(Out),
+    catch(schema:load_schema(Tmp), E, true),
+    delete_file(Tmp),
+    assertion(var(E)),
+    D = _{type: start, seq: 1, mode: lockstep, warp: 1.0, max_sim_time_s: 2.0},
+    assertion(\+ zmq_json_usual(D, _)),
+    assertion(schema_encode(D, "{\"type\":\"start\",\"seq\":1,\"max_sim_time_s\":2.0,\"mode\":\"lockstep\",\"warp\":1.0}")).
+
 reload_schema :-
     schema_json(File),
     schema:load_schema(File).
