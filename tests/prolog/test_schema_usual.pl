@@ -321,19 +321,8 @@ test(compiled_paths_take_the_usual_messages) :-
 %   read again without a type (ping) and with a type whose field name is not
 %   ASCII (pong's service), the C takes neither (the Prolog paths refuse both)
 test(compiled_plans_follow_the_schema, [cleanup(reload_schema)]) :-
-    schema_json(File),
-    setup_call_cleanup(open(File, read, In, [encoding(utf8)]),
-                       json_read_dict(In, S0),
-                       close(In)),
-    Types0 = S0.types,
-    del_dict(ping, Types0, _, Types1),
-    Pong = Types1.pong.put(fields, _{'s\u00e9rvice': _{type: "string"}, pid: _{type: "int"}}),
-    S = S0.put(types, Types1.put(pong, Pong)),
-    tmp_file_stream(text, Tmp, Out),
-    json_write_dict(Out, S),
-    close(Out),
-    schema:load_schema(Tmp),
-    delete_file(Tmp),
+    load_changed_schema(no_ping_pong_not_ascii, E0),
+    assertion(var(E0)),
     assertion(\+ zmq_json_usual(_{type: ping, seq: 1}, _)),
     assertion(\+ zmq_json_usual_decode("{\"type\":\"ping\",\"seq\":1}", _)),
     assertion(\+ zmq_json_usual(_{type: pong, seq: 1, service: "a", pid: 1}, _)),
@@ -344,21 +333,35 @@ test(compiled_plans_follow_the_schema, [cleanup(reload_schema)]) :-
 %   an enum value that is not an atom (a number in the schema's values): the
 %   schema loads as it did before the C (the Prolog paths keep that type)
 test(compiled_plans_enum_of_numbers, [cleanup(reload_schema)]) :-
-    schema_json(File),
-    setup_call_cleanup(open(File, read, In, [encoding(utf8)]),
-                       json_read_dict(In, S0),
-                       close(In)),
-    Start = S0.types.start.put(fields, S0.types.start.fields.put(mode, _{type: "enum", values: [1, "lockstep"]})),
-    S = S0.put(types, S0.types.put(start, Start)),
-    tmp_file_stream(text, Tmp, Out),
-    json_write_dict(Out, S),
-    close(Out),
-    catch(schema:load_schema(Tmp), E, true),
-    delete_file(Tmp),
+    load_changed_schema(enum_of_numbers, E),
     assertion(var(E)),
     D = _{type: start, seq: 1, mode: lockstep, warp: 1.0, max_sim_time_s: 2.0},
     assertion(\+ zmq_json_usual(D, _)),
     assertion(schema_encode(D, "{\"type\":\"start\",\"seq\":1,\"max_sim_time_s\":2.0,\"mode\":\"lockstep\",\"warp\":1.0}")).
+
+no_ping_pong_not_ascii(S0, S) :-
+    del_dict(ping, S0.types, _, Types1),
+    Pong = Types1.pong.put(fields, _{'s\u00e9rvice': _{type: "string"}, pid: _{type: "int"}}),
+    S = S0.put(types, Types1.put(pong, Pong)).
+
+enum_of_numbers(S0, S) :-
+    Start = S0.types.start.put(fields, S0.types.start.fields.put(mode, _{type: "enum", values: [1, "lockstep"]})),
+    S = S0.put(types, S0.types.put(start, Start)).
+
+%   load_changed_schema(:Change, -Error): bridge/schema.json read, changed by
+%   call(Change, S0, S), S loaded by load_schema/1 (Error its error, unbound
+%   if none); reload_schema/0 loads the real one again
+load_changed_schema(Change, Error) :-
+    schema_json(File),
+    setup_call_cleanup(open(File, read, In, [encoding(utf8)]),
+                       json_read_dict(In, S0),
+                       close(In)),
+    call(Change, S0, S),
+    tmp_file_stream(text, Tmp, Out),
+    json_write_dict(Out, S),
+    close(Out),
+    catch(schema:load_schema(Tmp), Error, true),
+    delete_file(Tmp).
 
 reload_schema :-
     schema_json(File),
