@@ -19,7 +19,8 @@
 :- use_module('../../bridge/prolog/schema').
 :- use_module(library(http/json)).
 :- use_module(library(utf8), [utf8_codes//1]).
-:- use_module('../../bridge/prolog/zmq', [zmq_json_usual/2, zmq_json_usual_decode/2]).
+:- use_module('../../bridge/prolog/zmq', [zmq_json_usual/2, zmq_json_usual_decode/2,
+                                          zmq_usual_plans/1]).
 
 :- begin_tests(schema_usual).
 
@@ -315,5 +316,73 @@ test(compiled_paths_take_the_usual_messages) :-
     prolog_decode(EB, DP),
     assertion(same_dict(DE, DP)),
     assertion(DE.detail == "caf\u00e9 \u00e9").
+
+%   the plans registered in C are the schema's as it is now: after a schema
+%   read again without a type (ping) and with a type whose field name is not
+%   ASCII (pong's service), the C takes neither (the Prolog paths refuse both)
+test(compiled_plans_follow_the_schema, [cleanup(reload_schema)]) :-
+    load_changed_schema(no_ping_pong_not_ascii, E0),
+    assertion(var(E0)),
+    assertion(\+ zmq_json_usual(_{type: ping, seq: 1}, _)),
+    assertion(\+ zmq_json_usual_decode("{\"type\":\"ping\",\"seq\":1}", _)),
+    assertion(\+ zmq_json_usual(_{type: pong, seq: 1, service: "a", pid: 1}, _)),
+    assertion(\+ zmq_json_usual_decode("{\"type\":\"pong\",\"seq\":1,\"service\":\"a\",\"pid\":1}", _)),
+    catch(schema_encode(_{type: ping, seq: 1}, _), error(E, _), true),
+    assertion(E == bridge_error("unknown message type ping", type)).
+
+%   an enum value that is not an atom (a number in the schema's values): the
+%   schema loads as it did before the C (the Prolog paths keep that type)
+test(compiled_plans_enum_of_numbers, [cleanup(reload_schema)]) :-
+    load_changed_schema(enum_of_numbers, E),
+    assertion(var(E)),
+    D = _{type: start, seq: 1, mode: lockstep, warp: 1.0, max_sim_time_s: 2.0},
+    assertion(\+ zmq_json_usual(D, _)),
+    assertion(schema_encode(D, "{\"type\":\"start\",\"seq\":1,\"max_sim_time_s\":2.0,\"mode\":\"lockstep\",\"warp\":1.0}")).
+
+no_ping_pong_not_ascii(S0, S) :-
+    del_dict(ping, S0.types, _, Types1),
+    Pong = Types1.pong.put(fields, _{'s\u00e9rvice': _{type: "string"}, pid: _{type: "int"}}),
+    S = S0.put(types, Types1.put(pong, Pong)).
+
+enum_of_numbers(S0, S) :-
+    Start = S0.types.start.put(fields, S0.types.start.fields.put(mode, _{type: "enum", values: [1, "lockstep"]})),
+    S = S0.put(types, S0.types.put(start, Start)).
+
+%   load_changed_schema(:Change, -Error): bridge/schema.json read, changed by
+%   call(Change, S0, S), S loaded by load_schema/1 (Error its error, unbound
+%   if none); reload_schema/0 loads the real one again
+load_changed_schema(Change, Error) :-
+    schema_json(File),
+    setup_call_cleanup(open(File, read, In, [encoding(utf8)]),
+                       json_read_dict(In, S0),
+                       close(In)),
+    call(Change, S0, S),
+    tmp_file_stream(text, Tmp, Out),
+    json_write_dict(Out, S),
+    close(Out),
+    catch(schema:load_schema(Tmp), Error, true),
+    delete_file(Tmp).
+
+reload_schema :-
+    schema_json(File),
+    schema:load_schema(File).
+
+schema_json(File) :-
+    module_property(schema, file(F)),
+    file_directory_name(F, Dir),
+    directory_file_path(Dir, '../schema.json', File0),
+    absolute_file_name(File0, File).
+
+%   zmq_usual_plans/1's errors; a list it refuses leaves the plans as they were
+test(compiled_plans_errors) :-
+    catch(zmq_usual_plans(_), error(E1, _), true),
+    assertion(E1 == instantiation_error),
+    catch(zmq_usual_plans(foo), error(E2, _), true),
+    assertion(E2 == type_error(list, foo)),
+    catch(zmq_usual_plans([zplan(2, ping, 1, 1, 1, []), x]), error(E3, _), true),
+    assertion(E3 == domain_error(zmq_usual_plan, x)),
+    catch(zmq_usual_plans([zplan(3, ping, 1, 1, 1, [])]), error(E4, _), true),
+    assertion(E4 = domain_error(zmq_usual_plan, _)),
+    assertion(zmq_json_usual(_{type: ping, seq: 1}, "{\"type\":\"ping\",\"seq\":1}")).
 
 :- end_tests(schema_usual).
