@@ -1421,15 +1421,20 @@ typedef struct
 } SlotClass;
 
 static SlotClass sg_class, se_class;
-static PyObject *sg_add;		/* the genuine Segmenter.add (a strong reference) */
 static PyObject *deque_type;		/* collections.deque */
 static PyObject *a_deque_append;	/* "append" */
 
+/* the methods of Segmenter that the compiled add stands for (add, and
+   _join, which add calls for a joining ping): as registered */
+#define SG_NMETH 2
+static const char *const SG_METH[SG_NMETH] = { "add", "_join" };
+static PyObject *sg_meth[SG_NMETH];	/* strong references, or NULL */
+
 /* learn cl's slots (names[0..n)) for cl->tp as it is now: each one a
    T_OBJECT_EX member of the class itself, the instances without a dict,
-   and (with add_name) that attribute still want; 1 learned, 0 not */
+   and the attributes meth[0..nm) still want[0..nm); 1 learned, 0 not */
 static int
-slots_learn(SlotClass *cl, const char *const *names, int n, const char *add_name, PyObject *want)
+slots_learn(SlotClass *cl, const char *const *names, int n, const char *const *meth, PyObject *const *want, int nm)
 { PyTypeObject *tp = cl->tp;
   cl->tag = 0;
   if ( tp == NULL || tp->tp_dictoffset != 0 || tp->tp_getattro != PyObject_GenericGetAttr ||
@@ -1449,15 +1454,15 @@ slots_learn(SlotClass *cl, const char *const *names, int n, const char *add_name
       return 0;
     cl->off[i] = ((PyMemberDescrObject *)d)->d_member->offset;
   }
-  if ( add_name != NULL )
-  { PyObject *name = PyUnicode_InternFromString(add_name);
+  for(int i = 0; i < nm; i++)
+  { PyObject *name = PyUnicode_InternFromString(meth[i]);
     if ( name == NULL )
     { PyErr_Clear();
       return 0;
     }
     PyObject *d = _PyType_Lookup(tp, name);
     Py_DECREF(name);
-    if ( d != want )
+    if ( d == NULL || d != want[i] )
       return 0;
   }
   if ( !PyType_HasFeature(tp, Py_TPFLAGS_VALID_VERSION_TAG) || tp->tp_version_tag == 0 )
@@ -1469,13 +1474,14 @@ slots_learn(SlotClass *cl, const char *const *names, int n, const char *add_name
 /* o is an instance of cl's class as learned (learning it again when the
    class changed since) */
 static int
-slots_ok(SlotClass *cl, PyObject *o, const char *const *names, int n, const char *add_name, PyObject *want)
+slots_ok(SlotClass *cl, PyObject *o, const char *const *names, int n, const char *const *meth, PyObject *const *want,
+	 int nm)
 { PyTypeObject *tp = Py_TYPE(o);
   if ( tp != cl->tp )
     return 0;
   if ( cl->tag != 0 && tp->tp_version_tag == cl->tag && PyType_HasFeature(tp, Py_TPFLAGS_VALID_VERSION_TAG) )
     return 1;
-  return slots_learn(cl, names, n, add_name, want);
+  return slots_learn(cl, names, n, meth, want, nm);
 }
 
 /* the slot's value (borrowed; NULL when unset) */
@@ -1528,9 +1534,16 @@ py_segmenter(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
   }
   Py_XSETREF(sg_class.tp, (PyTypeObject *)Py_NewRef(args[0]));
   Py_XSETREF(se_class.tp, (PyTypeObject *)Py_NewRef(args[2]));
-  Py_XSETREF(sg_add, Py_NewRef(args[1]));
-  int ok = slots_learn(&sg_class, SG_SLOT, SG_NSLOT, "add", sg_add) &&
-	   slots_learn(&se_class, SE_SLOT, SE_NSLOT, NULL, NULL);
+  /* add as given, _join as the class has it now */
+  PyObject *join_name = PyUnicode_InternFromString(SG_METH[1]);
+  if ( join_name == NULL )
+    return NULL;
+  PyObject *join = _PyType_Lookup(sg_class.tp, join_name);
+  Py_DECREF(join_name);
+  Py_XSETREF(sg_meth[0], Py_NewRef(args[1]));
+  Py_XSETREF(sg_meth[1], Py_XNewRef(join));
+  int ok = join != NULL && slots_learn(&sg_class, SG_SLOT, SG_NSLOT, SG_METH, sg_meth, SG_NMETH) &&
+	   slots_learn(&se_class, SE_SLOT, SE_NSLOT, NULL, NULL, 0);
   return PyBool_FromLong(ok);
 }
 
@@ -1544,7 +1557,7 @@ py_segmenter(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
    t, b, r, psi are exact floats. */
 static int
 seg_add(PyObject *sg, PyObject *ot, PyObject *ob, PyObject *orng, PyObject *opsi)
-{ if ( sg_add == NULL || !slots_ok(&sg_class, sg, SG_SLOT, SG_NSLOT, "add", sg_add) )
+{ if ( sg_meth[0] == NULL || !slots_ok(&sg_class, sg, SG_SLOT, SG_NSLOT, SG_METH, sg_meth, SG_NMETH) )
     return 1;
   PyObject *v[SG_NSLOT];
   for(int i = 0; i < SG_NSLOT; i++)
@@ -1556,7 +1569,7 @@ seg_add(PyObject *sg, PyObject *ot, PyObject *ob, PyObject *orng, PyObject *opsi
   if ( v[SG_INITIALISED] != Py_True || !PyFloat_CheckExact(v[SG_R_BAR]) || !PyFloat_CheckExact(v[SG_DR]) ||
        !PyFloat_CheckExact(v[SG_R_MAX]) || !Py_IS_TYPE(raw, (PyTypeObject *)deque_type) ||
        !count_of(v[SG_REPLACED], &replaced) || !count_of(v[SG_N_MIN], &n_min) || !count_of(v[SG_K], &k) ||
-       !count_of(v[SG_STORE_MAX], &store_max) || !slots_ok(&se_class, seg, SE_SLOT, SE_NSLOT, NULL, NULL) )
+       !count_of(v[SG_STORE_MAX], &store_max) || !slots_ok(&se_class, seg, SE_SLOT, SE_NSLOT, NULL, NULL, 0) )
     return 1;
   if ( cand != Py_None && (!PyList_CheckExact(cand) || !PyList_CheckExact(v[SG_CAND_MEAS]) ||
 			   !count_of(v[SG_CAND_OK], &cand_ok) || !PyFloat_CheckExact(v[SG_R_NEW])) )
@@ -1593,13 +1606,37 @@ seg_add(PyObject *sg, PyObject *ot, PyObject *ob, PyObject *orng, PyObject *opsi
     else
       return 1;				/* a segment closed, or a false alarm absorbed: the Python */
   }
-  /* the new objects first, then the writes (none can run Python code; the
-     old values are released at the end) */
+  /* the ring's oldest ping, which the append may drop: one whose release
+     runs no Python code (the Python add reads the state after it) */
+  Py_ssize_t nraw = PyObject_Size(raw);
+  if ( nraw > 0 )
+  { PyObject *first = PySequence_GetItem(raw, 0);
+    int plain = first != NULL && PyTuple_CheckExact(first);
+    for(Py_ssize_t i = 0; plain && i < PyTuple_GET_SIZE(first); i++)
+      plain = PyFloat_CheckExact(PyTuple_GET_ITEM(first, i));
+    Py_XDECREF(first);			/* the ring holds it */
+    if ( !plain )
+    { PyErr_Clear();
+      return 1;
+    }
+  } else if ( nraw < 0 )
+  { PyErr_Clear();
+    return 1;
+  }
+  /* the new objects first, then the writes. An allocation may start a
+     collection, whose finalizers run Python code: the objects read are
+     held until the end (the candidate's only with one: P_OPEN replaces
+     them). The old values are exact ints and floats, released at the end,
+     but for P_OPEN's, released in the Python's order. */
+  PyObject *held[8] = { raw, cand, cand != Py_None ? v[SG_CAND_MEAS] : Py_None, cand != Py_None ? v[SG_R_NEW] : Py_None,
+			v[SG_R_BAR], seg, sv[SE_PINGS], sv[SE_MEASURED] };
+  for(int i = 0; i < 8; i++)
+    Py_INCREF(held[i]);
   PyObject *raw_ping = PyTuple_Pack(4, ot, ob, orng, opsi), *ping = NULL, *n1 = NULL, *n2 = NULL, *n3 = NULL,
 	   *n4 = NULL, *old[6] = {NULL, NULL, NULL, NULL, NULL, NULL};
   int rc = -1;
   if ( raw_ping == NULL )
-    return -1;
+    goto out;
   PyObject *r = PyObject_CallMethodOneArg(raw, a_deque_append, raw_ping);	/* self._raw.append(ping) */
   if ( r == NULL )
     goto out;
@@ -1663,10 +1700,16 @@ seg_add(PyObject *sg, PyObject *ot, PyObject *ob, PyObject *orng, PyObject *opsi
       { slot_put(sg, &sg_class, SG_REPLACED, n1, &old[0]);
 	n1 = NULL;
       }
+      /* orr is held (raw's or r_bar's); each old value, of any type,
+	 released as the Python's assignment releases it */
       slot_put(sg, &sg_class, SG_CAND, cl, &old[1]);
+      Py_CLEAR(old[1]);
       slot_put(sg, &sg_class, SG_CAND_OK, Py_NewRef(one_int), &old[2]);
+      Py_CLEAR(old[2]);
       slot_put(sg, &sg_class, SG_CAND_MEAS, ml, &old[3]);
+      Py_CLEAR(old[3]);
       slot_put(sg, &sg_class, SG_R_NEW, Py_NewRef(orr), &old[4]);
+      Py_CLEAR(old[4]);
       break;
     }
     case P_CAND_ADD:			/* a return that agrees with the candidate, not yet confirming it */
@@ -1682,7 +1725,7 @@ seg_add(PyObject *sg, PyObject *ot, PyObject *ob, PyObject *orng, PyObject *opsi
   }
   rc = 0;
 out:
-  Py_DECREF(raw_ping);
+  Py_XDECREF(raw_ping);
   Py_XDECREF(ping);
   Py_XDECREF(n1);
   Py_XDECREF(n2);
@@ -1690,6 +1733,8 @@ out:
   Py_XDECREF(n4);
   for(int i = 0; i < 6; i++)
     Py_XDECREF(old[i]);
+  for(int i = 0; i < 8; i++)
+    Py_DECREF(held[i]);
   return rc;
 }
 

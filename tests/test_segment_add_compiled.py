@@ -11,6 +11,7 @@ learned; no leaks; and the recorded run's sonar ticks take it."""
 from __future__ import annotations
 
 import math
+import os
 import random
 
 import pytest
@@ -200,3 +201,130 @@ def test_the_recorded_runs_sonar_ticks_take_it(tmp_path):
     assert res["md5"]["fixes.csv"].startswith("092f6c48") and res["md5"]["telemetry.csv"].startswith("4566aaa0")
     assert 0 < calls[0] < 400                       # of 1 669 pings segmented: the closing ones and the first
     assert segmentation.Segmenter.add is orig
+
+
+def _ready(r=5.0):
+    s = Segmenter(0.25, 8.5, 3, 1)
+    s.add(0.0, 0.0, r, 0.0)
+    assert s.initialised
+    return s
+
+
+def test_a_replaced_join_is_declined(monkeypatch):
+    """Segmenter._join, which add calls for a joining ping, replaced on the
+    class: the compiled add declines, so that the replacement runs."""
+    s = _ready()
+    assert _tact.segment_add(s, 0.1, 0.0, 5.0, 0.0) is None
+    orig = Segmenter._join
+    calls = []
+
+    def join(self, ping, measured):
+        calls.append(ping)
+        return orig(self, ping, measured)
+    monkeypatch.setattr(Segmenter, "_join", join)
+    assert _tact.segment_add(s, 0.2, 0.0, 5.0, 0.0) is NotImplemented
+    assert s.add(0.2, 0.0, 5.0, 0.0) is None and len(calls) == 1
+    monkeypatch.undo()
+    assert _tact.segment_add(s, 0.3, 0.0, 5.0, 0.0) is None
+
+
+class _Meddler:
+    """Runs fn when released (a finalizer the add's releases may reach)."""
+
+    def __init__(self, fn):
+        self.fn = fn
+
+    def __del__(self):
+        self.fn()
+
+
+def _pair_with(setup):
+    a, b = _ready(), _ready()
+    ra, rb = setup(a), setup(b)
+    return a, b, ra, rb
+
+
+def test_a_ping_dropped_from_the_ring_runs_its_finalizer_first():
+    """The raw ring full, its oldest ping holding an object whose release
+    closes the candidate: the Python add appends to the ring first and then
+    reads the candidate (None: the ping opens a new one); the compiled add
+    declines and the state is the Python's (it appended to the released
+    candidate list before)."""
+    def setup(s):
+        s.add(0.1, 0.0, 6.0, 0.0)                       # opens a candidate at 6.0
+        assert s._cand is not None
+        maxlen = s._raw.maxlen
+        s._raw.clear()
+        s._raw.append((0.0, 0.0, 0.0, _Meddler(lambda: setattr(s, "_cand", None))))
+        while len(s._raw) < maxlen:
+            s._raw.append((0.05, 0.0, 6.0, 0.0))
+        return None
+    a, b, _, _ = _pair_with(setup)
+    ping = (0.2, 0.0, 6.05, 0.0)                        # agrees with the candidate
+    want = a.add(*ping)
+    got = _tact.segment_add(b, *ping)
+    if got is NotImplemented:
+        got = b.add(*ping)
+    assert seg_form(got) == seg_form(want)
+    assert state(a) == state(b)
+
+
+def test_an_opening_ping_releases_the_old_values_in_the_pythons_order():
+    """A ping that opens a candidate: the old _cand_meas's release sees the
+    state as the Python's assignments leave it at that point (_cand and
+    _cand_ok new, _r_new still old)."""
+    def setup(s):
+        seen = []
+        s._r_new = 1.5
+        s._cand_meas = [_Meddler(lambda: seen.append((s._cand, s._cand_ok, s._r_new)))]
+        return seen
+    a, b, seen_a, seen_b = _pair_with(setup)
+    ping = (0.1, 0.0, 6.0, 0.0)                         # far from r_bar: opens a candidate
+    assert a.add(*ping) is None
+    assert _tact.segment_add(b, *ping) is None
+    assert len(seen_a) == 1 and bits(seen_a) == bits(seen_b)
+    assert state(a) == state(b)
+
+
+@pytest.mark.process
+@pytest.mark.skipif(not compiled.COMPILED, reason="PHOENIX_TACT_COMPILED=0")
+def test_a_collection_during_the_add_frees_nothing_it_uses():
+    """A collection started by the add's first allocation runs a finalizer
+    that drops the open candidate's lists: the compiled add holds what it
+    uses (in a child process: the use of a freed list crashed it)."""
+    import subprocess
+    import sys
+    import textwrap
+    code = textwrap.dedent("""
+        import gc
+        from tactical import _tact, compiled
+        from tactical.segmentation import Segmenter
+        assert compiled.COMPILED
+        s = Segmenter(0.25, 8.5, 3, 1)
+        s.add(0.0, 0.0, 5.0, 0.0)
+        s.add(0.1, 0.0, 6.0, 0.0)
+        s._cand = [(0.1, 0.0, 6.0, 0.0)] + [(float(i), 0.0, 6.0, 0.0) for i in range(1000)]
+        s._cand_meas = [True] * 1001
+        ran = []
+        class G:
+            def __del__(self):
+                s._cand = None
+                s._cand_meas = None
+                ran.append(1)
+        gc.disable()
+        g = G()
+        g.g = g
+        del g
+        keep = [(i, i, i, i) for i in range(5000)]          # no free 4-tuples: the add's tuple is allocated
+        gc.set_threshold(gc.get_count()[0])                 # the next tracked allocation collects
+        gc.enable()
+        r = _tact.segment_add(s, 0.2, 0.0, 6.05, 0.0)
+        gc.set_threshold(700)
+        print(r, ran, s._cand is None, s._cand_ok)
+    """)
+    env = dict(os.environ)
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env, cwd=root)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert res.stdout.split() == ["None", "[1]", "True", "2"], res.stdout
