@@ -502,8 +502,10 @@ def cylinder_fix(seg: Segment, p: TacticalParams, vel: tuple[float, float] = (0.
     (tactical/_fit.c ``cylinder_fix``, the same bits: the whole of it on the
     segment's and the parameters' numbers) where it is built; it declines
     where the reference would raise or meets a value of another type than
-    the level gives it, and the reference runs."""
-    if _cylinder_fix_c is not None:
+    the level gives it, and the reference runs. It reads every attribute
+    first, so only for a Segment and TacticalParams themselves (a
+    subclass's property would see other reads than the reference's)."""
+    if _cylinder_fix_c is not None and type(seg) is Segment and type(p) is TacticalParams:
         got = _cylinder_fix_c(seg, p, vel, sigma_r_m)
         if got is not NotImplemented:
             return got

@@ -243,3 +243,50 @@ def test_cylinder_fix_takes_the_compiled_fix(monkeypatch):
     assert calls and bits(got) == bits(relpos._cylinder_fix_python(cyl[0], TacticalParams(), (0.0, 0.01), 0.05))
     monkeypatch.setattr(relpos, "_cylinder_fix_c", lambda *a: NotImplemented)
     assert bits(relpos.cylinder_fix(cyl[0], TacticalParams(), (0.0, 0.01), 0.05)) == bits(got)
+
+
+def test_a_subclass_reads_its_attributes_as_the_reference_does():
+    """A Segment or TacticalParams subclass that counts the reads of an
+    attribute (the compiled fix reads every attribute first, those the
+    reference never reads too, as with the "centre" method):
+    relpos.cylinder_fix reads them as the reference does, no more."""
+    cyl, _ = one_pass(POSES[2])
+    base = cyl[0]
+
+    class CountedSeg(Segment):
+        __slots__ = ("reads",)
+
+        @property
+        def raw_first(self):
+            self.reads += 1
+            return base.raw_first
+
+        @raw_first.setter
+        def raw_first(self, v):                         # Segment.__init__'s 0
+            pass
+
+    class CountedParams(TacticalParams):
+        def __getattribute__(self, name):
+            if name == "fit_iterations":
+                reads.append(1)
+            return object.__getattribute__(self, name)
+
+    def counted():
+        s = CountedSeg()
+        for k in Segment.__slots__:
+            if k != "raw_first":
+                v = getattr(base, k)
+                setattr(s, k, list(v) if isinstance(v, list) else v)
+        s.reads = 0
+        return s
+    reads = []
+    for p in (TacticalParams(), TacticalParams(fix_method="centre"), CountedParams(),
+              CountedParams(fix_method="centre")):
+        a, b = counted(), counted()
+        del reads[:]
+        want = outcome(relpos._cylinder_fix_python, a, p, (0.0, 0.01), 0.05)
+        n_want = len(reads)
+        del reads[:]
+        got = outcome(relpos.cylinder_fix, b, p, (0.0, 0.01), 0.05)
+        assert got == want
+        assert (b.reads, len(reads)) == (a.reads, n_want), p

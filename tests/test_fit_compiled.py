@@ -549,3 +549,40 @@ def test_the_switch_selects_the_python_and_the_logs_are_the_same(tmp_path):
     assert on[0] is True and off[0] is False
     assert on[1] == off[1]
     assert on[1]["telemetry.csv"].startswith("4566aaa0") and on[1]["fixes.csv"].startswith("092f6c48")
+
+
+def test_the_line_searchs_cost_on_heads_exactly_on_the_radius_and_odd_numbers():
+    """cost_at's shifted-head test against the full terms' cost where it is
+    closest to wrong: the radius taken as a shifted head's very distance
+    (exactly on it: None), negative zeros, a NaN or infinite head with an
+    infinite direction (the Python raises, or not, as the unshifted range
+    does), huge offsets."""
+    h = 1e-5
+    rng = random.Random(17)
+    inf, nan = math.inf, math.nan
+    n = 0
+    for i in range(3000):
+        X, Y = rng.choice((0.0, -0.0, rng.uniform(-3, 3), -h, h)), rng.choice((0.0, -0.0, rng.uniform(-3, 3), -h))
+        pix = []
+        for _ in range(rng.randint(1, 5)):
+            ox = rng.choice((0.0, -0.0, rng.uniform(-3, 3), inf, -inf, nan, 1e308, -h))
+            oy = rng.choice((0.0, -0.0, rng.uniform(-3, 3), inf, nan, -1e308))
+            a = rng.choice((rng.uniform(-4, 4), inf, -inf, nan, -0.0))
+            pix.append((ox, oy, a, rng.uniform(0.0, 4.0)))
+        ox, oy = pix[0][:2]
+        shifted = rng.choice(((X + h + ox, Y + oy), (X + ox, Y + h + oy)))
+        r_cyl = math.hypot(-shifted[0], -shifted[1])            # a shifted head exactly on the radius
+        if not math.isfinite(r_cyl) or rng.random() < 0.2:
+            r_cyl = rng.choice((0.5, 0.0, -0.0, inf, nan))
+        hb = rng.choice((0.05, 0.0, inf, -inf, nan))
+        bear = None if rng.random() < 0.5 else (rng.uniform(-3, 3), 0.5, rng.choice((0.0, -0.0, nan)), 0.1)
+        want = outcome(_cost_python, pix, X, Y, hb, r_cyl, bear)
+        got = _fit.fit_cost(pix, X, Y, hb, r_cyl, bear)
+        if got is NotImplemented:
+            assert want[0] == "raised", (pix, X, Y, hb, r_cyl, bear)
+            continue
+        assert want[0] != "raised", (pix, X, Y, hb, r_cyl, bear)
+        cost, _ = _cost_python(pix, X, Y, hb, r_cyl, bear)
+        assert bits(got[0]) == bits(got[1]) == bits(cost), (pix, X, Y, hb, r_cyl, bear)
+        n += 1
+    assert n > 1000
