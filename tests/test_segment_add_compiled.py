@@ -23,6 +23,8 @@ from compiled_helpers import assert_no_objects_left
 from compiled_helpers import exact_form as bits
 
 _tact = pytest.importorskip("tactical._tact", reason="tactical/_tact.c not built")
+# the classes registered as tactical/compiled.py does (also with PHOENIX_TACT_COMPILED=0, which skips it)
+assert _tact.segmenter(Segmenter, Segmenter.add, Segment)
 
 
 def state(s: Segmenter):
