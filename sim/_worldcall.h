@@ -8,8 +8,10 @@
     (engine.bench.levels_timed, engine.replay's recording) is the one
     called.  When the world is an exact sim.world.World, the method found
     is World's own function (the very object sim.world.compiled_calls()
-    gave, its code unchanged) and `world._core` (read through the caller's
-    attribute site) is a sim._world.Core, the function's compiled branch is
+    gave, its code unchanged), World has no class attribute `_core` (a
+    property's getter would run as often as the function runs it), and
+    `world._core` (read through the caller's attribute site) is a
+    sim._world.Core, the function's compiled branch is
     made without the function's frame, with the Core's C functions
     (sim/_world_api.h):
 
@@ -35,6 +37,7 @@
 #ifndef SIM_WORLDCALL_H
 #define SIM_WORLDCALL_H
 
+#include "../common/_capi.h"	/* phx_intern_names */
 #include "_world_api.h"
 
 enum { WC_SENSORS, WC_TRUTH, WC_SET_HEAD, WC_STEP, WC_N, WC__CORE = WC_N, WC__RECORD_ONSETS, WC_NAMES };
@@ -69,9 +72,8 @@ sim_world_calls_set(sim_world_calls *wc, PyObject *spec)
     if ( (api = PyCapsule_GetPointer(PyTuple_GET_ITEM(spec, WC_N + 1), WORLD_API_NAME)) == NULL )
       return -1;
   }
-  for(int i = 0; i < WC_NAMES; i++)
-    if ( wc->name[i] == NULL && (wc->name[i] = PyUnicode_InternFromString(names[i])) == NULL )
-      return -1;
+  if ( phx_intern_names(names, WC_NAMES, wc->name) < 0 )
+    return -1;
   Py_CLEAR(wc->world_type);
   for(int i = 0; i < WC_N; i++)
   { Py_CLEAR(wc->fn[i]);
@@ -128,7 +130,8 @@ sim_world_call(sim_world_calls *wc, phx_attr_site *core_site, int which, PyObjec
   if ( meth == NULL )
     return NULL;
   if ( wc->api != NULL && unbound && meth == wc->fn[which] && (PyObject *)Py_TYPE(w) == wc->world_type &&
-       PyFunction_GET_CODE(meth) == wc->code[which] )
+       PyFunction_GET_CODE(meth) == wc->code[which] &&
+       _PyType_Lookup(Py_TYPE(w), wc->name[WC__CORE]) == NULL )	/* `_core` the instance's value alone */
   { if ( (core = phx_ga(core_site, w, wc->name[WC__CORE])) == NULL )
       PyErr_Clear();			/* the function's own read raises it again */
     else if ( !Py_IS_TYPE(core, wc->api->core_type) )

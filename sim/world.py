@@ -826,6 +826,8 @@ def plain_t_s():
 #: World's own functions of the tick's four calls, as this module defined them
 #: (a class's method replaced later, e.g. by engine.bench.levels_timed, is not one).
 _OWN_CALLS = tuple(World.__dict__[name] for name in ("sensors", "truth", "set_head", "step"))
+#: their code objects then (a function whose ``__code__`` was replaced is not World's own)
+_OWN_CODES = tuple(fn.__code__ for fn in _OWN_CALLS)
 
 
 def compiled_calls():
@@ -834,7 +836,9 @@ def compiled_calls():
     branch without the function's frame when the method a world's call finds
     is World's own: ``(World, sensors, truth, set_head, step, sim._world.C_API)``
     (`_OWN_CALLS`); None when the compiled world is not used (`COMPILED`), and
-    every call is the method's."""
-    if not COMPILED:
+    every call is the method's, as when one of the functions has had its
+    ``__code__`` replaced since the import (the C checks it keeps its code
+    from then on)."""
+    if not COMPILED or any(fn.__code__ is not code for fn, code in zip(_OWN_CALLS, _OWN_CODES)):
         return None
     return (World, *_OWN_CALLS, _cworld.C_API)

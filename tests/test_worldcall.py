@@ -203,3 +203,56 @@ def test_five_pose_playback_is_the_same_with_the_calls_off(tmp_path, monkeypatch
     assert on["md5"]["telemetry.csv"].startswith("4566aaa0")
     # the compiled ticks' sensors made no frame; the held ticks' Python lines did
     assert frames_off == on["ticks"] and frames_on < on["ticks"] // 10, (frames_on, frames_off)
+
+
+def test_a_class_attribute_named_core_is_the_functions(monkeypatch):
+    """A property `_core` on World (Python code at each read): the calls run
+    its getter as often as the methods do (sensors and truth read it twice,
+    set_head and step once), so the C reads no `_core` then."""
+    def counted(call):
+        n = [0]
+
+        def get(self):
+            n[0] += 1
+            return self.__dict__["_core_x"]
+
+        def put(self, v):
+            self.__dict__["_core_x"] = v
+        with monkeypatch.context() as m:
+            m.setattr(World, "_core", property(get, put), raising=False)
+            w = _world()
+            n[0] = 0
+            out = [_outcome(lambda: call(w, which, *args))
+                   for which, args in _tick_commands(3, lambda k: (1.0,) * 5)]
+            return n[0], out, _state(w)
+    assert counted(_call) == counted(_method)
+
+
+def test_a_function_whose_code_was_replaced_is_called(monkeypatch):
+    """World.sensors.__code__ replaced before the calls are taken
+    (compiled_calls, a Tick made after it): the new code runs."""
+    def other(self):
+        return {"other": 1.0}
+    monkeypatch.setattr(World.sensors, "__code__", other.__code__)
+    assert _call(_world(), SENSORS) == {"other": 1.0}
+
+
+def test_a_getattribute_and_a_class_changed_are_seen(monkeypatch):
+    w = _world()
+    seen = []
+
+    def getattribute(self, name):
+        if name in ("sensors", "truth"):
+            seen.append(name)
+        return object.__getattribute__(self, name)
+    with monkeypatch.context() as m:
+        m.setattr(World, "__getattribute__", getattribute, raising=False)
+        assert exact_form(_call(w, SENSORS)) == exact_form(w.sensors())
+        _call(w, TRUTH)
+    assert seen == ["sensors", "sensors", "truth"]
+
+    class Sub(World):
+        def sensors(self):
+            return {"sub": 1.0}
+    w.__class__ = Sub
+    assert _call(w, SENSORS) == {"sub": 1.0}
